@@ -238,7 +238,7 @@ def _check_Z(Z, t):
         raise ValueError(f"t must have shape ({n},) to match Z; got {t.shape}")
     if not np.all(np.isfinite(Z)):
         bad = np.argwhere(~np.isfinite(Z).all(axis=(-2, -1)).reshape(Z.shape[:-2]))
-        where = f" at curve index {tuple(bad[0])}" if bad.size else ""
+        where = f" at curve index {tuple(int(i) for i in bad[0])}" if bad.size else ""
         raise ValueError(f"Z contains NaN or infinite values{where}")
     return Z, t
 
