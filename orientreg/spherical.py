@@ -200,15 +200,17 @@ class SphericalBezierRegression:
             bad = ids[~np.isfinite(Xv).all(axis=1)]
             raise ValueError(f"exog is not finite for trials {list(bad[:10])}")
         p = Xv.shape[1]
-        rank = np.linalg.matrix_rank(Xv)
-        if rank < p:
-            from scipy.linalg import qr
-            piv = qr(Xv, mode="r", pivoting=True)[1]
-            aliased = [X.columns[j] for j in sorted(piv[rank:])]
-            raise ValueError(f"design is rank deficient (rank {rank} < {p} columns); "
-                             f"aliased columns: {aliased}")
         if n <= p:
             raise ValueError(f"{n} trials cannot fit {p} design columns with residual df > 0")
+        rank = np.linalg.matrix_rank(Xv)
+        if rank < p:
+            # a column is aliased if it lies in the span of the columns before it
+            # (left to right, as R's lm reports them)
+            diag = np.abs(np.diag(np.linalg.qr(Xv, mode="r")))
+            norms = np.linalg.norm(Xv, axis=0)
+            aliased = [X.columns[j] for j in range(p) if diag[j] <= 1e-10 * max(norms[j], 1e-300)]
+            raise ValueError(f"design is rank deficient (rank {rank} < {p} columns); "
+                             f"aliased columns: {aliased}")
 
         r = np.linalg.norm(P, axis=-1)  # (n, k)
         zero = r <= 1e-300
