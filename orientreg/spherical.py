@@ -364,6 +364,8 @@ class SphericalBezierRegressionResults:
         statsmodels ``RegressionResults`` of each response column.
     fittedvalues : ndarray (n_trials, k, 3)
         Fitted control points ``r_hat u_hat``.
+    resid : ndarray (n_trials, k, 3)
+        Observed minus fitted control points (Cartesian).
     resid_angle : ndarray (n_trials, k)
         Angle (radians) between observed and fitted directions.
     concentration : pandas.Series

@@ -322,3 +322,17 @@ def test_container_does_not_mutate():
     c.control_points[:] = 0
     c.trials["a"] = 0
     assert P.sum() == 6 and trials["a"].tolist() == [1, 2]
+
+
+@settings(max_examples=50, deadline=None)
+@given(degree=st.integers(1, 5), n_knots=st.integers(0, 6),
+       t=st.lists(st.floats(0, 1), min_size=1, max_size=20))
+def test_bspline_design_hypothesis(degree, n_knots, t):
+    t = np.array(t)
+    X = design_matrix(t, degree, "bspline", n_knots=n_knots)
+    np.testing.assert_allclose(X, bspline_oracle(t, degree, n_knots), atol=1e-13)
+    assert np.all(X >= -1e-15) and np.all(X.sum(axis=1) <= 1 + 1e-13)
+    # the two dropped end functions: (1 - t)^d near 0 before the first knot, t^d near 1
+    first = np.clip(1 - t * (n_knots + 1), 0, None) ** degree
+    last = np.clip(1 - (1 - t) * (n_knots + 1), 0, None) ** degree
+    np.testing.assert_allclose(X.sum(axis=1) + first + last, 1.0, atol=1e-12)
