@@ -1,0 +1,559 @@
+"""The :class:`TrajectorySet` container: many orientation trajectories, stored ragged.
+
+All frames of all trials live in one array, trial ``k`` in rows
+``offsets[k]:offsets[k+1]``; a per-trial table ``trials`` (index = trial id,
+in array order) carries the covariates.  The set reads and writes the tidy
+long layout (one row per frame), selects trials, and runs the slerp-residual
+pipeline of Faraway & Choe (2009, section 3.3) over all trials at once.
+"""
+
+import numpy as np
+import pandas as pd
+from scipy import special
+
+from orientreg import quaternion as oq
+from orientreg.residuals import (
+    SlerpResiduals,
+    _positions,
+    resample,
+    slerp_at_speed,
+    slerp_residual,
+    tangent_map,
+)
+from orientreg.speed import (
+    _check_n_points,
+    _interp_ragged,
+    average_profile,
+    fit_beta,
+    relative_time,
+    speed_profile,
+)
+
+__all__ = ["TrajectorySet"]
+
+_QUAT = ("qx", "qy", "qz", "qw")
+_SPEEDS = ("empirical", "average", "beta")
+
+
+def _name_trials(ids, mask_over_trials, limit=10):
+    bad = ids[np.flatnonzero(mask_over_trials)]
+    names = ", ".join(repr(x) for x in bad[:limit].tolist())
+    more = f" and {len(bad) - limit} more" if len(bad) > limit else ""
+    return f"{names}{more}"
+
+
+def _per_trial_any(flags, off):
+    """Per-trial ``any`` of a boolean per-frame array."""
+    return np.add.reduceat(flags.astype(np.intp), off[:-1]) > 0
+
+
+def _validate(quat, time, off, ids, time_name="time", quat_names=_QUAT):
+    """Check ragged trajectories; return normalised quaternions (new array).
+
+    Raises ValueError naming the trials and columns at fault.
+    """
+    n_trials = off.size - 1
+    lengths = np.diff(off)
+    short = lengths < 3
+    if np.any(short):
+        raise ValueError(
+            f"trials with fewer than 3 frames: {_name_trials(ids, short)} "
+            f"(frame counts {lengths[short][:10].tolist()})"
+        )
+    bad_t = ~np.isfinite(time)
+    if np.any(bad_t):
+        raise ValueError(
+            f"column {time_name!r} has NaN or infinite values in trials "
+            f"{_name_trials(ids, _per_trial_any(bad_t, off))}"
+        )
+    bad_q = ~np.isfinite(quat)
+    if np.any(bad_q):
+        cols = [quat_names[j] for j in range(4) if bad_q[:, j].any()]
+        raise ValueError(
+            f"columns {cols} have NaN or infinite values in trials "
+            f"{_name_trials(ids, _per_trial_any(bad_q.any(axis=1), off))}"
+        )
+    norm = np.sqrt(np.einsum("ij,ij->i", quat, quat))
+    zero = norm == 0
+    if np.any(zero):
+        raise ValueError(
+            f"zero-norm quaternions ({', '.join(quat_names)} all 0) in trials "
+            f"{_name_trials(ids, _per_trial_any(zero, off))}"
+        )
+    dt = np.diff(time)
+    bad_dt = np.zeros(time.shape[0], dtype=bool)
+    bad_dt[1:] = dt <= 0
+    bad_dt[off[:-1]] = False
+    if np.any(bad_dt):
+        raise ValueError(
+            f"column {time_name!r} is not strictly increasing (duplicated or "
+            f"decreasing times) in trials {_name_trials(ids, _per_trial_any(bad_dt, off))}"
+        )
+    del n_trials
+    # normalise; a quaternion already unit to rounding is kept bit for bit
+    scale = np.where(np.abs(norm - 1.0) > 8 * np.finfo(float).eps, norm, 1.0)
+    return np.ascontiguousarray(quat / scale[:, None])
+
+
+class TrajectorySet:
+    """Orientation trajectories of many trials of different lengths, stored ragged.
+
+    Parameters
+    ----------
+    quat : array_like, shape (n_frames, 4)
+        Quaternions of all trials, scalar last, one trial after another.
+        Every quaternion is normalised to unit length (a copy is stored).
+    time : array_like, shape (n_frames,)
+        Clock time of every frame, strictly increasing within each trial.
+    offsets : array_like of int, shape (n_trials + 1,)
+        Trial ``k`` holds rows ``offsets[k]:offsets[k+1]``; ``offsets[0] = 0``.
+        Each trial needs at least 3 frames.
+    trials : pandas.DataFrame, optional
+        One row per trial in array order; its index holds the trial ids
+        (unique).  Default: ids ``0 .. n_trials - 1`` and no columns.
+    frame_data : pandas.DataFrame, optional
+        Further per-frame columns (rows in frame order), kept for
+        :meth:`to_frame`.
+
+    Attributes
+    ----------
+    quat, time, offsets, trials, frame_data
+    n_frames : ndarray of int, shape (n_trials,)
+        Frames per trial.
+    duration : ndarray, shape (n_trials,)
+        Clock time from each trial's first frame to its last.
+
+    See Also
+    --------
+    TrajectorySet.from_frame : build from a tidy DataFrame.
+
+    Examples
+    --------
+    >>> from orientreg import quaternion as oq
+    >>> q = oq.expmap([[0, 0, 0.0], [0, 0, 0.2], [0, 0, 0.5],
+    ...                [0, 0.0, 0], [0, 0.1, 0], [0, 0.3, 0], [0, 0.4, 0]])
+    >>> ts = TrajectorySet(q, [0, .04, .08, 0, .04, .08, .12], [0, 3, 7])
+    >>> len(ts), ts.n_frames.tolist()
+    (2, [3, 4])
+    """
+
+    def __init__(self, quat, time, offsets, trials=None, frame_data=None,
+                 _names=("trial", "time", _QUAT)):
+        quat = np.asarray(quat, dtype=float)
+        time = np.asarray(time, dtype=float)
+        off = np.asarray(offsets)
+        if quat.ndim != 2 or quat.shape[1] != 4:
+            raise ValueError(f"quat must have shape (n_frames, 4); got {quat.shape}")
+        if time.shape != (quat.shape[0],):
+            raise ValueError(f"time must have shape ({quat.shape[0]},); got {time.shape}")
+        if (off.ndim != 1 or off.size < 2 or not np.issubdtype(off.dtype, np.integer)
+                or off[0] != 0 or off[-1] != quat.shape[0] or np.any(np.diff(off) < 0)):
+            raise ValueError(
+                "offsets must be a non-decreasing integer array from 0 to the number of frames"
+            )
+        off = off.astype(np.intp)
+        n_trials = off.size - 1
+        if trials is None:
+            trials = pd.DataFrame(index=pd.RangeIndex(n_trials, name=_names[0]))
+        elif not isinstance(trials, pd.DataFrame):
+            raise ValueError("trials must be a pandas DataFrame with one row per trial")
+        if len(trials) != n_trials:
+            raise ValueError(f"trials has {len(trials)} rows for {n_trials} trials")
+        if not trials.index.is_unique:
+            dup = trials.index[trials.index.duplicated()].unique()
+            raise ValueError(f"trial ids must be unique; repeated: {list(dup[:10])}")
+        if frame_data is not None and len(frame_data) != quat.shape[0]:
+            raise ValueError(f"frame_data has {len(frame_data)} rows for {quat.shape[0]} frames")
+        ids = np.asarray(trials.index)
+        self.quat = _validate(quat, time, off, ids, _names[1], _names[2])
+        self.time = time.copy()
+        self.offsets = off.copy()
+        self.trials = trials.copy()
+        self.frame_data = None if frame_data is None else frame_data.reset_index(drop=True)
+        self._names = (_names[0], _names[1], tuple(_names[2]))
+        self._cache = {}
+
+    # ------------------------------------------------------------------ io
+    @classmethod
+    def from_frame(cls, frame, trial="trial", time="time", quat=_QUAT, trials=None):
+        """Build a set from the tidy long layout: one row per frame.
+
+        Parameters
+        ----------
+        frame : pandas.DataFrame
+            Rows in any order; they are sorted by trial id, then time.
+        trial, time : str
+            Columns holding the trial id and the clock time.
+        quat : sequence of 4 str, default ("qx", "qy", "qz", "qw")
+            Quaternion columns, scalar last.
+        trials : pandas.DataFrame, optional
+            Per-trial covariates keyed by trial id, either as its index or as a
+            column named ``trial``; aligned on the ids of ``frame`` (ids missing
+            on either side are an error that names them).  Without it, every
+            other column of ``frame`` that is constant within every trial is
+            lifted into :attr:`trials`; the remaining columns are kept per
+            frame in :attr:`frame_data`.
+
+        Returns
+        -------
+        TrajectorySet
+            Trials in sorted id order; quaternions normalised.
+
+        Raises
+        ------
+        ValueError
+            Missing columns, NaN or infinite values, zero-norm quaternions,
+            trials with fewer than 3 frames, duplicated times, missing ids;
+            the message names the column and the trials.
+
+        Examples
+        --------
+        >>> frame = pd.DataFrame({
+        ...     "trial": [2, 1, 1, 2, 1, 2], "time": [0.1, 0.0, 0.1, 0.0, 0.2, 0.2],
+        ...     "qx": 0.0, "qy": 0.0, "qz": [.1, 0, .1, 0, .2, .2], "qw": 1.0,
+        ...     "task": ["b", "a", "a", "b", "a", "b"]})
+        >>> ts = TrajectorySet.from_frame(frame)
+        >>> ts.trials
+              task
+        trial
+        1        a
+        2        b
+        """
+        if not isinstance(frame, pd.DataFrame):
+            raise ValueError("frame must be a pandas DataFrame in the long layout")
+        quat = tuple(quat)
+        if len(quat) != 4:
+            raise ValueError(f"quat must name 4 columns (x, y, z, w); got {quat}")
+        need = [trial, time, *quat]
+        missing = [c for c in need if c not in frame.columns]
+        if missing:
+            raise ValueError(f"frame is missing columns {missing}")
+        tcol = frame[trial]
+        if tcol.isna().any():
+            raise ValueError(f"column {trial!r} has missing trial ids")
+        codes, uniques = pd.factorize(tcol, sort=True)
+        tvals = frame[time].to_numpy(dtype=float, na_value=np.nan)
+        try:
+            qvals = frame[list(quat)].to_numpy(dtype=float, na_value=np.nan)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"quaternion columns {list(quat)} must be numeric: {err}") from None
+        # sort by (trial, time) unless already sorted
+        dc = np.diff(codes)
+        if np.all(dc >= 0) and np.all((dc > 0) | (np.diff(tvals) > 0)):
+            order = None
+        else:
+            order = np.lexsort((tvals, codes))
+            codes, tvals, qvals = codes[order], tvals[order], qvals[order]
+        counts = np.bincount(codes, minlength=len(uniques))
+        off = np.concatenate([[0], np.cumsum(counts)]).astype(np.intp)
+        ids = pd.Index(uniques, name=trial)
+        extra = [c for c in frame.columns if c not in need]
+
+        def taken(col):
+            s = frame[col]
+            return s if order is None else s.iloc[order]
+
+        if trials is None:
+            lifted, per_frame = [], []
+            inner = np.ones(codes.shape[0], dtype=bool)
+            inner[off[:-1]] = False
+            inner = inner[1:]
+            for col in extra:  # loop over columns, vectorised over frames
+                c = pd.factorize(taken(col), use_na_sentinel=True)[0]
+                (lifted if np.all(c[1:][inner] == c[:-1][inner]) else per_frame).append(col)
+            starts = off[:-1] if order is None else order[off[:-1]]
+            table = frame.iloc[starts][lifted].copy()
+            table.index = ids
+        else:
+            table = _align_trials(trials, ids, trial)
+            per_frame = [c for c in extra if c not in table.columns]
+        frame_data = None
+        if per_frame:
+            frame_data = frame[per_frame] if order is None else frame[per_frame].iloc[order]
+        return cls(qvals, tvals, off, trials=table, frame_data=frame_data,
+                   _names=(trial, time, quat))
+
+    def to_frame(self, covariates=True):
+        """The tidy long layout: one row per frame, sorted by trial then time.
+
+        Parameters
+        ----------
+        covariates : bool, default True
+            Repeat the columns of :attr:`trials` on every frame (so that
+            :meth:`from_frame` lifts them back).
+
+        Returns
+        -------
+        pandas.DataFrame
+            Columns: the trial id, time, the four quaternion columns, any
+            :attr:`frame_data` columns, then the covariates.
+
+        Examples
+        --------
+        >>> from orientreg import quaternion as oq
+        >>> ts = TrajectorySet(oq.identity(3), [0.0, 0.1, 0.2], [0, 3])
+        >>> ts.to_frame().columns.tolist()
+        ['trial', 'time', 'qx', 'qy', 'qz', 'qw']
+        """
+        trial, time, quat = self._names
+        rep = np.repeat(np.arange(len(self)), self.n_frames)
+        out = pd.DataFrame({trial: np.asarray(self.trials.index)[rep], time: self.time})
+        for j, c in enumerate(quat):
+            out[c] = self.quat[:, j]
+        if self.frame_data is not None:
+            out = pd.concat([out, self.frame_data.reset_index(drop=True)], axis=1)
+        if covariates and self.trials.shape[1]:
+            cov = self.trials.iloc[rep].reset_index(drop=True)
+            cov = cov[[c for c in cov.columns if c not in out.columns]]
+            out = pd.concat([out, cov], axis=1)
+        return out
+
+    # ------------------------------------------------------------ container
+    def __len__(self):
+        return self.offsets.size - 1
+
+    @property
+    def n_trials(self):
+        return len(self)
+
+    @property
+    def n_frames(self):
+        return np.diff(self.offsets)
+
+    @property
+    def duration(self):
+        return self.time[self.offsets[1:] - 1] - self.time[self.offsets[:-1]]
+
+    def __repr__(self):
+        return (f"<TrajectorySet: {len(self)} trials, {self.offsets[-1]} frames, "
+                f"covariates {list(self.trials.columns)}>")
+
+    def select(self, key):
+        """A subset of the trials, as a new :class:`TrajectorySet`.
+
+        Parameters
+        ----------
+        key : array_like of bool, or trial id(s)
+            A boolean mask over the trials (array, or Series aligned with
+            :attr:`trials`, e.g. ``ts.trials.task == "a"``), a list of trial
+            ids (the result keeps that order), or a single trial id.
+
+        Returns
+        -------
+        TrajectorySet
+
+        Examples
+        --------
+        >>> from orientreg import quaternion as oq
+        >>> ts = TrajectorySet(oq.identity(9), np.tile([0.0, 1, 2], 3), [0, 3, 6, 9])
+        >>> ts[[2, 0]].trials.index.tolist(), len(ts.select(ts.trials.index > 0))
+        ([2, 0], 2)
+        """
+        pos = _positions(self.trials.index, key)
+        n = self.n_frames[pos]
+        new_off = np.concatenate([[0], np.cumsum(n)]).astype(np.intp)
+        rows = np.repeat(self.offsets[pos] - new_off[:-1], n) + np.arange(new_off[-1])
+        out = object.__new__(TrajectorySet)
+        out.quat = self.quat[rows]
+        out.time = self.time[rows]
+        out.offsets = new_off
+        out.trials = self.trials.iloc[pos].copy()
+        out.frame_data = (None if self.frame_data is None
+                          else self.frame_data.iloc[rows].reset_index(drop=True))
+        out._names = self._names
+        out._cache = {}
+        return out
+
+    __getitem__ = select
+
+    # ------------------------------------------------------------- pipeline
+    def _continuous(self):
+        if "q" not in self._cache:
+            self._cache["q"] = oq.make_continuous(self.quat, offsets=self.offsets)
+        return self._cache["q"]
+
+    def speed_profiles(self):
+        """Empirical speed profile of every trial (ragged, shape (n_frames,)).
+
+        See :func:`orientreg.speed.speed_profile`.
+
+        Examples
+        --------
+        >>> from orientreg import quaternion as oq
+        >>> q = oq.expmap([[0, 0, 0.0], [0, 0, 0.1], [0, 0, 0.4], [0, 0, 0.5]])
+        >>> TrajectorySet(q, [0, 1, 2, 3], [0, 4]).speed_profiles()
+        array([0. , 0.2, 0.8, 1. ])
+        """
+        if "alpha" not in self._cache:
+            self._cache["alpha"] = speed_profile(self._continuous(), self.offsets)
+        return self._cache["alpha"].copy()
+
+    def _beta(self):
+        if "beta" not in self._cache:
+            self._cache["beta"] = fit_beta(self._cache_alpha(), self.offsets)
+        return self._cache["beta"]
+
+    def _cache_alpha(self):
+        if "alpha" not in self._cache:
+            self.speed_profiles()
+        return self._cache["alpha"]
+
+    def beta_fit(self):
+        """Per-trial Beta fit of the speed profiles (:func:`orientreg.speed.fit_beta`).
+
+        Returns
+        -------
+        pandas.DataFrame
+            Columns ``a`` and ``b``, index = trial ids.
+
+        Examples
+        --------
+        >>> from scipy.special import betainc
+        >>> from orientreg import quaternion as oq
+        >>> t = np.linspace(0, 1, 40)
+        >>> q = oq.expmap(np.outer(betainc(2.0, 3.0, t), [0, 0, 1.0]))
+        >>> TrajectorySet(q, t, [0, 40]).beta_fit().round(4)
+                 a    b
+        trial
+        0      2.0  3.0
+        """
+        a, b = self._beta()
+        return pd.DataFrame({"a": a, "b": b}, index=self.trials.index)
+
+    def _speed_alpha(self, speed, n_points):
+        """The per-frame speed used to place the slerp, and its label."""
+        off = self.offsets
+        alpha = self._cache_alpha()
+        if isinstance(speed, str):
+            if speed == "empirical":
+                return alpha, "empirical"
+            if speed == "average":
+                grid = np.linspace(0.0, 1.0, n_points)
+                avg = average_profile(alpha, off, n_points)
+                return np.interp(relative_time(off), grid, avg), "average"
+            if speed == "beta":
+                a, b = self._beta()
+                n = self.n_frames
+                out = special.betainc(np.repeat(a, n), np.repeat(b, n), relative_time(off))
+                out[off[:-1]] = 0.0
+                out[off[1:] - 1] = 1.0
+                return out, "beta"
+            raise ValueError(
+                f"speed must be one of {_SPEEDS} or a mapping from trial id to alpha; got {speed!r}"
+            )
+        if not hasattr(speed, "keys"):
+            raise ValueError(
+                f"speed must be one of {_SPEEDS} or a mapping from trial id to alpha; "
+                f"got {type(speed).__name__}"
+            )
+        return _given_alpha(speed, self.trials.index, self.n_frames), "given"
+
+    def slerp_residuals(self, n_points=50, speed="empirical"):
+        """Slerp-residual curves of every trial in the tangent space (pipeline steps 2-7).
+
+        Parameters
+        ----------
+        n_points : int, default 50
+            Size of the relative-time grid ``u_k = k / (n_points - 1)``.
+        speed : {"empirical", "average", "beta"} or mapping, default "empirical"
+            How the slerp between each trial's endpoints is placed in time:
+            the trial's own speed profile (the paper's default), the average
+            profile over all trials of the set, the trial's fitted Beta CDF,
+            or given values (a mapping from trial id to an array of that
+            trial's length, 0 at its first frame and 1 at its last).
+
+        Returns
+        -------
+        SlerpResiduals
+            ``tangent`` (n_trials, n_points, 3); ``trials`` adds ``duration``
+            (clock seconds), ``n_frames``, ``beta_a`` and ``beta_b`` (the fit of
+            the *empirical* profile); ``alpha`` is the speed used, resampled
+            onto the grid, shape (n_trials, n_points).
+
+        Notes
+        -----
+        Faraway & Choe (2009), section 3.3: continuity (step 2), speed
+        profile (3), slerp at that speed (4), ``r_i = S_i^* q_i`` (5), linear
+        interpolation onto the grid then renormalisation (6), log map (7).
+        A trial that does not rotate has ``alpha = t`` and a zero residual.
+
+        Examples
+        --------
+        >>> from orientreg import quaternion as oq
+        >>> q = oq.expmap([[0, 0, 0.0], [0.1, 0, 0.3], [0, 0, 1.0]])
+        >>> sr = TrajectorySet(q, [0, 1, 2], [0, 3]).slerp_residuals(n_points=3)
+        >>> sr.tangent.shape, sr.trials.columns.tolist()
+        ((1, 3, 3), ['duration', 'n_frames', 'beta_a', 'beta_b'])
+        """
+        n_points = _check_n_points(n_points)
+        off = self.offsets
+        q = self._continuous()
+        alpha, label = self._speed_alpha(speed, n_points)
+        r = slerp_residual(q, slerp_at_speed(q, off, alpha))
+        r = oq.make_continuous(r, offsets=off)
+        tangent = tangent_map(resample(r, off, n_points))
+        a, b = self._beta()
+        trials = self.trials.copy()
+        for col in ("duration", "n_frames", "beta_a", "beta_b"):
+            if col in trials.columns:
+                raise ValueError(f"trials already has a column {col!r}, which the pipeline adds")
+        trials["duration"] = self.duration
+        trials["n_frames"] = self.n_frames
+        trials["beta_a"] = a
+        trials["beta_b"] = b
+        return SlerpResiduals(tangent, t=np.linspace(0.0, 1.0, n_points), trials=trials,
+                              speed=label, alpha=_interp_ragged(alpha, off, n_points))
+
+
+def _align_trials(trials, ids, trial):
+    """The per-trial table keyed and ordered like ``ids``."""
+    if not isinstance(trials, pd.DataFrame):
+        raise ValueError("trials must be a pandas DataFrame keyed by trial id")
+    table = trials.set_index(trial) if trial in trials.columns else trials.copy()
+    table.index.name = trial
+    if not table.index.is_unique:
+        dup = table.index[table.index.duplicated()].unique()
+        raise ValueError(f"trials table repeats trial ids {list(dup[:10])}")
+    in_frame = table.index.isin(ids)
+    in_table = ids.isin(table.index)
+    if not in_table.all() or not in_frame.all():
+        parts = []
+        if not in_table.all():
+            parts.append(f"trials missing from the trials table: {list(ids[~in_table][:10])}")
+        if not in_frame.all():
+            parts.append(f"trials with no frames: {list(table.index[~in_frame][:10])}")
+        raise ValueError("; ".join(parts))
+    out = table.loc[ids]
+    out.index = ids
+    return out
+
+
+def _given_alpha(speed, index, n_frames):
+    """Concatenate a mapping {trial id: alpha} in array order, checking each trial."""
+    keys = pd.Index(list(speed.keys()))
+    missing = index[~index.isin(keys)]
+    extra = keys[~keys.isin(index)]
+    if len(missing) or len(extra):
+        raise ValueError(
+            f"speed mapping must have one entry per trial: missing {list(missing[:10])}, "
+            f"unknown {list(extra[:10])}"
+        )
+    parts = [np.asarray(speed[i], dtype=float) for i in index]  # user data, one array per trial
+    lengths = np.array([p.size for p in parts])
+    bad = (lengths != n_frames) | np.array([p.ndim != 1 for p in parts])
+    if np.any(bad):
+        raise ValueError(
+            f"speed arrays do not match the trials' frame counts for trials "
+            f"{_name_trials(np.asarray(index), bad)}"
+        )
+    alpha = np.concatenate(parts)
+    off = np.concatenate([[0], np.cumsum(n_frames)])
+    ids = np.asarray(index)
+    if not np.all(np.isfinite(alpha)):
+        raise ValueError(f"speed has NaN or infinite values for trials "
+                         f"{_name_trials(ids, _per_trial_any(~np.isfinite(alpha), off))}")
+    ends = (np.abs(alpha[off[:-1]]) > 1e-8) | (np.abs(alpha[off[1:] - 1] - 1.0) > 1e-8)
+    if np.any(ends):
+        raise ValueError(f"speed must be 0 at the first frame and 1 at the last; not so for "
+                         f"trials {_name_trials(ids, ends)}")
+    return alpha

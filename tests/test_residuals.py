@@ -1,0 +1,72 @@
+"""Tests for orientreg.residuals: slerp at a speed, residuals, resampling, tangent map."""
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation, Slerp
+
+from orientreg import quaternion as oq
+from orientreg import residuals as res
+
+
+def test_slerp_at_speed_matches_scipy():
+    rng = np.random.default_rng(0)
+    lengths = [4, 9, 3]
+    off = np.concatenate([[0], np.cumsum(lengths)])
+    q = Rotation.random(off[-1], random_state=1).as_quat()
+    alpha = rng.uniform(size=off[-1])
+    S = res.slerp_at_speed(q, off, alpha)
+    for k in range(3):
+        sl = Slerp([0, 1], Rotation.from_quat(q[[off[k], off[k + 1] - 1]]))
+        expected = sl(alpha[off[k]:off[k + 1]])
+        got = Rotation.from_quat(S[off[k]:off[k + 1]])
+        np.testing.assert_allclose((expected.inv() * got).magnitude(), 0.0, atol=1e-12)
+    np.testing.assert_allclose(S, oq.slerp(np.repeat(q[off[:-1]], lengths, 0),
+                                           np.repeat(q[off[1:] - 1], lengths, 0), alpha),
+                               atol=1e-15)
+
+
+def test_slerp_residual_is_rotation_from_slerp_to_data():
+    R = Rotation.random(5, random_state=2)
+    S = Rotation.random(5, random_state=3)
+    r = res.slerp_residual(R.as_quat(), S.as_quat())
+    np.testing.assert_allclose(np.abs(np.sum(r * (S.inv() * R).as_quat(), axis=1)), 1.0,
+                               atol=1e-14)
+
+
+def test_resample_linear_then_renormalise():
+    rng = np.random.default_rng(4)
+    lengths = [7, 12]
+    off = np.concatenate([[0], np.cumsum(lengths)])
+    r = oq.expmap(rng.normal(size=(off[-1], 3)) * 0.2)
+    g = res.resample(r, off, 9)
+    u = np.linspace(0, 1, 9)
+    for k in range(2):
+        seg = r[off[k]:off[k + 1]]
+        t = np.linspace(0, 1, lengths[k])
+        lin = np.column_stack([np.interp(u, t, seg[:, j]) for j in range(4)])
+        np.testing.assert_allclose(g[k], lin / np.linalg.norm(lin, axis=1, keepdims=True),
+                                   atol=1e-15)
+
+
+def test_tangent_map_pins_ends():
+    r = oq.expmap([[1e-17, 0, 0], [0.2, 0.1, 0], [0, 0, -1e-17]])
+    Z = res.tangent_map(r)
+    np.testing.assert_array_equal(Z[[0, -1]], 0.0)
+    np.testing.assert_allclose(Z[1], [0.2, 0.1, 0.0], atol=1e-15)
+
+
+def test_residual_curves_uniform_turn_is_zero():
+    q = oq.expmap(np.outer(np.linspace(0, 1.2, 30), [0.3, -0.2, 0.9]))
+    np.testing.assert_allclose(res.residual_curves(q, [0, 30]), 0.0, atol=1e-14)
+
+
+def test_slerp_residuals_select():
+    sr = res.SlerpResiduals(np.arange(4 * 3 * 3, dtype=float).reshape(4, 3, 3),
+                            alpha=np.tile([0, 0.5, 1.0], (4, 1)))
+    sub = sr.select([False, True, True, False])
+    np.testing.assert_array_equal(sub.tangent, sr.tangent[1:3])
+    assert sub.trials.index.tolist() == [1, 2]
+    assert sub.alpha.shape == (2, 3)
+    assert sr[[3, 0]].trials.index.tolist() == [3, 0]
+    with pytest.raises(ValueError, match="one entry per trial"):
+        sr.select([True, False])

@@ -1,0 +1,81 @@
+"""Tests for orientreg.speed: ragged speed profiles, Beta fits, average profile."""
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+from scipy.special import betainc
+
+from orientreg import quaternion as oq
+from orientreg import speed
+
+
+def ragged_random(lengths, seed=0, scale=0.1):
+    rng = np.random.default_rng(seed)
+    parts = []
+    for n in lengths:
+        R = Rotation.random(random_state=rng.integers(1 << 30))
+        steps = Rotation.from_rotvec(rng.normal(size=(n - 1, 3)) * scale)
+        Rs = [R]
+        for s in steps:
+            Rs.append(Rs[-1] * s)
+        parts.append(Rotation.concatenate(Rs).as_quat())
+    off = np.concatenate([[0], np.cumsum(lengths)])
+    return np.concatenate(parts), off
+
+
+def test_relative_time():
+    np.testing.assert_array_equal(speed.relative_time([0, 4, 6]),
+                                  [0, 1 / 3, 2 / 3, 1, 0, 1])
+
+
+def test_speed_profile_matches_scipy_loop():
+    lengths = [5, 17, 3, 40]
+    q, off = ragged_random(lengths)
+    q = q * np.random.default_rng(1).choice([-1, 1], size=(len(q), 1))  # sign flips
+    alpha = speed.speed_profile(q, off)
+    for k in range(len(lengths)):
+        R = Rotation.from_quat(q[off[k]:off[k + 1]])
+        c = np.concatenate([[0], np.cumsum((R[:-1].inv() * R[1:]).magnitude())])
+        np.testing.assert_allclose(alpha[off[k]:off[k + 1]], c / c[-1], rtol=1e-12, atol=1e-14)
+        assert alpha[off[k]] == 0.0 and alpha[off[k + 1] - 1] == 1.0
+
+
+def test_speed_profile_tiny_steps_exact():
+    # steps of 1e-8 and 3e-8 rad: arccos of the dot product would give 0 or garbage
+    v = np.array([0.0, 1e-8, 2e-8, 5e-8])
+    q = oq.expmap(np.outer(v, [1.0, 0, 0]))
+    np.testing.assert_allclose(speed.speed_profile(q, [0, 4]), v / v[-1], rtol=1e-7)
+
+
+def test_speed_profile_non_rotating_is_relative_time():
+    q = np.tile([0.0, 0.0, 0.0, 1.0], (6, 1))
+    np.testing.assert_array_equal(speed.speed_profile(q, [0, 2, 6]), [0, 1, 0, 1 / 3, 2 / 3, 1])
+
+
+def test_average_profile_matches_loop():
+    q, off = ragged_random([5, 17, 3, 40], seed=2)
+    alpha = speed.speed_profile(q, off)
+    u = np.linspace(0, 1, 11)
+    expected = np.mean([np.interp(u, np.linspace(0, 1, off[k + 1] - off[k]),
+                                  alpha[off[k]:off[k + 1]]) for k in range(4)], axis=0)
+    np.testing.assert_allclose(speed.average_profile(alpha, off, 11), expected, atol=1e-15)
+
+
+@pytest.mark.parametrize("n", [30, 50])
+def test_fit_beta_recovers_noiseless(n):
+    A, B = np.meshgrid([1.0, 1.5, 2.0, 3.0, 5.0, 8.0], [1.0, 1.5, 2.5, 4.0, 6.0])
+    A, B = A.ravel(), B.ravel()
+    t = np.linspace(0, 1, n)
+    alpha = betainc(A[:, None], B[:, None], t).ravel()
+    off = np.arange(len(A) + 1) * n
+    a, b = speed.fit_beta(alpha, off)
+    np.testing.assert_allclose(a, A, rtol=0.02)
+    np.testing.assert_allclose(b, B, rtol=0.02)
+    assert np.all(a > 0) and np.all(b > 0)
+
+
+def test_bad_offsets():
+    with pytest.raises(ValueError, match="offsets"):
+        speed.speed_profile(np.tile([0, 0, 0, 1.0], (3, 1)), [0, 2])
+    with pytest.raises(ValueError, match="fewer than 2 frames"):
+        speed.speed_profile(np.tile([0, 0, 0, 1.0], (3, 1)), [0, 2, 3])
