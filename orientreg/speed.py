@@ -222,39 +222,134 @@ def _moments(alpha, rel, off):
     The increments ``alpha_i - alpha_{i-1}`` are the probability mass of the
     interval between frames ``i-1`` and ``i``, placed at its midpoint.
     """
-    d_alpha = np.diff(alpha)
-    mid = 0.5 * (rel[1:] + rel[:-1])
-    starts = off[:-1]
-    # drop the differences that straddle two trials (index off[k] - 1)
-    keep = np.ones(d_alpha.shape[0], dtype=bool)
-    keep[starts[1:] - 1] = False
-    seg = np.concatenate([[0], np.cumsum(np.diff(off) - 1)])
-    w, m = d_alpha[keep], mid[keep]
-    mu = np.add.reduceat(w * m, seg[:-1])
-    m2 = np.add.reduceat(w * m * m, seg[:-1])
+    w = np.diff(alpha)
+    m = rel[1:] + rel[:-1]
+    m *= 0.5
+    w[off[1:-1] - 1] = 0.0  # differences that straddle two trials
+    wm = w * m
+    mu = np.add.reduceat(wm, off[:-1])
+    wm *= m
+    m2 = np.add.reduceat(wm, off[:-1])
     return mu, m2 - mu * mu
 
 
 def _beta_from_moments(mu, var, eps=1e-9):
     """Beta shapes with the given mean and variance, clipped to valid values."""
     mu = np.clip(mu, eps, 1.0 - eps)
-    var = np.clip(var, 1e-12, mu * (1.0 - mu) * (1.0 - eps))
+    var = np.clip(var, 1e-12 * mu * (1.0 - mu), mu * (1.0 - mu) * (1.0 - eps))
     c = mu * (1.0 - mu) / var - 1.0
     return mu * c, (1.0 - mu) * c
 
 
-def fit_beta(alpha, offsets, n_iter=8, bounds=(1e-3, 1e4)):
+def _ragged_take(off, pos):
+    """Offsets and frame rows of the trials at positions ``pos``."""
+    n = np.diff(off)[pos]
+    new_off = np.concatenate([[0], np.cumsum(n)]).astype(np.intp)
+    rows = np.repeat(off[pos] - new_off[:-1], n) + np.arange(new_off[-1])
+    return new_off, rows
+
+
+#: Frames at each end of a trial where the discretised Beta moments are
+#: computed exactly; trials shorter than ``_EXACT_BELOW`` frames are done
+#: exactly throughout.
+_END_FRAMES = 4
+_EXACT_BELOW = 20
+
+
+def _disc_moments_exact(a, b, n_frames):
+    """Moments of the frame-discretised Beta(a, b) (mass at interval midpoints)."""
+    off = np.concatenate([[0], np.cumsum(n_frames)]).astype(np.intp)
+    rel = relative_time(off)
+    cdf = special.betainc(np.repeat(a, n_frames), np.repeat(b, n_frames), rel)
+    cdf[off[1:] - 1] = 1.0
+    return _moments(cdf, rel, off)
+
+
+def _disc_moments_ends(a, b, n_frames, k=_END_FRAMES):
+    """The same moments from the ``k`` end intervals and an Euler-Maclaurin interior.
+
+    Exact Beta-CDF values on the first and last ``k`` intervals (the tail
+    through ``I_x(b, a)`` for precision near 1), the continuous partial
+    moments ``E[T; T <= x0]``, ``E[T^2; T <= x0]`` (and their tail
+    counterparts) from ``I_x(a + 1, b)`` and ``I_x(a + 2, b)``, and on the
+    interior ``[x0, x1]``, where the density is smooth, the midpoint-rule
+    bias to order ``h^4``:
+    ``mean: -h^2/12 [f] + h^4/720 [f'']``,
+    ``second moment: h^2/12 mass - h^2/6 [t f] + h^4/120 [f'] + h^4/360 [t f'']``
+    with ``[g] = g(x1) - g(x0)``.  Error below 1e-4 of the standard deviation
+    for 20 frames or more.
+    """
+    h = 1.0 / (n_frames - 1.0)
+    j = np.arange(1, k + 1)
+    x = j[None, :] * h[:, None]  # distances from either end, (n, k)
+    A, B = a[:, None], b[:, None]
+    head = special.betainc(A, B, x)  # P(T <= j h)
+    tail = special.betainc(B, A, x)  # P(T > 1 - j h)
+    mid = (j - 0.5)[None, :] * h[:, None]
+    dh = np.diff(head, axis=1, prepend=0.0)
+    dt = np.diff(tail, axis=1, prepend=0.0)
+    s = a + b
+    mu_c = a / s
+    m2_c = mu_c * (a + 1.0) / (s + 1.0)
+    x0 = k * h
+    x1 = 1.0 - x0
+    g1_head = mu_c * special.betainc(a + 1.0, b, x0)
+    g2_head = m2_c * special.betainc(a + 2.0, b, x0)
+    g1_tail = mu_c * special.betainc(b, a + 1.0, x0)
+    g2_tail = m2_c * special.betainc(b, a + 2.0, x0)
+    d1 = (dh * mid).sum(1) - g1_head + (dt * (1.0 - mid)).sum(1) - g1_tail
+    d2 = (dh * mid * mid).sum(1) - g2_head + (dt * (1.0 - mid) ** 2).sum(1) - g2_tail
+    mass = 1.0 - head[:, -1] - tail[:, -1]
+    lb = special.betaln(a, b)
+
+    def derivs(t):
+        f = np.exp((a - 1.0) * np.log(t) + (b - 1.0) * np.log1p(-t) - lb)
+        u = (a - 1.0) / t - (b - 1.0) / (1.0 - t)
+        f1 = f * u
+        f2 = f * (u * u - (a - 1.0) / (t * t) - (b - 1.0) / (1.0 - t) ** 2)
+        return f, f1, f2
+
+    f_0, f1_0, f2_0 = derivs(x0)
+    f_1, f1_1, f2_1 = derivs(x1)
+    h2, h4 = h * h, h ** 4
+    d1 += -h2 / 12.0 * (f_1 - f_0) + h4 / 720.0 * (f2_1 - f2_0)
+    d2 += (h2 / 12.0 * mass - h2 / 6.0 * (x1 * f_1 - x0 * f_0)
+           + h4 / 120.0 * (f1_1 - f1_0) + h4 / 360.0 * (x1 * f2_1 - x0 * f2_0))
+    mu_d = mu_c + d1
+    return mu_d, m2_c + d2 - mu_d * mu_d
+
+
+def _disc_moments(a, b, n_frames):
+    """Mean and variance of Beta(a, b) discretised on each trial's frames."""
+    short = n_frames < _EXACT_BELOW
+    if not short.any():
+        return _disc_moments_ends(a, b, n_frames)
+    if short.all():
+        return _disc_moments_exact(a, b, n_frames)
+    mu, var = np.empty_like(a), np.empty_like(a)
+    mu[short], var[short] = _disc_moments_exact(a[short], b[short], n_frames[short])
+    long_ = ~short
+    mu[long_], var[long_] = _disc_moments_ends(a[long_], b[long_], n_frames[long_])
+    return mu, var
+
+
+def fit_beta(alpha, offsets, n_iter=20, tol=1e-6, bounds=(1e-3, 1e4)):
     """Per-trial Beta fit of the speed profile, ``alpha(t) ~ BetaCDF(t; a, b)``.
 
     Parameters
     ----------
     alpha : array_like, shape (n_frames,)
-        Ragged speed profiles (0 at each trial's first frame, 1 at its last).
+        Ragged speed profiles, non-decreasing from 0 at each trial's first
+        frame to 1 at its last (as from :func:`speed_profile`); frame ``i``
+        of ``N`` at relative time ``i / (N - 1)``.
     offsets : array_like of int, shape (n_trials + 1,)
-    n_iter : int, default 8
-        Number of discretisation-correction steps (see Notes); the work is
-        ``n_iter`` vectorised Beta-CDF evaluations over all frames, fixed in
-        advance.
+    n_iter : int, default 20
+        At most this many discretisation-correction steps (see Notes), each
+        one vectorised Beta-CDF evaluation over the frames of the trials not
+        yet converged: the work is bounded in advance.
+    tol : float, default 1e-6
+        A trial stops once a step changes ``log a`` and ``log b`` by less
+        (its remaining error is then of that order or smaller).
     bounds : (float, float), default (1e-3, 1e4)
         The fitted ``a`` and ``b`` are clipped to this range.
 
@@ -265,22 +360,33 @@ def fit_beta(alpha, offsets, n_iter=8, bounds=(1e-3, 1e4)):
 
     Notes
     -----
-    The estimator is **moment matching on the increments**: the increments
-    ``alpha_i - alpha_{i-1}`` are the fraction of the rotation done between
-    frames ``i-1`` and ``i``, i.e. a speed distribution over relative time,
-    and ``(a, b)`` is chosen so that the Beta distribution has the same mean
-    and variance.  Why: it is closed form and needs only segment sums, so it
-    is vectorised over all trials with bounded work, never fails to converge,
-    emits no warnings and always gives ``a, b > 0``; the matched Beta
-    reproduces the two features of a profile that matter for timing a
-    prediction (when the rotation happens, and how concentrated it is).
+    The estimator is **moment matching on the increments**: the increment
+    ``alpha_i - alpha_{i-1}`` is the fraction of the trial's rotation done
+    between frames ``i-1`` and ``i``, so the increments form a distribution
+    of the rotation over relative time, and ``(a, b)`` is chosen so that the
+    Beta distribution has the same mean and variance,
+    ``a = mu c, b = (1 - mu) c, c = mu (1 - mu) / var - 1``.
 
-    Mass placed at interval midpoints biases the moments by the frame
-    spacing; ``n_iter`` fixed-point steps remove that bias: the Beta
-    parameters are moved until the *same discretisation* of the fitted Beta
-    CDF (evaluated at the trial's own frames) has the observed moments.  On
-    a noiseless Beta profile this recovers ``(a, b)`` to ~1e-6 for shapes
-    in ``[0.5, 20]`` with 30 or more frames.
+    Why this estimator: it has a closed form that needs only segment sums, so
+    it runs vectorised over all trials with bounded work, cannot fail to
+    converge, emits no warnings and always gives ``a, b > 0`` (the variance of
+    a distribution on ``(0, 1)`` is below ``mu (1 - mu)``); and the matched
+    Beta reproduces the two features of a profile that matter for timing a
+    prediction: *when* the rotation happens (the mean) and how concentrated
+    it is (the variance).  A least-squares fit of the CDF would need an
+    iterative optimiser per trial with no such guarantees.
+
+    Placing each increment at its interval's midpoint biases the moments by
+    the frame spacing (e.g. Sheppard's ``h^2 / 12`` in the variance).  The
+    correction steps remove that bias exactly: they move ``(a, b)`` until
+    the *same discretisation* of the fitted Beta CDF, evaluated at the
+    trial's own frames, has the observed moments
+    (``mu <- mu_obs + mu(a, b) - mu_disc(a, b)``,
+    ``var <- var_obs var(a, b) / var_disc(a, b)``, a fixed-point iteration
+    that converges linearly, fast when the frames resolve the profile).
+    On a noiseless Beta profile it recovers ``(a, b)`` to better than 1e-6
+    for shapes in ``[1, 20]`` with 30 frames or more, and to about 1e-3 for
+    shapes down to 0.5.
 
     Examples
     --------
@@ -288,29 +394,49 @@ def fit_beta(alpha, offsets, n_iter=8, bounds=(1e-3, 1e4)):
     >>> t = np.linspace(0, 1, 40)
     >>> alpha = np.concatenate([betainc(2.0, 3.0, t), betainc(1.5, 1.5, t)])
     >>> a, b = fit_beta(alpha, [0, 40, 80])
-    >>> np.round(a, 4), np.round(b, 4)
+    >>> np.round(a, 6), np.round(b, 6)
     (array([2. , 1.5]), array([3. , 1.5]))
     """
     alpha = np.asarray(alpha, dtype=float)
     if alpha.ndim != 1:
         raise ValueError(f"alpha must have shape (n_frames,); got {alpha.shape}")
-    if not np.all(np.isfinite(alpha)):
-        raise ValueError("alpha contains NaN or infinite values")
     off = _check_offsets(offsets, alpha.shape[0])
-    lo, hi = bounds
+    if not np.all(np.isfinite(alpha)):
+        bad = np.unique(np.searchsorted(off, np.flatnonzero(~np.isfinite(alpha)), side="right") - 1)
+        raise ValueError(f"alpha has NaN or infinite values in trials at positions {bad[:10].tolist()}")
+    d = np.diff(alpha)
+    d[off[1:-1] - 1] = 0.0  # differences across two trials
+    if np.any(d < -1e-12):
+        bad = np.unique(np.searchsorted(off, np.flatnonzero(d < -1e-12), side="right") - 1)
+        raise ValueError(f"alpha decreases within trials at positions {bad[:10].tolist()}")
+    lo, hi = float(bounds[0]), float(bounds[1])
+    if not 0 < lo < hi:
+        raise ValueError(f"bounds must satisfy 0 < low < high; got {bounds}")
     rel = relative_time(off)
-    lengths = np.diff(off)
     mu_obs, var_obs = _moments(alpha, rel, off)
-    a, b = _beta_from_moments(mu_obs, var_obs)
+    h = 1.0 / (np.diff(off) - 1.0)
+    a, b = _beta_from_moments(mu_obs, var_obs - h * h / 12.0)  # Sheppard's correction
     a, b = np.clip(a, lo, hi), np.clip(b, lo, hi)
-    for _ in range(int(n_iter)):  # fixed number of vectorised steps
-        cdf = special.betainc(np.repeat(a, lengths), np.repeat(b, lengths), rel)
-        cdf[off[1:] - 1] = 1.0
-        mu_d, var_d = _moments(cdf, rel, off)
-        s = a + b
-        mu_c, var_c = a / s, a * b / (s * s * (s + 1.0))
-        a, b = _beta_from_moments(mu_obs + mu_c - mu_d, var_obs * var_c / var_d)
-        a, b = np.clip(a, lo, hi), np.clip(b, lo, hi)
+    lengths = np.diff(off)
+    active = np.arange(off.size - 1)
+    with np.errstate(over="ignore", under="ignore", divide="ignore", invalid="ignore"):
+        for _ in range(int(n_iter)):  # a fixed bound of vectorised steps
+            if active.size == 0:
+                break
+            aa, bb = a[active], b[active]
+            mu_d, var_d = _disc_moments(aa, bb, lengths[active])
+            s = aa + bb
+            mu_c, var_c = aa / s, aa * bb / (s * s * (s + 1.0))
+            ratio = np.where(var_d > 0, var_c / var_d, 1.0)
+            a_new, b_new = _beta_from_moments(
+                mu_obs[active] + mu_c - mu_d, var_obs[active] * ratio
+            )
+            a_new, b_new = np.clip(a_new, lo, hi), np.clip(b_new, lo, hi)
+            change = np.maximum(np.abs(np.log(a_new / aa)), np.abs(np.log(b_new / bb)))
+            good = np.isfinite(a_new) & np.isfinite(b_new)
+            a[active] = np.where(good, a_new, aa)
+            b[active] = np.where(good, b_new, bb)
+            active = active[good & (change > tol)]
     return a, b
 
 
