@@ -1,0 +1,189 @@
+"""Benchmark: the whole Table 1 analysis, vectorised orientreg against a per-trial loop.
+
+The analysis timed is what a user runs on a study: read the long frame
+(``TrajectorySet.from_frame``), slerp residuals at the empirical and the
+average speed, Bezier fits of degrees 2, 3 and 4, and the Table 1 error
+table with leave-one-subject-out cross-validation::
+
+    ts = orr.TrajectorySet.from_frame(frame, trials=trials)
+    tab = orr.error_table(ts, cv="subject")
+
+Beside it runs ``study.loop_analysis``: the same analysis written the way a
+user would with scipy (``Rotation``, ``Slerp``, ``np.interp``,
+``as_rotvec``, one ``lstsq`` per trial), pandas ``groupby`` for the table
+and a refit loop over the held-out subjects.  Its table must equal
+orientreg's (the maximum difference is printed).
+
+Every size runs in its own process, so the peak memory of one size is not
+inherited by the next.  Run from the repository root::
+
+    /work/venv/bin/python benchmarks/bench_table1.py --trials 1088 10000 100000
+
+Sizes above ``--loop-max`` trials (default 10000) run the loop's per-trial
+stage on the first ``--loop-max`` trials and extrapolate it linearly; the
+loop's table stage (groupby and the per-subject refit loop, which is not
+linear in the trials) always runs at full size, on orientreg's curves.
+"""
+
+import argparse
+import gc
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+import tracemalloc
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+# the orientreg checkout measured: this repository, or $ORIENTREG_ROOT (to compare branches)
+ROOT = os.environ.get("ORIENTREG_ROOT", os.path.dirname(HERE))
+sys.path.insert(0, ROOT)
+sys.path.insert(0, HERE)
+
+
+def _vectorised(frame, trials, cv, chunk_size=None):
+    from orientreg.diagnostics import error_table
+    from orientreg.trajectory import TrajectorySet
+
+    c0, t0 = time.process_time(), time.perf_counter()
+    ts = TrajectorySet.from_frame(frame, trials=trials)
+    t1 = time.perf_counter()
+    kw = {} if chunk_size is None else {"chunk_size": chunk_size}
+    tab = error_table(ts, cv=cv, **kw)
+    c2, t2 = time.process_time(), time.perf_counter()
+    return tab, {"from_frame": t1 - t0, "error_table": t2 - t1, "total": t2 - t0,
+                 "cpu": c2 - c0}
+
+
+def child(n, repeat, loop_max, cv, seed, chunk_size):
+    from study import loop_analysis, loop_residuals, loop_table, make_study
+
+    frame, trials = make_study(n, seed=seed)
+    n_frames = len(frame)
+    frame_bytes = int(frame.memory_usage(deep=True).sum())
+    gc.collect()
+    out = {"trials": n, "frames": n_frames, "frame_bytes": frame_bytes}
+    runs = []
+    for _ in range(repeat):
+        tab, sec = _vectorised(frame, trials, cv, chunk_size)
+        runs.append(sec)
+        del tab
+        gc.collect()
+    best = dict(min(runs, key=lambda r: r["total"]))  # the fastest run (wall clock)
+    best["cpu"] = min(r["cpu"] for r in runs)  # and the least CPU time of any run
+    out["vectorised"] = best
+    out["vectorised_all"] = [r["total"] for r in runs]
+    # peak memory of one more run, above the frame already in memory
+    tracemalloc.start()
+    tab, _ = _vectorised(frame, trials, cv, chunk_size)
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    out["traced_peak"] = int(peak)
+    out["peak_with_frame"] = int(peak) + frame_bytes
+    out["bytes_per_frame"] = (int(peak) + frame_bytes) / n_frames
+    # the loop
+    if n <= loop_max:
+        c0 = time.process_time()
+        table, cvt, st = loop_analysis(frame, trials, cv=cv)
+        out["loop"] = {**st, "total": st["residuals"] + st["table"], "extrapolated": False,
+                       "cpu": time.process_time() - c0}
+        a = np.r_[table.to_numpy().ravel(), cvt.to_numpy().ravel()]
+        b = np.r_[tab.frame.to_numpy().ravel(), tab.cv_frame.to_numpy().ravel()]
+        same_nan = bool(np.array_equal(np.isnan(a), np.isnan(b)))
+        out["max_abs_diff"] = float(np.nanmax(np.abs(a - b))) if same_nan else float("inf")
+    else:
+        from orientreg.trajectory import TrajectorySet
+
+        sub = frame[frame["trial"].to_numpy() < loop_max]  # the first loop_max trials
+        c0, t0 = time.process_time(), time.perf_counter()
+        loop_residuals(sub)
+        t_res = (time.perf_counter() - t0) * n / loop_max
+        c_res = (time.process_time() - c0) * n / loop_max
+        ts = TrajectorySet.from_frame(frame, trials=trials)
+        emp = ts.slerp_residuals(speed="empirical")
+        avg = ts.slerp_residuals(speed="average")
+        del ts
+        ids = np.asarray(emp.trials.index)
+        c0, t0 = time.process_time(), time.perf_counter()
+        loop_table(ids, emp.tangent, avg.tangent, trials, cv=cv)
+        t_tab = time.perf_counter() - t0
+        c_tab = time.process_time() - c0
+        out["loop"] = {"residuals": t_res, "table": t_tab, "total": t_res + t_tab,
+                       "cpu": c_res + c_tab, "extrapolated": True, "subsample": loop_max}
+        out["max_abs_diff"] = None
+    out["ratio"] = out["loop"]["total"] / best["total"]
+    out["ratio_cpu"] = out["loop"]["cpu"] / best["cpu"]
+    out["maxrss"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    print(json.dumps(out))
+
+
+def _fmt_bytes(b):
+    return f"{b / 2**20:8.0f} MB"
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--trials", type=int, nargs="+", default=[1088, 10000, 100000])
+    p.add_argument("--repeat", type=int, default=None,
+                   help="timed runs per size (best kept); default 3, 2 above 20000 trials")
+    p.add_argument("--loop-max", type=int, default=10000,
+                   help="largest size at which the loop runs in full (default 10000)")
+    p.add_argument("--cv", default="subject", help="error_table cv (default 'subject')")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--chunk-size", type=int, default=None,
+                   help="pass chunk_size= to error_table (trials per block)")
+    p.add_argument("--json", help="write the results to this file")
+    p.add_argument("--child", type=int, help=argparse.SUPPRESS)
+    a = p.parse_args(argv)
+    cv = None if a.cv == "none" else (int(a.cv) if a.cv.isdigit() else a.cv)
+    if a.child is not None:
+        rep = a.repeat or (3 if a.child <= 20000 else 2)
+        child(a.child, rep, a.loop_max, cv, a.seed, a.chunk_size)
+        return
+    results = []
+    print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}; "
+          f"numpy {np.__version__}")
+    for n in a.trials:
+        cmd = [sys.executable, os.path.abspath(__file__), "--child", str(n), "--loop-max",
+               str(a.loop_max), "--cv", str(a.cv), "--seed", str(a.seed)]
+        if a.repeat:
+            cmd += ["--repeat", str(a.repeat)]
+        if a.chunk_size:
+            cmd += ["--chunk-size", str(a.chunk_size)]
+        res = subprocess.run(cmd, capture_output=True, text=True)
+        if res.returncode:
+            sys.stderr.write(res.stderr)
+            raise SystemExit(f"size {n} failed")
+        r = json.loads(res.stdout.strip().splitlines()[-1])
+        results.append(r)
+        v, lp = r["vectorised"], r["loop"]
+        ext = f" (per-trial stage extrapolated from {lp['subsample']} trials)" if lp[
+            "extrapolated"] else ""
+        print(f"\n{r['trials']} trials, {r['frames']} frames (long frame {_fmt_bytes(r['frame_bytes'])})")
+        print(f"  orientreg  {v['total']:8.3f} s  cpu {v['cpu']:7.3f} s  (from_frame {v['from_frame']:.3f} s, "
+              f"error_table {v['error_table']:.3f} s; runs {', '.join(f'{x:.3f}' for x in r['vectorised_all'])})")
+        print(f"  loop       {lp['total']:8.3f} s  cpu {lp['cpu']:7.3f} s  (per-trial stage {lp['residuals']:.3f} s, "
+              f"table + CV refits {lp['table']:.3f} s){ext}")
+        print(f"  ratio      {r['ratio']:8.1f} x  cpu {r['ratio_cpu']:7.1f} x")
+        print(f"  peak       {_fmt_bytes(r['peak_with_frame'])} = frame + traced "
+              f"{_fmt_bytes(r['traced_peak']).strip()} ({r['bytes_per_frame']:.0f} bytes/frame); "
+              f"process max RSS {_fmt_bytes(r['maxrss']).strip()}")
+        if r["max_abs_diff"] is not None:
+            print(f"  loop vs orientreg table: max |difference| {r['max_abs_diff']:.2e}")
+    if len(results) > 1:
+        base = results[0]
+        for r in results[1:]:
+            print(f"\nscaling {base['trials']} -> {r['trials']} trials "
+                  f"({r['trials'] / base['trials']:.1f}x): time "
+                  f"{r['vectorised']['total'] / base['vectorised']['total']:.1f}x (cpu "
+                  f"{r['vectorised']['cpu'] / base['vectorised']['cpu']:.1f}x)")
+    if a.json:
+        with open(a.json, "w") as fh:
+            json.dump({"load": os.getloadavg(), "results": results}, fh, indent=1)
+
+
+if __name__ == "__main__":
+    main()
