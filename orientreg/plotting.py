@@ -1,0 +1,574 @@
+"""Figures for orientation trajectories, slerp residuals and their models.
+
+Every function returns the :class:`matplotlib.figure.Figure` it drew on, so
+that a notebook shows it and a script can ``savefig`` it.  matplotlib is an
+optional dependency (the ``plot`` extra, ``pip install "orientreg[plot]"``),
+imported only when a function here is called.
+
+The functions take plain arrays as well as the package's containers:
+
+- :func:`plot_residuals`: slerp-residual curves in the tangent space, seen
+  along the three coordinate axes on a common scale (Faraway & Choe 2009,
+  Figs. 5 and 6);
+- :func:`plot_control_points`: Bezier control points in the same three views,
+  coloured by a factor, with each level's mean curve;
+- :func:`plot_speed_profiles`: speed profiles ``alpha(t)`` and angular speeds
+  with their Beta fits;
+- :func:`plot_prediction`: a predicted trajectory with the bands of simulated
+  ones: rotation from the start and angle from the slerp over relative time.
+
+Tangent coordinates are rotation vectors in radians (see
+:mod:`orientreg.quaternion`), so the axes of the three views read directly as
+radians of rotation about the arm frame's x, y and z axes.
+"""
+
+import numpy as np
+import pandas as pd
+
+from orientreg import quaternion as oq
+from orientreg.bezier import eval_bezier, fit_bezier
+
+__all__ = [
+    "plot_residuals",
+    "plot_control_points",
+    "plot_speed_profiles",
+    "plot_prediction",
+]
+
+#: The three orthogonal views: (horizontal, vertical) coordinate and title.
+VIEWS = ((0, 1, "view along z"), (0, 2, "view along y"), (1, 2, "view along x"))
+_AXIS = "xyz"
+
+
+def _pyplot():
+    """matplotlib.pyplot, or an ImportError that says how to install it."""
+    try:
+        import matplotlib.pyplot as plt
+    except ImportError as err:
+        raise ImportError(
+            "orientreg.plotting needs matplotlib, which is not installed; "
+            'install the plot extra: pip install "orientreg[plot]"'
+        ) from err
+    return plt
+
+
+def _axes(ax, n, figsize):
+    """``n`` axes side by side: new ones on a new figure, or the caller's."""
+    plt = _pyplot()
+    if ax is None:
+        fig = plt.figure(figsize=figsize, layout="constrained")
+        return fig, list(np.atleast_1d(fig.subplots(1, n)))
+    axes = list(np.ravel(ax)) if np.iterable(ax) else [ax]
+    if len(axes) != n:
+        raise ValueError(f"ax must be a sequence of {n} matplotlib Axes; got {len(axes)}")
+    return axes[0].figure, axes
+
+
+def _curves(data, name="residuals"):
+    """Tangent curves (n, m, 3), grid (m,) and trials table (or None) of ``data``."""
+    if hasattr(data, "tangent"):
+        tangent = np.asarray(data.tangent, dtype=float)
+        return tangent, np.asarray(data.t, dtype=float), getattr(data, "trials", None)
+    tangent = np.asarray(data, dtype=float)
+    if tangent.ndim == 2:
+        tangent = tangent[None]
+    if tangent.ndim != 3 or tangent.shape[-1] != 3:
+        raise ValueError(
+            f"{name} must be a SlerpResiduals or an array of shape (n_trials, n_points, 3); "
+            f"got shape {tangent.shape}"
+        )
+    if not np.all(np.isfinite(tangent)):
+        raise ValueError(f"{name} contains NaN or infinite values")
+    return tangent, np.linspace(0.0, 1.0, tangent.shape[1]), None
+
+
+def _labels(by, trials, n):
+    """Per-curve labels from a column name of ``trials`` or an array of length ``n``."""
+    if by is None:
+        return None
+    if isinstance(by, str):
+        if trials is None or by not in trials.columns:
+            have = [] if trials is None else list(trials.columns)
+            raise ValueError(f"by={by!r} is not a column of the trials table; columns: {have}")
+        labels = trials[by].to_numpy()
+    else:
+        labels = np.asarray(by)
+    if labels.shape != (n,):
+        raise ValueError(f"by must give one label per curve ({n}); got shape {labels.shape}")
+    return labels
+
+
+def _palette(n):
+    plt = _pyplot()
+    cmap = plt.get_cmap("tab10" if n <= 10 else "tab20" if n <= 20 else "turbo")
+    if n <= 20:
+        return [cmap(i) for i in range(n)]
+    return [cmap(x) for x in np.linspace(0.05, 0.95, n)]
+
+
+def _levels(labels):
+    """Levels of ``labels`` in sorted order (order of appearance if unsortable)."""
+    cat = pd.Categorical(labels)
+    return list(cat.categories), cat.codes
+
+
+def _equiscale(axes, points, origin=True):
+    """Same limits, centred on the origin, and equal aspect on every view."""
+    lim = float(np.max(np.abs(points))) if points.size else 0.0
+    lim = 1.08 * lim if lim > 0 else 1.0
+    for ax, (i, j, title) in zip(axes, VIEWS):
+        ax.set_xlim(-lim, lim)
+        ax.set_ylim(-lim, lim)
+        ax.set_aspect("equal", adjustable="box")
+        ax.set_xlabel(f"{_AXIS[i]} (rad)")
+        ax.set_ylabel(f"{_AXIS[j]} (rad)")
+        ax.set_title(title)
+        if origin:
+            ax.axhline(0.0, color="0.8", lw=0.6, zorder=0)
+            ax.axvline(0.0, color="0.8", lw=0.6, zorder=0)
+    return lim
+
+
+def _legend(axes, handles, title):
+    if handles and len(handles) <= 12:
+        axes[-1].legend(handles=handles, title=title, fontsize="small", loc="best",
+                        framealpha=0.8)
+
+
+def plot_residuals(residuals, by=None, ax=None, color=None, alpha=0.7, linewidth=1.0,
+                   title=None, figsize=(12.0, 4.4)):
+    """Slerp-residual curves in three orthogonal, equiscaled views.
+
+    Each curve is drawn projected on the coordinate planes x-y, x-z and y-z of
+    the tangent space (looking along z, y and x); all three views share one
+    scale, centred on the origin where every curve starts and ends.
+
+    Parameters
+    ----------
+    residuals : SlerpResiduals or array_like, shape (n_trials, n_points, 3)
+        Tangent curves (rotation vectors, radians).
+    by : str or array_like, optional
+        Colour the curves by a column of ``residuals.trials`` or by one label
+        per curve; a legend is drawn for up to 12 levels.
+    ax : sequence of 3 matplotlib Axes, optional
+        Where to draw; default a new figure.
+    color : color, optional
+        The colour of every curve when ``by`` is not given.
+    alpha, linewidth : float
+        Line transparency and width.
+    title : str, optional
+        Figure title; default the number of curves and their largest
+        distance from the origin.
+    figsize : tuple
+        Size of a new figure, inches.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Notes
+    -----
+    Faraway & Choe (2009), Figs. 5 and 6: "Three orthogonal equiscaled axis
+    views are shown."  Random deviations from the slerp would scatter the
+    curves in every direction; a common shape shows as curves leaving and
+    returning to the origin in a similar direction.
+
+    Examples
+    --------
+    >>> import matplotlib
+    >>> matplotlib.use("Agg")
+    >>> from orientreg.bezier import eval_bezier
+    >>> Z = eval_bezier(np.array([[[0.3, -0.2, 0.1]], [[0.25, -0.1, 0.2]]]), 50)
+    >>> fig = plot_residuals(Z)
+    >>> [a.get_title() for a in fig.axes]
+    ['view along z', 'view along y', 'view along x']
+    """
+    tangent, _, trials = _curves(residuals)
+    labels = _labels(by, trials, tangent.shape[0])
+    fig, axes = _axes(ax, 3, figsize)
+    from matplotlib.collections import LineCollection
+    from matplotlib.lines import Line2D
+
+    handles = []
+    if labels is None:
+        colors = [color or "C0"] * tangent.shape[0]
+    else:
+        levels, codes = _levels(labels)
+        pal = _palette(len(levels))
+        colors = [pal[c] for c in codes]
+        handles = [Line2D([], [], color=pal[k], label=str(lev)) for k, lev in enumerate(levels)]
+    for a, (i, j, _) in zip(axes, VIEWS):
+        a.add_collection(LineCollection(tangent[:, :, [i, j]], colors=colors,
+                                        linewidths=linewidth, alpha=alpha))
+        a.plot([0.0], [0.0], "k.", ms=4)
+    _equiscale(axes, tangent)
+    _legend(axes, handles, by if isinstance(by, str) else None)
+    if title is None:
+        rmax = float(np.max(np.linalg.norm(tangent, axis=-1))) if tangent.size else 0.0
+        title = f"{tangent.shape[0]} slerp residual curves; largest distance from the origin {rmax:.2f} rad"
+    fig.suptitle(title)
+    return fig
+
+
+def _control_points(points, degree, t):
+    """Interior control points (n, d-1, 3), trials table (or None) of ``points``."""
+    if hasattr(points, "control_points"):  # BezierCurves
+        return np.asarray(points.control_points, dtype=float), getattr(points, "trials", None)
+    if hasattr(points, "tangent"):  # SlerpResiduals: fit at ``degree``
+        return fit_bezier(points.tangent, degree, points.t), points.trials
+    P = np.asarray(points, dtype=float)
+    if P.ndim == 2 and P.shape[-1] == 3:
+        P = P[:, None, :]
+    if P.ndim != 3 or P.shape[-1] != 3 or P.shape[1] < 1:
+        raise ValueError(
+            "points must be BezierCurves, a SlerpResiduals, or an array of shape "
+            f"(n_trials, d - 1, 3) with d >= 2; got shape {P.shape}"
+        )
+    if not np.all(np.isfinite(P)):
+        raise ValueError("points contains NaN or infinite values")
+    return P, None
+
+
+def plot_control_points(points, by=None, degree=2, ax=None, curves=True, alpha=0.5,
+                        title=None, figsize=(12.0, 4.4)):
+    """Bezier control points by factor level, in three equiscaled views.
+
+    Parameters
+    ----------
+    points : BezierCurves, SlerpResiduals or array_like, shape (n_trials, d - 1, 3)
+        Interior control points ``P_1 .. P_{d-1}`` per trial; a
+        :class:`~orientreg.residuals.SlerpResiduals` is first fitted at
+        ``degree``.
+    by : str or array_like, optional
+        A column of the trials table, or one label per trial; each level gets
+        a colour, its mean control points (large markers with a black edge)
+        and, with ``curves=True``, the Bezier curve through them.
+    degree : int, default 2
+        Degree used when ``points`` is a SlerpResiduals.
+    ax : sequence of 3 matplotlib Axes, optional
+        Where to draw; default a new figure.
+    curves : bool, default True
+        Draw each level's mean curve ``sum_m mean(P_m) B_m^d(t)``.
+    alpha : float
+        Transparency of the per-trial points.
+    title : str, optional
+        Figure title.
+    figsize : tuple
+        Size of a new figure, inches.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Notes
+    -----
+    Control point ``P_m`` is drawn with the ``m``-th marker of ``o s ^ D v``.
+    For ``d = 2`` the single point ``P_1`` is twice the curve's value at
+    ``t = 1/2``: the residual moves towards it and back along a straight line.
+
+    Examples
+    --------
+    >>> import matplotlib
+    >>> matplotlib.use("Agg")
+    >>> P = np.array([[[0.3, -0.2, 0.1]], [[0.2, -0.1, 0.2]], [[-0.1, 0.1, 0.0]]])
+    >>> fig = plot_control_points(P, by=["a", "a", "b"])
+    >>> len(fig.axes)
+    3
+    """
+    P, trials = _control_points(points, degree, None)
+    n, k, _ = P.shape
+    labels = _labels(by, trials, n)
+    if labels is None:
+        levels, codes, pal = ["all"], np.zeros(n, dtype=int), ["C0"]
+    else:
+        levels, codes = _levels(labels)
+        pal = _palette(len(levels))
+    fig, axes = _axes(ax, 3, figsize)
+    from matplotlib.lines import Line2D
+
+    markers = "os^Dv"
+    t = np.linspace(0.0, 1.0, 50)
+    means = np.stack([P[codes == c].mean(axis=0) for c in range(len(levels))])
+    mean_curves = eval_bezier(means, t)
+    colors = np.array([pal[c] for c in codes], dtype=object)
+    for a, (i, j, _) in zip(axes, VIEWS):
+        for m in range(k):
+            a.scatter(P[:, m, i], P[:, m, j], s=9, c=list(colors), alpha=alpha,
+                      marker=markers[m % len(markers)], linewidths=0)
+            a.scatter(means[:, m, i], means[:, m, j], s=60, c=pal, marker=markers[m % len(markers)],
+                      edgecolors="k", linewidths=0.8, zorder=3)
+        if curves:
+            for c in range(len(levels)):
+                a.plot(mean_curves[c, :, i], mean_curves[c, :, j], color=pal[c], lw=1.5, zorder=2)
+        a.plot([0.0], [0.0], "k.", ms=4)
+    _equiscale(axes, np.concatenate([P.reshape(-1, 3), mean_curves.reshape(-1, 3)]))
+    handles = [Line2D([], [], color=pal[c], marker="o", ls="-", label=str(lev))
+               for c, lev in enumerate(levels)] if by is not None else []
+    _legend(axes, handles, by if isinstance(by, str) else None)
+    if title is None:
+        title = f"Bezier control points, degree {k + 1}, {n} trials"
+        if by is not None:
+            title += f", by {by}" if isinstance(by, str) else f", {len(levels)} levels"
+    fig.suptitle(title)
+    return fig
+
+
+def _beta_params(beta, trials, n):
+    """(a, b) arrays of length n from ``beta`` or the trials' beta_a/beta_b, or None."""
+    if beta is None:
+        if trials is not None and {"beta_a", "beta_b"} <= set(trials.columns):
+            return trials["beta_a"].to_numpy(float), trials["beta_b"].to_numpy(float)
+        return None
+    if isinstance(beta, pd.DataFrame):
+        cols = [c for c in (("a", "b"), ("beta_a", "beta_b")) if set(c) <= set(beta.columns)]
+        if not cols:
+            raise ValueError("beta DataFrame needs columns a, b (or beta_a, beta_b)")
+        a, b = (beta[c].to_numpy(float) for c in cols[0])
+    elif hasattr(beta, "a") and hasattr(beta, "b"):  # one BetaSpeedProfile
+        a, b = np.full(n, beta.a), np.full(n, beta.b)
+    elif isinstance(beta, (list, tuple)) and beta and hasattr(beta[0], "a"):
+        a = np.array([p.a for p in beta], dtype=float)
+        b = np.array([p.b for p in beta], dtype=float)
+    else:
+        a, b = (np.asarray(x, dtype=float) for x in beta)
+        a, b = (np.full(n, x) if x.ndim == 0 else x for x in (a, b))
+    if a.shape != (n,) or b.shape != (n,):
+        raise ValueError(f"beta must give one (a, b) per profile ({n}); got {a.shape}")
+    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b)) and np.all(a > 0) and np.all(b > 0)):
+        raise ValueError("Beta parameters must be finite and positive")
+    return a, b
+
+
+def plot_speed_profiles(profiles, t=None, beta=None, ax=None, average=True, alpha=0.35,
+                        title=None, figsize=(10.0, 4.2)):
+    """Speed profiles with their Beta fits: cumulative profile and angular speed.
+
+    Parameters
+    ----------
+    profiles : SlerpResiduals or array_like, shape (n_trials, n_points)
+        Speed profiles ``alpha`` (fraction of the trial's rotation done) on a
+        common relative-time grid; a SlerpResiduals contributes its
+        ``alpha``, its grid ``t`` and, unless ``beta`` is given, the fitted
+        ``beta_a`` and ``beta_b`` of its trials table.
+    t : array_like, shape (n_points,), optional
+        The grid; default ``k / (n_points - 1)``.
+    beta : optional
+        Beta fits to draw beside the profiles: ``(a, b)`` (scalars or arrays
+        of length n_trials), a DataFrame with columns ``a, b``, a
+        :class:`~orientreg.speed.BetaSpeedProfile` or a list of them.
+    ax : sequence of 2 matplotlib Axes, optional
+        Where to draw; default a new figure.
+    average : bool, default True
+        Draw the average profile (mean of the ``alpha`` curves) in black.
+    alpha : float
+        Transparency of the per-trial lines.
+    title : str, optional
+        Figure title.
+    figsize : tuple
+        Size of a new figure, inches.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Left: ``alpha(t)`` (grey) and the Beta CDFs ``I_t(a, b)`` (dashed).
+        Right: the angular speed relative to the trial's mean speed,
+        ``d alpha / dt`` by finite differences (grey), and the Beta densities.
+
+    Examples
+    --------
+    >>> import matplotlib
+    >>> matplotlib.use("Agg")
+    >>> from scipy.stats import beta
+    >>> t = np.linspace(0, 1, 50)
+    >>> A = beta.cdf(t, [[2.0], [2.5]], [[2.2], [3.0]])
+    >>> fig = plot_speed_profiles(A, beta=([2.0, 2.5], [2.2, 3.0]))
+    >>> len(fig.axes)
+    2
+    """
+    from scipy import special, stats
+
+    trials = None
+    if hasattr(profiles, "tangent"):
+        if profiles.alpha is None:
+            raise ValueError("this SlerpResiduals carries no speed profiles (alpha is None)")
+        trials, t = profiles.trials, profiles.t if t is None else t
+        profiles = profiles.alpha
+    A = np.asarray(profiles, dtype=float)
+    if A.ndim == 1:
+        A = A[None]
+    if A.ndim != 2 or A.shape[1] < 3:
+        raise ValueError(f"profiles must have shape (n_trials, n_points >= 3); got {A.shape}")
+    if not np.all(np.isfinite(A)):
+        raise ValueError("profiles contains NaN or infinite values")
+    n, m = A.shape
+    t = np.linspace(0.0, 1.0, m) if t is None else np.asarray(t, dtype=float)
+    if t.shape != (m,):
+        raise ValueError(f"t must have shape ({m},); got {t.shape}")
+    ab = _beta_params(beta, trials, n)
+    fig, (a0, a1) = _axes(ax, 2, figsize)
+    from matplotlib.collections import LineCollection
+    from matplotlib.lines import Line2D
+
+    speed = np.gradient(A, t, axis=1)
+    seg = lambda Y: np.stack([np.broadcast_to(t, Y.shape), Y], axis=-1)  # noqa: E731
+    a0.add_collection(LineCollection(seg(A), colors="0.45", linewidths=0.8, alpha=alpha))
+    a1.add_collection(LineCollection(seg(speed), colors="0.45", linewidths=0.8, alpha=alpha))
+    handles = [Line2D([], [], color="0.45", label="observed")]
+    top = float(np.max(speed)) if speed.size else 1.0
+    if ab is not None:
+        a, b = ab
+        tf = np.linspace(0.0, 1.0, 201)
+        cdf = special.betainc(a[:, None], b[:, None], tf[None, :])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            pdf = stats.beta.pdf(tf[None, :], a[:, None], b[:, None])
+        pdf = np.where(np.isfinite(pdf), pdf, np.nan)
+        a0.add_collection(LineCollection(np.stack([np.broadcast_to(tf, cdf.shape), cdf], -1),
+                                         colors="C1", linewidths=0.8, alpha=alpha, linestyles="--"))
+        a1.add_collection(LineCollection(np.stack([np.broadcast_to(tf, pdf.shape), pdf], -1),
+                                         colors="C1", linewidths=0.8, alpha=alpha, linestyles="--"))
+        handles.append(Line2D([], [], color="C1", ls="--", label="Beta fit"))
+        top = max(top, float(np.nanmax(pdf[:, 5:-5])) if pdf.size else top)
+    if average:
+        mean = A.mean(axis=0)
+        a0.plot(t, mean, color="k", lw=2.0)
+        a1.plot(t, np.gradient(mean, t), color="k", lw=2.0)
+        handles.append(Line2D([], [], color="k", lw=2.0, label="average profile"))
+    a0.set(xlim=(0, 1), ylim=(-0.02, 1.02), xlabel="relative time t",
+           ylabel="alpha(t): fraction of rotation", title="speed profile")
+    a1.set(xlim=(0, 1), ylim=(0.0, 1.05 * top), xlabel="relative time t",
+           ylabel="angular speed / mean speed", title="angular speed")
+    a0.legend(handles=handles, loc="upper left", fontsize="small")
+    fig.suptitle(title or f"Speed profiles of {n} trials")
+    return fig
+
+
+def _trajectories(q, name):
+    """A list of (n_frames_i, 4) arrays from an array, a list, or a TrajectorySet."""
+    if q is None:
+        return []
+    if hasattr(q, "offsets") and hasattr(q, "quat"):  # TrajectorySet (ragged)
+        quat = np.asarray(q.quat, dtype=float)
+        off = np.asarray(q.offsets)
+        return [quat[off[k]:off[k + 1]] for k in range(len(off) - 1)]
+    if isinstance(q, (list, tuple)):
+        out = [np.asarray(x, dtype=float) for x in q]
+    else:
+        arr = np.asarray(q, dtype=float)
+        if arr.ndim == 2:
+            arr = arr[None]
+        if arr.ndim != 3:
+            raise ValueError(f"{name} must have shape (n, n_frames, 4); got {arr.shape}")
+        out = list(arr)
+    for k, x in enumerate(out):
+        if x.ndim != 2 or x.shape[1] != 4 or x.shape[0] < 2:
+            raise ValueError(f"{name}[{k}] must have shape (n_frames >= 2, 4); got {x.shape}")
+        if not np.all(np.isfinite(x)):
+            raise ValueError(f"{name}[{k}] contains NaN or infinite values")
+    return out
+
+
+def _deviation(q, grid):
+    """Rotation from the start and angle from the empirical-speed slerp, on ``grid``.
+
+    The slerp is placed at the trajectory's own speed profile (the paper's
+    empirical slerp), so the angle is the size of its slerp residual.
+    """
+    q = oq.make_continuous(oq.normalize(q))
+    n = q.shape[0]
+    steps = oq.angle(q[1:], q[:-1])
+    total = steps.sum()
+    rel = np.linspace(0.0, 1.0, n)
+    alpha = np.concatenate([[0.0], np.cumsum(steps) / total]) if total > 0 else rel
+    s = oq.slerp(q[0], q[-1], alpha)
+    start = oq.angle(q, q[0])
+    dev = oq.angle(s, q)
+    return np.interp(grid, rel, start), np.interp(grid, rel, dev)
+
+
+def plot_prediction(mean, simulations=None, observed=None, levels=(0.5, 0.9), n_grid=101,
+                    ax=None, title=None, figsize=(10.0, 4.2)):
+    """A predicted trajectory with the bands of its simulations, over relative time.
+
+    Two panels: the rotation angle from the start orientation, which shows
+    the timing; and the angle between each trajectory and the slerp between
+    its endpoints placed at its own speed profile (the size of its slerp
+    residual), which shows the path's deviation from the geodesic.
+
+    Parameters
+    ----------
+    mean : array_like, shape (n_frames, 4)
+        The predicted trajectory (unit quaternions, scalar last), e.g. one row
+        of ``results.predict_trajectory(...)``.
+    simulations : array_like (n_sims, n_frames, 4), list of arrays, or TrajectorySet, optional
+        Simulated trajectories (e.g. ``results.simulate(...)`` for the same
+        covariates and endpoints); they may differ in length, since all are
+        compared on relative time.
+    observed : same types as ``simulations``, optional
+        Observed trajectories to draw as thin lines for comparison.
+    levels : sequence of float, default (0.5, 0.9)
+        Central probability of each band: ``0.9`` shades the 5% to 95%
+        pointwise quantiles of the simulations.
+    n_grid : int, default 101
+        Points of the relative-time grid the curves are compared on.
+    ax : sequence of 2 matplotlib Axes, optional
+        Where to draw; default a new figure.
+    title : str, optional
+        Figure title.
+    figsize : tuple
+        Size of a new figure, inches.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Notes
+    -----
+    The angle from the slerp is ``angle(slerp(q_0, q_N, alpha_i), q_i)`` with
+    ``alpha`` each trajectory's own speed profile; it is 0 at both ends.  For
+    a Bezier model of degree 2 with control point ``P_1`` the predicted curve
+    peaks near ``|P_1| / 2`` at ``t = 1/2``.
+
+    Examples
+    --------
+    >>> import matplotlib
+    >>> matplotlib.use("Agg")
+    >>> from orientreg import quaternion as oq
+    >>> t = np.linspace(0, 1, 40)
+    >>> q = oq.qmul(oq.slerp([0, 0, 0, 1.0], oq.expmap([0, 0, 1.0]), t),
+    ...             oq.expmap(np.outer(4 * t * (1 - t), [0.2, 0.0, 0.0])))
+    >>> fig = plot_prediction(q, simulations=np.stack([q, q]))
+    >>> len(fig.axes)
+    2
+    """
+    mean = _trajectories(mean, "mean")
+    if len(mean) != 1:
+        raise ValueError(f"mean must be one trajectory, shape (n_frames, 4); got {len(mean)}")
+    sims = _trajectories(simulations, "simulations")
+    obs = _trajectories(observed, "observed")
+    levels = [float(x) for x in np.atleast_1d(levels)]
+    if any(not 0.0 < x < 1.0 for x in levels):
+        raise ValueError(f"levels must lie strictly between 0 and 1; got {levels}")
+    grid = np.linspace(0.0, 1.0, int(n_grid))
+    fig, axes = _axes(ax, 2, figsize)
+    m_start, m_dev = _deviation(mean[0], grid)
+    curves = {"sim": [_deviation(x, grid) for x in sims], "obs": [_deviation(x, grid) for x in obs]}
+    for p, a in enumerate(axes):
+        for k, lev in enumerate(sorted(levels, reverse=True)):
+            if sims:
+                S = np.stack([c[p] for c in curves["sim"]])
+                lo, hi = np.quantile(S, [(1 - lev) / 2, (1 + lev) / 2], axis=0)
+                a.fill_between(grid, lo, hi, color="C0", alpha=0.15 + 0.2 * k, lw=0,
+                               label=f"{lev:.0%} of {len(sims)} simulations")
+        for c in curves["obs"]:
+            a.plot(grid, c[p], color="0.5", lw=0.7, alpha=0.6)
+        if obs:
+            a.plot([], [], color="0.5", lw=0.7, label=f"{len(obs)} observed")
+        a.plot(grid, (m_start, m_dev)[p], color="k", lw=2.0, label="prediction")
+        a.set_xlim(0.0, 1.0)
+        a.set_ylim(bottom=0.0)
+        a.set_xlabel("relative time t")
+    axes[0].set(ylabel="angle (rad)", title="rotation from the start")
+    axes[1].set(ylabel="angle (rad)", title="angle from the slerp")
+    axes[1].legend(loc="upper right", fontsize="small")
+    fig.suptitle(title or "Predicted orientation trajectory")
+    return fig
