@@ -1,0 +1,93 @@
+"""Sphinx configuration of the orientreg documentation.
+
+Build (warnings are errors)::
+
+    python -m sphinx -W -b html docs docs/_build/html
+
+The pages document the checkout they sit in (``..`` goes first on
+``sys.path``).  Figures of the reproduction page are drawn at build time by
+matplotlib's ``plot`` directive from :mod:`docs/figures.py <figures>`, and its
+tables are computed at build time by :func:`figures.write_tables`, so both
+always show what the current code gives on the embedded synthetic study.
+"""
+
+import logging
+import os
+import sys
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.dirname(HERE))  # the checkout's orientreg
+sys.path.insert(0, HERE)  # figures.py
+
+import matplotlib  # noqa: E402
+
+matplotlib.use("Agg")
+
+import orientreg  # noqa: E402
+
+project = "orientreg"
+author = "The orientreg developers"
+copyright = "2026, The orientreg developers"
+version = release = orientreg.__version__
+
+extensions = [
+    "sphinx.ext.autodoc",
+    "sphinx.ext.autosummary",
+    "sphinx.ext.mathjax",
+    "numpydoc",
+    "matplotlib.sphinxext.plot_directive",
+]
+
+templates_path = ["_templates"]
+exclude_patterns = ["_build", "Thumbs.db", ".DS_Store"]
+
+
+class _EmptyGlobFilter(logging.Filter):
+    """Let the index's globs for pages written by later issues match nothing.
+
+    ``realdata.rst`` and ``timing.rst`` come with later issues; the index
+    lists them by glob so that they appear as soon as they exist.  Sphinx
+    warns about a glob that matches no page (a warning without a type, so
+    ``suppress_warnings`` cannot silence it); this drops exactly that message.
+    """
+
+    def filter(self, record):
+        return "didn't match any documents" not in record.getMessage()
+
+
+logging.getLogger("sphinx.sphinx.directives.other").addFilter(_EmptyGlobFilter())
+
+autosummary_generate = True
+autosummary_imported_members = False
+autodoc_default_options = {"member-order": "bysource"}
+numpydoc_show_class_members = False
+numpydoc_class_members_toctree = False
+numpydoc_xref_param_type = False
+
+html_theme = "alabaster"
+html_static_path = []
+html_title = f"orientreg {release}"
+html_theme_options = {
+    "description": "Statistical modelling of orientation trajectories",
+    "fixed_sidebar": True,
+}
+
+# matplotlib's plot directive: figures drawn when the docs are built
+plot_include_source = False
+plot_html_show_source_link = False
+plot_html_show_formats = False
+plot_formats = [("png", 100)]
+plot_rcparams = {"figure.dpi": 100, "savefig.bbox": "tight"}
+plot_pre_code = "import numpy as np\nimport figures\n"
+plot_working_directory = HERE
+
+
+def _tables(app):
+    """Write the computed tables the reproduction page includes."""
+    import figures
+
+    figures.write_tables(os.path.join(HERE, "generated"))
+
+
+def setup(app):
+    app.connect("builder-inited", _tables)
