@@ -1,13 +1,38 @@
-"""The ``orientreg`` command line."""
+"""The ``orientreg`` command line.
+
+``orientreg report`` runs the whole Table 1 analysis of Faraway & Choe (2009)
+(on the embedded synthetic grasp study unless ``--data`` names a CSV file)
+and prints the error table, the MANOVA tests and the preferred model; see
+:mod:`orientreg.report`.  A bad file or column ends the command with a
+one-line message on stderr and exit code 2.
+"""
 
 import argparse
 import sys
 
 from orientreg._version import __version__
 
+EPILOG = """\
+examples:
+  orientreg report                                 # the synthetic grasp study
+  orientreg report --format latex --out table1.tex
+  orientreg report --data reaches.csv --trial id --quat q1 q2 q3 q0 --figures figs/
+"""
+
 
 def build_parser():
-    """The argument parser of the ``orientreg`` command."""
+    """The argument parser of the ``orientreg`` command.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+
+    Examples
+    --------
+    >>> args = build_parser().parse_args(["report", "--format", "latex"])
+    >>> args.command, args.format, args.degrees
+    ('report', 'latex', [2, 3, 4])
+    """
     parser = argparse.ArgumentParser(
         prog="orientreg",
         description=(
@@ -15,20 +40,119 @@ def build_parser():
             "(Faraway & Choe, 2009): slerp residuals, Bezier control points "
             "and their regression on subject and task factors."
         ),
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--version", action="version", version=f"orientreg {__version__}")
-    parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    rep = sub.add_parser(
+        "report",
+        help="run the paper's Table 1 analysis and print the tables",
+        description=(
+            "Run the paper's whole analysis: the Table 1 error table (in sample and "
+            "cross-validated), MANOVA tests of the subject and task terms, and the "
+            "preferred model (the null model at d = 2, its control point read as a tilt). "
+            "Without --data it uses the embedded synthetic grasp study."
+        ),
+    )
+    src = rep.add_argument_group("data")
+    src.add_argument("--data", metavar="FILE.csv",
+                     help="trajectories in the long layout, one row per frame; trial-level "
+                          "columns (subject, task, ...) constant within a trial")
+    src.add_argument("--trial", default="trial", help="trial id column (default: trial)")
+    src.add_argument("--time", default="time", help="time column (default: time)")
+    src.add_argument("--quat", nargs=4, default=["qx", "qy", "qz", "qw"],
+                     metavar=("X", "Y", "Z", "W"),
+                     help="quaternion columns, scalar last (default: qx qy qz qw)")
+    src.add_argument("--subject", default="subject", help="subject column (default: subject)")
+    src.add_argument("--task", default="task", help="task column (default: task)")
+    ana = rep.add_argument_group("analysis")
+    ana.add_argument("--degrees", nargs="+", type=int, default=[2, 3, 4], metavar="D",
+                     help="Bezier degrees of the error table (default: 2 3 4)")
+    ana.add_argument("--n-points", type=int, default=50, metavar="N",
+                     help="grid points of the residual curves (default: 50)")
+    ana.add_argument("--cv", nargs="*", default=["subject"], metavar="SCHEME",
+                     help="cross-validation beside the in-sample figures: subject, task, "
+                          "another trial column, or a number of folds; none for in-sample "
+                          "only (default: subject)")
+    out = rep.add_argument_group("output")
+    out.add_argument("--format", choices=["text", "markdown", "latex", "html"], default="text",
+                     help="output format (default: text)")
+    out.add_argument("--out", metavar="FILE", help="write the report to FILE instead of stdout")
+    out.add_argument("--figures", metavar="DIR", help="also draw the figures as PNG files in DIR")
+    out.add_argument("--quiet", action="store_true", help="no progress messages on stderr")
     return parser
 
 
+def _fail(message):
+    text = " ".join(str(message).split())
+    print(f"orientreg report: error: {text}", file=sys.stderr)
+    return 2
+
+
+def _report(args):
+    from orientreg import report
+
+    cv = [c for c in args.cv if c.lower() != "none"]
+    try:
+        frame = None
+        if args.data is not None:
+            frame = report.read_trajectories(args.data, trial=args.trial, time=args.time,
+                                             quat=args.quat, subject=args.subject, task=args.task)
+        rep = report.run_report(
+            frame, trial=args.trial, time=args.time, quat=args.quat, subject=args.subject,
+            task=args.task, degrees=args.degrees, n_points=args.n_points, cv=cv,
+            source=args.data, progress=not args.quiet,
+        )
+        text = rep.render(args.format)
+    except (ValueError, KeyError) as err:
+        return _fail(err)
+    if args.out:
+        try:
+            with open(args.out, "w", encoding="utf-8") as fh:
+                fh.write(text)
+        except OSError as err:
+            return _fail(f"cannot write {args.out}: {err.strerror or err}")
+    else:
+        sys.stdout.write(text)
+    if args.figures:
+        try:
+            paths = rep.figures(args.figures)
+        except ImportError as err:
+            return _fail(err)
+        except OSError as err:
+            return _fail(f"cannot write figures to {args.figures}: {err.strerror or err}")
+        if not args.quiet:
+            print(f"orientreg: wrote {len(paths)} figures to {args.figures}", file=sys.stderr)
+    return 0
+
+
 def main(argv=None):
-    """Entry point of the ``orientreg`` console script; returns the exit code."""
+    """Entry point of the ``orientreg`` console script; returns the exit code.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Arguments without the program name; default ``sys.argv[1:]``.
+
+    Returns
+    -------
+    int
+        0 on success, 2 for a usage error or a bad input file or column.
+
+    Examples
+    --------
+    >>> main(["--version"])  # doctest: +SKIP
+    orientreg 0.1.0
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()
         return 0
-    return 0  # pragma: no cover - subcommands dispatch here
+    if args.command == "report":
+        return _report(args)
+    return 2  # pragma: no cover - argparse rejects unknown commands
 
 
 if __name__ == "__main__":  # pragma: no cover

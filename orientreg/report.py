@@ -1,0 +1,625 @@
+"""The paper's whole analysis as one report: ``orientreg report``.
+
+:func:`run_report` takes trajectories in the long layout (one row per frame;
+trial-level columns constant within a trial), or by default the embedded
+synthetic grasp study (:mod:`orientreg.datasets.grasp`), and runs the
+analysis of Faraway & Choe (2009, section 4):
+
+1. slerp residuals at the empirical speed (and at the average speed for the
+   "Slerp - Average" row);
+2. the Table 1 error table, in sample and cross-validated (leave one subject
+   out by default), beside each other;
+3. MANOVA tests of the subject and task terms on the degree-2 control points
+   (the additive model ``~ C(subject) + C(task)``, each term adjusted for the
+   other);
+4. the paper's preferred model, the null model at ``d = 2``, with its single
+   control point read as a rotation: at mid-time the predicted trajectory is
+   the slerp turned by ``expmap(P1 / 2)``, a tilt of ``|P1| / 2`` radians about
+   the axis ``P1 / |P1|`` of the arm frame.
+
+The :class:`Report` renders as text, Markdown, LaTeX (a fragment to paste into
+a document; its tables use booktabs) or a standalone HTML page, and draws the
+paper's figures with :mod:`orientreg.plotting`.
+"""
+
+import html
+import os
+import sys
+import time as _time
+
+import numpy as np
+import pandas as pd
+
+__all__ = ["Report", "run_report", "read_trajectories", "FORMATS"]
+
+FORMATS = ("text", "markdown", "latex", "html")
+QUAT = ("qx", "qy", "qz", "qw")
+ARM_AXES = (
+    "arm frame: x along the forearm (elbow to wrist), z normal to the plane of "
+    "shoulder, elbow and wrist, y = z x x in that plane"
+)
+CV_LABELS = {"subject": "leave one subject out", "task": "leave one task out"}
+
+
+# --------------------------------------------------------------------------- input
+def read_trajectories(path, trial="trial", time="time", quat=QUAT, subject="subject",
+                      task="task"):
+    """Read a long-layout CSV of trajectories and check the columns the report needs.
+
+    Parameters
+    ----------
+    path : str or path-like
+        CSV file, one row per frame; columns for the trial id, the time, the
+        four quaternion components (scalar last) and trial-level covariates
+        (constant within a trial) such as subject and task.
+    trial, time, subject, task : str
+        Column names.
+    quat : sequence of 4 str
+        Quaternion columns ``x, y, z, w``.
+
+    Returns
+    -------
+    pandas.DataFrame
+
+    Raises
+    ------
+    ValueError
+        The file cannot be read as CSV, or a named column is missing.
+
+    Examples
+    --------
+    >>> import io
+    >>> csv = io.StringIO("trial,time,qx,qy,qz,qw,subject,task\\n1,0.0,0,0,0,1,s1,t1\\n")
+    >>> read_trajectories(csv).shape
+    (1, 8)
+    """
+    name = getattr(path, "name", path) if not hasattr(path, "read") else "the input"
+    try:
+        frame = pd.read_csv(path)
+    except FileNotFoundError:
+        raise ValueError(f"cannot read {name}: no such file") from None
+    except IsADirectoryError:
+        raise ValueError(f"cannot read {name}: it is a directory") from None
+    except PermissionError:
+        raise ValueError(f"cannot read {name}: permission denied") from None
+    except pd.errors.EmptyDataError:
+        raise ValueError(f"cannot read {name}: the file is empty") from None
+    except (pd.errors.ParserError, UnicodeDecodeError) as err:
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise ValueError(f"cannot read {name} as CSV: {first}") from None
+    need = [trial, time, *quat, subject, task]
+    missing = [c for c in need if c not in frame.columns]
+    if missing:
+        have = ", ".join(map(str, frame.columns[:20]))
+        raise ValueError(
+            f"{name} has no column {', '.join(map(repr, missing))} "
+            f"(columns: {have}); name them with --trial/--time/--quat/--subject/--task"
+        )
+    return frame
+
+
+# ------------------------------------------------------------------------ analysis
+def _progress(enabled):
+    start = _time.perf_counter()
+
+    def say(msg):
+        if enabled:
+            print(f"orientreg: {msg} [{_time.perf_counter() - start:.1f} s]", file=sys.stderr,
+                  flush=True)
+
+    return say
+
+
+def _cv_arg(cv):
+    if isinstance(cv, str):
+        cv = [cv]
+    out = []
+    for c in cv or ():
+        c = str(c)
+        out.append(int(c) if c.isdigit() else c)
+    return out
+
+
+def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
+               subject="subject", task="task", degrees=(2, 3, 4), n_points=50,
+               cv=("subject",), source=None, progress=False):
+    """Run the paper's Table 1 analysis and collect everything the report shows.
+
+    Parameters
+    ----------
+    frame : pandas.DataFrame, optional
+        Trajectories in the long layout (one row per frame).  Default: the
+        embedded synthetic grasp study, ``orientreg.datasets.grasp.load()``.
+    trials : pandas.DataFrame, optional
+        Trial table for ``frame`` (see
+        :meth:`TrajectorySet.from_frame <orientreg.trajectory.TrajectorySet.from_frame>`);
+        default: the columns of ``frame`` constant within every trial.
+    trial, time, subject, task : str
+        Column names.
+    quat : sequence of 4 str
+        Quaternion columns, scalar last.
+    degrees : sequence of int, default (2, 3, 4)
+        Bezier degrees of the error table.  The MANOVA tests and the preferred
+        model use ``d = 2``, the paper's choice.
+    n_points : int, default 50
+        Grid of the residual curves.
+    cv : sequence of {"subject", "task", int}, default ("subject",)
+        Cross-validation schemes whose out-of-sample figures go beside the
+        in-sample ones; empty for none.
+    source : str, optional
+        Description of the data for the report's header.
+    progress : bool, default False
+        Report each step on stderr.
+
+    Returns
+    -------
+    Report
+
+    Examples
+    --------
+    >>> rep = run_report()  # doctest: +SKIP
+    >>> print(rep.render("text"))  # doctest: +SKIP
+    """
+    from orientreg.diagnostics import error_table
+    from orientreg.model import BezierRegression
+    from orientreg.trajectory import TrajectorySet
+
+    say = _progress(progress)
+    if frame is None:
+        from orientreg.datasets import grasp
+
+        say("loading the embedded synthetic grasp study")
+        data = grasp.load()
+        frame, trials = data.trajectories, data.trials
+        trial, time, quat, subject, task = "trial", "time", QUAT, "subject", "task"
+        source = source or (
+            "embedded synthetic grasp study (orientreg.datasets.grasp), "
+            "the design of Faraway & Choe (2009)"
+        )
+    say(f"reading {len(frame)} frames")
+    ts = TrajectorySet.from_frame(frame, trial=trial, time=time, quat=tuple(quat), trials=trials)
+    for col in (subject, task):
+        if col not in ts.trials.columns:
+            raise ValueError(
+                f"column {col!r} is not constant within every trial, so it cannot "
+                "identify the trial's subject or task"
+            )
+    degrees = tuple(int(d) for d in degrees)
+    say(f"{len(ts)} trials: slerp residuals on {n_points} points")
+    sr = ts.slerp_residuals(n_points=n_points, speed="empirical")
+
+    say("error table (in sample)")
+    table = error_table(ts, subject=subject, task=task, degrees=degrees, n_points=n_points)
+    cv_tables = {}
+    for c in _cv_arg(cv):
+        say(f"error table ({_cv_label(c)})")
+        cv_tables[c] = error_table(ts, subject=subject, task=task, degrees=degrees,
+                                   n_points=n_points, cv=c)
+
+    say("MANOVA of the subject and task terms (d = 2)")
+    manova, manova_formula, manova_error = {}, f"~ C({subject}) + C({task})", None
+    try:
+        res = BezierRegression.from_formula(manova_formula, data=sr, degree=2).fit()
+        mv = res.mv_test(skip_intercept_test=True)
+        manova = {term: mv[term]["stat"].copy() for term in mv.results}
+    except ValueError as err:
+        manova_error = _one_line(err)
+
+    say("preferred model: the null model at d = 2")
+    null = BezierRegression.from_formula("~ 1", data=sr, degree=2).fit()
+    say("done")
+    return Report(
+        table=table, cv_tables=cv_tables, manova=manova, manova_formula=manova_formula,
+        manova_error=manova_error, null=null, residuals=sr, trajectories=ts,
+        subject=subject, task=task, degrees=degrees, n_points=n_points,
+        source=source or "user data",
+    )
+
+
+def _cv_label(c):
+    if isinstance(c, int):
+        return f"{c}-fold CV"
+    return CV_LABELS.get(c, f"leave one {c} out")
+
+
+def _one_line(err):
+    text = " ".join(str(err).split())
+    return text or type(err).__name__
+
+
+def tilt(P1):
+    """The degree-2 control point read as a rotation at mid-time.
+
+    Parameters
+    ----------
+    P1 : array_like, shape (3,)
+        The control point (a rotation vector, radians).
+
+    Returns
+    -------
+    angle : float
+        ``|P1| / 2``, radians: how far the mid-time orientation is turned from
+        the slerp.
+    axis : ndarray, shape (3,)
+        ``P1 / |P1|`` (zeros when ``P1 = 0``).
+
+    Examples
+    --------
+    >>> angle, axis = tilt([0.0, -0.4, 0.3])
+    >>> round(angle, 12), axis.tolist()
+    (0.25, [0.0, -0.8, 0.6])
+    """
+    P1 = np.asarray(P1, dtype=float)
+    r = float(np.linalg.norm(P1))
+    return r / 2.0, (P1 / r if r > 0 else np.zeros(3))
+
+
+# ------------------------------------------------------------------------ rendering
+def _fmt(x, spec="{:.3f}"):
+    return "" if x is None or not np.isfinite(x) else spec.format(x)
+
+
+class _Table:
+    """A captioned table of strings, rendered in each output format."""
+
+    def __init__(self, frame, title, stub_header=""):
+        self.frame = frame.astype(str)
+        self.title = title
+        self.stub_header = stub_header
+
+    def render(self, fmt):
+        from statsmodels.iolib.table import SimpleTable
+
+        rows = self.frame.to_numpy().tolist()
+        stubs = [str(i) for i in self.frame.index]
+        headers = [str(c) for c in self.frame.columns]
+        if fmt == "markdown":
+            esc = lambda s: s.replace("|", "\\|")  # noqa: E731
+            lines = [f"**{self.title}**", ""] if self.title else []
+            lines.append("| " + " | ".join([self.stub_header] + headers) + " |")
+            lines.append("|" + "---|" + "---:|" * len(headers))
+            lines.extend("| " + " | ".join(esc(x) for x in [s] + r) + " |" for s, r in zip(stubs, rows))
+            return "\n".join(lines)
+        if fmt == "html":
+            e = html.escape
+            tab = SimpleTable([[e(x) for x in r] for r in rows], headers=[e(h) for h in headers],
+                              stubs=[e(s) for s in stubs], title=e(self.title))
+            return tab.as_html()
+        tab = SimpleTable(rows, headers=headers, stubs=stubs, title=self.title,
+                          txt_fmt={"table_dec_above": "=", "table_dec_below": "-"})
+        if fmt == "latex":
+            body = "\n".join(line for line in tab.as_latex_tabular().splitlines()
+                              if not line.startswith("%\\caption"))
+            return ("\\begin{table}[htbp]\n\\caption{" + _latex_escape(self.title) + "}\n"
+                    + body + "\n\\end{table}")
+        return tab.as_text()
+
+
+def _latex_escape(s):
+    rep = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#",
+           "_": r"\_", "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\^{}"}
+    return "".join(rep.get(c, c) for c in str(s))
+
+
+class Report:
+    """Everything ``orientreg report`` prints, and the figures it can draw.
+
+    Made by :func:`run_report`; attributes hold the computed objects, so a
+    notebook can use them directly.
+
+    Attributes
+    ----------
+    table : ErrorTable
+        The in-sample Table 1.
+    cv_tables : dict
+        ``{scheme: ErrorTable}`` cross-validated by each scheme.
+    manova : dict
+        ``{term: DataFrame}`` of MANOVA statistics (Wilks, Pillai,
+        Hotelling-Lawley, Roy) for the subject and task terms.
+    null : BezierRegressionResults
+        The preferred model: ``~ 1`` at degree 2.
+    residuals : SlerpResiduals
+        Empirical-speed slerp residuals.
+    trajectories : TrajectorySet
+    P1, tilt_angle, tilt_axis
+        The null model's control point and its reading as a rotation.
+    """
+
+    def __init__(self, table, cv_tables, manova, manova_formula, manova_error, null,
+                 residuals, trajectories, subject, task, degrees, n_points, source):
+        self.table = table
+        self.cv_tables = dict(cv_tables)
+        self.manova = dict(manova)
+        self.manova_formula = manova_formula
+        self.manova_error = manova_error
+        self.null = null
+        self.residuals = residuals
+        self.trajectories = trajectories
+        self.subject = subject
+        self.task = task
+        self.degrees = tuple(degrees)
+        self.n_points = n_points
+        self.source = source
+        self.P1 = np.asarray(null.params.iloc[0].to_numpy(dtype=float)[:3])
+        self.tilt_angle, self.tilt_axis = tilt(self.P1)
+
+    # -- pieces ---------------------------------------------------------------
+    def error_frame(self):
+        """Table 1 with the cross-validated figures beside the in-sample ones.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Columns ``("in sample", "Error")``, ``("in sample", "d = 2")``, ...
+            then the same for each cross-validation scheme; empty strings where
+            a cell does not apply, ``"n/a"`` where a model row cannot be
+            predicted out of sample.
+        """
+        frame = self.table.frame
+        model_rows = [r for r in frame.index if r in ("Null", "Null Average", "Subject Predictor",
+                                                     "Task Predictor")
+                      or r not in _FIXED_ROWS]
+        parts = {"in sample": frame.map(_fmt)}
+        for c, tab in self.cv_tables.items():
+            cvf = tab.cv_frame
+            txt = cvf.map(_fmt)
+            has = np.isfinite(frame.to_numpy(dtype=float))
+            miss = ~np.isfinite(cvf.to_numpy(dtype=float))
+            na = has & miss & frame.index.isin(model_rows)[:, None]
+            txt = txt.mask(na, "n/a")
+            parts[_cv_label(c)] = txt
+        return pd.concat(parts, axis=1)
+
+    def _error_tables(self):
+        ef = self.error_frame()
+        tables = []
+        groups = list(dict.fromkeys(ef.columns.get_level_values(0)))
+        # in sample beside the first CV scheme, further schemes in their own tables
+        first = groups[:2]
+        sub = ef.loc[:, ef.columns.get_level_values(0).isin(first)]
+        sub.columns = [c if g == "in sample" else f"{c} CV" for g, c in sub.columns]
+        title = ("Table 1: median of maximum prediction errors (radians)"
+                 + (f"; CV = {first[1]}" if len(first) > 1 else ""))
+        tables.append(_Table(sub, title, "Model"))
+        for g in groups[2:]:
+            s = ef[g]
+            tables.append(_Table(s, f"Table 1, out of sample: {g}", "Model"))
+        return tables
+
+    def _manova_tables(self):
+        out = []
+        for term, df in self.manova.items():
+            f = pd.DataFrame({
+                "Value": df["Value"].map(lambda x: f"{float(x):.4f}"),
+                "Num DF": df["Num DF"].map(lambda x: f"{float(x):.0f}"),
+                "Den DF": df["Den DF"].map(lambda x: f"{float(x):.1f}"),
+                "F Value": df["F Value"].map(lambda x: f"{float(x):.3f}"),
+                "Pr > F": df["Pr > F"].map(lambda x: f"{float(x):.4g}"),
+            }, index=df.index)
+            out.append(_Table(f, f"MANOVA, term {term}", "Statistic"))
+        return out
+
+    def _counts_line(self):
+        c = self.table.counts
+        parts = [f"{v} {k}" for k, v in c.items()] if len(c) else [f"{len(self.residuals)} trials"]
+        return ", ".join(parts)
+
+    def _tilt_lines(self):
+        P1 = ", ".join(f"{x:+.3f}" for x in self.P1)
+        ax = ", ".join(f"{x:+.3f}" for x in self.tilt_axis)
+        return [
+            f"Control point P1 = ({P1}) rad (x, y, z).",
+            f"At mid-time the predicted trajectory is the slerp turned by expmap(P1/2): "
+            f"a tilt of {self.tilt_angle:.3f} rad ({np.degrees(self.tilt_angle):.1f} degrees) "
+            f"about the axis ({ax}).",
+            f"Axes of the {ARM_AXES}.",
+        ]
+
+    # -- rendering -------------------------------------------------------------
+    def render(self, fmt="text"):
+        """The report as a string in ``fmt``: text, markdown, latex or html."""
+        if fmt not in FORMATS:
+            raise ValueError(f"format must be one of {', '.join(FORMATS)}; got {fmt!r}")
+        blocks = [("h1", "orientreg report: orientation trajectories (Faraway & Choe, 2009)")]
+        blocks.append(("p", f"Data: {self.source}. {self._counts_line()}; "
+                            f"{self.n_points} grid points; slerp at the empirical speed."))
+        blocks.append(("h2", "Table 1: prediction errors"))
+        blocks.extend(("table", t) for t in self._error_tables())
+        notes = list(dict.fromkeys(
+            list(self.table.notes) + [n for t in self.cv_tables.values() for n in t.notes]))
+        blocks.append(("p", "Median over curves of the maximum over time of the tangent-space "
+                            "distance (radians of rotation). In-sample figures are the paper's; "
+                            "CV columns predict each held-out trial from the other folds only."))
+        for n in notes:
+            blocks.append(("p", f"Note: {n}"))
+        blocks.append(("h2", f"MANOVA: {self.manova_formula}, degree-2 control points"))
+        if self.manova_error:
+            blocks.append(("p", f"MANOVA not available: {self.manova_error}"))
+        blocks.extend(("table", t) for t in self._manova_tables())
+        blocks.append(("h2", "Preferred model: the null model at d = 2"))
+        blocks.append(("summary", self.null.summary()))
+        blocks.extend(("p", line) for line in self._tilt_lines())
+        return _RENDER[fmt](blocks)
+
+    def __str__(self):
+        return self.render("text")
+
+    def _repr_html_(self):
+        return self.render("html").split("<body>", 1)[-1].split("</body>", 1)[0]
+
+    # -- figures ---------------------------------------------------------------
+    def figures(self, outdir, dpi=110):
+        """Draw the report's figures into ``outdir`` as PNG files.
+
+        Returns
+        -------
+        list of str
+            The files written: residual curves of the most-repeated task
+            (the paper's Fig. 5) and of one subject's trials (Fig. 6), speed
+            profiles with their Beta fits, degree-2 control points by task, and
+            the preferred model's prediction for that task with its simulation
+            bands.
+        """
+        from orientreg import plotting
+
+        plt = plotting._pyplot()
+        os.makedirs(outdir, exist_ok=True)
+        written = []
+
+        def save(fig, name):
+            path = os.path.join(outdir, name)
+            fig.savefig(path, dpi=dpi)
+            plt.close(fig)
+            written.append(path)
+
+        for name, fig in self.figure_set():
+            save(fig, name)
+        return written
+
+    def figure_set(self):
+        """Yield ``(file name, Figure)`` for each figure of the report."""
+        from orientreg import plotting
+
+        sr, trials = self.residuals, self.residuals.trials
+        counts = trials[self.task].value_counts(sort=True)
+        task0 = counts.index[0]
+        sel = (trials[self.task] == task0).to_numpy()
+        yield "fig5_residuals_task.png", plotting.plot_residuals(
+            sr.tangent[sel], title=f"Slerp residuals of the {int(sel.sum())} trials of "
+                                   f"{self.task} {task0}")
+        subj0 = trials[self.subject].value_counts(sort=True).index[0]
+        ssel = (trials[self.subject] == subj0).to_numpy().copy()
+        if "pod" in trials.columns:
+            pod0 = trials.loc[ssel, "pod"].value_counts(sort=True).index[0]
+            ssel = ssel & (trials["pod"] == pod0).to_numpy()
+            what = f"{self.subject} {subj0}, pod {pod0}"
+        else:
+            what = f"{self.subject} {subj0}"
+        yield "fig6_residuals_subject.png", plotting.plot_residuals(
+            sr.tangent[ssel], title=f"Slerp residuals of the {int(ssel.sum())} trials of {what}")
+        if sr.alpha is not None:
+            k = min(len(sr), 60)
+            idx = np.linspace(0, len(sr) - 1, k).astype(int)
+            beta = None
+            if {"beta_a", "beta_b"} <= set(trials.columns):
+                beta = (trials["beta_a"].to_numpy(float)[idx], trials["beta_b"].to_numpy(float)[idx])
+            yield "speed_profiles.png", plotting.plot_speed_profiles(
+                sr.alpha[idx], t=sr.t, beta=beta, title=f"Speed profiles of {k} of {len(sr)} trials")
+        by = "block" if "block" in trials.columns else self.task
+        yield f"control_points_by_{by}.png", plotting.plot_control_points(sr, by=by, degree=2)
+        fig = self._prediction_figure(sel, task0)
+        if fig is not None:
+            yield "prediction_null_d2.png", fig
+
+    def _prediction_figure(self, sel, task0):
+        from orientreg import plotting
+        from orientreg import quaternion as oq
+
+        ts = self.trajectories
+        off = np.asarray(ts.offsets)
+        idx = np.flatnonzero(sel)
+        q = np.asarray(ts.quat)
+        obs = [oq.make_continuous(q[off[k]:off[k + 1]]) for k in idx]
+        start = _mean_quat(np.stack([o[0] for o in obs]))
+        end = _mean_quat(np.stack([o[-1] for o in obs]))
+        exog = self.residuals.trials.iloc[idx[:1]]
+        mean = self.null.predict_trajectory(exog, start, end, n_frames=50)[0]
+        sims = self.null.simulate(exog, start, end, n_sims=200, seed=0, n_frames=50)[:, 0]
+        return plotting.plot_prediction(
+            mean, sims, observed=obs,
+            title=f"Null model (d = 2) for the endpoints of {self.task} {task0}: prediction, "
+                  f"200 simulations, {len(obs)} observed trials")
+
+
+def _mean_quat(q):
+    """Chordal mean of sign-aligned unit quaternions (n, 4)."""
+    q = np.where((q @ q[0])[:, None] < 0, -q, q)
+    m = q.sum(axis=0)
+    return m / np.linalg.norm(m)
+
+
+_FIXED_ROWS = ("Within Subject", "Between Subject", "Slerp - Empirical", "Slerp - Average",
+               "Approximation")
+
+
+# -- format back ends ---------------------------------------------------------
+def _render_text(blocks):
+    out = []
+    for kind, x in blocks:
+        if kind == "h1":
+            out += [x, "=" * len(x), ""]
+        elif kind == "h2":
+            out += ["", x, "-" * len(x), ""]
+        elif kind == "p":
+            out += [_wrap(x), ""]
+        elif kind == "table":
+            out += [x.render("text"), ""]
+        elif kind == "summary":
+            out += [x.as_text(), ""]
+    return "\n".join(out).rstrip() + "\n"
+
+
+def _wrap(text, width=88):
+    import textwrap
+
+    return "\n".join(textwrap.wrap(text, width=width, break_on_hyphens=False))
+
+
+def _render_markdown(blocks):
+    out = []
+    for kind, x in blocks:
+        if kind == "h1":
+            out += [f"# {x}", ""]
+        elif kind == "h2":
+            out += [f"## {x}", ""]
+        elif kind == "p":
+            out += [x, ""]
+        elif kind == "table":
+            out += [x.render("markdown"), ""]
+        elif kind == "summary":
+            out += ["```text", x.as_text(), "```", ""]
+    return "\n".join(out).rstrip() + "\n"
+
+
+def _render_latex(blocks):
+    out = ["% orientreg report: paste into a LaTeX document.",
+           "% Tables use \\toprule/\\midrule/\\bottomrule: \\usepackage{booktabs}.", ""]
+    for kind, x in blocks:
+        if kind == "h1":
+            out += [f"\\section*{{{_latex_escape(x)}}}", ""]
+        elif kind == "h2":
+            out += [f"\\subsection*{{{_latex_escape(x)}}}", ""]
+        elif kind == "p":
+            out += [_latex_escape(x), ""]
+        elif kind == "table":
+            out += [x.render("latex"), ""]
+        elif kind == "summary":
+            out += [x.as_latex(), ""]
+    return "\n".join(out).rstrip() + "\n"
+
+
+def _render_html(blocks):
+    out = ["<!DOCTYPE html>", "<html>", "<head>", '<meta charset="utf-8">',
+           "<title>orientreg report</title>",
+           "<style>body{font-family:sans-serif;max-width:60em;margin:2em auto;}"
+           "table{border-collapse:collapse;margin:1em 0;}"
+           "td,th{padding:0.2em 0.6em;text-align:right;}"
+           "caption{font-weight:bold;text-align:left;}</style>",
+           "</head>", "<body>"]
+    for kind, x in blocks:
+        if kind == "h1":
+            out.append(f"<h1>{html.escape(x)}</h1>")
+        elif kind == "h2":
+            out.append(f"<h2>{html.escape(x)}</h2>")
+        elif kind == "p":
+            out.append(f"<p>{html.escape(x)}</p>")
+        elif kind == "table":
+            out.append(x.render("html"))
+        elif kind == "summary":
+            out.append(x.as_html())
+    out += ["</body>", "</html>"]
+    return "\n".join(out) + "\n"
+
+
+_RENDER = {"text": _render_text, "markdown": _render_markdown, "latex": _render_latex,
+           "html": _render_html}
