@@ -1,0 +1,203 @@
+"""Tests of the ``orientreg`` command line and the report it prints."""
+
+import re
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy import stats
+from scipy.spatial.transform import Rotation, Slerp
+
+from orientreg import __version__
+from orientreg.cli import main
+
+needs_pipeline = pytest.mark.skipif(
+    any(__import__("importlib").util.find_spec(f"orientreg.{m}") is None
+        for m in ("trajectory", "model", "diagnostics")),
+    reason="the report needs orientreg.trajectory, model and diagnostics",
+)
+
+
+def _tiny_frame(seed=0, names=("trial", "time", "qx", "qy", "qz", "qw", "subject", "task")):
+    """8 trials (2 subjects x 2 tasks x push/pull) of 15-25 frames, built with scipy."""
+    rng = np.random.default_rng(seed)
+    rows = []
+    trial = 0
+    tilt = np.array([0.05, -0.4, 0.02])
+    for s in ("s1", "s2"):
+        for task, end in (("t1", [0.3, 0.8, -0.2]), ("t2", [-0.5, 0.4, 0.6])):
+            for action in ("push", "pull"):
+                n = int(rng.integers(15, 26))
+                u = np.linspace(0.0, 1.0, n)
+                alpha = stats.beta.cdf(u, 2.0 + rng.uniform(-0.3, 0.3), 2.2)
+                ends = Rotation.from_rotvec([[0.1, 0.0, 0.0], end])
+                path = Slerp([0.0, 1.0], ends)(alpha)
+                c = tilt + 0.05 * rng.standard_normal(3)
+                res = Rotation.from_rotvec(4 * u[:, None] * (1 - u[:, None]) * c / 2)
+                q = (path * res).as_quat()
+                for i in range(n):
+                    rows.append((trial, i / 25.0, *q[i], s, task, action))
+                trial += 1
+    cols = list(names) + ["action"]
+    return pd.DataFrame(rows, columns=cols)
+
+
+@pytest.fixture
+def tiny_csv(tmp_path):
+    path = tmp_path / "reaches.csv"
+    _tiny_frame().to_csv(path, index=False)
+    return path
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    assert capsys.readouterr().out.strip() == f"orientreg {__version__}"
+
+
+def test_help_lists_report_and_its_options(capsys):
+    assert main([]) == 0
+    assert "report" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as exc:
+        main(["report", "--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    for opt in ("--data", "--trial", "--time", "--quat", "--subject", "--task", "--degrees",
+                "--n-points", "--format", "--out", "--figures", "--cv"):
+        assert opt in out
+
+
+def test_console_script_entry_runs_as_module():
+    out = subprocess.run([sys.executable, "-c", "import sys; from orientreg.cli import main; "
+                          "sys.exit(main(['--version']))"], capture_output=True, text=True)
+    assert out.returncode == 0 and __version__ in out.stdout
+
+
+def _one_line_error(capsys, argv):
+    code = main(argv)
+    err = capsys.readouterr().err
+    lines = [x for x in err.splitlines() if not x.startswith("orientreg: ")]  # progress lines
+    assert code == 2
+    assert len(lines) == 1, err
+    assert lines[0].startswith("orientreg report: error: ")
+    assert "Traceback" not in err
+    return lines[0]
+
+
+def test_missing_file_exit_2(capsys, tmp_path):
+    msg = _one_line_error(capsys, ["report", "--data", str(tmp_path / "nope.csv")])
+    assert "no such file" in msg and "nope.csv" in msg
+
+
+def test_empty_and_garbage_files_exit_2(capsys, tmp_path):
+    empty = tmp_path / "empty.csv"
+    empty.write_text("")
+    assert "empty" in _one_line_error(capsys, ["report", "--data", str(empty)])
+    binary = tmp_path / "bin.csv"
+    binary.write_bytes(b"\xff\xfe\x00\x81\x82" * 50)
+    _one_line_error(capsys, ["report", "--data", str(binary)])
+    _one_line_error(capsys, ["report", "--data", str(tmp_path)])  # a directory
+
+
+def test_bad_column_exit_2_names_it(capsys, tiny_csv):
+    msg = _one_line_error(capsys, ["report", "--data", str(tiny_csv), "--subject", "person"])
+    assert "'person'" in msg and "--subject" in msg
+    msg = _one_line_error(capsys, ["report", "--data", str(tiny_csv),
+                                   "--quat", "a", "qy", "qz", "qw"])
+    assert "'a'" in msg
+
+
+@needs_pipeline
+def test_bad_values_exit_2(capsys, tmp_path):
+    frame = _tiny_frame()
+    frame.loc[5, "qx"] = np.nan
+    path = tmp_path / "nan.csv"
+    frame.to_csv(path, index=False)
+    msg = _one_line_error(capsys, ["report", "--data", str(path), "--quiet"])
+    assert "0" in msg  # names the trial (trial 0 holds row 5)
+    # a subject column that varies within a trial is not a trial-level factor
+    frame = _tiny_frame()
+    frame.loc[3, "subject"] = "s9"
+    frame.to_csv(path, index=False)
+    msg = _one_line_error(capsys, ["report", "--data", str(path), "--quiet"])
+    assert "subject" in msg
+
+
+@needs_pipeline
+def test_report_on_tiny_csv(capsys, tiny_csv):
+    from orientreg.bezier import fit_bezier
+    from orientreg.report import read_trajectories, run_report
+
+    assert main(["report", "--data", str(tiny_csv), "--degrees", "2", "3", "--n-points", "20",
+                 "--cv", "task"]) == 0
+    cap = capsys.readouterr()
+    out = cap.out
+    assert "orientreg: " in cap.err  # progress on stderr
+    for row in ("Within Subject", "Between Subject", "Slerp - Empirical", "Slerp - Average",
+                "Approximation", "Null", "Null Average", "Subject Predictor", "Task Predictor"):
+        assert row in out
+    assert "d = 3 CV" in out and "d = 4" not in out
+    assert "leave one task out" in out
+    assert "C(subject)" in out and "C(task)" in out and "Wilks' lambda" in out
+    assert "BezierRegression" in out
+    # the tilt: half the mean degree-2 control point, computed here from bezier alone
+    rep = run_report(read_trajectories(tiny_csv), degrees=(2,), n_points=20, cv=())
+    P1 = fit_bezier(rep.residuals.tangent, 2, rep.residuals.t).mean(axis=0)[0]
+    assert rep.tilt_angle == pytest.approx(np.linalg.norm(P1) / 2, abs=1e-12)
+    assert f"{np.linalg.norm(P1) / 2:.3f} rad" in " ".join(out.split())
+    np.testing.assert_allclose(rep.tilt_axis, P1 / np.linalg.norm(P1), atol=1e-12)
+
+
+@needs_pipeline
+def test_report_custom_columns_and_formats(capsys, tmp_path):
+    names = ("id", "secs", "a", "b", "c", "w", "person", "job")
+    path = tmp_path / "custom.csv"
+    _tiny_frame(names=names).to_csv(path, index=False)
+    base = ["report", "--data", str(path), "--trial", "id", "--time", "secs",
+            "--quat", "a", "b", "c", "w", "--subject", "person", "--task", "job",
+            "--degrees", "2", "--n-points", "15", "--quiet"]
+    assert main(base + ["--format", "latex", "--out", str(tmp_path / "r.tex")]) == 0
+    tex = (tmp_path / "r.tex").read_text()
+    assert capsys.readouterr().out == ""
+    assert "\\begin{tabular}" in tex and "\\toprule" in tex
+    for env in ("table", "tabular", "center"):
+        assert tex.count(f"\\begin{{{env}}}") == tex.count(f"\\end{{{env}}}") > 0
+    # paragraphs and captions are escaped: no bare _ & % outside the statsmodels tables
+    prose = [ln for ln in tex.splitlines() if not ln.startswith(("%", "\\", " ")) and "&" not in ln]
+    assert all(not re.search(r"(?<!\\)[_%#]", ln) for ln in prose)
+    assert main(base + ["--format", "markdown"]) == 0
+    md = capsys.readouterr().out
+    assert "| Model | Error | d = 2 |" in md and "\n|---|" in md
+    assert main(base + ["--format", "html"]) == 0
+    page = capsys.readouterr().out
+    assert page.startswith("<!DOCTYPE html>") and page.count("<table") >= 3
+
+
+@needs_pipeline
+def test_report_figures(tmp_path, tiny_csv):
+    pytest.importorskip("matplotlib")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    out = tmp_path / "figs"
+    assert main(["report", "--data", str(tiny_csv), "--degrees", "2", "--n-points", "15",
+                 "--quiet", "--cv", "none", "--figures", str(out), "--out",
+                 str(tmp_path / "r.txt")]) == 0
+    names = sorted(p.name for p in out.iterdir())
+    assert "fig5_residuals_task.png" in names and "prediction_null_d2.png" in names
+    assert all((out / n).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for n in names)
+
+
+@needs_pipeline
+def test_default_report_on_the_synthetic_study(capsys):
+    pytest.importorskip("orientreg.datasets.grasp")
+    assert main(["report", "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "synthetic grasp study" in out
+    assert "1088 trials" in out and "414 replicate cells" in out
+    assert "leave one subject out" in out
+    m = re.search(r"a tilt of\s+([0-9.]+)\s+rad", out)
+    assert m and 0.0 < float(m.group(1)) < 1.0
