@@ -6,9 +6,10 @@ Build (warnings are errors)::
 
 The pages document the checkout they sit in (``..`` goes first on
 ``sys.path``).  Figures of the reproduction page are drawn at build time by
-matplotlib's ``plot`` directive from :mod:`docs/figures.py <figures>`, and its
-tables are computed at build time by :func:`figures.write_tables`, so both
-always show what the current code gives on the embedded synthetic study.
+matplotlib's ``plot`` directive from ``docs/figures.py``, and its tables are
+written at build time by ``figures.write_tables`` into ``docs/_generated/``
+(not under version control), so both always show what the current code gives
+on the embedded synthetic study.
 """
 
 import logging
@@ -39,7 +40,7 @@ extensions = [
 ]
 
 templates_path = ["_templates"]
-exclude_patterns = ["_build", "Thumbs.db", ".DS_Store"]
+exclude_patterns = ["_build", "_generated", "Thumbs.db", ".DS_Store"]
 
 
 class _EmptyGlobFilter(logging.Filter):
@@ -86,7 +87,7 @@ def _tables(app):
     """Write the computed tables the reproduction page includes."""
     import figures
 
-    figures.write_tables(os.path.join(HERE, "generated"))
+    figures.write_tables(os.path.join(HERE, "_generated"))
 
 
 def setup(app):

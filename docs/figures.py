@@ -1,20 +1,217 @@
-"""Figures and tables of the documentation's reproduction page.
+"""Figures and tables of the documentation, computed from the current code.
 
-Used at documentation build time (``conf.py`` calls :func:`write_tables`; the
-``plot`` directives of ``reproduction.rst`` call the ``fig_*`` functions), and
-runnable as a script that writes the PNGs and tables to a folder::
+The reproduction and datasets pages show what the package gives *now* on the
+embedded synthetic grasp study, so nothing is pasted by hand:
+
+- ``conf.py`` calls :func:`write_tables` when the build starts; it writes
+  reStructuredText fragments (``docs/_generated/*.inc``, not under version
+  control) that the pages ``.. include::``;
+- the pages' ``.. plot::`` directives (matplotlib's plot directive) call the
+  ``fig_*`` functions, so the PNGs are drawn at build time too.
+
+The analysis runs once per build (about 2 s; :func:`report` caches it).  As a
+script, it writes the tables and the figures to a folder, to look at them
+without building the docs::
 
     python docs/figures.py OUTDIR
 """
 
+import functools
 import os
 import sys
 
+import numpy as np
+
+#: The paper's Table 1 (HuMoSim data: 1088 reaches, 20 subjects, 35 tasks).
+PAPER_TABLE1 = {
+    "Within Subject": {"Error": 0.125},
+    "Between Subject": {"Error": 0.265},
+    "Slerp - Empirical": {"Error": 0.397},
+    "Slerp - Average": {"Error": 0.448},
+    "Approximation": {"d = 2": 0.126, "d = 3": 0.083, "d = 4": 0.049},
+    "Null": {"d = 2": 0.296, "d = 3": 0.371, "d = 4": 0.294},
+    "Null Average": {"Error": 0.288},
+    "Subject Predictor": {"d = 2": 0.281, "d = 3": 0.375, "d = 4": 0.298},
+    "Task Predictor": {"d = 2": 0.251, "d = 3": 0.377, "d = 4": 0.278},
+}
+COLUMNS = ("Error", "d = 2", "d = 3", "d = 4")
+
+
+@functools.lru_cache(maxsize=1)
+def report():
+    """The report of the synthetic study, cross-validated by subject and by task."""
+    from orientreg.report import run_report
+
+    return run_report(cv=("subject", "task"))
+
+
+# ---------------------------------------------------------------------- figures
+def fig_residuals_task():
+    """The paper's Fig. 5 on the synthetic study."""
+    return report().figure_residuals_task()
+
+
+def fig_residuals_subject():
+    """The paper's Fig. 6 on the synthetic study."""
+    return report().figure_residuals_subject()
+
+
+def fig_speed_profiles():
+    return report().figure_speed_profiles()
+
+
+def fig_control_points():
+    return report().figure_control_points()
+
+
+def fig_prediction():
+    return report().figure_prediction()
+
+
+# ----------------------------------------------------------------------- tables
+def _list_table(header, rows, widths=None):
+    """A reStructuredText list-table."""
+    out = [".. list-table::", "   :header-rows: 1"]
+    if widths:
+        out.append(f"   :widths: {' '.join(map(str, widths))}")
+    out.append("")
+    for row in [header] + rows:
+        out.append(f"   * - {row[0]}")
+        out.extend(f"     - {x}" for x in row[1:])
+    return "\n".join(out) + "\n"
+
+
+def _cell(x):
+    return "" if x is None or not np.isfinite(x) else f"{x:.3f}"
+
+
+def table1_rst(rep):
+    """Table 1: the synthetic study beside the paper, in sample."""
+    frame = rep.table.frame
+    rows = []
+    for name in frame.index:
+        paper = PAPER_TABLE1.get(name, {})
+        row = [name]
+        for col in COLUMNS:
+            ours = frame.loc[name, col] if col in frame.columns else np.nan
+            p = paper.get(col)
+            if np.isfinite(ours) or p is not None:
+                row.append(f"{_cell(ours)} ({p:.3f})" if p is not None else _cell(ours))
+            else:
+                row.append("")
+        rows.append(row)
+    return _list_table(["Model"] + list(COLUMNS), rows, widths=(24, 19, 19, 19, 19))
+
+
+def cv_rst(rep):
+    """Cross-validated figures of the model rows beside the in-sample ones."""
+    frame = rep.table.frame
+    rows = []
+    model_rows = [r for r in ("Null", "Null Average", "Subject Predictor", "Task Predictor")
+                  if r in frame.index]
+    header = ["Model", "in sample"] + [f"{lab}" for lab in ("leave one subject out",
+                                                            "leave one task out")]
+    for name in model_rows:
+        for col in COLUMNS:
+            v = frame.loc[name, col]
+            if not np.isfinite(v):
+                continue
+            cvs = []
+            for c in ("subject", "task"):
+                w = rep.cv_tables[c].cv_frame.loc[name, col]
+                cvs.append(_cell(w) if np.isfinite(w) else "n/a")
+            label = name if col == "Error" else f"{name} ({col})"
+            rows.append([label, _cell(v)] + cvs)
+    return _list_table(header, rows, widths=(34, 22, 22, 22))
+
+
+def counts_rst(rep):
+    c = rep.table.counts
+    return ", ".join(f"{v} {k}" for k, v in c.items())
+
+
+def manova_rst(rep):
+    out = []
+    for term, df in rep.manova.items():
+        rows = [[stat, f"{r['Value']:.4f}", f"{r['Num DF']:.0f}", f"{r['Den DF']:.1f}",
+                 f"{r['F Value']:.2f}", f"{r['Pr > F']:.3g}"] for stat, r in df.iterrows()]
+        out.append(f"**{term}**\n")
+        out.append(_list_table(["Statistic", "Value", "Num DF", "Den DF", "F", "Pr > F"], rows))
+    return "\n".join(out)
+
+
+def null_rst(rep):
+    P1 = ", ".join(f"{x:+.3f}" for x in rep.P1)
+    axis = ", ".join(f"{x:+.3f}" for x in rep.tilt_axis)
+    text = [
+        f"The null model's control point is :math:`P_1 = ({P1})` rad, so at mid-time "
+        f"the predicted trajectory is the slerp turned by :math:`\\exp(P_1/2)`: a tilt "
+        f"of **{rep.tilt_angle:.3f} rad ({np.degrees(rep.tilt_angle):.1f} degrees)** "
+        f"about the axis :math:`({axis})` of the arm frame.",
+        "",
+        "::",
+        "",
+    ]
+    text += ["    " + line for line in rep.null.summary().as_text().splitlines()]
+    return "\n".join(text) + "\n"
+
+
+def dataset_rst():
+    from orientreg.datasets import grasp
+
+    data = grasp.load()
+    parts = [str(getattr(data, "DESCRLONG", "")).strip(), "", str(getattr(data, "NOTE", "")).strip(),
+             "", f"*Source.* {str(getattr(data, 'SOURCE', '')).strip()}", "",
+             f"*Licence.* {str(getattr(data, 'COPYRIGHT', '')).strip()}"]
+    trials = data.trials
+    if {"pod", "block", "thumb"} <= set(trials.columns):
+        tab = (trials.groupby(["pod", "block"], sort=False)["thumb"]
+               .apply(lambda s: ", ".join(sorted(s.unique()))))
+        rows = [[pod, block, thumbs, str(int(((trials.pod == pod) & (trials.block == block)).sum()))]
+                for (pod, block), thumbs in tab.items()]
+        parts += ["", "The tasks performed (pod, block, thumb sides) and their trials:", "",
+                  _list_table(["Pod", "Block", "Thumb sides", "Trials"], rows)]
+    return "\n".join(parts) + "\n"
+
 
 def write_tables(outdir):
-    """Write the computed tables (reStructuredText) included by the pages."""
+    """Write the fragments the pages include into ``outdir``; returns their paths."""
     os.makedirs(outdir, exist_ok=True)
+    rep = report()
+    pieces = {
+        "table1.inc": table1_rst(rep),
+        "cv.inc": cv_rst(rep),
+        "counts.inc": counts_rst(rep) + "\n",
+        "manova.inc": manova_rst(rep),
+        "null.inc": null_rst(rep),
+        "dataset.inc": dataset_rst(),
+    }
+    paths = []
+    for name, text in pieces.items():
+        path = os.path.join(outdir, name)
+        with open(path, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        paths.append(path)
+    return paths
+
+
+def main(outdir):  # pragma: no cover - a convenience for authors
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    for path in write_tables(outdir):
+        print(path)
+    for name in ("fig_residuals_task", "fig_residuals_subject", "fig_speed_profiles",
+                 "fig_control_points", "fig_prediction"):
+        fig = globals()[name]()
+        path = os.path.join(outdir, name[4:] + ".png")
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        print(path)
 
 
 if __name__ == "__main__":  # pragma: no cover
-    write_tables(sys.argv[1] if len(sys.argv) > 1 else "figures")
+    sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    main(sys.argv[1] if len(sys.argv) > 1 else "figures")

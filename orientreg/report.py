@@ -30,7 +30,7 @@ import time as _time
 import numpy as np
 import pandas as pd
 
-__all__ = ["Report", "run_report", "read_trajectories", "FORMATS"]
+__all__ = ["Report", "run_report", "read_trajectories", "tilt", "FORMATS"]
 
 FORMATS = ("text", "markdown", "latex", "html")
 QUAT = ("qx", "qy", "qz", "qw")
@@ -455,14 +455,14 @@ class Report:
         -------
         list of str
             The files written: residual curves of the most-repeated task
-            (the paper's Fig. 5) and of one subject's trials (Fig. 6), speed
-            profiles with their Beta fits, degree-2 control points by task, and
-            the preferred model's prediction for that task with its simulation
-            bands.
+            (the paper's Fig. 5) and of one subject's trials to one pod
+            (Fig. 6), speed profiles with their Beta fits, degree-2 control
+            points by block, and the preferred model's prediction for that
+            task with its simulation bands (see :attr:`FIGURES`).
         """
         from orientreg import plotting
 
-        plt = plotting._pyplot()
+        plt = plotting._pyplot()  # the ImportError naming the plot extra, before any work
         os.makedirs(outdir, exist_ok=True)
         written = []
 
@@ -476,45 +476,91 @@ class Report:
             save(fig, name)
         return written
 
+    #: The report's figures: file stem and the method drawing it.
+    FIGURES = (
+        ("fig5_residuals_task", "figure_residuals_task"),
+        ("fig6_residuals_subject", "figure_residuals_subject"),
+        ("speed_profiles", "figure_speed_profiles"),
+        ("control_points", "figure_control_points"),
+        ("prediction_null_d2", "figure_prediction"),
+    )
+
     def figure_set(self):
         """Yield ``(file name, Figure)`` for each figure of the report."""
+        for stem, method in self.FIGURES:
+            fig = getattr(self, method)()
+            if fig is not None:
+                yield f"{stem}.png", fig
+
+    def _task_mask(self):
+        trials = self.residuals.trials
+        task0 = trials[self.task].value_counts(sort=True).index[0]
+        return (trials[self.task] == task0).to_numpy(), task0
+
+    def figure_residuals_task(self):
+        """Residual curves of every trial of the most-repeated task (the paper's Fig. 5)."""
+        from orientreg import plotting
+
+        sel, task0 = self._task_mask()
+        return plotting.plot_residuals(
+            self.residuals.tangent[sel],
+            title=f"Slerp residuals of the {int(sel.sum())} trials of {self.task} {task0}")
+
+    def figure_residuals_subject(self):
+        """Residual curves of one subject's trials to one pod (the paper's Fig. 6).
+
+        The subject with most trials; with a ``pod`` column, its most-visited
+        pod, else all its trials.
+        """
+        from orientreg import plotting
+
+        trials = self.residuals.trials
+        subj0 = trials[self.subject].value_counts(sort=True).index[0]
+        sel = (trials[self.subject] == subj0).to_numpy().copy()
+        what = f"{self.subject} {subj0}"
+        if "pod" in trials.columns:
+            pod0 = trials.loc[sel, "pod"].value_counts(sort=True).index[0]
+            sel = sel & (trials["pod"] == pod0).to_numpy()
+            what += f", pod {pod0}"
+        return plotting.plot_residuals(
+            self.residuals.tangent[sel],
+            title=f"Slerp residuals of the {int(sel.sum())} trials of {what}")
+
+    def figure_speed_profiles(self, n=60):
+        """Speed profiles of ``n`` trials spread over the data, with their Beta fits."""
         from orientreg import plotting
 
         sr, trials = self.residuals, self.residuals.trials
-        counts = trials[self.task].value_counts(sort=True)
-        task0 = counts.index[0]
-        sel = (trials[self.task] == task0).to_numpy()
-        yield "fig5_residuals_task.png", plotting.plot_residuals(
-            sr.tangent[sel], title=f"Slerp residuals of the {int(sel.sum())} trials of "
-                                   f"{self.task} {task0}")
-        subj0 = trials[self.subject].value_counts(sort=True).index[0]
-        ssel = (trials[self.subject] == subj0).to_numpy().copy()
-        if "pod" in trials.columns:
-            pod0 = trials.loc[ssel, "pod"].value_counts(sort=True).index[0]
-            ssel = ssel & (trials["pod"] == pod0).to_numpy()
-            what = f"{self.subject} {subj0}, pod {pod0}"
-        else:
-            what = f"{self.subject} {subj0}"
-        yield "fig6_residuals_subject.png", plotting.plot_residuals(
-            sr.tangent[ssel], title=f"Slerp residuals of the {int(ssel.sum())} trials of {what}")
-        if sr.alpha is not None:
-            k = min(len(sr), 60)
-            idx = np.linspace(0, len(sr) - 1, k).astype(int)
-            beta = None
-            if {"beta_a", "beta_b"} <= set(trials.columns):
-                beta = (trials["beta_a"].to_numpy(float)[idx], trials["beta_b"].to_numpy(float)[idx])
-            yield "speed_profiles.png", plotting.plot_speed_profiles(
-                sr.alpha[idx], t=sr.t, beta=beta, title=f"Speed profiles of {k} of {len(sr)} trials")
-        by = "block" if "block" in trials.columns else self.task
-        yield f"control_points_by_{by}.png", plotting.plot_control_points(sr, by=by, degree=2)
-        fig = self._prediction_figure(sel, task0)
-        if fig is not None:
-            yield "prediction_null_d2.png", fig
+        if sr.alpha is None:
+            return None
+        k = min(len(sr), n)
+        idx = np.unique(np.linspace(0, len(sr) - 1, k).astype(int))
+        beta = None
+        if {"beta_a", "beta_b"} <= set(trials.columns):
+            beta = (trials["beta_a"].to_numpy(float)[idx], trials["beta_b"].to_numpy(float)[idx])
+        return plotting.plot_speed_profiles(
+            sr.alpha[idx], t=sr.t, beta=beta,
+            title=f"Speed profiles of {len(idx)} of {len(sr)} trials")
 
-    def _prediction_figure(self, sel, task0):
+    def figure_control_points(self, by=None):
+        """Degree-2 control points by ``by`` (default ``block`` if present, else the task)."""
+        from orientreg import plotting
+
+        trials = self.residuals.trials
+        by = by or ("block" if "block" in trials.columns else self.task)
+        return plotting.plot_control_points(self.residuals, by=by, degree=2)
+
+    def figure_prediction(self, n_sims=200, seed=0):
+        """The null model's prediction for the endpoints of the most-repeated task.
+
+        Start and end are the mean start and end orientations of that task's
+        trials; the bands come from ``n_sims`` simulations, and the task's
+        observed trials are drawn for comparison.
+        """
         from orientreg import plotting
         from orientreg import quaternion as oq
 
+        sel, task0 = self._task_mask()
         ts = self.trajectories
         off = np.asarray(ts.offsets)
         idx = np.flatnonzero(sel)
@@ -524,11 +570,11 @@ class Report:
         end = _mean_quat(np.stack([o[-1] for o in obs]))
         exog = self.residuals.trials.iloc[idx[:1]]
         mean = self.null.predict_trajectory(exog, start, end, n_frames=50)[0]
-        sims = self.null.simulate(exog, start, end, n_sims=200, seed=0, n_frames=50)[:, 0]
+        sims = self.null.simulate(exog, start, end, n_sims=n_sims, seed=seed, n_frames=50)[:, 0]
         return plotting.plot_prediction(
             mean, sims, observed=obs,
-            title=f"Null model (d = 2) for the endpoints of {self.task} {task0}: prediction, "
-                  f"200 simulations, {len(obs)} observed trials")
+            title=f"Null model (d = 2), endpoints of {self.task} {task0}: prediction, "
+                  f"{n_sims} simulations, {len(obs)} observed trials")
 
 
 def _mean_quat(q):

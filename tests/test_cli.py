@@ -187,7 +187,8 @@ def test_report_figures(tmp_path, tiny_csv):
                  "--quiet", "--cv", "none", "--figures", str(out), "--out",
                  str(tmp_path / "r.txt")]) == 0
     names = sorted(p.name for p in out.iterdir())
-    assert "fig5_residuals_task.png" in names and "prediction_null_d2.png" in names
+    assert names == sorted(["fig5_residuals_task.png", "fig6_residuals_subject.png",
+                            "speed_profiles.png", "control_points.png", "prediction_null_d2.png"])
     assert all((out / n).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for n in names)
 
 

@@ -1,0 +1,82 @@
+"""The documentation: its code examples run, and Sphinx builds it without warnings."""
+
+import doctest
+import importlib
+import importlib.util
+import os
+import pathlib
+import subprocess
+import sys
+
+import pytest
+
+DOCS = pathlib.Path(__file__).resolve().parent.parent / "docs"
+FLAGS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
+
+
+def _have(*modules):
+    return all(importlib.util.find_spec(m) is not None for m in modules)
+
+
+def _run_doctests(name):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    try:
+        result = doctest.testfile(str(DOCS / name), module_relative=False, optionflags=FLAGS,
+                                  verbose=False, report=True)
+    finally:
+        plt.close("all")
+    assert result.attempted > 0
+    assert result.failed == 0, f"{result.failed} of {result.attempted} examples of {name} failed"
+
+
+def test_method_page_examples():
+    _run_doctests("method.rst")
+
+
+@pytest.mark.skipif(
+    not _have("orientreg.trajectory", "orientreg.model", "orientreg.diagnostics",
+              "orientreg.datasets.grasp", "matplotlib"),
+    reason="the walk-through needs the pipeline, the regression, the diagnostics and the data",
+)
+def test_getting_started_examples():
+    _run_doctests("getting_started.rst")
+
+
+@pytest.mark.skipif(not _have("sphinx", "numpydoc", "matplotlib"), reason="needs the docs extra")
+@pytest.mark.skipif(os.environ.get("ORIENTREG_SKIP_DOCS_BUILD") == "1",
+                    reason="ORIENTREG_SKIP_DOCS_BUILD=1")
+def test_sphinx_build_has_no_warnings(tmp_path):
+    out = subprocess.run(
+        [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html",
+         "-d", str(tmp_path / "doctrees"), str(DOCS), str(tmp_path / "html")],
+        capture_output=True, text=True, timeout=600,
+    )
+    assert out.returncode == 0, out.stderr[-4000:]
+    assert (tmp_path / "html" / "index.html").exists()
+
+
+API_MODULES = ("quaternion", "frames", "speed", "residuals", "trajectory", "bezier", "model",
+               "results", "spherical", "diagnostics", "timing", "predictor", "io", "cycles",
+               "datasets.grasp", "plotting", "report", "cli")
+
+
+def test_api_page_lists_every_public_function_and_class():
+    import inspect
+
+    text = (DOCS / "api.rst").read_text()
+    missing = []
+    for mod in API_MODULES:
+        if not _have(f"orientreg.{mod}"):
+            continue
+        module = importlib.import_module(f"orientreg.{mod}")
+        for name in getattr(module, "__all__", ()):
+            obj = getattr(module, name)
+            if not (inspect.isfunction(obj) or inspect.isclass(obj)):
+                continue  # constants are described in their module's docs
+            if f"{mod}.{name}" not in text and name != "qdot":
+                missing.append(f"{mod}.{name}")
+    assert not missing, f"docs/api.rst does not list: {missing}"
