@@ -5,9 +5,34 @@ Statistical Modelling 9(1), 51-68: orientations as unit quaternions, the
 deviation of each trial from the slerp between its endpoints (the *slerp
 residual*) in the tangent space, low-degree Bezier curves fitted to it, and a
 multivariate regression of the control points on subject and task factors.
+
+Examples
+--------
+>>> import orientreg as orr
+>>> orr.quaternion.angle(orr.quaternion.expmap([0.0, 0.0, 0.5]))
+0.5
 """
 
 from orientreg._version import __version__
-from orientreg import quaternion
+from orientreg import quaternion, speed, residuals, trajectory, bezier, spherical
+from orientreg.speed import BetaSpeedProfile
+from orientreg.residuals import SlerpResiduals
+from orientreg.trajectory import TrajectorySet
+from orientreg.bezier import BezierCurves
+from orientreg.spherical import SphericalBezierRegression, SphericalBezierRegressionResults
 
-__all__ = ["__version__", "quaternion"]
+__all__ = [
+    "__version__",
+    "quaternion",
+    "speed",
+    "residuals",
+    "trajectory",
+    "bezier",
+    "spherical",
+    "BetaSpeedProfile",
+    "SlerpResiduals",
+    "TrajectorySet",
+    "BezierCurves",
+    "SphericalBezierRegression",
+    "SphericalBezierRegressionResults",
+]
