@@ -9,7 +9,7 @@ multivariate regression of the control points on subject and task factors.
 Examples
 --------
 >>> import orientreg as orr
->>> orr.quaternion.angle(orr.quaternion.expmap([0.0, 0.0, 0.5]))
+>>> float(orr.quaternion.angle(orr.quaternion.expmap([0.0, 0.0, 0.5])))
 0.5
 """
 
