@@ -1,5 +1,6 @@
 """Tests of the ``orientreg`` command line and the report it prints."""
 
+import importlib.util
 import re
 import subprocess
 import sys
@@ -14,7 +15,7 @@ from orientreg import __version__
 from orientreg.cli import main
 
 needs_pipeline = pytest.mark.skipif(
-    any(__import__("importlib").util.find_spec(f"orientreg.{m}") is None
+    any(importlib.util.find_spec(f"orientreg.{m}") is None
         for m in ("trajectory", "model", "diagnostics")),
     reason="the report needs orientreg.trajectory, model and diagnostics",
 )

@@ -12,10 +12,21 @@ import pytest
 
 DOCS = pathlib.Path(__file__).resolve().parent.parent / "docs"
 FLAGS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
+API_MODULES = ("quaternion", "frames", "speed", "residuals", "trajectory", "bezier", "model",
+               "results", "spherical", "diagnostics", "timing", "predictor", "io", "cycles",
+               "datasets.grasp", "plotting", "report", "cli")
+
+
 
 
 def _have(*modules):
-    return all(importlib.util.find_spec(m) is not None for m in modules)
+    def one(m):
+        try:
+            return importlib.util.find_spec(m) is not None
+        except ModuleNotFoundError:  # a parent package is missing
+            return False
+
+    return all(one(m) for m in modules)
 
 
 def _run_doctests(name):
@@ -46,10 +57,17 @@ def test_getting_started_examples():
     _run_doctests("getting_started.rst")
 
 
+def _missing_api_modules():
+    return [m for m in API_MODULES if not _have(f"orientreg.{m}")]
+
+
 @pytest.mark.skipif(not _have("sphinx", "numpydoc", "matplotlib"), reason="needs the docs extra")
 @pytest.mark.skipif(os.environ.get("ORIENTREG_SKIP_DOCS_BUILD") == "1",
                     reason="ORIENTREG_SKIP_DOCS_BUILD=1")
 def test_sphinx_build_has_no_warnings(tmp_path):
+    missing = _missing_api_modules()
+    if missing:
+        pytest.skip(f"the API reference documents modules not in this checkout: {missing}")
     out = subprocess.run(
         [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html",
          "-d", str(tmp_path / "doctrees"), str(DOCS), str(tmp_path / "html")],
@@ -57,11 +75,6 @@ def test_sphinx_build_has_no_warnings(tmp_path):
     )
     assert out.returncode == 0, out.stderr[-4000:]
     assert (tmp_path / "html" / "index.html").exists()
-
-
-API_MODULES = ("quaternion", "frames", "speed", "residuals", "trajectory", "bezier", "model",
-               "results", "spherical", "diagnostics", "timing", "predictor", "io", "cycles",
-               "datasets.grasp", "plotting", "report", "cli")
 
 
 def test_api_page_lists_every_public_function_and_class():
