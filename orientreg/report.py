@@ -428,7 +428,7 @@ class Report:
         notes = list(dict.fromkeys(
             list(self.table.notes) + [n for t in self.cv_tables.values() for n in t.notes]))
         blocks.append(("p", "Median over curves of the maximum over time of the tangent-space "
-                            "distance (radians of rotation). In-sample figures are the paper's; "
+                            "distance (radians of rotation). In-sample figures are computed as in the paper; "
                             "CV columns predict each held-out trial from the other folds only."))
         for n in notes:
             blocks.append(("p", f"Note: {n}"))
