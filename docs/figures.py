@@ -160,14 +160,16 @@ def dataset_rst():
     from orientreg.datasets import grasp
 
     data = grasp.load()
-    parts = [str(getattr(data, "DESCRLONG", "")).strip(), "", str(getattr(data, "NOTE", "")).strip(),
+    parts = [str(getattr(data, "DESCRLONG", "")).strip(), "",
+             str(getattr(data, "NOTE", "")).strip(),
              "", f"*Source.* {str(getattr(data, 'SOURCE', '')).strip()}", "",
              f"*Licence.* {str(getattr(data, 'COPYRIGHT', '')).strip()}"]
     trials = data.trials
     if {"pod", "block", "thumb"} <= set(trials.columns):
         tab = (trials.groupby(["pod", "block"], sort=False)["thumb"]
                .apply(lambda s: ", ".join(sorted(s.unique()))))
-        rows = [[pod, block, thumbs, str(int(((trials.pod == pod) & (trials.block == block)).sum()))]
+        size = trials.groupby(["pod", "block"], sort=False).size()
+        rows = [[pod, block, thumbs, str(int(size[(pod, block)]))]
                 for (pod, block), thumbs in tab.items()]
         parts += ["", "The tasks performed (pod, block, thumb sides) and their trials:", "",
                   _list_table(["Pod", "Block", "Thumb sides", "Trials"], rows)]

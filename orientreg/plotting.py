@@ -205,7 +205,8 @@ def plot_residuals(residuals, by=None, ax=None, color=None, alpha=0.7, linewidth
     _legend(axes, handles, by if isinstance(by, str) else None)
     if title is None:
         rmax = float(np.max(np.linalg.norm(tangent, axis=-1))) if tangent.size else 0.0
-        title = f"{tangent.shape[0]} slerp residual curves; largest distance from the origin {rmax:.2f} rad"
+        title = (f"{tangent.shape[0]} slerp residual curves; largest distance from the "
+                 f"origin {rmax:.2f} rad")
     fig.suptitle(title)
     return fig
 

@@ -278,7 +278,8 @@ class _Table:
             lines = [f"**{self.title}**", ""] if self.title else []
             lines.append("| " + " | ".join([self.stub_header] + headers) + " |")
             lines.append("|" + "---|" + "---:|" * len(headers))
-            lines.extend("| " + " | ".join(esc(x) for x in [s] + r) + " |" for s, r in zip(stubs, rows))
+            lines.extend("| " + " | ".join(esc(x) for x in [s] + r) + " |"
+                         for s, r in zip(stubs, rows))
             return "\n".join(lines)
         if fmt == "html":
             e = html.escape
@@ -428,7 +429,8 @@ class Report:
         notes = list(dict.fromkeys(
             list(self.table.notes) + [n for t in self.cv_tables.values() for n in t.notes]))
         blocks.append(("p", "Median over curves of the maximum over time of the tangent-space "
-                            "distance (radians of rotation). In-sample figures are computed as in the paper; "
+                            "distance (radians of rotation). In-sample figures are computed "
+                            "as in the paper; "
                             "CV columns predict each held-out trial from the other folds only."))
         for n in notes:
             blocks.append(("p", f"Note: {n}"))

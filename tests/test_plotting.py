@@ -27,7 +27,8 @@ def _curves(n=12, m=50, seed=0):
     rng = np.random.default_rng(seed)
     t = np.linspace(0.0, 1.0, m)
     P = np.array([0.3, -0.5, 0.2]) + 0.1 * rng.standard_normal((n, 3))
-    Z = 4 * t[None, :, None] * (1 - t[None, :, None]) * P[:, None, :] / 2  # degree 2, halfway at 1/2
+    u = t[None, :, None]
+    Z = 4 * u * (1 - u) * P[:, None, :] / 2  # degree 2: halfway to P at t = 1/2
     return Z, P
 
 
@@ -121,8 +122,8 @@ def test_speed_profiles_with_beta_fits():
     assert len(a0.collections) == 2  # observed + Beta fit
     fits = a0.collections[1].get_segments()
     x, y = fits[4][:, 0], fits[4][:, 1]
-    np.testing.assert_allclose(y, stats.beta.cdf(x, sr.trials.beta_a.iloc[4], sr.trials.beta_b.iloc[4]),
-                               atol=1e-12)
+    a, b = sr.trials.beta_a.iloc[4], sr.trials.beta_b.iloc[4]
+    np.testing.assert_allclose(y, stats.beta.cdf(x, a, b), atol=1e-12)
     np.testing.assert_allclose(a0.get_lines()[0].get_ydata(), sr.alpha.mean(0), atol=1e-12)
     assert a1.get_ylabel().startswith("angular speed")
     # explicit profiles, one BetaSpeedProfile for all, and the checks
