@@ -1,0 +1,478 @@
+"""Multivariate regression of Bezier control points on trial covariates.
+
+Step 9 of the pipeline (Faraway & Choe 2009, section 3.4): every slerp
+residual curve is compressed into the interior control points
+``P_1 .. P_{d-1}`` of a Bezier curve fixed at the origin, the points are
+flattened to one response row per trial (columns ``P1_x, P1_y, P1_z, P2_x,
+...``) and regressed on a design built from the trial table,
+
+.. math:: \\hat P_{m} = f(x_1, \\dots, x_p) + \\varepsilon, \\quad m = 1, \\dots, d - 1,
+
+by multivariate least squares.  The fit is statsmodels' ``MultivariateLS``
+(see :mod:`orientreg.compat`), so coefficients, standard errors and the MANOVA
+tests are statsmodels' own.
+"""
+
+import io
+import keyword
+import tokenize
+
+import numpy as np
+import pandas as pd
+import patsy
+
+from orientreg import bezier
+from orientreg.residuals import SlerpResiduals
+
+__all__ = ["BezierRegression", "control_point_names", "basis_matrix"]
+
+_COORDS = ("x", "y", "z")
+_BASES = ("bezier", "bspline")
+
+
+def control_point_names(n_control):
+    """Response column names ``P1_x, P1_y, P1_z, P2_x, ...``.
+
+    Parameters
+    ----------
+    n_control : int
+        Number of interior control points.
+
+    Returns
+    -------
+    list of str, length ``3 * n_control``
+
+    Examples
+    --------
+    >>> control_point_names(2)
+    ['P1_x', 'P1_y', 'P1_z', 'P2_x', 'P2_y', 'P2_z']
+    """
+    return [f"P{m}_{c}" for m in range(1, n_control + 1) for c in _COORDS]
+
+
+def basis_matrix(t, degree, basis="bezier"):
+    """Interior basis functions (both ends fixed at the origin) at ``t``.
+
+    Parameters
+    ----------
+    t : array_like, shape (n,)
+        Relative times in ``[0, 1]``.
+    degree : int
+        Degree of the curve.
+    basis : {"bezier", "bspline"}
+        ``"bezier"``: the interior Bernstein polynomials ``B_1^d .. B_{d-1}^d``.
+        ``"bspline"``: :func:`orientreg.bezier.design_matrix` (the
+        endpoint-constrained B-spline basis).
+
+    Returns
+    -------
+    ndarray, shape (n, k)
+        ``k = d - 1`` for the Bezier basis.
+
+    Examples
+    --------
+    >>> basis_matrix([0.0, 0.5, 1.0], 2)
+    array([[0. ],
+           [0.5],
+           [0. ]])
+    """
+    if basis == "bezier":
+        return bezier.bernstein(t, degree)[:, 1:-1]
+    if basis == "bspline":
+        design_matrix = getattr(bezier, "design_matrix", None)
+        if design_matrix is None:
+            raise ValueError(
+                "basis='bspline' needs orientreg.bezier.design_matrix, which is not "
+                "available in this installation; use basis='bezier'"
+            )
+        return np.asarray(design_matrix(np.asarray(t, dtype=float), degree, basis="bspline"))
+    raise ValueError(f"basis must be one of {_BASES}; got {basis!r}")
+
+
+def _fit_control_points(data, degree, basis):
+    """Least-squares interior control points of every curve, (n, k, 3)."""
+    if basis == "bezier":
+        return bezier.fit_bezier(data.tangent, degree, t=data.t)
+    B = basis_matrix(data.t[1:-1], degree, basis)
+    Z = data.tangent[:, 1:-1, :]  # (n, n_points - 2, 3)
+    Y = np.moveaxis(Z, 1, 0).reshape(Z.shape[1], -1)
+    coef, *_ = np.linalg.lstsq(B, Y, rcond=None)
+    return np.moveaxis(coef.reshape(B.shape[1], Z.shape[0], 3), 0, 1)
+
+
+def _names_in(codes):
+    """Python identifiers used in formula factor codes (column candidates)."""
+    names = set()
+    for code in codes:
+        try:
+            for tok in tokenize.generate_tokens(io.StringIO(code).readline):
+                if tok.type == tokenize.NAME and not keyword.iskeyword(tok.string):
+                    names.add(tok.string)
+        except (tokenize.TokenError, SyntaxError):  # patsy reports bad syntax itself
+            pass
+    return names
+
+
+def _factor_codes(terms):
+    return [f.code for term in terms for f in term.factors if hasattr(f, "code")]
+
+
+def _check_columns(frame, columns, what):
+    """ValueError for missing columns or NaN in the columns a formula uses."""
+    missing = [c for c in columns if c not in frame.columns]
+    if missing:
+        raise ValueError(
+            f"{what} lacks the column(s) {missing} used by the formula; "
+            f"it has {list(frame.columns)}"
+        )
+    for c in columns:
+        isna = pd.isna(frame[c]).to_numpy()
+        if isna.any():
+            ids = frame.index[isna][:10].tolist()
+            raise ValueError(
+                f"column {c!r} of {what} has missing values (rows {ids}); "
+                "drop those trials or fill the values first"
+            )
+
+
+def _translate_patsy(err, formula, what):
+    """A ValueError for a patsy error: unknown names, unseen levels, syntax."""
+    cause = err.__cause__ or err.__context__
+    if isinstance(cause, NameError) and getattr(cause, "name", None):
+        return ValueError(
+            f"formula {formula!r} refers to {cause.name!r}, which is not a column of "
+            f"{what} nor a known function"
+        )
+    msg = str(err)
+    if "does not match any of the expected levels" in msg:
+        return ValueError(f"{what} has a factor level the fit never saw: {msg}")
+    return ValueError(f"cannot build the design from formula {formula!r} on {what}: {msg}")
+
+
+def _aliased_columns(X):
+    """Positions of columns that are zero or linear combinations of earlier ones.
+
+    Gram-Schmidt with reorthogonalisation, skipping dependent columns; a
+    column is dependent when less than ``1e-9`` of its norm lies outside the
+    span of the columns before it.  Loops over columns, not trials.
+    """
+    n, k = X.shape
+    Q = np.zeros((n, 0))
+    aliased = []
+    for j in range(k):
+        v = X[:, j]
+        nv = np.linalg.norm(v)
+        r = v - Q @ (Q.T @ v)
+        r = r - Q @ (Q.T @ r)
+        nr = np.linalg.norm(r)
+        if nv == 0 or nr <= 1e-9 * nv:
+            aliased.append(j)
+        else:
+            Q = np.column_stack([Q, r / nr])
+    return aliased
+
+
+def _subset(data, subset):
+    """The SlerpResiduals rows selected by a boolean mask or by trial ids."""
+    if subset is None:
+        return data
+    trials = data.trials
+    sub = np.asarray(subset)
+    if sub.dtype == bool:
+        if sub.shape != (data.n_trials,):
+            raise ValueError(
+                f"a boolean subset needs one value per trial ({data.n_trials}); "
+                f"got shape {sub.shape}"
+            )
+        pos = np.flatnonzero(sub)
+    else:
+        ids = pd.Index(np.atleast_1d(sub))
+        unknown = ids[~ids.isin(trials.index)]
+        if len(unknown):
+            raise ValueError(f"subset names unknown trials {unknown[:10].tolist()}")
+        pos = trials.index.get_indexer(ids)
+        if (pos < 0).any():
+            raise ValueError("subset by trial id needs unique trial ids in data.trials")
+    if len(pos) == 0:
+        raise ValueError("subset selects no trials")
+    alpha = None if data.alpha is None else data.alpha[pos]
+    return SlerpResiduals(
+        data.tangent[pos], t=data.t, trials=trials.iloc[pos], speed=data.speed, alpha=alpha
+    )
+
+
+class BezierRegression:
+    """Multivariate least-squares regression of Bezier control points.
+
+    Parameters
+    ----------
+    residuals : SlerpResiduals
+        Slerp-residual curves in the tangent space; one trial per row of
+        ``residuals.trials``.
+    exog : array_like or pandas.DataFrame, shape (n_trials, k)
+        Design matrix, rows in the order of the trials.  DataFrame columns name
+        the coefficients (otherwise ``x1, x2, ...``); a DataFrame from
+        ``patsy.dmatrix(..., return_type="dataframe")`` also brings its
+        ``design_info``, which enables prediction from covariates and one
+        MANOVA test per formula term.  No intercept is added.
+    degree : int, default 2
+        Degree ``d >= 2`` of the curves: ``d - 1`` interior control points.
+    basis : {"bezier", "bspline"}, default "bezier"
+        Curve basis; see :func:`basis_matrix`.
+
+    Attributes
+    ----------
+    data : SlerpResiduals
+        The trials used in the fit.
+    endog : pandas.DataFrame, shape (n_trials, 3 k)
+        Flattened control points, columns ``P1_x, P1_y, P1_z, P2_x, ...``.
+    exog : pandas.DataFrame, shape (n_trials, n_exog)
+    control_points : ndarray, shape (n_trials, k, 3)
+    endog_names, exog_names : list of str
+    design_info : patsy.DesignInfo or None
+    formula : str or None
+    degree, basis, nobs, n_control
+
+    Notes
+    -----
+    The response is ``bezier.fit_bezier(residuals.tangent, degree)``: the
+    least-squares interior control points with ``P_0 = P_d = 0``.
+
+    A rank-deficient design (for example a subject-by-task interaction with
+    empty cells) raises a ``ValueError`` naming the aliased columns: the fit
+    is never done with a pseudo-inverse.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> trials = pd.DataFrame({"task": ["a", "b"] * 10})
+    >>> sr = SlerpResiduals(rng.normal(scale=0.1, size=(20, 11, 3)), trials=trials)
+    >>> mod = BezierRegression.from_formula("~ C(task)", sr, degree=2)
+    >>> mod.exog_names
+    ['Intercept', 'C(task)[T.b]']
+    >>> mod.endog_names
+    ['P1_x', 'P1_y', 'P1_z']
+    >>> res = mod.fit()
+    >>> res.params.shape
+    (2, 3)
+    """
+
+    def __init__(self, residuals, exog, degree=2, basis="bezier"):
+        if not isinstance(residuals, SlerpResiduals):
+            raise ValueError(
+                f"residuals must be a SlerpResiduals; got {type(residuals).__name__}"
+            )
+        if isinstance(degree, bool) or not isinstance(degree, (int, np.integer)) or degree < 2:
+            raise ValueError(
+                f"degree must be an integer >= 2 (degree 1 has no control points to "
+                f"regress: it is the slerp itself); got {degree!r}"
+            )
+        if basis not in _BASES:
+            raise ValueError(f"basis must be one of {_BASES}; got {basis!r}")
+        n = residuals.n_trials
+        design_info = getattr(exog, "design_info", None)
+        if isinstance(exog, pd.DataFrame):
+            exog_names = [str(c) for c in exog.columns]
+            X = exog.to_numpy(dtype=float)
+        else:
+            X = np.array(exog, dtype=float)
+            if X.ndim == 1:
+                X = X[:, None]
+            exog_names = (
+                list(design_info.column_names)
+                if design_info is not None
+                else [f"x{j + 1}" for j in range(X.shape[1] if X.ndim == 2 else 0)]
+            )
+        if X.ndim != 2 or X.shape[0] != n:
+            raise ValueError(f"exog must have shape ({n}, k), one row per trial; got {X.shape}")
+        if X.shape[1] == 0:
+            raise ValueError("exog has no columns; use '~ 1' for the mean model")
+        if not np.all(np.isfinite(X)):
+            rows = np.flatnonzero(~np.isfinite(X).all(axis=1))
+            raise ValueError(
+                f"exog has NaN or infinite values in the rows of trials "
+                f"{residuals.trials.index[rows[:10]].tolist()}"
+            )
+        if len(set(exog_names)) != len(exog_names):
+            raise ValueError(f"exog column names are not unique: {exog_names}")
+
+        aliased = _aliased_columns(X)
+        if aliased:
+            names = [exog_names[j] for j in aliased]
+            raise ValueError(
+                f"the design is rank deficient (rank {X.shape[1] - len(aliased)} < "
+                f"{X.shape[1]} columns): {names} are all zero or linear combinations of "
+                "earlier columns (empty cells of an interaction, or a covariate constant "
+                "within another factor's levels); drop or recode those terms"
+            )
+        if X.shape[0] <= X.shape[1]:
+            raise ValueError(
+                f"{X.shape[0]} trials for {X.shape[1]} design columns leave no residual "
+                "degrees of freedom"
+            )
+
+        P = _fit_control_points(residuals, degree, basis)
+        self.data = residuals
+        self.degree = int(degree)
+        self.basis = basis
+        self.design_info = design_info
+        self.formula = None
+        self.control_points = P
+        self.n_control = P.shape[1]
+        self.endog_names = control_point_names(self.n_control)
+        self.exog_names = exog_names
+        index = residuals.trials.index
+        self.endog = pd.DataFrame(P.reshape(n, -1), index=index, columns=self.endog_names)
+        self.exog = pd.DataFrame(X, index=index, columns=exog_names)
+        self.nobs = n
+
+    @classmethod
+    def from_formula(cls, formula, data, degree=2, subset=None, basis="bezier"):
+        """Build the model from a one-sided formula over the trial table.
+
+        Parameters
+        ----------
+        formula : str
+            Right-hand side only, e.g. ``"~ C(pod) * C(block) + height"``,
+            evaluated by patsy on ``data.trials`` (names from the caller's
+            namespace, such as ``np``, can be used).
+        data : SlerpResiduals
+        degree : int, default 2
+        subset : array_like of bool or of trial ids, optional
+            Trials to use; factor levels are those present in the subset
+            (unless the column is a pandas Categorical).
+        basis : {"bezier", "bspline"}, default "bezier"
+
+        Returns
+        -------
+        BezierRegression
+
+        Raises
+        ------
+        ValueError
+            A left-hand side in the formula, unknown or missing columns,
+            missing values in the columns used, a rank-deficient design.
+
+        Examples
+        --------
+        >>> trials = pd.DataFrame({"h": np.linspace(1.5, 1.9, 12)})
+        >>> sr = SlerpResiduals(np.zeros((12, 5, 3)), trials=trials)
+        >>> BezierRegression.from_formula("~ h", sr, degree=3).exog_names
+        ['Intercept', 'h']
+        """
+        if not isinstance(data, SlerpResiduals):
+            raise ValueError(f"data must be a SlerpResiduals; got {type(data).__name__}")
+        if not isinstance(formula, str):
+            raise ValueError(f"formula must be a string; got {type(formula).__name__}")
+        data = _subset(data, subset)
+        trials = data.trials
+        try:
+            desc = patsy.ModelDesc.from_formula(formula)
+        except patsy.PatsyError as err:
+            raise ValueError(f"cannot parse formula {formula!r}: {err}") from None
+        if desc.lhs_termlist:
+            raise ValueError(
+                f"formula {formula!r} has a left-hand side; the response is always the "
+                "control points, so give only the right-hand side, e.g. '~ C(task)'"
+            )
+        used = sorted(_names_in(_factor_codes(desc.rhs_termlist)) & set(map(str, trials.columns)))
+        _check_columns(trials, used, "data.trials")
+        env = patsy.EvalEnvironment.capture(1)
+        try:
+            X = patsy.dmatrix(
+                desc, trials, eval_env=env, NA_action="raise", return_type="dataframe"
+            )
+        except patsy.PatsyError as err:
+            raise _translate_patsy(err, formula, "data.trials") from None
+        mod = cls(data, X, degree=degree, basis=basis)
+        mod.formula = formula
+        return mod
+
+    def _design_for(self, exog):
+        """Design matrix (m, n_exog) for new trials, validated; and their index."""
+        if isinstance(exog, pd.Series):
+            exog = exog.to_frame().T
+        elif isinstance(exog, dict):
+            exog = pd.DataFrame(exog) if any(np.ndim(v) for v in exog.values()) else pd.DataFrame([exog])
+        if self.design_info is not None:
+            if not isinstance(exog, pd.DataFrame):
+                raise ValueError(
+                    "exog must be a DataFrame of trial covariates for a formula model; "
+                    f"got {type(exog).__name__}"
+                )
+            codes = [f.code for f in self.design_info.factor_infos if hasattr(f, "code")]
+            used = sorted(_names_in(codes) & set(self.data.trials.columns.map(str)))
+            _check_columns(exog, used, "exog")
+            try:
+                (X,) = patsy.build_design_matrices(
+                    [self.design_info], exog, NA_action="raise", return_type="dataframe"
+                )
+            except patsy.PatsyError as err:
+                raise _translate_patsy(err, self.formula, "exog") from None
+            except (TypeError, AttributeError, ValueError) as err:
+                raise ValueError(
+                    f"cannot build the design for exog from formula {self.formula!r}: {err}"
+                ) from None
+            X = X.to_numpy(dtype=float)
+            index = exog.index
+        elif isinstance(exog, pd.DataFrame):
+            missing = [c for c in self.exog_names if c not in exog.columns]
+            if missing:
+                raise ValueError(f"exog lacks the design column(s) {missing}")
+            X = exog[self.exog_names].to_numpy(dtype=float)
+            index = exog.index
+        else:
+            X = np.array(exog, dtype=float)
+            if X.ndim == 1:
+                X = X[None, :]
+            index = pd.RangeIndex(X.shape[0])
+        k = len(self.exog_names)
+        if X.ndim != 2 or X.shape[1] != k:
+            raise ValueError(f"exog must give {k} design columns {self.exog_names}; got shape {X.shape}")
+        if not np.all(np.isfinite(X)):
+            rows = np.flatnonzero(~np.isfinite(X).all(axis=1))
+            raise ValueError(f"exog has NaN or infinite values in rows {index[rows[:10]].tolist()}")
+        return X, index
+
+    def basis_matrix(self, t):
+        """The model's interior basis at relative times ``t``, shape (len(t), n_control).
+
+        Examples
+        --------
+        >>> sr = SlerpResiduals(np.zeros((4, 5, 3)))
+        >>> BezierRegression(sr, np.ones((4, 1)), degree=3).basis_matrix([0.5]).round(3)
+        array([[0.375, 0.375]])
+        """
+        return basis_matrix(np.asarray(t, dtype=float), self.degree, self.basis)
+
+    def fit(self):
+        """Fit by multivariate least squares (statsmodels ``MultivariateLS``).
+
+        Returns
+        -------
+        BezierRegressionResults
+
+        Examples
+        --------
+        >>> sr = SlerpResiduals(np.zeros((4, 5, 3)))
+        >>> BezierRegression(sr, np.ones((4, 1))).fit().df_resid
+        3
+        """
+        from orientreg import compat
+        from orientreg.results import BezierRegressionResults
+
+        try:
+            sm = compat.fit_multivariate_ls(self.endog, self.exog)
+        except ValueError as err:  # statsmodels' absolute singular-value check
+            raise ValueError(
+                f"statsmodels could not fit the design {self.exog_names}: {err} "
+                "(a column with a tiny scale? rescale it)"
+            ) from None
+        return BezierRegressionResults(self, sm)
+
+    def __repr__(self):
+        what = self.formula if self.formula is not None else f"{len(self.exog_names)} columns"
+        return (
+            f"<BezierRegression: {what}, degree={self.degree}, basis={self.basis!r}, "
+            f"{self.nobs} trials>"
+        )

@@ -1,0 +1,767 @@
+"""Results of a :class:`~orientreg.model.BezierRegression` fit.
+
+Estimates and tests come from statsmodels' ``MultivariateLS`` (through
+:mod:`orientreg.compat`) and are relabelled with the design's column names
+(rows) and the control-point coordinates ``P1_x, P1_y, ...`` (columns).  On
+top of them the results predict control points, quaternion trajectories
+(step 10 of the pipeline, Faraway & Choe 2009):
+
+.. math:: q(t) = \\mathrm{slerp}(q_{start}, q_{end}, \\alpha(t)) *
+          \\exp\\Big(\\sum_{m=1}^{d-1} P_m B_m^d(t)\\Big),
+
+and simulate the variation about them.
+"""
+
+import numpy as np
+import pandas as pd
+from scipy import special
+
+from orientreg import compat
+from orientreg import quaternion as oq
+from orientreg.speed import BetaSpeedProfile
+
+__all__ = ["BezierRegressionResults"]
+
+
+def _example_results():
+    """A small fitted model for the examples: 30 trials, ``~ C(g)``, degree 2."""
+    from orientreg.model import BezierRegression
+    from orientreg.residuals import SlerpResiduals
+
+    rng = np.random.default_rng(1)
+    t = np.linspace(0.0, 1.0, 20)
+    Z = np.sin(np.pi * t)[None, :, None] * rng.normal(0.2, 0.05, (30, 1, 3))
+    Z = Z + 0.01 * np.sin(3 * np.pi * t)[None, :, None] * rng.normal(size=(30, 1, 3))
+    trials = pd.DataFrame({"g": ["a", "b", "c"] * 10})
+    return BezierRegression.from_formula("~ C(g)", SlerpResiduals(Z, trials=trials)).fit()
+
+
+def _median_max(dist):
+    return float(np.median(dist)) if dist.size else float("nan")
+
+
+def _quat_rows(q, m, name):
+    """Unit quaternions (m, 4) from one quaternion or one per row."""
+    q = np.asarray(q, dtype=float)
+    if q.shape == (4,):
+        q = np.broadcast_to(q, (m, 4))
+    elif q.shape != (m, 4):
+        raise ValueError(
+            f"{name} must be one quaternion (4,) or one per row of exog ({m}, 4) "
+            f"[x, y, z, w]; got shape {q.shape}"
+        )
+    bad = ~np.isfinite(q).all(axis=1)
+    if bad.any():
+        raise ValueError(f"{name} has NaN or infinite values in rows {np.flatnonzero(bad)[:10].tolist()}")
+    norm = np.linalg.norm(q, axis=1, keepdims=True)
+    if (norm[:, 0] == 0).any():
+        raise ValueError(f"{name} has zero quaternions in rows {np.flatnonzero(norm[:, 0] == 0)[:10].tolist()}")
+    return q / norm
+
+
+def _frames(n_frames):
+    """Ragged frame layout for rows of ``n_frames[r]`` frames each.
+
+    Returns row (F,), relative time t (F,) with t = i / (N - 1), offsets (R + 1,).
+    """
+    n_frames = np.asarray(n_frames, dtype=np.intp)
+    offsets = np.concatenate([[0], np.cumsum(n_frames)])
+    row = np.repeat(np.arange(len(n_frames)), n_frames)
+    i = np.arange(offsets[-1]) - offsets[row]
+    t = i / (n_frames[row] - 1.0)
+    return row, t, offsets
+
+
+def _n_frames(n_frames):
+    if isinstance(n_frames, bool) or not isinstance(n_frames, (int, np.integer)) or n_frames < 2:
+        raise ValueError(f"n_frames must be an integer >= 2; got {n_frames!r}")
+    return int(n_frames)
+
+
+def _is_profile(s):
+    return hasattr(s, "a") and hasattr(s, "b") and hasattr(s, "alpha")
+
+
+def _beta_rows(profiles, m, what):
+    profiles = list(profiles)
+    if len(profiles) != m or not all(_is_profile(p) for p in profiles):
+        raise ValueError(f"{what} must give {m} BetaSpeedProfile objects, one per row of exog")
+    return (np.array([p.a for p in profiles], dtype=float), np.array([p.b for p in profiles], dtype=float))
+
+
+class BezierRegressionResults:
+    """Estimates, tests, summaries and predictions of a :class:`BezierRegression`.
+
+    Not built directly: :meth:`BezierRegression.fit` returns it.
+
+    Attributes
+    ----------
+    model : BezierRegression
+    params, bse, tvalues, pvalues : pandas.DataFrame, shape (n_exog, 3 k)
+        Rows are the design columns as patsy names them (``Intercept``,
+        ``C(task)[T.t02]``), columns the control-point coordinates.
+    fittedvalues, resid : ndarray, shape (n_trials, k, 3)
+        Fitted control points and control points minus fit.
+    cov_resid : pandas.DataFrame, shape (3 k, 3 k)
+        Residual covariance, residual SSCP over ``df_resid``.
+    rsquared : pandas.Series
+        Per coordinate; centred when the design has a constant.
+    nobs, df_resid, df_model : int
+    speed_profile : pandas.Series
+        The training data's average speed profile on its grid, used when no
+        speed is given: the mean of ``data.alpha`` over trials, else the mean
+        of the trials' Beta CDFs (columns ``beta_a``, ``beta_b``), else
+        constant speed ``alpha(t) = t``.
+
+    Examples
+    --------
+    >>> from orientreg.model import BezierRegression
+    >>> from orientreg.residuals import SlerpResiduals
+    >>> rng = np.random.default_rng(1)
+    >>> t = np.linspace(0, 1, 20)
+    >>> Z = np.sin(np.pi * t)[None, :, None] * rng.normal(0.2, 0.05, (30, 1, 3))
+    >>> sr = SlerpResiduals(Z, trials=pd.DataFrame({"g": ["a", "b", "c"] * 10}))
+    >>> res = BezierRegression.from_formula("~ C(g)", sr).fit()
+    >>> list(res.params.columns)
+    ['P1_x', 'P1_y', 'P1_z']
+    >>> res.predict(pd.DataFrame({"g": ["b"]})).shape
+    (1, 1, 3)
+    >>> q = res.predict_trajectory(pd.DataFrame({"g": ["a", "c"]}),
+    ...                            start=[0, 0, 0, 1.0], end=[0, 0, 0.6, 0.8])
+    >>> q.shape
+    (2, 50, 4)
+    """
+
+    def __init__(self, model, sm_results):
+        self.model = model
+        self._sm = sm_results
+        xn, yn = model.exog_names, model.endog_names
+        self.nobs = int(model.nobs)
+        self.df_resid = int(sm_results.df_resid)
+        self.df_model = int(len(xn) - sm_results.model.k_constant)
+        self.k_constant = int(sm_results.model.k_constant)
+        with np.errstate(divide="ignore", invalid="ignore"):  # zero-variance responses
+            frames = {
+                name: pd.DataFrame(np.asarray(getattr(sm_results, name), dtype=float), index=xn, columns=yn)
+                for name in ("params", "bse", "tvalues", "pvalues")
+            }
+        self.params = frames["params"]
+        self.bse = frames["bse"]
+        self.tvalues = frames["tvalues"]
+        self.pvalues = frames["pvalues"]
+        self.cov_resid = pd.DataFrame(np.asarray(sm_results.cov_resid, dtype=float), index=yn, columns=yn)
+
+        n, k = self.nobs, model.n_control
+        X = model.exog.to_numpy()
+        Y = model.endog.to_numpy()
+        Yhat = X @ self.params.to_numpy()
+        self.fittedvalues = Yhat.reshape(n, k, 3)
+        self.resid = (Y - Yhat).reshape(n, k, 3)
+        ssr = ((Y - Yhat) ** 2).sum(axis=0)
+        tss = ((Y - Y.mean(axis=0)) ** 2).sum(axis=0) if self.k_constant else (Y**2).sum(axis=0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            self.rsquared = pd.Series(1.0 - ssr / tss, index=yn, name="rsquared")
+        self._xtx_inv = np.linalg.inv(X.T @ X)
+
+        data = model.data
+        B = model.basis_matrix(data.t)
+        self._own_curves = np.einsum("km,nmc->nkc", B, model.control_points)
+        within = data.tangent - self._own_curves
+        within[:, 0] = 0.0
+        within[:, -1] = 0.0
+        self._within = within
+        self.speed_profile = pd.Series(self._average_alpha(data), index=pd.Index(data.t, name="t"), name="alpha")
+
+    # ------------------------------------------------------------------ estimates
+    @staticmethod
+    def _average_alpha(data):
+        if data.alpha is not None:
+            prof = data.alpha.mean(axis=0)
+        elif {"beta_a", "beta_b"} <= set(data.trials.columns):
+            a = data.trials["beta_a"].to_numpy(dtype=float)
+            b = data.trials["beta_b"].to_numpy(dtype=float)
+            prof = special.betainc(a[:, None], b[:, None], data.t[None, :]).mean(axis=0)
+        else:
+            prof = data.t.copy()
+        prof = np.clip(prof, 0.0, 1.0)
+        prof[0], prof[-1] = 0.0, 1.0
+        return prof
+
+    def conf_int(self, alpha=0.05):
+        """Confidence intervals for the coefficients (Student t, ``df_resid``).
+
+        Parameters
+        ----------
+        alpha : float, default 0.05
+            Coverage ``1 - alpha``.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Index ``(response, term)`` (statsmodels' order: response major),
+            columns ``lower``, ``upper``.
+
+        Examples
+        --------
+        >>> res = _example_results()
+        >>> res.conf_int().loc[("P1_x", "Intercept")].index.tolist()
+        ['lower', 'upper']
+        """
+        ci = np.asarray(self._sm.conf_int(alpha=alpha), dtype=float)
+        index = pd.MultiIndex.from_product(
+            [self.model.endog_names, self.model.exog_names], names=["response", "term"]
+        )
+        return pd.DataFrame(ci.reshape(-1, 2), index=index, columns=["lower", "upper"])
+
+    def cov_params(self):
+        """Covariance of the stacked coefficients, index ``(response, term)``.
+
+        Examples
+        --------
+        >>> res = _example_results()
+        >>> res.cov_params().shape
+        (9, 9)
+        """
+        index = pd.MultiIndex.from_product(
+            [self.model.endog_names, self.model.exog_names], names=["response", "term"]
+        )
+        return pd.DataFrame(np.asarray(self._sm.cov_params(), dtype=float), index=index, columns=index)
+
+    def mv_test(self, hypotheses=None, skip_intercept_test=False):
+        """MANOVA tests (Wilks, Pillai, Hotelling-Lawley, Roy) per formula term.
+
+        Parameters
+        ----------
+        hypotheses : list, optional
+            As statsmodels' ``MultivariateLSResults.mv_test``.  Default: one
+            test per formula term (``"Intercept"``, ``"C(task)"``, ...), or per
+            design column for the array form.
+        skip_intercept_test : bool, default False
+
+        Returns
+        -------
+        statsmodels.multivariate.multivariate_ols.MultivariateTestResults
+            ``res.mv_test()["C(task)"]["stat"]`` is the table of statistics.
+
+        Examples
+        --------
+        >>> res = _example_results()
+        >>> mv = res.mv_test()
+        >>> list(mv.results)
+        ['Intercept', 'C(g)']
+        >>> mv["C(g)"]["stat"].index[0]
+        "Wilks' lambda"
+        """
+        mod = self.model
+        p = len(mod.endog_names)
+        if self.df_resid < p:
+            raise ValueError(
+                f"MANOVA needs at least as many residual degrees of freedom as response "
+                f"columns ({p}); this fit has {self.df_resid}"
+            )
+        if hypotheses is None:
+            if mod.design_info is not None:
+                slices = dict(mod.design_info.term_name_slices)
+            else:
+                slices = {name: slice(j, j + 1) for j, name in enumerate(mod.exog_names)}
+            if skip_intercept_test:
+                slices.pop("Intercept", None)
+            hypotheses = compat.term_hypotheses(slices, len(mod.exog_names))
+        return self._sm.mv_test(hypotheses)
+
+    # ------------------------------------------------------------------ curve fit
+    def curve_errors(self):
+        """Per-trial maximum distances of the residual curves to the model's curves.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Index: trial ids.  ``approximation``: ``max_k |Z_k - C(u_k; P)|``
+            with the trial's own least-squares control points ``P``;
+            ``model``: the same with the model's fitted control points.  The
+            paper's Table 1 figures are their medians.
+
+        Examples
+        --------
+        >>> res = _example_results()
+        >>> err = res.curve_errors()
+        >>> bool((err["approximation"] <= err["model"] + 1e-12).all())
+        True
+        """
+        data = self.model.data
+        B = self.model.basis_matrix(data.t)
+        fitted = np.einsum("km,nmc->nkc", B, self.fittedvalues)
+        approx = np.linalg.norm(data.tangent - self._own_curves, axis=-1).max(axis=1)
+        model = np.linalg.norm(data.tangent - fitted, axis=-1).max(axis=1)
+        return pd.DataFrame({"approximation": approx, "model": model}, index=data.trials.index)
+
+    def error(self, data=None):
+        """Median over trials of the max distance to the predicted residual curve.
+
+        Parameters
+        ----------
+        data : SlerpResiduals, optional
+            Trials to predict (from ``data.trials``) and compare with their
+            curves; default the training trials (the in-sample figure).
+
+        Returns
+        -------
+        float
+            Radians.
+
+        Examples
+        --------
+        >>> res = _example_results()
+        >>> round(res.error(), 12) == round(float(res.curve_errors()["model"].median()), 12)
+        True
+        """
+        if data is None:
+            return _median_max(self.curve_errors()["model"].to_numpy())
+        P = self.predict(data.trials)
+        curves = np.einsum("km,nmc->nkc", self.model.basis_matrix(data.t), P)
+        return _median_max(np.linalg.norm(data.tangent - curves, axis=-1).max(axis=1))
+
+    # ------------------------------------------------------------------ summary
+    def summary(self, alpha=0.05, title=None):
+        """Summary tables: model information, curve fit, coefficients.
+
+        Parameters
+        ----------
+        alpha : float, default 0.05
+            For the confidence intervals of the coefficient table.
+        title : str, optional
+
+        Returns
+        -------
+        statsmodels.iolib.summary.Summary
+            With ``as_text()``, ``as_html()``, ``as_latex()``.
+
+        Examples
+        --------
+        >>> res = _example_results()
+        >>> print(res.summary().as_text())  # doctest: +ELLIPSIS
+        BezierRegression Results...
+        """
+        mod = self.model
+        err = self.curve_errors()
+        k = mod.n_control
+        smry = compat.Summary()
+        dep = f"P1..P{k} (x, y, z)" if k > 1 else "P1 (x, y, z)"
+        gleft = [
+            ("Dep. Variable:", [dep]),
+            ("Formula:", [mod.formula if mod.formula is not None else "(design matrix)"]),
+            ("Model:", [type(mod).__name__]),
+            ("Method:", ["Least Squares"]),
+            ("Basis:", [f"{mod.basis}, degree {mod.degree}"]),
+            ("Date:", None),
+            ("Time:", None),
+        ]
+        gright = [
+            ("No. Observations:", [str(self.nobs)]),
+            ("Df Residuals:", [str(self.df_resid)]),
+            ("Df Model:", [str(self.df_model)]),
+            ("Control points:", [str(k)]),
+            ("Speed:", [str(mod.data.speed)]),
+            ("Trial grid:", [f"{mod.data.n_points} points"]),
+        ]
+        smry.add_table_2cols(
+            self, gleft=gleft, gright=gright, yname=dep, xname=mod.exog_names,
+            title=title or f"{type(mod).__name__} Results",
+        )
+        Z = mod.data.tangent
+        B = mod.basis_matrix(mod.data.t)
+        null = np.einsum("km,mc->kc", B, mod.control_points.mean(axis=0))
+        fit_left = [
+            ("Own Bezier fits:", [f"{_median_max(err['approximation'].to_numpy()):.4f}"]),
+            ("This model:", [f"{_median_max(err['model'].to_numpy()):.4f}"]),
+        ]
+        fit_right = [
+            ("Slerp (P = 0):", [f"{_median_max(np.linalg.norm(Z, axis=-1).max(axis=1)):.4f}"]),
+            ("Null (mean P):", [f"{_median_max(np.linalg.norm(Z - null, axis=-1).max(axis=1)):.4f}"]),
+        ]
+        smry.add_table_2cols(
+            self, gleft=fit_left, gright=fit_right, yname=dep, xname=mod.exog_names,
+            title="Curve error: median over trials of max over time (radians)",
+        )
+        rsq = compat.SimpleTable(
+            [[f"{v:.4f}" for v in self.rsquared.to_numpy()]],
+            headers=list(mod.endog_names),
+            stubs=["R-squared"],
+        )
+        smry.tables.append(rsq)
+        ci = np.asarray(self._sm.conf_int(alpha=alpha), dtype=float).reshape(
+            len(mod.endog_names), len(mod.exog_names), 2
+        )
+        smry.tables.append(
+            compat.coefficient_table(
+                self.params.to_numpy(), self.bse.to_numpy(), self.tvalues.to_numpy(),
+                self.pvalues.to_numpy(), ci, mod.exog_names, mod.endog_names, alpha,
+            )
+        )
+        return smry
+
+    def _repr_html_(self):
+        return self.summary().as_html()
+
+    def __repr__(self):
+        return f"<BezierRegressionResults: {self.model!r}>"
+
+    # ------------------------------------------------------------------ prediction
+    def predict(self, exog=None):
+        """Predicted control points for new trials.
+
+        Parameters
+        ----------
+        exog : pandas.DataFrame, optional
+            Trial covariates (formula model: the columns the formula uses) or
+            design columns (array model; an ndarray also works).  Default: the
+            training trials.
+
+        Returns
+        -------
+        ndarray, shape (m, k, 3)
+
+        Raises
+        ------
+        ValueError
+            Missing columns, factor levels the fit never saw, missing values.
+
+        Examples
+        --------
+        >>> res = _example_results()
+        >>> res.predict(pd.DataFrame({"g": ["a", "b"]})).shape
+        (2, 1, 3)
+        """
+        if exog is None:
+            return self.fittedvalues.copy()
+        X, _ = self.model._design_for(exog)
+        return (X @ self.params.to_numpy()).reshape(X.shape[0], self.model.n_control, 3)
+
+    def _speed(self, speed, speed_model, exog, m):
+        """Per-row speed as ``alpha(row, t)``; rows index exog rows."""
+        if speed is not None and speed_model is not None:
+            raise ValueError("give speed or speed_model, not both")
+        if speed_model is not None:
+            a, b = _beta_rows(speed_model.predict(exog), m, "speed_model.predict(exog)")
+            return lambda row, t: special.betainc(a[row], b[row], t)
+        if speed is None:
+            grid, prof = self.speed_profile.index.to_numpy(), self.speed_profile.to_numpy()
+            return lambda row, t: np.interp(t, grid, prof)
+        if _is_profile(speed):
+            return lambda row, t: speed.alpha(t)
+        if (
+            isinstance(speed, (tuple, list))
+            and len(speed) == 2
+            and all(np.ndim(s) == 0 and not _is_profile(s) for s in speed)
+        ):
+            prof = BetaSpeedProfile(*speed)
+            return lambda row, t: prof.alpha(t)
+        if isinstance(speed, (tuple, list)) and all(_is_profile(s) for s in speed):
+            a, b = _beta_rows(speed, m, "speed")
+            return lambda row, t: special.betainc(a[row], b[row], t)
+        raise ValueError(
+            "speed must be None (the training data's average profile), a "
+            "BetaSpeedProfile, an (a, b) pair, or one BetaSpeedProfile per row of exog; "
+            f"got {speed!r}"
+        )
+
+    @staticmethod
+    def _alpha(fn, row, t):
+        alpha = np.clip(np.asarray(fn(row, t), dtype=float), 0.0, 1.0)
+        return np.where(t <= 0.0, 0.0, np.where(t >= 1.0, 1.0, alpha))
+
+    def _compose(self, P, start, end, row, t, alpha, dev=None):
+        """Quaternions (F, 4) of rows with control points P (R, k, 3)."""
+        B = self.model.basis_matrix(t)
+        curve = np.einsum("fm,fmc->fc", B, P[row])
+        if dev is not None:
+            curve = curve + dev
+        S = oq.slerp(start[row], end[row], alpha)
+        return oq.qmul(S, oq.expmap(curve))
+
+    def _durations_frames(self, durations, shape, fs, what):
+        d = np.asarray(durations, dtype=float)
+        if d.shape != shape:
+            raise ValueError(f"{what} must have shape {shape}; got {d.shape}")
+        bad = ~np.isfinite(d) | (d <= 0)
+        if bad.any():
+            raise ValueError(f"{what} gives non-positive or non-finite durations at {np.argwhere(bad)[:10].tolist()}")
+        n = np.rint(d * fs).astype(np.intp) + 1
+        if (n < 2).any():
+            raise ValueError(
+                f"{what} gives durations shorter than half a frame at fs={fs} "
+                f"(positions {np.argwhere(n < 2)[:10].tolist()})"
+            )
+        return d, n
+
+    @staticmethod
+    def _trajectory_set(quat, row, offsets, fs, trials):
+        from orientreg.trajectory import TrajectorySet  # lazy: trajectory.py sits above us
+
+        i = np.arange(len(row)) - offsets[row]
+        trial_ids = trials.index.to_numpy()
+        frame = pd.DataFrame(
+            {"trial": trial_ids[row], "time": i / fs,
+             "qx": quat[:, 0], "qy": quat[:, 1], "qz": quat[:, 2], "qw": quat[:, 3]}
+        )
+        return TrajectorySet.from_frame(
+            frame, trial="trial", time="time", quat=("qx", "qy", "qz", "qw"), trials=trials
+        )
+
+    @staticmethod
+    def _row_table(exog, index):
+        if isinstance(exog, pd.DataFrame):
+            tab = exog.reset_index(drop=True).copy()
+        else:
+            tab = pd.DataFrame(index=pd.RangeIndex(len(index)))
+        tab.insert(0, "row", np.asarray(index))
+        return tab
+
+    def predict_trajectory(self, exog, start, end, n_frames=50, speed=None,
+                           speed_model=None, duration_model=None, fs=25.0):
+        """Predicted orientation trajectories between given endpoints.
+
+        Parameters
+        ----------
+        exog : pandas.DataFrame, shape (m, ...)
+            Covariates of the new trials (as for :meth:`predict`).
+        start, end : array_like, shape (4,) or (m, 4)
+            Start and end orientations ``[x, y, z, w]`` (normalised here),
+            one for all rows or one per row.
+        n_frames : int, default 50
+            Frames per trajectory, at relative times ``i / (n_frames - 1)``;
+            ignored with a ``duration_model``.
+        speed : None, BetaSpeedProfile, (a, b) or list of BetaSpeedProfile
+            Speed profile ``alpha(t)``.  None: the training data's average
+            profile (:attr:`speed_profile`, interpolated linearly).
+        speed_model : object, optional
+            ``speed_model.predict(exog)`` gives one BetaSpeedProfile per row
+            (the timing-models protocol); exclusive with ``speed``.
+        duration_model : object, optional
+            ``duration_model.predict(exog)`` gives durations in seconds; each
+            row then has ``round(duration * fs) + 1`` frames.
+        fs : float, default 25.0
+            Frame rate for ``duration_model``.
+
+        Returns
+        -------
+        ndarray, shape (m, n_frames, 4), or TrajectorySet
+            ``q(t) = slerp(start, end, alpha(t)) * expmap(sum_m P_m B_m(t))``.
+            A TrajectorySet (ragged; time ``i / fs``; trials = the rows of
+            exog with columns ``row`` and ``duration``) with a duration_model.
+
+        Notes
+        -----
+        The first frame is ``start`` and the last ``end`` (to rounding):
+        ``alpha`` is exactly 0 and 1 there and the basis functions vanish.
+        When ``start . end < 0`` the slerp takes the short way and ends at
+        ``-end``, the same orientation; the trajectory stays continuous.
+
+        Examples
+        --------
+        >>> res = _example_results()
+        >>> q = res.predict_trajectory(pd.DataFrame({"g": ["a"]}), [0, 0, 0, 1.0],
+        ...                             [0, 0.6, 0, 0.8], n_frames=11)
+        >>> np.allclose(q[0, [0, -1]], [[0, 0, 0, 1], [0, 0.6, 0, 0.8]])
+        True
+        """
+        P = self.predict(exog)
+        m = P.shape[0]
+        _, index = self.model._design_for(exog)
+        start = _quat_rows(start, m, "start")
+        end = _quat_rows(end, m, "end")
+        fn = self._speed(speed, speed_model, exog, m)
+        if duration_model is None:
+            n = _n_frames(n_frames)
+            row, t, _ = _frames(np.full(m, n))
+            q = self._compose(P, start, end, row, t, self._alpha(fn, row, t))
+            return q.reshape(m, n, 4)
+        fs = float(fs)
+        d, n = self._durations_frames(duration_model.predict(exog), (m,), fs, "duration_model.predict(exog)")
+        row, t, offsets = _frames(n)
+        q = self._compose(P, start, end, row, t, self._alpha(fn, row, t))
+        trials = self._row_table(exog, index)
+        trials["duration"] = (n - 1) / fs
+        trials.index = pd.RangeIndex(m, name="trial")
+        return self._trajectory_set(q, row, offsets, fs, trials)
+
+    def simulate(self, exog, start, end, n_sims, seed=None, n_frames=50, speed=None,
+                 speed_model=None, duration_model=None, fs=25.0, within=True,
+                 parameter_uncertainty=False, return_control_points=False):
+        """Simulate trajectories with the variation the fitted model describes.
+
+        Parameters
+        ----------
+        exog, start, end, n_frames, speed, speed_model, duration_model, fs
+            As :meth:`predict_trajectory`; a speed or duration model is
+            *simulated* (its ``simulate(exog, n_sims, rng)``) rather than
+            predicted.
+        n_sims : int
+            Simulations per row of exog.
+        seed : int or numpy.random.Generator, optional
+        within : bool, default True
+            Add within-curve variation (see Notes).
+        parameter_uncertainty : bool, default False
+            Scale the covariance by ``1 + x (X'X)^{-1} x'`` (the prediction
+            variance of a new trial, including coefficient uncertainty).
+        return_control_points : bool, default False
+            Also return the drawn control points.
+
+        Returns
+        -------
+        ndarray, shape (n_sims, m, n_frames, 4), or TrajectorySet
+            A TrajectorySet of ``n_sims * m`` trials (columns ``sim``, ``row``,
+            ``duration``, plus exog's) with a duration_model.
+        control_points : ndarray, shape (n_sims, m, k, 3)
+            Only with ``return_control_points=True``.
+
+        Notes
+        -----
+        Control points are drawn as ``N(predict(exog), cov_resid)``.  Curves
+        are not exactly Bezier curves: with ``within=True`` each simulated
+        curve also gets the *within-curve deviation* of a training trial drawn
+        at random (with replacement), ``Z_l(u) - C(u; P_l)``, its residual curve
+        minus its own least-squares fit, interpolated linearly in relative
+        time.  This is a bootstrap of the approximation error, no Gaussian
+        process: the deviations keep their real shape and size, are zero at
+        both ends (so endpoints are still hit exactly) and are drawn
+        independently of the control points.  Random numbers are drawn in a
+        fixed order (normals, training trials, speed, duration), so a seed
+        reproduces the result.
+
+        Examples
+        --------
+        >>> res = _example_results()
+        >>> sims = res.simulate(pd.DataFrame({"g": ["a"]}), [0, 0, 0, 1.0],
+        ...                      [0, 0.6, 0, 0.8], n_sims=5, seed=1, n_frames=11)
+        >>> sims.shape
+        (5, 1, 11, 4)
+        """
+        if isinstance(n_sims, bool) or not isinstance(n_sims, (int, np.integer)) or n_sims < 1:
+            raise ValueError(f"n_sims must be a positive integer; got {n_sims!r}")
+        if speed is not None and speed_model is not None:
+            raise ValueError("give speed or speed_model, not both")
+        rng = np.random.default_rng(seed)
+        X, index = self.model._design_for(exog)
+        mean = X @ self.params.to_numpy()  # (m, p)
+        m, p = mean.shape
+        k = self.model.n_control
+        start = _quat_rows(start, m, "start")
+        end = _quat_rows(end, m, "end")
+
+        w, V = np.linalg.eigh(self.cov_resid.to_numpy())
+        L = V * np.sqrt(np.clip(w, 0.0, None))
+        z = rng.standard_normal((n_sims, m, p))
+        scale = np.ones(m)
+        if parameter_uncertainty:
+            scale = np.sqrt(1.0 + np.einsum("ij,jk,ik->i", X, self._xtx_inv, X))
+        draws = mean + scale[:, None] * (z @ L.T)
+        P = draws.reshape(n_sims * m, k, 3)  # virtual row r = s * m + i
+        n_train = self._within.shape[0]
+        pick = rng.integers(n_train, size=n_sims * m) if within else None
+
+        R = n_sims * m
+        exog_row = np.tile(np.arange(m), n_sims)
+        if speed_model is not None:
+            a, b = speed_model.simulate(exog, n_sims, rng)
+            a = np.asarray(a, dtype=float)
+            b = np.asarray(b, dtype=float)
+            if a.shape != (n_sims, m) or b.shape != (n_sims, m):
+                raise ValueError(
+                    f"speed_model.simulate must return (a, b) of shape {(n_sims, m)}; "
+                    f"got {a.shape}, {b.shape}"
+                )
+            if not (np.isfinite(a).all() and np.isfinite(b).all() and (a > 0).all() and (b > 0).all()):
+                raise ValueError("speed_model.simulate returned non-positive or non-finite Beta parameters")
+            a, b = a.ravel(), b.ravel()
+            fn = lambda row, t: special.betainc(a[row], b[row], t)  # noqa: E731
+        else:
+            base = self._speed(speed, None, exog, m)
+            fn = lambda row, t: base(exog_row[row], t)  # noqa: E731
+
+        if duration_model is None:
+            n = _n_frames(n_frames)
+            n_rows = np.full(R, n)
+        else:
+            fs = float(fs)
+            d, n_rows = self._durations_frames(
+                duration_model.simulate(exog, n_sims, rng), (n_sims, m), fs,
+                "duration_model.simulate(exog, n_sims, rng)",
+            )
+            n_rows = n_rows.ravel()
+        row, t, offsets = _frames(n_rows)
+        dev = self._deviation(pick[row], t) if within else None
+        q = self._compose(P, start[exog_row], end[exog_row], row, t, self._alpha(fn, row, t), dev)
+
+        if duration_model is None:
+            out = q.reshape(n_sims, m, n, 4)
+        else:
+            base_tab = self._row_table(exog, index)
+            trials = base_tab.iloc[exog_row].reset_index(drop=True)
+            trials.insert(0, "sim", np.repeat(np.arange(n_sims), m))
+            trials["duration"] = (n_rows - 1) / fs
+            trials.index = pd.RangeIndex(R, name="trial")
+            out = self._trajectory_set(q, row, offsets, fs, trials)
+        if return_control_points:
+            return out, draws.reshape(n_sims, m, k, 3)
+        return out
+
+    def _deviation(self, j, t):
+        """Within-curve deviations of training trials ``j`` (F,) at times ``t`` (F,)."""
+        grid = self.model.data.t
+        idx = np.clip(np.searchsorted(grid, t, side="right"), 1, len(grid) - 1)
+        w = np.clip((t - grid[idx - 1]) / (grid[idx] - grid[idx - 1]), 0.0, 1.0)[:, None]
+        return (1.0 - w) * self._within[j, idx - 1] + w * self._within[j, idx]
+
+    def prediction_bands(self, exog, start, end, n_sims=1000, q=(0.05, 0.5, 0.95), seed=None,
+                         n_frames=50, speed=None, speed_model=None, within=True,
+                         parameter_uncertainty=False):
+        """Quantiles of the angular deviation from the mean prediction, per time.
+
+        The "variation that can be expected" about a predicted trajectory:
+        :meth:`simulate` draws ``n_sims`` trajectories per row and at every
+        relative time the rotation angle between each draw and
+        :meth:`predict_trajectory` is summarised by its quantiles.
+
+        Parameters
+        ----------
+        exog, start, end, n_frames, speed, speed_model, within, parameter_uncertainty
+            As :meth:`simulate` (no duration model: bands live on relative time).
+        n_sims : int, default 1000
+        q : sequence of float, default (0.05, 0.5, 0.95)
+        seed : int or numpy.random.Generator, optional
+
+        Returns
+        -------
+        pandas.DataFrame
+            Index ``(row, t)``: exog's row labels and relative times; one
+            column per quantile (radians).
+
+        Examples
+        --------
+        >>> res = _example_results()
+        >>> bands = res.prediction_bands(pd.DataFrame({"g": ["a"]}), [0, 0, 0, 1.0],
+        ...                               [0, 0.6, 0, 0.8], n_sims=50, seed=0, n_frames=5)
+        >>> bands.shape
+        (5, 3)
+        >>> bool((bands.iloc[[0, -1]] < 1e-12).all().all())
+        True
+        """
+        qs = np.atleast_1d(np.asarray(q, dtype=float))
+        if qs.ndim != 1 or not ((qs >= 0) & (qs <= 1)).all():
+            raise ValueError(f"q must be quantiles in [0, 1]; got {q!r}")
+        sims = self.simulate(
+            exog, start, end, n_sims, seed=seed, n_frames=n_frames, speed=speed,
+            speed_model=speed_model, within=within, parameter_uncertainty=parameter_uncertainty,
+        )
+        if speed_model is not None:
+            mean = self.predict_trajectory(exog, start, end, n_frames=n_frames, speed_model=speed_model)
+        else:
+            mean = self.predict_trajectory(exog, start, end, n_frames=n_frames, speed=speed)
+        dev = oq.angle(sims, mean[None])  # (n_sims, m, n_frames)
+        bands = np.quantile(dev, qs, axis=0)  # (nq, m, n_frames)
+        _, index = self.model._design_for(exog)
+        m, n = mean.shape[:2]
+        t = np.arange(n) / (n - 1.0)
+        mi = pd.MultiIndex.from_product([np.asarray(index), t], names=[index.name or "row", "t"])
+        return pd.DataFrame(bands.reshape(len(qs), m * n).T, index=mi, columns=pd.Index(qs, name="quantile"))
