@@ -403,6 +403,17 @@ class BezierRegression:
             codes = [f.code for f in self.design_info.factor_infos if hasattr(f, "code")]
             used = sorted(_names_in(codes) & set(self.data.trials.columns.map(str)))
             _check_columns(exog, used, "exog")
+            for factor, info in self.design_info.factor_infos.items():
+                code = getattr(factor, "code", None)
+                if (
+                    info.type == "numerical"
+                    and code in exog.columns
+                    and not pd.api.types.is_numeric_dtype(exog[code])
+                ):
+                    raise ValueError(
+                        f"column {code!r} of exog must be numeric, as in the fit; "
+                        f"got dtype {exog[code].dtype}"
+                    )
             try:
                 (X,) = patsy.build_design_matrices(
                     [self.design_info], exog, NA_action="raise", return_type="dataframe"
