@@ -195,6 +195,11 @@ def _subset(data, subset):
             raise ValueError("subset by trial id needs unique trial ids in data.trials")
     if len(pos) == 0:
         raise ValueError("subset selects no trials")
+    select = getattr(data, "select", None)
+    if select is not None and np.array_equal(pos, np.sort(pos)) and len(np.unique(pos)) == len(pos):
+        mask = np.zeros(data.n_trials, dtype=bool)
+        mask[pos] = True
+        return select(mask)  # keeps whatever else the container carries
     alpha = None if data.alpha is None else data.alpha[pos]
     return SlerpResiduals(
         data.tangent[pos], t=data.t, trials=trials.iloc[pos], speed=data.speed, alpha=alpha
@@ -391,7 +396,7 @@ class BezierRegression:
     def _design_for(self, exog):
         """Design matrix (m, n_exog) for new trials, validated; and their index."""
         if isinstance(exog, pd.Series):
-            exog = exog.to_frame().T
+            exog = exog.to_frame().T.infer_objects()
         elif isinstance(exog, dict):
             exog = pd.DataFrame(exog) if any(np.ndim(v) for v in exog.values()) else pd.DataFrame([exog])
         if self.design_info is not None:

@@ -318,6 +318,22 @@ def test_predict_training_rows_equals_fittedvalues(data3, res3):
     np.testing.assert_allclose(res3.predict(exog), res3.fittedvalues[[5, 2]], atol=1e-13)
 
 
+def test_formula_functions_and_stateful_transforms(data3):
+    res = BezierRegression.from_formula("~ C(pod) + np.log(height) + center(height)", data3, degree=3)
+    assert res.exog_names[-2:] == ["np.log(height)", "center(height)"]
+    with pytest.raises(ValueError, match=r"\['center\(height\)'\]"):  # height - mean: aliased
+        BezierRegression.from_formula("~ height + center(height)", data3, degree=3)
+    fit = BezierRegression.from_formula("~ C(pod) + center(height)", data3, degree=3).fit()
+    one = data3.trials.iloc[[10]]
+    np.testing.assert_allclose(fit.predict(one), fit.fittedvalues[[10]], atol=1e-13)  # training mean kept
+    np.testing.assert_allclose(fit.predict(one.iloc[0]), fit.fittedvalues[[10]], atol=1e-13)  # a Series row
+    np.testing.assert_allclose(
+        fit.predict({"pod": "p2", "height": 1.75}),
+        fit.predict(pd.DataFrame({"pod": ["p2"], "height": [1.75]})),
+        atol=1e-15,
+    )
+
+
 def test_predict_unseen_levels_and_missing_columns(res3):
     good = pd.DataFrame({"pod": ["p1"], "block": ["b2"], "height": [1.7]})
     assert res3.predict(good).shape == (1, 2, 3)
