@@ -50,7 +50,7 @@ def control_point_names(n_control):
     return [f"P{m}_{c}" for m in range(1, n_control + 1) for c in _COORDS]
 
 
-def basis_matrix(t, degree, basis="bezier"):
+def basis_matrix(t, degree, basis="bezier", n_knots=None):
     """Interior basis functions (both ends fixed at the origin) at ``t``.
 
     Parameters
@@ -62,7 +62,10 @@ def basis_matrix(t, degree, basis="bezier"):
     basis : {"bezier", "bspline"}
         ``"bezier"``: the interior Bernstein polynomials ``B_1^d .. B_{d-1}^d``.
         ``"bspline"``: :func:`orientreg.bezier.design_matrix` (the
-        endpoint-constrained B-spline basis).
+        endpoint-constrained, clamped B-spline basis).
+    n_knots : int, optional
+        Interior knots of the B-spline (``bezier.design_matrix``'s default
+        when None); only with ``basis="bspline"``.
 
     Returns
     -------
@@ -76,24 +79,32 @@ def basis_matrix(t, degree, basis="bezier"):
            [0.5],
            [0. ]])
     """
+    if basis not in _BASES:
+        raise ValueError(f"basis must be one of {_BASES}; got {basis!r}")
     if basis == "bezier":
+        if n_knots is not None:
+            raise ValueError(f"n_knots applies to basis='bspline' only; got n_knots={n_knots!r}")
         return bezier.bernstein(t, degree)[:, 1:-1]
-    if basis == "bspline":
-        design_matrix = getattr(bezier, "design_matrix", None)
-        if design_matrix is None:
-            raise ValueError(
-                "basis='bspline' needs orientreg.bezier.design_matrix, which is not "
-                "available in this installation; use basis='bezier'"
-            )
-        return np.asarray(design_matrix(np.asarray(t, dtype=float), degree, basis="bspline"))
-    raise ValueError(f"basis must be one of {_BASES}; got {basis!r}")
+    design_matrix = getattr(bezier, "design_matrix", None)
+    if design_matrix is None:
+        raise ValueError(
+            "basis='bspline' needs orientreg.bezier.design_matrix, which is not "
+            "available in this installation; use basis='bezier'"
+        )
+    kw = {} if n_knots is None else {"n_knots": n_knots}
+    return np.asarray(design_matrix(np.asarray(t, dtype=float), degree, basis="bspline", **kw), dtype=float)
 
 
-def _fit_control_points(data, degree, basis):
+def _fit_control_points(data, degree, basis, n_knots=None):
     """Least-squares interior control points of every curve, (n, k, 3)."""
     if basis == "bezier":
         return bezier.fit_bezier(data.tangent, degree, t=data.t)
-    B = basis_matrix(data.t[1:-1], degree, basis)
+    B = basis_matrix(data.t[1:-1], degree, basis, n_knots)
+    if np.linalg.matrix_rank(B) < B.shape[1]:
+        raise ValueError(
+            f"{B.shape[1]} B-spline control points cannot be determined from "
+            f"{len(data.t) - 2} interior grid points; use fewer knots or more points"
+        )
     Z = data.tangent[:, 1:-1, :]  # (n, n_points - 2, 3)
     Y = np.moveaxis(Z, 1, 0).reshape(Z.shape[1], -1)
     coef, *_ = np.linalg.lstsq(B, Y, rcond=None)
@@ -224,6 +235,8 @@ class BezierRegression:
         Degree ``d >= 2`` of the curves: ``d - 1`` interior control points.
     basis : {"bezier", "bspline"}, default "bezier"
         Curve basis; see :func:`basis_matrix`.
+    n_knots : int, optional
+        Interior knots of the B-spline basis.
 
     Attributes
     ----------
@@ -236,7 +249,7 @@ class BezierRegression:
     endog_names, exog_names : list of str
     design_info : patsy.DesignInfo or None
     formula : str or None
-    degree, basis, nobs, n_control
+    degree, basis, n_knots, nobs, n_control
 
     Notes
     -----
@@ -262,18 +275,23 @@ class BezierRegression:
     (2, 3)
     """
 
-    def __init__(self, residuals, exog, degree=2, basis="bezier"):
+    def __init__(self, residuals, exog, degree=2, basis="bezier", n_knots=None):
         if not isinstance(residuals, SlerpResiduals):
             raise ValueError(
                 f"residuals must be a SlerpResiduals; got {type(residuals).__name__}"
             )
-        if isinstance(degree, bool) or not isinstance(degree, (int, np.integer)) or degree < 2:
-            raise ValueError(
-                f"degree must be an integer >= 2 (degree 1 has no control points to "
-                f"regress: it is the slerp itself); got {degree!r}"
-            )
         if basis not in _BASES:
             raise ValueError(f"basis must be one of {_BASES}; got {basis!r}")
+        low = 2 if basis == "bezier" else 1
+        if isinstance(degree, bool) or not isinstance(degree, (int, np.integer)) or degree < low:
+            raise ValueError(
+                f"degree must be an integer >= {low} for basis={basis!r} (a Bezier curve "
+                f"of degree 1 has no control points to regress: it is the slerp itself); "
+                f"got {degree!r}"
+            )
+        k = basis_matrix(residuals.t[:1], degree, basis, n_knots).shape[1]
+        if k == 0:
+            raise ValueError(f"basis={basis!r}, degree {degree}, n_knots={n_knots} has no control points")
         n = residuals.n_trials
         design_info = getattr(exog, "design_info", None)
         if isinstance(exog, pd.DataFrame):
@@ -316,10 +334,11 @@ class BezierRegression:
                 "degrees of freedom"
             )
 
-        P = _fit_control_points(residuals, degree, basis)
+        P = _fit_control_points(residuals, degree, basis, n_knots)
         self.data = residuals
         self.degree = int(degree)
         self.basis = basis
+        self.n_knots = n_knots
         self.design_info = design_info
         self.formula = None
         self.control_points = P
@@ -332,7 +351,7 @@ class BezierRegression:
         self.nobs = n
 
     @classmethod
-    def from_formula(cls, formula, data, degree=2, subset=None, basis="bezier"):
+    def from_formula(cls, formula, data, degree=2, subset=None, basis="bezier", n_knots=None):
         """Build the model from a one-sided formula over the trial table.
 
         Parameters
@@ -347,6 +366,8 @@ class BezierRegression:
             Trials to use; factor levels are those present in the subset
             (unless the column is a pandas Categorical).
         basis : {"bezier", "bspline"}, default "bezier"
+        n_knots : int, optional
+            Interior knots of the B-spline basis.
 
         Returns
         -------
@@ -389,7 +410,7 @@ class BezierRegression:
             )
         except patsy.PatsyError as err:
             raise _translate_patsy(err, formula, "data.trials") from None
-        mod = cls(data, X, degree=degree, basis=basis)
+        mod = cls(data, X, degree=degree, basis=basis, n_knots=n_knots)
         mod.formula = formula
         return mod
 
@@ -459,7 +480,7 @@ class BezierRegression:
         >>> BezierRegression(sr, np.ones((4, 1)), degree=3).basis_matrix([0.5]).round(3)
         array([[0.375, 0.375]])
         """
-        return basis_matrix(np.asarray(t, dtype=float), self.degree, self.basis)
+        return basis_matrix(np.asarray(t, dtype=float), self.degree, self.basis, self.n_knots)
 
     def fit(self):
         """Fit by multivariate least squares (statsmodels ``MultivariateLS``).

@@ -352,7 +352,7 @@ class BezierRegressionResults:
             ("Formula:", [mod.formula if mod.formula is not None else "(design matrix)"]),
             ("Model:", [type(mod).__name__]),
             ("Method:", ["Least Squares"]),
-            ("Basis:", [f"{mod.basis}, degree {mod.degree}"]),
+            ("Basis:", [f"{mod.basis}, degree {mod.degree}" + (f", knots {mod.n_knots}" if mod.n_knots is not None else "")]),
             ("Date:", None),
             ("Time:", None),
         ]

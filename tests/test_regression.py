@@ -299,12 +299,20 @@ def test_bspline_basis_or_clear_error(data3):
         with pytest.raises(ValueError, match="design_matrix"):
             BezierRegression.from_formula("~ 1", data3, degree=3, basis="bspline")
         return
-    res = BezierRegression.from_formula("~ C(pod)", data3, degree=3, basis="bspline").fit()
-    B = basis_matrix(data3.t, 3, "bspline")
-    P = np.linalg.lstsq(B[1:-1], np.moveaxis(data3.tangent[:, 1:-1], 1, 0).reshape(len(B) - 2, -1), rcond=None)[0]
-    np.testing.assert_allclose(
-        res.model.control_points, np.moveaxis(P.reshape(B.shape[1], -1, 3), 0, 1), atol=1e-10
-    )
+    with pytest.raises(ValueError, match="n_knots"):
+        BezierRegression.from_formula("~ 1", data3, degree=3, n_knots=2)
+    for degree, n_knots in [(1, 2), (3, None), (2, 3)]:
+        res = BezierRegression.from_formula("~ C(pod)", data3, degree=degree, basis="bspline", n_knots=n_knots).fit()
+        B = basis_matrix(data3.t, degree, "bspline", n_knots)
+        Y = np.moveaxis(data3.tangent[:, 1:-1], 1, 0).reshape(len(B) - 2, -1)
+        P = np.linalg.lstsq(B[1:-1], Y, rcond=None)[0]
+        np.testing.assert_allclose(res.model.control_points, np.moveaxis(P.reshape(B.shape[1], -1, 3), 0, 1), atol=1e-10)
+        assert res.model.endog_names == control_point_names(B.shape[1])
+        s, e = oq.expmap([0.1, 0.2, 0.3]), oq.expmap([-0.4, 0.0, 0.5])
+        q = res.predict_trajectory(data3.trials.iloc[:2], s, e, n_frames=17)
+        np.testing.assert_allclose(q[:, 0], np.broadcast_to(s, (2, 4)), atol=1e-12)
+        np.testing.assert_allclose(q[:, -1], np.broadcast_to(e, (2, 4)), atol=1e-12)
+        assert "bspline" in res.summary().as_text()
 
 
 # ----------------------------------------------------------------------------- results
