@@ -22,6 +22,9 @@ from orientreg.speed import BetaSpeedProfile
 
 __all__ = ["BezierRegressionResults"]
 
+# trial-table columns that the pipeline derives from observed trajectories
+_DERIVED = ("duration", "n_frames", "beta_a", "beta_b")
+
 
 def _example_results():
     """A small fitted model for the examples: 30 trials, ``~ C(g)``, degree 2."""
@@ -487,10 +490,10 @@ class BezierRegressionResults:
         if bad.any():
             raise ValueError(f"{what} gives non-positive or non-finite durations at {np.argwhere(bad)[:10].tolist()}")
         n = np.rint(d * fs).astype(np.intp) + 1
-        if (n < 2).any():
+        if (n < 3).any():
             raise ValueError(
-                f"{what} gives durations shorter than half a frame at fs={fs} "
-                f"(positions {np.argwhere(n < 2)[:10].tolist()})"
+                f"{what} gives durations under 1.5 frames at fs={fs}, i.e. trajectories "
+                f"of fewer than 3 frames (positions {np.argwhere(n < 3)[:10].tolist()})"
             )
         return d, n
 
@@ -510,8 +513,12 @@ class BezierRegressionResults:
 
     @staticmethod
     def _row_table(exog, index):
+        """Trial table of generated trajectories: ``row`` (exog's label) and exog's
+        columns, minus those the pipeline derives from observed trajectories
+        (they would not describe the generated ones, and
+        ``TrajectorySet.slerp_residuals`` adds them afresh)."""
         if isinstance(exog, pd.DataFrame):
-            tab = exog.reset_index(drop=True).copy()
+            tab = exog.reset_index(drop=True).drop(columns=list(_DERIVED), errors="ignore")
         else:
             tab = pd.DataFrame(index=pd.RangeIndex(len(index)))
         tab.insert(0, "row", np.asarray(index))
@@ -548,7 +555,10 @@ class BezierRegressionResults:
         ndarray, shape (m, n_frames, 4), or TrajectorySet
             ``q(t) = slerp(start, end, alpha(t)) * expmap(sum_m P_m B_m(t))``.
             A TrajectorySet (ragged; time ``i / fs``; trials = the rows of
-            exog with columns ``row`` and ``duration``) with a duration_model.
+            exog, with their labels in column ``row``; durations are
+            ``ts.duration``) with a duration_model.  Trial-table columns the
+            pipeline derives (``duration``, ``n_frames``, ``beta_a``,
+            ``beta_b``) are not copied from exog.
 
         Notes
         -----
@@ -581,7 +591,6 @@ class BezierRegressionResults:
         row, t, offsets = _frames(n)
         q = self._compose(P, start, end, row, t, self._alpha(fn, row, t))
         trials = self._row_table(exog, index)
-        trials["duration"] = (n - 1) / fs
         trials.index = pd.RangeIndex(m, name="trial")
         return self._trajectory_set(q, row, offsets, fs, trials)
 
@@ -611,7 +620,7 @@ class BezierRegressionResults:
         -------
         ndarray, shape (n_sims, m, n_frames, 4), or TrajectorySet
             A TrajectorySet of ``n_sims * m`` trials (columns ``sim``, ``row``,
-            ``duration``, plus exog's) with a duration_model.
+            plus exog's as in :meth:`predict_trajectory`) with a duration_model.
         control_points : ndarray, shape (n_sims, m, k, 3)
             Only with ``return_control_points=True``.
 
@@ -699,7 +708,6 @@ class BezierRegressionResults:
             base_tab = self._row_table(exog, index)
             trials = base_tab.iloc[exog_row].reset_index(drop=True)
             trials.insert(0, "sim", np.repeat(np.arange(n_sims), m))
-            trials["duration"] = (n_rows - 1) / fs
             trials.index = pd.RangeIndex(R, name="trial")
             out = self._trajectory_set(q, row, offsets, fs, trials)
         if return_control_points:

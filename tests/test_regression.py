@@ -452,7 +452,8 @@ def test_duration_model_returns_trajectory_set(data3, res3, fake_trajectory_modu
     n = np.rint(np.linspace(0.8, 1.2, 3) * 25).astype(int) + 1
     assert frame.groupby("trial", sort=False).size().tolist() == n.tolist()
     assert list(trials["row"]) == list(exog.index)
-    np.testing.assert_allclose(trials["duration"], (n - 1) / 25.0)
+    assert not {"duration", "beta_a", "beta_b"} & set(trials.columns)  # the pipeline's to add
+    assert list(trials["pod"]) == list(exog["pod"])
     for i, tid in enumerate(trials.index):
         part = frame[frame.trial == tid]
         np.testing.assert_allclose(part["time"], np.arange(n[i]) / 25.0)
@@ -522,7 +523,14 @@ def test_simulate_with_duration_model(data3, res3, fake_trajectory_module):
     assert list(ts.trials["sim"]) == [0, 0, 1, 1, 2, 2]
     assert list(ts.trials["row"]) == list(exog.index) * 3
     sizes = ts.frame.groupby("trial", sort=False).size().to_numpy()
-    np.testing.assert_allclose(ts.trials["duration"].to_numpy(), (sizes - 1) / 25.0)
+    rng = np.random.default_rng(1)  # same draw order: normals, trials, speed, duration
+    rng.standard_normal((3, 2, 6))
+    rng.integers(72, size=6)
+    FakeSpeedModel().simulate(exog, 3, rng)
+    d = FakeDurationModel().simulate(exog, 3, rng)
+    np.testing.assert_array_equal(sizes, np.rint(d.ravel() * 25).astype(int) + 1)
+    with pytest.raises(ValueError, match="fewer than 3 frames"):
+        res3.predict_trajectory(exog, [0, 0, 0, 1.0], [0, 0, 0.1, 0.995], duration_model=FakeDurationModel(), fs=1.0)
 
 
 def test_prediction_bands(data3, res3):
