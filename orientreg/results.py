@@ -499,7 +499,7 @@ class BezierRegressionResults:
 
     @staticmethod
     def _trajectory_set(quat, row, offsets, fs, trials):
-        from orientreg.trajectory import TrajectorySet  # lazy: trajectory.py sits above us
+        from orientreg.trajectory import TrajectorySet  # lazy: the ragged container, kept out of import time
 
         i = np.arange(len(row)) - offsets[row]
         trial_ids = trials.index.to_numpy()
