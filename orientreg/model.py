@@ -325,7 +325,8 @@ class BezierRegression:
             raise ValueError(
                 f"the design is rank deficient (rank {X.shape[1] - len(aliased)} < "
                 f"{X.shape[1]} columns): {names} are all zero or linear combinations of "
-                "earlier columns (empty cells of an interaction, or a covariate constant "
+                "earlier columns (empty cells of an interaction, unused categories of a pandas "
+                "Categorical, or a covariate constant "
                 "within another factor's levels); drop or recode those terms"
             )
         if X.shape[0] <= X.shape[1]:
