@@ -19,6 +19,8 @@ from orientreg.speed import BetaSpeedProfile
 from orientreg.residuals import SlerpResiduals
 from orientreg.trajectory import TrajectorySet
 from orientreg.bezier import BezierCurves
+from orientreg.model import BezierRegression
+from orientreg.results import BezierRegressionResults
 from orientreg.spherical import SphericalBezierRegression, SphericalBezierRegressionResults
 
 __all__ = [
@@ -33,6 +35,8 @@ __all__ = [
     "SlerpResiduals",
     "TrajectorySet",
     "BezierCurves",
+    "BezierRegression",
+    "BezierRegressionResults",
     "SphericalBezierRegression",
     "SphericalBezierRegressionResults",
 ]

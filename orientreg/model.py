@@ -24,91 +24,12 @@ import patsy
 from orientreg import bezier
 from orientreg.residuals import SlerpResiduals
 
-__all__ = ["BezierRegression", "control_point_names", "basis_matrix"]
-
-_COORDS = ("x", "y", "z")
-_BASES = ("bezier", "bspline")
-
-
-def control_point_names(n_control):
-    """Response column names ``P1_x, P1_y, P1_z, P2_x, ...``.
-
-    Parameters
-    ----------
-    n_control : int
-        Number of interior control points.
-
-    Returns
-    -------
-    list of str, length ``3 * n_control``
-
-    Examples
-    --------
-    >>> control_point_names(2)
-    ['P1_x', 'P1_y', 'P1_z', 'P2_x', 'P2_y', 'P2_z']
-    """
-    return [f"P{m}_{c}" for m in range(1, n_control + 1) for c in _COORDS]
-
-
-def basis_matrix(t, degree, basis="bezier", n_knots=None):
-    """Interior basis functions (both ends fixed at the origin) at ``t``.
-
-    Parameters
-    ----------
-    t : array_like, shape (n,)
-        Relative times in ``[0, 1]``.
-    degree : int
-        Degree of the curve.
-    basis : {"bezier", "bspline"}
-        ``"bezier"``: the interior Bernstein polynomials ``B_1^d .. B_{d-1}^d``.
-        ``"bspline"``: :func:`orientreg.bezier.design_matrix` (the
-        endpoint-constrained, clamped B-spline basis).
-    n_knots : int, optional
-        Interior knots of the B-spline (``bezier.design_matrix``'s default
-        when None); only with ``basis="bspline"``.
-
-    Returns
-    -------
-    ndarray, shape (n, k)
-        ``k = d - 1`` for the Bezier basis.
-
-    Examples
-    --------
-    >>> basis_matrix([0.0, 0.5, 1.0], 2)
-    array([[0. ],
-           [0.5],
-           [0. ]])
-    """
-    if basis not in _BASES:
-        raise ValueError(f"basis must be one of {_BASES}; got {basis!r}")
-    if basis == "bezier":
-        if n_knots is not None:
-            raise ValueError(f"n_knots applies to basis='bspline' only; got n_knots={n_knots!r}")
-        return bezier.bernstein(t, degree)[:, 1:-1]
-    design_matrix = getattr(bezier, "design_matrix", None)
-    if design_matrix is None:
-        raise ValueError(
-            "basis='bspline' needs orientreg.bezier.design_matrix, which is not "
-            "available in this installation; use basis='bezier'"
-        )
-    kw = {} if n_knots is None else {"n_knots": n_knots}
-    return np.asarray(design_matrix(np.asarray(t, dtype=float), degree, basis="bspline", **kw), dtype=float)
+__all__ = ["BezierRegression"]
 
 
 def _fit_control_points(data, degree, basis, n_knots=None):
     """Least-squares interior control points of every curve, (n, k, 3)."""
-    if basis == "bezier":
-        return bezier.fit_bezier(data.tangent, degree, t=data.t)
-    B = basis_matrix(data.t[1:-1], degree, basis, n_knots)
-    if np.linalg.matrix_rank(B) < B.shape[1]:
-        raise ValueError(
-            f"{B.shape[1]} B-spline control points cannot be determined from "
-            f"{len(data.t) - 2} interior grid points; use fewer knots or more points"
-        )
-    Z = data.tangent[:, 1:-1, :]  # (n, n_points - 2, 3)
-    Y = np.moveaxis(Z, 1, 0).reshape(Z.shape[1], -1)
-    coef, *_ = np.linalg.lstsq(B, Y, rcond=None)
-    return np.moveaxis(coef.reshape(B.shape[1], Z.shape[0], 3), 0, 1)
+    return bezier.fit_curves(data.tangent, degree, t=data.t, basis=basis, n_knots=n_knots)
 
 
 def _names_in(codes):
@@ -234,7 +155,7 @@ class BezierRegression:
     degree : int, default 2
         Degree ``d >= 2`` of the curves: ``d - 1`` interior control points.
     basis : {"bezier", "bspline"}, default "bezier"
-        Curve basis; see :func:`basis_matrix`.
+        Curve basis; see :func:`orientreg.bezier.design_matrix`.
     n_knots : int, optional
         Interior knots of the B-spline basis.
 
@@ -280,8 +201,8 @@ class BezierRegression:
             raise ValueError(
                 f"residuals must be a SlerpResiduals; got {type(residuals).__name__}"
             )
-        if basis not in _BASES:
-            raise ValueError(f"basis must be one of {_BASES}; got {basis!r}")
+        if basis not in bezier.BASES:
+            raise ValueError(f"basis must be one of {bezier.BASES}; got {basis!r}")
         low = 2 if basis == "bezier" else 1
         if isinstance(degree, bool) or not isinstance(degree, (int, np.integer)) or degree < low:
             raise ValueError(
@@ -289,7 +210,7 @@ class BezierRegression:
                 f"of degree 1 has no control points to regress: it is the slerp itself); "
                 f"got {degree!r}"
             )
-        k = basis_matrix(residuals.t[:1], degree, basis, n_knots).shape[1]
+        k = bezier.n_control_points(degree, basis, n_knots)
         if k == 0:
             raise ValueError(f"basis={basis!r}, degree {degree}, n_knots={n_knots} has no control points")
         n = residuals.n_trials
@@ -344,7 +265,7 @@ class BezierRegression:
         self.formula = None
         self.control_points = P
         self.n_control = P.shape[1]
-        self.endog_names = control_point_names(self.n_control)
+        self.endog_names = bezier.control_point_names(self.n_control)
         self.exog_names = exog_names
         index = residuals.trials.index
         self.endog = pd.DataFrame(P.reshape(n, -1), index=index, columns=self.endog_names)
@@ -481,7 +402,7 @@ class BezierRegression:
         >>> BezierRegression(sr, np.ones((4, 1)), degree=3).basis_matrix([0.5]).round(3)
         array([[0.375, 0.375]])
         """
-        return basis_matrix(np.asarray(t, dtype=float), self.degree, self.basis, self.n_knots)
+        return bezier.design_matrix(np.asarray(t, dtype=float), self.degree, self.basis, self.n_knots)
 
     def fit(self):
         """Fit by multivariate least squares (statsmodels ``MultivariateLS``).

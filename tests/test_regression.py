@@ -24,7 +24,8 @@ from statsmodels.multivariate.multivariate_ols import MultivariateLS, Multivaria
 
 from orientreg import bezier
 from orientreg import quaternion as oq
-from orientreg.model import BezierRegression, basis_matrix, control_point_names
+from orientreg.bezier import control_point_names, design_matrix as basis_matrix
+from orientreg.model import BezierRegression
 from orientreg.residuals import SlerpResiduals
 from orientreg.results import BezierRegressionResults
 from orientreg.speed import BetaSpeedProfile
