@@ -412,9 +412,16 @@ class Report:
             f"Control point P1 = ({P1}) rad (x, y, z).",
             f"At mid-time the predicted trajectory is the slerp turned by expmap(P1/2): "
             f"a tilt of {self.tilt_angle:.3f} rad ({np.degrees(self.tilt_angle):.1f} degrees) "
-            f"about the axis ({ax}).",
+            f"about the axis ({ax}){self._main_axis()}.",
             f"Axes of the {ARM_AXES}.",
         ]
+
+    def _main_axis(self):
+        k = int(np.argmax(np.abs(self.tilt_axis)))
+        v = self.tilt_axis[k]
+        if not np.isfinite(v) or v == 0:
+            return ""
+        return f", mainly about {'+' if v > 0 else '-'}{'xyz'[k]}"
 
     # -- rendering -------------------------------------------------------------
     def render(self, fmt="text"):
