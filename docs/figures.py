@@ -176,10 +176,37 @@ def dataset_rst():
     return "\n".join(parts) + "\n"
 
 
+def check_claims(rep):
+    """Fail the build if the reproduction page's prose no longer matches the numbers.
+
+    The page states the paper's orderings and that both MANOVA terms are
+    significant; this checks them on the computed figures.
+    """
+    f = rep.table.frame
+    err = f["Error"]
+    d2 = f["d = 2"]
+    approx = f.loc["Approximation", [c for c in COLUMNS[1:] if c in f.columns]].to_numpy()
+    claims = {
+        "within < between < slerp-empirical < slerp-average": (
+            err["Within Subject"] < err["Between Subject"] < err["Slerp - Empirical"]
+            < err["Slerp - Average"]),
+        "approximation error falls with the degree": bool(np.all(np.diff(approx) < 0)),
+        "subject and task predictors beat the null at d = 2": (
+            d2["Task Predictor"] < d2["Null"] and d2["Subject Predictor"] < d2["Null"]),
+        "both MANOVA terms significant at 5%": all(
+            float(df.loc["Wilks' lambda", "Pr > F"]) < 0.05 for df in rep.manova.values())
+        and len(rep.manova) == 2,
+    }
+    broken = [k for k, ok in claims.items() if not ok]
+    if broken:
+        raise RuntimeError(f"docs/reproduction.rst states what the data no longer show: {broken}")
+
+
 def write_tables(outdir):
     """Write the fragments the pages include into ``outdir``; returns their paths."""
     os.makedirs(outdir, exist_ok=True)
     rep = report()
+    check_claims(rep)
     pieces = {
         "table1.inc": table1_rst(rep),
         "cv.inc": cv_rst(rep),
