@@ -26,7 +26,7 @@ import numpy as np
 import pandas as pd
 
 from orientreg import quaternion as oq
-from orientreg.bezier import eval_bezier, fit_bezier
+from orientreg.bezier import bernstein, fit_bezier
 
 __all__ = [
     "plot_residuals",
@@ -211,12 +211,16 @@ def plot_residuals(residuals, by=None, ax=None, color=None, alpha=0.7, linewidth
     return fig
 
 
-def _control_points(points, degree, t):
-    """Interior control points (n, d-1, 3), trials table (or None) of ``points``."""
-    if hasattr(points, "control_points"):  # BezierCurves
-        return np.asarray(points.control_points, dtype=float), getattr(points, "trials", None)
+def _control_points(points, degree):
+    """Control points (n, k, 3), trials (or None), basis evaluator and label of ``points``."""
+    if hasattr(points, "control_points"):  # BezierCurves, any basis
+        basis = getattr(points, "basis", "bezier")
+        label = f"{basis}, degree {getattr(points, 'degree', '?')}"
+        return (np.asarray(points.control_points, dtype=float), getattr(points, "trials", None),
+                points.design_matrix, label)
+    bez = lambda t: bernstein(t, degree)[:, 1:-1]  # noqa: E731
     if hasattr(points, "tangent"):  # SlerpResiduals: fit at ``degree``
-        return fit_bezier(points.tangent, degree, points.t), points.trials
+        return fit_bezier(points.tangent, degree, points.t), points.trials, bez, f"degree {degree}"
     P = np.asarray(points, dtype=float)
     if P.ndim == 2 and P.shape[-1] == 3:
         P = P[:, None, :]
@@ -227,7 +231,8 @@ def _control_points(points, degree, t):
         )
     if not np.all(np.isfinite(P)):
         raise ValueError("points contains NaN or infinite values")
-    return P, None
+    d = P.shape[1] + 1
+    return P, None, (lambda t: bernstein(t, d)[:, 1:-1]), f"degree {d}"
 
 
 def plot_control_points(points, by=None, degree=2, ax=None, curves=True, alpha=0.5,
@@ -237,9 +242,12 @@ def plot_control_points(points, by=None, degree=2, ax=None, curves=True, alpha=0
     Parameters
     ----------
     points : BezierCurves, SlerpResiduals or array_like, shape (n_trials, d - 1, 3)
-        Interior control points ``P_1 .. P_{d-1}`` per trial; a
-        :class:`~orientreg.residuals.SlerpResiduals` is first fitted at
-        ``degree``.
+        Interior control points ``P_1 .. P_{d-1}`` per trial (an array is
+        read as Bezier control points); a
+        :class:`~orientreg.bezier.BezierCurves` of either basis brings its
+        own basis and trial table; a
+        :class:`~orientreg.residuals.SlerpResiduals` is first fitted with a
+        Bezier curve of ``degree``.
     by : str or array_like, optional
         A column of the trials table, or one label per trial; each level gets
         a colour, its mean control points (large markers with a black edge)
@@ -276,7 +284,7 @@ def plot_control_points(points, by=None, degree=2, ax=None, curves=True, alpha=0
     >>> len(fig.axes)
     3
     """
-    P, trials = _control_points(points, degree, None)
+    P, trials, basis, label = _control_points(points, degree)
     n, k, _ = P.shape
     labels = _labels(by, trials, n)
     if labels is None:
@@ -290,7 +298,7 @@ def plot_control_points(points, by=None, degree=2, ax=None, curves=True, alpha=0
     markers = "os^Dv"
     t = np.linspace(0.0, 1.0, 50)
     means = np.stack([P[codes == c].mean(axis=0) for c in range(len(levels))])
-    mean_curves = eval_bezier(means, t)
+    mean_curves = np.einsum("tm,lmc->ltc", basis(t), means)
     colors = np.array([pal[c] for c in codes], dtype=object)
     for a, (i, j, _) in zip(axes, VIEWS):
         for m in range(k):
@@ -307,7 +315,7 @@ def plot_control_points(points, by=None, degree=2, ax=None, curves=True, alpha=0
                for c, lev in enumerate(levels)] if by is not None else []
     _legend(axes, handles, by if isinstance(by, str) else None)
     if title is None:
-        title = f"Bezier control points, degree {k + 1}, {n} trials"
+        title = f"Control points ({label}), {n} trials"
         if by is not None:
             title += f", by {by}" if isinstance(by, str) else f", {len(levels)} levels"
     fig.suptitle(title)

@@ -115,6 +115,20 @@ def test_control_points_from_slerp_residuals_fits_the_degree():
     assert len(fig.axes[1].collections) == 4
 
 
+def test_control_points_of_bspline_curves_use_their_basis():
+    from orientreg.bezier import BezierCurves
+
+    sr = _sr()
+    curves = BezierCurves.fit(sr, degree=3, basis="bspline", n_knots=2)
+    fig = plotting.plot_control_points(curves, by="task")
+    assert "bspline" in fig.texts[0].get_text()
+    mean = curves.control_points[sr.trials["task"].to_numpy() == "t1"].mean(axis=0)
+    t = np.linspace(0.0, 1.0, 50)
+    expect = BezierCurves(mean[None], degree=3, t=t, basis="bspline", n_knots=2).evaluate()[0]
+    line = fig.axes[2].get_lines()[0].get_xydata()  # view along x: y, z
+    np.testing.assert_allclose(line, expect[:, [1, 2]], atol=1e-12)
+
+
 def test_speed_profiles_with_beta_fits():
     sr = _sr()
     fig = plotting.plot_speed_profiles(sr)
