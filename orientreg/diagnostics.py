@@ -1,0 +1,1192 @@
+"""Error diagnostics: the paper's Table 1 and cross-validated model comparison.
+
+Faraway & Choe (2009, section 4) judge every model of the slerp residuals by
+one figure: the median over curves of the maximum over time of the distance
+between an observed residual curve and its prediction,
+
+    dist(a, b) = max_k |a(u_k) - b(u_k)|,
+
+a Euclidean norm in the tangent space (radians of rotation).  This module
+holds that distance, each Table 1 measure as a function, the
+:class:`ErrorTable` that gathers them (:func:`error_table`,
+:func:`compare_models`), out-of-sample versions of the model rows computed
+without refitting per fold, and the tangent-space distortion check of the
+paper's discussion (:func:`tangent_distortion`, :func:`distortion_report`).
+
+Every measure is vectorised over trials: group means come from one
+:func:`numpy.bincount`, group medians from one sort, and the Bezier fits from
+one least-squares solve per degree.
+"""
+
+import numpy as np
+import pandas as pd
+import patsy
+from scipy import optimize
+from statsmodels.iolib.summary import Summary
+from statsmodels.iolib.table import SimpleTable
+
+from orientreg import quaternion as oq
+from orientreg.bezier import bernstein, eval_bezier, fit_bezier
+from orientreg.residuals import SlerpResiduals
+
+__all__ = [
+    "curve_distance",
+    "within_subject_error",
+    "between_subject_error",
+    "slerp_error",
+    "approximation_error",
+    "null_error",
+    "null_average_error",
+    "group_mean_error",
+    "model_error",
+    "cv_folds",
+    "ErrorTable",
+    "error_table",
+    "compare_models",
+    "tangent_distortion",
+    "distortion_report",
+    "TABLE1_TITLE",
+    "TABLE1_ROWS",
+]
+
+#: The caption of the paper's Table 1, used as the title of every summary.
+TABLE1_TITLE = (
+    "Median of maximum prediction errors for the orientation trajectory models "
+    "considered. Models involving Bezier curve fits have errors given for degrees "
+    "d = 2, 3, 4 while other models report a single error."
+)
+
+#: The fixed rows of :func:`error_table`, in the paper's order.
+TABLE1_ROWS = (
+    "Within Subject",
+    "Between Subject",
+    "Slerp - Empirical",
+    "Slerp - Average",
+    "Approximation",
+    "Null",
+    "Null Average",
+    "Subject Predictor",
+    "Task Predictor",
+)
+
+# Smallest eigenvalue of the complement's Gram matrix U_{-G}' U_{-G} (the
+# eigenvalues lie in [0, 1]) below which leaving fold G out is unestimable.
+_RANK_TOL = 1e-10
+
+
+class NotApplicableError(ValueError):
+    """A measure that the data cannot provide (no replicates, an unseen level)."""
+
+
+# --------------------------------------------------------------------------
+# inputs
+
+
+def _curves(residuals):
+    """``(Z, t, trials)`` from a SlerpResiduals or an array (n, m, 3)."""
+    if isinstance(residuals, SlerpResiduals):
+        return residuals.tangent, residuals.t, residuals.trials
+    Z = np.asarray(residuals, dtype=float)
+    if Z.ndim != 3 or Z.shape[2] != 3:
+        raise ValueError(
+            "residuals must be a SlerpResiduals or an array of shape "
+            f"(n_trials, n_points, 3); got shape {Z.shape}"
+        )
+    if Z.shape[1] < 3:
+        raise ValueError(f"curves need at least 3 grid points; got {Z.shape[1]}")
+    if not np.all(np.isfinite(Z)):
+        bad = np.flatnonzero(~np.isfinite(Z).all(axis=(1, 2)))
+        raise ValueError(f"curves of trials at positions {bad[:10].tolist()} are not finite")
+    n, m, _ = Z.shape
+    return Z, np.linspace(0.0, 1.0, m), pd.DataFrame(index=pd.RangeIndex(n, name="trial"))
+
+
+def _codes(trials, key, what):
+    """Integer codes ``0..G-1`` (sorted levels) and the levels for a grouping.
+
+    ``key`` names a column of ``trials`` or is an array with one label per trial.
+    """
+    n = len(trials)
+    if isinstance(key, str):
+        if key not in trials.columns:
+            raise ValueError(
+                f"{what} column {key!r} not in the trial table; columns are "
+                f"{list(trials.columns)}"
+            )
+        values = trials[key].to_numpy()
+        name = key
+    else:
+        values = np.asarray(key)
+        name = what
+        if values.shape != (n,):
+            raise ValueError(f"{what} labels must have shape ({n},); got {values.shape}")
+    codes, levels = pd.factorize(values, sort=True)
+    if np.any(codes < 0):
+        bad = trials.index[codes < 0][:10].tolist()
+        raise ValueError(f"{name} is missing for trials {bad}")
+    return codes.astype(np.intp), pd.Index(levels, name=name)
+
+
+def _degree(d):
+    if isinstance(d, bool) or not isinstance(d, (int, np.integer)) or d < 1:
+        raise ValueError(f"degree must be an integer >= 1; got {d!r}")
+    return int(d)
+
+
+def _degrees(degrees):
+    degrees = [_degree(d) for d in np.atleast_1d(degrees).tolist()]
+    if len(set(degrees)) != len(degrees) or not degrees:
+        raise ValueError(f"degrees must be distinct and non-empty; got {degrees}")
+    return degrees
+
+
+# --------------------------------------------------------------------------
+# group operations (no loops over trials)
+
+
+def _group_sum(codes, n_groups, X):
+    """Sums of the rows of ``X`` (n, ...) within groups, shape (n_groups, ...)."""
+    X = np.asarray(X, dtype=float)
+    X2 = X.reshape(len(codes), -1)
+    q = X2.shape[1]
+    idx = (codes[:, None] * q + np.arange(q)).ravel()
+    out = np.bincount(idx, weights=X2.ravel(), minlength=n_groups * q)
+    return out.reshape((n_groups,) + X.shape[1:])
+
+
+def _group_mean(codes, n_groups, X):
+    counts = np.bincount(codes, minlength=n_groups)
+    S = _group_sum(codes, n_groups, X)
+    return S / counts.reshape((-1,) + (1,) * (S.ndim - 1))
+
+
+def _group_median(codes, n_groups, x):
+    """Median of ``x`` within each (non-empty) group, as :func:`numpy.median`."""
+    order = np.lexsort((x, codes))
+    xs = x[order]
+    counts = np.bincount(codes, minlength=n_groups)
+    starts = np.cumsum(counts) - counts
+    return 0.5 * (xs[starts + (counts - 1) // 2] + xs[starts + counts // 2])
+
+
+def _median(x, what):
+    if x.size == 0:
+        raise NotApplicableError(f"{what}: no curves to take the median over")
+    return float(np.median(x))
+
+
+def _evaluate(P, t):
+    """Bezier curves (n, len(t), 3) from interior points (n, d - 1, 3).
+
+    The same as :func:`orientreg.bezier.eval_bezier`, through one batched
+    matrix product (BLAS), which is some 20 times faster than its einsum.
+    """
+    return np.matmul(bernstein(t, P.shape[-2] + 1)[:, 1:-1], P)
+
+
+# --------------------------------------------------------------------------
+# the distance and the measures
+
+
+def curve_distance(a, b=None):
+    """Maximum over the grid of the distance between curves.
+
+    Parameters
+    ----------
+    a : array_like, shape (..., n_points, 3)
+        Curves in the tangent space.
+    b : array_like, shape (..., n_points, 3), optional
+        Curves to compare with, broadcast against ``a``; default the origin
+        (the slerp itself).
+
+    Returns
+    -------
+    ndarray, shape (...)
+        ``dist(a, b) = max_k |a_k - b_k|``, in radians of rotation.
+
+    Examples
+    --------
+    >>> a = np.zeros((5, 3)); a[2] = [0.3, 0.4, 0.0]
+    >>> float(curve_distance(a))
+    0.5
+    >>> curve_distance(np.stack([a, 2 * a]), a)
+    array([0. , 0.5])
+    """
+    a = np.asarray(a, dtype=float)
+    diff = a if b is None else a - np.asarray(b, dtype=float)
+    if diff.ndim < 2 or diff.shape[-1] != 3:
+        raise ValueError(f"curves must have shape (..., n_points, 3); got {diff.shape}")
+    out = np.sqrt(np.einsum("...kc,...kc->...k", diff, diff).max(axis=-1))
+    return out[()] if out.ndim == 0 else out
+
+
+def _within_distances(Z, trials, subject, task):
+    s, _ = _codes(trials, subject, "subject")
+    j, _ = _codes(trials, task, "task")
+    cell = s * (j.max() + 1) + j
+    order = np.argsort(cell, kind="stable")
+    cs = cell[order]
+    starts = np.flatnonzero(np.r_[True, cs[1:] != cs[:-1]])
+    counts = np.diff(np.r_[starts, len(cs)])
+    pairs = starts[counts == 2]
+    # r_1 - (r_1 + r_2)/2 = (r_1 - r_2)/2: the same for both members.
+    return curve_distance(0.5 * (Z[order[pairs]] - Z[order[pairs + 1]]))
+
+
+def within_subject_error(residuals, subject="subject", task="task"):
+    """Within-subject error: replicate pairs against their own mean.
+
+    Parameters
+    ----------
+    residuals : SlerpResiduals or array_like, shape (n_trials, n_points, 3)
+        Slerp-residual curves.
+    subject, task : str or array_like
+        Columns of ``residuals.trials`` or one label per trial.
+
+    Returns
+    -------
+    float
+        ``median_{i,j} max_t |r_ijk(t) - r_ij.(t)|`` over the (subject
+        ``i``, task ``j``) cells holding exactly two trials ``k = 1, 2``.
+
+    Raises
+    ------
+    NotApplicableError
+        If no cell holds exactly two trials.
+
+    Notes
+    -----
+    Faraway & Choe (2009, section 4; 0.125 rad in their Table 1).  Cells with
+    one trial have no replicate; cells with three or more are left out, as
+    in the paper, which treats the push and pull versions of a grasp as a
+    replicate pair.  For a pair both members are at the same distance
+    ``max_t |r_ij1(t) - r_ij2(t)| / 2`` from the cell mean, so each cell
+    counts once.  (The paper prints the mean as ``r_i.``; it is the mean over
+    the replicates ``k``.)
+
+    Examples
+    --------
+    >>> Z = np.zeros((3, 3, 3)); Z[0, 1] = [0.2, 0, 0]
+    >>> within_subject_error(Z, subject=[1, 1, 2], task=[1, 1, 1])
+    0.1
+    """
+    Z, _, trials = _curves(residuals)
+    d = _within_distances(Z, trials, subject, task)
+    if d.size == 0:
+        raise NotApplicableError(
+            "Within Subject: no (subject, task) cell holds exactly two trials"
+        )
+    return float(np.median(d))
+
+
+def between_subject_error(residuals, task="task"):
+    """Between-subject error: trials against the mean of their task.
+
+    Parameters
+    ----------
+    residuals : SlerpResiduals or array_like, shape (n_trials, n_points, 3)
+        Slerp-residual curves.
+    task : str or array_like
+        Column of ``residuals.trials`` or one label per trial.
+
+    Returns
+    -------
+    float
+        ``median_j median_{i,k} max_t |r_ijk(t) - r_.j.(t)|``: for each task
+        ``j`` the median over its trials of the distance to the task's mean
+        curve, then the median of those over tasks.
+
+    Notes
+    -----
+    Faraway & Choe (2009, section 4; 0.242 rad in their text, 0.265 in
+    Table 1).  A median of medians, not the median over all trials: every
+    task weighs the same however many trials it has.
+
+    Examples
+    --------
+    >>> Z = np.zeros((4, 3, 3)); Z[:, 1, 0] = [0.0, 0.2, 0.0, 0.6]
+    >>> between_subject_error(Z, task=["a", "a", "b", "b"])
+    0.2
+    """
+    Z, _, trials = _curves(residuals)
+    j, levels = _codes(trials, task, "task")
+    G = len(levels)
+    d = curve_distance(Z, _group_mean(j, G, Z)[j])
+    return float(np.median(_group_median(j, G, d)))
+
+
+def slerp_error(residuals):
+    """Error of the slerp itself: each residual curve against the origin.
+
+    Parameters
+    ----------
+    residuals : SlerpResiduals or array_like, shape (n_trials, n_points, 3)
+        Slerp-residual curves, computed at the speed whose slerp is judged
+        (empirical or average, see :meth:`TrajectorySet.slerp_residuals`).
+
+    Returns
+    -------
+    float
+        ``median_ijk max_t |r_ijk(t)|``.
+
+    Notes
+    -----
+    Faraway & Choe (2009, section 4): 0.397 rad at each trial's empirical
+    speed, 0.448 rad at the average speed profile.
+
+    Examples
+    --------
+    >>> Z = np.zeros((3, 3, 3)); Z[:, 1, 2] = [0.1, 0.2, 0.4]
+    >>> slerp_error(Z)
+    0.2
+    """
+    Z, _, _ = _curves(residuals)
+    return _median(curve_distance(Z), "Slerp")
+
+
+def approximation_error(residuals, degree=2):
+    """Error of each curve's own Bezier fit (not a prediction).
+
+    Parameters
+    ----------
+    residuals : SlerpResiduals or array_like, shape (n_trials, n_points, 3)
+        Slerp-residual curves.
+    degree : int, default 2
+        Bezier degree ``d``.
+
+    Returns
+    -------
+    float
+        ``median_l max_t |r_l(t) - r^(t, P_l)|`` with ``P_l`` the
+        least-squares interior control points of curve ``l``.
+
+    Notes
+    -----
+    Faraway & Choe (2009, section 4; 0.126, 0.083, 0.049 rad for d = 2, 3, 4).
+
+    Examples
+    --------
+    >>> from orientreg.bezier import eval_bezier
+    >>> Z = eval_bezier(np.array([[[0.2, 0.0, 0.1]]]), 5)  # a degree-2 curve
+    >>> approximation_error(Z, 2) < 1e-15
+    True
+    """
+    Z, t, _ = _curves(residuals)
+    d = _degree(degree)
+    return _median(curve_distance(Z, _evaluate(fit_bezier(Z, d, t), t)), "Approximation")
+
+
+def null_error(residuals, degree=2, cv=None, seed=0):
+    """Error of the null model: the control points averaged over all trials.
+
+    Parameters
+    ----------
+    residuals : SlerpResiduals or array_like, shape (n_trials, n_points, 3)
+        Slerp-residual curves.
+    degree : int, default 2
+        Bezier degree ``d``.
+    cv : None, str, int or array_like, optional
+        Out-of-sample folds (see :func:`cv_folds`): each fold's trials are
+        predicted by the mean control points of the other folds.
+    seed : int, default 0
+        Seed of the k-fold split when ``cv`` is an integer.
+
+    Returns
+    -------
+    float
+        ``median_l max_t |r_l(t) - r^(t, P_.)|`` with ``P_.`` the mean of the
+        fitted control points.
+
+    Notes
+    -----
+    Faraway & Choe (2009, section 4; 0.296, 0.371, 0.294 rad for d = 2, 3, 4).
+    The same as :func:`group_mean_error` with a single group and as
+    :func:`model_error` with the formula ``"~ 1"``.
+
+    Examples
+    --------
+    >>> from orientreg.bezier import eval_bezier
+    >>> Z = eval_bezier(np.array([[[0.2, 0, 0]], [[0.6, 0, 0]]]), 5)
+    >>> round(null_error(Z, 2), 12)  # |0.2 - 0.4| * max B_1^2 = 0.2 / 2
+    0.1
+    """
+    Z, _, _ = _curves(residuals)
+    return group_mean_error(residuals, np.zeros(len(Z), dtype=int), degree, cv=cv, seed=seed)
+
+
+def null_average_error(residuals, cv=None, seed=0):
+    """Error of the mean residual curve as the prediction of every curve.
+
+    Parameters
+    ----------
+    residuals : SlerpResiduals or array_like, shape (n_trials, n_points, 3)
+        Slerp-residual curves.
+    cv : None, str, int or array_like, optional
+        Out-of-sample folds (see :func:`cv_folds`): each fold's trials are
+        predicted by the mean curve of the other folds.
+    seed : int, default 0
+        Seed of the k-fold split when ``cv`` is an integer.
+
+    Returns
+    -------
+    float
+        ``median_l max_t |r_l(t) - r_.(t)|``.
+
+    Notes
+    -----
+    Faraway & Choe (2009, section 4; 0.288 rad).
+
+    Examples
+    --------
+    >>> Z = np.zeros((3, 3, 3)); Z[:, 1, 0] = [0.0, 0.3, 0.6]
+    >>> round(null_average_error(Z), 12)
+    0.3
+    """
+    Z, _, trials = _curves(residuals)
+    zero = np.zeros(len(Z), dtype=np.intp)
+    folds, desc = _folds(trials, cv, seed)
+    pred = _group_mean_prediction(zero, 1, Z, folds, "Null Average", desc)
+    return _median(curve_distance(Z, pred), "Null Average")
+
+
+def group_mean_error(residuals, group, degree=2, cv=None, seed=0):
+    """Error of the group-mean model: control points averaged within groups.
+
+    Parameters
+    ----------
+    residuals : SlerpResiduals or array_like, shape (n_trials, n_points, 3)
+        Slerp-residual curves.
+    group : str or array_like
+        Column of ``residuals.trials`` (``"subject"`` gives the paper's
+        Subject Predictor, ``"task"`` its Task Predictor) or one label per trial.
+    degree : int, default 2
+        Bezier degree ``d``.
+    cv : None, str, int or array_like, optional
+        Out-of-sample folds (see :func:`cv_folds`).  A held-out trial is
+        predicted by the mean control points of the trials of its group in the
+        other folds only.
+    seed : int, default 0
+        Seed of the k-fold split when ``cv`` is an integer.
+
+    Returns
+    -------
+    float
+        ``median_l max_t |r_l(t) - r^(t, P_g(l))|`` with ``P_g`` the mean of the
+        fitted control points within group ``g``.
+
+    Raises
+    ------
+    NotApplicableError
+        If a held-out trial's group has no trial in the other folds (a subject
+        factor under leave-one-subject-out): such a level cannot be predicted
+        out of sample.
+
+    Notes
+    -----
+    Faraway & Choe (2009, section 4): Subject Predictor 0.281, 0.375, 0.298
+    and Task Predictor 0.251, 0.377, 0.278 rad for d = 2, 3, 4.  Equal to
+    :func:`model_error` with the formula ``"~ C(group)"`` (least squares on a
+    factor fits the group means), computed from group sums.  Out of sample,
+    the prediction of trial ``l`` in group ``g`` and fold ``f`` is
+    ``(S_g - S_gf) / (n_g - n_gf)`` from the sums ``S`` and counts ``n`` of
+    the control points over groups and (group, fold) cells.
+
+    Examples
+    --------
+    >>> from orientreg.bezier import eval_bezier
+    >>> Z = eval_bezier(np.array([[[0.2, 0, 0]], [[0.6, 0, 0]]]), 5)
+    >>> group_mean_error(Z, ["a", "b"], 2)
+    0.0
+    """
+    Z, t, trials = _curves(residuals)
+    d = _degree(degree)
+    g, levels = _codes(trials, group, "group")
+    folds, desc = _folds(trials, cv, seed)
+    name = group if isinstance(group, str) else "group"
+    P = fit_bezier(Z, d, t)
+    pred = _group_mean_prediction(g, len(levels), P, folds, f"mean by {name}", desc)
+    return _median(curve_distance(Z, _evaluate(pred, t)), f"mean by {name}")
+
+
+def model_error(residuals, model, degree=2, cv=None, seed=0):
+    """Error of a regression model of the control points.
+
+    Parameters
+    ----------
+    residuals : SlerpResiduals or array_like, shape (n_trials, n_points, 3)
+        Slerp-residual curves.
+    model : str or array_like
+        A patsy formula over ``residuals.trials`` (right-hand side, e.g.
+        ``"~ C(task) + height"``), fitted here by multivariate least squares on
+        the ``3(d - 1)`` flattened control points; or fitted control points
+        of shape ``(n_trials, d - 1, 3)`` from any model (then ``degree`` is
+        ``d`` implied by the shape and ``cv`` is not available).
+    degree : int, default 2
+        Bezier degree ``d`` (formulas only).
+    cv : None, str, int or array_like, optional
+        Out-of-sample folds (see :func:`cv_folds`), formulas only.
+    seed : int, default 0
+        Seed of the k-fold split when ``cv`` is an integer.
+
+    Returns
+    -------
+    float
+        ``median_l max_t |r_l(t) - r^(t, P^_l)|`` with ``P^_l`` the fitted (or,
+        with ``cv``, the held-out predicted) control points of trial ``l``.
+
+    Raises
+    ------
+    NotApplicableError
+        If leaving a fold out makes the design unestimable (for instance it
+        removes every trial of a factor level); the message names the fold
+        and the design columns concerned.
+
+    Notes
+    -----
+    The fitted values of a multivariate OLS are the per-column OLS fits, so
+    one projection ``H Y`` with ``H = U U'`` (``U`` an orthonormal basis of the
+    design's column space) fits every control-point column.  Leaving out a
+    block ``G`` of trials changes its residuals to
+    ``e_G(out) = (I - H_GG)^{-1} e_G``, computed in the design's own dimension
+    as ``e_G + U_G (U_{-G}' U_{-G})^{-1} U_G' e_G`` (Woodbury), batched over
+    all folds: no refit per fold.  ``U_{-G}' U_{-G} = I - U_G' U_G`` is
+    singular exactly when the design without ``G`` has lower rank, i.e. the
+    held-out rows cannot be predicted.
+
+    Examples
+    --------
+    >>> from orientreg.bezier import eval_bezier
+    >>> Z = eval_bezier(np.array([[[0.2, 0, 0]], [[0.6, 0, 0]]]), 5)
+    >>> sr = SlerpResiduals(Z, trials=pd.DataFrame({"x": [0.0, 1.0]}))
+    >>> model_error(sr, "~ x", 2)
+    0.0
+    """
+    Z, t, trials = _curves(residuals)
+    if not isinstance(model, str):
+        P = np.asarray(model, dtype=float)
+        if P.ndim != 3 or P.shape[0] != len(Z) or P.shape[2] != 3:
+            raise ValueError(
+                f"fitted control points must have shape ({len(Z)}, d - 1, 3); got {P.shape}"
+            )
+        if cv is not None:
+            raise ValueError("cv needs a formula: fitted control points cannot be refitted")
+        return _median(curve_distance(Z, _evaluate(P, t)), "model")
+    d = _degree(degree)
+    X, _ = _design(model, trials)
+    folds, desc = _folds(trials, cv, seed)
+    P = fit_bezier(Z, d, t)
+    pred = _ols_prediction(X, P.reshape(len(Z), -1), folds, model, desc)
+    return _median(curve_distance(Z, _evaluate(pred.reshape(P.shape), t)), model)
+
+
+# --------------------------------------------------------------------------
+# predictions, in and out of sample
+
+
+def cv_folds(n_trials, k, seed=0):
+    """A deterministic k-fold split of trials.
+
+    Parameters
+    ----------
+    n_trials : int
+        Number of trials.
+    k : int
+        Number of folds, ``2 <= k <= n_trials``.
+    seed : int, default 0
+        Seed of :func:`numpy.random.default_rng`.
+
+    Returns
+    -------
+    ndarray of int, shape (n_trials,)
+        Fold of each trial; the fold sizes differ by at most one.
+
+    Examples
+    --------
+    >>> f = cv_folds(10, 3, seed=1)
+    >>> np.bincount(f)
+    array([4, 3, 3])
+    >>> bool(np.all(f == cv_folds(10, 3, seed=1)))
+    True
+    """
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 2 <= k <= n_trials:
+        raise ValueError(f"k-fold cross-validation needs 2 <= k <= {n_trials} trials; got {k!r}")
+    folds = np.empty(n_trials, dtype=np.intp)
+    folds[np.random.default_rng(seed).permutation(n_trials)] = np.arange(n_trials) % k
+    return folds
+
+
+def _folds(trials, cv, seed=0, aliases=None):
+    """``(fold codes or None, description)`` for a ``cv`` argument.
+
+    ``cv`` is None, an int k (k-fold), a column name of ``trials`` (leave one
+    level out; ``aliases`` maps "subject"/"task" to their columns) or an array
+    of fold labels.
+    """
+    if cv is None:
+        return None, None
+    n = len(trials)
+    if isinstance(cv, (int, np.integer)) and not isinstance(cv, bool):
+        return cv_folds(n, int(cv), seed), f"{int(cv)}-fold (seed {seed})"
+    if isinstance(cv, str):
+        col = (aliases or {}).get(cv, cv)
+        codes, levels = _codes(trials, col, "cv")
+        word = cv if cv in (aliases or {}) else col
+        desc = f"leave one {word} out"
+    else:
+        codes, levels = _codes(trials, cv, "cv fold")
+        desc = "given folds"
+    if len(levels) < 2:
+        raise ValueError(f"cross-validation needs at least two folds; {desc} gives {len(levels)}")
+    return codes, desc
+
+
+def _group_mean_prediction(g, n_groups, X, folds, what, desc):
+    """Group means of ``X`` (n, ...) for every trial, in or out of sample."""
+    if folds is None:
+        return _group_mean(g, n_groups, X)[g]
+    F = folds.max() + 1
+    cell = g * F + folds
+    cell_codes, cells = pd.factorize(cell, sort=True)
+    n_g = np.bincount(g, minlength=n_groups)
+    n_c = np.bincount(cell_codes, minlength=len(cells))
+    rest = n_g[g] - n_c[cell_codes]
+    if np.any(rest == 0):
+        lost = np.unique(g[rest == 0])
+        raise NotApplicableError(
+            f"{what}: not applicable under {desc}: {lost.size} group(s) have no "
+            "trial outside the held-out fold, so their trials cannot be predicted"
+        )
+    S = _group_sum(g, n_groups, X)[g] - _group_sum(cell_codes, len(cells), X)[cell_codes]
+    return S / rest.reshape((-1,) + (1,) * (S.ndim - 1))
+
+
+def _design(formula, trials):
+    """The patsy design matrix (n, p) of a right-hand-side formula."""
+    if not isinstance(formula, str):
+        raise ValueError(f"model formulas must be strings; got {formula!r}")
+    rhs = formula.split("~", 1)[1] if "~" in formula else formula
+    if "~" in rhs:
+        raise ValueError(f"formula {formula!r}: give the right-hand side only, e.g. '~ C(task)'")
+    try:
+        X = patsy.dmatrix(rhs, trials, NA_action="raise", return_type="dataframe")
+    except patsy.PatsyError as err:
+        raise ValueError(
+            f"formula {formula!r} cannot be built from the trial table (columns "
+            f"{list(trials.columns)}): {err}"
+        ) from None
+    if len(X) != len(trials):
+        raise ValueError(f"formula {formula!r} gives {len(X)} rows for {len(trials)} trials")
+    return X.to_numpy(dtype=float), list(X.columns)
+
+
+def _basis(X):
+    """Orthonormal basis ``U`` (n, r) of the column space of ``X``."""
+    U, s, _ = np.linalg.svd(X, full_matrices=False)
+    tol = s[0] * max(X.shape) * np.finfo(float).eps if s.size and s[0] > 0 else 0.0
+    return U[:, s > tol]
+
+
+def _ols_prediction(X, Y, folds, formula, desc, columns=None):
+    """OLS fitted values of ``Y`` (n, q) on ``X`` (n, p), or held-out predictions."""
+    U = _basis(X)
+    e = Y - U @ (U.T @ Y)
+    if folds is None:
+        return Y - e
+    n, r = U.shape
+    order = np.argsort(folds, kind="stable")
+    counts = np.bincount(folds)
+    F, L = len(counts), counts.max()
+    fs = folds[order]
+    pos = np.arange(n) - np.repeat(np.cumsum(counts) - counts, counts)
+    Upad = np.zeros((F, L, r))
+    Upad[fs, pos] = U[order]
+    Epad = np.zeros((F, L, Y.shape[1]))
+    Epad[fs, pos] = e[order]
+    A = np.eye(r) - np.swapaxes(Upad, 1, 2) @ Upad  # U_{-G}' U_{-G}, (F, r, r)
+    bad = np.flatnonzero(np.linalg.eigvalsh(A)[:, 0] < _RANK_TOL) if r else []
+    if len(bad):
+        raise NotApplicableError(_unestimable_message(X, folds, bad, formula, desc, columns))
+    M = np.linalg.solve(A, np.swapaxes(Upad, 1, 2) @ Epad)  # (F, r, q)
+    e_out = np.empty_like(e)
+    e_out[order] = e[order] + (Upad @ M)[fs, pos]
+    return Y - e_out
+
+
+def _unestimable_message(X, folds, bad, formula, desc, columns):
+    """Say which held-out folds leave the design unestimable and why."""
+    parts = []
+    for f in bad[:3]:  # only the folds reported, never the trials
+        keep = folds != f
+        empty = np.flatnonzero(~np.any(X[keep] != 0, axis=0))
+        if empty.size and columns is not None:
+            why = f"no trial outside it has column(s) {[columns[i] for i in empty[:5]]}"
+        else:
+            rank = np.linalg.matrix_rank(X[keep])
+            why = f"the design of the other trials has rank {rank} < {np.linalg.matrix_rank(X)}"
+        parts.append(f"fold {f}: {why}")
+    more = f" (and {len(bad) - 3} more folds)" if len(bad) > 3 else ""
+    return (
+        f"formula {formula!r}: not estimable under {desc}; leaving out "
+        + "; ".join(parts) + more
+        + ". A factor level seen only in the held-out fold cannot be predicted."
+    )
+
+
+# --------------------------------------------------------------------------
+# the table
+
+
+def _fmt(x, float_format):
+    return "" if not np.isfinite(x) else float_format % x
+
+
+class ErrorTable:
+    """The Table 1 error figures, in sample and out of sample.
+
+    Parameters
+    ----------
+    frame : pandas.DataFrame
+        In-sample median maximum errors: one row per measure or model, columns
+        ``"Error"`` (measures with a single figure) and ``"d = 2"``, ... (one per
+        Bezier degree); NaN where a cell does not apply.
+    cv_frame : pandas.DataFrame, optional
+        The same rows and columns, holding the cross-validated figures of the
+        model rows; NaN elsewhere.  Default all NaN.
+    counts : pandas.Series, optional
+        Sizes of the data (trials, subjects, tasks, replicate cells).
+    cv : str, optional
+        How the out-of-sample figures were made (``"leave one subject out"``).
+    notes : sequence of str, optional
+        Why some cells are missing.
+
+    Attributes
+    ----------
+    frame, cv_frame, counts, cv, notes
+
+    Examples
+    --------
+    >>> f = pd.DataFrame({"Error": [0.3], "d = 2": [np.nan]}, index=["Slerp"])
+    >>> print(ErrorTable(f).summary().as_text())  # doctest: +ELLIPSIS
+                   Median of maximum prediction errors ...
+    """
+
+    def __init__(self, frame, cv_frame=None, counts=None, cv=None, notes=()):
+        self.frame = frame.copy()
+        if cv_frame is None:
+            cv_frame = pd.DataFrame(np.nan, index=frame.index, columns=frame.columns)
+        if not (cv_frame.index.equals(frame.index) and cv_frame.columns.equals(frame.columns)):
+            raise ValueError("cv_frame must have the rows and columns of frame")
+        self.cv_frame = cv_frame.copy()
+        self.counts = pd.Series(dtype=int) if counts is None else pd.Series(counts).copy()
+        self.cv = cv
+        self.notes = list(notes)
+
+    def summary(self, float_format="%.3f", title=None):
+        """The table as a statsmodels :class:`~statsmodels.iolib.summary.Summary`.
+
+        Parameters
+        ----------
+        float_format : str, default "%.3f"
+            Format of the figures; empty cells are not applicable.
+        title : str, optional
+            Default: the caption of the paper's Table 1.
+
+        Returns
+        -------
+        statsmodels.iolib.summary.Summary
+            In-sample table first; when cross-validated figures exist, a second
+            table of the model rows headed by how they were made.  Renders with
+            ``as_text()``, ``as_latex()`` and ``as_html()``.
+
+        Examples
+        --------
+        >>> f = pd.DataFrame({"Error": [0.3]}, index=["Slerp"])
+        >>> "0.300" in ErrorTable(f).summary().as_html()
+        True
+        """
+        cols = list(self.frame.columns)
+        data = [[_fmt(x, float_format) for x in row] for row in self.frame.to_numpy()]
+        smry = Summary()
+        smry.tables.append(
+            SimpleTable(
+                data,
+                headers=cols,
+                stubs=[str(i) for i in self.frame.index],
+                title=TABLE1_TITLE if title is None else title,
+                txt_fmt={"table_dec_above": "=", "table_dec_below": "-"},
+            )
+        )
+        has_cv = np.isfinite(self.cv_frame.to_numpy(dtype=float)).any(axis=1)
+        if self.cv is not None:
+            rows = self.cv_frame.index[has_cv | self.cv_frame.index.isin(self._model_rows())]
+            sub = self.cv_frame.loc[rows]
+            smry.tables.append(
+                SimpleTable(
+                    [[_fmt(x, float_format) for x in row] for row in sub.to_numpy()],
+                    headers=cols,
+                    stubs=[str(i) for i in rows],
+                    title=f"Out of sample: {self.cv}",
+                )
+            )
+        extra = ["In-sample figures are the paper's; out-of-sample ones predict each "
+                 "held-out trial from the other folds only."] if self.cv is not None else []
+        if len(self.counts):
+            extra.append(", ".join(f"{k}: {v}" for k, v in self.counts.items()))
+        extra.extend(self.notes)
+        if extra:
+            smry.add_extra_txt(extra)
+        return smry
+
+    def _model_rows(self):
+        fixed = set(TABLE1_ROWS) - {"Null", "Null Average", "Subject Predictor", "Task Predictor"}
+        return [r for r in self.frame.index if r not in fixed]
+
+    def _repr_html_(self):
+        return self.summary().as_html()
+
+    def __str__(self):
+        return self.summary().as_text()
+
+    def __repr__(self):
+        cv = f", cv={self.cv!r}" if self.cv is not None else ""
+        return f"<ErrorTable: {len(self.frame)} rows x {len(self.frame.columns)} columns{cv}>"
+
+
+def _dcol(d):
+    return f"d = {d}"
+
+
+class _Filler:
+    """Collects table cells, turning NotApplicableError into NaN plus a note."""
+
+    def __init__(self, frame, cv_frame):
+        self.frame, self.cv_frame, self.notes = frame, cv_frame, []
+
+    def put(self, target, row, col, fn):
+        try:
+            target.loc[row, col] = fn()
+        except NotApplicableError as err:
+            msg = str(err)
+            if msg not in self.notes:
+                self.notes.append(msg)
+
+
+def _model_rows(fill, Z, t, trials, P, rows, folds, desc):
+    """Fill the group-mean and formula rows for every degree, in and out of sample.
+
+    ``rows`` maps a row name to ``("group", labels)`` or ``("formula", f)``.
+    A formula's design (and its SVD) is shared by all degrees.
+    """
+    for row, (kind, spec) in rows.items():
+        if kind == "group":
+            g, levels = _codes(trials, spec, row)
+        else:
+            X, cols = _design(spec, trials)
+        for d, Pd in P.items():
+            label = row
+            for f, target in ((None, fill.frame), (folds, fill.cv_frame)):
+                if target is fill.cv_frame and folds is None:
+                    continue
+                if kind == "group":
+                    def pred(f=f, Pd=Pd, label=label):
+                        return _group_mean_prediction(g, len(levels), Pd, f, label, desc)
+                else:
+                    def pred(f=f, Pd=Pd, label=label):
+                        flat = Pd.reshape(len(Pd), -1)
+                        return _ols_prediction(X, flat, f, spec, desc, cols).reshape(Pd.shape)
+                fill.put(target, row, _dcol(d), lambda pred=pred: _median(
+                    curve_distance(Z, _evaluate(pred(), t)), row))
+
+
+def _table(emp, avg, subject, task, degrees, models, cv, seed, fixed):
+    """Shared body of :func:`error_table` and :func:`compare_models`."""
+    Z, t, trials = _curves(emp)
+    degrees = _degrees(degrees)
+    models = {} if models is None else dict(models)
+    for name, formula in models.items():
+        if not isinstance(formula, str):
+            raise ValueError(f"model {name!r}: the formula must be a string; got {formula!r}")
+    row_names = (list(TABLE1_ROWS) if fixed else []) + [str(k) for k in models]
+    if len(set(row_names)) != len(row_names):
+        raise ValueError(f"model names must be distinct and differ from the Table 1 rows; got {list(models)}")
+    cols = (["Error"] if fixed else []) + [_dcol(d) for d in degrees]
+    frame = pd.DataFrame(np.nan, index=pd.Index(row_names, name="Model"), columns=cols)
+    cv_frame = frame.copy()
+    fill = _Filler(frame, cv_frame)
+    aliases = {"subject": subject, "task": task} if fixed else {}
+    folds, desc = _folds(trials, cv, seed, aliases)
+    P = {d: fit_bezier(Z, d, t) for d in degrees}  # one lstsq per degree
+    counts = {"trials": len(Z)}
+    if fixed:
+        s, s_levels = _codes(trials, subject, "subject")
+        j, j_levels = _codes(trials, task, "task")
+        cells = _within_distances(Z, trials, subject, task)
+        counts.update(subjects=len(s_levels), tasks=len(j_levels), **{"replicate cells": cells.size})
+        fill.put(frame, "Within Subject", "Error",
+                 lambda: within_subject_error(emp, subject, task))
+        fill.put(frame, "Between Subject", "Error", lambda: between_subject_error(emp, task))
+        d0 = curve_distance(Z)
+        fill.put(frame, "Slerp - Empirical", "Error", lambda: _median(d0, "Slerp - Empirical"))
+        if avg is None:
+            fill.notes.append("Slerp - Average: needs the raw trajectories (pass a TrajectorySet)")
+        else:
+            fill.put(frame, "Slerp - Average", "Error", lambda: slerp_error(avg))
+        for d, Pd in P.items():
+            fill.put(frame, "Approximation", _dcol(d),
+                     lambda Pd=Pd: _median(curve_distance(Z, _evaluate(Pd, t)), "Approximation"))
+        zero = np.zeros(len(Z), dtype=np.intp)
+        for f, target in ((None, frame), (folds, cv_frame)):
+            if target is cv_frame and folds is None:
+                continue
+            fill.put(target, "Null Average", "Error", lambda f=f: _median(
+                curve_distance(Z, _group_mean_prediction(zero, 1, Z, f, "Null Average", desc)),
+                "Null Average"))
+        groups = {"Null": zero, "Subject Predictor": s, "Task Predictor": j}
+    else:
+        groups = {}
+    rows = {k: ("group", v) for k, v in groups.items()}
+    rows.update({k: ("formula", v) for k, v in models.items()})
+    _model_rows(fill, Z, t, trials, P, rows, folds, desc)
+    return ErrorTable(frame, cv_frame, pd.Series(counts), desc, fill.notes)
+
+
+def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=50,
+                models=None, cv=None, seed=0):
+    """The paper's Table 1 for a set of trajectories, optionally cross-validated.
+
+    Parameters
+    ----------
+    ts : TrajectorySet or SlerpResiduals
+        The trials, with ``subject`` and ``task`` columns in ``ts.trials``.  A
+        TrajectorySet gives the residuals at the empirical and at the average
+        speed (``ts.slerp_residuals(n_points, speed=...)``); with a
+        SlerpResiduals (taken as the empirical ones) the "Slerp - Average"
+        row is left empty, with a note.
+    subject, task : str, default "subject", "task"
+        Columns of the trial table identifying subjects and tasks.
+    degrees : sequence of int, default (2, 3, 4)
+        Bezier degrees; one column ``"d = <d>"`` each.
+    n_points : int, default 50
+        Grid of the residual curves.
+    models : dict, optional
+        Extra rows ``{row name: formula}``: patsy right-hand sides over the
+        trial table, fitted by multivariate least squares on the control points.
+    cv : None, "subject", "task", str, int or array_like, optional
+        Out-of-sample figures for the model rows (Null, Null Average, Subject
+        Predictor, Task Predictor, ``models``): ``"subject"`` leaves one subject
+        out, ``"task"`` one task out, another column name one of its levels,
+        an int ``k`` gives a k-fold split (:func:`cv_folds` with ``seed``), an
+        array gives the fold of each trial.
+    seed : int, default 0
+        Seed of the k-fold split.
+
+    Returns
+    -------
+    ErrorTable
+        ``.frame`` with rows "Within Subject", "Between Subject", "Slerp -
+        Empirical", "Slerp - Average", "Approximation", "Null", "Null Average",
+        "Subject Predictor", "Task Predictor" then the ``models``, columns
+        "Error" and one per degree; ``.cv_frame`` the same shape; ``.counts``;
+        ``.summary()``.
+
+    Notes
+    -----
+    Each measure is described by its own function (:func:`within_subject_error`,
+    ...).  Cross-validation refits nothing: group-mean models use group sums
+    minus (group, fold) sums, formula models the block-deletion identity of
+    the hat matrix (see :func:`model_error`).  A row that cannot be predicted
+    out of sample (the subject means under leave-one-subject-out) is left
+    empty and the reason is listed in ``.notes``.
+
+    Examples
+    --------
+    >>> from orientreg.bezier import eval_bezier
+    >>> rng = np.random.default_rng(0)
+    >>> Z = eval_bezier(rng.normal(0, 0.2, (8, 1, 3)), 11)
+    >>> trials = pd.DataFrame({"subject": np.repeat([1, 2], 4), "task": [1, 1, 2, 2] * 2})
+    >>> tab = error_table(SlerpResiduals(Z, trials=trials), degrees=(2, 3), cv="task")
+    >>> tab.frame.loc["Approximation"].round(12).tolist()
+    [nan, 0.0, 0.0]
+    >>> int(tab.counts["replicate cells"])
+    4
+    """
+    if isinstance(ts, SlerpResiduals):
+        emp, avg = ts, None
+    elif hasattr(ts, "slerp_residuals"):
+        emp = ts.slerp_residuals(n_points=n_points, speed="empirical")
+        avg = ts.slerp_residuals(n_points=n_points, speed="average")
+    else:
+        raise ValueError(
+            f"error_table needs a TrajectorySet (or SlerpResiduals); got {type(ts).__name__}"
+        )
+    return _table(emp, avg, subject, task, degrees, models, cv, seed, fixed=True)
+
+
+def compare_models(residuals, models, degrees=(2, 3, 4), cv=None, seed=0):
+    """Median maximum errors of several formula models of the control points.
+
+    Parameters
+    ----------
+    residuals : SlerpResiduals
+        Slerp-residual curves with the covariates in ``residuals.trials``.
+    models : dict
+        ``{row name: formula}``; patsy right-hand sides (``"~ 1"`` is the null
+        model, ``"~ C(subject)"`` the subject means).
+    degrees : sequence of int, default (2, 3, 4)
+        Bezier degrees, one column ``"d = <d>"`` each.
+    cv : None, str, int or array_like, optional
+        Out-of-sample folds: a column name (leave one level out), an int k
+        (k-fold with ``seed``) or the fold of each trial.
+    seed : int, default 0
+        Seed of the k-fold split.
+
+    Returns
+    -------
+    ErrorTable
+        One row per model; a model that cannot be estimated out of sample is
+        left empty in ``cv_frame`` with the reason in ``notes``.
+
+    Examples
+    --------
+    >>> from orientreg.bezier import eval_bezier
+    >>> rng = np.random.default_rng(1)
+    >>> Z = eval_bezier(rng.normal(0, 0.2, (6, 1, 3)), 11)
+    >>> sr = SlerpResiduals(Z, trials=pd.DataFrame({"x": np.arange(6.0)}))
+    >>> tab = compare_models(sr, {"null": "~ 1", "linear": "~ x"}, degrees=(2,), cv=3)
+    >>> list(tab.cv_frame.index), list(tab.cv_frame.columns)
+    (['null', 'linear'], ['d = 2'])
+    """
+    if not isinstance(models, dict) or not models:
+        raise ValueError("models must be a non-empty dict {row name: formula}")
+    return _table(residuals, None, None, None, degrees, models, cv, seed, fixed=False)
+
+
+# --------------------------------------------------------------------------
+# tangent-space distortion
+
+
+def _distortion(radius, phi, s):
+    """Angle between the sphere slerp and the tangent-space slerp (broadcast)."""
+    radius, phi, s = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (radius, phi, s)))
+    v1 = np.stack([radius, np.zeros_like(radius), np.zeros_like(radius)], axis=-1)
+    v2 = radius[..., None] * np.stack([np.cos(phi), np.sin(phi), np.zeros_like(phi)], axis=-1)
+    sphere = oq.slerp(oq.expmap(v1), oq.expmap(v2), s)
+    tangent = oq.expmap((1.0 - s)[..., None] * v1 + s[..., None] * v2)
+    return oq.angle(sphere, tangent)
+
+
+def tangent_distortion(radius, return_config=False):
+    """Largest gap between a slerp on the sphere and the same slerp via the tangent space.
+
+    Parameters
+    ----------
+    radius : float or array_like
+        Size of the residuals, as a rotation angle from the identity in
+        radians, ``0 <= radius <= pi``.
+    return_config : bool, default False
+        Also return the maximising configuration.
+
+    Returns
+    -------
+    float or ndarray
+        For each radius, ``max angle(slerp(q1, q2, s), expmap((1-s) v1 + s v2))``
+        over orientations ``q1 = expmap(v1)``, ``q2 = expmap(v2)`` with
+        ``|v1| = |v2| = radius`` and over ``0 <= s <= 1``, in radians.
+    phi, s : float or ndarray
+        With ``return_config``: the angle between ``v1`` and ``v2`` and the
+        fraction ``s`` at the maximum.
+
+    Notes
+    -----
+    The check suggested in the paper's discussion (section 5).  Both paths
+    are equivariant under conjugation ``q -> g q g*`` (which rotates tangent
+    vectors, ``expmap(Rv) = g expmap(v) g*``, and preserves great circles
+    and angles), so the gap depends only on the radius, the angle ``phi``
+    between ``v1`` and ``v2`` and ``s``.  It is maximised over
+    ``(phi, s) in [0, pi] x [0, 1]`` by a 91 x 51 grid and then a bounded
+    L-BFGS-B polish from the best grid point.  For small radii the gap
+    grows like ``radius^3`` (the second-order Baker-Campbell-Hausdorff terms
+    of the two paths cancel); beyond ``radius = pi/2`` some pairs of
+    endpoints are more than a half turn apart and the shortest-path slerp
+    leaves the tangent-space path altogether.
+
+    Examples
+    --------
+    >>> round(float(tangent_distortion(0.0)), 12)
+    0.0
+    >>> bool(tangent_distortion(0.5) < 0.01)
+    True
+    """
+    r = np.asarray(radius, dtype=float)
+    if not np.all(np.isfinite(r)) or np.any(r < 0) or np.any(r > np.pi):
+        raise ValueError(f"radius must lie in [0, pi] radians; got {radius!r}")
+    phi = np.linspace(0.0, np.pi, 91)
+    s = np.linspace(0.0, 1.0, 51)
+    flat = r.ravel()
+    grid = _distortion(flat[:, None, None], phi[None, :, None], s[None, None, :])
+    best = np.empty(flat.shape)
+    arg = np.empty((flat.size, 2))
+    for i, ri in enumerate(flat):  # one polish per radius asked for
+        a, b = np.unravel_index(np.argmax(grid[i]), grid[i].shape)
+        res = optimize.minimize(
+            lambda x, ri=ri: -float(_distortion(ri, x[0], x[1])),
+            x0=[phi[a], s[b]], method="L-BFGS-B", bounds=[(0.0, np.pi), (0.0, 1.0)],
+        )
+        if -res.fun >= grid[i, a, b]:
+            best[i], arg[i] = -res.fun, res.x
+        else:
+            best[i], arg[i] = grid[i, a, b], (phi[a], s[b])
+    shape = r.shape
+    out = best.reshape(shape)
+    out = out[()] if out.ndim == 0 else out
+    if not return_config:
+        return out
+    ph, ss = arg[:, 0].reshape(shape), arg[:, 1].reshape(shape)
+    return out, (ph[()] if ph.ndim == 0 else ph), (ss[()] if ss.ndim == 0 else ss)
+
+
+def distortion_report(residuals, quantiles=(0.5, 0.9, 0.99, 1.0)):
+    """Tangent-space distortion at the sizes of a data set's largest residuals.
+
+    Parameters
+    ----------
+    residuals : SlerpResiduals or array_like, shape (n_trials, n_points, 3)
+        Slerp-residual curves.
+    quantiles : sequence of float, default (0.5, 0.9, 0.99, 1.0)
+        Quantiles of the per-trial residual size ``max_t |r_l(t)|`` to check
+        (1.0 is the largest observed residual).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per quantile, columns ``"radius"`` (rad), ``"distortion"``
+        (rad, :func:`tangent_distortion`), ``"relative"`` (distortion /
+        radius) and ``"distortion (deg)"``.
+
+    Notes
+    -----
+    Faraway & Choe (2009, section 5) recommend this check before trusting
+    the method on data that strays far from the slerp.  Compare the
+    distortion with the errors of :func:`error_table`: a distortion much
+    smaller than the within-subject error is negligible.
+
+    Examples
+    --------
+    >>> Z = np.zeros((2, 3, 3)); Z[:, 1, 0] = [0.2, 0.4]
+    >>> distortion_report(Z, quantiles=(1.0,))["radius"].tolist()
+    [0.4]
+    """
+    Z, _, _ = _curves(residuals)
+    q = np.asarray(quantiles, dtype=float)
+    if q.ndim != 1 or np.any((q < 0) | (q > 1)):
+        raise ValueError(f"quantiles must lie in [0, 1]; got {quantiles!r}")
+    radius = np.quantile(curve_distance(Z), q)
+    dist = np.atleast_1d(tangent_distortion(np.minimum(radius, np.pi)))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rel = np.where(radius > 0, dist / np.where(radius > 0, radius, 1.0), 0.0)
+    labels = ["max" if x == 1 else "median" if x == 0.5 else f"{100 * x:g}%" for x in q]
+    return pd.DataFrame(
+        {"radius": radius, "distortion": dist, "relative": rel,
+         "distortion (deg)": np.degrees(dist)},
+        index=pd.Index(labels, name="quantile"),
+    )
