@@ -444,8 +444,7 @@ def null_average_error(residuals, cv=None, seed=0):
     """
     Z, _, trials = _curves(residuals)
     zero = np.zeros(len(Z), dtype=np.intp)
-    folds, desc = _folds(trials, cv, seed)
-    pred = _group_mean_prediction(zero, 1, Z, folds, "Null Average", desc)
+    pred = _group_mean_prediction(zero, 1, Z, _folds(trials, cv, seed), "Null Average")
     return _median(curve_distance(Z, pred), "Null Average")
 
 
@@ -501,10 +500,9 @@ def group_mean_error(residuals, group, degree=2, cv=None, seed=0):
     Z, t, trials = _curves(residuals)
     d = _degree(degree)
     g, levels = _codes(trials, group, "group")
-    folds, desc = _folds(trials, cv, seed)
     name = group if isinstance(group, str) else "group"
     P = fit_bezier(Z, d, t)
-    pred = _group_mean_prediction(g, len(levels), P, folds, f"mean by {name}", desc)
+    pred = _group_mean_prediction(g, len(levels), P, _folds(trials, cv, seed), f"mean by {name}")
     return _median(curve_distance(Z, _evaluate(pred, t)), f"mean by {name}")
 
 
@@ -572,10 +570,9 @@ def model_error(residuals, model, degree=2, cv=None, seed=0):
             raise ValueError("cv needs a formula: fitted control points cannot be refitted")
         return _median(curve_distance(Z, _evaluate(P, t)), "model")
     d = _degree(degree)
-    X, _ = _design(model, trials)
-    folds, desc = _folds(trials, cv, seed)
+    X, cols = _design(model, trials)
     P = fit_bezier(Z, d, t)
-    pred = _ols_prediction(X, P.reshape(len(Z), -1), folds, model, desc)
+    pred = _ols_prediction(X, P.reshape(len(Z), -1), _folds(trials, cv, seed), model, cols)
     return _median(curve_distance(Z, _evaluate(pred.reshape(P.shape), t)), model)
 
 
@@ -615,18 +612,26 @@ def cv_folds(n_trials, k, seed=0):
     return folds
 
 
+class _Folds:
+    """Fold of each trial (codes 0..F-1), the fold names and a description."""
+
+    def __init__(self, codes, names, desc):
+        self.codes, self.names, self.desc = codes, [str(x) for x in names], desc
+
+
 def _folds(trials, cv, seed=0, aliases=None):
-    """``(fold codes or None, description)`` for a ``cv`` argument.
+    """The :class:`_Folds` of a ``cv`` argument (None for in-sample).
 
     ``cv`` is None, an int k (k-fold), a column name of ``trials`` (leave one
     level out; ``aliases`` maps "subject"/"task" to their columns) or an array
     of fold labels.
     """
     if cv is None:
-        return None, None
+        return None
     n = len(trials)
     if isinstance(cv, (int, np.integer)) and not isinstance(cv, bool):
-        return cv_folds(n, int(cv), seed), f"{int(cv)}-fold (seed {seed})"
+        k = int(cv)
+        return _Folds(cv_folds(n, k, seed), range(k), f"{k}-fold cross-validation (seed {seed})")
     if isinstance(cv, str):
         col = (aliases or {}).get(cv, cv)
         codes, levels = _codes(trials, col, "cv")
@@ -634,18 +639,18 @@ def _folds(trials, cv, seed=0, aliases=None):
         desc = f"leave one {word} out"
     else:
         codes, levels = _codes(trials, cv, "cv fold")
-        desc = "given folds"
+        desc = "leave one fold out (given folds)"
     if len(levels) < 2:
         raise ValueError(f"cross-validation needs at least two folds; {desc} gives {len(levels)}")
-    return codes, desc
+    return _Folds(codes, levels, desc)
 
 
-def _group_mean_prediction(g, n_groups, X, folds, what, desc):
+def _group_mean_prediction(g, n_groups, X, folds, what):
     """Group means of ``X`` (n, ...) for every trial, in or out of sample."""
     if folds is None:
         return _group_mean(g, n_groups, X)[g]
-    F = folds.max() + 1
-    cell = g * F + folds
+    F = len(folds.names)
+    cell = g * F + folds.codes
     cell_codes, cells = pd.factorize(cell, sort=True)
     n_g = np.bincount(g, minlength=n_groups)
     n_c = np.bincount(cell_codes, minlength=len(cells))
@@ -653,7 +658,7 @@ def _group_mean_prediction(g, n_groups, X, folds, what, desc):
     if np.any(rest == 0):
         lost = np.unique(g[rest == 0])
         raise NotApplicableError(
-            f"{what}: not applicable under {desc}: {lost.size} group(s) have no "
+            f"{what}: not applicable under {folds.desc}: {lost.size} group(s) have no "
             "trial outside the held-out fold, so their trials cannot be predicted"
         )
     S = _group_sum(g, n_groups, X)[g] - _group_sum(cell_codes, len(cells), X)[cell_codes]
@@ -686,17 +691,17 @@ def _basis(X):
     return U[:, s > tol]
 
 
-def _ols_prediction(X, Y, folds, formula, desc, columns=None):
+def _ols_prediction(X, Y, folds, formula, columns):
     """OLS fitted values of ``Y`` (n, q) on ``X`` (n, p), or held-out predictions."""
     U = _basis(X)
     e = Y - U @ (U.T @ Y)
     if folds is None:
         return Y - e
     n, r = U.shape
-    order = np.argsort(folds, kind="stable")
-    counts = np.bincount(folds)
+    order = np.argsort(folds.codes, kind="stable")
+    counts = np.bincount(folds.codes, minlength=len(folds.names))
     F, L = len(counts), counts.max()
-    fs = folds[order]
+    fs = folds.codes[order]
     pos = np.arange(n) - np.repeat(np.cumsum(counts) - counts, counts)
     Upad = np.zeros((F, L, r))
     Upad[fs, pos] = U[order]
@@ -705,28 +710,28 @@ def _ols_prediction(X, Y, folds, formula, desc, columns=None):
     A = np.eye(r) - np.swapaxes(Upad, 1, 2) @ Upad  # U_{-G}' U_{-G}, (F, r, r)
     bad = np.flatnonzero(np.linalg.eigvalsh(A)[:, 0] < _RANK_TOL) if r else []
     if len(bad):
-        raise NotApplicableError(_unestimable_message(X, folds, bad, formula, desc, columns))
+        raise NotApplicableError(_unestimable_message(X, folds, bad, formula, columns))
     M = np.linalg.solve(A, np.swapaxes(Upad, 1, 2) @ Epad)  # (F, r, q)
     e_out = np.empty_like(e)
     e_out[order] = e[order] + (Upad @ M)[fs, pos]
     return Y - e_out
 
 
-def _unestimable_message(X, folds, bad, formula, desc, columns):
+def _unestimable_message(X, folds, bad, formula, columns):
     """Say which held-out folds leave the design unestimable and why."""
     parts = []
     for f in bad[:3]:  # only the folds reported, never the trials
-        keep = folds != f
+        keep = folds.codes != f
         empty = np.flatnonzero(~np.any(X[keep] != 0, axis=0))
-        if empty.size and columns is not None:
+        if empty.size:
             why = f"no trial outside it has column(s) {[columns[i] for i in empty[:5]]}"
         else:
             rank = np.linalg.matrix_rank(X[keep])
             why = f"the design of the other trials has rank {rank} < {np.linalg.matrix_rank(X)}"
-        parts.append(f"fold {f}: {why}")
+        parts.append(f"{folds.names[f]!r}: {why}")
     more = f" (and {len(bad) - 3} more folds)" if len(bad) > 3 else ""
     return (
-        f"formula {formula!r}: not estimable under {desc}; leaving out "
+        f"formula {formula!r}: not estimable under {folds.desc}; leaving out "
         + "; ".join(parts) + more
         + ". A factor level seen only in the held-out fold cannot be predicted."
     )
@@ -804,30 +809,15 @@ class ErrorTable:
         >>> "0.300" in ErrorTable(f).summary().as_html()
         True
         """
-        cols = list(self.frame.columns)
-        data = [[_fmt(x, float_format) for x in row] for row in self.frame.to_numpy()]
         smry = Summary()
-        smry.tables.append(
-            SimpleTable(
-                data,
-                headers=cols,
-                stubs=[str(i) for i in self.frame.index],
-                title=TABLE1_TITLE if title is None else title,
-                txt_fmt={"table_dec_above": "=", "table_dec_below": "-"},
-            )
-        )
-        has_cv = np.isfinite(self.cv_frame.to_numpy(dtype=float)).any(axis=1)
+        smry.tables.append(self._simple_table(
+            self.frame, "In sample" if self.cv is not None else "",
+            TABLE1_TITLE if title is None else title, float_format))
         if self.cv is not None:
+            has_cv = np.isfinite(self.cv_frame.to_numpy(dtype=float)).any(axis=1)
             rows = self.cv_frame.index[has_cv | self.cv_frame.index.isin(self._model_rows())]
-            sub = self.cv_frame.loc[rows]
-            smry.tables.append(
-                SimpleTable(
-                    [[_fmt(x, float_format) for x in row] for row in sub.to_numpy()],
-                    headers=cols,
-                    stubs=[str(i) for i in rows],
-                    title=f"Out of sample: {self.cv}",
-                )
-            )
+            smry.tables.append(self._simple_table(
+                self.cv_frame.loc[rows], f"Out of sample: {self.cv}", "", float_format))
         extra = ["In-sample figures are the paper's; out-of-sample ones predict each "
                  "held-out trial from the other folds only."] if self.cv is not None else []
         if len(self.counts):
@@ -836,6 +826,18 @@ class ErrorTable:
         if extra:
             smry.add_extra_txt(extra)
         return smry
+
+    @staticmethod
+    def _simple_table(frame, corner, title, float_format):
+        table = SimpleTable(
+            [[_fmt(x, float_format) for x in row] for row in frame.to_numpy(dtype=float)],
+            headers=list(frame.columns),
+            stubs=[str(i) for i in frame.index],
+            title=title,
+        )
+        table[0][0].data = corner  # the stub's header says which figures these are
+        table[0][0].datatype = "stub"
+        return table
 
     def _model_rows(self):
         fixed = set(TABLE1_ROWS) - {"Null", "Null Average", "Subject Predictor", "Task Predictor"}
@@ -871,7 +873,7 @@ class _Filler:
                 self.notes.append(msg)
 
 
-def _model_rows(fill, Z, t, trials, P, rows, folds, desc):
+def _model_rows(fill, Z, t, trials, P, rows, folds):
     """Fill the group-mean and formula rows for every degree, in and out of sample.
 
     ``rows`` maps a row name to ``("group", labels)`` or ``("formula", f)``.
@@ -889,11 +891,11 @@ def _model_rows(fill, Z, t, trials, P, rows, folds, desc):
                     continue
                 if kind == "group":
                     def pred(f=f, Pd=Pd, label=label):
-                        return _group_mean_prediction(g, len(levels), Pd, f, label, desc)
+                        return _group_mean_prediction(g, len(levels), Pd, f, label)
                 else:
                     def pred(f=f, Pd=Pd, label=label):
                         flat = Pd.reshape(len(Pd), -1)
-                        return _ols_prediction(X, flat, f, spec, desc, cols).reshape(Pd.shape)
+                        return _ols_prediction(X, flat, f, spec, cols).reshape(Pd.shape)
                 fill.put(target, row, _dcol(d), lambda pred=pred: _median(
                     curve_distance(Z, _evaluate(pred(), t)), row))
 
@@ -914,7 +916,7 @@ def _table(emp, avg, subject, task, degrees, models, cv, seed, fixed):
     cv_frame = frame.copy()
     fill = _Filler(frame, cv_frame)
     aliases = {"subject": subject, "task": task} if fixed else {}
-    folds, desc = _folds(trials, cv, seed, aliases)
+    folds = _folds(trials, cv, seed, aliases)
     P = {d: fit_bezier(Z, d, t) for d in degrees}  # one lstsq per degree
     counts = {"trials": len(Z)}
     if fixed:
@@ -939,14 +941,15 @@ def _table(emp, avg, subject, task, degrees, models, cv, seed, fixed):
             if target is cv_frame and folds is None:
                 continue
             fill.put(target, "Null Average", "Error", lambda f=f: _median(
-                curve_distance(Z, _group_mean_prediction(zero, 1, Z, f, "Null Average", desc)),
+                curve_distance(Z, _group_mean_prediction(zero, 1, Z, f, "Null Average")),
                 "Null Average"))
         groups = {"Null": zero, "Subject Predictor": s, "Task Predictor": j}
     else:
         groups = {}
     rows = {k: ("group", v) for k, v in groups.items()}
     rows.update({k: ("formula", v) for k, v in models.items()})
-    _model_rows(fill, Z, t, trials, P, rows, folds, desc)
+    _model_rows(fill, Z, t, trials, P, rows, folds)
+    desc = None if folds is None else folds.desc
     return ErrorTable(frame, cv_frame, pd.Series(counts), desc, fill.notes)
 
 

@@ -1,0 +1,485 @@
+"""Tests of orientreg.diagnostics: closed forms, plain per-trial loops, refit-per-fold CV."""
+
+import numpy as np
+import pandas as pd
+import patsy
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation, Slerp
+
+from orientreg import diagnostics as dg
+from orientreg.bezier import bernstein, eval_bezier, fit_bezier
+from orientreg.residuals import SlerpResiduals
+
+ROWS = [
+    "Within Subject", "Between Subject", "Slerp - Empirical", "Slerp - Average",
+    "Approximation", "Null", "Null Average", "Subject Predictor", "Task Predictor",
+]
+
+
+# ---------------------------------------------------------------------------
+# data
+
+
+def closed_form():
+    """Degree-2 curves C_l(u) = P_l 2u(1-u) on a 5-point grid.
+
+    Each curve peaks at u = 1/2 with value P_l / 2, so the distance between
+    two of them (or to the curve of a mean of control points) is |dP| / 2, and
+    a Bezier fit of degree 2, 3 or 4 reproduces them exactly.
+    """
+    P = np.array([
+        [0.2, 0.0, 0.0], [0.6, 0.0, 0.0],           # (A, 1): a replicate pair
+        [0.0, 0.4, 0.0],                            # (A, 2): single
+        [0.4, 0.0, 0.0], [0.4, 0.3, 0.0],           # (B, 1): a replicate pair
+        [0.0, 0.8, 0.0], [0.0, 0.2, 0.0], [0.0, 0.5, 0.0],  # (B, 2): three trials
+    ])
+    trials = pd.DataFrame(
+        {"subject": list("AAABBBBB"), "task": [1, 1, 2, 1, 1, 2, 2, 2]},
+        index=pd.Index([f"t{i}" for i in range(8)], name="trial"),
+    )
+    Z = eval_bezier(P[:, None, :], np.linspace(0, 1, 5))
+    return SlerpResiduals(Z, trials=trials), P
+
+
+def random_study(n_subjects=4, n_tasks=5, n_points=21, seed=0):
+    """Noisy curves with subject and task effects, unbalanced cells (0-3 trials)."""
+    rng = np.random.default_rng(seed)
+    rows = []
+    for s in range(n_subjects):
+        for j in range(n_tasks):
+            for _ in range(rng.integers(0, 4)):
+                rows.append((f"s{s}", f"k{j}"))
+    trials = pd.DataFrame(rows, columns=["subject", "task"])
+    trials["x"] = rng.normal(size=len(trials))
+    trials.index = pd.Index([f"r{i:03d}" for i in range(len(trials))], name="trial")
+    n = len(trials)
+    t = np.linspace(0, 1, n_points)
+    subj = rng.normal(0, 0.1, (n_subjects, 3, 3))
+    task = rng.normal(0, 0.1, (n_tasks, 3, 3))
+    s_idx = trials["subject"].str[1:].astype(int).to_numpy()
+    j_idx = trials["task"].str[1:].astype(int).to_numpy()
+    P = subj[s_idx] + task[j_idx] + rng.normal(0, 0.05, (n, 3, 3))
+    Z = eval_bezier(P, t) + rng.normal(0, 0.02, (n, n_points, 3)) * np.sin(np.pi * t)[:, None]
+    return SlerpResiduals(Z, t=t, trials=trials)
+
+
+def loop_dist(a, b):
+    """Plain distance of two curves, one grid point at a time."""
+    return max(float(np.sqrt(sum((a[k, c] - b[k, c]) ** 2 for c in range(3))))
+               for k in range(a.shape[0]))
+
+
+class FakeTrajectories:
+    """Stands in for a TrajectorySet: gives residuals at two speeds."""
+
+    def __init__(self, emp, avg):
+        self.emp, self.avg, self.calls = emp, avg, []
+
+    def slerp_residuals(self, n_points=50, speed="empirical"):
+        self.calls.append((n_points, speed))
+        return {"empirical": self.emp, "average": self.avg}[speed]
+
+
+# ---------------------------------------------------------------------------
+# curve distance
+
+
+def test_curve_distance_hand_example():
+    a = np.zeros((4, 3))
+    b = np.zeros((4, 3))
+    a[1] = [0.3, 0.4, 0.0]
+    b[2] = [0.0, 0.0, 0.2]
+    assert dg.curve_distance(a, b) == pytest.approx(0.5, abs=1e-15)
+    assert dg.curve_distance(b) == pytest.approx(0.2, abs=1e-15)
+    out = dg.curve_distance(np.stack([a, b]), a)  # broadcast
+    assert out.shape == (2,)
+    np.testing.assert_allclose(out, [0.0, 0.5], atol=1e-15)
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_curve_distance_is_a_metric_and_matches_loop(seed):
+    rng = np.random.default_rng(seed)
+    a, b, c = rng.normal(size=(3, 6, 3))
+    assert dg.curve_distance(a, b) == pytest.approx(loop_dist(a, b), abs=1e-14)
+    assert dg.curve_distance(a, b) == dg.curve_distance(b, a)
+    assert dg.curve_distance(a, c) <= dg.curve_distance(a, b) + dg.curve_distance(b, c) + 1e-14
+
+
+def test_curve_distance_bad_shape():
+    with pytest.raises(ValueError, match="n_points, 3"):
+        dg.curve_distance(np.zeros((4, 2)))
+
+
+# ---------------------------------------------------------------------------
+# every measure in closed form
+
+
+def test_measures_closed_form():
+    sr, P = closed_form()
+    half = lambda v: np.linalg.norm(v, axis=-1) / 2  # noqa: E731  |dP| * max B_1^2
+    # replicate pairs (A, 1) and (B, 1): |P1 - P2| / 2 from the mean, times 1/2
+    assert dg.within_subject_error(sr) == pytest.approx(np.median([0.4 / 4, 0.3 / 4]), abs=1e-15)
+    # task 1: trials 0, 1, 3, 4; task 2: trials 2, 5, 6, 7
+    m1, m2 = P[[0, 1, 3, 4]].mean(0), P[[2, 5, 6, 7]].mean(0)
+    between = np.median([np.median(half(P[[0, 1, 3, 4]] - m1)), np.median(half(P[[2, 5, 6, 7]] - m2))])
+    assert dg.between_subject_error(sr) == pytest.approx(between, abs=1e-15)
+    assert dg.slerp_error(sr) == pytest.approx(np.median(half(P)), abs=1e-15)
+    null = np.median(half(P - P.mean(0)))
+    for d in (2, 3, 4):
+        assert dg.approximation_error(sr, d) == pytest.approx(0.0, abs=1e-14)
+        assert dg.null_error(sr, d) == pytest.approx(null, abs=1e-14)
+    assert dg.null_average_error(sr) == pytest.approx(null, abs=1e-15)
+    subj = np.r_[np.repeat([P[:3].mean(0)], 3, 0), np.repeat([P[3:].mean(0)], 5, 0)]
+    assert dg.group_mean_error(sr, "subject", 2) == pytest.approx(np.median(half(P - subj)), abs=1e-14)
+    task = np.where(sr.trials["task"].to_numpy()[:, None] == 1, m1, m2)
+    assert dg.group_mean_error(sr, "task", 3) == pytest.approx(np.median(half(P - task)), abs=1e-14)
+    assert dg.model_error(sr, "~ C(task)", 4) == pytest.approx(np.median(half(P - task)), abs=1e-14)
+    # fitted control points from elsewhere: the task means themselves
+    assert dg.model_error(sr, task[:, None, :]) == pytest.approx(np.median(half(P - task)), abs=1e-15)
+
+
+def test_null_cv_closed_form():
+    sr, P = closed_form()
+    half = lambda v: np.linalg.norm(v, axis=-1) / 2  # noqa: E731
+    # leave one subject out: A's trials predicted by B's mean and vice versa
+    pred = np.r_[np.repeat([P[3:].mean(0)], 3, 0), np.repeat([P[:3].mean(0)], 5, 0)]
+    want = np.median(half(P - pred))
+    assert dg.null_error(sr, 2, cv="subject") == pytest.approx(want, abs=1e-14)
+    assert dg.null_average_error(sr, cv="subject") == pytest.approx(want, abs=1e-14)
+    assert dg.model_error(sr, "~ 1", 2, cv="subject") == pytest.approx(want, abs=1e-14)
+
+
+def test_closed_form_table():
+    sr, P = closed_form()
+    tab = dg.error_table(FakeTrajectories(sr, sr), degrees=(2, 3, 4))
+    f = tab.frame
+    assert f.loc["Within Subject", "Error"] == pytest.approx(0.0875, abs=1e-15)
+    assert f.loc["Slerp - Average", "Error"] == f.loc["Slerp - Empirical", "Error"]
+    np.testing.assert_allclose(f.loc["Approximation", ["d = 2", "d = 3", "d = 4"]], 0.0, atol=1e-14)
+    assert dict(tab.counts) == {"trials": 8, "subjects": 2, "tasks": 2, "replicate cells": 2}
+
+
+# ---------------------------------------------------------------------------
+# against plain per-trial loops
+
+
+def loop_measures(sr, degrees):
+    """Table 1 written the plain way: one trial at a time."""
+    Z, t, tr = sr.tangent, sr.t, sr.trials
+    n = len(Z)
+    subj, task = tr["subject"].tolist(), tr["task"].tolist()
+    out = {}
+    cells = {}
+    for i in range(n):
+        cells.setdefault((subj[i], task[i]), []).append(i)
+    within = [loop_dist(Z[m[0]], (Z[m[0]] + Z[m[1]]) / 2) for m in cells.values() if len(m) == 2]
+    out["Within Subject"] = np.median(within)
+    per_task = []
+    for j in sorted(set(task)):
+        members = [i for i in range(n) if task[i] == j]
+        mean = sum(Z[i] for i in members) / len(members)
+        per_task.append(np.median([loop_dist(Z[i], mean) for i in members]))
+    out["Between Subject"] = np.median(per_task)
+    out["Slerp"] = np.median([loop_dist(Z[i], np.zeros_like(Z[i])) for i in range(n)])
+    mean_curve = sum(Z) / n
+    out["Null Average"] = np.median([loop_dist(Z[i], mean_curve) for i in range(n)])
+    for d in degrees:
+        X = bernstein(t[1:-1], d)[:, 1:-1]
+        B = bernstein(t, d)[:, 1:-1]
+        Ps = [np.linalg.lstsq(X, Z[i, 1:-1], rcond=None)[0] for i in range(n)]
+        out["Approximation", d] = np.median([loop_dist(Z[i], B @ Ps[i]) for i in range(n)])
+        Pbar = sum(Ps) / n
+        out["Null", d] = np.median([loop_dist(Z[i], B @ Pbar) for i in range(n)])
+        for name, lab in (("Subject Predictor", subj), ("Task Predictor", task)):
+            errs = []
+            for i in range(n):
+                members = [k for k in range(n) if lab[k] == lab[i]]
+                errs.append(loop_dist(Z[i], B @ (sum(Ps[k] for k in members) / len(members))))
+            out[name, d] = np.median(errs)
+    return out
+
+
+def test_measures_match_plain_loop():
+    sr = random_study(seed=3)
+    want = loop_measures(sr, (2, 3, 4))
+    assert dg.within_subject_error(sr) == pytest.approx(want["Within Subject"], abs=1e-12)
+    assert dg.between_subject_error(sr) == pytest.approx(want["Between Subject"], abs=1e-12)
+    assert dg.slerp_error(sr) == pytest.approx(want["Slerp"], abs=1e-12)
+    assert dg.null_average_error(sr) == pytest.approx(want["Null Average"], abs=1e-12)
+    tab = dg.error_table(sr, degrees=(2, 3, 4))
+    for d in (2, 3, 4):
+        assert dg.approximation_error(sr, d) == pytest.approx(want["Approximation", d], abs=1e-12)
+        assert dg.null_error(sr, d) == pytest.approx(want["Null", d], abs=1e-12)
+        for row, col in (("Subject Predictor", "subject"), ("Task Predictor", "task")):
+            assert dg.group_mean_error(sr, col, d) == pytest.approx(want[row, d], abs=1e-12)
+            assert tab.frame.loc[row, f"d = {d}"] == pytest.approx(want[row, d], abs=1e-12)
+            # least squares on the factor gives the same group means
+            assert dg.model_error(sr, f"~ C({col})", d) == pytest.approx(want[row, d], abs=1e-12)
+        assert tab.frame.loc["Approximation", f"d = {d}"] == pytest.approx(want["Approximation", d], abs=1e-12)
+        assert tab.frame.loc["Null", f"d = {d}"] == pytest.approx(want["Null", d], abs=1e-12)
+    for row in ("Within Subject", "Between Subject", "Null Average"):
+        assert tab.frame.loc[row, "Error"] == pytest.approx(want[row], abs=1e-12)
+    assert tab.frame.loc["Slerp - Empirical", "Error"] == pytest.approx(want["Slerp"], abs=1e-12)
+
+
+def test_group_labels_as_arrays_and_column_names_agree():
+    sr = random_study(seed=4)
+    a = dg.group_mean_error(sr, "task", 3)
+    b = dg.group_mean_error(sr.tangent, sr.trials["task"].to_numpy(), 3)
+    assert a == b
+    assert dg.within_subject_error(sr.tangent, sr.trials["subject"].to_numpy(),
+                                   sr.trials["task"].to_numpy()) == dg.within_subject_error(sr)
+
+
+# ---------------------------------------------------------------------------
+# cross-validation against a refit-per-fold loop
+
+
+def refit_cv(sr, formula, d, folds):
+    """Plain refit per fold: fit on the other folds, predict the held-out ones."""
+    Z, t, tr = sr.tangent, sr.t, sr.trials
+    X = patsy.dmatrix(formula, tr, return_type="matrix")
+    X = np.asarray(X)
+    P = fit_bezier(Z, d, t).reshape(len(Z), -1)
+    B = bernstein(t, d)[:, 1:-1]
+    pred = np.empty_like(P)
+    for f in np.unique(folds):
+        test = folds == f
+        coef = np.linalg.lstsq(X[~test], P[~test], rcond=None)[0]
+        pred[test] = X[test] @ coef
+    errs = [loop_dist(Z[i], B @ pred[i].reshape(d - 1, 3)) for i in range(len(Z))]
+    return np.median(errs)
+
+
+def refit_group_cv(sr, group, d, folds):
+    """Plain per-trial loop: the mean of the trial's group over the other folds."""
+    Z, t, tr = sr.tangent, sr.t, sr.trials
+    lab = np.zeros(len(Z)) if group is None else tr[group].to_numpy()
+    P = fit_bezier(Z, d, t)
+    B = bernstein(t, d)[:, 1:-1]
+    errs = []
+    for i in range(len(Z)):
+        train = [k for k in range(len(Z)) if folds[k] != folds[i] and lab[k] == lab[i]]
+        errs.append(loop_dist(Z[i], B @ (sum(P[k] for k in train) / len(train))))
+    return np.median(errs)
+
+
+@pytest.mark.parametrize("cv", ["subject", "task", 5])
+def test_cv_table_matches_refit_loop(cv):
+    sr = random_study(seed=1)
+    models = {"Task + x": "~ C(task) + x", "Linear x": "~ x"}
+    tab = dg.error_table(sr, degrees=(2, 3), models=models, cv=cv, seed=7)
+    tr = sr.trials
+    folds = (dg.cv_folds(len(tr), 5, seed=7) if isinstance(cv, int)
+             else pd.factorize(tr[cv])[0])
+    for d in (2, 3):
+        col = f"d = {d}"
+        assert tab.cv_frame.loc["Null", col] == pytest.approx(refit_cv(sr, "1", d, folds), abs=1e-12)
+        assert tab.cv_frame.loc["Null", col] == pytest.approx(refit_group_cv(sr, None, d, folds), abs=1e-12)
+        for name, f in models.items():
+            if cv == "task" and "task" in f:  # every task level is held out once
+                assert np.isnan(tab.cv_frame.loc[name, col])
+                assert any(f"{f!r}: not estimable under leave one task out; leaving out 'k0'"
+                           in note for note in tab.notes)
+                continue
+            assert tab.cv_frame.loc[name, col] == pytest.approx(refit_cv(sr, f, d, folds), abs=1e-12)
+        for row, g in (("Subject Predictor", "subject"), ("Task Predictor", "task")):
+            if g == cv:
+                assert np.isnan(tab.cv_frame.loc[row, col])
+            else:
+                assert tab.cv_frame.loc[row, col] == pytest.approx(refit_group_cv(sr, g, d, folds), abs=1e-12)
+                assert tab.cv_frame.loc[row, col] == pytest.approx(
+                    refit_cv(sr, f"C({g})", d, folds), abs=1e-12)
+    # Null Average: the mean curve of the other folds
+    Z = sr.tangent
+    errs = [loop_dist(Z[i], Z[folds != folds[i]].mean(0)) for i in range(len(Z))]
+    assert tab.cv_frame.loc["Null Average", "Error"] == pytest.approx(np.median(errs), abs=1e-12)
+    # only the model rows are cross-validated
+    for row in ("Within Subject", "Between Subject", "Slerp - Empirical", "Slerp - Average",
+                "Approximation"):
+        assert tab.cv_frame.loc[row].isna().all()
+
+
+def test_cv_rank_deficient_design_matches_refit_loop():
+    sr = random_study(seed=2)
+    sr.trials["x2"] = 2.0 * sr.trials["x"]  # a duplicated column: the design has lower rank
+    folds = dg.cv_folds(len(sr), 4, seed=0)
+    got = dg.model_error(sr, "~ x + x2", 2, cv=folds)
+    assert got == pytest.approx(refit_cv(sr, "x + x2", 2, folds), abs=1e-12)
+    assert got == pytest.approx(dg.model_error(sr, "~ x", 2, cv=folds), abs=1e-12)
+
+
+def test_unseen_level_is_not_applicable_not_faked():
+    sr = random_study(seed=1)
+    with pytest.raises(dg.NotApplicableError, match=r"C\(subject\).*leave one subject out"):
+        dg.model_error(sr, "~ C(subject)", 2, cv="subject")
+    with pytest.raises(dg.NotApplicableError, match="not applicable under leave one subject out"):
+        dg.group_mean_error(sr, "subject", 2, cv="subject")
+    tab = dg.compare_models(sr, {"subject": "~ C(subject)", "null": "~ 1"}, degrees=(2,), cv="subject")
+    assert np.isnan(tab.cv_frame.loc["subject", "d = 2"])
+    assert np.isfinite(tab.cv_frame.loc["null", "d = 2"])
+    assert np.isfinite(tab.frame.loc["subject", "d = 2"])
+    assert any("C(subject)" in note for note in tab.notes)
+    assert "C(subject)" in tab.summary().as_text()
+
+
+def test_compare_models_matches_model_error():
+    sr = random_study(seed=5)
+    models = {"null": "~ 1", "task": "~ C(task)", "x": "~ x"}
+    tab = dg.compare_models(sr, models, degrees=(2, 4), cv=3, seed=11)
+    assert list(tab.frame.index) == list(models)
+    assert list(tab.frame.columns) == ["d = 2", "d = 4"]
+    for name, f in models.items():
+        for d in (2, 4):
+            assert tab.frame.loc[name, f"d = {d}"] == dg.model_error(sr, f, d)
+            assert tab.cv_frame.loc[name, f"d = {d}"] == pytest.approx(
+                dg.model_error(sr, f, d, cv=3, seed=11), abs=1e-15)
+
+
+# ---------------------------------------------------------------------------
+# the table object
+
+
+def test_table_rows_columns_and_nan_pattern():
+    sr = random_study(seed=6)
+    avg = SlerpResiduals(sr.tangent * 1.5, t=sr.t, trials=sr.trials)
+    fake = FakeTrajectories(sr, avg)
+    tab = dg.error_table(fake, degrees=(2, 3), n_points=21, models={"Height": "~ x"})
+    assert fake.calls == [(21, "empirical"), (21, "average")]
+    assert list(tab.frame.index) == ROWS + ["Height"]
+    assert list(tab.frame.columns) == ["Error", "d = 2", "d = 3"]
+    assert tab.frame.shape == tab.cv_frame.shape
+    single = ["Within Subject", "Between Subject", "Slerp - Empirical", "Slerp - Average", "Null Average"]
+    assert tab.frame.loc[single, "Error"].notna().all()
+    assert tab.frame.loc[single, ["d = 2", "d = 3"]].isna().all().all()
+    per_d = ["Approximation", "Null", "Subject Predictor", "Task Predictor", "Height"]
+    assert tab.frame.loc[per_d, "Error"].isna().all()
+    assert tab.frame.loc[per_d, ["d = 2", "d = 3"]].notna().all().all()
+    assert tab.cv_frame.isna().all().all() and tab.cv is None
+    assert tab.frame.loc["Slerp - Average", "Error"] == pytest.approx(dg.slerp_error(avg), abs=0)
+    assert tab.notes == []
+
+
+def test_table_from_residuals_notes_missing_average():
+    sr = random_study(seed=6)
+    tab = dg.error_table(sr, degrees=(2,))
+    assert np.isnan(tab.frame.loc["Slerp - Average", "Error"])
+    assert any("Slerp - Average" in n for n in tab.notes)
+
+
+def test_no_replicates_gives_note():
+    sr = random_study(seed=6)
+    tr = sr.trials.copy()
+    tr["subject"] = [f"u{i}" for i in range(len(tr))]  # every cell a single trial
+    sr1 = SlerpResiduals(sr.tangent, t=sr.t, trials=tr)
+    with pytest.raises(dg.NotApplicableError, match="exactly two"):
+        dg.within_subject_error(sr1)
+    tab = dg.error_table(sr1, degrees=(2,))
+    assert np.isnan(tab.frame.loc["Within Subject", "Error"])
+    assert tab.counts["replicate cells"] == 0
+    assert any("exactly two" in n for n in tab.notes)
+
+
+def test_summary_three_formats():
+    sr = random_study(seed=7)
+    tab = dg.error_table(sr, degrees=(2, 3, 4), cv="subject", models={"x": "~ x"})
+    smry = tab.summary()
+    text, latex, html = smry.as_text(), smry.as_latex(), smry.as_html()
+    for out in (text, latex, html):
+        assert "Median of maximum prediction errors" in out
+        assert "Task Predictor" in out and "d = 4" in out
+        assert "leave one subject out" in out
+        assert f"{tab.frame.loc['Null', 'd = 2']:.3f}" in out
+        assert f"{tab.cv_frame.loc['Null', 'd = 2']:.3f}" in out
+    assert "\\begin{tabular}" in latex
+    assert "<table" in html
+    assert tab._repr_html_() == html
+    assert str(tab) == text
+    assert "nan" not in text.lower()
+    assert "In sample" in text and "Out of sample: leave one subject out" in text
+
+
+def test_inputs_not_modified():
+    sr = random_study(seed=8)
+    Z0, tr0 = sr.tangent.copy(), sr.trials.copy()
+    dg.error_table(sr, degrees=(2, 3), cv=3, models={"x": "~ x"})
+    dg.compare_models(sr, {"x": "~ C(task) + x"}, cv="task")
+    np.testing.assert_array_equal(sr.tangent, Z0)
+    pd.testing.assert_frame_equal(sr.trials, tr0)
+
+
+def test_bad_input_messages():
+    sr = random_study(seed=9)
+    with pytest.raises(ValueError, match="'pod' not in the trial table"):
+        dg.error_table(sr, task="pod")
+    with pytest.raises(ValueError, match="degree"):
+        dg.error_table(sr, degrees=(0,))
+    with pytest.raises(ValueError, match="2 <= k"):
+        dg.error_table(sr, cv=1)
+    with pytest.raises(ValueError, match="formula '~ height'"):
+        dg.compare_models(sr, {"h": "~ height"})
+    with pytest.raises(ValueError, match="distinct"):
+        dg.error_table(sr, models={"Null": "~ 1"})
+    tr = sr.trials.copy()
+    tr.loc["r002", "subject"] = None
+    with pytest.raises(ValueError, match=r"subject is missing for trials \['r002'\]"):
+        dg.within_subject_error(SlerpResiduals(sr.tangent, t=sr.t, trials=tr))
+    with pytest.raises(ValueError, match="TrajectorySet"):
+        dg.error_table(np.zeros((3, 5, 3)))
+    with pytest.raises(ValueError, match="cv needs a formula"):
+        dg.model_error(sr, np.zeros((len(sr), 1, 3)), cv=3)
+
+
+# ---------------------------------------------------------------------------
+# tangent-space distortion
+
+
+def scipy_gap(r, phi, s):
+    """The gap between the two slerps, computed with scipy.spatial.transform."""
+    v1 = np.array([r, 0.0, 0.0])
+    v2 = r * np.array([np.cos(phi), np.sin(phi), 0.0])
+    sphere = Slerp([0.0, 1.0], Rotation.from_rotvec([v1, v2]))([s])[0]
+    tangent = Rotation.from_rotvec((1 - s) * v1 + s * v2)
+    return (sphere.inv() * tangent).magnitude()
+
+
+@pytest.mark.parametrize("r", [0.3, 0.8, 1.2])
+def test_tangent_distortion_against_scipy(r):
+    value, phi, s = dg.tangent_distortion(r, return_config=True)
+    assert scipy_gap(r, phi, s) == pytest.approx(value, rel=1e-9)
+    # random configurations in 3D (not only in a plane) never beat it
+    rng = np.random.default_rng(0)
+    v = rng.normal(size=(400, 2, 3))
+    v *= r / np.linalg.norm(v, axis=-1, keepdims=True)
+    u = rng.uniform(size=400)
+    rots = Rotation.from_rotvec(v.reshape(-1, 3))
+    gaps = []
+    for k in range(400):
+        sph = Slerp([0.0, 1.0], rots[2 * k: 2 * k + 2])([u[k]])[0]
+        tan = Rotation.from_rotvec((1 - u[k]) * v[k, 0] + u[k] * v[k, 1])
+        gaps.append((sph.inv() * tan).magnitude())
+    assert max(gaps) <= value * (1 + 1e-9)
+    assert max(gaps) >= 0.8 * value  # the random search comes close to the maximum
+
+
+def test_tangent_distortion_small_radius_is_cubic_and_vectorised():
+    r = np.array([0.0, 0.01, 0.02, 0.04])
+    out = dg.tangent_distortion(r)
+    assert out.shape == (4,)
+    assert out[0] == 0.0
+    np.testing.assert_allclose(out[2:] / out[1:-1], 8.0, rtol=2e-3)
+    with pytest.raises(ValueError, match=r"\[0, pi\]"):
+        dg.tangent_distortion(4.0)
+
+
+def test_distortion_report():
+    sr = random_study(seed=10)
+    rep = dg.distortion_report(sr, quantiles=(0.5, 0.9, 1.0))
+    sizes = [loop_dist(z, np.zeros_like(z)) for z in sr.tangent]
+    assert list(rep.index) == ["median", "90%", "max"]
+    np.testing.assert_allclose(rep["radius"], np.quantile(sizes, [0.5, 0.9, 1.0]), atol=1e-15)
+    np.testing.assert_allclose(rep["distortion"], dg.tangent_distortion(rep["radius"].to_numpy()))
+    np.testing.assert_allclose(rep["distortion (deg)"], np.degrees(rep["distortion"]))
