@@ -868,36 +868,42 @@ class _Filler:
         try:
             target.loc[row, col] = fn()
         except NotApplicableError as err:
-            msg = str(err)
-            if msg not in self.notes:
-                self.notes.append(msg)
+            self.note(err)
+
+    def note(self, err):
+        if str(err) not in self.notes:
+            self.notes.append(str(err))
 
 
 def _model_rows(fill, Z, t, trials, P, rows, folds):
     """Fill the group-mean and formula rows for every degree, in and out of sample.
 
     ``rows`` maps a row name to ``("group", labels)`` or ``("formula", f)``.
-    A formula's design (and its SVD) is shared by all degrees.
+    The control points of all degrees are stacked side by side, so each row
+    costs one group sum (or one projection and one batched fold solve).
     """
+    n = len(Z)
+    widths = [Pd.shape[1] * 3 for Pd in P.values()]
+    Y = np.concatenate([Pd.reshape(n, -1) for Pd in P.values()], axis=1)
     for row, (kind, spec) in rows.items():
         if kind == "group":
             g, levels = _codes(trials, spec, row)
         else:
             X, cols = _design(spec, trials)
-        for d, Pd in P.items():
-            label = row
-            for f, target in ((None, fill.frame), (folds, fill.cv_frame)):
-                if target is fill.cv_frame and folds is None:
-                    continue
+        for f, target in ((None, fill.frame), (folds, fill.cv_frame)):
+            if target is fill.cv_frame and folds is None:
+                continue
+            try:
                 if kind == "group":
-                    def pred(f=f, Pd=Pd, label=label):
-                        return _group_mean_prediction(g, len(levels), Pd, f, label)
+                    pred = _group_mean_prediction(g, len(levels), Y, f, row)
                 else:
-                    def pred(f=f, Pd=Pd, label=label):
-                        flat = Pd.reshape(len(Pd), -1)
-                        return _ols_prediction(X, flat, f, spec, cols).reshape(Pd.shape)
-                fill.put(target, row, _dcol(d), lambda pred=pred: _median(
-                    curve_distance(Z, _evaluate(pred(), t)), row))
+                    pred = _ols_prediction(X, Y, f, spec, cols)
+            except NotApplicableError as err:
+                fill.note(err)
+                continue
+            for d, block in zip(P, np.split(pred, np.cumsum(widths)[:-1], axis=1)):
+                Pd = block.reshape(n, d - 1, 3)
+                target.loc[row, _dcol(d)] = _median(curve_distance(Z, _evaluate(Pd, t)), row)
 
 
 def _table(emp, avg, subject, task, degrees, models, cv, seed, fixed):

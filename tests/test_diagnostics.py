@@ -334,7 +334,7 @@ def test_compare_models_matches_model_error():
     assert list(tab.frame.columns) == ["d = 2", "d = 4"]
     for name, f in models.items():
         for d in (2, 4):
-            assert tab.frame.loc[name, f"d = {d}"] == dg.model_error(sr, f, d)
+            assert tab.frame.loc[name, f"d = {d}"] == pytest.approx(dg.model_error(sr, f, d), abs=1e-15)
             assert tab.cv_frame.loc[name, f"d = {d}"] == pytest.approx(
                 dg.model_error(sr, f, d, cv=3, seed=11), abs=1e-15)
 
