@@ -21,7 +21,7 @@ one least-squares solve per degree.
 import numpy as np
 import pandas as pd
 import patsy
-from scipy import optimize
+from scipy import optimize, sparse
 from statsmodels.iolib.summary import Summary
 from statsmodels.iolib.table import SimpleTable
 
@@ -75,7 +75,21 @@ _RANK_TOL = 1e-10
 
 
 class NotApplicableError(ValueError):
-    """A measure that the data cannot provide (no replicates, an unseen level)."""
+    """A measure that the data cannot provide (no replicates, an unseen level).
+
+    Raised by the single-measure functions; :func:`error_table` and
+    :func:`compare_models` catch it, leave the cell empty and keep the
+    message in :attr:`ErrorTable.notes`.
+
+    Examples
+    --------
+    >>> Z = np.zeros((2, 3, 3))
+    >>> try:
+    ...     group_mean_error(Z, ["a", "b"], cv=np.array([0, 1]))
+    ... except NotApplicableError as err:
+    ...     print(str(err)[:40])
+    mean by group: not applicable under leav
+    """
 
 
 # --------------------------------------------------------------------------
@@ -145,13 +159,15 @@ def _degrees(degrees):
 
 
 def _group_sum(codes, n_groups, X):
-    """Sums of the rows of ``X`` (n, ...) within groups, shape (n_groups, ...)."""
+    """Sums of the rows of ``X`` (n, ...) within groups, shape (n_groups, ...).
+
+    One sparse indicator-matrix product: a single pass over ``X`` however
+    wide its rows (curves have ``3 n_points`` numbers), no copy of ``X``.
+    """
     X = np.asarray(X, dtype=float)
-    X2 = X.reshape(len(codes), -1)
-    q = X2.shape[1]
-    idx = (codes[:, None] * q + np.arange(q)).ravel()
-    out = np.bincount(idx, weights=X2.ravel(), minlength=n_groups * q)
-    return out.reshape((n_groups,) + X.shape[1:])
+    n = len(codes)
+    ind = sparse.csr_array((np.ones(n), (codes, np.arange(n))), shape=(n_groups, n))
+    return np.asarray(ind @ X.reshape(n, -1)).reshape((n_groups,) + X.shape[1:])
 
 
 def _group_mean(codes, n_groups, X):
@@ -502,7 +518,8 @@ def group_mean_error(residuals, group, degree=2, cv=None, seed=0):
     g, levels = _codes(trials, group, "group")
     name = group if isinstance(group, str) else "group"
     P = fit_bezier(Z, d, t)
-    pred = _group_mean_prediction(g, len(levels), P, _folds(trials, cv, seed), f"mean by {name}")
+    pred = _group_mean_prediction(g, len(levels), P, _folds(trials, cv, seed), f"mean by {name}",
+                                  levels)
     return _median(curve_distance(Z, _evaluate(pred, t)), f"mean by {name}")
 
 
@@ -645,7 +662,7 @@ def _folds(trials, cv, seed=0, aliases=None):
     return _Folds(codes, levels, desc)
 
 
-def _group_mean_prediction(g, n_groups, X, folds, what):
+def _group_mean_prediction(g, n_groups, X, folds, what, levels=None):
     """Group means of ``X`` (n, ...) for every trial, in or out of sample."""
     if folds is None:
         return _group_mean(g, n_groups, X)[g]
@@ -657,9 +674,11 @@ def _group_mean_prediction(g, n_groups, X, folds, what):
     rest = n_g[g] - n_c[cell_codes]
     if np.any(rest == 0):
         lost = np.unique(g[rest == 0])
+        names = "" if levels is None else f" ({[str(levels[i]) for i in lost[:5]]}" + (
+            ", ...)" if lost.size > 5 else ")")
         raise NotApplicableError(
-            f"{what}: not applicable under {folds.desc}: {lost.size} group(s) have no "
-            "trial outside the held-out fold, so their trials cannot be predicted"
+            f"{what}: not applicable under {folds.desc}: {lost.size} group(s){names} have "
+            "no trial outside the held-out fold, so their trials cannot be predicted"
         )
     S = _group_sum(g, n_groups, X)[g] - _group_sum(cell_codes, len(cells), X)[cell_codes]
     return S / rest.reshape((-1,) + (1,) * (S.ndim - 1))
@@ -895,7 +914,7 @@ def _model_rows(fill, Z, t, trials, P, rows, folds):
                 continue
             try:
                 if kind == "group":
-                    pred = _group_mean_prediction(g, len(levels), Y, f, row)
+                    pred = _group_mean_prediction(g, len(levels), Y, f, row, levels)
                 else:
                     pred = _ols_prediction(X, Y, f, spec, cols)
             except NotApplicableError as err:

@@ -483,3 +483,23 @@ def test_distortion_report():
     np.testing.assert_allclose(rep["radius"], np.quantile(sizes, [0.5, 0.9, 1.0]), atol=1e-15)
     np.testing.assert_allclose(rep["distortion"], dg.tangent_distortion(rep["radius"].to_numpy()))
     np.testing.assert_allclose(rep["distortion (deg)"], np.degrees(rep["distortion"]))
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(8, 30), st.integers(2, 5),
+       st.sampled_from(["~ 1", "~ x", "~ C(g)", "~ C(g) * x", "~ C(g) + C(h)"]))
+def test_block_deletion_equals_refit_per_fold(seed, n, k, formula):
+    rng = np.random.default_rng(seed)
+    trials = pd.DataFrame({"x": rng.normal(size=n), "g": rng.integers(0, 3, n),
+                           "h": rng.integers(0, 2, n)})
+    Z = eval_bezier(rng.normal(0, 0.2, (n, 2, 3)), 9) + rng.normal(0, 0.01, (n, 9, 3))
+    sr = SlerpResiduals(Z, trials=trials)
+    folds = dg.cv_folds(n, k, seed=seed % 1000)
+    X = np.asarray(patsy.dmatrix(formula.lstrip("~ "), trials))
+    full = np.linalg.matrix_rank(X)
+    if any(np.linalg.matrix_rank(X[folds != f]) < full for f in range(k)):
+        with pytest.raises(dg.NotApplicableError, match="not estimable"):
+            dg.model_error(sr, formula, 3, cv=folds)
+    else:
+        got = dg.model_error(sr, formula, 3, cv=folds)
+        assert got == pytest.approx(refit_cv(sr, formula.lstrip("~ "), 3, folds), abs=1e-10)
