@@ -26,7 +26,7 @@ from statsmodels.iolib.summary import Summary
 from statsmodels.iolib.table import SimpleTable
 
 from orientreg import quaternion as oq
-from orientreg.bezier import bernstein, eval_bezier, fit_bezier
+from orientreg.bezier import bernstein
 from orientreg.residuals import SlerpResiduals
 
 __all__ = [
@@ -191,13 +191,68 @@ def _median(x, what):
     return float(np.median(x))
 
 
-def _evaluate(P, t):
-    """Bezier curves (n, len(t), 3) from interior points (n, d - 1, 3).
+# Trials per block in the distance passes: a block of 50-point curves is
+# about 2.4 MB, so each pass works in cache (ten times faster than
+# whole-array temporaries at 100k trials).
+_CHUNK = 2048
 
-    The same as :func:`orientreg.bezier.eval_bezier`, through one batched
-    matrix product (BLAS), which is some 20 times faster than its einsum.
+
+class _Pred:
+    """The predicted curve of every trial, stored compactly.
+
+    Trial ``i`` is predicted by ``values[index[i]]`` (``values[i]`` when
+    ``index`` is None): interior control points ``(G, d - 1, 3)``, or curves
+    on the grid ``(G, n_points, 3)`` when ``curves`` is true.  Group means are
+    kept once per group, never copied per trial.
     """
-    return np.matmul(bernstein(t, P.shape[-2] + 1)[:, 1:-1], P)
+
+    def __init__(self, values, index=None, curves=False):
+        self.values, self.index, self.curves = values, index, curves
+
+    def block(self, a, b, bases):
+        V = self.values[a:b] if self.index is None else self.values[self.index[a:b]]
+        return V if self.curves else np.matmul(bases[V.shape[1]], V)
+
+
+def _origin(Z):
+    """The slerp itself: the zero curve for every trial."""
+    return _Pred(np.zeros((1,) + Z.shape[1:]), np.zeros(len(Z), dtype=np.intp), curves=True)
+
+
+def _zero(n):
+    return np.zeros(n, dtype=np.intp)
+
+
+def _distances(Z, t, preds):
+    """``dist(r_i, prediction_i)`` for every trial and prediction, shape (n,) each.
+
+    One pass over ``Z`` in blocks of trials, every prediction per block.
+    """
+    n = len(Z)
+    bases = {p.values.shape[1]: bernstein(t, p.values.shape[1] + 1)[:, 1:-1]
+             for p in preds if not p.curves}
+    out = [np.empty(n) for _ in preds]
+    for a in range(0, n, _CHUNK):  # blocks of trials, not trials
+        b = min(a + _CHUNK, n)
+        Zb = Z[a:b]
+        for p, o in zip(preds, out):
+            D = Zb - p.block(a, b, bases)
+            o[a:b] = np.einsum("nkc,nkc->nk", D, D).max(axis=1)
+    return [np.sqrt(o) for o in out]
+
+
+def _fit_all(Z, t, degrees):
+    """Least-squares interior control points at several degrees, ``{d: (n, d - 1, 3)}``.
+
+    The fit of :func:`orientreg.bezier.fit_bezier` (tested equal): the
+    pseudo-inverses of the shared designs are stacked, so one matrix product
+    fits every trial at every degree, without copying ``Z``.
+    """
+    inner = t[1:-1]
+    W = [np.linalg.pinv(bernstein(inner, d)[:, 1:-1]) if d > 1 else np.zeros((0, len(inner)))
+         for d in degrees]
+    P = np.matmul(np.concatenate(W), Z[:, 1:-1, :])
+    return dict(zip(degrees, np.split(P, np.cumsum([d - 1 for d in degrees])[:-1], axis=1)))
 
 
 # --------------------------------------------------------------------------
@@ -246,7 +301,9 @@ def _within_distances(Z, trials, subject, task):
     counts = np.diff(np.r_[starts, len(cs)])
     pairs = starts[counts == 2]
     # r_1 - (r_1 + r_2)/2 = (r_1 - r_2)/2: the same for both members.
-    return curve_distance(0.5 * (Z[order[pairs]] - Z[order[pairs + 1]]))
+    first, second = order[pairs], order[pairs + 1]
+    mean = _Pred(0.5 * (Z[first] + Z[second]), curves=True)
+    return _distances(Z[first], np.linspace(0.0, 1.0, Z.shape[1]), [mean])[0]
 
 
 def within_subject_error(residuals, subject="subject", task="task"):
@@ -324,10 +381,10 @@ def between_subject_error(residuals, task="task"):
     >>> between_subject_error(Z, task=["a", "a", "b", "b"])
     0.2
     """
-    Z, _, trials = _curves(residuals)
+    Z, t, trials = _curves(residuals)
     j, levels = _codes(trials, task, "task")
     G = len(levels)
-    d = curve_distance(Z, _group_mean(j, G, Z)[j])
+    (d,) = _distances(Z, t, [_Pred(_group_mean(j, G, Z), j, curves=True)])
     return float(np.median(_group_median(j, G, d)))
 
 
@@ -356,8 +413,8 @@ def slerp_error(residuals):
     >>> slerp_error(Z)
     0.2
     """
-    Z, _, _ = _curves(residuals)
-    return _median(curve_distance(Z), "Slerp")
+    Z, t, _ = _curves(residuals)
+    return _median(_distances(Z, t, [_origin(Z)])[0], "Slerp")
 
 
 def approximation_error(residuals, degree=2):
@@ -389,7 +446,7 @@ def approximation_error(residuals, degree=2):
     """
     Z, t, _ = _curves(residuals)
     d = _degree(degree)
-    return _median(curve_distance(Z, _evaluate(fit_bezier(Z, d, t), t)), "Approximation")
+    return _median(_distances(Z, t, [_Pred(_fit_all(Z, t, [d])[d])])[0], "Approximation")
 
 
 def null_error(residuals, degree=2, cv=None, seed=0):
@@ -458,10 +515,10 @@ def null_average_error(residuals, cv=None, seed=0):
     >>> round(null_average_error(Z), 12)
     0.3
     """
-    Z, _, trials = _curves(residuals)
-    zero = np.zeros(len(Z), dtype=np.intp)
-    pred = _group_mean_prediction(zero, 1, Z, _folds(trials, cv, seed), "Null Average")
-    return _median(curve_distance(Z, pred), "Null Average")
+    Z, t, trials = _curves(residuals)
+    values, index = _group_mean_values(_zero(len(Z)), 1, Z, _folds(trials, cv, seed),
+                                       "Null Average")
+    return _median(_distances(Z, t, [_Pred(values, index, True)])[0], "Null Average")
 
 
 def group_mean_error(residuals, group, degree=2, cv=None, seed=0):
@@ -517,10 +574,10 @@ def group_mean_error(residuals, group, degree=2, cv=None, seed=0):
     d = _degree(degree)
     g, levels = _codes(trials, group, "group")
     name = group if isinstance(group, str) else "group"
-    P = fit_bezier(Z, d, t)
-    pred = _group_mean_prediction(g, len(levels), P, _folds(trials, cv, seed), f"mean by {name}",
-                                  levels)
-    return _median(curve_distance(Z, _evaluate(pred, t)), f"mean by {name}")
+    P = _fit_all(Z, t, [d])[d]
+    values, index = _group_mean_values(g, len(levels), P, _folds(trials, cv, seed),
+                                       f"mean by {name}", levels)
+    return _median(_distances(Z, t, [_Pred(values, index)])[0], f"mean by {name}")
 
 
 def model_error(residuals, model, degree=2, cv=None, seed=0):
@@ -585,12 +642,12 @@ def model_error(residuals, model, degree=2, cv=None, seed=0):
             )
         if cv is not None:
             raise ValueError("cv needs a formula: fitted control points cannot be refitted")
-        return _median(curve_distance(Z, _evaluate(P, t)), "model")
+        return _median(_distances(Z, t, [_Pred(P)])[0], "model")
     d = _degree(degree)
     X, cols = _design(model, trials)
-    P = fit_bezier(Z, d, t)
+    P = _fit_all(Z, t, [d])[d]
     pred = _ols_prediction(X, P.reshape(len(Z), -1), _folds(trials, cv, seed), model, cols)
-    return _median(curve_distance(Z, _evaluate(pred.reshape(P.shape), t)), model)
+    return _median(_distances(Z, t, [_Pred(pred.reshape(P.shape))])[0], model)
 
 
 # --------------------------------------------------------------------------
@@ -662,10 +719,15 @@ def _folds(trials, cv, seed=0, aliases=None):
     return _Folds(codes, levels, desc)
 
 
-def _group_mean_prediction(g, n_groups, X, folds, what, levels=None):
-    """Group means of ``X`` (n, ...) for every trial, in or out of sample."""
+def _group_mean_values(g, n_groups, X, folds, what, levels=None):
+    """Group means of the rows of ``X`` (n, ...), in or out of sample.
+
+    Returns ``(values, index)``: trial ``i`` is predicted by ``values[index[i]]``.
+    In sample the values are the group means; out of sample there is one per
+    (group, fold) cell, ``(S_g - S_gf) / (n_g - n_gf)``.
+    """
     if folds is None:
-        return _group_mean(g, n_groups, X)[g]
+        return _group_mean(g, n_groups, X), g
     F = len(folds.names)
     cell = g * F + folds.codes
     cell_codes, cells = pd.factorize(cell, sort=True)
@@ -680,8 +742,10 @@ def _group_mean_prediction(g, n_groups, X, folds, what, levels=None):
             f"{what}: not applicable under {folds.desc}: {lost.size} group(s){names} have "
             "no trial outside the held-out fold, so their trials cannot be predicted"
         )
-    S = _group_sum(g, n_groups, X)[g] - _group_sum(cell_codes, len(cells), X)[cell_codes]
-    return S / rest.reshape((-1,) + (1,) * (S.ndim - 1))
+    cell_g = np.asarray(cells) // F
+    S = _group_sum(g, n_groups, X)[cell_g] - _group_sum(cell_codes, len(cells), X)
+    rest = n_g[cell_g] - n_c
+    return S / rest.reshape((-1,) + (1,) * (S.ndim - 1)), cell_codes
 
 
 def _design(formula, trials):
@@ -877,57 +941,74 @@ def _dcol(d):
     return f"d = {d}"
 
 
-class _Filler:
-    """Collects table cells, turning NotApplicableError into NaN plus a note."""
+class _Cells:
+    """The cells of a table: predictions are gathered first, then measured in one pass.
+
+    A :class:`NotApplicableError` met while predicting leaves the cell NaN and
+    keeps its message as a note.
+    """
 
     def __init__(self, frame, cv_frame):
         self.frame, self.cv_frame, self.notes = frame, cv_frame, []
-
-    def put(self, target, row, col, fn):
-        try:
-            target.loc[row, col] = fn()
-        except NotApplicableError as err:
-            self.note(err)
+        self.keys, self.preds = [], []
 
     def note(self, err):
         if str(err) not in self.notes:
             self.notes.append(str(err))
 
+    def put(self, target, row, col, fn):
+        """Store ``fn()`` now."""
+        try:
+            target.loc[row, col] = fn()
+        except NotApplicableError as err:
+            self.note(err)
 
-def _model_rows(fill, Z, t, trials, P, rows, folds):
-    """Fill the group-mean and formula rows for every degree, in and out of sample.
+    def add(self, target, row, col, pred, reduce=None):
+        """Measure ``pred`` later; ``reduce`` turns distances into the figure."""
+        self.keys.append((target, row, col, reduce))
+        self.preds.append(pred)
+
+    def measure(self, Z, t):
+        for (target, row, col, reduce), d in zip(self.keys, _distances(Z, t, self.preds)):
+            target.loc[row, col] = _median(d, row) if reduce is None else reduce(d)
+
+
+def _model_rows(cells, Z, trials, P, rows, folds):
+    """Predictions of the group-mean and formula rows at every degree, in and out of sample.
 
     ``rows`` maps a row name to ``("group", labels)`` or ``("formula", f)``.
     The control points of all degrees are stacked side by side, so each row
     costs one group sum (or one projection and one batched fold solve).
     """
     n = len(Z)
-    widths = [Pd.shape[1] * 3 for Pd in P.values()]
-    Y = np.concatenate([Pd.reshape(n, -1) for Pd in P.values()], axis=1)
+    degrees = list(P)
+    split = np.cumsum([3 * (d - 1) for d in degrees])[:-1]
+    Y = np.concatenate([P[d].reshape(n, -1) for d in degrees], axis=1)
     for row, (kind, spec) in rows.items():
         if kind == "group":
             g, levels = _codes(trials, spec, row)
         else:
             X, cols = _design(spec, trials)
-        for f, target in ((None, fill.frame), (folds, fill.cv_frame)):
-            if target is fill.cv_frame and folds is None:
+        for f, target in ((None, cells.frame), (folds, cells.cv_frame)):
+            if target is cells.cv_frame and folds is None:
                 continue
             try:
                 if kind == "group":
-                    pred = _group_mean_prediction(g, len(levels), Y, f, row, levels)
+                    values, index = _group_mean_values(g, len(levels), Y, f, row, levels)
                 else:
-                    pred = _ols_prediction(X, Y, f, spec, cols)
+                    values, index = _ols_prediction(X, Y, f, spec, cols), None
             except NotApplicableError as err:
-                fill.note(err)
+                cells.note(err)
                 continue
-            for d, block in zip(P, np.split(pred, np.cumsum(widths)[:-1], axis=1)):
-                Pd = block.reshape(n, d - 1, 3)
-                target.loc[row, _dcol(d)] = _median(curve_distance(Z, _evaluate(Pd, t)), row)
+            for d, block in zip(degrees, np.split(values, split, axis=1)):
+                pred = _Pred(block.reshape(len(block), d - 1, 3), index)
+                cells.add(target, row, _dcol(d), pred)
 
 
 def _table(emp, avg, subject, task, degrees, models, cv, seed, fixed):
     """Shared body of :func:`error_table` and :func:`compare_models`."""
     Z, t, trials = _curves(emp)
+    n = len(Z)
     degrees = _degrees(degrees)
     models = {} if models is None else dict(models)
     for name, formula in models.items():
@@ -935,47 +1016,46 @@ def _table(emp, avg, subject, task, degrees, models, cv, seed, fixed):
             raise ValueError(f"model {name!r}: the formula must be a string; got {formula!r}")
     row_names = (list(TABLE1_ROWS) if fixed else []) + [str(k) for k in models]
     if len(set(row_names)) != len(row_names):
-        raise ValueError(f"model names must be distinct and differ from the Table 1 rows; got {list(models)}")
+        raise ValueError(
+            f"model names must be distinct and differ from the Table 1 rows; got {list(models)}"
+        )
     cols = (["Error"] if fixed else []) + [_dcol(d) for d in degrees]
     frame = pd.DataFrame(np.nan, index=pd.Index(row_names, name="Model"), columns=cols)
-    cv_frame = frame.copy()
-    fill = _Filler(frame, cv_frame)
-    aliases = {"subject": subject, "task": task} if fixed else {}
-    folds = _folds(trials, cv, seed, aliases)
-    P = {d: fit_bezier(Z, d, t) for d in degrees}  # one lstsq per degree
-    counts = {"trials": len(Z)}
+    cells = _Cells(frame, frame.copy())
+    folds = _folds(trials, cv, seed, {"subject": subject, "task": task} if fixed else None)
+    P = _fit_all(Z, t, degrees)  # one matrix product for every degree
+    counts = {"trials": n}
+    rows = {}
     if fixed:
         s, s_levels = _codes(trials, subject, "subject")
         j, j_levels = _codes(trials, task, "task")
-        cells = _within_distances(Z, trials, subject, task)
-        counts.update(subjects=len(s_levels), tasks=len(j_levels), **{"replicate cells": cells.size})
-        fill.put(frame, "Within Subject", "Error",
-                 lambda: within_subject_error(emp, subject, task))
-        fill.put(frame, "Between Subject", "Error", lambda: between_subject_error(emp, task))
-        d0 = curve_distance(Z)
-        fill.put(frame, "Slerp - Empirical", "Error", lambda: _median(d0, "Slerp - Empirical"))
+        n_pairs = len(_within_distances(Z, trials, subject, task))
+        counts.update({"subjects": len(s_levels), "tasks": len(j_levels),
+                       "replicate cells": n_pairs})
+        cells.put(frame, "Within Subject", "Error",
+                  lambda: within_subject_error(emp, subject, task))
+        cells.add(frame, "Between Subject", "Error",
+                  _Pred(_group_mean(j, len(j_levels), Z), j, curves=True),
+                  lambda d: float(np.median(_group_median(j, len(j_levels), d))))
+        cells.add(frame, "Slerp - Empirical", "Error", _origin(Z))
         if avg is None:
-            fill.notes.append("Slerp - Average: needs the raw trajectories (pass a TrajectorySet)")
+            cells.notes.append("Slerp - Average: needs the raw trajectories (pass a TrajectorySet)")
         else:
-            fill.put(frame, "Slerp - Average", "Error", lambda: slerp_error(avg))
-        for d, Pd in P.items():
-            fill.put(frame, "Approximation", _dcol(d),
-                     lambda Pd=Pd: _median(curve_distance(Z, _evaluate(Pd, t)), "Approximation"))
-        zero = np.zeros(len(Z), dtype=np.intp)
-        for f, target in ((None, frame), (folds, cv_frame)):
-            if target is cv_frame and folds is None:
+            cells.put(frame, "Slerp - Average", "Error", lambda: slerp_error(avg))
+        for d in degrees:
+            cells.add(frame, "Approximation", _dcol(d), _Pred(P[d]))
+        for f, target in ((None, frame), (folds, cells.cv_frame)):
+            if target is cells.cv_frame and folds is None:
                 continue
-            fill.put(target, "Null Average", "Error", lambda f=f: _median(
-                curve_distance(Z, _group_mean_prediction(zero, 1, Z, f, "Null Average")),
-                "Null Average"))
-        groups = {"Null": zero, "Subject Predictor": s, "Task Predictor": j}
-    else:
-        groups = {}
-    rows = {k: ("group", v) for k, v in groups.items()}
+            values, index = _group_mean_values(_zero(n), 1, Z, f, "Null Average")
+            cells.add(target, "Null Average", "Error", _Pred(values, index, curves=True))
+        rows = {"Null": ("group", _zero(n)), "Subject Predictor": ("group", s),
+                "Task Predictor": ("group", j)}
     rows.update({k: ("formula", v) for k, v in models.items()})
-    _model_rows(fill, Z, t, trials, P, rows, folds)
+    _model_rows(cells, Z, trials, P, rows, folds)
+    cells.measure(Z, t)
     desc = None if folds is None else folds.desc
-    return ErrorTable(frame, cv_frame, pd.Series(counts), desc, fill.notes)
+    return ErrorTable(frame, cells.cv_frame, pd.Series(counts), desc, cells.notes)
 
 
 def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=50,
@@ -1204,11 +1284,11 @@ def distortion_report(residuals, quantiles=(0.5, 0.9, 0.99, 1.0)):
     >>> distortion_report(Z, quantiles=(1.0,))["radius"].tolist()
     [0.4]
     """
-    Z, _, _ = _curves(residuals)
     q = np.asarray(quantiles, dtype=float)
     if q.ndim != 1 or np.any((q < 0) | (q > 1)):
         raise ValueError(f"quantiles must lie in [0, 1]; got {quantiles!r}")
-    radius = np.quantile(curve_distance(Z), q)
+    Z, t, _ = _curves(residuals)
+    radius = np.quantile(_distances(Z, t, [_origin(Z)])[0], q)
     dist = np.atleast_1d(tangent_distortion(np.minimum(radius, np.pi)))
     with np.errstate(invalid="ignore", divide="ignore"):
         rel = np.where(radius > 0, dist / np.where(radius > 0, radius, 1.0), 0.0)

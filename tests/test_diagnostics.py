@@ -503,3 +503,23 @@ def test_block_deletion_equals_refit_per_fold(seed, n, k, formula):
     else:
         got = dg.model_error(sr, formula, 3, cv=folds)
         assert got == pytest.approx(refit_cv(sr, formula.lstrip("~ "), 3, folds), abs=1e-10)
+
+
+@pytest.mark.parametrize("n_points", [3, 4, 11])
+def test_stacked_fit_equals_fit_bezier(n_points):
+    rng = np.random.default_rng(n_points)
+    Z = rng.normal(size=(7, n_points, 3))
+    t = np.linspace(0, 1, n_points)
+    P = dg._fit_all(Z, t, [1, 2, 3, 4])
+    for d in (1, 2, 3, 4):
+        np.testing.assert_allclose(P[d], fit_bezier(Z, d, t), atol=1e-12)
+
+
+def test_blocked_distance_pass_spans_blocks(monkeypatch):
+    monkeypatch.setattr(dg, "_CHUNK", 7)  # several blocks, a ragged last one
+    sr = random_study(seed=11)
+    want = loop_measures(sr, (2,))
+    assert dg.null_error(sr, 2) == pytest.approx(want["Null", 2], abs=1e-12)
+    assert dg.between_subject_error(sr) == pytest.approx(want["Between Subject"], abs=1e-12)
+    tab = dg.error_table(sr, degrees=(2,))
+    assert tab.frame.loc["Task Predictor", "d = 2"] == pytest.approx(want["Task Predictor", 2], abs=1e-12)
