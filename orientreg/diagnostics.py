@@ -774,9 +774,12 @@ def _basis(X):
     return U[:, s > tol]
 
 
-def _ols_prediction(X, Y, folds, formula, columns):
-    """OLS fitted values of ``Y`` (n, q) on ``X`` (n, p), or held-out predictions."""
-    U = _basis(X)
+def _ols_prediction(X, Y, folds, formula, columns, U=None):
+    """OLS fitted values of ``Y`` (n, q) on ``X`` (n, p), or held-out predictions.
+
+    ``U`` is the orthonormal basis of ``X`` if already known.
+    """
+    U = _basis(X) if U is None else U
     e = Y - U @ (U.T @ Y)
     if folds is None:
         return Y - e
@@ -989,6 +992,7 @@ def _model_rows(cells, Z, trials, P, rows, folds):
             g, levels = _codes(trials, spec, row)
         else:
             X, cols = _design(spec, trials)
+            U = _basis(X)  # one SVD per formula, shared in and out of sample
         for f, target in ((None, cells.frame), (folds, cells.cv_frame)):
             if target is cells.cv_frame and folds is None:
                 continue
@@ -996,7 +1000,7 @@ def _model_rows(cells, Z, trials, P, rows, folds):
                 if kind == "group":
                     values, index = _group_mean_values(g, len(levels), Y, f, row, levels)
                 else:
-                    values, index = _ols_prediction(X, Y, f, spec, cols), None
+                    values, index = _ols_prediction(X, Y, f, spec, cols, U), None
             except NotApplicableError as err:
                 cells.note(err)
                 continue
