@@ -249,6 +249,12 @@ def _fit_all(Z, t, degrees):
     fits every trial at every degree, without copying ``Z``.
     """
     inner = t[1:-1]
+    for d in degrees:
+        if d - 1 > len(inner):
+            raise ValueError(
+                f"{d - 1} control points (bezier, degree {d}) cannot be determined from "
+                f"{len(inner)} interior grid points; use more grid points or a lower degree"
+            )
     W = [np.linalg.pinv(bernstein(inner, d)[:, 1:-1]) if d > 1 else np.zeros((0, len(inner)))
          for d in degrees]
     P = np.matmul(np.concatenate(W), Z[:, 1:-1, :])

@@ -510,9 +510,14 @@ def test_stacked_fit_equals_fit_bezier(n_points):
     rng = np.random.default_rng(n_points)
     Z = rng.normal(size=(7, n_points, 3))
     t = np.linspace(0, 1, n_points)
-    P = dg._fit_all(Z, t, [1, 2, 3, 4])
-    for d in (1, 2, 3, 4):
+    ok = [d for d in (1, 2, 3, 4) if d - 1 <= n_points - 2]
+    P = dg._fit_all(Z, t, ok)
+    for d in ok:
         np.testing.assert_allclose(P[d], fit_bezier(Z, d, t), atol=1e-12)
+    if len(ok) < 4:
+        with pytest.raises(ValueError, match="cannot be determined"):
+            dg.error_table(SlerpResiduals(Z, t=t, trials=pd.DataFrame(
+                {"subject": [1] * 7, "task": [1] * 7})), degrees=(2, 3, 4))
 
 
 def test_blocked_distance_pass_spans_blocks(monkeypatch):
@@ -523,3 +528,53 @@ def test_blocked_distance_pass_spans_blocks(monkeypatch):
     assert dg.between_subject_error(sr) == pytest.approx(want["Between Subject"], abs=1e-12)
     tab = dg.error_table(sr, degrees=(2,))
     assert tab.frame.loc["Task Predictor", "d = 2"] == pytest.approx(want["Task Predictor", 2], abs=1e-12)
+
+
+# ---------------------------------------------------------------------------
+# with a real TrajectorySet
+
+
+def test_error_table_from_trajectory_set_closed_form():
+    """Trials that return to their start: the slerp is the identity at any speed,
+    so the residual is the trajectory itself, known in closed form."""
+    from orientreg import quaternion as oq
+    from orientreg.trajectory import TrajectorySet
+
+    sr, P = closed_form()
+    n_frames = 5  # frames at relative times 0, 1/4, ..., 1: the grid itself
+    curves = sr.tangent  # (8, 5, 3), P_l 2u(1-u)
+    quat = oq.expmap(curves.reshape(-1, 3))
+    time = np.tile(np.linspace(0.0, 0.4, n_frames), len(P))
+    ts = TrajectorySet(quat, time, np.arange(len(P) + 1) * n_frames, trials=sr.trials)
+    tab = dg.error_table(ts, degrees=(2, 3, 4), n_points=n_frames, cv="subject")
+    want = dg.error_table(sr, degrees=(2, 3, 4), cv="subject")
+    pd.testing.assert_frame_equal(tab.cv_frame, want.cv_frame, atol=1e-12, rtol=0)
+    rows = [r for r in ROWS if r != "Slerp - Average"]
+    pd.testing.assert_frame_equal(tab.frame.loc[rows], want.frame.loc[rows], atol=1e-12, rtol=0)
+    half = np.median(np.linalg.norm(P, axis=1) / 2)
+    assert tab.frame.loc["Slerp - Average", "Error"] == pytest.approx(half, abs=1e-12)
+    assert tab.frame.loc["Slerp - Empirical", "Error"] == pytest.approx(half, abs=1e-12)
+
+
+def test_error_table_from_rotating_trajectory_set():
+    from orientreg import quaternion as oq
+    from orientreg.trajectory import TrajectorySet
+
+    rng = np.random.default_rng(12)
+    n_trials, n_frames = 12, 30
+    u = np.linspace(0, 1, n_frames)
+    start = oq.expmap(rng.normal(0, 0.5, (n_trials, 3)))
+    end = oq.expmap(rng.normal(0, 0.5, (n_trials, 3)))
+    speed = u[None, :] ** rng.uniform(0.7, 1.5, (n_trials, 1))
+    wobble = eval_bezier(rng.normal(0, 0.2, (n_trials, 2, 3)), u)
+    q = oq.qmul(oq.slerp(start[:, None], end[:, None], speed), oq.expmap(wobble))
+    trials = pd.DataFrame({"subject": np.repeat(["a", "b", "c"], 4), "task": [1, 1, 2, 2] * 3})
+    ts = TrajectorySet(q.reshape(-1, 4), np.tile(u, n_trials),
+                       np.arange(n_trials + 1) * n_frames, trials=trials)
+    tab = dg.error_table(ts, degrees=(2, 3), n_points=25)
+    emp = ts.slerp_residuals(n_points=25, speed="empirical")
+    avg = ts.slerp_residuals(n_points=25, speed="average")
+    assert tab.frame.loc["Slerp - Average", "Error"] == pytest.approx(dg.slerp_error(avg), abs=0)
+    assert tab.frame.loc["Slerp - Empirical", "Error"] == pytest.approx(dg.slerp_error(emp), abs=1e-15)
+    assert tab.frame.loc["Null", "d = 3"] == pytest.approx(dg.null_error(emp, 3), abs=1e-15)
+    assert tab.counts["replicate cells"] == 6
