@@ -30,6 +30,7 @@ from orientreg.bezier import bernstein
 from orientreg.residuals import SlerpResiduals
 
 __all__ = [
+    "NotApplicableError",
     "curve_distance",
     "within_subject_error",
     "between_subject_error",
@@ -627,7 +628,8 @@ def model_error(residuals, model, degree=2, cv=None, seed=0):
     block ``G`` of trials changes its residuals to
     ``e_G(out) = (I - H_GG)^{-1} e_G``, computed in the design's own dimension
     as ``e_G + U_G (U_{-G}' U_{-G})^{-1} U_G' e_G`` (Woodbury), batched over
-    all folds: no refit per fold.  ``U_{-G}' U_{-G} = I - U_G' U_G`` is
+    all folds: no refit per fold (blocks smaller than the design's rank use
+    ``(I - H_GG)^{-1}`` itself).  ``U_{-G}' U_{-G} = I - U_G' U_G`` is
     singular exactly when the design without ``G`` has lower rank, i.e. the
     held-out rows cannot be predicted.
 
@@ -742,11 +744,11 @@ def _group_mean_values(g, n_groups, X, folds, what, levels=None):
     rest = n_g[g] - n_c[cell_codes]
     if np.any(rest == 0):
         lost = np.unique(g[rest == 0])
-        names = "" if levels is None else f" ({[str(levels[i]) for i in lost[:5]]}" + (
-            ", ...)" if lost.size > 5 else ")")
+        names = "" if levels is None else " (" + ", ".join(
+            repr(str(levels[i])) for i in lost[:5]) + (", ..." if lost.size > 5 else "") + ")"
         raise NotApplicableError(
-            f"{what}: not applicable under {folds.desc}: {lost.size} group(s){names} have "
-            "no trial outside the held-out fold, so their trials cannot be predicted"
+            f"{what}: not applicable under {folds.desc}: {lost.size} of {n_groups} levels"
+            f"{names} have no trial outside the held-out fold to predict them from"
         )
     cell_g = np.asarray(cells) // F
     S = _group_sum(g, n_groups, X)[cell_g] - _group_sum(cell_codes, len(cells), X)
@@ -799,13 +801,21 @@ def _ols_prediction(X, Y, folds, formula, columns, U=None):
     Upad[fs, pos] = U[order]
     Epad = np.zeros((F, L, Y.shape[1]))
     Epad[fs, pos] = e[order]
-    A = np.eye(r) - np.swapaxes(Upad, 1, 2) @ Upad  # U_{-G}' U_{-G}, (F, r, r)
+    Ut = np.swapaxes(Upad, 1, 2)
+    if L <= r:  # small blocks: (I - H_GG)^{-1} e_G directly, (F, L, L) systems
+        A = np.eye(L) - Upad @ Ut  # padded rows give identity rows
+    else:  # large blocks: Woodbury in the design's dimension, (F, r, r) systems
+        A = np.eye(r) - Ut @ Upad  # U_{-G}' U_{-G}
+    # The non-unit eigenvalues of the two forms agree; zero means unestimable.
     bad = np.flatnonzero(np.linalg.eigvalsh(A)[:, 0] < _RANK_TOL) if r else []
     if len(bad):
         raise NotApplicableError(_unestimable_message(X, folds, bad, formula, columns))
-    M = np.linalg.solve(A, np.swapaxes(Upad, 1, 2) @ Epad)  # (F, r, q)
+    if L <= r:
+        Eout = np.linalg.solve(A, Epad)
+    else:
+        Eout = Epad + Upad @ np.linalg.solve(A, Ut @ Epad)
     e_out = np.empty_like(e)
-    e_out[order] = e[order] + (Upad @ M)[fs, pos]
+    e_out[order] = Eout[fs, pos]
     return Y - e_out
 
 

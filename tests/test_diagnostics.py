@@ -578,3 +578,13 @@ def test_error_table_from_rotating_trajectory_set():
     assert tab.frame.loc["Slerp - Empirical", "Error"] == pytest.approx(dg.slerp_error(emp), abs=1e-15)
     assert tab.frame.loc["Null", "d = 3"] == pytest.approx(dg.null_error(emp, 3), abs=1e-15)
     assert tab.counts["replicate cells"] == 6
+
+
+@pytest.mark.parametrize("formula", ["~ x", "~ C(task) + x"])
+def test_leave_one_out_matches_refit_loop(formula):
+    sr = random_study(seed=13)
+    folds = np.arange(len(sr))  # every block smaller than the design's rank
+    got = dg.model_error(sr, formula, 2, cv=folds)
+    assert got == pytest.approx(refit_cv(sr, formula.lstrip("~ "), 2, folds), abs=1e-12)
+    # and the k-fold route with k = n trials agrees
+    assert dg.model_error(sr, formula, 2, cv=len(sr)) == pytest.approx(got, abs=1e-12)
