@@ -920,7 +920,7 @@ class ErrorTable:
             rows = self.cv_frame.index[has_cv | self.cv_frame.index.isin(self._model_rows())]
             smry.tables.append(self._simple_table(
                 self.cv_frame.loc[rows], f"Out of sample: {self.cv}", "", float_format))
-        extra = ["In-sample figures are the paper's; out-of-sample ones predict each "
+        extra = ["In-sample figures measure the fit; out-of-sample ones predict each "
                  "held-out trial from the other folds only."] if self.cv is not None else []
         if len(self.counts):
             extra.append(", ".join(f"{k}: {v}" for k, v in self.counts.items()))
