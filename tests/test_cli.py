@@ -1,9 +1,8 @@
 """Tests of the ``orientreg`` command line and the report it prints."""
 
+import importlib
 import importlib.util
 import re
-import subprocess
-import sys
 
 import numpy as np
 import pandas as pd
@@ -71,10 +70,14 @@ def test_help_lists_report_and_its_options(capsys):
         assert opt in out
 
 
-def test_console_script_entry_runs_as_module():
-    out = subprocess.run([sys.executable, "-c", "import sys; from orientreg.cli import main; "
-                          "sys.exit(main(['--version']))"], capture_output=True, text=True)
-    assert out.returncode == 0 and __version__ in out.stdout
+def test_console_script_points_at_main():
+    import pathlib
+
+    tomllib = pytest.importorskip("tomllib")  # Python >= 3.11
+    pyproject = pathlib.Path(__file__).resolve().parent.parent / "pyproject.toml"
+    target = tomllib.loads(pyproject.read_text())["project"]["scripts"]["orientreg"]
+    module, func = target.split(":")
+    assert getattr(importlib.import_module(module), func) is main
 
 
 def _one_line_error(capsys, argv):
