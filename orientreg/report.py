@@ -384,6 +384,7 @@ class Report:
         tables.append(_Table(sub, title, "Model"))
         for g in groups[2:]:
             s = ef[g]
+            s = s[(s != "").any(axis=1)]  # the model rows
             tables.append(_Table(s, f"Table 1, out of sample: {g}", "Model"))
         return tables
 
