@@ -8,6 +8,7 @@ one-line message on stderr and exit code 2.
 """
 
 import argparse
+import os
 import sys
 
 from orientreg._version import __version__
@@ -104,7 +105,16 @@ def _report(args):
             task=args.task, degrees=args.degrees, n_points=args.n_points, cv=cv,
             source=args.data, progress=not args.quiet,
         )
-        text = rep.render(args.format)
+        paths = []
+        if args.figures:
+            paths = rep.figures(args.figures)
+        base = os.path.dirname(os.path.abspath(args.out)) if args.out else os.getcwd()
+        text = rep.render(args.format, figures=[os.path.relpath(p, base) for p in paths])
+    except ImportError as err:
+        return _fail(err)
+    except OSError as err:  # writing the figures
+        where = f" to {args.figures}" if args.figures else ""
+        return _fail(f"cannot write figures{where}: {err.strerror or err}")
     except (ValueError, KeyError) as err:
         return _fail(err)
     if args.out:
@@ -115,15 +125,8 @@ def _report(args):
             return _fail(f"cannot write {args.out}: {err.strerror or err}")
     else:
         sys.stdout.write(text)
-    if args.figures:
-        try:
-            paths = rep.figures(args.figures)
-        except ImportError as err:
-            return _fail(err)
-        except OSError as err:
-            return _fail(f"cannot write figures to {args.figures}: {err.strerror or err}")
-        if not args.quiet:
-            print(f"orientreg: wrote {len(paths)} figures to {args.figures}", file=sys.stderr)
+    if paths and not args.quiet:
+        print(f"orientreg: wrote {len(paths)} figures to {args.figures}", file=sys.stderr)
     return 0
 
 

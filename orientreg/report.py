@@ -425,8 +425,24 @@ class Report:
         return f", mainly about {'+' if v > 0 else '-'}{'xyz'[k]}"
 
     # -- rendering -------------------------------------------------------------
-    def render(self, fmt="text"):
-        """The report as a string in ``fmt``: text, markdown, latex or html."""
+    def render(self, fmt="text", figures=()):
+        """The report as a string.
+
+        Parameters
+        ----------
+        fmt : {"text", "markdown", "latex", "html"}
+            Text for a terminal; Markdown; a LaTeX fragment to paste into a
+            document (tables need ``\\usepackage{booktabs}``, figures
+            ``graphicx``); a standalone HTML page.
+        figures : sequence of str, optional
+            Image files (as :meth:`figures` returns them, relative to where the
+            report will be read) to show in a last section: listed in text,
+            embedded in the other formats.
+
+        Returns
+        -------
+        str
+        """
         if fmt not in FORMATS:
             raise ValueError(f"format must be one of {', '.join(FORMATS)}; got {fmt!r}")
         blocks = [("h1", "orientreg report: orientation trajectories (Faraway & Choe, 2009)")]
@@ -449,6 +465,9 @@ class Report:
         blocks.append(("h2", "Preferred model: the null model at d = 2"))
         blocks.append(("summary", self.null.summary()))
         blocks.extend(("p", line) for line in self._tilt_lines())
+        if figures:
+            blocks.append(("h2", "Figures"))
+            blocks.extend(("figure", str(f)) for f in figures)
         return _RENDER[fmt](blocks)
 
     def __str__(self):
@@ -612,6 +631,8 @@ def _render_text(blocks):
             out += [x.render("text"), ""]
         elif kind == "summary":
             out += [x.as_text(), ""]
+        elif kind == "figure":
+            out += [f"  {x}"]
     return "\n".join(out).rstrip() + "\n"
 
 
@@ -634,12 +655,15 @@ def _render_markdown(blocks):
             out += [x.render("markdown"), ""]
         elif kind == "summary":
             out += ["```text", x.as_text(), "```", ""]
+        elif kind == "figure":
+            out += [f"![{os.path.basename(x)}]({x})", ""]
     return "\n".join(out).rstrip() + "\n"
 
 
 def _render_latex(blocks):
     out = ["% orientreg report: paste into a LaTeX document.",
-           "% Tables use \\toprule/\\midrule/\\bottomrule: \\usepackage{booktabs}.", ""]
+           "% Tables use \\toprule/\\midrule/\\bottomrule: \\usepackage{booktabs};",
+           "% figures (with --figures) \\usepackage{graphicx}.", ""]
     for kind, x in blocks:
         if kind == "h1":
             out += [f"\\section*{{{_latex_escape(x)}}}", ""]
@@ -651,6 +675,10 @@ def _render_latex(blocks):
             out += [x.render("latex"), ""]
         elif kind == "summary":
             out += [x.as_latex(), ""]
+        elif kind == "figure":
+            out += ["\\begin{figure}[htbp]", "\\centering",
+                    f"\\includegraphics[width=\\linewidth]{{{x}}}",
+                    f"\\caption{{{_latex_escape(os.path.basename(x))}}}", "\\end{figure}", ""]
     return "\n".join(out).rstrip() + "\n"
 
 
@@ -673,6 +701,10 @@ def _render_html(blocks):
             out.append(x.render("html"))
         elif kind == "summary":
             out.append(x.as_html())
+        elif kind == "figure":
+            src = html.escape(x, quote=True)
+            out.append(f'<figure><img src="{src}" alt="{html.escape(os.path.basename(x))}" '
+                       f'style="max-width:100%"></figure>')
     out += ["</body>", "</html>"]
     return "\n".join(out) + "\n"
 

@@ -187,10 +187,14 @@ def test_report_figures(tmp_path, tiny_csv):
 
     matplotlib.use("Agg")
     out = tmp_path / "figs"
+    md = tmp_path / "report" / "r.md"
+    md.parent.mkdir()
     assert main(["report", "--data", str(tiny_csv), "--degrees", "2", "--n-points", "15",
-                 "--quiet", "--cv", "none", "--figures", str(out), "--out",
-                 str(tmp_path / "r.txt")]) == 0
+                 "--quiet", "--cv", "none", "--figures", str(out), "--format", "markdown",
+                 "--out", str(md)]) == 0
     names = sorted(p.name for p in out.iterdir())
+    links = re.findall(r"!\[[^]]*\]\(([^)]+)\)", md.read_text())
+    assert len(links) == 5 and all((md.parent / link).resolve().is_file() for link in links)
     assert names == sorted(["fig5_residuals_task.png", "fig6_residuals_subject.png",
                             "speed_profiles.png", "control_points.png", "prediction_null_d2.png"])
     assert all((out / n).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for n in names)
