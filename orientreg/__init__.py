@@ -14,13 +14,14 @@ Examples
 """
 
 from orientreg._version import __version__
-from orientreg import quaternion, speed, residuals, trajectory, bezier, spherical
+from orientreg import quaternion, speed, residuals, trajectory, bezier, spherical, diagnostics
 from orientreg.speed import BetaSpeedProfile
 from orientreg.residuals import SlerpResiduals
 from orientreg.trajectory import TrajectorySet
 from orientreg.bezier import BezierCurves
 from orientreg.model import BezierRegression
 from orientreg.results import BezierRegressionResults
+from orientreg.diagnostics import ErrorTable, compare_models, error_table
 from orientreg.spherical import SphericalBezierRegression, SphericalBezierRegressionResults
 
 __all__ = [
@@ -31,6 +32,7 @@ __all__ = [
     "trajectory",
     "bezier",
     "spherical",
+    "diagnostics",
     "BetaSpeedProfile",
     "SlerpResiduals",
     "TrajectorySet",
@@ -39,4 +41,7 @@ __all__ = [
     "BezierRegressionResults",
     "SphericalBezierRegression",
     "SphericalBezierRegressionResults",
+    "ErrorTable",
+    "error_table",
+    "compare_models",
 ]

@@ -276,8 +276,8 @@ def fit_curves(Z, degree, t=None, basis="bezier", n_knots=None):
     -----
     Faraway & Choe (2009), section 3.4.  The design is the ``(n - 2) x k``
     matrix :func:`design_matrix` at the interior grid points; it is shared by
-    all curves and coordinates, so the fit is one :func:`numpy.linalg.lstsq`
-    call with ``3 * prod(...)`` right-hand sides.
+    all curves and coordinates, so the fit is one product of its
+    pseudo-inverse with every curve.
 
     Examples
     --------
@@ -304,9 +304,9 @@ def fit_curves(Z, degree, t=None, basis="bezier", n_knots=None):
             + f") cannot be determined from {n - 2} interior grid points "
             f"(design rank {rank}); use more grid points or fewer control points"
         )
-    Y = np.moveaxis(Z[..., 1:-1, :], -2, 0).reshape(n - 2, -1)
-    coef, *_ = np.linalg.lstsq(X, Y, rcond=None)
-    return np.moveaxis(coef.reshape((k,) + lead + (3,)), 0, -2)
+    # full column rank: the pseudo-inverse gives the least-squares solution,
+    # applied to every curve by one matrix product without copying Z
+    return np.matmul(np.linalg.pinv(X), Z[..., 1:-1, :])
 
 
 def eval_curves(P, t, degree=None, basis="bezier", n_knots=None):

@@ -26,7 +26,7 @@ from statsmodels.iolib.summary import Summary
 from statsmodels.iolib.table import SimpleTable
 
 from orientreg import quaternion as oq
-from orientreg.bezier import bernstein
+from orientreg.bezier import bernstein, fit_curves
 from orientreg.residuals import SlerpResiduals
 
 __all__ = [
@@ -243,23 +243,8 @@ def _distances(Z, t, preds):
 
 
 def _fit_all(Z, t, degrees):
-    """Least-squares interior control points at several degrees, ``{d: (n, d - 1, 3)}``.
-
-    The fit of :func:`orientreg.bezier.fit_bezier` (tested equal): the
-    pseudo-inverses of the shared designs are stacked, so one matrix product
-    fits every trial at every degree, without copying ``Z``.
-    """
-    inner = t[1:-1]
-    for d in degrees:
-        if d - 1 > len(inner):
-            raise ValueError(
-                f"{d - 1} control points (bezier, degree {d}) cannot be determined from "
-                f"{len(inner)} interior grid points; use more grid points or a lower degree"
-            )
-    W = [np.linalg.pinv(bernstein(inner, d)[:, 1:-1]) if d > 1 else np.zeros((0, len(inner)))
-         for d in degrees]
-    P = np.matmul(np.concatenate(W), Z[:, 1:-1, :])
-    return dict(zip(degrees, np.split(P, np.cumsum([d - 1 for d in degrees])[:-1], axis=1)))
+    """Least-squares interior control points at several degrees, ``{d: (n, d - 1, 3)}``."""
+    return {d: fit_curves(Z, d, t=t) for d in degrees}
 
 
 # --------------------------------------------------------------------------
@@ -453,7 +438,7 @@ def approximation_error(residuals, degree=2):
     """
     Z, t, _ = _curves(residuals)
     d = _degree(degree)
-    return _median(_distances(Z, t, [_Pred(_fit_all(Z, t, [d])[d])])[0], "Approximation")
+    return _median(_distances(Z, t, [_Pred(fit_curves(Z, d, t=t))])[0], "Approximation")
 
 
 def null_error(residuals, degree=2, cv=None, seed=0):
@@ -581,7 +566,7 @@ def group_mean_error(residuals, group, degree=2, cv=None, seed=0):
     d = _degree(degree)
     g, levels = _codes(trials, group, "group")
     name = group if isinstance(group, str) else "group"
-    P = _fit_all(Z, t, [d])[d]
+    P = fit_curves(Z, d, t=t)
     values, index = _group_mean_values(g, len(levels), P, _folds(trials, cv, seed),
                                        f"mean by {name}", levels)
     return _median(_distances(Z, t, [_Pred(values, index)])[0], f"mean by {name}")
@@ -653,7 +638,7 @@ def model_error(residuals, model, degree=2, cv=None, seed=0):
         return _median(_distances(Z, t, [_Pred(P)])[0], "model")
     d = _degree(degree)
     X, cols = _design(model, trials)
-    P = _fit_all(Z, t, [d])[d]
+    P = fit_curves(Z, d, t=t)
     pred = _ols_prediction(X, P.reshape(len(Z), -1), _folds(trials, cv, seed), model, cols)
     return _median(_distances(Z, t, [_Pred(pred.reshape(P.shape))])[0], model)
 
@@ -1043,7 +1028,7 @@ def _table(emp, avg, subject, task, degrees, models, cv, seed, fixed):
     frame = pd.DataFrame(np.nan, index=pd.Index(row_names, name="Model"), columns=cols)
     cells = _Cells(frame, frame.copy())
     folds = _folds(trials, cv, seed, {"subject": subject, "task": task} if fixed else None)
-    P = _fit_all(Z, t, degrees)  # one matrix product for every degree
+    P = _fit_all(Z, t, degrees)
     counts = {"trials": n}
     rows = {}
     if fixed:

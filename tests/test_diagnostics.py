@@ -505,19 +505,14 @@ def test_block_deletion_equals_refit_per_fold(seed, n, k, formula):
         assert got == pytest.approx(refit_cv(sr, formula.lstrip("~ "), 3, folds), abs=1e-10)
 
 
-@pytest.mark.parametrize("n_points", [3, 4, 11])
-def test_stacked_fit_equals_fit_bezier(n_points):
+@pytest.mark.parametrize("n_points", [3, 4])
+def test_too_few_grid_points_for_the_degrees(n_points):
     rng = np.random.default_rng(n_points)
     Z = rng.normal(size=(7, n_points, 3))
     t = np.linspace(0, 1, n_points)
-    ok = [d for d in (1, 2, 3, 4) if d - 1 <= n_points - 2]
-    P = dg._fit_all(Z, t, ok)
-    for d in ok:
-        np.testing.assert_allclose(P[d], fit_bezier(Z, d, t), atol=1e-12)
-    if len(ok) < 4:
-        with pytest.raises(ValueError, match="cannot be determined"):
-            dg.error_table(SlerpResiduals(Z, t=t, trials=pd.DataFrame(
-                {"subject": [1] * 7, "task": [1] * 7})), degrees=(2, 3, 4))
+    with pytest.raises(ValueError, match="cannot be determined"):
+        dg.error_table(SlerpResiduals(Z, t=t, trials=pd.DataFrame(
+            {"subject": [1] * 7, "task": [1] * 7})), degrees=(2, 3, 4))
 
 
 def test_blocked_distance_pass_spans_blocks(monkeypatch):
