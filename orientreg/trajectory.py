@@ -12,6 +12,7 @@ import pandas as pd
 from scipy import special
 
 from orientreg import quaternion as oq
+from orientreg.frames import hand_in_arm, trim_reach
 from orientreg.residuals import (
     SlerpResiduals,
     _positions,
@@ -228,24 +229,13 @@ class TrajectorySet:
         missing = [c for c in need if c not in frame.columns]
         if missing:
             raise ValueError(f"frame is missing columns {missing}")
-        tcol = frame[trial]
-        if tcol.isna().any():
-            raise ValueError(f"column {trial!r} has missing trial ids")
-        codes, uniques = pd.factorize(tcol, sort=True)
-        tvals = frame[time].to_numpy(dtype=float, na_value=np.nan)
+        codes, uniques, order, off, tvals = _sort_long(frame, trial, time)
         try:
             qvals = frame[list(quat)].to_numpy(dtype=float, na_value=np.nan)
         except (TypeError, ValueError) as err:
             raise ValueError(f"quaternion columns {list(quat)} must be numeric: {err}") from None
-        # sort by (trial, time) unless already sorted
-        dc = np.diff(codes)
-        if np.all(dc >= 0) and np.all((dc > 0) | (np.diff(tvals) > 0)):
-            order = None
-        else:
-            order = np.lexsort((tvals, codes))
-            codes, tvals, qvals = codes[order], tvals[order], qvals[order]
-        counts = np.bincount(codes, minlength=len(uniques))
-        off = np.concatenate([[0], np.cumsum(counts)]).astype(np.intp)
+        if order is not None:
+            qvals = qvals[order]
         ids = pd.Index(uniques, name=trial)
         extra = [c for c in frame.columns if c not in need]
 
@@ -262,7 +252,7 @@ class TrajectorySet:
                 c = pd.factorize(taken(col), use_na_sentinel=True)[0]
                 (lifted if np.all(c[1:][inner] == c[:-1][inner]) else per_frame).append(col)
             starts = off[:-1] if order is None else order[off[:-1]]
-            table = frame.iloc[starts][lifted].copy()
+            table = frame[lifted].iloc[starts].copy()
             table.index = ids
         else:
             table = _align_trials(trials, ids, trial)
@@ -272,6 +262,114 @@ class TrajectorySet:
             frame_data = frame[per_frame] if order is None else frame[per_frame].iloc[order]
         return cls(qvals, tvals, off, trials=table, frame_data=frame_data,
                    _names=(trial, time, quat))
+
+    @classmethod
+    def from_markers(cls, markers, trial="trial", time="time",
+                     shoulder=("shoulder_x", "shoulder_y", "shoulder_z"),
+                     elbow=("elbow_x", "elbow_y", "elbow_z"),
+                     wrist=("wrist_x", "wrist_y", "wrist_z"),
+                     hand=("hand_qx", "hand_qy", "hand_qz", "hand_qw"),
+                     trim=0.05, trials=None, quat=_QUAT):
+        """Build a set from marker data: the hand's orientation in the arm frame.
+
+        Parameters
+        ----------
+        markers : pandas.DataFrame
+            Long layout, one row per frame (rows in any order): trial id,
+            time, shoulder, elbow and wrist positions (3 columns each) and the
+            hand's global orientation.
+        trial, time : str
+            Trial-id and clock-time columns.
+        shoulder, elbow, wrist : sequence of 3 str
+            Position columns (x, y, z) of each marker.
+        hand : sequence of 4 or 9 str
+            The hand's global orientation: quaternion columns (scalar last) or
+            the 9 entries of its rotation matrix in row-major order.
+        trim : float or None, default 0.05
+            Trim each trial to the reach with
+            :func:`orientreg.frames.trim_reach` at this threshold (a fraction
+            of the wrist's displacement); None keeps every frame.
+        trials : pandas.DataFrame, optional
+            As for :meth:`from_frame`.
+        quat : sequence of 4 str
+            Names of the resulting quaternion columns (for :meth:`to_frame`).
+
+        Returns
+        -------
+        TrajectorySet
+            Quaternions ``R_arm^T R_hand`` (:func:`orientreg.frames.hand_in_arm`,
+            the arm frame of :func:`orientreg.frames.arm_frame`); the remaining
+            columns of ``markers`` are handled as in :meth:`from_frame` (the
+            marker columns themselves are dropped).
+
+        Raises
+        ------
+        ValueError
+            Missing columns, NaN positions, a straight arm or coincident
+            markers (naming trial and frame), and every check of
+            :meth:`from_frame`.
+
+        Examples
+        --------
+        >>> m = pd.DataFrame({"trial": 1, "time": [0.0, 0.1, 0.2, 0.3],
+        ...     "shoulder_x": 0.0, "shoulder_y": 0.3, "shoulder_z": 0.0,
+        ...     "elbow_x": 0.0, "elbow_y": 0.0, "elbow_z": 0.0,
+        ...     "wrist_x": 0.25, "wrist_y": 0.0, "wrist_z": [0.0, 0.01, 0.02, 0.03],
+        ...     "hand_qx": 0.0, "hand_qy": 0.0, "hand_qz": [0, .1, .2, .3], "hand_qw": 1.0})
+        >>> ts = TrajectorySet.from_markers(m, trim=None)
+        >>> len(ts), ts.n_frames.tolist()
+        (1, [4])
+        """
+        if not isinstance(markers, pd.DataFrame):
+            raise ValueError("markers must be a pandas DataFrame in the long layout")
+        groups = {"shoulder": tuple(shoulder), "elbow": tuple(elbow), "wrist": tuple(wrist)}
+        for name, cols in groups.items():
+            if len(cols) != 3:
+                raise ValueError(f"{name} must name 3 columns (x, y, z); got {cols}")
+        hand = tuple(hand)
+        if len(hand) not in (4, 9):
+            raise ValueError(f"hand must name 4 quaternion or 9 matrix columns; got {hand}")
+        marker_cols = [c for cols in groups.values() for c in cols] + list(hand)
+        need = [trial, time] + marker_cols
+        missing = [c for c in need if c not in markers.columns]
+        if missing:
+            raise ValueError(f"markers is missing columns {missing}")
+        codes, uniques, order, off, tvals = _sort_long(markers, trial, time)
+        ids = np.asarray(uniques)
+
+        def values(cols):
+            v = markers[list(cols)].to_numpy(dtype=float, na_value=np.nan)
+            return v if order is None else v[order]
+
+        pos = {name: values(cols) for name, cols in groups.items()}
+        H = values(hand)
+        for name, v in list(pos.items()) + [("hand", H)]:
+            bad = ~np.isfinite(v).all(axis=1)
+            if np.any(bad):
+                cols = groups.get(name, hand)
+                raise ValueError(f"columns {list(cols)} have NaN or infinite values in trials "
+                                 f"{_name_trials(ids, _per_trial_any(bad, off))}")
+        if len(hand) == 9:
+            H = H.reshape(-1, 3, 3)
+        else:
+            zero = np.einsum("ij,ij->i", H, H) == 0
+            if np.any(zero):
+                raise ValueError(f"zero-norm hand quaternions in trials "
+                                 f"{_name_trials(ids, _per_trial_any(zero, off))}")
+        rows = np.arange(off[-1]) if order is None else order
+        if trim is not None:
+            short = np.diff(off) < 2
+            if np.any(short):
+                raise ValueError(f"trials with fewer than 3 frames: {_name_trials(ids, short)}")
+            keep, off = trim_reach(pos["wrist"], off, threshold=trim, ids=ids)
+            pos = {k: v[keep] for k, v in pos.items()}
+            H, tvals, rows = H[keep], tvals[keep], rows[keep]
+        q = hand_in_arm(pos["shoulder"], pos["elbow"], pos["wrist"], H, offsets=off, ids=ids)
+        frame = markers.drop(columns=marker_cols).iloc[rows].reset_index(drop=True)
+        frame[time] = tvals
+        for j, c in enumerate(quat):
+            frame[c] = q[:, j]
+        return cls.from_frame(frame, trial=trial, time=time, quat=quat, trials=trials)
 
     def to_frame(self, covariates=True):
         """The tidy long layout: one row per frame, sorted by trial then time.
@@ -503,6 +601,31 @@ class TrajectorySet:
         trials["beta_b"] = b
         return SlerpResiduals(tangent, t=np.linspace(0.0, 1.0, n_points), trials=trials,
                               speed=label, alpha=_interp_ragged(alpha, off, n_points))
+
+
+def _sort_long(frame, trial, time):
+    """Sort a long frame by (trial, time); segment boundaries without groupby.
+
+    Returns the sorted trial codes, the sorted unique ids, the row order
+    (None when the frame is already sorted), the offsets and the sorted times.
+    """
+    tcol = frame[trial]
+    if tcol.isna().any():
+        raise ValueError(f"column {trial!r} has missing trial ids")
+    codes, uniques = pd.factorize(tcol, sort=True)
+    try:
+        tvals = frame[time].to_numpy(dtype=float, na_value=np.nan)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"column {time!r} must be numeric: {err}") from None
+    dc = np.diff(codes)
+    if np.all(dc >= 0) and np.all((dc > 0) | (np.diff(tvals) > 0)):
+        order = None
+    else:
+        order = np.lexsort((tvals, codes))
+        codes, tvals = codes[order], tvals[order]
+    counts = np.bincount(codes, minlength=len(uniques))
+    off = np.concatenate([[0], np.cumsum(counts)]).astype(np.intp)
+    return codes, uniques, order, off, tvals
 
 
 def _align_trials(trials, ids, trial):
