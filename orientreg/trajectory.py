@@ -519,23 +519,24 @@ class TrajectorySet:
         return pd.DataFrame({"a": a, "b": b}, index=self.trials.index)
 
     def _speed_alpha(self, speed, n_points):
-        """The per-frame speed used to place the slerp, and its label."""
+        """The per-frame speed placing the slerp, its label, and the same on the grid."""
         off = self.offsets
         alpha = self._cache_alpha()
+        grid = np.linspace(0.0, 1.0, n_points)
         if isinstance(speed, str):
             if speed == "empirical":
-                return alpha, "empirical"
+                return alpha, "empirical", _interp_ragged(alpha, off, n_points)
             if speed == "average":
-                grid = np.linspace(0.0, 1.0, n_points)
                 avg = average_profile(alpha, off, n_points)
-                return np.interp(relative_time(off), grid, avg), "average"
+                on_grid = np.broadcast_to(avg, (len(self), n_points)).copy()
+                return np.interp(relative_time(off), grid, avg), "average", on_grid
             if speed == "beta":
                 a, b = self._beta()
                 n = self.n_frames
                 out = special.betainc(np.repeat(a, n), np.repeat(b, n), relative_time(off))
                 out[off[:-1]] = 0.0
                 out[off[1:] - 1] = 1.0
-                return out, "beta"
+                return out, "beta", special.betainc(a[:, None], b[:, None], grid)
             raise ValueError(
                 f"speed must be one of {_SPEEDS} or a mapping from trial id to alpha; got {speed!r}"
             )
@@ -544,7 +545,8 @@ class TrajectorySet:
                 f"speed must be one of {_SPEEDS} or a mapping from trial id to alpha; "
                 f"got {type(speed).__name__}"
             )
-        return _given_alpha(speed, self.trials.index, self.n_frames), "given"
+        given = _given_alpha(speed, self.trials.index, self.n_frames)
+        return given, "given", _interp_ragged(given, off, n_points)
 
     def slerp_residuals(self, n_points=50, speed="empirical"):
         """Slerp-residual curves of every trial in the tangent space (pipeline steps 2-7).
@@ -565,8 +567,9 @@ class TrajectorySet:
         SlerpResiduals
             ``tangent`` (n_trials, n_points, 3); ``trials`` adds ``duration``
             (clock seconds), ``n_frames``, ``beta_a`` and ``beta_b`` (the fit of
-            the *empirical* profile); ``alpha`` is the speed used, resampled
-            onto the grid, shape (n_trials, n_points).
+            the *empirical* profile); ``alpha`` (n_trials, n_points) is the
+            speed used on the grid: the empirical or given profiles linearly
+            resampled, the average profile itself, or the Beta CDFs at the grid.
 
         Notes
         -----
@@ -586,7 +589,7 @@ class TrajectorySet:
         n_points = _check_n_points(n_points)
         off = self.offsets
         q = self._continuous()
-        alpha, label = self._speed_alpha(speed, n_points)
+        alpha, label, alpha_grid = self._speed_alpha(speed, n_points)
         r = slerp_residual(q, slerp_at_speed(q, off, alpha))
         r = oq.make_continuous(r, offsets=off)
         tangent = tangent_map(resample(r, off, n_points))
@@ -600,7 +603,7 @@ class TrajectorySet:
         trials["beta_a"] = a
         trials["beta_b"] = b
         return SlerpResiduals(tangent, t=np.linspace(0.0, 1.0, n_points), trials=trials,
-                              speed=label, alpha=_interp_ragged(alpha, off, n_points))
+                              speed=label, alpha=alpha_grid)
 
 
 def _sort_long(frame, trial, time):

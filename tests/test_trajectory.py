@@ -185,3 +185,126 @@ def test_select(ts):
     np.testing.assert_array_equal(sr_all[101].tangent, sr_all.tangent[[1]])
     with pytest.raises(ValueError, match="unknown trial ids"):
         ts[[999]]
+
+
+# ---------------------------------------------------------------- bad input
+def small_frame():
+    f = make_frame(n_trials=3, seed=9, lengths=[6, 7, 8])
+    return f.drop(columns="marker")
+
+
+@pytest.mark.parametrize("col", ["qx", "qw", "time"])
+@pytest.mark.parametrize("value", [np.nan, np.inf])
+def test_non_finite_values_name_trial_and_column(col, value):
+    f = small_frame()
+    f.loc[8, col] = value  # a row of trial 101
+    with pytest.raises(ValueError, match=rf"{col}.*NaN or infinite.*101"):
+        TrajectorySet.from_frame(f)
+
+
+def test_zero_norm_quaternion_names_trial():
+    f = small_frame()
+    f.loc[15, QCOLS] = 0.0
+    with pytest.raises(ValueError, match="zero-norm.*102"):
+        TrajectorySet.from_frame(f)
+
+
+def test_missing_columns_named():
+    with pytest.raises(ValueError, match=r"missing columns \['qw'\]"):
+        TrajectorySet.from_frame(small_frame().drop(columns="qw"))
+    with pytest.raises(ValueError, match=r"missing columns \['trial_id'\]"):
+        TrajectorySet.from_frame(small_frame(), trial="trial_id")
+
+
+def test_too_few_frames_names_trial():
+    f = small_frame()
+    f = f[~((f.trial == 101) & (f.time > 0.05))]
+    with pytest.raises(ValueError, match="fewer than 3 frames: 101"):
+        TrajectorySet.from_frame(f)
+
+
+def test_duplicated_times_name_trial():
+    f = small_frame()
+    f.loc[9, "time"] = f.loc[8, "time"]
+    with pytest.raises(ValueError, match="not strictly increasing.*101"):
+        TrajectorySet.from_frame(f)
+
+
+def test_missing_trial_ids_named():
+    f = small_frame()
+    with pytest.raises(ValueError, match="missing trial ids"):
+        TrajectorySet.from_frame(f.astype({"trial": float}).assign(trial=lambda d: d.trial.where(d.index != 3)))
+
+
+def test_n_points_and_speed_checked():
+    ts = TrajectorySet.from_frame(small_frame())
+    for bad in (2, 0, 2.5, True):
+        with pytest.raises(ValueError, match="n_points must be an integer >= 3"):
+            ts.slerp_residuals(n_points=bad)
+    with pytest.raises(ValueError, match="speed must be one of"):
+        ts.slerp_residuals(speed="fast")
+    good = dict(zip(ts.trials.index, np.split(ts.speed_profiles(), ts.offsets[1:-1])))
+    with pytest.raises(ValueError, match=r"missing \[102\]"):
+        ts.slerp_residuals(speed={k: v for k, v in good.items() if k != 102})
+    with pytest.raises(ValueError, match="frame counts for trials 101"):
+        ts.slerp_residuals(speed={**good, 101: good[101][:-1]})
+    with pytest.raises(ValueError, match="0 at the first frame and 1 at the last.*100"):
+        ts.slerp_residuals(speed={**good, 100: good[100] * 0.5})
+    with pytest.raises(ValueError, match="NaN or infinite values for trials 102"):
+        ts.slerp_residuals(speed={**good, 102: np.full(8, np.nan)})
+    np.testing.assert_array_equal(ts.slerp_residuals(speed=good).tangent,
+                                  ts.slerp_residuals().tangent)
+
+
+def test_trials_table_aligned_and_checked():
+    f = small_frame().drop(columns=["task", "height"])
+    table = pd.DataFrame({"trial": [102, 100, 101], "age": [30, 40, 50]})
+    ts = TrajectorySet.from_frame(f, trials=table)
+    assert ts.trials.index.tolist() == [100, 101, 102]
+    assert ts.trials.age.tolist() == [40, 50, 30]
+    ts2 = TrajectorySet.from_frame(f, trials=table.set_index("trial"))
+    pd.testing.assert_frame_equal(ts.trials, ts2.trials)
+    with pytest.raises(ValueError, match=r"missing from the trials table: \[101\]"):
+        TrajectorySet.from_frame(f, trials=table[table.trial != 101])
+    with pytest.raises(ValueError, match=r"trials with no frames: \[7\]"):
+        TrajectorySet.from_frame(f, trials=pd.concat([table, pd.DataFrame({"trial": [7], "age": [1]})]))
+
+
+# --------------------------------------------------------- invariances
+def test_unnormalised_sign_flipped_shuffled_copies_same_residual(frame):
+    rng = np.random.default_rng(11)
+    f = frame.copy()
+    f[QCOLS] = f[QCOLS].to_numpy() * rng.uniform(0.5, 3.0, size=(len(f), 1)) \
+        * rng.choice([-1.0, 1.0], size=(len(f), 1))
+    f = f.sample(frac=1.0, random_state=4)
+    a = TrajectorySet.from_frame(frame).slerp_residuals()
+    b = TrajectorySet.from_frame(f).slerp_residuals()
+    np.testing.assert_allclose(b.tangent, a.tangent, atol=1e-13)
+    pd.testing.assert_frame_equal(a.trials, b.trials, atol=1e-9)
+
+
+def test_beta_speed(ts):
+    sr = ts.slerp_residuals(speed="beta")
+    assert sr.speed == "beta"
+    a, b = sr.trials.beta_a.to_numpy(), sr.trials.beta_b.to_numpy()
+    np.testing.assert_allclose(sr.alpha, betainc(a[:, None], b[:, None], sr.t), atol=1e-15)
+    fit = ts.beta_fit()
+    np.testing.assert_array_equal(fit.a, a)
+    assert fit.index.equals(ts.trials.index)
+
+
+def test_average_speed_alpha_is_common(ts):
+    sr = ts.slerp_residuals(speed="average", n_points=30)
+    np.testing.assert_allclose(sr.alpha, np.broadcast_to(sr.alpha[0], sr.alpha.shape), atol=1e-15)
+
+
+def test_string_ids_and_constructor_checks():
+    f = small_frame().assign(trial=lambda d: "s" + d.trial.astype(str))
+    ts = TrajectorySet.from_frame(f)
+    assert ts.trials.index.tolist() == ["s100", "s101", "s102"]
+    assert ts["s101"].n_frames.tolist() == [7]
+    with pytest.raises(ValueError, match="offsets"):
+        TrajectorySet(np.tile([0, 0, 0, 1.0], (4, 1)), np.arange(4.0), [0, 5])
+    with pytest.raises(ValueError, match="trial ids must be unique"):
+        TrajectorySet(np.tile([0, 0, 0, 1.0], (6, 1)), np.tile([0.0, 1, 2], 2), [0, 3, 6],
+                      trials=pd.DataFrame(index=[1, 1]))
