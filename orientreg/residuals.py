@@ -192,6 +192,44 @@ def tangent_map(r, pin_ends=True):
     return Z
 
 
+#: Trials are processed in blocks of about this many frames: the same
+#: vectorised code, with temporaries that stay in cache.
+BLOCK_FRAMES = 1 << 15
+
+
+def _blocks(off, max_frames=BLOCK_FRAMES):
+    """Consecutive trial ranges ``(k0, k1)`` of at most ``max_frames`` frames each."""
+    n_trials = off.size - 1
+    cuts = np.searchsorted(off, np.arange(max_frames, off[-1], max_frames), side="right") - 1
+    edges = np.unique(np.concatenate([[0], cuts, [n_trials]]))
+    return list(zip(edges[:-1].tolist(), edges[1:].tolist()))
+
+
+def _continuous_speed(q, off):
+    """Sign-continuous quaternions and empirical speed profiles, block by block."""
+    qc = np.empty_like(q)
+    alpha = np.empty(q.shape[0])
+    for k0, k1 in _blocks(off):  # blocks of thousands of trials
+        sl = slice(off[k0], off[k1])
+        o = off[k0:k1 + 1] - off[k0]
+        qc[sl] = oq.make_continuous(q[sl], offsets=o)
+        alpha[sl] = speed_profile(qc[sl], o)
+    return qc, alpha
+
+
+def _tangent_curves(q, off, alpha, n_points):
+    """Steps 4-7 on sign-continuous ``q`` (validated), block by block."""
+    out = np.empty((off.size - 1, n_points, 3))
+    for k0, k1 in _blocks(off):  # blocks of thousands of trials
+        sl = slice(off[k0], off[k1])
+        o = off[k0:k1 + 1] - off[k0]
+        qb = q[sl]
+        r = slerp_residual(qb, slerp_at_speed(qb, o, alpha[sl]))
+        r = oq.make_continuous(r, offsets=o)
+        out[k0:k1] = tangent_map(resample(r, o, n_points))
+    return out
+
+
 def residual_curves(quat, offsets, alpha=None, n_points=50):
     """Pipeline steps 2-7 for ragged trials: tangent-space slerp residual curves.
 
@@ -202,7 +240,7 @@ def residual_curves(quat, offsets, alpha=None, n_points=50):
     offsets : array_like of int, shape (n_trials + 1,)
     alpha : array_like, shape (n_frames,), optional
         Speed profile used to place the slerp; default the empirical profile
-        :func:`orientreg.speed.speed_profile`.  It must be 0 at each trial's
+        :func:`orientreg.speed.speed_profile`.  It should be 0 at each trial's
         first frame and 1 at its last.
     n_points : int, default 50
 
@@ -221,16 +259,14 @@ def residual_curves(quat, offsets, alpha=None, n_points=50):
     q = _quat2d(quat)
     off = _check_offsets(offsets, q.shape[0], min_frames=2)
     n_points = _check_n_points(n_points)
-    q = oq.make_continuous(q, offsets=off)
+    q, emp = _continuous_speed(q, off)
     if alpha is None:
-        alpha = speed_profile(q, off)
+        alpha = emp
     else:
         alpha = np.asarray(alpha, dtype=float)
         if alpha.shape != (q.shape[0],):
             raise ValueError(f"alpha must have shape ({q.shape[0]},); got {alpha.shape}")
-    r = slerp_residual(q, slerp_at_speed(q, off, alpha))
-    r = oq.make_continuous(r, offsets=off)
-    return tangent_map(resample(r, off, n_points))
+    return _tangent_curves(q, off, alpha, n_points)
 
 
 class SlerpResiduals:

@@ -11,15 +11,12 @@ import numpy as np
 import pandas as pd
 from scipy import special
 
-from orientreg import quaternion as oq
 from orientreg.frames import hand_in_arm, trim_reach
 from orientreg.residuals import (
     SlerpResiduals,
+    _continuous_speed,
     _positions,
-    resample,
-    slerp_at_speed,
-    slerp_residual,
-    tangent_map,
+    _tangent_curves,
 )
 from orientreg.speed import (
     _check_n_points,
@@ -27,7 +24,6 @@ from orientreg.speed import (
     average_profile,
     fit_beta,
     relative_time,
-    speed_profile,
 )
 
 __all__ = ["TrajectorySet"]
@@ -192,8 +188,9 @@ class TrajectorySet:
             column named ``trial``; aligned on the ids of ``frame`` (ids missing
             on either side are an error that names them).  Without it, every
             other column of ``frame`` that is constant within every trial is
-            lifted into :attr:`trials`; the remaining columns are kept per
-            frame in :attr:`frame_data`.
+            lifted into :attr:`trials`.  The remaining columns (with a
+            ``trials`` table: every column of ``frame`` it does not hold) are
+            kept per frame in :attr:`frame_data`.
 
         Returns
         -------
@@ -467,7 +464,7 @@ class TrajectorySet:
     # ------------------------------------------------------------- pipeline
     def _continuous(self):
         if "q" not in self._cache:
-            self._cache["q"] = oq.make_continuous(self.quat, offsets=self.offsets)
+            self._cache["q"], self._cache["alpha"] = _continuous_speed(self.quat, self.offsets)
         return self._cache["q"]
 
     def speed_profiles(self):
@@ -482,8 +479,7 @@ class TrajectorySet:
         >>> TrajectorySet(q, [0, 1, 2, 3], [0, 4]).speed_profiles()
         array([0. , 0.2, 0.8, 1. ])
         """
-        if "alpha" not in self._cache:
-            self._cache["alpha"] = speed_profile(self._continuous(), self.offsets)
+        self._continuous()
         return self._cache["alpha"].copy()
 
     def _beta(self):
@@ -492,8 +488,7 @@ class TrajectorySet:
         return self._cache["beta"]
 
     def _cache_alpha(self):
-        if "alpha" not in self._cache:
-            self.speed_profiles()
+        self._continuous()
         return self._cache["alpha"]
 
     def beta_fit(self):
@@ -590,9 +585,7 @@ class TrajectorySet:
         off = self.offsets
         q = self._continuous()
         alpha, label, alpha_grid = self._speed_alpha(speed, n_points)
-        r = slerp_residual(q, slerp_at_speed(q, off, alpha))
-        r = oq.make_continuous(r, offsets=off)
-        tangent = tangent_map(resample(r, off, n_points))
+        tangent = _tangent_curves(q, off, alpha, n_points)
         a, b = self._beta()
         trials = self.trials.copy()
         for col in ("duration", "n_frames", "beta_a", "beta_b"):
@@ -624,7 +617,11 @@ def _sort_long(frame, trial, time):
     if np.all(dc >= 0) and np.all((dc > 0) | (np.diff(tvals) > 0)):
         order = None
     else:
-        order = np.lexsort((tvals, codes))
+        # by time, then stably by trial (faster than lexsort on large frames)
+        order = np.argsort(tvals, kind="stable")
+        key = codes[order]
+        order = order[np.argsort(key.astype(np.int32) if len(uniques) < 2**31 else key,
+                                 kind="stable")]
         codes, tvals = codes[order], tvals[order]
     counts = np.bincount(codes, minlength=len(uniques))
     off = np.concatenate([[0], np.cumsum(counts)]).astype(np.intp)

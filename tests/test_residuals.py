@@ -70,3 +70,34 @@ def test_slerp_residuals_select():
     assert sr[[3, 0]].trials.index.tolist() == [3, 0]
     with pytest.raises(ValueError, match="one entry per trial"):
         sr.select([True, False])
+
+
+# ------------------------------------------------------------ geometry (hypothesis)
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+def _trials(seed, lengths):
+    rng = np.random.default_rng(seed)
+    parts = []
+    for n in lengths:
+        t = np.linspace(0, 1, n)
+        v = np.outer(t, rng.normal(size=3)) + np.sin(np.pi * t)[:, None] * rng.normal(size=3) * 0.3
+        parts.append(oq.qmul(oq.normalize(rng.normal(size=4)), oq.expmap(v)))
+    return np.concatenate(parts), np.concatenate([[0], np.cumsum(lengths)])
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**30), st.lists(st.integers(3, 40), min_size=1, max_size=4),
+       st.integers(3, 60))
+def test_residual_left_invariant_right_equivariant(seed, lengths, n_points):
+    q, off = _trials(seed, lengths)
+    G = Rotation.random(random_state=seed % 1000)
+    Z = res.residual_curves(q, off, n_points=n_points)
+    # the same motion seen in a rotated global frame: r unchanged
+    ZL = res.residual_curves(oq.qmul(G.as_quat(), q), off, n_points=n_points)
+    np.testing.assert_allclose(ZL, Z, atol=1e-9)
+    # a rotated body frame: r conjugated, tangent vectors rotated by G^-1
+    ZR = res.residual_curves(oq.qmul(q, G.as_quat()), off, n_points=n_points)
+    np.testing.assert_allclose(ZR, G.inv().apply(Z.reshape(-1, 3)).reshape(Z.shape), atol=1e-9)
+    np.testing.assert_array_equal(Z[:, [0, -1]], 0.0)

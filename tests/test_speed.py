@@ -79,3 +79,53 @@ def test_bad_offsets():
         speed.speed_profile(np.tile([0, 0, 0, 1.0], (3, 1)), [0, 2])
     with pytest.raises(ValueError, match="fewer than 2 frames"):
         speed.speed_profile(np.tile([0, 0, 0, 1.0], (3, 1)), [0, 2, 3])
+
+
+def test_fit_beta_edge_profiles_positive_no_warnings():
+    # (filterwarnings=error makes any RuntimeWarning fail this test)
+    profiles = [
+        np.array([0.0, 0.5, 1.0]),  # 3 frames, uniform
+        np.array([0.0, 1.0, 1.0, 1.0, 1.0]),  # all rotation in the first step
+        np.array([0.0, 0.0, 0.0, 0.0, 1.0]),  # all in the last step
+        np.linspace(0, 1, 9),  # uniform speed: Beta(1, 1)
+        np.array([0.0, 0.0, 0.5, 0.5, 1.0, 1.0]),  # stop and go
+        betainc(0.3, 25.0, np.linspace(0, 1, 12)),  # extreme shape
+    ]
+    alpha = np.concatenate(profiles)
+    off = np.concatenate([[0], np.cumsum([len(p) for p in profiles])])
+    a, b = speed.fit_beta(alpha, off)
+    assert np.all(np.isfinite(a)) and np.all(np.isfinite(b))
+    assert np.all(a > 0) and np.all(b > 0)
+    np.testing.assert_allclose([a[3], b[3]], [1.0, 1.0], rtol=1e-5)
+
+
+def test_fit_beta_noisy_is_close_and_vectorised_equals_single():
+    rng = np.random.default_rng(7)
+    A, B = rng.uniform(1.5, 4, 40), rng.uniform(1.5, 4, 40)
+    lengths = rng.integers(25, 60, 40)
+    parts = []
+    for a, b, n in zip(A, B, lengths):
+        f = betainc(a, b, np.linspace(0, 1, n)) + rng.normal(size=n) * 0.002
+        f = np.maximum.accumulate(f)
+        parts.append((f - f[0]) / (f[-1] - f[0]))
+    off = np.concatenate([[0], np.cumsum(lengths)])
+    a, b = speed.fit_beta(np.concatenate(parts), off)
+    assert np.median(np.abs(a / A - 1)) < 0.05
+    k = 17  # one trial alone gives the same fit
+    a1, b1 = speed.fit_beta(parts[k], [0, lengths[k]])
+    np.testing.assert_allclose([a1[0], b1[0]], [a[k], b[k]], rtol=1e-12)
+
+
+def test_fit_beta_bad_input():
+    with pytest.raises(ValueError, match="NaN or infinite values in trials at positions \\[1\\]"):
+        speed.fit_beta(np.array([0, 0.5, 1, 0, np.nan, 1]), [0, 3, 6])
+    with pytest.raises(ValueError, match="decreases within trials at positions \\[0\\]"):
+        speed.fit_beta(np.array([0, 0.6, 0.5, 1]), [0, 4])
+
+
+def test_beta_speed_profile_object():
+    prof = speed.BetaSpeedProfile(2.5, 3.5)
+    t = np.linspace(0, 1, 7)
+    np.testing.assert_allclose(prof.alpha(t), betainc(2.5, 3.5, t))
+    with pytest.raises(ValueError, match="positive"):
+        speed.BetaSpeedProfile(0.0, 1.0)
