@@ -129,3 +129,21 @@ def test_beta_speed_profile_object():
     np.testing.assert_allclose(prof.alpha(t), betainc(2.5, 3.5, t))
     with pytest.raises(ValueError, match="positive"):
         speed.BetaSpeedProfile(0.0, 1.0)
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.integers(0, 2**30), st.lists(st.integers(2, 30), min_size=1, max_size=5))
+def test_speed_profile_invariances(seed, lengths):
+    q, off = ragged_random(lengths, seed=seed % 10000, scale=0.3)
+    rng = np.random.default_rng(seed)
+    alpha = speed.speed_profile(q, off)
+    assert np.all(np.diff(alpha)[np.diff(alpha) < 0] <= -0.5)  # only drops between trials
+    assert np.all((alpha >= 0) & (alpha <= 1))
+    G = Rotation.random(random_state=seed % 1000).as_quat()
+    flips = rng.choice([-1.0, 1.0], size=(len(q), 1))
+    for other in (oq.qmul(G, q), oq.qmul(q, G), q * flips):
+        np.testing.assert_allclose(speed.speed_profile(other, off), alpha, atol=1e-10)

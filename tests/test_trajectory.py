@@ -308,3 +308,36 @@ def test_string_ids_and_constructor_checks():
     with pytest.raises(ValueError, match="trial ids must be unique"):
         TrajectorySet(np.tile([0, 0, 0, 1.0], (6, 1)), np.tile([0.0, 1, 2], 2), [0, 3, 6],
                       trials=pd.DataFrame(index=[1, 1]))
+
+
+def test_mixed_set_with_still_trial():
+    f = small_frame()
+    still = f.trial == 101
+    f.loc[still, QCOLS] = [0.0, 0.0, 0.6, -0.8]
+    f.loc[still & (f.index % 2 == 0), QCOLS] = [0.0, 0.0, -1.2, 1.6]  # sign and scale
+    ts = TrajectorySet.from_frame(f)
+    k = 1
+    sl = slice(ts.offsets[k], ts.offsets[k + 1])
+    np.testing.assert_allclose(ts.speed_profiles()[sl], np.linspace(0, 1, 7), atol=1e-15)
+    for speed in ("empirical", "average", "beta"):
+        sr = ts.slerp_residuals(n_points=11, speed=speed)
+        np.testing.assert_allclose(sr.tangent[k], 0.0, atol=1e-15)
+    fit = ts.beta_fit()
+    np.testing.assert_allclose(fit.loc[101], [1.0, 1.0], rtol=1e-6)
+
+
+def test_constant_columns_with_missing_values_and_no_aliasing():
+    f = small_frame()
+    f["note"] = np.where(f.trial == 100, np.nan, 1.0)  # constant (NaN) within trials
+    f["half"] = np.where((f.trial == 102) & (f.time > 0.1), np.nan, 2.0)  # varies in 102
+    ts = TrajectorySet.from_frame(f)
+    assert "note" in ts.trials.columns and "half" in ts.frame_data.columns
+    assert np.isnan(ts.trials.note.loc[100])
+    q = f[QCOLS].to_numpy()
+    t = f.time.to_numpy()
+    q0, t0 = q.copy(), t.copy()
+    ts2 = TrajectorySet(q, t, [0, 6, 13, 21])
+    ts2.slerp_residuals()
+    np.testing.assert_array_equal(q, q0)
+    np.testing.assert_array_equal(t, t0)
+    assert not np.shares_memory(ts2.quat, q) and not np.shares_memory(ts2.time, t)
