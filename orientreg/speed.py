@@ -377,16 +377,26 @@ def fit_beta(alpha, offsets, n_iter=20, tol=1e-6, bounds=(1e-3, 1e4)):
     iterative optimiser per trial with no such guarantees.
 
     Placing each increment at its interval's midpoint biases the moments by
-    the frame spacing (e.g. Sheppard's ``h^2 / 12`` in the variance).  The
-    correction steps remove that bias exactly: they move ``(a, b)`` until
-    the *same discretisation* of the fitted Beta CDF, evaluated at the
-    trial's own frames, has the observed moments
+    the frame spacing ``h = 1 / (N - 1)``.  The starting value uses
+    Sheppard's correction (``var - h^2 / 12``); the correction steps then
+    remove the bias: they move ``(a, b)`` until the *same discretisation* of
+    the fitted Beta CDF, on the trial's own frames, has the observed moments
     (``mu <- mu_obs + mu(a, b) - mu_disc(a, b)``,
     ``var <- var_obs var(a, b) / var_disc(a, b)``, a fixed-point iteration
-    that converges linearly, fast when the frames resolve the profile).
-    On a noiseless Beta profile it recovers ``(a, b)`` to better than 1e-6
-    for shapes in ``[1, 20]`` with 30 frames or more, and to about 1e-3 for
-    shapes down to 0.5.
+    that converges linearly, fast when the frames resolve the profile;
+    typically two or three steps).  The discretised moments are computed
+    exactly from Beta CDFs on the 4 intervals at each end, where a density
+    with ``a < 2`` or ``b < 2`` is not smooth, and by the Euler-Maclaurin
+    expansion of the midpoint rule to order ``h^4`` in between (trials of
+    fewer than 20 frames: exactly, from every frame), so a step costs about
+    12 incomplete-beta evaluations per trial whatever its length.
+
+    On noiseless Beta profiles the fit recovers ``(a, b)`` to about 1e-5
+    (relative) for shapes in ``[0.5, 20]`` with 30 frames or more; with very
+    few frames, extreme shapes (most of the rotation inside the first
+    interval) are not resolved by the data and the fit is only indicative.
+    On noisy profiles the iteration stays within ``bounds`` and stops after
+    ``n_iter`` steps at the latest.
 
     Examples
     --------

@@ -49,7 +49,6 @@ def _validate(quat, time, off, ids, time_name="time", quat_names=_QUAT):
 
     Raises ValueError naming the trials and columns at fault.
     """
-    n_trials = off.size - 1
     lengths = np.diff(off)
     short = lengths < 3
     if np.any(short):
@@ -86,7 +85,6 @@ def _validate(quat, time, off, ids, time_name="time", quat_names=_QUAT):
             f"column {time_name!r} is not strictly increasing (duplicated or "
             f"decreasing times) in trials {_name_trials(ids, _per_trial_any(bad_dt, off))}"
         )
-    del n_trials
     # normalise; a quaternion already unit to rounding is kept bit for bit
     scale = np.where(np.abs(norm - 1.0) > 8 * np.finfo(float).eps, norm, 1.0)
     return np.ascontiguousarray(quat / scale[:, None])

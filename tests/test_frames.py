@@ -182,3 +182,15 @@ def test_from_markers_bad_input():
         straight.loc[row, f"shoulder_{ax}"] = 2 * straight.loc[row, f"elbow_{ax}"] - straight.loc[row, f"wrist_{ax}"]
     with pytest.raises(ValueError, match="collinear.*trial 't2', frame 3"):
         TrajectorySet.from_markers(straight, trim=None)
+
+
+def test_from_markers_hand_as_matrix_columns():
+    m, truth = marker_table(seed=2, n_trials=2)
+    Rh = Rotation.from_quat(m[["hand_qx", "hand_qy", "hand_qz", "hand_qw"]].to_numpy()).as_matrix()
+    cols = [f"h{i}{j}" for i in range(3) for j in range(3)]
+    mm = m.drop(columns=["hand_qx", "hand_qy", "hand_qz", "hand_qw"])
+    mm[cols] = Rh.reshape(-1, 9)
+    a = TrajectorySet.from_markers(m, trim=None)
+    b = TrajectorySet.from_markers(mm, hand=cols, trim=None)
+    np.testing.assert_allclose(np.abs(np.sum(a.quat * b.quat, axis=1)), 1.0, atol=1e-12)
+    pd.testing.assert_frame_equal(a.trials, b.trials)
