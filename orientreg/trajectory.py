@@ -390,7 +390,7 @@ class TrajectorySet:
         """
         trial, time, quat = self._names
         rep = np.repeat(np.arange(len(self)), self.n_frames)
-        out = pd.DataFrame({trial: np.asarray(self.trials.index)[rep], time: self.time})
+        out = pd.DataFrame({trial: self.trials.index.take(rep).to_numpy(), time: self.time})
         for j, c in enumerate(quat):
             out[c] = self.quat[:, j]
         if self.frame_data is not None:
@@ -559,8 +559,9 @@ class TrajectorySet:
         -------
         SlerpResiduals
             ``tangent`` (n_trials, n_points, 3); ``trials`` adds ``duration``
-            (clock seconds), ``n_frames``, ``beta_a`` and ``beta_b`` (the fit of
-            the *empirical* profile); ``alpha`` (n_trials, n_points) is the
+            (clock time from first to last frame), ``n_frames``, ``beta_a`` and
+            ``beta_b`` (the fit of the *empirical* profile), replacing any
+            columns of those names; ``alpha`` (n_trials, n_points) is the
             speed used on the grid: the empirical or given profiles linearly
             resampled, the average profile itself, or the Beta CDFs at the grid.
 
@@ -586,9 +587,6 @@ class TrajectorySet:
         tangent = _tangent_curves(q, off, alpha, n_points)
         a, b = self._beta()
         trials = self.trials.copy()
-        for col in ("duration", "n_frames", "beta_a", "beta_b"):
-            if col in trials.columns:
-                raise ValueError(f"trials already has a column {col!r}, which the pipeline adds")
         trials["duration"] = self.duration
         trials["n_frames"] = self.n_frames
         trials["beta_a"] = a

@@ -341,3 +341,11 @@ def test_constant_columns_with_missing_values_and_no_aliasing():
     np.testing.assert_array_equal(q, q0)
     np.testing.assert_array_equal(t, t0)
     assert not np.shares_memory(ts2.quat, q) and not np.shares_memory(ts2.time, t)
+
+
+def test_pipeline_columns_replace_existing(ts):
+    t2 = ts.select(np.ones(len(ts), bool))
+    t2.trials["duration"] = -1.0
+    sr = t2.slerp_residuals()
+    np.testing.assert_allclose(sr.trials.duration, ts.duration)
+    assert (t2.trials.duration == -1.0).all()  # the set's own table is untouched
