@@ -1,4 +1,11 @@
-"""The documentation: its code examples run, and Sphinx builds it without warnings."""
+"""The documentation: its code examples run, and Sphinx builds it without warnings.
+
+The examples of ``docs/method.rst`` and ``docs/getting_started.rst`` run as
+doctests on every test run.  The whole ``sphinx -W`` build is slower, so it runs
+only with ``ORIENTREG_TEST_DOCS=1``::
+
+    ORIENTREG_TEST_DOCS=1 pytest tests/test_docs.py
+"""
 
 import doctest
 import importlib
@@ -62,8 +69,8 @@ def _missing_api_modules():
 
 
 @pytest.mark.skipif(not _have("sphinx", "numpydoc", "matplotlib"), reason="needs the docs extra")
-@pytest.mark.skipif(os.environ.get("ORIENTREG_SKIP_DOCS_BUILD") == "1",
-                    reason="ORIENTREG_SKIP_DOCS_BUILD=1")
+@pytest.mark.skipif(os.environ.get("ORIENTREG_TEST_DOCS") != "1",
+                    reason="the full Sphinx build takes 10-20 s: set ORIENTREG_TEST_DOCS=1")
 def test_sphinx_build_has_no_warnings(tmp_path):
     missing = _missing_api_modules()
     if missing:
