@@ -535,7 +535,10 @@ def plot_prediction(mean, simulations=None, observed=None, levels=(0.5, 0.9), n_
     The angle from the slerp is ``angle(slerp(q_0, q_N, alpha_i), q_i)`` with
     ``alpha`` each trajectory's own speed profile; it is 0 at both ends.  For
     a Bezier model of degree 2 with control point ``P_1`` the predicted curve
-    peaks near ``|P_1| / 2`` at ``t = 1/2``.
+    peaks near ``|P_1| / 2`` at ``t = 1/2``.  Simulated curves scatter around
+    the mean control point in every direction, so their deviations from the
+    slerp are larger than the mean prediction's: the prediction may run along
+    the lower edge of the bands, as it should.
 
     Examples
     --------
