@@ -37,9 +37,9 @@ def build_parser():
     parser = argparse.ArgumentParser(
         prog="orientreg",
         description=(
-            "Statistical modelling of orientation trajectories "
-            "(Faraway & Choe, 2009): slerp residuals, Bezier control points "
-            "and their regression on subject and task factors."
+            "Statistical modelling of orientation trajectories (Faraway & Choe, 2009):\n"
+            "slerp residuals, Bezier control points and their regression on subject\n"
+            "and task factors."
         ),
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
