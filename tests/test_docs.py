@@ -51,6 +51,7 @@ def _run_doctests(name):
     assert result.failed == 0, f"{result.failed} of {result.attempted} examples of {name} failed"
 
 
+@pytest.mark.skipif(not _have("matplotlib"), reason="needs the plot extra")
 def test_method_page_examples():
     _run_doctests("method.rst")
 

@@ -2,14 +2,14 @@
 
 import sys
 
-import matplotlib
+import pytest
 
+matplotlib = pytest.importorskip("matplotlib")  # the plot extra
 matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
-import pytest  # noqa: E402
 from scipy import stats  # noqa: E402
 from scipy.spatial.transform import Rotation, Slerp  # noqa: E402
 
