@@ -1,0 +1,266 @@
+"""Tests of orientreg.timing against statsmodels fitted outside the module.
+
+The data are simulated with known covariate effects directly on the Beta
+parameters and the duration (no Beta fitting involved).
+"""
+
+import numpy as np
+import pandas as pd
+import pytest
+import statsmodels.api as sm
+from scipy import special, stats
+from statsmodels.iolib.summary import Summary
+
+from orientreg.residuals import SlerpResiduals
+from orientreg.speed import BetaSpeedProfile
+from orientreg.timing import DurationModel, SpeedProfileModel
+
+TASKS = ["t1", "t2", "t3"]
+# design columns: Intercept, task t2, task t3, age (centred at 40, per decade)
+B_TRUE = np.array(
+    [
+        [0.9, 0.7],  # log a, log b at task t1, age 40
+        [0.3, -0.2],
+        [-0.25, 0.15],
+        [0.05, -0.04],
+    ]
+)
+SIGMA = np.array([[0.04, 0.015], [0.015, 0.03]])
+DUR_TRUE = np.array([0.1, 0.2, -0.15, 0.03])
+SIGMA_DUR = 0.12
+
+
+def _design(trials):
+    t = trials["task"].to_numpy()
+    return np.column_stack(
+        [np.ones(len(t)), t == "t2", t == "t3", (trials["age"].to_numpy() - 40) / 10]
+    ).astype(float)
+
+
+def make_trials(n=1500, seed=0, scale="log"):
+    rng = np.random.default_rng(seed)
+    trials = pd.DataFrame(
+        {"task": rng.choice(TASKS, n), "age": rng.uniform(20, 70, n)},
+        index=pd.Index([f"r{k}" for k in range(n)], name="trial"),
+    )
+    trials["agec"] = (trials["age"] - 40) / 10
+    X = _design(trials)
+    eta = X @ B_TRUE + rng.multivariate_normal(np.zeros(2), SIGMA, n)
+    if scale == "log":
+        a, b = np.exp(eta[:, 0]), np.exp(eta[:, 1])
+    else:
+        mean, conc = special.expit(eta[:, 0]), np.exp(eta[:, 1] + 1.0)
+        a, b = mean * conc, (1 - mean) * conc
+    trials["beta_a"] = a
+    trials["beta_b"] = b
+    trials["duration"] = np.exp(X @ DUR_TRUE + rng.normal(0, SIGMA_DUR, n))
+    return trials
+
+
+FORMULA = "~ C(task) + agec"
+
+
+@pytest.fixture(scope="module")
+def trials():
+    return make_trials()
+
+
+@pytest.fixture(scope="module")
+def speed(trials):
+    return SpeedProfileModel.from_formula(FORMULA, SlerpResiduals(np.zeros((len(trials), 3, 3)), trials=trials)).fit()
+
+
+@pytest.fixture(scope="module")
+def duration(trials):
+    return DurationModel.from_formula(FORMULA, trials).fit()
+
+
+# ---------------------------------------------------------------- speed model
+def test_speed_matches_statsmodels_ols_per_column(trials, speed):
+    X = _design(trials)
+    for j, col in enumerate(["beta_a", "beta_b"]):
+        ols = sm.OLS(np.log(trials[col].to_numpy()), X).fit()
+        np.testing.assert_allclose(speed.params.iloc[:, j], ols.params, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(speed.bse.iloc[:, j], ols.bse, rtol=1e-10)
+        np.testing.assert_allclose(speed.cov_resid.iloc[j, j], ols.scale, rtol=1e-10)
+        lo, hi = ols.conf_int().T
+        ci = speed.conf_int().loc[speed.params.columns[j]]
+        np.testing.assert_allclose(ci["lower"], lo, rtol=1e-10)
+        np.testing.assert_allclose(ci["upper"], hi, rtol=1e-10)
+    R = np.log(trials[["beta_a", "beta_b"]].to_numpy()) - X @ speed.params.to_numpy()
+    np.testing.assert_allclose(speed.cov_resid, R.T @ R / (len(X) - 4), rtol=1e-10)
+
+
+def test_speed_recovers_true_effects(speed):
+    assert speed.params.index.tolist() == ["Intercept", "C(task)[T.t2]", "C(task)[T.t3]", "agec"]
+    assert speed.params.columns.tolist() == ["log_a", "log_b"]
+    z = (speed.params.to_numpy() - B_TRUE) / speed.bse.to_numpy()
+    assert np.abs(z).max() < 4
+    np.testing.assert_allclose(speed.cov_resid, SIGMA, atol=0.006)
+
+
+def test_speed_predict_training_rows_equal_fitted(trials, speed):
+    lin = speed.predict(trials, which="linear")
+    np.testing.assert_allclose(lin, speed.fittedvalues, rtol=0, atol=1e-12)
+    shape = speed.predict(trials, which="shape")
+    np.testing.assert_allclose(shape["a"], np.exp(speed.fittedvalues["log_a"]), rtol=1e-12)
+    profs = speed.predict(trials.iloc[:5])
+    assert all(isinstance(p, BetaSpeedProfile) for p in profs)
+    np.testing.assert_allclose([p.b for p in profs], shape["b"].iloc[:5], rtol=1e-14)
+    np.testing.assert_allclose(
+        profs[0].alpha([0.3]), stats.beta.cdf(0.3, shape["a"].iloc[0], shape["b"].iloc[0]), rtol=1e-12
+    )
+    assert speed.predict(trials.iloc[:0], which="shape").shape == (0, 2)
+
+
+def test_speed_mean_concentration_scale():
+    tr = make_trials(n=1500, seed=3, scale="mc")
+    res = SpeedProfileModel.from_formula(FORMULA, tr, scale="mean_concentration").fit()
+    X = _design(tr)
+    a, b = tr["beta_a"].to_numpy(), tr["beta_b"].to_numpy()
+    for j, y in enumerate([special.logit(a / (a + b)), np.log(a + b)]):
+        np.testing.assert_allclose(res.params.iloc[:, j], sm.OLS(y, X).fit().params, atol=1e-12)
+    truth = B_TRUE.copy()
+    truth[0, 1] += 1.0
+    assert np.abs((res.params.to_numpy() - truth) / res.bse.to_numpy()).max() < 4
+    shape = res.predict(tr.iloc[:4], which="shape")
+    fit = res.fittedvalues.iloc[:4].to_numpy()
+    np.testing.assert_allclose(shape["a"] / (shape["a"] + shape["b"]), special.expit(fit[:, 0]), rtol=1e-12)
+    np.testing.assert_allclose(shape["a"] + shape["b"], np.exp(fit[:, 1]), rtol=1e-12)
+
+
+def test_speed_simulate_moments(trials, speed):
+    rows = trials.iloc[:3]
+    a, b = speed.simulate(rows, n_sims=20000, rng=np.random.default_rng(5))
+    assert a.shape == b.shape == (20000, 3)
+    assert (a > 0).all() and (b > 0).all()
+    L = np.stack([np.log(a[:, 0]), np.log(b[:, 0])], axis=1)
+    np.testing.assert_allclose(L.mean(0), speed.fittedvalues.iloc[0], atol=0.006)
+    np.testing.assert_allclose(np.cov(L.T), speed.cov_resid, atol=0.002)
+    a2, b2 = speed.simulate(rows, n_sims=20000, rng=5)
+    np.testing.assert_array_equal(a, a2)
+    np.testing.assert_array_equal(b, b2)
+
+
+def test_speed_simulate_parameter_uncertainty(trials, speed):
+    row = trials.iloc[:1]
+    a, _ = speed.simulate(row, n_sims=20000, rng=1, params_uncertainty=True)
+    x = _design(row)[0]
+    cov = speed.cov_params.loc["log_a", "log_a"].to_numpy()
+    expect = speed.cov_resid.iloc[0, 0] + x @ cov @ x
+    assert abs(np.var(np.log(a[:, 0])) - expect) < 0.05 * expect
+
+
+# ------------------------------------------------------------- duration model
+def test_duration_matches_statsmodels(trials, duration):
+    X = _design(trials)
+    ols = sm.OLS(np.log(trials["duration"].to_numpy()), X).fit()
+    np.testing.assert_allclose(duration.params, ols.params, atol=1e-12)
+    np.testing.assert_allclose(duration.bse, ols.bse, rtol=1e-10)
+    assert duration.sigma2 == pytest.approx(ols.scale, rel=1e-12)
+    np.testing.assert_allclose(duration.conf_int(), ols.conf_int(), rtol=1e-10)
+    gp = duration.get_prediction(trials.iloc[:7], alpha=0.1)
+    sf = ols.get_prediction(X[:7]).summary_frame(alpha=0.1)
+    np.testing.assert_allclose(gp["median"], np.exp(sf["mean"]), rtol=1e-12)
+    np.testing.assert_allclose(gp["median_ci_lower"], np.exp(sf["mean_ci_lower"]), rtol=1e-12)
+    np.testing.assert_allclose(gp["obs_ci_upper"], np.exp(sf["obs_ci_upper"]), rtol=1e-12)
+    assert gp.index.equals(trials.index[:7])
+
+
+def test_duration_recovers_truth_and_fitted(trials, duration):
+    assert np.abs((duration.params.to_numpy() - DUR_TRUE) / duration.bse.to_numpy()).max() < 4
+    assert np.sqrt(duration.sigma2) == pytest.approx(SIGMA_DUR, rel=0.05)
+    med = duration.predict(trials)
+    np.testing.assert_allclose(med, np.exp(duration.fittedvalues), rtol=1e-12)
+    mean = duration.predict(trials, kind="mean")
+    np.testing.assert_allclose(mean, med * np.exp(duration.sigma2 / 2), rtol=1e-12)
+    smear = duration.predict(trials, kind="smearing")
+    np.testing.assert_allclose(smear, med * np.mean(np.exp(duration.resid)), rtol=1e-12)
+
+
+def test_duration_prediction_interval_coverage(duration):
+    fresh = make_trials(n=4000, seed=11)
+    gp = duration.get_prediction(fresh)
+    inside = (fresh["duration"] > gp["obs_ci_lower"]) & (fresh["duration"] < gp["obs_ci_upper"])
+    assert abs(inside.mean() - 0.95) < 0.015
+
+
+def test_duration_simulate(trials, duration):
+    rows = trials.iloc[:4]
+    d = duration.simulate(rows, n_sims=20000, rng=2)
+    assert d.shape == (20000, 4) and (d > 0).all()
+    np.testing.assert_allclose(np.log(d).mean(0), duration.fittedvalues.iloc[:4], atol=0.005)
+    np.testing.assert_allclose(np.log(d).std(0), np.sqrt(duration.sigma2), rtol=0.03)
+    np.testing.assert_array_equal(d, duration.simulate(rows, 20000, np.random.default_rng(2)))
+    dp = duration.simulate(rows, n_sims=20000, rng=2, params_uncertainty=True)
+    x = _design(rows)
+    expect = duration.sigma2 + np.einsum("mi,ij,mj->m", x, duration.cov_params.to_numpy(), x)
+    np.testing.assert_allclose(np.log(dp).var(0), expect, rtol=0.05)
+
+
+# ------------------------------------------------------------------ reporting
+def test_summaries(speed, duration):
+    for res in (speed, duration):
+        smry = res.summary()
+        assert isinstance(smry, Summary)
+        text = str(smry)
+        assert "C(task)[T.t2]" in text and "agec" in text
+        assert "<table" in res._repr_html_()
+    assert "log_a" in str(speed.summary())
+    assert "log(duration)" in str(duration.summary())
+
+
+# ------------------------------------------------------------------ bad input
+@pytest.mark.parametrize("model", [SpeedProfileModel, DurationModel])
+def test_unknown_formula_columns(trials, model):
+    with pytest.raises(ValueError, match=r"\['height', 'sex'\]"):
+        model.from_formula("~ C(sex) + height + age", trials)
+
+
+@pytest.mark.parametrize("fixture", ["speed", "duration"])
+def test_predict_validation(trials, fixture, request):
+    res = request.getfixturevalue(fixture)
+    new = trials.iloc[:3].copy()
+    with pytest.raises(ValueError, match="agec"):
+        res.predict(new.drop(columns="agec"))
+    with pytest.raises(ValueError, match=r"'task'.*\['t9'\]"):
+        res.predict(new.assign(task=["t1", "t9", "t2"]))
+    with pytest.raises(ValueError, match=r"'agec'.*\['r1'\]"):
+        res.predict(new.assign(agec=[1.0, np.nan, 2.0]))
+    with pytest.raises(ValueError, match="DataFrame"):
+        res.predict(np.zeros((3, 2)))
+    with pytest.raises(ValueError, match="n_sims"):
+        res.simulate(new, n_sims=0)
+
+
+def test_fit_validation(trials):
+    bad = trials.copy()
+    bad.loc["r4", "beta_a"] = -1.0
+    with pytest.raises(ValueError, match=r"'beta_a'.*\['r4'\]"):
+        SpeedProfileModel.from_formula(FORMULA, bad)
+    bad = trials.copy()
+    bad.loc["r2", "agec"] = np.nan
+    with pytest.raises(ValueError, match=r"'agec'.*\['r2'\]"):
+        DurationModel.from_formula(FORMULA, bad)
+    with pytest.raises(ValueError, match="duration"):
+        DurationModel.from_formula("~ 1", trials.drop(columns="duration"))
+    with pytest.raises(ValueError, match="beta_a"):
+        SpeedProfileModel.from_formula("~ 1", SlerpResiduals(np.zeros((3, 3, 3))))
+    with pytest.raises(ValueError, match="left-hand side"):
+        SpeedProfileModel.from_formula("beta_a ~ agec", trials)
+    with pytest.raises(ValueError, match="scale"):
+        SpeedProfileModel.from_formula("~ 1", trials, scale="probit")
+    with pytest.raises(ValueError, match="which"):
+        SpeedProfileModel.from_formula("~ 1", trials).fit().predict(trials, which="mean")
+    with pytest.raises(ValueError, match="kind"):
+        DurationModel.from_formula("~ 1", trials).fit().predict(trials, kind="mode")
+    with pytest.raises(ValueError, match="coefficients"):
+        DurationModel.from_formula(FORMULA, trials.iloc[:4])
+
+
+def test_inputs_not_mutated(trials):
+    before = trials.copy()
+    res = SpeedProfileModel.from_formula(FORMULA, trials).fit()
+    res.predict(trials)
+    DurationModel.from_formula(FORMULA, trials).fit().simulate(trials, 2, rng=0)
+    pd.testing.assert_frame_equal(trials, before)
