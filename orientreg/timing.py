@@ -143,6 +143,49 @@ def _as_frame(exog, what="exog"):
     return exog
 
 
+def _check_finite(frame, variables, what):
+    for v in variables:
+        col = frame[v]
+        bad = np.array(col.isna(), dtype=bool)
+        if col.dtype.kind == "f":
+            bad = bad | ~np.isfinite(col.to_numpy(dtype=float, na_value=np.nan))
+        if bad.any():
+            ids = frame.index[bad][:10].tolist()
+            raise ValueError(f"column {v!r} has missing or infinite values in {what}s {ids}")
+
+
+def _check_exog(exog, variables, levels, formula):
+    """Validate covariate rows for prediction; returns them as a DataFrame.
+
+    Missing columns, missing values and levels the fit never saw raise a
+    ValueError naming the columns, rows and levels.
+    """
+    exog = _as_frame(exog)
+    missing = [v for v in variables if v not in exog.columns]
+    if missing:
+        raise ValueError(f"exog lacks the columns {missing} used by the formula {formula!r}")
+    _check_finite(exog, variables, "row")
+    for v, known in levels.items():
+        seen = np.array(exog[v].isin(known), dtype=bool)
+        if not seen.all():
+            new = pd.unique(exog[v][~seen]).tolist()
+            raise ValueError(
+                f"column {v!r} has levels never seen in the fit: {new}; known levels: {list(known)}"
+            )
+    return exog
+
+
+def _design_variables(design_info):
+    """Data columns a patsy design uses, and the levels of its categorical ones."""
+    variables, levels = set(), {}
+    for factor, info in design_info.factor_infos.items():
+        names = _factor_variables(factor.code)
+        variables.update(names)
+        if info.type == "categorical" and len(names) == 1:
+            levels.setdefault(names[0], list(info.categories))
+    return sorted(variables), levels
+
+
 class _Design:
     """A fitted patsy design: the formula, its variables and its levels."""
 
@@ -159,7 +202,7 @@ class _Design:
             )
         self.formula = formula
         self.variables = used
-        self._check_missing(data, "trial")
+        _check_finite(data, used, "trial")
         try:
             X = patsy.dmatrix(desc, data, NA_action="raise", return_type="dataframe")
         except patsy.PatsyError as err:
@@ -167,39 +210,11 @@ class _Design:
         self.design_info = X.design_info
         self.exog = X
         self.exog_names = list(X.columns)
-        self.levels = {}
-        for factor, info in self.design_info.factor_infos.items():
-            if info.type == "categorical":
-                vars_ = _factor_variables(factor.code)
-                if len(vars_) == 1:
-                    self.levels.setdefault(vars_[0], list(info.categories))
-
-    def _check_missing(self, frame, what):
-        for v in self.variables:
-            col = frame[v]
-            bad = np.array(col.isna(), dtype=bool)
-            if col.dtype.kind == "f":
-                bad = bad | ~np.isfinite(col.to_numpy(dtype=float, na_value=np.nan))
-            if bad.any():
-                ids = frame.index[bad][:10].tolist()
-                raise ValueError(f"column {v!r} has missing or infinite values in {what}s {ids}")
+        _, self.levels = _design_variables(self.design_info)
 
     def matrix(self, exog):
         """Design matrix (m, k) for new rows, validated."""
-        exog = _as_frame(exog)
-        missing = [v for v in self.variables if v not in exog.columns]
-        if missing:
-            raise ValueError(
-                f"exog lacks the columns {missing} used by the formula {self.formula!r}"
-            )
-        self._check_missing(exog, "row")
-        for v, levels in self.levels.items():
-            seen = exog[v].isin(levels).to_numpy()
-            if not seen.all():
-                new = pd.unique(exog[v][~seen]).tolist()
-                raise ValueError(
-                    f"column {v!r} has levels never seen in the fit: {new}; known levels: {levels}"
-                )
+        exog = _check_exog(exog, self.variables, self.levels, self.formula)
         try:
             (X,) = patsy.build_design_matrices([self.design_info], exog, NA_action="raise")
         except patsy.PatsyError as err:

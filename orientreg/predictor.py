@@ -1,0 +1,588 @@
+"""A complete, timed trajectory predictor, and its plain JSON file.
+
+:class:`TrajectoryModel` bundles the three fitted models a digital human
+model (DHM) needs: the regression of the Bezier control points of the slerp
+residual (shape), the speed-profile model (timing within the motion) and the
+duration model (clock time).  ``predict(exog, start, end)`` returns a long
+DataFrame ``trial, time, qx, qy, qz, qw``; ``simulate`` draws motions that
+vary in shape, speed and duration as the fitted residual variation says.
+
+``save(path)`` writes everything the prediction needs to a plain JSON file
+(format ``orientreg-trajectory-model`` version 1, specified in
+``docs/timing.rst``): designs as explicit column recipes (no patsy needed to
+rebuild them), coefficients, residual covariances.  ``load(path)`` returns a
+TrajectoryModel that predicts from the file's content alone.
+
+Prediction for one covariate row ``x`` (Faraway & Choe 2009, section 3,
+with the timing models of :mod:`orientreg.timing`)::
+
+    P      = x_shape' B_shape               -> interior control points (d-1, 3)
+    (a, b) = inverse scale(x_speed' B_speed) -> Beta speed profile
+    T      = exp(x_dur' beta_dur)           -> duration, seconds (median)
+    N      = round(T * fs) + 1 frames, time_i = i / fs, t_i = i / (N - 1)
+    q_i    = slerp(start, end, I_{t_i}(a, b)) * expmap(sum_m P_m B_m^d(t_i))
+"""
+
+import json
+
+import numpy as np
+import pandas as pd
+from scipy import special
+
+from orientreg import quaternion as oq
+from orientreg._version import __version__
+from orientreg.bezier import bernstein
+from orientreg.timing import (
+    SPEED_SCALES,
+    _check_exog,
+    _design_variables,
+    _draw,
+    _factor_variables,
+    _n_sims,
+    _speed_from_linear,
+)
+
+__all__ = ["TrajectoryModel", "design_spec", "design_matrix_from_spec", "FORMAT", "FORMAT_VERSION"]
+
+FORMAT = "orientreg-trajectory-model"
+FORMAT_VERSION = 1
+
+_CONVENTIONS = {
+    "quaternion": "[x, y, z, w], scalar last; product as scipy Rotation R1 * R2",
+    "expmap": "rotation vector v -> [v/|v| sin(|v|/2), cos(|v|/2)]",
+    "slerp": "shortest path: flip end if start . end < 0",
+    "relative_time": "frame i of N frames at t_i = i / (N - 1); clock time i / fs",
+    "control_points": "row-major P1_x, P1_y, P1_z, P2_x, ...; P_0 = P_d = 0",
+    "design": "column value = product over its factors (numerical: the column's value; "
+    "categorical: contrast[index of the value in levels])",
+}
+
+
+# --------------------------------------------------------------------------
+# Designs as plain column recipes
+# --------------------------------------------------------------------------
+def _plain(value):
+    return value.item() if isinstance(value, np.generic) else value
+
+
+def design_spec(design_info, formula=None):
+    """Describe a patsy design as plain, JSON-ready column recipes.
+
+    Parameters
+    ----------
+    design_info : patsy.DesignInfo
+        The design of a fitted model.
+    formula : str, optional
+        Recorded for the reader (default: ``design_info.describe()``).
+
+    Returns
+    -------
+    dict
+        ``formula``, ``column_names``, ``factors`` (per factor code: ``kind``
+        ``"numerical"`` or ``"categorical"``, the data ``variable`` and, for
+        categorical factors, the ``levels``) and ``columns``: per design
+        column its ``name`` and ``factors``, a list of ``{"factor": code}``
+        (numerical) or ``{"factor": code, "contrast": [...]}`` (categorical:
+        the coding value of each level).  A column's value is the product of
+        its factors' values; the intercept has no factors.
+
+    Raises
+    ------
+    ValueError
+        If a numerical factor is not a plain column (``np.log(age)``,
+        ``center(age)``): put the transformed variable in the trial table.
+
+    Examples
+    --------
+    >>> import patsy, pandas as pd
+    >>> X = patsy.dmatrix("~ C(task) + age", pd.DataFrame({"task": ["a", "b"], "age": [30.0, 40.0]}))
+    >>> spec = design_spec(X.design_info)
+    >>> spec["columns"][1]
+    {'name': 'C(task)[T.b]', 'factors': [{'factor': 'C(task)', 'contrast': [0.0, 1.0]}]}
+    >>> design_matrix_from_spec(spec, pd.DataFrame({"task": ["b"], "age": [50.0]}))
+    array([[ 1.,  1., 50.]])
+    """
+    factors = {}
+    for factor, info in design_info.factor_infos.items():
+        code = factor.code
+        variables = _factor_variables(code)
+        if info.type == "numerical":
+            if not code.isidentifier() or info.num_columns != 1:
+                raise ValueError(
+                    f"cannot describe the numerical factor {code!r} in plain JSON: only plain "
+                    "columns are supported; add the transformed variable to the trial table"
+                )
+            factors[code] = {"kind": "numerical", "variable": code}
+        else:
+            if len(variables) != 1:
+                raise ValueError(
+                    f"cannot describe the categorical factor {code!r} in plain JSON: it must "
+                    f"refer to exactly one column (it refers to {variables})"
+                )
+            factors[code] = {
+                "kind": "categorical",
+                "variable": variables[0],
+                "levels": [_plain(c) for c in info.categories],
+            }
+    columns = []
+    for subterms in design_info.term_codings.values():
+        for sub in subterms:
+            widths, parts = [], []
+            for factor in sub.factors:
+                if factor in sub.contrast_matrices:
+                    mat = np.asarray(sub.contrast_matrices[factor].matrix, dtype=float)
+                    widths.append(mat.shape[1])
+                    parts.append((factor.code, mat))
+                else:
+                    widths.append(1)
+                    parts.append((factor.code, None))
+            # patsy's order: the left-most factor's columns vary fastest
+            for combo in np.ndindex(*widths[::-1]) if widths else [()]:
+                combo = combo[::-1]
+                entry = []
+                for (code, mat), j in zip(parts, combo):
+                    item = {"factor": code}
+                    if mat is not None:
+                        item["contrast"] = mat[:, j].tolist()
+                    entry.append(item)
+                columns.append(entry)
+    names = list(design_info.column_names)
+    if len(columns) != len(names):  # pragma: no cover - guards the recipe above
+        raise ValueError("internal error: design recipe does not match the design columns")
+    return {
+        "formula": formula if formula is not None else design_info.describe(),
+        "column_names": names,
+        "factors": factors,
+        "columns": [{"name": n, "factors": c} for n, c in zip(names, columns)],
+    }
+
+
+def _spec_levels(spec):
+    variables = sorted({f["variable"] for f in spec["factors"].values()})
+    levels = {}
+    for f in spec["factors"].values():
+        if f["kind"] == "categorical":
+            levels.setdefault(f["variable"], list(f["levels"]))
+    return variables, levels
+
+
+def design_matrix_from_spec(spec, exog):
+    """Build the design matrix of new rows from a :func:`design_spec` dict.
+
+    Parameters
+    ----------
+    spec : dict
+        As returned by :func:`design_spec` (or read from a saved model).
+    exog : pandas.DataFrame
+        One row per prediction with the columns the design uses.
+
+    Returns
+    -------
+    ndarray, shape (m, k)
+
+    Examples
+    --------
+    >>> spec = {"formula": "~ 1", "column_names": ["Intercept"], "factors": {},
+    ...         "columns": [{"name": "Intercept", "factors": []}]}
+    >>> design_matrix_from_spec(spec, pd.DataFrame(index=range(2)))
+    array([[1.],
+           [1.]])
+    """
+    variables, levels = _spec_levels(spec)
+    exog = _check_exog(exog, variables, levels, spec["formula"])
+    values = {}
+    for code, f in spec["factors"].items():
+        col = exog[f["variable"]]
+        if f["kind"] == "numerical":
+            values[code] = col.to_numpy(dtype=float)
+        else:
+            values[code] = pd.Index(f["levels"]).get_indexer(col)
+    X = np.ones((len(exog), len(spec["columns"])))
+    for j, column in enumerate(spec["columns"]):
+        for item in column["factors"]:
+            v = values[item["factor"]]
+            X[:, j] *= v if "contrast" not in item else np.asarray(item["contrast"])[v]
+    return X
+
+
+# --------------------------------------------------------------------------
+# Components: one interface (linear predictor and residual covariance) for
+# fitted results and for the file's content, so both paths share the maths.
+# --------------------------------------------------------------------------
+class _Linear:
+    """``x' B`` from a design spec, with the residual covariance."""
+
+    def __init__(self, spec, coef, cov):
+        self.spec = spec
+        self.coef = np.asarray(coef, dtype=float).reshape(len(spec["columns"]), -1)
+        self.cov = np.atleast_2d(np.asarray(cov, dtype=float))
+
+    def linear(self, exog):
+        return design_matrix_from_spec(self.spec, exog) @ self.coef
+
+
+class _FittedLinear:
+    """Linear predictor of fitted results through their own (patsy) predict."""
+
+    def __init__(self, predict, cov, design_info, formula):
+        self._predict = predict
+        self.cov = np.atleast_2d(np.asarray(cov, dtype=float))
+        self._checks = _design_variables(design_info) + (formula or design_info.describe(),)
+
+    def linear(self, exog):
+        exog = _check_exog(exog, *self._checks)
+        return np.asarray(self._predict(exog), dtype=float).reshape(len(exog), -1)
+
+
+def _shape_design_info(results):
+    for owner in (results, getattr(results, "model", None)):
+        if owner is None:
+            continue
+        for name in ("design_info",):
+            if getattr(owner, name, None) is not None:
+                return getattr(owner, name)
+        data = getattr(owner, "data", None)
+        if getattr(data, "design_info", None) is not None:
+            return data.design_info
+        exog = getattr(owner, "exog", None)
+        if getattr(exog, "design_info", None) is not None:
+            return exog.design_info
+    raise ValueError("the shape results carry no patsy design_info; fit them with from_formula")
+
+
+def _shape_formula(results):
+    for owner in (results, getattr(results, "model", None)):
+        f = getattr(owner, "formula", None)
+        if isinstance(f, str):
+            return f
+    return None
+
+
+def _shape_degree(results):
+    for owner in (results, getattr(results, "model", None)):
+        d = getattr(owner, "degree", None)
+        if d is not None:
+            return int(d)
+    return int(np.asarray(results.params).shape[1] // 3 + 1)
+
+
+def _shape_basis(results):
+    for owner in (results, getattr(results, "model", None)):
+        b = getattr(owner, "basis", None)
+        if isinstance(b, str):
+            return b
+    return "bezier"
+
+
+def _quats(q, m, name):
+    q = oq.normalize(np.asarray(q, dtype=float))
+    if q.shape == (4,):
+        q = np.broadcast_to(q, (m, 4))
+    if q.shape != (m, 4):
+        raise ValueError(f"{name} must have shape (4,) or ({m}, 4); got {q.shape}")
+    return q
+
+
+# --------------------------------------------------------------------------
+# The bundle
+# --------------------------------------------------------------------------
+class TrajectoryModel:
+    """Shape, speed and duration models bundled into one timed predictor.
+
+    Parameters
+    ----------
+    shape : BezierRegressionResults
+        Fitted regression of the interior control points (``predict(exog)``
+        -> (m, d-1, 3), ``cov_resid``, ``params``, patsy design info).
+    speed : SpeedProfileResults, optional
+        Fitted speed-profile model; without it the motion follows
+        ``average_profile``.
+    duration : DurationResults, optional
+        Fitted duration model; without it ``predict`` needs ``n_frames``.
+    average_profile : array_like, shape (n_points,), optional
+        The average speed profile ``alpha`` on the grid ``k / (n_points - 1)``
+        (``orientreg.speed.average_profile``); used when ``speed`` is None
+        and written to the file.
+    fs : float, default 25.0
+        Default sampling rate (frames per second).
+
+    Examples
+    --------
+    See ``docs/timing.rst`` and ``tests/test_predictor.py``: ::
+
+        tm = TrajectoryModel(shape_results, speed_results, duration_results)
+        frame = tm.predict(new_trials, start, end)   # trial, time, qx, qy, qz, qw
+        tm.save("model.json"); TrajectoryModel.load("model.json").predict(...)
+    """
+
+    def __init__(self, shape, speed=None, duration=None, average_profile=None, fs=25.0):
+        self.shape = shape
+        self.speed = speed
+        self.duration = duration
+        self.fs = self._fs(fs)
+        self.average_profile = None
+        if average_profile is not None:
+            avg = np.array(average_profile, dtype=float)
+            if avg.ndim != 1 or avg.size < 2 or not np.all(np.isfinite(avg)):
+                raise ValueError("average_profile must be a finite 1-d array of at least 2 values")
+            if np.any(np.diff(avg) < 0) or avg[0] != 0.0 or avg[-1] != 1.0:
+                raise ValueError("average_profile must rise monotonically from 0 to 1")
+            self.average_profile = avg
+        if speed is None and self.average_profile is None:
+            raise ValueError("give a speed model or an average_profile")
+        self._spec = None  # set by load()
+        if shape is not None:
+            self.degree = _shape_degree(shape)
+            self.basis = _shape_basis(shape)
+            self._shape = _FittedLinear(
+                shape.predict, shape.cov_resid, _shape_design_info(shape), _shape_formula(shape)
+            )
+            self._speed = None if speed is None else _FittedLinear(
+                lambda x: speed.predict(x, which="linear"), speed.cov_resid, speed.design_info, speed.formula
+            )
+            self.speed_scale = None if speed is None else speed.scale
+            self._duration = None if duration is None else _FittedLinear(
+                duration._linear, [[duration.sigma2]], duration.design_info, duration.formula
+            )
+            self._duration_factors = (
+                None
+                if duration is None
+                else {"mean": float(np.exp(duration.sigma2 / 2)), "smearing": duration.smearing_factor}
+            )
+        if getattr(self, "basis", "bezier") != "bezier":
+            raise ValueError(f"only the 'bezier' basis is supported; got {self.basis!r}")
+
+    @staticmethod
+    def _fs(fs):
+        fs = float(fs)
+        if not (np.isfinite(fs) and fs > 0):
+            raise ValueError(f"fs must be a positive sampling rate; got {fs}")
+        return fs
+
+    # ------------------------------------------------------------ prediction
+    def _n_frames(self, log_duration, n_frames, fs, m):
+        if n_frames is not None:
+            n = np.broadcast_to(np.asarray(n_frames), (m,)).astype(int)
+            if np.any(n < 2):
+                raise ValueError("n_frames must be at least 2")
+            return n
+        if log_duration is None:
+            raise ValueError("without a duration model, give n_frames")
+        return np.maximum(np.rint(np.exp(log_duration) * fs).astype(int) + 1, 2)
+
+    def _alpha(self, eta_speed, t, rows):
+        if eta_speed is None:
+            grid = np.linspace(0.0, 1.0, self.average_profile.size)
+            return np.interp(t, grid, self.average_profile)
+        a, b = _speed_from_linear(eta_speed, self.speed_scale)
+        return special.betainc(a[rows], b[rows], t)
+
+    def _compose(self, P, eta_speed, n_frames, start, end, fs):
+        """Ragged trajectories: time, quat (n_total, 4), offsets."""
+        offsets = np.concatenate([[0], np.cumsum(n_frames)])
+        rows = np.repeat(np.arange(len(n_frames)), n_frames)
+        i = np.arange(offsets[-1]) - offsets[rows]
+        t = i / (n_frames - 1)[rows]
+        alpha = self._alpha(eta_speed, t, rows)
+        B = bernstein(t, self.degree)[:, 1:-1]
+        Z = np.einsum("fm,fmc->fc", B, P.reshape(len(P), -1, 3)[rows])
+        q = oq.qmul(oq.slerp(start[rows], end[rows], alpha), oq.expmap(Z))
+        return i / fs, q, rows
+
+    def _duration_linear(self, exog, kind):
+        if self._duration is None:
+            return None
+        eta = self._duration.linear(exog)[:, 0]
+        if kind == "median":
+            return eta
+        if kind not in self._duration_factors:
+            raise ValueError(f"kind must be 'median', 'mean' or 'smearing'; got {kind!r}")
+        return eta + np.log(self._duration_factors[kind])
+
+    def predict(self, exog, start, end, fs=None, n_frames=None, kind="median"):
+        """Predicted trajectories as a long DataFrame.
+
+        Parameters
+        ----------
+        exog : pandas.DataFrame
+            ``m`` rows of covariates (all columns any of the models uses);
+            the index labels the trajectories.
+        start, end : array_like, shape (4,) or (m, 4)
+            Start and end orientations (quaternions ``[x, y, z, w]``).
+        fs : float, optional
+            Sampling rate; default the model's ``fs``.
+        n_frames : int or array_like (m,), optional
+            Fixed frame counts instead of ``round(duration * fs) + 1``.
+        kind : {"median", "mean", "smearing"}
+            Which predicted duration (see ``DurationResults.predict``).
+
+        Returns
+        -------
+        pandas.DataFrame
+            Columns ``trial, time, qx, qy, qz, qw``; ``time = i / fs``
+            seconds from the start; at least 2 frames per trajectory.
+        """
+        fs = self.fs if fs is None else self._fs(fs)
+        exog = _as_exog(exog)
+        m = len(exog)
+        start, end = _quats(start, m, "start"), _quats(end, m, "end")
+        P = self._shape.linear(exog)
+        eta_s = None if self._speed is None else self._speed.linear(exog)
+        n = self._n_frames(self._duration_linear(exog, kind), n_frames, fs, m)
+        time, q, rows = self._compose(P, eta_s, n, start, end, fs)
+        return _frame(exog.index[rows], time, q)
+
+    def simulate(self, exog, start, end, n_sims=1, rng=None, fs=None, n_frames=None):
+        """Simulated trajectories varying in shape, speed and duration.
+
+        Each simulation draws, per row, control points ``P + e_P`` with
+        ``e_P ~ N(0, cov_resid)`` of the shape model, then the speed model's
+        linear predictor plus its residual, then ``log`` duration plus its
+        residual, in that order from one generator.
+
+        Parameters
+        ----------
+        exog, start, end, fs, n_frames
+            As in :meth:`predict`.
+        n_sims : int
+        rng : numpy.random.Generator, int or None
+
+        Returns
+        -------
+        pandas.DataFrame
+            Columns ``sim, trial, time, qx, qy, qz, qw``.
+        """
+        n_sims = _n_sims(n_sims)
+        rng = np.random.default_rng(rng)
+        fs = self.fs if fs is None else self._fs(fs)
+        exog = _as_exog(exog)
+        m = len(exog)
+        start, end = _quats(start, m, "start"), _quats(end, m, "end")
+        P = _draw(self._shape.linear(exog), self._shape.cov, n_sims, rng).reshape(n_sims * m, -1)
+        eta_s = None
+        if self._speed is not None:
+            eta_s = _draw(self._speed.linear(exog), self._speed.cov, n_sims, rng).reshape(-1, 2)
+        log_d = None
+        if self._duration is not None:
+            log_d = _draw(
+                self._duration.linear(exog), self._duration.cov, n_sims, rng
+            ).reshape(-1)
+        if n_frames is not None:
+            n_frames = np.tile(np.broadcast_to(np.asarray(n_frames), (m,)), n_sims)
+        n = self._n_frames(log_d, n_frames, fs, n_sims * m)
+        time, q, rows = self._compose(P, eta_s, n, np.tile(start, (n_sims, 1)), np.tile(end, (n_sims, 1)), fs)
+        out = _frame(np.tile(exog.index, n_sims)[rows], time, q)
+        out.insert(0, "sim", rows // m)
+        return out
+
+    # ------------------------------------------------------------ the file
+    def to_dict(self):
+        """The model as a plain, JSON-ready dict (see ``docs/timing.rst``)."""
+        if self._spec is not None:
+            return json.loads(json.dumps(self._spec))
+        shape = self.shape
+        cols = [str(c) for c in getattr(shape.params, "columns", [])] or [
+            f"P{k}_{c}" for k in range(1, self.degree) for c in "xyz"
+        ]
+        out = {
+            "format": FORMAT,
+            "format_version": FORMAT_VERSION,
+            "orientreg_version": __version__,
+            "conventions": dict(_CONVENTIONS),
+            "fs": self.fs,
+            "shape": {
+                "degree": self.degree,
+                "basis": self.basis,
+                "response": cols,
+                "design": design_spec(_shape_design_info(shape), _shape_formula(shape)),
+                "coefficients": np.asarray(shape.params, dtype=float).tolist(),
+                "cov_resid": np.asarray(shape.cov_resid, dtype=float).tolist(),
+            },
+            "speed": None,
+            "average_profile": None if self.average_profile is None else self.average_profile.tolist(),
+            "duration": None,
+        }
+        if self.speed is not None:
+            sp = self.speed
+            out["speed"] = {
+                "scale": sp.scale,
+                "response": list(SPEED_SCALES[sp.scale]),
+                "design": design_spec(sp.design_info, sp.formula),
+                "coefficients": sp.params.to_numpy().tolist(),
+                "cov_resid": sp.cov_resid.to_numpy().tolist(),
+            }
+        if self.duration is not None:
+            du = self.duration
+            out["duration"] = {
+                "response": "log(duration)",
+                "design": design_spec(du.design_info, du.formula),
+                "coefficients": du.params.to_numpy().tolist(),
+                "sigma2": du.sigma2,
+                "smearing_factor": du.smearing_factor,
+            }
+        return out
+
+    def save(self, path):
+        """Write the model to a JSON file at ``path`` (format in ``docs/timing.rst``)."""
+        with open(path, "w", encoding="utf-8") as fh:
+            json.dump(self.to_dict(), fh, indent=1, allow_nan=False)
+            fh.write("\n")
+
+    @classmethod
+    def from_dict(cls, spec):
+        """Rebuild a predictor from :meth:`to_dict` output (no fitted results)."""
+        if spec.get("format") != FORMAT or spec.get("format_version") != FORMAT_VERSION:
+            raise ValueError(
+                f"not an {FORMAT} version {FORMAT_VERSION} file: format={spec.get('format')!r}, "
+                f"format_version={spec.get('format_version')!r}"
+            )
+        self = cls.__new__(cls)
+        self.shape = self.speed = self.duration = None
+        self._spec = json.loads(json.dumps(spec))
+        self.fs = cls._fs(spec["fs"])
+        sh = spec["shape"]
+        self.degree = int(sh["degree"])
+        self.basis = sh["basis"]
+        if self.basis != "bezier":
+            raise ValueError(f"only the 'bezier' basis is supported; got {self.basis!r}")
+        self._shape = _Linear(sh["design"], sh["coefficients"], sh["cov_resid"])
+        avg = spec.get("average_profile")
+        self.average_profile = None if avg is None else np.asarray(avg, dtype=float)
+        sp = spec.get("speed")
+        self._speed = None if sp is None else _Linear(sp["design"], sp["coefficients"], sp["cov_resid"])
+        self.speed_scale = None if sp is None else sp["scale"]
+        du = spec.get("duration")
+        self._duration = None
+        self._duration_factors = None
+        if du is not None:
+            self._duration = _Linear(du["design"], du["coefficients"], [[du["sigma2"]]])
+            self._duration_factors = {
+                "mean": float(np.exp(du["sigma2"] / 2)),
+                "smearing": float(du["smearing_factor"]),
+            }
+        if self._speed is None and self.average_profile is None:
+            raise ValueError("the file has neither a speed model nor an average profile")
+        return self
+
+    @classmethod
+    def load(cls, path):
+        """Read a model saved by :meth:`save`; it predicts from the file alone."""
+        with open(path, encoding="utf-8") as fh:
+            return cls.from_dict(json.load(fh))
+
+    def __repr__(self):
+        parts = [f"degree={self.degree}", "speed=" + ("model" if self._speed else "average")]
+        parts.append("duration=" + ("model" if self._duration else "none"))
+        return f"<TrajectoryModel: {', '.join(parts)}>"
+
+
+def _as_exog(exog):
+    if not isinstance(exog, pd.DataFrame):
+        raise ValueError("exog must be a pandas DataFrame of covariates, one row per trajectory")
+    return exog
+
+
+def _frame(labels, time, q):
+    return pd.DataFrame(
+        {"trial": labels, "time": time, "qx": q[:, 0], "qy": q[:, 1], "qz": q[:, 2], "qw": q[:, 3]}
+    )

@@ -1,0 +1,282 @@
+"""Tests of orientreg.predictor: the bundle, its JSON file and an outside re-implementation.
+
+The oracle re-implements the prediction from the JSON file alone with numpy
+and scipy (scipy.special.comb/betainc, scipy.spatial.transform.Slerp and
+Rotation), in a plain per-trajectory loop.
+"""
+
+import json
+
+import numpy as np
+import pandas as pd
+import patsy
+import pytest
+from scipy import special
+from scipy.spatial.transform import Rotation, Slerp
+
+from orientreg.bezier import eval_bezier, fit_bezier
+from orientreg.predictor import FORMAT, TrajectoryModel, design_matrix_from_spec, design_spec
+from orientreg.residuals import SlerpResiduals
+from orientreg.timing import DurationModel, SpeedProfileModel
+
+try:  # the real regression, once model.py has landed
+    from orientreg.model import BezierRegression
+except ImportError:  # pragma: no cover - depends on the merge order
+    BezierRegression = None
+
+DEGREE = 3
+FORMULA = "~ C(task) + agec"
+
+
+def make_data(n=80, seed=0):
+    rng = np.random.default_rng(seed)
+    trials = pd.DataFrame(
+        {"task": rng.choice(["t1", "t2", "t3"], n), "agec": rng.normal(0, 1, n), "sex": rng.choice(["f", "m"], n)},
+        index=pd.Index([f"r{k}" for k in range(n)], name="trial"),
+    )
+    X = patsy.dmatrix(FORMULA, trials)
+    B = rng.normal(0, 0.2, (X.shape[1], 3 * (DEGREE - 1)))
+    P = (X @ B + rng.normal(0, 0.05, (n, B.shape[1]))).reshape(n, DEGREE - 1, 3)
+    tangent = eval_bezier(P, 50) + rng.normal(0, 0.01, (n, 50, 3))
+    tangent[:, [0, -1]] = 0.0
+    eta = X @ np.array([[0.8, 0.6], [0.2, -0.1], [-0.2, 0.1], [0.05, 0.0]])
+    trials["beta_a"] = np.exp(eta[:, 0] + rng.normal(0, 0.2, n))
+    trials["beta_b"] = np.exp(eta[:, 1] + rng.normal(0, 0.2, n))
+    trials["duration"] = np.exp(X @ np.array([0.1, 0.2, -0.2, 0.05]) + rng.normal(0, 0.15, n))
+    return SlerpResiduals(tangent, trials=trials)
+
+
+class _StandInResults:
+    """Minimal BezierRegressionResults (used only while model.py is absent)."""
+
+    def __init__(self, sr, formula, degree):
+        import statsmodels.api as sm
+
+        X = patsy.dmatrix(formula, sr.trials, return_type="dataframe")
+        Y = fit_bezier(sr.tangent, degree).reshape(len(sr), -1)
+        cols = [f"P{k}_{c}" for k in range(1, degree) for c in "xyz"]
+        fit = sm.OLS(Y, X.to_numpy()).fit()
+        self.design_info = X.design_info
+        self.formula = formula
+        self.degree = degree
+        self.params = pd.DataFrame(fit.params, index=X.columns, columns=cols)
+        resid = Y - X.to_numpy() @ fit.params
+        self.cov_resid = pd.DataFrame(resid.T @ resid / (len(Y) - X.shape[1]), index=cols, columns=cols)
+
+    def predict(self, exog):
+        (X,) = patsy.build_design_matrices([self.design_info], exog)
+        return (np.asarray(X) @ self.params.to_numpy()).reshape(len(exog), -1, 3)
+
+
+@pytest.fixture(scope="module")
+def data():
+    return make_data()
+
+
+@pytest.fixture(scope="module")
+def fitted(data):
+    if BezierRegression is not None:
+        shape = BezierRegression.from_formula(FORMULA, data=data, degree=DEGREE).fit()
+    else:
+        shape = _StandInResults(data, FORMULA, DEGREE)
+    speed = SpeedProfileModel.from_formula("~ C(task) + agec", data).fit()
+    duration = DurationModel.from_formula("~ C(task) + agec", data).fit()
+    return shape, speed, duration
+
+
+@pytest.fixture(scope="module")
+def bundle(fitted):
+    return TrajectoryModel(*fitted)
+
+
+@pytest.fixture(scope="module")
+def ends():
+    rng = np.random.default_rng(7)
+    start = Rotation.from_rotvec(rng.normal(0, 0.8, (5, 3))).as_quat()
+    end = Rotation.from_rotvec(rng.normal(0, 0.8, (5, 3))).as_quat()
+    return start, end
+
+
+@pytest.fixture(scope="module")
+def new_rows():
+    return pd.DataFrame(
+        {"task": ["t1", "t2", "t3", "t2", "t1"], "agec": [0.0, 1.5, -1.0, 0.3, 2.0]},
+        index=pd.Index(["n0", "n1", "n2", "n3", "n4"], name="trial"),
+    )
+
+
+def _oracle(spec, exog, start, end, fs):
+    """The prediction re-implemented from the JSON file alone, one trajectory at a time."""
+
+    def design(d, row):
+        x = []
+        for col in d["columns"]:
+            v = 1.0
+            for f in col["factors"]:
+                fac = d["factors"][f["factor"]]
+                val = row[fac["variable"]]
+                v *= val if fac["kind"] == "numerical" else f["contrast"][fac["levels"].index(val)]
+            x.append(v)
+        return np.array(x)
+
+    out = []
+    for k, (_, row) in enumerate(exog.iterrows()):
+        sh, sp, du = spec["shape"], spec["speed"], spec["duration"]
+        d = sh["degree"]
+        P = (design(sh["design"], row) @ np.array(sh["coefficients"])).reshape(d - 1, 3)
+        eta = design(sp["design"], row) @ np.array(sp["coefficients"])
+        assert sp["scale"] == "log"
+        a, b = np.exp(eta)
+        T = np.exp(design(du["design"], row) @ np.array(du["coefficients"]))
+        N = int(round(T * fs)) + 1
+        t = np.arange(N) / (N - 1)
+        B = special.comb(d, np.arange(d + 1)) * t[:, None] ** np.arange(d + 1) * (1 - t[:, None]) ** (d - np.arange(d + 1))
+        Z = B[:, 1:-1] @ P
+        s = Slerp([0.0, 1.0], Rotation.from_quat([start[k], end[k]]))(special.betainc(a, b, t))
+        out.append(((s * Rotation.from_rotvec(Z)).as_quat(), np.arange(N) / fs))
+    return out
+
+
+def _sign_aligned(q, ref):
+    return q * np.sign(np.sum(q * ref, axis=-1, keepdims=True))
+
+
+# ----------------------------------------------------------------- prediction
+def test_predict_long_frame(bundle, fitted, new_rows, ends):
+    start, end = ends
+    frame = bundle.predict(new_rows, start, end)
+    assert list(frame.columns) == ["trial", "time", "qx", "qy", "qz", "qw"]
+    _, _, duration = fitted
+    counts = frame.groupby("trial", sort=False).size()
+    expect = np.rint(duration.predict(new_rows) * 25.0).astype(int) + 1
+    np.testing.assert_array_equal(counts.loc[new_rows.index], expect)
+    q = frame[["qx", "qy", "qz", "qw"]].to_numpy()
+    first = frame.groupby("trial", sort=False).head(1).index
+    last = frame.groupby("trial", sort=False).tail(1).index
+    np.testing.assert_allclose(_sign_aligned(q[first], start), start, atol=1e-12)
+    np.testing.assert_allclose(_sign_aligned(q[last], end), end, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-12)
+
+
+def test_json_file_reimplemented_in_numpy(bundle, new_rows, ends, tmp_path):
+    start, end = ends
+    path = tmp_path / "model.json"
+    bundle.save(path)
+    spec = json.loads(path.read_text())
+    assert spec["format"] == FORMAT
+    frame = bundle.predict(new_rows, start, end, fs=30.0)
+    for label, (q_ref, time_ref) in zip(new_rows.index, _oracle(spec, new_rows, start, end, 30.0)):
+        got = frame[frame["trial"] == label]
+        np.testing.assert_allclose(got["time"], time_ref, rtol=0, atol=1e-12)
+        q = got[["qx", "qy", "qz", "qw"]].to_numpy()
+        np.testing.assert_allclose(_sign_aligned(q, q_ref), q_ref, rtol=0, atol=1e-10)
+
+
+def test_save_load_predicts_identically(bundle, new_rows, ends, tmp_path):
+    start, end = ends
+    path = tmp_path / "m.json"
+    bundle.save(path)
+    loaded = TrajectoryModel.load(path)
+    pd.testing.assert_frame_equal(loaded.predict(new_rows, start, end), bundle.predict(new_rows, start, end), rtol=1e-14, atol=1e-14)
+    pd.testing.assert_frame_equal(
+        loaded.simulate(new_rows, start, end, n_sims=3, rng=4),
+        bundle.simulate(new_rows, start, end, n_sims=3, rng=4),
+        rtol=1e-14,
+        atol=1e-14,
+    )
+    for kind in ("mean", "smearing"):
+        pd.testing.assert_frame_equal(
+            loaded.predict(new_rows, start, end, kind=kind), bundle.predict(new_rows, start, end, kind=kind)
+        )
+    # a second save of the loaded model writes the same file
+    path2 = tmp_path / "m2.json"
+    loaded.save(path2)
+    assert json.loads(path2.read_text()) == json.loads(path.read_text())
+
+
+def test_training_rows_use_fitted_control_points(bundle, fitted, data):
+    shape, speed, _ = fitted
+    rows = data.trials.iloc[:4]
+    q0 = np.tile([0.0, 0.0, 0.0, 1.0], (4, 1))
+    frame = bundle.predict(rows, q0, q0, n_frames=50)
+    # identity endpoints: the trajectory is expmap of the Bezier curve itself
+    q = frame[["qx", "qy", "qz", "qw"]].to_numpy().reshape(4, 50, 4)
+    Z = eval_bezier(shape.predict(rows), 50)
+    rv = Rotation.from_quat(q.reshape(-1, 4)).as_rotvec().reshape(4, 50, 3)
+    np.testing.assert_allclose(rv, Z, atol=1e-12)
+
+
+def test_simulate_varies_timing(bundle, new_rows, ends):
+    start, end = ends
+    sims = bundle.simulate(new_rows, start, end, n_sims=40, rng=np.random.default_rng(1))
+    assert list(sims.columns) == ["sim", "trial", "time", "qx", "qy", "qz", "qw"]
+    counts = sims.groupby(["sim", "trial"]).size().unstack()
+    assert counts.shape == (40, 5)
+    assert counts.std().min() > 0  # durations vary between simulations
+    pd.testing.assert_frame_equal(sims, bundle.simulate(new_rows, start, end, n_sims=40, rng=1))
+
+
+def test_average_profile_and_fixed_frames(fitted, new_rows, ends, tmp_path):
+    shape, _, _ = fitted
+    start, end = ends
+    avg = special.betainc(2.0, 3.0, np.linspace(0, 1, 50))
+    tm = TrajectoryModel(shape, average_profile=avg)
+    frame = tm.predict(new_rows, start, end, n_frames=20)
+    assert frame.groupby("trial").size().eq(20).all()
+    tm.save(tmp_path / "avg.json")
+    loaded = TrajectoryModel.load(tmp_path / "avg.json")
+    pd.testing.assert_frame_equal(loaded.predict(new_rows, start, end, n_frames=20), frame)
+    with pytest.raises(ValueError, match="n_frames"):
+        tm.predict(new_rows, start, end)
+
+
+# -------------------------------------------------------------------- designs
+@pytest.mark.parametrize(
+    "formula",
+    ["~ C(task, Sum) * agec + sex", "~ 0 + C(task):sex", "~ sex:agec + C(task, Treatment('t2'))", "~ 1"],
+)
+def test_design_spec_rebuilds_patsy(data, formula):
+    X = patsy.dmatrix(formula, data.trials)
+    spec = json.loads(json.dumps(design_spec(X.design_info, formula)))
+    assert spec["column_names"] == X.design_info.column_names
+    new = data.trials.iloc[::7]
+    (ref,) = patsy.build_design_matrices([X.design_info], new)
+    np.testing.assert_array_equal(design_matrix_from_spec(spec, new), np.asarray(ref))
+
+
+def test_design_spec_rejects_transforms(data):
+    X = patsy.dmatrix("~ np.exp(agec)", data.trials)
+    with pytest.raises(ValueError, match=r"np.exp\(agec\)"):
+        design_spec(X.design_info)
+
+
+# ------------------------------------------------------------------ bad input
+def test_bad_input(bundle, new_rows, ends, tmp_path):
+    start, end = ends
+    with pytest.raises(ValueError, match=r"'task'.*\['t7'\]"):
+        bundle.predict(new_rows.assign(task="t7"), start, end)
+    with pytest.raises(ValueError, match="agec"):
+        bundle.predict(new_rows.drop(columns="agec"), start, end)
+    with pytest.raises(ValueError, match="start"):
+        bundle.predict(new_rows, start[:2], end)
+    with pytest.raises(ValueError, match="fs"):
+        bundle.predict(new_rows, start, end, fs=0)
+    loaded = TrajectoryModel.from_dict(bundle.to_dict())
+    with pytest.raises(ValueError, match=r"'task'.*\['t7'\]"):
+        loaded.predict(new_rows.assign(task="t7"), start, end)
+    bad = bundle.to_dict()
+    bad["format_version"] = 99
+    with pytest.raises(ValueError, match="version"):
+        TrajectoryModel.from_dict(bad)
+    with pytest.raises(ValueError, match="speed model or an average_profile"):
+        TrajectoryModel(bundle.shape)
+
+
+def test_inputs_not_mutated(bundle, new_rows, ends):
+    start, end = ends
+    s0, e0, r0 = start.copy(), end.copy(), new_rows.copy()
+    bundle.predict(new_rows, start, end)
+    bundle.simulate(new_rows, start, end, n_sims=2, rng=0)
+    np.testing.assert_array_equal(start, s0)
+    np.testing.assert_array_equal(end, e0)
+    pd.testing.assert_frame_equal(new_rows, r0)
