@@ -308,11 +308,28 @@ class TrajectoryModel:
 
     Examples
     --------
-    See ``docs/timing.rst`` and ``tests/test_predictor.py``: ::
+    Usually built from fitted models,
+    ``TrajectoryModel(shape_results, speed_results, duration_results)``; here
+    from a hand-written file content (intercept-only designs):
 
-        tm = TrajectoryModel(shape_results, speed_results, duration_results)
-        frame = tm.predict(new_trials, start, end)   # trial, time, qx, qy, qz, qw
-        tm.save("model.json"); TrajectoryModel.load("model.json").predict(...)
+    >>> import patsy
+    >>> one = design_spec(patsy.dmatrix("~ 1", pd.DataFrame(index=[0])).design_info)
+    >>> spec = {"format": FORMAT, "format_version": 1, "fs": 25.0,
+    ...         "shape": {"degree": 2, "basis": "bezier", "design": one,
+    ...                   "coefficients": [[0.0, -0.3, 0.0]], "cov_resid": np.eye(3).tolist()},
+    ...         "speed": {"scale": "log", "design": one, "coefficients": [[0.7, 0.7]],
+    ...                   "cov_resid": [[0.01, 0.0], [0.0, 0.01]]},
+    ...         "average_profile": None,
+    ...         "duration": {"design": one, "coefficients": [0.0], "sigma2": 0.02,
+    ...                      "smearing_factor": 1.01}}
+    >>> tm = TrajectoryModel.from_dict(spec)
+    >>> frame = tm.predict(pd.DataFrame(index=["new"]), [0, 0, 0, 1], oq.expmap([0, 0, 1.0]))
+    >>> len(frame), float(frame["time"].iloc[-1])  # 1 s at 25 Hz
+    (26, 1.0)
+    >>> frame.columns.tolist()
+    ['trial', 'time', 'qx', 'qy', 'qz', 'qw']
+    >>> frame.iloc[-1, 2:].round(6).tolist()  # ends at the end orientation
+    [0.0, 0.0, 0.479426, 0.877583]
     """
 
     def __init__(self, shape, speed=None, duration=None, average_profile=None, fs=25.0):
