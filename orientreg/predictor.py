@@ -407,13 +407,13 @@ class TrajectoryModel:
         return i / fs, q, rows
 
     def _duration_linear(self, exog, kind):
+        if kind not in ("median", "mean", "smearing"):
+            raise ValueError(f"kind must be 'median', 'mean' or 'smearing'; got {kind!r}")
         if self._duration is None:
             return None
         eta = self._duration.linear(exog)[:, 0]
         if kind == "median":
             return eta
-        if kind not in self._duration_factors:
-            raise ValueError(f"kind must be 'median', 'mean' or 'smearing'; got {kind!r}")
         return eta + np.log(self._duration_factors[kind])
 
     def predict(self, exog, start, end, fs=None, n_frames=None, kind="median"):
@@ -455,7 +455,9 @@ class TrajectoryModel:
         Each simulation draws, per row, control points ``P + e_P`` with
         ``e_P ~ N(0, cov_resid)`` of the shape model, then the speed model's
         linear predictor plus its residual, then ``log`` duration plus its
-        residual, in that order from one generator.
+        residual, in that order from one generator.  Coefficient
+        uncertainty is not included (the timing results' own ``simulate``
+        offers it); with the average profile the timing does not vary.
 
         Parameters
         ----------
@@ -527,6 +529,7 @@ class TrajectoryModel:
                 "design": design_spec(sp.design_info, sp.formula),
                 "coefficients": sp.params.to_numpy().tolist(),
                 "cov_resid": sp.cov_resid.to_numpy().tolist(),
+                "cov_params": sp.cov_params.to_numpy().tolist(),
             }
         if self.duration is not None:
             du = self.duration
@@ -536,6 +539,7 @@ class TrajectoryModel:
                 "coefficients": du.params.to_numpy().tolist(),
                 "sigma2": du.sigma2,
                 "smearing_factor": du.smearing_factor,
+                "cov_params": du.cov_params.to_numpy().tolist(),
             }
         return out
 

@@ -85,6 +85,8 @@ def _draw(eta, cov, n_sims, rng):
     """
     cov = np.atleast_2d(np.asarray(cov, dtype=float))
     k = cov.shape[0]
+    if k == 0:  # nothing to draw (degree 1: no control points)
+        return np.broadcast_to(eta, (n_sims,) + eta.shape).copy()
     try:
         L = np.linalg.cholesky(cov)
     except np.linalg.LinAlgError:

@@ -264,3 +264,32 @@ def test_inputs_not_mutated(trials):
     res.predict(trials)
     DurationModel.from_formula(FORMULA, trials).fit().simulate(trials, 2, rng=0)
     pd.testing.assert_frame_equal(trials, before)
+
+
+class _TrajectorySetLike:
+    """Duck type of TrajectorySet: trial table without timing columns, clock times, beta_fit()."""
+
+    def __init__(self, trials, seed=0):
+        rng = np.random.default_rng(seed)
+        self.trials = trials[["task", "agec"]].copy()
+        n_frames = rng.integers(20, 40, len(trials))
+        self.offsets = np.concatenate([[0], np.cumsum(n_frames)])
+        rows = np.repeat(np.arange(len(trials)), n_frames)
+        step = (trials["duration"].to_numpy() / (n_frames - 1))[rows]
+        i = np.arange(self.offsets[-1]) - self.offsets[rows]
+        self.time = 3.0 + i * step
+        self._ab = trials[["beta_a", "beta_b"]].rename(columns={"beta_a": "a", "beta_b": "b"})
+
+    def beta_fit(self):
+        return self._ab.copy()
+
+
+def test_trajectory_set_data(trials):
+    ts = _TrajectorySetLike(trials)
+    res = SpeedProfileModel.from_formula(FORMULA, ts).fit()
+    ref = SpeedProfileModel.from_formula(FORMULA, trials).fit()
+    np.testing.assert_allclose(res.params, ref.params, atol=1e-13)
+    dur = DurationModel.from_formula(FORMULA, ts).fit()
+    ref = DurationModel.from_formula(FORMULA, trials).fit()
+    np.testing.assert_allclose(dur.params, ref.params, atol=1e-12)
+    assert "duration" not in ts.trials.columns
