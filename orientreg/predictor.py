@@ -95,7 +95,8 @@ def design_spec(design_info, formula=None):
     Examples
     --------
     >>> import patsy, pandas as pd
-    >>> X = patsy.dmatrix("~ C(task) + age", pd.DataFrame({"task": ["a", "b"], "age": [30.0, 40.0]}))
+    >>> trials = pd.DataFrame({"task": ["a", "b"], "age": [30.0, 40.0]})
+    >>> X = patsy.dmatrix("~ C(task) + age", trials)
     >>> spec = design_spec(X.design_info)
     >>> spec["columns"][1]
     {'name': 'C(task)[T.b]', 'factors': [{'factor': 'C(task)', 'contrast': [0.0, 1.0]}]}
@@ -355,7 +356,10 @@ class TrajectoryModel:
                 shape.predict, shape.cov_resid, _shape_design_info(shape), _shape_formula(shape)
             )
             self._speed = None if speed is None else _FittedLinear(
-                lambda x: speed.predict(x, which="linear"), speed.cov_resid, speed.design_info, speed.formula
+                lambda x: speed.predict(x, which="linear"),
+                speed.cov_resid,
+                speed.design_info,
+                speed.formula,
             )
             self.speed_scale = None if speed is None else speed.scale
             self._duration = None if duration is None else _FittedLinear(
@@ -364,7 +368,10 @@ class TrajectoryModel:
             self._duration_factors = (
                 None
                 if duration is None
-                else {"mean": float(np.exp(duration.sigma2 / 2)), "smearing": duration.smearing_factor}
+                else {
+                    "mean": float(np.exp(duration.sigma2 / 2)),
+                    "smearing": duration.smearing_factor,
+                }
             )
         if getattr(self, "basis", "bezier") != "bezier":
             raise ValueError(f"only the 'bezier' basis is supported; got {self.basis!r}")
@@ -489,7 +496,8 @@ class TrajectoryModel:
         if n_frames is not None:
             n_frames = np.tile(np.broadcast_to(np.asarray(n_frames), (m,)), n_sims)
         n = self._n_frames(log_d, n_frames, fs, n_sims * m)
-        time, q, rows = self._compose(P, eta_s, n, np.tile(start, (n_sims, 1)), np.tile(end, (n_sims, 1)), fs)
+        start, end = np.tile(start, (n_sims, 1)), np.tile(end, (n_sims, 1))
+        time, q, rows = self._compose(P, eta_s, n, start, end, fs)
         out = _frame(np.tile(exog.index, n_sims)[rows], time, q)
         out.insert(0, "sim", rows // m)
         return out
@@ -518,7 +526,9 @@ class TrajectoryModel:
                 "cov_resid": np.asarray(shape.cov_resid, dtype=float).tolist(),
             },
             "speed": None,
-            "average_profile": None if self.average_profile is None else self.average_profile.tolist(),
+            "average_profile": (
+                None if self.average_profile is None else self.average_profile.tolist()
+            ),
             "duration": None,
         }
         if self.speed is not None:
@@ -570,7 +580,9 @@ class TrajectoryModel:
         avg = spec.get("average_profile")
         self.average_profile = None if avg is None else np.asarray(avg, dtype=float)
         sp = spec.get("speed")
-        self._speed = None if sp is None else _Linear(sp["design"], sp["coefficients"], sp["cov_resid"])
+        self._speed = None
+        if sp is not None:
+            self._speed = _Linear(sp["design"], sp["coefficients"], sp["cov_resid"])
         self.speed_scale = None if sp is None else sp["scale"]
         du = spec.get("duration")
         self._duration = None

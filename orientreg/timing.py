@@ -220,7 +220,9 @@ class _Design:
         try:
             (X,) = patsy.build_design_matrices([self.design_info], exog, NA_action="raise")
         except patsy.PatsyError as err:
-            raise ValueError(f"cannot build the design of {self.formula!r} for exog: {err}") from None
+            raise ValueError(
+                f"cannot build the design of {self.formula!r} for exog: {err}"
+            ) from None
         return np.asarray(X, dtype=float)
 
 
@@ -260,7 +262,9 @@ def _trial_table(data, need):
         bad = ~(np.isfinite(val) & (val > 0))
         if bad.any():
             ids = trials.index[bad][:10].tolist()
-            raise ValueError(f"column {c!r} must be finite and positive; it is not for trials {ids}")
+            raise ValueError(
+                f"column {c!r} must be finite and positive; it is not for trials {ids}"
+            )
     return trials
 
 
@@ -681,8 +685,9 @@ class DurationResults(_TimingResults):
         self.tvalues = pd.Series(np.asarray(fit.tvalues, dtype=float), index=names)
         self.pvalues = pd.Series(np.asarray(fit.pvalues, dtype=float), index=names)
         self.cov_params = _frame_params(self._cov_params, names, names)
-        self.fittedvalues = pd.Series(np.asarray(fit.fittedvalues, dtype=float), index=model.trials.index)
-        self.resid = pd.Series(np.asarray(fit.resid, dtype=float), index=model.trials.index)
+        index = model.trials.index
+        self.fittedvalues = pd.Series(np.asarray(fit.fittedvalues, dtype=float), index=index)
+        self.resid = pd.Series(np.asarray(fit.resid, dtype=float), index=index)
         self.smearing_factor = float(np.mean(np.exp(self.resid.to_numpy())))
         self.rsquared = float(fit.rsquared)
 
@@ -776,7 +781,7 @@ class DurationResults(_TimingResults):
         return pd.DataFrame(
             out,
             index=exog.index,
-            columns=["median", "median_ci_lower", "median_ci_upper", "obs_ci_lower", "obs_ci_upper"],
+            columns=["median", "median_ci_lower", "median_ci_upper"] + cols[3:],
         )
 
     def simulate(self, exog, n_sims, rng=None, params_uncertainty=False):

@@ -31,7 +31,11 @@ FORMULA = "~ C(task) + agec"
 def make_data(n=80, seed=0):
     rng = np.random.default_rng(seed)
     trials = pd.DataFrame(
-        {"task": rng.choice(["t1", "t2", "t3"], n), "agec": rng.normal(0, 1, n), "sex": rng.choice(["f", "m"], n)},
+        {
+            "task": rng.choice(["t1", "t2", "t3"], n),
+            "agec": rng.normal(0, 1, n),
+            "sex": rng.choice(["f", "m"], n),
+        },
         index=pd.Index([f"r{k}" for k in range(n)], name="trial"),
     )
     X = patsy.dmatrix(FORMULA, trials)
@@ -61,7 +65,8 @@ class _StandInResults:
         self.degree = degree
         self.params = pd.DataFrame(fit.params, index=X.columns, columns=cols)
         resid = Y - X.to_numpy() @ fit.params
-        self.cov_resid = pd.DataFrame(resid.T @ resid / (len(Y) - X.shape[1]), index=cols, columns=cols)
+        cov = resid.T @ resid / (len(Y) - X.shape[1])
+        self.cov_resid = pd.DataFrame(cov, index=cols, columns=cols)
 
     def predict(self, exog):
         (X,) = patsy.build_design_matrices([self.design_info], exog)
@@ -130,7 +135,8 @@ def _oracle(spec, exog, start, end, fs):
         T = np.exp(design(du["design"], row) @ np.array(du["coefficients"]))
         N = int(round(T * fs)) + 1
         t = np.arange(N) / (N - 1)
-        B = special.comb(d, np.arange(d + 1)) * t[:, None] ** np.arange(d + 1) * (1 - t[:, None]) ** (d - np.arange(d + 1))
+        j = np.arange(d + 1)
+        B = special.comb(d, j) * t[:, None] ** j * (1 - t[:, None]) ** (d - j)
         Z = B[:, 1:-1] @ P
         s = Slerp([0.0, 1.0], Rotation.from_quat([start[k], end[k]]))(special.betainc(a, b, t))
         out.append(((s * Rotation.from_rotvec(Z)).as_quat(), np.arange(N) / fs))
@@ -177,7 +183,9 @@ def test_save_load_predicts_identically(bundle, new_rows, ends, tmp_path):
     path = tmp_path / "m.json"
     bundle.save(path)
     loaded = TrajectoryModel.load(path)
-    pd.testing.assert_frame_equal(loaded.predict(new_rows, start, end), bundle.predict(new_rows, start, end), rtol=1e-14, atol=1e-14)
+    pd.testing.assert_frame_equal(
+        loaded.predict(new_rows, start, end), bundle.predict(new_rows, start, end), rtol=0, atol=1e-15
+    )
     pd.testing.assert_frame_equal(
         loaded.simulate(new_rows, start, end, n_sims=3, rng=4),
         bundle.simulate(new_rows, start, end, n_sims=3, rng=4),
@@ -186,7 +194,8 @@ def test_save_load_predicts_identically(bundle, new_rows, ends, tmp_path):
     )
     for kind in ("mean", "smearing"):
         pd.testing.assert_frame_equal(
-            loaded.predict(new_rows, start, end, kind=kind), bundle.predict(new_rows, start, end, kind=kind)
+            loaded.predict(new_rows, start, end, kind=kind),
+            bundle.predict(new_rows, start, end, kind=kind),
         )
     # a second save of the loaded model writes the same file
     path2 = tmp_path / "m2.json"
@@ -233,7 +242,12 @@ def test_average_profile_and_fixed_frames(fitted, new_rows, ends, tmp_path):
 # -------------------------------------------------------------------- designs
 @pytest.mark.parametrize(
     "formula",
-    ["~ C(task, Sum) * agec + sex", "~ 0 + C(task):sex", "~ sex:agec + C(task, Treatment('t2'))", "~ 1"],
+    [
+        "~ C(task, Sum) * agec + sex",
+        "~ 0 + C(task):sex",
+        "~ sex:agec + C(task, Treatment('t2'))",
+        "~ 1",
+    ],
 )
 def test_design_spec_rebuilds_patsy(data, formula):
     X = patsy.dmatrix(formula, data.trials)

@@ -67,7 +67,8 @@ def trials():
 
 @pytest.fixture(scope="module")
 def speed(trials):
-    return SpeedProfileModel.from_formula(FORMULA, SlerpResiduals(np.zeros((len(trials), 3, 3)), trials=trials)).fit()
+    sr = SlerpResiduals(np.zeros((len(trials), 3, 3)), trials=trials)
+    return SpeedProfileModel.from_formula(FORMULA, sr).fit()
 
 
 @pytest.fixture(scope="module")
@@ -108,7 +109,9 @@ def test_speed_predict_training_rows_equal_fitted(trials, speed):
     assert all(isinstance(p, BetaSpeedProfile) for p in profs)
     np.testing.assert_allclose([p.b for p in profs], shape["b"].iloc[:5], rtol=1e-14)
     np.testing.assert_allclose(
-        profs[0].alpha([0.3]), stats.beta.cdf(0.3, shape["a"].iloc[0], shape["b"].iloc[0]), rtol=1e-12
+        profs[0].alpha([0.3]),
+        stats.beta.cdf(0.3, shape["a"].iloc[0], shape["b"].iloc[0]),
+        rtol=1e-12,
     )
     assert speed.predict(trials.iloc[:0], which="shape").shape == (0, 2)
 
@@ -125,7 +128,8 @@ def test_speed_mean_concentration_scale():
     assert np.abs((res.params.to_numpy() - truth) / res.bse.to_numpy()).max() < 4
     shape = res.predict(tr.iloc[:4], which="shape")
     fit = res.fittedvalues.iloc[:4].to_numpy()
-    np.testing.assert_allclose(shape["a"] / (shape["a"] + shape["b"]), special.expit(fit[:, 0]), rtol=1e-12)
+    mean = shape["a"] / (shape["a"] + shape["b"])
+    np.testing.assert_allclose(mean, special.expit(fit[:, 0]), rtol=1e-12)
     np.testing.assert_allclose(shape["a"] + shape["b"], np.exp(fit[:, 1]), rtol=1e-12)
 
 
