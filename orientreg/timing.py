@@ -115,9 +115,21 @@ def _names(code):
     return {node.id for node in ast.walk(tree) if isinstance(node, ast.Name)}
 
 
-def _factor_variables(code):
-    """The data columns a factor's code refers to (names patsy does not know)."""
-    return sorted(_names(code) - _KNOWN_NAMES)
+def _factor_variables(code, columns=None):
+    """The data columns a factor's code refers to.
+
+    With ``columns`` (the trial table's), the names that are columns (patsy
+    looks them up first) or that nothing else defines; without, the names
+    that neither Python, numpy nor patsy define, falling back to the names
+    patsy and numpy do not define (a column called ``id`` or ``round``).
+    """
+    names = _names(code)
+    if columns is not None:
+        return sorted(n for n in names if n in columns or n not in _KNOWN_NAMES)
+    found = names - _KNOWN_NAMES
+    if not found:
+        found = names - set(vars(patsy.builtins)) - {"np", "numpy"}
+    return sorted(found)
 
 
 def _rhs(formula):
@@ -195,7 +207,8 @@ class _Design:
         desc = _rhs(formula)
         data = _as_frame(data, "the trial table")
         codes = [f.code for term in desc.rhs_termlist for f in term.factors]
-        used = sorted({v for code in codes for v in _factor_variables(code)})
+        columns = set(data.columns)
+        used = sorted({v for code in codes for v in _factor_variables(code, columns)})
         unknown = [v for v in used if v not in data.columns]
         if unknown:
             raise ValueError(
