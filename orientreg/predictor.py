@@ -300,10 +300,11 @@ class TrajectoryModel:
         ``average_profile``.
     duration : DurationResults, optional
         Fitted duration model; without it ``predict`` needs ``n_frames``.
-    average_profile : array_like, shape (n_points,), optional
+    average_profile : array_like or pandas.Series, shape (n_points,), optional
         The average speed profile ``alpha`` on the grid ``k / (n_points - 1)``
-        (``orientreg.speed.average_profile``); used when ``speed`` is None
-        and written to the file.
+        (or on the Series' index); default the shape results'
+        ``speed_profile`` (the training data's average).  Used when
+        ``speed`` is None and written to the file.
     fs : float, default 25.0
         Default sampling rate (frames per second).
 
@@ -338,14 +339,9 @@ class TrajectoryModel:
         self.speed = speed
         self.duration = duration
         self.fs = self._fs(fs)
-        self.average_profile = None
-        if average_profile is not None:
-            avg = np.array(average_profile, dtype=float)
-            if avg.ndim != 1 or avg.size < 2 or not np.all(np.isfinite(avg)):
-                raise ValueError("average_profile must be a finite 1-d array of at least 2 values")
-            if np.any(np.diff(avg) < 0) or avg[0] != 0.0 or avg[-1] != 1.0:
-                raise ValueError("average_profile must rise monotonically from 0 to 1")
-            self.average_profile = avg
+        if average_profile is None:
+            average_profile = getattr(shape, "speed_profile", None)
+        self._set_average(average_profile)
         if speed is None and self.average_profile is None:
             raise ValueError("give a speed model or an average_profile")
         self._spec = None  # set by load()
@@ -376,6 +372,22 @@ class TrajectoryModel:
         if getattr(self, "basis", "bezier") != "bezier":
             raise ValueError(f"only the 'bezier' basis is supported; got {self.basis!r}")
 
+    def _set_average(self, profile, t=None):
+        self.average_profile = self.average_profile_t = None
+        if profile is None:
+            return
+        if isinstance(profile, pd.Series) and t is None:
+            t = profile.index.to_numpy(dtype=float)
+        avg = np.array(profile, dtype=float)
+        if avg.ndim != 1 or avg.size < 2 or not np.all(np.isfinite(avg)):
+            raise ValueError("average_profile must be a finite 1-d array of at least 2 values")
+        if np.any(np.diff(avg) < 0) or avg[0] != 0.0 or avg[-1] != 1.0:
+            raise ValueError("average_profile must rise monotonically from 0 to 1")
+        t = np.linspace(0.0, 1.0, avg.size) if t is None else np.array(t, dtype=float)
+        if t.shape != avg.shape or t[0] != 0.0 or t[-1] != 1.0 or np.any(np.diff(t) <= 0):
+            raise ValueError("the average profile's grid must increase from 0 to 1")
+        self.average_profile, self.average_profile_t = avg, t
+
     @staticmethod
     def _fs(fs):
         fs = float(fs)
@@ -386,18 +398,23 @@ class TrajectoryModel:
     # ------------------------------------------------------------ prediction
     def _n_frames(self, log_duration, n_frames, fs, m):
         if n_frames is not None:
-            n = np.broadcast_to(np.asarray(n_frames), (m,)).astype(int)
+            n = np.broadcast_to(np.asarray(n_frames), (m,)).astype(np.intp)
             if np.any(n < 2):
                 raise ValueError("n_frames must be at least 2")
             return n
         if log_duration is None:
             raise ValueError("without a duration model, give n_frames")
-        return np.maximum(np.rint(np.exp(log_duration) * fs).astype(int) + 1, 2)
+        n = np.rint(np.exp(log_duration) * fs).astype(np.intp) + 1
+        if np.any(n < 3):
+            raise ValueError(
+                f"durations under 1.5 frames at fs={fs} (fewer than 3 frames) for trajectories "
+                f"at positions {np.flatnonzero(n < 3)[:10].tolist()}"
+            )
+        return n
 
     def _alpha(self, eta_speed, t, rows):
         if eta_speed is None:
-            grid = np.linspace(0.0, 1.0, self.average_profile.size)
-            return np.interp(t, grid, self.average_profile)
+            return np.interp(t, self.average_profile_t, self.average_profile)
         a, b = _speed_from_linear(eta_speed, self.speed_scale)
         return special.betainc(a[rows], b[rows], t)
 
@@ -444,7 +461,7 @@ class TrajectoryModel:
         -------
         pandas.DataFrame
             Columns ``trial, time, qx, qy, qz, qw``; ``time = i / fs``
-            seconds from the start; at least 2 frames per trajectory.
+            seconds from the start.
         """
         fs = self.fs if fs is None else self._fs(fs)
         exog = _as_exog(exog)
@@ -527,7 +544,9 @@ class TrajectoryModel:
             },
             "speed": None,
             "average_profile": (
-                None if self.average_profile is None else self.average_profile.tolist()
+                None
+                if self.average_profile is None
+                else {"t": self.average_profile_t.tolist(), "alpha": self.average_profile.tolist()}
             ),
             "duration": None,
         }
@@ -578,7 +597,7 @@ class TrajectoryModel:
             raise ValueError(f"only the 'bezier' basis is supported; got {self.basis!r}")
         self._shape = _Linear(sh["design"], sh["coefficients"], sh["cov_resid"])
         avg = spec.get("average_profile")
-        self.average_profile = None if avg is None else np.asarray(avg, dtype=float)
+        self._set_average(None if avg is None else avg["alpha"], None if avg is None else avg["t"])
         sp = spec.get("speed")
         self._speed = None
         if sp is not None:

@@ -80,20 +80,19 @@ def _draw(eta, cov, n_sims, rng):
     """``eta`` (m, k) plus ``N(0, cov)`` noise: (n_sims, m, k).
 
     The noise is ``z @ L.T`` with ``z`` standard normal of shape
-    ``(n_sims, m, k)`` drawn in C order and ``L`` the lower Cholesky factor
-    of ``cov`` (an eigen factor if ``cov`` is only semi-definite).
+    ``(n_sims, m, k)`` drawn in C order and ``L = V sqrt(w)`` the symmetric
+    eigen factor of ``cov`` (valid for semi-definite ``cov`` too; the same
+    factor as ``BezierRegressionResults.simulate``).
     """
+    eta = np.asarray(eta, dtype=float)
     cov = np.atleast_2d(np.asarray(cov, dtype=float))
     k = cov.shape[0]
     if k == 0:  # nothing to draw (degree 1: no control points)
         return np.broadcast_to(eta, (n_sims,) + eta.shape).copy()
-    try:
-        L = np.linalg.cholesky(cov)
-    except np.linalg.LinAlgError:
-        w, V = np.linalg.eigh(cov)
-        L = V * np.sqrt(np.clip(w, 0.0, None))
+    w, V = np.linalg.eigh(cov)
+    L = V * np.sqrt(np.clip(w, 0.0, None))
     z = rng.standard_normal((n_sims,) + eta.shape[:-1] + (k,))
-    return eta[None] + z @ L.T
+    return eta + z @ L.T
 
 
 def _n_sims(n_sims):

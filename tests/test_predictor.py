@@ -203,6 +203,37 @@ def test_save_load_predicts_identically(bundle, new_rows, ends, tmp_path):
     assert json.loads(path2.read_text()) == json.loads(path.read_text())
 
 
+needs_model = pytest.mark.skipif(BezierRegression is None, reason="orientreg.model not merged yet")
+
+
+@needs_model
+def test_predict_equals_regression_predict_trajectory(bundle, fitted, new_rows, ends):
+    shape, speed, duration = fitted
+    start, end = ends
+    ts = shape.predict_trajectory(new_rows, start, end, speed_model=speed, duration_model=duration, fs=25.0)
+    frame = bundle.predict(new_rows, start, end)
+    np.testing.assert_array_equal(ts.offsets, np.concatenate([[0], np.cumsum(ts.n_frames)]))
+    np.testing.assert_allclose(frame["time"], ts.time, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(frame[["qx", "qy", "qz", "qw"]], ts.quat, rtol=0, atol=1e-12)
+    # no speed model: both use the training data's average profile
+    q = shape.predict_trajectory(new_rows, start, end, n_frames=30)
+    got = TrajectoryModel(shape).predict(new_rows, start, end, n_frames=30)
+    np.testing.assert_allclose(got[["qx", "qy", "qz", "qw"]].to_numpy().reshape(5, 30, 4), q, atol=1e-12)
+
+
+@needs_model
+def test_simulate_equals_regression_simulate(bundle, fitted, new_rows, ends):
+    shape, speed, duration = fitted
+    start, end = ends
+    ts = shape.simulate(
+        new_rows, start, end, n_sims=4, seed=3, speed_model=speed, duration_model=duration, within=False
+    )
+    sims = bundle.simulate(new_rows, start, end, n_sims=4, rng=3)
+    np.testing.assert_array_equal(sims["sim"].to_numpy(), np.repeat(ts.trials["sim"].to_numpy(), ts.n_frames))
+    np.testing.assert_allclose(sims["time"], ts.time, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(sims[["qx", "qy", "qz", "qw"]], ts.quat, rtol=0, atol=1e-12)
+
+
 def test_training_rows_use_fitted_control_points(bundle, fitted, data):
     shape, speed, _ = fitted
     rows = data.trials.iloc[:4]
@@ -210,7 +241,8 @@ def test_training_rows_use_fitted_control_points(bundle, fitted, data):
     frame = bundle.predict(rows, q0, q0, n_frames=50)
     # identity endpoints: the trajectory is expmap of the Bezier curve itself
     q = frame[["qx", "qy", "qz", "qw"]].to_numpy().reshape(4, 50, 4)
-    Z = eval_bezier(shape.predict(rows), 50)
+    P = shape.fittedvalues[:4] if BezierRegression is not None else shape.predict(rows)
+    Z = eval_bezier(P, 50)
     rv = Rotation.from_quat(q.reshape(-1, 4)).as_rotvec().reshape(4, 50, 3)
     np.testing.assert_allclose(rv, Z, atol=1e-12)
 
@@ -283,7 +315,11 @@ def test_bad_input(bundle, new_rows, ends, tmp_path):
     with pytest.raises(ValueError, match="version"):
         TrajectoryModel.from_dict(bad)
     with pytest.raises(ValueError, match="speed model or an average_profile"):
-        TrajectoryModel(bundle.shape)
+        TrajectoryModel(_StandInResults(make_data(n=20), FORMULA, DEGREE))
+    with pytest.raises(ValueError, match="fewer than 3 frames"):
+        bundle.predict(new_rows, start, end, fs=0.1)
+    with pytest.raises(ValueError, match="kind"):
+        bundle.predict(new_rows, start, end, kind="mode")
 
 
 def test_inputs_not_mutated(bundle, new_rows, ends):
