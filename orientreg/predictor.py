@@ -388,6 +388,50 @@ class TrajectoryModel:
             raise ValueError("the average profile's grid must increase from 0 to 1")
         self.average_profile, self.average_profile_t = avg, t
 
+    @classmethod
+    def from_formulas(cls, data, shape="~ 1", speed="~ 1", duration="~ 1", degree=2,
+                      scale="log", fs=25.0):
+        """Fit the three models on one set of slerp residuals and bundle them.
+
+        Parameters
+        ----------
+        data : SlerpResiduals
+            From ``TrajectorySet.slerp_residuals``: its trial table has
+            ``duration``, ``beta_a``, ``beta_b`` and the covariates.
+        shape, speed, duration : str or None
+            Right-hand sides of the control-point regression
+            (``BezierRegression``), the speed-profile model and the duration
+            model.  ``speed=None``: the training data's average profile;
+            ``duration=None``: fixed frame counts at prediction.
+        degree : int, default 2
+        scale : {"log", "mean_concentration"}
+            Scale of the speed model.
+        fs : float, default 25.0
+
+        Returns
+        -------
+        TrajectoryModel
+
+        Examples
+        --------
+        >>> from orientreg.residuals import SlerpResiduals
+        >>> rng = np.random.default_rng(0)
+        >>> t = np.linspace(0, 1, 20)
+        >>> Z = np.sin(np.pi * t)[None, :, None] * rng.normal(0.2, 0.05, (12, 1, 3))
+        >>> trials = pd.DataFrame({"g": ["a", "b"] * 6, "duration": rng.uniform(1, 2, 12),
+        ...                        "beta_a": rng.uniform(2, 3, 12), "beta_b": rng.uniform(2, 3, 12)})
+        >>> tm = TrajectoryModel.from_formulas(SlerpResiduals(Z, trials=trials), shape="~ g")
+        >>> tm
+        <TrajectoryModel: degree=2, speed=model, duration=model>
+        """
+        from orientreg.model import BezierRegression  # the regression sits above this bundle
+        from orientreg.timing import DurationModel, SpeedProfileModel
+
+        shape_res = BezierRegression.from_formula(shape, data, degree=degree).fit()
+        speed_res = None if speed is None else SpeedProfileModel.from_formula(speed, data, scale).fit()
+        dur_res = None if duration is None else DurationModel.from_formula(duration, data).fit()
+        return cls(shape_res, speed_res, dur_res, fs=fs)
+
     @staticmethod
     def _fs(fs):
         fs = float(fs)

@@ -330,3 +330,13 @@ def test_inputs_not_mutated(bundle, new_rows, ends):
     np.testing.assert_array_equal(start, s0)
     np.testing.assert_array_equal(end, e0)
     pd.testing.assert_frame_equal(new_rows, r0)
+
+
+@needs_model
+def test_from_formulas(data, bundle, new_rows, ends):
+    start, end = ends
+    tm = TrajectoryModel.from_formulas(data, shape=FORMULA, speed=FORMULA, duration=FORMULA, degree=DEGREE)
+    pd.testing.assert_frame_equal(tm.predict(new_rows, start, end), bundle.predict(new_rows, start, end))
+    avg = TrajectoryModel.from_formulas(data, shape="~ 1", speed=None, duration=None)
+    assert avg.to_dict()["speed"] is None and avg.to_dict()["average_profile"] is not None
+    assert avg.predict(new_rows, start, end, n_frames=10).shape == (50, 6)

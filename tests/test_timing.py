@@ -297,3 +297,34 @@ def test_trajectory_set_data(trials):
     ref = DurationModel.from_formula(FORMULA, trials).fit()
     np.testing.assert_allclose(dur.params, ref.params, atol=1e-12)
     assert "duration" not in ts.trials.columns
+
+
+def test_real_trajectory_set_and_its_residuals():
+    from orientreg import quaternion as oq
+    from orientreg.trajectory import TrajectorySet
+
+    rng = np.random.default_rng(4)
+    n = 24
+    task = np.array(["t1", "t2"] * (n // 2))
+    a = np.exp(np.where(task == "t1", 0.7, 1.1) + rng.normal(0, 0.1, n))
+    b = np.exp(np.where(task == "t1", 1.0, 0.8) + rng.normal(0, 0.1, n))
+    n_frames = rng.integers(30, 50, n)
+    off = np.concatenate([[0], np.cumsum(n_frames)])
+    row = np.repeat(np.arange(n), n_frames)
+    t = (np.arange(off[-1]) - off[row]) / (n_frames[row] - 1)
+    q = oq.expmap(special.betainc(a[row], b[row], t)[:, None] * np.array([0.3, -0.2, 1.0]))
+    time = t * (n_frames[row] - 1) / 25.0
+    ts = TrajectorySet(q, time, off, trials=pd.DataFrame({"task": task}))
+    res = SpeedProfileModel.from_formula("~ task", ts).fit()
+    fit = ts.beta_fit()
+    X = np.column_stack([np.ones(n), task == "t2"])
+    ref = sm.OLS(np.log(fit["a"].to_numpy()), X).fit()
+    np.testing.assert_allclose(res.params["log_a"], ref.params, atol=1e-12)
+    np.testing.assert_allclose(fit["a"], a, rtol=1e-3)  # the Beta fit recovers the truth
+    dur = DurationModel.from_formula("~ task", ts).fit()
+    np.testing.assert_allclose(dur.fittedvalues.groupby(task).mean().to_numpy(),
+                               pd.Series(np.log((n_frames - 1) / 25.0)).groupby(task).mean(), atol=1e-12)
+    sr = ts.slerp_residuals()
+    res_sr = SpeedProfileModel.from_formula("~ task", sr).fit()
+    np.testing.assert_allclose(res_sr.params, res.params, atol=1e-12)
+    np.testing.assert_allclose(DurationModel.from_formula("~ task", sr).fit().params, dur.params, atol=1e-12)
