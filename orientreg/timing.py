@@ -29,6 +29,7 @@ from scipy import special, stats
 from statsmodels.multivariate.multivariate_ols import MultivariateLS
 from statsmodels.regression.linear_model import OLS
 
+from orientreg.model import _aliased_columns  # the regression's rank check, shared
 from orientreg.speed import BetaSpeedProfile
 
 __all__ = [
@@ -221,6 +222,13 @@ class _Design:
             X = patsy.dmatrix(desc, data, NA_action="raise", return_type="dataframe")
         except patsy.PatsyError as err:
             raise ValueError(f"cannot build the design of {formula!r}: {err}") from None
+        aliased = _aliased_columns(X.to_numpy(dtype=float))
+        if aliased:
+            names = [X.columns[j] for j in aliased]
+            raise ValueError(
+                f"the design of {formula!r} is rank deficient: columns {names} are zero or "
+                "combinations of earlier ones (a level or combination absent from the trials?)"
+            )
         self.design_info = X.design_info
         self.exog = X
         self.exog_names = list(X.columns)

@@ -258,6 +258,8 @@ def test_fit_validation(trials):
         SpeedProfileModel.from_formula("~ 1", trials).fit().predict(trials, which="mean")
     with pytest.raises(ValueError, match="kind"):
         DurationModel.from_formula("~ 1", trials).fit().predict(trials, kind="mode")
+    with pytest.raises(ValueError, match=r"rank deficient.*agec2"):
+        DurationModel.from_formula("~ agec + agec2", trials.assign(agec2=2 * trials["agec"]))
     with pytest.raises(ValueError, match="coefficients"):
         DurationModel.from_formula(FORMULA, trials.iloc[:4])
 
