@@ -14,7 +14,8 @@ Examples
 """
 
 from orientreg._version import __version__
-from orientreg import quaternion, speed, residuals, trajectory, bezier, spherical, diagnostics
+from orientreg import quaternion, frames, speed, residuals, trajectory, bezier, spherical, diagnostics
+from orientreg import datasets
 from orientreg.speed import BetaSpeedProfile
 from orientreg.residuals import SlerpResiduals
 from orientreg.trajectory import TrajectorySet
@@ -27,12 +28,14 @@ from orientreg.spherical import SphericalBezierRegression, SphericalBezierRegres
 __all__ = [
     "__version__",
     "quaternion",
+    "frames",
     "speed",
     "residuals",
     "trajectory",
     "bezier",
     "spherical",
     "diagnostics",
+    "datasets",
     "BetaSpeedProfile",
     "SlerpResiduals",
     "TrajectorySet",

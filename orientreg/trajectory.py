@@ -29,6 +29,8 @@ from orientreg.speed import (
 __all__ = ["TrajectorySet"]
 
 _QUAT = ("qx", "qy", "qz", "qw")
+_HAND_QUAT = ("hand_qx", "hand_qy", "hand_qz", "hand_qw")
+_HAND_MATRIX = tuple(f"hand_r{r}{c}" for r in (1, 2, 3) for c in (1, 2, 3))
 _SPEEDS = ("empirical", "average", "beta")
 
 
@@ -263,8 +265,7 @@ class TrajectorySet:
                      shoulder=("shoulder_x", "shoulder_y", "shoulder_z"),
                      elbow=("elbow_x", "elbow_y", "elbow_z"),
                      wrist=("wrist_x", "wrist_y", "wrist_z"),
-                     hand=("hand_qx", "hand_qy", "hand_qz", "hand_qw"),
-                     trim=0.05, trials=None, quat=_QUAT):
+                     hand=None, trim=0.05, trials=None, quat=_QUAT):
         """Build a set from marker data: the hand's orientation in the arm frame.
 
         Parameters
@@ -277,9 +278,12 @@ class TrajectorySet:
             Trial-id and clock-time columns.
         shoulder, elbow, wrist : sequence of 3 str
             Position columns (x, y, z) of each marker.
-        hand : sequence of 4 or 9 str
+        hand : sequence of 4 or 9 str, optional
             The hand's global orientation: quaternion columns (scalar last) or
-            the 9 entries of its rotation matrix in row-major order.
+            the 9 entries of its rotation matrix in row-major order.  Default:
+            ``hand_qx, hand_qy, hand_qz, hand_qw`` when present, otherwise the
+            matrix columns ``hand_r11, hand_r12, ..., hand_r33`` (the layout of
+            :func:`orientreg.datasets.grasp.load`'s ``markers``).
         trim : float or None, default 0.05
             Trim each trial to the reach with
             :func:`orientreg.frames.trim_reach` at this threshold (a fraction
@@ -321,6 +325,8 @@ class TrajectorySet:
         for name, cols in groups.items():
             if len(cols) != 3:
                 raise ValueError(f"{name} must name 3 columns (x, y, z); got {cols}")
+        if hand is None:
+            hand = _HAND_QUAT if set(_HAND_QUAT) <= set(markers.columns) else _HAND_MATRIX
         hand = tuple(hand)
         if len(hand) not in (4, 9):
             raise ValueError(f"hand must name 4 quaternion or 9 matrix columns; got {hand}")

@@ -18,6 +18,7 @@ from orientreg import datasets
 from orientreg.datasets import Dataset, grasp
 from orientreg.datasets.grasp import export as grasp_export
 from orientreg.datasets.grasp.generator import DEFAULT_PARAMS, generate
+from orientreg.trajectory import TrajectorySet
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 EXPORTED = os.path.join(ROOT, "datasets_synthetic", "grasp")
@@ -285,12 +286,8 @@ def test_trim_margin(data):
 
 
 def test_from_markers_recovers_trajectories(data):
-    trajectory = pytest.importorskip("orientreg.trajectory")
-    if not hasattr(trajectory.TrajectorySet, "from_markers"):
-        pytest.skip("TrajectorySet.from_markers not available yet")
-    hand = [f"hand_r{r}{c}" for r in (1, 2, 3) for c in (1, 2, 3)]
-    ts = trajectory.TrajectorySet.from_markers(data.markers, hand=hand)
-    ref = trajectory.TrajectorySet.from_frame(data.trajectories)
+    ts = TrajectorySet.from_markers(data.markers)  # the hand_r11..r33 layout by default
+    ref = TrajectorySet.from_frame(data.trajectories)
     assert len(ts) == len(ref)
     np.testing.assert_array_equal(ts.offsets, ref.offsets)
     got = Rotation.from_quat(ts.quat)
@@ -338,11 +335,9 @@ PAPER_TABLE1 = {  # Faraway & Choe (2009), Table 1 and section 4
 
 def _table1(data):
     """Table 1 measures written out with numpy on the package's slerp residuals."""
-    trajectory = pytest.importorskip("orientreg.trajectory")
     from orientreg.bezier import eval_bezier, fit_bezier
 
-    trials = data.trials.drop(columns="duration")  # the pipeline adds its own
-    ts = trajectory.TrajectorySet.from_frame(data.trajectories, trials=trials)
+    ts = TrajectorySet.from_frame(data.trajectories, trials=data.trials)
     Z = ts.slerp_residuals(50, speed="empirical").tangent
     Za = ts.slerp_residuals(50, speed="average").tangent
     tr = ts.trials
@@ -388,11 +383,9 @@ def test_calibrated_to_table1(data):
 
 def test_error_table_reproduces_calibration(data):
     """The package's error_table gives the same Table 1 as the measures above."""
-    diagnostics = pytest.importorskip("orientreg.diagnostics")
-    if not hasattr(diagnostics, "error_table"):
-        pytest.skip("orientreg.diagnostics.error_table not available yet")
-    trajectory = pytest.importorskip("orientreg.trajectory")
-    ts = trajectory.TrajectorySet.from_frame(data.trajectories, trials=data.trials.drop(columns="duration"))
+    from orientreg import diagnostics
+
+    ts = TrajectorySet.from_frame(data.trajectories, trials=data.trials)
     frame = diagnostics.error_table(ts, degrees=(2, 3, 4)).frame
     ours = _table1(data)
     single = {"Within Subject": "within", "Between Subject": "between", "Slerp - Empirical": "slerp_empirical",
