@@ -459,6 +459,8 @@ class SpeedProfileResults(_TimingResults):
         coefficients, then the second's).
     fittedvalues, resid : pandas.DataFrame
         On the modelling scale.
+    rsquared : pandas.Series
+        Per response (centred).
     scale : str
 
     Examples
@@ -487,6 +489,11 @@ class SpeedProfileResults(_TimingResults):
         self.cov_params = _frame_params(self._cov_params, pidx, pidx)
         self.fittedvalues = _frame_params(fit.fittedvalues, model.trials.index, cols)
         self.resid = _frame_params(fit.resid, model.trials.index, cols)
+        Y = model.endog.to_numpy()
+        tss = ((Y - Y.mean(axis=0)) ** 2).sum(axis=0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r2 = 1.0 - (self.resid.to_numpy() ** 2).sum(axis=0) / tss
+        self.rsquared = pd.Series(r2, index=cols, name="rsquared")
 
     def conf_int(self, alpha=0.05):
         """Confidence intervals: DataFrame indexed by (response, term), columns lower, upper."""

@@ -210,7 +210,9 @@ needs_model = pytest.mark.skipif(BezierRegression is None, reason="orientreg.mod
 def test_predict_equals_regression_predict_trajectory(bundle, fitted, new_rows, ends):
     shape, speed, duration = fitted
     start, end = ends
-    ts = shape.predict_trajectory(new_rows, start, end, speed_model=speed, duration_model=duration, fs=25.0)
+    ts = shape.predict_trajectory(
+        new_rows, start, end, speed_model=speed, duration_model=duration, fs=25.0
+    )
     frame = bundle.predict(new_rows, start, end)
     np.testing.assert_array_equal(ts.offsets, np.concatenate([[0], np.cumsum(ts.n_frames)]))
     np.testing.assert_allclose(frame["time"], ts.time, rtol=0, atol=1e-12)
@@ -229,7 +231,8 @@ def test_simulate_equals_regression_simulate(bundle, fitted, new_rows, ends):
         new_rows, start, end, n_sims=4, seed=3, speed_model=speed, duration_model=duration, within=False
     )
     sims = bundle.simulate(new_rows, start, end, n_sims=4, rng=3)
-    np.testing.assert_array_equal(sims["sim"].to_numpy(), np.repeat(ts.trials["sim"].to_numpy(), ts.n_frames))
+    sim_of_frame = np.repeat(ts.trials["sim"].to_numpy(), ts.n_frames)
+    np.testing.assert_array_equal(sims["sim"].to_numpy(), sim_of_frame)
     np.testing.assert_allclose(sims["time"], ts.time, rtol=0, atol=1e-12)
     np.testing.assert_allclose(sims[["qx", "qy", "qz", "qw"]], ts.quat, rtol=0, atol=1e-12)
 
@@ -335,7 +338,9 @@ def test_inputs_not_mutated(bundle, new_rows, ends):
 @needs_model
 def test_from_formulas(data, bundle, new_rows, ends):
     start, end = ends
-    tm = TrajectoryModel.from_formulas(data, shape=FORMULA, speed=FORMULA, duration=FORMULA, degree=DEGREE)
+    tm = TrajectoryModel.from_formulas(
+        data, shape=FORMULA, speed=FORMULA, duration=FORMULA, degree=DEGREE
+    )
     pd.testing.assert_frame_equal(tm.predict(new_rows, start, end), bundle.predict(new_rows, start, end))
     avg = TrajectoryModel.from_formulas(data, shape="~ 1", speed=None, duration=None)
     assert avg.to_dict()["speed"] is None and avg.to_dict()["average_profile"] is not None

@@ -84,6 +84,7 @@ def test_speed_matches_statsmodels_ols_per_column(trials, speed):
         np.testing.assert_allclose(speed.params.iloc[:, j], ols.params, rtol=0, atol=1e-12)
         np.testing.assert_allclose(speed.bse.iloc[:, j], ols.bse, rtol=1e-10)
         np.testing.assert_allclose(speed.cov_resid.iloc[j, j], ols.scale, rtol=1e-10)
+        np.testing.assert_allclose(speed.rsquared.iloc[j], ols.rsquared, rtol=1e-10)
         lo, hi = ols.conf_int().T
         ci = speed.conf_int().loc[speed.params.columns[j]]
         np.testing.assert_allclose(ci["lower"], lo, rtol=1e-10)
@@ -329,4 +330,5 @@ def test_real_trajectory_set_and_its_residuals():
     sr = ts.slerp_residuals()
     res_sr = SpeedProfileModel.from_formula("~ task", sr).fit()
     np.testing.assert_allclose(res_sr.params, res.params, atol=1e-12)
-    np.testing.assert_allclose(DurationModel.from_formula("~ task", sr).fit().params, dur.params, atol=1e-12)
+    dur_sr = DurationModel.from_formula("~ task", sr).fit()
+    np.testing.assert_allclose(dur_sr.params, dur.params, atol=1e-12)
