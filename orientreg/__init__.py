@@ -15,7 +15,7 @@ Examples
 
 from orientreg._version import __version__
 from orientreg import quaternion, frames, speed, residuals, trajectory, bezier, spherical, diagnostics
-from orientreg import datasets
+from orientreg import timing, predictor, datasets
 from orientreg.speed import BetaSpeedProfile
 from orientreg.residuals import SlerpResiduals
 from orientreg.trajectory import TrajectorySet
@@ -23,6 +23,8 @@ from orientreg.bezier import BezierCurves
 from orientreg.model import BezierRegression
 from orientreg.results import BezierRegressionResults
 from orientreg.diagnostics import ErrorTable, compare_models, error_table
+from orientreg.timing import DurationModel, SpeedProfileModel
+from orientreg.predictor import TrajectoryModel
 from orientreg.spherical import SphericalBezierRegression, SphericalBezierRegressionResults
 
 __all__ = [
@@ -35,6 +37,8 @@ __all__ = [
     "bezier",
     "spherical",
     "diagnostics",
+    "timing",
+    "predictor",
     "datasets",
     "BetaSpeedProfile",
     "SlerpResiduals",
@@ -47,4 +51,7 @@ __all__ = [
     "ErrorTable",
     "error_table",
     "compare_models",
+    "SpeedProfileModel",
+    "DurationModel",
+    "TrajectoryModel",
 ]
