@@ -674,7 +674,8 @@ def _render_latex(blocks):
         elif kind == "table":
             out += [x.render("latex"), ""]
         elif kind == "summary":
-            out += [x.as_latex(), ""]
+            # statsmodels leaves a formula's "~" raw: in LaTeX a non-breaking space
+            out += [x.as_latex().replace("~", r"\textasciitilde{}"), ""]
         elif kind == "figure":
             out += ["\\begin{figure}[htbp]", "\\centering",
                     f"\\includegraphics[width=\\linewidth]{{{x}}}",
