@@ -1,0 +1,419 @@
+"""Periodic recordings: segment orientations from marker clusters, cut into cycles.
+
+A periodic task (wheelchair propulsion, gait, cycling) is recorded as one
+long take.  To model it with the slerp-residual method each repetition must
+become a trial.  The steps here:
+
+1. :func:`cluster_orientation`: the orientation of one segment relative to
+   another (the hand in the forearm) from two rigid three-marker clusters,
+   frame by frame, with short gaps filled on the sphere (the gap policy of
+   :mod:`orientreg.io`).
+2. :func:`find_cuts`: the cut frames of a one-dimensional cycle signal, by
+   :func:`scipy.signal.find_peaks`.
+3. :func:`segment_cycles`: the cut rule applied to orientations (by default
+   the successive minima of the rotation angle from a reference orientation),
+   returning a :class:`~orientreg.trajectory.TrajectorySet` with one trial per
+   cycle and a trial table recording side, cycle number and times.
+"""
+
+import warnings
+
+import numpy as np
+import pandas as pd
+from scipy.signal import find_peaks
+
+from orientreg import quaternion as oq
+from orientreg.frames import cluster_frame, relative_orientation
+from orientreg.io import GapWarning, fill_gaps, find_gaps, marker_array
+
+__all__ = ["cluster_orientation", "find_cuts", "cut_signal", "segment_cycles"]
+
+QUAT = ("qx", "qy", "qz", "qw")
+
+
+def _three(names, what):
+    names = [str(n) for n in names]
+    if len(names) != 3:
+        raise ValueError(f"{what} must name exactly three cluster markers (m1, m2, m3); got {names}")
+    return names
+
+
+def cluster_orientation(markers, parent, child, max_gap=5, frame="frame", time="time"):
+    """Orientation of a child segment in a parent segment's frame, per frame.
+
+    Parameters
+    ----------
+    markers : pandas.DataFrame
+        Long marker table (:func:`orientreg.io.read_c3d`): columns ``frame``,
+        ``time``, ``marker``, ``x``, ``y``, ``z``.
+    parent, child : sequence of 3 str
+        The markers ``(m1, m2, m3)`` of each rigid cluster (e.g. forearm and
+        glove).  Each frame is :func:`orientreg.frames.cluster_frame`:
+        ``x = unit(m2 - m1)``, ``z = unit(cross(x, m3 - m1))``,
+        ``y = cross(z, x)``, columns are the axes.
+    max_gap : int, default 5
+        Longest gap, in frames, filled by slerp (see Notes).
+    frame, time : str
+        Column names of the frame number and time in ``markers``.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per frame: ``frame``, ``time``, ``qx, qy, qz, qw`` (the
+        relative orientation ``R_parent^T R_child`` as a quaternion, made
+        continuous along the recording) and ``status``: ``"observed"``,
+        ``"filled"`` (interpolated) or ``"missing"`` (a gap longer than
+        ``max_gap`` or at either end of the recording: the quaternion is
+        NaN there, and :func:`segment_cycles` splits the recording at it).
+        ``attrs["gaps"]`` is the gap report (:func:`orientreg.io.fill_gaps`),
+        one dict per gap with ``start``, ``stop`` (frame numbers, inclusive),
+        ``length``, ``interior`` and ``filled``; ``pd.DataFrame(attrs["gaps"])``
+        tabulates it.  (Plain records, so that ``pd.concat`` of several
+        sides works.)
+
+    Notes
+    -----
+    Gap policy.  A frame is missing when any of the six markers is missing.
+    Orientations, not positions, are interpolated: an interior gap of at most
+    ``max_gap`` frames is filled with the slerp between the relative
+    orientations at its two ends, at the frames' times.  Interpolating the
+    markers linearly and then building frames would not stay on a rigid
+    motion; the slerp does.  Sign continuity (``q`` vs ``-q``) is made on
+    the observed frames first, so the slerp takes the short way.
+
+    Examples
+    --------
+    >>> rows = []
+    >>> for f in range(3):  # the child cluster turns 0, 45, 90 degrees about z
+    ...     c, s = np.cos(f * np.pi / 4), np.sin(f * np.pi / 4)
+    ...     pts = {"p1": (0, 0, 0), "p2": (1, 0, 0), "p3": (0, 1, 0),
+    ...            "c1": (0, 0, 0), "c2": (c, s, 0), "c3": (-s, c, 0)}
+    ...     rows += [(f, f / 10, m, *xyz) for m, xyz in pts.items()]
+    >>> mk = pd.DataFrame(rows, columns=["frame", "time", "marker", "x", "y", "z"])
+    >>> q = cluster_orientation(mk, ["p1", "p2", "p3"], ["c1", "c2", "c3"])
+    >>> np.degrees(oq.angle(q[list(QUAT)].to_numpy())).round(6)
+    array([ 0., 45., 90.])
+    """
+    parent = _three(parent, "parent")
+    child = _three(child, "child")
+    pos, frames = marker_array(markers, parent + child, frame=frame)
+    if time in markers.columns:
+        t = markers.groupby(frame, sort=True)[time].first().reindex(frames).to_numpy(float)
+    else:
+        rate = markers.attrs.get("rate")
+        if rate is None:
+            raise ValueError(f"the marker table has no column {time!r} and no attrs['rate']")
+        t = frames / float(rate)
+    n = len(frames)
+    if n and np.any(np.diff(frames) != 1):
+        raise ValueError(
+            "cluster_orientation needs one row per frame without jumps in the frame "
+            f"numbers; frames jump after {frames[:-1][np.diff(frames) != 1][:5].tolist()}"
+        )
+    ok = np.isfinite(pos).all(axis=(1, 2))
+    q = np.full((n, 4), np.nan)
+    if ok.any():
+        p = pos[ok]
+        try:
+            R_parent = cluster_frame(p[:, 0], p[:, 1], p[:, 2])
+            R_child = cluster_frame(p[:, 3], p[:, 4], p[:, 5])
+        except ValueError as exc:
+            raise ValueError(
+                f"degenerate marker cluster among parent {parent} / child {child} "
+                f"(observed frames {frames[ok][:3].tolist()}...): {exc}"
+            ) from exc
+        q[ok] = oq.make_continuous(relative_orientation(R_parent, R_child))
+    filled, gaps = fill_gaps(q, max_gap=max_gap, method="slerp", time=t)
+    status = np.where(ok, "observed", np.where(np.isfinite(filled).all(axis=1), "filled", "missing"))
+    gaps = gaps.drop(columns="column")
+    gaps["start"] = frames[gaps["start"].to_numpy()] if len(gaps) else gaps["start"]
+    gaps["stop"] = frames[gaps["stop"].to_numpy()] if len(gaps) else gaps["stop"]
+    out = pd.DataFrame({"frame": frames, "time": t})
+    for k, name in enumerate(QUAT):
+        out[name] = filled[:, k]
+    out["status"] = pd.Categorical(status, categories=["observed", "filled", "missing"])
+    out.attrs["gaps"] = gaps.to_dict("records")
+    out.attrs["parent"] = parent
+    out.attrs["child"] = child
+    return out
+
+
+def find_cuts(signal, cut="minima", prominence=None, min_distance=2):
+    """Cut frames of a cycle signal: its prominent minima (or maxima).
+
+    Parameters
+    ----------
+    signal : array_like, shape (n_frames,)
+        A finite signal with one marked extreme per cycle.
+    cut : {"minima", "maxima"}
+        Which extremes mark the cycle boundaries.
+    prominence : float, optional
+        Minimum prominence (:func:`scipy.signal.find_peaks`) of a cut, in the
+        signal's units.  Default: half the signal's 5-95 % range, which keeps
+        the main extreme of each cycle and ignores wiggles.
+    min_distance : int, default 2
+        Minimum number of frames between cuts (so every cycle has at least
+        ``min_distance + 1`` frames).
+
+    Returns
+    -------
+    ndarray of int
+        Increasing frame positions of the cuts; cycle ``k`` runs from cut
+        ``k`` to cut ``k + 1``, both inclusive.
+
+    Examples
+    --------
+    >>> t = np.arange(0, 3, 0.01)
+    >>> find_cuts(np.cos(2 * np.pi * t))  # minima at t = 0.5, 1.5, 2.5
+    array([ 50, 150, 250])
+    """
+    if cut not in ("minima", "maxima"):
+        raise ValueError(f'cut must be "minima" or "maxima"; got {cut!r}')
+    x = np.asarray(signal, dtype=float)
+    if x.ndim != 1:
+        raise ValueError(f"signal must be 1-d; got shape {x.shape}")
+    if not np.all(np.isfinite(x)):
+        bad = np.flatnonzero(~np.isfinite(x))
+        raise ValueError(f"signal is not finite at frames {bad[:10].tolist()}")
+    if len(x) < 3:
+        return np.zeros(0, dtype=np.intp)
+    if prominence is None:
+        lo, hi = np.percentile(x, [5, 95])
+        prominence = 0.5 * (hi - lo)
+        if prominence <= 0:
+            return np.zeros(0, dtype=np.intp)
+    y = -x if cut == "minima" else x
+    peaks, _ = find_peaks(y, prominence=prominence, distance=max(int(min_distance), 1))
+    return peaks.astype(np.intp)
+
+
+def _chordal_mean(q):
+    """Principal eigenvector of sum q q^T: the sign-invariant mean orientation."""
+    _, vec = np.linalg.eigh(q.T @ q)
+    return vec[:, -1]
+
+
+def cut_signal(quat, reference="extreme"):
+    """The default cycle signal: rotation angle from a reference orientation.
+
+    Parameters
+    ----------
+    quat : array_like, shape (n_frames, 4)
+        Finite orientations of one periodic recording.
+    reference : "extreme", "first" or array_like of shape (4,)
+        ``"extreme"``: the observed orientation farthest (in rotation angle)
+        from the recording's mean orientation (the principal eigenvector of
+        ``sum q q^T``), i.e. one end of the swing, so the angle has a single
+        minimum per cycle; ``"first"``: the first frame; or a quaternion.
+
+    Returns
+    -------
+    angle : ndarray, shape (n_frames,)
+        Radians in ``[0, pi]``.
+    reference : ndarray, shape (4,)
+
+    Examples
+    --------
+    A swing between 0 and 1 radian about z, twice:
+
+    >>> swing = 0.5 * (1 - np.cos(np.linspace(0, 4 * np.pi, 9)))
+    >>> q = oq.expmap(np.outer(swing, [0, 0, 1.0]))
+    >>> ang, ref = cut_signal(q, reference="first")
+    >>> ang.round(3)
+    array([0. , 0.5, 1. , 0.5, 0. , 0.5, 1. , 0.5, 0. ])
+    """
+    q = oq.normalize(quat)
+    if q.ndim != 2:
+        raise ValueError(f"quat must have shape (n_frames, 4); got {q.shape}")
+    if isinstance(reference, str):
+        if reference == "extreme":
+            ref = q[np.argmax(oq.angle(q, _chordal_mean(q)))]
+        elif reference == "first":
+            ref = q[0]
+        else:
+            raise ValueError(f'reference must be "extreme", "first" or a quaternion; got {reference!r}')
+    else:
+        ref = oq.normalize(np.asarray(reference, dtype=float).reshape(4))
+    return oq.angle(q, ref), ref
+
+
+def segment_cycles(
+    orientations,
+    by=None,
+    *,
+    time="time",
+    quat=QUAT,
+    frame="frame",
+    signal=None,
+    reference="extreme",
+    cut="minima",
+    prominence=None,
+    min_period=None,
+    on_gap="drop",
+):
+    """Cut a periodic recording of orientations into one trial per cycle.
+
+    Parameters
+    ----------
+    orientations : pandas.DataFrame
+        One row per frame (per group): ``time``, the ``quat`` columns, and
+        optionally ``frame`` and the grouping column ``by``;
+        :func:`cluster_orientation` gives it (concatenate the sides with a
+        ``side`` column).  NaN quaternions mark unfilled gaps.
+    by : str, optional
+        Column whose groups (e.g. ``"side"``) are recorded and cut separately.
+    time, quat, frame : column names
+        ``frame`` is optional; when present, a jump in frame numbers is a gap
+        too.
+    signal : str, optional
+        Cut on this column (e.g. a marker coordinate merged in) instead of
+        the angle from a reference orientation.
+    reference : "extreme", "first" or array_like (4,)
+        Reference orientation of the default cut signal, per group
+        (:func:`cut_signal`).
+    cut : {"minima", "maxima"}
+        Cycle boundaries at the signal's prominent minima (default) or maxima.
+    prominence : float, optional
+        Minimum prominence of a cut, in signal units (radians for the
+        default signal); default half the signal's 5-95 % range.
+    min_period : float, optional
+        Minimum cycle duration in seconds (the peaks' minimum distance);
+        default none beyond 2 frames.
+    on_gap : {"drop", "raise"}
+        Unfilled gaps: ``"drop"`` splits the recording at each gap, so that
+        the cycle spanning it is dropped, with a
+        :class:`~orientreg.io.GapWarning` naming the gap's frames;
+        ``"raise"`` raises ValueError instead.
+
+    Returns
+    -------
+    TrajectorySet
+        One trial per complete cycle, frames from one cut to the next (both
+        inclusive: adjacent cycles share their cut frame), clock time kept.
+        ``trials`` (index ``trial``: ``"<group><cycle:02d>"``, or the cycle
+        number without ``by``) has columns ``by`` (when given), ``cycle``
+        (1, 2, ... within the group, counting complete cycles in time order),
+        ``start``, ``end`` (times of the two cuts, s), ``start_frame``,
+        ``end_frame`` and ``n_filled`` (frames filled by interpolation).
+
+    Notes
+    -----
+    Cut rule (default): per group, the angle ``angle(q_i, q_ref)`` from the
+    reference orientation; cuts at its minima of prominence at least
+    ``prominence`` and at least ``min_period`` apart
+    (:func:`scipy.signal.find_peaks`).  Frames before the first cut and after
+    the last are incomplete cycles and are not returned.
+
+    Examples
+    --------
+    >>> t = np.arange(0, 2.0, 0.02)
+    >>> q = oq.expmap(np.outer(np.cos(2 * np.pi * t), [0, 0, 1.0]))
+    >>> rec = pd.DataFrame(q, columns=list(QUAT)).assign(time=t)
+    >>> ts = segment_cycles(rec, reference=oq.expmap([0, 0, -1.0]))
+    >>> ts.trials[["cycle", "start", "end"]]
+           cycle  start  end
+    trial
+    1          1    0.5  1.5
+    """
+    from orientreg.trajectory import TrajectorySet
+
+    if on_gap not in ("drop", "raise"):
+        raise ValueError(f'on_gap must be "drop" or "raise"; got {on_gap!r}')
+    if not isinstance(orientations, pd.DataFrame):
+        raise ValueError("orientations must be a pandas DataFrame (e.g. from cluster_orientation)")
+    quat = list(quat)
+    need = [time] + quat + ([by] if by is not None else []) + ([signal] if signal is not None else [])
+    absent = [c for c in need if c not in orientations.columns]
+    if absent:
+        raise ValueError(f"orientations has no column {absent}")
+    has_frame = frame is not None and frame in orientations.columns
+    has_status = "status" in orientations.columns
+    groups = [(None, orientations)] if by is None else list(orientations.groupby(by, sort=True, observed=True))
+    pieces = []
+    rows = []
+    for key, g in groups:  # a handful of groups (sides), not trials
+        where = "" if by is None else f" ({by} = {key})"
+        g = g.sort_values(frame if has_frame else time, kind="stable")
+        t = g[time].to_numpy(dtype=float)
+        q = g[quat].to_numpy(dtype=float)
+        if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+            raise ValueError(f"times must be finite and strictly increasing{where}")
+        fr = g[frame].to_numpy() if has_frame else np.arange(len(g))
+        valid = np.isfinite(q).all(axis=1)
+        if signal is not None:
+            valid &= np.isfinite(g[signal].to_numpy(dtype=float))
+        jump = np.concatenate([[False], np.diff(fr) != 1]) if has_frame else np.zeros(len(g), bool)
+        gaps = find_gaps(~valid)
+        gap_text = [f"{fr[a]}-{fr[b]}" if a != b else f"{fr[a]}" for a, b in zip(gaps["start"], gaps["stop"])]
+        gap_text += [f"{fr[i - 1] + 1}-{fr[i] - 1}" for i in np.flatnonzero(jump)]
+        if gap_text:
+            msg = (
+                f"unfilled gaps{where} at frames {', '.join(gap_text)}: the recording is split "
+                "there and any cycle spanning a gap is dropped"
+            )
+            if on_gap == "raise":
+                raise ValueError(msg)
+            warnings.warn(msg, GapWarning, stacklevel=2)
+        if valid.sum() < 3:
+            continue
+        qv = oq.normalize(q[valid])
+        if signal is None:
+            sig_v, _ = cut_signal(qv, reference)
+        else:
+            sig_v = g[signal].to_numpy(dtype=float)[valid]
+        # runs of consecutive valid frames: positions in the valid subset
+        pos = np.flatnonzero(valid)
+        new_run = np.concatenate([[True], (np.diff(pos) != 1) | jump[pos[1:]]])
+        run_start = np.flatnonzero(new_run)
+        run_stop = np.append(run_start[1:], len(pos))
+        dt = np.median(np.diff(t)) if len(t) > 1 else 1.0
+        dist = 2 if min_period is None else max(2, int(np.ceil(float(min_period) / dt)))
+        if prominence is None:
+            lo, hi = np.percentile(sig_v, [5, 95])
+            prom = 0.5 * (hi - lo)
+        else:
+            prom = prominence
+        starts = []
+        for a, b in zip(run_start, run_stop):  # a few runs, split at long gaps
+            cuts = find_cuts(sig_v[a:b], cut=cut, prominence=prom, min_distance=dist) + a
+            starts.append(np.column_stack([cuts[:-1], cuts[1:]]))
+        se = np.concatenate(starts) if starts else np.zeros((0, 2), np.intp)
+        if len(se) == 0:
+            continue
+        first, last = pos[se[:, 0]], pos[se[:, 1]]  # rows of g
+        length = last - first + 1
+        idx = np.repeat(first, length) + (
+            np.arange(length.sum()) - np.repeat(np.cumsum(length) - length, length)
+        )
+        cyc = np.arange(1, len(se) + 1)
+        ids = [f"{key}{c:02d}" for c in cyc] if by is not None else list(cyc)
+        filled = (
+            (g["status"].to_numpy() == "filled").astype(int) if has_status else np.zeros(len(g), int)
+        )
+        nf = np.add.reduceat(filled[idx], np.cumsum(length) - length)
+        piece = pd.DataFrame(
+            {"trial": np.repeat(np.array(ids, dtype=object), length), "time": t[idx]}
+        )
+        qc = oq.normalize(q[idx])
+        for k, name in enumerate(QUAT):
+            piece[name] = qc[:, k]
+        pieces.append(piece)
+        tab = pd.DataFrame(
+            {
+                "cycle": cyc,
+                "start": t[first],
+                "end": t[last],
+                "start_frame": fr[first],
+                "end_frame": fr[last],
+                "n_filled": nf,
+            },
+            index=pd.Index(ids, name="trial"),
+        )
+        if by is not None:
+            tab.insert(0, by, key)
+        rows.append(tab)
+    if not pieces:
+        raise ValueError("no complete cycle found: check the cut rule (prominence, min_period, reference)")
+    frame_all = pd.concat(pieces, ignore_index=True)
+    trials = pd.concat(rows)
+    return TrajectorySet.from_frame(frame_all, trial="trial", time="time", quat=QUAT, trials=trials)

@@ -1,0 +1,407 @@
+"""Reading motion-capture recordings, and the policy for marker gaps.
+
+Real recordings arrive as C3D files with gaps: frames where a marker was not
+seen.  This module reads them into the package's long marker layout and fills
+short gaps; what happens to long ones is decided where trials are formed
+(:func:`orientreg.cycles.segment_cycles`), never silently.
+
+The long marker layout
+----------------------
+One row per frame and marker, columns
+
+``frame``  int, the frame's position in the file (0 for the first frame);
+``time``   float, seconds from the first frame, ``frame / rate``;
+``marker`` the marker label (a pandas ``Categorical`` in file or request order);
+``x, y, z`` float, the position in the file's units (``attrs["units"]``).
+
+A marker not seen in a frame has ``x, y, z`` = NaN in this table: that is the
+raw recording, reported as it is.  Every consumer treats NaN as a gap and
+either fills it (:func:`fill_gaps`) or refuses it with a message naming the
+frames.
+
+Gap policy
+----------
+A *gap* is a run of consecutive frames in which a marker (or an orientation)
+is missing.  :func:`fill_gaps` fills an interior gap of at most ``max_gap``
+frames by interpolating between the two frames that bracket it, in time:
+linearly for positions, by :func:`orientreg.quaternion.slerp` for
+orientations (the geodesic between the orientations at the gap's ends).
+Longer gaps, and gaps touching the first or last frame (nothing to
+interpolate from), stay missing and are listed in the report;
+:func:`orientreg.cycles.segment_cycles` then splits the recording there and
+drops the cycle that spans the gap, with a :class:`GapWarning` naming its
+frames.
+"""
+
+import os
+
+import numpy as np
+import pandas as pd
+
+from orientreg import quaternion as oq
+
+__all__ = ["GapWarning", "read_c3d", "marker_array", "find_gaps", "fill_gaps"]
+
+_C3D_SIGNATURE = 0x50  # byte 2 of every C3D header (parameter-section key)
+
+
+class GapWarning(UserWarning):
+    """Frames were dropped, or a recording split, because of unfilled gaps."""
+
+
+def _import_ezc3d():
+    try:
+        import ezc3d
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise ImportError(
+            "reading C3D files needs the optional dependency ezc3d; install it "
+            'with  pip install "orientreg[c3d]"  (or  pip install ezc3d,  or '
+            "conda install -c conda-forge ezc3d)"
+        ) from exc
+    return ezc3d
+
+
+def _check_c3d_header(path):
+    """Raise FileNotFoundError / ValueError unless ``path`` looks like a C3D file."""
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"no such C3D file: {path!r}")
+    with open(path, "rb") as fh:
+        head = fh.read(512)
+    if len(head) < 512 or head[1] != _C3D_SIGNATURE or head[0] < 2:
+        got = head[1] if len(head) > 1 else None
+        raise ValueError(
+            f"{path!r} is not a C3D file: a C3D header is a 512-byte block whose "
+            f"second byte is 0x50 (got {len(head)} bytes"
+            + ("" if got is None else f", second byte 0x{got:02x}")
+            + ")"
+        )
+
+
+def _param(group, name, default=None):
+    entry = group.get(name)
+    if entry is None:
+        return default
+    return entry["value"]
+
+
+def read_c3d(path, markers=None):
+    """Read the marker trajectories of a C3D file into the long marker layout.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A C3D file.
+    markers : sequence of str, optional
+        Labels to keep, in this order; default all markers of the file, in
+        file order.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``frame`` (int, 0-based position in the file), ``time``
+        (seconds, ``frame / rate``), ``marker`` (Categorical), ``x``, ``y``,
+        ``z``; rows ordered by frame, then marker.  A marker not seen in a
+        frame has NaN coordinates (see the module's gap policy).
+        ``attrs`` holds ``rate`` (Hz, as the file states it), ``units`` (of
+        the coordinates, e.g. ``"m"`` or ``"mm"``), ``n_frames``,
+        ``first_frame`` (the file header's first frame number), ``labels``
+        (every marker label in the file) and ``path``.
+
+    Raises
+    ------
+    ImportError
+        If the optional reader ezc3d is not installed
+        (``pip install "orientreg[c3d]"``).
+    FileNotFoundError
+        If ``path`` does not exist.
+    ValueError
+        If the file is not C3D, or ``markers`` names a label the file does
+        not have (or has twice).
+
+    Notes
+    -----
+    The file is read by ezc3d (pyomeca), a maintained C++ reader with binary
+    wheels on PyPI and conda-forge.  Points whose residual is negative (the
+    C3D convention for "not seen") come back as NaN.  Coordinates are kept
+    in the file's units; convert with ``attrs["units"]`` if needed.
+
+    Examples
+    --------
+    >>> mk = read_c3d("kinematics_racing_propulsion.c3d",
+    ...               markers=["GloveR1", "GloveR2"])  # doctest: +SKIP
+    >>> mk.attrs["rate"], mk.attrs["n_frames"]  # doctest: +SKIP
+    (69.99..., 700)
+    >>> list(mk.columns)  # doctest: +SKIP
+    ['frame', 'time', 'marker', 'x', 'y', 'z']
+    """
+    path = os.fspath(path)
+    ezc3d = _import_ezc3d()
+    _check_c3d_header(path)
+    try:
+        c3d = ezc3d.c3d(path, extract_forceplat_data=False)
+    except (OSError, RuntimeError) as exc:
+        raise ValueError(f"{path!r} could not be read as a C3D file: {exc}") from exc
+    point = c3d["parameters"]["POINT"]
+    labels = [str(s).strip() for s in _param(point, "LABELS", [])]
+    rate = float(np.ravel(_param(point, "RATE", [np.nan]))[0])
+    units = _param(point, "UNITS", [""])
+    units = str(units[0]).strip() if len(units) else ""
+    points = np.asarray(c3d["data"]["points"], dtype=float)  # (4, n_markers, n_frames)
+    n_frames = points.shape[2] if points.ndim == 3 else 0
+    if not (np.isfinite(rate) and rate > 0):
+        raise ValueError(f"{path!r}: the C3D POINT:RATE parameter is {rate}, not a positive rate")
+    if markers is None:
+        idx = np.arange(len(labels))
+        names = labels
+    else:
+        names = [str(m) for m in markers]
+        if len(set(names)) != len(names):
+            raise ValueError(f"markers lists a label twice: {names}")
+        lookup = {}
+        for i, lab in enumerate(labels):
+            lookup.setdefault(lab, []).append(i)
+        missing = [m for m in names if m not in lookup]
+        if missing:
+            raise ValueError(
+                f"{path!r} has no marker {missing}; its labels are {labels}"
+            )
+        dup = [m for m in names if len(lookup[m]) > 1]
+        if dup:
+            raise ValueError(f"{path!r} has several markers labelled {dup}")
+        idx = np.array([lookup[m][0] for m in names], dtype=np.intp)
+    xyz = points[:3, idx, :].transpose(2, 1, 0)  # (n_frames, n_markers, 3)
+    n_mk = len(names)
+    frame = np.repeat(np.arange(n_frames), n_mk)
+    out = pd.DataFrame(
+        {
+            "frame": frame,
+            "time": frame / rate,
+            "marker": pd.Categorical.from_codes(
+                np.tile(np.arange(n_mk), n_frames), categories=pd.Index(names)
+            ),
+            "x": xyz[..., 0].ravel(),
+            "y": xyz[..., 1].ravel(),
+            "z": xyz[..., 2].ravel(),
+        }
+    )
+    header = c3d["header"]["points"]
+    out.attrs.update(
+        rate=rate,
+        units=units,
+        n_frames=int(n_frames),
+        first_frame=int(header.get("first_frame", 0)),
+        labels=labels,
+        path=path,
+    )
+    return out
+
+
+def marker_array(markers, names=None, frame="frame", marker="marker", xyz=("x", "y", "z")):
+    """Positions from the long marker layout as an array ``(n_frames, n_names, 3)``.
+
+    Parameters
+    ----------
+    markers : pandas.DataFrame
+        Long marker table (see the module docstring).
+    names : sequence of str, optional
+        Markers to extract, in this order; default every marker, in the
+        order of the ``marker`` column's categories (or of first appearance).
+    frame, marker : str
+        Column names of the frame number and the marker label.
+    xyz : sequence of 3 str
+        Coordinate columns.
+
+    Returns
+    -------
+    positions : ndarray, shape (n_frames, n_names, 3)
+        Rows in increasing frame order; NaN where a marker has no row, or a
+        NaN row, in a frame.
+    frames : ndarray, shape (n_frames,)
+        The sorted distinct frame numbers.
+
+    Raises
+    ------
+    ValueError
+        On missing columns, unknown marker names or a (frame, marker) pair
+        that appears twice.
+
+    Examples
+    --------
+    >>> mk = pd.DataFrame({"frame": [0, 0, 1], "marker": ["a", "b", "a"],
+    ...                    "x": [1.0, 2.0, 3.0], "y": 0.0, "z": 0.0})
+    >>> pos, frames = marker_array(mk, ["a", "b"])
+    >>> pos[:, :, 0]
+    array([[ 1.,  2.],
+           [ 3., nan]])
+    """
+    if not isinstance(markers, pd.DataFrame):
+        raise ValueError("markers must be a pandas DataFrame in the long marker layout")
+    cols = [frame, marker, *xyz]
+    absent = [c for c in cols if c not in markers.columns]
+    if absent:
+        raise ValueError(
+            f"the marker table has no column {absent}; expected {cols} "
+            "(the long layout returned by read_c3d)"
+        )
+    labels = markers[marker]
+    if names is None:
+        if isinstance(labels.dtype, pd.CategoricalDtype):
+            names = list(labels.cat.categories)
+        else:
+            names = list(pd.unique(labels))
+    names = [str(n) for n in names]
+    lab = labels.astype(str).to_numpy()
+    code = pd.Index(names).get_indexer(lab)
+    known = set(lab)
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise ValueError(f"the marker table has no marker {unknown}")
+    keep = code >= 0
+    fr = markers[frame].to_numpy()[keep]
+    frames, row = np.unique(fr, return_inverse=True)
+    code = code[keep]
+    flat = row * len(names) + code
+    if len(np.unique(flat)) != len(flat):
+        dup = np.flatnonzero(np.bincount(flat) > 1)[0]
+        raise ValueError(
+            f"marker {names[dup % len(names)]!r} appears twice in frame {frames[dup // len(names)]}"
+        )
+    out = np.full((len(frames), len(names), 3), np.nan)
+    out[row, code] = markers[list(xyz)].to_numpy(dtype=float)[keep]
+    return out, frames
+
+
+def find_gaps(missing):
+    """Runs of consecutive missing frames, per column.
+
+    Parameters
+    ----------
+    missing : array_like of bool, shape (n_frames,) or (n_frames, n_columns)
+        True where a value is missing.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per gap, ordered by column then start: ``column`` (index
+        into the columns; 0 for 1-d input), ``start`` and ``stop`` (first and
+        last missing frame, inclusive, as positions along axis 0),
+        ``length`` (frames), ``interior`` (False when the gap touches the
+        first or last frame).
+
+    Examples
+    --------
+    >>> find_gaps([False, True, True, False, False, True])
+       column  start  stop  length  interior
+    0       0      1     2       2      True
+    1       0      5     5       1     False
+    """
+    m = np.asarray(missing, dtype=bool)
+    if m.ndim == 1:
+        m = m[:, None]
+    if m.ndim != 2:
+        raise ValueError(f"missing must be 1-d or 2-d; got shape {m.shape}")
+    n = m.shape[0]
+    pad = np.zeros((1, m.shape[1]), dtype=np.int8)
+    d = np.diff(np.concatenate([pad, m.astype(np.int8), pad]), axis=0)
+    # transpose so that nonzero orders by column, then frame
+    cs, start = np.nonzero(d.T == 1)
+    _, stop = np.nonzero(d.T == -1)
+    stop = stop - 1
+    return pd.DataFrame(
+        {
+            "column": cs.astype(np.intp),
+            "start": start.astype(np.intp),
+            "stop": stop.astype(np.intp),
+            "length": (stop - start + 1).astype(np.intp),
+            "interior": (start > 0) & (stop < n - 1),
+        }
+    )
+
+
+def fill_gaps(values, max_gap=5, method="linear", time=None):
+    """Fill short gaps by interpolation between the frames that bracket them.
+
+    Parameters
+    ----------
+    values : array_like, shape (n_frames, ..., k)
+        Frames along axis 0; a frame of a column (an index into the middle
+        axes) is missing when any of its ``k`` components is NaN or infinite.
+        For ``method="slerp"``, ``k`` must be 4 (quaternions, scalar last).
+    max_gap : int, default 5
+        Longest gap, in frames, that is filled.  ``0`` fills nothing.
+    method : {"linear", "slerp"}
+        ``"linear"`` for positions; ``"slerp"`` for orientations, along the
+        geodesic between the orientations at the gap's ends
+        (:func:`orientreg.quaternion.slerp`, shortest path).
+    time : array_like, shape (n_frames,), optional
+        Increasing frame times; interpolation weights are
+        ``(t - t_before) / (t_after - t_before)``.  Default: equally spaced.
+
+    Returns
+    -------
+    filled : ndarray
+        A new array: the input with every filled gap replaced.  Gaps longer
+        than ``max_gap``, and gaps touching the first or last frame, stay
+        NaN.
+    gaps : pandas.DataFrame
+        :func:`find_gaps` of the input (columns flattened over the middle
+        axes, C order) plus a ``filled`` column.
+
+    Examples
+    --------
+    >>> x = np.array([[0.0], [np.nan], [np.nan], [3.0], [np.nan]])
+    >>> filled, gaps = fill_gaps(x, max_gap=2)
+    >>> filled.ravel()
+    array([ 0.,  1.,  2.,  3., nan])
+    >>> gaps[["start", "stop", "filled"]]
+       start  stop  filled
+    0      1     2    True
+    1      4     4   False
+
+    Orientations are filled on the sphere:
+
+    >>> q = np.array([oq.expmap([0, 0, 0.0]), [np.nan] * 4, oq.expmap([0, 0, 1.0])])
+    >>> bool(np.allclose(fill_gaps(q, method="slerp")[0][1], oq.expmap([0, 0, 0.5])))
+    True
+    """
+    if method not in ("linear", "slerp"):
+        raise ValueError(f'method must be "linear" or "slerp"; got {method!r}')
+    max_gap = int(max_gap)
+    if max_gap < 0:
+        raise ValueError(f"max_gap must be >= 0 frames; got {max_gap}")
+    x = np.array(values, dtype=float)
+    if x.ndim < 2:
+        raise ValueError(f"values must have shape (n_frames, ..., k); got {x.shape}")
+    n, k = x.shape[0], x.shape[-1]
+    if method == "slerp" and k != 4:
+        raise ValueError(f'method="slerp" needs quaternions (..., 4); got last axis {k}')
+    shape = x.shape
+    x = x.reshape(n, -1, k)
+    if time is None:
+        t = np.arange(n, dtype=float)
+    else:
+        t = np.asarray(time, dtype=float)
+        if t.shape != (n,):
+            raise ValueError(f"time must have shape ({n},); got {t.shape}")
+        if not (np.all(np.isfinite(t)) and np.all(np.diff(t) > 0)):
+            raise ValueError("time must be finite and strictly increasing")
+    missing = ~np.isfinite(x).all(axis=-1)  # (n, c)
+    gaps = find_gaps(missing)
+    gaps["filled"] = gaps["interior"] & (gaps["length"] <= max_gap)
+    if gaps["filled"].any():
+        g = gaps[gaps["filled"]]
+        col = np.repeat(g["column"].to_numpy(), g["length"].to_numpy())
+        within = np.arange(len(col)) - np.repeat(
+            np.cumsum(g["length"].to_numpy()) - g["length"].to_numpy(), g["length"].to_numpy()
+        )
+        row = np.repeat(g["start"].to_numpy(), g["length"].to_numpy()) + within
+        before = np.repeat(g["start"].to_numpy() - 1, g["length"].to_numpy())
+        after = np.repeat(g["stop"].to_numpy() + 1, g["length"].to_numpy())
+        w = (t[row] - t[before]) / (t[after] - t[before])
+        a = x[before, col]
+        b = x[after, col]
+        if method == "linear":
+            x[row, col] = a + w[:, None] * (b - a)
+        else:
+            x[row, col] = oq.slerp(oq.normalize(a), oq.normalize(b), w)
+    return x.reshape(shape), gaps
