@@ -341,8 +341,8 @@ def fill_gaps(values, max_gap=5, method="linear", time=None):
     -------
     filled : ndarray
         A new array: the input with every filled gap replaced.  Gaps longer
-        than ``max_gap``, and gaps touching the first or last frame, stay
-        NaN.
+        than ``max_gap``, and gaps touching the first or last frame, are NaN
+        in all ``k`` components.
     gaps : pandas.DataFrame
         :func:`find_gaps` of the input (columns flattened over the middle
         axes, C order) plus a ``filled`` column.
@@ -388,6 +388,7 @@ def fill_gaps(values, max_gap=5, method="linear", time=None):
     missing = ~np.isfinite(x).all(axis=-1)  # (n, c)
     gaps = find_gaps(missing)
     gaps["filled"] = gaps["interior"] & (gaps["length"] <= max_gap)
+    x[missing] = np.nan  # a missing frame is missing in all k components
     if gaps["filled"].any():
         g = gaps[gaps["filled"]]
         col = np.repeat(g["column"].to_numpy(), g["length"].to_numpy())

@@ -1,0 +1,240 @@
+"""Tests of orientreg.io: C3D reading, the long marker layout and the gap policy.
+
+Oracles from outside the module: the C3D header parsed here with ``struct``,
+files written by ezc3d with known contents, ``pandas.pivot_table``,
+``numpy.interp``, ``scipy.spatial.transform.Slerp`` and plain loops.
+"""
+
+import os
+import struct
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy.spatial.transform import Rotation, Slerp
+
+from orientreg import io
+
+RECORDING = "wheelchair_propulsion/kinematics_racing_propulsion.c3d"
+
+
+def realdata_file(name=RECORDING):
+    """The shared recording: $ORIENTREG_REALDATA, else a sibling ``shared/realdata``
+    of this checkout or of any directory above it."""
+    env = os.environ.get("ORIENTREG_REALDATA")
+    roots = [Path(env)] if env else []
+    roots += [p / "shared" / "realdata" for p in Path(__file__).resolve().parents]
+    for root in roots:
+        if (root / name).is_file():
+            return root / name
+    pytest.skip(
+        f"shared recording {name} not found (set ORIENTREG_REALDATA to the realdata "
+        "directory, or place it at ../shared/realdata beside the checkout)"
+    )
+
+
+def need_ezc3d():
+    return pytest.importorskip(
+        "ezc3d", reason='the C3D extra is not installed (pip install "orientreg[c3d]")'
+    )
+
+
+def c3d_header(path):
+    """Point count, first/last frame and rate from the 512-byte C3D header (Intel order)."""
+    head = Path(path).read_bytes()[:512]
+    n_points, _analog, first, last = struct.unpack("<hhhh", head[2:10])
+    (rate,) = struct.unpack("<f", head[20:24])
+    return n_points, first, last, rate
+
+
+def write_c3d(path, xyz, labels, rate):
+    """A C3D file with ezc3d: xyz (n_frames, n_markers, 3), NaN = not seen."""
+    ezc3d = need_ezc3d()
+    c = ezc3d.c3d()
+    c["parameters"]["POINT"]["RATE"]["value"] = [float(rate)]
+    c["parameters"]["POINT"]["LABELS"]["value"] = tuple(labels)
+    pts = np.ones((4,) + xyz.shape[1::-1])
+    pts[:3] = xyz.transpose(2, 1, 0)
+    c["data"]["points"] = pts
+    c.write(str(path))
+    return path
+
+
+# ---------------------------------------------------------------- the recording
+class TestRealRecording:
+    def test_counts_and_rate_as_the_file_states(self):
+        need_ezc3d()
+        path = realdata_file()
+        mk = io.read_c3d(path)
+        n_points, first, last, rate = c3d_header(path)
+        assert (n_points, last - first + 1) == (41, 700)
+        assert mk["marker"].nunique() == n_points == len(mk.attrs["labels"])
+        assert mk.attrs["n_frames"] == 700 and mk["frame"].nunique() == 700
+        assert len(mk) == 41 * 700
+        assert mk.attrs["rate"] == pytest.approx(rate, abs=1e-4)
+        assert abs(mk.attrs["rate"] - 70.0) < 0.01
+        assert mk.attrs["units"] == "m"
+        assert list(mk.columns) == ["frame", "time", "marker", "x", "y", "z"]
+        np.testing.assert_allclose(mk["time"], mk["frame"] / mk.attrs["rate"], rtol=0, atol=0)
+
+    def test_marker_selection_and_gaps(self):
+        need_ezc3d()
+        names = ["GloveR1", "ForearmL1", "Head1"]
+        mk = io.read_c3d(realdata_file(), markers=names)
+        assert list(mk["marker"].cat.categories) == names
+        assert mk["marker"].iloc[:3].tolist() == names  # frame-major rows
+        pos, frames = io.marker_array(mk)
+        assert pos.shape == (700, 3, 3)
+        missing = np.isnan(pos).any(axis=2).sum(axis=0)
+        # README: a few frames with gaps on each side; the head cluster is complete
+        assert missing[2] == 0 and 0 < missing[0] < 30 and 0 < missing[1] < 30
+        # NaN is all-or-nothing per marker and frame
+        assert np.array_equal(np.isnan(pos).any(axis=2), np.isnan(pos).all(axis=2))
+
+    def test_unknown_marker_lists_labels(self):
+        need_ezc3d()
+        with pytest.raises(ValueError, match="no marker \\['Nose'\\].*GloveR1"):
+            io.read_c3d(realdata_file(), markers=["GloveR1", "Nose"])
+
+
+# ---------------------------------------------------------------- small files
+class TestReadC3D:
+    def test_round_trip_known_values(self, tmp_path):
+        rng = np.random.default_rng(1)
+        xyz = rng.normal(size=(6, 3, 3))
+        xyz[2, 1] = np.nan
+        xyz[4:, 0] = np.nan
+        path = write_c3d(tmp_path / "small.c3d", xyz, ["a", "b", "c"], rate=50.0)
+        mk = io.read_c3d(path)
+        assert mk.attrs["rate"] == 50.0 and mk.attrs["n_frames"] == 6
+        oracle = mk.pivot_table(index="frame", columns="marker", values=["x", "y", "z"],
+                                dropna=False, observed=False)
+        for k, c in enumerate("xyz"):
+            np.testing.assert_allclose(oracle[c][["a", "b", "c"]].to_numpy(), xyz[..., k],
+                                       rtol=1e-6, atol=1e-6)  # C3D stores float32
+        np.testing.assert_array_equal(mk["time"].to_numpy()[::3], np.arange(6) / 50.0)
+        sub = io.read_c3d(path, markers=["c", "a"])
+        assert sub["marker"].tolist()[:2] == ["c", "a"] and len(sub) == 12
+
+    def test_not_a_c3d_file(self, tmp_path):
+        need_ezc3d()
+        bad = tmp_path / "notes.c3d"
+        bad.write_text("frame,x,y,z\n0,1,2,3\n")
+        with pytest.raises(ValueError, match="is not a C3D file"):
+            io.read_c3d(bad)
+        with pytest.raises(FileNotFoundError, match="no such C3D file"):
+            io.read_c3d(tmp_path / "absent.c3d")
+
+    def test_missing_extra(self, monkeypatch, tmp_path):
+        monkeypatch.setitem(sys.modules, "ezc3d", None)  # import ezc3d -> ImportError
+        with pytest.raises(ImportError, match=r'pip install "orientreg\[c3d\]"'):
+            io.read_c3d(tmp_path / "any.c3d")
+
+    def test_duplicate_request(self, tmp_path):
+        path = write_c3d(tmp_path / "s.c3d", np.zeros((3, 2, 3)), ["a", "b"], 10)
+        with pytest.raises(ValueError, match="twice"):
+            io.read_c3d(path, markers=["a", "a"])
+
+
+# ---------------------------------------------------------------- marker_array
+def test_marker_array_against_pivot():
+    rng = np.random.default_rng(2)
+    rows = [(f, m, *rng.normal(size=3)) for f in range(5) for m in "pqr" if (f, m) != (3, "q")]
+    mk = pd.DataFrame(rows, columns=["frame", "marker", "x", "y", "z"]).sample(frac=1, random_state=0)
+    before = mk.copy()
+    pos, frames = io.marker_array(mk, ["r", "p", "q"])
+    piv = mk.pivot(index="frame", columns="marker", values=["x", "y", "z"])
+    for k, c in enumerate("xyz"):
+        np.testing.assert_array_equal(pos[..., k], piv[c][["r", "p", "q"]].to_numpy())
+    np.testing.assert_array_equal(frames, np.arange(5))
+    assert np.isnan(pos[3, 2]).all()
+    pd.testing.assert_frame_equal(mk, before)
+    with pytest.raises(ValueError, match="appears twice in frame 0"):
+        io.marker_array(pd.concat([mk, mk[(mk.frame == 0) & (mk.marker == "p")]]))
+    with pytest.raises(ValueError, match="no marker \\['s'\\]"):
+        io.marker_array(mk, ["s"])
+    with pytest.raises(ValueError, match="no column \\['z'\\]"):
+        io.marker_array(mk.drop(columns="z"))
+
+
+# ---------------------------------------------------------------- gaps
+def loop_gaps(col):
+    """Plain loop: (start, stop) of runs of True."""
+    out, start = [], None
+    for i, v in enumerate(col):
+        if v and start is None:
+            start = i
+        if not v and start is not None:
+            out.append((start, i - 1))
+            start = None
+    if start is not None:
+        out.append((start, len(col) - 1))
+    return out
+
+
+def test_find_gaps_against_loop():
+    rng = np.random.default_rng(3)
+    m = rng.random((200, 4)) < 0.3
+    gaps = io.find_gaps(m)
+    expect = [(c, a, b) for c in range(4) for a, b in loop_gaps(m[:, c])]
+    got = list(zip(gaps["column"], gaps["start"], gaps["stop"]))
+    assert got == expect
+    assert (gaps["length"] == gaps["stop"] - gaps["start"] + 1).all()
+    assert (gaps["interior"] == (gaps["start"] > 0) & (gaps["stop"] < 199)).all()
+    assert len(io.find_gaps(np.zeros(5, bool))) == 0
+
+
+def test_fill_gaps_linear_against_interp():
+    rng = np.random.default_rng(4)
+    t = np.cumsum(rng.uniform(0.5, 1.5, 40))
+    x = rng.normal(size=(40, 2, 3))
+    holes = {0: [5, 6, 7], 1: [20, 30, 31]}  # column -> missing frames
+    xin = x.copy()
+    for c, fr in holes.items():
+        xin[fr, c] = np.nan
+    xin[38:, 1, 0] = np.nan  # touches the end: never filled
+    keep = xin.copy()
+    filled, gaps = io.fill_gaps(xin, max_gap=3, method="linear", time=t)
+    np.testing.assert_array_equal(xin, keep)  # input untouched
+    for c, fr in holes.items():
+        ok = np.isfinite(xin[:, c]).all(axis=1)
+        for k in range(3):
+            np.testing.assert_allclose(filled[fr, c, k], np.interp(t[fr], t[ok], x[ok, c, k]),
+                                       rtol=0, atol=1e-13)
+    assert np.isnan(filled[38:, 1]).all()
+    assert gaps["filled"].tolist() == [True, True, True, False]
+    assert gaps["column"].tolist() == [0, 1, 1, 1]
+
+
+def test_fill_gaps_slerp_against_scipy():
+    rng = np.random.default_rng(5)
+    n = 30
+    t = np.cumsum(rng.uniform(0.5, 1.5, n))
+    rot = Rotation.from_rotvec(np.cumsum(rng.normal(scale=0.2, size=(n, 3)), axis=0))
+    q = rot.as_quat()
+    q[12] *= -1  # a sign flip at a bracket must not send the slerp the long way
+    qin = q.copy()
+    short, long_ = [9, 10, 11], list(range(15, 25))
+    qin[short] = np.nan
+    qin[long_] = np.nan
+    filled, gaps = io.fill_gaps(qin, max_gap=4, method="slerp", time=t)
+    ok = np.isfinite(qin).all(axis=1)
+    oracle = Slerp(t[ok], Rotation.from_quat(q[ok]))(t[short]).as_quat()
+    d = np.abs(np.sum(filled[short] * oracle, axis=1))
+    np.testing.assert_allclose(d, 1.0, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(filled[short], axis=1), 1.0, atol=1e-14)
+    assert np.isnan(filled[long_]).all()
+    assert gaps[["start", "stop", "filled"]].values.tolist() == [[9, 11, True], [15, 24, False]]
+
+
+def test_fill_gaps_bad_input():
+    with pytest.raises(ValueError, match="slerp.*needs quaternions"):
+        io.fill_gaps(np.zeros((4, 3)), method="slerp")
+    with pytest.raises(ValueError, match="method must be"):
+        io.fill_gaps(np.zeros((4, 3)), method="cubic")
+    with pytest.raises(ValueError, match="strictly increasing"):
+        io.fill_gaps(np.zeros((3, 3)), time=[0, 1, 1])
+    x = np.array([[0.0], [np.nan], [2.0]])
+    assert np.isnan(io.fill_gaps(x, max_gap=0)[0][1, 0])
