@@ -145,8 +145,11 @@ def find_cuts(signal, cut="minima", prominence=None, min_distance=2):
     ----------
     signal : array_like, shape (n_frames,)
         A finite signal with one marked extreme per cycle.
-    cut : {"minima", "maxima"}
-        Which extremes mark the cycle boundaries.
+    cut : {"minima", "maxima", "both"}
+        Which extremes mark the cycle boundaries.  ``"both"`` cuts at minima
+        and maxima, so each piece is a half cycle from one extreme to the
+        other; where two cuts of one kind follow each other, the more extreme
+        is kept, so that minima and maxima alternate.
     prominence : float, optional
         Minimum prominence (:func:`scipy.signal.find_peaks`) of a cut, in the
         signal's units.  Default: half the signal's 5-95 % range, which keeps
@@ -166,9 +169,11 @@ def find_cuts(signal, cut="minima", prominence=None, min_distance=2):
     >>> t = np.arange(0, 3, 0.01)
     >>> find_cuts(np.cos(2 * np.pi * t))  # minima at t = 0.5, 1.5, 2.5
     array([ 50, 150, 250])
+    >>> find_cuts(np.cos(2 * np.pi * t), cut="both")  # half cycles
+    array([ 50, 100, 150, 200, 250])
     """
-    if cut not in ("minima", "maxima"):
-        raise ValueError(f'cut must be "minima" or "maxima"; got {cut!r}')
+    if cut not in ("minima", "maxima", "both"):
+        raise ValueError(f'cut must be "minima", "maxima" or "both"; got {cut!r}')
     x = np.asarray(signal, dtype=float)
     if x.ndim != 1:
         raise ValueError(f"signal must be 1-d; got shape {x.shape}")
@@ -182,9 +187,22 @@ def find_cuts(signal, cut="minima", prominence=None, min_distance=2):
         prominence = 0.5 * (hi - lo)
         if prominence <= 0:
             return np.zeros(0, dtype=np.intp)
-    y = -x if cut == "minima" else x
-    peaks, _ = find_peaks(y, prominence=prominence, distance=max(int(min_distance), 1))
-    return peaks.astype(np.intp)
+    dist = max(int(min_distance), 1)
+    if cut != "both":
+        y = -x if cut == "minima" else x
+        peaks, _ = find_peaks(y, prominence=prominence, distance=dist)
+        return peaks.astype(np.intp)
+    lows, _ = find_peaks(-x, prominence=prominence, distance=dist)
+    highs, _ = find_peaks(x, prominence=prominence, distance=dist)
+    at = np.concatenate([lows, highs])
+    is_high = np.concatenate([np.zeros(len(lows), bool), np.ones(len(highs), bool)])
+    order = np.argsort(at, kind="stable")
+    at, is_high = at[order], is_high[order]
+    # runs of one kind -> keep the most extreme member of each run
+    run = np.cumsum(np.concatenate([[True], is_high[1:] != is_high[:-1]])) - 1
+    score = np.where(is_high, x[at], -x[at])
+    best = pd.Series(score).groupby(run).idxmax().to_numpy()
+    return at[best].astype(np.intp)
 
 
 def _chordal_mean(q):
@@ -271,8 +289,10 @@ def segment_cycles(
     reference : "extreme", "first" or array_like (4,)
         Reference orientation of the default cut signal, per group
         (:func:`cut_signal`).
-    cut : {"minima", "maxima"}
-        Cycle boundaries at the signal's prominent minima (default) or maxima.
+    cut : {"minima", "maxima", "both"}
+        Cycle boundaries at the signal's prominent minima (default) or
+        maxima; ``"both"`` makes each trial a half cycle, from one extreme to
+        the other (:func:`find_cuts`), and adds a ``phase`` column.
     prominence : float, optional
         Minimum prominence of a cut, in signal units (radians for the
         default signal); default half the signal's 5-95 % range.
@@ -294,7 +314,10 @@ def segment_cycles(
         number without ``by``) has columns ``by`` (when given), ``cycle``
         (1, 2, ... within the group, counting complete cycles in time order),
         ``start``, ``end`` (times of the two cuts, s), ``start_frame``,
-        ``end_frame`` and ``n_filled`` (frames filled by interpolation).
+        ``end_frame`` and ``n_filled`` (frames filled by interpolation); with
+        ``cut="both"`` also ``phase``: ``"rise"`` where the signal rises over
+        the half cycle (for the default signal: moving away from the
+        reference orientation), ``"fall"`` where it falls.
 
     Notes
     -----
@@ -409,6 +432,8 @@ def segment_cycles(
             },
             index=pd.Index(ids, name="trial"),
         )
+        if cut == "both":
+            tab["phase"] = np.where(sig_v[se[:, 1]] > sig_v[se[:, 0]], "rise", "fall")
         if by is not None:
             tab.insert(0, by, key)
         rows.append(tab)

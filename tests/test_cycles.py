@@ -83,6 +83,25 @@ class TestFindCuts:
         oracle, _ = find_peaks(-sig, prominence=0.01, distance=5)
         np.testing.assert_array_equal(cycles.find_cuts(sig, prominence=0.01, min_distance=5), oracle)
 
+    def test_both_alternates_against_loop(self):
+        rng = np.random.default_rng(7)
+        x = np.cumsum(rng.normal(size=400))
+        lows, _ = find_peaks(-x, prominence=3.0)
+        highs, _ = find_peaks(x, prominence=3.0)
+        merged = sorted([(i, "low") for i in lows] + [(i, "high") for i in highs])
+        oracle = []  # plain loop: of consecutive cuts of one kind keep the most extreme
+        for i, kind in merged:
+            if oracle and oracle[-1][1] == kind:
+                j = oracle[-1][0]
+                if (kind == "low" and x[i] < x[j]) or (kind == "high" and x[i] > x[j]):
+                    oracle[-1] = (i, kind)
+            else:
+                oracle.append((i, kind))
+        got = cycles.find_cuts(x, cut="both", prominence=3.0)
+        np.testing.assert_array_equal(got, [i for i, _ in oracle])
+        kinds = np.sign(np.diff(x[got]))
+        assert (kinds[1:] == -kinds[:-1]).all()
+
     def test_bad_signal(self):
         with pytest.raises(ValueError, match="not finite at frames \\[2\\]"):
             cycles.find_cuts([1.0, 0.0, np.nan, 1.0])
@@ -109,6 +128,13 @@ class TestSegmentCycles:
         rows = np.concatenate([np.arange(a, b + 1) for a, b in zip(cuts[:-1], cuts[1:])])
         np.testing.assert_allclose(np.abs(np.sum(ts.quat * q[rows], axis=1)), 1.0, atol=1e-12)
         np.testing.assert_allclose(ts.time, rows / RATE, rtol=0, atol=1e-12)
+
+    def test_half_cycles(self):
+        rec = periodic_recording()
+        ts = cycles.segment_cycles(rec, cut="both")
+        tab = ts.trials
+        np.testing.assert_array_equal(tab["start_frame"], np.arange(25, 475, 25))
+        assert tab["phase"].tolist() == ["rise", "fall"] * 9
 
     def test_sides_as_groups(self):
         left = periodic_recording(seed=1).assign(side="L")
