@@ -372,7 +372,7 @@ def segment_cycles(
         if gap_text:
             msg = (
                 f"unfilled gaps{where} at frames {', '.join(gap_text)}: the recording is split "
-                "there and any cycle spanning a gap is dropped"
+                "there, so no cycle spans a gap (the cycle around each gap is dropped)"
             )
             if on_gap == "raise":
                 raise ValueError(msg)

@@ -104,7 +104,8 @@ def read_c3d(path, markers=None):
         frame has NaN coordinates (see the module's gap policy).
         ``attrs`` holds ``rate`` (Hz, as the file states it), ``units`` (of
         the coordinates, e.g. ``"m"`` or ``"mm"``), ``n_frames``,
-        ``first_frame`` (the file header's first frame number), ``labels``
+        ``first_frame`` (the header's first frame, 0-based as ezc3d reports
+        it), ``labels``
         (every marker label in the file) and ``path``.
 
     Raises
@@ -204,8 +205,9 @@ def marker_array(markers, names=None, frame="frame", marker="marker", xyz=("x", 
     markers : pandas.DataFrame
         Long marker table (see the module docstring).
     names : sequence of str, optional
-        Markers to extract, in this order; default every marker, in the
-        order of the ``marker`` column's categories (or of first appearance).
+        Markers to extract, in this order; default every marker that has
+        rows, in the order of the ``marker`` column's categories (or of
+        first appearance).
     frame, marker : str
         Column names of the frame number and the marker label.
     xyz : sequence of 3 str
@@ -244,11 +246,12 @@ def marker_array(markers, names=None, frame="frame", marker="marker", xyz=("x", 
             "(the long layout returned by read_c3d)"
         )
     labels = markers[marker]
-    if names is None:
+    if names is None:  # categories in their order, those with rows only
+        present = pd.unique(labels.astype(str))
         if isinstance(labels.dtype, pd.CategoricalDtype):
-            names = list(labels.cat.categories)
+            names = [c for c in labels.cat.categories if str(c) in set(present)]
         else:
-            names = list(pd.unique(labels))
+            names = list(present)
     names = [str(n) for n in names]
     lab = labels.astype(str).to_numpy()
     code = pd.Index(names).get_indexer(lab)

@@ -13,9 +13,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation, Slerp
 
 from orientreg import io
+from orientreg import quaternion as oq
 
 RECORDING = "wheelchair_propulsion/kinematics_racing_propulsion.c3d"
 
@@ -238,3 +241,20 @@ def test_fill_gaps_bad_input():
         io.fill_gaps(np.zeros((3, 3)), time=[0, 1, 1])
     x = np.array([[0.0], [np.nan], [2.0]])
     assert np.isnan(io.fill_gaps(x, max_gap=0)[0][1, 0])
+
+
+@settings(max_examples=50, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), length=st.integers(1, 6), angle=st.floats(0.0, 3.0))
+def test_filled_orientations_lie_on_the_geodesic(seed, length, angle):
+    """Every filled frame is on the short arc between the gap's ends, in time order."""
+    rng = np.random.default_rng(seed)
+    axis = rng.normal(size=3)
+    a = Rotation.random(random_state=seed)
+    b = a * Rotation.from_rotvec(angle * axis / np.linalg.norm(axis))
+    q = np.full((length + 2, 4), np.nan)
+    q[0], q[-1] = a.as_quat(), b.as_quat() * rng.choice([-1.0, 1.0])
+    f, _ = io.fill_gaps(q, max_gap=length, method="slerp")
+    total = oq.angle(q[0], q[-1])
+    d0, d1 = oq.angle(q[0], f), oq.angle(f, q[-1])
+    np.testing.assert_allclose(d0 + d1, total, atol=1e-9)
+    np.testing.assert_allclose(d0, total * np.arange(length + 2) / (length + 1), atol=1e-9)
