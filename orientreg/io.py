@@ -62,11 +62,21 @@ def _import_ezc3d():
 
 
 def _check_c3d_header(path):
-    """Raise FileNotFoundError / ValueError unless ``path`` looks like a C3D file."""
+    """Raise FileNotFoundError / ValueError unless ``path`` looks like a C3D file.
+
+    Returns the frame count stated by the header (``last - first + 1``), or
+    None where the header cannot state it (big-endian files, or more than
+    65535 frames, which C3D keeps in the parameters instead).
+    """
     if not os.path.isfile(path):
         raise FileNotFoundError(f"no such C3D file: {path!r}")
     with open(path, "rb") as fh:
         head = fh.read(512)
+        if len(head) == 512 and head[0] >= 2:
+            fh.seek((head[0] - 1) * 512)
+            param = fh.read(4)
+        else:
+            param = b""
     if len(head) < 512 or head[1] != _C3D_SIGNATURE or head[0] < 2:
         got = head[1] if len(head) > 1 else None
         raise ValueError(
@@ -75,6 +85,12 @@ def _check_c3d_header(path):
             + ("" if got is None else f", second byte 0x{got:02x}")
             + ")"
         )
+    if len(param) == 4 and param[3] in (84, 85):  # Intel or DEC: little-endian words
+        first = int.from_bytes(head[6:8], "little")
+        last = int.from_bytes(head[8:10], "little")
+        if 0 < first <= last < 65535:
+            return last - first + 1
+    return None
 
 
 def _param(group, name, default=None):
@@ -116,8 +132,9 @@ def read_c3d(path, markers=None):
     FileNotFoundError
         If ``path`` does not exist.
     ValueError
-        If the file is not C3D, or ``markers`` names a label the file does
-        not have (or has twice).
+        If the file is not C3D, is truncated (fewer frames than its header
+        states), or ``markers`` names a label the file does not have (or has
+        twice).
 
     Notes
     -----
@@ -128,6 +145,18 @@ def read_c3d(path, markers=None):
 
     Examples
     --------
+    A file that is not C3D is refused before any reading:
+
+    >>> import pathlib, tempfile
+    >>> notes = pathlib.Path(tempfile.mkdtemp()) / "notes.c3d"
+    >>> _ = notes.write_text("frame,x,y,z")
+    >>> read_c3d(notes)
+    Traceback (most recent call last):
+    ...
+    ValueError: '...notes.c3d' is not a C3D file: a C3D header is a 512-byte block ...
+
+    The shared wheelchair recording (``docs/examples/wheelchair.py``):
+
     >>> mk = read_c3d("kinematics_racing_propulsion.c3d",
     ...               markers=["GloveR1", "GloveR2"])  # doctest: +SKIP
     >>> mk.attrs["rate"], mk.attrs["n_frames"]  # doctest: +SKIP
@@ -136,8 +165,8 @@ def read_c3d(path, markers=None):
     ['frame', 'time', 'marker', 'x', 'y', 'z']
     """
     path = os.fspath(path)
+    stated = _check_c3d_header(path)
     ezc3d = _import_ezc3d()
-    _check_c3d_header(path)
     try:
         c3d = ezc3d.c3d(path, extract_forceplat_data=False)
     except (OSError, RuntimeError) as exc:
@@ -149,6 +178,11 @@ def read_c3d(path, markers=None):
     units = str(units[0]).strip() if len(units) else ""
     points = np.asarray(c3d["data"]["points"], dtype=float)  # (4, n_markers, n_frames)
     n_frames = points.shape[2] if points.ndim == 3 else 0
+    if stated is not None and n_frames != stated:
+        raise ValueError(
+            f"{path!r} is truncated or corrupt: its header states {stated} frames, "
+            f"but {n_frames} could be read"
+        )
     if not (np.isfinite(rate) and rate > 0):
         raise ValueError(f"{path!r}: the C3D POINT:RATE parameter is {rate}, not a positive rate")
     if markers is None:

@@ -130,7 +130,20 @@ class TestReadC3D:
         with pytest.raises(FileNotFoundError, match="no such C3D file"):
             io.read_c3d(tmp_path / "absent.c3d")
 
+    def test_truncated_file(self, tmp_path):
+        need_ezc3d()
+        xyz = np.random.default_rng(6).normal(size=(40, 3, 3))
+        path = write_c3d(tmp_path / "full.c3d", xyz, ["a", "b", "c"], rate=50.0)
+        assert len(io.read_c3d(path)) == 120
+        cut = tmp_path / "cut.c3d"
+        cut.write_bytes(path.read_bytes()[:-400])
+        with pytest.raises(ValueError, match="truncated or corrupt: its header states 40 frames"):
+            io.read_c3d(cut)
+
     def test_missing_extra(self, monkeypatch, tmp_path):
+        header = bytearray(512)
+        header[0], header[1] = 2, 0x50  # what a C3D header starts with
+        (tmp_path / "any.c3d").write_bytes(bytes(header))
         monkeypatch.setitem(sys.modules, "ezc3d", None)  # import ezc3d -> ImportError
         with pytest.raises(ImportError, match=r'pip install "orientreg\[c3d\]"'):
             io.read_c3d(tmp_path / "any.c3d")
