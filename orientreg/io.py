@@ -40,7 +40,7 @@ import pandas as pd
 
 from orientreg import quaternion as oq
 
-__all__ = ["GapWarning", "read_c3d", "marker_array", "find_gaps", "fill_gaps"]
+__all__ = ["GapWarning", "read_c3d", "marker_array", "find_gaps", "fill_gaps", "fill_marker_gaps"]
 
 _C3D_SIGNATURE = 0x50  # byte 2 of every C3D header (parameter-section key)
 
@@ -231,6 +231,15 @@ def read_c3d(path, markers=None):
     return out
 
 
+def _marker_names(labels):
+    """Marker labels that have rows: categories in their order, else first appearance."""
+    present = [str(x) for x in pd.unique(labels.astype(str))]
+    if isinstance(labels.dtype, pd.CategoricalDtype):
+        have = set(present)
+        return [str(c) for c in labels.cat.categories if str(c) in have]
+    return present
+
+
 def marker_array(markers, names=None, frame="frame", marker="marker", xyz=("x", "y", "z")):
     """Positions from the long marker layout as an array ``(n_frames, n_names, 3)``.
 
@@ -280,13 +289,7 @@ def marker_array(markers, names=None, frame="frame", marker="marker", xyz=("x", 
             "(the long layout returned by read_c3d)"
         )
     labels = markers[marker]
-    if names is None:  # categories in their order, those with rows only
-        present = pd.unique(labels.astype(str))
-        if isinstance(labels.dtype, pd.CategoricalDtype):
-            names = [c for c in labels.cat.categories if str(c) in set(present)]
-        else:
-            names = list(present)
-    names = [str(n) for n in names]
+    names = _marker_names(labels) if names is None else [str(n) for n in names]
     lab = labels.astype(str).to_numpy()
     code = pd.Index(names).get_indexer(lab)
     known = set(lab)
@@ -443,3 +446,67 @@ def fill_gaps(values, max_gap=5, method="linear", time=None):
         else:
             x[row, col] = oq.slerp(oq.normalize(a), oq.normalize(b), w)
     return x.reshape(shape), gaps
+
+
+def fill_marker_gaps(markers, max_gap=5, frame="frame", time="time", marker="marker",
+                     xyz=("x", "y", "z")):
+    """Fill short marker gaps in the long layout by linear interpolation in time.
+
+    Parameters
+    ----------
+    markers : pandas.DataFrame
+        Long marker table (:func:`read_c3d`).
+    max_gap : int, default 5
+        Longest gap, in frames, that is filled (see :func:`fill_gaps`).
+    frame, time, marker : str
+        Column names; ``time`` is optional (default: frames equally spaced).
+    xyz : sequence of 3 str
+        Coordinate columns.
+
+    Returns
+    -------
+    pandas.DataFrame
+        A copy of ``markers``, rows in the same order, with short gaps filled
+        and a boolean column ``filled``.  Longer gaps, and gaps at either end
+        of the recording, stay NaN.  ``attrs["gaps"]`` lists every gap as a
+        dict with ``marker``, ``start``, ``stop`` (frame numbers, inclusive),
+        ``length``, ``interior`` and ``filled``.
+
+    Notes
+    -----
+    Positions only: for orientations interpolate on the sphere instead
+    (:func:`fill_gaps` with ``method="slerp"``, as
+    :func:`orientreg.cycles.cluster_orientation` does); rigid-cluster frames
+    built from linearly interpolated markers need not stay rigid.
+
+    Examples
+    --------
+    >>> mk = pd.DataFrame({"frame": [0, 1, 2, 0, 1, 2], "marker": list("aaabbb"),
+    ...                    "x": [0.0, np.nan, 2.0, 5.0, 5.0, np.nan], "y": 0.0, "z": 0.0})
+    >>> out = fill_marker_gaps(mk)
+    >>> out["x"].tolist(), out["filled"].tolist()
+    ([0.0, 1.0, 2.0, 5.0, 5.0, nan], [False, True, False, False, False, False])
+    """
+    pos, frames = marker_array(markers, frame=frame, marker=marker, xyz=xyz)
+    labels = markers[marker].astype(str).to_numpy()
+    names = _marker_names(markers[marker])
+    t = None
+    if time in markers.columns:
+        t = markers.groupby(frame, sort=True)[time].first().reindex(frames).to_numpy(float)
+    filled, gaps = fill_gaps(pos, max_gap=max_gap, method="linear", time=t)
+    row = np.searchsorted(frames, markers[frame].to_numpy())
+    col = pd.Index(names).get_indexer(labels)
+    out = markers.copy()
+    out[list(xyz)] = filled[row, col]
+    was = ~np.isfinite(markers[list(xyz)].to_numpy(dtype=float)).all(axis=1)
+    out["filled"] = was & np.isfinite(filled[row, col]).all(axis=1)
+    records = gaps.assign(
+        marker=np.asarray(names, dtype=object)[gaps["column"].to_numpy()],
+        start=frames[gaps["start"].to_numpy()],
+        stop=frames[gaps["stop"].to_numpy()],
+    ).drop(columns="column")
+    out.attrs = dict(markers.attrs)
+    out.attrs["gaps"] = records[["marker", "start", "stop", "length", "interior", "filled"]].to_dict(
+        "records"
+    )
+    return out

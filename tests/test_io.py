@@ -271,3 +271,34 @@ def test_filled_orientations_lie_on_the_geodesic(seed, length, angle):
     d0, d1 = oq.angle(q[0], f), oq.angle(f, q[-1])
     np.testing.assert_allclose(d0 + d1, total, atol=1e-9)
     np.testing.assert_allclose(d0, total * np.arange(length + 2) / (length + 1), atol=1e-9)
+
+
+def test_fill_marker_gaps_against_interp_loop():
+    rng = np.random.default_rng(8)
+    t = np.cumsum(rng.uniform(0.01, 0.02, 30))
+    rows = []
+    truth = {}
+    for m in ("s", "e", "w"):
+        xyz = rng.normal(size=(30, 3))
+        truth[m] = xyz
+        rows.append(pd.DataFrame({"frame": np.arange(30), "time": t, "marker": m,
+                                  "x": xyz[:, 0], "y": xyz[:, 1], "z": xyz[:, 2]}))
+    mk = pd.concat(rows, ignore_index=True).sample(frac=1, random_state=1)
+    holes = {"e": [4, 5], "w": list(range(10, 20)) + [29]}
+    for m, fr in holes.items():
+        mk.loc[(mk.marker == m) & mk.frame.isin(fr), ["x", "y", "z"]] = np.nan
+    before = mk.copy()
+    out = io.fill_marker_gaps(mk, max_gap=3)
+    pd.testing.assert_frame_equal(mk, before)
+    pd.testing.assert_index_equal(out.index, mk.index)
+    e = out[out.marker == "e"].sort_values("frame")
+    seen = ~np.isin(np.arange(30), holes["e"])
+    for k, c in enumerate("xyz"):
+        np.testing.assert_allclose(e[c].to_numpy()[holes["e"]],
+                                   np.interp(t[holes["e"]], t[seen], truth["e"][seen, k]),
+                                   rtol=0, atol=1e-13)
+    w = out[out.marker == "w"].sort_values("frame")
+    assert w[["x", "y", "z"]].iloc[10:20].isna().all().all() and w["x"].isna().iloc[29]
+    assert out["filled"].sum() == 2
+    assert [(g["marker"], g["start"], g["stop"], g["filled"]) for g in out.attrs["gaps"]] == [
+        ("e", 4, 5, True), ("w", 10, 19, False), ("w", 29, 29, False)]
