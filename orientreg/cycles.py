@@ -223,6 +223,8 @@ def cut_signal(quat, reference="extreme"):
         from the recording's mean orientation (the principal eigenvector of
         ``sum q q^T``), i.e. one end of the swing, so the angle has a single
         minimum per cycle; ``"first"``: the first frame; or a quaternion.
+        ``"extreme"`` is one frame: an outlying frame (a marker swap) would
+        become the reference, so pass one explicitly for noisy data.
 
     Returns
     -------
@@ -286,9 +288,9 @@ def segment_cycles(
     signal : str, optional
         Cut on this column (e.g. a marker coordinate merged in) instead of
         the angle from a reference orientation.
-    reference : "extreme", "first" or array_like (4,)
-        Reference orientation of the default cut signal, per group
-        (:func:`cut_signal`).
+    reference : "extreme", "first", array_like (4,) or dict
+        Reference orientation of the default cut signal, found per group
+        (:func:`cut_signal`); a dict gives one per group ``{level: reference}``.
     cut : {"minima", "maxima", "both"}
         Cycle boundaries at the signal's prominent minima (default) or
         maxima; ``"both"`` makes each trial a half cycle, from one extreme to
@@ -381,7 +383,12 @@ def segment_cycles(
             continue
         qv = oq.normalize(q[valid])
         if signal is None:
-            sig_v, _ = cut_signal(qv, reference)
+            ref = reference
+            if isinstance(reference, dict):
+                if key not in reference:
+                    raise ValueError(f"reference has no entry for {by} = {key!r}")
+                ref = reference[key]
+            sig_v, _ = cut_signal(qv, ref)
         else:
             sig_v = g[signal].to_numpy(dtype=float)[valid]
         # runs of consecutive valid frames: positions in the valid subset

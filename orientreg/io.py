@@ -24,8 +24,9 @@ Gap policy
 A *gap* is a run of consecutive frames in which a marker (or an orientation)
 is missing.  :func:`fill_gaps` fills an interior gap of at most ``max_gap``
 frames by interpolating between the two frames that bracket it, in time:
-linearly for positions, by :func:`orientreg.quaternion.slerp` for
-orientations (the geodesic between the orientations at the gap's ends).
+linearly for positions (:func:`fill_marker_gaps` on the long table), by
+:func:`orientreg.quaternion.slerp` for orientations (the geodesic between the
+orientations at the gap's ends).
 Longer gaps, and gaps touching the first or last frame (nothing to
 interpolate from), stay missing and are listed in the report;
 :func:`orientreg.cycles.segment_cycles` then splits the recording there and

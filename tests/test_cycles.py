@@ -182,6 +182,12 @@ class TestSegmentCycles:
         # reference at the other extreme (theta = 0): cuts move by half a period
         ts = cycles.segment_cycles(rec, reference=q[0])
         np.testing.assert_array_equal(ts.trials["start_frame"], np.arange(50, 500, 50)[:-1])
+        both = pd.concat([rec.assign(side="L"), rec.assign(side="R")], ignore_index=True)
+        ts = cycles.segment_cycles(both, by="side", reference={"L": q[0], "R": q[25]})
+        np.testing.assert_array_equal(ts.trials["start_frame"],
+                                      np.r_[np.arange(50, 450, 50), known_cuts(501)[:-1]])
+        with pytest.raises(ValueError, match="no entry for side = 'R'"):
+            cycles.segment_cycles(both, by="side", reference={"L": q[0]})
 
     def test_bad_input(self):
         rec = periodic_recording()
