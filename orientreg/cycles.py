@@ -25,6 +25,7 @@ from scipy.signal import find_peaks
 from orientreg import quaternion as oq
 from orientreg.frames import cluster_frame, relative_orientation
 from orientreg.io import GapWarning, fill_gaps, find_gaps, marker_array
+from orientreg.trajectory import TrajectorySet
 
 __all__ = ["cluster_orientation", "find_cuts", "cut_signal", "segment_cycles"]
 
@@ -340,8 +341,6 @@ def segment_cycles(
     trial
     1          1    0.5  1.5
     """
-    from orientreg.trajectory import TrajectorySet
-
     if on_gap not in ("drop", "raise"):
         raise ValueError(f'on_gap must be "drop" or "raise"; got {on_gap!r}')
     if not isinstance(orientations, pd.DataFrame):
