@@ -115,14 +115,22 @@ def cluster_orientation(markers, parent, child, max_gap=5, frame="frame", time="
     q = np.full((n, 4), np.nan)
     if ok.any():
         p = pos[ok]
-        try:
-            R_parent = cluster_frame(p[:, 0], p[:, 1], p[:, 2])
-            R_child = cluster_frame(p[:, 3], p[:, 4], p[:, 5])
-        except ValueError as exc:
-            raise ValueError(
-                f"degenerate marker cluster among parent {parent} / child {child} "
-                f"(observed frames {frames[ok][:3].tolist()}...): {exc}"
-            ) from exc
+        R = []
+        for what, names, cl in (("parent", parent, p[:, :3]), ("child", child, p[:, 3:])):
+            try:
+                R.append(cluster_frame(cl[:, 0], cl[:, 1], cl[:, 2]))
+            except ValueError as exc:
+                # name the recording's frames (cluster_frame counts observed frames only)
+                a, c = cl[:, 1] - cl[:, 0], cl[:, 2] - cl[:, 0]
+                size = np.maximum(np.linalg.norm(a, axis=1), np.linalg.norm(c, axis=1))
+                flat = np.linalg.norm(np.cross(a, c), axis=1) <= 1e-6 * size**2
+                bad = frames[ok][flat | (size == 0)]
+                raise ValueError(
+                    f"degenerate {what} cluster {names} (coincident or collinear markers)"
+                    + (f" at frames {bad[:10].tolist()}" if len(bad) else "")
+                    + f": {exc}"
+                ) from exc
+        R_parent, R_child = R
         q[ok] = oq.make_continuous(relative_orientation(R_parent, R_child))
     filled, gaps = fill_gaps(q, max_gap=max_gap, method="slerp", time=t)
     status = np.where(ok, "observed", np.where(np.isfinite(filled).all(axis=1), "filled", "missing"))

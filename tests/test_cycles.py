@@ -249,7 +249,7 @@ class TestClusterOrientation:
             cycles.cluster_orientation(mk, ["P1", "P2"], ["C1", "C2", "C3"])
         flat = mk.copy()
         flat.loc[flat.marker == "C3", ["x", "y", "z"]] = flat.loc[flat.marker == "C1", ["x", "y", "z"]].to_numpy()
-        with pytest.raises(ValueError, match="degenerate"):
+        with pytest.raises(ValueError, match=r"degenerate child cluster .* at frames \[0, 1, 2, 3, 4\]"):
             cycles.cluster_orientation(flat, ["P1", "P2", "P3"], ["C1", "C2", "C3"])
 
 
