@@ -27,7 +27,7 @@ import numpy as np
 import pandas as pd
 
 import orientreg.diagnostics as diag
-from orientreg import cycles, io
+from orientreg import bezier, cycles, io
 from orientreg import quaternion as oq
 
 RECORDING = "wheelchair_propulsion/kinematics_racing_propulsion.c3d"
@@ -130,6 +130,15 @@ def report(markers, rec, ts, half):
     print(cmp.frame.round(3).to_string())
     print("cross-validated:")
     print(cmp.cv_frame.round(3).to_string())
+
+    section("Approximation error of richer bases (cubic B-splines, interior knots)")
+    rows = []
+    for n_knots in (0, 2, 5, 10):
+        P = bezier.fit_curves(Z, 3, t=sr.t, basis="bspline", n_knots=n_knots)
+        fit = bezier.eval_curves(P, sr.t, degree=3, basis="bspline", n_knots=n_knots)
+        rows.append({"knots": n_knots, "control points": P.shape[1],
+                     "approximation": np.median(diag.curve_distance(Z, fit))})
+    print(pd.DataFrame(rows).set_index("knots").round(3).to_string())
 
     section("Tangent-space distortion at the observed residual sizes")
     print(diag.distortion_report(sr).round(3).to_string())
