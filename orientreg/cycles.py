@@ -321,8 +321,9 @@ def segment_cycles(
     TrajectorySet
         One trial per complete cycle, frames from one cut to the next (both
         inclusive: adjacent cycles share their cut frame), clock time kept.
-        ``trials`` (index ``trial``: ``"<group><cycle:02d>"``, or the cycle
-        number without ``by``) has columns ``by`` (when given), ``cycle``
+        ``trials`` (index ``trial``: ``"<group>-<cycle:02d>"`` such as
+        ``"L-01"``, or the cycle number without ``by``) has columns ``by``
+        (when given), ``cycle``
         (1, 2, ... within the group, counting complete cycles in time order),
         ``start``, ``end`` (times of the two cuts, s), ``start_frame``,
         ``end_frame`` and ``n_filled`` (frames filled by interpolation); with
@@ -423,7 +424,7 @@ def segment_cycles(
             np.arange(length.sum()) - np.repeat(np.cumsum(length) - length, length)
         )
         cyc = np.arange(1, len(se) + 1)
-        ids = [f"{key}{c:02d}" for c in cyc] if by is not None else list(cyc)
+        ids = [f"{key}-{c:02d}" for c in cyc] if by is not None else list(cyc)
         filled = (
             (g["status"].to_numpy() == "filled").astype(int) if has_status else np.zeros(len(g), int)
         )

@@ -141,7 +141,7 @@ class TestSegmentCycles:
         right = periodic_recording(phase=0.1, seed=2).assign(side="R")
         ts = cycles.segment_cycles(pd.concat([right, left], ignore_index=True), by="side")
         tab = ts.trials
-        assert tab.index[0] == "L01" and tab["side"].tolist().count("R") == tab["side"].tolist().count("L")
+        assert tab.index[0] == "L-01" and tab["side"].tolist().count("R") == tab["side"].tolist().count("L")
         r = tab[tab.side == "R"]
         np.testing.assert_array_equal(r["start_frame"], known_cuts(501, 10)[:-1])
         assert list(tab.columns) == ["side", "cycle", "start", "end", "start_frame", "end_frame",
@@ -308,8 +308,6 @@ class TestWheelchairRecording:
 
     def test_pipeline_finite_on_every_cycle(self, orientations):
         ts = cycles.segment_cycles(orientations, by="side")
-        if not hasattr(ts, "slerp_residuals"):
-            pytest.skip("TrajectorySet.slerp_residuals (trajectory.py) has not landed")
         sr = ts.slerp_residuals(n_points=50, speed="empirical")
         assert sr.tangent.shape == (len(ts), 50, 3) and np.isfinite(sr.tangent).all()
         assert np.isfinite(ts.beta_fit().to_numpy()).all()
