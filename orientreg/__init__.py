@@ -14,25 +14,37 @@ Examples
 """
 
 from orientreg._version import __version__
-from orientreg import quaternion, speed, residuals, trajectory, bezier, spherical
+from orientreg import quaternion, frames, speed, residuals, trajectory, bezier, spherical, diagnostics
+from orientreg import datasets
 from orientreg.speed import BetaSpeedProfile
 from orientreg.residuals import SlerpResiduals
 from orientreg.trajectory import TrajectorySet
 from orientreg.bezier import BezierCurves
+from orientreg.model import BezierRegression
+from orientreg.results import BezierRegressionResults
+from orientreg.diagnostics import ErrorTable, compare_models, error_table
 from orientreg.spherical import SphericalBezierRegression, SphericalBezierRegressionResults
 
 __all__ = [
     "__version__",
     "quaternion",
+    "frames",
     "speed",
     "residuals",
     "trajectory",
     "bezier",
     "spherical",
+    "diagnostics",
+    "datasets",
     "BetaSpeedProfile",
     "SlerpResiduals",
     "TrajectorySet",
     "BezierCurves",
+    "BezierRegression",
+    "BezierRegressionResults",
     "SphericalBezierRegression",
     "SphericalBezierRegressionResults",
+    "ErrorTable",
+    "error_table",
+    "compare_models",
 ]

@@ -11,14 +11,12 @@ import numpy as np
 import pandas as pd
 from scipy import special
 
-from orientreg import quaternion as oq
+from orientreg.frames import hand_in_arm, trim_reach
 from orientreg.residuals import (
     SlerpResiduals,
+    _continuous_speed,
     _positions,
-    resample,
-    slerp_at_speed,
-    slerp_residual,
-    tangent_map,
+    _tangent_curves,
 )
 from orientreg.speed import (
     _check_n_points,
@@ -26,12 +24,13 @@ from orientreg.speed import (
     average_profile,
     fit_beta,
     relative_time,
-    speed_profile,
 )
 
 __all__ = ["TrajectorySet"]
 
 _QUAT = ("qx", "qy", "qz", "qw")
+_HAND_QUAT = ("hand_qx", "hand_qy", "hand_qz", "hand_qw")
+_HAND_MATRIX = tuple(f"hand_r{r}{c}" for r in (1, 2, 3) for c in (1, 2, 3))
 _SPEEDS = ("empirical", "average", "beta")
 
 
@@ -52,7 +51,6 @@ def _validate(quat, time, off, ids, time_name="time", quat_names=_QUAT):
 
     Raises ValueError naming the trials and columns at fault.
     """
-    n_trials = off.size - 1
     lengths = np.diff(off)
     short = lengths < 3
     if np.any(short):
@@ -89,7 +87,6 @@ def _validate(quat, time, off, ids, time_name="time", quat_names=_QUAT):
             f"column {time_name!r} is not strictly increasing (duplicated or "
             f"decreasing times) in trials {_name_trials(ids, _per_trial_any(bad_dt, off))}"
         )
-    del n_trials
     # normalise; a quaternion already unit to rounding is kept bit for bit
     scale = np.where(np.abs(norm - 1.0) > 8 * np.finfo(float).eps, norm, 1.0)
     return np.ascontiguousarray(quat / scale[:, None])
@@ -191,8 +188,9 @@ class TrajectorySet:
             column named ``trial``; aligned on the ids of ``frame`` (ids missing
             on either side are an error that names them).  Without it, every
             other column of ``frame`` that is constant within every trial is
-            lifted into :attr:`trials`; the remaining columns are kept per
-            frame in :attr:`frame_data`.
+            lifted into :attr:`trials`.  The remaining columns (with a
+            ``trials`` table: every column of ``frame`` it does not hold) are
+            kept per frame in :attr:`frame_data`.
 
         Returns
         -------
@@ -228,24 +226,13 @@ class TrajectorySet:
         missing = [c for c in need if c not in frame.columns]
         if missing:
             raise ValueError(f"frame is missing columns {missing}")
-        tcol = frame[trial]
-        if tcol.isna().any():
-            raise ValueError(f"column {trial!r} has missing trial ids")
-        codes, uniques = pd.factorize(tcol, sort=True)
-        tvals = frame[time].to_numpy(dtype=float, na_value=np.nan)
+        codes, uniques, order, off, tvals = _sort_long(frame, trial, time)
         try:
             qvals = frame[list(quat)].to_numpy(dtype=float, na_value=np.nan)
         except (TypeError, ValueError) as err:
             raise ValueError(f"quaternion columns {list(quat)} must be numeric: {err}") from None
-        # sort by (trial, time) unless already sorted
-        dc = np.diff(codes)
-        if np.all(dc >= 0) and np.all((dc > 0) | (np.diff(tvals) > 0)):
-            order = None
-        else:
-            order = np.lexsort((tvals, codes))
-            codes, tvals, qvals = codes[order], tvals[order], qvals[order]
-        counts = np.bincount(codes, minlength=len(uniques))
-        off = np.concatenate([[0], np.cumsum(counts)]).astype(np.intp)
+        if order is not None:
+            qvals = qvals[order]
         ids = pd.Index(uniques, name=trial)
         extra = [c for c in frame.columns if c not in need]
 
@@ -262,7 +249,7 @@ class TrajectorySet:
                 c = pd.factorize(taken(col), use_na_sentinel=True)[0]
                 (lifted if np.all(c[1:][inner] == c[:-1][inner]) else per_frame).append(col)
             starts = off[:-1] if order is None else order[off[:-1]]
-            table = frame.iloc[starts][lifted].copy()
+            table = frame[lifted].iloc[starts].copy()
             table.index = ids
         else:
             table = _align_trials(trials, ids, trial)
@@ -272,6 +259,118 @@ class TrajectorySet:
             frame_data = frame[per_frame] if order is None else frame[per_frame].iloc[order]
         return cls(qvals, tvals, off, trials=table, frame_data=frame_data,
                    _names=(trial, time, quat))
+
+    @classmethod
+    def from_markers(cls, markers, trial="trial", time="time",
+                     shoulder=("shoulder_x", "shoulder_y", "shoulder_z"),
+                     elbow=("elbow_x", "elbow_y", "elbow_z"),
+                     wrist=("wrist_x", "wrist_y", "wrist_z"),
+                     hand=None, trim=0.05, trials=None, quat=_QUAT):
+        """Build a set from marker data: the hand's orientation in the arm frame.
+
+        Parameters
+        ----------
+        markers : pandas.DataFrame
+            Long layout, one row per frame (rows in any order): trial id,
+            time, shoulder, elbow and wrist positions (3 columns each) and the
+            hand's global orientation.
+        trial, time : str
+            Trial-id and clock-time columns.
+        shoulder, elbow, wrist : sequence of 3 str
+            Position columns (x, y, z) of each marker.
+        hand : sequence of 4 or 9 str, optional
+            The hand's global orientation: quaternion columns (scalar last) or
+            the 9 entries of its rotation matrix in row-major order.  Default:
+            ``hand_qx, hand_qy, hand_qz, hand_qw`` when present, otherwise the
+            matrix columns ``hand_r11, hand_r12, ..., hand_r33`` (the layout of
+            :func:`orientreg.datasets.grasp.load`'s ``markers``).
+        trim : float or None, default 0.05
+            Trim each trial to the reach with
+            :func:`orientreg.frames.trim_reach` at this threshold (a fraction
+            of the wrist's displacement); None keeps every frame.
+        trials : pandas.DataFrame, optional
+            As for :meth:`from_frame`.
+        quat : sequence of 4 str
+            Names of the resulting quaternion columns (for :meth:`to_frame`).
+
+        Returns
+        -------
+        TrajectorySet
+            Quaternions ``R_arm^T R_hand`` (:func:`orientreg.frames.hand_in_arm`,
+            the arm frame of :func:`orientreg.frames.arm_frame`); the remaining
+            columns of ``markers`` are handled as in :meth:`from_frame` (the
+            marker columns themselves are dropped).
+
+        Raises
+        ------
+        ValueError
+            Missing columns, NaN positions, a straight arm or coincident
+            markers (naming trial and frame), and every check of
+            :meth:`from_frame`.
+
+        Examples
+        --------
+        >>> m = pd.DataFrame({"trial": 1, "time": [0.0, 0.1, 0.2, 0.3],
+        ...     "shoulder_x": 0.0, "shoulder_y": 0.3, "shoulder_z": 0.0,
+        ...     "elbow_x": 0.0, "elbow_y": 0.0, "elbow_z": 0.0,
+        ...     "wrist_x": 0.25, "wrist_y": 0.0, "wrist_z": [0.0, 0.01, 0.02, 0.03],
+        ...     "hand_qx": 0.0, "hand_qy": 0.0, "hand_qz": [0, .1, .2, .3], "hand_qw": 1.0})
+        >>> ts = TrajectorySet.from_markers(m, trim=None)
+        >>> len(ts), ts.n_frames.tolist()
+        (1, [4])
+        """
+        if not isinstance(markers, pd.DataFrame):
+            raise ValueError("markers must be a pandas DataFrame in the long layout")
+        groups = {"shoulder": tuple(shoulder), "elbow": tuple(elbow), "wrist": tuple(wrist)}
+        for name, cols in groups.items():
+            if len(cols) != 3:
+                raise ValueError(f"{name} must name 3 columns (x, y, z); got {cols}")
+        if hand is None:
+            hand = _HAND_QUAT if set(_HAND_QUAT) <= set(markers.columns) else _HAND_MATRIX
+        hand = tuple(hand)
+        if len(hand) not in (4, 9):
+            raise ValueError(f"hand must name 4 quaternion or 9 matrix columns; got {hand}")
+        marker_cols = [c for cols in groups.values() for c in cols] + list(hand)
+        need = [trial, time] + marker_cols
+        missing = [c for c in need if c not in markers.columns]
+        if missing:
+            raise ValueError(f"markers is missing columns {missing}")
+        codes, uniques, order, off, tvals = _sort_long(markers, trial, time)
+        ids = np.asarray(uniques)
+
+        def values(cols):
+            v = markers[list(cols)].to_numpy(dtype=float, na_value=np.nan)
+            return v if order is None else v[order]
+
+        pos = {name: values(cols) for name, cols in groups.items()}
+        H = values(hand)
+        for name, v in list(pos.items()) + [("hand", H)]:
+            bad = ~np.isfinite(v).all(axis=1)
+            if np.any(bad):
+                cols = groups.get(name, hand)
+                raise ValueError(f"columns {list(cols)} have NaN or infinite values in trials "
+                                 f"{_name_trials(ids, _per_trial_any(bad, off))}")
+        if len(hand) == 9:
+            H = H.reshape(-1, 3, 3)
+        else:
+            zero = np.einsum("ij,ij->i", H, H) == 0
+            if np.any(zero):
+                raise ValueError(f"zero-norm hand quaternions in trials "
+                                 f"{_name_trials(ids, _per_trial_any(zero, off))}")
+        rows = np.arange(off[-1]) if order is None else order
+        if trim is not None:
+            short = np.diff(off) < 2
+            if np.any(short):
+                raise ValueError(f"trials with fewer than 3 frames: {_name_trials(ids, short)}")
+            keep, off = trim_reach(pos["wrist"], off, threshold=trim, ids=ids)
+            pos = {k: v[keep] for k, v in pos.items()}
+            H, tvals, rows = H[keep], tvals[keep], rows[keep]
+        q = hand_in_arm(pos["shoulder"], pos["elbow"], pos["wrist"], H, offsets=off, ids=ids)
+        frame = markers.drop(columns=marker_cols).iloc[rows].reset_index(drop=True)
+        frame[time] = tvals
+        for j, c in enumerate(quat):
+            frame[c] = q[:, j]
+        return cls.from_frame(frame, trial=trial, time=time, quat=quat, trials=trials)
 
     def to_frame(self, covariates=True):
         """The tidy long layout: one row per frame, sorted by trial then time.
@@ -297,7 +396,7 @@ class TrajectorySet:
         """
         trial, time, quat = self._names
         rep = np.repeat(np.arange(len(self)), self.n_frames)
-        out = pd.DataFrame({trial: np.asarray(self.trials.index)[rep], time: self.time})
+        out = pd.DataFrame({trial: self.trials.index.take(rep).to_numpy(), time: self.time})
         for j, c in enumerate(quat):
             out[c] = self.quat[:, j]
         if self.frame_data is not None:
@@ -369,7 +468,7 @@ class TrajectorySet:
     # ------------------------------------------------------------- pipeline
     def _continuous(self):
         if "q" not in self._cache:
-            self._cache["q"] = oq.make_continuous(self.quat, offsets=self.offsets)
+            self._cache["q"], self._cache["alpha"] = _continuous_speed(self.quat, self.offsets)
         return self._cache["q"]
 
     def speed_profiles(self):
@@ -384,8 +483,7 @@ class TrajectorySet:
         >>> TrajectorySet(q, [0, 1, 2, 3], [0, 4]).speed_profiles()
         array([0. , 0.2, 0.8, 1. ])
         """
-        if "alpha" not in self._cache:
-            self._cache["alpha"] = speed_profile(self._continuous(), self.offsets)
+        self._continuous()
         return self._cache["alpha"].copy()
 
     def _beta(self):
@@ -394,8 +492,7 @@ class TrajectorySet:
         return self._cache["beta"]
 
     def _cache_alpha(self):
-        if "alpha" not in self._cache:
-            self.speed_profiles()
+        self._continuous()
         return self._cache["alpha"]
 
     def beta_fit(self):
@@ -421,23 +518,24 @@ class TrajectorySet:
         return pd.DataFrame({"a": a, "b": b}, index=self.trials.index)
 
     def _speed_alpha(self, speed, n_points):
-        """The per-frame speed used to place the slerp, and its label."""
+        """The per-frame speed placing the slerp, its label, and the same on the grid."""
         off = self.offsets
         alpha = self._cache_alpha()
+        grid = np.linspace(0.0, 1.0, n_points)
         if isinstance(speed, str):
             if speed == "empirical":
-                return alpha, "empirical"
+                return alpha, "empirical", _interp_ragged(alpha, off, n_points)
             if speed == "average":
-                grid = np.linspace(0.0, 1.0, n_points)
                 avg = average_profile(alpha, off, n_points)
-                return np.interp(relative_time(off), grid, avg), "average"
+                on_grid = np.broadcast_to(avg, (len(self), n_points)).copy()
+                return np.interp(relative_time(off), grid, avg), "average", on_grid
             if speed == "beta":
                 a, b = self._beta()
                 n = self.n_frames
                 out = special.betainc(np.repeat(a, n), np.repeat(b, n), relative_time(off))
                 out[off[:-1]] = 0.0
                 out[off[1:] - 1] = 1.0
-                return out, "beta"
+                return out, "beta", special.betainc(a[:, None], b[:, None], grid)
             raise ValueError(
                 f"speed must be one of {_SPEEDS} or a mapping from trial id to alpha; got {speed!r}"
             )
@@ -446,7 +544,8 @@ class TrajectorySet:
                 f"speed must be one of {_SPEEDS} or a mapping from trial id to alpha; "
                 f"got {type(speed).__name__}"
             )
-        return _given_alpha(speed, self.trials.index, self.n_frames), "given"
+        given = _given_alpha(speed, self.trials.index, self.n_frames)
+        return given, "given", _interp_ragged(given, off, n_points)
 
     def slerp_residuals(self, n_points=50, speed="empirical"):
         """Slerp-residual curves of every trial in the tangent space (pipeline steps 2-7).
@@ -466,9 +565,11 @@ class TrajectorySet:
         -------
         SlerpResiduals
             ``tangent`` (n_trials, n_points, 3); ``trials`` adds ``duration``
-            (clock seconds), ``n_frames``, ``beta_a`` and ``beta_b`` (the fit of
-            the *empirical* profile); ``alpha`` is the speed used, resampled
-            onto the grid, shape (n_trials, n_points).
+            (clock time from first to last frame), ``n_frames``, ``beta_a`` and
+            ``beta_b`` (the fit of the *empirical* profile), replacing any
+            columns of those names; ``alpha`` (n_trials, n_points) is the
+            speed used on the grid: the empirical or given profiles linearly
+            resampled, the average profile itself, or the Beta CDFs at the grid.
 
         Notes
         -----
@@ -488,21 +589,45 @@ class TrajectorySet:
         n_points = _check_n_points(n_points)
         off = self.offsets
         q = self._continuous()
-        alpha, label = self._speed_alpha(speed, n_points)
-        r = slerp_residual(q, slerp_at_speed(q, off, alpha))
-        r = oq.make_continuous(r, offsets=off)
-        tangent = tangent_map(resample(r, off, n_points))
+        alpha, label, alpha_grid = self._speed_alpha(speed, n_points)
+        tangent = _tangent_curves(q, off, alpha, n_points)
         a, b = self._beta()
         trials = self.trials.copy()
-        for col in ("duration", "n_frames", "beta_a", "beta_b"):
-            if col in trials.columns:
-                raise ValueError(f"trials already has a column {col!r}, which the pipeline adds")
         trials["duration"] = self.duration
         trials["n_frames"] = self.n_frames
         trials["beta_a"] = a
         trials["beta_b"] = b
         return SlerpResiduals(tangent, t=np.linspace(0.0, 1.0, n_points), trials=trials,
-                              speed=label, alpha=_interp_ragged(alpha, off, n_points))
+                              speed=label, alpha=alpha_grid)
+
+
+def _sort_long(frame, trial, time):
+    """Sort a long frame by (trial, time); segment boundaries without groupby.
+
+    Returns the sorted trial codes, the sorted unique ids, the row order
+    (None when the frame is already sorted), the offsets and the sorted times.
+    """
+    tcol = frame[trial]
+    if tcol.isna().any():
+        raise ValueError(f"column {trial!r} has missing trial ids")
+    codes, uniques = pd.factorize(tcol, sort=True)
+    try:
+        tvals = frame[time].to_numpy(dtype=float, na_value=np.nan)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"column {time!r} must be numeric: {err}") from None
+    dc = np.diff(codes)
+    if np.all(dc >= 0) and np.all((dc > 0) | (np.diff(tvals) > 0)):
+        order = None
+    else:
+        # by time, then stably by trial (faster than lexsort on large frames)
+        order = np.argsort(tvals, kind="stable")
+        key = codes[order]
+        order = order[np.argsort(key.astype(np.int32) if len(uniques) < 2**31 else key,
+                                 kind="stable")]
+        codes, tvals = codes[order], tvals[order]
+    counts = np.bincount(codes, minlength=len(uniques))
+    off = np.concatenate([[0], np.cumsum(counts)]).astype(np.intp)
+    return codes, uniques, order, off, tvals
 
 
 def _align_trials(trials, ids, trial):
