@@ -359,6 +359,9 @@ def segment_cycles(
     absent = [c for c in need if c not in orientations.columns]
     if absent:
         raise ValueError(f"orientations has no column {absent}")
+    if by is not None and orientations[by].isna().any():
+        bad = np.flatnonzero(orientations[by].isna().to_numpy())[:10].tolist()
+        raise ValueError(f"column {by!r} is missing at rows {bad}: every frame needs its group")
     has_frame = frame is not None and frame in orientations.columns
     has_status = "status" in orientations.columns
     groups = [(None, orientations)] if by is None else list(orientations.groupby(by, sort=True, observed=True))

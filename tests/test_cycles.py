@@ -197,6 +197,9 @@ class TestSegmentCycles:
             cycles.segment_cycles(rec.assign(time=0.0), frame=None)
         with pytest.raises(ValueError, match="no complete cycle"):
             cycles.segment_cycles(rec.iloc[:40])
+        with pytest.raises(ValueError, match="column 'side' is missing at rows \\[3\\]"):
+            cycles.segment_cycles(rec.assign(side=["L"] * 3 + [None] + ["L"] * (len(rec) - 4)),
+                                  by="side")
         with pytest.raises(ValueError, match="on_gap"):
             cycles.segment_cycles(rec, on_gap="split")
 
