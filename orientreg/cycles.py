@@ -376,6 +376,9 @@ def segment_cycles(
             raise ValueError(f"times must be finite and strictly increasing{where}")
         fr = g[frame].to_numpy() if has_frame else np.arange(len(g))
         valid = np.isfinite(q).all(axis=1)
+        zero = valid & ~(np.linalg.norm(np.where(valid[:, None], q, 1.0), axis=1) > 0)
+        if zero.any():
+            raise ValueError(f"zero-norm quaternions{where} at frames {fr[zero][:10].tolist()}")
         if signal is not None:
             valid &= np.isfinite(g[signal].to_numpy(dtype=float))
         jump = np.concatenate([[False], np.diff(fr) != 1]) if has_frame else np.zeros(len(g), bool)

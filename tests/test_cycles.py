@@ -200,6 +200,11 @@ class TestSegmentCycles:
         with pytest.raises(ValueError, match="column 'side' is missing at rows \\[3\\]"):
             cycles.segment_cycles(rec.assign(side=["L"] * 3 + [None] + ["L"] * (len(rec) - 4)),
                                   by="side")
+        with pytest.raises(ValueError, match="zero-norm quaternions at frames \\[7\\]"):
+            cycles.segment_cycles(rec.assign(qw=np.where(rec.frame == 7, 0.0, rec.qw),
+                                             qx=np.where(rec.frame == 7, 0.0, rec.qx),
+                                             qy=np.where(rec.frame == 7, 0.0, rec.qy),
+                                             qz=np.where(rec.frame == 7, 0.0, rec.qz)))
         with pytest.raises(ValueError, match="on_gap"):
             cycles.segment_cycles(rec, on_gap="split")
 
