@@ -35,7 +35,9 @@ QUAT = ("qx", "qy", "qz", "qw")
 def _three(names, what):
     names = [str(n) for n in names]
     if len(names) != 3:
-        raise ValueError(f"{what} must name exactly three cluster markers (m1, m2, m3); got {names}")
+        raise ValueError(
+            f"{what} must name exactly three cluster markers (m1, m2, m3); got {names}"
+        )
     return names
 
 
@@ -133,7 +135,8 @@ def cluster_orientation(markers, parent, child, max_gap=5, frame="frame", time="
         R_parent, R_child = R
         q[ok] = oq.make_continuous(relative_orientation(R_parent, R_child))
     filled, gaps = fill_gaps(q, max_gap=max_gap, method="slerp", time=t)
-    status = np.where(ok, "observed", np.where(np.isfinite(filled).all(axis=1), "filled", "missing"))
+    was_filled = np.isfinite(filled).all(axis=1)
+    status = np.where(ok, "observed", np.where(was_filled, "filled", "missing"))
     gaps = gaps.drop(columns="column")
     gaps["start"] = frames[gaps["start"].to_numpy()] if len(gaps) else gaps["start"]
     gaps["stop"] = frames[gaps["stop"].to_numpy()] if len(gaps) else gaps["stop"]
@@ -260,7 +263,9 @@ def cut_signal(quat, reference="extreme"):
         elif reference == "first":
             ref = q[0]
         else:
-            raise ValueError(f'reference must be "extreme", "first" or a quaternion; got {reference!r}')
+            raise ValueError(
+                f'reference must be "extreme", "first" or a quaternion; got {reference!r}'
+            )
     else:
         ref = oq.normalize(np.asarray(reference, dtype=float).reshape(4))
     return oq.angle(q, ref), ref
@@ -355,7 +360,7 @@ def segment_cycles(
     if not isinstance(orientations, pd.DataFrame):
         raise ValueError("orientations must be a pandas DataFrame (e.g. from cluster_orientation)")
     quat = list(quat)
-    need = [time] + quat + ([by] if by is not None else []) + ([signal] if signal is not None else [])
+    need = [time, *quat] + [c for c in (by, signal) if c is not None]
     absent = [c for c in need if c not in orientations.columns]
     if absent:
         raise ValueError(f"orientations has no column {absent}")
@@ -364,7 +369,10 @@ def segment_cycles(
         raise ValueError(f"column {by!r} is missing at rows {bad}: every frame needs its group")
     has_frame = frame is not None and frame in orientations.columns
     has_status = "status" in orientations.columns
-    groups = [(None, orientations)] if by is None else list(orientations.groupby(by, sort=True, observed=True))
+    if by is None:
+        groups = [(None, orientations)]
+    else:
+        groups = list(orientations.groupby(by, sort=True, observed=True))
     pieces = []
     rows = []
     for key, g in groups:  # a handful of groups (sides), not trials
@@ -383,7 +391,8 @@ def segment_cycles(
             valid &= np.isfinite(g[signal].to_numpy(dtype=float))
         jump = np.concatenate([[False], np.diff(fr) != 1]) if has_frame else np.zeros(len(g), bool)
         gaps = find_gaps(~valid)
-        gap_text = [f"{fr[a]}-{fr[b]}" if a != b else f"{fr[a]}" for a, b in zip(gaps["start"], gaps["stop"])]
+        gap_text = [f"{fr[a]}-{fr[b]}" if a != b else f"{fr[a]}"
+                    for a, b in zip(gaps["start"], gaps["stop"])]
         gap_text += [f"{fr[i - 1] + 1}-{fr[i] - 1}" for i in np.flatnonzero(jump)]
         if gap_text:
             msg = (
@@ -431,9 +440,10 @@ def segment_cycles(
         )
         cyc = np.arange(1, len(se) + 1)
         ids = [f"{key}-{c:02d}" for c in cyc] if by is not None else list(cyc)
-        filled = (
-            (g["status"].to_numpy() == "filled").astype(int) if has_status else np.zeros(len(g), int)
-        )
+        if has_status:
+            filled = (g["status"].to_numpy() == "filled").astype(int)
+        else:
+            filled = np.zeros(len(g), int)
         nf = np.add.reduceat(filled[idx], np.cumsum(length) - length)
         piece = pd.DataFrame(
             {"trial": np.repeat(np.array(ids, dtype=object), length), "time": t[idx]}
@@ -459,7 +469,9 @@ def segment_cycles(
             tab.insert(0, by, key)
         rows.append(tab)
     if not pieces:
-        raise ValueError("no complete cycle found: check the cut rule (prominence, min_period, reference)")
+        raise ValueError(
+            "no complete cycle found: check the cut rule (prominence, min_period, reference)"
+        )
     frame_all = pd.concat(pieces, ignore_index=True)
     trials = pd.concat(rows)
     return TrajectorySet.from_frame(frame_all, trial="trial", time="time", quat=QUAT, trials=trials)

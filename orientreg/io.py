@@ -507,7 +507,6 @@ def fill_marker_gaps(markers, max_gap=5, frame="frame", time="time", marker="mar
         stop=frames[gaps["stop"].to_numpy()],
     ).drop(columns="column")
     out.attrs = dict(markers.attrs)
-    out.attrs["gaps"] = records[["marker", "start", "stop", "length", "interior", "filled"]].to_dict(
-        "records"
-    )
+    cols = ["marker", "start", "stop", "length", "interior", "filled"]
+    out.attrs["gaps"] = records[cols].to_dict("records")
     return out
