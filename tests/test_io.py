@@ -121,8 +121,7 @@ class TestReadC3D:
         sub = io.read_c3d(path, markers=["c", "a"])
         assert sub["marker"].tolist()[:2] == ["c", "a"] and len(sub) == 12
 
-    def test_not_a_c3d_file(self, tmp_path):
-        need_ezc3d()
+    def test_not_a_c3d_file(self, tmp_path):  # refused before the reader is needed
         bad = tmp_path / "notes.c3d"
         bad.write_text("frame,x,y,z\n0,1,2,3\n")
         with pytest.raises(ValueError, match="is not a C3D file"):
