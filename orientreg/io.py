@@ -108,7 +108,7 @@ def read_c3d(path, markers=None):
     ----------
     path : str or os.PathLike
         A C3D file.
-    markers : sequence of str, optional
+    markers : str or sequence of str, optional
         Labels to keep, in this order; default all markers of the file, in
         file order.
 
@@ -190,7 +190,7 @@ def read_c3d(path, markers=None):
         idx = np.arange(len(labels))
         names = labels
     else:
-        names = [str(m) for m in markers]
+        names = [markers] if isinstance(markers, str) else [str(m) for m in markers]
         if len(set(names)) != len(names):
             raise ValueError(f"markers lists a label twice: {names}")
         lookup = {}

@@ -251,6 +251,16 @@ class TestClusterOrientation:
         with pytest.warns(GapWarning, match="frames 30-39"):
             cycles.segment_cycles(out)
 
+    def test_time_from_the_rate(self):
+        mk, Rp, Rc, t = cluster_markers(n=20)
+        mk = mk.drop(columns="time")
+        mk.attrs["rate"] = RATE
+        out = cycles.cluster_orientation(mk, ["P1", "P2", "P3"], ["C1", "C2", "C3"])
+        np.testing.assert_allclose(out["time"], t, rtol=0, atol=1e-15)
+        mk.attrs.clear()
+        with pytest.raises(ValueError, match="no column 'time' and no attrs\\['rate'\\]"):
+            cycles.cluster_orientation(mk, ["P1", "P2", "P3"], ["C1", "C2", "C3"])
+
     def test_bad_clusters(self):
         mk, *_ = cluster_markers(n=5)
         with pytest.raises(ValueError, match="exactly three"):

@@ -118,6 +118,7 @@ class TestReadC3D:
             np.testing.assert_allclose(oracle[c][["a", "b", "c"]].to_numpy(), xyz[..., k],
                                        rtol=1e-6, atol=1e-6)  # C3D stores float32
         np.testing.assert_array_equal(mk["time"].to_numpy()[::3], np.arange(6) / 50.0)
+        assert io.read_c3d(path, markers="b")["marker"].tolist() == ["b"] * 6
         sub = io.read_c3d(path, markers=["c", "a"])
         assert sub["marker"].tolist()[:2] == ["c", "a"] and len(sub) == 12
 
