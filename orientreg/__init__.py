@@ -15,7 +15,7 @@ Examples
 
 from orientreg._version import __version__
 from orientreg import quaternion, frames, speed, residuals, trajectory, bezier, spherical, diagnostics
-from orientreg import timing, predictor, datasets
+from orientreg import timing, predictor, datasets, io, cycles
 from orientreg.speed import BetaSpeedProfile
 from orientreg.residuals import SlerpResiduals
 from orientreg.trajectory import TrajectorySet
@@ -25,6 +25,8 @@ from orientreg.results import BezierRegressionResults
 from orientreg.diagnostics import ErrorTable, compare_models, error_table
 from orientreg.timing import DurationModel, SpeedProfileModel
 from orientreg.predictor import TrajectoryModel
+from orientreg.io import read_c3d
+from orientreg.cycles import cluster_orientation, segment_cycles
 from orientreg.spherical import SphericalBezierRegression, SphericalBezierRegressionResults
 
 __all__ = [
@@ -40,6 +42,8 @@ __all__ = [
     "timing",
     "predictor",
     "datasets",
+    "io",
+    "cycles",
     "BetaSpeedProfile",
     "SlerpResiduals",
     "TrajectorySet",
@@ -54,4 +58,7 @@ __all__ = [
     "SpeedProfileModel",
     "DurationModel",
     "TrajectoryModel",
+    "read_c3d",
+    "cluster_orientation",
+    "segment_cycles",
 ]

@@ -6,9 +6,7 @@ scipy.signal.find_peaks called directly.  The shared wheelchair recording is
 checked for the properties its README states.
 """
 
-import os
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -21,22 +19,6 @@ from orientreg import quaternion as oq
 from orientreg.io import GapWarning
 
 QUAT = ["qx", "qy", "qz", "qw"]
-RECORDING = "wheelchair_propulsion/kinematics_racing_propulsion.c3d"
-
-
-def realdata_file(name=RECORDING):
-    """The shared recording: $ORIENTREG_REALDATA, else a sibling ``shared/realdata``
-    of this checkout or of any directory above it (same rule as tests/test_io.py)."""
-    env = os.environ.get("ORIENTREG_REALDATA")
-    roots = [Path(env)] if env else []
-    roots += [p / "shared" / "realdata" for p in Path(__file__).resolve().parents]
-    for root in roots:
-        if (root / name).is_file():
-            return root / name
-    pytest.skip(
-        f"shared recording {name} not found (set ORIENTREG_REALDATA to the realdata "
-        "directory, or place it at ../shared/realdata beside the checkout)"
-    )
 
 
 # ---------------------------------------------------------------- synthetic data
@@ -276,11 +258,11 @@ SIDES = {s: ([f"Forearm{s}{i}" for i in (1, 2, 3)], [f"Glove{s}{i}" for i in (1,
 
 
 @pytest.fixture(scope="module")
-def recording():
+def recording(wheelchair_c3d):
     pytest.importorskip("ezc3d", reason='the C3D extra is not installed (pip install "orientreg[c3d]")')
     from orientreg.io import read_c3d
 
-    return read_c3d(realdata_file(), markers=[m for pc in SIDES.values() for g in pc for m in g])
+    return read_c3d(wheelchair_c3d, markers=[m for pc in SIDES.values() for g in pc for m in g])
 
 
 @pytest.fixture(scope="module")

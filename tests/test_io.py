@@ -5,7 +5,6 @@ files written by ezc3d with known contents, ``pandas.pivot_table``,
 ``numpy.interp``, ``scipy.spatial.transform.Slerp`` and plain loops.
 """
 
-import os
 import struct
 import sys
 from pathlib import Path
@@ -20,22 +19,6 @@ from scipy.spatial.transform import Rotation, Slerp
 from orientreg import io
 from orientreg import quaternion as oq
 
-RECORDING = "wheelchair_propulsion/kinematics_racing_propulsion.c3d"
-
-
-def realdata_file(name=RECORDING):
-    """The shared recording: $ORIENTREG_REALDATA, else a sibling ``shared/realdata``
-    of this checkout or of any directory above it."""
-    env = os.environ.get("ORIENTREG_REALDATA")
-    roots = [Path(env)] if env else []
-    roots += [p / "shared" / "realdata" for p in Path(__file__).resolve().parents]
-    for root in roots:
-        if (root / name).is_file():
-            return root / name
-    pytest.skip(
-        f"shared recording {name} not found (set ORIENTREG_REALDATA to the realdata "
-        "directory, or place it at ../shared/realdata beside the checkout)"
-    )
 
 
 def need_ezc3d():
@@ -67,9 +50,9 @@ def write_c3d(path, xyz, labels, rate):
 
 # ---------------------------------------------------------------- the recording
 class TestRealRecording:
-    def test_counts_and_rate_as_the_file_states(self):
+    def test_counts_and_rate_as_the_file_states(self, wheelchair_c3d):
         need_ezc3d()
-        path = realdata_file()
+        path = wheelchair_c3d
         mk = io.read_c3d(path)
         n_points, first, last, rate = c3d_header(path)
         assert (n_points, last - first + 1) == (41, 700)
@@ -82,10 +65,10 @@ class TestRealRecording:
         assert list(mk.columns) == ["frame", "time", "marker", "x", "y", "z"]
         np.testing.assert_allclose(mk["time"], mk["frame"] / mk.attrs["rate"], rtol=0, atol=0)
 
-    def test_marker_selection_and_gaps(self):
+    def test_marker_selection_and_gaps(self, wheelchair_c3d):
         need_ezc3d()
         names = ["GloveR1", "ForearmL1", "Head1"]
-        mk = io.read_c3d(realdata_file(), markers=names)
+        mk = io.read_c3d(wheelchair_c3d, markers=names)
         assert list(mk["marker"].cat.categories) == names
         assert mk["marker"].iloc[:3].tolist() == names  # frame-major rows
         pos, frames = io.marker_array(mk)
@@ -96,10 +79,10 @@ class TestRealRecording:
         # NaN is all-or-nothing per marker and frame
         assert np.array_equal(np.isnan(pos).any(axis=2), np.isnan(pos).all(axis=2))
 
-    def test_unknown_marker_lists_labels(self):
+    def test_unknown_marker_lists_labels(self, wheelchair_c3d):
         need_ezc3d()
         with pytest.raises(ValueError, match="no marker \\['Nose'\\].*GloveR1"):
-            io.read_c3d(realdata_file(), markers=["GloveR1", "Nose"])
+            io.read_c3d(wheelchair_c3d, markers=["GloveR1", "Nose"])
 
 
 # ---------------------------------------------------------------- small files
