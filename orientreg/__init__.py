@@ -5,9 +5,62 @@ Statistical Modelling 9(1), 51-68: orientations as unit quaternions, the
 deviation of each trial from the slerp between its endpoints (the *slerp
 residual*) in the tangent space, low-degree Bezier curves fitted to it, and a
 multivariate regression of the control points on subject and task factors.
+
+Examples
+--------
+>>> import orientreg as orr
+>>> float(orr.quaternion.angle(orr.quaternion.expmap([0.0, 0.0, 0.5])))
+0.5
 """
 
 from orientreg._version import __version__
-from orientreg import quaternion
+from orientreg import quaternion, frames, speed, residuals, trajectory, bezier, spherical, diagnostics
+from orientreg import timing, predictor, datasets, io, cycles, plotting, report
+from orientreg.speed import BetaSpeedProfile
+from orientreg.residuals import SlerpResiduals
+from orientreg.trajectory import TrajectorySet
+from orientreg.bezier import BezierCurves
+from orientreg.model import BezierRegression
+from orientreg.results import BezierRegressionResults
+from orientreg.diagnostics import ErrorTable, compare_models, error_table
+from orientreg.timing import DurationModel, SpeedProfileModel
+from orientreg.predictor import TrajectoryModel
+from orientreg.io import read_c3d
+from orientreg.cycles import cluster_orientation, segment_cycles
+from orientreg.spherical import SphericalBezierRegression, SphericalBezierRegressionResults
 
-__all__ = ["__version__", "quaternion"]
+__all__ = [
+    "__version__",
+    "quaternion",
+    "frames",
+    "speed",
+    "residuals",
+    "trajectory",
+    "bezier",
+    "spherical",
+    "diagnostics",
+    "timing",
+    "predictor",
+    "datasets",
+    "io",
+    "cycles",
+    "plotting",
+    "report",
+    "BetaSpeedProfile",
+    "SlerpResiduals",
+    "TrajectorySet",
+    "BezierCurves",
+    "BezierRegression",
+    "BezierRegressionResults",
+    "SphericalBezierRegression",
+    "SphericalBezierRegressionResults",
+    "ErrorTable",
+    "error_table",
+    "compare_models",
+    "SpeedProfileModel",
+    "DurationModel",
+    "TrajectoryModel",
+    "read_c3d",
+    "cluster_orientation",
+    "segment_cycles",
+]
