@@ -85,7 +85,9 @@ def child(n, repeat, loop_max, cv, seed, chunk_size):
     out["peak_with_frame"] = int(peak) + frame_bytes
     out["bytes_per_frame"] = (int(peak) + frame_bytes) / n_frames
     # the loop
-    if n <= loop_max:
+    if loop_max == 0:
+        out["loop"] = None
+    elif n <= loop_max:
         c0 = time.process_time()
         table, cvt, st = loop_analysis(frame, trials, cv=cv)
         out["loop"] = {**st, "total": st["residuals"] + st["table"], "extrapolated": False,
@@ -114,8 +116,9 @@ def child(n, repeat, loop_max, cv, seed, chunk_size):
         out["loop"] = {"residuals": t_res, "table": t_tab, "total": t_res + t_tab,
                        "cpu": c_res + c_tab, "extrapolated": True, "subsample": loop_max}
         out["max_abs_diff"] = None
-    out["ratio"] = out["loop"]["total"] / best["total"]
-    out["ratio_cpu"] = out["loop"]["cpu"] / best["cpu"]
+    if out["loop"] is not None:
+        out["ratio"] = out["loop"]["total"] / best["total"]
+        out["ratio_cpu"] = out["loop"]["cpu"] / best["cpu"]
     out["maxrss"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     print(json.dumps(out))
 
@@ -130,7 +133,8 @@ def main(argv=None):
     p.add_argument("--repeat", type=int, default=None,
                    help="timed runs per size (best kept); default 3, 2 above 20000 trials")
     p.add_argument("--loop-max", type=int, default=10000,
-                   help="largest size at which the loop runs in full (default 10000)")
+                   help="largest size at which the loop runs in full (default 10000); "
+                        "0 skips the loop")
     p.add_argument("--cv", default="subject", help="error_table cv (default 'subject')")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--chunk-size", type=int, default=None,
@@ -160,18 +164,19 @@ def main(argv=None):
         r = json.loads(res.stdout.strip().splitlines()[-1])
         results.append(r)
         v, lp = r["vectorised"], r["loop"]
-        ext = f" (per-trial stage extrapolated from {lp['subsample']} trials)" if lp[
-            "extrapolated"] else ""
         print(f"\n{r['trials']} trials, {r['frames']} frames (long frame {_fmt_bytes(r['frame_bytes'])})")
         print(f"  orientreg  {v['total']:8.3f} s  cpu {v['cpu']:7.3f} s  (from_frame {v['from_frame']:.3f} s, "
               f"error_table {v['error_table']:.3f} s; runs {', '.join(f'{x:.3f}' for x in r['vectorised_all'])})")
-        print(f"  loop       {lp['total']:8.3f} s  cpu {lp['cpu']:7.3f} s  (per-trial stage {lp['residuals']:.3f} s, "
-              f"table + CV refits {lp['table']:.3f} s){ext}")
-        print(f"  ratio      {r['ratio']:8.1f} x  cpu {r['ratio_cpu']:7.1f} x")
+        if lp is not None:
+            ext = (f" (per-trial stage extrapolated from {lp['subsample']} trials)"
+                   if lp["extrapolated"] else "")
+            print(f"  loop       {lp['total']:8.3f} s  cpu {lp['cpu']:7.3f} s  (per-trial stage "
+                  f"{lp['residuals']:.3f} s, table + CV refits {lp['table']:.3f} s){ext}")
+            print(f"  ratio      {r['ratio']:8.1f} x  cpu {r['ratio_cpu']:7.1f} x")
         print(f"  peak       {_fmt_bytes(r['peak_with_frame'])} = frame + traced "
               f"{_fmt_bytes(r['traced_peak']).strip()} ({r['bytes_per_frame']:.0f} bytes/frame); "
               f"process max RSS {_fmt_bytes(r['maxrss']).strip()}")
-        if r["max_abs_diff"] is not None:
+        if r.get("max_abs_diff") is not None:
             print(f"  loop vs orientreg table: max |difference| {r['max_abs_diff']:.2e}")
     if len(results) > 1:
         base = results[0]
