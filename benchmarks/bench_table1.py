@@ -48,14 +48,16 @@ def _vectorised(frame, trials, cv, chunk_size=None):
     from orientreg.diagnostics import error_table
     from orientreg.trajectory import TrajectorySet
 
+    o0 = os.times()
     c0, t0 = time.process_time(), time.perf_counter()
     ts = TrajectorySet.from_frame(frame, trials=trials)
     t1 = time.perf_counter()
     kw = {} if chunk_size is None else {"chunk_size": chunk_size}
     tab = error_table(ts, cv=cv, **kw)
     c2, t2 = time.process_time(), time.perf_counter()
+    o2 = os.times()
     return tab, {"from_frame": t1 - t0, "error_table": t2 - t1, "total": t2 - t0,
-                 "cpu": c2 - c0}
+                 "cpu": c2 - c0, "user": o2.user - o0.user, "system": o2.system - o0.system}
 
 
 def child(n, repeat, loop_max, cv, seed, chunk_size):
@@ -74,6 +76,8 @@ def child(n, repeat, loop_max, cv, seed, chunk_size):
         gc.collect()
     best = dict(min(runs, key=lambda r: r["total"]))  # the fastest run (wall clock)
     best["cpu"] = min(r["cpu"] for r in runs)  # and the least CPU time of any run
+    best["user"] = min(r["user"] for r in runs)
+    best["system"] = min(r["system"] for r in runs)
     out["vectorised"] = best
     out["vectorised_all"] = [r["total"] for r in runs]
     # peak memory of one more run, above the frame already in memory
@@ -166,7 +170,8 @@ def main(argv=None):
         v, lp = r["vectorised"], r["loop"]
         print(f"\n{r['trials']} trials, {r['frames']} frames (long frame {_fmt_bytes(r['frame_bytes'])})")
         print(f"  orientreg  {v['total']:8.3f} s  cpu {v['cpu']:7.3f} s  (from_frame {v['from_frame']:.3f} s, "
-              f"error_table {v['error_table']:.3f} s; runs {', '.join(f'{x:.3f}' for x in r['vectorised_all'])})")
+              f"error_table {v['error_table']:.3f} s; runs {', '.join(f'{x:.3f}' for x in r['vectorised_all'])}; "
+              f"cpu user {v['user']:.2f} s, system {v['system']:.2f} s)")
         if lp is not None:
             ext = (f" (per-trial stage extrapolated from {lp['subsample']} trials)"
                    if lp["extrapolated"] else "")
