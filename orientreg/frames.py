@@ -32,13 +32,21 @@ def _points(x, name):
     return x
 
 
+def _trial_name(ids, k):
+    """Trial id ``ids[k]`` (a plain Python value, so it prints as ``1``, not
+    ``np.int64(1)``), or the position ``k`` without ids."""
+    if ids is None:
+        return k
+    name = ids[k]
+    return name.item() if isinstance(name, np.generic) else name
+
+
 def _where(flat_idx, shape, offsets, ids):
     """Describe a flat frame index as 'trial T, frame F' (or an array index)."""
     if offsets is not None and len(shape) == 1:
         off = np.asarray(offsets)
         k = int(np.searchsorted(off, flat_idx, side="right") - 1)
-        name = ids[k] if ids is not None else k
-        return f"trial {name!r}, frame {int(flat_idx - off[k])}"
+        return f"trial {_trial_name(ids, k)!r}, frame {int(flat_idx - off[k])}"
     return f"index {np.unravel_index(flat_idx, shape) if len(shape) != 1 else int(flat_idx)}"
 
 
@@ -184,7 +192,22 @@ def relative_orientation(R_parent, R_child):
     return oq.from_matrix(np.matmul(np.swapaxes(Rp, -1, -2), Rc))
 
 
-def hand_in_arm(shoulder, elbow, wrist, hand, offsets=None, ids=None, tol=1e-9):
+def _check_rotations(R, name, offsets, ids, tol):
+    """Raise ValueError at the first matrix that is not a rotation (to ``tol``)."""
+    dev = np.abs(np.matmul(np.swapaxes(R, -1, -2), R) - np.eye(3)).max(axis=(-2, -1))
+    bad = ~(dev <= tol) | ~(np.linalg.det(R) > 0)
+    if np.any(bad):
+        i = int(np.flatnonzero(bad.ravel())[0])
+        count = int(bad.sum())
+        raise ValueError(
+            f"{name} is not a rotation matrix (columns not orthonormal to {tol:g}, "
+            f"or determinant not +1) at {_where(i, bad.shape, offsets, ids)}"
+            + (f" (and {count - 1} more frames)" if count > 1 else "")
+        )
+
+
+def hand_in_arm(shoulder, elbow, wrist, hand, offsets=None, ids=None, tol=1e-9,
+                orth_tol=1e-3):
     """The hand's orientation relative to the arm frame (pipeline step 1).
 
     Parameters
@@ -196,11 +219,23 @@ def hand_in_arm(shoulder, elbow, wrist, hand, offsets=None, ids=None, tol=1e-9):
         (scalar last).
     offsets, ids, tol
         As for :func:`arm_frame`.
+    orth_tol : float, default 1e-3
+        Hand matrices may deviate from orthonormal by this much (largest
+        entry of ``R^T R - I``); they are then orthonormalised by scipy.
+        Hand quaternions are normalised.
 
     Returns
     -------
     ndarray, shape (..., 4)
         ``R_arm^T R_hand`` as unit quaternions.
+
+    Raises
+    ------
+    ValueError
+        A degenerate arm frame (see :func:`arm_frame`); NaN or infinite hand
+        values, a zero-norm hand quaternion, or a hand matrix that is not a
+        rotation (not orthonormal to ``orth_tol``, or a reflection), naming
+        the trial and frame.
 
     Examples
     --------
@@ -209,8 +244,21 @@ def hand_in_arm(shoulder, elbow, wrist, hand, offsets=None, ids=None, tol=1e-9):
     array([0., 0., 0., 1.])
     """
     hand = np.asarray(hand, dtype=float)
-    if hand.shape[-1] == 4:
+    lead = hand.shape[:-1] if hand.shape[-1:] == (4,) else hand.shape[:-2]
+    bad = ~np.isfinite(hand).reshape(lead + (-1,)).all(axis=-1)
+    if np.any(bad):
+        raise ValueError(f"hand orientation is NaN or infinite at "
+                         f"{_where(int(np.flatnonzero(bad.ravel())[0]), bad.shape, offsets, ids)}")
+    if hand.shape[-1:] == (4,):
+        zero = ~(np.einsum("...i,...i->...", hand, hand) > 0)
+        if np.any(zero):
+            raise ValueError(f"zero-norm hand quaternion at "
+                             f"{_where(int(np.flatnonzero(zero.ravel())[0]), zero.shape, offsets, ids)}")
         hand = oq.as_matrix(hand)
+    elif hand.ndim < 2 or hand.shape[-2:] != (3, 3):
+        raise ValueError(f"hand must have shape (..., 3, 3) or (..., 4); got {hand.shape}")
+    else:
+        _check_rotations(hand, "hand", offsets, ids, float(orth_tol))
     return relative_orientation(arm_frame(shoulder, elbow, wrist, offsets, ids, tol), hand)
 
 
@@ -276,8 +324,8 @@ def trim_reach(wrist, offsets, threshold=0.05, ids=None):
     D = np.sqrt(np.einsum("ij,ij->i", w[off[1:] - 1] - w[off[:-1]], w[off[1:] - 1] - w[off[:-1]]))
     if np.any(D == 0):
         k = int(np.flatnonzero(D == 0)[0])
-        name = ids[k] if ids is not None else k
-        raise ValueError(f"trial {name!r}: the wrist ends where it started; cannot trim the reach")
+        raise ValueError(f"trial {_trial_name(ids, k)!r}: the wrist ends where it started; "
+                         "cannot trim the reach")
     lim = np.repeat(threshold * D, n)
     d0 = np.sqrt(np.einsum("ij,ij->i", w - first, w - first))
     d1 = np.sqrt(np.einsum("ij,ij->i", w - last, w - last))

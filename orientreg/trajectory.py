@@ -46,24 +46,43 @@ def _per_trial_any(flags, off):
     return np.add.reduceat(flags.astype(np.intp), off[:-1]) > 0
 
 
-def _validate(quat, time, off, ids, time_name="time", quat_names=_QUAT):
-    """Check ragged trajectories; return normalised quaternions (new array).
-
-    Raises ValueError naming the trials and columns at fault.
-    """
+def _check_lengths(off, ids, what=""):
+    """Every trial has at least 3 frames, or ValueError naming the short ones."""
     lengths = np.diff(off)
     short = lengths < 3
     if np.any(short):
         raise ValueError(
-            f"trials with fewer than 3 frames: {_name_trials(ids, short)} "
+            f"trials with fewer than 3 frames{what}: {_name_trials(ids, short)} "
             f"(frame counts {lengths[short][:10].tolist()})"
         )
+
+
+def _check_time(time, off, ids, time_name="time"):
+    """Clock times finite and strictly increasing within every trial, or ValueError."""
     bad_t = ~np.isfinite(time)
     if np.any(bad_t):
         raise ValueError(
             f"column {time_name!r} has NaN or infinite values in trials "
             f"{_name_trials(ids, _per_trial_any(bad_t, off))}"
         )
+    dt = np.diff(time)
+    bad_dt = np.zeros(time.shape[0], dtype=bool)
+    bad_dt[1:] = dt <= 0
+    bad_dt[off[:-1]] = False
+    if np.any(bad_dt):
+        raise ValueError(
+            f"column {time_name!r} is not strictly increasing (duplicated or "
+            f"decreasing times) in trials {_name_trials(ids, _per_trial_any(bad_dt, off))}"
+        )
+
+
+def _validate(quat, time, off, ids, time_name="time", quat_names=_QUAT):
+    """Check ragged trajectories; return normalised quaternions (new array).
+
+    Raises ValueError naming the trials and columns at fault.
+    """
+    _check_lengths(off, ids)
+    _check_time(time, off, ids, time_name)
     bad_q = ~np.isfinite(quat)
     if np.any(bad_q):
         cols = [quat_names[j] for j in range(4) if bad_q[:, j].any()]
@@ -77,15 +96,6 @@ def _validate(quat, time, off, ids, time_name="time", quat_names=_QUAT):
         raise ValueError(
             f"zero-norm quaternions ({', '.join(quat_names)} all 0) in trials "
             f"{_name_trials(ids, _per_trial_any(zero, off))}"
-        )
-    dt = np.diff(time)
-    bad_dt = np.zeros(time.shape[0], dtype=bool)
-    bad_dt[1:] = dt <= 0
-    bad_dt[off[:-1]] = False
-    if np.any(bad_dt):
-        raise ValueError(
-            f"column {time_name!r} is not strictly increasing (duplicated or "
-            f"decreasing times) in trials {_name_trials(ids, _per_trial_any(bad_dt, off))}"
         )
     # normalise; a quaternion already unit to rounding is kept bit for bit
     scale = np.where(np.abs(norm - 1.0) > 8 * np.finfo(float).eps, norm, 1.0)
@@ -304,9 +314,12 @@ class TrajectorySet:
         Raises
         ------
         ValueError
-            Missing columns, NaN positions, a straight arm or coincident
-            markers (naming trial and frame), and every check of
-            :meth:`from_frame`.
+            Missing columns; NaN or infinite positions or times; times not
+            strictly increasing, or fewer than 3 frames, in the raw capture
+            (checked before trimming, so no bad frame is silently trimmed
+            away) or fewer than 3 frames after trimming; a straight arm,
+            coincident markers or a hand matrix that is not a rotation
+            (naming trial and frame); and every check of :meth:`from_frame`.
 
         Examples
         --------
@@ -352,20 +365,22 @@ class TrajectorySet:
                                  f"{_name_trials(ids, _per_trial_any(bad, off))}")
         if len(hand) == 9:
             H = H.reshape(-1, 3, 3)
-        else:
-            zero = np.einsum("ij,ij->i", H, H) == 0
-            if np.any(zero):
-                raise ValueError(f"zero-norm hand quaternions in trials "
-                                 f"{_name_trials(ids, _per_trial_any(zero, off))}")
         rows = np.arange(off[-1]) if order is None else order
+        # the raw capture is checked before trimming drops any frame
+        _check_lengths(off, ids)
+        _check_time(tvals, off, ids, time)
         if trim is not None:
-            short = np.diff(off) < 2
-            if np.any(short):
-                raise ValueError(f"trials with fewer than 3 frames: {_name_trials(ids, short)}")
             keep, off = trim_reach(pos["wrist"], off, threshold=trim, ids=ids)
+            _check_lengths(off, ids, what=f" after trimming the reach (trim={trim})")
             pos = {k: v[keep] for k, v in pos.items()}
             H, tvals, rows = H[keep], tvals[keep], rows[keep]
-        q = hand_in_arm(pos["shoulder"], pos["elbow"], pos["wrist"], H, offsets=off, ids=ids)
+        try:
+            q = hand_in_arm(pos["shoulder"], pos["elbow"], pos["wrist"], H, offsets=off, ids=ids)
+        except ValueError as err:
+            if trim is None:
+                raise
+            raise ValueError(f"{err} (frames counted from the start of the trimmed reach; "
+                             "trim=None counts from the start of the capture)") from None
         frame = markers.drop(columns=marker_cols).iloc[rows].reset_index(drop=True)
         frame[time] = tvals
         for j, c in enumerate(quat):

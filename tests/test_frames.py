@@ -194,3 +194,67 @@ def test_from_markers_hand_as_matrix_columns():
     b = TrajectorySet.from_markers(mm, hand=cols, trim=None)
     np.testing.assert_allclose(np.abs(np.sum(a.quat * b.quat, axis=1)), 1.0, atol=1e-12)
     pd.testing.assert_frame_equal(a.trials, b.trials)
+
+
+def test_hand_in_arm_rejects_non_rotations_naming_trial_and_frame():
+    rng = np.random.default_rng(8)
+    S, E, W = rng.normal(size=(3, 6, 3))
+    good = Rotation.random(6, random_state=9).as_matrix()
+    for k, bad in enumerate([np.zeros((3, 3)), np.diag([-1.0, 1, 1]), np.diag([1.5, 1, 1])]):
+        H = good.copy()
+        H[4] = bad
+        with pytest.raises(ValueError, match=r"hand is not a rotation matrix.*trial 'b', frame 1"):
+            frames.hand_in_arm(S, E, W, H, offsets=[0, 3, 6], ids=np.array(["a", "b"]))
+    # slightly off matrices (rounded to 1e-8, as in a CSV) are accepted
+    q = frames.hand_in_arm(S, E, W, np.round(good, 8))
+    expected = (Rotation.from_matrix(frames.arm_frame(S, E, W)).inv() * Rotation.from_matrix(good)).as_quat()
+    np.testing.assert_allclose(np.abs(np.sum(q * expected, axis=1)), 1.0, atol=1e-12)
+    Q = Rotation.random(6, random_state=10).as_quat()
+    Q[2] = 0.0
+    with pytest.raises(ValueError, match="zero-norm hand quaternion at trial 'a', frame 2"):
+        frames.hand_in_arm(S, E, W, Q, offsets=[0, 3, 6], ids=["a", "b"])
+    Q[2] = np.nan
+    with pytest.raises(ValueError, match="NaN or infinite at trial 'a', frame 2"):
+        frames.hand_in_arm(S, E, W, Q, offsets=[0, 3, 6], ids=["a", "b"])
+
+
+def test_messages_print_plain_trial_ids():
+    # numpy integer ids print as 7, not np.int64(7)
+    with pytest.raises(ValueError, match=r"^trial 7: the wrist ends"):
+        frames.trim_reach(np.zeros((4, 3)), [0, 4], ids=np.array([7]))
+    S = np.array([[0.0, 0.3, 0]] * 3)
+    E = np.zeros((3, 3))
+    W = -S
+    with pytest.raises(ValueError, match=r"at trial 7, frame 0"):
+        frames.arm_frame(S, E, W, offsets=[0, 3], ids=np.array([7]))
+
+
+def test_from_markers_checks_raw_times_before_trimming():
+    m, _ = marker_table()
+    rows = m.index[m.trial == "t1"]
+    for value in (np.nan, np.inf):
+        bad = m.copy()
+        bad.loc[rows[0], "time"] = value  # a rest frame that trimming would drop
+        with pytest.raises(ValueError, match=r"'time' has NaN or infinite values in trials 't1'"):
+            TrajectorySet.from_markers(bad)
+    bad = m.copy()
+    bad.loc[rows[1], "time"] = bad.loc[rows[0], "time"]
+    with pytest.raises(ValueError, match=r"'time' is not strictly increasing.*'t1'"):
+        TrajectorySet.from_markers(bad)
+    short = m[(m.trial != "t2") | (m.time < 0.07)]
+    with pytest.raises(ValueError, match=r"fewer than 3 frames: 't2' \(frame counts \[2\]\)"):
+        TrajectorySet.from_markers(short)
+
+
+def test_from_markers_bad_hand_matrix_named():
+    m, _ = marker_table(seed=4, n_trials=2)
+    Rh = Rotation.from_quat(m[["hand_qx", "hand_qy", "hand_qz", "hand_qw"]].to_numpy()).as_matrix()
+    cols = [f"hand_r{i}{j}" for i in (1, 2, 3) for j in (1, 2, 3)]
+    mm = m.drop(columns=["hand_qx", "hand_qy", "hand_qz", "hand_qw"])
+    mm[cols] = Rh.reshape(-1, 9)
+    row = mm.index[mm.trial == "t1"][17]  # inside the reach
+    mm.loc[row, ["hand_r11", "hand_r12", "hand_r13"]] *= -1.0  # a reflection
+    with pytest.raises(ValueError, match=r"not a rotation matrix.*trial 't1', frame 17$"):
+        TrajectorySet.from_markers(mm, trim=None)
+    with pytest.raises(ValueError, match=r"not a rotation matrix.*trial 't1'.*trimmed reach"):
+        TrajectorySet.from_markers(mm)
