@@ -386,13 +386,28 @@ def slerp(q1, q2, alpha):
            [0., 0., 0., 1.]])
     """
     q1 = _quat(q1, "q1")
-    q2 = _quat(q2, "q2")
-    alpha = np.asarray(alpha, dtype=float)[..., None]
-    q2 = _aligned(q1, q2)
-    phi = 2.0 * np.arctan2(
+    q2 = _aligned(q1, _quat(q2, "q2"))
+    return _slerp_aligned(q1, q2, _half_angle(q1, q2), alpha)
+
+
+def _half_angle(q1, q2):
+    """``phi = 2 atan2(|q1 - q2|, |q1 + q2|)``, half the rotation angle, shape (..., 1).
+
+    ``q2`` must already be sign-aligned with ``q1`` (``q1 . q2 >= 0``).
+    """
+    return 2.0 * np.arctan2(
         np.linalg.norm(q1 - q2, axis=-1, keepdims=True),
         np.linalg.norm(q1 + q2, axis=-1, keepdims=True),
     )
+
+
+def _slerp_aligned(q1, q2, phi, alpha):
+    """The slerp formula for aligned endpoints with half angle ``phi`` (..., 1).
+
+    Shared by :func:`slerp` and :func:`orientreg.residuals.slerp_at_speed`
+    (which computes ``phi`` once per trial and repeats it over the frames).
+    """
+    alpha = np.asarray(alpha, dtype=float)[..., None]
     base = np.sinc(phi / np.pi)
     w1 = (1.0 - alpha) * np.sinc((1.0 - alpha) * phi / np.pi) / base
     w2 = alpha * np.sinc(alpha * phi / np.pi) / base

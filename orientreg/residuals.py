@@ -79,14 +79,10 @@ def slerp_at_speed(quat, offsets, alpha):
         raise ValueError(f"alpha must have shape ({q.shape[0]},); got {alpha.shape}")
     lengths = np.diff(off)
     q0, q1 = q[off[:-1]], q[off[1:] - 1]
-    q1 = q1 * np.where(np.einsum("ij,ij->i", q0, q1) < 0, -1.0, 1.0)[:, None]
-    phi = 2.0 * np.arctan2(_rownorm(q0 - q1), _rownorm(q0 + q1))  # half the angle
-    phi_f = np.repeat(phi / np.pi, lengths)
-    base = np.sinc(phi_f)
-    w1 = (1.0 - alpha) * np.sinc((1.0 - alpha) * phi_f) / base
-    w2 = alpha * np.sinc(alpha * phi_f) / base
-    out = w1[:, None] * np.repeat(q0, lengths, axis=0) + w2[:, None] * np.repeat(q1, lengths, axis=0)
-    return out / _rownorm(out)[:, None]
+    q1 = oq._aligned(q0, q1)
+    phi = oq._half_angle(q0, q1)  # once per trial
+    return oq._slerp_aligned(np.repeat(q0, lengths, axis=0), np.repeat(q1, lengths, axis=0),
+                             np.repeat(phi, lengths, axis=0), alpha)
 
 
 def slerp_residual(quat, slerp):

@@ -15,6 +15,8 @@ or frames).  Frame ``i`` of a trial of ``N`` frames sits at relative time
 import numpy as np
 from scipy import special, stats
 
+from orientreg import quaternion as oq
+
 __all__ = [
     "BetaSpeedProfile",
     "relative_time",
@@ -90,20 +92,12 @@ def _segment_cumsum(x, off):
 
 
 def _step_angles(q, off):
-    """Quarter rotation angle between successive frames (0 at trial starts).
+    """Rotation angle between successive frames (0 at trial starts).
 
-    ``atan2(|q_i - q_{i-1}|, |q_i + q_{i-1}|)`` after aligning signs: one
-    quarter of the angle ``4 atan2(...)`` of :func:`orientreg.quaternion.angle`,
-    exact to rounding for small steps.
+    :func:`orientreg.quaternion.angle`, ``4 atan2(|q_i - q_{i-1}|,
+    |q_i + q_{i-1}|)`` after aligning signs: exact to rounding for small steps.
     """
-    p, c = q[:-1], q[1:]
-    d = np.einsum("ij,ij->i", p, c)
-    p = p * np.where(d < 0, -1.0, 1.0)[:, None]
-    dm, dp = c - p, c + p
-    s = np.arctan2(
-        np.sqrt(np.einsum("ij,ij->i", dm, dm)), np.sqrt(np.einsum("ij,ij->i", dp, dp))
-    )
-    steps = np.concatenate([[0.0], s])
+    steps = np.concatenate([[0.0], oq.angle(q[:-1], q[1:])])
     steps[off[:-1]] = 0.0
     return steps
 
@@ -131,11 +125,12 @@ def speed_profile(quat, offsets, min_rotation=MIN_ROTATION):
     Notes
     -----
     Faraway & Choe (2009), section 3.3, step 3, with steps
-    ``s_i = arccos |q_i . q_{i-1}|``.  Each step is computed as
-    ``atan2(|q_i - q_{i-1}|, |q_i + q_{i-1}|)`` after aligning signs, which
-    is proportional to the same angle (the constant cancels in ``alpha``) but
-    keeps full precision for small steps, where ``arccos`` loses half the
-    digits.  The cumulative sums restart at each trial (a segmented cumsum).
+    ``s_i = arccos |q_i . q_{i-1}|`` (half the rotation angle; the factor
+    cancels in ``alpha``).  Each step is the rotation angle of
+    :func:`orientreg.quaternion.angle`, ``4 atan2(|q_i - q_{i-1}|,
+    |q_i + q_{i-1}|)`` after aligning signs, which keeps full precision for
+    small steps, where ``arccos`` loses half the digits.  The cumulative sums
+    restart at each trial (a segmented cumsum).
 
     Examples
     --------
@@ -152,7 +147,7 @@ def speed_profile(quat, offsets, min_rotation=MIN_ROTATION):
     steps = _step_angles(q, off)
     local = _segment_cumsum(steps, off)
     total = local[off[1:] - 1]
-    still = 4.0 * total <= min_rotation
+    still = total <= min_rotation
     with np.errstate(invalid="ignore", divide="ignore"):
         alpha = local / np.repeat(np.where(still, 1.0, total), lengths)
     if np.any(still):

@@ -21,6 +21,7 @@ from orientreg.residuals import (
 from orientreg.speed import (
     _check_n_points,
     _interp_ragged,
+    _ragged_take,
     average_profile,
     fit_beta,
     relative_time,
@@ -464,9 +465,7 @@ class TrajectorySet:
         ([2, 0], 2)
         """
         pos = _positions(self.trials.index, key)
-        n = self.n_frames[pos]
-        new_off = np.concatenate([[0], np.cumsum(n)]).astype(np.intp)
-        rows = np.repeat(self.offsets[pos] - new_off[:-1], n) + np.arange(new_off[-1])
+        new_off, rows = _ragged_take(self.offsets, pos)
         out = object.__new__(TrajectorySet)
         out.quat = self.quat[rows]
         out.time = self.time[rows]
