@@ -465,7 +465,14 @@ def make_continuous(q, axis=-2, offsets=None):
     if offsets is not None:
         if q.ndim != 2:
             raise ValueError("offsets need ragged storage: q of shape (n_frames, 4)")
-        offsets = np.asarray(offsets, dtype=np.intp)
+        off = np.asarray(offsets)
+        if (off.ndim != 1 or off.size < 1 or not np.issubdtype(off.dtype, np.integer)
+                or off[0] != 0 or off[-1] != n or np.any(np.diff(off) < 0)):
+            raise ValueError(
+                f"offsets must be a non-decreasing integer array from 0 to the number "
+                f"of frames ({n}); got {off.tolist() if off.size <= 10 else off}"
+            )
+        offsets = off.astype(np.intp)
         starts = offsets[:-1][offsets[:-1] < n]
         step[starts] = 1.0
         sign = np.cumprod(step)

@@ -303,3 +303,9 @@ def test_from_matrix_bad_input():
         oq.from_matrix(np.eye(4))
     with pytest.raises(ValueError, match="NaN"):
         oq.from_matrix(np.full((3, 3), np.nan))
+
+
+@pytest.mark.parametrize("off", [[0, 3, 7], [0, 3, 5], [1, 3, 6], [0, 4, 3, 6], [0.0, 3, 6]])
+def test_make_continuous_bad_offsets(off):
+    with pytest.raises(ValueError, match=r"offsets must be a non-decreasing integer array.*\(6\)"):
+        oq.make_continuous(oq.identity(6), offsets=off)
