@@ -102,6 +102,19 @@ def test_frames_time_and_duration(data):
     np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-12)
 
 
+def test_trial_table_duration_is_the_pipelines(data):
+    """slerp_residuals overwrites duration and n_frames: the dataset's values agree."""
+    ts = TrajectorySet.from_frame(data.trajectories, trials=data.trials)
+    sr = ts.slerp_residuals(10)
+    tr = data.trials.set_index("trial")
+    np.testing.assert_allclose(sr.trials["duration"], tr.loc[sr.trials.index, "duration"],
+                               rtol=0, atol=1e-12)
+    n = data.trajectories.groupby("trial").size()
+    np.testing.assert_array_equal(sr.trials["n_frames"], n.loc[sr.trials.index])
+    np.testing.assert_array_equal(sr.trials["n_frames"],
+                                  data.truth["trials"].set_index("trial").loc[sr.trials.index, "n_frames"])
+
+
 def test_start_palm_down_end_by_task(data):
     traj, tr = data.trajectories, data.trials
     off = _offsets(traj["trial"].to_numpy())
@@ -183,7 +196,7 @@ def test_dataset_attribute_access():
         ds.y
     ds.z = 3
     assert ds["z"] == 3
-    assert "TITLE" not in repr(Dataset(a=pd.DataFrame({"c": [1]}))) or True
+    assert repr(Dataset(a=pd.DataFrame({"c": [1]}), TITLE="t")) == "<Dataset 't': a (1, 1)>"
 
 
 # ---------------------------------------------------------------- markers
@@ -286,18 +299,33 @@ def test_trim_margin(data):
 
 
 def test_from_markers_recovers_trajectories(data):
-    ts = TrajectorySet.from_markers(data.markers)  # the hand_r11..r33 layout by default
-    ref = TrajectorySet.from_frame(data.trajectories)
+    ts = TrajectorySet.from_markers(data.markers, trials=data.trials)  # hand_r11..r33 by default
+    ref = TrajectorySet.from_frame(data.trajectories, trials=data.trials)
     assert len(ts) == len(ref)
     np.testing.assert_array_equal(ts.offsets, ref.offsets)
     got = Rotation.from_quat(ts.quat)
     assert (got.inv() * Rotation.from_quat(ref.quat)).magnitude().max() < 1e-9
+    # times are from the capture start: the reach's clock duration is the same
+    a, b = ts.slerp_residuals(20), ref.slerp_residuals(20)
+    np.testing.assert_allclose(a.trials["duration"], b.trials["duration"], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(a.tangent, b.tangent, atol=1e-9)
+
+
+def test_exported_markers_give_the_trajectories():
+    """The CSV (positions to 1 um, matrices to 1e-8) still trims to the same frames."""
+    mk = pd.read_csv(os.path.join(EXPORTED, "markers.csv.gz"))
+    traj = pd.read_csv(os.path.join(EXPORTED, "trajectories.csv.gz"))
+    ts = TrajectorySet.from_markers(mk)
+    ref = TrajectorySet.from_frame(traj)
+    np.testing.assert_array_equal(ts.offsets, ref.offsets)
+    got = Rotation.from_quat(ts.quat)
+    assert (got.inv() * Rotation.from_quat(ref.quat)).magnitude().max() < 1e-4
 
 
 # ---------------------------------------------------------------- export
 def test_exported_files_equal_fresh_generation(data):
-    if not os.path.isdir(EXPORTED):
-        pytest.skip("datasets_synthetic/grasp is not in this checkout")
+    # the files are part of the checkout: a missing file fails, it is not skipped
+    assert os.path.isdir(EXPORTED), EXPORTED
     fresh = grasp_export.tables(
         {"trajectories": data.trajectories, "trials": data.trials, "subjects": data.subjects,
          "markers": data.markers, "truth": data.truth}
@@ -396,3 +424,9 @@ def test_error_table_reproduces_calibration(data):
                      ("Task Predictor", "task")):
         for d in (2, 3, 4):
             assert frame.loc[row, f"d = {d}"] == pytest.approx(ours[f"{key}_{d}"], abs=1e-12), (row, d)
+
+
+def test_load_pandas_is_load():
+    a, b = grasp.load(), grasp.load_pandas()
+    assert sorted(a) == sorted(b)
+    pd.testing.assert_frame_equal(a.trials, b.trials)

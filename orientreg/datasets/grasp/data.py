@@ -5,7 +5,7 @@ import functools
 from orientreg.datasets.dataset import Dataset
 from orientreg.datasets.grasp.generator import DEFAULT_SEED, FS, TASKS, generate
 
-__all__ = ["load", "TITLE", "SOURCE", "DESCRSHORT", "DESCRLONG", "NOTE", "COPYRIGHT"]
+__all__ = ["load", "load_pandas", "TITLE", "SOURCE", "DESCRSHORT", "DESCRLONG", "NOTE", "COPYRIGHT"]
 
 TITLE = "Synthetic grasp study (design of Faraway & Choe, 2009)"
 
@@ -41,7 +41,7 @@ rotation matrix, with rest frames before and after the reach.
 NOTE = """::
 
     Number of trials - 1088 (20 subjects x 35 tasks, 414 complete pairs)
-    Number of frames - 25 Hz, 26 to 53 per trimmed trial
+    Number of frames - 25 Hz, 23 to 53 per trimmed trial
 
     trajectories : trial, time (s from the reach start), qx, qy, qz, qw
     trials       : trial, subject, task, pod, block, thumb, action (push/pull),
@@ -55,8 +55,10 @@ NOTE = """::
 
 The orientation in ``trajectories`` equals R_arm^T R_hand computed from the
 markers with the arm frame of orientreg.frames, on exactly the frames kept by
-its 5% wrist-distance trimming rule: ``TrajectorySet.from_markers(markers,
-hand=["hand_r11", "hand_r12", ..., "hand_r33"])`` gives them back.  The data
+its 5% wrist-distance trimming rule: ``TrajectorySet.from_markers(markers)``
+(which reads the hand_r11..hand_r33 columns by default) gives them back.
+The ``duration`` of ``trials`` equals the one ``slerp_residuals`` computes
+(last minus first frame time).  The data
 card datasets_synthetic/grasp/README.md has the generating model and the
 calibration against the paper's Table 1.
 """
@@ -121,3 +123,22 @@ def load():
         NOTE=NOTE,
         COPYRIGHT=COPYRIGHT,
     )
+
+
+def load_pandas():
+    """Load the synthetic grasp study (the same as :func:`load`).
+
+    statsmodels datasets offer both names; every table here is a pandas
+    DataFrame already.
+
+    Returns
+    -------
+    Dataset
+
+    Examples
+    --------
+    >>> from orientreg.datasets import grasp
+    >>> grasp.load_pandas().trials.shape
+    (1088, 13)
+    """
+    return load()

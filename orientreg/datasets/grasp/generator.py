@@ -33,6 +33,7 @@ import pandas as pd
 from scipy import special
 
 from orientreg import quaternion as oq
+from orientreg.frames import arm_frame
 
 __all__ = ["generate", "DEFAULT_SEED", "DEFAULT_PARAMS", "FS", "PODS", "BLOCKS", "THUMBS", "TASKS"]
 
@@ -244,13 +245,6 @@ def _inv_minjerk(h):
 
 def _unit(v):
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
-
-
-def _arm_frame(S, E, W):
-    x = _unit(W - E)
-    z = _unit(np.cross(x, S - E))
-    y = np.cross(z, x)
-    return np.stack([x, y, z], axis=-1)
 
 
 def generate(seed=DEFAULT_SEED, params=None):
@@ -520,7 +514,7 @@ def _markers(rng, subjects, si, ki, pod_k, block_k, n_frames, quat, q0, q1, tid)
     phi1 = phi0 + rng.normal(-0.25, 0.1, n) - 0.3 * (pod_k[ki] == "high")
     phi = phi0[mid_] + (phi1 - phi0)[mid_] * H
     E = S + along[:, None] * a_hat + radius[:, None] * (np.cos(phi)[:, None] * e1 + np.sin(phi)[:, None] * e2)
-    R_arm = _arm_frame(S, E, W)
+    R_arm = arm_frame(S, E, W)  # the pipeline's own construction (CONTRACTS.md)
     # relative orientation: start, the trial's frames, end
     n_tr = n_frames[mid_]
     jj = np.clip(j, 0, n_tr - 1)
