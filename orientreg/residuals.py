@@ -329,10 +329,12 @@ class SlerpResiduals:
 
     @property
     def n_trials(self):
+        """Number of trials (curves)."""
         return self.tangent.shape[0]
 
     @property
     def n_points(self):
+        """Number of grid points per curve."""
         return self.tangent.shape[1]
 
     def __len__(self):

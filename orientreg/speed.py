@@ -471,12 +471,44 @@ class BetaSpeedProfile:
         self.b = b
 
     def alpha(self, t):
-        """Fraction of the rotation done at relative time ``t`` (the Beta CDF)."""
+        """Fraction of the rotation done at relative time ``t`` (the Beta CDF).
+
+        Parameters
+        ----------
+        t : array_like
+            Relative times; values outside ``[0, 1]`` are clipped to it.
+
+        Returns
+        -------
+        ndarray
+            ``I_t(a, b)``, rising from 0 at ``t = 0`` to 1 at ``t = 1``.
+
+        Examples
+        --------
+        >>> BetaSpeedProfile(1.0, 1.0).alpha([0.25, 0.5])  # uniform speed
+        array([0.25, 0.5 ])
+        """
         t = np.clip(np.asarray(t, dtype=float), 0.0, 1.0)
         return special.betainc(self.a, self.b, t)
 
     def density(self, t):
-        """Angular speed at ``t`` relative to the mean speed (the Beta density)."""
+        """Angular speed at ``t`` relative to the mean speed (the Beta density).
+
+        Parameters
+        ----------
+        t : array_like
+            Relative times in ``[0, 1]`` (the density is 0 outside).
+
+        Returns
+        -------
+        ndarray
+            ``t^(a-1) (1-t)^(b-1) / B(a, b)``; it integrates to 1 over ``[0, 1]``.
+
+        Examples
+        --------
+        >>> BetaSpeedProfile(2.0, 1.0).density([0.0, 0.5, 1.0])
+        array([0., 1., 2.])
+        """
         return stats.beta.pdf(np.asarray(t, dtype=float), self.a, self.b)
 
     def __repr__(self):

@@ -429,14 +429,17 @@ class TrajectorySet:
 
     @property
     def n_trials(self):
+        """Number of trials."""
         return len(self)
 
     @property
     def n_frames(self):
+        """Frames per trial, ndarray of int (n_trials,)."""
         return np.diff(self.offsets)
 
     @property
     def duration(self):
+        """Clock time from each trial's first frame to its last, ndarray (n_trials,)."""
         return self.time[self.offsets[1:] - 1] - self.time[self.offsets[:-1]]
 
     def __repr__(self):

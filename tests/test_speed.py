@@ -127,6 +127,10 @@ def test_beta_speed_profile_object():
     prof = speed.BetaSpeedProfile(2.5, 3.5)
     t = np.linspace(0, 1, 7)
     np.testing.assert_allclose(prof.alpha(t), betainc(2.5, 3.5, t))
+    from scipy.special import beta as beta_fn
+    closed = t ** 1.5 * (1 - t) ** 2.5 / beta_fn(2.5, 3.5)  # the Beta density, written out
+    np.testing.assert_allclose(prof.density(t), closed, rtol=1e-12, atol=1e-15)
+    np.testing.assert_array_equal(prof.alpha([-0.5, 1.5]), [0.0, 1.0])  # clipped
     with pytest.raises(ValueError, match="positive"):
         speed.BetaSpeedProfile(0.0, 1.0)
 

@@ -39,8 +39,11 @@ def make_frame(n_trials=6, seed=0, lengths=None, fs=25.0):
     return pd.concat(rows, ignore_index=True)
 
 
-def loop_oracle(frame, n_points=50, speed="empirical"):
-    """The pipeline written plainly, trial by trial, with scipy as the geometry."""
+def loop_oracle(frame, n_points=50, speed="empirical", beta=None):
+    """The pipeline written plainly, trial by trial, with scipy as the geometry.
+
+    ``speed="beta"`` needs ``beta``: per-trial (a, b) in sorted trial order.
+    """
     out, alphas = [], []
     for _, g in frame.sort_values(["trial", "time"]).groupby("trial"):
         q = g[QCOLS].to_numpy()
@@ -56,12 +59,15 @@ def loop_oracle(frame, n_points=50, speed="empirical"):
     if speed == "average":
         grid = np.linspace(0, 1, n_points)
         avg = np.mean([np.interp(grid, np.linspace(0, 1, len(a)), a) for a in alphas], axis=0)
-    for (_, g), alpha in zip(frame.sort_values(["trial", "time"]).groupby("trial"), alphas):
+    for k, ((_, g), alpha) in enumerate(zip(frame.sort_values(["trial", "time"]).groupby("trial"),
+                                            alphas)):
         q = g[QCOLS].to_numpy()
         R = Rotation.from_quat(q)
         t = np.linspace(0, 1, len(q))
         if speed == "average":
             alpha = np.interp(t, grid, avg)
+        elif speed == "beta":
+            alpha = betainc(beta[k][0], beta[k][1], t)
         S = Slerp([0, 1], Rotation.concatenate([R[0], R[-1]]))(alpha)
         r = (S.inv() * R).as_quat()
         for i in range(1, len(r)):
@@ -101,6 +107,13 @@ def test_pipeline_equals_per_trial_loop(ts, frame, speed):
     assert sr.tangent.shape == (len(ts), 50, 3)
     assert sr.speed == speed
     np.testing.assert_allclose(sr.tangent, loop_oracle(frame, speed=speed), atol=1e-10)
+
+
+def test_beta_pipeline_equals_per_trial_loop(ts, frame):
+    fit = ts.beta_fit()
+    sr = ts.slerp_residuals(speed="beta")
+    np.testing.assert_allclose(sr.tangent,
+                               loop_oracle(frame, speed="beta", beta=fit.to_numpy()), atol=1e-10)
 
 
 def test_trials_gain_pipeline_columns(ts, frame):
