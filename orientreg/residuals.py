@@ -352,6 +352,7 @@ class SlerpResiduals:
             A boolean mask over the trials (array or Series aligned with
             ``trials``), a list of trial ids (result in that order), or one
             trial id.
+            Unknown or repeated ids are an error (trial ids stay unique).
 
         Returns
         -------
@@ -403,4 +404,10 @@ def _positions(index, key):
     if np.any(pos < 0):
         missing = [i for i, p in zip(ids, pos) if p < 0]
         raise ValueError(f"unknown trial ids: {missing[:10]}")
+    seen = np.zeros(len(index), dtype=np.intp)
+    np.add.at(seen, pos, 1)
+    if np.any(seen > 1):
+        rep = index[seen > 1].tolist()
+        raise ValueError(f"trial ids repeated in the selection: {rep[:10]} "
+                         "(trial ids must stay unique; relabel copies to resample)")
     return pos

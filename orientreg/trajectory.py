@@ -455,6 +455,7 @@ class TrajectorySet:
             A boolean mask over the trials (array, or Series aligned with
             :attr:`trials`, e.g. ``ts.trials.task == "a"``), a list of trial
             ids (the result keeps that order), or a single trial id.
+            Unknown or repeated ids are an error (trial ids stay unique).
 
         Returns
         -------

@@ -70,6 +70,8 @@ def test_slerp_residuals_select():
     assert sr[[3, 0]].trials.index.tolist() == [3, 0]
     with pytest.raises(ValueError, match="one entry per trial"):
         sr.select([True, False])
+    with pytest.raises(ValueError, match=r"trial ids repeated in the selection: \[2\]"):
+        sr[[2, 0, 2]]
 
 
 # ------------------------------------------------------------ geometry (hypothesis)

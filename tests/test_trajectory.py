@@ -198,6 +198,8 @@ def test_select(ts):
     np.testing.assert_array_equal(sr_all[101].tangent, sr_all.tangent[[1]])
     with pytest.raises(ValueError, match="unknown trial ids"):
         ts[[999]]
+    with pytest.raises(ValueError, match=r"repeated in the selection: \[101\]"):
+        ts[[101, 104, 101]]
 
 
 # ---------------------------------------------------------------- bad input
