@@ -47,9 +47,14 @@ __all__ = [
 ]
 
 
-def _quat(q, name="q"):
-    """Return ``q`` as a float array whose last axis has length 4."""
+def _quat(q, name="q", ragged=False):
+    """Return ``q`` as a float array whose last axis has length 4.
+
+    With ``ragged=True`` it must be the ragged storage ``(n_frames, 4)``.
+    """
     q = np.asarray(q, dtype=float)
+    if ragged and (q.ndim != 2 or q.shape[1] != 4):
+        raise ValueError(f"{name} must have shape (n_frames, 4); got {q.shape}")
     if q.ndim == 0 or q.shape[-1] != 4:
         raise ValueError(
             f"{name} must have shape (..., 4) with the scalar last [x, y, z, w]; "

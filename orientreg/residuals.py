@@ -29,13 +29,6 @@ __all__ = [
 ]
 
 
-def _quat2d(q, name="quat"):
-    q = np.asarray(q, dtype=float)
-    if q.ndim != 2 or q.shape[1] != 4:
-        raise ValueError(f"{name} must have shape (n_frames, 4); got {q.shape}")
-    return q
-
-
 def _rownorm(x):
     return np.sqrt(np.einsum("...i,...i->...", x, x))
 
@@ -72,7 +65,7 @@ def slerp_at_speed(quat, offsets, alpha):
     >>> np.allclose(oq.logmap(S)[:, 2], [0.0, 0.5, 1.0])
     True
     """
-    q = _quat2d(quat)
+    q = oq._quat(quat, "quat", ragged=True)
     off = _check_offsets(offsets, q.shape[0])
     alpha = np.asarray(alpha, dtype=float)
     if alpha.shape != (q.shape[0],):
@@ -148,7 +141,7 @@ def resample(r, offsets, n_points=50):
     >>> np.round(oq.logmap(g)[0, :, 2], 4)
     array([0. , 0.1, 0.2, 0.1, 0. ])
     """
-    r = _quat2d(r, "r")
+    r = oq._quat(r, "r", ragged=True)
     off = _check_offsets(offsets, r.shape[0])
     n_points = _check_n_points(n_points)
     g = _interp_ragged(r, off, n_points)
@@ -252,7 +245,7 @@ def residual_curves(quat, offsets, alpha=None, n_points=50):
     >>> bool(np.abs(residual_curves(q, [0, 3], n_points=5)).max() < 1e-15)
     True
     """
-    q = _quat2d(quat)
+    q = oq._quat(quat, "quat", ragged=True)
     off = _check_offsets(offsets, q.shape[0], min_frames=2)
     n_points = _check_n_points(n_points)
     q, emp = _continuous_speed(q, off)

@@ -139,9 +139,7 @@ def speed_profile(quat, offsets, min_rotation=MIN_ROTATION):
     >>> speed_profile(q, [0, 4])
     array([0. , 0.2, 0.8, 1. ])
     """
-    q = np.asarray(quat, dtype=float)
-    if q.ndim != 2 or q.shape[1] != 4:
-        raise ValueError(f"quat must have shape (n_frames, 4); got {q.shape}")
+    q = oq._quat(quat, "quat", ragged=True)
     off = _check_offsets(offsets, q.shape[0])
     lengths = np.diff(off)
     steps = _step_angles(q, off)

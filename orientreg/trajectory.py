@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 from scipy import special
 
+from orientreg import quaternion as oq
 from orientreg.frames import hand_in_arm, trim_reach
 from orientreg.residuals import (
     SlerpResiduals,
@@ -147,11 +148,9 @@ class TrajectorySet:
 
     def __init__(self, quat, time, offsets, trials=None, frame_data=None,
                  _names=("trial", "time", _QUAT)):
-        quat = np.asarray(quat, dtype=float)
+        quat = oq._quat(quat, "quat", ragged=True)
         time = np.asarray(time, dtype=float)
         off = np.asarray(offsets)
-        if quat.ndim != 2 or quat.shape[1] != 4:
-            raise ValueError(f"quat must have shape (n_frames, 4); got {quat.shape}")
         if time.shape != (quat.shape[0],):
             raise ValueError(f"time must have shape ({quat.shape[0]},); got {time.shape}")
         if (off.ndim != 1 or off.size < 2 or not np.issubdtype(off.dtype, np.integer)
