@@ -315,9 +315,7 @@ def trim_reach(wrist, offsets, threshold=0.05, ids=None):
     threshold = float(threshold)
     if not 0.0 < threshold < 0.5:
         raise ValueError(f"threshold must lie in (0, 0.5); got {threshold}")
-    off = np.asarray(offsets).astype(np.intp)
-    if off.ndim != 1 or off[0] != 0 or off[-1] != w.shape[0] or np.any(np.diff(off) < 2):
-        raise ValueError("offsets must run from 0 to n_frames with at least 2 frames per trial")
+    off = oq._check_offsets(offsets, w.shape[0], min_frames=2)
     n = np.diff(off)
     first = np.repeat(w[off[:-1]], n, axis=0)
     last = np.repeat(w[off[1:] - 1], n, axis=0)

@@ -70,6 +70,33 @@ def _vec(v, name="v"):
     return v
 
 
+def _check_offsets(offsets, n_frames, min_frames=2):
+    """Validate ragged offsets (trial ``k`` in rows ``offsets[k]:offsets[k+1]``).
+
+    The one check used by every module on ragged storage.  Returns the
+    offsets as an intp array; ``min_frames`` is the fewest frames a trial may
+    have (0 allows empty trials).
+    """
+    off = np.asarray(offsets)
+    if off.ndim != 1 or off.size < 1 or not np.issubdtype(off.dtype, np.integer):
+        raise ValueError("offsets must be a one-dimensional integer array (n_trials + 1,)")
+    off = off.astype(np.intp)
+    if off[0] != 0 or off[-1] != n_frames:
+        raise ValueError(
+            f"offsets must start at 0 and end at the number of frames ({n_frames}); "
+            f"got {off[0]} .. {off[-1]}"
+        )
+    lengths = np.diff(off)
+    if np.any(lengths < 0):
+        raise ValueError("offsets must be non-decreasing")
+    short = np.flatnonzero(lengths < min_frames)
+    if short.size:
+        raise ValueError(
+            f"trials at positions {short[:10].tolist()} have fewer than {min_frames} frames"
+        )
+    return off
+
+
 def identity(shape=()):
     """Identity quaternions ``[0, 0, 0, 1]`` of the given leading shape.
 
@@ -470,14 +497,7 @@ def make_continuous(q, axis=-2, offsets=None):
     if offsets is not None:
         if q.ndim != 2:
             raise ValueError("offsets need ragged storage: q of shape (n_frames, 4)")
-        off = np.asarray(offsets)
-        if (off.ndim != 1 or off.size < 1 or not np.issubdtype(off.dtype, np.integer)
-                or off[0] != 0 or off[-1] != n or np.any(np.diff(off) < 0)):
-            raise ValueError(
-                f"offsets must be a non-decreasing integer array from 0 to the number "
-                f"of frames ({n}); got {off.tolist() if off.size <= 10 else off}"
-            )
-        offsets = off.astype(np.intp)
+        offsets = _check_offsets(offsets, n, min_frames=0)
         starts = offsets[:-1][offsets[:-1] < n]
         step[starts] = 1.0
         sign = np.cumprod(step)

@@ -17,7 +17,8 @@ import numpy as np
 import pandas as pd
 
 from orientreg import quaternion as oq
-from orientreg.speed import _check_n_points, _check_offsets, _interp_ragged, speed_profile
+from orientreg.quaternion import _check_offsets
+from orientreg.speed import _check_n_points, _interp_ragged, speed_profile
 
 __all__ = [
     "SlerpResiduals",

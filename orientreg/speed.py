@@ -16,6 +16,7 @@ import numpy as np
 from scipy import special, stats
 
 from orientreg import quaternion as oq
+from orientreg.quaternion import _check_offsets
 
 __all__ = [
     "BetaSpeedProfile",
@@ -28,26 +29,6 @@ __all__ = [
 #: A trial whose total rotation (radians) is at most this is treated as not
 #: rotating: its speed profile is its relative time.
 MIN_ROTATION = 1e-12
-
-
-def _check_offsets(offsets, n_frames, min_frames=2):
-    """Validate ragged offsets; return them as an intp array."""
-    off = np.asarray(offsets)
-    if off.ndim != 1 or off.size < 1 or not np.issubdtype(off.dtype, np.integer):
-        raise ValueError("offsets must be a one-dimensional integer array (n_trials + 1,)")
-    off = off.astype(np.intp)
-    if off[0] != 0 or off[-1] != n_frames:
-        raise ValueError(
-            f"offsets must start at 0 and end at the number of frames ({n_frames}); "
-            f"got {off[0]} .. {off[-1]}"
-        )
-    lengths = np.diff(off)
-    short = np.flatnonzero(lengths < min_frames)
-    if short.size:
-        raise ValueError(
-            f"trials at positions {short[:10].tolist()} have fewer than {min_frames} frames"
-        )
-    return off
 
 
 def relative_time(offsets):

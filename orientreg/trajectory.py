@@ -153,12 +153,7 @@ class TrajectorySet:
         off = np.asarray(offsets)
         if time.shape != (quat.shape[0],):
             raise ValueError(f"time must have shape ({quat.shape[0]},); got {time.shape}")
-        if (off.ndim != 1 or off.size < 2 or not np.issubdtype(off.dtype, np.integer)
-                or off[0] != 0 or off[-1] != quat.shape[0] or np.any(np.diff(off) < 0)):
-            raise ValueError(
-                "offsets must be a non-decreasing integer array from 0 to the number of frames"
-            )
-        off = off.astype(np.intp)
+        off = oq._check_offsets(off, quat.shape[0], min_frames=0)  # short trials: _validate
         n_trials = off.size - 1
         if trials is None:
             trials = pd.DataFrame(index=pd.RangeIndex(n_trials, name=_names[0]))

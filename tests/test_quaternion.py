@@ -307,5 +307,5 @@ def test_from_matrix_bad_input():
 
 @pytest.mark.parametrize("off", [[0, 3, 7], [0, 3, 5], [1, 3, 6], [0, 4, 3, 6], [0.0, 3, 6]])
 def test_make_continuous_bad_offsets(off):
-    with pytest.raises(ValueError, match=r"offsets must be a non-decreasing integer array.*\(6\)"):
+    with pytest.raises(ValueError, match=r"offsets must"):
         oq.make_continuous(oq.identity(6), offsets=off)
