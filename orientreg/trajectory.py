@@ -48,6 +48,13 @@ def _per_trial_any(flags, off):
     return np.add.reduceat(flags.astype(np.intp), off[:-1]) > 0
 
 
+def _readonly(a):
+    """``a`` marked read-only: the set's arrays are validated once and cached
+    results depend on them, so they are not to be changed in place."""
+    a.flags.writeable = False
+    return a
+
+
 def _check_lengths(off, ids, what=""):
     """Every trial has at least 3 frames, or ValueError naming the short ones."""
     lengths = np.diff(off)
@@ -126,7 +133,10 @@ class TrajectorySet:
 
     Attributes
     ----------
-    quat, time, offsets, trials, frame_data
+    quat, time, offsets : ndarray
+        Read-only (validated once; pipeline results are cached): build a new
+        set to change them.
+    trials, frame_data : pandas.DataFrame
     n_frames : ndarray of int, shape (n_trials,)
         Frames per trial.
     duration : ndarray, shape (n_trials,)
@@ -167,9 +177,9 @@ class TrajectorySet:
         if frame_data is not None and len(frame_data) != quat.shape[0]:
             raise ValueError(f"frame_data has {len(frame_data)} rows for {quat.shape[0]} frames")
         ids = np.asarray(trials.index)
-        self.quat = _validate(quat, time, off, ids, _names[1], _names[2])
-        self.time = time.copy()
-        self.offsets = off.copy()
+        self.quat = _readonly(_validate(quat, time, off, ids, _names[1], _names[2]))
+        self.time = _readonly(time.copy())
+        self.offsets = _readonly(off.copy())
         self.trials = trials.copy()
         self.frame_data = None if frame_data is None else frame_data.reset_index(drop=True)
         self._names = (_names[0], _names[1], tuple(_names[2]))
@@ -465,9 +475,9 @@ class TrajectorySet:
         pos = _positions(self.trials.index, key)
         new_off, rows = _ragged_take(self.offsets, pos)
         out = object.__new__(TrajectorySet)
-        out.quat = self.quat[rows]
-        out.time = self.time[rows]
-        out.offsets = new_off
+        out.quat = _readonly(self.quat[rows])
+        out.time = _readonly(self.time[rows])
+        out.offsets = _readonly(new_off)
         out.trials = self.trials.iloc[pos].copy()
         out.frame_data = (None if self.frame_data is None
                           else self.frame_data.iloc[rows].reset_index(drop=True))

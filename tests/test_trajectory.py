@@ -364,3 +364,15 @@ def test_pipeline_columns_replace_existing(ts):
     sr = t2.slerp_residuals()
     np.testing.assert_allclose(sr.trials.duration, ts.duration)
     assert (t2.trials.duration == -1.0).all()  # the set's own table is untouched
+
+
+def test_arrays_read_only_so_cached_results_stay_valid(ts):
+    for name in ("quat", "time", "offsets"):
+        arr = getattr(ts, name)
+        with pytest.raises(ValueError, match="read-only"):
+            arr[0] = 0
+        with pytest.raises(ValueError, match="read-only"):
+            getattr(ts[[101]], name)[0] = 0
+    # copies are writable as usual
+    q = ts.quat.copy()
+    q[0] = 0.0
