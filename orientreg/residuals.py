@@ -311,6 +311,9 @@ class SlerpResiduals:
             raise ValueError("trials must be a pandas DataFrame with one row per trial")
         if len(trials) != n:
             raise ValueError(f"trials has {len(trials)} rows for {n} curves")
+        if not trials.index.is_unique:
+            dup = trials.index[trials.index.duplicated()].unique()
+            raise ValueError(f"trial ids (the index of trials) must be unique; repeated: {list(dup[:10])}")
         if alpha is not None:
             alpha = np.array(alpha, dtype=float)
             if alpha.shape != (n, m):

@@ -1,6 +1,7 @@
 """Tests for orientreg.residuals: slerp at a speed, residuals, resampling, tangent map."""
 
 import numpy as np
+import pandas as pd
 import pytest
 from scipy.spatial.transform import Rotation, Slerp
 
@@ -72,6 +73,8 @@ def test_slerp_residuals_select():
         sr.select([True, False])
     with pytest.raises(ValueError, match=r"trial ids repeated in the selection: \[2\]"):
         sr[[2, 0, 2]]
+    with pytest.raises(ValueError, match=r"must be unique; repeated: \['a'\]"):
+        res.SlerpResiduals(np.zeros((2, 3, 3)), trials=pd.DataFrame(index=["a", "a"]))
 
 
 # ------------------------------------------------------------ geometry (hypothesis)
