@@ -302,7 +302,8 @@ def logmap(q):
     Parameters
     ----------
     q : array_like, shape (..., 4)
-        Non-zero quaternions; the norm is ignored.
+        Non-zero quaternions; the norm is ignored (a zero quaternion is a
+        ValueError, not a NaN).
 
     Returns
     -------
@@ -330,6 +331,8 @@ def logmap(q):
     q = q * _canonical_sign(q)[..., None]
     v, w = q[..., :3], q[..., 3]
     s = np.linalg.norm(v, axis=-1)
+    if np.any((s == 0) & (w == 0)):
+        raise ValueError("cannot take the log map of a zero-norm quaternion")
     small = s < 1e-6 * w
     with np.errstate(divide="ignore", invalid="ignore"):
         x2 = np.where(small, (s / np.where(small, w, 1.0)) ** 2, 0.0)

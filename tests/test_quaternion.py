@@ -75,7 +75,7 @@ def test_inputs_not_modified():
     np.testing.assert_array_equal(q, keep)
 
 
-@pytest.mark.parametrize("func", [oq.normalize, oq.qinv])
+@pytest.mark.parametrize("func", [oq.normalize, oq.qinv, oq.logmap])
 def test_zero_norm_is_an_error(func):
     with pytest.raises(ValueError, match="zero-norm"):
         func(np.array([[0, 0, 0, 1.0], [0, 0, 0, 0]]))
