@@ -425,8 +425,3 @@ def test_error_table_reproduces_calibration(data):
         for d in (2, 3, 4):
             assert frame.loc[row, f"d = {d}"] == pytest.approx(ours[f"{key}_{d}"], abs=1e-12), (row, d)
 
-
-def test_load_pandas_is_load():
-    a, b = grasp.load(), grasp.load_pandas()
-    assert sorted(a) == sorted(b)
-    pd.testing.assert_frame_equal(a.trials, b.trials)

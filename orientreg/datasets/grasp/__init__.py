@@ -8,8 +8,7 @@ from orientreg.datasets.grasp.data import (
     SOURCE,
     TITLE,
     load,
-    load_pandas,
 )
 from orientreg.datasets.grasp.generator import DEFAULT_SEED, generate
 
-__all__ = ["load", "load_pandas", "generate", "DEFAULT_SEED", "TITLE", "SOURCE", "DESCRSHORT", "DESCRLONG", "NOTE", "COPYRIGHT"]
+__all__ = ["load", "generate", "DEFAULT_SEED", "TITLE", "SOURCE", "DESCRSHORT", "DESCRLONG", "NOTE", "COPYRIGHT"]

@@ -5,7 +5,7 @@ import functools
 from orientreg.datasets.dataset import Dataset
 from orientreg.datasets.grasp.generator import DEFAULT_SEED, FS, TASKS, generate
 
-__all__ = ["load", "load_pandas", "TITLE", "SOURCE", "DESCRSHORT", "DESCRLONG", "NOTE", "COPYRIGHT"]
+__all__ = ["load", "TITLE", "SOURCE", "DESCRSHORT", "DESCRLONG", "NOTE", "COPYRIGHT"]
 
 TITLE = "Synthetic grasp study (design of Faraway & Choe, 2009)"
 
@@ -124,21 +124,3 @@ def load():
         COPYRIGHT=COPYRIGHT,
     )
 
-
-def load_pandas():
-    """Load the synthetic grasp study (the same as :func:`load`).
-
-    statsmodels datasets offer both names; every table here is a pandas
-    DataFrame already.
-
-    Returns
-    -------
-    Dataset
-
-    Examples
-    --------
-    >>> from orientreg.datasets import grasp
-    >>> grasp.load_pandas().trials.shape
-    (1088, 13)
-    """
-    return load()
