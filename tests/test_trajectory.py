@@ -376,3 +376,18 @@ def test_arrays_read_only_so_cached_results_stay_valid(ts):
     # copies are writable as usual
     q = ts.quat.copy()
     q[0] = 0.0
+
+
+def test_constructor_checks_times_and_lengths_naming_trials():
+    q = np.tile([0.0, 0.0, 0.0, 2.0], (7, 1))  # unnormalised: accepted, normalised
+    ids = pd.DataFrame(index=pd.Index(["u", "v"], name="trial"))
+    ok = TrajectorySet(q, [0, 1, 2, 0, 1, 2, 3.0], [0, 3, 7], trials=ids)
+    np.testing.assert_array_equal(ok.quat, np.tile([0.0, 0, 0, 1], (7, 1)))
+    with pytest.raises(ValueError, match="not strictly increasing.*'v'"):
+        TrajectorySet(q, [0, 1, 2, 0, 2, 1, 3.0], [0, 3, 7], trials=ids)  # decreasing
+    with pytest.raises(ValueError, match="NaN or infinite values in trials 'u'"):
+        TrajectorySet(q, [0, np.nan, 2, 0, 1, 2, 3.0], [0, 3, 7], trials=ids)
+    with pytest.raises(ValueError, match=r"fewer than 3 frames: 'u' \(frame counts \[2\]\)"):
+        TrajectorySet(q, [0, 1, 0, 1, 2, 3, 4.0], [0, 2, 7], trials=ids)
+    with pytest.raises(ValueError, match=r"offsets must start at 0 and end at the number of frames \(7\)"):
+        TrajectorySet(q, np.arange(7.0), [0, 3, 6], trials=ids)
