@@ -47,7 +47,9 @@ def _where(flat_idx, shape, offsets, ids):
         off = np.asarray(offsets)
         k = int(np.searchsorted(off, flat_idx, side="right") - 1)
         return f"trial {_trial_name(ids, k)!r}, frame {int(flat_idx - off[k])}"
-    return f"index {np.unravel_index(flat_idx, shape) if len(shape) != 1 else int(flat_idx)}"
+    if len(shape) == 1:
+        return f"index {int(flat_idx)}"
+    return f"index {tuple(int(i) for i in np.unravel_index(flat_idx, shape))}"
 
 
 def _unit(v, what, shape, offsets, ids, scale, tol):

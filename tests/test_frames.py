@@ -43,6 +43,8 @@ def test_cluster_frame_degenerate():
         frames.cluster_frame([[0, 0, 0], [1, 1, 1.0]], [[1, 0, 0], [1, 1, 1.0]], [0, 1, 0])
     with pytest.raises(ValueError, match="collinear"):
         frames.cluster_frame([0, 0, 0], [1, 0, 0], [3.0, 0, 0])
+    with pytest.raises(ValueError, match=r"collinear.* at index \(0, 0\) \(and 3 more frames\)$"):
+        frames.cluster_frame(np.zeros((2, 2, 3)), np.ones((2, 2, 3)), np.ones((2, 2, 3)))
     with pytest.raises(ValueError, match="NaN"):
         frames.cluster_frame([0, 0, np.nan], [1, 0, 0], [0.0, 1, 0])
 
