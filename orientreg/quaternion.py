@@ -377,10 +377,7 @@ def angle(p, q=None):
     p = _quat(p, "p")
     q = identity() if q is None else _quat(q, "q")
     p, q = np.broadcast_arrays(p, q)
-    q = _aligned(p, q)
-    out = 4.0 * np.arctan2(
-        np.linalg.norm(p - q, axis=-1), np.linalg.norm(p + q, axis=-1)
-    )
+    out = 2.0 * _half_angle(p, _aligned(p, q))[..., 0]
     return out[()] if out.ndim == 0 else out
 
 
