@@ -150,8 +150,9 @@ def test_trajectory_is_beta_slerp_times_expmap_residual(data):
         step = (r0.inv() * r1).as_rotvec()
         slerp = r0 * Rotation.from_rotvec(alpha[:, None] * step)
         m = np.arange(1, coef.shape[1] + 1)
-        rho = np.sin(np.pi * np.outer(t, m)) @ coef[k] + (2 * t * (1 - t))[:, None] * tilt[k]
-        rho += np.sin(2 * np.pi * t)[:, None] * np.asarray(truth["params"]["tilt_asymmetry"])
+        s = alpha  # the residual runs on the trial's own clock, like the slerp
+        rho = np.sin(np.pi * np.outer(s, m)) @ coef[k] + (2 * s * (1 - s))[:, None] * tilt[k]
+        rho += np.sin(2 * np.pi * s)[:, None] * np.asarray(truth["params"]["tilt_asymmetry"])
         expect = slerp * Rotation.from_rotvec(rho)
         worst = max(worst, (expect.inv() * Rotation.from_quat(q[off[k]:off[k + 1]])).magnitude().max())
     assert worst < 1e-10

@@ -8,17 +8,17 @@ handful of factor levels and of terms in a sum).
 The generating model, for trial ``j`` of subject ``i`` at task ``k``, on its
 ``N_j`` frames at relative times ``t = 0, 1/(N_j - 1), ..., 1``::
 
-    q_j(t) = slerp(q0_j, q1_j, BetaCDF(t; a_j, b_j)) * expmap(rho_j(t))
+    q_j(t) = slerp(q0_j, q1_j, s) * expmap(rho_j(s)),  s = alpha_j(t) = BetaCDF(t; a_j, b_j)
 
-    rho_j(t) = 2 t (1 - t) P_tilt + sin(2 pi t) P_lag   common downward tilt
-             + T_k(t)      task: fixed block, pod, thumb main effects
+    rho_j(s) = 2 s (1 - s) P_tilt + sin(2 pi s) P_lag   common downward tilt
+             + T_k(s)      task: fixed block, pod, thumb main effects
                            (block > pod > thumb) + random interactions
-             + S_i(t)      subject (small; orthogonal to anthropometry)
-             + U_ik(t)     subject x task (personal style per task)
-             + E_j(t)      replicate noise, rougher than the rest
+             + S_i(s)      subject (small; orthogonal to anthropometry)
+             + U_ik(s)     subject x task (personal style per task)
+             + E_j(s)      replicate noise, rougher than the rest
 
-Each random curve is a sine series ``sum_m c_m sin(m pi t)`` (zero at both
-ends) with independent normal coefficients whose standard deviation per mode
+Each random curve is a sine series ``sum_m c_m sin(m pi s)`` on the trial's
+own clock ``s = alpha(t)`` (zero at both ends) with independent normal coefficients whose standard deviation per mode
 ``m`` is listed in :data:`DEFAULT_PARAMS`: the spectrum sets the smoothness of
 the component, and so the Bezier approximation errors.  The markers put the
 hand on a two-segment arm whose wrist follows a minimum-jerk path from the
@@ -76,13 +76,13 @@ DEFAULT_PARAMS = {
     },
     "pod": {"low": (0.0, 0.035, 0.015), "mid": (0.0, 0.0, 0.0), "high": (0.0, -0.035, -0.015)},
     "thumb": {"top": (0.0, 0.0, 0.0), "left": (0.02, 0.0, 0.01), "right": (-0.02, 0.0, -0.01), "bottom": (0.0, 0.0, 0.0)},
-    "interaction": (0.022, 0.003),  # each of block:pod, block:thumb, pod:thumb, block:pod:thumb
-    "subject": (0.060, 0.006),
-    "subject_task": (0.120, 0.015, 0.010, 0.005),
-    "replicate": (0.092, 0.020, 0.040, 0.030, 0.010),
+    "interaction": (0.026, 0.003),  # each of block:pod, block:thumb, pod:thumb, block:pod:thumb
+    "subject": (0.075, 0.006),
+    "subject_task": (0.125, 0.012, 0.006, 0.003),
+    "replicate": (0.113, 0.016, 0.022, 0.019, 0.009),
     # speed profile BetaCDF(t; a, b): log a, log b = base + subject + task + trial
-    "beta_a": 1.9,
-    "beta_b": 2.2,
+    "beta_a": 1.7,
+    "beta_b": 1.9,
     "beta_subject_sd": 0.15,
     "beta_task_sd": 0.10,
     "beta_trial_sd": 0.15,
@@ -361,10 +361,14 @@ def generate(seed=DEFAULT_SEED, params=None):
     c_rep = _coef(rng, n, p["replicate"], nt)
     coef += c_subj[si] + c_st[si * n_k + ki] + c_rep
     tilt = np.asarray(p["tilt"], float) + rng.normal(0, p["tilt_subject_sd"], (n_s, 3))[si]
+    # the residual runs on the trial's own clock alpha(t), like the slerp: the
+    # whole motion starts and ends at rest, so the measured speed profile is
+    # bell-shaped as in real reaches (on relative time t the residual would keep
+    # the hand turning at the ends and flatten the profile to about Beta(1, 1))
     rho = (
-        _sine_curves(coef[tid], t)
-        + (2.0 * t * (1.0 - t))[:, None] * tilt[tid]
-        + np.sin(2.0 * np.pi * t)[:, None] * np.asarray(p["tilt_asymmetry"], float)
+        _sine_curves(coef[tid], alpha)
+        + (2.0 * alpha * (1.0 - alpha))[:, None] * tilt[tid]
+        + np.sin(2.0 * np.pi * alpha)[:, None] * np.asarray(p["tilt_asymmetry"], float)
     )
 
     quat = oq.qmul(oq.slerp(q0[tid], q1[tid], alpha), oq.expmap(rho))
