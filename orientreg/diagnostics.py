@@ -1032,7 +1032,7 @@ def _table(emp, avg, subject, task, degrees, models, cv, seed, fixed):
     counts = {"trials": n}
     rows = {}
     if fixed:
-        s, s_levels = _codes(trials, subject, "subject")
+        _, s_levels = _codes(trials, subject, "subject")
         j, j_levels = _codes(trials, task, "task")
         n_pairs = len(_within_distances(Z, trials, subject, task))
         counts.update({"subjects": len(s_levels), "tasks": len(j_levels),
@@ -1054,8 +1054,9 @@ def _table(emp, avg, subject, task, degrees, models, cv, seed, fixed):
                 continue
             values, index = _group_mean_values(_zero(n), 1, Z, f, "Null Average")
             cells.add(target, "Null Average", "Error", _Pred(values, index, curves=True))
-        rows = {"Null": ("group", _zero(n)), "Subject Predictor": ("group", s),
-                "Task Predictor": ("group", j)}
+        # the labels themselves, not their codes: notes name the levels
+        rows = {"Null": ("group", _zero(n)), "Subject Predictor": ("group", subject),
+                "Task Predictor": ("group", task)}
     rows.update({k: ("formula", v) for k, v in models.items()})
     _model_rows(cells, Z, trials, P, rows, folds)
     cells.measure(Z, t)

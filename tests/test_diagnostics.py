@@ -583,3 +583,13 @@ def test_leave_one_out_matches_refit_loop(formula):
     assert got == pytest.approx(refit_cv(sr, formula.lstrip("~ "), 2, folds), abs=1e-12)
     # and the k-fold route with k = n trials agrees
     assert dg.model_error(sr, formula, 2, cv=len(sr)) == pytest.approx(got, abs=1e-12)
+
+
+def test_not_applicable_notes_name_the_levels():
+    # the table's notes name the subject and task labels, not integer codes
+    sr = random_study(seed=1)
+    for cv, row, level in (("subject", "Subject Predictor", "'s0'"), ("task", "Task Predictor", "'k0'")):
+        tab = dg.error_table(sr, degrees=(2,), cv=cv)
+        (note,) = [n for n in tab.notes if n.startswith(row)]
+        assert f"leave one {cv} out" in note and level in note
+        assert "'0'" not in note
