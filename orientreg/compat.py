@@ -8,6 +8,8 @@ file.  Only public statsmodels 0.15 names are used today:
   multivariate regression of the control points; its results give the
   coefficients, standard errors, residual covariance and the MANOVA tests
   (:class:`~statsmodels.multivariate.multivariate_ols.MultivariateTestResults`).
+* :class:`statsmodels.regression.linear_model.OLS` fits each response column
+  of the spherical-coordinate model (:mod:`orientreg.spherical`).
 * :class:`statsmodels.iolib.summary.Summary`, ``summary_params`` and
   ``table_extend`` and :class:`statsmodels.iolib.table.SimpleTable` build the
   summary tables.
@@ -20,6 +22,7 @@ import numpy as np
 import pandas as pd
 from statsmodels.iolib.summary import Summary, summary_params, table_extend
 from statsmodels.iolib.table import SimpleTable
+from statsmodels.regression.linear_model import OLS
 from statsmodels.multivariate.multivariate_ols import (
     MultivariateLS,
     MultivariateTestResults,
@@ -28,6 +31,7 @@ from statsmodels.multivariate.multivariate_ols import (
 __all__ = [
     "MultivariateLS",
     "MultivariateTestResults",
+    "OLS",
     "Summary",
     "SimpleTable",
     "fit_multivariate_ls",

@@ -20,13 +20,12 @@ one least-squares solve per degree.
 
 import numpy as np
 import pandas as pd
-import patsy
 from scipy import optimize, sparse
-from statsmodels.iolib.summary import Summary
-from statsmodels.iolib.table import SimpleTable
 
+from orientreg import compat
 from orientreg import quaternion as oq
 from orientreg.bezier import bernstein, fit_curves
+from orientreg.model import _formula_design
 from orientreg.residuals import SlerpResiduals
 
 __all__ = [
@@ -742,21 +741,12 @@ def _group_mean_values(g, n_groups, X, folds, what, levels=None):
 
 
 def _design(formula, trials):
-    """The patsy design matrix (n, p) of a right-hand-side formula."""
-    if not isinstance(formula, str):
-        raise ValueError(f"model formulas must be strings; got {formula!r}")
-    rhs = formula.split("~", 1)[1] if "~" in formula else formula
-    if "~" in rhs:
-        raise ValueError(f"formula {formula!r}: give the right-hand side only, e.g. '~ C(task)'")
-    try:
-        X = patsy.dmatrix(rhs, trials, NA_action="raise", return_type="dataframe")
-    except patsy.PatsyError as err:
-        raise ValueError(
-            f"formula {formula!r} cannot be built from the trial table (columns "
-            f"{list(trials.columns)}): {err}"
-        ) from None
-    if len(X) != len(trials):
-        raise ValueError(f"formula {formula!r} gives {len(X)} rows for {len(trials)} trials")
+    """The design matrix (n, p) and column names of a right-hand-side formula.
+
+    Built by the regression model's own formula layer, so a formula fails
+    here exactly as in :meth:`BezierRegression.from_formula`.
+    """
+    X = _formula_design(formula, trials, "the trial table")
     return X.to_numpy(dtype=float), list(X.columns)
 
 
@@ -896,7 +886,7 @@ class ErrorTable:
         >>> "0.300" in ErrorTable(f).summary().as_html()
         True
         """
-        smry = Summary()
+        smry = compat.Summary()
         smry.tables.append(self._simple_table(
             self.frame, "In sample" if self.cv is not None else "",
             TABLE1_TITLE if title is None else title, float_format))
@@ -916,7 +906,7 @@ class ErrorTable:
 
     @staticmethod
     def _simple_table(frame, corner, title, float_format):
-        table = SimpleTable(
+        table = compat.SimpleTable(
             [[_fmt(x, float_format) for x in row] for row in frame.to_numpy(dtype=float)],
             headers=list(frame.columns),
             stubs=[str(i) for i in frame.index],

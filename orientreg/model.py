@@ -27,11 +27,6 @@ from orientreg.residuals import SlerpResiduals
 __all__ = ["BezierRegression"]
 
 
-def _fit_control_points(data, degree, basis, n_knots=None):
-    """Least-squares interior control points of every curve, (n, k, 3)."""
-    return bezier.fit_curves(data.tangent, degree, t=data.t, basis=basis, n_knots=n_knots)
-
-
 def _names_in(codes):
     """Python identifiers used in formula factor codes (column candidates)."""
     names = set()
@@ -89,19 +84,121 @@ def _aliased_columns(X):
     span of the columns before it.  Loops over columns, not trials.
     """
     n, k = X.shape
-    Q = np.zeros((n, 0))
-    aliased = []
+    Q = np.zeros((n, k))  # filled left to right; Q[:, :len(kept)] spans the kept columns
+    aliased, kept = [], []
     for j in range(k):
         v = X[:, j]
         nv = np.linalg.norm(v)
-        r = v - Q @ (Q.T @ v)
-        r = r - Q @ (Q.T @ r)
+        Qk = Q[:, :len(kept)]
+        r = v - Qk @ (Qk.T @ v)
+        r = r - Qk @ (Qk.T @ r)
         nr = np.linalg.norm(r)
         if nv == 0 or nr <= 1e-9 * nv:
             aliased.append(j)
         else:
-            Q = np.column_stack([Q, r / nr])
+            Q[:, len(kept)] = r / nr
+            kept.append(j)
     return aliased
+
+
+def _formula_design(formula, trials, what="data.trials", eval_env=0):
+    """The design of a one-sided patsy formula over a trial table.
+
+    The one place where formulas become design matrices (the regression
+    models and :mod:`orientreg.diagnostics` use it), so that every formula
+    fails the same way, with a ``ValueError`` naming the problem.
+
+    Parameters
+    ----------
+    formula : str
+        Right-hand side, e.g. ``"~ C(task) + height"``.
+    trials : pandas.DataFrame
+        The trial table the formula is evaluated on.
+    what : str
+        How messages refer to ``trials``.
+    eval_env : int or patsy.EvalEnvironment, default 0
+        Where names that are not columns (``np``, user functions) are looked
+        up: a patsy environment, or a depth counted from the caller.
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``patsy.dmatrix(..., return_type="dataframe")``, with ``design_info``.
+
+    Raises
+    ------
+    ValueError
+        Not a string, bad syntax, a left-hand side, unknown names, missing
+        values in the columns used, any other patsy error.
+
+    Examples
+    --------
+    >>> _formula_design("~ C(g)", pd.DataFrame({"g": ["a", "b", "a"]})).columns.tolist()
+    ['Intercept', 'C(g)[T.b]']
+    """
+    if not isinstance(formula, str):
+        raise ValueError(f"formula must be a string such as '~ C(task)'; got {formula!r}")
+    try:
+        desc = patsy.ModelDesc.from_formula(formula)
+    except patsy.PatsyError as err:
+        raise ValueError(f"cannot parse formula {formula!r}: {err}") from None
+    if desc.lhs_termlist:
+        raise ValueError(
+            f"formula {formula!r} has a left-hand side; the response is always the "
+            "control points, so give only the right-hand side, e.g. '~ C(task)'"
+        )
+    used = sorted(_names_in(_factor_codes(desc.rhs_termlist)) & set(map(str, trials.columns)))
+    _check_columns(trials, used, what)
+    if not isinstance(eval_env, patsy.EvalEnvironment):
+        eval_env = patsy.EvalEnvironment.capture(int(eval_env) + 1)
+    try:
+        return patsy.dmatrix(desc, trials, eval_env=eval_env, NA_action="raise",
+                             return_type="dataframe")
+    except patsy.PatsyError as err:
+        raise _translate_patsy(err, formula, what) from None
+
+
+def _check_design(X, exog_names, index):
+    """ValueError unless the design ``X`` (n, p) is finite, named and of full rank.
+
+    Parameters
+    ----------
+    X : ndarray, shape (n, p)
+    exog_names : list of str
+    index : pandas.Index
+        Trial ids of the rows, for messages.
+
+    Examples
+    --------
+    >>> _check_design(np.c_[np.ones(3), [1.0, 2, 3], [2.0, 4, 6]], ["a", "b", "c"], pd.RangeIndex(3))
+    Traceback (most recent call last):
+    ...
+    ValueError: the design is rank deficient (rank 2 < 3 columns): aliased columns: ['c'] ...
+    """
+    if X.shape[1] == 0:
+        raise ValueError("exog has no columns; use '~ 1' for the mean model")
+    if not np.all(np.isfinite(X)):
+        rows = np.flatnonzero(~np.isfinite(X).all(axis=1))
+        raise ValueError(
+            f"exog has NaN or infinite values in the rows of trials {index[rows[:10]].tolist()}"
+        )
+    if len(set(exog_names)) != len(exog_names):
+        raise ValueError(f"exog column names are not unique: {exog_names}")
+    aliased = _aliased_columns(X)
+    if aliased:
+        names = [exog_names[j] for j in aliased]
+        raise ValueError(
+            f"the design is rank deficient (rank {X.shape[1] - len(aliased)} < "
+            f"{X.shape[1]} columns): aliased columns: {names} are all zero or linear "
+            "combinations of earlier columns (empty cells of an interaction, unused "
+            "categories of a pandas Categorical, or a covariate constant within another "
+            "factor's levels); drop or recode those terms"
+        )
+    if X.shape[0] <= X.shape[1]:
+        raise ValueError(
+            f"{X.shape[0]} trials for {X.shape[1]} design columns leave no residual "
+            "degrees of freedom"
+        )
 
 
 def _subset(data, subset):
@@ -138,7 +235,75 @@ def _subset(data, subset):
     )
 
 
-class BezierRegression:
+class _DesignModel:
+    """Builds designs for new trials the way the fitted design was built.
+
+    Shared by the regression models of the control points (this module's
+    :class:`BezierRegression` and
+    :class:`~orientreg.spherical.SphericalBezierRegression`); a subclass sets
+    ``design_info`` (patsy, or None), ``formula``, ``exog_names`` and
+    ``_trial_columns`` (the training trial table's column names).
+    """
+
+    def _design_for(self, exog):
+        """Design matrix (m, n_exog) for new trials, validated; and their index."""
+        if isinstance(exog, pd.Series):
+            exog = exog.to_frame().T.infer_objects()
+        elif isinstance(exog, dict):
+            exog = pd.DataFrame(exog) if any(np.ndim(v) for v in exog.values()) else pd.DataFrame([exog])
+        if self.design_info is not None:
+            if not isinstance(exog, pd.DataFrame):
+                raise ValueError(
+                    "exog must be a DataFrame of trial covariates for a formula model; "
+                    f"got {type(exog).__name__}"
+                )
+            codes = [f.code for f in self.design_info.factor_infos if hasattr(f, "code")]
+            used = sorted(_names_in(codes) & self._trial_columns)
+            _check_columns(exog, used, "exog")
+            for factor, info in self.design_info.factor_infos.items():
+                code = getattr(factor, "code", None)
+                if (
+                    info.type == "numerical"
+                    and code in exog.columns
+                    and not pd.api.types.is_numeric_dtype(exog[code])
+                ):
+                    raise ValueError(
+                        f"column {code!r} of exog must be numeric, as in the fit; "
+                        f"got dtype {exog[code].dtype}"
+                    )
+            try:
+                (X,) = patsy.build_design_matrices(
+                    [self.design_info], exog, NA_action="raise", return_type="dataframe"
+                )
+            except patsy.PatsyError as err:
+                raise _translate_patsy(err, self.formula, "exog") from None
+            except (TypeError, AttributeError, ValueError) as err:
+                raise ValueError(
+                    f"cannot build the design for exog from formula {self.formula!r}: {err}"
+                ) from None
+            X = X.to_numpy(dtype=float)
+            index = exog.index
+        elif isinstance(exog, pd.DataFrame):
+            missing = [c for c in self.exog_names if c not in exog.columns]
+            if missing:
+                raise ValueError(f"exog lacks the design column(s) {missing}")
+            X = exog[self.exog_names].to_numpy(dtype=float)
+            index = exog.index
+        else:
+            X = np.array(exog, dtype=float)
+            if X.ndim == 1:
+                X = X[None, :]
+            index = pd.RangeIndex(X.shape[0])
+        k = len(self.exog_names)
+        if X.ndim != 2 or X.shape[1] != k:
+            raise ValueError(f"exog must give {k} design columns {self.exog_names}; got shape {X.shape}")
+        if not np.all(np.isfinite(X)):
+            rows = np.flatnonzero(~np.isfinite(X).all(axis=1))
+            raise ValueError(f"exog has NaN or infinite values in rows {index[rows[:10]].tolist()}")
+        return X, index
+
+
+class BezierRegression(_DesignModel):
     """Multivariate least-squares regression of Bezier control points.
 
     Parameters
@@ -229,34 +394,10 @@ class BezierRegression:
             )
         if X.ndim != 2 or X.shape[0] != n:
             raise ValueError(f"exog must have shape ({n}, k), one row per trial; got {X.shape}")
-        if X.shape[1] == 0:
-            raise ValueError("exog has no columns; use '~ 1' for the mean model")
-        if not np.all(np.isfinite(X)):
-            rows = np.flatnonzero(~np.isfinite(X).all(axis=1))
-            raise ValueError(
-                f"exog has NaN or infinite values in the rows of trials "
-                f"{residuals.trials.index[rows[:10]].tolist()}"
-            )
-        if len(set(exog_names)) != len(exog_names):
-            raise ValueError(f"exog column names are not unique: {exog_names}")
+        _check_design(X, exog_names, residuals.trials.index)
 
-        aliased = _aliased_columns(X)
-        if aliased:
-            names = [exog_names[j] for j in aliased]
-            raise ValueError(
-                f"the design is rank deficient (rank {X.shape[1] - len(aliased)} < "
-                f"{X.shape[1]} columns): {names} are all zero or linear combinations of "
-                "earlier columns (empty cells of an interaction, unused categories of a pandas "
-                "Categorical, or a covariate constant "
-                "within another factor's levels); drop or recode those terms"
-            )
-        if X.shape[0] <= X.shape[1]:
-            raise ValueError(
-                f"{X.shape[0]} trials for {X.shape[1]} design columns leave no residual "
-                "degrees of freedom"
-            )
-
-        P = _fit_control_points(residuals, degree, basis, n_knots)
+        P = bezier.fit_curves(residuals.tangent, degree, t=residuals.t, basis=basis,
+                              n_knots=n_knots)
         self.data = residuals
         self.degree = int(degree)
         self.basis = basis
@@ -271,6 +412,7 @@ class BezierRegression:
         self.endog = pd.DataFrame(P.reshape(n, -1), index=index, columns=self.endog_names)
         self.exog = pd.DataFrame(X, index=index, columns=exog_names)
         self.nobs = n
+        self._trial_columns = set(map(str, residuals.trials.columns))
 
     @classmethod
     def from_formula(cls, formula, data, degree=2, subset=None, basis="bezier", n_knots=None):
@@ -310,88 +452,11 @@ class BezierRegression:
         """
         if not isinstance(data, SlerpResiduals):
             raise ValueError(f"data must be a SlerpResiduals; got {type(data).__name__}")
-        if not isinstance(formula, str):
-            raise ValueError(f"formula must be a string; got {type(formula).__name__}")
         data = _subset(data, subset)
-        trials = data.trials
-        try:
-            desc = patsy.ModelDesc.from_formula(formula)
-        except patsy.PatsyError as err:
-            raise ValueError(f"cannot parse formula {formula!r}: {err}") from None
-        if desc.lhs_termlist:
-            raise ValueError(
-                f"formula {formula!r} has a left-hand side; the response is always the "
-                "control points, so give only the right-hand side, e.g. '~ C(task)'"
-            )
-        used = sorted(_names_in(_factor_codes(desc.rhs_termlist)) & set(map(str, trials.columns)))
-        _check_columns(trials, used, "data.trials")
-        env = patsy.EvalEnvironment.capture(1)
-        try:
-            X = patsy.dmatrix(
-                desc, trials, eval_env=env, NA_action="raise", return_type="dataframe"
-            )
-        except patsy.PatsyError as err:
-            raise _translate_patsy(err, formula, "data.trials") from None
+        X = _formula_design(formula, data.trials, "data.trials", patsy.EvalEnvironment.capture(1))
         mod = cls(data, X, degree=degree, basis=basis, n_knots=n_knots)
         mod.formula = formula
         return mod
-
-    def _design_for(self, exog):
-        """Design matrix (m, n_exog) for new trials, validated; and their index."""
-        if isinstance(exog, pd.Series):
-            exog = exog.to_frame().T.infer_objects()
-        elif isinstance(exog, dict):
-            exog = pd.DataFrame(exog) if any(np.ndim(v) for v in exog.values()) else pd.DataFrame([exog])
-        if self.design_info is not None:
-            if not isinstance(exog, pd.DataFrame):
-                raise ValueError(
-                    "exog must be a DataFrame of trial covariates for a formula model; "
-                    f"got {type(exog).__name__}"
-                )
-            codes = [f.code for f in self.design_info.factor_infos if hasattr(f, "code")]
-            used = sorted(_names_in(codes) & set(self.data.trials.columns.map(str)))
-            _check_columns(exog, used, "exog")
-            for factor, info in self.design_info.factor_infos.items():
-                code = getattr(factor, "code", None)
-                if (
-                    info.type == "numerical"
-                    and code in exog.columns
-                    and not pd.api.types.is_numeric_dtype(exog[code])
-                ):
-                    raise ValueError(
-                        f"column {code!r} of exog must be numeric, as in the fit; "
-                        f"got dtype {exog[code].dtype}"
-                    )
-            try:
-                (X,) = patsy.build_design_matrices(
-                    [self.design_info], exog, NA_action="raise", return_type="dataframe"
-                )
-            except patsy.PatsyError as err:
-                raise _translate_patsy(err, self.formula, "exog") from None
-            except (TypeError, AttributeError, ValueError) as err:
-                raise ValueError(
-                    f"cannot build the design for exog from formula {self.formula!r}: {err}"
-                ) from None
-            X = X.to_numpy(dtype=float)
-            index = exog.index
-        elif isinstance(exog, pd.DataFrame):
-            missing = [c for c in self.exog_names if c not in exog.columns]
-            if missing:
-                raise ValueError(f"exog lacks the design column(s) {missing}")
-            X = exog[self.exog_names].to_numpy(dtype=float)
-            index = exog.index
-        else:
-            X = np.array(exog, dtype=float)
-            if X.ndim == 1:
-                X = X[None, :]
-            index = pd.RangeIndex(X.shape[0])
-        k = len(self.exog_names)
-        if X.ndim != 2 or X.shape[1] != k:
-            raise ValueError(f"exog must give {k} design columns {self.exog_names}; got shape {X.shape}")
-        if not np.all(np.isfinite(X)):
-            rows = np.flatnonzero(~np.isfinite(X).all(axis=1))
-            raise ValueError(f"exog has NaN or infinite values in rows {index[rows[:10]].tolist()}")
-        return X, index
 
     def basis_matrix(self, t):
         """The model's interior basis at relative times ``t``, shape (len(t), n_control).

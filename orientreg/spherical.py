@@ -43,11 +43,10 @@ design.  The response columns are ``P1_logr`` (or ``P1_r``), ``P1_e1``,
 import numpy as np
 import pandas as pd
 import patsy
-import statsmodels.api as sm
-from statsmodels.iolib.summary import Summary
-from statsmodels.iolib.table import SimpleTable
 
+from orientreg import compat
 from orientreg.bezier import BezierCurves
+from orientreg.model import _check_design, _DesignModel, _formula_design, _subset
 from orientreg.residuals import SlerpResiduals
 
 __all__ = ["tangent_basis", "SphericalBezierRegression", "SphericalBezierRegressionResults"]
@@ -106,11 +105,7 @@ def _sphere_exp(y, mu, E):
     return np.cos(theta) * mu + np.sinc(theta / np.pi) * w
 
 
-def _patsy_error(exc, where):
-    return ValueError(f"{where}: {exc}")
-
-
-class SphericalBezierRegression:
+class SphericalBezierRegression(_DesignModel):
     """Regression of the interior control points in spherical coordinates.
 
     Parameters
@@ -185,32 +180,19 @@ class SphericalBezierRegression:
             raise ValueError(f"degree {curves.degree} ({curves.basis}) has no interior "
                              "control point to model; use degree >= 2")
         ids = curves.trials.index
+        design_info = getattr(exog, "design_info", None)
         if isinstance(exog, pd.DataFrame):
-            X = exog.copy()
+            names = [str(c) for c in exog.columns]
+            Xv = exog.to_numpy(dtype=float)
         else:
-            arr = np.asarray(exog, dtype=float)
-            if arr.ndim == 1:
-                arr = arr[:, None]
-            X = pd.DataFrame(arr, columns=[f"x{j}" for j in range(arr.shape[1])])
-        if X.ndim != 2 or len(X) != n:
-            raise ValueError(f"exog has {len(X)} rows for {n} trials")
-        X.index = ids
-        Xv = X.to_numpy(dtype=float)
-        if not np.all(np.isfinite(Xv)):
-            bad = ids[~np.isfinite(Xv).all(axis=1)]
-            raise ValueError(f"exog is not finite for trials {list(bad[:10])}")
-        p = Xv.shape[1]
-        if n <= p:
-            raise ValueError(f"{n} trials cannot fit {p} design columns with residual df > 0")
-        rank = np.linalg.matrix_rank(Xv)
-        if rank < p:
-            # a column is aliased if it lies in the span of the columns before it
-            # (left to right, as R's lm reports them)
-            diag = np.abs(np.diag(np.linalg.qr(Xv, mode="r")))
-            norms = np.linalg.norm(Xv, axis=0)
-            aliased = [X.columns[j] for j in range(p) if diag[j] <= 1e-10 * max(norms[j], 1e-300)]
-            raise ValueError(f"design is rank deficient (rank {rank} < {p} columns); "
-                             f"aliased columns: {aliased}")
+            Xv = np.array(exog, dtype=float)
+            if Xv.ndim == 1:
+                Xv = Xv[:, None]
+            names = [f"x{j + 1}" for j in range(Xv.shape[1] if Xv.ndim == 2 else 0)]
+        if Xv.ndim != 2 or len(Xv) != n:
+            raise ValueError(f"exog has {len(Xv)} rows for {n} trials")
+        _check_design(Xv, names, ids)
+        X = pd.DataFrame(Xv, index=ids, columns=names)
 
         r = np.linalg.norm(P, axis=-1)  # (n, k)
         zero = r <= 1e-300
@@ -254,8 +236,9 @@ class SphericalBezierRegression:
         self.radius = radius
         self.mean_direction = mu
         self.tangent_basis = E
-        self.design_info = None
+        self.design_info = design_info
         self.formula = None
+        self._trial_columns = set(map(str, curves.trials.columns))
         self.degree = curves.degree
         self.basis = curves.basis
         self.n_knots = curves.n_knots
@@ -288,27 +271,17 @@ class SphericalBezierRegression:
         ['Intercept', 'C(g)[T.b]']
         """
         if not isinstance(data, SlerpResiduals):
-            raise ValueError("data must be a SlerpResiduals")
-        if not isinstance(formula, str):
-            raise ValueError("formula must be a string such as '~ C(task)'")
-        try:
-            desc = patsy.ModelDesc.from_formula(formula)
-        except patsy.PatsyError as exc:
-            raise _patsy_error(exc, f"formula {formula!r}") from None
-        if desc.lhs_termlist:
-            raise ValueError(f"formula {formula!r} has a left-hand side; the responses are the "
-                             "control points: give the right-hand side only, e.g. '~ C(task)'")
-        if subset is not None:
-            data = _subset(data, subset)
-        try:
-            X = patsy.dmatrix(formula, data.trials, NA_action="raise", return_type="dataframe")
-        except patsy.PatsyError as exc:
-            raise _patsy_error(exc, f"formula {formula!r} on the trial table "
-                               f"(columns {list(data.trials.columns)})") from None
+            raise ValueError(f"data must be a SlerpResiduals; got {type(data).__name__}")
+        data = _subset(data, subset)
+        X = _formula_design(formula, data.trials, "data.trials", patsy.EvalEnvironment.capture(1))
         mod = cls(data, X, degree, basis, n_knots, radius, reference)
-        mod.design_info = X.design_info
         mod.formula = formula
         return mod
+
+    def __repr__(self):
+        what = self.formula if self.formula is not None else f"{len(self.exog_names)} columns"
+        return (f"<SphericalBezierRegression: {what}, degree={self.degree}, "
+                f"basis={self.basis!r}, radius={self.radius!r}, {self.nobs} trials>")
 
     def fit(self):
         """Fit the radius and direction models by OLS, one per response column.
@@ -323,31 +296,13 @@ class SphericalBezierRegression:
         >>> rng = np.random.default_rng(0)
         >>> sr = SlerpResiduals(eval_bezier(rng.normal([0.3, 0.1, 0.2], 0.03, (20, 1, 3)), 10))
         >>> res = SphericalBezierRegression(sr, np.ones(20)).fit()
-        >>> round(float(np.exp(res.params.loc["x0", "P1_logr"])), 3)  # median radius
+        >>> round(float(np.exp(res.params.loc["x1", "P1_logr"])), 3)  # median radius
         0.378
         """
         X = self.exog
-        fits = {c: sm.OLS(self.endog[c], X).fit() for c in self.endog_names}
+        fits = {c: compat.OLS(self.endog[c], X).fit() for c in self.endog_names}
         with np.errstate(divide="ignore", invalid="ignore"):  # exact fits: t = inf
             return SphericalBezierRegressionResults(self, fits)
-
-
-def _subset(data, subset):
-    n = data.n_trials
-    sub = np.asarray(subset)
-    if sub.dtype == bool:
-        if sub.shape != (n,):
-            raise ValueError(f"boolean subset must have {n} entries; got {sub.shape}")
-        idx = np.flatnonzero(sub)
-    else:
-        pos = data.trials.index.get_indexer(sub)
-        if np.any(pos < 0):
-            raise ValueError(f"subset names unknown trials {list(sub[pos < 0][:10])}")
-        idx = pos
-    if idx.size == 0:
-        raise ValueError("subset selects no trials")
-    alpha = None if data.alpha is None else data.alpha[idx]
-    return SlerpResiduals(data.tangent[idx], data.t, data.trials.iloc[idx], data.speed, alpha)
 
 
 class SphericalBezierRegressionResults:
@@ -422,26 +377,9 @@ class SphericalBezierRegressionResults:
         return r[..., None] * u
 
     def _exog(self, exog):
-        m = self.model
         if exog is None:
-            return m.exog.to_numpy(dtype=float)
-        if m.design_info is not None:
-            if not isinstance(exog, pd.DataFrame):
-                raise ValueError("exog must be a DataFrame of trials for a formula model")
-            try:
-                (X,) = patsy.build_design_matrices([m.design_info], exog, NA_action="raise")
-            except patsy.PatsyError as exc:
-                raise _patsy_error(exc, "predict: cannot build the design for exog "
-                                   f"(columns {list(exog.columns)})") from None
-            return np.asarray(X, dtype=float)
-        X = np.asarray(exog, dtype=float)
-        if X.ndim == 1:
-            X = X[None, :] if len(m.exog_names) > 1 else X[:, None]
-        if X.shape[1] != len(m.exog_names):
-            raise ValueError(f"exog must have {len(m.exog_names)} columns; got {X.shape[1]}")
-        if not np.all(np.isfinite(X)):
-            raise ValueError("exog contains NaN or infinite values")
-        return X
+            return self.model.exog.to_numpy(dtype=float)
+        return self.model._design_for(exog)[0]
 
     def predict(self, exog=None):
         """Predicted interior control points for new trials.
@@ -532,7 +470,7 @@ class SphericalBezierRegressionResults:
         True
         """
         m = self.model
-        smry = Summary()
+        smry = compat.Summary()
         basis = m.basis + (f" ({m.n_knots} interior knots)" if m.basis == "bspline" else "")
         left = [("Model:", "SphericalBezierRegression"),
                 ("Formula:", m.formula or "(array design)"),
@@ -544,12 +482,12 @@ class SphericalBezierRegressionResults:
                  ("Control points:", str(len(m.mean_direction))),
                  ("Direction model:", "tangent plane")]
         rows = [[a, b, c, d] for (a, b), (c, d) in zip(left, right)]
-        smry.tables.append(SimpleTable(rows, title="Spherical-coordinate control-point regression"))
+        smry.tables.append(compat.SimpleTable(rows, title="Spherical-coordinate control-point regression"))
         drow = [[f"P{j + 1}", *[f"{v:.4f}" for v in m.mean_direction[j]],
                  f"{self.concentration.iloc[j]:.3g}",
                  f"{np.median(self.resid_angle[:, j]):.4f}"]
                 for j in range(len(m.mean_direction))]
-        smry.tables.append(SimpleTable(drow, headers=["", "mu_x", "mu_y", "mu_z", "kappa",
+        smry.tables.append(compat.SimpleTable(drow, headers=["", "mu_x", "mu_y", "mu_z", "kappa",
                                                       "median angle"],
                                        title="Reference directions"))
         for c in m.endog_names:

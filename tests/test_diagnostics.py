@@ -593,3 +593,23 @@ def test_not_applicable_notes_name_the_levels():
         (note,) = [n for n in tab.notes if n.startswith(row)]
         assert f"leave one {cv} out" in note and level in note
         assert "'0'" not in note
+
+
+def test_model_formulas_fail_as_in_the_regression():
+    # a left-hand side used to be dropped silently; formulas now go through the
+    # regression's formula layer and fail with the same messages
+    from orientreg.model import BezierRegression
+
+    sr = random_study(seed=3)
+    tr = sr.trials.copy()
+    tr.loc["r004", "x"] = np.nan
+    bad = SlerpResiduals(sr.tangent, t=sr.t, trials=tr)
+    for data, formula, pattern in ((sr, "y ~ x", "left-hand side"),
+                                   (sr, "~ weight", "refers to 'weight'"),
+                                   (bad, "~ x", r"'x'.*missing values.*r004")):
+        with pytest.raises(ValueError, match=pattern):
+            BezierRegression.from_formula(formula, data)
+        with pytest.raises(ValueError, match=pattern):
+            dg.error_table(data, degrees=(2,), models={"m": formula})
+        with pytest.raises(ValueError, match=pattern):
+            dg.model_error(data, formula, 2)

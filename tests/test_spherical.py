@@ -186,7 +186,7 @@ def test_array_form_and_curves_input_agree_with_formula():
     np.testing.assert_allclose(a.params.to_numpy(), f.params.to_numpy(), atol=1e-12)
     np.testing.assert_allclose(c.params.to_numpy(), f.params.to_numpy(), atol=1e-12)
     np.testing.assert_allclose(a.predict(X[:3]), f.predict(sr.trials.iloc[:3]), atol=1e-12)
-    assert a.model.exog_names == ["x0", "x1"]
+    assert a.model.exog_names == ["x1", "x2"]  # as BezierRegression names them
 
 
 # ---------------------------------------------------------------- interface
@@ -226,11 +226,11 @@ def test_model_errors():
         SphericalBezierRegression.from_formula("~ x", sr, degree=1)
     with pytest.raises(ValueError, match="radius"):
         SphericalBezierRegression.from_formula("~ x", sr, radius="sqrt")
-    with pytest.raises(ValueError, match=r"aliased columns: \['x2'\]"):
+    with pytest.raises(ValueError, match=r"aliased columns: \['x3'\]"):
         SphericalBezierRegression(sr, np.column_stack([np.ones(60), sr.trials.x, 2 * sr.trials.x]))
     with pytest.raises(ValueError, match="rows"):
         SphericalBezierRegression(sr, np.ones(5))
-    with pytest.raises(ValueError, match="residual df"):
+    with pytest.raises(ValueError, match="residual degrees of freedom"):
         SphericalBezierRegression(SlerpResiduals(sr.tangent[:3]), np.eye(3))
     empty = sr.trials.assign(h=np.where(sr.trials.g == "a", "lo", "hi"))  # g = a only with lo
     with pytest.raises(ValueError, match=r"aliased columns: \['C\(h\)\[T.lo\]', 'C\(g\)\[T.b\]:C\(h\)"):
@@ -268,3 +268,41 @@ def test_subset_and_no_mutation():
         SphericalBezierRegression.from_formula("~ x", sr, subset=["nope"])
     pd.testing.assert_frame_equal(sr.trials, trials0)
     np.testing.assert_array_equal(sr.tangent, Z0)
+
+
+def test_formula_and_new_data_errors_as_in_bezier_regression():
+    # the spherical model builds its designs through the regression's layer:
+    # the same ValueError, never a patsy or pandas error, for the same bad input
+    from orientreg.model import BezierRegression
+
+    sr, _ = simulate(n=60, degree=2, noise_r=0.1, noise_dir=0.1)
+    sph = SphericalBezierRegression.from_formula("~ C(g) + x", sr, degree=2).fit()
+    lin = BezierRegression.from_formula("~ C(g) + x", sr, degree=2).fit()
+    bad = [pd.DataFrame({"g": ["a"], "x": ["tall"]}),       # a text column where numbers were
+           pd.DataFrame({"g": ["a"], "x": [np.nan]}),      # a missing value
+           pd.DataFrame({"g": ["zz"], "x": [0.0]}),        # an unseen level
+           pd.DataFrame({"g": ["a"]})]                     # a missing column
+    for exog in bad:
+        with pytest.raises(ValueError) as a:
+            sph.predict(exog)
+        with pytest.raises(ValueError) as b:
+            lin.predict(exog)
+        assert str(a.value) == str(b.value)
+    tr = sr.trials.copy()
+    tr.iloc[4, tr.columns.get_loc("x")] = np.nan
+    with pytest.raises(ValueError, match=r"'x'.*missing values.*trial004"):
+        SphericalBezierRegression.from_formula("~ x", SlerpResiduals(sr.tangent, trials=tr))
+    with pytest.raises(ValueError, match="refers to 'weight'"):
+        SphericalBezierRegression.from_formula("~ weight", sr)
+
+
+def test_formula_sees_the_callers_names():
+    sr, _ = simulate(n=60, degree=2, noise_r=0.1, noise_dir=0.1)
+
+    def double(v):  # a function only the caller knows
+        return 2 * v
+
+    a = SphericalBezierRegression.from_formula("~ double(x)", sr)
+    b = SphericalBezierRegression(sr, np.column_stack([np.ones(60), 2 * sr.trials.x]))
+    np.testing.assert_allclose(a.fit().params.to_numpy(), b.fit().params.to_numpy(), atol=1e-12)
+    assert repr(a).startswith("<SphericalBezierRegression: ~ double(x), degree=2")
