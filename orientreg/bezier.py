@@ -42,6 +42,7 @@ __all__ = [
     "fit_bezier",
     "eval_bezier",
     "control_point_names",
+    "curve_distance",
     "BezierCurves",
 ]
 
@@ -437,6 +438,44 @@ def control_point_names(k):
     return [f"P{m}_{c}" for m in range(1, k + 1) for c in "xyz"]
 
 
+def curve_distance(a, b=None):
+    """Maximum over the grid of the distance between curves.
+
+    Parameters
+    ----------
+    a : array_like, shape (..., n_points, 3)
+        Curves in the tangent space.
+    b : array_like, shape (..., n_points, 3), optional
+        Curves to compare with, broadcast against ``a``; default the origin
+        (the slerp itself).
+
+    Returns
+    -------
+    ndarray, shape (...)
+        ``dist(a, b) = max_k |a_k - b_k|``, in radians of rotation.
+
+    Notes
+    -----
+    Faraway & Choe (2009, section 4) judge every model by the median over
+    curves of this distance; :mod:`orientreg.diagnostics` (which re-exports
+    it) builds the paper's Table 1 from it.
+
+    Examples
+    --------
+    >>> a = np.zeros((5, 3)); a[2] = [0.3, 0.4, 0.0]
+    >>> float(curve_distance(a))
+    0.5
+    >>> curve_distance(np.stack([a, 2 * a]), a)
+    array([0. , 0.5])
+    """
+    a = np.asarray(a, dtype=float)
+    diff = a if b is None else a - np.asarray(b, dtype=float)
+    if diff.ndim < 2 or diff.shape[-1] != 3:
+        raise ValueError(f"curves must have shape (..., n_points, 3); got {diff.shape}")
+    out = np.sqrt(np.einsum("...kc,...kc->...k", diff, diff).max(axis=-1))
+    return out[()] if out.ndim == 0 else out
+
+
 class BezierCurves:
     """Interior control points of curves fixed at the origin, one curve per trial.
 
@@ -744,6 +783,5 @@ class BezierCurves:
         if Z.shape[0] != self.n_curves:
             raise ValueError(f"residuals have {Z.shape[0]} curves for {self.n_curves} fitted")
         Z, t = _check_Z(Z, t)
-        fit = self.evaluate(t)
-        d = np.sqrt(((Z - fit) ** 2).sum(axis=-1)).max(axis=-1)
+        d = curve_distance(Z, self.evaluate(t))
         return pd.Series(d, index=self.trials.index.copy(), name="distance")

@@ -7,7 +7,9 @@ between an observed residual curve and its prediction,
     dist(a, b) = max_k |a(u_k) - b(u_k)|,
 
 a Euclidean norm in the tangent space (radians of rotation).  This module
-holds that distance, each Table 1 measure as a function, the
+holds that distance (:func:`curve_distance`, shared with
+:mod:`orientreg.bezier` and the regression results), each Table 1 measure as
+a function, the
 :class:`ErrorTable` that gathers them (:func:`error_table`,
 :func:`compare_models`), out-of-sample versions of the model rows computed
 without refitting per fold, and the tangent-space distortion check of the
@@ -24,7 +26,7 @@ from scipy import optimize, sparse
 
 from orientreg import compat
 from orientreg import quaternion as oq
-from orientreg.bezier import bernstein, fit_curves
+from orientreg.bezier import bernstein, curve_distance, fit_curves
 from orientreg.model import _formula_design
 from orientreg.residuals import SlerpResiduals
 
@@ -234,11 +236,9 @@ def _distances(Z, t, preds):
     out = [np.empty(n) for _ in preds]
     for a in range(0, n, _CHUNK):  # blocks of trials, not trials
         b = min(a + _CHUNK, n)
-        Zb = Z[a:b]
         for p, o in zip(preds, out):
-            D = Zb - p.block(a, b, bases)
-            o[a:b] = np.einsum("nkc,nkc->nk", D, D).max(axis=1)
-    return [np.sqrt(o) for o in out]
+            o[a:b] = curve_distance(Z[a:b], p.block(a, b, bases))
+    return out
 
 
 def _fit_all(Z, t, degrees):
@@ -248,38 +248,6 @@ def _fit_all(Z, t, degrees):
 
 # --------------------------------------------------------------------------
 # the distance and the measures
-
-
-def curve_distance(a, b=None):
-    """Maximum over the grid of the distance between curves.
-
-    Parameters
-    ----------
-    a : array_like, shape (..., n_points, 3)
-        Curves in the tangent space.
-    b : array_like, shape (..., n_points, 3), optional
-        Curves to compare with, broadcast against ``a``; default the origin
-        (the slerp itself).
-
-    Returns
-    -------
-    ndarray, shape (...)
-        ``dist(a, b) = max_k |a_k - b_k|``, in radians of rotation.
-
-    Examples
-    --------
-    >>> a = np.zeros((5, 3)); a[2] = [0.3, 0.4, 0.0]
-    >>> float(curve_distance(a))
-    0.5
-    >>> curve_distance(np.stack([a, 2 * a]), a)
-    array([0. , 0.5])
-    """
-    a = np.asarray(a, dtype=float)
-    diff = a if b is None else a - np.asarray(b, dtype=float)
-    if diff.ndim < 2 or diff.shape[-1] != 3:
-        raise ValueError(f"curves must have shape (..., n_points, 3); got {diff.shape}")
-    out = np.sqrt(np.einsum("...kc,...kc->...k", diff, diff).max(axis=-1))
-    return out[()] if out.ndim == 0 else out
 
 
 def _within_distances(Z, trials, subject, task):

@@ -469,6 +469,28 @@ class BezierRegression(_DesignModel):
         """
         return bezier.design_matrix(np.asarray(t, dtype=float), self.degree, self.basis, self.n_knots)
 
+    def curves(self, control_points, t=None):
+        """Curves of control points in the model's basis.
+
+        Parameters
+        ----------
+        control_points : array_like, shape (..., n_control, 3)
+        t : array_like, shape (n,), optional
+            Relative times; default the data's grid ``data.t``.
+
+        Returns
+        -------
+        ndarray, shape (..., n, 3)
+
+        Examples
+        --------
+        >>> sr = SlerpResiduals(np.zeros((4, 5, 3)))
+        >>> BezierRegression(sr, np.ones((4, 1))).curves([[1.0, 0.0, 0.0]], [0.5])
+        array([[0.5, 0. , 0. ]])
+        """
+        t = self.data.t if t is None else t
+        return bezier.eval_curves(control_points, t, self.degree, self.basis, self.n_knots)
+
     def fit(self):
         """Fit by multivariate least squares (statsmodels ``MultivariateLS``).
 

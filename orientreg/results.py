@@ -16,8 +16,9 @@ import numpy as np
 import pandas as pd
 from scipy import special
 
-from orientreg import compat
+from orientreg import bezier, compat
 from orientreg import quaternion as oq
+from orientreg.residuals import SlerpResiduals
 from orientreg.speed import BetaSpeedProfile
 
 __all__ = ["BezierRegressionResults"]
@@ -167,8 +168,7 @@ class BezierRegressionResults:
         self._xtx_inv = np.linalg.inv(X.T @ X)
 
         data = model.data
-        B = model.basis_matrix(data.t)
-        self._own_curves = np.einsum("km,nmc->nkc", B, model.control_points)
+        self._own_curves = model.curves(model.control_points)
         within = data.tangent - self._own_curves
         within[:, 0] = 0.0
         within[:, -1] = 0.0
@@ -292,10 +292,8 @@ class BezierRegressionResults:
         True
         """
         data = self.model.data
-        B = self.model.basis_matrix(data.t)
-        fitted = np.einsum("km,nmc->nkc", B, self.fittedvalues)
-        approx = np.linalg.norm(data.tangent - self._own_curves, axis=-1).max(axis=1)
-        model = np.linalg.norm(data.tangent - fitted, axis=-1).max(axis=1)
+        approx = bezier.curve_distance(data.tangent, self._own_curves)
+        model = bezier.curve_distance(data.tangent, self.model.curves(self.fittedvalues))
         return pd.DataFrame({"approximation": approx, "model": model}, index=data.trials.index)
 
     def error(self, data=None):
@@ -320,9 +318,13 @@ class BezierRegressionResults:
         """
         if data is None:
             return _median_max(self.curve_errors()["model"].to_numpy())
+        if not isinstance(data, SlerpResiduals):
+            raise ValueError(
+                f"data must be a SlerpResiduals (curves plus their trial table); "
+                f"got {type(data).__name__}"
+            )
         P = self.predict(data.trials)
-        curves = np.einsum("km,nmc->nkc", self.model.basis_matrix(data.t), P)
-        return _median_max(np.linalg.norm(data.tangent - curves, axis=-1).max(axis=1))
+        return _median_max(bezier.curve_distance(data.tangent, self.model.curves(P, data.t)))
 
     # ------------------------------------------------------------------ summary
     def summary(self, alpha=0.05, title=None):
@@ -372,15 +374,16 @@ class BezierRegressionResults:
             title=title or f"{type(mod).__name__} Results",
         )
         Z = mod.data.tangent
-        B = mod.basis_matrix(mod.data.t)
-        null = np.einsum("km,mc->kc", B, mod.control_points.mean(axis=0))
+        null = mod.curves(mod.control_points.mean(axis=0))
+        # the rows of the paper's Table 1 (orientreg.diagnostics.error_table)
         fit_left = [
-            ("Own Bezier fits:", [f"{_median_max(err['approximation'].to_numpy()):.4f}"]),
+            ("Approximation:", [f"{_median_max(err['approximation'].to_numpy()):.4f}"]),
             ("This model:", [f"{_median_max(err['model'].to_numpy()):.4f}"]),
         ]
         fit_right = [
-            ("Slerp (P = 0):", [f"{_median_max(np.linalg.norm(Z, axis=-1).max(axis=1)):.4f}"]),
-            ("Null (mean P):", [f"{_median_max(np.linalg.norm(Z - null, axis=-1).max(axis=1)):.4f}"]),
+            (f"Slerp - {str(mod.data.speed).capitalize()}:",
+             [f"{_median_max(bezier.curve_distance(Z)):.4f}"]),
+            ("Null:", [f"{_median_max(bezier.curve_distance(Z, null)):.4f}"]),
         ]
         smry.add_table_2cols(
             self, gleft=fit_left, gright=fit_right, yname=dep, xname=mod.exog_names,

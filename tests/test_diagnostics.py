@@ -613,3 +613,9 @@ def test_model_formulas_fail_as_in_the_regression():
             dg.error_table(data, degrees=(2,), models={"m": formula})
         with pytest.raises(ValueError, match=pattern):
             dg.model_error(data, formula, 2)
+
+
+def test_one_curve_distance_for_the_package():
+    from orientreg import bezier
+
+    assert dg.curve_distance is bezier.curve_distance

@@ -597,3 +597,38 @@ def test_results_repr_and_types(res3):
         assert list(frame.columns) == res3.model.endog_names
         assert list(frame.index) == res3.model.exog_names
     assert list(res3.rsquared.index) == res3.model.endog_names
+
+
+def test_error_on_held_out_trials_against_statsmodels_and_diagnostics(data3):
+    from orientreg import diagnostics as dg
+
+    train = (data3.trials["subject"] != "S3").to_numpy()
+    res = BezierRegression.from_formula("~ C(pod) + height", data3, degree=3, subset=train).fit()
+    held = data3.select(~train)
+    # oracle: statsmodels OLS per column on the training control points, a plain loop
+    df, names = sm_frame(data3, 3)
+    pred = np.column_stack([
+        sm.OLS.from_formula(f"{name} ~ C(pod) + height", df[train]).fit().predict(df[~train])
+        for name in names
+    ]).reshape(-1, 2, 3)
+    B = np.array([[comb(3, m) * u**m * (1 - u) ** (3 - m) for m in (1, 2)] for u in held.t])
+    dist = [max(np.linalg.norm(z - B @ p, axis=1)) for z, p in zip(held.tangent, pred)]
+    assert res.error(held) == pytest.approx(np.median(dist), abs=1e-12)
+    # in sample: the same figure as the diagnostics module's
+    full = BezierRegression.from_formula("~ C(pod) + height", data3, degree=3).fit()
+    assert full.error() == pytest.approx(dg.model_error(data3, "~ C(pod) + height", 3), abs=1e-12)
+    tab = dg.compare_models(data3, {"m": "~ C(pod) + height"}, degrees=(3,))
+    assert full.error() == pytest.approx(tab.frame.loc["m", "d = 3"], abs=1e-12)
+    with pytest.raises(ValueError, match="SlerpResiduals"):
+        full.error(data3.trials)
+
+
+def test_summary_curve_figures_are_the_table1_rows(data3, res3):
+    from orientreg import diagnostics as dg
+
+    text = res3.summary().as_text()
+    for label, value in (("Approximation:", dg.approximation_error(data3, 3)),
+                         ("This model:", dg.model_error(data3, FORMULA, 3)),
+                         ("Slerp - Empirical:", dg.slerp_error(data3)),
+                         ("Null:", dg.null_error(data3, 3))):
+        assert re.search(re.escape(label) + rf"\s+{value:.4f}", text), label
