@@ -26,7 +26,7 @@ from scipy import optimize, sparse
 
 from orientreg import compat
 from orientreg import quaternion as oq
-from orientreg.bezier import bernstein, curve_distance, fit_curves
+from orientreg.bezier import _degree, bernstein, curve_distance, fit_curves
 from orientreg.model import _formula_design
 from orientreg.residuals import SlerpResiduals
 
@@ -141,12 +141,6 @@ def _codes(trials, key, what):
         bad = trials.index[codes < 0][:10].tolist()
         raise ValueError(f"{name} is missing for trials {bad}")
     return codes.astype(np.intp), pd.Index(levels, name=name)
-
-
-def _degree(d):
-    if isinstance(d, bool) or not isinstance(d, (int, np.integer)) or d < 1:
-        raise ValueError(f"degree must be an integer >= 1; got {d!r}")
-    return int(d)
 
 
 def _degrees(degrees):
@@ -722,7 +716,9 @@ def _basis(X):
     """Orthonormal basis ``U`` (n, r) of the column space of ``X``."""
     U, s, _ = np.linalg.svd(X, full_matrices=False)
     tol = s[0] * max(X.shape) * np.finfo(float).eps if s.size and s[0] > 0 else 0.0
-    return U[:, s > tol]
+    # C order: the fold solves gather rows of U (ten times faster than from
+    # the column-major U that LAPACK returns)
+    return np.ascontiguousarray(U[:, s > tol])
 
 
 def _ols_prediction(X, Y, folds, formula, columns, U=None):
