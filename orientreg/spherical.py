@@ -53,6 +53,9 @@ __all__ = ["tangent_basis", "SphericalBezierRegression", "SphericalBezierRegress
 
 _RADIUS = {"log": "logr", "identity": "r"}
 
+#: Control points closer to the origin than this (radians) have no direction.
+_ZERO_RADIUS = 1e-12
+
 
 def _unit(v, axis=-1):
     return v / np.linalg.norm(v, axis=axis, keepdims=True)
@@ -141,7 +144,9 @@ class SphericalBezierRegression(_DesignModel):
     Notes
     -----
     Faraway & Choe (2009), section 3.4: ``g(P_m) = f(x) + error`` with ``g``
-    the spherical coordinates.  Mardia, K. V. and Jupp, P. E. (2000),
+    the spherical coordinates.  A control point within ``1e-12`` rad of the
+    origin (a trial that follows its slerp exactly) has no direction and is
+    refused with a ``ValueError`` naming the trial.  Mardia, K. V. and Jupp, P. E. (2000),
     *Directional Statistics*, Wiley, chapters 9-11.
 
     Examples
@@ -195,11 +200,17 @@ class SphericalBezierRegression(_DesignModel):
         X = pd.DataFrame(Xv, index=ids, columns=names)
 
         r = np.linalg.norm(P, axis=-1)  # (n, k)
-        zero = r <= 1e-300
+        # a trial that follows its slerp (no rotation at all, say) has control
+        # points of rounding size, whose direction is noise and whose log radius
+        # would be an enormous outlier: refuse it rather than fit nonsense
+        zero = r <= _ZERO_RADIUS
         if zero.any():
             i, m = np.argwhere(zero)[0]
-            raise ValueError(f"control point P{m + 1} of trial {ids[i]!r} is at the origin: "
-                             "its direction is undefined")
+            raise ValueError(
+                f"control point P{m + 1} of trial {ids[i]!r} is at the origin "
+                f"(|P{m + 1}| = {r[i, m]:.3g} rad): its direction is undefined; leave such "
+                "trials out (subset=) or model them with BezierRegression"
+            )
         u = P / r[..., None]
         if reference is None:
             resultant = u.sum(axis=0)  # (k, 3)

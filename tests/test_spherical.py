@@ -306,3 +306,16 @@ def test_formula_sees_the_callers_names():
     b = SphericalBezierRegression(sr, np.column_stack([np.ones(60), 2 * sr.trials.x]))
     np.testing.assert_allclose(a.fit().params.to_numpy(), b.fit().params.to_numpy(), atol=1e-12)
     assert repr(a).startswith("<SphericalBezierRegression: ~ double(x), degree=2")
+
+
+def test_trial_on_its_slerp_is_refused_not_fitted():
+    # rounding-size control points (a trial that does not leave its slerp) used
+    # to pass the "at the origin" check and enter the log-radius fit at ~ -37
+    sr, _ = simulate(n=60, degree=2, noise_r=0.1, noise_dir=0.1)
+    Z = sr.tangent.copy()
+    Z[5] = 1e-17 * np.sin(np.pi * T)[:, None] * np.array([1.0, -2.0, 0.5])
+    with pytest.raises(ValueError, match=r"P1 of trial 'trial005' is at the origin \(\|P1\| = "):
+        SphericalBezierRegression.from_formula("~ x", SlerpResiduals(Z, trials=sr.trials))
+    ok = SphericalBezierRegression.from_formula("~ x", SlerpResiduals(Z, trials=sr.trials),
+                                                subset=sr.trials.index != "trial005")
+    assert ok.nobs == 59
