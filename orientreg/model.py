@@ -202,37 +202,20 @@ def _check_design(X, exog_names, index):
 
 
 def _subset(data, subset):
-    """The SlerpResiduals rows selected by a boolean mask or by trial ids."""
+    """The trials of ``data`` selected by a boolean mask or by trial ids.
+
+    :meth:`SlerpResiduals.select` does the selecting (and keeps whatever the
+    container carries); this only words its errors for ``subset=``.
+    """
     if subset is None:
         return data
-    trials = data.trials
-    sub = np.asarray(subset)
-    if sub.dtype == bool:
-        if sub.shape != (data.n_trials,):
-            raise ValueError(
-                f"a boolean subset needs one value per trial ({data.n_trials}); "
-                f"got shape {sub.shape}"
-            )
-        pos = np.flatnonzero(sub)
-    else:
-        ids = pd.Index(np.atleast_1d(sub))
-        unknown = ids[~ids.isin(trials.index)]
-        if len(unknown):
-            raise ValueError(f"subset names unknown trials {unknown[:10].tolist()}")
-        pos = trials.index.get_indexer(ids)
-        if (pos < 0).any():
-            raise ValueError("subset by trial id needs unique trial ids in data.trials")
-    if len(pos) == 0:
+    try:
+        out = data.select(subset)
+    except ValueError as err:
+        raise ValueError(f"subset: {err}") from None
+    if out.n_trials == 0:
         raise ValueError("subset selects no trials")
-    select = getattr(data, "select", None)
-    if select is not None and np.array_equal(pos, np.sort(pos)) and len(np.unique(pos)) == len(pos):
-        mask = np.zeros(data.n_trials, dtype=bool)
-        mask[pos] = True
-        return select(mask)  # keeps whatever else the container carries
-    alpha = None if data.alpha is None else data.alpha[pos]
-    return SlerpResiduals(
-        data.tangent[pos], t=data.t, trials=trials.iloc[pos], speed=data.speed, alpha=alpha
-    )
+    return out
 
 
 class _DesignModel:

@@ -235,9 +235,9 @@ def test_subset_by_mask_and_ids(data3):
     np.testing.assert_allclose(a.params.to_numpy(), c.params.to_numpy(), rtol=1e-12)
     np.testing.assert_allclose(b.params.to_numpy(), c.params.to_numpy(), rtol=1e-12)
     assert a.nobs == mask.sum()
-    with pytest.raises(ValueError, match="unknown trials"):
+    with pytest.raises(ValueError, match=r"subset: unknown trial ids: \[.nope.\]"):
         BezierRegression.from_formula("~ 1", data3, subset=["nope"])
-    with pytest.raises(ValueError, match="boolean subset"):
+    with pytest.raises(ValueError, match="subset: boolean mask must have one entry per trial"):
         BezierRegression.from_formula("~ 1", data3, subset=mask[:-1])
 
 
@@ -632,3 +632,14 @@ def test_summary_curve_figures_are_the_table1_rows(data3, res3):
                          ("Slerp - Empirical:", dg.slerp_error(data3)),
                          ("Null:", dg.null_error(data3, 3))):
         assert re.search(re.escape(label) + rf"\s+{value:.4f}", text), label
+
+
+def test_subset_as_series_and_empty(data3):
+    keep = data3.trials["pod"] != "p3"  # a boolean Series aligned on trial ids
+    a = BezierRegression.from_formula("~ C(pod)", data3, subset=keep).fit()
+    ref = sm.OLS(a.model.endog["P1_x"].to_numpy(),
+                 np.column_stack([np.ones(keep.sum()), data3.trials.loc[keep, "pod"] == "p2"])).fit()
+    np.testing.assert_allclose(a.params["P1_x"].to_numpy(), ref.params, rtol=1e-10)
+    assert list(a.model.endog.index) == list(data3.trials.index[keep])
+    with pytest.raises(ValueError, match="selects no trials"):
+        BezierRegression.from_formula("~ 1", data3, subset=np.zeros(data3.n_trials, bool))

@@ -264,7 +264,7 @@ def test_subset_and_no_mutation():
     np.testing.assert_allclose(a.params.to_numpy(), c.params.to_numpy(), atol=1e-12)
     np.testing.assert_allclose(b.params.to_numpy(), c.params.to_numpy(), atol=1e-12)
     assert a.nobs == mask.sum()
-    with pytest.raises(ValueError, match="unknown trials"):
+    with pytest.raises(ValueError, match=r"subset: unknown trial ids: \[.nope.\]"):
         SphericalBezierRegression.from_formula("~ x", sr, subset=["nope"])
     pd.testing.assert_frame_equal(sr.trials, trials0)
     np.testing.assert_array_equal(sr.tangent, Z0)
