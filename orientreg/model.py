@@ -201,6 +201,36 @@ def _check_design(X, exog_names, index):
         )
 
 
+def _design_matrix(exog, index):
+    """A validated design ``(X, names, design_info)`` with one row per trial of ``index``.
+
+    ``exog`` is a DataFrame (its columns name the coefficients; a patsy
+    DataFrame also brings its ``design_info``) or an array (columns ``x1, x2,
+    ...``; a patsy DesignMatrix keeps its names).  See :func:`_check_design`.
+
+    Examples
+    --------
+    >>> X, names, info = _design_matrix(np.c_[np.ones(3), [0.0, 1, 3]], pd.RangeIndex(3))
+    >>> names, info is None
+    (['x1', 'x2'], True)
+    """
+    design_info = getattr(exog, "design_info", None)
+    if isinstance(exog, pd.DataFrame):
+        names = [str(c) for c in exog.columns]
+        X = exog.to_numpy(dtype=float)
+    else:
+        X = np.array(exog, dtype=float)
+        if X.ndim == 1:
+            X = X[:, None]
+        names = (list(design_info.column_names) if design_info is not None
+                 else [f"x{j + 1}" for j in range(X.shape[1] if X.ndim == 2 else 0)])
+    n = len(index)
+    if X.ndim != 2 or X.shape[0] != n:
+        raise ValueError(f"exog must have shape ({n}, k), one row per trial; got {X.shape}")
+    _check_design(X, names, index)
+    return X, names, design_info
+
+
 def _subset(data, subset):
     """The trials of ``data`` selected by a boolean mask or by trial ids.
 
@@ -362,22 +392,7 @@ class BezierRegression(_DesignModel):
         if k == 0:
             raise ValueError(f"basis={basis!r}, degree {degree}, n_knots={n_knots} has no control points")
         n = residuals.n_trials
-        design_info = getattr(exog, "design_info", None)
-        if isinstance(exog, pd.DataFrame):
-            exog_names = [str(c) for c in exog.columns]
-            X = exog.to_numpy(dtype=float)
-        else:
-            X = np.array(exog, dtype=float)
-            if X.ndim == 1:
-                X = X[:, None]
-            exog_names = (
-                list(design_info.column_names)
-                if design_info is not None
-                else [f"x{j + 1}" for j in range(X.shape[1] if X.ndim == 2 else 0)]
-            )
-        if X.ndim != 2 or X.shape[0] != n:
-            raise ValueError(f"exog must have shape ({n}, k), one row per trial; got {X.shape}")
-        _check_design(X, exog_names, residuals.trials.index)
+        X, exog_names, design_info = _design_matrix(exog, residuals.trials.index)
 
         P = bezier.fit_curves(residuals.tangent, degree, t=residuals.t, basis=basis,
                               n_knots=n_knots)

@@ -46,7 +46,7 @@ import patsy
 
 from orientreg import compat
 from orientreg.bezier import BezierCurves
-from orientreg.model import _check_design, _DesignModel, _formula_design, _subset
+from orientreg.model import _design_matrix, _DesignModel, _formula_design, _subset
 from orientreg.residuals import SlerpResiduals
 
 __all__ = ["tangent_basis", "SphericalBezierRegression", "SphericalBezierRegressionResults"]
@@ -185,18 +185,7 @@ class SphericalBezierRegression(_DesignModel):
             raise ValueError(f"degree {curves.degree} ({curves.basis}) has no interior "
                              "control point to model; use degree >= 2")
         ids = curves.trials.index
-        design_info = getattr(exog, "design_info", None)
-        if isinstance(exog, pd.DataFrame):
-            names = [str(c) for c in exog.columns]
-            Xv = exog.to_numpy(dtype=float)
-        else:
-            Xv = np.array(exog, dtype=float)
-            if Xv.ndim == 1:
-                Xv = Xv[:, None]
-            names = [f"x{j + 1}" for j in range(Xv.shape[1] if Xv.ndim == 2 else 0)]
-        if Xv.ndim != 2 or len(Xv) != n:
-            raise ValueError(f"exog has {len(Xv)} rows for {n} trials")
-        _check_design(Xv, names, ids)
+        Xv, names, design_info = _design_matrix(exog, ids)
         X = pd.DataFrame(Xv, index=ids, columns=names)
 
         r = np.linalg.norm(P, axis=-1)  # (n, k)

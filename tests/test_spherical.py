@@ -228,7 +228,7 @@ def test_model_errors():
         SphericalBezierRegression.from_formula("~ x", sr, radius="sqrt")
     with pytest.raises(ValueError, match=r"aliased columns: \['x3'\]"):
         SphericalBezierRegression(sr, np.column_stack([np.ones(60), sr.trials.x, 2 * sr.trials.x]))
-    with pytest.raises(ValueError, match="rows"):
+    with pytest.raises(ValueError, match="one row per trial"):
         SphericalBezierRegression(sr, np.ones(5))
     with pytest.raises(ValueError, match="residual degrees of freedom"):
         SphericalBezierRegression(SlerpResiduals(sr.tangent[:3]), np.eye(3))
