@@ -253,10 +253,34 @@ class _DesignModel:
 
     Shared by the regression models of the control points (this module's
     :class:`BezierRegression` and
-    :class:`~orientreg.spherical.SphericalBezierRegression`); a subclass sets
-    ``design_info`` (patsy, or None), ``formula``, ``exog_names`` and
-    ``_trial_columns`` (the training trial table's column names).
+    :class:`~orientreg.spherical.SphericalBezierRegression`), with the
+    evaluation of control points in the model's basis.  A subclass sets
+    ``design_info`` (patsy, or None), ``formula``, ``exog_names``,
+    ``_trial_columns`` (the training trial table's column names), ``degree``,
+    ``basis``, ``n_knots`` and ``_grid`` (the training curves' grid).
     """
+
+    def evaluate(self, control_points, t=None):
+        """Curves of control points in the model's basis.
+
+        Parameters
+        ----------
+        control_points : array_like, shape (..., n_control, 3)
+        t : array_like, shape (n,), optional
+            Relative times; default the grid of the training curves.
+
+        Returns
+        -------
+        ndarray, shape (..., n, 3)
+
+        Examples
+        --------
+        >>> sr = SlerpResiduals(np.zeros((4, 5, 3)))
+        >>> BezierRegression(sr, np.ones((4, 1))).evaluate([[1.0, 0.0, 0.0]], [0.5])
+        array([[0.5, 0. , 0. ]])
+        """
+        t = self._grid if t is None else t
+        return bezier.eval_curves(control_points, t, self.degree, self.basis, self.n_knots)
 
     def _design_for(self, exog):
         """Design matrix (m, n_exog) for new trials, validated; and their index."""
@@ -411,6 +435,7 @@ class BezierRegression(_DesignModel):
         self.exog = pd.DataFrame(X, index=index, columns=exog_names)
         self.nobs = n
         self._trial_columns = set(map(str, residuals.trials.columns))
+        self._grid = residuals.t
 
     @classmethod
     def from_formula(cls, formula, data, degree=2, subset=None, basis="bezier", n_knots=None):
@@ -466,28 +491,6 @@ class BezierRegression(_DesignModel):
         array([[0.375, 0.375]])
         """
         return bezier.design_matrix(np.asarray(t, dtype=float), self.degree, self.basis, self.n_knots)
-
-    def curves(self, control_points, t=None):
-        """Curves of control points in the model's basis.
-
-        Parameters
-        ----------
-        control_points : array_like, shape (..., n_control, 3)
-        t : array_like, shape (n,), optional
-            Relative times; default the data's grid ``data.t``.
-
-        Returns
-        -------
-        ndarray, shape (..., n, 3)
-
-        Examples
-        --------
-        >>> sr = SlerpResiduals(np.zeros((4, 5, 3)))
-        >>> BezierRegression(sr, np.ones((4, 1))).curves([[1.0, 0.0, 0.0]], [0.5])
-        array([[0.5, 0. , 0. ]])
-        """
-        t = self.data.t if t is None else t
-        return bezier.eval_curves(control_points, t, self.degree, self.basis, self.n_knots)
 
     def fit(self):
         """Fit by multivariate least squares (statsmodels ``MultivariateLS``).

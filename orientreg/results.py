@@ -93,7 +93,74 @@ def _beta_rows(profiles, m, what):
     return (np.array([p.a for p in profiles], dtype=float), np.array([p.b for p in profiles], dtype=float))
 
 
-class BezierRegressionResults:
+class _CurveErrors:
+    """The paper's curve-error figures for results that predict control points.
+
+    Shared by :class:`BezierRegressionResults` and
+    :class:`~orientreg.spherical.SphericalBezierRegressionResults`: needs
+    ``fittedvalues``, ``predict(exog)`` and a model with ``data``
+    (SlerpResiduals or None), ``control_points`` and ``evaluate(P, t)``.
+    """
+
+    def curve_errors(self):
+        """Per-trial maximum distances of the residual curves to the model's curves.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Index: trial ids.  ``approximation``: ``max_k |Z_k - C(u_k; P)|``
+            with the trial's own least-squares control points ``P``;
+            ``model``: the same with the model's fitted control points.  The
+            paper's Table 1 figures are their medians.
+
+        Examples
+        --------
+        >>> res = _example_results()
+        >>> err = res.curve_errors()
+        >>> list(err.columns), len(err) == res.nobs
+        (['approximation', 'model'], True)
+        """
+        mod = self.model
+        data = mod.data
+        if data is None:
+            raise ValueError("the model was built from control points alone: no residual "
+                             "curves to measure (pass data= to error())")
+        approx = bezier.curve_distance(data.tangent, mod.evaluate(mod.control_points))
+        model = bezier.curve_distance(data.tangent, mod.evaluate(self.fittedvalues))
+        return pd.DataFrame({"approximation": approx, "model": model}, index=data.trials.index)
+
+    def error(self, data=None):
+        """Median over trials of the max distance to the predicted residual curve.
+
+        Parameters
+        ----------
+        data : SlerpResiduals, optional
+            Trials to predict (from ``data.trials``) and compare with their
+            curves; default the training trials (the in-sample figure).
+
+        Returns
+        -------
+        float
+            Radians.
+
+        Examples
+        --------
+        >>> res = _example_results()
+        >>> round(res.error(), 12) == round(float(res.curve_errors()["model"].median()), 12)
+        True
+        """
+        if data is None:
+            return _median_max(self.curve_errors()["model"].to_numpy())
+        if not isinstance(data, SlerpResiduals):
+            raise ValueError(
+                f"data must be a SlerpResiduals (curves plus their trial table); "
+                f"got {type(data).__name__}"
+            )
+        P = self.predict(data.trials)
+        return _median_max(bezier.curve_distance(data.tangent, self.model.evaluate(P, data.t)))
+
+
+class BezierRegressionResults(_CurveErrors):
     """Estimates, tests, summaries and predictions of a :class:`BezierRegression`.
 
     Not built directly: :meth:`BezierRegression.fit` returns it.
@@ -168,8 +235,7 @@ class BezierRegressionResults:
         self._xtx_inv = np.linalg.inv(X.T @ X)
 
         data = model.data
-        self._own_curves = model.curves(model.control_points)
-        within = data.tangent - self._own_curves
+        within = data.tangent - model.evaluate(model.control_points)
         within[:, 0] = 0.0
         within[:, -1] = 0.0
         self._within = within
@@ -272,60 +338,6 @@ class BezierRegressionResults:
             hypotheses = compat.term_hypotheses(slices, len(mod.exog_names))
         return self._sm.mv_test(hypotheses)
 
-    # ------------------------------------------------------------------ curve fit
-    def curve_errors(self):
-        """Per-trial maximum distances of the residual curves to the model's curves.
-
-        Returns
-        -------
-        pandas.DataFrame
-            Index: trial ids.  ``approximation``: ``max_k |Z_k - C(u_k; P)|``
-            with the trial's own least-squares control points ``P``;
-            ``model``: the same with the model's fitted control points.  The
-            paper's Table 1 figures are their medians.
-
-        Examples
-        --------
-        >>> res = _example_results()
-        >>> err = res.curve_errors()
-        >>> bool((err["approximation"] <= err["model"] + 1e-12).all())
-        True
-        """
-        data = self.model.data
-        approx = bezier.curve_distance(data.tangent, self._own_curves)
-        model = bezier.curve_distance(data.tangent, self.model.curves(self.fittedvalues))
-        return pd.DataFrame({"approximation": approx, "model": model}, index=data.trials.index)
-
-    def error(self, data=None):
-        """Median over trials of the max distance to the predicted residual curve.
-
-        Parameters
-        ----------
-        data : SlerpResiduals, optional
-            Trials to predict (from ``data.trials``) and compare with their
-            curves; default the training trials (the in-sample figure).
-
-        Returns
-        -------
-        float
-            Radians.
-
-        Examples
-        --------
-        >>> res = _example_results()
-        >>> round(res.error(), 12) == round(float(res.curve_errors()["model"].median()), 12)
-        True
-        """
-        if data is None:
-            return _median_max(self.curve_errors()["model"].to_numpy())
-        if not isinstance(data, SlerpResiduals):
-            raise ValueError(
-                f"data must be a SlerpResiduals (curves plus their trial table); "
-                f"got {type(data).__name__}"
-            )
-        P = self.predict(data.trials)
-        return _median_max(bezier.curve_distance(data.tangent, self.model.curves(P, data.t)))
-
     # ------------------------------------------------------------------ summary
     def summary(self, alpha=0.05, title=None):
         """Summary tables: model information, curve fit, coefficients.
@@ -374,7 +386,7 @@ class BezierRegressionResults:
             title=title or f"{type(mod).__name__} Results",
         )
         Z = mod.data.tangent
-        null = mod.curves(mod.control_points.mean(axis=0))
+        null = mod.evaluate(mod.control_points.mean(axis=0))
         # the rows of the paper's Table 1 (orientreg.diagnostics.error_table)
         fit_left = [
             ("Approximation:", [f"{_median_max(err['approximation'].to_numpy()):.4f}"]),

@@ -48,6 +48,7 @@ from orientreg import compat
 from orientreg.bezier import BezierCurves
 from orientreg.model import _design_matrix, _DesignModel, _formula_design, _subset
 from orientreg.residuals import SlerpResiduals
+from orientreg.results import _CurveErrors
 
 __all__ = ["tangent_basis", "SphericalBezierRegression", "SphericalBezierRegressionResults"]
 
@@ -133,6 +134,10 @@ class SphericalBezierRegression(_DesignModel):
     ----------
     curves : BezierCurves
         Observed control points.
+    control_points : ndarray (n_trials, k, 3)
+        ``curves.control_points``.
+    data : SlerpResiduals or None
+        The residual curves, when the model was built from them.
     endog : pandas.DataFrame (n_trials, 3 k)
         Responses ``P1_logr, P1_e1, P1_e2, ...``.
     exog : pandas.DataFrame (n_trials, p)
@@ -146,8 +151,8 @@ class SphericalBezierRegression(_DesignModel):
     Faraway & Choe (2009), section 3.4: ``g(P_m) = f(x) + error`` with ``g``
     the spherical coordinates.  A control point within ``1e-12`` rad of the
     origin (a trial that follows its slerp exactly) has no direction and is
-    refused with a ``ValueError`` naming the trial.  Mardia, K. V. and Jupp, P. E. (2000),
-    *Directional Statistics*, Wiley, chapters 9-11.
+    refused with a ``ValueError`` naming the trial.  Mardia, K. V. and Jupp,
+    P. E. (2000), *Directional Statistics*, Wiley, chapters 9-11.
 
     Examples
     --------
@@ -239,6 +244,9 @@ class SphericalBezierRegression(_DesignModel):
         self.design_info = design_info
         self.formula = None
         self._trial_columns = set(map(str, curves.trials.columns))
+        self._grid = curves.t
+        self.data = curves.residuals
+        self.control_points = P
         self.degree = curves.degree
         self.basis = curves.basis
         self.n_knots = curves.n_knots
@@ -305,7 +313,7 @@ class SphericalBezierRegression(_DesignModel):
             return SphericalBezierRegressionResults(self, fits)
 
 
-class SphericalBezierRegressionResults:
+class SphericalBezierRegressionResults(_CurveErrors):
     """Results of :class:`SphericalBezierRegression`.
 
     Attributes
@@ -454,11 +462,24 @@ class SphericalBezierRegressionResults:
         return pd.concat(parts, names=["response", "term"])
 
     # -- reporting ----------------------------------------------------------
-    def summary(self, alpha=0.05):
+    def summary(self, alpha=0.05, title=None):
         """A statsmodels :class:`~statsmodels.iolib.summary.Summary`.
 
-        Model information, the reference directions, and one coefficient table
-        per response column.
+        Model information, the curve-error figures (as in
+        :meth:`BezierRegressionResults.summary`), the reference directions,
+        and one coefficient table per response column.
+
+        Parameters
+        ----------
+        alpha : float, default 0.05
+            For the confidence intervals of the coefficient tables.
+        title : str, optional
+            Default ``"SphericalBezierRegression Results"``.
+
+        Returns
+        -------
+        statsmodels.iolib.summary.Summary
+            With ``as_text()``, ``as_html()``, ``as_latex()``.
 
         Examples
         --------
@@ -472,17 +493,24 @@ class SphericalBezierRegressionResults:
         m = self.model
         smry = compat.Summary()
         basis = m.basis + (f" ({m.n_knots} interior knots)" if m.basis == "bspline" else "")
-        left = [("Model:", "SphericalBezierRegression"),
-                ("Formula:", m.formula or "(array design)"),
+        X = m.exog.to_numpy()
+        k_constant = int(np.any(np.all(X == X[:1], axis=0) & (X[0] != 0)))
+        left = [("Model:", type(m).__name__),
+                ("Formula:", m.formula or "(design matrix)"),
                 ("Basis:", basis), ("Degree:", str(m.degree)),
                 ("Radius scale:", m.radius)]
         right = [("No. Observations:", str(self.nobs)),
                  ("Df Residuals:", f"{self.df_resid:g}"),
-                 ("Df Model:", str(len(m.exog_names) - 1)),
+                 ("Df Model:", str(len(m.exog_names) - k_constant)),
                  ("Control points:", str(len(m.mean_direction))),
                  ("Direction model:", "tangent plane")]
+        if m.data is not None:  # the paper's figures, median over trials of max over time
+            err = self.curve_errors().median()
+            left.append(("Approximation:", f"{err['approximation']:.4f}"))
+            right.append(("This model:", f"{err['model']:.4f}"))
         rows = [[a, b, c, d] for (a, b), (c, d) in zip(left, right)]
-        smry.tables.append(compat.SimpleTable(rows, title="Spherical-coordinate control-point regression"))
+        smry.tables.append(compat.SimpleTable(
+            rows, title=title or f"{type(m).__name__} Results"))
         drow = [[f"P{j + 1}", *[f"{v:.4f}" for v in m.mean_direction[j]],
                  f"{self.concentration.iloc[j]:.3g}",
                  f"{np.median(self.resid_angle[:, j]):.4f}"]

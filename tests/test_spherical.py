@@ -319,3 +319,33 @@ def test_trial_on_its_slerp_is_refused_not_fitted():
     ok = SphericalBezierRegression.from_formula("~ x", SlerpResiduals(Z, trials=sr.trials),
                                                 subset=sr.trials.index != "trial005")
     assert ok.nobs == 59
+
+
+def test_curve_errors_and_error_against_a_plain_loop():
+    sr, _ = simulate(n=60, degree=3, noise_r=0.1, noise_dir=0.1)
+    res = SphericalBezierRegression.from_formula("~ C(g) + x", sr, degree=3).fit()
+    B = bernstein(T, 3)[:, 1:-1]
+    own = lstsq_control_points(sr.tangent, 3)
+    fit = res.fittedvalues
+    err = res.curve_errors()
+    for i in (0, 13, 59):
+        assert err["approximation"].iloc[i] == pytest.approx(
+            max(np.linalg.norm(sr.tangent[i] - B @ own[i], axis=1)), abs=1e-12)
+        assert err["model"].iloc[i] == pytest.approx(
+            max(np.linalg.norm(sr.tangent[i] - B @ fit[i], axis=1)), abs=1e-12)
+    assert res.error() == pytest.approx(np.median(err["model"]), abs=1e-15)
+    held, _ = simulate(n=30, degree=3, noise_r=0.1, noise_dir=0.1, seed=9)
+    P = res.predict(held.trials)
+    ref = np.median([max(np.linalg.norm(z - B @ p, axis=1)) for z, p in zip(held.tangent, P)])
+    assert res.error(held) == pytest.approx(ref, abs=1e-12)
+    text = res.summary().as_text()
+    assert text.lstrip().startswith("SphericalBezierRegression Results")
+    assert f"{np.median(err['model']):.4f}" in text and "Df Model:" in text
+    # built from control points alone: no curves to measure in sample
+    X = patsy.dmatrix("~ C(g) + x", sr.trials, return_type="dataframe")  # with design_info
+    from_curves = SphericalBezierRegression(BezierCurves(res.model.control_points, degree=3), X).fit()
+    with pytest.raises(ValueError, match="no residual curves"):
+        from_curves.error()
+    assert from_curves.error(held) == pytest.approx(
+        SphericalBezierRegression(sr, X, degree=3).fit().error(held), abs=1e-12)
+    assert "Approximation:" not in from_curves.summary().as_text()
