@@ -239,22 +239,28 @@ class BezierRegressionResults(_CurveErrors):
         within[:, 0] = 0.0
         within[:, -1] = 0.0
         self._within = within
-        self.speed_profile = pd.Series(self._average_alpha(data), index=pd.Index(data.t, name="t"), name="alpha")
+        prof, self._speed_bad = self._average_alpha(data)
+        self.speed_profile = pd.Series(prof, index=pd.Index(data.t, name="t"), name="alpha")
 
     # ------------------------------------------------------------------ estimates
     @staticmethod
     def _average_alpha(data):
+        """The mean speed profile of the training trials, and the ids of trials
+        whose profile is not finite (they make the mean NaN)."""
         if data.alpha is not None:
-            prof = data.alpha.mean(axis=0)
+            per_trial = data.alpha
         elif {"beta_a", "beta_b"} <= set(data.trials.columns):
             a = data.trials["beta_a"].to_numpy(dtype=float)
             b = data.trials["beta_b"].to_numpy(dtype=float)
-            prof = special.betainc(a[:, None], b[:, None], data.t[None, :]).mean(axis=0)
+            with np.errstate(invalid="ignore"):
+                per_trial = special.betainc(a[:, None], b[:, None], data.t[None, :])
         else:
-            prof = data.t.copy()
-        prof = np.clip(prof, 0.0, 1.0)
+            per_trial = data.t[None, :]
+        finite = np.isfinite(per_trial).all(axis=1)
+        bad = [] if finite.all() else data.trials.index[~finite].tolist()
+        prof = np.clip(per_trial.mean(axis=0), 0.0, 1.0)
         prof[0], prof[-1] = 0.0, 1.0
-        return prof
+        return prof, bad
 
     def conf_int(self, alpha=0.05):
         """Confidence intervals for the coefficients (Student t, ``df_resid``).
@@ -463,6 +469,12 @@ class BezierRegressionResults(_CurveErrors):
             a, b = _beta_rows(speed_model.predict(exog), m, "speed_model.predict(exog)")
             return lambda row, t: special.betainc(a[row], b[row], t)
         if speed is None:
+            if self._speed_bad:
+                raise ValueError(
+                    "the training data's average speed profile is not finite: trials "
+                    f"{self._speed_bad[:10]} have NaN speed profiles (alpha or beta_a/beta_b); "
+                    "pass speed= or speed_model="
+                )
             grid, prof = self.speed_profile.index.to_numpy(), self.speed_profile.to_numpy()
             return lambda row, t: np.interp(t, grid, prof)
         if _is_profile(speed):

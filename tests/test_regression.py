@@ -643,3 +643,21 @@ def test_subset_as_series_and_empty(data3):
     assert list(a.model.endog.index) == list(data3.trials.index[keep])
     with pytest.raises(ValueError, match="selects no trials"):
         BezierRegression.from_formula("~ 1", data3, subset=np.zeros(data3.n_trials, bool))
+
+
+def test_nan_training_speed_is_an_error_not_a_nan_trajectory(data3):
+    alpha = data3.alpha.copy()
+    alpha[5, 3] = np.nan
+    bad = SlerpResiduals(data3.tangent, t=data3.t, trials=data3.trials, alpha=alpha)
+    res = BezierRegression.from_formula("~ C(pod)", bad, degree=3).fit()
+    exog = data3.trials.iloc[:2]
+    with pytest.raises(ValueError, match=r"trials \['T005'\] have NaN speed profiles"):
+        res.predict_trajectory(exog, [0, 0, 0, 1.0], [0, 0, 0.6, 0.8])
+    q = res.predict_trajectory(exog, [0, 0, 0, 1.0], [0, 0, 0.6, 0.8], speed=(2.0, 2.0))
+    assert np.isfinite(q).all()
+    tr = data3.trials.copy()
+    tr.loc["T007", "beta_a"] = np.nan
+    res = BezierRegression.from_formula("~ C(pod)", SlerpResiduals(data3.tangent, t=data3.t, trials=tr),
+                                        degree=3).fit()
+    with pytest.raises(ValueError, match=r"\['T007'\]"):
+        res.simulate(exog, [0, 0, 0, 1.0], [0, 0, 0.6, 0.8], n_sims=2, seed=0)
