@@ -430,6 +430,16 @@ _COLUMN = re.compile(r"^P(\d+)_([xyz])$")
 def control_point_names(k):
     """Column names ``P1_x, P1_y, P1_z, P2_x, ...`` for ``k`` control points.
 
+    Parameters
+    ----------
+    k : int
+        Number of interior control points.
+
+    Returns
+    -------
+    list of str
+        ``3 k`` names, control point major.
+
     Examples
     --------
     >>> control_point_names(2)
@@ -690,7 +700,17 @@ class BezierCurves:
                 f"degree={self.degree}{extra}, {self.n_control} control points>")
 
     def design_matrix(self, t=None):
-        """The basis of these curves at ``t`` (default ``self.t``): ``(n, k)``.
+        """The basis of these curves at ``t`` (default ``self.t``).
+
+        Parameters
+        ----------
+        t : array_like, shape (n,), or int, optional
+            Points in ``[0, 1]`` or a number of grid points.
+
+        Returns
+        -------
+        ndarray, shape (n, k)
+            :func:`design_matrix` with this container's degree, basis and knots.
 
         Examples
         --------

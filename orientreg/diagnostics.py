@@ -1035,7 +1035,8 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
     degrees : sequence of int, default (2, 3, 4)
         Bezier degrees; one column ``"d = <d>"`` each.
     n_points : int, default 50
-        Grid of the residual curves.
+        Grid of the residual curves made from a TrajectorySet (a SlerpResiduals
+        keeps its own grid).
     models : dict, optional
         Extra rows ``{row name: formula}``: patsy right-hand sides over the
         trial table, fitted by multivariate least squares on the control points.

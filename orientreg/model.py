@@ -482,7 +482,17 @@ class BezierRegression(_DesignModel):
         return mod
 
     def basis_matrix(self, t):
-        """The model's interior basis at relative times ``t``, shape (len(t), n_control).
+        """The model's interior basis functions at relative times ``t``.
+
+        Parameters
+        ----------
+        t : array_like, shape (n,)
+            Relative times in ``[0, 1]``.
+
+        Returns
+        -------
+        ndarray, shape (n, n_control)
+            :func:`orientreg.bezier.design_matrix` with the model's degree and basis.
 
         Examples
         --------

@@ -289,7 +289,12 @@ class BezierRegressionResults(_CurveErrors):
         return pd.DataFrame(ci.reshape(-1, 2), index=index, columns=["lower", "upper"])
 
     def cov_params(self):
-        """Covariance of the stacked coefficients, index ``(response, term)``.
+        """Covariance of the stacked coefficients (statsmodels' ``cov_params``).
+
+        Returns
+        -------
+        pandas.DataFrame, shape (3 k n_exog, 3 k n_exog)
+            Index and columns ``(response, term)``, response major.
 
         Examples
         --------

@@ -416,7 +416,16 @@ class SphericalBezierRegressionResults(_CurveErrors):
         return self._control_points(self._exog(exog))
 
     def predict_radius(self, exog=None):
-        """Predicted radii ``|P_m|``, shape (m, k).
+        """Predicted radii ``|P_m|`` of the control points.
+
+        Parameters
+        ----------
+        exog : pandas.DataFrame or array_like, optional
+            As :meth:`predict`.
+
+        Returns
+        -------
+        ndarray, shape (m, k)
 
         Examples
         --------
@@ -429,7 +438,16 @@ class SphericalBezierRegressionResults(_CurveErrors):
         return np.linalg.norm(self.predict(exog), axis=-1)
 
     def predict_direction(self, exog=None):
-        """Predicted unit directions ``P_m / |P_m|``, shape (m, k, 3).
+        """Predicted unit directions ``P_m / |P_m|`` of the control points.
+
+        Parameters
+        ----------
+        exog : pandas.DataFrame or array_like, optional
+            As :meth:`predict`.
+
+        Returns
+        -------
+        ndarray, shape (m, k, 3)
 
         Examples
         --------
