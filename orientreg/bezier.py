@@ -427,25 +427,30 @@ def eval_bezier(P, t):
 _COLUMN = re.compile(r"^P(\d+)_([xyz])$")
 
 
-def control_point_names(k):
+def control_point_names(k, coords=("x", "y", "z")):
     """Column names ``P1_x, P1_y, P1_z, P2_x, ...`` for ``k`` control points.
 
     Parameters
     ----------
     k : int
         Number of interior control points.
+    coords : sequence of str, default ("x", "y", "z")
+        Names of the coordinates of one point (the spherical model uses
+        ``("logr", "e1", "e2")``).
 
     Returns
     -------
     list of str
-        ``3 k`` names, control point major.
+        ``k * len(coords)`` names ``P<m>_<coord>``, control point major.
 
     Examples
     --------
     >>> control_point_names(2)
     ['P1_x', 'P1_y', 'P1_z', 'P2_x', 'P2_y', 'P2_z']
+    >>> control_point_names(1, ("r", "e1", "e2"))
+    ['P1_r', 'P1_e1', 'P1_e2']
     """
-    return [f"P{m}_{c}" for m in range(1, k + 1) for c in "xyz"]
+    return [f"P{m}_{c}" for m in range(1, k + 1) for c in coords]
 
 
 def curve_distance(a, b=None):

@@ -45,7 +45,7 @@ import pandas as pd
 import patsy
 
 from orientreg import compat
-from orientreg.bezier import BezierCurves
+from orientreg.bezier import BezierCurves, control_point_names
 from orientreg.model import _design_matrix, _DesignModel, _formula_design, _subset
 from orientreg.residuals import SlerpResiduals
 from orientreg.results import _CurveErrors
@@ -232,7 +232,7 @@ class SphericalBezierRegression(_DesignModel):
         y_rad = np.log(r) if radius == "log" else r
         Y = np.concatenate([y_rad[..., None], y_dir], axis=-1).reshape(n, 3 * k)
         rname = _RADIUS[radius]
-        names = [f"P{m}_{c}" for m in range(1, k + 1) for c in (rname, "e1", "e2")]
+        names = control_point_names(k, (rname, "e1", "e2"))
         self.curves = curves
         self.endog = pd.DataFrame(Y, index=ids, columns=names)
         self.exog = X
