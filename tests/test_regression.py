@@ -295,11 +295,7 @@ def test_inputs_not_mutated(data3):
     pd.testing.assert_frame_equal(exog, exog_copy)
 
 
-def test_bspline_basis_or_clear_error(data3):
-    if not hasattr(bezier, "design_matrix"):
-        with pytest.raises(ValueError, match="design_matrix"):
-            BezierRegression.from_formula("~ 1", data3, degree=3, basis="bspline")
-        return
+def test_bspline_basis(data3):
     with pytest.raises(ValueError, match="n_knots"):
         BezierRegression.from_formula("~ 1", data3, degree=3, n_knots=2)
     for degree, n_knots in [(1, 2), (3, None), (2, 3)]:
