@@ -619,3 +619,43 @@ def test_one_curve_distance_for_the_package():
     from orientreg import bezier
 
     assert dg.curve_distance is bezier.curve_distance
+
+
+def test_slerp_rows_of_a_trajectory_set_against_scipy():
+    # the two slerp rows from raw trajectories, recomputed trial by trial with
+    # scipy: speed alpha_i = cumulative step angle / total; the average speed is
+    # the mean of the alpha curves (frames on the grid already, n_points = n_frames)
+    from orientreg import quaternion as oq
+    from orientreg.trajectory import TrajectorySet
+
+    rng = np.random.default_rng(21)
+    n_trials, n = 9, 31
+    u = np.linspace(0, 1, n)
+    start = oq.expmap(rng.normal(0, 0.5, (n_trials, 3)))
+    end = oq.expmap(rng.normal(0, 0.9, (n_trials, 3)))
+    speed = u[None, :] ** rng.uniform(0.6, 1.6, (n_trials, 1))
+    wobble = eval_bezier(rng.normal(0, 0.15, (n_trials, 1, 3)), u)
+    q = oq.qmul(oq.slerp(start[:, None], end[:, None], speed), oq.expmap(wobble))
+    trials = pd.DataFrame({"subject": np.repeat(["a", "b", "c"], 3), "task": [1, 1, 2] * 3})
+    ts = TrajectorySet(q.reshape(-1, 4), np.tile(u, n_trials), np.arange(n_trials + 1) * n,
+                       trials=trials)
+    tab = dg.error_table(ts, degrees=(2,), n_points=n)
+
+    rots = [Rotation.from_quat(q[k]) for k in range(n_trials)]
+    alphas = []
+    for R in rots:
+        steps = (R[:-1].inv() * R[1:]).magnitude()
+        alphas.append(np.r_[0.0, np.cumsum(steps)] / steps.sum())
+    average = np.mean(alphas, axis=0)
+
+    def slerp_error(alpha_of):
+        worst = []
+        for k, R in enumerate(rots):
+            S = Slerp([0.0, 1.0], R[[0, n - 1]])(np.clip(alpha_of(k), 0, 1))
+            worst.append((S.inv() * R).magnitude().max())
+        return np.median(worst)
+
+    assert tab.frame.loc["Slerp - Empirical", "Error"] == pytest.approx(
+        slerp_error(lambda k: alphas[k]), abs=1e-11)
+    assert tab.frame.loc["Slerp - Average", "Error"] == pytest.approx(
+        slerp_error(lambda k: average), abs=1e-11)
