@@ -14,7 +14,8 @@ Examples
 """
 
 from orientreg._version import __version__
-from orientreg import quaternion, speed, residuals, trajectory, bezier, spherical, diagnostics
+from orientreg import quaternion, frames, speed, residuals, trajectory, bezier, spherical, diagnostics
+from orientreg import timing, predictor, datasets, io, cycles, plotting, report
 from orientreg.speed import BetaSpeedProfile
 from orientreg.residuals import SlerpResiduals
 from orientreg.trajectory import TrajectorySet
@@ -22,17 +23,29 @@ from orientreg.bezier import BezierCurves
 from orientreg.model import BezierRegression
 from orientreg.results import BezierRegressionResults
 from orientreg.diagnostics import ErrorTable, compare_models, error_table
+from orientreg.timing import DurationModel, SpeedProfileModel
+from orientreg.predictor import TrajectoryModel
+from orientreg.io import read_c3d
+from orientreg.cycles import cluster_orientation, segment_cycles
 from orientreg.spherical import SphericalBezierRegression, SphericalBezierRegressionResults
 
 __all__ = [
     "__version__",
     "quaternion",
+    "frames",
     "speed",
     "residuals",
     "trajectory",
     "bezier",
     "spherical",
     "diagnostics",
+    "timing",
+    "predictor",
+    "datasets",
+    "io",
+    "cycles",
+    "plotting",
+    "report",
     "BetaSpeedProfile",
     "SlerpResiduals",
     "TrajectorySet",
@@ -44,4 +57,10 @@ __all__ = [
     "ErrorTable",
     "error_table",
     "compare_models",
+    "SpeedProfileModel",
+    "DurationModel",
+    "TrajectoryModel",
+    "read_c3d",
+    "cluster_orientation",
+    "segment_cycles",
 ]
