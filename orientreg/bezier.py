@@ -42,8 +42,8 @@ __all__ = [
     "fit_bezier",
     "eval_bezier",
     "control_point_names",
-    "curve_distance",
     "BezierCurves",
+    # curve_distance is public as orientreg.diagnostics.curve_distance (docs/api.rst)
 ]
 
 #: Names accepted by ``basis=``.
