@@ -833,7 +833,9 @@ class ErrorTable:
         Parameters
         ----------
         float_format : str, default "%.3f"
-            Format of the figures; empty cells are not applicable.
+            Format of the figures; empty cells do not apply, and ``n/a`` in the
+            out-of-sample table marks a model that cannot be predicted out of
+            sample (the reason is in the notes).
         title : str, optional
             Default: the caption of the paper's Table 1.
 
@@ -857,8 +859,12 @@ class ErrorTable:
         if self.cv is not None:
             has_cv = np.isfinite(self.cv_frame.to_numpy(dtype=float)).any(axis=1)
             rows = self.cv_frame.index[has_cv | self.cv_frame.index.isin(self._model_rows())]
+            # a cell with an in-sample figure but none out of sample could not be
+            # predicted (a level seen only in the held-out fold): say so
+            na = (np.isfinite(self.frame.loc[rows].to_numpy(dtype=float))
+                  & ~np.isfinite(self.cv_frame.loc[rows].to_numpy(dtype=float)))
             smry.tables.append(self._simple_table(
-                self.cv_frame.loc[rows], f"Out of sample: {self.cv}", "", float_format))
+                self.cv_frame.loc[rows], f"Out of sample: {self.cv}", "", float_format, na))
         extra = ["In-sample figures measure the fit; out-of-sample ones predict each "
                  "held-out trial from the other folds only."] if self.cv is not None else []
         if len(self.counts):
@@ -869,9 +875,13 @@ class ErrorTable:
         return smry
 
     @staticmethod
-    def _simple_table(frame, corner, title, float_format):
+    def _simple_table(frame, corner, title, float_format, na=None):
+        cells = [[_fmt(x, float_format) for x in row] for row in frame.to_numpy(dtype=float)]
+        if na is not None:
+            for i, j in zip(*np.nonzero(na)):
+                cells[i][j] = "n/a"
         table = compat.SimpleTable(
-            [[_fmt(x, float_format) for x in row] for row in frame.to_numpy(dtype=float)],
+            cells,
             headers=list(frame.columns),
             stubs=[str(i) for i in frame.index],
             title=title,

@@ -659,3 +659,15 @@ def test_slerp_rows_of_a_trajectory_set_against_scipy():
         slerp_error(lambda k: alphas[k]), abs=1e-11)
     assert tab.frame.loc["Slerp - Average", "Error"] == pytest.approx(
         slerp_error(lambda k: average), abs=1e-11)
+
+
+def test_summary_marks_unpredictable_cells_not_applicable():
+    sr = random_study(seed=1)
+    tab = dg.error_table(sr, degrees=(2, 3), cv="subject")
+    text = tab.summary().as_text()
+    out_of_sample = text[text.index("Out of sample: leave one subject out"):]
+    (line,) = [ln for ln in out_of_sample.splitlines() if ln.startswith("Subject Predictor ")]
+    assert line.split()[2:] == ["n/a", "n/a"]
+    (line,) = [ln for ln in out_of_sample.splitlines() if ln.startswith("Null Average ")]
+    assert "n/a" not in line
+    assert np.isnan(tab.cv_frame.loc["Subject Predictor"]).all()  # the frame keeps NaN
