@@ -423,7 +423,8 @@ class BezierRegression(_DesignModel):
         self.data = residuals
         self.degree = int(degree)
         self.basis = basis
-        self.n_knots = n_knots
+        # the knots in use (bezier.DEFAULT_N_KNOTS when not given), None for Bezier
+        self.n_knots = bezier._basis(basis, n_knots)[1] if basis == "bspline" else None
         self.design_info = design_info
         self.formula = None
         self.control_points = P

@@ -657,3 +657,10 @@ def test_nan_training_speed_is_an_error_not_a_nan_trajectory(data3):
                                         degree=3).fit()
     with pytest.raises(ValueError, match=r"\['T007'\]"):
         res.simulate(exog, [0, 0, 0, 1.0], [0, 0, 0.6, 0.8], n_sims=2, seed=0)
+
+
+def test_bspline_knots_in_use_are_recorded(data3):
+    res = BezierRegression.from_formula("~ 1", data3, degree=2, basis="bspline").fit()
+    assert res.model.n_knots == bezier.DEFAULT_N_KNOTS == 1
+    assert "bspline, degree 2, knots 1" in res.summary().as_text()
+    assert BezierRegression.from_formula("~ 1", data3, degree=2).n_knots is None
