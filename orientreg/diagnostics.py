@@ -102,7 +102,19 @@ def _curves(residuals):
     """``(Z, t, trials)`` from a SlerpResiduals or an array (n, m, 3)."""
     if isinstance(residuals, SlerpResiduals):
         return residuals.tangent, residuals.t, residuals.trials
-    Z = np.asarray(residuals, dtype=float)
+    if hasattr(residuals, "slerp_residuals"):  # a TrajectorySet: which speed is not ours to guess
+        raise ValueError(
+            f"got a {type(residuals).__name__}; pass its residuals at the speed to judge, "
+            "e.g. ts.slerp_residuals(n_points=50, speed='empirical') (error_table takes "
+            "the TrajectorySet itself)"
+        )
+    try:
+        Z = np.asarray(residuals, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(
+            "residuals must be a SlerpResiduals or an array of shape (n_trials, n_points, 3); "
+            f"got {type(residuals).__name__}"
+        ) from None
     if Z.ndim != 3 or Z.shape[2] != 3:
         raise ValueError(
             "residuals must be a SlerpResiduals or an array of shape "

@@ -671,3 +671,16 @@ def test_summary_marks_unpredictable_cells_not_applicable():
     (line,) = [ln for ln in out_of_sample.splitlines() if ln.startswith("Null Average ")]
     assert "n/a" not in line
     assert np.isnan(tab.cv_frame.loc["Subject Predictor"]).all()  # the frame keeps NaN
+
+
+def test_measures_name_what_they_need():
+    from orientreg import quaternion as oq
+    from orientreg.trajectory import TrajectorySet
+
+    q = oq.expmap(np.outer(np.linspace(0, 1, 5), [0.0, 0.0, 0.5]))
+    ts = TrajectorySet(np.tile(q, (2, 1)), np.tile(np.arange(5.0), 2), [0, 5, 10])
+    for call in (lambda: dg.slerp_error(ts), lambda: dg.compare_models(ts, {"a": "~ 1"})):
+        with pytest.raises(ValueError, match=r"ts.slerp_residuals\(n_points=50"):
+            call()
+    with pytest.raises(ValueError, match="got dict"):
+        dg.slerp_error({"a": 1})
