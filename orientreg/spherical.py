@@ -337,6 +337,9 @@ class SphericalBezierRegressionResults(_CurveErrors):
         (large-concentration approximation, ``kappa theta^2 ~ chi^2_2``).
     scale : pandas.Series
         Residual variance of each response column.
+    nobs, df_resid, df_model : int
+        As for :class:`~orientreg.results.BezierRegressionResults` (``df_model``
+        counts the design columns other than a constant).
 
     Examples
     --------
@@ -361,7 +364,10 @@ class SphericalBezierRegressionResults(_CurveErrors):
         self.pvalues = frame("pvalues")
         self.rsquared = pd.Series({c: fits[c].rsquared for c in cols}, name="rsquared")
         self.scale = pd.Series({c: fits[c].scale for c in cols}, name="scale")
-        self.df_resid = fits[cols[0]].df_resid
+        self.df_resid = int(fits[cols[0]].df_resid)
+        X = model.exog.to_numpy()
+        k_constant = int(np.any(np.all(X == X[:1], axis=0) & (X[0] != 0)))
+        self.df_model = len(idx) - k_constant
         self.nobs = model.nobs
         self.fittedvalues = self._control_points(model.exog.to_numpy(dtype=float))
         u_obs = model.curves.control_points / np.linalg.norm(
@@ -511,15 +517,13 @@ class SphericalBezierRegressionResults(_CurveErrors):
         m = self.model
         smry = compat.Summary()
         basis = m.basis + (f" ({m.n_knots} interior knots)" if m.basis == "bspline" else "")
-        X = m.exog.to_numpy()
-        k_constant = int(np.any(np.all(X == X[:1], axis=0) & (X[0] != 0)))
         left = [("Model:", type(m).__name__),
                 ("Formula:", m.formula or "(design matrix)"),
                 ("Basis:", basis), ("Degree:", str(m.degree)),
                 ("Radius scale:", m.radius)]
         right = [("No. Observations:", str(self.nobs)),
-                 ("Df Residuals:", f"{self.df_resid:g}"),
-                 ("Df Model:", str(len(m.exog_names) - k_constant)),
+                 ("Df Residuals:", str(self.df_resid)),
+                 ("Df Model:", str(self.df_model)),
                  ("Control points:", str(len(m.mean_direction))),
                  ("Direction model:", "tangent plane")]
         if m.data is not None:  # the paper's figures, median over trials of max over time

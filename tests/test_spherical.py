@@ -349,3 +349,13 @@ def test_curve_errors_and_error_against_a_plain_loop():
     assert from_curves.error(held) == pytest.approx(
         SphericalBezierRegression(sr, X, degree=3).fit().error(held), abs=1e-12)
     assert "Approximation:" not in from_curves.summary().as_text()
+
+
+def test_degrees_of_freedom_as_statsmodels():
+    sr, _ = simulate(n=60, degree=2, noise_r=0.1, noise_dir=0.1)
+    res = SphericalBezierRegression.from_formula("~ C(g) + x", sr).fit()
+    ols = sm.OLS(res.model.endog["P1_e1"], res.model.exog).fit()
+    assert (res.nobs, res.df_resid, res.df_model) == (60, int(ols.df_resid), int(ols.df_model))
+    assert isinstance(res.df_resid, int)
+    no_const = SphericalBezierRegression(sr, sr.trials[["x"]]).fit()
+    assert no_const.df_model == 1
