@@ -555,5 +555,4 @@ class SphericalBezierRegressionResults(_CurveErrors):
         return self.summary().as_html()
 
     def __repr__(self):
-        return (f"<SphericalBezierRegressionResults: {self.nobs} trials, "
-                f"{len(self.model.mean_direction)} control points, radius={self.model.radius!r}>")
+        return f"<SphericalBezierRegressionResults: {self.model!r}>"

@@ -359,3 +359,10 @@ def test_degrees_of_freedom_as_statsmodels():
     assert isinstance(res.df_resid, int)
     no_const = SphericalBezierRegression(sr, sr.trials[["x"]]).fit()
     assert no_const.df_model == 1
+
+
+def test_results_repr_like_bezier_regression():
+    sr, _ = simulate(n=60, degree=2, noise_r=0.1, noise_dir=0.1)
+    res = SphericalBezierRegression.from_formula("~ x", sr).fit()
+    assert repr(res) == f"<SphericalBezierRegressionResults: {res.model!r}>"
+    assert "radius='log', 60 trials" in repr(res)
