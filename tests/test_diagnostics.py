@@ -684,3 +684,57 @@ def test_measures_name_what_they_need():
             call()
     with pytest.raises(ValueError, match="got dict"):
         dg.slerp_error({"a": 1})
+
+
+@pytest.mark.parametrize("cv", [None, "subject", "task", 5])
+def test_error_table_end_to_end_on_a_trajectory_set(cv):
+    import statsmodels.api as sm
+
+    from orientreg import quaternion as oq
+    from orientreg.trajectory import TrajectorySet
+
+    rng = np.random.default_rng(30)
+    rows = [(f"s{s}", f"k{j}") for s in range(4) for j in range(3) for _ in range(2)]
+    trials = pd.DataFrame(rows, columns=["subject", "task"],
+                          index=pd.Index([f"T{i:02d}" for i in range(len(rows))], name="trial"))
+    height = dict(zip(["s0", "s1", "s2", "s3"], [1.6, 1.7, 1.75, 1.9]))
+    trials["height"] = trials["subject"].map(height)
+    n_trials = len(trials)
+    sizes = rng.integers(20, 35, n_trials)
+    offsets = np.r_[0, np.cumsum(sizes)]
+    u = np.concatenate([np.linspace(0, 1, m) for m in sizes])
+    k = np.repeat(np.arange(n_trials), sizes)
+    start = oq.expmap(rng.normal(0, 0.4, (n_trials, 3)))[k]
+    end = oq.expmap(rng.normal(0, 0.8, (n_trials, 3)))[k]
+    P = (0.3 * (trials["height"].to_numpy() - 1.7)[:, None, None]
+         + rng.normal(0.1, 0.05, (n_trials, 1, 3)))
+    wobble = 2 * u[:, None] * (1 - u[:, None]) * P[k, 0]
+    q = oq.qmul(oq.slerp(start, end, u ** 1.2), oq.expmap(wobble))
+    ts = TrajectorySet(q, u * 1.3, offsets, trials=trials)
+    trials0 = ts.trials.copy()
+
+    tab = dg.error_table(ts, degrees=(2, 3), cv=cv, models={"Height": "~ height"})
+    sr = ts.slerp_residuals(50)
+    ref = dg.error_table(sr, degrees=(2, 3), cv=cv, models={"Height": "~ height"})
+    rows = [r for r in tab.frame.index if r != "Slerp - Average"]
+    pd.testing.assert_frame_equal(tab.frame.loc[rows], ref.frame.loc[rows], rtol=0, atol=1e-14)
+    pd.testing.assert_frame_equal(tab.cv_frame, ref.cv_frame, rtol=0, atol=1e-14)
+    assert np.isfinite(tab.frame.loc["Slerp - Average", "Error"])
+    pd.testing.assert_frame_equal(ts.trials, trials0)
+
+    # the Height row: statsmodels OLS per control-point column, refitted per fold
+    folds = (np.zeros(n_trials, int) if cv is None else dg.cv_folds(n_trials, 5, seed=0)
+             if cv == 5 else pd.factorize(sr.trials[cv])[0])
+    for d in (2, 3):
+        Pfit = fit_bezier(sr.tangent, d).reshape(n_trials, -1)
+        B = bernstein(sr.t, d)[:, 1:-1]
+        X = sm.add_constant(sr.trials["height"].to_numpy())
+        pred = np.empty_like(Pfit)
+        for f in np.unique(folds):
+            test = folds == f
+            train = ~test if cv is not None else np.ones(n_trials, bool)
+            for j in range(Pfit.shape[1]):
+                pred[test, j] = sm.OLS(Pfit[train, j], X[train]).fit().predict(X[test])
+        want = np.median([loop_dist(z, B @ p.reshape(-1, 3)) for z, p in zip(sr.tangent, pred)])
+        got = tab.frame if cv is None else tab.cv_frame
+        assert got.loc["Height", f"d = {d}"] == pytest.approx(want, abs=1e-12)
