@@ -551,21 +551,29 @@ def test_error_table_from_trajectory_set_closed_form():
     assert tab.frame.loc["Slerp - Empirical", "Error"] == pytest.approx(half, abs=1e-12)
 
 
-def test_error_table_from_rotating_trajectory_set():
+def rotating_set(n_trials, n_frames, seed, end_scale=0.5, k=2, wobble_scale=0.2, trials=None):
+    """Trajectories of equal length: slerp at speed u**p times a Bezier wobble.
+
+    Returns the TrajectorySet and its quaternions (n_trials, n_frames, 4).
+    """
     from orientreg import quaternion as oq
     from orientreg.trajectory import TrajectorySet
 
-    rng = np.random.default_rng(12)
-    n_trials, n_frames = 12, 30
+    rng = np.random.default_rng(seed)
     u = np.linspace(0, 1, n_frames)
     start = oq.expmap(rng.normal(0, 0.5, (n_trials, 3)))
-    end = oq.expmap(rng.normal(0, 0.5, (n_trials, 3)))
-    speed = u[None, :] ** rng.uniform(0.7, 1.5, (n_trials, 1))
-    wobble = eval_bezier(rng.normal(0, 0.2, (n_trials, 2, 3)), u)
+    end = oq.expmap(rng.normal(0, end_scale, (n_trials, 3)))
+    speed = u[None, :] ** rng.uniform(0.6, 1.6, (n_trials, 1))
+    wobble = eval_bezier(rng.normal(0, wobble_scale, (n_trials, k, 3)), u)
     q = oq.qmul(oq.slerp(start[:, None], end[:, None], speed), oq.expmap(wobble))
-    trials = pd.DataFrame({"subject": np.repeat(["a", "b", "c"], 4), "task": [1, 1, 2, 2] * 3})
     ts = TrajectorySet(q.reshape(-1, 4), np.tile(u, n_trials),
                        np.arange(n_trials + 1) * n_frames, trials=trials)
+    return ts, q
+
+
+def test_error_table_from_rotating_trajectory_set():
+    trials = pd.DataFrame({"subject": np.repeat(["a", "b", "c"], 4), "task": [1, 1, 2, 2] * 3})
+    ts, _ = rotating_set(12, 30, seed=12, trials=trials)
     tab = dg.error_table(ts, degrees=(2, 3), n_points=25)
     emp = ts.slerp_residuals(n_points=25, speed="empirical")
     avg = ts.slerp_residuals(n_points=25, speed="average")
@@ -625,20 +633,10 @@ def test_slerp_rows_of_a_trajectory_set_against_scipy():
     # the two slerp rows from raw trajectories, recomputed trial by trial with
     # scipy: speed alpha_i = cumulative step angle / total; the average speed is
     # the mean of the alpha curves (frames on the grid already, n_points = n_frames)
-    from orientreg import quaternion as oq
-    from orientreg.trajectory import TrajectorySet
-
-    rng = np.random.default_rng(21)
     n_trials, n = 9, 31
-    u = np.linspace(0, 1, n)
-    start = oq.expmap(rng.normal(0, 0.5, (n_trials, 3)))
-    end = oq.expmap(rng.normal(0, 0.9, (n_trials, 3)))
-    speed = u[None, :] ** rng.uniform(0.6, 1.6, (n_trials, 1))
-    wobble = eval_bezier(rng.normal(0, 0.15, (n_trials, 1, 3)), u)
-    q = oq.qmul(oq.slerp(start[:, None], end[:, None], speed), oq.expmap(wobble))
     trials = pd.DataFrame({"subject": np.repeat(["a", "b", "c"], 3), "task": [1, 1, 2] * 3})
-    ts = TrajectorySet(q.reshape(-1, 4), np.tile(u, n_trials), np.arange(n_trials + 1) * n,
-                       trials=trials)
+    ts, q = rotating_set(n_trials, n, seed=21, end_scale=0.9, k=1, wobble_scale=0.15,
+                         trials=trials)
     tab = dg.error_table(ts, degrees=(2,), n_points=n)
 
     rots = [Rotation.from_quat(q[k]) for k in range(n_trials)]
