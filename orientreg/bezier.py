@@ -768,6 +768,12 @@ class BezierCurves:
             index=self.trials.index.copy(), columns=self.columns,
         )
         if trials:
+            clash = [c for c in self.trials.columns if c in out.columns]
+            if clash:
+                raise ValueError(
+                    f"the trial table has column(s) {clash} named like control points; "
+                    "rename them or call to_frame(trials=False)"
+                )
             out = out.join(self.trials)
         out.attrs["orientreg"] = {"basis": self.basis, "degree": self.degree,
                                   "n_knots": self.n_knots, "t": self.t.tolist()}

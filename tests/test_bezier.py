@@ -336,3 +336,10 @@ def test_bspline_design_hypothesis(degree, n_knots, t):
     first = np.clip(1 - t * (n_knots + 1), 0, None) ** degree
     last = np.clip(1 - (1 - t) * (n_knots + 1), 0, None) ** degree
     np.testing.assert_allclose(X.sum(axis=1) + first + last, 1.0, atol=1e-12)
+
+
+def test_to_frame_with_trials_refuses_clashing_columns():
+    c = BezierCurves(np.zeros((2, 1, 3)), trials=pd.DataFrame({"P1_x": [1, 2], "g": ["a", "b"]}))
+    with pytest.raises(ValueError, match=r"\['P1_x'\] named like control points"):
+        c.to_frame(trials=True)
+    assert list(c.to_frame().columns) == ["P1_x", "P1_y", "P1_z"]
