@@ -53,10 +53,19 @@ BASES = ("bezier", "bspline")
 DEFAULT_N_KNOTS = 1
 
 
+def _integer(value, name, low, why=""):
+    """``int(value)`` if it is an integer (not a bool) ``>= low``, else a ValueError.
+
+    The package's one check of integer arguments (degrees, knots, frame and
+    simulation counts); ``why`` is appended to the message.
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+        raise ValueError(f"{name} must be an integer >= {low}{why}; got {value!r}")
+    return int(value)
+
+
 def _degree(d):
-    if isinstance(d, bool) or not isinstance(d, (int, np.integer)) or d < 1:
-        raise ValueError(f"degree must be an integer >= 1; got {d!r}")
-    return int(d)
+    return _integer(d, "degree", 1)
 
 
 def _basis(basis, n_knots):
@@ -72,9 +81,7 @@ def _basis(basis, n_knots):
         return basis, 0
     if n_knots is None:
         return basis, DEFAULT_N_KNOTS
-    if isinstance(n_knots, bool) or not isinstance(n_knots, (int, np.integer)) or n_knots < 0:
-        raise ValueError(f"n_knots must be an integer >= 0; got {n_knots!r}")
-    return basis, int(n_knots)
+    return basis, _integer(n_knots, "n_knots", 0)
 
 
 def _as_t(t):

@@ -406,12 +406,9 @@ class BezierRegression(_DesignModel):
         if basis not in bezier.BASES:
             raise ValueError(f"basis must be one of {bezier.BASES}; got {basis!r}")
         low = 2 if basis == "bezier" else 1
-        if isinstance(degree, bool) or not isinstance(degree, (int, np.integer)) or degree < low:
-            raise ValueError(
-                f"degree must be an integer >= {low} for basis={basis!r} (a Bezier curve "
-                f"of degree 1 has no control points to regress: it is the slerp itself); "
-                f"got {degree!r}"
-            )
+        bezier._integer(degree, "degree", low,
+                        f" for basis={basis!r} (a Bezier curve of degree 1 has no control "
+                        "points to regress: it is the slerp itself)")
         k = bezier.n_control_points(degree, basis, n_knots)
         if k == 0:
             raise ValueError(f"basis={basis!r}, degree {degree}, n_knots={n_knots} has no control points")

@@ -77,9 +77,7 @@ def _frames(n_frames):
 
 
 def _n_frames(n_frames):
-    if isinstance(n_frames, bool) or not isinstance(n_frames, (int, np.integer)) or n_frames < 2:
-        raise ValueError(f"n_frames must be an integer >= 2; got {n_frames!r}")
-    return int(n_frames)
+    return bezier._integer(n_frames, "n_frames", 2)
 
 
 def _is_profile(s):
@@ -678,8 +676,7 @@ class BezierRegressionResults(_CurveErrors):
         >>> sims.shape
         (5, 1, 11, 4)
         """
-        if isinstance(n_sims, bool) or not isinstance(n_sims, (int, np.integer)) or n_sims < 1:
-            raise ValueError(f"n_sims must be a positive integer; got {n_sims!r}")
+        bezier._integer(n_sims, "n_sims", 1)
         if speed is not None and speed_model is not None:
             raise ValueError("give speed or speed_model, not both")
         rng = np.random.default_rng(seed)
