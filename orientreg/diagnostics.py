@@ -591,6 +591,12 @@ def model_error(residuals, model, degree=2, cv=None, seed=0):
     singular exactly when the design without ``G`` has lower rank, i.e. the
     held-out rows cannot be predicted.
 
+    Unlike :class:`~orientreg.model.BezierRegression`, which refuses a
+    rank-deficient design (its coefficients are not identified), a formula
+    here may have aliased columns: only fitted values are needed, and the
+    projection onto the column space defines them uniquely (the same figure
+    as the formula with the aliased columns dropped).
+
     Examples
     --------
     >>> from orientreg.bezier import eval_bezier
