@@ -47,9 +47,14 @@ __all__ = [
 ]
 
 
-def _quat(q, name="q"):
-    """Return ``q`` as a float array whose last axis has length 4."""
+def _quat(q, name="q", ragged=False):
+    """Return ``q`` as a float array whose last axis has length 4.
+
+    With ``ragged=True`` it must be the ragged storage ``(n_frames, 4)``.
+    """
     q = np.asarray(q, dtype=float)
+    if ragged and (q.ndim != 2 or q.shape[1] != 4):
+        raise ValueError(f"{name} must have shape (n_frames, 4); got {q.shape}")
     if q.ndim == 0 or q.shape[-1] != 4:
         raise ValueError(
             f"{name} must have shape (..., 4) with the scalar last [x, y, z, w]; "
@@ -63,6 +68,33 @@ def _vec(v, name="v"):
     if v.ndim == 0 or v.shape[-1] != 3:
         raise ValueError(f"{name} must have shape (..., 3); got shape {v.shape}")
     return v
+
+
+def _check_offsets(offsets, n_frames, min_frames=2):
+    """Validate ragged offsets (trial ``k`` in rows ``offsets[k]:offsets[k+1]``).
+
+    The one check used by every module on ragged storage.  Returns the
+    offsets as an intp array; ``min_frames`` is the fewest frames a trial may
+    have (0 allows empty trials).
+    """
+    off = np.asarray(offsets)
+    if off.ndim != 1 or off.size < 1 or not np.issubdtype(off.dtype, np.integer):
+        raise ValueError("offsets must be a one-dimensional integer array (n_trials + 1,)")
+    off = off.astype(np.intp)
+    if off[0] != 0 or off[-1] != n_frames:
+        raise ValueError(
+            f"offsets must start at 0 and end at the number of frames ({n_frames}); "
+            f"got {off[0]} .. {off[-1]}"
+        )
+    lengths = np.diff(off)
+    if np.any(lengths < 0):
+        raise ValueError("offsets must be non-decreasing")
+    short = np.flatnonzero(lengths < min_frames)
+    if short.size:
+        raise ValueError(
+            f"trials at positions {short[:10].tolist()} have fewer than {min_frames} frames"
+        )
+    return off
 
 
 def identity(shape=()):
@@ -270,7 +302,8 @@ def logmap(q):
     Parameters
     ----------
     q : array_like, shape (..., 4)
-        Non-zero quaternions; the norm is ignored.
+        Non-zero quaternions; the norm is ignored (a zero quaternion is a
+        ValueError, not a NaN).
 
     Returns
     -------
@@ -298,6 +331,8 @@ def logmap(q):
     q = q * _canonical_sign(q)[..., None]
     v, w = q[..., :3], q[..., 3]
     s = np.linalg.norm(v, axis=-1)
+    if np.any((s == 0) & (w == 0)):
+        raise ValueError("cannot take the log map of a zero-norm quaternion")
     small = s < 1e-6 * w
     with np.errstate(divide="ignore", invalid="ignore"):
         x2 = np.where(small, (s / np.where(small, w, 1.0)) ** 2, 0.0)
@@ -342,10 +377,7 @@ def angle(p, q=None):
     p = _quat(p, "p")
     q = identity() if q is None else _quat(q, "q")
     p, q = np.broadcast_arrays(p, q)
-    q = _aligned(p, q)
-    out = 4.0 * np.arctan2(
-        np.linalg.norm(p - q, axis=-1), np.linalg.norm(p + q, axis=-1)
-    )
+    out = 2.0 * _half_angle(p, _aligned(p, q))[..., 0]
     return out[()] if out.ndim == 0 else out
 
 
@@ -386,13 +418,28 @@ def slerp(q1, q2, alpha):
            [0., 0., 0., 1.]])
     """
     q1 = _quat(q1, "q1")
-    q2 = _quat(q2, "q2")
-    alpha = np.asarray(alpha, dtype=float)[..., None]
-    q2 = _aligned(q1, q2)
-    phi = 2.0 * np.arctan2(
+    q2 = _aligned(q1, _quat(q2, "q2"))
+    return _slerp_aligned(q1, q2, _half_angle(q1, q2), alpha)
+
+
+def _half_angle(q1, q2):
+    """``phi = 2 atan2(|q1 - q2|, |q1 + q2|)``, half the rotation angle, shape (..., 1).
+
+    ``q2`` must already be sign-aligned with ``q1`` (``q1 . q2 >= 0``).
+    """
+    return 2.0 * np.arctan2(
         np.linalg.norm(q1 - q2, axis=-1, keepdims=True),
         np.linalg.norm(q1 + q2, axis=-1, keepdims=True),
     )
+
+
+def _slerp_aligned(q1, q2, phi, alpha):
+    """The slerp formula for aligned endpoints with half angle ``phi`` (..., 1).
+
+    Shared by :func:`slerp` and :func:`orientreg.residuals.slerp_at_speed`
+    (which computes ``phi`` once per trial and repeats it over the frames).
+    """
+    alpha = np.asarray(alpha, dtype=float)[..., None]
     base = np.sinc(phi / np.pi)
     w1 = (1.0 - alpha) * np.sinc((1.0 - alpha) * phi / np.pi) / base
     w2 = alpha * np.sinc(alpha * phi / np.pi) / base
@@ -450,7 +497,7 @@ def make_continuous(q, axis=-2, offsets=None):
     if offsets is not None:
         if q.ndim != 2:
             raise ValueError("offsets need ragged storage: q of shape (n_frames, 4)")
-        offsets = np.asarray(offsets, dtype=np.intp)
+        offsets = _check_offsets(offsets, n, min_frames=0)
         starts = offsets[:-1][offsets[:-1] < n]
         step[starts] = 1.0
         sign = np.cumprod(step)

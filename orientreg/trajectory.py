@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 from scipy import special
 
+from orientreg import quaternion as oq
 from orientreg.frames import hand_in_arm, trim_reach
 from orientreg.residuals import (
     SlerpResiduals,
@@ -21,6 +22,7 @@ from orientreg.residuals import (
 from orientreg.speed import (
     _check_n_points,
     _interp_ragged,
+    _ragged_take,
     average_profile,
     fit_beta,
     relative_time,
@@ -46,24 +48,50 @@ def _per_trial_any(flags, off):
     return np.add.reduceat(flags.astype(np.intp), off[:-1]) > 0
 
 
-def _validate(quat, time, off, ids, time_name="time", quat_names=_QUAT):
-    """Check ragged trajectories; return normalised quaternions (new array).
+def _readonly(a):
+    """``a`` marked read-only: the set's arrays are validated once and cached
+    results depend on them, so they are not to be changed in place."""
+    a.flags.writeable = False
+    return a
 
-    Raises ValueError naming the trials and columns at fault.
-    """
+
+def _check_lengths(off, ids, what=""):
+    """Every trial has at least 3 frames, or ValueError naming the short ones."""
     lengths = np.diff(off)
     short = lengths < 3
     if np.any(short):
         raise ValueError(
-            f"trials with fewer than 3 frames: {_name_trials(ids, short)} "
+            f"trials with fewer than 3 frames{what}: {_name_trials(ids, short)} "
             f"(frame counts {lengths[short][:10].tolist()})"
         )
+
+
+def _check_time(time, off, ids, time_name="time"):
+    """Clock times finite and strictly increasing within every trial, or ValueError."""
     bad_t = ~np.isfinite(time)
     if np.any(bad_t):
         raise ValueError(
             f"column {time_name!r} has NaN or infinite values in trials "
             f"{_name_trials(ids, _per_trial_any(bad_t, off))}"
         )
+    dt = np.diff(time)
+    bad_dt = np.zeros(time.shape[0], dtype=bool)
+    bad_dt[1:] = dt <= 0
+    bad_dt[off[:-1]] = False
+    if np.any(bad_dt):
+        raise ValueError(
+            f"column {time_name!r} is not strictly increasing (duplicated or "
+            f"decreasing times) in trials {_name_trials(ids, _per_trial_any(bad_dt, off))}"
+        )
+
+
+def _validate(quat, time, off, ids, time_name="time", quat_names=_QUAT):
+    """Check ragged trajectories; return normalised quaternions (new array).
+
+    Raises ValueError naming the trials and columns at fault.
+    """
+    _check_lengths(off, ids)
+    _check_time(time, off, ids, time_name)
     bad_q = ~np.isfinite(quat)
     if np.any(bad_q):
         cols = [quat_names[j] for j in range(4) if bad_q[:, j].any()]
@@ -77,15 +105,6 @@ def _validate(quat, time, off, ids, time_name="time", quat_names=_QUAT):
         raise ValueError(
             f"zero-norm quaternions ({', '.join(quat_names)} all 0) in trials "
             f"{_name_trials(ids, _per_trial_any(zero, off))}"
-        )
-    dt = np.diff(time)
-    bad_dt = np.zeros(time.shape[0], dtype=bool)
-    bad_dt[1:] = dt <= 0
-    bad_dt[off[:-1]] = False
-    if np.any(bad_dt):
-        raise ValueError(
-            f"column {time_name!r} is not strictly increasing (duplicated or "
-            f"decreasing times) in trials {_name_trials(ids, _per_trial_any(bad_dt, off))}"
         )
     # normalise; a quaternion already unit to rounding is kept bit for bit
     scale = np.where(np.abs(norm - 1.0) > 8 * np.finfo(float).eps, norm, 1.0)
@@ -114,7 +133,10 @@ class TrajectorySet:
 
     Attributes
     ----------
-    quat, time, offsets, trials, frame_data
+    quat, time, offsets : ndarray
+        Read-only (validated once; pipeline results are cached): build a new
+        set to change them.
+    trials, frame_data : pandas.DataFrame
     n_frames : ndarray of int, shape (n_trials,)
         Frames per trial.
     duration : ndarray, shape (n_trials,)
@@ -136,19 +158,12 @@ class TrajectorySet:
 
     def __init__(self, quat, time, offsets, trials=None, frame_data=None,
                  _names=("trial", "time", _QUAT)):
-        quat = np.asarray(quat, dtype=float)
+        quat = oq._quat(quat, "quat", ragged=True)
         time = np.asarray(time, dtype=float)
         off = np.asarray(offsets)
-        if quat.ndim != 2 or quat.shape[1] != 4:
-            raise ValueError(f"quat must have shape (n_frames, 4); got {quat.shape}")
         if time.shape != (quat.shape[0],):
             raise ValueError(f"time must have shape ({quat.shape[0]},); got {time.shape}")
-        if (off.ndim != 1 or off.size < 2 or not np.issubdtype(off.dtype, np.integer)
-                or off[0] != 0 or off[-1] != quat.shape[0] or np.any(np.diff(off) < 0)):
-            raise ValueError(
-                "offsets must be a non-decreasing integer array from 0 to the number of frames"
-            )
-        off = off.astype(np.intp)
+        off = oq._check_offsets(off, quat.shape[0], min_frames=0)  # short trials: _validate
         n_trials = off.size - 1
         if trials is None:
             trials = pd.DataFrame(index=pd.RangeIndex(n_trials, name=_names[0]))
@@ -162,9 +177,9 @@ class TrajectorySet:
         if frame_data is not None and len(frame_data) != quat.shape[0]:
             raise ValueError(f"frame_data has {len(frame_data)} rows for {quat.shape[0]} frames")
         ids = np.asarray(trials.index)
-        self.quat = _validate(quat, time, off, ids, _names[1], _names[2])
-        self.time = time.copy()
-        self.offsets = off.copy()
+        self.quat = _readonly(_validate(quat, time, off, ids, _names[1], _names[2]))
+        self.time = _readonly(time.copy())
+        self.offsets = _readonly(off.copy())
         self.trials = trials.copy()
         self.frame_data = None if frame_data is None else frame_data.reset_index(drop=True)
         self._names = (_names[0], _names[1], tuple(_names[2]))
@@ -304,9 +319,12 @@ class TrajectorySet:
         Raises
         ------
         ValueError
-            Missing columns, NaN positions, a straight arm or coincident
-            markers (naming trial and frame), and every check of
-            :meth:`from_frame`.
+            Missing columns; NaN or infinite positions or times; times not
+            strictly increasing, or fewer than 3 frames, in the raw capture
+            (checked before trimming, so no bad frame is silently trimmed
+            away) or fewer than 3 frames after trimming; a straight arm,
+            coincident markers or a hand matrix that is not a rotation
+            (naming trial and frame); and every check of :meth:`from_frame`.
 
         Examples
         --------
@@ -352,20 +370,22 @@ class TrajectorySet:
                                  f"{_name_trials(ids, _per_trial_any(bad, off))}")
         if len(hand) == 9:
             H = H.reshape(-1, 3, 3)
-        else:
-            zero = np.einsum("ij,ij->i", H, H) == 0
-            if np.any(zero):
-                raise ValueError(f"zero-norm hand quaternions in trials "
-                                 f"{_name_trials(ids, _per_trial_any(zero, off))}")
         rows = np.arange(off[-1]) if order is None else order
+        # the raw capture is checked before trimming drops any frame
+        _check_lengths(off, ids)
+        _check_time(tvals, off, ids, time)
         if trim is not None:
-            short = np.diff(off) < 2
-            if np.any(short):
-                raise ValueError(f"trials with fewer than 3 frames: {_name_trials(ids, short)}")
             keep, off = trim_reach(pos["wrist"], off, threshold=trim, ids=ids)
+            _check_lengths(off, ids, what=f" after trimming the reach (trim={trim})")
             pos = {k: v[keep] for k, v in pos.items()}
             H, tvals, rows = H[keep], tvals[keep], rows[keep]
-        q = hand_in_arm(pos["shoulder"], pos["elbow"], pos["wrist"], H, offsets=off, ids=ids)
+        try:
+            q = hand_in_arm(pos["shoulder"], pos["elbow"], pos["wrist"], H, offsets=off, ids=ids)
+        except ValueError as err:
+            if trim is None:
+                raise
+            raise ValueError(f"{err} (frames counted from the start of the trimmed reach; "
+                             "trim=None counts from the start of the capture)") from None
         frame = markers.drop(columns=marker_cols).iloc[rows].reset_index(drop=True)
         frame[time] = tvals
         for j, c in enumerate(quat):
@@ -413,14 +433,17 @@ class TrajectorySet:
 
     @property
     def n_trials(self):
+        """Number of trials."""
         return len(self)
 
     @property
     def n_frames(self):
+        """Frames per trial, ndarray of int (n_trials,)."""
         return np.diff(self.offsets)
 
     @property
     def duration(self):
+        """Clock time from each trial's first frame to its last, ndarray (n_trials,)."""
         return self.time[self.offsets[1:] - 1] - self.time[self.offsets[:-1]]
 
     def __repr__(self):
@@ -436,6 +459,7 @@ class TrajectorySet:
             A boolean mask over the trials (array, or Series aligned with
             :attr:`trials`, e.g. ``ts.trials.task == "a"``), a list of trial
             ids (the result keeps that order), or a single trial id.
+            Unknown or repeated ids are an error (trial ids stay unique).
 
         Returns
         -------
@@ -449,13 +473,11 @@ class TrajectorySet:
         ([2, 0], 2)
         """
         pos = _positions(self.trials.index, key)
-        n = self.n_frames[pos]
-        new_off = np.concatenate([[0], np.cumsum(n)]).astype(np.intp)
-        rows = np.repeat(self.offsets[pos] - new_off[:-1], n) + np.arange(new_off[-1])
+        new_off, rows = _ragged_take(self.offsets, pos)
         out = object.__new__(TrajectorySet)
-        out.quat = self.quat[rows]
-        out.time = self.time[rows]
-        out.offsets = new_off
+        out.quat = _readonly(self.quat[rows])
+        out.time = _readonly(self.time[rows])
+        out.offsets = _readonly(new_off)
         out.trials = self.trials.iloc[pos].copy()
         out.frame_data = (None if self.frame_data is None
                           else self.frame_data.iloc[rows].reset_index(drop=True))

@@ -39,8 +39,11 @@ def make_frame(n_trials=6, seed=0, lengths=None, fs=25.0):
     return pd.concat(rows, ignore_index=True)
 
 
-def loop_oracle(frame, n_points=50, speed="empirical"):
-    """The pipeline written plainly, trial by trial, with scipy as the geometry."""
+def loop_oracle(frame, n_points=50, speed="empirical", beta=None):
+    """The pipeline written plainly, trial by trial, with scipy as the geometry.
+
+    ``speed="beta"`` needs ``beta``: per-trial (a, b) in sorted trial order.
+    """
     out, alphas = [], []
     for _, g in frame.sort_values(["trial", "time"]).groupby("trial"):
         q = g[QCOLS].to_numpy()
@@ -56,12 +59,15 @@ def loop_oracle(frame, n_points=50, speed="empirical"):
     if speed == "average":
         grid = np.linspace(0, 1, n_points)
         avg = np.mean([np.interp(grid, np.linspace(0, 1, len(a)), a) for a in alphas], axis=0)
-    for (_, g), alpha in zip(frame.sort_values(["trial", "time"]).groupby("trial"), alphas):
+    for k, ((_, g), alpha) in enumerate(zip(frame.sort_values(["trial", "time"]).groupby("trial"),
+                                            alphas)):
         q = g[QCOLS].to_numpy()
         R = Rotation.from_quat(q)
         t = np.linspace(0, 1, len(q))
         if speed == "average":
             alpha = np.interp(t, grid, avg)
+        elif speed == "beta":
+            alpha = betainc(beta[k][0], beta[k][1], t)
         S = Slerp([0, 1], Rotation.concatenate([R[0], R[-1]]))(alpha)
         r = (S.inv() * R).as_quat()
         for i in range(1, len(r)):
@@ -101,6 +107,13 @@ def test_pipeline_equals_per_trial_loop(ts, frame, speed):
     assert sr.tangent.shape == (len(ts), 50, 3)
     assert sr.speed == speed
     np.testing.assert_allclose(sr.tangent, loop_oracle(frame, speed=speed), atol=1e-10)
+
+
+def test_beta_pipeline_equals_per_trial_loop(ts, frame):
+    fit = ts.beta_fit()
+    sr = ts.slerp_residuals(speed="beta")
+    np.testing.assert_allclose(sr.tangent,
+                               loop_oracle(frame, speed="beta", beta=fit.to_numpy()), atol=1e-10)
 
 
 def test_trials_gain_pipeline_columns(ts, frame):
@@ -185,6 +198,8 @@ def test_select(ts):
     np.testing.assert_array_equal(sr_all[101].tangent, sr_all.tangent[[1]])
     with pytest.raises(ValueError, match="unknown trial ids"):
         ts[[999]]
+    with pytest.raises(ValueError, match=r"repeated in the selection: \[101\]"):
+        ts[[101, 104, 101]]
 
 
 # ---------------------------------------------------------------- bad input
@@ -349,3 +364,30 @@ def test_pipeline_columns_replace_existing(ts):
     sr = t2.slerp_residuals()
     np.testing.assert_allclose(sr.trials.duration, ts.duration)
     assert (t2.trials.duration == -1.0).all()  # the set's own table is untouched
+
+
+def test_arrays_read_only_so_cached_results_stay_valid(ts):
+    for name in ("quat", "time", "offsets"):
+        arr = getattr(ts, name)
+        with pytest.raises(ValueError, match="read-only"):
+            arr[0] = 0
+        with pytest.raises(ValueError, match="read-only"):
+            getattr(ts[[101]], name)[0] = 0
+    # copies are writable as usual
+    q = ts.quat.copy()
+    q[0] = 0.0
+
+
+def test_constructor_checks_times_and_lengths_naming_trials():
+    q = np.tile([0.0, 0.0, 0.0, 2.0], (7, 1))  # unnormalised: accepted, normalised
+    ids = pd.DataFrame(index=pd.Index(["u", "v"], name="trial"))
+    ok = TrajectorySet(q, [0, 1, 2, 0, 1, 2, 3.0], [0, 3, 7], trials=ids)
+    np.testing.assert_array_equal(ok.quat, np.tile([0.0, 0, 0, 1], (7, 1)))
+    with pytest.raises(ValueError, match="not strictly increasing.*'v'"):
+        TrajectorySet(q, [0, 1, 2, 0, 2, 1, 3.0], [0, 3, 7], trials=ids)  # decreasing
+    with pytest.raises(ValueError, match="NaN or infinite values in trials 'u'"):
+        TrajectorySet(q, [0, np.nan, 2, 0, 1, 2, 3.0], [0, 3, 7], trials=ids)
+    with pytest.raises(ValueError, match=r"fewer than 3 frames: 'u' \(frame counts \[2\]\)"):
+        TrajectorySet(q, [0, 1, 0, 1, 2, 3, 4.0], [0, 2, 7], trials=ids)
+    with pytest.raises(ValueError, match=r"offsets must start at 0 and end at the number of frames \(7\)"):
+        TrajectorySet(q, np.arange(7.0), [0, 3, 6], trials=ids)
