@@ -43,6 +43,7 @@ __all__ = [
     "eval_bezier",
     "control_point_names",
     "BezierCurves",
+    # curve_distance is public as orientreg.diagnostics.curve_distance (docs/api.rst)
 ]
 
 #: Names accepted by ``basis=``.
@@ -52,10 +53,19 @@ BASES = ("bezier", "bspline")
 DEFAULT_N_KNOTS = 1
 
 
+def _integer(value, name, low, why=""):
+    """``int(value)`` if it is an integer (not a bool) ``>= low``, else a ValueError.
+
+    The package's one check of integer arguments (degrees, knots, frame and
+    simulation counts); ``why`` is appended to the message.
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+        raise ValueError(f"{name} must be an integer >= {low}{why}; got {value!r}")
+    return int(value)
+
+
 def _degree(d):
-    if isinstance(d, bool) or not isinstance(d, (int, np.integer)) or d < 1:
-        raise ValueError(f"degree must be an integer >= 1; got {d!r}")
-    return int(d)
+    return _integer(d, "degree", 1)
 
 
 def _basis(basis, n_knots):
@@ -71,9 +81,7 @@ def _basis(basis, n_knots):
         return basis, 0
     if n_knots is None:
         return basis, DEFAULT_N_KNOTS
-    if isinstance(n_knots, bool) or not isinstance(n_knots, (int, np.integer)) or n_knots < 0:
-        raise ValueError(f"n_knots must be an integer >= 0; got {n_knots!r}")
-    return basis, int(n_knots)
+    return basis, _integer(n_knots, "n_knots", 0)
 
 
 def _as_t(t):
@@ -426,15 +434,68 @@ def eval_bezier(P, t):
 _COLUMN = re.compile(r"^P(\d+)_([xyz])$")
 
 
-def control_point_names(k):
+def control_point_names(k, coords=("x", "y", "z")):
     """Column names ``P1_x, P1_y, P1_z, P2_x, ...`` for ``k`` control points.
+
+    Parameters
+    ----------
+    k : int
+        Number of interior control points.
+    coords : sequence of str, default ("x", "y", "z")
+        Names of the coordinates of one point (the spherical model uses
+        ``("logr", "e1", "e2")``).
+
+    Returns
+    -------
+    list of str
+        ``k * len(coords)`` names ``P<m>_<coord>``, control point major.
 
     Examples
     --------
     >>> control_point_names(2)
     ['P1_x', 'P1_y', 'P1_z', 'P2_x', 'P2_y', 'P2_z']
+    >>> control_point_names(1, ("r", "e1", "e2"))
+    ['P1_r', 'P1_e1', 'P1_e2']
     """
-    return [f"P{m}_{c}" for m in range(1, k + 1) for c in "xyz"]
+    return [f"P{m}_{c}" for m in range(1, k + 1) for c in coords]
+
+
+def curve_distance(a, b=None):
+    """Maximum over the grid of the distance between curves.
+
+    Parameters
+    ----------
+    a : array_like, shape (..., n_points, 3)
+        Curves in the tangent space.
+    b : array_like, shape (..., n_points, 3), optional
+        Curves to compare with, broadcast against ``a``; default the origin
+        (the slerp itself).
+
+    Returns
+    -------
+    ndarray, shape (...)
+        ``dist(a, b) = max_k |a_k - b_k|``, in radians of rotation.
+
+    Notes
+    -----
+    Faraway & Choe (2009, section 4) judge every model by the median over
+    curves of this distance; :mod:`orientreg.diagnostics` (which re-exports
+    it) builds the paper's Table 1 from it.
+
+    Examples
+    --------
+    >>> a = np.zeros((5, 3)); a[2] = [0.3, 0.4, 0.0]
+    >>> float(curve_distance(a))
+    0.5
+    >>> curve_distance(np.stack([a, 2 * a]), a)
+    array([0. , 0.5])
+    """
+    a = np.asarray(a, dtype=float)
+    diff = a if b is None else a - np.asarray(b, dtype=float)
+    if diff.ndim < 2 or diff.shape[-1] != 3:
+        raise ValueError(f"curves must have shape (..., n_points, 3); got {diff.shape}")
+    out = np.sqrt(np.einsum("...kc,...kc->...k", diff, diff).max(axis=-1))
+    return out[()] if out.ndim == 0 else out
 
 
 class BezierCurves:
@@ -651,7 +712,17 @@ class BezierCurves:
                 f"degree={self.degree}{extra}, {self.n_control} control points>")
 
     def design_matrix(self, t=None):
-        """The basis of these curves at ``t`` (default ``self.t``): ``(n, k)``.
+        """The basis of these curves at ``t`` (default ``self.t``).
+
+        Parameters
+        ----------
+        t : array_like, shape (n,), or int, optional
+            Points in ``[0, 1]`` or a number of grid points.
+
+        Returns
+        -------
+        ndarray, shape (n, k)
+            :func:`design_matrix` with this container's degree, basis and knots.
 
         Examples
         --------
@@ -704,6 +775,12 @@ class BezierCurves:
             index=self.trials.index.copy(), columns=self.columns,
         )
         if trials:
+            clash = [c for c in self.trials.columns if c in out.columns]
+            if clash:
+                raise ValueError(
+                    f"the trial table has column(s) {clash} named like control points; "
+                    "rename them or call to_frame(trials=False)"
+                )
             out = out.join(self.trials)
         out.attrs["orientreg"] = {"basis": self.basis, "degree": self.degree,
                                   "n_knots": self.n_knots, "t": self.t.tolist()}
@@ -744,6 +821,5 @@ class BezierCurves:
         if Z.shape[0] != self.n_curves:
             raise ValueError(f"residuals have {Z.shape[0]} curves for {self.n_curves} fitted")
         Z, t = _check_Z(Z, t)
-        fit = self.evaluate(t)
-        d = np.sqrt(((Z - fit) ** 2).sum(axis=-1)).max(axis=-1)
+        d = curve_distance(Z, self.evaluate(t))
         return pd.Series(d, index=self.trials.index.copy(), name="distance")

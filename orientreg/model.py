@@ -27,11 +27,6 @@ from orientreg.residuals import SlerpResiduals
 __all__ = ["BezierRegression"]
 
 
-def _fit_control_points(data, degree, basis, n_knots=None):
-    """Least-squares interior control points of every curve, (n, k, 3)."""
-    return bezier.fit_curves(data.tangent, degree, t=data.t, basis=basis, n_knots=n_knots)
-
-
 def _names_in(codes):
     """Python identifiers used in formula factor codes (column candidates)."""
     names = set()
@@ -89,56 +84,263 @@ def _aliased_columns(X):
     span of the columns before it.  Loops over columns, not trials.
     """
     n, k = X.shape
-    Q = np.zeros((n, 0))
-    aliased = []
+    Q = np.zeros((n, k))  # filled left to right; Q[:, :len(kept)] spans the kept columns
+    aliased, kept = [], []
     for j in range(k):
         v = X[:, j]
         nv = np.linalg.norm(v)
-        r = v - Q @ (Q.T @ v)
-        r = r - Q @ (Q.T @ r)
+        Qk = Q[:, :len(kept)]
+        r = v - Qk @ (Qk.T @ v)
+        r = r - Qk @ (Qk.T @ r)
         nr = np.linalg.norm(r)
         if nv == 0 or nr <= 1e-9 * nv:
             aliased.append(j)
         else:
-            Q = np.column_stack([Q, r / nr])
+            Q[:, len(kept)] = r / nr
+            kept.append(j)
     return aliased
 
 
+def _formula_design(formula, trials, what="data.trials", eval_env=0):
+    """The design of a one-sided patsy formula over a trial table.
+
+    The one place where formulas become design matrices (the regression
+    models and :mod:`orientreg.diagnostics` use it), so that every formula
+    fails the same way, with a ``ValueError`` naming the problem.
+
+    Parameters
+    ----------
+    formula : str
+        Right-hand side, e.g. ``"~ C(task) + height"``.
+    trials : pandas.DataFrame
+        The trial table the formula is evaluated on.
+    what : str
+        How messages refer to ``trials``.
+    eval_env : int or patsy.EvalEnvironment, default 0
+        Where names that are not columns (``np``, user functions) are looked
+        up: a patsy environment, or a depth counted from the caller.
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``patsy.dmatrix(..., return_type="dataframe")``, with ``design_info``.
+
+    Raises
+    ------
+    ValueError
+        Not a string, bad syntax, a left-hand side, unknown names, missing
+        values in the columns used, any other patsy error.
+
+    Examples
+    --------
+    >>> _formula_design("~ C(g)", pd.DataFrame({"g": ["a", "b", "a"]})).columns.tolist()
+    ['Intercept', 'C(g)[T.b]']
+    """
+    if not isinstance(formula, str):
+        raise ValueError(f"formula must be a string such as '~ C(task)'; got {formula!r}")
+    try:
+        desc = patsy.ModelDesc.from_formula(formula)
+    except patsy.PatsyError as err:
+        raise ValueError(f"cannot parse formula {formula!r}: {err}") from None
+    if desc.lhs_termlist:
+        raise ValueError(
+            f"formula {formula!r} has a left-hand side; the response is always the "
+            "control points, so give only the right-hand side, e.g. '~ C(task)'"
+        )
+    used = sorted(_names_in(_factor_codes(desc.rhs_termlist)) & set(map(str, trials.columns)))
+    _check_columns(trials, used, what)
+    if not isinstance(eval_env, patsy.EvalEnvironment):
+        eval_env = patsy.EvalEnvironment.capture(int(eval_env) + 1)
+    try:
+        return patsy.dmatrix(desc, trials, eval_env=eval_env, NA_action="raise",
+                             return_type="dataframe")
+    except patsy.PatsyError as err:
+        raise _translate_patsy(err, formula, what) from None
+
+
+def _check_design(X, exog_names, index):
+    """ValueError unless the design ``X`` (n, p) is finite, named and of full rank.
+
+    Parameters
+    ----------
+    X : ndarray, shape (n, p)
+    exog_names : list of str
+    index : pandas.Index
+        Trial ids of the rows, for messages.
+
+    Examples
+    --------
+    >>> _check_design(np.c_[np.ones(3), [1.0, 2, 3], [2.0, 4, 6]], ["a", "b", "c"], pd.RangeIndex(3))
+    Traceback (most recent call last):
+    ...
+    ValueError: the design is rank deficient (rank 2 < 3 columns): aliased columns: ['c'] ...
+    """
+    if X.shape[1] == 0:
+        raise ValueError("exog has no columns; use '~ 1' for the mean model")
+    if not np.all(np.isfinite(X)):
+        rows = np.flatnonzero(~np.isfinite(X).all(axis=1))
+        raise ValueError(
+            f"exog has NaN or infinite values in the rows of trials {index[rows[:10]].tolist()}"
+        )
+    if len(set(exog_names)) != len(exog_names):
+        raise ValueError(f"exog column names are not unique: {exog_names}")
+    aliased = _aliased_columns(X)
+    if aliased:
+        names = [exog_names[j] for j in aliased]
+        raise ValueError(
+            f"the design is rank deficient (rank {X.shape[1] - len(aliased)} < "
+            f"{X.shape[1]} columns): aliased columns: {names} are all zero or linear "
+            "combinations of earlier columns (empty cells of an interaction, unused "
+            "categories of a pandas Categorical, or a covariate constant within another "
+            "factor's levels); drop or recode those terms"
+        )
+    if X.shape[0] <= X.shape[1]:
+        raise ValueError(
+            f"{X.shape[0]} trials for {X.shape[1]} design columns leave no residual "
+            "degrees of freedom"
+        )
+
+
+def _design_matrix(exog, index):
+    """A validated design ``(X, names, design_info)`` with one row per trial of ``index``.
+
+    ``exog`` is a DataFrame (its columns name the coefficients; a patsy
+    DataFrame also brings its ``design_info``) or an array (columns ``x1, x2,
+    ...``; a patsy DesignMatrix keeps its names).  See :func:`_check_design`.
+
+    Examples
+    --------
+    >>> X, names, info = _design_matrix(np.c_[np.ones(3), [0.0, 1, 3]], pd.RangeIndex(3))
+    >>> names, info is None
+    (['x1', 'x2'], True)
+    """
+    design_info = getattr(exog, "design_info", None)
+    if isinstance(exog, pd.DataFrame):
+        names = [str(c) for c in exog.columns]
+        X = exog.to_numpy(dtype=float)
+    else:
+        X = np.array(exog, dtype=float)
+        if X.ndim == 1:
+            X = X[:, None]
+        names = (list(design_info.column_names) if design_info is not None
+                 else [f"x{j + 1}" for j in range(X.shape[1] if X.ndim == 2 else 0)])
+    n = len(index)
+    if X.ndim != 2 or X.shape[0] != n:
+        raise ValueError(f"exog must have shape ({n}, k), one row per trial; got {X.shape}")
+    _check_design(X, names, index)
+    return X, names, design_info
+
+
 def _subset(data, subset):
-    """The SlerpResiduals rows selected by a boolean mask or by trial ids."""
+    """The trials of ``data`` selected by a boolean mask or by trial ids.
+
+    :meth:`SlerpResiduals.select` does the selecting (and keeps whatever the
+    container carries); this only words its errors for ``subset=``.
+    """
     if subset is None:
         return data
-    trials = data.trials
-    sub = np.asarray(subset)
-    if sub.dtype == bool:
-        if sub.shape != (data.n_trials,):
-            raise ValueError(
-                f"a boolean subset needs one value per trial ({data.n_trials}); "
-                f"got shape {sub.shape}"
-            )
-        pos = np.flatnonzero(sub)
-    else:
-        ids = pd.Index(np.atleast_1d(sub))
-        unknown = ids[~ids.isin(trials.index)]
-        if len(unknown):
-            raise ValueError(f"subset names unknown trials {unknown[:10].tolist()}")
-        pos = trials.index.get_indexer(ids)
-        if (pos < 0).any():
-            raise ValueError("subset by trial id needs unique trial ids in data.trials")
-    if len(pos) == 0:
+    try:
+        out = data.select(subset)
+    except ValueError as err:
+        raise ValueError(f"subset: {err}") from None
+    if out.n_trials == 0:
         raise ValueError("subset selects no trials")
-    select = getattr(data, "select", None)
-    if select is not None and np.array_equal(pos, np.sort(pos)) and len(np.unique(pos)) == len(pos):
-        mask = np.zeros(data.n_trials, dtype=bool)
-        mask[pos] = True
-        return select(mask)  # keeps whatever else the container carries
-    alpha = None if data.alpha is None else data.alpha[pos]
-    return SlerpResiduals(
-        data.tangent[pos], t=data.t, trials=trials.iloc[pos], speed=data.speed, alpha=alpha
-    )
+    return out
 
 
-class BezierRegression:
+class _DesignModel:
+    """Builds designs for new trials the way the fitted design was built.
+
+    Shared by the regression models of the control points (this module's
+    :class:`BezierRegression` and
+    :class:`~orientreg.spherical.SphericalBezierRegression`), with the
+    evaluation of control points in the model's basis.  A subclass sets
+    ``design_info`` (patsy, or None), ``formula``, ``exog_names``,
+    ``_trial_columns`` (the training trial table's column names), ``degree``,
+    ``basis``, ``n_knots`` and ``_grid`` (the training curves' grid).
+    """
+
+    def evaluate(self, control_points, t=None):
+        """Curves of control points in the model's basis.
+
+        Parameters
+        ----------
+        control_points : array_like, shape (..., n_control, 3)
+        t : array_like, shape (n,), optional
+            Relative times; default the grid of the training curves.
+
+        Returns
+        -------
+        ndarray, shape (..., n, 3)
+
+        Examples
+        --------
+        >>> sr = SlerpResiduals(np.zeros((4, 5, 3)))
+        >>> BezierRegression(sr, np.ones((4, 1))).evaluate([[1.0, 0.0, 0.0]], [0.5])
+        array([[0.5, 0. , 0. ]])
+        """
+        t = self._grid if t is None else t
+        return bezier.eval_curves(control_points, t, self.degree, self.basis, self.n_knots)
+
+    def _design_for(self, exog):
+        """Design matrix (m, n_exog) for new trials, validated; and their index."""
+        if isinstance(exog, pd.Series):
+            exog = exog.to_frame().T.infer_objects()
+        elif isinstance(exog, dict):
+            exog = pd.DataFrame(exog) if any(np.ndim(v) for v in exog.values()) else pd.DataFrame([exog])
+        if self.design_info is not None:
+            if not isinstance(exog, pd.DataFrame):
+                raise ValueError(
+                    "exog must be a DataFrame of trial covariates for a formula model; "
+                    f"got {type(exog).__name__}"
+                )
+            codes = [f.code for f in self.design_info.factor_infos if hasattr(f, "code")]
+            used = sorted(_names_in(codes) & self._trial_columns)
+            _check_columns(exog, used, "exog")
+            for factor, info in self.design_info.factor_infos.items():
+                code = getattr(factor, "code", None)
+                if (
+                    info.type == "numerical"
+                    and code in exog.columns
+                    and not pd.api.types.is_numeric_dtype(exog[code])
+                ):
+                    raise ValueError(
+                        f"column {code!r} of exog must be numeric, as in the fit; "
+                        f"got dtype {exog[code].dtype}"
+                    )
+            try:
+                (X,) = patsy.build_design_matrices(
+                    [self.design_info], exog, NA_action="raise", return_type="dataframe"
+                )
+            except patsy.PatsyError as err:
+                raise _translate_patsy(err, self.formula, "exog") from None
+            except (TypeError, AttributeError, ValueError) as err:
+                raise ValueError(
+                    f"cannot build the design for exog from formula {self.formula!r}: {err}"
+                ) from None
+            X = X.to_numpy(dtype=float)
+            index = exog.index
+        elif isinstance(exog, pd.DataFrame):
+            missing = [c for c in self.exog_names if c not in exog.columns]
+            if missing:
+                raise ValueError(f"exog lacks the design column(s) {missing}")
+            X = exog[self.exog_names].to_numpy(dtype=float)
+            index = exog.index
+        else:
+            X = np.array(exog, dtype=float)
+            if X.ndim == 1:
+                X = X[None, :]
+            index = pd.RangeIndex(X.shape[0])
+        k = len(self.exog_names)
+        if X.ndim != 2 or X.shape[1] != k:
+            raise ValueError(f"exog must give {k} design columns {self.exog_names}; got shape {X.shape}")
+        if not np.all(np.isfinite(X)):
+            rows = np.flatnonzero(~np.isfinite(X).all(axis=1))
+            raise ValueError(f"exog has NaN or infinite values in rows {index[rows[:10]].tolist()}")
+        return X, index
+
+
+class BezierRegression(_DesignModel):
     """Multivariate least-squares regression of Bezier control points.
 
     Parameters
@@ -204,63 +406,22 @@ class BezierRegression:
         if basis not in bezier.BASES:
             raise ValueError(f"basis must be one of {bezier.BASES}; got {basis!r}")
         low = 2 if basis == "bezier" else 1
-        if isinstance(degree, bool) or not isinstance(degree, (int, np.integer)) or degree < low:
-            raise ValueError(
-                f"degree must be an integer >= {low} for basis={basis!r} (a Bezier curve "
-                f"of degree 1 has no control points to regress: it is the slerp itself); "
-                f"got {degree!r}"
-            )
+        bezier._integer(degree, "degree", low,
+                        f" for basis={basis!r} (a Bezier curve of degree 1 has no control "
+                        "points to regress: it is the slerp itself)")
         k = bezier.n_control_points(degree, basis, n_knots)
         if k == 0:
             raise ValueError(f"basis={basis!r}, degree {degree}, n_knots={n_knots} has no control points")
         n = residuals.n_trials
-        design_info = getattr(exog, "design_info", None)
-        if isinstance(exog, pd.DataFrame):
-            exog_names = [str(c) for c in exog.columns]
-            X = exog.to_numpy(dtype=float)
-        else:
-            X = np.array(exog, dtype=float)
-            if X.ndim == 1:
-                X = X[:, None]
-            exog_names = (
-                list(design_info.column_names)
-                if design_info is not None
-                else [f"x{j + 1}" for j in range(X.shape[1] if X.ndim == 2 else 0)]
-            )
-        if X.ndim != 2 or X.shape[0] != n:
-            raise ValueError(f"exog must have shape ({n}, k), one row per trial; got {X.shape}")
-        if X.shape[1] == 0:
-            raise ValueError("exog has no columns; use '~ 1' for the mean model")
-        if not np.all(np.isfinite(X)):
-            rows = np.flatnonzero(~np.isfinite(X).all(axis=1))
-            raise ValueError(
-                f"exog has NaN or infinite values in the rows of trials "
-                f"{residuals.trials.index[rows[:10]].tolist()}"
-            )
-        if len(set(exog_names)) != len(exog_names):
-            raise ValueError(f"exog column names are not unique: {exog_names}")
+        X, exog_names, design_info = _design_matrix(exog, residuals.trials.index)
 
-        aliased = _aliased_columns(X)
-        if aliased:
-            names = [exog_names[j] for j in aliased]
-            raise ValueError(
-                f"the design is rank deficient (rank {X.shape[1] - len(aliased)} < "
-                f"{X.shape[1]} columns): {names} are all zero or linear combinations of "
-                "earlier columns (empty cells of an interaction, unused categories of a pandas "
-                "Categorical, or a covariate constant "
-                "within another factor's levels); drop or recode those terms"
-            )
-        if X.shape[0] <= X.shape[1]:
-            raise ValueError(
-                f"{X.shape[0]} trials for {X.shape[1]} design columns leave no residual "
-                "degrees of freedom"
-            )
-
-        P = _fit_control_points(residuals, degree, basis, n_knots)
+        P = bezier.fit_curves(residuals.tangent, degree, t=residuals.t, basis=basis,
+                              n_knots=n_knots)
         self.data = residuals
         self.degree = int(degree)
         self.basis = basis
-        self.n_knots = n_knots
+        # the knots in use (bezier.DEFAULT_N_KNOTS when not given), None for Bezier
+        self.n_knots = bezier._basis(basis, n_knots)[1] if basis == "bspline" else None
         self.design_info = design_info
         self.formula = None
         self.control_points = P
@@ -271,6 +432,8 @@ class BezierRegression:
         self.endog = pd.DataFrame(P.reshape(n, -1), index=index, columns=self.endog_names)
         self.exog = pd.DataFrame(X, index=index, columns=exog_names)
         self.nobs = n
+        self._trial_columns = set(map(str, residuals.trials.columns))
+        self._grid = residuals.t
 
     @classmethod
     def from_formula(cls, formula, data, degree=2, subset=None, basis="bezier", n_knots=None):
@@ -310,91 +473,24 @@ class BezierRegression:
         """
         if not isinstance(data, SlerpResiduals):
             raise ValueError(f"data must be a SlerpResiduals; got {type(data).__name__}")
-        if not isinstance(formula, str):
-            raise ValueError(f"formula must be a string; got {type(formula).__name__}")
         data = _subset(data, subset)
-        trials = data.trials
-        try:
-            desc = patsy.ModelDesc.from_formula(formula)
-        except patsy.PatsyError as err:
-            raise ValueError(f"cannot parse formula {formula!r}: {err}") from None
-        if desc.lhs_termlist:
-            raise ValueError(
-                f"formula {formula!r} has a left-hand side; the response is always the "
-                "control points, so give only the right-hand side, e.g. '~ C(task)'"
-            )
-        used = sorted(_names_in(_factor_codes(desc.rhs_termlist)) & set(map(str, trials.columns)))
-        _check_columns(trials, used, "data.trials")
-        env = patsy.EvalEnvironment.capture(1)
-        try:
-            X = patsy.dmatrix(
-                desc, trials, eval_env=env, NA_action="raise", return_type="dataframe"
-            )
-        except patsy.PatsyError as err:
-            raise _translate_patsy(err, formula, "data.trials") from None
+        X = _formula_design(formula, data.trials, "data.trials", patsy.EvalEnvironment.capture(1))
         mod = cls(data, X, degree=degree, basis=basis, n_knots=n_knots)
         mod.formula = formula
         return mod
 
-    def _design_for(self, exog):
-        """Design matrix (m, n_exog) for new trials, validated; and their index."""
-        if isinstance(exog, pd.Series):
-            exog = exog.to_frame().T.infer_objects()
-        elif isinstance(exog, dict):
-            exog = pd.DataFrame(exog) if any(np.ndim(v) for v in exog.values()) else pd.DataFrame([exog])
-        if self.design_info is not None:
-            if not isinstance(exog, pd.DataFrame):
-                raise ValueError(
-                    "exog must be a DataFrame of trial covariates for a formula model; "
-                    f"got {type(exog).__name__}"
-                )
-            codes = [f.code for f in self.design_info.factor_infos if hasattr(f, "code")]
-            used = sorted(_names_in(codes) & set(self.data.trials.columns.map(str)))
-            _check_columns(exog, used, "exog")
-            for factor, info in self.design_info.factor_infos.items():
-                code = getattr(factor, "code", None)
-                if (
-                    info.type == "numerical"
-                    and code in exog.columns
-                    and not pd.api.types.is_numeric_dtype(exog[code])
-                ):
-                    raise ValueError(
-                        f"column {code!r} of exog must be numeric, as in the fit; "
-                        f"got dtype {exog[code].dtype}"
-                    )
-            try:
-                (X,) = patsy.build_design_matrices(
-                    [self.design_info], exog, NA_action="raise", return_type="dataframe"
-                )
-            except patsy.PatsyError as err:
-                raise _translate_patsy(err, self.formula, "exog") from None
-            except (TypeError, AttributeError, ValueError) as err:
-                raise ValueError(
-                    f"cannot build the design for exog from formula {self.formula!r}: {err}"
-                ) from None
-            X = X.to_numpy(dtype=float)
-            index = exog.index
-        elif isinstance(exog, pd.DataFrame):
-            missing = [c for c in self.exog_names if c not in exog.columns]
-            if missing:
-                raise ValueError(f"exog lacks the design column(s) {missing}")
-            X = exog[self.exog_names].to_numpy(dtype=float)
-            index = exog.index
-        else:
-            X = np.array(exog, dtype=float)
-            if X.ndim == 1:
-                X = X[None, :]
-            index = pd.RangeIndex(X.shape[0])
-        k = len(self.exog_names)
-        if X.ndim != 2 or X.shape[1] != k:
-            raise ValueError(f"exog must give {k} design columns {self.exog_names}; got shape {X.shape}")
-        if not np.all(np.isfinite(X)):
-            rows = np.flatnonzero(~np.isfinite(X).all(axis=1))
-            raise ValueError(f"exog has NaN or infinite values in rows {index[rows[:10]].tolist()}")
-        return X, index
-
     def basis_matrix(self, t):
-        """The model's interior basis at relative times ``t``, shape (len(t), n_control).
+        """The model's interior basis functions at relative times ``t``.
+
+        Parameters
+        ----------
+        t : array_like, shape (n,)
+            Relative times in ``[0, 1]``.
+
+        Returns
+        -------
+        ndarray, shape (n, n_control)
+            :func:`orientreg.bezier.design_matrix` with the model's degree and basis.
 
         Examples
         --------

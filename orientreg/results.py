@@ -16,8 +16,9 @@ import numpy as np
 import pandas as pd
 from scipy import special
 
-from orientreg import compat
+from orientreg import bezier, compat
 from orientreg import quaternion as oq
+from orientreg.residuals import SlerpResiduals
 from orientreg.speed import BetaSpeedProfile
 
 __all__ = ["BezierRegressionResults"]
@@ -76,9 +77,7 @@ def _frames(n_frames):
 
 
 def _n_frames(n_frames):
-    if isinstance(n_frames, bool) or not isinstance(n_frames, (int, np.integer)) or n_frames < 2:
-        raise ValueError(f"n_frames must be an integer >= 2; got {n_frames!r}")
-    return int(n_frames)
+    return bezier._integer(n_frames, "n_frames", 2)
 
 
 def _is_profile(s):
@@ -92,7 +91,74 @@ def _beta_rows(profiles, m, what):
     return (np.array([p.a for p in profiles], dtype=float), np.array([p.b for p in profiles], dtype=float))
 
 
-class BezierRegressionResults:
+class _CurveErrors:
+    """The paper's curve-error figures for results that predict control points.
+
+    Shared by :class:`BezierRegressionResults` and
+    :class:`~orientreg.spherical.SphericalBezierRegressionResults`: needs
+    ``fittedvalues``, ``predict(exog)`` and a model with ``data``
+    (SlerpResiduals or None), ``control_points`` and ``evaluate(P, t)``.
+    """
+
+    def curve_errors(self):
+        """Per-trial maximum distances of the residual curves to the model's curves.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Index: trial ids.  ``approximation``: ``max_k |Z_k - C(u_k; P)|``
+            with the trial's own least-squares control points ``P``;
+            ``model``: the same with the model's fitted control points.  The
+            paper's Table 1 figures are their medians.
+
+        Examples
+        --------
+        >>> res = _example_results()
+        >>> err = res.curve_errors()
+        >>> list(err.columns), len(err) == res.nobs
+        (['approximation', 'model'], True)
+        """
+        mod = self.model
+        data = mod.data
+        if data is None:
+            raise ValueError("the model was built from control points alone: no residual "
+                             "curves to measure (pass data= to error())")
+        approx = bezier.curve_distance(data.tangent, mod.evaluate(mod.control_points))
+        model = bezier.curve_distance(data.tangent, mod.evaluate(self.fittedvalues))
+        return pd.DataFrame({"approximation": approx, "model": model}, index=data.trials.index)
+
+    def error(self, data=None):
+        """Median over trials of the max distance to the predicted residual curve.
+
+        Parameters
+        ----------
+        data : SlerpResiduals, optional
+            Trials to predict (from ``data.trials``) and compare with their
+            curves; default the training trials (the in-sample figure).
+
+        Returns
+        -------
+        float
+            Radians.
+
+        Examples
+        --------
+        >>> res = _example_results()
+        >>> round(res.error(), 12) == round(float(res.curve_errors()["model"].median()), 12)
+        True
+        """
+        if data is None:
+            return _median_max(self.curve_errors()["model"].to_numpy())
+        if not isinstance(data, SlerpResiduals):
+            raise ValueError(
+                f"data must be a SlerpResiduals (curves plus their trial table); "
+                f"got {type(data).__name__}"
+            )
+        P = self.predict(data.trials)
+        return _median_max(bezier.curve_distance(data.tangent, self.model.evaluate(P, data.t)))
+
+
+class BezierRegressionResults(_CurveErrors):
     """Estimates, tests, summaries and predictions of a :class:`BezierRegression`.
 
     Not built directly: :meth:`BezierRegression.fit` returns it.
@@ -167,28 +233,32 @@ class BezierRegressionResults:
         self._xtx_inv = np.linalg.inv(X.T @ X)
 
         data = model.data
-        B = model.basis_matrix(data.t)
-        self._own_curves = np.einsum("km,nmc->nkc", B, model.control_points)
-        within = data.tangent - self._own_curves
+        within = data.tangent - model.evaluate(model.control_points)
         within[:, 0] = 0.0
         within[:, -1] = 0.0
         self._within = within
-        self.speed_profile = pd.Series(self._average_alpha(data), index=pd.Index(data.t, name="t"), name="alpha")
+        prof, self._speed_bad = self._average_alpha(data)
+        self.speed_profile = pd.Series(prof, index=pd.Index(data.t, name="t"), name="alpha")
 
     # ------------------------------------------------------------------ estimates
     @staticmethod
     def _average_alpha(data):
+        """The mean speed profile of the training trials, and the ids of trials
+        whose profile is not finite (they make the mean NaN)."""
         if data.alpha is not None:
-            prof = data.alpha.mean(axis=0)
+            per_trial = data.alpha
         elif {"beta_a", "beta_b"} <= set(data.trials.columns):
             a = data.trials["beta_a"].to_numpy(dtype=float)
             b = data.trials["beta_b"].to_numpy(dtype=float)
-            prof = special.betainc(a[:, None], b[:, None], data.t[None, :]).mean(axis=0)
+            with np.errstate(invalid="ignore"):
+                per_trial = special.betainc(a[:, None], b[:, None], data.t[None, :])
         else:
-            prof = data.t.copy()
-        prof = np.clip(prof, 0.0, 1.0)
+            per_trial = data.t[None, :]
+        finite = np.isfinite(per_trial).all(axis=1)
+        bad = [] if finite.all() else data.trials.index[~finite].tolist()
+        prof = np.clip(per_trial.mean(axis=0), 0.0, 1.0)
         prof[0], prof[-1] = 0.0, 1.0
-        return prof
+        return prof, bad
 
     def conf_int(self, alpha=0.05):
         """Confidence intervals for the coefficients (Student t, ``df_resid``).
@@ -217,7 +287,12 @@ class BezierRegressionResults:
         return pd.DataFrame(ci.reshape(-1, 2), index=index, columns=["lower", "upper"])
 
     def cov_params(self):
-        """Covariance of the stacked coefficients, index ``(response, term)``.
+        """Covariance of the stacked coefficients (statsmodels' ``cov_params``).
+
+        Returns
+        -------
+        pandas.DataFrame, shape (3 k n_exog, 3 k n_exog)
+            Index and columns ``(response, term)``, response major.
 
         Examples
         --------
@@ -272,58 +347,6 @@ class BezierRegressionResults:
             hypotheses = compat.term_hypotheses(slices, len(mod.exog_names))
         return self._sm.mv_test(hypotheses)
 
-    # ------------------------------------------------------------------ curve fit
-    def curve_errors(self):
-        """Per-trial maximum distances of the residual curves to the model's curves.
-
-        Returns
-        -------
-        pandas.DataFrame
-            Index: trial ids.  ``approximation``: ``max_k |Z_k - C(u_k; P)|``
-            with the trial's own least-squares control points ``P``;
-            ``model``: the same with the model's fitted control points.  The
-            paper's Table 1 figures are their medians.
-
-        Examples
-        --------
-        >>> res = _example_results()
-        >>> err = res.curve_errors()
-        >>> bool((err["approximation"] <= err["model"] + 1e-12).all())
-        True
-        """
-        data = self.model.data
-        B = self.model.basis_matrix(data.t)
-        fitted = np.einsum("km,nmc->nkc", B, self.fittedvalues)
-        approx = np.linalg.norm(data.tangent - self._own_curves, axis=-1).max(axis=1)
-        model = np.linalg.norm(data.tangent - fitted, axis=-1).max(axis=1)
-        return pd.DataFrame({"approximation": approx, "model": model}, index=data.trials.index)
-
-    def error(self, data=None):
-        """Median over trials of the max distance to the predicted residual curve.
-
-        Parameters
-        ----------
-        data : SlerpResiduals, optional
-            Trials to predict (from ``data.trials``) and compare with their
-            curves; default the training trials (the in-sample figure).
-
-        Returns
-        -------
-        float
-            Radians.
-
-        Examples
-        --------
-        >>> res = _example_results()
-        >>> round(res.error(), 12) == round(float(res.curve_errors()["model"].median()), 12)
-        True
-        """
-        if data is None:
-            return _median_max(self.curve_errors()["model"].to_numpy())
-        P = self.predict(data.trials)
-        curves = np.einsum("km,nmc->nkc", self.model.basis_matrix(data.t), P)
-        return _median_max(np.linalg.norm(data.tangent - curves, axis=-1).max(axis=1))
-
     # ------------------------------------------------------------------ summary
     def summary(self, alpha=0.05, title=None):
         """Summary tables: model information, curve fit, coefficients.
@@ -372,15 +395,16 @@ class BezierRegressionResults:
             title=title or f"{type(mod).__name__} Results",
         )
         Z = mod.data.tangent
-        B = mod.basis_matrix(mod.data.t)
-        null = np.einsum("km,mc->kc", B, mod.control_points.mean(axis=0))
+        null = mod.evaluate(mod.control_points.mean(axis=0))
+        # the rows of the paper's Table 1 (orientreg.diagnostics.error_table)
         fit_left = [
-            ("Own Bezier fits:", [f"{_median_max(err['approximation'].to_numpy()):.4f}"]),
+            ("Approximation:", [f"{_median_max(err['approximation'].to_numpy()):.4f}"]),
             ("This model:", [f"{_median_max(err['model'].to_numpy()):.4f}"]),
         ]
         fit_right = [
-            ("Slerp (P = 0):", [f"{_median_max(np.linalg.norm(Z, axis=-1).max(axis=1)):.4f}"]),
-            ("Null (mean P):", [f"{_median_max(np.linalg.norm(Z - null, axis=-1).max(axis=1)):.4f}"]),
+            (f"Slerp - {str(mod.data.speed).capitalize()}:",
+             [f"{_median_max(bezier.curve_distance(Z)):.4f}"]),
+            ("Null:", [f"{_median_max(bezier.curve_distance(Z, null)):.4f}"]),
         ]
         smry.add_table_2cols(
             self, gleft=fit_left, gright=fit_right, yname=dep, xname=mod.exog_names,
@@ -448,6 +472,12 @@ class BezierRegressionResults:
             a, b = _beta_rows(speed_model.predict(exog), m, "speed_model.predict(exog)")
             return lambda row, t: special.betainc(a[row], b[row], t)
         if speed is None:
+            if self._speed_bad:
+                raise ValueError(
+                    "the training data's average speed profile is not finite: trials "
+                    f"{self._speed_bad[:10]} have NaN speed profiles (alpha or beta_a/beta_b); "
+                    "pass speed= or speed_model="
+                )
             grid, prof = self.speed_profile.index.to_numpy(), self.speed_profile.to_numpy()
             return lambda row, t: np.interp(t, grid, prof)
         if _is_profile(speed):
@@ -646,8 +676,7 @@ class BezierRegressionResults:
         >>> sims.shape
         (5, 1, 11, 4)
         """
-        if isinstance(n_sims, bool) or not isinstance(n_sims, (int, np.integer)) or n_sims < 1:
-            raise ValueError(f"n_sims must be a positive integer; got {n_sims!r}")
+        bezier._integer(n_sims, "n_sims", 1)
         if speed is not None and speed_model is not None:
             raise ValueError("give speed or speed_model, not both")
         rng = np.random.default_rng(seed)

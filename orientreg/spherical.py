@@ -43,16 +43,19 @@ design.  The response columns are ``P1_logr`` (or ``P1_r``), ``P1_e1``,
 import numpy as np
 import pandas as pd
 import patsy
-import statsmodels.api as sm
-from statsmodels.iolib.summary import Summary
-from statsmodels.iolib.table import SimpleTable
 
-from orientreg.bezier import BezierCurves
+from orientreg import compat
+from orientreg.bezier import BezierCurves, control_point_names
+from orientreg.model import _design_matrix, _DesignModel, _formula_design, _subset
 from orientreg.residuals import SlerpResiduals
+from orientreg.results import _CurveErrors
 
 __all__ = ["tangent_basis", "SphericalBezierRegression", "SphericalBezierRegressionResults"]
 
 _RADIUS = {"log": "logr", "identity": "r"}
+
+#: Control points closer to the origin than this (radians) have no direction.
+_ZERO_RADIUS = 1e-12
 
 
 def _unit(v, axis=-1):
@@ -106,11 +109,7 @@ def _sphere_exp(y, mu, E):
     return np.cos(theta) * mu + np.sinc(theta / np.pi) * w
 
 
-def _patsy_error(exc, where):
-    return ValueError(f"{where}: {exc}")
-
-
-class SphericalBezierRegression:
+class SphericalBezierRegression(_DesignModel):
     """Regression of the interior control points in spherical coordinates.
 
     Parameters
@@ -135,6 +134,10 @@ class SphericalBezierRegression:
     ----------
     curves : BezierCurves
         Observed control points.
+    control_points : ndarray (n_trials, k, 3)
+        ``curves.control_points``.
+    data : SlerpResiduals or None
+        The residual curves, when the model was built from them.
     endog : pandas.DataFrame (n_trials, 3 k)
         Responses ``P1_logr, P1_e1, P1_e2, ...``.
     exog : pandas.DataFrame (n_trials, p)
@@ -146,8 +149,10 @@ class SphericalBezierRegression:
     Notes
     -----
     Faraway & Choe (2009), section 3.4: ``g(P_m) = f(x) + error`` with ``g``
-    the spherical coordinates.  Mardia, K. V. and Jupp, P. E. (2000),
-    *Directional Statistics*, Wiley, chapters 9-11.
+    the spherical coordinates.  A control point within ``1e-12`` rad of the
+    origin (a trial that follows its slerp exactly) has no direction and is
+    refused with a ``ValueError`` naming the trial.  Mardia, K. V. and Jupp,
+    P. E. (2000), *Directional Statistics*, Wiley, chapters 9-11.
 
     Examples
     --------
@@ -185,39 +190,21 @@ class SphericalBezierRegression:
             raise ValueError(f"degree {curves.degree} ({curves.basis}) has no interior "
                              "control point to model; use degree >= 2")
         ids = curves.trials.index
-        if isinstance(exog, pd.DataFrame):
-            X = exog.copy()
-        else:
-            arr = np.asarray(exog, dtype=float)
-            if arr.ndim == 1:
-                arr = arr[:, None]
-            X = pd.DataFrame(arr, columns=[f"x{j}" for j in range(arr.shape[1])])
-        if X.ndim != 2 or len(X) != n:
-            raise ValueError(f"exog has {len(X)} rows for {n} trials")
-        X.index = ids
-        Xv = X.to_numpy(dtype=float)
-        if not np.all(np.isfinite(Xv)):
-            bad = ids[~np.isfinite(Xv).all(axis=1)]
-            raise ValueError(f"exog is not finite for trials {list(bad[:10])}")
-        p = Xv.shape[1]
-        if n <= p:
-            raise ValueError(f"{n} trials cannot fit {p} design columns with residual df > 0")
-        rank = np.linalg.matrix_rank(Xv)
-        if rank < p:
-            # a column is aliased if it lies in the span of the columns before it
-            # (left to right, as R's lm reports them)
-            diag = np.abs(np.diag(np.linalg.qr(Xv, mode="r")))
-            norms = np.linalg.norm(Xv, axis=0)
-            aliased = [X.columns[j] for j in range(p) if diag[j] <= 1e-10 * max(norms[j], 1e-300)]
-            raise ValueError(f"design is rank deficient (rank {rank} < {p} columns); "
-                             f"aliased columns: {aliased}")
+        Xv, names, design_info = _design_matrix(exog, ids)
+        X = pd.DataFrame(Xv, index=ids, columns=names)
 
         r = np.linalg.norm(P, axis=-1)  # (n, k)
-        zero = r <= 1e-300
+        # a trial that follows its slerp (no rotation at all, say) has control
+        # points of rounding size, whose direction is noise and whose log radius
+        # would be an enormous outlier: refuse it rather than fit nonsense
+        zero = r <= _ZERO_RADIUS
         if zero.any():
             i, m = np.argwhere(zero)[0]
-            raise ValueError(f"control point P{m + 1} of trial {ids[i]!r} is at the origin: "
-                             "its direction is undefined")
+            raise ValueError(
+                f"control point P{m + 1} of trial {ids[i]!r} is at the origin "
+                f"(|P{m + 1}| = {r[i, m]:.3g} rad): its direction is undefined; leave such "
+                "trials out (subset=) or model them with BezierRegression"
+            )
         u = P / r[..., None]
         if reference is None:
             resultant = u.sum(axis=0)  # (k, 3)
@@ -245,7 +232,7 @@ class SphericalBezierRegression:
         y_rad = np.log(r) if radius == "log" else r
         Y = np.concatenate([y_rad[..., None], y_dir], axis=-1).reshape(n, 3 * k)
         rname = _RADIUS[radius]
-        names = [f"P{m}_{c}" for m in range(1, k + 1) for c in (rname, "e1", "e2")]
+        names = control_point_names(k, (rname, "e1", "e2"))
         self.curves = curves
         self.endog = pd.DataFrame(Y, index=ids, columns=names)
         self.exog = X
@@ -254,8 +241,12 @@ class SphericalBezierRegression:
         self.radius = radius
         self.mean_direction = mu
         self.tangent_basis = E
-        self.design_info = None
+        self.design_info = design_info
         self.formula = None
+        self._trial_columns = set(map(str, curves.trials.columns))
+        self._grid = curves.t
+        self.data = curves.residuals
+        self.control_points = P
         self.degree = curves.degree
         self.basis = curves.basis
         self.n_knots = curves.n_knots
@@ -288,27 +279,17 @@ class SphericalBezierRegression:
         ['Intercept', 'C(g)[T.b]']
         """
         if not isinstance(data, SlerpResiduals):
-            raise ValueError("data must be a SlerpResiduals")
-        if not isinstance(formula, str):
-            raise ValueError("formula must be a string such as '~ C(task)'")
-        try:
-            desc = patsy.ModelDesc.from_formula(formula)
-        except patsy.PatsyError as exc:
-            raise _patsy_error(exc, f"formula {formula!r}") from None
-        if desc.lhs_termlist:
-            raise ValueError(f"formula {formula!r} has a left-hand side; the responses are the "
-                             "control points: give the right-hand side only, e.g. '~ C(task)'")
-        if subset is not None:
-            data = _subset(data, subset)
-        try:
-            X = patsy.dmatrix(formula, data.trials, NA_action="raise", return_type="dataframe")
-        except patsy.PatsyError as exc:
-            raise _patsy_error(exc, f"formula {formula!r} on the trial table "
-                               f"(columns {list(data.trials.columns)})") from None
+            raise ValueError(f"data must be a SlerpResiduals; got {type(data).__name__}")
+        data = _subset(data, subset)
+        X = _formula_design(formula, data.trials, "data.trials", patsy.EvalEnvironment.capture(1))
         mod = cls(data, X, degree, basis, n_knots, radius, reference)
-        mod.design_info = X.design_info
         mod.formula = formula
         return mod
+
+    def __repr__(self):
+        what = self.formula if self.formula is not None else f"{len(self.exog_names)} columns"
+        return (f"<SphericalBezierRegression: {what}, degree={self.degree}, "
+                f"basis={self.basis!r}, radius={self.radius!r}, {self.nobs} trials>")
 
     def fit(self):
         """Fit the radius and direction models by OLS, one per response column.
@@ -323,34 +304,16 @@ class SphericalBezierRegression:
         >>> rng = np.random.default_rng(0)
         >>> sr = SlerpResiduals(eval_bezier(rng.normal([0.3, 0.1, 0.2], 0.03, (20, 1, 3)), 10))
         >>> res = SphericalBezierRegression(sr, np.ones(20)).fit()
-        >>> round(float(np.exp(res.params.loc["x0", "P1_logr"])), 3)  # median radius
+        >>> round(float(np.exp(res.params.loc["x1", "P1_logr"])), 3)  # median radius
         0.378
         """
         X = self.exog
-        fits = {c: sm.OLS(self.endog[c], X).fit() for c in self.endog_names}
+        fits = {c: compat.OLS(self.endog[c], X).fit() for c in self.endog_names}
         with np.errstate(divide="ignore", invalid="ignore"):  # exact fits: t = inf
             return SphericalBezierRegressionResults(self, fits)
 
 
-def _subset(data, subset):
-    n = data.n_trials
-    sub = np.asarray(subset)
-    if sub.dtype == bool:
-        if sub.shape != (n,):
-            raise ValueError(f"boolean subset must have {n} entries; got {sub.shape}")
-        idx = np.flatnonzero(sub)
-    else:
-        pos = data.trials.index.get_indexer(sub)
-        if np.any(pos < 0):
-            raise ValueError(f"subset names unknown trials {list(sub[pos < 0][:10])}")
-        idx = pos
-    if idx.size == 0:
-        raise ValueError("subset selects no trials")
-    alpha = None if data.alpha is None else data.alpha[idx]
-    return SlerpResiduals(data.tangent[idx], data.t, data.trials.iloc[idx], data.speed, alpha)
-
-
-class SphericalBezierRegressionResults:
+class SphericalBezierRegressionResults(_CurveErrors):
     """Results of :class:`SphericalBezierRegression`.
 
     Attributes
@@ -374,6 +337,9 @@ class SphericalBezierRegressionResults:
         (large-concentration approximation, ``kappa theta^2 ~ chi^2_2``).
     scale : pandas.Series
         Residual variance of each response column.
+    nobs, df_resid, df_model : int
+        As for :class:`~orientreg.results.BezierRegressionResults` (``df_model``
+        counts the design columns other than a constant).
 
     Examples
     --------
@@ -398,7 +364,10 @@ class SphericalBezierRegressionResults:
         self.pvalues = frame("pvalues")
         self.rsquared = pd.Series({c: fits[c].rsquared for c in cols}, name="rsquared")
         self.scale = pd.Series({c: fits[c].scale for c in cols}, name="scale")
-        self.df_resid = fits[cols[0]].df_resid
+        self.df_resid = int(fits[cols[0]].df_resid)
+        X = model.exog.to_numpy()
+        k_constant = int(np.any(np.all(X == X[:1], axis=0) & (X[0] != 0)))
+        self.df_model = len(idx) - k_constant
         self.nobs = model.nobs
         self.fittedvalues = self._control_points(model.exog.to_numpy(dtype=float))
         u_obs = model.curves.control_points / np.linalg.norm(
@@ -422,26 +391,9 @@ class SphericalBezierRegressionResults:
         return r[..., None] * u
 
     def _exog(self, exog):
-        m = self.model
         if exog is None:
-            return m.exog.to_numpy(dtype=float)
-        if m.design_info is not None:
-            if not isinstance(exog, pd.DataFrame):
-                raise ValueError("exog must be a DataFrame of trials for a formula model")
-            try:
-                (X,) = patsy.build_design_matrices([m.design_info], exog, NA_action="raise")
-            except patsy.PatsyError as exc:
-                raise _patsy_error(exc, "predict: cannot build the design for exog "
-                                   f"(columns {list(exog.columns)})") from None
-            return np.asarray(X, dtype=float)
-        X = np.asarray(exog, dtype=float)
-        if X.ndim == 1:
-            X = X[None, :] if len(m.exog_names) > 1 else X[:, None]
-        if X.shape[1] != len(m.exog_names):
-            raise ValueError(f"exog must have {len(m.exog_names)} columns; got {X.shape[1]}")
-        if not np.all(np.isfinite(X)):
-            raise ValueError("exog contains NaN or infinite values")
-        return X
+            return self.model.exog.to_numpy(dtype=float)
+        return self.model._design_for(exog)[0]
 
     def predict(self, exog=None):
         """Predicted interior control points for new trials.
@@ -470,7 +422,16 @@ class SphericalBezierRegressionResults:
         return self._control_points(self._exog(exog))
 
     def predict_radius(self, exog=None):
-        """Predicted radii ``|P_m|``, shape (m, k).
+        """Predicted radii ``|P_m|`` of the control points.
+
+        Parameters
+        ----------
+        exog : pandas.DataFrame or array_like, optional
+            As :meth:`predict`.
+
+        Returns
+        -------
+        ndarray, shape (m, k)
 
         Examples
         --------
@@ -483,7 +444,16 @@ class SphericalBezierRegressionResults:
         return np.linalg.norm(self.predict(exog), axis=-1)
 
     def predict_direction(self, exog=None):
-        """Predicted unit directions ``P_m / |P_m|``, shape (m, k, 3).
+        """Predicted unit directions ``P_m / |P_m|`` of the control points.
+
+        Parameters
+        ----------
+        exog : pandas.DataFrame or array_like, optional
+            As :meth:`predict`.
+
+        Returns
+        -------
+        ndarray, shape (m, k, 3)
 
         Examples
         --------
@@ -516,11 +486,24 @@ class SphericalBezierRegressionResults:
         return pd.concat(parts, names=["response", "term"])
 
     # -- reporting ----------------------------------------------------------
-    def summary(self, alpha=0.05):
+    def summary(self, alpha=0.05, title=None):
         """A statsmodels :class:`~statsmodels.iolib.summary.Summary`.
 
-        Model information, the reference directions, and one coefficient table
-        per response column.
+        Model information, the curve-error figures (as in
+        :meth:`BezierRegressionResults.summary`), the reference directions,
+        and one coefficient table per response column.
+
+        Parameters
+        ----------
+        alpha : float, default 0.05
+            For the confidence intervals of the coefficient tables.
+        title : str, optional
+            Default ``"SphericalBezierRegression Results"``.
+
+        Returns
+        -------
+        statsmodels.iolib.summary.Summary
+            With ``as_text()``, ``as_html()``, ``as_latex()``.
 
         Examples
         --------
@@ -532,24 +515,29 @@ class SphericalBezierRegressionResults:
         True
         """
         m = self.model
-        smry = Summary()
+        smry = compat.Summary()
         basis = m.basis + (f" ({m.n_knots} interior knots)" if m.basis == "bspline" else "")
-        left = [("Model:", "SphericalBezierRegression"),
-                ("Formula:", m.formula or "(array design)"),
+        left = [("Model:", type(m).__name__),
+                ("Formula:", m.formula or "(design matrix)"),
                 ("Basis:", basis), ("Degree:", str(m.degree)),
                 ("Radius scale:", m.radius)]
         right = [("No. Observations:", str(self.nobs)),
-                 ("Df Residuals:", f"{self.df_resid:g}"),
-                 ("Df Model:", str(len(m.exog_names) - 1)),
+                 ("Df Residuals:", str(self.df_resid)),
+                 ("Df Model:", str(self.df_model)),
                  ("Control points:", str(len(m.mean_direction))),
                  ("Direction model:", "tangent plane")]
+        if m.data is not None:  # the paper's figures, median over trials of max over time
+            err = self.curve_errors().median()
+            left.append(("Approximation:", f"{err['approximation']:.4f}"))
+            right.append(("This model:", f"{err['model']:.4f}"))
         rows = [[a, b, c, d] for (a, b), (c, d) in zip(left, right)]
-        smry.tables.append(SimpleTable(rows, title="Spherical-coordinate control-point regression"))
+        smry.tables.append(compat.SimpleTable(
+            rows, title=title or f"{type(m).__name__} Results"))
         drow = [[f"P{j + 1}", *[f"{v:.4f}" for v in m.mean_direction[j]],
                  f"{self.concentration.iloc[j]:.3g}",
                  f"{np.median(self.resid_angle[:, j]):.4f}"]
                 for j in range(len(m.mean_direction))]
-        smry.tables.append(SimpleTable(drow, headers=["", "mu_x", "mu_y", "mu_z", "kappa",
+        smry.tables.append(compat.SimpleTable(drow, headers=["", "mu_x", "mu_y", "mu_z", "kappa",
                                                       "median angle"],
                                        title="Reference directions"))
         for c in m.endog_names:
@@ -567,5 +555,4 @@ class SphericalBezierRegressionResults:
         return self.summary().as_html()
 
     def __repr__(self):
-        return (f"<SphericalBezierRegressionResults: {self.nobs} trials, "
-                f"{len(self.model.mean_direction)} control points, radius={self.model.radius!r}>")
+        return f"<SphericalBezierRegressionResults: {self.model!r}>"

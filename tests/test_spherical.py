@@ -186,7 +186,7 @@ def test_array_form_and_curves_input_agree_with_formula():
     np.testing.assert_allclose(a.params.to_numpy(), f.params.to_numpy(), atol=1e-12)
     np.testing.assert_allclose(c.params.to_numpy(), f.params.to_numpy(), atol=1e-12)
     np.testing.assert_allclose(a.predict(X[:3]), f.predict(sr.trials.iloc[:3]), atol=1e-12)
-    assert a.model.exog_names == ["x0", "x1"]
+    assert a.model.exog_names == ["x1", "x2"]  # as BezierRegression names them
 
 
 # ---------------------------------------------------------------- interface
@@ -226,11 +226,11 @@ def test_model_errors():
         SphericalBezierRegression.from_formula("~ x", sr, degree=1)
     with pytest.raises(ValueError, match="radius"):
         SphericalBezierRegression.from_formula("~ x", sr, radius="sqrt")
-    with pytest.raises(ValueError, match=r"aliased columns: \['x2'\]"):
+    with pytest.raises(ValueError, match=r"aliased columns: \['x3'\]"):
         SphericalBezierRegression(sr, np.column_stack([np.ones(60), sr.trials.x, 2 * sr.trials.x]))
-    with pytest.raises(ValueError, match="rows"):
+    with pytest.raises(ValueError, match="one row per trial"):
         SphericalBezierRegression(sr, np.ones(5))
-    with pytest.raises(ValueError, match="residual df"):
+    with pytest.raises(ValueError, match="residual degrees of freedom"):
         SphericalBezierRegression(SlerpResiduals(sr.tangent[:3]), np.eye(3))
     empty = sr.trials.assign(h=np.where(sr.trials.g == "a", "lo", "hi"))  # g = a only with lo
     with pytest.raises(ValueError, match=r"aliased columns: \['C\(h\)\[T.lo\]', 'C\(g\)\[T.b\]:C\(h\)"):
@@ -264,7 +264,105 @@ def test_subset_and_no_mutation():
     np.testing.assert_allclose(a.params.to_numpy(), c.params.to_numpy(), atol=1e-12)
     np.testing.assert_allclose(b.params.to_numpy(), c.params.to_numpy(), atol=1e-12)
     assert a.nobs == mask.sum()
-    with pytest.raises(ValueError, match="unknown trials"):
+    with pytest.raises(ValueError, match=r"subset: unknown trial ids: \[.nope.\]"):
         SphericalBezierRegression.from_formula("~ x", sr, subset=["nope"])
     pd.testing.assert_frame_equal(sr.trials, trials0)
     np.testing.assert_array_equal(sr.tangent, Z0)
+
+
+def test_formula_and_new_data_errors_as_in_bezier_regression():
+    # the spherical model builds its designs through the regression's layer:
+    # the same ValueError, never a patsy or pandas error, for the same bad input
+    from orientreg.model import BezierRegression
+
+    sr, _ = simulate(n=60, degree=2, noise_r=0.1, noise_dir=0.1)
+    sph = SphericalBezierRegression.from_formula("~ C(g) + x", sr, degree=2).fit()
+    lin = BezierRegression.from_formula("~ C(g) + x", sr, degree=2).fit()
+    bad = [pd.DataFrame({"g": ["a"], "x": ["tall"]}),       # a text column where numbers were
+           pd.DataFrame({"g": ["a"], "x": [np.nan]}),      # a missing value
+           pd.DataFrame({"g": ["zz"], "x": [0.0]}),        # an unseen level
+           pd.DataFrame({"g": ["a"]})]                     # a missing column
+    for exog in bad:
+        with pytest.raises(ValueError) as a:
+            sph.predict(exog)
+        with pytest.raises(ValueError) as b:
+            lin.predict(exog)
+        assert str(a.value) == str(b.value)
+    tr = sr.trials.copy()
+    tr.iloc[4, tr.columns.get_loc("x")] = np.nan
+    with pytest.raises(ValueError, match=r"'x'.*missing values.*trial004"):
+        SphericalBezierRegression.from_formula("~ x", SlerpResiduals(sr.tangent, trials=tr))
+    with pytest.raises(ValueError, match="refers to 'weight'"):
+        SphericalBezierRegression.from_formula("~ weight", sr)
+
+
+def test_formula_sees_the_callers_names():
+    sr, _ = simulate(n=60, degree=2, noise_r=0.1, noise_dir=0.1)
+
+    def double(v):  # a function only the caller knows
+        return 2 * v
+
+    a = SphericalBezierRegression.from_formula("~ double(x)", sr)
+    b = SphericalBezierRegression(sr, np.column_stack([np.ones(60), 2 * sr.trials.x]))
+    np.testing.assert_allclose(a.fit().params.to_numpy(), b.fit().params.to_numpy(), atol=1e-12)
+    assert repr(a).startswith("<SphericalBezierRegression: ~ double(x), degree=2")
+
+
+def test_trial_on_its_slerp_is_refused_not_fitted():
+    # rounding-size control points (a trial that does not leave its slerp) used
+    # to pass the "at the origin" check and enter the log-radius fit at ~ -37
+    sr, _ = simulate(n=60, degree=2, noise_r=0.1, noise_dir=0.1)
+    Z = sr.tangent.copy()
+    Z[5] = 1e-17 * np.sin(np.pi * T)[:, None] * np.array([1.0, -2.0, 0.5])
+    with pytest.raises(ValueError, match=r"P1 of trial 'trial005' is at the origin \(\|P1\| = "):
+        SphericalBezierRegression.from_formula("~ x", SlerpResiduals(Z, trials=sr.trials))
+    ok = SphericalBezierRegression.from_formula("~ x", SlerpResiduals(Z, trials=sr.trials),
+                                                subset=sr.trials.index != "trial005")
+    assert ok.nobs == 59
+
+
+def test_curve_errors_and_error_against_a_plain_loop():
+    sr, _ = simulate(n=60, degree=3, noise_r=0.1, noise_dir=0.1)
+    res = SphericalBezierRegression.from_formula("~ C(g) + x", sr, degree=3).fit()
+    B = bernstein(T, 3)[:, 1:-1]
+    own = lstsq_control_points(sr.tangent, 3)
+    fit = res.fittedvalues
+    err = res.curve_errors()
+    for i in (0, 13, 59):
+        assert err["approximation"].iloc[i] == pytest.approx(
+            max(np.linalg.norm(sr.tangent[i] - B @ own[i], axis=1)), abs=1e-12)
+        assert err["model"].iloc[i] == pytest.approx(
+            max(np.linalg.norm(sr.tangent[i] - B @ fit[i], axis=1)), abs=1e-12)
+    assert res.error() == pytest.approx(np.median(err["model"]), abs=1e-15)
+    held, _ = simulate(n=30, degree=3, noise_r=0.1, noise_dir=0.1, seed=9)
+    P = res.predict(held.trials)
+    ref = np.median([max(np.linalg.norm(z - B @ p, axis=1)) for z, p in zip(held.tangent, P)])
+    assert res.error(held) == pytest.approx(ref, abs=1e-12)
+    text = res.summary().as_text()
+    assert text.lstrip().startswith("SphericalBezierRegression Results")
+    assert f"{np.median(err['model']):.4f}" in text and "Df Model:" in text
+    # built from control points alone: no curves to measure in sample
+    X = patsy.dmatrix("~ C(g) + x", sr.trials, return_type="dataframe")  # with design_info
+    from_curves = SphericalBezierRegression(BezierCurves(res.model.control_points, degree=3), X).fit()
+    with pytest.raises(ValueError, match="no residual curves"):
+        from_curves.error()
+    assert from_curves.error(held) == pytest.approx(
+        SphericalBezierRegression(sr, X, degree=3).fit().error(held), abs=1e-12)
+    assert "Approximation:" not in from_curves.summary().as_text()
+
+
+def test_degrees_of_freedom_as_statsmodels():
+    sr, _ = simulate(n=60, degree=2, noise_r=0.1, noise_dir=0.1)
+    res = SphericalBezierRegression.from_formula("~ C(g) + x", sr).fit()
+    ols = sm.OLS(res.model.endog["P1_e1"], res.model.exog).fit()
+    assert (res.nobs, res.df_resid, res.df_model) == (60, int(ols.df_resid), int(ols.df_model))
+    assert isinstance(res.df_resid, int)
+    no_const = SphericalBezierRegression(sr, sr.trials[["x"]]).fit()
+    assert no_const.df_model == 1
+
+
+def test_results_repr_like_bezier_regression():
+    sr, _ = simulate(n=60, degree=2, noise_r=0.1, noise_dir=0.1)
+    res = SphericalBezierRegression.from_formula("~ x", sr).fit()
+    assert repr(res) == f"<SphericalBezierRegressionResults: {res.model!r}>"
+    assert "radius='log', 60 trials" in repr(res)
