@@ -26,10 +26,9 @@ import pandas as pd
 import patsy
 import patsy.builtins
 from scipy import special, stats
-from statsmodels.multivariate.multivariate_ols import MultivariateLS
-from statsmodels.regression.linear_model import OLS
 
-from orientreg.model import _aliased_columns  # the regression's rank check, shared
+from orientreg.compat import OLS, fit_multivariate_ls
+from orientreg.model import _aliased_columns, _formula_design, _names_in
 from orientreg.speed import BetaSpeedProfile
 
 __all__ = [
@@ -132,21 +131,6 @@ def _factor_variables(code, columns=None):
     return sorted(found)
 
 
-def _rhs(formula):
-    if not isinstance(formula, str):
-        raise ValueError(f"formula must be a string such as '~ C(task) + age'; got {formula!r}")
-    try:
-        desc = patsy.ModelDesc.from_formula(formula)
-    except patsy.PatsyError as err:
-        raise ValueError(f"cannot parse formula {formula!r}: {err}") from None
-    if desc.lhs_termlist:
-        raise ValueError(
-            f"formula {formula!r} has a left-hand side; give only the covariates "
-            "('~ C(task) + age'): the responses are fixed by the model"
-        )
-    return desc
-
-
 def _as_frame(exog, what="exog"):
     if isinstance(exog, pd.Series):
         exog = exog.to_frame().T
@@ -201,27 +185,22 @@ def _design_variables(design_info):
 
 
 class _Design:
-    """A fitted patsy design: the formula, its variables and its levels."""
+    """A fitted patsy design: the formula, its variables and its levels.
+
+    The formula is parsed and evaluated by the regression's
+    :func:`orientreg.model._formula_design` (one place where formulas become
+    designs, so a bad formula fails here as it does in
+    :class:`~orientreg.BezierRegression`); this adds the checks for infinite
+    values and aliased columns.
+    """
 
     def __init__(self, formula, data):
-        desc = _rhs(formula)
         data = _as_frame(data, "the trial table")
-        codes = [f.code for term in desc.rhs_termlist for f in term.factors]
-        columns = set(data.columns)
-        used = sorted({v for code in codes for v in _factor_variables(code, columns)})
-        unknown = [v for v in used if v not in data.columns]
-        if unknown:
-            raise ValueError(
-                f"formula {formula!r} names columns not in the trial table: {unknown}; "
-                f"available: {list(map(str, data.columns))}"
-            )
+        X = _formula_design(formula, data, "the trial table")
+        codes = [f.code for f in X.design_info.factor_infos]
         self.formula = formula
-        self.variables = used
-        _check_finite(data, used, "trial")
-        try:
-            X = patsy.dmatrix(desc, data, NA_action="raise", return_type="dataframe")
-        except patsy.PatsyError as err:
-            raise ValueError(f"cannot build the design of {formula!r}: {err}") from None
+        self.variables = sorted(_names_in(codes) & set(map(str, data.columns)))
+        _check_finite(data, self.variables, "trial")
         aliased = _aliased_columns(X.to_numpy(dtype=float))
         if aliased:
             names = [X.columns[j] for j in aliased]
@@ -439,7 +418,7 @@ class SpeedProfileModel:
 
     def fit(self):
         """Fit by multivariate least squares; returns :class:`SpeedProfileResults`."""
-        fit = MultivariateLS(self.endog, self.exog).fit()
+        fit = fit_multivariate_ls(self.endog, self.exog)
         return SpeedProfileResults(self, fit)
 
 

@@ -218,8 +218,25 @@ def test_summaries(speed, duration):
 # ------------------------------------------------------------------ bad input
 @pytest.mark.parametrize("model", [SpeedProfileModel, DurationModel])
 def test_unknown_formula_columns(trials, model):
-    with pytest.raises(ValueError, match=r"\['height', 'sex'\]"):
+    with pytest.raises(ValueError, match=r"refers to '(sex|height)', which is not a column"):
         model.from_formula("~ C(sex) + height + age", trials)
+
+
+@pytest.mark.parametrize("formula", ["~ C(sex) + age", "~ C(task", "agec ~ 1", 3])
+def test_formula_errors_as_the_regression(trials, formula):
+    # one formula parser for every model: the timing models fail exactly as
+    # BezierRegression does on the same trial table
+    from orientreg.model import BezierRegression
+
+    sr = SlerpResiduals(np.zeros((len(trials), 3, 3)), trials=trials)
+    with pytest.raises(ValueError) as ref:
+        BezierRegression.from_formula(formula, sr)
+    for model in (SpeedProfileModel, DurationModel):
+        with pytest.raises(ValueError) as err:
+            model.from_formula(formula, trials)
+        assert str(err.value).replace("the trial table", "data.trials").split(";")[0] == (
+            str(ref.value).split(";")[0]
+        )
 
 
 @pytest.mark.parametrize("fixture", ["speed", "duration"])
