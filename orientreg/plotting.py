@@ -27,6 +27,7 @@ import pandas as pd
 
 from orientreg import quaternion as oq
 from orientreg.bezier import bernstein, fit_bezier
+from orientreg.speed import BetaSpeedProfile
 
 __all__ = [
     "plot_residuals",
@@ -394,8 +395,6 @@ def plot_speed_profiles(profiles, t=None, beta=None, ax=None, average=True, alph
     >>> len(fig.axes)
     2
     """
-    from scipy import special, stats
-
     trials = None
     if hasattr(profiles, "tangent"):
         if profiles.alpha is None:
@@ -427,9 +426,10 @@ def plot_speed_profiles(profiles, t=None, beta=None, ax=None, average=True, alph
     if ab is not None:
         a, b = ab
         tf = np.linspace(0.0, 1.0, 201)
-        cdf = special.betainc(a[:, None], b[:, None], tf[None, :])
+        fits = [BetaSpeedProfile(ai, bi) for ai, bi in zip(a, b)]
+        cdf = np.array([p.alpha(tf) for p in fits])
         with np.errstate(divide="ignore", invalid="ignore"):
-            pdf = stats.beta.pdf(tf[None, :], a[:, None], b[:, None])
+            pdf = np.array([p.density(tf) for p in fits])
         pdf = np.where(np.isfinite(pdf), pdf, np.nan)
         a0.add_collection(LineCollection(np.stack([np.broadcast_to(tf, cdf.shape), cdf], -1),
                                          colors="C1", linewidths=0.8, alpha=alpha, linestyles="--"))

@@ -460,6 +460,8 @@ class TrajectoryModel:
         if eta_speed is None:
             return np.interp(t, self.average_profile_t, self.average_profile)
         a, b = _speed_from_linear(eta_speed, self.speed_scale)
+        # BetaSpeedProfile(a, b).alpha(t), vectorised over the ragged frames of
+        # all trajectories (BetaSpeedProfile holds one scalar pair)
         return special.betainc(a[rows], b[rows], t)
 
     def _compose(self, P, eta_speed, n_frames, start, end, fs):
