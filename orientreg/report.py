@@ -674,8 +674,12 @@ def _render_latex(blocks):
         elif kind == "table":
             out += [x.render("latex"), ""]
         elif kind == "summary":
-            # statsmodels leaves a formula's "~" raw: in LaTeX a non-breaking space
-            out += [x.as_latex().replace("~", r"\textasciitilde{}"), ""]
+            # statsmodels leaves a formula's "~" raw: in LaTeX a non-breaking space;
+            # and it puts its tabulars one after another, which LaTeX sets side
+            # by side like words: a blank line stacks them as in the text form
+            tex = x.as_latex().replace("~", r"\textasciitilde{}")
+            out += [tex.replace("\\end{tabular}\n\\begin{tabular}",
+                                "\\end{tabular}\n\n\\begin{tabular}"), ""]
         elif kind == "figure":
             out += ["\\begin{figure}[htbp]", "\\centering",
                     f"\\includegraphics[width=\\linewidth]{{{x}}}",

@@ -169,6 +169,14 @@ def test_report_custom_columns_and_formats(capsys, tmp_path):
     assert "\\begin{tabular}" in tex and "\\toprule" in tex
     for env in ("table", "tabular", "center"):
         assert tex.count(f"\\begin{{{env}}}") == tex.count(f"\\end{{{env}}}") > 0
+    # consecutive tabulars would sit side by side on one line: each is its own paragraph
+    assert "\\end{tabular}\n\\begin{tabular}" not in tex
+    # booktabs rules only inside a tabular
+    depth = 0
+    for ln in tex.splitlines():
+        depth += ln.count("\\begin{tabular}") - ln.count("\\end{tabular}")
+        if not ln.startswith("%") and re.search(r"\\(top|mid|bottom)rule", ln):
+            assert depth > 0, ln
     # paragraphs and captions are escaped: no bare _ & % outside the statsmodels tables
     prose = [ln for ln in tex.splitlines() if not ln.startswith(("%", "\\", " ")) and "&" not in ln]
     assert all(not re.search(r"(?<!\\)[_%#]", ln) for ln in prose)
