@@ -2,7 +2,7 @@
 
 Faraway & Choe (2009, section 4) judge every model of the slerp residuals by
 one figure: the median over curves of the maximum over time of the distance
-between an observed residual curve and its prediction,
+between an observed residual curve and its prediction::
 
     dist(a, b) = max_k |a(u_k) - b(u_k)|,
 

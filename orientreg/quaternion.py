@@ -204,7 +204,10 @@ def qinv(q):
 
 
 def qdot(p, q):
-    """Four-dimensional dot product ``w_p w_q + v_p . v_q``.
+    """Four-dimensional dot product of quaternions, broadcast over leading axes.
+
+    ``qdot(p, q) = w_p w_q + v_p . v_q`` for ``p = [v_p, w_p]``: the cosine of
+    half the rotation angle between unit quaternions, up to sign.
 
     Parameters
     ----------

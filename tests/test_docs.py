@@ -98,6 +98,6 @@ def test_api_page_lists_every_public_function_and_class():
             obj = getattr(module, name)
             if not (inspect.isfunction(obj) or inspect.isclass(obj)):
                 continue  # constants are described in their module's docs
-            if f"{mod}.{name}" not in text and name != "qdot":
+            if f"{mod}.{name}" not in text:
                 missing.append(f"{mod}.{name}")
     assert not missing, f"docs/api.rst does not list: {missing}"
