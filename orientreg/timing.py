@@ -272,6 +272,29 @@ def _frame_params(values, index, columns):
 
 
 # --------------------------------------------------------------------------
+# Shared model machinery
+# --------------------------------------------------------------------------
+class _TimingModel:
+    """What both timing models share: the trial table, the design and its checks."""
+
+    def _setup(self, trials, formula, need):
+        self.trials = _trial_table(trials, need)
+        self.design = _Design(formula, self.trials)
+        self.exog = self.design.exog
+        n, k = self.exog.shape
+        if n <= k:
+            raise ValueError(
+                f"{n} trials cannot fit {k} coefficients per response ({formula!r}): "
+                "no residual degrees of freedom"
+            )
+
+    @property
+    def formula(self):
+        """The patsy right-hand side of the model."""
+        return self.design.formula
+
+
+# --------------------------------------------------------------------------
 # Shared results machinery
 # --------------------------------------------------------------------------
 class _TimingResults:
@@ -323,7 +346,7 @@ class _TimingResults:
 # --------------------------------------------------------------------------
 # Speed profile model
 # --------------------------------------------------------------------------
-class SpeedProfileModel:
+class SpeedProfileModel(_TimingModel):
     """Regression of per-trial Beta speed-profile parameters on covariates.
 
     Each trial's speed profile is summarised by its fitted Beta parameters
@@ -368,24 +391,13 @@ class SpeedProfileModel:
 
     def __init__(self, trials, formula="~ 1", scale="log"):
         self.scale = _check_scale(scale)
-        self.trials = _trial_table(trials, ["beta_a", "beta_b"])
-        self.design = _Design(formula, self.trials)
+        self._setup(trials, formula, ["beta_a", "beta_b"])
         self.endog_names = list(SPEED_SCALES[self.scale])
         self.endog = pd.DataFrame(
             _speed_to_linear(self.trials["beta_a"], self.trials["beta_b"], self.scale),
             index=self.trials.index,
             columns=self.endog_names,
         )
-        self.exog = self.design.exog
-        if len(self.trials) <= self.exog.shape[1]:
-            raise ValueError(
-                f"{len(self.trials)} trials cannot fit {self.exog.shape[1]} coefficients "
-                f"per response ({self.formula!r})"
-            )
-
-    @property
-    def formula(self):
-        return self.design.formula
 
     @classmethod
     def from_formula(cls, formula, data, scale="log"):
@@ -578,7 +590,7 @@ class SpeedProfileResults(_TimingResults):
 _DURATION_KINDS = ("median", "mean", "smearing")
 
 
-class DurationModel:
+class DurationModel(_TimingModel):
     """Regression of log clock duration on covariates (OLS).
 
     ``log(duration_i) = x_i' beta + e_i``, ``e_i ~ N(0, sigma^2)``: the
@@ -604,24 +616,13 @@ class DurationModel:
     """
 
     def __init__(self, trials, formula="~ 1"):
-        self.trials = _trial_table(trials, ["duration"])
-        self.design = _Design(formula, self.trials)
+        self._setup(trials, formula, ["duration"])
         self.endog_names = "log(duration)"
         self.endog = pd.Series(
             np.log(self.trials["duration"].to_numpy(dtype=float)),
             index=self.trials.index,
             name=self.endog_names,
         )
-        self.exog = self.design.exog
-        if len(self.trials) <= self.exog.shape[1]:
-            raise ValueError(
-                f"{len(self.trials)} trials cannot fit {self.exog.shape[1]} coefficients "
-                f"({self.formula!r})"
-            )
-
-    @property
-    def formula(self):
-        return self.design.formula
 
     @classmethod
     def from_formula(cls, formula, data):
