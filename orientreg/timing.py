@@ -670,6 +670,9 @@ class DurationResults(_TimingResults):
     cov_params : pandas.DataFrame
     fittedvalues, resid : pandas.Series
         On the log scale.
+    rsquared : float
+        Centred R-squared of ``log(duration)``; NaN when every training
+        duration is the same (nothing to explain).
 
     Examples
     --------
@@ -696,7 +699,8 @@ class DurationResults(_TimingResults):
         self.fittedvalues = pd.Series(np.asarray(fit.fittedvalues, dtype=float), index=index)
         self.resid = pd.Series(np.asarray(fit.resid, dtype=float), index=index)
         self.smearing_factor = float(np.mean(np.exp(self.resid.to_numpy())))
-        self.rsquared = float(fit.rsquared)
+        y = model.endog.to_numpy()
+        self.rsquared = float(fit.rsquared) if np.ptp(y) > 0 else np.nan  # constant durations
 
     def conf_int(self, alpha=0.05):
         """Confidence intervals of the log-scale coefficients (columns lower, upper)."""
@@ -705,7 +709,10 @@ class DurationResults(_TimingResults):
 
     def summary(self, alpha=0.05):
         """A statsmodels ``Summary`` of the log-duration regression."""
-        smry = self._fit.summary(title=f"Duration model (log seconds): {self.formula}", alpha=alpha)
+        with np.errstate(divide="ignore", invalid="ignore"):  # R-squared of constant durations
+            smry = self._fit.summary(
+                title=f"Duration model (log seconds): {self.formula}", alpha=alpha
+            )
         smry.add_extra_txt(
             [
                 f"sigma^2 of log(duration) = {self.sigma2:.4g}; lognormal mean factor "

@@ -349,3 +349,14 @@ def test_real_trajectory_set_and_its_residuals():
     np.testing.assert_allclose(res_sr.params, res.params, atol=1e-12)
     dur_sr = DurationModel.from_formula("~ task", sr).fit()
     np.testing.assert_allclose(dur_sr.params, dur.params, atol=1e-12)
+
+
+def test_constant_durations_fit_without_warnings():
+    # fixed-length trials: zero spread of log(duration); statsmodels' R-squared
+    # would divide 0 by 0 (a RuntimeWarning, an error under this suite)
+    tr = pd.DataFrame({"duration": [1.2] * 8, "task": ["a", "b"] * 4})
+    res = DurationModel.from_formula("~ task", tr).fit()
+    assert np.isnan(res.rsquared) and res.sigma2 == pytest.approx(0.0, abs=1e-25)
+    np.testing.assert_allclose(res.predict(tr), 1.2, rtol=1e-13)
+    np.testing.assert_allclose(res.simulate(tr, 3, rng=0), 1.2, rtol=1e-13)
+    assert "log(duration)" in str(res.summary())
