@@ -35,6 +35,7 @@ from orientreg.bezier import bernstein
 from orientreg.timing import (
     SPEED_SCALES,
     _check_exog,
+    _check_scale,
     _design_variables,
     _draw,
     _factor_variables,
@@ -508,6 +509,20 @@ class TrajectoryModel:
         pandas.DataFrame
             Columns ``trial, time, qx, qy, qz, qw``; ``time = i / fs``
             seconds from the start.
+
+        Examples
+        --------
+        >>> from orientreg.residuals import SlerpResiduals
+        >>> t = np.linspace(0, 1, 20)
+        >>> Z = np.sin(np.pi * t)[None, :, None] * np.full((4, 1, 3), 0.2)
+        >>> trials = pd.DataFrame({"duration": [0.9, 1.0, 1.1, 1.0],
+        ...                        "beta_a": [2.0, 2.1, 1.9, 2.0], "beta_b": [2.0, 1.9, 2.1, 2.0]})
+        >>> tm = TrajectoryModel.from_formulas(SlerpResiduals(Z, trials=trials))
+        >>> frame = tm.predict(pd.DataFrame(index=["new"]), [0, 0, 0, 1], [0, 0, 0.6, 0.8])
+        >>> len(frame), float(frame["time"].iloc[-1])  # median duration 1 s at 25 Hz
+        (26, 1.0)
+        >>> frame.iloc[-1, 2:].round(6).tolist()  # ends at the end orientation
+        [0.0, 0.0, 0.6, 0.8]
         """
         fs = self.fs if fs is None else self._fs(fs)
         exog = _as_exog(exog)
@@ -540,6 +555,21 @@ class TrajectoryModel:
         -------
         pandas.DataFrame
             Columns ``sim, trial, time, qx, qy, qz, qw``.
+
+        Examples
+        --------
+        >>> from orientreg.residuals import SlerpResiduals
+        >>> t = np.linspace(0, 1, 20)
+        >>> Z = np.sin(np.pi * t)[None, :, None] * np.full((4, 1, 3), 0.2)
+        >>> trials = pd.DataFrame({"duration": [0.9, 1.0, 1.1, 1.0],
+        ...                        "beta_a": [2.0, 2.1, 1.9, 2.0], "beta_b": [2.0, 1.9, 2.1, 2.0]})
+        >>> tm = TrajectoryModel.from_formulas(SlerpResiduals(Z, trials=trials))
+        >>> sims = tm.simulate(pd.DataFrame(index=["new"]), [0, 0, 0, 1], [0, 0, 0.6, 0.8],
+        ...                    n_sims=3, rng=0)
+        >>> sims.columns.tolist()
+        ['sim', 'trial', 'time', 'qx', 'qy', 'qz', 'qw']
+        >>> sims["sim"].nunique()
+        3
         """
         n_sims = _n_sims(n_sims)
         rng = np.random.default_rng(rng)
@@ -567,7 +597,26 @@ class TrajectoryModel:
 
     # ------------------------------------------------------------ the file
     def to_dict(self):
-        """The model as a plain, JSON-ready dict (see ``docs/timing.rst``)."""
+        """The model as a plain, JSON-ready dict (see ``docs/timing.rst``).
+
+        Returns
+        -------
+        dict
+            Keys ``format, format_version, orientreg_version, conventions, fs,
+            shape, speed, average_profile, duration``; lists and numbers only.
+
+        Examples
+        --------
+        >>> from orientreg.residuals import SlerpResiduals
+        >>> t = np.linspace(0, 1, 20)
+        >>> Z = np.sin(np.pi * t)[None, :, None] * np.full((4, 1, 3), 0.2)
+        >>> trials = pd.DataFrame({"duration": [0.9, 1.0, 1.1, 1.0],
+        ...                        "beta_a": [2.0, 2.1, 1.9, 2.0], "beta_b": [2.0, 1.9, 2.1, 2.0]})
+        >>> tm = TrajectoryModel.from_formulas(SlerpResiduals(Z, trials=trials))
+        >>> spec = tm.to_dict()
+        >>> spec["format"], spec["shape"]["response"], spec["speed"]["scale"]
+        ('orientreg-trajectory-model', ['P1_x', 'P1_y', 'P1_z'], 'log')
+        """
         if self._spec is not None:
             return json.loads(json.dumps(self._spec))
         shape = self.shape
@@ -619,14 +668,64 @@ class TrajectoryModel:
         return out
 
     def save(self, path):
-        """Write the model to a JSON file at ``path`` (format in ``docs/timing.rst``)."""
+        """Write the model to a JSON file at ``path`` (format in ``docs/timing.rst``).
+
+        Parameters
+        ----------
+        path : str or path-like
+
+        Examples
+        --------
+        >>> from orientreg.residuals import SlerpResiduals
+        >>> t = np.linspace(0, 1, 20)
+        >>> Z = np.sin(np.pi * t)[None, :, None] * np.full((4, 1, 3), 0.2)
+        >>> trials = pd.DataFrame({"duration": [0.9, 1.0, 1.1, 1.0],
+        ...                        "beta_a": [2.0, 2.1, 1.9, 2.0], "beta_b": [2.0, 1.9, 2.1, 2.0]})
+        >>> tm = TrajectoryModel.from_formulas(SlerpResiduals(Z, trials=trials))
+        >>> import os, tempfile
+        >>> path = os.path.join(tempfile.mkdtemp(), "model.json")
+        >>> tm.save(path)
+        >>> new = pd.DataFrame(index=["new"])
+        >>> TrajectoryModel.load(path).predict(new, [0, 0, 0, 1], [0, 0, 0.6, 0.8]).equals(
+        ...     tm.predict(new, [0, 0, 0, 1], [0, 0, 0.6, 0.8]))
+        True
+        """
         with open(path, "w", encoding="utf-8") as fh:
             json.dump(self.to_dict(), fh, indent=1, allow_nan=False)
             fh.write("\n")
 
     @classmethod
     def from_dict(cls, spec):
-        """Rebuild a predictor from :meth:`to_dict` output (no fitted results)."""
+        """Rebuild a predictor from :meth:`to_dict` output (no fitted results).
+
+        Parameters
+        ----------
+        spec : dict
+            The file's content (format in ``docs/timing.rst``).
+
+        Returns
+        -------
+        TrajectoryModel
+            Predicts and simulates from ``spec`` alone; ``shape``, ``speed``
+            and ``duration`` (the fitted results) are None.
+
+        Raises
+        ------
+        ValueError
+            Another format or version, a basis other than ``"bezier"``, an
+            unknown speed scale, neither a speed model nor an average profile.
+
+        Examples
+        --------
+        >>> from orientreg.residuals import SlerpResiduals
+        >>> t = np.linspace(0, 1, 20)
+        >>> Z = np.sin(np.pi * t)[None, :, None] * np.full((4, 1, 3), 0.2)
+        >>> trials = pd.DataFrame({"duration": [0.9, 1.0, 1.1, 1.0],
+        ...                        "beta_a": [2.0, 2.1, 1.9, 2.0], "beta_b": [2.0, 1.9, 2.1, 2.0]})
+        >>> tm = TrajectoryModel.from_formulas(SlerpResiduals(Z, trials=trials))
+        >>> TrajectoryModel.from_dict(tm.to_dict())
+        <TrajectoryModel: degree=2, speed=model, duration=model>
+        """
         if spec.get("format") != FORMAT or spec.get("format_version") != FORMAT_VERSION:
             raise ValueError(
                 f"not an {FORMAT} version {FORMAT_VERSION} file: format={spec.get('format')!r}, "
@@ -648,7 +747,7 @@ class TrajectoryModel:
         self._speed = None
         if sp is not None:
             self._speed = _Linear(sp["design"], sp["coefficients"], sp["cov_resid"])
-        self.speed_scale = None if sp is None else sp["scale"]
+        self.speed_scale = None if sp is None else _check_scale(sp["scale"])
         du = spec.get("duration")
         self._duration = None
         self._duration_factors = None
@@ -664,7 +763,21 @@ class TrajectoryModel:
 
     @classmethod
     def load(cls, path):
-        """Read a model saved by :meth:`save`; it predicts from the file alone."""
+        """Read a model saved by :meth:`save`; it predicts from the file alone.
+
+        Parameters
+        ----------
+        path : str or path-like
+
+        Returns
+        -------
+        TrajectoryModel
+            As :meth:`from_dict` of the file's content.
+
+        Examples
+        --------
+        See :meth:`save`.
+        """
         with open(path, encoding="utf-8") as fh:
             return cls.from_dict(json.load(fh))
 

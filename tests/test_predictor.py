@@ -317,6 +317,10 @@ def test_bad_input(bundle, new_rows, ends, tmp_path):
     bad["format_version"] = 99
     with pytest.raises(ValueError, match="version"):
         TrajectoryModel.from_dict(bad)
+    bad = bundle.to_dict()
+    bad["speed"]["scale"] = "logit"  # would otherwise be read as mean_concentration
+    with pytest.raises(ValueError, match="scale must be one of"):
+        TrajectoryModel.from_dict(bad)
     with pytest.raises(ValueError, match="speed model or an average_profile"):
         TrajectoryModel(_StandInResults(make_data(n=20), FORMULA, DEGREE))
     with pytest.raises(ValueError, match="fewer than 3 frames"):
