@@ -130,8 +130,12 @@ def _oracle(spec, exog, start, end, fs):
         d = sh["degree"]
         P = (design(sh["design"], row) @ np.array(sh["coefficients"])).reshape(d - 1, 3)
         eta = design(sp["design"], row) @ np.array(sp["coefficients"])
-        assert sp["scale"] == "log"
-        a, b = np.exp(eta)
+        if sp["scale"] == "log":
+            a, b = np.exp(eta)
+        else:  # mean_concentration: mu = 1 / (1 + exp(-eta_1)), kappa = exp(eta_2)
+            assert sp["scale"] == "mean_concentration"
+            mu, kappa = 1.0 / (1.0 + np.exp(-eta[0])), np.exp(eta[1])
+            a, b = mu * kappa, (1.0 - mu) * kappa
         T = np.exp(design(du["design"], row) @ np.array(du["coefficients"]))
         N = int(round(T * fs)) + 1
         t = np.arange(N) / (N - 1)
@@ -175,6 +179,21 @@ def test_json_file_reimplemented_in_numpy(bundle, new_rows, ends, tmp_path):
         got = frame[frame["trial"] == label]
         np.testing.assert_allclose(got["time"], time_ref, rtol=0, atol=1e-12)
         q = got[["qx", "qy", "qz", "qw"]].to_numpy()
+        np.testing.assert_allclose(_sign_aligned(q, q_ref), q_ref, rtol=0, atol=1e-10)
+
+
+def test_json_file_mean_concentration_scale_reimplemented(fitted, data, new_rows, ends, tmp_path):
+    start, end = ends
+    shape, _, duration = fitted
+    speed = SpeedProfileModel.from_formula("~ C(task) + agec", data,
+                                           scale="mean_concentration").fit()
+    tm = TrajectoryModel(shape, speed, duration)
+    tm.save(tmp_path / "mc.json")
+    spec = json.loads((tmp_path / "mc.json").read_text())
+    assert spec["speed"]["response"] == ["logit_mean", "log_concentration"]
+    frame = TrajectoryModel.load(tmp_path / "mc.json").predict(new_rows, start, end)
+    for label, (q_ref, _) in zip(new_rows.index, _oracle(spec, new_rows, start, end, spec["fs"])):
+        q = frame.loc[frame["trial"] == label, ["qx", "qy", "qz", "qw"]].to_numpy()
         np.testing.assert_allclose(_sign_aligned(q, q_ref), q_ref, rtol=0, atol=1e-10)
 
 
