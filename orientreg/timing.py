@@ -429,7 +429,19 @@ class SpeedProfileModel(_TimingModel):
         return cls(data, formula=formula, scale=scale)
 
     def fit(self):
-        """Fit by multivariate least squares; returns :class:`SpeedProfileResults`."""
+        """Fit by multivariate least squares (statsmodels ``MultivariateLS``).
+
+        Returns
+        -------
+        SpeedProfileResults
+
+        Examples
+        --------
+        >>> import pandas as pd
+        >>> tr = pd.DataFrame({"beta_a": [2.0, 2.5, 3.0], "beta_b": [2.0, 2.0, 2.5]})
+        >>> SpeedProfileModel.from_formula("~ 1", tr).fit().nobs
+        3
+        """
         fit = fit_multivariate_ls(self.endog, self.exog)
         return SpeedProfileResults(self, fit)
 
@@ -487,7 +499,26 @@ class SpeedProfileResults(_TimingResults):
         self.rsquared = pd.Series(r2, index=cols, name="rsquared")
 
     def conf_int(self, alpha=0.05):
-        """Confidence intervals: DataFrame indexed by (response, term), columns lower, upper."""
+        """Confidence intervals of the coefficients on the modelling scale.
+
+        Parameters
+        ----------
+        alpha : float, default 0.05
+            ``1 - alpha`` intervals from the t distribution with
+            ``df_resid`` degrees of freedom.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Indexed by (response, term); columns ``lower, upper``.
+
+        Examples
+        --------
+        >>> import pandas as pd
+        >>> tr = pd.DataFrame({"beta_a": [2.0, 2.5, 3.0], "beta_b": [2.0, 2.0, 2.5]})
+        >>> SpeedProfileModel.from_formula("~ 1", tr).fit().conf_int().shape
+        (2, 2)
+        """
         q = stats.t.ppf(1.0 - alpha / 2.0, self.df_resid)
         est = self.params.T.stack()
         se = self.bse.T.stack()
@@ -495,7 +526,24 @@ class SpeedProfileResults(_TimingResults):
         return pd.DataFrame({"lower": est - q * se, "upper": est + q * se})
 
     def summary(self, alpha=0.05):
-        """A statsmodels ``Summary`` of the coefficients on the modelling scale."""
+        """A statsmodels ``Summary`` of the coefficients on the modelling scale.
+
+        Parameters
+        ----------
+        alpha : float, default 0.05
+            Level of the confidence intervals.
+
+        Returns
+        -------
+        statsmodels.iolib.summary.Summary
+
+        Examples
+        --------
+        >>> import pandas as pd
+        >>> tr = pd.DataFrame({"beta_a": [2.0, 2.5, 3.0], "beta_b": [2.0, 2.0, 2.5]})
+        >>> "log_a" in str(SpeedProfileModel.from_formula("~ 1", tr).fit().summary())
+        True
+        """
         smry = self._fit.summary(
             title=f"Speed profile model ({self.scale} scale): {self.formula}", alpha=alpha
         )
@@ -651,7 +699,19 @@ class DurationModel(_TimingModel):
         return cls(data, formula=formula)
 
     def fit(self):
-        """Fit by OLS on the log scale; returns :class:`DurationResults`."""
+        """Fit by OLS on the log scale (statsmodels ``OLS``).
+
+        Returns
+        -------
+        DurationResults
+
+        Examples
+        --------
+        >>> import pandas as pd
+        >>> tr = pd.DataFrame({"duration": [1.0, 1.5, 2.0, 1.2, 0.9, 1.1, 1.4, 1.3]})
+        >>> DurationModel.from_formula("~ 1", tr).fit().nobs
+        8
+        """
         fit = OLS(self.endog, self.exog).fit()
         return DurationResults(self, fit)
 
@@ -703,12 +763,46 @@ class DurationResults(_TimingResults):
         self.rsquared = float(fit.rsquared) if np.ptp(y) > 0 else np.nan  # constant durations
 
     def conf_int(self, alpha=0.05):
-        """Confidence intervals of the log-scale coefficients (columns lower, upper)."""
+        """Confidence intervals of the log-scale coefficients.
+
+        Parameters
+        ----------
+        alpha : float, default 0.05
+
+        Returns
+        -------
+        pandas.DataFrame
+            Indexed by the design columns; columns ``lower, upper``.
+
+        Examples
+        --------
+        >>> import pandas as pd
+        >>> tr = pd.DataFrame({"duration": [1.0, 1.5, 2.0, 1.2, 0.9, 1.1, 1.4, 1.3]})
+        >>> DurationModel.from_formula("~ 1", tr).fit().conf_int().columns.tolist()
+        ['lower', 'upper']
+        """
         ci = np.asarray(self._fit.conf_int(alpha=alpha), dtype=float)
         return pd.DataFrame(ci, index=self.exog_names, columns=["lower", "upper"])
 
     def summary(self, alpha=0.05):
-        """A statsmodels ``Summary`` of the log-duration regression."""
+        """A statsmodels ``Summary`` of the log-duration regression.
+
+        Parameters
+        ----------
+        alpha : float, default 0.05
+            Level of the confidence intervals.
+
+        Returns
+        -------
+        statsmodels.iolib.summary.Summary
+
+        Examples
+        --------
+        >>> import pandas as pd
+        >>> tr = pd.DataFrame({"duration": [1.0, 1.5, 2.0, 1.2, 0.9, 1.1, 1.4, 1.3]})
+        >>> "log(duration)" in str(DurationModel.from_formula("~ 1", tr).fit().summary())
+        True
+        """
         with np.errstate(divide="ignore", invalid="ignore"):  # R-squared of constant durations
             smry = self._fit.summary(
                 title=f"Duration model (log seconds): {self.formula}", alpha=alpha
