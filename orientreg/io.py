@@ -47,7 +47,22 @@ _C3D_SIGNATURE = 0x50  # byte 2 of every C3D header (parameter-section key)
 
 
 class GapWarning(UserWarning):
-    """Frames were dropped, or a recording split, because of unfilled gaps."""
+    """Frames were dropped, or a recording split, because of unfilled gaps.
+
+    Issued by :func:`orientreg.cycles.segment_cycles` (``on_gap="drop"``) with
+    a message naming the gap's frames; ``on_gap="raise"`` makes it an error.
+
+    Examples
+    --------
+    >>> import warnings
+    >>> issubclass(GapWarning, UserWarning)
+    True
+    >>> with warnings.catch_warnings(record=True) as caught:
+    ...     warnings.simplefilter("always", GapWarning)
+    ...     warnings.warn("frames 10-14: gap longer than max_gap", GapWarning)
+    >>> caught[0].category.__name__
+    'GapWarning'
+    """
 
 
 def _import_ezc3d():

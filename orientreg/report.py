@@ -324,6 +324,22 @@ class Report:
     trajectories : TrajectorySet
     P1, tilt_angle, tilt_axis
         The null model's control point and its reading as a rotation.
+
+    Examples
+    --------
+    Three subjects of the synthetic study, in sample only:
+
+    >>> from orientreg.datasets import grasp
+    >>> data = grasp.load()
+    >>> trials = data.trials[data.trials["subject"].isin(["S01", "S02", "S03"])]
+    >>> frame = data.trajectories[data.trajectories["trial"].isin(trials["trial"])]
+    >>> rep = run_report(frame, trials, degrees=(2,), n_points=20, cv=())
+    >>> rep.error_frame().loc["Null", ("in sample", "d = 2")]
+    '0.290'
+    >>> rep.render("markdown").splitlines()[0]
+    '# orientreg report: orientation trajectories (Faraway & Choe, 2009)'
+    >>> round(rep.tilt_angle, 3)  # |P1| / 2, radians
+    0.246
     """
 
     def __init__(self, table, cv_tables, manova, manova_formula, manova_error, null,
