@@ -36,7 +36,7 @@ FORMATS = ("text", "markdown", "latex", "html")
 QUAT = ("qx", "qy", "qz", "qw")
 ARM_AXES = (
     "arm frame: x along the forearm (elbow to wrist), z normal to the plane of "
-    "shoulder, elbow and wrist, y = z x x in that plane"
+    "shoulder, elbow and wrist, y = cross(z, x) in that plane"
 )
 CV_LABELS = {"subject": "leave one subject out", "task": "leave one task out"}
 
