@@ -1,6 +1,6 @@
 """Figures and tables of the documentation, computed from the current code.
 
-The reproduction and datasets pages show what the package gives *now* on the
+The reproduction, datasets and timing pages show what the package gives *now* on the
 embedded synthetic grasp study, so nothing is pasted by hand:
 
 - ``conf.py`` calls :func:`write_tables` when the build starts; it writes
@@ -156,6 +156,57 @@ def null_rst(rep):
     return "\n".join(text) + "\n"
 
 
+def speed_rst(rep):
+    """The speed-profile model against the average profile, on the synthetic study.
+
+    Each candidate gives every trial a profile on the grid; the figure is the
+    median over trials of ``max_k |alpha_i(u_k) - profile(u_k)|`` (in sample),
+    the paper's "median of maximum" criterion applied to the speed profiles.
+    """
+    from orientreg.speed import BetaSpeedProfile
+    from orientreg.timing import SpeedProfileModel
+
+    sr = rep.residuals
+    A, u, trials = sr.alpha, sr.t, sr.trials
+
+    def err(profiles):
+        return float(np.median(np.max(np.abs(A - profiles), axis=1)))
+
+    def beta_curves(a, b):
+        return np.array([BetaSpeedProfile(ai, bi).alpha(u) for ai, bi in zip(a, b)])
+
+    avg = A.mean(axis=0)
+    errors = {"average": err(avg[None])}
+    rows = [["average profile (one curve for all)", f"{errors['average']:.3f}"]]
+    for formula in ("~ 1", f"~ C({rep.task})", f"~ C({rep.subject}) + C({rep.task})"):
+        res = SpeedProfileModel.from_formula(formula, sr).fit()
+        shape = res.predict(trials, which="shape")
+        errors[formula] = err(beta_curves(shape["a"], shape["b"]))
+        rows.append([f"speed model ``{formula}``, typical profile", f"{errors[formula]:.3f}"])
+    # docs/timing.rst says: without covariates the two are close; with them the
+    # model does better than the one average curve
+    close = abs(errors["~ 1"] - errors["average"]) < 0.02
+    better = errors[f"~ C({rep.task})"] < errors["average"]
+    if not (close and better):
+        raise RuntimeError(f"docs/timing.rst states what the data no longer show: {errors}")
+    rows.append(["each trial's own Beta fit (the floor)",
+                 f"{err(beta_curves(trials['beta_a'], trials['beta_b'])):.3f}"])
+    typical = SpeedProfileModel.from_formula("~ 1", sr).fit().predict(trials.iloc[:1])[0]
+    inner = np.linspace(0.005, 0.995, 199)
+    text = [
+        f"On the synthetic study ({len(trials)} trials, computed when these pages are "
+        "built): median over trials of the maximum over the grid of "
+        ":math:`|\\alpha_i(u_k) - \\text{profile}(u_k)|`, in sample.",
+        "",
+        _list_table(["Profile given to every trial", "Median max error"], rows, widths=(70, 30)),
+        f"The intercept-only model's typical profile is Beta({typical.a:.2f}, "
+        f"{typical.b:.2f}), peak speed {float(typical.density(inner).max()):.2f} times the "
+        f"mean speed; the average profile peaks at {float(np.gradient(avg, u).max()):.2f}.",
+        "",
+    ]
+    return "\n".join(text)
+
+
 def dataset_rst():
     from orientreg.datasets import grasp
 
@@ -214,6 +265,7 @@ def write_tables(outdir):
         "manova.inc": manova_rst(rep),
         "null.inc": null_rst(rep),
         "dataset.inc": dataset_rst(),
+        "speed.inc": speed_rst(rep),
     }
     paths = []
     for name, text in pieces.items():
