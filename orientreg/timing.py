@@ -28,7 +28,7 @@ import patsy.builtins
 from scipy import special, stats
 
 from orientreg.compat import OLS, fit_multivariate_ls
-from orientreg.model import _aliased_columns, _formula_design, _names_in
+from orientreg.model import _check_design, _formula_design, _names_in
 from orientreg.speed import BetaSpeedProfile
 
 __all__ = [
@@ -190,8 +190,9 @@ class _Design:
     The formula is parsed and evaluated by the regression's
     :func:`orientreg.model._formula_design` (one place where formulas become
     designs, so a bad formula fails here as it does in
-    :class:`~orientreg.BezierRegression`); this adds the checks for infinite
-    values and aliased columns.
+    :class:`~orientreg.BezierRegression`) and checked by its
+    :func:`orientreg.model._check_design` (full rank, residual degrees of
+    freedom); this adds the check for infinite covariate values.
     """
 
     def __init__(self, formula, data):
@@ -201,13 +202,8 @@ class _Design:
         self.formula = formula
         self.variables = sorted(_names_in(codes) & set(map(str, data.columns)))
         _check_finite(data, self.variables, "trial")
-        aliased = _aliased_columns(X.to_numpy(dtype=float))
-        if aliased:
-            names = [X.columns[j] for j in aliased]
-            raise ValueError(
-                f"the design of {formula!r} is rank deficient: columns {names} are zero or "
-                "combinations of earlier ones (a level or combination absent from the trials?)"
-            )
+        # full rank and residual degrees of freedom, as BezierRegression checks them
+        _check_design(X.to_numpy(dtype=float), list(map(str, X.columns)), data.index)
         self.design_info = X.design_info
         self.exog = X
         self.exog_names = list(X.columns)
@@ -275,18 +271,12 @@ def _frame_params(values, index, columns):
 # Shared model machinery
 # --------------------------------------------------------------------------
 class _TimingModel:
-    """What both timing models share: the trial table, the design and its checks."""
+    """What both timing models share: the trial table and the validated design."""
 
     def _setup(self, trials, formula, need):
         self.trials = _trial_table(trials, need)
         self.design = _Design(formula, self.trials)
         self.exog = self.design.exog
-        n, k = self.exog.shape
-        if n <= k:
-            raise ValueError(
-                f"{n} trials cannot fit {k} coefficients per response ({formula!r}): "
-                "no residual degrees of freedom"
-            )
 
     @property
     def formula(self):

@@ -278,7 +278,7 @@ def test_fit_validation(trials):
         DurationModel.from_formula("~ 1", trials).fit().predict(trials, kind="mode")
     with pytest.raises(ValueError, match=r"rank deficient.*agec2"):
         DurationModel.from_formula("~ agec + agec2", trials.assign(agec2=2 * trials["agec"]))
-    with pytest.raises(ValueError, match="coefficients"):
+    with pytest.raises(ValueError, match="4 trials for 4 design columns leave no residual"):
         DurationModel.from_formula(FORMULA, trials.iloc[:4])
 
 
