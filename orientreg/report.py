@@ -180,9 +180,13 @@ def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
     ts = TrajectorySet.from_frame(frame, trial=trial, time=time, quat=tuple(quat), trials=trials)
     for col in (subject, task):
         if col not in ts.trials.columns:
+            if col not in frame.columns:
+                raise ValueError(f"no column {col!r} in the trials or the frames")
+            varies = frame.groupby(trial, sort=False)[col].nunique(dropna=False) > 1
             raise ValueError(
-                f"column {col!r} is not constant within every trial, so it cannot "
-                "identify the trial's subject or task"
+                f"column {col!r} is not constant within every trial (trials "
+                f"{varies.index[varies.to_numpy()][:10].tolist()}), so it cannot identify "
+                "the trial's subject or task"
             )
     degrees = tuple(int(d) for d in degrees)
     say(f"{len(ts)} trials: slerp residuals on {n_points} points")

@@ -127,7 +127,8 @@ def test_bad_values_exit_2(capsys, tmp_path):
     frame.loc[3, "subject"] = "s9"
     frame.to_csv(path, index=False)
     msg = _one_line_error(capsys, ["report", "--data", str(path), "--quiet"])
-    assert "subject" in msg
+    assert "'subject' is not constant" in msg
+    assert f"(trials [{frame.loc[3, 'trial']}])" in msg  # names the trial holding row 3
 
 
 @needs_pipeline
