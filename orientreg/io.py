@@ -155,7 +155,12 @@ def read_c3d(path, markers=None):
     Notes
     -----
     The file is read by ezc3d (pyomeca), a maintained C++ reader with binary
-    wheels on PyPI and conda-forge.  Points whose residual is negative (the
+    wheels on PyPI and conda-forge.  It was preferred to the pure-Python
+    ``c3d`` package (also on PyPI) because it reads the whole point block
+    into numpy arrays in compiled code and exposes the parameter section
+    (rate, units, labels) as a dict, where ``c3d`` yields the frames one at a
+    time from a Python generator; ``c3d`` would be the fallback on a platform
+    without an ezc3d wheel.  Points whose residual is negative (the
     C3D convention for "not seen") come back as NaN.  Coordinates are kept
     in the file's units; convert with ``attrs["units"]`` if needed.
 
