@@ -24,8 +24,6 @@ API_MODULES = ("quaternion", "frames", "speed", "residuals", "trajectory", "bezi
                "datasets.grasp", "plotting", "report", "cli")
 
 
-
-
 def _have(*modules):
     def one(m):
         try:
