@@ -420,7 +420,8 @@ class TrajectoryModel:
         >>> t = np.linspace(0, 1, 20)
         >>> Z = np.sin(np.pi * t)[None, :, None] * rng.normal(0.2, 0.05, (12, 1, 3))
         >>> trials = pd.DataFrame({"g": ["a", "b"] * 6, "duration": rng.uniform(1, 2, 12),
-        ...                        "beta_a": rng.uniform(2, 3, 12), "beta_b": rng.uniform(2, 3, 12)})
+        ...                        "beta_a": rng.uniform(2, 3, 12),
+        ...                        "beta_b": rng.uniform(2, 3, 12)})
         >>> tm = TrajectoryModel.from_formulas(SlerpResiduals(Z, trials=trials), shape="~ g")
         >>> tm
         <TrajectoryModel: degree=2, speed=model, duration=model>
@@ -429,8 +430,10 @@ class TrajectoryModel:
         from orientreg.timing import DurationModel, SpeedProfileModel
 
         shape_res = BezierRegression.from_formula(shape, data, degree=degree).fit()
-        speed_res = None if speed is None else SpeedProfileModel.from_formula(speed, data, scale).fit()
-        dur_res = None if duration is None else DurationModel.from_formula(duration, data).fit()
+        speed_res = (None if speed is None
+                     else SpeedProfileModel.from_formula(speed, data, scale).fit())
+        dur_res = (None if duration is None
+                   else DurationModel.from_formula(duration, data).fit())
         return cls(shape_res, speed_res, dur_res, fs=fs)
 
     @staticmethod
