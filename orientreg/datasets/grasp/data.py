@@ -14,7 +14,8 @@ Simulated by orientreg.datasets.grasp.generator (seed 20090101).  The design
 follows section 2 of Faraway, J. J. and Choe, S. B. (2009), Modelling
 orientation trajectories, Statistical Modelling 9(1), 51-68; the generator's
 variance components are calibrated so that the paper's Table 1 analysis lands
-within 10% of its published figures.  No HuMoSim data were used.
+within 10% of its published figures, except the d = 3 model rows (the paper's
+d = 3 anomaly is not reproduced).  No HuMoSim data were used.
 """
 
 DESCRSHORT = "Hand orientation relative to the arm in 1088 seated reaches to grasp a block."
