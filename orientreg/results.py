@@ -411,7 +411,7 @@ class BezierRegressionResults(_CurveErrors):
             title="Curve error: median over trials of max over time (radians)",
         )
         rsq = compat.SimpleTable(
-            [[f"{v:.4f}" for v in self.rsquared.to_numpy()]],
+            [[f"{v:.4f}".replace("-0.0000", "0.0000") for v in self.rsquared.to_numpy()]],  # no "-0"
             headers=list(mod.endog_names),
             stubs=["R-squared"],
         )
