@@ -24,6 +24,7 @@ paper's figures with :mod:`orientreg.plotting`.
 
 import html
 import os
+import re
 import sys
 import time as _time
 
@@ -295,7 +296,9 @@ class _Table:
         if fmt == "latex":
             body = "\n".join(line for line in tab.as_latex_tabular().splitlines()
                               if not line.startswith("%\\caption"))
-            return ("\\begin{table}[htbp]\n\\caption{" + _latex_escape(self.title) + "}\n"
+            # LaTeX numbers its tables itself: drop a leading "Table 1: " from the caption
+            caption = re.sub(r"^Table \d+:\s*", "", self.title)
+            return ("\\begin{table}[htbp]\n\\caption{" + _latex_escape(caption) + "}\n"
                     + body + "\n\\end{table}")
         return tab.as_text()
 
