@@ -2,12 +2,14 @@
 
 Faraway & Choe (2009, section 4) judge every model of the slerp residuals by
 one figure: the median over curves of the maximum over time of the distance
-between an observed residual curve and its prediction,
+between an observed residual curve and its prediction::
 
     dist(a, b) = max_k |a(u_k) - b(u_k)|,
 
 a Euclidean norm in the tangent space (radians of rotation).  This module
-holds that distance, each Table 1 measure as a function, the
+holds that distance (:func:`curve_distance`, shared with
+:mod:`orientreg.bezier` and the regression results), each Table 1 measure as
+a function, the
 :class:`ErrorTable` that gathers them (:func:`error_table`,
 :func:`compare_models`), out-of-sample versions of the model rows computed
 without refitting per fold, and the tangent-space distortion check of the
@@ -20,13 +22,12 @@ one least-squares solve per degree.
 
 import numpy as np
 import pandas as pd
-import patsy
 from scipy import optimize, sparse
-from statsmodels.iolib.summary import Summary
-from statsmodels.iolib.table import SimpleTable
 
+from orientreg import compat
 from orientreg import quaternion as oq
-from orientreg.bezier import bernstein, fit_curves
+from orientreg.bezier import _degree, bernstein, curve_distance, fit_curves
+from orientreg.model import _formula_design
 from orientreg.residuals import SlerpResiduals
 
 __all__ = [
@@ -101,7 +102,19 @@ def _curves(residuals):
     """``(Z, t, trials)`` from a SlerpResiduals or an array (n, m, 3)."""
     if isinstance(residuals, SlerpResiduals):
         return residuals.tangent, residuals.t, residuals.trials
-    Z = np.asarray(residuals, dtype=float)
+    if hasattr(residuals, "slerp_residuals"):  # a TrajectorySet: which speed is not ours to guess
+        raise ValueError(
+            f"got a {type(residuals).__name__}; pass its residuals at the speed to judge, "
+            "e.g. ts.slerp_residuals(n_points=50, speed='empirical') (error_table takes "
+            "the TrajectorySet itself)"
+        )
+    try:
+        Z = np.asarray(residuals, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(
+            "residuals must be a SlerpResiduals or an array of shape (n_trials, n_points, 3); "
+            f"got {type(residuals).__name__}"
+        ) from None
     if Z.ndim != 3 or Z.shape[2] != 3:
         raise ValueError(
             "residuals must be a SlerpResiduals or an array of shape "
@@ -140,12 +153,6 @@ def _codes(trials, key, what):
         bad = trials.index[codes < 0][:10].tolist()
         raise ValueError(f"{name} is missing for trials {bad}")
     return codes.astype(np.intp), pd.Index(levels, name=name)
-
-
-def _degree(d):
-    if isinstance(d, bool) or not isinstance(d, (int, np.integer)) or d < 1:
-        raise ValueError(f"degree must be an integer >= 1; got {d!r}")
-    return int(d)
 
 
 def _degrees(degrees):
@@ -235,11 +242,9 @@ def _distances(Z, t, preds):
     out = [np.empty(n) for _ in preds]
     for a in range(0, n, _CHUNK):  # blocks of trials, not trials
         b = min(a + _CHUNK, n)
-        Zb = Z[a:b]
         for p, o in zip(preds, out):
-            D = Zb - p.block(a, b, bases)
-            o[a:b] = np.einsum("nkc,nkc->nk", D, D).max(axis=1)
-    return [np.sqrt(o) for o in out]
+            o[a:b] = curve_distance(Z[a:b], p.block(a, b, bases))
+    return out
 
 
 def _fit_all(Z, t, degrees):
@@ -249,38 +254,6 @@ def _fit_all(Z, t, degrees):
 
 # --------------------------------------------------------------------------
 # the distance and the measures
-
-
-def curve_distance(a, b=None):
-    """Maximum over the grid of the distance between curves.
-
-    Parameters
-    ----------
-    a : array_like, shape (..., n_points, 3)
-        Curves in the tangent space.
-    b : array_like, shape (..., n_points, 3), optional
-        Curves to compare with, broadcast against ``a``; default the origin
-        (the slerp itself).
-
-    Returns
-    -------
-    ndarray, shape (...)
-        ``dist(a, b) = max_k |a_k - b_k|``, in radians of rotation.
-
-    Examples
-    --------
-    >>> a = np.zeros((5, 3)); a[2] = [0.3, 0.4, 0.0]
-    >>> float(curve_distance(a))
-    0.5
-    >>> curve_distance(np.stack([a, 2 * a]), a)
-    array([0. , 0.5])
-    """
-    a = np.asarray(a, dtype=float)
-    diff = a if b is None else a - np.asarray(b, dtype=float)
-    if diff.ndim < 2 or diff.shape[-1] != 3:
-        raise ValueError(f"curves must have shape (..., n_points, 3); got {diff.shape}")
-    out = np.sqrt(np.einsum("...kc,...kc->...k", diff, diff).max(axis=-1))
-    return out[()] if out.ndim == 0 else out
 
 
 def _within_distances(Z, trials, subject, task):
@@ -618,6 +591,12 @@ def model_error(residuals, model, degree=2, cv=None, seed=0):
     singular exactly when the design without ``G`` has lower rank, i.e. the
     held-out rows cannot be predicted.
 
+    Unlike :class:`~orientreg.model.BezierRegression`, which refuses a
+    rank-deficient design (its coefficients are not identified), a formula
+    here may have aliased columns: only fitted values are needed, and the
+    projection onto the column space defines them uniquely (the same figure
+    as the formula with the aliased columns dropped).
+
     Examples
     --------
     >>> from orientreg.bezier import eval_bezier
@@ -742,21 +721,12 @@ def _group_mean_values(g, n_groups, X, folds, what, levels=None):
 
 
 def _design(formula, trials):
-    """The patsy design matrix (n, p) of a right-hand-side formula."""
-    if not isinstance(formula, str):
-        raise ValueError(f"model formulas must be strings; got {formula!r}")
-    rhs = formula.split("~", 1)[1] if "~" in formula else formula
-    if "~" in rhs:
-        raise ValueError(f"formula {formula!r}: give the right-hand side only, e.g. '~ C(task)'")
-    try:
-        X = patsy.dmatrix(rhs, trials, NA_action="raise", return_type="dataframe")
-    except patsy.PatsyError as err:
-        raise ValueError(
-            f"formula {formula!r} cannot be built from the trial table (columns "
-            f"{list(trials.columns)}): {err}"
-        ) from None
-    if len(X) != len(trials):
-        raise ValueError(f"formula {formula!r} gives {len(X)} rows for {len(trials)} trials")
+    """The design matrix (n, p) and column names of a right-hand-side formula.
+
+    Built by the regression model's own formula layer, so a formula fails
+    here exactly as in :meth:`BezierRegression.from_formula`.
+    """
+    X = _formula_design(formula, trials, "the trial table")
     return X.to_numpy(dtype=float), list(X.columns)
 
 
@@ -764,7 +734,9 @@ def _basis(X):
     """Orthonormal basis ``U`` (n, r) of the column space of ``X``."""
     U, s, _ = np.linalg.svd(X, full_matrices=False)
     tol = s[0] * max(X.shape) * np.finfo(float).eps if s.size and s[0] > 0 else 0.0
-    return U[:, s > tol]
+    # C order: the fold solves gather rows of U (ten times faster than from
+    # the column-major U that LAPACK returns)
+    return np.ascontiguousarray(U[:, s > tol])
 
 
 def _ols_prediction(X, Y, folds, formula, columns, U=None):
@@ -879,7 +851,9 @@ class ErrorTable:
         Parameters
         ----------
         float_format : str, default "%.3f"
-            Format of the figures; empty cells are not applicable.
+            Format of the figures; empty cells do not apply, and ``n/a`` in the
+            out-of-sample table marks a model that cannot be predicted out of
+            sample (the reason is in the notes).
         title : str, optional
             Default: the caption of the paper's Table 1.
 
@@ -896,15 +870,19 @@ class ErrorTable:
         >>> "0.300" in ErrorTable(f).summary().as_html()
         True
         """
-        smry = Summary()
+        smry = compat.Summary()
         smry.tables.append(self._simple_table(
             self.frame, "In sample" if self.cv is not None else "",
             TABLE1_TITLE if title is None else title, float_format))
         if self.cv is not None:
             has_cv = np.isfinite(self.cv_frame.to_numpy(dtype=float)).any(axis=1)
             rows = self.cv_frame.index[has_cv | self.cv_frame.index.isin(self._model_rows())]
+            # a cell with an in-sample figure but none out of sample could not be
+            # predicted (a level seen only in the held-out fold): say so
+            na = (np.isfinite(self.frame.loc[rows].to_numpy(dtype=float))
+                  & ~np.isfinite(self.cv_frame.loc[rows].to_numpy(dtype=float)))
             smry.tables.append(self._simple_table(
-                self.cv_frame.loc[rows], f"Out of sample: {self.cv}", "", float_format))
+                self.cv_frame.loc[rows], f"Out of sample: {self.cv}", "", float_format, na))
         extra = ["In-sample figures measure the fit; out-of-sample ones predict each "
                  "held-out trial from the other folds only."] if self.cv is not None else []
         if len(self.counts):
@@ -915,9 +893,13 @@ class ErrorTable:
         return smry
 
     @staticmethod
-    def _simple_table(frame, corner, title, float_format):
-        table = SimpleTable(
-            [[_fmt(x, float_format) for x in row] for row in frame.to_numpy(dtype=float)],
+    def _simple_table(frame, corner, title, float_format, na=None):
+        cells = [[_fmt(x, float_format) for x in row] for row in frame.to_numpy(dtype=float)]
+        if na is not None:
+            for i, j in zip(*np.nonzero(na)):
+                cells[i][j] = "n/a"
+        table = compat.SimpleTable(
+            cells,
             headers=list(frame.columns),
             stubs=[str(i) for i in frame.index],
             title=title,
@@ -1032,7 +1014,7 @@ def _table(emp, avg, subject, task, degrees, models, cv, seed, fixed):
     counts = {"trials": n}
     rows = {}
     if fixed:
-        s, s_levels = _codes(trials, subject, "subject")
+        _, s_levels = _codes(trials, subject, "subject")
         j, j_levels = _codes(trials, task, "task")
         n_pairs = len(_within_distances(Z, trials, subject, task))
         counts.update({"subjects": len(s_levels), "tasks": len(j_levels),
@@ -1054,8 +1036,9 @@ def _table(emp, avg, subject, task, degrees, models, cv, seed, fixed):
                 continue
             values, index = _group_mean_values(_zero(n), 1, Z, f, "Null Average")
             cells.add(target, "Null Average", "Error", _Pred(values, index, curves=True))
-        rows = {"Null": ("group", _zero(n)), "Subject Predictor": ("group", s),
-                "Task Predictor": ("group", j)}
+        # the labels themselves, not their codes: notes name the levels
+        rows = {"Null": ("group", _zero(n)), "Subject Predictor": ("group", subject),
+                "Task Predictor": ("group", task)}
     rows.update({k: ("formula", v) for k, v in models.items()})
     _model_rows(cells, Z, trials, P, rows, folds)
     cells.measure(Z, t)
@@ -1080,7 +1063,8 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
     degrees : sequence of int, default (2, 3, 4)
         Bezier degrees; one column ``"d = <d>"`` each.
     n_points : int, default 50
-        Grid of the residual curves.
+        Grid of the residual curves made from a TrajectorySet (a SlerpResiduals
+        keeps its own grid).
     models : dict, optional
         Extra rows ``{row name: formula}``: patsy right-hand sides over the
         trial table, fitted by multivariate least squares on the control points.

@@ -47,7 +47,22 @@ _C3D_SIGNATURE = 0x50  # byte 2 of every C3D header (parameter-section key)
 
 
 class GapWarning(UserWarning):
-    """Frames were dropped, or a recording split, because of unfilled gaps."""
+    """Frames were dropped, or a recording split, because of unfilled gaps.
+
+    Issued by :func:`orientreg.cycles.segment_cycles` (``on_gap="drop"``) with
+    a message naming the gap's frames; ``on_gap="raise"`` makes it an error.
+
+    Examples
+    --------
+    >>> import warnings
+    >>> issubclass(GapWarning, UserWarning)
+    True
+    >>> with warnings.catch_warnings(record=True) as caught:
+    ...     warnings.simplefilter("always", GapWarning)
+    ...     warnings.warn("frames 10-14: gap longer than max_gap", GapWarning)
+    >>> caught[0].category.__name__
+    'GapWarning'
+    """
 
 
 def _import_ezc3d():
@@ -140,7 +155,12 @@ def read_c3d(path, markers=None):
     Notes
     -----
     The file is read by ezc3d (pyomeca), a maintained C++ reader with binary
-    wheels on PyPI and conda-forge.  Points whose residual is negative (the
+    wheels on PyPI and conda-forge.  It was preferred to the pure-Python
+    ``c3d`` package (also on PyPI) because it reads the whole point block
+    into numpy arrays in compiled code and exposes the parameter section
+    (rate, units, labels) as a dict, where ``c3d`` yields the frames one at a
+    time from a Python generator; ``c3d`` would be the fallback on a platform
+    without an ezc3d wheel.  Points whose residual is negative (the
     C3D convention for "not seen") come back as NaN.  Coordinates are kept
     in the file's units; convert with ``attrs["units"]`` if needed.
 

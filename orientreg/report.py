@@ -24,6 +24,7 @@ paper's figures with :mod:`orientreg.plotting`.
 
 import html
 import os
+import re
 import sys
 import time as _time
 
@@ -36,7 +37,7 @@ FORMATS = ("text", "markdown", "latex", "html")
 QUAT = ("qx", "qy", "qz", "qw")
 ARM_AXES = (
     "arm frame: x along the forearm (elbow to wrist), z normal to the plane of "
-    "shoulder, elbow and wrist, y = z x x in that plane"
+    "shoulder, elbow and wrist, y = cross(z, x) in that plane"
 )
 CV_LABELS = {"subject": "leave one subject out", "task": "leave one task out"}
 
@@ -180,9 +181,13 @@ def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
     ts = TrajectorySet.from_frame(frame, trial=trial, time=time, quat=tuple(quat), trials=trials)
     for col in (subject, task):
         if col not in ts.trials.columns:
+            if col not in frame.columns:
+                raise ValueError(f"no column {col!r} in the trials or the frames")
+            varies = frame.groupby(trial, sort=False)[col].nunique(dropna=False) > 1
             raise ValueError(
-                f"column {col!r} is not constant within every trial, so it cannot "
-                "identify the trial's subject or task"
+                f"column {col!r} is not constant within every trial (trials "
+                f"{varies.index[varies.to_numpy()][:10].tolist()}), so it cannot identify "
+                "the trial's subject or task"
             )
     degrees = tuple(int(d) for d in degrees)
     say(f"{len(ts)} trials: slerp residuals on {n_points} points")
@@ -291,7 +296,9 @@ class _Table:
         if fmt == "latex":
             body = "\n".join(line for line in tab.as_latex_tabular().splitlines()
                               if not line.startswith("%\\caption"))
-            return ("\\begin{table}[htbp]\n\\caption{" + _latex_escape(self.title) + "}\n"
+            # LaTeX numbers its tables itself: drop a leading "Table 1: " from the caption
+            caption = re.sub(r"^Table \d+:\s*", "", self.title)
+            return ("\\begin{table}[htbp]\n\\caption{" + _latex_escape(caption) + "}\n"
                     + body + "\n\\end{table}")
         return tab.as_text()
 
@@ -324,6 +331,22 @@ class Report:
     trajectories : TrajectorySet
     P1, tilt_angle, tilt_axis
         The null model's control point and its reading as a rotation.
+
+    Examples
+    --------
+    Three subjects of the synthetic study, in sample only:
+
+    >>> from orientreg.datasets import grasp
+    >>> data = grasp.load()
+    >>> trials = data.trials[data.trials["subject"].isin(["S01", "S02", "S03"])]
+    >>> frame = data.trajectories[data.trajectories["trial"].isin(trials["trial"])]
+    >>> rep = run_report(frame, trials, degrees=(2,), n_points=20, cv=())
+    >>> rep.error_frame().loc["Null", ("in sample", "d = 2")]
+    '0.290'
+    >>> rep.render("markdown").splitlines()[0]
+    '# orientreg report: orientation trajectories (Faraway & Choe, 2009)'
+    >>> round(rep.tilt_angle, 3)  # |P1| / 2, radians
+    0.246
     """
 
     def __init__(self, table, cv_tables, manova, manova_formula, manova_error, null,
@@ -674,8 +697,12 @@ def _render_latex(blocks):
         elif kind == "table":
             out += [x.render("latex"), ""]
         elif kind == "summary":
-            # statsmodels leaves a formula's "~" raw: in LaTeX a non-breaking space
-            out += [x.as_latex().replace("~", r"\textasciitilde{}"), ""]
+            # statsmodels leaves a formula's "~" raw: in LaTeX a non-breaking space;
+            # and it puts its tabulars one after another, which LaTeX sets side
+            # by side like words: a blank line stacks them as in the text form
+            tex = x.as_latex().replace("~", r"\textasciitilde{}")
+            out += [tex.replace("\\end{tabular}\n\\begin{tabular}",
+                                "\\end{tabular}\n\n\\begin{tabular}"), ""]
         elif kind == "figure":
             out += ["\\begin{figure}[htbp]", "\\centering",
                     f"\\includegraphics[width=\\linewidth]{{{x}}}",

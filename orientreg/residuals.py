@@ -17,7 +17,8 @@ import numpy as np
 import pandas as pd
 
 from orientreg import quaternion as oq
-from orientreg.speed import _check_n_points, _check_offsets, _interp_ragged, speed_profile
+from orientreg.quaternion import _check_offsets
+from orientreg.speed import _check_n_points, _interp_ragged, speed_profile
 
 __all__ = [
     "SlerpResiduals",
@@ -27,13 +28,6 @@ __all__ = [
     "tangent_map",
     "residual_curves",
 ]
-
-
-def _quat2d(q, name="quat"):
-    q = np.asarray(q, dtype=float)
-    if q.ndim != 2 or q.shape[1] != 4:
-        raise ValueError(f"{name} must have shape (n_frames, 4); got {q.shape}")
-    return q
 
 
 def _rownorm(x):
@@ -72,21 +66,17 @@ def slerp_at_speed(quat, offsets, alpha):
     >>> np.allclose(oq.logmap(S)[:, 2], [0.0, 0.5, 1.0])
     True
     """
-    q = _quat2d(quat)
+    q = oq._quat(quat, "quat", ragged=True)
     off = _check_offsets(offsets, q.shape[0])
     alpha = np.asarray(alpha, dtype=float)
     if alpha.shape != (q.shape[0],):
         raise ValueError(f"alpha must have shape ({q.shape[0]},); got {alpha.shape}")
     lengths = np.diff(off)
     q0, q1 = q[off[:-1]], q[off[1:] - 1]
-    q1 = q1 * np.where(np.einsum("ij,ij->i", q0, q1) < 0, -1.0, 1.0)[:, None]
-    phi = 2.0 * np.arctan2(_rownorm(q0 - q1), _rownorm(q0 + q1))  # half the angle
-    phi_f = np.repeat(phi / np.pi, lengths)
-    base = np.sinc(phi_f)
-    w1 = (1.0 - alpha) * np.sinc((1.0 - alpha) * phi_f) / base
-    w2 = alpha * np.sinc(alpha * phi_f) / base
-    out = w1[:, None] * np.repeat(q0, lengths, axis=0) + w2[:, None] * np.repeat(q1, lengths, axis=0)
-    return out / _rownorm(out)[:, None]
+    q1 = oq._aligned(q0, q1)
+    phi = oq._half_angle(q0, q1)  # once per trial
+    return oq._slerp_aligned(np.repeat(q0, lengths, axis=0), np.repeat(q1, lengths, axis=0),
+                             np.repeat(phi, lengths, axis=0), alpha)
 
 
 def slerp_residual(quat, slerp):
@@ -152,7 +142,7 @@ def resample(r, offsets, n_points=50):
     >>> np.round(oq.logmap(g)[0, :, 2], 4)
     array([0. , 0.1, 0.2, 0.1, 0. ])
     """
-    r = _quat2d(r, "r")
+    r = oq._quat(r, "r", ragged=True)
     off = _check_offsets(offsets, r.shape[0])
     n_points = _check_n_points(n_points)
     g = _interp_ragged(r, off, n_points)
@@ -256,7 +246,7 @@ def residual_curves(quat, offsets, alpha=None, n_points=50):
     >>> bool(np.abs(residual_curves(q, [0, 3], n_points=5)).max() < 1e-15)
     True
     """
-    q = _quat2d(quat)
+    q = oq._quat(quat, "quat", ragged=True)
     off = _check_offsets(offsets, q.shape[0], min_frames=2)
     n_points = _check_n_points(n_points)
     q, emp = _continuous_speed(q, off)
@@ -321,6 +311,9 @@ class SlerpResiduals:
             raise ValueError("trials must be a pandas DataFrame with one row per trial")
         if len(trials) != n:
             raise ValueError(f"trials has {len(trials)} rows for {n} curves")
+        if not trials.index.is_unique:
+            dup = trials.index[trials.index.duplicated()].unique()
+            raise ValueError(f"trial ids (the index of trials) must be unique; repeated: {list(dup[:10])}")
         if alpha is not None:
             alpha = np.array(alpha, dtype=float)
             if alpha.shape != (n, m):
@@ -333,10 +326,12 @@ class SlerpResiduals:
 
     @property
     def n_trials(self):
+        """Number of trials (curves)."""
         return self.tangent.shape[0]
 
     @property
     def n_points(self):
+        """Number of grid points per curve."""
         return self.tangent.shape[1]
 
     def __len__(self):
@@ -354,6 +349,7 @@ class SlerpResiduals:
             A boolean mask over the trials (array or Series aligned with
             ``trials``), a list of trial ids (result in that order), or one
             trial id.
+            Unknown or repeated ids are an error (trial ids stay unique).
 
         Returns
         -------
@@ -405,4 +401,10 @@ def _positions(index, key):
     if np.any(pos < 0):
         missing = [i for i, p in zip(ids, pos) if p < 0]
         raise ValueError(f"unknown trial ids: {missing[:10]}")
+    seen = np.zeros(len(index), dtype=np.intp)
+    np.add.at(seen, pos, 1)
+    if np.any(seen > 1):
+        rep = index[seen > 1].tolist()
+        raise ValueError(f"trial ids repeated in the selection: {rep[:10]} "
+                         "(trial ids must stay unique; relabel copies to resample)")
     return pos

@@ -15,6 +15,9 @@ or frames).  Frame ``i`` of a trial of ``N`` frames sits at relative time
 import numpy as np
 from scipy import special, stats
 
+from orientreg import quaternion as oq
+from orientreg.quaternion import _check_offsets
+
 __all__ = [
     "BetaSpeedProfile",
     "relative_time",
@@ -26,26 +29,6 @@ __all__ = [
 #: A trial whose total rotation (radians) is at most this is treated as not
 #: rotating: its speed profile is its relative time.
 MIN_ROTATION = 1e-12
-
-
-def _check_offsets(offsets, n_frames, min_frames=2):
-    """Validate ragged offsets; return them as an intp array."""
-    off = np.asarray(offsets)
-    if off.ndim != 1 or off.size < 1 or not np.issubdtype(off.dtype, np.integer):
-        raise ValueError("offsets must be a one-dimensional integer array (n_trials + 1,)")
-    off = off.astype(np.intp)
-    if off[0] != 0 or off[-1] != n_frames:
-        raise ValueError(
-            f"offsets must start at 0 and end at the number of frames ({n_frames}); "
-            f"got {off[0]} .. {off[-1]}"
-        )
-    lengths = np.diff(off)
-    short = np.flatnonzero(lengths < min_frames)
-    if short.size:
-        raise ValueError(
-            f"trials at positions {short[:10].tolist()} have fewer than {min_frames} frames"
-        )
-    return off
 
 
 def relative_time(offsets):
@@ -90,20 +73,12 @@ def _segment_cumsum(x, off):
 
 
 def _step_angles(q, off):
-    """Quarter rotation angle between successive frames (0 at trial starts).
+    """Rotation angle between successive frames (0 at trial starts).
 
-    ``atan2(|q_i - q_{i-1}|, |q_i + q_{i-1}|)`` after aligning signs: one
-    quarter of the angle ``4 atan2(...)`` of :func:`orientreg.quaternion.angle`,
-    exact to rounding for small steps.
+    :func:`orientreg.quaternion.angle`, ``4 atan2(|q_i - q_{i-1}|,
+    |q_i + q_{i-1}|)`` after aligning signs: exact to rounding for small steps.
     """
-    p, c = q[:-1], q[1:]
-    d = np.einsum("ij,ij->i", p, c)
-    p = p * np.where(d < 0, -1.0, 1.0)[:, None]
-    dm, dp = c - p, c + p
-    s = np.arctan2(
-        np.sqrt(np.einsum("ij,ij->i", dm, dm)), np.sqrt(np.einsum("ij,ij->i", dp, dp))
-    )
-    steps = np.concatenate([[0.0], s])
+    steps = np.concatenate([[0.0], oq.angle(q[:-1], q[1:])])
     steps[off[:-1]] = 0.0
     return steps
 
@@ -131,11 +106,12 @@ def speed_profile(quat, offsets, min_rotation=MIN_ROTATION):
     Notes
     -----
     Faraway & Choe (2009), section 3.3, step 3, with steps
-    ``s_i = arccos |q_i . q_{i-1}|``.  Each step is computed as
-    ``atan2(|q_i - q_{i-1}|, |q_i + q_{i-1}|)`` after aligning signs, which
-    is proportional to the same angle (the constant cancels in ``alpha``) but
-    keeps full precision for small steps, where ``arccos`` loses half the
-    digits.  The cumulative sums restart at each trial (a segmented cumsum).
+    ``s_i = arccos |q_i . q_{i-1}|`` (half the rotation angle; the factor
+    cancels in ``alpha``).  Each step is the rotation angle of
+    :func:`orientreg.quaternion.angle`, ``4 atan2(|q_i - q_{i-1}|,
+    |q_i + q_{i-1}|)`` after aligning signs, which keeps full precision for
+    small steps, where ``arccos`` loses half the digits.  The cumulative sums
+    restart at each trial (a segmented cumsum).
 
     Examples
     --------
@@ -144,15 +120,13 @@ def speed_profile(quat, offsets, min_rotation=MIN_ROTATION):
     >>> speed_profile(q, [0, 4])
     array([0. , 0.2, 0.8, 1. ])
     """
-    q = np.asarray(quat, dtype=float)
-    if q.ndim != 2 or q.shape[1] != 4:
-        raise ValueError(f"quat must have shape (n_frames, 4); got {q.shape}")
+    q = oq._quat(quat, "quat", ragged=True)
     off = _check_offsets(offsets, q.shape[0])
     lengths = np.diff(off)
     steps = _step_angles(q, off)
     local = _segment_cumsum(steps, off)
     total = local[off[1:] - 1]
-    still = 4.0 * total <= min_rotation
+    still = total <= min_rotation
     with np.errstate(invalid="ignore", divide="ignore"):
         alpha = local / np.repeat(np.where(still, 1.0, total), lengths)
     if np.any(still):
@@ -476,12 +450,44 @@ class BetaSpeedProfile:
         self.b = b
 
     def alpha(self, t):
-        """Fraction of the rotation done at relative time ``t`` (the Beta CDF)."""
+        """Fraction of the rotation done at relative time ``t`` (the Beta CDF).
+
+        Parameters
+        ----------
+        t : array_like
+            Relative times; values outside ``[0, 1]`` are clipped to it.
+
+        Returns
+        -------
+        ndarray
+            ``I_t(a, b)``, rising from 0 at ``t = 0`` to 1 at ``t = 1``.
+
+        Examples
+        --------
+        >>> BetaSpeedProfile(1.0, 1.0).alpha([0.25, 0.5])  # uniform speed
+        array([0.25, 0.5 ])
+        """
         t = np.clip(np.asarray(t, dtype=float), 0.0, 1.0)
         return special.betainc(self.a, self.b, t)
 
     def density(self, t):
-        """Angular speed at ``t`` relative to the mean speed (the Beta density)."""
+        """Angular speed at ``t`` relative to the mean speed (the Beta density).
+
+        Parameters
+        ----------
+        t : array_like
+            Relative times in ``[0, 1]`` (the density is 0 outside).
+
+        Returns
+        -------
+        ndarray
+            ``t^(a-1) (1-t)^(b-1) / B(a, b)``; it integrates to 1 over ``[0, 1]``.
+
+        Examples
+        --------
+        >>> BetaSpeedProfile(2.0, 1.0).density([0.0, 0.5, 1.0])
+        array([0., 1., 2.])
+        """
         return stats.beta.pdf(np.asarray(t, dtype=float), self.a, self.b)
 
     def __repr__(self):

@@ -26,10 +26,9 @@ import pandas as pd
 import patsy
 import patsy.builtins
 from scipy import special, stats
-from statsmodels.multivariate.multivariate_ols import MultivariateLS
-from statsmodels.regression.linear_model import OLS
 
-from orientreg.model import _aliased_columns  # the regression's rank check, shared
+from orientreg.compat import OLS, fit_multivariate_ls
+from orientreg.model import _check_design, _formula_design, _names_in
 from orientreg.speed import BetaSpeedProfile
 
 __all__ = [
@@ -132,21 +131,6 @@ def _factor_variables(code, columns=None):
     return sorted(found)
 
 
-def _rhs(formula):
-    if not isinstance(formula, str):
-        raise ValueError(f"formula must be a string such as '~ C(task) + age'; got {formula!r}")
-    try:
-        desc = patsy.ModelDesc.from_formula(formula)
-    except patsy.PatsyError as err:
-        raise ValueError(f"cannot parse formula {formula!r}: {err}") from None
-    if desc.lhs_termlist:
-        raise ValueError(
-            f"formula {formula!r} has a left-hand side; give only the covariates "
-            "('~ C(task) + age'): the responses are fixed by the model"
-        )
-    return desc
-
-
 def _as_frame(exog, what="exog"):
     if isinstance(exog, pd.Series):
         exog = exog.to_frame().T
@@ -201,34 +185,25 @@ def _design_variables(design_info):
 
 
 class _Design:
-    """A fitted patsy design: the formula, its variables and its levels."""
+    """A fitted patsy design: the formula, its variables and its levels.
+
+    The formula is parsed and evaluated by the regression's
+    :func:`orientreg.model._formula_design` (one place where formulas become
+    designs, so a bad formula fails here as it does in
+    :class:`~orientreg.BezierRegression`) and checked by its
+    :func:`orientreg.model._check_design` (full rank, residual degrees of
+    freedom); this adds the check for infinite covariate values.
+    """
 
     def __init__(self, formula, data):
-        desc = _rhs(formula)
         data = _as_frame(data, "the trial table")
-        codes = [f.code for term in desc.rhs_termlist for f in term.factors]
-        columns = set(data.columns)
-        used = sorted({v for code in codes for v in _factor_variables(code, columns)})
-        unknown = [v for v in used if v not in data.columns]
-        if unknown:
-            raise ValueError(
-                f"formula {formula!r} names columns not in the trial table: {unknown}; "
-                f"available: {list(map(str, data.columns))}"
-            )
+        X = _formula_design(formula, data, "the trial table")
+        codes = [f.code for f in X.design_info.factor_infos]
         self.formula = formula
-        self.variables = used
-        _check_finite(data, used, "trial")
-        try:
-            X = patsy.dmatrix(desc, data, NA_action="raise", return_type="dataframe")
-        except patsy.PatsyError as err:
-            raise ValueError(f"cannot build the design of {formula!r}: {err}") from None
-        aliased = _aliased_columns(X.to_numpy(dtype=float))
-        if aliased:
-            names = [X.columns[j] for j in aliased]
-            raise ValueError(
-                f"the design of {formula!r} is rank deficient: columns {names} are zero or "
-                "combinations of earlier ones (a level or combination absent from the trials?)"
-            )
+        self.variables = sorted(_names_in(codes) & set(map(str, data.columns)))
+        _check_finite(data, self.variables, "trial")
+        # full rank and residual degrees of freedom, as BezierRegression checks them
+        _check_design(X.to_numpy(dtype=float), list(map(str, X.columns)), data.index)
         self.design_info = X.design_info
         self.exog = X
         self.exog_names = list(X.columns)
@@ -293,6 +268,23 @@ def _frame_params(values, index, columns):
 
 
 # --------------------------------------------------------------------------
+# Shared model machinery
+# --------------------------------------------------------------------------
+class _TimingModel:
+    """What both timing models share: the trial table and the validated design."""
+
+    def _setup(self, trials, formula, need):
+        self.trials = _trial_table(trials, need)
+        self.design = _Design(formula, self.trials)
+        self.exog = self.design.exog
+
+    @property
+    def formula(self):
+        """The patsy right-hand side of the model."""
+        return self.design.formula
+
+
+# --------------------------------------------------------------------------
 # Shared results machinery
 # --------------------------------------------------------------------------
 class _TimingResults:
@@ -344,7 +336,7 @@ class _TimingResults:
 # --------------------------------------------------------------------------
 # Speed profile model
 # --------------------------------------------------------------------------
-class SpeedProfileModel:
+class SpeedProfileModel(_TimingModel):
     """Regression of per-trial Beta speed-profile parameters on covariates.
 
     Each trial's speed profile is summarised by its fitted Beta parameters
@@ -389,24 +381,13 @@ class SpeedProfileModel:
 
     def __init__(self, trials, formula="~ 1", scale="log"):
         self.scale = _check_scale(scale)
-        self.trials = _trial_table(trials, ["beta_a", "beta_b"])
-        self.design = _Design(formula, self.trials)
+        self._setup(trials, formula, ["beta_a", "beta_b"])
         self.endog_names = list(SPEED_SCALES[self.scale])
         self.endog = pd.DataFrame(
             _speed_to_linear(self.trials["beta_a"], self.trials["beta_b"], self.scale),
             index=self.trials.index,
             columns=self.endog_names,
         )
-        self.exog = self.design.exog
-        if len(self.trials) <= self.exog.shape[1]:
-            raise ValueError(
-                f"{len(self.trials)} trials cannot fit {self.exog.shape[1]} coefficients "
-                f"per response ({self.formula!r})"
-            )
-
-    @property
-    def formula(self):
-        return self.design.formula
 
     @classmethod
     def from_formula(cls, formula, data, scale="log"):
@@ -438,8 +419,20 @@ class SpeedProfileModel:
         return cls(data, formula=formula, scale=scale)
 
     def fit(self):
-        """Fit by multivariate least squares; returns :class:`SpeedProfileResults`."""
-        fit = MultivariateLS(self.endog, self.exog).fit()
+        """Fit by multivariate least squares (statsmodels ``MultivariateLS``).
+
+        Returns
+        -------
+        SpeedProfileResults
+
+        Examples
+        --------
+        >>> import pandas as pd
+        >>> tr = pd.DataFrame({"beta_a": [2.0, 2.5, 3.0], "beta_b": [2.0, 2.0, 2.5]})
+        >>> SpeedProfileModel.from_formula("~ 1", tr).fit().nobs
+        3
+        """
+        fit = fit_multivariate_ls(self.endog, self.exog)
         return SpeedProfileResults(self, fit)
 
 
@@ -496,7 +489,26 @@ class SpeedProfileResults(_TimingResults):
         self.rsquared = pd.Series(r2, index=cols, name="rsquared")
 
     def conf_int(self, alpha=0.05):
-        """Confidence intervals: DataFrame indexed by (response, term), columns lower, upper."""
+        """Confidence intervals of the coefficients on the modelling scale.
+
+        Parameters
+        ----------
+        alpha : float, default 0.05
+            ``1 - alpha`` intervals from the t distribution with
+            ``df_resid`` degrees of freedom.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Indexed by (response, term); columns ``lower, upper``.
+
+        Examples
+        --------
+        >>> import pandas as pd
+        >>> tr = pd.DataFrame({"beta_a": [2.0, 2.5, 3.0], "beta_b": [2.0, 2.0, 2.5]})
+        >>> SpeedProfileModel.from_formula("~ 1", tr).fit().conf_int().shape
+        (2, 2)
+        """
         q = stats.t.ppf(1.0 - alpha / 2.0, self.df_resid)
         est = self.params.T.stack()
         se = self.bse.T.stack()
@@ -504,7 +516,24 @@ class SpeedProfileResults(_TimingResults):
         return pd.DataFrame({"lower": est - q * se, "upper": est + q * se})
 
     def summary(self, alpha=0.05):
-        """A statsmodels ``Summary`` of the coefficients on the modelling scale."""
+        """A statsmodels ``Summary`` of the coefficients on the modelling scale.
+
+        Parameters
+        ----------
+        alpha : float, default 0.05
+            Level of the confidence intervals.
+
+        Returns
+        -------
+        statsmodels.iolib.summary.Summary
+
+        Examples
+        --------
+        >>> import pandas as pd
+        >>> tr = pd.DataFrame({"beta_a": [2.0, 2.5, 3.0], "beta_b": [2.0, 2.0, 2.5]})
+        >>> "log_a" in str(SpeedProfileModel.from_formula("~ 1", tr).fit().summary())
+        True
+        """
         smry = self._fit.summary(
             title=f"Speed profile model ({self.scale} scale): {self.formula}", alpha=alpha
         )
@@ -599,7 +628,7 @@ class SpeedProfileResults(_TimingResults):
 _DURATION_KINDS = ("median", "mean", "smearing")
 
 
-class DurationModel:
+class DurationModel(_TimingModel):
     """Regression of log clock duration on covariates (OLS).
 
     ``log(duration_i) = x_i' beta + e_i``, ``e_i ~ N(0, sigma^2)``: the
@@ -625,24 +654,13 @@ class DurationModel:
     """
 
     def __init__(self, trials, formula="~ 1"):
-        self.trials = _trial_table(trials, ["duration"])
-        self.design = _Design(formula, self.trials)
+        self._setup(trials, formula, ["duration"])
         self.endog_names = "log(duration)"
         self.endog = pd.Series(
             np.log(self.trials["duration"].to_numpy(dtype=float)),
             index=self.trials.index,
             name=self.endog_names,
         )
-        self.exog = self.design.exog
-        if len(self.trials) <= self.exog.shape[1]:
-            raise ValueError(
-                f"{len(self.trials)} trials cannot fit {self.exog.shape[1]} coefficients "
-                f"({self.formula!r})"
-            )
-
-    @property
-    def formula(self):
-        return self.design.formula
 
     @classmethod
     def from_formula(cls, formula, data):
@@ -671,7 +689,19 @@ class DurationModel:
         return cls(data, formula=formula)
 
     def fit(self):
-        """Fit by OLS on the log scale; returns :class:`DurationResults`."""
+        """Fit by OLS on the log scale (statsmodels ``OLS``).
+
+        Returns
+        -------
+        DurationResults
+
+        Examples
+        --------
+        >>> import pandas as pd
+        >>> tr = pd.DataFrame({"duration": [1.0, 1.5, 2.0, 1.2, 0.9, 1.1, 1.4, 1.3]})
+        >>> DurationModel.from_formula("~ 1", tr).fit().nobs
+        8
+        """
         fit = OLS(self.endog, self.exog).fit()
         return DurationResults(self, fit)
 
@@ -690,6 +720,9 @@ class DurationResults(_TimingResults):
     cov_params : pandas.DataFrame
     fittedvalues, resid : pandas.Series
         On the log scale.
+    rsquared : float
+        Centred R-squared of ``log(duration)``; NaN when every training
+        duration is the same (nothing to explain).
 
     Examples
     --------
@@ -716,16 +749,54 @@ class DurationResults(_TimingResults):
         self.fittedvalues = pd.Series(np.asarray(fit.fittedvalues, dtype=float), index=index)
         self.resid = pd.Series(np.asarray(fit.resid, dtype=float), index=index)
         self.smearing_factor = float(np.mean(np.exp(self.resid.to_numpy())))
-        self.rsquared = float(fit.rsquared)
+        y = model.endog.to_numpy()
+        self.rsquared = float(fit.rsquared) if np.ptp(y) > 0 else np.nan  # constant durations
 
     def conf_int(self, alpha=0.05):
-        """Confidence intervals of the log-scale coefficients (columns lower, upper)."""
+        """Confidence intervals of the log-scale coefficients.
+
+        Parameters
+        ----------
+        alpha : float, default 0.05
+
+        Returns
+        -------
+        pandas.DataFrame
+            Indexed by the design columns; columns ``lower, upper``.
+
+        Examples
+        --------
+        >>> import pandas as pd
+        >>> tr = pd.DataFrame({"duration": [1.0, 1.5, 2.0, 1.2, 0.9, 1.1, 1.4, 1.3]})
+        >>> DurationModel.from_formula("~ 1", tr).fit().conf_int().columns.tolist()
+        ['lower', 'upper']
+        """
         ci = np.asarray(self._fit.conf_int(alpha=alpha), dtype=float)
         return pd.DataFrame(ci, index=self.exog_names, columns=["lower", "upper"])
 
     def summary(self, alpha=0.05):
-        """A statsmodels ``Summary`` of the log-duration regression."""
-        smry = self._fit.summary(title=f"Duration model (log seconds): {self.formula}", alpha=alpha)
+        """A statsmodels ``Summary`` of the log-duration regression.
+
+        Parameters
+        ----------
+        alpha : float, default 0.05
+            Level of the confidence intervals.
+
+        Returns
+        -------
+        statsmodels.iolib.summary.Summary
+
+        Examples
+        --------
+        >>> import pandas as pd
+        >>> tr = pd.DataFrame({"duration": [1.0, 1.5, 2.0, 1.2, 0.9, 1.1, 1.4, 1.3]})
+        >>> "log(duration)" in str(DurationModel.from_formula("~ 1", tr).fit().summary())
+        True
+        """
+        with np.errstate(divide="ignore", invalid="ignore"):  # R-squared of constant durations
+            smry = self._fit.summary(
+                title=f"Duration model (log seconds): {self.formula}", alpha=alpha
+            )
         smry.add_extra_txt(
             [
                 f"sigma^2 of log(duration) = {self.sigma2:.4g}; lognormal mean factor "

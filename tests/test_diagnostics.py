@@ -551,21 +551,29 @@ def test_error_table_from_trajectory_set_closed_form():
     assert tab.frame.loc["Slerp - Empirical", "Error"] == pytest.approx(half, abs=1e-12)
 
 
-def test_error_table_from_rotating_trajectory_set():
+def rotating_set(n_trials, n_frames, seed, end_scale=0.5, k=2, wobble_scale=0.2, trials=None):
+    """Trajectories of equal length: slerp at speed u**p times a Bezier wobble.
+
+    Returns the TrajectorySet and its quaternions (n_trials, n_frames, 4).
+    """
     from orientreg import quaternion as oq
     from orientreg.trajectory import TrajectorySet
 
-    rng = np.random.default_rng(12)
-    n_trials, n_frames = 12, 30
+    rng = np.random.default_rng(seed)
     u = np.linspace(0, 1, n_frames)
     start = oq.expmap(rng.normal(0, 0.5, (n_trials, 3)))
-    end = oq.expmap(rng.normal(0, 0.5, (n_trials, 3)))
-    speed = u[None, :] ** rng.uniform(0.7, 1.5, (n_trials, 1))
-    wobble = eval_bezier(rng.normal(0, 0.2, (n_trials, 2, 3)), u)
+    end = oq.expmap(rng.normal(0, end_scale, (n_trials, 3)))
+    speed = u[None, :] ** rng.uniform(0.6, 1.6, (n_trials, 1))
+    wobble = eval_bezier(rng.normal(0, wobble_scale, (n_trials, k, 3)), u)
     q = oq.qmul(oq.slerp(start[:, None], end[:, None], speed), oq.expmap(wobble))
-    trials = pd.DataFrame({"subject": np.repeat(["a", "b", "c"], 4), "task": [1, 1, 2, 2] * 3})
     ts = TrajectorySet(q.reshape(-1, 4), np.tile(u, n_trials),
                        np.arange(n_trials + 1) * n_frames, trials=trials)
+    return ts, q
+
+
+def test_error_table_from_rotating_trajectory_set():
+    trials = pd.DataFrame({"subject": np.repeat(["a", "b", "c"], 4), "task": [1, 1, 2, 2] * 3})
+    ts, _ = rotating_set(12, 30, seed=12, trials=trials)
     tab = dg.error_table(ts, degrees=(2, 3), n_points=25)
     emp = ts.slerp_residuals(n_points=25, speed="empirical")
     avg = ts.slerp_residuals(n_points=25, speed="average")
@@ -583,3 +591,148 @@ def test_leave_one_out_matches_refit_loop(formula):
     assert got == pytest.approx(refit_cv(sr, formula.lstrip("~ "), 2, folds), abs=1e-12)
     # and the k-fold route with k = n trials agrees
     assert dg.model_error(sr, formula, 2, cv=len(sr)) == pytest.approx(got, abs=1e-12)
+
+
+def test_not_applicable_notes_name_the_levels():
+    # the table's notes name the subject and task labels, not integer codes
+    sr = random_study(seed=1)
+    for cv, row, level in (("subject", "Subject Predictor", "'s0'"), ("task", "Task Predictor", "'k0'")):
+        tab = dg.error_table(sr, degrees=(2,), cv=cv)
+        (note,) = [n for n in tab.notes if n.startswith(row)]
+        assert f"leave one {cv} out" in note and level in note
+        assert "'0'" not in note
+
+
+def test_model_formulas_fail_as_in_the_regression():
+    # a left-hand side used to be dropped silently; formulas now go through the
+    # regression's formula layer and fail with the same messages
+    from orientreg.model import BezierRegression
+
+    sr = random_study(seed=3)
+    tr = sr.trials.copy()
+    tr.loc["r004", "x"] = np.nan
+    bad = SlerpResiduals(sr.tangent, t=sr.t, trials=tr)
+    for data, formula, pattern in ((sr, "y ~ x", "left-hand side"),
+                                   (sr, "~ weight", "refers to 'weight'"),
+                                   (bad, "~ x", r"'x'.*missing values.*r004")):
+        with pytest.raises(ValueError, match=pattern):
+            BezierRegression.from_formula(formula, data)
+        with pytest.raises(ValueError, match=pattern):
+            dg.error_table(data, degrees=(2,), models={"m": formula})
+        with pytest.raises(ValueError, match=pattern):
+            dg.model_error(data, formula, 2)
+
+
+def test_one_curve_distance_for_the_package():
+    from orientreg import bezier
+
+    assert dg.curve_distance is bezier.curve_distance
+
+
+def test_slerp_rows_of_a_trajectory_set_against_scipy():
+    # the two slerp rows from raw trajectories, recomputed trial by trial with
+    # scipy: speed alpha_i = cumulative step angle / total; the average speed is
+    # the mean of the alpha curves (frames on the grid already, n_points = n_frames)
+    n_trials, n = 9, 31
+    trials = pd.DataFrame({"subject": np.repeat(["a", "b", "c"], 3), "task": [1, 1, 2] * 3})
+    ts, q = rotating_set(n_trials, n, seed=21, end_scale=0.9, k=1, wobble_scale=0.15,
+                         trials=trials)
+    tab = dg.error_table(ts, degrees=(2,), n_points=n)
+
+    rots = [Rotation.from_quat(q[k]) for k in range(n_trials)]
+    alphas = []
+    for R in rots:
+        steps = (R[:-1].inv() * R[1:]).magnitude()
+        alphas.append(np.r_[0.0, np.cumsum(steps)] / steps.sum())
+    average = np.mean(alphas, axis=0)
+
+    def slerp_error(alpha_of):
+        worst = []
+        for k, R in enumerate(rots):
+            S = Slerp([0.0, 1.0], R[[0, n - 1]])(np.clip(alpha_of(k), 0, 1))
+            worst.append((S.inv() * R).magnitude().max())
+        return np.median(worst)
+
+    assert tab.frame.loc["Slerp - Empirical", "Error"] == pytest.approx(
+        slerp_error(lambda k: alphas[k]), abs=1e-11)
+    assert tab.frame.loc["Slerp - Average", "Error"] == pytest.approx(
+        slerp_error(lambda k: average), abs=1e-11)
+
+
+def test_summary_marks_unpredictable_cells_not_applicable():
+    sr = random_study(seed=1)
+    tab = dg.error_table(sr, degrees=(2, 3), cv="subject")
+    text = tab.summary().as_text()
+    out_of_sample = text[text.index("Out of sample: leave one subject out"):]
+    (line,) = [ln for ln in out_of_sample.splitlines() if ln.startswith("Subject Predictor ")]
+    assert line.split()[2:] == ["n/a", "n/a"]
+    (line,) = [ln for ln in out_of_sample.splitlines() if ln.startswith("Null Average ")]
+    assert "n/a" not in line
+    assert np.isnan(tab.cv_frame.loc["Subject Predictor"]).all()  # the frame keeps NaN
+
+
+def test_measures_name_what_they_need():
+    from orientreg import quaternion as oq
+    from orientreg.trajectory import TrajectorySet
+
+    q = oq.expmap(np.outer(np.linspace(0, 1, 5), [0.0, 0.0, 0.5]))
+    ts = TrajectorySet(np.tile(q, (2, 1)), np.tile(np.arange(5.0), 2), [0, 5, 10])
+    for call in (lambda: dg.slerp_error(ts), lambda: dg.compare_models(ts, {"a": "~ 1"})):
+        with pytest.raises(ValueError, match=r"ts.slerp_residuals\(n_points=50"):
+            call()
+    with pytest.raises(ValueError, match="got dict"):
+        dg.slerp_error({"a": 1})
+
+
+@pytest.mark.parametrize("cv", [None, "subject", "task", 5])
+def test_error_table_end_to_end_on_a_trajectory_set(cv):
+    import statsmodels.api as sm
+
+    from orientreg import quaternion as oq
+    from orientreg.trajectory import TrajectorySet
+
+    rng = np.random.default_rng(30)
+    rows = [(f"s{s}", f"k{j}") for s in range(4) for j in range(3) for _ in range(2)]
+    trials = pd.DataFrame(rows, columns=["subject", "task"],
+                          index=pd.Index([f"T{i:02d}" for i in range(len(rows))], name="trial"))
+    height = dict(zip(["s0", "s1", "s2", "s3"], [1.6, 1.7, 1.75, 1.9]))
+    trials["height"] = trials["subject"].map(height)
+    n_trials = len(trials)
+    sizes = rng.integers(20, 35, n_trials)
+    offsets = np.r_[0, np.cumsum(sizes)]
+    u = np.concatenate([np.linspace(0, 1, m) for m in sizes])
+    k = np.repeat(np.arange(n_trials), sizes)
+    start = oq.expmap(rng.normal(0, 0.4, (n_trials, 3)))[k]
+    end = oq.expmap(rng.normal(0, 0.8, (n_trials, 3)))[k]
+    P = (0.3 * (trials["height"].to_numpy() - 1.7)[:, None, None]
+         + rng.normal(0.1, 0.05, (n_trials, 1, 3)))
+    wobble = 2 * u[:, None] * (1 - u[:, None]) * P[k, 0]
+    q = oq.qmul(oq.slerp(start, end, u ** 1.2), oq.expmap(wobble))
+    ts = TrajectorySet(q, u * 1.3, offsets, trials=trials)
+    trials0 = ts.trials.copy()
+
+    tab = dg.error_table(ts, degrees=(2, 3), cv=cv, models={"Height": "~ height"})
+    sr = ts.slerp_residuals(50)
+    ref = dg.error_table(sr, degrees=(2, 3), cv=cv, models={"Height": "~ height"})
+    rows = [r for r in tab.frame.index if r != "Slerp - Average"]
+    pd.testing.assert_frame_equal(tab.frame.loc[rows], ref.frame.loc[rows], rtol=0, atol=1e-14)
+    pd.testing.assert_frame_equal(tab.cv_frame, ref.cv_frame, rtol=0, atol=1e-14)
+    assert np.isfinite(tab.frame.loc["Slerp - Average", "Error"])
+    pd.testing.assert_frame_equal(ts.trials, trials0)
+
+    # the Height row: statsmodels OLS per control-point column, refitted per fold
+    folds = (np.zeros(n_trials, int) if cv is None else dg.cv_folds(n_trials, 5, seed=0)
+             if cv == 5 else pd.factorize(sr.trials[cv])[0])
+    for d in (2, 3):
+        Pfit = fit_bezier(sr.tangent, d).reshape(n_trials, -1)
+        B = bernstein(sr.t, d)[:, 1:-1]
+        X = sm.add_constant(sr.trials["height"].to_numpy())
+        pred = np.empty_like(Pfit)
+        for f in np.unique(folds):
+            test = folds == f
+            train = ~test if cv is not None else np.ones(n_trials, bool)
+            for j in range(Pfit.shape[1]):
+                pred[test, j] = sm.OLS(Pfit[train, j], X[train]).fit().predict(X[test])
+        want = np.median([loop_dist(z, B @ p.reshape(-1, 3)) for z, p in zip(sr.tangent, pred)])
+        got = tab.frame if cv is None else tab.cv_frame
+        assert got.loc["Height", f"d = {d}"] == pytest.approx(want, abs=1e-12)

@@ -235,9 +235,9 @@ def test_subset_by_mask_and_ids(data3):
     np.testing.assert_allclose(a.params.to_numpy(), c.params.to_numpy(), rtol=1e-12)
     np.testing.assert_allclose(b.params.to_numpy(), c.params.to_numpy(), rtol=1e-12)
     assert a.nobs == mask.sum()
-    with pytest.raises(ValueError, match="unknown trials"):
+    with pytest.raises(ValueError, match=r"subset: unknown trial ids: \[.nope.\]"):
         BezierRegression.from_formula("~ 1", data3, subset=["nope"])
-    with pytest.raises(ValueError, match="boolean subset"):
+    with pytest.raises(ValueError, match="subset: boolean mask must have one entry per trial"):
         BezierRegression.from_formula("~ 1", data3, subset=mask[:-1])
 
 
@@ -295,11 +295,7 @@ def test_inputs_not_mutated(data3):
     pd.testing.assert_frame_equal(exog, exog_copy)
 
 
-def test_bspline_basis_or_clear_error(data3):
-    if not hasattr(bezier, "design_matrix"):
-        with pytest.raises(ValueError, match="design_matrix"):
-            BezierRegression.from_formula("~ 1", data3, degree=3, basis="bspline")
-        return
+def test_bspline_basis(data3):
     with pytest.raises(ValueError, match="n_knots"):
         BezierRegression.from_formula("~ 1", data3, degree=3, n_knots=2)
     for degree, n_knots in [(1, 2), (3, None), (2, 3)]:
@@ -597,3 +593,74 @@ def test_results_repr_and_types(res3):
         assert list(frame.columns) == res3.model.endog_names
         assert list(frame.index) == res3.model.exog_names
     assert list(res3.rsquared.index) == res3.model.endog_names
+
+
+def test_error_on_held_out_trials_against_statsmodels_and_diagnostics(data3):
+    from orientreg import diagnostics as dg
+
+    train = (data3.trials["subject"] != "S3").to_numpy()
+    res = BezierRegression.from_formula("~ C(pod) + height", data3, degree=3, subset=train).fit()
+    held = data3.select(~train)
+    # oracle: statsmodels OLS per column on the training control points, a plain loop
+    df, names = sm_frame(data3, 3)
+    pred = np.column_stack([
+        sm.OLS.from_formula(f"{name} ~ C(pod) + height", df[train]).fit().predict(df[~train])
+        for name in names
+    ]).reshape(-1, 2, 3)
+    B = np.array([[comb(3, m) * u**m * (1 - u) ** (3 - m) for m in (1, 2)] for u in held.t])
+    dist = [max(np.linalg.norm(z - B @ p, axis=1)) for z, p in zip(held.tangent, pred)]
+    assert res.error(held) == pytest.approx(np.median(dist), abs=1e-12)
+    # in sample: the same figure as the diagnostics module's
+    full = BezierRegression.from_formula("~ C(pod) + height", data3, degree=3).fit()
+    assert full.error() == pytest.approx(dg.model_error(data3, "~ C(pod) + height", 3), abs=1e-12)
+    tab = dg.compare_models(data3, {"m": "~ C(pod) + height"}, degrees=(3,))
+    assert full.error() == pytest.approx(tab.frame.loc["m", "d = 3"], abs=1e-12)
+    with pytest.raises(ValueError, match="SlerpResiduals"):
+        full.error(data3.trials)
+
+
+def test_summary_curve_figures_are_the_table1_rows(data3, res3):
+    from orientreg import diagnostics as dg
+
+    text = res3.summary().as_text()
+    for label, value in (("Approximation:", dg.approximation_error(data3, 3)),
+                         ("This model:", dg.model_error(data3, FORMULA, 3)),
+                         ("Slerp - Empirical:", dg.slerp_error(data3)),
+                         ("Null:", dg.null_error(data3, 3))):
+        assert re.search(re.escape(label) + rf"\s+{value:.4f}", text), label
+
+
+def test_subset_as_series_and_empty(data3):
+    keep = data3.trials["pod"] != "p3"  # a boolean Series aligned on trial ids
+    a = BezierRegression.from_formula("~ C(pod)", data3, subset=keep).fit()
+    ref = sm.OLS(a.model.endog["P1_x"].to_numpy(),
+                 np.column_stack([np.ones(keep.sum()), data3.trials.loc[keep, "pod"] == "p2"])).fit()
+    np.testing.assert_allclose(a.params["P1_x"].to_numpy(), ref.params, rtol=1e-10)
+    assert list(a.model.endog.index) == list(data3.trials.index[keep])
+    with pytest.raises(ValueError, match="selects no trials"):
+        BezierRegression.from_formula("~ 1", data3, subset=np.zeros(data3.n_trials, bool))
+
+
+def test_nan_training_speed_is_an_error_not_a_nan_trajectory(data3):
+    alpha = data3.alpha.copy()
+    alpha[5, 3] = np.nan
+    bad = SlerpResiduals(data3.tangent, t=data3.t, trials=data3.trials, alpha=alpha)
+    res = BezierRegression.from_formula("~ C(pod)", bad, degree=3).fit()
+    exog = data3.trials.iloc[:2]
+    with pytest.raises(ValueError, match=r"trials \['T005'\] have NaN speed profiles"):
+        res.predict_trajectory(exog, [0, 0, 0, 1.0], [0, 0, 0.6, 0.8])
+    q = res.predict_trajectory(exog, [0, 0, 0, 1.0], [0, 0, 0.6, 0.8], speed=(2.0, 2.0))
+    assert np.isfinite(q).all()
+    tr = data3.trials.copy()
+    tr.loc["T007", "beta_a"] = np.nan
+    res = BezierRegression.from_formula("~ C(pod)", SlerpResiduals(data3.tangent, t=data3.t, trials=tr),
+                                        degree=3).fit()
+    with pytest.raises(ValueError, match=r"\['T007'\]"):
+        res.simulate(exog, [0, 0, 0, 1.0], [0, 0, 0.6, 0.8], n_sims=2, seed=0)
+
+
+def test_bspline_knots_in_use_are_recorded(data3):
+    res = BezierRegression.from_formula("~ 1", data3, degree=2, basis="bspline").fit()
+    assert res.model.n_knots == bezier.DEFAULT_N_KNOTS == 1
+    assert "bspline, degree 2, knots 1" in res.summary().as_text()
+    assert BezierRegression.from_formula("~ 1", data3, degree=2).n_knots is None

@@ -218,8 +218,25 @@ def test_summaries(speed, duration):
 # ------------------------------------------------------------------ bad input
 @pytest.mark.parametrize("model", [SpeedProfileModel, DurationModel])
 def test_unknown_formula_columns(trials, model):
-    with pytest.raises(ValueError, match=r"\['height', 'sex'\]"):
+    with pytest.raises(ValueError, match=r"refers to '(sex|height)', which is not a column"):
         model.from_formula("~ C(sex) + height + age", trials)
+
+
+@pytest.mark.parametrize("formula", ["~ C(sex) + age", "~ C(task", "agec ~ 1", 3])
+def test_formula_errors_as_the_regression(trials, formula):
+    # one formula parser for every model: the timing models fail exactly as
+    # BezierRegression does on the same trial table
+    from orientreg.model import BezierRegression
+
+    sr = SlerpResiduals(np.zeros((len(trials), 3, 3)), trials=trials)
+    with pytest.raises(ValueError) as ref:
+        BezierRegression.from_formula(formula, sr)
+    for model in (SpeedProfileModel, DurationModel):
+        with pytest.raises(ValueError) as err:
+            model.from_formula(formula, trials)
+        assert str(err.value).replace("the trial table", "data.trials").split(";")[0] == (
+            str(ref.value).split(";")[0]
+        )
 
 
 @pytest.mark.parametrize("fixture", ["speed", "duration"])
@@ -261,7 +278,7 @@ def test_fit_validation(trials):
         DurationModel.from_formula("~ 1", trials).fit().predict(trials, kind="mode")
     with pytest.raises(ValueError, match=r"rank deficient.*agec2"):
         DurationModel.from_formula("~ agec + agec2", trials.assign(agec2=2 * trials["agec"]))
-    with pytest.raises(ValueError, match="coefficients"):
+    with pytest.raises(ValueError, match="4 trials for 4 design columns leave no residual"):
         DurationModel.from_formula(FORMULA, trials.iloc[:4])
 
 
@@ -332,3 +349,14 @@ def test_real_trajectory_set_and_its_residuals():
     np.testing.assert_allclose(res_sr.params, res.params, atol=1e-12)
     dur_sr = DurationModel.from_formula("~ task", sr).fit()
     np.testing.assert_allclose(dur_sr.params, dur.params, atol=1e-12)
+
+
+def test_constant_durations_fit_without_warnings():
+    # fixed-length trials: zero spread of log(duration); statsmodels' R-squared
+    # would divide 0 by 0 (a RuntimeWarning, an error under this suite)
+    tr = pd.DataFrame({"duration": [1.2] * 8, "task": ["a", "b"] * 4})
+    res = DurationModel.from_formula("~ task", tr).fit()
+    assert np.isnan(res.rsquared) and res.sigma2 == pytest.approx(0.0, abs=1e-25)
+    np.testing.assert_allclose(res.predict(tr), 1.2, rtol=1e-13)
+    np.testing.assert_allclose(res.simulate(tr, 3, rng=0), 1.2, rtol=1e-13)
+    assert "log(duration)" in str(res.summary())

@@ -14,7 +14,8 @@ Simulated by orientreg.datasets.grasp.generator (seed 20090101).  The design
 follows section 2 of Faraway, J. J. and Choe, S. B. (2009), Modelling
 orientation trajectories, Statistical Modelling 9(1), 51-68; the generator's
 variance components are calibrated so that the paper's Table 1 analysis lands
-within 10% of its published figures.  No HuMoSim data were used.
+within 10% of its published figures, except the d = 3 model rows (the paper's
+d = 3 anomaly is not reproduced).  No HuMoSim data were used.
 """
 
 DESCRSHORT = "Hand orientation relative to the arm in 1088 seated reaches to grasp a block."
@@ -41,7 +42,7 @@ rotation matrix, with rest frames before and after the reach.
 NOTE = """::
 
     Number of trials - 1088 (20 subjects x 35 tasks, 414 complete pairs)
-    Number of frames - 25 Hz, 26 to 53 per trimmed trial
+    Number of frames - 25 Hz, 23 to 53 per trimmed trial
 
     trajectories : trial, time (s from the reach start), qx, qy, qz, qw
     trials       : trial, subject, task, pod, block, thumb, action (push/pull),
@@ -55,8 +56,10 @@ NOTE = """::
 
 The orientation in ``trajectories`` equals R_arm^T R_hand computed from the
 markers with the arm frame of orientreg.frames, on exactly the frames kept by
-its 5% wrist-distance trimming rule: ``TrajectorySet.from_markers(markers,
-hand=["hand_r11", "hand_r12", ..., "hand_r33"])`` gives them back.  The data
+its 5% wrist-distance trimming rule: ``TrajectorySet.from_markers(markers)``
+(which reads the hand_r11..hand_r33 columns by default) gives them back.
+The ``duration`` of ``trials`` equals the one ``slerp_residuals`` computes
+(last minus first frame time).  The data
 card datasets_synthetic/grasp/README.md has the generating model and the
 calibration against the paper's Table 1.
 """
@@ -121,3 +124,4 @@ def load():
         NOTE=NOTE,
         COPYRIGHT=COPYRIGHT,
     )
+
