@@ -218,8 +218,14 @@ class _Pred:
         self.values, self.index, self.curves = values, index, curves
 
     def block(self, a, b, bases):
+        """Predicted curves of trials ``a:b`` by component, shape (3, b - a, n_points).
+
+        ``bases[k]`` is the transposed design (k, n_points): control points
+        become curves by one matrix product per coordinate.
+        """
         V = self.values[a:b] if self.index is None else self.values[self.index[a:b]]
-        return V if self.curves else np.matmul(bases[V.shape[1]], V)
+        V = V.transpose(2, 0, 1)  # (3, b - a, n_points or k)
+        return V if self.curves else np.matmul(V, bases[V.shape[2]])
 
 
 def _origin(Z):
@@ -234,17 +240,28 @@ def _zero(n):
 def _distances(Z, t, preds):
     """``dist(r_i, prediction_i)`` for every trial and prediction, shape (n,) each.
 
-    One pass over ``Z`` in blocks of trials, every prediction per block.
+    One pass over ``Z`` in blocks of trials, every prediction per block.  The
+    block is laid out by coordinate, (3, trials, n_points), so that every
+    operation runs on contiguous rows of the grid (the norm over a trailing
+    axis of length 3 is several times slower).
     """
     n = len(Z)
-    bases = {p.values.shape[1]: bernstein(t, p.values.shape[1] + 1)[:, 1:-1]
+    bases = {p.values.shape[1]: np.ascontiguousarray(bernstein(t, p.values.shape[1] + 1)[:, 1:-1].T)
              for p in preds if not p.curves}
     out = [np.empty(n) for _ in preds]
     for a in range(0, n, _CHUNK):  # blocks of trials, not trials
         b = min(a + _CHUNK, n)
+        Zb = np.ascontiguousarray(Z[a:b].transpose(2, 0, 1))
         for p, o in zip(preds, out):
-            o[a:b] = curve_distance(Z[a:b], p.block(a, b, bases))
-    return out
+            P = p.block(a, b, bases)
+            acc = Zb[0] - P[0]
+            acc *= acc
+            for c in (1, 2):
+                D = Zb[c] - P[c]
+                D *= D
+                acc += D
+            o[a:b] = acc.max(axis=1)
+    return [np.sqrt(o) for o in out]
 
 
 def _fit_all(Z, t, degrees):
@@ -309,7 +326,10 @@ def within_subject_error(residuals, subject="subject", task="task"):
     0.1
     """
     Z, _, trials = _curves(residuals)
-    d = _within_distances(Z, trials, subject, task)
+    return _within_error(_within_distances(Z, trials, subject, task))
+
+
+def _within_error(d):
     if d.size == 0:
         raise NotApplicableError(
             "Within Subject: no (subject, task) cell holds exactly two trials"
@@ -1016,11 +1036,12 @@ def _table(emp, avg, subject, task, degrees, models, cv, seed, fixed):
     if fixed:
         _, s_levels = _codes(trials, subject, "subject")
         j, j_levels = _codes(trials, task, "task")
-        n_pairs = len(_within_distances(Z, trials, subject, task))
+        d_within = _within_distances(Z, trials, subject, task)  # once, for both uses
+        n_pairs = len(d_within)
         counts.update({"subjects": len(s_levels), "tasks": len(j_levels),
                        "replicate cells": n_pairs})
         cells.put(frame, "Within Subject", "Error",
-                  lambda: within_subject_error(emp, subject, task))
+                  lambda: _within_error(d_within))
         cells.add(frame, "Between Subject", "Error",
                   _Pred(_group_mean(j, len(j_levels), Z), j, curves=True),
                   lambda d: float(np.median(_group_median(j, len(j_levels), d))))
@@ -1047,7 +1068,7 @@ def _table(emp, avg, subject, task, degrees, models, cv, seed, fixed):
 
 
 def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=50,
-                models=None, cv=None, seed=0):
+                models=None, cv=None, seed=0, chunk_size=None):
     """The paper's Table 1 for a set of trajectories, optionally cross-validated.
 
     Parameters
@@ -1076,6 +1097,11 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
         array gives the fold of each trial.
     seed : int, default 0
         Seed of the k-fold split.
+    chunk_size : int, optional
+        Trials per block when the residuals are computed from a TrajectorySet
+        (see :meth:`TrajectorySet.slerp_residuals`); the table's own passes
+        over the curves always run in blocks of 2048 trials.  Memory beyond
+        the inputs and the per-trial results is proportional to the block.
 
     Returns
     -------
@@ -1110,8 +1136,9 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
     if isinstance(ts, SlerpResiduals):
         emp, avg = ts, None
     elif hasattr(ts, "slerp_residuals"):
-        emp = ts.slerp_residuals(n_points=n_points, speed="empirical")
-        avg = ts.slerp_residuals(n_points=n_points, speed="average")
+        kw = {} if chunk_size is None else {"chunk_size": chunk_size}
+        emp = ts.slerp_residuals(n_points=n_points, speed="empirical", **kw)
+        avg = ts.slerp_residuals(n_points=n_points, speed="average", **kw)
     else:
         raise ValueError(
             f"error_table needs a TrajectorySet (or SlerpResiduals); got {type(ts).__name__}"

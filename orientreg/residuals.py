@@ -10,7 +10,11 @@ functions work on ragged storage (all frames concatenated, trial ``k`` in rows
 3. :func:`slerp_at_speed` (step 4), :func:`slerp_residual` (step 5),
 4. :func:`resample` onto the grid (step 6), :func:`tangent_map` (step 7);
 
-:func:`residual_curves` chains steps 2-7.
+:func:`residual_curves` chains steps 2-7.  It, and
+:meth:`orientreg.TrajectorySet.slerp_residuals`, run the same steps fused, in
+blocks of trials (``_tangent_block``): every intermediate of a block stays in
+cache and the working memory does not grow with the number of trials (see
+the benchmarks page of the documentation).
 """
 
 import numpy as np
@@ -18,7 +22,7 @@ import pandas as pd
 
 from orientreg import quaternion as oq
 from orientreg.quaternion import _check_offsets
-from orientreg.speed import _check_n_points, _interp_ragged, speed_profile
+from orientreg.speed import _check_n_points, _interp_ragged, relative_time, speed_profile
 
 __all__ = [
     "SlerpResiduals",
@@ -183,41 +187,162 @@ def tangent_map(r, pin_ends=True):
 
 
 #: Trials are processed in blocks of about this many frames: the same
-#: vectorised code, with temporaries that stay in cache.
+#: vectorised code, with temporaries that stay in cache (a block's
+#: component arrays are 256 kB) and memory that does not grow with the set.
 BLOCK_FRAMES = 1 << 15
 
 
-def _blocks(off, max_frames=BLOCK_FRAMES):
-    """Consecutive trial ranges ``(k0, k1)`` of at most ``max_frames`` frames each."""
+def _blocks(off, max_frames=BLOCK_FRAMES, chunk_size=None):
+    """Consecutive trial ranges ``(k0, k1)``.
+
+    Blocks of ``chunk_size`` trials when given, else of at most
+    ``max_frames`` frames each (at least one trial per block).
+    """
     n_trials = off.size - 1
-    cuts = np.searchsorted(off, np.arange(max_frames, off[-1], max_frames), side="right") - 1
-    edges = np.unique(np.concatenate([[0], cuts, [n_trials]]))
+    if chunk_size is not None:
+        edges = np.unique(np.r_[np.arange(0, n_trials, chunk_size), n_trials])
+    else:
+        cuts = np.searchsorted(off, np.arange(max_frames, off[-1], max_frames), side="right") - 1
+        edges = np.unique(np.concatenate([[0], cuts, [n_trials]]))
     return list(zip(edges[:-1].tolist(), edges[1:].tolist()))
 
 
-def _continuous_speed(q, off):
-    """Sign-continuous quaternions and empirical speed profiles, block by block."""
-    qc = np.empty_like(q)
+def _check_chunk_size(chunk_size):
+    if chunk_size is None:
+        return None
+    if isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)) \
+            or chunk_size < 1:
+        raise ValueError(f"chunk_size must be a positive number of trials or None; got {chunk_size!r}")
+    return int(chunk_size)
+
+
+def _speed_profiles(q, off, chunk_size=None):
+    """Empirical speed profiles of validated trials in any signs, block by block.
+
+    :func:`orientreg.speed.speed_profile` aligns the signs of each pair of
+    successive frames before measuring the step, which is what making the
+    trajectory continuous first (step 2) does for that pair: no continuous
+    copy of ``q`` is needed.
+    """
     alpha = np.empty(q.shape[0])
-    for k0, k1 in _blocks(off):  # blocks of thousands of trials
+    for k0, k1 in _blocks(off, chunk_size=chunk_size):  # blocks of thousands of trials
         sl = slice(off[k0], off[k1])
-        o = off[k0:k1 + 1] - off[k0]
-        qc[sl] = oq.make_continuous(q[sl], offsets=o)
-        alpha[sl] = speed_profile(qc[sl], o)
-    return qc, alpha
+        alpha[sl] = speed_profile(q[sl], off[k0:k1 + 1] - off[k0])
+    return alpha
 
 
-def _tangent_curves(q, off, alpha, n_points):
-    """Steps 4-7 on sign-continuous ``q`` (validated), block by block."""
-    out = np.empty((off.size - 1, n_points, 3))
-    for k0, k1 in _blocks(off):  # blocks of thousands of trials
+def _grid_index(o, n_points):
+    """Lower neighbouring frame and fraction of every grid point, both (n_trials, n_points).
+
+    Integer arithmetic, so a grid point on a frame takes that frame exactly
+    (as :func:`orientreg.speed._interp_ragged`).
+    """
+    lengths = np.diff(o)
+    num = np.arange(n_points)[None, :] * (lengths[:, None] - 1)
+    j = np.minimum(num // (n_points - 1), lengths[:, None] - 2)
+    f = (num - j * (n_points - 1)) / (n_points - 1)
+    return o[:-1, None] + j, f
+
+
+def _tangent_block(q, o, alpha, n_points, out, alpha_out=None):
+    """Steps 4-7 for one block of trials: ``q`` (F, 4) in any signs -> (B, n_points, 3).
+
+    One pass over the block's frames, component by component:
+    slerp weights ``sin((1 - alpha) phi) / sin(phi)`` and
+    ``sin(alpha phi) / sin(phi)`` (``phi`` half the angle between the
+    sign-aligned endpoints; equal endpoints give ``S = q_0``), ``S = w1 q_0 +
+    w2 q_{N-1}``, ``r = S^* q``; at each grid point the two neighbouring
+    frames of ``r`` are sign-aligned (what making ``r`` continuous does for
+    them), interpolated linearly and mapped by the log map, which needs no
+    renormalisation (it does not see the norm) and no sign (it does not see
+    that either).  The same values as :func:`slerp_at_speed`,
+    :func:`slerp_residual`, :func:`resample` and :func:`tangent_map` in turn,
+    to rounding.  Writes the curves into ``out`` (B, n_points, 3) and, when
+    given, ``alpha`` linearly interpolated onto the grid into ``alpha_out``
+    (B, n_points), as :func:`orientreg.speed._interp_ragged`.
+    """
+    Q = np.ascontiguousarray(q.T)  # (4, F): contiguous components
+    lengths = np.diff(o)
+    q0 = Q[:, o[:-1]]
+    q1 = Q[:, o[1:] - 1]
+    q1 = q1 * np.where((q0 * q1).sum(axis=0) < 0, -1.0, 1.0)
+    phi = 2.0 * np.arctan2(np.sqrt(((q0 - q1) ** 2).sum(axis=0)),
+                           np.sqrt(((q0 + q1) ** 2).sum(axis=0)))
+    # sin(x phi) / sin(phi) keeps full precision down to tiny phi (below the
+    # floor it is the linear weight x); equal endpoints give the constant path
+    still = phi == 0
+    phi = np.maximum(phi, 1e-150)
+    inv = np.repeat(1.0 / np.sin(phi), lengths)
+    w2 = alpha * np.repeat(phi, lengths)
+    w1 = np.repeat(phi, lengths) - w2
+    np.sin(w1, out=w1)
+    np.sin(w2, out=w2)
+    w1 *= inv
+    w2 *= inv
+    if still.any():
+        frames = np.repeat(still, lengths)
+        w1[frames] = 1.0
+        w2[frames] = 0.0
+    sx, sy, sz, sw = (w1 * np.repeat(q0[c], lengths) + w2 * np.repeat(q1[c], lengths)
+                      for c in range(4))
+    qx, qy, qz, qw = Q
+    r = (sz * qy - sy * qz + sw * qx - qw * sx,  # conj(S) * q, by components
+         sx * qz - sz * qx + sw * qy - qw * sy,
+         sy * qx - sx * qy + sw * qz - qw * sz,
+         sw * qw + sx * qx + sy * qy + sz * qz)
+    lo, f = _grid_index(o, n_points)
+    hi = lo + 1
+    if alpha_out is not None:
+        a0 = alpha[lo]
+        alpha_out[...] = a0 + f * (alpha[hi] - a0)
+    a = [c[lo] for c in r]
+    b = [c[hi] for c in r]
+    fs = np.where(a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3] < 0, -f, f)
+    gx, gy, gz, gw = ((1.0 - f) * x + fs * y for x, y in zip(a, b))
+    # log map, as orientreg.quaternion.logmap (w >= 0 representative)
+    s = np.sqrt(gx * gx + gy * gy + gz * gz)
+    sg = np.where(gw < 0, -1.0, 1.0)
+    wa = gw * sg
+    with np.errstate(divide="ignore", invalid="ignore"):
+        factor = np.arctan2(s, wa)
+        factor /= s
+        factor *= 2.0
+    small = np.flatnonzero(s < 1e-6 * wa)  # near the identity (the pinned ends at least)
+    if small.size:
+        ws = wa.ravel()[small]
+        x2 = (s.ravel()[small] / ws) ** 2
+        factor.ravel()[small] = 2.0 / ws * (1.0 - x2 / 3.0)
+    factor *= sg
+    if not np.all(gw):  # w = 0 exactly (half turns): first non-zero of x, y, z positive
+        first = np.where(gx != 0, gx, np.where(gy != 0, gy, gz))
+        factor = np.where((gw == 0) & (first < 0), -factor, factor)
+    np.multiply(gx, factor, out=out[..., 0])
+    np.multiply(gy, factor, out=out[..., 1])
+    np.multiply(gz, factor, out=out[..., 2])
+    out[:, 0] = 0.0
+    out[:, -1] = 0.0
+
+
+def _tangent_curves(q, off, alpha, n_points, profile=None, chunk_size=None, grid_alpha=False):
+    """Steps 4-7 for validated trials in any signs, block by block: (n_trials, n_points, 3).
+
+    ``alpha`` (n_frames,) places the slerp; or ``alpha=None`` and ``profile``
+    (n_points,), a speed profile on the grid (the average profile) that is
+    interpolated to each block's frames as the block is processed.  With
+    ``grid_alpha``, also return ``alpha`` resampled onto the grid
+    (n_trials, n_points).
+    """
+    n_trials = off.size - 1
+    out = np.empty((n_trials, n_points, 3))
+    on_grid = np.empty((n_trials, n_points)) if grid_alpha else None
+    grid = np.linspace(0.0, 1.0, n_points)
+    for k0, k1 in _blocks(off, chunk_size=chunk_size):  # blocks of thousands of trials
         sl = slice(off[k0], off[k1])
         o = off[k0:k1 + 1] - off[k0]
-        qb = q[sl]
-        r = slerp_residual(qb, slerp_at_speed(qb, o, alpha[sl]))
-        r = oq.make_continuous(r, offsets=o)
-        out[k0:k1] = tangent_map(resample(r, o, n_points))
-    return out
+        a = alpha[sl] if profile is None else np.interp(relative_time(o), grid, profile)
+        _tangent_block(q[sl], o, a, n_points, out[k0:k1],
+                       None if on_grid is None else on_grid[k0:k1])
+    return (out, on_grid) if grid_alpha else out
 
 
 def residual_curves(quat, offsets, alpha=None, n_points=50):
@@ -249,9 +374,8 @@ def residual_curves(quat, offsets, alpha=None, n_points=50):
     q = oq._quat(quat, "quat", ragged=True)
     off = _check_offsets(offsets, q.shape[0], min_frames=2)
     n_points = _check_n_points(n_points)
-    q, emp = _continuous_speed(q, off)
     if alpha is None:
-        alpha = emp
+        alpha = _speed_profiles(q, off)
     else:
         alpha = np.asarray(alpha, dtype=float)
         if alpha.shape != (q.shape[0],):
@@ -277,6 +401,10 @@ class SlerpResiduals:
         ``"given"``).
     alpha : array_like, shape (n_trials, n_points), optional
         Each trial's speed profile resampled onto ``t``.
+    copy : bool, default True
+        Store copies of ``tangent`` and ``alpha``; with False, float arrays
+        are kept as given (no copy of a large result the caller has just
+        made and will not modify).
 
     Attributes
     ----------
@@ -290,8 +418,8 @@ class SlerpResiduals:
     (2, 5)
     """
 
-    def __init__(self, tangent, t=None, trials=None, speed="given", alpha=None):
-        tangent = np.array(tangent, dtype=float)
+    def __init__(self, tangent, t=None, trials=None, speed="given", alpha=None, copy=True):
+        tangent = np.array(tangent, dtype=float, copy=True if copy else None)
         if tangent.ndim != 3 or tangent.shape[2] != 3:
             raise ValueError(
                 f"tangent must have shape (n_trials, n_points, 3); got {tangent.shape}"
@@ -315,7 +443,7 @@ class SlerpResiduals:
             dup = trials.index[trials.index.duplicated()].unique()
             raise ValueError(f"trial ids (the index of trials) must be unique; repeated: {list(dup[:10])}")
         if alpha is not None:
-            alpha = np.array(alpha, dtype=float)
+            alpha = np.array(alpha, dtype=float, copy=True if copy else None)
             if alpha.shape != (n, m):
                 raise ValueError(f"alpha must have shape ({n}, {m}); got {alpha.shape}")
         self.tangent = tangent

@@ -15,13 +15,13 @@ from orientreg import quaternion as oq
 from orientreg.frames import hand_in_arm, trim_reach
 from orientreg.residuals import (
     SlerpResiduals,
-    _continuous_speed,
+    _check_chunk_size,
     _positions,
+    _speed_profiles,
     _tangent_curves,
 )
 from orientreg.speed import (
     _check_n_points,
-    _interp_ragged,
     _ragged_take,
     average_profile,
     fit_beta,
@@ -67,18 +67,21 @@ def _check_lengths(off, ids, what=""):
 
 
 def _check_time(time, off, ids, time_name="time"):
-    """Clock times finite and strictly increasing within every trial, or ValueError."""
-    bad_t = ~np.isfinite(time)
-    if np.any(bad_t):
+    """Clock times finite and strictly increasing within every trial, or ValueError.
+
+    One cheap pass per check; the per-trial report only on failure.
+    """
+    if not np.isfinite(time).all():
         raise ValueError(
             f"column {time_name!r} has NaN or infinite values in trials "
-            f"{_name_trials(ids, _per_trial_any(bad_t, off))}"
+            f"{_name_trials(ids, _per_trial_any(~np.isfinite(time), off))}"
         )
     dt = np.diff(time)
-    bad_dt = np.zeros(time.shape[0], dtype=bool)
-    bad_dt[1:] = dt <= 0
-    bad_dt[off[:-1]] = False
-    if np.any(bad_dt):
+    dt[off[1:-1] - 1] = 1.0  # steps from one trial to the next do not count
+    if not (dt > 0).all():
+        bad_dt = np.zeros(time.shape[0], dtype=bool)
+        bad_dt[1:] = dt <= 0
+        bad_dt[off[:-1]] = False
         raise ValueError(
             f"column {time_name!r} is not strictly increasing (duplicated or "
             f"decreasing times) in trials {_name_trials(ids, _per_trial_any(bad_dt, off))}"
@@ -92,23 +95,29 @@ def _validate(quat, time, off, ids, time_name="time", quat_names=_QUAT):
     """
     _check_lengths(off, ids)
     _check_time(time, off, ids, time_name)
-    bad_q = ~np.isfinite(quat)
-    if np.any(bad_q):
-        cols = [quat_names[j] for j in range(4) if bad_q[:, j].any()]
-        raise ValueError(
-            f"columns {cols} have NaN or infinite values in trials "
-            f"{_name_trials(ids, _per_trial_any(bad_q.any(axis=1), off))}"
-        )
-    norm = np.sqrt(np.einsum("ij,ij->i", quat, quat))
-    zero = norm == 0
-    if np.any(zero):
+    out = np.array(quat, dtype=float, order="C")  # the stored copy, normalised below
+    n2 = np.einsum("ij,ij->i", out, out)  # NaN and infinity propagate into it
+    if not np.isfinite(n2).all():
+        bad_q = ~np.isfinite(quat)
+        if np.any(bad_q):
+            cols = [quat_names[j] for j in range(4) if bad_q[:, j].any()]
+            raise ValueError(
+                f"columns {cols} have NaN or infinite values in trials "
+                f"{_name_trials(ids, _per_trial_any(bad_q.any(axis=1), off))}"
+            )
+    if not n2.all():
         raise ValueError(
             f"zero-norm quaternions ({', '.join(quat_names)} all 0) in trials "
-            f"{_name_trials(ids, _per_trial_any(zero, off))}"
+            f"{_name_trials(ids, _per_trial_any(n2 == 0, off))}"
         )
     # normalise; a quaternion already unit to rounding is kept bit for bit
-    scale = np.where(np.abs(norm - 1.0) > 8 * np.finfo(float).eps, norm, 1.0)
-    return np.ascontiguousarray(quat / scale[:, None])
+    dev = np.sqrt(n2, out=n2)  # in place: no more frame-length temporaries
+    dev -= 1.0
+    np.abs(dev, out=dev)
+    rows = np.flatnonzero(dev > 8 * np.finfo(float).eps)
+    if rows.size:
+        out[rows] /= np.sqrt(np.einsum("ij,ij->i", out[rows], out[rows]))[:, None]
+    return out
 
 
 class TrajectorySet:
@@ -488,10 +497,15 @@ class TrajectorySet:
     __getitem__ = select
 
     # ------------------------------------------------------------- pipeline
-    def _continuous(self):
-        if "q" not in self._cache:
-            self._cache["q"], self._cache["alpha"] = _continuous_speed(self.quat, self.offsets)
-        return self._cache["q"]
+    def _continuous(self, chunk_size=None):
+        """Compute (once) the empirical speed profiles; steps 2-3.
+
+        Sign continuity needs no copy of the quaternions: every later step
+        aligns the signs of the frames it combines (see
+        :func:`orientreg.residuals._speed_profiles`).
+        """
+        if "alpha" not in self._cache:
+            self._cache["alpha"] = _speed_profiles(self.quat, self.offsets, chunk_size)
 
     def speed_profiles(self):
         """Empirical speed profile of every trial (ragged, shape (n_frames,)).
@@ -513,8 +527,8 @@ class TrajectorySet:
             self._cache["beta"] = fit_beta(self._cache_alpha(), self.offsets)
         return self._cache["beta"]
 
-    def _cache_alpha(self):
-        self._continuous()
+    def _cache_alpha(self, chunk_size=None):
+        self._continuous(chunk_size)
         return self._cache["alpha"]
 
     def beta_fit(self):
@@ -539,18 +553,23 @@ class TrajectorySet:
         a, b = self._beta()
         return pd.DataFrame({"a": a, "b": b}, index=self.trials.index)
 
-    def _speed_alpha(self, speed, n_points):
-        """The per-frame speed placing the slerp, its label, and the same on the grid."""
+    def _speed_alpha(self, speed, n_points, chunk_size=None):
+        """The per-frame speed placing the slerp, its label, and the same on the grid.
+
+        For ``"average"`` the first item is None and the average profile on the
+        grid is the third: the slerp is placed block by block from it.
+        """
         off = self.offsets
-        alpha = self._cache_alpha()
+        alpha = self._cache_alpha(chunk_size)
         grid = np.linspace(0.0, 1.0, n_points)
         if isinstance(speed, str):
-            if speed == "empirical":
-                return alpha, "empirical", _interp_ragged(alpha, off, n_points)
+            if speed == "empirical":  # resampled onto the grid with the curves
+                return alpha, "empirical", None
             if speed == "average":
-                avg = average_profile(alpha, off, n_points)
-                on_grid = np.broadcast_to(avg, (len(self), n_points)).copy()
-                return np.interp(relative_time(off), grid, avg), "average", on_grid
+                avg = self._cache.get(("average", n_points))
+                if avg is None:
+                    avg = average_profile(alpha, off, n_points)
+                return None, "average", np.broadcast_to(avg, (len(self), n_points)).copy()
             if speed == "beta":
                 a, b = self._beta()
                 n = self.n_frames
@@ -566,10 +585,9 @@ class TrajectorySet:
                 f"speed must be one of {_SPEEDS} or a mapping from trial id to alpha; "
                 f"got {type(speed).__name__}"
             )
-        given = _given_alpha(speed, self.trials.index, self.n_frames)
-        return given, "given", _interp_ragged(given, off, n_points)
+        return _given_alpha(speed, self.trials.index, self.n_frames), "given", None
 
-    def slerp_residuals(self, n_points=50, speed="empirical"):
+    def slerp_residuals(self, n_points=50, speed="empirical", chunk_size=None):
         """Slerp-residual curves of every trial in the tangent space (pipeline steps 2-7).
 
         Parameters
@@ -582,6 +600,12 @@ class TrajectorySet:
             profile over all trials of the set, the trial's fitted Beta CDF,
             or given values (a mapping from trial id to an array of that
             trial's length, 0 at its first frame and 1 at its last).
+        chunk_size : int, optional
+            Trials processed together.  Every step runs on one block of
+            trials at a time, so the working memory beyond the inputs and the
+            result is proportional to the block; the default blocks hold
+            about 32768 frames (some 650 trials of 50 frames).  The result
+            does not depend on it (to rounding, 1e-15).
 
         Returns
         -------
@@ -609,10 +633,17 @@ class TrajectorySet:
         ((1, 3, 3), ['duration', 'n_frames', 'beta_a', 'beta_b'])
         """
         n_points = _check_n_points(n_points)
+        chunk_size = _check_chunk_size(chunk_size)
         off = self.offsets
-        q = self._continuous()
-        alpha, label, alpha_grid = self._speed_alpha(speed, n_points)
-        tangent = _tangent_curves(q, off, alpha, n_points)
+        alpha, label, alpha_grid = self._speed_alpha(speed, n_points, chunk_size)
+        if alpha_grid is None:
+            tangent, alpha_grid = _tangent_curves(self.quat, off, alpha, n_points,
+                                                  chunk_size=chunk_size, grid_alpha=True)
+            if label == "empirical":  # the average profile, for speed="average"
+                self._cache[("average", n_points)] = alpha_grid.mean(axis=0)
+        else:
+            tangent = _tangent_curves(self.quat, off, alpha, n_points, chunk_size=chunk_size,
+                                      profile=alpha_grid[0] if alpha is None else None)
         a, b = self._beta()
         trials = self.trials.copy()
         trials["duration"] = self.duration
@@ -620,7 +651,7 @@ class TrajectorySet:
         trials["beta_a"] = a
         trials["beta_b"] = b
         return SlerpResiduals(tangent, t=np.linspace(0.0, 1.0, n_points), trials=trials,
-                              speed=label, alpha=alpha_grid)
+                              speed=label, alpha=alpha_grid, copy=False)
 
 
 def _sort_long(frame, trial, time):

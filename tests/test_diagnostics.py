@@ -736,3 +736,21 @@ def test_error_table_end_to_end_on_a_trajectory_set(cv):
         want = np.median([loop_dist(z, B @ p.reshape(-1, 3)) for z, p in zip(sr.tangent, pred)])
         got = tab.frame if cv is None else tab.cv_frame
         assert got.loc["Height", f"d = {d}"] == pytest.approx(want, abs=1e-12)
+
+
+def test_error_table_chunk_size_same_table():
+    from orientreg.trajectory import TrajectorySet
+
+    rng = np.random.default_rng(3)
+    n_frames = rng.integers(8, 15, 16)
+    q = np.concatenate([Rotation.from_rotvec(np.outer(np.linspace(0, 1, k), rng.normal(size=3))
+                                             + rng.normal(0, 0.05, (k, 3))).as_quat()
+                        for k in n_frames])
+    off = np.concatenate([[0], np.cumsum(n_frames)])
+    trials = pd.DataFrame({"subject": np.repeat([1, 2], 8), "task": np.tile([1, 1, 2, 2], 4)})
+    ts = TrajectorySet(q, np.concatenate([np.arange(k) for k in n_frames]) * 0.1, off,
+                       trials=trials)
+    ref = dg.error_table(ts, cv="task")
+    tab = dg.error_table(ts, cv="task", chunk_size=3)
+    pd.testing.assert_frame_equal(tab.frame, ref.frame, atol=1e-14)
+    pd.testing.assert_frame_equal(tab.cv_frame, ref.cv_frame, atol=1e-14)

@@ -106,3 +106,52 @@ def test_residual_left_invariant_right_equivariant(seed, lengths, n_points):
     ZR = res.residual_curves(oq.qmul(q, G.as_quat()), off, n_points=n_points)
     np.testing.assert_allclose(ZR, G.inv().apply(Z.reshape(-1, 3)).reshape(Z.shape), atol=1e-9)
     np.testing.assert_array_equal(Z[:, [0, -1]], 0.0)
+
+
+def _chained(q, off, alpha, n_points):
+    """Steps 4-7 by the public step functions, whole set at once."""
+    qc = oq.make_continuous(q, offsets=off)
+    r = res.slerp_residual(qc, res.slerp_at_speed(qc, off, alpha))
+    r = oq.make_continuous(r, offsets=off)
+    return res.tangent_map(res.resample(r, off, n_points))
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**30), st.lists(st.integers(3, 40), min_size=1, max_size=6),
+       st.integers(3, 60), st.sampled_from([None, 1, 2, 5]))
+def test_blocked_kernel_equals_step_functions(seed, lengths, n_points, chunk_size):
+    q, off = _trials(seed, lengths)
+    rng = np.random.default_rng(seed)
+    q = q * rng.choice([-1.0, 1.0], size=(len(q), 1))  # arbitrary signs
+    q[off[0]:off[1]] = q[off[0]]  # a trial that does not rotate
+    alpha = res._speed_profiles(q, off, chunk_size)
+    np.testing.assert_allclose(alpha, res.speed_profile(oq.make_continuous(q, offsets=off), off),
+                               atol=1e-14)
+    Z, grid = res._tangent_curves(q, off, alpha, n_points, chunk_size=chunk_size,
+                                  grid_alpha=True)
+    np.testing.assert_allclose(Z, _chained(q, off, alpha, n_points), atol=1e-13)
+    np.testing.assert_array_equal(Z[0], 0.0)
+    np.testing.assert_allclose(grid, res._interp_ragged(alpha, off, n_points), atol=1e-15)
+    # a speed profile given on the grid, interpolated block by block
+    prof = np.linspace(0.0, 1.0, n_points) ** 2
+    frames = np.interp(res.relative_time(off), np.linspace(0.0, 1.0, n_points), prof)
+    np.testing.assert_allclose(
+        res._tangent_curves(q, off, None, n_points, profile=prof, chunk_size=chunk_size),
+        _chained(q, off, frames, n_points), atol=1e-13)
+
+
+def test_blocked_kernel_half_turn_takes_canonical_sign():
+    # the residual at the middle frame is a half turn, w = 0 exactly
+    q = np.array([[0, 0, 0, 1.0], [0, -1.0, 0, 0], [0, 0, 0, 1.0]])
+    Z = res._tangent_curves(q, np.array([0, 3]), np.array([0.0, 0.5, 1.0]), 3)
+    np.testing.assert_array_equal(Z[0], oq.logmap(q))
+    np.testing.assert_allclose(Z[0, 1], [0, np.pi, 0], atol=0)
+
+
+def test_slerp_residuals_copy_flag():
+    Z = np.zeros((2, 5, 3))
+    a = np.zeros((2, 5))
+    kept = res.SlerpResiduals(Z, alpha=a, copy=False)
+    assert kept.tangent is Z and kept.alpha is a
+    copied = res.SlerpResiduals(Z, alpha=a)
+    assert not np.shares_memory(copied.tangent, Z) and not np.shares_memory(copied.alpha, a)

@@ -391,3 +391,29 @@ def test_constructor_checks_times_and_lengths_naming_trials():
         TrajectorySet(q, [0, 1, 0, 1, 2, 3, 4.0], [0, 2, 7], trials=ids)
     with pytest.raises(ValueError, match=r"offsets must start at 0 and end at the number of frames \(7\)"):
         TrajectorySet(q, np.arange(7.0), [0, 3, 6], trials=ids)
+
+
+@pytest.mark.parametrize("speed", ["empirical", "average", "beta"])
+def test_chunk_size_does_not_change_result(frame, speed):
+    ref = TrajectorySet.from_frame(frame).slerp_residuals(speed=speed)
+    for chunk_size in (1, 2, 5, 1000):
+        sr = TrajectorySet.from_frame(frame).slerp_residuals(speed=speed, chunk_size=chunk_size)
+        np.testing.assert_allclose(sr.tangent, ref.tangent, atol=1e-14)
+        np.testing.assert_allclose(sr.alpha, ref.alpha, atol=1e-15)
+        pd.testing.assert_frame_equal(sr.trials, ref.trials)
+
+
+def test_chunk_size_checked(ts):
+    for bad in (0, -3, 1.5, True, "2"):
+        with pytest.raises(ValueError, match="chunk_size"):
+            ts.slerp_residuals(chunk_size=bad)
+
+
+def test_results_do_not_alias_the_set(ts):
+    sr = ts.slerp_residuals()
+    sr.alpha[:] = 0.5
+    sr.tangent[:] = 1.0
+    avg = ts.slerp_residuals(speed="average")
+    fresh = TrajectorySet.from_frame(make_frame()).slerp_residuals(speed="average")
+    np.testing.assert_array_equal(avg.tangent, fresh.tangent)
+    np.testing.assert_array_equal(avg.alpha, fresh.alpha)
