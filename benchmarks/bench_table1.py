@@ -17,7 +17,7 @@ orientreg's (the maximum difference is printed).
 Every size runs in its own process, so the peak memory of one size is not
 inherited by the next.  Run from the repository root::
 
-    /work/venv/bin/python benchmarks/bench_table1.py --trials 1088 10000 100000
+    python benchmarks/bench_table1.py --trials 1088 10000 100000
 
 Sizes above ``--loop-max`` trials (default 10000) run the loop's per-trial
 stage on the first ``--loop-max`` trials and extrapolate it linearly; the

@@ -5,8 +5,8 @@ then once under :mod:`cProfile` (or :mod:`pyinstrument` with
 ``--pyinstrument``, which shows the call tree), and prints the functions by
 own time and by cumulative time.  From the repository root::
 
-    /work/venv/bin/python benchmarks/profile_table1.py --trials 100000
-    /work/venv/bin/python benchmarks/profile_table1.py --trials 1088 --repeat 20 --pyinstrument
+    python benchmarks/profile_table1.py --trials 100000
+    python benchmarks/profile_table1.py --trials 1088 --repeat 20 --pyinstrument
 
 ``ORIENTREG_ROOT=/path/to/checkout`` profiles another checkout (to compare
 branches).
