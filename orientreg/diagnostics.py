@@ -171,10 +171,13 @@ def _group_sum(codes, n_groups, X):
 
     One sparse indicator-matrix product: a single pass over ``X`` however
     wide its rows (curves have ``3 n_points`` numbers), no copy of ``X``.
+    The indicator is built directly in CSC form (column ``i`` holds one 1 in
+    row ``codes[i]``): no COO-to-CSR sort, and the rows are summed in the
+    same order, so the sums are the same to the bit.
     """
     X = np.asarray(X, dtype=float)
     n = len(codes)
-    ind = sparse.csr_array((np.ones(n), (codes, np.arange(n))), shape=(n_groups, n))
+    ind = sparse.csc_array((np.ones(n), codes, np.arange(n + 1)), shape=(n_groups, n))
     return np.asarray(ind @ X.reshape(n, -1)).reshape((n_groups,) + X.shape[1:])
 
 
@@ -965,7 +968,7 @@ class _Cells:
     def put(self, target, row, col, fn):
         """Store ``fn()`` now."""
         try:
-            target.loc[row, col] = fn()
+            target.at[row, col] = fn()
         except NotApplicableError as err:
             self.note(err)
 
@@ -976,7 +979,7 @@ class _Cells:
 
     def measure(self, Z, t):
         for (target, row, col, reduce), d in zip(self.keys, _distances(Z, t, self.preds)):
-            target.loc[row, col] = _median(d, row) if reduce is None else reduce(d)
+            target.at[row, col] = _median(d, row) if reduce is None else reduce(d)
 
 
 def _model_rows(cells, Z, trials, P, rows, folds):
