@@ -221,14 +221,14 @@ class _Pred:
         self.values, self.index, self.curves = values, index, curves
 
     def block(self, a, b, bases):
-        """Predicted curves of trials ``a:b`` by component, shape (3, b - a, n_points).
+        """Predicted curves of trials ``a:b`` by component, shape (3, n_points, b - a).
 
-        ``bases[k]`` is the transposed design (k, n_points): control points
-        become curves by one matrix product per coordinate.
+        ``bases[k]`` is the design (n_points, k): control points become
+        curves by one matrix product per coordinate.
         """
         V = self.values[a:b] if self.index is None else self.values[self.index[a:b]]
-        V = V.transpose(2, 0, 1)  # (3, b - a, n_points or k)
-        return V if self.curves else np.matmul(V, bases[V.shape[2]])
+        V = V.transpose(2, 1, 0)  # (3, n_points or k, b - a)
+        return V if self.curves else np.matmul(bases[V.shape[1]], V)
 
 
 def _origin(Z):
@@ -244,17 +244,19 @@ def _distances(Z, t, preds):
     """``dist(r_i, prediction_i)`` for every trial and prediction, shape (n,) each.
 
     One pass over ``Z`` in blocks of trials, every prediction per block.  The
-    block is laid out by coordinate, (3, trials, n_points), so that every
-    operation runs on contiguous rows of the grid (the norm over a trailing
-    axis of length 3 is several times slower).
+    block is laid out by coordinate and grid point, (3, n_points, trials),
+    so that every operation runs on contiguous rows of trials: the norm over
+    a trailing axis of length 3 is several times slower, and the maximum
+    over the grid is then an elementwise maximum of rows (five times faster
+    than reducing each trial's row of 50 points).
     """
     n = len(Z)
-    bases = {p.values.shape[1]: np.ascontiguousarray(bernstein(t, p.values.shape[1] + 1)[:, 1:-1].T)
+    bases = {p.values.shape[1]: np.ascontiguousarray(bernstein(t, p.values.shape[1] + 1)[:, 1:-1])
              for p in preds if not p.curves}
     out = [np.empty(n) for _ in preds]
     for a in range(0, n, _CHUNK):  # blocks of trials, not trials
         b = min(a + _CHUNK, n)
-        Zb = np.ascontiguousarray(Z[a:b].transpose(2, 0, 1))
+        Zb = np.ascontiguousarray(Z[a:b].transpose(2, 1, 0))
         for p, o in zip(preds, out):
             P = p.block(a, b, bases)
             acc = Zb[0] - P[0]
@@ -263,7 +265,7 @@ def _distances(Z, t, preds):
                 D = Zb[c] - P[c]
                 D *= D
                 acc += D
-            o[a:b] = acc.max(axis=1)
+            o[a:b] = acc.max(axis=0)
     return [np.sqrt(o) for o in out]
 
 
