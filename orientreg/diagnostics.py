@@ -278,9 +278,8 @@ def _fit_all(Z, t, degrees):
 # the distance and the measures
 
 
-def _within_distances(Z, trials, subject, task):
-    s, _ = _codes(trials, subject, "subject")
-    j, _ = _codes(trials, task, "task")
+def _within_distances(Z, s, j):
+    """Distances of the replicate pairs to their mean; ``s``, ``j`` subject and task codes."""
     cell = s * (j.max() + 1) + j
     order = np.argsort(cell, kind="stable")
     cs = cell[order]
@@ -331,7 +330,9 @@ def within_subject_error(residuals, subject="subject", task="task"):
     0.1
     """
     Z, _, trials = _curves(residuals)
-    return _within_error(_within_distances(Z, trials, subject, task))
+    s, _ = _codes(trials, subject, "subject")
+    j, _ = _codes(trials, task, "task")
+    return _within_error(_within_distances(Z, s, j))
 
 
 def _within_error(d):
@@ -987,7 +988,8 @@ class _Cells:
 def _model_rows(cells, Z, trials, P, rows, folds):
     """Predictions of the group-mean and formula rows at every degree, in and out of sample.
 
-    ``rows`` maps a row name to ``("group", labels)`` or ``("formula", f)``.
+    ``rows`` maps a row name to ``("group", (codes, levels))`` (see
+    :func:`_codes`) or ``("formula", f)``.
     The control points of all degrees are stacked side by side, so each row
     costs one group sum (or one projection and one batched fold solve).
     """
@@ -997,7 +999,7 @@ def _model_rows(cells, Z, trials, P, rows, folds):
     Y = np.concatenate([P[d].reshape(n, -1) for d in degrees], axis=1)
     for row, (kind, spec) in rows.items():
         if kind == "group":
-            g, levels = _codes(trials, spec, row)
+            g, levels = spec
         else:
             X, cols = _design(spec, trials)
             U = _basis(X)  # one SVD per formula, shared in and out of sample
@@ -1039,9 +1041,9 @@ def _table(emp, avg, subject, task, degrees, models, cv, seed, fixed):
     counts = {"trials": n}
     rows = {}
     if fixed:
-        _, s_levels = _codes(trials, subject, "subject")
+        s, s_levels = _codes(trials, subject, "subject")  # once for every use
         j, j_levels = _codes(trials, task, "task")
-        d_within = _within_distances(Z, trials, subject, task)  # once, for both uses
+        d_within = _within_distances(Z, s, j)  # once, for both uses
         n_pairs = len(d_within)
         counts.update({"subjects": len(s_levels), "tasks": len(j_levels),
                        "replicate cells": n_pairs})
@@ -1062,9 +1064,10 @@ def _table(emp, avg, subject, task, degrees, models, cv, seed, fixed):
                 continue
             values, index = _group_mean_values(_zero(n), 1, Z, f, "Null Average")
             cells.add(target, "Null Average", "Error", _Pred(values, index, curves=True))
-        # the labels themselves, not their codes: notes name the levels
-        rows = {"Null": ("group", _zero(n)), "Subject Predictor": ("group", subject),
-                "Task Predictor": ("group", task)}
+        # codes with their levels: notes name the levels
+        rows = {"Null": ("group", _codes(trials, _zero(n), "Null")),
+                "Subject Predictor": ("group", (s, s_levels)),
+                "Task Predictor": ("group", (j, j_levels))}
     rows.update({k: ("formula", v) for k, v in models.items()})
     _model_rows(cells, Z, trials, P, rows, folds)
     cells.measure(Z, t)
