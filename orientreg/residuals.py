@@ -22,7 +22,13 @@ import pandas as pd
 
 from orientreg import quaternion as oq
 from orientreg.quaternion import _check_offsets
-from orientreg.speed import _check_n_points, _interp_ragged, relative_time, speed_profile
+from orientreg.speed import (
+    _check_n_points,
+    _grid_index,
+    _interp_ragged,
+    relative_time,
+    speed_profile,
+)
 
 __all__ = [
     "SlerpResiduals",
@@ -189,7 +195,7 @@ def tangent_map(r, pin_ends=True):
 #: Trials are processed in blocks of about this many frames: the same
 #: vectorised code, with temporaries that stay in cache (a block's
 #: component arrays are 256 kB) and memory that does not grow with the set.
-BLOCK_FRAMES = 1 << 15
+BLOCK_FRAMES = 1 << 14
 
 
 def _blocks(off, max_frames=BLOCK_FRAMES, chunk_size=None):
@@ -231,35 +237,23 @@ def _speed_profiles(q, off, chunk_size=None):
     return alpha
 
 
-def _grid_index(o, n_points):
-    """Lower neighbouring frame and fraction of every grid point, both (n_trials, n_points).
-
-    Integer arithmetic, so a grid point on a frame takes that frame exactly
-    (as :func:`orientreg.speed._interp_ragged`).
-    """
-    lengths = np.diff(o)
-    num = np.arange(n_points)[None, :] * (lengths[:, None] - 1)
-    j = np.minimum(num // (n_points - 1), lengths[:, None] - 2)
-    f = (num - j * (n_points - 1)) / (n_points - 1)
-    return o[:-1, None] + j, f
-
-
-def _tangent_block(q, o, alpha, n_points, out, alpha_out=None):
+def _tangent_block(q, o, alphas, n_points, outs):
     """Steps 4-7 for one block of trials: ``q`` (F, 4) in any signs -> (B, n_points, 3).
 
-    One pass over the block's frames, component by component:
-    slerp weights ``sin((1 - alpha) phi) / sin(phi)`` and
-    ``sin(alpha phi) / sin(phi)`` (``phi`` half the angle between the
-    sign-aligned endpoints; equal endpoints give ``S = q_0``), ``S = w1 q_0 +
-    w2 q_{N-1}``, ``r = S^* q``; at each grid point the two neighbouring
-    frames of ``r`` are sign-aligned (what making ``r`` continuous does for
-    them), interpolated linearly and mapped by the log map, which needs no
-    renormalisation (it does not see the norm) and no sign (it does not see
-    that either).  The same values as :func:`slerp_at_speed`,
-    :func:`slerp_residual`, :func:`resample` and :func:`tangent_map` in turn,
-    to rounding.  Writes the curves into ``out`` (B, n_points, 3) and, when
-    given, ``alpha`` linearly interpolated onto the grid into ``alpha_out``
-    (B, n_points), as :func:`orientreg.speed._interp_ragged`.
+    One pass over the block's frames, component by component, for every
+    speed in ``alphas`` (per-frame speed profiles of the block) at once:
+    what does not depend on the speed (the components, the endpoints, the
+    grid positions) is computed once.  For each speed: slerp weights
+    ``sin((1 - alpha) phi) / sin(phi)`` and ``sin(alpha phi) / sin(phi)``
+    (``phi`` half the angle between the sign-aligned endpoints; equal
+    endpoints give ``S = q_0``), ``S = w1 q_0 + w2 q_{N-1}``, ``r = S^* q``;
+    at each grid point the two neighbouring frames of ``r`` are sign-aligned
+    (what making ``r`` continuous does for them), interpolated linearly and
+    mapped by the log map, which needs no renormalisation (it does not see
+    the norm) and no sign (it does not see that either).  The same values as
+    :func:`slerp_at_speed`, :func:`slerp_residual`, :func:`resample` and
+    :func:`tangent_map` in turn, to rounding.  Writes the curves of
+    ``alphas[k]`` into ``outs[k]`` (B, n_points, 3).
     """
     Q = np.ascontiguousarray(q.T)  # (4, F): contiguous components
     lengths = np.diff(o)
@@ -273,33 +267,47 @@ def _tangent_block(q, o, alpha, n_points, out, alpha_out=None):
     still = phi == 0
     phi = np.maximum(phi, 1e-150)
     inv = np.repeat(1.0 / np.sin(phi), lengths)
-    w2 = alpha * np.repeat(phi, lengths)
-    w1 = np.repeat(phi, lengths) - w2
-    np.sin(w1, out=w1)
-    np.sin(w2, out=w2)
-    w1 *= inv
-    w2 *= inv
-    if still.any():
-        frames = np.repeat(still, lengths)
-        w1[frames] = 1.0
-        w2[frames] = 0.0
-    sx, sy, sz, sw = (w1 * np.repeat(q0[c], lengths) + w2 * np.repeat(q1[c], lengths)
-                      for c in range(4))
-    qx, qy, qz, qw = Q
-    r = (sz * qy - sy * qz + sw * qx - qw * sx,  # conj(S) * q, by components
-         sx * qz - sz * qx + sw * qy - qw * sy,
-         sy * qx - sx * qy + sw * qz - qw * sz,
-         sw * qw + sx * qx + sy * qy + sz * qz)
+    phi = np.repeat(phi, lengths)
+    still = np.repeat(still, lengths) if still.any() else None
+    q0 = [np.repeat(c, lengths) for c in q0]
+    q1 = [np.repeat(c, lengths) for c in q1]
     lo, f = _grid_index(o, n_points)
     hi = lo + 1
-    if alpha_out is not None:
-        a0 = alpha[lo]
-        alpha_out[...] = a0 + f * (alpha[hi] - a0)
+    for alpha, out in zip(alphas, outs):
+        w2 = alpha * phi
+        w1 = phi - w2
+        np.sin(w1, out=w1)
+        np.sin(w2, out=w2)
+        w1 *= inv
+        w2 *= inv
+        if still is not None:
+            w1[still] = 1.0
+            w2[still] = 0.0
+        S = [w1 * a + w2 * b for a, b in zip(q0, q1)]
+        _log_on_grid(_conj_mul(S, Q), lo, hi, f, out)
+
+
+def _conj_mul(S, Q):
+    """``conj(S) * q`` by components (lists or arrays of x, y, z, w)."""
+    sx, sy, sz, sw = S
+    qx, qy, qz, qw = Q
+    return (sz * qy - sy * qz + sw * qx - qw * sx,
+            sx * qz - sz * qx + sw * qy - qw * sy,
+            sy * qx - sx * qy + sw * qz - qw * sz,
+            sw * qw + sx * qx + sy * qy + sz * qz)
+
+
+def _log_on_grid(r, lo, hi, f, out):
+    """Frames ``r`` (components) interpolated between ``lo`` and ``hi`` by ``f``, log-mapped into ``out``.
+
+    The two frames are sign-aligned first; the log map is that of
+    :func:`orientreg.quaternion.logmap` (``w >= 0`` representative), and the
+    first and last grid points are pinned to the origin.
+    """
     a = [c[lo] for c in r]
     b = [c[hi] for c in r]
     fs = np.where(a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3] < 0, -f, f)
     gx, gy, gz, gw = ((1.0 - f) * x + fs * y for x, y in zip(a, b))
-    # log map, as orientreg.quaternion.logmap (w >= 0 representative)
     s = np.sqrt(gx * gx + gy * gy + gz * gz)
     sg = np.where(gw < 0, -1.0, 1.0)
     wa = gw * sg
@@ -323,26 +331,32 @@ def _tangent_block(q, o, alpha, n_points, out, alpha_out=None):
     out[:, -1] = 0.0
 
 
-def _tangent_curves(q, off, alpha, n_points, profile=None, chunk_size=None, grid_alpha=False):
-    """Steps 4-7 for validated trials in any signs, block by block: (n_trials, n_points, 3).
+def _tangent_curves(q, off, speeds, n_points, chunk_size=None):
+    """Steps 4-7 for validated trials in any signs, block by block, at several speeds.
 
-    ``alpha`` (n_frames,) places the slerp; or ``alpha=None`` and ``profile``
-    (n_points,), a speed profile on the grid (the average profile) that is
-    interpolated to each block's frames as the block is processed.  With
-    ``grid_alpha``, also return ``alpha`` resampled onto the grid
-    (n_trials, n_points).
+    ``speeds`` is a list of ``(alpha, profile)`` pairs, one of each None:
+    ``alpha`` (n_frames,) places the slerp frame by frame; ``profile``
+    (n_points,) is a speed profile on the grid (the average profile),
+    interpolated to each block's frames as the block is processed.  Every
+    speed is done in the same pass over the frames.  Returns the list of
+    curves (n_trials, n_points, 3), one per speed.
     """
     n_trials = off.size - 1
-    out = np.empty((n_trials, n_points, 3))
-    on_grid = np.empty((n_trials, n_points)) if grid_alpha else None
+    outs = [np.empty((n_trials, n_points, 3)) for _ in speeds]
     grid = np.linspace(0.0, 1.0, n_points)
     for k0, k1 in _blocks(off, chunk_size=chunk_size):  # blocks of thousands of trials
         sl = slice(off[k0], off[k1])
         o = off[k0:k1 + 1] - off[k0]
-        a = alpha[sl] if profile is None else np.interp(relative_time(o), grid, profile)
-        _tangent_block(q[sl], o, a, n_points, out[k0:k1],
-                       None if on_grid is None else on_grid[k0:k1])
-    return (out, on_grid) if grid_alpha else out
+        t = None
+        alphas = []
+        for alpha, profile in speeds:
+            if alpha is None:
+                t = relative_time(o) if t is None else t
+                alphas.append(np.interp(t, grid, profile))
+            else:
+                alphas.append(alpha[sl])
+        _tangent_block(q[sl], o, alphas, n_points, [out[k0:k1] for out in outs])
+    return outs
 
 
 def residual_curves(quat, offsets, alpha=None, n_points=50):
@@ -380,7 +394,7 @@ def residual_curves(quat, offsets, alpha=None, n_points=50):
         alpha = np.asarray(alpha, dtype=float)
         if alpha.shape != (q.shape[0],):
             raise ValueError(f"alpha must have shape ({q.shape[0]},); got {alpha.shape}")
-    return _tangent_curves(q, off, alpha, n_points)
+    return _tangent_curves(q, off, [(alpha, None)], n_points)[0]
 
 
 class SlerpResiduals:
@@ -451,6 +465,36 @@ class SlerpResiduals:
         self.trials = trials.copy()
         self.speed = speed
         self.alpha = alpha
+
+    @property
+    def trials(self):
+        """pandas.DataFrame: one row per trial, in the order of ``tangent``, indexed by trial id."""
+        if self._deferred is not None:  # columns computed on first use
+            for name, values in self._deferred().items():
+                self._trials[name] = values
+            self._deferred = None
+        return self._trials
+
+    @trials.setter
+    def trials(self, value):
+        self._trials, self._deferred = value, None
+
+    def _defer(self, names, make):
+        """Columns ``names`` of ``trials`` computed by ``make()`` (a dict) when first needed.
+
+        Same-named columns of the table are replaced; until then
+        :meth:`_trials_with` serves callers that need other columns only.
+        """
+        stale = [c for c in names if c in self._trials.columns]
+        if stale:
+            self._trials = self._trials.drop(columns=stale)
+        self._deferred = make
+
+    def _trials_with(self, names):
+        """The trial table, without computing deferred columns unless one of ``names`` is missing."""
+        if self._deferred is not None and all(n in self._trials.columns for n in names):
+            return self._trials
+        return self.trials
 
     @property
     def n_trials(self):

@@ -150,20 +150,29 @@ def speed_profile(quat, offsets, min_rotation=MIN_ROTATION):
     return alpha
 
 
+def _grid_index(off, n_points):
+    """Lower neighbouring frame and fraction of every grid point, both (n_trials, n_points).
+
+    Grid point ``k`` of a trial of ``N`` frames sits at frame position
+    ``k (N - 1) / (n_points - 1)``; integer arithmetic, so a grid point that
+    falls on a frame takes that frame exactly.
+    """
+    lengths = np.diff(off)
+    num = np.arange(n_points)[None, :] * (lengths[:, None] - 1)
+    j = np.minimum(num // (n_points - 1), lengths[:, None] - 2)
+    f = (num - j * (n_points - 1)) / (n_points - 1)
+    return off[:-1, None] + j, f
+
+
 def _interp_ragged(values, off, n_points):
     """Linear interpolation of ragged per-frame values onto the grid ``k/(n-1)``.
 
     ``values`` has shape (n_frames, ...); the result (n_trials, n_points, ...).
-    Grid positions are computed in integer arithmetic, so a grid point that
-    falls on a frame takes that frame's value exactly.
+    A grid point that falls on a frame takes that frame's value exactly
+    (see :func:`_grid_index`).
     """
     values = np.asarray(values, dtype=float)
-    lengths = np.diff(off)
-    k = np.arange(n_points)
-    num = k[None, :] * (lengths[:, None] - 1)  # grid position times (n_points - 1)
-    j = np.minimum(num // (n_points - 1), lengths[:, None] - 2)
-    f = (num - j * (n_points - 1)) / (n_points - 1)
-    gi = off[:-1, None] + j
+    gi, f = _grid_index(off, n_points)
     lo, hi = values[gi], values[gi + 1]
     f = f.reshape(f.shape + (1,) * (values.ndim - 1))
     return lo + f * (hi - lo) if values.ndim == 1 else (1.0 - f) * lo + f * hi

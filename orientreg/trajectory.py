@@ -22,6 +22,7 @@ from orientreg.residuals import (
 )
 from orientreg.speed import (
     _check_n_points,
+    _interp_ragged,
     _ragged_take,
     average_profile,
     fit_beta,
@@ -522,10 +523,14 @@ class TrajectorySet:
         self._continuous()
         return self._cache["alpha"].copy()
 
-    def _beta(self):
+    def _beta_fit(self):
+        """The set's :class:`_BetaFit`, made once: fitted when first used."""
         if "beta" not in self._cache:
-            self._cache["beta"] = fit_beta(self._cache_alpha(), self.offsets)
+            self._cache["beta"] = _BetaFit(self._cache_alpha(), self.offsets)
         return self._cache["beta"]
+
+    def _beta(self):
+        return self._beta_fit().result()
 
     def _cache_alpha(self, chunk_size=None):
         self._continuous(chunk_size)
@@ -563,8 +568,12 @@ class TrajectorySet:
         alpha = self._cache_alpha(chunk_size)
         grid = np.linspace(0.0, 1.0, n_points)
         if isinstance(speed, str):
-            if speed == "empirical":  # resampled onto the grid with the curves
-                return alpha, "empirical", None
+            if speed == "empirical":
+                on_grid = _interp_ragged(alpha, off, n_points)
+                # the average profile, for speed="average" (the same numbers
+                # as average_profile computes)
+                self._cache.setdefault(("average", n_points), on_grid.mean(axis=0))
+                return alpha, "empirical", on_grid
             if speed == "average":
                 avg = self._cache.get(("average", n_points))
                 if avg is None:
@@ -585,7 +594,8 @@ class TrajectorySet:
                 f"speed must be one of {_SPEEDS} or a mapping from trial id to alpha; "
                 f"got {type(speed).__name__}"
             )
-        return _given_alpha(speed, self.trials.index, self.n_frames), "given", None
+        given = _given_alpha(speed, self.trials.index, self.n_frames)
+        return given, "given", _interp_ragged(given, off, n_points)
 
     def slerp_residuals(self, n_points=50, speed="empirical", chunk_size=None):
         """Slerp-residual curves of every trial in the tangent space (pipeline steps 2-7).
@@ -632,26 +642,55 @@ class TrajectorySet:
         >>> sr.tangent.shape, sr.trials.columns.tolist()
         ((1, 3, 3), ['duration', 'n_frames', 'beta_a', 'beta_b'])
         """
+        return self._residual_sets((speed,), n_points, chunk_size)[0]
+
+    def _residual_sets(self, speeds, n_points=50, chunk_size=None):
+        """:meth:`slerp_residuals` at each of ``speeds``, from one pass over the frames."""
         n_points = _check_n_points(n_points)
         chunk_size = _check_chunk_size(chunk_size)
         off = self.offsets
-        alpha, label, alpha_grid = self._speed_alpha(speed, n_points, chunk_size)
-        if alpha_grid is None:
-            tangent, alpha_grid = _tangent_curves(self.quat, off, alpha, n_points,
-                                                  chunk_size=chunk_size, grid_alpha=True)
-            if label == "empirical":  # the average profile, for speed="average"
-                self._cache[("average", n_points)] = alpha_grid.mean(axis=0)
-        else:
-            tangent = _tangent_curves(self.quat, off, alpha, n_points, chunk_size=chunk_size,
-                                      profile=alpha_grid[0] if alpha is None else None)
-        a, b = self._beta()
+        # the average profile is the mean of the empirical ones on the grid:
+        # an empirical speed, when asked for too, gives it
+        order = sorted(range(len(speeds)), key=lambda k: isinstance(speeds[k], str)
+                       and speeds[k] == "average")
+        specs = [None] * len(speeds)
+        for k in order:
+            specs[k] = self._speed_alpha(speeds[k], n_points, chunk_size)
+        jobs = [(alpha, grid[0] if alpha is None else None) for alpha, _, grid in specs]
+        curves = _tangent_curves(self.quat, off, jobs, n_points, chunk_size=chunk_size)
         trials = self.trials.copy()
         trials["duration"] = self.duration
         trials["n_frames"] = self.n_frames
-        trials["beta_a"] = a
-        trials["beta_b"] = b
-        return SlerpResiduals(tangent, t=np.linspace(0.0, 1.0, n_points), trials=trials,
-                              speed=label, alpha=alpha_grid, copy=False)
+        fit = self._beta_fit()
+        out = []
+        for tangent, (_, label, alpha_grid) in zip(curves, specs):
+            sr = SlerpResiduals(tangent, t=np.linspace(0.0, 1.0, n_points), trials=trials,
+                                speed=label, alpha=alpha_grid, copy=False)
+            # beta_a, beta_b: the Beta fit runs when the trial table is first
+            # read (error_table, which does not use them, skips it)
+            sr._defer(("beta_a", "beta_b"), fit.columns)
+            out.append(sr)
+        return out
+
+
+class _BetaFit:
+    """:func:`orientreg.speed.fit_beta` of a set's speed profiles, computed on first use.
+
+    Shared by the set and the residuals made from it, so the fit runs at
+    most once; it keeps only the profiles and offsets (not the set).
+    """
+
+    def __init__(self, alpha, offsets):
+        self._args, self._ab = (alpha, offsets), None
+
+    def result(self):
+        if self._ab is None:
+            self._ab, self._args = fit_beta(*self._args), None
+        return self._ab
+
+    def columns(self):
+        a, b = self.result()
+        return {"beta_a": a, "beta_b": b}
 
 
 def _sort_long(frame, trial, time):

@@ -127,23 +127,25 @@ def test_blocked_kernel_equals_step_functions(seed, lengths, n_points, chunk_siz
     alpha = res._speed_profiles(q, off, chunk_size)
     np.testing.assert_allclose(alpha, res.speed_profile(oq.make_continuous(q, offsets=off), off),
                                atol=1e-14)
-    Z, grid = res._tangent_curves(q, off, alpha, n_points, chunk_size=chunk_size,
-                                  grid_alpha=True)
-    np.testing.assert_allclose(Z, _chained(q, off, alpha, n_points), atol=1e-13)
-    np.testing.assert_array_equal(Z[0], 0.0)
-    np.testing.assert_allclose(grid, res._interp_ragged(alpha, off, n_points), atol=1e-15)
     # a speed profile given on the grid, interpolated block by block
     prof = np.linspace(0.0, 1.0, n_points) ** 2
     frames = np.interp(res.relative_time(off), np.linspace(0.0, 1.0, n_points), prof)
-    np.testing.assert_allclose(
-        res._tangent_curves(q, off, None, n_points, profile=prof, chunk_size=chunk_size),
-        _chained(q, off, frames, n_points), atol=1e-13)
+    Z, Zp = res._tangent_curves(q, off, [(alpha, None), (None, prof)], n_points,
+                                chunk_size=chunk_size)
+    np.testing.assert_allclose(Z, _chained(q, off, alpha, n_points), atol=1e-13)
+    np.testing.assert_array_equal(Z[0], 0.0)
+    np.testing.assert_allclose(Zp, _chained(q, off, frames, n_points), atol=1e-13)
+    # both speeds in one pass: the same numbers as one pass each
+    (Z1,) = res._tangent_curves(q, off, [(alpha, None)], n_points, chunk_size=chunk_size)
+    (Zp1,) = res._tangent_curves(q, off, [(None, prof)], n_points, chunk_size=chunk_size)
+    np.testing.assert_array_equal(Z, Z1)
+    np.testing.assert_array_equal(Zp, Zp1)
 
 
 def test_blocked_kernel_half_turn_takes_canonical_sign():
     # the residual at the middle frame is a half turn, w = 0 exactly
     q = np.array([[0, 0, 0, 1.0], [0, -1.0, 0, 0], [0, 0, 0, 1.0]])
-    Z = res._tangent_curves(q, np.array([0, 3]), np.array([0.0, 0.5, 1.0]), 3)
+    (Z,) = res._tangent_curves(q, np.array([0, 3]), [(np.array([0.0, 0.5, 1.0]), None)], 3)
     np.testing.assert_array_equal(Z[0], oq.logmap(q))
     np.testing.assert_allclose(Z[0, 1], [0, np.pi, 0], atol=0)
 

@@ -417,3 +417,57 @@ def test_results_do_not_alias_the_set(ts):
     fresh = TrajectorySet.from_frame(make_frame()).slerp_residuals(speed="average")
     np.testing.assert_array_equal(avg.tangent, fresh.tangent)
     np.testing.assert_array_equal(avg.alpha, fresh.alpha)
+
+
+def test_beta_columns_computed_on_first_read_once(frame, monkeypatch):
+    # the Beta fit behind beta_a / beta_b runs when a trial table is first
+    # read, once for the set and every residual set made from it
+    import pickle
+
+    import orientreg.trajectory as tr
+
+    calls = []
+    real = tr.fit_beta
+    monkeypatch.setattr(tr, "fit_beta", lambda *a, **k: calls.append(1) or real(*a, **k))
+    ts = TrajectorySet.from_frame(frame)
+    emp = ts.slerp_residuals(n_points=20)
+    avg = ts.slerp_residuals(n_points=20, speed="average")
+    copy = pickle.loads(pickle.dumps(emp))  # picklable before the fit
+    assert calls == []
+    want = real(ts.speed_profiles(), ts.offsets)
+    for sr in (emp, avg, copy):
+        assert list(sr.trials.columns) == ["task", "height", "duration", "n_frames",
+                                           "beta_a", "beta_b"]
+        np.testing.assert_array_equal(sr.trials.beta_a, want[0])
+        np.testing.assert_array_equal(sr.trials.beta_b, want[1])
+    assert calls == [1, 1]  # the set's fit, shared by emp and avg; one in the unpickled copy
+    np.testing.assert_array_equal(ts.beta_fit().a, want[0])
+    assert calls == [1, 1]
+    # a table assigned by the user is kept as given
+    fresh = TrajectorySet.from_frame(frame).slerp_residuals(n_points=20)
+    fresh.trials = frame.groupby("trial")[["task"]].first()
+    assert list(fresh.trials.columns) == ["task"] and calls == [1, 1]
+
+
+def test_beta_columns_replace_existing_when_deferred(frame):
+    trials = TrajectorySet.from_frame(frame).trials.assign(beta_a=-1.0, beta_b=-2.0)
+    ts = TrajectorySet.from_frame(frame, trials=trials)
+    sr = ts.slerp_residuals(n_points=20)
+    assert "beta_a" not in sr._trials.columns  # the stale values are not served
+    fit = ts.beta_fit()
+    np.testing.assert_array_equal(sr.trials.beta_a, fit.a)
+    np.testing.assert_array_equal(sr.trials.beta_b, fit.b)
+    assert (ts.trials.beta_a == -1.0).all()  # the set's own table is untouched
+    sel = sr.select(sr.trials.index[:2])
+    np.testing.assert_array_equal(sel.trials.beta_a, fit.a[:2])
+
+
+@pytest.mark.parametrize("speeds", [("empirical", "average"), ("average", "empirical", "beta")])
+def test_residual_sets_in_one_pass_equal_separate_calls(frame, speeds):
+    many = TrajectorySet.from_frame(frame)._residual_sets(speeds, n_points=30)
+    for speed, sr in zip(speeds, many):
+        ref = TrajectorySet.from_frame(frame).slerp_residuals(n_points=30, speed=speed)
+        assert sr.speed == ref.speed == speed
+        np.testing.assert_array_equal(sr.tangent, ref.tangent)
+        np.testing.assert_array_equal(sr.alpha, ref.alpha)
+        pd.testing.assert_frame_equal(sr.trials, ref.trials)
