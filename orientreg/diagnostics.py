@@ -98,10 +98,18 @@ class NotApplicableError(ValueError):
 # inputs
 
 
-def _curves(residuals):
-    """``(Z, t, trials)`` from a SlerpResiduals or an array (n, m, 3)."""
+def _curves(residuals, columns=None):
+    """``(Z, t, trials)`` from a SlerpResiduals or an array (n, m, 3).
+
+    ``columns``: the groupings the caller reads (strings among them are
+    column names; None for any column, as a formula may use).  The columns a
+    SlerpResiduals computes on first use (the Beta fit) are computed only when
+    one of them is named.
+    """
     if isinstance(residuals, SlerpResiduals):
-        return residuals.tangent, residuals.t, residuals.trials
+        trials = residuals.trials if columns is None else residuals._trials_with(
+            [k for k in columns if isinstance(k, str)])
+        return residuals.tangent, residuals.t, trials
     if hasattr(residuals, "slerp_residuals"):  # a TrajectorySet: which speed is not ours to guess
         raise ValueError(
             f"got a {type(residuals).__name__}; pass its residuals at the speed to judge, "
@@ -202,10 +210,11 @@ def _median(x, what):
     return float(np.median(x))
 
 
-# Trials per block in the distance passes: a block of 50-point curves is
-# about 2.4 MB, so each pass works in cache (ten times faster than
-# whole-array temporaries at 100k trials).
-_CHUNK = 2048
+# Trials per block in the distance passes: a block of 256 curves of 50
+# points is 300 kB, so the curves, one prediction and the squared distances
+# stay in the 4 MB second-level cache (with 2048 trials per block the table
+# took 10% longer at 1k trials and 30% longer at 10k).
+_CHUNK = 256
 
 
 class _Pred:
@@ -219,16 +228,22 @@ class _Pred:
 
     def __init__(self, values, index=None, curves=False):
         self.values, self.index, self.curves = values, index, curves
+        # by coordinate, point and group, (3, k or n_points, G): a block's
+        # values are then contiguous rows (a slice or a take along the last axis)
+        self._by_coord = np.ascontiguousarray(values.transpose(2, 1, 0))
 
-    def block(self, a, b, bases):
-        """Predicted curves of trials ``a:b`` by component, shape (3, n_points, b - a).
+    def block(self, a, b, bases, Zb, out):
+        """``Z - prediction`` for trials ``a:b`` by component, into ``out`` (3, n_points, b - a).
 
-        ``bases[k]`` is the design (n_points, k): control points become
-        curves by one matrix product per coordinate.
+        ``Zb`` is the block of curves laid out the same way.  ``bases[k]`` is
+        the design (n_points, k): control points become curves by one matrix
+        product per coordinate.
         """
-        V = self.values[a:b] if self.index is None else self.values[self.index[a:b]]
-        V = V.transpose(2, 1, 0)  # (3, n_points or k, b - a)
-        return V if self.curves else np.matmul(bases[V.shape[1]], V)
+        V = self._by_coord
+        V = V[:, :, a:b] if self.index is None else np.take(V, self.index[a:b], axis=2)
+        if not self.curves:
+            V = np.matmul(bases[V.shape[1]], V, out=out)
+        return np.subtract(Zb, V, out=out)
 
 
 def _origin(Z):
@@ -248,24 +263,25 @@ def _distances(Z, t, preds):
     so that every operation runs on contiguous rows of trials: the norm over
     a trailing axis of length 3 is several times slower, and the maximum
     over the grid is then an elementwise maximum of rows (five times faster
-    than reducing each trial's row of 50 points).
+    than reducing each trial's row of 50 points).  Every operation writes
+    into one of three buffers of the block's size, which stay in cache.
     """
-    n = len(Z)
+    n, m = Z.shape[:2]
     bases = {p.values.shape[1]: np.ascontiguousarray(bernstein(t, p.values.shape[1] + 1)[:, 1:-1])
              for p in preds if not p.curves}
     out = [np.empty(n) for _ in preds]
     for a in range(0, n, _CHUNK):  # blocks of trials, not trials
         b = min(a + _CHUNK, n)
-        Zb = np.ascontiguousarray(Z[a:b].transpose(2, 1, 0))
+        if a == 0 or b - a != _CHUNK:  # buffers for the first and a shorter last block
+            Zb, E = np.empty((3, m, b - a)), np.empty((3, m, b - a))
+            acc = np.empty((m, b - a))
+        Zb[...] = Z[a:b].transpose(2, 1, 0)
         for p, o in zip(preds, out):
-            P = p.block(a, b, bases)
-            acc = Zb[0] - P[0]
-            acc *= acc
-            for c in (1, 2):
-                D = Zb[c] - P[c]
-                D *= D
-                acc += D
-            o[a:b] = acc.max(axis=0)
+            p.block(a, b, bases, Zb, E)
+            np.square(E, out=E)
+            np.add(E[0], E[1], out=acc)
+            acc += E[2]
+            np.max(acc, axis=0, out=o[a:b])
     return [np.sqrt(o) for o in out]
 
 
@@ -329,7 +345,7 @@ def within_subject_error(residuals, subject="subject", task="task"):
     >>> within_subject_error(Z, subject=[1, 1, 2], task=[1, 1, 1])
     0.1
     """
-    Z, _, trials = _curves(residuals)
+    Z, _, trials = _curves(residuals, (subject, task))
     s, _ = _codes(trials, subject, "subject")
     j, _ = _codes(trials, task, "task")
     return _within_error(_within_distances(Z, s, j))
@@ -372,7 +388,7 @@ def between_subject_error(residuals, task="task"):
     >>> between_subject_error(Z, task=["a", "a", "b", "b"])
     0.2
     """
-    Z, t, trials = _curves(residuals)
+    Z, t, trials = _curves(residuals, (task,))
     j, levels = _codes(trials, task, "task")
     G = len(levels)
     (d,) = _distances(Z, t, [_Pred(_group_mean(j, G, Z), j, curves=True)])
@@ -404,7 +420,7 @@ def slerp_error(residuals):
     >>> slerp_error(Z)
     0.2
     """
-    Z, t, _ = _curves(residuals)
+    Z, t, _ = _curves(residuals, ())
     return _median(_distances(Z, t, [_origin(Z)])[0], "Slerp")
 
 
@@ -435,7 +451,7 @@ def approximation_error(residuals, degree=2):
     >>> approximation_error(Z, 2) < 1e-15
     True
     """
-    Z, t, _ = _curves(residuals)
+    Z, t, _ = _curves(residuals, ())
     d = _degree(degree)
     return _median(_distances(Z, t, [_Pred(fit_curves(Z, d, t=t))])[0], "Approximation")
 
@@ -474,7 +490,7 @@ def null_error(residuals, degree=2, cv=None, seed=0):
     >>> round(null_error(Z, 2), 12)  # |0.2 - 0.4| * max B_1^2 = 0.2 / 2
     0.1
     """
-    Z, _, _ = _curves(residuals)
+    Z, _, _ = _curves(residuals, ())
     return group_mean_error(residuals, np.zeros(len(Z), dtype=int), degree, cv=cv, seed=seed)
 
 
@@ -506,7 +522,7 @@ def null_average_error(residuals, cv=None, seed=0):
     >>> round(null_average_error(Z), 12)
     0.3
     """
-    Z, t, trials = _curves(residuals)
+    Z, t, trials = _curves(residuals, (cv,))
     values, index = _group_mean_values(_zero(len(Z)), 1, Z, _folds(trials, cv, seed),
                                        "Null Average")
     return _median(_distances(Z, t, [_Pred(values, index, True)])[0], "Null Average")
@@ -561,7 +577,7 @@ def group_mean_error(residuals, group, degree=2, cv=None, seed=0):
     >>> group_mean_error(Z, ["a", "b"], 2)
     0.0
     """
-    Z, t, trials = _curves(residuals)
+    Z, t, trials = _curves(residuals, (group, cv))
     d = _degree(degree)
     g, levels = _codes(trials, group, "group")
     name = group if isinstance(group, str) else "group"
@@ -1021,7 +1037,10 @@ def _model_rows(cells, Z, trials, P, rows, folds):
 
 def _table(emp, avg, subject, task, degrees, models, cv, seed, fixed):
     """Shared body of :func:`error_table` and :func:`compare_models`."""
-    Z, t, trials = _curves(emp)
+    aliases = {"subject": subject, "task": task} if fixed else {}
+    # formulas may use any column; otherwise only the grouping columns are read
+    cv_column = aliases.get(cv, cv) if isinstance(cv, str) else None
+    Z, t, trials = _curves(emp, None if models else (subject, task, cv_column))
     n = len(Z)
     degrees = _degrees(degrees)
     models = {} if models is None else dict(models)
@@ -1036,7 +1055,7 @@ def _table(emp, avg, subject, task, degrees, models, cv, seed, fixed):
     cols = (["Error"] if fixed else []) + [_dcol(d) for d in degrees]
     frame = pd.DataFrame(np.nan, index=pd.Index(row_names, name="Model"), columns=cols)
     cells = _Cells(frame, frame.copy())
-    folds = _folds(trials, cv, seed, {"subject": subject, "task": task} if fixed else None)
+    folds = _folds(trials, cv, seed, aliases or None)
     P = _fit_all(Z, t, degrees)
     counts = {"trials": n}
     rows = {}
@@ -1143,7 +1162,9 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
     """
     if isinstance(ts, SlerpResiduals):
         emp, avg = ts, None
-    elif hasattr(ts, "slerp_residuals"):
+    elif hasattr(ts, "_residual_sets"):  # a TrajectorySet: both speeds in one pass
+        emp, avg = ts._residual_sets(("empirical", "average"), n_points, chunk_size)
+    elif hasattr(ts, "slerp_residuals"):  # anything else that gives residuals
         kw = {} if chunk_size is None else {"chunk_size": chunk_size}
         emp = ts.slerp_residuals(n_points=n_points, speed="empirical", **kw)
         avg = ts.slerp_residuals(n_points=n_points, speed="average", **kw)
@@ -1311,7 +1332,7 @@ def distortion_report(residuals, quantiles=(0.5, 0.9, 0.99, 1.0)):
     q = np.asarray(quantiles, dtype=float)
     if q.ndim != 1 or np.any((q < 0) | (q > 1)):
         raise ValueError(f"quantiles must lie in [0, 1]; got {quantiles!r}")
-    Z, t, _ = _curves(residuals)
+    Z, t, _ = _curves(residuals, ())
     radius = np.quantile(_distances(Z, t, [_origin(Z)])[0], q)
     dist = np.atleast_1d(tangent_distortion(np.minimum(radius, np.pi)))
     with np.errstate(invalid="ignore", divide="ignore"):

@@ -754,3 +754,35 @@ def test_error_table_chunk_size_same_table():
     tab = dg.error_table(ts, cv="task", chunk_size=3)
     pd.testing.assert_frame_equal(tab.frame, ref.frame, atol=1e-14)
     pd.testing.assert_frame_equal(tab.cv_frame, ref.cv_frame, atol=1e-14)
+
+
+def test_error_table_fits_beta_only_for_formulas(monkeypatch):
+    # the table reads only the grouping columns: the Beta fit behind the
+    # residuals' beta_a / beta_b runs only when a formula may use them
+    import orientreg.trajectory as tr
+
+    calls = []
+    real = tr.fit_beta
+    monkeypatch.setattr(tr, "fit_beta", lambda *a, **k: calls.append(1) or real(*a, **k))
+    trials = pd.DataFrame({"subject": np.repeat(["a", "b", "c"], 4), "task": [1, 1, 2, 2] * 3})
+    ts, _ = rotating_set(12, 30, seed=5, trials=trials)
+    for cv in (None, "subject", "task", 3):
+        dg.error_table(ts, degrees=(2,), n_points=25, cv=cv)
+    assert calls == []
+    tab = dg.error_table(ts, degrees=(2,), n_points=25, models={"speed": "~ beta_a"}, cv="task")
+    assert calls == [1]
+    emp = ts.slerp_residuals(n_points=25)
+    assert tab.frame.loc["speed", "d = 2"] == pytest.approx(
+        dg.model_error(emp, "~ beta_a", 2), abs=1e-15)
+    assert tab.cv_frame.loc["speed", "d = 2"] == pytest.approx(
+        dg.model_error(emp, "~ beta_a", 2, cv=emp.trials["task"].to_numpy()), abs=1e-15)
+    # a grouping by a Beta column needs the fit too
+    fresh, _ = rotating_set(12, 30, seed=5, trials=trials)
+    sr = fresh.slerp_residuals(n_points=25)
+    dg.group_mean_error(sr, "subject", 2, cv="task")
+    assert calls == [1]
+    with pytest.raises(ValueError, match="cross-validation needs at least two folds"):
+        dg.null_average_error(sr, cv="n_frames")  # every trial has 30 frames
+    assert calls == [1]
+    assert np.isfinite(dg.null_average_error(sr, cv="beta_a"))
+    assert calls == [1, 1]
