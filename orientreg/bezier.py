@@ -24,6 +24,7 @@ matrix product (:func:`eval_curves`).  :class:`BezierCurves` carries fitted
 control points with their basis, grid and trial table.
 """
 
+import functools
 import re
 
 import numpy as np
@@ -298,11 +299,29 @@ def fit_curves(Z, degree, t=None, basis="bezier", n_knots=None):
     degree = _degree(degree)
     basis, n_knots = _basis(basis, n_knots)
     Z, t = _check_Z(Z, t)
-    n = Z.shape[-2]
-    lead = Z.shape[:-2]
+    return _apply_fit(_fit_matrix(t, degree, basis, n_knots), Z)
+
+
+def _fit_matrix(t, degree, basis="bezier", n_knots=0):
+    """Pseudo-inverse ``(k, n - 2)`` of the interior design: control points from curve values.
+
+    Checked to have full column rank (the least-squares solution is then
+    unique).  Read-only and cached by grid, degree and basis: tables fit the
+    same few designs many times.
+    """
+    t = np.ascontiguousarray(t, dtype=float)
+    return _fit_matrix_cached(t.tobytes(), degree, basis, n_knots)
+
+
+@functools.lru_cache(maxsize=64)
+def _fit_matrix_cached(t_bytes, degree, basis, n_knots):
+    t = np.frombuffer(t_bytes)
+    n = t.shape[0]
     k = n_knots + degree - 1
     if k == 0:
-        return np.zeros(lead + (0, 3))
+        A = np.zeros((0, n - 2))
+        A.flags.writeable = False
+        return A
     X = design_matrix(t[1:-1], degree, basis, n_knots)  # (n - 2, k)
     rank = np.linalg.matrix_rank(X)
     if rank < k:
@@ -312,9 +331,18 @@ def fit_curves(Z, degree, t=None, basis="bezier", n_knots=None):
             + f") cannot be determined from {n - 2} interior grid points "
             f"(design rank {rank}); use more grid points or fewer control points"
         )
-    # full column rank: the pseudo-inverse gives the least-squares solution,
-    # applied to every curve by one matrix product without copying Z
-    return np.matmul(np.linalg.pinv(X), Z[..., 1:-1, :])
+    A = np.linalg.pinv(X)
+    A.flags.writeable = False
+    return A
+
+
+def _apply_fit(A, Z):
+    """Control points ``A @ Z_interior`` of every curve: ``(..., k, 3)`` for ``A`` (k, n - 2).
+
+    Full column rank: the pseudo-inverse gives the least-squares solution,
+    applied to every curve by one matrix product without copying ``Z``.
+    """
+    return np.matmul(A, Z[..., 1:-1, :])
 
 
 def eval_curves(P, t, degree=None, basis="bezier", n_knots=None):

@@ -26,7 +26,7 @@ from scipy import optimize, sparse
 
 from orientreg import compat
 from orientreg import quaternion as oq
-from orientreg.bezier import _degree, bernstein, curve_distance, fit_curves
+from orientreg.bezier import _apply_fit, _degree, _fit_matrix, bernstein, curve_distance, fit_curves
 from orientreg.model import _formula_design
 from orientreg.residuals import SlerpResiduals
 
@@ -267,8 +267,8 @@ def _distances(Z, t, preds):
     into one of three buffers of the block's size, which stay in cache.
     """
     n, m = Z.shape[:2]
-    bases = {p.values.shape[1]: np.ascontiguousarray(bernstein(t, p.values.shape[1] + 1)[:, 1:-1])
-             for p in preds if not p.curves}
+    bases = {k: np.ascontiguousarray(bernstein(t, k + 1)[:, 1:-1])
+             for k in {p.values.shape[1] for p in preds if not p.curves}}
     out = [np.empty(n) for _ in preds]
     for a in range(0, n, _CHUNK):  # blocks of trials, not trials
         b = min(a + _CHUNK, n)
@@ -286,8 +286,13 @@ def _distances(Z, t, preds):
 
 
 def _fit_all(Z, t, degrees):
-    """Least-squares interior control points at several degrees, ``{d: (n, d - 1, 3)}``."""
-    return {d: fit_curves(Z, d, t=t) for d in degrees}
+    """Least-squares interior control points at several degrees, ``{d: (n, d - 1, 3)}``.
+
+    :func:`orientreg.bezier.fit_curves` at every degree, in one matrix product.
+    """
+    A = [_fit_matrix(t, d) for d in degrees]
+    P = _apply_fit(np.concatenate(A), Z)
+    return dict(zip(degrees, np.split(P, np.cumsum([a.shape[0] for a in A])[:-1], axis=-2)))
 
 
 # --------------------------------------------------------------------------
@@ -707,12 +712,13 @@ class _Folds:
         self.codes, self.names, self.desc = codes, [str(x) for x in names], desc
 
 
-def _folds(trials, cv, seed=0, aliases=None):
+def _folds(trials, cv, seed=0, aliases=None, known=None):
     """The :class:`_Folds` of a ``cv`` argument (None for in-sample).
 
     ``cv`` is None, an int k (k-fold), a column name of ``trials`` (leave one
     level out; ``aliases`` maps "subject"/"task" to their columns) or an array
-    of fold labels.
+    of fold labels.  ``known`` maps column names to their :func:`_codes`
+    already computed.
     """
     if cv is None:
         return None
@@ -722,7 +728,8 @@ def _folds(trials, cv, seed=0, aliases=None):
         return _Folds(cv_folds(n, k, seed), range(k), f"{k}-fold cross-validation (seed {seed})")
     if isinstance(cv, str):
         col = (aliases or {}).get(cv, cv)
-        codes, levels = _codes(trials, col, "cv")
+        hit = (known or {}).get(col) if isinstance(col, str) else None
+        codes, levels = hit or _codes(trials, col, "cv")
         word = cv if cv in (aliases or {}) else col
         desc = f"leave one {word} out"
     else:
@@ -976,18 +983,25 @@ class _Cells:
     keeps its message as a note.
     """
 
-    def __init__(self, frame, cv_frame):
-        self.frame, self.cv_frame, self.notes = frame, cv_frame, []
-        self.keys, self.preds = [], []
+    def __init__(self, rows, cols):
+        self.rows, self.cols = pd.Index(rows, name="Model"), list(cols)
+        self._at = ({r: i for i, r in enumerate(rows)}, {c: j for j, c in enumerate(cols)})
+        # the in-sample and out-of-sample cells, made DataFrames by tables()
+        self.frame = np.full((len(rows), len(cols)), np.nan)
+        self.cv_frame = self.frame.copy()
+        self.notes, self.keys, self.preds = [], [], []
 
     def note(self, err):
         if str(err) not in self.notes:
             self.notes.append(str(err))
 
+    def _set(self, target, row, col, value):
+        target[self._at[0][row], self._at[1][col]] = value
+
     def put(self, target, row, col, fn):
         """Store ``fn()`` now."""
         try:
-            target.at[row, col] = fn()
+            self._set(target, row, col, fn())
         except NotApplicableError as err:
             self.note(err)
 
@@ -998,7 +1012,12 @@ class _Cells:
 
     def measure(self, Z, t):
         for (target, row, col, reduce), d in zip(self.keys, _distances(Z, t, self.preds)):
-            target.at[row, col] = _median(d, row) if reduce is None else reduce(d)
+            self._set(target, row, col, _median(d, row) if reduce is None else reduce(d))
+
+    def tables(self):
+        """The in-sample and out-of-sample cells as DataFrames."""
+        return tuple(pd.DataFrame(v, index=self.rows, columns=self.cols)
+                     for v in (self.frame, self.cv_frame))
 
 
 def _model_rows(cells, Z, trials, P, rows, folds):
@@ -1053,15 +1072,19 @@ def _table(emp, avg, subject, task, degrees, models, cv, seed, fixed):
             f"model names must be distinct and differ from the Table 1 rows; got {list(models)}"
         )
     cols = (["Error"] if fixed else []) + [_dcol(d) for d in degrees]
-    frame = pd.DataFrame(np.nan, index=pd.Index(row_names, name="Model"), columns=cols)
-    cells = _Cells(frame, frame.copy())
-    folds = _folds(trials, cv, seed, aliases or None)
+    cells = _Cells(row_names, cols)
+    frame = cells.frame
+    known = {}
+    if fixed:  # subject and task codes: once for every use
+        s, s_levels = _codes(trials, subject, "subject")
+        j, j_levels = _codes(trials, task, "task")
+        known = {k: v for k, v in ((subject, (s, s_levels)), (task, (j, j_levels)))
+                 if isinstance(k, str)}
+    folds = _folds(trials, cv, seed, aliases or None, known)
     P = _fit_all(Z, t, degrees)
     counts = {"trials": n}
     rows = {}
     if fixed:
-        s, s_levels = _codes(trials, subject, "subject")  # once for every use
-        j, j_levels = _codes(trials, task, "task")
         d_within = _within_distances(Z, s, j)  # once, for both uses
         n_pairs = len(d_within)
         counts.update({"subjects": len(s_levels), "tasks": len(j_levels),
@@ -1084,14 +1107,14 @@ def _table(emp, avg, subject, task, degrees, models, cv, seed, fixed):
             values, index = _group_mean_values(_zero(n), 1, Z, f, "Null Average")
             cells.add(target, "Null Average", "Error", _Pred(values, index, curves=True))
         # codes with their levels: notes name the levels
-        rows = {"Null": ("group", _codes(trials, _zero(n), "Null")),
+        rows = {"Null": ("group", (_zero(n), pd.Index([0], name="Null"))),
                 "Subject Predictor": ("group", (s, s_levels)),
                 "Task Predictor": ("group", (j, j_levels))}
     rows.update({k: ("formula", v) for k, v in models.items()})
     _model_rows(cells, Z, trials, P, rows, folds)
     cells.measure(Z, t)
     desc = None if folds is None else folds.desc
-    return ErrorTable(frame, cells.cv_frame, pd.Series(counts), desc, cells.notes)
+    return ErrorTable(*cells.tables(), pd.Series(counts), desc, cells.notes)
 
 
 def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=50,

@@ -272,7 +272,7 @@ def _tangent_block(q, o, alphas, n_points, outs):
     q0 = [np.repeat(c, lengths) for c in q0]
     q1 = [np.repeat(c, lengths) for c in q1]
     lo, f = _grid_index(o, n_points)
-    hi = lo + 1
+    grid = (lo, lo + 1, f, 1.0 - f, -f)  # shared by the speeds
     for alpha, out in zip(alphas, outs):
         w2 = alpha * phi
         w1 = phi - w2
@@ -284,7 +284,7 @@ def _tangent_block(q, o, alphas, n_points, outs):
             w1[still] = 1.0
             w2[still] = 0.0
         S = [w1 * a + w2 * b for a, b in zip(q0, q1)]
-        _log_on_grid(_conj_mul(S, Q), lo, hi, f, out)
+        _log_on_grid(_conj_mul(S, Q), grid, out)
 
 
 def _conj_mul(S, Q):
@@ -297,17 +297,21 @@ def _conj_mul(S, Q):
             sw * qw + sx * qx + sy * qy + sz * qz)
 
 
-def _log_on_grid(r, lo, hi, f, out):
-    """Frames ``r`` (components) interpolated between ``lo`` and ``hi`` by ``f``, log-mapped into ``out``.
+def _log_on_grid(r, grid, out):
+    """Frames ``r`` (components) interpolated onto the grid and log-mapped into ``out``.
+
+    ``grid`` is ``(lo, hi, f, 1 - f, -f)``: the neighbouring frames of every
+    grid point and the fraction of the way from ``lo`` to ``hi``.
 
     The two frames are sign-aligned first; the log map is that of
     :func:`orientreg.quaternion.logmap` (``w >= 0`` representative), and the
     first and last grid points are pinned to the origin.
     """
+    lo, hi, f, f0, nf = grid
     a = [c[lo] for c in r]
     b = [c[hi] for c in r]
-    fs = np.where(a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3] < 0, -f, f)
-    gx, gy, gz, gw = ((1.0 - f) * x + fs * y for x, y in zip(a, b))
+    fs = np.where(a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3] < 0, nf, f)
+    gx, gy, gz, gw = (f0 * x + fs * y for x, y in zip(a, b))
     s = np.sqrt(gx * gx + gy * gy + gz * gz)
     sg = np.where(gw < 0, -1.0, 1.0)
     wa = gw * sg

@@ -107,6 +107,19 @@ def test_fit_bezier_equals_per_curve_lstsq_loop(d):
     np.testing.assert_allclose(fit_bezier(Z, d), lstsq_loop(Z, X), atol=1e-12)
 
 
+def test_fit_curves_any_layout_and_leading_shape():
+    # one matrix product over all curves: strided input, extra leading axes,
+    # a single curve and no curves give the per-curve least-squares fits
+    Z = RNG.normal(size=(3, 30, 4, 3)).transpose(0, 2, 1, 3)  # (3, 4, 30, 3), not contiguous
+    X = bernstein_comb(np.linspace(0, 1, 30), 3)[:, 1:-1]
+    got = fit_curves(Z, 3)
+    assert got.shape == (3, 4, 2, 3)
+    np.testing.assert_allclose(got.reshape(12, 2, 3), lstsq_loop(Z.reshape(12, 30, 3), X),
+                               atol=1e-12)
+    np.testing.assert_allclose(fit_curves(Z[1, 2], 3), got[1, 2], atol=1e-15)
+    assert fit_curves(np.zeros((0, 30, 3)), 3).shape == (0, 2, 3)
+
+
 def test_fit_ignores_end_points_and_custom_grid():
     t = np.sort(np.r_[0.0, RNG.uniform(size=20), 1.0])
     P = RNG.normal(size=(2, 2, 3))

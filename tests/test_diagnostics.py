@@ -786,3 +786,14 @@ def test_error_table_fits_beta_only_for_formulas(monkeypatch):
     assert calls == [1]
     assert np.isfinite(dg.null_average_error(sr, cv="beta_a"))
     assert calls == [1, 1]
+
+
+@pytest.mark.parametrize("cv", [None, "subject", "task", 3])
+def test_error_table_groupings_as_arrays_equal_columns(cv):
+    sr = random_study(seed=8)
+    by_name = dg.error_table(sr, degrees=(2, 3), cv=cv)
+    bare = SlerpResiduals(sr.tangent, t=sr.t, trials=sr.trials[["x"]])
+    by_array = dg.error_table(bare, subject=sr.trials["subject"].to_numpy(),
+                              task=sr.trials["task"].to_numpy(), degrees=(2, 3), cv=cv)
+    pd.testing.assert_frame_equal(by_array.frame, by_name.frame, check_exact=True)
+    pd.testing.assert_frame_equal(by_array.cv_frame, by_name.cv_frame, check_exact=True)
