@@ -48,19 +48,23 @@ def _vectorised(frame, trials, cv, chunk_size=None):
     from orientreg.diagnostics import error_table
     from orientreg.trajectory import TrajectorySet
 
-    o0 = os.times()
+    o0, f0 = os.times(), resource.getrusage(resource.RUSAGE_SELF).ru_minflt
     c0, t0 = time.process_time(), time.perf_counter()
     ts = TrajectorySet.from_frame(frame, trials=trials)
     t1 = time.perf_counter()
     kw = {} if chunk_size is None else {"chunk_size": chunk_size}
     tab = error_table(ts, cv=cv, **kw)
     c2, t2 = time.process_time(), time.perf_counter()
-    o2 = os.times()
+    o2, f2 = os.times(), resource.getrusage(resource.RUSAGE_SELF).ru_minflt
     return tab, {"from_frame": t1 - t0, "error_table": t2 - t1, "total": t2 - t0,
-                 "cpu": c2 - c0, "user": o2.user - o0.user, "system": o2.system - o0.system}
+                 "cpu": c2 - c0, "user": o2.user - o0.user, "system": o2.system - o0.system,
+                 "faults": f2 - f0}
 
 
-def child(n, repeat, loop_max, cv, seed, chunk_size):
+def child(n, repeat, loop_max, cv, seed, chunk_size, import_late=False):
+    if not import_late:  # as a user's script: import the package, then load the data
+        import orientreg.diagnostics  # noqa: F401
+        import orientreg.trajectory  # noqa: F401
     from study import loop_analysis, loop_residuals, loop_table, make_study
 
     frame, trials = make_study(n, seed=seed)
@@ -78,6 +82,7 @@ def child(n, repeat, loop_max, cv, seed, chunk_size):
     best["cpu"] = min(r["cpu"] for r in runs)  # and the least CPU time of any run
     best["user"] = min(r["user"] for r in runs)
     best["system"] = min(r["system"] for r in runs)
+    best["faults"] = min(r["faults"] for r in runs)
     out["vectorised"] = best
     out["vectorised_all"] = [r["total"] for r in runs]
     # peak memory of one more run, above the frame already in memory
@@ -143,13 +148,16 @@ def main(argv=None):
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--chunk-size", type=int, default=None,
                    help="pass chunk_size= to error_table (trials per block)")
+    p.add_argument("--import-late", action="store_true",
+                   help="import orientreg after generating the study (at the first timed "
+                        "run) instead of before it; see the benchmarks page")
     p.add_argument("--json", help="write the results to this file")
     p.add_argument("--child", type=int, help=argparse.SUPPRESS)
     a = p.parse_args(argv)
     cv = None if a.cv == "none" else (int(a.cv) if a.cv.isdigit() else a.cv)
     if a.child is not None:
         rep = a.repeat or (3 if a.child <= 20000 else 2)
-        child(a.child, rep, a.loop_max, cv, a.seed, a.chunk_size)
+        child(a.child, rep, a.loop_max, cv, a.seed, a.chunk_size, a.import_late)
         return
     results = []
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}; "
@@ -161,6 +169,8 @@ def main(argv=None):
             cmd += ["--repeat", str(a.repeat)]
         if a.chunk_size:
             cmd += ["--chunk-size", str(a.chunk_size)]
+        if a.import_late:
+            cmd += ["--import-late"]
         res = subprocess.run(cmd, capture_output=True, text=True)
         if res.returncode:
             sys.stderr.write(res.stderr)
@@ -171,7 +181,7 @@ def main(argv=None):
         print(f"\n{r['trials']} trials, {r['frames']} frames (long frame {_fmt_bytes(r['frame_bytes'])})")
         print(f"  orientreg  {v['total']:8.3f} s  cpu {v['cpu']:7.3f} s  (from_frame {v['from_frame']:.3f} s, "
               f"error_table {v['error_table']:.3f} s; runs {', '.join(f'{x:.3f}' for x in r['vectorised_all'])}; "
-              f"cpu user {v['user']:.2f} s, system {v['system']:.2f} s)")
+              f"cpu user {v['user']:.2f} s, system {v['system']:.2f} s; page faults {v['faults']})")
         if lp is not None:
             ext = (f" (per-trial stage extrapolated from {lp['subsample']} trials)"
                    if lp["extrapolated"] else "")

@@ -283,18 +283,44 @@ def _tangent_block(q, o, alphas, n_points, outs):
         if still is not None:
             w1[still] = 1.0
             w2[still] = 0.0
-        S = [w1 * a + w2 * b for a, b in zip(q0, q1)]
-        _log_on_grid(_conj_mul(S, Q), grid, out)
+        S = [_fma(w1, a, w2, b) for a, b in zip(q0, q1)]
+        _log_on_grid(_conj_mul(S, Q, tmp=w1), grid, out)
 
 
-def _conj_mul(S, Q):
-    """``conj(S) * q`` by components (lists or arrays of x, y, z, w)."""
+# Arithmetic in place: numpy elides temporaries only for arrays of 256 kB and
+# more, and a block's component arrays are smaller (they stay in cache), so
+# the operations below write into arrays they own (same operations, same
+# order, same results as the plain expressions in the comments).
+
+
+def _fma(a, b, c, d):
+    """``a * b + c * d``."""
+    out = a * b
+    out += c * d
+    return out
+
+
+def _chain(terms, tmp):
+    """``t0 +- t1 +- ...`` for ``terms`` = [(sign, x, y), ...] of products ``x * y``."""
+    (_, x, y), *rest = terms
+    out = x * y
+    for sign, x, y in rest:
+        np.multiply(x, y, out=tmp)
+        if sign > 0:
+            out += tmp
+        else:
+            out -= tmp
+    return out
+
+
+def _conj_mul(S, Q, tmp):
+    """``conj(S) * q`` by components (lists or arrays of x, y, z, w); ``tmp`` is scratch."""
     sx, sy, sz, sw = S
     qx, qy, qz, qw = Q
-    return (sz * qy - sy * qz + sw * qx - qw * sx,
-            sx * qz - sz * qx + sw * qy - qw * sy,
-            sy * qx - sx * qy + sw * qz - qw * sz,
-            sw * qw + sx * qx + sy * qy + sz * qz)
+    return (_chain([(1, sz, qy), (-1, sy, qz), (1, sw, qx), (-1, qw, sx)], tmp),  # x
+            _chain([(1, sx, qz), (-1, sz, qx), (1, sw, qy), (-1, qw, sy)], tmp),  # y
+            _chain([(1, sy, qx), (-1, sx, qy), (1, sw, qz), (-1, qw, sz)], tmp),  # z
+            _chain([(1, sw, qw), (1, sx, qx), (1, sy, qy), (1, sz, qz)], tmp))  # w
 
 
 def _log_on_grid(r, grid, out):
@@ -310,9 +336,12 @@ def _log_on_grid(r, grid, out):
     lo, hi, f, f0, nf = grid
     a = [c[lo] for c in r]
     b = [c[hi] for c in r]
-    fs = np.where(a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3] < 0, nf, f)
-    gx, gy, gz, gw = (f0 * x + fs * y for x, y in zip(a, b))
-    s = np.sqrt(gx * gx + gy * gy + gz * gz)
+    tmp = np.empty_like(f)
+    dot = _chain([(1, a[0], b[0]), (1, a[1], b[1]), (1, a[2], b[2]), (1, a[3], b[3])], tmp)
+    fs = np.where(dot < 0, nf, f)
+    gx, gy, gz, gw = (_fma(f0, x, fs, y) for x, y in zip(a, b))
+    s = _chain([(1, gx, gx), (1, gy, gy), (1, gz, gz)], tmp)
+    np.sqrt(s, out=s)
     sg = np.where(gw < 0, -1.0, 1.0)
     wa = gw * sg
     with np.errstate(divide="ignore", invalid="ignore"):
