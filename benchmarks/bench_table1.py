@@ -61,7 +61,7 @@ def _vectorised(frame, trials, cv, chunk_size=None):
                  "faults": f2 - f0}
 
 
-def child(n, repeat, loop_max, cv, seed, chunk_size, import_late=False):
+def child(n, repeat, loop_max, cv, seed, chunk_size, import_late=False, loop_repeat=1):
     if not import_late:  # as a user's script: import the package, then load the data
         import orientreg.diagnostics  # noqa: F401
         import orientreg.trajectory  # noqa: F401
@@ -97,10 +97,15 @@ def child(n, repeat, loop_max, cv, seed, chunk_size, import_late=False):
     if loop_max == 0:
         out["loop"] = None
     elif n <= loop_max:
-        c0 = time.process_time()
-        table, cvt, st = loop_analysis(frame, trials, cv=cv)
-        out["loop"] = {**st, "total": st["residuals"] + st["table"], "extrapolated": False,
-                       "cpu": time.process_time() - c0}
+        loops = []
+        for _ in range(loop_repeat):  # best of loop_repeat runs, as for orientreg
+            c0 = time.process_time()
+            table, cvt, st = loop_analysis(frame, trials, cv=cv)
+            loops.append({**st, "total": st["residuals"] + st["table"], "extrapolated": False,
+                          "cpu": time.process_time() - c0, "runs": loop_repeat})
+            gc.collect()
+        out["loop"] = min(loops, key=lambda r: r["total"])
+        out["loop"]["cpu"] = min(r["cpu"] for r in loops)
         a = np.r_[table.to_numpy().ravel(), cvt.to_numpy().ravel()]
         b = np.r_[tab.frame.to_numpy().ravel(), tab.cv_frame.to_numpy().ravel()]
         same_nan = bool(np.array_equal(np.isnan(a), np.isnan(b)))
@@ -140,7 +145,7 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--trials", type=int, nargs="+", default=[1088, 10000, 100000])
     p.add_argument("--repeat", type=int, default=None,
-                   help="timed runs per size (best kept); default 3, 2 above 20000 trials")
+                   help="timed runs per size (best kept); default 7 up to 2000 trials, 3 up to 20000, else 2")
     p.add_argument("--loop-max", type=int, default=10000,
                    help="largest size at which the loop runs in full (default 10000); "
                         "0 skips the loop")
@@ -148,6 +153,9 @@ def main(argv=None):
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--chunk-size", type=int, default=None,
                    help="pass chunk_size= to error_table (trials per block)")
+    p.add_argument("--loop-repeat", type=int, default=None,
+                   help="timed runs of the loop where it runs in full (best kept); "
+                        "default 3 up to 2000 trials, else 1")
     p.add_argument("--import-late", action="store_true",
                    help="import orientreg after generating the study (at the first timed "
                         "run) instead of before it; see the benchmarks page")
@@ -156,8 +164,9 @@ def main(argv=None):
     a = p.parse_args(argv)
     cv = None if a.cv == "none" else (int(a.cv) if a.cv.isdigit() else a.cv)
     if a.child is not None:
-        rep = a.repeat or (3 if a.child <= 20000 else 2)
-        child(a.child, rep, a.loop_max, cv, a.seed, a.chunk_size, a.import_late)
+        rep = a.repeat or (7 if a.child <= 2000 else 3 if a.child <= 20000 else 2)
+        loop_rep = a.loop_repeat or (3 if a.child <= 2000 else 1)
+        child(a.child, rep, a.loop_max, cv, a.seed, a.chunk_size, a.import_late, loop_rep)
         return
     results = []
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}; "
@@ -171,6 +180,8 @@ def main(argv=None):
             cmd += ["--chunk-size", str(a.chunk_size)]
         if a.import_late:
             cmd += ["--import-late"]
+        if a.loop_repeat:
+            cmd += ["--loop-repeat", str(a.loop_repeat)]
         res = subprocess.run(cmd, capture_output=True, text=True)
         if res.returncode:
             sys.stderr.write(res.stderr)
@@ -184,7 +195,7 @@ def main(argv=None):
               f"cpu user {v['user']:.2f} s, system {v['system']:.2f} s; page faults {v['faults']})")
         if lp is not None:
             ext = (f" (per-trial stage extrapolated from {lp['subsample']} trials)"
-                   if lp["extrapolated"] else "")
+                   if lp["extrapolated"] else f" (best of {lp['runs']})")
             print(f"  loop       {lp['total']:8.3f} s  cpu {lp['cpu']:7.3f} s  (per-trial stage "
                   f"{lp['residuals']:.3f} s, table + CV refits {lp['table']:.3f} s){ext}")
             print(f"  ratio      {r['ratio']:8.1f} x  cpu {r['ratio_cpu']:7.1f} x")

@@ -622,8 +622,10 @@ class TrajectorySet:
         SlerpResiduals
             ``tangent`` (n_trials, n_points, 3); ``trials`` adds ``duration``
             (clock time from first to last frame), ``n_frames``, ``beta_a`` and
-            ``beta_b`` (the fit of the *empirical* profile), replacing any
-            columns of those names; ``alpha`` (n_trials, n_points) is the
+            ``beta_b`` (the fit of the *empirical* profile, :meth:`beta_fit`,
+            computed when the table is first read and shared by every
+            residual set of this trajectory set), replacing any columns of
+            those names; ``alpha`` (n_trials, n_points) is the
             speed used on the grid: the empirical or given profiles linearly
             resampled, the average profile itself, or the Beta CDFs at the grid.
 
