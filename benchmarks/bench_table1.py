@@ -145,7 +145,8 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--trials", type=int, nargs="+", default=[1088, 10000, 100000])
     p.add_argument("--repeat", type=int, default=None,
-                   help="timed runs per size (best kept); default 7 up to 2000 trials, 3 up to 20000, else 2")
+                   help="timed runs per size (best kept); default 7 up to 2000 trials, "
+                        "3 up to 20000, else 2")
     p.add_argument("--loop-max", type=int, default=10000,
                    help="largest size at which the loop runs in full (default 10000); "
                         "0 skips the loop")
