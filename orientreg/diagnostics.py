@@ -1150,7 +1150,7 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
     chunk_size : int, optional
         Trials per block when the residuals are computed from a TrajectorySet
         (see :meth:`TrajectorySet.slerp_residuals`); the table's own passes
-        over the curves always run in blocks of 2048 trials.  Memory beyond
+        over the curves always run in blocks of 256 trials.  Memory beyond
         the inputs and the per-trial results is proportional to the block.
 
     Returns

@@ -614,7 +614,7 @@ class TrajectorySet:
             Trials processed together.  Every step runs on one block of
             trials at a time, so the working memory beyond the inputs and the
             result is proportional to the block; the default blocks hold
-            about 32768 frames (some 650 trials of 50 frames).  The result
+            about 16384 frames (some 330 trials of 50 frames).  The result
             does not depend on it (to rounding, 1e-15).
 
         Returns
