@@ -194,7 +194,7 @@ def tangent_map(r, pin_ends=True):
 
 #: Trials are processed in blocks of about this many frames: the same
 #: vectorised code, with temporaries that stay in cache (a block's
-#: component arrays are 256 kB) and memory that does not grow with the set.
+#: component arrays are 128 kB) and memory that does not grow with the set.
 BLOCK_FRAMES = 1 << 14
 
 
