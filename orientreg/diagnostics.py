@@ -228,9 +228,11 @@ class _Pred:
 
     def __init__(self, values, index=None, curves=False):
         self.values, self.index, self.curves = values, index, curves
-        # by coordinate, point and group, (3, k or n_points, G): a block's
-        # values are then contiguous rows (a slice or a take along the last axis)
-        self._by_coord = np.ascontiguousarray(values.transpose(2, 1, 0))
+        # group values by coordinate, point and group, (3, k or n_points, G):
+        # a block's values are then a take along the last axis (per-trial
+        # values are not copied: a block is a transposed slice)
+        self._by_coord = None if index is None else np.ascontiguousarray(
+            values.transpose(2, 1, 0))
 
     def block(self, a, b, bases, Zb, out):
         """``Z - prediction`` for trials ``a:b`` by component, into ``out`` (3, n_points, b - a).
@@ -239,8 +241,10 @@ class _Pred:
         the design (n_points, k): control points become curves by one matrix
         product per coordinate.
         """
-        V = self._by_coord
-        V = V[:, :, a:b] if self.index is None else np.take(V, self.index[a:b], axis=2)
+        if self.index is None:
+            V = self.values[a:b].transpose(2, 1, 0)
+        else:
+            V = np.take(self._by_coord, self.index[a:b], axis=2)
         if not self.curves:
             V = np.matmul(bases[V.shape[1]], V, out=out)
         return np.subtract(Zb, V, out=out)
@@ -308,9 +312,8 @@ def _within_distances(Z, s, j):
     counts = np.diff(np.r_[starts, len(cs)])
     pairs = starts[counts == 2]
     # r_1 - (r_1 + r_2)/2 = (r_1 - r_2)/2: the same for both members.
-    first, second = order[pairs], order[pairs + 1]
-    mean = _Pred(0.5 * (Z[first] + Z[second]), curves=True)
-    return _distances(Z[first], np.linspace(0.0, 1.0, Z.shape[1]), [mean])[0]
+    half = 0.5 * (Z[order[pairs]] - Z[order[pairs + 1]])
+    return _distances(half, np.linspace(0.0, 1.0, Z.shape[1]), [_origin(half)])[0]
 
 
 def within_subject_error(residuals, subject="subject", task="task"):

@@ -1,0 +1,108 @@
+"""Benchmark parts of the analysis: the table's cross-validation, the block size.
+
+Two measurements recorded on the docs' benchmarks page, each size in its own
+process (as ``bench_table1.py``)::
+
+    python benchmarks/bench_parts.py cv --trials 10000 100000
+    python benchmarks/bench_parts.py chunks --trials 100000
+
+``cv``: CPU seconds of the table alone, ``error_table(residuals, cv=...)`` on
+the empirical residual curves of the benchmark study (so without the
+"Slerp - Average" row), for ``cv`` None, "subject", "task" and 10 folds, and
+with an extra formula row ``~ C(task)``.  Best of ``--repeat`` runs.
+
+``chunks``: ``ts.slerp_residuals(speed="average", chunk_size=...)`` for
+several block sizes: CPU seconds (best of ``--repeat``) and the working
+memory, the ``tracemalloc`` peak of the call minus the size of its result.
+"""
+
+import argparse
+import gc
+import json
+import os
+import subprocess
+import sys
+import time
+import tracemalloc
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.environ.get("ORIENTREG_ROOT", os.path.dirname(HERE))
+sys.path.insert(0, ROOT)
+sys.path.insert(0, HERE)
+
+CV = [("no CV", None, None), ("leave one subject out", "subject", None),
+      ("leave one task out", "task", None), ("10-fold", 10, None),
+      ("+ formula, no CV", None, "~ C(task)"),
+      ("+ formula, leave one subject out", "subject", "~ C(task)")]
+CHUNKS = [64, 256, None, 4096, 20000]
+
+
+def _cpu(fn, repeat):
+    best = float("inf")
+    for _ in range(repeat):
+        gc.collect()
+        c0 = time.process_time()
+        fn()
+        best = min(best, time.process_time() - c0)
+    return best
+
+
+def child(part, n, repeat):
+    import orientreg  # noqa: F401  (imported before the data, as a user's script)
+    from orientreg.diagnostics import error_table
+    from orientreg.trajectory import TrajectorySet
+    from study import make_study
+
+    frame, trials = make_study(n)
+    ts = TrajectorySet.from_frame(frame, trials=trials)
+    del frame
+    out = {"trials": n, "part": part, "rows": []}
+    if part == "cv":
+        emp = ts.slerp_residuals(speed="empirical")
+        emp.trials  # the Beta columns, once: formulas may use them
+        for name, cv, formula in CV:
+            models = None if formula is None else {"Task formula": formula}
+            sec = _cpu(lambda: error_table(emp, cv=cv, models=models), repeat)
+            out["rows"].append({"name": name, "cpu": sec})
+    else:
+        ts.slerp_residuals(speed="empirical")  # the speed profiles, cached
+        for chunk in CHUNKS:
+            sec = _cpu(lambda: ts.slerp_residuals(speed="average", chunk_size=chunk), repeat)
+            gc.collect()
+            tracemalloc.start()
+            sr = ts.slerp_residuals(speed="average", chunk_size=chunk)
+            peak = tracemalloc.get_traced_memory()[1]
+            tracemalloc.stop()
+            result = sr.tangent.nbytes + sr.alpha.nbytes
+            del sr
+            out["rows"].append({"name": "default" if chunk is None else str(chunk),
+                                "cpu": sec, "working": peak - result})
+    print(json.dumps(out))
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("part", choices=["cv", "chunks"])
+    p.add_argument("--trials", type=int, nargs="+", default=[10000, 100000])
+    p.add_argument("--repeat", type=int, default=3, help="timed runs (best kept; default 3)")
+    p.add_argument("--child", type=int, help=argparse.SUPPRESS)
+    a = p.parse_args(argv)
+    if a.child is not None:
+        child(a.part, a.child, a.repeat)
+        return
+    for n in a.trials:
+        cmd = [sys.executable, os.path.abspath(__file__), a.part, "--child", str(n),
+               "--repeat", str(a.repeat)]
+        res = subprocess.run(cmd, capture_output=True, text=True)
+        if res.returncode:
+            sys.stderr.write(res.stderr)
+            raise SystemExit(f"size {n} failed")
+        r = json.loads(res.stdout.strip().splitlines()[-1])
+        print(f"\n{n} trials ({a.part})")
+        for row in r["rows"]:
+            mem = f"  working memory {row['working'] / 2**20:7.1f} MB" if "working" in row else ""
+            print(f"  {row['name']:34s} cpu {row['cpu']:7.3f} s{mem}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,62 @@
+"""The benchmark scripts run, and the per-trial loop they time agrees with orientreg.
+
+Tiny sizes only: the scripts are measurements (``benchmarks/README.md``), the
+test keeps them working and uses the benchmark's loop (``study.loop_analysis``:
+scipy Rotation and Slerp, np.interp and lstsq per trial, pandas groupby and a
+refit per held-out subject) as one more outside oracle of the whole table.
+"""
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+BENCH = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "benchmarks")
+
+
+@pytest.fixture(scope="module")
+def study():
+    sys.path.insert(0, BENCH)
+    try:
+        import study
+    finally:
+        sys.path.remove(BENCH)
+    return study
+
+
+@pytest.mark.parametrize("cv", [None, "subject"])
+def test_loop_table_equals_error_table(study, cv):
+    from orientreg.diagnostics import error_table
+    from orientreg.trajectory import TrajectorySet
+
+    frame, trials = study.make_study(150, seed=3)
+    table, cv_table, _ = study.loop_analysis(frame, trials, cv=cv)
+    tab = error_table(TrajectorySet.from_frame(frame, trials=trials), cv=cv)
+    np.testing.assert_allclose(tab.frame.to_numpy(), table.to_numpy(), rtol=0, atol=1e-12)
+    if cv is not None:
+        np.testing.assert_allclose(tab.cv_frame.to_numpy(), cv_table.to_numpy(),
+                                   rtol=0, atol=1e-12)
+
+
+def _run(*args):
+    res = subprocess.run([sys.executable, *args], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    return res.stdout
+
+
+def test_bench_table1_runs():
+    out = _run(os.path.join(BENCH, "bench_table1.py"), "--trials", "120", "--repeat", "1",
+               "--loop-repeat", "1")
+    assert "ratio" in out and "page faults" in out
+    diff = float(out.split("max |difference|")[1].split()[0])
+    assert diff < 1e-12
+
+
+def test_bench_parts_run():
+    out = _run(os.path.join(BENCH, "bench_parts.py"), "cv", "--trials", "120", "--repeat", "1")
+    assert "leave one subject out" in out and "+ formula" in out
+    out = _run(os.path.join(BENCH, "bench_parts.py"), "chunks", "--trials", "120",
+               "--repeat", "1")
+    assert "working memory" in out and "default" in out
