@@ -146,7 +146,7 @@ def main(argv=None):
     p.add_argument("--trials", type=int, nargs="+", default=[1088, 10000, 100000])
     p.add_argument("--repeat", type=int, default=None,
                    help="timed runs per size (best kept); default 7 up to 2000 trials, "
-                        "3 up to 20000, else 2")
+                        "3 up to 200000, else 1")
     p.add_argument("--loop-max", type=int, default=10000,
                    help="largest size at which the loop runs in full (default 10000); "
                         "0 skips the loop")
@@ -165,7 +165,7 @@ def main(argv=None):
     a = p.parse_args(argv)
     cv = None if a.cv == "none" else (int(a.cv) if a.cv.isdigit() else a.cv)
     if a.child is not None:
-        rep = a.repeat or (7 if a.child <= 2000 else 3 if a.child <= 20000 else 2)
+        rep = a.repeat or (7 if a.child <= 2000 else 3 if a.child <= 200000 else 1)
         loop_rep = a.loop_repeat or (3 if a.child <= 2000 else 1)
         child(a.child, rep, a.loop_max, cv, a.seed, a.chunk_size, a.import_late, loop_rep)
         return

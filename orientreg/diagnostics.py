@@ -311,9 +311,15 @@ def _within_distances(Z, s, j):
     starts = np.flatnonzero(np.r_[True, cs[1:] != cs[:-1]])
     counts = np.diff(np.r_[starts, len(cs)])
     pairs = starts[counts == 2]
-    # r_1 - (r_1 + r_2)/2 = (r_1 - r_2)/2: the same for both members.
-    half = 0.5 * (Z[order[pairs]] - Z[order[pairs + 1]])
-    return _distances(half, np.linspace(0.0, 1.0, Z.shape[1]), [_origin(half)])[0]
+    first, second = order[pairs], order[pairs + 1]
+    t = np.linspace(0.0, 1.0, Z.shape[1])
+    out = np.empty(len(pairs))
+    step = 16 * _CHUNK  # pairs gathered at a time: no whole-set copies
+    for a in range(0, len(pairs), step):
+        # r_1 - (r_1 + r_2)/2 = (r_1 - r_2)/2: the same for both members
+        half = 0.5 * (Z[first[a:a + step]] - Z[second[a:a + step]])
+        out[a:a + step] = _distances(half, t, [_origin(half)])[0]
+    return out
 
 
 def within_subject_error(residuals, subject="subject", task="task"):

@@ -237,6 +237,21 @@ def _speed_profiles(q, off, chunk_size=None):
     return alpha
 
 
+def _grid_profiles(alpha, off, n_points, chunk_size=None):
+    """Per-frame values (speed profiles) resampled onto the grid, block by block.
+
+    :func:`orientreg.speed._interp_ragged` on one block of trials at a time,
+    into one ``(n_trials, n_points)`` result: the same numbers, with a
+    block's temporaries instead of whole-set ones (which, at 100k trials,
+    cost a first touch of fresh memory on every run).
+    """
+    out = np.empty((off.size - 1, n_points))
+    for k0, k1 in _blocks(off, chunk_size=chunk_size):
+        sl = slice(off[k0], off[k1])
+        out[k0:k1] = _interp_ragged(alpha[sl], off[k0:k1 + 1] - off[k0], n_points)
+    return out
+
+
 def _tangent_block(q, o, alphas, n_points, outs):
     """Steps 4-7 for one block of trials: ``q`` (F, 4) in any signs -> (B, n_points, 3).
 
@@ -474,7 +489,8 @@ class SlerpResiduals:
         n, m, _ = tangent.shape
         if m < 3:
             raise ValueError(f"n_points must be at least 3; got {m}")
-        if not np.all(np.isfinite(tangent)):
+        if not (np.isfinite(tangent.min(initial=0.0)) and np.isfinite(tangent.max(initial=0.0))):
+            # (NaN propagates into min and max, infinities are one of them)
             bad = np.flatnonzero(~np.isfinite(tangent).all(axis=(1, 2)))
             raise ValueError(f"tangent curves of trials at positions {bad[:10].tolist()} are not finite")
         t = np.linspace(0.0, 1.0, m) if t is None else np.array(t, dtype=float)

@@ -16,15 +16,14 @@ from orientreg.frames import hand_in_arm, trim_reach
 from orientreg.residuals import (
     SlerpResiduals,
     _check_chunk_size,
+    _grid_profiles,
     _positions,
     _speed_profiles,
     _tangent_curves,
 )
 from orientreg.speed import (
     _check_n_points,
-    _interp_ragged,
     _ragged_take,
-    average_profile,
     fit_beta,
     relative_time,
 )
@@ -569,15 +568,15 @@ class TrajectorySet:
         grid = np.linspace(0.0, 1.0, n_points)
         if isinstance(speed, str):
             if speed == "empirical":
-                on_grid = _interp_ragged(alpha, off, n_points)
+                on_grid = _grid_profiles(alpha, off, n_points, chunk_size)
                 # the average profile, for speed="average" (the same numbers
                 # as average_profile computes)
                 self._cache.setdefault(("average", n_points), on_grid.mean(axis=0))
                 return alpha, "empirical", on_grid
             if speed == "average":
                 avg = self._cache.get(("average", n_points))
-                if avg is None:
-                    avg = average_profile(alpha, off, n_points)
+                if avg is None:  # average_profile, in blocks
+                    avg = _grid_profiles(alpha, off, n_points, chunk_size).mean(axis=0)
                 return None, "average", np.broadcast_to(avg, (len(self), n_points)).copy()
             if speed == "beta":
                 a, b = self._beta()
@@ -595,7 +594,7 @@ class TrajectorySet:
                 f"got {type(speed).__name__}"
             )
         given = _given_alpha(speed, self.trials.index, self.n_frames)
-        return given, "given", _interp_ragged(given, off, n_points)
+        return given, "given", _grid_profiles(given, off, n_points, chunk_size)
 
     def slerp_residuals(self, n_points=50, speed="empirical", chunk_size=None):
         """Slerp-residual curves of every trial in the tangent space (pipeline steps 2-7).
