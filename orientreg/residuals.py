@@ -299,13 +299,14 @@ def _tangent_block(q, o, alphas, n_points, outs):
             w1[still] = 1.0
             w2[still] = 0.0
         S = [_fma(w1, a, w2, b) for a, b in zip(q0, q1)]
-        _log_on_grid(_conj_mul(S, Q, tmp=w1), grid, out)
+        _log_on_grid(_conj_mul(S, Q, tmp=w1), grid, out)  # w1 is free: scratch
 
 
 # Arithmetic in place: numpy elides temporaries only for arrays of 256 kB and
 # more, and a block's component arrays are smaller (they stay in cache), so
-# the operations below write into arrays they own (same operations, same
-# order, same results as the plain expressions in the comments).
+# the helpers below write into arrays they own.  They do the operations of
+# the plain expressions they stand for (``a * b + c * d``, ``t0 - t1 + t2``)
+# in the same order, so the results are the same to the bit.
 
 
 def _fma(a, b, c, d):
