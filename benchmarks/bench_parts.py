@@ -1,10 +1,16 @@
-"""Benchmark parts of the analysis: the table's cross-validation, the block size.
+"""Benchmark parts of the analysis: its stages, the table's cross-validation, the block size.
 
-Two measurements recorded on the docs' benchmarks page, each size in its own
+Measurements recorded on the docs' benchmarks page, each size in its own
 process (as ``bench_table1.py``)::
 
+    python benchmarks/bench_parts.py stages --trials 1088
     python benchmarks/bench_parts.py cv --trials 10000 100000
     python benchmarks/bench_parts.py chunks --trials 100000
+
+``stages``: wall-clock milliseconds of the stages of one run, timed
+separately (median of ``--repeat`` runs, each after ``gc.collect()``):
+``from_frame``, the speed profiles, the residuals at both speeds (one pass,
+as ``error_table`` makes them) and the table.
 
 ``cv``: CPU seconds of the table alone, ``error_table(residuals, cv=...)`` on
 the empirical residual curves of the benchmark study (so without the
@@ -54,10 +60,29 @@ def child(part, n, repeat):
     from study import make_study
 
     frame, trials = make_study(n)
-    ts = TrajectorySet.from_frame(frame, trials=trials)
-    del frame
+    ts = None if part == "stages" else TrajectorySet.from_frame(frame, trials=trials)
     out = {"trials": n, "part": part, "rows": []}
-    if part == "cv":
+    if part == "stages":
+        from orientreg.diagnostics import _table
+
+        times = {k: [] for k in ("from_frame", "speed profiles", "residuals, both speeds",
+                                 "table")}
+        for _ in range(repeat):
+            gc.collect()
+            t0 = time.perf_counter()
+            s = TrajectorySet.from_frame(frame, trials=trials)
+            t1 = time.perf_counter()
+            s.speed_profiles()
+            t2 = time.perf_counter()
+            emp, avg = s._residual_sets(("empirical", "average"))  # as error_table does
+            t3 = time.perf_counter()
+            _table(emp, avg, "subject", "task", (2, 3, 4), None, "subject", 0, fixed=True)
+            t4 = time.perf_counter()
+            for k, v in zip(times, (t1 - t0, t2 - t1, t3 - t2, t4 - t3)):
+                times[k].append(v)
+            del s, emp, avg
+        out["rows"] = [{"name": k, "ms": 1e3 * sorted(v)[len(v) // 2]} for k, v in times.items()]
+    elif part == "cv":
         emp = ts.slerp_residuals(speed="empirical")
         emp.trials  # the Beta columns, once: formulas may use them
         for name, cv, formula in CV:
@@ -82,17 +107,19 @@ def child(part, n, repeat):
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("part", choices=["cv", "chunks"])
+    p.add_argument("part", choices=["stages", "cv", "chunks"])
     p.add_argument("--trials", type=int, nargs="+", default=[10000, 100000])
-    p.add_argument("--repeat", type=int, default=3, help="timed runs (best kept; default 3)")
+    p.add_argument("--repeat", type=int, default=None,
+                   help="timed runs (best kept; the median for stages); default 3, 21 for stages")
     p.add_argument("--child", type=int, help=argparse.SUPPRESS)
     a = p.parse_args(argv)
     if a.child is not None:
         child(a.part, a.child, a.repeat)
         return
     for n in a.trials:
+        repeat = a.repeat or (21 if a.part == "stages" else 3)
         cmd = [sys.executable, os.path.abspath(__file__), a.part, "--child", str(n),
-               "--repeat", str(a.repeat)]
+               "--repeat", str(repeat)]
         res = subprocess.run(cmd, capture_output=True, text=True)
         if res.returncode:
             sys.stderr.write(res.stderr)
@@ -100,6 +127,9 @@ def main(argv=None):
         r = json.loads(res.stdout.strip().splitlines()[-1])
         print(f"\n{n} trials ({a.part})")
         for row in r["rows"]:
+            if "ms" in row:
+                print(f"  {row['name']:34s} {row['ms']:7.2f} ms")
+                continue
             mem = f"  working memory {row['working'] / 2**20:7.1f} MB" if "working" in row else ""
             print(f"  {row['name']:34s} cpu {row['cpu']:7.3f} s{mem}")
 

@@ -55,6 +55,9 @@ def test_bench_table1_runs():
 
 
 def test_bench_parts_run():
+    out = _run(os.path.join(BENCH, "bench_parts.py"), "stages", "--trials", "120",
+               "--repeat", "1")
+    assert "residuals, both speeds" in out and " ms" in out
     out = _run(os.path.join(BENCH, "bench_parts.py"), "cv", "--trials", "120", "--repeat", "1")
     assert "leave one subject out" in out and "+ formula" in out
     out = _run(os.path.join(BENCH, "bench_parts.py"), "chunks", "--trials", "120",
