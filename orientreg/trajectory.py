@@ -703,7 +703,7 @@ def _sort_long(frame, trial, time):
     tcol = frame[trial]
     if tcol.isna().any():
         raise ValueError(f"column {trial!r} has missing trial ids")
-    codes, uniques = pd.factorize(tcol, sort=True)
+    codes, uniques = _factorize_sorted(tcol)
     try:
         tvals = frame[time].to_numpy(dtype=float, na_value=np.nan)
     except (TypeError, ValueError) as err:
@@ -721,6 +721,23 @@ def _sort_long(frame, trial, time):
     counts = np.bincount(codes, minlength=len(uniques))
     off = np.concatenate([[0], np.cumsum(counts)]).astype(np.intp)
     return codes, uniques, order, off, tvals
+
+
+def _factorize_sorted(col):
+    """``pd.factorize(col, sort=True)``, without hashing when ``col`` is numeric and sorted.
+
+    Long frames usually come sorted by trial: the codes are then a running
+    count of the changes of id (the same codes and sorted uniques).
+    """
+    values = col.to_numpy()
+    if values.dtype.kind in "iuf" and values.size > 1:
+        step = values[1:] >= values[:-1]
+        if step.all():
+            new = np.empty(values.size, dtype=bool)
+            new[0] = True
+            np.not_equal(values[1:], values[:-1], out=new[1:])
+            return np.cumsum(new, dtype=np.intp) - 1, values[new]
+    return pd.factorize(col, sort=True)
 
 
 def _align_trials(trials, ids, trial):
@@ -741,7 +758,7 @@ def _align_trials(trials, ids, trial):
         if not in_frame.all():
             parts.append(f"trials with no frames: {list(table.index[~in_frame][:10])}")
         raise ValueError("; ".join(parts))
-    out = table.loc[ids]
+    out = table if table.index.equals(ids) else table.loc[ids]  # table is our own copy
     out.index = ids
     return out
 

@@ -471,3 +471,16 @@ def test_residual_sets_in_one_pass_equal_separate_calls(frame, speeds):
         np.testing.assert_array_equal(sr.tangent, ref.tangent)
         np.testing.assert_array_equal(sr.alpha, ref.alpha)
         pd.testing.assert_frame_equal(sr.trials, ref.trials)
+
+
+@pytest.mark.parametrize("values", [
+    [3, 3, 5, 7, 7, 7], [7, 3, 3, 5], [2.5, 2.5, -0.0, 0.0, 1.0], [-1.0, -0.0, 0.0, 4.0],
+    [5], ["b", "a", "a"], np.repeat(np.arange(200, dtype=np.uint16), 3)])
+def test_sorted_ids_factorised_as_pandas(values):
+    from orientreg.trajectory import _factorize_sorted
+
+    col = pd.Series(values)
+    codes, uniques = _factorize_sorted(col)
+    want_codes, want_uniques = pd.factorize(col, sort=True)
+    np.testing.assert_array_equal(codes, want_codes)
+    np.testing.assert_array_equal(np.asarray(uniques), np.asarray(want_uniques))
