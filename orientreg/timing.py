@@ -453,7 +453,7 @@ class SpeedProfileResults(_TimingResults):
     fittedvalues, resid : pandas.DataFrame
         On the modelling scale.
     rsquared : pandas.Series
-        Per response (centred).
+        Per response (centred); NaN for a response that is constant.
     scale : str
 
     Examples
@@ -486,6 +486,7 @@ class SpeedProfileResults(_TimingResults):
         tss = ((Y - Y.mean(axis=0)) ** 2).sum(axis=0)
         with np.errstate(divide="ignore", invalid="ignore"):
             r2 = 1.0 - (self.resid.to_numpy() ** 2).sum(axis=0) / tss
+        r2 = np.where(np.ptp(Y, axis=0) > 0, r2, np.nan)  # a constant response: undefined
         self.rsquared = pd.Series(r2, index=cols, name="rsquared")
 
     def conf_int(self, alpha=0.05):

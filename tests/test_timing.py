@@ -360,3 +360,16 @@ def test_constant_durations_fit_without_warnings():
     np.testing.assert_allclose(res.predict(tr), 1.2, rtol=1e-13)
     np.testing.assert_allclose(res.simulate(tr, 3, rng=0), 1.2, rtol=1e-13)
     assert "log(duration)" in str(res.summary())
+
+
+def test_constant_speed_shape_has_undefined_rsquared():
+    # a = 2 for every trial: R-squared of log a is undefined (NaN, as for
+    # constant durations), not -inf from rounding noise over a zero spread
+    tr = pd.DataFrame({"beta_a": [2.0] * 8, "beta_b": np.linspace(1.5, 3.0, 8),
+                       "task": ["a", "b"] * 4})
+    res = SpeedProfileModel.from_formula("~ task", SlerpResiduals(np.zeros((8, 3, 3)),
+                                                                  trials=tr)).fit()
+    assert np.isnan(res.rsquared["log_a"])
+    y = np.log(tr["beta_b"].to_numpy())
+    X = np.column_stack([np.ones(8), tr["task"] == "b"])
+    assert res.rsquared["log_b"] == pytest.approx(sm.OLS(y, X).fit().rsquared, rel=1e-10)
