@@ -19,7 +19,7 @@ here and nowhere else.
 """
 
 import numpy as np
-import pandas as pd
+import pandas as pd  # noqa: F401  (the doctests use it)
 from statsmodels.iolib.summary import Summary, summary_params, table_extend
 from statsmodels.iolib.table import SimpleTable
 from statsmodels.regression.linear_model import OLS

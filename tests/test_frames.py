@@ -9,7 +9,6 @@ from hypothesis.extra.numpy import arrays
 from scipy.spatial.transform import Rotation
 
 from orientreg import frames
-from orientreg import quaternion as oq
 from orientreg.trajectory import TrajectorySet
 
 coords = arrays(float, (3, 3), elements=st.floats(-10, 10, allow_nan=False))
