@@ -15,7 +15,7 @@ Examples
 
 from orientreg._version import __version__
 from orientreg import quaternion, frames, speed, residuals, trajectory, bezier, spherical, diagnostics
-from orientreg import timing, predictor, datasets, io, cycles, plotting, report
+from orientreg import formula, timing, predictor, datasets, io, cycles, plotting, report
 from orientreg.speed import BetaSpeedProfile
 from orientreg.residuals import SlerpResiduals
 from orientreg.trajectory import TrajectorySet
@@ -39,6 +39,7 @@ __all__ = [
     "bezier",
     "spherical",
     "diagnostics",
+    "formula",
     "timing",
     "predictor",
     "datasets",

@@ -27,7 +27,7 @@ from scipy import optimize, sparse
 from orientreg import compat
 from orientreg import quaternion as oq
 from orientreg.bezier import _apply_fit, _degree, _fit_matrix, bernstein, curve_distance, fit_curves
-from orientreg.model import _formula_design
+from orientreg.formula import formula_design
 from orientreg.residuals import SlerpResiduals
 
 __all__ = [
@@ -781,10 +781,10 @@ def _group_mean_values(g, n_groups, X, folds, what, levels=None):
 def _design(formula, trials):
     """The design matrix (n, p) and column names of a right-hand-side formula.
 
-    Built by the regression model's own formula layer, so a formula fails
+    Built by :func:`orientreg.formula.formula_design`, so a formula fails
     here exactly as in :meth:`BezierRegression.from_formula`.
     """
-    X = _formula_design(formula, trials, "the trial table")
+    X = formula_design(formula, trials, "the trial table")
     return X.to_numpy(dtype=float), list(X.columns)
 
 

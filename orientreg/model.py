@@ -13,222 +13,15 @@ by multivariate least squares.  The fit is statsmodels' ``MultivariateLS``
 tests are statsmodels' own.
 """
 
-import io
-import keyword
-import tokenize
-
 import numpy as np
 import pandas as pd
 import patsy
 
 from orientreg import bezier
+from orientreg.formula import design_for, exog_design, formula_design
 from orientreg.residuals import SlerpResiduals
 
 __all__ = ["BezierRegression"]
-
-
-def _names_in(codes):
-    """Python identifiers used in formula factor codes (column candidates)."""
-    names = set()
-    for code in codes:
-        try:
-            for tok in tokenize.generate_tokens(io.StringIO(code).readline):
-                if tok.type == tokenize.NAME and not keyword.iskeyword(tok.string):
-                    names.add(tok.string)
-        except (tokenize.TokenError, SyntaxError):  # patsy reports bad syntax itself
-            pass
-    return names
-
-
-def _factor_codes(terms):
-    return [f.code for term in terms for f in term.factors if hasattr(f, "code")]
-
-
-def _check_columns(frame, columns, what):
-    """ValueError for missing columns or NaN in the columns a formula uses."""
-    missing = [c for c in columns if c not in frame.columns]
-    if missing:
-        raise ValueError(
-            f"{what} lacks the column(s) {missing} used by the formula; "
-            f"it has {list(frame.columns)}"
-        )
-    for c in columns:
-        isna = pd.isna(frame[c]).to_numpy()
-        if isna.any():
-            ids = frame.index[isna][:10].tolist()
-            raise ValueError(
-                f"column {c!r} of {what} has missing values (rows {ids}); "
-                "drop those trials or fill the values first"
-            )
-
-
-def _translate_patsy(err, formula, what):
-    """A ValueError for a patsy error: unknown names, unseen levels, syntax."""
-    cause = err.__cause__ or err.__context__
-    if isinstance(cause, NameError) and getattr(cause, "name", None):
-        return ValueError(
-            f"formula {formula!r} refers to {cause.name!r}, which is not a column of "
-            f"{what} nor a known function"
-        )
-    msg = str(err)
-    if "does not match any of the expected levels" in msg:
-        return ValueError(f"{what} has a factor level the fit never saw: {msg}")
-    return ValueError(f"cannot build the design from formula {formula!r} on {what}: {msg}")
-
-
-def _aliased_columns(X):
-    """Positions of columns that are zero or linear combinations of earlier ones.
-
-    Gram-Schmidt with reorthogonalisation, skipping dependent columns; a
-    column is dependent when less than ``1e-9`` of its norm lies outside the
-    span of the columns before it.  Loops over columns, not trials.
-    """
-    n, k = X.shape
-    Q = np.zeros((n, k))  # filled left to right; Q[:, :len(kept)] spans the kept columns
-    aliased, kept = [], []
-    for j in range(k):
-        v = X[:, j]
-        nv = np.linalg.norm(v)
-        Qk = Q[:, :len(kept)]
-        r = v - Qk @ (Qk.T @ v)
-        r = r - Qk @ (Qk.T @ r)
-        nr = np.linalg.norm(r)
-        if nv == 0 or nr <= 1e-9 * nv:
-            aliased.append(j)
-        else:
-            Q[:, len(kept)] = r / nr
-            kept.append(j)
-    return aliased
-
-
-def _formula_design(formula, trials, what="data.trials", eval_env=0):
-    """The design of a one-sided patsy formula over a trial table.
-
-    The one place where formulas become design matrices (the regression
-    models and :mod:`orientreg.diagnostics` use it), so that every formula
-    fails the same way, with a ``ValueError`` naming the problem.
-
-    Parameters
-    ----------
-    formula : str
-        Right-hand side, e.g. ``"~ C(task) + height"``.
-    trials : pandas.DataFrame
-        The trial table the formula is evaluated on.
-    what : str
-        How messages refer to ``trials``.
-    eval_env : int or patsy.EvalEnvironment, default 0
-        Where names that are not columns (``np``, user functions) are looked
-        up: a patsy environment, or a depth counted from the caller.
-
-    Returns
-    -------
-    pandas.DataFrame
-        ``patsy.dmatrix(..., return_type="dataframe")``, with ``design_info``.
-
-    Raises
-    ------
-    ValueError
-        Not a string, bad syntax, a left-hand side, unknown names, missing
-        values in the columns used, any other patsy error.
-
-    Examples
-    --------
-    >>> _formula_design("~ C(g)", pd.DataFrame({"g": ["a", "b", "a"]})).columns.tolist()
-    ['Intercept', 'C(g)[T.b]']
-    """
-    if not isinstance(formula, str):
-        raise ValueError(f"formula must be a string such as '~ C(task)'; got {formula!r}")
-    try:
-        desc = patsy.ModelDesc.from_formula(formula)
-    except patsy.PatsyError as err:
-        raise ValueError(f"cannot parse formula {formula!r}: {err}") from None
-    if desc.lhs_termlist:
-        raise ValueError(
-            f"formula {formula!r} has a left-hand side; the response is always the "
-            "control points, so give only the right-hand side, e.g. '~ C(task)'"
-        )
-    used = sorted(_names_in(_factor_codes(desc.rhs_termlist)) & set(map(str, trials.columns)))
-    _check_columns(trials, used, what)
-    if not isinstance(eval_env, patsy.EvalEnvironment):
-        eval_env = patsy.EvalEnvironment.capture(int(eval_env) + 1)
-    try:
-        return patsy.dmatrix(desc, trials, eval_env=eval_env, NA_action="raise",
-                             return_type="dataframe")
-    except patsy.PatsyError as err:
-        raise _translate_patsy(err, formula, what) from None
-
-
-def _check_design(X, exog_names, index):
-    """ValueError unless the design ``X`` (n, p) is finite, named and of full rank.
-
-    Parameters
-    ----------
-    X : ndarray, shape (n, p)
-    exog_names : list of str
-    index : pandas.Index
-        Trial ids of the rows, for messages.
-
-    Examples
-    --------
-    >>> _check_design(np.c_[np.ones(3), [1.0, 2, 3], [2.0, 4, 6]], ["a", "b", "c"], pd.RangeIndex(3))
-    Traceback (most recent call last):
-    ...
-    ValueError: the design is rank deficient (rank 2 < 3 columns): aliased columns: ['c'] ...
-    """
-    if X.shape[1] == 0:
-        raise ValueError("exog has no columns; use '~ 1' for the mean model")
-    if not np.all(np.isfinite(X)):
-        rows = np.flatnonzero(~np.isfinite(X).all(axis=1))
-        raise ValueError(
-            f"exog has NaN or infinite values in the rows of trials {index[rows[:10]].tolist()}"
-        )
-    if len(set(exog_names)) != len(exog_names):
-        raise ValueError(f"exog column names are not unique: {exog_names}")
-    aliased = _aliased_columns(X)
-    if aliased:
-        names = [exog_names[j] for j in aliased]
-        raise ValueError(
-            f"the design is rank deficient (rank {X.shape[1] - len(aliased)} < "
-            f"{X.shape[1]} columns): aliased columns: {names} are all zero or linear "
-            "combinations of earlier columns (empty cells of an interaction, unused "
-            "categories of a pandas Categorical, or a covariate constant within another "
-            "factor's levels); drop or recode those terms"
-        )
-    if X.shape[0] <= X.shape[1]:
-        raise ValueError(
-            f"{X.shape[0]} trials for {X.shape[1]} design columns leave no residual "
-            "degrees of freedom"
-        )
-
-
-def _design_matrix(exog, index):
-    """A validated design ``(X, names, design_info)`` with one row per trial of ``index``.
-
-    ``exog`` is a DataFrame (its columns name the coefficients; a patsy
-    DataFrame also brings its ``design_info``) or an array (columns ``x1, x2,
-    ...``; a patsy DesignMatrix keeps its names).  See :func:`_check_design`.
-
-    Examples
-    --------
-    >>> X, names, info = _design_matrix(np.c_[np.ones(3), [0.0, 1, 3]], pd.RangeIndex(3))
-    >>> names, info is None
-    (['x1', 'x2'], True)
-    """
-    design_info = getattr(exog, "design_info", None)
-    if isinstance(exog, pd.DataFrame):
-        names = [str(c) for c in exog.columns]
-        X = exog.to_numpy(dtype=float)
-    else:
-        X = np.array(exog, dtype=float)
-        if X.ndim == 1:
-            X = X[:, None]
-        names = (list(design_info.column_names) if design_info is not None
-                 else [f"x{j + 1}" for j in range(X.shape[1] if X.ndim == 2 else 0)])
-    n = len(index)
-    if X.ndim != 2 or X.shape[0] != n:
-        raise ValueError(f"exog must have shape ({n}, k), one row per trial; got {X.shape}")
-    _check_design(X, names, index)
-    return X, names, design_info
 
 
 def _subset(data, subset):
@@ -284,60 +77,8 @@ class _DesignModel:
 
     def _design_for(self, exog):
         """Design matrix (m, n_exog) for new trials, validated; and their index."""
-        if isinstance(exog, pd.Series):
-            exog = exog.to_frame().T.infer_objects()
-        elif isinstance(exog, dict):
-            exog = pd.DataFrame(exog) if any(np.ndim(v) for v in exog.values()) else pd.DataFrame([exog])
-        if self.design_info is not None:
-            if not isinstance(exog, pd.DataFrame):
-                raise ValueError(
-                    "exog must be a DataFrame of trial covariates for a formula model; "
-                    f"got {type(exog).__name__}"
-                )
-            codes = [f.code for f in self.design_info.factor_infos if hasattr(f, "code")]
-            used = sorted(_names_in(codes) & self._trial_columns)
-            _check_columns(exog, used, "exog")
-            for factor, info in self.design_info.factor_infos.items():
-                code = getattr(factor, "code", None)
-                if (
-                    info.type == "numerical"
-                    and code in exog.columns
-                    and not pd.api.types.is_numeric_dtype(exog[code])
-                ):
-                    raise ValueError(
-                        f"column {code!r} of exog must be numeric, as in the fit; "
-                        f"got dtype {exog[code].dtype}"
-                    )
-            try:
-                (X,) = patsy.build_design_matrices(
-                    [self.design_info], exog, NA_action="raise", return_type="dataframe"
-                )
-            except patsy.PatsyError as err:
-                raise _translate_patsy(err, self.formula, "exog") from None
-            except (TypeError, AttributeError, ValueError) as err:
-                raise ValueError(
-                    f"cannot build the design for exog from formula {self.formula!r}: {err}"
-                ) from None
-            X = X.to_numpy(dtype=float)
-            index = exog.index
-        elif isinstance(exog, pd.DataFrame):
-            missing = [c for c in self.exog_names if c not in exog.columns]
-            if missing:
-                raise ValueError(f"exog lacks the design column(s) {missing}")
-            X = exog[self.exog_names].to_numpy(dtype=float)
-            index = exog.index
-        else:
-            X = np.array(exog, dtype=float)
-            if X.ndim == 1:
-                X = X[None, :]
-            index = pd.RangeIndex(X.shape[0])
-        k = len(self.exog_names)
-        if X.ndim != 2 or X.shape[1] != k:
-            raise ValueError(f"exog must give {k} design columns {self.exog_names}; got shape {X.shape}")
-        if not np.all(np.isfinite(X)):
-            rows = np.flatnonzero(~np.isfinite(X).all(axis=1))
-            raise ValueError(f"exog has NaN or infinite values in rows {index[rows[:10]].tolist()}")
-        return X, index
+        return design_for(exog, self.design_info, self.exog_names, self.formula,
+                          self._trial_columns)
 
 
 class BezierRegression(_DesignModel):
@@ -413,7 +154,7 @@ class BezierRegression(_DesignModel):
         if k == 0:
             raise ValueError(f"basis={basis!r}, degree {degree}, n_knots={n_knots} has no control points")
         n = residuals.n_trials
-        X, exog_names, design_info = _design_matrix(exog, residuals.trials.index)
+        X, exog_names, design_info = exog_design(exog, residuals.trials.index)
 
         P = bezier.fit_curves(residuals.tangent, degree, t=residuals.t, basis=basis,
                               n_knots=n_knots)
@@ -474,7 +215,7 @@ class BezierRegression(_DesignModel):
         if not isinstance(data, SlerpResiduals):
             raise ValueError(f"data must be a SlerpResiduals; got {type(data).__name__}")
         data = _subset(data, subset)
-        X = _formula_design(formula, data.trials, "data.trials", patsy.EvalEnvironment.capture(1))
+        X = formula_design(formula, data.trials, "data.trials", patsy.EvalEnvironment.capture(1))
         mod = cls(data, X, degree=degree, basis=basis, n_knots=n_knots)
         mod.formula = formula
         return mod

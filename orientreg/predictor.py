@@ -32,16 +32,8 @@ from scipy import special
 from orientreg import quaternion as oq
 from orientreg._version import __version__
 from orientreg.bezier import bernstein
-from orientreg.timing import (
-    SPEED_SCALES,
-    _check_exog,
-    _check_scale,
-    _design_variables,
-    _draw,
-    _factor_variables,
-    _n_sims,
-    _speed_from_linear,
-)
+from orientreg.formula import as_rows, check_rows, design_matrix_from_spec, design_spec, design_variables
+from orientreg.timing import SPEED_SCALES, _check_scale, _draw, _n_sims, _speed_from_linear
 
 __all__ = ["TrajectoryModel", "design_spec", "design_matrix_from_spec", "FORMAT", "FORMAT_VERSION"]
 
@@ -59,152 +51,8 @@ _CONVENTIONS = {
 }
 
 
-# --------------------------------------------------------------------------
-# Designs as plain column recipes
-# --------------------------------------------------------------------------
-def _plain(value):
-    return value.item() if isinstance(value, np.generic) else value
-
-
-def design_spec(design_info, formula=None):
-    """Describe a patsy design as plain, JSON-ready column recipes.
-
-    Parameters
-    ----------
-    design_info : patsy.DesignInfo
-        The design of a fitted model.
-    formula : str, optional
-        Recorded for the reader (default: ``design_info.describe()``).
-
-    Returns
-    -------
-    dict
-        ``formula``, ``column_names``, ``factors`` (per factor code: ``kind``
-        ``"numerical"`` or ``"categorical"``, the data ``variable`` and, for
-        categorical factors, the ``levels``) and ``columns``: per design
-        column its ``name`` and ``factors``, a list of ``{"factor": code}``
-        (numerical) or ``{"factor": code, "contrast": [...]}`` (categorical:
-        the coding value of each level).  A column's value is the product of
-        its factors' values; the intercept has no factors.
-
-    Raises
-    ------
-    ValueError
-        If a numerical factor is not a plain column (``np.log(age)``,
-        ``center(age)``): put the transformed variable in the trial table.
-
-    Examples
-    --------
-    >>> import patsy, pandas as pd
-    >>> trials = pd.DataFrame({"task": ["a", "b"], "age": [30.0, 40.0]})
-    >>> X = patsy.dmatrix("~ C(task) + age", trials)
-    >>> spec = design_spec(X.design_info)
-    >>> spec["columns"][1]
-    {'name': 'C(task)[T.b]', 'factors': [{'factor': 'C(task)', 'contrast': [0.0, 1.0]}]}
-    >>> design_matrix_from_spec(spec, pd.DataFrame({"task": ["b"], "age": [50.0]}))
-    array([[ 1.,  1., 50.]])
-    """
-    factors = {}
-    for factor, info in design_info.factor_infos.items():
-        code = factor.code
-        variables = _factor_variables(code)
-        if info.type == "numerical":
-            if not code.isidentifier() or info.num_columns != 1:
-                raise ValueError(
-                    f"cannot describe the numerical factor {code!r} in plain JSON: only plain "
-                    "columns are supported; add the transformed variable to the trial table"
-                )
-            factors[code] = {"kind": "numerical", "variable": code}
-        else:
-            if len(variables) != 1:
-                raise ValueError(
-                    f"cannot describe the categorical factor {code!r} in plain JSON: it must "
-                    f"refer to exactly one column (it refers to {variables})"
-                )
-            factors[code] = {
-                "kind": "categorical",
-                "variable": variables[0],
-                "levels": [_plain(c) for c in info.categories],
-            }
-    columns = []
-    for subterms in design_info.term_codings.values():
-        for sub in subterms:
-            widths, parts = [], []
-            for factor in sub.factors:
-                if factor in sub.contrast_matrices:
-                    mat = np.asarray(sub.contrast_matrices[factor].matrix, dtype=float)
-                    widths.append(mat.shape[1])
-                    parts.append((factor.code, mat))
-                else:
-                    widths.append(1)
-                    parts.append((factor.code, None))
-            # patsy's order: the left-most factor's columns vary fastest
-            for combo in np.ndindex(*widths[::-1]) if widths else [()]:
-                combo = combo[::-1]
-                entry = []
-                for (code, mat), j in zip(parts, combo):
-                    item = {"factor": code}
-                    if mat is not None:
-                        item["contrast"] = mat[:, j].tolist()
-                    entry.append(item)
-                columns.append(entry)
-    names = list(design_info.column_names)
-    if len(columns) != len(names):  # pragma: no cover - guards the recipe above
-        raise ValueError("internal error: design recipe does not match the design columns")
-    return {
-        "formula": formula if formula is not None else design_info.describe(),
-        "column_names": names,
-        "factors": factors,
-        "columns": [{"name": n, "factors": c} for n, c in zip(names, columns)],
-    }
-
-
-def _spec_levels(spec):
-    variables = sorted({f["variable"] for f in spec["factors"].values()})
-    levels = {}
-    for f in spec["factors"].values():
-        if f["kind"] == "categorical":
-            levels.setdefault(f["variable"], list(f["levels"]))
-    return variables, levels
-
-
-def design_matrix_from_spec(spec, exog):
-    """Build the design matrix of new rows from a :func:`design_spec` dict.
-
-    Parameters
-    ----------
-    spec : dict
-        As returned by :func:`design_spec` (or read from a saved model).
-    exog : pandas.DataFrame
-        One row per prediction with the columns the design uses.
-
-    Returns
-    -------
-    ndarray, shape (m, k)
-
-    Examples
-    --------
-    >>> spec = {"formula": "~ 1", "column_names": ["Intercept"], "factors": {},
-    ...         "columns": [{"name": "Intercept", "factors": []}]}
-    >>> design_matrix_from_spec(spec, pd.DataFrame(index=range(2)))
-    array([[1.],
-           [1.]])
-    """
-    variables, levels = _spec_levels(spec)
-    exog = _check_exog(exog, variables, levels, spec["formula"])
-    values = {}
-    for code, f in spec["factors"].items():
-        col = exog[f["variable"]]
-        if f["kind"] == "numerical":
-            values[code] = col.to_numpy(dtype=float)
-        else:
-            values[code] = pd.Index(f["levels"]).get_indexer(col)
-    X = np.ones((len(exog), len(spec["columns"])))
-    for j, column in enumerate(spec["columns"]):
-        for item in column["factors"]:
-            v = values[item["factor"]]
-            X[:, j] *= v if "contrast" not in item else np.asarray(item["contrast"])[v]
-    return X
+# Designs as plain column recipes (design_spec, design_matrix_from_spec) live in
+# orientreg.formula, with the checks of new rows shared by every model.
 
 
 # --------------------------------------------------------------------------
@@ -229,10 +77,10 @@ class _FittedLinear:
     def __init__(self, predict, cov, design_info, formula):
         self._predict = predict
         self.cov = np.atleast_2d(np.asarray(cov, dtype=float))
-        self._checks = _design_variables(design_info) + (formula or design_info.describe(),)
+        self._checks = design_variables(design_info) + (formula or design_info.describe(),)
 
     def linear(self, exog):
-        exog = _check_exog(exog, *self._checks)
+        exog = check_rows(exog, *self._checks)
         return np.asarray(self._predict(exog), dtype=float).reshape(len(exog), -1)
 
 
@@ -528,7 +376,7 @@ class TrajectoryModel:
         [0.0, 0.0, 0.6, 0.8]
         """
         fs = self.fs if fs is None else self._fs(fs)
-        exog = _as_exog(exog)
+        exog = as_rows(exog)
         m = len(exog)
         start, end = _quats(start, m, "start"), _quats(end, m, "end")
         P = self._shape.linear(exog)
@@ -577,7 +425,7 @@ class TrajectoryModel:
         n_sims = _n_sims(n_sims)
         rng = np.random.default_rng(rng)
         fs = self.fs if fs is None else self._fs(fs)
-        exog = _as_exog(exog)
+        exog = as_rows(exog)
         m = len(exog)
         start, end = _quats(start, m, "start"), _quats(end, m, "end")
         P = _draw(self._shape.linear(exog), self._shape.cov, n_sims, rng).reshape(n_sims * m, -1)
@@ -788,12 +636,6 @@ class TrajectoryModel:
         parts = [f"degree={self.degree}", "speed=" + ("model" if self._speed else "average")]
         parts.append("duration=" + ("model" if self._duration else "none"))
         return f"<TrajectoryModel: {', '.join(parts)}>"
-
-
-def _as_exog(exog):
-    if not isinstance(exog, pd.DataFrame):
-        raise ValueError("exog must be a pandas DataFrame of covariates, one row per trajectory")
-    return exog
 
 
 def _frame(labels, time, q):

@@ -46,7 +46,8 @@ import patsy
 
 from orientreg import compat
 from orientreg.bezier import BezierCurves, control_point_names
-from orientreg.model import _design_matrix, _DesignModel, _formula_design, _subset
+from orientreg.formula import exog_design, formula_design
+from orientreg.model import _DesignModel, _subset
 from orientreg.residuals import SlerpResiduals
 from orientreg.results import _CurveErrors
 
@@ -190,7 +191,7 @@ class SphericalBezierRegression(_DesignModel):
             raise ValueError(f"degree {curves.degree} ({curves.basis}) has no interior "
                              "control point to model; use degree >= 2")
         ids = curves.trials.index
-        Xv, names, design_info = _design_matrix(exog, ids)
+        Xv, names, design_info = exog_design(exog, ids)
         X = pd.DataFrame(Xv, index=ids, columns=names)
 
         r = np.linalg.norm(P, axis=-1)  # (n, k)
@@ -281,7 +282,7 @@ class SphericalBezierRegression(_DesignModel):
         if not isinstance(data, SlerpResiduals):
             raise ValueError(f"data must be a SlerpResiduals; got {type(data).__name__}")
         data = _subset(data, subset)
-        X = _formula_design(formula, data.trials, "data.trials", patsy.EvalEnvironment.capture(1))
+        X = formula_design(formula, data.trials, "data.trials", patsy.EvalEnvironment.capture(1))
         mod = cls(data, X, degree, basis, n_knots, radius, reference)
         mod.formula = formula
         return mod

@@ -18,17 +18,12 @@ protocol* used by ``BezierRegressionResults.predict_trajectory`` and by
 :class:`orientreg.predictor.TrajectoryModel`.
 """
 
-import ast
-import builtins
-
 import numpy as np
 import pandas as pd
-import patsy
-import patsy.builtins
 from scipy import special, stats
 
 from orientreg.compat import OLS, fit_multivariate_ls
-from orientreg.model import _check_design, _formula_design, _names_in
+from orientreg.formula import as_rows, check_design, check_finite, design_for, formula_design, formula_variables
 from orientreg.speed import BetaSpeedProfile
 
 __all__ = [
@@ -44,9 +39,6 @@ SPEED_SCALES = {
     "log": ("log_a", "log_b"),
     "mean_concentration": ("logit_mean", "log_concentration"),
 }
-
-_KNOWN_NAMES = set(vars(builtins)) | set(vars(patsy.builtins)) | {"np", "numpy"}
-
 
 # --------------------------------------------------------------------------
 # Scales: (a, b) <-> the linear-predictor scale.  One pair of functions, used by
@@ -102,123 +94,34 @@ def _n_sims(n_sims):
 
 
 # --------------------------------------------------------------------------
-# Designs: a patsy right-hand side over the trial table, validated at the
-# boundary (unknown columns, missing values, unseen levels -> ValueError).
+# Designs: a patsy right-hand side over the trial table, built and checked by
+# orientreg.formula (unknown columns, missing values, unseen levels -> ValueError).
 # --------------------------------------------------------------------------
-def _names(code):
-    """Python names used in a patsy factor's code."""
-    try:
-        tree = ast.parse(code, mode="eval")
-    except SyntaxError:  # pragma: no cover - patsy has parsed it already
-        return set()
-    return {node.id for node in ast.walk(tree) if isinstance(node, ast.Name)}
-
-
-def _factor_variables(code, columns=None):
-    """The data columns a factor's code refers to.
-
-    With ``columns`` (the trial table's), the names that are columns (patsy
-    looks them up first) or that nothing else defines; without, the names
-    that neither Python, numpy nor patsy define, falling back to the names
-    patsy and numpy do not define (a column called ``id`` or ``round``).
-    """
-    names = _names(code)
-    if columns is not None:
-        return sorted(n for n in names if n in columns or n not in _KNOWN_NAMES)
-    found = names - _KNOWN_NAMES
-    if not found:
-        found = names - set(vars(patsy.builtins)) - {"np", "numpy"}
-    return sorted(found)
-
-
-def _as_frame(exog, what="exog"):
-    if isinstance(exog, pd.Series):
-        exog = exog.to_frame().T
-    elif isinstance(exog, dict):
-        exog = pd.DataFrame(exog)
-    if not isinstance(exog, pd.DataFrame):
-        raise ValueError(f"{what} must be a pandas DataFrame of covariates, one row per prediction")
-    return exog
-
-
-def _check_finite(frame, variables, what):
-    for v in variables:
-        col = frame[v]
-        bad = np.array(col.isna(), dtype=bool)
-        if col.dtype.kind == "f":
-            bad = bad | ~np.isfinite(col.to_numpy(dtype=float, na_value=np.nan))
-        if bad.any():
-            ids = frame.index[bad][:10].tolist()
-            raise ValueError(f"column {v!r} has missing or infinite values in {what}s {ids}")
-
-
-def _check_exog(exog, variables, levels, formula):
-    """Validate covariate rows for prediction; returns them as a DataFrame.
-
-    Missing columns, missing values and levels the fit never saw raise a
-    ValueError naming the columns, rows and levels.
-    """
-    exog = _as_frame(exog)
-    missing = [v for v in variables if v not in exog.columns]
-    if missing:
-        raise ValueError(f"exog lacks the columns {missing} used by the formula {formula!r}")
-    _check_finite(exog, variables, "row")
-    for v, known in levels.items():
-        seen = np.array(exog[v].isin(known), dtype=bool)
-        if not seen.all():
-            new = pd.unique(exog[v][~seen]).tolist()
-            raise ValueError(
-                f"column {v!r} has levels never seen in the fit: {new}; known levels: {list(known)}"
-            )
-    return exog
-
-
-def _design_variables(design_info):
-    """Data columns a patsy design uses, and the levels of its categorical ones."""
-    variables, levels = set(), {}
-    for factor, info in design_info.factor_infos.items():
-        names = _factor_variables(factor.code)
-        variables.update(names)
-        if info.type == "categorical" and len(names) == 1:
-            levels.setdefault(names[0], list(info.categories))
-    return sorted(variables), levels
-
-
 class _Design:
-    """A fitted patsy design: the formula, its variables and its levels.
+    """A fitted patsy design: the formula, its variables and its design info.
 
-    The formula is parsed and evaluated by the regression's
-    :func:`orientreg.model._formula_design` (one place where formulas become
-    designs, so a bad formula fails here as it does in
-    :class:`~orientreg.BezierRegression`) and checked by its
-    :func:`orientreg.model._check_design` (full rank, residual degrees of
-    freedom); this adds the check for infinite covariate values.
+    Built by :func:`orientreg.formula.formula_design` and checked by
+    :func:`orientreg.formula.check_design` (full rank, residual degrees of
+    freedom), as :class:`~orientreg.BezierRegression` does; this adds the
+    check for infinite covariate values.  New rows go through
+    :func:`orientreg.formula.design_for`.
     """
 
     def __init__(self, formula, data):
-        data = _as_frame(data, "the trial table")
-        X = _formula_design(formula, data, "the trial table")
-        codes = [f.code for f in X.design_info.factor_infos]
+        X = formula_design(formula, data, "the trial table")
         self.formula = formula
-        self.variables = sorted(_names_in(codes) & set(map(str, data.columns)))
-        _check_finite(data, self.variables, "trial")
+        self.columns = set(map(str, data.columns))
+        self.variables = formula_variables([f.code for f in X.design_info.factor_infos], self.columns)
+        check_finite(data, self.variables, "the trial table", "trials")
         # full rank and residual degrees of freedom, as BezierRegression checks them
-        _check_design(X.to_numpy(dtype=float), list(map(str, X.columns)), data.index)
+        check_design(X.to_numpy(dtype=float), list(map(str, X.columns)), data.index)
         self.design_info = X.design_info
         self.exog = X
         self.exog_names = list(X.columns)
-        _, self.levels = _design_variables(self.design_info)
 
     def matrix(self, exog):
         """Design matrix (m, k) for new rows, validated."""
-        exog = _check_exog(exog, self.variables, self.levels, self.formula)
-        try:
-            (X,) = patsy.build_design_matrices([self.design_info], exog, NA_action="raise")
-        except patsy.PatsyError as err:
-            raise ValueError(
-                f"cannot build the design of {self.formula!r} for exog: {err}"
-            ) from None
-        return np.asarray(X, dtype=float)
+        return design_for(exog, self.design_info, self.exog_names, self.formula, self.columns)[0]
 
 
 def _trial_table(data, need):
@@ -580,7 +483,7 @@ class SpeedProfileResults(_TimingResults):
                a      b
         0  2.466  2.154
         """
-        exog = _as_frame(exog)
+        exog = as_rows(exog)
         eta = self._linear(exog)
         if which == "linear":
             return pd.DataFrame(eta, index=exog.index, columns=self.model.endog_names)
@@ -619,7 +522,7 @@ class SpeedProfileResults(_TimingResults):
         >>> [x.shape for x in res.simulate(tr, 5, rng=1)]
         [(5, 3), (5, 3)]
         """
-        eta = self._draw_linear(_as_frame(exog), n_sims, rng, params_uncertainty)
+        eta = self._draw_linear(as_rows(exog), n_sims, rng, params_uncertainty)
         return _speed_from_linear(eta, self.scale)
 
 
@@ -843,7 +746,7 @@ class DurationResults(_TimingResults):
         2.0
         """
         factor = self._factor(kind)
-        return np.exp(self._linear(_as_frame(exog))[:, 0]) * factor
+        return np.exp(self._linear(as_rows(exog))[:, 0]) * factor
 
     def get_prediction(self, exog, alpha=0.05):
         """Point predictions with confidence and prediction intervals, in seconds.
@@ -872,7 +775,7 @@ class DurationResults(_TimingResults):
         >>> list(res.get_prediction(tr.iloc[:1]).columns)
         ['median', 'median_ci_lower', 'median_ci_upper', 'obs_ci_lower', 'obs_ci_upper']
         """
-        exog = _as_frame(exog)
+        exog = as_rows(exog)
         X = self.model.design.matrix(exog)
         sf = self._fit.get_prediction(X).summary_frame(alpha=alpha)
         cols = ["mean", "mean_ci_lower", "mean_ci_upper", "obs_ci_lower", "obs_ci_upper"]
@@ -909,5 +812,5 @@ class DurationResults(_TimingResults):
         >>> bool((res.simulate(tr, 3, rng=0) > 0).all())
         True
         """
-        eta = self._draw_linear(_as_frame(exog), n_sims, rng, params_uncertainty)
+        eta = self._draw_linear(as_rows(exog), n_sims, rng, params_uncertainty)
         return np.exp(eta[..., 0])
