@@ -27,13 +27,13 @@ import json
 
 import numpy as np
 import pandas as pd
-from scipy import special
 
+from orientreg import _synthesis as synth
+from orientreg import bezier
 from orientreg import quaternion as oq
 from orientreg._version import __version__
-from orientreg.bezier import bernstein
 from orientreg.formula import as_rows, check_rows, design_matrix_from_spec, design_spec, design_variables
-from orientreg.timing import SPEED_SCALES, _check_scale, _draw, _n_sims, _speed_from_linear
+from orientreg.timing import SPEED_SCALES, _check_scale, _speed_from_linear
 
 __all__ = ["TrajectoryModel", "design_spec", "design_matrix_from_spec", "FORMAT", "FORMAT_VERSION"]
 
@@ -122,15 +122,6 @@ def _shape_basis(results):
         if isinstance(b, str):
             return b
     return "bezier"
-
-
-def _quats(q, m, name):
-    q = oq.normalize(np.asarray(q, dtype=float))
-    if q.shape == (4,):
-        q = np.broadcast_to(q, (m, 4))
-    if q.shape != (m, 4):
-        raise ValueError(f"{name} must have shape (4,) or ({m}, 4); got {q.shape}")
-    return q
 
 
 # --------------------------------------------------------------------------
@@ -300,32 +291,18 @@ class TrajectoryModel:
             return n
         if log_duration is None:
             raise ValueError("without a duration model, give n_frames")
-        n = np.rint(np.exp(log_duration) * fs).astype(np.intp) + 1
-        if np.any(n < 3):
-            raise ValueError(
-                f"durations under 1.5 frames at fs={fs} (fewer than 3 frames) for trajectories "
-                f"at positions {np.flatnonzero(n < 3)[:10].tolist()}"
-            )
-        return n
-
-    def _alpha(self, eta_speed, t, rows):
-        if eta_speed is None:
-            return np.interp(t, self.average_profile_t, self.average_profile)
-        a, b = _speed_from_linear(eta_speed, self.speed_scale)
-        # BetaSpeedProfile(a, b).alpha(t), vectorised over the ragged frames of
-        # all trajectories (BetaSpeedProfile holds one scalar pair)
-        return special.betainc(a[rows], b[rows], t)
+        return synth.frames_from_durations(np.exp(log_duration), fs, "the duration model")
 
     def _compose(self, P, eta_speed, n_frames, start, end, fs):
-        """Ragged trajectories: time, quat (n_total, 4), offsets."""
-        offsets = np.concatenate([[0], np.cumsum(n_frames)])
-        rows = np.repeat(np.arange(len(n_frames)), n_frames)
-        i = np.arange(offsets[-1]) - offsets[rows]
-        t = i / (n_frames - 1)[rows]
-        alpha = self._alpha(eta_speed, t, rows)
-        B = bernstein(t, self.degree)[:, 1:-1]
-        Z = np.einsum("fm,fmc->fc", B, P.reshape(len(P), -1, 3)[rows])
-        q = oq.qmul(oq.slerp(start[rows], end[rows], alpha), oq.expmap(Z))
+        """Ragged trajectories: time, quat (n_total, 4), rows (the synthesis of _synthesis)."""
+        rows, i, t, _ = synth.layout(n_frames)
+        if eta_speed is None:
+            fn = synth.profile_alpha(self.average_profile_t, self.average_profile)
+        else:
+            fn = synth.beta_alpha(*_speed_from_linear(eta_speed, self.speed_scale))
+        basis = bezier.design_matrix(t, self.degree)
+        q = synth.compose(start, end, synth.clip_alpha(fn, rows, t), basis,
+                          P.reshape(len(P), -1, 3), rows)
         return i / fs, q, rows
 
     def _duration_linear(self, exog, kind):
@@ -378,14 +355,15 @@ class TrajectoryModel:
         fs = self.fs if fs is None else self._fs(fs)
         exog = as_rows(exog)
         m = len(exog)
-        start, end = _quats(start, m, "start"), _quats(end, m, "end")
+        start = synth.unit_quaternions(start, m, "start")
+        end = synth.unit_quaternions(end, m, "end")
         P = self._shape.linear(exog)
         eta_s = None if self._speed is None else self._speed.linear(exog)
         n = self._n_frames(self._duration_linear(exog, kind), n_frames, fs, m)
         time, q, rows = self._compose(P, eta_s, n, start, end, fs)
         return _frame(exog.index[rows], time, q)
 
-    def simulate(self, exog, start, end, n_sims=1, rng=None, fs=None, n_frames=None):
+    def simulate(self, exog, start, end, n_sims=1, seed=None, fs=None, n_frames=None, *, rng=None):
         """Simulated trajectories varying in shape, speed and duration.
 
         Each simulation draws, per row, control points ``P + e_P`` with
@@ -400,7 +378,8 @@ class TrajectoryModel:
         exog, start, end, fs, n_frames
             As in :meth:`predict`.
         n_sims : int
-        rng : numpy.random.Generator, int or None
+        seed : None, int, numpy.random.SeedSequence or numpy.random.Generator
+            As :func:`numpy.random.default_rng`; ``rng=`` is its deprecated name.
 
         Returns
         -------
@@ -416,25 +395,26 @@ class TrajectoryModel:
         ...                        "beta_a": [2.0, 2.1, 1.9, 2.0], "beta_b": [2.0, 1.9, 2.1, 2.0]})
         >>> tm = TrajectoryModel.from_formulas(SlerpResiduals(Z, trials=trials))
         >>> sims = tm.simulate(pd.DataFrame(index=["new"]), [0, 0, 0, 1], [0, 0, 0.6, 0.8],
-        ...                    n_sims=3, rng=0)
+        ...                    n_sims=3, seed=0)
         >>> sims.columns.tolist()
         ['sim', 'trial', 'time', 'qx', 'qy', 'qz', 'qw']
         >>> sims["sim"].nunique()
         3
         """
-        n_sims = _n_sims(n_sims)
-        rng = np.random.default_rng(rng)
+        n_sims = synth.check_n_sims(n_sims)
+        rng = synth.rng_from(seed, rng, "TrajectoryModel.simulate")
         fs = self.fs if fs is None else self._fs(fs)
         exog = as_rows(exog)
         m = len(exog)
-        start, end = _quats(start, m, "start"), _quats(end, m, "end")
-        P = _draw(self._shape.linear(exog), self._shape.cov, n_sims, rng).reshape(n_sims * m, -1)
+        start = synth.unit_quaternions(start, m, "start")
+        end = synth.unit_quaternions(end, m, "end")
+        P = synth.mvn_draw(self._shape.linear(exog), self._shape.cov, n_sims, rng).reshape(n_sims * m, -1)
         eta_s = None
         if self._speed is not None:
-            eta_s = _draw(self._speed.linear(exog), self._speed.cov, n_sims, rng).reshape(-1, 2)
+            eta_s = synth.mvn_draw(self._speed.linear(exog), self._speed.cov, n_sims, rng).reshape(-1, 2)
         log_d = None
         if self._duration is not None:
-            log_d = _draw(
+            log_d = synth.mvn_draw(
                 self._duration.linear(exog), self._duration.cov, n_sims, rng
             ).reshape(-1)
         if n_frames is not None:

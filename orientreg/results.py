@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 from scipy import special
 
+from orientreg import _synthesis as synth
 from orientreg import bezier, compat
 from orientreg import quaternion as oq
 from orientreg.residuals import SlerpResiduals
@@ -42,38 +43,6 @@ def _example_results():
 
 def _median_max(dist):
     return float(np.median(dist)) if dist.size else float("nan")
-
-
-def _quat_rows(q, m, name):
-    """Unit quaternions (m, 4) from one quaternion or one per row."""
-    q = np.asarray(q, dtype=float)
-    if q.shape == (4,):
-        q = np.broadcast_to(q, (m, 4))
-    elif q.shape != (m, 4):
-        raise ValueError(
-            f"{name} must be one quaternion (4,) or one per row of exog ({m}, 4) "
-            f"[x, y, z, w]; got shape {q.shape}"
-        )
-    bad = ~np.isfinite(q).all(axis=1)
-    if bad.any():
-        raise ValueError(f"{name} has NaN or infinite values in rows {np.flatnonzero(bad)[:10].tolist()}")
-    norm = np.linalg.norm(q, axis=1, keepdims=True)
-    if (norm[:, 0] == 0).any():
-        raise ValueError(f"{name} has zero quaternions in rows {np.flatnonzero(norm[:, 0] == 0)[:10].tolist()}")
-    return q / norm
-
-
-def _frames(n_frames):
-    """Ragged frame layout for rows of ``n_frames[r]`` frames each.
-
-    Returns row (F,), relative time t (F,) with t = i / (N - 1), offsets (R + 1,).
-    """
-    n_frames = np.asarray(n_frames, dtype=np.intp)
-    offsets = np.concatenate([[0], np.cumsum(n_frames)])
-    row = np.repeat(np.arange(len(n_frames)), n_frames)
-    i = np.arange(offsets[-1]) - offsets[row]
-    t = i / (n_frames[row] - 1.0)
-    return row, t, offsets
 
 
 def _n_frames(n_frames):
@@ -469,8 +438,7 @@ class BezierRegressionResults(_CurveErrors):
         if speed is not None and speed_model is not None:
             raise ValueError("give speed or speed_model, not both")
         if speed_model is not None:
-            a, b = _beta_rows(speed_model.predict(exog), m, "speed_model.predict(exog)")
-            return lambda row, t: special.betainc(a[row], b[row], t)
+            return synth.beta_alpha(*_beta_rows(speed_model.predict(exog), m, "speed_model.predict(exog)"))
         if speed is None:
             if self._speed_bad:
                 raise ValueError(
@@ -478,8 +446,7 @@ class BezierRegressionResults(_CurveErrors):
                     f"{self._speed_bad[:10]} have NaN speed profiles (alpha or beta_a/beta_b); "
                     "pass speed= or speed_model="
                 )
-            grid, prof = self.speed_profile.index.to_numpy(), self.speed_profile.to_numpy()
-            return lambda row, t: np.interp(t, grid, prof)
+            return synth.profile_alpha(self.speed_profile.index.to_numpy(), self.speed_profile.to_numpy())
         if _is_profile(speed):
             return lambda row, t: speed.alpha(t)
         if (
@@ -490,42 +457,17 @@ class BezierRegressionResults(_CurveErrors):
             prof = BetaSpeedProfile(*speed)
             return lambda row, t: prof.alpha(t)
         if isinstance(speed, (tuple, list)) and all(_is_profile(s) for s in speed):
-            a, b = _beta_rows(speed, m, "speed")
-            return lambda row, t: special.betainc(a[row], b[row], t)
+            return synth.beta_alpha(*_beta_rows(speed, m, "speed"))
         raise ValueError(
             "speed must be None (the training data's average profile), a "
             "BetaSpeedProfile, an (a, b) pair, or one BetaSpeedProfile per row of exog; "
             f"got {speed!r}"
         )
 
-    @staticmethod
-    def _alpha(fn, row, t):
-        alpha = np.clip(np.asarray(fn(row, t), dtype=float), 0.0, 1.0)
-        return np.where(t <= 0.0, 0.0, np.where(t >= 1.0, 1.0, alpha))
-
-    def _compose(self, P, start, end, row, t, alpha, dev=None):
-        """Quaternions (F, 4) of rows with control points P (R, k, 3)."""
-        B = self.model.basis_matrix(t)
-        curve = np.einsum("fm,fmc->fc", B, P[row])
-        if dev is not None:
-            curve = curve + dev
-        S = oq.slerp(start[row], end[row], alpha)
-        return oq.qmul(S, oq.expmap(curve))
-
-    def _durations_frames(self, durations, shape, fs, what):
-        d = np.asarray(durations, dtype=float)
-        if d.shape != shape:
-            raise ValueError(f"{what} must have shape {shape}; got {d.shape}")
-        bad = ~np.isfinite(d) | (d <= 0)
-        if bad.any():
-            raise ValueError(f"{what} gives non-positive or non-finite durations at {np.argwhere(bad)[:10].tolist()}")
-        n = np.rint(d * fs).astype(np.intp) + 1
-        if (n < 3).any():
-            raise ValueError(
-                f"{what} gives durations under 1.5 frames at fs={fs}, i.e. trajectories "
-                f"of fewer than 3 frames (positions {np.argwhere(n < 3)[:10].tolist()})"
-            )
-        return d, n
+    def _compose(self, P, start, end, row, t, fn, dev=None):
+        """Quaternions (F, 4) of rows with control points P (R, k, 3) and speed ``fn``."""
+        return synth.compose(start, end, synth.clip_alpha(fn, row, t), self.model.basis_matrix(t),
+                             P, row, dev)
 
     @staticmethod
     def _trajectory_set(quat, row, offsets, fs, trials):
@@ -608,18 +550,18 @@ class BezierRegressionResults(_CurveErrors):
         P = self.predict(exog)
         m = P.shape[0]
         _, index = self.model._design_for(exog)
-        start = _quat_rows(start, m, "start")
-        end = _quat_rows(end, m, "end")
+        start = synth.unit_quaternions(start, m, "start")
+        end = synth.unit_quaternions(end, m, "end")
         fn = self._speed(speed, speed_model, exog, m)
         if duration_model is None:
             n = _n_frames(n_frames)
-            row, t, _ = _frames(np.full(m, n))
-            q = self._compose(P, start, end, row, t, self._alpha(fn, row, t))
+            row, _, t, _ = synth.layout(np.full(m, n))
+            q = self._compose(P, start, end, row, t, fn)
             return q.reshape(m, n, 4)
         fs = float(fs)
-        d, n = self._durations_frames(duration_model.predict(exog), (m,), fs, "duration_model.predict(exog)")
-        row, t, offsets = _frames(n)
-        q = self._compose(P, start, end, row, t, self._alpha(fn, row, t))
+        n = synth.frames_from_durations(duration_model.predict(exog), fs, "duration_model.predict(exog)", (m,))
+        row, _, t, offsets = synth.layout(n)
+        q = self._compose(P, start, end, row, t, fn)
         trials = self._row_table(exog, index)
         trials.index = pd.RangeIndex(m, name="trial")
         return self._trajectory_set(q, row, offsets, fs, trials)
@@ -633,11 +575,13 @@ class BezierRegressionResults(_CurveErrors):
         ----------
         exog, start, end, n_frames, speed, speed_model, duration_model, fs
             As :meth:`predict_trajectory`; a speed or duration model is
-            *simulated* (its ``simulate(exog, n_sims, rng)``) rather than
+            *simulated* (its ``simulate(exog, n_sims, seed)``, given this
+            method's generator) rather than
             predicted.
         n_sims : int
             Simulations per row of exog.
-        seed : int or numpy.random.Generator, optional
+        seed : None, int, numpy.random.SeedSequence or numpy.random.Generator
+            As :func:`numpy.random.default_rng` (a Generator is used as it is).
         within : bool, default True
             Add within-curve variation (see Notes).
         parameter_uncertainty : bool, default False
@@ -679,21 +623,18 @@ class BezierRegressionResults(_CurveErrors):
         bezier._integer(n_sims, "n_sims", 1)
         if speed is not None and speed_model is not None:
             raise ValueError("give speed or speed_model, not both")
-        rng = np.random.default_rng(seed)
+        rng = synth.rng_from(seed)
         X, index = self.model._design_for(exog)
         mean = X @ self.params.to_numpy()  # (m, p)
         m, p = mean.shape
         k = self.model.n_control
-        start = _quat_rows(start, m, "start")
-        end = _quat_rows(end, m, "end")
+        start = synth.unit_quaternions(start, m, "start")
+        end = synth.unit_quaternions(end, m, "end")
 
-        w, V = np.linalg.eigh(self.cov_resid.to_numpy())
-        L = V * np.sqrt(np.clip(w, 0.0, None))
-        z = rng.standard_normal((n_sims, m, p))
-        scale = np.ones(m)
+        scale = None
         if parameter_uncertainty:
             scale = np.sqrt(1.0 + np.einsum("ij,jk,ik->i", X, self._xtx_inv, X))
-        draws = mean + scale[:, None] * (z @ L.T)
+        draws = synth.mvn_draw(mean, self.cov_resid.to_numpy(), n_sims, rng, scale)
         P = draws.reshape(n_sims * m, k, 3)  # virtual row r = s * m + i
         n_train = self._within.shape[0]
         pick = rng.integers(n_train, size=n_sims * m) if within else None
@@ -711,8 +652,7 @@ class BezierRegressionResults(_CurveErrors):
                 )
             if not (np.isfinite(a).all() and np.isfinite(b).all() and (a > 0).all() and (b > 0).all()):
                 raise ValueError("speed_model.simulate returned non-positive or non-finite Beta parameters")
-            a, b = a.ravel(), b.ravel()
-            fn = lambda row, t: special.betainc(a[row], b[row], t)  # noqa: E731
+            fn = synth.beta_alpha(a.ravel(), b.ravel())
         else:
             base = self._speed(speed, None, exog, m)
             fn = lambda row, t: base(exog_row[row], t)  # noqa: E731
@@ -722,14 +662,13 @@ class BezierRegressionResults(_CurveErrors):
             n_rows = np.full(R, n)
         else:
             fs = float(fs)
-            d, n_rows = self._durations_frames(
-                duration_model.simulate(exog, n_sims, rng), (n_sims, m), fs,
-                "duration_model.simulate(exog, n_sims, rng)",
-            )
-            n_rows = n_rows.ravel()
-        row, t, offsets = _frames(n_rows)
+            n_rows = synth.frames_from_durations(
+                duration_model.simulate(exog, n_sims, rng), fs,
+                "duration_model.simulate(exog, n_sims, rng)", (n_sims, m),
+            ).ravel()
+        row, _, t, offsets = synth.layout(n_rows)
         dev = self._deviation(pick[row], t) if within else None
-        q = self._compose(P, start[exog_row], end[exog_row], row, t, self._alpha(fn, row, t), dev)
+        q = self._compose(P, start[exog_row], end[exog_row], row, t, fn, dev)
 
         if duration_model is None:
             out = q.reshape(n_sims, m, n, 4)
@@ -766,7 +705,7 @@ class BezierRegressionResults(_CurveErrors):
             As :meth:`simulate` (no duration model: bands live on relative time).
         n_sims : int, default 1000
         q : sequence of float, default (0.05, 0.5, 0.95)
-        seed : int or numpy.random.Generator, optional
+        seed : None, int, numpy.random.SeedSequence or numpy.random.Generator
 
         Returns
         -------

@@ -13,15 +13,18 @@ This module holds those two separate models:
 Both follow the statsmodels pattern: ``from_formula`` builds the model (a
 patsy right-hand side over the trial table), ``fit()`` returns a results
 object with ``params``, ``bse``, ``summary()``, ``predict(exog)`` and
-``simulate(exog, n_sims, rng)``; these last two are the *timing models
+``simulate(exog, n_sims, seed)``; these last two are the *timing models
 protocol* used by ``BezierRegressionResults.predict_trajectory`` and by
 :class:`orientreg.predictor.TrajectoryModel`.
 """
+
+import warnings
 
 import numpy as np
 import pandas as pd
 from scipy import special, stats
 
+from orientreg import _synthesis as synth
 from orientreg.compat import OLS, fit_multivariate_ls
 from orientreg.formula import as_rows, check_design, check_finite, design_for, formula_design, formula_variables
 from orientreg.speed import BetaSpeedProfile
@@ -66,31 +69,6 @@ def _check_scale(scale):
     if scale not in SPEED_SCALES:
         raise ValueError(f"scale must be one of {sorted(SPEED_SCALES)}; got {scale!r}")
     return scale
-
-
-def _draw(eta, cov, n_sims, rng):
-    """``eta`` (m, k) plus ``N(0, cov)`` noise: (n_sims, m, k).
-
-    The noise is ``z @ L.T`` with ``z`` standard normal of shape
-    ``(n_sims, m, k)`` drawn in C order and ``L = V sqrt(w)`` the symmetric
-    eigen factor of ``cov`` (valid for semi-definite ``cov`` too; the same
-    factor as ``BezierRegressionResults.simulate``).
-    """
-    eta = np.asarray(eta, dtype=float)
-    cov = np.atleast_2d(np.asarray(cov, dtype=float))
-    k = cov.shape[0]
-    if k == 0:  # nothing to draw (degree 1: no control points)
-        return np.broadcast_to(eta, (n_sims,) + eta.shape).copy()
-    w, V = np.linalg.eigh(cov)
-    L = V * np.sqrt(np.clip(w, 0.0, None))
-    z = rng.standard_normal((n_sims,) + eta.shape[:-1] + (k,))
-    return eta + z @ L.T
-
-
-def _n_sims(n_sims):
-    if isinstance(n_sims, bool) or not isinstance(n_sims, (int, np.integer)) or n_sims < 1:
-        raise ValueError(f"n_sims must be a positive integer; got {n_sims!r}")
-    return int(n_sims)
 
 
 # --------------------------------------------------------------------------
@@ -216,18 +194,27 @@ class _TimingResults:
         X = self.model.design.matrix(exog)
         return X @ self._coef
 
-    def _draw_linear(self, exog, n_sims, rng, params_uncertainty):
-        n_sims = _n_sims(n_sims)
-        rng = np.random.default_rng(rng)
+    def _draw_linear(self, exog, n_sims, rng, parameter_uncertainty):
+        n_sims = synth.check_n_sims(n_sims)
         X = self.model.design.matrix(exog)
-        if params_uncertainty:
+        if parameter_uncertainty:
             # vec(B) in column-major order ~ N(vec(B_hat), cov_params)
             flat = self._coef.reshape(-1, order="F")
-            B = _draw(flat[None], self._cov_params, n_sims, rng)[:, 0]
+            B = synth.mvn_draw(flat[None], self._cov_params, n_sims, rng)[:, 0]
             B = B.reshape((n_sims,) + self._coef.shape, order="F")
             eta = np.einsum("mk,skj->smj", X, B)
-            return eta + _draw(np.zeros(eta.shape[1:]), self._cov, n_sims, rng)
-        return _draw(X @ self._coef, self._cov, n_sims, rng)
+            return eta + synth.mvn_draw(np.zeros(eta.shape[1:]), self._cov, n_sims, rng)
+        return synth.mvn_draw(X @ self._coef, self._cov, n_sims, rng)
+
+    def _simulate_linear(self, exog, n_sims, seed, parameter_uncertainty, rng, params_uncertainty):
+        """The linear predictor plus draws, with the deprecated keywords resolved."""
+        where = f"{type(self).__name__}.simulate"
+        if params_uncertainty is not None:
+            warnings.warn(f"{where}: the keyword params_uncertainty= is deprecated; use "
+                          "parameter_uncertainty=", DeprecationWarning, stacklevel=3)
+            parameter_uncertainty = params_uncertainty
+        gen = synth.rng_from(seed, rng, where, stacklevel=4)
+        return self._draw_linear(as_rows(exog), n_sims, gen, parameter_uncertainty)
 
     def _repr_html_(self):
         return self.summary().as_html()
@@ -364,7 +351,7 @@ class SpeedProfileResults(_TimingResults):
     >>> import pandas as pd
     >>> tr = pd.DataFrame({"beta_a": [2.0, 2.5, 3.0], "beta_b": [2.0, 2.0, 2.5]})
     >>> res = SpeedProfileModel.from_formula("~ 1", tr).fit()
-    >>> a, b = res.simulate(tr.iloc[:1], n_sims=4, rng=0)
+    >>> a, b = res.simulate(tr.iloc[:1], n_sims=4, seed=0)
     >>> a.shape, bool((a > 0).all())
     ((4, 1), True)
     """
@@ -494,7 +481,8 @@ class SpeedProfileResults(_TimingResults):
             return [BetaSpeedProfile(ai, bi) for ai, bi in zip(a, b)]
         raise ValueError(f"which must be 'profile', 'shape' or 'linear'; got {which!r}")
 
-    def simulate(self, exog, n_sims, rng=None, params_uncertainty=False):
+    def simulate(self, exog, n_sims, seed=None, parameter_uncertainty=False, *, rng=None,
+                 params_uncertainty=None):
         """Draw Beta parameters of new trials with the given covariates.
 
         Parameters
@@ -502,9 +490,10 @@ class SpeedProfileResults(_TimingResults):
         exog : pandas.DataFrame
             ``m`` rows of covariates.
         n_sims : int
-        rng : numpy.random.Generator, int or None
-            Passed through :func:`numpy.random.default_rng`.
-        params_uncertainty : bool, default False
+        seed : None, int, numpy.random.SeedSequence or numpy.random.Generator
+            Passed through :func:`numpy.random.default_rng` (a Generator is
+            used as it is).  ``rng=`` is its deprecated name.
+        parameter_uncertainty : bool, default False
             Also draw the coefficients from their estimated sampling
             distribution (one draw per simulation), before the residual.
 
@@ -519,10 +508,10 @@ class SpeedProfileResults(_TimingResults):
         >>> import pandas as pd
         >>> tr = pd.DataFrame({"beta_a": [2.0, 2.5, 3.0], "beta_b": [2.0, 2.0, 2.5]})
         >>> res = SpeedProfileModel.from_formula("~ 1", tr).fit()
-        >>> [x.shape for x in res.simulate(tr, 5, rng=1)]
+        >>> [x.shape for x in res.simulate(tr, 5, seed=1)]
         [(5, 3), (5, 3)]
         """
-        eta = self._draw_linear(as_rows(exog), n_sims, rng, params_uncertainty)
+        eta = self._simulate_linear(exog, n_sims, seed, parameter_uncertainty, rng, params_uncertainty)
         return _speed_from_linear(eta, self.scale)
 
 
@@ -633,7 +622,7 @@ class DurationResults(_TimingResults):
     >>> import pandas as pd
     >>> tr = pd.DataFrame({"duration": [1.0, 1.5, 2.0]})
     >>> res = DurationModel.from_formula("~ 1", tr).fit()
-    >>> res.simulate(tr, n_sims=2, rng=0).shape
+    >>> res.simulate(tr, n_sims=2, seed=0).shape
     (2, 3)
     """
 
@@ -786,7 +775,8 @@ class DurationResults(_TimingResults):
             columns=["median", "median_ci_lower", "median_ci_upper"] + cols[3:],
         )
 
-    def simulate(self, exog, n_sims, rng=None, params_uncertainty=False):
+    def simulate(self, exog, n_sims, seed=None, parameter_uncertainty=False, *, rng=None,
+                 params_uncertainty=None):
         """Draw durations (seconds) of new trials with the given covariates.
 
         Parameters
@@ -794,8 +784,9 @@ class DurationResults(_TimingResults):
         exog : pandas.DataFrame
             ``m`` rows of covariates.
         n_sims : int
-        rng : numpy.random.Generator, int or None
-        params_uncertainty : bool, default False
+        seed : None, int, numpy.random.SeedSequence or numpy.random.Generator
+            As :func:`numpy.random.default_rng`; ``rng=`` is its deprecated name.
+        parameter_uncertainty : bool, default False
             Also draw the coefficients from ``N(beta_hat, cov_params)`` (one
             draw per simulation); ``sigma^2`` stays at its estimate.
 
@@ -809,8 +800,8 @@ class DurationResults(_TimingResults):
         >>> import pandas as pd
         >>> tr = pd.DataFrame({"duration": [1.0, 1.5, 2.0]})
         >>> res = DurationModel.from_formula("~ 1", tr).fit()
-        >>> bool((res.simulate(tr, 3, rng=0) > 0).all())
+        >>> bool((res.simulate(tr, 3, seed=0) > 0).all())
         True
         """
-        eta = self._draw_linear(as_rows(exog), n_sims, rng, params_uncertainty)
+        eta = self._simulate_linear(exog, n_sims, seed, parameter_uncertainty, rng, params_uncertainty)
         return np.exp(eta[..., 0])

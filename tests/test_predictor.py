@@ -206,8 +206,8 @@ def test_save_load_predicts_identically(bundle, new_rows, ends, tmp_path):
         loaded.predict(new_rows, start, end), bundle.predict(new_rows, start, end), rtol=0, atol=1e-15
     )
     pd.testing.assert_frame_equal(
-        loaded.simulate(new_rows, start, end, n_sims=3, rng=4),
-        bundle.simulate(new_rows, start, end, n_sims=3, rng=4),
+        loaded.simulate(new_rows, start, end, n_sims=3, seed=4),
+        bundle.simulate(new_rows, start, end, n_sims=3, seed=4),
         rtol=1e-14,
         atol=1e-14,
     )
@@ -249,7 +249,7 @@ def test_simulate_equals_regression_simulate(bundle, fitted, new_rows, ends):
     ts = shape.simulate(
         new_rows, start, end, n_sims=4, seed=3, speed_model=speed, duration_model=duration, within=False
     )
-    sims = bundle.simulate(new_rows, start, end, n_sims=4, rng=3)
+    sims = bundle.simulate(new_rows, start, end, n_sims=4, seed=3)
     sim_of_frame = np.repeat(ts.trials["sim"].to_numpy(), ts.n_frames)
     np.testing.assert_array_equal(sims["sim"].to_numpy(), sim_of_frame)
     np.testing.assert_allclose(sims["time"], ts.time, rtol=0, atol=1e-12)
@@ -271,12 +271,12 @@ def test_training_rows_use_fitted_control_points(bundle, fitted, data):
 
 def test_simulate_varies_timing(bundle, new_rows, ends):
     start, end = ends
-    sims = bundle.simulate(new_rows, start, end, n_sims=40, rng=np.random.default_rng(1))
+    sims = bundle.simulate(new_rows, start, end, n_sims=40, seed=np.random.default_rng(1))
     assert list(sims.columns) == ["sim", "trial", "time", "qx", "qy", "qz", "qw"]
     counts = sims.groupby(["sim", "trial"]).size().unstack()
     assert counts.shape == (40, 5)
     assert counts.std().min() > 0  # durations vary between simulations
-    pd.testing.assert_frame_equal(sims, bundle.simulate(new_rows, start, end, n_sims=40, rng=1))
+    pd.testing.assert_frame_equal(sims, bundle.simulate(new_rows, start, end, n_sims=40, seed=1))
 
 
 def test_average_profile_and_fixed_frames(fitted, new_rows, ends, tmp_path):
@@ -352,7 +352,7 @@ def test_inputs_not_mutated(bundle, new_rows, ends):
     start, end = ends
     s0, e0, r0 = start.copy(), end.copy(), new_rows.copy()
     bundle.predict(new_rows, start, end)
-    bundle.simulate(new_rows, start, end, n_sims=2, rng=0)
+    bundle.simulate(new_rows, start, end, n_sims=2, seed=0)
     np.testing.assert_array_equal(start, s0)
     np.testing.assert_array_equal(end, e0)
     pd.testing.assert_frame_equal(new_rows, r0)
@@ -368,3 +368,11 @@ def test_from_formulas(data, bundle, new_rows, ends):
     avg = TrajectoryModel.from_formulas(data, shape="~ 1", speed=None, duration=None)
     assert avg.to_dict()["speed"] is None and avg.to_dict()["average_profile"] is not None
     assert avg.predict(new_rows, start, end, n_frames=10).shape == (50, 6)
+
+
+def test_simulate_old_rng_keyword_warns_and_agrees(bundle, new_rows, ends):
+    start, end = ends
+    ref = bundle.simulate(new_rows, start, end, n_sims=2, seed=5)
+    with pytest.warns(DeprecationWarning, match="rng= is deprecated"):
+        old = bundle.simulate(new_rows, start, end, n_sims=2, rng=5)
+    pd.testing.assert_frame_equal(old, ref)

@@ -136,20 +136,20 @@ def test_speed_mean_concentration_scale():
 
 def test_speed_simulate_moments(trials, speed):
     rows = trials.iloc[:3]
-    a, b = speed.simulate(rows, n_sims=20000, rng=np.random.default_rng(5))
+    a, b = speed.simulate(rows, n_sims=20000, seed=np.random.default_rng(5))
     assert a.shape == b.shape == (20000, 3)
     assert (a > 0).all() and (b > 0).all()
     L = np.stack([np.log(a[:, 0]), np.log(b[:, 0])], axis=1)
     np.testing.assert_allclose(L.mean(0), speed.fittedvalues.iloc[0], atol=0.006)
     np.testing.assert_allclose(np.cov(L.T), speed.cov_resid, atol=0.002)
-    a2, b2 = speed.simulate(rows, n_sims=20000, rng=5)
+    a2, b2 = speed.simulate(rows, n_sims=20000, seed=5)
     np.testing.assert_array_equal(a, a2)
     np.testing.assert_array_equal(b, b2)
 
 
 def test_speed_simulate_parameter_uncertainty(trials, speed):
     row = trials.iloc[:1]
-    a, _ = speed.simulate(row, n_sims=20000, rng=1, params_uncertainty=True)
+    a, _ = speed.simulate(row, n_sims=20000, seed=1, parameter_uncertainty=True)
     x = _design(row)[0]
     cov = speed.cov_params.loc["log_a", "log_a"].to_numpy()
     expect = speed.cov_resid.iloc[0, 0] + x @ cov @ x
@@ -192,12 +192,12 @@ def test_duration_prediction_interval_coverage(duration):
 
 def test_duration_simulate(trials, duration):
     rows = trials.iloc[:4]
-    d = duration.simulate(rows, n_sims=20000, rng=2)
+    d = duration.simulate(rows, n_sims=20000, seed=2)
     assert d.shape == (20000, 4) and (d > 0).all()
     np.testing.assert_allclose(np.log(d).mean(0), duration.fittedvalues.iloc[:4], atol=0.005)
     np.testing.assert_allclose(np.log(d).std(0), np.sqrt(duration.sigma2), rtol=0.03)
     np.testing.assert_array_equal(d, duration.simulate(rows, 20000, np.random.default_rng(2)))
-    dp = duration.simulate(rows, n_sims=20000, rng=2, params_uncertainty=True)
+    dp = duration.simulate(rows, n_sims=20000, seed=2, parameter_uncertainty=True)
     x = _design(rows)
     expect = duration.sigma2 + np.einsum("mi,ij,mj->m", x, duration.cov_params.to_numpy(), x)
     np.testing.assert_allclose(np.log(dp).var(0), expect, rtol=0.05)
@@ -286,7 +286,7 @@ def test_inputs_not_mutated(trials):
     before = trials.copy()
     res = SpeedProfileModel.from_formula(FORMULA, trials).fit()
     res.predict(trials)
-    DurationModel.from_formula(FORMULA, trials).fit().simulate(trials, 2, rng=0)
+    DurationModel.from_formula(FORMULA, trials).fit().simulate(trials, 2, seed=0)
     pd.testing.assert_frame_equal(trials, before)
 
 
@@ -358,7 +358,7 @@ def test_constant_durations_fit_without_warnings():
     res = DurationModel.from_formula("~ task", tr).fit()
     assert np.isnan(res.rsquared) and res.sigma2 == pytest.approx(0.0, abs=1e-25)
     np.testing.assert_allclose(res.predict(tr), 1.2, rtol=1e-13)
-    np.testing.assert_allclose(res.simulate(tr, 3, rng=0), 1.2, rtol=1e-13)
+    np.testing.assert_allclose(res.simulate(tr, 3, seed=0), 1.2, rtol=1e-13)
     assert "log(duration)" in str(res.summary())
 
 
@@ -373,3 +373,20 @@ def test_constant_speed_shape_has_undefined_rsquared():
     y = np.log(tr["beta_b"].to_numpy())
     X = np.column_stack([np.ones(8), tr["task"] == "b"])
     assert res.rsquared["log_b"] == pytest.approx(sm.OLS(y, X).fit().rsquared, rel=1e-10)
+
+
+def test_old_keywords_of_simulate_warn_and_agree(trials):
+    res = DurationModel.from_formula(FORMULA, trials).fit()
+    rows = trials.iloc[:3]
+    ref = res.simulate(rows, 4, seed=7, parameter_uncertainty=True)
+    with pytest.warns(DeprecationWarning, match="rng= is deprecated"):
+        old = res.simulate(rows, 4, rng=7, parameter_uncertainty=True)
+    np.testing.assert_array_equal(old, ref)
+    with pytest.warns(DeprecationWarning, match="params_uncertainty= is deprecated"):
+        old = res.simulate(rows, 4, seed=7, params_uncertainty=True)
+    np.testing.assert_array_equal(old, ref)
+    # a SeedSequence is a seed too, as for numpy.random.default_rng
+    np.testing.assert_array_equal(res.simulate(rows, 4, seed=np.random.SeedSequence(7)),
+                                  res.simulate(rows, 4, seed=7))
+    with pytest.raises(ValueError, match="seed= only"), pytest.warns(DeprecationWarning):
+        res.simulate(rows, 4, seed=1, rng=1)

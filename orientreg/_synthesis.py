@@ -1,0 +1,246 @@
+"""Trajectory synthesis: one path from predicted parts to quaternion frames.
+
+Shared by :class:`~orientreg.BezierRegressionResults` (in memory),
+:class:`~orientreg.TrajectoryModel` (in memory and from its JSON file) and
+the timing results (:mod:`orientreg.timing`), in the spirit of statsmodels'
+private ``regression/_prediction.py``: the two predictors cannot drift apart
+because every step below is written once.
+
+* :func:`rng_from`: the random-state argument ``seed`` (int, SeedSequence or
+  Generator, as :func:`numpy.random.default_rng`), with the deprecated
+  ``rng=`` keyword;
+* :func:`mvn_draw`: the one multivariate-normal draw;
+* :func:`frames_from_durations`, :func:`layout`: durations to frame counts
+  and the ragged layout of predicted trials;
+* :func:`unit_quaternions`: the start and end rows;
+* :func:`beta_alpha`, :func:`profile_alpha`, :func:`clip_alpha`: the speed
+  ``alpha(row, t)``;
+* :func:`compose`: ``q = slerp(q0, q1, alpha) * expmap(B P)``.
+
+Internal to orientreg; signatures may change.
+"""
+
+import warnings
+
+import numpy as np
+from scipy import special
+
+from orientreg import quaternion as oq
+
+
+# --------------------------------------------------------------------------
+# Randomness
+# --------------------------------------------------------------------------
+def rng_from(seed, rng=None, where="simulate", stacklevel=3):
+    """The generator for ``seed``; ``rng`` is its deprecated name.
+
+    Parameters
+    ----------
+    seed : None, int, numpy.random.SeedSequence or numpy.random.Generator
+        As :func:`numpy.random.default_rng` (a Generator is used as it is).
+    rng : optional
+        The old keyword: a ``DeprecationWarning``, then used as ``seed``.
+    where : str
+        Named in the warning.
+    stacklevel : int
+        Of the warning: 3 when the public method calls this directly.
+
+    Examples
+    --------
+    >>> g = np.random.default_rng(0)
+    >>> rng_from(g) is g
+    True
+    """
+    if rng is not None:
+        warnings.warn(f"{where}: the keyword rng= is deprecated; use seed= (an int, "
+                      "SeedSequence or Generator)", DeprecationWarning, stacklevel=stacklevel)
+        if seed is not None:
+            raise ValueError(f"{where}: give seed= only (rng= is its deprecated name)")
+        seed = rng
+    return np.random.default_rng(seed)
+
+
+def check_n_sims(n_sims):
+    """``int(n_sims)`` if a positive integer (not a bool), else a ValueError."""
+    if isinstance(n_sims, bool) or not isinstance(n_sims, (int, np.integer)) or n_sims < 1:
+        raise ValueError(f"n_sims must be a positive integer; got {n_sims!r}")
+    return int(n_sims)
+
+
+def mvn_draw(mean, cov, n_sims, rng, scale=None):
+    """``mean`` (..., k) plus ``N(0, cov)`` noise: (n_sims, ..., k).
+
+    The noise is ``z @ L.T`` with ``z`` standard normal of shape
+    ``(n_sims,) + mean.shape`` drawn in C order and ``L = V sqrt(w)`` the
+    symmetric eigen factor of ``cov`` (valid for semi-definite ``cov`` too).
+    ``scale`` (shape ``mean.shape[:-1]``) multiplies the noise of each row.
+
+    Examples
+    --------
+    >>> x = mvn_draw(np.zeros((2, 3)), np.eye(3), 4, np.random.default_rng(0))
+    >>> x.shape
+    (4, 2, 3)
+    """
+    mean = np.asarray(mean, dtype=float)
+    cov = np.atleast_2d(np.asarray(cov, dtype=float))
+    k = cov.shape[0]
+    if k == 0:  # nothing to draw (degree 1: no control points)
+        return np.broadcast_to(mean, (n_sims,) + mean.shape).copy()
+    w, V = np.linalg.eigh(cov)
+    L = V * np.sqrt(np.clip(w, 0.0, None))
+    z = rng.standard_normal((n_sims,) + mean.shape[:-1] + (k,))
+    noise = z @ L.T
+    if scale is not None:
+        noise = np.asarray(scale, dtype=float)[..., None] * noise
+    return mean + noise
+
+
+# --------------------------------------------------------------------------
+# Frames
+# --------------------------------------------------------------------------
+def frames_from_durations(durations, fs, what, shape=None):
+    """Frame counts ``round(duration * fs) + 1`` (at least 3), validated.
+
+    Parameters
+    ----------
+    durations : array_like
+        Seconds.
+    fs : float
+        Frames per second.
+    what : str
+        Named in messages.
+    shape : tuple, optional
+        The shape ``durations`` must have.
+
+    Returns
+    -------
+    ndarray of intp, the shape of ``durations``
+
+    Examples
+    --------
+    >>> frames_from_durations([1.0, 0.5], 10.0, "d")
+    array([11,  6])
+    """
+    d = np.asarray(durations, dtype=float)
+    if shape is not None and d.shape != shape:
+        raise ValueError(f"{what} must have shape {shape}; got {d.shape}")
+    bad = ~np.isfinite(d) | (d <= 0)
+    if bad.any():
+        raise ValueError(f"{what} gives non-positive or non-finite durations at {np.argwhere(bad)[:10].tolist()}")
+    n = np.rint(d * fs).astype(np.intp) + 1
+    if (n < 3).any():
+        raise ValueError(
+            f"{what} gives durations under 1.5 frames at fs={fs}, i.e. trajectories "
+            f"of fewer than 3 frames (positions {np.argwhere(n < 3)[:10].tolist()})"
+        )
+    return n
+
+
+def layout(n_frames):
+    """Ragged frame layout of trajectories of ``n_frames[r]`` frames each.
+
+    Returns
+    -------
+    row : ndarray (F,)
+        The trajectory of each frame.
+    i : ndarray (F,)
+        The frame's position within its trajectory (clock time ``i / fs``).
+    t : ndarray (F,)
+        Relative time ``i / (N - 1)``.
+    offsets : ndarray (R + 1,)
+
+    Examples
+    --------
+    >>> row, i, t, off = layout([2, 3])
+    >>> row.tolist(), t.tolist(), off.tolist()
+    ([0, 0, 1, 1, 1], [0.0, 1.0, 0.0, 0.5, 1.0], [0, 2, 5])
+    """
+    n_frames = np.asarray(n_frames, dtype=np.intp)
+    offsets = np.concatenate([[0], np.cumsum(n_frames)])
+    row = np.repeat(np.arange(len(n_frames)), n_frames)
+    i = np.arange(offsets[-1]) - offsets[row]
+    t = i / (n_frames[row] - 1.0)
+    return row, i, t, offsets
+
+
+def unit_quaternions(q, m, name):
+    """Unit quaternions (m, 4) from one quaternion or one per row.
+
+    Examples
+    --------
+    >>> unit_quaternions([0, 0, 0, 2.0], 2, "start")
+    array([[0., 0., 0., 1.],
+           [0., 0., 0., 1.]])
+    """
+    q = np.asarray(q, dtype=float)
+    if q.shape == (4,):
+        q = np.broadcast_to(q, (m, 4))
+    elif q.shape != (m, 4):
+        raise ValueError(
+            f"{name} must be one quaternion (4,) or one per row of exog ({m}, 4) "
+            f"[x, y, z, w]; got shape {q.shape}"
+        )
+    bad = ~np.isfinite(q).all(axis=1)
+    if bad.any():
+        raise ValueError(f"{name} has NaN or infinite values in rows {np.flatnonzero(bad)[:10].tolist()}")
+    norm = np.linalg.norm(q, axis=1, keepdims=True)
+    if (norm[:, 0] == 0).any():
+        raise ValueError(f"{name} has zero quaternions in rows {np.flatnonzero(norm[:, 0] == 0)[:10].tolist()}")
+    return q / norm
+
+
+# --------------------------------------------------------------------------
+# Speed and composition
+# --------------------------------------------------------------------------
+def beta_alpha(a, b):
+    """``alpha(row, t) = I_t(a[row], b[row])``: one Beta profile per trajectory."""
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    return lambda row, t: special.betainc(a[row], b[row], t)
+
+
+def profile_alpha(grid, alpha):
+    """``alpha(row, t)``: one profile on ``grid`` for all, interpolated linearly."""
+    grid = np.asarray(grid, dtype=float)
+    alpha = np.asarray(alpha, dtype=float)
+    return lambda row, t: np.interp(t, grid, alpha)
+
+
+def clip_alpha(fn, row, t):
+    """``fn(row, t)`` clipped to ``[0, 1]``, exactly 0 at ``t <= 0`` and 1 at ``t >= 1``."""
+    alpha = np.clip(np.asarray(fn(row, t), dtype=float), 0.0, 1.0)
+    return np.where(t <= 0.0, 0.0, np.where(t >= 1.0, 1.0, alpha))
+
+
+def compose(start, end, alpha, basis, P, row, deviation=None):
+    """``q = slerp(start, end, alpha) * expmap(B P (+ deviation))`` per frame.
+
+    Parameters
+    ----------
+    start, end : ndarray (R, 4)
+        Unit quaternions of each trajectory.
+    alpha : ndarray (F,)
+        Speed profile at each frame.
+    basis : ndarray (F, k)
+        Interior basis functions at each frame's relative time.
+    P : ndarray (R, k, 3)
+        Control points of each trajectory.
+    row : ndarray (F,)
+        The trajectory of each frame.
+    deviation : ndarray (F, 3), optional
+        Added to the tangent curve.
+
+    Returns
+    -------
+    ndarray (F, 4)
+
+    Examples
+    --------
+    >>> q0 = np.array([[0.0, 0, 0, 1]])
+    >>> compose(q0, q0, np.zeros(1), np.ones((1, 1)), np.zeros((1, 1, 3)), np.zeros(1, int))
+    array([[0., 0., 0., 1.]])
+    """
+    curve = np.einsum("fm,fmc->fc", basis, P[row])
+    if deviation is not None:
+        curve = curve + deviation
+    return oq.qmul(oq.slerp(start[row], end[row], alpha), oq.expmap(curve))
