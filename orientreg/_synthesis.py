@@ -10,8 +10,8 @@ because every step below is written once.
   Generator, as :func:`numpy.random.default_rng`), with the deprecated
   ``rng=`` keyword;
 * :func:`mvn_draw`: the one multivariate-normal draw;
-* :func:`frames_from_durations`, :func:`layout`: durations to frame counts
-  and the ragged layout of predicted trials;
+* :func:`frames_from_durations`: durations to frame counts (the ragged
+  layout of predicted trials is :func:`orientreg._ragged.layout`);
 * :func:`unit_quaternions`: the start and end rows;
 * :func:`beta_alpha`, :func:`profile_alpha`, :func:`clip_alpha`: the speed
   ``alpha(row, t)``;
@@ -26,6 +26,7 @@ import numpy as np
 from scipy import special
 
 from orientreg import quaternion as oq
+from orientreg._validation import first_ids
 
 
 # --------------------------------------------------------------------------
@@ -58,13 +59,6 @@ def rng_from(seed, rng=None, where="simulate", stacklevel=3):
             raise ValueError(f"{where}: give seed= only (rng= is its deprecated name)")
         seed = rng
     return np.random.default_rng(seed)
-
-
-def check_n_sims(n_sims):
-    """``int(n_sims)`` if a positive integer (not a bool), else a ValueError."""
-    if isinstance(n_sims, bool) or not isinstance(n_sims, (int, np.integer)) or n_sims < 1:
-        raise ValueError(f"n_sims must be a positive integer; got {n_sims!r}")
-    return int(n_sims)
 
 
 def mvn_draw(mean, cov, n_sims, rng, scale=None):
@@ -126,41 +120,14 @@ def frames_from_durations(durations, fs, what, shape=None):
         raise ValueError(f"{what} must have shape {shape}; got {d.shape}")
     bad = ~np.isfinite(d) | (d <= 0)
     if bad.any():
-        raise ValueError(f"{what} gives non-positive or non-finite durations at {np.argwhere(bad)[:10].tolist()}")
+        raise ValueError(f"{what} gives non-positive or non-finite durations at {first_ids(np.argwhere(bad))}")
     n = np.rint(d * fs).astype(np.intp) + 1
     if (n < 3).any():
         raise ValueError(
             f"{what} gives durations under 1.5 frames at fs={fs}, i.e. trajectories "
-            f"of fewer than 3 frames (positions {np.argwhere(n < 3)[:10].tolist()})"
+            f"of fewer than 3 frames (positions {first_ids(np.argwhere(n < 3))})"
         )
     return n
-
-
-def layout(n_frames):
-    """Ragged frame layout of trajectories of ``n_frames[r]`` frames each.
-
-    Returns
-    -------
-    row : ndarray (F,)
-        The trajectory of each frame.
-    i : ndarray (F,)
-        The frame's position within its trajectory (clock time ``i / fs``).
-    t : ndarray (F,)
-        Relative time ``i / (N - 1)``.
-    offsets : ndarray (R + 1,)
-
-    Examples
-    --------
-    >>> row, i, t, off = layout([2, 3])
-    >>> row.tolist(), t.tolist(), off.tolist()
-    ([0, 0, 1, 1, 1], [0.0, 1.0, 0.0, 0.5, 1.0], [0, 2, 5])
-    """
-    n_frames = np.asarray(n_frames, dtype=np.intp)
-    offsets = np.concatenate([[0], np.cumsum(n_frames)])
-    row = np.repeat(np.arange(len(n_frames)), n_frames)
-    i = np.arange(offsets[-1]) - offsets[row]
-    t = i / (n_frames[row] - 1.0)
-    return row, i, t, offsets
 
 
 def unit_quaternions(q, m, name):
@@ -182,10 +149,10 @@ def unit_quaternions(q, m, name):
         )
     bad = ~np.isfinite(q).all(axis=1)
     if bad.any():
-        raise ValueError(f"{name} has NaN or infinite values in rows {np.flatnonzero(bad)[:10].tolist()}")
+        raise ValueError(f"{name} has NaN or infinite values in rows {first_ids(np.flatnonzero(bad))}")
     norm = np.linalg.norm(q, axis=1, keepdims=True)
     if (norm[:, 0] == 0).any():
-        raise ValueError(f"{name} has zero quaternions in rows {np.flatnonzero(norm[:, 0] == 0)[:10].tolist()}")
+        raise ValueError(f"{name} has zero quaternions in rows {first_ids(np.flatnonzero(norm[:, 0] == 0))}")
     return q / norm
 
 

@@ -32,6 +32,8 @@ import pandas as pd
 from scipy.interpolate import BSpline
 from scipy.special import comb
 
+from orientreg._validation import first_ids, integer
+
 __all__ = [
     "BASES",
     "bernstein",
@@ -54,19 +56,8 @@ BASES = ("bezier", "bspline")
 DEFAULT_N_KNOTS = 1
 
 
-def _integer(value, name, low, why=""):
-    """``int(value)`` if it is an integer (not a bool) ``>= low``, else a ValueError.
-
-    The package's one check of integer arguments (degrees, knots, frame and
-    simulation counts); ``why`` is appended to the message.
-    """
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
-        raise ValueError(f"{name} must be an integer >= {low}{why}; got {value!r}")
-    return int(value)
-
-
 def _degree(d):
-    return _integer(d, "degree", 1)
+    return integer(d, "degree", 1)
 
 
 def _basis(basis, n_knots):
@@ -82,7 +73,7 @@ def _basis(basis, n_knots):
         return basis, 0
     if n_knots is None:
         return basis, DEFAULT_N_KNOTS
-    return basis, _integer(n_knots, "n_knots", 0)
+    return basis, integer(n_knots, "n_knots", 0)
 
 
 def _as_t(t):
@@ -587,7 +578,7 @@ class BezierCurves:
         if not np.all(np.isfinite(P)):
             bad = np.flatnonzero(~np.isfinite(P).all(axis=(1, 2)))
             raise ValueError(
-                f"control points of curves at positions {bad[:10].tolist()} are not finite"
+                f"control points of curves at positions {first_ids(bad)} are not finite"
             )
         n, k, _ = P.shape
         basis, n_knots_ = _basis(basis, n_knots)
@@ -703,7 +694,7 @@ class BezierCurves:
         P = frame[names].to_numpy(dtype=float).reshape(len(frame), k, 3)
         if not np.all(np.isfinite(P)):
             bad = frame.index[~np.isfinite(P).all(axis=(1, 2))]
-            raise ValueError(f"control points of trials {list(bad[:10])} are not finite")
+            raise ValueError(f"control points of trials {first_ids(bad)} are not finite")
         trials = frame.drop(columns=names)
         if basis is None:
             basis = attrs.get("basis", "bezier")

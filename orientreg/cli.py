@@ -11,6 +11,7 @@ import argparse
 import os
 import sys
 
+from orientreg._ragged import QUAT_COLUMNS
 from orientreg._version import __version__
 
 EPILOG = """\
@@ -62,7 +63,7 @@ def build_parser():
                           "columns (subject, task, ...) constant within a trial")
     src.add_argument("--trial", default="trial", help="trial id column (default: trial)")
     src.add_argument("--time", default="time", help="time column (default: time)")
-    src.add_argument("--quat", nargs=4, default=["qx", "qy", "qz", "qw"],
+    src.add_argument("--quat", nargs=4, default=list(QUAT_COLUMNS),
                      metavar=("X", "Y", "Z", "W"),
                      help="quaternion columns, scalar last (default: qx qy qz qw)")
     src.add_argument("--subject", default="subject", help="subject column (default: subject)")

@@ -23,13 +23,14 @@ import pandas as pd
 from scipy.signal import find_peaks
 
 from orientreg import quaternion as oq
+from orientreg._ragged import QUAT_COLUMNS
 from orientreg.frames import cluster_frame, relative_orientation
 from orientreg.io import GapWarning, fill_gaps, find_gaps, marker_array
 from orientreg.trajectory import TrajectorySet
 
 __all__ = ["cluster_orientation", "find_cuts", "cut_signal", "segment_cycles"]
 
-QUAT = ("qx", "qy", "qz", "qw")
+QUAT = QUAT_COLUMNS  # the long table's quaternion columns
 
 
 def _three(names, what):

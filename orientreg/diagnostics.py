@@ -26,6 +26,7 @@ from scipy import optimize, sparse
 
 from orientreg import compat
 from orientreg import quaternion as oq
+from orientreg._validation import first_ids
 from orientreg.bezier import _apply_fit, _degree, _fit_matrix, bernstein, curve_distance, fit_curves
 from orientreg.formula import formula_design
 from orientreg.residuals import SlerpResiduals
@@ -132,7 +133,7 @@ def _curves(residuals, columns=None):
         raise ValueError(f"curves need at least 3 grid points; got {Z.shape[1]}")
     if not np.all(np.isfinite(Z)):
         bad = np.flatnonzero(~np.isfinite(Z).all(axis=(1, 2)))
-        raise ValueError(f"curves of trials at positions {bad[:10].tolist()} are not finite")
+        raise ValueError(f"curves of trials at positions {first_ids(bad)} are not finite")
     n, m, _ = Z.shape
     return Z, np.linspace(0.0, 1.0, m), pd.DataFrame(index=pd.RangeIndex(n, name="trial"))
 
@@ -158,7 +159,7 @@ def _codes(trials, key, what):
             raise ValueError(f"{what} labels must have shape ({n},); got {values.shape}")
     codes, levels = pd.factorize(values, sort=True)
     if np.any(codes < 0):
-        bad = trials.index[codes < 0][:10].tolist()
+        bad = first_ids(trials.index[codes < 0])
         raise ValueError(f"{name} is missing for trials {bad}")
     return codes.astype(np.intp), pd.Index(levels, name=name)
 

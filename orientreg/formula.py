@@ -35,6 +35,8 @@ import pandas as pd
 import patsy
 import patsy.builtins
 
+from orientreg._validation import first_ids
+
 __all__ = ["quote_name", "design_spec", "design_matrix_from_spec"]
 
 #: Names a factor code may use that are not trial-table columns.
@@ -226,7 +228,7 @@ def _check_columns(frame, columns, what):
     for c in columns:
         isna = pd.isna(frame[c]).to_numpy()
         if isna.any():
-            ids = frame.index[isna][:10].tolist()
+            ids = first_ids(frame.index[isna])
             raise ValueError(
                 f"column {c!r} of {what} has missing values (rows {ids}); "
                 "drop those trials or fill the values first"
@@ -352,7 +354,7 @@ def check_design(X, exog_names, index):
     if not np.all(np.isfinite(X)):
         rows = np.flatnonzero(~np.isfinite(X).all(axis=1))
         raise ValueError(
-            f"exog has NaN or infinite values in the rows of trials {index[rows[:10]].tolist()}"
+            f"exog has NaN or infinite values in the rows of trials {first_ids(index[rows])}"
         )
     if len(set(exog_names)) != len(exog_names):
         raise ValueError(f"exog column names are not unique: {exog_names}")
@@ -443,7 +445,7 @@ def check_finite(frame, variables, what="exog", rows="rows"):
         if col.dtype.kind == "f":
             bad = bad | ~np.isfinite(col.to_numpy(dtype=float, na_value=np.nan))
         if bad.any():
-            ids = frame.index[bad][:10].tolist()
+            ids = first_ids(frame.index[bad])
             raise ValueError(f"column {v!r} of {what} has missing or infinite values in {rows} {ids}")
 
 
@@ -562,7 +564,7 @@ def design_for(exog, design_info, exog_names, formula=None, columns=None):
         raise ValueError(f"exog must give {k} design columns {exog_names}; got shape {X.shape}")
     if not np.all(np.isfinite(X)):
         rows = np.flatnonzero(~np.isfinite(X).all(axis=1))
-        raise ValueError(f"exog has NaN or infinite values in rows {index[rows[:10]].tolist()}")
+        raise ValueError(f"exog has NaN or infinite values in rows {first_ids(index[rows])}")
     return X, index
 
 

@@ -15,6 +15,7 @@ frame's axes as **columns** (so ``R @ v_local = v_global``), quaternions
 import numpy as np
 
 from orientreg import quaternion as oq
+from orientreg._ragged import check_offsets
 
 __all__ = [
     "cluster_frame",
@@ -317,7 +318,7 @@ def trim_reach(wrist, offsets, threshold=0.05, ids=None):
     threshold = float(threshold)
     if not 0.0 < threshold < 0.5:
         raise ValueError(f"threshold must lie in (0, 0.5); got {threshold}")
-    off = oq._check_offsets(offsets, w.shape[0], min_frames=2)
+    off = check_offsets(offsets, w.shape[0], min_frames=2)
     n = np.diff(off)
     first = np.repeat(w[off[:-1]], n, axis=0)
     last = np.repeat(w[off[1:] - 1], n, axis=0)

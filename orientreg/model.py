@@ -18,6 +18,7 @@ import pandas as pd
 import patsy
 
 from orientreg import bezier
+from orientreg._validation import integer
 from orientreg.formula import design_for, exog_design, formula_design
 from orientreg.residuals import SlerpResiduals
 
@@ -147,9 +148,9 @@ class BezierRegression(_DesignModel):
         if basis not in bezier.BASES:
             raise ValueError(f"basis must be one of {bezier.BASES}; got {basis!r}")
         low = 2 if basis == "bezier" else 1
-        bezier._integer(degree, "degree", low,
-                        f" for basis={basis!r} (a Bezier curve of degree 1 has no control "
-                        "points to regress: it is the slerp itself)")
+        integer(degree, "degree", low,
+                why=f" for basis={basis!r} (a Bezier curve of degree 1 has no control "
+                "points to regress: it is the slerp itself)")
         k = bezier.n_control_points(degree, basis, n_knots)
         if k == 0:
             raise ValueError(f"basis={basis!r}, degree {degree}, n_knots={n_knots} has no control points")

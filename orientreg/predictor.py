@@ -31,6 +31,8 @@ import pandas as pd
 from orientreg import _synthesis as synth
 from orientreg import bezier
 from orientreg import quaternion as oq
+from orientreg._ragged import layout
+from orientreg._validation import integer
 from orientreg._version import __version__
 from orientreg.formula import as_rows, check_rows, design_matrix_from_spec, design_spec, design_variables
 from orientreg.timing import SPEED_SCALES, _check_scale, _speed_from_linear
@@ -295,7 +297,7 @@ class TrajectoryModel:
 
     def _compose(self, P, eta_speed, n_frames, start, end, fs):
         """Ragged trajectories: time, quat (n_total, 4), rows (the synthesis of _synthesis)."""
-        rows, i, t, _ = synth.layout(n_frames)
+        rows, i, t, _ = layout(n_frames)
         if eta_speed is None:
             fn = synth.profile_alpha(self.average_profile_t, self.average_profile)
         else:
@@ -401,7 +403,7 @@ class TrajectoryModel:
         >>> sims["sim"].nunique()
         3
         """
-        n_sims = synth.check_n_sims(n_sims)
+        n_sims = integer(n_sims, "n_sims", 1)
         rng = synth.rng_from(seed, rng, "TrajectoryModel.simulate")
         fs = self.fs if fs is None else self._fs(fs)
         exog = as_rows(exog)

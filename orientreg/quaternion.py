@@ -29,6 +29,8 @@ use ``sinc`` so that they stay exact as the endpoints approach each other.
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from orientreg._ragged import check_offsets
+
 __all__ = [
     "qmul",
     "qconj",
@@ -68,33 +70,6 @@ def _vec(v, name="v"):
     if v.ndim == 0 or v.shape[-1] != 3:
         raise ValueError(f"{name} must have shape (..., 3); got shape {v.shape}")
     return v
-
-
-def _check_offsets(offsets, n_frames, min_frames=2):
-    """Validate ragged offsets (trial ``k`` in rows ``offsets[k]:offsets[k+1]``).
-
-    The one check used by every module on ragged storage.  Returns the
-    offsets as an intp array; ``min_frames`` is the fewest frames a trial may
-    have (0 allows empty trials).
-    """
-    off = np.asarray(offsets)
-    if off.ndim != 1 or off.size < 1 or not np.issubdtype(off.dtype, np.integer):
-        raise ValueError("offsets must be a one-dimensional integer array (n_trials + 1,)")
-    off = off.astype(np.intp)
-    if off[0] != 0 or off[-1] != n_frames:
-        raise ValueError(
-            f"offsets must start at 0 and end at the number of frames ({n_frames}); "
-            f"got {off[0]} .. {off[-1]}"
-        )
-    lengths = np.diff(off)
-    if np.any(lengths < 0):
-        raise ValueError("offsets must be non-decreasing")
-    short = np.flatnonzero(lengths < min_frames)
-    if short.size:
-        raise ValueError(
-            f"trials at positions {short[:10].tolist()} have fewer than {min_frames} frames"
-        )
-    return off
 
 
 def identity(shape=()):
@@ -500,7 +475,7 @@ def make_continuous(q, axis=-2, offsets=None):
     if offsets is not None:
         if q.ndim != 2:
             raise ValueError("offsets need ragged storage: q of shape (n_frames, 4)")
-        offsets = _check_offsets(offsets, n, min_frames=0)
+        offsets = check_offsets(offsets, n, min_frames=0)
         starts = offsets[:-1][offsets[:-1] < n]
         step[starts] = 1.0
         sign = np.cumprod(step)

@@ -31,10 +31,12 @@ import time as _time
 import numpy as np
 import pandas as pd
 
+from orientreg._ragged import QUAT_COLUMNS
+
 __all__ = ["Report", "run_report", "read_trajectories", "tilt", "FORMATS"]
 
 FORMATS = ("text", "markdown", "latex", "html")
-QUAT = ("qx", "qy", "qz", "qw")
+QUAT = QUAT_COLUMNS  # the long table's quaternion columns
 ARM_AXES = (
     "arm frame: x along the forearm (elbow to wrist), z normal to the plane of "
     "shoulder, elbow and wrist, y = cross(z, x) in that plane"

@@ -21,7 +21,8 @@ import numpy as np
 import pandas as pd
 
 from orientreg import quaternion as oq
-from orientreg.quaternion import _check_offsets
+from orientreg._ragged import blocks, check_offsets
+from orientreg._validation import first_ids, integer
 from orientreg.speed import (
     _check_n_points,
     _grid_index,
@@ -77,7 +78,7 @@ def slerp_at_speed(quat, offsets, alpha):
     True
     """
     q = oq._quat(quat, "quat", ragged=True)
-    off = _check_offsets(offsets, q.shape[0])
+    off = check_offsets(offsets, q.shape[0])
     alpha = np.asarray(alpha, dtype=float)
     if alpha.shape != (q.shape[0],):
         raise ValueError(f"alpha must have shape ({q.shape[0]},); got {alpha.shape}")
@@ -153,7 +154,7 @@ def resample(r, offsets, n_points=50):
     array([0. , 0.1, 0.2, 0.1, 0. ])
     """
     r = oq._quat(r, "r", ragged=True)
-    off = _check_offsets(offsets, r.shape[0])
+    off = check_offsets(offsets, r.shape[0])
     n_points = _check_n_points(n_points)
     g = _interp_ragged(r, off, n_points)
     return g / _rownorm(g)[..., None]
@@ -198,28 +199,8 @@ def tangent_map(r, pin_ends=True):
 BLOCK_FRAMES = 1 << 14
 
 
-def _blocks(off, max_frames=BLOCK_FRAMES, chunk_size=None):
-    """Consecutive trial ranges ``(k0, k1)``.
-
-    Blocks of ``chunk_size`` trials when given, else of at most
-    ``max_frames`` frames each (at least one trial per block).
-    """
-    n_trials = off.size - 1
-    if chunk_size is not None:
-        edges = np.unique(np.r_[np.arange(0, n_trials, chunk_size), n_trials])
-    else:
-        cuts = np.searchsorted(off, np.arange(max_frames, off[-1], max_frames), side="right") - 1
-        edges = np.unique(np.concatenate([[0], cuts, [n_trials]]))
-    return list(zip(edges[:-1].tolist(), edges[1:].tolist()))
-
-
 def _check_chunk_size(chunk_size):
-    if chunk_size is None:
-        return None
-    if isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)) \
-            or chunk_size < 1:
-        raise ValueError(f"chunk_size must be a positive number of trials or None; got {chunk_size!r}")
-    return int(chunk_size)
+    return None if chunk_size is None else integer(chunk_size, "chunk_size", 1, why=" (trials per block) or None")
 
 
 def _speed_profiles(q, off, chunk_size=None):
@@ -231,7 +212,7 @@ def _speed_profiles(q, off, chunk_size=None):
     copy of ``q`` is needed.
     """
     alpha = np.empty(q.shape[0])
-    for k0, k1 in _blocks(off, chunk_size=chunk_size):  # blocks of thousands of trials
+    for k0, k1 in blocks(off, BLOCK_FRAMES, chunk_size):  # blocks of thousands of trials
         sl = slice(off[k0], off[k1])
         alpha[sl] = speed_profile(q[sl], off[k0:k1 + 1] - off[k0])
     return alpha
@@ -246,7 +227,7 @@ def _grid_profiles(alpha, off, n_points, chunk_size=None):
     cost a first touch of fresh memory on every run).
     """
     out = np.empty((off.size - 1, n_points))
-    for k0, k1 in _blocks(off, chunk_size=chunk_size):
+    for k0, k1 in blocks(off, BLOCK_FRAMES, chunk_size):
         sl = slice(off[k0], off[k1])
         out[k0:k1] = _interp_ragged(alpha[sl], off[k0:k1 + 1] - off[k0], n_points)
     return out
@@ -393,7 +374,7 @@ def _tangent_curves(q, off, speeds, n_points, chunk_size=None):
     n_trials = off.size - 1
     outs = [np.empty((n_trials, n_points, 3)) for _ in speeds]
     grid = np.linspace(0.0, 1.0, n_points)
-    for k0, k1 in _blocks(off, chunk_size=chunk_size):  # blocks of thousands of trials
+    for k0, k1 in blocks(off, BLOCK_FRAMES, chunk_size):  # blocks of thousands of trials
         sl = slice(off[k0], off[k1])
         o = off[k0:k1 + 1] - off[k0]
         t = None
@@ -435,7 +416,7 @@ def residual_curves(quat, offsets, alpha=None, n_points=50):
     True
     """
     q = oq._quat(quat, "quat", ragged=True)
-    off = _check_offsets(offsets, q.shape[0], min_frames=2)
+    off = check_offsets(offsets, q.shape[0], min_frames=2)
     n_points = _check_n_points(n_points)
     if alpha is None:
         alpha = _speed_profiles(q, off)
@@ -493,7 +474,7 @@ class SlerpResiduals:
         if not (np.isfinite(tangent.min(initial=0.0)) and np.isfinite(tangent.max(initial=0.0))):
             # (NaN propagates into min and max, infinities are one of them)
             bad = np.flatnonzero(~np.isfinite(tangent).all(axis=(1, 2)))
-            raise ValueError(f"tangent curves of trials at positions {bad[:10].tolist()} are not finite")
+            raise ValueError(f"tangent curves of trials at positions {first_ids(bad)} are not finite")
         t = np.linspace(0.0, 1.0, m) if t is None else np.array(t, dtype=float)
         if t.shape != (m,):
             raise ValueError(f"t must have shape ({m},); got {t.shape}")
@@ -505,7 +486,7 @@ class SlerpResiduals:
             raise ValueError(f"trials has {len(trials)} rows for {n} curves")
         if not trials.index.is_unique:
             dup = trials.index[trials.index.duplicated()].unique()
-            raise ValueError(f"trial ids (the index of trials) must be unique; repeated: {list(dup[:10])}")
+            raise ValueError(f"trial ids (the index of trials) must be unique; repeated: {first_ids(dup)}")
         if alpha is not None:
             alpha = np.array(alpha, dtype=float, copy=True if copy else None)
             if alpha.shape != (n, m):
@@ -622,11 +603,11 @@ def _positions(index, key):
     pos = index.get_indexer(ids)
     if np.any(pos < 0):
         missing = [i for i, p in zip(ids, pos) if p < 0]
-        raise ValueError(f"unknown trial ids: {missing[:10]}")
+        raise ValueError(f"unknown trial ids: {first_ids(missing)}")
     seen = np.zeros(len(index), dtype=np.intp)
     np.add.at(seen, pos, 1)
     if np.any(seen > 1):
         rep = index[seen > 1].tolist()
-        raise ValueError(f"trial ids repeated in the selection: {rep[:10]} "
+        raise ValueError(f"trial ids repeated in the selection: {first_ids(rep)} "
                          "(trial ids must stay unique; relabel copies to resample)")
     return pos

@@ -17,6 +17,8 @@ import pandas as pd
 from scipy import special
 
 from orientreg import _synthesis as synth
+from orientreg._ragged import QUAT_COLUMNS, layout
+from orientreg._validation import first_ids, integer
 from orientreg import bezier, compat
 from orientreg import quaternion as oq
 from orientreg.residuals import SlerpResiduals
@@ -46,7 +48,7 @@ def _median_max(dist):
 
 
 def _n_frames(n_frames):
-    return bezier._integer(n_frames, "n_frames", 2)
+    return integer(n_frames, "n_frames", 2)
 
 
 def _is_profile(s):
@@ -443,7 +445,7 @@ class BezierRegressionResults(_CurveErrors):
             if self._speed_bad:
                 raise ValueError(
                     "the training data's average speed profile is not finite: trials "
-                    f"{self._speed_bad[:10]} have NaN speed profiles (alpha or beta_a/beta_b); "
+                    f"{first_ids(self._speed_bad)} have NaN speed profiles (alpha or beta_a/beta_b); "
                     "pass speed= or speed_model="
                 )
             return synth.profile_alpha(self.speed_profile.index.to_numpy(), self.speed_profile.to_numpy())
@@ -480,7 +482,7 @@ class BezierRegressionResults(_CurveErrors):
              "qx": quat[:, 0], "qy": quat[:, 1], "qz": quat[:, 2], "qw": quat[:, 3]}
         )
         return TrajectorySet.from_frame(
-            frame, trial="trial", time="time", quat=("qx", "qy", "qz", "qw"), trials=trials
+            frame, trial="trial", time="time", quat=QUAT_COLUMNS, trials=trials
         )
 
     @staticmethod
@@ -555,12 +557,12 @@ class BezierRegressionResults(_CurveErrors):
         fn = self._speed(speed, speed_model, exog, m)
         if duration_model is None:
             n = _n_frames(n_frames)
-            row, _, t, _ = synth.layout(np.full(m, n))
+            row, _, t, _ = layout(np.full(m, n))
             q = self._compose(P, start, end, row, t, fn)
             return q.reshape(m, n, 4)
         fs = float(fs)
         n = synth.frames_from_durations(duration_model.predict(exog), fs, "duration_model.predict(exog)", (m,))
-        row, _, t, offsets = synth.layout(n)
+        row, _, t, offsets = layout(n)
         q = self._compose(P, start, end, row, t, fn)
         trials = self._row_table(exog, index)
         trials.index = pd.RangeIndex(m, name="trial")
@@ -620,7 +622,7 @@ class BezierRegressionResults(_CurveErrors):
         >>> sims.shape
         (5, 1, 11, 4)
         """
-        bezier._integer(n_sims, "n_sims", 1)
+        integer(n_sims, "n_sims", 1)
         if speed is not None and speed_model is not None:
             raise ValueError("give speed or speed_model, not both")
         rng = synth.rng_from(seed)
@@ -666,7 +668,7 @@ class BezierRegressionResults(_CurveErrors):
                 duration_model.simulate(exog, n_sims, rng), fs,
                 "duration_model.simulate(exog, n_sims, rng)", (n_sims, m),
             ).ravel()
-        row, _, t, offsets = synth.layout(n_rows)
+        row, _, t, offsets = layout(n_rows)
         dev = self._deviation(pick[row], t) if within else None
         q = self._compose(P, start[exog_row], end[exog_row], row, t, fn, dev)
 

@@ -16,7 +16,8 @@ import numpy as np
 from scipy import special, stats
 
 from orientreg import quaternion as oq
-from orientreg.quaternion import _check_offsets
+from orientreg._ragged import check_offsets, offsets_from_counts
+from orientreg._validation import first_ids, integer
 
 __all__ = [
     "BetaSpeedProfile",
@@ -50,7 +51,7 @@ def relative_time(offsets):
     array([0. , 0.5, 1. , 0. , 1. ])
     """
     off = np.asarray(offsets)
-    off = _check_offsets(off, int(off[-1]) if off.size else 0)
+    off = check_offsets(off, int(off[-1]) if off.size else 0)
     lengths = np.diff(off)
     idx = np.arange(off[-1]) - np.repeat(off[:-1], lengths)
     return idx / np.repeat(lengths - 1, lengths)
@@ -135,7 +136,7 @@ def speed_profile(quat, offsets, min_rotation=MIN_ROTATION):
     array([0. , 0.2, 0.8, 1. ])
     """
     q = oq._quat(quat, "quat", ragged=True)
-    off = _check_offsets(offsets, q.shape[0])
+    off = check_offsets(offsets, q.shape[0])
     lengths = np.diff(off)
     steps = _step_angles(q, off)
     local = _segment_cumsum(steps, off)
@@ -179,9 +180,7 @@ def _interp_ragged(values, off, n_points):
 
 
 def _check_n_points(n_points):
-    if isinstance(n_points, bool) or not isinstance(n_points, (int, np.integer)) or n_points < 3:
-        raise ValueError(f"n_points must be an integer >= 3; got {n_points!r}")
-    return int(n_points)
+    return integer(n_points, "n_points", 3)
 
 
 def average_profile(alpha, offsets, n_points=50):
@@ -206,7 +205,7 @@ def average_profile(alpha, offsets, n_points=50):
     array([0. , 0.35, 1. ])
     """
     alpha = np.asarray(alpha, dtype=float)
-    off = _check_offsets(offsets, alpha.shape[0])
+    off = check_offsets(offsets, alpha.shape[0])
     n_points = _check_n_points(n_points)
     if off.size < 2:
         raise ValueError("average_profile needs at least one trial")
@@ -238,14 +237,6 @@ def _beta_from_moments(mu, var, eps=1e-9):
     return mu * c, (1.0 - mu) * c
 
 
-def _ragged_take(off, pos):
-    """Offsets and frame rows of the trials at positions ``pos``."""
-    n = np.diff(off)[pos]
-    new_off = np.concatenate([[0], np.cumsum(n)]).astype(np.intp)
-    rows = np.repeat(off[pos] - new_off[:-1], n) + np.arange(new_off[-1])
-    return new_off, rows
-
-
 #: Frames at each end of a trial where the discretised Beta moments are
 #: computed exactly; trials shorter than ``_EXACT_BELOW`` frames are done
 #: exactly throughout.
@@ -255,7 +246,7 @@ _EXACT_BELOW = 20
 
 def _disc_moments_exact(a, b, n_frames):
     """Moments of the frame-discretised Beta(a, b) (mass at interval midpoints)."""
-    off = np.concatenate([[0], np.cumsum(n_frames)]).astype(np.intp)
+    off = offsets_from_counts(n_frames)
     rel = relative_time(off)
     cdf = special.betainc(np.repeat(a, n_frames), np.repeat(b, n_frames), rel)
     cdf[off[1:] - 1] = 1.0
@@ -407,15 +398,15 @@ def fit_beta(alpha, offsets, n_iter=20, tol=1e-6, bounds=(1e-3, 1e4)):
     alpha = np.asarray(alpha, dtype=float)
     if alpha.ndim != 1:
         raise ValueError(f"alpha must have shape (n_frames,); got {alpha.shape}")
-    off = _check_offsets(offsets, alpha.shape[0])
+    off = check_offsets(offsets, alpha.shape[0])
     if not np.all(np.isfinite(alpha)):
         bad = np.unique(np.searchsorted(off, np.flatnonzero(~np.isfinite(alpha)), side="right") - 1)
-        raise ValueError(f"alpha has NaN or infinite values in trials at positions {bad[:10].tolist()}")
+        raise ValueError(f"alpha has NaN or infinite values in trials at positions {first_ids(bad)}")
     d = np.diff(alpha)
     d[off[1:-1] - 1] = 0.0  # differences across two trials
     if np.any(d < -1e-12):
         bad = np.unique(np.searchsorted(off, np.flatnonzero(d < -1e-12), side="right") - 1)
-        raise ValueError(f"alpha decreases within trials at positions {bad[:10].tolist()}")
+        raise ValueError(f"alpha decreases within trials at positions {first_ids(bad)}")
     lo, hi = float(bounds[0]), float(bounds[1])
     if not 0 < lo < hi:
         raise ValueError(f"bounds must satisfy 0 < low < high; got {bounds}")

@@ -25,6 +25,7 @@ import pandas as pd
 from scipy import special, stats
 
 from orientreg import _synthesis as synth
+from orientreg._validation import first_ids, integer
 from orientreg.compat import OLS, fit_multivariate_ls
 from orientreg.formula import as_rows, check_design, check_finite, design_for, formula_design, formula_variables
 from orientreg.speed import BetaSpeedProfile
@@ -137,7 +138,7 @@ def _trial_table(data, need):
         val = pd.to_numeric(trials[c], errors="coerce").to_numpy(dtype=float, na_value=np.nan)
         bad = ~(np.isfinite(val) & (val > 0))
         if bad.any():
-            ids = trials.index[bad][:10].tolist()
+            ids = first_ids(trials.index[bad])
             raise ValueError(
                 f"column {c!r} must be finite and positive; it is not for trials {ids}"
             )
@@ -195,7 +196,7 @@ class _TimingResults:
         return X @ self._coef
 
     def _draw_linear(self, exog, n_sims, rng, parameter_uncertainty):
-        n_sims = synth.check_n_sims(n_sims)
+        n_sims = integer(n_sims, "n_sims", 1)
         X = self.model.design.matrix(exog)
         if parameter_uncertainty:
             # vec(B) in column-major order ~ N(vec(B_hat), cov_params)

@@ -21,16 +21,15 @@ from orientreg.residuals import (
     _speed_profiles,
     _tangent_curves,
 )
+from orientreg._ragged import QUAT_COLUMNS, check_offsets, take
 from orientreg.speed import (
     _check_n_points,
-    _ragged_take,
     fit_beta,
     relative_time,
 )
 
 __all__ = ["TrajectorySet"]
 
-_QUAT = ("qx", "qy", "qz", "qw")
 _HAND_QUAT = ("hand_qx", "hand_qy", "hand_qz", "hand_qw")
 _HAND_MATRIX = tuple(f"hand_r{r}{c}" for r in (1, 2, 3) for c in (1, 2, 3))
 _SPEEDS = ("empirical", "average", "beta")
@@ -88,7 +87,7 @@ def _check_time(time, off, ids, time_name="time"):
         )
 
 
-def _validate(quat, time, off, ids, time_name="time", quat_names=_QUAT):
+def _validate(quat, time, off, ids, time_name="time", quat_names=QUAT_COLUMNS):
     """Check ragged trajectories; return normalised quaternions (new array).
 
     Raises ValueError naming the trials and columns at fault.
@@ -166,13 +165,13 @@ class TrajectorySet:
     """
 
     def __init__(self, quat, time, offsets, trials=None, frame_data=None,
-                 _names=("trial", "time", _QUAT)):
+                 _names=("trial", "time", QUAT_COLUMNS)):
         quat = oq._quat(quat, "quat", ragged=True)
         time = np.asarray(time, dtype=float)
         off = np.asarray(offsets)
         if time.shape != (quat.shape[0],):
             raise ValueError(f"time must have shape ({quat.shape[0]},); got {time.shape}")
-        off = oq._check_offsets(off, quat.shape[0], min_frames=0)  # short trials: _validate
+        off = check_offsets(off, quat.shape[0], min_frames=0)  # short trials: _validate
         n_trials = off.size - 1
         if trials is None:
             trials = pd.DataFrame(index=pd.RangeIndex(n_trials, name=_names[0]))
@@ -196,7 +195,7 @@ class TrajectorySet:
 
     # ------------------------------------------------------------------ io
     @classmethod
-    def from_frame(cls, frame, trial="trial", time="time", quat=_QUAT, trials=None):
+    def from_frame(cls, frame, trial="trial", time="time", quat=QUAT_COLUMNS, trials=None):
         """Build a set from the tidy long layout: one row per frame.
 
         Parameters
@@ -289,7 +288,7 @@ class TrajectorySet:
                      shoulder=("shoulder_x", "shoulder_y", "shoulder_z"),
                      elbow=("elbow_x", "elbow_y", "elbow_z"),
                      wrist=("wrist_x", "wrist_y", "wrist_z"),
-                     hand=None, trim=0.05, trials=None, quat=_QUAT):
+                     hand=None, trim=0.05, trials=None, quat=QUAT_COLUMNS):
         """Build a set from marker data: the hand's orientation in the arm frame.
 
         Parameters
@@ -482,7 +481,7 @@ class TrajectorySet:
         ([2, 0], 2)
         """
         pos = _positions(self.trials.index, key)
-        new_off, rows = _ragged_take(self.offsets, pos)
+        new_off, rows = take(self.offsets, pos)
         out = object.__new__(TrajectorySet)
         out.quat = _readonly(self.quat[rows])
         out.time = _readonly(self.time[rows])

@@ -6,11 +6,12 @@ from scipy import special
 
 from orientreg import _synthesis as synth
 from orientreg import quaternion as oq
+from orientreg._ragged import layout
 
 
 def test_layout_against_a_loop():
     n = [3, 2, 5]
-    row, i, t, off = synth.layout(n)
+    row, i, t, off = layout(n)
     want_row = [r for r, k in enumerate(n) for _ in range(k)]
     want_t = [j / (k - 1) for k in n for j in range(k)]
     np.testing.assert_array_equal(row, want_row)
@@ -45,7 +46,7 @@ def test_compose_is_slerp_times_expmap():
     q0 = oq.normalize(rng.normal(size=(2, 4)))
     q1 = oq.normalize(rng.normal(size=(2, 4)))
     P = rng.normal(scale=0.1, size=(2, 1, 3))
-    row, _, t, _ = synth.layout([4, 3])
+    row, _, t, _ = layout([4, 3])
     fn = synth.beta_alpha([2.0, 3.0], [2.0, 1.5])
     alpha = synth.clip_alpha(fn, row, t)
     q = synth.compose(q0, q1, alpha, (2 * t * (1 - t))[:, None], P, row)

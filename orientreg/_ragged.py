@@ -1,0 +1,121 @@
+"""Ragged storage: many trials of different lengths in one array.
+
+Frames of all trials are concatenated, trial ``k`` in rows
+``offsets[k]:offsets[k + 1]``; the long table has the columns ``trial``,
+``time`` and the quaternion columns :data:`QUAT_COLUMNS`.  The offset helpers
+every module on ragged storage uses live here.
+
+Internal to orientreg; signatures may change.
+"""
+
+import numpy as np
+
+from orientreg._validation import first_ids
+
+#: The default quaternion columns of a long trajectory table (scalar last).
+QUAT_COLUMNS = ("qx", "qy", "qz", "qw")
+
+
+def check_offsets(offsets, n_frames, min_frames=2):
+    """Validate ragged offsets (trial ``k`` in rows ``offsets[k]:offsets[k+1]``).
+
+    The one check used by every module on ragged storage.  Returns the
+    offsets as an intp array; ``min_frames`` is the fewest frames a trial may
+    have (0 allows empty trials).
+
+    Examples
+    --------
+    >>> check_offsets([0, 3, 5], 5).tolist()
+    [0, 3, 5]
+    """
+    off = np.asarray(offsets)
+    if off.ndim != 1 or off.size < 1 or not np.issubdtype(off.dtype, np.integer):
+        raise ValueError("offsets must be a one-dimensional integer array (n_trials + 1,)")
+    off = off.astype(np.intp)
+    if off[0] != 0 or off[-1] != n_frames:
+        raise ValueError(
+            f"offsets must start at 0 and end at the number of frames ({n_frames}); "
+            f"got {off[0]} .. {off[-1]}"
+        )
+    lengths = np.diff(off)
+    if np.any(lengths < 0):
+        raise ValueError("offsets must be non-decreasing")
+    short = np.flatnonzero(lengths < min_frames)
+    if short.size:
+        raise ValueError(
+            f"trials at positions {first_ids(short)} have fewer than {min_frames} frames"
+        )
+    return off
+
+
+def offsets_from_counts(counts):
+    """Offsets (R + 1,) of trials with ``counts`` frames each.
+
+    Examples
+    --------
+    >>> offsets_from_counts([2, 3]).tolist()
+    [0, 2, 5]
+    """
+    return np.concatenate([[0], np.cumsum(counts)]).astype(np.intp)
+
+
+def take(off, pos):
+    """Offsets and frame rows of the trials at positions ``pos``.
+
+    Examples
+    --------
+    >>> new_off, rows = take(np.array([0, 2, 5, 6]), [2, 0])
+    >>> new_off.tolist(), rows.tolist()
+    ([0, 1, 3], [5, 0, 1])
+    """
+    n = np.diff(off)[pos]
+    new_off = offsets_from_counts(n)
+    rows = np.repeat(off[pos] - new_off[:-1], n) + np.arange(new_off[-1])
+    return new_off, rows
+
+
+def blocks(off, max_frames, chunk_size=None):
+    """Consecutive trial ranges ``(k0, k1)``.
+
+    Blocks of ``chunk_size`` trials when given, else of at most
+    ``max_frames`` frames each (at least one trial per block).
+
+    Examples
+    --------
+    >>> blocks(np.array([0, 4, 8, 12]), 8)
+    [(0, 2), (2, 3)]
+    """
+    n_trials = off.size - 1
+    if chunk_size is not None:
+        edges = np.unique(np.r_[np.arange(0, n_trials, chunk_size), n_trials])
+    else:
+        cuts = np.searchsorted(off, np.arange(max_frames, off[-1], max_frames), side="right") - 1
+        edges = np.unique(np.concatenate([[0], cuts, [n_trials]]))
+    return list(zip(edges[:-1].tolist(), edges[1:].tolist()))
+
+
+def layout(n_frames):
+    """Ragged frame layout of trajectories of ``n_frames[r]`` frames each.
+
+    Returns
+    -------
+    row : ndarray (F,)
+        The trajectory of each frame.
+    i : ndarray (F,)
+        The frame's position within its trajectory (clock time ``i / fs``).
+    t : ndarray (F,)
+        Relative time ``i / (N - 1)``.
+    offsets : ndarray (R + 1,)
+
+    Examples
+    --------
+    >>> row, i, t, off = layout([2, 3])
+    >>> row.tolist(), t.tolist(), off.tolist()
+    ([0, 0, 1, 1, 1], [0.0, 1.0, 0.0, 0.5, 1.0], [0, 2, 5])
+    """
+    n_frames = np.asarray(n_frames, dtype=np.intp)
+    offsets = offsets_from_counts(n_frames)
+    row = np.repeat(np.arange(len(n_frames)), n_frames)
+    i = np.arange(offsets[-1]) - offsets[row]
+    t = i / (n_frames[row] - 1.0)
+    return row, i, t, offsets
