@@ -1,0 +1,840 @@
+"""Where in the movement: time-resolved tests on tangent curves.
+
+The control-point MANOVA of :class:`~orientreg.model.BezierRegression` says
+*whether* a term matters; this module says *where* in relative time it does,
+in the spirit of statistical parametric mapping of 1-D curves (Pataky 2013,
+2016), with formulas, covariates and repeated measures.
+
+- :func:`curve_test`: at every grid point ``u_k`` the multivariate
+  (3-component) test of one formula term in the linear model of the tangent
+  curves ``Z(u_k)`` on the design, and inference on the whole curve from the
+  permutation distribution of the maximum over time (Nichols & Holmes 2002),
+  permuting the reduced model's residuals (Freedman & Lane 1983), and whole
+  people or within people when ``groups`` is given;
+- :func:`curve_posthoc`: pairwise comparisons of the levels of a factor, with
+  the family-wise error controlled by the maximum over pairs and time in the
+  same permutations;
+- :func:`contrast_curve`: the parametric counterpart from the control points
+  (what :meth:`BezierRegressionResults.contrast_curve
+  <orientreg.results.BezierRegressionResults.contrast_curve>` calls): exact
+  pointwise Wald statistics of a contrast at every ``t`` and simultaneous
+  Scheffe-type bands over all ``t`` and coordinates.
+
+Notes
+-----
+**The pointwise statistic.**  At grid point ``k`` let ``E_k`` be the 3 x 3
+residual SSCP of the full model and ``H_k`` the hypothesis SSCP of the term
+(reduced minus full residual SSCP).  The statistic is the Wald statistic of
+the term with the residual covariance ``S_k = E_k / df_resid``::
+
+    W_k = df_resid * trace(H_k E_k^{-1})
+
+that is ``df_resid`` times the Hotelling-Lawley trace of the MANOVA.  For a
+term with one design column (a two-level factor, a covariate) it is exactly
+the (two-sample) Hotelling T2; in general it is the Wald statistic of all the
+term's coefficients.  Points where every curve takes the same value (the
+pinned ends ``u_0`` and ``u_{n-1}`` of slerp residuals) have no residual
+variance: their statistic is 0 and they take no part in the inference.
+
+**Permutations** (the max statistic of Nichols & Holmes 2002).  With
+``groups=None`` the residuals ``R_0`` of the reduced model (the formula
+without the term) are permuted over trials and added back to the reduced
+fit (Freedman & Lane 1983).  A term that varies between people
+(``groups="subject"`` and constant within each person) is tested by
+permuting the people: each person's values of the term's design columns go
+to another person, the other terms staying in place (the term's person
+labels are exchanged; with no other terms and equal numbers of trials per
+person this is the exchange of whole people's curves).  A term that varies
+within people is tested by permuting ``R_0`` within each person.  The
+observed labelling counts as one of the ``n_perm + 1`` labellings.
+
+Every permutation reuses one decomposition of the design: the term's
+statistics need only ``Q' P R_0`` for an orthonormal basis ``Q`` of the
+design, so a block of permutations is one matrix product of permuted ``Q``
+with the residuals (or, for person-level permutations, products of person
+sums), never a refit.
+
+**Clusters** are the maximal runs of grid points whose statistic exceeds the
+critical value; their ends are placed where the linearly interpolated
+statistic crosses it.  A cluster's p-value comes from the permutation
+distribution of the largest *cluster mass* (the integral over relative time
+of the statistic minus the threshold over each run above the same
+threshold).
+
+References
+----------
+Freedman, D. & Lane, D. (1983). A nonstochastic interpretation of reported
+significance levels. J. Bus. Econ. Stat. 1, 292-298.
+Nichols, T. E. & Holmes, A. P. (2002). Nonparametric permutation tests for
+functional neuroimaging. Hum. Brain Mapp. 15, 1-25.
+Pataky, T. C., Robinson, M. A. & Vanrenterghem, J. (2013). Vector field
+statistical analysis of kinematic and force trajectories. J. Biomech. 46,
+2394-2401.
+"""
+
+import math
+
+import numpy as np
+import pandas as pd
+import patsy
+from scipy import stats
+
+from orientreg import compat
+from orientreg.residuals import SlerpResiduals
+
+__all__ = [
+    "curve_test",
+    "curve_posthoc",
+    "contrast_curve",
+    "CurveTestResults",
+    "PairwiseCurveTestResults",
+    "ContrastCurve",
+]
+
+#: Floats per block of permuted arrays (about 64 MB of float64).
+_BLOCK_FLOATS = 8_000_000
+
+
+def _rng(seed):
+    return seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+
+
+# ---------------------------------------------------------------- the design
+class _Design:
+    """The full design, the term's columns, the reduced fit and the grouping."""
+
+    def __init__(self, data, formula, term, groups):
+        from orientreg.model import _check_design, _formula_design
+
+        if not isinstance(data, SlerpResiduals):
+            raise ValueError(f"data must be a SlerpResiduals; got {type(data).__name__}")
+        trials = data.trials
+        Xdf = _formula_design(formula, trials, "data.trials", patsy.EvalEnvironment.capture(2))
+        info = Xdf.design_info
+        slices = info.term_name_slices
+        if term not in slices:
+            raise ValueError(
+                f"term {term!r} is not a term of formula {formula!r}; its terms are "
+                f"{list(slices)}"
+            )
+        sl = slices[term]
+        X = Xdf.to_numpy(dtype=float)
+        names = list(Xdf.columns)
+        if sl.stop - sl.start == 0 or np.ptp(X[:, sl], axis=0).max() == 0:
+            raise ValueError(
+                f"term {term!r} has one level (or does not vary) in data.trials: there "
+                "is nothing to test"
+            )
+        _check_design(X, names, trials.index)
+        self.formula, self.term = formula, term
+        self.names = names
+        self.term_names = names[sl]
+        cols = np.arange(X.shape[1])
+        keep = (cols < sl.start) | (cols >= sl.stop)
+        X0, X1 = X[:, keep], X[:, sl]
+        self.X, self.X0, self.X1 = X, X0, X1
+        n, p = X.shape
+        self.n, self.p, self.q = n, p, X1.shape[1]
+        self.df_resid = n - p
+        if self.df_resid < 3:
+            raise ValueError(f"{n} trials for {p} design columns leave {self.df_resid} "
+                             "residual degrees of freedom; at least 3 are needed")
+        Y = data.tangent
+        m = Y.shape[1]
+        # points where all curves coincide (the pinned ends) carry no test
+        active = np.ptp(Y, axis=0).max(axis=1) > 0
+        self.t = np.asarray(data.t, dtype=float)
+        self.active = active
+        Ya = np.ascontiguousarray(Y[:, active]).reshape(n, -1)
+        if X0.shape[1]:
+            Q0, _ = np.linalg.qr(X0)
+        else:
+            Q0 = np.zeros((n, 0))
+        self.Q0 = Q0
+        self.R0 = Ya - Q0 @ (Q0.T @ Ya)  # reduced-model residuals (n, 3 m_a)
+        X1r = X1 - Q0 @ (Q0.T @ X1)
+        Q1, T = np.linalg.qr(X1r)
+        self.Q1, self.T = Q1, T  # X1r = Q1 T
+        ma = int(active.sum())
+        self.m, self.ma = m, ma
+        R = self.R0.reshape(n, ma, 3)
+        self.E0 = np.einsum("nki,nkj->kij", R, R)  # reduced residual SSCP per point
+        self.level = "trial"
+        self.groups = groups
+        self.group_codes = None
+        if groups is not None:
+            self._grouping(trials, groups)
+
+    def _grouping(self, trials, groups):
+        if not isinstance(groups, str) or groups not in trials.columns:
+            raise ValueError(
+                f"groups must name a column of data.trials (such as 'subject'); got {groups!r}"
+            )
+        g = trials[groups]
+        if g.isna().any():
+            raise ValueError(f"column {groups!r} (groups) has missing values")
+        codes, uniq = pd.factorize(g, sort=True)
+        G = len(uniq)
+        X1 = self.X1
+        lo = np.full((G, self.q), np.inf)
+        hi = np.full((G, self.q), -np.inf)
+        np.minimum.at(lo, codes, X1)
+        np.maximum.at(hi, codes, X1)
+        varies = (hi - lo).max(axis=1) > 1e-12 * max(1.0, np.abs(X1).max())
+        sizes = np.bincount(codes, minlength=G)
+        self.group_codes, self.group_labels, self.n_groups = codes, uniq, G
+        if not varies.any():
+            values = lo
+            if len(np.unique(values, axis=0)) < 2:
+                raise ValueError(f"term {self.term!r} takes one value over all {groups!r}")
+            if math.factorial(min(G, 20)) < 20:
+                raise ValueError(
+                    f"term {self.term!r} varies between {groups!r} (it is constant within each), "
+                    f"so people are permuted, but {G} groups allow only {math.factorial(G)} "
+                    "permutations"
+                )
+            self.level = "between"
+            self.values = values
+            self.sizes = sizes
+            return
+        multi = sizes >= 2
+        if (~varies & multi).any():
+            const = uniq[~varies & multi][:5].tolist()
+            var = uniq[varies][:5].tolist()
+            raise ValueError(
+                f"groups={groups!r} is inconsistent with term {self.term!r}: the term varies "
+                f"within some groups ({var} ...) but is constant within others ({const} ...), "
+                "so it is neither a person-level term (permute people) nor a within-person "
+                "term (permute within people); check the grouping column, or test without groups"
+            )
+        self.level = "within"
+
+
+def _check_args(n_perm, alpha):
+    if not (isinstance(alpha, (int, float)) and 0 < alpha < 1):
+        raise ValueError(f"alpha must be in (0, 1); got {alpha!r}")
+    if not isinstance(n_perm, (int, np.integer)) or isinstance(n_perm, bool) or n_perm < 1:
+        raise ValueError(f"n_perm must be a positive integer; got {n_perm!r}")
+    if n_perm < 1.0 / alpha:
+        raise ValueError(
+            f"n_perm={n_perm} < 1/alpha = {1 / alpha:g}: too few permutations to reach "
+            f"p-values as small as alpha={alpha}"
+        )
+
+
+# ------------------------------------------------------- batched statistics
+def _wald(A, E, df):
+    """``df * sum_q a_q' E^{-1} a_q`` per point: A (..., q, m, 3), E (..., m, 3, 3)."""
+    At = np.moveaxis(A, -3, -1)  # (..., m, 3, q)
+    sol = np.linalg.solve(E, At)
+    return df * np.einsum("...kiq,...kiq->...k", At, sol)
+
+
+def _contrast_wald(A, T, E, C, df):
+    """Wald statistics of contrasts ``C`` (r, q) of the term's coefficients.
+
+    ``coef = T^{-1} A``; the contrast ``c' coef = w' A`` with ``w = T^{-T} c``
+    and variance factor ``|w|^2``.  Returns (..., r, m).
+    """
+    W = np.linalg.solve(np.swapaxes(T, -1, -2), C.T)  # (..., q, r)
+    W = W / np.linalg.norm(W, axis=-2, keepdims=True)
+    a = np.einsum("...qr,...qki->...rki", W, A)  # (..., r, m, 3)
+    sol = np.linalg.solve(E[..., None, :, :, :], a[..., None])[..., 0]
+    return df * np.einsum("...rki,...rki->...rk", a, sol)
+
+
+def _observed(des):
+    A = (des.Q1.T @ des.R0).reshape(des.q, des.ma, 3)
+    E = des.E0 - np.einsum("qki,qkj->kij", A, A)
+    return A, des.T, E
+
+
+def _perm_setup(des):
+    """Arrays shared by every block of permutations, and the block size."""
+    n, q = des.n, des.q
+    if des.level == "between":
+        codes, G = des.group_codes, des.n_groups
+        SR = np.zeros((G, des.R0.shape[1]))
+        np.add.at(SR, codes, des.R0)
+        SQ = np.zeros((G, des.Q0.shape[1]))
+        np.add.at(SQ, codes, des.Q0)
+        B = _BLOCK_FLOATS // max(1, G * (SR.shape[1] + q))
+        return {"SR": SR, "SQ": SQ, "B": max(1, B)}
+    # Freedman-Lane: Y* = fit0 + P R0.  Columns of Q0 constant within the
+    # permutation blocks give Q0' P R0 = 0 and are dropped.
+    codes = des.group_codes if des.level == "within" else np.zeros(n, dtype=np.intp)
+    Q0 = des.Q0
+    if Q0.shape[1]:
+        G = codes.max() + 1
+        cnt = np.bincount(codes, minlength=G)
+        s = np.zeros((G, Q0.shape[1]))
+        np.add.at(s, codes, Q0)
+        dev = Q0 - (s / cnt[:, None])[codes]
+        Q0 = Q0[:, np.abs(dev).max(axis=0) > 1e-12]
+    Q = np.concatenate([Q0, des.Q1], axis=1)
+    order = np.argsort(codes, kind="stable")
+    B = _BLOCK_FLOATS // max(1, n * (Q.shape[1] + 1))
+    return {"Q": Q, "QT": np.ascontiguousarray(Q.T), "order": order, "sorted_codes": codes[order], "B": max(1, B)}
+
+
+def _draw(des, setup, b, rng):
+    """``b`` random permutations: of people (b, G) for a person-level term,
+    else of trials (b, n), within groups for a within-person term, as
+    ``pi`` with ``Y*_i = fit0_i + R0_{pi(i)}``."""
+    if des.level == "between":
+        return np.argsort(rng.random((b, des.n_groups)), axis=1)
+    n = des.n
+    order = setup["order"]
+    keys = rng.random((b, n))
+    idx = np.lexsort((keys, np.broadcast_to(setup["sorted_codes"], (b, n))), axis=-1)
+    # within each group the positions order[idx] rearrange order at random
+    pi = np.empty((b, n), dtype=np.intp)
+    pi[:, order] = order[idx]
+    return pi
+
+
+def _block_stats(des, setup, perm):
+    """``(A, T, E)`` for a block of permutations ``perm`` (see :func:`_draw`).
+
+    ``A`` (B, q, m_a, 3) = Q1*' Y*, ``T`` (B, q, q) with X1r* = Q1* T,
+    ``E`` (B, m_a, 3, 3) the full-model residual SSCP.
+    """
+    q, ma = des.q, des.ma
+    b = len(perm)
+    if des.level == "between":
+        # person g takes the term's values of person perm[g]; X0 stays
+        SR, SQ = setup["SR"], setup["SQ"]
+        Vs = des.values[perm]  # (b, G, q)
+        XR = np.einsum("bgq,gc->bqc", Vs, SR)  # X1*' R0
+        XX = np.einsum("g,bgq,bgr->bqr", des.sizes.astype(float), Vs, Vs)
+        QX = np.einsum("gp,bgq->bpq", SQ, Vs)
+        gram = XX - np.einsum("bpq,bpr->bqr", QX, QX)  # X1*' M0 X1*
+        ok = np.linalg.eigvalsh(gram)[:, 0] > 1e-10 * np.trace(gram, axis1=1, axis2=2)
+        gram[~ok] = np.eye(q)  # a permutation aliasing the term: statistic 0
+        T = np.swapaxes(np.linalg.cholesky(gram), 1, 2)  # gram = T' T
+        A = np.linalg.solve(np.swapaxes(T, 1, 2), XR).reshape(b, q, ma, 3)
+        A[~ok] = 0.0
+        E = des.E0 - np.einsum("bqki,bqkj->bkij", A, A)
+        return A, T, E
+    Q = setup["Q"]
+    p = Q.shape[1]
+    pinv = np.empty_like(perm)
+    pinv[np.arange(b)[:, None], perm] = np.arange(des.n)[None, :]
+    # Q' P R0 = sum_i Q_i R0_{pi(i)} = sum_j Q_{pinv(j)} R0_j
+    G = setup["QT"][:, pinv].reshape(p * b, des.n)  # one gather, one matrix product
+    C = np.swapaxes((G @ des.R0).reshape(p, b, ma, 3), 0, 1)
+    E = des.E0 - np.einsum("bpki,bpkj->bkij", C, C)
+    return C[:, p - q:], np.broadcast_to(des.T, (b, q, q)), E
+
+
+def _perm_blocks(des, n_perm, rng):
+    """Yield ``(A, T, E)`` for blocks of random permutations."""
+    setup = _perm_setup(des)
+    done = 0
+    while done < n_perm:
+        b = min(setup["B"], n_perm - done)
+        yield _block_stats(des, setup, _draw(des, setup, b, rng))
+        done += b
+
+
+# ----------------------------------------------------------------- clusters
+def _runs(above):
+    """Start and end indices (inclusive) of runs of True in each row of ``above``."""
+    a = np.asarray(above, dtype=np.int8)
+    pad = np.zeros(a.shape[:-1] + (1,), dtype=np.int8)
+    d = np.diff(np.concatenate([pad, a, pad], axis=-1), axis=-1)
+    return np.nonzero(d == 1), np.nonzero(d == -1)
+
+
+def _max_mass(stat, u, dt):
+    """The largest cluster mass of each row of ``stat`` (B, m) above ``u``."""
+    excess = np.where(stat > u, (stat - u) * dt, 0.0)
+    above = excess > 0
+    B, m = stat.shape
+    starts = above & ~np.concatenate([np.zeros((B, 1), bool), above[:, :-1]], axis=1)
+    lab = np.cumsum(starts, axis=1) + np.arange(B)[:, None] * (m + 1)
+    mass = np.bincount(lab[above], weights=excess[above], minlength=B * (m + 1))
+    return mass.reshape(B, m + 1).max(axis=1)
+
+
+def _clusters(stat, t, u, dt, null_mass):
+    """DataFrame of the clusters of ``stat`` (m,) above ``u``."""
+    (s_idx,), (e_idx,) = _runs(stat > u)
+    rows = []
+    for s, e in zip(s_idx, e_idx - 1):
+        start = t[s]
+        if s > 0:  # interpolate the up-crossing
+            start = t[s - 1] + (u - stat[s - 1]) / (stat[s] - stat[s - 1]) * (t[s] - t[s - 1])
+        end = t[e]
+        if e < len(t) - 1:
+            end = t[e] + (stat[e] - u) / (stat[e] - stat[e + 1]) * (t[e + 1] - t[e])
+        mass = float(np.sum((stat[s:e + 1] - u) * dt[s:e + 1]))
+        p = (1 + np.sum(null_mass >= mass - 1e-12 * abs(mass))) / (len(null_mass) + 1)
+        rows.append((float(start), float(end), mass, float(stat[s:e + 1].max()), float(p)))
+    return pd.DataFrame(rows, columns=["start", "end", "mass", "max", "pvalue"])
+
+
+def _weights(t):
+    """Trapezoid weights of the grid (relative time per point)."""
+    dt = np.zeros_like(t)
+    dt[1:] += np.diff(t) / 2
+    dt[:-1] += np.diff(t) / 2
+    return dt
+
+
+def _critical(null_max, obs_max, alpha):
+    """Critical value at ``alpha`` and global p-value from the max distribution
+    (the observed labelling included)."""
+    allmax = np.concatenate([[obs_max], null_max])
+    N = len(allmax)
+    desc = np.sort(allmax)[::-1]
+    crit = float(desc[int(math.floor(alpha * N))])
+    p = float(np.sum(allmax >= obs_max - 1e-12 * abs(obs_max)) / N)
+    return crit, p
+
+
+def _full(des, x, fill=0.0):
+    """Values on the active points (..., m_a) put on the whole grid (..., m)."""
+    out = np.full(x.shape[:-1] + (des.m,), fill, dtype=float)
+    out[..., des.active] = x
+    return out
+
+
+# ------------------------------------------------------------- the results
+class _SummaryDisplay:
+    def _repr_html_(self):
+        return self.summary().as_html()
+
+    def __str__(self):
+        return self.summary().as_text()
+
+
+class CurveTestResults(_SummaryDisplay):
+    """Result of :func:`curve_test`.
+
+    Attributes
+    ----------
+    t : ndarray, shape (n_points,)
+        Relative-time grid.
+    statistic : ndarray, shape (n_points,)
+        Pointwise Wald statistic ``df_resid * trace(H E^-1)`` (Hotelling T2
+        for a one-column term); 0 at points without residual variance.
+    critical : float
+        The ``1 - alpha`` quantile of the permutation distribution of the
+        maximum of the statistic over time: points above it are significant
+        with family-wise error ``alpha`` over the curve.
+    pvalue : float
+        Global p-value: the share of the ``n_perm + 1`` labellings whose
+        maximum over time reaches the observed maximum.
+    clusters : pandas.DataFrame
+        Runs above ``critical``: ``start``, ``end`` (relative time), ``mass``,
+        ``max`` and ``pvalue`` (permutation distribution of the largest
+        cluster mass above ``critical``).
+    effect : ndarray, shape (n_points, q, 3)
+        The term's coefficients at every point (for a two-level factor, the
+        difference of the level's mean curve from the reference level's,
+        adjusted for the other terms); ``effect_names`` names the ``q``.
+    effect_size : ndarray, shape (n_points, q)
+        Mahalanobis length ``D(t) = sqrt(b' S^-1 b)`` of each coefficient
+        curve in the residual covariance ``S = E / df_resid`` (for two groups:
+        the Mahalanobis distance between their mean curves).
+    null_max : ndarray, shape (n_perm,)
+        Maxima over time of the permuted statistics.
+    level : {"trial", "between", "within"}
+        What was permuted: trials, people (the term's person labels), or
+        trials within people.
+    """
+
+    def __init__(self, **kw):
+        self.__dict__.update(kw)
+
+    def __repr__(self):
+        return (f"<CurveTestResults: {self.term} in {self.formula}, max statistic "
+                f"{self.statistic.max():.3g}, p = {self.pvalue:.4g}, {len(self.clusters)} cluster(s)>")
+
+    def summary(self, title=None):
+        """The test as a statsmodels :class:`~statsmodels.iolib.summary.Summary`.
+
+        Returns
+        -------
+        statsmodels.iolib.summary.Summary
+            A table of the test (statistic, permutations, threshold, global
+            p-value) and one of the clusters.
+
+        Examples
+        --------
+        >>> res = _example_test()
+        >>> "Clusters" in res.summary().as_text()
+        True
+        """
+        smry = compat.Summary()
+        perm = {"trial": "trials (Freedman-Lane)",
+                "between": f"{self.groups} (the term's labels)",
+                "within": f"trials within {self.groups} (Freedman-Lane)"}[self.level]
+        info = [
+            ["Formula", self.formula], ["Term", self.term],
+            ["Statistic", "Wald, df_resid * tr(H E^-1)" if self.q > 1 else "Hotelling T2"],
+            ["Trials", str(self.nobs)], ["df_resid", str(self.df_resid)],
+            ["Permuted", perm], ["Permutations", str(self.n_perm)],
+            ["alpha", f"{self.alpha:g}"], ["Critical value", f"{self.critical:.4g}"],
+            ["Max statistic", f"{self.statistic.max():.4g}"],
+            ["Global p-value", f"{self.pvalue:.4g}"],
+        ]
+        smry.tables.append(compat.SimpleTable(
+            [[v] for _, v in info], stubs=[k for k, _ in info],
+            title=title or "Time-resolved test on tangent curves"))
+        cl = self.clusters
+        cells = [[f"{r.start:.3f}", f"{r.end:.3f}", f"{r.mass:.4g}", f"{r.max:.4g}", f"{r.pvalue:.4g}"]
+                 for r in cl.itertuples()] or [["", "", "", "", ""]]
+        smry.tables.append(compat.SimpleTable(
+            cells, headers=["start", "end", "mass", "max", "p (mass)"],
+            stubs=[str(i + 1) for i in range(len(cl))] or ["none"], title="Clusters"))
+        smry.add_extra_txt([
+            "Cluster p-values: permutation distribution of the largest cluster mass "
+            "(integral of the statistic above the critical value).",
+            f"Level of variation: {_LEVEL_TEXT[self.level]}",
+        ])
+        return smry
+
+    def plot(self, ax=None, figsize=(10, 3.6)):
+        """The statistic with its threshold and clusters shaded, and the effect curves.
+
+        Parameters
+        ----------
+        ax : sequence of two matplotlib Axes, optional
+        figsize : tuple, default (10, 3.6)
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        from orientreg.plotting import _axes
+
+        fig, (a1, a2) = _axes(ax, 2, figsize)
+        _plot_statistic(a1, self.t, self.statistic[None], [self.term], self.critical,
+                        [self.clusters], "Hotelling T$^2$" if self.q == 1 else "Wald statistic")
+        for j, name in enumerate(self.effect_names):
+            for c, col in enumerate("xyz"):
+                a2.plot(self.t, self.effect[:, j, c], color=f"C{c}",
+                        ls=["-", "--", ":", "-."][j % 4],
+                        label=f"{col}" + (f" {name}" if self.q > 1 else ""))
+        for row in self.clusters.itertuples():
+            a2.axvspan(row.start, row.end, color="0.85", zorder=0)
+        a2.axhline(0, color="k", lw=0.5)
+        a2.set_xlabel("relative time")
+        a2.set_ylabel("effect (rad)")
+        a2.set_title(f"effect of {self.term}")
+        a2.legend(fontsize="small")
+        return fig
+
+
+_LEVEL_TEXT = {
+    "trial": "trials treated as exchangeable (no grouping given)",
+    "between": "whole groups exchanged: the test respects between-group variation",
+    "within": "trials exchanged within groups: between-group variation held fixed",
+}
+
+
+def _plot_statistic(ax, t, stats_, labels, crit, clusters, ylabel):
+    for i, (s, lab) in enumerate(zip(stats_, labels)):
+        ax.plot(t, s, color="k" if len(stats_) == 1 else f"C{i}", label=lab)
+        for row in clusters[i].itertuples():
+            sel = (t >= row.start) & (t <= row.end)
+            tt = np.r_[row.start, t[sel], row.end]
+            ss = np.r_[crit, s[sel], crit]
+            ax.fill_between(tt, crit, ss, color="0.6" if len(stats_) == 1 else f"C{i}", alpha=0.5)
+    ax.axhline(crit, color="r", ls="--", lw=1, label=f"critical {crit:.3g}")
+    ax.set_xlabel("relative time")
+    ax.set_ylabel(ylabel)
+    ax.set_xlim(t[0], t[-1])
+    ax.legend(fontsize="small")
+
+
+def _example_test():
+    rng = np.random.default_rng(0)
+    t = np.linspace(0, 1, 11)
+    g = np.repeat(["a", "b"], 10)
+    Z = rng.normal(size=(20, 11, 3)) * np.sin(np.pi * t)[None, :, None]
+    Z[10:, :, 0] += 3 * np.sin(np.pi * t)
+    sr = SlerpResiduals(Z, trials=pd.DataFrame({"g": g}))
+    return curve_test(sr, "~ C(g)", "C(g)", n_perm=99, seed=0)
+
+
+def curve_test(data, formula, term, groups=None, n_perm=1000, seed=None, alpha=0.05):
+    """Where in relative time does a formula term affect the tangent curves?
+
+    Parameters
+    ----------
+    data : SlerpResiduals
+        Tangent curves on a common grid, with the trial table.
+    formula : str
+        One-sided patsy formula over ``data.trials``, e.g.
+        ``"~ C(pod) + height"``.
+    term : str
+        The term to test, named as patsy names it (``"C(pod)"``, ``"height"``).
+    groups : str, optional
+        Column of ``data.trials`` identifying people (``"subject"``).  A term
+        constant within each group is tested by permuting groups; a term that
+        varies within groups by permuting within groups.  Default: trials are
+        exchangeable (wrong for a person-level term when trials of one person
+        are correlated: too many false positives).
+    n_perm : int, default 1000
+        Number of random permutations; at least ``1 / alpha``.
+    seed : int, SeedSequence or Generator, optional
+    alpha : float, default 0.05
+        Family-wise error rate of the threshold ``critical``.
+
+    Returns
+    -------
+    CurveTestResults
+
+    Raises
+    ------
+    ValueError
+        ``term`` not in the formula, a term with one level, ``groups``
+        missing or inconsistent with the term's level, ``n_perm < 1/alpha``,
+        and the formula errors of :class:`~orientreg.model.BezierRegression`.
+
+    Notes
+    -----
+    See the module notes (:mod:`orientreg.curvetest`) for the statistic, the
+    permutation scheme and the clusters.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> t = np.linspace(0, 1, 11)
+    >>> Z = rng.normal(size=(20, 11, 3)) * np.sin(np.pi * t)[None, :, None]
+    >>> Z[10:, :, 0] += 3 * np.sin(np.pi * t)          # group b differs in x
+    >>> sr = SlerpResiduals(Z, trials=pd.DataFrame({"g": np.repeat(["a", "b"], 10)}))
+    >>> res = curve_test(sr, "~ C(g)", "C(g)", n_perm=199, seed=0)
+    >>> bool(res.pvalue < 0.05), res.statistic.shape
+    (True, (11,))
+    """
+    _check_args(n_perm, alpha)
+    des = _Design(data, formula, term, groups)
+    rng = _rng(seed)
+    A, T, E = _observed(des)
+    stat_a = _wald(A, E, des.df_resid)
+    null_max = np.empty(n_perm)
+    stats_perm = []
+    i = 0
+    for Ab, Tb, Eb in _perm_blocks(des, n_perm, rng):
+        s = _wald(Ab, Eb, des.df_resid)
+        null_max[i:i + len(s)] = s.max(axis=1)
+        stats_perm.append(s)
+        i += len(s)
+    stats_perm = np.concatenate(stats_perm)
+    crit, p = _critical(null_max, stat_a.max(), alpha)
+    t = des.t
+    dt = _weights(t)
+    statistic = _full(des, stat_a)
+    null_mass = _max_mass(_full(des, stats_perm), crit, dt)
+    clusters = _clusters(statistic, t, crit, dt, null_mass)
+    coef = np.linalg.solve(T, A.reshape(des.q, -1)).reshape(des.q, des.ma, 3)
+    S = E / des.df_resid
+    d2 = np.einsum("qki,qki->kq", coef, np.linalg.solve(S[None], coef[..., None])[..., 0])
+    effect = np.zeros((des.m, des.q, 3))
+    effect[des.active] = np.moveaxis(coef, 0, 1)
+    effect_size = np.zeros((des.m, des.q))
+    effect_size[des.active] = np.sqrt(d2)
+    return CurveTestResults(
+        t=t, statistic=statistic, critical=crit, pvalue=p, clusters=clusters,
+        effect=effect, effect_names=des.term_names, effect_size=effect_size,
+        null_max=null_max, level=des.level, groups=groups, formula=formula, term=term,
+        n_perm=int(n_perm), alpha=float(alpha), nobs=des.n, df_resid=des.df_resid, q=des.q,
+    )
+
+
+# ------------------------------------------------------------------ post hoc
+class PairwiseCurveTestResults(_SummaryDisplay):
+    """Result of :func:`curve_posthoc`.
+
+    Attributes
+    ----------
+    t : ndarray, shape (n_points,)
+    pairs : pandas.DataFrame
+        One row per pair of levels: ``level_a``, ``level_b``, ``max``
+        (largest statistic over time), ``pvalue`` (family-wise adjusted over
+        pairs and time), ``n_clusters``.
+    statistic : ndarray, shape (n_pairs, n_points)
+        Pointwise Hotelling T2 of ``level_b - level_a`` in the full model.
+    effect : ndarray, shape (n_pairs, n_points, 3)
+        Estimated difference curves ``level_b - level_a``.
+    effect_size : ndarray, shape (n_pairs, n_points)
+        Mahalanobis length of the difference in the residual covariance.
+    critical : float
+        The ``1 - alpha`` quantile of the maximum over pairs and time.
+    clusters : pandas.DataFrame
+        ``level_a``, ``level_b``, ``start``, ``end``, ``mass``, ``max``,
+        ``pvalue`` (distribution of the largest cluster mass over pairs).
+    """
+
+    def __init__(self, **kw):
+        self.__dict__.update(kw)
+
+    def __repr__(self):
+        return f"<PairwiseCurveTestResults: {self.term}, {len(self.pairs)} pairs>"
+
+    def summary(self, title=None):
+        """The pairs and their clusters as a statsmodels ``Summary``.
+
+        Examples
+        --------
+        >>> ph = _example_posthoc()
+        >>> "family-wise" in ph.summary().as_text()
+        True
+        """
+        smry = compat.Summary()
+        cells = [[str(r.level_a), str(r.level_b), f"{r.max:.4g}", f"{r.pvalue:.4g}", str(r.n_clusters)]
+                 for r in self.pairs.itertuples()]
+        smry.tables.append(compat.SimpleTable(
+            cells, headers=["level a", "level b", "max T2", "p (FWE)", "clusters"],
+            title=title or f"Pairwise curve tests of {self.term}"))
+        cl = self.clusters
+        cells = [[str(r.level_a), str(r.level_b), f"{r.start:.3f}", f"{r.end:.3f}", f"{r.pvalue:.4g}"]
+                 for r in cl.itertuples()] or [["", "", "", "", ""]]
+        smry.tables.append(compat.SimpleTable(
+            cells, headers=["level a", "level b", "start", "end", "p (mass)"], title="Clusters"))
+        smry.add_extra_txt([
+            f"Formula {self.formula}; {self.n_perm} permutations; critical value "
+            f"{self.critical:.4g} at alpha = {self.alpha:g}.",
+            "Correction: the family-wise error over all pairs and all times is controlled by the "
+            "permutation distribution of the maximum over pairs and time (single-step max-T, "
+            "permutations under the null of no effect of the term).",
+            f"Level of variation: {_LEVEL_TEXT[self.level]}",
+        ])
+        return smry
+
+    def plot(self, ax=None, figsize=(10, 3.6)):
+        """Each pair's statistic with the shared threshold, and the difference curves.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        from orientreg.plotting import _axes
+
+        fig, (a1, a2) = _axes(ax, 2, figsize)
+        labels = [f"{r.level_b} - {r.level_a}" for r in self.pairs.itertuples()]
+        per_pair = [self.clusters[(self.clusters.level_a == r.level_a)
+                                  & (self.clusters.level_b == r.level_b)]
+                    for r in self.pairs.itertuples()]
+        _plot_statistic(a1, self.t, self.statistic, labels, self.critical, per_pair, "Hotelling T$^2$")
+        for i, lab in enumerate(labels):
+            a2.plot(self.t, self.effect_size[i], color=f"C{i}", label=lab)
+        a2.set_xlabel("relative time")
+        a2.set_ylabel("Mahalanobis D")
+        a2.set_title("effect sizes")
+        a2.legend(fontsize="small")
+        return fig
+
+
+def _term_levels(des, trials):
+    """Labels and term-column rows of the levels of a one-factor term."""
+    from orientreg.model import _factor_codes, _names_in
+
+    import patsy as _p
+    desc = _p.ModelDesc.from_formula(des.formula)
+    terms = [tm for tm in desc.rhs_termlist if tm.name() == des.term]
+    cols = sorted(_names_in(_factor_codes(terms)) & set(map(str, trials.columns)))
+    if len(cols) != 1 or len(terms[0].factors) != 1:
+        raise ValueError(
+            f"post hoc comparisons need a term of one factor such as 'C(pod)'; "
+            f"{des.term!r} uses the columns {cols}"
+        )
+    codes, labels = pd.factorize(trials[cols[0]], sort=True)
+    if len(labels) < 2:
+        raise ValueError(f"term {des.term!r} has one level: nothing to compare")
+    first = np.array([np.flatnonzero(codes == j)[0] for j in range(len(labels))])
+    rows = des.X1[first]
+    if np.abs(des.X1 - rows[codes]).max() > 1e-12:
+        raise ValueError(f"term {des.term!r} is not a factor of column {cols[0]!r}")
+    return list(labels), rows
+
+
+def _example_posthoc():
+    rng = np.random.default_rng(0)
+    t = np.linspace(0, 1, 11)
+    Z = rng.normal(size=(30, 11, 3)) * np.sin(np.pi * t)[None, :, None]
+    Z[20:, :, 0] += 3 * np.sin(np.pi * t)
+    sr = SlerpResiduals(Z, trials=pd.DataFrame({"g": np.repeat(["a", "b", "c"], 10)}))
+    return curve_posthoc(sr, "~ C(g)", "C(g)", n_perm=99, seed=0)
+
+
+def curve_posthoc(data, formula, term, groups=None, n_perm=1000, seed=None, alpha=0.05):
+    """Pairwise curve tests between the levels of a factor, family-wise corrected.
+
+    Every pair of levels ``(a, b)`` gets the pointwise Hotelling T2 of the
+    difference ``b - a`` of their coefficient curves in the full model
+    ``formula``.  The family-wise error over all pairs *and* all times is
+    controlled by one permutation distribution: that of the maximum over
+    pairs and time, from the same permutations as :func:`curve_test` (under
+    the null of no effect of ``term``; single-step max-T of Westfall & Young
+    and Nichols & Holmes).  A pair's adjusted p-value is the share of
+    labellings whose maximum over pairs and time reaches the pair's observed
+    maximum.
+
+    Parameters
+    ----------
+    data, formula, term, groups, n_perm, seed, alpha
+        As in :func:`curve_test`; ``term`` must be one factor (``"C(pod)"``).
+
+    Returns
+    -------
+    PairwiseCurveTestResults
+
+    Examples
+    --------
+    >>> ph = _example_posthoc()
+    >>> ph.pairs[["level_a", "level_b"]].values.tolist()
+    [['a', 'b'], ['a', 'c'], ['b', 'c']]
+    >>> bool(ph.pairs.pvalue.iloc[0] > 0.05), bool(ph.pairs.pvalue.iloc[1] < 0.05)
+    (True, True)
+    """
+    _check_args(n_perm, alpha)
+    des = _Design(data, formula, term, groups)
+    labels, rows = _term_levels(des, data.trials)
+    pairs = [(i, j) for i in range(len(labels)) for j in range(i + 1, len(labels))]
+    C = np.array([rows[j] - rows[i] for i, j in pairs])  # (r, q)
+    rng = _rng(seed)
+    A, T, E = _observed(des)
+    df = des.df_resid
+    obs = _contrast_wald(A, T, E, C, df)  # (r, m_a)
+    null_max = np.empty(n_perm)
+    perm_stats = []
+    i = 0
+    for Ab, Tb, Eb in _perm_blocks(des, n_perm, rng):
+        s = _contrast_wald(Ab, Tb, Eb, C, df)  # (b, r, m_a)
+        null_max[i:i + len(s)] = s.max(axis=(1, 2))
+        perm_stats.append(s)
+        i += len(s)
+    perm_stats = np.concatenate(perm_stats)
+    crit, _ = _critical(null_max, obs.max(), alpha)
+    allmax = np.concatenate([[obs.max()], null_max])
+    t, dt = des.t, _weights(des.t)
+    statistic = _full(des, obs)
+    pm = _full(des, perm_stats)
+    null_mass = _max_mass(pm.reshape(-1, des.m), crit, dt).reshape(n_perm, -1).max(axis=1)
+    coef = np.linalg.solve(T, A.reshape(des.q, -1)).reshape(des.q, des.ma, 3)
+    diff = np.einsum("rq,qki->rki", C, coef)
+    S = E / df
+    d2 = np.einsum("rki,rki->rk", diff, np.linalg.solve(S[None], diff[..., None])[..., 0])
+    effect = np.zeros((len(pairs), des.m, 3))
+    effect[:, des.active] = diff
+    effect_size = _full(des, np.sqrt(d2))
+    table, clusters = [], []
+    for r, (a, b) in enumerate(pairs):
+        cl = _clusters(statistic[r], t, crit, dt, null_mass)
+        cl.insert(0, "level_b", labels[b])
+        cl.insert(0, "level_a", labels[a])
+        clusters.append(cl)
+        mx = obs[r].max()
+        p = float(np.sum(allmax >= mx - 1e-12 * abs(mx)) / len(allmax))
+        table.append((labels[a], labels[b], float(mx), p, len(cl)))
+    return PairwiseCurveTestResults(
+        t=t, pairs=pd.DataFrame(table, columns=["level_a", "level_b", "max", "pvalue", "n_clusters"]),
+        statistic=statistic, effect=effect, effect_size=effect_size, critical=crit,
+        clusters=pd.concat(clusters, ignore_index=True), null_max=null_max, level=des.level,
+        groups=groups, formula=formula, term=term, n_perm=int(n_perm), alpha=float(alpha),
+    )

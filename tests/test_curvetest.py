@@ -1,0 +1,244 @@
+"""Tests of orientreg.curvetest against plain loops and statsmodels."""
+
+import numpy as np
+import pandas as pd
+import pytest
+from statsmodels.multivariate.manova import MANOVA
+
+from orientreg import curvetest
+from orientreg.curvetest import curve_posthoc, curve_test
+from orientreg.residuals import SlerpResiduals
+
+
+def _data(n=60, m=9, seed=1, n_subj=12):
+    rng = np.random.default_rng(seed)
+    Z = rng.normal(size=(n, m, 3))
+    Z[:, 0] = Z[:, -1] = 0.0
+    subj = np.repeat(np.arange(n_subj), n // n_subj)
+    trials = pd.DataFrame({
+        "g": rng.choice(list("abc"), n),
+        "two": np.tile(["u", "v"], n // 2),
+        "x": rng.normal(size=n),
+        "s": [f"S{i:02d}" for i in subj],
+        "h": rng.normal(size=n_subj)[subj],
+        "sex": np.array(["F", "M"] * (n_subj // 2))[subj],
+    })
+    return SlerpResiduals(Z, trials=trials)
+
+
+def _hotelling_two_sample(Y, g):
+    """Two-sample Hotelling T2 with pooled covariance, written out."""
+    a, b = Y[g], Y[~g]
+    na, nb = len(a), len(b)
+    d = a.mean(axis=0) - b.mean(axis=0)
+    S = ((na - 1) * np.cov(a.T) + (nb - 1) * np.cov(b.T)) / (na + nb - 2)
+    return na * nb / (na + nb) * d @ np.linalg.solve(S, d)
+
+
+def test_hotelling_two_sample_equals_loop():
+    sr = _data()
+    res = curve_test(sr, "~ C(two)", "C(two)", n_perm=20, seed=0)
+    g = (sr.trials["two"] == "v").to_numpy()
+    for k in range(sr.n_points):
+        want = 0.0 if k in (0, sr.n_points - 1) else _hotelling_two_sample(sr.tangent[:, k], g)
+        assert res.statistic[k] == pytest.approx(want, rel=1e-10, abs=1e-12)
+    # effect size: the Mahalanobis distance between the two mean curves
+    k = 4
+    Y = sr.tangent[:, k]
+    d = Y[g].mean(axis=0) - Y[~g].mean(axis=0)
+    S = ((g.sum() - 1) * np.cov(Y[g].T) + ((~g).sum() - 1) * np.cov(Y[~g].T)) / (len(g) - 2)
+    assert res.effect_size[k, 0] == pytest.approx(np.sqrt(d @ np.linalg.solve(S, d)), rel=1e-10)
+    np.testing.assert_allclose(res.effect[k, 0], d, rtol=1e-10)
+
+
+@pytest.mark.parametrize("formula,term", [("~ C(g) + x", "C(g)"), ("~ C(g) * x", "C(g):x"),
+                                          ("~ x + C(two)", "x")])
+def test_general_term_equals_manova_per_point(formula, term):
+    sr = _data()
+    res = curve_test(sr, formula, term, n_perm=20, seed=0)
+    p = {"~ C(g) + x": 4, "~ C(g) * x": 6, "~ x + C(two)": 3}[formula]
+    for k in range(1, sr.n_points - 1):
+        df = sr.trials.copy()
+        df[["y1", "y2", "y3"]] = sr.tangent[:, k]
+        mt = MANOVA.from_formula("y1 + y2 + y3 " + formula, df).mv_test()
+        hl = mt.results[term]["stat"].loc["Hotelling-Lawley trace", "Value"]
+        assert res.statistic[k] == pytest.approx((sr.n_trials - p) * hl, rel=1e-10)
+
+
+def _refit_stat(Y, X, cols):
+    """df * trace(H E^-1) per point by two least-squares fits (a plain loop)."""
+    X0 = np.delete(X, cols, axis=1)
+    out = []
+    for k in range(1, Y.shape[1] - 1):
+        y = Y[:, k]
+        r = y - X @ np.linalg.lstsq(X, y, rcond=None)[0]
+        r0 = y - X0 @ np.linalg.lstsq(X0, y, rcond=None)[0]
+        E = r.T @ r
+        H = r0.T @ r0 - E
+        out.append((len(y) - X.shape[1]) * np.trace(np.linalg.solve(E, H)))
+    return np.array(out)
+
+
+def _design(sr, formula):
+    import patsy
+    return patsy.dmatrix(formula, sr.trials, return_type="dataframe")
+
+
+@pytest.mark.parametrize("groups,term", [(None, "C(g)"), ("s", "C(g)"), ("s", "h")])
+def test_permuted_statistics_equal_refits(groups, term):
+    sr = _data()
+    formula = "~ C(g) + h + x"
+    des = curvetest._Design(sr, formula, term, groups)
+    setup = curvetest._perm_setup(des)
+    rng = np.random.default_rng(3)
+    perm = curvetest._draw(des, setup, 4, rng)
+    A, T, E = curvetest._block_stats(des, setup, perm)
+    got = curvetest._wald(A, E, des.df_resid)
+    Xdf = _design(sr, formula)
+    X = Xdf.to_numpy()
+    sl = Xdf.design_info.term_name_slices[term]
+    cols = list(range(sl.start, sl.stop))
+    X0 = np.delete(X, cols, axis=1)
+    Y = sr.tangent.reshape(sr.n_trials, -1)
+    fit0 = X0 @ np.linalg.lstsq(X0, Y, rcond=None)[0]
+    R0 = Y - fit0
+    codes = pd.factorize(sr.trials["s"], sort=True)[0]
+    for b in range(len(perm)):
+        if des.level == "between":
+            # person g takes the term's values of person perm[b, g]
+            assert term == "h"
+            first = np.array([np.flatnonzero(codes == j)[0] for j in range(codes.max() + 1)])
+            Xp = X.copy()
+            Xp[:, cols] = X[first[perm[b]][codes]][:, cols]
+            want = _refit_stat(sr.tangent, Xp, cols)
+        else:
+            pi = perm[b]
+            assert sorted(pi) == list(range(sr.n_trials))
+            if groups is not None:  # within people
+                assert (codes[pi] == codes).all()
+            Ys = (fit0 + R0[pi]).reshape(sr.tangent.shape)
+            want = _refit_stat(Ys, X, cols)
+        np.testing.assert_allclose(got[b], want, rtol=1e-10)
+    assert des.level == {None: "trial", "s": "within" if term == "C(g)" else "between"}[groups]
+
+
+def test_clusters_and_effect():
+    rng = np.random.default_rng(5)
+    t = np.linspace(0, 1, 41)
+    n = 40
+    Z = rng.normal(scale=0.5, size=(n, 41, 3)) * np.sin(np.pi * t)[None, :, None]
+    bump = np.where((t > 0.6) & (t < 0.9), np.sin(np.pi * (t - 0.6) / 0.3), 0.0)
+    Z[n // 2:, :, 1] += 1.5 * bump
+    sr = SlerpResiduals(Z, t=t, trials=pd.DataFrame({"g": np.repeat(["a", "b"], n // 2)}))
+    res = curve_test(sr, "~ C(g)", "C(g)", n_perm=199, seed=1)
+    assert res.pvalue <= 0.01
+    cl = res.clusters
+    assert len(cl) >= 1
+    inside = cl[(cl.start <= 0.75) & (cl.end >= 0.75)]
+    assert len(inside) == 1 and inside.pvalue.iloc[0] <= 0.01
+    assert (cl.start > 0.5).all()
+    # crossings interpolate the statistic to the critical value
+    s = np.interp(inside.start.iloc[0], t, res.statistic)
+    assert s == pytest.approx(res.critical, rel=1e-9)
+    assert res.effect.shape == (41, 1, 3) and res.effect_size.shape == (41, 1)
+    assert np.argmax(np.abs(res.effect[:, 0, 1])) in range(26, 37)
+    txt = res.summary().as_text()
+    assert "Hotelling T2" in txt and "Clusters" in txt
+
+
+def test_critical_and_pvalue_rule():
+    # 20 labellings: the observed maximum (the largest) is the only one above the
+    # critical value, and p = 1/20 <= alpha
+    crit, p = curvetest._critical(np.arange(1.0, 20.0), 20.0, 0.05)
+    assert p == pytest.approx(1 / 20) and crit == 19.0
+    # 40 labellings: two of them may exceed the critical value
+    crit, p = curvetest._critical(np.arange(1.0, 40.0), 10.0, 0.05)
+    assert crit == 37.0 and p == pytest.approx(31 / 40)
+
+
+def test_max_mass_matches_loop():
+    rng = np.random.default_rng(2)
+    S = rng.normal(size=(30, 25)) + 1
+    dt = curvetest._weights(np.linspace(0, 1, 25))
+    got = curvetest._max_mass(S, 1.2, dt)
+    for b in range(30):
+        best, cur = 0.0, 0.0
+        for k in range(25):
+            cur = cur + (S[b, k] - 1.2) * dt[k] if S[b, k] > 1.2 else 0.0
+            best = max(best, cur)
+        assert got[b] == pytest.approx(best, rel=1e-12, abs=1e-15)
+
+
+def test_bad_input():
+    sr = _data()
+    with pytest.raises(ValueError, match="not a term of formula"):
+        curve_test(sr, "~ C(g)", "C(two)", n_perm=50)
+    one = sr.trials.assign(c="z")
+    with pytest.raises(ValueError, match="one level"):
+        curve_test(SlerpResiduals(sr.tangent, trials=one), "~ C(g) + C(c)", "C(c)", n_perm=50)
+    with pytest.raises(ValueError, match="n_perm=10 < 1/alpha"):
+        curve_test(sr, "~ C(g)", "C(g)", n_perm=10)
+    with pytest.raises(ValueError, match="groups must name a column"):
+        curve_test(sr, "~ C(g)", "C(g)", groups="nope", n_perm=50)
+    # a term constant within some people and varying within others
+    mixed = sr.trials.copy()
+    mixed["m"] = mixed["h"]
+    mixed.loc[mixed.index[:5], "m"] = np.arange(5.0)
+    with pytest.raises(ValueError, match="inconsistent with term 'm'"):
+        curve_test(SlerpResiduals(sr.tangent, trials=mixed), "~ m", "m", groups="s", n_perm=50)
+    # a person-level term with too few people to permute
+    few = sr.trials.assign(s=np.where(np.arange(60) < 30, "A", "B"), k=lambda d: (d.s == "A") * 1.0)
+    with pytest.raises(ValueError, match="2 groups allow only 2 permutations"):
+        curve_test(SlerpResiduals(sr.tangent, trials=few), "~ k", "k", groups="s", n_perm=50)
+    with pytest.raises(ValueError, match="SlerpResiduals"):
+        curve_test(sr.tangent, "~ C(g)", "C(g)")
+
+
+def test_does_not_mutate_and_seed_reproducible():
+    sr = _data()
+    before = sr.tangent.copy(), sr.trials.copy()
+    a = curve_test(sr, "~ C(g) + x", "C(g)", groups="s", n_perm=50, seed=7)
+    b = curve_test(sr, "~ C(g) + x", "C(g)", groups="s", n_perm=50, seed=7)
+    np.testing.assert_array_equal(a.null_max, b.null_max)
+    np.testing.assert_array_equal(sr.tangent, before[0])
+    pd.testing.assert_frame_equal(sr.trials, before[1])
+
+
+def test_posthoc_pairs():
+    sr = _data()
+    ph = curve_posthoc(sr, "~ C(g) + x", "C(g)", n_perm=50, seed=0)
+    assert list(ph.pairs.columns[:2]) == ["level_a", "level_b"]
+    assert len(ph.pairs) == 3
+    # each pair's statistic: two-level Hotelling on the pair's contrast of the full model
+    import patsy
+    X = patsy.dmatrix("~ C(g) + x", sr.trials, return_type="dataframe").to_numpy()
+    XtXi = np.linalg.inv(X.T @ X)
+    k = 3
+    y = sr.tangent[:, k]
+    B = XtXi @ X.T @ y
+    r = y - X @ B
+    S = r.T @ r / (len(y) - X.shape[1])
+    levels = ["a", "b", "c"]
+    for i, row in enumerate(ph.pairs.itertuples()):
+        c = np.zeros(X.shape[1])
+        ia, ib = levels.index(row.level_a), levels.index(row.level_b)
+        if ib:
+            c[ib] += 1
+        if ia:
+            c[ia] -= 1
+        d = c @ B
+        want = d @ np.linalg.solve(S, d) / (c @ XtXi @ c)
+        assert ph.statistic[i, k] == pytest.approx(want, rel=1e-10)
+    assert (ph.pairs["pvalue"] >= 1 / 51).all()
+
+
+def test_plot_runs():
+    pytest.importorskip("matplotlib")
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    res = curvetest._example_test()
+    fig = res.plot()
+    assert len(fig.axes) == 2
+    plt.close(fig)
