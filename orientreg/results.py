@@ -305,6 +305,37 @@ class BezierRegressionResults(_CurveErrors):
         )
         return pd.DataFrame(np.asarray(self._sm.cov_params(), dtype=float), index=index, columns=index)
 
+    def contrast_curve(self, contrast, level=0.95, t=None):
+        """Effect curve of a contrast, with pointwise and simultaneous bands.
+
+        Parameters
+        ----------
+        contrast : array_like, shape (r, n_exog), or dict
+            Rows of a contrast of the design columns, or ``{term: levels}``
+            for a factor term: the curves of ``levels[1:]`` minus that of
+            ``levels[0]``.
+        level : float, default 0.95
+        t : array_like, optional
+            Times; default the training grid.
+
+        Returns
+        -------
+        orientreg.curvetest.ContrastCurve
+
+        See Also
+        --------
+        orientreg.curvetest.contrast_curve : the statistics and bands.
+
+        Examples
+        --------
+        >>> res = _example_results()
+        >>> res.contrast_curve({"C(g)": ["a", "b"]}).effect.shape
+        (20, 1, 3)
+        """
+        from orientreg.curvetest import results_contrast_curve
+
+        return results_contrast_curve(self, contrast, level=level, t=t)
+
     def mv_test(self, hypotheses=None, skip_intercept_test=False):
         """MANOVA tests (Wilks, Pillai, Hotelling-Lawley, Roy) per formula term.
 

@@ -242,3 +242,89 @@ def test_plot_runs():
     fig = res.plot()
     assert len(fig.axes) == 2
     plt.close(fig)
+
+
+# ------------------------------------------------------------ contrast curves
+def _fit(degree=3, seed=0, n=45):
+    from orientreg.model import BezierRegression
+
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0, 1, 21)
+    Z = rng.normal(scale=0.1, size=(n, 21, 3)) * np.sin(np.pi * t)[None, :, None]
+    trials = pd.DataFrame({"g": np.tile(["a", "b", "c"], n // 3), "x": rng.normal(size=n)})
+    Z[trials.g.to_numpy() == "b", :, 2] += 0.1 * np.sin(np.pi * t) ** 2
+    sr = SlerpResiduals(Z, t=t, trials=trials)
+    return BezierRegression.from_formula("~ C(g) + x", sr, degree=degree).fit()
+
+
+def test_statsmodels_cov_params_is_kronecker():
+    res = _fit()
+    X = res.model.exog.to_numpy()
+    want = np.kron(res.cov_resid.to_numpy(), np.linalg.inv(X.T @ X))
+    np.testing.assert_allclose(res.cov_params().to_numpy(), want, rtol=1e-10, atol=1e-16)
+
+
+@pytest.mark.parametrize("degree", [2, 3])
+def test_contrast_curve_pointwise_wald_equals_loop(degree):
+    from scipy import stats
+
+    res = _fit(degree)
+    cc = res.contrast_curve({"C(g)": ["c", "b"]})
+    names = res.model.exog_names
+    l = np.zeros(len(names))
+    l[names.index("C(g)[T.b]")] = 1.0
+    l[names.index("C(g)[T.c]")] = -1.0
+    V = res.cov_params()
+    P = res.params.to_numpy()
+    k = res.model.n_control
+    df = res.df_resid
+    assert cc.df_scheffe == 3 * k
+    for i, t in enumerate(cc.t):
+        Bt = res.model.basis_matrix([t])[0]
+        # the effect at t, coordinate j: sum_m B_m(t) l' params[:, (m, j)]; its
+        # gradient in the stacked (response, term) coefficients, built by a loop
+        G = np.zeros((3, V.shape[0]))
+        for j in range(3):
+            for m in range(k):
+                y = res.model.endog_names.index(f"P{m + 1}_{'xyz'[j]}")
+                for e in range(len(names)):
+                    G[j, y * len(names) + e] = Bt[m] * l[e]
+        theta = P.T.reshape(-1)  # response major
+        eff = G @ theta
+        np.testing.assert_allclose(cc.effect[i, 0], eff, rtol=1e-10, atol=1e-14)
+        C = G @ V.to_numpy() @ G.T
+        if np.trace(C) < 1e-20:
+            assert cc.statistic[i] == 0 and cc.pvalue[i] == 1
+            continue
+        w = eff @ np.linalg.solve(C, eff)
+        assert cc.statistic[i] == pytest.approx(w, rel=1e-10)
+        f = (df - 2) / (3 * df) * w
+        assert cc.pvalue[i] == pytest.approx(stats.f.sf(f, 3, df - 2), rel=1e-8)
+        se = np.sqrt(np.diag(C))
+        np.testing.assert_allclose(cc.pointwise_upper[i, 0] - eff, stats.t.ppf(0.975, df) * se,
+                                   rtol=1e-10)
+        p = 3 * k
+        crit = p * df / (df - p + 1) * stats.f.ppf(0.95, p, df - p + 1)
+        np.testing.assert_allclose(cc.simultaneous_upper[i, 0] - eff, np.sqrt(crit) * se,
+                                   rtol=1e-10)
+    ex = ((cc.simultaneous_lower > 0) | (cc.simultaneous_upper < 0)).any(axis=(1, 2))
+    np.testing.assert_array_equal(cc.excludes_zero, ex)
+
+
+def test_contrast_curve_matrix_and_bad_input():
+    res = _fit()
+    L = np.zeros((1, 4))
+    L[0, 3] = 1.0
+    cc = res.contrast_curve(L)
+    assert cc.names == ["1*x"]
+    two = res.contrast_curve({"C(g)": ["a", "b", "c"]})
+    assert two.effect.shape == (21, 2, 3) and "Monte Carlo" in two.simultaneous_reference
+    with pytest.raises(ValueError, match="not a term of the model"):
+        res.contrast_curve({"C(h)": ["a", "b"]})
+    with pytest.raises(ValueError, match="level 'z' of 'g' is not in the data"):
+        res.contrast_curve({"C(g)": ["a", "z"]})
+    with pytest.raises(ValueError, match="contrast must have 4 columns"):
+        res.contrast_curve(np.ones((1, 3)))
+    txt = cc.summary().as_text()
+    assert "Scheffe" in txt and "Hotelling T2(6, 41), exact" in txt
+    assert cc.frame().shape == (21 * 3, 8)
