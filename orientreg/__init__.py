@@ -16,6 +16,7 @@ Examples
 from orientreg._version import __version__
 from orientreg import quaternion, frames, speed, residuals, trajectory, bezier, spherical, diagnostics
 from orientreg import timing, predictor, datasets, io, cycles, plotting, report
+from orientreg import curvetest
 from orientreg.speed import BetaSpeedProfile
 from orientreg.residuals import SlerpResiduals
 from orientreg.trajectory import TrajectorySet
@@ -28,6 +29,7 @@ from orientreg.predictor import TrajectoryModel
 from orientreg.io import read_c3d
 from orientreg.cycles import cluster_orientation, segment_cycles
 from orientreg.spherical import SphericalBezierRegression, SphericalBezierRegressionResults
+from orientreg.curvetest import curve_test, curve_posthoc, CurveTestResults
 
 __all__ = [
     "__version__",
@@ -63,4 +65,8 @@ __all__ = [
     "read_c3d",
     "cluster_orientation",
     "segment_cycles",
+    "curvetest",
+    "curve_test",
+    "curve_posthoc",
+    "CurveTestResults",
 ]

@@ -594,6 +594,48 @@ class SlerpResiduals:
 
     __getitem__ = select
 
+    def to_spm1d(self, by=None, drop_ends=False):
+        """The curves as spm1d arrays: ``(J, Q, 3)``, responses x nodes x components.
+
+        Parameters
+        ----------
+        by : str, optional
+            Column of ``trials``: one array per level (for spm1d's
+            ``hotellings2(YA, YB)`` or ``manova1``).  Default: one array of
+            all trials.
+        drop_ends : bool, default False
+            Leave out the grid points where every curve takes the same value
+            (the pinned ends of slerp residuals), where a covariance-based
+            statistic is undefined.
+
+        Returns
+        -------
+        ndarray, shape (J, Q, 3), or dict of level to ndarray
+            Copies, in the order of ``trials`` (levels sorted).
+
+        Examples
+        --------
+        >>> sr = SlerpResiduals(np.ones((4, 5, 3)), trials=pd.DataFrame({"g": list("abab")}))
+        >>> {k: v.shape for k, v in sr.to_spm1d(by="g").items()}
+        {'a': (2, 5, 3), 'b': (2, 5, 3)}
+        >>> Z = np.zeros((4, 5, 3))
+        >>> Z[:, 1:-1] = np.arange(4.0)[:, None, None]  # pinned ends
+        >>> SlerpResiduals(Z).to_spm1d(drop_ends=True).shape
+        (4, 3, 3)
+        """
+        Y = self.tangent
+        if drop_ends:
+            Y = Y[:, np.ptp(Y, axis=0).max(axis=1) > 0] if len(Y) > 1 else Y
+        if by is None:
+            return Y.copy()
+        if by not in self.trials.columns:
+            raise ValueError(f"by={by!r} is not a column of trials; it has {list(self.trials.columns)}")
+        col = self.trials[by]
+        if col.isna().any():
+            raise ValueError(f"column {by!r} has missing values")
+        codes, levels = pd.factorize(col, sort=True)
+        return {lev: Y[codes == i].copy() for i, lev in enumerate(levels)}
+
     def __repr__(self):
         return (
             f"<SlerpResiduals: {self.n_trials} trials x {self.n_points} points, "

@@ -22,6 +22,7 @@ FLAGS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
 API_MODULES = ("quaternion", "frames", "speed", "residuals", "trajectory", "bezier", "model",
                "results", "spherical", "diagnostics", "timing", "predictor", "io", "cycles",
                "datasets.grasp", "plotting", "report", "cli")
+API_MODULES += ("curvetest",)
 
 
 def _have(*modules):

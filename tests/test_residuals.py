@@ -157,3 +157,18 @@ def test_slerp_residuals_copy_flag():
     assert kept.tangent is Z and kept.alpha is a
     copied = res.SlerpResiduals(Z, alpha=a)
     assert not np.shares_memory(copied.tangent, Z) and not np.shares_memory(copied.alpha, a)
+
+
+def test_to_spm1d_groups_and_copies():
+    rng = np.random.default_rng(0)
+    Z = rng.normal(size=(6, 7, 3))
+    Z[:, 0] = Z[:, -1] = 0.0
+    sr = res.SlerpResiduals(Z, trials=pd.DataFrame({"g": ["b", "a", "b", "a", "a", "b"]}))
+    out = sr.to_spm1d(by="g")
+    assert list(out) == ["a", "b"]
+    np.testing.assert_array_equal(out["a"], Z[[1, 3, 4]])
+    np.testing.assert_array_equal(sr.to_spm1d(by="g", drop_ends=True)["b"], Z[[0, 2, 5], 1:-1])
+    out["a"][:] = 9.0
+    assert not (sr.tangent == 9.0).any()
+    with pytest.raises(ValueError, match="by='h' is not a column"):
+        sr.to_spm1d(by="h")
