@@ -284,9 +284,11 @@ def _draw(des, setup, b, rng):
     if des.level == "between":
         return np.argsort(rng.random((b, des.n_groups)), axis=1)
     n = des.n
+    if des.level == "trial":
+        return rng.permuted(np.broadcast_to(np.arange(n), (b, n)), axis=1)
     order = setup["order"]
-    keys = rng.random((b, n))
-    idx = np.lexsort((keys, np.broadcast_to(setup["sorted_codes"], (b, n))), axis=-1)
+    # sorting code + uniform key keeps each group's positions in place
+    idx = np.argsort(setup["sorted_codes"] + rng.random((b, n)), axis=1)
     # within each group the positions order[idx] rearrange order at random
     pi = np.empty((b, n), dtype=np.intp)
     pi[:, order] = order[idx]
@@ -1017,8 +1019,22 @@ def _term_contrast(model, spec):
     return L, [f"{lev} - {levels[0]}" for lev in levels[1:]]
 
 
+def _max_t_critical(F, se, df, level, n_draws=20000):
+    """``level`` quantile of ``max_i |z_i| / se_i`` for ``z ~ N(0, F F')``
+    (scaled by an independent ``sqrt(chi2_df / df)`` when ``df`` is given),
+    squared; by simulation with a fixed seed."""
+    rng = np.random.default_rng(20240618)
+    live = se > 1e-14 * max(se.max(), 1e-300)
+    z = rng.standard_normal((n_draws, F.shape[1])) @ F[live].T
+    if df is not None:
+        z /= np.sqrt(rng.chisquare(df, size=(n_draws, 1)) / df)
+    mx = np.abs(z / se[live]).max(axis=1)
+    return float(np.quantile(mx, level)) ** 2
+
+
 def contrast_curve(params, cov_params, basis, t, contrast, level=0.95, df_resid=None,
-                   names=None, variation="trials independent (fixed-effects OLS)"):
+                   names=None, variation="trials independent (fixed-effects OLS)",
+                   band="scheffe"):
     """Pointwise Wald statistics and simultaneous bands of a contrast's effect curve.
 
     The model curve is linear in the control points: the effect of a
@@ -1047,6 +1063,14 @@ def contrast_curve(params, cov_params, basis, t, contrast, level=0.95, df_resid=
         Names of the contrast rows.
     variation : str
         Which level of variation the bands cover (shown by ``summary``).
+    band : {"scheffe", "max-t"}, default "scheffe"
+        Simultaneous band: Scheffe's (over every linear function of the
+        contrast's coefficients, so conservative for the curve values alone),
+        or the ``level`` quantile of the maximum over times, rows and
+        coordinates of ``|estimate - truth| / se`` (multivariate t with
+        ``df_resid`` and the estimated correlation, or normal; simulated with a
+        fixed seed): narrower, with coverage ``level`` up to the plug-in of
+        the correlation.
 
     Returns
     -------
@@ -1102,16 +1126,21 @@ def contrast_curve(params, cov_params, basis, t, contrast, level=0.95, df_resid=
     n_t = len(t)
     M = np.einsum("tm,lL,ij->tliLmj", Bt, np.eye(r), np.eye(3)).reshape(n_t * r * 3, r * k3)
     eff = (M @ c).reshape(n_t, r, 3)
-    MV = M @ Vc
-    var = np.einsum("ij,ij->i", MV, M).reshape(n_t, r, 3)
-    se = np.sqrt(np.maximum(var, 0.0))
-    CovE = M @ Vc @ M.T
-    s = int(np.linalg.matrix_rank(CovE, tol=1e-10 * max(np.abs(CovE).max(), 1e-300)))
+    # a square root of Vc (small), then F with F F' = Cov(effect at every t, row, coordinate)
+    w, U = np.linalg.eigh((Vc + Vc.T) / 2)
+    keep = w > 1e-12 * max(w.max(), 1e-300)
+    F = M @ (U[:, keep] * np.sqrt(w[keep]))
+    se = np.sqrt(np.einsum("ij,ij->i", F, F)).reshape(n_t, r, 3)
+    sv = np.linalg.svd(F, compute_uv=False) if F.size else np.zeros(0)
+    s = int(np.sum(sv > 1e-10 * max(sv.max(initial=0.0), 1e-300)))
+    if band not in ("scheffe", "max-t"):
+        raise ValueError(f"band must be 'scheffe' or 'max-t'; got {band!r}")
     crit, _, sim_ref = _wald_reference(k3 * r, r, df_resid, level)
     q = stats.norm.ppf(0.5 + level / 2) if df_resid is None else stats.t.ppf(0.5 + level / 2, df_resid)
     # pointwise Wald over the 3 r coordinates at each t
     _, pfun, pt_ref = _wald_reference(3 * r, r, df_resid, level)
-    blocks = CovE.reshape(n_t, 3 * r, n_t, 3 * r)[np.arange(n_t), :, np.arange(n_t), :]
+    Ft = F.reshape(n_t, 3 * r, -1)
+    blocks = np.einsum("tis,tjs->tij", Ft, Ft)
     scale = np.trace(blocks, axis1=1, axis2=2)
     live = scale > 1e-14 * max(scale.max(), 1e-300)
     stat = np.zeros(n_t)
@@ -1119,6 +1148,11 @@ def contrast_curve(params, cov_params, basis, t, contrast, level=0.95, df_resid=
     stat[live] = np.einsum("ti,ti->t", e2[live], np.linalg.solve(blocks[live], e2[live][..., None])[..., 0])
     pval = np.ones(n_t)
     pval[live] = pfun(stat[live])
+    if band == "max-t":
+        crit = _max_t_critical(F, se.reshape(-1), df_resid, level)
+        sim_ref = ("max-t over times, rows and coordinates, "
+                   + ("normal" if df_resid is None else f"multivariate t({df_resid})")
+                   + ", Monte Carlo (2e4 draws)")
     half = np.sqrt(crit) * se
     excl = ((eff - half > 0) | (eff + half < 0)).reshape(n_t, -1).any(axis=1)
     (st,), (en,) = _runs(excl)
@@ -1128,12 +1162,13 @@ def contrast_curve(params, cov_params, basis, t, contrast, level=0.95, df_resid=
         simultaneous_lower=eff - half, simultaneous_upper=eff + half, statistic=stat, pvalue=pval,
         critical=float(crit), df_scheffe=s, excludes_zero=excl, intervals=intervals, names=names,
         level=float(level), contrast=L, pointwise_reference=pt_ref,
-        simultaneous_reference=sim_ref + ("" if s == k3 * r else f" (conservative: rank {s})"),
+        simultaneous_reference=sim_ref + ("" if s == k3 * r or band != "scheffe"
+                                          else f" (conservative: rank {s})"),
         variation=variation,
     )
 
 
-def results_contrast_curve(results, contrast, level=0.95, t=None):
+def results_contrast_curve(results, contrast, level=0.95, t=None, band="scheffe"):
     """:func:`contrast_curve` for a fitted :class:`~orientreg.model.BezierRegression`.
 
     What :meth:`BezierRegressionResults.contrast_curve
@@ -1155,7 +1190,8 @@ def results_contrast_curve(results, contrast, level=0.95, t=None):
                           np.asarray(results.cov_params(), dtype=float),
                           model.basis_matrix(t), t, L, level=level, df_resid=df, names=names,
                           variation=getattr(results, "_contrast_variation",
-                                            "trials independent (fixed-effects OLS)"))
+                                            "trials independent (fixed-effects OLS)"),
+                          band=band)
 
 
 def _example_contrast():

@@ -305,7 +305,7 @@ class BezierRegressionResults(_CurveErrors):
         )
         return pd.DataFrame(np.asarray(self._sm.cov_params(), dtype=float), index=index, columns=index)
 
-    def contrast_curve(self, contrast, level=0.95, t=None):
+    def contrast_curve(self, contrast, level=0.95, t=None, band="scheffe"):
         """Effect curve of a contrast, with pointwise and simultaneous bands.
 
         Parameters
@@ -317,6 +317,8 @@ class BezierRegressionResults(_CurveErrors):
         level : float, default 0.95
         t : array_like, optional
             Times; default the training grid.
+        band : {"scheffe", "max-t"}, default "scheffe"
+            Simultaneous band (see :func:`orientreg.curvetest.contrast_curve`).
 
         Returns
         -------
@@ -334,7 +336,7 @@ class BezierRegressionResults(_CurveErrors):
         """
         from orientreg.curvetest import results_contrast_curve
 
-        return results_contrast_curve(self, contrast, level=level, t=t)
+        return results_contrast_curve(self, contrast, level=level, t=t, band=band)
 
     def mv_test(self, hypotheses=None, skip_intercept_test=False):
         """MANOVA tests (Wilks, Pillai, Hotelling-Lawley, Roy) per formula term.

@@ -328,3 +328,17 @@ def test_contrast_curve_matrix_and_bad_input():
     txt = cc.summary().as_text()
     assert "Scheffe" in txt and "Hotelling T2(6, 41), exact" in txt
     assert cc.frame().shape == (21 * 3, 8)
+
+
+def test_max_t_band_between_pointwise_and_scheffe():
+    res = _fit()
+    sch = res.contrast_curve({"C(g)": ["a", "b"]})
+    mt = res.contrast_curve({"C(g)": ["a", "b"]}, band="max-t")
+    np.testing.assert_allclose(mt.effect, sch.effect, rtol=0, atol=0)
+    w_pt = (sch.pointwise_upper - sch.effect)[1:-1]
+    w_mt = (mt.simultaneous_upper - mt.effect)[1:-1]
+    w_sc = (sch.simultaneous_upper - sch.effect)[1:-1]
+    assert (w_pt < w_mt).all() and (w_mt < w_sc).all()
+    assert "max-t" in mt.simultaneous_reference
+    with pytest.raises(ValueError, match="band must be"):
+        res.contrast_curve({"C(g)": ["a", "b"]}, band="bonferroni")
