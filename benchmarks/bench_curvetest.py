@@ -172,8 +172,7 @@ def run_speed(repeat, n_big):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("parts", nargs="*", default=["null", "detect", "coverage", "speed"],
-                    choices=["null", "detect", "coverage", "speed"])
+    ap.add_argument("parts", nargs="*", help="null, detect, coverage, speed (default: all)")
     ap.add_argument("--n", type=int, default=1000, help="simulated data sets per check")
     ap.add_argument("--n-perm", type=int, default=199, help="permutations per simulated test")
     ap.add_argument("--amplitude", type=float, default=0.05, help="peak of the bump (rad)")
@@ -181,7 +180,11 @@ def main(argv=None):
     ap.add_argument("--big", type=int, default=100_000, help="trials of the large speed run")
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args(argv)
-    for part in a.parts:
+    parts = a.parts or ["null", "detect", "coverage", "speed"]
+    bad = set(parts) - {"null", "detect", "coverage", "speed"}
+    if bad:
+        ap.error(f"unknown parts {sorted(bad)}")
+    for part in parts:
         t0 = time.perf_counter()
         if part == "null":
             run_null(a.n, a.n_perm, a.seed)

@@ -88,6 +88,9 @@ def _tables(app):
     import figures
 
     figures.write_tables(os.path.join(HERE, "_generated"))
+    import figures_curvetest
+
+    figures_curvetest.write_tables(os.path.join(HERE, "_generated"))
 
 
 def setup(app):

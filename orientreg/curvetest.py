@@ -498,13 +498,16 @@ class CurveTestResults(_SummaryDisplay):
         ])
         return smry
 
-    def plot(self, ax=None, figsize=(10, 3.6)):
+    def plot(self, ax=None, figsize=(10, 3.6), effect=True):
         """The statistic with its threshold and clusters shaded, and the effect curves.
 
         Parameters
         ----------
-        ax : sequence of two matplotlib Axes, optional
+        ax : matplotlib Axes or sequence of two, optional
+            One Axes when ``effect`` is False.
         figsize : tuple, default (10, 3.6)
+        effect : bool, default True
+            Draw the effect curves beside the statistic.
 
         Returns
         -------
@@ -512,9 +515,12 @@ class CurveTestResults(_SummaryDisplay):
         """
         from orientreg.plotting import _axes
 
-        fig, (a1, a2) = _axes(ax, 2, figsize)
-        _plot_statistic(a1, self.t, self.statistic[None], [self.term], self.critical,
+        fig, axes = _axes(ax, 2 if effect else 1, figsize)
+        _plot_statistic(axes[0], self.t, self.statistic[None], [self.term], self.critical,
                         [self.clusters], "Hotelling T$^2$" if self.q == 1 else "Wald statistic")
+        if not effect:
+            return fig
+        a2 = axes[1]
         for j, name in enumerate(self.effect_names):
             for c, col in enumerate("xyz"):
                 a2.plot(self.t, self.effect[:, j, c], color=f"C{c}",

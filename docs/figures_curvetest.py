@@ -1,0 +1,133 @@
+"""Figures and tables of the "where in the movement" page (``curvetest.rst``).
+
+Computed from the current code at build time, like ``figures.py``: ``conf.py``
+calls :func:`write_tables`, which writes ``_generated/curvetest_*.inc``, and the
+page's ``.. plot::`` directives call the ``fig_*`` functions.  The analyses run
+once per build (about 10 s; :func:`analyses` caches them).
+"""
+
+import functools
+import os
+
+from figures import _list_table
+
+N_PERM = 1000
+SEED = 17
+NUISANCE = "~ C(pod) + C(block)"
+PERSON = "~ C(pod) + C(block) + C(subject)"
+
+
+@functools.lru_cache(maxsize=1)
+def residuals():
+    import orientreg as orr
+
+    d = orr.datasets.grasp.load()
+    ts = orr.TrajectorySet.from_frame(d.trajectories, trials=d.trials)
+    return ts.slerp_residuals(n_points=50)
+
+
+@functools.lru_cache(maxsize=1)
+def analyses():
+    import orientreg as orr
+
+    sr = residuals()
+    out = {}
+    runs = {
+        "pod": (NUISANCE, "C(pod)", None),
+        "pod_subject": (PERSON, "C(pod)", "subject"),
+        "height": (NUISANCE + " + height", "height", None),
+        "height_subject": (NUISANCE + " + height", "height", "subject"),
+    }
+    for key, (f, term, g) in runs.items():
+        out[key] = orr.curve_test(sr, f, term, groups=g, n_perm=N_PERM, seed=SEED)
+    out["posthoc"] = orr.curve_posthoc(sr, PERSON, "C(pod)", groups="subject",
+                                       n_perm=N_PERM, seed=SEED)
+    fit = orr.BezierRegression.from_formula(PERSON, sr, degree=4).fit()
+    out["fit"] = fit
+    for a, b in (("high", "low"), ("high", "mid"), ("low", "mid")):
+        for band in ("scheffe", "max-t"):
+            out[("cc", a, b, band)] = fit.contrast_curve({"C(pod)": [a, b]}, band=band)
+    return out
+
+
+def _runs_text(df):
+    if not len(df):
+        return "none"
+    return "; ".join(f"{s:.2f}-{e:.2f}" for s, e in df[["start", "end"]].to_numpy())
+
+
+# ---------------------------------------------------------------------- tables
+def tests_rst(a):
+    rows = []
+    for key in ("pod", "pod_subject", "height", "height_subject"):
+        r = a[key]
+        perm = {"trial": "trials", "within": "trials within subject",
+                "between": "subjects"}[r.level]
+        clusters = "; ".join(f"{c.start:.2f}-{c.end:.2f} (p {c.pvalue:.3f})"
+                             for c in r.clusters.itertuples()) or "none"
+        rows.append([f"``{r.term}`` in ``{r.formula}``", perm, f"{r.critical:.1f}",
+                     f"{r.statistic.max():.1f}", f"{r.pvalue:.3f}", clusters])
+    return _list_table(["Test", "Permuted", "Critical", "Max", "p (global)", "Clusters (cluster-mass p)"],
+                       rows, widths=(34, 16, 10, 8, 10, 22))
+
+
+def posthoc_rst(a):
+    ph = a["posthoc"]
+    rows = []
+    for r in ph.pairs.itertuples():
+        cl = ph.clusters[(ph.clusters.level_a == r.level_a) & (ph.clusters.level_b == r.level_b)]
+        perm = _runs_text(cl)
+        sch = _runs_text(a[("cc", r.level_a, r.level_b, "scheffe")].intervals)
+        mt = _runs_text(a[("cc", r.level_a, r.level_b, "max-t")].intervals)
+        rows.append([f"{r.level_b} - {r.level_a}", f"{r.max:.1f}", f"{r.pvalue:.3f}", perm, sch, mt])
+    return _list_table(["Pair", "Max T2", "p (FWE)", "Permutation clusters",
+                        "Scheffe band excludes 0", "max-t band excludes 0"],
+                       rows, widths=(14, 10, 10, 22, 22, 22))
+
+
+def numbers_rst(a):
+    ph = a["posthoc"]
+    cc = a[("cc", "high", "mid", "scheffe")]
+    lines = [
+        f".. |ph_critical| replace:: {ph.critical:.1f}",
+        f".. |scheffe_crit| replace:: {cc.critical:.1f}",
+        f".. |scheffe_dim| replace:: {cc.df_scheffe}",
+        f".. |pt_crit| replace:: {a[('cc', 'high', 'mid', 'max-t')].critical:.1f}",
+        f".. |n_perm| replace:: {N_PERM}",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def write_tables(outdir):
+    os.makedirs(outdir, exist_ok=True)
+    a = analyses()
+    for name, fn in (("curvetest_tests", tests_rst), ("curvetest_posthoc", posthoc_rst),
+                     ("curvetest_numbers", numbers_rst)):
+        with open(os.path.join(outdir, f"{name}.inc"), "w") as fh:
+            fh.write(fn(a))
+
+
+# --------------------------------------------------------------------- figures
+def fig_pod():
+    return analyses()["pod_subject"].plot()
+
+
+def fig_height():
+    import matplotlib.pyplot as plt
+
+    a = analyses()
+    fig = plt.figure(figsize=(10, 3.4), layout="constrained")
+    axes = fig.subplots(1, 2, sharey=True)
+    a["height"].plot(ax=axes[0], effect=False)
+    a["height_subject"].plot(ax=axes[1], effect=False)
+    axes[0].set_title("height: trials permuted")
+    axes[1].set_title("height: subjects permuted")
+    return fig
+
+
+def fig_posthoc():
+    return analyses()["posthoc"].plot()
+
+
+def fig_contrast():
+    return analyses()[("cc", "high", "mid", "max-t")].plot()
