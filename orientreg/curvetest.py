@@ -80,6 +80,7 @@ import patsy
 from scipy import stats
 
 from orientreg import compat
+from orientreg.formula import check_design, formula_design, formula_variables
 from orientreg.residuals import SlerpResiduals
 
 __all__ = [
@@ -95,6 +96,11 @@ __all__ = [
 _BLOCK_FLOATS = 8_000_000
 
 
+def _codes(term):
+    """patsy factor codes of one term."""
+    return [f.code for f in term.factors if hasattr(f, "code")]
+
+
 def _rng(seed):
     return seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
 
@@ -104,12 +110,10 @@ class _Design:
     """The full design, the term's columns, the reduced fit and the grouping."""
 
     def __init__(self, data, formula, term, groups):
-        from orientreg.model import _check_design, _formula_design
-
         if not isinstance(data, SlerpResiduals):
             raise ValueError(f"data must be a SlerpResiduals; got {type(data).__name__}")
         trials = data.trials
-        Xdf = _formula_design(formula, trials, "data.trials", patsy.EvalEnvironment.capture(2))
+        Xdf = formula_design(formula, trials, "data.trials", patsy.EvalEnvironment.capture(2))
         info = Xdf.design_info
         slices = info.term_name_slices
         if term not in slices:
@@ -125,7 +129,7 @@ class _Design:
                 f"term {term!r} has one level (or does not vary) in data.trials: there "
                 "is nothing to test"
             )
-        _check_design(X, names, trials.index)
+        check_design(X, names, trials.index)
         self.formula, self.term = formula, term
         self.names = names
         self.term_names = names[sl]
@@ -740,12 +744,9 @@ class PairwiseCurveTestResults(_SummaryDisplay):
 
 def _term_levels(des, trials):
     """Labels and term-column rows of the levels of a one-factor term."""
-    from orientreg.model import _factor_codes, _names_in
-
-    import patsy as _p
-    desc = _p.ModelDesc.from_formula(des.formula)
+    desc = patsy.ModelDesc.from_formula(des.formula)
     terms = [tm for tm in desc.rhs_termlist if tm.name() == des.term]
-    cols = sorted(_names_in(_factor_codes(terms)) & set(map(str, trials.columns)))
+    cols = formula_variables(_codes(terms[0]), columns=trials.columns)
     if len(cols) != 1 or len(terms[0].factors) != 1:
         raise ValueError(
             f"post hoc comparisons need a term of one factor such as 'C(pod)'; "
@@ -1000,11 +1001,9 @@ def _term_contrast(model, spec):
             f"term {term!r} takes part in {others}: the difference between its levels depends "
             "on the other factors there; give the contrast as a matrix"
         )
-    from orientreg.model import _factor_codes, _names_in
-
     tm = info.terms[list(slices).index(term)]
     trials = model.data.trials
-    cols = sorted(_names_in(_factor_codes([tm])) & set(map(str, trials.columns)))
+    cols = formula_variables(_codes(tm), columns=trials.columns)
     if len(cols) != 1:
         raise ValueError(f"term {term!r} is not one factor of a column; give a contrast matrix")
     levels = list(levels)
