@@ -12,3 +12,10 @@ import pytest
 @pytest.fixture(autouse=True)
 def _doctest_namespace(doctest_namespace):
     doctest_namespace["np"] = np
+
+
+try:  # orientreg.dask needs the optional extra; without it its doctests are skipped
+    import dask.dataframe  # noqa: F401
+    import distributed  # noqa: F401
+except ImportError:
+    collect_ignore = ["orientreg/dask.py"]

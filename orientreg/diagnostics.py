@@ -749,15 +749,24 @@ def _folds(trials, cv, seed=0, aliases=None, known=None):
     return _Folds(codes, levels, desc)
 
 
-def _group_mean_values(g, n_groups, X, folds, what, levels=None):
+def _group_mean_values(g, n_groups, X, folds, what, levels=None, sums=None):
     """Group means of the rows of ``X`` (n, ...), in or out of sample.
 
     Returns ``(values, index)``: trial ``i`` is predicted by ``values[index[i]]``.
     In sample the values are the group means; out of sample there is one per
-    (group, fold) cell, ``(S_g - S_gf) / (n_g - n_gf)``.
+    (group, fold) cell, ``(S_g - S_gf) / (n_g - n_gf)``.  ``sums(codes, k)``,
+    if given, stands for ``_group_sum(codes, k, X)`` (``orientreg.dask`` sums
+    by partition).
     """
+    if sums is not None:
+        X = None
+    else:
+        def sums(codes, k):
+            return _group_sum(codes, k, X)
     if folds is None:
-        return _group_mean(g, n_groups, X), g
+        counts = np.bincount(g, minlength=n_groups)
+        S = sums(g, n_groups)
+        return S / counts.reshape((-1,) + (1,) * (S.ndim - 1)), g
     F = len(folds.names)
     cell = g * F + folds.codes
     cell_codes, cells = pd.factorize(cell, sort=True)
@@ -773,7 +782,7 @@ def _group_mean_values(g, n_groups, X, folds, what, levels=None):
             f"{names} have no trial outside the held-out fold to predict them from"
         )
     cell_g = np.asarray(cells) // F
-    S = _group_sum(g, n_groups, X)[cell_g] - _group_sum(cell_codes, len(cells), X)
+    S = sums(g, n_groups)[cell_g] - sums(cell_codes, len(cells))
     rest = n_g[cell_g] - n_c
     return S / rest.reshape((-1,) + (1,) * (S.ndim - 1)), cell_codes
 

@@ -1,0 +1,736 @@
+"""Large databases on dask: the Table 1 analysis and the regression, same numbers as in memory.
+
+The convention of ``xgboost.dask`` and ``lightgbm.dask``: the data stay in a
+dask DataFrame (read from parquet by pyarrow), the per-trial work runs
+partition by partition with the in-memory kernels
+(:meth:`TrajectorySet.from_frame` on each partition, then its residuals and
+Bezier fits), and only small summaries reach the client: sums by group, the
+sufficient statistics ``X'Y``, ``Y'Y`` of the regression, and one number per
+trial and table cell for the medians.  Medians are exact (never
+``median_approximate``), so every figure equals the in-memory one to
+rounding (1e-15 relative: sums are added in another order).
+
+Needs the optional extra ``pip install "orientreg[dask]"`` (dask[dataframe],
+distributed, pyarrow); ``import orientreg`` never imports dask.
+
+Cost model (``n`` trials, ``P`` partitions):
+
+* opening: one pass reading the trial column only (the ids of every
+  partition, to check that no trial spans two partitions), and when one does,
+  one shuffle (``set_index`` on the trial column: a sort of all rows, every
+  frame moves once) and the pass again;
+* :meth:`DaskTrajectorySet.error_table`: two passes over the frames; the
+  first moves the speed-profile sums (``n_points`` floats per partition) and
+  the group sums of the curves and control points (per partition, one row of
+  ``3 n_points`` or ``3 sum(d - 1)`` floats per group present), the second
+  one float per trial and cell (about 20) back to the client;
+* :meth:`DaskTrajectorySet.fit`: one pass; per partition ``X'Y`` and ``Y'Y``
+  (``p x 3k`` and ``3k x 3k`` floats).  ``X'X`` is built on the client, from
+  the trial table, which is small and kept in memory.
+"""
+
+import numpy as np
+import pandas as pd
+
+try:
+    import dask
+    import dask.dataframe as dd
+except ImportError as err:  # pragma: no cover - depends on the environment
+    raise ImportError(
+        "orientreg.dask needs the dask extra: pip install 'orientreg[dask]' "
+        f"(dask[dataframe], distributed, pyarrow); {err}"
+    ) from None
+
+from scipy import stats
+
+from orientreg import bezier
+from orientreg import diagnostics as dg
+from orientreg.model import _formula_design
+from orientreg.residuals import _grid_profiles
+from orientreg.trajectory import _QUAT, TrajectorySet, _align_trials
+
+__all__ = ["DaskTrajectorySet", "DaskBezierRegressionResults", "read_parquet",
+           "from_dask_dataframe"]
+
+_SPLIT_EVERY = 8  # partitions combined per node of the reduction trees
+
+
+def read_parquet(path, trial="trial", time="time", quat=_QUAT, trials=None, **kw):
+    """Open a long frame stored as parquet (a file or a directory of files).
+
+    Parameters
+    ----------
+    path : str or list of str
+        Passed to :func:`dask.dataframe.read_parquet` (local paths, ``s3://``
+        and the other fsspec protocols).
+    trial, time, quat, trials
+        As in :meth:`orientreg.TrajectorySet.from_frame`; ``trials`` is a
+        pandas DataFrame (one row per trial, small) or None (every column
+        constant within every trial is lifted, as in memory).
+    **kw
+        Further arguments of :func:`dask.dataframe.read_parquet`.
+
+    Returns
+    -------
+    DaskTrajectorySet
+
+    Examples
+    --------
+    >>> import tempfile, os
+    >>> frame = pd.DataFrame({"trial": [1, 1, 1, 2, 2, 2], "time": [0, 1, 2] * 2,
+    ...                       "qx": 0.0, "qy": 0.0, "qz": [0, .1, .3, 0, .2, .3], "qw": 1.0})
+    >>> path = os.path.join(tempfile.mkdtemp(), "frames.parquet")
+    >>> frame.to_parquet(path)
+    >>> read_parquet(path).n_trials
+    2
+    """
+    columns = kw.pop("columns", None)
+    ddf = dd.read_parquet(path, columns=columns, **kw)
+    return from_dask_dataframe(ddf, trial=trial, time=time, quat=quat, trials=trials)
+
+
+def from_dask_dataframe(ddf, trial="trial", time="time", quat=_QUAT, trials=None):
+    """A :class:`DaskTrajectorySet` from a dask DataFrame in the long layout.
+
+    Parameters
+    ----------
+    ddf : dask.dataframe.DataFrame
+        One row per frame, rows in any order.  The trial id may be a column
+        or the index (as after ``set_index(trial)``).
+    trial, time, quat, trials
+        As in :meth:`orientreg.TrajectorySet.from_frame`.
+
+    Returns
+    -------
+    DaskTrajectorySet
+        Its partitions hold whole trials.  When the input's partitions
+        already do (one file per recording, say, or a frame indexed by trial
+        with known divisions) they are kept; this is checked by one pass
+        that reads the trial column only.  Otherwise the frame is
+        repartitioned by ``ddf.set_index(trial)``: one shuffle, which moves
+        every row once (a sort by trial id over the cluster), then the check
+        again.
+
+    Raises
+    ------
+    ValueError
+        Missing columns, missing trial ids, a ``trials`` table that misses
+        trials of the frame or holds trials with no frames (named).
+
+    Examples
+    --------
+    >>> import dask.dataframe as dd
+    >>> frame = pd.DataFrame({"trial": [2, 1, 1, 2, 1, 2], "time": [1, 0, 1, 0, 2, 2],
+    ...                       "qx": 0.0, "qy": 0.0, "qz": [.1, 0, .1, 0, .2, .2], "qw": 1.0})
+    >>> dts = from_dask_dataframe(dd.from_pandas(frame, npartitions=2, sort=False))
+    >>> dts.trials.index.tolist()
+    [1, 2]
+    """
+    return DaskTrajectorySet(ddf, trial=trial, time=time, quat=quat, trials=trials)
+
+
+# --------------------------------------------------------------------------
+# per-partition work (module level: pickled to the workers)
+
+
+def _as_long(part, trial):
+    if part.index.name == trial and trial not in part.columns:
+        part = part.reset_index()
+    return part
+
+
+def _scan(part, trial, lift):
+    """Sorted trial ids of a partition; with ``lift`` (the time and quaternion
+    columns) also the columns constant within each of its trials, one row per trial."""
+    part = _as_long(part, trial)
+    if part[trial].isna().any():
+        raise ValueError(f"column {trial!r} has missing trial ids")
+    ids = pd.Index(pd.unique(part[trial]), name=trial).sort_values()
+    if not lift or not len(part):
+        return ids, None
+    extra = [c for c in part.columns if c not in (trial, lift[0], *lift[1])]
+    groups = part.groupby(trial, sort=True)[extra]
+    constant = (groups.nunique(dropna=False) <= 1).all(axis=0)
+    table = groups.first()[[c for c in extra if constant[c]]]
+    return ids, table
+
+
+def _part_set(part, table, spec):
+    trial, time, quat = spec
+    return TrajectorySet.from_frame(_as_long(part, trial), trial=trial, time=time, quat=quat,
+                                    trials=table)
+
+
+def _by_trial(ddf, trial):
+    """``ddf`` sorted by trial id across partitions: one shuffle (``set_index``).
+
+    The shuffle method follows the scheduler that will run it: dask's choice
+    (peer to peer) under a distributed client, task-based otherwise (the
+    synchronous or local schedulers, even with a client open elsewhere).
+    """
+    if trial == ddf.index.name:  # an index without known divisions
+        ddf = ddf.reset_index()
+    return ddf.set_index(trial, drop=True, shuffle_method=_shuffle_method())
+
+
+def _shuffle_method():
+    scheduler = dask.base.get_scheduler()
+    owner = getattr(scheduler, "__self__", None)
+    try:
+        from distributed import Client
+    except ImportError:  # pragma: no cover - distributed is part of the extra
+        return "tasks"
+    return None if isinstance(owner, Client) else "tasks"
+
+
+def _sparse_sum(codes, X):
+    """``(levels, sums)``: the sums of the rows of ``X`` by code, for the codes present."""
+    u, inv = np.unique(codes, return_inverse=True)
+    if not len(u):
+        return u, np.zeros((0,) + X.shape[1:])
+    return u, dg._group_sum(inv.astype(np.intp), len(u), X)
+
+
+def _add_sparse(*parts):
+    codes = np.concatenate([p[0] for p in parts])
+    sums = np.concatenate([p[1] for p in parts])
+    return _sparse_sum(codes, sums)
+
+
+def _add(*parts):
+    """Sum of tuples of arrays (and of lists of sparse sums), elementwise."""
+    out = []
+    for items in zip(*parts):
+        if isinstance(items[0], list):
+            out.append([_add_sparse(*x) for x in zip(*items)])
+        else:
+            out.append(sum(items[1:], items[0]))
+    return tuple(out)
+
+
+def _pass_sums(part, table, spec, n_points, degrees, requests):
+    """Speed-profile sums and group sums of the curves ``Z`` and control points ``Y``."""
+    ts = _part_set(part, table, spec)
+    on_grid = _grid_profiles(ts._cache_alpha(), ts.offsets, n_points)
+    Z, Y = _curves_and_points(ts, n_points, degrees)[:2]
+    X = {"Z": Z, "Y": Y}
+    return on_grid.sum(axis=0), [_sparse_sum(codes, X[name][rows] if rows is not None else X[name])
+                                 for name, codes, rows in requests]
+
+
+def _curves_and_points(ts, n_points, degrees, avg=None):
+    if avg is None:
+        sets = ts._residual_sets(("empirical",), n_points)
+    else:  # the average profile of the whole set, not of this partition
+        ts._cache[("average", n_points)] = avg
+        sets = ts._residual_sets(("empirical", "average"), n_points)
+    Z, t = sets[0].tangent, sets[0].t
+    P = dg._fit_all(Z, t, degrees)
+    Y = np.concatenate([P[d].reshape(len(Z), -1) for d in degrees], axis=1)
+    return Z, Y, P, t, (sets[1].tangent if avg is not None else None)
+
+
+def _pass_distances(part, table, spec, n_points, degrees, avg, preds, within):
+    """Distances of every trial to each prediction, shape (n_trials, n_preds + 2)."""
+    ts = _part_set(part, table, spec)
+    Z, _, P, t, Zavg = _curves_and_points(ts, n_points, degrees, avg)
+    built = []
+    for kind, a, b in preds:
+        if kind == "own":
+            built.append(dg._Pred(P[a]))
+        else:
+            built.append(dg._Pred(a, b, curves=kind == "curves"))
+    out = np.column_stack(dg._distances(Z, t, built) + dg._distances(Zavg, t, [dg._origin(Zavg)])
+                          + [np.full(len(Z), np.nan)])
+    rows, inv, total, spans = within  # replicate pairs: distance to the cell mean
+    if len(rows):
+        local = dg._group_sum(inv, len(spans), Z[rows])
+        S = np.where(spans[:, None, None], total, local)
+        out[rows, -1] = dg._distances(Z[rows], t, [dg._Pred(0.5 * S, inv, curves=True)])[0]
+    return out
+
+
+def _pass_moments(part, table, spec, n_points, degree, basis, n_knots, X):
+    ts = _part_set(part, table, spec)
+    sr = ts.slerp_residuals(n_points, "empirical")
+    P = bezier.fit_curves(sr.tangent, degree, t=sr.t, basis=basis, n_knots=n_knots)
+    Y = P.reshape(len(P), -1)
+    return X.T @ Y, Y.T @ Y, Y.sum(axis=0), sr.alpha.sum(axis=0)
+
+
+def _tree(parts, combine):
+    """Tree reduction of delayed values by ``combine(*values)``."""
+    parts = list(parts)
+    while len(parts) > 1:
+        parts = [dask.delayed(combine)(*parts[i:i + _SPLIT_EVERY])
+                 for i in range(0, len(parts), _SPLIT_EVERY)]
+    return parts[0]
+
+
+class _Recorder:
+    """Stands in for the data in :func:`orientreg.diagnostics._group_mean_values`.
+
+    First run: records which group sums are asked for and returns zeros of
+    their shape.  Second run (``results`` given): returns the sums computed
+    on the cluster, in the same order.
+    """
+
+    def __init__(self, name, width, requests, results=None):
+        self.name, self.width, self.requests = name, width, requests
+        self.results = None if results is None else iter(results)
+
+    def __call__(self, codes, k):
+        if self.results is None:
+            self.requests.append((self.name, codes, k))
+            return np.zeros((k,) + self.width)
+        return next(self.results)
+
+
+# --------------------------------------------------------------------------
+# the set
+
+
+class DaskTrajectorySet:
+    """Trajectories in a dask DataFrame, every trial in one partition.
+
+    Made by :func:`read_parquet` or :func:`from_dask_dataframe`.
+
+    Attributes
+    ----------
+    frame : dask.dataframe.DataFrame
+        The long frame, partitions aligned with trials.
+    trials : pandas.DataFrame
+        One row per trial, index = trial id, sorted (the order of
+        :meth:`orientreg.TrajectorySet.from_frame` on the whole frame).
+    n_trials : int
+    repartitioned : bool
+        Whether opening the set needed a shuffle.
+    """
+
+    def __init__(self, ddf, trial="trial", time="time", quat=_QUAT, trials=None):
+        if not isinstance(ddf, dd.DataFrame):
+            raise ValueError(f"expected a dask DataFrame; got {type(ddf).__name__}")
+        quat = tuple(quat)
+        if len(quat) != 4:
+            raise ValueError(f"quat must name 4 columns (x, y, z, w); got {quat}")
+        cols = list(ddf.columns) + ([ddf.index.name] if ddf.index.name else [])
+        missing = [c for c in (trial, time, *quat) if c not in cols]
+        if missing:
+            raise ValueError(f"frame is missing columns {missing}")
+        self._spec = (trial, time, quat)
+        self.repartitioned = False
+        ids = self._scan(ddf, trials)
+        if ids is None:  # a trial spans partitions: one shuffle by trial id
+            ddf = _by_trial(ddf, trial)
+            self.repartitioned = True
+            ids = self._scan(ddf, trials)
+            if ids is None:  # pragma: no cover - set_index keeps equal keys together
+                raise RuntimeError("set_index left a trial in two partitions")
+        self.frame = ddf
+
+    def _scan(self, ddf, trials):
+        """Check the partitions hold whole trials; build the trial table and positions."""
+        trial, time, quat = self._spec
+        lift = (time, quat) if trials is None else None
+        parts = dask.compute(*[dask.delayed(_scan)(p, trial, lift) for p in ddf.to_delayed()])
+        all_ids = pd.Index(np.concatenate([np.asarray(p[0]) for p in parts]), name=trial)
+        if not all_ids.is_unique:
+            return None
+        order = all_ids.sort_values()
+        if trials is None:
+            tables = [p[1] for p in parts if p[1] is not None]
+            common = [c for c in tables[0].columns if all(c in t.columns for t in tables)] \
+                if tables else []
+            table = pd.concat([t[common] for t in tables]) if tables else pd.DataFrame(index=order)
+            table = table.loc[order] if len(table) else table
+            table.index.name = trial
+        else:
+            table = _align_trials(trials, order, trial)
+        self.trials = table
+        self.n_trials = len(order)
+        self._pos = [order.get_indexer(p[0]) for p in parts]  # positions of each partition
+        return order
+
+    def __len__(self):
+        return self.n_trials
+
+    def __repr__(self):
+        return (f"<DaskTrajectorySet: {self.n_trials} trials in "
+                f"{self.frame.npartitions} partitions>")
+
+    def _tasks(self, fn, *args, per_part=()):
+        """One delayed ``fn(part, table_p, spec, *args, *per_part[i])`` per non-empty partition."""
+        out = []
+        for p, pos in zip(self.frame.to_delayed(), self._pos):
+            if len(pos) == 0:  # an empty partition
+                continue
+            extra = [x[len(out)] for x in per_part]
+            out.append(dask.delayed(fn)(p, self.trials.iloc[pos], self._spec, *args, *extra))
+        return out
+
+    # ------------------------------------------------------------------ residuals
+    def average_profile(self, n_points=50):
+        """The average speed profile on the grid, by a tree reduction (one pass).
+
+        Returns
+        -------
+        ndarray, shape (n_points,)
+            The mean over trials of the empirical profiles resampled to the
+            grid: the ``speed="average"`` of the in-memory set.
+        """
+        parts = self._tasks(_profile_sum, n_points)
+        return _tree(parts, _sum).compute() / self.n_trials
+
+    def slerp_residuals(self, n_points=50, speed="empirical"):
+        """Slerp-residual curves of every trial, as a lazy dask DataFrame.
+
+        Parameters
+        ----------
+        n_points : int, default 50
+        speed : {"empirical", "average", "beta"}
+            As in :meth:`orientreg.TrajectorySet.slerp_residuals`;
+            ``"average"`` first computes the average profile of the whole
+            set (:meth:`average_profile`, one pass).
+
+        Returns
+        -------
+        dask.dataframe.DataFrame
+            One row per trial (index = trial id), columns ``duration``,
+            ``n_frames`` then the curve flattened by grid point and
+            coordinate: ``x0, y0, z0, x1, ...``; ``.to_numpy().reshape(n, n_points + ...)``.
+            Each partition is :meth:`TrajectorySet.slerp_residuals` of its
+            trials.
+        """
+        if speed not in ("empirical", "average", "beta"):
+            raise ValueError(f"speed must be 'empirical', 'average' or 'beta'; got {speed!r}")
+        avg = self.average_profile(n_points) if speed == "average" else None
+        cols = ["duration", "n_frames"] + [f"{c}{k}" for k in range(n_points) for c in "xyz"]
+        meta = pd.DataFrame({c: pd.Series(dtype=float) for c in cols})
+        meta["n_frames"] = meta["n_frames"].astype(np.int64)
+        meta.index = pd.Index(self.trials.index[:0], name=self._spec[0])
+        parts = self._tasks(_residual_frame, n_points, speed, avg, cols)
+        return dd.from_delayed(parts, meta=meta, verify_meta=False)
+
+    # ------------------------------------------------------------------ Table 1
+    def error_table(self, subject="subject", task="task", degrees=(2, 3, 4), n_points=50,
+                    cv=None, seed=0):
+        """The paper's Table 1, equal to :func:`orientreg.error_table` on the same data.
+
+        Parameters
+        ----------
+        subject, task, degrees, n_points, cv, seed
+            As in :func:`orientreg.error_table` (formula ``models`` are not
+            available here).
+
+        Returns
+        -------
+        ErrorTable
+            The same class, rows, columns, counts and notes as in memory.
+
+        Notes
+        -----
+        Two passes over the frames.  The first sums, by partition and then
+        by a tree reduction, the speed profiles (the average speed) and the
+        curves and control points by the groups the table needs (task,
+        subject, (group, fold) cells out of sample, and the replicate cells
+        that span partitions); the second measures every trial against every
+        prediction and sends one number per trial and cell to the client,
+        where the medians are taken exactly.  The group means are made from
+        the sums by the in-memory code (``diagnostics._group_mean_values``).
+        """
+        trial = self._spec[0]
+        fixed_cols = [c for c in (subject, task) if isinstance(c, str)]
+        for c in fixed_cols:
+            if c not in self.trials.columns:
+                raise ValueError(f"column {c!r} not in the trial table; columns are "
+                                 f"{list(self.trials.columns)}")
+        T = self.trials
+        n = len(T)
+        degrees = dg._degrees(degrees)
+        s, s_levels = dg._codes(T, subject, "subject")
+        j, j_levels = dg._codes(T, task, "task")
+        known = {k: v for k, v in ((subject, (s, s_levels)), (task, (j, j_levels)))
+                 if isinstance(k, str)}
+        folds = dg._folds(T, cv, seed, {"subject": subject, "task": task}, known)
+        width_y = sum(3 * (d - 1) for d in degrees)
+        m = int(n_points)
+
+        # replicate pairs: cells of exactly two trials; only those spanning
+        # two partitions need their sums moved
+        cell, _ = pd.factorize(s * (len(j_levels)) + j, sort=True)
+        n_cell = np.bincount(cell)
+        pair = n_cell[cell] == 2
+        part_of = np.empty(n, dtype=np.intp)
+        for i, pos in enumerate(self._pos):
+            part_of[pos] = i
+        first_part = np.full(len(n_cell), -1)
+        np.maximum.at(first_part, cell, part_of)
+        last_part = np.full(len(n_cell), n)
+        np.minimum.at(last_part, cell, part_of)
+        spans_cell = first_part != last_part
+
+        # which group sums the in-memory formulas ask for (first run, zeros)
+        requests = []
+        rows = {"Null": (np.zeros(n, dtype=np.intp), pd.Index([0], name="Null")),
+                "Subject Predictor": (s, s_levels), "Task Predictor": (j, j_levels)}
+
+        def group_preds(results=None):
+            rz = _Recorder("Z", (m, 3), requests, results and results["Z"])
+            ry = _Recorder("Y", (width_y,), requests, results and results["Y"])
+            out = [("Between Subject", None, "Z", rz(j, len(j_levels)), None)]
+            for f, where in ((None, "in"), (folds, "cv")):
+                if where == "cv" and folds is None:
+                    continue
+                v, idx = dg._group_mean_values(np.zeros(n, dtype=np.intp), 1, None, f,
+                                               "Null Average", sums=rz)
+                out.append(("Null Average", where, "curves", v, idx))
+            for row, (g, levels) in rows.items():
+                for f, where in ((None, "in"), (folds, "cv")):
+                    if where == "cv" and folds is None:
+                        continue
+                    try:
+                        v, idx = dg._group_mean_values(g, len(levels), None, f, row, levels,
+                                                       sums=ry)
+                    except dg.NotApplicableError as err:
+                        out.append((row, where, "note", err, None))
+                        continue
+                    out.append((row, where, "points", v, idx))
+            return out
+
+        group_preds()
+        by_name = {"Z": [], "Y": []}
+        for name, codes, k in requests:
+            by_name[name].append((codes, k))
+        req = [(name, codes, None) for name, codes, _ in requests]
+        span_rows = pair & spans_cell[cell]
+        req.append(("Z", cell, None))  # masked per partition below
+        per_req = []
+        for pos in self._pos:
+            r = [(name, codes[pos], None) for name, codes, _ in req[:-1]]
+            mask = span_rows[pos]
+            r.append(("Z", cell[pos][mask], np.flatnonzero(mask)))
+            per_req.append(r)
+        parts = self._tasks(_pass_sums, m, degrees, per_part=(
+            [r for r, pos in zip(per_req, self._pos) if len(pos)],))
+        prof_sum, sums = _tree(parts, _add).compute()
+        avg = prof_sum / n
+        dense = []
+        for (name, codes, k), (u, S) in zip(requests, sums[:-1]):
+            full = np.zeros((k,) + S.shape[1:])
+            full[u] = S
+            dense.append(full)
+        span_u, span_S = sums[-1]
+        span_total = np.zeros((len(n_cell), m, 3))
+        span_total[span_u] = span_S
+        results = {"Z": [d for d, (nm, _, _) in zip(dense, requests) if nm == "Z"],
+                   "Y": [d for d, (nm, _, _) in zip(dense, requests) if nm == "Y"]}
+        preds = group_preds(results)
+
+        # the cells, in the order of the in-memory table
+        row_names = list(dg.TABLE1_ROWS)
+        cells = dg._Cells(row_names, ["Error"] + [dg._dcol(d) for d in degrees])
+        frame = cells.frame
+        target = {"in": cells.frame, "cv": cells.cv_frame}
+        specs = []  # (kind, values, global index) of each measured prediction
+
+        def add(tgt, row, col, spec, reduce=None):
+            cells.add(tgt, row, col, None, reduce)
+            specs.append(spec)
+
+        counts = {"trials": n, "subjects": len(s_levels), "tasks": len(j_levels),
+                  "replicate cells": int(np.sum(n_cell == 2))}
+        between = preds[0][3] / np.bincount(j, minlength=len(j_levels))[:, None, None]
+        add(frame, "Between Subject", "Error", ("curves", between, j),
+            lambda d: float(np.median(dg._group_median(j, len(j_levels), d))))
+        add(frame, "Slerp - Empirical", "Error",
+            ("curves", np.zeros((1, m, 3)), np.zeros(n, dtype=np.intp)))
+        for d in degrees:
+            add(frame, "Approximation", dg._dcol(d), ("own", d, None))
+        split = np.cumsum([3 * (d - 1) for d in degrees])[:-1]
+        pending = []
+        for row, where, kind, v, idx in preds[1:]:
+            if kind == "note":  # noted after the rows measured first in memory
+                pending.append(v)
+            elif kind == "curves":
+                add(target[where], row, "Error", ("curves", v, idx))
+            else:
+                for d, block in zip(degrees, np.split(v, split, axis=1)):
+                    add(target[where], row, dg._dcol(d),
+                        ("points", block.reshape(len(block), d - 1, 3), idx))
+
+        # second pass: every distance of every trial
+        ship, within = [], []
+        for pos in self._pos:
+            if not len(pos):
+                continue
+            ship.append([_local(spec, pos) for spec in specs])
+            rows_p = np.flatnonzero(pair[pos])
+            u, inv = np.unique(cell[pos][rows_p], return_inverse=True)
+            within.append((rows_p, inv.astype(np.intp), span_total[u], spans_cell[u]))
+        parts = self._tasks(_pass_distances, m, degrees, avg, per_part=(ship, within))
+        D = np.empty((n, len(specs) + 2))
+        for pos, block in zip([p for p in self._pos if len(p)], dask.compute(*parts)):
+            D[pos] = block
+        # within subject: the first trial (in id order) of every pair
+        order = np.argsort(cell, kind="stable")
+        cs = cell[order]
+        first = order[np.r_[True, cs[1:] != cs[:-1]]]
+        first = first[n_cell[cell[first]] == 2]
+        d_within = D[first, -1]
+        cells.put(frame, "Within Subject", "Error", lambda: dg._within_error(d_within))
+        cells.put(frame, "Slerp - Average", "Error", lambda: dg._median(D[:, -2], "Slerp"))
+        for err in pending:
+            cells.note(err)
+        for (tgt, row, col, reduce), d in zip(cells.keys, D[:, :len(specs)].T):
+            cells._set(tgt, row, col, dg._median(d, row) if reduce is None else reduce(d))
+        desc = None if folds is None else folds.desc
+        return dg.ErrorTable(*cells.tables(), pd.Series(counts), desc, cells.notes)
+
+    # ------------------------------------------------------------------ regression
+    def fit(self, formula, degree=2, basis="bezier", n_knots=None, n_points=50):
+        """Multivariate least squares of the control points, from sufficient statistics.
+
+        Parameters
+        ----------
+        formula : str
+            Right-hand side over :attr:`trials`, as in
+            :meth:`orientreg.BezierRegression.from_formula`.
+        degree, basis, n_knots
+            As there.
+        n_points : int, default 50
+            Grid of the residual curves (empirical speed).
+
+        Returns
+        -------
+        DaskBezierRegressionResults
+            ``params``, ``bse``, ``tvalues``, ``pvalues``, ``cov_resid``,
+            ``rsquared``, ``df_resid`` equal to
+            ``BezierRegression.from_formula(formula, sr, degree).fit()``.
+
+        Notes
+        -----
+        One pass: each partition sends ``X'Y`` and ``Y'Y`` of its trials;
+        ``X'X`` and ``n`` come from the design, which patsy builds on the
+        trial table in memory.  The residual SSCP is
+        ``Y'Y - B'(X'X)B`` with ``B = (X'X)^{-1} X'Y`` (by a Cholesky
+        factorisation of ``X'X``).
+        """
+        X = _formula_design(formula, self.trials, "the trial table")
+        from orientreg.model import _check_design
+        _check_design(X.to_numpy(dtype=float), list(X.columns), self.trials.index)
+        Xa = X.to_numpy(dtype=float)
+        parts = self._tasks(_pass_moments, int(n_points), degree, basis, n_knots,
+                            per_part=([Xa[pos] for pos in self._pos if len(pos)],))
+        XtY, YtY, Ysum, alpha_sum = _tree(parts, _sum).compute()
+        k = len(Ysum) // 3
+        return DaskBezierRegressionResults(
+            Xa.T @ Xa, XtY, YtY, Ysum, len(Xa), list(X.columns),
+            bezier.control_point_names(k), getattr(X, "design_info", None), formula,
+            degree, basis, alpha_sum / len(Xa), _has_constant(Xa))
+
+
+def _has_constant(X):
+    return int(np.any(np.all(X == X[:1], axis=0) & np.any(X != 0, axis=0)))
+
+
+def _sum(*parts):
+    if isinstance(parts[0], tuple):
+        return tuple(sum(x[1:], x[0]) for x in zip(*parts))
+    return sum(parts[1:], parts[0])
+
+
+def _profile_sum(part, table, spec, n_points):
+    ts = _part_set(part, table, spec)
+    return _grid_profiles(ts._cache_alpha(), ts.offsets, n_points).sum(axis=0)
+
+
+def _residual_frame(part, table, spec, n_points, speed, avg, cols):
+    ts = _part_set(part, table, spec)
+    if avg is not None:
+        ts._cache[("average", n_points)] = avg
+    sr = ts.slerp_residuals(n_points, speed)
+    out = pd.DataFrame(sr.tangent.reshape(len(sr.tangent), -1), columns=cols[2:],
+                       index=sr.trials.index)
+    out.insert(0, "n_frames", sr.trials["n_frames"].to_numpy(dtype=np.int64))
+    out.insert(0, "duration", sr.trials["duration"].to_numpy(dtype=float))
+    return out
+
+
+def _local(spec, pos):
+    """A prediction restricted to one partition's trials: the values it uses only."""
+    kind, values, index = spec
+    if kind == "own":
+        return ("own", values, None)
+    u, inv = np.unique(index[pos], return_inverse=True)
+    return (kind, values[u], inv.astype(np.intp))
+
+
+class DaskBezierRegressionResults:
+    """Estimates of :meth:`DaskTrajectorySet.fit`: the in-memory figures, from moments.
+
+    Attributes
+    ----------
+    params, bse, tvalues, pvalues : pandas.DataFrame, shape (n_exog, 3 k)
+    cov_resid : pandas.DataFrame, shape (3 k, 3 k)
+    rsquared : pandas.Series
+    nobs, df_resid, df_model : int
+    speed_profile : pandas.Series
+        The mean empirical speed profile on the grid.
+    design_info : patsy.DesignInfo
+    """
+
+    def __init__(self, XtX, XtY, YtY, Ysum, n, exog_names, endog_names, design_info,
+                 formula, degree, basis, speed, k_constant):
+        self.nobs = int(n)
+        self.exog_names, self.endog_names = exog_names, endog_names
+        self.design_info, self.formula = design_info, formula
+        self.degree, self.basis = int(degree), basis
+        self.k_constant = k_constant
+        p = len(exog_names)
+        self.df_resid = self.nobs - p
+        self.df_model = p - k_constant
+        L = np.linalg.cholesky(XtX)
+        B = np.linalg.solve(L.T, np.linalg.solve(L, XtY))
+        sscp = YtY - B.T @ XtX @ B
+        sscp = 0.5 * (sscp + sscp.T)
+        cov = sscp / self.df_resid
+        inv = np.linalg.inv(XtX)
+        bse = np.sqrt(np.outer(np.diag(inv), np.diag(cov)))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tv = B / bse
+        pv = 2 * stats.t.sf(np.abs(tv), self.df_resid)
+        frame = lambda a: pd.DataFrame(a, index=exog_names, columns=endog_names)  # noqa: E731
+        self.params, self.bse, self.tvalues, self.pvalues = map(frame, (B, bse, tv, pv))
+        self.cov_resid = pd.DataFrame(cov, index=endog_names, columns=endog_names)
+        ssr = np.diag(sscp)
+        tss = np.diag(YtY) - (Ysum**2 / n if k_constant else 0.0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            self.rsquared = pd.Series(1.0 - ssr / tss, index=endog_names, name="rsquared")
+        prof = np.clip(np.asarray(speed, dtype=float), 0.0, 1.0)
+        prof[0], prof[-1] = 0.0, 1.0
+        self.speed_profile = pd.Series(prof, index=pd.Index(np.linspace(0, 1, len(prof)),
+                                                             name="t"), name="alpha")
+
+    def predict(self, exog):
+        """Predicted control points for new trials, shape (m, k, 3).
+
+        ``exog`` is a pandas DataFrame of covariates (the design is rebuilt
+        by patsy from the fit's design info) or a dask DataFrame (the result
+        is then a dask array, one block per partition).
+        """
+        if isinstance(exog, dd.DataFrame):
+            import dask.array as da
+            k = len(self.endog_names) // 3
+            blocks = [da.from_delayed(dask.delayed(self._predict_frame)(p), (np.nan, k, 3),
+                                      dtype=float) for p in exog.to_delayed()]
+            return da.concatenate(blocks, axis=0, allow_unknown_chunksizes=True)
+        return self._predict_frame(exog)
+
+    def _predict_frame(self, exog):
+        import patsy
+        X = patsy.dmatrix(self.design_info, exog, return_type="dataframe").to_numpy(dtype=float)
+        return (X @ self.params.to_numpy()).reshape(len(X), -1, 3)
+
+    def __repr__(self):
+        return (f"<DaskBezierRegressionResults: {self.formula}, degree={self.degree}, "
+                f"{self.nobs} trials>")

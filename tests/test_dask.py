@@ -1,0 +1,175 @@
+"""orientreg.dask against the in-memory analysis: the same numbers, to 1e-10.
+
+Oracles: ``orr.error_table`` and ``BezierRegression(...).fit()`` on the same
+trials in memory (themselves checked against statsmodels and plain loops in
+test_diagnostics.py and test_regression.py).
+"""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+dask = pytest.importorskip("dask")
+dd = pytest.importorskip("dask.dataframe")
+distributed = pytest.importorskip("distributed")
+pytest.importorskip("pyarrow")
+
+import orientreg as orr  # noqa: E402
+from orientreg import dask as odk  # noqa: E402
+
+TOL = 1e-10
+FORMULA = "~ C(task) + height"
+
+
+@pytest.fixture(scope="module")
+def data():
+    d = orr.datasets.grasp.load()
+    trials = d["trials"]
+    keep = trials["subject"].isin(trials["subject"].unique()[:4])
+    trials = trials[keep].reset_index(drop=True)
+    frame = d["trajectories"]
+    frame = frame[frame["trial"].isin(trials["trial"])].reset_index(drop=True)
+    return frame, trials
+
+
+@pytest.fixture(scope="module")
+def memory(data):
+    frame, trials = data
+    ts = orr.TrajectorySet.from_frame(frame, trials=trials)
+    sr = ts.slerp_residuals()
+    return {
+        "ts": ts,
+        "table": orr.error_table(ts),
+        "cv": orr.error_table(ts, cv="subject"),
+        "fit": orr.BezierRegression.from_formula(FORMULA, sr, degree=3).fit(),
+    }
+
+
+@pytest.fixture(scope="module")
+def shuffled(data):
+    """Rows shuffled, so that every trial spans several of the 5 partitions."""
+    frame, trials = data
+    rows = frame.sample(frac=1.0, random_state=0).reset_index(drop=True)
+    return dd.from_pandas(rows, npartitions=5, sort=False), trials
+
+
+@pytest.fixture(scope="module")
+def client():
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as c:
+        yield c
+
+
+@pytest.fixture
+def synchronous():
+    with dask.config.set(scheduler="synchronous"):
+        yield
+
+
+def assert_tables_equal(a, b):
+    assert isinstance(a, orr.ErrorTable)
+    for x, y in ((a.frame, b.frame), (a.cv_frame, b.cv_frame)):
+        assert x.index.equals(y.index) and x.columns.equals(y.columns)
+        u, v = x.to_numpy(dtype=float), y.to_numpy(dtype=float)
+        np.testing.assert_array_equal(np.isnan(u), np.isnan(v))
+        np.testing.assert_allclose(u, v, rtol=0, atol=TOL, equal_nan=True)
+    assert a.counts.equals(b.counts)
+    assert a.cv == b.cv
+    assert a.notes == b.notes
+
+
+def assert_fits_equal(r, m):
+    for name in ("params", "bse", "tvalues", "pvalues"):
+        x, y = getattr(r, name), getattr(m, name)
+        assert list(x.index) == list(y.index) and list(x.columns) == list(y.columns)
+        np.testing.assert_allclose(x.to_numpy(), y.to_numpy(), rtol=0, atol=TOL, err_msg=name)
+    np.testing.assert_allclose(r.cov_resid.to_numpy(), m.cov_resid.to_numpy(), rtol=0, atol=TOL)
+    np.testing.assert_allclose(r.rsquared.to_numpy(), m.rsquared.to_numpy(), rtol=0, atol=TOL)
+    np.testing.assert_allclose(r.speed_profile.to_numpy(), m.speed_profile.to_numpy(),
+                               rtol=0, atol=TOL)
+    assert (r.nobs, r.df_resid, r.df_model) == (m.nobs, m.df_resid, m.df_model)
+
+
+def test_cluster_table_and_fit(client, shuffled, memory):
+    """Processes, trials spanning partitions, rows shuffled: every cell and estimate."""
+    ddf, trials = shuffled
+    dts = odk.from_dask_dataframe(ddf, trials=trials)
+    assert dts.repartitioned
+    assert dts.trials.index.equals(memory["ts"].trials.index)
+    assert_tables_equal(dts.error_table(), memory["table"])
+    assert_tables_equal(dts.error_table(cv="subject"), memory["cv"])
+    assert_fits_equal(dts.fit(FORMULA, degree=3), memory["fit"])
+
+
+def test_aligned_partitions_are_kept(data, memory, synchronous):
+    frame, trials = data
+    ddf = dd.from_pandas(frame.set_index("trial"), npartitions=4, sort=True)
+    dts = odk.from_dask_dataframe(ddf, trials=trials)
+    assert not dts.repartitioned and dts.frame.npartitions == 4
+    assert_tables_equal(dts.error_table(cv="subject"), memory["cv"])
+
+
+def test_one_trial_and_empty_partitions(data, memory, synchronous):
+    frame, trials = data
+    first = frame["trial"] == frame["trial"].iloc[0]
+    pieces = [frame[first], frame.iloc[:0], frame[~first].iloc[::-1]]
+    ddf = dd.from_delayed([dask.delayed(p) for p in pieces], meta=frame.iloc[:0])
+    dts = odk.from_dask_dataframe(ddf, trials=trials)
+    assert not dts.repartitioned
+    assert [len(p) for p in dts._pos] == [1, 0, len(trials) - 1]
+    assert_tables_equal(dts.error_table(), memory["table"])
+    assert_fits_equal(dts.fit(FORMULA, degree=3), memory["fit"])
+
+
+def test_trial_table_mismatch_as_in_memory(data, synchronous):
+    frame, trials = data
+    ddf = dd.from_pandas(frame, npartitions=3, sort=False)
+    extra = pd.concat([trials, trials.iloc[:1].assign(trial=10**6)])
+    with pytest.raises(ValueError, match=r"trials with no frames: \[1000000\]") as err:
+        odk.from_dask_dataframe(ddf, trials=extra)
+    with pytest.raises(ValueError) as mem:
+        orr.TrajectorySet.from_frame(frame, trials=extra)
+    assert str(err.value) == str(mem.value)
+    lost = trials["trial"].iloc[2]
+    with pytest.raises(ValueError, match=rf"trials missing from the trials table: \[{lost}\]"):
+        odk.from_dask_dataframe(ddf, trials=trials[trials["trial"] != lost])
+    with pytest.raises(ValueError, match=r"missing columns \['qw'\]"):
+        odk.from_dask_dataframe(ddf.drop(columns="qw"), trials=trials)
+    dts = odk.from_dask_dataframe(ddf, trials=trials)
+    with pytest.raises(ValueError, match="column 'person' not in the trial table"):
+        dts.error_table(subject="person")
+
+
+def test_parquet_directory_lifts_the_trial_table(data, memory, tmp_path, synchronous):
+    frame, trials = data
+    long = frame.merge(trials[["trial", "subject", "task", "height"]], on="trial")
+    rows = long.sample(frac=1.0, random_state=1)
+    for i in range(3):
+        rows.iloc[i::3].to_parquet(tmp_path / f"part{i}.parquet", index=False)
+    dts = odk.read_parquet(str(tmp_path))
+    ts = orr.TrajectorySet.from_frame(pd.read_parquet(tmp_path))  # the same dtypes
+    # dask reads strings as pyarrow strings with pd.NA, pandas with NaN: values only
+    pd.testing.assert_frame_equal(dts.trials, ts.trials, check_dtype=False)
+    assert_tables_equal(dts.error_table(degrees=(2, 3)), orr.error_table(ts, degrees=(2, 3)))
+
+
+def test_lazy_residuals_and_prediction(data, memory, synchronous):
+    frame, trials = data
+    dts = odk.from_dask_dataframe(dd.from_pandas(frame, npartitions=3, sort=False),
+                                  trials=trials)
+    for speed in ("empirical", "average"):
+        lazy = dts.slerp_residuals(n_points=20, speed=speed)
+        assert isinstance(lazy, dd.DataFrame)
+        got = lazy.compute()
+        sr = memory["ts"].slerp_residuals(n_points=20, speed=speed)
+        assert got.index.equals(sr.trials.index)
+        np.testing.assert_allclose(got.iloc[:, 2:].to_numpy().reshape(-1, 20, 3), sr.tangent,
+                                   rtol=0, atol=TOL)
+        np.testing.assert_array_equal(got["n_frames"], sr.trials["n_frames"])
+    res = dts.fit(FORMULA, degree=3)
+    new = trials.iloc[::7]
+    want = memory["fit"].predict(new)
+    np.testing.assert_allclose(res.predict(new), want, rtol=0, atol=TOL)
+    lazy = res.predict(dd.from_pandas(new, npartitions=2))
+    np.testing.assert_allclose(lazy.compute(), want, rtol=0, atol=TOL)
