@@ -164,9 +164,10 @@ def _part_set(part, table, spec):
 def _by_trial(ddf, trial):
     """``ddf`` sorted by trial id across partitions: one shuffle (``set_index``).
 
-    The shuffle method follows the scheduler that will run it: dask's choice
-    (peer to peer) under a distributed client, task-based otherwise (the
-    synchronous or local schedulers, even with a client open elsewhere).
+    The shuffle method follows the scheduler active when the set is opened:
+    dask's choice (peer to peer) under a distributed client, task-based
+    otherwise (the synchronous or local schedulers, even with a client open);
+    later computations on the set should use the same kind of scheduler.
     """
     if trial == ddf.index.name:  # an index without known divisions
         ddf = ddf.reset_index()
@@ -623,10 +624,50 @@ class DaskTrajectorySet:
                             per_part=([Xa[pos] for pos in self._pos if len(pos)],))
         XtY, YtY, Ysum, alpha_sum = _tree(parts, _sum).compute()
         k = len(Ysum) // 3
-        return DaskBezierRegressionResults(
+        res = DaskBezierRegressionResults(
             Xa.T @ Xa, XtY, YtY, Ysum, len(Xa), list(X.columns),
             bezier.control_point_names(k), getattr(X, "design_info", None), formula,
             degree, basis, alpha_sum / len(Xa), _has_constant(Xa))
+        res._train = self.trials[_formula_columns(formula, self.trials)]
+        return res
+
+
+def _formula_columns(formula, trials):
+    import patsy
+    from orientreg.model import _factor_codes, _names_in
+    desc = patsy.ModelDesc.from_formula(formula)
+    return [c for c in trials.columns if str(c) in _names_in(_factor_codes(desc.rhs_termlist))]
+
+
+_DESIGNS = {}  # per worker process: patsy design infos cannot be pickled
+
+
+def _design_rows(exog, formula, train, key):
+    """The fit's design for new rows, rebuilt on a worker from the training table.
+
+    patsy's DesignInfo cannot be pickled, so each worker process rebuilds it
+    once (from the same formula and training columns: the same levels and
+    stateful transforms) and keeps it.
+    """
+    import patsy
+    info = _DESIGNS.get(key)
+    if info is None:
+        info = _formula_design(formula, train, "the trial table").design_info
+        if len(_DESIGNS) > 8:
+            _DESIGNS.clear()
+        _DESIGNS[key] = info
+    return patsy.build_design_matrices([info], exog, NA_action="raise")[0]
+
+
+def _predict_block(exog, formula, train, key, params):
+    X = np.asarray(_design_rows(exog, formula, train, key), dtype=float)
+    return (X @ params).reshape(len(X), -1, 3)
+
+
+def _draw_block(exog, formula, train, key, params, n_sims, ss, L):
+    mean = _predict_block(exog, formula, train, key, params).reshape(len(exog), -1)
+    z = np.random.default_rng(ss).standard_normal((len(exog), n_sims, mean.shape[1]))
+    return (mean[:, None, :] + z @ L.T).reshape(len(exog), n_sims, -1, 3)
 
 
 def _has_constant(X):
@@ -718,18 +759,67 @@ class DaskBezierRegressionResults:
         by patsy from the fit's design info) or a dask DataFrame (the result
         is then a dask array, one block per partition).
         """
-        if isinstance(exog, dd.DataFrame):
-            import dask.array as da
-            k = len(self.endog_names) // 3
-            blocks = [da.from_delayed(dask.delayed(self._predict_frame)(p), (np.nan, k, 3),
-                                      dtype=float) for p in exog.to_delayed()]
-            return da.concatenate(blocks, axis=0, allow_unknown_chunksizes=True)
-        return self._predict_frame(exog)
+        return self._blocks(exog, _predict_block, lambda p, i: (), (3,))
 
-    def _predict_frame(self, exog):
-        import patsy
-        X = patsy.dmatrix(self.design_info, exog, return_type="dataframe").to_numpy(dtype=float)
-        return (X @ self.params.to_numpy()).reshape(len(X), -1, 3)
+    def simulate(self, exog, n_sims, seed=None):
+        """Control points drawn from the fitted model, ``N(predict(exog), cov_resid)``.
+
+        Parameters
+        ----------
+        exog : pandas.DataFrame or dask.dataframe.DataFrame
+            Covariates of the new trials (``m`` rows).
+        n_sims : int
+            Draws per row.
+        seed : int or numpy.random.SeedSequence, optional
+            Partition ``i`` of ``exog`` draws from
+            ``np.random.default_rng(SeedSequence(seed).spawn(P)[i])``: the draws
+            depend on the seed and the partitioning only, not on the
+            scheduler, the workers or the order the partitions run in.  A
+            pandas ``exog`` is one partition.
+
+        Returns
+        -------
+        ndarray or dask.array.Array, shape (m, n_sims, k, 3)
+            A dask array (one block per partition) for a dask ``exog``.
+
+        Notes
+        -----
+        The between-trial variation of the fixed-effects model
+        (:meth:`orientreg.BezierRegressionResults.simulate` with
+        ``within=False``, drawn per row instead of per simulation); the
+        within-curve bootstrap needs the training curves and is not offered
+        here.
+        """
+        bezier._integer(n_sims, "n_sims", 1)
+        if isinstance(seed, np.random.Generator):
+            raise ValueError("seed must be an int or a SeedSequence here (one stream is spawned "
+                             "per partition); got a Generator")
+        root = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+        w, V = np.linalg.eigh(self.cov_resid.to_numpy())
+        L = V * np.sqrt(np.clip(w, 0.0, None))
+        n_parts = exog.npartitions if isinstance(exog, dd.DataFrame) else 1
+        streams = root.spawn(n_parts)
+        return self._blocks(exog, _draw_block, lambda p, i: (n_sims, streams[i], L),
+                            (n_sims, 3))
+
+    def _blocks(self, exog, fn, extra, shape):
+        """``fn`` on ``exog`` (pandas) or on each of its partitions (a dask array)."""
+        params = self.params.to_numpy()
+        key = dask.base.tokenize(self.formula, self._train)
+        k = len(self.endog_names) // 3
+        if not isinstance(exog, dd.DataFrame):
+            if not isinstance(exog, pd.DataFrame):
+                raise ValueError(f"exog must be a pandas or dask DataFrame; got {type(exog).__name__}")
+            _DESIGNS[key] = self.design_info  # the client's own process needs no rebuild
+            return fn(exog, self.formula, self._train, key, params, *extra(exog, 0))
+        import dask.array as da
+        _DESIGNS[key] = self.design_info
+        train = dask.delayed(self._train, pure=True)
+        blocks = [da.from_delayed(dask.delayed(fn, pure=True)(p, self.formula, train, key,
+                                                             params, *extra(p, i)),
+                                  (np.nan,) + shape[:-1] + (k, 3), dtype=float)
+                  for i, p in enumerate(exog.to_delayed())]
+        return da.concatenate(blocks, axis=0, allow_unknown_chunksizes=True)
 
     def __repr__(self):
         return (f"<DaskBezierRegressionResults: {self.formula}, degree={self.degree}, "

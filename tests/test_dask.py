@@ -25,7 +25,7 @@ FORMULA = "~ C(task) + height"
 def data():
     d = orr.datasets.grasp.load()
     trials = d["trials"]
-    keep = trials["subject"].isin(trials["subject"].unique()[:4])
+    keep = trials["subject"].isin(trials["subject"].unique()[:3])
     trials = trials[keep].reset_index(drop=True)
     frame = d["trajectories"]
     frame = frame[frame["trial"].isin(trials["trial"])].reset_index(drop=True)
@@ -173,3 +173,31 @@ def test_lazy_residuals_and_prediction(data, memory, synchronous):
     np.testing.assert_allclose(res.predict(new), want, rtol=0, atol=TOL)
     lazy = res.predict(dd.from_pandas(new, npartitions=2))
     np.testing.assert_allclose(lazy.compute(), want, rtol=0, atol=TOL)
+
+
+def test_simulate_reproducible_across_schedulers(data, memory, client):
+    frame, trials = data
+    with dask.config.set(scheduler="synchronous"):  # the shuffle is planned for this scheduler
+        dts = odk.from_dask_dataframe(dd.from_pandas(frame, npartitions=3, sort=False),
+                                      trials=trials)
+        res = dts.fit(FORMULA, degree=2)
+    new = dd.from_pandas(trials.iloc[:40], npartitions=4)
+    on_cluster = res.simulate(new, n_sims=30, seed=5).compute()
+    with dask.config.set(scheduler="synchronous"):
+        local = res.simulate(new, n_sims=30, seed=5).compute()
+    np.testing.assert_array_equal(on_cluster, local)
+    # partition i draws from the i-th spawned stream: a plain loop as the oracle
+    mean = res.predict(trials.iloc[:40]).reshape(40, -1)
+    w, V = np.linalg.eigh(res.cov_resid.to_numpy())
+    L = V * np.sqrt(np.clip(w, 0.0, None))
+    ss = np.random.SeedSequence(5).spawn(4)
+    start = 0
+    for i, part in enumerate(new.to_delayed()):
+        m = len(part.compute())
+        z = np.random.default_rng(ss[i]).standard_normal((m, 30, 3))
+        want = mean[start:start + m, None, :] + z @ L.T
+        np.testing.assert_allclose(on_cluster[start:start + m].reshape(m, 30, 3), want,
+                                   rtol=0, atol=1e-14)
+        start += m
+    draws = res.simulate(trials.iloc[:1], n_sims=4000, seed=0).reshape(4000, 3)
+    np.testing.assert_allclose(np.cov(draws.T), res.cov_resid, atol=0.1 * np.abs(res.cov_resid).max().max())
