@@ -60,6 +60,9 @@ def build_parser():
     src.add_argument("--data", metavar="FILE.csv",
                      help="trajectories in the long layout, one row per frame; trial-level "
                           "columns (subject, task, ...) constant within a trial")
+    src.add_argument("--scheduler", metavar="NAME",
+                     help="for parquet --data (a .parquet file or a directory; needs "
+                          "orientreg[dask]): synchronous, processes, or a scheduler address")
     src.add_argument("--trial", default="trial", help="trial id column (default: trial)")
     src.add_argument("--time", default="time", help="time column (default: time)")
     src.add_argument("--quat", nargs=4, default=["qx", "qy", "qz", "qw"],
@@ -91,10 +94,40 @@ def _fail(message):
     return 2
 
 
+def _report_dask(args, cv):
+    """``report --data`` on parquet: the Table 1 on dask (orientreg.dask.report_tables)."""
+    try:
+        from orientreg import dask as odk
+
+        if not (os.path.isdir(args.data) or args.data.lower().endswith((".parquet", ".pq"))):
+            raise ValueError(f"--scheduler needs parquet --data (a file or a directory); "
+                             f"got {args.data}")
+        if args.figures:
+            raise ValueError("--figures needs the in-memory path (a CSV --data)")
+        text = odk.report_tables(args.data, args.trial, args.time, args.quat, args.subject,
+                                 args.task, args.degrees, args.n_points, cv, args.format,
+                                 args.scheduler)
+        if args.out:
+            with open(args.out, "w", encoding="utf-8") as fh:
+                fh.write(text)
+        else:
+            sys.stdout.write(text)
+    except ImportError as err:
+        return _fail(err)
+    except OSError as err:
+        return _fail(f"cannot read {args.data} or write the report: {err.strerror or err}")
+    except (ValueError, KeyError) as err:
+        return _fail(err)
+    return 0
+
+
 def _report(args):
     from orientreg import report
 
     cv = [c for c in args.cv if c.lower() != "none"]
+    if args.data is not None and (args.scheduler or str(args.data).lower().endswith(
+            (".parquet", ".pq")) or os.path.isdir(args.data)):  # large data: on dask
+        return _report_dask(args, cv)
     try:
         frame = None
         if args.data is not None:

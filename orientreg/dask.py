@@ -824,3 +824,74 @@ class DaskBezierRegressionResults:
     def __repr__(self):
         return (f"<DaskBezierRegressionResults: {self.formula}, degree={self.degree}, "
                 f"{self.nobs} trials>")
+
+
+# --------------------------------------------------------------------------
+# the command line: orientreg report --data frames.parquet --scheduler ...
+
+
+def scheduler(name=None):
+    """A context manager running dask work on the named scheduler.
+
+    Parameters
+    ----------
+    name : str, optional
+        ``"synchronous"`` (one thread, in process: the least memory),
+        ``"threads"``, ``"processes"`` (dask's local schedulers), or the
+        address of a running distributed scheduler (``"tcp://host:8786"``),
+        to which a :class:`distributed.Client` connects.  None: dask's
+        default (a distributed client if one is open, else threads).
+
+    Examples
+    --------
+    >>> with scheduler("synchronous"):
+    ...     dask.config.get("scheduler")
+    'synchronous'
+    """
+    import contextlib
+
+    if name is None:
+        return contextlib.nullcontext()
+    if name in ("synchronous", "sync", "single-threaded", "threads", "processes"):
+        return dask.config.set(scheduler=name)
+    if "://" not in name:
+        raise ValueError(f"scheduler must be synchronous, threads, processes or an address "
+                         f"such as tcp://host:8786; got {name!r}")
+    import distributed
+
+    return distributed.Client(name)
+
+
+def report_tables(path, trial="trial", time="time", quat=_QUAT, subject="subject", task="task",
+                  degrees=(2, 3, 4), n_points=50, cv=("subject",), fmt="text", scheduler_name=None):
+    """The report's Table 1 (in sample and per cross-validation) from parquet on dask.
+
+    What ``orientreg report --data frames.parquet`` prints: the error tables
+    of :func:`orientreg.error_table`, computed by
+    :meth:`DaskTrajectorySet.error_table`.  The MANOVA, the preferred model
+    and the figures of the in-memory report need the curves in memory and
+    are left out (a note says so).
+
+    Returns
+    -------
+    str
+    """
+    from orientreg.report import _cv_arg, _cv_label
+
+    with scheduler(scheduler_name):
+        dts = read_parquet(path, trial=trial, time=time, quat=tuple(quat))
+        tables = [dts.error_table(subject=subject, task=task, degrees=degrees, n_points=n_points)]
+        for c in _cv_arg(cv):
+            tab = dts.error_table(subject=subject, task=task, degrees=degrees,
+                                  n_points=n_points, cv=c)
+            tables.append(tab)
+    note = (f"orientreg report on {path} ({dts.n_trials} trials, {dts.frame.npartitions} "
+            "partitions, dask): Table 1 only; the MANOVA, the preferred model and the "
+            "figures need the in-memory path (a CSV --data).")
+    out = []
+    for tab in tables:
+        smry = tab.summary()
+        out.append(smry.as_latex() if fmt == "latex" else smry.as_html() if fmt == "html"
+                   else smry.as_text())
+    sep = "\n\n" if fmt != "html" else "\n<br>\n"
+    return note + sep + sep.join(out) + "\n"

@@ -201,3 +201,19 @@ def test_simulate_reproducible_across_schedulers(data, memory, client):
         start += m
     draws = res.simulate(trials.iloc[:1], n_sims=4000, seed=0).reshape(4000, 3)
     np.testing.assert_allclose(np.cov(draws.T), res.cov_resid, atol=0.1 * np.abs(res.cov_resid).max().max())
+
+
+def test_cli_report_on_parquet(data, memory, tmp_path, capsys):
+    from orientreg import cli
+
+    frame, trials = data
+    long = frame.merge(trials[["trial", "subject", "task"]], on="trial")
+    long.to_parquet(tmp_path / "frames.parquet", index=False)
+    code = cli.main(["report", "--data", str(tmp_path / "frames.parquet"), "--scheduler",
+                     "synchronous", "--cv", "subject", "--quiet"])
+    out = capsys.readouterr().out
+    assert code == 0
+    assert memory["table"].summary().as_text() in out
+    assert memory["cv"].summary().as_text() in out
+    assert cli.main(["report", "--data", "x.csv", "--scheduler", "synchronous"]) == 2
+    assert "--scheduler needs parquet" in capsys.readouterr().err
