@@ -50,7 +50,7 @@ from orientreg.residuals import _grid_profiles
 from orientreg.trajectory import _QUAT, TrajectorySet, _align_trials
 
 __all__ = ["DaskTrajectorySet", "DaskBezierRegressionResults", "read_parquet",
-           "from_dask_dataframe"]
+           "from_dask_dataframe", "scheduler", "report_tables"]
 
 _SPLIT_EVERY = 8  # partitions combined per node of the reduction trees
 

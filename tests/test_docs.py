@@ -21,7 +21,7 @@ DOCS = pathlib.Path(__file__).resolve().parent.parent / "docs"
 FLAGS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
 API_MODULES = ("quaternion", "frames", "speed", "residuals", "trajectory", "bezier", "model",
                "results", "spherical", "diagnostics", "timing", "predictor", "io", "cycles",
-               "datasets.grasp", "plotting", "report", "cli")
+               "datasets.grasp", "plotting", "report", "cli", "dask")
 
 
 def _have(*modules):
@@ -91,7 +91,10 @@ def test_api_page_lists_every_public_function_and_class():
     for mod in API_MODULES:
         if not _have(f"orientreg.{mod}"):
             continue
-        module = importlib.import_module(f"orientreg.{mod}")
+        try:
+            module = importlib.import_module(f"orientreg.{mod}")
+        except ImportError:  # an optional extra (orientreg.dask) not installed
+            continue
         for name in getattr(module, "__all__", ()):
             obj = getattr(module, name)
             if not (inspect.isfunction(obj) or inspect.isclass(obj)):
