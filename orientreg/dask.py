@@ -45,9 +45,11 @@ from scipy import stats
 
 from orientreg import bezier
 from orientreg import diagnostics as dg
-from orientreg.model import _formula_design
+from orientreg._ragged import QUAT_COLUMNS as _QUAT
+from orientreg._validation import integer
+from orientreg.formula import check_design, formula_design, formula_variables
 from orientreg.residuals import _grid_profiles
-from orientreg.trajectory import _QUAT, TrajectorySet, _align_trials
+from orientreg.trajectory import TrajectorySet, _align_trials
 
 __all__ = ["DaskTrajectorySet", "DaskBezierRegressionResults", "read_parquet",
            "from_dask_dataframe", "scheduler", "report_tables"]
@@ -616,9 +618,8 @@ class DaskTrajectorySet:
         ``Y'Y - B'(X'X)B`` with ``B = (X'X)^{-1} X'Y`` (by a Cholesky
         factorisation of ``X'X``).
         """
-        X = _formula_design(formula, self.trials, "the trial table")
-        from orientreg.model import _check_design
-        _check_design(X.to_numpy(dtype=float), list(X.columns), self.trials.index)
+        X = formula_design(formula, self.trials, "the trial table")
+        check_design(X.to_numpy(dtype=float), list(X.columns), self.trials.index)
         Xa = X.to_numpy(dtype=float)
         parts = self._tasks(_pass_moments, int(n_points), degree, basis, n_knots,
                             per_part=([Xa[pos] for pos in self._pos if len(pos)],))
@@ -634,9 +635,10 @@ class DaskTrajectorySet:
 
 def _formula_columns(formula, trials):
     import patsy
-    from orientreg.model import _factor_codes, _names_in
     desc = patsy.ModelDesc.from_formula(formula)
-    return [c for c in trials.columns if str(c) in _names_in(_factor_codes(desc.rhs_termlist))]
+    codes = [f.code for term in desc.rhs_termlist for f in term.factors if hasattr(f, "code")]
+    used = formula_variables(codes, trials.columns)
+    return [c for c in trials.columns if str(c) in used]
 
 
 _DESIGNS = {}  # per worker process: patsy design infos cannot be pickled
@@ -652,7 +654,7 @@ def _design_rows(exog, formula, train, key):
     import patsy
     info = _DESIGNS.get(key)
     if info is None:
-        info = _formula_design(formula, train, "the trial table").design_info
+        info = formula_design(formula, train, "the trial table").design_info
         if len(_DESIGNS) > 8:
             _DESIGNS.clear()
         _DESIGNS[key] = info
@@ -790,7 +792,7 @@ class DaskBezierRegressionResults:
         within-curve bootstrap needs the training curves and is not offered
         here.
         """
-        bezier._integer(n_sims, "n_sims", 1)
+        integer(n_sims, "n_sims", 1)
         if isinstance(seed, np.random.Generator):
             raise ValueError("seed must be an int or a SeedSequence here (one stream is spawned "
                              "per partition); got a Generator")
