@@ -28,7 +28,7 @@ from orientreg import compat
 from orientreg import quaternion as oq
 from orientreg._validation import first_ids
 from orientreg.bezier import _apply_fit, _degree, _fit_matrix, bernstein, curve_distance, fit_curves
-from orientreg.formula import formula_design
+from orientreg.formula import formula_design, uses_columns
 from orientreg.residuals import SlerpResiduals
 
 __all__ = [
@@ -99,18 +99,10 @@ class NotApplicableError(ValueError):
 # inputs
 
 
-def _curves(residuals, columns=None):
-    """``(Z, t, trials)`` from a SlerpResiduals or an array (n, m, 3).
-
-    ``columns``: the groupings the caller reads (strings among them are
-    column names; None for any column, as a formula may use).  The columns a
-    SlerpResiduals computes on first use (the Beta fit) are computed only when
-    one of them is named.
-    """
+def _curves(residuals):
+    """``(Z, t, trials)`` from a SlerpResiduals or an array (n, m, 3)."""
     if isinstance(residuals, SlerpResiduals):
-        trials = residuals.trials if columns is None else residuals._trials_with(
-            [k for k in columns if isinstance(k, str)])
-        return residuals.tangent, residuals.t, trials
+        return residuals.tangent, residuals.t, residuals.trials
     if hasattr(residuals, "slerp_residuals"):  # a TrajectorySet: which speed is not ours to guess
         raise ValueError(
             f"got a {type(residuals).__name__}; pass its residuals at the speed to judge, "
@@ -360,7 +352,7 @@ def within_subject_error(residuals, subject="subject", task="task"):
     >>> within_subject_error(Z, subject=[1, 1, 2], task=[1, 1, 1])
     0.1
     """
-    Z, _, trials = _curves(residuals, (subject, task))
+    Z, _, trials = _curves(residuals)
     s, _ = _codes(trials, subject, "subject")
     j, _ = _codes(trials, task, "task")
     return _within_error(_within_distances(Z, s, j))
@@ -403,7 +395,7 @@ def between_subject_error(residuals, task="task"):
     >>> between_subject_error(Z, task=["a", "a", "b", "b"])
     0.2
     """
-    Z, t, trials = _curves(residuals, (task,))
+    Z, t, trials = _curves(residuals)
     j, levels = _codes(trials, task, "task")
     G = len(levels)
     (d,) = _distances(Z, t, [_Pred(_group_mean(j, G, Z), j, curves=True)])
@@ -435,7 +427,7 @@ def slerp_error(residuals):
     >>> slerp_error(Z)
     0.2
     """
-    Z, t, _ = _curves(residuals, ())
+    Z, t, _ = _curves(residuals)
     return _median(_distances(Z, t, [_origin(Z)])[0], "Slerp")
 
 
@@ -466,7 +458,7 @@ def approximation_error(residuals, degree=2):
     >>> approximation_error(Z, 2) < 1e-15
     True
     """
-    Z, t, _ = _curves(residuals, ())
+    Z, t, _ = _curves(residuals)
     d = _degree(degree)
     return _median(_distances(Z, t, [_Pred(fit_curves(Z, d, t=t))])[0], "Approximation")
 
@@ -505,7 +497,7 @@ def null_error(residuals, degree=2, cv=None, seed=0):
     >>> round(null_error(Z, 2), 12)  # |0.2 - 0.4| * max B_1^2 = 0.2 / 2
     0.1
     """
-    Z, _, _ = _curves(residuals, ())
+    Z, _, _ = _curves(residuals)
     return group_mean_error(residuals, np.zeros(len(Z), dtype=int), degree, cv=cv, seed=seed)
 
 
@@ -537,7 +529,7 @@ def null_average_error(residuals, cv=None, seed=0):
     >>> round(null_average_error(Z), 12)
     0.3
     """
-    Z, t, trials = _curves(residuals, (cv,))
+    Z, t, trials = _curves(residuals)
     values, index = _group_mean_values(_zero(len(Z)), 1, Z, _folds(trials, cv, seed),
                                        "Null Average")
     return _median(_distances(Z, t, [_Pred(values, index, True)])[0], "Null Average")
@@ -592,7 +584,7 @@ def group_mean_error(residuals, group, degree=2, cv=None, seed=0):
     >>> group_mean_error(Z, ["a", "b"], 2)
     0.0
     """
-    Z, t, trials = _curves(residuals, (group, cv))
+    Z, t, trials = _curves(residuals)
     d = _degree(degree)
     g, levels = _codes(trials, group, "group")
     name = group if isinstance(group, str) else "group"
@@ -1067,9 +1059,7 @@ def _model_rows(cells, Z, trials, P, rows, folds):
 def _table(emp, avg, subject, task, degrees, models, cv, seed, fixed):
     """Shared body of :func:`error_table` and :func:`compare_models`."""
     aliases = {"subject": subject, "task": task} if fixed else {}
-    # formulas may use any column; otherwise only the grouping columns are read
-    cv_column = aliases.get(cv, cv) if isinstance(cv, str) else None
-    Z, t, trials = _curves(emp, None if models else (subject, task, cv_column))
+    Z, t, trials = _curves(emp)
     n = len(Z)
     degrees = _degrees(degrees)
     models = {} if models is None else dict(models)
@@ -1196,7 +1186,11 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
     if isinstance(ts, SlerpResiduals):
         emp, avg = ts, None
     elif hasattr(ts, "_residual_sets"):  # a TrajectorySet: both speeds in one pass
-        emp, avg = ts._residual_sets(("empirical", "average"), n_points, chunk_size)
+        # the Beta columns (a fit per trial) only when a formula or a grouping names them
+        beta_cols = ("beta_a", "beta_b")
+        beta = (any(uses_columns(f, beta_cols) for f in (models or {}).values())
+                or any(isinstance(g, str) and g in beta_cols for g in (subject, task, cv)))
+        emp, avg = ts._residual_sets(("empirical", "average"), n_points, chunk_size, beta)
     elif hasattr(ts, "slerp_residuals"):  # anything else that gives residuals
         kw = {} if chunk_size is None else {"chunk_size": chunk_size}
         emp = ts.slerp_residuals(n_points=n_points, speed="empirical", **kw)
@@ -1365,7 +1359,7 @@ def distortion_report(residuals, quantiles=(0.5, 0.9, 0.99, 1.0)):
     q = np.asarray(quantiles, dtype=float)
     if q.ndim != 1 or np.any((q < 0) | (q > 1)):
         raise ValueError(f"quantiles must lie in [0, 1]; got {quantiles!r}")
-    Z, t, _ = _curves(residuals, ())
+    Z, t, _ = _curves(residuals)
     radius = np.quantile(_distances(Z, t, [_origin(Z)])[0], q)
     dist = np.atleast_1d(tangent_distortion(np.minimum(radius, np.pi)))
     with np.errstate(invalid="ignore", divide="ignore"):

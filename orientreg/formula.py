@@ -171,6 +171,27 @@ def _factor_codes(design_info):
     return [f.code for f in design_info.factor_infos if hasattr(f, "code")]
 
 
+def _term_codes(terms):
+    return [f.code for term in terms for f in term.factors if hasattr(f, "code")]
+
+
+def uses_columns(formula, columns):
+    """Whether a formula string may use any of ``columns`` (an unparsable one: True).
+
+    Examples
+    --------
+    >>> uses_columns("~ C(task) + np.log(beta_a)", ["beta_a", "beta_b"])
+    True
+    >>> uses_columns("~ C(task)", ["beta_a", "beta_b"])
+    False
+    """
+    try:
+        desc = patsy.ModelDesc.from_formula(formula)
+    except (patsy.PatsyError, TypeError, AttributeError):  # reported where it is fitted
+        return True
+    return bool(formula_variables(_term_codes(desc.lhs_termlist + desc.rhs_termlist), columns))
+
+
 def design_variables(design_info, columns=None):
     """What new rows need for a fitted patsy design.
 
@@ -321,8 +342,7 @@ def formula_design(formula, trials, what="data.trials", eval_env=0):
             f"formula {formula!r} has a left-hand side; the response is always the "
             "control points, so give only the right-hand side, e.g. '~ C(task)'"
         )
-    codes = [f.code for term in desc.rhs_termlist for f in term.factors if hasattr(f, "code")]
-    _check_columns(trials, formula_variables(codes, trials.columns), what)
+    _check_columns(trials, formula_variables(_term_codes(desc.rhs_termlist), trials.columns), what)
     if not isinstance(eval_env, patsy.EvalEnvironment):
         eval_env = patsy.EvalEnvironment.capture(int(eval_env) + 1)
     try:

@@ -498,36 +498,6 @@ class SlerpResiduals:
         self.alpha = alpha
 
     @property
-    def trials(self):
-        """pandas.DataFrame: one row per trial, in the order of ``tangent``, indexed by trial id."""
-        if self._deferred is not None:  # columns computed on first use
-            for name, values in self._deferred().items():
-                self._trials[name] = values
-            self._deferred = None
-        return self._trials
-
-    @trials.setter
-    def trials(self, value):
-        self._trials, self._deferred = value, None
-
-    def _defer(self, names, make):
-        """Columns ``names`` of ``trials`` computed by ``make()`` (a dict) when first needed.
-
-        Same-named columns of the table are replaced; until then
-        :meth:`_trials_with` serves callers that need other columns only.
-        """
-        stale = [c for c in names if c in self._trials.columns]
-        if stale:
-            self._trials = self._trials.drop(columns=stale)
-        self._deferred = make
-
-    def _trials_with(self, names):
-        """The trial table, without computing deferred columns unless one of ``names`` is missing."""
-        if self._deferred is not None and all(n in self._trials.columns for n in names):
-            return self._trials
-        return self.trials
-
-    @property
     def n_trials(self):
         """Number of trials (curves)."""
         return self.tangent.shape[0]

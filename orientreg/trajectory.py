@@ -521,14 +521,11 @@ class TrajectorySet:
         self._continuous()
         return self._cache["alpha"].copy()
 
-    def _beta_fit(self):
-        """The set's :class:`_BetaFit`, made once: fitted when first used."""
-        if "beta" not in self._cache:
-            self._cache["beta"] = _BetaFit(self._cache_alpha(), self.offsets)
-        return self._cache["beta"]
-
     def _beta(self):
-        return self._beta_fit().result()
+        """``fit_beta`` of the set's speed profiles ``(a, b)``, fitted once and cached."""
+        if "beta" not in self._cache:
+            self._cache["beta"] = fit_beta(self._cache_alpha(), self.offsets)
+        return self._cache["beta"]
 
     def _cache_alpha(self, chunk_size=None):
         self._continuous(chunk_size)
@@ -595,7 +592,7 @@ class TrajectorySet:
         given = _given_alpha(speed, self.trials.index, self.n_frames)
         return given, "given", _grid_profiles(given, off, n_points, chunk_size)
 
-    def slerp_residuals(self, n_points=50, speed="empirical", chunk_size=None):
+    def slerp_residuals(self, n_points=50, speed="empirical", chunk_size=None, beta=True):
         """Slerp-residual curves of every trial in the tangent space (pipeline steps 2-7).
 
         Parameters
@@ -614,16 +611,21 @@ class TrajectorySet:
             result is proportional to the block; the default blocks hold
             about 16384 frames (some 330 trials of 50 frames).  The result
             does not depend on it (to rounding, 1e-15).
+        beta : bool, default True
+            Add the columns ``beta_a`` and ``beta_b`` to the trial table: the
+            per-trial Beta fit of the *empirical* profile (:meth:`beta_fit`,
+            fitted once per set and shared by every residual set made from
+            it).  False skips the fit (about 16 ms per 1000 trials), as
+            :func:`~orientreg.error_table` does unless a formula names a
+            Beta column.
 
         Returns
         -------
         SlerpResiduals
             ``tangent`` (n_trials, n_points, 3); ``trials`` adds ``duration``
-            (clock time from first to last frame), ``n_frames``, ``beta_a`` and
-            ``beta_b`` (the fit of the *empirical* profile, :meth:`beta_fit`,
-            computed when the table is first read and shared by every
-            residual set of this trajectory set), replacing any columns of
-            those names; ``alpha`` (n_trials, n_points) is the
+            (clock time from first to last frame), ``n_frames`` and, with
+            ``beta=True``, ``beta_a`` and ``beta_b`` (last), replacing any
+            columns of those names; ``alpha`` (n_trials, n_points) is the
             speed used on the grid: the empirical or given profiles linearly
             resampled, the average profile itself, or the Beta CDFs at the grid.
 
@@ -642,9 +644,9 @@ class TrajectorySet:
         >>> sr.tangent.shape, sr.trials.columns.tolist()
         ((1, 3, 3), ['duration', 'n_frames', 'beta_a', 'beta_b'])
         """
-        return self._residual_sets((speed,), n_points, chunk_size)[0]
+        return self._residual_sets((speed,), n_points, chunk_size, beta)[0]
 
-    def _residual_sets(self, speeds, n_points=50, chunk_size=None):
+    def _residual_sets(self, speeds, n_points=50, chunk_size=None, beta=True):
         """:meth:`slerp_residuals` at each of ``speeds``, from one pass over the frames."""
         n_points = _check_n_points(n_points)
         chunk_size = _check_chunk_size(chunk_size)
@@ -661,36 +663,14 @@ class TrajectorySet:
         trials = self.trials.copy()
         trials["duration"] = self.duration
         trials["n_frames"] = self.n_frames
-        fit = self._beta_fit()
-        out = []
-        for tangent, (_, label, alpha_grid) in zip(curves, specs):
-            sr = SlerpResiduals(tangent, t=np.linspace(0.0, 1.0, n_points), trials=trials,
-                                speed=label, alpha=alpha_grid, copy=False)
-            # beta_a, beta_b: the Beta fit runs when the trial table is first
-            # read (error_table, which does not use them, skips it)
-            sr._defer(("beta_a", "beta_b"), fit.columns)
-            out.append(sr)
-        return out
-
-
-class _BetaFit:
-    """:func:`orientreg.speed.fit_beta` of a set's speed profiles, computed on first use.
-
-    Shared by the set and the residuals made from it, so the fit runs at
-    most once; it keeps only the profiles and offsets (not the set).
-    """
-
-    def __init__(self, alpha, offsets):
-        self._args, self._ab = (alpha, offsets), None
-
-    def result(self):
-        if self._ab is None:
-            self._ab, self._args = fit_beta(*self._args), None
-        return self._ab
-
-    def columns(self):
-        a, b = self.result()
-        return {"beta_a": a, "beta_b": b}
+        if beta:  # the one place beta_a, beta_b enter a trial table
+            a, b = self._beta()
+            trials = trials.drop(columns=["beta_a", "beta_b"], errors="ignore")
+            trials["beta_a"] = a
+            trials["beta_b"] = b
+        return [SlerpResiduals(tangent, t=np.linspace(0.0, 1.0, n_points), trials=trials,
+                               speed=label, alpha=alpha_grid, copy=False)
+                for tangent, (_, label, alpha_grid) in zip(curves, specs)]
 
 
 def _sort_long(frame, trial, time):

@@ -757,8 +757,8 @@ def test_error_table_chunk_size_same_table():
 
 
 def test_error_table_fits_beta_only_for_formulas(monkeypatch):
-    # the table reads only the grouping columns: the Beta fit behind the
-    # residuals' beta_a / beta_b runs only when a formula may use them
+    # the table reads only the grouping columns: the Beta fit behind
+    # beta_a / beta_b runs only when a formula (or a grouping) names them
     import orientreg.trajectory as tr
 
     calls = []
@@ -771,21 +771,20 @@ def test_error_table_fits_beta_only_for_formulas(monkeypatch):
     assert calls == []
     tab = dg.error_table(ts, degrees=(2,), n_points=25, models={"speed": "~ beta_a"}, cv="task")
     assert calls == [1]
-    emp = ts.slerp_residuals(n_points=25)
+    emp = ts.slerp_residuals(n_points=25)  # the set's fit, made once
+    assert calls == [1]
     assert tab.frame.loc["speed", "d = 2"] == pytest.approx(
         dg.model_error(emp, "~ beta_a", 2), abs=1e-15)
     assert tab.cv_frame.loc["speed", "d = 2"] == pytest.approx(
         dg.model_error(emp, "~ beta_a", 2, cv=emp.trials["task"].to_numpy()), abs=1e-15)
-    # a grouping by a Beta column needs the fit too
+    # a grouping by a Beta column asks for the fit too
     fresh, _ = rotating_set(12, 30, seed=5, trials=trials)
-    sr = fresh.slerp_residuals(n_points=25)
-    dg.group_mean_error(sr, "subject", 2, cv="task")
-    assert calls == [1]
-    with pytest.raises(ValueError, match="cross-validation needs at least two folds"):
-        dg.null_average_error(sr, cv="n_frames")  # every trial has 30 frames
-    assert calls == [1]
-    assert np.isfinite(dg.null_average_error(sr, cv="beta_a"))
+    dg.error_table(fresh, degrees=(2,), n_points=25, cv="beta_a")
     assert calls == [1, 1]
+    # without the columns, a grouping by one names it
+    sr = fresh.slerp_residuals(n_points=25, beta=False)
+    with pytest.raises(ValueError, match="beta_a"):
+        dg.null_average_error(sr, cv="beta_a")
 
 
 @pytest.mark.parametrize("cv", [None, "subject", "task", 3])

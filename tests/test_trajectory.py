@@ -419,41 +419,33 @@ def test_results_do_not_alias_the_set(ts):
     np.testing.assert_array_equal(avg.alpha, fresh.alpha)
 
 
-def test_beta_columns_computed_on_first_read_once(frame, monkeypatch):
-    # the Beta fit behind beta_a / beta_b runs when a trial table is first
-    # read, once for the set and every residual set made from it
-    import pickle
+def test_beta_columns_are_an_explicit_choice(frame):
+    # beta=True (the default) adds beta_a / beta_b, the set's Beta fit of the
+    # empirical profile, to every residual set; beta=False leaves them out
+    from orientreg.speed import fit_beta
 
-    import orientreg.trajectory as tr
-
-    calls = []
-    real = tr.fit_beta
-    monkeypatch.setattr(tr, "fit_beta", lambda *a, **k: calls.append(1) or real(*a, **k))
     ts = TrajectorySet.from_frame(frame)
     emp = ts.slerp_residuals(n_points=20)
     avg = ts.slerp_residuals(n_points=20, speed="average")
-    copy = pickle.loads(pickle.dumps(emp))  # picklable before the fit
-    assert calls == []
-    want = real(ts.speed_profiles(), ts.offsets)
-    for sr in (emp, avg, copy):
+    want = fit_beta(ts.speed_profiles(), ts.offsets)
+    for sr in (emp, avg):
         assert list(sr.trials.columns) == ["task", "height", "duration", "n_frames",
                                            "beta_a", "beta_b"]
         np.testing.assert_array_equal(sr.trials.beta_a, want[0])
         np.testing.assert_array_equal(sr.trials.beta_b, want[1])
-    assert calls == [1, 1]  # the set's fit, shared by emp and avg; one in the unpickled copy
     np.testing.assert_array_equal(ts.beta_fit().a, want[0])
-    assert calls == [1, 1]
-    # a table assigned by the user is kept as given
-    fresh = TrajectorySet.from_frame(frame).slerp_residuals(n_points=20)
-    fresh.trials = frame.groupby("trial")[["task"]].first()
-    assert list(fresh.trials.columns) == ["task"] and calls == [1, 1]
+    plain = ts.slerp_residuals(n_points=20, beta=False)
+    assert list(plain.trials.columns) == ["task", "height", "duration", "n_frames"]
+    np.testing.assert_array_equal(plain.tangent, emp.tangent)
+    # the trial table is a plain attribute: a table assigned by the user is kept as given
+    emp.trials = frame.groupby("trial")[["task"]].first()
+    assert list(emp.trials.columns) == ["task"]
 
 
-def test_beta_columns_replace_existing_when_deferred(frame):
+def test_beta_columns_replace_existing(frame):
     trials = TrajectorySet.from_frame(frame).trials.assign(beta_a=-1.0, beta_b=-2.0)
     ts = TrajectorySet.from_frame(frame, trials=trials)
     sr = ts.slerp_residuals(n_points=20)
-    assert "beta_a" not in sr._trials.columns  # the stale values are not served
     fit = ts.beta_fit()
     np.testing.assert_array_equal(sr.trials.beta_a, fit.a)
     np.testing.assert_array_equal(sr.trials.beta_b, fit.b)
