@@ -45,9 +45,11 @@ from scipy import stats
 
 from orientreg import bezier
 from orientreg import diagnostics as dg
-from orientreg.model import _formula_design
+from orientreg._ragged import QUAT_COLUMNS
+from orientreg._validation import integer
+from orientreg.formula import check_design, formula_columns, formula_design
 from orientreg.residuals import _grid_profiles
-from orientreg.trajectory import _QUAT, TrajectorySet, _align_trials
+from orientreg.trajectory import TrajectorySet, _align_trials
 
 __all__ = ["DaskTrajectorySet", "DaskBezierRegressionResults", "read_parquet",
            "from_dask_dataframe", "scheduler", "report_tables"]
@@ -55,7 +57,7 @@ __all__ = ["DaskTrajectorySet", "DaskBezierRegressionResults", "read_parquet",
 _SPLIT_EVERY = 8  # partitions combined per node of the reduction trees
 
 
-def read_parquet(path, trial="trial", time="time", quat=_QUAT, trials=None, **kw):
+def read_parquet(path, trial="trial", time="time", quat=QUAT_COLUMNS, trials=None, **kw):
     """Open a long frame stored as parquet (a file or a directory of files).
 
     Parameters
@@ -89,7 +91,7 @@ def read_parquet(path, trial="trial", time="time", quat=_QUAT, trials=None, **kw
     return from_dask_dataframe(ddf, trial=trial, time=time, quat=quat, trials=trials)
 
 
-def from_dask_dataframe(ddf, trial="trial", time="time", quat=_QUAT, trials=None):
+def from_dask_dataframe(ddf, trial="trial", time="time", quat=QUAT_COLUMNS, trials=None):
     """A :class:`DaskTrajectorySet` from a dask DataFrame in the long layout.
 
     Parameters
@@ -221,10 +223,10 @@ def _pass_sums(part, table, spec, n_points, degrees, requests):
 
 def _curves_and_points(ts, n_points, degrees, avg=None):
     if avg is None:
-        sets = ts._residual_sets(("empirical",), n_points)
+        sets = ts._residual_sets(("empirical",), n_points, beta=False)
     else:  # the average profile of the whole set, not of this partition
         ts._cache[("average", n_points)] = avg
-        sets = ts._residual_sets(("empirical", "average"), n_points)
+        sets = ts._residual_sets(("empirical", "average"), n_points, beta=False)
     Z, t = sets[0].tangent, sets[0].t
     P = dg._fit_all(Z, t, degrees)
     Y = np.concatenate([P[d].reshape(len(Z), -1) for d in degrees], axis=1)
@@ -308,7 +310,7 @@ class DaskTrajectorySet:
         Whether opening the set needed a shuffle.
     """
 
-    def __init__(self, ddf, trial="trial", time="time", quat=_QUAT, trials=None):
+    def __init__(self, ddf, trial="trial", time="time", quat=QUAT_COLUMNS, trials=None):
         if not isinstance(ddf, dd.DataFrame):
             raise ValueError(f"expected a dask DataFrame; got {type(ddf).__name__}")
         quat = tuple(quat)
@@ -616,9 +618,8 @@ class DaskTrajectorySet:
         ``Y'Y - B'(X'X)B`` with ``B = (X'X)^{-1} X'Y`` (by a Cholesky
         factorisation of ``X'X``).
         """
-        X = _formula_design(formula, self.trials, "the trial table")
-        from orientreg.model import _check_design
-        _check_design(X.to_numpy(dtype=float), list(X.columns), self.trials.index)
+        X = formula_design(formula, self.trials, "the trial table")
+        check_design(X.to_numpy(dtype=float), list(X.columns), self.trials.index)
         Xa = X.to_numpy(dtype=float)
         parts = self._tasks(_pass_moments, int(n_points), degree, basis, n_knots,
                             per_part=([Xa[pos] for pos in self._pos if len(pos)],))
@@ -628,15 +629,8 @@ class DaskTrajectorySet:
             Xa.T @ Xa, XtY, YtY, Ysum, len(Xa), list(X.columns),
             bezier.control_point_names(k), getattr(X, "design_info", None), formula,
             degree, basis, alpha_sum / len(Xa), _has_constant(Xa))
-        res._train = self.trials[_formula_columns(formula, self.trials)]
+        res._train = self.trials[formula_columns(formula, self.trials.columns)]
         return res
-
-
-def _formula_columns(formula, trials):
-    import patsy
-    from orientreg.model import _factor_codes, _names_in
-    desc = patsy.ModelDesc.from_formula(formula)
-    return [c for c in trials.columns if str(c) in _names_in(_factor_codes(desc.rhs_termlist))]
 
 
 _DESIGNS = {}  # per worker process: patsy design infos cannot be pickled
@@ -652,7 +646,7 @@ def _design_rows(exog, formula, train, key):
     import patsy
     info = _DESIGNS.get(key)
     if info is None:
-        info = _formula_design(formula, train, "the trial table").design_info
+        info = formula_design(formula, train, "the trial table").design_info
         if len(_DESIGNS) > 8:
             _DESIGNS.clear()
         _DESIGNS[key] = info
@@ -790,7 +784,7 @@ class DaskBezierRegressionResults:
         within-curve bootstrap needs the training curves and is not offered
         here.
         """
-        bezier._integer(n_sims, "n_sims", 1)
+        integer(n_sims, "n_sims", 1)
         if isinstance(seed, np.random.Generator):
             raise ValueError("seed must be an int or a SeedSequence here (one stream is spawned "
                              "per partition); got a Generator")
@@ -862,7 +856,7 @@ def scheduler(name=None):
     return distributed.Client(name)
 
 
-def report_tables(path, trial="trial", time="time", quat=_QUAT, subject="subject", task="task",
+def report_tables(path, trial="trial", time="time", quat=QUAT_COLUMNS, subject="subject", task="task",
                   degrees=(2, 3, 4), n_points=50, cv=("subject",), fmt="text", scheduler_name=None):
     """The report's Table 1 (in sample and per cross-validation) from parquet on dask.
 

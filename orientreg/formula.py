@@ -175,6 +175,28 @@ def _term_codes(terms):
     return [f.code for term in terms for f in term.factors if hasattr(f, "code")]
 
 
+def formula_columns(formula, columns):
+    """The items of ``columns`` (in their order) that a formula string uses.
+
+    Raises
+    ------
+    ValueError
+        If patsy cannot parse the formula.
+
+    Examples
+    --------
+    >>> formula_columns("~ C(task) * np.log(age)", ["age", "sex", "task"])
+    ['age', 'task']
+    """
+    try:
+        desc = patsy.ModelDesc.from_formula(formula)
+    except (patsy.PatsyError, TypeError, AttributeError) as err:
+        raise ValueError(f"cannot parse formula {formula!r}: {err}") from None
+    used = set(formula_variables(_term_codes(desc.lhs_termlist + desc.rhs_termlist),
+                                 map(str, columns)))
+    return [c for c in columns if str(c) in used]
+
+
 def uses_columns(formula, columns):
     """Whether a formula string may use any of ``columns`` (an unparsable one: True).
 
@@ -186,10 +208,9 @@ def uses_columns(formula, columns):
     False
     """
     try:
-        desc = patsy.ModelDesc.from_formula(formula)
-    except (patsy.PatsyError, TypeError, AttributeError):  # reported where it is fitted
+        return bool(formula_columns(formula, columns))
+    except ValueError:  # reported where it is fitted
         return True
-    return bool(formula_variables(_term_codes(desc.lhs_termlist + desc.rhs_termlist), columns))
 
 
 def design_variables(design_info, columns=None):
