@@ -80,6 +80,7 @@ import patsy
 from scipy import stats
 
 from orientreg import compat
+from orientreg._display import SummaryDisplay
 from orientreg.formula import check_design, formula_design, formula_variables
 from orientreg.residuals import SlerpResiduals
 
@@ -407,15 +408,7 @@ def _full(des, x, fill=0.0):
 
 
 # ------------------------------------------------------------- the results
-class _SummaryDisplay:
-    def _repr_html_(self):
-        return self.summary().as_html()
-
-    def __str__(self):
-        return self.summary().as_text()
-
-
-class CurveTestResults(_SummaryDisplay):
+class CurveTestResults(SummaryDisplay):
     """Result of :func:`curve_test`.
 
     Attributes
@@ -659,7 +652,7 @@ def curve_test(data, formula, term, groups=None, n_perm=1000, seed=None, alpha=0
 
 
 # ------------------------------------------------------------------ post hoc
-class PairwiseCurveTestResults(_SummaryDisplay):
+class PairwiseCurveTestResults(SummaryDisplay):
     """Result of :func:`curve_posthoc`.
 
     Attributes
@@ -881,7 +874,7 @@ def _wald_reference(dim, r, df, level):
             f"Lawley-Hotelling ({p} x {r}, df {df}), Monte Carlo (2e4 draws)")
 
 
-class ContrastCurve(_SummaryDisplay):
+class ContrastCurve(SummaryDisplay):
     """Result of :func:`contrast_curve`.
 
     Attributes

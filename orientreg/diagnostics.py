@@ -25,6 +25,7 @@ import pandas as pd
 from scipy import optimize, sparse
 
 from orientreg import compat
+from orientreg._display import SummaryDisplay
 from orientreg import quaternion as oq
 from orientreg._validation import first_ids
 from orientreg.bezier import _apply_fit, _degree, _fit_matrix, bernstein, curve_distance, fit_curves
@@ -864,7 +865,7 @@ def _fmt(x, float_format):
     return "" if not np.isfinite(x) else float_format % x
 
 
-class ErrorTable:
+class ErrorTable(SummaryDisplay):
     """The Table 1 error figures, in sample and out of sample.
 
     Parameters
@@ -886,6 +887,8 @@ class ErrorTable:
     Attributes
     ----------
     frame, cv_frame, counts, cv, notes
+    model_rows : list of str
+        The model rows (see :attr:`model_rows`).
 
     Examples
     --------
@@ -936,7 +939,7 @@ class ErrorTable:
             TABLE1_TITLE if title is None else title, float_format))
         if self.cv is not None:
             has_cv = np.isfinite(self.cv_frame.to_numpy(dtype=float)).any(axis=1)
-            rows = self.cv_frame.index[has_cv | self.cv_frame.index.isin(self._model_rows())]
+            rows = self.cv_frame.index[has_cv | self.cv_frame.index.isin(self.model_rows)]
             # a cell with an in-sample figure but none out of sample could not be
             # predicted (a level seen only in the held-out fold): say so
             na = (np.isfinite(self.frame.loc[rows].to_numpy(dtype=float))
@@ -968,15 +971,21 @@ class ErrorTable:
         table[0][0].datatype = "stub"
         return table
 
-    def _model_rows(self):
+    @property
+    def model_rows(self):
+        """list of str: the rows that predict curves from a model (Null, Null
+        Average, Subject and Task Predictor, the ``models=`` rows), which
+        cross-validation can judge; the measures of the data (Within and
+        Between Subject, the slerps, Approximation) are not among them.
+
+        Examples
+        --------
+        >>> f = pd.DataFrame({"Error": [0.3, 0.2]}, index=["Approximation", "Null"])
+        >>> ErrorTable(f).model_rows
+        ['Null']
+        """
         fixed = set(TABLE1_ROWS) - {"Null", "Null Average", "Subject Predictor", "Task Predictor"}
         return [r for r in self.frame.index if r not in fixed]
-
-    def _repr_html_(self):
-        return self.summary().as_html()
-
-    def __str__(self):
-        return self.summary().as_text()
 
     def __repr__(self):
         cv = f", cv={self.cv!r}" if self.cv is not None else ""

@@ -382,9 +382,7 @@ class Report:
             predicted out of sample.
         """
         frame = self.table.frame
-        model_rows = [r for r in frame.index if r in ("Null", "Null Average", "Subject Predictor",
-                                                     "Task Predictor")
-                      or r not in _FIXED_ROWS]
+        model_rows = self.table.model_rows
         parts = {"in sample": frame.map(_fmt)}
         for c, tab in self.cv_tables.items():
             cvf = tab.cv_frame
@@ -636,10 +634,6 @@ def _mean_quat(q):
     q = np.where((q @ q[0])[:, None] < 0, -q, q)
     m = q.sum(axis=0)
     return m / np.linalg.norm(m)
-
-
-_FIXED_ROWS = ("Within Subject", "Between Subject", "Slerp - Empirical", "Slerp - Average",
-               "Approximation")
 
 
 # -- format back ends ---------------------------------------------------------

@@ -17,6 +17,7 @@ import pandas as pd
 from scipy import special
 
 from orientreg import _synthesis as synth
+from orientreg._display import SummaryDisplay
 from orientreg._ragged import QUAT_COLUMNS, layout
 from orientreg._validation import first_ids, integer
 from orientreg import bezier, compat
@@ -129,7 +130,7 @@ class _CurveErrors:
         return _median_max(bezier.curve_distance(data.tangent, self.model.evaluate(P, data.t)))
 
 
-class BezierRegressionResults(_CurveErrors):
+class BezierRegressionResults(SummaryDisplay, _CurveErrors):
     """Estimates, tests, summaries and predictions of a :class:`BezierRegression`.
 
     Not built directly: :meth:`BezierRegression.fit` returns it.
@@ -430,9 +431,6 @@ class BezierRegressionResults(_CurveErrors):
             )
         )
         return smry
-
-    def _repr_html_(self):
-        return self.summary().as_html()
 
     def __repr__(self):
         return f"<BezierRegressionResults: {self.model!r}>"

@@ -45,6 +45,7 @@ import pandas as pd
 import patsy
 
 from orientreg import compat
+from orientreg._display import SummaryDisplay
 from orientreg.bezier import BezierCurves, control_point_names
 from orientreg.formula import exog_design, formula_design
 from orientreg.model import _DesignModel, _subset
@@ -314,7 +315,7 @@ class SphericalBezierRegression(_DesignModel):
             return SphericalBezierRegressionResults(self, fits)
 
 
-class SphericalBezierRegressionResults(_CurveErrors):
+class SphericalBezierRegressionResults(SummaryDisplay, _CurveErrors):
     """Results of :class:`SphericalBezierRegression`.
 
     Attributes
@@ -551,9 +552,6 @@ class SphericalBezierRegressionResults(_CurveErrors):
             "at the reference direction mu (Mardia & Jupp 2000). kappa: approximate "
             "von Mises-Fisher concentration about the fitted directions; median angle in radians."])
         return smry
-
-    def _repr_html_(self):
-        return self.summary().as_html()
 
     def __repr__(self):
         return f"<SphericalBezierRegressionResults: {self.model!r}>"

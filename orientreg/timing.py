@@ -25,6 +25,7 @@ import pandas as pd
 from scipy import special, stats
 
 from orientreg import _synthesis as synth
+from orientreg._display import SummaryDisplay
 from orientreg._validation import first_ids, integer
 from orientreg.compat import OLS, fit_multivariate_ls
 from orientreg.formula import as_rows, check_design, check_finite, design_for, formula_design, formula_variables
@@ -169,7 +170,7 @@ class _TimingModel:
 # --------------------------------------------------------------------------
 # Shared results machinery
 # --------------------------------------------------------------------------
-class _TimingResults:
+class _TimingResults(SummaryDisplay):
     """What both timing results share: the design, the linear predictor and draws."""
 
     def __init__(self, model, fit):
@@ -216,9 +217,6 @@ class _TimingResults:
             parameter_uncertainty = params_uncertainty
         gen = synth.rng_from(seed, rng, where, stacklevel=4)
         return self._draw_linear(as_rows(exog), n_sims, gen, parameter_uncertainty)
-
-    def _repr_html_(self):
-        return self.summary().as_html()
 
     def __repr__(self):
         return f"<{type(self).__name__}: {self.formula!r}, {self.nobs} trials>"

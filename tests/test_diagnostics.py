@@ -796,3 +796,11 @@ def test_error_table_groupings_as_arrays_equal_columns(cv):
                               task=sr.trials["task"].to_numpy(), degrees=(2, 3), cv=cv)
     pd.testing.assert_frame_equal(by_array.frame, by_name.frame, check_exact=True)
     pd.testing.assert_frame_equal(by_array.cv_frame, by_name.cv_frame, check_exact=True)
+
+
+def test_model_rows_and_display_from_summary():
+    sr = random_study(seed=2)
+    tab = dg.error_table(sr, degrees=(2,), models={"h": "~ x"})
+    assert tab.model_rows == ["Null", "Null Average", "Subject Predictor", "Task Predictor", "h"]
+    assert str(tab) == tab.summary().as_text()
+    assert tab._repr_html_() == tab.summary().as_html()
