@@ -127,7 +127,7 @@ def child(mode, path, cv):
                 out["client_peak"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
         out["partitions"] = dts.frame.npartitions
         out["tasks"] = _per_task({k: v for k, v in durations.items()
-                                  if k.startswith(("_scan", "_pass", "_add"))})
+                                  if k.lstrip("_").startswith(("scan", "pass", "add"))})
     out["table"] = tab.frame.to_numpy().tolist()
     out["cv_table"] = tab.cv_frame.to_numpy().tolist()
     print(json.dumps(out))

@@ -47,6 +47,7 @@ from orientreg import bezier
 from orientreg import diagnostics as dg
 from orientreg.model import _formula_design
 from orientreg.residuals import _grid_profiles
+from orientreg.speed import _check_n_points
 from orientreg.trajectory import _QUAT, TrajectorySet, _align_trials
 
 __all__ = ["DaskTrajectorySet", "DaskBezierRegressionResults", "read_parquet",
@@ -404,6 +405,7 @@ class DaskTrajectorySet:
         """
         if speed not in ("empirical", "average", "beta"):
             raise ValueError(f"speed must be 'empirical', 'average' or 'beta'; got {speed!r}")
+        n_points = _check_n_points(n_points)
         avg = self.average_profile(n_points) if speed == "average" else None
         cols = ["duration", "n_frames"] + [f"{c}{k}" for k in range(n_points) for c in "xyz"]
         meta = pd.DataFrame({c: pd.Series(dtype=float) for c in cols})
@@ -454,7 +456,7 @@ class DaskTrajectorySet:
                  if isinstance(k, str)}
         folds = dg._folds(T, cv, seed, {"subject": subject, "task": task}, known)
         width_y = sum(3 * (d - 1) for d in degrees)
-        m = int(n_points)
+        m = _check_n_points(n_points)
 
         # replicate pairs: cells of exactly two trials; only those spanning
         # two partitions need their sums moved
@@ -616,11 +618,14 @@ class DaskTrajectorySet:
         ``Y'Y - B'(X'X)B`` with ``B = (X'X)^{-1} X'Y`` (by a Cholesky
         factorisation of ``X'X``).
         """
+        if basis not in bezier.BASES:
+            raise ValueError(f"basis must be one of {bezier.BASES}; got {basis!r}")
+        bezier._integer(degree, "degree", 2 if basis == "bezier" else 1)
         X = _formula_design(formula, self.trials, "the trial table")
         from orientreg.model import _check_design
         _check_design(X.to_numpy(dtype=float), list(X.columns), self.trials.index)
         Xa = X.to_numpy(dtype=float)
-        parts = self._tasks(_pass_moments, int(n_points), degree, basis, n_knots,
+        parts = self._tasks(_pass_moments, _check_n_points(n_points), degree, basis, n_knots,
                             per_part=([Xa[pos] for pos in self._pos if len(pos)],))
         XtY, YtY, Ysum, alpha_sum = _tree(parts, _sum).compute()
         k = len(Ysum) // 3
@@ -751,6 +756,16 @@ class DaskBezierRegressionResults:
         prof[0], prof[-1] = 0.0, 1.0
         self.speed_profile = pd.Series(prof, index=pd.Index(np.linspace(0, 1, len(prof)),
                                                              name="t"), name="alpha")
+
+    def conf_int(self, alpha=0.05):
+        """Confidence intervals (Student t, ``df_resid``), as
+        :meth:`orientreg.BezierRegressionResults.conf_int`: index ``(response,
+        term)``, columns ``lower``, ``upper``."""
+        q = stats.t.ppf(1.0 - alpha / 2.0, self.df_resid)
+        b, e = self.params.to_numpy().T.ravel(), self.bse.to_numpy().T.ravel()
+        index = pd.MultiIndex.from_product([self.endog_names, self.exog_names],
+                                           names=["response", "term"])
+        return pd.DataFrame({"lower": b - q * e, "upper": b + q * e}, index=index)
 
     def predict(self, exog):
         """Predicted control points for new trials, shape (m, k, 3).

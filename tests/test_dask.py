@@ -89,6 +89,9 @@ def assert_fits_equal(r, m):
     np.testing.assert_allclose(r.speed_profile.to_numpy(), m.speed_profile.to_numpy(),
                                rtol=0, atol=TOL)
     assert (r.nobs, r.df_resid, r.df_model) == (m.nobs, m.df_resid, m.df_model)
+    a, b = r.conf_int(0.1), m.conf_int(0.1)
+    assert a.index.equals(b.index) and a.columns.equals(b.columns)
+    np.testing.assert_allclose(a.to_numpy(), b.to_numpy(), rtol=0, atol=TOL)
 
 
 def test_cluster_table_and_fit(client, shuffled, memory):
@@ -97,7 +100,7 @@ def test_cluster_table_and_fit(client, shuffled, memory):
     dts = odk.from_dask_dataframe(ddf, trials=trials)
     assert dts.repartitioned
     assert dts.trials.index.equals(memory["ts"].trials.index)
-    assert_tables_equal(dts.error_table(), memory["table"])
+    # cv="subject" gives the in-sample table too (.frame); cv=None runs in the tests below
     assert_tables_equal(dts.error_table(cv="subject"), memory["cv"])
     assert_fits_equal(dts.fit(FORMULA, degree=3), memory["fit"])
 
@@ -139,6 +142,12 @@ def test_trial_table_mismatch_as_in_memory(data, synchronous):
     dts = odk.from_dask_dataframe(ddf, trials=trials)
     with pytest.raises(ValueError, match="column 'person' not in the trial table"):
         dts.error_table(subject="person")
+    with pytest.raises(ValueError, match="n_points"):
+        dts.error_table(n_points=2)
+    with pytest.raises(ValueError, match="degree"):
+        dts.fit("~ 1", degree=1)
+    with pytest.raises(ValueError, match="nosuch"):
+        dts.fit("~ nosuch")
 
 
 def test_parquet_directory_lifts_the_trial_table(data, memory, tmp_path, synchronous):
