@@ -26,8 +26,9 @@ from scipy import optimize, sparse
 
 from orientreg import compat
 from orientreg import quaternion as oq
+from orientreg._validation import first_ids
 from orientreg.bezier import _apply_fit, _degree, _fit_matrix, bernstein, curve_distance, fit_curves
-from orientreg.model import _formula_design
+from orientreg.formula import formula_design
 from orientreg.residuals import SlerpResiduals
 
 __all__ = [
@@ -132,7 +133,7 @@ def _curves(residuals, columns=None):
         raise ValueError(f"curves need at least 3 grid points; got {Z.shape[1]}")
     if not np.all(np.isfinite(Z)):
         bad = np.flatnonzero(~np.isfinite(Z).all(axis=(1, 2)))
-        raise ValueError(f"curves of trials at positions {bad[:10].tolist()} are not finite")
+        raise ValueError(f"curves of trials at positions {first_ids(bad)} are not finite")
     n, m, _ = Z.shape
     return Z, np.linspace(0.0, 1.0, m), pd.DataFrame(index=pd.RangeIndex(n, name="trial"))
 
@@ -158,7 +159,7 @@ def _codes(trials, key, what):
             raise ValueError(f"{what} labels must have shape ({n},); got {values.shape}")
     codes, levels = pd.factorize(values, sort=True)
     if np.any(codes < 0):
-        bad = trials.index[codes < 0][:10].tolist()
+        bad = first_ids(trials.index[codes < 0])
         raise ValueError(f"{name} is missing for trials {bad}")
     return codes.astype(np.intp), pd.Index(levels, name=name)
 
@@ -790,10 +791,10 @@ def _group_mean_values(g, n_groups, X, folds, what, levels=None, sums=None):
 def _design(formula, trials):
     """The design matrix (n, p) and column names of a right-hand-side formula.
 
-    Built by the regression model's own formula layer, so a formula fails
+    Built by :func:`orientreg.formula.formula_design`, so a formula fails
     here exactly as in :meth:`BezierRegression.from_formula`.
     """
-    X = _formula_design(formula, trials, "the trial table")
+    X = formula_design(formula, trials, "the trial table")
     return X.to_numpy(dtype=float), list(X.columns)
 
 

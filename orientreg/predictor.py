@@ -27,21 +27,15 @@ import json
 
 import numpy as np
 import pandas as pd
-from scipy import special
 
+from orientreg import _synthesis as synth
+from orientreg import bezier
 from orientreg import quaternion as oq
+from orientreg._ragged import layout
+from orientreg._validation import integer
 from orientreg._version import __version__
-from orientreg.bezier import bernstein
-from orientreg.timing import (
-    SPEED_SCALES,
-    _check_exog,
-    _check_scale,
-    _design_variables,
-    _draw,
-    _factor_variables,
-    _n_sims,
-    _speed_from_linear,
-)
+from orientreg.formula import as_rows, check_rows, design_matrix_from_spec, design_spec, design_variables
+from orientreg.timing import SPEED_SCALES, _check_scale, _speed_from_linear
 
 __all__ = ["TrajectoryModel", "design_spec", "design_matrix_from_spec", "FORMAT", "FORMAT_VERSION"]
 
@@ -59,152 +53,8 @@ _CONVENTIONS = {
 }
 
 
-# --------------------------------------------------------------------------
-# Designs as plain column recipes
-# --------------------------------------------------------------------------
-def _plain(value):
-    return value.item() if isinstance(value, np.generic) else value
-
-
-def design_spec(design_info, formula=None):
-    """Describe a patsy design as plain, JSON-ready column recipes.
-
-    Parameters
-    ----------
-    design_info : patsy.DesignInfo
-        The design of a fitted model.
-    formula : str, optional
-        Recorded for the reader (default: ``design_info.describe()``).
-
-    Returns
-    -------
-    dict
-        ``formula``, ``column_names``, ``factors`` (per factor code: ``kind``
-        ``"numerical"`` or ``"categorical"``, the data ``variable`` and, for
-        categorical factors, the ``levels``) and ``columns``: per design
-        column its ``name`` and ``factors``, a list of ``{"factor": code}``
-        (numerical) or ``{"factor": code, "contrast": [...]}`` (categorical:
-        the coding value of each level).  A column's value is the product of
-        its factors' values; the intercept has no factors.
-
-    Raises
-    ------
-    ValueError
-        If a numerical factor is not a plain column (``np.log(age)``,
-        ``center(age)``): put the transformed variable in the trial table.
-
-    Examples
-    --------
-    >>> import patsy, pandas as pd
-    >>> trials = pd.DataFrame({"task": ["a", "b"], "age": [30.0, 40.0]})
-    >>> X = patsy.dmatrix("~ C(task) + age", trials)
-    >>> spec = design_spec(X.design_info)
-    >>> spec["columns"][1]
-    {'name': 'C(task)[T.b]', 'factors': [{'factor': 'C(task)', 'contrast': [0.0, 1.0]}]}
-    >>> design_matrix_from_spec(spec, pd.DataFrame({"task": ["b"], "age": [50.0]}))
-    array([[ 1.,  1., 50.]])
-    """
-    factors = {}
-    for factor, info in design_info.factor_infos.items():
-        code = factor.code
-        variables = _factor_variables(code)
-        if info.type == "numerical":
-            if not code.isidentifier() or info.num_columns != 1:
-                raise ValueError(
-                    f"cannot describe the numerical factor {code!r} in plain JSON: only plain "
-                    "columns are supported; add the transformed variable to the trial table"
-                )
-            factors[code] = {"kind": "numerical", "variable": code}
-        else:
-            if len(variables) != 1:
-                raise ValueError(
-                    f"cannot describe the categorical factor {code!r} in plain JSON: it must "
-                    f"refer to exactly one column (it refers to {variables})"
-                )
-            factors[code] = {
-                "kind": "categorical",
-                "variable": variables[0],
-                "levels": [_plain(c) for c in info.categories],
-            }
-    columns = []
-    for subterms in design_info.term_codings.values():
-        for sub in subterms:
-            widths, parts = [], []
-            for factor in sub.factors:
-                if factor in sub.contrast_matrices:
-                    mat = np.asarray(sub.contrast_matrices[factor].matrix, dtype=float)
-                    widths.append(mat.shape[1])
-                    parts.append((factor.code, mat))
-                else:
-                    widths.append(1)
-                    parts.append((factor.code, None))
-            # patsy's order: the left-most factor's columns vary fastest
-            for combo in np.ndindex(*widths[::-1]) if widths else [()]:
-                combo = combo[::-1]
-                entry = []
-                for (code, mat), j in zip(parts, combo):
-                    item = {"factor": code}
-                    if mat is not None:
-                        item["contrast"] = mat[:, j].tolist()
-                    entry.append(item)
-                columns.append(entry)
-    names = list(design_info.column_names)
-    if len(columns) != len(names):  # pragma: no cover - guards the recipe above
-        raise ValueError("internal error: design recipe does not match the design columns")
-    return {
-        "formula": formula if formula is not None else design_info.describe(),
-        "column_names": names,
-        "factors": factors,
-        "columns": [{"name": n, "factors": c} for n, c in zip(names, columns)],
-    }
-
-
-def _spec_levels(spec):
-    variables = sorted({f["variable"] for f in spec["factors"].values()})
-    levels = {}
-    for f in spec["factors"].values():
-        if f["kind"] == "categorical":
-            levels.setdefault(f["variable"], list(f["levels"]))
-    return variables, levels
-
-
-def design_matrix_from_spec(spec, exog):
-    """Build the design matrix of new rows from a :func:`design_spec` dict.
-
-    Parameters
-    ----------
-    spec : dict
-        As returned by :func:`design_spec` (or read from a saved model).
-    exog : pandas.DataFrame
-        One row per prediction with the columns the design uses.
-
-    Returns
-    -------
-    ndarray, shape (m, k)
-
-    Examples
-    --------
-    >>> spec = {"formula": "~ 1", "column_names": ["Intercept"], "factors": {},
-    ...         "columns": [{"name": "Intercept", "factors": []}]}
-    >>> design_matrix_from_spec(spec, pd.DataFrame(index=range(2)))
-    array([[1.],
-           [1.]])
-    """
-    variables, levels = _spec_levels(spec)
-    exog = _check_exog(exog, variables, levels, spec["formula"])
-    values = {}
-    for code, f in spec["factors"].items():
-        col = exog[f["variable"]]
-        if f["kind"] == "numerical":
-            values[code] = col.to_numpy(dtype=float)
-        else:
-            values[code] = pd.Index(f["levels"]).get_indexer(col)
-    X = np.ones((len(exog), len(spec["columns"])))
-    for j, column in enumerate(spec["columns"]):
-        for item in column["factors"]:
-            v = values[item["factor"]]
-            X[:, j] *= v if "contrast" not in item else np.asarray(item["contrast"])[v]
-    return X
+# Designs as plain column recipes (design_spec, design_matrix_from_spec) live in
+# orientreg.formula, with the checks of new rows shared by every model.
 
 
 # --------------------------------------------------------------------------
@@ -229,10 +79,10 @@ class _FittedLinear:
     def __init__(self, predict, cov, design_info, formula):
         self._predict = predict
         self.cov = np.atleast_2d(np.asarray(cov, dtype=float))
-        self._checks = _design_variables(design_info) + (formula or design_info.describe(),)
+        self._checks = design_variables(design_info) + (formula or design_info.describe(),)
 
     def linear(self, exog):
-        exog = _check_exog(exog, *self._checks)
+        exog = check_rows(exog, *self._checks)
         return np.asarray(self._predict(exog), dtype=float).reshape(len(exog), -1)
 
 
@@ -274,15 +124,6 @@ def _shape_basis(results):
         if isinstance(b, str):
             return b
     return "bezier"
-
-
-def _quats(q, m, name):
-    q = oq.normalize(np.asarray(q, dtype=float))
-    if q.shape == (4,):
-        q = np.broadcast_to(q, (m, 4))
-    if q.shape != (m, 4):
-        raise ValueError(f"{name} must have shape (4,) or ({m}, 4); got {q.shape}")
-    return q
 
 
 # --------------------------------------------------------------------------
@@ -452,32 +293,18 @@ class TrajectoryModel:
             return n
         if log_duration is None:
             raise ValueError("without a duration model, give n_frames")
-        n = np.rint(np.exp(log_duration) * fs).astype(np.intp) + 1
-        if np.any(n < 3):
-            raise ValueError(
-                f"durations under 1.5 frames at fs={fs} (fewer than 3 frames) for trajectories "
-                f"at positions {np.flatnonzero(n < 3)[:10].tolist()}"
-            )
-        return n
-
-    def _alpha(self, eta_speed, t, rows):
-        if eta_speed is None:
-            return np.interp(t, self.average_profile_t, self.average_profile)
-        a, b = _speed_from_linear(eta_speed, self.speed_scale)
-        # BetaSpeedProfile(a, b).alpha(t), vectorised over the ragged frames of
-        # all trajectories (BetaSpeedProfile holds one scalar pair)
-        return special.betainc(a[rows], b[rows], t)
+        return synth.frames_from_durations(np.exp(log_duration), fs, "the duration model")
 
     def _compose(self, P, eta_speed, n_frames, start, end, fs):
-        """Ragged trajectories: time, quat (n_total, 4), offsets."""
-        offsets = np.concatenate([[0], np.cumsum(n_frames)])
-        rows = np.repeat(np.arange(len(n_frames)), n_frames)
-        i = np.arange(offsets[-1]) - offsets[rows]
-        t = i / (n_frames - 1)[rows]
-        alpha = self._alpha(eta_speed, t, rows)
-        B = bernstein(t, self.degree)[:, 1:-1]
-        Z = np.einsum("fm,fmc->fc", B, P.reshape(len(P), -1, 3)[rows])
-        q = oq.qmul(oq.slerp(start[rows], end[rows], alpha), oq.expmap(Z))
+        """Ragged trajectories: time, quat (n_total, 4), rows (the synthesis of _synthesis)."""
+        rows, i, t, _ = layout(n_frames)
+        if eta_speed is None:
+            fn = synth.profile_alpha(self.average_profile_t, self.average_profile)
+        else:
+            fn = synth.beta_alpha(*_speed_from_linear(eta_speed, self.speed_scale))
+        basis = bezier.design_matrix(t, self.degree)
+        q = synth.compose(start, end, synth.clip_alpha(fn, rows, t), basis,
+                          P.reshape(len(P), -1, 3), rows)
         return i / fs, q, rows
 
     def _duration_linear(self, exog, kind):
@@ -528,16 +355,17 @@ class TrajectoryModel:
         [0.0, 0.0, 0.6, 0.8]
         """
         fs = self.fs if fs is None else self._fs(fs)
-        exog = _as_exog(exog)
+        exog = as_rows(exog)
         m = len(exog)
-        start, end = _quats(start, m, "start"), _quats(end, m, "end")
+        start = synth.unit_quaternions(start, m, "start")
+        end = synth.unit_quaternions(end, m, "end")
         P = self._shape.linear(exog)
         eta_s = None if self._speed is None else self._speed.linear(exog)
         n = self._n_frames(self._duration_linear(exog, kind), n_frames, fs, m)
         time, q, rows = self._compose(P, eta_s, n, start, end, fs)
         return _frame(exog.index[rows], time, q)
 
-    def simulate(self, exog, start, end, n_sims=1, rng=None, fs=None, n_frames=None):
+    def simulate(self, exog, start, end, n_sims=1, seed=None, fs=None, n_frames=None, *, rng=None):
         """Simulated trajectories varying in shape, speed and duration.
 
         Each simulation draws, per row, control points ``P + e_P`` with
@@ -552,7 +380,8 @@ class TrajectoryModel:
         exog, start, end, fs, n_frames
             As in :meth:`predict`.
         n_sims : int
-        rng : numpy.random.Generator, int or None
+        seed : None, int, numpy.random.SeedSequence or numpy.random.Generator
+            As :func:`numpy.random.default_rng`; ``rng=`` is its deprecated name.
 
         Returns
         -------
@@ -568,25 +397,26 @@ class TrajectoryModel:
         ...                        "beta_a": [2.0, 2.1, 1.9, 2.0], "beta_b": [2.0, 1.9, 2.1, 2.0]})
         >>> tm = TrajectoryModel.from_formulas(SlerpResiduals(Z, trials=trials))
         >>> sims = tm.simulate(pd.DataFrame(index=["new"]), [0, 0, 0, 1], [0, 0, 0.6, 0.8],
-        ...                    n_sims=3, rng=0)
+        ...                    n_sims=3, seed=0)
         >>> sims.columns.tolist()
         ['sim', 'trial', 'time', 'qx', 'qy', 'qz', 'qw']
         >>> sims["sim"].nunique()
         3
         """
-        n_sims = _n_sims(n_sims)
-        rng = np.random.default_rng(rng)
+        n_sims = integer(n_sims, "n_sims", 1)
+        rng = synth.rng_from(seed, rng, "TrajectoryModel.simulate")
         fs = self.fs if fs is None else self._fs(fs)
-        exog = _as_exog(exog)
+        exog = as_rows(exog)
         m = len(exog)
-        start, end = _quats(start, m, "start"), _quats(end, m, "end")
-        P = _draw(self._shape.linear(exog), self._shape.cov, n_sims, rng).reshape(n_sims * m, -1)
+        start = synth.unit_quaternions(start, m, "start")
+        end = synth.unit_quaternions(end, m, "end")
+        P = synth.mvn_draw(self._shape.linear(exog), self._shape.cov, n_sims, rng).reshape(n_sims * m, -1)
         eta_s = None
         if self._speed is not None:
-            eta_s = _draw(self._speed.linear(exog), self._speed.cov, n_sims, rng).reshape(-1, 2)
+            eta_s = synth.mvn_draw(self._speed.linear(exog), self._speed.cov, n_sims, rng).reshape(-1, 2)
         log_d = None
         if self._duration is not None:
-            log_d = _draw(
+            log_d = synth.mvn_draw(
                 self._duration.linear(exog), self._duration.cov, n_sims, rng
             ).reshape(-1)
         if n_frames is not None:
@@ -788,12 +618,6 @@ class TrajectoryModel:
         parts = [f"degree={self.degree}", "speed=" + ("model" if self._speed else "average")]
         parts.append("duration=" + ("model" if self._duration else "none"))
         return f"<TrajectoryModel: {', '.join(parts)}>"
-
-
-def _as_exog(exog):
-    if not isinstance(exog, pd.DataFrame):
-        raise ValueError("exog must be a pandas DataFrame of covariates, one row per trajectory")
-    return exog
 
 
 def _frame(labels, time, q):
