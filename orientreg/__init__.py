@@ -16,6 +16,7 @@ Examples
 from orientreg._version import __version__
 from orientreg import quaternion, frames, speed, residuals, trajectory, bezier, spherical, diagnostics
 from orientreg import timing, predictor, datasets, io, cycles, plotting, report
+from orientreg import mixed
 from orientreg.speed import BetaSpeedProfile
 from orientreg.residuals import SlerpResiduals
 from orientreg.trajectory import TrajectorySet
@@ -28,6 +29,7 @@ from orientreg.predictor import TrajectoryModel
 from orientreg.io import read_c3d
 from orientreg.cycles import cluster_orientation, segment_cycles
 from orientreg.spherical import SphericalBezierRegression, SphericalBezierRegressionResults
+from orientreg.mixed import MixedBezierRegression, MixedBezierRegressionResults
 
 __all__ = [
     "__version__",
@@ -46,6 +48,7 @@ __all__ = [
     "cycles",
     "plotting",
     "report",
+    "mixed",
     "BetaSpeedProfile",
     "SlerpResiduals",
     "TrajectorySet",
@@ -54,6 +57,8 @@ __all__ = [
     "BezierRegressionResults",
     "SphericalBezierRegression",
     "SphericalBezierRegressionResults",
+    "MixedBezierRegression",
+    "MixedBezierRegressionResults",
     "ErrorTable",
     "error_table",
     "compare_models",

@@ -22,6 +22,7 @@ import numpy as np
 import pandas as pd  # noqa: F401  (the doctests use it)
 from statsmodels.iolib.summary import Summary, summary_params, table_extend
 from statsmodels.iolib.table import SimpleTable
+from statsmodels.tools.sm_exceptions import ConvergenceWarning
 from statsmodels.regression.linear_model import OLS
 from statsmodels.multivariate.multivariate_ols import (
     MultivariateLS,
@@ -32,6 +33,7 @@ __all__ = [
     "MultivariateLS",
     "MultivariateTestResults",
     "OLS",
+    "ConvergenceWarning",
     "Summary",
     "SimpleTable",
     "fit_multivariate_ls",

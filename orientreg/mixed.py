@@ -1,0 +1,1234 @@
+"""Multivariate mixed model of the Bezier control points: random person effects.
+
+Trials are nested in people and, within a person, in person-by-task cells
+with replicates.  :class:`MixedBezierRegression` models the flattened control
+points ``y`` (a p-vector, ``p = 3 (d - 1)``, columns ``P1_x, P1_y, ...`` as in
+:class:`~orientreg.model.BezierRegression`) of trial ``j`` in cell ``c`` of
+group ``i`` (two nested grouping terms, e.g. ``["subject", "subject:task"]``)
+as
+
+.. math:: y_{icj} = B' x_{icj} + u_i + v_{ic} + e_{icj}, \\quad
+          u_i \\sim N(0, \\Sigma_1), \\; v_{ic} \\sim N(0, \\Sigma_2), \\;
+          e_{icj} \\sim N(0, \\Sigma_e),
+
+with unstructured ``p x p`` covariances (one grouping term: no ``v``).
+
+Everything is computed from sufficient statistics: within-cell cross
+products, and cell means grouped by cell size (the covariance of a cell mean,
+``D_s = Sigma_2 + Sigma_e / s``, depends on the cell only through its size
+``s``), summed per group.  The group-level inverse uses Woodbury's identity
+batched over groups, so one evaluation of the (RE)ML criterion and its
+gradient costs a few stacked ``p x p`` solves per group and two products of
+the size of the fixed-effects information; no loop over trials or levels.
+"""
+
+import warnings
+
+import numpy as np
+import pandas as pd
+import patsy
+from scipy import linalg, optimize, sparse, stats
+
+from orientreg import compat
+from orientreg.model import (
+    BezierRegression,
+    _DesignModel,
+    _formula_design,
+    _subset,
+)
+from orientreg.residuals import SlerpResiduals
+from orientreg.results import BezierRegressionResults, _CurveErrors, _frames, _n_frames, _quat_rows
+
+__all__ = ["MixedBezierRegression", "MixedBezierRegressionResults"]
+
+_LOG2PI = np.log(2.0 * np.pi)
+
+
+# ---------------------------------------------------------------------- helpers
+def _indicator(codes, n):
+    """Sparse (n, len(codes)) indicator: row g sums the entries with code g."""
+    m = len(codes)
+    return sparse.csr_matrix((np.ones(m), (codes, np.arange(m))), shape=(n, m))
+
+
+def _sum_by(ind, values):
+    """Sums of ``values`` (m, ...) over the groups of an indicator (n, m)."""
+    shape = values.shape
+    out = ind @ values.reshape(shape[0], -1)
+    return np.asarray(out).reshape((ind.shape[0],) + shape[1:])
+
+
+def _tril_index(p):
+    return np.tril_indices(p)
+
+
+def _group_columns(term, trials):
+    cols = [c.strip() for c in str(term).split(":")]
+    if not all(cols):
+        raise ValueError(f"grouping term {term!r} is not a column name or an 'a:b' interaction")
+    missing = [c for c in cols if c not in trials.columns]
+    if missing:
+        raise ValueError(
+            f"grouping term {term!r} names column(s) {missing} that data.trials lacks; "
+            f"it has {list(trials.columns)}"
+        )
+    for c in cols:
+        isna = pd.isna(trials[c]).to_numpy()
+        if isna.any():
+            raise ValueError(
+                f"grouping column {c!r} has missing values in the rows of trials "
+                f"{trials.index[isna][:10].tolist()}; every trial needs its group"
+            )
+    return cols
+
+
+def _codes(trials, cols):
+    """Integer codes (sorted levels) and the level labels of a grouping term."""
+    if len(cols) == 1:
+        codes, labels = pd.factorize(trials[cols[0]], sort=True)
+        labels = pd.Index(labels, name=cols[0])
+    else:
+        codes, labels = pd.MultiIndex.from_frame(trials[cols]).factorize(sort=True)
+        labels = pd.MultiIndex.from_tuples(list(labels), names=cols)
+    return np.asarray(codes, dtype=np.intp), labels
+
+
+def _chol_inverse(L):
+    """Inverse of ``A = L L'`` from its lower Cholesky factor (LAPACK potri)."""
+    inv, info = linalg.lapack.dpotri(L, lower=1)
+    if info != 0:
+        raise np.linalg.LinAlgError("potri failed")
+    inv = np.tril(inv)
+    return inv + np.tril(inv, -1).T
+
+
+def _chol_logdet(A):
+    """Cholesky factor(s) and log-determinant(s) of SPD matrices (..., p, p)."""
+    L = np.linalg.cholesky(A)
+    return L, 2.0 * np.log(np.diagonal(L, axis1=-2, axis2=-1)).sum(axis=-1)
+
+
+class _Stats:
+    """Sufficient statistics of the nested design (built once per model)."""
+
+    def __init__(self, Y, X, top, cell, n_top, n_cell):
+        N, p = Y.shape
+        k = X.shape[1]
+        self.N, self.p, self.k = N, p, k
+        self.n_top, self.n_cell = n_top, n_cell
+        ind = _indicator(cell, n_cell)
+        n_c = np.bincount(cell, minlength=n_cell).astype(float)
+        self.n_c = n_c
+        ybar = _sum_by(ind, Y) / n_c[:, None]
+        xbar = _sum_by(ind, X) / n_c[:, None]
+        self.ybar, self.xbar = ybar, xbar
+        Yw = Y - ybar[cell]
+        Xw = X - xbar[cell]
+        self.Wxx, self.Wxy, self.Wyy = Xw.T @ Xw, Xw.T @ Yw, Yw.T @ Yw
+        self.df_within = N - n_cell
+        self.sum_log_n = float(np.log(n_c).sum())
+        # the group of every cell
+        top_of_cell = np.zeros(n_cell, dtype=np.intp)
+        top_of_cell[cell] = top
+        self.top_of_cell = top_of_cell
+        sizes, size_of_cell = np.unique(n_c, return_inverse=True)
+        self.sizes = sizes
+        self.size_of_cell = size_of_cell
+        nS = len(sizes)
+        self.count = np.bincount(size_of_cell, minlength=nS).astype(float)
+        sind = _indicator(size_of_cell, nS)
+        self.Qxx = _sum_by(sind, xbar[:, :, None] * xbar[:, None, :])
+        self.Qxy = _sum_by(sind, xbar[:, :, None] * ybar[:, None, :])
+        self.Qyy = _sum_by(sind, ybar[:, :, None] * ybar[:, None, :])
+        # (group, size) pairs
+        pair_key = top_of_cell * nS + size_of_cell
+        uniq, pair = np.unique(pair_key, return_inverse=True)
+        self.pair_top = (uniq // nS).astype(np.intp)
+        self.pair_size = (uniq % nS).astype(np.intp)
+        n_pair = len(uniq)
+        pind = _indicator(pair, n_pair)
+        self.pair_m = np.bincount(pair, minlength=n_pair).astype(float)
+        self.pair_x = _sum_by(pind, xbar)
+        self.pair_y = _sum_by(pind, ybar)
+        self.pair_to_top = _indicator(self.pair_top, n_top)
+        self.pair_to_size = _indicator(self.pair_size, nS)
+
+
+# ---------------------------------------------------------------------- criterion
+def _criterion(st, Lu, Lv, Le, reml, grad=True, keep=False):
+    """(RE)ML log-likelihood, profiled over B, and its gradient in the covariances.
+
+    Parameters
+    ----------
+    st : _Stats
+    Lu, Lv, Le : ndarray (p, p)
+        Lower Cholesky-type factors of the group, cell and residual
+        covariances (``Lv`` None for one grouping term).
+    reml : bool
+    grad : bool
+        Also return the matrix gradients ``dl/dSigma`` (symmetric, p x p).
+    keep : bool
+        Also return the intermediate quantities the results need.
+
+    Returns
+    -------
+    llf, grads (tuple of three or None), extra (dict or None)
+    """
+    p, k, N = st.p, st.k, st.N
+    I = np.eye(p)
+    Su = Lu @ Lu.T
+    Sv = np.zeros((p, p)) if Lv is None else Lv @ Lv.T
+    Se = Le @ Le.T
+    cSe, ldSe = _chol_logdet(Se)
+    Seinv = linalg.cho_solve((cSe, True), I)
+    D = Sv[None] + Se[None] / st.sizes[:, None, None]
+    _, ldD = _chol_logdet(D)
+    Dinv = np.linalg.inv(D)
+    Dinv = 0.5 * (Dinv + np.swapaxes(Dinv, 1, 2))
+    Dp = Dinv[st.pair_size]  # (P, p, p)
+    # group level: S_i, T_i, yq_i
+    S = _sum_by(st.pair_to_top, st.pair_m[:, None, None] * Dp)
+    T = _sum_by(st.pair_to_top, np.einsum("qab,ql->qabl", Dp, st.pair_x)).reshape(st.n_top, p, p * k)
+    yq = _sum_by(st.pair_to_top, np.einsum("qab,qb->qa", Dp, st.pair_y))
+    M = I + Lu.T @ S @ Lu
+    cM, ldM = _chol_logdet(M)
+    Minv = np.linalg.inv(M)
+    G = Lu @ Minv @ Lu.T  # Sigma_u (I + S Sigma_u)^-1
+    cMinv = np.linalg.inv(cM)  # C^-1, so that G = (Lu C^-T)(Lu C^-T)'
+    R = cMinv @ (Lu.T @ T)  # C^-1 Lu' T_i  (m, p, pk)
+    ry = (cMinv @ (Lu.T @ yq[:, :, None]))[:, :, 0]
+    # fixed-effects information and score, coordinate-major (a, k)
+    A = np.kron(Seinv, st.Wxx) + np.einsum("sab,skl->akbl", Dinv, st.Qxx).reshape(p * k, p * k)
+    Rs = R.reshape(-1, p * k)
+    A -= Rs.T @ Rs
+    A = 0.5 * (A + A.T)
+    b = (st.Wxy @ Seinv).T.ravel() + np.einsum("skb,sba->ak", st.Qxy, Dinv).ravel() - Rs.T @ ry.ravel()
+    yVy = (np.sum(Seinv * st.Wyy) + np.einsum("sab,sab->", Dinv, st.Qyy) - np.sum(ry**2))
+    try:
+        cA = linalg.cho_factor(A, lower=True)
+    except linalg.LinAlgError:
+        return -np.inf, None, None
+    beta = linalg.cho_solve(cA, b)
+    ldA = 2.0 * np.log(np.diag(cA[0])).sum()
+    quad = yVy - b @ beta
+    ldV = st.df_within * ldSe + p * st.sum_log_n + st.count @ ldD + ldM.sum()
+    if reml:
+        llf = -0.5 * ((N * p - k * p) * _LOG2PI + ldV + ldA + quad)
+    else:
+        llf = -0.5 * (N * p * _LOG2PI + ldV + quad)
+    if not grad and not keep:
+        return llf, None, None
+    B = beta.reshape(p, k).T  # (k, p)
+    Rp = st.pair_y - st.pair_x @ B  # (P, p) sums of cell residual means
+    q = _sum_by(st.pair_to_top, np.einsum("qab,qb->qa", Dp, Rp))
+    h = np.einsum("iab,ib->ia", G, q)
+    a = q - np.einsum("iab,ib->ia", S, h)
+    SG = np.einsum("iab,ibc->iac", S, G)
+    Gu = 0.5 * (a.T @ a - (S - np.einsum("iab,ibc->iac", SG, S)).sum(axis=0))
+    rr = (st.Qyy - np.einsum("kb,ska->sba", B, st.Qxy) - np.einsum("ska,kb->sab", st.Qxy, B)
+          + np.einsum("ka,skl,lb->sab", B, st.Qxx, B))
+    cross = _sum_by(st.pair_to_size, Rp[:, :, None] * h[st.pair_top][:, None, :])
+    hh = _sum_by(st.pair_to_size, st.pair_m[:, None, None] * h[st.pair_top][:, :, None] * h[st.pair_top][:, None, :])
+    inner = rr - cross - np.swapaxes(cross, 1, 2) + hh
+    mG = _sum_by(st.pair_to_size, st.pair_m[:, None, None] * G[st.pair_top])
+    inner -= st.count[:, None, None] * D - mG  # a a' - M_cc summed, before D^-1 . D^-1
+    W = st.Wyy - B.T @ st.Wxy - st.Wxy.T @ B + B.T @ st.Wxx @ B
+    inner_e = W - st.df_within * Se
+    Ainv = None
+    if reml:
+        Ainv = _chol_inverse(cA[0])
+        A4 = Ainv.reshape(p, k, p, k)
+        Yt = T @ Ainv  # rows of (A^-1 T_i')'
+        P_i = T @ np.swapaxes(Yt, 1, 2)
+        ISG = I[None] - SG
+        Gu += 0.5 * (ISG @ P_i @ np.swapaxes(ISG, 1, 2)).sum(axis=0)
+        EAE = np.einsum("akbl,skl->sab", A4, st.Qxx)
+        Y4 = Yt.reshape(st.n_top, p, p, k)  # [i, b', a, k]
+        EY = np.einsum("qk,qbak->qab", st.pair_x, Y4[st.pair_top])  # E(x) A^-1 T_i'
+        cross2 = _sum_by(st.pair_to_size, np.einsum("qab,qbc->qac", EY, G[st.pair_top]))
+        GPG = _sum_by(st.pair_to_size, st.pair_m[:, None, None]
+                      * (G @ P_i @ G)[st.pair_top])
+        inner += EAE - cross2 - np.swapaxes(cross2, 1, 2) + GPG
+        inner_e = inner_e + np.einsum("akbl,kl->ab", A4, st.Wxx)
+    gs = 0.5 * Dinv @ inner @ Dinv
+    Gv = gs.sum(axis=0)
+    Ge = 0.5 * Seinv @ inner_e @ Seinv + (gs / st.sizes[:, None, None]).sum(axis=0)
+    sym = lambda X: 0.5 * (X + X.T)  # noqa: E731
+    grads = (sym(Gu), sym(Gv), sym(Ge))
+    extra = None
+    if keep:
+        if Ainv is None:
+            Ainv = _chol_inverse(cA[0])
+        extra = dict(B=B, Ainv=0.5 * (Ainv + Ainv.T), a=a, G=G, q=q, Dinv=Dinv, Su=Su, Sv=Sv, Se=Se)
+    return llf, grads, extra
+
+
+# ---------------------------------------------------------------------- model
+class MixedBezierRegression(_DesignModel):
+    """Multivariate linear mixed model of Bezier control points (random person effects).
+
+    Parameters
+    ----------
+    residuals : SlerpResiduals
+        Slerp-residual curves; one trial per row of ``residuals.trials``.
+    exog : array_like or pandas.DataFrame, shape (n_trials, k)
+        Fixed-effects design, as for :class:`~orientreg.model.BezierRegression`.
+    groups : str or list of str
+        One or two grouping terms, columns of ``residuals.trials`` or ``a:b``
+        interactions, the second nested in the first, e.g.
+        ``["subject", "subject:task"]``.  Every level of a term gets a random
+        p-vector with an unstructured ``p x p`` covariance.
+    degree, basis, n_knots
+        As :class:`~orientreg.model.BezierRegression`.
+
+    Attributes
+    ----------
+    endog, exog, control_points, endog_names, exog_names, design_info, formula,
+    degree, basis, n_knots, nobs, n_control, data
+        As :class:`~orientreg.model.BezierRegression`.
+    groups : list of str
+        The grouping terms.
+    group_codes : list of ndarray
+        Integer level (sorted labels) of every trial, per term.
+    group_levels : list of pandas.Index
+        The level labels per term.
+    n_groups : list of int
+
+    Notes
+    -----
+    The model of trial ``j`` in cell ``c`` of group ``i`` is
+    ``y_icj = B' x_icj + u_i + v_ic + e_icj`` (see :mod:`orientreg.mixed`).
+    Crossed grouping terms (a task effect shared across people) are not
+    supported: a second term must be nested in the first.
+
+    Examples
+    --------
+    >>> sr = _example_data()
+    >>> mod = MixedBezierRegression.from_formula("~ C(task)", sr, groups=["subject", "subject:task"])
+    >>> mod.n_groups
+    [8, 24]
+    >>> res = mod.fit()
+    >>> res.converged
+    True
+    >>> list(res.cov_re)
+    ['subject', 'subject:task']
+    """
+
+    def __init__(self, residuals, exog, groups, degree=2, basis="bezier", n_knots=None):
+        fixed = BezierRegression(residuals, exog, degree=degree, basis=basis, n_knots=n_knots)
+        for name in ("data", "degree", "basis", "n_knots", "design_info", "formula",
+                     "control_points", "n_control", "endog_names", "exog_names", "endog",
+                     "exog", "nobs", "_trial_columns", "_grid"):
+            setattr(self, name, getattr(fixed, name))
+        self._fixed = fixed
+        trials = residuals.trials
+        if isinstance(groups, str):
+            groups = [groups]
+        groups = [str(g) for g in groups]
+        if len(groups) == 0:
+            raise ValueError("groups must name at least one grouping term, e.g. ['subject']")
+        if len(groups) > 2:
+            raise NotImplementedError(
+                f"groups={groups}: at most two nested grouping terms are supported"
+            )
+        cols = [_group_columns(g, trials) for g in groups]
+        codes, levels = [], []
+        for g, c in zip(groups, cols):
+            cd, lv = _codes(trials, c)
+            if len(lv) < 2:
+                raise ValueError(
+                    f"grouping term {g!r} has one level only ({lv[0]!r}) in rows "
+                    f"{trials.index[:10].tolist()}...; a random effect needs at least two levels"
+                )
+            codes.append(cd)
+            levels.append(lv)
+        if len(groups) == 2:
+            top_of = np.full(len(levels[1]), -1, dtype=np.intp)
+            top_of[codes[1]] = codes[0]
+            bad = top_of[codes[1]] != codes[0]
+            if bad.any():
+                rows = trials.index[bad][:10].tolist()
+                raise ValueError(
+                    f"grouping term {groups[1]!r} is not nested in {groups[0]!r}: levels of "
+                    f"{groups[1]!r} occur in several levels of {groups[0]!r} (rows {rows}); "
+                    f"crossed terms are not supported; write '{groups[0]}:{groups[1]}' for "
+                    "the cells within each level"
+                )
+            if len(levels[1]) == len(levels[0]):
+                raise ValueError(
+                    f"every level of {groups[0]!r} holds a single level of {groups[1]!r}: "
+                    "the two covariances cannot be told apart; drop one term"
+                )
+            if len(levels[1]) == self.nobs:
+                raise ValueError(
+                    f"every level of {groups[1]!r} holds one trial: its covariance cannot "
+                    "be told apart from the residual one; drop that term"
+                )
+        elif len(levels[0]) == self.nobs:
+            raise ValueError(
+                f"every level of {groups[0]!r} holds one trial: its covariance cannot be "
+                "told apart from the residual one"
+            )
+        self.groups = groups
+        self._group_cols = cols
+        self.group_codes = codes
+        self.group_levels = levels
+        self.n_groups = [len(lv) for lv in levels]
+        Y = self.endog.to_numpy()
+        X = self.exog.to_numpy()
+        cell = codes[1] if len(groups) == 2 else np.arange(self.nobs)
+        n_cell = self.n_groups[1] if len(groups) == 2 else self.nobs
+        self._stats = _Stats(Y, X, codes[0], cell, self.n_groups[0], n_cell)
+        self.k_exog = X.shape[1]
+        self.k_endog = Y.shape[1]
+
+    @classmethod
+    def from_formula(cls, formula, data, groups, degree=2, subset=None, basis="bezier",
+                     n_knots=None):
+        """Build the model from a one-sided formula over the trial table.
+
+        Parameters
+        ----------
+        formula : str
+            Fixed effects, right-hand side only, e.g. ``"~ C(task) + height"``.
+        data : SlerpResiduals
+        groups : str or list of str
+            Grouping terms, e.g. ``["subject", "subject:task"]``.
+        degree, subset, basis, n_knots
+            As :meth:`BezierRegression.from_formula`.
+
+        Returns
+        -------
+        MixedBezierRegression
+
+        Examples
+        --------
+        >>> MixedBezierRegression.from_formula("~ 1", _example_data(), groups="subject").groups
+        ['subject']
+        """
+        if not isinstance(data, SlerpResiduals):
+            raise ValueError(f"data must be a SlerpResiduals; got {type(data).__name__}")
+        data = _subset(data, subset)
+        X = _formula_design(formula, data.trials, "data.trials", patsy.EvalEnvironment.capture(1))
+        mod = cls(data, X, groups, degree=degree, basis=basis, n_knots=n_knots)
+        mod.formula = formula
+        return mod
+
+    basis_matrix = BezierRegression.basis_matrix
+
+    # ------------------------------------------------------------------ criterion
+    def _pack(self, Ls):
+        i, j = _tril_index(self.k_endog)
+        return np.concatenate([L[i, j] for L in Ls if L is not None])
+
+    def _unpack(self, theta):
+        p = self.k_endog
+        i, j = _tril_index(p)
+        n = len(i)
+        out = []
+        for r in range(len(theta) // n):
+            L = np.zeros((p, p))
+            L[i, j] = theta[r * n:(r + 1) * n]
+            out.append(L)
+        if len(out) == 2:
+            return out[0], None, out[1]
+        return tuple(out)
+
+    def loglike(self, cov_re, cov_resid, reml=True):
+        """The (RE)ML log-likelihood at given covariances, profiled over ``B``.
+
+        Parameters
+        ----------
+        cov_re : sequence of array_like (p, p)
+            One covariance per grouping term, in the order of :attr:`groups`
+            (positive semi-definite).
+        cov_resid : array_like (p, p)
+            Residual covariance (positive definite).
+        reml : bool, default True
+
+        Returns
+        -------
+        float
+            The log-likelihood with ``B`` at its GLS estimate; for REML, the
+            restricted log-likelihood
+            ``-0.5 [(n p - k p) log 2 pi + log|V| + log|X'V^-1 X| + r'V^-1 r]``
+            (statsmodels ``MixedLM``'s convention).
+
+        Examples
+        --------
+        >>> res = MixedBezierRegression.from_formula("~ 1", _example_data(), groups="subject").fit()
+        >>> bool(abs(res.model.loglike([res.cov_re["subject"]], res.cov_resid) - res.llf) < 1e-8)
+        True
+        """
+        if len(cov_re) != len(self.groups):
+            raise ValueError(f"cov_re needs {len(self.groups)} covariances, one per grouping term")
+        Ls = [_psd_factor(np.asarray(c, dtype=float), f"cov_re[{g!r}]") for c, g in zip(cov_re, self.groups)]
+        Le = np.linalg.cholesky(np.asarray(cov_resid, dtype=float))
+        Lv = Ls[1] if len(Ls) == 2 else None
+        llf, _, _ = _criterion(self._stats, Ls[0], Lv, Le, reml, grad=False)
+        return float(llf)
+
+    def _start(self):
+        """Moment (ANOVA-type) starting values from the OLS residuals."""
+        st = self._stats
+        X = self.exog.to_numpy()
+        Y = self.endog.to_numpy()
+        beta, *_ = np.linalg.lstsq(X, Y, rcond=None)
+        E = Y - X @ beta
+        p = E.shape[1]
+        tot = np.cov(E.T) + 1e-12 * np.eye(p)
+        if st.df_within > 0:
+            Xw_res = st.Wyy - st.Wxy.T @ beta - beta.T @ st.Wxy + beta.T @ st.Wxx @ beta
+            Se = Xw_res / max(st.df_within, 1)
+        else:
+            Se = tot / 2
+        Se = 0.5 * (Se + Se.T) + 1e-8 * np.trace(tot) / p * np.eye(p)
+        rest = tot - Se
+        w, V = np.linalg.eigh(0.5 * (rest + rest.T))
+        rest = (V * np.clip(w, 0.1 * np.trace(tot) / p / 10, None)) @ V.T
+        n_terms = len(self.groups)
+        Ls = [np.linalg.cholesky(rest / n_terms) for _ in range(n_terms)]
+        Le = np.linalg.cholesky(Se)
+        return Ls[0], (Ls[1] if n_terms == 2 else None), Le
+
+    def fit(self, reml=True, maxiter=2000, em_iter=10, gtol=1e-6, tol_grad=1e-4, start=None,
+            disp=False):
+        """Fit by REML (default) or ML.
+
+        Parameters
+        ----------
+        reml : bool, default True
+            Restricted maximum likelihood; ``False`` for ML.
+        maxiter : int, default 2000
+            Iterations of the quasi-Newton polish.
+        em_iter : int, default 30
+            EM iterations from the moment starting values before the polish.
+        gtol : float, default 1e-7
+            Convergence tolerance on the gradient (see Notes).
+        start : tuple (cov_re list, cov_resid), optional
+            Starting covariances instead of the moment ones.
+        disp : bool, default False
+            Print the optimiser's messages.
+
+        Returns
+        -------
+        MixedBezierRegressionResults
+
+        Notes
+        -----
+        The criterion is the (restricted) log-likelihood profiled over the
+        fixed effects (``B`` is the GLS estimate given the covariances).  It
+        is maximised over the Cholesky factors of the covariances (so that
+        semi-definite covariances on the boundary are reachable): first
+        ``em_iter`` EM steps (each one ``Sigma <- Sigma + (2 / n) Sigma G
+        Sigma`` with ``G`` the gradient in ``Sigma`` and ``n`` the number of
+        levels, trials for the residual), then L-BFGS with the analytic
+        gradient until the relative change in the criterion is below
+        ``1e-15`` or the largest gradient component below ``gtol * n_trials``.
+        The fit is *converged* when, at the end, the largest component of the
+        gradient in the Cholesky factors, each multiplied by ``max(|theta|,
+        1e-3)``, is below ``1e-5 * max(1, |llf|)``; otherwise a statsmodels
+        ``ConvergenceWarning`` gives the figures.
+
+        Examples
+        --------
+        >>> mod = MixedBezierRegression.from_formula("~ C(task)", _example_data(), groups="subject")
+        >>> res_ml = mod.fit(reml=False)
+        >>> res_ml.method
+        'ML'
+        """
+        st = self._stats
+        if start is None:
+            Lu, Lv, Le = self._start()
+        else:
+            cov_re, cov_resid = start
+            Ls = [_psd_factor(np.asarray(c, dtype=float), "start") for c in cov_re]
+            Lu, Lv = Ls[0], (Ls[1] if len(Ls) == 2 else None)
+            Le = np.linalg.cholesky(np.asarray(cov_resid, dtype=float))
+        n_units = [st.n_top, st.n_cell, st.N]
+        last = -np.inf
+        n_em = 0
+        for it in range(int(em_iter)):
+            llf, (Gu, Gv, Ge), _ = _criterion(st, Lu, Lv, Le, reml)
+            n_em += 1
+            new = []
+            for L, Gm, n in zip((Lu, Lv, Le), (Gu, Gv, Ge), n_units):
+                if L is None:
+                    new.append(None)
+                    continue
+                S = L @ L.T
+                S = S + (2.0 / n) * S @ Gm @ S
+                new.append(_psd_factor(0.5 * (S + S.T), None))
+            Lu, Lv, Le = new
+            if abs(llf - last) <= 1e-10 * max(1.0, abs(llf)):
+                break
+            last = llf
+
+        def f(theta):
+            Lu_, Lv_, Le_ = self._unpack(theta)
+            llf, g, _ = _criterion(st, Lu_, Lv_, Le_, reml)
+            if not np.isfinite(llf):
+                return np.inf, np.zeros_like(theta)
+            grads = [2.0 * Gm @ L for Gm, L in zip(g, (Lu_, Lv_, Le_)) if L is not None]
+            return -llf, -self._pack(grads)
+
+        # BFGS on Cholesky factors scaled by the start's standard deviations
+        i_row = _tril_index(self.k_endog)[0]
+        scale = np.concatenate([np.sqrt(np.maximum(np.diag(L @ L.T), 1e-300))[i_row]
+                                for L in (Lu, Lv, Le) if L is not None])
+
+        def fs(z):
+            val, g = f(z * scale)
+            return val, g * scale
+
+        z = self._pack([Lu, Lv, Le]) / scale
+        n_iter, msg = 0, ""
+        for _ in range(3):  # restarts reset the Hessian approximation
+            opt = optimize.minimize(fs, z, jac=True, method="BFGS",
+                                    options=dict(maxiter=int(maxiter), gtol=gtol, disp=disp))
+            z, n_iter, msg = opt.x, n_iter + int(opt.nit), str(opt.message)
+            theta = z * scale
+            fval, g = f(theta)
+            crit = float(np.max(np.abs(g) * np.maximum(np.abs(theta), 1e-3 * scale)))
+            if crit <= tol_grad:
+                break
+        llf = -fval
+        converged = bool(np.isfinite(llf) and crit <= tol_grad)
+        if not converged:
+            warnings.warn(
+                f"MixedBezierRegression did not converge: largest scaled gradient {crit:.3g} "
+                f"> {tol_grad:.3g} after {n_em} EM and {n_iter} BFGS iterations "
+                f"({msg}); the estimates may be inaccurate",
+                compat.ConvergenceWarning, stacklevel=2,
+            )
+        Lu, Lv, Le = self._unpack(theta)
+        llf, _, extra = _criterion(st, Lu, Lv, Le, reml, grad=False, keep=True)
+        info = dict(converged=converged, em_iter=n_em, n_iter=n_iter, gradient=crit, message=msg)
+        return MixedBezierRegressionResults(self, extra, float(llf), reml, info)
+
+    def __repr__(self):
+        what = self.formula if self.formula is not None else f"{len(self.exog_names)} columns"
+        return (f"<MixedBezierRegression: {what}, groups={self.groups}, degree={self.degree}, "
+                f"basis={self.basis!r}, {self.nobs} trials>")
+
+
+def _psd_factor(S, what):
+    """A lower factor L with L L' = S for a positive semi-definite S."""
+    S = 0.5 * (S + S.T)
+    try:
+        return np.linalg.cholesky(S)
+    except np.linalg.LinAlgError:
+        pass
+    w, V = np.linalg.eigh(S)
+    if what is not None and w.min() < -1e-10 * max(1.0, abs(w).max()):
+        raise ValueError(f"{what} is not positive semi-definite (eigenvalue {w.min():.3g})")
+    w = np.clip(w, 0.0, None)
+    # a QR of the symmetric square root gives a triangular factor
+    Rt = np.linalg.qr((V * np.sqrt(w)).T, mode="r")
+    L = Rt.T
+    return L * np.where(np.diag(L) < 0, -1.0, 1.0)[None, :]
+
+
+def _example_data(seed=0):
+    """A small nested study for the examples: 8 subjects x 3 tasks x 3 replicates."""
+    rng = np.random.default_rng(seed)
+    n_s, n_t, n_r = 8, 3, 3
+    s, t, r = (a.ravel() for a in np.meshgrid(np.arange(n_s), np.arange(n_t), np.arange(n_r), indexing="ij"))
+    grid = np.linspace(0.0, 1.0, 15)
+    P = (0.2 + 0.05 * t[:, None] + rng.normal(0, 0.04, (n_s, 3))[s]
+         + rng.normal(0, 0.03, (n_s * n_t, 3))[s * n_t + t] + rng.normal(0, 0.02, (len(s), 3)))
+    Z = 2 * grid[None, :, None] * (1 - grid[None, :, None]) * P[:, None, :]
+    trials = pd.DataFrame({"subject": [f"S{i}" for i in s], "task": [f"T{j}" for j in t],
+                           "height": rng.normal(1.7, 0.1, n_s)[s]})
+    return SlerpResiduals(Z, t=grid, trials=trials)
+
+
+# ---------------------------------------------------------------------- results
+class MixedBezierRegressionResults(_CurveErrors):
+    """Estimates, tests and predictions of a :class:`MixedBezierRegression`.
+
+    Not built directly: :meth:`MixedBezierRegression.fit` returns it.
+
+    Attributes
+    ----------
+    model : MixedBezierRegression
+    params, bse, tvalues, pvalues : pandas.DataFrame, shape (n_exog, p)
+        Fixed effects (GLS given the covariances), rows the design columns,
+        columns ``P1_x, ...``.  ``bse`` from the inverse of the GLS
+        information ``X' V^-1 X`` (covariances treated as known);
+        ``pvalues`` from Student t with the containment degrees of freedom
+        of the column's level (see :meth:`wald_test_terms`).
+    cov_re : dict of str to pandas.DataFrame (p, p)
+        Covariance of the random effects of every grouping term.
+    cov_resid : pandas.DataFrame (p, p)
+        Residual (trial) covariance.
+    variance_components : pandas.DataFrame
+        Rows the coordinates; columns ``("variance", level)`` and
+        ``("share", level)`` for the grouping terms and ``"residual"``.
+    random_effects : dict of str to pandas.DataFrame
+        BLUPs (conditional means) of the random effects of every level.
+    boundary : dict of str to bool
+        Whether a grouping term's covariance is singular (on the boundary
+        of the parameter space: its smallest eigenvalue below ``1e-6`` of its
+        largest).
+    llf, aic, bic : float
+        (Restricted) log-likelihood; ``aic``, ``bic`` count the fixed
+        effects and the covariance parameters (REML: as statsmodels, from
+        the REML criterion).
+    converged : bool
+    method : {"REML", "ML"}
+    fittedvalues : ndarray (n_trials, k, 3)
+        Marginal fitted control points ``X B``.
+    resid : ndarray (n_trials, k, 3)
+    nobs : int
+
+    Examples
+    --------
+    >>> res = MixedBezierRegression.from_formula("~ C(task) + height", _example_data(),
+    ...                                          groups=["subject", "subject:task"]).fit()
+    >>> res.params.shape
+    (4, 3)
+    >>> res.variance_components.shape
+    (3, 6)
+    >>> int(res.wald_test_terms().table.loc["height", "df_constraint"])
+    3
+    """
+
+    # trajectory synthesis shared with the fixed-effects results
+    _speed = BezierRegressionResults._speed
+    _alpha = staticmethod(BezierRegressionResults._alpha)
+    _compose = BezierRegressionResults._compose
+    _deviation = BezierRegressionResults._deviation
+    _durations_frames = BezierRegressionResults._durations_frames
+    _trajectory_set = staticmethod(BezierRegressionResults._trajectory_set)
+    _row_table = staticmethod(BezierRegressionResults._row_table)
+    _average_alpha = staticmethod(BezierRegressionResults._average_alpha)
+
+    def __init__(self, model, extra, llf, reml, info):
+        self.model = model
+        st = model._stats
+        xn, yn = model.exog_names, model.endog_names
+        p, k = st.p, st.k
+        self.nobs = int(model.nobs)
+        self.method = "REML" if reml else "ML"
+        self.reml = bool(reml)
+        self.converged = info["converged"]
+        self.fit_info = info
+        B = extra["B"]
+        self.params = pd.DataFrame(B, index=xn, columns=yn)
+        self._cov = extra["Ainv"]  # coordinate-major (a, k)
+        se = np.sqrt(np.clip(np.diag(self._cov), 0.0, None)).reshape(p, k).T
+        self.bse = pd.DataFrame(se, index=xn, columns=yn)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            self.tvalues = self.params / self.bse
+        self._levels_of_columns()
+        df = self._df_col[:, None] * np.ones((1, p))
+        self.pvalues = pd.DataFrame(2 * stats.t.sf(np.abs(self.tvalues.to_numpy()), df), index=xn, columns=yn)
+        names = list(model.groups)
+        covs = [extra["Su"]] + ([extra["Sv"]] if len(names) == 2 else [])
+        self.cov_re = {g: pd.DataFrame(c, index=yn, columns=yn) for g, c in zip(names, covs)}
+        self.cov_resid = pd.DataFrame(extra["Se"], index=yn, columns=yn)
+        self.boundary = {}
+        for g, c in zip(names, covs):
+            w = np.linalg.eigvalsh(c)
+            self.boundary[g] = bool(w.min() <= 1e-6 * max(w.max(), 1e-300))
+        var = pd.DataFrame({g: np.diag(c) for g, c in zip(names, covs)}, index=yn)
+        var["residual"] = np.diag(extra["Se"])
+        share = var.div(var.sum(axis=1), axis=0)
+        self.variance_components = pd.concat({"variance": var, "share": share}, axis=1)
+        n_cov = (len(names) + 1) * p * (p + 1) // 2
+        self.k_fe = k * p
+        self.k_re = n_cov
+        self.llf = llf
+        n_par = self.k_fe + n_cov
+        self.aic = -2 * llf + 2 * n_par
+        self.bic = -2 * llf + np.log(self.nobs) * n_par
+        # BLUPs
+        Su = extra["Su"]
+        u = extra["a"] @ Su  # Su a_i (Su symmetric)
+        self.random_effects = {names[0]: pd.DataFrame(u, index=model.group_levels[0], columns=yn)}
+        self._blup = [u]
+        if len(names) == 2:
+            Dinv = extra["Dinv"][st.size_of_cell]  # (C, p, p)
+            r = st.ybar - st.xbar @ B
+            Gq = np.einsum("iab,ib->ia", extra["G"], extra["q"])[st.top_of_cell]
+            ac = np.einsum("cab,cb->ca", Dinv, r - Gq)
+            v = ac @ extra["Sv"]
+            self.random_effects[names[1]] = pd.DataFrame(v, index=model.group_levels[1], columns=yn)
+            self._blup.append(v)
+        X = model.exog.to_numpy()
+        Y = model.endog.to_numpy()
+        n, kc = self.nobs, model.n_control
+        Yhat = X @ B
+        self.fittedvalues = Yhat.reshape(n, kc, 3)
+        self.resid = (Y - Yhat).reshape(n, kc, 3)
+        data = model.data
+        within = data.tangent - model.evaluate(model.control_points)
+        within[:, 0] = 0.0
+        within[:, -1] = 0.0
+        self._within = within
+        prof, self._speed_bad = self._average_alpha(data)
+        self.speed_profile = pd.Series(prof, index=pd.Index(data.t, name="t"), name="alpha")
+
+    # ------------------------------------------------------------------ inference
+    def _levels_of_columns(self):
+        """Level at which every design column varies, and its containment df."""
+        mod = self.model
+        st = mod._stats
+        X = mod.exog.to_numpy()
+        scale = np.maximum(np.abs(X).max(axis=0), 1e-300)
+        units = [mod.group_codes[0]]
+        if len(mod.groups) == 2:
+            units.append(mod.group_codes[1])
+        level = np.full(X.shape[1], len(units), dtype=int)  # default: trial level
+        for lev in range(len(units) - 1, -1, -1):
+            codes = units[lev]
+            n = mod.n_groups[lev]
+            mx = np.full((n, X.shape[1]), -np.inf)
+            mn = np.full((n, X.shape[1]), np.inf)
+            np.maximum.at(mx, codes, X)
+            np.minimum.at(mn, codes, X)
+            const = ((mx - mn) <= 1e-12 * scale).all(axis=0)
+            level[const] = lev
+        self._col_level = level
+        n_units = mod.n_groups + [st.N] if len(mod.groups) == 2 else [mod.n_groups[0], st.N]
+        above = [0] + n_units[:-1]
+        df_level = np.array([n_units[lv] - above[lv] - np.sum(level == lv) for lv in range(len(n_units))],
+                            dtype=float)
+        self._df_level = df_level
+        self._col_df = df_level[level]
+        self._df_col = self._col_df
+        self._level_names = list(mod.groups) + ["residual"]
+
+    def cov_params(self):
+        """Covariance of the stacked fixed effects, ``(X' V^-1 X)^-1``.
+
+        Returns
+        -------
+        pandas.DataFrame, shape (p k, p k)
+            Index and columns ``(response, term)``, response major (as
+            :meth:`BezierRegressionResults.cov_params`).
+
+        Examples
+        --------
+        >>> res = MixedBezierRegression.from_formula("~ 1", _example_data(), groups="subject").fit()
+        >>> res.cov_params().shape
+        (3, 3)
+        """
+        index = pd.MultiIndex.from_product([self.model.endog_names, self.model.exog_names],
+                                           names=["response", "term"])
+        return pd.DataFrame(self._cov, index=index, columns=index)
+
+    def conf_int(self, alpha=0.05):
+        """Confidence intervals of the fixed effects (Student t, containment df).
+
+        Parameters
+        ----------
+        alpha : float, default 0.05
+
+        Returns
+        -------
+        pandas.DataFrame
+            Index ``(response, term)``, columns ``lower``, ``upper``.
+
+        Examples
+        --------
+        >>> res = MixedBezierRegression.from_formula("~ 1", _example_data(), groups="subject").fit()
+        >>> res.conf_int().columns.tolist()
+        ['lower', 'upper']
+        """
+        q = stats.t.ppf(1 - alpha / 2, self._col_df)[:, None]
+        P, S = self.params.to_numpy(), self.bse.to_numpy()
+        lo, hi = (P - q * S).T.ravel(), (P + q * S).T.ravel()
+        index = pd.MultiIndex.from_product([self.model.endog_names, self.model.exog_names],
+                                           names=["response", "term"])
+        return pd.DataFrame({"lower": lo, "upper": hi}, index=index)
+
+    def wald_test_terms(self):
+        """Multivariate Wald test of every formula term, with an F approximation.
+
+        Returns
+        -------
+        WaldTestTerms
+            ``.table``: DataFrame indexed by term name (``Intercept``,
+            ``C(task)``, ``height``...; design columns without a formula),
+            columns ``statistic`` (F), ``pvalue``, ``df_constraint``,
+            ``df_denom``, ``wald`` (the chi-square statistic) and ``level``
+            (the grouping level the term varies at).
+
+        Notes
+        -----
+        For a term with ``h`` design columns, the ``q = h p`` coefficients
+        ``theta`` give ``W = theta' Var(theta)^-1 theta`` with the
+        GLS covariance.  Degrees of freedom are *containment* ones: a term
+        varies at the coarsest level within whose units all its columns are
+        constant (the first grouping term, the second, or the trials), and
+        ``nu`` is that level's number of units, minus the number of units of
+        the level above, minus the number of design columns that vary at
+        that level.  So a subject-level covariate of a study of 20 people,
+        beside an intercept, has ``nu = 18`` whatever the number of trials.
+        The F approximation is Hotelling's: ``F = W (nu - p + 1) / (q nu)``
+        on ``(q, nu - p + 1)`` degrees of freedom, exact for ``h = 1`` or
+        ``p = 1`` in the balanced normal case; the p-value is NaN when
+        ``nu < p``.
+
+        Examples
+        --------
+        >>> res = MixedBezierRegression.from_formula("~ C(task) + height", _example_data(),
+        ...                                          groups=["subject", "subject:task"]).fit()
+        >>> tab = res.wald_test_terms().table
+        >>> int(tab.loc["height", "df_constraint"]), float(tab.loc["height", "df_denom"])
+        (3, 4.0)
+        >>> tab.loc["height", "level"]
+        'subject'
+        """
+        mod = self.model
+        p, k = mod.k_endog, mod.k_exog
+        if mod.design_info is not None:
+            slices = dict(mod.design_info.term_name_slices)
+        else:
+            slices = {name: slice(j, j + 1) for j, name in enumerate(mod.exog_names)}
+        B = self.params.to_numpy()
+        rows = []
+        for name, sl in slices.items():
+            cols = np.arange(k)[sl]
+            idx = (np.arange(p)[:, None] * k + cols[None, :]).ravel()
+            theta = B[cols, :].T.ravel()
+            V = self._cov[np.ix_(idx, idx)]
+            W = float(theta @ np.linalg.solve(V, theta))
+            q = len(idx)
+            lev = int(self._col_level[cols].max())
+            nu = self._df_level[lev]
+            d2 = nu - p + 1
+            if d2 > 0:
+                F = W * d2 / (q * nu)
+                pv = float(stats.f.sf(F, q, d2))
+            else:
+                F, pv = W / q, float("nan")
+            rows.append((name, F, pv, q, float(d2), W, self._level_names[lev]))
+        table = pd.DataFrame(rows, columns=["term", "statistic", "pvalue", "df_constraint",
+                                            "df_denom", "wald", "level"]).set_index("term")
+        table.index.name = None
+        return WaldTestTerms(table)
+
+    # ------------------------------------------------------------------ summary
+    def summary(self, alpha=0.05, title=None):
+        """Summary tables: model, variance components, term tests, coefficients.
+
+        Parameters
+        ----------
+        alpha : float, default 0.05
+        title : str, optional
+
+        Returns
+        -------
+        statsmodels.iolib.summary.Summary
+
+        Examples
+        --------
+        >>> res = MixedBezierRegression.from_formula("~ 1", _example_data(), groups="subject").fit()
+        >>> print(res.summary().as_text())  # doctest: +ELLIPSIS
+        MixedBezierRegression Results...
+        """
+        mod = self.model
+        k = mod.n_control
+        smry = compat.Summary()
+        dep = f"P1..P{k} (x, y, z)" if k > 1 else "P1 (x, y, z)"
+        gleft = [
+            ("Dep. Variable:", [dep]),
+            ("Formula:", [mod.formula if mod.formula is not None else "(design matrix)"]),
+            ("Model:", [type(mod).__name__]),
+            ("Method:", [self.method]),
+            ("Basis:", [f"{mod.basis}, degree {mod.degree}"]),
+            ("Converged:", ["yes" if self.converged else "NO"]),
+        ]
+        gright = [("No. Observations:", [str(self.nobs)])]
+        for g, n in zip(mod.groups, mod.n_groups):
+            gright.append((f"Levels {g}:"[:24], [str(n)]))
+        gright += [("Log-Likelihood:", [f"{self.llf:.2f}"]), ("AIC:", [f"{self.aic:.2f}"]),
+                   ("BIC:", [f"{self.bic:.2f}"])]
+        while len(gright) < len(gleft):
+            gright.append(("", [""]))
+        while len(gleft) < len(gright):
+            gleft.append(("", [""]))
+        smry.add_table_2cols(self, gleft=gleft, gright=gright, yname=dep, xname=mod.exog_names,
+                             title=title or f"{type(mod).__name__} Results")
+        sd = np.sqrt(self.variance_components["variance"])
+        sh = self.variance_components["share"]
+        data = [[f"{sd.iloc[i, j]:.4f} ({sh.iloc[i, j]:.0%})" for j in range(sd.shape[1])]
+                for i in range(sd.shape[0])]
+        smry.tables.append(compat.SimpleTable(data, headers=[f"sd {c}" for c in sd.columns],
+                                              stubs=list(sd.index), title="Variance components (share)"))
+        wt = self.wald_test_terms().table
+        data = [[f"{r.statistic:.3f}", f"{r.pvalue:.4f}", str(r.df_constraint), f"{r.df_denom:g}", r.level]
+                for r in wt.itertuples()]
+        smry.tables.append(compat.SimpleTable(data, headers=["F", "P>F", "df num", "df den", "level"],
+                                              stubs=list(wt.index), title="Wald tests of terms"))
+        ci = self.conf_int(alpha).to_numpy().reshape(len(mod.endog_names), len(mod.exog_names), 2)
+        smry.tables.append(compat.coefficient_table(
+            self.params.to_numpy(), self.bse.to_numpy(), self.tvalues.to_numpy(),
+            self.pvalues.to_numpy(), ci, mod.exog_names, mod.endog_names, alpha))
+        notes = ["Standard errors and tests: GLS given the estimated covariances; degrees of "
+                 "freedom by containment (the level a term varies at)."]
+        for g, b in self.boundary.items():
+            if b:
+                notes.append(f"The covariance of {g!r} is singular (on the boundary of the "
+                             "parameter space).")
+        if not self.converged:
+            notes.append("The fit did not converge.")
+        smry.add_extra_txt(notes)
+        return smry
+
+    def _repr_html_(self):
+        return self.summary().as_html()
+
+    def __repr__(self):
+        return f"<MixedBezierRegressionResults: {self.model!r}>"
+
+    # ------------------------------------------------------------------ prediction
+    def _level_rows(self, exog, index, lev, new_ok=False):
+        """Codes (m,) of exog's rows at grouping level ``lev``; -1 for new levels."""
+        mod = self.model
+        cols = mod._group_cols[lev]
+        if not isinstance(exog, pd.DataFrame):
+            raise ValueError("exog must be a DataFrame with the grouping columns "
+                             f"{cols} for conditional predictions")
+        missing = [c for c in cols if c not in exog.columns]
+        if missing:
+            raise ValueError(f"exog lacks the grouping column(s) {missing} of {mod.groups[lev]!r}")
+        labels = mod.group_levels[lev]
+        keys = (pd.Index(exog[cols[0]]) if len(cols) == 1
+                else pd.MultiIndex.from_frame(exog[cols]))
+        pos = labels.get_indexer(keys)
+        if (pos < 0).any() and not new_ok:
+            bad = index[pos < 0][:10].tolist()
+            raise ValueError(
+                f"exog rows {bad} have levels of {mod.groups[lev]!r} that the fit never saw "
+                f"({keys[pos < 0][:5].tolist()}); use kind='marginal' for new people"
+            )
+        return pos
+
+    def predict(self, exog=None, kind="marginal"):
+        """Predicted control points.
+
+        Parameters
+        ----------
+        exog : pandas.DataFrame, optional
+            Trial covariates (as :meth:`BezierRegressionResults.predict`);
+            default the training trials.
+        kind : {"marginal", "conditional"}, default "marginal"
+            ``"marginal"``: ``X B``, the prediction for a new person.
+            ``"conditional"``: adds the BLUPs of the people (and cells) in
+            the data; exog must hold the grouping columns and levels the fit
+            saw.
+
+        Returns
+        -------
+        ndarray, shape (m, k, 3)
+
+        Notes
+        -----
+        The prediction covariance of a new person's trial (control points
+        flattened) is ``Sigma_1 + Sigma_2 + Sigma_e + (I_p kron x') Var(B)
+        (I_p kron x)``: the person, the person-by-task cell, the trial and
+        the estimation error of the fixed effects.
+
+        Examples
+        --------
+        >>> sr = _example_data()
+        >>> res = MixedBezierRegression.from_formula("~ C(task)", sr, groups="subject").fit()
+        >>> new = pd.DataFrame({"task": ["T1"], "subject": ["S0"]})
+        >>> res.predict(new).shape, res.predict(new, kind="conditional").shape
+        ((1, 1, 3), (1, 1, 3))
+        """
+        if kind not in ("marginal", "conditional"):
+            raise ValueError(f"kind must be 'marginal' or 'conditional'; got {kind!r}")
+        mod = self.model
+        if exog is None:
+            exog = mod.data.trials
+        X, index = mod._design_for(exog)
+        Y = X @ self.params.to_numpy()
+        if kind == "conditional":
+            for lev in range(len(mod.groups)):
+                pos = self._level_rows(exog, index, lev)
+                Y = Y + self._blup[lev][pos]
+        return Y.reshape(X.shape[0], mod.n_control, 3)
+
+    def prediction_cov(self, exog):
+        """Covariance of a new person's trial (flattened control points), per row.
+
+        Parameters
+        ----------
+        exog : pandas.DataFrame
+
+        Returns
+        -------
+        ndarray, shape (m, p, p)
+            ``Sigma_1 + Sigma_2 + Sigma_e + x' Var(B) x``.
+
+        Examples
+        --------
+        >>> res = MixedBezierRegression.from_formula("~ 1", _example_data(), groups="subject").fit()
+        >>> res.prediction_cov(pd.DataFrame({"x": [0]})).shape
+        (1, 3, 3)
+        """
+        X, _ = self.model._design_for(exog)
+        p, k = self.model.k_endog, self.model.k_exog
+        base = sum(c.to_numpy() for c in self.cov_re.values()) + self.cov_resid.to_numpy()
+        V4 = self._cov.reshape(p, k, p, k)
+        return base[None] + np.einsum("mk,akbl,ml->mab", X, V4, X)
+
+    def predict_trajectory(self, exog, start, end, n_frames=50, speed=None, kind="marginal"):
+        """Predicted orientation trajectories between given endpoints.
+
+        As :meth:`BezierRegressionResults.predict_trajectory` (no duration
+        model), with the control points of :meth:`predict` (``kind``).
+
+        Returns
+        -------
+        ndarray, shape (m, n_frames, 4)
+
+        Examples
+        --------
+        >>> res = MixedBezierRegression.from_formula("~ 1", _example_data(), groups="subject").fit()
+        >>> res.predict_trajectory(pd.DataFrame({"x": [0]}), [0, 0, 0, 1.0], [0, 0, 0.6, 0.8],
+        ...                        n_frames=7).shape
+        (1, 7, 4)
+        """
+        P = self.predict(exog, kind=kind)
+        m = P.shape[0]
+        start = _quat_rows(start, m, "start")
+        end = _quat_rows(end, m, "end")
+        fn = self._speed(speed, None, exog, m)
+        n = _n_frames(n_frames)
+        row, t, _ = _frames(np.full(m, n))
+        return self._compose(P, start, end, row, t, self._alpha(fn, row, t)).reshape(m, n, 4)
+
+    def simulate(self, exog, start, end, n_sims, seed=None, n_frames=50, speed=None,
+                 new_people=True, within=True, parameter_uncertainty=False,
+                 return_control_points=False):
+        """Simulate trajectories with person, cell and trial variation.
+
+        Parameters
+        ----------
+        exog : pandas.DataFrame, shape (m, ...)
+            Rows to simulate.  Rows that share the value(s) of the first
+            grouping term's column(s) are one person: in every simulation
+            they share one drawn person effect (a consistent personal style);
+            rows that also share the second term's value(s) share one drawn
+            cell effect (the replicates of a person-by-task cell).  Without
+            those columns every row is its own person (and cell).
+        start, end, n_frames, speed, within
+            As :meth:`BezierRegressionResults.simulate`.
+        n_sims : int
+        seed : int, SeedSequence or numpy.random.Generator, optional
+        new_people : bool, default True
+            True: draw new people, ``u ~ N(0, Sigma_1)``, ``v ~ N(0,
+            Sigma_2)``.  False: the people of the data, at their BLUPs
+            (conditional prediction), with new cells drawn only for
+            person-by-task cells the fit never saw, and the trial variation.
+        parameter_uncertainty : bool, default False
+            Also draw the fixed effects from ``N(B, Var(B))`` once per
+            simulation.
+        return_control_points : bool, default False
+
+        Returns
+        -------
+        ndarray, shape (n_sims, m, n_frames, 4)
+        control_points : ndarray, shape (n_sims, m, k, 3)
+            Only with ``return_control_points=True``.
+
+        Notes
+        -----
+        For a new person the control points of a trial have covariance
+        ``Sigma_1 + Sigma_2 + Sigma_e`` (plus ``x' Var(B) x`` with
+        parameter uncertainty); two trials of one person share
+        ``Sigma_1``, two replicates of one cell ``Sigma_1 + Sigma_2``.
+
+        Examples
+        --------
+        >>> res = MixedBezierRegression.from_formula("~ C(task)", _example_data(),
+        ...                                          groups=["subject", "subject:task"]).fit()
+        >>> new = pd.DataFrame({"subject": ["new"] * 2, "task": ["T0", "T1"]})
+        >>> q, P = res.simulate(new, [0, 0, 0, 1.0], [0, 0.6, 0, 0.8], n_sims=4, seed=0,
+        ...                     n_frames=9, return_control_points=True)
+        >>> q.shape, P.shape
+        ((4, 2, 9, 4), (4, 2, 1, 3))
+        """
+        from orientreg import bezier
+
+        bezier._integer(n_sims, "n_sims", 1)
+        rng = np.random.default_rng(seed)
+        mod = self.model
+        X, index = mod._design_for(exog)
+        m, p = X.shape[0], mod.k_endog
+        kc = mod.n_control
+        start = _quat_rows(start, m, "start")
+        end = _quat_rows(end, m, "end")
+        mean = np.broadcast_to(X @ self.params.to_numpy(), (n_sims, m, p)).copy()
+        if parameter_uncertainty:
+            w, V = np.linalg.eigh(self._cov)
+            Lb = V * np.sqrt(np.clip(w, 0.0, None))
+            beta = (rng.standard_normal((n_sims, len(w))) @ Lb.T).reshape(n_sims, p, -1)
+            mean += np.einsum("mk,sak->sma", X, beta)
+        covs = list(self.cov_re.values())
+        has_cols = isinstance(exog, pd.DataFrame)
+        for lev in range(len(mod.groups)):
+            cols = list(mod._group_cols[0])
+            cols += [c for c in mod._group_cols[lev] if c not in cols]
+            if has_cols and all(c in exog.columns for c in cols):
+                unit = pd.MultiIndex.from_frame(exog[cols]).factorize()[0]
+            else:
+                unit = np.arange(m)
+            n_u = unit.max() + 1
+            w, V = np.linalg.eigh(covs[lev].to_numpy())
+            L = V * np.sqrt(np.clip(w, 0.0, None))
+            draw = rng.standard_normal((n_sims, n_u, p)) @ L.T
+            if new_people:
+                mean += draw[:, unit]
+            else:
+                pos = self._level_rows(exog, index, lev, new_ok=lev > 0)
+                known = pos >= 0
+                eff = np.where(known[:, None], self._blup[lev][np.maximum(pos, 0)], 0.0)
+                if lev == 0 and not known.all():
+                    raise ValueError("new_people=False needs people of the data")
+                mean += eff[None] + np.where(known[None, :, None], 0.0, draw[:, unit])
+        w, V = np.linalg.eigh(self.cov_resid.to_numpy())
+        L = V * np.sqrt(np.clip(w, 0.0, None))
+        draws = mean + rng.standard_normal((n_sims, m, p)) @ L.T
+        P = draws.reshape(n_sims * m, kc, 3)
+        n_train = self._within.shape[0]
+        pick = rng.integers(n_train, size=n_sims * m) if within else None
+        exog_row = np.tile(np.arange(m), n_sims)
+        base = self._speed(speed, None, exog, m)
+        fn = lambda row, t: base(exog_row[row], t)  # noqa: E731
+        n = _n_frames(n_frames)
+        row, t, _ = _frames(np.full(n_sims * m, n))
+        dev = self._deviation(pick[row], t) if within else None
+        q = self._compose(P, start[exog_row], end[exog_row], row, t, self._alpha(fn, row, t), dev)
+        out = q.reshape(n_sims, m, n, 4)
+        if return_control_points:
+            return out, draws.reshape(n_sims, m, kc, 3)
+        return out
+
+
+class WaldTestTerms:
+    """Term-wise Wald tests of a mixed model (:meth:`MixedBezierRegressionResults.wald_test_terms`).
+
+    Attributes
+    ----------
+    table : pandas.DataFrame
+        Indexed by term; columns ``statistic``, ``pvalue``,
+        ``df_constraint``, ``df_denom``, ``wald``, ``level``.
+    """
+
+    def __init__(self, table):
+        self.table = table
+
+    def __str__(self):
+        return self.table.to_string()
+
+    __repr__ = __str__
+
+    def _repr_html_(self):
+        return self.table.to_html()
