@@ -84,13 +84,21 @@ def _group_columns(term, trials):
 
 def _codes(trials, cols):
     """Integer codes (sorted levels) and the level labels of a grouping term."""
+    parts = [pd.factorize(trials[c], sort=True) for c in cols]
     if len(cols) == 1:
-        codes, labels = pd.factorize(trials[cols[0]], sort=True)
-        labels = pd.Index(labels, name=cols[0])
-    else:
-        codes, labels = pd.MultiIndex.from_frame(trials[cols]).factorize(sort=True)
-        labels = pd.MultiIndex.from_tuples(list(labels), names=cols)
-    return np.asarray(codes, dtype=np.intp), labels
+        codes, labels = parts[0]
+        return np.asarray(codes, dtype=np.intp), pd.Index(labels, name=cols[0])
+    key = np.zeros(len(trials), dtype=np.int64)
+    for codes, labels in parts:
+        key = key * len(labels) + codes
+    uniq, codes = np.unique(key, return_inverse=True)
+    level_codes = []
+    for codes_j, labels in reversed(parts):
+        level_codes.append(uniq % len(labels))
+        uniq = uniq // len(labels)
+    level_codes.reverse()
+    labels = pd.MultiIndex(levels=[pd.Index(lab) for _, lab in parts], codes=level_codes, names=cols)
+    return np.asarray(codes, dtype=np.intp).ravel(), labels
 
 
 def _chol_inverse(L):
@@ -136,22 +144,19 @@ class _Stats:
         self.size_of_cell = size_of_cell
         nS = len(sizes)
         self.count = np.bincount(size_of_cell, minlength=nS).astype(float)
-        sind = _indicator(size_of_cell, nS)
-        self.Qxx = _sum_by(sind, xbar[:, :, None] * xbar[:, None, :])
-        self.Qxy = _sum_by(sind, xbar[:, :, None] * ybar[:, None, :])
-        self.Qyy = _sum_by(sind, ybar[:, :, None] * ybar[:, None, :])
-        # (group, size) pairs
-        pair_key = top_of_cell * nS + size_of_cell
-        uniq, pair = np.unique(pair_key, return_inverse=True)
-        self.pair_top = (uniq // nS).astype(np.intp)
-        self.pair_size = (uniq % nS).astype(np.intp)
-        n_pair = len(uniq)
-        pind = _indicator(pair, n_pair)
-        self.pair_m = np.bincount(pair, minlength=n_pair).astype(float)
-        self.pair_x = _sum_by(pind, xbar)
-        self.pair_y = _sum_by(pind, ybar)
-        self.pair_to_top = _indicator(self.pair_top, n_top)
-        self.pair_to_size = _indicator(self.pair_size, nS)
+        order = np.argsort(size_of_cell, kind="stable")
+        bounds = np.concatenate([[0], np.cumsum(self.count.astype(np.intp))])
+        blocks = [order[bounds[j]:bounds[j + 1]] for j in range(nS)]  # a loop over cell sizes
+        self.Qxx = np.stack([xbar[b].T @ xbar[b] for b in blocks])
+        self.Qxy = np.stack([xbar[b].T @ ybar[b] for b in blocks])
+        self.Qyy = np.stack([ybar[b].T @ ybar[b] for b in blocks])
+        # per (group, cell size): number of cells, sums of cell means
+        tind = _indicator(top_of_cell, n_top)
+        onehot = np.zeros((n_cell, nS))
+        onehot[np.arange(n_cell), size_of_cell] = 1.0
+        self.m_is = _sum_by(tind, onehot)  # (m, nS)
+        self.x_is = _sum_by(tind, onehot[:, :, None] * xbar[:, None, :])  # (m, nS, k)
+        self.y_is = _sum_by(tind, onehot[:, :, None] * ybar[:, None, :])  # (m, nS, p)
 
 
 # ---------------------------------------------------------------------- criterion
@@ -185,17 +190,18 @@ def _criterion(st, Lu, Lv, Le, reml, grad=True, keep=False):
     _, ldD = _chol_logdet(D)
     Dinv = np.linalg.inv(D)
     Dinv = 0.5 * (Dinv + np.swapaxes(Dinv, 1, 2))
-    Dp = Dinv[st.pair_size]  # (P, p, p)
     # group level: S_i, T_i, yq_i
-    S = _sum_by(st.pair_to_top, st.pair_m[:, None, None] * Dp)
-    T = _sum_by(st.pair_to_top, np.einsum("qab,ql->qabl", Dp, st.pair_x)).reshape(st.n_top, p, p * k)
-    yq = _sum_by(st.pair_to_top, np.einsum("qab,qb->qa", Dp, st.pair_y))
+    nS = len(st.sizes)
+    S = (st.m_is @ Dinv.reshape(nS, -1)).reshape(-1, p, p)
+    # T_i = sum_s D_s^-1 kron x_is', (m, p, p k), columns (b, l)
+    T = np.einsum("sab,isl->iabl", Dinv, st.x_is).reshape(-1, p, p * k)
+    yq = np.einsum("sab,isb->ia", Dinv, st.y_is)
     M = I + Lu.T @ S @ Lu
     cM, ldM = _chol_logdet(M)
     Minv = np.linalg.inv(M)
     G = Lu @ Minv @ Lu.T  # Sigma_u (I + S Sigma_u)^-1
     cMinv = np.linalg.inv(cM)  # C^-1, so that G = (Lu C^-T)(Lu C^-T)'
-    R = cMinv @ (Lu.T @ T)  # C^-1 Lu' T_i  (m, p, pk)
+    R = np.einsum("iab,cb,icl->ial", cMinv, Lu, T, optimize=True)  # C^-1 Lu' T_i  (m, p, pk)
     ry = (cMinv @ (Lu.T @ yq[:, :, None]))[:, :, 0]
     # fixed-effects information and score, coordinate-major (a, k)
     A = np.kron(Seinv, st.Wxx) + np.einsum("sab,skl->akbl", Dinv, st.Qxx).reshape(p * k, p * k)
@@ -219,18 +225,18 @@ def _criterion(st, Lu, Lv, Le, reml, grad=True, keep=False):
     if not grad and not keep:
         return llf, None, None
     B = beta.reshape(p, k).T  # (k, p)
-    Rp = st.pair_y - st.pair_x @ B  # (P, p) sums of cell residual means
-    q = _sum_by(st.pair_to_top, np.einsum("qab,qb->qa", Dp, Rp))
+    Rp = st.y_is - st.x_is @ B  # (m, nS, p) sums of cell residual means
+    q = np.einsum("sab,isb->ia", Dinv, Rp)
     h = np.einsum("iab,ib->ia", G, q)
     a = q - np.einsum("iab,ib->ia", S, h)
     SG = np.einsum("iab,ibc->iac", S, G)
     Gu = 0.5 * (a.T @ a - (S - np.einsum("iab,ibc->iac", SG, S)).sum(axis=0))
     rr = (st.Qyy - np.einsum("kb,ska->sba", B, st.Qxy) - np.einsum("ska,kb->sab", st.Qxy, B)
           + np.einsum("ka,skl,lb->sab", B, st.Qxx, B))
-    cross = _sum_by(st.pair_to_size, Rp[:, :, None] * h[st.pair_top][:, None, :])
-    hh = _sum_by(st.pair_to_size, st.pair_m[:, None, None] * h[st.pair_top][:, :, None] * h[st.pair_top][:, None, :])
+    cross = np.einsum("isa,ib->sab", Rp, h)
+    hh = np.einsum("is,ia,ib->sab", st.m_is, h, h)
     inner = rr - cross - np.swapaxes(cross, 1, 2) + hh
-    mG = _sum_by(st.pair_to_size, st.pair_m[:, None, None] * G[st.pair_top])
+    mG = (st.m_is.T @ G.reshape(len(G), -1)).reshape(nS, p, p)
     inner -= st.count[:, None, None] * D - mG  # a a' - M_cc summed, before D^-1 . D^-1
     W = st.Wyy - B.T @ st.Wxy - st.Wxy.T @ B + B.T @ st.Wxx @ B
     inner_e = W - st.df_within * Se
@@ -238,16 +244,15 @@ def _criterion(st, Lu, Lv, Le, reml, grad=True, keep=False):
     if reml:
         Ainv = _chol_inverse(cA[0])
         A4 = Ainv.reshape(p, k, p, k)
-        Yt = T @ Ainv  # rows of (A^-1 T_i')'
-        P_i = T @ np.swapaxes(Yt, 1, 2)
+        Yt = (T.reshape(-1, p * k) @ Ainv).reshape(T.shape)  # rows of (A^-1 T_i')'
+        P_i = np.einsum("iac,ibc->iab", T, Yt)
         ISG = I[None] - SG
         Gu += 0.5 * (ISG @ P_i @ np.swapaxes(ISG, 1, 2)).sum(axis=0)
         EAE = np.einsum("akbl,skl->sab", A4, st.Qxx)
         Y4 = Yt.reshape(st.n_top, p, p, k)  # [i, b', a, k]
-        EY = np.einsum("qk,qbak->qab", st.pair_x, Y4[st.pair_top])  # E(x) A^-1 T_i'
-        cross2 = _sum_by(st.pair_to_size, np.einsum("qab,qbc->qac", EY, G[st.pair_top]))
-        GPG = _sum_by(st.pair_to_size, st.pair_m[:, None, None]
-                      * (G @ P_i @ G)[st.pair_top])
+        EY = np.einsum("isk,ibak->isab", st.x_is, Y4)  # E(x_is) A^-1 T_i'
+        cross2 = np.einsum("isab,ibc->sac", EY, G)
+        GPG = (st.m_is.T @ (G @ P_i @ G).reshape(len(G), -1)).reshape(nS, p, p)
         inner += EAE - cross2 - np.swapaxes(cross2, 1, 2) + GPG
         inner_e = inner_e + np.einsum("akbl,kl->ab", A4, st.Wxx)
     gs = 0.5 * Dinv @ inner @ Dinv
@@ -503,8 +508,10 @@ class MixedBezierRegression(_DesignModel):
             Iterations of the quasi-Newton polish.
         em_iter : int, default 30
             EM iterations from the moment starting values before the polish.
-        gtol : float, default 1e-7
-            Convergence tolerance on the gradient (see Notes).
+        gtol : float, default 1e-6
+            Stopping tolerance of BFGS on the scaled gradient (see Notes).
+        tol_grad : float, default 1e-4
+            Convergence criterion (see Notes).
         start : tuple (cov_re list, cov_resid), optional
             Starting covariances instead of the moment ones.
         disp : bool, default False
@@ -518,16 +525,20 @@ class MixedBezierRegression(_DesignModel):
         -----
         The criterion is the (restricted) log-likelihood profiled over the
         fixed effects (``B`` is the GLS estimate given the covariances).  It
-        is maximised over the Cholesky factors of the covariances (so that
-        semi-definite covariances on the boundary are reachable): first
-        ``em_iter`` EM steps (each one ``Sigma <- Sigma + (2 / n) Sigma G
-        Sigma`` with ``G`` the gradient in ``Sigma`` and ``n`` the number of
-        levels, trials for the residual), then L-BFGS with the analytic
-        gradient until the relative change in the criterion is below
-        ``1e-15`` or the largest gradient component below ``gtol * n_trials``.
-        The fit is *converged* when, at the end, the largest component of the
-        gradient in the Cholesky factors, each multiplied by ``max(|theta|,
-        1e-3)``, is below ``1e-5 * max(1, |llf|)``; otherwise a statsmodels
+        is maximised over the lower Cholesky factors ``theta`` of the
+        covariances (so that semi-definite covariances on the boundary are
+        reachable): first up to ``em_iter`` EM steps from moment starting
+        values (each ``Sigma <- Sigma + (2 / n) Sigma G Sigma``, ``G`` the
+        gradient in ``Sigma``, ``n`` the number of levels, or of trials for
+        the residual; they stop early when the relative change in the
+        criterion is below ``1e-10``), then BFGS with the analytic gradient,
+        on ``theta`` divided by the starting standard deviations, until the
+        largest component of that scaled gradient is below ``gtol`` (up to
+        two restarts).  The fit is *converged* when the largest
+        ``|dl/dtheta_j| max(|theta_j|, 1e-3 sd_j)`` (the first-order change
+        of the criterion for a 100% change of a parameter) is below
+        ``tol_grad * sqrt(n_trials)``, i.e. about ``tol_grad`` times the
+        change over one standard error; otherwise a statsmodels
         ``ConvergenceWarning`` gives the figures.
 
         Examples
@@ -574,6 +585,7 @@ class MixedBezierRegression(_DesignModel):
 
         # BFGS on Cholesky factors scaled by the start's standard deviations
         i_row = _tril_index(self.k_endog)[0]
+        tol_crit = tol_grad * np.sqrt(st.N)
         scale = np.concatenate([np.sqrt(np.maximum(np.diag(L @ L.T), 1e-300))[i_row]
                                 for L in (Lu, Lv, Le) if L is not None])
 
@@ -590,14 +602,14 @@ class MixedBezierRegression(_DesignModel):
             theta = z * scale
             fval, g = f(theta)
             crit = float(np.max(np.abs(g) * np.maximum(np.abs(theta), 1e-3 * scale)))
-            if crit <= tol_grad:
+            if crit <= tol_crit:
                 break
         llf = -fval
-        converged = bool(np.isfinite(llf) and crit <= tol_grad)
+        converged = bool(np.isfinite(llf) and crit <= tol_crit)
         if not converged:
             warnings.warn(
                 f"MixedBezierRegression did not converge: largest scaled gradient {crit:.3g} "
-                f"> {tol_grad:.3g} after {n_em} EM and {n_iter} BFGS iterations "
+                f"> {tol_crit:.3g} after {n_em} EM and {n_iter} BFGS iterations "
                 f"({msg}); the estimates may be inaccurate",
                 compat.ConvergenceWarning, stacklevel=2,
             )

@@ -63,3 +63,8 @@ def test_bench_parts_run():
     out = _run(os.path.join(BENCH, "bench_parts.py"), "chunks", "--trials", "120",
                "--repeat", "1")
     assert "working memory" in out and "default" in out
+
+
+def test_bench_mixed_runs():
+    out = _run(os.path.join(BENCH, "bench_mixed.py"), "--n", "2", "--skip-timings")
+    assert "wald_test_terms" in out and "mv_test" in out
