@@ -29,15 +29,14 @@ import pandas as pd
 import patsy
 from scipy import linalg, optimize, sparse, stats
 
+from orientreg import _synthesis as synth
 from orientreg import compat
-from orientreg.model import (
-    BezierRegression,
-    _DesignModel,
-    _formula_design,
-    _subset,
-)
+from orientreg._ragged import layout
+from orientreg._validation import integer
+from orientreg.formula import formula_design
+from orientreg.model import BezierRegression, _DesignModel, _subset
 from orientreg.residuals import SlerpResiduals
-from orientreg.results import BezierRegressionResults, _CurveErrors, _frames, _n_frames, _quat_rows
+from orientreg.results import BezierRegressionResults, _CurveErrors, _n_frames
 
 __all__ = ["MixedBezierRegression", "MixedBezierRegressionResults"]
 
@@ -414,7 +413,7 @@ class MixedBezierRegression(_DesignModel):
         if not isinstance(data, SlerpResiduals):
             raise ValueError(f"data must be a SlerpResiduals; got {type(data).__name__}")
         data = _subset(data, subset)
-        X = _formula_design(formula, data.trials, "data.trials", patsy.EvalEnvironment.capture(1))
+        X = formula_design(formula, data.trials, "data.trials", patsy.EvalEnvironment.capture(1))
         mod = cls(data, X, groups, degree=degree, basis=basis, n_knots=n_knots)
         mod.formula = formula
         return mod
@@ -708,10 +707,8 @@ class MixedBezierRegressionResults(_CurveErrors):
 
     # trajectory synthesis shared with the fixed-effects results
     _speed = BezierRegressionResults._speed
-    _alpha = staticmethod(BezierRegressionResults._alpha)
     _compose = BezierRegressionResults._compose
     _deviation = BezierRegressionResults._deviation
-    _durations_frames = BezierRegressionResults._durations_frames
     _trajectory_set = staticmethod(BezierRegressionResults._trajectory_set)
     _row_table = staticmethod(BezierRegressionResults._row_table)
     _average_alpha = staticmethod(BezierRegressionResults._average_alpha)
@@ -1109,12 +1106,12 @@ class MixedBezierRegressionResults(_CurveErrors):
         """
         P = self.predict(exog, kind=kind)
         m = P.shape[0]
-        start = _quat_rows(start, m, "start")
-        end = _quat_rows(end, m, "end")
+        start = synth.unit_quaternions(start, m, "start")
+        end = synth.unit_quaternions(end, m, "end")
         fn = self._speed(speed, None, exog, m)
         n = _n_frames(n_frames)
-        row, t, _ = _frames(np.full(m, n))
-        return self._compose(P, start, end, row, t, self._alpha(fn, row, t)).reshape(m, n, 4)
+        row, _, t, _ = layout(np.full(m, n))
+        return self._compose(P, start, end, row, t, fn).reshape(m, n, 4)
 
     def simulate(self, exog, start, end, n_sims, seed=None, n_frames=50, speed=None,
                  new_people=True, within=True, parameter_uncertainty=False,
@@ -1167,16 +1164,14 @@ class MixedBezierRegressionResults(_CurveErrors):
         >>> q.shape, P.shape
         ((4, 2, 9, 4), (4, 2, 1, 3))
         """
-        from orientreg import bezier
-
-        bezier._integer(n_sims, "n_sims", 1)
-        rng = np.random.default_rng(seed)
+        n_sims = integer(n_sims, "n_sims", 1)
+        rng = synth.rng_from(seed)
         mod = self.model
         X, index = mod._design_for(exog)
         m, p = X.shape[0], mod.k_endog
         kc = mod.n_control
-        start = _quat_rows(start, m, "start")
-        end = _quat_rows(end, m, "end")
+        start = synth.unit_quaternions(start, m, "start")
+        end = synth.unit_quaternions(end, m, "end")
         mean = np.broadcast_to(X @ self.params.to_numpy(), (n_sims, m, p)).copy()
         if parameter_uncertainty:
             w, V = np.linalg.eigh(self._cov)
@@ -1215,9 +1210,9 @@ class MixedBezierRegressionResults(_CurveErrors):
         base = self._speed(speed, None, exog, m)
         fn = lambda row, t: base(exog_row[row], t)  # noqa: E731
         n = _n_frames(n_frames)
-        row, t, _ = _frames(np.full(n_sims * m, n))
+        row, _, t, _ = layout(np.full(n_sims * m, n))
         dev = self._deviation(pick[row], t) if within else None
-        q = self._compose(P, start[exog_row], end[exog_row], row, t, self._alpha(fn, row, t), dev)
+        q = self._compose(P, start[exog_row], end[exog_row], row, t, fn, dev)
         out = q.reshape(n_sims, m, n, 4)
         if return_control_points:
             return out, draws.reshape(n_sims, m, kc, 3)

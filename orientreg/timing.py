@@ -13,22 +13,21 @@ This module holds those two separate models:
 Both follow the statsmodels pattern: ``from_formula`` builds the model (a
 patsy right-hand side over the trial table), ``fit()`` returns a results
 object with ``params``, ``bse``, ``summary()``, ``predict(exog)`` and
-``simulate(exog, n_sims, rng)``; these last two are the *timing models
+``simulate(exog, n_sims, seed)``; these last two are the *timing models
 protocol* used by ``BezierRegressionResults.predict_trajectory`` and by
 :class:`orientreg.predictor.TrajectoryModel`.
 """
 
-import ast
-import builtins
+import warnings
 
 import numpy as np
 import pandas as pd
-import patsy
-import patsy.builtins
 from scipy import special, stats
 
+from orientreg import _synthesis as synth
+from orientreg._validation import first_ids, integer
 from orientreg.compat import OLS, fit_multivariate_ls
-from orientreg.model import _check_design, _formula_design, _names_in
+from orientreg.formula import as_rows, check_design, check_finite, design_for, formula_design, formula_variables
 from orientreg.speed import BetaSpeedProfile
 
 __all__ = [
@@ -44,9 +43,6 @@ SPEED_SCALES = {
     "log": ("log_a", "log_b"),
     "mean_concentration": ("logit_mean", "log_concentration"),
 }
-
-_KNOWN_NAMES = set(vars(builtins)) | set(vars(patsy.builtins)) | {"np", "numpy"}
-
 
 # --------------------------------------------------------------------------
 # Scales: (a, b) <-> the linear-predictor scale.  One pair of functions, used by
@@ -76,149 +72,35 @@ def _check_scale(scale):
     return scale
 
 
-def _draw(eta, cov, n_sims, rng):
-    """``eta`` (m, k) plus ``N(0, cov)`` noise: (n_sims, m, k).
-
-    The noise is ``z @ L.T`` with ``z`` standard normal of shape
-    ``(n_sims, m, k)`` drawn in C order and ``L = V sqrt(w)`` the symmetric
-    eigen factor of ``cov`` (valid for semi-definite ``cov`` too; the same
-    factor as ``BezierRegressionResults.simulate``).
-    """
-    eta = np.asarray(eta, dtype=float)
-    cov = np.atleast_2d(np.asarray(cov, dtype=float))
-    k = cov.shape[0]
-    if k == 0:  # nothing to draw (degree 1: no control points)
-        return np.broadcast_to(eta, (n_sims,) + eta.shape).copy()
-    w, V = np.linalg.eigh(cov)
-    L = V * np.sqrt(np.clip(w, 0.0, None))
-    z = rng.standard_normal((n_sims,) + eta.shape[:-1] + (k,))
-    return eta + z @ L.T
-
-
-def _n_sims(n_sims):
-    if isinstance(n_sims, bool) or not isinstance(n_sims, (int, np.integer)) or n_sims < 1:
-        raise ValueError(f"n_sims must be a positive integer; got {n_sims!r}")
-    return int(n_sims)
-
-
 # --------------------------------------------------------------------------
-# Designs: a patsy right-hand side over the trial table, validated at the
-# boundary (unknown columns, missing values, unseen levels -> ValueError).
+# Designs: a patsy right-hand side over the trial table, built and checked by
+# orientreg.formula (unknown columns, missing values, unseen levels -> ValueError).
 # --------------------------------------------------------------------------
-def _names(code):
-    """Python names used in a patsy factor's code."""
-    try:
-        tree = ast.parse(code, mode="eval")
-    except SyntaxError:  # pragma: no cover - patsy has parsed it already
-        return set()
-    return {node.id for node in ast.walk(tree) if isinstance(node, ast.Name)}
-
-
-def _factor_variables(code, columns=None):
-    """The data columns a factor's code refers to.
-
-    With ``columns`` (the trial table's), the names that are columns (patsy
-    looks them up first) or that nothing else defines; without, the names
-    that neither Python, numpy nor patsy define, falling back to the names
-    patsy and numpy do not define (a column called ``id`` or ``round``).
-    """
-    names = _names(code)
-    if columns is not None:
-        return sorted(n for n in names if n in columns or n not in _KNOWN_NAMES)
-    found = names - _KNOWN_NAMES
-    if not found:
-        found = names - set(vars(patsy.builtins)) - {"np", "numpy"}
-    return sorted(found)
-
-
-def _as_frame(exog, what="exog"):
-    if isinstance(exog, pd.Series):
-        exog = exog.to_frame().T
-    elif isinstance(exog, dict):
-        exog = pd.DataFrame(exog)
-    if not isinstance(exog, pd.DataFrame):
-        raise ValueError(f"{what} must be a pandas DataFrame of covariates, one row per prediction")
-    return exog
-
-
-def _check_finite(frame, variables, what):
-    for v in variables:
-        col = frame[v]
-        bad = np.array(col.isna(), dtype=bool)
-        if col.dtype.kind == "f":
-            bad = bad | ~np.isfinite(col.to_numpy(dtype=float, na_value=np.nan))
-        if bad.any():
-            ids = frame.index[bad][:10].tolist()
-            raise ValueError(f"column {v!r} has missing or infinite values in {what}s {ids}")
-
-
-def _check_exog(exog, variables, levels, formula):
-    """Validate covariate rows for prediction; returns them as a DataFrame.
-
-    Missing columns, missing values and levels the fit never saw raise a
-    ValueError naming the columns, rows and levels.
-    """
-    exog = _as_frame(exog)
-    missing = [v for v in variables if v not in exog.columns]
-    if missing:
-        raise ValueError(f"exog lacks the columns {missing} used by the formula {formula!r}")
-    _check_finite(exog, variables, "row")
-    for v, known in levels.items():
-        seen = np.array(exog[v].isin(known), dtype=bool)
-        if not seen.all():
-            new = pd.unique(exog[v][~seen]).tolist()
-            raise ValueError(
-                f"column {v!r} has levels never seen in the fit: {new}; known levels: {list(known)}"
-            )
-    return exog
-
-
-def _design_variables(design_info):
-    """Data columns a patsy design uses, and the levels of its categorical ones."""
-    variables, levels = set(), {}
-    for factor, info in design_info.factor_infos.items():
-        names = _factor_variables(factor.code)
-        variables.update(names)
-        if info.type == "categorical" and len(names) == 1:
-            levels.setdefault(names[0], list(info.categories))
-    return sorted(variables), levels
-
-
 class _Design:
-    """A fitted patsy design: the formula, its variables and its levels.
+    """A fitted patsy design: the formula, its variables and its design info.
 
-    The formula is parsed and evaluated by the regression's
-    :func:`orientreg.model._formula_design` (one place where formulas become
-    designs, so a bad formula fails here as it does in
-    :class:`~orientreg.BezierRegression`) and checked by its
-    :func:`orientreg.model._check_design` (full rank, residual degrees of
-    freedom); this adds the check for infinite covariate values.
+    Built by :func:`orientreg.formula.formula_design` and checked by
+    :func:`orientreg.formula.check_design` (full rank, residual degrees of
+    freedom), as :class:`~orientreg.BezierRegression` does; this adds the
+    check for infinite covariate values.  New rows go through
+    :func:`orientreg.formula.design_for`.
     """
 
     def __init__(self, formula, data):
-        data = _as_frame(data, "the trial table")
-        X = _formula_design(formula, data, "the trial table")
-        codes = [f.code for f in X.design_info.factor_infos]
+        X = formula_design(formula, data, "the trial table")
         self.formula = formula
-        self.variables = sorted(_names_in(codes) & set(map(str, data.columns)))
-        _check_finite(data, self.variables, "trial")
+        self.columns = set(map(str, data.columns))
+        self.variables = formula_variables([f.code for f in X.design_info.factor_infos], self.columns)
+        check_finite(data, self.variables, "the trial table", "trials")
         # full rank and residual degrees of freedom, as BezierRegression checks them
-        _check_design(X.to_numpy(dtype=float), list(map(str, X.columns)), data.index)
+        check_design(X.to_numpy(dtype=float), list(map(str, X.columns)), data.index)
         self.design_info = X.design_info
         self.exog = X
         self.exog_names = list(X.columns)
-        _, self.levels = _design_variables(self.design_info)
 
     def matrix(self, exog):
         """Design matrix (m, k) for new rows, validated."""
-        exog = _check_exog(exog, self.variables, self.levels, self.formula)
-        try:
-            (X,) = patsy.build_design_matrices([self.design_info], exog, NA_action="raise")
-        except patsy.PatsyError as err:
-            raise ValueError(
-                f"cannot build the design of {self.formula!r} for exog: {err}"
-            ) from None
-        return np.asarray(X, dtype=float)
+        return design_for(exog, self.design_info, self.exog_names, self.formula, self.columns)[0]
 
 
 def _trial_table(data, need):
@@ -256,7 +138,7 @@ def _trial_table(data, need):
         val = pd.to_numeric(trials[c], errors="coerce").to_numpy(dtype=float, na_value=np.nan)
         bad = ~(np.isfinite(val) & (val > 0))
         if bad.any():
-            ids = trials.index[bad][:10].tolist()
+            ids = first_ids(trials.index[bad])
             raise ValueError(
                 f"column {c!r} must be finite and positive; it is not for trials {ids}"
             )
@@ -313,18 +195,27 @@ class _TimingResults:
         X = self.model.design.matrix(exog)
         return X @ self._coef
 
-    def _draw_linear(self, exog, n_sims, rng, params_uncertainty):
-        n_sims = _n_sims(n_sims)
-        rng = np.random.default_rng(rng)
+    def _draw_linear(self, exog, n_sims, rng, parameter_uncertainty):
+        n_sims = integer(n_sims, "n_sims", 1)
         X = self.model.design.matrix(exog)
-        if params_uncertainty:
+        if parameter_uncertainty:
             # vec(B) in column-major order ~ N(vec(B_hat), cov_params)
             flat = self._coef.reshape(-1, order="F")
-            B = _draw(flat[None], self._cov_params, n_sims, rng)[:, 0]
+            B = synth.mvn_draw(flat[None], self._cov_params, n_sims, rng)[:, 0]
             B = B.reshape((n_sims,) + self._coef.shape, order="F")
             eta = np.einsum("mk,skj->smj", X, B)
-            return eta + _draw(np.zeros(eta.shape[1:]), self._cov, n_sims, rng)
-        return _draw(X @ self._coef, self._cov, n_sims, rng)
+            return eta + synth.mvn_draw(np.zeros(eta.shape[1:]), self._cov, n_sims, rng)
+        return synth.mvn_draw(X @ self._coef, self._cov, n_sims, rng)
+
+    def _simulate_linear(self, exog, n_sims, seed, parameter_uncertainty, rng, params_uncertainty):
+        """The linear predictor plus draws, with the deprecated keywords resolved."""
+        where = f"{type(self).__name__}.simulate"
+        if params_uncertainty is not None:
+            warnings.warn(f"{where}: the keyword params_uncertainty= is deprecated; use "
+                          "parameter_uncertainty=", DeprecationWarning, stacklevel=3)
+            parameter_uncertainty = params_uncertainty
+        gen = synth.rng_from(seed, rng, where, stacklevel=4)
+        return self._draw_linear(as_rows(exog), n_sims, gen, parameter_uncertainty)
 
     def _repr_html_(self):
         return self.summary().as_html()
@@ -461,7 +352,7 @@ class SpeedProfileResults(_TimingResults):
     >>> import pandas as pd
     >>> tr = pd.DataFrame({"beta_a": [2.0, 2.5, 3.0], "beta_b": [2.0, 2.0, 2.5]})
     >>> res = SpeedProfileModel.from_formula("~ 1", tr).fit()
-    >>> a, b = res.simulate(tr.iloc[:1], n_sims=4, rng=0)
+    >>> a, b = res.simulate(tr.iloc[:1], n_sims=4, seed=0)
     >>> a.shape, bool((a > 0).all())
     ((4, 1), True)
     """
@@ -580,7 +471,7 @@ class SpeedProfileResults(_TimingResults):
                a      b
         0  2.466  2.154
         """
-        exog = _as_frame(exog)
+        exog = as_rows(exog)
         eta = self._linear(exog)
         if which == "linear":
             return pd.DataFrame(eta, index=exog.index, columns=self.model.endog_names)
@@ -591,7 +482,8 @@ class SpeedProfileResults(_TimingResults):
             return [BetaSpeedProfile(ai, bi) for ai, bi in zip(a, b)]
         raise ValueError(f"which must be 'profile', 'shape' or 'linear'; got {which!r}")
 
-    def simulate(self, exog, n_sims, rng=None, params_uncertainty=False):
+    def simulate(self, exog, n_sims, seed=None, parameter_uncertainty=False, *, rng=None,
+                 params_uncertainty=None):
         """Draw Beta parameters of new trials with the given covariates.
 
         Parameters
@@ -599,9 +491,10 @@ class SpeedProfileResults(_TimingResults):
         exog : pandas.DataFrame
             ``m`` rows of covariates.
         n_sims : int
-        rng : numpy.random.Generator, int or None
-            Passed through :func:`numpy.random.default_rng`.
-        params_uncertainty : bool, default False
+        seed : None, int, numpy.random.SeedSequence or numpy.random.Generator
+            Passed through :func:`numpy.random.default_rng` (a Generator is
+            used as it is).  ``rng=`` is its deprecated name.
+        parameter_uncertainty : bool, default False
             Also draw the coefficients from their estimated sampling
             distribution (one draw per simulation), before the residual.
 
@@ -616,10 +509,10 @@ class SpeedProfileResults(_TimingResults):
         >>> import pandas as pd
         >>> tr = pd.DataFrame({"beta_a": [2.0, 2.5, 3.0], "beta_b": [2.0, 2.0, 2.5]})
         >>> res = SpeedProfileModel.from_formula("~ 1", tr).fit()
-        >>> [x.shape for x in res.simulate(tr, 5, rng=1)]
+        >>> [x.shape for x in res.simulate(tr, 5, seed=1)]
         [(5, 3), (5, 3)]
         """
-        eta = self._draw_linear(_as_frame(exog), n_sims, rng, params_uncertainty)
+        eta = self._simulate_linear(exog, n_sims, seed, parameter_uncertainty, rng, params_uncertainty)
         return _speed_from_linear(eta, self.scale)
 
 
@@ -730,7 +623,7 @@ class DurationResults(_TimingResults):
     >>> import pandas as pd
     >>> tr = pd.DataFrame({"duration": [1.0, 1.5, 2.0]})
     >>> res = DurationModel.from_formula("~ 1", tr).fit()
-    >>> res.simulate(tr, n_sims=2, rng=0).shape
+    >>> res.simulate(tr, n_sims=2, seed=0).shape
     (2, 3)
     """
 
@@ -843,7 +736,7 @@ class DurationResults(_TimingResults):
         2.0
         """
         factor = self._factor(kind)
-        return np.exp(self._linear(_as_frame(exog))[:, 0]) * factor
+        return np.exp(self._linear(as_rows(exog))[:, 0]) * factor
 
     def get_prediction(self, exog, alpha=0.05):
         """Point predictions with confidence and prediction intervals, in seconds.
@@ -872,7 +765,7 @@ class DurationResults(_TimingResults):
         >>> list(res.get_prediction(tr.iloc[:1]).columns)
         ['median', 'median_ci_lower', 'median_ci_upper', 'obs_ci_lower', 'obs_ci_upper']
         """
-        exog = _as_frame(exog)
+        exog = as_rows(exog)
         X = self.model.design.matrix(exog)
         sf = self._fit.get_prediction(X).summary_frame(alpha=alpha)
         cols = ["mean", "mean_ci_lower", "mean_ci_upper", "obs_ci_lower", "obs_ci_upper"]
@@ -883,7 +776,8 @@ class DurationResults(_TimingResults):
             columns=["median", "median_ci_lower", "median_ci_upper"] + cols[3:],
         )
 
-    def simulate(self, exog, n_sims, rng=None, params_uncertainty=False):
+    def simulate(self, exog, n_sims, seed=None, parameter_uncertainty=False, *, rng=None,
+                 params_uncertainty=None):
         """Draw durations (seconds) of new trials with the given covariates.
 
         Parameters
@@ -891,8 +785,9 @@ class DurationResults(_TimingResults):
         exog : pandas.DataFrame
             ``m`` rows of covariates.
         n_sims : int
-        rng : numpy.random.Generator, int or None
-        params_uncertainty : bool, default False
+        seed : None, int, numpy.random.SeedSequence or numpy.random.Generator
+            As :func:`numpy.random.default_rng`; ``rng=`` is its deprecated name.
+        parameter_uncertainty : bool, default False
             Also draw the coefficients from ``N(beta_hat, cov_params)`` (one
             draw per simulation); ``sigma^2`` stays at its estimate.
 
@@ -906,8 +801,8 @@ class DurationResults(_TimingResults):
         >>> import pandas as pd
         >>> tr = pd.DataFrame({"duration": [1.0, 1.5, 2.0]})
         >>> res = DurationModel.from_formula("~ 1", tr).fit()
-        >>> bool((res.simulate(tr, 3, rng=0) > 0).all())
+        >>> bool((res.simulate(tr, 3, seed=0) > 0).all())
         True
         """
-        eta = self._draw_linear(_as_frame(exog), n_sims, rng, params_uncertainty)
+        eta = self._simulate_linear(exog, n_sims, seed, parameter_uncertainty, rng, params_uncertainty)
         return np.exp(eta[..., 0])
