@@ -183,10 +183,13 @@ def _criterion(st, Lu, Lv, Le, reml, grad=True, keep=False):
     Su = Lu @ Lu.T
     Sv = np.zeros((p, p)) if Lv is None else Lv @ Lv.T
     Se = Le @ Le.T
-    cSe, ldSe = _chol_logdet(Se)
+    try:
+        cSe, ldSe = _chol_logdet(Se)
+        D = Sv[None] + Se[None] / st.sizes[:, None, None]
+        _, ldD = _chol_logdet(D)
+    except np.linalg.LinAlgError:  # a singular residual covariance: outside the space
+        return -np.inf, None, None
     Seinv = linalg.cho_solve((cSe, True), I)
-    D = Sv[None] + Se[None] / st.sizes[:, None, None]
-    _, ldD = _chol_logdet(D)
     Dinv = np.linalg.inv(D)
     Dinv = 0.5 * (Dinv + np.swapaxes(Dinv, 1, 2))
     # group level: S_i, T_i, yq_i
@@ -486,7 +489,15 @@ class MixedBezierRegression(_DesignModel):
             Se = Xw_res / max(st.df_within, 1)
         else:
             Se = tot / 2
-        Se = 0.5 * (Se + Se.T) + 1e-8 * np.trace(tot) / p * np.eye(p)
+        Se = 0.5 * (Se + Se.T)
+        w = np.linalg.eigvalsh(Se)
+        if w.min() <= 1e-10 * max(w.max(), 1e-300):
+            raise ValueError(
+                "the residual (trial-level) covariance of the control points is singular: "
+                f"the {p} response columns {self.endog_names} are linearly dependent "
+                "within cells (exactly fitted curves, or more control points than the "
+                "curves' variation supports); use a lower degree or fewer knots"
+            )
         rest = tot - Se
         w, V = np.linalg.eigh(0.5 * (rest + rest.T))
         rest = (V * np.clip(w, 0.1 * np.trace(tot) / p / 10, None)) @ V.T

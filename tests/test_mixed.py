@@ -342,3 +342,18 @@ def test_convergence_warning():
         res = mod.fit(em_iter=0, maxiter=1)
     assert not res.converged
     assert "did not converge" in res.summary().as_text()
+
+
+def test_bspline_basis_and_singular_residual_covariance():
+    sr, _ = make_study(n_subj=6, n_task=3, seed=9)
+    with pytest.raises(ValueError, match="residual .* covariance of the control points is singular"):
+        # the curves are exact quadratic Bezier curves: 6 B-spline coefficients, rank 3
+        MixedBezierRegression.from_formula(FORMULA, sr, groups=["subject", "subject:task"],
+                                           basis="bspline", n_knots=1).fit()
+    rng = np.random.default_rng(0)
+    noisy = SlerpResiduals(sr.tangent + rng.normal(0, 0.01, sr.tangent.shape), t=sr.t, trials=sr.trials)
+    mod = MixedBezierRegression.from_formula(FORMULA, noisy, groups=["subject", "subject:task"],
+                                             basis="bspline", n_knots=1)
+    res = mod.fit()
+    assert res.converged and res.params.shape[1] == mod.k_endog == 3 * mod.n_control
+    assert res.predict(noisy.trials.iloc[:2]).shape == (2, mod.n_control, 3)
