@@ -17,6 +17,7 @@ from orientreg._version import __version__
 from orientreg import quaternion, frames, speed, residuals, trajectory, bezier, spherical, diagnostics
 from orientreg import formula, timing, predictor, datasets, io, cycles, plotting, report
 from orientreg import curvetest
+from orientreg import mixed
 from orientreg.speed import BetaSpeedProfile
 from orientreg.residuals import SlerpResiduals
 from orientreg.trajectory import TrajectorySet
@@ -30,6 +31,7 @@ from orientreg.io import read_c3d
 from orientreg.cycles import cluster_orientation, segment_cycles
 from orientreg.spherical import SphericalBezierRegression, SphericalBezierRegressionResults
 from orientreg.curvetest import curve_test, curve_posthoc, CurveTestResults
+from orientreg.mixed import MixedBezierRegression, MixedBezierRegressionResults
 
 __all__ = [
     "__version__",
@@ -49,6 +51,7 @@ __all__ = [
     "cycles",
     "plotting",
     "report",
+    "mixed",
     "BetaSpeedProfile",
     "SlerpResiduals",
     "TrajectorySet",
@@ -57,6 +60,8 @@ __all__ = [
     "BezierRegressionResults",
     "SphericalBezierRegression",
     "SphericalBezierRegressionResults",
+    "MixedBezierRegression",
+    "MixedBezierRegressionResults",
     "ErrorTable",
     "error_table",
     "compare_models",
