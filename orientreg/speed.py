@@ -12,6 +12,8 @@ or frames).  Frame ``i`` of a trial of ``N`` frames sits at relative time
 ``t_i = i / (N - 1)``.
 """
 
+import warnings
+
 import numpy as np
 from scipy import special, stats
 
@@ -19,6 +21,7 @@ from orientreg import quaternion as oq
 from orientreg.quaternion import _check_offsets
 
 __all__ = [
+    "BetaFitWarning",
     "BetaSpeedProfile",
     "relative_time",
     "speed_profile",
@@ -29,6 +32,26 @@ __all__ = [
 #: A trial whose total rotation (radians) is at most this is treated as not
 #: rotating: its speed profile is its relative time.
 MIN_ROTATION = 1e-12
+
+#: Largest difference, at any frame, between a trial's speed profile and the
+#: Beta CDF fitted by moment matching, above which :func:`fit_beta` refits that
+#: trial by least squares on the CDF (the synthetic grasp study stays below
+#: 0.13 everywhere).
+MAX_CDF_ERROR = 0.15
+
+
+class BetaFitWarning(UserWarning):
+    """The moment-matched Beta fit of some trials was poor and was replaced.
+
+    :func:`fit_beta` emits it naming the trials (by position) whose moment fit
+    missed the speed profile by more than ``max_cdf_error`` at some frame and
+    whose least-squares fit of the CDF was better and within that threshold.
+
+    Examples
+    --------
+    >>> issubclass(BetaFitWarning, UserWarning)
+    True
+    """
 
 
 def relative_time(offsets):
@@ -238,6 +261,88 @@ def _beta_from_moments(mu, var, eps=1e-9):
     return mu * c, (1.0 - mu) * c
 
 
+def _clip_shapes(a, b, lo, hi):
+    """Clip the concentration ``a + b`` to ``[2 lo, hi]`` keeping the mean ``a / (a + b)``.
+
+    The mean is then kept inside ``[lo / s, 1 - lo / s]`` so that ``a, b >= lo``;
+    clipping ``a`` and ``b`` separately would move the mean (a profile with all
+    its rotation in the last interval became a symmetric Beta(1e4, 1e4)).
+    """
+    s = np.clip(a + b, 2.0 * lo, hi)
+    mu = np.clip(a / (a + b), lo / s, 1.0 - lo / s)
+    return mu * s, (1.0 - mu) * s
+
+
+def _cdf_error(a, b, alpha, rel, off):
+    """Largest absolute difference, per trial, between ``alpha`` and ``I_t(a, b)``."""
+    n = np.diff(off)
+    err = np.abs(special.betainc(np.repeat(a, n), np.repeat(b, n), rel) - alpha)
+    return np.maximum.reduceat(err, off[:-1])
+
+
+def _fit_beta_lsq(alpha, rel, off, a0, b0, lo, hi, n_iter=60, step=1e-5):
+    """Least squares of the Beta CDF on the frames, vectorised over trials.
+
+    Minimises ``sum_i (I_{t_i}(a, b) - alpha_i)^2`` per trial over
+    ``(log a, log b)`` by Levenberg-Marquardt with a central-difference
+    Jacobian (scipy gives no derivative of ``betainc`` in its shape
+    parameters), a fixed number of vectorised steps, from two starts (the
+    given ``(a0, b0)`` and ``(1, 1)``); the better end point is returned, with
+    ``a, b >= lo`` and ``a + b <= hi``.
+    """
+    n_tr = off.size - 1
+    n = np.diff(off)
+    # two starts, stacked as 2 n_tr problems sharing the data
+    big_off = np.concatenate([off[:-1], off[:-1] + off[-1], [2 * off[-1]]]).astype(np.intp)
+    big_n = np.concatenate([n, n])
+    t = np.concatenate([rel, rel])
+    y = np.concatenate([alpha, alpha])
+    la = np.log(np.concatenate([a0, np.ones(n_tr)]))
+    lb = np.log(np.concatenate([b0, np.ones(n_tr)]))
+
+    def cdf(la_, lb_):
+        return special.betainc(np.repeat(np.exp(la_), big_n), np.repeat(np.exp(lb_), big_n), t)
+
+    def sse(r):
+        return np.add.reduceat(r * r, big_off[:-1])
+
+    def project(la_, lb_):
+        a_, b_ = _clip_shapes(np.exp(la_), np.exp(lb_), lo, hi)
+        return np.log(a_), np.log(b_)
+
+    la, lb = project(la, lb)
+    r = cdf(la, lb) - y
+    f = sse(r)
+    lam = np.full(la.shape, 1e-3)
+    for _ in range(int(n_iter)):
+        ja = (cdf(la + step, lb) - cdf(la - step, lb)) / (2 * step)
+        jb = (cdf(la, lb + step) - cdf(la, lb - step)) / (2 * step)
+        s_aa = np.add.reduceat(ja * ja, big_off[:-1])
+        s_ab = np.add.reduceat(ja * jb, big_off[:-1])
+        s_bb = np.add.reduceat(jb * jb, big_off[:-1])
+        g_a = np.add.reduceat(ja * r, big_off[:-1])
+        g_b = np.add.reduceat(jb * r, big_off[:-1])
+        m_aa = s_aa * (1.0 + lam) + 1e-12
+        m_bb = s_bb * (1.0 + lam) + 1e-12
+        det = m_aa * m_bb - s_ab * s_ab
+        da = -(m_bb * g_a - s_ab * g_b) / det
+        db = -(m_aa * g_b - s_ab * g_a) / det
+        # a step of more than a factor e in a shape is cut back to it
+        big = np.maximum(1.0, np.maximum(np.abs(da), np.abs(db)))
+        la_new, lb_new = project(la + da / big, lb + db / big)
+        r_new = cdf(la_new, lb_new) - y
+        f_new = sse(r_new)
+        ok = np.isfinite(f_new) & (f_new < f)
+        la, lb = np.where(ok, la_new, la), np.where(ok, lb_new, lb)
+        r = np.where(np.repeat(ok, big_n), r_new, r)
+        f = np.where(ok, f_new, f)
+        lam = np.where(ok, lam / 3.0, lam * 4.0)
+    first = f[:n_tr] <= f[n_tr:]
+    a = np.exp(np.where(first, la[:n_tr], la[n_tr:]))
+    b = np.exp(np.where(first, lb[:n_tr], lb[n_tr:]))
+    return a, b
+
+
 def _ragged_take(off, pos):
     """Offsets and frame rows of the trials at positions ``pos``."""
     n = np.diff(off)[pos]
@@ -330,7 +435,7 @@ def _disc_moments(a, b, n_frames):
     return mu, var
 
 
-def fit_beta(alpha, offsets, n_iter=20, tol=1e-6, bounds=(1e-3, 1e4)):
+def fit_beta(alpha, offsets, n_iter=20, tol=1e-6, bounds=(1e-3, 1e4), max_cdf_error=MAX_CDF_ERROR):
     """Per-trial Beta fit of the speed profile, ``alpha(t) ~ BetaCDF(t; a, b)``.
 
     Parameters
@@ -348,7 +453,17 @@ def fit_beta(alpha, offsets, n_iter=20, tol=1e-6, bounds=(1e-3, 1e4)):
         A trial stops once a step changes ``log a`` and ``log b`` by less
         (its remaining error is then of that order or smaller).
     bounds : (float, float), default (1e-3, 1e4)
-        The fitted ``a`` and ``b`` are clipped to this range.
+        ``(low, high)``: the fitted ``a`` and ``b`` are at least ``low`` and
+        their sum, the concentration, at most ``high``.  The concentration is
+        what is clipped, keeping the mean ``a / (a + b)`` (clipping ``a`` and
+        ``b`` separately would move it).
+    max_cdf_error : float or None, default 0.15
+        A trial whose moment fit differs from its profile by more than this at
+        some frame (``max_i |I_{t_i}(a, b) - alpha_i|``) is refitted by least
+        squares on the CDF; the refit is kept where it is closer and within
+        the threshold, with a :class:`BetaFitWarning` naming those trials (a
+        profile that no Beta CDF follows keeps its moment fit, which matches
+        its mean and variance).  ``None`` skips the check.
 
     Returns
     -------
@@ -388,6 +503,16 @@ def fit_beta(alpha, offsets, n_iter=20, tol=1e-6, bounds=(1e-3, 1e4)):
     fewer than 20 frames: exactly, from every frame), so a step costs about
     12 incomplete-beta evaluations per trial whatever its length.
 
+    **Short and degenerate trials.**  With few frames the moment iteration
+    can converge to a fit that misses the profile (a noiseless Beta(18, 18)
+    on 4 frames came out as Beta(2.29, 2.29), 0.23 off at ``t = 1/3``); such
+    trials (CDF error above ``max_cdf_error``) are refitted by
+    Levenberg-Marquardt on ``sum_i (I_{t_i}(a, b) - alpha_i)^2`` over
+    ``(log a, log b)``, vectorised over those trials (60 steps, two starts).
+    The default threshold, 0.15, is above the largest moment-fit error of the
+    synthetic grasp study (0.125; median 0.04), so realistic profiles keep
+    the moment fit.
+
     On noiseless Beta profiles the fit recovers ``(a, b)`` to about 1e-5
     (relative) for shapes in ``[0.5, 20]`` with 30 frames or more; with very
     few frames, extreme shapes (most of the rotation inside the first
@@ -423,7 +548,7 @@ def fit_beta(alpha, offsets, n_iter=20, tol=1e-6, bounds=(1e-3, 1e4)):
     mu_obs, var_obs = _moments(alpha, rel, off)
     h = 1.0 / (np.diff(off) - 1.0)
     a, b = _beta_from_moments(mu_obs, var_obs - h * h / 12.0)  # Sheppard's correction
-    a, b = np.clip(a, lo, hi), np.clip(b, lo, hi)
+    a, b = _clip_shapes(a, b, lo, hi)
     lengths = np.diff(off)
     active = np.arange(off.size - 1)
     with np.errstate(over="ignore", under="ignore", divide="ignore", invalid="ignore"):
@@ -438,12 +563,42 @@ def fit_beta(alpha, offsets, n_iter=20, tol=1e-6, bounds=(1e-3, 1e4)):
             a_new, b_new = _beta_from_moments(
                 mu_obs[active] + mu_c - mu_d, var_obs[active] * ratio
             )
-            a_new, b_new = np.clip(a_new, lo, hi), np.clip(b_new, lo, hi)
+            a_new, b_new = _clip_shapes(a_new, b_new, lo, hi)
             change = np.maximum(np.abs(np.log(a_new / aa)), np.abs(np.log(b_new / bb)))
             good = np.isfinite(a_new) & np.isfinite(b_new)
             a[active] = np.where(good, a_new, aa)
             b[active] = np.where(good, b_new, bb)
             active = active[good & (change > tol)]
+        if max_cdf_error is not None and a.size:
+            a, b = _refit_poor(a, b, alpha, rel, off, lo, hi, float(max_cdf_error))
+    return a, b
+
+
+def _refit_poor(a, b, alpha, rel, off, lo, hi, max_cdf_error):
+    """Replace moment fits whose CDF error exceeds the threshold by the least-squares fit."""
+    err = _cdf_error(a, b, alpha, rel, off)
+    poor = np.flatnonzero(err > max_cdf_error)
+    if poor.size == 0:
+        return a, b
+    sub_off, rows = _ragged_take(off, poor)
+    a2, b2 = _fit_beta_lsq(alpha[rows], rel[rows], sub_off, a[poor], b[poor], lo, hi)
+    err2 = _cdf_error(a2, b2, alpha[rows], rel[rows], sub_off)
+    better = (err2 < err[poor]) & (err2 <= max_cdf_error)
+    if not better.any():
+        return a, b
+    a, b = a.copy(), b.copy()
+    take = poor[better]
+    a[take], b[take] = a2[better], b2[better]
+    shown = take[:10].tolist()
+    more = f" and {take.size - 10} more" if take.size > 10 else ""
+    warnings.warn(
+        f"fit_beta: the moment fit missed the speed profile by more than "
+        f"{max_cdf_error:g} (largest CDF difference at a frame) in trials at "
+        f"positions {shown}{more}; refitted by least squares on the CDF "
+        f"(largest difference now {np.round(err2[better][:10], 3).tolist()})",
+        BetaFitWarning,
+        stacklevel=3,
+    )
     return a, b
 
 

@@ -1,7 +1,10 @@
 """Tests for orientreg.speed: ragged speed profiles, Beta fits, average profile."""
 
+import warnings
+
 import numpy as np
 import pytest
+from scipy import optimize, stats
 from scipy.spatial.transform import Rotation
 from scipy.special import betainc
 
@@ -151,3 +154,99 @@ def test_speed_profile_invariances(seed, lengths):
     flips = rng.choice([-1.0, 1.0], size=(len(q), 1))
     for other in (oq.qmul(G, q), oq.qmul(q, G), q * flips):
         np.testing.assert_allclose(speed.speed_profile(other, off), alpha, atol=1e-10)
+
+
+# ---- short and degenerate trials (issue 16, item 6) --------------------------
+
+def _beta_cdf_error(a, b, alpha, off):
+    """Oracle: largest |BetaCDF(t_i) - alpha_i| per trial, a plain loop over scipy.stats.beta."""
+    out = []
+    for k in range(len(off) - 1):
+        y = alpha[off[k]:off[k + 1]]
+        t = np.linspace(0, 1, len(y))
+        out.append(np.max(np.abs(stats.beta.cdf(t, a[k], b[k]) - y)))
+    return np.array(out)
+
+
+def _lsq_oracle(y):
+    """Oracle: scipy.optimize.least_squares of the CDF over (log a, log b), several starts."""
+    t = np.linspace(0, 1, len(y))
+    best = None
+    for start in [(0.0, 0.0), (1.0, 1.0), (2.5, 2.5), (0.0, 2.0), (2.0, 0.0), (3.0, 1.5), (1.5, 3.0)]:
+        r = optimize.least_squares(lambda p: stats.beta.cdf(t, np.exp(p[0]), np.exp(p[1])) - y,
+                                   start, bounds=([np.log(1e-3)] * 2, [np.log(5e3)] * 2),
+                                   xtol=1e-14, ftol=1e-14, gtol=1e-14)
+        if best is None or r.cost < best.cost:
+            best = r
+    return 2 * best.cost
+
+
+def test_fit_beta_all_rotation_in_last_step_keeps_mean():
+    # was a = b = 1e4 (centred at t = 0.5, CDF error 1.0): a and b clipped separately
+    a, b = speed.fit_beta(np.array([0, 0, 0, 1.0]), [0, 4])
+    assert a[0] + b[0] == pytest.approx(1e4, rel=1e-12)  # the concentration is clipped
+    assert a[0] / (a[0] + b[0]) == pytest.approx(5 / 6, rel=1e-12)  # mean of the increments
+    assert _beta_cdf_error(a, b, np.array([0, 0, 0, 1.0]), [0, 4])[0] < 1e-10
+
+
+def test_fit_beta_short_noiseless_falls_back_with_warning():
+    # was (2.29, 2.29) without warning: the moment iteration converged to a poor fit
+    alpha = np.concatenate([np.linspace(0, 1, 6), betainc(18.0, 18.0, np.linspace(0, 1, 4))])
+    with pytest.warns(speed.BetaFitWarning, match=r"positions \[1\]"):
+        a, b = speed.fit_beta(alpha, [0, 6, 10])
+    np.testing.assert_allclose([a[1], b[1]], [18.0, 18.0], rtol=1e-5)
+    np.testing.assert_allclose([a[0], b[0]], [1.0, 1.0], rtol=1e-6)  # untouched
+    a0, b0 = speed.fit_beta(alpha, [0, 6, 10], max_cdf_error=None)  # the old moment fit
+    assert _beta_cdf_error(a0, b0, alpha, [0, 6, 10])[1] > 0.2
+
+
+@pytest.mark.parametrize("n", [3, 4, 5])
+def test_fit_beta_short_trials_grid(n):
+    shapes = [0.5, 1.0, 2.0, 5.0, 10.0, 20.0]
+    A, B = np.meshgrid(shapes, shapes)
+    A, B = A.ravel(), B.ravel()
+    t = np.linspace(0, 1, n)
+    alpha = stats.beta.cdf(t[None, :], A[:, None], B[:, None]).ravel()
+    off = np.arange(len(A) + 1) * n
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", speed.BetaFitWarning)
+        a, b = speed.fit_beta(alpha, off)
+    assert np.all(a >= 1e-3) and np.all(b >= 1e-3) and np.all(a + b <= 1e4 * (1 + 1e-12))
+    err = _beta_cdf_error(a, b, alpha, off)
+    # a Beta CDF through the frames exists (the truth), so every fit is within the threshold
+    assert np.all(err <= speed.MAX_CDF_ERROR)
+    refit = set()
+    for w in caught:
+        refit |= set(int(k) for k in str(w.message).split("positions [")[1].split("]")[0].split(", "))
+    m0 = speed.fit_beta(alpha, off, max_cdf_error=None)
+    err0 = _beta_cdf_error(*m0, alpha, off)
+    assert refit == set(np.flatnonzero(err0 > speed.MAX_CDF_ERROR).tolist())
+    for k in refit:  # a refitted trial reaches the least-squares optimum
+        y = alpha[off[k]:off[k + 1]]
+        sse = np.sum((stats.beta.cdf(t, a[k], b[k]) - y) ** 2)
+        assert sse <= _lsq_oracle(y) + 1e-10
+
+
+def test_fit_beta_lsq_fallback_matches_scipy_on_noisy_short_trials():
+    rng = np.random.default_rng(3)
+    parts = []
+    for _ in range(12):  # 4 frames, peaked profiles: where the moment iteration can fail
+        n = 4
+        y = stats.beta.cdf(np.linspace(0, 1, n), rng.uniform(14, 24), rng.uniform(14, 24))
+        y = np.clip(y + rng.normal(size=n) * 0.005, 0, 1)
+        y = np.maximum.accumulate(y)
+        parts.append((y - y[0]) / (y[-1] - y[0]))
+    alpha = np.concatenate(parts)
+    off = np.concatenate([[0], np.cumsum([len(p) for p in parts])])
+    m0 = speed.fit_beta(alpha, off, max_cdf_error=None)
+    poor = np.flatnonzero(_beta_cdf_error(*m0, alpha, off) > speed.MAX_CDF_ERROR)
+    assert poor.size > 0
+    with pytest.warns(speed.BetaFitWarning):
+        a, b = speed.fit_beta(alpha, off)
+    for k in poor:
+        y = parts[k]
+        t = np.linspace(0, 1, len(y))
+        sse = np.sum((stats.beta.cdf(t, a[k], b[k]) - y) ** 2)
+        assert sse <= _lsq_oracle(y) * (1 + 1e-6) + 1e-12
+    keep = np.setdiff1d(np.arange(len(parts)), poor)
+    np.testing.assert_array_equal(a[keep], m0[0][keep])
