@@ -16,6 +16,8 @@ Examples
 from orientreg._version import __version__
 from orientreg import quaternion, frames, speed, residuals, trajectory, bezier, spherical, diagnostics
 from orientreg import timing, predictor, datasets, io, cycles, plotting, report
+from orientreg import bands
+from orientreg.bands import PredictionBand
 from orientreg.speed import BetaSpeedProfile
 from orientreg.residuals import SlerpResiduals
 from orientreg.trajectory import TrajectorySet
@@ -46,6 +48,8 @@ __all__ = [
     "cycles",
     "plotting",
     "report",
+    "bands",
+    "PredictionBand",
     "BetaSpeedProfile",
     "SlerpResiduals",
     "TrajectorySet",

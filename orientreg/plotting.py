@@ -15,7 +15,10 @@ The functions take plain arrays as well as the package's containers:
 - :func:`plot_speed_profiles`: speed profiles ``alpha(t)`` and angular speeds
   with their Beta fits;
 - :func:`plot_prediction`: a predicted trajectory with the bands of simulated
-  ones: rotation from the start and angle from the slerp over relative time.
+  ones: rotation from the start and angle from the slerp over relative time;
+- :func:`plot_band`: a :class:`~orientreg.bands.PredictionBand` (pointwise or
+  simultaneous) per tangent coordinate over relative time, optionally with
+  curves to compare and the orientation cone.
 
 Tangent coordinates are rotation vectors in radians (see
 :mod:`orientreg.quaternion`), so the axes of the three views read directly as
@@ -34,6 +37,7 @@ __all__ = [
     "plot_control_points",
     "plot_speed_profiles",
     "plot_prediction",
+    "plot_band",
 ]
 
 #: The three orthogonal views: (horizontal, vertical) coordinate and title.
@@ -583,4 +587,79 @@ def plot_prediction(mean, simulations=None, observed=None, levels=(0.5, 0.9), n_
     axes[1].set(ylabel="angle (rad)", title="angle from the slerp")
     axes[1].legend(loc="upper right", fontsize="small")
     fig.suptitle(title or "Predicted orientation trajectory")
+    return fig
+
+
+def plot_band(band, row=0, curves=None, ax=None, cone=None, color="C0", alpha=0.25,
+              title=None, figsize=(12.0, 3.6)):
+    """A prediction band (pointwise or simultaneous) per coordinate over relative time.
+
+    Parameters
+    ----------
+    band : orientreg.bands.PredictionBand
+        From ``prediction_band`` of the results or of a ``TrajectoryModel``.
+    row : int, default 0
+        Which of the band's rows (position) to draw.
+    curves : array_like, shape (N, n_points, 3), optional
+        Curves to draw over the band (e.g. held-out trials), in grey.
+    ax : sequence of matplotlib Axes, optional
+        Three axes (x, y, z), or four with the cone; default a new figure.
+    cone : bool, optional
+        Add a fourth panel with the orientation cone (default: when the band
+        has one).
+    color : color, default "C0"
+    alpha : float, default 0.25
+        Transparency of the band.
+    title : str, optional
+        Default: the band's kind, level and row label.
+    figsize : tuple
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Examples
+    --------
+    >>> import matplotlib
+    >>> matplotlib.use("Agg")
+    >>> from orientreg.bands import band_from_draws
+    >>> t = np.linspace(0, 1, 21)
+    >>> draws = np.sin(np.pi * t)[None, None, :, None] * np.random.default_rng(0).normal(
+    ...     0, 0.1, (500, 1, 1, 3))
+    >>> band = band_from_draws(np.zeros((1, 21, 3)), draws, t, kind="simultaneous", cones=True)
+    >>> fig = plot_band(band)
+    >>> [a.get_title() for a in fig.axes]
+    ['x', 'y', 'z', 'cone']
+    """
+    with_cone = band.cone is not None if cone is None else bool(cone)
+    if with_cone and band.cone is None:
+        raise ValueError("the band has no cones: compute it with cones=True")
+    n_ax = 4 if with_cone else 3
+    fig, axes = _axes(ax, n_ax, figsize)
+    t = band.t
+    if curves is not None:
+        curves = np.asarray(curves, dtype=float)
+        if curves.ndim != 3 or curves.shape[1:] != (t.size, 3):
+            raise ValueError(f"curves must have shape (N, {t.size}, 3); got {curves.shape}")
+    for c in range(3):
+        a = axes[c]
+        a.fill_between(t, band.lower[row, :, c], band.upper[row, :, c], color=color, alpha=alpha,
+                       lw=0, label=f"{band.level:g} {band.kind}")
+        a.plot(t, band.mean[row, :, c], color=color, lw=1.5, label="mean")
+        if curves is not None:
+            a.plot(t, curves[:, :, c].T, color="0.4", lw=0.6, alpha=0.6)
+        a.set_title(_AXIS[c])
+        a.set_xlabel("relative time")
+    axes[0].set_ylabel("tangent coordinate (rad)")
+    if with_cone:
+        a = axes[3]
+        a.fill_between(t, 0.0, band.cone[row], color=color, alpha=alpha, lw=0)
+        a.plot(t, band.cone[row], color=color, lw=1.5)
+        a.set_title("cone")
+        a.set_xlabel("relative time")
+        a.set_ylabel("angle from the mean (rad)")
+    axes[0].legend(loc="best", fontsize="small")
+    if title is None:
+        title = f"{band.level:g} {band.kind} prediction band, row {band.index[row]!r}"
+    fig.suptitle(title)
     return fig

@@ -30,6 +30,7 @@ import pandas as pd
 from scipy import special
 
 from orientreg import quaternion as oq
+from orientreg import bands as _bands
 from orientreg._version import __version__
 from orientreg.bezier import bernstein
 from orientreg.timing import (
@@ -597,6 +598,60 @@ class TrajectoryModel:
         out = _frame(np.tile(exog.index, n_sims)[rows], time, q)
         out.insert(0, "sim", rows // m)
         return out
+
+    def prediction_band(self, exog, level=0.95, kind="pointwise", n_sims=2000, seed=None,
+                        n_points=50, cones=False):
+        """Band for the slerp-residual curve of a new trial (see :mod:`orientreg.bands`).
+
+        Parameters
+        ----------
+        exog : pandas.DataFrame
+            ``m`` rows of covariates.
+        level : float, default 0.95
+        kind : {"pointwise", "simultaneous"}, default "pointwise"
+        n_sims : int, default 2000
+        seed : int, SeedSequence or Generator, optional
+        n_points : int, default 50
+            Grid ``k / (n_points - 1)`` of relative time.
+        cones : bool, default False
+            Also the orientation cones.
+
+        Returns
+        -------
+        orientreg.bands.PredictionBand
+
+        Notes
+        -----
+        The curves are drawn as :meth:`simulate` draws the shape: control
+        points ``N(P, cov_resid)`` of the shape model, without coefficient
+        uncertainty and without within-curve deviations (the file does not
+        carry them yet), so the band is narrower than that of the in-memory
+        results' ``prediction_band``.
+
+        Examples
+        --------
+        >>> from orientreg.residuals import SlerpResiduals
+        >>> rng = np.random.default_rng(0)
+        >>> t = np.linspace(0, 1, 20)
+        >>> Z = np.sin(np.pi * t)[None, :, None] * rng.normal(0.2, 0.05, (30, 1, 3))
+        >>> trials = pd.DataFrame({"duration": rng.uniform(0.9, 1.1, 30),
+        ...                        "beta_a": rng.uniform(1.8, 2.2, 30), "beta_b": 2.0})
+        >>> tm = TrajectoryModel.from_formulas(SlerpResiduals(Z, trials=trials))
+        >>> band = tm.prediction_band(pd.DataFrame(index=["new"]), kind="simultaneous", seed=0)
+        >>> band.upper.shape
+        (1, 50, 3)
+        """
+        exog = _as_exog(exog)
+        if isinstance(n_points, bool) or not isinstance(n_points, (int, np.integer)) or n_points < 3:
+            raise ValueError(f"n_points must be an integer >= 3; got {n_points!r}")
+        _n_sims(n_sims)
+        t = np.linspace(0.0, 1.0, int(n_points))
+        basis = bernstein(t, self.degree)[:, 1:-1]
+        P = self._shape.linear(exog)
+        draws = _bands.draw_curves(P, self._shape.cov, basis, n_sims, seed=seed)
+        mean = np.einsum("nk,mkc->mnc", basis, P.reshape(len(P), -1, 3))
+        return _bands.band_from_draws(mean, draws, t, level=level, kind=kind, cones=cones,
+                                      index=exog.index)
 
     # ------------------------------------------------------------ the file
     def to_dict(self):

@@ -17,6 +17,7 @@ import pandas as pd
 from scipy import special
 
 from orientreg import bezier, compat
+from orientreg import bands as _bands
 from orientreg import quaternion as oq
 from orientreg.residuals import SlerpResiduals
 from orientreg.speed import BetaSpeedProfile
@@ -802,3 +803,67 @@ class BezierRegressionResults(_CurveErrors):
         t = np.arange(n) / (n - 1.0)
         mi = pd.MultiIndex.from_product([np.asarray(index), t], names=[index.name or "row", "t"])
         return pd.DataFrame(bands.reshape(len(qs), m * n).T, index=mi, columns=pd.Index(qs, name="quantile"))
+
+    def prediction_band(self, exog, level=0.95, kind="pointwise", n_sims=2000, seed=None,
+                        within=True, parameter_uncertainty=True, cones=False):
+        """Band for the slerp-residual curve of a new trial, pointwise or simultaneous.
+
+        Parameters
+        ----------
+        exog : pandas.DataFrame
+            ``m`` rows of covariates (as :meth:`predict`).
+        level : float, default 0.95
+        kind : {"pointwise", "simultaneous"}, default "pointwise"
+            ``"simultaneous"``: a whole new curve lies inside with probability
+            ``level`` (calibrated by the studentised max over time and
+            coordinates, see :mod:`orientreg.bands`).
+        n_sims : int, default 2000
+            Simulated curves per row the band is computed from.
+        seed : int, SeedSequence or Generator, optional
+        within : bool, default True
+            Include the within-curve deviations (bootstrapped from the training
+            trials, as :meth:`simulate`).
+        parameter_uncertainty : bool, default True
+            Scale the control-point covariance by ``1 + x (X'X)^{-1} x'``.
+        cones : bool, default False
+            Also the orientation cones (largest angle from the mean orientation).
+
+        Returns
+        -------
+        orientreg.bands.PredictionBand
+            ``t`` (the training grid), ``mean``, ``lower``, ``upper`` of shape
+            (m, n_points, 3).
+
+        Notes
+        -----
+        The level of variation covered is that of ``cov_resid``: trials about
+        the fixed-effects mean *given* the covariates.  When the data hold
+        several trials per person and persons differ, a new person's curves
+        vary more than that (person-level variation is in neither the
+        residual nor the coefficients' uncertainty), so the band is too narrow
+        for new people; ``orientreg.prediction_coverage`` measures by how much.
+        The band lives in the tangent space of the slerp residuals the model
+        was fitted on (relative time, at the speed those residuals used).
+
+        Examples
+        --------
+        >>> res = _example_results()
+        >>> band = res.prediction_band(pd.DataFrame({"g": ["a", "b"]}), kind="simultaneous",
+        ...                            n_sims=500, seed=0)
+        >>> band.lower.shape, band.kind
+        ((2, 20, 3), 'simultaneous')
+        >>> bool(np.all(band.lower <= band.mean) and np.all(band.mean <= band.upper))
+        True
+        """
+        bezier._integer(n_sims, "n_sims", 1)
+        X, index = self.model._design_for(exog)
+        mean_cp = X @ self.params.to_numpy()
+        t = self.model.data.t
+        basis = self.model.basis_matrix(t)
+        scale = None
+        if parameter_uncertainty:
+            scale = np.sqrt(1.0 + np.einsum("ij,jk,ik->i", X, self._xtx_inv, X))
+        draws = _bands.draw_curves(mean_cp, self.cov_resid.to_numpy(), basis, n_sims, seed=seed,
+                                  scale=scale, within=self._within if within else None)
+        mean = np.einsum("nk,mkc->mnc", basis, mean_cp.reshape(len(mean_cp), -1, 3))
+        return _bands.band_from_draws(mean, draws, t, level=level, kind=kind, cones=cones, index=index)

@@ -207,3 +207,19 @@ def test_inputs_not_modified():
     np.testing.assert_array_equal(sr.tangent, before[0])
     pd.testing.assert_frame_equal(sr.trials, before[1])
     np.testing.assert_array_equal(sr.alpha, before[2])
+
+
+def test_plot_band_pointwise_and_simultaneous():
+    from orientreg.bands import band_from_draws
+
+    t = np.linspace(0, 1, 11)
+    draws = np.sin(np.pi * t)[None, None, :, None] * np.random.default_rng(0).normal(0, 0.1, (200, 2, 1, 3))
+    for kind in ("pointwise", "simultaneous"):
+        band = band_from_draws(np.zeros((2, 11, 3)), draws, t, kind=kind)
+        fig = plotting.plot_band(band, row=1, curves=draws[:5, 1])
+        assert [a.get_title() for a in fig.axes] == ["x", "y", "z"]
+        assert kind in fig._suptitle.get_text()
+        poly = fig.axes[0].collections[0].get_paths()[0].vertices
+        assert np.isclose(poly[:, 1].max(), band.upper[1, :, 0].max())
+    with pytest.raises(ValueError, match="no cones"):
+        plotting.plot_band(band, cone=True)

@@ -1,0 +1,323 @@
+"""Prediction bands for new curves: pointwise and simultaneous, from simulated draws.
+
+A *prediction band* says where a new trial's slerp-residual curve ``Z(t)``
+(tangent space, radians; :mod:`orientreg.residuals`) will lie.  Two kinds:
+
+``"pointwise"``
+    At every relative time and coordinate separately, the central ``level``
+    interval of the simulated values: a new curve is inside *at a given
+    time* with probability ``level``, but typically leaves the band somewhere.
+``"simultaneous"``
+    Calibrated by the maximum over time and coordinates of the *studentised*
+    deviation ``|Z_s(t_k)_c - mean(t_k)_c| / sd(t_k)_c`` of each simulated
+    curve (``sd`` the root mean square deviation of the draws about the mean
+    at that time and coordinate): with ``c`` the ``level`` quantile of that
+    maximum, the band ``mean +- c sd`` holds a *whole* new curve with
+    probability ``level``.  The endpoints, where every curve is 0, are
+    excluded from the maximum (their band has width 0).
+
+The machinery here is array-in, array-out and knows no model: a model gives
+its mean curves and a sample of simulated curves (:func:`draw_curves` draws
+them from control-point means, a covariance and a basis, plus bootstrapped
+within-curve deviations), and :func:`band_from_draws` turns them into a
+:class:`PredictionBand`.  Which level of variation a band covers is the
+covariance it was drawn with: ``BezierRegressionResults.prediction_band``
+uses the residual covariance of the fixed-effects fit (between trials *given*
+the covariates), so with person-level variation in the data it is too narrow
+for a new person; a mixed model passes the sum of its level covariances.
+
+Orientation *cones* summarise a band as one angle per time: the angle between
+``expmap(Z_s(t))`` and ``expmap(mean(t))``, which is the angle between the
+two orientations whatever the slerp they are composed with (both at the same
+speed); pointwise its ``level`` quantile, simultaneous the same studentised
+maximum over time.
+"""
+
+import numpy as np
+import pandas as pd
+
+from orientreg import quaternion as oq
+
+__all__ = ["PredictionBand", "band_from_draws", "draw_curves"]
+
+_KINDS = ("pointwise", "simultaneous")
+
+
+def _check_level(level):
+    level = float(level)
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"level must be in (0, 1); got {level!r}")
+    return level
+
+
+def _check_kind(kind):
+    if kind not in _KINDS:
+        raise ValueError(f"kind must be 'pointwise' or 'simultaneous'; got {kind!r}")
+    return kind
+
+
+def draw_curves(mean, cov, basis, n_sims, seed=None, scale=None, within=None):
+    """Simulated curves ``basis @ (P + e) + D``: Gaussian control points plus deviations.
+
+    Parameters
+    ----------
+    mean : array_like, shape (m, p)
+        Mean interior control points per new row, flattened
+        ``P1_x, P1_y, P1_z, P2_x, ...`` (``p = 3 k``).
+    cov : array_like, shape (p, p)
+        Covariance of a new curve's control points about ``mean`` (for a mixed
+        model, the sum of the level covariances a new person's trial varies by).
+    basis : array_like, shape (n_points, k)
+        The interior basis functions on the grid (``BezierRegression.basis_matrix``).
+    n_sims : int
+    seed : int, SeedSequence or Generator, optional
+    scale : array_like, shape (m,), optional
+        Per-row factor on the standard deviation (e.g. ``sqrt(1 + x (X'X)^-1 x')``).
+    within : array_like, shape (n_train, n_points, 3), optional
+        Within-curve deviations to add, one drawn at random (with replacement)
+        per simulated curve, independently of the control points.
+
+    Returns
+    -------
+    ndarray, shape (n_sims, m, n_points, 3)
+
+    Notes
+    -----
+    Random numbers are drawn in a fixed order: ``(n_sims, m, p)`` standard
+    normals, then ``n_sims * m`` deviation indices; the normals are mapped
+    through the symmetric eigen factor of ``cov`` (as
+    ``BezierRegressionResults.simulate``, so a seed gives the same control
+    points there and here).
+
+    Examples
+    --------
+    >>> B = np.array([[0.0], [0.5], [0.0]])       # degree 2: one control point, 3 times
+    >>> Z = draw_curves(np.zeros((1, 3)), 0.01 * np.eye(3), B, n_sims=4000, seed=0)
+    >>> Z.shape
+    (4000, 1, 3, 3)
+    >>> round(float(Z[:, 0, 1, 0].std()), 2)        # 0.5 * sd 0.1
+    0.05
+    """
+    rng = np.random.default_rng(seed)
+    mean = np.atleast_2d(np.asarray(mean, dtype=float))
+    cov = np.atleast_2d(np.asarray(cov, dtype=float))
+    basis = np.asarray(basis, dtype=float)
+    m, p = mean.shape
+    if cov.shape != (p, p):
+        raise ValueError(f"cov must have shape {(p, p)}; got {cov.shape}")
+    if basis.ndim != 2 or 3 * basis.shape[1] != p:
+        raise ValueError(f"basis must have shape (n_points, {p // 3}); got {basis.shape}")
+    w, V = np.linalg.eigh(cov)
+    L = V * np.sqrt(np.clip(w, 0.0, None))
+    z = rng.standard_normal((n_sims, m, p))
+    e = z @ L.T
+    if scale is not None:
+        e *= np.asarray(scale, dtype=float)[None, :, None]
+    P = (mean + e).reshape(n_sims, m, p // 3, 3)
+    Z = np.einsum("nk,smkc->smnc", basis, P)
+    if within is not None:
+        within = np.asarray(within, dtype=float)
+        pick = rng.integers(within.shape[0], size=n_sims * m).reshape(n_sims, m)
+        Z += within[pick]
+    return Z
+
+
+def _rotation_angle(Z, mean):
+    """Angle between ``expmap(Z)`` and ``expmap(mean)``, shapes (..., n, 3) -> (..., n)."""
+    return oq.angle(oq.expmap(Z), oq.expmap(np.broadcast_to(mean, Z.shape)))
+
+
+def _simultaneous(dev, level, interior):
+    """Critical value per row of the studentised max of ``dev`` (n_sims, m, n, ...)."""
+    sd = np.sqrt(np.mean(dev * dev, axis=0))  # (m, n, ...)
+    ok = sd > 1e-12 * max(float(sd.max(initial=0.0)), 1e-300)
+    ok[:, ~interior] = False
+    with np.errstate(divide="ignore", invalid="ignore"):
+        stat = np.where(ok, np.abs(dev) / np.where(ok, sd, 1.0), 0.0)
+    mx = stat.reshape(stat.shape[0], stat.shape[1], -1).max(axis=2)  # (n_sims, m)
+    crit = np.quantile(mx, level, axis=0)  # (m,)
+    return crit, sd
+
+
+def band_from_draws(mean, draws, t, level=0.95, kind="pointwise", cones=False, index=None):
+    """A prediction band from mean curves and simulated curves.
+
+    Parameters
+    ----------
+    mean : array_like, shape (m, n_points, 3)
+        The predicted (mean) curve per new row.
+    draws : array_like, shape (n_sims, m, n_points, 3)
+        Simulated new curves per row (e.g. from :func:`draw_curves`).
+    t : array_like, shape (n_points,)
+        Relative times of the grid.
+    level : float, default 0.95
+    kind : {"pointwise", "simultaneous"}
+    cones : bool, default False
+        Also compute orientation cones (see :class:`PredictionBand`).
+    index : pandas.Index, optional
+        Labels of the ``m`` rows.
+
+    Returns
+    -------
+    PredictionBand
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> t = np.linspace(0, 1, 21)
+    >>> shape = np.sin(np.pi * t)[None, None, :, None]
+    >>> draws = shape * rng.normal(0, 0.1, (4000, 1, 1, 3))   # one random amplitude
+    >>> pw = band_from_draws(np.zeros((1, 21, 3)), draws, t, kind="pointwise")
+    >>> sim = band_from_draws(np.zeros((1, 21, 3)), draws, t, kind="simultaneous")
+    >>> bool(np.all(sim.upper >= pw.upper - 1e-3))  # wider: three coordinates at once
+    True
+    >>> inside = sim.contains(draws[:, 0])
+    >>> round(float(inside.mean()), 2)
+    0.95
+    """
+    level = _check_level(level)
+    kind = _check_kind(kind)
+    mean = np.asarray(mean, dtype=float)
+    draws = np.asarray(draws, dtype=float)
+    t = np.asarray(t, dtype=float)
+    if mean.ndim != 3 or mean.shape[2] != 3 or draws.shape[1:] != mean.shape or t.shape != mean.shape[1:2]:
+        raise ValueError(
+            f"mean must be (m, n_points, 3), draws (n_sims, m, n_points, 3) and t (n_points,); "
+            f"got {mean.shape}, {draws.shape}, {t.shape}"
+        )
+    interior = (t > 0.0) & (t < 1.0)
+    dev = draws - mean[None]
+    crit = None
+    if kind == "pointwise":
+        lower, upper = np.quantile(draws, [(1 - level) / 2, (1 + level) / 2], axis=0)
+    else:
+        crit, sd = _simultaneous(dev, level, interior)
+        half = crit[:, None, None] * sd
+        lower, upper = mean - half, mean + half
+    cone = None
+    if cones:
+        ang = _rotation_angle(draws, mean[None])  # (n_sims, m, n)
+        if kind == "pointwise":
+            cone = np.quantile(ang, level, axis=0)
+        else:
+            c, s = _simultaneous(ang, level, interior)
+            cone = c[:, None] * s
+    return PredictionBand(t, mean, lower, upper, level, kind, cone=cone, critical=crit,
+                          n_sims=draws.shape[0], index=index)
+
+
+class PredictionBand:
+    """Where new slerp-residual curves will lie: a band per new row, per time and coordinate.
+
+    Built by :func:`band_from_draws` (``prediction_band`` of the results and of
+    :class:`~orientreg.predictor.TrajectoryModel`).
+
+    Attributes
+    ----------
+    t : ndarray, shape (n_points,)
+        Relative times of the grid.
+    mean, lower, upper : ndarray, shape (m, n_points, 3)
+        Predicted curve and band limits per new row, in the tangent space
+        (radians of rotation about the arm frame's axes).
+    level : float
+    kind : {"pointwise", "simultaneous"}
+    cone : ndarray, shape (m, n_points), or None
+        Orientation cones: the largest angle (radians) from the mean
+        orientation at each time, at the band's level and kind.
+    critical : ndarray, shape (m,), or None
+        Simultaneous bands: the ``level`` quantile of the studentised
+        max-over-time-and-coordinates statistic (the band is ``mean +-
+        critical * sd``).
+    n_sims : int
+        Simulated curves the band was calibrated on.
+    index : pandas.Index
+        Labels of the rows.
+
+    Examples
+    --------
+    >>> t = np.linspace(0, 1, 5)
+    >>> band = PredictionBand(t, np.zeros((1, 5, 3)), -np.ones((1, 5, 3)), np.ones((1, 5, 3)),
+    ...                       0.9, "pointwise")
+    >>> band.contains(np.zeros((2, 5, 3))).tolist()
+    [True, True]
+    >>> band.to_frame().shape
+    (5, 9)
+    """
+
+    def __init__(self, t, mean, lower, upper, level, kind, cone=None, critical=None, n_sims=None,
+                 index=None):
+        self.t = np.asarray(t, dtype=float)
+        self.mean = np.asarray(mean, dtype=float)
+        self.lower = np.asarray(lower, dtype=float)
+        self.upper = np.asarray(upper, dtype=float)
+        self.level = float(level)
+        self.kind = _check_kind(kind)
+        self.cone = None if cone is None else np.asarray(cone, dtype=float)
+        self.critical = None if critical is None else np.asarray(critical, dtype=float)
+        self.n_sims = n_sims
+        self.index = pd.RangeIndex(self.mean.shape[0]) if index is None else pd.Index(index)
+
+    def contains(self, curves, row=None, pointwise=False, atol=1e-12):
+        """Whether curves lie inside the band.
+
+        Parameters
+        ----------
+        curves : array_like, shape (N, n_points, 3)
+            Curves on the band's grid.
+        row : array_like of int, shape (N,), optional
+            The band row (position) each curve is compared with; default row
+            ``i`` for curve ``i`` when ``N == m``, else row 0 for all when
+            ``m == 1``.
+        pointwise : bool, default False
+            Return the per-point result (N, n_points, 3) instead of the whole-curve
+            one.
+        atol : float, default 1e-12
+            Rounding allowance at the limits (the endpoints have width 0).
+
+        Returns
+        -------
+        ndarray of bool, shape (N,) or (N, n_points, 3)
+            Whole curve: inside at every interior time and coordinate.
+        """
+        curves = np.asarray(curves, dtype=float)
+        m = self.mean.shape[0]
+        if curves.ndim != 3 or curves.shape[1:] != self.mean.shape[1:]:
+            raise ValueError(f"curves must have shape (N, {self.mean.shape[1]}, 3); got {curves.shape}")
+        if row is None:
+            if curves.shape[0] == m:
+                row = np.arange(m)
+            elif m == 1:
+                row = np.zeros(curves.shape[0], dtype=int)
+            else:
+                raise ValueError("give row: which band row each curve is compared with")
+        row = np.asarray(row, dtype=int)
+        inside = (curves >= self.lower[row] - atol) & (curves <= self.upper[row] + atol)
+        if pointwise:
+            return inside
+        interior = (self.t > 0.0) & (self.t < 1.0)
+        return inside[:, interior].all(axis=(1, 2))
+
+    def to_frame(self):
+        """The band as a long DataFrame: index ``(row, t)``, columns mean/lower/upper per axis.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Columns ``mean_x, mean_y, mean_z, lower_x, ..., upper_z`` and
+            ``cone`` when cones were computed.
+        """
+        m, n = self.mean.shape[:2]
+        mi = pd.MultiIndex.from_product([self.index, self.t], names=[self.index.name or "row", "t"])
+        cols = {}
+        for name in ("mean", "lower", "upper"):
+            arr = getattr(self, name).reshape(m * n, 3)
+            for c, ax in enumerate("xyz"):
+                cols[f"{name}_{ax}"] = arr[:, c]
+        if self.cone is not None:
+            cols["cone"] = self.cone.reshape(m * n)
+        return pd.DataFrame(cols, index=mi)
+
+    def __repr__(self):
+        m, n = self.mean.shape[:2]
+        return (f"PredictionBand(kind={self.kind!r}, level={self.level:g}, rows={m}, "
+                f"n_points={n}, n_sims={self.n_sims}, cones={self.cone is not None})")

@@ -1,0 +1,162 @@
+"""Tests for orientreg.bands and the prediction_band methods (pointwise and simultaneous)."""
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy.spatial.transform import Rotation
+
+from orientreg import bands, bezier
+from orientreg.model import BezierRegression
+from orientreg.predictor import TrajectoryModel
+from orientreg.residuals import SlerpResiduals
+
+
+def truth_curves(n, groups, rng, n_points=30, degree=3):
+    """Curves from a known truth: Gaussian control points per group + smooth deviations."""
+    t = np.linspace(0, 1, n_points)
+    B = bezier.design_matrix(t, degree)
+    k = degree - 1
+    means = {"a": np.full(3 * k, 0.2), "b": np.linspace(-0.1, 0.3, 3 * k), "c": np.zeros(3 * k)}
+    A = np.random.default_rng(123).normal(size=(3 * k, 3 * k)) * 0.03  # fixed truth
+    cov = A @ A.T + 0.001 * np.eye(3 * k)
+    g = np.asarray(groups)
+    mu = np.stack([means[x] for x in g])
+    P = mu + rng.multivariate_normal(np.zeros(3 * k), cov, size=n)
+    Z = np.einsum("nk,ikc->inc", B, P.reshape(n, k, 3))
+    # within-curve deviation: high-frequency sines, zero at both ends, made orthogonal
+    # to the basis on the grid (the model's assumption: deviations independent of the
+    # control points)
+    S = np.stack([np.sin(5 * np.pi * t), np.sin(7 * np.pi * t)], axis=1)
+    S -= B @ np.linalg.lstsq(B[1:-1], S[1:-1], rcond=None)[0]
+    coef = rng.normal(0, 1, (n, 2, 3)) * np.array([0.01, 0.005])[None, :, None]
+    return Z + np.einsum("nj,ijc->inc", S, coef)
+
+
+@pytest.fixture(scope="module")
+def fitted():
+    rng = np.random.default_rng(11)
+    g = np.array(["a", "b", "c"] * 200)
+    Z = truth_curves(len(g), g, rng)
+    sr = SlerpResiduals(Z, trials=pd.DataFrame({"g": g}))
+    return BezierRegression.from_formula("~ C(g)", sr, degree=3).fit()
+
+
+def test_pointwise_band_is_the_quantile_of_the_draws_loop():
+    rng = np.random.default_rng(0)
+    draws = rng.normal(size=(400, 2, 7, 3)) * np.linspace(0, 1, 7)[None, None, :, None]
+    mean = np.zeros((2, 7, 3))
+    t = np.linspace(0, 1, 7)
+    band = bands.band_from_draws(mean, draws, t, level=0.9, kind="pointwise")
+    for i in range(2):
+        for k in range(7):
+            for c in range(3):
+                lo, hi = np.quantile(draws[:, i, k, c], [0.05, 0.95])
+                assert band.lower[i, k, c] == pytest.approx(lo, abs=1e-15)
+                assert band.upper[i, k, c] == pytest.approx(hi, abs=1e-15)
+
+
+def test_simultaneous_band_is_the_studentised_max_loop():
+    rng = np.random.default_rng(1)
+    t = np.linspace(0, 1, 6)
+    scale = np.sin(np.pi * t)  # zero at both ends
+    draws = rng.normal(size=(500, 2, 6, 3)) * scale[None, None, :, None] + 0.01
+    mean = np.full((2, 6, 3), 0.01)
+    band = bands.band_from_draws(mean, draws, t, level=0.8, kind="simultaneous")
+    for i in range(2):
+        d = draws[:, i] - mean[i]
+        sd = np.sqrt((d ** 2).mean(axis=0))
+        stats = [max(abs(d[s, k, c]) / sd[k, c] for k in range(1, 5) for c in range(3))
+                 for s in range(500)]
+        crit = np.quantile(stats, 0.8)
+        assert band.critical[i] == pytest.approx(crit, rel=1e-12)
+        np.testing.assert_allclose(band.upper[i], mean[i] + crit * sd, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(band.lower[i], mean[i] - crit * sd, rtol=1e-12, atol=1e-15)
+    # the whole-curve fraction of the calibration draws inside is the level (up to ties)
+    inside = np.mean([band.contains(draws[:, i], row=np.full(500, i)).mean() for i in range(2)])
+    assert inside == pytest.approx(0.8, abs=2 / 500)
+
+
+def test_cones_match_rotation_angle_loop():
+    rng = np.random.default_rng(2)
+    t = np.linspace(0, 1, 5)
+    mean = rng.normal(0, 0.3, (1, 5, 3))
+    draws = mean[None] + rng.normal(0, 0.1, (300, 1, 5, 3))
+    band = bands.band_from_draws(mean, draws, t, level=0.9, kind="pointwise", cones=True)
+    for k in range(5):
+        ang = [(Rotation.from_rotvec(mean[0, k]).inv() * Rotation.from_rotvec(draws[s, 0, k])).magnitude()
+               for s in range(300)]
+        assert band.cone[0, k] == pytest.approx(np.quantile(ang, 0.9), rel=1e-9)
+    sim = bands.band_from_draws(mean, draws, t, level=0.9, kind="simultaneous", cones=True)
+    assert np.all(sim.cone[0, 1:-1] >= band.cone[0, 1:-1] * 0.999)
+
+
+def test_draw_curves_same_control_points_as_simulate(fitted):
+    exog = pd.DataFrame({"g": ["a", "c"]})
+    _, cp = fitted.simulate(exog, [0, 0, 0, 1.0], [0, 0, 0.6, 0.8], n_sims=7, seed=5,
+                            n_frames=5, return_control_points=True)
+    t = fitted.model.data.t
+    basis = fitted.model.basis_matrix(t)
+    mean = fitted.predict(exog).reshape(2, -1)
+    Z = bands.draw_curves(mean, fitted.cov_resid.to_numpy(), basis, 7, seed=5)
+    np.testing.assert_allclose(Z, np.einsum("nk,smkc->smnc", basis, cp), rtol=1e-12, atol=1e-14)
+
+
+def test_draw_curves_covariance_monte_carlo(fitted):
+    cov = fitted.cov_resid.to_numpy()
+    basis = np.zeros((3, 2))
+    basis[1] = [1.0, 0.0]  # the curve at t_1 is the first control point
+    Z = bands.draw_curves(np.zeros((1, 6)), cov, basis, 20000, seed=3)
+    S = np.cov(Z[:, 0, 1].T)
+    # Monte Carlo sd of a sample covariance: sqrt((s_ii s_jj + s_ij^2) / n); allow 4 sd
+    sd = np.sqrt((np.outer(np.diag(cov[:3, :3]), np.diag(cov[:3, :3])) + cov[:3, :3] ** 2) / 20000)
+    assert np.all(np.abs(S - cov[:3, :3]) < 4 * sd)
+
+
+def test_simultaneous_band_whole_curve_coverage_on_the_models_own_truth(fitted):
+    # 2000 new curves from the generating truth (800, 800, 400 per group); the band is
+    # calibrated on n_sims = 4000 draws.  Monte Carlo sd of the coverage estimate
+    # is sqrt(.95 .05 / 2000) = 0.49 points, that of the band's own calibration
+    # about the same: the 1.5-point tolerance is about 2.2 combined sd (fixed seeds).
+    rng = np.random.default_rng(99)
+    g = np.array(["a", "b", "c", "a", "b"] * 400)
+    new = truth_curves(len(g), g, rng)
+    exog = pd.DataFrame({"g": ["a", "b", "c"]})
+    row = pd.Series({"a": 0, "b": 1, "c": 2})[g].to_numpy()
+    sim = fitted.prediction_band(exog, level=0.95, kind="simultaneous", n_sims=4000, seed=1)
+    cover = sim.contains(new, row=row).mean()
+    assert abs(cover - 0.95) < 0.015, cover
+    pw = fitted.prediction_band(exog, level=0.95, kind="pointwise", n_sims=4000, seed=1)
+    inside = pw.contains(new, row=row, pointwise=True)[:, 1:-1]
+    assert abs(inside.mean() - 0.95) < 0.01  # averaged over 28 x 3 points: smaller MC error
+    assert pw.contains(new, row=row).mean() < 0.8  # a pointwise band is no whole-curve band
+
+
+def test_trajectory_model_band_equals_results_band_without_within(fitted):
+    sr = fitted.model.data
+    rng = np.random.default_rng(0)
+    n = len(sr.trials)
+    trials = sr.trials.assign(duration=rng.uniform(0.8, 1.2, n), beta_a=rng.uniform(1.5, 2.5, n),
+                              beta_b=rng.uniform(1.5, 2.5, n))
+    sr2 = SlerpResiduals(sr.tangent, trials=trials)
+    tm = TrajectoryModel.from_formulas(sr2, shape="~ C(g)", degree=3)
+    exog = pd.DataFrame({"g": ["b", "a"]}, index=["x", "y"])
+    b1 = tm.prediction_band(exog, kind="simultaneous", n_sims=300, seed=4, n_points=30, cones=True)
+    b2 = tm.shape.prediction_band(exog, kind="simultaneous", n_sims=300, seed=4, within=False,
+                                  parameter_uncertainty=False, cones=True)
+    for name in ("t", "mean", "lower", "upper", "cone"):
+        np.testing.assert_allclose(getattr(b1, name), getattr(b2, name), rtol=1e-10, atol=1e-13)
+    assert list(b1.index) == ["x", "y"]
+    assert b1.to_frame().shape == (60, 10)
+
+
+def test_bad_input(fitted):
+    exog = pd.DataFrame({"g": ["a"]})
+    with pytest.raises(ValueError, match="kind"):
+        fitted.prediction_band(exog, kind="whole")
+    with pytest.raises(ValueError, match="level"):
+        fitted.prediction_band(exog, level=95)
+    with pytest.raises(ValueError, match="n_sims"):
+        fitted.prediction_band(exog, n_sims=0)
+    band = fitted.prediction_band(exog, n_sims=50, seed=0)
+    with pytest.raises(ValueError, match="curves must have shape"):
+        band.contains(np.zeros((3, 7, 3)))
