@@ -18,6 +18,8 @@ from orientreg import quaternion, frames, speed, residuals, trajectory, bezier, 
 from orientreg import timing, predictor, datasets, io, cycles, plotting, report
 from orientreg import bands
 from orientreg.bands import PredictionBand
+from orientreg import coverage
+from orientreg.coverage import CoverageResults, prediction_coverage
 from orientreg.speed import BetaSpeedProfile
 from orientreg.residuals import SlerpResiduals
 from orientreg.trajectory import TrajectorySet
@@ -50,6 +52,9 @@ __all__ = [
     "report",
     "bands",
     "PredictionBand",
+    "coverage",
+    "CoverageResults",
+    "prediction_coverage",
     "BetaSpeedProfile",
     "SlerpResiduals",
     "TrajectorySet",

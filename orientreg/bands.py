@@ -127,16 +127,19 @@ def _rotation_angle(Z, mean):
     return oq.angle(oq.expmap(Z), oq.expmap(np.broadcast_to(mean, Z.shape)))
 
 
-def _simultaneous(dev, level, interior):
-    """Critical value per row of the studentised max of ``dev`` (n_sims, m, n, ...)."""
+def _simultaneous(dev, levels, interior):
+    """Critical values per level and row of the studentised max of ``dev`` (n_sims, m, n, ...).
+
+    Returns a list (one array (m,) per level) and the root mean square ``sd``
+    (m, n, ...).
+    """
     sd = np.sqrt(np.mean(dev * dev, axis=0))  # (m, n, ...)
     ok = sd > 1e-12 * max(float(sd.max(initial=0.0)), 1e-300)
     ok[:, ~interior] = False
     with np.errstate(divide="ignore", invalid="ignore"):
         stat = np.where(ok, np.abs(dev) / np.where(ok, sd, 1.0), 0.0)
     mx = stat.reshape(stat.shape[0], stat.shape[1], -1).max(axis=2)  # (n_sims, m)
-    crit = np.quantile(mx, level, axis=0)  # (m,)
-    return crit, sd
+    return list(np.quantile(mx, levels, axis=0)), sd
 
 
 def band_from_draws(mean, draws, t, level=0.95, kind="pointwise", cones=False, index=None):
@@ -175,7 +178,12 @@ def band_from_draws(mean, draws, t, level=0.95, kind="pointwise", cones=False, i
     >>> round(float(inside.mean()), 2)
     0.95
     """
-    level = _check_level(level)
+    return _bands(mean, draws, t, [level], kind, cones, index)[0]
+
+
+def _bands(mean, draws, t, levels, kind, cones=False, index=None):
+    """:func:`band_from_draws` at several levels from one pass over the draws."""
+    levels = [_check_level(x) for x in levels]
     kind = _check_kind(kind)
     mean = np.asarray(mean, dtype=float)
     draws = np.asarray(draws, dtype=float)
@@ -186,24 +194,27 @@ def band_from_draws(mean, draws, t, level=0.95, kind="pointwise", cones=False, i
             f"got {mean.shape}, {draws.shape}, {t.shape}"
         )
     interior = (t > 0.0) & (t < 1.0)
-    dev = draws - mean[None]
-    crit = None
+    n_lev = len(levels)
+    crit = [None] * n_lev
     if kind == "pointwise":
-        lower, upper = np.quantile(draws, [(1 - level) / 2, (1 + level) / 2], axis=0)
+        qs = [(1 - lv) / 2 for lv in levels] + [(1 + lv) / 2 for lv in levels]
+        lims = np.quantile(draws, qs, axis=0)
+        lowers, uppers = list(lims[:n_lev]), list(lims[n_lev:])
     else:
-        crit, sd = _simultaneous(dev, level, interior)
-        half = crit[:, None, None] * sd
-        lower, upper = mean - half, mean + half
-    cone = None
+        crit, sd = _simultaneous(draws - mean[None], levels, interior)
+        lowers = [mean - c[:, None, None] * sd for c in crit]
+        uppers = [mean + c[:, None, None] * sd for c in crit]
+    cone = [None] * n_lev
     if cones:
         ang = _rotation_angle(draws, mean[None])  # (n_sims, m, n)
         if kind == "pointwise":
-            cone = np.quantile(ang, level, axis=0)
+            cone = list(np.quantile(ang, levels, axis=0))
         else:
-            c, s = _simultaneous(ang, level, interior)
-            cone = c[:, None] * s
-    return PredictionBand(t, mean, lower, upper, level, kind, cone=cone, critical=crit,
-                          n_sims=draws.shape[0], index=index)
+            c, s = _simultaneous(ang, levels, interior)
+            cone = [ci[:, None] * s for ci in c]
+    return [PredictionBand(t, mean, lowers[j], uppers[j], levels[j], kind, cone=cone[j],
+                           critical=crit[j], n_sims=draws.shape[0], index=index)
+            for j in range(n_lev)]
 
 
 class PredictionBand:

@@ -804,6 +804,43 @@ class BezierRegressionResults(_CurveErrors):
         mi = pd.MultiIndex.from_product([np.asarray(index), t], names=[index.name or "row", "t"])
         return pd.DataFrame(bands.reshape(len(qs), m * n).T, index=mi, columns=pd.Index(qs, name="quantile"))
 
+    def simulate_curves(self, exog, n_sims, seed=None, within=True, parameter_uncertainty=True):
+        """Simulated slerp-residual curves of new trials on the training grid.
+
+        Parameters
+        ----------
+        exog : pandas.DataFrame
+            ``m`` rows of covariates.
+        n_sims : int
+        seed : int, SeedSequence or Generator, optional
+        within, parameter_uncertainty : bool, default True
+            As :meth:`prediction_band`.
+
+        Returns
+        -------
+        ndarray, shape (n_sims, m, n_points, 3)
+            ``C(u; P) + D(u)``: control points ``P ~ N(predict(exog), s^2
+            cov_resid)`` (``s^2 = 1 + x (X'X)^{-1} x'`` with parameter
+            uncertainty, else 1) evaluated on ``model.data.t``, plus a training
+            trial's within-curve deviation drawn at random (with ``within``);
+            see :func:`orientreg.bands.draw_curves`.
+
+        Examples
+        --------
+        >>> res = _example_results()
+        >>> res.simulate_curves(pd.DataFrame({"g": ["a"]}), 4, seed=0).shape
+        (4, 1, 20, 3)
+        """
+        bezier._integer(n_sims, "n_sims", 1)
+        X, _ = self.model._design_for(exog)
+        scale = None
+        if parameter_uncertainty:
+            scale = np.sqrt(1.0 + np.einsum("ij,jk,ik->i", X, self._xtx_inv, X))
+        basis = self.model.basis_matrix(self.model.data.t)
+        return _bands.draw_curves(X @ self.params.to_numpy(), self.cov_resid.to_numpy(), basis,
+                                  n_sims, seed=seed, scale=scale,
+                                  within=self._within if within else None)
+
     def prediction_band(self, exog, level=0.95, kind="pointwise", n_sims=2000, seed=None,
                         within=True, parameter_uncertainty=True, cones=False):
         """Band for the slerp-residual curve of a new trial, pointwise or simultaneous.
@@ -855,15 +892,9 @@ class BezierRegressionResults(_CurveErrors):
         >>> bool(np.all(band.lower <= band.mean) and np.all(band.mean <= band.upper))
         True
         """
-        bezier._integer(n_sims, "n_sims", 1)
-        X, index = self.model._design_for(exog)
-        mean_cp = X @ self.params.to_numpy()
+        draws = self.simulate_curves(exog, n_sims, seed=seed, within=within,
+                                     parameter_uncertainty=parameter_uncertainty)
+        _, index = self.model._design_for(exog)
+        mean = self.model.evaluate(self.predict(exog))
         t = self.model.data.t
-        basis = self.model.basis_matrix(t)
-        scale = None
-        if parameter_uncertainty:
-            scale = np.sqrt(1.0 + np.einsum("ij,jk,ik->i", X, self._xtx_inv, X))
-        draws = _bands.draw_curves(mean_cp, self.cov_resid.to_numpy(), basis, n_sims, seed=seed,
-                                  scale=scale, within=self._within if within else None)
-        mean = np.einsum("nk,mkc->mnc", basis, mean_cp.reshape(len(mean_cp), -1, 3))
         return _bands.band_from_draws(mean, draws, t, level=level, kind=kind, cones=cones, index=index)
