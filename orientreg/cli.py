@@ -76,6 +76,11 @@ def build_parser():
                      help="cross-validation beside the in-sample figures: subject, task, "
                           "another trial column, or a number of folds; none for in-sample "
                           "only (default: subject)")
+    ana.add_argument("--predicted-speed", choices=["average", "model"], default=None,
+                     help="add end-to-end rows: each model prediction placed at a predicted "
+                          "speed profile (the average one, or a speed model's), labelled")
+    ana.add_argument("--speed-model", default="~ 1", metavar="FORMULA",
+                     help="speed-model formula for --predicted-speed model (default: ~ 1)")
     out = rep.add_argument_group("output")
     out.add_argument("--format", choices=["text", "markdown", "latex", "html"], default="text",
                      help="output format (default: text)")
@@ -104,6 +109,7 @@ def _report(args):
             frame, trial=args.trial, time=args.time, quat=args.quat, subject=args.subject,
             task=args.task, degrees=args.degrees, n_points=args.n_points, cv=cv,
             source=args.data, progress=not args.quiet,
+            predicted_speed=args.predicted_speed, speed_model=args.speed_model,
         )
         paths = []
         if args.figures:

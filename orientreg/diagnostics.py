@@ -1063,8 +1063,11 @@ def _model_rows(cells, Z, trials, P, rows, folds):
                 cells.add(target, row, _dcol(d), pred)
 
 
-def _table(emp, avg, subject, task, degrees, models, cv, seed, fixed):
-    """Shared body of :func:`error_table` and :func:`compare_models`."""
+def _table(emp, avg, subject, task, degrees, models, cv, seed, fixed, alt=None):
+    """Shared body of :func:`error_table` and :func:`compare_models`.
+
+    ``alt``: optional predicted-speed residuals (see :func:`_predicted_speed_rows`).
+    """
     aliases = {"subject": subject, "task": task} if fixed else {}
     # formulas may use any column; otherwise only the grouping columns are read
     cv_column = aliases.get(cv, cv) if isinstance(cv, str) else None
@@ -1123,11 +1126,121 @@ def _table(emp, avg, subject, task, degrees, models, cv, seed, fixed):
     _model_rows(cells, Z, trials, P, rows, folds)
     cells.measure(Z, t)
     desc = None if folds is None else folds.desc
-    return ErrorTable(*cells.tables(), pd.Series(counts), desc, cells.notes)
+    tables = cells.tables()
+    if alt is not None:
+        tables = _predicted_speed_rows(tables, alt, Z, t, trials, P, rows, folds, cols, cells.notes)
+    return ErrorTable(*tables, pd.Series(counts), desc, cells.notes)
+
+
+def _predicted_speed_rows(tables, alt, Z, t, trials, P, rows, folds, cols, notes):
+    """Append the model rows measured against residuals at a *predicted* speed.
+
+    The predictions are those of the paper's rows (control points fitted to
+    the empirical-speed residuals ``Z``, in sample or from the other folds);
+    each is compared with the trial's residual recomputed with the slerp
+    placed at the predicted speed profile (``alt["in"]`` in sample,
+    ``alt["cv"]`` with the speed predicted from the other folds), so the
+    figure is the error of the whole prediction, shape and timing.
+    """
+    label = alt["label"]
+    names = {r: f"{r} [{label}]" for r in ["Null Average"] + list(rows)}
+    frame, cv_frame = tables
+    n = len(Z)
+    for f, Z_alt, which in ((None, alt["in"], 0), (folds, alt.get("cv"), 1)):
+        if which == 1 and folds is None:
+            continue
+        c = _Cells(list(names.values()), cols)
+        target = c.frame if f is None else c.cv_frame
+        values, index = _group_mean_values(_zero(n), 1, Z, f, names["Null Average"])
+        c.add(target, names["Null Average"], "Error", _Pred(values, index, curves=True))
+        _model_rows(c, Z, trials, P, {names[r]: v for r, v in rows.items()}, f)
+        c.measure(Z_alt, t)
+        notes.extend(x for x in c.notes if x not in notes)
+        extra = c.tables()[which]
+        if which == 0:
+            frame = pd.concat([frame, extra])
+        else:
+            cv_frame = pd.concat([cv_frame, extra])
+    if folds is None:
+        cv_frame = pd.DataFrame(np.nan, index=frame.index, columns=frame.columns)
+    return frame, cv_frame
+
+
+def _predicted_speed_residuals(ts, emp, avg, predicted_speed, speed_model, cv, seed, subject,
+                               task, n_points, chunk_size):
+    """Residual curves with the slerp at a predicted speed: in sample and out of fold.
+
+    ``"average"``: the average empirical profile (in sample: over all trials;
+    out of sample: over the trials of the other folds).  ``"model"``: the
+    Beta CDF at the median ``(a, b)`` of a :class:`~orientreg.timing.SpeedProfileModel`
+    with formula ``speed_model`` (out of sample: fitted on the other folds).
+    """
+    from orientreg.speed import relative_time
+    from orientreg.timing import SpeedProfileModel
+
+    if predicted_speed not in ("average", "model"):
+        raise ValueError(f"predicted_speed must be None, 'average' or 'model'; got {predicted_speed!r}")
+    if isinstance(ts, SlerpResiduals) or not hasattr(ts, "offsets"):
+        raise ValueError("predicted_speed needs the raw trajectories: pass a TrajectorySet")
+    trials = emp.trials
+    off = np.asarray(ts.offsets)
+    n_frames = np.diff(off)
+    rows = np.repeat(np.arange(len(n_frames)), n_frames)
+    rel = relative_time(off)
+    folds = _folds(trials, cv, seed, {"subject": subject, "task": task})
+
+    def residuals(alpha):
+        alpha = alpha.copy()
+        alpha[off[:-1]] = 0.0
+        alpha[off[1:] - 1] = 1.0
+        mapping = dict(zip(ts.trials.index, np.split(alpha, off[1:-1])))
+        kw = {} if chunk_size is None else {"chunk_size": chunk_size}
+        return ts.slerp_residuals(n_points=n_points, speed=mapping, **kw).tangent
+
+    if predicted_speed == "average":
+        label = "average speed"
+        out = {"in": avg.tangent}
+        if folds is not None:
+            grid = emp.alpha  # (n_trials, n_points): empirical profiles on the grid
+            F = len(folds.names)
+            sums = np.zeros((F, grid.shape[1]))
+            np.add.at(sums, folds.codes, grid)
+            counts = np.bincount(folds.codes, minlength=F)
+            prof = (grid.sum(axis=0) - sums) / (len(grid) - counts)[:, None]  # (F, n_points)
+            prof = prof[folds.codes]  # each trial: the other folds' average
+            x = rel * (grid.shape[1] - 1)
+            k = np.minimum(np.floor(x).astype(int), grid.shape[1] - 2)
+            w = x - k
+            out["cv"] = residuals((1 - w) * prof[rows, k] + w * prof[rows, k + 1])
+    else:
+        if not isinstance(speed_model, str):
+            raise ValueError(f"speed_model must be a formula string; got {speed_model!r}")
+        label = f"model speed {speed_model}"
+
+        def ab(train, test):
+            res = SpeedProfileModel.from_formula(speed_model, trials.iloc[train]).fit()
+            sh = res.predict(trials.iloc[test], which="shape")
+            return sh["a"].to_numpy(), sh["b"].to_numpy()
+
+        def alpha_at(a, b):
+            from scipy import special
+            return special.betainc(a[rows], b[rows], rel)
+
+        everyone = np.arange(len(trials))
+        out = {"in": residuals(alpha_at(*ab(everyone, everyone)))}
+        if folds is not None:
+            a, b = np.empty(len(trials)), np.empty(len(trials))
+            for f in range(len(folds.names)):  # one speed fit per fold
+                test = np.flatnonzero(folds.codes == f)
+                a[test], b[test] = ab(np.flatnonzero(folds.codes != f), test)
+            out["cv"] = residuals(alpha_at(a, b))
+    out["label"] = label
+    return out
 
 
 def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=50,
-                models=None, cv=None, seed=0, chunk_size=None):
+                models=None, cv=None, seed=0, chunk_size=None, predicted_speed=None,
+                speed_model="~ 1"):
     """The paper's Table 1 for a set of trajectories, optionally cross-validated.
 
     Parameters
@@ -1161,6 +1274,20 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
         (see :meth:`TrajectorySet.slerp_residuals`); the table's own passes
         over the curves always run in blocks of 256 trials.  Memory beyond
         the inputs and the per-trial results is proportional to the block.
+    predicted_speed : {None, "average", "model"}, optional
+        Add end-to-end rows (needs a TrajectorySet): every model row's
+        prediction (Null Average, Null, Subject and Task Predictor, ``models``)
+        is placed at a *predicted* speed profile instead of the trial's own,
+        and measured against the trial (its residual with the slerp at that
+        speed).  ``"average"``: the average empirical profile; ``"model"``: the
+        Beta CDF at the median ``(a, b)`` of a
+        :class:`~orientreg.timing.SpeedProfileModel` with formula
+        ``speed_model``.  Out of sample, the average or the speed model comes
+        from the other folds as well.  The rows are labelled
+        ``"<row> [average speed]"`` or ``"<row> [model speed <formula>]"``
+        and follow the paper's rows.
+    speed_model : str, default "~ 1"
+        Formula of the speed model for ``predicted_speed="model"``.
 
     Returns
     -------
@@ -1204,7 +1331,11 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
         raise ValueError(
             f"error_table needs a TrajectorySet (or SlerpResiduals); got {type(ts).__name__}"
         )
-    return _table(emp, avg, subject, task, degrees, models, cv, seed, fixed=True)
+    alt = None
+    if predicted_speed is not None:
+        alt = _predicted_speed_residuals(ts, emp, avg, predicted_speed, speed_model, cv, seed,
+                                         subject, task, n_points, chunk_size)
+    return _table(emp, avg, subject, task, degrees, models, cv, seed, fixed=True, alt=alt)
 
 
 def compare_models(residuals, models, degrees=(2, 3, 4), cv=None, seed=0):

@@ -123,7 +123,8 @@ def _cv_arg(cv):
 
 def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
                subject="subject", task="task", degrees=(2, 3, 4), n_points=50,
-               cv=("subject",), source=None, progress=False):
+               cv=("subject",), source=None, progress=False, predicted_speed=None,
+               speed_model="~ 1"):
     """Run the paper's Table 1 analysis and collect everything the report shows.
 
     Parameters
@@ -151,6 +152,12 @@ def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
         Description of the data for the report's header.
     progress : bool, default False
         Report each step on stderr.
+    predicted_speed : {None, "average", "model"}, optional
+        Add the end-to-end rows of :func:`~orientreg.diagnostics.error_table`
+        (each model prediction placed at a predicted speed profile, labelled
+        ``[average speed]`` or ``[model speed <formula>]``) beside the paper's.
+    speed_model : str, default "~ 1"
+        Speed-model formula for ``predicted_speed="model"``.
 
     Returns
     -------
@@ -194,12 +201,15 @@ def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
     sr = ts.slerp_residuals(n_points=n_points, speed="empirical")
 
     say("error table (in sample)")
-    table = error_table(ts, subject=subject, task=task, degrees=degrees, n_points=n_points)
+    speed_kw = {} if predicted_speed is None else {"predicted_speed": predicted_speed,
+                                                   "speed_model": speed_model}
+    table = error_table(ts, subject=subject, task=task, degrees=degrees, n_points=n_points,
+                        **speed_kw)
     cv_tables = {}
     for c in _cv_arg(cv):
         say(f"error table ({_cv_label(c)})")
         cv_tables[c] = error_table(ts, subject=subject, task=task, degrees=degrees,
-                                   n_points=n_points, cv=c)
+                                   n_points=n_points, cv=c, **speed_kw)
 
     say("MANOVA of the subject and task terms (d = 2)")
     manova, manova_formula, manova_error = {}, f"~ C({subject}) + C({task})", None
