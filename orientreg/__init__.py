@@ -15,7 +15,7 @@ Examples
 
 from orientreg._version import __version__
 from orientreg import quaternion, frames, speed, residuals, trajectory, bezier, spherical, diagnostics
-from orientreg import timing, predictor, datasets, io, cycles, plotting, report
+from orientreg import formula, timing, predictor, datasets, io, cycles, plotting, report
 from orientreg import bands
 from orientreg.bands import PredictionBand
 from orientreg import coverage
@@ -43,6 +43,7 @@ __all__ = [
     "bezier",
     "spherical",
     "diagnostics",
+    "formula",
     "timing",
     "predictor",
     "datasets",
