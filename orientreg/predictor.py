@@ -40,6 +40,9 @@ __all__ = ["TrajectoryModel", "design_spec", "design_matrix_from_spec", "FORMAT"
 
 FORMAT = "orientreg-trajectory-model"
 FORMAT_VERSION = 1
+#: Versions :meth:`TrajectoryModel.from_dict` reads: 2 adds ``joint_cov`` (written
+#: only when the model has one, so files without it stay version 1).
+_READABLE_VERSIONS = (1, 2)
 
 _CONVENTIONS = {
     "quaternion": "[x, y, z, w], scalar last; product as scipy Rotation R1 * R2",
@@ -184,7 +187,8 @@ class TrajectoryModel:
     [0.0, 0.0, 0.479426, 0.877583]
     """
 
-    def __init__(self, shape, speed=None, duration=None, average_profile=None, fs=25.0):
+    def __init__(self, shape, speed=None, duration=None, average_profile=None, fs=25.0,
+                 joint_cov=None):
         self.shape = shape
         self.speed = speed
         self.duration = duration
@@ -221,6 +225,25 @@ class TrajectoryModel:
             )
         if getattr(self, "basis", "bezier") != "bezier":
             raise ValueError(f"only the 'bezier' basis is supported; got {self.basis!r}")
+        self._joint = None
+        if joint_cov is not None:
+            self._set_joint(joint_cov)
+
+    def _joint_sizes(self):
+        """Sizes of the blocks (shape, speed, duration) a joint covariance has."""
+        return [self._shape.cov.shape[0]] + [b.cov.shape[0] for b in (self._speed, self._duration)
+                                             if b is not None]
+
+    def _set_joint(self, cov):
+        """Validate and keep one joint residual covariance (see :mod:`orientreg.joint`)."""
+        cov = np.array(cov, dtype=float)
+        k = sum(self._joint_sizes())
+        if cov.shape != (k, k) or not np.all(np.isfinite(cov)) or not np.allclose(cov, cov.T):
+            raise ValueError(f"joint_cov must be a finite symmetric ({k}, {k}) matrix (shape, speed "
+                             f"and duration blocks); got shape {cov.shape}")
+        if np.linalg.eigvalsh(cov).min() < -1e-10 * max(1.0, np.abs(cov).max()):
+            raise ValueError("joint_cov is not positive semi-definite")
+        self._joint = cov
 
     def _set_average(self, profile, t=None):
         self.average_profile = self.average_profile_t = None
@@ -240,7 +263,7 @@ class TrajectoryModel:
 
     @classmethod
     def from_formulas(cls, data, shape="~ 1", speed="~ 1", duration="~ 1", degree=2,
-                      scale="log", fs=25.0):
+                      scale="log", fs=25.0, joint=True):
         """Fit the three models on one set of slerp residuals and bundle them.
 
         Parameters
@@ -257,6 +280,12 @@ class TrajectoryModel:
         scale : {"log", "mean_concentration"}
             Scale of the speed model.
         fs : float, default 25.0
+        joint : bool, default True
+            Keep one residual covariance of the control points, the speed
+            parameters and log duration (:func:`orientreg.joint.joint_residual_cov`),
+            so that :meth:`simulate` draws them jointly, with their
+            correlation; ``False`` draws the three independently (each with
+            its own model's covariance, as before).
 
         Returns
         -------
@@ -283,7 +312,12 @@ class TrajectoryModel:
                      else SpeedProfileModel.from_formula(speed, data, scale).fit())
         dur_res = (None if duration is None
                    else DurationModel.from_formula(duration, data).fit())
-        return cls(shape_res, speed_res, dur_res, fs=fs)
+        joint_cov = None
+        if joint:
+            from orientreg.joint import joint_residual_cov
+
+            joint_cov = joint_residual_cov(shape_res, speed_res, dur_res)
+        return cls(shape_res, speed_res, dur_res, fs=fs, joint_cov=joint_cov)
 
     @staticmethod
     def _fs(fs):
@@ -389,10 +423,13 @@ class TrajectoryModel:
     def simulate(self, exog, start, end, n_sims=1, rng=None, fs=None, n_frames=None):
         """Simulated trajectories varying in shape, speed and duration.
 
-        Each simulation draws, per row, control points ``P + e_P`` with
-        ``e_P ~ N(0, cov_resid)`` of the shape model, then the speed model's
-        linear predictor plus its residual, then ``log`` duration plus its
-        residual, in that order from one generator.  Coefficient
+        Each simulation draws, per row, control points ``P + e_P``, the speed
+        model's linear predictor plus its residual and ``log`` duration plus
+        its residual.  With a joint covariance (the default of
+        :meth:`from_formulas`, see :mod:`orientreg.joint`) the three residuals
+        are one draw ``N(0, joint_cov)``, so their correlation is kept;
+        otherwise each is drawn from its own model's covariance, in that
+        order from one generator.  Coefficient
         uncertainty is not included (the timing results' own ``simulate``
         offers it); with the average profile the timing does not vary.
 
@@ -429,15 +466,18 @@ class TrajectoryModel:
         exog = as_rows(exog)
         m = len(exog)
         start, end = _quats(start, m, "start"), _quats(end, m, "end")
-        P = _draw(self._shape.linear(exog), self._shape.cov, n_sims, rng).reshape(n_sims * m, -1)
-        eta_s = None
-        if self._speed is not None:
-            eta_s = _draw(self._speed.linear(exog), self._speed.cov, n_sims, rng).reshape(-1, 2)
-        log_d = None
-        if self._duration is not None:
-            log_d = _draw(
-                self._duration.linear(exog), self._duration.cov, n_sims, rng
-            ).reshape(-1)
+        if self._joint is not None:
+            P, eta_s, log_d = self._draw_joint(exog, n_sims, rng)
+        else:
+            P = _draw(self._shape.linear(exog), self._shape.cov, n_sims, rng).reshape(n_sims * m, -1)
+            eta_s = None
+            if self._speed is not None:
+                eta_s = _draw(self._speed.linear(exog), self._speed.cov, n_sims, rng).reshape(-1, 2)
+            log_d = None
+            if self._duration is not None:
+                log_d = _draw(
+                    self._duration.linear(exog), self._duration.cov, n_sims, rng
+                ).reshape(-1)
         if n_frames is not None:
             n_frames = np.tile(np.broadcast_to(np.asarray(n_frames), (m,)), n_sims)
         n = self._n_frames(log_d, n_frames, fs, n_sims * m)
@@ -446,6 +486,75 @@ class TrajectoryModel:
         out = _frame(np.tile(exog.index, n_sims)[rows], time, q)
         out.insert(0, "sim", rows // m)
         return out
+
+    def _draw_joint(self, exog, n_sims, rng):
+        """Control points, speed linear predictor and log duration drawn from the joint covariance."""
+        parts = [self._shape.linear(exog)] + [b.linear(exog) for b in (self._speed, self._duration)
+                                               if b is not None]
+        draws = _draw(np.concatenate(parts, axis=1), self._joint, n_sims, rng)
+        draws = draws.reshape(-1, draws.shape[-1])  # virtual row s * m + i
+        split = np.split(draws, np.cumsum(self._joint_sizes())[:-1], axis=1)
+        P = split[0]
+        eta_s = split[1] if self._speed is not None else None
+        log_d = split[-1][:, 0] if self._duration is not None else None
+        return P, eta_s, log_d
+
+    def simulate_joint(self, exog, n_sims=1, seed=None):
+        """Draws of the joint vector (control points, speed parameters, log duration) per row.
+
+        Parameters
+        ----------
+        exog : pandas.DataFrame
+            ``m`` rows of covariates.
+        n_sims : int
+        seed : int, SeedSequence or Generator, optional
+
+        Returns
+        -------
+        pandas.DataFrame
+            ``n_sims * m`` rows (index ``(sim, row)``), columns ``P1_x, ...``,
+            then the speed model's linear-predictor columns and
+            ``log(duration)`` for the models present: the same numbers
+            :meth:`simulate` draws (with the joint covariance when the model
+            has one, else each block independently).
+
+        Examples
+        --------
+        >>> from orientreg.residuals import SlerpResiduals
+        >>> rng = np.random.default_rng(0)
+        >>> t = np.linspace(0, 1, 20)
+        >>> Z = np.sin(np.pi * t)[None, :, None] * rng.normal(0.2, 0.05, (30, 1, 3))
+        >>> trials = pd.DataFrame({"duration": rng.uniform(0.9, 1.1, 30),
+        ...                        "beta_a": rng.uniform(1.8, 2.2, 30), "beta_b": 2.0})
+        >>> tm = TrajectoryModel.from_formulas(SlerpResiduals(Z, trials=trials))
+        >>> tm.simulate_joint(pd.DataFrame(index=["new"]), n_sims=2, seed=0).shape
+        (2, 6)
+        """
+        n_sims = _n_sims(n_sims)
+        rng = np.random.default_rng(seed)
+        exog = as_rows(exog)
+        m = len(exog)
+        if self._joint is not None:
+            P, eta_s, log_d = self._draw_joint(exog, n_sims, rng)
+        else:
+            P = _draw(self._shape.linear(exog), self._shape.cov, n_sims, rng).reshape(n_sims * m, -1)
+            eta_s = log_d = None
+            if self._speed is not None:
+                eta_s = _draw(self._speed.linear(exog), self._speed.cov, n_sims, rng).reshape(-1, 2)
+            if self._duration is not None:
+                log_d = _draw(self._duration.linear(exog), self._duration.cov, n_sims, rng).reshape(-1)
+        cols = [f"P{k}_{c}" for k in range(1, P.shape[1] // 3 + 1) for c in "xyz"]
+        blocks = [P]
+        if eta_s is not None:
+            names = SPEED_SCALES[self.speed_scale] if self.speed_scale in SPEED_SCALES else ("s1", "s2")
+            cols += [str(c) for c in names]
+            blocks.append(eta_s)
+        if log_d is not None:
+            cols.append("log(duration)")
+            blocks.append(log_d[:, None])
+        index = pd.MultiIndex.from_arrays([np.repeat(np.arange(n_sims), m), np.tile(exog.index, n_sims)],
+                                          names=["sim", exog.index.name or "row"])
+        return pd.DataFrame(np.concatenate(blocks, axis=1), index=index, columns=cols)
 
     def prediction_band(self, exog, level=0.95, kind="pointwise", n_sims=2000, seed=None,
                         n_points=50, cones=False):
@@ -489,7 +598,7 @@ class TrajectoryModel:
         >>> band.upper.shape
         (1, 50, 3)
         """
-        exog = _as_exog(exog)
+        exog = as_rows(exog)
         if isinstance(n_points, bool) or not isinstance(n_points, (int, np.integer)) or n_points < 3:
             raise ValueError(f"n_points must be an integer >= 3; got {n_points!r}")
         _n_sims(n_sims)
@@ -571,6 +680,7 @@ class TrajectoryModel:
                 "smearing_factor": du.smearing_factor,
                 "cov_params": du.cov_params.to_numpy().tolist(),
             }
+        _joint_to_dict(self, out)
         return out
 
     def save(self, path):
@@ -632,7 +742,7 @@ class TrajectoryModel:
         >>> TrajectoryModel.from_dict(tm.to_dict())
         <TrajectoryModel: degree=2, speed=model, duration=model>
         """
-        if spec.get("format") != FORMAT or spec.get("format_version") != FORMAT_VERSION:
+        if spec.get("format") != FORMAT or spec.get("format_version") not in _READABLE_VERSIONS:
             raise ValueError(
                 f"not an {FORMAT} version {FORMAT_VERSION} file: format={spec.get('format')!r}, "
                 f"format_version={spec.get('format_version')!r}"
@@ -665,6 +775,7 @@ class TrajectoryModel:
             }
         if self._speed is None and self.average_profile is None:
             raise ValueError("the file has neither a speed model nor an average profile")
+        _joint_from_dict(self, spec)
         return self
 
     @classmethod
@@ -691,6 +802,31 @@ class TrajectoryModel:
         parts = [f"degree={self.degree}", "speed=" + ("model" if self._speed else "average")]
         parts.append("duration=" + ("model" if self._duration else "none"))
         return f"<TrajectoryModel: {', '.join(parts)}>"
+
+
+def _joint_to_dict(model, out):
+    """Add the joint residual covariance to a file dict (format version 2), if there is one."""
+    if getattr(model, "_joint", None) is None:
+        return
+    out["format_version"] = 2
+    out["joint_cov"] = {
+        "blocks": ["shape"] + [name for name, b in (("speed", model._speed), ("duration", model._duration))
+                               if b is not None],
+        "cov": np.asarray(model._joint, dtype=float).tolist(),
+    }
+
+
+def _joint_from_dict(model, spec):
+    """Read ``joint_cov`` of a version-2 file (a version-1 file has none)."""
+    model._joint = None
+    jc = spec.get("joint_cov")
+    if jc is None:
+        return
+    if spec.get("format_version") != 2:
+        raise ValueError("joint_cov needs format_version 2")
+    if not isinstance(jc, dict) or "cov" not in jc:
+        raise ValueError("joint_cov must be a dict with key 'cov'")
+    model._set_joint(jc["cov"])
 
 
 def _frame(labels, time, q):

@@ -45,7 +45,8 @@ class BetaFitWarning(UserWarning):
 
     :func:`fit_beta` emits it naming the trials (by position) whose moment fit
     missed the speed profile by more than ``max_cdf_error`` at some frame and
-    whose least-squares fit of the CDF was better and within that threshold.
+    whose least-squares fit of the CDF was within that threshold and at most
+    half as far off.
 
     Examples
     --------
@@ -460,10 +461,11 @@ def fit_beta(alpha, offsets, n_iter=20, tol=1e-6, bounds=(1e-3, 1e4), max_cdf_er
     max_cdf_error : float or None, default 0.15
         A trial whose moment fit differs from its profile by more than this at
         some frame (``max_i |I_{t_i}(a, b) - alpha_i|``) is refitted by least
-        squares on the CDF; the refit is kept where it is closer and within
-        the threshold, with a :class:`BetaFitWarning` naming those trials (a
-        profile that no Beta CDF follows keeps its moment fit, which matches
-        its mean and variance).  ``None`` skips the check.
+        squares on the CDF; the refit is kept where its error is within the
+        threshold and at most half the moment fit's, with a
+        :class:`BetaFitWarning` naming those trials (a profile that no Beta
+        CDF follows well keeps its moment fit, which matches its mean and
+        variance).  ``None`` skips the check.
 
     Returns
     -------
@@ -583,7 +585,10 @@ def _refit_poor(a, b, alpha, rel, off, lo, hi, max_cdf_error):
     sub_off, rows = _ragged_take(off, poor)
     a2, b2 = _fit_beta_lsq(alpha[rows], rel[rows], sub_off, a[poor], b[poor], lo, hi)
     err2 = _cdf_error(a2, b2, alpha[rows], rel[rows], sub_off)
-    better = (err2 < err[poor]) & (err2 <= max_cdf_error)
+    # kept where a Beta CDF follows the profile (within the threshold) and does so
+    # clearly better than the moment fit (half its error or less): a profile that
+    # is no Beta shape keeps the moment fit, which matches its mean and variance
+    better = (err2 <= max_cdf_error) & (err2 <= 0.5 * err[poor])
     if not better.any():
         return a, b
     a, b = a.copy(), b.copy()

@@ -1,0 +1,99 @@
+"""Joint residual covariance of shape, speed and duration: one covariance for all three.
+
+The shape regression (interior control points), the speed-profile model
+(``log a, log b`` or the mean/concentration scale) and the duration model
+(``log duration``) are fitted on the same trials.  Their residuals are
+correlated (on the synthetic grasp study ``P1_y`` with ``log a`` about -0.3),
+and drawing them independently loses that.  :func:`joint_residual_cov` stacks
+the three models' residuals trial by trial into one matrix ``E`` (n, p + 3)
+and estimates one covariance
+
+.. math:: \\Sigma_{ij} = E_i^\\top E_j / \\sqrt{\\nu_i \\nu_j},
+
+with ``nu`` the residual degrees of freedom of the model each column belongs
+to.  Its diagonal blocks are exactly the models' own residual covariances
+(``cov_resid``, ``cov_resid`` of the speed model, ``sigma2``), so each model's
+marginal distribution is unchanged; it is positive semi-definite (a scaled
+Gram matrix).  With the same design for all three models this is the
+residual covariance of one multivariate regression of all ``p + 3``
+responses; with different designs it is the usual estimate of a seemingly
+unrelated regression's residual covariance from per-equation least squares.
+"""
+
+import numpy as np
+import pandas as pd
+
+__all__ = ["joint_residual_cov"]
+
+
+def _block(res, kind):
+    """Residual matrix (n, k), column names, residual df and trial index of one model."""
+    if kind == "shape":
+        r = np.asarray(res.resid, dtype=float)
+        E = r.reshape(r.shape[0], -1)
+        names = [str(c) for c in res.params.columns]
+        index = res.model.data.trials.index
+    elif kind == "speed":
+        E = res.resid.to_numpy(dtype=float)
+        names = [str(c) for c in res.resid.columns]
+        index = res.resid.index
+    else:
+        E = res.resid.to_numpy(dtype=float)[:, None]
+        names = ["log(duration)"]
+        index = res.resid.index
+    return E, names, float(res.df_resid), index
+
+
+def joint_residual_cov(shape, speed=None, duration=None):
+    """One residual covariance of the control points, the speed parameters and log duration.
+
+    Parameters
+    ----------
+    shape : BezierRegressionResults
+    speed : SpeedProfileResults, optional
+    duration : DurationResults, optional
+        Fitted on the same trials, in the same order.
+
+    Returns
+    -------
+    pandas.DataFrame, shape (p + 2 + 1, p + 2 + 1)
+        Rows and columns ``P1_x, ..., log_a, log_b, log(duration)`` (the
+        blocks of the models given).
+
+    Examples
+    --------
+    >>> from orientreg.model import BezierRegression
+    >>> from orientreg.residuals import SlerpResiduals
+    >>> from orientreg.timing import DurationModel, SpeedProfileModel
+    >>> rng = np.random.default_rng(0)
+    >>> t = np.linspace(0, 1, 20)
+    >>> amp = rng.normal(0.2, 0.05, (40, 1, 3))
+    >>> trials = pd.DataFrame({"duration": np.exp(amp[:, 0, 0]), "beta_a": 2 + amp[:, 0, 1],
+    ...                        "beta_b": rng.uniform(2, 3, 40)})
+    >>> sr = SlerpResiduals(np.sin(np.pi * t)[None, :, None] * amp, trials=trials)
+    >>> shape = BezierRegression.from_formula("~ 1", sr).fit()
+    >>> cov = joint_residual_cov(shape, SpeedProfileModel.from_formula("~ 1", sr).fit(),
+    ...                          DurationModel.from_formula("~ 1", sr).fit())
+    >>> cov.shape
+    (6, 6)
+    >>> bool(np.allclose(cov.iloc[:3, :3], shape.cov_resid))
+    True
+    """
+    blocks = [_block(shape, "shape")]
+    if speed is not None:
+        blocks.append(_block(speed, "speed"))
+    if duration is not None:
+        blocks.append(_block(duration, "duration"))
+    n = blocks[0][0].shape[0]
+    index = blocks[0][3]
+    for E, names, _, idx in blocks[1:]:
+        if E.shape[0] != n or not np.array_equal(np.asarray(idx), np.asarray(index)):
+            raise ValueError(
+                f"the models were not fitted on the same trials in the same order "
+                f"({names[0]}...: {E.shape[0]} trials, shape model: {n})"
+            )
+    E = np.concatenate([b[0] for b in blocks], axis=1)
+    scale = np.concatenate([np.full(b[0].shape[1], 1.0 / np.sqrt(b[2])) for b in blocks])
+    S = (E.T @ E) * np.outer(scale, scale)
+    names = [x for b in blocks for x in b[1]]
+    return pd.DataFrame(S, index=names, columns=names)
