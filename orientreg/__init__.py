@@ -18,7 +18,7 @@ from orientreg import quaternion, frames, speed, residuals, trajectory, bezier, 
 from orientreg import formula, timing, predictor, datasets, io, cycles, plotting, report
 from orientreg import bands
 from orientreg.bands import PredictionBand
-from orientreg import coverage, joint
+from orientreg import coverage, joint, within
 from orientreg.coverage import CoverageResults, prediction_coverage
 from orientreg.speed import BetaSpeedProfile
 from orientreg.residuals import SlerpResiduals
@@ -55,6 +55,7 @@ __all__ = [
     "PredictionBand",
     "coverage",
     "joint",
+    "within",
     "CoverageResults",
     "prediction_coverage",
     "BetaSpeedProfile",

@@ -73,9 +73,11 @@ def draw_curves(mean, cov, basis, n_sims, seed=None, scale=None, within=None):
     seed : int, SeedSequence or Generator, optional
     scale : array_like, shape (m,), optional
         Per-row factor on the standard deviation (e.g. ``sqrt(1 + x (X'X)^-1 x')``).
-    within : array_like, shape (n_train, n_points, 3), optional
+    within : array_like, shape (n_train, n_points, 3), or object, optional
         Within-curve deviations to add, one drawn at random (with replacement)
-        per simulated curve, independently of the control points.
+        per simulated curve, independently of the control points; or an
+        object with ``draw(n, rng) -> (n, n_points, 3)`` (e.g.
+        :class:`orientreg.within.WithinComponents`, the saved model's form).
 
     Returns
     -------
@@ -115,7 +117,9 @@ def draw_curves(mean, cov, basis, n_sims, seed=None, scale=None, within=None):
         e *= np.asarray(scale, dtype=float)[None, :, None]
     P = (mean + e).reshape(n_sims, m, p // 3, 3)
     Z = np.einsum("nk,smkc->smnc", basis, P)
-    if within is not None:
+    if within is not None and hasattr(within, "draw"):
+        Z += within.draw(n_sims * m, rng).reshape(n_sims, m, basis.shape[0], 3)
+    elif within is not None:
         within = np.asarray(within, dtype=float)
         pick = rng.integers(within.shape[0], size=n_sims * m).reshape(n_sims, m)
         Z += within[pick]

@@ -228,6 +228,11 @@ class TrajectoryModel:
         self._joint = None
         if joint_cov is not None:
             self._set_joint(joint_cov)
+        self._within = None
+        if getattr(shape, "_within", None) is not None:
+            from orientreg.within import within_components
+
+            self._within = within_components(shape._within, shape.model.data.t)
 
     def _joint_sizes(self):
         """Sizes of the blocks (shape, speed, duration) a joint covariance has."""
@@ -351,8 +356,12 @@ class TrajectoryModel:
         # all trajectories (BetaSpeedProfile holds one scalar pair)
         return special.betainc(a[rows], b[rows], t)
 
-    def _compose(self, P, eta_speed, n_frames, start, end, fs):
-        """Ragged trajectories: time, quat (n_total, 4), offsets."""
+    def _compose(self, P, eta_speed, n_frames, start, end, fs, dev=None):
+        """Ragged trajectories: time, quat (n_total, 4), offsets.
+
+        ``dev``: optional within-curve deviations (R, n_grid, 3) on the grid of
+        ``self._within``, added to each trajectory's curve.
+        """
         offsets = np.concatenate([[0], np.cumsum(n_frames)])
         rows = np.repeat(np.arange(len(n_frames)), n_frames)
         i = np.arange(offsets[-1]) - offsets[rows]
@@ -360,6 +369,11 @@ class TrajectoryModel:
         alpha = self._alpha(eta_speed, t, rows)
         B = bernstein(t, self.degree)[:, 1:-1]
         Z = np.einsum("fm,fmc->fc", B, P.reshape(len(P), -1, 3)[rows])
+        if dev is not None:  # linear in relative time, as BezierRegressionResults._deviation
+            grid = self._within.t
+            idx = np.clip(np.searchsorted(grid, t, side="right"), 1, len(grid) - 1)
+            w = np.clip((t - grid[idx - 1]) / (grid[idx] - grid[idx - 1]), 0.0, 1.0)[:, None]
+            Z = Z + (1.0 - w) * dev[rows, idx - 1] + w * dev[rows, idx]
         q = oq.qmul(oq.slerp(start[rows], end[rows], alpha), oq.expmap(Z))
         return i / fs, q, rows
 
@@ -420,7 +434,7 @@ class TrajectoryModel:
         time, q, rows = self._compose(P, eta_s, n, start, end, fs)
         return _frame(exog.index[rows], time, q)
 
-    def simulate(self, exog, start, end, n_sims=1, rng=None, fs=None, n_frames=None):
+    def simulate(self, exog, start, end, n_sims=1, rng=None, fs=None, n_frames=None, within=True):
         """Simulated trajectories varying in shape, speed and duration.
 
         Each simulation draws, per row, control points ``P + e_P``, the speed
@@ -433,12 +447,19 @@ class TrajectoryModel:
         uncertainty is not included (the timing results' own ``simulate``
         offers it); with the average profile the timing does not vary.
 
+        Within-curve variation: when the model carries within-curve
+        deviations (:mod:`orientreg.within`: a bundle of in-memory results,
+        or a version-2 file), each simulated curve also gets a deviation
+        drawn from their leading principal components, after the other draws.
+
         Parameters
         ----------
         exog, start, end, fs, n_frames
             As in :meth:`predict`.
         n_sims : int
         rng : numpy.random.Generator, int or None
+        within : bool, default True
+            Add the within-curve deviations (if the model has them).
 
         Returns
         -------
@@ -481,8 +502,11 @@ class TrajectoryModel:
         if n_frames is not None:
             n_frames = np.tile(np.broadcast_to(np.asarray(n_frames), (m,)), n_sims)
         n = self._n_frames(log_d, n_frames, fs, n_sims * m)
+        dev = None
+        if within and self._within is not None:
+            dev = self._within.draw(n_sims * m, rng)
         start, end = np.tile(start, (n_sims, 1)), np.tile(end, (n_sims, 1))
-        time, q, rows = self._compose(P, eta_s, n, start, end, fs)
+        time, q, rows = self._compose(P, eta_s, n, start, end, fs, dev)
         out = _frame(np.tile(exog.index, n_sims)[rows], time, q)
         out.insert(0, "sim", rows // m)
         return out
@@ -557,7 +581,7 @@ class TrajectoryModel:
         return pd.DataFrame(np.concatenate(blocks, axis=1), index=index, columns=cols)
 
     def prediction_band(self, exog, level=0.95, kind="pointwise", n_sims=2000, seed=None,
-                        n_points=50, cones=False):
+                        n_points=50, cones=False, within=True):
         """Band for the slerp-residual curve of a new trial (see :mod:`orientreg.bands`).
 
         Parameters
@@ -572,6 +596,9 @@ class TrajectoryModel:
             Grid ``k / (n_points - 1)`` of relative time.
         cones : bool, default False
             Also the orientation cones.
+        within : bool, default True
+            Add within-curve deviations drawn from their principal components
+            (:mod:`orientreg.within`), when the model has them.
 
         Returns
         -------
@@ -581,9 +608,10 @@ class TrajectoryModel:
         -----
         The curves are drawn as :meth:`simulate` draws the shape: control
         points ``N(P, cov_resid)`` of the shape model, without coefficient
-        uncertainty and without within-curve deviations (the file does not
-        carry them yet), so the band is narrower than that of the in-memory
-        results' ``prediction_band``.
+        uncertainty, plus (``within``) a Gaussian within-curve deviation with
+        the training deviations' mean and leading covariance; the in-memory
+        results' ``prediction_band(parameter_uncertainty=False)`` bootstraps
+        the deviations themselves.
 
         Examples
         --------
@@ -605,7 +633,8 @@ class TrajectoryModel:
         t = np.linspace(0.0, 1.0, int(n_points))
         basis = bernstein(t, self.degree)[:, 1:-1]
         P = self._shape.linear(exog)
-        draws = _bands.draw_curves(P, self._shape.cov, basis, n_sims, seed=seed)
+        dev = self._within.on_grid(t) if (within and self._within is not None) else None
+        draws = _bands.draw_curves(P, self._shape.cov, basis, n_sims, seed=seed, within=dev)
         mean = np.einsum("nk,mkc->mnc", basis, P.reshape(len(P), -1, 3))
         return _bands.band_from_draws(mean, draws, t, level=level, kind=kind, cones=cones,
                                       index=exog.index)
@@ -805,7 +834,10 @@ class TrajectoryModel:
 
 
 def _joint_to_dict(model, out):
-    """Add the joint residual covariance to a file dict (format version 2), if there is one."""
+    """Add the version-2 parts to a file dict: within-curve components and joint covariance."""
+    if getattr(model, "_within", None) is not None:
+        out["format_version"] = 2
+        out["within"] = model._within.to_dict()
     if getattr(model, "_joint", None) is None:
         return
     out["format_version"] = 2
@@ -817,8 +849,15 @@ def _joint_to_dict(model, out):
 
 
 def _joint_from_dict(model, spec):
-    """Read ``joint_cov`` of a version-2 file (a version-1 file has none)."""
-    model._joint = None
+    """Read ``within`` and ``joint_cov`` of a version-2 file (a version-1 file has neither)."""
+    from orientreg.within import WithinComponents
+
+    model._joint = model._within = None
+    wd = spec.get("within")
+    if wd is not None:
+        if spec.get("format_version") != 2:
+            raise ValueError("within needs format_version 2")
+        model._within = WithinComponents.from_dict(wd)
     jc = spec.get("joint_cov")
     if jc is None:
         return

@@ -140,7 +140,8 @@ def test_trajectory_model_band_equals_results_band_without_within(fitted):
     sr2 = SlerpResiduals(sr.tangent, trials=trials)
     tm = TrajectoryModel.from_formulas(sr2, shape="~ C(g)", degree=3)
     exog = pd.DataFrame({"g": ["b", "a"]}, index=["x", "y"])
-    b1 = tm.prediction_band(exog, kind="simultaneous", n_sims=300, seed=4, n_points=30, cones=True)
+    b1 = tm.prediction_band(exog, kind="simultaneous", n_sims=300, seed=4, n_points=30, cones=True,
+                            within=False)
     b2 = tm.shape.prediction_band(exog, kind="simultaneous", n_sims=300, seed=4, within=False,
                                   parameter_uncertainty=False, cones=True)
     for name in ("t", "mean", "lower", "upper", "cone"):
@@ -160,3 +161,34 @@ def test_bad_input(fitted):
     band = fitted.prediction_band(exog, n_sims=50, seed=0)
     with pytest.raises(ValueError, match="curves must have shape"):
         band.contains(np.zeros((3, 7, 3)))
+
+
+def test_saved_model_bands_match_in_memory_bands(fitted, tmp_path):
+    # the file carries the within-curve deviations as principal components (Gaussian
+    # scores); the truth's deviations are Gaussian, so the saved model's band must
+    # equal the in-memory bootstrap band up to Monte Carlo error.  With 8000 draws the
+    # sd of a 2.5% / 97.5% quantile is about 0.03 sd of the curve (2 % of the band's
+    # half-width); the tolerance, 6 % of the half-width at every point, is 3 such sd.
+    sr = fitted.model.data
+    rng = np.random.default_rng(0)
+    n = len(sr.trials)
+    trials = sr.trials.assign(duration=rng.uniform(0.8, 1.2, n), beta_a=rng.uniform(1.5, 2.5, n),
+                              beta_b=rng.uniform(1.5, 2.5, n))
+    tm = TrajectoryModel.from_formulas(SlerpResiduals(sr.tangent, trials=trials), shape="~ C(g)",
+                                       degree=3)
+    path = tmp_path / "m.json"
+    tm.save(path)
+    assert path.stat().st_size < 200_000
+    loaded = TrajectoryModel.load(path)
+    exog = pd.DataFrame({"g": ["a", "c"]})
+    kw = dict(level=0.95, n_sims=8000, seed=2)
+    for kind in ("pointwise", "simultaneous"):
+        mem = tm.shape.prediction_band(exog, kind=kind, parameter_uncertainty=False, **kw)
+        disk = loaded.prediction_band(exog, kind=kind, n_points=30, **kw)
+        half = (mem.upper - mem.lower)[:, 1:-1] / 2
+        for lim in ("lower", "upper"):
+            diff = np.abs(getattr(disk, lim) - getattr(mem, lim))[:, 1:-1]
+            assert np.all(diff < 0.06 * half), (kind, lim, float((diff / half).max()))
+    pw = loaded.prediction_band(exog, kind="pointwise", n_points=30, **kw)
+    without = loaded.prediction_band(exog, kind="pointwise", n_points=30, within=False, **kw)
+    assert np.mean((without.upper - without.lower)[:, 1:-1] < (pw.upper - pw.lower)[:, 1:-1]) > 0.9

@@ -107,12 +107,14 @@ def test_file_round_trip_versions(data, tmp_path):
     pd.testing.assert_frame_equal(loaded.simulate_joint(exog, 50, seed=3), tm.simulate_joint(exog, 50, seed=3),
                                   rtol=1e-12)
     # a version-1 file (no joint covariance) still loads and draws independently
-    old = {k: v for k, v in spec.items() if k != "joint_cov"}
+    old = {k: v for k, v in spec.items() if k not in ("joint_cov", "within")}
     old["format_version"] = 1
     v1 = TrajectoryModel.from_dict(old)
-    assert v1._joint is None and v1.to_dict()["format_version"] == 1
+    assert v1._joint is None and v1._within is None and v1.to_dict()["format_version"] == 1
+    pd.testing.assert_frame_equal(v1.predict(exog, [0, 0, 0, 1.0], [0, 0, 0.6, 0.8]),
+                                  tm.predict(exog, [0, 0, 0, 1.0], [0, 0, 0.6, 0.8]))
     ind = TrajectoryModel.from_formulas(data, shape="~ C(g)", speed="~ x", duration="~ x", joint=False)
-    assert ind.to_dict()["format_version"] == 1
+    assert "joint_cov" not in ind.to_dict()
     bad = dict(spec, joint_cov={"cov": [[1.0]]})
     with pytest.raises(ValueError, match="joint_cov must be"):
         TrajectoryModel.from_dict(bad)

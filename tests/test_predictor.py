@@ -249,7 +249,7 @@ def test_simulate_equals_regression_simulate(bundle, fitted, new_rows, ends):
     ts = shape.simulate(
         new_rows, start, end, n_sims=4, seed=3, speed_model=speed, duration_model=duration, within=False
     )
-    sims = bundle.simulate(new_rows, start, end, n_sims=4, rng=3)
+    sims = bundle.simulate(new_rows, start, end, n_sims=4, rng=3, within=False)
     sim_of_frame = np.repeat(ts.trials["sim"].to_numpy(), ts.n_frames)
     np.testing.assert_array_equal(sims["sim"].to_numpy(), sim_of_frame)
     np.testing.assert_allclose(sims["time"], ts.time, rtol=0, atol=1e-12)
