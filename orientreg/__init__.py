@@ -20,6 +20,7 @@ from orientreg import bands
 from orientreg.bands import PredictionBand
 from orientreg import coverage, joint, within
 from orientreg.coverage import CoverageResults, prediction_coverage
+from orientreg import curvetest
 from orientreg.speed import BetaSpeedProfile
 from orientreg.residuals import SlerpResiduals
 from orientreg.trajectory import TrajectorySet
@@ -32,6 +33,7 @@ from orientreg.predictor import TrajectoryModel
 from orientreg.io import read_c3d
 from orientreg.cycles import cluster_orientation, segment_cycles
 from orientreg.spherical import SphericalBezierRegression, SphericalBezierRegressionResults
+from orientreg.curvetest import curve_test, curve_posthoc, CurveTestResults
 
 __all__ = [
     "__version__",
@@ -75,4 +77,8 @@ __all__ = [
     "read_c3d",
     "cluster_orientation",
     "segment_cycles",
+    "curvetest",
+    "curve_test",
+    "curve_posthoc",
+    "CurveTestResults",
 ]

@@ -27,21 +27,23 @@ import json
 
 import numpy as np
 import pandas as pd
-from scipy import special
 
+from orientreg import _synthesis as synth
+from orientreg import bezier
 from orientreg import quaternion as oq
 from orientreg import bands as _bands
+from orientreg._ragged import layout
+from orientreg._validation import integer
 from orientreg._version import __version__
-from orientreg.bezier import bernstein
 from orientreg.formula import as_rows, check_rows, design_matrix_from_spec, design_spec, design_variables
-from orientreg.timing import SPEED_SCALES, _check_scale, _draw, _n_sims, _speed_from_linear
+from orientreg.timing import SPEED_SCALES, _check_scale, _speed_from_linear
 
 __all__ = ["TrajectoryModel", "design_spec", "design_matrix_from_spec", "FORMAT", "FORMAT_VERSION"]
 
 FORMAT = "orientreg-trajectory-model"
 FORMAT_VERSION = 1
-#: Versions :meth:`TrajectoryModel.from_dict` reads: 2 adds ``joint_cov`` (written
-#: only when the model has one, so files without it stay version 1).
+#: Versions :meth:`TrajectoryModel.from_dict` reads: 2 adds ``within`` and ``joint_cov``
+#: (written only when the model has them, so files without them stay version 1).
 _READABLE_VERSIONS = (1, 2)
 
 _CONVENTIONS = {
@@ -126,15 +128,6 @@ def _shape_basis(results):
         if isinstance(b, str):
             return b
     return "bezier"
-
-
-def _quats(q, m, name):
-    q = oq.normalize(np.asarray(q, dtype=float))
-    if q.shape == (4,):
-        q = np.broadcast_to(q, (m, 4))
-    if q.shape != (m, 4):
-        raise ValueError(f"{name} must have shape (4,) or ({m}, 4); got {q.shape}")
-    return q
 
 
 # --------------------------------------------------------------------------
@@ -250,6 +243,7 @@ class TrajectoryModel:
             raise ValueError("joint_cov is not positive semi-definite")
         self._joint = cov
 
+
     def _set_average(self, profile, t=None):
         self.average_profile = self.average_profile_t = None
         if profile is None:
@@ -291,6 +285,7 @@ class TrajectoryModel:
             so that :meth:`simulate` draws them jointly, with their
             correlation; ``False`` draws the three independently (each with
             its own model's covariance, as before).
+
 
         Returns
         -------
@@ -340,41 +335,29 @@ class TrajectoryModel:
             return n
         if log_duration is None:
             raise ValueError("without a duration model, give n_frames")
-        n = np.rint(np.exp(log_duration) * fs).astype(np.intp) + 1
-        if np.any(n < 3):
-            raise ValueError(
-                f"durations under 1.5 frames at fs={fs} (fewer than 3 frames) for trajectories "
-                f"at positions {np.flatnonzero(n < 3)[:10].tolist()}"
-            )
-        return n
-
-    def _alpha(self, eta_speed, t, rows):
-        if eta_speed is None:
-            return np.interp(t, self.average_profile_t, self.average_profile)
-        a, b = _speed_from_linear(eta_speed, self.speed_scale)
-        # BetaSpeedProfile(a, b).alpha(t), vectorised over the ragged frames of
-        # all trajectories (BetaSpeedProfile holds one scalar pair)
-        return special.betainc(a[rows], b[rows], t)
+        return synth.frames_from_durations(np.exp(log_duration), fs, "the duration model")
 
     def _compose(self, P, eta_speed, n_frames, start, end, fs, dev=None):
-        """Ragged trajectories: time, quat (n_total, 4), offsets.
+        """Ragged trajectories: time, quat (n_total, 4), rows (the synthesis of _synthesis).
 
         ``dev``: optional within-curve deviations (R, n_grid, 3) on the grid of
-        ``self._within``, added to each trajectory's curve.
+        ``self._within``, added to each trajectory's curve (linear in relative
+        time, as ``BezierRegressionResults._deviation``).
         """
-        offsets = np.concatenate([[0], np.cumsum(n_frames)])
-        rows = np.repeat(np.arange(len(n_frames)), n_frames)
-        i = np.arange(offsets[-1]) - offsets[rows]
-        t = i / (n_frames - 1)[rows]
-        alpha = self._alpha(eta_speed, t, rows)
-        B = bernstein(t, self.degree)[:, 1:-1]
-        Z = np.einsum("fm,fmc->fc", B, P.reshape(len(P), -1, 3)[rows])
-        if dev is not None:  # linear in relative time, as BezierRegressionResults._deviation
+        rows, i, t, _ = layout(n_frames)
+        if eta_speed is None:
+            fn = synth.profile_alpha(self.average_profile_t, self.average_profile)
+        else:
+            fn = synth.beta_alpha(*_speed_from_linear(eta_speed, self.speed_scale))
+        basis = bezier.design_matrix(t, self.degree)
+        deviation = None
+        if dev is not None:
             grid = self._within.t
             idx = np.clip(np.searchsorted(grid, t, side="right"), 1, len(grid) - 1)
             w = np.clip((t - grid[idx - 1]) / (grid[idx] - grid[idx - 1]), 0.0, 1.0)[:, None]
-            Z = Z + (1.0 - w) * dev[rows, idx - 1] + w * dev[rows, idx]
-        q = oq.qmul(oq.slerp(start[rows], end[rows], alpha), oq.expmap(Z))
+            deviation = (1.0 - w) * dev[rows, idx - 1] + w * dev[rows, idx]
+        q = synth.compose(start, end, synth.clip_alpha(fn, rows, t), basis,
+                          P.reshape(len(P), -1, 3), rows, deviation)
         return i / fs, q, rows
 
     def _duration_linear(self, exog, kind):
@@ -427,14 +410,16 @@ class TrajectoryModel:
         fs = self.fs if fs is None else self._fs(fs)
         exog = as_rows(exog)
         m = len(exog)
-        start, end = _quats(start, m, "start"), _quats(end, m, "end")
+        start = synth.unit_quaternions(start, m, "start")
+        end = synth.unit_quaternions(end, m, "end")
         P = self._shape.linear(exog)
         eta_s = None if self._speed is None else self._speed.linear(exog)
         n = self._n_frames(self._duration_linear(exog, kind), n_frames, fs, m)
         time, q, rows = self._compose(P, eta_s, n, start, end, fs)
         return _frame(exog.index[rows], time, q)
 
-    def simulate(self, exog, start, end, n_sims=1, rng=None, fs=None, n_frames=None, within=True):
+    def simulate(self, exog, start, end, n_sims=1, seed=None, fs=None, n_frames=None, within=True, *,
+                 rng=None):
         """Simulated trajectories varying in shape, speed and duration.
 
         Each simulation draws, per row, control points ``P + e_P``, the speed
@@ -457,7 +442,8 @@ class TrajectoryModel:
         exog, start, end, fs, n_frames
             As in :meth:`predict`.
         n_sims : int
-        rng : numpy.random.Generator, int or None
+        seed : None, int, numpy.random.SeedSequence or numpy.random.Generator
+            As :func:`numpy.random.default_rng`; ``rng=`` is its deprecated name.
         within : bool, default True
             Add the within-curve deviations (if the model has them).
 
@@ -475,30 +461,20 @@ class TrajectoryModel:
         ...                        "beta_a": [2.0, 2.1, 1.9, 2.0], "beta_b": [2.0, 1.9, 2.1, 2.0]})
         >>> tm = TrajectoryModel.from_formulas(SlerpResiduals(Z, trials=trials))
         >>> sims = tm.simulate(pd.DataFrame(index=["new"]), [0, 0, 0, 1], [0, 0, 0.6, 0.8],
-        ...                    n_sims=3, rng=0)
+        ...                    n_sims=3, seed=0)
         >>> sims.columns.tolist()
         ['sim', 'trial', 'time', 'qx', 'qy', 'qz', 'qw']
         >>> sims["sim"].nunique()
         3
         """
-        n_sims = _n_sims(n_sims)
-        rng = np.random.default_rng(rng)
+        n_sims = integer(n_sims, "n_sims", 1)
+        rng = synth.rng_from(seed, rng, "TrajectoryModel.simulate")
         fs = self.fs if fs is None else self._fs(fs)
         exog = as_rows(exog)
         m = len(exog)
-        start, end = _quats(start, m, "start"), _quats(end, m, "end")
-        if self._joint is not None:
-            P, eta_s, log_d = self._draw_joint(exog, n_sims, rng)
-        else:
-            P = _draw(self._shape.linear(exog), self._shape.cov, n_sims, rng).reshape(n_sims * m, -1)
-            eta_s = None
-            if self._speed is not None:
-                eta_s = _draw(self._speed.linear(exog), self._speed.cov, n_sims, rng).reshape(-1, 2)
-            log_d = None
-            if self._duration is not None:
-                log_d = _draw(
-                    self._duration.linear(exog), self._duration.cov, n_sims, rng
-                ).reshape(-1)
+        start = synth.unit_quaternions(start, m, "start")
+        end = synth.unit_quaternions(end, m, "end")
+        P, eta_s, log_d = self._draw_vectors(exog, n_sims, rng)
         if n_frames is not None:
             n_frames = np.tile(np.broadcast_to(np.asarray(n_frames), (m,)), n_sims)
         n = self._n_frames(log_d, n_frames, fs, n_sims * m)
@@ -511,16 +487,32 @@ class TrajectoryModel:
         out.insert(0, "sim", rows // m)
         return out
 
-    def _draw_joint(self, exog, n_sims, rng):
-        """Control points, speed linear predictor and log duration drawn from the joint covariance."""
-        parts = [self._shape.linear(exog)] + [b.linear(exog) for b in (self._speed, self._duration)
-                                               if b is not None]
-        draws = _draw(np.concatenate(parts, axis=1), self._joint, n_sims, rng)
-        draws = draws.reshape(-1, draws.shape[-1])  # virtual row s * m + i
-        split = np.split(draws, np.cumsum(self._joint_sizes())[:-1], axis=1)
-        P = split[0]
-        eta_s = split[1] if self._speed is not None else None
-        log_d = split[-1][:, 0] if self._duration is not None else None
+    def _draw_vectors(self, exog, n_sims, rng):
+        """Control points, speed linear predictor and log duration of ``n_sims`` draws per row.
+
+        From the joint covariance when the model has one (one draw of the whole
+        vector), else block by block (shape, speed, duration) from one generator.
+        """
+        m = len(exog)
+        if self._joint is not None:
+            parts = [self._shape.linear(exog)] + [b.linear(exog) for b in (self._speed, self._duration)
+                                                   if b is not None]
+            draws = synth.mvn_draw(np.concatenate(parts, axis=1), self._joint, n_sims, rng)
+            draws = draws.reshape(-1, draws.shape[-1])  # virtual row s * m + i
+            split = np.split(draws, np.cumsum(self._joint_sizes())[:-1], axis=1)
+            P = split[0]
+            eta_s = split[1] if self._speed is not None else None
+            log_d = split[-1][:, 0] if self._duration is not None else None
+            return P, eta_s, log_d
+        P = synth.mvn_draw(self._shape.linear(exog), self._shape.cov, n_sims, rng).reshape(n_sims * m, -1)
+        eta_s = None
+        if self._speed is not None:
+            eta_s = synth.mvn_draw(self._speed.linear(exog), self._speed.cov, n_sims, rng).reshape(-1, 2)
+        log_d = None
+        if self._duration is not None:
+            log_d = synth.mvn_draw(
+                self._duration.linear(exog), self._duration.cov, n_sims, rng
+            ).reshape(-1)
         return P, eta_s, log_d
 
     def simulate_joint(self, exog, n_sims=1, seed=None):
@@ -554,19 +546,11 @@ class TrajectoryModel:
         >>> tm.simulate_joint(pd.DataFrame(index=["new"]), n_sims=2, seed=0).shape
         (2, 6)
         """
-        n_sims = _n_sims(n_sims)
+        n_sims = integer(n_sims, "n_sims", 1)
         rng = np.random.default_rng(seed)
         exog = as_rows(exog)
         m = len(exog)
-        if self._joint is not None:
-            P, eta_s, log_d = self._draw_joint(exog, n_sims, rng)
-        else:
-            P = _draw(self._shape.linear(exog), self._shape.cov, n_sims, rng).reshape(n_sims * m, -1)
-            eta_s = log_d = None
-            if self._speed is not None:
-                eta_s = _draw(self._speed.linear(exog), self._speed.cov, n_sims, rng).reshape(-1, 2)
-            if self._duration is not None:
-                log_d = _draw(self._duration.linear(exog), self._duration.cov, n_sims, rng).reshape(-1)
+        P, eta_s, log_d = self._draw_vectors(exog, n_sims, rng)
         cols = [f"P{k}_{c}" for k in range(1, P.shape[1] // 3 + 1) for c in "xyz"]
         blocks = [P]
         if eta_s is not None:
@@ -629,9 +613,9 @@ class TrajectoryModel:
         exog = as_rows(exog)
         if isinstance(n_points, bool) or not isinstance(n_points, (int, np.integer)) or n_points < 3:
             raise ValueError(f"n_points must be an integer >= 3; got {n_points!r}")
-        _n_sims(n_sims)
+        integer(n_sims, "n_sims", 1)
         t = np.linspace(0.0, 1.0, int(n_points))
-        basis = bernstein(t, self.degree)[:, 1:-1]
+        basis = bezier.design_matrix(t, self.degree)
         P = self._shape.linear(exog)
         dev = self._within.on_grid(t) if (within and self._within is not None) else None
         draws = _bands.draw_curves(P, self._shape.cov, basis, n_sims, seed=seed, within=dev)

@@ -18,7 +18,8 @@ import numpy as np
 from scipy import special, stats
 
 from orientreg import quaternion as oq
-from orientreg.quaternion import _check_offsets
+from orientreg._ragged import check_offsets, offsets_from_counts, take
+from orientreg._validation import first_ids, integer
 
 __all__ = [
     "BetaFitWarning",
@@ -74,7 +75,7 @@ def relative_time(offsets):
     array([0. , 0.5, 1. , 0. , 1. ])
     """
     off = np.asarray(offsets)
-    off = _check_offsets(off, int(off[-1]) if off.size else 0)
+    off = check_offsets(off, int(off[-1]) if off.size else 0)
     lengths = np.diff(off)
     idx = np.arange(off[-1]) - np.repeat(off[:-1], lengths)
     return idx / np.repeat(lengths - 1, lengths)
@@ -159,7 +160,7 @@ def speed_profile(quat, offsets, min_rotation=MIN_ROTATION):
     array([0. , 0.2, 0.8, 1. ])
     """
     q = oq._quat(quat, "quat", ragged=True)
-    off = _check_offsets(offsets, q.shape[0])
+    off = check_offsets(offsets, q.shape[0])
     lengths = np.diff(off)
     steps = _step_angles(q, off)
     local = _segment_cumsum(steps, off)
@@ -203,9 +204,7 @@ def _interp_ragged(values, off, n_points):
 
 
 def _check_n_points(n_points):
-    if isinstance(n_points, bool) or not isinstance(n_points, (int, np.integer)) or n_points < 3:
-        raise ValueError(f"n_points must be an integer >= 3; got {n_points!r}")
-    return int(n_points)
+    return integer(n_points, "n_points", 3)
 
 
 def average_profile(alpha, offsets, n_points=50):
@@ -230,7 +229,7 @@ def average_profile(alpha, offsets, n_points=50):
     array([0. , 0.35, 1. ])
     """
     alpha = np.asarray(alpha, dtype=float)
-    off = _check_offsets(offsets, alpha.shape[0])
+    off = check_offsets(offsets, alpha.shape[0])
     n_points = _check_n_points(n_points)
     if off.size < 2:
         raise ValueError("average_profile needs at least one trial")
@@ -344,14 +343,6 @@ def _fit_beta_lsq(alpha, rel, off, a0, b0, lo, hi, n_iter=60, step=1e-5):
     return a, b
 
 
-def _ragged_take(off, pos):
-    """Offsets and frame rows of the trials at positions ``pos``."""
-    n = np.diff(off)[pos]
-    new_off = np.concatenate([[0], np.cumsum(n)]).astype(np.intp)
-    rows = np.repeat(off[pos] - new_off[:-1], n) + np.arange(new_off[-1])
-    return new_off, rows
-
-
 #: Frames at each end of a trial where the discretised Beta moments are
 #: computed exactly; trials shorter than ``_EXACT_BELOW`` frames are done
 #: exactly throughout.
@@ -361,7 +352,7 @@ _EXACT_BELOW = 20
 
 def _disc_moments_exact(a, b, n_frames):
     """Moments of the frame-discretised Beta(a, b) (mass at interval midpoints)."""
-    off = np.concatenate([[0], np.cumsum(n_frames)]).astype(np.intp)
+    off = offsets_from_counts(n_frames)
     rel = relative_time(off)
     cdf = special.betainc(np.repeat(a, n_frames), np.repeat(b, n_frames), rel)
     cdf[off[1:] - 1] = 1.0
@@ -534,15 +525,15 @@ def fit_beta(alpha, offsets, n_iter=20, tol=1e-6, bounds=(1e-3, 1e4), max_cdf_er
     alpha = np.asarray(alpha, dtype=float)
     if alpha.ndim != 1:
         raise ValueError(f"alpha must have shape (n_frames,); got {alpha.shape}")
-    off = _check_offsets(offsets, alpha.shape[0])
+    off = check_offsets(offsets, alpha.shape[0])
     if not np.all(np.isfinite(alpha)):
         bad = np.unique(np.searchsorted(off, np.flatnonzero(~np.isfinite(alpha)), side="right") - 1)
-        raise ValueError(f"alpha has NaN or infinite values in trials at positions {bad[:10].tolist()}")
+        raise ValueError(f"alpha has NaN or infinite values in trials at positions {first_ids(bad)}")
     d = np.diff(alpha)
     d[off[1:-1] - 1] = 0.0  # differences across two trials
     if np.any(d < -1e-12):
         bad = np.unique(np.searchsorted(off, np.flatnonzero(d < -1e-12), side="right") - 1)
-        raise ValueError(f"alpha decreases within trials at positions {bad[:10].tolist()}")
+        raise ValueError(f"alpha decreases within trials at positions {first_ids(bad)}")
     lo, hi = float(bounds[0]), float(bounds[1])
     if not 0 < lo < hi:
         raise ValueError(f"bounds must satisfy 0 < low < high; got {bounds}")
@@ -582,7 +573,7 @@ def _refit_poor(a, b, alpha, rel, off, lo, hi, max_cdf_error):
     poor = np.flatnonzero(err > max_cdf_error)
     if poor.size == 0:
         return a, b
-    sub_off, rows = _ragged_take(off, poor)
+    sub_off, rows = take(off, poor)
     a2, b2 = _fit_beta_lsq(alpha[rows], rel[rows], sub_off, a[poor], b[poor], lo, hi)
     err2 = _cdf_error(a2, b2, alpha[rows], rel[rows], sub_off)
     # kept where a Beta CDF follows the profile (within the threshold) and does so
@@ -592,10 +583,10 @@ def _refit_poor(a, b, alpha, rel, off, lo, hi, max_cdf_error):
     if not better.any():
         return a, b
     a, b = a.copy(), b.copy()
-    take = poor[better]
-    a[take], b[take] = a2[better], b2[better]
-    shown = take[:10].tolist()
-    more = f" and {take.size - 10} more" if take.size > 10 else ""
+    fixed = poor[better]
+    a[fixed], b[fixed] = a2[better], b2[better]
+    shown = fixed[:10].tolist()
+    more = f" and {fixed.size - 10} more" if fixed.size > 10 else ""
     warnings.warn(
         f"fit_beta: the moment fit missed the speed profile by more than "
         f"{max_cdf_error:g} (largest CDF difference at a frame) in trials at "

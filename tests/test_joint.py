@@ -89,7 +89,7 @@ def test_joint_is_default_and_independent_is_one_flag(data):
     assert np.all(np.abs(off) < 5 * np.sqrt(np.outer(np.diag(tm._joint)[:3], np.diag(tm._joint)[3:]) / 20000))
     # simulate and simulate_joint draw the same numbers (same generator, same order)
     q0 = [0, 0, 0, 1.0]
-    sims = tm.simulate(exog, q0, q0, n_sims=3, rng=7)
+    sims = tm.simulate(exog, q0, q0, n_sims=3, seed=7)
     j = tm.simulate_joint(exog, n_sims=3, seed=7)
     n_frames = sims.groupby("sim").size().to_numpy()
     expected = np.maximum(np.round(np.exp(j["log(duration)"].to_numpy()) * tm.fs).astype(int) + 1, 2)

@@ -1,0 +1,1211 @@
+"""Where in the movement: time-resolved tests on tangent curves.
+
+The control-point MANOVA of :class:`~orientreg.model.BezierRegression` says
+*whether* a term matters; this module says *where* in relative time it does,
+in the spirit of statistical parametric mapping of 1-D curves (Pataky 2013,
+2016), with formulas, covariates and repeated measures.
+
+- :func:`curve_test`: at every grid point ``u_k`` the multivariate
+  (3-component) test of one formula term in the linear model of the tangent
+  curves ``Z(u_k)`` on the design, and inference on the whole curve from the
+  permutation distribution of the maximum over time (Nichols & Holmes 2002),
+  permuting the reduced model's residuals (Freedman & Lane 1983), and whole
+  people or within people when ``groups`` is given;
+- :func:`curve_posthoc`: pairwise comparisons of the levels of a factor, with
+  the family-wise error controlled by the maximum over pairs and time in the
+  same permutations;
+- :func:`contrast_curve`: the parametric counterpart from the control points
+  (what :meth:`BezierRegressionResults.contrast_curve
+  <orientreg.results.BezierRegressionResults.contrast_curve>` calls): exact
+  pointwise Wald statistics of a contrast at every ``t`` and simultaneous
+  Scheffe-type bands over all ``t`` and coordinates.
+
+Notes
+-----
+**The pointwise statistic.**  At grid point ``k`` let ``E_k`` be the 3 x 3
+residual SSCP of the full model and ``H_k`` the hypothesis SSCP of the term
+(reduced minus full residual SSCP).  The statistic is the Wald statistic of
+the term with the residual covariance ``S_k = E_k / df_resid``::
+
+    W_k = df_resid * trace(H_k E_k^{-1})
+
+that is ``df_resid`` times the Hotelling-Lawley trace of the MANOVA.  For a
+term with one design column (a two-level factor, a covariate) it is exactly
+the (two-sample) Hotelling T2; in general it is the Wald statistic of all the
+term's coefficients.  Points where every curve takes the same value (the
+pinned ends ``u_0`` and ``u_{n-1}`` of slerp residuals) have no residual
+variance: their statistic is 0 and they take no part in the inference.
+
+**Permutations** (the max statistic of Nichols & Holmes 2002).  With
+``groups=None`` the residuals ``R_0`` of the reduced model (the formula
+without the term) are permuted over trials and added back to the reduced
+fit (Freedman & Lane 1983).  A term that varies between people
+(``groups="subject"`` and constant within each person) is tested by
+permuting the people: each person's values of the term's design columns go
+to another person, the other terms staying in place (the term's person
+labels are exchanged; with no other terms and equal numbers of trials per
+person this is the exchange of whole people's curves).  A term that varies
+within people is tested by permuting ``R_0`` within each person.  The
+observed labelling counts as one of the ``n_perm + 1`` labellings.
+
+Every permutation reuses one decomposition of the design: the term's
+statistics need only ``Q' P R_0`` for an orthonormal basis ``Q`` of the
+design, so a block of permutations is one matrix product of permuted ``Q``
+with the residuals (or, for person-level permutations, products of person
+sums), never a refit.
+
+**Clusters** are the maximal runs of grid points whose statistic exceeds the
+critical value; their ends are placed where the linearly interpolated
+statistic crosses it.  A cluster's p-value comes from the permutation
+distribution of the largest *cluster mass* (the integral over relative time
+of the statistic minus the threshold over each run above the same
+threshold).
+
+References
+----------
+Freedman, D. & Lane, D. (1983). A nonstochastic interpretation of reported
+significance levels. J. Bus. Econ. Stat. 1, 292-298.
+Nichols, T. E. & Holmes, A. P. (2002). Nonparametric permutation tests for
+functional neuroimaging. Hum. Brain Mapp. 15, 1-25.
+Pataky, T. C., Robinson, M. A. & Vanrenterghem, J. (2013). Vector field
+statistical analysis of kinematic and force trajectories. J. Biomech. 46,
+2394-2401.
+"""
+
+import math
+
+import numpy as np
+import pandas as pd
+import patsy
+from scipy import stats
+
+from orientreg import compat
+from orientreg.formula import check_design, formula_design, formula_variables
+from orientreg.residuals import SlerpResiduals
+
+__all__ = [
+    "curve_test",
+    "curve_posthoc",
+    "contrast_curve",
+    "CurveTestResults",
+    "PairwiseCurveTestResults",
+    "ContrastCurve",
+]
+
+#: Floats per block of permuted arrays (about 64 MB of float64).
+_BLOCK_FLOATS = 8_000_000
+
+
+def _codes(term):
+    """patsy factor codes of one term."""
+    return [f.code for f in term.factors if hasattr(f, "code")]
+
+
+def _rng(seed):
+    return seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+
+
+# ---------------------------------------------------------------- the design
+class _Design:
+    """The full design, the term's columns, the reduced fit and the grouping."""
+
+    def __init__(self, data, formula, term, groups):
+        if not isinstance(data, SlerpResiduals):
+            raise ValueError(f"data must be a SlerpResiduals; got {type(data).__name__}")
+        trials = data.trials
+        Xdf = formula_design(formula, trials, "data.trials", patsy.EvalEnvironment.capture(2))
+        info = Xdf.design_info
+        slices = info.term_name_slices
+        if term not in slices:
+            raise ValueError(
+                f"term {term!r} is not a term of formula {formula!r}; its terms are "
+                f"{list(slices)}"
+            )
+        sl = slices[term]
+        X = Xdf.to_numpy(dtype=float)
+        names = list(Xdf.columns)
+        if sl.stop - sl.start == 0 or np.ptp(X[:, sl], axis=0).max() == 0:
+            raise ValueError(
+                f"term {term!r} has one level (or does not vary) in data.trials: there "
+                "is nothing to test"
+            )
+        check_design(X, names, trials.index)
+        self.formula, self.term = formula, term
+        self.names = names
+        self.term_names = names[sl]
+        cols = np.arange(X.shape[1])
+        keep = (cols < sl.start) | (cols >= sl.stop)
+        X0, X1 = X[:, keep], X[:, sl]
+        self.X, self.X0, self.X1 = X, X0, X1
+        n, p = X.shape
+        self.n, self.p, self.q = n, p, X1.shape[1]
+        self.df_resid = n - p
+        if self.df_resid < 3:
+            raise ValueError(f"{n} trials for {p} design columns leave {self.df_resid} "
+                             "residual degrees of freedom; at least 3 are needed")
+        Y = data.tangent
+        m = Y.shape[1]
+        # points where all curves coincide (the pinned ends) carry no test
+        active = np.ptp(Y, axis=0).max(axis=1) > 0
+        self.t = np.asarray(data.t, dtype=float)
+        self.active = active
+        Ya = np.ascontiguousarray(Y[:, active]).reshape(n, -1)
+        if X0.shape[1]:
+            Q0, _ = np.linalg.qr(X0)
+        else:
+            Q0 = np.zeros((n, 0))
+        self.Q0 = Q0
+        self.R0 = Ya - Q0 @ (Q0.T @ Ya)  # reduced-model residuals (n, 3 m_a)
+        X1r = X1 - Q0 @ (Q0.T @ X1)
+        Q1, T = np.linalg.qr(X1r)
+        self.Q1, self.T = Q1, T  # X1r = Q1 T
+        ma = int(active.sum())
+        self.m, self.ma = m, ma
+        R = self.R0.reshape(n, ma, 3)
+        self.E0 = np.einsum("nki,nkj->kij", R, R)  # reduced residual SSCP per point
+        self.level = "trial"
+        self.groups = groups
+        self.group_codes = None
+        if groups is not None:
+            self._grouping(trials, groups)
+
+    def _grouping(self, trials, groups):
+        if not isinstance(groups, str) or groups not in trials.columns:
+            raise ValueError(
+                f"groups must name a column of data.trials (such as 'subject'); got {groups!r}"
+            )
+        g = trials[groups]
+        if g.isna().any():
+            raise ValueError(f"column {groups!r} (groups) has missing values")
+        codes, uniq = pd.factorize(g, sort=True)
+        G = len(uniq)
+        X1 = self.X1
+        lo = np.full((G, self.q), np.inf)
+        hi = np.full((G, self.q), -np.inf)
+        np.minimum.at(lo, codes, X1)
+        np.maximum.at(hi, codes, X1)
+        varies = (hi - lo).max(axis=1) > 1e-12 * max(1.0, np.abs(X1).max())
+        sizes = np.bincount(codes, minlength=G)
+        self.group_codes, self.group_labels, self.n_groups = codes, uniq, G
+        if not varies.any():
+            values = lo
+            if len(np.unique(values, axis=0)) < 2:
+                raise ValueError(f"term {self.term!r} takes one value over all {groups!r}")
+            if math.factorial(min(G, 20)) < 20:
+                raise ValueError(
+                    f"term {self.term!r} varies between {groups!r} (it is constant within each), "
+                    f"so people are permuted, but {G} groups allow only {math.factorial(G)} "
+                    "permutations"
+                )
+            self.level = "between"
+            self.values = values
+            self.sizes = sizes
+            return
+        multi = sizes >= 2
+        if (~varies & multi).any():
+            const = uniq[~varies & multi][:5].tolist()
+            var = uniq[varies][:5].tolist()
+            raise ValueError(
+                f"groups={groups!r} is inconsistent with term {self.term!r}: the term varies "
+                f"within some groups ({var} ...) but is constant within others ({const} ...), "
+                "so it is neither a person-level term (permute people) nor a within-person "
+                "term (permute within people); check the grouping column, or test without groups"
+            )
+        self.level = "within"
+
+
+def _check_args(n_perm, alpha):
+    if not (isinstance(alpha, (int, float)) and 0 < alpha < 1):
+        raise ValueError(f"alpha must be in (0, 1); got {alpha!r}")
+    if not isinstance(n_perm, (int, np.integer)) or isinstance(n_perm, bool) or n_perm < 1:
+        raise ValueError(f"n_perm must be a positive integer; got {n_perm!r}")
+    if n_perm < 1.0 / alpha:
+        raise ValueError(
+            f"n_perm={n_perm} < 1/alpha = {1 / alpha:g}: too few permutations to reach "
+            f"p-values as small as alpha={alpha}"
+        )
+
+
+# ------------------------------------------------------- batched statistics
+def _wald(A, E, df):
+    """``df * sum_q a_q' E^{-1} a_q`` per point: A (..., q, m, 3), E (..., m, 3, 3)."""
+    At = np.moveaxis(A, -3, -1)  # (..., m, 3, q)
+    sol = np.linalg.solve(E, At)
+    return df * np.einsum("...kiq,...kiq->...k", At, sol)
+
+
+def _contrast_wald(A, T, E, C, df):
+    """Wald statistics of contrasts ``C`` (r, q) of the term's coefficients.
+
+    ``coef = T^{-1} A``; the contrast ``c' coef = w' A`` with ``w = T^{-T} c``
+    and variance factor ``|w|^2``.  Returns (..., r, m).
+    """
+    W = np.linalg.solve(np.swapaxes(T, -1, -2), C.T)  # (..., q, r)
+    W = W / np.linalg.norm(W, axis=-2, keepdims=True)
+    a = np.einsum("...qr,...qki->...rki", W, A)  # (..., r, m, 3)
+    sol = np.linalg.solve(E[..., None, :, :, :], a[..., None])[..., 0]
+    return df * np.einsum("...rki,...rki->...rk", a, sol)
+
+
+def _observed(des):
+    A = (des.Q1.T @ des.R0).reshape(des.q, des.ma, 3)
+    E = des.E0 - np.einsum("qki,qkj->kij", A, A)
+    return A, des.T, E
+
+
+def _perm_setup(des):
+    """Arrays shared by every block of permutations, and the block size."""
+    n, q = des.n, des.q
+    if des.level == "between":
+        codes, G = des.group_codes, des.n_groups
+        SR = np.zeros((G, des.R0.shape[1]))
+        np.add.at(SR, codes, des.R0)
+        SQ = np.zeros((G, des.Q0.shape[1]))
+        np.add.at(SQ, codes, des.Q0)
+        B = _BLOCK_FLOATS // max(1, G * (SR.shape[1] + q))
+        return {"SR": SR, "SQ": SQ, "B": max(1, B)}
+    # Freedman-Lane: Y* = fit0 + P R0.  Columns of Q0 constant within the
+    # permutation blocks give Q0' P R0 = 0 and are dropped.
+    codes = des.group_codes if des.level == "within" else np.zeros(n, dtype=np.intp)
+    Q0 = des.Q0
+    if Q0.shape[1]:
+        G = codes.max() + 1
+        cnt = np.bincount(codes, minlength=G)
+        s = np.zeros((G, Q0.shape[1]))
+        np.add.at(s, codes, Q0)
+        dev = Q0 - (s / cnt[:, None])[codes]
+        Q0 = Q0[:, np.abs(dev).max(axis=0) > 1e-12]
+    Q = np.concatenate([Q0, des.Q1], axis=1)
+    order = np.argsort(codes, kind="stable")
+    B = _BLOCK_FLOATS // max(1, n * (Q.shape[1] + 1))
+    return {"Q": Q, "QT": np.ascontiguousarray(Q.T), "order": order, "sorted_codes": codes[order], "B": max(1, B)}
+
+
+def _draw(des, setup, b, rng):
+    """``b`` random permutations: of people (b, G) for a person-level term,
+    else of trials (b, n), within groups for a within-person term, as
+    ``pi`` with ``Y*_i = fit0_i + R0_{pi(i)}``."""
+    if des.level == "between":
+        return np.argsort(rng.random((b, des.n_groups)), axis=1)
+    n = des.n
+    if des.level == "trial":
+        return rng.permuted(np.broadcast_to(np.arange(n), (b, n)), axis=1)
+    order = setup["order"]
+    # sorting code + uniform key keeps each group's positions in place
+    idx = np.argsort(setup["sorted_codes"] + rng.random((b, n)), axis=1)
+    # within each group the positions order[idx] rearrange order at random
+    pi = np.empty((b, n), dtype=np.intp)
+    pi[:, order] = order[idx]
+    return pi
+
+
+def _block_stats(des, setup, perm):
+    """``(A, T, E)`` for a block of permutations ``perm`` (see :func:`_draw`).
+
+    ``A`` (B, q, m_a, 3) = Q1*' Y*, ``T`` (B, q, q) with X1r* = Q1* T,
+    ``E`` (B, m_a, 3, 3) the full-model residual SSCP.
+    """
+    q, ma = des.q, des.ma
+    b = len(perm)
+    if des.level == "between":
+        # person g takes the term's values of person perm[g]; X0 stays
+        SR, SQ = setup["SR"], setup["SQ"]
+        Vs = des.values[perm]  # (b, G, q)
+        XR = np.einsum("bgq,gc->bqc", Vs, SR)  # X1*' R0
+        XX = np.einsum("g,bgq,bgr->bqr", des.sizes.astype(float), Vs, Vs)
+        QX = np.einsum("gp,bgq->bpq", SQ, Vs)
+        gram = XX - np.einsum("bpq,bpr->bqr", QX, QX)  # X1*' M0 X1*
+        ok = np.linalg.eigvalsh(gram)[:, 0] > 1e-10 * np.trace(gram, axis1=1, axis2=2)
+        gram[~ok] = np.eye(q)  # a permutation aliasing the term: statistic 0
+        T = np.swapaxes(np.linalg.cholesky(gram), 1, 2)  # gram = T' T
+        A = np.linalg.solve(np.swapaxes(T, 1, 2), XR).reshape(b, q, ma, 3)
+        A[~ok] = 0.0
+        E = des.E0 - np.einsum("bqki,bqkj->bkij", A, A)
+        return A, T, E
+    Q = setup["Q"]
+    p = Q.shape[1]
+    pinv = np.empty_like(perm)
+    pinv[np.arange(b)[:, None], perm] = np.arange(des.n)[None, :]
+    # Q' P R0 = sum_i Q_i R0_{pi(i)} = sum_j Q_{pinv(j)} R0_j
+    G = setup["QT"][:, pinv].reshape(p * b, des.n)  # one gather, one matrix product
+    C = np.swapaxes((G @ des.R0).reshape(p, b, ma, 3), 0, 1)
+    E = des.E0 - np.einsum("bpki,bpkj->bkij", C, C)
+    return C[:, p - q:], np.broadcast_to(des.T, (b, q, q)), E
+
+
+def _perm_blocks(des, n_perm, rng):
+    """Yield ``(A, T, E)`` for blocks of random permutations."""
+    setup = _perm_setup(des)
+    done = 0
+    while done < n_perm:
+        b = min(setup["B"], n_perm - done)
+        yield _block_stats(des, setup, _draw(des, setup, b, rng))
+        done += b
+
+
+# ----------------------------------------------------------------- clusters
+def _runs(above):
+    """Start and end indices (inclusive) of runs of True in each row of ``above``."""
+    a = np.asarray(above, dtype=np.int8)
+    pad = np.zeros(a.shape[:-1] + (1,), dtype=np.int8)
+    d = np.diff(np.concatenate([pad, a, pad], axis=-1), axis=-1)
+    return np.nonzero(d == 1), np.nonzero(d == -1)
+
+
+def _max_mass(stat, u, dt):
+    """The largest cluster mass of each row of ``stat`` (B, m) above ``u``."""
+    excess = np.where(stat > u, (stat - u) * dt, 0.0)
+    above = excess > 0
+    B, m = stat.shape
+    starts = above & ~np.concatenate([np.zeros((B, 1), bool), above[:, :-1]], axis=1)
+    lab = np.cumsum(starts, axis=1) + np.arange(B)[:, None] * (m + 1)
+    mass = np.bincount(lab[above], weights=excess[above], minlength=B * (m + 1))
+    return mass.reshape(B, m + 1).max(axis=1)
+
+
+def _clusters(stat, t, u, dt, null_mass):
+    """DataFrame of the clusters of ``stat`` (m,) above ``u``."""
+    (s_idx,), (e_idx,) = _runs(stat > u)
+    rows = []
+    for s, e in zip(s_idx, e_idx - 1):
+        start = t[s]
+        if s > 0:  # interpolate the up-crossing
+            start = t[s - 1] + (u - stat[s - 1]) / (stat[s] - stat[s - 1]) * (t[s] - t[s - 1])
+        end = t[e]
+        if e < len(t) - 1:
+            end = t[e] + (stat[e] - u) / (stat[e] - stat[e + 1]) * (t[e + 1] - t[e])
+        mass = float(np.sum((stat[s:e + 1] - u) * dt[s:e + 1]))
+        p = (1 + np.sum(null_mass >= mass - 1e-12 * abs(mass))) / (len(null_mass) + 1)
+        rows.append((float(start), float(end), mass, float(stat[s:e + 1].max()), float(p)))
+    return pd.DataFrame(rows, columns=["start", "end", "mass", "max", "pvalue"])
+
+
+def _weights(t):
+    """Trapezoid weights of the grid (relative time per point)."""
+    dt = np.zeros_like(t)
+    dt[1:] += np.diff(t) / 2
+    dt[:-1] += np.diff(t) / 2
+    return dt
+
+
+def _critical(null_max, obs_max, alpha):
+    """Critical value at ``alpha`` and global p-value from the max distribution
+    (the observed labelling included)."""
+    allmax = np.concatenate([[obs_max], null_max])
+    N = len(allmax)
+    desc = np.sort(allmax)[::-1]
+    crit = float(desc[int(math.floor(alpha * N))])
+    p = float(np.sum(allmax >= obs_max - 1e-12 * abs(obs_max)) / N)
+    return crit, p
+
+
+def _full(des, x, fill=0.0):
+    """Values on the active points (..., m_a) put on the whole grid (..., m)."""
+    out = np.full(x.shape[:-1] + (des.m,), fill, dtype=float)
+    out[..., des.active] = x
+    return out
+
+
+# ------------------------------------------------------------- the results
+class _SummaryDisplay:
+    def _repr_html_(self):
+        return self.summary().as_html()
+
+    def __str__(self):
+        return self.summary().as_text()
+
+
+class CurveTestResults(_SummaryDisplay):
+    """Result of :func:`curve_test`.
+
+    Attributes
+    ----------
+    t : ndarray, shape (n_points,)
+        Relative-time grid.
+    statistic : ndarray, shape (n_points,)
+        Pointwise Wald statistic ``df_resid * trace(H E^-1)`` (Hotelling T2
+        for a one-column term); 0 at points without residual variance.
+    critical : float
+        The ``1 - alpha`` quantile of the permutation distribution of the
+        maximum of the statistic over time: points above it are significant
+        with family-wise error ``alpha`` over the curve.
+    pvalue : float
+        Global p-value: the share of the ``n_perm + 1`` labellings whose
+        maximum over time reaches the observed maximum.
+    clusters : pandas.DataFrame
+        Runs above ``critical``: ``start``, ``end`` (relative time), ``mass``,
+        ``max`` and ``pvalue`` (permutation distribution of the largest
+        cluster mass above ``critical``).
+    effect : ndarray, shape (n_points, q, 3)
+        The term's coefficients at every point (for a two-level factor, the
+        difference of the level's mean curve from the reference level's,
+        adjusted for the other terms); ``effect_names`` names the ``q``.
+    effect_size : ndarray, shape (n_points, q)
+        Mahalanobis length ``D(t) = sqrt(b' S^-1 b)`` of each coefficient
+        curve in the residual covariance ``S = E / df_resid`` (for two groups:
+        the Mahalanobis distance between their mean curves).
+    null_max : ndarray, shape (n_perm,)
+        Maxima over time of the permuted statistics.
+    level : {"trial", "between", "within"}
+        What was permuted: trials, people (the term's person labels), or
+        trials within people.
+    """
+
+    def __init__(self, **kw):
+        self.__dict__.update(kw)
+
+    def __repr__(self):
+        return (f"<CurveTestResults: {self.term} in {self.formula}, max statistic "
+                f"{self.statistic.max():.3g}, p = {self.pvalue:.4g}, {len(self.clusters)} cluster(s)>")
+
+    def summary(self, title=None):
+        """The test as a statsmodels :class:`~statsmodels.iolib.summary.Summary`.
+
+        Returns
+        -------
+        statsmodels.iolib.summary.Summary
+            A table of the test (statistic, permutations, threshold, global
+            p-value) and one of the clusters.
+
+        Examples
+        --------
+        >>> res = _example_test()
+        >>> "Clusters" in res.summary().as_text()
+        True
+        """
+        smry = compat.Summary()
+        perm = {"trial": "trials (Freedman-Lane)",
+                "between": f"{self.groups} (the term's labels)",
+                "within": f"trials within {self.groups} (Freedman-Lane)"}[self.level]
+        info = [
+            ["Formula", self.formula], ["Term", self.term],
+            ["Statistic", "Wald, df_resid * tr(H E^-1)" if self.q > 1 else "Hotelling T2"],
+            ["Trials", str(self.nobs)], ["df_resid", str(self.df_resid)],
+            ["Permuted", perm], ["Permutations", str(self.n_perm)],
+            ["alpha", f"{self.alpha:g}"], ["Critical value", f"{self.critical:.4g}"],
+            ["Max statistic", f"{self.statistic.max():.4g}"],
+            ["Global p-value", f"{self.pvalue:.4g}"],
+        ]
+        smry.tables.append(compat.SimpleTable(
+            [[v] for _, v in info], stubs=[k for k, _ in info],
+            title=title or "Time-resolved test on tangent curves"))
+        cl = self.clusters
+        cells = [[f"{r.start:.3f}", f"{r.end:.3f}", f"{r.mass:.4g}", f"{r.max:.4g}", f"{r.pvalue:.4g}"]
+                 for r in cl.itertuples()] or [["", "", "", "", ""]]
+        smry.tables.append(compat.SimpleTable(
+            cells, headers=["start", "end", "mass", "max", "p (mass)"],
+            stubs=[str(i + 1) for i in range(len(cl))] or ["none"], title="Clusters"))
+        smry.add_extra_txt([
+            "Cluster p-values: permutation distribution of the largest cluster mass "
+            "(integral of the statistic above the critical value).",
+            f"Level of variation: {_LEVEL_TEXT[self.level]}",
+        ])
+        return smry
+
+    def plot(self, ax=None, figsize=(10, 3.6), effect=True):
+        """The statistic with its threshold and clusters shaded, and the effect curves.
+
+        Parameters
+        ----------
+        ax : matplotlib Axes or sequence of two, optional
+            One Axes when ``effect`` is False.
+        figsize : tuple, default (10, 3.6)
+        effect : bool, default True
+            Draw the effect curves beside the statistic.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        from orientreg.plotting import _axes
+
+        fig, axes = _axes(ax, 2 if effect else 1, figsize)
+        _plot_statistic(axes[0], self.t, self.statistic[None], [self.term], self.critical,
+                        [self.clusters], "Hotelling T$^2$" if self.q == 1 else "Wald statistic")
+        if not effect:
+            return fig
+        a2 = axes[1]
+        for j, name in enumerate(self.effect_names):
+            for c, col in enumerate("xyz"):
+                a2.plot(self.t, self.effect[:, j, c], color=f"C{c}",
+                        ls=["-", "--", ":", "-."][j % 4],
+                        label=f"{col}" + (f" {name}" if self.q > 1 else ""))
+        for row in self.clusters.itertuples():
+            a2.axvspan(row.start, row.end, color="0.85", zorder=0)
+        a2.axhline(0, color="k", lw=0.5)
+        a2.set_xlabel("relative time")
+        a2.set_ylabel("effect (rad)")
+        a2.set_title(f"effect of {self.term}")
+        a2.legend(fontsize="small")
+        return fig
+
+
+_LEVEL_TEXT = {
+    "trial": "trials treated as exchangeable (no grouping given)",
+    "between": "whole groups exchanged: the test respects between-group variation",
+    "within": "trials exchanged within groups: between-group variation held fixed",
+}
+
+
+def _plot_statistic(ax, t, stats_, labels, crit, clusters, ylabel):
+    for i, (s, lab) in enumerate(zip(stats_, labels)):
+        ax.plot(t, s, color="k" if len(stats_) == 1 else f"C{i}", label=lab)
+        for row in clusters[i].itertuples():
+            sel = (t >= row.start) & (t <= row.end)
+            tt = np.r_[row.start, t[sel], row.end]
+            ss = np.r_[crit, s[sel], crit]
+            ax.fill_between(tt, crit, ss, color="0.6" if len(stats_) == 1 else f"C{i}", alpha=0.5)
+    ax.axhline(crit, color="r", ls="--", lw=1, label=f"critical {crit:.3g}")
+    ax.set_xlabel("relative time")
+    ax.set_ylabel(ylabel)
+    ax.set_xlim(t[0], t[-1])
+    ax.legend(fontsize="small")
+
+
+def _example_test():
+    rng = np.random.default_rng(0)
+    t = np.linspace(0, 1, 11)
+    g = np.repeat(["a", "b"], 10)
+    Z = rng.normal(size=(20, 11, 3)) * np.sin(np.pi * t)[None, :, None]
+    Z[10:, :, 0] += 3 * np.sin(np.pi * t)
+    sr = SlerpResiduals(Z, trials=pd.DataFrame({"g": g}))
+    return curve_test(sr, "~ C(g)", "C(g)", n_perm=99, seed=0)
+
+
+def curve_test(data, formula, term, groups=None, n_perm=1000, seed=None, alpha=0.05):
+    """Where in relative time does a formula term affect the tangent curves?
+
+    Parameters
+    ----------
+    data : SlerpResiduals
+        Tangent curves on a common grid, with the trial table.
+    formula : str
+        One-sided patsy formula over ``data.trials``, e.g.
+        ``"~ C(pod) + height"``.
+    term : str
+        The term to test, named as patsy names it (``"C(pod)"``, ``"height"``).
+    groups : str, optional
+        Column of ``data.trials`` identifying people (``"subject"``).  A term
+        constant within each group is tested by permuting groups; a term that
+        varies within groups by permuting within groups.  Default: trials are
+        exchangeable (wrong for a person-level term when trials of one person
+        are correlated: too many false positives).
+    n_perm : int, default 1000
+        Number of random permutations; at least ``1 / alpha``.
+    seed : int, SeedSequence or Generator, optional
+    alpha : float, default 0.05
+        Family-wise error rate of the threshold ``critical``.
+
+    Returns
+    -------
+    CurveTestResults
+
+    Raises
+    ------
+    ValueError
+        ``term`` not in the formula, a term with one level, ``groups``
+        missing or inconsistent with the term's level, ``n_perm < 1/alpha``,
+        and the formula errors of :class:`~orientreg.model.BezierRegression`.
+
+    Notes
+    -----
+    See the module notes (:mod:`orientreg.curvetest`) for the statistic, the
+    permutation scheme and the clusters.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> t = np.linspace(0, 1, 11)
+    >>> Z = rng.normal(size=(20, 11, 3)) * np.sin(np.pi * t)[None, :, None]
+    >>> Z[10:, :, 0] += 3 * np.sin(np.pi * t)          # group b differs in x
+    >>> sr = SlerpResiduals(Z, trials=pd.DataFrame({"g": np.repeat(["a", "b"], 10)}))
+    >>> res = curve_test(sr, "~ C(g)", "C(g)", n_perm=199, seed=0)
+    >>> bool(res.pvalue < 0.05), res.statistic.shape
+    (True, (11,))
+    """
+    _check_args(n_perm, alpha)
+    des = _Design(data, formula, term, groups)
+    rng = _rng(seed)
+    A, T, E = _observed(des)
+    stat_a = _wald(A, E, des.df_resid)
+    null_max = np.empty(n_perm)
+    stats_perm = []
+    i = 0
+    for Ab, Tb, Eb in _perm_blocks(des, n_perm, rng):
+        s = _wald(Ab, Eb, des.df_resid)
+        null_max[i:i + len(s)] = s.max(axis=1)
+        stats_perm.append(s)
+        i += len(s)
+    stats_perm = np.concatenate(stats_perm)
+    crit, p = _critical(null_max, stat_a.max(), alpha)
+    t = des.t
+    dt = _weights(t)
+    statistic = _full(des, stat_a)
+    null_mass = _max_mass(_full(des, stats_perm), crit, dt)
+    clusters = _clusters(statistic, t, crit, dt, null_mass)
+    coef = np.linalg.solve(T, A.reshape(des.q, -1)).reshape(des.q, des.ma, 3)
+    S = E / des.df_resid
+    d2 = np.einsum("qki,qki->kq", coef, np.linalg.solve(S[None], coef[..., None])[..., 0])
+    effect = np.zeros((des.m, des.q, 3))
+    effect[des.active] = np.moveaxis(coef, 0, 1)
+    effect_size = np.zeros((des.m, des.q))
+    effect_size[des.active] = np.sqrt(d2)
+    return CurveTestResults(
+        t=t, statistic=statistic, critical=crit, pvalue=p, clusters=clusters,
+        effect=effect, effect_names=des.term_names, effect_size=effect_size,
+        null_max=null_max, level=des.level, groups=groups, formula=formula, term=term,
+        n_perm=int(n_perm), alpha=float(alpha), nobs=des.n, df_resid=des.df_resid, q=des.q,
+    )
+
+
+# ------------------------------------------------------------------ post hoc
+class PairwiseCurveTestResults(_SummaryDisplay):
+    """Result of :func:`curve_posthoc`.
+
+    Attributes
+    ----------
+    t : ndarray, shape (n_points,)
+    pairs : pandas.DataFrame
+        One row per pair of levels: ``level_a``, ``level_b``, ``max``
+        (largest statistic over time), ``pvalue`` (family-wise adjusted over
+        pairs and time), ``n_clusters``.
+    statistic : ndarray, shape (n_pairs, n_points)
+        Pointwise Hotelling T2 of ``level_b - level_a`` in the full model.
+    effect : ndarray, shape (n_pairs, n_points, 3)
+        Estimated difference curves ``level_b - level_a``.
+    effect_size : ndarray, shape (n_pairs, n_points)
+        Mahalanobis length of the difference in the residual covariance.
+    critical : float
+        The ``1 - alpha`` quantile of the maximum over pairs and time.
+    clusters : pandas.DataFrame
+        ``level_a``, ``level_b``, ``start``, ``end``, ``mass``, ``max``,
+        ``pvalue`` (distribution of the largest cluster mass over pairs).
+    """
+
+    def __init__(self, **kw):
+        self.__dict__.update(kw)
+
+    def __repr__(self):
+        return f"<PairwiseCurveTestResults: {self.term}, {len(self.pairs)} pairs>"
+
+    def summary(self, title=None):
+        """The pairs and their clusters as a statsmodels ``Summary``.
+
+        Examples
+        --------
+        >>> ph = _example_posthoc()
+        >>> "family-wise" in ph.summary().as_text()
+        True
+        """
+        smry = compat.Summary()
+        cells = [[str(r.level_a), str(r.level_b), f"{r.max:.4g}", f"{r.pvalue:.4g}", str(r.n_clusters)]
+                 for r in self.pairs.itertuples()]
+        smry.tables.append(compat.SimpleTable(
+            cells, headers=["level a", "level b", "max T2", "p (FWE)", "clusters"],
+            title=title or f"Pairwise curve tests of {self.term}"))
+        cl = self.clusters
+        cells = [[str(r.level_a), str(r.level_b), f"{r.start:.3f}", f"{r.end:.3f}", f"{r.pvalue:.4g}"]
+                 for r in cl.itertuples()] or [["", "", "", "", ""]]
+        smry.tables.append(compat.SimpleTable(
+            cells, headers=["level a", "level b", "start", "end", "p (mass)"], title="Clusters"))
+        smry.add_extra_txt([
+            f"Formula {self.formula}; {self.n_perm} permutations; critical value "
+            f"{self.critical:.4g} at alpha = {self.alpha:g}.",
+            "Correction: the family-wise error over all pairs and all times is controlled by the "
+            "permutation distribution of the maximum over pairs and time (single-step max-T, "
+            "permutations under the null of no effect of the term).",
+            f"Level of variation: {_LEVEL_TEXT[self.level]}",
+        ])
+        return smry
+
+    def plot(self, ax=None, figsize=(10, 3.6)):
+        """Each pair's statistic with the shared threshold, and the difference curves.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        from orientreg.plotting import _axes
+
+        fig, (a1, a2) = _axes(ax, 2, figsize)
+        labels = [f"{r.level_b} - {r.level_a}" for r in self.pairs.itertuples()]
+        per_pair = [self.clusters[(self.clusters.level_a == r.level_a)
+                                  & (self.clusters.level_b == r.level_b)]
+                    for r in self.pairs.itertuples()]
+        _plot_statistic(a1, self.t, self.statistic, labels, self.critical, per_pair, "Hotelling T$^2$")
+        for i, lab in enumerate(labels):
+            a2.plot(self.t, self.effect_size[i], color=f"C{i}", label=lab)
+        a2.set_xlabel("relative time")
+        a2.set_ylabel("Mahalanobis D")
+        a2.set_title("effect sizes")
+        a2.legend(fontsize="small")
+        return fig
+
+
+def _term_levels(des, trials):
+    """Labels and term-column rows of the levels of a one-factor term."""
+    desc = patsy.ModelDesc.from_formula(des.formula)
+    terms = [tm for tm in desc.rhs_termlist if tm.name() == des.term]
+    cols = formula_variables(_codes(terms[0]), columns=trials.columns)
+    if len(cols) != 1 or len(terms[0].factors) != 1:
+        raise ValueError(
+            f"post hoc comparisons need a term of one factor such as 'C(pod)'; "
+            f"{des.term!r} uses the columns {cols}"
+        )
+    codes, labels = pd.factorize(trials[cols[0]], sort=True)
+    if len(labels) < 2:
+        raise ValueError(f"term {des.term!r} has one level: nothing to compare")
+    first = np.array([np.flatnonzero(codes == j)[0] for j in range(len(labels))])
+    rows = des.X1[first]
+    if np.abs(des.X1 - rows[codes]).max() > 1e-12:
+        raise ValueError(f"term {des.term!r} is not a factor of column {cols[0]!r}")
+    return list(labels), rows
+
+
+def _example_posthoc():
+    rng = np.random.default_rng(0)
+    t = np.linspace(0, 1, 11)
+    Z = rng.normal(size=(30, 11, 3)) * np.sin(np.pi * t)[None, :, None]
+    Z[20:, :, 0] += 3 * np.sin(np.pi * t)
+    sr = SlerpResiduals(Z, trials=pd.DataFrame({"g": np.repeat(["a", "b", "c"], 10)}))
+    return curve_posthoc(sr, "~ C(g)", "C(g)", n_perm=99, seed=0)
+
+
+def curve_posthoc(data, formula, term, groups=None, n_perm=1000, seed=None, alpha=0.05):
+    """Pairwise curve tests between the levels of a factor, family-wise corrected.
+
+    Every pair of levels ``(a, b)`` gets the pointwise Hotelling T2 of the
+    difference ``b - a`` of their coefficient curves in the full model
+    ``formula``.  The family-wise error over all pairs *and* all times is
+    controlled by one permutation distribution: that of the maximum over
+    pairs and time, from the same permutations as :func:`curve_test` (under
+    the null of no effect of ``term``; single-step max-T of Westfall & Young
+    and Nichols & Holmes).  A pair's adjusted p-value is the share of
+    labellings whose maximum over pairs and time reaches the pair's observed
+    maximum.
+
+    Parameters
+    ----------
+    data, formula, term, groups, n_perm, seed, alpha
+        As in :func:`curve_test`; ``term`` must be one factor (``"C(pod)"``).
+
+    Returns
+    -------
+    PairwiseCurveTestResults
+
+    Examples
+    --------
+    >>> ph = _example_posthoc()
+    >>> ph.pairs[["level_a", "level_b"]].values.tolist()
+    [['a', 'b'], ['a', 'c'], ['b', 'c']]
+    >>> bool(ph.pairs.pvalue.iloc[0] > 0.05), bool(ph.pairs.pvalue.iloc[1] < 0.05)
+    (True, True)
+    """
+    _check_args(n_perm, alpha)
+    des = _Design(data, formula, term, groups)
+    labels, rows = _term_levels(des, data.trials)
+    pairs = [(i, j) for i in range(len(labels)) for j in range(i + 1, len(labels))]
+    C = np.array([rows[j] - rows[i] for i, j in pairs])  # (r, q)
+    rng = _rng(seed)
+    A, T, E = _observed(des)
+    df = des.df_resid
+    obs = _contrast_wald(A, T, E, C, df)  # (r, m_a)
+    null_max = np.empty(n_perm)
+    perm_stats = []
+    i = 0
+    for Ab, Tb, Eb in _perm_blocks(des, n_perm, rng):
+        s = _contrast_wald(Ab, Tb, Eb, C, df)  # (b, r, m_a)
+        null_max[i:i + len(s)] = s.max(axis=(1, 2))
+        perm_stats.append(s)
+        i += len(s)
+    perm_stats = np.concatenate(perm_stats)
+    crit, _ = _critical(null_max, obs.max(), alpha)
+    allmax = np.concatenate([[obs.max()], null_max])
+    t, dt = des.t, _weights(des.t)
+    statistic = _full(des, obs)
+    pm = _full(des, perm_stats)
+    null_mass = _max_mass(pm.reshape(-1, des.m), crit, dt).reshape(n_perm, -1).max(axis=1)
+    coef = np.linalg.solve(T, A.reshape(des.q, -1)).reshape(des.q, des.ma, 3)
+    diff = np.einsum("rq,qki->rki", C, coef)
+    S = E / df
+    d2 = np.einsum("rki,rki->rk", diff, np.linalg.solve(S[None], diff[..., None])[..., 0])
+    effect = np.zeros((len(pairs), des.m, 3))
+    effect[:, des.active] = diff
+    effect_size = _full(des, np.sqrt(d2))
+    table, clusters = [], []
+    for r, (a, b) in enumerate(pairs):
+        cl = _clusters(statistic[r], t, crit, dt, null_mass)
+        cl.insert(0, "level_b", labels[b])
+        cl.insert(0, "level_a", labels[a])
+        clusters.append(cl)
+        mx = obs[r].max()
+        p = float(np.sum(allmax >= mx - 1e-12 * abs(mx)) / len(allmax))
+        table.append((labels[a], labels[b], float(mx), p, len(cl)))
+    return PairwiseCurveTestResults(
+        t=t, pairs=pd.DataFrame(table, columns=["level_a", "level_b", "max", "pvalue", "n_clusters"]),
+        statistic=statistic, effect=effect, effect_size=effect_size, critical=crit,
+        clusters=pd.concat(clusters, ignore_index=True), null_max=null_max, level=des.level,
+        groups=groups, formula=formula, term=term, n_perm=int(n_perm), alpha=float(alpha),
+    )
+
+
+# ------------------------------------------------- parametric contrast curves
+def _lawley_hotelling_null(p, r, df, n_draws=20000):
+    """Sorted draws of ``df * trace(S^-1 Z'Z)``, ``Z`` (r, p) standard normal,
+    ``S ~ Wishart(df, I)``: the (pivotal) null distribution of the Wald
+    statistic of an r-row contrast of a p-response OLS fit."""
+    rng = np.random.default_rng(20240617)
+    Z = rng.standard_normal((n_draws, r, p))
+    W = stats.wishart(df=df, scale=np.eye(p), seed=rng).rvs(n_draws).reshape(n_draws, p, p)
+    sol = np.linalg.solve(W, np.swapaxes(Z, 1, 2))
+    return np.sort(df * np.einsum("nrp,npr->n", Z, sol))
+
+
+def _wald_reference(dim, r, df, level):
+    """The reference distribution of a Wald statistic of ``dim`` = p * r
+    dimensions: ``(quantile at level, p-value function, description)``."""
+    if df is None:
+        return (stats.chi2.ppf(level, dim), lambda w: stats.chi2.sf(w, dim),
+                f"chi2({dim})")
+    p = dim // r
+    if df - p + 1 <= 0:
+        raise ValueError(f"df_resid={df} is too small for a {p}-dimensional contrast")
+    if r == 1:  # Hotelling T2(p, df): exact
+        c = p * df / (df - p + 1)
+        return (c * stats.f.ppf(level, p, df - p + 1),
+                lambda w: stats.f.sf(w / c, p, df - p + 1),
+                f"Hotelling T2({p}, {df}), exact")
+    null = _lawley_hotelling_null(p, r, df)
+    return (float(np.quantile(null, level)),
+            lambda w: (len(null) - np.searchsorted(null, w, side="left") + 1) / (len(null) + 1),
+            f"Lawley-Hotelling ({p} x {r}, df {df}), Monte Carlo (2e4 draws)")
+
+
+class ContrastCurve(_SummaryDisplay):
+    """Result of :func:`contrast_curve`.
+
+    Attributes
+    ----------
+    t : ndarray, shape (n_t,)
+    effect : ndarray, shape (n_t, r, 3)
+        The contrast's effect curves (one per contrast row).
+    pointwise_lower, pointwise_upper : ndarray, shape (n_t, r, 3)
+        Pointwise ``level`` intervals per coordinate (Student t with
+        ``df_resid``, or normal without).
+    simultaneous_lower, simultaneous_upper : ndarray, shape (n_t, r, 3)
+        Scheffe-type bands holding jointly over all t, rows and coordinates.
+    statistic, pvalue : ndarray, shape (n_t,)
+        Pointwise Wald statistic of the whole contrast at each t and its
+        p-value (0 and 1 where the curve is pinned).
+    critical : float
+        Scheffe critical value (of the squared standardised deviation).
+    df_scheffe : int
+        Rank of the contrast-times-basis map (dimension of the band family).
+    excludes_zero : ndarray of bool, shape (n_t,)
+        Where the simultaneous band excludes zero for some row and coordinate.
+    intervals : pandas.DataFrame
+        Runs of ``excludes_zero`` as ``start``, ``end`` (grid times).
+    """
+
+    def __init__(self, **kw):
+        self.__dict__.update(kw)
+
+    def __repr__(self):
+        return (f"<ContrastCurve: {self.names}, {self.excludes_zero.sum()} of {len(self.t)} "
+                "times with the simultaneous band excluding zero>")
+
+    def frame(self):
+        """Long table: one row per (t, row, coordinate) with the effect and the bands.
+
+        Examples
+        --------
+        >>> cc = _example_contrast()
+        >>> cc.frame().columns.tolist()[:4]
+        ['t', 'contrast', 'coord', 'effect']
+        """
+        n_t, r, _ = self.effect.shape
+        idx = pd.MultiIndex.from_product([self.t, self.names, list("xyz")],
+                                         names=["t", "contrast", "coord"])
+        cols = {"effect": self.effect, "pointwise_lower": self.pointwise_lower,
+                "pointwise_upper": self.pointwise_upper,
+                "simultaneous_lower": self.simultaneous_lower,
+                "simultaneous_upper": self.simultaneous_upper}
+        return pd.DataFrame({k: v.reshape(-1) for k, v in cols.items()}, index=idx).reset_index()
+
+    def summary(self, title=None):
+        """The contrast, its reference distributions and where the band excludes zero.
+
+        Examples
+        --------
+        >>> "Scheffe" in _example_contrast().summary().as_text()
+        True
+        """
+        smry = compat.Summary()
+        info = [["Contrast", "; ".join(self.names)], ["Level", f"{self.level:g}"],
+                ["Pointwise reference", self.pointwise_reference],
+                ["Scheffe dimension", str(self.df_scheffe)],
+                ["Scheffe reference", self.simultaneous_reference],
+                ["Critical (squared)", f"{self.critical:.4g}"],
+                ["Max pointwise Wald", f"{self.statistic.max():.4g}"]]
+        smry.tables.append(compat.SimpleTable([[v] for _, v in info], stubs=[k for k, _ in info],
+                                              title=title or "Contrast curve from the control points"))
+        iv = self.intervals
+        cells = [[f"{a:.3f}", f"{b:.3f}"] for a, b in iv[["start", "end"]].to_numpy()] or [["", ""]]
+        smry.tables.append(compat.SimpleTable(cells, headers=["start", "end"],
+                                              title="Simultaneous band excludes zero"))
+        smry.add_extra_txt([f"Level of variation: {self.variation}"])
+        return smry
+
+    def plot(self, ax=None, figsize=(10, 3.2)):
+        """The effect curves with pointwise and simultaneous bands, one panel per coordinate.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        from orientreg.plotting import _axes
+
+        fig, axes = _axes(ax, 3, figsize)
+        for c, a in enumerate(axes):
+            for j, name in enumerate(self.names):
+                col = f"C{j}"
+                a.fill_between(self.t, self.simultaneous_lower[:, j, c],
+                               self.simultaneous_upper[:, j, c], color=col, alpha=0.15)
+                a.fill_between(self.t, self.pointwise_lower[:, j, c],
+                               self.pointwise_upper[:, j, c], color=col, alpha=0.3)
+                a.plot(self.t, self.effect[:, j, c], color=col, label=name)
+            for s, e in self.intervals[["start", "end"]].to_numpy():
+                a.axvspan(s, e, color="0.9", zorder=0)
+            a.axhline(0, color="k", lw=0.5)
+            a.set_xlabel("relative time")
+            a.set_title(f"{'xyz'[c]} (rad)")
+        axes[0].legend(fontsize="small")
+        return fig
+
+
+def _term_contrast(model, spec):
+    """The contrast matrix (r, n_exog) and row names of ``{term: levels}``."""
+    if not isinstance(spec, dict) or len(spec) != 1:
+        raise ValueError("contrast must be an array (r, n_exog) or a dict {term: levels}")
+    (term, levels), = spec.items()
+    info = getattr(model, "design_info", None)
+    if info is None:
+        raise ValueError("a {term: levels} contrast needs a model built from a formula")
+    slices = info.term_name_slices
+    if term not in slices:
+        raise ValueError(f"term {term!r} is not a term of the model; its terms are {list(slices)}")
+    others = [tm.name() for tm in info.terms if tm.name() != term
+              and set(tm.factors) & set(info.terms[list(slices).index(term)].factors)]
+    if others:
+        raise ValueError(
+            f"term {term!r} takes part in {others}: the difference between its levels depends "
+            "on the other factors there; give the contrast as a matrix"
+        )
+    tm = info.terms[list(slices).index(term)]
+    trials = model.data.trials
+    cols = formula_variables(_codes(tm), columns=trials.columns)
+    if len(cols) != 1:
+        raise ValueError(f"term {term!r} is not one factor of a column; give a contrast matrix")
+    levels = list(levels)
+    values = trials[cols[0]]
+    X = model.exog.to_numpy()
+    sl = slices[term]
+    rows = []
+    for lev in levels:
+        hit = np.flatnonzero((values == lev).to_numpy())
+        if not len(hit):
+            raise ValueError(f"level {lev!r} of {cols[0]!r} is not in the data; levels: "
+                             f"{sorted(values.unique().tolist())}")
+        rows.append(X[hit[0], sl])
+    if len(levels) < 2:
+        raise ValueError(f"give at least two levels of {term!r} to compare; got {levels}")
+    L = np.zeros((len(levels) - 1, X.shape[1]))
+    L[:, sl] = np.array(rows[1:]) - rows[0]
+    return L, [f"{lev} - {levels[0]}" for lev in levels[1:]]
+
+
+def _max_t_critical(F, se, df, level, n_draws=20000):
+    """``level`` quantile of ``max_i |z_i| / se_i`` for ``z ~ N(0, F F')``
+    (scaled by an independent ``sqrt(chi2_df / df)`` when ``df`` is given),
+    squared; by simulation with a fixed seed."""
+    rng = np.random.default_rng(20240618)
+    live = se > 1e-14 * max(se.max(), 1e-300)
+    z = rng.standard_normal((n_draws, F.shape[1])) @ F[live].T
+    if df is not None:
+        z /= np.sqrt(rng.chisquare(df, size=(n_draws, 1)) / df)
+    mx = np.abs(z / se[live]).max(axis=1)
+    return float(np.quantile(mx, level)) ** 2
+
+
+def contrast_curve(params, cov_params, basis, t, contrast, level=0.95, df_resid=None,
+                   names=None, variation="trials independent (fixed-effects OLS)",
+                   band="scheffe"):
+    """Pointwise Wald statistics and simultaneous bands of a contrast's effect curve.
+
+    The model curve is linear in the control points: the effect of a
+    contrast row ``l`` at time ``t`` is ``sum_m B_m(t) (l' Params)_m`` (3
+    coordinates), a linear map of the coefficients, so its covariance follows
+    exactly from ``cov_params``.  Works for any model with coefficients
+    ``params`` over the interior control points, e.g. a fixed-effects
+    :class:`~orientreg.results.BezierRegressionResults` (``df_resid`` given:
+    Student t, Hotelling T2 and F references) or a mixed model's fixed
+    effects (``df_resid=None``: normal and chi-square references).
+
+    Parameters
+    ----------
+    params : array_like, shape (n_exog, 3 k)
+        Coefficients, columns ``P1_x, P1_y, P1_z, P2_x, ...``.
+    cov_params : array_like, shape (3 k n_exog, 3 k n_exog)
+        Their covariance, response major (statsmodels' order: all design
+        columns of ``P1_x``, then of ``P1_y``, ...).
+    basis : array_like, shape (n_t, k)
+        Interior basis functions at the times ``t``.
+    t : array_like, shape (n_t,)
+    contrast : array_like, shape (r, n_exog) or (n_exog,)
+    level : float, default 0.95
+    df_resid : int, optional
+    names : list of str, optional
+        Names of the contrast rows.
+    variation : str
+        Which level of variation the bands cover (shown by ``summary``).
+    band : {"scheffe", "max-t"}, default "scheffe"
+        Simultaneous band: Scheffe's (over every linear function of the
+        contrast's coefficients, so conservative for the curve values alone),
+        or the ``level`` quantile of the maximum over times, rows and
+        coordinates of ``|estimate - truth| / se`` (multivariate t with
+        ``df_resid`` and the estimated correlation, or normal; simulated with a
+        fixed seed): narrower, with coverage ``level`` up to the plug-in of
+        the correlation.
+
+    Returns
+    -------
+    ContrastCurve
+
+    Notes
+    -----
+    Stack the effect at all ``t``, rows and coordinates as ``M c`` with ``c``
+    the contrast of the coefficients; with ``V = Cov(c)`` the Scheffe band is
+    ``a' c_hat +- sqrt(crit * a' V a)`` for every row ``a`` of ``M``, where
+    ``crit`` is the ``level`` quantile of ``sup_a (a'(c_hat - c))^2 / a' V a``
+    over the span of ``M``, of dimension ``s = rank(M V M')``.  Without
+    ``df_resid`` it is chi2(s).  For an OLS fit and a one-row contrast,
+    ``V = Sigma_hat l'(X'X)^-1 l`` and the supremum over all of
+    ``R^{3k}`` is Hotelling T2(3k, df_resid), exact; for ``r > 1`` rows it is
+    the Lawley-Hotelling trace, whose (pivotal) quantile is simulated with a
+    fixed seed.  When ``s < 3 k r`` the same reference is used (conservative).
+    The pointwise Wald statistic at ``t`` (dimension 3 r) uses the same
+    references with ``p = 3``.  Times where the curve is pinned (zero
+    variance) get statistic 0 and p-value 1.
+
+    Examples
+    --------
+    >>> cc = _example_contrast()
+    >>> cc.effect.shape, cc.df_scheffe
+    ((11, 1, 3), 3)
+    >>> bool(cc.excludes_zero[5]), bool(cc.excludes_zero[0])
+    (True, False)
+    """
+    params = np.asarray(params, dtype=float)
+    V = np.asarray(cov_params, dtype=float)
+    Bt = np.atleast_2d(np.asarray(basis, dtype=float))
+    t = np.asarray(t, dtype=float)
+    L = np.atleast_2d(np.asarray(contrast, dtype=float))
+    n_exog, k3 = params.shape
+    k = k3 // 3
+    if not (0 < level < 1):
+        raise ValueError(f"level must be in (0, 1); got {level!r}")
+    if L.shape[1] != n_exog:
+        raise ValueError(f"contrast must have {n_exog} columns (one per design column); got {L.shape}")
+    if Bt.shape != (len(t), k):
+        raise ValueError(f"basis must have shape ({len(t)}, {k}); got {Bt.shape}")
+    if V.shape != (k3 * n_exog, k3 * n_exog):
+        raise ValueError(f"cov_params must have shape {(k3 * n_exog,) * 2}; got {V.shape}")
+    r = L.shape[0]
+    names = list(names) if names is not None else [f"c{i}" for i in range(r)]
+    # c = (L params) flattened (r, 3k); its covariance from the response-major V
+    K = np.kron(np.eye(k3), L)  # (3k r, 3k n_exog), rows (y, l)
+    Vc = K @ V @ K.T
+    Vc = Vc.reshape(k3, r, k3, r).transpose(1, 0, 3, 2).reshape(r * k3, r * k3)  # rows (l, y)
+    c = (L @ params).reshape(-1)
+    # M: rows (t, l, coord), columns (l, m, coord)
+    n_t = len(t)
+    M = np.einsum("tm,lL,ij->tliLmj", Bt, np.eye(r), np.eye(3)).reshape(n_t * r * 3, r * k3)
+    eff = (M @ c).reshape(n_t, r, 3)
+    # a square root of Vc (small), then F with F F' = Cov(effect at every t, row, coordinate)
+    w, U = np.linalg.eigh((Vc + Vc.T) / 2)
+    keep = w > 1e-12 * max(w.max(), 1e-300)
+    F = M @ (U[:, keep] * np.sqrt(w[keep]))
+    se = np.sqrt(np.einsum("ij,ij->i", F, F)).reshape(n_t, r, 3)
+    sv = np.linalg.svd(F, compute_uv=False) if F.size else np.zeros(0)
+    s = int(np.sum(sv > 1e-10 * max(sv.max(initial=0.0), 1e-300)))
+    if band not in ("scheffe", "max-t"):
+        raise ValueError(f"band must be 'scheffe' or 'max-t'; got {band!r}")
+    crit, _, sim_ref = _wald_reference(k3 * r, r, df_resid, level)
+    q = stats.norm.ppf(0.5 + level / 2) if df_resid is None else stats.t.ppf(0.5 + level / 2, df_resid)
+    # pointwise Wald over the 3 r coordinates at each t
+    _, pfun, pt_ref = _wald_reference(3 * r, r, df_resid, level)
+    Ft = F.reshape(n_t, 3 * r, -1)
+    blocks = np.einsum("tis,tjs->tij", Ft, Ft)
+    scale = np.trace(blocks, axis1=1, axis2=2)
+    live = scale > 1e-14 * max(scale.max(), 1e-300)
+    stat = np.zeros(n_t)
+    e2 = eff.reshape(n_t, 3 * r)
+    stat[live] = np.einsum("ti,ti->t", e2[live], np.linalg.solve(blocks[live], e2[live][..., None])[..., 0])
+    pval = np.ones(n_t)
+    pval[live] = pfun(stat[live])
+    if band == "max-t":
+        crit = _max_t_critical(F, se.reshape(-1), df_resid, level)
+        sim_ref = ("max-t over times, rows and coordinates, "
+                   + ("normal" if df_resid is None else f"multivariate t({df_resid})")
+                   + ", Monte Carlo (2e4 draws)")
+    half = np.sqrt(crit) * se
+    excl = ((eff - half > 0) | (eff + half < 0)).reshape(n_t, -1).any(axis=1)
+    (st,), (en,) = _runs(excl)
+    intervals = pd.DataFrame({"start": t[st], "end": t[en - 1]})
+    return ContrastCurve(
+        t=t, effect=eff, pointwise_lower=eff - q * se, pointwise_upper=eff + q * se,
+        simultaneous_lower=eff - half, simultaneous_upper=eff + half, statistic=stat, pvalue=pval,
+        critical=float(crit), df_scheffe=s, excludes_zero=excl, intervals=intervals, names=names,
+        level=float(level), contrast=L, pointwise_reference=pt_ref,
+        simultaneous_reference=sim_ref + ("" if s == k3 * r or band != "scheffe"
+                                          else f" (conservative: rank {s})"),
+        variation=variation,
+    )
+
+
+def results_contrast_curve(results, contrast, level=0.95, t=None, band="scheffe"):
+    """:func:`contrast_curve` for a fitted :class:`~orientreg.model.BezierRegression`.
+
+    What :meth:`BezierRegressionResults.contrast_curve
+    <orientreg.results.BezierRegressionResults.contrast_curve>` calls;
+    ``results`` needs ``model`` (with ``basis_matrix``, ``exog_names``,
+    ``design_info`` and ``data``), ``params`` and ``cov_params()``, and
+    ``df_resid`` (None for asymptotic references).
+    """
+    model = results.model
+    if isinstance(contrast, dict):
+        L, names = _term_contrast(model, contrast)
+    else:
+        L = np.atleast_2d(np.asarray(contrast, dtype=float))
+        names = [" + ".join(f"{v:g}*{n}" for v, n in zip(row, model.exog_names) if v != 0) or "0"
+                 for row in L]
+    t = np.asarray(model._grid if t is None else t, dtype=float)
+    df = getattr(results, "df_resid", None)
+    return contrast_curve(np.asarray(results.params, dtype=float),
+                          np.asarray(results.cov_params(), dtype=float),
+                          model.basis_matrix(t), t, L, level=level, df_resid=df, names=names,
+                          variation=getattr(results, "_contrast_variation",
+                                            "trials independent (fixed-effects OLS)"),
+                          band=band)
+
+
+def _example_contrast():
+    from orientreg.model import BezierRegression
+
+    rng = np.random.default_rng(0)
+    t = np.linspace(0, 1, 11)
+    Z = rng.normal(scale=0.1, size=(40, 11, 3)) * np.sin(np.pi * t)[None, :, None]
+    Z[20:, :, 0] += 0.5 * np.sin(np.pi * t)
+    sr = SlerpResiduals(Z, trials=pd.DataFrame({"g": np.repeat(["a", "b"], 20)}))
+    res = BezierRegression.from_formula("~ C(g)", sr).fit()
+    return results_contrast_curve(res, {"C(g)": ["a", "b"]})
