@@ -16,6 +16,10 @@ Examples
 from orientreg._version import __version__
 from orientreg import quaternion, frames, speed, residuals, trajectory, bezier, spherical, diagnostics
 from orientreg import formula, timing, predictor, datasets, io, cycles, plotting, report
+from orientreg import bands
+from orientreg.bands import PredictionBand
+from orientreg import coverage, joint, within
+from orientreg.coverage import CoverageResults, prediction_coverage
 from orientreg import curvetest
 from orientreg import mixed
 from orientreg.speed import BetaSpeedProfile
@@ -52,6 +56,13 @@ __all__ = [
     "plotting",
     "report",
     "mixed",
+    "bands",
+    "PredictionBand",
+    "coverage",
+    "joint",
+    "within",
+    "CoverageResults",
+    "prediction_coverage",
     "BetaSpeedProfile",
     "SlerpResiduals",
     "TrajectorySet",
