@@ -426,3 +426,22 @@ def test_error_table_reproduces_calibration(data):
         for d in (2, 3, 4):
             assert frame.loc[row, f"d = {d}"] == pytest.approx(ours[f"{key}_{d}"], abs=1e-12), (row, d)
 
+
+
+class TestWheelchair:
+    def test_load_is_the_shipped_file_with_its_licence(self):
+        pytest.importorskip("ezc3d")
+        from pathlib import Path
+
+        from orientreg.datasets import wheelchair
+
+        data = wheelchair.load()
+        assert data.markers.attrs["n_frames"] == 700 and data.markers["marker"].nunique() == 41
+        here = Path(data.path).parent
+        assert (here / "LICENSE.txt").read_text().count("Apache License") >= 1
+        assert "Chénier" in (here / "NOTICE.txt").read_text(encoding="utf-8")
+        for key in ("TITLE", "SOURCE", "COPYRIGHT"):
+            assert "kineticstoolkit" in (data[key] + data.SOURCE) and data[key].strip()
+        assert "Apache" in data.COPYRIGHT and "Apache" in data.SOURCE
+        sel = wheelchair.load(markers=list(data.clusters["R"][1]))
+        assert list(sel.markers["marker"].cat.categories) == ["GloveR1", "GloveR2", "GloveR3"]

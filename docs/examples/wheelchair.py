@@ -12,13 +12,13 @@ Run from the checkout (needs ``pip install "orientreg[c3d,plot]"``)::
     python docs/examples/wheelchair.py                  # tables to stdout
     python docs/examples/wheelchair.py --out docs/_static   # + figures and a text copy
 
-The recording is looked up as ``--data PATH``, else under ``$ORIENTREG_REALDATA``,
-else in a ``shared/realdata`` directory beside the checkout or above it.
+The recording ships with the package (:mod:`orientreg.datasets.wheelchair`);
+``--data PATH`` runs the same analysis on another C3D file with the same
+cluster labels.
 """
 
 import argparse
 import io as _stdio
-import os
 import sys
 from contextlib import redirect_stdout
 from pathlib import Path
@@ -29,8 +29,8 @@ import pandas as pd
 import orientreg.diagnostics as diag
 from orientreg import bezier, cycles, io
 from orientreg import quaternion as oq
+from orientreg.datasets import wheelchair
 
-RECORDING = "wheelchair_propulsion/kinematics_racing_propulsion.c3d"
 CLUSTERS = {  # side: (forearm cluster, hand cluster), markers m1, m2, m3
     "L": (["ForearmL1", "ForearmL2", "ForearmL3"], ["GloveL1", "GloveL2", "GloveL3"]),
     "R": (["ForearmR1", "ForearmR2", "ForearmR3"], ["GloveR1", "GloveR2", "GloveR3"]),
@@ -40,15 +40,7 @@ COLORS = {"L": "tab:blue", "R": "tab:red"}
 
 
 def find_recording(path=None):
-    if path is not None:
-        return Path(path)
-    env = os.environ.get("ORIENTREG_REALDATA")
-    roots = [Path(env)] if env else []
-    roots += [p / "shared" / "realdata" for p in Path(__file__).resolve().parents]
-    for root in roots:
-        if (root / RECORDING).is_file():
-            return root / RECORDING
-    sys.exit(f"cannot find {RECORDING}: pass --data PATH or set ORIENTREG_REALDATA")
+    return Path(path) if path is not None else Path(wheelchair.path())
 
 
 def load(path, max_gap=5, cut="minima"):
@@ -248,7 +240,7 @@ def figures(out, rec, ts, sr, beta, size, half_size):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", help="the C3D file (default: the shared recording)")
+    parser.add_argument("--data", help="the C3D file (default: the recording shipped in orientreg.datasets.wheelchair)")
     parser.add_argument("--out", help="directory for the figures and a copy of the text")
     args = parser.parse_args(argv)
     path = find_recording(args.data)

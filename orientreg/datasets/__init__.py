@@ -6,6 +6,9 @@ Each dataset is a module with a ``load()`` function returning a
 
 - :mod:`orientreg.datasets.grasp`: a synthetic grasp study with the design of
   Faraway & Choe (2009), calibrated to their Table 1.
+- :mod:`orientreg.datasets.wheelchair`: a real motion-capture recording of
+  racing wheelchair propulsion (kineticstoolkit sample, Apache 2.0; needs
+  the ``c3d`` extra).
 
 Examples
 --------
@@ -16,6 +19,6 @@ Examples
 """
 
 from orientreg.datasets.dataset import Dataset
-from orientreg.datasets import grasp
+from orientreg.datasets import grasp, wheelchair
 
-__all__ = ["Dataset", "grasp"]
+__all__ = ["Dataset", "grasp", "wheelchair"]
