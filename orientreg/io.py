@@ -40,8 +40,10 @@ import numpy as np
 import pandas as pd
 
 from orientreg import quaternion as oq
+from orientreg._sto import read_sto, write_sto  # OpenSim quaternion files
 
-__all__ = ["GapWarning", "read_c3d", "marker_array", "find_gaps", "fill_gaps", "fill_marker_gaps"]
+__all__ = ["GapWarning", "read_c3d", "marker_array", "find_gaps", "fill_gaps", "fill_marker_gaps",
+           "read_sto", "write_sto"]
 
 _C3D_SIGNATURE = 0x50  # byte 2 of every C3D header (parameter-section key)
 
