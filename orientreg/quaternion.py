@@ -44,6 +44,7 @@ __all__ = [
     "from_matrix",
     "as_matrix",
     "identity",
+    "to_rotations",
 ]
 
 
@@ -560,6 +561,47 @@ def from_matrix(m):
     lead = m.shape[:-2]
     q = Rotation.from_matrix(m.reshape(-1, 3, 3)).as_quat()
     return q.reshape(lead + (4,))
+
+
+def to_rotations(q):
+    """scipy :class:`~scipy.spatial.transform.Rotation` stacks from quaternion arrays.
+
+    For the arrays the models return, e.g. ``predict_trajectory`` (an ndarray
+    ``(m, n_frames, 4)``) and ``simulate`` (``(n_sims, m, n_frames, 4)``).
+
+    Parameters
+    ----------
+    q : array_like, shape (4,), (n, 4) or (..., n, 4)
+        Quaternions, scalar last (scipy's ``as_quat()`` order); normalised by
+        scipy.
+
+    Returns
+    -------
+    Rotation or list
+        A single Rotation for shape (4,), a stack of ``n`` for (n, 4); for
+        more axes, nested lists (one level per leading axis) of stacks, e.g.
+        ``to_rotations(q)[i]`` is trajectory ``i`` of a ``(m, n, 4)`` array.
+
+    Examples
+    --------
+    >>> q = np.stack([expmap([[0, 0, 0.0], [0, 0, 0.5]]), expmap([[0, 0, 0.0], [0.2, 0, 0]])])
+    >>> R = to_rotations(q)
+    >>> len(R), len(R[1]), bool(np.allclose(R[1].as_rotvec()[1], [0.2, 0, 0]))
+    (2, 2, True)
+    """
+    q = np.asarray(q, dtype=float)
+    if q.ndim < 1 or q.shape[-1] != 4:
+        raise ValueError(f"quaternions must have shape (..., 4); got {q.shape}")
+    if not np.all(np.isfinite(q)):
+        raise ValueError("quaternions contain NaN or infinite values")
+    if q.ndim <= 2:
+        return Rotation.from_quat(q)
+    flat = Rotation.from_quat(q.reshape(-1, 4))
+    n = q.shape[-2]
+    stacks = [flat[i * n:(i + 1) * n] for i in range(int(np.prod(q.shape[:-2])))]
+    for size in reversed(q.shape[1:-2]):
+        stacks = [stacks[i:i + size] for i in range(0, len(stacks), size)]
+    return stacks
 
 
 def as_matrix(q):

@@ -436,6 +436,106 @@ class TrajectorySet:
             out = pd.concat([out, cov], axis=1)
         return out
 
+    @classmethod
+    def from_rotations(cls, rotations, times, trials=None):
+        """Build a set from scipy rotations, one :class:`~scipy.spatial.transform.Rotation` per trial.
+
+        Parameters
+        ----------
+        rotations : sequence of scipy.spatial.transform.Rotation
+            One stack of ``n_k >= 3`` rotations per trial (``len(R) == n_k``).
+        times : sequence of array_like, or array_like
+            Frame times per trial (``times[k]`` has ``n_k`` values, strictly
+            increasing); one 1-d array serves every trial of that length.
+        trials : pandas.DataFrame or sequence, optional
+            The trial table (one row per trial, index = ids) or a sequence of
+            trial ids; default ids ``0 .. n_trials - 1``.
+
+        Returns
+        -------
+        TrajectorySet
+            Quaternions ``Rotation.as_quat()`` (scalar last, as orientreg
+            stores them).
+
+        Raises
+        ------
+        ValueError
+            Naming the trial: not a Rotation stack, or times of another length.
+
+        Examples
+        --------
+        >>> from scipy.spatial.transform import Rotation
+        >>> R = [Rotation.from_rotvec(np.outer(np.linspace(0, 1, 5), [0, 0, 0.4])),
+        ...      Rotation.from_rotvec(np.outer(np.linspace(0, 1, 4), [0.3, 0, 0]))]
+        >>> ts = TrajectorySet.from_rotations(R, [np.arange(5) / 25, np.arange(4) / 25],
+        ...                                   trials=["a", "b"])
+        >>> ts.n_frames.tolist(), bool(np.allclose(ts.rotations("b").as_quat(), R[1].as_quat()))
+        ([5, 4], True)
+        """
+        from scipy.spatial.transform import Rotation
+
+        if isinstance(rotations, Rotation):
+            rotations = [rotations]
+        rotations = list(rotations)
+        ids = None
+        if trials is not None and not isinstance(trials, pd.DataFrame):
+            ids = list(trials)
+            if len(ids) != len(rotations):
+                raise ValueError(f"trials names {len(ids)} trials for {len(rotations)} rotations")
+        name = lambda k: repr(ids[k]) if ids is not None else (  # noqa: E731
+            repr(trials.index[k]) if isinstance(trials, pd.DataFrame) and k < len(trials) else k)
+        shared = None  # one array of numbers for every trial
+        if len(times) and np.ndim(times[0]) == 0:
+            shared = np.asarray(times, dtype=float)
+        elif len(times) != len(rotations):
+            raise ValueError(f"times gives {len(times)} trials for {len(rotations)} rotations")
+        quats, ts = [], []
+        for k, R in enumerate(rotations):
+            if not isinstance(R, Rotation) or R.single:
+                raise ValueError(f"trial {name(k)}: expected a stack of scipy Rotations, "
+                                 f"got {type(R).__name__}{' (a single rotation)' if isinstance(R, Rotation) else ''}")
+            t = shared if shared is not None else np.asarray(times[k], dtype=float)
+            if t.shape != (len(R),):
+                raise ValueError(f"trial {name(k)}: {len(R)} rotations but times of shape {t.shape}")
+            quats.append(R.as_quat())
+            ts.append(t)
+        n = np.array([len(t) for t in ts], dtype=np.intp)
+        offsets = np.concatenate([[0], np.cumsum(n)])
+        if ids is not None:
+            trials = pd.DataFrame(index=pd.Index(ids, name="trial"))
+        return cls(np.concatenate(quats) if quats else np.empty((0, 4)),
+                   np.concatenate(ts) if ts else np.empty(0), offsets, trials=trials)
+
+    def rotations(self, trial):
+        """One trial's orientations as a scipy :class:`~scipy.spatial.transform.Rotation` stack.
+
+        Parameters
+        ----------
+        trial : trial id
+            A label of :attr:`trials`' index.
+
+        Returns
+        -------
+        scipy.spatial.transform.Rotation
+            ``Rotation.from_quat(q)`` of the trial's stored quaternions
+            (scalar last, so ``.as_quat()`` gives them back, up to sign).
+
+        Examples
+        --------
+        >>> from orientreg import quaternion as oq
+        >>> ts = TrajectorySet(oq.expmap([[0, 0, 0.0], [0, 0, .1], [0, 0, .2]]), [0, 1, 2.0], [0, 3])
+        >>> ts.rotations(0).as_rotvec()[:, 2]
+        array([0. , 0.1, 0.2])
+        """
+        from scipy.spatial.transform import Rotation
+
+        pos = self.trials.index.get_indexer([trial])
+        if pos[0] < 0:
+            raise ValueError(f"no trial {trial!r}; trials are {list(self.trials.index[:10])}"
+                             + (" ..." if len(self) > 10 else ""))
+        k = int(pos[0])
+        return Rotation.from_quat(self.quat[self.offsets[k]:self.offsets[k + 1]])
+
     # ------------------------------------------------------------ container
     def __len__(self):
         return self.offsets.size - 1
