@@ -41,9 +41,10 @@ import pandas as pd
 
 from orientreg import quaternion as oq
 from orientreg._sto import read_sto, write_sto  # OpenSim quaternion files
+from orientreg._c3d_rotations import rotation_frame, rotations_from_c3d  # C3D ROTATION group
 
 __all__ = ["GapWarning", "read_c3d", "marker_array", "find_gaps", "fill_gaps", "fill_marker_gaps",
-           "read_sto", "write_sto"]
+           "read_sto", "write_sto", "rotation_frame"]
 
 _C3D_SIGNATURE = 0x50  # byte 2 of every C3D header (parameter-section key)
 
@@ -118,7 +119,7 @@ def _param(group, name, default=None):
     return entry["value"]
 
 
-def read_c3d(path, markers=None):
+def read_c3d(path, markers=None, rotations=False, segments=None):
     """Read the marker trajectories of a C3D file into the long marker layout.
 
     Parameters
@@ -127,7 +128,17 @@ def read_c3d(path, markers=None):
         A C3D file.
     markers : str or sequence of str, optional
         Labels to keep, in this order; default all markers of the file, in
-        file order.
+        file order.  ``[]`` keeps none (a markerless file).
+    rotations : bool, default False
+        Also read the ``ROTATION`` group (segment poses written by Theia3D
+        and Visual3D) and return ``(markers, rotations)``; see
+        :func:`orientreg._c3d_rotations.rotation_frame` for the table
+        (columns ``frame, time, segment, qx, qy, qz, qw, x, y, z``; one row per
+        *valid* frame and segment, the rotation rate ``POINT:RATE *
+        ROTATION:RATIO``; untracked frames have no row and are listed in
+        ``attrs["gaps"]``).
+    segments : str or sequence of str, optional
+        With ``rotations=True``: segments to keep, in this order.
 
     Returns
     -------
@@ -251,6 +262,8 @@ def read_c3d(path, markers=None):
         labels=labels,
         path=path,
     )
+    if rotations:
+        return out, rotations_from_c3d(c3d, path, segments=segments)
     return out
 
 
