@@ -18,6 +18,7 @@ examples:
   orientreg report                                 # the synthetic grasp study
   orientreg report --format latex --out table1.tex
   orientreg report --data reaches.csv --trial id --quat q1 q2 q3 q0 --figures figs/
+  orientreg report --format html --figures --out report.html   # one self-contained page
 """
 
 
@@ -80,7 +81,10 @@ def build_parser():
     out.add_argument("--format", choices=["text", "markdown", "latex", "html"], default="text",
                      help="output format (default: text)")
     out.add_argument("--out", metavar="FILE", help="write the report to FILE instead of stdout")
-    out.add_argument("--figures", metavar="DIR", help="also draw the figures as PNG files in DIR")
+    out.add_argument("--figures", metavar="DIR", nargs="?", const="",
+                     help="also draw the figures: as PNG files in DIR; with --format html they "
+                          "are also embedded in the page (base64 PNG), so that --format html "
+                          "--figures without DIR writes one self-contained file")
     out.add_argument("--quiet", action="store_true", help="no progress messages on stderr")
     return parser
 
@@ -96,6 +100,9 @@ def _report(args):
 
     cv = [c for c in args.cv if c.lower() != "none"]
     try:
+        if args.figures == "" and args.format != "html":
+            raise ValueError("--figures without DIR embeds the figures in --format html only; "
+                             "give a directory for the PNG files")
         frame = None
         if args.data is not None:
             frame = report.read_trajectories(args.data, trial=args.trial, time=args.time,
@@ -109,7 +116,10 @@ def _report(args):
         if args.figures:
             paths = rep.figures(args.figures)
         base = os.path.dirname(os.path.abspath(args.out)) if args.out else os.getcwd()
-        text = rep.render(args.format, figures=[os.path.relpath(p, base) for p in paths])
+        shown = [os.path.relpath(p, base) for p in paths]
+        if args.figures is not None and args.format == "html":
+            shown = rep.embedded_figures()
+        text = rep.render(args.format, figures=shown)
     except ImportError as err:
         return _fail(err)
     except OSError as err:  # writing the figures

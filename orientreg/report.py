@@ -460,7 +460,9 @@ class Report:
         figures : sequence of str, optional
             Image files (as :meth:`figures` returns them, relative to where the
             report will be read) to show in a last section: listed in text,
-            embedded in the other formats.
+            embedded in the other formats; or, for ``"html"`` only, the
+            ``(data URI, name)`` pairs of :meth:`embedded_figures`, which make
+            the page self-contained (readable offline, one file).
 
         Returns
         -------
@@ -468,6 +470,8 @@ class Report:
         """
         if fmt not in FORMATS:
             raise ValueError(f"format must be one of {', '.join(FORMATS)}; got {fmt!r}")
+        if fmt != "html" and any(isinstance(f, tuple) for f in figures):
+            raise ValueError("embedded (data URI) figures need the html format")
         blocks = [("h1", "orientreg report: orientation trajectories (Faraway & Choe, 2009)")]
         blocks.append(("p", f"Data: {self.source}. {self._counts_line()}; "
                             f"{self.n_points} grid points; slerp at the empirical speed."))
@@ -490,7 +494,7 @@ class Report:
         blocks.extend(("p", line) for line in self._tilt_lines())
         if figures:
             blocks.append(("h2", "Figures"))
-            blocks.extend(("figure", str(f)) for f in figures)
+            blocks.extend(("figure", f if isinstance(f, tuple) else str(f)) for f in figures)
         return _RENDER[fmt](blocks)
 
     def __str__(self):
@@ -527,6 +531,31 @@ class Report:
         for name, fig in self.figure_set():
             save(fig, name)
         return written
+
+    def embedded_figures(self, dpi=110):
+        """The report's figures as ``data:`` URIs, for a self-contained HTML page.
+
+        Returns
+        -------
+        list of (str, str)
+            ``(src, name)``: a base64 PNG ``data:image/png;base64,...`` URI and
+            the file name :meth:`figures` would use; pass the list as
+            ``render("html", figures=...)``.
+        """
+        import base64
+        import io as _bytes
+
+        from orientreg import plotting
+
+        plt = plotting._pyplot()
+        out = []
+        for name, fig in self.figure_set():
+            buf = _bytes.BytesIO()
+            fig.savefig(buf, format="png", dpi=dpi)
+            plt.close(fig)
+            out.append(("data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii"),
+                        name))
+        return out
 
     #: The report's figures: file stem and the method drawing it.
     FIGURES = (
@@ -730,9 +759,11 @@ def _render_html(blocks):
         elif kind == "summary":
             out.append(x.as_html())
         elif kind == "figure":
+            x, name = (x, os.path.basename(x)) if isinstance(x, str) else x  # (data URI, name)
             src = html.escape(x, quote=True)
-            out.append(f'<figure><img src="{src}" alt="{html.escape(os.path.basename(x))}" '
-                       f'style="max-width:100%"></figure>')
+            out.append(f'<figure><img src="{src}" alt="{html.escape(name)}" '
+                       f'style="max-width:100%"><figcaption>{html.escape(name)}</figcaption>'
+                       '</figure>')
     out += ["</body>", "</html>"]
     return "\n".join(out) + "\n"
 

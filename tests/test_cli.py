@@ -219,3 +219,56 @@ def test_default_report_on_the_synthetic_study(capsys):
     assert "leave one subject out" in out
     m = re.search(r"a tilt of\s+([0-9.]+)\s+rad", out)
     assert m and 0.0 < float(m.group(1)) < 1.0
+
+
+@needs_pipeline
+def test_self_contained_html_report(tmp_path, tiny_csv, capsys):
+    """--format html --figures: one file, figures as base64 PNG, nothing fetched."""
+    pytest.importorskip("matplotlib")
+    import base64
+    from html.parser import HTMLParser
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+
+    class Page(HTMLParser):
+        def __init__(self):
+            super().__init__()
+            self.stack, self.tags, self.imgs, self.external, self.errors = [], [], [], [], []
+
+        def handle_starttag(self, tag, attrs):
+            a = dict(attrs)
+            self.tags.append(tag)
+            if tag == "img":
+                self.imgs.append(a)
+            for key in ("src", "href"):
+                if key in a and not a[key].startswith(("data:", "#")):
+                    self.external.append(a[key])
+            if tag not in ("meta", "img", "br", "hr", "link"):
+                self.stack.append(tag)
+
+        def handle_endtag(self, tag):
+            if not self.stack or self.stack.pop() != tag:
+                self.errors.append(tag)
+
+    page_file = tmp_path / "report.html"
+    assert main(["report", "--data", str(tiny_csv), "--degrees", "2", "--n-points", "15",
+                 "--quiet", "--cv", "none", "--format", "html", "--figures",
+                 "--out", str(page_file)]) == 0
+    assert not list(tmp_path.rglob("*.png"))  # nothing beside the page
+    page = Page()
+    page.feed(page_file.read_text(encoding="utf-8"))
+    page.close()
+    assert page.errors == [] and page.stack == []  # every element closed, in order
+    assert page.external == []  # readable offline
+    assert page.tags.count("table") >= 3 and "figure" in page.tags
+    assert len(page.imgs) == 5
+    for img in page.imgs:
+        assert img["src"].startswith("data:image/png;base64,")
+        png = base64.b64decode(img["src"].split(",", 1)[1], validate=True)
+        assert png[:8] == b"\x89PNG\r\n\x1a\n" and img["alt"].endswith(".png")
+    # without DIR, figures embed in html only
+    assert main(["report", "--data", str(tiny_csv), "--quiet", "--cv", "none",
+                 "--figures"]) == 2
+    assert "html only" in capsys.readouterr().err
