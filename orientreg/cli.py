@@ -19,6 +19,8 @@ examples:
   orientreg report --format latex --out table1.tex
   orientreg report --data reaches.csv --trial id --quat q1 q2 q3 q0 --figures figs/
   orientreg report --format html --figures --out report.html   # one self-contained page
+  orientreg report --c3d propulsion.c3d --parent ForearmR1 ForearmR2 ForearmR3 \
+                   --child GloveR1 GloveR2 GloveR3              # cycles of a C3D recording
 """
 
 
@@ -61,6 +63,12 @@ def build_parser():
     src.add_argument("--data", metavar="FILE.csv",
                      help="trajectories in the long layout, one row per frame; trial-level "
                           "columns (subject, task, ...) constant within a trial")
+    src.add_argument("--c3d", metavar="FILE.c3d",
+                     help="instead of --data: a periodic C3D recording, one trial per cycle of "
+                          "the orientation of the --child cluster in the --parent cluster "
+                          "(subject = pair of consecutive cycles); needs orientreg[c3d]")
+    src.add_argument("--parent", nargs=3, metavar="M", help="with --c3d: three parent-cluster markers")
+    src.add_argument("--child", nargs=3, metavar="M", help="with --c3d: three child-cluster markers")
     src.add_argument("--trial", default="trial", help="trial id column (default: trial)")
     src.add_argument("--time", default="time", help="time column (default: time)")
     src.add_argument("--quat", nargs=4, default=["qx", "qy", "qz", "qw"],
@@ -104,13 +112,19 @@ def _report(args):
             raise ValueError("--figures without DIR embeds the figures in --format html only; "
                              "give a directory for the PNG files")
         frame = None
-        if args.data is not None:
+        source = args.data
+        if args.c3d is not None:
+            if args.data is not None or not (args.parent and args.child):
+                raise ValueError("--c3d needs --parent and --child (three markers each) "
+                                 "and replaces --data")
+            frame, source = report.read_c3d_cycles(args.c3d, args.parent, args.child)
+        elif args.data is not None:
             frame = report.read_trajectories(args.data, trial=args.trial, time=args.time,
                                              quat=args.quat, subject=args.subject, task=args.task)
         rep = report.run_report(
             frame, trial=args.trial, time=args.time, quat=args.quat, subject=args.subject,
             task=args.task, degrees=args.degrees, n_points=args.n_points, cv=cv,
-            source=args.data, progress=not args.quiet,
+            source=source, progress=not args.quiet,
         )
         paths = []
         if args.figures:

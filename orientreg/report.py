@@ -99,6 +99,60 @@ def read_trajectories(path, trial="trial", time="time", quat=QUAT, subject="subj
     return frame
 
 
+def read_c3d_cycles(path, parent, child, max_gap=5):
+    """A periodic C3D recording as report trials: one trial per cycle.
+
+    The orientation of the ``child`` marker cluster in the ``parent`` cluster
+    (:func:`orientreg.cycles.cluster_orientation`), cut into cycles at the
+    minima of its angle from the extreme orientation
+    (:func:`orientreg.cycles.segment_cycles`), as the worked wheelchair
+    analysis does (docs/realdata.rst).
+
+    Parameters
+    ----------
+    path : str
+        C3D file (needs the ``c3d`` extra).
+    parent, child : sequence of 3 str
+        Marker labels of the two rigid clusters (e.g. forearm and hand).
+    max_gap : int, default 5
+        Longest marker gap, in frames, filled by slerp.
+
+    Returns
+    -------
+    frame : pandas.DataFrame
+        Long layout for :func:`run_report`: ``trial, time, qx, qy, qz, qw``,
+        the cycle table's columns, ``subject`` (a pair of consecutive cycles,
+        ``"1"`` for cycles 1-2, ..., the replicates of the within-subject
+        figure) and ``task`` (one level: the child cluster's first marker).
+    source : str
+        A description for the report's header.
+
+    Examples
+    --------
+    >>> from orientreg.datasets import wheelchair
+    >>> frame, source = read_c3d_cycles(wheelchair.path(), *wheelchair.CLUSTERS["R"])
+    >>> frame["trial"].nunique(), frame["subject"].nunique()
+    (17, 9)
+    """
+    from orientreg import cycles, io
+
+    parent, child = [str(m) for m in parent], [str(m) for m in child]
+    if len(parent) != 3 or len(child) != 3:
+        raise ValueError("--parent and --child name three markers each (a rigid cluster)")
+    markers = io.read_c3d(path, markers=parent + child)
+    rec = cycles.cluster_orientation(markers, parent, child, max_gap=max_gap)
+    ts = cycles.segment_cycles(rec)
+    if len(ts) < 2:
+        raise ValueError(f"{path}: {len(ts)} complete cycle(s) found; the report needs several")
+    frame = ts.to_frame()
+    number = np.arange(len(ts)) + 1
+    frame["subject"] = np.repeat(((number + 1) // 2).astype(str), ts.n_frames)
+    frame["task"] = child[0]
+    source = (f"{path}: {', '.join(child)} in {', '.join(parent)}, one trial per cycle "
+              f"({len(ts)} cycles); subject = a pair of consecutive cycles, one task")
+    return frame, source
+
+
 # ------------------------------------------------------------------------ analysis
 def _progress(enabled):
     start = _time.perf_counter()

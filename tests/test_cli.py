@@ -272,3 +272,21 @@ def test_self_contained_html_report(tmp_path, tiny_csv, capsys):
     assert main(["report", "--data", str(tiny_csv), "--quiet", "--cv", "none",
                  "--figures"]) == 2
     assert "html only" in capsys.readouterr().err
+
+
+@needs_pipeline
+def test_report_on_a_c3d_recording(capsys):
+    """--c3d FILE --parent ... --child ...: the shipped wheelchair recording, one side."""
+    pytest.importorskip("ezc3d")
+    from orientreg.datasets import wheelchair
+
+    parent, child = wheelchair.CLUSTERS["R"]
+    assert main(["report", "--quiet", "--degrees", "2", "--cv", "none", "--c3d", wheelchair.path(),
+                 "--parent", *parent, "--child", *child]) == 0
+    out = " ".join(capsys.readouterr().out.split())
+    assert "(17 cycles)" in out and "Within Subject" in out
+    assert main(["report", "--quiet", "--c3d", wheelchair.path(), "--parent", *parent]) == 2
+    assert "--c3d needs --parent and --child" in capsys.readouterr().err
+    assert main(["report", "--quiet", "--c3d", wheelchair.path(), "--parent", *parent,
+                 "--child", "GloveR1", "GloveR2", "Nose"]) == 2
+    assert "no marker ['Nose']" in capsys.readouterr().err
