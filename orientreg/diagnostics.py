@@ -26,6 +26,7 @@ from scipy import optimize, sparse
 
 from orientreg import compat
 from orientreg import quaternion as oq
+from orientreg._progress import progress as _progress
 from orientreg.bezier import _apply_fit, _degree, _fit_matrix, bernstein, curve_distance, fit_curves
 from orientreg.model import _formula_design
 from orientreg.residuals import SlerpResiduals
@@ -1127,7 +1128,7 @@ def _table(emp, avg, subject, task, degrees, models, cv, seed, fixed):
 
 
 def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=50,
-                models=None, cv=None, seed=0, chunk_size=None):
+                models=None, cv=None, seed=0, chunk_size=None, progress=False):
     """The paper's Table 1 for a set of trajectories, optionally cross-validated.
 
     Parameters
@@ -1161,6 +1162,9 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
         (see :meth:`TrajectorySet.slerp_residuals`); the table's own passes
         over the curves always run in blocks of 256 trials.  Memory beyond
         the inputs and the per-trial results is proportional to the block.
+    progress : bool, default False
+        Report each stage (residual curves, the table) with its elapsed time on
+        stderr.
 
     Returns
     -------
@@ -1192,6 +1196,8 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
     >>> int(tab.counts["replicate cells"])
     4
     """
+    say = _progress(progress, "error_table")
+    say(f"residual curves of {len(ts)} trials")
     if isinstance(ts, SlerpResiduals):
         emp, avg = ts, None
     elif hasattr(ts, "_residual_sets"):  # a TrajectorySet: both speeds in one pass
@@ -1204,10 +1210,13 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
         raise ValueError(
             f"error_table needs a TrajectorySet (or SlerpResiduals); got {type(ts).__name__}"
         )
-    return _table(emp, avg, subject, task, degrees, models, cv, seed, fixed=True)
+    say("table" + ("" if cv is None else f", cross-validated ({cv!r})"))
+    out = _table(emp, avg, subject, task, degrees, models, cv, seed, fixed=True)
+    say("done")
+    return out
 
 
-def compare_models(residuals, models, degrees=(2, 3, 4), cv=None, seed=0):
+def compare_models(residuals, models, degrees=(2, 3, 4), cv=None, seed=0, progress=False):
     """Median maximum errors of several formula models of the control points.
 
     Parameters
@@ -1224,6 +1233,8 @@ def compare_models(residuals, models, degrees=(2, 3, 4), cv=None, seed=0):
         (k-fold with ``seed``) or the fold of each trial.
     seed : int, default 0
         Seed of the k-fold split.
+    progress : bool, default False
+        Report the start and end with the elapsed time on stderr.
 
     Returns
     -------
@@ -1243,7 +1254,11 @@ def compare_models(residuals, models, degrees=(2, 3, 4), cv=None, seed=0):
     """
     if not isinstance(models, dict) or not models:
         raise ValueError("models must be a non-empty dict {row name: formula}")
-    return _table(residuals, None, None, None, degrees, models, cv, seed, fixed=False)
+    say = _progress(progress, "compare_models")
+    say(f"{len(models)} models" + ("" if cv is None else f", cross-validated ({cv!r})"))
+    out = _table(residuals, None, None, None, degrees, models, cv, seed, fixed=False)
+    say("done")
+    return out
 
 
 # --------------------------------------------------------------------------

@@ -18,6 +18,7 @@ from scipy import special
 
 from orientreg import bezier, compat
 from orientreg import quaternion as oq
+from orientreg._progress import progress as _progress
 from orientreg.residuals import SlerpResiduals
 from orientreg.speed import BetaSpeedProfile
 
@@ -626,7 +627,7 @@ class BezierRegressionResults(_CurveErrors):
 
     def simulate(self, exog, start, end, n_sims, seed=None, n_frames=50, speed=None,
                  speed_model=None, duration_model=None, fs=25.0, within=True,
-                 parameter_uncertainty=False, return_control_points=False):
+                 parameter_uncertainty=False, return_control_points=False, progress=False):
         """Simulate trajectories with the variation the fitted model describes.
 
         Parameters
@@ -645,6 +646,8 @@ class BezierRegressionResults(_CurveErrors):
             variance of a new trial, including coefficient uncertainty).
         return_control_points : bool, default False
             Also return the drawn control points.
+        progress : bool, default False
+            Report the stages (drawing, composing) with elapsed times on stderr.
 
         Returns
         -------
@@ -679,6 +682,7 @@ class BezierRegressionResults(_CurveErrors):
         bezier._integer(n_sims, "n_sims", 1)
         if speed is not None and speed_model is not None:
             raise ValueError("give speed or speed_model, not both")
+        say = _progress(progress, "simulate")
         rng = np.random.default_rng(seed)
         X, index = self.model._design_for(exog)
         mean = X @ self.params.to_numpy()  # (m, p)
@@ -728,8 +732,10 @@ class BezierRegressionResults(_CurveErrors):
             )
             n_rows = n_rows.ravel()
         row, t, offsets = _frames(n_rows)
+        say(f"drew {n_sims} x {m} control points; composing {len(row)} frames")
         dev = self._deviation(pick[row], t) if within else None
         q = self._compose(P, start[exog_row], end[exog_row], row, t, self._alpha(fn, row, t), dev)
+        say("done")
 
         if duration_model is None:
             out = q.reshape(n_sims, m, n, 4)
