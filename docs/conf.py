@@ -90,5 +90,15 @@ def _tables(app):
     figures.write_tables(os.path.join(HERE, "_generated"))
 
 
+def _notebook(app):
+    """Execute (with the notebook extra) and render the getting-started notebook."""
+    import notebook_rst
+
+    notebook_rst.write(os.path.join(HERE, "examples", "getting_started.ipynb"),
+                       os.path.join(HERE, "_generated"),
+                       link="examples/getting_started.ipynb")
+
+
 def setup(app):
     app.connect("builder-inited", _tables)
+    app.connect("builder-inited", _notebook)
