@@ -31,7 +31,7 @@ import time as _time
 import numpy as np
 import pandas as pd
 
-__all__ = ["Report", "run_report", "read_trajectories", "tilt", "FORMATS"]
+__all__ = ["Report", "run_report", "read_trajectories", "read_c3d_cycles", "tilt", "FORMATS"]
 
 FORMATS = ("text", "markdown", "latex", "html")
 QUAT = ("qx", "qy", "qz", "qw")
