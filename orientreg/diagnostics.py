@@ -1197,7 +1197,7 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
     4
     """
     say = _progress(progress, "error_table")
-    say(f"residual curves of {len(ts)} trials")
+    say("residual curves")
     if isinstance(ts, SlerpResiduals):
         emp, avg = ts, None
     elif hasattr(ts, "_residual_sets"):  # a TrajectorySet: both speeds in one pass
