@@ -91,11 +91,15 @@ def _tables(app):
 
 
 def _notebook(app):
-    """Execute (with the notebook extra) and render the getting-started notebook."""
+    """Execute (with the notebook extra) and render the getting-started notebook.
+
+    ``ORIENTREG_DOCS_NOTEBOOK=0`` renders it without executing (a faster build).
+    """
     import notebook_rst
 
     notebook_rst.write(os.path.join(HERE, "examples", "getting_started.ipynb"),
                        os.path.join(HERE, "_generated"),
+                       run=os.environ.get("ORIENTREG_DOCS_NOTEBOOK", "1") != "0",
                        link="examples/getting_started.ipynb")
 
 
