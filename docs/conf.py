@@ -99,5 +99,19 @@ def _tables(app):
     figures_curvetest.write_tables(os.path.join(HERE, "_generated"))
 
 
+def _notebook(app):
+    """Execute (with the notebook extra) and render the getting-started notebook.
+
+    ``ORIENTREG_DOCS_NOTEBOOK=0`` renders it without executing (a faster build).
+    """
+    import notebook_rst
+
+    notebook_rst.write(os.path.join(HERE, "examples", "getting_started.ipynb"),
+                       os.path.join(HERE, "_generated"),
+                       run=os.environ.get("ORIENTREG_DOCS_NOTEBOOK", "1") != "0",
+                       link="examples/getting_started.ipynb")
+
+
 def setup(app):
     app.connect("builder-inited", _tables)
+    app.connect("builder-inited", _notebook)

@@ -27,6 +27,7 @@ from scipy import optimize, sparse
 from orientreg import compat
 from orientreg._display import SummaryDisplay
 from orientreg import quaternion as oq
+from orientreg._progress import progress as _progress
 from orientreg._validation import first_ids
 from orientreg.bezier import _apply_fit, _degree, _fit_matrix, bernstein, curve_distance, fit_curves
 from orientreg.formula import formula_design, uses_columns
@@ -1249,7 +1250,7 @@ def _predicted_speed_residuals(ts, emp, avg, predicted_speed, speed_model, cv, s
 
 def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=50,
                 models=None, cv=None, seed=0, chunk_size=None, predicted_speed=None,
-                speed_model="~ 1"):
+                speed_model="~ 1", progress=False):
     """The paper's Table 1 for a set of trajectories, optionally cross-validated.
 
     Parameters
@@ -1297,6 +1298,9 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
         and follow the paper's rows.
     speed_model : str, default "~ 1"
         Formula of the speed model for ``predicted_speed="model"``.
+    progress : bool, default False
+        Report each stage (residual curves, the table) with its elapsed time on
+        stderr.
 
     Returns
     -------
@@ -1328,6 +1332,8 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
     >>> int(tab.counts["replicate cells"])
     4
     """
+    say = _progress(progress, "error_table")
+    say("residual curves")
     if isinstance(ts, SlerpResiduals):
         emp, avg = ts, None
     elif hasattr(ts, "_residual_sets"):  # a TrajectorySet: both speeds in one pass
@@ -1346,12 +1352,16 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
         )
     alt = None
     if predicted_speed is not None:
+        say(f"residuals at the predicted speed ({predicted_speed!r})")
         alt = _predicted_speed_residuals(ts, emp, avg, predicted_speed, speed_model, cv, seed,
                                          subject, task, n_points, chunk_size)
-    return _table(emp, avg, subject, task, degrees, models, cv, seed, fixed=True, alt=alt)
+    say("table" + ("" if cv is None else f", cross-validated ({cv!r})"))
+    out = _table(emp, avg, subject, task, degrees, models, cv, seed, fixed=True, alt=alt)
+    say("done")
+    return out
 
 
-def compare_models(residuals, models, degrees=(2, 3, 4), cv=None, seed=0):
+def compare_models(residuals, models, degrees=(2, 3, 4), cv=None, seed=0, progress=False):
     """Median maximum errors of several formula models of the control points.
 
     Parameters
@@ -1368,6 +1378,8 @@ def compare_models(residuals, models, degrees=(2, 3, 4), cv=None, seed=0):
         (k-fold with ``seed``) or the fold of each trial.
     seed : int, default 0
         Seed of the k-fold split.
+    progress : bool, default False
+        Report the start and end with the elapsed time on stderr.
 
     Returns
     -------
@@ -1387,7 +1399,11 @@ def compare_models(residuals, models, degrees=(2, 3, 4), cv=None, seed=0):
     """
     if not isinstance(models, dict) or not models:
         raise ValueError("models must be a non-empty dict {row name: formula}")
-    return _table(residuals, None, None, None, degrees, models, cv, seed, fixed=False)
+    say = _progress(progress, "compare_models")
+    say(f"{len(models)} models" + ("" if cv is None else f", cross-validated ({cv!r})"))
+    out = _table(residuals, None, None, None, degrees, models, cv, seed, fixed=False)
+    say("done")
+    return out
 
 
 # --------------------------------------------------------------------------
