@@ -13,6 +13,14 @@ file.  Only public statsmodels 0.15 names are used today:
 * :class:`statsmodels.iolib.summary.Summary`, ``summary_params`` and
   ``table_extend`` and :class:`statsmodels.iolib.table.SimpleTable` build the
   summary tables.
+* :func:`statsmodels.stats.sandwich_covariance.cov_cluster` (given the
+  scores and the bread as a ``(jac, hessian_inv)`` tuple, which it accepts)
+  and :func:`statsmodels.tools.grouputils.combine_indices` give the
+  heteroscedasticity- and cluster-robust covariances of the stacked
+  coefficients (:func:`robust_cov_vec`);
+  :class:`statsmodels.stats.contrast.WaldTestResults` holds the Wald tests of
+  terms; :class:`statsmodels.tools.sm_exceptions.ValueWarning` warns of a
+  rank-deficient constraint covariance, as statsmodels does.
 
 If a statsmodels internal (a private name) ever becomes necessary, import it
 here and nowhere else.
@@ -27,6 +35,10 @@ from statsmodels.multivariate.multivariate_ols import (
     MultivariateLS,
     MultivariateTestResults,
 )
+from statsmodels.stats.contrast import WaldTestResults
+from statsmodels.stats.sandwich_covariance import cov_cluster
+from statsmodels.tools.grouputils import combine_indices
+from statsmodels.tools.sm_exceptions import ValueWarning
 
 __all__ = [
     "MultivariateLS",
@@ -37,6 +49,10 @@ __all__ = [
     "fit_multivariate_ls",
     "term_hypotheses",
     "coefficient_table",
+    "WaldTestResults",
+    "ValueWarning",
+    "ROBUST_COV_TYPES",
+    "robust_cov_vec",
 ]
 
 
@@ -130,3 +146,86 @@ def coefficient_table(params, bse, tvalues, pvalues, conf_int, xnames, ynames, a
         tab.title = yname
         tables.append(tab)
     return table_extend(tables, keep_headers=True)
+
+
+#: ``cov_type`` values of :func:`robust_cov_vec` (statsmodels' names).
+ROBUST_COV_TYPES = ("HC0", "HC1", "HC2", "HC3", "cluster")
+
+
+def robust_cov_vec(exog, resid, cov_type, groups=None, use_correction=True):
+    """Sandwich covariance of the stacked coefficients of a multivariate OLS fit.
+
+    The coefficients ``B`` (k_exog, k_endog) are stacked response major,
+    ``vec(B)[j * k_exog + i] = B[i, j]`` (the order of
+    ``MultivariateLS.cov_params``).  Trial ``n`` contributes the score
+    ``x_n (x) u_n`` (its design row times each residual), the bread is
+    ``I (x) (X'X)^{-1}``, and statsmodels' ``cov_cluster`` forms the sandwich;
+    so every ``k_exog x k_exog`` diagonal block is exactly what statsmodels'
+    ``OLS(y_j, X).fit(cov_type=..., cov_kwds=...)`` gives for response ``j``,
+    and the off-diagonal blocks are the cross-response covariances that a
+    joint (multivariate) Wald test needs.
+
+    Parameters
+    ----------
+    exog : ndarray, shape (nobs, k_exog)
+    resid : ndarray, shape (nobs, k_endog)
+    cov_type : {"HC0", "HC1", "HC2", "HC3", "cluster"}
+    groups : list of 1 or 2 ndarray, shape (nobs,), optional
+        Integer group codes; one array (one-way) or two (two-way clustering,
+        ``V_0 + V_1 - V_01`` with ``V_01`` clustered by the intersection,
+        Cameron, Gelbach and Miller 2011).  Only for ``"cluster"``.
+    use_correction : bool, default True
+        statsmodels' small-sample factors: ``HC1`` ``n / (n - k)``; cluster
+        ``G / (G - 1) (n - 1) / (n - k)`` for each of the one or three
+        clusterings, with ``k = k_exog`` (the per-response count, as the
+        per-column OLS has).
+
+    Returns
+    -------
+    cov : ndarray, shape (k_exog k_endog, k_exog k_endog)
+    n_groups : tuple of int
+        Clusters per grouping (empty for ``HC*``).
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> X = np.c_[np.ones(12), rng.normal(size=12)]
+    >>> U = rng.normal(size=(12, 2))
+    >>> g = np.repeat(np.arange(4), 3)
+    >>> cov, n_groups = robust_cov_vec(X, U, "cluster", [g])
+    >>> cov.shape, n_groups
+    ((4, 4), (4,))
+    """
+    X = np.asarray(exog, dtype=float)
+    U = np.asarray(resid, dtype=float)
+    n, k = X.shape
+    p = U.shape[1]
+    xtx_inv = np.linalg.inv(X.T @ X)
+    if cov_type in ("HC2", "HC3"):
+        h = np.einsum("ij,jk,ik->i", X, xtx_inv, X)
+        U = U / (np.sqrt(1.0 - h) if cov_type == "HC2" else (1.0 - h))[:, None]
+    jac = (U[:, :, None] * X[:, None, :]).reshape(n, p * k)
+    bread = np.kron(np.eye(p), xtx_inv)
+
+    def one_way(codes):
+        cov = cov_cluster((jac, bread), codes, use_correction=False)
+        if use_correction:
+            g = len(np.unique(codes))
+            cov = cov * (g / (g - 1.0) * (n - 1.0) / (n - k))
+        return cov
+
+    if cov_type != "cluster":
+        if groups is not None:
+            raise ValueError(f"cov_type={cov_type!r} takes no groups")
+        cov = cov_cluster((jac, bread), np.arange(n), use_correction=False)
+        if cov_type == "HC1" and use_correction:
+            cov = cov * (n / (n - k))
+        return cov, ()
+    if groups is None or len(groups) not in (1, 2):
+        raise ValueError("cov_type='cluster' needs one or two group arrays")
+    codes = [np.unique(np.asarray(g), return_inverse=True)[1].ravel() for g in groups]
+    n_groups = tuple(int(c.max()) + 1 for c in codes)
+    if len(codes) == 1:
+        return one_way(codes[0]), n_groups
+    both = combine_indices(tuple(codes))[0]
+    return one_way(codes[0]) + one_way(codes[1]) - one_way(both), n_groups

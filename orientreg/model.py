@@ -231,6 +231,65 @@ def _design_matrix(exog, index):
     return X, names, design_info
 
 
+def _cluster_groups(groups, trials):
+    """One or two ``(name, labels)`` groupings of the trials for cluster-robust errors.
+
+    ``groups`` is a trial-table column name, a list of one or two names or
+    arrays, one array of one label per trial, an ``(n_trials, 2)`` array or a
+    pandas Series/DataFrame (aligned by position).
+
+    Examples
+    --------
+    >>> t = pd.DataFrame({"s": ["a", "a", "b"], "k": [1, 2, 1]})
+    >>> [name for name, _ in _cluster_groups(["s", "k"], t)]
+    ['s', 'k']
+    """
+    n = len(trials)
+    cols = set(map(str, trials.columns))
+    if isinstance(groups, str):
+        items = [groups]
+    elif isinstance(groups, pd.DataFrame):
+        items = [groups[c] for c in groups.columns]
+    elif isinstance(groups, (list, tuple)) and 1 <= len(groups) <= 2 and all(
+        isinstance(g, str) or np.ndim(g) == 1 for g in groups
+    ) and not (len(groups) == n and all(np.ndim(g) == 0 for g in groups)):
+        items = list(groups)
+    else:
+        arr = np.asarray(groups.to_numpy() if isinstance(groups, pd.Series) else groups, dtype=object)
+        if arr.ndim == 2 and arr.shape[0] == n and arr.shape[1] in (1, 2):
+            items = [arr[:, j] for j in range(arr.shape[1])]
+        else:
+            items = [arr]
+    if not 1 <= len(items) <= 2:
+        raise ValueError(f"groups must name one or two groupings; got {len(items)}")
+    out = []
+    for j, g in enumerate(items):
+        if isinstance(g, str):
+            if g not in cols:
+                raise ValueError(
+                    f"groups: {g!r} is not a column of the trial table; it has {list(trials.columns)}"
+                )
+            name, labels = g, trials[g].to_numpy()
+        else:
+            name = str(getattr(g, "name", None) or f"groups[{j}]")
+            labels = np.asarray(g.to_numpy() if isinstance(g, pd.Series) else g, dtype=object)
+            if labels.ndim != 1 or labels.shape[0] != n:
+                raise ValueError(
+                    f"groups: {name} must give one label per trial ({n},); got shape {labels.shape}"
+                )
+        isna = pd.isna(labels)
+        if isna.any():
+            raise ValueError(
+                f"groups: {name} has missing labels (trials {trials.index[isna][:10].tolist()}); "
+                "every trial needs a group"
+            )
+        codes = pd.factorize(pd.Series(labels, dtype=object))[0]
+        if codes.max() < 1:
+            raise ValueError(f"groups: {name} has a single group; clustering needs at least 2")
+        out.append((name, codes))
+    return out
+
+
 def _subset(data, subset):
     """The trials of ``data`` selected by a boolean mask or by trial ids.
 
@@ -500,18 +559,49 @@ class BezierRegression(_DesignModel):
         """
         return bezier.design_matrix(np.asarray(t, dtype=float), self.degree, self.basis, self.n_knots)
 
-    def fit(self):
+    def fit(self, cov_type="nonrobust", cov_kwds=None):
         """Fit by multivariate least squares (statsmodels ``MultivariateLS``).
+
+        Parameters
+        ----------
+        cov_type : {"nonrobust", "cluster", "HC0", "HC1", "HC2", "HC3"}, default "nonrobust"
+            Covariance of the coefficients, statsmodels' names.  "nonrobust"
+            treats the trials as independent with one residual covariance
+            (the paper's fit).  "cluster" allows any correlation among the
+            trials of a group (a person, a person's task) and between the
+            coordinates: use it when trials are nested in people.  "HC*" are
+            heteroscedasticity-robust (still independent trials).
+        cov_kwds : dict, optional
+            For "cluster": ``groups``, one or two trial-table column names
+            (``"subject"``, ``["subject", "task"]``) or arrays with one label
+            per trial (two-way clustering for two); ``use_correction``
+            (default True: statsmodels' small-sample factor
+            ``G / (G - 1) (n - 1) / (n - k)``); ``df_correction`` (default
+            True: t and F tests with ``G - 1`` denominator degrees of
+            freedom, ``G`` the number of groups, the smaller of the two for
+            two-way).  For "HC1": ``use_correction``.
 
         Returns
         -------
         BezierRegressionResults
+            Coefficients are the same for every ``cov_type``; ``bse``,
+            ``tvalues``, ``pvalues``, ``conf_int()``, ``cov_params()``,
+            ``wald_test_terms()`` and the summary use the chosen covariance.
+            :meth:`~BezierRegressionResults.mv_test` (MANOVA) always assumes
+            independent trials.
 
         Examples
         --------
         >>> sr = SlerpResiduals(np.zeros((4, 5, 3)))
         >>> BezierRegression(sr, np.ones((4, 1))).fit().df_resid
         3
+        >>> rng = np.random.default_rng(0)
+        >>> trials = pd.DataFrame({"subject": np.repeat(["a", "b", "c", "d"], 3)})
+        >>> sr = SlerpResiduals(rng.normal(size=(12, 5, 3)), trials=trials)
+        >>> res = BezierRegression.from_formula("~ 1", sr).fit(
+        ...     cov_type="cluster", cov_kwds={"groups": "subject"})
+        >>> res.cov_type, res.n_groups, res.df_resid_inference
+        ('cluster', (4,), 3)
         """
         from orientreg import compat
         from orientreg.results import BezierRegressionResults
@@ -523,7 +613,37 @@ class BezierRegression(_DesignModel):
                 f"statsmodels could not fit the design {self.exog_names}: {err} "
                 "(a column with a tiny scale? rescale it)"
             ) from None
-        return BezierRegressionResults(self, sm)
+        res = BezierRegressionResults(self, sm)
+        if cov_type != "nonrobust" or cov_kwds:
+            res._use_robust_cov(*self._robust_options(cov_type, cov_kwds))
+        return res
+
+    def _robust_options(self, cov_type, cov_kwds):
+        """Validated ``(cov_type, groups, use_correction, df_correction)`` for :meth:`fit`."""
+        from orientreg import compat
+
+        types_ = ("nonrobust",) + compat.ROBUST_COV_TYPES
+        if cov_type not in types_:
+            raise ValueError(f"cov_type must be one of {types_}; got {cov_type!r}")
+        kw = dict(cov_kwds or {})
+        allowed = {"cluster": {"groups", "use_correction", "df_correction"},
+                   "HC1": {"use_correction"}}.get(cov_type, set())
+        unknown = sorted(set(kw) - allowed)
+        if unknown:
+            raise ValueError(
+                f"cov_kwds {unknown} are not used by cov_type={cov_type!r}"
+                + (f"; it takes {sorted(allowed)}" if allowed else "; it takes none")
+            )
+        groups = None
+        if cov_type == "cluster":
+            if "groups" not in kw:
+                raise ValueError(
+                    "cov_type='cluster' needs cov_kwds={'groups': ...}: one or two "
+                    "trial-table columns (e.g. 'subject' or ['subject', 'task']) or arrays"
+                )
+            groups = _cluster_groups(kw["groups"], self.data.trials)
+        return (cov_type, groups, bool(kw.get("use_correction", True)),
+                bool(kw.get("df_correction", True)))
 
     def __repr__(self):
         what = self.formula if self.formula is not None else f"{len(self.exog_names)} columns"

@@ -12,16 +12,69 @@ top of them the results predict control points, quaternion trajectories
 and simulate the variation about them.
 """
 
+import warnings
+
 import numpy as np
 import pandas as pd
-from scipy import special
+from scipy import linalg, special, stats
 
 from orientreg import bezier, compat
 from orientreg import quaternion as oq
 from orientreg.residuals import SlerpResiduals
 from orientreg.speed import BetaSpeedProfile
 
-__all__ = ["BezierRegressionResults"]
+__all__ = ["BezierRegressionResults", "MarginalityWarning"]
+
+
+class MarginalityWarning(UserWarning):
+    """A term is tested in a model that holds a higher-order term containing it,
+    coded so that the test is of a conditional effect (treatment contrasts):
+    use ``typ=2`` or sum-to-zero contrasts (``C(x, Sum)``) for ``typ=3``."""
+
+
+def _contains(big, small):
+    return set(small.factors) < set(big.factors)
+
+
+def _zero_sum_factors(design_info):
+    """Categorical factors whose reduced-rank codings all have zero column sums."""
+    ok = {}
+    for codings in design_info.term_codings.values():
+        for sub in codings:
+            for factor, cm in sub.contrast_matrices.items():
+                m = np.asarray(cm.matrix, dtype=float)
+                if m.shape[1] < m.shape[0]:  # reduced rank: a contrast, not indicators
+                    ok[factor] = ok.get(factor, True) and bool(np.allclose(m.sum(axis=0), 0.0))
+    return ok
+
+
+def _marginality_problems(design_info, names):
+    """For each term of ``names``: the containing terms that make its test conditional.
+
+    A main effect ``A`` in a model with ``A:B`` is the effect of ``A`` at
+    ``B``'s reference level when ``B`` has treatment contrasts; with
+    zero-sum contrasts (Sum, Helmert, Poly) it is averaged over ``B``'s
+    levels (a Type III test).  Numeric covariates in the containing term are
+    not checked (their main effect is at the value 0: centre them).
+    """
+    zero_sum = _zero_sum_factors(design_info)
+    infos = design_info.factor_infos
+    terms = {t.name(): t for t in design_info.terms}
+    out = {}
+    for name in names:
+        term = terms.get(name)
+        if term is None or not term.factors:  # the intercept is no main effect
+            continue
+        bad = []
+        for other in design_info.terms:
+            if not _contains(other, term):
+                continue
+            extra = set(other.factors) - set(term.factors)
+            if any(infos[f].type == "categorical" and not zero_sum.get(f, True) for f in extra):
+                bad.append(other.name())
+        if bad:
+            out[name] = bad
+    return out
 
 # trial-table columns that the pipeline derives from observed trajectories
 _DERIVED = ("duration", "n_frames", "beta_a", "beta_b")
@@ -201,6 +254,17 @@ class BezierRegressionResults(_CurveErrors):
     (2, 50, 4)
     """
 
+    #: covariance of the coefficients, set by ``fit(cov_type=...)``
+    cov_type = "nonrobust"
+    #: the options it was computed with (group names, corrections)
+    cov_kwds = None
+    #: clusters per grouping (cluster covariance only)
+    n_groups = None
+    #: denominator degrees of freedom of t and F tests: ``df_resid``, or
+    #: ``G - 1`` for cluster covariance (statsmodels' ``df_resid_inference``)
+    df_resid_inference = None
+    _robust_cov = None
+
     def __init__(self, model, sm_results):
         self.model = model
         self._sm = sm_results
@@ -280,7 +344,12 @@ class BezierRegressionResults(_CurveErrors):
         >>> res.conf_int().loc[("P1_x", "Intercept")].index.tolist()
         ['lower', 'upper']
         """
-        ci = np.asarray(self._sm.conf_int(alpha=alpha), dtype=float)
+        if self._robust_cov is None:
+            ci = np.asarray(self._sm.conf_int(alpha=alpha), dtype=float)
+        else:  # t with df_resid_inference, as statsmodels' robust OLS with use_t
+            q = stats.t.ppf(1.0 - alpha / 2.0, self.df_resid_inference)
+            b, se = self.params.to_numpy().T.ravel(), self.bse.to_numpy().T.ravel()
+            ci = np.c_[b - q * se, b + q * se]
         index = pd.MultiIndex.from_product(
             [self.model.endog_names, self.model.exog_names], names=["response", "term"]
         )
@@ -292,7 +361,9 @@ class BezierRegressionResults(_CurveErrors):
         Returns
         -------
         pandas.DataFrame, shape (3 k n_exog, 3 k n_exog)
-            Index and columns ``(response, term)``, response major.
+            Index and columns ``(response, term)``, response major.  With
+            ``fit(cov_type=...)`` the robust covariance, cross-response
+            blocks included.
 
         Examples
         --------
@@ -303,9 +374,83 @@ class BezierRegressionResults(_CurveErrors):
         index = pd.MultiIndex.from_product(
             [self.model.endog_names, self.model.exog_names], names=["response", "term"]
         )
-        return pd.DataFrame(np.asarray(self._sm.cov_params(), dtype=float), index=index, columns=index)
+        cov = self._sm.cov_params() if self._robust_cov is None else self._robust_cov
+        return pd.DataFrame(np.asarray(cov, dtype=float), index=index, columns=index)
 
-    def mv_test(self, hypotheses=None, skip_intercept_test=False):
+    def _use_robust_cov(self, cov_type, groups, use_correction=True, df_correction=True):
+        """Replace the covariance of the coefficients by a robust one (see ``fit``)."""
+        mod = self.model
+        X = mod.exog.to_numpy()
+        U = self.resid.reshape(self.nobs, -1)
+        codes = None if groups is None else [c for _, c in groups]
+        cov, n_groups = compat.robust_cov_vec(X, U, cov_type, codes, use_correction)
+        k, p = len(mod.exog_names), len(mod.endog_names)
+        self.cov_type = cov_type
+        self.cov_kwds = {"use_correction": use_correction}
+        if groups is not None:
+            self.cov_kwds.update(groups=[name for name, _ in groups], df_correction=df_correction)
+            self.n_groups = n_groups
+        self.df_resid_inference = (
+            min(n_groups) - 1 if groups is not None and df_correction else self.df_resid
+        )
+        self._robust_cov = cov
+        xn, yn = mod.exog_names, mod.endog_names
+        with np.errstate(divide="ignore", invalid="ignore"):
+            bse = np.sqrt(np.clip(np.diag(cov), 0.0, None)).reshape(p, k).T
+            tvalues = self.params.to_numpy() / bse
+            pvalues = 2.0 * stats.t.sf(np.abs(tvalues), self.df_resid_inference)
+        self.bse = pd.DataFrame(bse, index=xn, columns=yn)
+        self.tvalues = pd.DataFrame(tvalues, index=xn, columns=yn)
+        self.pvalues = pd.DataFrame(pvalues, index=xn, columns=yn)
+
+    def _term_hypotheses(self, typ, skip_intercept_test, warn=True):
+        """``[name, L]`` per term: its own coefficients (``typ`` None or 3) or
+        the Type II contrast (``typ=2``), and the marginality warning."""
+        mod = self.model
+        if typ not in (None, 2, 3, "II", "III"):
+            raise ValueError(f"typ must be None, 2 or 3 (or 'II', 'III'); got {typ!r}")
+        typ = {"II": 2, "III": 3}.get(typ, typ)
+        k = len(mod.exog_names)
+        eye = np.eye(k)
+        info = mod.design_info
+        if info is None:  # no terms: one test per design column
+            hyps = [[name, eye[j:j + 1]] for j, name in enumerate(mod.exog_names)]
+            return [h for h in hyps if not (skip_intercept_test and h[0] == "Intercept")]
+        slices = dict(info.term_name_slices)
+        if typ != 2:
+            if skip_intercept_test:
+                slices.pop("Intercept", None)
+            problems = _marginality_problems(info, list(slices))
+            if problems and warn:
+                what = "; ".join(f"{t} (in {', '.join(c)})" for t, c in problems.items())
+                warnings.warn(
+                    f"testing term(s) contained in higher-order terms coded with treatment "
+                    f"contrasts: {what}. Each such test is of the effect at the reference "
+                    "level of the other factors, not a main effect; use typ=2, or "
+                    "sum-to-zero contrasts (C(x, Sum)) for typ=3",
+                    MarginalityWarning, stacklevel=3,
+                )
+            return [[str(n), eye[sl, :]] for n, sl in slices.items()]
+        # Type II (statsmodels' anova_lm(typ=2)): the term adjusted for every
+        # term that does not contain it, as the rows of the term and of its
+        # containing terms orthogonal (in the (X'X)^{-1} metric) to the latter
+        V = self._xtx_inv
+        terms = [t for t in info.terms if t.name() != "Intercept"]
+        hyps = []
+        for term in terms:
+            rows = list(range(k))[info.slice(term)]
+            cont = [j for other in info.terms if _contains(other, term)
+                    for j in range(k)[info.slice(other)]]
+            L1, L2 = eye[rows + cont], eye[cont]
+            if cont:
+                Q, _ = linalg.qr(L1 @ V @ L2.T)
+                L = Q[:, -len(rows):].T @ L1
+            else:
+                L = L1
+            hyps.append([term.name(), L])
+        return hyps
+
+    def mv_test(self, hypotheses=None, skip_intercept_test=False, typ=None):
         """MANOVA tests (Wilks, Pillai, Hotelling-Lawley, Roy) per formula term.
 
         Parameters
@@ -315,11 +460,36 @@ class BezierRegressionResults(_CurveErrors):
             test per formula term (``"Intercept"``, ``"C(task)"``, ...), or per
             design column for the array form.
         skip_intercept_test : bool, default False
+        typ : {None, 2, 3}, default None
+            Which hypothesis per term (statsmodels' ``anova_lm(typ=...)``
+            names).  None (today's default, statsmodels' ``mv_test``) and 3:
+            the term's own coefficients are zero, given every other term
+            (Type III; a main effect then means "averaged over the other
+            factors" only under sum-to-zero contrasts, ``C(x, Sum)``).  2:
+            Type II, the term adjusted for the terms that do not contain it
+            (respects marginality, does not depend on the coding; no
+            intercept test).
 
         Returns
         -------
         statsmodels.multivariate.multivariate_ols.MultivariateTestResults
             ``res.mv_test()["C(task)"]["stat"]`` is the table of statistics.
+
+        Warns
+        -----
+        MarginalityWarning
+            ``typ`` None or 3 and a term is contained in a higher-order term
+            whose other categorical factors have treatment contrasts: its
+            test is then of a conditional effect (for ``~ C(block) * C(pod)``
+            on the grasp study, C(pod)'s F is 1.6 under treatment coding and
+            16.2 under sum coding).
+
+        Notes
+        -----
+        MANOVA assumes independent trials with one residual covariance,
+        whatever ``fit(cov_type=...)`` was: with trials nested in people, a
+        test of a person-level covariate is far too liberal (see
+        :meth:`wald_test_terms` with cluster covariance, or the mixed model).
 
         Examples
         --------
@@ -329,6 +499,8 @@ class BezierRegressionResults(_CurveErrors):
         ['Intercept', 'C(g)']
         >>> mv["C(g)"]["stat"].index[0]
         "Wilks' lambda"
+        >>> list(res.mv_test(typ=2).results)
+        ['C(g)']
         """
         mod = self.model
         p = len(mod.endog_names)
@@ -338,14 +510,92 @@ class BezierRegressionResults(_CurveErrors):
                 f"columns ({p}); this fit has {self.df_resid}"
             )
         if hypotheses is None:
-            if mod.design_info is not None:
-                slices = dict(mod.design_info.term_name_slices)
-            else:
-                slices = {name: slice(j, j + 1) for j, name in enumerate(mod.exog_names)}
-            if skip_intercept_test:
-                slices.pop("Intercept", None)
-            hypotheses = compat.term_hypotheses(slices, len(mod.exog_names))
+            hypotheses = [[n, L, None] for n, L in self._term_hypotheses(typ, skip_intercept_test)]
+        elif typ is not None:
+            raise ValueError("give hypotheses or typ, not both")
         return self._sm.mv_test(hypotheses)
+
+    def wald_test_terms(self, skip_intercept_test=False, typ=None):
+        """Joint Wald F test of each formula term over all control-point coordinates.
+
+        For a term with ``q`` design columns the hypothesis is ``L B = 0``
+        for all ``p`` response columns at once (``q p`` constraints), tested
+        with the covariance of ``fit(cov_type=...)``, cross-response blocks
+        included: ``F = W / J`` with ``W`` the Wald statistic and ``J`` the
+        rank of the constraints' covariance, on ``(J, df_resid_inference)``
+        degrees of freedom, as statsmodels' ``wald_test`` (for cluster
+        covariance ``df_denom = G - 1``, ``G`` the number of clusters, the
+        smaller for two-way).
+
+        Parameters
+        ----------
+        skip_intercept_test : bool, default False
+        typ : {None, 2, 3}, default None
+            The hypothesis per term, as in :meth:`mv_test`.
+
+        Returns
+        -------
+        statsmodels.stats.contrast.WaldTestResults
+            ``.table``: DataFrame indexed by term name with columns
+            ``statistic``, ``pvalue``, ``df_constraint``, ``df_denom``.
+
+        Warns
+        -----
+        statsmodels ValueWarning
+            The constraints' covariance is rank deficient (a cluster
+            covariance has rank at most ``G - 1``, so a term with
+            ``q p > G - 1`` constraints cannot be tested fully): the test uses
+            the generalised inverse and ``J`` = its rank.
+        MarginalityWarning
+            As :meth:`mv_test`.
+
+        Notes
+        -----
+        With cluster covariance by person the test covers person-level
+        variation, but it is approximate: with few clusters (20 people) and
+        several constraints the F reference over-rejects (see
+        ``benchmarks/bench_clustered.py``).  With the default nonrobust
+        covariance this is a Wald test assuming independent trials (not the
+        MANOVA of :meth:`mv_test`).
+
+        Examples
+        --------
+        >>> res = _example_results()
+        >>> res.wald_test_terms().table.columns.tolist()
+        ['statistic', 'pvalue', 'df_constraint', 'df_denom']
+        >>> res.wald_test_terms().table.index.tolist()
+        ['Intercept', 'C(g)']
+        """
+        mod = self.model
+        p = len(mod.endog_names)
+        B = self.params.to_numpy()
+        V = self.cov_params().to_numpy()
+        df_denom = self.df_resid if self.df_resid_inference is None else self.df_resid_inference
+        rows = []
+        names = []
+        for name, L in self._term_hypotheses(typ, skip_intercept_test):
+            R = np.kron(np.eye(p), L)  # on vec(B), response major
+            theta = (L @ B).T.ravel()
+            C = R @ V @ R.T
+            J = int(np.linalg.matrix_rank(C))
+            if J < R.shape[0]:
+                warnings.warn(
+                    f"term {name}: covariance of constraints does not have full rank. The "
+                    f"number of constraints is {R.shape[0]}, but rank is {J}"
+                    + (f" (at most G - 1 = {min(self.n_groups) - 1} with {min(self.n_groups)} clusters)"
+                       if self.n_groups else ""),
+                    compat.ValueWarning, stacklevel=2,
+                )
+            if J == 0:
+                rows.append([np.nan, np.nan, 0, df_denom])
+            else:
+                F = float(theta @ np.linalg.pinv(C) @ theta) / J
+                rows.append([F, float(stats.f.sf(F, J, df_denom)), J, df_denom])
+            names.append(name)
+        table = pd.DataFrame(rows, index=names,
+                             columns=["statistic", "pvalue", "df_constraint", "df_denom"])
+        table["df_constraint"] = table["df_constraint"].astype(int)
+        return compat.WaldTestResults(None, "F", None, table=table)
 
     # ------------------------------------------------------------------ summary
     def summary(self, alpha=0.05, title=None):
@@ -379,6 +629,7 @@ class BezierRegressionResults(_CurveErrors):
             ("Model:", [type(mod).__name__]),
             ("Method:", ["Least Squares"]),
             ("Basis:", [f"{mod.basis}, degree {mod.degree}" + (f", knots {mod.n_knots}" if mod.n_knots is not None else "")]),
+            ("Covariance Type:", [self.cov_type]),
             ("Date:", None),
             ("Time:", None),
         ]
@@ -416,7 +667,7 @@ class BezierRegressionResults(_CurveErrors):
             stubs=["R-squared"],
         )
         smry.tables.append(rsq)
-        ci = np.asarray(self._sm.conf_int(alpha=alpha), dtype=float).reshape(
+        ci = self.conf_int(alpha=alpha).to_numpy().reshape(
             len(mod.endog_names), len(mod.exog_names), 2
         )
         smry.tables.append(
@@ -425,7 +676,23 @@ class BezierRegressionResults(_CurveErrors):
                 self.pvalues.to_numpy(), ci, mod.exog_names, mod.endog_names, alpha,
             )
         )
+        smry.add_extra_txt([self._cov_note()])
         return smry
+
+    def _cov_note(self):
+        """What the standard errors cover, for the summary."""
+        if self.cov_type == "nonrobust":
+            return ("Standard errors assume independent trials with one residual covariance: "
+                    "they ignore person-level variation (trials nested in people); see "
+                    "fit(cov_type='cluster', cov_kwds={'groups': ...}).")
+        if self.cov_type == "cluster":
+            groups = " x ".join(f"{n} ({g})" for n, g in zip(self.cov_kwds["groups"], self.n_groups))
+            return (f"Standard errors cluster-robust by {groups} (CRV1"
+                    + (", statsmodels' small-sample correction" if self.cov_kwds["use_correction"] else "")
+                    + f"); t tests on {self.df_resid_inference} df. They allow any correlation "
+                    "of the trials within a cluster and between coordinates.")
+        return (f"Standard errors heteroscedasticity-robust ({self.cov_type}); trials still "
+                "assumed independent.")
 
     def _repr_html_(self):
         return self.summary().as_html()

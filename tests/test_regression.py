@@ -27,7 +27,7 @@ from orientreg import quaternion as oq
 from orientreg.bezier import control_point_names, design_matrix as basis_matrix
 from orientreg.model import BezierRegression
 from orientreg.residuals import SlerpResiduals
-from orientreg.results import BezierRegressionResults
+from orientreg.results import BezierRegressionResults, MarginalityWarning
 from orientreg.speed import BetaSpeedProfile
 
 FORMULA = "~ C(pod) * C(block) + height"
@@ -181,7 +181,8 @@ def test_against_multivariate_ls_and_manova(data3, res3):
     resid = res3.resid.reshape(res3.nobs, -1)
     np.testing.assert_allclose(res3.cov_resid.to_numpy(), resid.T @ resid / res3.df_resid, rtol=1e-10, atol=1e-14)
 
-    mine = res3.mv_test()
+    with pytest.warns(MarginalityWarning, match=r"C\(pod\) \(in C\(pod\):C\(block\)\)"):
+        mine = res3.mv_test()
     assert isinstance(mine, MultivariateTestResults)
     terms = ["Intercept", "C(pod)", "C(block)", "C(pod):C(block)", "height"]
     assert list(mine.results) == terms
@@ -192,7 +193,8 @@ def test_against_multivariate_ls_and_manova(data3, res3):
             b = other[term]["stat"]
             assert list(a.index) == STATS
             np.testing.assert_allclose(a.to_numpy(float), b.to_numpy(float), rtol=1e-10, atol=1e-12)
-    skipped = res3.mv_test(skip_intercept_test=True)
+    with pytest.warns(MarginalityWarning):
+        skipped = res3.mv_test(skip_intercept_test=True)
     assert "Intercept" not in skipped.results
 
 
@@ -208,7 +210,8 @@ def test_array_form_matches_formula(data3, res3):
     # a DataFrame from patsy brings its design_info: terms and prediction work
     Xdf = patsy.dmatrix(FORMULA, data3.trials, return_type="dataframe")
     res_df = BezierRegression(data3, Xdf, degree=3).fit()
-    assert list(res_df.mv_test().results) == list(res3.mv_test().results)
+    with pytest.warns(MarginalityWarning):
+        assert list(res_df.mv_test().results) == list(res3.mv_test().results)
     np.testing.assert_allclose(res_df.predict(data3.trials.iloc[:3]), res3.fittedvalues[:3], atol=1e-12)
     # plain array prediction
     np.testing.assert_allclose(res.predict(X[:4]), res3.fittedvalues[:4], atol=1e-12)
