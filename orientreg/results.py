@@ -395,8 +395,19 @@ class BezierRegressionResults(_CurveErrors):
         )
         self._robust_cov = cov
         xn, yn = mod.exog_names, mod.endog_names
+        var = np.diag(cov).reshape(p, k).T
+        if (var < 0).any():
+            bad = [f"{yn[j]}:{xn[i]}" for i, j in np.argwhere(var < 0)]
+            warnings.warn(
+                f"the {cov_type} covariance has negative variances for {bad[:10]}"
+                + (f" and {len(bad) - 10} more" if len(bad) > 10 else "")
+                + " (two-way clustering V0 + V1 - V01 need not be positive definite, "
+                "typically when a grouping has few clusters or is saturated by the "
+                "design); their bse, tvalues and pvalues are NaN",
+                compat.ValueWarning, stacklevel=3,
+            )
         with np.errstate(divide="ignore", invalid="ignore"):
-            bse = np.sqrt(np.clip(np.diag(cov), 0.0, None)).reshape(p, k).T
+            bse = np.sqrt(np.where(var < 0, np.nan, var))
             tvalues = self.params.to_numpy() / bse
             pvalues = 2.0 * stats.t.sf(np.abs(tvalues), self.df_resid_inference)
         self.bse = pd.DataFrame(bse, index=xn, columns=yn)
@@ -686,8 +697,9 @@ class BezierRegressionResults(_CurveErrors):
                     "they ignore person-level variation (trials nested in people); see "
                     "fit(cov_type='cluster', cov_kwds={'groups': ...}).")
         if self.cov_type == "cluster":
-            groups = " x ".join(f"{n} ({g})" for n, g in zip(self.cov_kwds["groups"], self.n_groups))
-            return (f"Standard errors cluster-robust by {groups} (CRV1"
+            groups = " and ".join(f"{n} ({g} clusters)" for n, g in zip(self.cov_kwds["groups"], self.n_groups))
+            way = "two-way " if len(self.n_groups) == 2 else ""
+            return (f"Standard errors {way}cluster-robust by {groups} (CRV1"
                     + (", statsmodels' small-sample correction" if self.cov_kwds["use_correction"] else "")
                     + f"); t tests on {self.df_resid_inference} df. They allow any correlation "
                     "of the trials within a cluster and between coordinates.")
