@@ -21,7 +21,7 @@ from orientreg.residuals import SlerpResiduals
 from orientreg.trajectory import TrajectorySet
 from orientreg.bezier import BezierCurves
 from orientreg.model import BezierRegression
-from orientreg.results import BezierRegressionResults
+from orientreg.results import BezierRegressionResults, MarginalityWarning
 from orientreg.diagnostics import ErrorTable, compare_models, error_table
 from orientreg.timing import DurationModel, SpeedProfileModel
 from orientreg.predictor import TrajectoryModel
@@ -52,6 +52,7 @@ __all__ = [
     "BezierCurves",
     "BezierRegression",
     "BezierRegressionResults",
+    "MarginalityWarning",
     "SphericalBezierRegression",
     "SphericalBezierRegressionResults",
     "ErrorTable",

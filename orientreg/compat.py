@@ -149,7 +149,7 @@ def coefficient_table(params, bse, tvalues, pvalues, conf_int, xnames, ynames, a
 
 
 #: ``cov_type`` values of :func:`robust_cov_vec` (statsmodels' names).
-ROBUST_COV_TYPES = ("HC0", "HC1", "HC2", "HC3", "cluster")
+ROBUST_COV_TYPES = ("HC0", "HC1", "HC2", "HC3", "cluster", "cluster-crv3")
 
 
 def robust_cov_vec(exog, resid, cov_type, groups=None, use_correction=True):
@@ -169,11 +169,15 @@ def robust_cov_vec(exog, resid, cov_type, groups=None, use_correction=True):
     ----------
     exog : ndarray, shape (nobs, k_exog)
     resid : ndarray, shape (nobs, k_endog)
-    cov_type : {"HC0", "HC1", "HC2", "HC3", "cluster"}
+    cov_type : {"HC0", "HC1", "HC2", "HC3", "cluster", "cluster-crv3"}
     groups : list of 1 or 2 ndarray, shape (nobs,), optional
         Integer group codes; one array (one-way) or two (two-way clustering,
         ``V_0 + V_1 - V_01`` with ``V_01`` clustered by the intersection,
-        Cameron, Gelbach and Miller 2011).  Only for ``"cluster"``.
+        Cameron, Gelbach and Miller 2011).  Only for the cluster types;
+        ``"cluster-crv3"`` (the leave-one-cluster-out jackknife, MacKinnon,
+        Nielsen and Webb 2023, statsmodels' ``crv_type="cluster-crv3"``
+        centred at the estimate, which statsmodels implements for one
+        response only) is one-way, computed here for all responses at once.
     use_correction : bool, default True
         statsmodels' small-sample factors: ``HC1`` ``n / (n - k)``; cluster
         ``G / (G - 1) (n - 1) / (n - k)`` for each of the one or three
@@ -214,6 +218,10 @@ def robust_cov_vec(exog, resid, cov_type, groups=None, use_correction=True):
             cov = cov * (g / (g - 1.0) * (n - 1.0) / (n - k))
         return cov
 
+    if cov_type == "cluster-crv3":
+        if groups is None or len(groups) != 1:
+            raise ValueError("cov_type='cluster-crv3' needs exactly one group array")
+        return _crv3_vec(X, U, np.asarray(groups[0]), use_correction)
     if cov_type != "cluster":
         if groups is not None:
             raise ValueError(f"cov_type={cov_type!r} takes no groups")
@@ -229,3 +237,34 @@ def robust_cov_vec(exog, resid, cov_type, groups=None, use_correction=True):
         return one_way(codes[0]), n_groups
     both = combine_indices(tuple(codes))[0]
     return one_way(codes[0]) + one_way(codes[1]) - one_way(both), n_groups
+
+
+def _crv3_vec(X, U, groups, use_correction):
+    """CRV3 of vec(B): ``(G - 1) / G sum_g (b_(g) - b)(b_(g) - b)'`` over the
+    leave-one-cluster-out estimates ``b_(g)`` (one loop over clusters, slices
+    of the trials sorted by cluster)."""
+    n, k = X.shape
+    codes = np.unique(groups, return_inverse=True)[1].ravel()
+    G = int(codes.max()) + 1
+    if G < 2:
+        raise ValueError("cov_type='cluster-crv3' needs at least 2 clusters")
+    xtx = X.T @ X
+    order = np.argsort(codes, kind="stable")
+    bounds = np.searchsorted(codes[order], np.arange(G + 1))
+    D = np.empty((G, U.shape[1] * k))
+    for g in range(G):
+        rows = order[bounds[g]:bounds[g + 1]]
+        Xg = X[rows]
+        A = xtx - Xg.T @ Xg
+        if np.linalg.matrix_rank(A) < k:
+            raise ValueError(
+                f"cov_type='cluster-crv3': leaving out cluster {g} (in order of the sorted "
+                "labels) makes the design rank deficient (a column constant within or "
+                "only present in that cluster)"
+            )
+        # b_(g) - b = -(X'X - Xg'Xg)^{-1} Xg' Ug, since X'U = 0
+        D[g] = -np.linalg.solve(A, Xg.T @ U[rows]).T.ravel()
+    cov = D.T @ D
+    if use_correction:
+        cov = cov * ((G - 1.0) / G)
+    return cov, (G,)

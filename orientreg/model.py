@@ -564,12 +564,14 @@ class BezierRegression(_DesignModel):
 
         Parameters
         ----------
-        cov_type : {"nonrobust", "cluster", "HC0", "HC1", "HC2", "HC3"}, default "nonrobust"
+        cov_type : {"nonrobust", "cluster", "cluster-crv3", "HC0", "HC1", "HC2", "HC3"}, default "nonrobust"
             Covariance of the coefficients, statsmodels' names.  "nonrobust"
             treats the trials as independent with one residual covariance
-            (the paper's fit).  "cluster" allows any correlation among the
-            trials of a group (a person, a person's task) and between the
-            coordinates: use it when trials are nested in people.  "HC*" are
+            (the paper's fit).  "cluster" (CRV1) allows any correlation among
+            the trials of a group (a person, a person's task) and between the
+            coordinates: use it when trials are nested in people.
+            "cluster-crv3" is the leave-one-cluster-out jackknife (one-way
+            only), more reliable with few clusters.  "HC*" are
             heteroscedasticity-robust (still independent trials).
         cov_kwds : dict, optional
             For "cluster": ``groups``, one or two trial-table column names
@@ -579,7 +581,9 @@ class BezierRegression(_DesignModel):
             ``G / (G - 1) (n - 1) / (n - k)``); ``df_correction`` (default
             True: t and F tests with ``G - 1`` denominator degrees of
             freedom, ``G`` the number of groups, the smaller of the two for
-            two-way).  For "HC1": ``use_correction``.
+            two-way).  "cluster-crv3": ``groups`` (one), ``use_correction``
+            (default True: the factor ``(G - 1) / G``), ``df_correction``.
+            For "HC1": ``use_correction``.
 
         Returns
         -------
@@ -626,7 +630,8 @@ class BezierRegression(_DesignModel):
         if cov_type not in types_:
             raise ValueError(f"cov_type must be one of {types_}; got {cov_type!r}")
         kw = dict(cov_kwds or {})
-        allowed = {"cluster": {"groups", "use_correction", "df_correction"},
+        clu = {"groups", "use_correction", "df_correction"}
+        allowed = {"cluster": clu, "cluster-crv3": clu,
                    "HC1": {"use_correction"}}.get(cov_type, set())
         unknown = sorted(set(kw) - allowed)
         if unknown:
@@ -635,13 +640,15 @@ class BezierRegression(_DesignModel):
                 + (f"; it takes {sorted(allowed)}" if allowed else "; it takes none")
             )
         groups = None
-        if cov_type == "cluster":
+        if cov_type.startswith("cluster"):
             if "groups" not in kw:
                 raise ValueError(
-                    "cov_type='cluster' needs cov_kwds={'groups': ...}: one or two "
+                    f"cov_type={cov_type!r} needs cov_kwds={{'groups': ...}}: one or two "
                     "trial-table columns (e.g. 'subject' or ['subject', 'task']) or arrays"
                 )
             groups = _cluster_groups(kw["groups"], self.data.trials)
+            if cov_type == "cluster-crv3" and len(groups) != 1:
+                raise ValueError("cov_type='cluster-crv3' is one-way: give one grouping")
         return (cov_type, groups, bool(kw.get("use_correction", True)),
                 bool(kw.get("df_correction", True)))
 

@@ -12,6 +12,7 @@ top of them the results predict control points, quaternion trajectories
 and simulate the variation about them.
 """
 
+import copy
 import warnings
 
 import numpy as np
@@ -377,6 +378,37 @@ class BezierRegressionResults(_CurveErrors):
         cov = self._sm.cov_params() if self._robust_cov is None else self._robust_cov
         return pd.DataFrame(np.asarray(cov, dtype=float), index=index, columns=index)
 
+    def get_robustcov_results(self, cov_type="cluster", **kwargs):
+        """The same fit with another covariance of the coefficients (no refit).
+
+        Parameters
+        ----------
+        cov_type : str
+            As :meth:`BezierRegression.fit`.
+        **kwargs
+            Its ``cov_kwds`` (``groups=``, ``use_correction=``,
+            ``df_correction=``), as statsmodels'
+            ``OLSResults.get_robustcov_results``.
+
+        Returns
+        -------
+        BezierRegressionResults
+            A new results object; this one is unchanged.
+
+        Examples
+        --------
+        >>> res = _example_results()
+        >>> rob = res.get_robustcov_results("HC1")
+        >>> rob.cov_type, res.cov_type
+        ('HC1', 'nonrobust')
+        """
+        out = copy.copy(self)
+        opts = self.model._robust_options(cov_type, kwargs)
+        if cov_type == "nonrobust":
+            raise ValueError("cov_type='nonrobust' is the default fit: use model.fit()")
+        out._use_robust_cov(*opts)
+        return out
+
     def _use_robust_cov(self, cov_type, groups, use_correction=True, df_correction=True):
         """Replace the covariance of the coefficients by a robust one (see ``fit``)."""
         mod = self.model
@@ -696,6 +728,11 @@ class BezierRegressionResults(_CurveErrors):
             return ("Standard errors assume independent trials with one residual covariance: "
                     "they ignore person-level variation (trials nested in people); see "
                     "fit(cov_type='cluster', cov_kwds={'groups': ...}).")
+        if self.cov_type == "cluster-crv3":
+            return (f"Standard errors by the leave-one-cluster-out jackknife (CRV3) over "
+                    f"{self.cov_kwds['groups'][0]} ({self.n_groups[0]} clusters); t tests on "
+                    f"{self.df_resid_inference} df. They allow any correlation of the trials "
+                    "within a cluster and between coordinates.")
         if self.cov_type == "cluster":
             groups = " and ".join(f"{n} ({g} clusters)" for n, g in zip(self.cov_kwds["groups"], self.n_groups))
             way = "two-way " if len(self.n_groups) == 2 else ""

@@ -391,3 +391,44 @@ def test_marginality_warning(study):
         res.mv_test(typ=1)
     with pytest.raises(ValueError, match="not both"):
         res.mv_test(hypotheses=[["x", np.eye(8)[:1], None]], typ=2)
+
+
+def test_get_robustcov_results_equals_fit(study):
+    mod = BezierRegression.from_formula("~ C(pod) + height", study, degree=2)
+    res = mod.fit()
+    rob = res.get_robustcov_results("cluster", groups="subject", use_correction=False)
+    ref = mod.fit(cov_type="cluster", cov_kwds={"groups": "subject", "use_correction": False})
+    np.testing.assert_array_equal(rob.cov_params().to_numpy(), ref.cov_params().to_numpy())
+    np.testing.assert_array_equal(rob.pvalues.to_numpy(), ref.pvalues.to_numpy())
+    assert res.cov_type == "nonrobust" and res.bse is not rob.bse
+    np.testing.assert_array_equal(res.bse.to_numpy(), mod.fit().bse.to_numpy())
+    with pytest.raises(ValueError, match="default fit"):
+        res.get_robustcov_results("nonrobust")
+
+
+@pytest.mark.parametrize("use_correction", [True, False])
+def test_crv3_matches_statsmodels_ols_per_column(study, use_correction):
+    kw = {"groups": "subject", "use_correction": use_correction}
+    res = BezierRegression.from_formula(FORMULA, study, degree=3).fit(
+        cov_type="cluster-crv3", cov_kwds=kw)
+    df = long_frame(res)
+    for name in res.model.endog_names:
+        ols = sm.OLS.from_formula(f"{name} ~ {FORMULA[1:]}", df).fit(
+            cov_type="cluster-crv3", use_t=True,
+            cov_kwds={"groups": codes(df["subject"]), "use_correction": use_correction})
+        for attr in ("bse", "tvalues", "pvalues"):
+            np.testing.assert_allclose(getattr(res, attr)[name].to_numpy(),
+                                       getattr(ols, attr).to_numpy(), rtol=1e-9, atol=1e-13)
+    assert res.df_resid_inference == study.trials["subject"].nunique() - 1
+    # cross-response blocks: the jackknife of vec(B) refitted without each subject, in a loop
+    X, Y = res.model.exog.to_numpy(), res.model.endog.to_numpy()
+    b = np.linalg.lstsq(X, Y, rcond=None)[0].T.ravel()
+    subj = study.trials["subject"].to_numpy()
+    D = np.array([np.linalg.lstsq(X[subj != s], Y[subj != s], rcond=None)[0].T.ravel() - b
+                  for s in np.unique(subj)])
+    G = len(D)
+    ref = D.T @ D * ((G - 1) / G if use_correction else 1.0)
+    np.testing.assert_allclose(res.cov_params().to_numpy(), ref, rtol=1e-8, atol=1e-12 * np.abs(ref).max())
+    assert "jackknife (CRV3) over subject (9 clusters)" in res.summary().as_text()
+    with pytest.raises(ValueError, match="one-way"):
+        res.model.fit(cov_type="cluster-crv3", cov_kwds={"groups": ["subject", "task"]})
