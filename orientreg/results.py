@@ -230,6 +230,16 @@ class BezierRegressionResults(_CurveErrors):
     rsquared : pandas.Series
         Per coordinate; centred when the design has a constant.
     nobs, df_resid, df_model : int
+    cov_type : str
+        ``"nonrobust"`` (trials independent), or the robust covariance of
+        ``fit(cov_type=...)`` behind ``bse``, ``tvalues``, ``pvalues``,
+        ``conf_int()``, ``cov_params()`` and ``wald_test_terms()``.
+    cov_kwds : dict or None
+    n_groups : tuple of int or None
+        Clusters per grouping.
+    df_resid_inference : int or None
+        Denominator df of t and F tests under a robust covariance (``G - 1``
+        for cluster covariance).
     speed_profile : pandas.Series
         The training data's average speed profile on its grid, used when no
         speed is given: the mean of ``data.alpha`` over trials, else the mean
@@ -255,14 +265,15 @@ class BezierRegressionResults(_CurveErrors):
     (2, 50, 4)
     """
 
-    #: covariance of the coefficients, set by ``fit(cov_type=...)``
+    # covariance of the coefficients, set by ``fit(cov_type=...)``
     cov_type = "nonrobust"
-    #: the options it was computed with (group names, corrections)
+    # the options it was computed with (group names, corrections)
     cov_kwds = None
-    #: clusters per grouping (cluster covariance only)
+    # clusters per grouping (cluster covariance only)
     n_groups = None
-    #: denominator degrees of freedom of t and F tests: ``df_resid``, or
-    #: ``G - 1`` for cluster covariance (statsmodels' ``df_resid_inference``)
+    # denominator degrees of freedom of t and F tests under a robust
+    # covariance: ``G - 1`` for cluster covariance, else ``df_resid``
+    # (statsmodels' ``df_resid_inference``); None for "nonrobust"
     df_resid_inference = None
     _robust_cov = None
 

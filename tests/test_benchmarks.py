@@ -63,3 +63,8 @@ def test_bench_parts_run():
     out = _run(os.path.join(BENCH, "bench_parts.py"), "chunks", "--trials", "120",
                "--repeat", "1")
     assert "working memory" in out and "default" in out
+
+
+def test_bench_clustered_runs():
+    out = _run(os.path.join(BENCH, "bench_clustered.py"), "--n", "2")
+    assert "mv_test (trials independent)" in out and "subject means (20 obs)" in out
