@@ -26,8 +26,9 @@ from scipy import optimize, sparse
 
 from orientreg import compat
 from orientreg import quaternion as oq
+from orientreg._validation import first_ids
 from orientreg.bezier import _apply_fit, _degree, _fit_matrix, bernstein, curve_distance, fit_curves
-from orientreg.model import _formula_design
+from orientreg.formula import formula_design
 from orientreg.residuals import SlerpResiduals
 
 __all__ = [
@@ -132,7 +133,7 @@ def _curves(residuals, columns=None):
         raise ValueError(f"curves need at least 3 grid points; got {Z.shape[1]}")
     if not np.all(np.isfinite(Z)):
         bad = np.flatnonzero(~np.isfinite(Z).all(axis=(1, 2)))
-        raise ValueError(f"curves of trials at positions {bad[:10].tolist()} are not finite")
+        raise ValueError(f"curves of trials at positions {first_ids(bad)} are not finite")
     n, m, _ = Z.shape
     return Z, np.linspace(0.0, 1.0, m), pd.DataFrame(index=pd.RangeIndex(n, name="trial"))
 
@@ -158,7 +159,7 @@ def _codes(trials, key, what):
             raise ValueError(f"{what} labels must have shape ({n},); got {values.shape}")
     codes, levels = pd.factorize(values, sort=True)
     if np.any(codes < 0):
-        bad = trials.index[codes < 0][:10].tolist()
+        bad = first_ids(trials.index[codes < 0])
         raise ValueError(f"{name} is missing for trials {bad}")
     return codes.astype(np.intp), pd.Index(levels, name=name)
 
@@ -749,15 +750,24 @@ def _folds(trials, cv, seed=0, aliases=None, known=None):
     return _Folds(codes, levels, desc)
 
 
-def _group_mean_values(g, n_groups, X, folds, what, levels=None):
+def _group_mean_values(g, n_groups, X, folds, what, levels=None, sums=None):
     """Group means of the rows of ``X`` (n, ...), in or out of sample.
 
     Returns ``(values, index)``: trial ``i`` is predicted by ``values[index[i]]``.
     In sample the values are the group means; out of sample there is one per
-    (group, fold) cell, ``(S_g - S_gf) / (n_g - n_gf)``.
+    (group, fold) cell, ``(S_g - S_gf) / (n_g - n_gf)``.  ``sums(codes, k)``,
+    if given, stands for ``_group_sum(codes, k, X)`` (``orientreg.dask`` sums
+    by partition).
     """
+    if sums is not None:
+        X = None
+    else:
+        def sums(codes, k):
+            return _group_sum(codes, k, X)
     if folds is None:
-        return _group_mean(g, n_groups, X), g
+        counts = np.bincount(g, minlength=n_groups)
+        S = sums(g, n_groups)
+        return S / counts.reshape((-1,) + (1,) * (S.ndim - 1)), g
     F = len(folds.names)
     cell = g * F + folds.codes
     cell_codes, cells = pd.factorize(cell, sort=True)
@@ -773,7 +783,7 @@ def _group_mean_values(g, n_groups, X, folds, what, levels=None):
             f"{names} have no trial outside the held-out fold to predict them from"
         )
     cell_g = np.asarray(cells) // F
-    S = _group_sum(g, n_groups, X)[cell_g] - _group_sum(cell_codes, len(cells), X)
+    S = sums(g, n_groups)[cell_g] - sums(cell_codes, len(cells))
     rest = n_g[cell_g] - n_c
     return S / rest.reshape((-1,) + (1,) * (S.ndim - 1)), cell_codes
 
@@ -781,10 +791,10 @@ def _group_mean_values(g, n_groups, X, folds, what, levels=None):
 def _design(formula, trials):
     """The design matrix (n, p) and column names of a right-hand-side formula.
 
-    Built by the regression model's own formula layer, so a formula fails
+    Built by :func:`orientreg.formula.formula_design`, so a formula fails
     here exactly as in :meth:`BezierRegression.from_formula`.
     """
-    X = _formula_design(formula, trials, "the trial table")
+    X = formula_design(formula, trials, "the trial table")
     return X.to_numpy(dtype=float), list(X.columns)
 
 
