@@ -1226,6 +1226,9 @@ def _predicted_speed_residuals(ts, emp, avg, predicted_speed, speed_model, cv, s
         if not isinstance(speed_model, str):
             raise ValueError(f"speed_model must be a formula string; got {speed_model!r}")
         label = f"model speed {speed_model}"
+        if not {"beta_a", "beta_b"} <= set(trials.columns):  # the table's passes skip the Beta fit
+            fit = ts.beta_fit()
+            trials = trials.assign(beta_a=fit["a"].to_numpy(), beta_b=fit["b"].to_numpy())
 
         def ab(train, test):
             res = SpeedProfileModel.from_formula(speed_model, trials.iloc[train]).fit()

@@ -744,8 +744,8 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
         """What the standard errors cover, for the summary."""
         if self.cov_type == "nonrobust":
             return ("Standard errors assume independent trials with one residual covariance: "
-                    "they ignore person-level variation (trials nested in people); see "
-                    "fit(cov_type='cluster', cov_kwds={'groups': ...}).")
+                    "they ignore person-level variation (trials nested in people); for "
+                    "errors clustered by person, fit with the cluster covariance type.")
         if self.cov_type == "cluster-crv3":
             return (f"Standard errors by the leave-one-cluster-out jackknife (CRV3) over "
                     f"{self.cov_kwds['groups'][0]} ({self.n_groups[0]} clusters); t tests on "

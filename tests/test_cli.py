@@ -248,6 +248,11 @@ def test_self_contained_html_report(tmp_path, tiny_csv, capsys):
             if tag not in ("meta", "img", "br", "hr", "link"):
                 self.stack.append(tag)
 
+        def handle_startendtag(self, tag, attrs):  # <br/>: a void element, nothing to close
+            self.handle_starttag(tag, attrs)
+            if tag not in ("meta", "img", "br", "hr", "link"):
+                self.stack.pop()
+
         def handle_endtag(self, tag):
             if not self.stack or self.stack.pop() != tag:
                 self.errors.append(tag)
