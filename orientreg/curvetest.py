@@ -1177,11 +1177,17 @@ def results_contrast_curve(results, contrast, level=0.95, t=None, band="scheffe"
     """:func:`contrast_curve` for a fitted :class:`~orientreg.model.BezierRegression`.
 
     What :meth:`BezierRegressionResults.contrast_curve
-    <orientreg.results.BezierRegressionResults.contrast_curve>` calls;
-    ``results`` needs ``model`` (with ``basis_matrix``, ``exog_names``,
-    ``design_info`` and ``data``), ``params`` and ``cov_params()``, and
-    ``df_resid`` (None for asymptotic references).
+    <orientreg.results.BezierRegressionResults.contrast_curve>` calls.
+    Another model's results (the mixed model's) plug in when they have
+    ``model`` (with ``basis_matrix(t)``, ``exog_names``, ``design_info``
+    and ``data``), ``params`` (n_exog, 3 k) and ``cov_params()`` of the
+    fixed effects in the response-major order; their references are normal
+    and chi-square unless they set ``contrast_df`` (a residual df that makes
+    the Student t / Hotelling references exact), and ``contrast_variation``
+    says which level of variation their covariance covers.
     """
+    from orientreg.results import BezierRegressionResults
+
     model = results.model
     if isinstance(contrast, dict):
         L, names = _term_contrast(model, contrast)
@@ -1189,12 +1195,15 @@ def results_contrast_curve(results, contrast, level=0.95, t=None, band="scheffe"
         L = np.atleast_2d(np.asarray(contrast, dtype=float))
         names = [" + ".join(f"{v:g}*{n}" for v, n in zip(row, model.exog_names) if v != 0) or "0"
                  for row in L]
-    t = np.asarray(model._grid if t is None else t, dtype=float)
-    df = getattr(results, "df_resid", None)
+    t = np.asarray(model.data.t if t is None else t, dtype=float)
+    if isinstance(results, BezierRegressionResults):
+        df = results.df_resid
+    else:
+        df = getattr(results, "contrast_df", None)
     return contrast_curve(np.asarray(results.params, dtype=float),
                           np.asarray(results.cov_params(), dtype=float),
                           model.basis_matrix(t), t, L, level=level, df_resid=df, names=names,
-                          variation=getattr(results, "_contrast_variation",
+                          variation=getattr(results, "contrast_variation",
                                             "trials independent (fixed-effects OLS)"),
                           band=band)
 

@@ -342,3 +342,26 @@ def test_max_t_band_between_pointwise_and_scheffe():
     assert "max-t" in mt.simultaneous_reference
     with pytest.raises(ValueError, match="band must be"):
         res.contrast_curve({"C(g)": ["a", "b"]}, band="bonferroni")
+
+
+def test_contrast_curve_plugs_in_other_results_with_asymptotic_references():
+    """A mixed model's results need only model, params and cov_params()."""
+    from types import SimpleNamespace
+
+    from scipy import stats
+
+    from orientreg.curvetest import results_contrast_curve
+
+    res = _fit()
+    duck = SimpleNamespace(model=res.model, params=res.params, cov_params=res.cov_params,
+                           contrast_variation="person and trial (mixed model)")
+    cc = results_contrast_curve(duck, {"C(g)": ["a", "c"]})
+    ols = res.contrast_curve({"C(g)": ["a", "c"]})
+    np.testing.assert_allclose(cc.statistic, ols.statistic, rtol=1e-12)
+    live = cc.statistic > 0
+    np.testing.assert_allclose(cc.pvalue[live], stats.chi2.sf(cc.statistic[live], 3), rtol=1e-10)
+    assert cc.critical == pytest.approx(stats.chi2.ppf(0.95, 6))
+    se = (ols.pointwise_upper - ols.effect) / stats.t.ppf(0.975, res.df_resid)
+    np.testing.assert_allclose(cc.pointwise_upper - cc.effect, stats.norm.ppf(0.975) * se,
+                               rtol=1e-10, atol=1e-15)
+    assert "mixed model" in cc.summary().as_text()
