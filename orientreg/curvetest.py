@@ -163,6 +163,16 @@ class _Design:
         self.m, self.ma = m, ma
         R = self.R0.reshape(n, ma, 3)
         self.E0 = np.einsum("nki,nkj->kij", R, R)  # reduced residual SSCP per point
+        A = (Q1.T @ self.R0).reshape(self.q, ma, 3)
+        E = self.E0 - np.einsum("qki,qkj->kij", A, A)
+        ev = np.linalg.eigvalsh(E)
+        flat = ev[:, 0] <= 1e-12 * np.maximum(ev[:, -1], 1e-300)
+        if flat.any():
+            times = self.t[active][flat][:5].round(4).tolist()
+            raise ValueError(
+                f"the residuals of formula {formula!r} do not vary in all three coordinates at "
+                f"relative times {times}: the 3 x 3 residual covariance is singular there"
+            )
         self.level = "trial"
         self.groups = groups
         self.group_codes = None

@@ -192,6 +192,10 @@ def test_bad_input():
         curve_test(SlerpResiduals(sr.tangent, trials=few), "~ k", "k", groups="s", n_perm=50)
     with pytest.raises(ValueError, match="SlerpResiduals"):
         curve_test(sr.tangent, "~ C(g)", "C(g)")
+    flat = sr.tangent.copy()
+    flat[:, :, 2] = 0.5 * flat[:, :, 0]
+    with pytest.raises(ValueError, match="singular there"):
+        curve_test(SlerpResiduals(flat, trials=sr.trials), "~ C(g)", "C(g)", n_perm=50)
 
 
 def test_does_not_mutate_and_seed_reproducible():
@@ -241,6 +245,12 @@ def test_plot_runs():
     res = curvetest._example_test()
     fig = res.plot()
     assert len(fig.axes) == 2
+    plt.close(fig)
+    fig = curvetest._example_posthoc().plot()
+    assert len(fig.axes) == 2
+    plt.close(fig)
+    fig = curvetest._example_contrast().plot()
+    assert len(fig.axes) == 3
     plt.close(fig)
 
 
