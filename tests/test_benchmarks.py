@@ -63,3 +63,9 @@ def test_bench_parts_run():
     out = _run(os.path.join(BENCH, "bench_parts.py"), "chunks", "--trials", "120",
                "--repeat", "1")
     assert "working memory" in out and "default" in out
+
+
+def test_bench_curvetest_runs():
+    out = _run(os.path.join(BENCH, "bench_curvetest.py"), "null", "detect", "coverage",
+               "--n", "3", "--n-perm", "20")
+    assert "groups='subject'" in out and "clusters cover 0.75" in out and "band='max-t'" in out
