@@ -62,14 +62,20 @@ def _people(rng, n_people, per_person, person_sd=0.05, trial_sd=0.05):
 def run_null(n_sets, n_perm, seed, n_people=20, per_person=30):
     rng = np.random.default_rng(seed)
     hits = {"subject": 0, None: 0}
+    within = 0
     for _ in range(n_sets):
         Z, subj = _people(rng, n_people, per_person)
         sex = rng.permutation(np.repeat(["F", "M"], n_people // 2))[subj]
-        trials = pd.DataFrame({"subject": [f"S{i:02d}" for i in subj], "sex": sex})
+        cond = rng.choice(["A", "B"], len(subj))
+        trials = pd.DataFrame({"subject": [f"S{i:02d}" for i in subj], "sex": sex, "cond": cond,
+                               "x": rng.normal(size=len(subj))})
         sr = SlerpResiduals(Z, t=T, trials=trials, copy=False)
         for g in hits:
             res = curve_test(sr, "~ C(sex)", "C(sex)", groups=g, n_perm=n_perm, seed=rng)
             hits[g] += res.pvalue <= 0.05
+        res = curve_test(sr, "~ C(cond) + C(sex) + x", "C(cond)", groups="subject",
+                         n_perm=n_perm, seed=rng)
+        within += res.pvalue <= 0.05
     print(f"null: {n_sets} data sets ({n_people} people x {per_person} trials, person SD = "
           f"trial SD, {n_perm} permutations), person-level term C(sex)")
     for g, h in hits.items():
@@ -77,6 +83,8 @@ def run_null(n_sets, n_perm, seed, n_people=20, per_person=30):
         se = np.sqrt(0.05 * 0.95 / n_sets)
         print(f"  groups={g!r:10}: global p <= 0.05 in {100 * rate:5.1f}% "
               f"(+/- {100 * 1.96 * se:.1f}% at the nominal 5%)")
+    print(f"  within-person term C(cond) in ~ C(cond) + C(sex) + x, groups='subject' "
+          f"(Freedman-Lane within people): {100 * within / n_sets:5.1f}%")
     return {str(g): h / n_sets for g, h in hits.items()}
 
 
@@ -139,12 +147,14 @@ def run_coverage(n_sims, seed, n=60, degree=3):
 
 
 def _median_time(fn, repeat):
-    times = []
+    """Median wall and CPU seconds (CPU summed over threads) of ``repeat`` runs."""
+    wall, cpu = [], []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return f"{np.median(wall):.2f} s wall, {np.median(cpu):.2f} s CPU"
 
 
 def run_speed(repeat, n_big):
@@ -152,11 +162,14 @@ def run_speed(repeat, n_big):
     ts = orr.TrajectorySet.from_frame(d.trajectories, trials=d.trials)
     sr = ts.slerp_residuals(n_points=50)
     print(f"speed (1000 permutations, median of {repeat}; machine shared with other jobs):")
+    import os
+    if hasattr(os, "getloadavg"):
+        print(f"  load average at start: {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
     for f, term, g in [("~ C(pod)", "C(pod)", None),
                        ("~ C(pod) + C(block) + height", "C(pod)", "subject"),
                        ("~ C(pod) + height", "height", "subject")]:
         s = _median_time(lambda: curve_test(sr, f, term, groups=g, n_perm=1000, seed=0), repeat)
-        print(f"  grasp study, {sr.n_trials} trials x 50 points, {term} in {f}, groups={g!r}: {s:.2f} s")
+        print(f"  grasp study, {sr.n_trials} trials x 50 points, {term} in {f}, groups={g!r}: {s}")
     rng = np.random.default_rng(1)
     Z, subj = _people(rng, n_big // 50, 50)
     trials = pd.DataFrame({"subject": subj, "cond": np.tile(["A", "B"], len(subj) // 2),
@@ -167,7 +180,7 @@ def run_speed(repeat, n_big):
                        ("~ C(sex) + x", "C(sex)", "subject")]:
         s = _median_time(lambda: curve_test(big, f, term, groups=g, n_perm=1000, seed=0),
                          max(1, repeat // 3))
-        print(f"  synthetic, {big.n_trials} trials x 50 points, {term} in {f}, groups={g!r}: {s:.2f} s")
+        print(f"  synthetic, {big.n_trials} trials x 50 points, {term} in {f}, groups={g!r}: {s}")
 
 
 def main(argv=None):

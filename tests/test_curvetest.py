@@ -375,3 +375,15 @@ def test_contrast_curve_plugs_in_other_results_with_asymptotic_references():
     np.testing.assert_allclose(cc.pointwise_upper - cc.effect, stats.norm.ppf(0.975) * se,
                                rtol=1e-10, atol=1e-15)
     assert "mixed model" in cc.summary().as_text()
+
+
+@pytest.mark.parametrize("term,groups", [("C(two)", None), ("C(sex)", "s"), ("C(two)", "s")])
+def test_posthoc_of_two_levels_is_the_curve_test(term, groups):
+    sr = _data()
+    formula = f"~ {term} + x"
+    a = curve_test(sr, formula, term, groups=groups, n_perm=40, seed=4)
+    b = curve_posthoc(sr, formula, term, groups=groups, n_perm=40, seed=4)
+    np.testing.assert_allclose(b.statistic[0], a.statistic, rtol=1e-10)
+    np.testing.assert_allclose(b.null_max, a.null_max, rtol=1e-10)
+    assert b.pairs.pvalue.iloc[0] == pytest.approx(a.pvalue)
+    np.testing.assert_allclose(np.abs(b.effect[0]), np.abs(a.effect[:, 0]), rtol=1e-10, atol=1e-15)
