@@ -498,11 +498,37 @@ class MixedBezierRegression(_DesignModel):
                 "within cells (exactly fitted curves, or more control points than the "
                 "curves' variation supports); use a lower degree or fewer knots"
             )
-        rest = tot - Se
-        w, V = np.linalg.eigh(0.5 * (rest + rest.T))
-        rest = (V * np.clip(w, 0.1 * np.trace(tot) / p / 10, None)) @ V.T
+        # ANOVA-type moments of the OLS residuals: cell means about their
+        # group's mean, group means about the grand mean
+        floor = 1e-3 * np.trace(tot) / p
+        cell_mean = st.ybar - st.xbar @ beta  # (C, p)
+        top = st.top_of_cell
+        n_cells = np.bincount(top, minlength=st.n_top).astype(float)
+        inv_n = float(np.mean(1.0 / st.n_c))
+        if len(self.groups) == 2:
+            g_mean = np.zeros((st.n_top, p))
+            np.add.at(g_mean, top, cell_mean)
+            g_mean /= n_cells[:, None]
+            dv = cell_mean - g_mean[top]
+            Sv = dv.T @ dv / max(st.n_cell - st.n_top, 1) - inv_n * Se
+            Sv = _floor_eig(Sv, floor)
+            within_top = Sv + inv_n * Se
+            du = g_mean - g_mean.mean(axis=0)
+            Su = du.T @ du / (st.n_top - 1) - float(np.mean(1.0 / n_cells)) * within_top
+            Ls = [np.linalg.cholesky(_floor_eig(Su, floor)), np.linalg.cholesky(Sv)]
+        else:
+            du = cell_mean - cell_mean.mean(axis=0)  # cells are trials here
+            g_mean = np.zeros((st.n_top, p))
+            np.add.at(g_mean, top, cell_mean)
+            n_top = np.bincount(top, minlength=st.n_top).astype(float)
+            g_mean /= n_top[:, None]
+            dw = cell_mean - g_mean[top]
+            Se = dw.T @ dw / max(st.N - st.n_top, 1)
+            Se = _floor_eig(Se, floor)
+            du = g_mean - g_mean.mean(axis=0)
+            Su = du.T @ du / (st.n_top - 1) - float(np.mean(1.0 / n_top)) * Se
+            Ls = [np.linalg.cholesky(_floor_eig(Su, floor))]
         n_terms = len(self.groups)
-        Ls = [np.linalg.cholesky(rest / n_terms) for _ in range(n_terms)]
         Le = np.linalg.cholesky(Se)
         return Ls[0], (Ls[1] if n_terms == 2 else None), Le
 
@@ -632,6 +658,12 @@ class MixedBezierRegression(_DesignModel):
         what = self.formula if self.formula is not None else f"{len(self.exog_names)} columns"
         return (f"<MixedBezierRegression: {what}, groups={self.groups}, degree={self.degree}, "
                 f"basis={self.basis!r}, {self.nobs} trials>")
+
+
+def _floor_eig(S, floor):
+    """``S`` (symmetrised) with its eigenvalues raised to at least ``floor``."""
+    w, V = np.linalg.eigh(0.5 * (S + S.T))
+    return (V * np.maximum(w, floor)) @ V.T
 
 
 def _psd_factor(S, what):
