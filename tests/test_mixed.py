@@ -357,3 +357,14 @@ def test_bspline_basis_and_singular_residual_covariance():
     res = mod.fit()
     assert res.converged and res.params.shape[1] == mod.k_endog == 3 * mod.n_control
     assert res.predict(noisy.trials.iloc[:2]).shape == (2, mod.n_control, 3)
+
+
+def test_boundary_covariance_reported():
+    """No person variation at all: the person covariance is estimated singular, and said so."""
+    rng = np.random.default_rng(0)
+    covs = (np.zeros((P, P)), _cov(rng, 0.04), _cov(rng, 0.03))
+    sr, _ = make_study(n_subj=10, covs=covs, seed=0)
+    res = MixedBezierRegression.from_formula(FORMULA, sr, groups=["subject", "subject:task"]).fit()
+    assert res.converged
+    assert res.boundary == {"subject": True, "subject:task": False}
+    assert "'subject' is singular" in res.summary().as_text()
