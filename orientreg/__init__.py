@@ -16,6 +16,10 @@ Examples
 from orientreg._version import __version__
 from orientreg import quaternion, frames, speed, residuals, trajectory, bezier, spherical, diagnostics
 from orientreg import formula, timing, predictor, datasets, io, cycles, plotting, report
+from orientreg import bands
+from orientreg.bands import PredictionBand
+from orientreg import coverage, joint, within
+from orientreg.coverage import CoverageResults, prediction_coverage
 from orientreg import curvetest
 from orientreg import mixed
 from orientreg.speed import BetaSpeedProfile
@@ -23,7 +27,7 @@ from orientreg.residuals import SlerpResiduals
 from orientreg.trajectory import TrajectorySet
 from orientreg.bezier import BezierCurves
 from orientreg.model import BezierRegression
-from orientreg.results import BezierRegressionResults
+from orientreg.results import BezierRegressionResults, MarginalityWarning
 from orientreg.diagnostics import ErrorTable, compare_models, error_table
 from orientreg.timing import DurationModel, SpeedProfileModel
 from orientreg.predictor import TrajectoryModel
@@ -52,12 +56,20 @@ __all__ = [
     "plotting",
     "report",
     "mixed",
+    "bands",
+    "PredictionBand",
+    "coverage",
+    "joint",
+    "within",
+    "CoverageResults",
+    "prediction_coverage",
     "BetaSpeedProfile",
     "SlerpResiduals",
     "TrajectorySet",
     "BezierCurves",
     "BezierRegression",
     "BezierRegressionResults",
+    "MarginalityWarning",
     "SphericalBezierRegression",
     "SphericalBezierRegressionResults",
     "MixedBezierRegression",

@@ -68,3 +68,8 @@ def test_bench_parts_run():
 def test_bench_mixed_runs():
     out = _run(os.path.join(BENCH, "bench_mixed.py"), "--n", "2", "--skip-timings")
     assert "wald_test_terms" in out and "mv_test" in out
+
+
+def test_bench_clustered_runs():
+    out = _run(os.path.join(BENCH, "bench_clustered.py"), "--n", "2")
+    assert "mv_test (trials independent)" in out and "subject means (20 obs)" in out
