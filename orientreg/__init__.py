@@ -36,6 +36,7 @@ from orientreg.cycles import cluster_orientation, segment_cycles
 from orientreg.spherical import SphericalBezierRegression, SphericalBezierRegressionResults
 from orientreg.curvetest import curve_test, curve_posthoc, CurveTestResults
 from orientreg.mixed import MixedBezierRegression, MixedBezierRegressionResults
+from orientreg.mixed import MixedSpec
 
 __all__ = [
     "__version__",
@@ -74,6 +75,7 @@ __all__ = [
     "SphericalBezierRegressionResults",
     "MixedBezierRegression",
     "MixedBezierRegressionResults",
+    "MixedSpec",
     "ErrorTable",
     "error_table",
     "compare_models",

@@ -1054,6 +1054,9 @@ def _model_rows(cells, Z, trials, P, rows, folds):
     split = np.cumsum([3 * (d - 1) for d in degrees])[:-1]
     Y = np.concatenate([P[d].reshape(n, -1) for d in degrees], axis=1)
     for row, (kind, spec) in rows.items():
+        if kind == "mixed":
+            _mixed_rows(cells, row, spec, degrees, folds)
+            continue
         if kind == "group":
             g, levels = spec
         else:
@@ -1075,6 +1078,49 @@ def _model_rows(cells, Z, trials, P, rows, folds):
                 cells.add(target, row, _dcol(d), pred)
 
 
+def _is_mixed(spec):
+    from orientreg.mixed import MixedSpec  # lazily: the mixed model imports the results
+
+    return isinstance(spec, MixedSpec)
+
+
+def _mixed_rows(cells, row, spec, degrees, folds):
+    """Predictions of a mixed-model row (``spec = (MixedSpec, SlerpResiduals)``).
+
+    In sample the conditional prediction (fixed effects plus BLUPs); out of
+    sample one fit per training fold and degree, the held-out trials predicted
+    with the BLUPs of the levels the training folds saw, zero for new ones
+    (the marginal prediction for a new person under leave one subject out).
+    """
+    mspec, data = spec
+    trials = data.trials
+    for f, target in ((None, cells.frame), (folds, cells.cv_frame)):
+        if target is cells.cv_frame and folds is None:
+            continue
+        preds = {d: np.empty((len(trials), d - 1, 3)) for d in degrees}
+        try:
+            if f is None:
+                for d in degrees:
+                    res = mspec.fit(data, d)
+                    preds[d][...] = res.predict(trials, kind="conditional")
+            else:
+                for k, name in enumerate(f.names):  # one fit per fold and degree
+                    test = f.codes == k
+                    for d in degrees:
+                        try:
+                            res = mspec.fit(data.select(~test), d)
+                            preds[d][test] = mspec.predict_known(res, trials[test])
+                        except ValueError as err:
+                            raise NotApplicableError(
+                                f"{row}: not applicable under {f.desc}: fold {name!r}: {err}"
+                            ) from None
+        except NotApplicableError as err:
+            cells.note(err)
+            continue
+        for d in degrees:
+            cells.add(target, row, _dcol(d), _Pred(preds[d]))
+
+
 def _table(emp, avg, subject, task, degrees, models, cv, seed, fixed, alt=None):
     """Shared body of :func:`error_table` and :func:`compare_models`.
 
@@ -1086,8 +1132,9 @@ def _table(emp, avg, subject, task, degrees, models, cv, seed, fixed, alt=None):
     degrees = _degrees(degrees)
     models = {} if models is None else dict(models)
     for name, formula in models.items():
-        if not isinstance(formula, str):
-            raise ValueError(f"model {name!r}: the formula must be a string; got {formula!r}")
+        if not isinstance(formula, str) and not _is_mixed(formula):
+            raise ValueError(f"model {name!r}: the formula must be a string or an "
+                             f"orientreg.mixed.MixedSpec; got {formula!r}")
     row_names = (list(TABLE1_ROWS) if fixed else []) + [str(k) for k in models]
     if len(set(row_names)) != len(row_names):
         raise ValueError(
@@ -1132,7 +1179,10 @@ def _table(emp, avg, subject, task, degrees, models, cv, seed, fixed, alt=None):
         rows = {"Null": ("group", (_zero(n), pd.Index([0], name="Null"))),
                 "Subject Predictor": ("group", (s, s_levels)),
                 "Task Predictor": ("group", (j, j_levels))}
-    rows.update({k: ("formula", v) for k, v in models.items()})
+    if any(_is_mixed(v) for v in models.values()):
+        data = emp if isinstance(emp, SlerpResiduals) else SlerpResiduals(Z, t=t, trials=trials)
+    rows.update({k: ("mixed", (v, data)) if _is_mixed(v) else ("formula", v)
+                 for k, v in models.items()})
     _model_rows(cells, Z, trials, P, rows, folds)
     cells.measure(Z, t)
     desc = None if folds is None else folds.desc
@@ -1273,7 +1323,12 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
         keeps its own grid).
     models : dict, optional
         Extra rows ``{row name: formula}``: patsy right-hand sides over the
-        trial table, fitted by multivariate least squares on the control points.
+        trial table, fitted by multivariate least squares on the control points;
+        or a :class:`~orientreg.mixed.MixedSpec` (formula and grouping terms),
+        fitted as a :class:`~orientreg.mixed.MixedBezierRegression` at every
+        degree: conditional predictions (with the BLUPs) in sample, and out
+        of sample one fit per training fold with the BLUPs of the levels that
+        fold saw (the marginal prediction for a held-out subject).
     cv : None, "subject", "task", str, int or array_like, optional
         Out-of-sample figures for the model rows (Null, Null Average, Subject
         Predictor, Task Predictor, ``models``): ``"subject"`` leaves one subject
@@ -1317,7 +1372,8 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
     Notes
     -----
     Each measure is described by its own function (:func:`within_subject_error`,
-    ...).  Cross-validation refits nothing: group-mean models use group sums
+    ...).  Cross-validation refits nothing (mixed models excepted: one fit per
+    fold and degree): group-mean models use group sums
     minus (group, fold) sums, formula models the block-deletion identity of
     the hat matrix (see :func:`model_error`).  A row that cannot be predicted
     out of sample (the subject means under leave-one-subject-out) is left
@@ -1342,7 +1398,8 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
     elif hasattr(ts, "_residual_sets"):  # a TrajectorySet: both speeds in one pass
         # the Beta columns (a fit per trial) only when a formula or a grouping names them
         beta_cols = ("beta_a", "beta_b")
-        beta = (any(uses_columns(f, beta_cols) for f in (models or {}).values())
+        beta = (any(uses_columns(getattr(f, "formula", f), beta_cols)
+                    for f in (models or {}).values())
                 or any(isinstance(g, str) and g in beta_cols for g in (subject, task, cv)))
         emp, avg = ts._residual_sets(("empirical", "average"), n_points, chunk_size, beta)
     elif hasattr(ts, "slerp_residuals"):  # anything else that gives residuals
@@ -1373,7 +1430,10 @@ def compare_models(residuals, models, degrees=(2, 3, 4), cv=None, seed=0, progre
         Slerp-residual curves with the covariates in ``residuals.trials``.
     models : dict
         ``{row name: formula}``; patsy right-hand sides (``"~ 1"`` is the null
-        model, ``"~ C(subject)"`` the subject means).
+        model, ``"~ C(subject)"`` the subject means), or
+        :class:`~orientreg.mixed.MixedSpec` mixed models (see
+        :func:`error_table`; they need a SlerpResiduals with the grouping
+        columns).
     degrees : sequence of int, default (2, 3, 4)
         Bezier degrees, one column ``"d = <d>"`` each.
     cv : None, str, int or array_like, optional

@@ -38,7 +38,7 @@ from orientreg.model import BezierRegression, _DesignModel, _subset
 from orientreg.residuals import SlerpResiduals
 from orientreg.results import BezierRegressionResults, _CurveErrors, _n_frames
 
-__all__ = ["MixedBezierRegression", "MixedBezierRegressionResults"]
+__all__ = ["MixedBezierRegression", "MixedBezierRegressionResults", "MixedSpec"]
 
 _LOG2PI = np.log(2.0 * np.pi)
 
@@ -1282,3 +1282,82 @@ class WaldTestTerms:
 
     def _repr_html_(self):
         return self.table.to_html()
+
+
+class MixedSpec:
+    """A mixed model named for the error tables, not yet fitted: formula and grouping terms.
+
+    :func:`~orientreg.diagnostics.error_table` and
+    :func:`~orientreg.diagnostics.compare_models` take it as a value of
+    ``models=`` beside formula strings, and fit
+    :class:`MixedBezierRegression` at every degree (and, out of sample, on
+    every training fold) themselves.
+
+    Parameters
+    ----------
+    formula : str
+        Fixed effects, right-hand side, e.g. ``"~ C(task)"``.
+    groups : str or list of str
+        Grouping terms, e.g. ``["subject", "subject:task"]``.
+    reml : bool, default True
+        REML (default) or ML fit.
+
+    Notes
+    -----
+    In sample, every trial is predicted *conditionally*: fixed effects plus
+    the BLUPs of its person (and cell), the model's fitted values for the
+    people it has seen (as statsmodels' ``MixedLMResults.fittedvalues``),
+    comparable with the paper's in-sample rows such as the Subject
+    Predictor.  Out of sample, a held-out trial gets the BLUPs of the levels
+    the training folds saw and zero for the others: under leave one subject
+    out that is the *marginal* prediction ``X B`` (a new person); under leave
+    one task out it keeps the person's effect but not the unseen
+    person-by-task cell's.
+
+    Examples
+    --------
+    >>> MixedSpec("~ C(task)", groups=["subject", "subject:task"])
+    MixedSpec('~ C(task)', groups=['subject', 'subject:task'])
+    """
+
+    def __init__(self, formula, groups, reml=True):
+        if not isinstance(formula, str):
+            raise ValueError(f"MixedSpec: the formula must be a string; got {formula!r}")
+        if isinstance(groups, str):
+            groups = [groups]
+        groups = list(groups)
+        if not groups or not all(isinstance(g, str) for g in groups):
+            raise ValueError(f"MixedSpec: groups must be one or more column names; got {groups!r}")
+        self.formula, self.groups, self.reml = formula, groups, bool(reml)
+
+    def __repr__(self):
+        reml = "" if self.reml else ", reml=False"
+        return f"MixedSpec({self.formula!r}, groups={self.groups!r}{reml})"
+
+    def fit(self, data, degree=2):
+        """Fit the model to ``data`` (SlerpResiduals) at one degree.
+
+        Returns
+        -------
+        MixedBezierRegressionResults
+        """
+        mod = MixedBezierRegression.from_formula(self.formula, data, groups=self.groups,
+                                                 degree=degree)
+        return mod.fit(reml=self.reml)
+
+    @staticmethod
+    def predict_known(res, exog):
+        """Control points (m, k, 3): ``X B`` plus the BLUPs of the levels the fit saw.
+
+        Levels of ``exog`` that the fit never saw contribute zero (a new
+        person, a new cell): the conditional prediction where it exists,
+        the marginal one elsewhere.
+        """
+        mod = res.model
+        X, index = mod._design_for(exog)
+        Y = X @ res.params.to_numpy()
+        for lev in range(len(mod.groups)):
+            pos = res._level_rows(exog, index, lev, new_ok=True)
+            known = pos >= 0
+            Y[known] += res._blup[lev][pos[known]]
+        return Y.reshape(X.shape[0], mod.n_control, 3)

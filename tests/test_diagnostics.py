@@ -804,3 +804,60 @@ def test_model_rows_and_display_from_summary():
     assert tab.model_rows == ["Null", "Null Average", "Subject Predictor", "Task Predictor", "h"]
     assert str(tab) == tab.summary().as_text()
     assert tab._repr_html_() == tab.summary().as_html()
+
+
+# ---------------------------------------------------------------------------
+# mixed-model rows (orientreg.mixed.MixedSpec)
+
+
+def _mixed_loop(sr, formula, groups, d, cv):
+    """Plain loop: fit MixedBezierRegression per held-out subject, median max error by hand."""
+    from orientreg.mixed import MixedBezierRegression
+
+    errs = []
+    subjects = sr.trials["subject"].unique() if cv else [None]
+    for s in subjects:
+        test = (sr.trials["subject"] == s).to_numpy() if cv else np.ones(len(sr), bool)
+        train = ~test if cv else test
+        res = MixedBezierRegression.from_formula(formula, sr.select(train), groups=groups,
+                                                 degree=d).fit()
+        kind = "marginal" if cv else "conditional"
+        P = res.predict(sr.trials[test], kind=kind)
+        curves = eval_bezier(P, sr.t)
+        for i, k in enumerate(np.flatnonzero(test)):
+            errs.append(loop_dist(sr.tangent[k], curves[i]))
+    return float(np.median(errs))
+
+
+def test_mixed_rows_match_refit_loop():
+    from orientreg.mixed import MixedSpec
+
+    sr = random_study(n_subjects=6, n_tasks=3, n_points=11, seed=4)
+    groups = ["subject", "subject:task"]
+    spec = MixedSpec("~ C(task)", groups=groups)
+    # d = 2 only: a fit at d = 3 takes seconds on a shared machine
+    tab = dg.error_table(sr, degrees=(2,), models={"mixed": spec}, cv="subject")
+    ins = _mixed_loop(sr, "~ C(task)", groups, 2, cv=False)
+    out = _mixed_loop(sr, "~ C(task)", groups, 2, cv=True)
+    assert tab.frame.loc["mixed", "d = 2"] == pytest.approx(ins, abs=1e-10)
+    assert tab.cv_frame.loc["mixed", "d = 2"] == pytest.approx(out, abs=1e-10)
+    # compare_models: the same cells
+    cmp = dg.compare_models(sr, {"mixed": spec, "ols": "~ C(task)"}, degrees=(2,))
+    assert cmp.frame.loc["mixed", "d = 2"] == tab.frame.loc["mixed", "d = 2"]
+    # in sample the BLUPs help: conditional beats the fixed-effects task model
+    assert cmp.frame.loc["mixed", "d = 2"] < cmp.frame.loc["ols", "d = 2"]
+
+
+def test_mixed_row_not_applicable_and_bad_spec():
+    from orientreg.mixed import MixedSpec
+
+    sr = random_study(n_subjects=5, n_tasks=3, n_points=11, seed=4)
+    # leave one task out: C(task) of the held-out task is unseen, the cell is a note
+    tab = dg.compare_models(sr, {"m": MixedSpec("~ C(task)", groups="subject")}, degrees=(2,),
+                            cv="task")
+    assert np.isnan(tab.cv_frame.loc["m", "d = 2"])
+    assert any(n.startswith("m: not applicable under leave one task out") for n in tab.notes)
+    with pytest.raises(ValueError, match="'nope'"):
+        dg.compare_models(sr, {"m": MixedSpec("~ 1", groups="nope")}, degrees=(2,))
+    with pytest.raises(ValueError, match="MixedSpec"):
+        dg.compare_models(sr, {"m": 3}, degrees=(2,))
