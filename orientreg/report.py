@@ -12,7 +12,11 @@ analysis of Faraway & Choe (2009, section 4):
 3. MANOVA tests of the subject and task terms on the degree-2 control points
    (the additive model ``~ C(subject) + C(task)``, each term adjusted for the
    other);
-4. the paper's preferred model, the null model at ``d = 2``, with its single
+4. a multivariate mixed model at ``d = 2`` (groups subject and subject x
+   task): the variance decomposition of the control point, and Wald tests
+   of the person-level covariates (sex, age, height, weight, those present)
+   with degrees of freedom at the level of the people;
+5. the paper's preferred model, the null model at ``d = 2``, with its single
    control point read as a rotation: at mid-time the predicted trajectory is
    the slerp turned by ``expmap(P1 / 2)``, a tilt of ``|P1| / 2`` radians about
    the axis ``P1 / |P1|`` of the arm frame.
@@ -180,7 +184,7 @@ def _cv_arg(cv):
 def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
                subject="subject", task="task", degrees=(2, 3, 4), n_points=50,
                cv=("subject",), source=None, progress=False, predicted_speed=None,
-               speed_model="~ 1"):
+               speed_model="~ 1", mixed=True):
     """Run the paper's Table 1 analysis and collect everything the report shows.
 
     Parameters
@@ -214,6 +218,13 @@ def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
         ``[average speed]`` or ``[model speed <formula>]``) beside the paper's.
     speed_model : str, default "~ 1"
         Speed-model formula for ``predicted_speed="model"``.
+    mixed : bool, default True
+        Add the mixed-model section (two fits of
+        :class:`~orientreg.mixed.MixedBezierRegression` at ``d = 2``, groups
+        subject and subject x task): the variance decomposition of the task
+        model (null model with one task) and the Wald tests of whichever of
+        ``sex, age, height, weight`` the trial table has, each adjusted for
+        the task and the others, with subject-level degrees of freedom.
 
     Returns
     -------
@@ -278,13 +289,76 @@ def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
 
     say("preferred model: the null model at d = 2")
     null = BezierRegression.from_formula("~ 1", data=sr, degree=2).fit()
+    mixed_out = None
+    if mixed:
+        say("mixed model (d = 2): variance components and Wald tests")
+        mixed_out = _mixed_section(sr, subject, task)
     say("done")
     return Report(
         table=table, cv_tables=cv_tables, manova=manova, manova_formula=manova_formula,
         manova_error=manova_error, null=null, residuals=sr, trajectories=ts,
         subject=subject, task=task, degrees=degrees, n_points=n_points,
-        source=source or "user data",
+        source=source or "user data", mixed=mixed_out,
     )
+
+
+#: Person-level covariates the report tests with the mixed model, when the trial table has them.
+MIXED_COVARIATES = ("sex", "age", "height", "weight")
+
+
+def _mixed_section(sr, subject, task):
+    """Two mixed fits at d = 2: the task model's variance components, and the covariates' tests.
+
+    Returns a dict: ``groups``, ``formula`` (task model), ``components``
+    (DataFrame of variances and shares), ``test_formula``, ``tests`` (the
+    Wald table, rows labelled by column name) and ``notes``; ``error`` if
+    the model cannot be fitted to these data.
+    """
+    import warnings
+
+    from orientreg.formula import quote_name
+    from orientreg.mixed import MixedBezierRegression
+
+    trials = sr.trials
+    one_task = trials[task].nunique() < 2
+    fixed = "~ 1" if one_task else f"~ C({quote_name(task)})"
+    labels = {} if one_task else {f"C({quote_name(task)})": f"C({task})"}
+    covs = [c for c in MIXED_COVARIATES if c in trials.columns]
+    labels.update({quote_name(c): c for c in covs})
+    out = {"formula": "~ 1" if one_task else f"~ C({task})", "notes": [], "covariates": covs}
+
+    def fit(formula, groups):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            res = MixedBezierRegression.from_formula(formula, sr, groups=groups, degree=2).fit()
+        for w in caught:
+            note = f"{formula}: {type(w.message).__name__}: {_one_line(w.message)}"
+            if note not in out["notes"]:
+                out["notes"].append(note)
+        return res
+
+    errors = []
+    for groups in ([subject, f"{subject}:{task}"], [subject]):
+        try:
+            res = fit(fixed, groups)
+            break
+        except (ValueError, NotImplementedError, np.linalg.LinAlgError) as err:
+            errors.append(_one_line(err))
+    else:
+        out["error"] = "; ".join(errors)
+        return out
+    out["groups"] = groups
+    out["components"] = res.variance_components
+    out["boundary"] = [g for g, b in res.boundary.items() if b]
+    if covs:
+        formula = " + ".join([fixed] + [quote_name(c) for c in covs])
+        out["test_formula"] = " + ".join([out["formula"]] + covs)
+        try:
+            tab = fit(formula, groups).wald_test_terms().table
+            out["tests"] = tab.rename(index=lambda t: labels.get(t, t))
+        except (ValueError, np.linalg.LinAlgError) as err:
+            out["tests_error"] = _one_line(err)
+    return out
 
 
 def _cv_label(c):
@@ -390,6 +464,11 @@ class Report:
     manova : dict
         ``{term: DataFrame}`` of MANOVA statistics (Wilks, Pillai,
         Hotelling-Lawley, Roy) for the subject and task terms.
+    mixed : dict or None
+        The mixed-model section (see :func:`run_report`): ``groups``,
+        ``formula``, ``components`` (variance components DataFrame),
+        ``test_formula``, ``tests`` (Wald table, rows labelled by column),
+        ``notes``; ``error`` when the model cannot be fitted.
     null : BezierRegressionResults
         The preferred model: ``~ 1`` at degree 2.
     residuals : SlerpResiduals
@@ -416,7 +495,8 @@ class Report:
     """
 
     def __init__(self, table, cv_tables, manova, manova_formula, manova_error, null,
-                 residuals, trajectories, subject, task, degrees, n_points, source):
+                 residuals, trajectories, subject, task, degrees, n_points, source,
+                 mixed=None):
         self.table = table
         self.cv_tables = dict(cv_tables)
         self.manova = dict(manova)
@@ -430,6 +510,7 @@ class Report:
         self.degrees = tuple(degrees)
         self.n_points = n_points
         self.source = source
+        self.mixed = mixed
         self.P1 = np.asarray(null.params.iloc[0].to_numpy(dtype=float)[:3])
         self.tilt_angle, self.tilt_axis = tilt(self.P1)
 
@@ -487,6 +568,57 @@ class Report:
             }, index=df.index)
             out.append(_Table(f, f"MANOVA, term {term}", "Statistic"))
         return out
+
+    def _mixed_blocks(self):
+        """The mixed-model section: variance decomposition and Wald tests."""
+        m = self.mixed
+        if m is None:
+            return []
+        blocks = [("h2", "Mixed model (d = 2): variance decomposition and person-level tests")]
+        if "error" in m:
+            return blocks + [("p", f"Mixed model not available: {m['error']}")]
+        groups = m["groups"]
+        level = {groups[0]: groups[0]}
+        if len(groups) == 2:
+            level[groups[1]] = f"{self.subject} x {self.task}"
+        level["residual"] = "replicate (residual)"
+        comp = m["components"]
+        sd = np.sqrt(comp["variance"])
+        share = comp["share"]
+        frame = pd.DataFrame({level[c]: [f"{sd.loc[i, c]:.3f} ({share.loc[i, c]:.0%})"
+                                         for i in sd.index] for c in sd.columns}, index=sd.index)
+        blocks.append(("p", f"MixedBezierRegression {m['formula']}, groups {', '.join(groups)}, "
+                            "REML: standard deviation of each coordinate of the control point at "
+                            "each level (share of its variance)."))
+        blocks.append(("table", _Table(frame, "Variance components: sd (share)", "Coordinate")))
+        if m.get("boundary"):
+            blocks.append(("p", "Singular covariance (on the boundary): "
+                                + ", ".join(m["boundary"]) + "."))
+        if "tests" in m:
+            t = m["tests"]
+            t = t.loc[[r for r in t.index if r != "Intercept"]]
+            f = pd.DataFrame({
+                "F": t["statistic"].map(lambda x: _fmt(float(x))),
+                "Num DF": t["df_constraint"].map(lambda x: f"{float(x):.0f}"),
+                "Den DF": t["df_denom"].map(lambda x: f"{float(x):g}"),
+                "Pr > F": t["pvalue"].map(lambda x: _fmt(float(x), "{:.4g}")),
+                "level": t["level"].astype(str),
+            }, index=t.index)
+            blocks.append(("p", f"Wald tests of {m['test_formula']} (same groups): each term "
+                                "adjusted for the others; F with containment degrees of freedom "
+                                "of the level the term varies at, so a person-level covariate has "
+                                "about n_subjects - k denominator df, not n_trials - k."))
+            blocks.append(("table", _Table(f, "Mixed-model Wald tests of terms", "Term")))
+            if t["pvalue"].isna().any():
+                blocks.append(("p", "A blank p-value: too few units at the term's level for "
+                                    "the F approximation (Den DF <= 0)."))
+        elif "tests_error" in m:
+            blocks.append(("p", f"Wald tests not available: {m['tests_error']}"))
+        else:
+            blocks.append(("p", "No person-level covariates (" + ", ".join(MIXED_COVARIATES)
+                                + ") in the trial table: no Wald tests."))
+        blocks.extend(("p", f"Note: {n}") for n in m["notes"])
+        return blocks
 
     def _counts_line(self):
         c = self.table.counts
@@ -553,6 +685,7 @@ class Report:
         if self.manova_error:
             blocks.append(("p", f"MANOVA not available: {self.manova_error}"))
         blocks.extend(("table", t) for t in self._manova_tables())
+        blocks.extend(self._mixed_blocks())
         blocks.append(("h2", "Preferred model: the null model at d = 2"))
         blocks.append(("summary", self.null.summary()))
         blocks.extend(("p", line) for line in self._tilt_lines())

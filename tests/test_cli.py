@@ -217,6 +217,9 @@ def test_default_report_on_the_synthetic_study(capsys):
     assert "synthetic grasp study" in out
     assert "1088 trials" in out and "414 replicate cells" in out
     assert "leave one subject out" in out
+    assert "Mixed-model Wald tests" in out
+    assert all(re.search(rf"^{c}\s+[0-9.]+\s+3\s+1[0-9]\s", out, re.M)
+               for c in ("sex", "age", "height", "weight"))  # 3 and ~20 - k df
     m = re.search(r"a tilt of\s+([0-9.]+)\s+rad", out)
     assert m and 0.0 < float(m.group(1)) < 1.0
 
@@ -295,3 +298,40 @@ def test_report_on_a_c3d_recording(capsys):
     assert main(["report", "--quiet", "--c3d", wheelchair.path(), "--parent", *parent,
                  "--child", "GloveR1", "GloveR2", "Nose"]) == 2
     assert "no marker ['Nose']" in capsys.readouterr().err
+
+
+@needs_pipeline
+def test_report_mixed_section_in_every_format(tmp_path):
+    """Variance decomposition and Wald tests: the mixed model's own figures, in each format."""
+    import warnings
+
+    from orientreg.formula import quote_name
+    from orientreg.mixed import MixedBezierRegression
+    from orientreg.report import run_report
+
+    frame = _tiny_frame(seed=1).rename(columns={"task": "job (kind)"})
+    frame["height"] = frame["subject"].map({"s1": 1.62, "s2": 1.80})
+    rep = run_report(frame, task="job (kind)", degrees=(2,), n_points=15, cv=())
+    m = rep.mixed
+    assert m["groups"] == ["subject", "subject:job (kind)"]
+    assert m["covariates"] == ["height"]
+    # the oracle: the same fits made here (names quoted, never pasted raw)
+    sr = rep.residuals
+    fixed = f"~ C({quote_name('job (kind)')})"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = MixedBezierRegression.from_formula(fixed, sr, groups=m["groups"]).fit()
+        tests = MixedBezierRegression.from_formula(fixed + " + " + quote_name("height"), sr,
+                                                   groups=m["groups"]).fit().wald_test_terms()
+    pd.testing.assert_frame_equal(m["components"], res.variance_components)
+    np.testing.assert_array_equal(m["tests"].loc["height", "statistic"],
+                                  tests.table.loc[quote_name("height"), "statistic"])
+    sd = np.sqrt(res.variance_components["variance"]).to_numpy()
+    for fmt in ("text", "markdown", "latex", "html"):
+        out = rep.render(fmt)
+        assert "variance decomposition" in out and "replicate (residual)" in out
+        assert f"{sd[0, 0]:.3f}" in out and "Mixed-model Wald tests" in out
+        assert "height" in out and "C(job (kind))" in out and 'Q("' not in out
+    # a report without the covariates says so; mixed=False leaves the section out
+    rep2 = run_report(_tiny_frame(seed=1), degrees=(2,), n_points=15, cv=(), mixed=False)
+    assert rep2.mixed is None and "variance decomposition" not in rep2.render("text")
