@@ -16,6 +16,7 @@ Run from the repository root (``PYTHONPATH=.`` or orientreg installed)::
 
     python benchmarks/bench_coverage.py                      # grasp, seeds 1 and 2, self
     python benchmarks/bench_coverage.py --seeds 3 --n-sims 2000 --formula "~ C(task) + age"
+    python benchmarks/bench_coverage.py --only-mixed         # the mixed model, about 10 minutes
 """
 
 import argparse
@@ -41,6 +42,10 @@ def main(argv=None):
     p.add_argument("--degree", type=int, default=2)
     p.add_argument("--n-sims", type=int, default=1000)
     p.add_argument("--no-self", action="store_true", help="skip the study simulated from the model")
+    p.add_argument("--mixed", action="store_true",
+                   help="also the mixed model (random subject and subject:task effects, bands "
+                        "for a new person); about 30 s per fold on a shared machine")
+    p.add_argument("--only-mixed", action="store_true", help="the mixed model only (grasp study)")
     args = p.parse_args(argv)
     levels, kinds = (0.5, 0.9, 0.95), ("pointwise", "simultaneous")
 
@@ -48,6 +53,25 @@ def main(argv=None):
     studies = [(f"grasp (seed {grasp.DEFAULT_SEED})", {"trajectories": d.trajectories, "trials": d.trials})]
     studies += [(f"generator seed {s}", grasp.generate(seed=s)) for s in args.seeds]
     rows = []
+    if args.mixed or args.only_mixed:
+        from orientreg.mixed import MixedBezierRegression
+
+        def fit_mixed(train):
+            return MixedBezierRegression.from_formula(
+                args.formula, train, groups=["subject", "subject:task"], degree=args.degree).fit()
+
+        fit_mixed.__name__ = f"MixedBezierRegression {args.formula} + (subject, subject:task)"
+        sr = residuals(studies[0][1])
+        t0 = time.perf_counter()
+        cm = orr.prediction_coverage(fit_mixed, sr, cv="subject", level=levels, kind=kinds,
+                                     n_sims=args.n_sims, seed=0)
+        sec = time.perf_counter() - t0
+        print(f"\n== mixed model, {studies[0][0]}: {sec:.1f} s")
+        print(cm.summary(title=f"mixed: {args.formula} + (subject, subject:task), leave one "
+                               "subject out"))
+        rows.append(("mixed, " + studies[0][0], cm))
+        if args.only_mixed:
+            studies = []
     for name, study in studies:
         sr = residuals(study)
         t0 = time.perf_counter()

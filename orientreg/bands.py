@@ -64,9 +64,11 @@ def draw_curves(mean, cov, basis, n_sims, seed=None, scale=None, within=None):
     mean : array_like, shape (m, p)
         Mean interior control points per new row, flattened
         ``P1_x, P1_y, P1_z, P2_x, ...`` (``p = 3 k``).
-    cov : array_like, shape (p, p)
-        Covariance of a new curve's control points about ``mean`` (for a mixed
-        model, the sum of the level covariances a new person's trial varies by).
+    cov : array_like, shape (p, p) or (m, p, p)
+        Covariance of a new curve's control points about ``mean``, one for all
+        rows or one per row (for a mixed model, the sum of the level
+        covariances a new person's trial varies by, plus the fixed effects'
+        estimation variance).
     basis : array_like, shape (n_points, k)
         The interior basis functions on the grid (``BezierRegression.basis_matrix``).
     n_sims : int
@@ -105,14 +107,14 @@ def draw_curves(mean, cov, basis, n_sims, seed=None, scale=None, within=None):
     cov = np.atleast_2d(np.asarray(cov, dtype=float))
     basis = np.asarray(basis, dtype=float)
     m, p = mean.shape
-    if cov.shape != (p, p):
-        raise ValueError(f"cov must have shape {(p, p)}; got {cov.shape}")
+    if cov.shape not in ((p, p), (m, p, p)):
+        raise ValueError(f"cov must have shape {(p, p)} or {(m, p, p)}; got {cov.shape}")
     if basis.ndim != 2 or 3 * basis.shape[1] != p:
         raise ValueError(f"basis must have shape (n_points, {p // 3}); got {basis.shape}")
     w, V = np.linalg.eigh(cov)
-    L = V * np.sqrt(np.clip(w, 0.0, None))
+    L = V * np.sqrt(np.clip(w, 0.0, None))[..., None, :]
     z = rng.standard_normal((n_sims, m, p))
-    e = z @ L.T
+    e = z @ L.T if cov.ndim == 2 else np.einsum("mab,smb->sma", L, z)
     if scale is not None:
         e *= np.asarray(scale, dtype=float)[None, :, None]
     P = (mean + e).reshape(n_sims, m, p // 3, 3)

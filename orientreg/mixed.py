@@ -1230,6 +1230,110 @@ class MixedBezierRegressionResults(_CurveErrors):
         return out
 
 
+    # -- prediction bands (orientreg.bands) --------------------------------------
+    def _band_mean_cov(self, exog, people, parameter_uncertainty):
+        """Mean control points (m, p) and their covariance (m, p, p) for new trials."""
+        if people not in ("new", "known"):
+            raise ValueError(f"people must be 'new' or 'known'; got {people!r}")
+        mod = self.model
+        X, index = mod._design_for(exog)
+        m, p = X.shape[0], mod.k_endog
+        V4 = self._cov.reshape(p, mod.k_exog, p, mod.k_exog)
+        est = np.einsum("mk,akbl,ml->mab", X, V4, X) if parameter_uncertainty else np.zeros((m, p, p))
+        if people == "new":
+            base = sum(c.to_numpy() for c in self.cov_re.values()) + self.cov_resid.to_numpy()
+            return X @ self.params.to_numpy(), base[None] + est, index
+        # people of the data at their BLUPs (their prediction error not included);
+        # a lower level (person-by-task cell) the fit never saw adds its covariance
+        mean = X @ self.params.to_numpy()
+        cov = np.broadcast_to(self.cov_resid.to_numpy(), (m, p, p)) + est
+        for lev, c in enumerate(self.cov_re.values()):
+            pos = self._level_rows(exog, index, lev, new_ok=lev > 0)
+            known = pos >= 0
+            mean = mean + np.where(known[:, None], self._blup[lev][np.maximum(pos, 0)], 0.0)
+            cov = cov + np.where(known[:, None, None], 0.0, c.to_numpy()[None])
+        return mean, cov, index
+
+    def simulate_curves(self, exog, n_sims, seed=None, people="new", within=True,
+                        parameter_uncertainty=True):
+        """Simulated slerp-residual curves of new trials, each row on its own.
+
+        Parameters
+        ----------
+        exog : pandas.DataFrame
+        n_sims : int
+        seed : int, SeedSequence or Generator, optional
+        people : {"new", "known"}, default "new"
+            ``"new"``: a new person's trial, control points ``N(x'B, Sigma_1 +
+            Sigma_2 + Sigma_e)``; ``"known"``: a trial of a person in the data
+            (the grouping columns in ``exog``), about their BLUPs with
+            ``Sigma_e`` (plus ``Sigma_2`` for a person-by-task cell the fit
+            never saw); the BLUPs' own prediction error is not included.
+        within : bool, default True
+            Add a bootstrapped within-curve deviation of a training trial.
+        parameter_uncertainty : bool, default True
+            Add the fixed effects' estimation variance ``x' Var(B) x``.
+
+        Returns
+        -------
+        ndarray, shape (n_sims, m, n_points, 3)
+            On the training grid; rows are drawn independently (for bands per
+            row; :meth:`simulate` shares person effects between rows).
+
+        Examples
+        --------
+        >>> res = MixedBezierRegression.from_formula("~ 1", _example_data(), groups="subject").fit()
+        >>> res.simulate_curves(pd.DataFrame({"x": [0]}), 5, seed=0).shape
+        (5, 1, 15, 3)
+        """
+        from orientreg import bands
+
+        n_sims = integer(n_sims, "n_sims", 1)
+        mean, cov, _ = self._band_mean_cov(exog, people, parameter_uncertainty)
+        basis = self.model.basis_matrix(self.model.data.t)
+        return bands.draw_curves(mean, cov, basis, n_sims, seed=seed,
+                                 within=self._within if within else None)
+
+    def prediction_band(self, exog, level=0.95, kind="pointwise", n_sims=2000, seed=None,
+                        people="new", within=True, parameter_uncertainty=True, cones=False):
+        """Band for the slerp-residual curve of a new trial (see :mod:`orientreg.bands`).
+
+        Parameters
+        ----------
+        exog : pandas.DataFrame
+        level : float, default 0.95
+        kind : {"pointwise", "simultaneous"}, default "pointwise"
+        n_sims : int, default 2000
+        seed : int, SeedSequence or Generator, optional
+        people : {"new", "known"}, default "new"
+            A new person's trial (person, cell and trial variation) or a trial
+            of a person in the data (see :meth:`simulate_curves`).
+        within, parameter_uncertainty : bool, default True
+        cones : bool, default False
+
+        Returns
+        -------
+        orientreg.bands.PredictionBand
+
+        Examples
+        --------
+        >>> res = MixedBezierRegression.from_formula("~ 1", _example_data(), groups="subject").fit()
+        >>> band = res.prediction_band(pd.DataFrame({"x": [0]}), kind="simultaneous", n_sims=200,
+        ...                            seed=0)
+        >>> band.upper.shape
+        (1, 15, 3)
+        """
+        from orientreg import bands
+
+        mean, _, index = self._band_mean_cov(exog, people, parameter_uncertainty)
+        draws = self.simulate_curves(exog, n_sims, seed=seed, people=people, within=within,
+                                     parameter_uncertainty=parameter_uncertainty)
+        basis = self.model.basis_matrix(self.model.data.t)
+        curves = np.einsum("nk,mkc->mnc", basis, mean.reshape(len(mean), -1, 3))
+        return bands.band_from_draws(curves, draws, self.model.data.t, level=level, kind=kind,
+                                     cones=cones, index=index)
+
+
 class WaldTestTerms:
     """Term-wise Wald tests of a mixed model (:meth:`MixedBezierRegressionResults.wald_test_terms`).
 
