@@ -22,6 +22,7 @@ a document; its tables use booktabs) or a standalone HTML page, and draws the
 paper's figures with :mod:`orientreg.plotting`.
 """
 
+import copy
 import html
 import os
 import re
@@ -789,7 +790,12 @@ def _render_latex(blocks):
             # statsmodels leaves a formula's "~" raw: in LaTeX a non-breaking space;
             # and it puts its tabulars one after another, which LaTeX sets side
             # by side like words: a blank line stacks them as in the text form
-            tex = x.as_latex().replace("~", r"\textasciitilde{}")
+            # its notes (extra_txt) are prose: escaped like the report's own
+            bare = copy.copy(x)
+            bare.extra_txt = None
+            tex = bare.as_latex().replace("~", r"\textasciitilde{}")
+            if x.extra_txt:
+                tex += "\n\n" + _latex_escape(x.extra_txt).replace("\n", " \\newline\n ")
             out += [tex.replace("\\end{tabular}\n\\begin{tabular}",
                                 "\\end{tabular}\n\n\\begin{tabular}"), ""]
         elif kind == "figure":
@@ -817,7 +823,12 @@ def _render_html(blocks):
         elif kind == "table":
             out.append(x.render("html"))
         elif kind == "summary":
-            out.append(x.as_html())
+            # statsmodels joins its notes with <br/>: written as escaped paragraphs instead
+            bare = copy.copy(x)
+            bare.extra_txt = None
+            out.append(bare.as_html())
+            out.extend(f"<p>{html.escape(line)}</p>"
+                       for line in (x.extra_txt or "").splitlines() if line.strip())
         elif kind == "figure":
             x, name = (x, os.path.basename(x)) if isinstance(x, str) else x  # (data URI, name)
             src = html.escape(x, quote=True)
