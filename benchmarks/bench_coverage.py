@@ -5,6 +5,8 @@ of its generator, fits ``~ C(task)`` (degree 2) on all subjects but one and
 counts how many of the held-out subject's slerp-residual curves lie inside
 the pointwise and simultaneous bands at 50/90/95% (``orr.prediction_coverage``).
 
+On the grasp study the bands are also computed with ``residuals="bootstrap"``
+(whole residual curves of training trials instead of Gaussian control points).
 A last study, ``self``, is simulated from the fitted grasp model itself
 (``res.simulate_curves`` for every trial's covariates: Gaussian control
 points about the task means plus bootstrapped within-curve deviations, no
@@ -82,6 +84,15 @@ def main(argv=None):
               f"{sec:.1f} s")
         print(cov.summary(title=f"{name}: {args.formula}, leave one subject out"))
         rows.append((name, cov))
+        if name.startswith("grasp"):
+            t0 = time.perf_counter()
+            cb = orr.prediction_coverage(args.formula, sr, cv="subject", level=levels, kind=kinds,
+                                         degree=args.degree, n_sims=args.n_sims, seed=0,
+                                         residuals="bootstrap")
+            sec = time.perf_counter() - t0
+            print(f"\n== {name}, residuals='bootstrap' (whole residual curves), {sec:.1f} s")
+            print(cb.summary(title=f"{name}: {args.formula}, bootstrap residual curves"))
+            rows.append((name + ", bootstrap", cb))
         if name.startswith("grasp") and not args.no_self:
             res = orr.BezierRegression.from_formula(args.formula, sr, degree=args.degree).fit()
             Z = res.simulate_curves(sr.trials, 1, seed=12345)[0]
@@ -100,7 +111,7 @@ def main(argv=None):
     for name, cov in rows:
         sim = cov.frame.loc[("simultaneous", 0.95)]
         pw = cov.frame.loc[("pointwise", 0.95)]
-        print(f"  {name:<22s} simultaneous whole {sim['whole curve']:.3f} "
+        print(f"  {name:<33s} simultaneous whole {sim['whole curve']:.3f} "
               f"(folds {sim['whole curve, fold min']:.2f}-{sim['whole curve, fold max']:.2f}); "
               f"pointwise {pw['pointwise']:.3f}, its whole-curve {pw['whole curve']:.3f}")
     return rows

@@ -1109,7 +1109,8 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
         mi = pd.MultiIndex.from_product([np.asarray(index), t], names=[index.name or "row", "t"])
         return pd.DataFrame(bands.reshape(len(qs), m * n).T, index=mi, columns=pd.Index(qs, name="quantile"))
 
-    def simulate_curves(self, exog, n_sims, seed=None, within=True, parameter_uncertainty=True):
+    def simulate_curves(self, exog, n_sims, seed=None, within=True, parameter_uncertainty=True,
+                        residuals="gaussian"):
         """Simulated slerp-residual curves of new trials on the training grid.
 
         Parameters
@@ -1120,6 +1121,14 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
         seed : int, SeedSequence or Generator, optional
         within, parameter_uncertainty : bool, default True
             As :meth:`prediction_band`.
+        residuals : {"gaussian", "bootstrap"}, default "gaussian"
+            ``"bootstrap"``: instead of Gaussian control points plus a
+            deviation, add the *whole* residual curve of a training trial
+            drawn at random, ``Z_l - C(u; fitted_l)`` (its control-point
+            residual and its within-curve deviation together), which keeps
+            the residuals' real distribution (tails, dependence between
+            times); with parameter uncertainty a Gaussian term with covariance
+            ``x (X'X)^{-1} x' cov_resid`` is added.  ``within`` is then ignored.
 
         Returns
         -------
@@ -1137,17 +1146,32 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
         (4, 1, 20, 3)
         """
         integer(n_sims, "n_sims", 1)
+        if residuals not in ("gaussian", "bootstrap"):
+            raise ValueError(f"residuals must be 'gaussian' or 'bootstrap'; got {residuals!r}")
         X, _ = self.model._design_for(exog)
+        basis = self.model.basis_matrix(self.model.data.t)
+        if residuals == "bootstrap":
+            rng = np.random.default_rng(seed)
+            R = self.model.data.tangent - self.model.evaluate(self.fittedvalues)
+            R[:, 0] = 0.0
+            R[:, -1] = 0.0
+            mean = X @ self.params.to_numpy()
+            Z = np.einsum("nk,mkc->mnc", basis, mean.reshape(len(mean), -1, 3))[None]
+            Z = Z + R[rng.integers(R.shape[0], size=(n_sims, len(mean)))]
+            if parameter_uncertainty:
+                h = np.sqrt(np.einsum("ij,jk,ik->i", X, self._xtx_inv, X))
+                Z += _bands.draw_curves(np.zeros_like(mean), self.cov_resid.to_numpy(), basis,
+                                        n_sims, seed=rng, scale=h)
+            return Z
         scale = None
         if parameter_uncertainty:
             scale = np.sqrt(1.0 + np.einsum("ij,jk,ik->i", X, self._xtx_inv, X))
-        basis = self.model.basis_matrix(self.model.data.t)
         return _bands.draw_curves(X @ self.params.to_numpy(), self.cov_resid.to_numpy(), basis,
                                   n_sims, seed=seed, scale=scale,
                                   within=self._within if within else None)
 
     def prediction_band(self, exog, level=0.95, kind="pointwise", n_sims=2000, seed=None,
-                        within=True, parameter_uncertainty=True, cones=False):
+                        within=True, parameter_uncertainty=True, cones=False, residuals="gaussian"):
         """Band for the slerp-residual curve of a new trial, pointwise or simultaneous.
 
         Parameters
@@ -1169,6 +1193,10 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
             Scale the control-point covariance by ``1 + x (X'X)^{-1} x'``.
         cones : bool, default False
             Also the orientation cones (largest angle from the mean orientation).
+        residuals : {"gaussian", "bootstrap"}, default "gaussian"
+            How new curves vary about the mean (see :meth:`simulate_curves`):
+            Gaussian control points plus a bootstrapped within-curve
+            deviation, or bootstrapped whole residual curves.
 
         Returns
         -------
@@ -1198,7 +1226,8 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
         True
         """
         draws = self.simulate_curves(exog, n_sims, seed=seed, within=within,
-                                     parameter_uncertainty=parameter_uncertainty)
+                                     parameter_uncertainty=parameter_uncertainty,
+                                     residuals=residuals)
         _, index = self.model._design_for(exog)
         mean = self.model.evaluate(self.predict(exog))
         t = self.model.data.t

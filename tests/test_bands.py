@@ -192,3 +192,28 @@ def test_saved_model_bands_match_in_memory_bands(fitted, tmp_path):
     pw = loaded.prediction_band(exog, kind="pointwise", n_points=30, **kw)
     without = loaded.prediction_band(exog, kind="pointwise", n_points=30, within=False, **kw)
     assert np.mean((without.upper - without.lower)[:, 1:-1] < (pw.upper - pw.lower)[:, 1:-1]) > 0.9
+
+
+def test_bootstrap_residual_curves_loop(fitted):
+    # oracle: least squares by numpy on the design, whole residual curves, the same picks
+    exog = pd.DataFrame({"g": ["b", "c"]})
+    Z = fitted.simulate_curves(exog, 6, seed=8, parameter_uncertainty=False, residuals="bootstrap")
+    data = fitted.model.data
+    X = fitted.model.exog.to_numpy()
+    basis = fitted.model.basis_matrix(data.t)
+    Y = fitted.model.endog.to_numpy()
+    B = np.linalg.lstsq(X, Y, rcond=None)[0]
+    pick = np.random.default_rng(8).integers(len(Y), size=(6, 2))
+    x_new = np.array([[1.0, 1.0, 0.0], [1.0, 0.0, 1.0]])  # Intercept, C(g)[T.b], C(g)[T.c]
+    for s in range(6):
+        for i in range(2):
+            j = pick[s, i]
+            fit_j = basis @ (X[j] @ B).reshape(-1, 3)
+            resid = data.tangent[j] - fit_j
+            resid[[0, -1]] = 0.0
+            expected = basis @ (x_new[i] @ B).reshape(-1, 3) + resid
+            np.testing.assert_allclose(Z[s, i], expected, rtol=1e-9, atol=1e-12)
+    with pytest.raises(ValueError, match="residuals must be"):
+        fitted.simulate_curves(exog, 2, residuals="normal")
+    band = fitted.prediction_band(exog, n_sims=200, seed=0, residuals="bootstrap", kind="simultaneous")
+    assert band.upper.shape == (2, 30, 3)
