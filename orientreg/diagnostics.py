@@ -1193,6 +1193,10 @@ def _predicted_speed_residuals(ts, emp, avg, predicted_speed, speed_model, cv, s
     if isinstance(ts, SlerpResiduals) or not hasattr(ts, "offsets"):
         raise ValueError("predicted_speed needs the raw trajectories: pass a TrajectorySet")
     trials = emp.trials
+    if predicted_speed == "model" and not {"beta_a", "beta_b"} <= set(trials.columns):
+        fit = ts.beta_fit()  # the residual sets of error_table skip the Beta fit
+        trials = trials.assign(beta_a=np.asarray(fit["a"], dtype=float),
+                               beta_b=np.asarray(fit["b"], dtype=float))
     off = np.asarray(ts.offsets)
     n_frames = np.diff(off)
     rows = np.repeat(np.arange(len(n_frames)), n_frames)
