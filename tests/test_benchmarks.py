@@ -73,3 +73,9 @@ def test_bench_mixed_runs():
 def test_bench_clustered_runs():
     out = _run(os.path.join(BENCH, "bench_clustered.py"), "--n", "2")
     assert "mv_test (trials independent)" in out and "subject means (20 obs)" in out
+
+
+def test_bench_curvetest_runs():
+    out = _run(os.path.join(BENCH, "bench_curvetest.py"), "null", "detect", "coverage",
+               "--n", "3", "--n-perm", "20")
+    assert "groups='subject'" in out and "clusters cover 0.75" in out and "band='max-t'" in out
