@@ -11,7 +11,9 @@ with the trial table beside it.  Then, each in its own process:
   ``DaskTrajectorySet.error_table(cv="subject")`` on dask's synchronous
   scheduler (one thread, the least memory);
 * ``cluster-1``, ``cluster-2``: the same on ``distributed.LocalCluster`` with 1
-  and 2 worker processes of one thread each.
+  and 2 worker processes of one thread each (``--malloc-trim``: the workers'
+  ``MALLOC_TRIM_THRESHOLD_``, 128 MiB by default instead of distributed's
+  65536, which doubles the time of the passes).
 
 Printed: wall time (opening the set included), peak resident memory of the
 process (synchronous, memory) or of each worker (its ``ru_maxrss``), the time
@@ -66,7 +68,7 @@ def _per_task(durations):
     return out
 
 
-def child(mode, path, cv):
+def child(mode, path, cv, malloc_trim):
     import pandas as pd
 
     trials = pd.read_parquet(os.path.join(path, "trials.parquet"))
@@ -108,7 +110,11 @@ def child(mode, path, cv):
             import distributed
 
             workers = int(mode.split("-")[1])
-            with distributed.LocalCluster(n_workers=workers, threads_per_worker=1,
+            # distributed starts workers with MALLOC_TRIM_THRESHOLD_=65536, which makes
+            # glibc hand every freed block back to the system: numpy's large temporaries
+            # are then page-faulted in again on every block (twice the time of a pass)
+            trim = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": malloc_trim}
+            with dask.config.set(trim), distributed.LocalCluster(n_workers=workers, threads_per_worker=1,
                                           processes=True, dashboard_address=None,
                                           memory_limit="3GB") as cluster, \
                     distributed.Client(cluster) as client:
@@ -139,6 +145,9 @@ def main(argv=None):
     p.add_argument("--per-part", type=int, default=20000, help="trials per parquet file")
     p.add_argument("--modes", nargs="+", default=list(MODES), choices=MODES)
     p.add_argument("--cv", default="subject")
+    p.add_argument("--malloc-trim", type=int, default=2**27,
+                   help="MALLOC_TRIM_THRESHOLD_ of the cluster's workers (default 128 MiB; "
+                        "distributed's own default is 65536)")
     p.add_argument("--dir", help="where to write the parquet data (default: a temporary "
                                  "directory, removed afterwards)")
     p.add_argument("--json", help="write the results to this file")
@@ -146,7 +155,7 @@ def main(argv=None):
     a = p.parse_args(argv)
     cv = None if a.cv == "none" else a.cv
     if a.child:
-        child(a.child[0], a.child[1], cv)
+        child(a.child[0], a.child[1], cv, a.malloc_trim)
         return
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} "
           "(shared machine: figures are indicative)")
@@ -161,7 +170,8 @@ def main(argv=None):
         runs = {}
         for mode in a.modes:
             res = subprocess.run([sys.executable, os.path.abspath(__file__), "--cv", a.cv,
-                                  "--child", mode, path], capture_output=True, text=True)
+                                  "--malloc-trim", str(a.malloc_trim), "--child", mode, path],
+                                 capture_output=True, text=True)
             if res.returncode:
                 sys.stderr.write(res.stderr[-3000:])
                 print(f"  {mode:12s} failed")
