@@ -248,8 +248,8 @@ def _pass_distances(part, table, spec, n_points, degrees, avg, preds, within):
                           + [np.full(len(Z), np.nan)])
     rows, inv, total, spans = within  # replicate pairs: distance to the cell mean
     if len(rows):
-        local = dg._group_sum(inv, len(spans), Z[rows])
-        S = np.where(spans[:, None, None], total, local)
+        S = dg._group_sum(inv, len(spans), Z[rows])
+        S[spans] = total  # a pair split across partitions: the sum of both members
         out[rows, -1] = dg._distances(Z[rows], t, [dg._Pred(0.5 * S, inv, curves=True)])[0]
     return out
 
@@ -369,7 +369,10 @@ class DaskTrajectorySet:
             if len(pos) == 0:  # an empty partition
                 continue
             extra = [x[len(out)] for x in per_part]
-            out.append(dask.delayed(fn)(p, self.trials.iloc[pos], self._spec, *args, *extra))
+            # the partition's trial ids only: the kernels use no covariates (their
+            # codes and designs come with ``per_part``), so none travel with the graph
+            table = pd.DataFrame(index=self.trials.index[pos])
+            out.append(dask.delayed(fn)(p, table, self._spec, *args, *extra))
         return out
 
     # ------------------------------------------------------------------ residuals
@@ -524,9 +527,7 @@ class DaskTrajectorySet:
             full = np.zeros((k,) + S.shape[1:])
             full[u] = S
             dense.append(full)
-        span_u, span_S = sums[-1]
-        span_total = np.zeros((len(n_cell), m, 3))
-        span_total[span_u] = span_S
+        span_u, span_S = sums[-1]  # sorted cell codes of the split pairs, their sums
         results = {"Z": [d for d, (nm, _, _) in zip(dense, requests) if nm == "Z"],
                    "Y": [d for d, (nm, _, _) in zip(dense, requests) if nm == "Y"]}
         preds = group_preds(results)
@@ -571,7 +572,9 @@ class DaskTrajectorySet:
             ship.append([_local(spec, pos) for spec in specs])
             rows_p = np.flatnonzero(pair[pos])
             u, inv = np.unique(cell[pos][rows_p], return_inverse=True)
-            within.append((rows_p, inv.astype(np.intp), span_total[u], spans_cell[u]))
+            split_here = u[spans_cell[u]]
+            within.append((rows_p, inv.astype(np.intp),
+                           span_S[np.searchsorted(span_u, split_here)], spans_cell[u]))
         parts = self._tasks(_pass_distances, m, degrees, avg, per_part=(ship, within))
         D = np.empty((n, len(specs) + 2))
         for pos, block in zip([p for p in self._pos if len(p)], dask.compute(*parts)):
