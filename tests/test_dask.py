@@ -116,6 +116,9 @@ def test_aligned_partitions_are_kept(data, memory, synchronous):
 def test_one_trial_and_empty_partitions(data, memory, synchronous):
     frame, trials = data
     first = frame["trial"] == frame["trial"].iloc[0]
+    # its replicate partner lies in the third partition: a pair split across partitions
+    cell = trials.set_index("trial").loc[frame["trial"].iloc[0], ["subject", "task"]]
+    assert (trials[["subject", "task"]] == cell.to_numpy()).all(axis=1).sum() == 2
     pieces = [frame[first], frame.iloc[:0], frame[~first].iloc[::-1]]
     ddf = dd.from_delayed([dask.delayed(p) for p in pieces], meta=frame.iloc[:0])
     dts = odk.from_dask_dataframe(ddf, trials=trials)
