@@ -341,6 +341,8 @@ class DaskTrajectorySet:
         if not all_ids.is_unique:
             return None
         order = all_ids.sort_values()
+        if not len(order):
+            raise ValueError("the frame holds no trials (every partition is empty)")
         if trials is None:
             tables = [p[1] for p in parts if p[1] is not None]
             common = [c for c in tables[0].columns if all(c in t.columns for t in tables)] \
@@ -404,9 +406,11 @@ class DaskTrajectorySet:
         dask.dataframe.DataFrame
             One row per trial (index = trial id), columns ``duration``,
             ``n_frames`` then the curve flattened by grid point and
-            coordinate: ``x0, y0, z0, x1, ...``; ``.to_numpy().reshape(n, n_points + ...)``.
-            Each partition is :meth:`TrajectorySet.slerp_residuals` of its
-            trials.
+            coordinate: ``x0, y0, z0, x1, ...``, so that
+            ``out.iloc[:, 2:].to_numpy().reshape(-1, n_points, 3)`` is the
+            in-memory ``SlerpResiduals.tangent``.  Each partition is
+            :meth:`TrajectorySet.slerp_residuals` of its trials (built by
+            ``dask.dataframe.from_delayed`` with explicit ``meta``).
         """
         if speed not in ("empirical", "average", "beta"):
             raise ValueError(f"speed must be 'empirical', 'average' or 'beta'; got {speed!r}")
@@ -446,7 +450,6 @@ class DaskTrajectorySet:
         where the medians are taken exactly.  The group means are made from
         the sums by the in-memory code (``diagnostics._group_mean_values``).
         """
-        trial = self._spec[0]
         fixed_cols = [c for c in (subject, task) if isinstance(c, str)]
         for c in fixed_cols:
             if c not in self.trials.columns:
@@ -829,7 +832,8 @@ class DaskBezierRegressionResults:
         k = len(self.endog_names) // 3
         if not isinstance(exog, dd.DataFrame):
             if not isinstance(exog, pd.DataFrame):
-                raise ValueError(f"exog must be a pandas or dask DataFrame; got {type(exog).__name__}")
+                raise ValueError("exog must be a pandas or dask DataFrame; got "
+                                 f"{type(exog).__name__}")
             _DESIGNS[key] = self.design_info  # the client's own process needs no rebuild
             return fn(exog, self.formula, self._train, key, params, *extra(exog, 0))
         import dask.array as da
@@ -896,7 +900,7 @@ def report_tables(path, trial="trial", time="time", quat=_QUAT, subject="subject
     -------
     str
     """
-    from orientreg.report import _cv_arg, _cv_label
+    from orientreg.report import _cv_arg
 
     with scheduler(scheduler_name):
         dts = read_parquet(path, trial=trial, time=time, quat=tuple(quat))

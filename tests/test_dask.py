@@ -212,7 +212,8 @@ def test_simulate_reproducible_across_schedulers(data, memory, client):
                                    rtol=0, atol=1e-14)
         start += m
     draws = res.simulate(trials.iloc[:1], n_sims=4000, seed=0).reshape(4000, 3)
-    np.testing.assert_allclose(np.cov(draws.T), res.cov_resid, atol=0.1 * np.abs(res.cov_resid).max().max())
+    scale = np.abs(res.cov_resid.to_numpy()).max()
+    np.testing.assert_allclose(np.cov(draws.T), res.cov_resid, atol=0.1 * scale)
 
 
 def test_cli_report_on_parquet(data, memory, tmp_path, capsys):
