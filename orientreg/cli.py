@@ -19,6 +19,9 @@ examples:
   orientreg report                                 # the synthetic grasp study
   orientreg report --format latex --out table1.tex
   orientreg report --data reaches.csv --trial id --quat q1 q2 q3 q0 --figures figs/
+  orientreg report --format html --figures --out report.html   # one self-contained page
+  orientreg report --c3d propulsion.c3d --parent ForearmR1 ForearmR2 ForearmR3 \
+                   --child GloveR1 GloveR2 GloveR3              # cycles of a C3D recording
 """
 
 
@@ -61,6 +64,12 @@ def build_parser():
     src.add_argument("--data", metavar="FILE.csv",
                      help="trajectories in the long layout, one row per frame; trial-level "
                           "columns (subject, task, ...) constant within a trial")
+    src.add_argument("--c3d", metavar="FILE.c3d",
+                     help="instead of --data: a periodic C3D recording, one trial per cycle of "
+                          "the orientation of the --child cluster in the --parent cluster "
+                          "(subject = pair of consecutive cycles); needs orientreg[c3d]")
+    src.add_argument("--parent", nargs=3, metavar="M", help="with --c3d: three parent-cluster markers")
+    src.add_argument("--child", nargs=3, metavar="M", help="with --c3d: three child-cluster markers")
     src.add_argument("--scheduler", metavar="NAME",
                      help="for parquet --data (a .parquet file or a directory; needs "
                           "orientreg[dask]): synchronous, processes, or a scheduler address")
@@ -80,11 +89,19 @@ def build_parser():
                      help="cross-validation beside the in-sample figures: subject, task, "
                           "another trial column, or a number of folds; none for in-sample "
                           "only (default: subject)")
+    ana.add_argument("--predicted-speed", choices=["average", "model"], default=None,
+                     help="add end-to-end rows: each model prediction placed at a predicted "
+                          "speed profile (the average one, or a speed model's), labelled")
+    ana.add_argument("--speed-model", default="~ 1", metavar="FORMULA",
+                     help="speed-model formula for --predicted-speed model (default: ~ 1)")
     out = rep.add_argument_group("output")
     out.add_argument("--format", choices=["text", "markdown", "latex", "html"], default="text",
                      help="output format (default: text)")
     out.add_argument("--out", metavar="FILE", help="write the report to FILE instead of stdout")
-    out.add_argument("--figures", metavar="DIR", help="also draw the figures as PNG files in DIR")
+    out.add_argument("--figures", metavar="DIR", nargs="?", const="",
+                     help="also draw the figures: as PNG files in DIR; with --format html they "
+                          "are also embedded in the page (base64 PNG), so that --format html "
+                          "--figures without DIR writes one self-contained file")
     out.add_argument("--quiet", action="store_true", help="no progress messages on stderr")
     return parser
 
@@ -130,20 +147,33 @@ def _report(args):
             (".parquet", ".pq")) or os.path.isdir(args.data)):  # large data: on dask
         return _report_dask(args, cv)
     try:
+        if args.figures == "" and args.format != "html":
+            raise ValueError("--figures without DIR embeds the figures in --format html only; "
+                             "give a directory for the PNG files")
         frame = None
-        if args.data is not None:
+        source = args.data
+        if args.c3d is not None:
+            if args.data is not None or not (args.parent and args.child):
+                raise ValueError("--c3d needs --parent and --child (three markers each) "
+                                 "and replaces --data")
+            frame, source = report.read_c3d_cycles(args.c3d, args.parent, args.child)
+        elif args.data is not None:
             frame = report.read_trajectories(args.data, trial=args.trial, time=args.time,
                                              quat=args.quat, subject=args.subject, task=args.task)
         rep = report.run_report(
             frame, trial=args.trial, time=args.time, quat=args.quat, subject=args.subject,
             task=args.task, degrees=args.degrees, n_points=args.n_points, cv=cv,
-            source=args.data, progress=not args.quiet,
+            source=source, progress=not args.quiet,
+            predicted_speed=args.predicted_speed, speed_model=args.speed_model,
         )
         paths = []
         if args.figures:
             paths = rep.figures(args.figures)
         base = os.path.dirname(os.path.abspath(args.out)) if args.out else os.getcwd()
-        text = rep.render(args.format, figures=[os.path.relpath(p, base) for p in paths])
+        shown = [os.path.relpath(p, base) for p in paths]
+        if args.figures is not None and args.format == "html":
+            shown = rep.embedded_figures()
+        text = rep.render(args.format, figures=shown)
     except ImportError as err:
         return _fail(err)
     except OSError as err:  # writing the figures

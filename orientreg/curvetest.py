@@ -80,6 +80,7 @@ import patsy
 from scipy import stats
 
 from orientreg import compat
+from orientreg._display import SummaryDisplay
 from orientreg.formula import check_design, formula_design, formula_variables
 from orientreg.residuals import SlerpResiduals
 
@@ -163,6 +164,16 @@ class _Design:
         self.m, self.ma = m, ma
         R = self.R0.reshape(n, ma, 3)
         self.E0 = np.einsum("nki,nkj->kij", R, R)  # reduced residual SSCP per point
+        A = (Q1.T @ self.R0).reshape(self.q, ma, 3)
+        E = self.E0 - np.einsum("qki,qkj->kij", A, A)
+        ev = np.linalg.eigvalsh(E)
+        flat = ev[:, 0] <= 1e-12 * np.maximum(ev[:, -1], 1e-300)
+        if flat.any():
+            times = self.t[active][flat][:5].round(4).tolist()
+            raise ValueError(
+                f"the residuals of formula {formula!r} do not vary in all three coordinates at "
+                f"relative times {times}: the 3 x 3 residual covariance is singular there"
+            )
         self.level = "trial"
         self.groups = groups
         self.group_codes = None
@@ -407,15 +418,7 @@ def _full(des, x, fill=0.0):
 
 
 # ------------------------------------------------------------- the results
-class _SummaryDisplay:
-    def _repr_html_(self):
-        return self.summary().as_html()
-
-    def __str__(self):
-        return self.summary().as_text()
-
-
-class CurveTestResults(_SummaryDisplay):
+class CurveTestResults(SummaryDisplay):
     """Result of :func:`curve_test`.
 
     Attributes
@@ -659,7 +662,7 @@ def curve_test(data, formula, term, groups=None, n_perm=1000, seed=None, alpha=0
 
 
 # ------------------------------------------------------------------ post hoc
-class PairwiseCurveTestResults(_SummaryDisplay):
+class PairwiseCurveTestResults(SummaryDisplay):
     """Result of :func:`curve_posthoc`.
 
     Attributes
@@ -881,7 +884,7 @@ def _wald_reference(dim, r, df, level):
             f"Lawley-Hotelling ({p} x {r}, df {df}), Monte Carlo (2e4 draws)")
 
 
-class ContrastCurve(_SummaryDisplay):
+class ContrastCurve(SummaryDisplay):
     """Result of :func:`contrast_curve`.
 
     Attributes
@@ -1177,11 +1180,17 @@ def results_contrast_curve(results, contrast, level=0.95, t=None, band="scheffe"
     """:func:`contrast_curve` for a fitted :class:`~orientreg.model.BezierRegression`.
 
     What :meth:`BezierRegressionResults.contrast_curve
-    <orientreg.results.BezierRegressionResults.contrast_curve>` calls;
-    ``results`` needs ``model`` (with ``basis_matrix``, ``exog_names``,
-    ``design_info`` and ``data``), ``params`` and ``cov_params()``, and
-    ``df_resid`` (None for asymptotic references).
+    <orientreg.results.BezierRegressionResults.contrast_curve>` calls.
+    Another model's results (the mixed model's) plug in when they have
+    ``model`` (with ``basis_matrix(t)``, ``exog_names``, ``design_info``
+    and ``data``), ``params`` (n_exog, 3 k) and ``cov_params()`` of the
+    fixed effects in the response-major order; their references are normal
+    and chi-square unless they set ``contrast_df`` (a residual df that makes
+    the Student t / Hotelling references exact), and ``contrast_variation``
+    says which level of variation their covariance covers.
     """
+    from orientreg.results import BezierRegressionResults
+
     model = results.model
     if isinstance(contrast, dict):
         L, names = _term_contrast(model, contrast)
@@ -1189,12 +1198,15 @@ def results_contrast_curve(results, contrast, level=0.95, t=None, band="scheffe"
         L = np.atleast_2d(np.asarray(contrast, dtype=float))
         names = [" + ".join(f"{v:g}*{n}" for v, n in zip(row, model.exog_names) if v != 0) or "0"
                  for row in L]
-    t = np.asarray(model._grid if t is None else t, dtype=float)
-    df = getattr(results, "df_resid", None)
+    t = np.asarray(model.data.t if t is None else t, dtype=float)
+    if isinstance(results, BezierRegressionResults):
+        df = results.df_resid
+    else:
+        df = getattr(results, "contrast_df", None)
     return contrast_curve(np.asarray(results.params, dtype=float),
                           np.asarray(results.cov_params(), dtype=float),
                           model.basis_matrix(t), t, L, level=level, df_resid=df, names=names,
-                          variation=getattr(results, "_contrast_variation",
+                          variation=getattr(results, "contrast_variation",
                                             "trials independent (fixed-effects OLS)"),
                           band=band)
 

@@ -45,9 +45,9 @@ from scipy import stats
 
 from orientreg import bezier
 from orientreg import diagnostics as dg
-from orientreg._ragged import QUAT_COLUMNS as _QUAT
+from orientreg._ragged import QUAT_COLUMNS
 from orientreg._validation import integer
-from orientreg.formula import check_design, formula_design, formula_variables
+from orientreg.formula import check_design, formula_columns, formula_design
 from orientreg.residuals import _grid_profiles
 from orientreg.speed import _check_n_points
 from orientreg.trajectory import TrajectorySet, _align_trials
@@ -58,7 +58,7 @@ __all__ = ["DaskTrajectorySet", "DaskBezierRegressionResults", "read_parquet",
 _SPLIT_EVERY = 8  # partitions combined per node of the reduction trees
 
 
-def read_parquet(path, trial="trial", time="time", quat=_QUAT, trials=None, **kw):
+def read_parquet(path, trial="trial", time="time", quat=QUAT_COLUMNS, trials=None, **kw):
     """Open a long frame stored as parquet (a file or a directory of files).
 
     Parameters
@@ -92,7 +92,7 @@ def read_parquet(path, trial="trial", time="time", quat=_QUAT, trials=None, **kw
     return from_dask_dataframe(ddf, trial=trial, time=time, quat=quat, trials=trials)
 
 
-def from_dask_dataframe(ddf, trial="trial", time="time", quat=_QUAT, trials=None):
+def from_dask_dataframe(ddf, trial="trial", time="time", quat=QUAT_COLUMNS, trials=None):
     """A :class:`DaskTrajectorySet` from a dask DataFrame in the long layout.
 
     Parameters
@@ -224,10 +224,10 @@ def _pass_sums(part, table, spec, n_points, degrees, requests):
 
 def _curves_and_points(ts, n_points, degrees, avg=None):
     if avg is None:
-        sets = ts._residual_sets(("empirical",), n_points)
+        sets = ts._residual_sets(("empirical",), n_points, beta=False)
     else:  # the average profile of the whole set, not of this partition
         ts._cache[("average", n_points)] = avg
-        sets = ts._residual_sets(("empirical", "average"), n_points)
+        sets = ts._residual_sets(("empirical", "average"), n_points, beta=False)
     Z, t = sets[0].tangent, sets[0].t
     P = dg._fit_all(Z, t, degrees)
     Y = np.concatenate([P[d].reshape(len(Z), -1) for d in degrees], axis=1)
@@ -311,7 +311,7 @@ class DaskTrajectorySet:
         Whether opening the set needed a shuffle.
     """
 
-    def __init__(self, ddf, trial="trial", time="time", quat=_QUAT, trials=None):
+    def __init__(self, ddf, trial="trial", time="time", quat=QUAT_COLUMNS, trials=None):
         if not isinstance(ddf, dd.DataFrame):
             raise ValueError(f"expected a dask DataFrame; got {type(ddf).__name__}")
         quat = tuple(quat)
@@ -640,16 +640,8 @@ class DaskTrajectorySet:
             Xa.T @ Xa, XtY, YtY, Ysum, len(Xa), list(X.columns),
             bezier.control_point_names(k), getattr(X, "design_info", None), formula,
             degree, basis, alpha_sum / len(Xa), _has_constant(Xa))
-        res._train = self.trials[_formula_columns(formula, self.trials)]
+        res._train = self.trials[formula_columns(formula, self.trials.columns)]
         return res
-
-
-def _formula_columns(formula, trials):
-    import patsy
-    desc = patsy.ModelDesc.from_formula(formula)
-    codes = [f.code for term in desc.rhs_termlist for f in term.factors if hasattr(f, "code")]
-    used = formula_variables(codes, trials.columns)
-    return [c for c in trials.columns if str(c) in used]
 
 
 _DESIGNS = {}  # per worker process: patsy design infos cannot be pickled
@@ -886,7 +878,7 @@ def scheduler(name=None):
     return distributed.Client(name)
 
 
-def report_tables(path, trial="trial", time="time", quat=_QUAT, subject="subject", task="task",
+def report_tables(path, trial="trial", time="time", quat=QUAT_COLUMNS, subject="subject", task="task",
                   degrees=(2, 3, 4), n_points=50, cv=("subject",), fmt="text", scheduler_name=None):
     """The report's Table 1 (in sample and per cross-validation) from parquet on dask.
 
