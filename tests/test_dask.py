@@ -116,6 +116,9 @@ def test_aligned_partitions_are_kept(data, memory, synchronous):
 def test_one_trial_and_empty_partitions(data, memory, synchronous):
     frame, trials = data
     first = frame["trial"] == frame["trial"].iloc[0]
+    # its replicate partner lies in the third partition: a pair split across partitions
+    cell = trials.set_index("trial").loc[frame["trial"].iloc[0], ["subject", "task"]]
+    assert (trials[["subject", "task"]] == cell.to_numpy()).all(axis=1).sum() == 2
     pieces = [frame[first], frame.iloc[:0], frame[~first].iloc[::-1]]
     ddf = dd.from_delayed([dask.delayed(p) for p in pieces], meta=frame.iloc[:0])
     dts = odk.from_dask_dataframe(ddf, trials=trials)
@@ -209,7 +212,8 @@ def test_simulate_reproducible_across_schedulers(data, memory, client):
                                    rtol=0, atol=1e-14)
         start += m
     draws = res.simulate(trials.iloc[:1], n_sims=4000, seed=0).reshape(4000, 3)
-    np.testing.assert_allclose(np.cov(draws.T), res.cov_resid, atol=0.1 * np.abs(res.cov_resid).max().max())
+    scale = np.abs(res.cov_resid.to_numpy()).max()
+    np.testing.assert_allclose(np.cov(draws.T), res.cov_resid, atol=0.1 * scale)
 
 
 def test_cli_report_on_parquet(data, memory, tmp_path, capsys):
