@@ -740,9 +740,10 @@ class BezierRegressionResults(_CurveErrors):
     def _cov_note(self):
         """What the standard errors cover, for the summary."""
         if self.cov_type == "nonrobust":
+            # no underscores or braces: the note reaches LaTeX reports as prose
             return ("Standard errors assume independent trials with one residual covariance: "
-                    "they ignore person-level variation (trials nested in people); see "
-                    "fit(cov_type='cluster', cov_kwds={'groups': ...}).")
+                    "they ignore person-level variation (trials nested in people); "
+                    "cluster-robust errors are an option of fit().")
         if self.cov_type == "cluster-crv3":
             return (f"Standard errors by the leave-one-cluster-out jackknife (CRV3) over "
                     f"{self.cov_kwds['groups'][0]} ({self.n_groups[0]} clusters); t tests on "
