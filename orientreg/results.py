@@ -539,8 +539,8 @@ class BezierRegressionResults(_CurveErrors):
             ``typ`` None or 3 and a term is contained in a higher-order term
             whose other categorical factors have treatment contrasts: its
             test is then of a conditional effect (for ``~ C(block) * C(pod)``
-            on the grasp study, C(pod)'s F is 1.6 under treatment coding and
-            16.2 under sum coding).
+            on the grasp study, C(pod)'s Wilks F is 1.6 under treatment
+            coding, 16.4 under sum coding and 16.2 as Type II).
 
         Notes
         -----
