@@ -16,7 +16,12 @@ Examples
 from orientreg._version import __version__
 from orientreg import quaternion, frames, speed, residuals, trajectory, bezier, spherical, diagnostics
 from orientreg import formula, timing, predictor, datasets, io, cycles, plotting, report
+from orientreg import bands
+from orientreg.bands import PredictionBand
+from orientreg import coverage, joint, within
+from orientreg.coverage import CoverageResults, prediction_coverage
 from orientreg import curvetest
+from orientreg import mixed
 from orientreg.speed import BetaSpeedProfile
 from orientreg.residuals import SlerpResiduals
 from orientreg.trajectory import TrajectorySet
@@ -30,6 +35,7 @@ from orientreg.io import read_c3d
 from orientreg.cycles import cluster_orientation, segment_cycles
 from orientreg.spherical import SphericalBezierRegression, SphericalBezierRegressionResults
 from orientreg.curvetest import curve_test, curve_posthoc, CurveTestResults
+from orientreg.mixed import MixedBezierRegression, MixedBezierRegressionResults
 
 __all__ = [
     "__version__",
@@ -49,6 +55,14 @@ __all__ = [
     "cycles",
     "plotting",
     "report",
+    "mixed",
+    "bands",
+    "PredictionBand",
+    "coverage",
+    "joint",
+    "within",
+    "CoverageResults",
+    "prediction_coverage",
     "BetaSpeedProfile",
     "SlerpResiduals",
     "TrajectorySet",
@@ -58,6 +72,8 @@ __all__ = [
     "MarginalityWarning",
     "SphericalBezierRegression",
     "SphericalBezierRegressionResults",
+    "MixedBezierRegression",
+    "MixedBezierRegressionResults",
     "ErrorTable",
     "error_table",
     "compare_models",

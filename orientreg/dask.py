@@ -45,9 +45,12 @@ from scipy import stats
 
 from orientreg import bezier
 from orientreg import diagnostics as dg
-from orientreg.model import _formula_design
+from orientreg._ragged import QUAT_COLUMNS
+from orientreg._validation import integer
+from orientreg.formula import check_design, formula_columns, formula_design
 from orientreg.residuals import _grid_profiles
-from orientreg.trajectory import _QUAT, TrajectorySet, _align_trials
+from orientreg.speed import _check_n_points
+from orientreg.trajectory import TrajectorySet, _align_trials
 
 __all__ = ["DaskTrajectorySet", "DaskBezierRegressionResults", "read_parquet",
            "from_dask_dataframe", "scheduler", "report_tables"]
@@ -55,7 +58,7 @@ __all__ = ["DaskTrajectorySet", "DaskBezierRegressionResults", "read_parquet",
 _SPLIT_EVERY = 8  # partitions combined per node of the reduction trees
 
 
-def read_parquet(path, trial="trial", time="time", quat=_QUAT, trials=None, **kw):
+def read_parquet(path, trial="trial", time="time", quat=QUAT_COLUMNS, trials=None, **kw):
     """Open a long frame stored as parquet (a file or a directory of files).
 
     Parameters
@@ -89,7 +92,7 @@ def read_parquet(path, trial="trial", time="time", quat=_QUAT, trials=None, **kw
     return from_dask_dataframe(ddf, trial=trial, time=time, quat=quat, trials=trials)
 
 
-def from_dask_dataframe(ddf, trial="trial", time="time", quat=_QUAT, trials=None):
+def from_dask_dataframe(ddf, trial="trial", time="time", quat=QUAT_COLUMNS, trials=None):
     """A :class:`DaskTrajectorySet` from a dask DataFrame in the long layout.
 
     Parameters
@@ -221,10 +224,10 @@ def _pass_sums(part, table, spec, n_points, degrees, requests):
 
 def _curves_and_points(ts, n_points, degrees, avg=None):
     if avg is None:
-        sets = ts._residual_sets(("empirical",), n_points)
+        sets = ts._residual_sets(("empirical",), n_points, beta=False)
     else:  # the average profile of the whole set, not of this partition
         ts._cache[("average", n_points)] = avg
-        sets = ts._residual_sets(("empirical", "average"), n_points)
+        sets = ts._residual_sets(("empirical", "average"), n_points, beta=False)
     Z, t = sets[0].tangent, sets[0].t
     P = dg._fit_all(Z, t, degrees)
     Y = np.concatenate([P[d].reshape(len(Z), -1) for d in degrees], axis=1)
@@ -308,7 +311,7 @@ class DaskTrajectorySet:
         Whether opening the set needed a shuffle.
     """
 
-    def __init__(self, ddf, trial="trial", time="time", quat=_QUAT, trials=None):
+    def __init__(self, ddf, trial="trial", time="time", quat=QUAT_COLUMNS, trials=None):
         if not isinstance(ddf, dd.DataFrame):
             raise ValueError(f"expected a dask DataFrame; got {type(ddf).__name__}")
         quat = tuple(quat)
@@ -404,6 +407,7 @@ class DaskTrajectorySet:
         """
         if speed not in ("empirical", "average", "beta"):
             raise ValueError(f"speed must be 'empirical', 'average' or 'beta'; got {speed!r}")
+        n_points = _check_n_points(n_points)
         avg = self.average_profile(n_points) if speed == "average" else None
         cols = ["duration", "n_frames"] + [f"{c}{k}" for k in range(n_points) for c in "xyz"]
         meta = pd.DataFrame({c: pd.Series(dtype=float) for c in cols})
@@ -454,7 +458,7 @@ class DaskTrajectorySet:
                  if isinstance(k, str)}
         folds = dg._folds(T, cv, seed, {"subject": subject, "task": task}, known)
         width_y = sum(3 * (d - 1) for d in degrees)
-        m = int(n_points)
+        m = _check_n_points(n_points)
 
         # replicate pairs: cells of exactly two trials; only those spanning
         # two partitions need their sums moved
@@ -616,11 +620,13 @@ class DaskTrajectorySet:
         ``Y'Y - B'(X'X)B`` with ``B = (X'X)^{-1} X'Y`` (by a Cholesky
         factorisation of ``X'X``).
         """
-        X = _formula_design(formula, self.trials, "the trial table")
-        from orientreg.model import _check_design
-        _check_design(X.to_numpy(dtype=float), list(X.columns), self.trials.index)
+        if basis not in bezier.BASES:
+            raise ValueError(f"basis must be one of {bezier.BASES}; got {basis!r}")
+        integer(degree, "degree", 2 if basis == "bezier" else 1)
+        X = formula_design(formula, self.trials, "the trial table")
+        check_design(X.to_numpy(dtype=float), list(X.columns), self.trials.index)
         Xa = X.to_numpy(dtype=float)
-        parts = self._tasks(_pass_moments, int(n_points), degree, basis, n_knots,
+        parts = self._tasks(_pass_moments, _check_n_points(n_points), degree, basis, n_knots,
                             per_part=([Xa[pos] for pos in self._pos if len(pos)],))
         XtY, YtY, Ysum, alpha_sum = _tree(parts, _sum).compute()
         k = len(Ysum) // 3
@@ -628,15 +634,8 @@ class DaskTrajectorySet:
             Xa.T @ Xa, XtY, YtY, Ysum, len(Xa), list(X.columns),
             bezier.control_point_names(k), getattr(X, "design_info", None), formula,
             degree, basis, alpha_sum / len(Xa), _has_constant(Xa))
-        res._train = self.trials[_formula_columns(formula, self.trials)]
+        res._train = self.trials[formula_columns(formula, self.trials.columns)]
         return res
-
-
-def _formula_columns(formula, trials):
-    import patsy
-    from orientreg.model import _factor_codes, _names_in
-    desc = patsy.ModelDesc.from_formula(formula)
-    return [c for c in trials.columns if str(c) in _names_in(_factor_codes(desc.rhs_termlist))]
 
 
 _DESIGNS = {}  # per worker process: patsy design infos cannot be pickled
@@ -652,7 +651,7 @@ def _design_rows(exog, formula, train, key):
     import patsy
     info = _DESIGNS.get(key)
     if info is None:
-        info = _formula_design(formula, train, "the trial table").design_info
+        info = formula_design(formula, train, "the trial table").design_info
         if len(_DESIGNS) > 8:
             _DESIGNS.clear()
         _DESIGNS[key] = info
@@ -752,6 +751,16 @@ class DaskBezierRegressionResults:
         self.speed_profile = pd.Series(prof, index=pd.Index(np.linspace(0, 1, len(prof)),
                                                              name="t"), name="alpha")
 
+    def conf_int(self, alpha=0.05):
+        """Confidence intervals (Student t, ``df_resid``), as
+        :meth:`orientreg.BezierRegressionResults.conf_int`: index ``(response,
+        term)``, columns ``lower``, ``upper``."""
+        q = stats.t.ppf(1.0 - alpha / 2.0, self.df_resid)
+        b, e = self.params.to_numpy().T.ravel(), self.bse.to_numpy().T.ravel()
+        index = pd.MultiIndex.from_product([self.endog_names, self.exog_names],
+                                           names=["response", "term"])
+        return pd.DataFrame({"lower": b - q * e, "upper": b + q * e}, index=index)
+
     def predict(self, exog):
         """Predicted control points for new trials, shape (m, k, 3).
 
@@ -790,7 +799,7 @@ class DaskBezierRegressionResults:
         within-curve bootstrap needs the training curves and is not offered
         here.
         """
-        bezier._integer(n_sims, "n_sims", 1)
+        integer(n_sims, "n_sims", 1)
         if isinstance(seed, np.random.Generator):
             raise ValueError("seed must be an int or a SeedSequence here (one stream is spawned "
                              "per partition); got a Generator")
@@ -862,7 +871,7 @@ def scheduler(name=None):
     return distributed.Client(name)
 
 
-def report_tables(path, trial="trial", time="time", quat=_QUAT, subject="subject", task="task",
+def report_tables(path, trial="trial", time="time", quat=QUAT_COLUMNS, subject="subject", task="task",
                   degrees=(2, 3, 4), n_points=50, cv=("subject",), fmt="text", scheduler_name=None):
     """The report's Table 1 (in sample and per cross-validation) from parquet on dask.
 

@@ -25,10 +25,12 @@ import pandas as pd
 from scipy import optimize, sparse
 
 from orientreg import compat
+from orientreg._display import SummaryDisplay
 from orientreg import quaternion as oq
+from orientreg._progress import progress as _progress
 from orientreg._validation import first_ids
 from orientreg.bezier import _apply_fit, _degree, _fit_matrix, bernstein, curve_distance, fit_curves
-from orientreg.formula import formula_design
+from orientreg.formula import formula_design, uses_columns
 from orientreg.residuals import SlerpResiduals
 
 __all__ = [
@@ -99,18 +101,10 @@ class NotApplicableError(ValueError):
 # inputs
 
 
-def _curves(residuals, columns=None):
-    """``(Z, t, trials)`` from a SlerpResiduals or an array (n, m, 3).
-
-    ``columns``: the groupings the caller reads (strings among them are
-    column names; None for any column, as a formula may use).  The columns a
-    SlerpResiduals computes on first use (the Beta fit) are computed only when
-    one of them is named.
-    """
+def _curves(residuals):
+    """``(Z, t, trials)`` from a SlerpResiduals or an array (n, m, 3)."""
     if isinstance(residuals, SlerpResiduals):
-        trials = residuals.trials if columns is None else residuals._trials_with(
-            [k for k in columns if isinstance(k, str)])
-        return residuals.tangent, residuals.t, trials
+        return residuals.tangent, residuals.t, residuals.trials
     if hasattr(residuals, "slerp_residuals"):  # a TrajectorySet: which speed is not ours to guess
         raise ValueError(
             f"got a {type(residuals).__name__}; pass its residuals at the speed to judge, "
@@ -360,7 +354,7 @@ def within_subject_error(residuals, subject="subject", task="task"):
     >>> within_subject_error(Z, subject=[1, 1, 2], task=[1, 1, 1])
     0.1
     """
-    Z, _, trials = _curves(residuals, (subject, task))
+    Z, _, trials = _curves(residuals)
     s, _ = _codes(trials, subject, "subject")
     j, _ = _codes(trials, task, "task")
     return _within_error(_within_distances(Z, s, j))
@@ -403,7 +397,7 @@ def between_subject_error(residuals, task="task"):
     >>> between_subject_error(Z, task=["a", "a", "b", "b"])
     0.2
     """
-    Z, t, trials = _curves(residuals, (task,))
+    Z, t, trials = _curves(residuals)
     j, levels = _codes(trials, task, "task")
     G = len(levels)
     (d,) = _distances(Z, t, [_Pred(_group_mean(j, G, Z), j, curves=True)])
@@ -435,7 +429,7 @@ def slerp_error(residuals):
     >>> slerp_error(Z)
     0.2
     """
-    Z, t, _ = _curves(residuals, ())
+    Z, t, _ = _curves(residuals)
     return _median(_distances(Z, t, [_origin(Z)])[0], "Slerp")
 
 
@@ -466,7 +460,7 @@ def approximation_error(residuals, degree=2):
     >>> approximation_error(Z, 2) < 1e-15
     True
     """
-    Z, t, _ = _curves(residuals, ())
+    Z, t, _ = _curves(residuals)
     d = _degree(degree)
     return _median(_distances(Z, t, [_Pred(fit_curves(Z, d, t=t))])[0], "Approximation")
 
@@ -505,7 +499,7 @@ def null_error(residuals, degree=2, cv=None, seed=0):
     >>> round(null_error(Z, 2), 12)  # |0.2 - 0.4| * max B_1^2 = 0.2 / 2
     0.1
     """
-    Z, _, _ = _curves(residuals, ())
+    Z, _, _ = _curves(residuals)
     return group_mean_error(residuals, np.zeros(len(Z), dtype=int), degree, cv=cv, seed=seed)
 
 
@@ -537,7 +531,7 @@ def null_average_error(residuals, cv=None, seed=0):
     >>> round(null_average_error(Z), 12)
     0.3
     """
-    Z, t, trials = _curves(residuals, (cv,))
+    Z, t, trials = _curves(residuals)
     values, index = _group_mean_values(_zero(len(Z)), 1, Z, _folds(trials, cv, seed),
                                        "Null Average")
     return _median(_distances(Z, t, [_Pred(values, index, True)])[0], "Null Average")
@@ -592,7 +586,7 @@ def group_mean_error(residuals, group, degree=2, cv=None, seed=0):
     >>> group_mean_error(Z, ["a", "b"], 2)
     0.0
     """
-    Z, t, trials = _curves(residuals, (group, cv))
+    Z, t, trials = _curves(residuals)
     d = _degree(degree)
     g, levels = _codes(trials, group, "group")
     name = group if isinstance(group, str) else "group"
@@ -872,7 +866,7 @@ def _fmt(x, float_format):
     return "" if not np.isfinite(x) else float_format % x
 
 
-class ErrorTable:
+class ErrorTable(SummaryDisplay):
     """The Table 1 error figures, in sample and out of sample.
 
     Parameters
@@ -894,6 +888,8 @@ class ErrorTable:
     Attributes
     ----------
     frame, cv_frame, counts, cv, notes
+    model_rows : list of str
+        The model rows (see :attr:`model_rows`).
 
     Examples
     --------
@@ -944,7 +940,7 @@ class ErrorTable:
             TABLE1_TITLE if title is None else title, float_format))
         if self.cv is not None:
             has_cv = np.isfinite(self.cv_frame.to_numpy(dtype=float)).any(axis=1)
-            rows = self.cv_frame.index[has_cv | self.cv_frame.index.isin(self._model_rows())]
+            rows = self.cv_frame.index[has_cv | self.cv_frame.index.isin(self.model_rows)]
             # a cell with an in-sample figure but none out of sample could not be
             # predicted (a level seen only in the held-out fold): say so
             na = (np.isfinite(self.frame.loc[rows].to_numpy(dtype=float))
@@ -976,15 +972,21 @@ class ErrorTable:
         table[0][0].datatype = "stub"
         return table
 
-    def _model_rows(self):
+    @property
+    def model_rows(self):
+        """list of str: the rows that predict curves from a model (Null, Null
+        Average, Subject and Task Predictor, the ``models=`` rows), which
+        cross-validation can judge; the measures of the data (Within and
+        Between Subject, the slerps, Approximation) are not among them.
+
+        Examples
+        --------
+        >>> f = pd.DataFrame({"Error": [0.3, 0.2]}, index=["Approximation", "Null"])
+        >>> ErrorTable(f).model_rows
+        ['Null']
+        """
         fixed = set(TABLE1_ROWS) - {"Null", "Null Average", "Subject Predictor", "Task Predictor"}
         return [r for r in self.frame.index if r not in fixed]
-
-    def _repr_html_(self):
-        return self.summary().as_html()
-
-    def __str__(self):
-        return self.summary().as_text()
 
     def __repr__(self):
         cv = f", cv={self.cv!r}" if self.cv is not None else ""
@@ -1073,12 +1075,13 @@ def _model_rows(cells, Z, trials, P, rows, folds):
                 cells.add(target, row, _dcol(d), pred)
 
 
-def _table(emp, avg, subject, task, degrees, models, cv, seed, fixed):
-    """Shared body of :func:`error_table` and :func:`compare_models`."""
+def _table(emp, avg, subject, task, degrees, models, cv, seed, fixed, alt=None):
+    """Shared body of :func:`error_table` and :func:`compare_models`.
+
+    ``alt``: optional predicted-speed residuals (see :func:`_predicted_speed_rows`).
+    """
     aliases = {"subject": subject, "task": task} if fixed else {}
-    # formulas may use any column; otherwise only the grouping columns are read
-    cv_column = aliases.get(cv, cv) if isinstance(cv, str) else None
-    Z, t, trials = _curves(emp, None if models else (subject, task, cv_column))
+    Z, t, trials = _curves(emp)
     n = len(Z)
     degrees = _degrees(degrees)
     models = {} if models is None else dict(models)
@@ -1133,11 +1136,124 @@ def _table(emp, avg, subject, task, degrees, models, cv, seed, fixed):
     _model_rows(cells, Z, trials, P, rows, folds)
     cells.measure(Z, t)
     desc = None if folds is None else folds.desc
-    return ErrorTable(*cells.tables(), pd.Series(counts), desc, cells.notes)
+    tables = cells.tables()
+    if alt is not None:
+        tables = _predicted_speed_rows(tables, alt, Z, t, trials, P, rows, folds, cols, cells.notes)
+    return ErrorTable(*tables, pd.Series(counts), desc, cells.notes)
+
+
+def _predicted_speed_rows(tables, alt, Z, t, trials, P, rows, folds, cols, notes):
+    """Append the model rows measured against residuals at a *predicted* speed.
+
+    The predictions are those of the paper's rows (control points fitted to
+    the empirical-speed residuals ``Z``, in sample or from the other folds);
+    each is compared with the trial's residual recomputed with the slerp
+    placed at the predicted speed profile (``alt["in"]`` in sample,
+    ``alt["cv"]`` with the speed predicted from the other folds), so the
+    figure is the error of the whole prediction, shape and timing.
+    """
+    label = alt["label"]
+    names = {r: f"{r} [{label}]" for r in ["Null Average"] + list(rows)}
+    frame, cv_frame = tables
+    n = len(Z)
+    for f, Z_alt, which in ((None, alt["in"], 0), (folds, alt.get("cv"), 1)):
+        if which == 1 and folds is None:
+            continue
+        c = _Cells(list(names.values()), cols)
+        target = c.frame if f is None else c.cv_frame
+        values, index = _group_mean_values(_zero(n), 1, Z, f, names["Null Average"])
+        c.add(target, names["Null Average"], "Error", _Pred(values, index, curves=True))
+        _model_rows(c, Z, trials, P, {names[r]: v for r, v in rows.items()}, f)
+        c.measure(Z_alt, t)
+        notes.extend(x for x in c.notes if x not in notes)
+        extra = c.tables()[which]
+        if which == 0:
+            frame = pd.concat([frame, extra])
+        else:
+            cv_frame = pd.concat([cv_frame, extra])
+    if folds is None:
+        cv_frame = pd.DataFrame(np.nan, index=frame.index, columns=frame.columns)
+    return frame, cv_frame
+
+
+def _predicted_speed_residuals(ts, emp, avg, predicted_speed, speed_model, cv, seed, subject,
+                               task, n_points, chunk_size):
+    """Residual curves with the slerp at a predicted speed: in sample and out of fold.
+
+    ``"average"``: the average empirical profile (in sample: over all trials;
+    out of sample: over the trials of the other folds).  ``"model"``: the
+    Beta CDF at the median ``(a, b)`` of a :class:`~orientreg.timing.SpeedProfileModel`
+    with formula ``speed_model`` (out of sample: fitted on the other folds).
+    """
+    from orientreg.speed import relative_time
+    from orientreg.timing import SpeedProfileModel
+
+    if predicted_speed not in ("average", "model"):
+        raise ValueError(f"predicted_speed must be None, 'average' or 'model'; got {predicted_speed!r}")
+    if isinstance(ts, SlerpResiduals) or not hasattr(ts, "offsets"):
+        raise ValueError("predicted_speed needs the raw trajectories: pass a TrajectorySet")
+    trials = emp.trials
+    off = np.asarray(ts.offsets)
+    n_frames = np.diff(off)
+    rows = np.repeat(np.arange(len(n_frames)), n_frames)
+    rel = relative_time(off)
+    folds = _folds(trials, cv, seed, {"subject": subject, "task": task})
+
+    def residuals(alpha):
+        alpha = alpha.copy()
+        alpha[off[:-1]] = 0.0
+        alpha[off[1:] - 1] = 1.0
+        mapping = dict(zip(ts.trials.index, np.split(alpha, off[1:-1])))
+        kw = {} if chunk_size is None else {"chunk_size": chunk_size}
+        return ts.slerp_residuals(n_points=n_points, speed=mapping, **kw).tangent
+
+    if predicted_speed == "average":
+        label = "average speed"
+        out = {"in": avg.tangent}
+        if folds is not None:
+            grid = emp.alpha  # (n_trials, n_points): empirical profiles on the grid
+            F = len(folds.names)
+            sums = np.zeros((F, grid.shape[1]))
+            np.add.at(sums, folds.codes, grid)
+            counts = np.bincount(folds.codes, minlength=F)
+            prof = (grid.sum(axis=0) - sums) / (len(grid) - counts)[:, None]  # (F, n_points)
+            prof = prof[folds.codes]  # each trial: the other folds' average
+            x = rel * (grid.shape[1] - 1)
+            k = np.minimum(np.floor(x).astype(int), grid.shape[1] - 2)
+            w = x - k
+            out["cv"] = residuals((1 - w) * prof[rows, k] + w * prof[rows, k + 1])
+    else:
+        if not isinstance(speed_model, str):
+            raise ValueError(f"speed_model must be a formula string; got {speed_model!r}")
+        label = f"model speed {speed_model}"
+        if not {"beta_a", "beta_b"} <= set(trials.columns):  # the table's passes skip the Beta fit
+            fit = ts.beta_fit()
+            trials = trials.assign(beta_a=fit["a"].to_numpy(), beta_b=fit["b"].to_numpy())
+
+        def ab(train, test):
+            res = SpeedProfileModel.from_formula(speed_model, trials.iloc[train]).fit()
+            sh = res.predict(trials.iloc[test], which="shape")
+            return sh["a"].to_numpy(), sh["b"].to_numpy()
+
+        def alpha_at(a, b):
+            from scipy import special
+            return special.betainc(a[rows], b[rows], rel)
+
+        everyone = np.arange(len(trials))
+        out = {"in": residuals(alpha_at(*ab(everyone, everyone)))}
+        if folds is not None:
+            a, b = np.empty(len(trials)), np.empty(len(trials))
+            for f in range(len(folds.names)):  # one speed fit per fold
+                test = np.flatnonzero(folds.codes == f)
+                a[test], b[test] = ab(np.flatnonzero(folds.codes != f), test)
+            out["cv"] = residuals(alpha_at(a, b))
+    out["label"] = label
+    return out
 
 
 def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=50,
-                models=None, cv=None, seed=0, chunk_size=None):
+                models=None, cv=None, seed=0, chunk_size=None, predicted_speed=None,
+                speed_model="~ 1", progress=False):
     """The paper's Table 1 for a set of trajectories, optionally cross-validated.
 
     Parameters
@@ -1171,6 +1287,23 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
         (see :meth:`TrajectorySet.slerp_residuals`); the table's own passes
         over the curves always run in blocks of 256 trials.  Memory beyond
         the inputs and the per-trial results is proportional to the block.
+    predicted_speed : {None, "average", "model"}, optional
+        Add end-to-end rows (needs a TrajectorySet): every model row's
+        prediction (Null Average, Null, Subject and Task Predictor, ``models``)
+        is placed at a *predicted* speed profile instead of the trial's own,
+        and measured against the trial (its residual with the slerp at that
+        speed).  ``"average"``: the average empirical profile; ``"model"``: the
+        Beta CDF at the median ``(a, b)`` of a
+        :class:`~orientreg.timing.SpeedProfileModel` with formula
+        ``speed_model``.  Out of sample, the average or the speed model comes
+        from the other folds as well.  The rows are labelled
+        ``"<row> [average speed]"`` or ``"<row> [model speed <formula>]"``
+        and follow the paper's rows.
+    speed_model : str, default "~ 1"
+        Formula of the speed model for ``predicted_speed="model"``.
+    progress : bool, default False
+        Report each stage (residual curves, the table) with its elapsed time on
+        stderr.
 
     Returns
     -------
@@ -1202,10 +1335,16 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
     >>> int(tab.counts["replicate cells"])
     4
     """
+    say = _progress(progress, "error_table")
+    say("residual curves")
     if isinstance(ts, SlerpResiduals):
         emp, avg = ts, None
     elif hasattr(ts, "_residual_sets"):  # a TrajectorySet: both speeds in one pass
-        emp, avg = ts._residual_sets(("empirical", "average"), n_points, chunk_size)
+        # the Beta columns (a fit per trial) only when a formula or a grouping names them
+        beta_cols = ("beta_a", "beta_b")
+        beta = (any(uses_columns(f, beta_cols) for f in (models or {}).values())
+                or any(isinstance(g, str) and g in beta_cols for g in (subject, task, cv)))
+        emp, avg = ts._residual_sets(("empirical", "average"), n_points, chunk_size, beta)
     elif hasattr(ts, "slerp_residuals"):  # anything else that gives residuals
         kw = {} if chunk_size is None else {"chunk_size": chunk_size}
         emp = ts.slerp_residuals(n_points=n_points, speed="empirical", **kw)
@@ -1214,10 +1353,18 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
         raise ValueError(
             f"error_table needs a TrajectorySet (or SlerpResiduals); got {type(ts).__name__}"
         )
-    return _table(emp, avg, subject, task, degrees, models, cv, seed, fixed=True)
+    alt = None
+    if predicted_speed is not None:
+        say(f"residuals at the predicted speed ({predicted_speed!r})")
+        alt = _predicted_speed_residuals(ts, emp, avg, predicted_speed, speed_model, cv, seed,
+                                         subject, task, n_points, chunk_size)
+    say("table" + ("" if cv is None else f", cross-validated ({cv!r})"))
+    out = _table(emp, avg, subject, task, degrees, models, cv, seed, fixed=True, alt=alt)
+    say("done")
+    return out
 
 
-def compare_models(residuals, models, degrees=(2, 3, 4), cv=None, seed=0):
+def compare_models(residuals, models, degrees=(2, 3, 4), cv=None, seed=0, progress=False):
     """Median maximum errors of several formula models of the control points.
 
     Parameters
@@ -1234,6 +1381,8 @@ def compare_models(residuals, models, degrees=(2, 3, 4), cv=None, seed=0):
         (k-fold with ``seed``) or the fold of each trial.
     seed : int, default 0
         Seed of the k-fold split.
+    progress : bool, default False
+        Report the start and end with the elapsed time on stderr.
 
     Returns
     -------
@@ -1253,7 +1402,11 @@ def compare_models(residuals, models, degrees=(2, 3, 4), cv=None, seed=0):
     """
     if not isinstance(models, dict) or not models:
         raise ValueError("models must be a non-empty dict {row name: formula}")
-    return _table(residuals, None, None, None, degrees, models, cv, seed, fixed=False)
+    say = _progress(progress, "compare_models")
+    say(f"{len(models)} models" + ("" if cv is None else f", cross-validated ({cv!r})"))
+    out = _table(residuals, None, None, None, degrees, models, cv, seed, fixed=False)
+    say("done")
+    return out
 
 
 # --------------------------------------------------------------------------
@@ -1374,7 +1527,7 @@ def distortion_report(residuals, quantiles=(0.5, 0.9, 0.99, 1.0)):
     q = np.asarray(quantiles, dtype=float)
     if q.ndim != 1 or np.any((q < 0) | (q > 1)):
         raise ValueError(f"quantiles must lie in [0, 1]; got {quantiles!r}")
-    Z, t, _ = _curves(residuals, ())
+    Z, t, _ = _curves(residuals)
     radius = np.quantile(_distances(Z, t, [_origin(Z)])[0], q)
     dist = np.atleast_1d(tangent_distortion(np.minimum(radius, np.pi)))
     with np.errstate(invalid="ignore", divide="ignore"):

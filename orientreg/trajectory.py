@@ -435,6 +435,106 @@ class TrajectorySet:
             out = pd.concat([out, cov], axis=1)
         return out
 
+    @classmethod
+    def from_rotations(cls, rotations, times, trials=None):
+        """Build a set from scipy rotations, one :class:`~scipy.spatial.transform.Rotation` per trial.
+
+        Parameters
+        ----------
+        rotations : sequence of scipy.spatial.transform.Rotation
+            One stack of ``n_k >= 3`` rotations per trial (``len(R) == n_k``).
+        times : sequence of array_like, or array_like
+            Frame times per trial (``times[k]`` has ``n_k`` values, strictly
+            increasing); one 1-d array serves every trial of that length.
+        trials : pandas.DataFrame or sequence, optional
+            The trial table (one row per trial, index = ids) or a sequence of
+            trial ids; default ids ``0 .. n_trials - 1``.
+
+        Returns
+        -------
+        TrajectorySet
+            Quaternions ``Rotation.as_quat()`` (scalar last, as orientreg
+            stores them).
+
+        Raises
+        ------
+        ValueError
+            Naming the trial: not a Rotation stack, or times of another length.
+
+        Examples
+        --------
+        >>> from scipy.spatial.transform import Rotation
+        >>> R = [Rotation.from_rotvec(np.outer(np.linspace(0, 1, 5), [0, 0, 0.4])),
+        ...      Rotation.from_rotvec(np.outer(np.linspace(0, 1, 4), [0.3, 0, 0]))]
+        >>> ts = TrajectorySet.from_rotations(R, [np.arange(5) / 25, np.arange(4) / 25],
+        ...                                   trials=["a", "b"])
+        >>> ts.n_frames.tolist(), bool(np.allclose(ts.rotations("b").as_quat(), R[1].as_quat()))
+        ([5, 4], True)
+        """
+        from scipy.spatial.transform import Rotation
+
+        if isinstance(rotations, Rotation):
+            rotations = [rotations]
+        rotations = list(rotations)
+        ids = None
+        if trials is not None and not isinstance(trials, pd.DataFrame):
+            ids = list(trials)
+            if len(ids) != len(rotations):
+                raise ValueError(f"trials names {len(ids)} trials for {len(rotations)} rotations")
+        name = lambda k: repr(ids[k]) if ids is not None else (  # noqa: E731
+            repr(trials.index[k]) if isinstance(trials, pd.DataFrame) and k < len(trials) else k)
+        shared = None  # one array of numbers for every trial
+        if len(times) and np.ndim(times[0]) == 0:
+            shared = np.asarray(times, dtype=float)
+        elif len(times) != len(rotations):
+            raise ValueError(f"times gives {len(times)} trials for {len(rotations)} rotations")
+        quats, ts = [], []
+        for k, R in enumerate(rotations):
+            if not isinstance(R, Rotation) or R.single:
+                raise ValueError(f"trial {name(k)}: expected a stack of scipy Rotations, "
+                                 f"got {type(R).__name__}{' (a single rotation)' if isinstance(R, Rotation) else ''}")
+            t = shared if shared is not None else np.asarray(times[k], dtype=float)
+            if t.shape != (len(R),):
+                raise ValueError(f"trial {name(k)}: {len(R)} rotations but times of shape {t.shape}")
+            quats.append(R.as_quat())
+            ts.append(t)
+        n = np.array([len(t) for t in ts], dtype=np.intp)
+        offsets = np.concatenate([[0], np.cumsum(n)])
+        if ids is not None:
+            trials = pd.DataFrame(index=pd.Index(ids, name="trial"))
+        return cls(np.concatenate(quats) if quats else np.empty((0, 4)),
+                   np.concatenate(ts) if ts else np.empty(0), offsets, trials=trials)
+
+    def rotations(self, trial):
+        """One trial's orientations as a scipy :class:`~scipy.spatial.transform.Rotation` stack.
+
+        Parameters
+        ----------
+        trial : trial id
+            A label of :attr:`trials`' index.
+
+        Returns
+        -------
+        scipy.spatial.transform.Rotation
+            ``Rotation.from_quat(q)`` of the trial's stored quaternions
+            (scalar last, so ``.as_quat()`` gives them back, up to sign).
+
+        Examples
+        --------
+        >>> from orientreg import quaternion as oq
+        >>> ts = TrajectorySet(oq.expmap([[0, 0, 0.0], [0, 0, .1], [0, 0, .2]]), [0, 1, 2.0], [0, 3])
+        >>> ts.rotations(0).as_rotvec()[:, 2]
+        array([0. , 0.1, 0.2])
+        """
+        from scipy.spatial.transform import Rotation
+
+        pos = self.trials.index.get_indexer([trial])
+        if pos[0] < 0:
+            raise ValueError(f"no trial {trial!r}; trials are {list(self.trials.index[:10])}"
+                             + (" ..." if len(self) > 10 else ""))
+        k = int(pos[0])
+        return Rotation.from_quat(self.quat[self.offsets[k]:self.offsets[k + 1]])
+
     # ------------------------------------------------------------ container
     def __len__(self):
         return self.offsets.size - 1
@@ -521,14 +621,11 @@ class TrajectorySet:
         self._continuous()
         return self._cache["alpha"].copy()
 
-    def _beta_fit(self):
-        """The set's :class:`_BetaFit`, made once: fitted when first used."""
-        if "beta" not in self._cache:
-            self._cache["beta"] = _BetaFit(self._cache_alpha(), self.offsets)
-        return self._cache["beta"]
-
     def _beta(self):
-        return self._beta_fit().result()
+        """``fit_beta`` of the set's speed profiles ``(a, b)``, fitted once and cached."""
+        if "beta" not in self._cache:
+            self._cache["beta"] = fit_beta(self._cache_alpha(), self.offsets)
+        return self._cache["beta"]
 
     def _cache_alpha(self, chunk_size=None):
         self._continuous(chunk_size)
@@ -595,7 +692,7 @@ class TrajectorySet:
         given = _given_alpha(speed, self.trials.index, self.n_frames)
         return given, "given", _grid_profiles(given, off, n_points, chunk_size)
 
-    def slerp_residuals(self, n_points=50, speed="empirical", chunk_size=None):
+    def slerp_residuals(self, n_points=50, speed="empirical", chunk_size=None, beta=True):
         """Slerp-residual curves of every trial in the tangent space (pipeline steps 2-7).
 
         Parameters
@@ -614,16 +711,21 @@ class TrajectorySet:
             result is proportional to the block; the default blocks hold
             about 16384 frames (some 330 trials of 50 frames).  The result
             does not depend on it (to rounding, 1e-15).
+        beta : bool, default True
+            Add the columns ``beta_a`` and ``beta_b`` to the trial table: the
+            per-trial Beta fit of the *empirical* profile (:meth:`beta_fit`,
+            fitted once per set and shared by every residual set made from
+            it).  False skips the fit (about 16 ms per 1000 trials), as
+            :func:`~orientreg.error_table` does unless a formula names a
+            Beta column.
 
         Returns
         -------
         SlerpResiduals
             ``tangent`` (n_trials, n_points, 3); ``trials`` adds ``duration``
-            (clock time from first to last frame), ``n_frames``, ``beta_a`` and
-            ``beta_b`` (the fit of the *empirical* profile, :meth:`beta_fit`,
-            computed when the table is first read and shared by every
-            residual set of this trajectory set), replacing any columns of
-            those names; ``alpha`` (n_trials, n_points) is the
+            (clock time from first to last frame), ``n_frames`` and, with
+            ``beta=True``, ``beta_a`` and ``beta_b`` (last), replacing any
+            columns of those names; ``alpha`` (n_trials, n_points) is the
             speed used on the grid: the empirical or given profiles linearly
             resampled, the average profile itself, or the Beta CDFs at the grid.
 
@@ -642,9 +744,9 @@ class TrajectorySet:
         >>> sr.tangent.shape, sr.trials.columns.tolist()
         ((1, 3, 3), ['duration', 'n_frames', 'beta_a', 'beta_b'])
         """
-        return self._residual_sets((speed,), n_points, chunk_size)[0]
+        return self._residual_sets((speed,), n_points, chunk_size, beta)[0]
 
-    def _residual_sets(self, speeds, n_points=50, chunk_size=None):
+    def _residual_sets(self, speeds, n_points=50, chunk_size=None, beta=True):
         """:meth:`slerp_residuals` at each of ``speeds``, from one pass over the frames."""
         n_points = _check_n_points(n_points)
         chunk_size = _check_chunk_size(chunk_size)
@@ -661,36 +763,14 @@ class TrajectorySet:
         trials = self.trials.copy()
         trials["duration"] = self.duration
         trials["n_frames"] = self.n_frames
-        fit = self._beta_fit()
-        out = []
-        for tangent, (_, label, alpha_grid) in zip(curves, specs):
-            sr = SlerpResiduals(tangent, t=np.linspace(0.0, 1.0, n_points), trials=trials,
-                                speed=label, alpha=alpha_grid, copy=False)
-            # beta_a, beta_b: the Beta fit runs when the trial table is first
-            # read (error_table, which does not use them, skips it)
-            sr._defer(("beta_a", "beta_b"), fit.columns)
-            out.append(sr)
-        return out
-
-
-class _BetaFit:
-    """:func:`orientreg.speed.fit_beta` of a set's speed profiles, computed on first use.
-
-    Shared by the set and the residuals made from it, so the fit runs at
-    most once; it keeps only the profiles and offsets (not the set).
-    """
-
-    def __init__(self, alpha, offsets):
-        self._args, self._ab = (alpha, offsets), None
-
-    def result(self):
-        if self._ab is None:
-            self._ab, self._args = fit_beta(*self._args), None
-        return self._ab
-
-    def columns(self):
-        a, b = self.result()
-        return {"beta_a": a, "beta_b": b}
+        if beta:  # the one place beta_a, beta_b enter a trial table
+            a, b = self._beta()
+            trials = trials.drop(columns=["beta_a", "beta_b"], errors="ignore")
+            trials["beta_a"] = a
+            trials["beta_b"] = b
+        return [SlerpResiduals(tangent, t=np.linspace(0.0, 1.0, n_points), trials=trials,
+                               speed=label, alpha=alpha_grid, copy=False)
+                for tangent, (_, label, alpha_grid) in zip(curves, specs)]
 
 
 def _sort_long(frame, trial, time):

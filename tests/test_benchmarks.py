@@ -65,6 +65,17 @@ def test_bench_parts_run():
     assert "working memory" in out and "default" in out
 
 
+def test_bench_mixed_runs():
+    out = _run(os.path.join(BENCH, "bench_mixed.py"), "--n", "2", "--skip-timings")
+    assert "wald_test_terms" in out and "mv_test" in out
+
+
 def test_bench_clustered_runs():
     out = _run(os.path.join(BENCH, "bench_clustered.py"), "--n", "2")
     assert "mv_test (trials independent)" in out and "subject means (20 obs)" in out
+
+
+def test_bench_curvetest_runs():
+    out = _run(os.path.join(BENCH, "bench_curvetest.py"), "null", "detect", "coverage",
+               "--n", "3", "--n-perm", "20")
+    assert "groups='subject'" in out and "clusters cover 0.75" in out and "band='max-t'" in out
