@@ -542,8 +542,8 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
             ``typ`` None or 3 and a term is contained in a higher-order term
             whose other categorical factors have treatment contrasts: its
             test is then of a conditional effect (for ``~ C(block) * C(pod)``
-            on the grasp study, C(pod)'s F is 1.6 under treatment coding and
-            16.2 under sum coding).
+            on the grasp study, C(pod)'s Wilks F is 1.6 under treatment
+            coding, 16.4 under sum coding and 16.2 as Type II).
 
         Notes
         -----
@@ -743,6 +743,7 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
     def _cov_note(self):
         """What the standard errors cover, for the summary."""
         if self.cov_type == "nonrobust":
+            # no underscores or braces: the note reaches LaTeX reports as prose
             return ("Standard errors assume independent trials with one residual covariance: "
                     "they ignore person-level variation (trials nested in people); for "
                     "errors clustered by person, fit with the cluster covariance type.")
