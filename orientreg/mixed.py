@@ -270,6 +270,99 @@ def _criterion(st, Lu, Lv, Le, reml, grad=True, keep=False):
     return llf, grads, extra
 
 
+def _chol_jacobian(L):
+    """d vech(L L') / d vech(L), lower triangles row-major as ``_tril_index``."""
+    p = L.shape[0]
+    i, j = _tril_index(p)
+    I = np.eye(p)
+    Jf = np.einsum("ac,bd->abcd", I, L) + np.einsum("bc,ad->abcd", I, L)
+    return Jf[i, j][:, i, j]
+
+
+def _chol_curvature(Gm):
+    """Second derivative of ``tr(Gm L L')`` in vech(L): ``2 Gm_ab`` within a column."""
+    p = Gm.shape[0]
+    i, j = _tril_index(p)
+    Cf = 2.0 * np.einsum("ab,cd->acbd", Gm, np.eye(p))
+    return Cf[i, j][:, i, j]
+
+
+def _duplication(p):
+    """(p*p, p(p+1)/2) matrix: column j is vec(E_j) (row-major) of the j-th lower-triangle element."""
+    i, j = _tril_index(p)
+    Dp = np.zeros((p * p, len(i)))
+    Dp[i * p + j, np.arange(len(i))] = 1.0
+    Dp[j * p + i, np.arange(len(i))] = 1.0
+    return Dp
+
+
+def _information(st, Su, Sv, Se):
+    """Expected (ML) information of the covariances, in their lower-triangle elements.
+
+    ``0.5 tr(V^-1 dV/ds_a V^-1 dV/ds_b)`` for the elements ``s_a`` of the
+    lower triangles of ``Sigma_u``, ``Sigma_v`` (if any) and ``Sigma_e``, in
+    that order, from the same per-(group, cell size) blocks as the criterion:
+    the scaled cell means of group ``i`` have inverse covariance blocks
+    ``X_cc' = delta_cc' A_c - A_c G_i A_c'`` (``A_c = D_c^-1``), the
+    within-cell deviations ``Sigma_e^-1``; every element is a sum of traces
+    ``tr(P E Q F)`` of ``p x p`` blocks.
+    """
+    p = st.p
+    nS = len(st.sizes)
+    D = Se[None] / st.sizes[:, None, None]
+    if Sv is not None:
+        D = D + Sv[None]
+    A = np.linalg.inv(D)
+    A = 0.5 * (A + np.swapaxes(A, 1, 2))  # (nS, p, p)
+    m = st.m_is  # (n, nS)
+    S = (m @ A.reshape(nS, -1)).reshape(-1, p, p)
+    G = np.linalg.solve(np.eye(p)[None] + Su[None] @ S, np.broadcast_to(Su, S.shape))
+    G = 0.5 * (G + np.swapaxes(G, 1, 2))  # Su (I + S Su)^-1
+    GS = G @ S
+    K = S - S @ GS  # sum of the blocks
+    J = np.einsum("sab,ibc->isac", A, np.eye(p)[None] - GS)  # row sums A_s (I - G S)
+    AG = np.einsum("sab,ibc->isac", A, G)
+    H = np.einsum("isab,tbc->istac", AG, A)  # A_s G A_t  (n, nS, nS, p, p)
+    Hd = H[:, np.arange(nS), np.arange(nS)]  # (n, nS, p, p)
+    levels = [("u", None)] + ([("v", np.ones(nS))] if Sv is not None else []) + \
+        [("e", 1.0 / st.sizes)]
+
+    def tpq(P, Q, w):
+        # sum_n w_n tr(P_n E Q_n F) as a (p^2, p^2) matrix: M[(a,b),(c,i)] = P_ia Q_bc
+        return np.einsum("n,nia,nbc->abci", w, P.reshape(-1, p, p), Q.reshape(-1, p, p),
+                         optimize=True).reshape(p * p, p * p)
+
+    Dp = _duplication(p)
+    blocks = {}
+    for ia, (la, wa) in enumerate(levels):
+        for ib, (lb, wb) in enumerate(levels):
+            if ib < ia:
+                continue
+            if la == "u" and lb == "u":
+                M = tpq(K, K, np.ones(len(K)))
+            elif la == "u":
+                M = tpq(J, np.swapaxes(J, -1, -2), (m * wb[None]).ravel())
+            else:
+                wab = wa * wb
+                cnt = st.count * wab
+                M = tpq(A, A, cnt)
+                w2 = (m * wab[None]).ravel()
+                M -= tpq(np.broadcast_to(A, Hd.shape), Hd, w2) + tpq(Hd, np.broadcast_to(A, Hd.shape), w2)
+                w3 = (m[:, :, None] * m[:, None, :] * wb[None, :, None] * wa[None, None, :]).ravel()
+                M += tpq(H, np.swapaxes(H, 1, 2), w3)
+                if la == "e" and lb == "e" and st.df_within > 0:
+                    Si = np.linalg.inv(Se)
+                    M += st.df_within * np.einsum("ia,bc->abci", Si, Si).reshape(p * p, p * p)
+            blocks[ia, ib] = 0.5 * Dp.T @ M @ Dp
+    nl = len(levels)
+    q = Dp.shape[1]
+    F = np.zeros((nl * q, nl * q))
+    for (ia, ib), Bk in blocks.items():
+        F[ia * q:(ia + 1) * q, ib * q:(ib + 1) * q] = Bk
+        F[ib * q:(ib + 1) * q, ia * q:(ia + 1) * q] = Bk.T
+    return 0.5 * (F + F.T)
+
+
 # ---------------------------------------------------------------------- model
 class MixedBezierRegression(_DesignModel):
     """Multivariate linear mixed model of Bezier control points (random person effects).
@@ -533,7 +626,7 @@ class MixedBezierRegression(_DesignModel):
         return Ls[0], (Ls[1] if n_terms == 2 else None), Le
 
     def fit(self, reml=True, maxiter=2000, em_iter=10, gtol=1e-6, tol_grad=1e-4, start=None,
-            disp=False):
+            disp=False, score_iter=50):
         """Fit by REML (default) or ML.
 
         Parameters
@@ -611,33 +704,84 @@ class MixedBezierRegression(_DesignModel):
                 break
             last = llf
 
+        last_grads = [None]
+
         def f(theta):
             Lu_, Lv_, Le_ = self._unpack(theta)
             llf, g, _ = _criterion(st, Lu_, Lv_, Le_, reml)
+            last_grads[0] = g
             if not np.isfinite(llf):
                 return np.inf, np.zeros_like(theta)
             grads = [2.0 * Gm @ L for Gm, L in zip(g, (Lu_, Lv_, Le_)) if L is not None]
             return -llf, -self._pack(grads)
 
-        # BFGS on Cholesky factors scaled by the start's standard deviations
         i_row = _tril_index(self.k_endog)[0]
         tol_crit = tol_grad * np.sqrt(st.N)
         scale = np.concatenate([np.sqrt(np.maximum(np.diag(L @ L.T), 1e-300))[i_row]
                                 for L in (Lu, Lv, Le) if L is not None])
 
+        def crit_of(theta, g):
+            return float(np.max(np.abs(g) * np.maximum(np.abs(theta), 1e-3 * scale)))
+
+        # Newton-type steps on the Cholesky factors theta: the exact (RE)ML
+        # gradient; as Hessian the expected ML information of the covariances
+        # (_information) carried to theta by the Jacobian of Sigma = L L',
+        # plus the exact second-order term of that map (2 dl/dSigma per
+        # column of L, which makes singular components converge fast), with
+        # eigenvalues made positive; step halving ensures ascent
+        budget = int(maxiter)
+        Ls = [Lu, Lv, Le]
+        theta = self._pack(Ls)
+        fval, g = f(theta)
+        grads = last_grads[0]
+        crit = crit_of(theta, g)
+        n_score = 0
+        while n_score < min(int(score_iter), budget) and np.isfinite(fval) and crit > tol_crit:
+            Sig = [None if L is None else L @ L.T for L in Ls]
+            try:
+                Fi = _information(st, Sig[0], Sig[1], Sig[2])
+            except np.linalg.LinAlgError:
+                break
+            Jb = linalg.block_diag(*[_chol_jacobian(L) for L in Ls if L is not None])
+            Cb = linalg.block_diag(*[_chol_curvature(Gm) for Gm, L in zip(grads, Ls)
+                                     if L is not None])
+            w, U = np.linalg.eigh(Jb.T @ Fi @ Jb - Cb)
+            w = np.maximum(np.abs(w), 1e-10 * np.abs(w).max())
+            step = U @ ((U.T @ -g) / w)
+            alpha, accepted = 1.0, False
+            for _ in range(20):
+                th_new = theta + alpha * step
+                fv_new, g_new = f(th_new)
+                grads_new = last_grads[0]
+                if np.isfinite(fv_new) and fv_new <= fval + 1e-12 * max(1.0, abs(fval)):
+                    accepted = True
+                    break
+                alpha *= 0.5
+            if not accepted:
+                break
+            n_score += 1
+            theta, fval, g, grads = th_new, fv_new, g_new, grads_new
+            Ls = list(self._unpack(theta))
+            if len(Ls) == 2:
+                Ls = [Ls[0], None, Ls[1]]
+            crit = crit_of(theta, g)
+
+        # BFGS on Cholesky factors scaled by the start's standard deviations,
+        # where scoring has not met the criterion (boundary, iteration budget)
         def fs(z):
             val, g = f(z * scale)
             return val, g * scale
 
-        z = self._pack([Lu, Lv, Le]) / scale
-        n_iter, msg = 0, ""
-        for _ in range(3):  # restarts reset the Hessian approximation
+        z = theta / scale
+        n_iter, msg = 0, "Fisher scoring converged"
+        budget -= n_score
+        for _ in range(3 if crit > tol_crit and budget > 0 else 0):  # restarts reset the Hessian
             opt = optimize.minimize(fs, z, jac=True, method="BFGS",
-                                    options=dict(maxiter=int(maxiter), gtol=gtol, disp=disp))
+                                    options=dict(maxiter=budget, gtol=gtol, disp=disp))
             z, n_iter, msg = opt.x, n_iter + int(opt.nit), str(opt.message)
             theta = z * scale
             fval, g = f(theta)
-            crit = float(np.max(np.abs(g) * np.maximum(np.abs(theta), 1e-3 * scale)))
+            crit = crit_of(theta, g)
             if crit <= tol_crit:
                 break
         llf = -fval
@@ -645,13 +789,14 @@ class MixedBezierRegression(_DesignModel):
         if not converged:
             warnings.warn(
                 f"MixedBezierRegression did not converge: largest scaled gradient {crit:.3g} "
-                f"> {tol_crit:.3g} after {n_em} EM and {n_iter} BFGS iterations "
-                f"({msg}); the estimates may be inaccurate",
+                f"> {tol_crit:.3g} after {n_em} EM, {n_score} Fisher scoring and {n_iter} BFGS "
+                f"iterations ({msg}); the estimates may be inaccurate",
                 compat.ConvergenceWarning, stacklevel=2,
             )
         Lu, Lv, Le = self._unpack(theta)
         llf, _, extra = _criterion(st, Lu, Lv, Le, reml, grad=False, keep=True)
-        info = dict(converged=converged, em_iter=n_em, n_iter=n_iter, gradient=crit, message=msg)
+        info = dict(converged=converged, em_iter=n_em, score_iter=n_score, n_iter=n_iter,
+                    gradient=crit, message=msg)
         return MixedBezierRegressionResults(self, extra, float(llf), reml, info)
 
     def __repr__(self):
