@@ -140,7 +140,7 @@ def timings(large_mixedlm=True, repeat=3):
         t_fit, res = _median_time(mod.fit, repeat)
         t_ml, _ = _median_time(lambda: mixedlm_per_coordinate(mod, formula), 1)
         print(f"      d={d} (p={mod.k_endog:2d}): {t_fit:6.2f} s  (converged {res.converged}, "
-              f"{res.fit_info['em_iter']} EM + {res.fit_info['n_iter']} BFGS iterations);  "
+              f"{res.fit_info['score_iter']} Newton + {res.fit_info['n_iter']} BFGS iterations);  "
               f"MixedLM per coordinate ({mod.k_endog} fits, no cross-covariances): {t_ml:6.2f} s")
     rng = np.random.default_rng(1)
     big = simulate_study(2000, 35, 2, rng, grasp_covs(rng), single=0.57)
@@ -151,7 +151,7 @@ def timings(large_mixedlm=True, repeat=3):
     print(f"    synthetic study: {mod.nobs} trials, 2000 people, 35 tasks, "
           f"{mod.n_groups[1]} cells, d=2:")
     print(f"      model (design, sufficient statistics) {t_build:.2f} s, fit {t_fit:.2f} s "
-          f"(converged {res.converged}, {res.fit_info['em_iter']} EM + {res.fit_info['n_iter']} BFGS)")
+          f"(converged {res.converged}, {res.fit_info['score_iter']} Newton + {res.fit_info['n_iter']} BFGS)")
     if large_mixedlm:
         t_ml, _ = _median_time(lambda: mixedlm_per_coordinate(mod, formula), 1)
         print(f"      MixedLM per coordinate (3 fits): {t_ml:.1f} s")

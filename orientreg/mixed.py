@@ -625,7 +625,7 @@ class MixedBezierRegression(_DesignModel):
         Le = np.linalg.cholesky(Se)
         return Ls[0], (Ls[1] if n_terms == 2 else None), Le
 
-    def fit(self, reml=True, maxiter=2000, em_iter=10, gtol=1e-6, tol_grad=1e-4, start=None,
+    def fit(self, reml=True, maxiter=2000, em_iter=0, gtol=1e-6, tol_grad=1e-4, start=None,
             disp=False, score_iter=50):
         """Fit by REML (default) or ML.
 
@@ -634,9 +634,10 @@ class MixedBezierRegression(_DesignModel):
         reml : bool, default True
             Restricted maximum likelihood; ``False`` for ML.
         maxiter : int, default 2000
-            Iterations of the quasi-Newton polish.
-        em_iter : int, default 30
-            EM iterations from the moment starting values before the polish.
+            Iterations in all (Newton-type steps, then BFGS).
+        em_iter : int, default 0
+            EM iterations from the moment starting values before the Newton
+            steps (not needed with them; kept for difficult starts).
         gtol : float, default 1e-6
             Stopping tolerance of BFGS on the scaled gradient (see Notes).
         tol_grad : float, default 1e-4
@@ -645,6 +646,8 @@ class MixedBezierRegression(_DesignModel):
             Starting covariances instead of the moment ones.
         disp : bool, default False
             Print the optimiser's messages.
+        score_iter : int, default 50
+            Most Newton-type (Fisher scoring) steps before BFGS takes over.
 
         Returns
         -------
@@ -660,10 +663,21 @@ class MixedBezierRegression(_DesignModel):
         values (each ``Sigma <- Sigma + (2 / n) Sigma G Sigma``, ``G`` the
         gradient in ``Sigma``, ``n`` the number of levels, or of trials for
         the residual; they stop early when the relative change in the
-        criterion is below ``1e-10``), then BFGS with the analytic gradient,
-        on ``theta`` divided by the starting standard deviations, until the
-        largest component of that scaled gradient is below ``gtol`` (up to
-        two restarts).  The fit is *converged* when the largest
+        criterion is below ``1e-10``), then Newton-type steps on ``theta``:
+        the analytic gradient, and as Hessian the expected ML information of
+        the covariances (``0.5 tr(V^-1 dV V^-1 dV)``, from the same
+        per-(group, cell size) blocks as the criterion) carried to ``theta``
+        through the Jacobian of ``Sigma = L L'``, plus the exact second
+        derivative of that map (which makes a singular component converge
+        fast), eigenvalues made positive, each step at most half a starting
+        standard deviation per parameter and halved until the criterion
+        increases; they stop when the convergence figure below is under
+        ``0.01 tol_grad sqrt(n_trials)`` (or under ``tol_grad sqrt(n_trials)``
+        with the criterion no longer changing).  Should they stop short
+        (at most ``score_iter`` steps), BFGS with the analytic gradient
+        continues, on ``theta`` divided by the starting standard deviations,
+        until the largest component of that scaled gradient is below ``gtol``
+        (up to two restarts).  The fit is *converged* when the largest
         ``|dl/dtheta_j| max(|theta_j|, 1e-3 sd_j)`` (the first-order change
         of the criterion for a 100% change of a parameter) is below
         ``tol_grad * sqrt(n_trials)``, i.e. about ``tol_grad`` times the
@@ -705,11 +719,13 @@ class MixedBezierRegression(_DesignModel):
             last = llf
 
         last_grads = [None]
+        last_keep = [None, None, None]  # theta, llf, extra of the last evaluation (REML)
 
         def f(theta):
             Lu_, Lv_, Le_ = self._unpack(theta)
-            llf, g, _ = _criterion(st, Lu_, Lv_, Le_, reml)
+            llf, g, ex = _criterion(st, Lu_, Lv_, Le_, reml, keep=reml)
             last_grads[0] = g
+            last_keep[:] = [theta.copy(), llf, ex]
             if not np.isfinite(llf):
                 return np.inf, np.zeros_like(theta)
             grads = [2.0 * Gm @ L for Gm, L in zip(g, (Lu_, Lv_, Le_)) if L is not None]
@@ -736,7 +752,8 @@ class MixedBezierRegression(_DesignModel):
         grads = last_grads[0]
         crit = crit_of(theta, g)
         n_score = 0
-        while n_score < min(int(score_iter), budget) and np.isfinite(fval) and crit > tol_crit:
+        tol_newton = 1e-2 * tol_crit  # a margin: Newton steps are cheap near the optimum
+        while n_score < min(int(score_iter), budget) and np.isfinite(fval) and crit > tol_newton:
             Sig = [None if L is None else L @ L.T for L in Ls]
             try:
                 Fi = _information(st, Sig[0], Sig[1], Sig[2])
@@ -745,9 +762,13 @@ class MixedBezierRegression(_DesignModel):
             Jb = linalg.block_diag(*[_chol_jacobian(L) for L in Ls if L is not None])
             Cb = linalg.block_diag(*[_chol_curvature(Gm) for Gm, L in zip(grads, Ls)
                                      if L is not None])
-            w, U = np.linalg.eigh(Jb.T @ Fi @ Jb - Cb)
+            H = Jb.T @ Fi @ Jb - Cb
+            w, U = np.linalg.eigh(H)
             w = np.maximum(np.abs(w), 1e-10 * np.abs(w).max())
             step = U @ ((U.T @ -g) / w)
+            big = np.max(np.abs(step) / scale)  # a trust region: half a start sd per step
+            if big > 0.5:
+                step = step * (0.5 / big)
             alpha, accepted = 1.0, False
             for _ in range(20):
                 th_new = theta + alpha * step
@@ -760,11 +781,14 @@ class MixedBezierRegression(_DesignModel):
             if not accepted:
                 break
             n_score += 1
+            small = fval - fv_new <= 1e-13 * max(1.0, abs(fval))
             theta, fval, g, grads = th_new, fv_new, g_new, grads_new
             Ls = list(self._unpack(theta))
             if len(Ls) == 2:
                 Ls = [Ls[0], None, Ls[1]]
             crit = crit_of(theta, g)
+            if small and crit <= tol_crit:
+                break
 
         # BFGS on Cholesky factors scaled by the start's standard deviations,
         # where scoring has not met the criterion (boundary, iteration budget)
@@ -793,8 +817,11 @@ class MixedBezierRegression(_DesignModel):
                 f"iterations ({msg}); the estimates may be inaccurate",
                 compat.ConvergenceWarning, stacklevel=2,
             )
-        Lu, Lv, Le = self._unpack(theta)
-        llf, _, extra = _criterion(st, Lu, Lv, Le, reml, grad=False, keep=True)
+        if last_keep[2] is not None and np.array_equal(last_keep[0], theta):
+            llf, extra = last_keep[1], last_keep[2]
+        else:
+            Lu, Lv, Le = self._unpack(theta)
+            llf, _, extra = _criterion(st, Lu, Lv, Le, reml, grad=False, keep=True)
         info = dict(converged=converged, em_iter=n_em, score_iter=n_score, n_iter=n_iter,
                     gradient=crit, message=msg)
         return MixedBezierRegressionResults(self, extra, float(llf), reml, info)

@@ -368,3 +368,78 @@ def test_boundary_covariance_reported():
     assert res.converged
     assert res.boundary == {"subject": True, "subject:task": False}
     assert "'subject' is singular" in res.summary().as_text()
+
+
+@pytest.mark.parametrize("nested", [True, False])
+def test_information_equals_dense_trace_formula(nested):
+    """Expected ML information 0.5 tr(V^-1 dV_a V^-1 dV_b) against the dense N p x N p one."""
+    from orientreg.mixed import _information
+
+    sr, (Su, Sv, Se) = make_study(n_subj=4, n_task=3, drop=0.3, single=0.3, seed=11)
+    groups = ["subject", "subject:task"] if nested else ["subject"]
+    mod = MixedBezierRegression.from_formula(FORMULA, sr, groups=groups)
+    F = _information(mod._stats, Su, Sv if nested else None, Se)
+    N = mod.nobs
+    Zu = (mod.group_codes[0][:, None] == np.arange(mod.n_groups[0])).astype(float)
+    mats = [Zu @ Zu.T]
+    V = np.kron(mats[0], Su) + np.kron(np.eye(N), Se)
+    if nested:
+        Zv = (mod.group_codes[1][:, None] == np.arange(mod.n_groups[1])).astype(float)
+        mats.append(Zv @ Zv.T)
+        V += np.kron(mats[1], Sv)
+    mats.append(np.eye(N))
+    Vi = np.linalg.inv(V)
+    dV = []
+    for Mz in mats:
+        for a, b in zip(*np.tril_indices(P)):
+            E = np.zeros((P, P))
+            E[a, b] = E[b, a] = 1.0
+            dV.append(Vi @ np.kron(Mz, E))
+    dense = np.array([[0.5 * np.sum(A * B.T) for B in dV] for A in dV])
+    np.testing.assert_allclose(F, dense, rtol=1e-10, atol=1e-10 * np.abs(dense).max())
+
+
+def test_cholesky_jacobian_and_curvature_equal_finite_differences():
+    from orientreg.mixed import _chol_curvature, _chol_jacobian
+
+    rng = np.random.default_rng(2)
+    i, j = np.tril_indices(P)
+    L = np.tril(rng.normal(size=(P, P)))
+    Gm = rng.normal(size=(P, P))
+    Gm = Gm + Gm.T
+
+    def sig(th):
+        M = np.zeros((P, P))
+        M[i, j] = th
+        return (M @ M.T)[i, j]
+
+    def quad(th):
+        M = np.zeros((P, P))
+        M[i, j] = th
+        return np.sum(Gm * (M @ M.T))
+
+    th0, eps = L[i, j], 1e-6
+    num = np.column_stack([(sig(th0 + eps * e) - sig(th0 - eps * e)) / (2 * eps) for e in np.eye(len(th0))])
+    np.testing.assert_allclose(_chol_jacobian(L), num, atol=1e-8)
+    E = np.eye(len(th0))
+    eps = 1e-3  # quad is quadratic: central second differences are exact up to rounding
+    hess = np.array([[(quad(th0 + eps * (a + b)) - quad(th0 + eps * (a - b)) - quad(th0 - eps * (a - b))
+                       + quad(th0 - eps * (a + b))) / (4 * eps**2) for b in E] for a in E])
+    np.testing.assert_allclose(_chol_curvature(Gm), hess, atol=1e-8)
+
+
+@pytest.mark.parametrize("reml", [True, False])
+def test_newton_optimum_equals_bfgs_optimum(reml):
+    """The Newton-type steps reach the optimum that BFGS alone (score_iter=0) reaches."""
+    sr, _ = make_study(n_subj=10, drop=0.2, single=0.3, seed=4)
+    mod = MixedBezierRegression.from_formula(FORMULA, sr, groups=["subject", "subject:task"])
+    new = mod.fit(reml=reml)
+    old = mod.fit(reml=reml, score_iter=0, em_iter=10)
+    assert new.converged and old.converged
+    assert new.fit_info["score_iter"] > 0 and new.fit_info["n_iter"] == 0
+    assert old.fit_info["score_iter"] == 0 and old.fit_info["n_iter"] > 0
+    assert new.llf >= old.llf - 1e-8 * abs(old.llf)
+    np.testing.assert_allclose(new.params, old.params, atol=1e-6)
+    for g in mod.groups:
+        np.testing.assert_allclose(new.cov_re[g], old.cov_re[g], atol=1e-6)
+    np.testing.assert_allclose(new.cov_resid, old.cov_resid, atol=1e-6)
