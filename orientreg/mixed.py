@@ -573,7 +573,10 @@ class MixedBezierRegression(_DesignModel):
         st = self._stats
         X = self.exog.to_numpy()
         Y = self.endog.to_numpy()
-        beta, *_ = np.linalg.lstsq(X, Y, rcond=None)
+        try:  # normal equations (the start only needs to be close); lstsq if singular
+            beta = linalg.cho_solve(linalg.cho_factor(X.T @ X), X.T @ Y)
+        except linalg.LinAlgError:
+            beta, *_ = np.linalg.lstsq(X, Y, rcond=None)
         E = Y - X @ beta
         p = E.shape[1]
         tot = np.cov(E.T) + 1e-12 * np.eye(p)
@@ -1008,10 +1011,11 @@ class MixedBezierRegressionResults(_CurveErrors):
         for lev in range(len(units) - 1, -1, -1):
             codes = units[lev]
             n = mod.n_groups[lev]
-            mx = np.full((n, X.shape[1]), -np.inf)
-            mn = np.full((n, X.shape[1]), np.inf)
-            np.maximum.at(mx, codes, X)
-            np.minimum.at(mn, codes, X)
+            order = np.argsort(codes, kind="stable")  # every level occurs: no empty run
+            starts = np.searchsorted(codes[order], np.arange(n))
+            Xo = X[order]
+            mx = np.maximum.reduceat(Xo, starts, axis=0)
+            mn = np.minimum.reduceat(Xo, starts, axis=0)
             const = ((mx - mn) <= 1e-12 * scale).all(axis=0)
             level[const] = lev
         self._col_level = level
