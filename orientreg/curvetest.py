@@ -1187,7 +1187,9 @@ def results_contrast_curve(results, contrast, level=0.95, t=None, band="scheffe"
     fixed effects in the response-major order; their references are normal
     and chi-square unless they set ``contrast_df`` (a residual df that makes
     the Student t / Hotelling references exact), and ``contrast_variation``
-    says which level of variation their covariance covers.
+    says which level of variation their covariance covers.  ``contrast_df``
+    may be a function of the contrast matrix ``L`` (r, n_exog) returning the
+    df or None.
     """
     from orientreg.results import BezierRegressionResults
 
@@ -1203,6 +1205,8 @@ def results_contrast_curve(results, contrast, level=0.95, t=None, band="scheffe"
         df = results.df_resid
     else:
         df = getattr(results, "contrast_df", None)
+        if callable(df):  # a df that depends on the contrast (the mixed model's containment df)
+            df = df(L)
     return contrast_curve(np.asarray(results.params, dtype=float),
                           np.asarray(results.cov_params(), dtype=float),
                           model.basis_matrix(t), t, L, level=level, df_resid=df, names=names,

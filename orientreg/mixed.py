@@ -30,6 +30,7 @@ import patsy
 from scipy import linalg, optimize, sparse, stats
 
 from orientreg import _synthesis as synth
+from orientreg import bands as _bands
 from orientreg import compat
 from orientreg._ragged import layout
 from orientreg._validation import integer
@@ -1260,6 +1261,217 @@ class MixedBezierRegressionResults(_CurveErrors):
         if return_control_points:
             return out, draws.reshape(n_sims, m, kc, 3)
         return out
+
+    # ------------------------------------------------- contrast curves and prediction bands
+    # (issues 16 and 17: the mixed model's hooks into orientreg.curvetest and orientreg.bands)
+    contrast_variation = (
+        "person-level: GLS fixed effects given the estimated person, cell and trial "
+        "covariances (a new person's trials vary by all three); Hotelling references "
+        "with the containment df of the contrast's level"
+    )
+
+    def contrast_df(self, contrast):
+        """Containment degrees of freedom of a contrast (r, n_exog), or None.
+
+        The df of the coarsest level at which the contrast's design columns
+        vary (as :meth:`wald_test_terms`).  None (chi-square and normal
+        references), with a warning, when it is below the dimension of the
+        Scheffe family (``3 k``), where the Hotelling reference is undefined.
+        """
+        L = np.atleast_2d(np.asarray(contrast, dtype=float))
+        cols = np.flatnonzero(np.abs(L).max(axis=0) > 0)
+        if not len(cols):
+            return None
+        lev = int(self._col_level[cols].max())
+        nu = float(self._df_level[lev])
+        if nu - self.model.k_endog + 1 <= 0:
+            warnings.warn(
+                f"the contrast varies at level {self._level_names[lev]!r} with containment df "
+                f"{nu:g} < {self.model.k_endog}: using chi-square and normal references",
+                UserWarning, stacklevel=3)
+            return None
+        return nu
+
+    def contrast_curve(self, contrast, level=0.95, t=None, band="scheffe"):
+        """Effect curve of a contrast of the fixed effects, with pointwise and simultaneous bands.
+
+        As :meth:`BezierRegressionResults.contrast_curve
+        <orientreg.results.BezierRegressionResults.contrast_curve>`
+        (:func:`orientreg.curvetest.results_contrast_curve`), with the GLS
+        covariance :meth:`cov_params` of the fixed effects.
+
+        Parameters
+        ----------
+        contrast : array_like (r, n_exog) or dict {term: levels}
+            A contrast matrix of the design columns, or levels of a factor to
+            compare with the first.
+        level : float, default 0.95
+        t : array_like, optional
+            Relative times; default the training grid.
+        band : {"scheffe", "max-t"}, default "scheffe"
+
+        Returns
+        -------
+        orientreg.curvetest.ContrastCurve
+
+        Notes
+        -----
+        The bands cover the estimation error of the fixed effects when trials
+        of one person are correlated (person and person-by-cell effects):
+        the level of variation is the person.  References: Hotelling T2 /
+        Student t with ``nu`` the containment df of the coarsest level the
+        contrast's columns vary at (:meth:`contrast_df`; e.g. the number of
+        people minus the person-level columns for a between-person
+        contrast), an approximation that treats the covariances as known, as
+        :meth:`wald_test_terms`; chi-square and normal when ``nu`` is too
+        small.
+
+        Examples
+        --------
+        >>> res = MixedBezierRegression.from_formula("~ C(task) + height", _example_data(),
+        ...                                          groups="subject").fit()
+        >>> cc = res.contrast_curve({"C(task)": ["T0", "T2"]})
+        >>> cc.effect.shape, bool(cc.excludes_zero.any())
+        ((15, 1, 3), True)
+        """
+        from orientreg.curvetest import results_contrast_curve
+
+        return results_contrast_curve(self, contrast, level=level, t=t, band=band)
+
+    def _band_parts(self, exog, people):
+        """Design, index, mean control points (m, p), base covariance (p, p) and the
+        rows (m,) that draw a new cell (people="known"), for the bands."""
+        if people not in ("new", "known"):
+            raise ValueError(f"people must be 'new' or 'known'; got {people!r}")
+        mod = self.model
+        X, index = mod._design_for(exog)
+        mean = X @ self.params.to_numpy()
+        new_cell = None
+        if people == "new":
+            cov = sum(c.to_numpy() for c in self.cov_re.values()) + self.cov_resid.to_numpy()
+            return X, index, mean, cov, new_cell
+        pos = self._level_rows(exog, index, 0)
+        mean = mean + self._blup[0][pos]
+        if len(mod.groups) == 2:
+            pos = self._level_rows(exog, index, 1, new_ok=True)
+            new_cell = pos < 0
+            mean = mean + np.where(new_cell[:, None], 0.0, self._blup[1][np.maximum(pos, 0)])
+        return X, index, mean, self.cov_resid.to_numpy(), new_cell
+
+    def simulate_curves(self, exog, n_sims, seed=None, within=True, parameter_uncertainty=True,
+                        people="new"):
+        """Simulated slerp-residual curves of new trials on the training grid.
+
+        Parameters
+        ----------
+        exog : pandas.DataFrame
+            ``m`` rows of covariates (with ``people="known"``, also the
+            grouping column(s)).
+        n_sims : int
+        seed : int, SeedSequence or Generator, optional
+        within : bool, default True
+            Add a training trial's within-curve deviation drawn at random.
+        parameter_uncertainty : bool, default True
+            Add the estimation error of the fixed effects, ``x' Var(B) x``.
+        people : {"new", "known"}, default "new"
+            ``"new"``: each row a trial of a new person, control points
+            ``N(x B, Sigma_1 + Sigma_2 + Sigma_e)``.  ``"known"``: a person
+            of the data (``exog`` holds the person column(s)), about the
+            conditional mean ``x B + u_i + v_ic`` (the BLUPs), with the trial
+            covariance ``Sigma_e`` plus ``Sigma_2`` for a person-by-cell
+            level the fit never saw.
+
+        Returns
+        -------
+        ndarray, shape (n_sims, m, n_points, 3)
+
+        Notes
+        -----
+        Rows are drawn independently (each row's band is for one trial).
+        With ``people="known"`` the BLUPs are plugged in: their prediction
+        error (``Var(u_i | data)``, small for people with many trials) is not
+        drawn, so the band is a little narrow for people with few trials.
+
+        Examples
+        --------
+        >>> res = MixedBezierRegression.from_formula("~ C(task)", _example_data(),
+        ...                                          groups="subject").fit()
+        >>> res.simulate_curves(pd.DataFrame({"task": ["T0"]}), 4, seed=0).shape
+        (4, 1, 15, 3)
+        """
+        n_sims = integer(n_sims, "n_sims", 1)
+        rng = np.random.default_rng(seed)
+        mod = self.model
+        X, _, mean, cov, new_cell = self._band_parts(exog, people)
+        m, p = mean.shape
+        basis = mod.basis_matrix(mod.data.t)
+        Z = _bands.draw_curves(mean, cov, basis, n_sims, seed=rng,
+                               within=self._within if within else None)
+        e = np.zeros((n_sims, m, p))
+        if parameter_uncertainty:
+            w, V = np.linalg.eigh(self._cov)
+            Lb = V * np.sqrt(np.clip(w, 0.0, None))
+            beta = (rng.standard_normal((n_sims, m, len(w))) @ Lb.T).reshape(n_sims, m, p, -1)
+            e += np.einsum("mk,smak->sma", X, beta)
+        if new_cell is not None and new_cell.any():
+            w, V = np.linalg.eigh(list(self.cov_re.values())[1].to_numpy())
+            Lv = V * np.sqrt(np.clip(w, 0.0, None))
+            e += new_cell[None, :, None] * (rng.standard_normal((n_sims, m, p)) @ Lv.T)
+        Z += np.einsum("nk,smkc->smnc", basis, e.reshape(n_sims, m, -1, 3))
+        return Z
+
+    def prediction_band(self, exog, level=0.95, kind="pointwise", n_sims=2000, seed=None,
+                        people="new", within=True, parameter_uncertainty=True, cones=False):
+        """Band for the slerp-residual curve of a new trial, pointwise or simultaneous.
+
+        Parameters
+        ----------
+        exog : pandas.DataFrame
+            ``m`` rows of covariates (with ``people="known"``, also the
+            grouping column(s)).
+        level : float, default 0.95
+        kind : {"pointwise", "simultaneous"}, default "pointwise"
+            ``"simultaneous"``: a whole new curve lies inside with probability
+            ``level`` (see :mod:`orientreg.bands`).
+        n_sims : int, default 2000
+        seed : int, SeedSequence or Generator, optional
+        people : {"new", "known"}, default "new"
+            A trial of a new person, or of a person of the data (see
+            :meth:`simulate_curves`).
+        within, parameter_uncertainty : bool, default True
+            As :meth:`simulate_curves`.
+        cones : bool, default False
+            Also the orientation cones.
+
+        Returns
+        -------
+        orientreg.bands.PredictionBand
+
+        Notes
+        -----
+        Level of variation: ``people="new"`` covers the person, the
+        person-by-cell and the trial levels (``Sigma_1 + Sigma_2 +
+        Sigma_e``) and the fixed effects' estimation error ``x' Var(B) x``,
+        i.e. :meth:`prediction_cov`; the covariances themselves are plugged
+        in.  ``people="known"``: the trial level (and the cell level for a
+        new cell) about the BLUP mean, BLUP error not included.
+
+        Examples
+        --------
+        >>> res = MixedBezierRegression.from_formula("~ C(task)", _example_data(),
+        ...                                          groups="subject").fit()
+        >>> band = res.prediction_band(pd.DataFrame({"task": ["T0", "T1"]}), kind="simultaneous",
+        ...                            n_sims=500, seed=0)
+        >>> band.lower.shape, band.kind
+        ((2, 15, 3), 'simultaneous')
+        """
+        draws = self.simulate_curves(exog, n_sims, seed=seed, within=within,
+                                     parameter_uncertainty=parameter_uncertainty, people=people)
+        _, index, mean, _, _ = self._band_parts(exog, people)
+        mod = self.model
+        curves = mod.evaluate(mean.reshape(mean.shape[0], mod.n_control, 3))
+        return _bands.band_from_draws(curves, draws, mod.data.t, level=level, kind=kind,
+                                      cones=cones, index=index)
 
 
 class WaldTestTerms:
