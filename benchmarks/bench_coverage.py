@@ -22,6 +22,7 @@ import argparse
 import time
 
 import numpy as np
+import pandas as pd
 
 import orientreg as orr
 from orientreg.datasets import grasp
@@ -41,8 +42,14 @@ def main(argv=None):
     p.add_argument("--degree", type=int, default=2)
     p.add_argument("--n-sims", type=int, default=1000)
     p.add_argument("--no-self", action="store_true", help="skip the study simulated from the model")
+    p.add_argument("--mixed", action="store_true",
+                   help="only the mixed model (subject, subject:task): leave one subject out on "
+                        "the grasp study, and a simulation from a known mixed model")
+    p.add_argument("--n-rep", type=int, default=200, help="data sets of the known-truth simulation")
     args = p.parse_args(argv)
     levels, kinds = (0.5, 0.9, 0.95), ("pointwise", "simultaneous")
+    if args.mixed:
+        return mixed_main(args, levels, kinds)
 
     d = grasp.load()
     studies = [(f"grasp (seed {grasp.DEFAULT_SEED})", {"trajectories": d.trajectories, "trials": d.trials})]
@@ -79,6 +86,93 @@ def main(argv=None):
         print(f"  {name:<22s} simultaneous whole {sim['whole curve']:.3f} "
               f"(folds {sim['whole curve, fold min']:.2f}-{sim['whole curve, fold max']:.2f}); "
               f"pointwise {pw['pointwise']:.3f}, its whole-curve {pw['whole curve']:.3f}")
+    return rows
+
+
+def _mixed_fit(formula, degree, groups=("subject", "subject:task")):
+    def fit_mixed(train):
+        return orr.MixedBezierRegression.from_formula(formula, train, groups=list(groups),
+                                                      degree=degree).fit()
+    fit_mixed.__name__ = f"MixedBezierRegression {formula} (degree {degree}), groups {list(groups)}"
+    return fit_mixed
+
+
+def _known_truth(n_rep, n_s=30, n_t=2, n_r=3, n_new=200, n_sims=2000, seed=0):
+    """Coverage from a known mixed model: contrast bands of the task effect, new people's bands."""
+    rng = np.random.default_rng(seed)
+    grid = np.linspace(0.0, 1.0, 21)
+    s, t, _ = (a.ravel() for a in np.meshgrid(np.arange(n_s), np.arange(n_t), np.arange(n_r),
+                                              indexing="ij"))
+    Su = np.array([[4.0, 1.0, 0.0], [1.0, 3.0, 0.5], [0.0, 0.5, 2.0]]) * 1e-3
+    Sv = np.diag([1.0, 1.5, 0.8]) * 1e-3
+    Se = np.array([[1.0, 0.3, 0.0], [0.3, 1.0, 0.0], [0.0, 0.0, 0.5]]) * 1e-3
+    mu = np.array([[0.2, 0.1, 0.0], [0.25, 0.05, 0.02]])
+    shape = 2 * grid * (1 - grid)
+    trials = pd.DataFrame({"subject": [f"S{i}" for i in s], "task": [f"T{j}" for j in t]})
+    true_effect = shape[:, None] * (mu[1] - mu[0])[None, :]
+    counts = {"scheffe": 0, "max-t": 0, "pointwise t=0.5": 0}
+    band_whole, band_point = [], []
+    for _ in range(n_rep):
+        P = (mu[t] + rng.multivariate_normal(np.zeros(3), Su, n_s)[s]
+             + rng.multivariate_normal(np.zeros(3), Sv, n_s * n_t)[s * n_t + t]
+             + rng.multivariate_normal(np.zeros(3), Se, len(s)))
+        sr = SlerpResiduals(shape[None, :, None] * P[:, None, :], t=grid, trials=trials)
+        res = orr.MixedBezierRegression.from_formula("~ C(task)", sr,
+                                                     groups=["subject", "subject:task"]).fit()
+        inner = slice(1, -1)
+        for band in ("scheffe", "max-t"):
+            cc = res.contrast_curve({"C(task)": ["T0", "T1"]}, band=band)
+            ok = ((cc.simultaneous_lower[inner, 0] <= true_effect[inner])
+                  & (true_effect[inner] <= cc.simultaneous_upper[inner, 0])).all()
+            counts[band] += bool(ok)
+            if band == "scheffe":
+                j = len(grid) // 2
+                counts["pointwise t=0.5"] += bool(((cc.pointwise_lower[j, 0] <= true_effect[j])
+                                                   & (true_effect[j] <= cc.pointwise_upper[j, 0])).all())
+        exog = pd.DataFrame({"task": ["T0"]})
+        sim = res.prediction_band(exog, kind="simultaneous", n_sims=n_sims, seed=rng, within=False)
+        pw = res.prediction_band(exog, kind="pointwise", n_sims=n_sims, seed=rng, within=False)
+        new = mu[0] + rng.multivariate_normal(np.zeros(3), Su + Sv + Se, n_new)
+        curves = shape[None, :, None] * new[:, None, :]
+        band_whole.append(sim.contains(curves).mean())
+        band_point.append(pw.contains(curves, pointwise=True)[:, inner].mean())
+    return {k: v / n_rep for k, v in counts.items()}, float(np.mean(band_whole)), float(np.mean(band_point))
+
+
+def mixed_main(args, levels, kinds):
+    """The mixed model's coverage: leave one subject out on the grasp study; a known truth."""
+    rows = []
+    d = grasp.load()
+    sr = residuals({"trajectories": d.trajectories, "trials": d.trials})
+    fit = _mixed_fit(args.formula, args.degree)
+    t0 = time.perf_counter()
+    cov = orr.prediction_coverage(fit, sr, cv="subject", level=levels, kind=kinds,
+                                  n_sims=args.n_sims, seed=0)
+    sec = time.perf_counter() - t0
+    print(f"\n== grasp (seed {grasp.DEFAULT_SEED}), {fit.__name__}: {len(sr)} trials, "
+          f"{sr.trials['subject'].nunique()} subjects, {sec:.1f} s (shared machine)")
+    print(cov.summary(title=f"grasp: mixed {args.formula}, new people, leave one subject out"))
+    rows.append(("grasp, mixed", cov))
+    print("\nWhole-curve coverage of the 95% simultaneous band / pointwise coverage of the "
+          "95% pointwise band, leave one subject out (target 0.93-0.97 for both):")
+    for name, c in rows:
+        sim = c.frame.loc[("simultaneous", 0.95)]
+        pw = c.frame.loc[("pointwise", 0.95)]
+        print(f"  {name:<22s} simultaneous whole {sim['whole curve']:.3f} "
+              f"(folds {sim['whole curve, fold min']:.2f}-{sim['whole curve, fold max']:.2f}); "
+              f"pointwise {pw['pointwise']:.3f}, its whole-curve {pw['whole curve']:.3f}")
+    if args.n_rep:
+        t0 = time.perf_counter()
+        cc, whole, point = _known_truth(args.n_rep)
+        print(f"\n== known mixed model (30 subjects x 2 tasks x 3 replicates, {args.n_rep} data "
+              f"sets, {time.perf_counter() - t0:.1f} s)")
+        mc = np.sqrt(0.95 * 0.05 / args.n_rep)
+        print(f"  contrast_curve T1 - T0 at 95%: whole true curve inside the simultaneous band: "
+              f"Scheffe {cc['scheffe']:.3f}, max-t {cc['max-t']:.3f}; pointwise at t = 0.5 "
+              f"{cc['pointwise t=0.5']:.3f} (Monte Carlo sd {mc:.3f})")
+        print(f"  prediction_band, new people (200 per data set): whole-curve coverage of the 95% "
+              f"simultaneous band {whole:.3f}; pointwise coverage of the 95% pointwise band "
+              f"{point:.3f}")
     return rows
 
 

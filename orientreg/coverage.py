@@ -41,6 +41,17 @@ def _fitter(model_or_formula, degree):
         return (lambda train: BezierRegression.from_formula(f, train, degree=d, basis=b,
                                                             n_knots=nk).fit(),
                 f"BezierRegression {f} (degree {d})")
+    from orientreg.mixed import MixedBezierRegression, MixedBezierRegressionResults
+
+    if isinstance(model, MixedBezierRegressionResults):
+        model = model.model
+    if isinstance(model, MixedBezierRegression):
+        if model.formula is None:
+            raise ValueError("prediction_coverage refits the model: give one made by from_formula")
+        f, g, d, b, nk = model.formula, list(model.groups), model.degree, model.basis, model.n_knots
+        return (lambda train: MixedBezierRegression.from_formula(f, train, groups=g, degree=d,
+                                                                 basis=b, n_knots=nk).fit(),
+                f"MixedBezierRegression {f} (degree {d}), groups {g}, new people")
     if callable(model):
         # any fit(train) -> results whose prediction_band(exog, level, kind, n_sims, seed)
         # returns an orientreg.bands.PredictionBand (e.g. a mixed model)
@@ -138,10 +149,11 @@ def prediction_coverage(model_or_formula, data, cv="subject", level=(0.5, 0.9, 0
 
     Parameters
     ----------
-    model_or_formula : str, BezierRegression, BezierRegressionResults or callable
+    model_or_formula : str, BezierRegression, MixedBezierRegression, their results, or callable
         A formula (fitted as ``BezierRegression.from_formula(formula, train,
         degree=degree)``), a formula model or its results (refitted with its
-        formula, degree and basis), or a function ``fit(train) -> results``
+        formula, degree and basis; a mixed model also with its grouping
+        terms, its bands for new people), or a function ``fit(train) -> results``
         whose ``prediction_band(exog, level=, kind=, n_sims=, seed=)`` returns
         an :class:`~orientreg.bands.PredictionBand` (the hook for other
         models, e.g. one with random person effects).

@@ -163,3 +163,20 @@ def test_simultaneous_band_whole_curve_coverage_new_people(fitted):
     pw = res.prediction_band(exog, level=0.95, kind="pointwise", n_sims=4000, seed=6,
                              within=False)
     assert pw.contains(curves).mean() < cover - 0.02
+
+
+def test_prediction_coverage_takes_the_mixed_model():
+    from orientreg.coverage import prediction_coverage
+
+    sr = _study(n_s=4, n_t=2, n_r=2, seed=2)
+    mod = MixedBezierRegression.from_formula("~ C(task)", sr, groups="subject")
+    cov = prediction_coverage(mod, sr, level=0.9, kind="simultaneous", n_sims=200, within=False)
+
+    def fit(train):
+        return MixedBezierRegression.from_formula("~ C(task)", train,
+                                                  groups="subject").fit()
+
+    ref = prediction_coverage(fit, sr, level=0.9, kind="simultaneous", n_sims=200, within=False)
+    pd.testing.assert_frame_equal(cov.frame, ref.frame)
+    assert "MixedBezierRegression" in cov.model and "new people" in cov.model
+    assert cov.n_trials == len(sr)
