@@ -248,8 +248,8 @@ def _pass_distances(part, table, spec, n_points, degrees, avg, preds, within):
                           + [np.full(len(Z), np.nan)])
     rows, inv, total, spans = within  # replicate pairs: distance to the cell mean
     if len(rows):
-        local = dg._group_sum(inv, len(spans), Z[rows])
-        S = np.where(spans[:, None, None], total, local)
+        S = dg._group_sum(inv, len(spans), Z[rows])
+        S[spans] = total  # a pair split across partitions: the sum of both members
         out[rows, -1] = dg._distances(Z[rows], t, [dg._Pred(0.5 * S, inv, curves=True)])[0]
     return out
 
@@ -341,6 +341,8 @@ class DaskTrajectorySet:
         if not all_ids.is_unique:
             return None
         order = all_ids.sort_values()
+        if not len(order):
+            raise ValueError("the frame holds no trials (every partition is empty)")
         if trials is None:
             tables = [p[1] for p in parts if p[1] is not None]
             common = [c for c in tables[0].columns if all(c in t.columns for t in tables)] \
@@ -369,7 +371,10 @@ class DaskTrajectorySet:
             if len(pos) == 0:  # an empty partition
                 continue
             extra = [x[len(out)] for x in per_part]
-            out.append(dask.delayed(fn)(p, self.trials.iloc[pos], self._spec, *args, *extra))
+            # the partition's trial ids only: the kernels use no covariates (their
+            # codes and designs come with ``per_part``), so none travel with the graph
+            table = pd.DataFrame(index=self.trials.index[pos])
+            out.append(dask.delayed(fn)(p, table, self._spec, *args, *extra))
         return out
 
     # ------------------------------------------------------------------ residuals
@@ -401,9 +406,11 @@ class DaskTrajectorySet:
         dask.dataframe.DataFrame
             One row per trial (index = trial id), columns ``duration``,
             ``n_frames`` then the curve flattened by grid point and
-            coordinate: ``x0, y0, z0, x1, ...``; ``.to_numpy().reshape(n, n_points + ...)``.
-            Each partition is :meth:`TrajectorySet.slerp_residuals` of its
-            trials.
+            coordinate: ``x0, y0, z0, x1, ...``, so that
+            ``out.iloc[:, 2:].to_numpy().reshape(-1, n_points, 3)`` is the
+            in-memory ``SlerpResiduals.tangent``.  Each partition is
+            :meth:`TrajectorySet.slerp_residuals` of its trials (built by
+            ``dask.dataframe.from_delayed`` with explicit ``meta``).
         """
         if speed not in ("empirical", "average", "beta"):
             raise ValueError(f"speed must be 'empirical', 'average' or 'beta'; got {speed!r}")
@@ -443,7 +450,6 @@ class DaskTrajectorySet:
         where the medians are taken exactly.  The group means are made from
         the sums by the in-memory code (``diagnostics._group_mean_values``).
         """
-        trial = self._spec[0]
         fixed_cols = [c for c in (subject, task) if isinstance(c, str)]
         for c in fixed_cols:
             if c not in self.trials.columns:
@@ -524,9 +530,7 @@ class DaskTrajectorySet:
             full = np.zeros((k,) + S.shape[1:])
             full[u] = S
             dense.append(full)
-        span_u, span_S = sums[-1]
-        span_total = np.zeros((len(n_cell), m, 3))
-        span_total[span_u] = span_S
+        span_u, span_S = sums[-1]  # sorted cell codes of the split pairs, their sums
         results = {"Z": [d for d, (nm, _, _) in zip(dense, requests) if nm == "Z"],
                    "Y": [d for d, (nm, _, _) in zip(dense, requests) if nm == "Y"]}
         preds = group_preds(results)
@@ -571,7 +575,9 @@ class DaskTrajectorySet:
             ship.append([_local(spec, pos) for spec in specs])
             rows_p = np.flatnonzero(pair[pos])
             u, inv = np.unique(cell[pos][rows_p], return_inverse=True)
-            within.append((rows_p, inv.astype(np.intp), span_total[u], spans_cell[u]))
+            split_here = u[spans_cell[u]]
+            within.append((rows_p, inv.astype(np.intp),
+                           span_S[np.searchsorted(span_u, split_here)], spans_cell[u]))
         parts = self._tasks(_pass_distances, m, degrees, avg, per_part=(ship, within))
         D = np.empty((n, len(specs) + 2))
         for pos, block in zip([p for p in self._pos if len(p)], dask.compute(*parts)):
@@ -818,7 +824,8 @@ class DaskBezierRegressionResults:
         k = len(self.endog_names) // 3
         if not isinstance(exog, dd.DataFrame):
             if not isinstance(exog, pd.DataFrame):
-                raise ValueError(f"exog must be a pandas or dask DataFrame; got {type(exog).__name__}")
+                raise ValueError("exog must be a pandas or dask DataFrame; got "
+                                 f"{type(exog).__name__}")
             _DESIGNS[key] = self.design_info  # the client's own process needs no rebuild
             return fn(exog, self.formula, self._train, key, params, *extra(exog, 0))
         import dask.array as da
@@ -885,7 +892,7 @@ def report_tables(path, trial="trial", time="time", quat=QUAT_COLUMNS, subject="
     -------
     str
     """
-    from orientreg.report import _cv_arg, _cv_label
+    from orientreg.report import _cv_arg
 
     with scheduler(scheduler_name):
         dts = read_parquet(path, trial=trial, time=time, quat=tuple(quat))

@@ -30,6 +30,7 @@ import patsy
 from scipy import linalg, optimize, sparse, stats
 
 from orientreg import _synthesis as synth
+from orientreg import bands as _bands
 from orientreg import compat
 from orientreg._ragged import layout
 from orientreg._validation import integer
@@ -270,6 +271,99 @@ def _criterion(st, Lu, Lv, Le, reml, grad=True, keep=False):
     return llf, grads, extra
 
 
+def _chol_jacobian(L):
+    """d vech(L L') / d vech(L), lower triangles row-major as ``_tril_index``."""
+    p = L.shape[0]
+    i, j = _tril_index(p)
+    I = np.eye(p)
+    Jf = np.einsum("ac,bd->abcd", I, L) + np.einsum("bc,ad->abcd", I, L)
+    return Jf[i, j][:, i, j]
+
+
+def _chol_curvature(Gm):
+    """Second derivative of ``tr(Gm L L')`` in vech(L): ``2 Gm_ab`` within a column."""
+    p = Gm.shape[0]
+    i, j = _tril_index(p)
+    Cf = 2.0 * np.einsum("ab,cd->acbd", Gm, np.eye(p))
+    return Cf[i, j][:, i, j]
+
+
+def _duplication(p):
+    """(p*p, p(p+1)/2) matrix: column j is vec(E_j) (row-major) of the j-th lower-triangle element."""
+    i, j = _tril_index(p)
+    Dp = np.zeros((p * p, len(i)))
+    Dp[i * p + j, np.arange(len(i))] = 1.0
+    Dp[j * p + i, np.arange(len(i))] = 1.0
+    return Dp
+
+
+def _information(st, Su, Sv, Se):
+    """Expected (ML) information of the covariances, in their lower-triangle elements.
+
+    ``0.5 tr(V^-1 dV/ds_a V^-1 dV/ds_b)`` for the elements ``s_a`` of the
+    lower triangles of ``Sigma_u``, ``Sigma_v`` (if any) and ``Sigma_e``, in
+    that order, from the same per-(group, cell size) blocks as the criterion:
+    the scaled cell means of group ``i`` have inverse covariance blocks
+    ``X_cc' = delta_cc' A_c - A_c G_i A_c'`` (``A_c = D_c^-1``), the
+    within-cell deviations ``Sigma_e^-1``; every element is a sum of traces
+    ``tr(P E Q F)`` of ``p x p`` blocks.
+    """
+    p = st.p
+    nS = len(st.sizes)
+    D = Se[None] / st.sizes[:, None, None]
+    if Sv is not None:
+        D = D + Sv[None]
+    A = np.linalg.inv(D)
+    A = 0.5 * (A + np.swapaxes(A, 1, 2))  # (nS, p, p)
+    m = st.m_is  # (n, nS)
+    S = (m @ A.reshape(nS, -1)).reshape(-1, p, p)
+    G = np.linalg.solve(np.eye(p)[None] + Su[None] @ S, np.broadcast_to(Su, S.shape))
+    G = 0.5 * (G + np.swapaxes(G, 1, 2))  # Su (I + S Su)^-1
+    GS = G @ S
+    K = S - S @ GS  # sum of the blocks
+    J = np.einsum("sab,ibc->isac", A, np.eye(p)[None] - GS)  # row sums A_s (I - G S)
+    AG = np.einsum("sab,ibc->isac", A, G)
+    H = np.einsum("isab,tbc->istac", AG, A)  # A_s G A_t  (n, nS, nS, p, p)
+    Hd = H[:, np.arange(nS), np.arange(nS)]  # (n, nS, p, p)
+    levels = [("u", None)] + ([("v", np.ones(nS))] if Sv is not None else []) + \
+        [("e", 1.0 / st.sizes)]
+
+    def tpq(P, Q, w):
+        # sum_n w_n tr(P_n E Q_n F) as a (p^2, p^2) matrix: M[(a,b),(c,i)] = P_ia Q_bc
+        return np.einsum("n,nia,nbc->abci", w, P.reshape(-1, p, p), Q.reshape(-1, p, p),
+                         optimize=True).reshape(p * p, p * p)
+
+    Dp = _duplication(p)
+    blocks = {}
+    for ia, (la, wa) in enumerate(levels):
+        for ib, (lb, wb) in enumerate(levels):
+            if ib < ia:
+                continue
+            if la == "u" and lb == "u":
+                M = tpq(K, K, np.ones(len(K)))
+            elif la == "u":
+                M = tpq(J, np.swapaxes(J, -1, -2), (m * wb[None]).ravel())
+            else:
+                wab = wa * wb
+                cnt = st.count * wab
+                M = tpq(A, A, cnt)
+                w2 = (m * wab[None]).ravel()
+                M -= tpq(np.broadcast_to(A, Hd.shape), Hd, w2) + tpq(Hd, np.broadcast_to(A, Hd.shape), w2)
+                w3 = (m[:, :, None] * m[:, None, :] * wb[None, :, None] * wa[None, None, :]).ravel()
+                M += tpq(H, np.swapaxes(H, 1, 2), w3)
+                if la == "e" and lb == "e" and st.df_within > 0:
+                    Si = np.linalg.inv(Se)
+                    M += st.df_within * np.einsum("ia,bc->abci", Si, Si).reshape(p * p, p * p)
+            blocks[ia, ib] = 0.5 * Dp.T @ M @ Dp
+    nl = len(levels)
+    q = Dp.shape[1]
+    F = np.zeros((nl * q, nl * q))
+    for (ia, ib), Bk in blocks.items():
+        F[ia * q:(ia + 1) * q, ib * q:(ib + 1) * q] = Bk
+        F[ib * q:(ib + 1) * q, ia * q:(ia + 1) * q] = Bk.T
+    return 0.5 * (F + F.T)
+
+
 # ---------------------------------------------------------------------- model
 class MixedBezierRegression(_DesignModel):
     """Multivariate linear mixed model of Bezier control points (random person effects).
@@ -480,7 +574,10 @@ class MixedBezierRegression(_DesignModel):
         st = self._stats
         X = self.exog.to_numpy()
         Y = self.endog.to_numpy()
-        beta, *_ = np.linalg.lstsq(X, Y, rcond=None)
+        try:  # normal equations (the start only needs to be close); lstsq if singular
+            beta = linalg.cho_solve(linalg.cho_factor(X.T @ X), X.T @ Y)
+        except linalg.LinAlgError:
+            beta, *_ = np.linalg.lstsq(X, Y, rcond=None)
         E = Y - X @ beta
         p = E.shape[1]
         tot = np.cov(E.T) + 1e-12 * np.eye(p)
@@ -532,8 +629,8 @@ class MixedBezierRegression(_DesignModel):
         Le = np.linalg.cholesky(Se)
         return Ls[0], (Ls[1] if n_terms == 2 else None), Le
 
-    def fit(self, reml=True, maxiter=2000, em_iter=10, gtol=1e-6, tol_grad=1e-4, start=None,
-            disp=False):
+    def fit(self, reml=True, maxiter=2000, em_iter=0, gtol=1e-6, tol_grad=1e-4, start=None,
+            disp=False, score_iter=50):
         """Fit by REML (default) or ML.
 
         Parameters
@@ -541,9 +638,10 @@ class MixedBezierRegression(_DesignModel):
         reml : bool, default True
             Restricted maximum likelihood; ``False`` for ML.
         maxiter : int, default 2000
-            Iterations of the quasi-Newton polish.
-        em_iter : int, default 30
-            EM iterations from the moment starting values before the polish.
+            Iterations in all (Newton-type steps, then BFGS).
+        em_iter : int, default 0
+            EM iterations from the moment starting values before the Newton
+            steps (not needed with them; kept for difficult starts).
         gtol : float, default 1e-6
             Stopping tolerance of BFGS on the scaled gradient (see Notes).
         tol_grad : float, default 1e-4
@@ -552,6 +650,8 @@ class MixedBezierRegression(_DesignModel):
             Starting covariances instead of the moment ones.
         disp : bool, default False
             Print the optimiser's messages.
+        score_iter : int, default 50
+            Most Newton-type (Fisher scoring) steps before BFGS takes over.
 
         Returns
         -------
@@ -567,10 +667,21 @@ class MixedBezierRegression(_DesignModel):
         values (each ``Sigma <- Sigma + (2 / n) Sigma G Sigma``, ``G`` the
         gradient in ``Sigma``, ``n`` the number of levels, or of trials for
         the residual; they stop early when the relative change in the
-        criterion is below ``1e-10``), then BFGS with the analytic gradient,
-        on ``theta`` divided by the starting standard deviations, until the
-        largest component of that scaled gradient is below ``gtol`` (up to
-        two restarts).  The fit is *converged* when the largest
+        criterion is below ``1e-10``), then Newton-type steps on ``theta``:
+        the analytic gradient, and as Hessian the expected ML information of
+        the covariances (``0.5 tr(V^-1 dV V^-1 dV)``, from the same
+        per-(group, cell size) blocks as the criterion) carried to ``theta``
+        through the Jacobian of ``Sigma = L L'``, plus the exact second
+        derivative of that map (which makes a singular component converge
+        fast), eigenvalues made positive, each step at most half a starting
+        standard deviation per parameter and halved until the criterion
+        increases; they stop when the convergence figure below is under
+        ``0.01 tol_grad sqrt(n_trials)`` (or under ``tol_grad sqrt(n_trials)``
+        with the criterion no longer changing).  Should they stop short
+        (at most ``score_iter`` steps), BFGS with the analytic gradient
+        continues, on ``theta`` divided by the starting standard deviations,
+        until the largest component of that scaled gradient is below ``gtol``
+        (up to two restarts).  The fit is *converged* when the largest
         ``|dl/dtheta_j| max(|theta_j|, 1e-3 sd_j)`` (the first-order change
         of the criterion for a 100% change of a parameter) is below
         ``tol_grad * sqrt(n_trials)``, i.e. about ``tol_grad`` times the
@@ -611,33 +722,94 @@ class MixedBezierRegression(_DesignModel):
                 break
             last = llf
 
+        last_grads = [None]
+        last_keep = [None, None, None]  # theta, llf, extra of the last evaluation (REML)
+
         def f(theta):
             Lu_, Lv_, Le_ = self._unpack(theta)
-            llf, g, _ = _criterion(st, Lu_, Lv_, Le_, reml)
+            llf, g, ex = _criterion(st, Lu_, Lv_, Le_, reml, keep=reml)
+            last_grads[0] = g
+            last_keep[:] = [theta.copy(), llf, ex]
             if not np.isfinite(llf):
                 return np.inf, np.zeros_like(theta)
             grads = [2.0 * Gm @ L for Gm, L in zip(g, (Lu_, Lv_, Le_)) if L is not None]
             return -llf, -self._pack(grads)
 
-        # BFGS on Cholesky factors scaled by the start's standard deviations
         i_row = _tril_index(self.k_endog)[0]
         tol_crit = tol_grad * np.sqrt(st.N)
         scale = np.concatenate([np.sqrt(np.maximum(np.diag(L @ L.T), 1e-300))[i_row]
                                 for L in (Lu, Lv, Le) if L is not None])
 
+        def crit_of(theta, g):
+            return float(np.max(np.abs(g) * np.maximum(np.abs(theta), 1e-3 * scale)))
+
+        # Newton-type steps on the Cholesky factors theta: the exact (RE)ML
+        # gradient; as Hessian the expected ML information of the covariances
+        # (_information) carried to theta by the Jacobian of Sigma = L L',
+        # plus the exact second-order term of that map (2 dl/dSigma per
+        # column of L, which makes singular components converge fast), with
+        # eigenvalues made positive; step halving ensures ascent
+        budget = int(maxiter)
+        Ls = [Lu, Lv, Le]
+        theta = self._pack(Ls)
+        fval, g = f(theta)
+        grads = last_grads[0]
+        crit = crit_of(theta, g)
+        n_score = 0
+        tol_newton = 1e-2 * tol_crit  # a margin: Newton steps are cheap near the optimum
+        while n_score < min(int(score_iter), budget) and np.isfinite(fval) and crit > tol_newton:
+            Sig = [None if L is None else L @ L.T for L in Ls]
+            try:
+                Fi = _information(st, Sig[0], Sig[1], Sig[2])
+            except np.linalg.LinAlgError:
+                break
+            Jb = linalg.block_diag(*[_chol_jacobian(L) for L in Ls if L is not None])
+            Cb = linalg.block_diag(*[_chol_curvature(Gm) for Gm, L in zip(grads, Ls)
+                                     if L is not None])
+            H = Jb.T @ Fi @ Jb - Cb
+            w, U = np.linalg.eigh(H)
+            w = np.maximum(np.abs(w), 1e-10 * np.abs(w).max())
+            step = U @ ((U.T @ -g) / w)
+            big = np.max(np.abs(step) / scale)  # a trust region: half a start sd per step
+            if big > 0.5:
+                step = step * (0.5 / big)
+            alpha, accepted = 1.0, False
+            for _ in range(20):
+                th_new = theta + alpha * step
+                fv_new, g_new = f(th_new)
+                grads_new = last_grads[0]
+                if np.isfinite(fv_new) and fv_new <= fval + 1e-12 * max(1.0, abs(fval)):
+                    accepted = True
+                    break
+                alpha *= 0.5
+            if not accepted:
+                break
+            n_score += 1
+            small = fval - fv_new <= 1e-13 * max(1.0, abs(fval))
+            theta, fval, g, grads = th_new, fv_new, g_new, grads_new
+            Ls = list(self._unpack(theta))
+            if len(Ls) == 2:
+                Ls = [Ls[0], None, Ls[1]]
+            crit = crit_of(theta, g)
+            if small and crit <= tol_crit:
+                break
+
+        # BFGS on Cholesky factors scaled by the start's standard deviations,
+        # where scoring has not met the criterion (boundary, iteration budget)
         def fs(z):
             val, g = f(z * scale)
             return val, g * scale
 
-        z = self._pack([Lu, Lv, Le]) / scale
-        n_iter, msg = 0, ""
-        for _ in range(3):  # restarts reset the Hessian approximation
+        z = theta / scale
+        n_iter, msg = 0, "Fisher scoring converged"
+        budget -= n_score
+        for _ in range(3 if crit > tol_crit and budget > 0 else 0):  # restarts reset the Hessian
             opt = optimize.minimize(fs, z, jac=True, method="BFGS",
-                                    options=dict(maxiter=int(maxiter), gtol=gtol, disp=disp))
+                                    options=dict(maxiter=budget, gtol=gtol, disp=disp))
             z, n_iter, msg = opt.x, n_iter + int(opt.nit), str(opt.message)
             theta = z * scale
             fval, g = f(theta)
-            crit = float(np.max(np.abs(g) * np.maximum(np.abs(theta), 1e-3 * scale)))
+            crit = crit_of(theta, g)
             if crit <= tol_crit:
                 break
         llf = -fval
@@ -645,13 +817,17 @@ class MixedBezierRegression(_DesignModel):
         if not converged:
             warnings.warn(
                 f"MixedBezierRegression did not converge: largest scaled gradient {crit:.3g} "
-                f"> {tol_crit:.3g} after {n_em} EM and {n_iter} BFGS iterations "
-                f"({msg}); the estimates may be inaccurate",
+                f"> {tol_crit:.3g} after {n_em} EM, {n_score} Fisher scoring and {n_iter} BFGS "
+                f"iterations ({msg}); the estimates may be inaccurate",
                 compat.ConvergenceWarning, stacklevel=2,
             )
-        Lu, Lv, Le = self._unpack(theta)
-        llf, _, extra = _criterion(st, Lu, Lv, Le, reml, grad=False, keep=True)
-        info = dict(converged=converged, em_iter=n_em, n_iter=n_iter, gradient=crit, message=msg)
+        if last_keep[2] is not None and np.array_equal(last_keep[0], theta):
+            llf, extra = last_keep[1], last_keep[2]
+        else:
+            Lu, Lv, Le = self._unpack(theta)
+            llf, _, extra = _criterion(st, Lu, Lv, Le, reml, grad=False, keep=True)
+        info = dict(converged=converged, em_iter=n_em, score_iter=n_score, n_iter=n_iter,
+                    gradient=crit, message=msg)
         return MixedBezierRegressionResults(self, extra, float(llf), reml, info)
 
     def __repr__(self):
@@ -836,10 +1012,11 @@ class MixedBezierRegressionResults(_CurveErrors):
         for lev in range(len(units) - 1, -1, -1):
             codes = units[lev]
             n = mod.n_groups[lev]
-            mx = np.full((n, X.shape[1]), -np.inf)
-            mn = np.full((n, X.shape[1]), np.inf)
-            np.maximum.at(mx, codes, X)
-            np.minimum.at(mn, codes, X)
+            order = np.argsort(codes, kind="stable")  # every level occurs: no empty run
+            starts = np.searchsorted(codes[order], np.arange(n))
+            Xo = X[order]
+            mx = np.maximum.reduceat(Xo, starts, axis=0)
+            mn = np.minimum.reduceat(Xo, starts, axis=0)
             const = ((mx - mn) <= 1e-12 * scale).all(axis=0)
             level[const] = lev
         self._col_level = level
@@ -1260,6 +1437,217 @@ class MixedBezierRegressionResults(_CurveErrors):
         if return_control_points:
             return out, draws.reshape(n_sims, m, kc, 3)
         return out
+
+    # ------------------------------------------------- contrast curves and prediction bands
+    # (issues 16 and 17: the mixed model's hooks into orientreg.curvetest and orientreg.bands)
+    contrast_variation = (
+        "person-level: GLS fixed effects given the estimated person, cell and trial "
+        "covariances (a new person's trials vary by all three); Hotelling references "
+        "with the containment df of the contrast's level"
+    )
+
+    def contrast_df(self, contrast):
+        """Containment degrees of freedom of a contrast (r, n_exog), or None.
+
+        The df of the coarsest level at which the contrast's design columns
+        vary (as :meth:`wald_test_terms`).  None (chi-square and normal
+        references), with a warning, when it is below the dimension of the
+        Scheffe family (``3 k``), where the Hotelling reference is undefined.
+        """
+        L = np.atleast_2d(np.asarray(contrast, dtype=float))
+        cols = np.flatnonzero(np.abs(L).max(axis=0) > 0)
+        if not len(cols):
+            return None
+        lev = int(self._col_level[cols].max())
+        nu = float(self._df_level[lev])
+        if nu - self.model.k_endog + 1 <= 0:
+            warnings.warn(
+                f"the contrast varies at level {self._level_names[lev]!r} with containment df "
+                f"{nu:g} < {self.model.k_endog}: using chi-square and normal references",
+                UserWarning, stacklevel=3)
+            return None
+        return nu
+
+    def contrast_curve(self, contrast, level=0.95, t=None, band="scheffe"):
+        """Effect curve of a contrast of the fixed effects, with pointwise and simultaneous bands.
+
+        As :meth:`BezierRegressionResults.contrast_curve
+        <orientreg.results.BezierRegressionResults.contrast_curve>`
+        (:func:`orientreg.curvetest.results_contrast_curve`), with the GLS
+        covariance :meth:`cov_params` of the fixed effects.
+
+        Parameters
+        ----------
+        contrast : array_like (r, n_exog) or dict {term: levels}
+            A contrast matrix of the design columns, or levels of a factor to
+            compare with the first.
+        level : float, default 0.95
+        t : array_like, optional
+            Relative times; default the training grid.
+        band : {"scheffe", "max-t"}, default "scheffe"
+
+        Returns
+        -------
+        orientreg.curvetest.ContrastCurve
+
+        Notes
+        -----
+        The bands cover the estimation error of the fixed effects when trials
+        of one person are correlated (person and person-by-cell effects):
+        the level of variation is the person.  References: Hotelling T2 /
+        Student t with ``nu`` the containment df of the coarsest level the
+        contrast's columns vary at (:meth:`contrast_df`; e.g. the number of
+        people minus the person-level columns for a between-person
+        contrast), an approximation that treats the covariances as known, as
+        :meth:`wald_test_terms`; chi-square and normal when ``nu`` is too
+        small.
+
+        Examples
+        --------
+        >>> res = MixedBezierRegression.from_formula("~ C(task) + height", _example_data(),
+        ...                                          groups="subject").fit()
+        >>> cc = res.contrast_curve({"C(task)": ["T0", "T2"]})
+        >>> cc.effect.shape, bool(cc.excludes_zero.any())
+        ((15, 1, 3), True)
+        """
+        from orientreg.curvetest import results_contrast_curve
+
+        return results_contrast_curve(self, contrast, level=level, t=t, band=band)
+
+    def _band_parts(self, exog, people):
+        """Design, index, mean control points (m, p), base covariance (p, p) and the
+        rows (m,) that draw a new cell (people="known"), for the bands."""
+        if people not in ("new", "known"):
+            raise ValueError(f"people must be 'new' or 'known'; got {people!r}")
+        mod = self.model
+        X, index = mod._design_for(exog)
+        mean = X @ self.params.to_numpy()
+        new_cell = None
+        if people == "new":
+            cov = sum(c.to_numpy() for c in self.cov_re.values()) + self.cov_resid.to_numpy()
+            return X, index, mean, cov, new_cell
+        pos = self._level_rows(exog, index, 0)
+        mean = mean + self._blup[0][pos]
+        if len(mod.groups) == 2:
+            pos = self._level_rows(exog, index, 1, new_ok=True)
+            new_cell = pos < 0
+            mean = mean + np.where(new_cell[:, None], 0.0, self._blup[1][np.maximum(pos, 0)])
+        return X, index, mean, self.cov_resid.to_numpy(), new_cell
+
+    def simulate_curves(self, exog, n_sims, seed=None, within=True, parameter_uncertainty=True,
+                        people="new"):
+        """Simulated slerp-residual curves of new trials on the training grid.
+
+        Parameters
+        ----------
+        exog : pandas.DataFrame
+            ``m`` rows of covariates (with ``people="known"``, also the
+            grouping column(s)).
+        n_sims : int
+        seed : int, SeedSequence or Generator, optional
+        within : bool, default True
+            Add a training trial's within-curve deviation drawn at random.
+        parameter_uncertainty : bool, default True
+            Add the estimation error of the fixed effects, ``x' Var(B) x``.
+        people : {"new", "known"}, default "new"
+            ``"new"``: each row a trial of a new person, control points
+            ``N(x B, Sigma_1 + Sigma_2 + Sigma_e)``.  ``"known"``: a person
+            of the data (``exog`` holds the person column(s)), about the
+            conditional mean ``x B + u_i + v_ic`` (the BLUPs), with the trial
+            covariance ``Sigma_e`` plus ``Sigma_2`` for a person-by-cell
+            level the fit never saw.
+
+        Returns
+        -------
+        ndarray, shape (n_sims, m, n_points, 3)
+
+        Notes
+        -----
+        Rows are drawn independently (each row's band is for one trial).
+        With ``people="known"`` the BLUPs are plugged in: their prediction
+        error (``Var(u_i | data)``, small for people with many trials) is not
+        drawn, so the band is a little narrow for people with few trials.
+
+        Examples
+        --------
+        >>> res = MixedBezierRegression.from_formula("~ C(task)", _example_data(),
+        ...                                          groups="subject").fit()
+        >>> res.simulate_curves(pd.DataFrame({"task": ["T0"]}), 4, seed=0).shape
+        (4, 1, 15, 3)
+        """
+        n_sims = integer(n_sims, "n_sims", 1)
+        rng = np.random.default_rng(seed)
+        mod = self.model
+        X, _, mean, cov, new_cell = self._band_parts(exog, people)
+        m, p = mean.shape
+        basis = mod.basis_matrix(mod.data.t)
+        Z = _bands.draw_curves(mean, cov, basis, n_sims, seed=rng,
+                               within=self._within if within else None)
+        e = np.zeros((n_sims, m, p))
+        if parameter_uncertainty:
+            w, V = np.linalg.eigh(self._cov)
+            Lb = V * np.sqrt(np.clip(w, 0.0, None))
+            beta = (rng.standard_normal((n_sims, m, len(w))) @ Lb.T).reshape(n_sims, m, p, -1)
+            e += np.einsum("mk,smak->sma", X, beta)
+        if new_cell is not None and new_cell.any():
+            w, V = np.linalg.eigh(list(self.cov_re.values())[1].to_numpy())
+            Lv = V * np.sqrt(np.clip(w, 0.0, None))
+            e += new_cell[None, :, None] * (rng.standard_normal((n_sims, m, p)) @ Lv.T)
+        Z += np.einsum("nk,smkc->smnc", basis, e.reshape(n_sims, m, -1, 3))
+        return Z
+
+    def prediction_band(self, exog, level=0.95, kind="pointwise", n_sims=2000, seed=None,
+                        people="new", within=True, parameter_uncertainty=True, cones=False):
+        """Band for the slerp-residual curve of a new trial, pointwise or simultaneous.
+
+        Parameters
+        ----------
+        exog : pandas.DataFrame
+            ``m`` rows of covariates (with ``people="known"``, also the
+            grouping column(s)).
+        level : float, default 0.95
+        kind : {"pointwise", "simultaneous"}, default "pointwise"
+            ``"simultaneous"``: a whole new curve lies inside with probability
+            ``level`` (see :mod:`orientreg.bands`).
+        n_sims : int, default 2000
+        seed : int, SeedSequence or Generator, optional
+        people : {"new", "known"}, default "new"
+            A trial of a new person, or of a person of the data (see
+            :meth:`simulate_curves`).
+        within, parameter_uncertainty : bool, default True
+            As :meth:`simulate_curves`.
+        cones : bool, default False
+            Also the orientation cones.
+
+        Returns
+        -------
+        orientreg.bands.PredictionBand
+
+        Notes
+        -----
+        Level of variation: ``people="new"`` covers the person, the
+        person-by-cell and the trial levels (``Sigma_1 + Sigma_2 +
+        Sigma_e``) and the fixed effects' estimation error ``x' Var(B) x``,
+        i.e. :meth:`prediction_cov`; the covariances themselves are plugged
+        in.  ``people="known"``: the trial level (and the cell level for a
+        new cell) about the BLUP mean, BLUP error not included.
+
+        Examples
+        --------
+        >>> res = MixedBezierRegression.from_formula("~ C(task)", _example_data(),
+        ...                                          groups="subject").fit()
+        >>> band = res.prediction_band(pd.DataFrame({"task": ["T0", "T1"]}), kind="simultaneous",
+        ...                            n_sims=500, seed=0)
+        >>> band.lower.shape, band.kind
+        ((2, 15, 3), 'simultaneous')
+        """
+        draws = self.simulate_curves(exog, n_sims, seed=seed, within=within,
+                                     parameter_uncertainty=parameter_uncertainty, people=people)
+        _, index, mean, _, _ = self._band_parts(exog, people)
+        mod = self.model
+        curves = mod.evaluate(mean.reshape(mean.shape[0], mod.n_control, 3))
+        return _bands.band_from_draws(curves, draws, mod.data.t, level=level, kind=kind,
+                                      cones=cones, index=index)
 
 
 class WaldTestTerms:
