@@ -613,9 +613,10 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
         Notes
         -----
         With cluster covariance by person the test covers person-level
-        variation, but it is approximate: with few clusters (20 people) and
-        several constraints the F reference over-rejects (see
-        ``benchmarks/bench_clustered.py``).  With the default nonrobust
+        variation, but it is approximate: with few clusters and several
+        constraints the F reference over-rejects (a pure-noise person-level
+        covariate with 20 people and 3 coordinates: about 20% at nominal 5%,
+        16% with ``cov_type="cluster-crv3"``; ``benchmarks/bench_clustered.py``).  With the default nonrobust
         covariance this is a Wald test assuming independent trials (not the
         MANOVA of :meth:`mv_test`).
 
