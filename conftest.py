@@ -9,9 +9,43 @@ import numpy as np
 import pytest
 
 
+def _example_results():
+    """A small fitted model for the examples: 30 trials, ``~ C(g)``, degree 2."""
+    import pandas as pd
+
+    from orientreg.model import BezierRegression
+    from orientreg.residuals import SlerpResiduals
+
+    rng = np.random.default_rng(1)
+    t = np.linspace(0.0, 1.0, 20)
+    Z = np.sin(np.pi * t)[None, :, None] * rng.normal(0.2, 0.05, (30, 1, 3))
+    Z = Z + 0.01 * np.sin(3 * np.pi * t)[None, :, None] * rng.normal(size=(30, 1, 3))
+    trials = pd.DataFrame({"g": ["a", "b", "c"] * 10})
+    return BezierRegression.from_formula("~ C(g)", SlerpResiduals(Z, trials=trials)).fit()
+
+
+def _example_contrast():
+    """A contrast curve for the curve-test examples: two groups of 20 trials."""
+    import pandas as pd
+
+    from orientreg.curvetest import results_contrast_curve
+    from orientreg.model import BezierRegression
+    from orientreg.residuals import SlerpResiduals
+
+    rng = np.random.default_rng(0)
+    t = np.linspace(0, 1, 11)
+    Z = rng.normal(scale=0.1, size=(40, 11, 3)) * np.sin(np.pi * t)[None, :, None]
+    Z[20:, :, 0] += 0.5 * np.sin(np.pi * t)
+    sr = SlerpResiduals(Z, trials=pd.DataFrame({"g": np.repeat(["a", "b"], 20)}))
+    res = BezierRegression.from_formula("~ C(g)", sr).fit()
+    return results_contrast_curve(res, {"C(g)": ["a", "b"]})
+
+
 @pytest.fixture(autouse=True)
 def _doctest_namespace(doctest_namespace):
     doctest_namespace["np"] = np
+    doctest_namespace["_example_results"] = _example_results  # the results' docstrings
+    doctest_namespace["_example_contrast"] = _example_contrast  # curvetest's
 
 
 try:  # orientreg.dask needs the optional extra; without it its doctests are skipped

@@ -1191,14 +1191,3 @@ def results_contrast_curve(results, contrast, level=0.95, t=None, band="scheffe"
                                             "trials independent (fixed-effects OLS)"),
                           band=band)
 
-
-def _example_contrast():
-    from orientreg.model import BezierRegression
-
-    rng = np.random.default_rng(0)
-    t = np.linspace(0, 1, 11)
-    Z = rng.normal(scale=0.1, size=(40, 11, 3)) * np.sin(np.pi * t)[None, :, None]
-    Z[20:, :, 0] += 0.5 * np.sin(np.pi * t)
-    sr = SlerpResiduals(Z, trials=pd.DataFrame({"g": np.repeat(["a", "b"], 20)}))
-    res = BezierRegression.from_formula("~ C(g)", sr).fit()
-    return results_contrast_curve(res, {"C(g)": ["a", "b"]})

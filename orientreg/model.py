@@ -17,10 +17,11 @@ import numpy as np
 import pandas as pd
 import patsy
 
-from orientreg import bezier
+from orientreg import bezier, compat
 from orientreg._validation import integer
 from orientreg.formula import design_for, exog_design, formula_design
 from orientreg.residuals import SlerpResiduals
+from orientreg.results import BezierRegressionResults
 
 __all__ = ["BezierRegression"]
 
@@ -255,9 +256,6 @@ class BezierRegression(_DesignModel):
         >>> BezierRegression(sr, np.ones((4, 1))).fit().df_resid
         3
         """
-        from orientreg import compat
-        from orientreg.results import BezierRegressionResults
-
         try:
             sm = compat.fit_multivariate_ls(self.endog, self.exog)
         except ValueError as err:  # statsmodels' absolute singular-value check

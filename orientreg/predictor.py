@@ -35,7 +35,8 @@ from orientreg._ragged import layout
 from orientreg._validation import integer
 from orientreg._version import __version__
 from orientreg.formula import as_rows, check_rows, design_matrix_from_spec, design_spec, design_variables
-from orientreg.timing import SPEED_SCALES, _check_scale, _speed_from_linear
+from orientreg.model import BezierRegression
+from orientreg.timing import SPEED_SCALES, DurationModel, SpeedProfileModel, _check_scale, _speed_from_linear
 
 __all__ = ["TrajectoryModel", "design_spec", "design_matrix_from_spec", "FORMAT", "FORMAT_VERSION"]
 
@@ -267,9 +268,6 @@ class TrajectoryModel:
         >>> tm
         <TrajectoryModel: degree=2, speed=model, duration=model>
         """
-        from orientreg.model import BezierRegression  # the regression sits above this bundle
-        from orientreg.timing import DurationModel, SpeedProfileModel
-
         shape_res = BezierRegression.from_formula(shape, data, degree=degree).fit()
         speed_res = (None if speed is None
                      else SpeedProfileModel.from_formula(speed, data, scale).fit())

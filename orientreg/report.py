@@ -32,6 +32,10 @@ import numpy as np
 import pandas as pd
 
 from orientreg._ragged import QUAT_COLUMNS
+from orientreg.compat import SimpleTable
+from orientreg.diagnostics import error_table
+from orientreg.model import BezierRegression
+from orientreg.trajectory import TrajectorySet
 
 __all__ = ["Report", "run_report", "read_trajectories", "tilt", "FORMATS"]
 
@@ -163,10 +167,6 @@ def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
     >>> rep = run_report()  # doctest: +SKIP
     >>> print(rep.render("text"))  # doctest: +SKIP
     """
-    from orientreg.diagnostics import error_table
-    from orientreg.model import BezierRegression
-    from orientreg.trajectory import TrajectorySet
-
     say = _progress(progress)
     if frame is None:
         from orientreg.datasets import grasp
@@ -275,8 +275,6 @@ class _Table:
         self.stub_header = stub_header
 
     def render(self, fmt):
-        from statsmodels.iolib.table import SimpleTable
-
         rows = self.frame.to_numpy().tolist()
         stubs = [str(i) for i in self.frame.index]
         headers = [str(c) for c in self.frame.columns]

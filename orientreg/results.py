@@ -24,24 +24,12 @@ from orientreg import bezier, compat
 from orientreg import quaternion as oq
 from orientreg.residuals import SlerpResiduals
 from orientreg.speed import BetaSpeedProfile
+from orientreg.trajectory import TrajectorySet
 
 __all__ = ["BezierRegressionResults"]
 
 # trial-table columns that the pipeline derives from observed trajectories
 _DERIVED = ("duration", "n_frames", "beta_a", "beta_b")
-
-
-def _example_results():
-    """A small fitted model for the examples: 30 trials, ``~ C(g)``, degree 2."""
-    from orientreg.model import BezierRegression
-    from orientreg.residuals import SlerpResiduals
-
-    rng = np.random.default_rng(1)
-    t = np.linspace(0.0, 1.0, 20)
-    Z = np.sin(np.pi * t)[None, :, None] * rng.normal(0.2, 0.05, (30, 1, 3))
-    Z = Z + 0.01 * np.sin(3 * np.pi * t)[None, :, None] * rng.normal(size=(30, 1, 3))
-    trials = pd.DataFrame({"g": ["a", "b", "c"] * 10})
-    return BezierRegression.from_formula("~ C(g)", SlerpResiduals(Z, trials=trials)).fit()
 
 
 def _median_max(dist):
@@ -504,8 +492,6 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
 
     @staticmethod
     def _trajectory_set(quat, row, offsets, fs, trials):
-        from orientreg.trajectory import TrajectorySet  # lazy: the ragged container, kept out of import time
-
         i = np.arange(len(row)) - offsets[row]
         trial_ids = trials.index.to_numpy()
         frame = pd.DataFrame(

@@ -7,8 +7,6 @@ for trajectories, and plain per-trial loops.
 """
 
 import re
-import sys
-import types
 from math import comb
 
 import numpy as np
@@ -28,6 +26,7 @@ from orientreg.bezier import control_point_names, design_matrix as basis_matrix
 from orientreg.model import BezierRegression
 from orientreg.residuals import SlerpResiduals
 from orientreg.results import BezierRegressionResults
+from orientreg.trajectory import TrajectorySet
 from orientreg.speed import BetaSpeedProfile
 
 FORMULA = "~ C(pod) * C(block) + height"
@@ -115,25 +114,6 @@ class FakeDurationModel:
 
     def simulate(self, exog, n_sims, rng):
         return 0.9 + 0.2 * rng.uniform(size=(n_sims, len(exog)))
-
-
-@pytest.fixture
-def fake_trajectory_module(monkeypatch):
-    """Stand-in for orientreg.trajectory (owned by the pipeline helper)."""
-    calls = []
-
-    class TrajectorySet:
-        @classmethod
-        def from_frame(cls, frame, trial="trial", time="time", quat=("qx", "qy", "qz", "qw"), trials=None):
-            calls.append(dict(frame=frame, trial=trial, time=time, quat=quat, trials=trials))
-            obj = cls()
-            obj.frame, obj.trials = frame, trials
-            return obj
-
-    mod = types.ModuleType("orientreg.trajectory")
-    mod.TrajectorySet = TrajectorySet
-    monkeypatch.setitem(sys.modules, "orientreg.trajectory", mod)
-    return calls
 
 
 # ----------------------------------------------------------------------------- model
@@ -441,21 +421,22 @@ def test_speed_defaults_and_models(data3, res3):
         res3.predict_trajectory(exog, s, e, n_frames=1)
 
 
-def test_duration_model_returns_trajectory_set(data3, res3, fake_trajectory_module):
+def test_duration_model_returns_trajectory_set(data3, res3):
     exog = data3.trials.iloc[[1, 2, 3]]
     s, e = [0, 0, 0, 1.0], [0, np.sin(0.3), 0, np.cos(0.3)]
     ts = res3.predict_trajectory(exog, s, e, duration_model=FakeDurationModel(), fs=25.0)
-    frame, trials = ts.frame, ts.trials
+    assert isinstance(ts, TrajectorySet)
+    trials = ts.trials
     n = np.rint(np.linspace(0.8, 1.2, 3) * 25).astype(int) + 1
-    assert frame.groupby("trial", sort=False).size().tolist() == n.tolist()
+    assert ts.n_frames.tolist() == n.tolist()
     assert list(trials["row"]) == list(exog.index)
     assert not {"duration", "beta_a", "beta_b"} & set(trials.columns)  # the pipeline's to add
     assert list(trials["pod"]) == list(exog["pod"])
-    for i, tid in enumerate(trials.index):
-        part = frame[frame.trial == tid]
-        np.testing.assert_allclose(part["time"], np.arange(n[i]) / 25.0)
+    for i in range(len(trials)):
+        rows = slice(ts.offsets[i], ts.offsets[i + 1])
+        np.testing.assert_allclose(ts.time[rows], np.arange(n[i]) / 25.0)
         rect = res3.predict_trajectory(exog.iloc[[i]], s, e, n_frames=int(n[i]))[0]
-        np.testing.assert_allclose(part[["qx", "qy", "qz", "qw"]].to_numpy(), rect, atol=1e-15)
+        np.testing.assert_allclose(ts.quat[rows], rect, atol=1e-15)
 
 
 def test_simulate_reproducible_and_shapes(data3, res3):
@@ -513,13 +494,13 @@ def test_simulated_trajectories_carry_their_control_points(data3, res3):
         assert np.min(np.abs(interp - dev[k]).max(axis=(1, 2))) < 1e-9
 
 
-def test_simulate_with_duration_model(data3, res3, fake_trajectory_module):
+def test_simulate_with_duration_model(data3, res3):
     exog = data3.trials.iloc[[0, 1]]
     ts = res3.simulate(exog, [0, 0, 0, 1.0], [0, 0, 0.1, 0.995], n_sims=3, seed=1,
                        speed_model=FakeSpeedModel(), duration_model=FakeDurationModel())
     assert list(ts.trials["sim"]) == [0, 0, 1, 1, 2, 2]
     assert list(ts.trials["row"]) == list(exog.index) * 3
-    sizes = ts.frame.groupby("trial", sort=False).size().to_numpy()
+    sizes = ts.n_frames
     rng = np.random.default_rng(1)  # same draw order: normals, trials, speed, duration
     rng.standard_normal((3, 2, 6))
     rng.integers(72, size=6)
