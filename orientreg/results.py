@@ -22,6 +22,7 @@ from orientreg._ragged import QUAT_COLUMNS, layout
 from orientreg._validation import first_ids, integer
 from orientreg import bezier, compat
 from orientreg import quaternion as oq
+from orientreg.curvetest import results_contrast_curve
 from orientreg.residuals import SlerpResiduals
 from orientreg.speed import BetaSpeedProfile
 from orientreg.trajectory import TrajectorySet
@@ -294,8 +295,6 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
         >>> res.contrast_curve({"C(g)": ["a", "b"]}).effect.shape
         (20, 1, 3)
         """
-        from orientreg.curvetest import results_contrast_curve
-
         return results_contrast_curve(self, contrast, level=level, t=t, band=band)
 
     def mv_test(self, hypotheses=None, skip_intercept_test=False):

@@ -164,8 +164,30 @@ class TrajectorySet:
     (2, [3, 4])
     """
 
-    def __init__(self, quat, time, offsets, trials=None, frame_data=None,
-                 _names=("trial", "time", QUAT_COLUMNS)):
+    def __init__(self, quat, time, offsets, trials=None, frame_data=None):
+        self._build(quat, time, offsets, trials, frame_data, ("trial", "time", QUAT_COLUMNS))
+
+    @classmethod
+    def _from_parts(cls, quat, time, offsets, trials=None, frame_data=None,
+                    names=("trial", "time", QUAT_COLUMNS), checked=False):
+        """A set from its parts: the one construction path besides ``__init__``.
+
+        ``names`` (trial, time and quaternion column names) word the
+        messages; ``checked=True`` takes parts that are already valid (taken
+        from a valid set: the arrays are fresh copies) without validating or
+        copying them again.
+        """
+        out = cls.__new__(cls)
+        out._build(quat, time, offsets, trials, frame_data, names, checked)
+        return out
+
+    def _build(self, quat, time, offsets, trials, frame_data, names, checked=False):
+        if checked:
+            self.quat, self.time, self.offsets = _readonly(quat), _readonly(time), _readonly(offsets)
+            self.trials, self.frame_data = trials, frame_data
+            self._names, self._cache = names, {}
+            return
+        _names = names
         quat = oq._quat(quat, "quat", ragged=True)
         time = np.asarray(time, dtype=float)
         off = np.asarray(offsets)
@@ -280,8 +302,8 @@ class TrajectorySet:
         frame_data = None
         if per_frame:
             frame_data = frame[per_frame] if order is None else frame[per_frame].iloc[order]
-        return cls(qvals, tvals, off, trials=table, frame_data=frame_data,
-                   _names=(trial, time, quat))
+        return cls._from_parts(qvals, tvals, off, trials=table, frame_data=frame_data,
+                               names=(trial, time, quat))
 
     @classmethod
     def from_markers(cls, markers, trial="trial", time="time",
@@ -482,16 +504,11 @@ class TrajectorySet:
         """
         pos = _positions(self.trials.index, key)
         new_off, rows = take(self.offsets, pos)
-        out = object.__new__(TrajectorySet)
-        out.quat = _readonly(self.quat[rows])
-        out.time = _readonly(self.time[rows])
-        out.offsets = _readonly(new_off)
-        out.trials = self.trials.iloc[pos].copy()
-        out.frame_data = (None if self.frame_data is None
-                          else self.frame_data.iloc[rows].reset_index(drop=True))
-        out._names = self._names
-        out._cache = {}
-        return out
+        frame_data = (None if self.frame_data is None
+                      else self.frame_data.iloc[rows].reset_index(drop=True))
+        return type(self)._from_parts(self.quat[rows], self.time[rows], new_off,
+                                      self.trials.iloc[pos].copy(), frame_data, self._names,
+                                      checked=True)
 
     __getitem__ = select
 
