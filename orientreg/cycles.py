@@ -24,6 +24,7 @@ from scipy.signal import find_peaks
 
 from orientreg import quaternion as oq
 from orientreg._ragged import QUAT_COLUMNS
+from orientreg._validation import first_ids
 from orientreg.frames import cluster_frame, relative_orientation
 from orientreg.io import GapWarning, fill_gaps, find_gaps, marker_array
 from orientreg.trajectory import TrajectorySet
@@ -130,7 +131,7 @@ def cluster_orientation(markers, parent, child, max_gap=5, frame="frame", time="
                 bad = frames[ok][flat | (size == 0)]
                 raise ValueError(
                     f"degenerate {what} cluster {names} (coincident or collinear markers)"
-                    + (f" at frames {bad[:10].tolist()}" if len(bad) else "")
+                    + (f" at frames {first_ids(bad)}" if len(bad) else "")
                     + f": {exc}"
                 ) from exc
         R_parent, R_child = R
@@ -192,7 +193,7 @@ def find_cuts(signal, cut="minima", prominence=None, min_distance=2):
         raise ValueError(f"signal must be 1-d; got shape {x.shape}")
     if not np.all(np.isfinite(x)):
         bad = np.flatnonzero(~np.isfinite(x))
-        raise ValueError(f"signal is not finite at frames {bad[:10].tolist()}")
+        raise ValueError(f"signal is not finite at frames {first_ids(bad)}")
     if len(x) < 3:
         return np.zeros(0, dtype=np.intp)
     if prominence is None:
@@ -366,7 +367,7 @@ def segment_cycles(
     if absent:
         raise ValueError(f"orientations has no column {absent}")
     if by is not None and orientations[by].isna().any():
-        bad = np.flatnonzero(orientations[by].isna().to_numpy())[:10].tolist()
+        bad = first_ids(np.flatnonzero(orientations[by].isna().to_numpy()))
         raise ValueError(f"column {by!r} is missing at rows {bad}: every frame needs its group")
     has_frame = frame is not None and frame in orientations.columns
     has_status = "status" in orientations.columns
@@ -387,7 +388,7 @@ def segment_cycles(
         valid = np.isfinite(q).all(axis=1)
         zero = valid & ~(np.linalg.norm(np.where(valid[:, None], q, 1.0), axis=1) > 0)
         if zero.any():
-            raise ValueError(f"zero-norm quaternions{where} at frames {fr[zero][:10].tolist()}")
+            raise ValueError(f"zero-norm quaternions{where} at frames {first_ids(fr[zero])}")
         if signal is not None:
             valid &= np.isfinite(g[signal].to_numpy(dtype=float))
         jump = np.concatenate([[False], np.diff(fr) != 1]) if has_frame else np.zeros(len(g), bool)

@@ -32,6 +32,7 @@ import numpy as np
 import pandas as pd
 
 from orientreg._ragged import QUAT_COLUMNS
+from orientreg._validation import first_ids
 from orientreg.compat import SimpleTable
 from orientreg.diagnostics import error_table
 from orientreg.model import BezierRegression
@@ -188,7 +189,7 @@ def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
             varies = frame.groupby(trial, sort=False)[col].nunique(dropna=False) > 1
             raise ValueError(
                 f"column {col!r} is not constant within every trial (trials "
-                f"{varies.index[varies.to_numpy()][:10].tolist()}), so it cannot identify "
+                f"{first_ids(varies.index[varies.to_numpy()])}), so it cannot identify "
                 "the trial's subject or task"
             )
     degrees = tuple(int(d) for d in degrees)

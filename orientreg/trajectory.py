@@ -22,6 +22,7 @@ from orientreg.residuals import (
     _tangent_curves,
 )
 from orientreg._ragged import QUAT_COLUMNS, check_offsets, take
+from orientreg._validation import first_ids
 from orientreg.speed import (
     _check_n_points,
     fit_beta,
@@ -61,7 +62,7 @@ def _check_lengths(off, ids, what=""):
     if np.any(short):
         raise ValueError(
             f"trials with fewer than 3 frames{what}: {_name_trials(ids, short)} "
-            f"(frame counts {lengths[short][:10].tolist()})"
+            f"(frame counts {first_ids(lengths[short])})"
         )
 
 
@@ -203,7 +204,7 @@ class TrajectorySet:
             raise ValueError(f"trials has {len(trials)} rows for {n_trials} trials")
         if not trials.index.is_unique:
             dup = trials.index[trials.index.duplicated()].unique()
-            raise ValueError(f"trial ids must be unique; repeated: {list(dup[:10])}")
+            raise ValueError(f"trial ids must be unique; repeated: {first_ids(dup)}")
         if frame_data is not None and len(frame_data) != quat.shape[0]:
             raise ValueError(f"frame_data has {len(frame_data)} rows for {quat.shape[0]} frames")
         ids = np.asarray(trials.index)
@@ -744,15 +745,15 @@ def _align_trials(trials, ids, trial):
     table.index.name = trial
     if not table.index.is_unique:
         dup = table.index[table.index.duplicated()].unique()
-        raise ValueError(f"trials table repeats trial ids {list(dup[:10])}")
+        raise ValueError(f"trials table repeats trial ids {first_ids(dup)}")
     in_frame = table.index.isin(ids)
     in_table = ids.isin(table.index)
     if not in_table.all() or not in_frame.all():
         parts = []
         if not in_table.all():
-            parts.append(f"trials missing from the trials table: {list(ids[~in_table][:10])}")
+            parts.append(f"trials missing from the trials table: {first_ids(ids[~in_table])}")
         if not in_frame.all():
-            parts.append(f"trials with no frames: {list(table.index[~in_frame][:10])}")
+            parts.append(f"trials with no frames: {first_ids(table.index[~in_frame])}")
         raise ValueError("; ".join(parts))
     out = table if table.index.equals(ids) else table.loc[ids]  # table is our own copy
     out.index = ids
@@ -766,8 +767,8 @@ def _given_alpha(speed, index, n_frames):
     extra = keys[~keys.isin(index)]
     if len(missing) or len(extra):
         raise ValueError(
-            f"speed mapping must have one entry per trial: missing {list(missing[:10])}, "
-            f"unknown {list(extra[:10])}"
+            f"speed mapping must have one entry per trial: missing {first_ids(missing)}, "
+            f"unknown {first_ids(extra)}"
         )
     parts = [np.asarray(speed[i], dtype=float) for i in index]  # user data, one array per trial
     lengths = np.array([p.size for p in parts])
