@@ -260,8 +260,8 @@ def _distances(Z, t, preds):
     block is laid out by coordinate and grid point, (3, n_points, trials),
     so that every operation runs on contiguous rows of trials: the norm over
     a trailing axis of length 3 is several times slower, and the maximum
-    over the grid is then an elementwise maximum of rows (five times faster
-    than reducing each trial's row of 50 points).  Every operation writes
+    over the grid is then an elementwise maximum of rows (faster than
+    reducing each trial's row of 50 points; figures in ``docs/benchmarks.rst``).  Every operation writes
     into one of three buffers of the block's size, which stay in cache.
     """
     n, m = Z.shape[:2]
@@ -795,8 +795,8 @@ def _basis(X):
     """Orthonormal basis ``U`` (n, r) of the column space of ``X``."""
     U, s, _ = np.linalg.svd(X, full_matrices=False)
     tol = s[0] * max(X.shape) * np.finfo(float).eps if s.size and s[0] > 0 else 0.0
-    # C order: the fold solves gather rows of U (ten times faster than from
-    # the column-major U that LAPACK returns)
+    # C order: the fold solves gather rows of U (faster than from the
+    # column-major U that LAPACK returns; docs/benchmarks.rst)
     return np.ascontiguousarray(U[:, s > tol])
 
 

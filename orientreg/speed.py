@@ -80,8 +80,8 @@ def _step_angles(q, off):
     |q_i + q_{i-1}|)`` after aligning signs: exact to rounding for small steps.
     Aligning the signs makes ``|q_i - q_{i-1}|`` the smaller of the two norms,
     so the step is computed from the smaller and the larger without forming
-    an aligned copy (three times faster than :func:`~orientreg.quaternion.angle`
-    on whole blocks).
+    an aligned copy (faster than :func:`~orientreg.quaternion.angle` on whole
+    blocks; figures in ``docs/benchmarks.rst``).
     """
     # |c - p| and |c + p|: after aligning the sign of p with c (c . p >= 0),
     # the first is the smaller one, so no aligned copy is needed

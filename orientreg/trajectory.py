@@ -633,7 +633,7 @@ class TrajectorySet:
             Add the columns ``beta_a`` and ``beta_b`` to the trial table: the
             per-trial Beta fit of the *empirical* profile (:meth:`beta_fit`,
             fitted once per set and shared by every residual set made from
-            it).  False skips the fit (about 16 ms per 1000 trials), as
+            it).  False skips the fit (its cost is on the benchmarks page), as
             :func:`~orientreg.error_table` does unless a formula names a
             Beta column.
 
