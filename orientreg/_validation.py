@@ -50,3 +50,47 @@ def first_ids(values, n=N_IDS):
     """
     head = values[:n]
     return head.tolist() if hasattr(head, "tolist") else list(head)
+
+
+def trial_table(trials, n, unit="trial", count="trials", name="trial", unique=True):
+    """The trial table of ``n`` trials, checked (not copied); a default one for None.
+
+    The one check of a trial table handed to a container (a DataFrame, one
+    row per trial in array order, unique ids): :class:`~orientreg.TrajectorySet`,
+    :class:`~orientreg.SlerpResiduals`, :class:`~orientreg.BezierCurves`.
+
+    Parameters
+    ----------
+    trials : pandas.DataFrame or None
+    n : int
+        Rows it must have.
+    unit, count : str
+        How messages name a row and the things counted (``"curve"``,
+        ``"curves"``).
+    name : str
+        Index name of the default table.
+    unique : bool
+        Whether the index must be unique.
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> trial_table(None, 2).index
+    RangeIndex(start=0, stop=2, step=1, name='trial')
+    >>> trial_table(pd.DataFrame(index=["a", "a"]), 2)
+    Traceback (most recent call last):
+    ...
+    ValueError: trial ids must be unique; repeated: ['a'] (the index of trials)
+    """
+    import pandas as pd
+
+    if trials is None:
+        return pd.DataFrame(index=pd.RangeIndex(n, name=name))
+    if not isinstance(trials, pd.DataFrame):
+        raise ValueError(f"trials must be a pandas DataFrame with one row per {unit}")
+    if len(trials) != n:
+        raise ValueError(f"trials has {len(trials)} rows for {n} {count}")
+    if unique and not trials.index.is_unique:
+        dup = trials.index[trials.index.duplicated()].unique()
+        raise ValueError(f"trial ids must be unique; repeated: {first_ids(dup)} (the index of trials)")
+    return trials

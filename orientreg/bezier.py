@@ -32,7 +32,7 @@ import pandas as pd
 from scipy.interpolate import BSpline
 from scipy.special import comb
 
-from orientreg._validation import first_ids, integer
+from orientreg._validation import first_ids, integer, trial_table
 
 __all__ = [
     "BASES",
@@ -601,12 +601,7 @@ class BezierCurves:
                     f"{degree + n_knots_ - 1} control points; got {k}"
                 )
         t = _grid(50) if t is None else (_grid(int(t)) if np.ndim(t) == 0 else _as_t(t))
-        if trials is None:
-            trials = pd.DataFrame(index=pd.RangeIndex(n, name="trial"))
-        elif not isinstance(trials, pd.DataFrame):
-            raise ValueError("trials must be a pandas DataFrame with one row per curve")
-        if len(trials) != n:
-            raise ValueError(f"trials has {len(trials)} rows for {n} curves")
+        trials = trial_table(trials, n, "curve", "curves", unique=False)
         self.control_points = P
         self.degree = degree
         self.n_knots = n_knots_

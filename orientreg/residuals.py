@@ -22,7 +22,7 @@ import pandas as pd
 
 from orientreg import quaternion as oq
 from orientreg._ragged import blocks, check_offsets
-from orientreg._validation import first_ids, integer
+from orientreg._validation import first_ids, integer, trial_table
 from orientreg.speed import (
     _check_n_points,
     _grid_index,
@@ -478,15 +478,7 @@ class SlerpResiduals:
         t = np.linspace(0.0, 1.0, m) if t is None else np.array(t, dtype=float)
         if t.shape != (m,):
             raise ValueError(f"t must have shape ({m},); got {t.shape}")
-        if trials is None:
-            trials = pd.DataFrame(index=pd.RangeIndex(n, name="trial"))
-        elif not isinstance(trials, pd.DataFrame):
-            raise ValueError("trials must be a pandas DataFrame with one row per trial")
-        if len(trials) != n:
-            raise ValueError(f"trials has {len(trials)} rows for {n} curves")
-        if not trials.index.is_unique:
-            dup = trials.index[trials.index.duplicated()].unique()
-            raise ValueError(f"trial ids (the index of trials) must be unique; repeated: {first_ids(dup)}")
+        trials = trial_table(trials, n, count="curves")
         if alpha is not None:
             alpha = np.array(alpha, dtype=float, copy=True if copy else None)
             if alpha.shape != (n, m):

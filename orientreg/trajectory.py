@@ -22,7 +22,7 @@ from orientreg.residuals import (
     _tangent_curves,
 )
 from orientreg._ragged import QUAT_COLUMNS, check_offsets, take
-from orientreg._validation import first_ids
+from orientreg._validation import first_ids, trial_table
 from orientreg.speed import (
     _check_n_points,
     fit_beta,
@@ -196,15 +196,7 @@ class TrajectorySet:
             raise ValueError(f"time must have shape ({quat.shape[0]},); got {time.shape}")
         off = check_offsets(off, quat.shape[0], min_frames=0)  # short trials: _validate
         n_trials = off.size - 1
-        if trials is None:
-            trials = pd.DataFrame(index=pd.RangeIndex(n_trials, name=_names[0]))
-        elif not isinstance(trials, pd.DataFrame):
-            raise ValueError("trials must be a pandas DataFrame with one row per trial")
-        if len(trials) != n_trials:
-            raise ValueError(f"trials has {len(trials)} rows for {n_trials} trials")
-        if not trials.index.is_unique:
-            dup = trials.index[trials.index.duplicated()].unique()
-            raise ValueError(f"trial ids must be unique; repeated: {first_ids(dup)}")
+        trials = trial_table(trials, n_trials, name=_names[0])
         if frame_data is not None and len(frame_data) != quat.shape[0]:
             raise ValueError(f"frame_data has {len(frame_data)} rows for {quat.shape[0]} frames")
         ids = np.asarray(trials.index)
