@@ -41,6 +41,12 @@ def _example_contrast():
     return results_contrast_curve(res, {"C(g)": ["a", "b"]})
 
 
+@pytest.fixture
+def example_results():
+    """The doctests' small fitted model (30 trials, ``~ C(g)``, degree 2), for tests."""
+    return _example_results()
+
+
 @pytest.fixture(autouse=True)
 def _doctest_namespace(doctest_namespace):
     doctest_namespace["np"] = np

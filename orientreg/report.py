@@ -38,7 +38,7 @@ from orientreg.diagnostics import error_table
 from orientreg.model import BezierRegression
 from orientreg.trajectory import TrajectorySet
 
-__all__ = ["Report", "run_report", "read_trajectories", "tilt", "FORMATS"]
+__all__ = ["Report", "run_report", "read_trajectories", "read_c3d_cycles", "tilt", "FORMATS"]
 
 FORMATS = ("text", "markdown", "latex", "html")
 QUAT = QUAT_COLUMNS  # the long table's quaternion columns
@@ -106,6 +106,60 @@ def read_trajectories(path, trial="trial", time="time", quat=QUAT, subject="subj
     return frame
 
 
+def read_c3d_cycles(path, parent, child, max_gap=5):
+    """A periodic C3D recording as report trials: one trial per cycle.
+
+    The orientation of the ``child`` marker cluster in the ``parent`` cluster
+    (:func:`orientreg.cycles.cluster_orientation`), cut into cycles at the
+    minima of its angle from the extreme orientation
+    (:func:`orientreg.cycles.segment_cycles`), as the worked wheelchair
+    analysis does (docs/realdata.rst).
+
+    Parameters
+    ----------
+    path : str
+        C3D file (needs the ``c3d`` extra).
+    parent, child : sequence of 3 str
+        Marker labels of the two rigid clusters (e.g. forearm and hand).
+    max_gap : int, default 5
+        Longest marker gap, in frames, filled by slerp.
+
+    Returns
+    -------
+    frame : pandas.DataFrame
+        Long layout for :func:`run_report`: ``trial, time, qx, qy, qz, qw``,
+        the cycle table's columns, ``subject`` (a pair of consecutive cycles,
+        ``"1"`` for cycles 1-2, ..., the replicates of the within-subject
+        figure) and ``task`` (one level: the child cluster's first marker).
+    source : str
+        A description for the report's header.
+
+    Examples
+    --------
+    >>> from orientreg.datasets import wheelchair
+    >>> frame, source = read_c3d_cycles(wheelchair.path(), *wheelchair.CLUSTERS["R"])
+    >>> frame["trial"].nunique(), frame["subject"].nunique()
+    (17, 9)
+    """
+    from orientreg import cycles, io
+
+    parent, child = [str(m) for m in parent], [str(m) for m in child]
+    if len(parent) != 3 or len(child) != 3:
+        raise ValueError("--parent and --child name three markers each (a rigid cluster)")
+    markers = io.read_c3d(path, markers=parent + child)
+    rec = cycles.cluster_orientation(markers, parent, child, max_gap=max_gap)
+    ts = cycles.segment_cycles(rec)
+    if len(ts) < 2:
+        raise ValueError(f"{path}: {len(ts)} complete cycle(s) found; the report needs several")
+    frame = ts.to_frame()
+    number = np.arange(len(ts)) + 1
+    frame["subject"] = np.repeat(((number + 1) // 2).astype(str), ts.n_frames)
+    frame["task"] = child[0]
+    source = (f"{path}: {', '.join(child)} in {', '.join(parent)}, one trial per cycle "
+              f"({len(ts)} cycles); subject = a pair of consecutive cycles, one task")
+    return frame, source
+
+
 # ------------------------------------------------------------------------ analysis
 def _progress(enabled):
     start = _time.perf_counter()
@@ -130,7 +184,8 @@ def _cv_arg(cv):
 
 def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
                subject="subject", task="task", degrees=(2, 3, 4), n_points=50,
-               cv=("subject",), source=None, progress=False):
+               cv=("subject",), source=None, progress=False, predicted_speed=None,
+               speed_model="~ 1"):
     """Run the paper's Table 1 analysis and collect everything the report shows.
 
     Parameters
@@ -158,6 +213,12 @@ def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
         Description of the data for the report's header.
     progress : bool, default False
         Report each step on stderr.
+    predicted_speed : {None, "average", "model"}, optional
+        Add the end-to-end rows of :func:`~orientreg.diagnostics.error_table`
+        (each model prediction placed at a predicted speed profile, labelled
+        ``[average speed]`` or ``[model speed <formula>]``) beside the paper's.
+    speed_model : str, default "~ 1"
+        Speed-model formula for ``predicted_speed="model"``.
 
     Returns
     -------
@@ -197,12 +258,15 @@ def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
     sr = ts.slerp_residuals(n_points=n_points, speed="empirical")
 
     say("error table (in sample)")
-    table = error_table(ts, subject=subject, task=task, degrees=degrees, n_points=n_points)
+    speed_kw = {} if predicted_speed is None else {"predicted_speed": predicted_speed,
+                                                   "speed_model": speed_model}
+    table = error_table(ts, subject=subject, task=task, degrees=degrees, n_points=n_points,
+                        **speed_kw)
     cv_tables = {}
     for c in _cv_arg(cv):
         say(f"error table ({_cv_label(c)})")
         cv_tables[c] = error_table(ts, subject=subject, task=task, degrees=degrees,
-                                   n_points=n_points, cv=c)
+                                   n_points=n_points, cv=c, **speed_kw)
 
     say("MANOVA of the subject and task terms (d = 2)")
     manova, manova_formula, manova_error = {}, f"~ C({subject}) + C({task})", None
@@ -459,7 +523,9 @@ class Report:
         figures : sequence of str, optional
             Image files (as :meth:`figures` returns them, relative to where the
             report will be read) to show in a last section: listed in text,
-            embedded in the other formats.
+            embedded in the other formats; or, for ``"html"`` only, the
+            ``(data URI, name)`` pairs of :meth:`embedded_figures`, which make
+            the page self-contained (readable offline, one file).
 
         Returns
         -------
@@ -467,6 +533,8 @@ class Report:
         """
         if fmt not in FORMATS:
             raise ValueError(f"format must be one of {', '.join(FORMATS)}; got {fmt!r}")
+        if fmt != "html" and any(isinstance(f, tuple) for f in figures):
+            raise ValueError("embedded (data URI) figures need the html format")
         blocks = [("h1", "orientreg report: orientation trajectories (Faraway & Choe, 2009)")]
         blocks.append(("p", f"Data: {self.source}. {self._counts_line()}; "
                             f"{self.n_points} grid points; slerp at the empirical speed."))
@@ -489,7 +557,7 @@ class Report:
         blocks.extend(("p", line) for line in self._tilt_lines())
         if figures:
             blocks.append(("h2", "Figures"))
-            blocks.extend(("figure", str(f)) for f in figures)
+            blocks.extend(("figure", f if isinstance(f, tuple) else str(f)) for f in figures)
         return _RENDER[fmt](blocks)
 
     def __str__(self):
@@ -526,6 +594,31 @@ class Report:
         for name, fig in self.figure_set():
             save(fig, name)
         return written
+
+    def embedded_figures(self, dpi=110):
+        """The report's figures as ``data:`` URIs, for a self-contained HTML page.
+
+        Returns
+        -------
+        list of (str, str)
+            ``(src, name)``: a base64 PNG ``data:image/png;base64,...`` URI and
+            the file name :meth:`figures` would use; pass the list as
+            ``render("html", figures=...)``.
+        """
+        import base64
+        import io as _bytes
+
+        from orientreg import plotting
+
+        plt = plotting._pyplot()
+        out = []
+        for name, fig in self.figure_set():
+            buf = _bytes.BytesIO()
+            fig.savefig(buf, format="png", dpi=dpi)
+            plt.close(fig)
+            out.append(("data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii"),
+                        name))
+        return out
 
     #: The report's figures: file stem and the method drawing it.
     FIGURES = (
@@ -725,9 +818,11 @@ def _render_html(blocks):
         elif kind == "summary":
             out.append(x.as_html())
         elif kind == "figure":
+            x, name = (x, os.path.basename(x)) if isinstance(x, str) else x  # (data URI, name)
             src = html.escape(x, quote=True)
-            out.append(f'<figure><img src="{src}" alt="{html.escape(os.path.basename(x))}" '
-                       f'style="max-width:100%"></figure>')
+            out.append(f'<figure><img src="{src}" alt="{html.escape(name)}" '
+                       f'style="max-width:100%"><figcaption>{html.escape(name)}</figcaption>'
+                       '</figure>')
     out += ["</body>", "</html>"]
     return "\n".join(out) + "\n"
 
