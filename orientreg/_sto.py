@@ -26,9 +26,9 @@ import os
 import numpy as np
 import pandas as pd
 
-__all__ = ["read_sto", "write_sto"]
+from orientreg._ragged import QUAT_COLUMNS
 
-_QUAT = ("qx", "qy", "qz", "qw")
+__all__ = ["read_sto", "write_sto"]
 
 
 def read_sto(path):
@@ -177,7 +177,7 @@ def read_sto(path):
                                               categories=pd.Index(bodies)),
         }
     )
-    for j, col in enumerate(_QUAT):
+    for j, col in enumerate(QUAT_COLUMNS):
         out[col] = q[..., j].ravel()
     out.attrs.update(header=header, name=name, rate=rate, bodies=bodies, path=path)
     return out
@@ -189,7 +189,7 @@ def _format(values, precision):
     return [f"{float(v):.{precision}g}" for v in values]
 
 
-def write_sto(frame, path, rate=None, body=None, time="time", quat=_QUAT, precision=None,
+def write_sto(frame, path, rate=None, body=None, time="time", quat=QUAT_COLUMNS, precision=None,
               header=None):
     """Write orientations as an OpenSim quaternion ``.sto`` file.
 

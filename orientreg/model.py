@@ -17,10 +17,11 @@ import numpy as np
 import pandas as pd
 import patsy
 
-from orientreg import bezier
+from orientreg import bezier, compat
 from orientreg._validation import integer
 from orientreg.formula import design_for, exog_design, formula_design
 from orientreg.residuals import SlerpResiduals
+from orientreg.results import BezierRegressionResults
 
 __all__ = ["BezierRegression"]
 
@@ -349,9 +350,6 @@ class BezierRegression(_DesignModel):
         >>> res.cov_type, res.n_groups, res.df_resid_inference
         ('cluster', (4,), 3)
         """
-        from orientreg import compat
-        from orientreg.results import BezierRegressionResults
-
         try:
             sm = compat.fit_multivariate_ls(self.endog, self.exog)
         except ValueError as err:  # statsmodels' absolute singular-value check

@@ -37,6 +37,11 @@ import numpy as np
 import pandas as pd
 
 from orientreg._ragged import QUAT_COLUMNS
+from orientreg._validation import first_ids
+from orientreg.compat import SimpleTable
+from orientreg.diagnostics import error_table
+from orientreg.model import BezierRegression
+from orientreg.trajectory import TrajectorySet
 
 __all__ = ["Report", "run_report", "read_trajectories", "read_c3d_cycles", "tilt", "FORMATS"]
 
@@ -236,10 +241,6 @@ def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
     >>> rep = run_report()  # doctest: +SKIP
     >>> print(rep.render("text"))  # doctest: +SKIP
     """
-    from orientreg.diagnostics import error_table
-    from orientreg.model import BezierRegression
-    from orientreg.trajectory import TrajectorySet
-
     say = _progress(progress)
     if frame is None:
         from orientreg.datasets import grasp
@@ -261,7 +262,7 @@ def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
             varies = frame.groupby(trial, sort=False)[col].nunique(dropna=False) > 1
             raise ValueError(
                 f"column {col!r} is not constant within every trial (trials "
-                f"{varies.index[varies.to_numpy()][:10].tolist()}), so it cannot identify "
+                f"{first_ids(varies.index[varies.to_numpy()])}), so it cannot identify "
                 "the trial's subject or task"
             )
     degrees = tuple(int(d) for d in degrees)
@@ -414,8 +415,6 @@ class _Table:
         self.stub_header = stub_header
 
     def render(self, fmt):
-        from statsmodels.iolib.table import SimpleTable
-
         rows = self.frame.to_numpy().tolist()
         stubs = [str(i) for i in self.frame.index]
         headers = [str(c) for c in self.frame.columns]

@@ -22,6 +22,7 @@ from orientreg.residuals import (
     _tangent_curves,
 )
 from orientreg._ragged import QUAT_COLUMNS, check_offsets, take
+from orientreg._validation import first_ids, trial_table
 from orientreg.speed import (
     _check_n_points,
     fit_beta,
@@ -61,7 +62,7 @@ def _check_lengths(off, ids, what=""):
     if np.any(short):
         raise ValueError(
             f"trials with fewer than 3 frames{what}: {_name_trials(ids, short)} "
-            f"(frame counts {lengths[short][:10].tolist()})"
+            f"(frame counts {first_ids(lengths[short])})"
         )
 
 
@@ -164,8 +165,30 @@ class TrajectorySet:
     (2, [3, 4])
     """
 
-    def __init__(self, quat, time, offsets, trials=None, frame_data=None,
-                 _names=("trial", "time", QUAT_COLUMNS)):
+    def __init__(self, quat, time, offsets, trials=None, frame_data=None):
+        self._build(quat, time, offsets, trials, frame_data, ("trial", "time", QUAT_COLUMNS))
+
+    @classmethod
+    def _from_parts(cls, quat, time, offsets, trials=None, frame_data=None,
+                    names=("trial", "time", QUAT_COLUMNS), checked=False):
+        """A set from its parts: the one construction path besides ``__init__``.
+
+        ``names`` (trial, time and quaternion column names) word the
+        messages; ``checked=True`` takes parts that are already valid (taken
+        from a valid set: the arrays are fresh copies) without validating or
+        copying them again.
+        """
+        out = cls.__new__(cls)
+        out._build(quat, time, offsets, trials, frame_data, names, checked)
+        return out
+
+    def _build(self, quat, time, offsets, trials, frame_data, names, checked=False):
+        if checked:
+            self.quat, self.time, self.offsets = _readonly(quat), _readonly(time), _readonly(offsets)
+            self.trials, self.frame_data = trials, frame_data
+            self._names, self._cache = names, {}
+            return
+        _names = names
         quat = oq._quat(quat, "quat", ragged=True)
         time = np.asarray(time, dtype=float)
         off = np.asarray(offsets)
@@ -173,15 +196,7 @@ class TrajectorySet:
             raise ValueError(f"time must have shape ({quat.shape[0]},); got {time.shape}")
         off = check_offsets(off, quat.shape[0], min_frames=0)  # short trials: _validate
         n_trials = off.size - 1
-        if trials is None:
-            trials = pd.DataFrame(index=pd.RangeIndex(n_trials, name=_names[0]))
-        elif not isinstance(trials, pd.DataFrame):
-            raise ValueError("trials must be a pandas DataFrame with one row per trial")
-        if len(trials) != n_trials:
-            raise ValueError(f"trials has {len(trials)} rows for {n_trials} trials")
-        if not trials.index.is_unique:
-            dup = trials.index[trials.index.duplicated()].unique()
-            raise ValueError(f"trial ids must be unique; repeated: {list(dup[:10])}")
+        trials = trial_table(trials, n_trials, name=_names[0])
         if frame_data is not None and len(frame_data) != quat.shape[0]:
             raise ValueError(f"frame_data has {len(frame_data)} rows for {quat.shape[0]} frames")
         ids = np.asarray(trials.index)
@@ -280,8 +295,8 @@ class TrajectorySet:
         frame_data = None
         if per_frame:
             frame_data = frame[per_frame] if order is None else frame[per_frame].iloc[order]
-        return cls(qvals, tvals, off, trials=table, frame_data=frame_data,
-                   _names=(trial, time, quat))
+        return cls._from_parts(qvals, tvals, off, trials=table, frame_data=frame_data,
+                               names=(trial, time, quat))
 
     @classmethod
     def from_markers(cls, markers, trial="trial", time="time",
@@ -582,16 +597,11 @@ class TrajectorySet:
         """
         pos = _positions(self.trials.index, key)
         new_off, rows = take(self.offsets, pos)
-        out = object.__new__(TrajectorySet)
-        out.quat = _readonly(self.quat[rows])
-        out.time = _readonly(self.time[rows])
-        out.offsets = _readonly(new_off)
-        out.trials = self.trials.iloc[pos].copy()
-        out.frame_data = (None if self.frame_data is None
-                          else self.frame_data.iloc[rows].reset_index(drop=True))
-        out._names = self._names
-        out._cache = {}
-        return out
+        frame_data = (None if self.frame_data is None
+                      else self.frame_data.iloc[rows].reset_index(drop=True))
+        return type(self)._from_parts(self.quat[rows], self.time[rows], new_off,
+                                      self.trials.iloc[pos].copy(), frame_data, self._names,
+                                      checked=True)
 
     __getitem__ = select
 
@@ -715,7 +725,7 @@ class TrajectorySet:
             Add the columns ``beta_a`` and ``beta_b`` to the trial table: the
             per-trial Beta fit of the *empirical* profile (:meth:`beta_fit`,
             fitted once per set and shared by every residual set made from
-            it).  False skips the fit (about 16 ms per 1000 trials), as
+            it).  False skips the fit (its cost is on the benchmarks page), as
             :func:`~orientreg.error_table` does unless a formula names a
             Beta column.
 
@@ -827,15 +837,15 @@ def _align_trials(trials, ids, trial):
     table.index.name = trial
     if not table.index.is_unique:
         dup = table.index[table.index.duplicated()].unique()
-        raise ValueError(f"trials table repeats trial ids {list(dup[:10])}")
+        raise ValueError(f"trials table repeats trial ids {first_ids(dup)}")
     in_frame = table.index.isin(ids)
     in_table = ids.isin(table.index)
     if not in_table.all() or not in_frame.all():
         parts = []
         if not in_table.all():
-            parts.append(f"trials missing from the trials table: {list(ids[~in_table][:10])}")
+            parts.append(f"trials missing from the trials table: {first_ids(ids[~in_table])}")
         if not in_frame.all():
-            parts.append(f"trials with no frames: {list(table.index[~in_frame][:10])}")
+            parts.append(f"trials with no frames: {first_ids(table.index[~in_frame])}")
         raise ValueError("; ".join(parts))
     out = table if table.index.equals(ids) else table.loc[ids]  # table is our own copy
     out.index = ids
@@ -849,8 +859,8 @@ def _given_alpha(speed, index, n_frames):
     extra = keys[~keys.isin(index)]
     if len(missing) or len(extra):
         raise ValueError(
-            f"speed mapping must have one entry per trial: missing {list(missing[:10])}, "
-            f"unknown {list(extra[:10])}"
+            f"speed mapping must have one entry per trial: missing {first_ids(missing)}, "
+            f"unknown {first_ids(extra)}"
         )
     parts = [np.asarray(speed[i], dtype=float) for i in index]  # user data, one array per trial
     lengths = np.array([p.size for p in parts])

@@ -249,7 +249,7 @@ def test_plot_runs():
     fig = curvetest._example_posthoc().plot()
     assert len(fig.axes) == 2
     plt.close(fig)
-    fig = curvetest._example_contrast().plot()
+    fig = _fit().contrast_curve({"C(g)": ["c", "b"]}).plot()
     assert len(fig.axes) == 3
     plt.close(fig)
 

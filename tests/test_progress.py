@@ -26,10 +26,8 @@ def test_error_table_and_compare_models_report(capsys):
     assert capsys.readouterr().err.count("compare_models") == 2
 
 
-def test_simulate_reports(capsys):
-    from orientreg.results import _example_results
-
-    res = _example_results()
+def test_simulate_reports(capsys, example_results):
+    res = example_results
     args = (pd.DataFrame({"g": ["a"]}), [0, 0, 0, 1.0], [0, 0.6, 0, 0.8])
     a = res.simulate(*args, n_sims=4, seed=1, n_frames=11)
     b = res.simulate(*args, n_sims=4, seed=1, n_frames=11, progress=True)

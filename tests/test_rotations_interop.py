@@ -66,10 +66,8 @@ class TestToRotations:
         np.testing.assert_allclose(oq.to_rotations(q[0, 0]).as_quat(), q[0, 0], atol=1e-15)
         assert oq.to_rotations(q[0, 0, 0]).single
 
-    def test_predict_trajectory_round_trip(self):
-        from orientreg.results import _example_results
-
-        res = _example_results()
+    def test_predict_trajectory_round_trip(self, example_results):
+        res = example_results
         q = res.predict_trajectory(pd.DataFrame({"g": ["a", "b"]}), [0, 0, 0, 1.0],
                                    [0, 0.6, 0, 0.8], n_frames=11)
         R = oq.to_rotations(q)
