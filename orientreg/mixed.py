@@ -330,8 +330,9 @@ def _information(st, Su, Sv, Se):
 
     def tpq(P, Q, w):
         # sum_n w_n tr(P_n E Q_n F) as a (p^2, p^2) matrix: M[(a,b),(c,i)] = P_ia Q_bc
-        return np.einsum("n,nia,nbc->abci", w, P.reshape(-1, p, p), Q.reshape(-1, p, p),
-                         optimize=True).reshape(p * p, p * p)
+        Pt = np.swapaxes(P.reshape(-1, p, p), 1, 2).reshape(-1, p * p)  # (n, (a, i))
+        Mx = (Pt * np.ravel(w)[:, None]).T @ Q.reshape(-1, p * p)  # ((a, i), (b, c))
+        return Mx.reshape(p, p, p, p).transpose(0, 2, 3, 1).reshape(p * p, p * p)
 
     Dp = _duplication(p)
     blocks = {}
