@@ -204,7 +204,7 @@ def _criterion(st, Lu, Lv, Le, reml, grad=True, keep=False):
     Minv = np.linalg.inv(M)
     G = Lu @ Minv @ Lu.T  # Sigma_u (I + S Sigma_u)^-1
     cMinv = np.linalg.inv(cM)  # C^-1, so that G = (Lu C^-T)(Lu C^-T)'
-    R = np.einsum("iab,cb,icl->ial", cMinv, Lu, T, optimize=True)  # C^-1 Lu' T_i  (m, p, pk)
+    R = (cMinv @ Lu.T) @ T  # C^-1 Lu' T_i  (m, p, pk)
     ry = (cMinv @ (Lu.T @ yq[:, :, None]))[:, :, 0]
     # fixed-effects information and score, coordinate-major (a, k)
     A = np.kron(Seinv, st.Wxx) + np.einsum("sab,skl->akbl", Dinv, st.Qxx).reshape(p * k, p * k)
