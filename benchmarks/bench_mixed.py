@@ -102,12 +102,17 @@ def null_rate(n_studies, seed=0):
     print(f"    BezierRegression.mv_test() (Wilks):       {fmt(rej_fixed)}")
 
 
+_CPU = []  # CPU seconds of the last _median_time (median), beside the wall time
+
+
 def _median_time(fn, repeat):
-    times = []
+    times, cpu = [], []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = fn()
         times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    _CPU[:] = [float(np.median(cpu))]
     return float(np.median(times)), out
 
 
@@ -138,8 +143,9 @@ def timings(large_mixedlm=True, repeat=3):
         mod = orr.MixedBezierRegression.from_formula(formula, sr, groups=["subject", "subject:task"],
                                                      degree=d)
         t_fit, res = _median_time(mod.fit, repeat)
+        c_fit = _CPU[0]
         t_ml, _ = _median_time(lambda: mixedlm_per_coordinate(mod, formula), 1)
-        print(f"      d={d} (p={mod.k_endog:2d}): {t_fit:6.2f} s  (converged {res.converged}, "
+        print(f"      d={d} (p={mod.k_endog:2d}): {t_fit:6.2f} s (CPU {c_fit:.2f} s; converged {res.converged}, "
               f"{res.fit_info['score_iter']} Newton + {res.fit_info['n_iter']} BFGS iterations);  "
               f"MixedLM per coordinate ({mod.k_endog} fits, no cross-covariances): {t_ml:6.2f} s")
     rng = np.random.default_rng(1)
@@ -148,9 +154,10 @@ def timings(large_mixedlm=True, repeat=3):
     mod = orr.MixedBezierRegression.from_formula(formula, big, groups=["subject", "subject:task"])
     t_build = time.perf_counter() - t0
     t_fit, res = _median_time(mod.fit, 1)
+    c_fit = _CPU[0]
     print(f"    synthetic study: {mod.nobs} trials, 2000 people, 35 tasks, "
           f"{mod.n_groups[1]} cells, d=2:")
-    print(f"      model (design, sufficient statistics) {t_build:.2f} s, fit {t_fit:.2f} s "
+    print(f"      model (design, sufficient statistics) {t_build:.2f} s, fit {t_fit:.2f} s (CPU {c_fit:.2f} s) "
           f"(converged {res.converged}, {res.fit_info['score_iter']} Newton + {res.fit_info['n_iter']} BFGS)")
     if large_mixedlm:
         t_ml, _ = _median_time(lambda: mixedlm_per_coordinate(mod, formula), 1)
