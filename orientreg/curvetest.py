@@ -1042,7 +1042,7 @@ def _max_t_critical(F, se, df, level, n_draws=20000):
 
 def contrast_curve(params, cov_params, basis, t, contrast, level=0.95, df_resid=None,
                    names=None, variation="trials independent (fixed-effects OLS)",
-                   band="scheffe"):
+                   band="max-t"):
     """Pointwise Wald statistics and simultaneous bands of a contrast's effect curve.
 
     The model curve is linear in the control points: the effect of a
@@ -1071,14 +1071,15 @@ def contrast_curve(params, cov_params, basis, t, contrast, level=0.95, df_resid=
         Names of the contrast rows.
     variation : str
         Which level of variation the bands cover (shown by ``summary``).
-    band : {"scheffe", "max-t"}, default "scheffe"
-        Simultaneous band: Scheffe's (over every linear function of the
-        contrast's coefficients, so conservative for the curve values alone),
-        or the ``level`` quantile of the maximum over times, rows and
-        coordinates of ``|estimate - truth| / se`` (multivariate t with
-        ``df_resid`` and the estimated correlation, or normal; simulated with a
-        fixed seed): narrower, with coverage ``level`` up to the plug-in of
-        the correlation.
+    band : {"max-t", "scheffe"}, default "max-t"
+        Simultaneous band.  ``"max-t"`` (the default): the ``level`` quantile
+        of the maximum over times, rows and coordinates of
+        ``|estimate - truth| / se`` (multivariate t with ``df_resid`` and the
+        estimated correlation, or normal; simulated with a fixed seed), with
+        coverage ``level`` up to the plug-in of the correlation (95.2% at a
+        nominal 95% in ``benchmarks/bench_curvetest.py``).  ``"scheffe"``:
+        Scheffe's band over every linear function of the contrast's
+        coefficients, conservative for the curve values alone (99.9% there).
 
     Returns
     -------
@@ -1176,7 +1177,7 @@ def contrast_curve(params, cov_params, basis, t, contrast, level=0.95, df_resid=
     )
 
 
-def results_contrast_curve(results, contrast, level=0.95, t=None, band="scheffe"):
+def results_contrast_curve(results, contrast, level=0.95, t=None, band="max-t"):
     """:func:`contrast_curve` for a fitted :class:`~orientreg.model.BezierRegression`.
 
     What :meth:`BezierRegressionResults.contrast_curve

@@ -1469,7 +1469,7 @@ class MixedBezierRegressionResults(_CurveErrors):
             return None
         return nu
 
-    def contrast_curve(self, contrast, level=0.95, t=None, band="scheffe"):
+    def contrast_curve(self, contrast, level=0.95, t=None, band="max-t"):
         """Effect curve of a contrast of the fixed effects, with pointwise and simultaneous bands.
 
         As :meth:`BezierRegressionResults.contrast_curve
@@ -1485,7 +1485,7 @@ class MixedBezierRegressionResults(_CurveErrors):
         level : float, default 0.95
         t : array_like, optional
             Relative times; default the training grid.
-        band : {"scheffe", "max-t"}, default "scheffe"
+        band : {"max-t", "scheffe"}, default "max-t"
 
         Returns
         -------

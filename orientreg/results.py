@@ -352,7 +352,7 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
         cov = self._sm.cov_params() if self._robust_cov is None else self._robust_cov
         return pd.DataFrame(np.asarray(cov, dtype=float), index=index, columns=index)
 
-    def contrast_curve(self, contrast, level=0.95, t=None, band="scheffe"):
+    def contrast_curve(self, contrast, level=0.95, t=None, band="max-t"):
         """Effect curve of a contrast, with pointwise and simultaneous bands.
 
         Parameters
@@ -364,7 +364,7 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
         level : float, default 0.95
         t : array_like, optional
             Times; default the training grid.
-        band : {"scheffe", "max-t"}, default "scheffe"
+        band : {"max-t", "scheffe"}, default "max-t"
             Simultaneous band (see :func:`orientreg.curvetest.contrast_curve`).
 
         Returns

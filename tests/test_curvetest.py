@@ -279,7 +279,7 @@ def test_contrast_curve_pointwise_wald_equals_loop(degree):
     from scipy import stats
 
     res = _fit(degree)
-    cc = res.contrast_curve({"C(g)": ["c", "b"]})
+    cc = res.contrast_curve({"C(g)": ["c", "b"]}, band="scheffe")
     names = res.model.exog_names
     l = np.zeros(len(names))
     l[names.index("C(g)[T.b]")] = 1.0
@@ -325,9 +325,9 @@ def test_contrast_curve_matrix_and_bad_input():
     res = _fit()
     L = np.zeros((1, 4))
     L[0, 3] = 1.0
-    cc = res.contrast_curve(L)
+    cc = res.contrast_curve(L, band="scheffe")
     assert cc.names == ["1*x"]
-    two = res.contrast_curve({"C(g)": ["a", "b", "c"]})
+    two = res.contrast_curve({"C(g)": ["a", "b", "c"]}, band="scheffe")
     assert two.effect.shape == (21, 2, 3) and "Monte Carlo" in two.simultaneous_reference
     with pytest.raises(ValueError, match="not a term of the model"):
         res.contrast_curve({"C(h)": ["a", "b"]})
@@ -342,7 +342,7 @@ def test_contrast_curve_matrix_and_bad_input():
 
 def test_max_t_band_between_pointwise_and_scheffe():
     res = _fit()
-    sch = res.contrast_curve({"C(g)": ["a", "b"]})
+    sch = res.contrast_curve({"C(g)": ["a", "b"]}, band="scheffe")
     mt = res.contrast_curve({"C(g)": ["a", "b"]}, band="max-t")
     np.testing.assert_allclose(mt.effect, sch.effect, rtol=0, atol=0)
     w_pt = (sch.pointwise_upper - sch.effect)[1:-1]
@@ -365,8 +365,8 @@ def test_contrast_curve_plugs_in_other_results_with_asymptotic_references():
     res = _fit()
     duck = SimpleNamespace(model=res.model, params=res.params, cov_params=res.cov_params,
                            contrast_variation="person and trial (mixed model)")
-    cc = results_contrast_curve(duck, {"C(g)": ["a", "c"]})
-    ols = res.contrast_curve({"C(g)": ["a", "c"]})
+    cc = results_contrast_curve(duck, {"C(g)": ["a", "c"]}, band="scheffe")
+    ols = res.contrast_curve({"C(g)": ["a", "c"]}, band="scheffe")
     np.testing.assert_allclose(cc.statistic, ols.statistic, rtol=1e-12)
     live = cc.statistic > 0
     np.testing.assert_allclose(cc.pvalue[live], stats.chi2.sf(cc.statistic[live], 3), rtol=1e-10)
