@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 
 from orientreg import quaternion as oq
+from orientreg._gaps import find_gaps
 
 __all__ = ["rotation_frame", "ROTATION_TOLERANCE"]
 
@@ -127,8 +128,6 @@ def rotation_frame(rotations, labels, point_rate, ratio=1, segments=None, units=
     proper = np.abs(np.linalg.det(Rf) - 1.0)
     is_rot = (ortho <= ROTATION_TOLERANCE) & (proper <= ROTATION_TOLERANCE)
     valid = finite & is_rot
-    from orientreg.io import find_gaps  # late: io imports this module
-
     gaps = find_gaps(~valid)
     records = []
     for g in gaps.itertuples(index=False):

@@ -1189,10 +1189,10 @@ def results_contrast_curve(results, contrast, level=0.95, t=None, band="scheffe"
     the Student t / Hotelling references exact), and ``contrast_variation``
     says which level of variation their covariance covers.  ``contrast_df``
     may be a function of the contrast matrix ``L`` (r, n_exog) returning the
-    df or None.
+    df or None.  Without ``contrast_df``, a ``df_resid`` (the residual df of
+    the OLS fit, as on :class:`~orientreg.results.BezierRegressionResults`)
+    is used.
     """
-    from orientreg.results import BezierRegressionResults
-
     model = results.model
     if isinstance(contrast, dict):
         L, names = _term_contrast(model, contrast)
@@ -1201,12 +1201,9 @@ def results_contrast_curve(results, contrast, level=0.95, t=None, band="scheffe"
         names = [" + ".join(f"{v:g}*{n}" for v, n in zip(row, model.exog_names) if v != 0) or "0"
                  for row in L]
     t = np.asarray(model.data.t if t is None else t, dtype=float)
-    if isinstance(results, BezierRegressionResults):
-        df = results.df_resid
-    else:
-        df = getattr(results, "contrast_df", None)
-        if callable(df):  # a df that depends on the contrast (the mixed model's containment df)
-            df = df(L)
+    df = getattr(results, "contrast_df", getattr(results, "df_resid", None))
+    if callable(df):  # a df that depends on the contrast (the mixed model's containment df)
+        df = df(L)
     return contrast_curve(np.asarray(results.params, dtype=float),
                           np.asarray(results.cov_params(), dtype=float),
                           model.basis_matrix(t), t, L, level=level, df_resid=df, names=names,

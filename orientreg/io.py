@@ -40,6 +40,7 @@ import numpy as np
 import pandas as pd
 
 from orientreg import quaternion as oq
+from orientreg._gaps import find_gaps  # also used by orientreg._c3d_rotations
 from orientreg._sto import read_sto, write_sto  # OpenSim quaternion files
 from orientreg._c3d_rotations import rotation_frame, rotations_from_c3d  # C3D ROTATION group
 
@@ -345,53 +346,6 @@ def marker_array(markers, names=None, frame="frame", marker="marker", xyz=("x", 
     out = np.full((len(frames), len(names), 3), np.nan)
     out[row, code] = markers[list(xyz)].to_numpy(dtype=float)[keep]
     return out, frames
-
-
-def find_gaps(missing):
-    """Runs of consecutive missing frames, per column.
-
-    Parameters
-    ----------
-    missing : array_like of bool, shape (n_frames,) or (n_frames, n_columns)
-        True where a value is missing.
-
-    Returns
-    -------
-    pandas.DataFrame
-        One row per gap, ordered by column then start: ``column`` (index
-        into the columns; 0 for 1-d input), ``start`` and ``stop`` (first and
-        last missing frame, inclusive, as positions along axis 0),
-        ``length`` (frames), ``interior`` (False when the gap touches the
-        first or last frame).
-
-    Examples
-    --------
-    >>> find_gaps([False, True, True, False, False, True])
-       column  start  stop  length  interior
-    0       0      1     2       2      True
-    1       0      5     5       1     False
-    """
-    m = np.asarray(missing, dtype=bool)
-    if m.ndim == 1:
-        m = m[:, None]
-    if m.ndim != 2:
-        raise ValueError(f"missing must be 1-d or 2-d; got shape {m.shape}")
-    n = m.shape[0]
-    pad = np.zeros((1, m.shape[1]), dtype=np.int8)
-    d = np.diff(np.concatenate([pad, m.astype(np.int8), pad]), axis=0)
-    # transpose so that nonzero orders by column, then frame
-    cs, start = np.nonzero(d.T == 1)
-    _, stop = np.nonzero(d.T == -1)
-    stop = stop - 1
-    return pd.DataFrame(
-        {
-            "column": cs.astype(np.intp),
-            "start": start.astype(np.intp),
-            "stop": stop.astype(np.intp),
-            "length": (stop - start + 1).astype(np.intp),
-            "interior": (start > 0) & (stop < n - 1),
-        }
-    )
 
 
 def fill_gaps(values, max_gap=5, method="linear", time=None):
