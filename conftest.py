@@ -54,6 +54,16 @@ def _doctest_namespace(doctest_namespace):
     doctest_namespace["_example_contrast"] = _example_contrast  # curvetest's
 
 
+def pytest_runtest_setup(item):
+    """Skip a doctest whose examples use matplotlib when the plot extra is missing.
+
+    As ``tests/test_plotting.py`` does with ``pytest.importorskip``.
+    """
+    dtest = getattr(item, "dtest", None)  # set on doctest items only
+    if dtest is not None and any("matplotlib" in ex.source for ex in dtest.examples):
+        pytest.importorskip("matplotlib")
+
+
 try:  # orientreg.dask needs the optional extra; without it its doctests are skipped
     import dask.dataframe  # noqa: F401
     import distributed  # noqa: F401
