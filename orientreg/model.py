@@ -68,7 +68,8 @@ def _translate_patsy(err, formula, what):
     if isinstance(cause, NameError) and getattr(cause, "name", None):
         return ValueError(
             f"formula {formula!r} refers to {cause.name!r}, which is not a column of "
-            f"{what} nor a known function"
+            f"{what} nor a known function (quote a column name that is not a Python "
+            f"identifier, such as one with a dash or a space, as Q(\"subject-id\"))"
         )
     msg = str(err)
     if "does not match any of the expected levels" in msg:
@@ -156,6 +157,12 @@ def _formula_design(formula, trials, what="data.trials", eval_env=0):
                              return_type="dataframe")
     except patsy.PatsyError as err:
         raise _translate_patsy(err, formula, what) from None
+    except SyntaxError as err:  # patsy hands factor text to Python's parser
+        raise ValueError(
+            f"formula {formula!r} is not valid: its terms are Python expressions "
+            f"({err.msg}); quote a column name that is not a Python identifier "
+            "(spaces, dashes, dots, a keyword, a leading digit) as Q(\"subject id\")"
+        ) from None
 
 
 def _check_design(X, exog_names, index):

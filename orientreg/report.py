@@ -202,7 +202,11 @@ def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
                                    n_points=n_points, cv=c)
 
     say("MANOVA of the subject and task terms (d = 2)")
-    manova, manova_formula, manova_error = {}, f"~ C({subject}) + C({task})", None
+    from orientreg.formula import quote_name
+
+    # names are quoted: patsy evaluates formula text as Python
+    manova_formula = f"~ C({quote_name(subject)}) + C({quote_name(task)})"
+    manova, manova_error = {}, None
     try:
         res = BezierRegression.from_formula(manova_formula, data=sr, degree=2).fit()
         mv = res.mv_test(skip_intercept_test=True)

@@ -219,3 +219,45 @@ def test_default_report_on_the_synthetic_study(capsys):
     assert "leave one subject out" in out
     m = re.search(r"a tilt of\s+([0-9.]+)\s+rad", out)
     assert m and 0.0 < float(m.group(1)) < 1.0
+
+
+# ------------------------------------------------------------ hostile and careless names
+def _hostile(marker):
+    """A column name that, pasted into patsy formula text, would create ``marker``."""
+    return f"__import__('pathlib').Path({str(marker)!r}).touch()"
+
+
+@needs_pipeline
+def test_column_name_that_would_run_code_runs_nothing(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    marker = tmp_path / "PWNED"
+    for col in ("subject", "task"):
+        name = _hostile(marker.with_name(f"PWNED_{col}"))
+        frame = _tiny_frame().rename(columns={col: name})
+        path = tmp_path / f"{col}.csv"
+        frame.to_csv(path, index=False)
+        root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+        env = {**os.environ, "PYTHONPATH": root + os.pathsep + os.environ.get("PYTHONPATH", "")}
+        proc = subprocess.run(
+            [sys.executable, "-m", "orientreg.cli", "report", "--data", str(path), f"--{col}",
+             name, "--degrees", "2", "--n-points", "15", "--cv", "none", "--quiet"],
+            cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120,
+        )
+        assert proc.returncode == 0, proc.stderr
+        assert not list(tmp_path.glob("PWNED*")), "a column name was executed"
+        assert "Wilks' lambda" in proc.stdout  # the MANOVA ran on the quoted name
+
+
+@needs_pipeline
+@pytest.mark.parametrize("name", ["subject id", "Subject-ID", "class", "1st subject", "subj.id",
+                                  'say "hi"', "it's", "back\\slash", "tab\there", "émigré"])
+def test_report_accepts_any_subject_column_name(capsys, tmp_path, name):
+    path = tmp_path / "named.csv"
+    _tiny_frame().rename(columns={"subject": name}).to_csv(path, index=False)
+    assert main(["report", "--data", str(path), "--subject", name, "--degrees", "2",
+                 "--n-points", "15", "--cv", "subject", "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "Wilks' lambda" in out and "MANOVA not" not in out

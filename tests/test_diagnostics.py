@@ -797,3 +797,20 @@ def test_error_table_groupings_as_arrays_equal_columns(cv):
                               task=sr.trials["task"].to_numpy(), degrees=(2, 3), cv=cv)
     pd.testing.assert_frame_equal(by_array.frame, by_name.frame, check_exact=True)
     pd.testing.assert_frame_equal(by_array.cv_frame, by_name.cv_frame, check_exact=True)
+
+
+@pytest.mark.parametrize("names", [("subject id", "class"), ("Subject-ID", "1st task"),
+                                   ('s"q', "back\\slash")])
+def test_error_table_with_awkward_column_names(names):
+    """Names that are not Python identifiers give the same table, CV and model rows."""
+    sr = random_study(seed=5)
+    ren = SlerpResiduals(sr.tangent, t=sr.t,
+                         trials=sr.trials.rename(columns=dict(zip(("subject", "task"), names))))
+    from orientreg.formula import quote_name
+
+    models = {"subject model": f"~ C({quote_name(names[0])})"}
+    want = dg.error_table(sr, degrees=(2, 3), cv="subject", models={"subject model": "~ C(subject)"})
+    got = dg.error_table(ren, subject=names[0], task=names[1], degrees=(2, 3), cv="subject",
+                         models=models)
+    pd.testing.assert_frame_equal(got.frame, want.frame)
+    pd.testing.assert_frame_equal(got.cv_frame, want.cv_frame)
