@@ -252,7 +252,7 @@ def hand_in_arm(shoulder, elbow, wrist, hand, offsets=None, ids=None, tol=1e-9,
         raise ValueError(f"hand orientation is NaN or infinite at "
                          f"{_where(int(np.flatnonzero(bad.ravel())[0]), bad.shape, offsets, ids)}")
     if hand.shape[-1:] == (4,):
-        zero = ~(np.einsum("...i,...i->...", hand, hand) > 0)
+        zero = ~np.any(hand != 0, axis=-1)  # tiny or huge norms are rescaled, not refused
         if np.any(zero):
             raise ValueError(f"zero-norm hand quaternion at "
                              f"{_where(int(np.flatnonzero(zero.ravel())[0]), zero.shape, offsets, ids)}")

@@ -252,10 +252,32 @@ def normalize(q):
     q = _quat(q)
     if not np.all(np.isfinite(q)):
         raise ValueError("quaternions contain NaN or infinite values")
-    n = np.linalg.norm(q, axis=-1, keepdims=True)
-    if np.any(n == 0):
+    if not np.all(np.any(q != 0, axis=-1)):
         raise ValueError("cannot normalise a zero-norm quaternion")
-    return q / n
+    return _unit(q)
+
+
+def _unit(q):
+    """``q / |q|`` for finite non-zero quaternions (..., 4), without overflow.
+
+    The squared norm overflows above about 1e154 and underflows below about
+    1e-154; those rows are first scaled by their largest ``|component|``
+    (exact up to rounding), the others divided directly (bit for bit the
+    plain formula).
+    """
+    q = np.asarray(q, dtype=float)
+    n2 = np.einsum("...i,...i->...", q, q)[..., None]
+    tiny = np.finfo(float).tiny / np.finfo(float).eps  # below: the squares lose digits
+    ok = np.isfinite(n2) & (n2 > tiny)
+    if ok.all():
+        return q / np.sqrt(n2)
+    out = np.empty_like(q)
+    rows = ok[..., 0]
+    out[rows] = q[rows] / np.sqrt(n2[rows])
+    s = q[~rows]
+    s = s / np.max(np.abs(s), axis=-1, keepdims=True)
+    out[~rows] = s / np.sqrt(np.einsum("...i,...i->...", s, s))[..., None]
+    return out
 
 
 def _half_sinc(x):

@@ -105,18 +105,24 @@ def _validate(quat, time, off, ids, time_name="time", quat_names=_QUAT):
                 f"columns {cols} have NaN or infinite values in trials "
                 f"{_name_trials(ids, _per_trial_any(bad_q.any(axis=1), off))}"
             )
-    if not n2.all():
-        raise ValueError(
-            f"zero-norm quaternions ({', '.join(quat_names)} all 0) in trials "
-            f"{_name_trials(ids, _per_trial_any(n2 == 0, off))}"
-        )
-    # normalise; a quaternion already unit to rounding is kept bit for bit
+    if not n2.all():  # a zero squared norm: zero, or tiny components (rescaled below)
+        zero = np.zeros(len(out), dtype=bool)
+        cand = np.flatnonzero(n2 == 0)
+        zero[cand] = ~np.any(out[cand] != 0, axis=1)
+        if zero.any():
+            raise ValueError(
+                f"zero-norm quaternions ({', '.join(quat_names)} all 0) in trials "
+                f"{_name_trials(ids, _per_trial_any(zero, off))}"
+            )
+    # normalise; a quaternion already unit to rounding is kept bit for bit.
+    # Huge or tiny components (squared norm infinite or underflowing) are
+    # rescaled by their largest component first, never zeroed.
     dev = np.sqrt(n2, out=n2)  # in place: no more frame-length temporaries
     dev -= 1.0
     np.abs(dev, out=dev)
     rows = np.flatnonzero(dev > 8 * np.finfo(float).eps)
     if rows.size:
-        out[rows] /= np.sqrt(np.einsum("ij,ij->i", out[rows], out[rows]))[:, None]
+        out[rows] = oq._unit(out[rows])
     return out
 
 

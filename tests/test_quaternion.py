@@ -309,3 +309,42 @@ def test_from_matrix_bad_input():
 def test_make_continuous_bad_offsets(off):
     with pytest.raises(ValueError, match=r"offsets must"):
         oq.make_continuous(oq.identity(6), offsets=off)
+
+
+# ------------------------------------------------- huge and tiny norms (no overflow)
+def _oracle_unit(q):
+    """q / |q| in 60-digit decimal arithmetic (exact squares: no overflow or underflow)."""
+    from decimal import Decimal, localcontext
+
+    with localcontext() as ctx:
+        ctx.prec = 60
+        ctx.Emax, ctx.Emin = 10**6, -10**6
+        d = [Decimal(float(x)) for x in q]
+        n = sum(x * x for x in d).sqrt()
+        return np.array([float(x / n) for x in d])
+
+
+@settings(max_examples=300, deadline=None)
+@given(unit_quat, st.integers(-320, 307), st.floats(1.0, 9.99))
+def test_normalize_any_magnitude_matches_decimal_oracle(u, exp10, mant):
+    q = u * (mant * 10.0**exp10) if exp10 > -300 else u * mant * 1e-300 * 10.0**(exp10 + 300)
+    if not np.all(np.isfinite(q)) or not np.any(q != 0):
+        return
+    got = oq.normalize(q)
+    np.testing.assert_allclose(got, _oracle_unit(q), rtol=0, atol=4e-16)
+    assert abs(np.linalg.norm(got) - 1.0) < 4e-16
+
+
+def test_normalize_huge_and_tiny_rows_among_ordinary_ones():
+    q = np.array([[0.0, 0, 3e200, 4e200], [1e-200, 0, 0, 0], [0, 0, 3, 4], [5e-324, 0, 0, 5e-324]])
+    want = [[0, 0, 0.6, 0.8], [1, 0, 0, 0], [0, 0, 0.6, 0.8], [2**-0.5, 0, 0, 2**-0.5]]
+    np.testing.assert_allclose(oq.normalize(q), want, rtol=0, atol=2.3e-16)  # 1 ulp
+    # ordinary rows: bit for bit the plain formula
+    assert np.array_equal(oq.normalize(q)[2], q[2] / np.linalg.norm(q[2]))
+
+
+@pytest.mark.parametrize("bad", [[0.0, 0, 0, 0], [np.nan, 0, 0, 1], [np.inf, 0, 0, 1],
+                                 [1e308, 1e308, 1e308, -np.inf]])
+def test_normalize_refuses_what_cannot_be_a_rotation(bad):
+    with pytest.raises(ValueError, match="zero-norm|NaN or infinite"):
+        oq.normalize(np.array([[0.0, 0, 0, 1], bad]))

@@ -484,3 +484,17 @@ def test_sorted_ids_factorised_as_pandas(values):
     want_codes, want_uniques = pd.factorize(col, sort=True)
     np.testing.assert_array_equal(codes, want_codes)
     np.testing.assert_array_equal(np.asarray(uniques), np.asarray(want_uniques))
+
+
+@pytest.mark.parametrize("scale", [1e200, 1e-200, 1.7e308 / 2, 1e-300])
+def test_huge_and_tiny_quaternions_are_rescaled_not_zeroed(scale):
+    """The squared norm overflows (or underflows) there; the stored rotation is the same."""
+    f = small_frame()
+    want = TrajectorySet.from_frame(f)
+    g = f.copy()
+    rows = [3, 8, 15]
+    g.loc[rows, QCOLS] = g.loc[rows, QCOLS] * scale
+    got = TrajectorySet.from_frame(g)
+    np.testing.assert_allclose(got.quat, want.quat, rtol=0, atol=2e-16)
+    assert np.all(np.isfinite(got.quat))
+    np.testing.assert_array_equal(g.loc[rows, QCOLS].to_numpy(), f.loc[rows, QCOLS].to_numpy() * scale)
