@@ -135,7 +135,9 @@ class TrajectorySet:
         Quaternions of all trials, scalar last, one trial after another.
         Every quaternion is normalised to unit length (a copy is stored).
     time : array_like, shape (n_frames,)
-        Clock time of every frame, strictly increasing within each trial.
+        Clock time of every frame in seconds, strictly increasing within
+        each trial (timedelta and datetime values are converted to seconds,
+        as in :meth:`from_frame`).
     offsets : array_like of int, shape (n_trials + 1,)
         Trial ``k`` holds rows ``offsets[k]:offsets[k+1]``; ``offsets[0] = 0``.
         Each trial needs at least 3 frames.
@@ -174,12 +176,14 @@ class TrajectorySet:
     def __init__(self, quat, time, offsets, trials=None, frame_data=None,
                  _names=("trial", "time", _QUAT)):
         quat = oq._quat(quat, "quat", ragged=True)
-        time = np.asarray(time, dtype=float)
+        time = _seconds(time, _names[1])
         off = np.asarray(offsets)
         if time.shape != (quat.shape[0],):
             raise ValueError(f"time must have shape ({quat.shape[0]},); got {time.shape}")
         off = oq._check_offsets(off, quat.shape[0], min_frames=0)  # short trials: _validate
         n_trials = off.size - 1
+        if n_trials == 0:
+            raise ValueError("no trials: the data have no frames")
         if trials is None:
             trials = pd.DataFrame(index=pd.RangeIndex(n_trials, name=_names[0]))
         elif not isinstance(trials, pd.DataFrame):
@@ -210,7 +214,10 @@ class TrajectorySet:
         frame : pandas.DataFrame
             Rows in any order; they are sorted by trial id, then time.
         trial, time : str
-            Columns holding the trial id and the clock time.
+            Columns holding the trial id and the clock time.  Times are
+            seconds; a timedelta column is converted to seconds and a datetime
+            column to seconds since its earliest time (never read as
+            nanoseconds).
         quat : sequence of 4 str, default ("qx", "qy", "qz", "qw")
             Quaternion columns, scalar last.
         trials : pandas.DataFrame, optional
@@ -256,6 +263,12 @@ class TrajectorySet:
         missing = [c for c in need if c not in frame.columns]
         if missing:
             raise ValueError(f"frame is missing columns {missing}")
+        repeated = sorted({c for c in need if need.count(c) > 1}, key=str)
+        if repeated:
+            raise ValueError(f"the trial, time and quaternion columns must be distinct; "
+                             f"{repeated} named more than once in {need}")
+        if len(frame) == 0:
+            raise ValueError("frame has no rows: no trials to read")
         codes, uniques, order, off, tvals = _sort_long(frame, trial, time)
         try:
             qvals = frame[list(quat)].to_numpy(dtype=float, na_value=np.nan)
@@ -710,10 +723,7 @@ def _sort_long(frame, trial, time):
     if tcol.isna().any():
         raise ValueError(f"column {trial!r} has missing trial ids")
     codes, uniques = _factorize_sorted(tcol)
-    try:
-        tvals = frame[time].to_numpy(dtype=float, na_value=np.nan)
-    except (TypeError, ValueError) as err:
-        raise ValueError(f"column {time!r} must be numeric: {err}") from None
+    tvals = _seconds(frame[time], time)
     dc = np.diff(codes)
     if np.all(dc >= 0) and np.all((dc > 0) | (np.diff(tvals) > 0)):
         order = None
@@ -727,6 +737,38 @@ def _sort_long(frame, trial, time):
     counts = np.bincount(codes, minlength=len(uniques))
     off = np.concatenate([[0], np.cumsum(counts)]).astype(np.intp)
     return codes, uniques, order, off, tvals
+
+
+def _seconds(values, name):
+    """Clock times as float seconds: numbers as they are, datetimes and durations converted.
+
+    A timedelta column becomes its seconds; a datetime column (with or
+    without a time zone) the seconds since its earliest time (only
+    differences within a trial matter).  NaT becomes NaN, refused later with
+    the trial named.  Anything else that is not numeric is a ValueError.
+    """
+    if isinstance(values, pd.Series) and isinstance(values.dtype, pd.DatetimeTZDtype):
+        values = values.dt.tz_convert("UTC").dt.tz_localize(None)
+    arr = values.to_numpy() if isinstance(values, (pd.Series, pd.Index)) else np.asarray(values)
+    if arr.dtype.kind == "M":
+        arr = arr.astype("datetime64[ns]")
+        ok = ~np.isnat(arr)
+        origin = arr[ok].min() if ok.any() else np.datetime64(0, "ns")
+        arr = arr - origin
+    if arr.dtype.kind == "m":
+        arr = arr.astype("timedelta64[ns]")
+        out = arr.astype(np.int64).astype(float) / 1e9
+        out[np.isnat(arr)] = np.nan
+        return out
+    try:
+        if isinstance(values, (pd.Series, pd.Index)):
+            return values.to_numpy(dtype=float, na_value=np.nan)
+        return np.asarray(values, dtype=float)
+    except (TypeError, ValueError) as err:
+        raise ValueError(
+            f"column {name!r} must be numeric seconds, datetimes or timedeltas; "
+            f"got {arr.dtype} ({err})"
+        ) from None
 
 
 def _factorize_sorted(col):

@@ -498,3 +498,48 @@ def test_huge_and_tiny_quaternions_are_rescaled_not_zeroed(scale):
     np.testing.assert_allclose(got.quat, want.quat, rtol=0, atol=2e-16)
     assert np.all(np.isfinite(got.quat))
     np.testing.assert_array_equal(g.loc[rows, QCOLS].to_numpy(), f.loc[rows, QCOLS].to_numpy() * scale)
+
+
+@pytest.mark.parametrize("kind", ["timedelta", "datetime", "datetime_tz", "datetime_us"])
+def test_datetime_and_timedelta_times_are_seconds(kind):
+    f = small_frame()
+    want = TrajectorySet.from_frame(f)
+    g = f.copy()
+    delta = pd.to_timedelta(np.round(f["time"].to_numpy() * 1e6), unit="us")
+    g["time"] = {
+        "timedelta": delta,
+        "datetime": pd.Timestamp("2024-03-01 12:00") + delta,
+        "datetime_tz": pd.Timestamp("2024-03-31 00:59:59.9", tz="Europe/Paris") + delta,
+        "datetime_us": (pd.Timestamp("1999-12-31 23:59:59") + delta).astype("datetime64[us]"),
+    }[kind]
+    got = TrajectorySet.from_frame(g)
+    np.testing.assert_array_equal(got.quat, want.quat)
+    def durations(ts):
+        return ts.time[ts.offsets[1:] - 1] - ts.time[ts.offsets[:-1]]
+
+    np.testing.assert_allclose(durations(got), durations(want), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(np.diff(got.time), np.diff(want.time), atol=1e-9)
+
+
+def test_missing_datetime_names_trial_and_text_times_refused():
+    f = small_frame()
+    g = f.copy()
+    g["time"] = pd.Timestamp("2024-01-01") + pd.to_timedelta(f["time"], unit="s")
+    g.loc[8, "time"] = pd.NaT
+    with pytest.raises(ValueError, match=r"time.*NaN or infinite.*101"):
+        TrajectorySet.from_frame(g)
+    g["time"] = f["time"].astype(str) + "s"
+    with pytest.raises(ValueError, match="'time' must be numeric seconds, datetimes or timedeltas"):
+        TrajectorySet.from_frame(g)
+
+
+def test_empty_frame_and_repeated_columns_refused():
+    f = small_frame()
+    with pytest.raises(ValueError, match="no rows"):
+        TrajectorySet.from_frame(f.iloc[:0])
+    with pytest.raises(ValueError, match="no trials"):
+        TrajectorySet(np.zeros((0, 4)), np.zeros(0), [0])
+    with pytest.raises(ValueError, match=r"distinct; \['qx'\] named more than once"):
+        TrajectorySet.from_frame(f, quat=("qx", "qx", "qz", "qw"))
+    with pytest.raises(ValueError, match=r"distinct; \['time'\]"):
+        TrajectorySet.from_frame(f, trial="time")
