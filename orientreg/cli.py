@@ -21,6 +21,25 @@ examples:
 """
 
 
+MAX_POINTS = 10_000  # the paper uses 50; beyond this the curves are memory, not detail
+MAX_DEGREE = 20
+
+
+def _bounded_int(lo, hi):
+    """An argparse type: an integer in ``[lo, hi]``, or a usage error saying so."""
+    def parse(text):
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+        if not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"must be from {lo} to {hi}; got {value}")
+        return value
+
+    parse.__name__ = "integer"
+    return parse
+
+
 def build_parser():
     """The argument parser of the ``orientreg`` command.
 
@@ -60,18 +79,23 @@ def build_parser():
     src.add_argument("--data", metavar="FILE.csv",
                      help="trajectories in the long layout, one row per frame; trial-level "
                           "columns (subject, task, ...) constant within a trial")
-    src.add_argument("--trial", default="trial", help="trial id column (default: trial)")
-    src.add_argument("--time", default="time", help="time column (default: time)")
+    src.add_argument("--trial", default="trial",
+                     help="trial id column (default: trial); the trial, subject and task "
+                          "columns are labels, read as text exactly as written (NA, None "
+                          "or null are names, not missing values; only an empty cell is "
+                          "missing); trial ids that are all integers sort as numbers")
+    src.add_argument("--time", default="time", help="time column, in seconds (default: time)")
     src.add_argument("--quat", nargs=4, default=["qx", "qy", "qz", "qw"],
                      metavar=("X", "Y", "Z", "W"),
                      help="quaternion columns, scalar last (default: qx qy qz qw)")
     src.add_argument("--subject", default="subject", help="subject column (default: subject)")
     src.add_argument("--task", default="task", help="task column (default: task)")
     ana = rep.add_argument_group("analysis")
-    ana.add_argument("--degrees", nargs="+", type=int, default=[2, 3, 4], metavar="D",
-                     help="Bezier degrees of the error table (default: 2 3 4)")
-    ana.add_argument("--n-points", type=int, default=50, metavar="N",
-                     help="grid points of the residual curves (default: 50)")
+    ana.add_argument("--degrees", nargs="+", type=_bounded_int(1, MAX_DEGREE), default=[2, 3, 4],
+                     metavar="D",
+                     help=f"Bezier degrees of the error table, 1 to {MAX_DEGREE} (default: 2 3 4)")
+    ana.add_argument("--n-points", type=_bounded_int(3, MAX_POINTS), default=50, metavar="N",
+                     help=f"grid points of the residual curves, 3 to {MAX_POINTS} (default: 50)")
     ana.add_argument("--cv", nargs="*", default=["subject"], metavar="SCHEME",
                      help="cross-validation beside the in-sample figures: subject, task, "
                           "another trial column, or a number of folds; none for in-sample "

@@ -23,6 +23,7 @@ paper's figures with :mod:`orientreg.plotting`.
 """
 
 import html
+import io
 import os
 import re
 import sys
@@ -75,8 +76,9 @@ def read_trajectories(path, trial="trial", time="time", quat=QUAT, subject="subj
     (1, 8)
     """
     name = getattr(path, "name", path) if not hasattr(path, "read") else "the input"
+    labels = list(dict.fromkeys(str(c) for c in (trial, subject, task)))
     try:
-        frame = pd.read_csv(path)
+        frame = _read_labelled_csv(path, labels)
     except FileNotFoundError:
         raise ValueError(f"cannot read {name}: no such file") from None
     except IsADirectoryError:
@@ -89,6 +91,8 @@ def read_trajectories(path, trial="trial", time="time", quat=QUAT, subject="subj
         first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         raise ValueError(f"cannot read {name} as CSV: {first}") from None
     need = [trial, time, *quat, subject, task]
+    if len(frame) == 0:
+        raise ValueError(f"{name} has a header but no rows: no trials to analyse")
     missing = [c for c in need if c not in frame.columns]
     if missing:
         have = ", ".join(map(str, frame.columns[:20]))
@@ -96,6 +100,34 @@ def read_trajectories(path, trial="trial", time="time", quat=QUAT, subject="subj
             f"{name} has no column {', '.join(map(repr, missing))} "
             f"(columns: {have}); name them with --trial/--time/--quat/--subject/--task"
         )
+    return frame
+
+
+def _read_labelled_csv(path, labels):
+    """``pd.read_csv`` with the label columns read as text, verbatim.
+
+    pandas guesses missing values from text (``NA``, ``None``, ``null``,
+    ``nan``, ...), which are real subject or task names; label columns are
+    read as strings with only an empty cell missing.  Other columns are read
+    as usual.  Trial ids that are all plain integers (``12``, not ``012``)
+    stay integers, so they sort as numbers.
+    """
+    if hasattr(path, "read"):  # read once, parse twice
+        text = path.read()
+        src = (lambda: io.BytesIO(text)) if isinstance(text, bytes) else (lambda: io.StringIO(text))
+    else:
+        src = lambda: path  # noqa: E731
+    frame = pd.read_csv(src())
+    present = [c for c in labels if c in frame.columns]
+    if present and len(frame):
+        raw = pd.read_csv(src(), usecols=present, dtype=str, keep_default_na=False,
+                          na_values={c: [""] for c in present})
+        for c in present:
+            col = raw[c]
+            plain = col.str.fullmatch(r"-?(0|[1-9][0-9]{0,17})")
+            if c == labels[0] and plain.all():
+                col = col.astype(np.int64)
+            frame[c] = col.to_numpy()
     return frame
 
 

@@ -344,6 +344,12 @@ class BezierRegressionResults(_CurveErrors):
                 slices = {name: slice(j, j + 1) for j, name in enumerate(mod.exog_names)}
             if skip_intercept_test:
                 slices.pop("Intercept", None)
+            empty = [name for name, sl in slices.items() if sl.stop <= sl.start]
+            if empty:
+                raise ValueError(
+                    f"term(s) {empty} have no columns in the design (a factor with a single "
+                    "level, such as a study with one subject): there is nothing to test"
+                )
             hypotheses = compat.term_hypotheses(slices, len(mod.exog_names))
         return self._sm.mv_test(hypotheses)
 

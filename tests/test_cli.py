@@ -261,3 +261,63 @@ def test_report_accepts_any_subject_column_name(capsys, tmp_path, name):
                  "--n-points", "15", "--cv", "subject", "--quiet"]) == 0
     out = capsys.readouterr().out
     assert "Wilks' lambda" in out and "MANOVA not" not in out
+
+
+@needs_pipeline
+def test_labels_named_like_missing_values_are_labels(capsys, tmp_path):
+    from orientreg.report import read_trajectories
+
+    frame = _tiny_frame()
+    frame["subject"] = frame["subject"].map({"s1": "NA", "s2": "None"})
+    frame["task"] = frame["task"].map({"t1": "null", "t2": "nan"})
+    path = tmp_path / "na.csv"
+    frame.to_csv(path, index=False)
+    read = read_trajectories(path)
+    assert sorted(read["subject"].unique()) == ["NA", "None"]
+    assert sorted(read["task"].unique()) == ["nan", "null"]
+    assert read["trial"].dtype == np.int64  # integer ids stay numbers
+    assert main(["report", "--data", str(path), "--degrees", "2", "--n-points", "15",
+                 "--quiet"]) == 0
+    assert "2 subjects, 2 tasks" in " ".join(capsys.readouterr().out.split())
+    # labels as written: leading zeros and spaces kept; an empty cell is missing
+    text = path.read_text().replace(",NA,", ",007,", 3)
+    path.write_text(text)
+    assert "007" in set(read_trajectories(path)["subject"])
+    frame.loc[3, "subject"] = ""
+    frame.to_csv(path, index=False)
+    assert pd.isna(read_trajectories(path).loc[3, "subject"])
+    msg = _one_line_error(capsys, ["report", "--data", str(path), "--quiet"])
+    assert "'subject'" in msg
+
+
+def test_help_says_labels_are_read_verbatim(capsys):
+    with pytest.raises(SystemExit):
+        main(["report", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "NA, None or null are names, not missing values" in text
+
+
+@needs_pipeline
+def test_empty_and_degenerate_inputs_one_line(capsys, tmp_path):
+    path = tmp_path / "header.csv"
+    _tiny_frame().iloc[:0].to_csv(path, index=False)
+    assert "no rows" in _one_line_error(capsys, ["report", "--data", str(path)])
+    _tiny_frame().to_csv(path, index=False)
+    msg = _one_line_error(capsys, ["report", "--data", str(path), "--quat", "qx", "qx", "qz",
+                                   "qw", "--quiet"])
+    assert "'qx'" in msg and "more than once" in msg
+    for flag, value in (("--n-points", "10000000000"), ("--n-points", "2"), ("--degrees", "0"),
+                        ("--degrees", "1000")):
+        with pytest.raises(SystemExit) as exc:
+            main(["report", "--data", str(path), flag, value])
+        assert exc.value.code == 2
+        err = capsys.readouterr().err
+        assert "must be from" in err and "Traceback" not in err
+    one = _tiny_frame()
+    one["subject"] = "s1"
+    one.to_csv(path, index=False)
+    assert main(["report", "--data", str(path), "--degrees", "2", "--n-points", "15",
+                 "--cv", "none", "--quiet"]) == 0
+    out = " ".join(capsys.readouterr().out.split())
+    assert "MANOVA not available: term(s) ['C(subject)'] have no columns" in out
+    assert "zero-size array" not in out
