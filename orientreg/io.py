@@ -34,7 +34,13 @@ drops the cycle that spans the gap, with a :class:`GapWarning` naming its
 frames.
 """
 
+import io as _io
+import json
 import os
+import pickle
+import signal
+import subprocess
+import sys
 
 import numpy as np
 import pandas as pd
@@ -84,6 +90,8 @@ def _check_c3d_header(path):
     None where the header cannot state it (big-endian files, or more than
     65535 frames, which C3D keeps in the parameters instead).
     """
+    if os.path.isdir(path):
+        raise ValueError(f"{path!r} is a directory, not a C3D file")
     if not os.path.isfile(path):
         raise FileNotFoundError(f"no such C3D file: {path!r}")
     with open(path, "rb") as fh:
@@ -109,6 +117,116 @@ def _check_c3d_header(path):
     return None
 
 
+def _c3d_path(path):
+    """``path`` as a str: str, bytes (file-system encoding) or os.PathLike; else ValueError."""
+    if isinstance(path, bool) or not isinstance(path, (str, bytes, os.PathLike)):
+        raise ValueError(
+            f"path must be a file name (str, bytes or os.PathLike); got {type(path).__name__}"
+        )
+    path = os.fsdecode(os.fspath(path))
+    if not path or "\0" in path:
+        raise ValueError(f"path {path!r} is not a valid file name")
+    return path
+
+
+# ---------------------------------------------------------------- crash safety
+# ezc3d is C++: some corrupted parameter sections crash it (segmentation
+# fault), loop or ask for terabytes.  It therefore runs in a child process
+# with a memory cap and a time limit; a crash, a limit or an exception there
+# becomes a ValueError here, and the caller's interpreter is never at risk.
+# The child sends back plain data (dicts, lists, numbers, strings, numpy
+# arrays), unpickled with a loader that accepts nothing else.
+C3D_TIMEOUT = 60.0  # seconds, plus one per MB of file
+C3D_MEMORY = 2 * 2**30  # bytes of address space, plus 16 per byte of file
+
+_C3D_CHILD = r"""
+import sys
+del sys.path[0]  # not the working directory: only installed modules
+import json, pickle
+try:
+    import resource
+    limit = int(sys.argv[3])
+    resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+except (ImportError, ValueError, OSError):
+    pass
+import numpy as np
+import ezc3d
+
+def plain(v):
+    if hasattr(v, "items"):
+        return {str(k): plain(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [plain(x) for x in v]
+    if isinstance(v, np.ndarray):
+        return v if v.dtype.kind in "biufcUS" else [plain(x) for x in v.tolist()]
+    if isinstance(v, np.generic):
+        return v.item()
+    if v is None or isinstance(v, (bool, int, float, str, bytes)):
+        return v
+    return str(v)
+
+try:
+    out = ("ok", plain(ezc3d.c3d(sys.argv[1], **json.loads(sys.argv[2]))))
+except BaseException as exc:
+    out = ("error", f"{type(exc).__name__}: {exc}")
+sys.stdout.buffer.write(pickle.dumps(out, protocol=4))
+"""
+
+_PLAIN_GLOBALS = {
+    ("numpy", "ndarray"), ("numpy", "dtype"),
+    ("numpy.core.multiarray", "_reconstruct"), ("numpy._core.multiarray", "_reconstruct"),
+    ("numpy.core.multiarray", "scalar"), ("numpy._core.multiarray", "scalar"),
+}
+
+
+class _PlainUnpickler(pickle.Unpickler):
+    def find_class(self, module, name):
+        if (module, name) not in _PLAIN_GLOBALS:
+            raise pickle.UnpicklingError(f"unexpected object {module}.{name}")
+        return super().find_class(module, name)
+
+
+def _isolated_c3d(path, **kwargs):
+    """``ezc3d.c3d(path, **kwargs)`` as nested plain dicts, read in a child process.
+
+    Raises ValueError (naming ``path``) when the reader fails, crashes, runs
+    out of its memory cap or its time.
+    """
+    size = os.path.getsize(path)
+    timeout = C3D_TIMEOUT + size / 1e6
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p),
+               OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    cmd = [sys.executable, "-c", _C3D_CHILD, path, json.dumps(kwargs),
+           str(int(C3D_MEMORY + 16 * size))]
+    what = f"{path!r} could not be read as a C3D file"
+    try:
+        proc = subprocess.run(cmd, capture_output=True, timeout=timeout, env=env,
+                              stdin=subprocess.DEVNULL)
+    except subprocess.TimeoutExpired:
+        raise ValueError(f"{what}: the reader took longer than {timeout:.0f} s "
+                         "(a corrupt parameter section?)") from None
+    if proc.returncode != 0:
+        if proc.returncode < 0:
+            try:
+                sig = signal.Signals(-proc.returncode).name
+            except ValueError:
+                sig = f"signal {-proc.returncode}"
+            reason = f"the reader crashed ({sig}); the file is corrupt"
+        else:
+            lines = proc.stderr.decode(errors="replace").strip().splitlines()
+            reason = f"the reader failed ({lines[-1] if lines else proc.returncode})"
+        raise ValueError(f"{what}: {reason}")
+    try:
+        status, payload = _PlainUnpickler(_io.BytesIO(proc.stdout)).load()
+    except Exception as exc:  # noqa: BLE001 - any garbage from the child
+        raise ValueError(f"{what}: the reader returned no data ({exc})") from None
+    if status != "ok":
+        if "bad_alloc" in payload or "MemoryError" in payload:
+            payload += " (the file asks for more memory than a C3D file of its size can hold)"
+        raise ValueError(f"{what}: {payload}")
+    return payload
+
+
 def _param(group, name, default=None):
     entry = group.get(name)
     if entry is None:
@@ -121,7 +239,7 @@ def read_c3d(path, markers=None):
 
     Parameters
     ----------
-    path : str or os.PathLike
+    path : str, bytes or os.PathLike
         A C3D file.
     markers : str or sequence of str, optional
         Labels to keep, in this order; default all markers of the file, in
@@ -148,9 +266,10 @@ def read_c3d(path, markers=None):
     FileNotFoundError
         If ``path`` does not exist.
     ValueError
-        If the file is not C3D, is truncated (fewer frames than its header
-        states), or ``markers`` names a label the file does not have (or has
-        twice).
+        If ``path`` is not a file name or is a directory, the file is not
+        C3D, is corrupt (the reader fails, crashes, or exceeds its memory or
+        time limit), is truncated (fewer frames than its header states), or
+        ``markers`` names a label the file does not have (or has twice).
 
     Notes
     -----
@@ -163,6 +282,13 @@ def read_c3d(path, markers=None):
     without an ezc3d wheel.  Points whose residual is negative (the
     C3D convention for "not seen") come back as NaN.  Coordinates are kept
     in the file's units; convert with ``attrs["units"]`` if needed.
+
+    ezc3d is compiled code, and some corrupted parameter sections crash it
+    (a segmentation fault), loop, or ask for terabytes.  It therefore runs in
+    a child process (about 0.3 s per file) capped at :data:`C3D_MEMORY` bytes
+    of address space plus 16 per byte of file and :data:`C3D_TIMEOUT` seconds
+    plus one per MB; any failure there is a ``ValueError`` here and the
+    calling interpreter is never at risk.
 
     Examples
     --------
@@ -185,13 +311,10 @@ def read_c3d(path, markers=None):
     >>> list(mk.columns)  # doctest: +SKIP
     ['frame', 'time', 'marker', 'x', 'y', 'z']
     """
-    path = os.fspath(path)
+    path = _c3d_path(path)
     stated = _check_c3d_header(path)
-    ezc3d = _import_ezc3d()
-    try:
-        c3d = ezc3d.c3d(path, extract_forceplat_data=False)
-    except (OSError, RuntimeError) as exc:
-        raise ValueError(f"{path!r} could not be read as a C3D file: {exc}") from exc
+    _import_ezc3d()
+    c3d = _isolated_c3d(path, extract_forceplat_data=False)
     point = c3d["parameters"]["POINT"]
     labels = [str(s).strip() for s in _param(point, "LABELS", [])]
     rate = float(np.ravel(_param(point, "RATE", [np.nan]))[0])

@@ -5,6 +5,7 @@ files written by ezc3d with known contents, ``pandas.pivot_table``,
 ``numpy.interp``, ``scipy.spatial.transform.Slerp`` and plain loops.
 """
 
+import os
 import struct
 import sys
 from pathlib import Path
@@ -285,3 +286,84 @@ def test_fill_marker_gaps_against_interp_loop():
     assert out["filled"].sum() == 2
     assert [(g["marker"], g["start"], g["stop"], g["filled"]) for g in out.attrs["gaps"]] == [
         ("e", 4, 5, True), ("w", 10, 19, False), ("w", 29, 29, False)]
+
+
+# ------------------------------------------------ corrupted files never crash the caller
+_FUZZ = r"""
+import json, sys
+import numpy as np
+from orientreg import io
+
+path, n, seed = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+good = bytearray(open(path, "rb").read())
+start = (good[0] - 1) * 512  # the parameter section
+end = start + 512 * good[start + 2]
+rng = np.random.default_rng(seed)
+cases = []
+ndims = good.index(b"DESCRIPTIONS") + len(b"DESCRIPTIONS") + 3  # a parameter's dimension count
+crash = bytearray(good)
+crash[ndims] = 148  # ezc3d crashes (segmentation fault) reading this in-process
+cases.append(("ndims", crash))
+for k in range(n):
+    d = bytearray(good)
+    kind = ("params", "params", "params", "anywhere", "truncate")[k % 5]
+    if kind == "truncate":
+        d = d[: int(rng.integers(512, len(d)))]
+    else:
+        lo, hi = (start, end) if kind == "params" else (2, len(d))
+        for pos in rng.integers(lo, hi, size=int(rng.integers(1, 6))):
+            d[pos] = int(rng.integers(0, 256))
+    cases.append((kind, d))
+out = []
+for i, (kind, d) in enumerate(cases):
+    p = f"{path}.{i}.c3d"
+    open(p, "wb").write(bytes(d))
+    try:
+        mk = io.read_c3d(p)
+        ok = list(mk.columns) == ["frame", "time", "marker", "x", "y", "z"]
+        out.append([kind, "read" if ok else "bad frame", ""])
+    except ValueError as exc:
+        out.append([kind, "ValueError", str(exc)])
+    except Exception as exc:
+        out.append([kind, type(exc).__name__, str(exc)])
+print(json.dumps(out))
+"""
+
+
+def test_corrupted_c3d_files_give_value_error_or_a_read_never_a_crash(tmp_path):
+    """Random corruptions of a small valid file, read in a subprocess (a crash fails the test)."""
+    import json
+    import os
+    import subprocess
+
+    need_ezc3d()
+    rng = np.random.default_rng(3)
+    path = write_c3d(tmp_path / "good.c3d", rng.normal(size=(12, 3, 3)), ["a", "b", "c"], 50.0)
+    root = str(Path(__file__).resolve().parents[1])
+    env = {**os.environ, "PYTHONPATH": root + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    proc = subprocess.run([sys.executable, "-c", _FUZZ, str(path), "9", "20"], env=env,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    out = json.loads(proc.stdout)
+    assert len(out) == 10
+    assert {o[1] for o in out} <= {"read", "ValueError"}, out
+    assert all(str(tmp_path) in o[2] for o in out if o[1] == "ValueError")
+    kind, result, msg = out[0]
+    assert kind == "ndims" and result == "ValueError" and "crashed" in msg
+
+
+def test_c3d_path_types(tmp_path):
+    need_ezc3d()
+    path = write_c3d(tmp_path / "p.c3d", np.zeros((4, 1, 3)), ["a"], 10.0)
+    want = io.read_c3d(str(path))
+    for p in (path, os.fsencode(str(path))):  # os.PathLike and bytes are accepted
+        got = io.read_c3d(p)
+        pd.testing.assert_frame_equal(got, want)
+        assert got.attrs["path"] == str(path)
+    for bad in (3, None, 1.5, ["p.c3d"], True):
+        with pytest.raises(ValueError, match="path must be a file name"):
+            io.read_c3d(bad)
+    with pytest.raises(ValueError, match="is a directory"):
+        io.read_c3d(tmp_path)
+    with pytest.raises(FileNotFoundError):
+        io.read_c3d(tmp_path / "absent.c3d")
