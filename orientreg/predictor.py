@@ -30,6 +30,7 @@ import pandas as pd
 from scipy import special
 
 from orientreg import quaternion as oq
+from orientreg._model_schema import check_model_document, parse_model_json
 from orientreg._version import __version__
 from orientreg.bezier import bernstein
 from orientreg.timing import (
@@ -47,6 +48,7 @@ __all__ = ["TrajectoryModel", "design_spec", "design_matrix_from_spec", "FORMAT"
 
 FORMAT = "orientreg-trajectory-model"
 FORMAT_VERSION = 1
+MAX_FILE_BYTES = 256 * 2**20  # a model file is kilobytes; refuse to parse more than this
 
 _CONVENTIONS = {
     "quaternion": "[x, y, z, w], scalar last; product as scipy Rotation R1 * R2",
@@ -191,7 +193,7 @@ def design_matrix_from_spec(spec, exog):
            [1.]])
     """
     variables, levels = _spec_levels(spec)
-    exog = _check_exog(exog, variables, levels, spec["formula"])
+    exog = _check_exog(exog, variables, levels, spec.get("formula", "the saved design"))
     values = {}
     for code, f in spec["factors"].items():
         col = exog[f["variable"]]
@@ -444,26 +446,85 @@ class TrajectoryModel:
         return fs
 
     # ------------------------------------------------------------ prediction
+    #: Bounds on the work one ``predict`` or ``simulate`` call may ask for
+    #: (a model file could otherwise ask for terabytes): trajectories per
+    #: call, frames per trajectory, frames in all.  Raise them on the
+    #: instance or the class if a use needs more.
+    max_trajectories = 1_000_000
+    max_frames_per_trajectory = 1_000_000
+    max_frames = 20_000_000
+
+    #: Largest |control point| (radians) a prediction may hold: fits to
+    #: rotation curves (tangent vectors of norm <= pi) stay far below it.
+    max_control_point = 1e6
+
+    def _check_finite(self, what, values):
+        if values is None:
+            return values
+        limit = self.max_control_point if what == "shape" else np.inf
+        ok = np.abs(values) <= limit  # False for NaN and inf
+        bad = ~ok.reshape(len(values), -1).all(axis=1)
+        if bad.any():
+            size = "finite" if what != "shape" else f"finite and within {limit:g} rad"
+            raise ValueError(
+                f"the {what} model's prediction is not {size} for trajectories at positions "
+                f"{np.flatnonzero(bad)[:10].tolist()}: check its coefficients and the covariates"
+            )
+        return values
+
+    def _check_count(self, m):
+        if m > self.max_trajectories:
+            raise ValueError(
+                f"{m} trajectories in one call exceed max_trajectories={self.max_trajectories}; "
+                "predict in batches or raise TrajectoryModel.max_trajectories"
+            )
+
     def _n_frames(self, log_duration, n_frames, fs, m):
         if n_frames is not None:
-            n = np.broadcast_to(np.asarray(n_frames), (m,)).astype(np.intp)
+            n = np.broadcast_to(np.asarray(n_frames), (m,))
+            if n.dtype.kind not in "iu" and not (n.dtype.kind == "f" and np.all(n == np.rint(n))):
+                raise ValueError(f"n_frames must be whole numbers; got {n_frames!r}")
             if np.any(n < 2):
                 raise ValueError("n_frames must be at least 2")
-            return n
-        if log_duration is None:
-            raise ValueError("without a duration model, give n_frames")
-        n = np.rint(np.exp(log_duration) * fs).astype(np.intp) + 1
-        if np.any(n < 3):
+            frames = n.astype(float)
+        else:
+            if log_duration is None:
+                raise ValueError("without a duration model, give n_frames")
+            with np.errstate(over="ignore", invalid="ignore"):
+                frames = np.rint(np.exp(log_duration) * fs) + 1
+            frames[np.isnan(frames)] = np.inf  # a NaN duration is refused below
+            if np.any(frames < 3):
+                raise ValueError(
+                    f"durations under 1.5 frames at fs={fs} (fewer than 3 frames) for "
+                    f"trajectories at positions {np.flatnonzero(frames < 3)[:10].tolist()}"
+                )
+        big = np.flatnonzero(~(frames <= self.max_frames_per_trajectory))
+        if big.size:
             raise ValueError(
-                f"durations under 1.5 frames at fs={fs} (fewer than 3 frames) for trajectories "
-                f"at positions {np.flatnonzero(n < 3)[:10].tolist()}"
+                f"trajectories at positions {big[:10].tolist()} would have "
+                f"{frames[big[0]]:.3g} frames (duration x fs = {fs:g} Hz), more than "
+                f"max_frames_per_trajectory={self.max_frames_per_trajectory}; check the "
+                "duration model and fs, or give n_frames"
             )
-        return n
+        if frames.sum() > self.max_frames:
+            raise ValueError(
+                f"the call asks for {frames.sum():.3g} frames in all, more than "
+                f"max_frames={self.max_frames}; predict in batches"
+            )
+        return frames.astype(np.intp)
 
     def _alpha(self, eta_speed, t, rows):
         if eta_speed is None:
             return np.interp(t, self.average_profile_t, self.average_profile)
-        a, b = _speed_from_linear(eta_speed, self.speed_scale)
+        with np.errstate(over="ignore", under="ignore"):
+            a, b = _speed_from_linear(eta_speed, self.speed_scale)
+        bad = ~((a > 0) & (b > 0) & np.isfinite(a) & np.isfinite(b))
+        if bad.any():
+            raise ValueError(
+                f"the speed model gives no valid Beta profile (a, b finite and positive) for "
+                f"trajectories at positions {np.flatnonzero(bad)[:10].tolist()}: check its "
+                "coefficients and the covariates"
+            )
         # BetaSpeedProfile(a, b).alpha(t), vectorised over the ragged frames of
         # all trajectories (BetaSpeedProfile holds one scalar pair)
         return special.betainc(a[rows], b[rows], t)
@@ -485,7 +546,8 @@ class TrajectoryModel:
             raise ValueError(f"kind must be 'median', 'mean' or 'smearing'; got {kind!r}")
         if self._duration is None:
             return None
-        eta = self._duration.linear(exog)[:, 0]
+        with np.errstate(over="ignore", invalid="ignore"):
+            eta = self._duration.linear(exog)[:, 0]
         if kind == "median":
             return eta
         return eta + np.log(self._duration_factors[kind])
@@ -530,9 +592,12 @@ class TrajectoryModel:
         fs = self.fs if fs is None else self._fs(fs)
         exog = _as_exog(exog)
         m = len(exog)
+        self._check_count(m)
         start, end = _quats(start, m, "start"), _quats(end, m, "end")
-        P = self._shape.linear(exog)
-        eta_s = None if self._speed is None else self._speed.linear(exog)
+        with np.errstate(over="ignore", invalid="ignore"):
+            P = self._check_finite("shape", self._shape.linear(exog))
+            eta_s = self._check_finite(
+                "speed", None if self._speed is None else self._speed.linear(exog))
         n = self._n_frames(self._duration_linear(exog, kind), n_frames, fs, m)
         time, q, rows = self._compose(P, eta_s, n, start, end, fs)
         return _frame(exog.index[rows], time, q)
@@ -579,16 +644,20 @@ class TrajectoryModel:
         fs = self.fs if fs is None else self._fs(fs)
         exog = _as_exog(exog)
         m = len(exog)
+        self._check_count(n_sims * m)
         start, end = _quats(start, m, "start"), _quats(end, m, "end")
-        P = _draw(self._shape.linear(exog), self._shape.cov, n_sims, rng).reshape(n_sims * m, -1)
-        eta_s = None
-        if self._speed is not None:
-            eta_s = _draw(self._speed.linear(exog), self._speed.cov, n_sims, rng).reshape(-1, 2)
-        log_d = None
-        if self._duration is not None:
-            log_d = _draw(
-                self._duration.linear(exog), self._duration.cov, n_sims, rng
-            ).reshape(-1)
+        with np.errstate(over="ignore", invalid="ignore"):
+            P = _draw(self._shape.linear(exog), self._shape.cov, n_sims, rng).reshape(n_sims * m, -1)
+            self._check_finite("shape", P)
+            eta_s = None
+            if self._speed is not None:
+                eta_s = _draw(self._speed.linear(exog), self._speed.cov, n_sims, rng).reshape(-1, 2)
+                self._check_finite("speed", eta_s)
+            log_d = None
+            if self._duration is not None:
+                log_d = _draw(
+                    self._duration.linear(exog), self._duration.cov, n_sims, rng
+                ).reshape(-1)
         if n_frames is not None:
             n_frames = np.tile(np.broadcast_to(np.asarray(n_frames), (m,)), n_sims)
         n = self._n_frames(log_d, n_frames, fs, n_sims * m)
@@ -715,8 +784,13 @@ class TrajectoryModel:
         Raises
         ------
         ValueError
-            Another format or version, a basis other than ``"bezier"``, an
-            unknown speed scale, neither a speed model nor an average profile.
+            Anything that is not the documented format, named by its key
+            path: another format or version, missing keys, wrong types,
+            non-finite numbers, sizes that do not match the design and the
+            degree, covariances that are not symmetric positive
+            semidefinite, a basis other than ``"bezier"``, an unknown speed
+            scale, neither a speed model nor an average profile (see
+            :mod:`orientreg._model_schema`).
 
         Examples
         --------
@@ -729,14 +803,13 @@ class TrajectoryModel:
         >>> TrajectoryModel.from_dict(tm.to_dict())
         <TrajectoryModel: degree=2, speed=model, duration=model>
         """
-        if spec.get("format") != FORMAT or spec.get("format_version") != FORMAT_VERSION:
-            raise ValueError(
-                f"not an {FORMAT} version {FORMAT_VERSION} file: format={spec.get('format')!r}, "
-                f"format_version={spec.get('format_version')!r}"
-            )
+        check_model_document(spec)  # the whole document, before anything is built
         self = cls.__new__(cls)
         self.shape = self.speed = self.duration = None
-        self._spec = json.loads(json.dumps(spec))
+        try:
+            self._spec = json.loads(json.dumps(spec, allow_nan=False))
+        except (RecursionError, ValueError, TypeError) as err:
+            raise ValueError(f"model file: its extra entries are not plain JSON ({err})") from None
         self.fs = cls._fs(spec["fs"])
         sh = spec["shape"]
         self.degree = int(sh["degree"])
@@ -781,8 +854,18 @@ class TrajectoryModel:
         --------
         See :meth:`save`.
         """
-        with open(path, encoding="utf-8") as fh:
-            return cls.from_dict(json.load(fh))
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_FILE_BYTES + 1)
+        if len(raw) > MAX_FILE_BYTES:
+            raise ValueError(f"{path!r} is larger than {MAX_FILE_BYTES} bytes: not a model file")
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError as err:
+            raise ValueError(f"{path!r} is not UTF-8 text: {err}") from None
+        try:
+            return cls.from_dict(parse_model_json(text))
+        except ValueError as err:
+            raise ValueError(f"{path!r}: {err}") from None
 
     def __repr__(self):
         parts = [f"degree={self.degree}", "speed=" + ("model" if self._speed else "average")]

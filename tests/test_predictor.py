@@ -368,3 +368,145 @@ def test_from_formulas(data, bundle, new_rows, ends):
     avg = TrajectoryModel.from_formulas(data, shape="~ 1", speed=None, duration=None)
     assert avg.to_dict()["speed"] is None and avg.to_dict()["average_profile"] is not None
     assert avg.predict(new_rows, start, end, n_frames=10).shape == (50, 6)
+
+
+# ---------------------------------------------------------------- tampered model files
+def _leaves(doc, path=()):
+    """Every (path, value) of a JSON document, containers included."""
+    yield path, doc
+    if isinstance(doc, dict):
+        for k, v in doc.items():
+            yield from _leaves(v, path + (k,))
+    elif isinstance(doc, list):
+        for i, v in enumerate(doc):
+            yield from _leaves(v, path + (i,))
+
+
+def _set(doc, path, value, delete=False):
+    doc = json.loads(json.dumps(doc))
+    node = doc
+    for k in path[:-1]:
+        node = node[k]
+    if delete:
+        del node[path[-1]]
+    else:
+        node[path[-1]] = value
+    return doc
+
+
+_BAD_VALUES = [float("nan"), float("inf"), None, "1", [], {}, True, 1e300, -1.0]
+
+
+def test_tampered_documents_refused_or_predict_finitely(bundle, new_rows, ends):
+    """Every key of a saved model, replaced by every kind of bad value or deleted.
+
+    Each tampered document is either refused with a ValueError, or loads and
+    predicts unit quaternions (informative keys such as ``formula`` or
+    ``conventions`` change nothing the prediction reads).
+    """
+    start, end = ends
+    good = bundle.to_dict()
+    want = TrajectoryModel.from_dict(good).predict(new_rows, start, end)
+    rng = np.random.default_rng(16)
+    cases = []
+    for path, value in _leaves(good):
+        if not path:
+            continue
+        cases.append((path, None, True))
+        for bad in _BAD_VALUES:
+            if bad != value or type(bad) is not type(value):
+                cases.append((path, bad, False))
+    picked = [cases[i] for i in rng.choice(len(cases), size=min(600, len(cases)), replace=False)]
+    refused = 0
+    for path, bad, delete in picked:
+        doc = _set(good, path, bad, delete)
+        try:
+            tm = TrajectoryModel.from_dict(doc)
+        except ValueError as err:
+            refused += 1
+            msg = str(err)
+            assert msg.startswith("model file: "), msg
+            continue
+        try:
+            got = tm.predict(new_rows, start, end)
+        except ValueError:
+            continue  # e.g. a tampered level: the row is refused at predict
+        q = got[["qx", "qy", "qz", "qw"]].to_numpy()
+        assert np.all(np.isfinite(q)), path
+        np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-12)
+        if path[0] in ("orientreg_version", "conventions") or path[-1] in ("formula", "response"):
+            pd.testing.assert_frame_equal(got, want)
+    assert refused > len(picked) // 2
+
+
+@pytest.mark.parametrize("path, value, where", [
+    (("shape", "coefficients", 0, 1), float("nan"), r"shape\.coefficients\[0\]\[1\] must be a finite"),
+    (("shape", "coefficients", 2), [0.0], r"shape\.coefficients\[2\] must have 6 entries"),
+    (("shape", "degree"), 4, r"shape\.(response|coefficients\[0\]) must have 9 entries"),
+    (("shape", "cov_resid", 0, 1), 5.0, r"shape\.cov_resid must be a symmetric"),
+    (("speed", "cov_resid"), [[1.0, 0.0], [0.0, -1.0]], r"speed\.cov_resid must be positive semidef"),
+    (("speed", "coefficients", 0, 0), "0.7", r"speed\.coefficients\[0\]\[0\] must be a finite number; got the string"),
+    (("duration", "sigma2"), None, r"duration\.sigma2 must be a finite number; got null"),
+    (("duration", "coefficients"), [0.0], r"duration\.coefficients must have 4 entries"),
+    (("fs",), 1e12, r"fs must be > 0 and <= 1e\+06"),
+    (("format_version",), True, r"format_version must be 1; got a boolean"),
+    (("format_version",), 2, r"format_version must be 1"),
+    (("shape", "design", "columns", 1, "factors", 0, "contrast"), [0.0, 1.0],
+     r"shape\.design\.columns\[1\]\.factors\[0\]\.contrast must have 3 entries"),
+    (("shape", "design", "columns", 1, "factors", 0, "factor"), "C(job)",
+     r"shape\.design\.columns\[1\]\.factors\[0\]\.factor must be one of"),
+])
+def test_tampered_document_names_the_key_path(bundle, path, value, where):
+    with pytest.raises(ValueError, match=where):
+        TrajectoryModel.from_dict(_set(bundle.to_dict(), path, value))
+
+
+def test_document_structure_errors(bundle, tmp_path):
+    good = bundle.to_dict()
+    with pytest.raises(ValueError, match=r"lacks the key\(s\) \['fs'\]"):
+        TrajectoryModel.from_dict(_set(good, ("fs",), None, delete=True))
+    with pytest.raises(ValueError, match="must be an object; got a list"):
+        TrajectoryModel.from_dict([good])
+    path = tmp_path / "m.json"
+    for text, what in (("[]", "must be an object"), ("[" * 100_000 + "]" * 100_000, "nested"),
+                       ('{"fs": Infinity}', "Infinity is not a number"),
+                       ("{not json", "not valid JSON"),
+                       (json.dumps(good).replace('"fs": 25.0', '"fs": 1e999'), "fs must be a finite")):
+        path.write_text(text)
+        with pytest.raises(ValueError, match=what):
+            TrajectoryModel.load(path)
+    path.write_bytes(b"\xff\xfe{}")
+    with pytest.raises(ValueError, match="not UTF-8"):
+        TrajectoryModel.load(path)
+    deep = json.loads(json.dumps(good))
+    node = deep["conventions"]
+    for _ in range(5000):  # informative entries may not smuggle a RecursionError in
+        node["x"] = {}
+        node = node["x"]
+    with pytest.raises(ValueError, match="not plain JSON"):
+        TrajectoryModel.from_dict(deep)
+
+
+def test_prediction_work_is_bounded(bundle, new_rows, ends):
+    start, end = ends
+    doc = bundle.to_dict()
+    doc["duration"]["coefficients"][0] += 40.0  # exp(40) seconds
+    tm = TrajectoryModel.from_dict(doc)
+    with pytest.raises(ValueError, match="max_frames_per_trajectory"):
+        tm.predict(new_rows, start, end)
+    with pytest.raises(ValueError, match="max_frames_per_trajectory"):
+        tm.simulate(new_rows, start, end, n_sims=2, rng=0)
+    doc["duration"]["coefficients"][0] += 1e6  # exp overflows to inf
+    with pytest.raises(ValueError, match="max_frames_per_trajectory"):
+        TrajectoryModel.from_dict(doc).predict(new_rows, start, end)
+    with pytest.raises(ValueError, match="max_frames_per_trajectory"):
+        bundle.predict(new_rows, start, end, n_frames=10**9)
+    small = TrajectoryModel.from_dict(bundle.to_dict())
+    small.max_frames = 1000  # 5 x 500 frames
+    with pytest.raises(ValueError, match="max_frames=1000; predict in batches"):
+        small.predict(new_rows, start, end, n_frames=500)
+    assert len(small.predict(new_rows, start, end, n_frames=200)) == 1000
+    with pytest.raises(ValueError, match="max_trajectories"):
+        bundle.simulate(new_rows, start, end, n_sims=10**6, rng=0)
+    with pytest.raises(ValueError, match="whole numbers"):
+        bundle.predict(new_rows, start, end, n_frames=10.5)

@@ -1,0 +1,364 @@
+"""Validation of saved :class:`~orientreg.predictor.TrajectoryModel` documents.
+
+A model file is data from anywhere, never code: before anything is built
+from it, the whole document is checked against the format of
+``docs/timing.rst`` (types, shapes, finiteness, covariances symmetric
+positive semidefinite, version), and every refusal is a ``ValueError``
+naming the key path (``shape.coefficients[2][1]``).
+
+The format is written down once, declaratively, in :data:`MODEL_SPEC` (a
+small rule language below); a new field is one more entry.  Sizes are
+symbols (``"k"``: the section's design columns, ``"p"``: its response
+width) that each section fixes before its matrices are checked.
+"""
+
+import math
+
+import numpy as np
+
+MAX_DEGREE = 20
+MAX_FS = 1e6  # frames per second
+MAX_LEVELS = 100_000
+MAX_COLUMNS = 10_000
+MAX_GRID = 1_000_000
+
+
+def _fail(path, msg):
+    raise ValueError(f"model file: {path or 'the document'} {msg}")
+
+
+def _kind(value):
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, (int, float)):
+        return f"the number {value!r}"
+    if isinstance(value, str):
+        return f"the string {value[:40]!r}"
+    if isinstance(value, list):
+        return f"a list of {len(value)}"
+    if isinstance(value, dict):
+        return "an object"
+    return type(value).__name__
+
+
+def _is_number(v):
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+# ------------------------------------------------------------------ rules
+# Each rule is a callable ``rule(value, path, dims)`` that raises or returns.
+def const(expected):
+    def rule(value, path, dims):
+        if type(value) is not type(expected) or value != expected:
+            _fail(path, f"must be {expected!r}; got {_kind(value)}")
+    return rule
+
+
+def string(choices=None):
+    def rule(value, path, dims):
+        if not isinstance(value, str):
+            _fail(path, f"must be a string; got {_kind(value)}")
+        if choices is not None and value not in choices:
+            _fail(path, f"must be one of {sorted(choices)}; got {value!r}")
+    return rule
+
+
+def integer(lo, hi):
+    def rule(value, path, dims):
+        if not isinstance(value, int) or isinstance(value, bool):
+            _fail(path, f"must be an integer; got {_kind(value)}")
+        if not lo <= value <= hi:
+            _fail(path, f"must be from {lo} to {hi}; got {value}")
+    return rule
+
+
+def number(lo=-math.inf, hi=math.inf, lo_open=False):
+    def rule(value, path, dims):
+        if not _is_number(value) or not math.isfinite(value):
+            _fail(path, f"must be a finite number; got {_kind(value)}")
+        if value < lo or (lo_open and value == lo) or value > hi:
+            low = f"> {lo:g}" if lo_open else f">= {lo:g}"
+            _fail(path, f"must be {low} and <= {hi:g}; got {value!r}")
+    return rule
+
+
+def _size(dim, dims):
+    return dims[dim] if isinstance(dim, str) else dim
+
+
+def _numbers(value, path, shape, dims):
+    """A nested list of finite numbers of ``shape`` (sizes or symbols); ndarray."""
+    want = tuple(_size(d, dims) for d in shape)
+
+    def walk(v, p, depth):
+        if depth == len(want):
+            if not _is_number(v) or not math.isfinite(v):
+                _fail(p, f"must be a finite number; got {_kind(v)}")
+            return
+        if not isinstance(v, list):
+            _fail(p, f"must be a list of {want[depth]}; got {_kind(v)}")
+        if want[depth] is not None and len(v) != want[depth]:
+            _fail(p, f"must have {want[depth]} entries (shape {want}); got {len(v)}")
+        for i, x in enumerate(v):
+            walk(x, f"{p}[{i}]", depth + 1)
+
+    walk(value, path, 0)
+    return np.array(value, dtype=float)
+
+
+def matrix(rows, cols):
+    def rule(value, path, dims):
+        _numbers(value, path, (rows, cols), dims)
+    return rule
+
+
+def vector(n=None, lo=-math.inf, hi=math.inf):
+    def rule(value, path, dims):
+        v = _numbers(value, path, (n,), dims)
+        bad = np.flatnonzero((v < lo) | (v > hi))
+        if bad.size:
+            _fail(f"{path}[{bad[0]}]", f"must be from {lo:g} to {hi:g}; got {v[bad[0]]!r}")
+    return rule
+
+
+def covariance(n):
+    """An ``n x n`` symmetric positive semidefinite matrix (zero variance allowed)."""
+    def rule(value, path, dims):
+        m = _numbers(value, path, (n, n), dims)
+        if m.size == 0:
+            return
+        scale = max(float(np.max(np.abs(m))), np.finfo(float).tiny)
+        if np.max(np.abs(m - m.T)) > 1e-8 * scale:
+            _fail(path, "must be a symmetric matrix (a covariance)")
+        low = float(np.min(np.linalg.eigvalsh((m + m.T) / 2)))
+        if low < -1e-8 * scale:
+            _fail(path, f"must be positive semidefinite (a covariance); its smallest "
+                        f"eigenvalue is {low:.3g}")
+    return rule
+
+
+def nullable(rule_):
+    def rule(value, path, dims):
+        if value is not None:
+            rule_(value, path, dims)
+    return rule
+
+
+def strings(n=None):
+    def rule(value, path, dims):
+        if not isinstance(value, list) or not all(isinstance(s, str) for s in value):
+            _fail(path, f"must be a list of strings; got {_kind(value)}")
+        if n is not None and len(value) != _size(n, dims):
+            _fail(path, f"must have {_size(n, dims)} entries; got {len(value)}")
+    return rule
+
+
+def anything(value, path, dims):
+    """Informative entries: any JSON value (nesting bounded by the reader)."""
+
+
+def obj(fields, optional=(), dims_from=None):
+    """An object with ``fields`` {key: rule} (``optional`` keys may be absent).
+
+    ``dims_from(value, path, dims)`` returns the section's sizes, checked
+    first so that later rules can refer to them.  Unknown keys are kept and
+    not interpreted (later format additions).
+    """
+    def rule(value, path, dims):
+        if not isinstance(value, dict):
+            _fail(path, f"must be an object; got {_kind(value)}")
+        missing = [k for k in fields if k not in value and k not in optional]
+        if missing:
+            _fail(path, f"lacks the key(s) {missing}")
+        dims = dict(dims)
+        if dims_from is not None:
+            dims.update(dims_from(value, path, dims))
+        for key, sub in fields.items():
+            if key in value:
+                sub(value[key], f"{path}.{key}" if path else key, dims)
+    return rule
+
+
+# ------------------------------------------------------------------ designs
+_LEVEL = (str, int, float, bool)
+
+
+def design(value, path, dims):
+    """A design object; fixes ``k``, its column count (see ``docs/timing.rst``)."""
+    obj({"formula": string(), "column_names": strings(), "factors": anything,
+         "columns": anything}, optional=("formula",))(value, path, dims)
+    names = value["column_names"]
+    if not 1 <= len(names) <= MAX_COLUMNS:
+        _fail(f"{path}.column_names", f"must name 1 to {MAX_COLUMNS} columns; got {len(names)}")
+    factors = value["factors"]
+    if not isinstance(factors, dict):
+        _fail(f"{path}.factors", f"must be an object; got {_kind(factors)}")
+    n_levels = {}
+    for code, f in factors.items():
+        fp = f"{path}.factors[{code!r}]"
+        obj({"kind": string({"numerical", "categorical"}), "variable": string()})(f, fp, dims)
+        if f["kind"] == "categorical":
+            levels = f.get("levels")
+            if not isinstance(levels, list) or not 1 <= len(levels) <= MAX_LEVELS:
+                _fail(f"{fp}.levels", f"must be a list of 1 to {MAX_LEVELS} levels; got "
+                                      f"{_kind(levels)}")
+            for i, lev in enumerate(levels):
+                if not isinstance(lev, _LEVEL) or (isinstance(lev, float)
+                                                   and not math.isfinite(lev)):
+                    _fail(f"{fp}.levels[{i}]", f"must be a string or a finite number; got "
+                                               f"{_kind(lev)}")
+            if len({(type(x), x) for x in levels}) != len(levels):
+                _fail(f"{fp}.levels", "lists a level twice")
+            n_levels[code] = len(levels)
+    columns = value["columns"]
+    if not isinstance(columns, list) or len(columns) != len(names):
+        _fail(f"{path}.columns", f"must be a list of {len(names)} columns (one per column "
+                                 f"name); got {_kind(columns)}")
+    for j, col in enumerate(columns):
+        cp = f"{path}.columns[{j}]"
+        obj({"name": const(names[j]), "factors": anything}, optional=("name",))(col, cp, dims)
+        items = col["factors"]
+        if not isinstance(items, list):
+            _fail(f"{cp}.factors", f"must be a list; got {_kind(items)}")
+        for i, item in enumerate(items):
+            ip = f"{cp}.factors[{i}]"
+            obj({"factor": string(set(factors))})(item, ip, dims)
+            code = item["factor"]
+            if code in n_levels:
+                if "contrast" not in item:
+                    _fail(ip, f"lacks the key ['contrast'] of categorical factor {code!r}")
+                vector(n_levels[code])(item["contrast"], f"{ip}.contrast", dims)
+            elif "contrast" in item:
+                _fail(f"{ip}.contrast", f"is given for the numerical factor {code!r}")
+    return len(names)
+
+
+def _design_k(value, path, dims):
+    if "design" not in value:
+        return {}
+    return {"k": design(value["design"], f"{path}.design", dims)}
+
+
+def _shape_dims(value, path, dims):
+    integer(1, MAX_DEGREE)(value.get("degree"), f"{path}.degree", dims)
+    return {**_design_k(value, path, dims), "p": 3 * (value["degree"] - 1)}
+
+
+def _fixed(p):
+    def dims_from(value, path, dims):
+        return {**_design_k(value, path, dims), "p": p, "2k": None}
+    return dims_from
+
+
+def _speed_dims(value, path, dims):
+    out = _fixed(2)(value, path, dims)
+    if "k" in out:
+        out["2k"] = 2 * out["k"]
+    return out
+
+
+def _profile(value, path, dims):
+    obj({"t": vector(None, 0.0, 1.0), "alpha": vector(None, 0.0, 1.0)})(value, path, dims)
+    t, alpha = value["t"], value["alpha"]
+    if not 2 <= len(t) <= MAX_GRID or len(alpha) != len(t):
+        _fail(path, f"must hold t and alpha of the same length, 2 to {MAX_GRID}; got "
+                    f"{len(t)} and {len(alpha)}")
+
+
+def _speed_scales():
+    from orientreg.timing import SPEED_SCALES
+
+    return set(SPEED_SCALES)
+
+
+#: The TrajectoryModel document (format version 1), rule by key.
+MODEL_SPEC = obj(
+    {
+        "format": const("orientreg-trajectory-model"),
+        "format_version": const(1),
+        "orientreg_version": string(),
+        "conventions": anything,
+        "fs": number(0.0, MAX_FS, lo_open=True),
+        "shape": obj(
+            {"degree": integer(1, MAX_DEGREE), "basis": string({"bezier"}),
+             "response": strings("p"), "design": anything,  # checked by dims_from
+             "coefficients": matrix("k", "p"), "cov_resid": covariance("p")},
+            optional=("response",), dims_from=_shape_dims,
+        ),
+        "speed": nullable(obj(
+            {"scale": lambda v, p, d: string(_speed_scales())(v, p, d),
+             "response": strings(2), "design": anything,  # checked by dims_from
+             "coefficients": matrix("k", 2), "cov_resid": covariance(2),
+             "cov_params": covariance("2k")},
+            optional=("response", "cov_params"), dims_from=_speed_dims,
+        )),
+        "average_profile": nullable(_profile),
+        "duration": nullable(obj(
+            {"response": const("log(duration)"), "design": anything,  # checked by dims_from
+             "coefficients": vector("k"), "sigma2": number(0.0),
+             "smearing_factor": number(0.0, lo_open=True), "cov_params": covariance("k")},
+            optional=("response", "cov_params"), dims_from=_fixed(1),
+        )),
+    },
+    optional=("orientreg_version", "conventions", "speed", "average_profile", "duration"),
+)
+
+
+def check_model_document(doc):
+    """ValueError naming the key path unless ``doc`` is a valid model document.
+
+    Parameters
+    ----------
+    doc : object
+        Parsed JSON (or a dict from ``to_dict``).
+
+    Examples
+    --------
+    >>> check_model_document([])
+    Traceback (most recent call last):
+    ...
+    ValueError: model file: the document must be an object; got a list of 0
+    >>> check_model_document({"format": "orientreg-trajectory-model", "format_version": 2})
+    Traceback (most recent call last):
+    ...
+    ValueError: model file: format_version must be 1; got the number 2
+    >>> check_model_document({"format": "orientreg-trajectory-model", "format_version": 1})
+    Traceback (most recent call last):
+    ...
+    ValueError: model file: the document lacks the key(s) ['fs', 'shape']
+    """
+    if not isinstance(doc, dict):
+        _fail("", f"must be an object; got {_kind(doc)}")
+    for key in ("format", "format_version"):  # the version before anything it governs
+        if key in doc:
+            const({"format": "orientreg-trajectory-model", "format_version": 1}[key])(
+                doc[key], key, {})
+    MODEL_SPEC(doc, "", {})
+    if doc.get("speed") is None and doc.get("average_profile") is None:
+        _fail("", "has neither a speed model nor an average_profile")
+
+
+def _reject_constant(name):
+    raise ValueError(f"model file: {name} is not a number a model file may hold")
+
+
+def parse_model_json(text):
+    """``json.loads`` for model files: no NaN or Infinity, nesting bounded.
+
+    Examples
+    --------
+    >>> parse_model_json('{"fs": NaN}')
+    Traceback (most recent call last):
+    ...
+    ValueError: model file: NaN is not a number a model file may hold
+    """
+    import json
+
+    try:
+        return json.loads(text, parse_constant=_reject_constant)
+    except RecursionError:
+        raise ValueError("model file: nested too deeply to be a model document") from None
+    except json.JSONDecodeError as err:
+        raise ValueError(f"model file: not valid JSON ({err})") from None
