@@ -26,6 +26,7 @@ from orientreg.diagnostics import ErrorTable, compare_models, error_table
 from orientreg.timing import DurationModel, SpeedProfileModel
 from orientreg.predictor import TrajectoryModel
 from orientreg.io import read_c3d
+from orientreg.formula import quote_name
 from orientreg.cycles import cluster_orientation, segment_cycles
 from orientreg.spherical import SphericalBezierRegression, SphericalBezierRegressionResults
 
@@ -61,6 +62,7 @@ __all__ = [
     "DurationModel",
     "TrajectoryModel",
     "read_c3d",
+    "quote_name",
     "cluster_orientation",
     "segment_cycles",
 ]

@@ -482,7 +482,7 @@ class SlerpResiduals:
     """
 
     def __init__(self, tangent, t=None, trials=None, speed="given", alpha=None, copy=True):
-        tangent = np.array(tangent, dtype=float, copy=True if copy else None)
+        tangent = (np.array if copy else np.asarray)(tangent, dtype=float)  # numpy 1.x: no copy=None
         if tangent.ndim != 3 or tangent.shape[2] != 3:
             raise ValueError(
                 f"tangent must have shape (n_trials, n_points, 3); got {tangent.shape}"
@@ -507,7 +507,7 @@ class SlerpResiduals:
             dup = trials.index[trials.index.duplicated()].unique()
             raise ValueError(f"trial ids (the index of trials) must be unique; repeated: {list(dup[:10])}")
         if alpha is not None:
-            alpha = np.array(alpha, dtype=float, copy=True if copy else None)
+            alpha = (np.array if copy else np.asarray)(alpha, dtype=float)
             if alpha.shape != (n, m):
                 raise ValueError(f"alpha must have shape ({n}, {m}); got {alpha.shape}")
         self.tangent = tangent

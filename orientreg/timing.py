@@ -20,6 +20,7 @@ protocol* used by ``BezierRegressionResults.predict_trajectory`` and by
 
 import ast
 import builtins
+import warnings
 
 import numpy as np
 import pandas as pd
@@ -794,7 +795,12 @@ class DurationResults(_TimingResults):
         >>> "log(duration)" in str(DurationModel.from_formula("~ 1", tr).fit().summary())
         True
         """
-        with np.errstate(divide="ignore", invalid="ignore"):  # R-squared of constant durations
+        # R-squared of constant durations; scipy < 1.16 warns that the
+        # omnibus test's kurtosistest is "only valid for n >= 20" (and computes
+        # it anyway, as newer scipy does silently): the same figures, no warning.
+        with np.errstate(divide="ignore", invalid="ignore"), warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="kurtosistest only valid for n>=20",
+                                    category=UserWarning)
             smry = self._fit.summary(
                 title=f"Duration model (log seconds): {self.formula}", alpha=alpha
             )
