@@ -15,7 +15,8 @@ Examples
 
 from orientreg._version import __version__
 from orientreg import quaternion, frames, speed, residuals, trajectory, bezier, spherical, diagnostics
-from orientreg import timing, predictor, datasets, io, cycles, plotting, report
+from orientreg import formula, timing, predictor, datasets, io, cycles, plotting, report
+from orientreg import curvetest
 from orientreg.speed import BetaSpeedProfile
 from orientreg.residuals import SlerpResiduals
 from orientreg.trajectory import TrajectorySet
@@ -29,6 +30,7 @@ from orientreg.io import read_c3d
 from orientreg.formula import quote_name
 from orientreg.cycles import cluster_orientation, segment_cycles
 from orientreg.spherical import SphericalBezierRegression, SphericalBezierRegressionResults
+from orientreg.curvetest import curve_test, curve_posthoc, CurveTestResults
 
 __all__ = [
     "__version__",
@@ -40,6 +42,7 @@ __all__ = [
     "bezier",
     "spherical",
     "diagnostics",
+    "formula",
     "timing",
     "predictor",
     "datasets",
@@ -65,4 +68,8 @@ __all__ = [
     "quote_name",
     "cluster_orientation",
     "segment_cycles",
+    "curvetest",
+    "curve_test",
+    "curve_posthoc",
+    "CurveTestResults",
 ]

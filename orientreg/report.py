@@ -24,6 +24,7 @@ paper's figures with :mod:`orientreg.plotting`.
 
 import html
 import io
+import keyword
 import os
 import re
 import sys
@@ -32,10 +33,12 @@ import time as _time
 import numpy as np
 import pandas as pd
 
+from orientreg._ragged import QUAT_COLUMNS
+
 __all__ = ["Report", "run_report", "read_trajectories", "tilt", "FORMATS"]
 
 FORMATS = ("text", "markdown", "latex", "html")
-QUAT = ("qx", "qy", "qz", "qw")
+QUAT = QUAT_COLUMNS  # the long table's quaternion columns
 ARM_AXES = (
     "arm frame: x along the forearm (elbow to wrist), z normal to the plane of "
     "shoulder, elbow and wrist, y = cross(z, x) in that plane"
@@ -234,10 +237,8 @@ def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
                                    n_points=n_points, cv=c)
 
     say("MANOVA of the subject and task terms (d = 2)")
-    from orientreg.formula import quote_name
-
     # names are quoted: patsy evaluates formula text as Python
-    manova_formula = f"~ C({quote_name(subject)}) + C({quote_name(task)})"
+    manova_formula = f"~ C({_formula_name(str(subject))}) + C({_formula_name(str(task))})"
     manova, manova_error = {}, None
     try:
         res = BezierRegression.from_formula(manova_formula, data=sr, degree=2).fit()
@@ -255,6 +256,19 @@ def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
         subject=subject, task=task, degrees=degrees, n_points=n_points,
         source=source or "user data",
     )
+
+
+def _formula_name(name):
+    """A column name as formula text: bare if a plain identifier, else ``Q("...")``.
+
+    A bare ASCII identifier can only be looked up (data columns come first),
+    so the report keeps the familiar ``C(subject)``; anything else is quoted.
+    """
+    from orientreg.formula import quote_name
+
+    if name.isascii() and name.isidentifier() and not keyword.iskeyword(name):
+        return name
+    return quote_name(name)
 
 
 def _cv_label(c):
