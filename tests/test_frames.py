@@ -219,6 +219,17 @@ def test_hand_in_arm_rejects_non_rotations_naming_trial_and_frame():
         frames.hand_in_arm(S, E, W, Q, offsets=[0, 3, 6], ids=["a", "b"])
 
 
+@pytest.mark.parametrize("scale", [1e200, 1e-200, 1e-300, 8e307])
+def test_hand_quaternions_of_any_magnitude_keep_their_rotation(scale):
+    """Squared norms overflow or underflow there: rescaled, never zeroed nor refused."""
+    rng = np.random.default_rng(8)
+    S, E, W = rng.normal(size=(3, 6, 3))
+    Q = Rotation.random(6, random_state=10).as_quat()
+    want = frames.hand_in_arm(S, E, W, Q)
+    got = frames.hand_in_arm(S, E, W, Q * scale)
+    np.testing.assert_allclose(np.abs(np.sum(got * want, axis=1)), 1.0, atol=1e-12)
+
+
 def test_messages_print_plain_trial_ids():
     # numpy integer ids print as 7, not np.int64(7)
     with pytest.raises(ValueError, match=r"^trial 7: the wrist ends"):
