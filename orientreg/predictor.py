@@ -295,7 +295,7 @@ class TrajectoryModel:
     max_frames_per_trajectory = 1_000_000
     max_frames = 20_000_000
 
-    #: Largest |control point| (radians) a prediction may hold: fits to
+    #: Largest absolute control-point coordinate (radians) a prediction may hold: fits to
     #: rotation curves (tangent vectors of norm <= pi) stay far below it.
     max_control_point = 1e6
 

@@ -127,8 +127,8 @@ def _read_labelled_csv(path, labels):
                           na_values={c: [""] for c in present})
         for c in present:
             col = raw[c]
-            plain = col.str.fullmatch(r"-?(0|[1-9][0-9]{0,17})")
-            if c == labels[0] and plain.all():
+            plain = col.str.fullmatch(r"0|-?[1-9][0-9]{0,17}")  # one spelling per integer
+            if c == labels[0] and col.notna().all() and plain.all():
                 col = col.astype(np.int64)
             frame[c] = col.to_numpy()
     return frame
