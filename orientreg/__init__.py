@@ -16,13 +16,18 @@ Examples
 from orientreg._version import __version__
 from orientreg import quaternion, frames, speed, residuals, trajectory, bezier, spherical, diagnostics
 from orientreg import formula, timing, predictor, datasets, io, cycles, plotting, report
+from orientreg import bands
+from orientreg.bands import PredictionBand
+from orientreg import coverage, joint, within
+from orientreg.coverage import CoverageResults, prediction_coverage
 from orientreg import curvetest
+from orientreg import mixed
 from orientreg.speed import BetaSpeedProfile
 from orientreg.residuals import SlerpResiduals
 from orientreg.trajectory import TrajectorySet
 from orientreg.bezier import BezierCurves
 from orientreg.model import BezierRegression
-from orientreg.results import BezierRegressionResults
+from orientreg.results import BezierRegressionResults, MarginalityWarning
 from orientreg.diagnostics import ErrorTable, compare_models, error_table
 from orientreg.timing import DurationModel, SpeedProfileModel
 from orientreg.predictor import TrajectoryModel
@@ -31,6 +36,8 @@ from orientreg.formula import quote_name
 from orientreg.cycles import cluster_orientation, segment_cycles
 from orientreg.spherical import SphericalBezierRegression, SphericalBezierRegressionResults
 from orientreg.curvetest import curve_test, curve_posthoc, CurveTestResults
+from orientreg.mixed import MixedBezierRegression, MixedBezierRegressionResults
+from orientreg.mixed import MixedSpec
 
 __all__ = [
     "__version__",
@@ -50,14 +57,26 @@ __all__ = [
     "cycles",
     "plotting",
     "report",
+    "mixed",
+    "bands",
+    "PredictionBand",
+    "coverage",
+    "joint",
+    "within",
+    "CoverageResults",
+    "prediction_coverage",
     "BetaSpeedProfile",
     "SlerpResiduals",
     "TrajectorySet",
     "BezierCurves",
     "BezierRegression",
     "BezierRegressionResults",
+    "MarginalityWarning",
     "SphericalBezierRegression",
     "SphericalBezierRegressionResults",
+    "MixedBezierRegression",
+    "MixedBezierRegressionResults",
+    "MixedSpec",
     "ErrorTable",
     "error_table",
     "compare_models",

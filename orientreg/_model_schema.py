@@ -56,6 +56,14 @@ def const(expected):
     return rule
 
 
+def one_of(values):
+    """One of a few integers (booleans excluded)."""
+    def rule(value, path, dims):
+        if not isinstance(value, int) or isinstance(value, bool) or value not in values:
+            _fail(path, f"must be one of {sorted(values)}; got {_kind(value)}")
+    return rule
+
+
 def string(choices=None):
     def rule(value, path, dims):
         if not isinstance(value, str):
@@ -277,7 +285,7 @@ def _speed_scales():
 MODEL_SPEC = obj(
     {
         "format": const("orientreg-trajectory-model"),
-        "format_version": const(1),
+        "format_version": one_of({1, 2}),
         "orientreg_version": string(),
         "conventions": anything,
         "fs": number(0.0, MAX_FS, lo_open=True),
@@ -301,9 +309,28 @@ MODEL_SPEC = obj(
              "smearing_factor": number(0.0, lo_open=True), "cov_params": covariance("k")},
             optional=("response", "cov_params"), dims_from=_fixed(1),
         )),
+        # version 2 (only when the model has them)
+        "within": nullable(obj(
+            {"t": vector(None, 0.0, 1.0), "mean": lambda v, p, d: _numbers(v, p, ("n", 3), d),
+             "components": lambda v, p, d: _numbers(v, p, (None, "n", 3), d),
+             "variances": vector(None, 0.0), "explained": number(0.0, 1.0)},
+            optional=("explained",), dims_from=lambda v, p, d: {"n": len(v.get("t") or [])},
+        )),
+        "joint_cov": nullable(obj({"blocks": strings(), "cov": covariance("joint")},
+                                  optional=("blocks",))),
     },
-    optional=("orientreg_version", "conventions", "speed", "average_profile", "duration"),
+    optional=("orientreg_version", "conventions", "speed", "average_profile", "duration",
+              "within", "joint_cov"),
+    dims_from=lambda doc, p, d: {"joint": _joint_size(doc)},
 )
+
+
+def _joint_size(doc):
+    shape = doc.get("shape")
+    degree = shape.get("degree") if isinstance(shape, dict) else None
+    if not isinstance(degree, int) or isinstance(degree, bool):
+        return None  # the shape section's own rules say what is wrong
+    return 3 * (degree - 1) + 2 * (doc.get("speed") is not None) + (doc.get("duration") is not None)
 
 
 def check_model_document(doc):
@@ -320,10 +347,10 @@ def check_model_document(doc):
     Traceback (most recent call last):
     ...
     ValueError: model file: the document must be an object; got a list of 0
-    >>> check_model_document({"format": "orientreg-trajectory-model", "format_version": 2})
+    >>> check_model_document({"format": "orientreg-trajectory-model", "format_version": 3})
     Traceback (most recent call last):
     ...
-    ValueError: model file: format_version must be 1; got the number 2
+    ValueError: model file: format_version must be one of [1, 2]; got the number 3
     >>> check_model_document({"format": "orientreg-trajectory-model", "format_version": 1})
     Traceback (most recent call last):
     ...
@@ -331,10 +358,13 @@ def check_model_document(doc):
     """
     if not isinstance(doc, dict):
         _fail("", f"must be an object; got {_kind(doc)}")
-    for key in ("format", "format_version"):  # the version before anything it governs
-        if key in doc:
-            const({"format": "orientreg-trajectory-model", "format_version": 1}[key])(
-                doc[key], key, {})
+    if "format" in doc:  # the format and version before anything they govern
+        const("orientreg-trajectory-model")(doc["format"], "format", {})
+    if "format_version" in doc:
+        one_of({1, 2})(doc["format_version"], "format_version", {})
+        for key in ("within", "joint_cov"):
+            if doc.get(key) is not None and doc["format_version"] != 2:
+                _fail(key, "needs format_version 2")
     MODEL_SPEC(doc, "", {})
     if doc.get("speed") is None and doc.get("average_profile") is None:
         _fail("", "has neither a speed model nor an average_profile")

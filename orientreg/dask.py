@@ -45,10 +45,11 @@ from scipy import stats
 
 from orientreg import bezier
 from orientreg import diagnostics as dg
-from orientreg._ragged import QUAT_COLUMNS as _QUAT
+from orientreg._ragged import QUAT_COLUMNS
 from orientreg._validation import integer
-from orientreg.formula import check_design, formula_design, formula_variables
+from orientreg.formula import check_design, formula_columns, formula_design
 from orientreg.residuals import _grid_profiles
+from orientreg.speed import _check_n_points
 from orientreg.trajectory import TrajectorySet, _align_trials
 
 __all__ = ["DaskTrajectorySet", "DaskBezierRegressionResults", "read_parquet",
@@ -57,7 +58,7 @@ __all__ = ["DaskTrajectorySet", "DaskBezierRegressionResults", "read_parquet",
 _SPLIT_EVERY = 8  # partitions combined per node of the reduction trees
 
 
-def read_parquet(path, trial="trial", time="time", quat=_QUAT, trials=None, **kw):
+def read_parquet(path, trial="trial", time="time", quat=QUAT_COLUMNS, trials=None, **kw):
     """Open a long frame stored as parquet (a file or a directory of files).
 
     Parameters
@@ -91,7 +92,7 @@ def read_parquet(path, trial="trial", time="time", quat=_QUAT, trials=None, **kw
     return from_dask_dataframe(ddf, trial=trial, time=time, quat=quat, trials=trials)
 
 
-def from_dask_dataframe(ddf, trial="trial", time="time", quat=_QUAT, trials=None):
+def from_dask_dataframe(ddf, trial="trial", time="time", quat=QUAT_COLUMNS, trials=None):
     """A :class:`DaskTrajectorySet` from a dask DataFrame in the long layout.
 
     Parameters
@@ -223,10 +224,10 @@ def _pass_sums(part, table, spec, n_points, degrees, requests):
 
 def _curves_and_points(ts, n_points, degrees, avg=None):
     if avg is None:
-        sets = ts._residual_sets(("empirical",), n_points)
+        sets = ts._residual_sets(("empirical",), n_points, beta=False)
     else:  # the average profile of the whole set, not of this partition
         ts._cache[("average", n_points)] = avg
-        sets = ts._residual_sets(("empirical", "average"), n_points)
+        sets = ts._residual_sets(("empirical", "average"), n_points, beta=False)
     Z, t = sets[0].tangent, sets[0].t
     P = dg._fit_all(Z, t, degrees)
     Y = np.concatenate([P[d].reshape(len(Z), -1) for d in degrees], axis=1)
@@ -247,8 +248,8 @@ def _pass_distances(part, table, spec, n_points, degrees, avg, preds, within):
                           + [np.full(len(Z), np.nan)])
     rows, inv, total, spans = within  # replicate pairs: distance to the cell mean
     if len(rows):
-        local = dg._group_sum(inv, len(spans), Z[rows])
-        S = np.where(spans[:, None, None], total, local)
+        S = dg._group_sum(inv, len(spans), Z[rows])
+        S[spans] = total  # a pair split across partitions: the sum of both members
         out[rows, -1] = dg._distances(Z[rows], t, [dg._Pred(0.5 * S, inv, curves=True)])[0]
     return out
 
@@ -310,7 +311,7 @@ class DaskTrajectorySet:
         Whether opening the set needed a shuffle.
     """
 
-    def __init__(self, ddf, trial="trial", time="time", quat=_QUAT, trials=None):
+    def __init__(self, ddf, trial="trial", time="time", quat=QUAT_COLUMNS, trials=None):
         if not isinstance(ddf, dd.DataFrame):
             raise ValueError(f"expected a dask DataFrame; got {type(ddf).__name__}")
         quat = tuple(quat)
@@ -340,6 +341,8 @@ class DaskTrajectorySet:
         if not all_ids.is_unique:
             return None
         order = all_ids.sort_values()
+        if not len(order):
+            raise ValueError("the frame holds no trials (every partition is empty)")
         if trials is None:
             tables = [p[1] for p in parts if p[1] is not None]
             common = [c for c in tables[0].columns if all(c in t.columns for t in tables)] \
@@ -368,7 +371,10 @@ class DaskTrajectorySet:
             if len(pos) == 0:  # an empty partition
                 continue
             extra = [x[len(out)] for x in per_part]
-            out.append(dask.delayed(fn)(p, self.trials.iloc[pos], self._spec, *args, *extra))
+            # the partition's trial ids only: the kernels use no covariates (their
+            # codes and designs come with ``per_part``), so none travel with the graph
+            table = pd.DataFrame(index=self.trials.index[pos])
+            out.append(dask.delayed(fn)(p, table, self._spec, *args, *extra))
         return out
 
     # ------------------------------------------------------------------ residuals
@@ -400,12 +406,15 @@ class DaskTrajectorySet:
         dask.dataframe.DataFrame
             One row per trial (index = trial id), columns ``duration``,
             ``n_frames`` then the curve flattened by grid point and
-            coordinate: ``x0, y0, z0, x1, ...``; ``.to_numpy().reshape(n, n_points + ...)``.
-            Each partition is :meth:`TrajectorySet.slerp_residuals` of its
-            trials.
+            coordinate: ``x0, y0, z0, x1, ...``, so that
+            ``out.iloc[:, 2:].to_numpy().reshape(-1, n_points, 3)`` is the
+            in-memory ``SlerpResiduals.tangent``.  Each partition is
+            :meth:`TrajectorySet.slerp_residuals` of its trials (built by
+            ``dask.dataframe.from_delayed`` with explicit ``meta``).
         """
         if speed not in ("empirical", "average", "beta"):
             raise ValueError(f"speed must be 'empirical', 'average' or 'beta'; got {speed!r}")
+        n_points = _check_n_points(n_points)
         avg = self.average_profile(n_points) if speed == "average" else None
         cols = ["duration", "n_frames"] + [f"{c}{k}" for k in range(n_points) for c in "xyz"]
         meta = pd.DataFrame({c: pd.Series(dtype=float) for c in cols})
@@ -441,7 +450,6 @@ class DaskTrajectorySet:
         where the medians are taken exactly.  The group means are made from
         the sums by the in-memory code (``diagnostics._group_mean_values``).
         """
-        trial = self._spec[0]
         fixed_cols = [c for c in (subject, task) if isinstance(c, str)]
         for c in fixed_cols:
             if c not in self.trials.columns:
@@ -456,7 +464,7 @@ class DaskTrajectorySet:
                  if isinstance(k, str)}
         folds = dg._folds(T, cv, seed, {"subject": subject, "task": task}, known)
         width_y = sum(3 * (d - 1) for d in degrees)
-        m = int(n_points)
+        m = _check_n_points(n_points)
 
         # replicate pairs: cells of exactly two trials; only those spanning
         # two partitions need their sums moved
@@ -522,9 +530,7 @@ class DaskTrajectorySet:
             full = np.zeros((k,) + S.shape[1:])
             full[u] = S
             dense.append(full)
-        span_u, span_S = sums[-1]
-        span_total = np.zeros((len(n_cell), m, 3))
-        span_total[span_u] = span_S
+        span_u, span_S = sums[-1]  # sorted cell codes of the split pairs, their sums
         results = {"Z": [d for d, (nm, _, _) in zip(dense, requests) if nm == "Z"],
                    "Y": [d for d, (nm, _, _) in zip(dense, requests) if nm == "Y"]}
         preds = group_preds(results)
@@ -569,7 +575,9 @@ class DaskTrajectorySet:
             ship.append([_local(spec, pos) for spec in specs])
             rows_p = np.flatnonzero(pair[pos])
             u, inv = np.unique(cell[pos][rows_p], return_inverse=True)
-            within.append((rows_p, inv.astype(np.intp), span_total[u], spans_cell[u]))
+            split_here = u[spans_cell[u]]
+            within.append((rows_p, inv.astype(np.intp),
+                           span_S[np.searchsorted(span_u, split_here)], spans_cell[u]))
         parts = self._tasks(_pass_distances, m, degrees, avg, per_part=(ship, within))
         D = np.empty((n, len(specs) + 2))
         for pos, block in zip([p for p in self._pos if len(p)], dask.compute(*parts)):
@@ -618,10 +626,13 @@ class DaskTrajectorySet:
         ``Y'Y - B'(X'X)B`` with ``B = (X'X)^{-1} X'Y`` (by a Cholesky
         factorisation of ``X'X``).
         """
+        if basis not in bezier.BASES:
+            raise ValueError(f"basis must be one of {bezier.BASES}; got {basis!r}")
+        integer(degree, "degree", 2 if basis == "bezier" else 1)
         X = formula_design(formula, self.trials, "the trial table")
         check_design(X.to_numpy(dtype=float), list(X.columns), self.trials.index)
         Xa = X.to_numpy(dtype=float)
-        parts = self._tasks(_pass_moments, int(n_points), degree, basis, n_knots,
+        parts = self._tasks(_pass_moments, _check_n_points(n_points), degree, basis, n_knots,
                             per_part=([Xa[pos] for pos in self._pos if len(pos)],))
         XtY, YtY, Ysum, alpha_sum = _tree(parts, _sum).compute()
         k = len(Ysum) // 3
@@ -629,16 +640,8 @@ class DaskTrajectorySet:
             Xa.T @ Xa, XtY, YtY, Ysum, len(Xa), list(X.columns),
             bezier.control_point_names(k), getattr(X, "design_info", None), formula,
             degree, basis, alpha_sum / len(Xa), _has_constant(Xa))
-        res._train = self.trials[_formula_columns(formula, self.trials)]
+        res._train = self.trials[formula_columns(formula, self.trials.columns)]
         return res
-
-
-def _formula_columns(formula, trials):
-    import patsy
-    desc = patsy.ModelDesc.from_formula(formula)
-    codes = [f.code for term in desc.rhs_termlist for f in term.factors if hasattr(f, "code")]
-    used = formula_variables(codes, trials.columns)
-    return [c for c in trials.columns if str(c) in used]
 
 
 _DESIGNS = {}  # per worker process: patsy design infos cannot be pickled
@@ -754,6 +757,16 @@ class DaskBezierRegressionResults:
         self.speed_profile = pd.Series(prof, index=pd.Index(np.linspace(0, 1, len(prof)),
                                                              name="t"), name="alpha")
 
+    def conf_int(self, alpha=0.05):
+        """Confidence intervals (Student t, ``df_resid``), as
+        :meth:`orientreg.BezierRegressionResults.conf_int`: index ``(response,
+        term)``, columns ``lower``, ``upper``."""
+        q = stats.t.ppf(1.0 - alpha / 2.0, self.df_resid)
+        b, e = self.params.to_numpy().T.ravel(), self.bse.to_numpy().T.ravel()
+        index = pd.MultiIndex.from_product([self.endog_names, self.exog_names],
+                                           names=["response", "term"])
+        return pd.DataFrame({"lower": b - q * e, "upper": b + q * e}, index=index)
+
     def predict(self, exog):
         """Predicted control points for new trials, shape (m, k, 3).
 
@@ -811,7 +824,8 @@ class DaskBezierRegressionResults:
         k = len(self.endog_names) // 3
         if not isinstance(exog, dd.DataFrame):
             if not isinstance(exog, pd.DataFrame):
-                raise ValueError(f"exog must be a pandas or dask DataFrame; got {type(exog).__name__}")
+                raise ValueError("exog must be a pandas or dask DataFrame; got "
+                                 f"{type(exog).__name__}")
             _DESIGNS[key] = self.design_info  # the client's own process needs no rebuild
             return fn(exog, self.formula, self._train, key, params, *extra(exog, 0))
         import dask.array as da
@@ -864,7 +878,7 @@ def scheduler(name=None):
     return distributed.Client(name)
 
 
-def report_tables(path, trial="trial", time="time", quat=_QUAT, subject="subject", task="task",
+def report_tables(path, trial="trial", time="time", quat=QUAT_COLUMNS, subject="subject", task="task",
                   degrees=(2, 3, 4), n_points=50, cv=("subject",), fmt="text", scheduler_name=None):
     """The report's Table 1 (in sample and per cross-validation) from parquet on dask.
 
@@ -878,7 +892,7 @@ def report_tables(path, trial="trial", time="time", quat=_QUAT, subject="subject
     -------
     str
     """
-    from orientreg.report import _cv_arg, _cv_label
+    from orientreg.report import _cv_arg
 
     with scheduler(scheduler_name):
         dts = read_parquet(path, trial=trial, time=time, quat=tuple(quat))

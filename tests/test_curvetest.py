@@ -192,6 +192,10 @@ def test_bad_input():
         curve_test(SlerpResiduals(sr.tangent, trials=few), "~ k", "k", groups="s", n_perm=50)
     with pytest.raises(ValueError, match="SlerpResiduals"):
         curve_test(sr.tangent, "~ C(g)", "C(g)")
+    flat = sr.tangent.copy()
+    flat[:, :, 2] = 0.5 * flat[:, :, 0]
+    with pytest.raises(ValueError, match="singular there"):
+        curve_test(SlerpResiduals(flat, trials=sr.trials), "~ C(g)", "C(g)", n_perm=50)
 
 
 def test_does_not_mutate_and_seed_reproducible():
@@ -241,6 +245,12 @@ def test_plot_runs():
     res = curvetest._example_test()
     fig = res.plot()
     assert len(fig.axes) == 2
+    plt.close(fig)
+    fig = curvetest._example_posthoc().plot()
+    assert len(fig.axes) == 2
+    plt.close(fig)
+    fig = curvetest._example_contrast().plot()
+    assert len(fig.axes) == 3
     plt.close(fig)
 
 
@@ -342,3 +352,38 @@ def test_max_t_band_between_pointwise_and_scheffe():
     assert "max-t" in mt.simultaneous_reference
     with pytest.raises(ValueError, match="band must be"):
         res.contrast_curve({"C(g)": ["a", "b"]}, band="bonferroni")
+
+
+def test_contrast_curve_plugs_in_other_results_with_asymptotic_references():
+    """A mixed model's results need only model, params and cov_params()."""
+    from types import SimpleNamespace
+
+    from scipy import stats
+
+    from orientreg.curvetest import results_contrast_curve
+
+    res = _fit()
+    duck = SimpleNamespace(model=res.model, params=res.params, cov_params=res.cov_params,
+                           contrast_variation="person and trial (mixed model)")
+    cc = results_contrast_curve(duck, {"C(g)": ["a", "c"]})
+    ols = res.contrast_curve({"C(g)": ["a", "c"]})
+    np.testing.assert_allclose(cc.statistic, ols.statistic, rtol=1e-12)
+    live = cc.statistic > 0
+    np.testing.assert_allclose(cc.pvalue[live], stats.chi2.sf(cc.statistic[live], 3), rtol=1e-10)
+    assert cc.critical == pytest.approx(stats.chi2.ppf(0.95, 6))
+    se = (ols.pointwise_upper - ols.effect) / stats.t.ppf(0.975, res.df_resid)
+    np.testing.assert_allclose(cc.pointwise_upper - cc.effect, stats.norm.ppf(0.975) * se,
+                               rtol=1e-10, atol=1e-15)
+    assert "mixed model" in cc.summary().as_text()
+
+
+@pytest.mark.parametrize("term,groups", [("C(two)", None), ("C(sex)", "s"), ("C(two)", "s")])
+def test_posthoc_of_two_levels_is_the_curve_test(term, groups):
+    sr = _data()
+    formula = f"~ {term} + x"
+    a = curve_test(sr, formula, term, groups=groups, n_perm=40, seed=4)
+    b = curve_posthoc(sr, formula, term, groups=groups, n_perm=40, seed=4)
+    np.testing.assert_allclose(b.statistic[0], a.statistic, rtol=1e-10)
+    np.testing.assert_allclose(b.null_max, a.null_max, rtol=1e-10)
+    assert b.pairs.pvalue.iloc[0] == pytest.approx(a.pvalue)
+    np.testing.assert_allclose(np.abs(b.effect[0]), np.abs(a.effect[:, 0]), rtol=1e-10, atol=1e-15)

@@ -249,7 +249,7 @@ def test_simulate_equals_regression_simulate(bundle, fitted, new_rows, ends):
     ts = shape.simulate(
         new_rows, start, end, n_sims=4, seed=3, speed_model=speed, duration_model=duration, within=False
     )
-    sims = bundle.simulate(new_rows, start, end, n_sims=4, seed=3)
+    sims = bundle.simulate(new_rows, start, end, n_sims=4, seed=3, within=False)
     sim_of_frame = np.repeat(ts.trials["sim"].to_numpy(), ts.n_frames)
     np.testing.assert_array_equal(sims["sim"].to_numpy(), sim_of_frame)
     np.testing.assert_allclose(sims["time"], ts.time, rtol=0, atol=1e-12)
@@ -457,8 +457,8 @@ def test_tampered_documents_refused_or_predict_finitely(bundle, new_rows, ends):
     (("duration", "sigma2"), None, r"duration\.sigma2 must be a finite number; got null"),
     (("duration", "coefficients"), [0.0], r"duration\.coefficients must have 4 entries"),
     (("fs",), 1e12, r"fs must be > 0 and <= 1e\+06"),
-    (("format_version",), True, r"format_version must be 1; got a boolean"),
-    (("format_version",), 2, r"format_version must be 1"),
+    (("format_version",), True, r"format_version must be one of \[1, 2\]; got a boolean"),
+    (("format_version",), 3, r"format_version must be one of \[1, 2\]"),
     (("shape", "design", "columns", 1, "factors", 0, "contrast"), [0.0, 1.0],
      r"shape\.design\.columns\[1\]\.factors\[0\]\.contrast must have 3 entries"),
     (("shape", "design", "columns", 1, "factors", 0, "factor"), "C(job)",
