@@ -251,7 +251,10 @@ def _contrast_wald(A, T, E, C, df):
     ``coef = T^{-1} A``; the contrast ``c' coef = w' A`` with ``w = T^{-T} c``
     and variance factor ``|w|^2``.  Returns (..., r, m).
     """
-    W = np.linalg.solve(np.swapaxes(T, -1, -2), C.T)  # (..., q, r)
+    Tt = np.swapaxes(T, -1, -2)
+    # C.T broadcast to a stack of matrices: numpy < 2 reads a b of one
+    # dimension less than a as a stack of vectors
+    W = np.linalg.solve(Tt, np.broadcast_to(C.T, Tt.shape[:-2] + C.T.shape))  # (..., q, r)
     W = W / np.linalg.norm(W, axis=-2, keepdims=True)
     a = np.einsum("...qr,...qki->...rki", W, A)  # (..., r, m, 3)
     sol = np.linalg.solve(E[..., None, :, :, :], a[..., None])[..., 0]

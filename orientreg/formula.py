@@ -28,7 +28,6 @@ boundaries); their signatures may change.
 
 import ast
 import builtins
-import json
 
 import numpy as np
 import pandas as pd
@@ -71,7 +70,15 @@ def quote_name(name):
     """
     if not isinstance(name, str):
         raise ValueError(f"a column name to quote must be a string; got {name!r}")
-    return "Q(" + json.dumps(name, ensure_ascii=True) + ")"
+    # repr escapes backslashes, control characters and its own quote, and keeps
+    # characters outside the BMP whole (json.dumps would split them into
+    # surrogate pairs, another string for Python); switch it to double quotes.
+    literal = repr(name)
+    body = literal[1:-1]
+    if literal[0] == "'":
+        body = body.replace('"', '\\"')
+    return f'Q("{body}")'
+
 
 
 def _quoted(node):
@@ -283,7 +290,8 @@ def _translate_patsy(err, formula, what):
     if isinstance(cause, NameError) and getattr(cause, "name", None):
         return ValueError(
             f"formula {formula!r} refers to {cause.name!r}, which is not a column of "
-            f"{what} nor a known function"
+            f"{what} nor a known function (quote a column name that is not a Python "
+            f"identifier, such as one with a dash or a space, as Q(\"subject-id\"))"
         )
     msg = str(err)
     if "does not match any of the expected levels" in msg:
@@ -371,6 +379,12 @@ def formula_design(formula, trials, what="data.trials", eval_env=0):
                              return_type="dataframe")
     except patsy.PatsyError as err:
         raise _translate_patsy(err, formula, what) from None
+    except SyntaxError as err:  # patsy hands factor text to Python's parser
+        raise ValueError(
+            f"formula {formula!r} is not valid: its terms are Python expressions "
+            f"({err.msg}); quote a column name that is not a Python identifier "
+            "(spaces, dashes, dots, a keyword, a leading digit) as Q(\"subject id\")"
+        ) from None
 
 
 def check_design(X, exog_names, index):
@@ -742,7 +756,7 @@ def design_matrix_from_spec(spec, exog):
     """
     variables, levels = _spec_levels(spec)
     numeric = [f["variable"] for f in spec["factors"].values() if f["kind"] == "numerical"]
-    exog = check_rows(exog, variables, levels, numeric, spec["formula"])
+    exog = check_rows(exog, variables, levels, numeric, spec.get("formula", "the saved design"))
     values = {}
     for code, f in spec["factors"].items():
         col = exog[f["variable"]]

@@ -559,6 +559,12 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
             )
         if hypotheses is None:
             hypotheses = [[n, L, None] for n, L in self._term_hypotheses(typ, skip_intercept_test)]
+            empty = [n for n, L, _ in hypotheses if np.asarray(L).shape[0] == 0]
+            if empty:
+                raise ValueError(
+                    f"term(s) {empty} have no columns in the design (a factor with a single "
+                    "level, such as a study with one subject): there is nothing to test"
+                )
         elif typ is not None:
             raise ValueError("give hypotheses or typ, not both")
         return self._sm.mv_test(hypotheses)

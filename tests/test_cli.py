@@ -335,3 +335,105 @@ def test_report_mixed_section_in_every_format(tmp_path):
     # a report without the covariates says so; mixed=False leaves the section out
     rep2 = run_report(_tiny_frame(seed=1), degrees=(2,), n_points=15, cv=(), mixed=False)
     assert rep2.mixed is None and "variance decomposition" not in rep2.render("text")
+
+
+# ------------------------------------------------------------ hostile and careless names
+def _hostile(marker):
+    """A column name that, pasted into patsy formula text, would create ``marker``."""
+    return f"__import__('pathlib').Path({str(marker)!r}).touch()"
+
+
+@needs_pipeline
+def test_column_name_that_would_run_code_runs_nothing(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    marker = tmp_path / "PWNED"
+    for col in ("subject", "task"):
+        name = _hostile(marker.with_name(f"PWNED_{col}"))
+        frame = _tiny_frame().rename(columns={col: name})
+        path = tmp_path / f"{col}.csv"
+        frame.to_csv(path, index=False)
+        root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+        env = {**os.environ, "PYTHONPATH": root + os.pathsep + os.environ.get("PYTHONPATH", "")}
+        proc = subprocess.run(
+            [sys.executable, "-m", "orientreg.cli", "report", "--data", str(path), f"--{col}",
+             name, "--degrees", "2", "--n-points", "15", "--cv", "none", "--quiet"],
+            cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120,
+        )
+        assert proc.returncode == 0, proc.stderr
+        assert not list(tmp_path.glob("PWNED*")), "a column name was executed"
+        assert "Wilks' lambda" in proc.stdout  # the MANOVA ran on the quoted name
+
+
+@needs_pipeline
+@pytest.mark.parametrize("name", ["subject id", "Subject-ID", "class", "1st subject", "subj.id",
+                                  'say "hi"', "it's", "back\\slash", "tab\there", "émigré"])
+def test_report_accepts_any_subject_column_name(capsys, tmp_path, name):
+    path = tmp_path / "named.csv"
+    _tiny_frame().rename(columns={"subject": name}).to_csv(path, index=False)
+    assert main(["report", "--data", str(path), "--subject", name, "--degrees", "2",
+                 "--n-points", "15", "--cv", "subject", "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "Wilks' lambda" in out and "MANOVA not" not in out
+
+
+@needs_pipeline
+def test_labels_named_like_missing_values_are_labels(capsys, tmp_path):
+    from orientreg.report import read_trajectories
+
+    frame = _tiny_frame()
+    frame["subject"] = frame["subject"].map({"s1": "NA", "s2": "None"})
+    frame["task"] = frame["task"].map({"t1": "null", "t2": "nan"})
+    path = tmp_path / "na.csv"
+    frame.to_csv(path, index=False)
+    read = read_trajectories(path)
+    assert sorted(read["subject"].unique()) == ["NA", "None"]
+    assert sorted(read["task"].unique()) == ["nan", "null"]
+    assert read["trial"].dtype == np.int64  # integer ids stay numbers
+    assert main(["report", "--data", str(path), "--degrees", "2", "--n-points", "15",
+                 "--quiet"]) == 0
+    assert "2 subjects, 2 tasks" in " ".join(capsys.readouterr().out.split())
+    # labels as written: leading zeros and spaces kept; an empty cell is missing
+    text = path.read_text().replace(",NA,", ",007,", 3)
+    path.write_text(text)
+    assert "007" in set(read_trajectories(path)["subject"])
+    frame.loc[3, "subject"] = ""
+    frame.to_csv(path, index=False)
+    assert pd.isna(read_trajectories(path).loc[3, "subject"])
+    msg = _one_line_error(capsys, ["report", "--data", str(path), "--quiet"])
+    assert "'subject'" in msg
+
+
+def test_help_says_labels_are_read_verbatim(capsys):
+    with pytest.raises(SystemExit):
+        main(["report", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "NA, None or null are names, not missing values" in text
+
+
+@needs_pipeline
+def test_empty_and_degenerate_inputs_one_line(capsys, tmp_path):
+    path = tmp_path / "header.csv"
+    _tiny_frame().iloc[:0].to_csv(path, index=False)
+    assert "no rows" in _one_line_error(capsys, ["report", "--data", str(path)])
+    _tiny_frame().to_csv(path, index=False)
+    msg = _one_line_error(capsys, ["report", "--data", str(path), "--quat", "qx", "qx", "qz",
+                                   "qw", "--quiet"])
+    assert "'qx'" in msg and "more than once" in msg
+    for flag, value in (("--n-points", "10000000000"), ("--n-points", "2"), ("--degrees", "0"),
+                        ("--degrees", "1000")):
+        with pytest.raises(SystemExit) as exc:
+            main(["report", "--data", str(path), flag, value])
+        assert exc.value.code == 2
+        err = capsys.readouterr().err
+        assert "must be from" in err and "Traceback" not in err
+    one = _tiny_frame()
+    one["subject"] = "s1"
+    one.to_csv(path, index=False)
+    assert main(["report", "--data", str(path), "--degrees", "2", "--n-points", "15",
+                 "--cv", "none", "--quiet"]) == 0
+    out = " ".join(capsys.readouterr().out.split())
+    assert "MANOVA not available: term(s) ['C(subject)'] have no columns" in out
+    assert "zero-size array" not in out
