@@ -23,17 +23,22 @@ file.  Only public statsmodels 0.15 names are used today:
   rank-deficient constraint covariance, as statsmodels does.
 
 If a statsmodels internal (a private name) ever becomes necessary, import it
-here and nowhere else.
+here and nowhere else.  One is used: :func:`multivariate_ls_from_moments`
+sets the ``_fittedmod`` tuple ``(params, df_resid, inv_cov, sscpr)`` of a
+``MultivariateLSResults`` (what statsmodels' own ``fit`` stores and its
+``mv_test`` reads).
 """
 
 import numpy as np
-import pandas as pd  # noqa: F401  (the doctests use it)
+import pandas as pd
 from statsmodels.iolib.summary import Summary, summary_params, table_extend
 from statsmodels.iolib.table import SimpleTable
 from statsmodels.tools.sm_exceptions import ConvergenceWarning
 from statsmodels.regression.linear_model import OLS
 from statsmodels.multivariate.multivariate_ols import (
     MultivariateLS,
+    MultivariateLSResults,
+    MultivariateLSResultsWrapper,
     MultivariateTestResults,
 )
 from statsmodels.stats.contrast import WaldTestResults
@@ -49,6 +54,7 @@ __all__ = [
     "Summary",
     "SimpleTable",
     "fit_multivariate_ls",
+    "multivariate_ls_from_moments",
     "term_hypotheses",
     "coefficient_table",
     "WaldTestResults",
@@ -85,6 +91,69 @@ def fit_multivariate_ls(endog, exog):
     (2, 2)
     """
     return MultivariateLS(endog, exog).fit(method="svd")
+
+
+def multivariate_ls_from_moments(xtx, xty, yty, nobs, exog, endog_names, tolerance=1e-8):
+    """statsmodels' :class:`MultivariateLS` results from sufficient statistics.
+
+    What :func:`fit_multivariate_ls` returns, for data that are never in one
+    place: the fit tuple ``(params, df_resid, inv_cov, sscpr)`` that
+    ``MultivariateLS.fit(method="svd")`` computes from the data is computed
+    from ``X'X`` (eigendecomposition: ``X'X = V S^2 V'``, the ``V`` and ``S``
+    of statsmodels' SVD of ``X``), ``X'Y``, ``Y'Y`` and ``n``, with
+    statsmodels' formulas (``params = (X'X)^{-1} X'Y``, ``sscpr = Y'Y - B'(X'X)B``,
+    ``cov_params = sscpr (x) (X'X)^{-1} / df_resid``) and the same singularity
+    check; ``bse``, ``tvalues``, ``pvalues``, ``conf_int()``, ``cov_params()``
+    and ``mv_test()`` are then statsmodels' own code on that tuple.
+
+    Parameters
+    ----------
+    xtx : ndarray, shape (k_exog, k_exog)
+    xty : ndarray, shape (k_exog, k_endog)
+    yty : ndarray, shape (k_endog, k_endog)
+    nobs : int
+    exog : pandas.DataFrame, shape (nobs, k_exog)
+        The design (it is small: the trial table's), for statsmodels' model:
+        the names and the detection of a constant (``k_constant``).  The
+        model's ``endog`` is a placeholder of zeros: ``fittedvalues`` and
+        ``resid`` of the result are meaningless.
+    endog_names : list of str
+
+    Returns
+    -------
+    statsmodels results (``MultivariateLSResultsWrapper``)
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> X = pd.DataFrame({"Intercept": np.ones(8), "x": np.arange(8.0)})
+    >>> Y = pd.DataFrame(rng.normal(size=(8, 2)), columns=["a", "b"])
+    >>> Xa, Ya = X.to_numpy(), Y.to_numpy()
+    >>> mom = multivariate_ls_from_moments(Xa.T @ Xa, Xa.T @ Ya, Ya.T @ Ya, 8, X, ["a", "b"])
+    >>> bool(np.allclose(mom.bse, fit_multivariate_ls(Y, X).bse, rtol=1e-12, atol=0))
+    True
+    """
+    xtx = np.asarray(xtx, dtype=float)
+    xty = np.asarray(xty, dtype=float)
+    yty = np.asarray(yty, dtype=float)
+    nobs = int(nobs)
+    w, V = np.linalg.eigh(xtx)
+    if (np.sqrt(np.clip(w, 0.0, None)) > tolerance).sum() < len(w):
+        raise ValueError("Covariance of x singular!")
+    inv_cov = (V / w) @ V.T
+    params = inv_cov @ xty
+    sscpr = yty - params.T @ xtx @ params
+    sscpr = 0.5 * (sscpr + sscpr.T)
+    df_resid = nobs - xtx.shape[0]
+    endog = pd.DataFrame(np.zeros((nobs, len(endog_names))), index=exog.index,
+                         columns=list(endog_names))
+    model = MultivariateLS(endog, exog)
+    model.df_resid = df_resid
+    res = MultivariateLSResults(model, params, normalized_cov_params=np.kron(sscpr, inv_cov) / df_resid,
+                                scale=1, use_t=True)
+    res._fittedmod = (params, df_resid, inv_cov, sscpr)
+    res.cov_resid = sscpr / df_resid
+    return MultivariateLSResultsWrapper(res)
 
 
 def term_hypotheses(term_slices, k_exog):

@@ -26,7 +26,9 @@ Cost model (``n`` trials, ``P`` partitions):
   one float per trial and cell (about 20) back to the client;
 * :meth:`DaskTrajectorySet.fit`: one pass; per partition ``X'Y`` and ``Y'Y``
   (``p x 3k`` and ``3k x 3k`` floats).  ``X'X`` is built on the client, from
-  the trial table, which is small and kept in memory.
+  the trial table, which is small and kept in memory.  The results are a
+  :class:`~orientreg.BezierRegressionResults` made from these moments; their
+  ``summary()`` makes one more pass (four floats per trial, its curve errors).
 """
 
 import numpy as np
@@ -41,14 +43,13 @@ except ImportError as err:  # pragma: no cover - depends on the environment
         f"(dask[dataframe], distributed, pyarrow); {err}"
     ) from None
 
-from scipy import stats
-
 from orientreg import bezier
 from orientreg import diagnostics as dg
 from orientreg._ragged import QUAT_COLUMNS
 from orientreg._validation import integer
 from orientreg.formula import check_design, formula_columns, formula_design
 from orientreg.residuals import _grid_profiles
+from orientreg.results import BezierRegressionResults
 from orientreg.speed import _check_n_points
 from orientreg.trajectory import TrajectorySet, _align_trials
 
@@ -614,32 +615,61 @@ class DaskTrajectorySet:
         Returns
         -------
         DaskBezierRegressionResults
-            ``params``, ``bse``, ``tvalues``, ``pvalues``, ``cov_resid``,
-            ``rsquared``, ``df_resid`` equal to
-            ``BezierRegression.from_formula(formula, sr, degree).fit()``.
+            A :class:`~orientreg.BezierRegressionResults` equal to
+            ``BezierRegression.from_formula(formula, sr, degree).fit()`` on
+            ``sr = ts.slerp_residuals(n_points)`` in memory: ``params``,
+            ``bse``, ``tvalues``, ``pvalues``, ``conf_int()``,
+            ``cov_params()``, ``cov_resid``, ``rsquared``, ``mv_test()``,
+            ``wald_test_terms()``, ``summary()``, ``predict()``,
+            ``predict_trajectory()``; what needs per-trial curves raises
+            (see :class:`DaskBezierRegressionResults`).
 
         Notes
         -----
-        One pass: each partition sends ``X'Y`` and ``Y'Y`` of its trials;
-        ``X'X`` and ``n`` come from the design, which patsy builds on the
-        trial table in memory.  The residual SSCP is
-        ``Y'Y - B'(X'X)B`` with ``B = (X'X)^{-1} X'Y`` (by a Cholesky
-        factorisation of ``X'X``).
+        One pass: each partition sends ``X'Y`` and ``Y'Y`` of its trials,
+        the sums of ``Y`` and of the speed profiles; ``X'X`` and ``n`` come
+        from the design, which patsy builds on the trial table in memory.
+        The estimates are statsmodels' formulas on these moments
+        (:func:`orientreg.compat.multivariate_ls_from_moments`), so they
+        equal the in-memory fit to rounding.  :meth:`summary` makes one more
+        pass (its curve errors: four floats per trial).
         """
+        import patsy
+
+        from orientreg.formula import exog_design
+        from orientreg.model import BezierRegression
+
         if basis not in bezier.BASES:
             raise ValueError(f"basis must be one of {bezier.BASES}; got {basis!r}")
         integer(degree, "degree", 2 if basis == "bezier" else 1)
-        X = formula_design(formula, self.trials, "the trial table")
+        n_points = _check_n_points(n_points)
+        k = bezier.n_control_points(degree, basis, n_knots)
+        if k == 0:
+            raise ValueError(f"basis={basis!r}, degree {degree}, n_knots={n_knots} has no control points")
+        X = formula_design(formula, self.trials, "the trial table",
+                           patsy.EvalEnvironment.capture(1))
         check_design(X.to_numpy(dtype=float), list(X.columns), self.trials.index)
-        Xa = X.to_numpy(dtype=float)
-        parts = self._tasks(_pass_moments, _check_n_points(n_points), degree, basis, n_knots,
+        Xa, exog_names, design_info = exog_design(X, self.trials.index)
+        parts = self._tasks(_pass_moments, n_points, degree, basis, n_knots,
                             per_part=([Xa[pos] for pos in self._pos if len(pos)],))
         XtY, YtY, Ysum, alpha_sum = _tree(parts, _sum).compute()
-        k = len(Ysum) // 3
-        res = DaskBezierRegressionResults(
-            Xa.T @ Xa, XtY, YtY, Ysum, len(Xa), list(X.columns),
-            bezier.control_point_names(k), getattr(X, "design_info", None), formula,
-            degree, basis, alpha_sum / len(Xa), _has_constant(Xa))
+
+        mod = BezierRegression.__new__(BezierRegression)  # the design, no responses
+        mod.data = _MomentData(self.trials, n_points)
+        mod.degree, mod.basis = int(degree), basis
+        mod.n_knots = bezier._basis(basis, n_knots)[1] if basis == "bspline" else None
+        mod.design_info, mod.formula = design_info, formula
+        mod.n_control = k
+        mod.endog_names = bezier.control_point_names(k)
+        mod.exog_names = exog_names
+        mod.exog = pd.DataFrame(Xa, index=self.trials.index, columns=exog_names)
+        mod.nobs = len(Xa)
+        mod._trial_columns = set(map(str, self.trials.columns))
+        mod._grid = mod.data.t
+        res = DaskBezierRegressionResults._from_moments(mod, Xa.T @ Xa, XtY, YtY, Ysum,
+                                                        alpha_sum / len(Xa))
+        res._dts = self
+        res._mean_points = (Ysum / len(Xa)).reshape(k, 3)
         res._train = self.trials[formula_columns(formula, self.trials.columns)]
         return res
 
@@ -675,10 +705,6 @@ def _draw_block(exog, formula, train, key, params, n_sims, ss, L):
     return (mean[:, None, :] + z @ L.T).reshape(len(exog), n_sims, -1, 3)
 
 
-def _has_constant(X):
-    return int(np.any(np.all(X == X[:1], axis=0) & np.any(X != 0, axis=0)))
-
-
 def _sum(*parts):
     if isinstance(parts[0], tuple):
         return tuple(sum(x[1:], x[0]) for x in zip(*parts))
@@ -711,72 +737,108 @@ def _local(spec, pos):
     return (kind, values[u], inv.astype(np.intp))
 
 
-class DaskBezierRegressionResults:
-    """Estimates of :meth:`DaskTrajectorySet.fit`: the in-memory figures, from moments.
+_NOT_KEPT = ("{what} needs the per-trial control points or residual curves, which a fit "
+             "from moments on dask does not keep (its partitions send X'Y and Y'Y only); "
+             "use the in-memory BezierRegression for it")
 
-    Attributes
-    ----------
-    params, bse, tvalues, pvalues : pandas.DataFrame, shape (n_exog, 3 k)
-    cov_resid : pandas.DataFrame, shape (3 k, 3 k)
-    rsquared : pandas.Series
-    nobs, df_resid, df_model : int
-    speed_profile : pandas.Series
-        The mean empirical speed profile on the grid.
-    design_info : patsy.DesignInfo
+
+class _MomentData:
+    """What a fit from moments knows of its training data: the trial table and
+    the grid (the stand-in for the model's SlerpResiduals)."""
+
+    speed = "empirical"
+
+    def __init__(self, trials, n_points):
+        self.trials = trials
+        self.n_trials = len(trials)
+        self.n_points = int(n_points)
+        self.t = np.linspace(0.0, 1.0, self.n_points)
+
+    @property
+    def tangent(self):
+        raise ValueError(_NOT_KEPT.format(what="this (the residual curves: curve_errors(), "
+                                          "residuals='bootstrap')"))
+
+    @property
+    def alpha(self):
+        raise ValueError(_NOT_KEPT.format(what="the per-trial speed profiles"))
+
+
+def _pass_curve_errors(part, table, spec, n_points, degree, basis, n_knots, params, mean, X):
+    """The summary's four distances of each trial (approximation, model, slerp, null)."""
+    ts = _part_set(part, table, spec)
+    sr = ts.slerp_residuals(n_points, "empirical")
+    Z, t = sr.tangent, sr.t
+
+    def ev(P):
+        return bezier.eval_curves(P, t, degree, basis, n_knots)
+
+    P = bezier.fit_curves(Z, degree, t=t, basis=basis, n_knots=n_knots)
+    fitted = (X @ params).reshape(len(X), -1, 3)
+    return np.column_stack([bezier.curve_distance(Z, ev(P)), bezier.curve_distance(Z, ev(fitted)),
+                            bezier.curve_distance(Z), bezier.curve_distance(Z, ev(mean))])
+
+
+class DaskBezierRegressionResults(BezierRegressionResults):
+    """:class:`~orientreg.BezierRegressionResults` of :meth:`DaskTrajectorySet.fit`.
+
+    Built from the sufficient statistics (``BezierRegressionResults._from_moments``);
+    estimates, covariances, tests, the summary and predictions are the
+    in-memory ones.  Beyond them, :meth:`predict` also takes a dask
+    DataFrame and :meth:`simulate_control_points` draws control points for
+    many new rows as a dask array.
+
+    What needs per-trial data raises a ``ValueError`` saying so:
+    ``fittedvalues``, ``resid``, ``curve_errors()``, robust covariances
+    (``get_robustcov_results``), ``simulate``/``prediction_bands``/
+    ``prediction_band`` with ``within=True`` (the within-curve bootstrap)
+    and ``residuals="bootstrap"``.  :meth:`summary` computes its curve
+    errors with one more pass over the frames (four floats per trial), once.
     """
 
-    def __init__(self, XtX, XtY, YtY, Ysum, n, exog_names, endog_names, design_info,
-                 formula, degree, basis, speed, k_constant):
-        self.nobs = int(n)
-        self.exog_names, self.endog_names = exog_names, endog_names
-        self.design_info, self.formula = design_info, formula
-        self.degree, self.basis = int(degree), basis
-        self.k_constant = k_constant
-        p = len(exog_names)
-        self.df_resid = self.nobs - p
-        self.df_model = p - k_constant
-        L = np.linalg.cholesky(XtX)
-        B = np.linalg.solve(L.T, np.linalg.solve(L, XtY))
-        sscp = YtY - B.T @ XtX @ B
-        sscp = 0.5 * (sscp + sscp.T)
-        cov = sscp / self.df_resid
-        inv = np.linalg.inv(XtX)
-        bse = np.sqrt(np.outer(np.diag(inv), np.diag(cov)))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            tv = B / bse
-        pv = 2 * stats.t.sf(np.abs(tv), self.df_resid)
-        frame = lambda a: pd.DataFrame(a, index=exog_names, columns=endog_names)  # noqa: E731
-        self.params, self.bse, self.tvalues, self.pvalues = map(frame, (B, bse, tv, pv))
-        self.cov_resid = pd.DataFrame(cov, index=endog_names, columns=endog_names)
-        ssr = np.diag(sscp)
-        tss = np.diag(YtY) - (Ysum**2 / n if k_constant else 0.0)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            self.rsquared = pd.Series(1.0 - ssr / tss, index=endog_names, name="rsquared")
-        prof = np.clip(np.asarray(speed, dtype=float), 0.0, 1.0)
-        prof[0], prof[-1] = 0.0, 1.0
-        self.speed_profile = pd.Series(prof, index=pd.Index(np.linspace(0, 1, len(prof)),
-                                                             name="t"), name="alpha")
+    @property
+    def fittedvalues(self):
+        raise ValueError(_NOT_KEPT.format(what="fittedvalues (and predict() without exog)"))
 
-    def conf_int(self, alpha=0.05):
-        """Confidence intervals (Student t, ``df_resid``), as
-        :meth:`orientreg.BezierRegressionResults.conf_int`: index ``(response,
-        term)``, columns ``lower``, ``upper``."""
-        q = stats.t.ppf(1.0 - alpha / 2.0, self.df_resid)
-        b, e = self.params.to_numpy().T.ravel(), self.bse.to_numpy().T.ravel()
-        index = pd.MultiIndex.from_product([self.endog_names, self.exog_names],
-                                           names=["response", "term"])
-        return pd.DataFrame({"lower": b - q * e, "upper": b + q * e}, index=index)
+    @property
+    def resid(self):
+        raise ValueError(_NOT_KEPT.format(what="resid (and robust covariances)"))
 
-    def predict(self, exog):
+    @property
+    def _within(self):
+        raise ValueError(_NOT_KEPT.format(
+            what="the within-curve bootstrap (simulate, prediction_bands, prediction_band, "
+                 "simulate_curves with within=True)") + "; pass within=False")
+
+    def _curve_error_figures(self):
+        cached = getattr(self, "_figures", None)
+        if cached is not None:
+            return cached
+        mod, dts = self.model, self._dts
+        X = mod.exog.to_numpy()
+        mean = self._mean_points
+        parts = dts._tasks(_pass_curve_errors, mod.data.n_points, mod.degree, mod.basis,
+                           mod.n_knots, self.params.to_numpy(), mean,
+                           per_part=([X[pos] for pos in dts._pos if len(pos)],))
+        D = np.empty((self.nobs, 4))
+        for pos, block in zip([p for p in dts._pos if len(p)], dask.compute(*parts)):
+            D[pos] = block
+        self._figures = tuple(float(np.median(d)) if d.size else float("nan") for d in D.T)
+        return self._figures
+
+    def predict(self, exog=None):
         """Predicted control points for new trials, shape (m, k, 3).
 
-        ``exog`` is a pandas DataFrame of covariates (the design is rebuilt
-        by patsy from the fit's design info) or a dask DataFrame (the result
-        is then a dask array, one block per partition).
+        ``exog`` as in :meth:`orientreg.BezierRegressionResults.predict`
+        (a pandas DataFrame: the same validation and result), or a dask
+        DataFrame: a dask array, one block per partition, each built by
+        patsy from the fit's design info on its worker.
         """
+        if not isinstance(exog, dd.DataFrame):
+            return super().predict(exog)
         return self._blocks(exog, _predict_block, lambda p, i: (), (3,))
 
-    def simulate(self, exog, n_sims, seed=None):
+    def simulate_control_points(self, exog, n_sims, seed=None):
         """Control points drawn from the fitted model, ``N(predict(exog), cov_resid)``.
 
         Parameters
@@ -820,26 +882,22 @@ class DaskBezierRegressionResults:
     def _blocks(self, exog, fn, extra, shape):
         """``fn`` on ``exog`` (pandas) or on each of its partitions (a dask array)."""
         params = self.params.to_numpy()
-        key = dask.base.tokenize(self.formula, self._train)
-        k = len(self.endog_names) // 3
+        key = dask.base.tokenize(self.model.formula, self._train)
+        k = len(self.model.endog_names) // 3
         if not isinstance(exog, dd.DataFrame):
             if not isinstance(exog, pd.DataFrame):
                 raise ValueError("exog must be a pandas or dask DataFrame; got "
                                  f"{type(exog).__name__}")
-            _DESIGNS[key] = self.design_info  # the client's own process needs no rebuild
-            return fn(exog, self.formula, self._train, key, params, *extra(exog, 0))
+            _DESIGNS[key] = self.model.design_info  # the client's own process needs no rebuild
+            return fn(exog, self.model.formula, self._train, key, params, *extra(exog, 0))
         import dask.array as da
-        _DESIGNS[key] = self.design_info
+        _DESIGNS[key] = self.model.design_info
         train = dask.delayed(self._train, pure=True)
-        blocks = [da.from_delayed(dask.delayed(fn, pure=True)(p, self.formula, train, key,
+        blocks = [da.from_delayed(dask.delayed(fn, pure=True)(p, self.model.formula, train, key,
                                                              params, *extra(p, i)),
                                   (np.nan,) + shape[:-1] + (k, 3), dtype=float)
                   for i, p in enumerate(exog.to_delayed())]
         return da.concatenate(blocks, axis=0, allow_unknown_chunksizes=True)
-
-    def __repr__(self):
-        return (f"<DaskBezierRegressionResults: {self.formula}, degree={self.degree}, "
-                f"{self.nobs} trials>")
 
 
 # --------------------------------------------------------------------------

@@ -241,6 +241,60 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
     _robust_cov = None
 
     def __init__(self, model, sm_results):
+        self._set_estimates(model, sm_results)
+        n, k = self.nobs, model.n_control
+        X = model.exog.to_numpy()
+        Y = model.endog.to_numpy()
+        Yhat = X @ self.params.to_numpy()
+        self.fittedvalues = Yhat.reshape(n, k, 3)
+        self.resid = (Y - Yhat).reshape(n, k, 3)
+        ssr = ((Y - Yhat) ** 2).sum(axis=0)
+        tss = ((Y - Y.mean(axis=0)) ** 2).sum(axis=0) if self.k_constant else (Y**2).sum(axis=0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            self.rsquared = pd.Series(1.0 - ssr / tss, index=model.endog_names, name="rsquared")
+        self._xtx_inv = np.linalg.inv(X.T @ X)
+
+        data = model.data
+        within = data.tangent - model.evaluate(model.control_points)
+        within[:, 0] = 0.0
+        within[:, -1] = 0.0
+        self._within = within
+        prof, self._speed_bad = self._average_alpha(data)
+        self.speed_profile = pd.Series(prof, index=pd.Index(data.t, name="t"), name="alpha")
+
+    @classmethod
+    def _from_moments(cls, model, xtx, xty, yty, ysum, alpha_mean):
+        """Results from the sufficient statistics of the fit, without per-trial data.
+
+        The path of :meth:`orientreg.dask.DaskTrajectorySet.fit`: ``model``
+        carries the design (``exog``, names, design info, basis) but no
+        responses; ``xtx``, ``xty``, ``yty`` are ``X'X``, ``X'Y``, ``Y'Y``,
+        ``ysum`` the column sums of ``Y`` (for ``rsquared``) and
+        ``alpha_mean`` the training trials' mean speed profile on
+        ``model.data.t``.  Estimates, covariances and MANOVA tests are
+        statsmodels' (:func:`orientreg.compat.multivariate_ls_from_moments`);
+        ``fittedvalues``, ``resid`` and the within-curve deviations are not
+        set (a subclass says what needs them).
+        """
+        sm = compat.multivariate_ls_from_moments(xtx, xty, yty, model.nobs, model.exog,
+                                                 model.endog_names)
+        self = cls.__new__(cls)
+        self._set_estimates(model, sm)
+        ysum = np.asarray(ysum, dtype=float)
+        ssr = np.diag(self.cov_resid.to_numpy()) * self.df_resid
+        tss = np.diag(yty) - (ysum**2 / self.nobs if self.k_constant else 0.0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            self.rsquared = pd.Series(1.0 - ssr / tss, index=model.endog_names, name="rsquared")
+        self._xtx_inv = np.linalg.inv(xtx)
+        alpha_mean = np.asarray(alpha_mean, dtype=float)
+        self._speed_bad = [] if np.isfinite(alpha_mean).all() else ["(not identified: some)"]
+        prof = np.clip(alpha_mean, 0.0, 1.0)
+        prof[0], prof[-1] = 0.0, 1.0
+        self.speed_profile = pd.Series(prof, index=pd.Index(model.data.t, name="t"), name="alpha")
+        return self
+
+    def _set_estimates(self, model, sm_results):
+        """The estimates of a statsmodels ``MultivariateLS`` fit, relabelled."""
         self.model = model
         self._sm = sm_results
         xn, yn = model.exog_names, model.endog_names
@@ -258,26 +312,6 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
         self.tvalues = frames["tvalues"]
         self.pvalues = frames["pvalues"]
         self.cov_resid = pd.DataFrame(np.asarray(sm_results.cov_resid, dtype=float), index=yn, columns=yn)
-
-        n, k = self.nobs, model.n_control
-        X = model.exog.to_numpy()
-        Y = model.endog.to_numpy()
-        Yhat = X @ self.params.to_numpy()
-        self.fittedvalues = Yhat.reshape(n, k, 3)
-        self.resid = (Y - Yhat).reshape(n, k, 3)
-        ssr = ((Y - Yhat) ** 2).sum(axis=0)
-        tss = ((Y - Y.mean(axis=0)) ** 2).sum(axis=0) if self.k_constant else (Y**2).sum(axis=0)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            self.rsquared = pd.Series(1.0 - ssr / tss, index=yn, name="rsquared")
-        self._xtx_inv = np.linalg.inv(X.T @ X)
-
-        data = model.data
-        within = data.tangent - model.evaluate(model.control_points)
-        within[:, 0] = 0.0
-        within[:, -1] = 0.0
-        self._within = within
-        prof, self._speed_bad = self._average_alpha(data)
-        self.speed_profile = pd.Series(prof, index=pd.Index(data.t, name="t"), name="alpha")
 
     # ------------------------------------------------------------------ estimates
     @staticmethod
@@ -668,7 +702,7 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
         BezierRegression Results...
         """
         mod = self.model
-        err = self.curve_errors()
+        approx, this, slerp, null = self._curve_error_figures()
         k = mod.n_control
         smry = compat.Summary()
         dep = f"P1..P{k} (x, y, z)" if k > 1 else "P1 (x, y, z)"
@@ -694,17 +728,14 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
             self, gleft=gleft, gright=gright, yname=dep, xname=mod.exog_names,
             title=title or f"{type(mod).__name__} Results",
         )
-        Z = mod.data.tangent
-        null = mod.evaluate(mod.control_points.mean(axis=0))
         # the rows of the paper's Table 1 (orientreg.diagnostics.error_table)
         fit_left = [
-            ("Approximation:", [f"{_median_max(err['approximation'].to_numpy()):.4f}"]),
-            ("This model:", [f"{_median_max(err['model'].to_numpy()):.4f}"]),
+            ("Approximation:", [f"{approx:.4f}"]),
+            ("This model:", [f"{this:.4f}"]),
         ]
         fit_right = [
-            (f"Slerp - {str(mod.data.speed).capitalize()}:",
-             [f"{_median_max(bezier.curve_distance(Z)):.4f}"]),
-            ("Null:", [f"{_median_max(bezier.curve_distance(Z, null)):.4f}"]),
+            (f"Slerp - {str(mod.data.speed).capitalize()}:", [f"{slerp:.4f}"]),
+            ("Null:", [f"{null:.4f}"]),
         ]
         smry.add_table_2cols(
             self, gleft=fit_left, gright=fit_right, yname=dep, xname=mod.exog_names,
@@ -727,6 +758,16 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
         )
         smry.add_extra_txt([self._cov_note()])
         return smry
+
+    def _curve_error_figures(self):
+        """The summary's curve errors (medians over trials): approximation, this
+        model, the slerp, the null model."""
+        mod = self.model
+        err = self.curve_errors()
+        Z = mod.data.tangent
+        null = mod.evaluate(mod.control_points.mean(axis=0))
+        return (_median_max(err["approximation"].to_numpy()), _median_max(err["model"].to_numpy()),
+                _median_max(bezier.curve_distance(Z)), _median_max(bezier.curve_distance(Z, null)))
 
     def _cov_note(self):
         """What the standard errors cover, for the summary."""
@@ -988,8 +1029,7 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
             scale = np.sqrt(1.0 + np.einsum("ij,jk,ik->i", X, self._xtx_inv, X))
         draws = synth.mvn_draw(mean, self.cov_resid.to_numpy(), n_sims, rng, scale)
         P = draws.reshape(n_sims * m, k, 3)  # virtual row r = s * m + i
-        n_train = self._within.shape[0]
-        pick = rng.integers(n_train, size=n_sims * m) if within else None
+        pick = rng.integers(self._within.shape[0], size=n_sims * m) if within else None
 
         R = n_sims * m
         exog_row = np.tile(np.arange(m), n_sims)

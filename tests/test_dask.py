@@ -92,6 +92,32 @@ def assert_fits_equal(r, m):
     a, b = r.conf_int(0.1), m.conf_int(0.1)
     assert a.index.equals(b.index) and a.columns.equals(b.columns)
     np.testing.assert_allclose(a.to_numpy(), b.to_numpy(), rtol=0, atol=TOL)
+    assert isinstance(r, orr.BezierRegressionResults)
+    a, b = r.cov_params(), m.cov_params()
+    assert a.index.equals(b.index) and a.columns.equals(b.columns)
+    np.testing.assert_allclose(a.to_numpy(), b.to_numpy(), rtol=0, atol=TOL)
+    assert r.k_constant == m.k_constant
+    for typ in (None, 2):
+        mv_r, mv_m = r.mv_test(typ=typ), m.mv_test(typ=typ)
+        assert list(mv_r.results) == list(mv_m.results)
+        for term in mv_m.results:
+            x, y = mv_r[term]["stat"], mv_m[term]["stat"]
+            assert x.index.equals(y.index) and x.columns.equals(y.columns)
+            np.testing.assert_allclose(x.to_numpy(dtype=float), y.to_numpy(dtype=float),
+                                       rtol=1e-10, atol=TOL, err_msg=term)
+    a, b = r.wald_test_terms().table, m.wald_test_terms().table
+    assert a.index.equals(b.index)
+    np.testing.assert_allclose(a.to_numpy(dtype=float), b.to_numpy(dtype=float),
+                               rtol=1e-10, atol=TOL)
+    # the summary: every table but the first's Date/Time lines, as text
+    sr, sm = r.summary(), m.summary()
+    assert len(sr.tables) == len(sm.tables)
+    drop = lambda t: [ln for ln in str(t).splitlines() if "Date:" not in ln and "Time:" not in ln]  # noqa: E731
+    for x, y in zip(sr.tables, sm.tables):
+        assert drop(x) == drop(y)
+    assert sr.extra_txt == sm.extra_txt
+    np.testing.assert_allclose(r._curve_error_figures(), m._curve_error_figures(),
+                               rtol=0, atol=TOL)
 
 
 def test_cluster_table_and_fit(client, shuffled, memory):
@@ -185,6 +211,22 @@ def test_lazy_residuals_and_prediction(data, memory, synchronous):
     np.testing.assert_allclose(res.predict(new), want, rtol=0, atol=TOL)
     lazy = res.predict(dd.from_pandas(new, npartitions=2))
     np.testing.assert_allclose(lazy.compute(), want, rtol=0, atol=TOL)
+    mem = memory["fit"]
+    start, end = [0, 0, 0, 1.0], [0, 0.6, 0, 0.8]
+    np.testing.assert_allclose(res.predict_trajectory(new, start, end, n_frames=11),
+                               mem.predict_trajectory(new, start, end, n_frames=11),
+                               rtol=0, atol=TOL)
+    np.testing.assert_allclose(res.simulate(new, start, end, 3, seed=2, within=False),
+                               mem.simulate(new, start, end, 3, seed=2, within=False),
+                               rtol=0, atol=TOL)
+    # what needs per-trial curves says so
+    for what, call in (("fittedvalues", lambda: res.fittedvalues),
+                       ("fittedvalues", lambda: res.predict()),
+                       ("resid", lambda: res.get_robustcov_results("HC1")),
+                       ("residual curves", lambda: res.curve_errors()),
+                       ("within-curve bootstrap", lambda: res.simulate(new, start, end, 2))):
+        with pytest.raises(ValueError, match=f"{what}.*does not keep"):
+            call()
 
 
 def test_simulate_reproducible_across_schedulers(data, memory, client):
@@ -194,9 +236,9 @@ def test_simulate_reproducible_across_schedulers(data, memory, client):
                                       trials=trials)
         res = dts.fit(FORMULA, degree=2)
     new = dd.from_pandas(trials.iloc[:40], npartitions=4)
-    on_cluster = res.simulate(new, n_sims=30, seed=5).compute()
+    on_cluster = res.simulate_control_points(new, n_sims=30, seed=5).compute()
     with dask.config.set(scheduler="synchronous"):
-        local = res.simulate(new, n_sims=30, seed=5).compute()
+        local = res.simulate_control_points(new, n_sims=30, seed=5).compute()
     np.testing.assert_array_equal(on_cluster, local)
     # partition i draws from the i-th spawned stream: a plain loop as the oracle
     mean = res.predict(trials.iloc[:40]).reshape(40, -1)
@@ -211,7 +253,7 @@ def test_simulate_reproducible_across_schedulers(data, memory, client):
         np.testing.assert_allclose(on_cluster[start:start + m].reshape(m, 30, 3), want,
                                    rtol=0, atol=1e-14)
         start += m
-    draws = res.simulate(trials.iloc[:1], n_sims=4000, seed=0).reshape(4000, 3)
+    draws = res.simulate_control_points(trials.iloc[:1], n_sims=4000, seed=0).reshape(4000, 3)
     scale = np.abs(res.cov_resid.to_numpy()).max()
     np.testing.assert_allclose(np.cov(draws.T), res.cov_resid, atol=0.1 * scale)
 
