@@ -287,7 +287,8 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
             self.rsquared = pd.Series(1.0 - ssr / tss, index=model.endog_names, name="rsquared")
         self._xtx_inv = np.linalg.inv(xtx)
         alpha_mean = np.asarray(alpha_mean, dtype=float)
-        self._speed_bad = [] if np.isfinite(alpha_mean).all() else ["(not identified: some)"]
+        # a non-finite mean: some trials' profiles are NaN, their ids are not in the moments
+        self._speed_bad = [] if np.isfinite(alpha_mean).all() else ["(ids not in the moments)"]
         prof = np.clip(alpha_mean, 0.0, 1.0)
         prof[0], prof[-1] = 0.0, 1.0
         self.speed_profile = pd.Series(prof, index=pd.Index(model.data.t, name="t"), name="alpha")

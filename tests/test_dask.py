@@ -219,6 +219,20 @@ def test_lazy_residuals_and_prediction(data, memory, synchronous):
     np.testing.assert_allclose(res.simulate(new, start, end, 3, seed=2, within=False),
                                mem.simulate(new, start, end, 3, seed=2, within=False),
                                rtol=0, atol=TOL)
+    levels = sorted(trials["task"].unique())[:2]
+    a, b = res.contrast_curve({"C(task)": levels}), mem.contrast_curve({"C(task)": levels})
+    np.testing.assert_allclose(a.effect, b.effect, rtol=0, atol=TOL)
+    np.testing.assert_allclose(a.simultaneous_upper, b.simultaneous_upper, rtol=0, atol=TOL)
+    # another basis: the B-spline fit equals the in-memory one too
+    sr = memory["ts"].slerp_residuals()
+    got = dts.fit(FORMULA, degree=3, basis="bspline", n_knots=2)
+    want = orr.BezierRegression.from_formula(FORMULA, sr, degree=3, basis="bspline",
+                                             n_knots=2).fit()
+    for name in ("params", "bse", "pvalues"):
+        np.testing.assert_allclose(getattr(got, name), getattr(want, name), rtol=0, atol=TOL)
+    np.testing.assert_allclose(got.mv_test()["C(task)"]["stat"].to_numpy(dtype=float),
+                               want.mv_test()["C(task)"]["stat"].to_numpy(dtype=float),
+                               rtol=1e-10, atol=TOL)
     # what needs per-trial curves says so
     for what, call in (("fittedvalues", lambda: res.fittedvalues),
                        ("fittedvalues", lambda: res.predict()),
