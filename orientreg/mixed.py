@@ -204,7 +204,7 @@ def _criterion(st, Lu, Lv, Le, reml, grad=True, keep=False):
     Minv = np.linalg.inv(M)
     G = Lu @ Minv @ Lu.T  # Sigma_u (I + S Sigma_u)^-1
     cMinv = np.linalg.inv(cM)  # C^-1, so that G = (Lu C^-T)(Lu C^-T)'
-    R = np.einsum("iab,cb,icl->ial", cMinv, Lu, T, optimize=True)  # C^-1 Lu' T_i  (m, p, pk)
+    R = (cMinv @ Lu.T) @ T  # C^-1 Lu' T_i  (m, p, pk)
     ry = (cMinv @ (Lu.T @ yq[:, :, None]))[:, :, 0]
     # fixed-effects information and score, coordinate-major (a, k)
     A = np.kron(Seinv, st.Wxx) + np.einsum("sab,skl->akbl", Dinv, st.Qxx).reshape(p * k, p * k)
@@ -330,8 +330,9 @@ def _information(st, Su, Sv, Se):
 
     def tpq(P, Q, w):
         # sum_n w_n tr(P_n E Q_n F) as a (p^2, p^2) matrix: M[(a,b),(c,i)] = P_ia Q_bc
-        return np.einsum("n,nia,nbc->abci", w, P.reshape(-1, p, p), Q.reshape(-1, p, p),
-                         optimize=True).reshape(p * p, p * p)
+        Pt = np.swapaxes(P.reshape(-1, p, p), 1, 2).reshape(-1, p * p)  # (n, (a, i))
+        Mx = (Pt * np.ravel(w)[:, None]).T @ Q.reshape(-1, p * p)  # ((a, i), (b, c))
+        return Mx.reshape(p, p, p, p).transpose(0, 2, 3, 1).reshape(p * p, p * p)
 
     Dp = _duplication(p)
     blocks = {}
@@ -1468,7 +1469,7 @@ class MixedBezierRegressionResults(_CurveErrors):
             return None
         return nu
 
-    def contrast_curve(self, contrast, level=0.95, t=None, band="scheffe"):
+    def contrast_curve(self, contrast, level=0.95, t=None, band="max-t"):
         """Effect curve of a contrast of the fixed effects, with pointwise and simultaneous bands.
 
         As :meth:`BezierRegressionResults.contrast_curve
@@ -1484,7 +1485,7 @@ class MixedBezierRegressionResults(_CurveErrors):
         level : float, default 0.95
         t : array_like, optional
             Relative times; default the training grid.
-        band : {"scheffe", "max-t"}, default "scheffe"
+        band : {"max-t", "scheffe"}, default "max-t"
 
         Returns
         -------
