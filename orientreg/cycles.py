@@ -273,6 +273,119 @@ def cut_signal(quat, reference="extreme"):
     return oq.angle(q, ref), ref
 
 
+def _report_gaps(fr, valid, jump, where, on_gap):
+    """Warn (``on_gap="drop"``) or raise about one group's unfilled gaps.
+
+    ``fr`` the frame numbers, ``valid`` the usable frames, ``jump`` True
+    where the frame numbers jump (a gap between rows).
+    """
+    gaps = find_gaps(~valid)
+    gap_text = [f"{fr[a]}-{fr[b]}" if a != b else f"{fr[a]}"
+                for a, b in zip(gaps["start"], gaps["stop"])]
+    gap_text += [f"{fr[i - 1] + 1}-{fr[i] - 1}" for i in np.flatnonzero(jump)]
+    if gap_text:
+        msg = (
+            f"unfilled gaps{where} at frames {', '.join(gap_text)}: the recording is split "
+            "there, so no cycle spans a gap (the cycle around each gap is dropped)"
+        )
+        if on_gap == "raise":
+            raise ValueError(msg)
+        warnings.warn(msg, GapWarning, stacklevel=4)  # segment_cycles' caller
+
+
+def _segment_group(g, key, *, by, time, quat, frame, signal, reference, cut, prominence,
+                   min_period, on_gap):
+    """The cycles of one group's recording, for :func:`segment_cycles`.
+
+    ``g`` holds the group's rows (all of ``orientations`` without ``by``),
+    ``key`` its level (None without ``by``); the keywords are those of
+    :func:`segment_cycles`.  Returns ``(piece, tab)``, the long frame table
+    and the trial rows of its complete cycles, or None when it has none.
+    """
+    has_frame = frame is not None and frame in g.columns
+    has_status = "status" in g.columns
+    where = "" if by is None else f" ({by} = {key})"
+    g = g.sort_values(frame if has_frame else time, kind="stable")
+    t = g[time].to_numpy(dtype=float)
+    q = g[quat].to_numpy(dtype=float)
+    if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+        raise ValueError(f"times must be finite and strictly increasing{where}")
+    fr = g[frame].to_numpy() if has_frame else np.arange(len(g))
+    valid = np.isfinite(q).all(axis=1)
+    zero = valid & ~(np.linalg.norm(np.where(valid[:, None], q, 1.0), axis=1) > 0)
+    if zero.any():
+        raise ValueError(f"zero-norm quaternions{where} at frames {first_ids(fr[zero])}")
+    if signal is not None:
+        valid &= np.isfinite(g[signal].to_numpy(dtype=float))
+    jump = np.concatenate([[False], np.diff(fr) != 1]) if has_frame else np.zeros(len(g), bool)
+    _report_gaps(fr, valid, jump, where, on_gap)
+    if valid.sum() < 3:
+        return None
+    qv = oq.normalize(q[valid])
+    if signal is None:
+        ref = reference
+        if isinstance(reference, dict):
+            if key not in reference:
+                raise ValueError(f"reference has no entry for {by} = {key!r}")
+            ref = reference[key]
+        sig_v, _ = cut_signal(qv, ref)
+    else:
+        sig_v = g[signal].to_numpy(dtype=float)[valid]
+    # runs of consecutive valid frames: positions in the valid subset
+    pos = np.flatnonzero(valid)
+    new_run = np.concatenate([[True], (np.diff(pos) != 1) | jump[pos[1:]]])
+    run_start = np.flatnonzero(new_run)
+    run_stop = np.append(run_start[1:], len(pos))
+    dt = np.median(np.diff(t)) if len(t) > 1 else 1.0
+    dist = 2 if min_period is None else max(2, int(np.ceil(float(min_period) / dt)))
+    if prominence is None:
+        lo, hi = np.percentile(sig_v, [5, 95])
+        prom = 0.5 * (hi - lo)
+    else:
+        prom = prominence
+    starts = []
+    for a, b in zip(run_start, run_stop):  # a few runs, split at long gaps
+        cuts = find_cuts(sig_v[a:b], cut=cut, prominence=prom, min_distance=dist) + a
+        starts.append(np.column_stack([cuts[:-1], cuts[1:]]))
+    se = np.concatenate(starts) if starts else np.zeros((0, 2), np.intp)
+    if len(se) == 0:
+        return None
+    first, last = pos[se[:, 0]], pos[se[:, 1]]  # rows of g
+    length = last - first + 1
+    idx = np.repeat(first, length) + (
+        np.arange(length.sum()) - np.repeat(np.cumsum(length) - length, length)
+    )
+    cyc = np.arange(1, len(se) + 1)
+    ids = [f"{key}-{c:02d}" for c in cyc] if by is not None else list(cyc)
+    if has_status:
+        filled = (g["status"].to_numpy() == "filled").astype(int)
+    else:
+        filled = np.zeros(len(g), int)
+    nf = np.add.reduceat(filled[idx], np.cumsum(length) - length)
+    piece = pd.DataFrame(
+        {"trial": np.repeat(np.array(ids, dtype=object), length), "time": t[idx]}
+    )
+    qc = oq.normalize(q[idx])
+    for k, name in enumerate(QUAT):
+        piece[name] = qc[:, k]
+    tab = pd.DataFrame(
+        {
+            "cycle": cyc,
+            "start": t[first],
+            "end": t[last],
+            "start_frame": fr[first],
+            "end_frame": fr[last],
+            "n_filled": nf,
+        },
+        index=pd.Index(ids, name="trial"),
+    )
+    if cut == "both":
+        tab["phase"] = np.where(sig_v[se[:, 1]] > sig_v[se[:, 0]], "rise", "fall")
+    if by is not None:
+        tab.insert(0, by, key)
+    return piece, tab
+
+
 def segment_cycles(
     orientations,
     by=None,
@@ -369,8 +482,6 @@ def segment_cycles(
     if by is not None and orientations[by].isna().any():
         bad = first_ids(np.flatnonzero(orientations[by].isna().to_numpy()))
         raise ValueError(f"column {by!r} is missing at rows {bad}: every frame needs its group")
-    has_frame = frame is not None and frame in orientations.columns
-    has_status = "status" in orientations.columns
     if by is None:
         groups = [(None, orientations)]
     else:
@@ -378,98 +489,13 @@ def segment_cycles(
     pieces = []
     rows = []
     for key, g in groups:  # a handful of groups (sides), not trials
-        where = "" if by is None else f" ({by} = {key})"
-        g = g.sort_values(frame if has_frame else time, kind="stable")
-        t = g[time].to_numpy(dtype=float)
-        q = g[quat].to_numpy(dtype=float)
-        if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
-            raise ValueError(f"times must be finite and strictly increasing{where}")
-        fr = g[frame].to_numpy() if has_frame else np.arange(len(g))
-        valid = np.isfinite(q).all(axis=1)
-        zero = valid & ~(np.linalg.norm(np.where(valid[:, None], q, 1.0), axis=1) > 0)
-        if zero.any():
-            raise ValueError(f"zero-norm quaternions{where} at frames {first_ids(fr[zero])}")
-        if signal is not None:
-            valid &= np.isfinite(g[signal].to_numpy(dtype=float))
-        jump = np.concatenate([[False], np.diff(fr) != 1]) if has_frame else np.zeros(len(g), bool)
-        gaps = find_gaps(~valid)
-        gap_text = [f"{fr[a]}-{fr[b]}" if a != b else f"{fr[a]}"
-                    for a, b in zip(gaps["start"], gaps["stop"])]
-        gap_text += [f"{fr[i - 1] + 1}-{fr[i] - 1}" for i in np.flatnonzero(jump)]
-        if gap_text:
-            msg = (
-                f"unfilled gaps{where} at frames {', '.join(gap_text)}: the recording is split "
-                "there, so no cycle spans a gap (the cycle around each gap is dropped)"
-            )
-            if on_gap == "raise":
-                raise ValueError(msg)
-            warnings.warn(msg, GapWarning, stacklevel=2)
-        if valid.sum() < 3:
-            continue
-        qv = oq.normalize(q[valid])
-        if signal is None:
-            ref = reference
-            if isinstance(reference, dict):
-                if key not in reference:
-                    raise ValueError(f"reference has no entry for {by} = {key!r}")
-                ref = reference[key]
-            sig_v, _ = cut_signal(qv, ref)
-        else:
-            sig_v = g[signal].to_numpy(dtype=float)[valid]
-        # runs of consecutive valid frames: positions in the valid subset
-        pos = np.flatnonzero(valid)
-        new_run = np.concatenate([[True], (np.diff(pos) != 1) | jump[pos[1:]]])
-        run_start = np.flatnonzero(new_run)
-        run_stop = np.append(run_start[1:], len(pos))
-        dt = np.median(np.diff(t)) if len(t) > 1 else 1.0
-        dist = 2 if min_period is None else max(2, int(np.ceil(float(min_period) / dt)))
-        if prominence is None:
-            lo, hi = np.percentile(sig_v, [5, 95])
-            prom = 0.5 * (hi - lo)
-        else:
-            prom = prominence
-        starts = []
-        for a, b in zip(run_start, run_stop):  # a few runs, split at long gaps
-            cuts = find_cuts(sig_v[a:b], cut=cut, prominence=prom, min_distance=dist) + a
-            starts.append(np.column_stack([cuts[:-1], cuts[1:]]))
-        se = np.concatenate(starts) if starts else np.zeros((0, 2), np.intp)
-        if len(se) == 0:
-            continue
-        first, last = pos[se[:, 0]], pos[se[:, 1]]  # rows of g
-        length = last - first + 1
-        idx = np.repeat(first, length) + (
-            np.arange(length.sum()) - np.repeat(np.cumsum(length) - length, length)
+        out = _segment_group(
+            g, key, by=by, time=time, quat=quat, frame=frame, signal=signal, reference=reference,
+            cut=cut, prominence=prominence, min_period=min_period, on_gap=on_gap,
         )
-        cyc = np.arange(1, len(se) + 1)
-        ids = [f"{key}-{c:02d}" for c in cyc] if by is not None else list(cyc)
-        if has_status:
-            filled = (g["status"].to_numpy() == "filled").astype(int)
-        else:
-            filled = np.zeros(len(g), int)
-        nf = np.add.reduceat(filled[idx], np.cumsum(length) - length)
-        piece = pd.DataFrame(
-            {"trial": np.repeat(np.array(ids, dtype=object), length), "time": t[idx]}
-        )
-        qc = oq.normalize(q[idx])
-        for k, name in enumerate(QUAT):
-            piece[name] = qc[:, k]
-        pieces.append(piece)
-        tab = pd.DataFrame(
-            {
-                "cycle": cyc,
-                "start": t[first],
-                "end": t[last],
-                "start_frame": fr[first],
-                "end_frame": fr[last],
-                "n_filled": nf,
-            },
-            index=pd.Index(ids, name="trial"),
-        )
-        if cut == "both":
-            tab["phase"] = np.where(sig_v[se[:, 1]] > sig_v[se[:, 0]], "rise", "fall")
-        if by is not None:
-            tab.insert(0, by, key)
-        rows.append(tab)
+        if out is not None:
+            pieces.append(out[0])
+            rows.append(out[1])
     if not pieces:
         raise ValueError(
             "no complete cycle found: check the cut rule (prominence, min_period, reference)"
