@@ -63,7 +63,7 @@ def child(part, n, repeat):
     ts = None if part == "stages" else TrajectorySet.from_frame(frame, trials=trials)
     out = {"trials": n, "part": part, "rows": []}
     if part == "stages":
-        from orientreg.diagnostics import _table
+        from orientreg.diagnostics import _paper_table
 
         times = {k: [] for k in ("from_frame", "speed profiles", "residuals, both speeds",
                                  "table")}
@@ -76,7 +76,7 @@ def child(part, n, repeat):
             t2 = time.perf_counter()
             emp, avg = s._residual_sets(("empirical", "average"))  # as error_table does
             t3 = time.perf_counter()
-            _table(emp, avg, "subject", "task", (2, 3, 4), None, "subject", 0, fixed=True)
+            _paper_table(emp, avg, "subject", "task", (2, 3, 4), None, "subject", 0)
             t4 = time.perf_counter()
             for k, v in zip(times, (t1 - t0, t2 - t1, t3 - t2, t4 - t3)):
                 times[k].append(v)

@@ -1121,64 +1121,86 @@ def _mixed_rows(cells, row, spec, degrees, folds):
             cells.add(target, row, _dcol(d), _Pred(preds[d]))
 
 
-def _table(emp, avg, subject, task, degrees, models, cv, seed, fixed, alt=None):
-    """Shared body of :func:`error_table` and :func:`compare_models`.
+def _check_models(models, fixed_rows=()):
+    """The ``models`` dict of a table, checked, and the table's row names.
 
-    ``alt``: optional predicted-speed residuals (see :func:`_predicted_speed_rows`).
+    ``fixed_rows`` are the rows the table has before the models (Table 1's).
     """
-    aliases = {"subject": subject, "task": task} if fixed else {}
-    Z, t, trials = _curves(emp)
-    n = len(Z)
-    degrees = _degrees(degrees)
     models = {} if models is None else dict(models)
     for name, formula in models.items():
         if not isinstance(formula, str) and not _is_mixed(formula):
             raise ValueError(f"model {name!r}: the formula must be a string or an "
                              f"orientreg.mixed.MixedSpec; got {formula!r}")
-    row_names = (list(TABLE1_ROWS) if fixed else []) + [str(k) for k in models]
+    row_names = list(fixed_rows) + [str(k) for k in models]
     if len(set(row_names)) != len(row_names):
         raise ValueError(
             f"model names must be distinct and differ from the Table 1 rows; got {list(models)}"
         )
-    cols = (["Error"] if fixed else []) + [_dcol(d) for d in degrees]
+    return models, row_names
+
+
+def _paper_table(emp, avg, subject, task, degrees, models, cv, seed, alt=None):
+    """The table of :func:`error_table`: Table 1's rows, then the ``models`` rows.
+
+    ``alt``: optional predicted-speed residuals (see :func:`_predicted_speed_rows`).
+    """
+    Z, t, trials = _curves(emp)
+    n = len(Z)
+    degrees = _degrees(degrees)
+    models, row_names = _check_models(models, TABLE1_ROWS)
+    cols = ["Error"] + [_dcol(d) for d in degrees]
     cells = _Cells(row_names, cols)
     frame = cells.frame
-    known = {}
-    if fixed:  # subject and task codes: once for every use
-        s, s_levels = _codes(trials, subject, "subject")
-        j, j_levels = _codes(trials, task, "task")
-        known = {k: v for k, v in ((subject, (s, s_levels)), (task, (j, j_levels)))
-                 if isinstance(k, str)}
-    folds = _folds(trials, cv, seed, aliases or None, known)
+    # subject and task codes: once for every use
+    s, s_levels = _codes(trials, subject, "subject")
+    j, j_levels = _codes(trials, task, "task")
+    known = {k: v for k, v in ((subject, (s, s_levels)), (task, (j, j_levels)))
+             if isinstance(k, str)}
+    folds = _folds(trials, cv, seed, {"subject": subject, "task": task}, known)
     P = _fit_all(Z, t, degrees)
-    counts = {"trials": n}
-    rows = {}
-    if fixed:
-        d_within = _within_distances(Z, s, j)  # once, for both uses
-        n_pairs = len(d_within)
-        counts.update({"subjects": len(s_levels), "tasks": len(j_levels),
-                       "replicate cells": n_pairs})
-        cells.put(frame, "Within Subject", "Error",
-                  lambda: _within_error(d_within))
-        cells.add(frame, "Between Subject", "Error",
-                  _Pred(_group_mean(j, len(j_levels), Z), j, curves=True),
-                  lambda d: float(np.median(_group_median(j, len(j_levels), d))))
-        cells.add(frame, "Slerp - Empirical", "Error", _origin(Z))
-        if avg is None:
-            cells.notes.append("Slerp - Average: needs the raw trajectories (pass a TrajectorySet)")
-        else:
-            cells.put(frame, "Slerp - Average", "Error", lambda: slerp_error(avg))
-        for d in degrees:
-            cells.add(frame, "Approximation", _dcol(d), _Pred(P[d]))
-        for f, target in ((None, frame), (folds, cells.cv_frame)):
-            if target is cells.cv_frame and folds is None:
-                continue
-            values, index = _group_mean_values(_zero(n), 1, Z, f, "Null Average")
-            cells.add(target, "Null Average", "Error", _Pred(values, index, curves=True))
-        # codes with their levels: notes name the levels
-        rows = {"Null": ("group", (_zero(n), pd.Index([0], name="Null"))),
-                "Subject Predictor": ("group", (s, s_levels)),
-                "Task Predictor": ("group", (j, j_levels))}
+    d_within = _within_distances(Z, s, j)  # once, for both uses
+    counts = {"trials": n, "subjects": len(s_levels), "tasks": len(j_levels),
+              "replicate cells": len(d_within)}
+    cells.put(frame, "Within Subject", "Error",
+              lambda: _within_error(d_within))
+    cells.add(frame, "Between Subject", "Error",
+              _Pred(_group_mean(j, len(j_levels), Z), j, curves=True),
+              lambda d: float(np.median(_group_median(j, len(j_levels), d))))
+    cells.add(frame, "Slerp - Empirical", "Error", _origin(Z))
+    if avg is None:
+        cells.notes.append("Slerp - Average: needs the raw trajectories (pass a TrajectorySet)")
+    else:
+        cells.put(frame, "Slerp - Average", "Error", lambda: slerp_error(avg))
+    for d in degrees:
+        cells.add(frame, "Approximation", _dcol(d), _Pred(P[d]))
+    for f, target in ((None, frame), (folds, cells.cv_frame)):
+        if target is cells.cv_frame and folds is None:
+            continue
+        values, index = _group_mean_values(_zero(n), 1, Z, f, "Null Average")
+        cells.add(target, "Null Average", "Error", _Pred(values, index, curves=True))
+    # codes with their levels: notes name the levels
+    rows = {"Null": ("group", (_zero(n), pd.Index([0], name="Null"))),
+            "Subject Predictor": ("group", (s, s_levels)),
+            "Task Predictor": ("group", (j, j_levels))}
+    return _finish_table(cells, emp, Z, t, trials, P, rows, models, folds, counts, cols, alt)
+
+
+def _models_table(residuals, degrees, models, cv, seed):
+    """The table of :func:`compare_models`: one row per model."""
+    Z, t, trials = _curves(residuals)
+    degrees = _degrees(degrees)
+    models, row_names = _check_models(models)
+    cols = [_dcol(d) for d in degrees]
+    cells = _Cells(row_names, cols)
+    folds = _folds(trials, cv, seed, None, {})
+    P = _fit_all(Z, t, degrees)
+    return _finish_table(cells, residuals, Z, t, trials, P, {}, models, folds,
+                         {"trials": len(Z)}, cols)
+
+
+def _finish_table(cells, emp, Z, t, trials, P, rows, models, folds, counts, cols, alt=None):
+    """The rows shared by both tables, measured: ``rows`` (the row specification
+    ``{name: (kind, spec)}`` of :func:`_model_rows`) extended by the ``models``."""
     if any(_is_mixed(v) for v in models.values()):
         data = emp if isinstance(emp, SlerpResiduals) else SlerpResiduals(Z, t=t, trials=trials)
     rows.update({k: ("mixed", (v, data)) if _is_mixed(v) else ("formula", v)
@@ -1420,7 +1442,7 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
         alt = _predicted_speed_residuals(ts, emp, avg, predicted_speed, speed_model, cv, seed,
                                          subject, task, n_points, chunk_size)
     say("table" + ("" if cv is None else f", cross-validated ({cv!r})"))
-    out = _table(emp, avg, subject, task, degrees, models, cv, seed, fixed=True, alt=alt)
+    out = _paper_table(emp, avg, subject, task, degrees, models, cv, seed, alt=alt)
     say("done")
     return out
 
@@ -1468,7 +1490,7 @@ def compare_models(residuals, models, degrees=(2, 3, 4), cv=None, seed=0, progre
         raise ValueError("models must be a non-empty dict {row name: formula}")
     say = _progress(progress, "compare_models")
     say(f"{len(models)} models" + ("" if cv is None else f", cross-validated ({cv!r})"))
-    out = _table(residuals, None, None, None, degrees, models, cv, seed, fixed=False)
+    out = _models_table(residuals, degrees, models, cv, seed)
     say("done")
     return out
 
