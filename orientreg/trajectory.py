@@ -606,15 +606,17 @@ class TrajectorySet:
     __getitem__ = select
 
     # ------------------------------------------------------------- pipeline
-    def _continuous(self, chunk_size=None):
-        """Compute (once) the empirical speed profiles; steps 2-3.
+    def _cached_speed_profiles(self, chunk_size=None):
+        """The empirical speed profiles (ragged), computed once and cached; steps 2-3.
 
         Sign continuity needs no copy of the quaternions: every later step
         aligns the signs of the frames it combines (see
-        :func:`orientreg.residuals._speed_profiles`).
+        :func:`orientreg.residuals._speed_profiles`).  The cached array
+        itself: callers must not write to it.
         """
         if "alpha" not in self._cache:
             self._cache["alpha"] = _speed_profiles(self.quat, self.offsets, chunk_size)
+        return self._cache["alpha"]
 
     def speed_profiles(self):
         """Empirical speed profile of every trial (ragged, shape (n_frames,)).
@@ -628,18 +630,13 @@ class TrajectorySet:
         >>> TrajectorySet(q, [0, 1, 2, 3], [0, 4]).speed_profiles()
         array([0. , 0.2, 0.8, 1. ])
         """
-        self._continuous()
-        return self._cache["alpha"].copy()
+        return self._cached_speed_profiles().copy()
 
-    def _beta(self):
+    def _cached_beta_params(self):
         """``fit_beta`` of the set's speed profiles ``(a, b)``, fitted once and cached."""
         if "beta" not in self._cache:
-            self._cache["beta"] = fit_beta(self._cache_alpha(), self.offsets)
+            self._cache["beta"] = fit_beta(self._cached_speed_profiles(), self.offsets)
         return self._cache["beta"]
-
-    def _cache_alpha(self, chunk_size=None):
-        self._continuous(chunk_size)
-        return self._cache["alpha"]
 
     def beta_fit(self):
         """Per-trial Beta fit of the speed profiles (:func:`orientreg.speed.fit_beta`).
@@ -660,17 +657,17 @@ class TrajectorySet:
         trial
         0      2.0  3.0
         """
-        a, b = self._beta()
+        a, b = self._cached_beta_params()
         return pd.DataFrame({"a": a, "b": b}, index=self.trials.index)
 
-    def _speed_alpha(self, speed, n_points, chunk_size=None):
+    def _slerp_speed_spec(self, speed, n_points, chunk_size=None):
         """The per-frame speed placing the slerp, its label, and the same on the grid.
 
         For ``"average"`` the first item is None and the average profile on the
         grid is the third: the slerp is placed block by block from it.
         """
         off = self.offsets
-        alpha = self._cache_alpha(chunk_size)
+        alpha = self._cached_speed_profiles(chunk_size)
         grid = np.linspace(0.0, 1.0, n_points)
         if isinstance(speed, str):
             if speed == "empirical":
@@ -685,7 +682,7 @@ class TrajectorySet:
                     avg = _grid_profiles(alpha, off, n_points, chunk_size).mean(axis=0)
                 return None, "average", np.broadcast_to(avg, (len(self), n_points)).copy()
             if speed == "beta":
-                a, b = self._beta()
+                a, b = self._cached_beta_params()
                 n = self.n_frames
                 out = special.betainc(np.repeat(a, n), np.repeat(b, n), relative_time(off))
                 out[off[:-1]] = 0.0
@@ -767,14 +764,14 @@ class TrajectorySet:
                        and speeds[k] == "average")
         specs = [None] * len(speeds)
         for k in order:
-            specs[k] = self._speed_alpha(speeds[k], n_points, chunk_size)
+            specs[k] = self._slerp_speed_spec(speeds[k], n_points, chunk_size)
         jobs = [(alpha, grid[0] if alpha is None else None) for alpha, _, grid in specs]
         curves = _tangent_curves(self.quat, off, jobs, n_points, chunk_size=chunk_size)
         trials = self.trials.copy()
         trials["duration"] = self.duration
         trials["n_frames"] = self.n_frames
         if beta:  # the one place beta_a, beta_b enter a trial table
-            a, b = self._beta()
+            a, b = self._cached_beta_params()
             trials = trials.drop(columns=["beta_a", "beta_b"], errors="ignore")
             trials["beta_a"] = a
             trials["beta_b"] = b
