@@ -241,16 +241,16 @@ def _pass_distances(part, table, spec, n_points, degrees, avg, preds, within):
     built = []
     for kind, a, b in preds:
         if kind == "own":
-            built.append(dg._Pred(P[a]))
+            built.append(dg._Prediction(P[a]))
         else:
-            built.append(dg._Pred(a, b, curves=kind == "curves"))
+            built.append(dg._Prediction(a, b, curves=kind == "curves"))
     out = np.column_stack(dg._distances(Z, t, built) + dg._distances(Zavg, t, [dg._origin(Zavg)])
                           + [np.full(len(Z), np.nan)])
     rows, inv, total, spans = within  # replicate pairs: distance to the cell mean
     if len(rows):
         S = dg._group_sum(inv, len(spans), Z[rows])
         S[spans] = total  # a pair split across partitions: the sum of both members
-        out[rows, -1] = dg._distances(Z[rows], t, [dg._Pred(0.5 * S, inv, curves=True)])[0]
+        out[rows, -1] = dg._distances(Z[rows], t, [dg._Prediction(0.5 * S, inv, curves=True)])[0]
     return out
 
 
@@ -543,7 +543,7 @@ class DaskTrajectorySet:
         specs = []  # (kind, values, global index) of each measured prediction
 
         def add(tgt, row, col, spec, reduce=None):
-            cells.add(tgt, row, col, None, reduce)
+            cells.add_prediction(tgt, row, col, None, reduce)
             specs.append(spec)
 
         counts = {"trials": n, "subjects": len(s_levels), "tasks": len(j_levels),
@@ -588,8 +588,8 @@ class DaskTrajectorySet:
         first = order[np.r_[True, cs[1:] != cs[:-1]]]
         first = first[n_cell[cell[first]] == 2]
         d_within = D[first, -1]
-        cells.put(frame, "Within Subject", "Error", lambda: dg._within_error(d_within))
-        cells.put(frame, "Slerp - Average", "Error", lambda: dg._median(D[:, -2], "Slerp"))
+        cells.store(frame, "Within Subject", "Error", lambda: dg._within_error(d_within))
+        cells.store(frame, "Slerp - Average", "Error", lambda: dg._median(D[:, -2], "Slerp"))
         for err in pending:
             cells.note(err)
         for (tgt, row, col, reduce), d in zip(cells.keys, D[:, :len(specs)].T):

@@ -101,7 +101,7 @@ class NotApplicableError(ValueError):
 # inputs
 
 
-def _curves(residuals):
+def _residual_curves(residuals):
     """``(Z, t, trials)`` from a SlerpResiduals or an array (n, m, 3)."""
     if isinstance(residuals, SlerpResiduals):
         return residuals.tangent, residuals.t, residuals.trials
@@ -212,7 +212,7 @@ def _median(x, what):
 _CHUNK = 256
 
 
-class _Pred:
+class _Prediction:
     """The predicted curve of every trial, stored compactly.
 
     Trial ``i`` is predicted by ``values[index[i]]`` (``values[i]`` when
@@ -247,7 +247,7 @@ class _Pred:
 
 def _origin(Z):
     """The slerp itself: the zero curve for every trial."""
-    return _Pred(np.zeros((1,) + Z.shape[1:]), np.zeros(len(Z), dtype=np.intp), curves=True)
+    return _Prediction(np.zeros((1,) + Z.shape[1:]), np.zeros(len(Z), dtype=np.intp), curves=True)
 
 
 def _zero(n):
@@ -354,7 +354,7 @@ def within_subject_error(residuals, subject="subject", task="task"):
     >>> within_subject_error(Z, subject=[1, 1, 2], task=[1, 1, 1])
     0.1
     """
-    Z, _, trials = _curves(residuals)
+    Z, _, trials = _residual_curves(residuals)
     s, _ = _codes(trials, subject, "subject")
     j, _ = _codes(trials, task, "task")
     return _within_error(_within_distances(Z, s, j))
@@ -397,10 +397,10 @@ def between_subject_error(residuals, task="task"):
     >>> between_subject_error(Z, task=["a", "a", "b", "b"])
     0.2
     """
-    Z, t, trials = _curves(residuals)
+    Z, t, trials = _residual_curves(residuals)
     j, levels = _codes(trials, task, "task")
     G = len(levels)
-    (d,) = _distances(Z, t, [_Pred(_group_mean(j, G, Z), j, curves=True)])
+    (d,) = _distances(Z, t, [_Prediction(_group_mean(j, G, Z), j, curves=True)])
     return float(np.median(_group_median(j, G, d)))
 
 
@@ -429,7 +429,7 @@ def slerp_error(residuals):
     >>> slerp_error(Z)
     0.2
     """
-    Z, t, _ = _curves(residuals)
+    Z, t, _ = _residual_curves(residuals)
     return _median(_distances(Z, t, [_origin(Z)])[0], "Slerp")
 
 
@@ -460,9 +460,9 @@ def approximation_error(residuals, degree=2):
     >>> approximation_error(Z, 2) < 1e-15
     True
     """
-    Z, t, _ = _curves(residuals)
+    Z, t, _ = _residual_curves(residuals)
     d = _degree(degree)
-    return _median(_distances(Z, t, [_Pred(fit_curves(Z, d, t=t))])[0], "Approximation")
+    return _median(_distances(Z, t, [_Prediction(fit_curves(Z, d, t=t))])[0], "Approximation")
 
 
 def null_error(residuals, degree=2, cv=None, seed=0):
@@ -499,7 +499,7 @@ def null_error(residuals, degree=2, cv=None, seed=0):
     >>> round(null_error(Z, 2), 12)  # |0.2 - 0.4| * max B_1^2 = 0.2 / 2
     0.1
     """
-    Z, _, _ = _curves(residuals)
+    Z, _, _ = _residual_curves(residuals)
     return group_mean_error(residuals, np.zeros(len(Z), dtype=int), degree, cv=cv, seed=seed)
 
 
@@ -531,10 +531,10 @@ def null_average_error(residuals, cv=None, seed=0):
     >>> round(null_average_error(Z), 12)
     0.3
     """
-    Z, t, trials = _curves(residuals)
+    Z, t, trials = _residual_curves(residuals)
     values, index = _group_mean_values(_zero(len(Z)), 1, Z, _folds(trials, cv, seed),
                                        "Null Average")
-    return _median(_distances(Z, t, [_Pred(values, index, True)])[0], "Null Average")
+    return _median(_distances(Z, t, [_Prediction(values, index, True)])[0], "Null Average")
 
 
 def group_mean_error(residuals, group, degree=2, cv=None, seed=0):
@@ -586,14 +586,14 @@ def group_mean_error(residuals, group, degree=2, cv=None, seed=0):
     >>> group_mean_error(Z, ["a", "b"], 2)
     0.0
     """
-    Z, t, trials = _curves(residuals)
+    Z, t, trials = _residual_curves(residuals)
     d = _degree(degree)
     g, levels = _codes(trials, group, "group")
     name = group if isinstance(group, str) else "group"
     P = fit_curves(Z, d, t=t)
     values, index = _group_mean_values(g, len(levels), P, _folds(trials, cv, seed),
                                        f"mean by {name}", levels)
-    return _median(_distances(Z, t, [_Pred(values, index)])[0], f"mean by {name}")
+    return _median(_distances(Z, t, [_Prediction(values, index)])[0], f"mean by {name}")
 
 
 def model_error(residuals, model, degree=2, cv=None, seed=0):
@@ -656,7 +656,7 @@ def model_error(residuals, model, degree=2, cv=None, seed=0):
     >>> model_error(sr, "~ x", 2)
     0.0
     """
-    Z, t, trials = _curves(residuals)
+    Z, t, trials = _residual_curves(residuals)
     if not isinstance(model, str):
         P = np.asarray(model, dtype=float)
         if P.ndim != 3 or P.shape[0] != len(Z) or P.shape[2] != 3:
@@ -665,12 +665,12 @@ def model_error(residuals, model, degree=2, cv=None, seed=0):
             )
         if cv is not None:
             raise ValueError("cv needs a formula: fitted control points cannot be refitted")
-        return _median(_distances(Z, t, [_Pred(P)])[0], "model")
+        return _median(_distances(Z, t, [_Prediction(P)])[0], "model")
     d = _degree(degree)
     X, cols = _design(model, trials)
     P = fit_curves(Z, d, t=t)
     pred = _ols_prediction(X, P.reshape(len(Z), -1), _folds(trials, cv, seed), model, cols)
-    return _median(_distances(Z, t, [_Pred(pred.reshape(P.shape))])[0], model)
+    return _median(_distances(Z, t, [_Prediction(pred.reshape(P.shape))])[0], model)
 
 
 # --------------------------------------------------------------------------
@@ -792,7 +792,7 @@ def _design(formula, trials):
     return X.to_numpy(dtype=float), list(X.columns)
 
 
-def _basis(X):
+def _column_space(X):
     """Orthonormal basis ``U`` (n, r) of the column space of ``X``."""
     U, s, _ = np.linalg.svd(X, full_matrices=False)
     tol = s[0] * max(X.shape) * np.finfo(float).eps if s.size and s[0] > 0 else 0.0
@@ -806,7 +806,7 @@ def _ols_prediction(X, Y, folds, formula, columns, U=None):
 
     ``U`` is the orthonormal basis of ``X`` if already known.
     """
-    U = _basis(X) if U is None else U
+    U = _column_space(X) if U is None else U
     e = Y - U @ (U.T @ Y)
     if folds is None:
         return Y - e
@@ -862,7 +862,7 @@ def _unestimable_message(X, folds, bad, formula, columns):
 # the table
 
 
-def _fmt(x, float_format):
+def _format_cell(x, float_format):
     return "" if not np.isfinite(x) else float_format % x
 
 
@@ -958,7 +958,8 @@ class ErrorTable(SummaryDisplay):
 
     @staticmethod
     def _simple_table(frame, corner, title, float_format, na=None):
-        cells = [[_fmt(x, float_format) for x in row] for row in frame.to_numpy(dtype=float)]
+        cells = [[_format_cell(x, float_format) for x in row]
+                 for row in frame.to_numpy(dtype=float)]
         if na is not None:
             for i, j in zip(*np.nonzero(na)):
                 cells[i][j] = "n/a"
@@ -1019,14 +1020,14 @@ class _Cells:
     def _set(self, target, row, col, value):
         target[self._at[0][row], self._at[1][col]] = value
 
-    def put(self, target, row, col, fn):
-        """Store ``fn()`` now."""
+    def store(self, target, row, col, fn):
+        """Store the figure ``fn()`` now (a cell that is not a prediction to measure)."""
         try:
             self._set(target, row, col, fn())
         except NotApplicableError as err:
             self.note(err)
 
-    def add(self, target, row, col, pred, reduce=None):
+    def add_prediction(self, target, row, col, pred, reduce=None):
         """Measure ``pred`` later; ``reduce`` turns distances into the figure."""
         self.keys.append((target, row, col, reduce))
         self.preds.append(pred)
@@ -1041,7 +1042,7 @@ class _Cells:
                      for v in (self.frame, self.cv_frame))
 
 
-def _model_rows(cells, Z, trials, P, rows, folds):
+def _predict_model_rows(cells, Z, trials, P, rows, folds):
     """Predictions of the group-mean and formula rows at every degree, in and out of sample.
 
     ``rows`` maps a row name to ``("group", (codes, levels))`` (see
@@ -1061,7 +1062,7 @@ def _model_rows(cells, Z, trials, P, rows, folds):
             g, levels = spec
         else:
             X, cols = _design(spec, trials)
-            U = _basis(X)  # one SVD per formula, shared in and out of sample
+            U = _column_space(X)  # one SVD per formula, shared in and out of sample
         for f, target in ((None, cells.frame), (folds, cells.cv_frame)):
             if target is cells.cv_frame and folds is None:
                 continue
@@ -1074,8 +1075,8 @@ def _model_rows(cells, Z, trials, P, rows, folds):
                 cells.note(err)
                 continue
             for d, block in zip(degrees, np.split(values, split, axis=1)):
-                pred = _Pred(block.reshape(len(block), d - 1, 3), index)
-                cells.add(target, row, _dcol(d), pred)
+                pred = _Prediction(block.reshape(len(block), d - 1, 3), index)
+                cells.add_prediction(target, row, _dcol(d), pred)
 
 
 def _is_mixed(spec):
@@ -1118,7 +1119,7 @@ def _mixed_rows(cells, row, spec, degrees, folds):
             cells.note(err)
             continue
         for d in degrees:
-            cells.add(target, row, _dcol(d), _Pred(preds[d]))
+            cells.add_prediction(target, row, _dcol(d), _Prediction(preds[d]))
 
 
 def _check_models(models, fixed_rows=()):
@@ -1144,7 +1145,7 @@ def _paper_table(emp, avg, subject, task, degrees, models, cv, seed, alt=None):
 
     ``alt``: optional predicted-speed residuals (see :func:`_predicted_speed_rows`).
     """
-    Z, t, trials = _curves(emp)
+    Z, t, trials = _residual_curves(emp)
     n = len(Z)
     degrees = _degrees(degrees)
     models, row_names = _check_models(models, TABLE1_ROWS)
@@ -1161,23 +1162,24 @@ def _paper_table(emp, avg, subject, task, degrees, models, cv, seed, alt=None):
     d_within = _within_distances(Z, s, j)  # once, for both uses
     counts = {"trials": n, "subjects": len(s_levels), "tasks": len(j_levels),
               "replicate cells": len(d_within)}
-    cells.put(frame, "Within Subject", "Error",
+    cells.store(frame, "Within Subject", "Error",
               lambda: _within_error(d_within))
-    cells.add(frame, "Between Subject", "Error",
-              _Pred(_group_mean(j, len(j_levels), Z), j, curves=True),
+    cells.add_prediction(frame, "Between Subject", "Error",
+              _Prediction(_group_mean(j, len(j_levels), Z), j, curves=True),
               lambda d: float(np.median(_group_median(j, len(j_levels), d))))
-    cells.add(frame, "Slerp - Empirical", "Error", _origin(Z))
+    cells.add_prediction(frame, "Slerp - Empirical", "Error", _origin(Z))
     if avg is None:
         cells.notes.append("Slerp - Average: needs the raw trajectories (pass a TrajectorySet)")
     else:
-        cells.put(frame, "Slerp - Average", "Error", lambda: slerp_error(avg))
+        cells.store(frame, "Slerp - Average", "Error", lambda: slerp_error(avg))
     for d in degrees:
-        cells.add(frame, "Approximation", _dcol(d), _Pred(P[d]))
+        cells.add_prediction(frame, "Approximation", _dcol(d), _Prediction(P[d]))
     for f, target in ((None, frame), (folds, cells.cv_frame)):
         if target is cells.cv_frame and folds is None:
             continue
         values, index = _group_mean_values(_zero(n), 1, Z, f, "Null Average")
-        cells.add(target, "Null Average", "Error", _Pred(values, index, curves=True))
+        cells.add_prediction(target, "Null Average", "Error",
+                             _Prediction(values, index, curves=True))
     # codes with their levels: notes name the levels
     rows = {"Null": ("group", (_zero(n), pd.Index([0], name="Null"))),
             "Subject Predictor": ("group", (s, s_levels)),
@@ -1187,7 +1189,7 @@ def _paper_table(emp, avg, subject, task, degrees, models, cv, seed, alt=None):
 
 def _models_table(residuals, degrees, models, cv, seed):
     """The table of :func:`compare_models`: one row per model."""
-    Z, t, trials = _curves(residuals)
+    Z, t, trials = _residual_curves(residuals)
     degrees = _degrees(degrees)
     models, row_names = _check_models(models)
     cols = [_dcol(d) for d in degrees]
@@ -1199,13 +1201,16 @@ def _models_table(residuals, degrees, models, cv, seed):
 
 
 def _finish_table(cells, emp, Z, t, trials, P, rows, models, folds, counts, cols, alt=None):
-    """The rows shared by both tables, measured: ``rows`` (the row specification
-    ``{name: (kind, spec)}`` of :func:`_model_rows`) extended by the ``models``."""
+    """The rows shared by both tables, measured.
+
+    ``rows`` is the row specification ``{name: (kind, spec)}`` of
+    :func:`_predict_model_rows`, extended here by the ``models``.
+    """
     if any(_is_mixed(v) for v in models.values()):
         data = emp if isinstance(emp, SlerpResiduals) else SlerpResiduals(Z, t=t, trials=trials)
     rows.update({k: ("mixed", (v, data)) if _is_mixed(v) else ("formula", v)
                  for k, v in models.items()})
-    _model_rows(cells, Z, trials, P, rows, folds)
+    _predict_model_rows(cells, Z, trials, P, rows, folds)
     cells.measure(Z, t)
     desc = None if folds is None else folds.desc
     tables = cells.tables()
@@ -1234,8 +1239,9 @@ def _predicted_speed_rows(tables, alt, Z, t, trials, P, rows, folds, cols, notes
         c = _Cells(list(names.values()), cols)
         target = c.frame if f is None else c.cv_frame
         values, index = _group_mean_values(_zero(n), 1, Z, f, names["Null Average"])
-        c.add(target, names["Null Average"], "Error", _Pred(values, index, curves=True))
-        _model_rows(c, Z, trials, P, {names[r]: v for r, v in rows.items()}, f)
+        c.add_prediction(target, names["Null Average"], "Error",
+                         _Prediction(values, index, curves=True))
+        _predict_model_rows(c, Z, trials, P, {names[r]: v for r, v in rows.items()}, f)
         c.measure(Z_alt, t)
         notes.extend(x for x in c.notes if x not in notes)
         extra = c.tables()[which]
@@ -1613,7 +1619,7 @@ def distortion_report(residuals, quantiles=(0.5, 0.9, 0.99, 1.0)):
     q = np.asarray(quantiles, dtype=float)
     if q.ndim != 1 or np.any((q < 0) | (q > 1)):
         raise ValueError(f"quantiles must lie in [0, 1]; got {quantiles!r}")
-    Z, t, _ = _curves(residuals)
+    Z, t, _ = _residual_curves(residuals)
     radius = np.quantile(_distances(Z, t, [_origin(Z)])[0], q)
     dist = np.atleast_1d(tangent_distortion(np.minimum(radius, np.pi)))
     with np.errstate(invalid="ignore", divide="ignore"):
