@@ -60,7 +60,7 @@ def _degree(d):
     return integer(d, "degree", 1)
 
 
-def _basis(basis, n_knots):
+def _check_basis(basis, n_knots):
     """Validate ``basis`` and ``n_knots``; return them (``n_knots`` 0 for Bezier)."""
     if basis not in BASES:
         raise ValueError(f"basis must be one of {BASES}; got {basis!r}")
@@ -143,7 +143,7 @@ def knots(degree, n_knots=None):
     array([0. , 0. , 0. , 0.5, 1. , 1. , 1. ])
     """
     degree = _degree(degree)
-    _, n_knots = _basis("bspline", n_knots)
+    _, n_knots = _check_basis("bspline", n_knots)
     inner = np.arange(1, n_knots + 1) / (n_knots + 1)
     return np.concatenate([np.zeros(degree + 1), inner, np.ones(degree + 1)])
 
@@ -170,7 +170,7 @@ def n_control_points(degree, basis="bezier", n_knots=None):
     (2, 4)
     """
     degree = _degree(degree)
-    basis, n_knots = _basis(basis, n_knots)
+    basis, n_knots = _check_basis(basis, n_knots)
     return n_knots + degree - 1
 
 
@@ -209,7 +209,7 @@ def design_matrix(t, degree, basis="bezier", n_knots=None):
            [0. ]])
     """
     degree = _degree(degree)
-    basis, n_knots = _basis(basis, n_knots)
+    basis, n_knots = _check_basis(basis, n_knots)
     t = _as_t(t)
     if basis == "bezier":
         return bernstein(t, degree)[:, 1:-1]
@@ -288,7 +288,7 @@ def fit_curves(Z, degree, t=None, basis="bezier", n_knots=None):
     True
     """
     degree = _degree(degree)
-    basis, n_knots = _basis(basis, n_knots)
+    basis, n_knots = _check_basis(basis, n_knots)
     Z, t = _check_Z(Z, t)
     return _apply_fit(_fit_matrix(t, degree, basis, n_knots), Z)
 
@@ -581,7 +581,7 @@ class BezierCurves:
                 f"control points of curves at positions {first_ids(bad)} are not finite"
             )
         n, k, _ = P.shape
-        basis, n_knots_ = _basis(basis, n_knots)
+        basis, n_knots_ = _check_basis(basis, n_knots)
         if basis == "bezier":
             degree = k + 1 if degree is None else _degree(degree)
             if degree != k + 1:

@@ -37,7 +37,7 @@ from orientreg._validation import integer
 from orientreg.formula import formula_design
 from orientreg.model import BezierRegression, _DesignModel, _subset
 from orientreg.residuals import SlerpResiduals
-from orientreg.results import BezierRegressionResults, _CurveErrors, _n_frames
+from orientreg.results import BezierRegressionResults, _CurveErrors, _check_n_frames
 
 __all__ = ["MixedBezierRegression", "MixedBezierRegressionResults", "MixedSpec"]
 
@@ -1329,7 +1329,7 @@ class MixedBezierRegressionResults(_CurveErrors):
         start = synth.unit_quaternions(start, m, "start")
         end = synth.unit_quaternions(end, m, "end")
         fn = self._speed(speed, None, exog, m)
-        n = _n_frames(n_frames)
+        n = _check_n_frames(n_frames)
         row, _, t, _ = layout(np.full(m, n))
         return self._compose(P, start, end, row, t, fn).reshape(m, n, 4)
 
@@ -1429,7 +1429,7 @@ class MixedBezierRegressionResults(_CurveErrors):
         exog_row = np.tile(np.arange(m), n_sims)
         base = self._speed(speed, None, exog, m)
         fn = lambda row, t: base(exog_row[row], t)  # noqa: E731
-        n = _n_frames(n_frames)
+        n = _check_n_frames(n_frames)
         row, _, t, _ = layout(np.full(n_sims * m, n))
         dev = self._deviation(pick[row], t) if within else None
         q = self._compose(P, start[exog_row], end[exog_row], row, t, fn, dev)

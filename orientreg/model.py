@@ -223,7 +223,7 @@ class BezierRegression(_DesignModel):
         self.degree = int(degree)
         self.basis = basis
         # the knots in use (bezier.DEFAULT_N_KNOTS when not given), None for Bezier
-        self.n_knots = bezier._basis(basis, n_knots)[1] if basis == "bspline" else None
+        self.n_knots = bezier._check_basis(basis, n_knots)[1] if basis == "bspline" else None
         self.design_info = design_info
         self.formula = None
         self.control_points = P

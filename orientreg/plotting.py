@@ -69,7 +69,7 @@ def _axes(ax, n, figsize):
     return axes[0].figure, axes
 
 
-def _curves(data, name="residuals"):
+def _curves_to_plot(data, name="residuals"):
     """Tangent curves (n, m, 3), grid (m,) and trials table (or None) of ``data``."""
     if hasattr(data, "tangent"):
         tangent = np.asarray(data.tangent, dtype=float)
@@ -188,7 +188,7 @@ def plot_residuals(residuals, by=None, ax=None, color=None, alpha=0.7, linewidth
     >>> [a.get_title() for a in fig.axes]
     ['view along z', 'view along y', 'view along x']
     """
-    tangent, _, trials = _curves(residuals)
+    tangent, _, trials = _curves_to_plot(residuals)
     labels = _labels(by, trials, tangent.shape[0])
     fig, axes = _axes(ax, 3, figsize)
     from matplotlib.collections import LineCollection
@@ -480,7 +480,7 @@ def _trajectories(q, name):
     return out
 
 
-def _deviation(q, grid):
+def _slerp_deviation(q, grid):
     """Rotation from the start and angle from the empirical-speed slerp, on ``grid``.
 
     The slerp is placed at the trajectory's own speed profile (the paper's
@@ -566,8 +566,9 @@ def plot_prediction(mean, simulations=None, observed=None, levels=(0.5, 0.9), n_
         raise ValueError(f"levels must lie strictly between 0 and 1; got {levels}")
     grid = np.linspace(0.0, 1.0, int(n_grid))
     fig, axes = _axes(ax, 2, figsize)
-    m_start, m_dev = _deviation(mean[0], grid)
-    curves = {"sim": [_deviation(x, grid) for x in sims], "obs": [_deviation(x, grid) for x in obs]}
+    m_start, m_dev = _slerp_deviation(mean[0], grid)
+    curves = {"sim": [_slerp_deviation(x, grid) for x in sims],
+              "obs": [_slerp_deviation(x, grid) for x in obs]}
     for p, a in enumerate(axes):
         for k, lev in enumerate(sorted(levels, reverse=True)):
             if sims:

@@ -93,7 +93,7 @@ def _median_max(dist):
     return float(np.median(dist)) if dist.size else float("nan")
 
 
-def _n_frames(n_frames):
+def _check_n_frames(n_frames):
     return integer(n_frames, "n_frames", 2)
 
 
@@ -903,7 +903,7 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
         end = synth.unit_quaternions(end, m, "end")
         fn = self._speed(speed, speed_model, exog, m)
         if duration_model is None:
-            n = _n_frames(n_frames)
+            n = _check_n_frames(n_frames)
             row, _, t, _ = layout(np.full(m, n))
             q = self._compose(P, start, end, row, t, fn)
             return q.reshape(m, n, 4)
@@ -1010,7 +1010,7 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
             fn = lambda row, t: base(exog_row[row], t)  # noqa: E731
 
         if duration_model is None:
-            n = _n_frames(n_frames)
+            n = _check_n_frames(n_frames)
             n_rows = np.full(R, n)
         else:
             fs = float(fs)

@@ -60,7 +60,7 @@ _RADIUS = {"log": "logr", "identity": "r"}
 _ZERO_RADIUS = 1e-12
 
 
-def _unit(v, axis=-1):
+def _normalized(v, axis=-1):
     return v / np.linalg.norm(v, axis=axis, keepdims=True)
 
 
@@ -86,10 +86,10 @@ def tangent_basis(mu):
     array([[1., 0., 0.],
            [0., 1., 0.]])
     """
-    mu = _unit(np.asarray(mu, dtype=float))
+    mu = _normalized(np.asarray(mu, dtype=float))
     a = np.zeros_like(mu)
     np.put_along_axis(a, np.argmin(np.abs(mu), axis=-1)[..., None], 1.0, axis=-1)
-    e1 = _unit(a - (a * mu).sum(-1, keepdims=True) * mu)
+    e1 = _normalized(a - (a * mu).sum(-1, keepdims=True) * mu)
     e2 = np.cross(mu, e1) + 0.0  # no negative zeros
     return np.stack([e1, e2], axis=-2)
 
@@ -221,7 +221,7 @@ class SphericalBezierRegression(_DesignModel):
             if mu.shape != (k, 3) or not np.all(np.isfinite(mu)) or np.any(
                     np.linalg.norm(mu, axis=-1) == 0):
                 raise ValueError(f"reference must be {k} finite non-zero directions, shape ({k}, 3)")
-            mu = _unit(mu)
+            mu = _normalized(mu)
         E = tangent_basis(mu)  # (k, 2, 3)
         cosang = (u * mu).sum(-1)
         s = np.linalg.norm(np.cross(u, mu), axis=-1)
@@ -374,7 +374,7 @@ class SphericalBezierRegressionResults(SummaryDisplay, _CurveErrors):
         self.fittedvalues = self._control_points(model.exog.to_numpy(dtype=float))
         u_obs = model.curves.control_points / np.linalg.norm(
             model.curves.control_points, axis=-1, keepdims=True)
-        u_fit = _unit(self.fittedvalues)
+        u_fit = _normalized(self.fittedvalues)
         self.resid_angle = np.arctan2(np.linalg.norm(np.cross(u_obs, u_fit), axis=-1),
                                       (u_obs * u_fit).sum(-1))
         k = len(model.mean_direction)
@@ -465,7 +465,7 @@ class SphericalBezierRegressionResults(SummaryDisplay, _CurveErrors):
         >>> SphericalBezierRegression(sr, np.ones(20)).fit().predict_direction([[1.0]]).round(2)
         array([[[0., 0., 1.]]])
         """
-        return _unit(self.predict(exog))
+        return _normalized(self.predict(exog))
 
     def conf_int(self, alpha=0.05):
         """Confidence intervals of the parameters.

@@ -243,7 +243,7 @@ def _inv_minjerk(h):
     return 0.5 * (lo + hi)
 
 
-def _unit(v):
+def _normalized(v):
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
@@ -460,7 +460,7 @@ def _markers(rng, subjects, si, ki, pod_k, block_k, n_frames, quat, q0, q1, tid)
     reach_len = lu + lf
     shoulder = np.stack([np.zeros_like(h), -0.115 * h, 0.45 + 0.34 * h], axis=-1)[si]
     # wrist start on the right thigh, end in front of the block
-    d0 = _unit(np.array([0.55, -0.05, -0.83]))
+    d0 = _normalized(np.array([0.55, -0.05, -0.83]))
     w0 = shoulder + 0.80 * reach_len[:, None] * d0
     el = np.vectorize(_POD_ELEVATION.get)(pod_k)[ki]
     az = np.array([_BLOCK_OFFSET[b][0] for b in block_k])[ki] + rng.normal(0, 0.03, n)
@@ -470,7 +470,7 @@ def _markers(rng, subjects, si, ki, pod_k, block_k, n_frames, quat, q0, q1, tid)
     D = np.linalg.norm(w1 - w0, axis=-1)
     e_dir = (w1 - w0) / D[:, None]
     forward = np.array([1.0, 0.0, 0.0])  # the path bows away from the body
-    bow = _unit(forward - (e_dir @ forward)[:, None] * e_dir)
+    bow = _normalized(forward - (e_dir @ forward)[:, None] * e_dir)
     beta = rng.uniform(0.05, 0.12, n)  # bow height / D
 
     def bump(hh, b):
@@ -501,7 +501,7 @@ def _markers(rng, subjects, si, ki, pod_k, block_k, n_frames, quat, q0, q1, tid)
     s = np.clip(tau / T[mid_], 0.0, 1.0)
     H = _minjerk(s)
     W = w0[mid_] + (D[mid_] * H)[:, None] * e_dir[mid_] + (D[mid_] * bump(H, beta[mid_]))[:, None] * bow[mid_]
-    lean_dir = _unit(d1 * np.array([1.0, 1.0, 0.0]) + np.array([0.3, 0.0, 0.0]))
+    lean_dir = _normalized(d1 * np.array([1.0, 1.0, 0.0]) + np.array([0.3, 0.0, 0.0]))
     lean = rng.uniform(0.02, 0.06, n) * (1.0 + (pod_k[ki] != "mid"))
     S = shoulder[mid_] + (lean[mid_] * H)[:, None] * lean_dir[mid_]
     # elbow on the circle of points at |E - S| = lu, |W - E| = lf
@@ -512,7 +512,7 @@ def _markers(rng, subjects, si, ki, pod_k, block_k, n_frames, quat, q0, q1, tid)
     along = (lu_f**2 - lf_f**2 + dist**2) / (2.0 * dist)
     radius = np.sqrt(lu_f**2 - along**2)
     down = np.array([0.0, 0.0, -1.0])
-    e1 = _unit(down - (a_hat @ down)[:, None] * a_hat)
+    e1 = _normalized(down - (a_hat @ down)[:, None] * a_hat)
     e2 = np.cross(a_hat, e1)
     phi0 = rng.normal(-0.35, 0.08, n)  # swivel: elbow out to the right
     phi1 = phi0 + rng.normal(-0.25, 0.1, n) - 0.3 * (pod_k[ki] == "high")
