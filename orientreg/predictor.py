@@ -32,6 +32,7 @@ from orientreg import _synthesis as synth
 from orientreg import bezier
 from orientreg import quaternion as oq
 from orientreg import bands as _bands
+from orientreg._model_schema import check_model_document, parse_model_json
 from orientreg._ragged import layout
 from orientreg._validation import integer
 from orientreg._version import __version__
@@ -43,6 +44,7 @@ __all__ = ["TrajectoryModel", "design_spec", "design_matrix_from_spec", "FORMAT"
 
 FORMAT = "orientreg-trajectory-model"
 FORMAT_VERSION = 1
+MAX_FILE_BYTES = 256 * 2**20  # a model file is kilobytes; refuse to parse more than this
 #: Versions :meth:`TrajectoryModel.from_dict` reads: 2 adds ``within`` and ``joint_cov``
 #: (written only when the model has them, so files without them stay version 1).
 _READABLE_VERSIONS = (1, 2)
@@ -325,15 +327,82 @@ class TrajectoryModel:
         return fs
 
     # ------------------------------------------------------------ prediction
+    #: Bounds on the work one ``predict`` or ``simulate`` call may ask for
+    #: (a model file could otherwise ask for terabytes): trajectories per
+    #: call, frames per trajectory, frames in all.  Raise them on the
+    #: instance or the class if a use needs more.
+    max_trajectories = 1_000_000
+    max_frames_per_trajectory = 1_000_000
+    max_frames = 20_000_000
+
+    #: Largest absolute control-point coordinate (radians) a prediction may hold: fits to
+    #: rotation curves (tangent vectors of norm <= pi) stay far below it.
+    max_control_point = 1e6
+
+    def _check_finite(self, what, values):
+        if values is None:
+            return values
+        limit = self.max_control_point if what == "shape" else np.inf
+        ok = np.abs(values) <= limit  # False for NaN and inf
+        bad = ~ok.reshape(len(values), -1).all(axis=1)
+        if bad.any():
+            size = "finite" if what != "shape" else f"finite and within {limit:g} rad"
+            raise ValueError(
+                f"the {what} model's prediction is not {size} for trajectories at positions "
+                f"{np.flatnonzero(bad)[:10].tolist()}: check its coefficients and the covariates"
+            )
+        return values
+
+    def _check_count(self, m):
+        if m > self.max_trajectories:
+            raise ValueError(
+                f"{m} trajectories in one call exceed max_trajectories={self.max_trajectories}; "
+                "predict in batches or raise TrajectoryModel.max_trajectories"
+            )
+
     def _n_frames(self, log_duration, n_frames, fs, m):
         if n_frames is not None:
-            n = np.broadcast_to(np.asarray(n_frames), (m,)).astype(np.intp)
+            n = np.broadcast_to(np.asarray(n_frames), (m,))
+            if n.dtype.kind not in "iu" and not (n.dtype.kind == "f" and np.all(n == np.rint(n))):
+                raise ValueError(f"n_frames must be whole numbers; got {n_frames!r}")
             if np.any(n < 2):
                 raise ValueError("n_frames must be at least 2")
-            return n
-        if log_duration is None:
-            raise ValueError("without a duration model, give n_frames")
-        return synth.frames_from_durations(np.exp(log_duration), fs, "the duration model")
+            frames = n.astype(float)
+        else:
+            if log_duration is None:
+                raise ValueError("without a duration model, give n_frames")
+            with np.errstate(over="ignore", invalid="ignore"):
+                durations = np.exp(log_duration)
+                frames = np.rint(durations * fs) + 1
+        big = np.flatnonzero(~(frames <= self.max_frames_per_trajectory))  # NaN too
+        if big.size:
+            raise ValueError(
+                f"trajectories at positions {big[:10].tolist()} would have "
+                f"{frames[big[0]]:.3g} frames (duration x fs = {fs:g} Hz), more than "
+                f"max_frames_per_trajectory={self.max_frames_per_trajectory}; check the "
+                "duration model and fs, or give n_frames"
+            )
+        if frames.sum() > self.max_frames:
+            raise ValueError(
+                f"the call asks for {frames.sum():.3g} frames in all, more than "
+                f"max_frames={self.max_frames}; predict in batches"
+            )
+        if n_frames is not None:
+            return frames.astype(np.intp)
+        return synth.frames_from_durations(durations, fs, "the duration model")
+
+    def _beta(self, eta_speed):
+        """The Beta parameters (a, b) of the speed model, refused unless finite and positive."""
+        with np.errstate(over="ignore", under="ignore"):
+            a, b = _speed_from_linear(eta_speed, self.speed_scale)
+        bad = ~((a > 0) & (b > 0) & np.isfinite(a) & np.isfinite(b))
+        if bad.any():
+            raise ValueError(
+                f"the speed model gives no valid Beta profile (a, b finite and positive) for "
+                f"trajectories at positions {np.flatnonzero(bad)[:10].tolist()}: check its "
+                "coefficients and the covariates"
+            )
+        return a, b
 
     def _compose(self, P, eta_speed, n_frames, start, end, fs, dev=None):
         """Ragged trajectories: time, quat (n_total, 4), rows (the synthesis of _synthesis).
@@ -346,7 +415,7 @@ class TrajectoryModel:
         if eta_speed is None:
             fn = synth.profile_alpha(self.average_profile_t, self.average_profile)
         else:
-            fn = synth.beta_alpha(*_speed_from_linear(eta_speed, self.speed_scale))
+            fn = synth.beta_alpha(*self._beta(eta_speed))
         basis = bezier.design_matrix(t, self.degree)
         deviation = None
         if dev is not None:
@@ -363,7 +432,8 @@ class TrajectoryModel:
             raise ValueError(f"kind must be 'median', 'mean' or 'smearing'; got {kind!r}")
         if self._duration is None:
             return None
-        eta = self._duration.linear(exog)[:, 0]
+        with np.errstate(over="ignore", invalid="ignore"):
+            eta = self._duration.linear(exog)[:, 0]
         if kind == "median":
             return eta
         return eta + np.log(self._duration_factors[kind])
@@ -408,10 +478,13 @@ class TrajectoryModel:
         fs = self.fs if fs is None else self._fs(fs)
         exog = as_rows(exog)
         m = len(exog)
+        self._check_count(m)
         start = synth.unit_quaternions(start, m, "start")
         end = synth.unit_quaternions(end, m, "end")
-        P = self._shape.linear(exog)
-        eta_s = None if self._speed is None else self._speed.linear(exog)
+        with np.errstate(over="ignore", invalid="ignore"):
+            P = self._check_finite("shape", self._shape.linear(exog))
+            eta_s = self._check_finite(
+                "speed", None if self._speed is None else self._speed.linear(exog))
         n = self._n_frames(self._duration_linear(exog, kind), n_frames, fs, m)
         time, q, rows = self._compose(P, eta_s, n, start, end, fs)
         return _frame(exog.index[rows], time, q)
@@ -470,9 +543,13 @@ class TrajectoryModel:
         fs = self.fs if fs is None else self._fs(fs)
         exog = as_rows(exog)
         m = len(exog)
+        self._check_count(n_sims * m)
         start = synth.unit_quaternions(start, m, "start")
         end = synth.unit_quaternions(end, m, "end")
-        P, eta_s, log_d = self._draw_vectors(exog, n_sims, rng)
+        with np.errstate(over="ignore", invalid="ignore"):
+            P, eta_s, log_d = self._draw_vectors(exog, n_sims, rng)
+        self._check_finite("shape", P)
+        self._check_finite("speed", eta_s)
         if n_frames is not None:
             n_frames = np.tile(np.broadcast_to(np.asarray(n_frames), (m,)), n_sims)
         n = self._n_frames(log_d, n_frames, fs, n_sims * m)
@@ -739,8 +816,13 @@ class TrajectoryModel:
         Raises
         ------
         ValueError
-            Another format or version, a basis other than ``"bezier"``, an
-            unknown speed scale, neither a speed model nor an average profile.
+            Anything that is not the documented format, named by its key
+            path: another format or version, missing keys, wrong types,
+            non-finite numbers, sizes that do not match the design and the
+            degree, covariances that are not symmetric positive
+            semidefinite, a basis other than ``"bezier"``, an unknown speed
+            scale, neither a speed model nor an average profile (see
+            :mod:`orientreg._model_schema`).
 
         Examples
         --------
@@ -753,14 +835,13 @@ class TrajectoryModel:
         >>> TrajectoryModel.from_dict(tm.to_dict())
         <TrajectoryModel: degree=2, speed=model, duration=model>
         """
-        if spec.get("format") != FORMAT or spec.get("format_version") not in _READABLE_VERSIONS:
-            raise ValueError(
-                f"not an {FORMAT} version {FORMAT_VERSION} file: format={spec.get('format')!r}, "
-                f"format_version={spec.get('format_version')!r}"
-            )
+        check_model_document(spec)  # the whole document, before anything is built
         self = cls.__new__(cls)
         self.shape = self.speed = self.duration = None
-        self._spec = json.loads(json.dumps(spec))
+        try:
+            self._spec = json.loads(json.dumps(spec, allow_nan=False))
+        except (RecursionError, ValueError, TypeError) as err:
+            raise ValueError(f"model file: its extra entries are not plain JSON ({err})") from None
         self.fs = cls._fs(spec["fs"])
         sh = spec["shape"]
         self.degree = int(sh["degree"])
@@ -806,8 +887,18 @@ class TrajectoryModel:
         --------
         See :meth:`save`.
         """
-        with open(path, encoding="utf-8") as fh:
-            return cls.from_dict(json.load(fh))
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_FILE_BYTES + 1)
+        if len(raw) > MAX_FILE_BYTES:
+            raise ValueError(f"{path!r} is larger than {MAX_FILE_BYTES} bytes: not a model file")
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError as err:
+            raise ValueError(f"{path!r} is not UTF-8 text: {err}") from None
+        try:
+            return cls.from_dict(parse_model_json(text))
+        except ValueError as err:
+            raise ValueError(f"{path!r}: {err}") from None
 
     def __repr__(self):
         parts = [f"degree={self.degree}", "speed=" + ("model" if self._speed else "average")]

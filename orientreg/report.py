@@ -28,6 +28,8 @@ paper's figures with :mod:`orientreg.plotting`.
 
 import copy
 import html
+import io
+import keyword
 import os
 import re
 import sys
@@ -87,8 +89,9 @@ def read_trajectories(path, trial="trial", time="time", quat=QUAT, subject="subj
     (1, 8)
     """
     name = getattr(path, "name", path) if not hasattr(path, "read") else "the input"
+    labels = list(dict.fromkeys(str(c) for c in (trial, subject, task)))
     try:
-        frame = pd.read_csv(path)
+        frame = _read_labelled_csv(path, labels)
     except FileNotFoundError:
         raise ValueError(f"cannot read {name}: no such file") from None
     except IsADirectoryError:
@@ -101,6 +104,8 @@ def read_trajectories(path, trial="trial", time="time", quat=QUAT, subject="subj
         first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         raise ValueError(f"cannot read {name} as CSV: {first}") from None
     need = [trial, time, *quat, subject, task]
+    if len(frame) == 0:
+        raise ValueError(f"{name} has a header but no rows: no trials to analyse")
     missing = [c for c in need if c not in frame.columns]
     if missing:
         have = ", ".join(map(str, frame.columns[:20]))
@@ -108,6 +113,34 @@ def read_trajectories(path, trial="trial", time="time", quat=QUAT, subject="subj
             f"{name} has no column {', '.join(map(repr, missing))} "
             f"(columns: {have}); name them with --trial/--time/--quat/--subject/--task"
         )
+    return frame
+
+
+def _read_labelled_csv(path, labels):
+    """``pd.read_csv`` with the label columns read as text, verbatim.
+
+    pandas guesses missing values from text (``NA``, ``None``, ``null``,
+    ``nan``, ...), which are real subject or task names; label columns are
+    read as strings with only an empty cell missing.  Other columns are read
+    as usual.  Trial ids that are all plain integers (``12``, not ``012``)
+    stay integers, so they sort as numbers.
+    """
+    if hasattr(path, "read"):  # read once, parse twice
+        text = path.read()
+        src = (lambda: io.BytesIO(text)) if isinstance(text, bytes) else (lambda: io.StringIO(text))
+    else:
+        src = lambda: path  # noqa: E731
+    frame = pd.read_csv(src())
+    present = [c for c in labels if c in frame.columns]
+    if present and len(frame):
+        raw = pd.read_csv(src(), usecols=present, dtype=str, keep_default_na=False,
+                          na_values={c: [""] for c in present})
+        for c in present:
+            col = raw[c]
+            plain = col.str.fullmatch(r"0|-?[1-9][0-9]{0,17}")  # one spelling per integer
+            if c == labels[0] and col.notna().all() and plain.all():
+                col = col.astype(np.int64)
+            frame[c] = col.to_numpy()
     return frame
 
 
@@ -281,11 +314,15 @@ def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
                                    n_points=n_points, cv=c, **speed_kw)
 
     say("MANOVA of the subject and task terms (d = 2)")
-    manova, manova_formula, manova_error = {}, f"~ C({subject}) + C({task})", None
+    # names are quoted in the formula patsy sees (patsy evaluates formula text
+    # as Python); the report shows them as written
+    quoted = {f"C({_formula_name(str(c))})": f"C({c})" for c in (subject, task)}
+    manova_formula = "~ " + " + ".join(quoted.values())
+    manova, manova_error = {}, None
     try:
-        res = BezierRegression.from_formula(manova_formula, data=sr, degree=2).fit()
+        res = BezierRegression.from_formula("~ " + " + ".join(quoted), data=sr, degree=2).fit()
         mv = res.mv_test(skip_intercept_test=True)
-        manova = {term: mv[term]["stat"].copy() for term in mv.results}
+        manova = {quoted.get(term, term): mv[term]["stat"].copy() for term in mv.results}
     except ValueError as err:
         manova_error = _one_line(err)
 
@@ -302,6 +339,19 @@ def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
         subject=subject, task=task, degrees=degrees, n_points=n_points,
         source=source or "user data", mixed=mixed_out,
     )
+
+
+def _formula_name(name):
+    """A column name as formula text: bare if a plain identifier, else ``Q("...")``.
+
+    A bare ASCII identifier can only be looked up (data columns come first),
+    so the report keeps the familiar ``C(subject)``; anything else is quoted.
+    """
+    from orientreg.formula import quote_name
+
+    if name.isascii() and name.isidentifier() and not keyword.iskeyword(name):
+        return name
+    return quote_name(name)
 
 
 #: Person-level covariates the report tests with the mixed model, when the trial table has them.

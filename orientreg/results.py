@@ -352,7 +352,7 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
         cov = self._sm.cov_params() if self._robust_cov is None else self._robust_cov
         return pd.DataFrame(np.asarray(cov, dtype=float), index=index, columns=index)
 
-    def contrast_curve(self, contrast, level=0.95, t=None, band="scheffe"):
+    def contrast_curve(self, contrast, level=0.95, t=None, band="max-t"):
         """Effect curve of a contrast, with pointwise and simultaneous bands.
 
         Parameters
@@ -364,7 +364,7 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
         level : float, default 0.95
         t : array_like, optional
             Times; default the training grid.
-        band : {"scheffe", "max-t"}, default "scheffe"
+        band : {"max-t", "scheffe"}, default "max-t"
             Simultaneous band (see :func:`orientreg.curvetest.contrast_curve`).
 
         Returns
@@ -559,6 +559,12 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
             )
         if hypotheses is None:
             hypotheses = [[n, L, None] for n, L in self._term_hypotheses(typ, skip_intercept_test)]
+            empty = [n for n, L, _ in hypotheses if np.asarray(L).shape[0] == 0]
+            if empty:
+                raise ValueError(
+                    f"term(s) {empty} have no columns in the design (a factor with a single "
+                    "level, such as a study with one subject): there is nothing to test"
+                )
         elif typ is not None:
             raise ValueError("give hypotheses or typ, not both")
         return self._sm.mv_test(hypotheses)

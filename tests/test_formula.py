@@ -80,3 +80,59 @@ def test_check_rows_accepts_a_series_and_a_dict():
     row = pd.Series({"g": "a", "x": 1.0})
     assert check_rows(row, ["g", "x"], {"g": ["a"]}, ["x"])["x"].dtype.kind == "f"
     assert len(check_rows({"g": "a", "x": 1.0}, ["g", "x"])) == 1
+
+
+# ------------------------------------------------- hostile and careless names (issue 20)
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from orientreg.formula import formula_design, quote_name  # noqa: E402
+
+# names patsy cannot read bare: spaces, punctuation, quotes, backslashes,
+# keywords, leading digits, control characters, non-ASCII, code
+AWKWARD = ["subject id", "Subject-ID", "class", "None", "1st", "a.b", 'say "hi"', "it's",
+           "both ' and \"", "back\\slash", "trailing\\", "tab\there", "new\nline", "émigré",
+           "ﬁle", "x)", "__import__('os').getcwd()", "Q(\"x\")", "#comment", "a~b", "a+b"]
+
+
+def _reads_back(name):
+    """The column that ``quote_name(name)`` selects, through patsy itself."""
+    frame = pd.DataFrame({name: [1.0, 2.0, 4.0], "other": [7.0, 8.0, 9.0]})
+    X = patsy.dmatrix(f"~ 0 + {quote_name(name)}", frame, return_type="dataframe")
+    return X.to_numpy()[:, 0]
+
+
+@pytest.mark.parametrize("name", AWKWARD)
+def test_quoted_name_selects_exactly_that_column(name):
+    np.testing.assert_array_equal(_reads_back(name), [1.0, 2.0, 4.0])
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.text(min_size=1, max_size=30).filter(lambda s: s != "other" and "\x00" not in s))
+def test_quoted_name_is_a_literal_of_the_name(name):
+    call = ast.parse(quote_name(name), mode="eval").body
+    assert isinstance(call, ast.Call) and call.func.id == "Q" and len(call.args) == 1
+    assert ast.literal_eval(call.args[0]) == name
+    if name not in {"C", "Q", "I"}:  # those hide patsy's own functions
+        np.testing.assert_array_equal(_reads_back(name), [1.0, 2.0, 4.0])
+
+
+def test_quote_name_refuses_non_names():
+    for bad in (None, 3, b"subject"):
+        with pytest.raises(ValueError, match="column name"):
+            quote_name(bad)
+
+
+@pytest.mark.parametrize("formula", ["~ C(subject id)", "~ class", "~ 1st", "~ C(a b) + x"])
+def test_invalid_python_in_a_formula_explains_quoting(formula):
+    frame = pd.DataFrame({"subject id": ["a", "b"], "class": [1.0, 2.0], "x": [1.0, 3.0]})
+    with pytest.raises(ValueError, match=r'not valid.*Q\("subject id"\)'):
+        formula_design(formula, frame)
+
+
+def test_dashed_name_in_a_formula_hints_at_quoting():
+    frame = pd.DataFrame({"subject-id": ["a", "b"]})
+    with pytest.raises(ValueError, match=r"refers to 'subject'.*Q\("):
+        formula_design("~ C(subject-id)", frame)
+    X = formula_design(f"~ C({quote_name('subject-id')})", frame)
+    assert X.shape == (2, 2)

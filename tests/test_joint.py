@@ -116,5 +116,5 @@ def test_file_round_trip_versions(data, tmp_path):
     ind = TrajectoryModel.from_formulas(data, shape="~ C(g)", speed="~ x", duration="~ x", joint=False)
     assert "joint_cov" not in ind.to_dict()
     bad = dict(spec, joint_cov={"cov": [[1.0]]})
-    with pytest.raises(ValueError, match="joint_cov must be"):
+    with pytest.raises(ValueError, match=r"joint_cov(\.cov)? must"):
         TrajectoryModel.from_dict(bad)
