@@ -850,7 +850,7 @@ def curve_posthoc(data, formula, term, groups=None, n_perm=1000, seed=None, alph
     return PairwiseCurveTestResults(
         t=t, pairs=pd.DataFrame(table, columns=["level_a", "level_b", "max", "pvalue", "n_clusters"]),
         statistic=statistic, effect=effect, effect_size=effect_size, critical=crit,
-        clusters=pd.concat(clusters, ignore_index=True), null_max=null_max, level=des.level,
+        clusters=_stack(clusters), null_max=null_max, level=des.level,
         groups=groups, formula=formula, term=term, n_perm=int(n_perm), alpha=float(alpha),
     )
 
@@ -1041,6 +1041,13 @@ def _max_t_critical(F, se, df, level, n_draws=20000):
         z /= np.sqrt(rng.chisquare(df, size=(n_draws, 1)) / df)
     mx = np.abs(z / se[live]).max(axis=1)
     return float(np.quantile(mx, level)) ** 2
+
+
+def _stack(frames):
+    """Row-wise concatenation that keeps the columns when every frame is empty
+    (pandas >= 2.1 warns when empty frames take part in the result's dtypes)."""
+    full = [f for f in frames if len(f)]
+    return pd.concat(full, ignore_index=True) if full else frames[0].iloc[:0].reset_index(drop=True)
 
 
 def contrast_curve(params, cov_params, basis, t, contrast, level=0.95, df_resid=None,

@@ -657,7 +657,7 @@ class DaskTrajectorySet:
         mod = BezierRegression.__new__(BezierRegression)  # the design, no responses
         mod.data = _MomentData(self.trials, n_points)
         mod.degree, mod.basis = int(degree), basis
-        mod.n_knots = bezier._basis(basis, n_knots)[1] if basis == "bspline" else None
+        mod.n_knots = bezier._check_basis(basis, n_knots)[1] if basis == "bspline" else None
         mod.design_info, mod.formula = design_info, formula
         mod.n_control = k
         mod.endog_names = bezier.control_point_names(k)

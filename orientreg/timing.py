@@ -363,9 +363,17 @@ class SpeedProfileResults(_TimingResults):
         self._cov = np.asarray(fit.cov_resid, dtype=float)
         self._cov_params = np.asarray(fit.cov_params(), dtype=float)
         self.params = _frame_params(self._coef, names, cols)
-        self.bse = _frame_params(fit.bse, names, cols)
-        self.tvalues = _frame_params(fit.tvalues, names, cols)
-        self.pvalues = _frame_params(fit.pvalues, names, cols)
+        # statsmodels' bse takes the square root of the diagonal as it is: for an
+        # exactly fitted column rounding can leave it at -1e-20 (numpy 1.x), a NaN
+        # with a RuntimeWarning; clip at zero, then t and p as statsmodels forms them
+        var = np.diag(self._cov_params).reshape(len(cols), len(names)).T
+        bse = np.sqrt(np.clip(var, 0.0, None))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tvalues = self._coef / bse
+        pvalues = 2.0 * stats.t.sf(np.abs(tvalues), float(fit.df_resid))
+        self.bse = _frame_params(bse, names, cols)
+        self.tvalues = _frame_params(tvalues, names, cols)
+        self.pvalues = _frame_params(pvalues, names, cols)
         self.cov_resid = _frame_params(self._cov, cols, cols)
         pidx = pd.MultiIndex.from_product([cols, names], names=["response", "term"])
         self.cov_params = _frame_params(self._cov_params, pidx, pidx)
