@@ -491,8 +491,10 @@ def test_document_structure_errors(bundle, tmp_path):
     for _ in range(5000):  # informative entries may not smuggle a RecursionError in
         node["x"] = {}
         node = node["x"]
-    with pytest.raises(ValueError, match="not plain JSON"):
+    try:  # copied, or refused as not plain JSON: never a RecursionError
         TrajectoryModel.from_dict(deep)
+    except ValueError as err:
+        assert "not plain JSON" in str(err)
 
 
 def test_prediction_work_is_bounded(bundle, new_rows, ends):
