@@ -205,50 +205,75 @@ def test_predict_training_rows_equals_fittedvalues_and_summary_renders():
     assert res._repr_html_().startswith("<table")
 
 
-def test_predict_errors():
-    sr, _ = simulate(n=60, degree=2, noise_r=0.1, noise_dir=0.1)
-    res = SphericalBezierRegression.from_formula("~ C(g) + x", sr, degree=2).fit()
-    with pytest.raises(ValueError, match="'d'"):
-        res.predict(pd.DataFrame({"g": ["d"], "x": [0.0]}))
-    with pytest.raises(ValueError, match="x"):
-        res.predict(pd.DataFrame({"g": ["a"]}))
-    with pytest.raises(ValueError, match="DataFrame"):
-        res.predict(np.ones((1, 4)))
+@pytest.fixture(scope="module")
+def sr60():
+    """The small study of the error tests: 60 trials, degree 2, noisy."""
+    return simulate(n=60, degree=2, noise_r=0.1, noise_dir=0.1)[0]
 
 
-def test_model_errors():
-    sr, _ = simulate(n=60, degree=2, noise_r=0.1, noise_dir=0.1)
-    with pytest.raises(ValueError, match="left-hand side"):
-        SphericalBezierRegression.from_formula("y ~ x", sr)
-    with pytest.raises(ValueError, match="height"):
-        SphericalBezierRegression.from_formula("~ height", sr)
-    with pytest.raises(ValueError, match="degree >= 2"):
-        SphericalBezierRegression.from_formula("~ x", sr, degree=1)
-    with pytest.raises(ValueError, match="radius"):
-        SphericalBezierRegression.from_formula("~ x", sr, radius="sqrt")
-    with pytest.raises(ValueError, match=r"aliased columns: \['x3'\]"):
-        SphericalBezierRegression(sr, np.column_stack([np.ones(60), sr.trials.x, 2 * sr.trials.x]))
-    with pytest.raises(ValueError, match="one row per trial"):
-        SphericalBezierRegression(sr, np.ones(5))
-    with pytest.raises(ValueError, match="residual degrees of freedom"):
-        SphericalBezierRegression(SlerpResiduals(sr.tangent[:3]), np.eye(3))
+@pytest.fixture(scope="module")
+def sph60(sr60):
+    return SphericalBezierRegression.from_formula("~ C(g) + x", sr60, degree=2).fit()
+
+
+@pytest.mark.parametrize("exog, match", [
+    pytest.param(pd.DataFrame({"g": ["d"], "x": [0.0]}), "'d'", id="unseen-level"),
+    pytest.param(pd.DataFrame({"g": ["a"]}), "x", id="missing-column"),
+    pytest.param(np.ones((1, 4)), "DataFrame", id="not-a-frame"),
+])
+def test_predict_errors(sph60, exog, match):
+    with pytest.raises(ValueError, match=match):
+        sph60.predict(exog)
+
+
+def _with_h(sr):
     empty = sr.trials.assign(h=np.where(sr.trials.g == "a", "lo", "hi"))  # g = a only with lo
-    with pytest.raises(ValueError, match=r"aliased columns: \['C\(h\)\[T.lo\]', 'C\(g\)\[T.b\]:C\(h\)"):
-        SphericalBezierRegression.from_formula("~ C(g) * C(h)", SlerpResiduals(sr.tangent, trials=empty))
-    with pytest.raises(ValueError, match="SlerpResiduals"):
-        SphericalBezierRegression(sr.tangent, np.ones(60))
+    return SphericalBezierRegression.from_formula("~ C(g) * C(h)",
+                                                  SlerpResiduals(sr.tangent, trials=empty))
+
+
+def _flat_trial(sr):
     Z = sr.tangent.copy()
     Z[7] = 0.0  # a trial that does not deviate: P1 = 0
-    with pytest.raises(ValueError, match="P1 of trial 'trial007'"):
-        SphericalBezierRegression.from_formula("~ x", SlerpResiduals(Z, trials=sr.trials))
-    with pytest.raises(ValueError, match="reference"):
-        SphericalBezierRegression.from_formula("~ x", sr, reference=[[0.0, 0.0, 0.0]])
+    return SphericalBezierRegression.from_formula("~ x", SlerpResiduals(Z, trials=sr.trials))
+
+
+def _opposite_trial(sr):
     mu = SphericalBezierRegression.from_formula("~ x", sr).mean_direction
     Z = sr.tangent.copy()
     Z[3] = bernstein(T, 2)[:, [1]] * (-0.3 * mu[0])  # P1 of trial 3 is -0.3 mu
-    with pytest.raises(ValueError, match="opposite"):
-        SphericalBezierRegression.from_formula("~ x", SlerpResiduals(Z, trials=sr.trials),
-                                               reference=mu)
+    return SphericalBezierRegression.from_formula("~ x", SlerpResiduals(Z, trials=sr.trials),
+                                                  reference=mu)
+
+
+@pytest.mark.parametrize("build, match", [
+    pytest.param(lambda sr: SphericalBezierRegression.from_formula("y ~ x", sr),
+                 "left-hand side", id="lhs"),
+    pytest.param(lambda sr: SphericalBezierRegression.from_formula("~ height", sr),
+                 "height", id="unknown-variable"),
+    pytest.param(lambda sr: SphericalBezierRegression.from_formula("~ x", sr, degree=1),
+                 "degree >= 2", id="degree-1"),
+    pytest.param(lambda sr: SphericalBezierRegression.from_formula("~ x", sr, radius="sqrt"),
+                 "radius", id="bad-radius"),
+    pytest.param(lambda sr: SphericalBezierRegression(
+        sr, np.column_stack([np.ones(60), sr.trials.x, 2 * sr.trials.x])),
+                 r"aliased columns: \['x3'\]", id="aliased-array"),
+    pytest.param(lambda sr: SphericalBezierRegression(sr, np.ones(5)),
+                 "one row per trial", id="design-rows"),
+    pytest.param(lambda sr: SphericalBezierRegression(SlerpResiduals(sr.tangent[:3]), np.eye(3)),
+                 "residual degrees of freedom", id="no-residual-df"),
+    pytest.param(_with_h, r"aliased columns: \['C\(h\)\[T.lo\]', 'C\(g\)\[T.b\]:C\(h\)",
+                 id="aliased-formula"),
+    pytest.param(lambda sr: SphericalBezierRegression(sr.tangent, np.ones(60)),
+                 "SlerpResiduals", id="not-slerp-residuals"),
+    pytest.param(_flat_trial, "P1 of trial 'trial007'", id="zero-P1"),
+    pytest.param(lambda sr: SphericalBezierRegression.from_formula(
+        "~ x", sr, reference=[[0.0, 0.0, 0.0]]), "reference", id="bad-reference"),
+    pytest.param(_opposite_trial, "opposite", id="P1-opposite-reference"),
+])
+def test_model_errors(sr60, build, match):
+    with pytest.raises(ValueError, match=match):
+        build(sr60)
 
 
 def test_subset_and_no_mutation():
@@ -270,30 +295,39 @@ def test_subset_and_no_mutation():
     np.testing.assert_array_equal(sr.tangent, Z0)
 
 
-def test_formula_and_new_data_errors_as_in_bezier_regression():
+@pytest.mark.parametrize("exog", [
+    pytest.param(pd.DataFrame({"g": ["a"], "x": ["tall"]}), id="text-for-numbers"),
+    pytest.param(pd.DataFrame({"g": ["a"], "x": [np.nan]}), id="missing-value"),
+    pytest.param(pd.DataFrame({"g": ["zz"], "x": [0.0]}), id="unseen-level"),
+    pytest.param(pd.DataFrame({"g": ["a"]}), id="missing-column"),
+])
+def test_new_data_errors_as_in_bezier_regression(sr60, sph60, exog):
     # the spherical model builds its designs through the regression's layer:
     # the same ValueError, never a patsy or pandas error, for the same bad input
     from orientreg.model import BezierRegression
 
-    sr, _ = simulate(n=60, degree=2, noise_r=0.1, noise_dir=0.1)
-    sph = SphericalBezierRegression.from_formula("~ C(g) + x", sr, degree=2).fit()
-    lin = BezierRegression.from_formula("~ C(g) + x", sr, degree=2).fit()
-    bad = [pd.DataFrame({"g": ["a"], "x": ["tall"]}),       # a text column where numbers were
-           pd.DataFrame({"g": ["a"], "x": [np.nan]}),      # a missing value
-           pd.DataFrame({"g": ["zz"], "x": [0.0]}),        # an unseen level
-           pd.DataFrame({"g": ["a"]})]                     # a missing column
-    for exog in bad:
-        with pytest.raises(ValueError) as a:
-            sph.predict(exog)
-        with pytest.raises(ValueError) as b:
-            lin.predict(exog)
-        assert str(a.value) == str(b.value)
+    lin = BezierRegression.from_formula("~ C(g) + x", sr60, degree=2).fit()
+    with pytest.raises(ValueError) as a:
+        sph60.predict(exog)
+    with pytest.raises(ValueError) as b:
+        lin.predict(exog)
+    assert str(a.value) == str(b.value)
+
+
+def _missing_x(sr):
     tr = sr.trials.copy()
     tr.iloc[4, tr.columns.get_loc("x")] = np.nan
-    with pytest.raises(ValueError, match=r"'x'.*missing values.*trial004"):
-        SphericalBezierRegression.from_formula("~ x", SlerpResiduals(sr.tangent, trials=tr))
-    with pytest.raises(ValueError, match="refers to 'weight'"):
-        SphericalBezierRegression.from_formula("~ weight", sr)
+    return SphericalBezierRegression.from_formula("~ x", SlerpResiduals(sr.tangent, trials=tr))
+
+
+@pytest.mark.parametrize("build, match", [
+    pytest.param(_missing_x, r"'x'.*missing values.*trial004", id="missing-value"),
+    pytest.param(lambda sr: SphericalBezierRegression.from_formula("~ weight", sr),
+                 "refers to 'weight'", id="unknown-variable"),
+])
+def test_formula_errors_as_in_bezier_regression(sr60, build, match):
+    with pytest.raises(ValueError, match=match):
+        build(sr60)
 
 
 def test_formula_sees_the_callers_names():
