@@ -240,46 +240,59 @@ def test_formula_errors_as_the_regression(trials, formula):
 
 
 @pytest.mark.parametrize("fixture", ["speed", "duration"])
-def test_predict_validation(trials, fixture, request):
+@pytest.mark.parametrize("call, match", [
+    pytest.param(lambda res, new: res.predict(new.drop(columns="agec")), "agec",
+                 id="missing-column"),
+    pytest.param(lambda res, new: res.predict(new.assign(task=["t1", "t9", "t2"])),
+                 r"'task'.*\['t9'\]", id="unseen-level"),
+    pytest.param(lambda res, new: res.predict(new.assign(agec=[1.0, np.nan, 2.0])),
+                 r"'agec'.*\['r1'\]", id="missing-value"),
+    pytest.param(lambda res, new: res.predict(np.zeros((3, 2))), "DataFrame", id="not-a-frame"),
+    pytest.param(lambda res, new: res.simulate(new, n_sims=0), "n_sims", id="n_sims-0"),
+])
+def test_predict_validation(trials, fixture, request, call, match):
     res = request.getfixturevalue(fixture)
     new = trials.iloc[:3].copy()
-    with pytest.raises(ValueError, match="agec"):
-        res.predict(new.drop(columns="agec"))
-    with pytest.raises(ValueError, match=r"'task'.*\['t9'\]"):
-        res.predict(new.assign(task=["t1", "t9", "t2"]))
-    with pytest.raises(ValueError, match=r"'agec'.*\['r1'\]"):
-        res.predict(new.assign(agec=[1.0, np.nan, 2.0]))
-    with pytest.raises(ValueError, match="DataFrame"):
-        res.predict(np.zeros((3, 2)))
-    with pytest.raises(ValueError, match="n_sims"):
-        res.simulate(new, n_sims=0)
+    with pytest.raises(ValueError, match=match):
+        call(res, new)
 
 
-def test_fit_validation(trials):
+def _negative_beta_a(trials):
     bad = trials.copy()
     bad.loc["r4", "beta_a"] = -1.0
-    with pytest.raises(ValueError, match=r"'beta_a'.*\['r4'\]"):
-        SpeedProfileModel.from_formula(FORMULA, bad)
+    return SpeedProfileModel.from_formula(FORMULA, bad)
+
+
+def _missing_agec(trials):
     bad = trials.copy()
     bad.loc["r2", "agec"] = np.nan
-    with pytest.raises(ValueError, match=r"'agec'.*\['r2'\]"):
-        DurationModel.from_formula(FORMULA, bad)
-    with pytest.raises(ValueError, match="duration"):
-        DurationModel.from_formula("~ 1", trials.drop(columns="duration"))
-    with pytest.raises(ValueError, match="beta_a"):
-        SpeedProfileModel.from_formula("~ 1", SlerpResiduals(np.zeros((3, 3, 3))))
-    with pytest.raises(ValueError, match="left-hand side"):
-        SpeedProfileModel.from_formula("beta_a ~ agec", trials)
-    with pytest.raises(ValueError, match="scale"):
-        SpeedProfileModel.from_formula("~ 1", trials, scale="probit")
-    with pytest.raises(ValueError, match="which"):
-        SpeedProfileModel.from_formula("~ 1", trials).fit().predict(trials, which="mean")
-    with pytest.raises(ValueError, match="kind"):
-        DurationModel.from_formula("~ 1", trials).fit().predict(trials, kind="mode")
-    with pytest.raises(ValueError, match=r"rank deficient.*agec2"):
-        DurationModel.from_formula("~ agec + agec2", trials.assign(agec2=2 * trials["agec"]))
-    with pytest.raises(ValueError, match="4 trials for 4 design columns leave no residual"):
-        DurationModel.from_formula(FORMULA, trials.iloc[:4])
+    return DurationModel.from_formula(FORMULA, bad)
+
+
+@pytest.mark.parametrize("build, match", [
+    pytest.param(_negative_beta_a, r"'beta_a'.*\['r4'\]", id="negative-beta_a"),
+    pytest.param(_missing_agec, r"'agec'.*\['r2'\]", id="missing-value"),
+    pytest.param(lambda trials: DurationModel.from_formula("~ 1", trials.drop(columns="duration")),
+                 "duration", id="no-duration-column"),
+    pytest.param(lambda trials: SpeedProfileModel.from_formula(
+        "~ 1", SlerpResiduals(np.zeros((3, 3, 3)))), "beta_a", id="no-beta-columns"),
+    pytest.param(lambda trials: SpeedProfileModel.from_formula("beta_a ~ agec", trials),
+                 "left-hand side", id="lhs"),
+    pytest.param(lambda trials: SpeedProfileModel.from_formula("~ 1", trials, scale="probit"),
+                 "scale", id="bad-scale"),
+    pytest.param(lambda trials: SpeedProfileModel.from_formula("~ 1", trials).fit().predict(
+        trials, which="mean"), "which", id="bad-which"),
+    pytest.param(lambda trials: DurationModel.from_formula("~ 1", trials).fit().predict(
+        trials, kind="mode"), "kind", id="bad-kind"),
+    pytest.param(lambda trials: DurationModel.from_formula(
+        "~ agec + agec2", trials.assign(agec2=2 * trials["agec"])),
+                 r"rank deficient.*agec2", id="rank-deficient"),
+    pytest.param(lambda trials: DurationModel.from_formula(FORMULA, trials.iloc[:4]),
+                 "4 trials for 4 design columns leave no residual", id="no-residual-df"),
+])
+def test_fit_validation(trials, build, match):
+    with pytest.raises(ValueError, match=match):
+        build(trials)
 
 
 def test_inputs_not_mutated(trials):
