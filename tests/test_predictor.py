@@ -319,33 +319,41 @@ def test_design_spec_rejects_transforms(data):
 
 
 # ------------------------------------------------------------------ bad input
-def test_bad_input(bundle, new_rows, ends, tmp_path):
+def _doc_with(bundle, key, field, value):
+    bad = bundle.to_dict()
+    if key is None:
+        bad[field] = value
+    else:
+        bad[key][field] = value
+    return bad
+
+
+@pytest.mark.parametrize("call, match", [
+    pytest.param(lambda b, rows, s, e: b.predict(rows.assign(task="t7"), s, e),
+                 r"'task'.*\['t7'\]", id="unseen-level"),
+    pytest.param(lambda b, rows, s, e: b.predict(rows.drop(columns="agec"), s, e),
+                 "agec", id="missing-column"),
+    pytest.param(lambda b, rows, s, e: b.predict(rows, s[:2], e), "start", id="short-start"),
+    pytest.param(lambda b, rows, s, e: b.predict(rows, s, e, fs=0), "fs", id="fs-0"),
+    pytest.param(lambda b, rows, s, e: TrajectoryModel.from_dict(b.to_dict()).predict(
+        rows.assign(task="t7"), s, e), r"'task'.*\['t7'\]", id="loaded-unseen-level"),
+    pytest.param(lambda b, rows, s, e: TrajectoryModel.from_dict(
+        _doc_with(b, None, "format_version", 99)), "version", id="format-version-99"),
+    # "logit" would otherwise be read as mean_concentration
+    pytest.param(lambda b, rows, s, e: TrajectoryModel.from_dict(
+        _doc_with(b, "speed", "scale", "logit")), "scale must be one of", id="speed-scale"),
+    pytest.param(lambda b, rows, s, e: TrajectoryModel(
+        _StandInResults(make_data(n=20), FORMULA, DEGREE)),
+                 "speed model or an average_profile", id="no-speed-model"),
+    pytest.param(lambda b, rows, s, e: b.predict(rows, s, e, fs=0.1), "fewer than 3 frames",
+                 id="too-few-frames"),
+    pytest.param(lambda b, rows, s, e: b.predict(rows, s, e, kind="mode"), "kind",
+                 id="bad-kind"),
+])
+def test_bad_input(bundle, new_rows, ends, call, match):
     start, end = ends
-    with pytest.raises(ValueError, match=r"'task'.*\['t7'\]"):
-        bundle.predict(new_rows.assign(task="t7"), start, end)
-    with pytest.raises(ValueError, match="agec"):
-        bundle.predict(new_rows.drop(columns="agec"), start, end)
-    with pytest.raises(ValueError, match="start"):
-        bundle.predict(new_rows, start[:2], end)
-    with pytest.raises(ValueError, match="fs"):
-        bundle.predict(new_rows, start, end, fs=0)
-    loaded = TrajectoryModel.from_dict(bundle.to_dict())
-    with pytest.raises(ValueError, match=r"'task'.*\['t7'\]"):
-        loaded.predict(new_rows.assign(task="t7"), start, end)
-    bad = bundle.to_dict()
-    bad["format_version"] = 99
-    with pytest.raises(ValueError, match="version"):
-        TrajectoryModel.from_dict(bad)
-    bad = bundle.to_dict()
-    bad["speed"]["scale"] = "logit"  # would otherwise be read as mean_concentration
-    with pytest.raises(ValueError, match="scale must be one of"):
-        TrajectoryModel.from_dict(bad)
-    with pytest.raises(ValueError, match="speed model or an average_profile"):
-        TrajectoryModel(_StandInResults(make_data(n=20), FORMULA, DEGREE))
-    with pytest.raises(ValueError, match="fewer than 3 frames"):
-        bundle.predict(new_rows, start, end, fs=0.1)
-    with pytest.raises(ValueError, match="kind"):
-        bundle.predict(new_rows, start, end, kind="mode")
+    with pytest.raises(ValueError, match=match):
+        call(bundle, new_rows, start, end)
 
 
 def test_inputs_not_mutated(bundle, new_rows, ends):
@@ -469,23 +477,12 @@ def test_tampered_document_names_the_key_path(bundle, path, value, where):
         TrajectoryModel.from_dict(_set(bundle.to_dict(), path, value))
 
 
-def test_document_structure_errors(bundle, tmp_path):
+def test_document_structure_errors(bundle):
     good = bundle.to_dict()
     with pytest.raises(ValueError, match=r"lacks the key\(s\) \['fs'\]"):
         TrajectoryModel.from_dict(_set(good, ("fs",), None, delete=True))
     with pytest.raises(ValueError, match="must be an object; got a list"):
         TrajectoryModel.from_dict([good])
-    path = tmp_path / "m.json"
-    for text, what in (("[]", "must be an object"), ("[" * 100_000 + "]" * 100_000, "nested"),
-                       ('{"fs": Infinity}', "Infinity is not a number"),
-                       ("{not json", "not valid JSON"),
-                       (json.dumps(good).replace('"fs": 25.0', '"fs": 1e999'), "fs must be a finite")):
-        path.write_text(text)
-        with pytest.raises(ValueError, match=what):
-            TrajectoryModel.load(path)
-    path.write_bytes(b"\xff\xfe{}")
-    with pytest.raises(ValueError, match="not UTF-8"):
-        TrajectoryModel.load(path)
     deep = json.loads(json.dumps(good))
     node = deep["conventions"]
     for _ in range(5000):  # informative entries may not smuggle a RecursionError in
@@ -495,26 +492,60 @@ def test_document_structure_errors(bundle, tmp_path):
         TrajectoryModel.from_dict(deep)
 
 
-def test_prediction_work_is_bounded(bundle, new_rows, ends):
-    start, end = ends
+@pytest.mark.parametrize("text, what", [
+    pytest.param("[]", "must be an object", id="list"),
+    pytest.param("[" * 100_000 + "]" * 100_000, "nested", id="deeply-nested"),
+    pytest.param('{"fs": Infinity}', "Infinity is not a number", id="infinity"),
+    pytest.param("{not json", "not valid JSON", id="not-json"),
+    pytest.param(None, "fs must be a finite", id="fs-overflow"),
+    pytest.param(b"\xff\xfe{}", "not UTF-8", id="not-utf8"),
+])
+def test_document_file_errors(bundle, tmp_path, text, what):
+    path = tmp_path / "m.json"
+    if text is None:
+        text = json.dumps(bundle.to_dict()).replace('"fs": 25.0', '"fs": 1e999')
+    if isinstance(text, bytes):
+        path.write_bytes(text)
+    else:
+        path.write_text(text)
+    with pytest.raises(ValueError, match=what):
+        TrajectoryModel.load(path)
+
+
+def _overlong(bundle, shift):
     doc = bundle.to_dict()
-    doc["duration"]["coefficients"][0] += 40.0  # exp(40) seconds
-    tm = TrajectoryModel.from_dict(doc)
-    with pytest.raises(ValueError, match="max_frames_per_trajectory"):
-        tm.predict(new_rows, start, end)
-    with pytest.raises(ValueError, match="max_frames_per_trajectory"):
-        tm.simulate(new_rows, start, end, n_sims=2, seed=0)
-    doc["duration"]["coefficients"][0] += 1e6  # exp overflows to inf
-    with pytest.raises(ValueError, match="max_frames_per_trajectory"):
-        TrajectoryModel.from_dict(doc).predict(new_rows, start, end)
-    with pytest.raises(ValueError, match="max_frames_per_trajectory"):
-        bundle.predict(new_rows, start, end, n_frames=10**9)
+    doc["duration"]["coefficients"][0] += shift  # exp(40) seconds; + 1e6: exp overflows to inf
+    return TrajectoryModel.from_dict(doc)
+
+
+def _small(bundle):
     small = TrajectoryModel.from_dict(bundle.to_dict())
     small.max_frames = 1000  # 5 x 500 frames
-    with pytest.raises(ValueError, match="max_frames=1000; predict in batches"):
-        small.predict(new_rows, start, end, n_frames=500)
-    assert len(small.predict(new_rows, start, end, n_frames=200)) == 1000
-    with pytest.raises(ValueError, match="max_trajectories"):
-        bundle.simulate(new_rows, start, end, n_sims=10**6, seed=0)
-    with pytest.raises(ValueError, match="whole numbers"):
-        bundle.predict(new_rows, start, end, n_frames=10.5)
+    return small
+
+
+@pytest.mark.parametrize("call, match", [
+    pytest.param(lambda b, rows, s, e: _overlong(b, 40.0).predict(rows, s, e),
+                 "max_frames_per_trajectory", id="long-duration-predict"),
+    pytest.param(lambda b, rows, s, e: _overlong(b, 40.0).simulate(rows, s, e, n_sims=2, seed=0),
+                 "max_frames_per_trajectory", id="long-duration-simulate"),
+    pytest.param(lambda b, rows, s, e: _overlong(b, 40.0 + 1e6).predict(rows, s, e),
+                 "max_frames_per_trajectory", id="infinite-duration"),
+    pytest.param(lambda b, rows, s, e: b.predict(rows, s, e, n_frames=10**9),
+                 "max_frames_per_trajectory", id="n_frames-1e9"),
+    pytest.param(lambda b, rows, s, e: _small(b).predict(rows, s, e, n_frames=500),
+                 "max_frames=1000; predict in batches", id="max_frames"),
+    pytest.param(lambda b, rows, s, e: b.simulate(rows, s, e, n_sims=10**6, seed=0),
+                 "max_trajectories", id="max_trajectories"),
+    pytest.param(lambda b, rows, s, e: b.predict(rows, s, e, n_frames=10.5),
+                 "whole numbers", id="fractional-n_frames"),
+])
+def test_prediction_work_is_bounded(bundle, new_rows, ends, call, match):
+    start, end = ends
+    with pytest.raises(ValueError, match=match):
+        call(bundle, new_rows, start, end)
+
+
+def test_prediction_within_the_bound_runs(bundle, new_rows, ends):
+    start, end = ends
+    assert len(_small(bundle).predict(new_rows, start, end, n_frames=200)) == 1000
