@@ -230,29 +230,33 @@ def test_bad_degree(bad):
         design_matrix(T50, bad, "bspline")
 
 
-def test_bad_inputs():
-    with pytest.raises(ValueError, match="at least 3 grid points"):
-        fit_bezier(np.zeros((2, 2, 3)), 2)
+def _nan_trial():
     Z = np.zeros((3, 10, 3))
     Z[1, 4, 2] = np.nan
-    with pytest.raises(ValueError, match=r"NaN.*\(1,\)"):
-        fit_bezier(Z, 2)
-    with pytest.raises(ValueError, match="shape"):
-        fit_bezier(np.zeros((3, 10, 2)), 2)
-    with pytest.raises(ValueError, match="basis"):
-        design_matrix(T50, 2, "fourier")
-    with pytest.raises(ValueError, match="n_knots"):
-        design_matrix(T50, 2, "bezier", n_knots=2)
-    with pytest.raises(ValueError, match="n_knots"):
-        design_matrix(T50, 2, "bspline", n_knots=-1)
-    with pytest.raises(ValueError, match=r"\[0, 1\]"):
-        design_matrix([0.0, 1.5], 2)
-    with pytest.raises(ValueError, match="NaN"):
-        eval_bezier([[np.nan, 0, 0]], T50)
-    with pytest.raises(ValueError, match="cannot be determined"):
-        fit_bezier(np.zeros((1, 4, 3)), 4)  # 3 control points, 2 interior points
-    with pytest.raises(ValueError, match="cannot be determined"):
-        fit_curves(np.zeros((1, 5, 3)), 1, basis="bspline", n_knots=8)
+    return fit_bezier(Z, 2)
+
+
+@pytest.mark.parametrize("call, match", [
+    pytest.param(lambda: fit_bezier(np.zeros((2, 2, 3)), 2), "at least 3 grid points",
+                 id="two-grid-points"),
+    pytest.param(_nan_trial, r"NaN.*\(1,\)", id="nan-trial"),
+    pytest.param(lambda: fit_bezier(np.zeros((3, 10, 2)), 2), "shape", id="two-components"),
+    pytest.param(lambda: design_matrix(T50, 2, "fourier"), "basis", id="unknown-basis"),
+    pytest.param(lambda: design_matrix(T50, 2, "bezier", n_knots=2), "n_knots",
+                 id="bezier-with-knots"),
+    pytest.param(lambda: design_matrix(T50, 2, "bspline", n_knots=-1), "n_knots",
+                 id="negative-knots"),
+    pytest.param(lambda: design_matrix([0.0, 1.5], 2), r"\[0, 1\]", id="t-outside-0-1"),
+    pytest.param(lambda: eval_bezier([[np.nan, 0, 0]], T50), "NaN", id="nan-control-point"),
+    # 3 control points, 2 interior points
+    pytest.param(lambda: fit_bezier(np.zeros((1, 4, 3)), 4), "cannot be determined",
+                 id="underdetermined-bezier"),
+    pytest.param(lambda: fit_curves(np.zeros((1, 5, 3)), 1, basis="bspline", n_knots=8),
+                 "cannot be determined", id="underdetermined-bspline"),
+])
+def test_bad_inputs(call, match):
+    with pytest.raises(ValueError, match=match):
+        call()
 
 
 # ---------------------------------------------------------------- container
@@ -308,24 +312,27 @@ def test_to_frame_columns_and_from_frame_inverse():
     pd.testing.assert_frame_equal(back.trials, sr.trials)
 
 
-def test_container_validation():
-    with pytest.raises(ValueError, match="shape"):
-        BezierCurves(np.zeros((2, 3)))
-    with pytest.raises(ValueError, match=r"positions \[1\]"):
-        BezierCurves(np.array([[[0, 0, 0]], [[np.nan, 0, 0]]]))
-    with pytest.raises(ValueError, match="interior control points"):
-        BezierCurves(np.zeros((2, 2, 3)), degree=2)
-    with pytest.raises(ValueError, match="degree"):
-        BezierCurves(np.zeros((2, 2, 3)), basis="bspline")
-    with pytest.raises(ValueError, match="rows"):
-        BezierCurves(np.zeros((2, 1, 3)), trials=pd.DataFrame(index=[1]))
-    with pytest.raises(ValueError, match="missing.*P1_z"):
-        BezierCurves.from_frame(pd.DataFrame({"P1_x": [0.0], "P1_y": [0.0], "P2_x": [1.0],
-                                              "P2_y": [0], "P2_z": [0]}))
-    with pytest.raises(ValueError, match="SlerpResiduals"):
-        BezierCurves.fit(np.zeros((2, 10, 3)), 2)
-    with pytest.raises(ValueError, match="not fitted"):
-        BezierCurves(np.zeros((1, 1, 3))).residual_distance()
+@pytest.mark.parametrize("call, match", [
+    pytest.param(lambda: BezierCurves(np.zeros((2, 3))), "shape", id="two-dimensional"),
+    pytest.param(lambda: BezierCurves(np.array([[[0, 0, 0]], [[np.nan, 0, 0]]])),
+                 r"positions \[1\]", id="nan-control-point"),
+    pytest.param(lambda: BezierCurves(np.zeros((2, 2, 3)), degree=2), "interior control points",
+                 id="degree-mismatch"),
+    pytest.param(lambda: BezierCurves(np.zeros((2, 2, 3)), basis="bspline"), "degree",
+                 id="bspline-without-degree"),
+    pytest.param(lambda: BezierCurves(np.zeros((2, 1, 3)), trials=pd.DataFrame(index=[1])),
+                 "rows", id="trial-rows"),
+    pytest.param(lambda: BezierCurves.from_frame(pd.DataFrame(
+        {"P1_x": [0.0], "P1_y": [0.0], "P2_x": [1.0], "P2_y": [0], "P2_z": [0]})),
+                 "missing.*P1_z", id="missing-column"),
+    pytest.param(lambda: BezierCurves.fit(np.zeros((2, 10, 3)), 2), "SlerpResiduals",
+                 id="fit-needs-slerp-residuals"),
+    pytest.param(lambda: BezierCurves(np.zeros((1, 1, 3))).residual_distance(), "not fitted",
+                 id="not-fitted"),
+])
+def test_container_validation(call, match):
+    with pytest.raises(ValueError, match=match):
+        call()
 
 
 def test_container_does_not_mutate():
