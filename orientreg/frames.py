@@ -53,7 +53,7 @@ def _where(flat_idx, shape, offsets, ids):
     return f"index {tuple(int(i) for i in np.unravel_index(flat_idx, shape))}"
 
 
-def _unit(v, what, shape, offsets, ids, scale, tol):
+def _unit_or_raise(v, what, shape, offsets, ids, scale, tol):
     n = np.sqrt(np.einsum("...i,...i->...", v, v))
     bad = ~(n > tol * scale)
     if np.any(bad):
@@ -66,7 +66,7 @@ def _unit(v, what, shape, offsets, ids, scale, tol):
     return v / n[..., None]
 
 
-def cluster_frame(m1, m2, m3, offsets=None, ids=None, tol=1e-9, _names=("m1", "m2", "m3")):
+def cluster_frame(m1, m2, m3, offsets=None, ids=None, tol=1e-9):
     """Orthonormal frame from three markers of a rigid cluster.
 
     Parameters
@@ -107,6 +107,11 @@ def cluster_frame(m1, m2, m3, offsets=None, ids=None, tol=1e-9, _names=("m1", "m
            [0., 1., 0.],
            [0., 0., 1.]])
     """
+    return _cluster_frame(m1, m2, m3, offsets, ids, tol, ("m1", "m2", "m3"))
+
+
+def _cluster_frame(m1, m2, m3, offsets, ids, tol, names):
+    """:func:`cluster_frame`, its messages naming the markers ``names``."""
     m1, m2, m3 = np.broadcast_arrays(_points(m1, "m1"), _points(m2, "m2"), _points(m3, "m3"))
     if not (np.all(np.isfinite(m1)) and np.all(np.isfinite(m2)) and np.all(np.isfinite(m3))):
         bad = ~(np.isfinite(m1) & np.isfinite(m2) & np.isfinite(m3)).all(axis=-1)
@@ -117,11 +122,11 @@ def cluster_frame(m1, m2, m3, offsets=None, ids=None, tol=1e-9, _names=("m1", "m
     a, c = m2 - m1, m3 - m1
     scale = np.maximum(np.abs(a).max(axis=-1), np.abs(c).max(axis=-1))
     scale = np.where(scale > 0, scale, 1.0)
-    n1, n2, n3 = _names
-    x = _unit(a, f"coincident markers {n1} and {n2}", shape, offsets, ids,
-              np.where(np.abs(a).max(axis=-1) > 0, scale, 1.0), tol)
-    z = _unit(np.cross(x, c), f"collinear (or coincident) markers {n1}, {n2}, {n3}",
-              shape, offsets, ids, scale, tol)
+    n1, n2, n3 = names
+    x = _unit_or_raise(a, f"coincident markers {n1} and {n2}", shape, offsets, ids,
+                       np.where(np.abs(a).max(axis=-1) > 0, scale, 1.0), tol)
+    z = _unit_or_raise(np.cross(x, c), f"collinear (or coincident) markers {n1}, {n2}, {n3}",
+                       shape, offsets, ids, scale, tol)
     y = np.cross(z, x)
     return np.stack([x, y, z], axis=-1)
 
@@ -159,8 +164,7 @@ def arm_frame(shoulder, elbow, wrist, offsets=None, ids=None, tol=1e-9):
     >>> R[:, 0], R[:, 2]  # forearm along +x, arm plane normal +z
     (array([1., 0., 0.]), array([0., 0., 1.]))
     """
-    return cluster_frame(elbow, wrist, shoulder, offsets=offsets, ids=ids, tol=tol,
-                         _names=("elbow", "wrist", "shoulder"))
+    return _cluster_frame(elbow, wrist, shoulder, offsets, ids, tol, ("elbow", "wrist", "shoulder"))
 
 
 def relative_orientation(R_parent, R_child):

@@ -185,42 +185,32 @@ class TrajectoryModel:
 
     def __init__(self, shape, speed=None, duration=None, average_profile=None, fs=25.0,
                  joint_cov=None):
-        self.shape = shape
-        self.speed = speed
-        self.duration = duration
-        self.fs = self._fs(fs)
         if average_profile is None:
             average_profile = getattr(shape, "speed_profile", None)
-        self._set_average(average_profile)
-        if speed is None and self.average_profile is None:
-            raise ValueError("give a speed model or an average_profile")
-        self._spec = None  # set by load()
-        if shape is not None:
-            self.degree = _shape_degree(shape)
-            self.basis = _shape_basis(shape)
-            self._shape = _FittedLinear(
+        self._set_parts(
+            results=(shape, speed, duration),
+            fs=fs,
+            average=(average_profile, None),
+            degree=None if shape is None else _shape_degree(shape),
+            basis=None if shape is None else _shape_basis(shape),
+            shape_linear=None if shape is None else _FittedLinear(
                 shape.predict, shape.cov_resid, _shape_design_info(shape), _shape_formula(shape)
-            )
-            self._speed = None if speed is None else _FittedLinear(
+            ),
+            speed_linear=None if speed is None else _FittedLinear(
                 lambda x: speed.predict(x, which="linear"),
                 speed.cov_resid,
                 speed.design_info,
                 speed.formula,
-            )
-            self.speed_scale = None if speed is None else speed.scale
-            self._duration = None if duration is None else _FittedLinear(
+            ),
+            speed_scale=None if speed is None else speed.scale,
+            duration_linear=None if duration is None else _FittedLinear(
                 duration._linear, [[duration.sigma2]], duration.design_info, duration.formula
-            )
-            self._duration_factors = (
-                None
-                if duration is None
-                else {
-                    "mean": float(np.exp(duration.sigma2 / 2)),
-                    "smearing": duration.smearing_factor,
-                }
-            )
-        if getattr(self, "basis", "bezier") != "bezier":
-            raise ValueError(f"only the 'bezier' basis is supported; got {self.basis!r}")
+            ),
+            duration_factors=None if duration is None else {
+                "mean": float(np.exp(duration.sigma2 / 2)),
+                "smearing": duration.smearing_factor,
+            },
+        )
         self._joint = None
         if joint_cov is not None:
             self._set_joint(joint_cov)
@@ -229,6 +219,40 @@ class TrajectoryModel:
             from orientreg.within import within_components
 
             self._within = within_components(shape._within, shape.model.data.t)
+
+    @classmethod
+    def _from_parts(cls, **parts):
+        """A predictor from its parts alone (no fitted results): :meth:`from_dict`'s path.
+
+        Keyword arguments as :meth:`_set_parts` takes them; ``__init__``
+        converts fitted results into the same parts, so both construct
+        through one method.
+        """
+        self = cls.__new__(cls)
+        self._set_parts(**parts)
+        return self
+
+    def _set_parts(self, *, results=(None, None, None), fs, average, degree, basis, shape_linear,
+                   speed_linear, speed_scale, duration_linear, duration_factors, spec=None):
+        """Keep the parts a prediction needs; the one place they are assigned and checked.
+
+        ``average`` is ``(profile, grid)`` (grid None: the profile's own or
+        an even one); the ``*_linear`` parts predict the linear predictor of
+        new rows (``_FittedLinear`` from fitted results, ``_Linear`` from a
+        file); ``spec`` is the document of :meth:`from_dict` (else None).
+        """
+        self.shape, self.speed, self.duration = results
+        self.fs = self._fs(fs)
+        self._set_average(*average)
+        if speed_linear is None and self.average_profile is None:
+            raise ValueError("give a speed model or an average_profile")
+        self._spec = spec
+        self.degree, self.basis = degree, basis
+        if basis is not None and basis != "bezier":
+            raise ValueError(f"only the 'bezier' basis is supported; got {basis!r}")
+        self._shape, self._speed, self._duration = shape_linear, speed_linear, duration_linear
+        self.speed_scale = speed_scale
+        self._duration_factors = duration_factors
 
     def _joint_sizes(self):
         """Sizes of the blocks (shape, speed, duration) a joint covariance has."""
@@ -360,7 +384,7 @@ class TrajectoryModel:
                 "predict in batches or raise TrajectoryModel.max_trajectories"
             )
 
-    def _n_frames(self, log_duration, n_frames, fs, m):
+    def _frame_counts(self, log_duration, n_frames, fs, m):
         if n_frames is not None:
             n = np.broadcast_to(np.asarray(n_frames), (m,))
             if n.dtype.kind not in "iu" and not (n.dtype.kind == "f" and np.all(n == np.rint(n))):
@@ -485,7 +509,7 @@ class TrajectoryModel:
             P = self._check_finite("shape", self._shape.linear(exog))
             eta_s = self._check_finite(
                 "speed", None if self._speed is None else self._speed.linear(exog))
-        n = self._n_frames(self._duration_linear(exog, kind), n_frames, fs, m)
+        n = self._frame_counts(self._duration_linear(exog, kind), n_frames, fs, m)
         time, q, rows = self._compose(P, eta_s, n, start, end, fs)
         return _frame(exog.index[rows], time, q)
 
@@ -552,7 +576,7 @@ class TrajectoryModel:
         self._check_finite("speed", eta_s)
         if n_frames is not None:
             n_frames = np.tile(np.broadcast_to(np.asarray(n_frames), (m,)), n_sims)
-        n = self._n_frames(log_d, n_frames, fs, n_sims * m)
+        n = self._frame_counts(log_d, n_frames, fs, n_sims * m)
         dev = None
         if within and self._within is not None:
             dev = self._within.draw(n_sims * m, rng)
@@ -836,37 +860,29 @@ class TrajectoryModel:
         <TrajectoryModel: degree=2, speed=model, duration=model>
         """
         check_model_document(spec)  # the whole document, before anything is built
-        self = cls.__new__(cls)
-        self.shape = self.speed = self.duration = None
         try:
-            self._spec = json.loads(json.dumps(spec, allow_nan=False))
+            copy = json.loads(json.dumps(spec, allow_nan=False))
         except (RecursionError, ValueError, TypeError) as err:
             raise ValueError(f"model file: its extra entries are not plain JSON ({err})") from None
-        self.fs = cls._fs(spec["fs"])
-        sh = spec["shape"]
-        self.degree = int(sh["degree"])
-        self.basis = sh["basis"]
-        if self.basis != "bezier":
-            raise ValueError(f"only the 'bezier' basis is supported; got {self.basis!r}")
-        self._shape = _Linear(sh["design"], sh["coefficients"], sh["cov_resid"])
+        sh, sp, du = spec["shape"], spec.get("speed"), spec.get("duration")
         avg = spec.get("average_profile")
-        self._set_average(None if avg is None else avg["alpha"], None if avg is None else avg["t"])
-        sp = spec.get("speed")
-        self._speed = None
-        if sp is not None:
-            self._speed = _Linear(sp["design"], sp["coefficients"], sp["cov_resid"])
-        self.speed_scale = None if sp is None else _check_scale(sp["scale"])
-        du = spec.get("duration")
-        self._duration = None
-        self._duration_factors = None
-        if du is not None:
-            self._duration = _Linear(du["design"], du["coefficients"], [[du["sigma2"]]])
-            self._duration_factors = {
+        self = cls._from_parts(
+            spec=copy,
+            fs=spec["fs"],
+            average=(None, None) if avg is None else (avg["alpha"], avg["t"]),
+            degree=int(sh["degree"]),
+            basis=sh["basis"],
+            shape_linear=_Linear(sh["design"], sh["coefficients"], sh["cov_resid"]),
+            speed_linear=None if sp is None else _Linear(sp["design"], sp["coefficients"],
+                                                         sp["cov_resid"]),
+            speed_scale=None if sp is None else _check_scale(sp["scale"]),
+            duration_linear=None if du is None else _Linear(du["design"], du["coefficients"],
+                                                            [[du["sigma2"]]]),
+            duration_factors=None if du is None else {
                 "mean": float(np.exp(du["sigma2"] / 2)),
                 "smearing": float(du["smearing_factor"]),
-            }
-        if self._speed is None and self.average_profile is None:
-            raise ValueError("the file has neither a speed model nor an average profile")
+            },
+        )
         _joint_from_dict(self, spec)
         return self
 

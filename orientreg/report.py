@@ -452,7 +452,7 @@ def tilt(P1):
 
 
 # ------------------------------------------------------------------------ rendering
-def _fmt(x, spec="{:.3f}"):
+def _format_or_blank(x, spec="{:.3f}"):
     return "" if x is None or not np.isfinite(x) else spec.format(x)
 
 
@@ -578,10 +578,10 @@ class Report:
         """
         frame = self.table.frame
         model_rows = self.table.model_rows
-        parts = {"in sample": frame.map(_fmt)}
+        parts = {"in sample": frame.map(_format_or_blank)}
         for c, tab in self.cv_tables.items():
             cvf = tab.cv_frame
-            txt = cvf.map(_fmt)
+            txt = cvf.map(_format_or_blank)
             has = np.isfinite(frame.to_numpy(dtype=float))
             miss = ~np.isfinite(cvf.to_numpy(dtype=float))
             na = has & miss & frame.index.isin(model_rows)[:, None]
@@ -648,10 +648,10 @@ class Report:
             t = m["tests"]
             t = t.loc[[r for r in t.index if r != "Intercept"]]
             f = pd.DataFrame({
-                "F": t["statistic"].map(lambda x: _fmt(float(x))),
+                "F": t["statistic"].map(lambda x: _format_or_blank(float(x))),
                 "Num DF": t["df_constraint"].map(lambda x: f"{float(x):.0f}"),
                 "Den DF": t["df_denom"].map(lambda x: f"{float(x):g}"),
-                "Pr > F": t["pvalue"].map(lambda x: _fmt(float(x), "{:.4g}")),
+                "Pr > F": t["pvalue"].map(lambda x: _format_or_blank(float(x), "{:.4g}")),
                 "level": t["level"].astype(str),
             }, index=t.index)
             blocks.append(("p", f"Wald tests of {m['test_formula']} (same groups): each term "
