@@ -54,14 +54,27 @@ def _doctest_namespace(doctest_namespace):
     doctest_namespace["_example_contrast"] = _example_contrast  # curvetest's
 
 
-def pytest_runtest_setup(item):
-    """Skip a doctest whose examples use matplotlib when the plot extra is missing.
+#: Optional modules some doctests need -> what in an example's source shows that it does:
+#: the plot extra, and the C3D extra (reading the wheelchair recording; ``io.read_c3d``'s own
+#: example refuses a non-C3D file before it needs ezc3d, so it runs without).
+_OPTIONAL_IN_EXAMPLES = {
+    "matplotlib": ("matplotlib",),
+    "ezc3d": ("read_c3d_cycles(", "wheelchair.load("),
+}
 
-    As ``tests/test_plotting.py`` does with ``pytest.importorskip``.
+
+def pytest_runtest_setup(item):
+    """Skip a doctest whose examples need an optional module that is missing.
+
+    As ``tests/test_plotting.py`` does with ``pytest.importorskip``; the
+    modules and their signs are ``_OPTIONAL_IN_EXAMPLES``.
     """
     dtest = getattr(item, "dtest", None)  # set on doctest items only
-    if dtest is not None and any("matplotlib" in ex.source for ex in dtest.examples):
-        pytest.importorskip("matplotlib")
+    if dtest is None:
+        return
+    for module, signs in _OPTIONAL_IN_EXAMPLES.items():
+        if any(sign in ex.source for ex in dtest.examples for sign in signs):
+            pytest.importorskip(module)
 
 
 try:  # orientreg.dask needs the optional extra; without it its doctests are skipped
