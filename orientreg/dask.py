@@ -48,13 +48,14 @@ from orientreg import diagnostics as dg
 from orientreg._ragged import QUAT_COLUMNS
 from orientreg._validation import integer
 from orientreg.formula import check_design, formula_columns, formula_design
+from orientreg.mixed import MixedBezierRegressionResults
 from orientreg.residuals import _grid_profiles
 from orientreg.results import BezierRegressionResults
 from orientreg.speed import _check_n_points
 from orientreg.trajectory import TrajectorySet, _align_trials
 
-__all__ = ["DaskTrajectorySet", "DaskBezierRegressionResults", "read_parquet",
-           "from_dask_dataframe", "scheduler", "report_tables"]
+__all__ = ["DaskTrajectorySet", "DaskBezierRegressionResults", "DaskMixedBezierRegressionResults",
+           "read_parquet", "from_dask_dataframe", "scheduler", "report_tables"]
 
 _SPLIT_EVERY = 8  # partitions combined per node of the reduction trees
 
@@ -599,6 +600,37 @@ class DaskTrajectorySet:
         return dg.ErrorTable(*cells.tables(), pd.Series(counts), desc, cells.notes)
 
     # ------------------------------------------------------------------ regression
+    def _moment_design(self, formula, degree, basis, n_knots, n_points, env):
+        """A :class:`~orientreg.BezierRegression` with the design and no responses
+        (``endog``, ``control_points`` None; ``data`` the trial table and grid)."""
+        from orientreg.formula import exog_design
+        from orientreg.model import BezierRegression
+
+        if basis not in bezier.BASES:
+            raise ValueError(f"basis must be one of {bezier.BASES}; got {basis!r}")
+        integer(degree, "degree", 2 if basis == "bezier" else 1)
+        n_points = _check_n_points(n_points)
+        k = bezier.n_control_points(degree, basis, n_knots)
+        if k == 0:
+            raise ValueError(f"basis={basis!r}, degree {degree}, n_knots={n_knots} has no control points")
+        X = formula_design(formula, self.trials, "the trial table", env)
+        check_design(X.to_numpy(dtype=float), list(X.columns), self.trials.index)
+        Xa, exog_names, design_info = exog_design(X, self.trials.index)
+        mod = BezierRegression.__new__(BezierRegression)  # the design, no responses
+        mod.data = _MomentData(self.trials, n_points)
+        mod.degree, mod.basis = int(degree), basis
+        mod.n_knots = bezier._check_basis(basis, n_knots)[1] if basis == "bspline" else None
+        mod.design_info, mod.formula = design_info, formula
+        mod.n_control = k
+        mod.endog_names = bezier.control_point_names(k)
+        mod.exog_names = exog_names
+        mod.exog = pd.DataFrame(Xa, index=self.trials.index, columns=exog_names)
+        mod.nobs = len(Xa)
+        mod._trial_columns = set(map(str, self.trials.columns))
+        mod._grid = mod.data.t
+        mod.endog = mod.control_points = None
+        return mod
+
     def fit(self, formula, degree=2, basis="bezier", n_knots=None, n_points=50):
         """Multivariate least squares of the control points, from sufficient statistics.
 
@@ -636,42 +668,127 @@ class DaskTrajectorySet:
         """
         import patsy
 
-        from orientreg.formula import exog_design
-        from orientreg.model import BezierRegression
-
-        if basis not in bezier.BASES:
-            raise ValueError(f"basis must be one of {bezier.BASES}; got {basis!r}")
-        integer(degree, "degree", 2 if basis == "bezier" else 1)
-        n_points = _check_n_points(n_points)
-        k = bezier.n_control_points(degree, basis, n_knots)
-        if k == 0:
-            raise ValueError(f"basis={basis!r}, degree {degree}, n_knots={n_knots} has no control points")
-        X = formula_design(formula, self.trials, "the trial table",
-                           patsy.EvalEnvironment.capture(1))
-        check_design(X.to_numpy(dtype=float), list(X.columns), self.trials.index)
-        Xa, exog_names, design_info = exog_design(X, self.trials.index)
+        mod = self._moment_design(formula, degree, basis, n_knots, n_points,
+                                  patsy.EvalEnvironment.capture(1))
+        Xa, n_points, k = mod.exog.to_numpy(), mod.data.n_points, mod.n_control
         parts = self._tasks(_pass_moments, n_points, degree, basis, n_knots,
                             per_part=([Xa[pos] for pos in self._pos if len(pos)],))
         XtY, YtY, Ysum, alpha_sum = _tree(parts, _sum).compute()
-
-        mod = BezierRegression.__new__(BezierRegression)  # the design, no responses
-        mod.data = _MomentData(self.trials, n_points)
-        mod.degree, mod.basis = int(degree), basis
-        mod.n_knots = bezier._check_basis(basis, n_knots)[1] if basis == "bspline" else None
-        mod.design_info, mod.formula = design_info, formula
-        mod.n_control = k
-        mod.endog_names = bezier.control_point_names(k)
-        mod.exog_names = exog_names
-        mod.exog = pd.DataFrame(Xa, index=self.trials.index, columns=exog_names)
-        mod.nobs = len(Xa)
-        mod._trial_columns = set(map(str, self.trials.columns))
-        mod._grid = mod.data.t
         res = DaskBezierRegressionResults._from_moments(mod, Xa.T @ Xa, XtY, YtY, Ysum,
                                                         alpha_sum / len(Xa))
         res._dts = self
         res._mean_points = (Ysum / len(Xa)).reshape(k, 3)
         res._train = self.trials[formula_columns(formula, self.trials.columns)]
         return res
+
+    def fit_mixed(self, formula, groups=("subject", "subject:task"), degree=2, reml=True,
+                  basis="bezier", n_knots=None, n_points=50, **fit_kw):
+        """The multivariate mixed model of the control points, from per-cell sums.
+
+        Parameters
+        ----------
+        formula : str
+            Fixed effects, right-hand side over :attr:`trials`.
+        groups : str or sequence of str, default ("subject", "subject:task")
+            One or two nested grouping terms, as in
+            :class:`orientreg.MixedBezierRegression`.
+        degree, basis, n_knots
+            As there.
+        reml : bool, default True
+            REML (default) or ML.
+        n_points : int, default 50
+            Grid of the residual curves (empirical speed).
+        **fit_kw
+            Further arguments of :meth:`orientreg.MixedBezierRegression.fit`
+            (``maxiter``, ``tol_grad``, ``start``...).
+
+        Returns
+        -------
+        DaskMixedBezierRegressionResults
+            A :class:`~orientreg.MixedBezierRegressionResults` equal to
+            ``MixedBezierRegression.from_formula(formula, sr, groups=groups,
+            degree=degree).fit(reml=reml)`` on ``sr = ts.slerp_residuals(n_points)``
+            in memory (the same starting values and, to rounding, the same
+            sufficient statistics, so the same iterates): ``params``, ``bse``,
+            ``cov_re``, ``cov_resid``, ``llf``, ``random_effects``,
+            ``wald_test_terms()``, ``summary()``, ``predict()`` (marginal and
+            conditional), ``prediction_cov()``, ``contrast_curve()``,
+            ``simulate(..., within=False)``.  What needs per-trial curves or
+            responses raises (see :class:`DaskMixedBezierRegressionResults`).
+
+        Notes
+        -----
+        One pass.  The grouping codes and the design are built on the client
+        from the trial table; every partition fits its trials' control
+        points ``Y`` and sends, keyed by cell (the levels of the last
+        grouping term), the sums of ``Y`` of its trials in each cell, and in
+        all ``Xw' Y`` (``Xw`` the within-cell deviations of the design,
+        shipped with the partition's task), ``sum (Y - m_f)' (Y - m_f)``
+        about the partition's own cell means ``m_f``, and the speed-profile
+        sum.  The tree reduction sums the cell sums by key (cells may span
+        partitions); for a cell that does, the partition's part of it also
+        travels unsummed, so that the client adds its between-part spread
+        ``sum_f n_f (m_f - ybar_c)(m_f - ybar_c)'`` exactly (no difference of
+        large sums).  Bytes moved: ``p`` floats per cell (``p = 3 (d - 1)``),
+        ``p (p + k)`` per partition.  With a single grouping term the cells
+        are the trials: every trial's ``p`` control points then travel to the
+        client (``8 p`` bytes per trial, 72 MB for a million trials at degree
+        4), which is what the model's per-cell statistics are.  The fit itself
+        runs on the client, from the statistics, at the in-memory cost.
+        """
+        import patsy
+
+        from orientreg.mixed import MixedBezierRegression, _Stats
+
+        design = self._moment_design(formula, degree, basis, n_knots, n_points,
+                                     patsy.EvalEnvironment.capture(1))
+        mod = MixedBezierRegression._from_design(design, groups)  # checks the groups
+        _, cell, _, n_cell = mod._cells()
+        X = design.exog.to_numpy()
+        n_c, _, Xw = _Stats.within_design(X, cell, n_cell)
+        part_of = np.empty(len(X), dtype=np.intp)
+        for i, pos in enumerate(self._pos):
+            part_of[pos] = i
+        lo = np.full(n_cell, len(self._pos))
+        hi = np.full(n_cell, -1)
+        np.minimum.at(lo, cell, part_of)
+        np.maximum.at(hi, cell, part_of)
+        spans = lo != hi
+        nonempty = [pos for pos in self._pos if len(pos)]
+        parts = self._tasks(_pass_cell_moments, design.data.n_points, degree, basis, n_knots,
+                            per_part=([cell[pos] for pos in nonempty], [Xw[pos] for pos in nonempty],
+                                      [spans[np.unique(cell[pos])] for pos in nonempty]))
+        (u, S), RR, Wxy, alpha_sum, (fu, fS, fn) = _tree(parts, _add_cells).compute()
+        ysum = np.zeros((n_cell, S.shape[1]))
+        ysum[u] = S
+        d = fS / fn[:, None] - (ysum / n_c[:, None])[fu]  # part means about their cell's mean
+        Wyy = RR + (d * fn[:, None]).T @ d
+        mod._set_moments(ysum, Wxy, 0.5 * (Wyy + Wyy.T), alpha_sum / len(X),
+                         DaskMixedBezierRegressionResults)
+        return mod.fit(reml=reml, **fit_kw)
+
+
+def _pass_cell_moments(part, table, spec, n_points, degree, basis, n_knots, cell, Xw, spans):
+    """Per-cell sums of the control points, within moments and the split cells' parts."""
+    ts = _part_set(part, table, spec)
+    sr = ts.slerp_residuals(n_points, "empirical")
+    P = bezier.fit_curves(sr.tangent, degree, t=sr.t, basis=basis, n_knots=n_knots)
+    Y = P.reshape(len(P), -1)
+    u, inv = np.unique(cell, return_inverse=True)
+    inv = inv.astype(np.intp).ravel()
+    S = dg._group_sum(inv, len(u), Y)
+    n_f = np.bincount(inv, minlength=len(u)).astype(float)
+    R = Y - (S / n_f[:, None])[inv]
+    return ((u, S), R.T @ R, Xw.T @ Y, sr.alpha.sum(axis=0),
+            (u[spans], S[spans], n_f[spans]))
+
+
+def _add_cells(*parts):
+    """Combine :func:`_pass_cell_moments`: sums by cell, totals, split parts concatenated."""
+    sums = _add_sparse(*[p[0] for p in parts])
+    totals = [sum(x[1:], x[0]) for x in zip(*[p[1:4] for p in parts])]
+    split = tuple(np.concatenate(x) for x in zip(*[p[4] for p in parts]))
+    return (sums, *totals, split)
 
 
 _DESIGNS = {}  # per worker process: patsy design infos cannot be pickled
@@ -898,6 +1015,41 @@ class DaskBezierRegressionResults(BezierRegressionResults):
                                   (np.nan,) + shape[:-1] + (k, 3), dtype=float)
                   for i, p in enumerate(exog.to_delayed())]
         return da.concatenate(blocks, axis=0, allow_unknown_chunksizes=True)
+
+
+_NOT_KEPT_MIXED = ("{what} needs the per-trial control points or residual curves, which "
+                   "DaskTrajectorySet.fit_mixed does not keep (its partitions send per-cell "
+                   "sums only); use the in-memory MixedBezierRegression for it")
+
+
+class DaskMixedBezierRegressionResults(MixedBezierRegressionResults):
+    """:class:`~orientreg.MixedBezierRegressionResults` of :meth:`DaskTrajectorySet.fit_mixed`.
+
+    Built from per-cell sufficient statistics
+    (``MixedBezierRegressionResults._from_moments``): estimates, covariances,
+    BLUPs, tests, the summary, marginal ``fittedvalues`` (``X B``) and
+    predictions (marginal and conditional) are the in-memory ones.
+
+    What needs per-trial data raises a ``ValueError`` saying so: ``resid``,
+    ``curve_errors()`` and ``error()`` on the training data, and the
+    within-curve bootstrap (``simulate``, ``simulate_curves`` and
+    ``prediction_band`` with ``within=True``; pass ``within=False``).
+    """
+
+    @property
+    def resid(self):
+        raise ValueError(_NOT_KEPT_MIXED.format(what="resid"))
+
+    @property
+    def _within(self):
+        raise ValueError(_NOT_KEPT_MIXED.format(
+            what="the within-curve bootstrap (simulate, simulate_curves, prediction_band "
+                 "with within=True)") + "; pass within=False")
+
+    def curve_errors(self):
+        """Not available from moments: raises ``ValueError``."""
+        raise ValueError(_NOT_KEPT_MIXED.format(what="curve_errors() (and error() on the "
+                                                "training data)"))
 
 
 # --------------------------------------------------------------------------

@@ -120,19 +120,40 @@ class _Stats:
     """Sufficient statistics of the nested design (built once per model)."""
 
     def __init__(self, Y, X, top, cell, n_top, n_cell):
-        N, p = Y.shape
-        k = X.shape[1]
-        self.N, self.p, self.k = N, p, k
-        self.n_top, self.n_cell = n_top, n_cell
+        ind = _indicator(cell, n_cell)
+        n_c, xbar, Xw = self.within_design(X, cell, n_cell)
+        ybar = _sum_by(ind, Y) / n_c[:, None]
+        Yw = Y - ybar[cell]
+        self._set(X, top, cell, n_top, n_cell, n_c, xbar, Xw, ybar, Xw.T @ Yw, Yw.T @ Yw)
+
+    @classmethod
+    def from_cell_sums(cls, X, top, cell, n_top, n_cell, ysum, Wxy, Wyy):
+        """The statistics from per-cell sums of ``Y`` (n_cell, p) and the within-cell
+        cross products ``Wxy = Xw' Y`` (``Xw`` of :meth:`within_design`) and
+        ``Wyy = sum_c (Y_c - ybar_c)' (Y_c - ybar_c)``: no per-trial responses."""
+        self = cls.__new__(cls)
+        n_c, xbar, Xw = cls.within_design(X, cell, n_cell)
+        ybar = np.asarray(ysum, dtype=float) / n_c[:, None]
+        self._set(X, top, cell, n_top, n_cell, n_c, xbar, Xw, ybar, np.asarray(Wxy, dtype=float),
+                  np.asarray(Wyy, dtype=float))
+        return self
+
+    @staticmethod
+    def within_design(X, cell, n_cell):
+        """Cell sizes, cell means of ``X`` and its within-cell deviations ``Xw``."""
         ind = _indicator(cell, n_cell)
         n_c = np.bincount(cell, minlength=n_cell).astype(float)
-        self.n_c = n_c
-        ybar = _sum_by(ind, Y) / n_c[:, None]
         xbar = _sum_by(ind, X) / n_c[:, None]
+        return n_c, xbar, X - xbar[cell]
+
+    def _set(self, X, top, cell, n_top, n_cell, n_c, xbar, Xw, ybar, Wxy, Wyy):
+        N, k = X.shape
+        p = ybar.shape[1]
+        self.N, self.p, self.k = N, p, k
+        self.n_top, self.n_cell = n_top, n_cell
+        self.n_c = n_c
         self.ybar, self.xbar = ybar, xbar
-        Yw = Y - ybar[cell]
-        Xw = X - xbar[cell]
-        self.Wxx, self.Wxy, self.Wyy = Xw.T @ Xw, Xw.T @ Yw, Yw.T @ Yw
+        self.Wxx, self.Wxy, self.Wyy = Xw.T @ Xw, Wxy, Wyy
         self.df_within = N - n_cell
         self.sum_log_n = float(np.log(n_c).sum())
         # the group of every cell
@@ -416,14 +437,56 @@ class MixedBezierRegression(_DesignModel):
     ['subject', 'subject:task']
     """
 
+    _moments = None  # the moments path (_from_design, _set_moments): no per-trial responses
+
     def __init__(self, residuals, exog, groups, degree=2, basis="bezier", n_knots=None):
         fixed = BezierRegression(residuals, exog, degree=degree, basis=basis, n_knots=n_knots)
+        self._set_design(fixed, groups)
+        Y = self.endog.to_numpy()
+        X = self.exog.to_numpy()
+        self._stats = _Stats(Y, X, *self._cells())
+        self.k_exog = X.shape[1]
+        self.k_endog = Y.shape[1]
+
+    @classmethod
+    def _from_design(cls, fixed, groups):
+        """The model without responses: design and grouping only.
+
+        The path of :meth:`orientreg.dask.DaskTrajectorySet.fit_mixed`:
+        ``fixed`` carries the design of a :class:`BezierRegression` (its
+        ``data`` has the trial table and the grid; ``endog`` and
+        ``control_points`` are None); :meth:`_set_moments` then gives the
+        sufficient statistics, and :meth:`fit` the results of
+        ``results_class._from_moments``.
+        """
+        self = cls.__new__(cls)
+        self._set_design(fixed, groups)
+        self._stats = None
+        self.k_exog = len(self.exog_names)
+        self.k_endog = len(self.endog_names)
+        return self
+
+    def _cells(self):
+        """(group codes, cell codes, number of groups, number of cells); with one
+        grouping term the cells are the trials."""
+        two = len(self.groups) == 2
+        cell = self.group_codes[1] if two else np.arange(self.nobs)
+        n_cell = self.n_groups[1] if two else self.nobs
+        return self.group_codes[0], cell, self.n_groups[0], n_cell
+
+    def _set_moments(self, ysum, Wxy, Wyy, alpha_mean, results_class):
+        """Sufficient statistics from per-cell sums (see :meth:`_Stats.from_cell_sums`)."""
+        self._stats = _Stats.from_cell_sums(self.exog.to_numpy(), *self._cells(), ysum, Wxy, Wyy)
+        self._moments = dict(alpha_mean=np.asarray(alpha_mean, dtype=float),
+                             results_class=results_class)
+
+    def _set_design(self, fixed, groups):
         for name in ("data", "degree", "basis", "n_knots", "design_info", "formula",
                      "control_points", "n_control", "endog_names", "exog_names", "endog",
                      "exog", "nobs", "_trial_columns", "_grid"):
             setattr(self, name, getattr(fixed, name))
         self._fixed = fixed
-        trials = residuals.trials
+        trials = fixed.data.trials
         if isinstance(groups, str):
             groups = [groups]
         groups = [str(g) for g in groups]
@@ -476,13 +539,6 @@ class MixedBezierRegression(_DesignModel):
         self.group_codes = codes
         self.group_levels = levels
         self.n_groups = [len(lv) for lv in levels]
-        Y = self.endog.to_numpy()
-        X = self.exog.to_numpy()
-        cell = codes[1] if len(groups) == 2 else np.arange(self.nobs)
-        n_cell = self.n_groups[1] if len(groups) == 2 else self.nobs
-        self._stats = _Stats(Y, X, codes[0], cell, self.n_groups[0], n_cell)
-        self.k_exog = X.shape[1]
-        self.k_endog = Y.shape[1]
 
     @classmethod
     def from_formula(cls, formula, data, groups, degree=2, subset=None, basis="bezier",
@@ -573,15 +629,19 @@ class MixedBezierRegression(_DesignModel):
     def _start(self):
         """Moment (ANOVA-type) starting values from the OLS residuals."""
         st = self._stats
-        X = self.exog.to_numpy()
-        Y = self.endog.to_numpy()
-        try:  # normal equations (the start only needs to be close); lstsq if singular
-            beta = linalg.cho_solve(linalg.cho_factor(X.T @ X), X.T @ Y)
-        except linalg.LinAlgError:
-            beta, *_ = np.linalg.lstsq(X, Y, rcond=None)
-        E = Y - X @ beta
-        p = E.shape[1]
-        tot = np.cov(E.T) + 1e-12 * np.eye(p)
+        if self._moments is None:
+            X = self.exog.to_numpy()
+            Y = self.endog.to_numpy()
+            try:  # normal equations (the start only needs to be close); lstsq if singular
+                beta = linalg.cho_solve(linalg.cho_factor(X.T @ X), X.T @ Y)
+            except linalg.LinAlgError:
+                beta, *_ = np.linalg.lstsq(X, Y, rcond=None)
+            E = Y - X @ beta
+            p = E.shape[1]
+            tot = np.cov(E.T) + 1e-12 * np.eye(p)
+        else:
+            beta, tot = self._ols_from_stats()
+            p = st.p
         if st.df_within > 0:
             Xw_res = st.Wyy - st.Wxy.T @ beta - beta.T @ st.Wxy + beta.T @ st.Wxx @ beta
             Se = Xw_res / max(st.df_within, 1)
@@ -629,6 +689,30 @@ class MixedBezierRegression(_DesignModel):
         n_terms = len(self.groups)
         Le = np.linalg.cholesky(Se)
         return Ls[0], (Ls[1] if n_terms == 2 else None), Le
+
+    def _ols_from_stats(self):
+        """OLS coefficients and the covariance of their residuals (as ``np.cov``, plus
+        ``1e-12 I``) from the sufficient statistics: within-cell residual moments
+        plus the cell means' spread about the grand mean."""
+        st = self._stats
+        X = self.exog.to_numpy()
+        XtY = st.Wxy + (st.xbar * st.n_c[:, None]).T @ st.ybar
+        XtX = X.T @ X
+        try:
+            beta = linalg.cho_solve(linalg.cho_factor(XtX), XtY)
+        except linalg.LinAlgError:
+            beta, *_ = np.linalg.lstsq(XtX, XtY, rcond=None)
+        W = st.Wyy - st.Wxy.T @ beta - beta.T @ st.Wxy + beta.T @ st.Wxx @ beta
+        e = st.ybar - st.xbar @ beta  # cell means of the residuals
+        d = e - (st.n_c @ e) / st.N
+        tot = (W + (d * st.n_c[:, None]).T @ d) / (st.N - 1)
+        return beta, 0.5 * (tot + tot.T) + 1e-12 * np.eye(st.p)
+
+    def _results(self, extra, llf, reml, info):
+        if self._moments is None:
+            return MixedBezierRegressionResults(self, extra, llf, reml, info)
+        return self._moments["results_class"]._from_moments(self, extra, llf, reml, info,
+                                                            self._moments["alpha_mean"])
 
     def fit(self, reml=True, maxiter=2000, em_iter=0, gtol=1e-6, tol_grad=1e-4, start=None,
             disp=False, score_iter=50):
@@ -829,7 +913,7 @@ class MixedBezierRegression(_DesignModel):
             llf, _, extra = _criterion(st, Lu, Lv, Le, reml, grad=False, keep=True)
         info = dict(converged=converged, em_iter=n_em, score_iter=n_score, n_iter=n_iter,
                     gradient=crit, message=msg)
-        return MixedBezierRegressionResults(self, extra, float(llf), reml, info)
+        return self._results(extra, float(llf), reml, info)
 
     def __repr__(self):
         what = self.formula if self.formula is not None else f"{len(self.exog_names)} columns"
@@ -934,6 +1018,45 @@ class MixedBezierRegressionResults(_CurveErrors):
     _average_alpha = staticmethod(BezierRegressionResults._average_alpha)
 
     def __init__(self, model, extra, llf, reml, info):
+        self._set_estimates(model, extra, llf, reml, info)
+        B = extra["B"]
+        X = model.exog.to_numpy()
+        Y = model.endog.to_numpy()
+        n, kc = self.nobs, model.n_control
+        Yhat = X @ B
+        self.fittedvalues = Yhat.reshape(n, kc, 3)
+        self.resid = (Y - Yhat).reshape(n, kc, 3)
+        data = model.data
+        within = data.tangent - model.evaluate(model.control_points)
+        within[:, 0] = 0.0
+        within[:, -1] = 0.0
+        self._within = within
+        prof, self._speed_bad = self._average_alpha(data)
+        self.speed_profile = pd.Series(prof, index=pd.Index(data.t, name="t"), name="alpha")
+
+    @classmethod
+    def _from_moments(cls, model, extra, llf, reml, info, alpha_mean):
+        """Results of a model fitted from sufficient statistics, without per-trial data.
+
+        The path of :meth:`orientreg.dask.DaskTrajectorySet.fit_mixed`
+        (:meth:`MixedBezierRegression._from_design`): estimates, tests, BLUPs
+        and the marginal ``fittedvalues`` (``X B``, from the design) as
+        :meth:`__init__`; ``alpha_mean`` is the training trials' mean speed
+        profile on ``model.data.t``.  ``resid`` and the within-curve
+        deviations are not set (a subclass says what needs them).
+        """
+        self = cls.__new__(cls)
+        self._set_estimates(model, extra, llf, reml, info)
+        X = model.exog.to_numpy()
+        self.fittedvalues = (X @ extra["B"]).reshape(self.nobs, model.n_control, 3)
+        alpha_mean = np.asarray(alpha_mean, dtype=float)
+        self._speed_bad = [] if np.isfinite(alpha_mean).all() else ["(ids not in the moments)"]
+        prof = np.clip(alpha_mean, 0.0, 1.0)
+        prof[0], prof[-1] = 0.0, 1.0
+        self.speed_profile = pd.Series(prof, index=pd.Index(model.data.t, name="t"), name="alpha")
+        return self
+
+    def _set_estimates(self, model, extra, llf, reml, info):
         self.model = model
         st = model._stats
         xn, yn = model.exog_names, model.endog_names
@@ -985,19 +1108,6 @@ class MixedBezierRegressionResults(_CurveErrors):
             v = ac @ extra["Sv"]
             self.random_effects[names[1]] = pd.DataFrame(v, index=model.group_levels[1], columns=yn)
             self._blup.append(v)
-        X = model.exog.to_numpy()
-        Y = model.endog.to_numpy()
-        n, kc = self.nobs, model.n_control
-        Yhat = X @ B
-        self.fittedvalues = Yhat.reshape(n, kc, 3)
-        self.resid = (Y - Yhat).reshape(n, kc, 3)
-        data = model.data
-        within = data.tangent - model.evaluate(model.control_points)
-        within[:, 0] = 0.0
-        within[:, -1] = 0.0
-        self._within = within
-        prof, self._speed_bad = self._average_alpha(data)
-        self.speed_profile = pd.Series(prof, index=pd.Index(data.t, name="t"), name="alpha")
 
     # ------------------------------------------------------------------ inference
     def _levels_of_columns(self):
@@ -1425,8 +1535,7 @@ class MixedBezierRegressionResults(_CurveErrors):
         L = V * np.sqrt(np.clip(w, 0.0, None))
         draws = mean + rng.standard_normal((n_sims, m, p)) @ L.T
         P = draws.reshape(n_sims * m, kc, 3)
-        n_train = self._within.shape[0]
-        pick = rng.integers(n_train, size=n_sims * m) if within else None
+        pick = rng.integers(self._within.shape[0], size=n_sims * m) if within else None
         exog_row = np.tile(np.arange(m), n_sims)
         base = self._speed(speed, None, exog, m)
         fn = lambda row, t: base(exog_row[row], t)  # noqa: E731

@@ -129,6 +129,9 @@ def test_cluster_table_and_fit(client, shuffled, memory):
     # cv="subject" gives the in-sample table too (.frame); cv=None runs in the tests below
     assert_tables_equal(dts.error_table(cv="subject"), memory["cv"])
     assert_fits_equal(dts.fit(FORMULA, degree=3), memory["fit"])
+    want = orr.MixedBezierRegression.from_formula(MIXED, memory["ts"].slerp_residuals(),
+                                                  groups=["subject", "subject:task"]).fit(reml=False)
+    assert_mixed_equal(dts.fit_mixed(MIXED, reml=False), want, 1e-8)
 
 
 def test_aligned_partitions_are_kept(data, memory, synchronous):
@@ -286,3 +289,85 @@ def test_cli_report_on_parquet(data, memory, tmp_path, capsys):
     assert memory["cv"].summary().as_text() in out
     assert cli.main(["report", "--data", "x.csv", "--scheduler", "synchronous"]) == 2
     assert "--scheduler needs parquet" in capsys.readouterr().err
+
+
+
+MIXED = "~ C(task) + height"
+
+
+def assert_mixed_equal(r, m, tol):
+    assert isinstance(r, orr.MixedBezierRegressionResults)
+    for name in ("params", "bse", "tvalues", "cov_resid"):
+        x, y = getattr(r, name), getattr(m, name)
+        assert x.index.equals(y.index) and x.columns.equals(y.columns)
+        np.testing.assert_allclose(x.to_numpy(), y.to_numpy(), rtol=tol, atol=tol, err_msg=name)
+    assert list(r.cov_re) == list(m.cov_re)
+    for g in m.cov_re:
+        np.testing.assert_allclose(r.cov_re[g], m.cov_re[g], rtol=tol, atol=tol, err_msg=g)
+        np.testing.assert_allclose(r.random_effects[g], m.random_effects[g], rtol=tol, atol=tol)
+    assert r.llf == pytest.approx(m.llf, rel=1e-12, abs=tol)
+    a, b = r.wald_test_terms().table, m.wald_test_terms().table
+    assert a.index.equals(b.index) and a.columns.equals(b.columns)
+    assert (a["level"] == b["level"]).all()
+    num = [c for c in a.columns if c != "level"]
+    np.testing.assert_allclose(a[num].to_numpy(float), b[num].to_numpy(float), rtol=tol, atol=tol)
+    np.testing.assert_allclose(r.speed_profile, m.speed_profile, rtol=0, atol=TOL)
+    np.testing.assert_allclose(r.fittedvalues, m.fittedvalues, rtol=tol, atol=tol)
+    assert r.method == m.method and r.converged and m.converged
+    assert r.boundary == m.boundary and r.nobs == m.nobs
+
+
+@pytest.mark.parametrize("groups", [["subject", "subject:task"], "subject"])
+def test_fit_mixed_equals_memory(groups, data, memory, synchronous):
+    """Shuffled rows, trials and cells spanning partitions: the same sufficient statistics,
+    starting values and (RE)ML criterion to rounding; the ML estimates to 1e-8 (the
+    REML ones, on this 3-subject fit at the boundary, to the optimiser's tolerance)."""
+    from orientreg.mixed import MixedBezierRegression
+
+    frame, trials = data
+    rows = frame.sample(frac=1.0, random_state=0).reset_index(drop=True)
+    dts = odk.from_dask_dataframe(dd.from_pandas(rows, npartitions=5, sort=False), trials=trials)
+    mem = MixedBezierRegression.from_formula(MIXED, memory["ts"].slerp_residuals(), groups=groups)
+    res = dts.fit_mixed(MIXED, groups=groups, reml=False)
+    _, cell, _, n_cell = mem._cells()
+    part = np.empty(len(trials), dtype=int)
+    for i, pos in enumerate(dts._pos):
+        part[pos] = i
+    if n_cell < len(trials):  # cells span partitions: their sums are joined by key
+        assert (pd.Series(part).groupby(cell).nunique() > 1).any()
+    a, b = res.model._stats, mem._stats
+    for name in ("n_c", "ybar", "xbar", "Wxx", "Wxy", "Wyy", "Qxx", "Qxy", "Qyy", "y_is", "x_is",
+                 "m_is", "sizes"):
+        x, y = getattr(a, name), getattr(b, name)
+        np.testing.assert_allclose(x, y, rtol=0, atol=1e-13 * max(np.abs(y).max(), 1.0), err_msg=name)
+    for x, y in zip(res.model._start(), mem._start()):
+        if y is not None:
+            np.testing.assert_allclose(x, y, rtol=0, atol=1e-13)
+    covs = [c.to_numpy() for c in res.cov_re.values()]
+    for reml in (True, False):
+        assert res.model.loglike(covs, res.cov_resid, reml=reml) == pytest.approx(
+            mem.loglike(covs, res.cov_resid, reml=reml), rel=1e-13)
+    want = mem.fit(reml=False)
+    assert_mixed_equal(res, want, 1e-8)
+    new = trials.iloc[::9]
+    for kind in ("marginal", "conditional"):
+        np.testing.assert_allclose(res.predict(new, kind=kind), want.predict(new, kind=kind),
+                                   rtol=0, atol=1e-8)
+    np.testing.assert_allclose(res.prediction_cov(new), want.prediction_cov(new), rtol=0, atol=1e-8)
+    assert "Wald tests of terms" in res.summary().as_text()
+    start, end = [0, 0, 0, 1.0], [0, 0.6, 0, 0.8]
+    # not compared draw by draw: simulate factors the covariances by eigh, whose
+    # eigenvectors' signs need not follow a perturbation of 1e-16
+    assert res.simulate(new, start, end, 2, seed=1, within=False).shape == (2, len(new), 50, 4)
+    for what, call in (("resid", lambda: res.resid),
+                       ("curve_errors", lambda: res.curve_errors()),
+                       ("curve_errors", lambda: res.error()),
+                       ("within-curve bootstrap", lambda: res.simulate(new, start, end, 2)),
+                       ("within-curve bootstrap", lambda: res.prediction_band(new, n_sims=10))):
+        with pytest.raises(ValueError, match=f"{what}.*fit_mixed does not keep"):
+            call()
+    with pytest.raises(ValueError, match="names column.*'person'"):
+        dts.fit_mixed(MIXED, groups=["person"])
+    if n_cell < len(trials):  # REML, default stopping rule: equal to the optimiser's tolerance
+        reml, want = dts.fit_mixed(MIXED, groups=groups), mem.fit()
+        assert_mixed_equal(reml, want, 1e-5)
