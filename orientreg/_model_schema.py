@@ -281,6 +281,18 @@ def _speed_scales():
     return set(SPEED_SCALES)
 
 
+def _person_covs(value, path, dims):
+    """Grouping term -> covariance of the joint vector at that level (one or two terms)."""
+    if not isinstance(value, dict) or not 1 <= len(value) <= 2:
+        _fail(path, f"must be an object of one or two grouping terms; got {_kind(value)}"
+                    + (f" with {len(value)} keys" if isinstance(value, dict) else ""))
+    for term, cov in value.items():
+        where = f"{path}.{term}"
+        if not all(c.strip() for c in term.split(":")):
+            _fail(where, "must name a column or an 'a:b' interaction")
+        covariance("joint")(cov, where, dims)
+
+
 #: The TrajectoryModel document (format version 1), rule by key.
 MODEL_SPEC = obj(
     {
@@ -318,9 +330,10 @@ MODEL_SPEC = obj(
         )),
         "joint_cov": nullable(obj({"blocks": strings(), "cov": covariance("joint")},
                                   optional=("blocks",))),
+        "person_covs": nullable(_person_covs),
     },
     optional=("orientreg_version", "conventions", "speed", "average_profile", "duration",
-              "within", "joint_cov"),
+              "within", "joint_cov", "person_covs"),
     dims_from=lambda doc, p, d: {"joint": _joint_size(doc)},
 )
 
@@ -362,10 +375,12 @@ def check_model_document(doc):
         const("orientreg-trajectory-model")(doc["format"], "format", {})
     if "format_version" in doc:
         one_of({1, 2})(doc["format_version"], "format_version", {})
-        for key in ("within", "joint_cov"):
+        for key in ("within", "joint_cov", "person_covs"):
             if doc.get(key) is not None and doc["format_version"] != 2:
                 _fail(key, "needs format_version 2")
     MODEL_SPEC(doc, "", {})
+    if doc.get("person_covs") is not None and doc.get("joint_cov") is None:
+        _fail("person_covs", "needs joint_cov (the trial level of the joint vector)")
     if doc.get("speed") is None and doc.get("average_profile") is None:
         _fail("", "has neither a speed model nor an average_profile")
 

@@ -18,12 +18,19 @@ Gram matrix).  With the same design for all three models this is the
 residual covariance of one multivariate regression of all ``p + 3``
 responses; with different designs it is the usual estimate of a seemingly
 unrelated regression's residual covariance from per-equation least squares.
+
+With random person effects (:func:`joint_person_covs`) the same stacked
+per-trial vector ``(control points, speed parameters, log duration)`` is
+fitted as one multivariate mixed model (the REML machinery of
+:class:`orientreg.mixed.MixedBezierRegression` on that response), giving one
+covariance per grouping term (person, person-by-task cell) and one of the
+trial level; a new person's trial varies by their sum.
 """
 
 import numpy as np
 import pandas as pd
 
-__all__ = ["joint_residual_cov"]
+__all__ = ["joint_residual_cov", "joint_person_covs"]
 
 
 def _block(res, kind):
@@ -97,3 +104,111 @@ def joint_residual_cov(shape, speed=None, duration=None):
     S = (E.T @ E) * np.outer(scale, scale)
     names = [x for b in blocks for x in b[1]]
     return pd.DataFrame(S, index=names, columns=names)
+
+
+def _stacked_response(shape, speed=None, duration=None):
+    """Per-trial responses (n, p + 2 + 1) of the models given, their names, and the design."""
+    mod = shape.model
+    X = np.asarray(mod.exog, dtype=float)
+    index = mod.data.trials.index
+    blocks = [np.asarray(mod.endog, dtype=float)]
+    names = [str(c) for c in mod.endog_names]
+    for what, res in (("speed", speed), ("duration", duration)):
+        if res is None:
+            continue
+        m = res.model
+        Xo = np.asarray(m.exog, dtype=float)
+        if Xo.shape != X.shape or not np.array_equal(Xo, X):
+            raise ValueError(
+                f"a joint mixed model needs one fixed-effects design for shape, speed and "
+                f"duration; the {what} formula {res.formula!r} gives another design than the "
+                f"shape formula {getattr(mod, 'formula', None)!r}: give the same formula"
+            )
+        if not np.array_equal(np.asarray(m.endog.index), np.asarray(index)):
+            raise ValueError(f"the {what} model was not fitted on the shape model's trials in order")
+        Y = np.asarray(m.endog, dtype=float)
+        blocks.append(Y.reshape(len(Y), -1))
+        names += ([str(c) for c in m.endog.columns] if Y.ndim == 2 else ["log(duration)"])
+    return np.concatenate(blocks, axis=1), names
+
+
+def _joint_mixed_class():
+    from orientreg.mixed import MixedBezierRegression
+
+    class _JointMixed(MixedBezierRegression):
+        """MixedBezierRegression's REML fit on a given per-trial response matrix."""
+
+        def __init__(self, shape_model, groups, Y, names):
+            super().__init__(shape_model.data, shape_model.exog, groups, degree=shape_model.degree,
+                             basis=shape_model.basis, n_knots=getattr(shape_model, "n_knots", None))
+            from orientreg.mixed import _Stats
+
+            self.endog = pd.DataFrame(Y, index=self.endog.index, columns=names)
+            self.endog_names = list(names)
+            codes = self.group_codes
+            cell = codes[1] if len(codes) == 2 else np.arange(self.nobs)
+            n_cell = self.n_groups[1] if len(codes) == 2 else self.nobs
+            self._stats = _Stats(Y, self.exog.to_numpy(), codes[0], cell, self.n_groups[0], n_cell)
+            self.k_endog = Y.shape[1]
+
+        def _results(self, extra, llf, reml, info):
+            names = self.endog_names
+            covs = [extra["Su"]] + ([extra["Sv"]] if len(self.groups) == 2 else [])
+            frame = lambda c: pd.DataFrame(c, index=names, columns=names)  # noqa: E731
+            return {"cov_re": {g: frame(c) for g, c in zip(self.groups, covs)},
+                    "cov_resid": frame(extra["Se"]), "llf": llf, "converged": info["converged"],
+                    "params": pd.DataFrame(extra["B"], index=self.exog_names, columns=names)}
+
+    return _JointMixed
+
+
+def joint_person_covs(shape, speed=None, duration=None, groups=("subject",), reml=True):
+    """Person-level and trial-level covariances of the joint vector: one multivariate mixed model.
+
+    Parameters
+    ----------
+    shape : BezierRegressionResults
+    speed : SpeedProfileResults, optional
+    duration : DurationResults, optional
+        Fitted on the same trials, in the same order, with the same design
+        (one formula for all three).
+    groups : str or list of str
+        One or two nested grouping terms of the trial table, as
+        :class:`~orientreg.mixed.MixedBezierRegression` takes them, e.g.
+        ``["subject", "subject:task"]``.
+    reml : bool, default True
+
+    Returns
+    -------
+    dict
+        ``cov_re`` (dict grouping term -> DataFrame (q, q)), ``cov_resid``
+        (the trial level, DataFrame (q, q)), ``params`` (GLS fixed effects),
+        ``llf``, ``converged``; rows and columns ``P1_x, ..., log_a, log_b,
+        log(duration)`` for the models given.
+
+    Notes
+    -----
+    The response of trial ``j`` is the vector ``y_j`` of its fitted control
+    points, its speed parameters on the speed model's scale and its log
+    duration (the per-trial responses of the three models);
+    ``y_j = B' x_j + u_i + v_ic + e_j`` with unstructured covariances
+    (:mod:`orientreg.mixed`), fitted by the same (RE)ML code as
+    :class:`~orientreg.mixed.MixedBezierRegression`.  With ``speed`` and
+    ``duration`` None this is that model's fit of the control points.
+
+    Examples
+    --------
+    >>> from orientreg.mixed import _example_data
+    >>> from orientreg.model import BezierRegression
+    >>> from orientreg.timing import DurationModel
+    >>> sr = _example_data()
+    >>> rng = np.random.default_rng(1)
+    >>> sr.trials["duration"] = np.exp(rng.normal(0, 0.1, len(sr.trials)))
+    >>> out = joint_person_covs(BezierRegression.from_formula("~ C(task)", sr).fit(),
+    ...                         duration=DurationModel.from_formula("~ C(task)", sr).fit())
+    >>> out["cov_re"]["subject"].shape
+    (4, 4)
+    """
+    Y, names = _stacked_response(shape, speed, duration)
+    mod = _joint_mixed_class()(shape.model, list([groups] if isinstance(groups, str) else groups), Y, names)
+    return mod.fit(reml=reml)

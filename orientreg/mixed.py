@@ -829,7 +829,11 @@ class MixedBezierRegression(_DesignModel):
             llf, _, extra = _criterion(st, Lu, Lv, Le, reml, grad=False, keep=True)
         info = dict(converged=converged, em_iter=n_em, score_iter=n_score, n_iter=n_iter,
                     gradient=crit, message=msg)
-        return MixedBezierRegressionResults(self, extra, float(llf), reml, info)
+        return self._results(extra, float(llf), reml, info)
+
+    def _results(self, extra, llf, reml, info):
+        """The results object of :meth:`fit` (a hook: orientreg.joint fits other responses)."""
+        return MixedBezierRegressionResults(self, extra, llf, reml, info)
 
     def __repr__(self):
         what = self.formula if self.formula is not None else f"{len(self.exog_names)} columns"

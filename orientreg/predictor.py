@@ -184,7 +184,7 @@ class TrajectoryModel:
     """
 
     def __init__(self, shape, speed=None, duration=None, average_profile=None, fs=25.0,
-                 joint_cov=None):
+                 joint_cov=None, person_covs=None):
         self.shape = shape
         self.speed = speed
         self.duration = duration
@@ -224,6 +224,9 @@ class TrajectoryModel:
         self._joint = None
         if joint_cov is not None:
             self._set_joint(joint_cov)
+        self._person = None
+        if person_covs is not None:
+            self._set_person(person_covs)
         self._within = None
         if getattr(shape, "_within", None) is not None:
             from orientreg.within import within_components
@@ -247,6 +250,46 @@ class TrajectoryModel:
         self._joint = cov
 
 
+    def _set_person(self, covs, path="person_covs"):
+        """Validate and keep the person-level covariances of the joint vector, by grouping term.
+
+        ``covs``: dict grouping term (``"subject"``, ``"subject:task"``, nested in the
+        first) -> (k, k) covariance of the joint vector's random effect at that level;
+        the trial level is the joint covariance, which they need.
+        """
+        if self._joint is None:
+            raise ValueError(f"{path} needs joint_cov (the trial level of the joint vector)")
+        if not isinstance(covs, dict) or not 1 <= len(covs) <= 2:
+            raise ValueError(f"{path} must be a dict of one or two grouping terms -> covariance")
+        k = sum(self._joint_sizes())
+        out, first = [], None
+        for term, cov in covs.items():
+            where = f"{path}.{term}"
+            cols = [c.strip() for c in str(term).split(":")] if isinstance(term, str) else []
+            if not cols or not all(cols):
+                raise ValueError(f"{where}: the grouping term must be a column name or 'a:b'")
+            if first is not None and not set(first) <= set(cols):
+                raise ValueError(f"{where}: the second grouping term must contain the first's "
+                                 f"column(s) {first} (nested terms)")
+            first = first or cols
+            try:
+                c = np.array(cov, dtype=float)
+            except (TypeError, ValueError):
+                raise ValueError(f"{where} must be a ({k}, {k}) matrix of numbers") from None
+            if c.shape != (k, k) or not np.all(np.isfinite(c)):
+                raise ValueError(f"{where} must be a finite ({k}, {k}) matrix; got shape {c.shape}")
+            scale = max(float(np.abs(c).max()), np.finfo(float).tiny)
+            if np.abs(c - c.T).max() > 1e-8 * scale:
+                raise ValueError(f"{where} must be symmetric (a covariance)")
+            if np.linalg.eigvalsh((c + c.T) / 2).min() < -1e-8 * scale:
+                raise ValueError(f"{where} must be positive semi-definite (a covariance)")
+            out.append((str(term), cols, (c + c.T) / 2))
+        self._person = out
+
+    def _total_cov(self):
+        """Covariance of a new person's trial: the joint (trial-level) one plus the person levels."""
+        return self._joint + sum(c for _, _, c in self._person)
+
     def _set_average(self, profile, t=None):
         self.average_profile = self.average_profile_t = None
         if profile is None:
@@ -265,7 +308,7 @@ class TrajectoryModel:
 
     @classmethod
     def from_formulas(cls, data, shape="~ 1", speed="~ 1", duration="~ 1", degree=2,
-                      scale="log", fs=25.0, joint=True):
+                      scale="log", fs=25.0, joint=True, groups=None):
         """Fit the three models on one set of slerp residuals and bundle them.
 
         Parameters
@@ -288,7 +331,18 @@ class TrajectoryModel:
             so that :meth:`simulate` draws them jointly, with their
             correlation; ``False`` draws the three independently (each with
             its own model's covariance, as before).
-
+        groups : str or list of str, optional
+            Grouping terms of the trial table (``["subject"]`` or
+            ``["subject", "subject:task"]``, as
+            :class:`~orientreg.mixed.MixedBezierRegression` takes them): fit
+            the joint vector as one multivariate mixed model
+            (:func:`orientreg.joint.joint_person_covs`, REML), keeping one
+            covariance per grouping term (``person_covs``) and the trial-level
+            one as the joint covariance; a new person's trial then varies by
+            their sum, and rows of one person share that person's draw
+            (:meth:`simulate`).  Needs ``joint=True`` and one formula for
+            the three models.  The means stay the three models' least-squares
+            predictions.
 
         Returns
         -------
@@ -312,12 +366,20 @@ class TrajectoryModel:
                      else SpeedProfileModel.from_formula(speed, data, scale).fit())
         dur_res = (None if duration is None
                    else DurationModel.from_formula(duration, data).fit())
-        joint_cov = None
-        if joint:
+        joint_cov = person_covs = None
+        if groups is not None:
+            if not joint:
+                raise ValueError("groups= fits the joint vector as a mixed model: it needs joint=True")
+            from orientreg.joint import joint_person_covs
+
+            fit = joint_person_covs(shape_res, speed_res, dur_res, groups=groups)
+            joint_cov = fit["cov_resid"].to_numpy()
+            person_covs = {g: c.to_numpy() for g, c in fit["cov_re"].items()}
+        elif joint:
             from orientreg.joint import joint_residual_cov
 
             joint_cov = joint_residual_cov(shape_res, speed_res, dur_res)
-        return cls(shape_res, speed_res, dur_res, fs=fs, joint_cov=joint_cov)
+        return cls(shape_res, speed_res, dur_res, fs=fs, joint_cov=joint_cov, person_covs=person_covs)
 
     @staticmethod
     def _fs(fs):
@@ -499,7 +561,12 @@ class TrajectoryModel:
         :meth:`from_formulas`, see :mod:`orientreg.joint`) the three residuals
         are one draw ``N(0, joint_cov)``, so their correlation is kept;
         otherwise each is drawn from its own model's covariance, in that
-        order from one generator.  Coefficient
+        order from one generator.  With person-level covariances
+        (``groups=`` of :meth:`from_formulas`) every row is a trial of a new
+        person: after the joint draw, each level adds a random effect
+        ``N(0, person_covs[term])`` shared by the rows with the same value(s)
+        of the term's column(s) in ``exog`` (a row on its own without those
+        columns), so a lone trial varies by the sum of the levels.  Coefficient
         uncertainty is not included (the timing results' own ``simulate``
         offers it); with the average profile the timing does not vary.
 
@@ -573,6 +640,8 @@ class TrajectoryModel:
             parts = [self._shape.linear(exog)] + [b.linear(exog) for b in (self._speed, self._duration)
                                                    if b is not None]
             draws = synth.mvn_draw(np.concatenate(parts, axis=1), self._joint, n_sims, rng)
+            if self._person is not None:
+                draws = draws + self._person_effects(exog, n_sims, rng)
             draws = draws.reshape(-1, draws.shape[-1])  # virtual row s * m + i
             split = np.split(draws, np.cumsum(self._joint_sizes())[:-1], axis=1)
             P = split[0]
@@ -589,6 +658,26 @@ class TrajectoryModel:
                 self._duration.linear(exog), self._duration.cov, n_sims, rng
             ).reshape(-1)
         return P, eta_s, log_d
+
+    def _person_effects(self, exog, n_sims, rng):
+        """Random effects (n_sims, m, k) of new people (and cells) for the rows of ``exog``.
+
+        Rows with the same value(s) of a level's column(s) share that level's draw
+        (``new_people=True`` of :meth:`MixedBezierRegressionResults.simulate`); without
+        those columns every row is its own person (and cell).
+        """
+        m = len(exog)
+        first = self._person[0][1]
+        total = 0.0
+        for _, cols, cov in self._person:
+            cols = list(first) + [c for c in cols if c not in first]
+            if all(c in exog.columns for c in cols):
+                unit = pd.MultiIndex.from_frame(exog[cols]).factorize()[0]
+            else:
+                unit = np.arange(m)
+            n_u = int(unit.max()) + 1 if m else 0
+            total = total + synth.mvn_draw(np.zeros((n_u, cov.shape[0])), cov, n_sims, rng)[:, unit]
+        return total
 
     def simulate_joint(self, exog, n_sims=1, seed=None):
         """Draws of the joint vector (control points, speed parameters, log duration) per row.
@@ -666,7 +755,9 @@ class TrajectoryModel:
         Notes
         -----
         The curves are drawn as :meth:`simulate` draws the shape: control
-        points ``N(P, cov_resid)`` of the shape model, without coefficient
+        points ``N(P, cov_resid)`` of the shape model (with person levels,
+        ``groups=`` of :meth:`from_formulas`: the shape block of the trial-level
+        plus person-level covariances, a new person's trial), without coefficient
         uncertainty, plus (``within``) a Gaussian within-curve deviation with
         the training deviations' mean and leading covariance; the in-memory
         results' ``prediction_band(parameter_uncertainty=False)`` bootstraps
@@ -693,7 +784,10 @@ class TrajectoryModel:
         basis = bezier.design_matrix(t, self.degree)
         P = self._shape.linear(exog)
         dev = self._within.on_grid(t) if (within and self._within is not None) else None
-        draws = _bands.draw_curves(P, self._shape.cov, basis, n_sims, seed=seed, within=dev)
+        cov = self._shape.cov
+        if self._person is not None:  # a new person's trial: all levels
+            cov = self._total_cov()[:cov.shape[0], :cov.shape[0]]
+        draws = _bands.draw_curves(P, cov, basis, n_sims, seed=seed, within=dev)
         mean = np.einsum("nk,mkc->mnc", basis, P.reshape(len(P), -1, 3))
         return _bands.band_from_draws(mean, draws, t, level=level, kind=kind, cones=cones,
                                       index=exog.index)
@@ -919,13 +1013,15 @@ def _joint_to_dict(model, out):
                                if b is not None],
         "cov": np.asarray(model._joint, dtype=float).tolist(),
     }
+    if getattr(model, "_person", None) is not None:
+        out["person_covs"] = {term: cov.tolist() for term, _, cov in model._person}
 
 
 def _joint_from_dict(model, spec):
-    """Read ``within`` and ``joint_cov`` of a version-2 file (a version-1 file has neither)."""
+    """Read ``within``, ``joint_cov`` and ``person_covs`` of a version-2 file (a version-1 file has none)."""
     from orientreg.within import WithinComponents
 
-    model._joint = model._within = None
+    model._joint = model._within = model._person = None
     wd = spec.get("within")
     if wd is not None:
         if spec.get("format_version") != 2:
@@ -939,6 +1035,8 @@ def _joint_from_dict(model, spec):
     if not isinstance(jc, dict) or "cov" not in jc:
         raise ValueError("joint_cov must be a dict with key 'cov'")
     model._set_joint(jc["cov"])
+    if spec.get("person_covs") is not None:
+        model._set_person(spec["person_covs"])
 
 
 def _frame(labels, time, q):
