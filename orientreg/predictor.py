@@ -156,6 +156,14 @@ class TrajectoryModel:
         ``speed`` is None and written to the file.
     fs : float, default 25.0
         Default sampling rate (frames per second).
+    joint_cov : array_like (k, k), optional
+        One residual covariance of the control points, the speed parameters
+        and log duration (:mod:`orientreg.joint`); draws are then joint.
+    person_covs : dict of str to array_like (k, k), optional
+        Person-level covariances of that joint vector by grouping term
+        (``{"subject": ..., "subject:task": ...}``, as
+        ``from_formulas(groups=...)`` fits them); needs ``joint_cov``, then the
+        trial level.  Simulations are for new people (see :meth:`simulate`).
 
     Examples
     --------
