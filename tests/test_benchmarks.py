@@ -70,6 +70,11 @@ def test_bench_mixed_runs():
     assert "wald_test_terms" in out and "mv_test" in out
 
 
+def test_bench_joint_people_runs():
+    out = _run(os.path.join(BENCH, "bench_joint_people.py"), "--n", "2")
+    assert "coverage of a new person" in out
+
+
 def test_bench_clustered_runs():
     out = _run(os.path.join(BENCH, "bench_clustered.py"), "--n", "2")
     assert "mv_test (trials independent)" in out and "subject means (20 obs)" in out
