@@ -680,6 +680,13 @@ class TrajectoryModel:
         for _, cols, cov in self._person:
             cols = list(first) + [c for c in cols if c not in first]
             if all(c in exog.columns for c in cols):
+                missing = exog[cols].isna().any(axis=1).to_numpy()
+                if missing.any():
+                    raise ValueError(
+                        f"exog columns {cols} (a person level) have missing values in rows "
+                        f"{exog.index[missing][:10].tolist()}: give every row its person, or drop "
+                        "the columns (then every row is its own new person)"
+                    )
                 unit = pd.MultiIndex.from_frame(exog[cols]).factorize()[0]
             else:
                 unit = np.arange(m)
@@ -1005,6 +1012,8 @@ class TrajectoryModel:
     def __repr__(self):
         parts = [f"degree={self.degree}", "speed=" + ("model" if self._speed else "average")]
         parts.append("duration=" + ("model" if self._duration else "none"))
+        if getattr(self, "_person", None) is not None:
+            parts.append("people=" + "+".join(term for term, _, _ in self._person))
         return f"<TrajectoryModel: {', '.join(parts)}>"
 
 

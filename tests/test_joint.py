@@ -281,6 +281,12 @@ def test_person_covs_bad_entries_and_old_files(tm_people):
                                        joint_cov=None, within=None))
 
 
+def test_person_rows_need_their_person(tm_people):
+    assert repr(tm_people).endswith("people=subject+subject:task>")
+    with pytest.raises(ValueError, match=r"\['subject'\] \(a person level\) have missing values in rows \[1\]"):
+        tm_people.simulate_joint(pd.DataFrame({"subject": ["a", None], "task": ["T0", "T1"]}), 2, seed=0)
+
+
 def test_groups_needs_one_design_and_joint(people):
     with pytest.raises(ValueError, match="one fixed-effects design"):
         TrajectoryModel.from_formulas(people, shape="~ C(task)", speed="~ 1", groups=GROUPS)
