@@ -1015,7 +1015,6 @@ class MixedBezierRegressionResults(_CurveErrors):
     _deviation = BezierRegressionResults._deviation
     _trajectory_set = staticmethod(BezierRegressionResults._trajectory_set)
     _row_table = staticmethod(BezierRegressionResults._row_table)
-    _average_alpha = staticmethod(BezierRegressionResults._average_alpha)
 
     def __init__(self, model, extra, llf, reml, info):
         self._set_estimates(model, extra, llf, reml, info)
@@ -1026,13 +1025,7 @@ class MixedBezierRegressionResults(_CurveErrors):
         Yhat = X @ B
         self.fittedvalues = Yhat.reshape(n, kc, 3)
         self.resid = (Y - Yhat).reshape(n, kc, 3)
-        data = model.data
-        within = data.tangent - model.evaluate(model.control_points)
-        within[:, 0] = 0.0
-        within[:, -1] = 0.0
-        self._within = within
-        prof, self._speed_bad = self._average_alpha(data)
-        self.speed_profile = pd.Series(prof, index=pd.Index(data.t, name="t"), name="alpha")
+        self._set_training_curves(model)
 
     @classmethod
     def _from_moments(cls, model, extra, llf, reml, info, alpha_mean):

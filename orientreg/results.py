@@ -117,6 +117,36 @@ class _CurveErrors:
     (SlerpResiduals or None), ``control_points`` and ``evaluate(P, t)``.
     """
 
+    def _set_training_curves(self, model):
+        """The within-curve deviations of the training trials from their own fits
+        (``_within``, ends pinned at zero) and the training speed profile."""
+        data = model.data
+        within = data.tangent - model.evaluate(model.control_points)
+        within[:, 0] = 0.0
+        within[:, -1] = 0.0
+        self._within = within
+        prof, self._speed_bad = self._average_alpha(data)
+        self.speed_profile = pd.Series(prof, index=pd.Index(data.t, name="t"), name="alpha")
+
+    @staticmethod
+    def _average_alpha(data):
+        """The mean speed profile of the training trials, and the ids of trials
+        whose profile is not finite (they make the mean NaN)."""
+        if data.alpha is not None:
+            per_trial = data.alpha
+        elif {"beta_a", "beta_b"} <= set(data.trials.columns):
+            a = data.trials["beta_a"].to_numpy(dtype=float)
+            b = data.trials["beta_b"].to_numpy(dtype=float)
+            with np.errstate(invalid="ignore"):
+                per_trial = special.betainc(a[:, None], b[:, None], data.t[None, :])
+        else:
+            per_trial = data.t[None, :]
+        finite = np.isfinite(per_trial).all(axis=1)
+        bad = [] if finite.all() else data.trials.index[~finite].tolist()
+        prof = np.clip(per_trial.mean(axis=0), 0.0, 1.0)
+        prof[0], prof[-1] = 0.0, 1.0
+        return prof, bad
+
     def curve_errors(self):
         """Per-trial maximum distances of the residual curves to the model's curves.
 
@@ -254,13 +284,7 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
             self.rsquared = pd.Series(1.0 - ssr / tss, index=model.endog_names, name="rsquared")
         self._xtx_inv = np.linalg.inv(X.T @ X)
 
-        data = model.data
-        within = data.tangent - model.evaluate(model.control_points)
-        within[:, 0] = 0.0
-        within[:, -1] = 0.0
-        self._within = within
-        prof, self._speed_bad = self._average_alpha(data)
-        self.speed_profile = pd.Series(prof, index=pd.Index(data.t, name="t"), name="alpha")
+        self._set_training_curves(model)
 
     @classmethod
     def _from_moments(cls, model, xtx, xty, yty, ysum, alpha_mean):
@@ -315,24 +339,6 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
         self.cov_resid = pd.DataFrame(np.asarray(sm_results.cov_resid, dtype=float), index=yn, columns=yn)
 
     # ------------------------------------------------------------------ estimates
-    @staticmethod
-    def _average_alpha(data):
-        """The mean speed profile of the training trials, and the ids of trials
-        whose profile is not finite (they make the mean NaN)."""
-        if data.alpha is not None:
-            per_trial = data.alpha
-        elif {"beta_a", "beta_b"} <= set(data.trials.columns):
-            a = data.trials["beta_a"].to_numpy(dtype=float)
-            b = data.trials["beta_b"].to_numpy(dtype=float)
-            with np.errstate(invalid="ignore"):
-                per_trial = special.betainc(a[:, None], b[:, None], data.t[None, :])
-        else:
-            per_trial = data.t[None, :]
-        finite = np.isfinite(per_trial).all(axis=1)
-        bad = [] if finite.all() else data.trials.index[~finite].tolist()
-        prof = np.clip(per_trial.mean(axis=0), 0.0, 1.0)
-        prof[0], prof[-1] = 0.0, 1.0
-        return prof, bad
 
     def conf_int(self, alpha=0.05):
         """Confidence intervals for the coefficients (Student t, ``df_resid``).
