@@ -33,7 +33,7 @@ from orientreg import _synthesis as synth
 from orientreg import bands as _bands
 from orientreg import compat
 from orientreg._ragged import layout
-from orientreg._validation import integer
+from orientreg._validation import first_ids, integer
 from orientreg.formula import formula_design
 from orientreg.model import BezierRegression, _DesignModel, _subset
 from orientreg.residuals import SlerpResiduals
@@ -77,7 +77,7 @@ def _group_columns(term, trials):
         if isna.any():
             raise ValueError(
                 f"grouping column {c!r} has missing values in the rows of trials "
-                f"{trials.index[isna][:10].tolist()}; every trial needs its group"
+                f"{first_ids(trials.index[isna])}; every trial needs its group"
             )
     return cols
 
@@ -503,7 +503,7 @@ class MixedBezierRegression(_DesignModel):
             if len(lv) < 2:
                 raise ValueError(
                     f"grouping term {g!r} has one level only ({lv[0]!r}) in rows "
-                    f"{trials.index[:10].tolist()}...; a random effect needs at least two levels"
+                    f"{first_ids(trials.index)}...; a random effect needs at least two levels"
                 )
             codes.append(cd)
             levels.append(lv)
@@ -512,7 +512,7 @@ class MixedBezierRegression(_DesignModel):
             top_of[codes[1]] = codes[0]
             bad = top_of[codes[1]] != codes[0]
             if bad.any():
-                rows = trials.index[bad][:10].tolist()
+                rows = first_ids(trials.index[bad])
                 raise ValueError(
                     f"grouping term {groups[1]!r} is not nested in {groups[0]!r}: levels of "
                     f"{groups[1]!r} occur in several levels of {groups[0]!r} (rows {rows}); "
@@ -1334,7 +1334,7 @@ class MixedBezierRegressionResults(_CurveErrors):
                 else pd.MultiIndex.from_frame(exog[cols]))
         pos = labels.get_indexer(keys)
         if (pos < 0).any() and not new_ok:
-            bad = index[pos < 0][:10].tolist()
+            bad = first_ids(index[pos < 0])
             raise ValueError(
                 f"exog rows {bad} have levels of {mod.groups[lev]!r} that the fit never saw "
                 f"({keys[pos < 0][:5].tolist()}); use kind='marginal' for new people"

@@ -18,7 +18,7 @@ import pandas as pd
 import patsy
 
 from orientreg import bezier, compat
-from orientreg._validation import integer
+from orientreg._validation import first_ids, integer
 from orientreg.formula import design_for, exog_design, formula_design
 from orientreg.residuals import SlerpResiduals
 from orientreg.results import BezierRegressionResults
@@ -75,7 +75,7 @@ def _cluster_groups(groups, trials):
         isna = pd.isna(labels)
         if isna.any():
             raise ValueError(
-                f"groups: {name} has missing labels (trials {trials.index[isna][:10].tolist()}); "
+                f"groups: {name} has missing labels (trials {first_ids(trials.index[isna])}); "
                 "every trial needs a group"
             )
         codes = pd.factorize(pd.Series(labels, dtype=object))[0]

@@ -34,7 +34,7 @@ from orientreg import quaternion as oq
 from orientreg import bands as _bands
 from orientreg._model_schema import check_model_document, parse_model_json
 from orientreg._ragged import layout
-from orientreg._validation import integer
+from orientreg._validation import first_ids, integer
 from orientreg._version import __version__
 from orientreg.formula import as_rows, check_rows, design_matrix_from_spec, design_spec, design_variables
 from orientreg.model import BezierRegression
@@ -443,7 +443,7 @@ class TrajectoryModel:
             size = "finite" if what != "shape" else f"finite and within {limit:g} rad"
             raise ValueError(
                 f"the {what} model's prediction is not {size} for trajectories at positions "
-                f"{np.flatnonzero(bad)[:10].tolist()}: check its coefficients and the covariates"
+                f"{first_ids(np.flatnonzero(bad))}: check its coefficients and the covariates"
             )
         return values
 
@@ -471,7 +471,7 @@ class TrajectoryModel:
         big = np.flatnonzero(~(frames <= self.max_frames_per_trajectory))  # NaN too
         if big.size:
             raise ValueError(
-                f"trajectories at positions {big[:10].tolist()} would have "
+                f"trajectories at positions {first_ids(big)} would have "
                 f"{frames[big[0]]:.3g} frames (duration x fs = {fs:g} Hz), more than "
                 f"max_frames_per_trajectory={self.max_frames_per_trajectory}; check the "
                 "duration model and fs, or give n_frames"
@@ -493,7 +493,7 @@ class TrajectoryModel:
         if bad.any():
             raise ValueError(
                 f"the speed model gives no valid Beta profile (a, b finite and positive) for "
-                f"trajectories at positions {np.flatnonzero(bad)[:10].tolist()}: check its "
+                f"trajectories at positions {first_ids(np.flatnonzero(bad))}: check its "
                 "coefficients and the covariates"
             )
         return a, b
@@ -708,7 +708,7 @@ class TrajectoryModel:
                 if missing.any():
                     raise ValueError(
                         f"exog columns {cols} (a person level) have missing values in rows "
-                        f"{exog.index[missing][:10].tolist()}: give every row its person, or drop "
+                        f"{first_ids(exog.index[missing])}: give every row its person, or drop "
                         "the columns (then every row is its own new person)"
                     )
                 unit = pd.MultiIndex.from_frame(exog[cols]).factorize()[0]

@@ -477,7 +477,7 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
         if (var < 0).any():
             bad = [f"{yn[j]}:{xn[i]}" for i, j in np.argwhere(var < 0)]
             warnings.warn(
-                f"the {cov_type} covariance has negative variances for {bad[:10]}"
+                f"the {cov_type} covariance has negative variances for {first_ids(bad)}"
                 + (f" and {len(bad) - 10} more" if len(bad) > 10 else "")
                 + " (two-way clustering V0 + V1 - V01 need not be positive definite, "
                 "typically when a grouping has few clusters or is saturated by the "
