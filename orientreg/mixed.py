@@ -988,8 +988,10 @@ class MixedBezierRegressionResults(_CurveErrors):
         largest).
     llf, aic, bic : float
         (Restricted) log-likelihood; ``aic``, ``bic`` count the fixed
-        effects and the covariance parameters (REML: as statsmodels, from
-        the REML criterion).
+        effects and the covariance parameters of an ML fit, and are NaN for
+        a REML fit (as statsmodels' ``MixedLM``: the restricted likelihood
+        depends on the fixed-effects design, so it does not compare fixed
+        effects; refit with ``fit(reml=False)`` to compare them).
     converged : bool
     method : {"REML", "ML"}
     fittedvalues : ndarray (n_trials, k, 3)
@@ -1086,8 +1088,8 @@ class MixedBezierRegressionResults(_CurveErrors):
         self.k_re = n_cov
         self.llf = llf
         n_par = self.k_fe + n_cov
-        self.aic = -2 * llf + 2 * n_par
-        self.bic = -2 * llf + np.log(self.nobs) * n_par
+        self.aic = np.nan if reml else -2 * llf + 2 * n_par
+        self.bic = np.nan if reml else -2 * llf + np.log(self.nobs) * n_par
         # BLUPs
         Su = extra["Su"]
         u = extra["a"] @ Su  # Su a_i (Su symmetric)
@@ -1309,6 +1311,9 @@ class MixedBezierRegressionResults(_CurveErrors):
                              "parameter space).")
         if not self.converged:
             notes.append("The fit did not converge.")
+        if self.reml:
+            notes.append("AIC and BIC are not given for a REML fit (the restricted likelihood "
+                         "depends on the fixed effects); fit(reml=False) gives them.")
         smry.add_extra_txt(notes)
         return smry
 

@@ -243,7 +243,13 @@ def test_results_attributes_and_tests(balanced):
     text = res.summary().as_text()
     assert "Variance components" in text and "Wald tests" in text
     assert "<table" in res._repr_html_()
-    assert res.aic == pytest.approx(-2 * res.llf + 2 * (k * p + 3 * p * (p + 1) // 2))
+    # information criteria as statsmodels' MixedLM: NaN for REML, counted for ML
+    assert res.reml and np.isnan(res.aic) and np.isnan(res.bic)
+    assert "AIC and BIC are not given for a REML fit" in text
+    ml = mod.fit(reml=False)
+    n_par = k * p + 3 * p * (p + 1) // 2
+    assert ml.aic == pytest.approx(-2 * ml.llf + 2 * n_par, rel=1e-12)
+    assert ml.bic == pytest.approx(-2 * ml.llf + np.log(ml.nobs) * n_par, rel=1e-12)
 
 
 def test_blups_equal_dense_conditional_means():
