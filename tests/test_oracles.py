@@ -1,0 +1,76 @@
+"""Frozen outside oracles (``tests/results/``): R's nlme on the stacked mixed model.
+
+The values were produced by the scripts beside them (``make_mixed_data.py``
+writes the data, ``nlme_oracle.R`` the nlme fits); the suite does not need R.
+"""
+
+import json
+import pathlib
+import warnings
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from orientreg import bezier
+from orientreg.mixed import MixedBezierRegression
+from orientreg.residuals import SlerpResiduals
+
+RESULTS = pathlib.Path(__file__).parent / "results"
+FORMULA = "~ C(A, Sum) * C(B, Sum) + height"
+# orientreg's design column -> nlme's name of the coordinate-specific coefficient
+NLME_NAMES = {"Intercept": "", "C(A, Sum)[S.a1]": ":A1", "C(B, Sum)[S.b1]": ":B1",
+              "C(B, Sum)[S.b2]": ":B2", "C(A, Sum)[S.a1]:C(B, Sum)[S.b1]": ":A1:B1",
+              "C(A, Sum)[S.a1]:C(B, Sum)[S.b2]": ":A1:B2", "height": ":height"}
+NLME_TERMS = {"Intercept": "coord", "C(A, Sum)": "coord:A", "C(B, Sum)": "coord:B",
+              "C(A, Sum):C(B, Sum)": "coord:A:B", "height": "coord:height"}
+
+
+def mixed_data():
+    """The oracle study as exact degree-2 curves of its control points."""
+    d = pd.read_csv(RESULTS / "mixed_data.csv")
+    t = np.linspace(0.0, 1.0, 7)
+    Y = d[["P1_x", "P1_y", "P1_z"]].to_numpy()
+    Z = bezier.design_matrix(t, 2)[None, :, 0, None] * Y[:, None, :]
+    return SlerpResiduals(Z, t=t, trials=d)
+
+
+@pytest.fixture(scope="module")
+def nlme():
+    return json.loads((RESULTS / "nlme_oracle.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def fits():
+    mod = MixedBezierRegression.from_formula(FORMULA, mixed_data(), groups=["subject", "cell"])
+    return {"REML": mod.fit(), "ML": mod.fit(reml=False)}
+
+
+def _by_name(values, res):
+    return np.array([[values[f"coord{c}{NLME_NAMES[n]}"] for c in res.params.columns]
+                     for n in res.params.index])
+
+
+@pytest.mark.parametrize("method", ["REML", "ML"])
+def test_mixed_model_equals_nlme(nlme, fits, method):
+    res, r = fits[method], nlme[method]
+    # nlme stops with "false convergence" at the same optimum: the criteria agree to 1e-9
+    assert res.llf == pytest.approx(r["loglik"], rel=1e-9)
+    np.testing.assert_allclose(res.params.to_numpy(), _by_name(r["fixef"], res), rtol=0, atol=1e-7)
+    np.testing.assert_allclose(res.bse.to_numpy(), _by_name(r["se"], res), rtol=2e-6)
+    for mine, key in [(res.cov_re["subject"], "cov_subject"), (res.cov_re["cell"], "cov_cell"),
+                      (res.cov_resid, "cov_resid")]:
+        ref = np.array(r[key])
+        np.testing.assert_allclose(mine.to_numpy(), ref, rtol=0, atol=5e-6 * np.abs(ref).max())
+
+
+def test_marginal_wald_equals_nlme_anova(nlme, fits):
+    """anova(fit, type = "marginal") with sum contrasts: each term given all others."""
+    a = nlme["anova_marginal"]
+    want = dict(zip(a["term"], np.array(a["F"]) * np.array(a["numDF"])))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # sum contrasts: no marginality warning
+        tab = fits["REML"].wald_test_terms().table
+    for term, name in NLME_TERMS.items():
+        assert tab.loc[term, "wald"] == pytest.approx(want[name], rel=1e-5)
+        assert tab.loc[term, "df_constraint"] == dict(zip(a["term"], a["numDF"]))[name]
