@@ -15,6 +15,20 @@ Simulations from a known truth (issue 17), printed as figures:
     with ``groups="subject"``: share of data sets with a cluster (cluster
     p-value < 0.05) covering t = 0.75 and no cluster starting below 0.45
     (target >= 90%).
+``split``
+    The split-plot check (issue 24): people, person x task cells with two
+    replicates and three levels of variation of equal size (person, person x
+    task, trial; Gaussian, or person and cell effects t with 4 df), a
+    within-person factor ``pod`` (three levels, two tasks each) with no
+    effect.  Null rate of ``C(pod)`` in ``~ C(pod)`` with ``groups="subject"``
+    (cells found from pod within people: split-plot on cell means),
+    ``groups=["subject", "subject:task"]`` (the task cells given) and the
+    earlier scheme (trials permuted within people, reached here with
+    one-trial cells ``["subject", "subject:trial"]``), balanced and
+    unbalanced (a quarter of the trials dropped at random); then the
+    localisation of a bump on ``t in [0.6, 0.9]`` of pod "c" (share of data
+    sets with a cluster at p < 0.05 covering t = 0.75 and none starting below
+    0.45).  Target: null rate 3-7%.
 ``coverage``
     Curves generated exactly by a degree-3 Bezier model (control points =
     group effect + independent trial noise, plus white noise on the grid):
@@ -29,6 +43,7 @@ Run from the repository root::
 
     PYTHONPATH=. python benchmarks/bench_curvetest.py            # everything, 1000 data sets
     PYTHONPATH=. python benchmarks/bench_curvetest.py null --n 200 --n-perm 199
+    PYTHONPATH=. python benchmarks/bench_curvetest.py split --n 1000
     PYTHONPATH=. python benchmarks/bench_curvetest.py speed --repeat 3
 """
 
@@ -114,6 +129,71 @@ def run_detect(n_sets, n_perm, seed, amplitude, n_people=20, per_person=30):
     return good / n_sets
 
 
+def _split_data(rng, n_people, tasks_per_pod=2, reps=2, sd=0.05, tails=None, drop=0.0):
+    """People x tasks (a function of pod) x replicates, three levels of variation."""
+    n_task = 3 * tasks_per_pod
+    subj = np.repeat(np.arange(n_people), n_task * reps)
+    task = np.tile(np.repeat(np.arange(n_task), reps), n_people)
+    cell = subj * n_task + task
+
+    def eff(n):
+        if tails is None:
+            return _smooth(rng, n, sd)
+        w = rng.standard_t(tails, size=(n, 6, 3)) / np.sqrt(tails / (tails - 2))
+        return sd * np.einsum("mj,njc->nmc", MODES, w)
+
+    Z = eff(n_people)[subj] + eff(n_people * n_task)[cell] + _smooth(rng, len(subj), sd)
+    trials = pd.DataFrame({"subject": [f"S{i:02d}" for i in subj], "task": [f"T{j}" for j in task],
+                           "pod": np.array(list("abc"))[task // tasks_per_pod],
+                           "trial": np.arange(len(subj))})
+    if drop:
+        keep = rng.random(len(subj)) >= drop
+        Z, trials = Z[keep], trials[keep].reset_index(drop=True)
+    return Z, trials
+
+
+SPLIT_GROUPS = {"subject (cells from pod)": "subject",
+                "subject / subject:task": ["subject", "subject:task"],
+                "trials within subject (before)": ["subject", "subject:trial"]}
+
+
+def run_split(n_sets, n_perm, seed, n_people=12, amplitude=0.08):
+    rng = np.random.default_rng(seed)
+    se = np.sqrt(0.05 * 0.95 / n_sets)
+    print(f"split: {n_sets} data sets per row, {n_people} people x 6 tasks (3 pods x 2) x 2 "
+          f"replicates, person SD = person x task SD = trial SD, {n_perm} permutations; null "
+          f"rate of C(pod) in ~ C(pod) at 5% (Monte-Carlo SE {100 * se:.1f}%)")
+    out = {}
+    for label, kw in [("Gaussian, balanced", {}), ("Gaussian, 25% trials dropped", {"drop": 0.25}),
+                      ("t(4) person and cell effects", {"tails": 4})]:
+        hits = dict.fromkeys(SPLIT_GROUPS, 0)
+        for _ in range(n_sets):
+            Z, trials = _split_data(rng, n_people, **kw)
+            sr = SlerpResiduals(Z, t=T, trials=trials, copy=False)
+            for name, g in SPLIT_GROUPS.items():
+                res = curve_test(sr, "~ C(pod)", "C(pod)", groups=g, n_perm=n_perm, seed=rng)
+                hits[name] += res.pvalue <= 0.05
+        for name, h in hits.items():
+            out[(label, name)] = h / n_sets
+            print(f"  {label:30} groups={name:32}: {100 * h / n_sets:5.1f}%", flush=True)
+    good = dict.fromkeys(list(SPLIT_GROUPS)[:2], 0)
+    for _ in range(n_sets):
+        Z, trials = _split_data(rng, n_people)
+        Z[(trials.pod == "c").to_numpy(), :, 1] += amplitude * _bump(T)
+        sr = SlerpResiduals(Z, t=T, trials=trials, copy=False)
+        for name in good:
+            res = curve_test(sr, "~ C(pod)", "C(pod)", groups=SPLIT_GROUPS[name], n_perm=n_perm,
+                             seed=rng)
+            cl = res.clusters[res.clusters.pvalue < 0.05]
+            covers = ((cl.start <= 0.75) & (cl.end >= 0.75)).any()
+            good[name] += bool(covers and not (res.clusters.start < 0.45).any())
+    for name, g in good.items():
+        out[("detect", name)] = g / n_sets
+        print(f"  localisation, bump {amplitude} rad on pod c, groups={name}: cluster covers 0.75 "
+              f"and none starts below 0.45 in {100 * g / n_sets:.1f}%")
+    return out
+
+
 def run_coverage(n_sims, seed, n=60, degree=3):
     from orientreg import bezier
     from orientreg.model import BezierRegression
@@ -185,7 +265,7 @@ def run_speed(repeat, n_big):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("parts", nargs="*", help="null, detect, coverage, speed (default: all)")
+    ap.add_argument("parts", nargs="*", help="null, detect, split, coverage, speed (default: all)")
     ap.add_argument("--n", type=int, default=1000, help="simulated data sets per check")
     ap.add_argument("--n-perm", type=int, default=199, help="permutations per simulated test")
     ap.add_argument("--amplitude", type=float, default=0.05, help="peak of the bump (rad)")
@@ -193,8 +273,8 @@ def main(argv=None):
     ap.add_argument("--big", type=int, default=100_000, help="trials of the large speed run")
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args(argv)
-    parts = a.parts or ["null", "detect", "coverage", "speed"]
-    bad = set(parts) - {"null", "detect", "coverage", "speed"}
+    parts = a.parts or ["null", "detect", "split", "coverage", "speed"]
+    bad = set(parts) - {"null", "detect", "split", "coverage", "speed"}
     if bad:
         ap.error(f"unknown parts {sorted(bad)}")
     for part in parts:
@@ -203,6 +283,8 @@ def main(argv=None):
             run_null(a.n, a.n_perm, a.seed)
         elif part == "detect":
             run_detect(a.n, a.n_perm, a.seed + 1, a.amplitude)
+        elif part == "split":
+            run_split(a.n, a.n_perm, a.seed + 3)
         elif part == "coverage":
             run_coverage(a.n, a.seed + 2)
         else:

@@ -21,9 +21,15 @@ PERSON = "~ C(pod) + C(block) + C(subject)"
 def residuals():
     import orientreg as orr
 
+    import numpy as np
+    from orientreg.residuals import SlerpResiduals
+
     d = orr.datasets.grasp.load()
     ts = orr.TrajectorySet.from_frame(d.trajectories, trials=d.trials)
-    return ts.slerp_residuals(n_points=50)
+    sr = ts.slerp_residuals(n_points=50)
+    # a column naming each trial, to show the earlier one-trial-cells scheme
+    return SlerpResiduals(sr.tangent, t=sr.t, trials=sr.trials.assign(trial_id=np.arange(sr.n_trials)),
+                          copy=False)
 
 
 @functools.lru_cache(maxsize=1)
@@ -35,6 +41,8 @@ def analyses():
     runs = {
         "pod": (NUISANCE, "C(pod)", None),
         "pod_subject": (PERSON, "C(pod)", "subject"),
+        "pod_task": (PERSON, "C(pod)", ["subject", "subject:task"]),
+        "pod_trials": (PERSON, "C(pod)", ["subject", "subject:trial_id"]),
         "height": (NUISANCE + " + height", "height", None),
         "height_subject": (NUISANCE + " + height", "height", "subject"),
     }
@@ -59,10 +67,11 @@ def _runs_text(df):
 # ---------------------------------------------------------------------- tables
 def tests_rst(a):
     rows = []
-    for key in ("pod", "pod_subject", "height", "height_subject"):
+    for key in ("pod", "pod_trials", "pod_subject", "pod_task", "height", "height_subject"):
         r = a[key]
         perm = {"trial": "trials", "within": "trials within subject",
-                "between": "subjects"}[r.level]
+                "between": "subjects",
+                "cell": f"{r.n_units} cells ({str(r.cells).split(' (')[0]}) within subject"}[r.level]
         clusters = "; ".join(f"{c.start:.2f}-{c.end:.2f} (p {c.pvalue:.3f})"
                              for c in r.clusters.itertuples()) or "none"
         rows.append([f"``{r.term}`` in ``{r.formula}``", perm, f"{r.critical:.1f}",
@@ -109,7 +118,32 @@ def write_tables(outdir):
 
 # --------------------------------------------------------------------- figures
 def fig_pod():
-    return analyses()["pod_subject"].plot()
+    return analyses()["pod_task"].plot()
+
+
+#: Null rates (%) of ``benchmarks/bench_curvetest.py split --n 400`` (12 people,
+#: 6 tasks x 2 replicates, equal person, person x task and trial variation,
+#: 199 permutations), by scheme and design; see the "Checked by simulation" section.
+SPLIT_NULL = {}
+
+
+def fig_split_null():
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 3), layout="constrained")
+    designs = list(SPLIT_NULL)
+    schemes = list(next(iter(SPLIT_NULL.values())))
+    w = 0.8 / len(schemes)
+    for j, s in enumerate(schemes):
+        ax.bar([i + j * w for i in range(len(designs))], [SPLIT_NULL[d][s] for d in designs],
+               width=w, label=s)
+    ax.axhspan(3, 7, color="0.9", zorder=0, label="target 3-7%")
+    ax.axhline(5, color="k", lw=0.5)
+    ax.set_xticks([i + w * (len(schemes) - 1) / 2 for i in range(len(designs))], designs)
+    ax.set_ylabel("null rate at 5% (%)")
+    ax.set_yscale("symlog", linthresh=10)
+    ax.legend(fontsize="small")
+    return fig
 
 
 def fig_height():

@@ -10,7 +10,8 @@ in the spirit of statistical parametric mapping of 1-D curves (Pataky 2013,
   curves ``Z(u_k)`` on the design, and inference on the whole curve from the
   permutation distribution of the maximum over time (Nichols & Holmes 2002),
   permuting the reduced model's residuals (Freedman & Lane 1983), and whole
-  people or within people when ``groups`` is given;
+  people, whole person x condition cells within people (split-plot) or
+  trials within cells when ``groups`` is given;
 - :func:`curve_posthoc`: pairwise comparisons of the levels of a factor, with
   the family-wise error controlled by the maximum over pairs and time in the
   same permutations;
@@ -44,9 +45,27 @@ fit (Freedman & Lane 1983).  A term that varies between people
 permuting the people: each person's values of the term's design columns go
 to another person, the other terms staying in place (the term's person
 labels are exchanged; with no other terms and equal numbers of trials per
-person this is the exchange of whole people's curves).  A term that varies
-within people is tested by permuting ``R_0`` within each person.  The
-observed labelling counts as one of the ``n_perm + 1`` labellings.
+person this is the exchange of whole people's curves).
+
+A term that varies within people is tested at the level of its *cells*
+(split-plot): the person x condition cells whose trials share a cell
+effect.  They are given as the second item of a nested ``groups`` list
+(``["subject", "subject:task"]``, as in the mixed model), or, with
+``groups="subject"`` alone, found from the term's levels within each person
+(the distinct values of the columns the term uses: ``subject x pod`` for
+``C(pod)``).  When the term is constant within every cell and some cell
+holds replicates, the whole test runs on the cell means (the design and the
+curves averaged over each cell's trials, one unit per cell; the term's
+coefficients are then those of the unweighted cell means) and ``R_0`` is
+permuted between the cells of each person (Freedman-Lane at the cell
+level), so a cell's replicates stay together and the cell-level variation
+enters the permutation distribution.  Permuting trials within people
+instead would split the replicates of a cell and, with person x condition
+variation, reject far too often (50-73% at 5% in the simulation of issue
+24).  Without replicates (every cell one trial) the trials are permuted
+within people; a term that varies within the given cells (a replicate
+factor) is tested by permuting trials within the cells.  The observed
+labelling counts as one of the ``n_perm + 1`` labellings.
 
 Every permutation reuses one decomposition of the design: the term's
 statistics need only ``Q' P R_0`` for an orthonormal basis ``Q`` of the
@@ -81,6 +100,7 @@ from scipy import stats
 
 from orientreg import compat
 from orientreg._display import SummaryDisplay
+from orientreg._validation import first_ids
 from orientreg.formula import check_design, formula_design, formula_variables
 from orientreg.residuals import SlerpResiduals
 
@@ -107,8 +127,66 @@ def _rng(seed):
 
 
 # ---------------------------------------------------------------- the design
+def _group_codes(trials, term):
+    """Integer codes (sorted levels) of a grouping term: a column or ``a:b``."""
+    if not isinstance(term, str) or not term.strip():
+        raise ValueError(
+            f"groups must name a column of data.trials (such as 'subject') or a nested list "
+            f"such as ['subject', 'subject:task']; got {term!r}"
+        )
+    cols = [c.strip() for c in term.split(":")]
+    missing = [c for c in cols if c not in trials.columns]
+    if missing or not all(cols):
+        raise ValueError(
+            f"groups must name a column of data.trials (such as 'subject') or an 'a:b' "
+            f"interaction of columns; {term!r} names {missing or cols} that data.trials lacks"
+        )
+    for c in cols:
+        if trials[c].isna().any():
+            raise ValueError(f"column {c!r} (groups) has missing values")
+    return _row_codes(trials[cols])
+
+
+def _row_codes(frame):
+    """Integer codes of the distinct rows of a DataFrame (sorted), their number and labels."""
+    key = np.zeros(len(frame), dtype=np.int64)
+    for c in frame.columns:
+        codes, uniq = pd.factorize(frame[c], sort=True)
+        key = key * max(len(uniq), 1) + codes
+    _, first, codes = np.unique(key, return_index=True, return_inverse=True)
+    codes = np.asarray(codes, dtype=np.intp).ravel()
+    labels = frame.iloc[first].astype(str).agg(":".join, axis=1).to_numpy()
+    return codes, len(first), labels
+
+
+def _cell_means(codes, n_cells, A):
+    """Means of the rows of ``A`` (n, k) over the cells ``codes``, and the cell sizes."""
+    order = np.argsort(codes, kind="stable")
+    cnt = np.bincount(codes, minlength=n_cells)
+    starts = np.concatenate([[0], np.cumsum(cnt)[:-1]])
+    return np.add.reduceat(A[order], starts, axis=0) / cnt[:, None], cnt
+
+
+def _orth(X, rtol=1e-10):
+    """Orthonormal basis of the column space of ``X`` (n, p), by SVD."""
+    if X.shape[1] == 0:
+        return np.zeros((X.shape[0], 0))
+    U, s, _ = np.linalg.svd(X, full_matrices=False)
+    return U[:, s > rtol * max(s.max(initial=0.0), 1e-300)]
+
+
+def _log_perms(block_codes):
+    """log of the number of permutations within blocks (ties ignored)."""
+    sizes = np.bincount(block_codes)
+    return float(sum(math.lgamma(s + 1) for s in sizes))
+
+
 class _Design:
-    """The full design, the term's columns, the reduced fit and the grouping."""
+    """The full design, the term's columns, the reduced fit and the grouping.
+
+    The units of the test are the trials, or the person x condition cells (on
+    cell means) for a within-person term whose cells hold replicates.
+    """
 
     def __init__(self, data, formula, term, groups):
         if not isinstance(data, SlerpResiduals):
@@ -136,29 +214,52 @@ class _Design:
         self.term_names = names[sl]
         cols = np.arange(X.shape[1])
         keep = (cols < sl.start) | (cols >= sl.stop)
-        X0, X1 = X[:, keep], X[:, sl]
-        self.X, self.X0, self.X1 = X, X0, X1
-        n, p = X.shape
-        self.n, self.p, self.q = n, p, X1.shape[1]
-        self.df_resid = n - p
-        if self.df_resid < 3:
-            raise ValueError(f"{n} trials for {p} design columns leave {self.df_resid} "
-                             "residual degrees of freedom; at least 3 are needed")
+        self.X1_trials = X[:, sl]
+        self.nobs = X.shape[0]
+        self.q = sl.stop - sl.start
+        self._term_obj = info.terms[list(slices).index(term)]
+        self.level = "trial"
+        self.groups = groups
+        self.group_codes = None
+        self.block_codes = None
+        self.cells = None
+        if groups is not None:
+            self._grouping(trials, groups)
         Y = data.tangent
-        m = Y.shape[1]
+        n_tr, m = Y.shape[:2]
         # points where all curves coincide (the pinned ends) carry no test
         active = np.ptp(Y, axis=0).max(axis=1) > 0
         self.t = np.asarray(data.t, dtype=float)
         self.active = active
-        Ya = np.ascontiguousarray(Y[:, active]).reshape(n, -1)
-        if X0.shape[1]:
-            Q0, _ = np.linalg.qr(X0)
-        else:
-            Q0 = np.zeros((n, 0))
-        self.Q0 = Q0
-        self.R0 = Ya - Q0 @ (Q0.T @ Ya)  # reduced-model residuals (n, 3 m_a)
+        Ya = np.ascontiguousarray(Y[:, active]).reshape(n_tr, -1)
+        unit = "trials"
+        if self.level == "cell":
+            # the split-plot test: cell means of the design and the curves
+            XY, _ = _cell_means(self.cell_codes, self.n_cells, np.concatenate([X, Ya], axis=1))
+            X, Ya = XY[:, :X.shape[1]], XY[:, X.shape[1]:]
+            unit = "cells"
+        X0, X1 = X[:, keep], X[:, sl]
+        self.X, self.X0, self.X1 = X, X0, X1
+        n = X.shape[0]
+        Q0 = _orth(X0) if self.level == "cell" else (np.linalg.qr(X0)[0] if X0.shape[1]
+                                                     else np.zeros((n, 0)))
         X1r = X1 - Q0 @ (Q0.T @ X1)
         Q1, T = np.linalg.qr(X1r)
+        if self.level == "cell":
+            d = np.abs(np.diag(T))
+            if d.min() <= 1e-10 * max(d.max(), 1e-300):
+                raise ValueError(
+                    f"on the means of the {self.n_cells} cells ({self.cells}) term {term!r} is "
+                    "aliased with the other terms of the formula: nothing is left to test"
+                )
+        p = Q0.shape[1] + self.q
+        self.n, self.p = n, p
+        self.df_resid = n - p
+        if self.df_resid < 3:
+            raise ValueError(f"{n} {unit} for {p} design columns leave {self.df_resid} "
+                             "residual degrees of freedom; at least 3 are needed")
+        self.Q0 = Q0
+        self.R0 = Ya - Q0 @ (Q0.T @ Ya)  # reduced-model residuals (n, 3 m_a)
         self.Q1, self.T = Q1, T  # X1r = Q1 T
         ma = int(active.sum())
         self.m, self.ma = m, ma
@@ -174,37 +275,56 @@ class _Design:
                 f"the residuals of formula {formula!r} do not vary in all three coordinates at "
                 f"relative times {times}: the 3 x 3 residual covariance is singular there"
             )
-        self.level = "trial"
-        self.groups = groups
-        self.group_codes = None
-        if groups is not None:
-            self._grouping(trials, groups)
+
+    def _term_cells(self, trials, top):
+        """Cells of a within-person term found from its levels within each person."""
+        cols = formula_variables(_codes(self._term_obj), columns=trials.columns)
+        if cols:
+            frame = trials[cols].copy()
+        else:  # no column found (a constant-free expression): the term's design rows
+            frame = pd.DataFrame(self.X1_trials)
+        frame.insert(0, "__top__", top)
+        codes, n, _ = _row_codes(frame)
+        return codes, n, " x ".join([self.groups_list[0]] + (cols or [f"the rows of {self.term}"]))
 
     def _grouping(self, trials, groups):
-        if not isinstance(groups, str) or groups not in trials.columns:
+        glist = [groups] if isinstance(groups, str) else groups
+        if not isinstance(glist, (list, tuple)) or not 1 <= len(glist) <= 2:
             raise ValueError(
-                f"groups must name a column of data.trials (such as 'subject'); got {groups!r}"
+                f"groups must name a column of data.trials (such as 'subject') or a nested list "
+                f"of two grouping terms such as ['subject', 'subject:task']; got {groups!r}"
             )
-        g = trials[groups]
-        if g.isna().any():
-            raise ValueError(f"column {groups!r} (groups) has missing values")
-        codes, uniq = pd.factorize(g, sort=True)
-        G = len(uniq)
-        X1 = self.X1
+        self.groups_list = [str(g) if isinstance(g, str) else g for g in glist]
+        codes, G, uniq = _group_codes(trials, glist[0])
+        cell_codes = None
+        if len(glist) == 2:
+            cell_codes, n_cells, _ = _group_codes(trials, glist[1])
+            top_of = np.full(n_cells, -1, dtype=np.intp)
+            top_of[cell_codes] = codes
+            if (top_of[cell_codes] != codes).any():
+                bad = trials.index[top_of[cell_codes] != codes]
+                raise ValueError(
+                    f"groups: {glist[1]!r} is not nested in {glist[0]!r}: its levels occur in "
+                    f"several levels of {glist[0]!r} (trials {first_ids(bad)}); write "
+                    f"'{glist[0]}:{glist[1]}' for the cells within each level"
+                )
+        X1 = self.X1_trials
         lo = np.full((G, self.q), np.inf)
         hi = np.full((G, self.q), -np.inf)
         np.minimum.at(lo, codes, X1)
         np.maximum.at(hi, codes, X1)
-        varies = (hi - lo).max(axis=1) > 1e-12 * max(1.0, np.abs(X1).max())
+        tol = 1e-12 * max(1.0, np.abs(X1).max())
+        varies = (hi - lo).max(axis=1) > tol
         sizes = np.bincount(codes, minlength=G)
         self.group_codes, self.group_labels, self.n_groups = codes, uniq, G
+        top = glist[0]
         if not varies.any():
             values = lo
             if len(np.unique(values, axis=0)) < 2:
-                raise ValueError(f"term {self.term!r} takes one value over all {groups!r}")
+                raise ValueError(f"term {self.term!r} takes one value over all {top!r}")
             if math.factorial(min(G, 20)) < 20:
                 raise ValueError(
-                    f"term {self.term!r} varies between {groups!r} (it is constant within each), "
+                    f"term {self.term!r} varies between {top!r} (it is constant within each), "
                     f"so people are permuted, but {G} groups allow only {math.factorial(G)} "
                     "permutations"
                 )
@@ -214,15 +334,54 @@ class _Design:
             return
         multi = sizes >= 2
         if (~varies & multi).any():
-            const = uniq[~varies & multi][:5].tolist()
-            var = uniq[varies][:5].tolist()
+            const = first_ids(uniq[~varies & multi])
+            var = first_ids(uniq[varies])
             raise ValueError(
                 f"groups={groups!r} is inconsistent with term {self.term!r}: the term varies "
-                f"within some groups ({var} ...) but is constant within others ({const} ...), "
+                f"within some groups ({var}) but is constant within others ({const}), "
                 "so it is neither a person-level term (permute people) nor a within-person "
                 "term (permute within people); check the grouping column, or test without groups"
             )
-        self.level = "within"
+        if cell_codes is None:
+            cell_codes, n_cells, how = self._term_cells(trials, codes)
+            how = f"{how} (found from the term's levels within each {top})"
+        else:
+            how = f"{glist[1]} (given)"
+        # does the term vary within the cells?  then trials are exchanged within cells
+        lo = np.full((n_cells, self.q), np.inf)
+        hi = np.full((n_cells, self.q), -np.inf)
+        np.minimum.at(lo, cell_codes, X1)
+        np.maximum.at(hi, cell_codes, X1)
+        in_cell = (hi - lo).max(axis=1) > tol
+        cell_sizes = np.bincount(cell_codes, minlength=n_cells)
+        if in_cell.any():
+            if (~in_cell & (cell_sizes >= 2)).any():
+                raise ValueError(
+                    f"groups={groups!r} is inconsistent with term {self.term!r}: the term varies "
+                    f"within some cells of {glist[1]!r} but is constant within others"
+                )
+            self.level = "within"
+            self.block_codes = cell_codes
+            self.block_name = glist[1]
+        elif cell_sizes.max() < 2:  # no replicates: the cells are the trials
+            self.level = "within"
+            self.block_codes = codes
+            self.block_name = top
+        else:
+            self.level = "cell"
+            self.cell_codes, self.n_cells = cell_codes, n_cells
+            top_of = np.zeros(n_cells, dtype=np.intp)
+            top_of[cell_codes] = codes
+            self.block_codes = top_of
+            self.block_name = top
+            self.cells = how
+            self.cell_sizes = cell_sizes
+        if _log_perms(self.block_codes) < math.log(20):
+            raise ValueError(
+                f"term {self.term!r} varies within {self.block_name!r}, but the "
+                f"{'cells' if self.level == 'cell' else 'trials'} allow fewer than 20 "
+                f"permutations within {self.block_name!r}"
+            )
 
 
 def _check_args(n_perm, alpha):
@@ -280,7 +439,7 @@ def _perm_setup(des):
         return {"SR": SR, "SQ": SQ, "B": max(1, B)}
     # Freedman-Lane: Y* = fit0 + P R0.  Columns of Q0 constant within the
     # permutation blocks give Q0' P R0 = 0 and are dropped.
-    codes = des.group_codes if des.level == "within" else np.zeros(n, dtype=np.intp)
+    codes = des.block_codes if des.level in ("within", "cell") else np.zeros(n, dtype=np.intp)
     Q0 = des.Q0
     if Q0.shape[1]:
         G = codes.max() + 1
@@ -452,9 +611,16 @@ class CurveTestResults(SummaryDisplay):
         the Mahalanobis distance between their mean curves).
     null_max : ndarray, shape (n_perm,)
         Maxima over time of the permuted statistics.
-    level : {"trial", "between", "within"}
-        What was permuted: trials, people (the term's person labels), or
-        trials within people.
+    level : {"trial", "between", "within", "cell"}
+        What was permuted: trials, people (the term's person labels),
+        trials within people (or within cells), or cell means within people
+        (split-plot).
+    cells : str or None
+        For ``level == "cell"``: how the cells were defined (given, or found
+        from the term's levels within each person).
+    n_units : int
+        Units of the test: trials, or cells for ``level == "cell"``
+        (``df_resid`` counts these units).
     """
 
     def __init__(self, **kw):
@@ -480,14 +646,14 @@ class CurveTestResults(SummaryDisplay):
         True
         """
         smry = compat.Summary()
-        perm = {"trial": "trials (Freedman-Lane)",
-                "between": f"{self.groups} (the term's labels)",
-                "within": f"trials within {self.groups} (Freedman-Lane)"}[self.level]
         info = [
             ["Formula", self.formula], ["Term", self.term],
             ["Statistic", "Wald, df_resid * tr(H E^-1)" if self.q > 1 else "Hotelling T2"],
-            ["Trials", str(self.nobs)], ["df_resid", str(self.df_resid)],
-            ["Permuted", perm], ["Permutations", str(self.n_perm)],
+            ["Trials", str(self.nobs)]]
+        if self.level == "cell":
+            info.append(["Cells (units)", str(self.n_units)])
+        info += [["df_resid", str(self.df_resid)],
+            ["Permuted", _permuted_text(self)], ["Permutations", str(self.n_perm)],
             ["alpha", f"{self.alpha:g}"], ["Critical value", f"{self.critical:.4g}"],
             ["Max statistic", f"{self.statistic.max():.4g}"],
             ["Global p-value", f"{self.pvalue:.4g}"],
@@ -505,7 +671,7 @@ class CurveTestResults(SummaryDisplay):
             "Cluster p-values: permutation distribution of the largest cluster mass "
             "(integral of the statistic above the critical value).",
             f"Level of variation: {_LEVEL_TEXT[self.level]}",
-        ])
+        ] + _cells_text(self))
         return smry
 
     def plot(self, ax=None, figsize=(10, 3.6), effect=True):
@@ -550,7 +716,33 @@ _LEVEL_TEXT = {
     "trial": "trials treated as exchangeable (no grouping given)",
     "between": "whole groups exchanged: the test respects between-group variation",
     "within": "trials exchanged within groups: between-group variation held fixed",
+    "cell": ("cells exchanged within groups, replicates kept together (split-plot): "
+             "between-group variation held fixed, cell-level variation respected"),
 }
+
+
+def _group_text(groups):
+    if groups is None or isinstance(groups, str):
+        return str(groups)
+    return " / ".join(map(str, groups))
+
+
+def _permuted_text(res):
+    g = _group_text(res.groups)
+    top = g.split(" / ")[0]
+    block = getattr(res, "block", None) or top
+    return {"trial": "trials (Freedman-Lane)",
+            "between": f"{top} (the term's labels)",
+            "within": f"trials within {block} (Freedman-Lane)",
+            "cell": f"cell means within {top} (Freedman-Lane)"}[res.level]
+
+
+def _cells_text(res):
+    if res.level != "cell":
+        return []
+    return [f"Cells: {res.cells}; {res.n_units} cells; the term is constant within each, so "
+            "the test is on the cell means and permutations exchange whole cells within "
+            f"{_group_text(res.groups).split(' / ')[0]} (split-plot)."]
 
 
 def _plot_statistic(ax, t, stats_, labels, crit, clusters, ylabel):
@@ -590,12 +782,19 @@ def curve_test(data, formula, term, groups=None, n_perm=1000, seed=None, alpha=0
         ``"~ C(pod) + height"``.
     term : str
         The term to test, named as patsy names it (``"C(pod)"``, ``"height"``).
-    groups : str, optional
-        Column of ``data.trials`` identifying people (``"subject"``).  A term
-        constant within each group is tested by permuting groups; a term that
-        varies within groups by permuting within groups.  Default: trials are
-        exchangeable (wrong for a person-level term when trials of one person
-        are correlated: too many false positives).
+    groups : str or list of str, optional
+        Column of ``data.trials`` identifying people (``"subject"``), or a
+        nested list of two grouping terms, columns or ``a:b`` interactions,
+        as in :class:`~orientreg.mixed.MixedBezierRegression`
+        (``["subject", "subject:task"]``: people and the person x task
+        cells).  A term constant within each person is tested by permuting
+        people.  A term that varies within people is tested by permuting
+        whole cells within people on the cell means (split-plot), the cells
+        given by the second term or, with one term, found from the term's
+        levels within each person; without replicated cells, by permuting
+        trials within people (see the module notes).  The summary says which.
+        Default: trials are exchangeable (wrong for a person-level term when
+        trials of one person are correlated: too many false positives).
     n_perm : int, default 1000
         Number of random permutations; at least ``1 / alpha``.
     seed : int, SeedSequence or Generator, optional
@@ -660,7 +859,8 @@ def curve_test(data, formula, term, groups=None, n_perm=1000, seed=None, alpha=0
         t=t, statistic=statistic, critical=crit, pvalue=p, clusters=clusters,
         effect=effect, effect_names=des.term_names, effect_size=effect_size,
         null_max=null_max, level=des.level, groups=groups, formula=formula, term=term,
-        n_perm=int(n_perm), alpha=float(alpha), nobs=des.n, df_resid=des.df_resid, q=des.q,
+        n_perm=int(n_perm), alpha=float(alpha), nobs=des.nobs, df_resid=des.df_resid, q=des.q,
+        cells=des.cells, n_units=des.n, block=getattr(des, "block_name", None),
     )
 
 
@@ -721,7 +921,7 @@ class PairwiseCurveTestResults(SummaryDisplay):
             "permutation distribution of the maximum over pairs and time (single-step max-T, "
             "permutations under the null of no effect of the term).",
             f"Level of variation: {_LEVEL_TEXT[self.level]}",
-        ])
+        ] + _cells_text(self))
         return smry
 
     def plot(self, ax=None, figsize=(10, 3.6)):
@@ -762,8 +962,8 @@ def _term_levels(des, trials):
     if len(labels) < 2:
         raise ValueError(f"term {des.term!r} has one level: nothing to compare")
     first = np.array([np.flatnonzero(codes == j)[0] for j in range(len(labels))])
-    rows = des.X1[first]
-    if np.abs(des.X1 - rows[codes]).max() > 1e-12:
+    rows = des.X1_trials[first]
+    if np.abs(des.X1_trials - rows[codes]).max() > 1e-12:
         raise ValueError(f"term {des.term!r} is not a factor of column {cols[0]!r}")
     return list(labels), rows
 
@@ -852,6 +1052,7 @@ def curve_posthoc(data, formula, term, groups=None, n_perm=1000, seed=None, alph
         statistic=statistic, effect=effect, effect_size=effect_size, critical=crit,
         clusters=_stack(clusters), null_max=null_max, level=des.level,
         groups=groups, formula=formula, term=term, n_perm=int(n_perm), alpha=float(alpha),
+        cells=des.cells, n_units=des.n, block=getattr(des, "block_name", None),
     )
 
 

@@ -85,6 +85,74 @@ def _marginality_problems(design_info, names):
             out[name] = bad
     return out
 
+def term_hypotheses(design_info, exog_names, typ, metric, skip_intercept_test=False, warn=True,
+                    stacklevel=4):
+    """``[name, L]`` per formula term: the rows ``L`` (r, k) of the hypothesis ``L B = 0``.
+
+    Parameters
+    ----------
+    design_info : patsy.DesignInfo or None
+        None: one hypothesis per design column.
+    exog_names : list of str
+    typ : {None, 2, 3, "II", "III"}
+        None and 3: the term's own coefficients (Type III, with the
+        :class:`MarginalityWarning` when a term is contained in a
+        higher-order term coded with treatment contrasts).  2: Type II, the
+        term adjusted for every term that does not contain it (statsmodels'
+        ``anova_lm(typ=2)``), as the rows of the term and of its containing
+        terms orthogonal, in the metric ``metric`` (the coefficients'
+        covariance up to a factor: ``(X'X)^{-1}`` for OLS), to the latter;
+        no intercept test.
+    metric : ndarray (k, k)
+    skip_intercept_test, warn : bool
+    stacklevel : int
+        Of the warning (the user's call of the public test method).
+
+    Returns
+    -------
+    list of [str, ndarray]
+    """
+    if typ not in (None, 2, 3, "II", "III"):
+        raise ValueError(f"typ must be None, 2 or 3 (or 'II', 'III'); got {typ!r}")
+    typ = {"II": 2, "III": 3}.get(typ, typ)
+    k = len(exog_names)
+    eye = np.eye(k)
+    info = design_info
+    if info is None:  # no terms: one test per design column
+        hyps = [[name, eye[j:j + 1]] for j, name in enumerate(exog_names)]
+        return [h for h in hyps if not (skip_intercept_test and h[0] == "Intercept")]
+    slices = dict(info.term_name_slices)
+    if typ != 2:
+        if skip_intercept_test:
+            slices.pop("Intercept", None)
+        problems = _marginality_problems(info, list(slices))
+        if problems and warn:
+            what = "; ".join(f"{t} (in {', '.join(c)})" for t, c in problems.items())
+            warnings.warn(
+                f"testing term(s) contained in higher-order terms coded with treatment "
+                f"contrasts: {what}. Each such test is of the effect at the reference "
+                "level of the other factors, not a main effect; use typ=2, or "
+                "sum-to-zero contrasts (C(x, Sum)) for typ=3",
+                MarginalityWarning, stacklevel=stacklevel,
+            )
+        return [[str(n), eye[sl, :]] for n, sl in slices.items()]
+    V = metric
+    terms = [t for t in info.terms if t.name() != "Intercept"]
+    hyps = []
+    for term in terms:
+        rows = list(range(k))[info.slice(term)]
+        cont = [j for other in info.terms if _contains(other, term)
+                for j in range(k)[info.slice(other)]]
+        L1, L2 = eye[rows + cont], eye[cont]
+        if cont:
+            Q, _ = linalg.qr(L1 @ V @ L2.T)
+            L = Q[:, -len(rows):].T @ L1
+        else:
+            L = L1
+        hyps.append([term.name(), L])
+    return hyps
+
+
 # trial-table columns that the pipeline derives from observed trajectories
 _DERIVED = ("duration", "n_frames", "beta_a", "beta_b")
 
@@ -493,51 +561,11 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
         self.pvalues = pd.DataFrame(pvalues, index=xn, columns=yn)
 
     def _term_hypotheses(self, typ, skip_intercept_test, warn=True):
-        """``[name, L]`` per term: its own coefficients (``typ`` None or 3) or
-        the Type II contrast (``typ=2``), and the marginality warning."""
+        """``[name, L]`` per term (see :func:`term_hypotheses`), Type II in the
+        ``(X'X)^{-1}`` metric."""
         mod = self.model
-        if typ not in (None, 2, 3, "II", "III"):
-            raise ValueError(f"typ must be None, 2 or 3 (or 'II', 'III'); got {typ!r}")
-        typ = {"II": 2, "III": 3}.get(typ, typ)
-        k = len(mod.exog_names)
-        eye = np.eye(k)
-        info = mod.design_info
-        if info is None:  # no terms: one test per design column
-            hyps = [[name, eye[j:j + 1]] for j, name in enumerate(mod.exog_names)]
-            return [h for h in hyps if not (skip_intercept_test and h[0] == "Intercept")]
-        slices = dict(info.term_name_slices)
-        if typ != 2:
-            if skip_intercept_test:
-                slices.pop("Intercept", None)
-            problems = _marginality_problems(info, list(slices))
-            if problems and warn:
-                what = "; ".join(f"{t} (in {', '.join(c)})" for t, c in problems.items())
-                warnings.warn(
-                    f"testing term(s) contained in higher-order terms coded with treatment "
-                    f"contrasts: {what}. Each such test is of the effect at the reference "
-                    "level of the other factors, not a main effect; use typ=2, or "
-                    "sum-to-zero contrasts (C(x, Sum)) for typ=3",
-                    MarginalityWarning, stacklevel=3,
-                )
-            return [[str(n), eye[sl, :]] for n, sl in slices.items()]
-        # Type II (statsmodels' anova_lm(typ=2)): the term adjusted for every
-        # term that does not contain it, as the rows of the term and of its
-        # containing terms orthogonal (in the (X'X)^{-1} metric) to the latter
-        V = self._xtx_inv
-        terms = [t for t in info.terms if t.name() != "Intercept"]
-        hyps = []
-        for term in terms:
-            rows = list(range(k))[info.slice(term)]
-            cont = [j for other in info.terms if _contains(other, term)
-                    for j in range(k)[info.slice(other)]]
-            L1, L2 = eye[rows + cont], eye[cont]
-            if cont:
-                Q, _ = linalg.qr(L1 @ V @ L2.T)
-                L = Q[:, -len(rows):].T @ L1
-            else:
-                L = L1
-            hyps.append([term.name(), L])
-        return hyps
+        return term_hypotheses(mod.design_info, mod.exog_names, typ, self._xtx_inv,
+                               skip_intercept_test, warn=warn)
 
     def mv_test(self, hypotheses=None, skip_intercept_test=False, typ=None):
         """MANOVA tests (Wilks, Pillai, Hotelling-Lawley, Roy) per formula term.

@@ -81,6 +81,7 @@ def test_bench_clustered_runs():
 
 
 def test_bench_curvetest_runs():
-    out = _run(os.path.join(BENCH, "bench_curvetest.py"), "null", "detect", "coverage",
+    out = _run(os.path.join(BENCH, "bench_curvetest.py"), "null", "detect", "split", "coverage",
                "--n", "3", "--n-perm", "20")
     assert "groups='subject'" in out and "clusters cover 0.75" in out and "band='max-t'" in out
+    assert "subject (cells from pod)" in out and "localisation" in out

@@ -84,7 +84,8 @@ def _design(sr, formula):
     return patsy.dmatrix(formula, sr.trials, return_type="dataframe")
 
 
-@pytest.mark.parametrize("groups,term", [(None, "C(g)"), ("s", "C(g)"), ("s", "h")])
+@pytest.mark.parametrize("groups,term", [(None, "C(g)"), ("s", "x"), ("s", "h"), ("s", "C(g)"),
+                                         (["s", "s:g"], "C(g)")])
 def test_permuted_statistics_equal_refits(groups, term):
     sr = _data()
     formula = "~ C(g) + h + x"
@@ -98,28 +99,37 @@ def test_permuted_statistics_equal_refits(groups, term):
     X = Xdf.to_numpy()
     sl = Xdf.design_info.term_name_slices[term]
     cols = list(range(sl.start, sl.stop))
-    X0 = np.delete(X, cols, axis=1)
     Y = sr.tangent.reshape(sr.n_trials, -1)
+    codes = pd.factorize(sr.trials["s"], sort=True)[0]
+    level = "trial" if groups is None else {"x": "within", "h": "between", "C(g)": "cell"}[term]
+    assert des.level == level
+    if level == "cell":
+        # the split-plot test: cell means (person x level of g) by a plain loop
+        key = list(zip(sr.trials["s"], sr.trials["g"]))
+        cells = sorted(set(key))
+        assert des.n == len(cells) < sr.n_trials
+        members = [[i for i, k in enumerate(key) if k == c] for c in cells]
+        X = np.array([X[m].mean(axis=0) for m in members])
+        Y = np.array([Y[m].mean(axis=0) for m in members])
+        codes = np.array([codes[m[0]] for m in members])
+    X0 = np.delete(X, cols, axis=1)
     fit0 = X0 @ np.linalg.lstsq(X0, Y, rcond=None)[0]
     R0 = Y - fit0
-    codes = pd.factorize(sr.trials["s"], sort=True)[0]
     for b in range(len(perm)):
-        if des.level == "between":
+        if level == "between":
             # person g takes the term's values of person perm[b, g]
-            assert term == "h"
             first = np.array([np.flatnonzero(codes == j)[0] for j in range(codes.max() + 1)])
             Xp = X.copy()
             Xp[:, cols] = X[first[perm[b]][codes]][:, cols]
             want = _refit_stat(sr.tangent, Xp, cols)
         else:
             pi = perm[b]
-            assert sorted(pi) == list(range(sr.n_trials))
+            assert sorted(pi) == list(range(len(Y)))
             if groups is not None:  # within people
                 assert (codes[pi] == codes).all()
-            Ys = (fit0 + R0[pi]).reshape(sr.tangent.shape)
+            Ys = (fit0 + R0[pi]).reshape((len(Y),) + sr.tangent.shape[1:])
             want = _refit_stat(Ys, X, cols)
         np.testing.assert_allclose(got[b], want, rtol=1e-10)
-    assert des.level == {None: "trial", "s": "within" if term == "C(g)" else "between"}[groups]
 
 
 def test_clusters_and_effect():
@@ -387,3 +397,62 @@ def test_posthoc_of_two_levels_is_the_curve_test(term, groups):
     np.testing.assert_allclose(b.null_max, a.null_max, rtol=1e-10)
     assert b.pairs.pvalue.iloc[0] == pytest.approx(a.pvalue)
     np.testing.assert_allclose(np.abs(b.effect[0]), np.abs(a.effect[:, 0]), rtol=1e-10, atol=1e-15)
+
+
+def _split(n_subj=8, reps=2, seed=5, cell_sd=1.0):
+    """People x 4 tasks (a function of a two-level factor) x replicates."""
+    rng = np.random.default_rng(seed)
+    m = 9
+    subj = np.repeat(np.arange(n_subj), 4 * reps)
+    task = np.tile(np.repeat(np.arange(4), reps), n_subj)
+    Z = rng.normal(size=(len(subj), m, 3)) + cell_sd * rng.normal(size=(n_subj * 4, m, 3))[subj * 4 + task]
+    Z[:, 0] = Z[:, -1] = 0.0
+    trials = pd.DataFrame({"s": [f"S{i}" for i in subj], "task": [f"T{j}" for j in task],
+                           "f": np.where(task < 2, "a", "b"), "rep": np.tile(np.arange(reps), len(subj) // reps)})
+    return SlerpResiduals(Z, trials=trials)
+
+
+def test_split_plot_levels_and_summary():
+    sr = _split()
+    # cells from the term's levels within people (s x f), or given (s:task)
+    a = curve_test(sr, "~ C(f)", "C(f)", groups="s", n_perm=50, seed=0)
+    b = curve_test(sr, "~ C(f)", "C(f)", groups=["s", "s:task"], n_perm=50, seed=0)
+    assert (a.level, a.n_units, b.level, b.n_units) == ("cell", 16, "cell", 32)
+    txt = a.summary().as_text()
+    assert "s x f (found from the term's levels within each s)" in txt
+    assert "cell means within s" in txt and "Cells (units)" in txt
+    assert "s:task (given)" in b.summary().as_text()
+    # the cell-mean statistic: the two-sample Hotelling T2 of the cell means
+    cm = sr.trials.assign(k=np.arange(sr.n_trials)).groupby(["s", "f"]).k.apply(list)
+    Y = np.array([sr.tangent[i].mean(axis=0) for i in cm])
+    g = np.array([f == "b" for _, f in cm.index])
+    for k in range(1, sr.n_points - 1):
+        assert a.statistic[k] == pytest.approx(_hotelling_two_sample(Y[:, k], g), rel=1e-10)
+    # a term varying within the given cells: trials permuted within cells
+    c = curve_test(sr, "~ C(rep)", "C(rep)", groups=["s", "s:task"], n_perm=50, seed=0)
+    assert (c.level, c.n_units) == ("within", sr.n_trials)
+    assert "trials within s:task" in c.summary().as_text()
+    # one trial per cell: trials within people, as before
+    one = SlerpResiduals(sr.tangent[::2], trials=sr.trials.iloc[::2].reset_index(drop=True))
+    assert curve_test(one, "~ C(f)", "C(f)", groups=["s", "s:task"], n_perm=50, seed=0).level == "within"
+    ph = curve_posthoc(sr, "~ C(f)", "C(f)", groups=["s", "s:task"], n_perm=50, seed=0)
+    np.testing.assert_allclose(ph.statistic[0], b.statistic, rtol=1e-10)
+
+
+def test_split_plot_bad_groups():
+    sr = _split()
+    with pytest.raises(ValueError, match="'task' is not nested in 's'"):
+        curve_test(sr, "~ C(f)", "C(f)", groups=["s", "task"], n_perm=50)
+    with pytest.raises(ValueError, match="nested list of two grouping terms"):
+        curve_test(sr, "~ C(f)", "C(f)", groups=["s", "s:task", "rep"], n_perm=50)
+    with pytest.raises(ValueError, match="names \\['nope'\\]"):
+        curve_test(sr, "~ C(f)", "C(f)", groups=["s", "s:nope"], n_perm=50)
+    # two people with two cells each: 4 permutations
+    few = SlerpResiduals(sr.tangent[:16], trials=sr.trials.iloc[:16])
+    with pytest.raises(ValueError, match="fewer than 20 permutations within 's'"):
+        curve_test(few, "~ C(f)", "C(f)", groups="s", n_perm=50)
+    # a balanced replicate factor in the formula is constant over the cell means: dropped
+    a = curve_test(sr, "~ C(rep) + C(f)", "C(f)", groups=["s", "s:task"], n_perm=50, seed=1)
+    b = curve_test(sr, "~ C(f)", "C(f)", groups=["s", "s:task"], n_perm=50, seed=1)
+    np.testing.assert_allclose(a.statistic, b.statistic, rtol=1e-10)
+    assert a.df_resid == b.df_resid == 30
