@@ -738,33 +738,36 @@ class DaskTrajectorySet:
         """
         import patsy
 
-        from orientreg.mixed import MixedBezierRegression, _Stats
+        from orientreg.mixed import MixedBezierRegression
 
         design = self._moment_design(formula, degree, basis, n_knots, n_points,
                                      patsy.EvalEnvironment.capture(1))
-        mod = MixedBezierRegression._from_design(design, groups)  # checks the groups
-        _, cell, _, n_cell = mod._cells()
-        X = design.exog.to_numpy()
-        n_c, _, Xw = _Stats.within_design(X, cell, n_cell)
-        part_of = np.empty(len(X), dtype=np.intp)
-        for i, pos in enumerate(self._pos):
-            part_of[pos] = i
-        lo = np.full(n_cell, len(self._pos))
-        hi = np.full(n_cell, -1)
-        np.minimum.at(lo, cell, part_of)
-        np.maximum.at(hi, cell, part_of)
-        spans = lo != hi
-        nonempty = [pos for pos in self._pos if len(pos)]
-        parts = self._tasks(_pass_cell_moments, design.data.n_points, degree, basis, n_knots,
-                            per_part=([cell[pos] for pos in nonempty], [Xw[pos] for pos in nonempty],
-                                      [spans[np.unique(cell[pos])] for pos in nonempty]))
-        (u, S), RR, Wxy, alpha_sum, (fu, fS, fn) = _tree(parts, _add_cells).compute()
-        ysum = np.zeros((n_cell, S.shape[1]))
-        ysum[u] = S
-        d = fS / fn[:, None] - (ysum / n_c[:, None])[fu]  # part means about their cell's mean
-        Wyy = RR + (d * fn[:, None]).T @ d
-        mod._set_moments(ysum, Wxy, 0.5 * (Wyy + Wyy.T), alpha_sum / len(X),
-                         DaskMixedBezierRegressionResults)
+
+        def cell_moments(cell, n_cell, Xw):
+            n_c = np.bincount(cell, minlength=n_cell).astype(float)
+            part_of = np.empty(len(Xw), dtype=np.intp)
+            for i, pos in enumerate(self._pos):
+                part_of[pos] = i
+            lo = np.full(n_cell, len(self._pos))
+            hi = np.full(n_cell, -1)
+            np.minimum.at(lo, cell, part_of)
+            np.maximum.at(hi, cell, part_of)
+            spans = lo != hi
+            nonempty = [pos for pos in self._pos if len(pos)]
+            parts = self._tasks(_pass_cell_moments, design.data.n_points, degree, basis, n_knots,
+                                per_part=([cell[pos] for pos in nonempty],
+                                          [Xw[pos] for pos in nonempty],
+                                          [spans[np.unique(cell[pos])] for pos in nonempty]))
+            (u, S), RR, Wxy, alpha_sum, (fu, fS, fn) = _tree(parts, _add_cells).compute()
+            ysum = np.zeros((n_cell, S.shape[1]))
+            ysum[u] = S
+            d = fS / fn[:, None] - (ysum / n_c[:, None])[fu]  # part means about their cell's mean
+            Wyy = RR + (d * fn[:, None]).T @ d
+            return ysum, Wxy, 0.5 * (Wyy + Wyy.T), alpha_sum / len(Xw)
+
+        # checks the groups before the pass
+        mod = MixedBezierRegression.from_moments(design, groups, cell_moments,
+                                                 DaskMixedBezierRegressionResults)
         return mod.fit(reml=reml, **fit_kw)
 
 

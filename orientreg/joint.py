@@ -30,6 +30,8 @@ trial level; a new person's trial varies by their sum.
 import numpy as np
 import pandas as pd
 
+from orientreg.mixed import MixedBezierRegression
+
 __all__ = ["joint_residual_cov", "joint_person_covs"]
 
 
@@ -132,34 +134,14 @@ def _stacked_response(shape, speed=None, duration=None):
     return np.concatenate(blocks, axis=1), names
 
 
-def _joint_mixed_class():
-    from orientreg.mixed import MixedBezierRegression
-
-    class _JointMixed(MixedBezierRegression):
-        """MixedBezierRegression's REML fit on a given per-trial response matrix."""
-
-        def __init__(self, shape_model, groups, Y, names):
-            super().__init__(shape_model.data, shape_model.exog, groups, degree=shape_model.degree,
-                             basis=shape_model.basis, n_knots=getattr(shape_model, "n_knots", None))
-            from orientreg.mixed import _Stats
-
-            self.endog = pd.DataFrame(Y, index=self.endog.index, columns=names)
-            self.endog_names = list(names)
-            codes = self.group_codes
-            cell = codes[1] if len(codes) == 2 else np.arange(self.nobs)
-            n_cell = self.n_groups[1] if len(codes) == 2 else self.nobs
-            self._stats = _Stats(Y, self.exog.to_numpy(), codes[0], cell, self.n_groups[0], n_cell)
-            self.k_endog = Y.shape[1]
-
-        def _results(self, extra, llf, reml, info):
-            names = self.endog_names
-            covs = [extra["Su"]] + ([extra["Sv"]] if len(self.groups) == 2 else [])
-            frame = lambda c: pd.DataFrame(c, index=names, columns=names)  # noqa: E731
-            return {"cov_re": {g: frame(c) for g, c in zip(self.groups, covs)},
-                    "cov_resid": frame(extra["Se"]), "llf": llf, "converged": info["converged"],
-                    "params": pd.DataFrame(extra["B"], index=self.exog_names, columns=names)}
-
-    return _JointMixed
+def _joint_estimates(model, extra, llf, reml, info):
+    """The estimates of the joint mixed model as :func:`joint_person_covs` returns them."""
+    names = model.endog_names
+    covs = [extra["Su"]] + ([extra["Sv"]] if len(model.groups) == 2 else [])
+    frame = lambda c: pd.DataFrame(c, index=names, columns=names)  # noqa: E731
+    return {"cov_re": {g: frame(c) for g, c in zip(model.groups, covs)},
+            "cov_resid": frame(extra["Se"]), "llf": llf, "converged": info["converged"],
+            "params": pd.DataFrame(extra["B"], index=model.exog_names, columns=names)}
 
 
 def joint_person_covs(shape, speed=None, duration=None, groups=("subject",), reml=True):
@@ -210,5 +192,6 @@ def joint_person_covs(shape, speed=None, duration=None, groups=("subject",), rem
     (4, 4)
     """
     Y, names = _stacked_response(shape, speed, duration)
-    mod = _joint_mixed_class()(shape.model, list([groups] if isinstance(groups, str) else groups), Y, names)
+    endog = pd.DataFrame(Y, index=shape.model.endog.index, columns=names)
+    mod = MixedBezierRegression.from_response(shape.model, groups, endog, _joint_estimates)
     return mod.fit(reml=reml)

@@ -15,7 +15,8 @@ import statsmodels.formula.api as smf
 from statsmodels.tools.sm_exceptions import ConvergenceWarning
 
 from orientreg import bezier
-from orientreg.mixed import MixedBezierRegression, _criterion
+from orientreg._reml import criterion as _criterion
+from orientreg.mixed import MixedBezierRegression
 from orientreg.residuals import SlerpResiduals
 
 GRID = np.linspace(0.0, 1.0, 15)
@@ -373,7 +374,7 @@ def test_boundary_covariance_reported():
 @pytest.mark.parametrize("nested", [True, False])
 def test_information_equals_dense_trace_formula(nested):
     """Expected ML information 0.5 tr(V^-1 dV_a V^-1 dV_b) against the dense N p x N p one."""
-    from orientreg.mixed import _information
+    from orientreg._reml import information as _information
 
     sr, (Su, Sv, Se) = make_study(n_subj=4, n_task=3, drop=0.3, single=0.3, seed=11)
     groups = ["subject", "subject:task"] if nested else ["subject"]
@@ -400,7 +401,8 @@ def test_information_equals_dense_trace_formula(nested):
 
 
 def test_cholesky_jacobian_and_curvature_equal_finite_differences():
-    from orientreg.mixed import _chol_curvature, _chol_jacobian
+    from orientreg._reml import chol_curvature as _chol_curvature
+    from orientreg._reml import chol_jacobian as _chol_jacobian
 
     rng = np.random.default_rng(2)
     i, j = np.tril_indices(P)
