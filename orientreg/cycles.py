@@ -29,7 +29,7 @@ from orientreg.frames import cluster_frame, relative_orientation
 from orientreg.io import GapWarning, fill_gaps, find_gaps, marker_array
 from orientreg.trajectory import TrajectorySet
 
-__all__ = ["cluster_orientation", "find_cuts", "cut_signal", "segment_cycles"]
+__all__ = ["cluster_orientation", "find_cuts", "cut_signal", "segment_cycles", "cut_events"]
 
 QUAT = QUAT_COLUMNS  # the long table's quaternion columns
 
@@ -503,3 +503,213 @@ def segment_cycles(
     frame_all = pd.concat(pieces, ignore_index=True)
     trials = pd.concat(rows)
     return TrajectorySet.from_frame(frame_all, trial="trial", time="time", quat=QUAT, trials=trials)
+
+
+def _event_times(events, col):
+    """Column ``col`` of the events table as finite floats, or ValueError naming the row."""
+    raw = events[col]
+    val = pd.to_numeric(raw, errors="coerce").to_numpy(dtype=float)
+    bad = ~np.isfinite(val)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise ValueError(
+            f"events row {events.index.tolist()[i]!r}, column {col!r}: {raw.iloc[i]!r} is not a finite "
+            "number of seconds"
+        )
+    return val
+
+
+def cut_events(orientations, events, *, time="time"):
+    """Trials cut from one recording at explicit event times.
+
+    Parameters
+    ----------
+    orientations : pandas.DataFrame
+        One recording, one row per frame: ``time``, ``qx, qy, qz, qw``
+        (scalar last) and optionally ``frame`` and ``status`` (as
+        :func:`orientreg.io.joint_orientation` and
+        :func:`cluster_orientation` give it).  NaN quaternions, and jumps in
+        the frame numbers, are gaps.
+    events : pandas.DataFrame
+        One row per trial: ``start`` and ``end`` in seconds on the
+        recording's clock, an optional ``trial`` column of distinct ids
+        (default ``1, 2, ...`` in row order) and any trial-level columns
+        (condition, side, ...).  Read from a CSV with
+        ``pd.read_csv("events.csv")``.
+    time : str, default "time"
+
+    Returns
+    -------
+    frame : pandas.DataFrame
+        The long layout :meth:`orientreg.TrajectorySet.from_frame` reads:
+        ``trial``, ``time`` (clock time kept), ``qx, qy, qz, qw`` and
+        ``frame`` when the recording has it; trial ``k`` holds the frames
+        with ``start <= time <= end``, in the events' row order.
+    trials : pandas.DataFrame
+        Index ``trial``: the events' other columns (``start``, ``end`` as
+        given, and every trial-level column) plus ``first_time``,
+        ``last_time`` (of the frames kept), ``n_frames``, and
+        ``start_frame``, ``end_frame`` (with a ``frame`` column) and
+        ``n_filled`` (with a ``status`` column: frames filled by
+        interpolation).
+
+    Raises
+    ------
+    ValueError
+        Naming the events row: a missing, non-numeric or infinite start or
+        end, ``end <= start``, an event outside the recording (before its
+        first or after its last time), two events that overlap (sharing one
+        boundary frame is allowed, as adjacent cycles of
+        :func:`segment_cycles` do), an event holding a gap or fewer than 3
+        frames, or a repeated or missing trial id.  Also the recording's
+        own faults: missing columns, times not strictly increasing.
+
+    See Also
+    --------
+    segment_cycles : cuts periodic motion automatically.
+
+    Examples
+    --------
+    >>> t = np.round(np.arange(0, 3.0, 0.1), 10)
+    >>> rec = pd.DataFrame(oq.expmap(np.outer(np.sin(t), [1.0, 0, 0])), columns=list(QUAT))
+    >>> rec.insert(0, "time", t)
+    >>> events = pd.DataFrame({"trial": ["swing-1", "swing-2"], "start": [0.2, 1.2],
+    ...                        "end": [1.0, 2.5], "speed": ["slow", "fast"]})
+    >>> frame, trials = cut_events(rec, events)
+    >>> trials
+             start  end speed  first_time  last_time  n_frames
+    trial
+    swing-1    0.2  1.0  slow         0.2        1.0         9
+    swing-2    1.2  2.5  fast         1.2        2.5        14
+    >>> ts = TrajectorySet.from_frame(frame, trials=trials)
+    >>> ts.n_trials, ts.n_frames.tolist()
+    (2, [9, 14])
+
+    An event that reaches past the recording is refused, naming its row:
+
+    >>> cut_events(rec, pd.DataFrame({"start": [0.5], "end": [3.5]}))
+    Traceback (most recent call last):
+    ...
+    ValueError: events row 0 (trial 1): end 3.5 s is after the recording's last time 2.9 s
+    """
+    if not isinstance(orientations, pd.DataFrame):
+        raise ValueError("orientations must be a pandas DataFrame: one row per frame")
+    if not isinstance(events, pd.DataFrame):
+        raise ValueError("events must be a pandas DataFrame with columns start and end (s)")
+    quat = list(QUAT)
+    absent = [c for c in (time, *quat) if c not in orientations.columns]
+    if absent:
+        raise ValueError(f"orientations has no column {absent}")
+    absent = [c for c in ("start", "end") if c not in events.columns]
+    if absent:
+        raise ValueError(f"events has no column {absent}; it needs start and end (seconds), "
+                         f"and has {list(events.columns)}")
+    has_frame = "frame" in orientations.columns
+    rec = orientations.sort_values("frame" if has_frame else time, kind="stable")
+    t = pd.to_numeric(rec[time], errors="coerce").to_numpy(dtype=float)
+    if len(t) == 0:
+        raise ValueError("orientations has no rows")
+    if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+        bad = np.flatnonzero(~np.isfinite(t) | np.concatenate([[False], np.diff(t) <= 0]))
+        raise ValueError(
+            f"the recording's times must be finite and strictly increasing; not at rows "
+            f"{first_ids(rec.index[bad])}"
+        )
+    q = rec[quat].to_numpy(dtype=float, na_value=np.nan)
+    missing = ~np.isfinite(q).all(axis=1)
+    if has_frame:
+        fr = rec["frame"].to_numpy()
+        jump = np.concatenate([[False], np.diff(fr) != 1])  # a gap just before this row
+    else:
+        fr = None
+        jump = np.zeros(len(t), bool)
+    n_ev = len(events)
+    rowname = events.index.tolist()
+    if n_ev == 0:
+        raise ValueError("events has no rows: no trials to cut")
+    if "trial" in events.columns:
+        ids = events["trial"]
+        if ids.isna().any():
+            i = int(np.flatnonzero(ids.isna().to_numpy())[0])
+            raise ValueError(f"events row {rowname[i]!r}: the trial id is missing")
+        dup = ids.duplicated(keep="first").to_numpy()
+        if dup.any():
+            i = int(np.flatnonzero(dup)[0])
+            raise ValueError(
+                f"events row {rowname[i]!r}: trial id {ids.iloc[i]!r} is repeated"
+            )
+        ids = ids.tolist()
+    else:
+        ids = list(range(1, n_ev + 1))
+    start = _event_times(events, "start")
+    end = _event_times(events, "end")
+
+    def where(i):
+        return f"events row {rowname[i]!r} (trial {ids[i]!r})"
+
+    rev = np.flatnonzero(end <= start)
+    if rev.size:
+        i = int(rev[0])
+        raise ValueError(f"{where(i)}: end {end[i]:g} s is not after start {start[i]:g} s")
+    before = np.flatnonzero(start < t[0])
+    if before.size:
+        i = int(before[0])
+        raise ValueError(f"{where(i)}: start {start[i]:g} s is before the recording's first "
+                         f"time {t[0]:g} s")
+    after = np.flatnonzero(end > t[-1])
+    if after.size:
+        i = int(after[0])
+        raise ValueError(f"{where(i)}: end {end[i]:g} s is after the recording's last "
+                         f"time {t[-1]:g} s")
+    lo = np.searchsorted(t, start, side="left")
+    hi = np.searchsorted(t, end, side="right")  # rows lo .. hi-1
+    by_start = np.argsort(start, kind="stable")
+    # overlapping: the next event (in time) starts before this one's last frame
+    over = np.flatnonzero(lo[by_start[1:]] < hi[by_start[:-1]] - 1)
+    if over.size:
+        a, b = int(by_start[over[0]]), int(by_start[over[0] + 1])
+        raise ValueError(
+            f"{where(b)} overlaps events row {rowname[a]!r} (trial {ids[a]!r}): "
+            f"{start[b]:g} s < {end[a]:g} s; events may share a boundary frame, no more"
+        )
+    length = hi - lo
+    short = np.flatnonzero(length < 3)
+    if short.size:
+        i = int(short[0])
+        raise ValueError(f"{where(i)}: {int(length[i])} frames between {start[i]:g} and "
+                         f"{end[i]:g} s; a trial needs at least 3")
+    # a gap inside [lo, hi): a missing row, or a frame jump between two of its rows
+    miss_c = np.concatenate([[0], np.cumsum(missing)])
+    jump_c = np.concatenate([[0], np.cumsum(jump)])
+    holes = (miss_c[hi] - miss_c[lo]) + (jump_c[hi] - jump_c[lo + 1])
+    gap = np.flatnonzero(holes > 0)
+    if gap.size:
+        i = int(gap[0])
+        rows = np.arange(lo[i], hi[i])
+        bad = rows[missing[rows] | np.concatenate([[False], jump[rows[1:]]])]
+        at = (f"frames {first_ids(fr[bad])}" if has_frame else f"times {first_ids(t[bad])}")
+        raise ValueError(
+            f"{where(i)}: the event spans a gap (missing orientations at {at}); fill short "
+            "gaps first (orientreg.io.fill_gaps) or move the event"
+        )
+    idx = np.repeat(lo, length) + (
+        np.arange(length.sum()) - np.repeat(np.cumsum(length) - length, length)
+    )
+    frame = pd.DataFrame({"trial": np.repeat(events["trial"].to_numpy() if "trial" in events
+                                             else np.asarray(ids), length), time: t[idx]})
+    if has_frame:
+        frame.insert(1, "frame", fr[idx])
+    for k, name in enumerate(quat):
+        frame[name] = q[idx, k]
+    trials = events.drop(columns=[c for c in ("trial",) if c in events.columns]).copy()
+    trials.index = pd.Index(ids, name="trial")
+    trials["first_time"] = t[lo]
+    trials["last_time"] = t[hi - 1]
+    trials["n_frames"] = length
+    if has_frame:
+        trials["start_frame"] = fr[lo]
+        trials["end_frame"] = fr[hi - 1]
+    if "status" in rec.columns:
+        filled = np.concatenate([[0], np.cumsum(rec["status"].to_numpy() == "filled")])
+        trials["n_filled"] = filled[hi] - filled[lo]
+    return frame, trials

@@ -49,9 +49,10 @@ from orientreg import quaternion as oq
 from orientreg._gaps import find_gaps  # also used by orientreg._c3d_rotations
 from orientreg._sto import read_sto, write_sto  # OpenSim quaternion files
 from orientreg._c3d_rotations import rotation_frame, rotations_from_c3d  # C3D ROTATION group
+from orientreg._bodies import joint_orientation  # a joint from a table of bodies
 
 __all__ = ["GapWarning", "read_c3d", "marker_array", "find_gaps", "fill_gaps", "fill_marker_gaps",
-           "read_sto", "write_sto", "rotation_frame"]
+           "read_sto", "write_sto", "rotation_frame", "joint_orientation"]
 
 _C3D_SIGNATURE = 0x50  # byte 2 of every C3D header (parameter-section key)
 
