@@ -333,14 +333,17 @@ class _Design:
             self.sizes = sizes
             return
         multi = sizes >= 2
-        if (~varies & multi).any():
+        # a within-person term that some people have at one level only (missing
+        # data) is fine; a term constant within most people is a grouping error
+        if (~varies & multi).any() and varies.sum() < 0.5 * multi.sum():
             const = first_ids(uniq[~varies & multi])
             var = first_ids(uniq[varies])
             raise ValueError(
                 f"groups={groups!r} is inconsistent with term {self.term!r}: the term varies "
                 f"within some groups ({var}) but is constant within others ({const}), "
                 "so it is neither a person-level term (permute people) nor a within-person "
-                "term (permute within people); check the grouping column, or test without groups"
+                "term (permute within people: it must vary within at least half of the groups); "
+                "check the grouping column, or test without groups"
             )
         if cell_codes is None:
             cell_codes, n_cells, how = self._term_cells(trials, codes)
@@ -355,10 +358,10 @@ class _Design:
         in_cell = (hi - lo).max(axis=1) > tol
         cell_sizes = np.bincount(cell_codes, minlength=n_cells)
         if in_cell.any():
-            if (~in_cell & (cell_sizes >= 2)).any():
+            if (~in_cell & (cell_sizes >= 2)).any() and in_cell.sum() < 0.5 * (cell_sizes >= 2).sum():
                 raise ValueError(
                     f"groups={groups!r} is inconsistent with term {self.term!r}: the term varies "
-                    f"within some cells of {glist[1]!r} but is constant within others"
+                    f"within some cells of {glist[1]!r} but is constant within most others"
                 )
             self.level = "within"
             self.block_codes = cell_codes

@@ -38,7 +38,8 @@ from orientreg._validation import first_ids, integer
 from orientreg.formula import formula_design
 from orientreg.model import BezierRegression, _DesignModel, _subset
 from orientreg.residuals import SlerpResiduals
-from orientreg.results import BezierRegressionResults, _CurveErrors, _check_n_frames
+from orientreg.results import (BezierRegressionResults, MarginalityWarning, _CurveErrors,
+                               _check_n_frames, term_hypotheses)
 
 __all__ = ["MixedBezierRegression", "MixedBezierRegressionResults", "MixedSpec"]
 
@@ -710,8 +711,22 @@ class MixedBezierRegressionResults(_CurveErrors):
                                            names=["response", "term"])
         return pd.DataFrame({"lower": lo, "upper": hi}, index=index)
 
-    def wald_test_terms(self):
+    def wald_test_terms(self, typ=None):
         """Multivariate Wald test of every formula term, with an F approximation.
+
+        Parameters
+        ----------
+        typ : {None, 2, 3}, default None
+            The hypothesis per term, as :meth:`BezierRegressionResults.mv_test
+            <orientreg.results.BezierRegressionResults.mv_test>`.  None and 3:
+            the term's own coefficients are zero given every other term (Type
+            III; under an interaction a main effect is then averaged over the
+            other factors only with sum-to-zero contrasts, ``C(x, Sum)``, and
+            a :class:`~orientreg.results.MarginalityWarning` says so for
+            treatment contrasts).  2: Type II, the term adjusted for the terms
+            that do not contain it (respects marginality, does not depend on
+            the coding; no intercept test), built in the metric of the fixed
+            effects' GLS covariance summed over the response coordinates.
 
         Returns
         -------
@@ -722,21 +737,32 @@ class MixedBezierRegressionResults(_CurveErrors):
             ``df_denom``, ``wald`` (the chi-square statistic) and ``level``
             (the grouping level the term varies at).
 
+        Warns
+        -----
+        MarginalityWarning
+            ``typ`` None or 3 and a term is contained in a higher-order term
+            whose other categorical factors have treatment contrasts (on the
+            grasp study, ``~ C(pod) * C(block)`` tests pod at the reference
+            block).
+
         Notes
         -----
-        For a term with ``h`` design columns, the ``q = h p`` coefficients
-        ``theta`` give ``W = theta' Var(theta)^-1 theta`` with the
-        GLS covariance.  Degrees of freedom are *containment* ones: a term
-        varies at the coarsest level within whose units all its columns are
-        constant (the first grouping term, the second, or the trials), and
-        ``nu`` is that level's number of units, minus the number of units of
-        the level above, minus the number of design columns that vary at
-        that level.  So a subject-level covariate of a study of 20 people,
-        beside an intercept, has ``nu = 18`` whatever the number of trials.
-        The F approximation is Hotelling's: ``F = W (nu - p + 1) / (q nu)``
-        on ``(q, nu - p + 1)`` degrees of freedom, exact for ``h = 1`` or
-        ``p = 1`` in the balanced normal case; the p-value is NaN when
-        ``nu < p``.
+        For a hypothesis ``L B = 0`` of ``r`` rows (a term's ``h`` design
+        columns for Type III), the ``q = r p`` constraints ``theta`` give
+        ``W = theta' Var(theta)^-1 theta`` with the GLS covariance.  Degrees
+        of freedom are *containment* ones: a term varies at the coarsest
+        level within whose units all its columns are constant (the first
+        grouping term, the second, or the trials), and ``nu`` is that
+        level's number of units, minus the number of units of the level
+        above, minus the number of design columns that vary at that level
+        (Type II: the level of the term's own columns).  So a subject-level
+        covariate of a study of 20 people, beside an intercept, has
+        ``nu = 18`` whatever the number of trials.  The F approximation is
+        Hotelling's: ``F = W (nu - p + 1) / (q nu)`` on ``(q, nu - p + 1)``
+        degrees of freedom, exact for ``h = 1`` or ``p = 1`` in the balanced
+        normal case; the p-value is NaN when ``nu < p``.  Type III with sum
+        contrasts equals nlme's ``anova(fit, type = "marginal")`` on the
+        stacked model (``tests/results/nlme_oracle.R``).
 
         Examples
         --------
@@ -747,22 +773,28 @@ class MixedBezierRegressionResults(_CurveErrors):
         (3, 4.0)
         >>> tab.loc["height", "level"]
         'subject'
+        >>> list(res.wald_test_terms(typ=2).table.index)
+        ['C(task)', 'height']
         """
         mod = self.model
         p, k = mod.k_endog, mod.k_exog
-        if mod.design_info is not None:
-            slices = dict(mod.design_info.term_name_slices)
+        info = mod.design_info
+        # the (k, k) metric of the Type II contrasts: the coordinates' GLS blocks summed
+        metric = np.einsum("akal->kl", self._cov.reshape(p, k, p, k))
+        hyps = term_hypotheses(info, mod.exog_names, typ, metric, warn=True, stacklevel=4)
+        if info is not None:
+            slices = dict(info.term_name_slices)
         else:
             slices = {name: slice(j, j + 1) for j, name in enumerate(mod.exog_names)}
-        B = self.params.to_numpy()
+        beta = self.params.to_numpy().T.ravel()  # coordinate-major (a, j), as self._cov
         rows = []
-        for name, sl in slices.items():
-            cols = np.arange(k)[sl]
-            idx = (np.arange(p)[:, None] * k + cols[None, :]).ravel()
-            theta = B[cols, :].T.ravel()
-            V = self._cov[np.ix_(idx, idx)]
+        for name, L in hyps:
+            K = np.kron(np.eye(p), L)
+            theta = K @ beta
+            V = K @ self._cov @ K.T
             W = float(theta @ np.linalg.solve(V, theta))
-            q = len(idx)
+            q = len(theta)
+            cols = np.arange(k)[slices[name]]
             lev = int(self._col_level[cols].max())
             nu = self._df_level[lev]
             d2 = nu - p + 1
@@ -825,7 +857,10 @@ class MixedBezierRegressionResults(_CurveErrors):
                 for i in range(sd.shape[0])]
         smry.tables.append(compat.SimpleTable(data, headers=[f"sd {c}" for c in sd.columns],
                                               stubs=list(sd.index), title="Variance components (share)"))
-        wt = self.wald_test_terms().table
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", MarginalityWarning)
+            wt = self.wald_test_terms().table
+        marginality = [str(w.message) for w in caught if issubclass(w.category, MarginalityWarning)]
         data = [[f"{r.statistic:.3f}", f"{r.pvalue:.4f}", str(r.df_constraint), f"{r.df_denom:g}", r.level]
                 for r in wt.itertuples()]
         smry.tables.append(compat.SimpleTable(data, headers=["F", "P>F", "df num", "df den", "level"],
@@ -842,6 +877,8 @@ class MixedBezierRegressionResults(_CurveErrors):
                              "parameter space).")
         if not self.converged:
             notes.append("The fit did not converge.")
+        if marginality:
+            notes.append("Wald tests (Type III): " + marginality[0].replace("typ=2", "wald_test_terms(typ=2)"))
         if self.reml:
             notes.append("AIC and BIC are not given for a REML fit (the restricted likelihood "
                          "depends on the fixed effects); fit(reml=False) gives them.")

@@ -435,6 +435,10 @@ def test_split_plot_levels_and_summary():
     # one trial per cell: trials within people, as before
     one = SlerpResiduals(sr.tangent[::2], trials=sr.trials.iloc[::2].reset_index(drop=True))
     assert curve_test(one, "~ C(f)", "C(f)", groups=["s", "s:task"], n_perm=50, seed=0).level == "within"
+    # a person seen at one level of f only (missing data) stays a within-person design
+    part = ~((sr.trials["s"] == "S0") & (sr.trials["f"] == "b")).to_numpy()
+    miss = SlerpResiduals(sr.tangent[part], trials=sr.trials[part].reset_index(drop=True))
+    assert curve_test(miss, "~ C(f)", "C(f)", groups="s", n_perm=50, seed=0).n_units == 15
     ph = curve_posthoc(sr, "~ C(f)", "C(f)", groups=["s", "s:task"], n_perm=50, seed=0)
     np.testing.assert_allclose(ph.statistic[0], b.statistic, rtol=1e-10)
 

@@ -74,3 +74,36 @@ def test_marginal_wald_equals_nlme_anova(nlme, fits):
     for term, name in NLME_TERMS.items():
         assert tab.loc[term, "wald"] == pytest.approx(want[name], rel=1e-5)
         assert tab.loc[term, "df_constraint"] == dict(zip(a["term"], a["numDF"]))[name]
+
+
+def test_type2_and_marginality_warning():
+    from orientreg.results import MarginalityWarning
+
+    sr = mixed_data()
+    treat = MixedBezierRegression.from_formula("~ C(A) * C(B) + height", sr,
+                                               groups=["subject", "cell"]).fit()
+    with pytest.warns(MarginalityWarning, match=r"C\(A\) \(in C\(A\):C\(B\)\)"):
+        t3 = treat.wald_test_terms().table
+    with pytest.warns(MarginalityWarning):
+        treat.wald_test_terms(typ=3)
+    assert "wald_test_terms(typ=2)" in treat.summary().as_text()  # a note, not a warning
+    summed = MixedBezierRegression.from_formula(FORMULA, sr, groups=["subject", "cell"]).fit()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        a = treat.wald_test_terms(typ=2).table
+        b = summed.wald_test_terms(typ=2).table
+        s3 = summed.wald_test_terms(typ="III").table
+    # Type II does not depend on the coding; the interaction is the same in every type
+    assert list(a.index) == ["C(A)", "C(B)", "C(A):C(B)", "height"]
+    np.testing.assert_allclose(a["wald"].to_numpy(), b["wald"].to_numpy(), rtol=1e-6)
+    assert a.loc["C(A):C(B)", "wald"] == pytest.approx(t3.loc["C(A):C(B)", "wald"], rel=1e-6)
+    assert b.loc["C(A, Sum):C(B, Sum)", "wald"] == pytest.approx(s3.loc["C(A, Sum):C(B, Sum)", "wald"], rel=1e-6)
+    # treatment coding tests A at the reference level of B: a different hypothesis
+    assert abs(t3.loc["C(A)", "wald"] - s3.loc["C(A, Sum)", "wald"]) > 1.0
+    assert (a["level"].to_list() == ["cell", "cell", "cell", "subject"]
+            and (a["df_constraint"].to_numpy() == [3, 6, 6, 3]).all())
+    # no interaction: Type II is Type III
+    add = MixedBezierRegression.from_formula("~ C(A) + C(B) + height", sr,
+                                             groups=["subject", "cell"]).fit()
+    np.testing.assert_allclose(add.wald_test_terms(typ=2).table["wald"].to_numpy(),
+                               add.wald_test_terms().table["wald"].to_numpy()[1:], rtol=1e-10)
