@@ -711,7 +711,7 @@ class MixedBezierRegressionResults(_CurveErrors):
                                            names=["response", "term"])
         return pd.DataFrame({"lower": lo, "upper": hi}, index=index)
 
-    def wald_test_terms(self, typ=None):
+    def wald_test_terms(self, typ=None, boundary="person means"):
         """Multivariate Wald test of every formula term, with an F approximation.
 
         Parameters
@@ -727,6 +727,19 @@ class MixedBezierRegressionResults(_CurveErrors):
             that do not contain it (respects marginality, does not depend on
             the coding; no intercept test), built in the metric of the fixed
             effects' GLS covariance summed over the response coordinates.
+        boundary : {"person means", "truncated"}, default "person means"
+            The test of a term of the first grouping level (a person-level
+            covariate) when that level's covariance is on the boundary
+            (:attr:`boundary`).  ``"person means"``: the Hotelling regression
+            of the person means on the person-level columns, whose
+            covariance is left unconstrained (exact in a balanced Gaussian
+            design, where it equals the GLS test on interior fits; with
+            unequal designs across people the means are first corrected by
+            the estimated within-person effects, an approximation).
+            ``"truncated"``: the GLS test with the positive-semidefinite
+            estimate, conservative there (size 0.000 at 8 people in
+            ``benchmarks/bench_mixed_boundary.py``).  The ``method`` column
+            says which test each term got.
 
         Returns
         -------
@@ -734,8 +747,9 @@ class MixedBezierRegressionResults(_CurveErrors):
             ``.table``: DataFrame indexed by term name (``Intercept``,
             ``C(task)``, ``height``...; design columns without a formula),
             columns ``statistic`` (F), ``pvalue``, ``df_constraint``,
-            ``df_denom``, ``wald`` (the chi-square statistic) and ``level``
-            (the grouping level the term varies at).
+            ``df_denom``, ``wald`` (the chi-square statistic), ``level``
+            (the grouping level the term varies at) and ``method`` (``"GLS"``,
+            ``"person means (exact)"`` or ``"person means (approximate)"``).
 
         Warns
         -----
@@ -786,28 +800,75 @@ class MixedBezierRegressionResults(_CurveErrors):
             slices = dict(info.term_name_slices)
         else:
             slices = {name: slice(j, j + 1) for j, name in enumerate(mod.exog_names)}
+        if boundary not in ("person means", "truncated"):
+            raise ValueError(f"boundary must be 'person means' or 'truncated'; got {boundary!r}")
+        means = None
+        if boundary == "person means" and self.boundary[mod.groups[0]]:
+            means = self._person_means()
         beta = self.params.to_numpy().T.ravel()  # coordinate-major (a, j), as self._cov
         rows = []
         for name, L in hyps:
-            K = np.kron(np.eye(p), L)
-            theta = K @ beta
-            V = K @ self._cov @ K.T
-            W = float(theta @ np.linalg.solve(V, theta))
-            q = len(theta)
             cols = np.arange(k)[slices[name]]
             lev = int(self._col_level[cols].max())
             nu = self._df_level[lev]
+            person = self._col_level == 0
+            if means is not None and lev == 0 and not np.abs(L[:, ~person]).any():
+                W, method = self._person_means_wald(means, L[:, person])
+                q = L.shape[0] * p
+            else:
+                K = np.kron(np.eye(p), L)
+                theta = K @ beta
+                V = K @ self._cov @ K.T
+                W = float(theta @ np.linalg.solve(V, theta))
+                q = len(theta)
+                method = "GLS"
             d2 = nu - p + 1
             if d2 > 0:
                 F = W * d2 / (q * nu)
                 pv = float(stats.f.sf(F, q, d2))
             else:
                 F, pv = W / q, float("nan")
-            rows.append((name, F, pv, q, float(d2), W, self._level_names[lev]))
+            rows.append((name, F, pv, q, float(d2), W, self._level_names[lev], method))
         table = pd.DataFrame(rows, columns=["term", "statistic", "pvalue", "df_constraint",
-                                            "df_denom", "wald", "level"]).set_index("term")
+                                            "df_denom", "wald", "level", "method"]).set_index("term")
         table.index.name = None
         return WaldTestTerms(table)
+
+    def _person_means(self):
+        """Person-level design (G, k_b) and person means (G, p) corrected by the
+        within-person effects, and whether the design is the same for every person."""
+        mod = self.model
+        st = mod._stats
+        G = st.n_top
+        top = st.top_of_cell
+        n_i = np.bincount(top, weights=st.n_c, minlength=G)
+        ysum = np.zeros((G, st.p))
+        xsum = np.zeros((G, st.k))
+        np.add.at(ysum, top, st.ybar * st.n_c[:, None])
+        np.add.at(xsum, top, st.xbar * st.n_c[:, None])
+        ybar, xbar = ysum / n_i[:, None], xsum / n_i[:, None]
+        person = self._col_level == 0
+        B = self.params.to_numpy()
+        xw = xbar[:, ~person]
+        same_x = bool(np.all(np.abs(xw - xw[:1]) <= 1e-10 * max(1.0, np.abs(xw).max(initial=0.0))))
+        order = np.lexsort((st.n_c, top))
+        pattern = pd.Series(st.n_c[order]).groupby(top[order]).apply(tuple)
+        balanced = same_x and pattern.nunique() == 1
+        return xbar[:, person], ybar - xw @ B[~person], balanced
+
+    def _person_means_wald(self, means, L):
+        """Hotelling's Wald statistic of ``L B_person = 0`` from the regression
+        of the person means (unconstrained covariance) and the method's name."""
+        Xb, Yb, balanced = means
+        G, kb = Xb.shape
+        XtXi = np.linalg.inv(Xb.T @ Xb)
+        Bb = XtXi @ Xb.T @ Yb
+        R = Yb - Xb @ Bb
+        S = R.T @ R / (G - kb)
+        theta = L @ Bb  # (r, p)
+        M = L @ XtXi @ L.T
+        W = float(np.trace(np.linalg.solve(S, theta.T @ np.linalg.solve(M, theta))))
+        return W, "person means (exact)" if balanced else "person means (approximate)"
 
     # ------------------------------------------------------------------ summary
     def summary(self, alpha=0.05, title=None):
@@ -875,6 +936,13 @@ class MixedBezierRegressionResults(_CurveErrors):
             if b:
                 notes.append(f"The covariance of {g!r} is singular (on the boundary of the "
                              "parameter space).")
+        pm = wt.index[wt["method"] != "GLS"].tolist()
+        if pm:
+            how = wt.loc[pm[0], "method"]
+            notes.append(
+                f"Wald tests of {', '.join(map(str, pm))}: {how}, the Hotelling regression of the "
+                f"person means on the {mod.groups[0]!r}-level columns, its covariance "
+                f"unconstrained (the GLS test would inherit the boundary truncation).")
         if not self.converged:
             notes.append("The fit did not converge.")
         if marginality:
@@ -1190,25 +1258,77 @@ class MixedBezierRegressionResults(_CurveErrors):
 
         return results_contrast_curve(self, contrast, level=level, t=t, band=band)
 
-    def _band_parts(self, exog, people):
-        """Design, index, mean control points (m, p), base covariance (p, p) and the
-        rows (m,) that draw a new cell (people="known"), for the bands."""
+    def _band_parts(self, exog, people, parameter_uncertainty=True):
+        """Design, index, mean control points (m, p) and the covariance of a new
+        trial about that mean, (p, p) for new people or (m, p, p) for known ones
+        (the BLUPs' prediction error and, with ``parameter_uncertainty``, the
+        fixed effects' estimation error included: :meth:`known_person_cov`)."""
         if people not in ("new", "known"):
             raise ValueError(f"people must be 'new' or 'known'; got {people!r}")
         mod = self.model
         X, index = mod._design_for(exog)
         mean = X @ self.params.to_numpy()
-        new_cell = None
         if people == "new":
             cov = sum(c.to_numpy() for c in self.cov_re.values()) + self.cov_resid.to_numpy()
-            return X, index, mean, cov, new_cell
-        pos = self._level_rows(exog, index, 0)
-        mean = mean + self._blup[0][pos]
+            return X, index, mean, cov
+        top = self._level_rows(exog, index, 0)
+        mean = mean + self._blup[0][top]
+        cell = None
         if len(mod.groups) == 2:
-            pos = self._level_rows(exog, index, 1, new_ok=True)
-            new_cell = pos < 0
-            mean = mean + np.where(new_cell[:, None], 0.0, self._blup[1][np.maximum(pos, 0)])
-        return X, index, mean, self.cov_resid.to_numpy(), new_cell
+            cell = self._level_rows(exog, index, 1, new_ok=True)
+            mean = mean + np.where((cell < 0)[:, None], 0.0, self._blup[1][np.maximum(cell, 0)])
+        cov = self.cov_resid.to_numpy()[None] + self._effects_pev(X, top, cell, parameter_uncertainty)
+        return X, index, mean, cov
+
+    def _effects_pev(self, X, top, cell, parameter_uncertainty):
+        """Prediction error covariance (m, p, p) of ``x B_hat + u_hat + v_hat`` for ``x B + u + v``.
+
+        Henderson's (1975) formula in the nested model, from the cell means:
+        with ``D_c = Sigma_2 + Sigma_e / n_c`` and ``A_i = sum_c D_c^-1`` over
+        person ``i``'s cells, ``Var(u | y) = P = Sigma_1 (I + A_i Sigma_1)^-1``;
+        in a cell of the data ``v`` given ``u`` and the cell mean has mean
+        ``M (r_c - u)``, ``M = Sigma_2 D_c^-1``, and variance ``K = Sigma_2 - M
+        Sigma_2``, so ``Var(u + v | y) = (I - M) P (I - M)' + K``; in a new
+        cell ``P + Sigma_2``.  The estimation error of ``B`` adds ``F Var(B) F'``
+        with ``F`` the derivative of the prediction in ``B``
+        (``x - (I - M) P sum_c D_c^-1 xbar_c - M xbar_c``, coordinates
+        kronecker the design).
+        """
+        mod = self.model
+        st = mod._stats
+        p, k = mod.k_endog, mod.k_exog
+        Su = self.cov_re[mod.groups[0]].to_numpy()
+        Se = self.cov_resid.to_numpy()
+        Sv = self.cov_re[mod.groups[1]].to_numpy() if len(mod.groups) == 2 else np.zeros((p, p))
+        Dinv = np.linalg.inv(Sv[None] + Se[None] / st.n_c[:, None, None])  # (C, p, p)
+        people, inv = np.unique(top, return_inverse=True)
+        sel = np.isin(st.top_of_cell, people)
+        where = np.searchsorted(people, st.top_of_cell[sel])
+        A = np.zeros((len(people), p, p))
+        np.add.at(A, where, Dinv[sel])
+        P = Su[None] @ np.linalg.inv(np.eye(p)[None] + A @ Su[None])  # (Su^-1 + A)^-1, Su singular too
+        P = 0.5 * (P + np.swapaxes(P, 1, 2))
+        m = len(top)
+        Pr = P[inv]  # (m, p, p)
+        own = np.zeros(m, dtype=bool) if cell is None else cell >= 0
+        I = np.eye(p)
+        M = np.zeros((m, p, p))
+        if own.any():
+            M[own] = Sv[None] @ Dinv[cell[own]]
+        IM = I[None] - M
+        pev = IM @ Pr @ np.swapaxes(IM, 1, 2)
+        pev[own] += Sv[None] - M[own] @ Sv[None]
+        pev[~own] += Sv[None] if cell is not None else 0.0
+        if parameter_uncertainty:
+            G = np.zeros((len(people), p, p, k))
+            np.add.at(G, where, np.einsum("cab,cj->cabj", Dinv[sel], st.xbar[sel]))
+            eye_x = np.einsum("ab,mj->mabj", I, X)  # (m, p, p, k): I_p kron x
+            F = eye_x - np.einsum("mab,mbcj->macj", IM @ Pr, G[inv])
+            if own.any():
+                F[own] -= np.einsum("mab,mj->mabj", M[own], st.xbar[cell[own]])
+            F = F.reshape(m, p, p * k)
+            pev += F @ self._cov[None] @ np.swapaxes(F, 1, 2)
+        return 0.5 * (pev + np.swapaxes(pev, 1, 2))
 
     def simulate_curves(self, exog, n_sims, seed=None, within=True, parameter_uncertainty=True,
                         people="new"):
@@ -1229,9 +1349,12 @@ class MixedBezierRegressionResults(_CurveErrors):
             ``"new"``: each row a trial of a new person, control points
             ``N(x B, Sigma_1 + Sigma_2 + Sigma_e)``.  ``"known"``: a person
             of the data (``exog`` holds the person column(s)), about the
-            conditional mean ``x B + u_i + v_ic`` (the BLUPs), with the trial
-            covariance ``Sigma_e`` plus ``Sigma_2`` for a person-by-cell
-            level the fit never saw.
+            conditional mean ``x B + u_i + v_ic`` (the BLUPs; ``v = 0`` in a
+            person-by-cell level the fit never saw), with the trial
+            covariance ``Sigma_e`` plus the prediction error of the effects,
+            ``Var(u + v | data)`` (``Var(u | data) + Sigma_2`` in a new
+            cell), and, with ``parameter_uncertainty``, the fixed effects'
+            error as it enters the prediction (Henderson 1975).
 
         Returns
         -------
@@ -1240,9 +1363,10 @@ class MixedBezierRegressionResults(_CurveErrors):
         Notes
         -----
         Rows are drawn independently (each row's band is for one trial).
-        With ``people="known"`` the BLUPs are plugged in: their prediction
-        error (``Var(u_i | data)``, small for people with many trials) is not
-        drawn, so the band is a little narrow for people with few trials.
+        With ``people="known"`` the covariances are plugged in; the
+        whole-curve coverage of the 95% band for people seen in one or two
+        trials is 93.9-94.3% in their own cell and 92.4-92.7% in a new cell
+        (``benchmarks/bench_known_bands.py``).
 
         Examples
         --------
@@ -1254,21 +1378,19 @@ class MixedBezierRegressionResults(_CurveErrors):
         n_sims = integer(n_sims, "n_sims", 1)
         rng = np.random.default_rng(seed)
         mod = self.model
-        X, _, mean, cov, new_cell = self._band_parts(exog, people)
+        X, _, mean, cov = self._band_parts(exog, people, parameter_uncertainty)
         m, p = mean.shape
         basis = mod.basis_matrix(mod.data.t)
         Z = _bands.draw_curves(mean, cov, basis, n_sims, seed=rng,
                                within=self._within if within else None)
+        if people == "known":  # cov holds the effects' and the fixed effects' errors
+            return Z
         e = np.zeros((n_sims, m, p))
         if parameter_uncertainty:
             w, V = np.linalg.eigh(self._cov)
             Lb = V * np.sqrt(np.clip(w, 0.0, None))
             beta = (rng.standard_normal((n_sims, m, len(w))) @ Lb.T).reshape(n_sims, m, p, -1)
             e += np.einsum("mk,smak->sma", X, beta)
-        if new_cell is not None and new_cell.any():
-            w, V = np.linalg.eigh(list(self.cov_re.values())[1].to_numpy())
-            Lv = V * np.sqrt(np.clip(w, 0.0, None))
-            e += new_cell[None, :, None] * (rng.standard_normal((n_sims, m, p)) @ Lv.T)
         Z += np.einsum("nk,smkc->smnc", basis, e.reshape(n_sims, m, -1, 3))
         return Z
 
@@ -1305,8 +1427,9 @@ class MixedBezierRegressionResults(_CurveErrors):
         person-by-cell and the trial levels (``Sigma_1 + Sigma_2 +
         Sigma_e``) and the fixed effects' estimation error ``x' Var(B) x``,
         i.e. :meth:`prediction_cov`; the covariances themselves are plugged
-        in.  ``people="known"``: the trial level (and the cell level for a
-        new cell) about the BLUP mean, BLUP error not included.
+        in.  ``people="known"``: the trial level and the prediction error of
+        the person's (and cell's) effects given the data, about the BLUP
+        mean (see :meth:`simulate_curves`).
 
         Examples
         --------
@@ -1319,7 +1442,7 @@ class MixedBezierRegressionResults(_CurveErrors):
         """
         draws = self.simulate_curves(exog, n_sims, seed=seed, within=within,
                                      parameter_uncertainty=parameter_uncertainty, people=people)
-        _, index, mean, _, _ = self._band_parts(exog, people)
+        _, index, mean, _ = self._band_parts(exog, people, parameter_uncertainty)
         mod = self.model
         curves = mod.evaluate(mean.reshape(mean.shape[0], mod.n_control, 3))
         return _bands.band_from_draws(curves, draws, mod.data.t, level=level, kind=kind,

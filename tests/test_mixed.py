@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import statsmodels.formula.api as smf
+from scipy import stats
 from statsmodels.tools.sm_exceptions import ConvergenceWarning
 
 from orientreg import bezier
@@ -451,3 +452,34 @@ def test_newton_optimum_equals_bfgs_optimum(reml):
     for g in mod.groups:
         np.testing.assert_allclose(new.cov_re[g], old.cov_re[g], atol=1e-6)
     np.testing.assert_allclose(new.cov_resid, old.cov_resid, atol=1e-6)
+
+
+def test_person_level_wald_at_the_boundary_is_hotelling_of_person_means():
+    covs = (np.zeros((P, P)), np.eye(P) * 0.002, np.eye(P) * 0.002)
+    sr, _ = make_study(n_subj=8, n_task=4, n_rep=2, seed=0, covs=covs)
+    res = MixedBezierRegression.from_formula(FORMULA, sr, groups=["subject", "subject:task"]).fit()
+    assert res.boundary["subject"]
+    tab = res.wald_test_terms().table
+    assert tab.loc["height", "method"] == "person means (exact)"
+    assert tab.loc["C(task)", "method"] == "GLS"
+    # Hotelling's T2 of height in the regression of the person means, written out
+    Y = res.model.endog.to_numpy()
+    tr = sr.trials
+    Yb = pd.DataFrame(Y).groupby(tr["subject"].to_numpy()).mean().to_numpy()
+    X = np.c_[np.ones(8), tr.groupby("subject")["height"].first().to_numpy()]
+    B = np.linalg.lstsq(X, Yb, rcond=None)[0]
+    R = Yb - X @ B
+    S = R.T @ R / 6
+    T2 = B[1] @ np.linalg.solve(S, B[1]) / np.linalg.inv(X.T @ X)[1, 1]
+    assert tab.loc["height", "wald"] == pytest.approx(T2, rel=1e-10)
+    assert tab.loc["height", "pvalue"] == pytest.approx(stats.f.sf(T2 * 4 / 18, 3, 4), rel=1e-10)
+    assert "person means (exact)" in res.summary().as_text()
+    old = res.wald_test_terms(boundary="truncated").table
+    assert old.loc["height", "method"] == "GLS" and old.loc["height", "wald"] < T2
+    with pytest.raises(ValueError, match="boundary must be"):
+        res.wald_test_terms(boundary="nobound")
+    # unequal designs across people: the approximate version
+    sr, _ = make_study(n_subj=8, n_task=4, n_rep=2, drop=0.2, seed=0, covs=covs)
+    res = MixedBezierRegression.from_formula(FORMULA, sr, groups=["subject", "subject:task"]).fit()
+    if res.boundary["subject"]:
+        assert res.wald_test_terms().table.loc["height", "method"] == "person means (approximate)"

@@ -55,3 +55,48 @@ def test_prediction_coverage_takes_a_mixed_fit(res):
     cov = orr.prediction_coverage(fit, sr, cv="subject", level=0.9, kind="simultaneous", n_sims=200)
     assert cov.frame.shape == (1, 5)
     assert 0 <= cov.frame["whole curve"].iloc[0] <= 1
+
+
+def _dense_pev(res, exog_row, person, cell):
+    """Henderson's prediction error covariance of x B_hat + u_hat + v_hat by dense
+    matrices over the person's trials (a plain construction, no cell-mean algebra)."""
+    mod = res.model
+    tr = mod.data.trials
+    p, k = mod.k_endog, mod.k_exog
+    covs = [c.to_numpy() for c in res.cov_re.values()]
+    Su, Sv = covs[0], (covs[1] if len(covs) == 2 else np.zeros_like(covs[0]))
+    Se = res.cov_resid.to_numpy()
+    rows = np.flatnonzero((tr["subject"] == person).to_numpy())
+    cells = (tr["subject"] + ":" + tr["task"]).to_numpy()[rows]
+    n = len(rows)
+    V = np.kron(np.ones((n, n)), Su) + np.kron(cells[:, None] == cells[None, :], Sv) + np.kron(np.eye(n), Se)
+    C = np.kron(np.ones((1, n)), Su)  # Cov(w, y_i), rows of w
+    if cell is not None:
+        C = C + np.kron((cells == cell)[None, :].astype(float), Sv)
+    Vw = Su + Sv  # own or new cell: Var(u + v)
+    X = mod.exog.to_numpy()[rows]
+    Xs = np.einsum("tj,ab->tabj", X, np.eye(p)).reshape(n * p, p * k)  # rows (t, a), cols (b, j)
+    x, _ = mod._design_for(exog_row)
+    F = np.kron(np.eye(p), x) - C @ np.linalg.solve(V, Xs)
+    return Vw - C @ np.linalg.solve(V, C.T) + F @ res._cov @ F.T
+
+
+@pytest.mark.parametrize("groups", [["subject", "subject:task"], "subject"])
+def test_known_person_covariance_is_hendersons(groups):
+    sr = _example_data()
+    tr = sr.trials
+    keep = ~((tr.subject == tr.subject.iloc[0]) & (tr.task == "T2")).to_numpy()  # a new cell
+    sr = orr.SlerpResiduals(sr.tangent[keep], t=sr.t, trials=tr[keep].reset_index(drop=True))
+    res = MixedBezierRegression.from_formula("~ C(task)", sr, groups=groups).fit()
+    first = sr.trials.iloc[0]
+    two = isinstance(groups, list)
+    exogs = [(pd.DataFrame({"task": [first.task], "subject": [first.subject]}),
+              f"{first.subject}:{first.task}" if two else None),
+             (pd.DataFrame({"task": ["T2"], "subject": [first.subject]}), None)]
+    for exog, cell in exogs:
+        _, _, _, cov = res._band_parts(exog, "known")
+        want = res.cov_resid.to_numpy() + _dense_pev(res, exog, first.subject, cell)
+        np.testing.assert_allclose(cov[0], want, rtol=1e-9, atol=1e-14)
+        # without the fixed effects' error: Var(u + v | y) alone, smaller
+        _, _, _, cov0 = res._band_parts(exog, "known", parameter_uncertainty=False)
+        assert np.all(np.linalg.eigvalsh(cov[0] - cov0[0]) > -1e-12)

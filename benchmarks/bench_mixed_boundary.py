@@ -1,0 +1,132 @@
+"""Person-level Wald tests of the mixed model at the boundary (issue 24, item 3).
+
+Grasp-like studies (person, person x task and replicate covariances of the
+grasp study's size, ``bench_mixed.grasp_covs``) with few people (8 and 12),
+6 tasks x 2 replicates, a person-level covariate ``height``.  Null: no height
+effect; the share of studies with ``height`` rejected at 5% by
+
+- ``wald_test_terms()`` (default ``boundary="person means"``: the Hotelling
+  regression of person means when the person covariance is on the boundary),
+- ``wald_test_terms(boundary="truncated")`` (the GLS test with the truncated
+  person covariance, the earlier behaviour),
+- the exact test: Hotelling's T2 of the person means regressed on height
+  (written out here), exact in the balanced Gaussian design;
+
+with the share of fits on the boundary.  Designs: balanced Gaussian,
+unbalanced (a quarter of the cells keep one replicate), and t(4) person
+effects.  ``--power`` adds a height effect (0.5 rad per m... scaled by
+``--effect``) in the balanced Gaussian case.
+
+Run from the repository root::
+
+    PYTHONPATH=. python benchmarks/bench_mixed_boundary.py --n 400
+"""
+
+import os
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import time  # noqa: E402
+import warnings  # noqa: E402
+
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+from scipy import stats  # noqa: E402
+
+import orientreg as orr  # noqa: E402
+from orientreg import bezier  # noqa: E402
+
+from bench_mixed import GRID, grasp_covs  # noqa: E402
+
+FORMULA = "~ C(task) + height"
+
+
+def study(rng, n_subj, covs, n_task=6, n_rep=2, single=0.0, tails=None, effect=0.0):
+    Su, Sv, Se = covs
+    p = Su.shape[0]
+    s, t, r = (a.ravel() for a in np.meshgrid(np.arange(n_subj), np.arange(n_task), np.arange(n_rep),
+                                              indexing="ij"))
+    if single:
+        drop = (rng.random(n_subj * n_task) < single)[s * n_task + t] & (r > 0)
+        s, t, r = s[~drop], t[~drop], r[~drop]
+    if tails is None:
+        u = rng.multivariate_normal(np.zeros(p), Su, n_subj)
+    else:
+        u = (rng.standard_t(tails, (n_subj, p)) / np.sqrt(tails / (tails - 2))) @ np.linalg.cholesky(Su).T
+    h = rng.normal(1.7, 0.1, n_subj)
+    task_mean = rng.normal(0.0, 0.2, (n_task, p))
+    Y = (task_mean[t] + u[s] + effect * (h[s] - 1.7)[:, None]
+         + rng.multivariate_normal(np.zeros(p), Sv, n_subj * n_task)[s * n_task + t]
+         + rng.multivariate_normal(np.zeros(p), Se, len(s)))
+    Z = bezier.design_matrix(GRID, 2)[None, :, 0, None] * Y[:, None, :]
+    trials = pd.DataFrame({"subject": s, "task": t, "height": h[s]})
+    return orr.SlerpResiduals(Z, t=GRID, trials=trials), Y
+
+
+def exact_pvalue(sr, Y):
+    """Hotelling T2 of height in the regression of the person means (written out)."""
+    tr = sr.trials
+    g = tr.groupby("subject")
+    Yb = pd.DataFrame(Y).groupby(tr["subject"].to_numpy()).mean().to_numpy()
+    X = np.c_[np.ones(len(Yb)), g["height"].first().to_numpy()]
+    n, k = X.shape
+    B, *_ = np.linalg.lstsq(X, Yb, rcond=None)
+    R = Yb - X @ B
+    p = Yb.shape[1]
+    S = R.T @ R / (n - k)
+    c = np.linalg.inv(X.T @ X)[1, 1]
+    T2 = B[1] @ np.linalg.solve(S, B[1]) / c
+    nu = n - k
+    return float(stats.f.sf(T2 * (nu - p + 1) / (p * nu), p, nu - p + 1))
+
+
+def run(n_sets, seed, sizes=(8, 12), effect=0.0, designs=None):
+    rng = np.random.default_rng(seed)
+    covs = grasp_covs(rng)
+    designs = designs or [("balanced Gaussian", {}), ("unbalanced", {"single": 0.25}),
+                          ("t(4) person effects", {"tails": 4})]
+    se = np.sqrt(0.05 * 0.95 / n_sets)
+    what = "null rate" if effect == 0 else f"power (height effect {effect} rad per m)"
+    print(f"{what} of height at 5%, {n_sets} studies per row, 6 tasks x 2 replicates "
+          f"(Monte-Carlo SE {100 * se:.1f}% at 5%)", flush=True)
+    out = {}
+    for n_subj in sizes:
+        for label, kw in designs:
+            rej = np.zeros(3)
+            n_bnd = 0
+            for _ in range(n_sets):
+                sr, Y = study(rng, n_subj, covs, effect=effect, **kw)
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    res = orr.MixedBezierRegression.from_formula(
+                        FORMULA, sr, groups=["subject", "subject:task"]).fit()
+                n_bnd += res.boundary["subject"]
+                a = res.wald_test_terms().table.loc["height", "pvalue"]
+                b = res.wald_test_terms(boundary="truncated").table.loc["height", "pvalue"]
+                rej += np.array([a, b, exact_pvalue(sr, Y)]) < 0.05
+            r = rej / n_sets
+            out[(n_subj, label)] = r
+            print(f"  {n_subj:2d} people, {label:20}: person means {100 * r[0]:5.1f}%  "
+                  f"truncated {100 * r[1]:5.1f}%  exact T2 {100 * r[2]:5.1f}%  "
+                  f"(boundary in {100 * n_bnd / n_sets:.0f}% of fits)", flush=True)
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--n", type=int, default=400)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--power", type=float, default=0.0, help="height effect for a power run")
+    a = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    if a.power:
+        run(a.n, a.seed + 1, effect=a.power, designs=[("balanced Gaussian", {})])
+    else:
+        run(a.n, a.seed)
+    print(f"  ({time.perf_counter() - t0:.0f} s)")
+
+
+if __name__ == "__main__":
+    main()
