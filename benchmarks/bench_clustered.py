@@ -21,6 +21,9 @@ Tests of ``height`` in ``~ C(task) + height``:
 * cluster Wald (subject, task): two-way clustering, F(3, min(G) - 1);
 * cluster-crv3 Wald (subject): the jackknife covariance
   (``cov_type="cluster-crv3"``), F(3, G - 1);
+* cluster-cr2 HTZ (subject): the bias-reduced CR2 covariance with the
+  approximate Hotelling T^2 test of Pustejovsky and Tipton (2018)
+  (``cov_type="cluster-cr2"``, issue 24);
 * cluster Wald, Hotelling reference: the one-way Wald statistic ``W`` referred
   to Hotelling's T^2, ``F = (G - J) / ((G - 1) J) W`` on ``(J, G - J)`` df (a
   small-sample alternative, computed here, not offered by the package);
@@ -31,6 +34,7 @@ Run from the repository root::
 
     python benchmarks/bench_clustered.py            # 500 studies
     python benchmarks/bench_clustered.py --n 50     # a quick run
+    python benchmarks/bench_clustered.py --n 400 --people 8 12 20 30   # by number of people
 
 Prints the rejection rate of each test with its Monte Carlo standard error.
 """
@@ -69,8 +73,9 @@ def _cov(sd, rng):
     return (C / np.outer(d, d)) * np.outer(sd, sd)
 
 
-def simulate(rng):
+def simulate(rng, n_subjects=N_SUBJECTS):
     """One study: SlerpResiduals of 1400 trials with subject, task and height."""
+    N_SUBJECTS = n_subjects
     s, j, r = np.meshgrid(np.arange(N_SUBJECTS), np.arange(N_TASKS), np.arange(N_REPS),
                           indexing="ij")
     s, j = s.ravel(), j.ravel()
@@ -91,8 +96,9 @@ def simulate(rng):
     return SlerpResiduals(Z, trials=trials), P1, height
 
 
-def pvalues(rng):
-    sr, P1, height = simulate(rng)
+def pvalues(rng, n_subjects=N_SUBJECTS):
+    N_SUBJECTS = n_subjects
+    sr, P1, height = simulate(rng, n_subjects)
     mod = BezierRegression.from_formula("~ C(task) + height", sr, degree=2)
     out = {}
     res = mod.fit()
@@ -107,9 +113,12 @@ def pvalues(rng):
         row2 = two.wald_test_terms().table.loc["height"]
         jack = res.get_robustcov_results("cluster-crv3", groups="subject")
         row3 = jack.wald_test_terms().table.loc["height"]
+        cr2 = res.get_robustcov_results("cluster-cr2", groups="subject")
+        row4 = cr2.wald_test_terms().table.loc["height"]
     out["cluster Wald, subject, F(3, G-1)"] = row["pvalue"]
     out["cluster Wald, subject x task two-way"] = row2["pvalue"]
     out["cluster-crv3 Wald, subject, F(3, G-1)"] = row3["pvalue"]
+    out["cluster-cr2 HTZ, subject"] = row4["pvalue"]
     G, J = N_SUBJECTS, int(row["df_constraint"])
     W = row["statistic"] * J
     out["cluster Wald, Hotelling T2 reference"] = stats.f.sf((G - J) / ((G - 1) * J) * W, J, G - J)
@@ -117,7 +126,7 @@ def pvalues(rng):
     h = pd.Series(height, index=[f"S{i}" for i in range(N_SUBJECTS)]).loc[means.index]
     X = pd.DataFrame({"Intercept": 1.0, "height": h.to_numpy()}, index=means.index)
     ref = MultivariateLS(means, X).fit().mv_test([["height", np.array([[0.0, 1.0]]), None]])
-    out["subject means (20 obs)"] = ref["height"]["stat"].loc["Wilks' lambda", "Pr > F"]
+    out[f"subject means ({N_SUBJECTS} obs)"] = ref["height"]["stat"].loc["Wilks' lambda", "Pr > F"]
     return out
 
 
@@ -126,20 +135,24 @@ def main(argv=None):
     ap.add_argument("--n", type=int, default=500, help="simulated studies (default 500)")
     ap.add_argument("--seed", type=int, default=15)
     ap.add_argument("--alpha", type=float, default=0.05)
+    ap.add_argument("--people", type=int, nargs="+", default=[N_SUBJECTS],
+                    help="numbers of subjects (one table each)")
     args = ap.parse_args(argv)
-    rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(args.seed).spawn(args.n)]
-    t0 = time.perf_counter()
-    rows = [pvalues(rng) for rng in rngs]
-    secs = time.perf_counter() - t0
-    p = pd.DataFrame(rows)
-    rate = (p < args.alpha).mean()
-    se = np.sqrt(rate * (1 - rate) / args.n)
-    print(f"null subject-level covariate, {args.n} studies of {N_SUBJECTS} subjects x "
-          f"{N_TASKS} tasks x {N_REPS} replicates, reject at {args.alpha:g} "
-          f"({secs:.0f} s, seed {args.seed}, shared machine)")
-    width = max(map(len, p.columns))
-    for name in p.columns:
-        print(f"  {name:<{width}}  {100 * rate[name]:5.1f}%  (MC s.e. {100 * se[name]:.1f})")
+    for n_subj in args.people:
+        rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(args.seed).spawn(args.n)]
+        t0 = time.perf_counter()
+        rows = [pvalues(rng, n_subj) for rng in rngs]
+        secs = time.perf_counter() - t0
+        p = pd.DataFrame(rows)
+        rate = (p < args.alpha).mean()
+        se = np.sqrt(rate * (1 - rate) / args.n)
+        print(f"null subject-level covariate, {args.n} studies of {n_subj} subjects x "
+              f"{N_TASKS} tasks x {N_REPS} replicates, reject at {args.alpha:g} "
+              f"({secs:.0f} s, seed {args.seed}, shared machine)")
+        width = max(map(len, p.columns))
+        for name in p.columns:
+            print(f"  {name:<{width}}  {100 * rate[name]:5.1f}%  (MC s.e. {100 * se[name]:.1f})",
+                  flush=True)
     return rate
 
 

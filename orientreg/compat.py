@@ -31,6 +31,7 @@ sets the ``_fittedmod`` tuple ``(params, df_resid, inv_cov, sscpr)`` of a
 
 import numpy as np
 import pandas as pd
+from scipy import stats
 from statsmodels.iolib.summary import Summary, summary_params, table_extend
 from statsmodels.iolib.table import SimpleTable
 from statsmodels.tools.sm_exceptions import ConvergenceWarning
@@ -220,7 +221,7 @@ def coefficient_table(params, bse, tvalues, pvalues, conf_int, xnames, ynames, a
 
 
 #: ``cov_type`` values of :func:`robust_cov_vec` (statsmodels' names).
-ROBUST_COV_TYPES = ("HC0", "HC1", "HC2", "HC3", "cluster", "cluster-crv3")
+ROBUST_COV_TYPES = ("HC0", "HC1", "HC2", "HC3", "cluster", "cluster-crv3", "cluster-cr2")
 
 
 def robust_cov_vec(exog, resid, cov_type, groups=None, use_correction=True):
@@ -293,6 +294,10 @@ def robust_cov_vec(exog, resid, cov_type, groups=None, use_correction=True):
         if groups is None or len(groups) != 1:
             raise ValueError("cov_type='cluster-crv3' needs exactly one group array")
         return _crv3_vec(X, U, np.asarray(groups[0]), use_correction)
+    if cov_type == "cluster-cr2":
+        if groups is None or len(groups) != 1:
+            raise ValueError("cov_type='cluster-cr2' needs exactly one group array")
+        return _cr2_vec(X, U, np.asarray(groups[0]))
     if cov_type != "cluster":
         if groups is not None:
             raise ValueError(f"cov_type={cov_type!r} takes no groups")
@@ -308,6 +313,112 @@ def robust_cov_vec(exog, resid, cov_type, groups=None, use_correction=True):
         return one_way(codes[0]), n_groups
     both = combine_indices(tuple(codes))[0]
     return one_way(codes[0]) + one_way(codes[1]) - one_way(both), n_groups
+
+
+def _cluster_slices(groups):
+    codes = np.unique(groups, return_inverse=True)[1].ravel()
+    G = int(codes.max()) + 1
+    order = np.argsort(codes, kind="stable")
+    bounds = np.searchsorted(codes[order], np.arange(G + 1))
+    return [order[bounds[g]:bounds[g + 1]] for g in range(G)]
+
+
+def _cr2_adjustments(X, groups):
+    """Per cluster: the rows, ``A_g = (I - H_gg)^{-1/2}`` (Bell and McCaffrey 2002),
+    and ``(X'X)^{-1}``."""
+    xtx_inv = np.linalg.inv(X.T @ X)
+    out = []
+    for rows in _cluster_slices(groups):
+        Xg = X[rows]
+        w, V = np.linalg.eigh(np.eye(len(rows)) - Xg @ xtx_inv @ Xg.T)
+        if w.min() <= 1e-10:
+            raise ValueError(
+                "cov_type='cluster-cr2': a cluster's leverage I - H_gg is singular (a design "
+                "column nonzero only in that cluster, such as a person's own indicator); "
+                "CR2 needs every coefficient estimable without each cluster"
+            )
+        out.append((rows, (V / np.sqrt(w)) @ V.T))
+    return out, xtx_inv
+
+
+def _cr2_vec(X, U, groups):
+    """CR2 of vec(B) (response major): the cluster sandwich with the residuals of
+    cluster ``g`` replaced by ``A_g U_g``, no further small-sample factor (as
+    clubSandwich's ``vcovCR(type = "CR2")`` for OLS, working model I)."""
+    n, k = X.shape
+    p = U.shape[1]
+    adj, xtx_inv = _cr2_adjustments(X, groups)
+    S = np.empty((len(adj), p * k))
+    for g, (rows, A) in enumerate(adj):
+        S[g] = (X[rows].T @ (A @ U[rows])).T.ravel()  # vec(X_g' A_g U_g), response major
+    bread = np.kron(np.eye(p), xtx_inv)
+    return bread @ (S.T @ S) @ bread, (len(adj),)
+
+
+def htz_test(exog, groups, constraints, theta, cov):
+    """Approximate Hotelling T2 test with CR2 covariance (Pustejovsky and Tipton 2018, "HTZ").
+
+    For the OLS fit of a multivariate response on ``exog`` with one-way
+    clusters, the hypothesis ``R vec(B) = 0`` (``vec`` response major, ``q``
+    rows) is tested by ``Q = theta' (R V R')^{-1} theta`` with ``V`` the CR2
+    covariance; ``(R V R')`` is approximated by a Wishart of ``eta`` degrees
+    of freedom matched to the variances of its entries under the working
+    model (independent, homoscedastic errors), and ``F = Q (eta - q + 1) /
+    (eta q)`` is referred to ``F(q, eta - q + 1)``, as clubSandwich's
+    ``Wald_test(..., test = "HTZ")``.
+
+    Parameters
+    ----------
+    exog : ndarray, shape (n, k)
+    groups : ndarray, shape (n,)
+    constraints : ndarray, shape (q, p k)
+    theta : ndarray, shape (q,)
+        ``R vec(B)``.
+    cov : ndarray, shape (p k, p k)
+        The CR2 covariance of ``vec(B)``.
+
+    Returns
+    -------
+    F, df_denom, pvalue, Q : float
+
+    Notes
+    -----
+    With ``M = (X'X)^{-1}``, ``C_g = R (I_p kron M X_g' A_g (I - H)_{g.})`` maps
+    the errors to cluster ``g``'s term, and ``C_g C_h' = R (I_p kron S_gh) R'``
+    with ``S_gh = delta_gh M X_g' A_g^2 X_g M - M U_g M U_h M``,
+    ``U_g = X_g' A_g X_g``.  With ``Omega_0 = sum_g C_g C_g'``,
+    ``eta = q (q + 1) / sum_{g,h} [tr((Omega_0^-1 C_g C_h')^2) + tr(Omega_0^-1 C_g C_h')^2]``.
+    """
+    X = np.asarray(exog, dtype=float)
+    R = np.atleast_2d(np.asarray(constraints, dtype=float))
+    q = R.shape[0]
+    k = X.shape[1]
+    p = R.shape[1] // k
+    adj, M = _cr2_adjustments(X, groups)
+    G = len(adj)
+    E = np.empty((G, k, k))
+    Y = np.empty((G, k, k))
+    for g, (rows, A) in enumerate(adj):
+        Xg = X[rows]
+        E[g] = M @ Xg.T @ A @ A @ Xg @ M
+        Y[g] = M @ (Xg.T @ A @ Xg)
+    Ra = R.reshape(q, p, k)  # R's block for response a: Ra[:, a]
+    Lm = np.linalg.cholesky(M)
+    first = np.einsum("sak,gkl,tal->gst", Ra, E, Ra)  # R (I kron E_g) R'
+    Rg = np.einsum("sak,gkl,lm->gsam", Ra, Y, Lm).reshape(G, q, p * k)  # R (I kron Y_g L)
+    Q = -np.einsum("gsm,htm->ghst", Rg, Rg)
+    Q[np.arange(G), np.arange(G)] += first
+    omega0 = Q[np.arange(G), np.arange(G)].sum(axis=0)
+    Oi = np.linalg.inv(omega0)
+    B = np.einsum("st,ghtu->ghsu", Oi, Q)  # Omega_0^-1 C_g C_h'
+    denom = np.einsum("ghst,ghts->", B, B) + (np.einsum("ghss->gh", B) ** 2).sum()
+    eta = q * (q + 1) / denom
+    C = R @ cov @ R.T
+    Qstat = float(theta @ np.linalg.solve(C, theta))
+    d2 = eta - q + 1
+    F = Qstat * d2 / (eta * q)
+    pv = float(stats.f.sf(F, q, d2)) if d2 > 0 else float("nan")
+    return float(F), float(d2), pv, Qstat
 
 
 def _crv3_vec(X, U, groups, use_correction):

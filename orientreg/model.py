@@ -307,14 +307,20 @@ class BezierRegression(_DesignModel):
 
         Parameters
         ----------
-        cov_type : {"nonrobust", "cluster", "cluster-crv3", "HC0", "HC1", "HC2", "HC3"}, default "nonrobust"
+        cov_type : {"nonrobust", "cluster", "cluster-crv3", "cluster-cr2", "HC0", "HC1", "HC2", "HC3"}, default "nonrobust"
             Covariance of the coefficients, statsmodels' names.  "nonrobust"
             treats the trials as independent with one residual covariance
             (the paper's fit).  "cluster" (CRV1) allows any correlation among
             the trials of a group (a person, a person's task) and between the
             coordinates: use it when trials are nested in people.
             "cluster-crv3" is the leave-one-cluster-out jackknife (one-way
-            only), more reliable with few clusters.  "HC*" are
+            only), more reliable with few clusters.  "cluster-cr2" is the
+            bias-reduced CR2 covariance (Bell and McCaffrey 2002; one-way),
+            with which :meth:`~BezierRegressionResults.wald_test_terms` uses
+            the approximate Hotelling T2 test of Pustejovsky and Tipton
+            (2018, "HTZ", estimated denominator df), as R's clubSandwich:
+            the choice with few clusters (null rates by number of people in
+            the docs' mixed-model page).  "HC*" are
             heteroscedasticity-robust (still independent trials).
         cov_kwds : dict, optional
             For "cluster": ``groups``, one or two trial-table column names
@@ -326,7 +332,8 @@ class BezierRegression(_DesignModel):
             freedom, ``G`` the number of groups, the smaller of the two for
             two-way).  "cluster-crv3": ``groups`` (one), ``use_correction``
             (default True: the factor ``(G - 1) / G``), ``df_correction``.
-            For "HC1": ``use_correction``.
+            "cluster-cr2": ``groups`` (one), ``df_correction`` (of the t
+            tests; the term tests have the HTZ df).  For "HC1": ``use_correction``.
 
         Returns
         -------
@@ -371,7 +378,7 @@ class BezierRegression(_DesignModel):
             raise ValueError(f"cov_type must be one of {types_}; got {cov_type!r}")
         kw = dict(cov_kwds or {})
         clu = {"groups", "use_correction", "df_correction"}
-        allowed = {"cluster": clu, "cluster-crv3": clu,
+        allowed = {"cluster": clu, "cluster-crv3": clu, "cluster-cr2": {"groups", "df_correction"},
                    "HC1": {"use_correction"}}.get(cov_type, set())
         unknown = sorted(set(kw) - allowed)
         if unknown:
@@ -387,8 +394,8 @@ class BezierRegression(_DesignModel):
                     "trial-table columns (e.g. 'subject' or ['subject', 'task']) or arrays"
                 )
             groups = _cluster_groups(kw["groups"], self.data.trials)
-            if cov_type == "cluster-crv3" and len(groups) != 1:
-                raise ValueError("cov_type='cluster-crv3' is one-way: give one grouping")
+            if cov_type in ("cluster-crv3", "cluster-cr2") and len(groups) != 1:
+                raise ValueError(f"cov_type={cov_type!r} is one-way: give one grouping")
         return (cov_type, groups, bool(kw.get("use_correction", True)),
                 bool(kw.get("df_correction", True)))
 

@@ -540,6 +540,7 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
             min(n_groups) - 1 if groups is not None and df_correction else self.df_resid
         )
         self._robust_cov = cov
+        self._cluster_codes = codes[0] if codes is not None and len(codes) == 1 else None
         xn, yn = mod.exog_names, mod.endog_names
         var = np.diag(cov).reshape(p, k).T
         if (var < 0).any():
@@ -678,7 +679,14 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
         variation, but it is approximate: with few clusters and several
         constraints the F reference over-rejects (a pure-noise person-level
         covariate with 20 people and 3 coordinates: about 20% at nominal 5%,
-        16% with ``cov_type="cluster-crv3"``; ``benchmarks/bench_clustered.py``).  With the default nonrobust
+        16% with ``cov_type="cluster-crv3"``; ``benchmarks/bench_clustered.py``).
+        With ``cov_type="cluster-cr2"`` each term gets the approximate
+        Hotelling T2 test of Pustejovsky and Tipton (2018, "HTZ"): ``F = Q
+        (eta - q + 1) / (eta q)`` on ``(q, eta - q + 1)`` df, ``Q`` the Wald
+        statistic with the CR2 covariance and ``eta`` matched to that
+        covariance's variability under independent homoscedastic errors
+        (``df_denom`` is then not an integer; equal to R's clubSandwich
+        ``Wald_test(..., test = "HTZ")``, ``tests/results/``).  With the default nonrobust
         covariance this is a Wald test assuming independent trials (not the
         MANOVA of :meth:`mv_test`).
 
@@ -712,6 +720,9 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
                 )
             if J == 0:
                 rows.append([np.nan, np.nan, 0, df_denom])
+            elif self.cov_type == "cluster-cr2" and J == R.shape[0]:
+                F, d2, pv, _ = compat.htz_test(mod.exog.to_numpy(), self._cluster_codes, R, theta, V)
+                rows.append([F, pv, J, d2])
             else:
                 F = float(theta @ np.linalg.pinv(C) @ theta) / J
                 rows.append([F, float(stats.f.sf(F, J, df_denom)), J, df_denom])
@@ -822,6 +833,11 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
                     f"{self.cov_kwds['groups'][0]} ({self.n_groups[0]} clusters); t tests on "
                     f"{self.df_resid_inference} df. They allow any correlation of the trials "
                     "within a cluster and between coordinates.")
+        if self.cov_type == "cluster-cr2":
+            return (f"Standard errors by the bias-reduced cluster covariance CR2 (Bell and "
+                    f"McCaffrey) over {self.cov_kwds['groups'][0]} ({self.n_groups[0]} clusters); "
+                    f"t tests on {self.df_resid_inference} df; term tests: the approximate "
+                    "Hotelling T2 (HTZ) of Pustejovsky and Tipton with estimated df.")
         if self.cov_type == "cluster":
             groups = " and ".join(f"{n} ({g} clusters)" for n, g in zip(self.cov_kwds["groups"], self.n_groups))
             way = "two-way " if len(self.n_groups) == 2 else ""

@@ -68,9 +68,15 @@ def test_marginal_wald_equals_nlme_anova(nlme, fits):
     """anova(fit, type = "marginal") with sum contrasts: each term given all others."""
     a = nlme["anova_marginal"]
     want = dict(zip(a["term"], np.array(a["F"]) * np.array(a["numDF"])))
+    res = fits["REML"]
+    # the person covariance is on the boundary here; nlme's anova is the GLS test
+    # with the truncated estimate, wald_test_terms(boundary="truncated")
+    assert res.boundary["subject"]
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # sum contrasts: no marginality warning
-        tab = fits["REML"].wald_test_terms().table
+        tab = res.wald_test_terms(boundary="truncated").table
+        assert (res.wald_test_terms().table.loc[["Intercept", "height"], "method"]
+                == "person means (approximate)").all()
     for term, name in NLME_TERMS.items():
         assert tab.loc[term, "wald"] == pytest.approx(want[name], rel=1e-5)
         assert tab.loc[term, "df_constraint"] == dict(zip(a["term"], a["numDF"]))[name]
@@ -107,3 +113,26 @@ def test_type2_and_marginality_warning():
                                              groups=["subject", "cell"]).fit()
     np.testing.assert_allclose(add.wald_test_terms(typ=2).table["wald"].to_numpy(),
                                add.wald_test_terms().table["wald"].to_numpy()[1:], rtol=1e-10)
+
+
+def test_cr2_and_htz_equal_clubsandwich():
+    """vcovCR(type = "CR2") and Wald_test(test = "HTZ") on the stacked lm."""
+    from orientreg.model import BezierRegression
+
+    o = json.loads((RESULTS / "clubsandwich_oracle.json").read_text())
+    res = BezierRegression.from_formula("~ C(A) + C(B) + height", mixed_data(), degree=2).fit(
+        cov_type="cluster-cr2", cov_kwds={"groups": "subject"})
+    k, p = len(res.model.exog_names), 3
+    perm = np.array([a * k + j for j in range(k) for a in range(p)])  # R's (term, coord) order
+    V = res.cov_params().to_numpy()[np.ix_(perm, perm)]
+    ref = np.array(o["vcov_CR2"])
+    np.testing.assert_allclose(V, ref, rtol=0, atol=1e-10 * np.abs(ref).max())
+    tab = res.wald_test_terms().table
+    for term, name in [("Intercept", "Intercept"), ("C(A)", "A"), ("C(B)", "B"), ("height", "height")]:
+        t = o["tests"][name]
+        i = t["test"].index("HTZ")
+        assert tab.loc[term, "statistic"] == pytest.approx(t["Fstat"][i], rel=1e-9)
+        assert tab.loc[term, "df_denom"] == pytest.approx(t["df_denom"][i], rel=1e-9)
+        assert tab.loc[term, "pvalue"] == pytest.approx(t["p"][i], rel=1e-8)
+        assert tab.loc[term, "df_constraint"] == t["df_num"][i]
+    assert "HTZ" in res.summary().as_text()
