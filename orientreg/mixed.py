@@ -772,9 +772,10 @@ class MixedBezierRegressionResults(_CurveErrors):
         (Type II: the level of the term's own columns).  So a subject-level
         covariate of a study of 20 people, beside an intercept, has
         ``nu = 18`` whatever the number of trials.  The F approximation is
-        Hotelling's: ``F = W (nu - p + 1) / (q nu)`` on ``(q, nu - p + 1)``
-        degrees of freedom, exact for ``h = 1`` or ``p = 1`` in the balanced
-        normal case; the p-value is NaN when ``nu < p``.  Type III with sum
+        Hotelling's for one-row hypotheses, ``F = W (nu - p + 1) / (q nu)``
+        on ``(q, nu - p + 1)`` degrees of freedom, exact for ``h = 1`` or
+        ``p = 1`` in the balanced normal case, and McKeon's (1974) for
+        several rows (:func:`wald_f`); the p-value is NaN when ``nu < p``.  Type III with sum
         contrasts equals nlme's ``anova(fit, type = "marginal")`` on the
         stacked model (``tests/results/nlme_oracle.R``).
 
@@ -822,12 +823,7 @@ class MixedBezierRegressionResults(_CurveErrors):
                 W = float(theta @ np.linalg.solve(V, theta))
                 q = len(theta)
                 method = "GLS"
-            d2 = nu - p + 1
-            if d2 > 0:
-                F = W * d2 / (q * nu)
-                pv = float(stats.f.sf(F, q, d2))
-            else:
-                F, pv = W / q, float("nan")
+            F, d2, pv = wald_f(W, L.shape[0], p, nu)
             rows.append((name, F, pv, q, float(d2), W, self._level_names[lev], method))
         table = pd.DataFrame(rows, columns=["term", "statistic", "pvalue", "df_constraint",
                                             "df_denom", "wald", "level", "method"]).set_index("term")
@@ -1447,6 +1443,42 @@ class MixedBezierRegressionResults(_CurveErrors):
         curves = mod.evaluate(mean.reshape(mean.shape[0], mod.n_control, 3))
         return _bands.band_from_draws(curves, draws, mod.data.t, level=level, kind=kind,
                                       cones=cones, index=index)
+
+
+def wald_f(W, r, p, nu):
+    """F approximation of a multivariate Wald statistic: ``(F, df_denom, pvalue)``.
+
+    ``W`` tests ``r`` rows of coefficients over ``p`` responses with a
+    covariance estimated on ``nu`` degrees of freedom, so that ``W / nu`` is a
+    Hotelling-Lawley trace.  One row (or one response): Hotelling's T2,
+    ``F = W (nu - p + 1) / (r p nu)`` on ``(r p, nu - p + 1)``, exact for a
+    balanced normal design.  Several rows: McKeon's (1974) approximation of the
+    Hotelling-Lawley trace (statsmodels' and SAS's), with ``m = (nu - p - 1) / 2``,
+    ``b = (p + 2m)(r + 2m) / (2 (2m + 1)(m - 1))``, ``c = (2 + (p r + 2) / (b - 1)) / (2m)``,
+    ``F = (W / nu) / c (4 + (p r + 2) / (b - 1)) / (p r)`` on
+    ``(p r, 4 + (p r + 2) / (b - 1))``; where ``m <= 1`` it is undefined and the
+    Hotelling form is used (conservative).  The p-value is NaN when
+    ``nu < p``.
+
+    Examples
+    --------
+    >>> F, d2, pv = wald_f(12.0, 1, 3, 20)
+    >>> round(F, 4), d2
+    (3.6, 18.0)
+    """
+    q = r * p
+    d2 = nu - p + 1
+    m = (nu - p - 1) / 2.0
+    if r > 1 and p > 1 and m > 1:
+        b = (p + 2 * m) * (r + 2 * m) / (2 * (2 * m + 1) * (m - 1))
+        c = (2 + (q + 2) / (b - 1)) / (2 * m)
+        d2 = 4 + (q + 2) / (b - 1)
+        F = (W / nu) / c * d2 / q
+        return float(F), float(d2), float(stats.f.sf(F, q, d2))
+    if d2 <= 0:
+        return float(W / q), float(d2), float("nan")
+    F = W * d2 / (q * nu)
+    return float(F), float(d2), float(stats.f.sf(F, q, d2))
 
 
 class WaldTestTerms:

@@ -233,9 +233,14 @@ def test_results_attributes_and_tests(balanced):
     assert list(tab.index) == ["Intercept", "C(task)", "height"]
     assert {"statistic", "pvalue", "df_constraint", "df_denom"} <= set(tab.columns)
     # containment: height and the intercept vary between people (15 - 2 = 13 df),
-    # C(task) between cells (60 - 15 - 3 = 42 df); Hotelling: nu - p + 1
+    # C(task) between cells (60 - 15 - 3 = 42 df); Hotelling: nu - p + 1 for one row,
+    # McKeon's for the three rows of C(task)
+    from orientreg.mixed import wald_f
+
     assert tab.loc["height", "df_denom"] == 13 - p + 1
-    assert tab.loc["C(task)", "df_denom"] == 42 - p + 1
+    assert tab.loc["C(task)", "df_denom"] == pytest.approx(
+        wald_f(tab.loc["C(task)", "wald"], 3, p, 42)[1], rel=1e-12)
+    assert tab.loc["C(task)", "df_denom"] != 42 - p + 1
     assert tab.loc["C(task)", "df_constraint"] == 3 * p
     # the Wald statistic by hand
     idx = [a * k + k - 1 for a in range(p)]
@@ -483,3 +488,25 @@ def test_person_level_wald_at_the_boundary_is_hotelling_of_person_means():
     res = MixedBezierRegression.from_formula(FORMULA, sr, groups=["subject", "subject:task"]).fit()
     if res.boundary["subject"]:
         assert res.wald_test_terms().table.loc["height", "method"] == "person means (approximate)"
+
+
+@pytest.mark.parametrize("n", [14, 40])
+def test_wald_f_is_mckeon_as_statsmodels(n):
+    """Several rows: McKeon's F of the Hotelling-Lawley trace, as statsmodels' mv_test."""
+    from statsmodels.multivariate.manova import MANOVA
+
+    from orientreg.mixed import wald_f
+
+    rng = np.random.default_rng(n)
+    df = pd.DataFrame(rng.normal(size=(n, 3)), columns=["y1", "y2", "y3"])
+    df["g"] = np.tile(list("abcd"), n // 4 + 1)[:n]
+    row = MANOVA.from_formula("y1 + y2 + y3 ~ C(g)", df).mv_test().results["C(g)"]["stat"]
+    hl = row.loc["Hotelling-Lawley trace"]
+    nu = n - 4
+    F, d2, pv = wald_f(nu * hl["Value"], 3, 3, nu)
+    assert F == pytest.approx(hl["F Value"], rel=1e-10)
+    assert d2 == pytest.approx(hl["Den DF"], rel=1e-10) and hl["Num DF"] == 9
+    assert pv == pytest.approx(hl["Pr > F"], rel=1e-8)
+    # one row: Hotelling's T2, exact
+    F1, d1, _ = wald_f(10.0, 1, 3, nu)
+    assert (F1, d1) == (pytest.approx(10.0 * (nu - 2) / (3 * nu)), nu - 2)

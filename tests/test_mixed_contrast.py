@@ -120,7 +120,11 @@ def test_pointwise_band_known_people(fitted):
                                rtol=1e-12, atol=1e-15)
     X, _ = res.model._design_for(exog)
     V4 = res._cov.reshape(3, X.shape[1], 3, X.shape[1])
-    cov = res.cov_resid.to_numpy()[None] + np.einsum("mk,akbl,ml->mab", X, V4, X)
+    plug = res.cov_resid.to_numpy()[None] + np.einsum("mk,akbl,ml->mab", X, V4, X)
+    # the trial covariance plus the effects' prediction error (Henderson; checked
+    # against dense matrices in test_mixed_bands.py): wider than the BLUPs plugged in
+    cov = res._band_parts(exog, "known")[3]
+    assert all(np.linalg.eigvalsh(c - c0).min() > 0 for c, c0 in zip(cov, plug))
     sd = _curve_sd(res, cov)
     z = stats.norm.ppf(0.95)
     inner = slice(1, -1)
@@ -137,8 +141,10 @@ def test_pointwise_band_known_people(fitted):
     np.testing.assert_allclose(b2.mean[0], res2.model.evaluate(mean.reshape(1, 1, 3))[0],
                                rtol=1e-12, atol=1e-15)
     V4 = res2._cov.reshape(3, X.shape[1], 3, X.shape[1])
-    cov = (res2.cov_resid.to_numpy() + res2.cov_re["subject:task"].to_numpy())[None] \
+    plug = (res2.cov_resid.to_numpy() + res2.cov_re["subject:task"].to_numpy())[None] \
         + np.einsum("mk,akbl,ml->mab", X, V4, X)
+    cov = res2._band_parts(new, "known")[3]
+    assert np.linalg.eigvalsh(cov[0] - plug[0]).min() > 0
     sd = _curve_sd(res2, cov)
     assert np.all(np.abs(b2.upper - (b2.mean + z * sd))[:, inner] <= 0.08 * sd[:, inner])
     with pytest.raises(ValueError, match="never saw"):
