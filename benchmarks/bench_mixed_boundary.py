@@ -14,12 +14,16 @@ effect; the share of studies with ``height`` rejected at 5% by
 
 with the share of fits on the boundary.  Designs: balanced Gaussian,
 unbalanced (a quarter of the cells keep one replicate), and t(4) person
-effects.  ``--power`` adds a height effect (0.5 rad per m... scaled by
-``--effect``) in the balanced Gaussian case.
+effects.  ``--power E`` adds a height effect of E rad per m in the balanced
+Gaussian case.  ``--columns``: the null rate of a person-level factor of 5
+levels (4 columns, 20 people) with McKeon's F (the default for several rows)
+and with the Hotelling-type F used before.
 
 Run from the repository root::
 
     PYTHONPATH=. python benchmarks/bench_mixed_boundary.py --n 400
+    PYTHONPATH=. python benchmarks/bench_mixed_boundary.py --n 200 --power 1.0
+    PYTHONPATH=. python benchmarks/bench_mixed_boundary.py --n 400 --columns
 """
 
 import os
@@ -114,14 +118,45 @@ def run(n_sets, seed, sizes=(8, 12), effect=0.0, designs=None):
     return out
 
 
+def run_columns(n_sets, seed, n_subj=20, levels=5):
+    """Null rate of a person-level factor of ``levels`` levels (``levels - 1`` columns):
+    McKeon's F (the default) against the Hotelling-type F on ``(q, nu - p + 1)``."""
+    rng = np.random.default_rng(seed)
+    covs = grasp_covs(rng)
+    rej = np.zeros(2)
+    for _ in range(n_sets):
+        sr, _ = study(rng, n_subj, covs)
+        grp = rng.permutation(np.arange(n_subj) % levels)
+        tr = sr.trials.assign(grp=grp[sr.trials["subject"].to_numpy()])
+        sr = orr.SlerpResiduals(sr.tangent, t=sr.t, trials=tr)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            res = orr.MixedBezierRegression.from_formula(
+                "~ C(task) + C(grp)", sr, groups=["subject", "subject:task"]).fit()
+        row = res.wald_test_terms().table.loc["C(grp)"]
+        q, p = int(row["df_constraint"]), 3
+        nu = n_subj - levels
+        F = row["wald"] * (nu - p + 1) / (q * nu)
+        rej += np.array([row["pvalue"], stats.f.sf(F, q, nu - p + 1)]) < 0.05
+    r = rej / n_sets
+    print(f"person-level factor, {levels} levels ({levels - 1} columns), {n_subj} people, "
+          f"{n_sets} studies: McKeon F {100 * r[0]:5.1f}%   Hotelling-type F {100 * r[1]:5.1f}%",
+          flush=True)
+    return r
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--n", type=int, default=400)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--power", type=float, default=0.0, help="height effect for a power run")
+    ap.add_argument("--columns", action="store_true",
+                    help="only: null rate of a 5-level person-level factor, McKeon against Hotelling F")
     a = ap.parse_args(argv)
     t0 = time.perf_counter()
-    if a.power:
+    if a.columns:
+        run_columns(a.n, a.seed + 2)
+    elif a.power:
         run(a.n, a.seed + 1, effect=a.power, designs=[("balanced Gaussian", {})])
     else:
         run(a.n, a.seed)
