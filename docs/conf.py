@@ -1,15 +1,27 @@
 """Sphinx configuration of the orientreg documentation.
 
-Build (warnings are errors)::
+Build (warnings are errors), with only the ``docs`` extra installed::
 
-    python -m sphinx -W -b html docs docs/_build/html
+    pip install ".[docs]" && python -m sphinx -W -b html docs docs/_build/html
 
 The pages document the checkout they sit in (``..`` goes first on
-``sys.path``).  Figures of the reproduction page are drawn at build time by
-matplotlib's ``plot`` directive from ``docs/figures.py``, and its tables are
-written at build time by ``figures.write_tables`` into ``docs/_generated/``
-(not under version control), so both always show what the current code gives
-on the embedded synthetic study.
+``sys.path``, and on the ``PYTHONPATH`` of the notebook's kernel).  What the
+build computes from the package, so that the pages show what the current code
+gives on the embedded synthetic study:
+
+- tables: ``figures.write_tables`` and ``figures_curvetest.write_tables`` (and ``versions.write_tables``, the
+  install page's tables from ``pyproject.toml``) write
+  reStructuredText fragments into ``docs/_generated/`` (not under version
+  control) when the build starts; the pages ``.. include::`` them;
+- figures: matplotlib's ``plot`` directive calls the ``fig_*`` functions of
+  ``docs/figures.py`` and ``docs/figures_curvetest.py``;
+- the notebook ``docs/examples/getting_started.ipynb`` (committed without
+  outputs) is executed by myst-nb on every build, its tables and figures shown.
+
+Theme: pydata-sphinx-theme (as numpy, scipy, pandas, statsmodels), the version
+in the navbar.  Math: MathJax 3 shipped by ``sphinx-mathjax-offline`` and copied
+into ``_static/mathjax``; no page loads a script from the network
+(``tests/test_docs.py`` checks the built site).
 """
 
 import logging
@@ -17,12 +29,18 @@ import os
 import sys
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.dirname(HERE))  # the checkout's orientreg
+ROOT = os.path.dirname(HERE)
+sys.path.insert(0, ROOT)  # the checkout's orientreg
 sys.path.insert(0, HERE)  # figures.py
+# the notebook's kernel is another process: it imports the same orientreg
+os.environ["PYTHONPATH"] = os.pathsep.join(
+    [ROOT] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])
 
 import matplotlib  # noqa: E402
 
 matplotlib.use("Agg")
+# the kernel draws inline (an inherited MPLBACKEND=Agg would hide its figures)
+os.environ["MPLBACKEND"] = "module://matplotlib_inline.backend_inline"
 
 import orientreg  # noqa: E402
 
@@ -35,21 +53,25 @@ extensions = [
     "sphinx.ext.autodoc",
     "sphinx.ext.autosummary",
     "sphinx.ext.mathjax",
+    "sphinx-mathjax-offline",  # MathJax 3 in _static/mathjax, no CDN
     "numpydoc",
     "matplotlib.sphinxext.plot_directive",
+    "myst_nb",
 ]
 
 templates_path = ["_templates"]
-exclude_patterns = ["_build", "_generated", "Thumbs.db", ".DS_Store"]
+exclude_patterns = ["_build", "_generated", "generated/*.md", "Thumbs.db", ".DS_Store",
+                    "**.ipynb_checkpoints", "jupyter_execute"]
+source_suffix = {".rst": "restructuredtext", ".ipynb": "myst-nb"}
 
 
 class _EmptyGlobFilter(logging.Filter):
     """Let the index's globs for pages written by later issues match nothing.
 
-    ``realdata.rst`` and ``timing.rst`` come with later issues; the index
-    lists them by glob so that they appear as soon as they exist.  Sphinx
-    warns about a glob that matches no page (a warning without a type, so
-    ``suppress_warnings`` cannot silence it); this drops exactly that message.
+    The index lists some pages by glob so that they appear as soon as they
+    exist.  Sphinx warns about a glob that matches no page (a warning without
+    a type, so ``suppress_warnings`` cannot silence it); this drops exactly
+    that message.
     """
 
     def filter(self, record):
@@ -64,20 +86,41 @@ try:  # orientreg.dask needs the dask extra; without it its page documents a moc
 except ImportError:
     autodoc_mock_imports = ["dask", "distributed"]
 
-autosummary_generate = True
+autosummary_generate = ["api.rst"]  # the API reference (not the examples in other pages)
 autosummary_imported_members = False
 autodoc_default_options = {"member-order": "bysource"}
 numpydoc_show_class_members = False
 numpydoc_class_members_toctree = False
 numpydoc_xref_param_type = False
 
-html_theme = "alabaster"
-html_static_path = []
+# ---------------------------------------------------------------- the notebook
+nb_execution_mode = "force"  # committed without outputs: run on every build
+nb_execution_timeout = 180
+nb_execution_raise_on_error = True  # a failing cell fails the build
+nb_execution_show_tb = True
+nb_ipywidgets_js = {}  # no widgets; and no require.js from a CDN
+nb_merge_streams = True
+
+# ------------------------------------------------------------------ the theme
+html_theme = "pydata_sphinx_theme"
 html_title = f"orientreg {release}"
+html_static_path = ["_static"]
+html_css_files = ["orientreg.css"]
+html_last_updated_fmt = None
 html_theme_options = {
-    "description": "Statistical modelling of orientation trajectories",
-    "fixed_sidebar": True,
+    "navbar_start": ["navbar-logo", "navbar-version"],
+    "navbar_center": ["navbar-nav"],
+    "navbar_end": ["theme-switcher"],
+    "navbar_persistent": ["search-button"],
+    "header_links_before_dropdown": 6,
+    "secondary_sidebar_items": ["page-toc", "sourcelink"],
+    "show_toc_level": 2,
+    "navigation_with_keys": False,
+    "footer_start": ["copyright"],
+    "footer_end": ["sphinx-version"],
 }
+html_sidebars = {"index": [], "changelog": [], "install": []}
+html_context = {"default_mode": "auto"}
 
 # matplotlib's plot directive: figures drawn when the docs are built
 plot_include_source = False
@@ -90,28 +133,17 @@ plot_working_directory = HERE
 
 
 def _tables(app):
-    """Write the computed tables the reproduction page includes."""
+    """Write the computed tables the pages include."""
     import figures
 
     figures.write_tables(os.path.join(HERE, "_generated"))
     import figures_curvetest
 
     figures_curvetest.write_tables(os.path.join(HERE, "_generated"))
+    import versions
 
-
-def _notebook(app):
-    """Execute (with the notebook extra) and render the getting-started notebook.
-
-    ``ORIENTREG_DOCS_NOTEBOOK=0`` renders it without executing (a faster build).
-    """
-    import notebook_rst
-
-    notebook_rst.write(os.path.join(HERE, "examples", "getting_started.ipynb"),
-                       os.path.join(HERE, "_generated"),
-                       run=os.environ.get("ORIENTREG_DOCS_NOTEBOOK", "1") != "0",
-                       link="examples/getting_started.ipynb")
+    versions.write_tables(os.path.join(HERE, "_generated"))
 
 
 def setup(app):
     app.connect("builder-inited", _tables)
-    app.connect("builder-inited", _notebook)
