@@ -41,6 +41,7 @@ __all__ = [
     "n_control_points",
     "design_matrix",
     "fit_curves",
+    "fit_degrees",
     "eval_curves",
     "fit_bezier",
     "eval_bezier",
@@ -334,6 +335,39 @@ def _apply_fit(A, Z):
     applied to every curve by one matrix product without copying ``Z``.
     """
     return np.matmul(A, Z[..., 1:-1, :])
+
+
+def fit_degrees(Z, t, degrees):
+    """Least-squares Bezier fits of the same curves at several degrees, in one product.
+
+    Parameters
+    ----------
+    Z : ndarray, shape (n_curves, n_points, 3)
+        Curves that start and end at the origin (slerp residuals).
+    t : ndarray, shape (n_points,)
+        Their grid.
+    degrees : sequence of int
+        Bezier degrees (each at least 2).
+
+    Returns
+    -------
+    dict of int to ndarray (n_curves, d - 1, 3)
+        The interior control points at every degree ``d``, equal to
+        :func:`fit_curves` ``(Z, d, t=t)``.
+
+    Examples
+    --------
+    >>> t = np.linspace(0.0, 1.0, 11)
+    >>> Z = np.stack([t * (1 - t), t**2 * (1 - t), np.zeros_like(t)], axis=-1)[None]
+    >>> P = fit_degrees(Z, t, [2, 3])
+    >>> [P[d].shape for d in (2, 3)]
+    [(1, 1, 3), (1, 2, 3)]
+    >>> bool(np.allclose(P[3], fit_curves(Z, 3, t=t)))
+    True
+    """
+    A = [_fit_matrix(t, d) for d in degrees]
+    P = _apply_fit(np.concatenate(A), Z)
+    return dict(zip(degrees, np.split(P, np.cumsum([a.shape[0] for a in A])[:-1], axis=-2)))
 
 
 def eval_curves(P, t, degree=None, basis="bezier", n_knots=None):

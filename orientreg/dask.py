@@ -44,6 +44,7 @@ except ImportError as err:  # pragma: no cover - depends on the environment
     ) from None
 
 from orientreg import bezier
+from orientreg import _errors
 from orientreg import diagnostics as dg
 from orientreg._ragged import QUAT_COLUMNS
 from orientreg._validation import integer
@@ -194,7 +195,7 @@ def _sparse_sum(codes, X):
     u, inv = np.unique(codes, return_inverse=True)
     if not len(u):
         return u, np.zeros((0,) + X.shape[1:])
-    return u, dg._group_sum(inv.astype(np.intp), len(u), X)
+    return u, _errors.group_sum(inv.astype(np.intp), len(u), X)
 
 
 def _add_sparse(*parts):
@@ -231,7 +232,7 @@ def _curves_and_points(ts, n_points, degrees, avg=None):
         ts._cache[("average", n_points)] = avg
         sets = ts._residual_sets(("empirical", "average"), n_points, beta=False)
     Z, t = sets[0].tangent, sets[0].t
-    P = dg._fit_all(Z, t, degrees)
+    P = bezier.fit_degrees(Z, t, degrees)
     Y = np.concatenate([P[d].reshape(len(Z), -1) for d in degrees], axis=1)
     return Z, Y, P, t, (sets[1].tangent if avg is not None else None)
 
@@ -243,16 +244,16 @@ def _pass_distances(part, table, spec, n_points, degrees, avg, preds, within):
     built = []
     for kind, a, b in preds:
         if kind == "own":
-            built.append(dg._Prediction(P[a]))
+            built.append(_errors.Prediction(P[a]))
         else:
-            built.append(dg._Prediction(a, b, curves=kind == "curves"))
-    out = np.column_stack(dg._distances(Z, t, built) + dg._distances(Zavg, t, [dg._origin(Zavg)])
+            built.append(_errors.Prediction(a, b, curves=kind == "curves"))
+    out = np.column_stack(_errors.distances(Z, t, built) + _errors.distances(Zavg, t, [_errors.origin(Zavg)])
                           + [np.full(len(Z), np.nan)])
     rows, inv, total, spans = within  # replicate pairs: distance to the cell mean
     if len(rows):
-        S = dg._group_sum(inv, len(spans), Z[rows])
+        S = _errors.group_sum(inv, len(spans), Z[rows])
         S[spans] = total  # a pair split across partitions: the sum of both members
-        out[rows, -1] = dg._distances(Z[rows], t, [dg._Prediction(0.5 * S, inv, curves=True)])[0]
+        out[rows, -1] = _errors.distances(Z[rows], t, [_errors.Prediction(0.5 * S, inv, curves=True)])[0]
     return out
 
 
@@ -274,7 +275,7 @@ def _tree(parts, combine):
 
 
 class _Recorder:
-    """Stands in for the data in :func:`orientreg.diagnostics._group_mean_values`.
+    """Stands in for the data in :func:`orientreg._errors.group_mean_values`.
 
     First run: records which group sums are asked for and returns zeros of
     their shape.  Second run (``results`` given): returns the sums computed
@@ -450,7 +451,7 @@ class DaskTrajectorySet:
         that span partitions); the second measures every trial against every
         prediction and sends one number per trial and cell to the client,
         where the medians are taken exactly.  The group means are made from
-        the sums by the in-memory code (``diagnostics._group_mean_values``).
+        the sums by the in-memory code (``_errors.group_mean_values``).
         """
         fixed_cols = [c for c in (subject, task) if isinstance(c, str)]
         for c in fixed_cols:
@@ -459,12 +460,12 @@ class DaskTrajectorySet:
                                  f"{list(self.trials.columns)}")
         T = self.trials
         n = len(T)
-        degrees = dg._degrees(degrees)
-        s, s_levels = dg._codes(T, subject, "subject")
-        j, j_levels = dg._codes(T, task, "task")
+        degrees = _errors.check_degrees(degrees)
+        s, s_levels = _errors.level_codes(T, subject, "subject")
+        j, j_levels = _errors.level_codes(T, task, "task")
         known = {k: v for k, v in ((subject, (s, s_levels)), (task, (j, j_levels)))
                  if isinstance(k, str)}
-        folds = dg._folds(T, cv, seed, {"subject": subject, "task": task}, known)
+        folds = _errors.parse_folds(T, cv, seed, {"subject": subject, "task": task}, known)
         width_y = sum(3 * (d - 1) for d in degrees)
         m = _check_n_points(n_points)
 
@@ -494,7 +495,7 @@ class DaskTrajectorySet:
             for f, where in ((None, "in"), (folds, "cv")):
                 if where == "cv" and folds is None:
                     continue
-                v, idx = dg._group_mean_values(np.zeros(n, dtype=np.intp), 1, None, f,
+                v, idx = _errors.group_mean_values(np.zeros(n, dtype=np.intp), 1, None, f,
                                                "Null Average", sums=rz)
                 out.append(("Null Average", where, "curves", v, idx))
             for row, (g, levels) in rows.items():
@@ -502,7 +503,7 @@ class DaskTrajectorySet:
                     if where == "cv" and folds is None:
                         continue
                     try:
-                        v, idx = dg._group_mean_values(g, len(levels), None, f, row, levels,
+                        v, idx = _errors.group_mean_values(g, len(levels), None, f, row, levels,
                                                        sums=ry)
                     except dg.NotApplicableError as err:
                         out.append((row, where, "note", err, None))
@@ -539,7 +540,7 @@ class DaskTrajectorySet:
 
         # the cells, in the order of the in-memory table
         row_names = list(dg.TABLE1_ROWS)
-        cells = dg._Cells(row_names, ["Error"] + [dg._dcol(d) for d in degrees])
+        cells = _errors.Cells(row_names, ["Error"] + [_errors.dcol(d) for d in degrees])
         frame = cells.frame
         target = {"in": cells.frame, "cv": cells.cv_frame}
         specs = []  # (kind, values, global index) of each measured prediction
@@ -552,11 +553,11 @@ class DaskTrajectorySet:
                   "replicate cells": int(np.sum(n_cell == 2))}
         between = preds[0][3] / np.bincount(j, minlength=len(j_levels))[:, None, None]
         add(frame, "Between Subject", "Error", ("curves", between, j),
-            lambda d: float(np.median(dg._group_median(j, len(j_levels), d))))
+            lambda d: float(np.median(_errors.group_median(j, len(j_levels), d))))
         add(frame, "Slerp - Empirical", "Error",
             ("curves", np.zeros((1, m, 3)), np.zeros(n, dtype=np.intp)))
         for d in degrees:
-            add(frame, "Approximation", dg._dcol(d), ("own", d, None))
+            add(frame, "Approximation", _errors.dcol(d), ("own", d, None))
         split = np.cumsum([3 * (d - 1) for d in degrees])[:-1]
         pending = []
         for row, where, kind, v, idx in preds[1:]:
@@ -566,7 +567,7 @@ class DaskTrajectorySet:
                 add(target[where], row, "Error", ("curves", v, idx))
             else:
                 for d, block in zip(degrees, np.split(v, split, axis=1)):
-                    add(target[where], row, dg._dcol(d),
+                    add(target[where], row, _errors.dcol(d),
                         ("points", block.reshape(len(block), d - 1, 3), idx))
 
         # second pass: every distance of every trial
@@ -590,12 +591,12 @@ class DaskTrajectorySet:
         first = order[np.r_[True, cs[1:] != cs[:-1]]]
         first = first[n_cell[cell[first]] == 2]
         d_within = D[first, -1]
-        cells.store(frame, "Within Subject", "Error", lambda: dg._within_error(d_within))
-        cells.store(frame, "Slerp - Average", "Error", lambda: dg._median(D[:, -2], "Slerp"))
+        cells.store(frame, "Within Subject", "Error", lambda: _errors.within_error(d_within))
+        cells.store(frame, "Slerp - Average", "Error", lambda: _errors.median(D[:, -2], "Slerp"))
         for err in pending:
             cells.note(err)
         for (tgt, row, col, reduce), d in zip(cells.keys, D[:, :len(specs)].T):
-            cells._set(tgt, row, col, dg._median(d, row) if reduce is None else reduce(d))
+            cells._set(tgt, row, col, _errors.median(d, row) if reduce is None else reduce(d))
         desc = None if folds is None else folds.desc
         return dg.ErrorTable(*cells.tables(), pd.Series(counts), desc, cells.notes)
 
@@ -779,7 +780,7 @@ def _pass_cell_moments(part, table, spec, n_points, degree, basis, n_knots, cell
     Y = P.reshape(len(P), -1)
     u, inv = np.unique(cell, return_inverse=True)
     inv = inv.astype(np.intp).ravel()
-    S = dg._group_sum(inv, len(u), Y)
+    S = _errors.group_sum(inv, len(u), Y)
     n_f = np.bincount(inv, minlength=len(u)).astype(float)
     R = Y - (S / n_f[:, None])[inv]
     return ((u, S), R.T @ R, Xw.T @ Y, sr.alpha.sum(axis=0),

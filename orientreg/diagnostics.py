@@ -22,14 +22,19 @@ one least-squares solve per degree.
 
 import numpy as np
 import pandas as pd
-from scipy import optimize, sparse
+from scipy import optimize
 
 from orientreg import compat
 from orientreg._display import SummaryDisplay
+from orientreg._errors import (
+    Cells, check_degrees, column_space, cv_folds, dcol, distances, group_mean,
+    group_mean_values, group_median, level_codes, median, NotApplicableError, ols_prediction,
+    origin, parse_folds, Prediction, within_distances, within_error, zero_codes,
+)
 from orientreg import quaternion as oq
 from orientreg._progress import progress as _progress
-from orientreg._validation import first_ids
-from orientreg.bezier import _apply_fit, _degree, _fit_matrix, bernstein, curve_distance, fit_curves
+from orientreg._validation import first_ids, integer
+from orientreg.bezier import curve_distance, fit_curves, fit_degrees
 from orientreg.formula import formula_design, uses_columns
 from orientreg.residuals import SlerpResiduals
 
@@ -74,28 +79,6 @@ TABLE1_ROWS = (
     "Task Predictor",
 )
 
-# Smallest eigenvalue of the complement's Gram matrix U_{-G}' U_{-G} (the
-# eigenvalues lie in [0, 1]) below which leaving fold G out is unestimable.
-_RANK_TOL = 1e-10
-
-
-class NotApplicableError(ValueError):
-    """A measure that the data cannot provide (no replicates, an unseen level).
-
-    Raised by the single-measure functions; :func:`error_table` and
-    :func:`compare_models` catch it, leave the cell empty and keep the
-    message in :attr:`ErrorTable.notes`.
-
-    Examples
-    --------
-    >>> Z = np.zeros((2, 3, 3))
-    >>> try:
-    ...     group_mean_error(Z, ["a", "b"], cv=np.array([0, 1]))
-    ... except NotApplicableError as err:
-    ...     print(str(err)[:40])
-    mean by group: not applicable under leav
-    """
-
 
 # --------------------------------------------------------------------------
 # inputs
@@ -132,189 +115,8 @@ def _residual_curves(residuals):
     return Z, np.linspace(0.0, 1.0, m), pd.DataFrame(index=pd.RangeIndex(n, name="trial"))
 
 
-def _codes(trials, key, what):
-    """Integer codes ``0..G-1`` (sorted levels) and the levels for a grouping.
-
-    ``key`` names a column of ``trials`` or is an array with one label per trial.
-    """
-    n = len(trials)
-    if isinstance(key, str):
-        if key not in trials.columns:
-            raise ValueError(
-                f"{what} column {key!r} not in the trial table; columns are "
-                f"{list(trials.columns)}"
-            )
-        values = trials[key].to_numpy()
-        name = key
-    else:
-        values = np.asarray(key)
-        name = what
-        if values.shape != (n,):
-            raise ValueError(f"{what} labels must have shape ({n},); got {values.shape}")
-    codes, levels = pd.factorize(values, sort=True)
-    if np.any(codes < 0):
-        bad = first_ids(trials.index[codes < 0])
-        raise ValueError(f"{name} is missing for trials {bad}")
-    return codes.astype(np.intp), pd.Index(levels, name=name)
-
-
-def _degrees(degrees):
-    degrees = [_degree(d) for d in np.atleast_1d(degrees).tolist()]
-    if len(set(degrees)) != len(degrees) or not degrees:
-        raise ValueError(f"degrees must be distinct and non-empty; got {degrees}")
-    return degrees
-
-
-# --------------------------------------------------------------------------
-# group operations (no loops over trials)
-
-
-def _group_sum(codes, n_groups, X):
-    """Sums of the rows of ``X`` (n, ...) within groups, shape (n_groups, ...).
-
-    One sparse indicator-matrix product: a single pass over ``X`` however
-    wide its rows (curves have ``3 n_points`` numbers), no copy of ``X``.
-    The indicator is built directly in CSC form (column ``i`` holds one 1 in
-    row ``codes[i]``): no COO-to-CSR sort, and the rows are summed in the
-    same order, so the sums are the same to the bit.
-    """
-    X = np.asarray(X, dtype=float)
-    n = len(codes)
-    ind = sparse.csc_array((np.ones(n), codes, np.arange(n + 1)), shape=(n_groups, n))
-    return np.asarray(ind @ X.reshape(n, -1)).reshape((n_groups,) + X.shape[1:])
-
-
-def _group_mean(codes, n_groups, X):
-    counts = np.bincount(codes, minlength=n_groups)
-    S = _group_sum(codes, n_groups, X)
-    return S / counts.reshape((-1,) + (1,) * (S.ndim - 1))
-
-
-def _group_median(codes, n_groups, x):
-    """Median of ``x`` within each (non-empty) group, as :func:`numpy.median`."""
-    order = np.lexsort((x, codes))
-    xs = x[order]
-    counts = np.bincount(codes, minlength=n_groups)
-    starts = np.cumsum(counts) - counts
-    return 0.5 * (xs[starts + (counts - 1) // 2] + xs[starts + counts // 2])
-
-
-def _median(x, what):
-    if x.size == 0:
-        raise NotApplicableError(f"{what}: no curves to take the median over")
-    return float(np.median(x))
-
-
-# Trials per block in the distance passes: a block of 256 curves of 50
-# points is 300 kB, so the curves, one prediction and the squared distances
-# stay in the 4 MB second-level cache (with 2048 trials per block the table
-# took 10% longer at 1k trials and 30% longer at 10k).
-_CHUNK = 256
-
-
-class _Prediction:
-    """The predicted curve of every trial, stored compactly.
-
-    Trial ``i`` is predicted by ``values[index[i]]`` (``values[i]`` when
-    ``index`` is None): interior control points ``(G, d - 1, 3)``, or curves
-    on the grid ``(G, n_points, 3)`` when ``curves`` is true.  Group means are
-    kept once per group, never copied per trial.
-    """
-
-    def __init__(self, values, index=None, curves=False):
-        self.values, self.index, self.curves = values, index, curves
-        # group values by coordinate, point and group, (3, k or n_points, G):
-        # a block's values are then a take along the last axis (per-trial
-        # values are not copied: a block is a transposed slice)
-        self._by_coord = None if index is None else np.ascontiguousarray(
-            values.transpose(2, 1, 0))
-
-    def block(self, a, b, bases, Zb, out):
-        """``Z - prediction`` for trials ``a:b`` by component, into ``out`` (3, n_points, b - a).
-
-        ``Zb`` is the block of curves laid out the same way.  ``bases[k]`` is
-        the design (n_points, k): control points become curves by one matrix
-        product per coordinate.
-        """
-        if self.index is None:
-            V = self.values[a:b].transpose(2, 1, 0)
-        else:
-            V = np.take(self._by_coord, self.index[a:b], axis=2)
-        if not self.curves:
-            V = np.matmul(bases[V.shape[1]], V, out=out)
-        return np.subtract(Zb, V, out=out)
-
-
-def _origin(Z):
-    """The slerp itself: the zero curve for every trial."""
-    return _Prediction(np.zeros((1,) + Z.shape[1:]), np.zeros(len(Z), dtype=np.intp), curves=True)
-
-
-def _zero(n):
-    return np.zeros(n, dtype=np.intp)
-
-
-def _distances(Z, t, preds):
-    """``dist(r_i, prediction_i)`` for every trial and prediction, shape (n,) each.
-
-    One pass over ``Z`` in blocks of trials, every prediction per block.  The
-    block is laid out by coordinate and grid point, (3, n_points, trials),
-    so that every operation runs on contiguous rows of trials: the norm over
-    a trailing axis of length 3 is several times slower, and the maximum
-    over the grid is then an elementwise maximum of rows (faster than
-    reducing each trial's row of 50 points; figures in ``docs/benchmarks.rst``).  Every operation writes
-    into one of three buffers of the block's size, which stay in cache.
-    """
-    n, m = Z.shape[:2]
-    bases = {k: np.ascontiguousarray(bernstein(t, k + 1)[:, 1:-1])
-             for k in {p.values.shape[1] for p in preds if not p.curves}}
-    out = [np.empty(n) for _ in preds]
-    for a in range(0, n, _CHUNK):  # blocks of trials, not trials
-        b = min(a + _CHUNK, n)
-        if a == 0 or b - a != _CHUNK:  # buffers for the first and a shorter last block
-            Zb, E = np.empty((3, m, b - a)), np.empty((3, m, b - a))
-            acc = np.empty((m, b - a))
-        Zb[...] = Z[a:b].transpose(2, 1, 0)
-        for p, o in zip(preds, out):
-            p.block(a, b, bases, Zb, E)
-            np.square(E, out=E)
-            np.add(E[0], E[1], out=acc)
-            acc += E[2]
-            np.max(acc, axis=0, out=o[a:b])
-    return [np.sqrt(o) for o in out]
-
-
-def _fit_all(Z, t, degrees):
-    """Least-squares interior control points at several degrees, ``{d: (n, d - 1, 3)}``.
-
-    :func:`orientreg.bezier.fit_curves` at every degree, in one matrix product.
-    """
-    A = [_fit_matrix(t, d) for d in degrees]
-    P = _apply_fit(np.concatenate(A), Z)
-    return dict(zip(degrees, np.split(P, np.cumsum([a.shape[0] for a in A])[:-1], axis=-2)))
-
-
 # --------------------------------------------------------------------------
 # the distance and the measures
-
-
-def _within_distances(Z, s, j):
-    """Distances of the replicate pairs to their mean; ``s``, ``j`` subject and task codes."""
-    cell = s * (j.max() + 1) + j
-    order = np.argsort(cell, kind="stable")
-    cs = cell[order]
-    starts = np.flatnonzero(np.r_[True, cs[1:] != cs[:-1]])
-    counts = np.diff(np.r_[starts, len(cs)])
-    pairs = starts[counts == 2]
-    first, second = order[pairs], order[pairs + 1]
-    t = np.linspace(0.0, 1.0, Z.shape[1])
-    out = np.empty(len(pairs))
-    step = 16 * _CHUNK  # pairs gathered at a time: no whole-set copies
-    for a in range(0, len(pairs), step):
-        # r_1 - (r_1 + r_2)/2 = (r_1 - r_2)/2: the same for both members
-        half = 0.5 * (Z[first[a:a + step]] - Z[second[a:a + step]])
-        out[a:a + step] = _distances(half, t, [_origin(half)])[0]
-    return out
 
 
 def within_subject_error(residuals, subject="subject", task="task"):
@@ -355,17 +157,9 @@ def within_subject_error(residuals, subject="subject", task="task"):
     0.1
     """
     Z, _, trials = _residual_curves(residuals)
-    s, _ = _codes(trials, subject, "subject")
-    j, _ = _codes(trials, task, "task")
-    return _within_error(_within_distances(Z, s, j))
-
-
-def _within_error(d):
-    if d.size == 0:
-        raise NotApplicableError(
-            "Within Subject: no (subject, task) cell holds exactly two trials"
-        )
-    return float(np.median(d))
+    s, _ = level_codes(trials, subject, "subject")
+    j, _ = level_codes(trials, task, "task")
+    return within_error(within_distances(Z, s, j))
 
 
 def between_subject_error(residuals, task="task"):
@@ -398,10 +192,10 @@ def between_subject_error(residuals, task="task"):
     0.2
     """
     Z, t, trials = _residual_curves(residuals)
-    j, levels = _codes(trials, task, "task")
+    j, levels = level_codes(trials, task, "task")
     G = len(levels)
-    (d,) = _distances(Z, t, [_Prediction(_group_mean(j, G, Z), j, curves=True)])
-    return float(np.median(_group_median(j, G, d)))
+    (d,) = distances(Z, t, [Prediction(group_mean(j, G, Z), j, curves=True)])
+    return float(np.median(group_median(j, G, d)))
 
 
 def slerp_error(residuals):
@@ -430,7 +224,7 @@ def slerp_error(residuals):
     0.2
     """
     Z, t, _ = _residual_curves(residuals)
-    return _median(_distances(Z, t, [_origin(Z)])[0], "Slerp")
+    return median(distances(Z, t, [origin(Z)])[0], "Slerp")
 
 
 def approximation_error(residuals, degree=2):
@@ -461,8 +255,8 @@ def approximation_error(residuals, degree=2):
     True
     """
     Z, t, _ = _residual_curves(residuals)
-    d = _degree(degree)
-    return _median(_distances(Z, t, [_Prediction(fit_curves(Z, d, t=t))])[0], "Approximation")
+    d = integer(degree, "degree", 1)
+    return median(distances(Z, t, [Prediction(fit_curves(Z, d, t=t))])[0], "Approximation")
 
 
 def null_error(residuals, degree=2, cv=None, seed=0):
@@ -532,9 +326,9 @@ def null_average_error(residuals, cv=None, seed=0):
     0.3
     """
     Z, t, trials = _residual_curves(residuals)
-    values, index = _group_mean_values(_zero(len(Z)), 1, Z, _folds(trials, cv, seed),
+    values, index = group_mean_values(zero_codes(len(Z)), 1, Z, parse_folds(trials, cv, seed),
                                        "Null Average")
-    return _median(_distances(Z, t, [_Prediction(values, index, True)])[0], "Null Average")
+    return median(distances(Z, t, [Prediction(values, index, True)])[0], "Null Average")
 
 
 def group_mean_error(residuals, group, degree=2, cv=None, seed=0):
@@ -587,13 +381,13 @@ def group_mean_error(residuals, group, degree=2, cv=None, seed=0):
     0.0
     """
     Z, t, trials = _residual_curves(residuals)
-    d = _degree(degree)
-    g, levels = _codes(trials, group, "group")
+    d = integer(degree, "degree", 1)
+    g, levels = level_codes(trials, group, "group")
     name = group if isinstance(group, str) else "group"
     P = fit_curves(Z, d, t=t)
-    values, index = _group_mean_values(g, len(levels), P, _folds(trials, cv, seed),
+    values, index = group_mean_values(g, len(levels), P, parse_folds(trials, cv, seed),
                                        f"mean by {name}", levels)
-    return _median(_distances(Z, t, [_Prediction(values, index)])[0], f"mean by {name}")
+    return median(distances(Z, t, [Prediction(values, index)])[0], f"mean by {name}")
 
 
 def model_error(residuals, model, degree=2, cv=None, seed=0):
@@ -665,121 +459,16 @@ def model_error(residuals, model, degree=2, cv=None, seed=0):
             )
         if cv is not None:
             raise ValueError("cv needs a formula: fitted control points cannot be refitted")
-        return _median(_distances(Z, t, [_Prediction(P)])[0], "model")
-    d = _degree(degree)
+        return median(distances(Z, t, [Prediction(P)])[0], "model")
+    d = integer(degree, "degree", 1)
     X, cols = _design(model, trials)
     P = fit_curves(Z, d, t=t)
-    pred = _ols_prediction(X, P.reshape(len(Z), -1), _folds(trials, cv, seed), model, cols)
-    return _median(_distances(Z, t, [_Prediction(pred.reshape(P.shape))])[0], model)
+    pred = ols_prediction(X, P.reshape(len(Z), -1), parse_folds(trials, cv, seed), model, cols)
+    return median(distances(Z, t, [Prediction(pred.reshape(P.shape))])[0], model)
 
 
 # --------------------------------------------------------------------------
 # predictions, in and out of sample
-
-
-def cv_folds(n_trials, k, seed=0):
-    """A deterministic k-fold split of trials.
-
-    Parameters
-    ----------
-    n_trials : int
-        Number of trials.
-    k : int
-        Number of folds, ``2 <= k <= n_trials``.
-    seed : int, default 0
-        Seed of :func:`numpy.random.default_rng`.
-
-    Returns
-    -------
-    ndarray of int, shape (n_trials,)
-        Fold of each trial; the fold sizes differ by at most one.
-
-    Examples
-    --------
-    >>> f = cv_folds(10, 3, seed=1)
-    >>> np.bincount(f)
-    array([4, 3, 3])
-    >>> bool(np.all(f == cv_folds(10, 3, seed=1)))
-    True
-    """
-    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 2 <= k <= n_trials:
-        raise ValueError(f"k-fold cross-validation needs 2 <= k <= {n_trials} trials; got {k!r}")
-    folds = np.empty(n_trials, dtype=np.intp)
-    folds[np.random.default_rng(seed).permutation(n_trials)] = np.arange(n_trials) % k
-    return folds
-
-
-class _Folds:
-    """Fold of each trial (codes 0..F-1), the fold names and a description."""
-
-    def __init__(self, codes, names, desc):
-        self.codes, self.names, self.desc = codes, [str(x) for x in names], desc
-
-
-def _folds(trials, cv, seed=0, aliases=None, known=None):
-    """The :class:`_Folds` of a ``cv`` argument (None for in-sample).
-
-    ``cv`` is None, an int k (k-fold), a column name of ``trials`` (leave one
-    level out; ``aliases`` maps "subject"/"task" to their columns) or an array
-    of fold labels.  ``known`` maps column names to their :func:`_codes`
-    already computed.
-    """
-    if cv is None:
-        return None
-    n = len(trials)
-    if isinstance(cv, (int, np.integer)) and not isinstance(cv, bool):
-        k = int(cv)
-        return _Folds(cv_folds(n, k, seed), range(k), f"{k}-fold cross-validation (seed {seed})")
-    if isinstance(cv, str):
-        col = (aliases or {}).get(cv, cv)
-        hit = (known or {}).get(col) if isinstance(col, str) else None
-        codes, levels = hit or _codes(trials, col, "cv")
-        word = cv if cv in (aliases or {}) else col
-        desc = f"leave one {word} out"
-    else:
-        codes, levels = _codes(trials, cv, "cv fold")
-        desc = "leave one fold out (given folds)"
-    if len(levels) < 2:
-        raise ValueError(f"cross-validation needs at least two folds; {desc} gives {len(levels)}")
-    return _Folds(codes, levels, desc)
-
-
-def _group_mean_values(g, n_groups, X, folds, what, levels=None, sums=None):
-    """Group means of the rows of ``X`` (n, ...), in or out of sample.
-
-    Returns ``(values, index)``: trial ``i`` is predicted by ``values[index[i]]``.
-    In sample the values are the group means; out of sample there is one per
-    (group, fold) cell, ``(S_g - S_gf) / (n_g - n_gf)``.  ``sums(codes, k)``,
-    if given, stands for ``_group_sum(codes, k, X)`` (``orientreg.dask`` sums
-    by partition).
-    """
-    if sums is not None:
-        X = None
-    else:
-        def sums(codes, k):
-            return _group_sum(codes, k, X)
-    if folds is None:
-        counts = np.bincount(g, minlength=n_groups)
-        S = sums(g, n_groups)
-        return S / counts.reshape((-1,) + (1,) * (S.ndim - 1)), g
-    F = len(folds.names)
-    cell = g * F + folds.codes
-    cell_codes, cells = pd.factorize(cell, sort=True)
-    n_g = np.bincount(g, minlength=n_groups)
-    n_c = np.bincount(cell_codes, minlength=len(cells))
-    rest = n_g[g] - n_c[cell_codes]
-    if np.any(rest == 0):
-        lost = np.unique(g[rest == 0])
-        names = "" if levels is None else " (" + ", ".join(
-            repr(str(levels[i])) for i in lost[:5]) + (", ..." if lost.size > 5 else "") + ")"
-        raise NotApplicableError(
-            f"{what}: not applicable under {folds.desc}: {lost.size} of {n_groups} levels"
-            f"{names} have no trial outside the held-out fold to predict them from"
-        )
-    cell_g = np.asarray(cells) // F
-    S = sums(g, n_groups)[cell_g] - sums(cell_codes, len(cells))
-    rest = n_g[cell_g] - n_c
-    return S / rest.reshape((-1,) + (1,) * (S.ndim - 1)), cell_codes
 
 
 def _design(formula, trials):
@@ -790,72 +479,6 @@ def _design(formula, trials):
     """
     X = formula_design(formula, trials, "the trial table")
     return X.to_numpy(dtype=float), list(X.columns)
-
-
-def _column_space(X):
-    """Orthonormal basis ``U`` (n, r) of the column space of ``X``."""
-    U, s, _ = np.linalg.svd(X, full_matrices=False)
-    tol = s[0] * max(X.shape) * np.finfo(float).eps if s.size and s[0] > 0 else 0.0
-    # C order: the fold solves gather rows of U (faster than from the
-    # column-major U that LAPACK returns; docs/benchmarks.rst)
-    return np.ascontiguousarray(U[:, s > tol])
-
-
-def _ols_prediction(X, Y, folds, formula, columns, U=None):
-    """OLS fitted values of ``Y`` (n, q) on ``X`` (n, p), or held-out predictions.
-
-    ``U`` is the orthonormal basis of ``X`` if already known.
-    """
-    U = _column_space(X) if U is None else U
-    e = Y - U @ (U.T @ Y)
-    if folds is None:
-        return Y - e
-    n, r = U.shape
-    order = np.argsort(folds.codes, kind="stable")
-    counts = np.bincount(folds.codes, minlength=len(folds.names))
-    F, L = len(counts), counts.max()
-    fs = folds.codes[order]
-    pos = np.arange(n) - np.repeat(np.cumsum(counts) - counts, counts)
-    Upad = np.zeros((F, L, r))
-    Upad[fs, pos] = U[order]
-    Epad = np.zeros((F, L, Y.shape[1]))
-    Epad[fs, pos] = e[order]
-    Ut = np.swapaxes(Upad, 1, 2)
-    if L <= r:  # small blocks: (I - H_GG)^{-1} e_G directly, (F, L, L) systems
-        A = np.eye(L) - Upad @ Ut  # padded rows give identity rows
-    else:  # large blocks: Woodbury in the design's dimension, (F, r, r) systems
-        A = np.eye(r) - Ut @ Upad  # U_{-G}' U_{-G}
-    # The non-unit eigenvalues of the two forms agree; zero means unestimable.
-    bad = np.flatnonzero(np.linalg.eigvalsh(A)[:, 0] < _RANK_TOL) if r else []
-    if len(bad):
-        raise NotApplicableError(_unestimable_message(X, folds, bad, formula, columns))
-    if L <= r:
-        Eout = np.linalg.solve(A, Epad)
-    else:
-        Eout = Epad + Upad @ np.linalg.solve(A, Ut @ Epad)
-    e_out = np.empty_like(e)
-    e_out[order] = Eout[fs, pos]
-    return Y - e_out
-
-
-def _unestimable_message(X, folds, bad, formula, columns):
-    """Say which held-out folds leave the design unestimable and why."""
-    parts = []
-    for f in bad[:3]:  # only the folds reported, never the trials
-        keep = folds.codes != f
-        empty = np.flatnonzero(~np.any(X[keep] != 0, axis=0))
-        if empty.size:
-            why = f"no trial outside it has column(s) {[columns[i] for i in empty[:5]]}"
-        else:
-            rank = np.linalg.matrix_rank(X[keep])
-            why = f"the design of the other trials has rank {rank} < {np.linalg.matrix_rank(X)}"
-        parts.append(f"{folds.names[f]!r}: {why}")
-    more = f" (and {len(bad) - 3} more folds)" if len(bad) > 3 else ""
-    return (
-        f"formula {formula!r}: not estimable under {folds.desc}; leaving out "
-        + "; ".join(parts) + more
-        + ". A factor level seen only in the held-out fold cannot be predicted."
-    )
 
 
 # --------------------------------------------------------------------------
@@ -994,59 +617,11 @@ class ErrorTable(SummaryDisplay):
         return f"<ErrorTable: {len(self.frame)} rows x {len(self.frame.columns)} columns{cv}>"
 
 
-def _dcol(d):
-    return f"d = {d}"
-
-
-class _Cells:
-    """The cells of a table: predictions are gathered first, then measured in one pass.
-
-    A :class:`NotApplicableError` met while predicting leaves the cell NaN and
-    keeps its message as a note.
-    """
-
-    def __init__(self, rows, cols):
-        self.rows, self.cols = pd.Index(rows, name="Model"), list(cols)
-        self._at = ({r: i for i, r in enumerate(rows)}, {c: j for j, c in enumerate(cols)})
-        # the in-sample and out-of-sample cells, made DataFrames by tables()
-        self.frame = np.full((len(rows), len(cols)), np.nan)
-        self.cv_frame = self.frame.copy()
-        self.notes, self.keys, self.preds = [], [], []
-
-    def note(self, err):
-        if str(err) not in self.notes:
-            self.notes.append(str(err))
-
-    def _set(self, target, row, col, value):
-        target[self._at[0][row], self._at[1][col]] = value
-
-    def store(self, target, row, col, fn):
-        """Store the figure ``fn()`` now (a cell that is not a prediction to measure)."""
-        try:
-            self._set(target, row, col, fn())
-        except NotApplicableError as err:
-            self.note(err)
-
-    def add_prediction(self, target, row, col, pred, reduce=None):
-        """Measure ``pred`` later; ``reduce`` turns distances into the figure."""
-        self.keys.append((target, row, col, reduce))
-        self.preds.append(pred)
-
-    def measure(self, Z, t):
-        for (target, row, col, reduce), d in zip(self.keys, _distances(Z, t, self.preds)):
-            self._set(target, row, col, _median(d, row) if reduce is None else reduce(d))
-
-    def tables(self):
-        """The in-sample and out-of-sample cells as DataFrames."""
-        return tuple(pd.DataFrame(v, index=self.rows, columns=self.cols)
-                     for v in (self.frame, self.cv_frame))
-
-
 def _predict_model_rows(cells, Z, trials, P, rows, folds):
     """Predictions of the group-mean and formula rows at every degree, in and out of sample.
 
     ``rows`` maps a row name to ``("group", (codes, levels))`` (see
-    :func:`_codes`) or ``("formula", f)``.
+    :func:`level_codes`) or ``("formula", f)``.
     The control points of all degrees are stacked side by side, so each row
     costs one group sum (or one projection and one batched fold solve).
     """
@@ -1062,21 +637,21 @@ def _predict_model_rows(cells, Z, trials, P, rows, folds):
             g, levels = spec
         else:
             X, cols = _design(spec, trials)
-            U = _column_space(X)  # one SVD per formula, shared in and out of sample
+            U = column_space(X)  # one SVD per formula, shared in and out of sample
         for f, target in ((None, cells.frame), (folds, cells.cv_frame)):
             if target is cells.cv_frame and folds is None:
                 continue
             try:
                 if kind == "group":
-                    values, index = _group_mean_values(g, len(levels), Y, f, row, levels)
+                    values, index = group_mean_values(g, len(levels), Y, f, row, levels)
                 else:
-                    values, index = _ols_prediction(X, Y, f, spec, cols, U), None
+                    values, index = ols_prediction(X, Y, f, spec, cols, U), None
             except NotApplicableError as err:
                 cells.note(err)
                 continue
             for d, block in zip(degrees, np.split(values, split, axis=1)):
-                pred = _Prediction(block.reshape(len(block), d - 1, 3), index)
-                cells.add_prediction(target, row, _dcol(d), pred)
+                pred = Prediction(block.reshape(len(block), d - 1, 3), index)
+                cells.add_prediction(target, row, dcol(d), pred)
 
 
 def _is_mixed(spec):
@@ -1119,7 +694,7 @@ def _mixed_rows(cells, row, spec, degrees, folds):
             cells.note(err)
             continue
         for d in degrees:
-            cells.add_prediction(target, row, _dcol(d), _Prediction(preds[d]))
+            cells.add_prediction(target, row, dcol(d), Prediction(preds[d]))
 
 
 def _check_models(models, fixed_rows=()):
@@ -1147,41 +722,41 @@ def _paper_table(emp, avg, subject, task, degrees, models, cv, seed, alt=None):
     """
     Z, t, trials = _residual_curves(emp)
     n = len(Z)
-    degrees = _degrees(degrees)
+    degrees = check_degrees(degrees)
     models, row_names = _check_models(models, TABLE1_ROWS)
-    cols = ["Error"] + [_dcol(d) for d in degrees]
-    cells = _Cells(row_names, cols)
+    cols = ["Error"] + [dcol(d) for d in degrees]
+    cells = Cells(row_names, cols)
     frame = cells.frame
     # subject and task codes: once for every use
-    s, s_levels = _codes(trials, subject, "subject")
-    j, j_levels = _codes(trials, task, "task")
+    s, s_levels = level_codes(trials, subject, "subject")
+    j, j_levels = level_codes(trials, task, "task")
     known = {k: v for k, v in ((subject, (s, s_levels)), (task, (j, j_levels)))
              if isinstance(k, str)}
-    folds = _folds(trials, cv, seed, {"subject": subject, "task": task}, known)
-    P = _fit_all(Z, t, degrees)
-    d_within = _within_distances(Z, s, j)  # once, for both uses
+    folds = parse_folds(trials, cv, seed, {"subject": subject, "task": task}, known)
+    P = fit_degrees(Z, t, degrees)
+    d_within = within_distances(Z, s, j)  # once, for both uses
     counts = {"trials": n, "subjects": len(s_levels), "tasks": len(j_levels),
               "replicate cells": len(d_within)}
     cells.store(frame, "Within Subject", "Error",
-              lambda: _within_error(d_within))
+              lambda: within_error(d_within))
     cells.add_prediction(frame, "Between Subject", "Error",
-              _Prediction(_group_mean(j, len(j_levels), Z), j, curves=True),
-              lambda d: float(np.median(_group_median(j, len(j_levels), d))))
-    cells.add_prediction(frame, "Slerp - Empirical", "Error", _origin(Z))
+              Prediction(group_mean(j, len(j_levels), Z), j, curves=True),
+              lambda d: float(np.median(group_median(j, len(j_levels), d))))
+    cells.add_prediction(frame, "Slerp - Empirical", "Error", origin(Z))
     if avg is None:
         cells.notes.append("Slerp - Average: needs the raw trajectories (pass a TrajectorySet)")
     else:
         cells.store(frame, "Slerp - Average", "Error", lambda: slerp_error(avg))
     for d in degrees:
-        cells.add_prediction(frame, "Approximation", _dcol(d), _Prediction(P[d]))
+        cells.add_prediction(frame, "Approximation", dcol(d), Prediction(P[d]))
     for f, target in ((None, frame), (folds, cells.cv_frame)):
         if target is cells.cv_frame and folds is None:
             continue
-        values, index = _group_mean_values(_zero(n), 1, Z, f, "Null Average")
+        values, index = group_mean_values(zero_codes(n), 1, Z, f, "Null Average")
         cells.add_prediction(target, "Null Average", "Error",
-                             _Prediction(values, index, curves=True))
+                             Prediction(values, index, curves=True))
     # codes with their levels: notes name the levels
-    rows = {"Null": ("group", (_zero(n), pd.Index([0], name="Null"))),
+    rows = {"Null": ("group", (zero_codes(n), pd.Index([0], name="Null"))),
             "Subject Predictor": ("group", (s, s_levels)),
             "Task Predictor": ("group", (j, j_levels))}
     return _finish_table(cells, emp, Z, t, trials, P, rows, models, folds, counts, cols, alt)
@@ -1190,12 +765,12 @@ def _paper_table(emp, avg, subject, task, degrees, models, cv, seed, alt=None):
 def _models_table(residuals, degrees, models, cv, seed):
     """The table of :func:`compare_models`: one row per model."""
     Z, t, trials = _residual_curves(residuals)
-    degrees = _degrees(degrees)
+    degrees = check_degrees(degrees)
     models, row_names = _check_models(models)
-    cols = [_dcol(d) for d in degrees]
-    cells = _Cells(row_names, cols)
-    folds = _folds(trials, cv, seed, None, {})
-    P = _fit_all(Z, t, degrees)
+    cols = [dcol(d) for d in degrees]
+    cells = Cells(row_names, cols)
+    folds = parse_folds(trials, cv, seed, None, {})
+    P = fit_degrees(Z, t, degrees)
     return _finish_table(cells, residuals, Z, t, trials, P, {}, models, folds,
                          {"trials": len(Z)}, cols)
 
@@ -1236,11 +811,11 @@ def _predicted_speed_rows(tables, alt, Z, t, trials, P, rows, folds, cols, notes
     for f, Z_alt, which in ((None, alt["in"], 0), (folds, alt.get("cv"), 1)):
         if which == 1 and folds is None:
             continue
-        c = _Cells(list(names.values()), cols)
+        c = Cells(list(names.values()), cols)
         target = c.frame if f is None else c.cv_frame
-        values, index = _group_mean_values(_zero(n), 1, Z, f, names["Null Average"])
+        values, index = group_mean_values(zero_codes(n), 1, Z, f, names["Null Average"])
         c.add_prediction(target, names["Null Average"], "Error",
-                         _Prediction(values, index, curves=True))
+                         Prediction(values, index, curves=True))
         _predict_model_rows(c, Z, trials, P, {names[r]: v for r, v in rows.items()}, f)
         c.measure(Z_alt, t)
         notes.extend(x for x in c.notes if x not in notes)
@@ -1279,7 +854,7 @@ def _predicted_speed_residuals(ts, emp, avg, predicted_speed, speed_model, cv, s
     n_frames = np.diff(off)
     rows = np.repeat(np.arange(len(n_frames)), n_frames)
     rel = relative_time(off)
-    folds = _folds(trials, cv, seed, {"subject": subject, "task": task})
+    folds = parse_folds(trials, cv, seed, {"subject": subject, "task": task})
 
     def residuals(alpha):
         alpha = alpha.copy()
@@ -1620,7 +1195,7 @@ def distortion_report(residuals, quantiles=(0.5, 0.9, 0.99, 1.0)):
     if q.ndim != 1 or np.any((q < 0) | (q > 1)):
         raise ValueError(f"quantiles must lie in [0, 1]; got {quantiles!r}")
     Z, t, _ = _residual_curves(residuals)
-    radius = np.quantile(_distances(Z, t, [_origin(Z)])[0], q)
+    radius = np.quantile(distances(Z, t, [origin(Z)])[0], q)
     dist = np.atleast_1d(tangent_distortion(np.minimum(radius, np.pi)))
     with np.errstate(invalid="ignore", divide="ignore"):
         rel = np.where(radius > 0, dist / np.where(radius > 0, radius, 1.0), 0.0)

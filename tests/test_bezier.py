@@ -363,3 +363,13 @@ def test_to_frame_with_trials_refuses_clashing_columns():
     with pytest.raises(ValueError, match=r"\['P1_x'\] named like control points"):
         c.to_frame(trials=True)
     assert list(c.to_frame().columns) == ["P1_x", "P1_y", "P1_z"]
+
+
+def test_fit_degrees_equals_fit_curves_per_degree():
+    rng = np.random.default_rng(3)
+    t = np.linspace(0.0, 1.0, 17)
+    Z = rng.normal(size=(5, 17, 3))
+    Z[:, 0] = Z[:, -1] = 0.0
+    P = bezier.fit_degrees(Z, t, [2, 3, 4])
+    for d in (2, 3, 4):
+        np.testing.assert_allclose(P[d], bezier.fit_curves(Z, d, t=t), rtol=0, atol=1e-12)

@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation, Slerp
 
+from orientreg import _errors
 from orientreg import diagnostics as dg
 from orientreg.bezier import bernstein, eval_bezier, fit_bezier
 from orientreg.residuals import SlerpResiduals
@@ -516,7 +517,7 @@ def test_too_few_grid_points_for_the_degrees(n_points):
 
 
 def test_blocked_distance_pass_spans_blocks(monkeypatch):
-    monkeypatch.setattr(dg, "_CHUNK", 7)  # several blocks, a ragged last one
+    monkeypatch.setattr(_errors, "CHUNK", 7)  # several blocks, a ragged last one
     sr = random_study(seed=11)
     want = loop_measures(sr, (2,))
     assert dg.null_error(sr, 2) == pytest.approx(want["Null", 2], abs=1e-12)

@@ -1,0 +1,440 @@
+"""The Table 1 engine: predictions, distances, group operations and folds.
+
+Private: :mod:`orientreg.diagnostics` (in memory) and :mod:`orientreg.dask`
+(by partition) both run these kernels, so the two paths compute the same
+figures the same way.  A prediction of every trial's residual curve is a
+:class:`Prediction` (per-trial or per-group control points or curves);
+:func:`distances` measures every trial against several predictions in one
+blocked pass; :class:`Cells` gathers the predictions of a table and its
+figures; :func:`group_mean_values` gives group means in sample and held-out
+ones out of sample from group *sums* (so that a caller may compute the sums
+elsewhere); :func:`ols_prediction` the held-out least-squares predictions of
+a formula row without refitting per fold.
+"""
+
+import numpy as np
+import pandas as pd
+from scipy import sparse
+
+from orientreg._validation import first_ids, integer
+from orientreg.bezier import bernstein
+
+
+# Smallest eigenvalue of the complement's Gram matrix U_{-G}' U_{-G} (the
+# eigenvalues lie in [0, 1]) below which leaving fold G out is unestimable.
+RANK_TOL = 1e-10
+
+
+class NotApplicableError(ValueError):
+    """A measure that the data cannot provide (no replicates, an unseen level).
+
+    Raised by the single-measure functions of :mod:`orientreg.diagnostics`;
+    :func:`~orientreg.diagnostics.error_table` and
+    :func:`~orientreg.diagnostics.compare_models` catch it, leave the cell
+    empty and keep the message in
+    :attr:`~orientreg.diagnostics.ErrorTable.notes`.
+
+    Examples
+    --------
+    >>> from orientreg.diagnostics import group_mean_error
+    >>> Z = np.zeros((2, 3, 3))
+    >>> try:
+    ...     group_mean_error(Z, ["a", "b"], cv=np.array([0, 1]))
+    ... except NotApplicableError as err:
+    ...     print(str(err)[:40])
+    mean by group: not applicable under leav
+    """
+
+
+def level_codes(trials, key, what):
+    """Integer codes ``0..G-1`` (sorted levels) and the levels for a grouping.
+
+    ``key`` names a column of ``trials`` or is an array with one label per trial.
+    """
+    n = len(trials)
+    if isinstance(key, str):
+        if key not in trials.columns:
+            raise ValueError(
+                f"{what} column {key!r} not in the trial table; columns are "
+                f"{list(trials.columns)}"
+            )
+        values = trials[key].to_numpy()
+        name = key
+    else:
+        values = np.asarray(key)
+        name = what
+        if values.shape != (n,):
+            raise ValueError(f"{what} labels must have shape ({n},); got {values.shape}")
+    codes, levels = pd.factorize(values, sort=True)
+    if np.any(codes < 0):
+        bad = first_ids(trials.index[codes < 0])
+        raise ValueError(f"{name} is missing for trials {bad}")
+    return codes.astype(np.intp), pd.Index(levels, name=name)
+
+
+def check_degrees(degrees):
+    degrees = [integer(d, "degree", 1) for d in np.atleast_1d(degrees).tolist()]
+    if len(set(degrees)) != len(degrees) or not degrees:
+        raise ValueError(f"degrees must be distinct and non-empty; got {degrees}")
+    return degrees
+
+
+def group_sum(codes, n_groups, X):
+    """Sums of the rows of ``X`` (n, ...) within groups, shape (n_groups, ...).
+
+    One sparse indicator-matrix product: a single pass over ``X`` however
+    wide its rows (curves have ``3 n_points`` numbers), no copy of ``X``.
+    The indicator is built directly in CSC form (column ``i`` holds one 1 in
+    row ``codes[i]``): no COO-to-CSR sort, and the rows are summed in the
+    same order, so the sums are the same to the bit.
+    """
+    X = np.asarray(X, dtype=float)
+    n = len(codes)
+    ind = sparse.csc_array((np.ones(n), codes, np.arange(n + 1)), shape=(n_groups, n))
+    return np.asarray(ind @ X.reshape(n, -1)).reshape((n_groups,) + X.shape[1:])
+
+
+def group_mean(codes, n_groups, X):
+    counts = np.bincount(codes, minlength=n_groups)
+    S = group_sum(codes, n_groups, X)
+    return S / counts.reshape((-1,) + (1,) * (S.ndim - 1))
+
+
+def group_median(codes, n_groups, x):
+    """Median of ``x`` within each (non-empty) group, as :func:`numpy.median`."""
+    order = np.lexsort((x, codes))
+    xs = x[order]
+    counts = np.bincount(codes, minlength=n_groups)
+    starts = np.cumsum(counts) - counts
+    return 0.5 * (xs[starts + (counts - 1) // 2] + xs[starts + counts // 2])
+
+
+def median(x, what):
+    if x.size == 0:
+        raise NotApplicableError(f"{what}: no curves to take the median over")
+    return float(np.median(x))
+
+
+# Trials per block in the distance passes: a block of 256 curves of 50
+# points is 300 kB, so the curves, one prediction and the squared distances
+# stay in the 4 MB second-level cache (with 2048 trials per block the table
+# took 10% longer at 1k trials and 30% longer at 10k).
+CHUNK = 256
+
+
+class Prediction:
+    """The predicted curve of every trial, stored compactly.
+
+    Trial ``i`` is predicted by ``values[index[i]]`` (``values[i]`` when
+    ``index`` is None): interior control points ``(G, d - 1, 3)``, or curves
+    on the grid ``(G, n_points, 3)`` when ``curves`` is true.  Group means are
+    kept once per group, never copied per trial.
+    """
+
+    def __init__(self, values, index=None, curves=False):
+        self.values, self.index, self.curves = values, index, curves
+        # group values by coordinate, point and group, (3, k or n_points, G):
+        # a block's values are then a take along the last axis (per-trial
+        # values are not copied: a block is a transposed slice)
+        self._by_coord = None if index is None else np.ascontiguousarray(
+            values.transpose(2, 1, 0))
+
+    def block(self, a, b, bases, Zb, out):
+        """``Z - prediction`` for trials ``a:b`` by component, into ``out`` (3, n_points, b - a).
+
+        ``Zb`` is the block of curves laid out the same way.  ``bases[k]`` is
+        the design (n_points, k): control points become curves by one matrix
+        product per coordinate.
+        """
+        if self.index is None:
+            V = self.values[a:b].transpose(2, 1, 0)
+        else:
+            V = np.take(self._by_coord, self.index[a:b], axis=2)
+        if not self.curves:
+            V = np.matmul(bases[V.shape[1]], V, out=out)
+        return np.subtract(Zb, V, out=out)
+
+
+def origin(Z):
+    """The slerp itself: the zero curve for every trial."""
+    return Prediction(np.zeros((1,) + Z.shape[1:]), np.zeros(len(Z), dtype=np.intp), curves=True)
+
+
+def zero_codes(n):
+    return np.zeros(n, dtype=np.intp)
+
+
+def distances(Z, t, preds):
+    """``dist(r_i, prediction_i)`` for every trial and prediction, shape (n,) each.
+
+    One pass over ``Z`` in blocks of trials, every prediction per block.  The
+    block is laid out by coordinate and grid point, (3, n_points, trials),
+    so that every operation runs on contiguous rows of trials: the norm over
+    a trailing axis of length 3 is several times slower, and the maximum
+    over the grid is then an elementwise maximum of rows (faster than
+    reducing each trial's row of 50 points; figures in ``docs/benchmarks.rst``).  Every operation writes
+    into one of three buffers of the block's size, which stay in cache.
+    """
+    n, m = Z.shape[:2]
+    bases = {k: np.ascontiguousarray(bernstein(t, k + 1)[:, 1:-1])
+             for k in {p.values.shape[1] for p in preds if not p.curves}}
+    out = [np.empty(n) for _ in preds]
+    for a in range(0, n, CHUNK):  # blocks of trials, not trials
+        b = min(a + CHUNK, n)
+        if a == 0 or b - a != CHUNK:  # buffers for the first and a shorter last block
+            Zb, E = np.empty((3, m, b - a)), np.empty((3, m, b - a))
+            acc = np.empty((m, b - a))
+        Zb[...] = Z[a:b].transpose(2, 1, 0)
+        for p, o in zip(preds, out):
+            p.block(a, b, bases, Zb, E)
+            np.square(E, out=E)
+            np.add(E[0], E[1], out=acc)
+            acc += E[2]
+            np.max(acc, axis=0, out=o[a:b])
+    return [np.sqrt(o) for o in out]
+
+
+def within_distances(Z, s, j):
+    """Distances of the replicate pairs to their mean; ``s``, ``j`` subject and task codes."""
+    cell = s * (j.max() + 1) + j
+    order = np.argsort(cell, kind="stable")
+    cs = cell[order]
+    starts = np.flatnonzero(np.r_[True, cs[1:] != cs[:-1]])
+    counts = np.diff(np.r_[starts, len(cs)])
+    pairs = starts[counts == 2]
+    first, second = order[pairs], order[pairs + 1]
+    t = np.linspace(0.0, 1.0, Z.shape[1])
+    out = np.empty(len(pairs))
+    step = 16 * CHUNK  # pairs gathered at a time: no whole-set copies
+    for a in range(0, len(pairs), step):
+        # r_1 - (r_1 + r_2)/2 = (r_1 - r_2)/2: the same for both members
+        half = 0.5 * (Z[first[a:a + step]] - Z[second[a:a + step]])
+        out[a:a + step] = distances(half, t, [origin(half)])[0]
+    return out
+
+
+def within_error(d):
+    if d.size == 0:
+        raise NotApplicableError(
+            "Within Subject: no (subject, task) cell holds exactly two trials"
+        )
+    return float(np.median(d))
+
+
+def cv_folds(n_trials, k, seed=0):
+    """A deterministic k-fold split of trials.
+
+    Parameters
+    ----------
+    n_trials : int
+        Number of trials.
+    k : int
+        Number of folds, ``2 <= k <= n_trials``.
+    seed : int, default 0
+        Seed of :func:`numpy.random.default_rng`.
+
+    Returns
+    -------
+    ndarray of int, shape (n_trials,)
+        Fold of each trial; the fold sizes differ by at most one.
+
+    Examples
+    --------
+    >>> f = cv_folds(10, 3, seed=1)
+    >>> np.bincount(f)
+    array([4, 3, 3])
+    >>> bool(np.all(f == cv_folds(10, 3, seed=1)))
+    True
+    """
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 2 <= k <= n_trials:
+        raise ValueError(f"k-fold cross-validation needs 2 <= k <= {n_trials} trials; got {k!r}")
+    folds = np.empty(n_trials, dtype=np.intp)
+    folds[np.random.default_rng(seed).permutation(n_trials)] = np.arange(n_trials) % k
+    return folds
+
+
+class Folds:
+    """Fold of each trial (codes 0..F-1), the fold names and a description."""
+
+    def __init__(self, codes, names, desc):
+        self.codes, self.names, self.desc = codes, [str(x) for x in names], desc
+
+
+def parse_folds(trials, cv, seed=0, aliases=None, known=None):
+    """The :class:`Folds` of a ``cv`` argument (None for in-sample).
+
+    ``cv`` is None, an int k (k-fold), a column name of ``trials`` (leave one
+    level out; ``aliases`` maps "subject"/"task" to their columns) or an array
+    of fold labels.  ``known`` maps column names to their :func:`level_codes`
+    already computed.
+    """
+    if cv is None:
+        return None
+    n = len(trials)
+    if isinstance(cv, (int, np.integer)) and not isinstance(cv, bool):
+        k = int(cv)
+        return Folds(cv_folds(n, k, seed), range(k), f"{k}-fold cross-validation (seed {seed})")
+    if isinstance(cv, str):
+        col = (aliases or {}).get(cv, cv)
+        hit = (known or {}).get(col) if isinstance(col, str) else None
+        codes, levels = hit or level_codes(trials, col, "cv")
+        word = cv if cv in (aliases or {}) else col
+        desc = f"leave one {word} out"
+    else:
+        codes, levels = level_codes(trials, cv, "cv fold")
+        desc = "leave one fold out (given folds)"
+    if len(levels) < 2:
+        raise ValueError(f"cross-validation needs at least two folds; {desc} gives {len(levels)}")
+    return Folds(codes, levels, desc)
+
+
+def group_mean_values(g, n_groups, X, folds, what, levels=None, sums=None):
+    """Group means of the rows of ``X`` (n, ...), in or out of sample.
+
+    Returns ``(values, index)``: trial ``i`` is predicted by ``values[index[i]]``.
+    In sample the values are the group means; out of sample there is one per
+    (group, fold) cell, ``(S_g - S_gf) / (n_g - n_gf)``.  ``sums(codes, k)``,
+    if given, stands for ``group_sum(codes, k, X)`` (``orientreg.dask`` sums
+    by partition).
+    """
+    if sums is not None:
+        X = None
+    else:
+        def sums(codes, k):
+            return group_sum(codes, k, X)
+    if folds is None:
+        counts = np.bincount(g, minlength=n_groups)
+        S = sums(g, n_groups)
+        return S / counts.reshape((-1,) + (1,) * (S.ndim - 1)), g
+    F = len(folds.names)
+    cell = g * F + folds.codes
+    cell_codes, cells = pd.factorize(cell, sort=True)
+    n_g = np.bincount(g, minlength=n_groups)
+    n_c = np.bincount(cell_codes, minlength=len(cells))
+    rest = n_g[g] - n_c[cell_codes]
+    if np.any(rest == 0):
+        lost = np.unique(g[rest == 0])
+        names = "" if levels is None else " (" + ", ".join(
+            repr(str(levels[i])) for i in lost[:5]) + (", ..." if lost.size > 5 else "") + ")"
+        raise NotApplicableError(
+            f"{what}: not applicable under {folds.desc}: {lost.size} of {n_groups} levels"
+            f"{names} have no trial outside the held-out fold to predict them from"
+        )
+    cell_g = np.asarray(cells) // F
+    S = sums(g, n_groups)[cell_g] - sums(cell_codes, len(cells))
+    rest = n_g[cell_g] - n_c
+    return S / rest.reshape((-1,) + (1,) * (S.ndim - 1)), cell_codes
+
+
+def column_space(X):
+    """Orthonormal basis ``U`` (n, r) of the column space of ``X``."""
+    U, s, _ = np.linalg.svd(X, full_matrices=False)
+    tol = s[0] * max(X.shape) * np.finfo(float).eps if s.size and s[0] > 0 else 0.0
+    # C order: the fold solves gather rows of U (faster than from the
+    # column-major U that LAPACK returns; docs/benchmarks.rst)
+    return np.ascontiguousarray(U[:, s > tol])
+
+
+def ols_prediction(X, Y, folds, formula, columns, U=None):
+    """OLS fitted values of ``Y`` (n, q) on ``X`` (n, p), or held-out predictions.
+
+    ``U`` is the orthonormal basis of ``X`` if already known.
+    """
+    U = column_space(X) if U is None else U
+    e = Y - U @ (U.T @ Y)
+    if folds is None:
+        return Y - e
+    n, r = U.shape
+    order = np.argsort(folds.codes, kind="stable")
+    counts = np.bincount(folds.codes, minlength=len(folds.names))
+    F, L = len(counts), counts.max()
+    fs = folds.codes[order]
+    pos = np.arange(n) - np.repeat(np.cumsum(counts) - counts, counts)
+    Upad = np.zeros((F, L, r))
+    Upad[fs, pos] = U[order]
+    Epad = np.zeros((F, L, Y.shape[1]))
+    Epad[fs, pos] = e[order]
+    Ut = np.swapaxes(Upad, 1, 2)
+    if L <= r:  # small blocks: (I - H_GG)^{-1} e_G directly, (F, L, L) systems
+        A = np.eye(L) - Upad @ Ut  # padded rows give identity rows
+    else:  # large blocks: Woodbury in the design's dimension, (F, r, r) systems
+        A = np.eye(r) - Ut @ Upad  # U_{-G}' U_{-G}
+    # The non-unit eigenvalues of the two forms agree; zero means unestimable.
+    bad = np.flatnonzero(np.linalg.eigvalsh(A)[:, 0] < RANK_TOL) if r else []
+    if len(bad):
+        raise NotApplicableError(unestimable_message(X, folds, bad, formula, columns))
+    if L <= r:
+        Eout = np.linalg.solve(A, Epad)
+    else:
+        Eout = Epad + Upad @ np.linalg.solve(A, Ut @ Epad)
+    e_out = np.empty_like(e)
+    e_out[order] = Eout[fs, pos]
+    return Y - e_out
+
+
+def unestimable_message(X, folds, bad, formula, columns):
+    """Say which held-out folds leave the design unestimable and why."""
+    parts = []
+    for f in bad[:3]:  # only the folds reported, never the trials
+        keep = folds.codes != f
+        empty = np.flatnonzero(~np.any(X[keep] != 0, axis=0))
+        if empty.size:
+            why = f"no trial outside it has column(s) {[columns[i] for i in empty[:5]]}"
+        else:
+            rank = np.linalg.matrix_rank(X[keep])
+            why = f"the design of the other trials has rank {rank} < {np.linalg.matrix_rank(X)}"
+        parts.append(f"{folds.names[f]!r}: {why}")
+    more = f" (and {len(bad) - 3} more folds)" if len(bad) > 3 else ""
+    return (
+        f"formula {formula!r}: not estimable under {folds.desc}; leaving out "
+        + "; ".join(parts) + more
+        + ". A factor level seen only in the held-out fold cannot be predicted."
+    )
+
+
+def dcol(d):
+    return f"d = {d}"
+
+
+class Cells:
+    """The cells of a table: predictions are gathered first, then measured in one pass.
+
+    A :class:`NotApplicableError` met while predicting leaves the cell NaN and
+    keeps its message as a note.
+    """
+
+    def __init__(self, rows, cols):
+        self.rows, self.cols = pd.Index(rows, name="Model"), list(cols)
+        self._at = ({r: i for i, r in enumerate(rows)}, {c: j for j, c in enumerate(cols)})
+        # the in-sample and out-of-sample cells, made DataFrames by tables()
+        self.frame = np.full((len(rows), len(cols)), np.nan)
+        self.cv_frame = self.frame.copy()
+        self.notes, self.keys, self.preds = [], [], []
+
+    def note(self, err):
+        if str(err) not in self.notes:
+            self.notes.append(str(err))
+
+    def _set(self, target, row, col, value):
+        target[self._at[0][row], self._at[1][col]] = value
+
+    def store(self, target, row, col, fn):
+        """Store the figure ``fn()`` now (a cell that is not a prediction to measure)."""
+        try:
+            self._set(target, row, col, fn())
+        except NotApplicableError as err:
+            self.note(err)
+
+    def add_prediction(self, target, row, col, pred, reduce=None):
+        """Measure ``pred`` later; ``reduce`` turns distances into the figure."""
+        self.keys.append((target, row, col, reduce))
+        self.preds.append(pred)
+
+    def measure(self, Z, t):
+        for (target, row, col, reduce), d in zip(self.keys, distances(Z, t, self.preds)):
+            self._set(target, row, col, median(d, row) if reduce is None else reduce(d))
+
+    def tables(self):
+        """The in-sample and out-of-sample cells as DataFrames."""
+        return tuple(pd.DataFrame(v, index=self.rows, columns=self.cols)
+                     for v in (self.frame, self.cv_frame))
