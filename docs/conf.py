@@ -112,14 +112,19 @@ html_theme_options = {
     "navbar_center": ["navbar-nav"],
     "navbar_end": ["theme-switcher"],
     "navbar_persistent": ["search-button"],
-    "header_links_before_dropdown": 6,
+    "logo": {"text": "orientreg"},
+    "header_links_before_dropdown": 4,
     "secondary_sidebar_items": ["page-toc", "sourcelink"],
     "show_toc_level": 2,
     "navigation_with_keys": False,
     "footer_start": ["copyright"],
     "footer_end": ["sphinx-version"],
 }
-html_sidebars = {"index": [], "changelog": [], "install": []}
+# the left sidebar lists a section's pages: only the API reference has them
+# (explicit page names: two wildcard patterns matching one page would be a warning)
+html_sidebars = {os.path.splitext(f)[0]: [] for f in os.listdir(HERE)
+                 if f.endswith(".rst") and f != "api.rst"}
+html_sidebars["examples/getting_started"] = []
 html_context = {"default_mode": "auto"}
 
 # matplotlib's plot directive: figures drawn when the docs are built
@@ -140,6 +145,9 @@ def _tables(app):
     import figures_curvetest
 
     figures_curvetest.write_tables(os.path.join(HERE, "_generated"))
+    import figures_guide
+
+    figures_guide.write_tables(os.path.join(HERE, "_generated"))
     import versions
 
     versions.write_tables(os.path.join(HERE, "_generated"))

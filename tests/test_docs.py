@@ -238,3 +238,40 @@ def test_api_page_lists_every_public_function_and_class():
             if f"{mod}.{name}" not in text:
                 missing.append(f"{mod}.{name}")
     assert not missing, f"docs/api.rst does not list: {missing}"
+
+
+#: Pages whose text shows a result, and the fewest figures the build draws on each.
+RESULT_PAGES = {"getting_started": 4, "mixed": 1, "bands": 1, "curvetest": 4, "reproduction": 5}
+
+
+def test_result_pages_have_figures_with_captions(site):
+    problems = []
+    for page, n_min in RESULT_PAGES.items():
+        text = (site / f"{page}.html").read_text(encoding="utf-8")
+        figures = re.findall(r"<figure\b.*?</figure>", text, flags=re.S)
+        drawn = [f for f in figures if re.search(r'<img[^>]+src="[^"]*_images/[^"]+\.png"', f)]
+        if len(drawn) < n_min:
+            problems.append(f"{page}: {len(drawn)} figures drawn, expected {n_min}")
+        for f in drawn:
+            m = re.search(r'<span class="caption-text">(.*?)</span>\s*<a class="headerlink"', f,
+                          flags=re.S)
+            caption = re.sub(r"<[^>]+>", "", m.group(1)).strip() if m else ""
+            if len(caption.split()) < 8 or re.search(r"\.png\b", caption):
+                problems.append(f"{page}: a figure without a caption saying what is drawn: "
+                                f"{caption!r}")
+        if page in ("getting_started", "bands", "mixed") and "computed when this page" not in text \
+                and "At relative time" not in text:
+            problems.append(f"{page}: the computed sentence under its figure is missing")
+    assert not problems, problems
+
+
+def test_bands_table_rows_are_whole(site):
+    text = (site / "bands.html").read_text(encoding="utf-8")
+    table = text[text.index("Coverage of held-out people"):]
+    table = table[:table.index("</table>")]
+    rows = re.findall(r"<tr\b.*?</tr>", table, flags=re.S)
+    assert len(rows) == 5  # the header and four studies
+    for row in rows:
+        cells = [re.sub(r"<[^>]+>", "", c).strip()
+                 for c in re.findall(r"<t[dh]\b.*?</t[dh]>", row, flags=re.S)]
+        assert len(cells) == 4 and all(cells), cells
