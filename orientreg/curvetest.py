@@ -95,6 +95,11 @@ __all__ = [
 
 #: Floats per block of permuted arrays (about 64 MB of float64).
 _BLOCK_FLOATS = 8_000_000
+#: Trial indices per block of trial permutations (the (b, n) permutation,
+#: its inverse and, within people, the sort keys: about 400 MB at 100k trials).
+_BLOCK_INDICES = 16_000_000
+#: Floats of one chunk of the permuted products (about 1 MB, to stay in cache).
+_CACHE_FLOATS = 131_072
 
 
 def _codes(term):
@@ -291,8 +296,15 @@ def _perm_setup(des):
         Q0 = Q0[:, np.abs(dev).max(axis=0) > 1e-12]
     Q = np.concatenate([Q0, des.Q1], axis=1)
     order = np.argsort(codes, kind="stable")
-    B = _BLOCK_FLOATS // max(1, n * (Q.shape[1] + 1))
-    return {"Q": Q, "QT": np.ascontiguousarray(Q.T), "order": order, "sorted_codes": codes[order], "B": max(1, B)}
+    p = Q.shape[1]
+    # a block of b permutations holds a few (b, n) index arrays; the product
+    # Q' P R0 runs over chunks of J trials, so that the chunk of R0, the
+    # gathered rows of Q for the whole block and the (p b, 3 m_a) sums stay in
+    # cache while R0 is read once per block
+    B = max(1, _BLOCK_INDICES // n)
+    J = int(np.clip(_CACHE_FLOATS // max(1, p * B + des.R0.shape[1]), 64, n))
+    return {"Q": Q, "QT": np.ascontiguousarray(Q.T), "order": order,
+            "sorted_codes": codes[order], "B": B, "J": J}
 
 
 def _draw(des, setup, b, rng):
@@ -336,13 +348,18 @@ def _block_stats(des, setup, perm):
         A[~ok] = 0.0
         E = des.E0 - np.einsum("bqki,bqkj->bkij", A, A)
         return A, T, E
-    Q = setup["Q"]
-    p = Q.shape[1]
-    pinv = np.empty_like(perm)
-    pinv[np.arange(b)[:, None], perm] = np.arange(des.n)[None, :]
-    # Q' P R0 = sum_i Q_i R0_{pi(i)} = sum_j Q_{pinv(j)} R0_j
-    G = setup["QT"][:, pinv].reshape(p * b, des.n)  # one gather, one matrix product
-    C = np.swapaxes((G @ des.R0).reshape(p, b, ma, 3), 0, 1)
+    QT, J, n = setup["QT"], setup["J"], des.n
+    p = QT.shape[0]
+    pinv = np.empty(perm.shape, dtype=np.int32 if n < 2**31 else np.intp)
+    pinv[np.arange(b)[:, None], perm] = np.arange(n, dtype=pinv.dtype)[None, :]
+    # Q' P R0 = sum_i Q_i R0_{pi(i)} = sum_j Q_{pinv(j)} R0_j, summed over
+    # chunks of J trials j: a gather of Q's rows (Q is small and stays in
+    # cache) and one matrix product per chunk
+    C = np.zeros((p * b, des.R0.shape[1]))
+    for j0 in range(0, n, J):
+        G = QT[:, pinv[:, j0:j0 + J]].reshape(p * b, -1)
+        C += G @ des.R0[j0:j0 + J]
+    C = np.swapaxes(C.reshape(p, b, ma, 3), 0, 1)
     E = des.E0 - np.einsum("bpki,bpkj->bkij", C, C)
     return C[:, p - q:], np.broadcast_to(des.T, (b, q, q)), E
 
