@@ -288,42 +288,59 @@ def parse_folds(trials, cv, seed=0, aliases=None, known=None):
     return Folds(codes, levels, desc)
 
 
-def group_mean_values(g, n_groups, X, folds, what, levels=None, sums=None):
-    """Group means of the rows of ``X`` (n, ...), in or out of sample.
+class GroupMeans:
+    """Group means of the rows of a matrix, in or out of sample, made from group sums.
+
+    Trial ``i`` is predicted by ``values(sums)[index[i]]``.  In sample the
+    values are the group means; out of sample there is one per (group, fold)
+    cell, ``(S_g - S_gf) / (n_g - n_gf)``.  :attr:`sums_needed` lists the
+    ``(codes, n_codes)`` of the group sums to compute (``group_sum(codes,
+    n_codes, X)``, in memory or by partition).
+
+    Raises
+    ------
+    NotApplicableError
+        Out of sample, when a level has no trial outside a held-out fold
+        (``what`` and ``levels`` name it).
+    """
+
+    def __init__(self, g, n_groups, folds, what, levels=None):
+        self.folds = folds
+        n_g = np.bincount(g, minlength=n_groups)
+        if folds is None:
+            self.sums_needed = [(g, n_groups)]
+            self.index, self._rest = g, n_g
+            return
+        F = len(folds.names)
+        cell = g * F + folds.codes
+        cell_codes, cells = pd.factorize(cell, sort=True)
+        n_c = np.bincount(cell_codes, minlength=len(cells))
+        rest = n_g[g] - n_c[cell_codes]
+        if np.any(rest == 0):
+            lost = np.unique(g[rest == 0])
+            names = "" if levels is None else " (" + ", ".join(
+                repr(str(levels[i])) for i in lost[:5]) + (", ..." if lost.size > 5 else "") + ")"
+            raise NotApplicableError(
+                f"{what}: not applicable under {folds.desc}: {lost.size} of {n_groups} levels"
+                f"{names} have no trial outside the held-out fold to predict them from"
+            )
+        self._cell_g = np.asarray(cells) // F
+        self.sums_needed = [(g, n_groups), (cell_codes, len(cells))]
+        self.index, self._rest = cell_codes, n_g[self._cell_g] - n_c
+
+    def values(self, sums):
+        """The predicting values from the sums of :attr:`sums_needed`, in its order."""
+        S = sums[0] if self.folds is None else sums[0][self._cell_g] - sums[1]
+        return S / self._rest.reshape((-1,) + (1,) * (S.ndim - 1))
+
+
+def group_mean_values(g, n_groups, X, folds, what, levels=None):
+    """Group means of the rows of ``X`` (n, ...), in or out of sample (:class:`GroupMeans`).
 
     Returns ``(values, index)``: trial ``i`` is predicted by ``values[index[i]]``.
-    In sample the values are the group means; out of sample there is one per
-    (group, fold) cell, ``(S_g - S_gf) / (n_g - n_gf)``.  ``sums(codes, k)``,
-    if given, stands for ``group_sum(codes, k, X)`` (``orientreg.dask`` sums
-    by partition).
     """
-    if sums is not None:
-        X = None
-    else:
-        def sums(codes, k):
-            return group_sum(codes, k, X)
-    if folds is None:
-        counts = np.bincount(g, minlength=n_groups)
-        S = sums(g, n_groups)
-        return S / counts.reshape((-1,) + (1,) * (S.ndim - 1)), g
-    F = len(folds.names)
-    cell = g * F + folds.codes
-    cell_codes, cells = pd.factorize(cell, sort=True)
-    n_g = np.bincount(g, minlength=n_groups)
-    n_c = np.bincount(cell_codes, minlength=len(cells))
-    rest = n_g[g] - n_c[cell_codes]
-    if np.any(rest == 0):
-        lost = np.unique(g[rest == 0])
-        names = "" if levels is None else " (" + ", ".join(
-            repr(str(levels[i])) for i in lost[:5]) + (", ..." if lost.size > 5 else "") + ")"
-        raise NotApplicableError(
-            f"{what}: not applicable under {folds.desc}: {lost.size} of {n_groups} levels"
-            f"{names} have no trial outside the held-out fold to predict them from"
-        )
-    cell_g = np.asarray(cells) // F
-    S = sums(g, n_groups)[cell_g] - sums(cell_codes, len(cells))
-    rest = n_g[cell_g] - n_c
-    return S / rest.reshape((-1,) + (1,) * (S.ndim - 1)), cell_codes
+    means = GroupMeans(g, n_groups, folds, what, levels)
+    return means.values([group_sum(c, k, X) for c, k in means.sums_needed]), means.index
 
 
 def column_space(X):
@@ -431,10 +448,141 @@ class Cells:
         self.preds.append(pred)
 
     def measure(self, Z, t):
-        for (target, row, col, reduce), d in zip(self.keys, distances(Z, t, self.preds)):
+        """Measure every prediction against the curves ``Z`` (n, n_points, 3) on grid ``t``."""
+        self.set_distances(distances(Z, t, self.preds))
+
+    def set_distances(self, dists):
+        """The figures from the distances of every trial to each prediction, in order."""
+        for (target, row, col, reduce), d in zip(self.keys, dists):
             self._set(target, row, col, median(d, row) if reduce is None else reduce(d))
 
     def tables(self):
         """The in-sample and out-of-sample cells as DataFrames."""
         return tuple(pd.DataFrame(v, index=self.rows, columns=self.cols)
                      for v in (self.frame, self.cv_frame))
+
+
+class Table1Plan:
+    """The computation of the paper's Table 1 rows, apart from the data.
+
+    Built from the trial table alone; the caller supplies the data blocks.
+    :func:`orientreg.diagnostics.error_table` (in memory) and
+    :meth:`orientreg.dask.DaskTrajectorySet.error_table` (by partition) run
+    the same plan in three steps:
+
+    1. :attr:`requests`: the group sums to compute, ``(source, codes,
+       n_codes)`` with ``source`` ``"Z"`` (the residual curves, (n,
+       n_points, 3)) or ``"Y"`` (the fitted interior control points of every
+       degree of :attr:`degrees`, side by side, (n, sum 3 (d - 1)));
+    2. :meth:`predict`: from those sums, the predictions of every row, added
+       to a :class:`Cells` through ``make(kind, values, index)``, ``kind``
+       ``"curves"`` or ``"points"`` (a :class:`Prediction` with ``values``
+       and ``index``) or ``"own"`` (``values`` a degree: each trial's own fit
+       at that degree), which returns what the cells keep (a
+       :class:`Prediction` in memory);
+    3. :meth:`finish`: the figures that are not predictions (within-subject
+       pairs, the average-speed slerp) and the notes of the rows that do not
+       apply.
+
+    Parameters
+    ----------
+    trials : pandas.DataFrame
+    subject, task : str or array_like
+        Columns of ``trials`` or one label per trial.
+    degrees : sequence of int
+    n_points : int
+        Points of the residual curves.
+    cv, seed
+        As :func:`orientreg.diagnostics.error_table`.
+
+    Attributes
+    ----------
+    degrees, folds, counts, cols, desc
+        The checked degrees, the :class:`Folds` (None in sample), the
+        table's counts, its columns and the description of its folds.
+    subject_codes, task_codes : tuple (codes, levels)
+    group_rows : dict
+        ``{row: (codes, levels)}`` of the group-mean rows (Null, Subject
+        Predictor, Task Predictor).
+    """
+
+    def __init__(self, trials, subject, task, degrees, n_points, cv, seed):
+        n = len(trials)
+        self.n, self.n_points = n, int(n_points)
+        self.degrees = check_degrees(degrees)
+        self.cols = ["Error"] + [dcol(d) for d in self.degrees]
+        s, s_levels = level_codes(trials, subject, "subject")
+        j, j_levels = level_codes(trials, task, "task")
+        self.subject_codes, self.task_codes = (s, s_levels), (j, j_levels)
+        known = {k: v for k, v in ((subject, (s, s_levels)), (task, (j, j_levels)))
+                 if isinstance(k, str)}
+        self.folds = parse_folds(trials, cv, seed, {"subject": subject, "task": task}, known)
+        self.desc = None if self.folds is None else self.folds.desc
+        pair_cells = np.bincount(s * len(j_levels) + j) == 2
+        self.counts = {"trials": n, "subjects": len(s_levels), "tasks": len(j_levels),
+                       "replicate cells": int(np.sum(pair_cells))}
+        # codes with their levels: notes name the levels
+        self.group_rows = {"Null": (zero_codes(n), pd.Index([0], name="Null")),
+                           "Subject Predictor": (s, s_levels), "Task Predictor": (j, j_levels)}
+        # (row, in or out of sample, source, GroupMeans); the rows that do not apply
+        self._means, self._notes = [], []
+        self._means.append(("Between Subject", None, "Z", GroupMeans(j, len(j_levels), None, None)))
+        for f in self._samples():
+            self._means.append(("Null Average", f, "Z",
+                                GroupMeans(zero_codes(n), 1, f, "Null Average")))
+        for row, (g, levels) in self.group_rows.items():
+            for f in self._samples():
+                try:
+                    self._means.append((row, f, "Y", GroupMeans(g, len(levels), f, row, levels)))
+                except NotApplicableError as err:
+                    self._notes.append(err)
+        self.requests = [(src, codes, k) for _, _, src, means in self._means
+                         for codes, k in means.sums_needed]
+
+    def _samples(self):
+        return (None,) if self.folds is None else (None, self.folds)
+
+    def predict(self, cells, sums, make):
+        """Add the predictions of Table 1's rows to ``cells``, from the sums of :attr:`requests`."""
+        it = iter(sums)
+        values = [means.values([next(it) for _ in means.sums_needed])
+                  for _, _, _, means in self._means]
+        by_row = {(row, f is None): (v, m.index) for (row, f, _, m), v in zip(self._means, values)}
+
+        def target(f):
+            return cells.frame if f is None else cells.cv_frame
+
+        j, j_levels = self.task_codes
+        v, index = by_row["Between Subject", True]
+        cells.add_prediction(cells.frame, "Between Subject", "Error", make("curves", v, index),
+                             lambda d: float(np.median(group_median(j, len(j_levels), d))))
+        cells.add_prediction(cells.frame, "Slerp - Empirical", "Error",
+                             make("curves", np.zeros((1, self.n_points, 3)), zero_codes(self.n)))
+        for d in self.degrees:
+            cells.add_prediction(cells.frame, "Approximation", dcol(d), make("own", d, None))
+        for f in self._samples():
+            v, index = by_row["Null Average", f is None]
+            cells.add_prediction(target(f), "Null Average", "Error", make("curves", v, index))
+        split = np.cumsum([3 * (d - 1) for d in self.degrees])[:-1]
+        for row, f, src, _ in self._means:
+            if src != "Y":
+                continue
+            v, index = by_row[row, f is None]
+            for d, block in zip(self.degrees, np.split(v, split, axis=1)):
+                cells.add_prediction(target(f), row, dcol(d),
+                                     make("points", block.reshape(len(block), d - 1, 3), index))
+
+    def finish(self, cells, d_within, slerp_average):
+        """Store the within-subject and average-speed figures, and note the rows not applicable.
+
+        ``d_within`` holds the distance of one member of every replicate pair
+        to the pair's mean; ``slerp_average`` returns the Slerp - Average
+        figure, or is None when the raw trajectories are not there.
+        """
+        cells.store(cells.frame, "Within Subject", "Error", lambda: within_error(d_within))
+        if slerp_average is None:
+            cells.notes.append("Slerp - Average: needs the raw trajectories (pass a TrajectorySet)")
+        else:
+            cells.store(cells.frame, "Slerp - Average", "Error", slerp_average)
+        for err in self._notes:
+            cells.note(err)

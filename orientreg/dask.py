@@ -274,25 +274,6 @@ def _tree(parts, combine):
     return parts[0]
 
 
-class _Recorder:
-    """Stands in for the data in :func:`orientreg._errors.group_mean_values`.
-
-    First run: records which group sums are asked for and returns zeros of
-    their shape.  Second run (``results`` given): returns the sums computed
-    on the cluster, in the same order.
-    """
-
-    def __init__(self, name, width, requests, results=None):
-        self.name, self.width, self.requests = name, width, requests
-        self.results = None if results is None else iter(results)
-
-    def __call__(self, codes, k):
-        if self.results is None:
-            self.requests.append((self.name, codes, k))
-            return np.zeros((k,) + self.width)
-        return next(self.results)
-
-
 # --------------------------------------------------------------------------
 # the set
 
@@ -450,8 +431,9 @@ class DaskTrajectorySet:
         subject, (group, fold) cells out of sample, and the replicate cells
         that span partitions); the second measures every trial against every
         prediction and sends one number per trial and cell to the client,
-        where the medians are taken exactly.  The group means are made from
-        the sums by the in-memory code (``_errors.group_mean_values``).
+        where the medians are taken exactly.  What is summed, predicted and
+        measured is the in-memory table's plan (``orientreg._errors.Table1Plan``):
+        this path only supplies the sums and the distances.
         """
         fixed_cols = [c for c in (subject, task) if isinstance(c, str)]
         for c in fixed_cols:
@@ -460,14 +442,10 @@ class DaskTrajectorySet:
                                  f"{list(self.trials.columns)}")
         T = self.trials
         n = len(T)
-        degrees = _errors.check_degrees(degrees)
-        s, s_levels = _errors.level_codes(T, subject, "subject")
-        j, j_levels = _errors.level_codes(T, task, "task")
-        known = {k: v for k, v in ((subject, (s, s_levels)), (task, (j, j_levels)))
-                 if isinstance(k, str)}
-        folds = _errors.parse_folds(T, cv, seed, {"subject": subject, "task": task}, known)
-        width_y = sum(3 * (d - 1) for d in degrees)
         m = _check_n_points(n_points)
+        plan = _errors.Table1Plan(T, subject, task, degrees, m, cv, seed)
+        degrees = plan.degrees
+        (s, _), (j, j_levels) = plan.subject_codes, plan.task_codes
 
         # replicate pairs: cells of exactly two trials; only those spanning
         # two partitions need their sums moved
@@ -483,44 +461,11 @@ class DaskTrajectorySet:
         np.minimum.at(last_part, cell, part_of)
         spans_cell = first_part != last_part
 
-        # which group sums the in-memory formulas ask for (first run, zeros)
-        requests = []
-        rows = {"Null": (np.zeros(n, dtype=np.intp), pd.Index([0], name="Null")),
-                "Subject Predictor": (s, s_levels), "Task Predictor": (j, j_levels)}
-
-        def group_preds(results=None):
-            rz = _Recorder("Z", (m, 3), requests, results and results["Z"])
-            ry = _Recorder("Y", (width_y,), requests, results and results["Y"])
-            out = [("Between Subject", None, "Z", rz(j, len(j_levels)), None)]
-            for f, where in ((None, "in"), (folds, "cv")):
-                if where == "cv" and folds is None:
-                    continue
-                v, idx = _errors.group_mean_values(np.zeros(n, dtype=np.intp), 1, None, f,
-                                               "Null Average", sums=rz)
-                out.append(("Null Average", where, "curves", v, idx))
-            for row, (g, levels) in rows.items():
-                for f, where in ((None, "in"), (folds, "cv")):
-                    if where == "cv" and folds is None:
-                        continue
-                    try:
-                        v, idx = _errors.group_mean_values(g, len(levels), None, f, row, levels,
-                                                       sums=ry)
-                    except dg.NotApplicableError as err:
-                        out.append((row, where, "note", err, None))
-                        continue
-                    out.append((row, where, "points", v, idx))
-            return out
-
-        group_preds()
-        by_name = {"Z": [], "Y": []}
-        for name, codes, k in requests:
-            by_name[name].append((codes, k))
-        req = [(name, codes, None) for name, codes, _ in requests]
+        # first pass: the group sums the plan asks for, and the split pairs' sums
         span_rows = pair & spans_cell[cell]
-        req.append(("Z", cell, None))  # masked per partition below
         per_req = []
         for pos in self._pos:
-            r = [(name, codes[pos], None) for name, codes, _ in req[:-1]]
+            r = [(name, codes[pos], None) for name, codes, _ in plan.requests]
             mask = span_rows[pos]
             r.append(("Z", cell[pos][mask], np.flatnonzero(mask)))
             per_req.append(r)
@@ -529,60 +474,30 @@ class DaskTrajectorySet:
         prof_sum, sums = _tree(parts, _add).compute()
         avg = prof_sum / n
         dense = []
-        for (name, codes, k), (u, S) in zip(requests, sums[:-1]):
+        for (_, _, k), (u, S) in zip(plan.requests, sums[:-1]):
             full = np.zeros((k,) + S.shape[1:])
             full[u] = S
             dense.append(full)
         span_u, span_S = sums[-1]  # sorted cell codes of the split pairs, their sums
-        results = {"Z": [d for d, (nm, _, _) in zip(dense, requests) if nm == "Z"],
-                   "Y": [d for d, (nm, _, _) in zip(dense, requests) if nm == "Y"]}
-        preds = group_preds(results)
 
-        # the cells, in the order of the in-memory table
-        row_names = list(dg.TABLE1_ROWS)
-        cells = _errors.Cells(row_names, ["Error"] + [_errors.dcol(d) for d in degrees])
-        frame = cells.frame
-        target = {"in": cells.frame, "cv": cells.cv_frame}
-        specs = []  # (kind, values, global index) of each measured prediction
-
-        def add(tgt, row, col, spec, reduce=None):
-            cells.add_prediction(tgt, row, col, None, reduce)
-            specs.append(spec)
-
-        counts = {"trials": n, "subjects": len(s_levels), "tasks": len(j_levels),
-                  "replicate cells": int(np.sum(n_cell == 2))}
-        between = preds[0][3] / np.bincount(j, minlength=len(j_levels))[:, None, None]
-        add(frame, "Between Subject", "Error", ("curves", between, j),
-            lambda d: float(np.median(_errors.group_median(j, len(j_levels), d))))
-        add(frame, "Slerp - Empirical", "Error",
-            ("curves", np.zeros((1, m, 3)), np.zeros(n, dtype=np.intp)))
-        for d in degrees:
-            add(frame, "Approximation", _errors.dcol(d), ("own", d, None))
-        split = np.cumsum([3 * (d - 1) for d in degrees])[:-1]
-        pending = []
-        for row, where, kind, v, idx in preds[1:]:
-            if kind == "note":  # noted after the rows measured first in memory
-                pending.append(v)
-            elif kind == "curves":
-                add(target[where], row, "Error", ("curves", v, idx))
-            else:
-                for d, block in zip(degrees, np.split(v, split, axis=1)):
-                    add(target[where], row, _errors.dcol(d),
-                        ("points", block.reshape(len(block), d - 1, 3), idx))
+        # the cells, in the order of the in-memory table; each keeps the
+        # specification (kind, values, global index) of its prediction
+        cells = _errors.Cells(list(dg.TABLE1_ROWS), plan.cols)
+        plan.predict(cells, dense, lambda kind, values, index: (kind, values, index))
 
         # second pass: every distance of every trial
         ship, within = [], []
         for pos in self._pos:
             if not len(pos):
                 continue
-            ship.append([_local(spec, pos) for spec in specs])
+            ship.append([_local(spec, pos) for spec in cells.preds])
             rows_p = np.flatnonzero(pair[pos])
             u, inv = np.unique(cell[pos][rows_p], return_inverse=True)
             split_here = u[spans_cell[u]]
             within.append((rows_p, inv.astype(np.intp),
                            span_S[np.searchsorted(span_u, split_here)], spans_cell[u]))
         parts = self._tasks(_pass_distances, m, degrees, avg, per_part=(ship, within))
-        D = np.empty((n, len(specs) + 2))
+        D = np.empty((n, len(cells.preds) + 2))
         for pos, block in zip([p for p in self._pos if len(p)], dask.compute(*parts)):
             D[pos] = block
         # within subject: the first trial (in id order) of every pair
@@ -590,15 +505,9 @@ class DaskTrajectorySet:
         cs = cell[order]
         first = order[np.r_[True, cs[1:] != cs[:-1]]]
         first = first[n_cell[cell[first]] == 2]
-        d_within = D[first, -1]
-        cells.store(frame, "Within Subject", "Error", lambda: _errors.within_error(d_within))
-        cells.store(frame, "Slerp - Average", "Error", lambda: _errors.median(D[:, -2], "Slerp"))
-        for err in pending:
-            cells.note(err)
-        for (tgt, row, col, reduce), d in zip(cells.keys, D[:, :len(specs)].T):
-            cells._set(tgt, row, col, _errors.median(d, row) if reduce is None else reduce(d))
-        desc = None if folds is None else folds.desc
-        return dg.ErrorTable(*cells.tables(), pd.Series(counts), desc, cells.notes)
+        plan.finish(cells, D[first, -1], lambda: _errors.median(D[:, -2], "Slerp"))
+        cells.set_distances(D[:, :len(cells.preds)].T)
+        return dg.ErrorTable(*cells.tables(), pd.Series(plan.counts), plan.desc, cells.notes)
 
     # ------------------------------------------------------------------ regression
     def _moment_design(self, formula, degree, basis, n_knots, n_points, env):

@@ -27,9 +27,9 @@ from scipy import optimize
 from orientreg import compat
 from orientreg._display import SummaryDisplay
 from orientreg._errors import (
-    Cells, check_degrees, column_space, cv_folds, dcol, distances, group_mean,
+    Cells, check_degrees, column_space, cv_folds, dcol, distances, group_mean, group_sum,
     group_mean_values, group_median, level_codes, median, NotApplicableError, ols_prediction,
-    origin, parse_folds, Prediction, within_distances, within_error, zero_codes,
+    origin, parse_folds, Prediction, Table1Plan, within_distances, within_error, zero_codes,
 )
 from orientreg import quaternion as oq
 from orientreg._progress import progress as _progress
@@ -718,48 +718,25 @@ def _check_models(models, fixed_rows=()):
 def _paper_table(emp, avg, subject, task, degrees, models, cv, seed, alt=None):
     """The table of :func:`error_table`: Table 1's rows, then the ``models`` rows.
 
+    Table 1's rows are those of :class:`orientreg._errors.Table1Plan` (the
+    plan that the dask path runs too), on the curves in memory.
     ``alt``: optional predicted-speed residuals (see :func:`_predicted_speed_rows`).
     """
     Z, t, trials = _residual_curves(emp)
     n = len(Z)
-    degrees = check_degrees(degrees)
+    plan = Table1Plan(trials, subject, task, degrees, Z.shape[1], cv, seed)
     models, row_names = _check_models(models, TABLE1_ROWS)
-    cols = ["Error"] + [dcol(d) for d in degrees]
-    cells = Cells(row_names, cols)
-    frame = cells.frame
-    # subject and task codes: once for every use
-    s, s_levels = level_codes(trials, subject, "subject")
-    j, j_levels = level_codes(trials, task, "task")
-    known = {k: v for k, v in ((subject, (s, s_levels)), (task, (j, j_levels)))
-             if isinstance(k, str)}
-    folds = parse_folds(trials, cv, seed, {"subject": subject, "task": task}, known)
-    P = fit_degrees(Z, t, degrees)
-    d_within = within_distances(Z, s, j)  # once, for both uses
-    counts = {"trials": n, "subjects": len(s_levels), "tasks": len(j_levels),
-              "replicate cells": len(d_within)}
-    cells.store(frame, "Within Subject", "Error",
-              lambda: within_error(d_within))
-    cells.add_prediction(frame, "Between Subject", "Error",
-              Prediction(group_mean(j, len(j_levels), Z), j, curves=True),
-              lambda d: float(np.median(group_median(j, len(j_levels), d))))
-    cells.add_prediction(frame, "Slerp - Empirical", "Error", origin(Z))
-    if avg is None:
-        cells.notes.append("Slerp - Average: needs the raw trajectories (pass a TrajectorySet)")
-    else:
-        cells.store(frame, "Slerp - Average", "Error", lambda: slerp_error(avg))
-    for d in degrees:
-        cells.add_prediction(frame, "Approximation", dcol(d), Prediction(P[d]))
-    for f, target in ((None, frame), (folds, cells.cv_frame)):
-        if target is cells.cv_frame and folds is None:
-            continue
-        values, index = group_mean_values(zero_codes(n), 1, Z, f, "Null Average")
-        cells.add_prediction(target, "Null Average", "Error",
-                             Prediction(values, index, curves=True))
-    # codes with their levels: notes name the levels
-    rows = {"Null": ("group", (zero_codes(n), pd.Index([0], name="Null"))),
-            "Subject Predictor": ("group", (s, s_levels)),
-            "Task Predictor": ("group", (j, j_levels))}
-    return _finish_table(cells, emp, Z, t, trials, P, rows, models, folds, counts, cols, alt)
+    cells = Cells(row_names, plan.cols)
+    P = fit_degrees(Z, t, plan.degrees)
+    data = {"Z": Z, "Y": np.concatenate([P[d].reshape(n, -1) for d in plan.degrees], axis=1)}
+    plan.predict(cells, [group_sum(codes, k, data[src]) for src, codes, k in plan.requests],
+                 lambda kind, values, index: Prediction(P[values]) if kind == "own"
+                 else Prediction(values, index, curves=kind == "curves"))
+    plan.finish(cells, within_distances(Z, *[c for c, _ in (plan.subject_codes, plan.task_codes)]),
+                None if avg is None else (lambda: slerp_error(avg)))
+    alt_rows = {row: ("group", spec) for row, spec in plan.group_rows.items()}
+    return _finish_table(cells, emp, Z, t, trials, P, models, plan.folds, plan.counts, plan.cols,
+                         alt, alt_rows)
 
 
 def _models_table(residuals, degrees, models, cv, seed):
@@ -771,26 +748,29 @@ def _models_table(residuals, degrees, models, cv, seed):
     cells = Cells(row_names, cols)
     folds = parse_folds(trials, cv, seed, None, {})
     P = fit_degrees(Z, t, degrees)
-    return _finish_table(cells, residuals, Z, t, trials, P, {}, models, folds,
+    return _finish_table(cells, residuals, Z, t, trials, P, models, folds,
                          {"trials": len(Z)}, cols)
 
 
-def _finish_table(cells, emp, Z, t, trials, P, rows, models, folds, counts, cols, alt=None):
-    """The rows shared by both tables, measured.
+def _finish_table(cells, emp, Z, t, trials, P, models, folds, counts, cols, alt=None,
+                  alt_rows=None):
+    """The ``models`` rows, predicted and measured with the rows already in ``cells``.
 
-    ``rows`` is the row specification ``{name: (kind, spec)}`` of
-    :func:`_predict_model_rows`, extended here by the ``models``.
+    ``alt_rows``: the row specifications ``{name: (kind, spec)}`` of
+    :func:`_predict_model_rows` of the table's other rows, measured again,
+    with the models, against the predicted-speed residuals ``alt``.
     """
     if any(_is_mixed(v) for v in models.values()):
         data = emp if isinstance(emp, SlerpResiduals) else SlerpResiduals(Z, t=t, trials=trials)
-    rows.update({k: ("mixed", (v, data)) if _is_mixed(v) else ("formula", v)
-                 for k, v in models.items()})
+    rows = {k: ("mixed", (v, data)) if _is_mixed(v) else ("formula", v)
+            for k, v in models.items()}
     _predict_model_rows(cells, Z, trials, P, rows, folds)
     cells.measure(Z, t)
     desc = None if folds is None else folds.desc
     tables = cells.tables()
     if alt is not None:
-        tables = _predicted_speed_rows(tables, alt, Z, t, trials, P, rows, folds, cols, cells.notes)
+        tables = _predicted_speed_rows(tables, alt, Z, t, trials, P, {**(alt_rows or {}), **rows},
+                                       folds, cols, cells.notes)
     return ErrorTable(*tables, pd.Series(counts), desc, cells.notes)
 
 
