@@ -48,8 +48,9 @@ from orientreg import _errors
 from orientreg import diagnostics as dg
 from orientreg._ragged import QUAT_COLUMNS
 from orientreg._validation import integer
-from orientreg.formula import check_design, formula_columns, formula_design
-from orientreg.mixed import MixedBezierRegressionResults
+from orientreg.formula import formula_columns, formula_design
+from orientreg.mixed import MixedBezierRegression, MixedBezierRegressionResults
+from orientreg.model import BezierRegression
 from orientreg.residuals import _grid_profiles
 from orientreg.results import BezierRegressionResults
 from orientreg.speed import _check_n_points
@@ -513,33 +514,10 @@ class DaskTrajectorySet:
     def _moment_design(self, formula, degree, basis, n_knots, n_points, env):
         """A :class:`~orientreg.BezierRegression` with the design and no responses
         (``endog``, ``control_points`` None; ``data`` the trial table and grid)."""
-        from orientreg.formula import exog_design
-        from orientreg.model import BezierRegression
-
-        if basis not in bezier.BASES:
-            raise ValueError(f"basis must be one of {bezier.BASES}; got {basis!r}")
-        integer(degree, "degree", 2 if basis == "bezier" else 1)
         n_points = _check_n_points(n_points)
-        k = bezier.n_control_points(degree, basis, n_knots)
-        if k == 0:
-            raise ValueError(f"basis={basis!r}, degree {degree}, n_knots={n_knots} has no control points")
         X = formula_design(formula, self.trials, "the trial table", env)
-        check_design(X.to_numpy(dtype=float), list(X.columns), self.trials.index)
-        Xa, exog_names, design_info = exog_design(X, self.trials.index)
-        mod = BezierRegression.__new__(BezierRegression)  # the design, no responses
-        mod.data = _MomentData(self.trials, n_points)
-        mod.degree, mod.basis = int(degree), basis
-        mod.n_knots = bezier._check_basis(basis, n_knots)[1] if basis == "bspline" else None
-        mod.design_info, mod.formula = design_info, formula
-        mod.n_control = k
-        mod.endog_names = bezier.control_point_names(k)
-        mod.exog_names = exog_names
-        mod.exog = pd.DataFrame(Xa, index=self.trials.index, columns=exog_names)
-        mod.nobs = len(Xa)
-        mod._trial_columns = set(map(str, self.trials.columns))
-        mod._grid = mod.data.t
-        mod.endog = mod.control_points = None
-        return mod
+        return BezierRegression.from_design(_MomentData(self.trials, n_points), X, degree, basis,
+                                            n_knots, formula)
 
     def fit(self, formula, degree=2, basis="bezier", n_knots=None, n_points=50):
         """Multivariate least squares of the control points, from sufficient statistics.
@@ -647,8 +625,6 @@ class DaskTrajectorySet:
         runs on the client, from the statistics, at the in-memory cost.
         """
         import patsy
-
-        from orientreg.mixed import MixedBezierRegression
 
         design = self._moment_design(formula, degree, basis, n_knots, n_points,
                                      patsy.EvalEnvironment.capture(1))

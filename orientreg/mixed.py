@@ -36,9 +36,10 @@ from orientreg import compat
 from orientreg._ragged import layout
 from orientreg._validation import first_ids, integer
 from orientreg.formula import formula_design
-from orientreg.model import BezierRegression, _DesignModel, _subset
+from orientreg._base import (ControlPointResults, DesignModel, TrajectoryPrediction, check_n_frames,
+                             select_subset)
+from orientreg.model import BezierRegression
 from orientreg.residuals import SlerpResiduals
-from orientreg.results import BezierRegressionResults, _CurveErrors, _check_n_frames
 
 __all__ = ["MixedBezierRegression", "MixedBezierRegressionResults", "MixedSpec"]
 
@@ -83,7 +84,7 @@ def _codes(trials, cols):
 
 
 # ---------------------------------------------------------------------- model
-class MixedBezierRegression(_DesignModel):
+class MixedBezierRegression(DesignModel):
     """Multivariate linear mixed model of Bezier control points (random person effects).
 
     Parameters
@@ -336,7 +337,7 @@ class MixedBezierRegression(_DesignModel):
         """
         if not isinstance(data, SlerpResiduals):
             raise ValueError(f"data must be a SlerpResiduals; got {type(data).__name__}")
-        data = _subset(data, subset)
+        data = select_subset(data, subset)
         X = formula_design(formula, data.trials, "data.trials", patsy.EvalEnvironment.capture(1))
         mod = cls(data, X, groups, degree=degree, basis=basis, n_knots=n_knots)
         mod.formula = formula
@@ -490,7 +491,7 @@ def _example_data(seed=0):
 
 
 # ---------------------------------------------------------------------- results
-class MixedBezierRegressionResults(_CurveErrors):
+class MixedBezierRegressionResults(TrajectoryPrediction, ControlPointResults):
     """Estimates, tests and predictions of a :class:`MixedBezierRegression`.
 
     Not built directly: :meth:`MixedBezierRegression.fit` returns it.
@@ -539,13 +540,6 @@ class MixedBezierRegressionResults(_CurveErrors):
     >>> int(res.wald_test_terms().table.loc["height", "df_constraint"])
     3
     """
-
-    # trajectory synthesis shared with the fixed-effects results
-    _speed = BezierRegressionResults._speed
-    _compose = BezierRegressionResults._compose
-    _deviation = BezierRegressionResults._deviation
-    _trajectory_set = staticmethod(BezierRegressionResults._trajectory_set)
-    _row_table = staticmethod(BezierRegressionResults._row_table)
 
     def __init__(self, model, extra, llf, reml, info):
         self._set_estimates(model, extra, llf, reml, info)
@@ -964,7 +958,7 @@ class MixedBezierRegressionResults(_CurveErrors):
         start = synth.unit_quaternions(start, m, "start")
         end = synth.unit_quaternions(end, m, "end")
         fn = self._speed(speed, None, exog, m)
-        n = _check_n_frames(n_frames)
+        n = check_n_frames(n_frames)
         row, _, t, _ = layout(np.full(m, n))
         return self._compose(P, start, end, row, t, fn).reshape(m, n, 4)
 
@@ -1063,7 +1057,7 @@ class MixedBezierRegressionResults(_CurveErrors):
         exog_row = np.tile(np.arange(m), n_sims)
         base = self._speed(speed, None, exog, m)
         fn = lambda row, t: base(exog_row[row], t)  # noqa: E731
-        n = _check_n_frames(n_frames)
+        n = check_n_frames(n_frames)
         row, _, t, _ = layout(np.full(n_sims * m, n))
         dev = self._deviation(pick[row], t) if within else None
         q = self._compose(P, start[exog_row], end[exog_row], row, t, fn, dev)

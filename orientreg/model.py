@@ -19,7 +19,8 @@ import patsy
 
 from orientreg import bezier, compat
 from orientreg._validation import first_ids, integer
-from orientreg.formula import design_for, exog_design, formula_design
+from orientreg._base import DesignModel, select_subset
+from orientreg.formula import exog_design, formula_design
 from orientreg.residuals import SlerpResiduals
 from orientreg.results import BezierRegressionResults
 
@@ -85,64 +86,7 @@ def _cluster_groups(groups, trials):
     return out
 
 
-def _subset(data, subset):
-    """The trials of ``data`` selected by a boolean mask or by trial ids.
-
-    :meth:`SlerpResiduals.select` does the selecting (and keeps whatever the
-    container carries); this only words its errors for ``subset=``.
-    """
-    if subset is None:
-        return data
-    try:
-        out = data.select(subset)
-    except ValueError as err:
-        raise ValueError(f"subset: {err}") from None
-    if out.n_trials == 0:
-        raise ValueError("subset selects no trials")
-    return out
-
-
-class _DesignModel:
-    """Builds designs for new trials the way the fitted design was built.
-
-    Shared by the regression models of the control points (this module's
-    :class:`BezierRegression` and
-    :class:`~orientreg.spherical.SphericalBezierRegression`), with the
-    evaluation of control points in the model's basis.  A subclass sets
-    ``design_info`` (patsy, or None), ``formula``, ``exog_names``,
-    ``_trial_columns`` (the training trial table's column names), ``degree``,
-    ``basis``, ``n_knots`` and ``_grid`` (the training curves' grid).
-    """
-
-    def evaluate(self, control_points, t=None):
-        """Curves of control points in the model's basis.
-
-        Parameters
-        ----------
-        control_points : array_like, shape (..., n_control, 3)
-        t : array_like, shape (n,), optional
-            Relative times; default the grid of the training curves.
-
-        Returns
-        -------
-        ndarray, shape (..., n, 3)
-
-        Examples
-        --------
-        >>> sr = SlerpResiduals(np.zeros((4, 5, 3)))
-        >>> BezierRegression(sr, np.ones((4, 1))).evaluate([[1.0, 0.0, 0.0]], [0.5])
-        array([[0.5, 0. , 0. ]])
-        """
-        t = self._grid if t is None else t
-        return bezier.eval_curves(control_points, t, self.degree, self.basis, self.n_knots)
-
-    def _design_for(self, exog):
-        """Design matrix (m, n_exog) for new trials, validated; and their index."""
-        return design_for(exog, self.design_info, self.exog_names, self.formula,
-                          self._trial_columns)
-
-
-class BezierRegression(_DesignModel):
+class BezierRegression(DesignModel):
     """Multivariate least-squares regression of Bezier control points.
 
     Parameters
@@ -205,6 +149,51 @@ class BezierRegression(_DesignModel):
             raise ValueError(
                 f"residuals must be a SlerpResiduals; got {type(residuals).__name__}"
             )
+        self._set_design(residuals, exog, degree, basis, n_knots)
+        P = bezier.fit_curves(residuals.tangent, degree, t=residuals.t, basis=basis,
+                              n_knots=n_knots)
+        self.control_points = P
+        self.endog = pd.DataFrame(P.reshape(self.nobs, -1), index=residuals.trials.index,
+                                  columns=self.endog_names)
+
+    @classmethod
+    def from_design(cls, data, exog, degree=2, basis="bezier", n_knots=None, formula=None):
+        """The model's design without responses, for a fit from sufficient statistics.
+
+        The path of :meth:`orientreg.dask.DaskTrajectorySet.fit` and
+        :meth:`~orientreg.dask.DaskTrajectorySet.fit_mixed`
+        (:meth:`orientreg.mixed.MixedBezierRegression.from_moments`): the
+        curves stay on the cluster, so ``endog`` and ``control_points`` are
+        None.
+
+        Parameters
+        ----------
+        data : object
+            Has ``trials`` (the trial table, one row per trial) and ``t``
+            (the grid of the residual curves), as a SlerpResiduals has.
+        exog, degree, basis, n_knots
+            As :class:`BezierRegression`.
+        formula : str, optional
+            The formula ``exog`` was built from.
+
+        Returns
+        -------
+        BezierRegression
+
+        Examples
+        --------
+        >>> sr = SlerpResiduals(np.zeros((4, 5, 3)))
+        >>> mod = BezierRegression.from_design(sr, np.ones((4, 1)), degree=3)
+        >>> mod.endog is None, mod.endog_names
+        (True, ['P1_x', 'P1_y', 'P1_z', 'P2_x', 'P2_y', 'P2_z'])
+        """
+        self = cls.__new__(cls)
+        self._set_design(data, exog, degree, basis, n_knots)
+        self.formula = formula
+        self.endog = self.control_points = None
+        return self
+
+    def _set_design(self, data, exog, degree, basis, n_knots):
         if basis not in bezier.BASES:
             raise ValueError(f"basis must be one of {bezier.BASES}; got {basis!r}")
         low = 2 if basis == "bezier" else 1
@@ -214,28 +203,22 @@ class BezierRegression(_DesignModel):
         k = bezier.n_control_points(degree, basis, n_knots)
         if k == 0:
             raise ValueError(f"basis={basis!r}, degree {degree}, n_knots={n_knots} has no control points")
-        n = residuals.n_trials
-        X, exog_names, design_info = exog_design(exog, residuals.trials.index)
-
-        P = bezier.fit_curves(residuals.tangent, degree, t=residuals.t, basis=basis,
-                              n_knots=n_knots)
-        self.data = residuals
+        index = data.trials.index
+        X, exog_names, design_info = exog_design(exog, index)
+        self.data = data
         self.degree = int(degree)
         self.basis = basis
         # the knots in use (bezier.DEFAULT_N_KNOTS when not given), None for Bezier
         self.n_knots = bezier._check_basis(basis, n_knots)[1] if basis == "bspline" else None
         self.design_info = design_info
         self.formula = None
-        self.control_points = P
-        self.n_control = P.shape[1]
-        self.endog_names = bezier.control_point_names(self.n_control)
+        self.n_control = k
+        self.endog_names = bezier.control_point_names(k)
         self.exog_names = exog_names
-        index = residuals.trials.index
-        self.endog = pd.DataFrame(P.reshape(n, -1), index=index, columns=self.endog_names)
         self.exog = pd.DataFrame(X, index=index, columns=exog_names)
-        self.nobs = n
-        self._trial_columns = set(map(str, residuals.trials.columns))
-        self._grid = residuals.t
+        self.nobs = len(X)
+        self._trial_columns = set(map(str, data.trials.columns))
+        self._grid = data.t
 
     @classmethod
     def from_formula(cls, formula, data, degree=2, subset=None, basis="bezier", n_knots=None):
@@ -275,7 +258,7 @@ class BezierRegression(_DesignModel):
         """
         if not isinstance(data, SlerpResiduals):
             raise ValueError(f"data must be a SlerpResiduals; got {type(data).__name__}")
-        data = _subset(data, subset)
+        data = select_subset(data, subset)
         X = formula_design(formula, data.trials, "data.trials", patsy.EvalEnvironment.capture(1))
         mod = cls(data, X, degree=degree, basis=basis, n_knots=n_knots)
         mod.formula = formula

@@ -17,20 +17,18 @@ import warnings
 
 import numpy as np
 import pandas as pd
-from scipy import linalg, special, stats
+from scipy import linalg, stats
 
 from orientreg import _synthesis as synth
 from orientreg._display import SummaryDisplay
-from orientreg._ragged import QUAT_COLUMNS, layout
+from orientreg._base import ControlPointResults, TrajectoryPrediction, check_n_frames, median_max
+from orientreg._ragged import layout
 from orientreg._validation import first_ids, integer
 from orientreg import bezier, compat
 from orientreg import bands as _bands
 from orientreg import quaternion as oq
 from orientreg._progress import progress as _progress
 from orientreg.curvetest import results_contrast_curve
-from orientreg.residuals import SlerpResiduals
-from orientreg.speed import BetaSpeedProfile
-from orientreg.trajectory import TrajectorySet
 
 __all__ = ["BezierRegressionResults", "MarginalityWarning"]
 
@@ -85,127 +83,7 @@ def _marginality_problems(design_info, names):
             out[name] = bad
     return out
 
-# trial-table columns that the pipeline derives from observed trajectories
-_DERIVED = ("duration", "n_frames", "beta_a", "beta_b")
-
-
-def _median_max(dist):
-    return float(np.median(dist)) if dist.size else float("nan")
-
-
-def _check_n_frames(n_frames):
-    return integer(n_frames, "n_frames", 2)
-
-
-def _is_profile(s):
-    return hasattr(s, "a") and hasattr(s, "b") and hasattr(s, "alpha")
-
-
-def _beta_rows(profiles, m, what):
-    profiles = list(profiles)
-    if len(profiles) != m or not all(_is_profile(p) for p in profiles):
-        raise ValueError(f"{what} must give {m} BetaSpeedProfile objects, one per row of exog")
-    return (np.array([p.a for p in profiles], dtype=float), np.array([p.b for p in profiles], dtype=float))
-
-
-class _CurveErrors:
-    """The paper's curve-error figures for results that predict control points.
-
-    Shared by :class:`BezierRegressionResults` and
-    :class:`~orientreg.spherical.SphericalBezierRegressionResults`: needs
-    ``fittedvalues``, ``predict(exog)`` and a model with ``data``
-    (SlerpResiduals or None), ``control_points`` and ``evaluate(P, t)``.
-    """
-
-    def _set_training_curves(self, model):
-        """The within-curve deviations of the training trials from their own fits
-        (``_within``, ends pinned at zero) and the training speed profile."""
-        data = model.data
-        within = data.tangent - model.evaluate(model.control_points)
-        within[:, 0] = 0.0
-        within[:, -1] = 0.0
-        self._within = within
-        prof, self._speed_bad = self._average_alpha(data)
-        self.speed_profile = pd.Series(prof, index=pd.Index(data.t, name="t"), name="alpha")
-
-    @staticmethod
-    def _average_alpha(data):
-        """The mean speed profile of the training trials, and the ids of trials
-        whose profile is not finite (they make the mean NaN)."""
-        if data.alpha is not None:
-            per_trial = data.alpha
-        elif {"beta_a", "beta_b"} <= set(data.trials.columns):
-            a = data.trials["beta_a"].to_numpy(dtype=float)
-            b = data.trials["beta_b"].to_numpy(dtype=float)
-            with np.errstate(invalid="ignore"):
-                per_trial = special.betainc(a[:, None], b[:, None], data.t[None, :])
-        else:
-            per_trial = data.t[None, :]
-        finite = np.isfinite(per_trial).all(axis=1)
-        bad = [] if finite.all() else data.trials.index[~finite].tolist()
-        prof = np.clip(per_trial.mean(axis=0), 0.0, 1.0)
-        prof[0], prof[-1] = 0.0, 1.0
-        return prof, bad
-
-    def curve_errors(self):
-        """Per-trial maximum distances of the residual curves to the model's curves.
-
-        Returns
-        -------
-        pandas.DataFrame
-            Index: trial ids.  ``approximation``: ``max_k |Z_k - C(u_k; P)|``
-            with the trial's own least-squares control points ``P``;
-            ``model``: the same with the model's fitted control points.  The
-            paper's Table 1 figures are their medians.
-
-        Examples
-        --------
-        >>> res = _example_results()
-        >>> err = res.curve_errors()
-        >>> list(err.columns), len(err) == res.nobs
-        (['approximation', 'model'], True)
-        """
-        mod = self.model
-        data = mod.data
-        if data is None:
-            raise ValueError("the model was built from control points alone: no residual "
-                             "curves to measure (pass data= to error())")
-        approx = bezier.curve_distance(data.tangent, mod.evaluate(mod.control_points))
-        model = bezier.curve_distance(data.tangent, mod.evaluate(self.fittedvalues))
-        return pd.DataFrame({"approximation": approx, "model": model}, index=data.trials.index)
-
-    def error(self, data=None):
-        """Median over trials of the max distance to the predicted residual curve.
-
-        Parameters
-        ----------
-        data : SlerpResiduals, optional
-            Trials to predict (from ``data.trials``) and compare with their
-            curves; default the training trials (the in-sample figure).
-
-        Returns
-        -------
-        float
-            Radians.
-
-        Examples
-        --------
-        >>> res = _example_results()
-        >>> round(res.error(), 12) == round(float(res.curve_errors()["model"].median()), 12)
-        True
-        """
-        if data is None:
-            return _median_max(self.curve_errors()["model"].to_numpy())
-        if not isinstance(data, SlerpResiduals):
-            raise ValueError(
-                f"data must be a SlerpResiduals (curves plus their trial table); "
-                f"got {type(data).__name__}"
-            )
-        P = self.predict(data.trials)
-        return _median_max(bezier.curve_distance(data.tangent, self.model.evaluate(P, data.t)))
-
-
-class BezierRegressionResults(SummaryDisplay, _CurveErrors):
+class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPointResults):
     """Estimates, tests, summaries and predictions of a :class:`BezierRegression`.
 
     Not built directly: :meth:`BezierRegression.fit` returns it.
@@ -779,8 +657,8 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
         err = self.curve_errors()
         Z = mod.data.tangent
         null = mod.evaluate(mod.control_points.mean(axis=0))
-        return (_median_max(err["approximation"].to_numpy()), _median_max(err["model"].to_numpy()),
-                _median_max(bezier.curve_distance(Z)), _median_max(bezier.curve_distance(Z, null)))
+        return (median_max(err["approximation"].to_numpy()), median_max(err["model"].to_numpy()),
+                median_max(bezier.curve_distance(Z)), median_max(bezier.curve_distance(Z, null)))
 
     def _cov_note(self):
         """What the standard errors cover, for the summary."""
@@ -837,67 +715,6 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
             return self.fittedvalues.copy()
         X, _ = self.model._design_for(exog)
         return (X @ self.params.to_numpy()).reshape(X.shape[0], self.model.n_control, 3)
-
-    def _speed(self, speed, speed_model, exog, m):
-        """Per-row speed as ``alpha(row, t)``; rows index exog rows."""
-        if speed is not None and speed_model is not None:
-            raise ValueError("give speed or speed_model, not both")
-        if speed_model is not None:
-            return synth.beta_alpha(*_beta_rows(speed_model.predict(exog), m, "speed_model.predict(exog)"))
-        if speed is None:
-            if self._speed_bad:
-                raise ValueError(
-                    "the training data's average speed profile is not finite: trials "
-                    f"{first_ids(self._speed_bad)} have NaN speed profiles (alpha or beta_a/beta_b); "
-                    "pass speed= or speed_model="
-                )
-            return synth.profile_alpha(self.speed_profile.index.to_numpy(), self.speed_profile.to_numpy())
-        if _is_profile(speed):
-            return lambda row, t: speed.alpha(t)
-        if (
-            isinstance(speed, (tuple, list))
-            and len(speed) == 2
-            and all(np.ndim(s) == 0 and not _is_profile(s) for s in speed)
-        ):
-            prof = BetaSpeedProfile(*speed)
-            return lambda row, t: prof.alpha(t)
-        if isinstance(speed, (tuple, list)) and all(_is_profile(s) for s in speed):
-            return synth.beta_alpha(*_beta_rows(speed, m, "speed"))
-        raise ValueError(
-            "speed must be None (the training data's average profile), a "
-            "BetaSpeedProfile, an (a, b) pair, or one BetaSpeedProfile per row of exog; "
-            f"got {speed!r}"
-        )
-
-    def _compose(self, P, start, end, row, t, fn, dev=None):
-        """Quaternions (F, 4) of rows with control points P (R, k, 3) and speed ``fn``."""
-        return synth.compose(start, end, synth.clip_alpha(fn, row, t), self.model.basis_matrix(t),
-                             P, row, dev)
-
-    @staticmethod
-    def _trajectory_set(quat, row, offsets, fs, trials):
-        i = np.arange(len(row)) - offsets[row]
-        trial_ids = trials.index.to_numpy()
-        frame = pd.DataFrame(
-            {"trial": trial_ids[row], "time": i / fs,
-             "qx": quat[:, 0], "qy": quat[:, 1], "qz": quat[:, 2], "qw": quat[:, 3]}
-        )
-        return TrajectorySet.from_frame(
-            frame, trial="trial", time="time", quat=QUAT_COLUMNS, trials=trials
-        )
-
-    @staticmethod
-    def _row_table(exog, index):
-        """Trial table of generated trajectories: ``row`` (exog's label) and exog's
-        columns, minus those the pipeline derives from observed trajectories
-        (they would not describe the generated ones, and
-        ``TrajectorySet.slerp_residuals`` adds them afresh)."""
-        if isinstance(exog, pd.DataFrame):
-            tab = exog.reset_index(drop=True).drop(columns=list(_DERIVED), errors="ignore")
-        else:
-            tab = pd.DataFrame(index=pd.RangeIndex(len(index)))
-        tab.insert(0, "row", np.asarray(index))
-        return tab
 
     def predict_trajectory(self, exog, start, end, n_frames=50, speed=None,
                            speed_model=None, duration_model=None, fs=25.0):
@@ -957,7 +774,7 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
         end = synth.unit_quaternions(end, m, "end")
         fn = self._speed(speed, speed_model, exog, m)
         if duration_model is None:
-            n = _check_n_frames(n_frames)
+            n = check_n_frames(n_frames)
             row, _, t, _ = layout(np.full(m, n))
             q = self._compose(P, start, end, row, t, fn)
             return q.reshape(m, n, 4)
@@ -1063,7 +880,7 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
             fn = lambda row, t: base(exog_row[row], t)  # noqa: E731
 
         if duration_model is None:
-            n = _check_n_frames(n_frames)
+            n = check_n_frames(n_frames)
             n_rows = np.full(R, n)
         else:
             fs = float(fs)
@@ -1088,13 +905,6 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
         if return_control_points:
             return out, draws.reshape(n_sims, m, k, 3)
         return out
-
-    def _deviation(self, j, t):
-        """Within-curve deviations of training trials ``j`` (F,) at times ``t`` (F,)."""
-        grid = self.model.data.t
-        idx = np.clip(np.searchsorted(grid, t, side="right"), 1, len(grid) - 1)
-        w = np.clip((t - grid[idx - 1]) / (grid[idx] - grid[idx - 1]), 0.0, 1.0)[:, None]
-        return (1.0 - w) * self._within[j, idx - 1] + w * self._within[j, idx]
 
     def prediction_bands(self, exog, start, end, n_sims=1000, q=(0.05, 0.5, 0.95), seed=None,
                          n_frames=50, speed=None, speed_model=None, within=True,

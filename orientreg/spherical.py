@@ -45,12 +45,11 @@ import pandas as pd
 import patsy
 
 from orientreg import compat
+from orientreg._base import ControlPointResults, DesignModel, select_subset
 from orientreg._display import SummaryDisplay
 from orientreg.bezier import BezierCurves, control_point_names
 from orientreg.formula import exog_design, formula_design
-from orientreg.model import _DesignModel, _subset
 from orientreg.residuals import SlerpResiduals
-from orientreg.results import _CurveErrors
 
 __all__ = ["tangent_basis", "SphericalBezierRegression", "SphericalBezierRegressionResults"]
 
@@ -111,7 +110,7 @@ def _sphere_exp(y, mu, E):
     return np.cos(theta) * mu + np.sinc(theta / np.pi) * w
 
 
-class SphericalBezierRegression(_DesignModel):
+class SphericalBezierRegression(DesignModel):
     """Regression of the interior control points in spherical coordinates.
 
     Parameters
@@ -282,7 +281,7 @@ class SphericalBezierRegression(_DesignModel):
         """
         if not isinstance(data, SlerpResiduals):
             raise ValueError(f"data must be a SlerpResiduals; got {type(data).__name__}")
-        data = _subset(data, subset)
+        data = select_subset(data, subset)
         X = formula_design(formula, data.trials, "data.trials", patsy.EvalEnvironment.capture(1))
         mod = cls(data, X, degree, basis, n_knots, radius, reference)
         mod.formula = formula
@@ -315,7 +314,7 @@ class SphericalBezierRegression(_DesignModel):
             return SphericalBezierRegressionResults(self, fits)
 
 
-class SphericalBezierRegressionResults(SummaryDisplay, _CurveErrors):
+class SphericalBezierRegressionResults(SummaryDisplay, ControlPointResults):
     """Results of :class:`SphericalBezierRegression`.
 
     Attributes

@@ -1,0 +1,287 @@
+"""Shared bases of the control-point regressions: designs, results, trajectory synthesis.
+
+Private, as linearmodels' ``shared/base.py``: the fixed-effects
+(:mod:`orientreg.model`, :mod:`orientreg.results`), mixed
+(:mod:`orientreg.mixed`) and spherical (:mod:`orientreg.spherical`) models and
+their dask counterparts build on these, so that each rule is written once:
+
+- :class:`DesignModel`: designs for new trials built as the fitted one was,
+  and the evaluation of control points in the model's basis;
+- :class:`ControlPointResults`: the base of the results that predict control
+  points (the paper's curve-error figures, the training speed profile);
+- :class:`TrajectoryPrediction`: the mixin that turns predicted control
+  points into orientation trajectories (speed, composition, within-curve
+  deviations, the generated trial table).
+"""
+
+import numpy as np
+import pandas as pd
+from scipy import special
+
+from orientreg import _synthesis as synth
+from orientreg import bezier
+from orientreg._ragged import QUAT_COLUMNS
+from orientreg._validation import first_ids, integer
+from orientreg.formula import design_for
+from orientreg.residuals import SlerpResiduals
+from orientreg.speed import BetaSpeedProfile
+from orientreg.trajectory import TrajectorySet
+
+
+def select_subset(data, subset):
+    """The trials of ``data`` selected by a boolean mask or by trial ids.
+
+    :meth:`SlerpResiduals.select` does the selecting (and keeps whatever the
+    container carries); this only words its errors for ``subset=``.
+    """
+    if subset is None:
+        return data
+    try:
+        out = data.select(subset)
+    except ValueError as err:
+        raise ValueError(f"subset: {err}") from None
+    if out.n_trials == 0:
+        raise ValueError("subset selects no trials")
+    return out
+
+
+class DesignModel:
+    """Builds designs for new trials the way the fitted design was built.
+
+    Shared by the regression models of the control points
+    (:class:`~orientreg.model.BezierRegression`,
+    :class:`~orientreg.mixed.MixedBezierRegression` and
+    :class:`~orientreg.spherical.SphericalBezierRegression`), with the
+    evaluation of control points in the model's basis.  A subclass sets
+    ``design_info`` (patsy, or None), ``formula``, ``exog_names``,
+    ``_trial_columns`` (the training trial table's column names), ``degree``,
+    ``basis``, ``n_knots`` and ``_grid`` (the training curves' grid).
+    """
+
+    def evaluate(self, control_points, t=None):
+        """Curves of control points in the model's basis.
+
+        Parameters
+        ----------
+        control_points : array_like, shape (..., n_control, 3)
+        t : array_like, shape (n,), optional
+            Relative times; default the grid of the training curves.
+
+        Returns
+        -------
+        ndarray, shape (..., n, 3)
+
+        Examples
+        --------
+        >>> from orientreg.model import BezierRegression
+        >>> sr = SlerpResiduals(np.zeros((4, 5, 3)))
+        >>> BezierRegression(sr, np.ones((4, 1))).evaluate([[1.0, 0.0, 0.0]], [0.5])
+        array([[0.5, 0. , 0. ]])
+        """
+        t = self._grid if t is None else t
+        return bezier.eval_curves(control_points, t, self.degree, self.basis, self.n_knots)
+
+    def _design_for(self, exog):
+        """Design matrix (m, n_exog) for new trials, validated; and their index."""
+        return design_for(exog, self.design_info, self.exog_names, self.formula,
+                          self._trial_columns)
+
+
+# trial-table columns that the pipeline derives from observed trajectories
+DERIVED = ("duration", "n_frames", "beta_a", "beta_b")
+
+
+def median_max(dist):
+    return float(np.median(dist)) if dist.size else float("nan")
+
+
+def check_n_frames(n_frames):
+    return integer(n_frames, "n_frames", 2)
+
+
+def is_profile(s):
+    return hasattr(s, "a") and hasattr(s, "b") and hasattr(s, "alpha")
+
+
+def beta_rows(profiles, m, what):
+    profiles = list(profiles)
+    if len(profiles) != m or not all(is_profile(p) for p in profiles):
+        raise ValueError(f"{what} must give {m} BetaSpeedProfile objects, one per row of exog")
+    return (np.array([p.a for p in profiles], dtype=float), np.array([p.b for p in profiles], dtype=float))
+
+
+class ControlPointResults:
+    """The base of the results that predict control points: the paper's curve-error figures.
+
+    The results base of :class:`~orientreg.results.BezierRegressionResults`,
+    :class:`~orientreg.mixed.MixedBezierRegressionResults` and
+    :class:`~orientreg.spherical.SphericalBezierRegressionResults`: needs
+    ``fittedvalues``, ``predict(exog)`` and a model with ``data``
+    (SlerpResiduals or None), ``control_points`` and ``evaluate(P, t)``.
+    """
+
+    def _set_training_curves(self, model):
+        """The within-curve deviations of the training trials from their own fits
+        (``_within``, ends pinned at zero) and the training speed profile."""
+        data = model.data
+        within = data.tangent - model.evaluate(model.control_points)
+        within[:, 0] = 0.0
+        within[:, -1] = 0.0
+        self._within = within
+        prof, self._speed_bad = self._average_alpha(data)
+        self.speed_profile = pd.Series(prof, index=pd.Index(data.t, name="t"), name="alpha")
+
+    @staticmethod
+    def _average_alpha(data):
+        """The mean speed profile of the training trials, and the ids of trials
+        whose profile is not finite (they make the mean NaN)."""
+        if data.alpha is not None:
+            per_trial = data.alpha
+        elif {"beta_a", "beta_b"} <= set(data.trials.columns):
+            a = data.trials["beta_a"].to_numpy(dtype=float)
+            b = data.trials["beta_b"].to_numpy(dtype=float)
+            with np.errstate(invalid="ignore"):
+                per_trial = special.betainc(a[:, None], b[:, None], data.t[None, :])
+        else:
+            per_trial = data.t[None, :]
+        finite = np.isfinite(per_trial).all(axis=1)
+        bad = [] if finite.all() else data.trials.index[~finite].tolist()
+        prof = np.clip(per_trial.mean(axis=0), 0.0, 1.0)
+        prof[0], prof[-1] = 0.0, 1.0
+        return prof, bad
+
+    def curve_errors(self):
+        """Per-trial maximum distances of the residual curves to the model's curves.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Index: trial ids.  ``approximation``: ``max_k |Z_k - C(u_k; P)|``
+            with the trial's own least-squares control points ``P``;
+            ``model``: the same with the model's fitted control points.  The
+            paper's Table 1 figures are their medians.
+
+        Examples
+        --------
+        >>> res = _example_results()
+        >>> err = res.curve_errors()
+        >>> list(err.columns), len(err) == res.nobs
+        (['approximation', 'model'], True)
+        """
+        mod = self.model
+        data = mod.data
+        if data is None:
+            raise ValueError("the model was built from control points alone: no residual "
+                             "curves to measure (pass data= to error())")
+        approx = bezier.curve_distance(data.tangent, mod.evaluate(mod.control_points))
+        model = bezier.curve_distance(data.tangent, mod.evaluate(self.fittedvalues))
+        return pd.DataFrame({"approximation": approx, "model": model}, index=data.trials.index)
+
+    def error(self, data=None):
+        """Median over trials of the max distance to the predicted residual curve.
+
+        Parameters
+        ----------
+        data : SlerpResiduals, optional
+            Trials to predict (from ``data.trials``) and compare with their
+            curves; default the training trials (the in-sample figure).
+
+        Returns
+        -------
+        float
+            Radians.
+
+        Examples
+        --------
+        >>> res = _example_results()
+        >>> round(res.error(), 12) == round(float(res.curve_errors()["model"].median()), 12)
+        True
+        """
+        if data is None:
+            return median_max(self.curve_errors()["model"].to_numpy())
+        if not isinstance(data, SlerpResiduals):
+            raise ValueError(
+                f"data must be a SlerpResiduals (curves plus their trial table); "
+                f"got {type(data).__name__}"
+            )
+        P = self.predict(data.trials)
+        return median_max(bezier.curve_distance(data.tangent, self.model.evaluate(P, data.t)))
+
+
+class TrajectoryPrediction:
+    """Mixin: orientation trajectories from predicted control points.
+
+    For results with ``model`` (``basis_matrix(t)``, ``data.t``),
+    ``speed_profile`` and ``_speed_bad`` (the training speed profile,
+    :meth:`ControlPointResults._set_training_curves`) and ``_within`` (the
+    training trials' within-curve deviations): the fixed-effects and the mixed
+    results.
+    """
+
+    def _speed(self, speed, speed_model, exog, m):
+        """Per-row speed as ``alpha(row, t)``; rows index exog rows."""
+        if speed is not None and speed_model is not None:
+            raise ValueError("give speed or speed_model, not both")
+        if speed_model is not None:
+            return synth.beta_alpha(*beta_rows(speed_model.predict(exog), m, "speed_model.predict(exog)"))
+        if speed is None:
+            if self._speed_bad:
+                raise ValueError(
+                    "the training data's average speed profile is not finite: trials "
+                    f"{first_ids(self._speed_bad)} have NaN speed profiles (alpha or beta_a/beta_b); "
+                    "pass speed= or speed_model="
+                )
+            return synth.profile_alpha(self.speed_profile.index.to_numpy(), self.speed_profile.to_numpy())
+        if is_profile(speed):
+            return lambda row, t: speed.alpha(t)
+        if (
+            isinstance(speed, (tuple, list))
+            and len(speed) == 2
+            and all(np.ndim(s) == 0 and not is_profile(s) for s in speed)
+        ):
+            prof = BetaSpeedProfile(*speed)
+            return lambda row, t: prof.alpha(t)
+        if isinstance(speed, (tuple, list)) and all(is_profile(s) for s in speed):
+            return synth.beta_alpha(*beta_rows(speed, m, "speed"))
+        raise ValueError(
+            "speed must be None (the training data's average profile), a "
+            "BetaSpeedProfile, an (a, b) pair, or one BetaSpeedProfile per row of exog; "
+            f"got {speed!r}"
+        )
+
+    def _compose(self, P, start, end, row, t, fn, dev=None):
+        """Quaternions (F, 4) of rows with control points P (R, k, 3) and speed ``fn``."""
+        return synth.compose(start, end, synth.clip_alpha(fn, row, t), self.model.basis_matrix(t),
+                             P, row, dev)
+
+    @staticmethod
+    def _trajectory_set(quat, row, offsets, fs, trials):
+        i = np.arange(len(row)) - offsets[row]
+        trial_ids = trials.index.to_numpy()
+        frame = pd.DataFrame(
+            {"trial": trial_ids[row], "time": i / fs,
+             "qx": quat[:, 0], "qy": quat[:, 1], "qz": quat[:, 2], "qw": quat[:, 3]}
+        )
+        return TrajectorySet.from_frame(
+            frame, trial="trial", time="time", quat=QUAT_COLUMNS, trials=trials
+        )
+
+    @staticmethod
+    def _row_table(exog, index):
+        """Trial table of generated trajectories: ``row`` (exog's label) and exog's
+        columns, minus those the pipeline derives from observed trajectories
+        (they would not describe the generated ones, and
+        ``TrajectorySet.slerp_residuals`` adds them afresh)."""
+        if isinstance(exog, pd.DataFrame):
+            tab = exog.reset_index(drop=True).drop(columns=list(DERIVED), errors="ignore")
+        else:
+            tab = pd.DataFrame(index=pd.RangeIndex(len(index)))
+        tab.insert(0, "row", np.asarray(index))
+        return tab
+
+    def _deviation(self, j, t):
+        """Within-curve deviations of training trials ``j`` (F,) at times ``t`` (F,)."""
+        grid = self.model.data.t
+        idx = np.clip(np.searchsorted(grid, t, side="right"), 1, len(grid) - 1)
+        w = np.clip((t - grid[idx - 1]) / (grid[idx] - grid[idx - 1]), 0.0, 1.0)[:, None]
+        return (1.0 - w) * self._within[j, idx - 1] + w * self._within[j, idx]
