@@ -41,6 +41,7 @@ import pickle
 import signal
 import subprocess
 import sys
+import warnings
 
 import numpy as np
 import pandas as pd
@@ -93,9 +94,11 @@ def _import_ezc3d():
 def _check_c3d_header(path):
     """Raise FileNotFoundError / ValueError unless ``path`` looks like a C3D file.
 
-    Returns the frame count stated by the header (``last - first + 1``), or
-    None where the header cannot state it (big-endian files, or more than
-    65535 frames, which C3D keeps in the parameters instead).
+    Returns ``(stated, layout)``: the frame count stated by the header
+    (``last - first + 1``) and ``(data_start, frame_bytes)``, the byte offset
+    of the data block and the size of one frame (points and analog samples);
+    both None where the header cannot state them (big-endian files, or more
+    than 65535 frames, which C3D keeps in the parameters instead).
     """
     if os.path.isdir(path):
         raise ValueError(f"{path!r} is a directory, not a C3D file")
@@ -117,11 +120,33 @@ def _check_c3d_header(path):
             + ")"
         )
     if len(param) == 4 and param[3] in (84, 85):  # Intel or DEC: little-endian words
-        first = int.from_bytes(head[6:8], "little")
-        last = int.from_bytes(head[8:10], "little")
+        word = [int.from_bytes(head[i:i + 2], "little") for i in range(0, 20, 2)]
+        first, last = word[3], word[4]
         if 0 < first <= last < 65535:
-            return last - first + 1
-    return None
+            # the scale factor's sign says float (4 bytes) or integer (2 bytes) data;
+            # its sign bit is bit 7 of byte 3 (Intel, IEEE) or of byte 1 (DEC, VAX F)
+            negative = head[12 + (3 if param[3] == 84 else 1)] & 0x80
+            size = 4 if negative else 2
+            frame_bytes = (4 * word[1] + word[2]) * size
+            layout = ((word[8] - 1) * 512, frame_bytes) if word[8] >= 1 and frame_bytes else None
+            return last - first + 1, layout
+    return None, None
+
+
+def _whole_frames(path, layout):
+    """``(whole, rest)``: whole frames in the data block, and the bytes after them
+    that are not a frame (0 also when they are the zero padding to a 512-byte
+    block at the end of the file)."""
+    start, frame_bytes = layout
+    size = os.path.getsize(path)
+    avail = max(size - start, 0)
+    whole, rest = divmod(avail, frame_bytes)
+    if rest and size % 512 == 0:
+        with open(path, "rb") as fh:
+            fh.seek(size - rest)
+            if not any(fh.read(rest)):
+                rest = 0  # padding, not a cut frame
+    return whole, rest
 
 
 def _c3d_path(path):
@@ -241,7 +266,7 @@ def _param(group, name, default=None):
     return entry["value"]
 
 
-def read_c3d(path, markers=None, rotations=False, segments=None):
+def read_c3d(path, markers=None, rotations=False, segments=None, short="raise"):
     """Read the marker trajectories of a C3D file into the long marker layout.
 
     Parameters
@@ -261,6 +286,15 @@ def read_c3d(path, markers=None, rotations=False, segments=None):
         ``attrs["gaps"]``).
     segments : str or sequence of str, optional
         With ``rotations=True``: segments to keep, in this order.
+    short : {"raise", "read"}
+        A file whose data block holds fewer whole frames than its header
+        states (and nothing after them: an exporter's quirk, e.g. Optotrak
+        files whose header and ``POINT:FRAMES`` state 1149 frames over a data
+        block of 29): ``"raise"`` (default) refuses it, naming both counts;
+        ``"read"`` reads the whole frames present, as ezc3d does, with a
+        ``UserWarning``, and records the header's count in
+        ``attrs["declared_frames"]``.  A frame cut in the middle (a truncated
+        file) is refused either way.
 
     Returns
     -------
@@ -273,7 +307,9 @@ def read_c3d(path, markers=None, rotations=False, segments=None):
         the coordinates, e.g. ``"m"`` or ``"mm"``), ``n_frames``,
         ``first_frame`` (the header's first frame, 0-based as ezc3d reports
         it), ``labels``
-        (every marker label in the file) and ``path``.
+        (every marker label in the file) and ``path``; with ``short="read"``
+        also ``declared_frames`` (the header's count; equal to ``n_frames``
+        for a whole file).
 
     Raises
     ------
@@ -285,7 +321,8 @@ def read_c3d(path, markers=None, rotations=False, segments=None):
     ValueError
         If ``path`` is not a file name or is a directory, the file is not
         C3D, is corrupt (the reader fails, crashes, or exceeds its memory or
-        time limit), is truncated (fewer frames than its header states), or
+        time limit), is truncated (a frame cut in the middle, or, unless
+        ``short="read"``, fewer whole frames than its header states), or
         ``markers`` names a label the file does not have (or has twice).
 
     Notes
@@ -328,8 +365,10 @@ def read_c3d(path, markers=None, rotations=False, segments=None):
     >>> list(mk.columns)  # doctest: +SKIP
     ['frame', 'time', 'marker', 'x', 'y', 'z']
     """
+    if short not in ("raise", "read"):
+        raise ValueError(f'short must be "raise" or "read"; got {short!r}')
     path = _c3d_path(path)
-    stated = _check_c3d_header(path)
+    stated, layout = _check_c3d_header(path)
     _import_ezc3d()
     c3d = _isolated_c3d(path, extract_forceplat_data=False)
     point = c3d["parameters"]["POINT"]
@@ -340,10 +379,20 @@ def read_c3d(path, markers=None, rotations=False, segments=None):
     points = np.asarray(c3d["data"]["points"], dtype=float)  # (4, n_markers, n_frames)
     n_frames = points.shape[2] if points.ndim == 3 else 0
     if stated is not None and n_frames != stated:
-        raise ValueError(
-            f"{path!r} is truncated or corrupt: its header states {stated} frames, "
-            f"but {n_frames} could be read"
-        )
+        msg = (f"{path!r} is truncated or corrupt: its header states {stated} frames, "
+               f"but {n_frames} could be read")
+        whole, rest = _whole_frames(path, layout) if layout else (None, None)
+        if whole is None or n_frames > stated or whole != n_frames:
+            raise ValueError(msg)
+        if rest:
+            raise ValueError(f"{msg}, and frame {n_frames + 1} is cut after {rest} of its "
+                             f"{layout[1]} bytes (a truncated file)")
+        if short == "raise":
+            raise ValueError(f"{msg}: its data block holds {whole} whole frames and ends "
+                             "there; read them with short=\"read\"")
+        warnings.warn(f"{path!r}: its header states {stated} frames but its data block holds "
+                      f"{whole} whole frames; read those (attrs['declared_frames'] = {stated})",
+                      UserWarning, stacklevel=2)
     if not (np.isfinite(rate) and rate > 0):
         raise ValueError(f"{path!r}: the C3D POINT:RATE parameter is {rate}, not a positive rate")
     if markers is None:
@@ -389,6 +438,8 @@ def read_c3d(path, markers=None, rotations=False, segments=None):
         labels=labels,
         path=path,
     )
+    if short == "read":
+        out.attrs["declared_frames"] = int(n_frames if stated is None else stated)
     if rotations:
         return out, rotations_from_c3d(c3d, path, segments=segments)
     return out

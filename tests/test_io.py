@@ -367,3 +367,37 @@ def test_c3d_path_types(tmp_path):
         io.read_c3d(tmp_path)
     with pytest.raises(FileNotFoundError):
         io.read_c3d(tmp_path / "absent.c3d")
+
+
+# ------------------------------------------------ short files: fewer whole frames than declared
+def test_short_file_read_with_short_read(tmp_path):
+    """The header states 40 frames; the data block holds 29 whole frames and ends there."""
+    need_ezc3d()
+    xyz = np.random.default_rng(8).normal(size=(40, 3, 3))
+    path = write_c3d(tmp_path / "full.c3d", xyz, ["a", "b", "c"], rate=50.0)
+    raw = path.read_bytes()
+    start = (struct.unpack("<h", raw[16:18])[0] - 1) * 512  # header word 9: data block
+    frame = 3 * 4 * 4  # 3 points x (x, y, z, residual) x float32
+    short = tmp_path / "short.c3d"
+    short.write_bytes(raw[:start + 29 * frame])
+    with pytest.raises(ValueError, match=r"its header states 40 frames, but 29 could be read: "
+                                         r"its data block holds 29 whole frames and ends there; "
+                                         r'read them with short="read"'):
+        io.read_c3d(short)
+    with pytest.warns(UserWarning, match="header states 40 frames but its data block holds 29"):
+        mk = io.read_c3d(short, short="read")
+    assert mk.attrs["n_frames"] == 29 and mk.attrs["declared_frames"] == 40
+    full = io.read_c3d(path, short="read")
+    assert full.attrs["declared_frames"] == 40
+    pd.testing.assert_frame_equal(mk, full[full["frame"] < 29].reset_index(drop=True))
+    np.testing.assert_allclose(mk[["x", "y", "z"]].to_numpy(), xyz[:29].reshape(-1, 3),
+                               rtol=1e-6, atol=1e-6)  # float32 in the file
+    # a frame cut in the middle is refused either way
+    cut = tmp_path / "cut.c3d"
+    cut.write_bytes(raw[:start + 29 * frame + 20])
+    for how in ("raise", "read"):
+        with pytest.raises(ValueError, match=r"header states 40 frames, but 29 could be read, "
+                                             r"and frame 30 is cut after 20 of its 48 bytes"):
+            io.read_c3d(cut, short=how)
+    with pytest.raises(ValueError, match='short must be "raise" or "read"'):
+        io.read_c3d(path, short="yes")
