@@ -293,8 +293,24 @@ def _report_gaps(fr, valid, jump, where, on_gap):
         warnings.warn(msg, GapWarning, stacklevel=4)  # segment_cycles' caller
 
 
+def _first_half(sig, a, c0, c1, prom, dist):
+    """True when ``sig[a:c0 + 1]``, before a run's first cut ``c0``, is a complete half cycle.
+
+    It is when the run's first frame is the segment's opposite extreme and
+    would pass as a cut itself: ``|sig[c0] - sig[a]| >= prom`` and at least
+    ``dist`` frames before ``c0``.  ``c1`` (the next cut, or -1) only says
+    which kind of extreme ``c0`` is when the segment is flat.
+    """
+    if c0 - a < dist:
+        return False
+    seg = sig[a:c0 + 1]
+    high = sig[c0] >= seg.max() if c1 < 0 else sig[c0] > sig[c1]
+    start_extreme = sig[a] <= seg.min() if high else sig[a] >= seg.max()
+    return bool(start_extreme and abs(sig[c0] - sig[a]) >= prom)
+
+
 def _segment_group(g, key, *, by, time, quat, frame, signal, reference, cut, prominence,
-                   min_period, on_gap):
+                   min_period, max_period, on_gap):
     """The cycles of one group's recording, for :func:`segment_cycles`.
 
     ``g`` holds the group's rows (all of ``orientations`` without ``by``),
@@ -346,8 +362,21 @@ def _segment_group(g, key, *, by, time, quat, frame, signal, reference, cut, pro
     starts = []
     for a, b in zip(run_start, run_stop):  # a few runs, split at long gaps
         cuts = find_cuts(sig_v[a:b], cut=cut, prominence=prom, min_distance=dist) + a
+        if cut == "both" and len(cuts) and _first_half(
+                sig_v, a, cuts[0], cuts[1] if len(cuts) > 1 else -1, prom, dist):
+            cuts = np.concatenate([[a], cuts])  # the movement before the first cut
         starts.append(np.column_stack([cuts[:-1], cuts[1:]]))
     se = np.concatenate(starts) if starts else np.zeros((0, 2), np.intp)
+    if max_period is not None and len(se):
+        span = t[pos[se[:, 1]]] - t[pos[se[:, 0]]]
+        long = span > float(max_period)
+        if long.any():
+            text = ", ".join(f"{t[pos[i]]:g}-{t[pos[j]]:g} s" for i, j in se[long][:10])
+            warnings.warn(
+                f"{int(long.sum())} cycles{where} longer than max_period = {float(max_period):g} s "
+                f"dropped ({text}): a missed cut, or a pause in the movement",
+                UserWarning, stacklevel=4)  # segment_cycles' caller
+            se = se[~long]
     if len(se) == 0:
         return None
     first, last = pos[se[:, 0]], pos[se[:, 1]]  # rows of g
@@ -398,6 +427,7 @@ def segment_cycles(
     cut="minima",
     prominence=None,
     min_period=None,
+    max_period=None,
     on_gap="drop",
 ):
     """Cut a periodic recording of orientations into one trial per cycle.
@@ -430,6 +460,11 @@ def segment_cycles(
     min_period : float, optional
         Minimum cycle duration in seconds (the peaks' minimum distance);
         default none beyond 2 frames.
+    max_period : float, optional
+        Maximum cycle duration in seconds: a longer "cycle" (a missed cut,
+        a pause, several swings whose cuts were not prominent enough) is
+        dropped, with a ``UserWarning`` naming its times.  Default: no
+        maximum.
     on_gap : {"drop", "raise"}
         Unfilled gaps: ``"drop"`` splits the recording at each gap, so that
         the cycle spanning it is dropped, with a
@@ -456,8 +491,21 @@ def segment_cycles(
     Cut rule (default): per group, the angle ``angle(q_i, q_ref)`` from the
     reference orientation; cuts at its minima of prominence at least
     ``prominence`` and at least ``min_period`` apart
-    (:func:`scipy.signal.find_peaks`).  Frames before the first cut and after
-    the last are incomplete cycles and are not returned.
+    (:func:`scipy.signal.find_peaks`).  Frames after the last cut are an
+    incomplete cycle and are not returned; so are the frames before the
+    first cut, except under ``cut="both"`` when they are a complete half
+    cycle: the recording's first frame is the opposite extreme of that
+    stretch and would pass as a cut (its difference from the first cut is
+    at least ``prominence``, at least ``min_period`` before it), as when a
+    recording starts at rest at one end of the movement.
+
+    Which motions it suits: repeated movements whose cut signal has one
+    prominent extreme per cycle (``"minima"``, ``"maxima"``), or two
+    (``"both"``): gait, cycling, wheelchair propulsion, swings.  Movements
+    whose repetitions differ much in amplitude, that pause between
+    repetitions, or that are not repeated at all (single reaches, tasks
+    with a start and stop signal) are better cut at explicit times with
+    :func:`cut_events`; ``max_period`` guards against a missed cut.
 
     Examples
     --------
@@ -491,7 +539,8 @@ def segment_cycles(
     for key, g in groups:  # a handful of groups (sides), not trials
         out = _segment_group(
             g, key, by=by, time=time, quat=quat, frame=frame, signal=signal, reference=reference,
-            cut=cut, prominence=prominence, min_period=min_period, on_gap=on_gap,
+            cut=cut, prominence=prominence, min_period=min_period, max_period=max_period,
+            on_gap=on_gap,
         )
         if out is not None:
             pieces.append(out[0])

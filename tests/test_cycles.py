@@ -115,8 +115,36 @@ class TestSegmentCycles:
         rec = periodic_recording()
         ts = cycles.segment_cycles(rec, cut="both")
         tab = ts.trials
-        np.testing.assert_array_equal(tab["start_frame"], np.arange(25, 475, 25))
-        assert tab["phase"].tolist() == ["rise", "fall"] * 9
+        # the recording starts at an extreme: frames 0-25 are a complete half cycle, kept
+        np.testing.assert_array_equal(tab["start_frame"], np.arange(0, 475, 25))
+        assert tab["phase"].tolist() == ["fall"] + ["rise", "fall"] * 9
+
+    def test_first_half_cycle_kept_only_when_complete(self):
+        # starting mid-swing: the frames before the first cut are not a half cycle
+        rec = periodic_recording(phase=0.1)
+        tab = cycles.segment_cycles(rec, cut="both").trials
+        first_cut = cycles.find_cuts(cycles.cut_signal(rec[QUAT].to_numpy())[0], cut="both")[0]
+        assert tab["start_frame"].iloc[0] == first_cut > 0
+        # without cut="both" the stretch before the first cut is never a cycle
+        full = cycles.segment_cycles(periodic_recording())
+        assert full.trials["start_frame"].iloc[0] == 25
+
+    def test_max_period_drops_long_cycles(self):
+        # cycles of 1 s, one of 3 s (a slow swing), then 1 s again; angle from the identity
+        lengths = [1.0, 1.0, 3.0, 1.0, 1.0]
+        edges = np.concatenate([[0.0], np.cumsum(lengths)])
+        t = np.round(np.arange(0, edges[-1] + 1e-9, 0.02), 10)
+        k = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, len(lengths) - 1)
+        phi = 2 * np.pi * (k + (t - edges[k]) / np.asarray(lengths)[k])
+        rec = pd.DataFrame(oq.expmap(np.outer(0.5 * (1 - np.cos(phi)), [0, 0, 1.0])),
+                           columns=QUAT).assign(time=t)
+        ts = cycles.segment_cycles(rec, reference=[0, 0, 0, 1.0])
+        np.testing.assert_allclose(ts.trials["start"], edges[1:-2], atol=1e-9)
+        with pytest.warns(UserWarning, match=r"1 cycles longer than max_period = 2 s dropped "
+                                             r"\(2-5 s\)"):
+            short = cycles.segment_cycles(rec, reference=[0, 0, 0, 1.0], max_period=2.0)
+        np.testing.assert_allclose(short.trials["start"], [1.0, 5.0], atol=1e-9)
+        assert short.trials["cycle"].tolist() == [1, 2]
 
     def test_sides_as_groups(self):
         left = periodic_recording(seed=1).assign(side="L")
