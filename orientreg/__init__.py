@@ -38,6 +38,8 @@ from orientreg.spherical import SphericalBezierRegression, SphericalBezierRegres
 from orientreg.curvetest import curve_test, curve_posthoc, CurveTestResults
 from orientreg.mixed import MixedBezierRegression, MixedBezierRegressionResults
 from orientreg.mixed import MixedSpec
+from orientreg import extrapolation
+from orientreg.extrapolation import DistortionWarning, ExtrapolationWarning
 
 __all__ = [
     "__version__",
@@ -72,6 +74,9 @@ __all__ = [
     "BezierRegression",
     "BezierRegressionResults",
     "MarginalityWarning",
+    "extrapolation",
+    "ExtrapolationWarning",
+    "DistortionWarning",
     "SphericalBezierRegression",
     "SphericalBezierRegressionResults",
     "MixedBezierRegression",

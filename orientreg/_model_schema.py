@@ -293,6 +293,49 @@ def _person_covs(value, path, dims):
         covariance("joint")(cov, where, dims)
 
 
+def _training_part(value, path, dims):
+    """One part's training summary (:func:`orientreg.extrapolation.training_summary`)."""
+    obj({"xtx_inv": covariance("k"), "max_leverage": number(0.0, 1.0 + 1e-9),
+         "numeric": anything, "cells": anything}, optional=("cells",))(value, path, dims)
+    numeric = value["numeric"]
+    if not isinstance(numeric, dict):
+        _fail(f"{path}.numeric", f"must be an object; got {_kind(numeric)}")
+    for name, r in numeric.items():
+        rp = f"{path}.numeric[{name!r}]"
+        obj({"min": number(), "max": number(), "sd": number(0.0)})(r, rp, dims)
+        if r["min"] > r["max"]:
+            _fail(rp, f"has min {r['min']!r} above max {r['max']!r}")
+    cells = value.get("cells")
+    if cells is None:
+        return
+    obj({"variables": strings(), "observed": anything})(cells, f"{path}.cells", dims)
+    n = len(cells["variables"])
+    observed = cells["observed"]
+    if not isinstance(observed, list) or not 1 <= len(observed) <= MAX_LEVELS:
+        _fail(f"{path}.cells.observed", f"must be a list of 1 to {MAX_LEVELS} cells; got "
+                                        f"{_kind(observed)}")
+    for i, cell in enumerate(observed):
+        cp = f"{path}.cells.observed[{i}]"
+        if not isinstance(cell, list) or len(cell) != n:
+            _fail(cp, f"must be a list of {n} levels (one per variable); got {_kind(cell)}")
+        for j, lev in enumerate(cell):
+            if not isinstance(lev, _LEVEL) or (isinstance(lev, float) and not math.isfinite(lev)):
+                _fail(f"{cp}[{j}]", f"must be a string or a finite number; got {_kind(lev)}")
+
+
+def _training(value, path, doc):
+    """The ``training`` section: per part present in the document, its summary."""
+    if not isinstance(value, dict):
+        _fail(path, f"must be an object; got {_kind(value)}")
+    for name, part in value.items():
+        section = doc.get(name) if name in ("shape", "speed", "duration") else None
+        if not isinstance(section, dict):
+            _fail(f"{path}.{name}", "describes no model section of the file (shape, speed, "
+                                    "duration)")
+        k = len(section["design"]["column_names"])
+        _training_part(part, f"{path}.{name}", {"k": k})
+
+
 #: The TrajectoryModel document (format version 1), rule by key.
 MODEL_SPEC = obj(
     {
@@ -379,6 +422,8 @@ def check_model_document(doc):
             if doc.get(key) is not None and doc["format_version"] != 2:
                 _fail(key, "needs format_version 2")
     MODEL_SPEC(doc, "", {})
+    if doc.get("training") is not None:  # after the sections whose designs it refers to
+        _training(doc["training"], "training", doc)
     if doc.get("person_covs") is not None and doc.get("joint_cov") is None:
         _fail("person_covs", "needs joint_cov (the trial level of the joint vector)")
     if doc.get("speed") is None and doc.get("average_profile") is None:

@@ -334,6 +334,38 @@ class PredictionBand:
             cols["cone"] = self.cone.reshape(m * n)
         return pd.DataFrame(cols, index=mi)
 
+    def widest(self):
+        """The band's widest point per row: where it is, how wide, how far it reaches.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Index the rows.  ``t``: the relative time where the band is widest
+            (largest ``|upper - lower|``, the Euclidean norm over the three
+            coordinates); ``width`` (radians): that norm; ``angle`` (radians):
+            the largest residual rotation angle inside the band there, the norm
+            of its farthest corner ``max(|lower_c|, |upper_c|)`` per
+            coordinate (the residual size the tangent-space distortion check,
+            :func:`orientreg.extrapolation.distortion_radius`, is about);
+            ``cone`` (radians) at that time when cones were computed.
+
+        Examples
+        --------
+        >>> t = np.linspace(0, 1, 5)
+        >>> up = np.sin(np.pi * t)[None, :, None] * np.array([0.3, 0.0, 0.4])
+        >>> band = PredictionBand(t, np.zeros((1, 5, 3)), -up, up, 0.9, "pointwise")
+        >>> band.widest().round(3).values.tolist()
+        [[0.5, 1.0, 0.5]]
+        """
+        width = np.linalg.norm(self.upper - self.lower, axis=-1)  # (m, n)
+        k = np.argmax(width, axis=1)
+        rows = np.arange(len(k))
+        corner = np.maximum(np.abs(self.lower[rows, k]), np.abs(self.upper[rows, k]))
+        out = {"t": self.t[k], "width": width[rows, k], "angle": np.linalg.norm(corner, axis=-1)}
+        if self.cone is not None:
+            out["cone"] = self.cone[rows, k]
+        return pd.DataFrame(out, index=self.index)
+
     def __repr__(self):
         m, n = self.mean.shape[:2]
         return (f"PredictionBand(kind={self.kind!r}, level={self.level:g}, rows={m}, "

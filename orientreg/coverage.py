@@ -15,6 +15,7 @@ import pandas as pd
 
 from orientreg import compat
 from orientreg.bands import _check_kind, _check_level
+from orientreg.extrapolation import unchecked
 
 __all__ = ["CoverageResults", "prediction_coverage"]
 
@@ -101,20 +102,21 @@ def _fold_bands(res, exog, levels, kinds, n_sims, seed, band_kwargs):
     from orientreg.bands import _bands
 
     out = {}
-    if hasattr(res, "simulate_curves") and hasattr(getattr(res, "model", None), "evaluate"):
-        draws = res.simulate_curves(exog, n_sims, seed=seed, **band_kwargs)
-        mean = res.model.evaluate(res.predict(exog))
-        t = res.model.data.t
+    with unchecked():  # held-out rows: a measurement, not a prediction to warn about
+        if hasattr(res, "simulate_curves") and hasattr(getattr(res, "model", None), "evaluate"):
+            draws = res.simulate_curves(exog, n_sims, seed=seed, **band_kwargs)
+            mean = res.model.evaluate(res.predict(exog))
+            t = res.model.data.t
+            for kind in kinds:
+                for band in _bands(mean, draws, t, levels, kind):
+                    out[(kind, band.level)] = (band.lower, band.upper)
+            return out, t
         for kind in kinds:
-            for band in _bands(mean, draws, t, levels, kind):
+            for level in levels:
+                band = res.prediction_band(exog, level=level, kind=kind, n_sims=n_sims, seed=seed,
+                                           **band_kwargs)
                 out[(kind, band.level)] = (band.lower, band.upper)
-        return out, t
-    for kind in kinds:
-        for level in levels:
-            band = res.prediction_band(exog, level=level, kind=kind, n_sims=n_sims, seed=seed,
-                                       **band_kwargs)
-            out[(kind, level)] = (band.lower, band.upper)
-            t = band.t
+                t = band.t
     return out, t
 
 

@@ -34,6 +34,7 @@ from orientreg import bands as _bands
 from orientreg import compat
 from orientreg._ragged import layout
 from orientreg._validation import first_ids, integer
+from orientreg.extrapolation import PredictionChecks, checked
 from orientreg.formula import formula_design
 from orientreg.model import BezierRegression, _DesignModel, _subset
 from orientreg.residuals import SlerpResiduals
@@ -959,7 +960,7 @@ def _example_data(seed=0):
 
 
 # ---------------------------------------------------------------------- results
-class MixedBezierRegressionResults(_CurveErrors):
+class MixedBezierRegressionResults(_CurveErrors, PredictionChecks):
     """Estimates, tests and predictions of a :class:`MixedBezierRegression`.
 
     Not built directly: :meth:`MixedBezierRegression.fit` returns it.
@@ -1341,6 +1342,7 @@ class MixedBezierRegressionResults(_CurveErrors):
             )
         return pos
 
+    @checked
     def predict(self, exog=None, kind="marginal"):
         """Predicted control points.
 
@@ -1411,6 +1413,7 @@ class MixedBezierRegressionResults(_CurveErrors):
         V4 = self._cov.reshape(p, k, p, k)
         return base[None] + np.einsum("mk,akbl,ml->mab", X, V4, X)
 
+    @checked
     def predict_trajectory(self, exog, start, end, n_frames=50, speed=None, kind="marginal"):
         """Predicted orientation trajectories between given endpoints.
 
@@ -1437,6 +1440,7 @@ class MixedBezierRegressionResults(_CurveErrors):
         row, _, t, _ = layout(np.full(m, n))
         return self._compose(P, start, end, row, t, fn).reshape(m, n, 4)
 
+    @checked
     def simulate(self, exog, start, end, n_sims, seed=None, n_frames=50, speed=None,
                  new_people=True, within=True, parameter_uncertainty=False,
                  return_control_points=False):
@@ -1637,6 +1641,7 @@ class MixedBezierRegressionResults(_CurveErrors):
             mean = mean + np.where(new_cell[:, None], 0.0, self._blup[1][np.maximum(pos, 0)])
         return X, index, mean, self.cov_resid.to_numpy(), new_cell
 
+    @checked
     def simulate_curves(self, exog, n_sims, seed=None, within=True, parameter_uncertainty=True,
                         people="new"):
         """Simulated slerp-residual curves of new trials on the training grid.
@@ -1699,6 +1704,7 @@ class MixedBezierRegressionResults(_CurveErrors):
         Z += np.einsum("nk,smkc->smnc", basis, e.reshape(n_sims, m, -1, 3))
         return Z
 
+    @checked
     def prediction_band(self, exog, level=0.95, kind="pointwise", n_sims=2000, seed=None,
                         people="new", within=True, parameter_uncertainty=True, cones=False):
         """Band for the slerp-residual curve of a new trial, pointwise or simultaneous.

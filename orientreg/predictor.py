@@ -36,7 +36,9 @@ from orientreg._model_schema import check_model_document, parse_model_json
 from orientreg._ragged import layout
 from orientreg._validation import first_ids, integer
 from orientreg._version import __version__
-from orientreg.formula import as_rows, check_rows, design_matrix_from_spec, design_spec, design_variables
+from orientreg.extrapolation import PredictionChecks, checked, training_summary
+from orientreg.formula import (as_rows, check_rows, design_for, design_matrix_from_spec, design_spec,
+                               design_variables)
 from orientreg.model import BezierRegression
 from orientreg.timing import SPEED_SCALES, DurationModel, SpeedProfileModel, _check_scale, _speed_from_linear
 
@@ -136,7 +138,7 @@ def _shape_basis(results):
 # --------------------------------------------------------------------------
 # The bundle
 # --------------------------------------------------------------------------
-class TrajectoryModel:
+class TrajectoryModel(PredictionChecks):
     """Shape, speed and duration models bundled into one timed predictor.
 
     Parameters
@@ -225,6 +227,7 @@ class TrajectoryModel:
         self._person = None
         if person_covs is not None:
             self._set_person(person_covs)
+        self._training = _training_of(shape, speed, duration)
         self._within = None
         if getattr(shape, "_within", None) is not None:
             from orientreg.within import within_components
@@ -532,6 +535,7 @@ class TrajectoryModel:
             return eta
         return eta + np.log(self._duration_factors[kind])
 
+    @checked
     def predict(self, exog, start, end, fs=None, n_frames=None, kind="median"):
         """Predicted trajectories as a long DataFrame.
 
@@ -583,6 +587,7 @@ class TrajectoryModel:
         time, q, rows = self._compose(P, eta_s, n, start, end, fs)
         return _frame(exog.index[rows], time, q)
 
+    @checked
     def simulate(self, exog, start, end, n_sims=1, seed=None, fs=None, n_frames=None, within=True, *,
                  rng=None):
         """Simulated trajectories varying in shape, speed and duration.
@@ -718,6 +723,7 @@ class TrajectoryModel:
             total = total + synth.mvn_draw(np.zeros((n_u, cov.shape[0])), cov, n_sims, rng)[:, unit]
         return total
 
+    @checked
     def simulate_joint(self, exog, n_sims=1, seed=None):
         """Draws of the joint vector (control points, speed parameters, log duration) per row.
 
@@ -767,6 +773,7 @@ class TrajectoryModel:
                                           names=["sim", exog.index.name or "row"])
         return pd.DataFrame(np.concatenate(blocks, axis=1), index=index, columns=cols)
 
+    @checked
     def prediction_band(self, exog, level=0.95, kind="pointwise", n_sims=2000, seed=None,
                         n_points=50, cones=False, within=True):
         """Band for the slerp-residual curve of a new trial (see :mod:`orientreg.bands`).
@@ -830,6 +837,91 @@ class TrajectoryModel:
         mean = np.einsum("nk,mkc->mnc", basis, P.reshape(len(P), -1, 3))
         return _bands.band_from_draws(mean, draws, t, level=level, kind=kind, cones=cones,
                                       index=exog.index)
+
+    # ------------------------------------------------------------ extrapolation
+    def _part_designs(self):
+        """Per part (shape, speed, duration present): its design as a plain recipe, or None.
+
+        From the file (a loaded model) or from the fitted results' designs
+        (:func:`orientreg.formula.design_spec`), so that both build the
+        design of new rows by the same arithmetic
+        (:func:`orientreg.formula.design_matrix_from_spec`) and give identical
+        leverages.
+        """
+        cached = self.__dict__.get("_designs")
+        if cached is None:
+            if self._spec is not None:
+                cached = {name: self._spec[name]["design"] for name in ("shape", "speed", "duration")
+                          if self._spec.get(name) is not None}
+            else:
+                cached = {}
+                for name, res in (("shape", self.shape), ("speed", self.speed),
+                                  ("duration", self.duration)):
+                    if res is None:
+                        continue
+                    info = _shape_design_info(res) if name == "shape" else res.design_info
+                    form = _shape_formula(res) if name == "shape" else res.formula
+                    try:
+                        cached[name] = design_spec(info, form)
+                    except ValueError:  # a transformed covariate: patsy builds the rows
+                        cached[name] = ("patsy", info, form)
+            self.__dict__["_designs"] = cached
+        return cached
+
+    def _extrapolation_parts(self, exog):
+        if not self._training:
+            return None
+        rows = as_rows(exog)
+        parts = []
+        for name, design in self._part_designs().items():
+            if name not in self._training:
+                continue
+            if isinstance(design, tuple):
+                X = design_for(rows, design[1], list(design[1].column_names), design[2])[0]
+            else:
+                X = design_matrix_from_spec(design, rows)
+            parts.append((name, self._training[name], X, rows))
+        return rows.index, parts
+
+    def _predicted_curves(self, exog):
+        P = self._shape.linear(as_rows(exog))
+        basis = bezier.design_matrix(np.linspace(0.0, 1.0, 50), self.degree)
+        return np.einsum("nk,mkc->mnc", basis, P.reshape(len(P), -1, 3))
+
+    def extrapolation(self, exog):
+        """How far new covariate rows lie from the training data of each part.
+
+        Parameters
+        ----------
+        exog : pandas.DataFrame
+            New rows (all columns any of the models uses).
+
+        Returns
+        -------
+        orientreg.extrapolation.Extrapolation
+            Leverages per part (``shape``, ``speed``, ``duration``) against
+            their largest training leverage, numeric covariates against their
+            training ranges, cells of factor levels; identical for a model
+            and the same model saved and loaded (the file's ``training``
+            section).
+
+        Raises
+        ------
+        ValueError
+            A model read from a file without a ``training`` section.
+
+        Examples
+        --------
+        >>> from orientreg.residuals import SlerpResiduals
+        >>> t = np.linspace(0, 1, 20)
+        >>> Z = np.sin(np.pi * t)[None, :, None] * np.full((4, 1, 3), 0.2)
+        >>> trials = pd.DataFrame({"duration": [0.9, 1.0, 1.1, 1.0], "h": [1.6, 1.7, 1.8, 1.7],
+        ...                        "beta_a": [2.0, 2.1, 1.9, 2.0], "beta_b": [2.0, 1.9, 2.1, 2.0]})
+        >>> tm = TrajectoryModel.from_formulas(SlerpResiduals(Z, trials=trials), duration="~ h")
+        >>> tm.extrapolation(pd.DataFrame({"h": [1.7, 2.4]})).extrapolated.tolist()
+        [False, True]
+        """
+        return super().extrapolation(exog)
 
     # ------------------------------------------------------------ the file
     def to_dict(self):
@@ -901,6 +993,8 @@ class TrajectoryModel:
                 "smearing_factor": du.smearing_factor,
                 "cov_params": du.cov_params.to_numpy().tolist(),
             }
+        if self._training:
+            out["training"] = json.loads(json.dumps(self._training))
         _joint_to_dict(self, out)
         return out
 
@@ -992,6 +1086,7 @@ class TrajectoryModel:
                 "smearing": float(du["smearing_factor"]),
             },
         )
+        self._training = copy.get("training") or {}
         _joint_from_dict(self, spec)
         return self
 
@@ -1031,6 +1126,23 @@ class TrajectoryModel:
         if getattr(self, "_person", None) is not None:
             parts.append("people=" + "+".join(term for term, _, _ in self._person))
         return f"<TrajectoryModel: {', '.join(parts)}>"
+
+
+def _training_of(shape, speed, duration):
+    """Per part, what the extrapolation check needs of its training data (plain dicts)."""
+    out = {}
+    for name, res in (("shape", shape), ("speed", speed), ("duration", duration)):
+        mod = getattr(res, "model", None)
+        exog = getattr(mod, "exog", None)
+        if exog is None:
+            continue
+        trials = getattr(mod, "trials", None)
+        if not isinstance(trials, pd.DataFrame):
+            trials = getattr(getattr(mod, "data", None), "trials", None)
+        info = _shape_design_info(res) if name == "shape" else res.design_info
+        out[name] = training_summary(np.asarray(exog, dtype=float), trials, info,
+                                     [str(c) for c in getattr(exog, "columns", [])] or None)
+    return out
 
 
 def _joint_to_dict(model, out):

@@ -28,6 +28,7 @@ from orientreg import bands as _bands
 from orientreg import quaternion as oq
 from orientreg._progress import progress as _progress
 from orientreg.curvetest import results_contrast_curve
+from orientreg.extrapolation import PredictionChecks, checked
 from orientreg.residuals import SlerpResiduals
 from orientreg.speed import BetaSpeedProfile
 from orientreg.trajectory import TrajectorySet
@@ -201,11 +202,11 @@ class _CurveErrors:
                 f"data must be a SlerpResiduals (curves plus their trial table); "
                 f"got {type(data).__name__}"
             )
-        P = self.predict(data.trials)
+        P = self.predict(data.trials, check_extrapolation=False)  # a measurement, not a prediction
         return _median_max(bezier.curve_distance(data.tangent, self.model.evaluate(P, data.t)))
 
 
-class BezierRegressionResults(SummaryDisplay, _CurveErrors):
+class BezierRegressionResults(SummaryDisplay, _CurveErrors, PredictionChecks):
     """Estimates, tests, summaries and predictions of a :class:`BezierRegression`.
 
     Not built directly: :meth:`BezierRegression.fit` returns it.
@@ -808,6 +809,7 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
         return f"<BezierRegressionResults: {self.model!r}>"
 
     # ------------------------------------------------------------------ prediction
+    @checked
     def predict(self, exog=None):
         """Predicted control points for new trials.
 
@@ -899,6 +901,7 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
         tab.insert(0, "row", np.asarray(index))
         return tab
 
+    @checked
     def predict_trajectory(self, exog, start, end, n_frames=50, speed=None,
                            speed_model=None, duration_model=None, fs=25.0):
         """Predicted orientation trajectories between given endpoints.
@@ -969,6 +972,7 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
         trials.index = pd.RangeIndex(m, name="trial")
         return self._trajectory_set(q, row, offsets, fs, trials)
 
+    @checked
     def simulate(self, exog, start, end, n_sims, seed=None, n_frames=50, speed=None,
                  speed_model=None, duration_model=None, fs=25.0, within=True,
                  parameter_uncertainty=False, return_control_points=False, progress=False):
@@ -1096,6 +1100,7 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
         w = np.clip((t - grid[idx - 1]) / (grid[idx] - grid[idx - 1]), 0.0, 1.0)[:, None]
         return (1.0 - w) * self._within[j, idx - 1] + w * self._within[j, idx]
 
+    @checked
     def prediction_bands(self, exog, start, end, n_sims=1000, q=(0.05, 0.5, 0.95), seed=None,
                          n_frames=50, speed=None, speed_model=None, within=True,
                          parameter_uncertainty=False):
@@ -1149,6 +1154,7 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
         mi = pd.MultiIndex.from_product([np.asarray(index), t], names=[index.name or "row", "t"])
         return pd.DataFrame(bands.reshape(len(qs), m * n).T, index=mi, columns=pd.Index(qs, name="quantile"))
 
+    @checked
     def simulate_curves(self, exog, n_sims, seed=None, within=True, parameter_uncertainty=True,
                         residuals="gaussian"):
         """Simulated slerp-residual curves of new trials on the training grid.
@@ -1210,6 +1216,7 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
                                   n_sims, seed=seed, scale=scale,
                                   within=self._within if within else None)
 
+    @checked
     def prediction_band(self, exog, level=0.95, kind="pointwise", n_sims=2000, seed=None,
                         within=True, parameter_uncertainty=True, cones=False, residuals="gaussian"):
         """Band for the slerp-residual curve of a new trial, pointwise or simultaneous.

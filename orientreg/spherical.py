@@ -47,6 +47,7 @@ import patsy
 from orientreg import compat
 from orientreg._display import SummaryDisplay
 from orientreg.bezier import BezierCurves, control_point_names
+from orientreg.extrapolation import PredictionChecks, checked
 from orientreg.formula import exog_design, formula_design
 from orientreg.model import _DesignModel, _subset
 from orientreg.residuals import SlerpResiduals
@@ -315,7 +316,7 @@ class SphericalBezierRegression(_DesignModel):
             return SphericalBezierRegressionResults(self, fits)
 
 
-class SphericalBezierRegressionResults(SummaryDisplay, _CurveErrors):
+class SphericalBezierRegressionResults(SummaryDisplay, _CurveErrors, PredictionChecks):
     """Results of :class:`SphericalBezierRegression`.
 
     Attributes
@@ -397,6 +398,7 @@ class SphericalBezierRegressionResults(SummaryDisplay, _CurveErrors):
             return self.model.exog.to_numpy(dtype=float)
         return self.model._design_for(exog)[0]
 
+    @checked
     def predict(self, exog=None):
         """Predicted interior control points for new trials.
 
@@ -423,6 +425,7 @@ class SphericalBezierRegressionResults(SummaryDisplay, _CurveErrors):
         """
         return self._control_points(self._exog(exog))
 
+    @checked
     def predict_radius(self, exog=None):
         """Predicted radii ``|P_m|`` of the control points.
 
@@ -445,6 +448,7 @@ class SphericalBezierRegressionResults(SummaryDisplay, _CurveErrors):
         """
         return np.linalg.norm(self.predict(exog), axis=-1)
 
+    @checked
     def predict_direction(self, exog=None):
         """Predicted unit directions ``P_m / |P_m|`` of the control points.
 

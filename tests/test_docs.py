@@ -21,7 +21,7 @@ DOCS = pathlib.Path(__file__).resolve().parent.parent / "docs"
 FLAGS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
 API_MODULES = ("quaternion", "frames", "speed", "residuals", "trajectory", "bezier", "formula", "model",
                "results", "spherical", "diagnostics", "timing", "predictor", "io", "cycles",
-               "datasets.grasp", "plotting", "report", "cli", "curvetest", "dask")
+               "datasets.grasp", "plotting", "report", "cli", "curvetest", "dask", "extrapolation")
 
 
 def _have(*modules):

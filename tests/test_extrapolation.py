@@ -1,0 +1,271 @@
+"""Tests of orientreg.extrapolation: how far new rows lie from the training data,
+the warnings of every prediction entry point, the saved model's training section,
+and the tangent-space distortion check of predictions."""
+
+import json
+import warnings
+
+import numpy as np
+import pandas as pd
+import pytest
+import statsmodels.api as sm
+
+import orientreg as orr
+from orientreg import extrapolation as ex
+from orientreg.diagnostics import tangent_distortion
+from orientreg.mixed import MixedBezierRegression
+from orientreg.residuals import SlerpResiduals
+
+START, END = [0, 0, 0, 1.0], [0, 0.0, 0.6, 0.8]
+
+
+def _data(n_people=12, reps=4, seed=0, size=0.2):
+    """People with a height and a weight (correlated), two factors with one empty cell."""
+    rng = np.random.default_rng(seed)
+    person = np.repeat(np.arange(n_people), reps)
+    height = rng.normal(1.7, 0.08, n_people)[person]
+    weight = (70 + 150 * (height - 1.7) + rng.normal(0, 1.0, n_people)[person])
+    g = np.tile(["a", "b"], len(person) // 2)
+    k = np.where(np.arange(len(person)) % 4 < 2, "u", "v")
+    k = np.where((g == "b") & (k == "v"), "u", k)  # cell (b, v) never observed
+    t = np.linspace(0, 1, 15)
+    P = rng.normal(size, 0.05, (len(person), 1, 3)) + 0.3 * (height - 1.7)[:, None, None]
+    Z = np.sin(np.pi * t)[None, :, None] * P
+    trials = pd.DataFrame({"subject": [f"S{i}" for i in person], "height": height,
+                           "weight": weight, "g": g, "k": k,
+                           "duration": rng.uniform(0.9, 1.1, len(person)),
+                           "beta_a": rng.uniform(1.8, 2.2, len(person)),
+                           "beta_b": rng.uniform(1.8, 2.2, len(person))})
+    return SlerpResiduals(Z, t=t, trials=trials)
+
+
+FORMULA = "~ height + weight + C(g) + C(k)"
+
+
+@pytest.fixture(scope="module")
+def sr():
+    return _data()
+
+
+@pytest.fixture(scope="module")
+def res(sr):
+    return orr.BezierRegression.from_formula(FORMULA, sr).fit()
+
+
+def _rows(sr, **change):
+    base = sr.trials.iloc[[0]].copy()
+    base.index = ["new"]
+    for key, value in change.items():
+        base[key] = value
+    return base
+
+
+def test_leverage_against_statsmodels_hat_matrix(res, sr):
+    X = res.model.exog.to_numpy()
+    y = res.model.endog.to_numpy()[:, 0]
+    ols = sm.OLS(y, X).fit()
+    hat = ols.get_influence().hat_matrix_diag
+    e = res.extrapolation(sr.trials)
+    np.testing.assert_allclose(e.leverage["shape"].to_numpy(), hat, rtol=1e-10, atol=1e-14)
+    np.testing.assert_allclose(e.max_leverage["shape"], hat.max(), rtol=1e-10)
+    assert not e.extrapolated.any()
+    # a new row: x'(X'X)^-1 x = Var(mean prediction) / sigma^2
+    new = _rows(sr, height=1.95, weight=110.0)
+    x = res.model._design_for(new)[0]
+    se = ols.get_prediction(x).se_mean
+    np.testing.assert_allclose(res.extrapolation(new).leverage["shape"], se**2 / ols.scale,
+                               rtol=1e-10)
+
+
+def test_rows_inside_the_data_do_not_warn(res, sr):
+    inside = sr.trials.iloc[:5]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        res.predict(inside)
+        res.predict_trajectory(inside, START, END, n_frames=5)
+    assert not res.extrapolation(inside).extrapolated.any()
+    assert (res.extrapolation(inside).reason == "").all()
+
+
+def test_covariate_three_sds_beyond_the_range_warns(res, sr):
+    h = sr.trials["height"]
+    tall = h.max() + 3 * h.std()
+    new = _rows(sr, height=tall, weight=sr.trials["weight"].iloc[0])
+    e = res.extrapolation(new)
+    assert e.position.loc["new", "height"] == pytest.approx(3.0, rel=1e-12)
+    frame = e.to_frame()
+    assert frame.loc["new", "height: sds beyond range"] == pytest.approx(3.0, rel=1e-12)
+    with pytest.warns(ex.ExtrapolationWarning, match=r"row 'new':.*height = .* is 3 training "
+                                                     r"sds above the range"):
+        res.predict(new)
+    short = _rows(sr, height=h.min() - 0.5 * h.std())
+    assert res.extrapolation(short).position.loc["new", "height"] == pytest.approx(-0.5)
+
+
+def test_leverage_beyond_the_largest_training_leverage_warns(res, sr):
+    # tall but light: each covariate inside its range, the combination far from the data
+    t = sr.trials
+    new = _rows(sr, height=t["height"].quantile(0.9), weight=t["weight"].quantile(0.1))
+    e = res.extrapolation(new)
+    assert (e.position.loc["new"] == 0).all()
+    assert e.leverage.loc["new", "shape"] > e.max_leverage["shape"]
+    assert e.reason["new"].startswith("leverage ")
+    assert "range" not in e.reason["new"] and "cell" not in e.reason["new"]
+    with pytest.warns(ex.ExtrapolationWarning, match="leverage .* > largest training leverage"):
+        res.predict_trajectory(new, START, END)
+
+
+def test_unobserved_cell_warns(res, sr):
+    new = _rows(sr, g="b", k="v")
+    e = res.extrapolation(new)
+    assert not e.cell_observed["new"]
+    assert "cell g=b, k=v never observed" in e.reason["new"]
+    with pytest.warns(ex.ExtrapolationWarning, match="cell g=b, k=v never observed"):
+        res.simulate(new, START, END, n_sims=2, seed=0, n_frames=5)
+
+
+def test_silenced_by_keyword_and_by_the_warnings_filter(res, sr):
+    new = _rows(sr, g="b", k="v")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        res.predict(new, check_extrapolation=False)
+        res.prediction_band(new, n_sims=50, seed=0, check_extrapolation=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        warnings.simplefilter("ignore", ex.ExtrapolationWarning)
+        res.predict(new)
+    assert "check_extrapolation" in str(__import__("inspect").signature(res.predict))
+
+
+def _one_warning(call):
+    with warnings.catch_warnings(record=True) as got:
+        warnings.simplefilter("always")
+        call()
+    ours = [w for w in got if issubclass(w.category, ex.ExtrapolationWarning)]
+    assert len(ours) == 1, [str(w.message) for w in got]
+    assert ours[0].filename == __file__  # points at the caller
+    return str(ours[0].message)
+
+
+@pytest.mark.parametrize("call", [
+    lambda r, x: r.predict(x),
+    lambda r, x: r.predict_trajectory(x, START, END, n_frames=5),
+    lambda r, x: r.simulate(x, START, END, n_sims=2, seed=0, n_frames=5),
+    lambda r, x: r.prediction_bands(x, START, END, n_sims=20, seed=0, n_frames=5),
+    lambda r, x: r.simulate_curves(x, 3, seed=0),
+    lambda r, x: r.prediction_band(x, n_sims=30, seed=0),
+])
+def test_every_fixed_effects_entry_point_warns_once(res, sr, call):
+    msg = _one_warning(lambda: call(res, _rows(sr, g="b", k="v")))
+    assert "1 of 1 rows" in msg
+
+
+def test_mixed_and_spherical_results_warn(sr):
+    new = _rows(sr, height=2.3)
+    mixed = MixedBezierRegression.from_formula("~ height", sr, groups="subject").fit()
+    for call in (lambda: mixed.predict(new), lambda: mixed.predict_trajectory(new, START, END),
+                 lambda: mixed.simulate(new, START, END, n_sims=2, seed=0, n_frames=5),
+                 lambda: mixed.simulate_curves(new, 3, seed=0),
+                 lambda: mixed.prediction_band(new, n_sims=30, seed=0)):
+        assert "height = 2.3" in _one_warning(call)
+    # the mixed results' leverage is the fixed design's (OLS hat matrix)
+    X = mixed.model.exog.to_numpy()
+    hat = sm.OLS(np.zeros(len(X)), X).fit().get_influence().hat_matrix_diag
+    np.testing.assert_allclose(mixed.extrapolation(sr.trials).leverage["shape"], hat, rtol=1e-10)
+    sph = orr.SphericalBezierRegression.from_formula("~ height + C(g) + C(k)", sr).fit()
+    for call in (lambda: sph.predict(new), lambda: sph.predict_radius(new),
+                 lambda: sph.predict_direction(new)):
+        assert "height = 2.3" in _one_warning(call)
+    assert not sph.extrapolation(sr.trials).extrapolated.any()
+
+
+@pytest.fixture(scope="module")
+def tm(sr):
+    return orr.TrajectoryModel.from_formulas(sr, shape="~ height + C(g) + C(k)",
+                                             duration="~ weight")
+
+
+def test_trajectory_model_entry_points_and_saved_model(tm, sr, tmp_path):
+    new = pd.concat([_rows(sr), _rows(sr, g="b", k="v").rename(index={"new": "cell"}),
+                     _rows(sr, weight=200.0).rename(index={"new": "heavy"})])
+    calls = [lambda m: m.predict(new, START, END),
+             lambda m: m.simulate(new, START, END, n_sims=2, seed=0),
+             lambda m: m.simulate_joint(new, n_sims=2, seed=0),
+             lambda m: m.prediction_band(new, n_sims=30, seed=0)]
+    path = tmp_path / "model.json"
+    tm.save(path)
+    loaded = orr.TrajectoryModel.load(path)
+    for call in calls:
+        a, b = _one_warning(lambda: call(tm)), _one_warning(lambda: call(loaded))
+        assert a == b and "2 of 3 rows" in a
+        assert "leverage (duration model)" in a and "weight = 200" in a
+    fa, fb = tm.extrapolation(new).to_frame(), loaded.extrapolation(new).to_frame()
+    pd.testing.assert_frame_equal(fa, fb, check_exact=True)
+    assert fa["extrapolated"].tolist() == [False, True, True]
+    doc = json.loads(path.read_text())
+    assert set(doc["training"]) == {"shape", "speed", "duration"}
+
+
+def test_model_file_training_section_is_validated(tm):
+    doc = tm.to_dict()
+    bad = json.loads(json.dumps(doc))
+    bad["training"]["shape"]["max_leverage"] = 2.0
+    with pytest.raises(ValueError, match=r"training\.shape\.max_leverage must be"):
+        orr.TrajectoryModel.from_dict(bad)
+    bad = json.loads(json.dumps(doc))
+    bad["training"]["shape"]["xtx_inv"] = [[1.0]]
+    with pytest.raises(ValueError, match=r"training\.shape\.xtx_inv"):
+        orr.TrajectoryModel.from_dict(bad)
+    bad = json.loads(json.dumps(doc))
+    bad["training"]["shape"]["cells"]["observed"][0] = ["a"]
+    with pytest.raises(ValueError, match=r"training\.shape\.cells\.observed\[0\] must be a list of 2"):
+        orr.TrajectoryModel.from_dict(bad)
+    bad = json.loads(json.dumps(doc))
+    bad["training"]["shape"]["numeric"]["height"]["min"] = 9.0
+    with pytest.raises(ValueError, match=r"numeric\['height'\] has min"):
+        orr.TrajectoryModel.from_dict(bad)
+    # a file without the section still loads and predicts; the check says it cannot run
+    old = json.loads(json.dumps(doc))
+    del old["training"]
+    plain = orr.TrajectoryModel.from_dict(old)
+    with pytest.raises(ValueError, match="no summary of its training data"):
+        plain.extrapolation(pd.DataFrame({"height": [1.7], "weight": [70.0], "g": ["a"],
+                                          "k": ["u"]}))
+
+
+def test_distortion_radius_inverts_tangent_distortion():
+    r = ex.distortion_radius()
+    assert float(tangent_distortion(r)) == pytest.approx(ex.DISTORTION_TOLERANCE, rel=1e-9)
+    # the frozen default is the root finding's answer
+    assert ex.distortion_radius(ex.DISTORTION_TOLERANCE * (1 + 1e-15)) == pytest.approx(r, rel=1e-9)
+    r2 = ex.distortion_radius(np.radians(2.0))
+    assert r2 > r and float(tangent_distortion(r2)) == pytest.approx(np.radians(2.0), rel=1e-9)
+    with pytest.raises(ValueError, match="tolerance"):
+        ex.distortion_radius(-1.0)
+
+
+def test_large_predicted_residuals_warn_of_distortion():
+    big = _data(size=1.2)  # curves reaching ~1.2 rad, beyond the ~0.8 rad radius
+    res = orr.BezierRegression.from_formula("~ 1", big).fit()
+    row = pd.DataFrame(index=["r"])
+    with pytest.warns(ex.DistortionWarning, match=r"predicted residual curves of rows 'r'"):
+        res.predict(row)
+    with pytest.warns(ex.DistortionWarning):
+        res.prediction_band(row, n_sims=50, seed=0, check_extrapolation=True)
+    small = orr.BezierRegression.from_formula("~ 1", _data()).fit()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        small.predict(row)
+
+
+def test_band_widest_point_against_a_loop(res, sr):
+    band = res.prediction_band(sr.trials.iloc[:3], n_sims=200, seed=1, cones=True)
+    w = band.widest()
+    for i in range(3):
+        width = [np.linalg.norm(band.upper[i, k] - band.lower[i, k]) for k in range(len(band.t))]
+        k = int(np.argmax(width))
+        far = [max(abs(band.lower[i, k, c]), abs(band.upper[i, k, c])) for c in range(3)]
+        assert w["t"].iloc[i] == band.t[k]
+        assert w["width"].iloc[i] == pytest.approx(width[k], rel=1e-12)
+        assert w["angle"].iloc[i] == pytest.approx(np.sqrt(sum(f * f for f in far)), rel=1e-12)
+        assert w["cone"].iloc[i] == band.cone[i, k]
