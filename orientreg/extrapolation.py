@@ -269,7 +269,8 @@ class Extrapolation(SummaryDisplay):
         for name, summary, X, rows in parts:
             X = np.asarray(X, dtype=float)
             xtx_inv = np.asarray(summary["xtx_inv"], dtype=float)
-            lev[name] = np.einsum("ij,jk,ik->i", X, xtx_inv, X)
+            with np.errstate(over="ignore", invalid="ignore"):  # a tampered file: inf, flagged
+                lev[name] = np.einsum("ij,jk,ik->i", X, xtx_inv, X)
             hmax[name] = float(summary["max_leverage"])
             for v, r in summary["numeric"].items():
                 lo, hi, sd = float(r["min"]), float(r["max"]), float(r["sd"])

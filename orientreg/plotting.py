@@ -18,7 +18,9 @@ The functions take plain arrays as well as the package's containers:
   ones: rotation from the start and angle from the slerp over relative time;
 - :func:`plot_band`: a :class:`~orientreg.bands.PredictionBand` (pointwise or
   simultaneous) per tangent coordinate over relative time, optionally with
-  curves to compare and the orientation cone.
+  curves to compare and the orientation cone;
+- :func:`animate`: one or several trajectories as rotating body frames, one
+  animation frame per time step, written as GIF (Pillow) or MP4 (ffmpeg).
 
 Tangent coordinates are rotation vectors in radians (see
 :mod:`orientreg.quaternion`), so the axes of the three views read directly as
@@ -38,6 +40,7 @@ __all__ = [
     "plot_speed_profiles",
     "plot_prediction",
     "plot_band",
+    "animate",
 ]
 
 #: The three orthogonal views: (horizontal, vertical) coordinate and title.
@@ -664,3 +667,144 @@ def plot_band(band, row=0, curves=None, ax=None, cone=None, color="C0", alpha=0.
         title = f"{band.level:g} {band.kind} prediction band, row {band.index[row]!r}"
     fig.suptitle(title)
     return fig
+
+
+def _long_frame_trajectories(frame):
+    """``(n_frames, 4)`` arrays of a long DataFrame (``trial``, optional ``sim``, ``qx..qw``)."""
+    cols = ["qx", "qy", "qz", "qw"]
+    missing = [c for c in cols + ["trial"] if c not in frame.columns]
+    if missing:
+        raise ValueError(f"trajectories: the DataFrame lacks the column(s) {missing} (a long "
+                         "table trial, time, qx, qy, qz, qw, as TrajectoryModel.predict returns)")
+    keys = ["sim", "trial"] if "sim" in frame.columns else ["trial"]
+    groups = frame.groupby(keys, sort=False)[cols]
+    return [g.to_numpy(dtype=float) for _, g in groups]
+
+
+def animate(trajectories, path, fps=25.0, labels=None, axis_length=1.0, trace=True,
+            figsize=(5, 5), dpi=80, title=None):
+    """Animate orientation trajectories as rotating body frames and write the file.
+
+    Each trajectory is drawn as the three axes of a body frame (x red, y
+    green, z blue) rotated by its orientation ``R(q_i)`` at the origin of a
+    3-D plot; the first trajectory is drawn bold (say the prediction), the
+    others thin and transparent (say draws from its band).  One animation
+    frame per time step, labelled with the step and its time.
+
+    Parameters
+    ----------
+    trajectories : array_like (n_frames, 4) or (m, n_frames, 4), list of arrays, TrajectorySet or DataFrame
+        Quaternions ``[x, y, z, w]``.  A DataFrame is a long table with
+        ``trial`` (and ``sim``) and ``qx, qy, qz, qw``, as
+        :meth:`~orientreg.predictor.TrajectoryModel.predict` and ``simulate``
+        return.  Trajectories of different lengths hold their last
+        orientation once they end.
+    path : str or path-like
+        ``.gif`` (written with Pillow) or ``.mp4`` (needs ffmpeg on the PATH).
+    fps : float, default 25.0
+        Frames per second of the animation (the trajectories' sampling rate
+        plays them in real time).
+    labels : list of str, optional
+        Legend entries per trajectory (default: none).
+    axis_length : float, default 1.0
+    trace : bool, default True
+        Draw the path of the tip of the first trajectory's x axis so far.
+    figsize, dpi
+        Of the figure.
+    title : str, optional
+
+    Returns
+    -------
+    matplotlib.animation.FuncAnimation
+        After saving; its figure is closed.
+
+    Raises
+    ------
+    ValueError
+        Another file suffix, MP4 without ffmpeg, bad quaternion arrays.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> from PIL import Image
+    >>> q = oq.expmap(np.linspace(0, 1, 6)[:, None] * np.array([0.0, 0.0, 1.5]))
+    >>> path = os.path.join(tempfile.mkdtemp(), "turn.gif")
+    >>> _ = animate(q, path, fps=10)
+    >>> with Image.open(path) as gif:
+    ...     gif.n_frames
+    6
+    """
+    plt = _pyplot()
+    from matplotlib import animation
+
+    path = str(path)
+    suffix = path.rsplit(".", 1)[-1].lower() if "." in path else ""
+    if suffix not in ("gif", "mp4"):
+        raise ValueError(f"path must end in .gif or .mp4; got {path!r}")
+    if suffix == "mp4" and not animation.writers.is_available("ffmpeg"):
+        raise ValueError("writing .mp4 needs ffmpeg, which is not on the PATH; write a .gif")
+    fps = float(fps)
+    if not (np.isfinite(fps) and fps > 0):
+        raise ValueError(f"fps must be a positive number; got {fps!r}")
+    if isinstance(trajectories, pd.DataFrame):
+        trajs = _long_frame_trajectories(trajectories)
+    else:
+        trajs = _trajectories(trajectories, "trajectories")
+    if not trajs:
+        raise ValueError("trajectories holds no trajectory")
+    for k, x in enumerate(trajs):
+        if not np.all(np.isfinite(x)) or x.ndim != 2 or x.shape[1] != 4 or len(x) < 2:
+            raise ValueError(f"trajectories[{k}] must be finite of shape (n_frames >= 2, 4)")
+    if labels is not None and len(labels) != len(trajs):
+        raise ValueError(f"labels must give one label per trajectory ({len(trajs)}); got {len(labels)}")
+    n = max(len(x) for x in trajs)
+    # body axes of every trajectory at every step: (m, n, 3 axes, 3 coordinates)
+    axes_xyz = np.empty((len(trajs), n, 3, 3))
+    for k, x in enumerate(trajs):
+        full = np.concatenate([x, np.repeat(x[-1:], n - len(x), axis=0)])
+        mats = oq.as_matrix(oq.normalize(full))  # columns: the body axes
+        axes_xyz[k] = axis_length * np.swapaxes(mats, 1, 2)
+
+    fig = plt.figure(figsize=figsize, dpi=dpi)
+    ax = fig.add_subplot(projection="3d")
+    lim = 1.05 * axis_length
+    ax.set(xlim=(-lim, lim), ylim=(-lim, lim), zlim=(-lim, lim), xlabel="x", ylabel="y",
+           zlabel="z")
+    ax.set_box_aspect((1, 1, 1))
+    if title:
+        ax.set_title(title)
+    colours = ("tab:red", "tab:green", "tab:blue")
+    lines = []
+    for k in range(len(trajs)):
+        bold = k == 0
+        row = []
+        for a in range(3):
+            (ln,) = ax.plot([0, 0], [0, 0], [0, 0], color=colours[a], lw=3.0 if bold else 1.0,
+                            alpha=1.0 if bold else 0.35,
+                            label=(labels[k] if labels is not None and a == 0 else None))
+            row.append(ln)
+        lines.append(row)
+    (tip,) = ax.plot([], [], [], color="0.3", lw=1.0) if trace else (None,)
+    stamp = ax.text2D(0.02, 0.95, "", transform=ax.transAxes)
+    if labels is not None:
+        ax.legend(loc="upper right", fontsize="small")
+
+    def draw(i):
+        for k, row in enumerate(lines):
+            for a, ln in enumerate(row):
+                end = axes_xyz[k, i, a]
+                ln.set_data_3d([0, end[0]], [0, end[1]], [0, end[2]])
+        if tip is not None:
+            pts = axes_xyz[0, : i + 1, 0]
+            tip.set_data_3d(pts[:, 0], pts[:, 1], pts[:, 2])
+        stamp.set_text(f"step {i + 1}/{n}, t = {i / fps:.2f} s")
+        return [ln for row in lines for ln in row] + [stamp]
+
+    anim = animation.FuncAnimation(fig, draw, frames=n, interval=1000.0 / fps, blit=False)
+    writer = (animation.PillowWriter(fps=fps) if suffix == "gif"
+              else animation.FFMpegWriter(fps=fps))
+    try:
+        anim.save(path, writer=writer, dpi=dpi)
+    finally:
+        plt.close(fig)
+    return anim

@@ -269,3 +269,44 @@ def test_band_widest_point_against_a_loop(res, sr):
         assert w["width"].iloc[i] == pytest.approx(width[k], rel=1e-12)
         assert w["angle"].iloc[i] == pytest.approx(np.sqrt(sum(f * f for f in far)), rel=1e-12)
         assert w["cone"].iloc[i] == band.cone[i, k]
+
+
+def _leaves(doc, path=()):
+    yield path, doc
+    if isinstance(doc, dict):
+        for k, v in doc.items():
+            yield from _leaves(v, path + (k,))
+    elif isinstance(doc, list):
+        for i, v in enumerate(doc):
+            yield from _leaves(v, path + (i,))
+
+
+def test_tampered_training_sections_refused_or_checked(tm, sr):
+    """Every entry of the training section replaced by bad values (or deleted): the
+    document is refused naming the key path, or loads and its check runs."""
+    good = tm.to_dict()
+    rows = sr.trials.iloc[:3]
+    bad_values = [float("nan"), float("inf"), None, "1", [], {}, True, 1e300, -1.0]
+    cases = [(p, b, d) for p, _ in _leaves(good["training"], ("training",)) if len(p) > 1
+             for b, d in [(None, True)] + [(b, False) for b in bad_values]]
+    rng = np.random.default_rng(3)
+    refused = 0
+    for i in rng.choice(len(cases), size=min(300, len(cases)), replace=False):
+        path, bad, delete = cases[i]
+        doc = json.loads(json.dumps(good))
+        node = doc
+        for k in path[:-1]:
+            node = node[k]
+        if delete:
+            del node[path[-1]]
+        else:
+            node[path[-1]] = bad
+        try:
+            loaded = orr.TrajectoryModel.from_dict(doc)
+        except ValueError as err:
+            assert str(err).startswith("model file: "), str(err)
+            refused += 1
+            continue
+        frame = loaded.extrapolation(rows).to_frame()
+        assert len(frame) == 3
+    assert refused > 0.8 * min(300, len(cases))

@@ -426,7 +426,7 @@ def test_tampered_documents_refused_or_predict_finitely(bundle, new_rows, ends):
     rng = np.random.default_rng(16)
     cases = []
     for path, value in _leaves(good):
-        if not path:
+        if not path or path[0] == "training":  # tampered in tests/test_extrapolation.py
             continue
         cases.append((path, None, True))
         for bad in _BAD_VALUES:
@@ -443,8 +443,8 @@ def test_tampered_documents_refused_or_predict_finitely(bundle, new_rows, ends):
             msg = str(err)
             assert msg.startswith("model file: "), msg
             continue
-        try:
-            got = tm.predict(new_rows, start, end)
+        try:  # a tampered design may put the rows beyond the data: that warning is not the point
+            got = tm.predict(new_rows, start, end, check_extrapolation=False)
         except ValueError:
             continue  # e.g. a tampered level: the row is refused at predict
         q = got[["qx", "qy", "qz", "qw"]].to_numpy()

@@ -390,7 +390,8 @@ def test_endpoints_exact(res2, seed, n_frames, speed):
     start = oq.normalize(rng.normal(size=(m, 4)))
     end = oq.normalize(rng.normal(size=4))  # broadcast
     kw = {"speed_model": FakeSpeedModel()} if speed == "model" else {"speed": speed}
-    q = res2.predict_trajectory(exog, start, end, n_frames=n_frames, **kw)
+    # random heights may lie beyond the training range: the endpoints are exact anyway
+    q = res2.predict_trajectory(exog, start, end, n_frames=n_frames, check_extrapolation=False, **kw)
     assert q.shape == (m, n_frames, 4)
     np.testing.assert_allclose(q[:, 0], start, rtol=0, atol=1e-12)
     sign = np.sign(start @ end)[:, None]

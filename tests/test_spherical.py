@@ -369,7 +369,7 @@ def test_curve_errors_and_error_against_a_plain_loop():
             max(np.linalg.norm(sr.tangent[i] - B @ fit[i], axis=1)), abs=1e-12)
     assert res.error() == pytest.approx(np.median(err["model"]), abs=1e-15)
     held, _ = simulate(n=30, degree=3, noise_r=0.1, noise_dir=0.1, seed=9)
-    P = res.predict(held.trials)
+    P = res.predict(held.trials, check_extrapolation=False)  # held-out rows, some beyond the range
     ref = np.median([max(np.linalg.norm(z - B @ p, axis=1)) for z, p in zip(held.tangent, P)])
     assert res.error(held) == pytest.approx(ref, abs=1e-12)
     text = res.summary().as_text()
