@@ -442,9 +442,14 @@ class Cells:
         except NotApplicableError as err:
             self.note(err)
 
-    def add_prediction(self, target, row, col, pred, reduce=None):
-        """Measure ``pred`` later; ``reduce`` turns distances into the figure."""
-        self.keys.append((target, row, col, reduce))
+    def add_prediction(self, target, row, col, pred, by=None):
+        """Measure ``pred`` later.
+
+        The figure is the median of the distances over the trials, or, with
+        ``by=(codes, n_groups)``, the median over the groups of each group's
+        median (the Between Subject row: the median over tasks).
+        """
+        self.keys.append((target, row, col, by))
         self.preds.append(pred)
 
     def measure(self, Z, t):
@@ -453,8 +458,13 @@ class Cells:
 
     def set_distances(self, dists):
         """The figures from the distances of every trial to each prediction, in order."""
-        for (target, row, col, reduce), d in zip(self.keys, dists):
-            self._set(target, row, col, median(d, row) if reduce is None else reduce(d))
+        self.set_figures([median(d, row) if by is None else float(np.median(group_median(*by, d)))
+                          for (_, row, _, by), d in zip(self.keys, dists)])
+
+    def set_figures(self, figures):
+        """The figure of every prediction, in order (medians taken elsewhere: the dask path)."""
+        for (target, row, col, _), v in zip(self.keys, figures):
+            self._set(target, row, col, v)
 
     def tables(self):
         """The in-sample and out-of-sample cells as DataFrames."""
@@ -555,7 +565,7 @@ class Table1Plan:
         j, j_levels = self.task_codes
         v, index = by_row["Between Subject", True]
         cells.add_prediction(cells.frame, "Between Subject", "Error", make("curves", v, index),
-                             lambda d: float(np.median(group_median(j, len(j_levels), d))))
+                             by=(j, len(j_levels)))
         cells.add_prediction(cells.frame, "Slerp - Empirical", "Error",
                              make("curves", np.zeros((1, self.n_points, 3)), zero_codes(self.n)))
         for d in self.degrees:

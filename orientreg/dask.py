@@ -5,10 +5,11 @@ dask DataFrame (read from parquet by pyarrow), the per-trial work runs
 partition by partition with the in-memory kernels
 (:meth:`TrajectorySet.from_frame` on each partition, then its residuals and
 Bezier fits), and only small summaries reach the client: sums by group, the
-sufficient statistics ``X'Y``, ``Y'Y`` of the regression, and one number per
-trial and table cell for the medians.  Medians are exact (never
-``median_approximate``), so every figure equals the in-memory one to
-rounding (1e-15 relative: sums are added in another order).
+sufficient statistics ``X'Y``, ``Y'Y`` of the regression, and, for the
+medians of Table 1, histograms and the few values near each median
+(``_exact_medians``).  Medians are exact (never ``median_approximate``),
+so every figure equals the in-memory one to rounding (1e-15 relative: sums
+are added in another order).
 
 Needs the optional extra ``pip install "orientreg[dask]"`` (dask[dataframe],
 distributed, pyarrow); ``import orientreg`` never imports dask.
@@ -23,7 +24,10 @@ Cost model (``n`` trials, ``P`` partitions):
   first moves the speed-profile sums (``n_points`` floats per partition) and
   the group sums of the curves and control points (per partition, one row of
   ``3 n_points`` or ``3 sum(d - 1)`` floats per group present), the second
-  one float per trial and cell (about 20) back to the client;
+  computes one distance per trial and cell (about 20), which stay in the
+  partitions (persisted); the medians then take three light passes over
+  them (count and range, one histogram of ``_MEDIAN_BINS`` bins per cell,
+  the values of the bins holding the median: about ``n / 4096`` per cell);
 * :meth:`DaskTrajectorySet.fit`: one pass; per partition ``X'Y`` and ``Y'Y``
   (``p x 3k`` and ``3k x 3k`` floats).  ``X'X`` is built on the client, from
   the trial table, which is small and kept in memory.  The results are a
@@ -275,6 +279,163 @@ def _tree(parts, combine):
 
 
 # --------------------------------------------------------------------------
+# exact medians of values that stay in the partitions
+
+#: Bins per group and level of the selection's histograms.
+_MEDIAN_BINS = 4096
+#: Values per group brought to the client at the end of a selection: a group
+#: whose bins around the median hold more is narrowed by one more histogram.
+_MEDIAN_GATHER = 65536
+#: Histogram levels at most (each divides the candidates' range by _MEDIAN_BINS).
+_MEDIAN_LEVELS = 8
+
+
+def _series(block, requests):
+    """``(x, sid)`` of one partition: every request's values and series ids.
+
+    ``block`` (n_p, C) holds the partition's values; request ``r`` is
+    ``(column, codes, offset)``: row ``i`` is in series ``offset + codes[i]``
+    of column ``column``, or in none when ``codes[i] < 0``.
+    """
+    xs, ids = [], []
+    for col, codes, offset in requests:
+        keep = codes >= 0
+        xs.append(block[keep, col])
+        ids.append(codes[keep] + offset)
+    if not xs:
+        return np.zeros(0), np.zeros(0, dtype=np.intp)
+    return np.concatenate(xs), np.concatenate(ids).astype(np.intp)
+
+
+def _members(x, sid, levels):
+    """Which of ``x`` are still candidates: inside the kept bins of every level so far."""
+    keep = np.ones(len(x), dtype=bool)
+    for lo, scale, b_lo, b_hi in levels:
+        b = _bin(x, sid, lo, scale)
+        keep &= (b >= b_lo[sid]) & (b <= b_hi[sid])
+    return keep
+
+
+def _bin(x, sid, lo, scale):
+    """The bin of every value in its series' histogram (the same arithmetic everywhere)."""
+    b = np.floor((x - lo[sid]) * scale[sid])
+    return np.clip(np.nan_to_num(b), 0, _MEDIAN_BINS - 1).astype(np.intp)
+
+
+def _select_range(block, requests, n_series, levels):
+    """Count, minimum and maximum of the candidates of every series in one partition."""
+    x, sid = _series(block, requests)
+    keep = _members(x, sid, levels)
+    x, sid = x[keep], sid[keep]
+    lo = np.full(n_series, np.inf)
+    hi = np.full(n_series, -np.inf)
+    np.minimum.at(lo, sid, x)
+    np.maximum.at(hi, sid, x)
+    return np.bincount(sid, minlength=n_series), lo, hi
+
+
+def _select_hist(block, requests, n_series, levels, lo, scale):
+    """Histogram (n_series, bins) of the candidates of every series in one partition."""
+    x, sid = _series(block, requests)
+    keep = _members(x, sid, levels)
+    x, sid = x[keep], sid[keep]
+    flat = sid * _MEDIAN_BINS + _bin(x, sid, lo, scale)
+    return np.bincount(flat, minlength=n_series * _MEDIAN_BINS).reshape(n_series, _MEDIAN_BINS)
+
+
+def _select_values(block, requests, levels, want):
+    """The candidates of the series ``want`` (a mask) themselves, with their series ids."""
+    x, sid = _series(block, requests)
+    keep = _members(x, sid, levels) & want[sid]
+    return x[keep], sid[keep]
+
+
+def _add_range(*parts):
+    return (sum(p[0] for p in parts), np.minimum.reduce([p[1] for p in parts]),
+            np.maximum.reduce([p[2] for p in parts]))
+
+
+def _concat_values(*parts):
+    return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
+
+
+def _exact_medians(blocks, requests, n_series):
+    """Exact medians of series of values held in delayed blocks, by selection.
+
+    The values never reach the client together: a pass counts every series
+    and finds its range, one histogram pass (``_MEDIAN_BINS`` bins per
+    series, summed by a tree reduction) locates the bins holding the two
+    middle order statistics, and a last pass brings only the values in those
+    bins to the client, where they are sorted and the middle ones picked.  A
+    series whose middle bins hold more than ``_MEDIAN_GATHER`` values (heavy
+    ties or a long tail) is narrowed by another histogram of those bins
+    first.  The result is :func:`numpy.median` of each series exactly: the
+    same two order statistics, averaged the same way.
+
+    Parameters
+    ----------
+    blocks : list of dask.delayed
+        One (n_p, C) float array per partition (persisted: every pass reads them).
+    requests : list of list
+        Per block, the ``(column, codes, offset)`` of :func:`_series`.
+    n_series : int
+
+    Returns
+    -------
+    medians : ndarray, shape (n_series,)
+        NaN for an empty series.
+    counts : ndarray, shape (n_series,)
+    """
+    S = int(n_series)
+    if S == 0:
+        return np.zeros(0), np.zeros(0, dtype=np.intp)
+    levels = []
+
+    def run(fn, combine, *args):
+        tasks = [dask.delayed(fn)(b, r, *args) for b, r in zip(blocks, requests)]
+        return _tree(tasks, combine).compute()
+
+    n, lo, hi = run(_select_range, _add_range, S, [])
+    k = np.stack([(n - 1) // 2, n // 2], axis=1)  # the two middle ranks (0-based)
+    below = np.zeros(S, dtype=np.int64)  # candidates' rank offset: values ruled out below
+    left = n.copy()  # candidates per series
+    out = np.full((S, 2), np.nan)
+    live = n > 0
+    while True:
+        same = live & (lo == hi)  # every candidate equal: that is the answer
+        out[same] = lo[same, None]
+        live &= ~same
+        if not live.any() or left[live].max() <= _MEDIAN_GATHER or len(levels) == _MEDIAN_LEVELS:
+            break
+        width = np.where(live, hi - lo, 1.0)
+        scale = np.where(live, _MEDIAN_BINS / width, 0.0)
+        base = np.where(live, lo, 0.0)
+        h = run(_select_hist, _sum, S, levels, base, scale)
+        cum = np.cumsum(h, axis=1)
+        r = k - below[:, None]  # ranks among the candidates
+        b_lo = np.array([np.searchsorted(c, rr, side="right") for c, rr in zip(cum, r[:, 0])])
+        b_hi = np.array([np.searchsorted(c, rr, side="right") for c, rr in zip(cum, r[:, 1])])
+        b_lo = np.where(live, np.minimum(b_lo, _MEDIAN_BINS - 1), 0)
+        b_hi = np.where(live, np.minimum(b_hi, _MEDIAN_BINS - 1), _MEDIAN_BINS - 1)
+        rows = np.arange(S)
+        below = below + np.where(live, cum[rows, b_lo] - h[rows, b_lo], 0)
+        left = np.where(live, cum[rows, b_hi] - cum[rows, b_lo] + h[rows, b_lo], left)
+        levels.append((base, scale, b_lo, b_hi))
+        # the candidates' range, for the next level (tighter than the bin edges)
+        _, lo2, hi2 = run(_select_range, _add_range, S, levels)
+        lo, hi = np.where(live, lo2, lo), np.where(live, hi2, hi)
+    if live.any():
+        x, sid = run(_select_values, _concat_values, levels, live)
+        order = np.lexsort((x, sid))
+        x, sid = x[order], sid[order]
+        start = np.searchsorted(sid, np.arange(S))
+        for j in range(2):
+            pos = start + k[:, j] - below
+            out[live, j] = x[pos[live]]
+    return 0.5 * (out[:, 0] + out[:, 1]), n
+
+
+# --------------------------------------------------------------------------
 # the set
 
 
@@ -430,8 +591,9 @@ class DaskTrajectorySet:
         curves and control points by the groups the table needs (task,
         subject, (group, fold) cells out of sample, and the replicate cells
         that span partitions); the second measures every trial against every
-        prediction and sends one number per trial and cell to the client,
-        where the medians are taken exactly.  What is summed, predicted and
+        prediction and keeps the distances in the partitions, whose medians
+        are then selected exactly (``_exact_medians``: no per-trial
+        distance reaches the client).  What is summed, predicted and
         measured is the in-memory table's plan (``orientreg._errors.Table1Plan``):
         this path only supplies the sums and the distances.
         """
@@ -496,17 +658,36 @@ class DaskTrajectorySet:
             split_here = u[spans_cell[u]]
             within.append((rows_p, inv.astype(np.intp),
                            span_S[np.searchsorted(span_u, split_here)], spans_cell[u]))
-        parts = self._tasks(_pass_distances, m, degrees, avg, per_part=(ship, within))
-        D = np.empty((n, len(cells.preds) + 2))
-        for pos, block in zip([p for p in self._pos if len(p)], dask.compute(*parts)):
-            D[pos] = block
+        # the distances stay in the partitions (persisted: the selection reads them
+        # three times); only the medians reach the client
+        parts = dask.persist(*self._tasks(_pass_distances, m, degrees, avg,
+                                          per_part=(ship, within)))
         # within subject: the first trial (in id order) of every pair
         order = np.argsort(cell, kind="stable")
         cs = cell[order]
         first = order[np.r_[True, cs[1:] != cs[:-1]]]
         first = first[n_cell[cell[first]] == 2]
-        plan.finish(cells, D[first, -1], lambda: _errors.median(D[:, -2], "Slerp"))
-        cells.set_distances(D[:, :len(cells.preds)].T)
+        is_first = np.full(n, -1, dtype=np.intp)
+        is_first[first] = 0
+        # one series per cell (one per task for Between Subject), the average-speed
+        # slerp and the within-subject pairs
+        layout, offset = [], 0
+        for c, (_, _, _, by) in enumerate(cells.keys):
+            codes, k = (None, 1) if by is None else by
+            layout.append((c, codes, offset, k))
+            offset += k
+        nc = len(cells.preds)
+        layout += [(nc, None, offset, 1), (nc + 1, is_first, offset + 1, 1)]
+        requests = [[(c, np.zeros(len(pos), dtype=np.intp) if codes is None else codes[pos], o)
+                     for c, codes, o, _ in layout] for pos in self._pos if len(pos)]
+        med, cnt = _exact_medians(list(parts), requests, offset + 2)
+        del parts
+        figures = [float(med[o]) if by is None else float(np.median(med[o:o + k]))
+                   for (c, _, o, k), (_, _, _, by) in zip(layout, cells.keys)]
+        n_pairs = int(cnt[offset + 1])
+        plan.finish(cells, np.full(min(n_pairs, 1), med[offset + 1]),
+                    lambda: float(med[offset]))
+        cells.set_figures(figures)
         return dg.ErrorTable(*cells.tables(), pd.Series(plan.counts), plan.desc, cells.notes)
 
     # ------------------------------------------------------------------ regression

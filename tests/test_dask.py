@@ -371,3 +371,27 @@ def test_fit_mixed_equals_memory(groups, data, memory, synchronous):
     if n_cell < len(trials):  # REML, default stopping rule: equal to the optimiser's tolerance
         reml, want = dts.fit_mixed(MIXED, groups=groups), mem.fit()
         assert_mixed_equal(reml, want, 1e-5)
+
+
+@pytest.mark.parametrize("bins,gather", [(4096, 65536), (4, 0), (16, 5)])
+def test_exact_medians_equal_numpy(bins, gather, synchronous, monkeypatch):
+    # the selection (count and range, histograms, the middle bins' values) against
+    # numpy.median, exactly; small bins and gather limits force several levels
+    monkeypatch.setattr(odk, "_MEDIAN_BINS", bins)
+    monkeypatch.setattr(odk, "_MEDIAN_GATHER", gather)
+    rng = np.random.default_rng(bins)
+    kinds = [lambda m: rng.standard_normal((m, 2)),  # continuous
+             lambda m: rng.integers(0, 4, (m, 2)).astype(float),  # heavy ties
+             lambda m: np.exp(5 * rng.standard_normal((m, 2)))]  # a long tail
+    for draw in kinds:
+        sizes = [0, 1, 57, 200, 31]  # an empty partition too
+        vals = [draw(m) for m in sizes]
+        codes = [rng.integers(-1, 5, m) for m in sizes]  # -1: in no series; group 4 may be empty
+        codes[2][:] = np.where(codes[2] == 4, 3, codes[2])
+        blocks = [dask.delayed(v) for v in vals]
+        req = [[(0, c, 0), (1, np.zeros(len(c), dtype=np.intp), 5)] for c in codes]
+        med, cnt = odk._exact_medians(blocks, req, 6)
+        V, C = np.concatenate(vals), np.concatenate(codes)
+        want = [np.median(V[C == g, 0]) if (C == g).any() else np.nan for g in range(5)]
+        np.testing.assert_array_equal(med, want + [np.median(V[:, 1])])
+        np.testing.assert_array_equal(cnt, [np.sum(C == g) for g in range(5)] + [len(V)])
