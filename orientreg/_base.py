@@ -22,6 +22,7 @@ from orientreg import _synthesis as synth
 from orientreg import bezier
 from orientreg._ragged import QUAT_COLUMNS
 from orientreg._validation import first_ids, integer
+from orientreg.extrapolation import PredictionChecks
 from orientreg.formula import design_for
 from orientreg.residuals import SlerpResiduals
 from orientreg.speed import BetaSpeedProfile
@@ -110,7 +111,7 @@ def beta_rows(profiles, m, what):
     return (np.array([p.a for p in profiles], dtype=float), np.array([p.b for p in profiles], dtype=float))
 
 
-class ControlPointResults:
+class ControlPointResults(PredictionChecks):
     """The base of the results that predict control points: the paper's curve-error figures.
 
     The results base of :class:`~orientreg.results.BezierRegressionResults`,
@@ -118,6 +119,9 @@ class ControlPointResults:
     :class:`~orientreg.spherical.SphericalBezierRegressionResults`: needs
     ``fittedvalues``, ``predict(exog)`` and a model with ``data``
     (SlerpResiduals or None), ``control_points`` and ``evaluate(P, t)``.
+    The extrapolation and distortion checks of every prediction entry point
+    (``extrapolation(exog)``) come from
+    :class:`orientreg.extrapolation.PredictionChecks`.
     """
 
     def _set_training_curves(self, model):
@@ -204,7 +208,7 @@ class ControlPointResults:
                 f"data must be a SlerpResiduals (curves plus their trial table); "
                 f"got {type(data).__name__}"
             )
-        P = self.predict(data.trials)
+        P = self.predict(data.trials, check_extrapolation=False)  # a measurement, not a prediction
         return median_max(bezier.curve_distance(data.tangent, self.model.evaluate(P, data.t)))
 
 

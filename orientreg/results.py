@@ -29,6 +29,7 @@ from orientreg import bands as _bands
 from orientreg import quaternion as oq
 from orientreg._progress import progress as _progress
 from orientreg.curvetest import results_contrast_curve
+from orientreg.extrapolation import checked
 
 __all__ = ["BezierRegressionResults", "MarginalityWarning"]
 
@@ -686,6 +687,7 @@ class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPoint
         return f"<BezierRegressionResults: {self.model!r}>"
 
     # ------------------------------------------------------------------ prediction
+    @checked
     def predict(self, exog=None):
         """Predicted control points for new trials.
 
@@ -716,6 +718,7 @@ class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPoint
         X, _ = self.model._design_for(exog)
         return (X @ self.params.to_numpy()).reshape(X.shape[0], self.model.n_control, 3)
 
+    @checked
     def predict_trajectory(self, exog, start, end, n_frames=50, speed=None,
                            speed_model=None, duration_model=None, fs=25.0):
         """Predicted orientation trajectories between given endpoints.
@@ -786,6 +789,7 @@ class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPoint
         trials.index = pd.RangeIndex(m, name="trial")
         return self._trajectory_set(q, row, offsets, fs, trials)
 
+    @checked
     def simulate(self, exog, start, end, n_sims, seed=None, n_frames=50, speed=None,
                  speed_model=None, duration_model=None, fs=25.0, within=True,
                  parameter_uncertainty=False, return_control_points=False, progress=False):
@@ -906,6 +910,7 @@ class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPoint
             return out, draws.reshape(n_sims, m, k, 3)
         return out
 
+    @checked
     def prediction_bands(self, exog, start, end, n_sims=1000, q=(0.05, 0.5, 0.95), seed=None,
                          n_frames=50, speed=None, speed_model=None, within=True,
                          parameter_uncertainty=False):
@@ -959,6 +964,7 @@ class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPoint
         mi = pd.MultiIndex.from_product([np.asarray(index), t], names=[index.name or "row", "t"])
         return pd.DataFrame(bands.reshape(len(qs), m * n).T, index=mi, columns=pd.Index(qs, name="quantile"))
 
+    @checked
     def simulate_curves(self, exog, n_sims, seed=None, within=True, parameter_uncertainty=True,
                         residuals="gaussian"):
         """Simulated slerp-residual curves of new trials on the training grid.
@@ -1020,6 +1026,7 @@ class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPoint
                                   n_sims, seed=seed, scale=scale,
                                   within=self._within if within else None)
 
+    @checked
     def prediction_band(self, exog, level=0.95, kind="pointwise", n_sims=2000, seed=None,
                         within=True, parameter_uncertainty=True, cones=False, residuals="gaussian"):
         """Band for the slerp-residual curve of a new trial, pointwise or simultaneous.
