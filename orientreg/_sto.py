@@ -189,28 +189,77 @@ def _format(values, precision):
     return [f"{float(v):.{precision}g}" for v in values]
 
 
-def write_sto(frame, path, rate=None, body=None, time="time", quat=QUAT_COLUMNS, precision=None,
-              header=None):
-    """Write orientations as an OpenSim quaternion ``.sto`` file.
+def _breaks_line(text):
+    """True when ``text`` holds a character that :meth:`str.splitlines` splits at
+    (``\n``, ``\r``, ``\x0b``, ``\x0c``, ``\x1c``-``\x1e``, ``\x85``, ``\u2028``,
+    ``\u2029``): :func:`read_sto` could not read such a line back."""
+    return len(("a" + text + "a").splitlines()) > 1
+
+
+def _check_label(label):
+    """ValueError unless ``label`` reads back unchanged as a column label."""
+    if (not label or label != label.strip() or "\t" in label or "," in label
+            or _breaks_line(label)):
+        raise ValueError(
+            f"body label {label!r} is empty, has leading or trailing spaces, or holds a tab, "
+            "comma or line break: read_sto could not read it back"
+        )
+
+
+def _check_header(head):
+    for key, value in head.items():
+        if (not key or "=" in key or key != key.strip() or value != value.strip()
+                or _breaks_line(key + value) or key == "endheader"):
+            raise ValueError(
+                f"header item {key!r}={value!r} cannot be written so that read_sto reads it "
+                "back (an empty key, '=' in the key, leading or trailing spaces, or a line "
+                "break such as \\r, \\x0b or \\u2028)"
+            )
+
+
+def _write_file(path, head, names, T, Q, precision):
+    """One .sto file: times T (n,), quaternions Q (n_bodies, n, 4) scalar last."""
+    n = T.shape[0]
+    tt = _format(T, precision)
+    wxyz = Q[..., [3, 0, 1, 2]].reshape(-1)
+    cells = np.array(_format(wxyz, precision), dtype=object).reshape(len(names), n, 4)
+    out = [f"{k}={v}" for k, v in head.items()] + ["endheader", "\t".join(["time", *names])]
+    joined = [[",".join(cells[b, i]) for i in range(n)] for b in range(len(names))]
+    out += ["\t".join(row) for row in zip(tt, *joined)]
+    path = os.fspath(path)
+    with open(path, "w", encoding="utf-8", newline="\n") as fh:
+        fh.write("\n".join(out) + "\n")
+    return path
+
+
+def write_sto(path, table, rate=None, body=None, time="time", quat=QUAT_COLUMNS, precision=None,
+              header=None, *, trial=None, imu_suffix=False, label=None):
+    """Write orientations as OpenSim quaternion ``.sto`` files: one per trial.
 
     Parameters
     ----------
-    frame : pandas.DataFrame or TrajectorySet
-        Long layout, one row per frame and body: the frame of
-        :func:`read_sto`, a trajectory frame from
-        :meth:`orientreg.predictor.Predictor.predict` (column ``trial``: each
-        trial becomes a column), or ``TrajectorySet.to_frame()``.  A
-        TrajectorySet is written through ``to_frame(covariates=False)``.
-        Every body must have the same times.
     path : str or os.PathLike
-        The file to write (overwritten).
+        The file to write (overwritten).  To write every trial of a table
+        with several, a pattern holding ``{trial}`` (e.g.
+        ``"swing_{trial}.sto"``), formatted with each trial id.
+    table : pandas.DataFrame or TrajectorySet
+        Long layout, one row per frame and body (and trial): the frame of
+        :func:`read_sto`, ``read_c3d(..., rotations=True)[1]``,
+        :func:`orientreg.io.read_bvh`, :func:`orientreg.io.joint_orientation`
+        or :func:`orientreg.cycles.cut_events`.  Bodies become the file's
+        columns (labelled with their names) and must share their times
+        within a trial; trials may differ in length.  A table with a
+        ``trial`` column but no body column (a predictor's trajectory frame,
+        ``TrajectorySet.to_frame()``, or a TrajectorySet, written through
+        ``to_frame(covariates=False)``) is one file whose columns are the
+        trials, as before; pass ``label=`` to write it one file per trial
+        instead.  (The former order ``write_sto(table, path)`` is accepted.)
     rate : float, optional
-        ``DataRate`` in Hz.  Default: ``frame.attrs["rate"]`` when set (as
-        :func:`read_sto` sets it), else ``1 / median time step``.
+        ``DataRate`` in Hz.  Default: ``table.attrs["rate"]`` when set (as
+        :func:`read_sto` sets it), else ``1 / median time step`` of each file.
     body : str, optional
-        The column naming the body (or IMU) of each row; default ``"body"``
-        if the frame has it, else ``"trial"``.  Its values become the column
-        labels (as strings; a label with a tab, newline or comma is refused).
+        The column naming the body (or IMU) of each row; default ``"body"``,
+        else ``"segment"``, else (see ``table``) ``"trial"``.
     time : str, default "time"
     quat : sequence of 4 str, default ("qx", "qy", "qz", "qw")
         Quaternion columns, scalar last; written ``w,x,y,z``.
@@ -219,36 +268,53 @@ def write_sto(frame, path, rate=None, body=None, time="time", quat=QUAT_COLUMNS,
         that reads back to the same float (an exact round trip).
     header : dict, optional
         Further ``key=value`` header lines.  Default: the ``header`` attrs of
-        a frame read by :func:`read_sto` (its DataRate and DataType are
+        a table read by :func:`read_sto` (its DataRate and DataType are
         rewritten).
+    trial : optional
+        With a ``trial`` column: write only this trial, to ``path``.
+    imu_suffix : bool, default False
+        Label the columns ``<body>_imu`` (unless they end so already), the
+        names OpenSense's IMU placer and inverse kinematics expect.
+    label : str, optional
+        The column label of a table without a body column (one body per
+        trial, e.g. a joint cut into trials by
+        :func:`orientreg.cycles.cut_events`); default ``attrs["child"]`` when
+        set.
 
     Returns
     -------
-    str
-        The path written.
+    str or list of str
+        The path written; a list when a ``{trial}`` pattern wrote several.
 
     Raises
     ------
     ValueError
-        On missing columns, NaN or infinite values, a body whose times differ
-        from the first body's (or repeat), or a label OpenSim cannot read.
+        On missing columns, NaN or infinite values (naming the trial, body
+        and row), a body whose times differ from the first body's of its
+        trial (or repeat), several trials without a ``{trial}`` pattern, an
+        unknown ``trial``, or a label or header item that :func:`read_sto`
+        could not read back (a tab, a comma in a label, ``=`` in a key,
+        leading or trailing spaces, a line break of any kind: ``\n``,
+        ``\r``, ``\x0b``, ``\u2028``, ...).
 
     Notes
     -----
     The header mirrors OpenSense's ``*_orientations.sto`` (``DataRate`` with
     six decimals, ``DataType=Quaternion``, ``version=3``,
     ``OpenSimVersion=4.5``, ``endheader``), cells are tab-separated and each
-    quaternion is ``w,x,y,z``.  Quaternions are written as given (not
-    renormalised or sign-flipped).
+    quaternion is ``w,x,y,z``; OpenSim's ``STOFileAdapterQuaternion`` reads
+    it with the scalar first, as it writes it.  Quaternions are written as
+    given (not renormalised or sign-flipped).
 
     Examples
     --------
     >>> import pathlib, tempfile
     >>> from scipy.spatial.transform import Rotation
     >>> q = Rotation.from_rotvec([[0, 0, 0], [0, 0, np.pi / 2]]).as_quat()
-    >>> f = pd.DataFrame({"time": [0.0, 0.01], "body": "hand_r_imu",
+    >>> f = pd.DataFrame({"time": [0.0, 0.01], "body": "hand_r",
     ...                   "qx": q[:, 0], "qy": q[:, 1], "qz": q[:, 2], "qw": q[:, 3]})
-    >>> p = write_sto(f, pathlib.Path(tempfile.mkdtemp()) / "hand.sto", precision=7)
+    >>> p = write_sto(pathlib.Path(tempfile.mkdtemp()) / "hand.sto", f, precision=7,
+    ...               imu_suffix=True)
     >>> print(pathlib.Path(p).read_text())
     DataRate=100.000000
     DataType=Quaternion
@@ -259,83 +325,136 @@ def write_sto(frame, path, rate=None, body=None, time="time", quat=QUAT_COLUMNS,
     0	1,0,0,0
     0.01	0.7071068,0,0,0.7071068
     <BLANKLINE>
+
+    Trials of unequal length, one file each:
+
+    >>> two = pd.concat([f.assign(trial="a"), f.iloc[:1].assign(trial="b", time=0.5)])
+    >>> [pathlib.Path(x).name for x in write_sto(pathlib.Path(p).parent / "hand_{trial}.sto",
+    ...                                          two, rate=100)]
+    ['hand_a.sto', 'hand_b.sto']
     """
-    if hasattr(frame, "to_frame") and hasattr(frame, "offsets"):  # a TrajectorySet
-        trial, tname, qnames = frame._names
-        frame = frame.to_frame(covariates=False)
-        body = trial if body is None else body
-        time, quat = tname, qnames
-    if not isinstance(frame, pd.DataFrame):
-        raise ValueError("frame must be a pandas DataFrame (long layout) or a TrajectorySet")
-    if body is None:
-        body = "body" if "body" in frame.columns else "trial"
+    if isinstance(path, pd.DataFrame) or (hasattr(path, "to_frame") and hasattr(path, "offsets")):
+        path, table = table, path  # the former order write_sto(table, path)
+    if hasattr(table, "to_frame") and hasattr(table, "offsets"):  # a TrajectorySet
+        tname, time_name, qnames = table._names
+        table = table.to_frame(covariates=False)
+        if tname != "trial":
+            table = table.rename(columns={tname: "trial"})
+        time, quat = time_name, qnames
+    if not isinstance(table, pd.DataFrame):
+        raise ValueError("table must be a pandas DataFrame (long layout) or a TrajectorySet")
     quat = list(quat)
-    cols = [time, body, *quat]
-    absent = [c for c in cols if c not in frame.columns]
+    if body is None:
+        body = next((c for c in ("body", "segment") if c in table.columns), None)
+        if body is None and label is None and "trial" in table.columns:
+            body = "trial"  # a predictor's frame: its trials are the file's columns
+    has_trial = "trial" in table.columns and body != "trial"
+    cols = [time, *quat] + ([body] if body is not None else [])
+    absent = [c for c in cols if c not in table.columns]
     if len(quat) != 4 or absent:
-        raise ValueError(f"the frame has no column {absent}; write_sto needs {cols}")
-    lab = frame[body]
+        raise ValueError(f"the table has no column {absent}; write_sto needs {cols}")
+    if body is None:
+        label = str(table.attrs.get("child", "orientation") if label is None else label)
+        lab = pd.Series(np.full(len(table), label, dtype=object), index=table.index)
+    else:
+        lab = table[body]
+    if lab.isna().any():
+        r = int(np.flatnonzero(lab.isna().to_numpy())[0])
+        raise ValueError(f"row {r}: the body ({body!r}) is missing")
     names = (list(lab.cat.categories[pd.unique(lab.cat.codes[lab.cat.codes >= 0])])
              if isinstance(lab.dtype, pd.CategoricalDtype) else list(pd.unique(lab)))
     names = [str(b) for b in names]
-    for b in names:
-        if not b or any(ch in b for ch in "\t\n\r,"):
-            raise ValueError(f"body label {b!r} is empty or holds a tab, newline or comma")
-    if len(set(names)) != len(names):
-        raise ValueError(f"body labels are not distinct as strings: {names}")
-    t = frame[time].to_numpy(dtype=float)
-    q = frame[quat].to_numpy(dtype=float)
+    shown = [b if not imu_suffix or b.endswith("_imu") else f"{b}_imu" for b in names]
+    for b in shown:
+        _check_label(b)
+    if len(set(shown)) != len(shown):
+        raise ValueError(f"body labels are not distinct as strings: {shown}")
+    t = pd.to_numeric(table[time], errors="coerce").to_numpy(dtype=float)
+    try:
+        q = table[quat].to_numpy(dtype=float, na_value=np.nan)
+    except (TypeError, ValueError):
+        raise ValueError(f"the quaternion columns {quat} are not numeric") from None
+    tr = table["trial"] if has_trial else None
     bad = ~(np.isfinite(t) & np.isfinite(q).all(axis=1))
     if bad.any():
         r = int(np.flatnonzero(bad)[0])
+        where = f"trial {tr.iloc[r]!r}, " if has_trial else ""
         raise ValueError(
-            f"row {r} (body {str(lab.iloc[r])!r}) has a NaN or infinite time or quaternion"
+            f"row {r} ({where}body {str(lab.iloc[r])!r}) has a NaN or infinite time or "
+            "quaternion (a gap: a .sto file has none)"
         )
+    if has_trial:
+        if tr.isna().any():
+            r = int(np.flatnonzero(tr.isna().to_numpy())[0])
+            raise ValueError(f"row {r}: the trial id is missing")
+        tcodes, tids = pd.factorize(tr, sort=False)
+        tids = list(tids)
+        if trial is not None:
+            if trial not in tids:
+                raise ValueError(f"no trial {trial!r}; the trials are {tids[:20]}")
+            want = [tids.index(trial)]
+        else:
+            want = list(range(len(tids)))
+            if len(tids) > 1 and "{trial}" not in os.fspath(path):
+                raise ValueError(
+                    f"the table has {len(tids)} trials: give trial= to write one, or a path "
+                    "holding '{trial}' to write one file per trial"
+                )
+    else:
+        if trial is not None:
+            raise ValueError("trial= needs a table with a 'trial' column (and a body column)")
+        tcodes, tids, want = np.zeros(len(table), np.intp), [None], [0]
     code = pd.Index(names).get_indexer(lab.astype(str).to_numpy())
-    order = np.lexsort((t, code))
-    counts = np.bincount(code, minlength=len(names))
-    if np.any(counts != counts[0]):
-        b = int(np.flatnonzero(counts != counts[0])[0])
-        raise ValueError(
-            f"body {names[b]!r} has {counts[b]} frames, body {names[0]!r} {counts[0]}: "
-            "every body of a .sto file needs the same times"
-        )
-    n = int(counts[0])
-    T = t[order].reshape(len(names), n)
-    Q = q[order].reshape(len(names), n, 4)
-    if n > 1 and np.any(np.diff(T[0]) <= 0):
-        raise ValueError(f"body {names[0]!r} has repeated times")
-    mism = np.flatnonzero(np.any(T != T[0], axis=1))
-    if mism.size:
-        raise ValueError(
-            f"body {names[int(mism[0])]!r} has other times than body {names[0]!r}: every "
-            "body of a .sto file needs the same times"
-        )
-    if rate is None:
-        rate = frame.attrs.get("rate")
-    if rate is None:
-        if n < 2:
-            raise ValueError("rate is needed for a single frame")
-        rate = 1.0 / float(np.median(np.diff(T[0])))
-    rate = float(rate)
-    if not (np.isfinite(rate) and rate > 0):
-        raise ValueError(f"rate must be a positive number of Hz; got {rate}")
-    extra = dict(frame.attrs.get("header") or {}) if header is None else dict(header)
-    head = {"DataRate": f"{rate:.6f}", "DataType": "Quaternion", "version": "3",
-            "OpenSimVersion": "4.5"}
-    for key, value in extra.items():
-        if key not in ("DataRate", "DataType"):
-            head[str(key)] = str(value)
-    for key, value in head.items():
-        if "\n" in key + value or "=" in key or not key:
-            raise ValueError(f"header item {key!r}={value!r} cannot be written on one line")
-    tt = _format(T[0], precision)
-    wxyz = Q[..., [3, 0, 1, 2]].reshape(-1)
-    cells = np.array(_format(wxyz, precision), dtype=object).reshape(len(names), n, 4)
-    out = [f"{k}={v}" for k, v in head.items()] + ["endheader", "\t".join(["time", *names])]
-    for i in range(n):
-        out.append("\t".join([tt[i]] + [",".join(cells[b, i]) for b in range(len(names))]))
-    path = os.fspath(path)
-    with open(path, "w", encoding="utf-8", newline="\n") as fh:
-        fh.write("\n".join(out) + "\n")
-    return path
+    extra = dict(table.attrs.get("header") or {}) if header is None else dict(header)
+    given_rate = table.attrs.get("rate") if rate is None else rate
+    written = []
+    for k in want:  # one file per trial
+        rows = np.flatnonzero(tcodes == k)
+        what = "" if tids[k] is None else f" of trial {tids[k]!r}"
+        c, tk, qk = code[rows], t[rows], q[rows]
+        present = np.unique(c)
+        counts = np.bincount(c, minlength=len(names))[present]
+        if np.any(counts != counts[0]):
+            b = int(np.flatnonzero(counts != counts[0])[0])
+            raise ValueError(
+                f"body {names[present[b]]!r}{what} has {counts[b]} frames, body "
+                f"{names[present[0]]!r} {counts[0]}: every body of a .sto file needs the "
+                "same times"
+            )
+        n = int(counts[0])
+        order = np.lexsort((tk, c))
+        T = tk[order].reshape(len(present), n)
+        Q = qk[order].reshape(len(present), n, 4)
+        if n > 1 and np.any(np.diff(T[0]) <= 0):
+            raise ValueError(f"body {names[present[0]]!r}{what} has repeated times")
+        mism = np.flatnonzero(np.any(T != T[0], axis=1))
+        if mism.size:
+            raise ValueError(
+                f"body {names[present[int(mism[0])]]!r}{what} has other times than body "
+                f"{names[present[0]]!r}: every body of a .sto file needs the same times"
+            )
+        r = given_rate
+        if r is None:
+            if n < 2:
+                raise ValueError(f"rate is needed for a single frame{what}")
+            r = 1.0 / float(np.median(np.diff(T[0])))
+        r = float(r)
+        if not (np.isfinite(r) and r > 0):
+            raise ValueError(f"rate must be a positive number of Hz; got {r}")
+        head = {"DataRate": f"{r:.6f}", "DataType": "Quaternion", "version": "3",
+                "OpenSimVersion": "4.5"}
+        for key, value in extra.items():
+            if key not in ("DataRate", "DataType"):
+                head[str(key)] = str(value)
+        _check_header(head)
+        target = os.fspath(path)
+        if tids[k] is not None and "{trial}" in target:
+            tid = str(tids[k])
+            if not tid or any(ch in tid for ch in ("/", os.sep, "\0")) or tid in (".", ".."):
+                raise ValueError(f"trial id {tid!r} cannot be part of a file name")
+            target = target.replace("{trial}", tid)
+        written.append(_write_file(target, head, [shown[i] for i in present], T[0], Q,
+                                   precision))
+    if has_trial and trial is None and "{trial}" in os.fspath(path):
+        return written
+    return written[0]
