@@ -80,12 +80,6 @@ class _EmptyGlobFilter(logging.Filter):
 
 logging.getLogger("sphinx.sphinx.directives.other").addFilter(_EmptyGlobFilter())
 
-try:  # orientreg.dask needs the dask extra; without it its page documents a mock
-    import dask.dataframe  # noqa: F401, E402
-    import distributed  # noqa: F401, E402
-except ImportError:
-    autodoc_mock_imports = ["dask", "distributed"]
-
 autosummary_generate = ["api.rst"]  # the API reference (not the examples in other pages)
 autosummary_imported_members = False
 autodoc_default_options = {"member-order": "bysource"}

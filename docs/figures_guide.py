@@ -1,5 +1,8 @@
 """Figures and computed sentences of the getting-started, mixed, bands and large pages.
 
+The large page's comparison runs :mod:`orientreg.dask` (the docs extra includes
+the dask extra's packages) on the synchronous scheduler, a few seconds.
+
 Computed from the current code when the documentation is built, like
 ``figures.py``: the pages' ``.. plot::`` directives call the ``fig_*``
 functions, and ``conf.py`` calls :func:`write_tables`, which writes the
@@ -197,7 +200,86 @@ def write_tables(outdir):
         "guide_prediction.inc": prediction_below_band_rst(q, sims),
         "guide_mixed.inc": mixed_people_rst(),
         "guide_band.inc": band_rst(),
+        "guide_large.inc": large_rst(),
     }
     for name, text in pieces.items():
         with open(os.path.join(outdir, name), "w", encoding="utf-8") as fh:
             fh.write(text)
+
+
+# ---------------------------------------------------------------------- large
+#: Partition counts of the large page's comparison.
+PARTITIONS = (1, 4, 16)
+
+
+@functools.lru_cache(maxsize=1)
+def _dask_tables():
+    """Table 1 in memory and on dask (synchronous scheduler) for each partition count."""
+    import dask.dataframe as dd
+
+    import orientreg as orr
+    from orientreg import dask as odk
+
+    d = orr.datasets.grasp.load()
+    ts = orr.TrajectorySet.from_frame(d.trajectories, trials=d.trials)
+    kw = dict(subject="subject", task="task", degrees=(2, 3, 4), cv="subject")
+    memory = orr.error_table(ts, **kw)
+    on_dask = {}
+    with odk.scheduler("synchronous"):
+        for p in PARTITIONS:
+            dts = odk.from_dask_dataframe(dd.from_pandas(d.trajectories, npartitions=p),
+                                          trials=d.trials)
+            on_dask[p] = dts.error_table(**kw)
+    return memory, on_dask
+
+
+def _cells(tab):
+    """The finite cells of the in-sample and cross-validated frames, labelled."""
+    out = {}
+    for which, frame in (("", tab.frame), (" (CV)", tab.cv_frame)):
+        for row in frame.index:
+            for col in frame.columns:
+                v = frame.loc[row, col]
+                if np.isfinite(v):
+                    out[f"{row}{'' if col == 'Error' else ', ' + col}{which}"] = float(v)
+    return out
+
+
+def fig_large_same_numbers():
+    import matplotlib.pyplot as plt
+
+    memory, on_dask = _dask_tables()
+    ref = _cells(memory)
+    names = list(ref)
+    floor = 1e-19
+    fig, ax = plt.subplots(figsize=(12.0, 3.8))
+    x = np.arange(len(names))
+    for i, p in enumerate(PARTITIONS):
+        got = _cells(on_dask[p])
+        diff = np.array([abs(got[n] - ref[n]) for n in names])
+        ax.semilogy(x + (i - 1) * 0.2, np.maximum(diff, floor), "o", ms=4, color=f"C{i}",
+                    label=f"{p} partition{'s' if p > 1 else ''}")
+    ax.axhline(1e-10, color="C3", ls="--", lw=1, label="the tests' tolerance (1e-10)")
+    ax.axhline(np.finfo(float).eps, color="0.4", ls=":", lw=1, label="machine epsilon")
+    ax.axhline(floor, color="0.8", lw=6, zorder=0)
+    ax.text(len(names) - 0.5, floor * 3, "identical", ha="right", va="bottom", fontsize=8,
+            color="0.3")
+    ax.set_xticks(x)
+    ax.set_xticklabels(names, rotation=75, ha="right", fontsize=7)
+    ax.set_ylabel("|dask - in memory| (rad)")
+    ax.set_ylim(floor / 3, 1e-8)
+    ax.legend(fontsize=8, ncol=4, loc="upper left")
+    fig.tight_layout()
+    return fig
+
+
+def large_rst():
+    memory, on_dask = _dask_tables()
+    ref = _cells(memory)
+    worst = max(abs(_cells(on_dask[p])[n] - ref[n]) for p in PARTITIONS for n in ref)
+    same = sum(_cells(on_dask[p])[n] == ref[n] for p in PARTITIONS for n in ref)
+    total = len(ref) * len(PARTITIONS)
+    return (f"Computed when this page was built, on the synthetic grasp study (1088 trials, "
+            f"the frames split into {', '.join(map(str, PARTITIONS))} partitions, the "
+            f"synchronous scheduler): {same} of {total} cells equal the in-memory ones "
+            f"exactly, and the largest difference is {worst:.1e} rad.\n")

@@ -32,7 +32,7 @@ DOCS = ROOT / "docs"
 DOCS_COMMAND = 'pip install ".[docs]" && python -m sphinx -W -b html docs docs/_build/html'
 #: What the docs extra brings (import names), without which the build tests skip.
 DOCS_EXTRA = ("sphinx", "numpydoc", "matplotlib", "pydata_sphinx_theme", "myst_nb", "ipykernel",
-              "sphinx-mathjax-offline")
+              "sphinx-mathjax-offline", "dask.dataframe", "distributed", "pyarrow")
 FLAGS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
 API_MODULES = ("quaternion", "frames", "speed", "residuals", "trajectory", "bezier", "formula", "model",
                "results", "spherical", "diagnostics", "timing", "predictor", "io", "cycles",
@@ -241,7 +241,8 @@ def test_api_page_lists_every_public_function_and_class():
 
 
 #: Pages whose text shows a result, and the fewest figures the build draws on each.
-RESULT_PAGES = {"getting_started": 4, "mixed": 1, "bands": 1, "curvetest": 4, "reproduction": 5}
+RESULT_PAGES = {"getting_started": 4, "mixed": 1, "bands": 1, "curvetest": 4, "reproduction": 5,
+                "large": 1}
 
 
 def test_result_pages_have_figures_with_captions(site):
@@ -259,8 +260,8 @@ def test_result_pages_have_figures_with_captions(site):
             if len(caption.split()) < 8 or re.search(r"\.png\b", caption):
                 problems.append(f"{page}: a figure without a caption saying what is drawn: "
                                 f"{caption!r}")
-        if page in ("getting_started", "bands", "mixed") and "computed when this page" not in text \
-                and "At relative time" not in text:
+        computed = "computed when this page" in text.lower() or "At relative time" in text
+        if page in ("getting_started", "bands", "mixed", "large") and not computed:
             problems.append(f"{page}: the computed sentence under its figure is missing")
     assert not problems, problems
 
