@@ -29,6 +29,7 @@ use ``sinc`` so that they stay exact as the endpoints approach each other.
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from orientreg._quat import aligned, as_quat, half_angle, slerp_aligned, unit
 from orientreg._ragged import check_offsets
 
 __all__ = [
@@ -48,22 +49,6 @@ __all__ = [
     "identity",
     "to_rotations",
 ]
-
-
-def _quat(q, name="q", ragged=False):
-    """Return ``q`` as a float array whose last axis has length 4.
-
-    With ``ragged=True`` it must be the ragged storage ``(n_frames, 4)``.
-    """
-    q = np.asarray(q, dtype=float)
-    if ragged and (q.ndim != 2 or q.shape[1] != 4):
-        raise ValueError(f"{name} must have shape (n_frames, 4); got {q.shape}")
-    if q.ndim == 0 or q.shape[-1] != 4:
-        raise ValueError(
-            f"{name} must have shape (..., 4) with the scalar last [x, y, z, w]; "
-            f"got shape {q.shape}"
-        )
-    return q
 
 
 def _vec(v, name="v"):
@@ -118,8 +103,8 @@ def qmul(p, q):
     >>> qmul(i, j)  # i * j = k
     array([0., 0., 1., 0.])
     """
-    p = _quat(p, "p")
-    q = _quat(q, "q")
+    p = as_quat(p, "p")
+    q = as_quat(q, "q")
     pv, pw = p[..., :3], p[..., 3:]
     qv, qw = q[..., :3], q[..., 3:]
     vec = np.cross(pv, qv) + pw * qv + qw * pv
@@ -143,7 +128,7 @@ def qconj(q):
     >>> qconj([0.1, 0.2, 0.3, 0.9])
     array([-0.1, -0.2, -0.3,  0.9])
     """
-    q = _quat(q)
+    q = as_quat(q)
     out = -q
     out[..., 3] = q[..., 3]
     return out
@@ -172,7 +157,7 @@ def qinv(q):
     >>> qmul(q, qinv(q))
     array([0., 0., 0., 1.])
     """
-    q = _quat(q)
+    q = as_quat(q)
     n2 = np.sum(q * q, axis=-1, keepdims=True)
     if np.any(n2 == 0):
         raise ValueError("cannot invert a zero-norm quaternion")
@@ -198,8 +183,8 @@ def qdot(p, q):
     >>> float(qdot([0, 0, 0, 1], [0, 0, 0.6, 0.8]))
     0.8
     """
-    p = _quat(p, "p")
-    q = _quat(q, "q")
+    p = as_quat(p, "p")
+    q = as_quat(q, "q")
     out = np.sum(p * q, axis=-1)
     return out[()] if out.ndim == 0 else out
 
@@ -225,35 +210,12 @@ def normalize(q):
     >>> normalize([0.0, 0.0, 3.0, 4.0])
     array([0. , 0. , 0.6, 0.8])
     """
-    q = _quat(q)
+    q = as_quat(q)
     if not np.all(np.isfinite(q)):
         raise ValueError("quaternions contain NaN or infinite values")
     if not np.all(np.any(q != 0, axis=-1)):
         raise ValueError("cannot normalise a zero-norm quaternion")
-    return _unit(q)
-
-
-def _unit(q):
-    """``q / |q|`` for finite non-zero quaternions (..., 4), without overflow.
-
-    The squared norm overflows above about 1e154 and underflows below about
-    1e-154; those rows are first scaled by their largest ``|component|``
-    (exact up to rounding), the others divided directly (bit for bit the
-    plain formula).
-    """
-    q = np.asarray(q, dtype=float)
-    n2 = np.einsum("...i,...i->...", q, q)[..., None]
-    tiny = np.finfo(float).tiny / np.finfo(float).eps  # below: the squares lose digits
-    ok = np.isfinite(n2) & (n2 > tiny)
-    if ok.all():
-        return q / np.sqrt(n2)
-    out = np.empty_like(q)
-    rows = ok[..., 0]
-    out[rows] = q[rows] / np.sqrt(n2[rows])
-    s = q[~rows]
-    s = s / np.max(np.abs(s), axis=-1, keepdims=True)
-    out[~rows] = s / np.sqrt(np.einsum("...i,...i->...", s, s))[..., None]
-    return out
+    return unit(q)
 
 
 def _half_sinc(x):
@@ -328,7 +290,7 @@ def logmap(q):
     >>> logmap([0.0, 0.0, -1.0, 0.0])  # half a turn; sign canonical
     array([0.        , 0.        , 3.14159265])
     """
-    q = _quat(q)
+    q = as_quat(q)
     q = q * _canonical_sign(q)[..., None]
     v, w = q[..., :3], q[..., 3]
     s = np.linalg.norm(v, axis=-1)
@@ -343,12 +305,6 @@ def logmap(q):
             2.0 * np.arctan2(s, w) / np.where(small, 1.0, s),
         )
     return v * factor[..., None]
-
-
-def _aligned(p, q):
-    """``q`` with its sign flipped where ``p . q < 0``."""
-    d = np.sum(p * q, axis=-1, keepdims=True)
-    return np.where(d < 0, -q, q)
 
 
 def angle(p, q=None):
@@ -375,10 +331,10 @@ def angle(p, q=None):
     >>> float(angle([0, 0, 0, 1], [0, 0, 1, 0]))  # a half turn
     3.141592653589793
     """
-    p = _quat(p, "p")
-    q = identity() if q is None else _quat(q, "q")
+    p = as_quat(p, "p")
+    q = identity() if q is None else as_quat(q, "q")
     p, q = np.broadcast_arrays(p, q)
-    out = 2.0 * _half_angle(p, _aligned(p, q))[..., 0]
+    out = 2.0 * half_angle(p, aligned(p, q))[..., 0]
     return out[()] if out.ndim == 0 else out
 
 
@@ -418,34 +374,9 @@ def slerp(q1, q2, alpha):
            [0., 0., 0., 1.],
            [0., 0., 0., 1.]])
     """
-    q1 = _quat(q1, "q1")
-    q2 = _aligned(q1, _quat(q2, "q2"))
-    return _slerp_aligned(q1, q2, _half_angle(q1, q2), alpha)
-
-
-def _half_angle(q1, q2):
-    """``phi = 2 atan2(|q1 - q2|, |q1 + q2|)``, half the rotation angle, shape (..., 1).
-
-    ``q2`` must already be sign-aligned with ``q1`` (``q1 . q2 >= 0``).
-    """
-    return 2.0 * np.arctan2(
-        np.linalg.norm(q1 - q2, axis=-1, keepdims=True),
-        np.linalg.norm(q1 + q2, axis=-1, keepdims=True),
-    )
-
-
-def _slerp_aligned(q1, q2, phi, alpha):
-    """The slerp formula for aligned endpoints with half angle ``phi`` (..., 1).
-
-    Shared by :func:`slerp` and :func:`orientreg.residuals.slerp_at_speed`
-    (which computes ``phi`` once per trial and repeats it over the frames).
-    """
-    alpha = np.asarray(alpha, dtype=float)[..., None]
-    base = np.sinc(phi / np.pi)
-    w1 = (1.0 - alpha) * np.sinc((1.0 - alpha) * phi / np.pi) / base
-    w2 = alpha * np.sinc(alpha * phi / np.pi) / base
-    out = w1 * q1 + w2 * q2
-    return out / np.linalg.norm(out, axis=-1, keepdims=True)
+    q1 = as_quat(q1, "q1")
+    q2 = aligned(q1, as_quat(q2, "q2"))
+    return slerp_aligned(q1, q2, half_angle(q1, q2), alpha)
 
 
 def make_continuous(q, axis=-2, offsets=None):
@@ -483,7 +414,7 @@ def make_continuous(q, axis=-2, offsets=None):
     >>> make_continuous(q)[:, 3]
     array([1.   , 0.995, 0.98 ])
     """
-    q = _quat(q)
+    q = as_quat(q)
     if q.ndim < 2:
         raise ValueError("make_continuous needs a frames axis: q of shape (..., n_frames, 4)")
     ax = axis % q.ndim
@@ -527,7 +458,7 @@ def rotate(q, x):
     >>> np.round(rotate(expmap([0, 0, np.pi / 2]), [1.0, 0.0, 0.0]), 12)
     array([0., 1., 0.])
     """
-    q = _quat(q)
+    q = as_quat(q)
     x = _vec(x, "x")
     xq = np.concatenate([x, np.zeros(x.shape[:-1] + (1,))], axis=-1)
     return qmul(qmul(q, xq), qconj(q))[..., :3]

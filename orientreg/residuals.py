@@ -20,6 +20,7 @@ the benchmarks page of the documentation).
 import numpy as np
 import pandas as pd
 
+from orientreg import _quat
 from orientreg import quaternion as oq
 from orientreg._ragged import blocks, check_offsets
 from orientreg._validation import first_ids, integer, trial_table
@@ -77,16 +78,16 @@ def slerp_at_speed(quat, offsets, alpha):
     >>> np.allclose(oq.logmap(S)[:, 2], [0.0, 0.5, 1.0])
     True
     """
-    q = oq._quat(quat, "quat", ragged=True)
+    q = _quat.as_quat(quat, "quat", ragged=True)
     off = check_offsets(offsets, q.shape[0])
     alpha = np.asarray(alpha, dtype=float)
     if alpha.shape != (q.shape[0],):
         raise ValueError(f"alpha must have shape ({q.shape[0]},); got {alpha.shape}")
     lengths = np.diff(off)
     q0, q1 = q[off[:-1]], q[off[1:] - 1]
-    q1 = oq._aligned(q0, q1)
-    phi = oq._half_angle(q0, q1)  # once per trial
-    return oq._slerp_aligned(np.repeat(q0, lengths, axis=0), np.repeat(q1, lengths, axis=0),
+    q1 = _quat.aligned(q0, q1)
+    phi = _quat.half_angle(q0, q1)  # once per trial
+    return _quat.slerp_aligned(np.repeat(q0, lengths, axis=0), np.repeat(q1, lengths, axis=0),
                              np.repeat(phi, lengths, axis=0), alpha)
 
 
@@ -153,7 +154,7 @@ def resample(r, offsets, n_points=50):
     >>> np.round(oq.logmap(g)[0, :, 2], 4)
     array([0. , 0.1, 0.2, 0.1, 0. ])
     """
-    r = oq._quat(r, "r", ragged=True)
+    r = _quat.as_quat(r, "r", ragged=True)
     off = check_offsets(offsets, r.shape[0])
     n_points = _check_n_points(n_points)
     g = _interp_ragged(r, off, n_points)
@@ -415,7 +416,7 @@ def residual_curves(quat, offsets, alpha=None, n_points=50):
     >>> bool(np.abs(residual_curves(q, [0, 3], n_points=5)).max() < 1e-15)
     True
     """
-    q = oq._quat(quat, "quat", ragged=True)
+    q = _quat.as_quat(quat, "quat", ragged=True)
     off = check_offsets(offsets, q.shape[0], min_frames=2)
     n_points = _check_n_points(n_points)
     if alpha is None:

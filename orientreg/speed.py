@@ -17,7 +17,7 @@ import warnings
 import numpy as np
 from scipy import special, stats
 
-from orientreg import quaternion as oq
+from orientreg import _quat
 from orientreg._ragged import check_offsets, offsets_from_counts, take
 from orientreg._validation import first_ids, integer
 
@@ -159,7 +159,7 @@ def speed_profile(quat, offsets, min_rotation=MIN_ROTATION):
     >>> speed_profile(q, [0, 4])
     array([0. , 0.2, 0.8, 1. ])
     """
-    q = oq._quat(quat, "quat", ragged=True)
+    q = _quat.as_quat(quat, "quat", ragged=True)
     off = check_offsets(offsets, q.shape[0])
     lengths = np.diff(off)
     steps = _step_angles(q, off)

@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 from scipy import special
 
-from orientreg import quaternion as oq
+from orientreg import _quat
 from orientreg.frames import hand_in_arm, trim_reach
 from orientreg.residuals import (
     SlerpResiduals,
@@ -122,7 +122,7 @@ def _validate(quat, time, off, ids, time_name="time", quat_names=QUAT_COLUMNS):
     np.abs(dev, out=dev)
     rows = np.flatnonzero(dev > 8 * np.finfo(float).eps)
     if rows.size:
-        out[rows] = oq._unit(out[rows])
+        out[rows] = _quat.unit(out[rows])
     return out
 
 
@@ -197,7 +197,7 @@ class TrajectorySet:
             self._names, self._cache = names, {}
             return
         _names = names
-        quat = oq._quat(quat, "quat", ragged=True)
+        quat = _quat.as_quat(quat, "quat", ragged=True)
         time = _seconds(time, _names[1])
         off = np.asarray(offsets)
         if time.shape != (quat.shape[0],):
