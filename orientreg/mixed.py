@@ -35,6 +35,7 @@ from orientreg import bands as _bands
 from orientreg import compat
 from orientreg._ragged import layout
 from orientreg._validation import first_ids, integer
+from orientreg.extrapolation import checked
 from orientreg.formula import formula_design
 from orientreg._base import (ControlPointResults, DesignModel, TrajectoryPrediction, check_n_frames,
                              select_subset)
@@ -866,6 +867,7 @@ class MixedBezierRegressionResults(TrajectoryPrediction, ControlPointResults):
             )
         return pos
 
+    @checked
     def predict(self, exog=None, kind="marginal"):
         """Predicted control points.
 
@@ -936,6 +938,7 @@ class MixedBezierRegressionResults(TrajectoryPrediction, ControlPointResults):
         V4 = self._cov.reshape(p, k, p, k)
         return base[None] + np.einsum("mk,akbl,ml->mab", X, V4, X)
 
+    @checked
     def predict_trajectory(self, exog, start, end, n_frames=50, speed=None, kind="marginal"):
         """Predicted orientation trajectories between given endpoints.
 
@@ -962,6 +965,7 @@ class MixedBezierRegressionResults(TrajectoryPrediction, ControlPointResults):
         row, _, t, _ = layout(np.full(m, n))
         return self._compose(P, start, end, row, t, fn).reshape(m, n, 4)
 
+    @checked
     def simulate(self, exog, start, end, n_sims, seed=None, n_frames=50, speed=None,
                  new_people=True, within=True, parameter_uncertainty=False,
                  return_control_points=False):
@@ -1162,6 +1166,7 @@ class MixedBezierRegressionResults(TrajectoryPrediction, ControlPointResults):
             mean = mean + np.where(new_cell[:, None], 0.0, self._blup[1][np.maximum(pos, 0)])
         return X, index, mean, self.cov_resid.to_numpy(), new_cell
 
+    @checked
     def simulate_curves(self, exog, n_sims, seed=None, within=True, parameter_uncertainty=True,
                         people="new"):
         """Simulated slerp-residual curves of new trials on the training grid.
@@ -1224,6 +1229,7 @@ class MixedBezierRegressionResults(TrajectoryPrediction, ControlPointResults):
         Z += np.einsum("nk,smkc->smnc", basis, e.reshape(n_sims, m, -1, 3))
         return Z
 
+    @checked
     def prediction_band(self, exog, level=0.95, kind="pointwise", n_sims=2000, seed=None,
                         people="new", within=True, parameter_uncertainty=True, cones=False):
         """Band for the slerp-residual curve of a new trial, pointwise or simultaneous.

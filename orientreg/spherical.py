@@ -48,6 +48,7 @@ from orientreg import compat
 from orientreg._base import ControlPointResults, DesignModel, select_subset
 from orientreg._display import SummaryDisplay
 from orientreg.bezier import BezierCurves, control_point_names
+from orientreg.extrapolation import checked
 from orientreg.formula import exog_design, formula_design
 from orientreg.residuals import SlerpResiduals
 
@@ -396,6 +397,7 @@ class SphericalBezierRegressionResults(SummaryDisplay, ControlPointResults):
             return self.model.exog.to_numpy(dtype=float)
         return self.model._design_for(exog)[0]
 
+    @checked
     def predict(self, exog=None):
         """Predicted interior control points for new trials.
 
@@ -422,6 +424,7 @@ class SphericalBezierRegressionResults(SummaryDisplay, ControlPointResults):
         """
         return self._control_points(self._exog(exog))
 
+    @checked
     def predict_radius(self, exog=None):
         """Predicted radii ``|P_m|`` of the control points.
 
@@ -444,6 +447,7 @@ class SphericalBezierRegressionResults(SummaryDisplay, ControlPointResults):
         """
         return np.linalg.norm(self.predict(exog), axis=-1)
 
+    @checked
     def predict_direction(self, exog=None):
         """Predicted unit directions ``P_m / |P_m|`` of the control points.
 
