@@ -5,10 +5,11 @@ dask DataFrame (read from parquet by pyarrow), the per-trial work runs
 partition by partition with the in-memory kernels
 (:meth:`TrajectorySet.from_frame` on each partition, then its residuals and
 Bezier fits), and only small summaries reach the client: sums by group, the
-sufficient statistics ``X'Y``, ``Y'Y`` of the regression, and one number per
-trial and table cell for the medians.  Medians are exact (never
-``median_approximate``), so every figure equals the in-memory one to
-rounding (1e-15 relative: sums are added in another order).
+sufficient statistics ``X'Y``, ``Y'Y`` of the regression, and, for the
+medians of Table 1, histograms and the few values near each median
+(``_exact_medians``).  Medians are exact (never ``median_approximate``),
+so every figure equals the in-memory one to rounding (1e-15 relative: sums
+are added in another order).
 
 Needs the optional extra ``pip install "orientreg[dask]"`` (dask[dataframe],
 distributed, pyarrow); ``import orientreg`` never imports dask.
@@ -23,7 +24,10 @@ Cost model (``n`` trials, ``P`` partitions):
   first moves the speed-profile sums (``n_points`` floats per partition) and
   the group sums of the curves and control points (per partition, one row of
   ``3 n_points`` or ``3 sum(d - 1)`` floats per group present), the second
-  one float per trial and cell (about 20) back to the client;
+  computes one distance per trial and cell (about 20), which stay in the
+  partitions (persisted); the medians then take three light passes over
+  them (count and range, one histogram of ``_MEDIAN_BINS`` bins per cell,
+  the values of the bins holding the median: about ``n / 4096`` per cell);
 * :meth:`DaskTrajectorySet.fit`: one pass; per partition ``X'Y`` and ``Y'Y``
   (``p x 3k`` and ``3k x 3k`` floats).  ``X'X`` is built on the client, from
   the trial table, which is small and kept in memory.  The results are a
@@ -44,11 +48,13 @@ except ImportError as err:  # pragma: no cover - depends on the environment
     ) from None
 
 from orientreg import bezier
+from orientreg import _errors
 from orientreg import diagnostics as dg
 from orientreg._ragged import QUAT_COLUMNS
 from orientreg._validation import integer
-from orientreg.formula import check_design, formula_columns, formula_design
-from orientreg.mixed import MixedBezierRegressionResults
+from orientreg.formula import formula_columns, formula_design
+from orientreg.mixed import MixedBezierRegression, MixedBezierRegressionResults
+from orientreg.model import BezierRegression
 from orientreg.residuals import _grid_profiles
 from orientreg.results import BezierRegressionResults
 from orientreg.speed import _check_n_points
@@ -194,7 +200,7 @@ def _sparse_sum(codes, X):
     u, inv = np.unique(codes, return_inverse=True)
     if not len(u):
         return u, np.zeros((0,) + X.shape[1:])
-    return u, dg._group_sum(inv.astype(np.intp), len(u), X)
+    return u, _errors.group_sum(inv.astype(np.intp), len(u), X)
 
 
 def _add_sparse(*parts):
@@ -231,7 +237,7 @@ def _curves_and_points(ts, n_points, degrees, avg=None):
         ts._cache[("average", n_points)] = avg
         sets = ts._residual_sets(("empirical", "average"), n_points, beta=False)
     Z, t = sets[0].tangent, sets[0].t
-    P = dg._fit_all(Z, t, degrees)
+    P = bezier.fit_degrees(Z, t, degrees)
     Y = np.concatenate([P[d].reshape(len(Z), -1) for d in degrees], axis=1)
     return Z, Y, P, t, (sets[1].tangent if avg is not None else None)
 
@@ -243,16 +249,16 @@ def _pass_distances(part, table, spec, n_points, degrees, avg, preds, within):
     built = []
     for kind, a, b in preds:
         if kind == "own":
-            built.append(dg._Prediction(P[a]))
+            built.append(_errors.Prediction(P[a]))
         else:
-            built.append(dg._Prediction(a, b, curves=kind == "curves"))
-    out = np.column_stack(dg._distances(Z, t, built) + dg._distances(Zavg, t, [dg._origin(Zavg)])
+            built.append(_errors.Prediction(a, b, curves=kind == "curves"))
+    out = np.column_stack(_errors.distances(Z, t, built) + _errors.distances(Zavg, t, [_errors.origin(Zavg)])
                           + [np.full(len(Z), np.nan)])
     rows, inv, total, spans = within  # replicate pairs: distance to the cell mean
     if len(rows):
-        S = dg._group_sum(inv, len(spans), Z[rows])
+        S = _errors.group_sum(inv, len(spans), Z[rows])
         S[spans] = total  # a pair split across partitions: the sum of both members
-        out[rows, -1] = dg._distances(Z[rows], t, [dg._Prediction(0.5 * S, inv, curves=True)])[0]
+        out[rows, -1] = _errors.distances(Z[rows], t, [_errors.Prediction(0.5 * S, inv, curves=True)])[0]
     return out
 
 
@@ -273,23 +279,161 @@ def _tree(parts, combine):
     return parts[0]
 
 
-class _Recorder:
-    """Stands in for the data in :func:`orientreg.diagnostics._group_mean_values`.
+# --------------------------------------------------------------------------
+# exact medians of values that stay in the partitions
 
-    First run: records which group sums are asked for and returns zeros of
-    their shape.  Second run (``results`` given): returns the sums computed
-    on the cluster, in the same order.
+#: Bins per group and level of the selection's histograms.
+_MEDIAN_BINS = 4096
+#: Values per group brought to the client at the end of a selection: a group
+#: whose bins around the median hold more is narrowed by one more histogram.
+_MEDIAN_GATHER = 65536
+#: Histogram levels at most (each divides the candidates' range by _MEDIAN_BINS).
+_MEDIAN_LEVELS = 8
+
+
+def _series(block, requests):
+    """``(x, sid)`` of one partition: every request's values and series ids.
+
+    ``block`` (n_p, C) holds the partition's values; request ``r`` is
+    ``(column, codes, offset)``: row ``i`` is in series ``offset + codes[i]``
+    of column ``column``, or in none when ``codes[i] < 0``.
     """
+    xs, ids = [], []
+    for col, codes, offset in requests:
+        keep = codes >= 0
+        xs.append(block[keep, col])
+        ids.append(codes[keep] + offset)
+    if not xs:
+        return np.zeros(0), np.zeros(0, dtype=np.intp)
+    return np.concatenate(xs), np.concatenate(ids).astype(np.intp)
 
-    def __init__(self, name, width, requests, results=None):
-        self.name, self.width, self.requests = name, width, requests
-        self.results = None if results is None else iter(results)
 
-    def __call__(self, codes, k):
-        if self.results is None:
-            self.requests.append((self.name, codes, k))
-            return np.zeros((k,) + self.width)
-        return next(self.results)
+def _members(x, sid, levels):
+    """Which of ``x`` are still candidates: inside the kept bins of every level so far."""
+    keep = np.ones(len(x), dtype=bool)
+    for lo, scale, b_lo, b_hi in levels:
+        b = _bin(x, sid, lo, scale)
+        keep &= (b >= b_lo[sid]) & (b <= b_hi[sid])
+    return keep
+
+
+def _bin(x, sid, lo, scale):
+    """The bin of every value in its series' histogram (the same arithmetic everywhere)."""
+    b = np.floor((x - lo[sid]) * scale[sid])
+    return np.clip(np.nan_to_num(b), 0, _MEDIAN_BINS - 1).astype(np.intp)
+
+
+def _select_range(block, requests, n_series, levels):
+    """Count, minimum and maximum of the candidates of every series in one partition."""
+    x, sid = _series(block, requests)
+    keep = _members(x, sid, levels)
+    x, sid = x[keep], sid[keep]
+    lo = np.full(n_series, np.inf)
+    hi = np.full(n_series, -np.inf)
+    np.minimum.at(lo, sid, x)
+    np.maximum.at(hi, sid, x)
+    return np.bincount(sid, minlength=n_series), lo, hi
+
+
+def _select_hist(block, requests, n_series, levels, lo, scale):
+    """Histogram (n_series, bins) of the candidates of every series in one partition."""
+    x, sid = _series(block, requests)
+    keep = _members(x, sid, levels)
+    x, sid = x[keep], sid[keep]
+    flat = sid * _MEDIAN_BINS + _bin(x, sid, lo, scale)
+    return np.bincount(flat, minlength=n_series * _MEDIAN_BINS).reshape(n_series, _MEDIAN_BINS)
+
+
+def _select_values(block, requests, levels, want):
+    """The candidates of the series ``want`` (a mask) themselves, with their series ids."""
+    x, sid = _series(block, requests)
+    keep = _members(x, sid, levels) & want[sid]
+    return x[keep], sid[keep]
+
+
+def _add_range(*parts):
+    return (sum(p[0] for p in parts), np.minimum.reduce([p[1] for p in parts]),
+            np.maximum.reduce([p[2] for p in parts]))
+
+
+def _concat_values(*parts):
+    return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
+
+
+def _exact_medians(blocks, requests, n_series):
+    """Exact medians of series of values held in delayed blocks, by selection.
+
+    The values never reach the client together: a pass counts every series
+    and finds its range, one histogram pass (``_MEDIAN_BINS`` bins per
+    series, summed by a tree reduction) locates the bins holding the two
+    middle order statistics, and a last pass brings only the values in those
+    bins to the client, where they are sorted and the middle ones picked.  A
+    series whose middle bins hold more than ``_MEDIAN_GATHER`` values (heavy
+    ties or a long tail) is narrowed by another histogram of those bins
+    first.  The result is :func:`numpy.median` of each series exactly: the
+    same two order statistics, averaged the same way.
+
+    Parameters
+    ----------
+    blocks : list of dask.delayed
+        One (n_p, C) float array per partition (persisted: every pass reads them).
+    requests : list of list
+        Per block, the ``(column, codes, offset)`` of :func:`_series`.
+    n_series : int
+
+    Returns
+    -------
+    medians : ndarray, shape (n_series,)
+        NaN for an empty series.
+    counts : ndarray, shape (n_series,)
+    """
+    S = int(n_series)
+    if S == 0:
+        return np.zeros(0), np.zeros(0, dtype=np.intp)
+    levels = []
+
+    def run(fn, combine, *args):
+        tasks = [dask.delayed(fn)(b, r, *args) for b, r in zip(blocks, requests)]
+        return _tree(tasks, combine).compute()
+
+    n, lo, hi = run(_select_range, _add_range, S, [])
+    k = np.stack([(n - 1) // 2, n // 2], axis=1)  # the two middle ranks (0-based)
+    below = np.zeros(S, dtype=np.int64)  # candidates' rank offset: values ruled out below
+    left = n.copy()  # candidates per series
+    out = np.full((S, 2), np.nan)
+    live = n > 0
+    while True:
+        same = live & (lo == hi)  # every candidate equal: that is the answer
+        out[same] = lo[same, None]
+        live &= ~same
+        if not live.any() or left[live].max() <= _MEDIAN_GATHER or len(levels) == _MEDIAN_LEVELS:
+            break
+        width = np.where(live, hi - lo, 1.0)
+        scale = np.where(live, _MEDIAN_BINS / width, 0.0)
+        base = np.where(live, lo, 0.0)
+        h = run(_select_hist, _sum, S, levels, base, scale)
+        cum = np.cumsum(h, axis=1)
+        r = k - below[:, None]  # ranks among the candidates
+        b_lo = np.array([np.searchsorted(c, rr, side="right") for c, rr in zip(cum, r[:, 0])])
+        b_hi = np.array([np.searchsorted(c, rr, side="right") for c, rr in zip(cum, r[:, 1])])
+        b_lo = np.where(live, np.minimum(b_lo, _MEDIAN_BINS - 1), 0)
+        b_hi = np.where(live, np.minimum(b_hi, _MEDIAN_BINS - 1), _MEDIAN_BINS - 1)
+        rows = np.arange(S)
+        below = below + np.where(live, cum[rows, b_lo] - h[rows, b_lo], 0)
+        left = np.where(live, cum[rows, b_hi] - cum[rows, b_lo] + h[rows, b_lo], left)
+        levels.append((base, scale, b_lo, b_hi))
+        # the candidates' range, for the next level (tighter than the bin edges)
+        _, lo2, hi2 = run(_select_range, _add_range, S, levels)
+        lo, hi = np.where(live, lo2, lo), np.where(live, hi2, hi)
+    if live.any():
+        x, sid = run(_select_values, _concat_values, levels, live)
+        order = np.lexsort((x, sid))
+        x, sid = x[order], sid[order]
+        start = np.searchsorted(sid, np.arange(S))
+        for j in range(2):
+            pos = start + k[:, j] - below
+            out[live, j] = x[pos[live]]
+    return 0.5 * (out[:, 0] + out[:, 1]), n
 
 
 # --------------------------------------------------------------------------
@@ -448,9 +592,11 @@ class DaskTrajectorySet:
         curves and control points by the groups the table needs (task,
         subject, (group, fold) cells out of sample, and the replicate cells
         that span partitions); the second measures every trial against every
-        prediction and sends one number per trial and cell to the client,
-        where the medians are taken exactly.  The group means are made from
-        the sums by the in-memory code (``diagnostics._group_mean_values``).
+        prediction and keeps the distances in the partitions, whose medians
+        are then selected exactly (``_exact_medians``: no per-trial
+        distance reaches the client).  What is summed, predicted and
+        measured is the in-memory table's plan (``orientreg._errors.Table1Plan``):
+        this path only supplies the sums and the distances.
         """
         fixed_cols = [c for c in (subject, task) if isinstance(c, str)]
         for c in fixed_cols:
@@ -459,14 +605,10 @@ class DaskTrajectorySet:
                                  f"{list(self.trials.columns)}")
         T = self.trials
         n = len(T)
-        degrees = dg._degrees(degrees)
-        s, s_levels = dg._codes(T, subject, "subject")
-        j, j_levels = dg._codes(T, task, "task")
-        known = {k: v for k, v in ((subject, (s, s_levels)), (task, (j, j_levels)))
-                 if isinstance(k, str)}
-        folds = dg._folds(T, cv, seed, {"subject": subject, "task": task}, known)
-        width_y = sum(3 * (d - 1) for d in degrees)
         m = _check_n_points(n_points)
+        plan = _errors.Table1Plan(T, subject, task, degrees, m, cv, seed)
+        degrees = plan.degrees
+        (s, _), (j, j_levels) = plan.subject_codes, plan.task_codes
 
         # replicate pairs: cells of exactly two trials; only those spanning
         # two partitions need their sums moved
@@ -482,44 +624,11 @@ class DaskTrajectorySet:
         np.minimum.at(last_part, cell, part_of)
         spans_cell = first_part != last_part
 
-        # which group sums the in-memory formulas ask for (first run, zeros)
-        requests = []
-        rows = {"Null": (np.zeros(n, dtype=np.intp), pd.Index([0], name="Null")),
-                "Subject Predictor": (s, s_levels), "Task Predictor": (j, j_levels)}
-
-        def group_preds(results=None):
-            rz = _Recorder("Z", (m, 3), requests, results and results["Z"])
-            ry = _Recorder("Y", (width_y,), requests, results and results["Y"])
-            out = [("Between Subject", None, "Z", rz(j, len(j_levels)), None)]
-            for f, where in ((None, "in"), (folds, "cv")):
-                if where == "cv" and folds is None:
-                    continue
-                v, idx = dg._group_mean_values(np.zeros(n, dtype=np.intp), 1, None, f,
-                                               "Null Average", sums=rz)
-                out.append(("Null Average", where, "curves", v, idx))
-            for row, (g, levels) in rows.items():
-                for f, where in ((None, "in"), (folds, "cv")):
-                    if where == "cv" and folds is None:
-                        continue
-                    try:
-                        v, idx = dg._group_mean_values(g, len(levels), None, f, row, levels,
-                                                       sums=ry)
-                    except dg.NotApplicableError as err:
-                        out.append((row, where, "note", err, None))
-                        continue
-                    out.append((row, where, "points", v, idx))
-            return out
-
-        group_preds()
-        by_name = {"Z": [], "Y": []}
-        for name, codes, k in requests:
-            by_name[name].append((codes, k))
-        req = [(name, codes, None) for name, codes, _ in requests]
+        # first pass: the group sums the plan asks for, and the split pairs' sums
         span_rows = pair & spans_cell[cell]
-        req.append(("Z", cell, None))  # masked per partition below
         per_req = []
         for pos in self._pos:
-            r = [(name, codes[pos], None) for name, codes, _ in req[:-1]]
+            r = [(name, codes[pos], None) for name, codes, _ in plan.requests]
             mask = span_rows[pos]
             r.append(("Z", cell[pos][mask], np.flatnonzero(mask)))
             per_req.append(r)
@@ -528,108 +637,68 @@ class DaskTrajectorySet:
         prof_sum, sums = _tree(parts, _add).compute()
         avg = prof_sum / n
         dense = []
-        for (name, codes, k), (u, S) in zip(requests, sums[:-1]):
+        for (_, _, k), (u, S) in zip(plan.requests, sums[:-1]):
             full = np.zeros((k,) + S.shape[1:])
             full[u] = S
             dense.append(full)
         span_u, span_S = sums[-1]  # sorted cell codes of the split pairs, their sums
-        results = {"Z": [d for d, (nm, _, _) in zip(dense, requests) if nm == "Z"],
-                   "Y": [d for d, (nm, _, _) in zip(dense, requests) if nm == "Y"]}
-        preds = group_preds(results)
 
-        # the cells, in the order of the in-memory table
-        row_names = list(dg.TABLE1_ROWS)
-        cells = dg._Cells(row_names, ["Error"] + [dg._dcol(d) for d in degrees])
-        frame = cells.frame
-        target = {"in": cells.frame, "cv": cells.cv_frame}
-        specs = []  # (kind, values, global index) of each measured prediction
-
-        def add(tgt, row, col, spec, reduce=None):
-            cells.add_prediction(tgt, row, col, None, reduce)
-            specs.append(spec)
-
-        counts = {"trials": n, "subjects": len(s_levels), "tasks": len(j_levels),
-                  "replicate cells": int(np.sum(n_cell == 2))}
-        between = preds[0][3] / np.bincount(j, minlength=len(j_levels))[:, None, None]
-        add(frame, "Between Subject", "Error", ("curves", between, j),
-            lambda d: float(np.median(dg._group_median(j, len(j_levels), d))))
-        add(frame, "Slerp - Empirical", "Error",
-            ("curves", np.zeros((1, m, 3)), np.zeros(n, dtype=np.intp)))
-        for d in degrees:
-            add(frame, "Approximation", dg._dcol(d), ("own", d, None))
-        split = np.cumsum([3 * (d - 1) for d in degrees])[:-1]
-        pending = []
-        for row, where, kind, v, idx in preds[1:]:
-            if kind == "note":  # noted after the rows measured first in memory
-                pending.append(v)
-            elif kind == "curves":
-                add(target[where], row, "Error", ("curves", v, idx))
-            else:
-                for d, block in zip(degrees, np.split(v, split, axis=1)):
-                    add(target[where], row, dg._dcol(d),
-                        ("points", block.reshape(len(block), d - 1, 3), idx))
+        # the cells, in the order of the in-memory table; each keeps the
+        # specification (kind, values, global index) of its prediction
+        cells = _errors.Cells(list(dg.TABLE1_ROWS), plan.cols)
+        plan.predict(cells, dense, lambda kind, values, index: (kind, values, index))
 
         # second pass: every distance of every trial
         ship, within = [], []
         for pos in self._pos:
             if not len(pos):
                 continue
-            ship.append([_local(spec, pos) for spec in specs])
+            ship.append([_local(spec, pos) for spec in cells.preds])
             rows_p = np.flatnonzero(pair[pos])
             u, inv = np.unique(cell[pos][rows_p], return_inverse=True)
             split_here = u[spans_cell[u]]
             within.append((rows_p, inv.astype(np.intp),
                            span_S[np.searchsorted(span_u, split_here)], spans_cell[u]))
-        parts = self._tasks(_pass_distances, m, degrees, avg, per_part=(ship, within))
-        D = np.empty((n, len(specs) + 2))
-        for pos, block in zip([p for p in self._pos if len(p)], dask.compute(*parts)):
-            D[pos] = block
+        # the distances stay in the partitions (persisted: the selection reads them
+        # three times); only the medians reach the client
+        parts = dask.persist(*self._tasks(_pass_distances, m, degrees, avg,
+                                          per_part=(ship, within)))
         # within subject: the first trial (in id order) of every pair
         order = np.argsort(cell, kind="stable")
         cs = cell[order]
         first = order[np.r_[True, cs[1:] != cs[:-1]]]
         first = first[n_cell[cell[first]] == 2]
-        d_within = D[first, -1]
-        cells.store(frame, "Within Subject", "Error", lambda: dg._within_error(d_within))
-        cells.store(frame, "Slerp - Average", "Error", lambda: dg._median(D[:, -2], "Slerp"))
-        for err in pending:
-            cells.note(err)
-        for (tgt, row, col, reduce), d in zip(cells.keys, D[:, :len(specs)].T):
-            cells._set(tgt, row, col, dg._median(d, row) if reduce is None else reduce(d))
-        desc = None if folds is None else folds.desc
-        return dg.ErrorTable(*cells.tables(), pd.Series(counts), desc, cells.notes)
+        is_first = np.full(n, -1, dtype=np.intp)
+        is_first[first] = 0
+        # one series per cell (one per task for Between Subject), the average-speed
+        # slerp and the within-subject pairs
+        layout, offset = [], 0
+        for c, (_, _, _, by) in enumerate(cells.keys):
+            codes, k = (None, 1) if by is None else by
+            layout.append((c, codes, offset, k))
+            offset += k
+        nc = len(cells.preds)
+        layout += [(nc, None, offset, 1), (nc + 1, is_first, offset + 1, 1)]
+        requests = [[(c, np.zeros(len(pos), dtype=np.intp) if codes is None else codes[pos], o)
+                     for c, codes, o, _ in layout] for pos in self._pos if len(pos)]
+        med, cnt = _exact_medians(list(parts), requests, offset + 2)
+        del parts
+        figures = [float(med[o]) if by is None else float(np.median(med[o:o + k]))
+                   for (c, _, o, k), (_, _, _, by) in zip(layout, cells.keys)]
+        n_pairs = int(cnt[offset + 1])
+        plan.finish(cells, np.full(min(n_pairs, 1), med[offset + 1]),
+                    lambda: float(med[offset]))
+        cells.set_figures(figures)
+        return dg.ErrorTable(*cells.tables(), pd.Series(plan.counts), plan.desc, cells.notes)
 
     # ------------------------------------------------------------------ regression
     def _moment_design(self, formula, degree, basis, n_knots, n_points, env):
         """A :class:`~orientreg.BezierRegression` with the design and no responses
         (``endog``, ``control_points`` None; ``data`` the trial table and grid)."""
-        from orientreg.formula import exog_design
-        from orientreg.model import BezierRegression
-
-        if basis not in bezier.BASES:
-            raise ValueError(f"basis must be one of {bezier.BASES}; got {basis!r}")
-        integer(degree, "degree", 2 if basis == "bezier" else 1)
         n_points = _check_n_points(n_points)
-        k = bezier.n_control_points(degree, basis, n_knots)
-        if k == 0:
-            raise ValueError(f"basis={basis!r}, degree {degree}, n_knots={n_knots} has no control points")
         X = formula_design(formula, self.trials, "the trial table", env)
-        check_design(X.to_numpy(dtype=float), list(X.columns), self.trials.index)
-        Xa, exog_names, design_info = exog_design(X, self.trials.index)
-        mod = BezierRegression.__new__(BezierRegression)  # the design, no responses
-        mod.data = _MomentData(self.trials, n_points)
-        mod.degree, mod.basis = int(degree), basis
-        mod.n_knots = bezier._check_basis(basis, n_knots)[1] if basis == "bspline" else None
-        mod.design_info, mod.formula = design_info, formula
-        mod.n_control = k
-        mod.endog_names = bezier.control_point_names(k)
-        mod.exog_names = exog_names
-        mod.exog = pd.DataFrame(Xa, index=self.trials.index, columns=exog_names)
-        mod.nobs = len(Xa)
-        mod._trial_columns = set(map(str, self.trials.columns))
-        mod._grid = mod.data.t
-        mod.endog = mod.control_points = None
-        return mod
+        return BezierRegression.from_design(_MomentData(self.trials, n_points), X, degree, basis,
+                                            n_knots, formula)
 
     def fit(self, formula, degree=2, basis="bezier", n_knots=None, n_points=50):
         """Multivariate least squares of the control points, from sufficient statistics.
@@ -738,8 +807,6 @@ class DaskTrajectorySet:
         """
         import patsy
 
-        from orientreg.mixed import MixedBezierRegression
-
         design = self._moment_design(formula, degree, basis, n_knots, n_points,
                                      patsy.EvalEnvironment.capture(1))
 
@@ -779,7 +846,7 @@ def _pass_cell_moments(part, table, spec, n_points, degree, basis, n_knots, cell
     Y = P.reshape(len(P), -1)
     u, inv = np.unique(cell, return_inverse=True)
     inv = inv.astype(np.intp).ravel()
-    S = dg._group_sum(inv, len(u), Y)
+    S = _errors.group_sum(inv, len(u), Y)
     n_f = np.bincount(inv, minlength=len(u)).astype(float)
     R = Y - (S / n_f[:, None])[inv]
     return ((u, S), R.T @ R, Xw.T @ Y, sr.alpha.sum(axis=0),

@@ -35,11 +35,13 @@ from orientreg import bands as _bands
 from orientreg import compat
 from orientreg._ragged import layout
 from orientreg._validation import first_ids, integer
+from orientreg.extrapolation import checked
 from orientreg.formula import formula_design
-from orientreg.model import BezierRegression, _DesignModel, _subset
+from orientreg._base import (ControlPointResults, DesignModel, TrajectoryPrediction, check_n_frames,
+                             select_subset)
+from orientreg.model import BezierRegression
 from orientreg.residuals import SlerpResiduals
-from orientreg.results import (BezierRegressionResults, MarginalityWarning, _CurveErrors,
-                               _check_n_frames, term_hypotheses)
+from orientreg.results import MarginalityWarning, term_hypotheses
 
 __all__ = ["MixedBezierRegression", "MixedBezierRegressionResults", "MixedSpec"]
 
@@ -84,7 +86,7 @@ def _codes(trials, cols):
 
 
 # ---------------------------------------------------------------------- model
-class MixedBezierRegression(_DesignModel):
+class MixedBezierRegression(DesignModel):
     """Multivariate linear mixed model of Bezier control points (random person effects).
 
     Parameters
@@ -337,7 +339,7 @@ class MixedBezierRegression(_DesignModel):
         """
         if not isinstance(data, SlerpResiduals):
             raise ValueError(f"data must be a SlerpResiduals; got {type(data).__name__}")
-        data = _subset(data, subset)
+        data = select_subset(data, subset)
         X = formula_design(formula, data.trials, "data.trials", patsy.EvalEnvironment.capture(1))
         mod = cls(data, X, groups, degree=degree, basis=basis, n_knots=n_knots)
         mod.formula = formula
@@ -491,7 +493,7 @@ def _example_data(seed=0):
 
 
 # ---------------------------------------------------------------------- results
-class MixedBezierRegressionResults(_CurveErrors):
+class MixedBezierRegressionResults(TrajectoryPrediction, ControlPointResults):
     """Estimates, tests and predictions of a :class:`MixedBezierRegression`.
 
     Not built directly: :meth:`MixedBezierRegression.fit` returns it.
@@ -542,13 +544,6 @@ class MixedBezierRegressionResults(_CurveErrors):
     >>> int(res.wald_test_terms().table.loc["height", "df_constraint"])
     3
     """
-
-    # trajectory synthesis shared with the fixed-effects results
-    _speed = BezierRegressionResults._speed
-    _compose = BezierRegressionResults._compose
-    _deviation = BezierRegressionResults._deviation
-    _trajectory_set = staticmethod(BezierRegressionResults._trajectory_set)
-    _row_table = staticmethod(BezierRegressionResults._row_table)
 
     def __init__(self, model, extra, llf, reml, info):
         self._set_estimates(model, extra, llf, reml, info)
@@ -978,6 +973,7 @@ class MixedBezierRegressionResults(_CurveErrors):
             )
         return pos
 
+    @checked
     def predict(self, exog=None, kind="marginal"):
         """Predicted control points.
 
@@ -1048,6 +1044,7 @@ class MixedBezierRegressionResults(_CurveErrors):
         V4 = self._cov.reshape(p, k, p, k)
         return base[None] + np.einsum("mk,akbl,ml->mab", X, V4, X)
 
+    @checked
     def predict_trajectory(self, exog, start, end, n_frames=50, speed=None, kind="marginal"):
         """Predicted orientation trajectories between given endpoints.
 
@@ -1070,10 +1067,11 @@ class MixedBezierRegressionResults(_CurveErrors):
         start = synth.unit_quaternions(start, m, "start")
         end = synth.unit_quaternions(end, m, "end")
         fn = self._speed(speed, None, exog, m)
-        n = _check_n_frames(n_frames)
+        n = check_n_frames(n_frames)
         row, _, t, _ = layout(np.full(m, n))
         return self._compose(P, start, end, row, t, fn).reshape(m, n, 4)
 
+    @checked
     def simulate(self, exog, start, end, n_sims, seed=None, n_frames=50, speed=None,
                  new_people=True, within=True, parameter_uncertainty=False,
                  return_control_points=False):
@@ -1169,7 +1167,7 @@ class MixedBezierRegressionResults(_CurveErrors):
         exog_row = np.tile(np.arange(m), n_sims)
         base = self._speed(speed, None, exog, m)
         fn = lambda row, t: base(exog_row[row], t)  # noqa: E731
-        n = _check_n_frames(n_frames)
+        n = check_n_frames(n_frames)
         row, _, t, _ = layout(np.full(n_sims * m, n))
         dev = self._deviation(pick[row], t) if within else None
         q = self._compose(P, start[exog_row], end[exog_row], row, t, fn, dev)
@@ -1326,6 +1324,7 @@ class MixedBezierRegressionResults(_CurveErrors):
             pev += F @ self._cov[None] @ np.swapaxes(F, 1, 2)
         return 0.5 * (pev + np.swapaxes(pev, 1, 2))
 
+    @checked
     def simulate_curves(self, exog, n_sims, seed=None, within=True, parameter_uncertainty=True,
                         people="new"):
         """Simulated slerp-residual curves of new trials on the training grid.
@@ -1390,6 +1389,7 @@ class MixedBezierRegressionResults(_CurveErrors):
         Z += np.einsum("nk,smkc->smnc", basis, e.reshape(n_sims, m, -1, 3))
         return Z
 
+    @checked
     def prediction_band(self, exog, level=0.95, kind="pointwise", n_sims=2000, seed=None,
                         people="new", within=True, parameter_uncertainty=True, cones=False):
         """Band for the slerp-residual curve of a new trial, pointwise or simultaneous.
