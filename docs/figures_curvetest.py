@@ -124,7 +124,14 @@ def fig_pod():
 #: Null rates (%) of ``benchmarks/bench_curvetest.py split --n 400`` (12 people,
 #: 6 tasks x 2 replicates, equal person, person x task and trial variation,
 #: 199 permutations), by scheme and design; see the "Checked by simulation" section.
-SPLIT_NULL = {}
+SPLIT_NULL = {
+    "Gaussian,\nbalanced": {"subject (cells from pod)": 5.0, "subject / subject:task": 3.8,
+                            "trials within subject (before)": 36.5},
+    "Gaussian, 25%\ntrials dropped": {"subject (cells from pod)": 6.0, "subject / subject:task": 5.0,
+                                      "trials within subject (before)": 20.0},
+    "t(4) person and\ncell effects": {"subject (cells from pod)": 4.5, "subject / subject:task": 4.0,
+                                      "trials within subject (before)": 36.2},
+}
 
 
 def fig_split_null():
