@@ -801,6 +801,9 @@ class MixedBezierRegressionResults(TrajectoryPrediction, ControlPointResults):
         means = None
         if boundary == "person means" and self.boundary[mod.groups[0]]:
             means = self._person_means()
+            Xb = means[0]
+            if len(Xb) - Xb.shape[1] < p or np.linalg.matrix_rank(Xb) < Xb.shape[1]:
+                means = None  # too few people for the regression of their means: GLS
         beta = self.params.to_numpy().T.ravel()  # coordinate-major (a, j), as self._cov
         rows = []
         for name, L in hyps:

@@ -308,8 +308,8 @@ def assert_mixed_equal(r, m, tol):
     assert r.llf == pytest.approx(m.llf, rel=1e-12, abs=tol)
     a, b = r.wald_test_terms().table, m.wald_test_terms().table
     assert a.index.equals(b.index) and a.columns.equals(b.columns)
-    assert (a["level"] == b["level"]).all()
-    num = [c for c in a.columns if c != "level"]
+    assert (a["level"] == b["level"]).all() and (a["method"] == b["method"]).all()
+    num = [c for c in a.columns if c not in ("level", "method")]
     np.testing.assert_allclose(a[num].to_numpy(float), b[num].to_numpy(float), rtol=tol, atol=tol)
     np.testing.assert_allclose(r.speed_profile, m.speed_profile, rtol=0, atol=TOL)
     np.testing.assert_allclose(r.fittedvalues, m.fittedvalues, rtol=tol, atol=tol)
