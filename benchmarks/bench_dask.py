@@ -134,7 +134,7 @@ def child(mode, path, cv, malloc_trim):
         out["partitions"] = dts.frame.npartitions
         out["tasks"] = _per_task({k: v for k, v in durations.items()
                                   if k.lstrip("_").startswith(("scan", "pass", "add"))})
-    out["table"] = tab.frame.to_numpy().tolist()
+    out["table"] = tab.in_sample.to_numpy().tolist()
     out["cv_table"] = tab.cv_frame.to_numpy().tolist()
     print(json.dumps(out))
 

@@ -107,7 +107,7 @@ def child(n, repeat, loop_max, cv, seed, chunk_size, import_late=False, loop_rep
         out["loop"] = min(loops, key=lambda r: r["total"])
         out["loop"]["cpu"] = min(r["cpu"] for r in loops)
         a = np.r_[table.to_numpy().ravel(), cvt.to_numpy().ravel()]
-        b = np.r_[tab.frame.to_numpy().ravel(), tab.cv_frame.to_numpy().ravel()]
+        b = np.r_[tab.in_sample.to_numpy().ravel(), tab.cv_frame.to_numpy().ravel()]
         same_nan = bool(np.array_equal(np.isnan(a), np.isnan(b)))
         out["max_abs_diff"] = float(np.nanmax(np.abs(a - b))) if same_nan else float("inf")
     else:

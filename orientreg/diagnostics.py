@@ -48,6 +48,8 @@ __all__ = [
     "ErrorTable",
     "error_table",
     "compare_models",
+    "preferred_model",
+    "ModelChoice",
     "tangent_distortion",
     "distortion_report",
     "TABLE1_TITLE",
@@ -885,9 +887,28 @@ class ErrorTable(SummaryDisplay):
     notes : sequence of str, optional
         Why some cells are missing.
 
+    distances, cv_distances : pandas.DataFrame, optional
+        Per-trial maximum errors (one row per trial, columns ``(row, col)``)
+        of the cells that are medians over curves, in sample and out of
+        sample: what :meth:`preferred_model` resamples.
+    units : pandas.Series, optional
+        The held-out unit of each trial (its fold: the person under leave one
+        subject out) when cross-validation ran, else the subject (or None).
+    formulas : dict, optional
+        ``{row: formula}`` of the model rows (``"Null": "~ 1"``, ...).
+    n_params : dict, optional
+        ``{row: number of regression parameters}`` (per control-point
+        coordinate: the rank of the row's design).
+
     Attributes
     ----------
-    frame, cv_frame, counts, cv, notes
+    frame : pandas.DataFrame
+        The in-sample columns, then, when cross-validation ran, the
+        cross-validated ones beside them, labelled ``"d = 2 CV"``, ...
+        (``"Error CV"`` for the Null Average row).
+    in_sample : pandas.DataFrame
+        The in-sample columns only (the ``frame`` argument).
+    cv_frame, counts, cv, notes, distances, cv_distances, units, formulas, n_params
     model_rows : list of str
         The model rows (see :attr:`model_rows`).
 
@@ -898,8 +919,9 @@ class ErrorTable(SummaryDisplay):
                    Median of maximum prediction errors ...
     """
 
-    def __init__(self, frame, cv_frame=None, counts=None, cv=None, notes=()):
-        self.frame = frame.copy()
+    def __init__(self, frame, cv_frame=None, counts=None, cv=None, notes=(), distances=None,
+                 cv_distances=None, units=None, formulas=None, n_params=None):
+        self.in_sample = frame.copy()
         if cv_frame is None:
             cv_frame = pd.DataFrame(np.nan, index=frame.index, columns=frame.columns)
         if not (cv_frame.index.equals(frame.index) and cv_frame.columns.equals(frame.columns)):
@@ -908,6 +930,21 @@ class ErrorTable(SummaryDisplay):
         self.counts = pd.Series(dtype=int) if counts is None else pd.Series(counts).copy()
         self.cv = cv
         self.notes = list(notes)
+        self.distances, self.cv_distances, self.units = distances, cv_distances, units
+        self.formulas = dict(formulas or {})
+        self.n_params = dict(n_params or {})
+
+    @property
+    def frame(self):
+        """pandas.DataFrame: in-sample columns, then the ``"<col> CV"`` columns when CV ran."""
+        if self.cv is None:
+            return self.in_sample.copy()
+        cv = self.cv_frame.rename(columns=lambda c: f"{c} CV")
+        return pd.concat([self.in_sample, cv], axis=1)
+
+    def preferred_model(self, rows=None, criterion=None, n_boot=1000, seed=0):
+        """The simplest model row within one standard error of the best: see :func:`preferred_model`."""
+        return preferred_model(self, rows=rows, criterion=criterion, n_boot=n_boot, seed=seed)
 
     def summary(self, float_format="%.3f", title=None):
         """The table as a statsmodels :class:`~statsmodels.iolib.summary.Summary`.
@@ -936,14 +973,14 @@ class ErrorTable(SummaryDisplay):
         """
         smry = compat.Summary()
         smry.tables.append(self._simple_table(
-            self.frame, "In sample" if self.cv is not None else "",
+            self.in_sample, "In sample" if self.cv is not None else "",
             TABLE1_TITLE if title is None else title, float_format))
         if self.cv is not None:
             has_cv = np.isfinite(self.cv_frame.to_numpy(dtype=float)).any(axis=1)
             rows = self.cv_frame.index[has_cv | self.cv_frame.index.isin(self.model_rows)]
             # a cell with an in-sample figure but none out of sample could not be
             # predicted (a level seen only in the held-out fold): say so
-            na = (np.isfinite(self.frame.loc[rows].to_numpy(dtype=float))
+            na = (np.isfinite(self.in_sample.loc[rows].to_numpy(dtype=float))
                   & ~np.isfinite(self.cv_frame.loc[rows].to_numpy(dtype=float)))
             smry.tables.append(self._simple_table(
                 self.cv_frame.loc[rows], f"Out of sample: {self.cv}", "", float_format, na))
@@ -987,11 +1024,12 @@ class ErrorTable(SummaryDisplay):
         ['Null']
         """
         fixed = set(TABLE1_ROWS) - {"Null", "Null Average", "Subject Predictor", "Task Predictor"}
-        return [r for r in self.frame.index if r not in fixed]
+        return [r for r in self.in_sample.index if r not in fixed]
 
     def __repr__(self):
         cv = f", cv={self.cv!r}" if self.cv is not None else ""
-        return f"<ErrorTable: {len(self.frame)} rows x {len(self.frame.columns)} columns{cv}>"
+        return (f"<ErrorTable: {len(self.in_sample)} rows x {len(self.in_sample.columns)} "
+                f"columns{cv}>")
 
 
 def _dcol(d):
@@ -1012,6 +1050,10 @@ class _Cells:
         self.frame = np.full((len(rows), len(cols)), np.nan)
         self.cv_frame = self.frame.copy()
         self.notes, self.keys, self.preds = [], [], []
+        # per-trial distances of the cells that are medians over curves:
+        # {("in" or "cv", row, col): (n,)}, what the selection rule resamples
+        self.distances = {}
+        self.n_params = {}  # regression parameters of each model row (per coordinate)
 
     def note(self, err):
         if str(err) not in self.notes:
@@ -1035,6 +1077,22 @@ class _Cells:
     def measure(self, Z, t):
         for (target, row, col, reduce), d in zip(self.keys, _distances(Z, t, self.preds)):
             self._set(target, row, col, _median(d, row) if reduce is None else reduce(d))
+            if reduce is None:
+                self.distances["in" if target is self.frame else "cv", row, col] = d
+
+    def distance_frames(self, index):
+        """The per-trial distances as two DataFrames (in sample, out of sample).
+
+        Columns ``(row, col)``; ``index`` labels the trials.
+        """
+        out = []
+        for which in ("in", "cv"):
+            keys = [k for k in self.distances if k[0] == which]
+            cols = pd.MultiIndex.from_tuples([k[1:] for k in keys], names=["row", "col"])
+            out.append(pd.DataFrame(np.column_stack([self.distances[k] for k in keys])
+                                    if keys else np.empty((len(index), 0)),
+                                    index=index, columns=cols))
+        return out
 
     def tables(self):
         """The in-sample and out-of-sample cells as DataFrames."""
@@ -1056,13 +1114,17 @@ def _predict_model_rows(cells, Z, trials, P, rows, folds):
     Y = np.concatenate([P[d].reshape(n, -1) for d in degrees], axis=1)
     for row, (kind, spec) in rows.items():
         if kind == "mixed":
+            X, _ = _design(spec[0].formula, trials)
+            cells.n_params[row] = _column_space(X).shape[1]
             _mixed_rows(cells, row, spec, degrees, folds)
             continue
         if kind == "group":
             g, levels = spec
+            cells.n_params[row] = len(levels)
         else:
             X, cols = _design(spec, trials)
             U = _column_space(X)  # one SVD per formula, shared in and out of sample
+            cells.n_params[row] = U.shape[1]  # the rank: aliased columns are not parameters
         for f, target in ((None, cells.frame), (folds, cells.cv_frame)):
             if target is cells.cv_frame and folds is None:
                 continue
@@ -1184,7 +1246,12 @@ def _paper_table(emp, avg, subject, task, degrees, models, cv, seed, alt=None):
     rows = {"Null": ("group", (_zero(n), pd.Index([0], name="Null"))),
             "Subject Predictor": ("group", (s, s_levels)),
             "Task Predictor": ("group", (j, j_levels))}
-    return _finish_table(cells, emp, Z, t, trials, P, rows, models, folds, counts, cols, alt)
+    formulas = {"Null": "~ 1"}
+    formulas.update({r: f"~ C({k})" for r, k in (("Subject Predictor", subject),
+                                                  ("Task Predictor", task)) if isinstance(k, str)})
+    return _finish_table(cells, emp, Z, t, trials, P, rows, models, folds, counts, cols, alt,
+                         formulas=formulas,
+                         units=pd.Series(s_levels.to_numpy()[s], name=s_levels.name))
 
 
 def _models_table(residuals, degrees, models, cv, seed):
@@ -1200,11 +1267,14 @@ def _models_table(residuals, degrees, models, cv, seed):
                          {"trials": len(Z)}, cols)
 
 
-def _finish_table(cells, emp, Z, t, trials, P, rows, models, folds, counts, cols, alt=None):
+def _finish_table(cells, emp, Z, t, trials, P, rows, models, folds, counts, cols, alt=None,
+                  formulas=None, units=None):
     """The rows shared by both tables, measured.
 
     ``rows`` is the row specification ``{name: (kind, spec)}`` of
     :func:`_predict_model_rows`, extended here by the ``models``.
+    ``formulas`` names the formula of the fixed rows (``{"Null": "~ 1", ...}``);
+    ``units`` labels each trial's unit when there are no folds (the subject).
     """
     if any(_is_mixed(v) for v in models.values()):
         data = emp if isinstance(emp, SlerpResiduals) else SlerpResiduals(Z, t=t, trials=trials)
@@ -1216,7 +1286,17 @@ def _finish_table(cells, emp, Z, t, trials, P, rows, models, folds, counts, cols
     tables = cells.tables()
     if alt is not None:
         tables = _predicted_speed_rows(tables, alt, Z, t, trials, P, rows, folds, cols, cells.notes)
-    return ErrorTable(*tables, pd.Series(counts), desc, cells.notes)
+    formulas = dict(formulas or {})
+    formulas.update({k: getattr(v, "formula", v) for k, v in models.items()})
+    if folds is not None:
+        units = pd.Series(np.asarray(folds.names, dtype=object)[folds.codes], index=trials.index,
+                          name=folds.desc)
+    elif units is not None:
+        units = pd.Series(units, index=trials.index, name=getattr(units, "name", None))
+    dist, cv_dist = cells.distance_frames(trials.index)
+    return ErrorTable(*tables, pd.Series(counts), desc, cells.notes, distances=dist,
+                      cv_distances=cv_dist if folds is not None else None, units=units,
+                      formulas=formulas, n_params=cells.n_params)
 
 
 def _predicted_speed_rows(tables, alt, Z, t, trials, P, rows, folds, cols, notes):
@@ -1418,8 +1498,10 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
     >>> Z = eval_bezier(rng.normal(0, 0.2, (8, 1, 3)), 11)
     >>> trials = pd.DataFrame({"subject": np.repeat([1, 2], 4), "task": [1, 1, 2, 2] * 2})
     >>> tab = error_table(SlerpResiduals(Z, trials=trials), degrees=(2, 3), cv="task")
-    >>> tab.frame.loc["Approximation"].round(12).tolist()
-    [nan, 0.0, 0.0]
+    >>> tab.frame.loc["Approximation"].round(12).tolist()  # in sample, then the CV columns
+    [nan, 0.0, 0.0, nan, nan, nan]
+    >>> tab.frame.columns[3:].tolist()
+    ['Error CV', 'd = 2 CV', 'd = 3 CV']
     >>> int(tab.counts["replicate cells"])
     4
     """
@@ -1499,6 +1581,192 @@ def compare_models(residuals, models, degrees=(2, 3, 4), cv=None, seed=0, progre
     out = _models_table(residuals, degrees, models, cv, seed)
     say("done")
     return out
+
+
+# --------------------------------------------------------------------------
+# the preferred model: a stated rule
+
+
+def _boot_medians(d, unit, counts):
+    """Medians of ``d`` (n,) over cluster-bootstrap samples: ``(B,)``.
+
+    Sample ``b`` repeats every trial of unit ``u`` ``counts[b, u]`` times;
+    its median is :func:`numpy.median` of that sample (the mean of the two
+    middle values when the sample size is even), from one sort of ``d`` and
+    cumulative weights, no sample materialised.
+    """
+    order = np.argsort(d, kind="stable")
+    ds = d[order]
+    w = counts[:, unit[order]]  # (B, n) multiplicities in sorted order
+    cw = np.cumsum(w, axis=1)
+    half = cw[:, -1:] / 2.0
+    lo = np.argmax(cw >= half, axis=1)  # the middle value(s): first reaching, first passing half
+    hi = np.argmax(cw > half, axis=1)
+    return 0.5 * (ds[lo] + ds[hi])
+
+
+class ModelChoice:
+    """The model row :func:`preferred_model` picks, with the figures behind the pick.
+
+    Attributes
+    ----------
+    row, formula, degree, n_params, error
+        The chosen row (its name in the table, its formula, the Bezier degree,
+        regression parameters per coordinate, its median maximum error).
+    criterion : str
+        Which figures were compared: the cross-validation scheme
+        (``"leave one subject out"``) or ``"in sample"``.
+    candidates : pandas.DataFrame
+        One row per (model row, degree) compared: ``row, formula, degree,
+        n_params, error, diff`` (error minus the best row's), ``se`` (standard
+        error of that difference), ``within`` (``diff <= se``).
+    best, runner_up : pandas.Series
+        The lowest and second-lowest error rows of ``candidates`` (``runner_up``
+        None with a single candidate).
+    diff, se : float
+        The runner-up's difference from the best and its standard error.
+    rule : str
+        The rule in one sentence, with the units of the standard error.
+    n_units : int
+        Units resampled by the paired bootstrap.
+    """
+
+    def __init__(self, candidates, chosen, criterion, rule, n_units):
+        self.candidates = candidates
+        c = candidates.loc[chosen]
+        self.row, self.formula, self.degree = c["row"], c["formula"], int(c["degree"])
+        self.n_params, self.error = int(c["n_params"]), float(c["error"])
+        self.criterion, self.rule, self.n_units = criterion, rule, n_units
+        by_error = candidates.sort_values(["error", "n_params", "degree"], kind="stable")
+        self.best = by_error.iloc[0]
+        self.runner_up = by_error.iloc[1] if len(by_error) > 1 else None
+        self.diff = np.nan if self.runner_up is None else float(self.runner_up["diff"])
+        self.se = np.nan if self.runner_up is None else float(self.runner_up["se"])
+
+    @property
+    def line(self):
+        """str: ``"Preferred model: <formula> at d = <degree>"``."""
+        return f"Preferred model: {self.formula} at d = {self.degree}"
+
+    def __repr__(self):
+        return f"<ModelChoice: {self.formula} at d = {self.degree} ({self.criterion})>"
+
+
+def preferred_model(table, rows=None, criterion=None, n_boot=1000, seed=0):
+    """Choose a model row of an error table by the one-standard-error rule.
+
+    Among the model rows (at every degree of the table), the row with the
+    lowest median maximum error is the *best*; the choice is the simplest
+    row (fewest regression parameters, then the lowest degree) whose error
+    exceeds the best's by at most one standard error of that difference.
+
+    Parameters
+    ----------
+    table : ErrorTable
+        From :func:`error_table` or :func:`compare_models` (which keep the
+        per-trial errors).
+    rows : sequence of str, optional
+        Model rows to compare; default every row with a formula (for the
+        Table 1 that includes the subject means, which cannot be predicted
+        for a held-out person and so drop out under leave one subject out).
+    criterion : {None, "cv", "in sample"}, optional
+        Figures to compare: default the cross-validated ones when the table
+        has them, else the in-sample ones.
+    n_boot : int, default 1000
+        Paired bootstrap resamples.
+    seed : int, default 0
+        Seed of :func:`numpy.random.default_rng` for the resamples.
+
+    Returns
+    -------
+    ModelChoice
+
+    Notes
+    -----
+    The standard error of the difference between two rows comes from a
+    paired cluster bootstrap over the held-out units (the people under leave
+    one subject out, the folds otherwise; in sample: the subjects when the
+    table knows them, else the trials): each resample draws units with
+    replacement, takes all their trials, and recomputes both rows' medians
+    on that same sample, so the rows' shared variation cancels.  With fewer
+    than two units the trials are resampled instead.
+
+    Examples
+    --------
+    >>> from orientreg.bezier import eval_bezier
+    >>> rng = np.random.default_rng(0)
+    >>> g = np.repeat([0, 1], 20)
+    >>> P = np.where(g[:, None, None] == 1, 0.5, -0.5) + rng.normal(0, 0.05, (40, 1, 3))
+    >>> sr = SlerpResiduals(eval_bezier(P, 11), trials=pd.DataFrame({"g": g}))
+    >>> tab = compare_models(sr, {"null": "~ 1", "group": "~ C(g)"}, degrees=(2, 3), cv=5)
+    >>> preferred_model(tab).line
+    'Preferred model: ~ C(g) at d = 2'
+    """
+    if not isinstance(table, ErrorTable) or table.distances is None:
+        raise ValueError("preferred_model needs an ErrorTable from error_table or compare_models "
+                         "(with its per-trial errors)")
+    if criterion is None:
+        criterion = "cv" if table.cv is not None else "in sample"
+    if criterion not in ("cv", "in sample"):
+        raise ValueError(f'criterion must be None, "cv" or "in sample"; got {criterion!r}')
+    if criterion == "cv" and table.cv is None:
+        raise ValueError('criterion "cv": this table was not cross-validated')
+    frame, dist = ((table.cv_frame, table.cv_distances) if criterion == "cv"
+                   else (table.in_sample, table.distances))
+    rows = [r for r in table.formulas if r in table.n_params] if rows is None else list(rows)
+    unknown = [r for r in rows if r not in table.formulas or r not in table.n_params]
+    if unknown:
+        raise ValueError(f"rows {unknown} are not model rows of the table; model rows: "
+                         f"{[r for r in table.formulas if r in table.n_params]}")
+    cand = []
+    for r in rows:
+        for col in frame.columns:
+            if not str(col).startswith("d = ") or (r, col) not in dist.columns:
+                continue
+            if np.isfinite(frame.loc[r, col]):
+                cand.append((r, table.formulas[r], int(str(col)[4:]), table.n_params[r],
+                             float(frame.loc[r, col]), col))
+    if not cand:
+        raise ValueError(f"no model row of {rows} has a {criterion} figure to compare")
+    cands = pd.DataFrame(cand, columns=["row", "formula", "degree", "n_params", "error", "col"])
+    if isinstance(n_boot, bool) or not isinstance(n_boot, (int, np.integer)) or n_boot < 2:
+        raise ValueError(f"n_boot must be an integer >= 2; got {n_boot!r}")
+    n = len(dist)
+    units = table.units
+    unit_codes, levels = (pd.factorize(np.asarray(units), sort=True) if units is not None
+                          else (np.arange(n), np.arange(n)))
+    U = len(levels)
+    what = ((f"the {U} held-out units ({units.name})" if criterion == "cv"
+             else f"the {U} levels of {units.name}") if units is not None else f"the {U} trials")
+    if U < 2:
+        unit_codes, levels = np.arange(n), np.arange(n)
+        U = n
+        what = f"the {U} trials (fewer than two units)"
+    rng = np.random.default_rng(seed)
+    counts = rng.multinomial(U, np.full(U, 1.0 / U), size=n_boot)
+    D = np.column_stack([dist[(r, c)].to_numpy(dtype=float) for r, c in zip(cands["row"],
+                                                                           cands["col"])])
+    block = max(1, int(4e6 // max(n, 1)))  # resamples per block: (block, n) weights in memory
+    boot = np.concatenate([
+        np.column_stack([_boot_medians(D[:, k], unit_codes, counts[a:a + block])
+                         for k in range(D.shape[1])])
+        for a in range(0, n_boot, block)])
+    order = np.lexsort((cands["degree"], cands["n_params"], cands["error"]))
+    b = order[0]
+    cands["diff"] = cands["error"] - cands["error"].iloc[b]
+    cands["se"] = np.std(boot - boot[:, [b]], axis=0, ddof=1)
+    cands["within"] = cands["diff"] <= cands["se"]
+    chosen = cands.index[cands["within"]][np.lexsort((
+        cands.loc[cands["within"], "error"], cands.loc[cands["within"], "degree"],
+        cands.loc[cands["within"], "n_params"]))[0]]
+    label = table.cv if criterion == "cv" else "in sample"
+    rule = (f"Rule: among {', '.join(dict.fromkeys(cands['formula']))} at "
+            f"d = {', '.join(map(str, sorted(set(cands['degree']))))}, the simplest row (fewest "
+            f"regression parameters, then the lowest degree) whose {label} median maximum error "
+            f"is within one standard error of the lowest; each standard error is that of the "
+            f"row's difference from the lowest, by a paired bootstrap over {what}, "
+            f"{n_boot} resamples.")
+    return ModelChoice(cands.drop(columns="col"), chosen, label, rule, U)
 
 
 # --------------------------------------------------------------------------

@@ -34,7 +34,7 @@ def test_loop_table_equals_error_table(study, cv):
     frame, trials = study.make_study(150, seed=3)
     table, cv_table, _ = study.loop_analysis(frame, trials, cv=cv)
     tab = error_table(TrajectorySet.from_frame(frame, trials=trials), cv=cv)
-    np.testing.assert_allclose(tab.frame.to_numpy(), table.to_numpy(), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(tab.in_sample.to_numpy(), table.to_numpy(), rtol=0, atol=1e-12)
     if cv is not None:
         np.testing.assert_allclose(tab.cv_frame.to_numpy(), cv_table.to_numpy(),
                                    rtol=0, atol=1e-12)

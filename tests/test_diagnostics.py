@@ -331,7 +331,10 @@ def test_compare_models_matches_model_error():
     models = {"null": "~ 1", "task": "~ C(task)", "x": "~ x"}
     tab = dg.compare_models(sr, models, degrees=(2, 4), cv=3, seed=11)
     assert list(tab.frame.index) == list(models)
-    assert list(tab.frame.columns) == ["d = 2", "d = 4"]
+    assert list(tab.in_sample.columns) == ["d = 2", "d = 4"]
+    # .frame: the cross-validated columns beside the in-sample ones, .cv_frame kept
+    assert list(tab.frame.columns) == ["d = 2", "d = 4", "d = 2 CV", "d = 4 CV"]
+    assert tab.frame[["d = 2 CV", "d = 4 CV"]].to_numpy().tolist() == tab.cv_frame.to_numpy().tolist()
     for name, f in models.items():
         for d in (2, 4):
             assert tab.frame.loc[name, f"d = {d}"] == pytest.approx(dg.model_error(sr, f, d), abs=1e-15)
@@ -878,3 +881,78 @@ def test_error_table_with_awkward_column_names(names):
                          models=models)
     pd.testing.assert_frame_equal(got.frame, want.frame)
     pd.testing.assert_frame_equal(got.cv_frame, want.cv_frame)
+
+
+# --------------------------------------------------------------------------
+# the preferred model: the one-standard-error rule
+
+
+def rule_study(effect, seed, n_subjects=8, n_tasks=4, reps=3, n_points=21):
+    """Subjects x tasks x replicates; task effects of size ``effect`` on the control point."""
+    rng = np.random.default_rng(seed)
+    s, j = np.meshgrid(np.arange(n_subjects), np.arange(n_tasks), indexing="ij")
+    s, j = np.repeat(s.ravel(), reps), np.repeat(j.ravel(), reps)
+    trials = pd.DataFrame({"subject": [f"s{k}" for k in s], "task": [f"k{k}" for k in j]})
+    t = np.linspace(0, 1, n_points)
+    task = rng.normal(0, 1, (n_tasks, 1, 3))
+    P = (0.3 + effect * task[j] + rng.normal(0, 0.05, (n_subjects, 1, 3))[s]
+         + rng.normal(0, 0.1, (len(s), 1, 3)))
+    Z = eval_bezier(P, t) + rng.normal(0, 0.01, (len(s), n_points, 3))
+    return SlerpResiduals(Z, t=t, trials=trials)
+
+
+def _choice(effect, seed):
+    tab = dg.error_table(rule_study(effect, seed), degrees=(2, 3), cv="subject")
+    return tab.preferred_model(rows=["Null", "Task Predictor"])
+
+
+def test_rule_strong_task_effects_pick_the_task_model():
+    ch = _choice(0.5, 0)
+    assert ch.line == "Preferred model: ~ C(task) at d = 2"
+    assert ch.criterion == "leave one subject out" and ch.n_units == 8
+    null = ch.candidates[ch.candidates["row"] == "Null"]
+    assert (null["diff"] > 10 * null["se"]).all()  # far outside one standard error
+
+
+def test_rule_pure_null_picks_the_null_model():
+    for seed in range(3):
+        assert _choice(0.0, seed).line == "Preferred model: ~ 1 at d = 2"
+
+
+def test_rule_tie_within_one_se_goes_to_the_simpler_row():
+    ch = _choice(0.02, 0)
+    assert ch.best["row"] == "Task Predictor"  # the task model has the lowest CV error ...
+    null2 = ch.candidates[(ch.candidates["row"] == "Null") & (ch.candidates["degree"] == 2)].iloc[0]
+    assert 0 < null2["diff"] <= null2["se"]  # ... by less than one standard error
+    assert (ch.row, ch.formula, ch.degree) == ("Null", "~ 1", 2)
+
+
+def test_rule_standard_error_is_the_paired_cluster_bootstrap():
+    """The standard errors equal a plain loop: resample subjects, recompute both medians."""
+    tab = dg.error_table(rule_study(0.02, 0), degrees=(2,), cv="subject")
+    ch = dg.preferred_model(tab, rows=["Null", "Task Predictor"], n_boot=50, seed=3)
+    units = tab.units.to_numpy()
+    levels = np.unique(units)
+    counts = np.random.default_rng(3).multinomial(len(levels), np.full(len(levels), 1 / len(levels)),
+                                                  size=50)
+    d = {r: tab.cv_distances[(r, "d = 2")].to_numpy() for r in ("Null", "Task Predictor")}
+    diffs = []
+    for c in counts:
+        take = np.concatenate([np.flatnonzero(units == u) for u, k in zip(levels, c)
+                               for _ in range(k)])
+        diffs.append(np.median(d["Null"][take]) - np.median(d["Task Predictor"][take]))
+    assert ch.best["row"] == "Task Predictor"
+    se = ch.candidates.set_index("row").loc["Null", "se"]
+    assert se == pytest.approx(np.std(diffs, ddof=1), abs=1e-14)
+    assert ch.candidates.set_index("row").loc["Null", "error"] == tab.cv_frame.loc["Null", "d = 2"]
+
+
+def test_rule_in_sample_without_cv_and_bad_input():
+    tab = dg.error_table(rule_study(0.5, 1), degrees=(2,))
+    ch = tab.preferred_model(rows=["Null", "Task Predictor"])
+    assert ch.criterion == "in sample" and ch.formula == "~ C(task)"
+    assert "levels of subject" in ch.rule
+    with pytest.raises(ValueError, match="not model rows"):
+        tab.preferred_model(rows=["Approximation"])
+    with pytest.raises(ValueError, match="not cross-validated"):
+        tab.preferred_model(criterion="cv")
