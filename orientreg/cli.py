@@ -75,7 +75,9 @@ def build_parser():
         description=(
             "Run the paper's whole analysis: the Table 1 error table (in sample and "
             "cross-validated), MANOVA tests of the subject and task terms, and the "
-            "preferred model (the null model at d = 2, its control point read as a tilt). "
+            "preferred model, chosen from the data by a stated rule (the simplest of the "
+            "null and task models at each degree within one standard error of the lowest "
+            "cross-validated error), its control point read as a tilt. "
             "Without --data it uses the embedded synthetic grasp study."
         ),
     )
@@ -118,6 +120,8 @@ def build_parser():
                           "speed profile (the average one, or a speed model's), labelled")
     ana.add_argument("--speed-model", default="~ 1", metavar="FORMULA",
                      help="speed-model formula for --predicted-speed model (default: ~ 1)")
+    ana.add_argument("--units", choices=["rad", "deg"], default="rad",
+                     help="units of the error figures: radians (default, as the paper) or degrees")
     out = rep.add_argument_group("output")
     out.add_argument("--format", choices=["text", "markdown", "latex", "html"], default="text",
                      help="output format (default: text)")
@@ -126,7 +130,13 @@ def build_parser():
                      help="also draw the figures: as PNG files in DIR; with --format html they "
                           "are also embedded in the page (base64 PNG), so that --format html "
                           "--figures without DIR writes one self-contained file")
-    out.add_argument("--quiet", action="store_true", help="no progress messages on stderr")
+    out.add_argument("--frame-note", metavar="TEXT",
+                     help="what the axes of the quaternions' frame are (e.g. \"pelvis frame: x "
+                          "forward, y up, z right\"), printed with the tilt reading; by default "
+                          "only the embedded grasp study names its (arm) frame")
+    out.add_argument("--quiet", action="store_true",
+                     help="no progress messages or notes on stderr (the notes stay in the "
+                          "report's Notes section)")
     return parser
 
 
@@ -189,6 +199,7 @@ def _report(args):
             task=args.task, degrees=args.degrees, n_points=args.n_points, cv=cv,
             source=source, progress=not args.quiet,
             predicted_speed=args.predicted_speed, speed_model=args.speed_model,
+            units=args.units, frame_note=args.frame_note,
         )
         paths = []
         if args.figures:
@@ -213,6 +224,9 @@ def _report(args):
             return _fail(f"cannot write {args.out}: {err.strerror or err}")
     else:
         sys.stdout.write(text)
+    if not args.quiet:
+        for note in rep.notes:
+            print(f"note: {note}", file=sys.stderr)
     if paths and not args.quiet:
         print(f"orientreg: wrote {len(paths)} figures to {args.figures}", file=sys.stderr)
     return 0

@@ -1762,7 +1762,8 @@ def preferred_model(table, rows=None, criterion=None, n_boot=1000, seed=0):
     label = table.cv if criterion == "cv" else "in sample"
     rule = (f"Rule: among {', '.join(dict.fromkeys(cands['formula']))} at "
             f"d = {', '.join(map(str, sorted(set(cands['degree']))))}, the simplest row (fewest "
-            f"regression parameters, then the lowest degree) whose {label} median maximum error "
+            f"regression parameters, then the lowest degree) whose "
+            f"{'in-sample' if criterion != 'cv' else label} median maximum error "
             f"is within one standard error of the lowest; each standard error is that of the "
             f"row's difference from the lowest, by a paired bootstrap over {what}, "
             f"{n_boot} resamples.")

@@ -329,6 +329,23 @@ def aliased_columns(X):
     return aliased
 
 
+class _LabelNAAction(patsy.NAAction):
+    """patsy's ``NA_action="raise"``, except that a text label is never missing.
+
+    patsy takes a categorical value for NaN when ``float(value)`` is NaN, so
+    the labels ``"nan"`` or ``"NaN"`` (a subject's code, a task's name) would
+    count as missing; only None and float NaN are missing here.
+    """
+
+    def is_categorical_NA(self, obj):
+        if isinstance(obj, str):
+            return False
+        return super().is_categorical_NA(obj)
+
+
+_LABELS_ARE_LABELS = _LabelNAAction(on_NA="raise")
+
+
 def formula_design(formula, trials, what="data.trials", eval_env=0):
     """The design of a one-sided patsy formula over a trial table.
 
@@ -375,7 +392,7 @@ def formula_design(formula, trials, what="data.trials", eval_env=0):
     if not isinstance(eval_env, patsy.EvalEnvironment):
         eval_env = patsy.EvalEnvironment.capture(int(eval_env) + 1)
     try:
-        return patsy.dmatrix(desc, trials, eval_env=eval_env, NA_action="raise",
+        return patsy.dmatrix(desc, trials, eval_env=eval_env, NA_action=_LABELS_ARE_LABELS,
                              return_type="dataframe")
     except patsy.PatsyError as err:
         raise _translate_patsy(err, formula, what) from None
@@ -593,7 +610,7 @@ def design_for(exog, design_info, exog_names, formula=None, columns=None):
         check_rows(exog, variables, levels, numeric, formula)
         try:
             (X,) = patsy.build_design_matrices(
-                [design_info], exog, NA_action="raise", return_type="dataframe"
+                [design_info], exog, NA_action=_LABELS_ARE_LABELS, return_type="dataframe"
             )
         except patsy.PatsyError as err:
             raise _translate_patsy(err, formula, "exog") from None

@@ -54,6 +54,7 @@ ARM_AXES = (
     "shoulder, elbow and wrist, y = cross(z, x) in that plane"
 )
 CV_LABELS = {"subject": "leave one subject out", "task": "leave one task out"}
+UNITS = ("rad", "deg")
 
 
 # --------------------------------------------------------------------------- input
@@ -223,7 +224,8 @@ def _cv_arg(cv):
 def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
                subject="subject", task="task", degrees=(2, 3, 4), n_points=50,
                cv=("subject",), source=None, progress=False, predicted_speed=None,
-               speed_model="~ 1", mixed=True):
+               speed_model="~ 1", mixed=True, models=None, units="rad", frame_note=None,
+               description=(), notes=()):
     """Run the paper's Table 1 analysis and collect everything the report shows.
 
     Parameters
@@ -240,13 +242,14 @@ def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
     quat : sequence of 4 str
         Quaternion columns, scalar last.
     degrees : sequence of int, default (2, 3, 4)
-        Bezier degrees of the error table.  The MANOVA tests and the preferred
-        model use ``d = 2``, the paper's choice.
+        Bezier degrees of the error table and of the preferred-model rule.
+        The MANOVA tests and the mixed model use ``d = 2``.
     n_points : int, default 50
         Grid of the residual curves.
     cv : sequence of {"subject", "task", int}, default ("subject",)
         Cross-validation schemes whose out-of-sample figures go beside the
-        in-sample ones; empty for none.
+        in-sample ones; empty for none.  A scheme that cannot run on these
+        data (fewer than two held-out units) is left out with a note.
     source : str, optional
         Description of the data for the report's header.
     progress : bool, default False
@@ -264,18 +267,80 @@ def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
         model (null model with one task) and the Wald tests of whichever of
         ``sex, age, height, weight`` the trial table has, each adjusted for
         the task and the others, with subject-level degrees of freedom.
+    models : dict, optional
+        Further model rows ``{name: formula}`` for the error table and the
+        preferred-model rule (see :func:`~orientreg.diagnostics.error_table`).
+    units : {"rad", "deg"}, default "rad"
+        Units of the error figures shown (the paper's are radians).
+    frame_note : str, optional
+        What the axes of the quaternions' frame are, printed with the tilt
+        reading.  Default: the arm frame for the embedded grasp study, none
+        otherwise.
+    description : sequence of str, optional
+        Sentences describing the data (the readers of :func:`read_c3d_cycles`
+        and :func:`read_sto_cycles` give them).
+    notes : sequence of str, optional
+        Notes gathered before the analysis (e.g. while reading the file).
 
     Returns
     -------
     Report
+
+    Notes
+    -----
+    The preferred model is chosen by a stated rule
+    (:func:`orientreg.diagnostics.preferred_model`): among the null model
+    ``~ 1``, the task model ``~ C(task)`` (when there are several tasks) and
+    ``models``, at every degree, the simplest row within one standard error
+    of the row with the lowest cross-validated error (first scheme of
+    ``cv``; in sample when none ran, said so).  Warnings raised by the
+    analysis are collected as the report's notes.
 
     Examples
     --------
     >>> rep = run_report()  # doctest: +SKIP
     >>> print(rep.render("text"))  # doctest: +SKIP
     """
+    import warnings
+
+    if units not in UNITS:
+        raise ValueError(f"units must be one of {', '.join(UNITS)}; got {units!r}")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        rep = _run(frame, trials, trial, time, quat, subject, task, degrees, n_points, cv,
+                   source, progress, predicted_speed, speed_model, mixed, models, notes)
+    rep.units = units
+    rep.description = [str(x) for x in description]
+    if frame_note is not None:
+        rep.frame_note = str(frame_note)
+    for w in caught:
+        rep._add_note(_warning_note(w))
+    return rep
+
+
+def _warning_note(w):
+    """A caught warning as one line: its message and, if not a plain UserWarning, its kind."""
+    kind = type(w.message).__name__ if not isinstance(w.message, type) else w.message.__name__
+    text = _one_line(w.message)
+    return text if kind == "UserWarning" else f"{text} ({kind})"
+
+
+def _cv_problem(trials, c, subject, task):
+    """Why scheme ``c`` cannot run on these trials (fewer than two held-out units), or None."""
+    if isinstance(c, int):
+        return None if 2 <= c <= len(trials) else f"{len(trials)} trials cannot make {c} folds"
+    col = {"subject": subject, "task": task}.get(c, c)
+    if col not in trials.columns:
+        return None  # error_table names the missing column
+    k = int(trials[col].nunique())
+    return None if k >= 2 else f"column {col!r} has {k} level(s), at least two are needed"
+
+
+def _run(frame, trials, trial, time, quat, subject, task, degrees, n_points, cv, source,
+         progress, predicted_speed, speed_model, mixed, models, notes):
     say = _progress(progress)
-    if frame is None:
+    embedded = frame is None
+    if embedded:
         from orientreg.datasets import grasp
 
         say("loading the embedded synthetic grasp study")
@@ -286,6 +351,7 @@ def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
             "embedded synthetic grasp study (orientreg.datasets.grasp), "
             "the design of Faraway & Choe (2009)"
         )
+    notes = list(notes)
     say(f"reading {len(frame)} frames")
     ts = TrajectorySet.from_frame(frame, trial=trial, time=time, quat=tuple(quat), trials=trials)
     for col in (subject, task):
@@ -305,13 +371,19 @@ def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
     say("error table (in sample)")
     speed_kw = {} if predicted_speed is None else {"predicted_speed": predicted_speed,
                                                    "speed_model": speed_model}
+    models = dict(models or {})
     table = error_table(ts, subject=subject, task=task, degrees=degrees, n_points=n_points,
-                        **speed_kw)
+                        models=models, **speed_kw)
     cv_tables = {}
     for c in _cv_arg(cv):
+        why = _cv_problem(ts.trials, c, subject, task)
+        if why is not None:
+            notes.append(f"{_cv_label(c)} cannot run: {why} (held-out units); the figures "
+                         "without it are in sample only (choose another scheme with --cv)")
+            continue
         say(f"error table ({_cv_label(c)})")
         cv_tables[c] = error_table(ts, subject=subject, task=task, degrees=degrees,
-                                   n_points=n_points, cv=c, **speed_kw)
+                                   n_points=n_points, models=models, cv=c, **speed_kw)
 
     say("MANOVA of the subject and task terms (d = 2)")
     # names are quoted in the formula patsy sees (patsy evaluates formula text
@@ -326,19 +398,33 @@ def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
     except ValueError as err:
         manova_error = _one_line(err)
 
-    say("preferred model: the null model at d = 2")
-    null = BezierRegression.from_formula("~ 1", data=sr, degree=2).fit()
+    say("preferred model: the one-standard-error rule")
+    rule_table = next(iter(cv_tables.values()), table)
+    one_task = ts.trials[task].nunique() < 2
+    rows = ["Null"] + ([] if one_task else ["Task Predictor"]) + list(models)
+    choice = rule_table.preferred_model(rows=rows)
+    fit_formula = {"Null": "~ 1", "Task Predictor": f"~ C({_formula_name(str(task))})"}
+    preferred = BezierRegression.from_formula(
+        fit_formula.get(choice.row, choice.formula), data=sr, degree=choice.degree).fit()
+    null = (preferred if (choice.row, choice.degree) == ("Null", 2)
+            else BezierRegression.from_formula("~ 1", data=sr, degree=2).fit())
     mixed_out = None
     if mixed:
         say("mixed model (d = 2): variance components and Wald tests")
         mixed_out = _mixed_section(sr, subject, task)
     say("done")
-    return Report(
+    rep = Report(
         table=table, cv_tables=cv_tables, manova=manova, manova_formula=manova_formula,
         manova_error=manova_error, null=null, residuals=sr, trajectories=ts,
         subject=subject, task=task, degrees=degrees, n_points=n_points,
-        source=source or "user data", mixed=mixed_out,
+        source=source or "user data", mixed=mixed_out, choice=choice, preferred=preferred,
+        embedded=embedded,
     )
+    if one_task:
+        rep._add_note(f"one {task} only: the task model is not a candidate of the rule")
+    for n in notes:
+        rep._add_note(n)
+    return rep
 
 
 def _formula_name(name):
@@ -519,13 +605,26 @@ class Report:
         ``formula``, ``components`` (variance components DataFrame),
         ``test_formula``, ``tests`` (Wald table, rows labelled by column),
         ``notes``; ``error`` when the model cannot be fitted.
+    choice : orientreg.diagnostics.ModelChoice
+        The preferred model by the one-standard-error rule, with the
+        candidates' errors and standard errors.
+    preferred : BezierRegressionResults
+        The preferred model, fitted.
     null : BezierRegressionResults
-        The preferred model: ``~ 1`` at degree 2.
+        The null model ``~ 1`` at degree 2 (the paper's choice).
     residuals : SlerpResiduals
         Empirical-speed slerp residuals.
     trajectories : TrajectorySet
     P1, tilt_angle, tilt_axis
         The null model's control point and its reading as a rotation.
+    notes : list of str
+        Notes gathered during the analysis (warnings, schemes that could not
+        run), printed in the Notes section and, by the CLI, on stderr.
+    units : {"rad", "deg"}
+        Units of the error figures shown.
+    description, frame_note
+        Sentences describing the data and the axes of its frame (None: not
+        described).
 
     Examples
     --------
@@ -538,6 +637,8 @@ class Report:
     >>> rep = run_report(frame, trials, degrees=(2,), n_points=20, cv=())
     >>> rep.error_frame().loc["Null", ("in sample", "d = 2")]
     '0.290'
+    >>> rep.choice.line, rep.choice.criterion
+    ('Preferred model: ~ C(task) at d = 2', 'in sample')
     >>> rep.render("markdown").splitlines()[0]
     '# orientreg report: orientation trajectories (Faraway & Choe, 2009)'
     >>> round(rep.tilt_angle, 3)  # |P1| / 2, radians
@@ -546,7 +647,15 @@ class Report:
 
     def __init__(self, table, cv_tables, manova, manova_formula, manova_error, null,
                  residuals, trajectories, subject, task, degrees, n_points, source,
-                 mixed=None):
+                 mixed=None, choice=None, preferred=None, embedded=False):
+        if choice is None:
+            choice = (next(iter(cv_tables.values()), table)).preferred_model(
+                rows=["Null", "Task Predictor"])
+        self.choice = choice
+        self.preferred = null if preferred is None else preferred
+        self.embedded = bool(embedded)
+        self.notes, self.units, self.description = [], "rad", []
+        self.frame_note = ARM_AXES if embedded else None
         self.table = table
         self.cv_tables = dict(cv_tables)
         self.manova = dict(manova)
@@ -572,22 +681,29 @@ class Report:
         -------
         pandas.DataFrame
             Columns ``("in sample", "Error")``, ``("in sample", "d = 2")``, ...
-            then the same for each cross-validation scheme; empty strings where
-            a cell does not apply, ``"n/a"`` where a model row cannot be
-            predicted out of sample.
+            then the same for each cross-validation scheme, in the report's
+            :attr:`units` (radians, or degrees); empty strings where a cell
+            does not apply, ``"n/a"`` where a model row cannot be predicted
+            out of sample.
         """
-        frame = self.table.frame
+        scale, spec = (1.0, "{:.3f}") if self.units == "rad" else (180.0 / np.pi, "{:.2f}")
+        fmt = lambda x: _format_or_blank(x * scale, spec)  # noqa: E731
+        frame = self.table.in_sample
         model_rows = self.table.model_rows
-        parts = {"in sample": frame.map(_format_or_blank)}
+        parts = {"in sample": frame.map(fmt)}
         for c, tab in self.cv_tables.items():
             cvf = tab.cv_frame
-            txt = cvf.map(_format_or_blank)
+            txt = cvf.map(fmt)
             has = np.isfinite(frame.to_numpy(dtype=float))
             miss = ~np.isfinite(cvf.to_numpy(dtype=float))
             na = has & miss & frame.index.isin(model_rows)[:, None]
             txt = txt.mask(na, "n/a")
             parts[_cv_label(c)] = txt
         return pd.concat(parts, axis=1)
+
+    @property
+    def _unit_word(self):
+        return "radians" if self.units == "rad" else "degrees"
 
     def _error_tables(self):
         ef = self.error_frame()
@@ -597,7 +713,7 @@ class Report:
         first = groups[:2]
         sub = ef.loc[:, ef.columns.get_level_values(0).isin(first)]
         sub.columns = [c if g == "in sample" else f"{c} CV" for g, c in sub.columns]
-        title = ("Table 1: median of maximum prediction errors (radians)"
+        title = (f"Table 1: median of maximum prediction errors ({self._unit_word})"
                  + (f"; CV = {first[1]}" if len(first) > 1 else ""))
         tables.append(_Table(sub, title, "Model"))
         for g in groups[2:]:
@@ -605,6 +721,74 @@ class Report:
             s = s[(s != "").any(axis=1)]  # the model rows
             tables.append(_Table(s, f"Table 1, out of sample: {g}", "Model"))
         return tables
+
+    def _legends(self):
+        """One sentence per Table 1 row: what is predicted from what, in or out of sample."""
+        u = self._unit_word
+        sub, task = self.subject, self.task
+        cv = " and ".join(_cv_label(c) for c in self.cv_tables)
+        out_of = (f" In the CV columns ({cv}) each held-out trial is predicted from the other "
+                  "folds only." if cv else "")
+        legend = {
+            "Within Subject": f"each trial of a ({sub}, {task}) cell holding exactly two trials "
+                              "against the mean curve of that pair (in sample; replicate "
+                              "variation).",
+            "Between Subject": f"each trial against the mean residual curve of its {task}, the "
+                               f"median taken within each {task} and then over the {task}s (in "
+                               "sample).",
+            "Slerp - Empirical": "each trial against the slerp of its own end orientations at its "
+                                 "own speed profile (the residual curve's distance from zero).",
+            "Slerp - Average": "each trial against the slerp of its end orientations placed at the "
+                               "average speed profile of all trials.",
+            "Approximation": "each residual curve against its own least-squares Bezier fit of "
+                             "degree d (a fit, not a prediction: in sample).",
+            "Null": "each trial predicted by the Bezier control points averaged over all trials "
+                    "(the model ~ 1) at degree d.",
+            "Null Average": "each trial predicted by the mean residual curve of all trials.",
+            "Subject Predictor": f"each trial predicted by the control points averaged over its "
+                                 f"{sub}'s trials (~ C({sub})): cannot be predicted for a held-out "
+                                 f"{sub}.",
+            "Task Predictor": f"each trial predicted by the control points averaged over its "
+                              f"{task}'s trials (~ C({task})).",
+        }
+        lines = [f"Each figure is the median over trials of the maximum over time of the "
+                 f"tangent-space distance between a trial's residual curve and its prediction, "
+                 f"in {u} of rotation.{out_of}"]
+        for row in self.table.in_sample.index:
+            text = legend.get(row)
+            if text is None and row in self.table.formulas:
+                text = (f"each trial predicted by the least-squares fit of {row}'s formula "
+                        f"{self.table.formulas[row]} to the control points at degree d.")
+            if text is not None:
+                lines.append(f"{row}: {text}")
+        return lines
+
+    def _monotone_notes(self):
+        """Notes on rows whose figures rise with the degree, and why that can happen."""
+        out = []
+        cols = [c for c in self.table.in_sample.columns if str(c).startswith("d = ")]
+        if len(cols) < 2:
+            return out
+
+        def rising(frame):
+            v = frame[cols].to_numpy(dtype=float)
+            up = np.nanmax(np.where(np.isfinite(v[:, 1:]) & np.isfinite(v[:, :-1]),
+                                    v[:, 1:] - v[:, :-1], -np.inf), axis=1) > 0
+            return [r for r, flag in zip(frame.index, up) if flag]
+
+        ins = rising(self.table.in_sample)
+        if ins:
+            out.append(f"{', '.join(ins)}: the in-sample figure rises with the degree somewhere. "
+                       "A higher degree lowers each curve's least-squares (RMS) error, not its "
+                       "maximum over time, and the table takes a median over curves of those "
+                       "maxima, so it need not fall.")
+        for c, tab in self.cv_tables.items():
+            r = rising(tab.cv_frame.loc[tab.model_rows])
+            if r:
+                out.append(f"{', '.join(r)}: the {_cv_label(c)} figure rises with the degree "
+                           "somewhere: out of sample, more control points add estimation noise "
+                           "to the prediction as well as shape.")
+        return out
 
     def _manova_tables(self):
         out = []
@@ -675,23 +859,120 @@ class Report:
         parts = [f"{v} {k}" for k, v in c.items()] if len(c) else [f"{len(self.residuals)} trials"]
         return ", ".join(parts)
 
-    def _tilt_lines(self):
-        P1 = ", ".join(f"{x:+.3f}" for x in self.P1)
-        ax = ", ".join(f"{x:+.3f}" for x in self.tilt_axis)
-        return [
-            f"Control point P1 = ({P1}) rad (x, y, z).",
-            f"At mid-time the predicted trajectory is the slerp turned by expmap(P1/2): "
-            f"a tilt of {self.tilt_angle:.3f} rad ({np.degrees(self.tilt_angle):.1f} degrees) "
-            f"about the axis ({ax}){self._main_axis()}.",
-            f"Axes of the {ARM_AXES}.",
-        ]
+    def tilts(self):
+        """The tilt reading of the preferred model's control point, or None.
 
-    def _main_axis(self):
-        k = int(np.argmax(np.abs(self.tilt_axis)))
-        v = self.tilt_axis[k]
-        if not np.isfinite(v) or v == 0:
-            return ""
-        return f", mainly about {'+' if v > 0 else '-'}{'xyz'[k]}"
+        At ``d = 2`` the single control point ``P1`` turns the slerp at
+        mid-time by ``expmap(P1 / 2)``: a tilt of ``|P1| / 2`` about
+        ``P1 / |P1|``.  One row for the null model, one per task for the task
+        model; None for any other preferred model (its control point varies
+        with covariates) or degree (several control points).
+
+        Returns
+        -------
+        pandas.DataFrame or None
+            Columns ``x, y, z`` (P1, radians), ``angle`` (radians) and
+            ``ax, ay, az`` (the unit axis).
+        """
+        ch = self.choice
+        if ch.degree != 2 or ch.row not in ("Null", "Task Predictor"):
+            return None
+        if ch.row == "Null":
+            P = self.preferred.params.iloc[:1].to_numpy(dtype=float)[:, :3]
+            index = pd.Index(["all trials"])
+        else:
+            levels = sorted(self.residuals.trials[self.task].unique(), key=str)
+            exog = pd.DataFrame({self.task: levels})
+            P = self.preferred.predict(exog)[:, 0, :]
+            index = pd.Index([str(x) for x in levels], name=self.task)
+        r = np.linalg.norm(P, axis=1)
+        axis = np.divide(P, r[:, None], out=np.zeros_like(P), where=r[:, None] > 0)
+        return pd.DataFrame(np.column_stack([P, r / 2, axis]), index=index,
+                            columns=["x", "y", "z", "angle", "ax", "ay", "az"])
+
+    def _tilt_blocks(self):
+        ch = self.choice
+        tab = self.tilts()
+        frame = []  # the frame's axes are described with the data
+        if tab is None:
+            why = ("several control points (d > 2)" if ch.degree != 2 else
+                   "a control point that varies with the model's covariates")
+            return [("p", f"Tilt reading: not printed; it reads the single control point of the "
+                          f"null or task model at d = 2, and {ch.formula} at d = {ch.degree} "
+                          f"has {why}.")]
+        if len(tab) == 1:
+            row = tab.iloc[0]
+            P1 = ", ".join(f"{x:+.3f}" for x in row[["x", "y", "z"]])
+            ax = np.asarray(row[["ax", "ay", "az"]], dtype=float)
+            axs = ", ".join(f"{x:+.3f}" for x in ax)
+            return [
+                ("p", f"Control point P1 = ({P1}) rad (x, y, z)."),
+                ("p", f"At mid-time the predicted trajectory is the slerp turned by expmap(P1/2): "
+                      f"a tilt of {row['angle']:.3f} rad ({np.degrees(row['angle']):.1f} degrees) "
+                      f"about the axis ({axs}){_main_axis(ax)}."),
+            ] + frame
+        f = pd.DataFrame({
+            "P1 (x, y, z), rad": [", ".join(f"{x:+.3f}" for x in r) for r in
+                                  tab[["x", "y", "z"]].to_numpy()],
+            "tilt, rad": [f"{a:.3f}" for a in tab["angle"]],
+            "tilt, deg": [f"{np.degrees(a):.1f}" for a in tab["angle"]],
+            "axis": [", ".join(f"{x:+.3f}" for x in r) + _main_axis(r)
+                     for r in tab[["ax", "ay", "az"]].to_numpy()],
+        }, index=tab.index)
+        return [("p", f"Per {self.task}: the task model's control point P1; at mid-time the "
+                      "predicted trajectory is the slerp turned by expmap(P1/2), a tilt of "
+                      "|P1|/2 about P1/|P1|."),
+                ("table", _Table(f, f"Tilt at mid-time by {self.task}", self.task))] + frame
+
+    def _preferred_blocks(self):
+        ch = self.choice
+        blocks = [("h2", "Preferred model"), ("p", ch.line), ("p", ch.rule)]
+        sc, spec = (1.0, "{:.3f}") if self.units == "rad" else (180.0 / np.pi, "{:.2f}")
+        fmt = lambda x: spec.format(x * sc)  # noqa: E731
+
+        def name(r):
+            return f"{r['formula']} at d = {int(r['degree'])}"
+
+        b = ch.best
+        line = f"Best row: {name(b)}, {fmt(b['error'])} {self.units}"
+        if ch.runner_up is not None:
+            r = ch.runner_up
+            line += (f"; runner-up: {name(r)}, {fmt(r['error'])} {self.units}; difference "
+                     f"{fmt(ch.diff)} {self.units} (standard error {fmt(ch.se)}).")
+        else:
+            line += "; the only candidate."
+        blocks.append(("p", line))
+        if (ch.formula, ch.degree) != (b["formula"], int(b["degree"])):
+            c = ch.candidates
+            se = c.loc[c["row"].eq(ch.row) & c["degree"].eq(ch.degree), "se"].iloc[0]
+            blocks.append(("p", f"{ch.formula} at d = {ch.degree} is within one standard error "
+                                f"of the best ({fmt(ch.error - b['error'])} {self.units} above it, "
+                                f"standard error {fmt(se)}) and simpler, so the rule takes it."))
+        if ch.criterion == "in sample":
+            blocks.append(("p", "Chosen on the in-sample figures: no cross-validation ran, so the "
+                                "figures favour the larger model (see the notes; --cv)."))
+        if self.embedded:
+            blocks.append(("p", "The paper (Faraway & Choe 2009, section 4) preferred the null "
+                                "model at d = 2, for its simplicity and its stable extrapolation "
+                                "to tasks outside the design; on these data the rule picks "
+                                f"{ch.formula} at d = {ch.degree}."))
+        blocks.append(("summary", _relabel_summary(self.preferred.summary(), self._labels())))
+        blocks.extend(self._tilt_blocks())
+        return blocks
+
+    def _labels(self):
+        """Quoted column names as patsy sees them -> as written (``Q("a b")`` -> ``a b``)."""
+        out = {}
+        for c in (self.subject, self.task):
+            q = _formula_name(str(c))
+            if q != str(c):
+                out[q] = str(c)
+        return out
+
+    def _add_note(self, note):
+        note = " ".join(str(note).split())
+        if note and note not in self.notes:
+            self.notes.append(note)
 
     # -- rendering -------------------------------------------------------------
     def render(self, fmt="text", figures=()):
@@ -721,24 +1002,26 @@ class Report:
         blocks = [("h1", "orientreg report: orientation trajectories (Faraway & Choe, 2009)")]
         blocks.append(("p", f"Data: {self.source}. {self._counts_line()}; "
                             f"{self.n_points} grid points; slerp at the empirical speed."))
+        blocks.extend(("p", line) for line in self.description)
+        blocks.append(("p", f"Axes of the {self.frame_note}." if self.frame_note else
+                            "Axes (x, y, z): those of the frame the input quaternions are "
+                            "expressed in (not described; --frame-note describes them)."))
         blocks.append(("h2", "Table 1: prediction errors"))
         blocks.extend(("table", t) for t in self._error_tables())
+        blocks.extend(("p", line) for line in self._legends())
         notes = list(dict.fromkeys(
             list(self.table.notes) + [n for t in self.cv_tables.values() for n in t.notes]))
-        blocks.append(("p", "Median over curves of the maximum over time of the tangent-space "
-                            "distance (radians of rotation). In-sample figures are computed "
-                            "as in the paper; "
-                            "CV columns predict each held-out trial from the other folds only."))
-        for n in notes:
+        for n in notes + self._monotone_notes():
             blocks.append(("p", f"Note: {n}"))
         blocks.append(("h2", f"MANOVA: {self.manova_formula}, degree-2 control points"))
         if self.manova_error:
             blocks.append(("p", f"MANOVA not available: {self.manova_error}"))
         blocks.extend(("table", t) for t in self._manova_tables())
         blocks.extend(self._mixed_blocks())
-        blocks.append(("h2", "Preferred model: the null model at d = 2"))
-        blocks.append(("summary", self.null.summary()))
-        blocks.extend(("p", line) for line in self._tilt_lines())
+        blocks.extend(self._preferred_blocks())
+        if self.notes:
+            blocks.append(("h2", "Notes"))
+            blocks.extend(("p", f"note: {n}") for n in self.notes)
         if figures:
             blocks.append(("h2", "Figures"))
             blocks.extend(("figure", f if isinstance(f, tuple) else str(f)) for f in figures)
@@ -810,7 +1093,7 @@ class Report:
         ("fig6_residuals_subject", "figure_residuals_subject"),
         ("speed_profiles", "figure_speed_profiles"),
         ("control_points", "figure_control_points"),
-        ("prediction_null_d2", "figure_prediction"),
+        ("prediction_preferred", "figure_prediction"),
     )
 
     def figure_set(self):
@@ -879,7 +1162,7 @@ class Report:
         return plotting.plot_control_points(self.residuals, by=by, degree=2)
 
     def figure_prediction(self, n_sims=200, seed=0):
-        """The null model's prediction for the endpoints of the most-repeated task.
+        """The preferred model's prediction for the endpoints of the most-repeated task.
 
         Start and end are the mean start and end orientations of that task's
         trials; the bands come from ``n_sims`` simulations, and the task's
@@ -897,12 +1180,42 @@ class Report:
         start = _mean_quat(np.stack([o[0] for o in obs]))
         end = _mean_quat(np.stack([o[-1] for o in obs]))
         exog = self.residuals.trials.iloc[idx[:1]]
-        mean = self.null.predict_trajectory(exog, start, end, n_frames=50)[0]
-        sims = self.null.simulate(exog, start, end, n_sims=n_sims, seed=seed, n_frames=50)[:, 0]
+        res, ch = self.preferred, self.choice
+        mean = res.predict_trajectory(exog, start, end, n_frames=50)[0]
+        sims = res.simulate(exog, start, end, n_sims=n_sims, seed=seed, n_frames=50)[:, 0]
         return plotting.plot_prediction(
             mean, sims, observed=obs,
-            title=f"Null model (d = 2), endpoints of {self.task} {task0}: prediction, "
-                  f"{n_sims} simulations, {len(obs)} observed trials")
+            title=f"Preferred model {ch.formula} (d = {ch.degree}), endpoints of {self.task} "
+                  f"{task0}: prediction, {n_sims} simulations, {len(obs)} observed trials")
+
+
+def _relabel_summary(smry, labels):
+    """A copy of a statsmodels Summary with each text ``old`` of ``labels`` shown as ``new``."""
+    if not labels:
+        return smry
+    out = copy.deepcopy(smry)
+
+    def sub(text):
+        for old, new in labels.items():
+            text = text.replace(old, new)
+        return text
+
+    for table in out.tables:
+        if hasattr(table, "title") and isinstance(table.title, str):
+            table.title = sub(table.title)
+        for row in table:
+            for cell in row:
+                if isinstance(cell.data, str):
+                    cell.data = sub(cell.data)
+    return out
+
+
+def _main_axis(axis):
+    k = int(np.argmax(np.abs(axis)))
+    v = axis[k]
+    if not np.isfinite(v) or v == 0:
+        return ""
+    return f", mainly about {'+' if v > 0 else '-'}{'xyz'[k]}"
 
 
 def _mean_quat(q):

@@ -205,7 +205,7 @@ def test_report_figures(tmp_path, tiny_csv):
     links = re.findall(r"!\[[^]]*\]\(([^)]+)\)", md.read_text())
     assert len(links) == 5 and all((md.parent / link).resolve().is_file() for link in links)
     assert names == sorted(["fig5_residuals_task.png", "fig6_residuals_subject.png",
-                            "speed_profiles.png", "control_points.png", "prediction_null_d2.png"])
+                            "speed_profiles.png", "control_points.png", "prediction_preferred.png"])
     assert all((out / n).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for n in names)
 
 
@@ -220,8 +220,11 @@ def test_default_report_on_the_synthetic_study(capsys):
     assert "Mixed-model Wald tests" in out
     assert all(re.search(rf"^{c}\s+[0-9.]+\s+3\s+1[0-9]\s", out, re.M)
                for c in ("sex", "age", "height", "weight"))  # 3 and ~20 - k df
-    m = re.search(r"a tilt of\s+([0-9.]+)\s+rad", out)
-    assert m and 0.0 < float(m.group(1)) < 1.0
+    # the preferred model by the stated rule, not the paper's choice printed as a finding
+    assert re.search(r"^Preferred model: ~ C\(task\) at d = [234]$", out, re.M)
+    assert "within one standard error" in out and "runner-up" in out
+    assert "The paper (Faraway & Choe 2009, section 4) preferred the null model" in out
+    assert "Tilt at mid-time by task" in out and "Axes of the arm frame" in out
 
 
 @needs_pipeline
@@ -437,3 +440,73 @@ def test_empty_and_degenerate_inputs_one_line(capsys, tmp_path):
     out = " ".join(capsys.readouterr().out.split())
     assert "MANOVA not available: term(s) ['C(subject)'] have no columns" in out
     assert "zero-size array" not in out
+
+
+@needs_pipeline
+def test_report_notes_units_and_frame_note(capsys, tmp_path, monkeypatch):
+    """Warnings become `note:` lines (stderr and a Notes section), --quiet keeps them in the
+    report; a CV scheme that cannot run falls back to in-sample figures with a note."""
+    import warnings
+
+    from orientreg.model import BezierRegression
+
+    fit = BezierRegression.fit
+
+    def noisy_fit(self, *args, **kwargs):
+        warnings.warn("a demonstration warning", RuntimeWarning)
+        return fit(self, *args, **kwargs)
+
+    monkeypatch.setattr(BezierRegression, "fit", noisy_fit)
+    frame = _tiny_frame()
+    frame["task"] = "t1"  # one task: leave one task out cannot run
+    path = tmp_path / "one_task.csv"
+    frame.to_csv(path, index=False)
+    base = ["report", "--data", str(path), "--degrees", "2", "3", "--n-points", "15", "--cv",
+            "task", "--units", "deg", "--frame-note", "pelvis frame: x forward"]
+    assert main(base) == 0
+    cap = capsys.readouterr()
+    notes = [ln for ln in cap.err.splitlines() if ln.startswith("note: ")]
+    assert "note: a demonstration warning (RuntimeWarning)" in notes
+    assert any("leave one task out cannot run" in n and "--cv" in n for n in notes)
+    assert not any(".py:" in ln for ln in cap.err.splitlines())  # no source paths
+    out = cap.out
+    assert "\nNotes\n-----\n" in out and "note: a demonstration warning" in out
+    assert "(degrees)" in out and "Chosen on the in-sample figures" in out
+    assert re.search(r"^Preferred model: ~ 1 at d = [23]$", out, re.M)
+    flat = " ".join(out.split())
+    assert "Axes of the pelvis frame: x forward." in flat and "arm frame" not in flat
+    # every format has the Notes section and the preferred-model line
+    for fmt, head in (("markdown", "## Notes"), ("latex", "\\subsection*{Notes}"),
+                      ("html", "<h2>Notes</h2>")):
+        assert main(base + ["--quiet", "--format", fmt]) == 0
+        cap = capsys.readouterr()
+        tilde = "\\textasciitilde{}" if fmt == "latex" else "~"
+        assert head in cap.out and f"Preferred model: {tilde} 1 at d = " in cap.out
+        assert cap.err == ""  # --quiet: the notes stay in the report only
+    # degrees are radians x 180 / pi
+    from orientreg.report import read_trajectories, run_report
+
+    rad = run_report(read_trajectories(path), degrees=(2,), n_points=15, cv=())
+    deg = run_report(read_trajectories(path), degrees=(2,), n_points=15, cv=(), units="deg")
+    null = rad.table.in_sample.loc["Null", "d = 2"]
+    assert deg.error_frame().loc["Null", ("in sample", "d = 2")] == f"{np.degrees(null):.2f}"
+
+
+@needs_pipeline
+def test_report_legends_and_non_monotone_note():
+    from orientreg.report import run_report
+
+    rep = run_report(_tiny_frame(), degrees=(2, 3, 4), n_points=15, cv=("subject",), mixed=False)
+    text = " ".join(rep.render("text").split())
+    for row in ("Within Subject", "Between Subject", "Slerp - Empirical", "Slerp - Average",
+                "Approximation", "Null", "Null Average", "Subject Predictor", "Task Predictor"):
+        assert f"{row}: each " in text  # one sentence per row
+    assert "in radians of rotation" in text
+    # a row whose figure rises with the degree gets the note saying why that can happen
+    tab = rep.table.in_sample
+    d = tab[["d = 2", "d = 3", "d = 4"]].to_numpy(dtype=float)
+    rising = [r for r, v in zip(tab.index, d) if np.any(np.diff(v[np.isfinite(v)]) > 0)]
+    assert ("need not fall" in text) == bool(rising)
+    rep.table.in_sample.loc["Approximation", "d = 4"] = 1.0  # force a rise
+    assert "Approximation" in " ".join(rep._monotone_notes()) and "need not fall" in " ".join(
+        rep._monotone_notes())

@@ -136,3 +136,14 @@ def test_dashed_name_in_a_formula_hints_at_quoting():
         formula_design("~ C(subject-id)", frame)
     X = formula_design(f"~ C({quote_name('subject-id')})", frame)
     assert X.shape == (2, 2)
+
+
+def test_text_labels_spelled_like_missing_values_are_labels():
+    """patsy reads a categorical "nan" as NaN (float("nan")): here it stays a label."""
+    from orientreg.formula import formula_design
+
+    X = formula_design("~ C(task)", pd.DataFrame({"task": ["nan", "null", "nan", "NaN"]}))
+    assert X.columns.tolist() == ["Intercept", "C(task)[T.nan]", "C(task)[T.null]"]
+    assert X.to_numpy().tolist() == [[1, 1, 0], [1, 0, 1], [1, 1, 0], [1, 0, 0]]
+    with pytest.raises(ValueError, match="missing values"):
+        formula_design("~ C(task)", pd.DataFrame({"task": ["a", None, "b"]}))
