@@ -22,6 +22,9 @@ examples:
   orientreg report --format html --figures --out report.html   # one self-contained page
   orientreg report --c3d propulsion.c3d --parent ForearmR1 ForearmR2 ForearmR3 \
                    --child GloveR1 GloveR2 GloveR3              # cycles of a C3D recording
+  orientreg report --c3d gait.c3d --parent r_thigh --child r_shank   # ROTATION segments
+  orientreg report --sto imu_orientations.sto --parent pelvis_imu --child femur_r_imu \
+                   --events swings.csv                           # trials: start,end rows
 """
 
 
@@ -86,11 +89,40 @@ def build_parser():
                      help="trajectories in the long layout, one row per frame; trial-level "
                           "columns (subject, task, ...) constant within a trial")
     src.add_argument("--c3d", metavar="FILE.c3d",
-                     help="instead of --data: a periodic C3D recording, one trial per cycle of "
-                          "the orientation of the --child cluster in the --parent cluster "
-                          "(subject = pair of consecutive cycles); needs orientreg[c3d]")
-    src.add_argument("--parent", nargs=3, metavar="M", help="with --c3d: three parent-cluster markers")
-    src.add_argument("--child", nargs=3, metavar="M", help="with --c3d: three child-cluster markers")
+                     help="instead of --data: a C3D recording, one trial per cycle (or per "
+                          "--events row) of the orientation of the --child in the --parent: "
+                          "three markers each (rigid clusters) or one ROTATION segment each; "
+                          "needs orientreg[c3d]")
+    src.add_argument("--sto", metavar="FILE.sto",
+                     help="instead of --data: an OpenSim quaternion .sto file (OpenSense "
+                          "orientations), the --child body in the --parent body's frame, one "
+                          "trial per cycle (or per --events row)")
+    src.add_argument("--parent", nargs="+", metavar="NAME",
+                     help="with --c3d or --sto: the parent body (a .sto column, a ROTATION "
+                          "segment) or three parent-cluster markers")
+    src.add_argument("--child", nargs="+", metavar="NAME",
+                     help="with --c3d or --sto: the child body, segment or three markers")
+    cut = rep.add_argument_group(
+        "trials from a recording (--c3d, --sto)",
+        "Cycles are cut automatically at the extremes of the angle from a reference "
+        "orientation (orientreg.cycles.segment_cycles), or given by --events.")
+    cut.add_argument("--cut", choices=["minima", "maxima", "both"], default=None,
+                     help="cycle boundaries at the angle's minima (default), maxima, or both "
+                          "(half cycles)")
+    cut.add_argument("--prominence", type=float, metavar="RAD",
+                     help="minimum prominence of a cut, radians (default: half the angle's "
+                          "5-95%% range)")
+    cut.add_argument("--min-period", type=float, metavar="S",
+                     help="minimum cycle duration, seconds (default: none)")
+    cut.add_argument("--max-period", type=float, metavar="S",
+                     help="drop cycles longer than S seconds (default: none)")
+    cut.add_argument("--reference", choices=["extreme", "first"], default=None,
+                     help="reference orientation of the angle: the extreme one (default) or the "
+                          "first frame's")
+    cut.add_argument("--events", metavar="FILE.csv",
+                     help="explicit trials instead of cutting: one row per trial, columns "
+                          "start,end (seconds on the recording's clock) and optional "
+                          "trial-level columns (subject, task, ...)")
     src.add_argument("--scheduler", metavar="NAME",
                      help="for parquet --data (a .parquet file or a directory; needs "
                           "orientreg[dask]): synchronous, processes, or a scheduler address")
@@ -173,10 +205,46 @@ def _report_dask(args, cv):
     return 0
 
 
+#: Files that --data cannot read, and the option that reads them.
+_OTHER_INPUTS = {".sto": "--sto FILE.sto --parent BODY --child BODY",
+                 ".c3d": "--c3d FILE.c3d --parent ... --child ..."}
+_CUT_FLAGS = ("cut", "prominence", "min_period", "max_period", "reference")
+
+
+def _check_inputs(args):
+    """The input options' combinations: one line naming the option to use."""
+    if args.data is not None:
+        ext = os.path.splitext(str(args.data))[1].lower()
+        if ext in _OTHER_INPUTS:
+            raise ValueError(f"--data reads a CSV file in the long layout; for {args.data} "
+                             f"use {_OTHER_INPUTS[ext]}")
+    recording = [o for o in ("c3d", "sto") if getattr(args, o) is not None]
+    if len(recording) > 1:
+        raise ValueError("give one recording: --c3d or --sto, not both")
+    if recording and args.data is not None:
+        raise ValueError(f"--{recording[0]} replaces --data: give one of them")
+    used = [o for o in ("parent", "child", "events") + _CUT_FLAGS if getattr(args, o) is not None]
+    if used and not recording:
+        raise ValueError(f"{', '.join('--' + o.replace('_', '-') for o in used)} "
+                         "apply to a recording: give --c3d or --sto")
+    if recording and not (args.parent and args.child):
+        what = ("one body name each (columns of the file)" if recording[0] == "sto" else
+                "three markers each, or one ROTATION segment each")
+        raise ValueError(f"--{recording[0]} needs --parent and --child ({what})")
+    for o in ("prominence", "min_period", "max_period"):
+        v = getattr(args, o)
+        if v is not None and not (v > 0 and v < float("inf")):
+            raise ValueError(f"--{o.replace('_', '-')} must be a positive number; got {v}")
+
+
 def _report(args):
     from orientreg import report
 
     cv = [c for c in args.cv if c.lower() != "none"]
+    try:
+        _check_inputs(args)
+    except ValueError as err:
+        return _fail(err)
     if args.data is not None and (args.scheduler or str(args.data).lower().endswith(
             (".parquet", ".pq")) or os.path.isdir(args.data)):  # large data: on dask
         return _report_dask(args, cv)
@@ -186,11 +254,11 @@ def _report(args):
                              "give a directory for the PNG files")
         frame = None
         source = args.data
-        if args.c3d is not None:
-            if args.data is not None or not (args.parent and args.child):
-                raise ValueError("--c3d needs --parent and --child (three markers each) "
-                                 "and replaces --data")
-            frame, source = report.read_c3d_cycles(args.c3d, args.parent, args.child)
+        if args.c3d is not None or args.sto is not None:
+            read = report.read_c3d_cycles if args.c3d is not None else report.read_sto_cycles
+            cut = {o: getattr(args, o) for o in _CUT_FLAGS if getattr(args, o) is not None}
+            frame, source = read(args.c3d or args.sto, args.parent, args.child,
+                                 events=args.events, subject=args.subject, task=args.task, **cut)
         elif args.data is not None:
             frame = report.read_trajectories(args.data, trial=args.trial, time=args.time,
                                              quat=args.quat, subject=args.subject, task=args.task)

@@ -34,6 +34,7 @@ import os
 import re
 import sys
 import time as _time
+import warnings
 
 import numpy as np
 import pandas as pd
@@ -45,7 +46,8 @@ from orientreg.diagnostics import error_table
 from orientreg.model import BezierRegression
 from orientreg.trajectory import TrajectorySet
 
-__all__ = ["Report", "run_report", "read_trajectories", "read_c3d_cycles", "tilt", "FORMATS"]
+__all__ = ["Report", "run_report", "read_trajectories", "read_c3d_cycles", "read_sto_cycles",
+           "tilt", "FORMATS"]
 
 FORMATS = ("text", "markdown", "latex", "html")
 QUAT = QUAT_COLUMNS  # the long table's quaternion columns
@@ -90,20 +92,7 @@ def read_trajectories(path, trial="trial", time="time", quat=QUAT, subject="subj
     (1, 8)
     """
     name = getattr(path, "name", path) if not hasattr(path, "read") else "the input"
-    labels = list(dict.fromkeys(str(c) for c in (trial, subject, task)))
-    try:
-        frame = _read_labelled_csv(path, labels)
-    except FileNotFoundError:
-        raise ValueError(f"cannot read {name}: no such file") from None
-    except IsADirectoryError:
-        raise ValueError(f"cannot read {name}: it is a directory") from None
-    except PermissionError:
-        raise ValueError(f"cannot read {name}: permission denied") from None
-    except pd.errors.EmptyDataError:
-        raise ValueError(f"cannot read {name}: the file is empty") from None
-    except (pd.errors.ParserError, UnicodeDecodeError) as err:
-        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        raise ValueError(f"cannot read {name} as CSV: {first}") from None
+    frame = _read_csv(path, [trial, subject, task])
     need = [trial, time, *quat, subject, task]
     if len(frame) == 0:
         raise ValueError(f"{name} has a header but no rows: no trials to analyse")
@@ -115,6 +104,25 @@ def read_trajectories(path, trial="trial", time="time", quat=QUAT, subject="subj
             f"(columns: {have}); name them with --trial/--time/--quat/--subject/--task"
         )
     return frame
+
+
+def _read_csv(path, labels):
+    """A CSV file with the ``labels`` columns read as text; one-line errors naming the file."""
+    name = getattr(path, "name", path) if not hasattr(path, "read") else "the input"
+    labels = list(dict.fromkeys(str(c) for c in labels))
+    try:
+        return _read_labelled_csv(path, labels)
+    except FileNotFoundError:
+        raise ValueError(f"cannot read {name}: no such file") from None
+    except IsADirectoryError:
+        raise ValueError(f"cannot read {name}: it is a directory") from None
+    except PermissionError:
+        raise ValueError(f"cannot read {name}: permission denied") from None
+    except pd.errors.EmptyDataError:
+        raise ValueError(f"cannot read {name}: the file is empty") from None
+    except (pd.errors.ParserError, UnicodeDecodeError) as err:
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise ValueError(f"cannot read {name} as CSV: {first}") from None
 
 
 def _read_labelled_csv(path, labels):
@@ -145,31 +153,56 @@ def _read_labelled_csv(path, labels):
     return frame
 
 
-def read_c3d_cycles(path, parent, child, max_gap=5):
-    """A periodic C3D recording as report trials: one trial per cycle.
+#: The cut options of the recording readers (:func:`read_c3d_cycles`, :func:`read_sto_cycles`).
+CUT_OPTIONS = ("cut", "prominence", "min_period", "max_period", "reference")
+_TUNE = "--cut, --prominence, --min-period, --max-period or --reference, or give --events"
 
-    The orientation of the ``child`` marker cluster in the ``parent`` cluster
-    (:func:`orientreg.cycles.cluster_orientation`), cut into cycles at the
-    minima of its angle from the extreme orientation
-    (:func:`orientreg.cycles.segment_cycles`), as the worked wheelchair
-    analysis does (docs/realdata.rst).
+
+def read_c3d_cycles(path, parent, child, max_gap=5, events=None, subject="subject",
+                    task="task", **cut):
+    """A C3D recording as report trials: one trial per cycle, or per event.
+
+    The child's orientation in the parent's frame, from three markers each
+    (two rigid clusters, :func:`orientreg.cycles.cluster_orientation`) or
+    from one name each: two segments of the file's ``ROTATION`` group
+    (Theia3D, Visual3D; :func:`orientreg.io.joint_orientation`).  Trials
+    are its cycles (:func:`orientreg.cycles.segment_cycles`), or the rows of
+    ``events`` (:func:`orientreg.cycles.cut_events`).
 
     Parameters
     ----------
     path : str
         C3D file (needs the ``c3d`` extra).
-    parent, child : sequence of 3 str
-        Marker labels of the two rigid clusters (e.g. forearm and hand).
+    parent, child : str or sequence of 3 str
+        Marker labels of the two rigid clusters (e.g. forearm and hand), or
+        one ``ROTATION`` segment name each (e.g. ``"pelvis"``, ``"l_thigh"``).
     max_gap : int, default 5
-        Longest marker gap, in frames, filled by slerp.
+        Longest gap, in frames, filled by slerp.
+    events : str, path-like or pandas.DataFrame, optional
+        Explicit trials instead of automatic cycles: a CSV file or table,
+        one row per trial, columns ``start``, ``end`` (seconds on the
+        recording's clock) and optional trial-level columns (``subject``,
+        ``task``, ...).
+    subject, task : str
+        Names of the subject and task columns of the result.
+    **cut
+        ``cut``, ``prominence``, ``min_period``, ``max_period``,
+        ``reference``: the cut rule of
+        :func:`~orientreg.cycles.segment_cycles` (cycles longer than
+        ``max_period`` seconds are dropped).
 
     Returns
     -------
     frame : pandas.DataFrame
         Long layout for :func:`run_report`: ``trial, time, qx, qy, qz, qw``,
-        the cycle table's columns, ``subject`` (a pair of consecutive cycles,
-        ``"1"`` for cycles 1-2, ..., the replicates of the within-subject
-        figure) and ``task`` (one level: the child cluster's first marker).
+        the trial table's columns, ``subject`` (unless the events give it: a
+        pair of consecutive trials, ``"1"`` for trials 1-2, ..., the
+        replicates of the within-subject figure) and ``task`` (unless the
+        events give it: one level, the child's name).  ``frame.attrs``
+        holds ``description`` (sentences for the report: the joint, the
+        rate, the trials found and dropped and why, the grouping) and
+        ``notes`` (warnings met while reading), which :func:`run_report`
+        prints.
     source : str
         A description for the report's header.
 
@@ -179,23 +212,218 @@ def read_c3d_cycles(path, parent, child, max_gap=5):
     >>> frame, source = read_c3d_cycles(wheelchair.path(), *wheelchair.CLUSTERS["R"])
     >>> frame["trial"].nunique(), frame["subject"].nunique()
     (17, 9)
+    >>> print(frame.attrs["description"][0])  # doctest: +ELLIPSIS
+    Relative orientation: the child GloveR1, GloveR2, GloveR3 (marker cluster) in the frame of ...
     """
     from orientreg import cycles, io
 
-    parent, child = [str(m) for m in parent], [str(m) for m in child]
-    if len(parent) != 3 or len(child) != 3:
-        raise ValueError("--parent and --child name three markers each (a rigid cluster)")
-    markers = io.read_c3d(path, markers=parent + child)
-    rec = cycles.cluster_orientation(markers, parent, child, max_gap=max_gap)
-    ts = cycles.segment_cycles(rec)
-    if len(ts) < 2:
-        raise ValueError(f"{path}: {len(ts)} complete cycle(s) found; the report needs several")
-    frame = ts.to_frame()
-    number = np.arange(len(ts)) + 1
-    frame["subject"] = np.repeat(((number + 1) // 2).astype(str), ts.n_frames)
-    frame["task"] = child[0]
-    source = (f"{path}: {', '.join(child)} in {', '.join(parent)}, one trial per cycle "
-              f"({len(ts)} cycles); subject = a pair of consecutive cycles, one task")
+    _check_cut(cut)
+    parent, child = _names(parent, "--parent"), _names(child, "--child")
+    if len(parent) != len(child) or len(parent) not in (1, 3):
+        raise ValueError("--parent and --child name three markers each (a rigid cluster) or one "
+                         "ROTATION segment each")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        if len(parent) == 3:
+            markers = io.read_c3d(path, markers=parent + child)
+            rec = cycles.cluster_orientation(markers, parent, child, max_gap=max_gap)
+            rate = markers.attrs.get("rate")
+            what = "marker cluster"
+        else:
+            try:
+                _, rot = io.read_c3d(path, markers=[], rotations=True)
+            except ValueError as err:
+                raise ValueError(f"{path}: {_one_line(err)} (one name each for --parent and "
+                                 "--child reads the ROTATION group; three names each are "
+                                 "markers)") from None
+            rec = _filled(io.joint_orientation(rot, parent[0], child[0]), max_gap)
+            rate = rot.attrs.get("rate")
+            what = "ROTATION segment"
+    notes = [_warning_note(w) for w in caught]
+    return _recording_trials(rec, path, parent, child, what, rate, events, subject, task, cut,
+                             notes)
+
+
+def read_sto_cycles(path, parent, child, max_gap=5, events=None, subject="subject",
+                    task="task", **cut):
+    """An OpenSim quaternion ``.sto`` file as report trials: one per cycle, or per event.
+
+    The ``child`` body's orientation in the ``parent`` body's frame
+    (:func:`orientreg.io.read_sto`, :func:`orientreg.io.joint_orientation`),
+    cut as :func:`read_c3d_cycles` cuts.
+
+    Parameters
+    ----------
+    path : str
+        A ``DataType=Quaternion`` storage file (OpenSense orientations).
+    parent, child : str
+        Column labels of the file (e.g. ``"pelvis_imu"``, ``"femur_r_imu"``).
+    max_gap, events, subject, task, **cut
+        As :func:`read_c3d_cycles`.
+
+    Returns
+    -------
+    frame : pandas.DataFrame
+    source : str
+        As :func:`read_c3d_cycles`.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> from orientreg import io, quaternion as oq
+    >>> t = np.arange(0, 6, 0.02)
+    >>> hip = oq.expmap(np.outer(0.4 * np.sin(2 * np.pi * t), [0.0, 0.0, 1.0]))
+    >>> table = pd.concat([
+    ...     pd.DataFrame({"time": t, "body": "pelvis_imu", "qx": 0.0, "qy": 0.0, "qz": 0.0, "qw": 1.0}),
+    ...     pd.DataFrame(hip, columns=["qx", "qy", "qz", "qw"]).assign(time=t, body="femur_r_imu")])
+    >>> path = io.write_sto(table.sort_values("time", kind="stable"),
+    ...                     pathlib.Path(tempfile.mkdtemp()) / "hip.sto", rate=50)
+    >>> frame, source = read_sto_cycles(path, "pelvis_imu", "femur_r_imu")
+    >>> frame["trial"].nunique()
+    5
+    >>> print(frame.attrs["description"][0])
+    Relative orientation: the child femur_r_imu (body) in the frame of the parent pelvis_imu (q_parent^-1 q_child), 50 Hz.
+    """
+    from orientreg import io
+
+    _check_cut(cut)
+    parent, child = _names(parent, "--parent"), _names(child, "--child")
+    if len(parent) != 1 or len(child) != 1:
+        raise ValueError("--sto needs one body name each for --parent and --child")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        table = io.read_sto(path)
+        rec = _filled(io.joint_orientation(table, parent[0], child[0]), max_gap)
+    notes = [_warning_note(w) for w in caught]
+    return _recording_trials(rec, path, parent, child, "body", table.attrs.get("rate"), events,
+                             subject, task, cut, notes)
+
+
+def _names(names, option):
+    if isinstance(names, str):
+        return [names]
+    names = [str(m) for m in names]
+    if not names:
+        raise ValueError(f"{option} needs a name")
+    return names
+
+
+def _check_cut(cut):
+    unknown = sorted(set(cut) - set(CUT_OPTIONS))
+    if unknown:
+        raise ValueError(f"unknown cut options {unknown}; the options are {list(CUT_OPTIONS)}")
+
+
+def _filled(rec, max_gap):
+    """Short gaps of a joint's orientation filled by slerp (up to ``max_gap`` frames)."""
+    from orientreg import io
+
+    q = rec[list(QUAT)].to_numpy(dtype=float)
+    if np.isnan(q).any():
+        filled, _ = io.fill_gaps(q, max_gap=max_gap, method="slerp",
+                                 time=rec["time"].to_numpy(dtype=float))
+        rec = rec.copy()
+        rec[list(QUAT)] = filled
+    return rec
+
+
+def _read_events(events, subject, task):
+    if isinstance(events, pd.DataFrame):
+        ev = events.copy()
+        name = "the events table"
+    else:
+        ev = _read_csv(events, ["trial", subject, task])
+        name = str(events)
+    missing = [c for c in ("start", "end") if c not in ev.columns]
+    if missing:
+        raise ValueError(f"{name} has no column {', '.join(map(repr, missing))} (columns: "
+                         f"{', '.join(map(str, ev.columns[:20]))}); an events file has one row "
+                         "per trial with columns start,end in seconds and optional trial-level "
+                         "columns (subject, task, ...)")
+    if len(ev) == 0:
+        raise ValueError(f"{name} has a header but no rows: no trials to analyse")
+    return ev, name
+
+
+def _recording_trials(rec, path, parent, child, what, rate, events, subject, task, cut, notes):
+    """Trials of one joint's recording (cycles or events), described for the report."""
+    from orientreg import cycles
+
+    joint = (f"Relative orientation: the child {', '.join(child)} ({what}) in the frame of the "
+             f"parent {', '.join(parent)} (q_parent^-1 q_child)"
+             + (f", {float(rate):g} Hz." if rate else ", rate not stated."))
+    lines = [joint]
+    cut = {k: v for k, v in cut.items() if v is not None}
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        if events is not None:
+            if cut:
+                raise ValueError(f"--events gives the trials: the cut options "
+                                 f"({', '.join('--' + k.replace('_', '-') for k in cut)}) do "
+                                 "not apply")
+            ev, ev_name = _read_events(events, subject, task)
+            try:
+                frame, trials = cycles.cut_events(rec, ev)
+            except ValueError as err:
+                raise ValueError(f"{ev_name}: {_one_line(err)}") from None
+            frame = frame.join(trials, on="trial", rsuffix="_event")
+            lines.append(f"Trials: the {len(trials)} rows of the events file {ev_name} (no "
+                         "automatic cutting).")
+            n_trials = len(trials)
+            kinds = "trials"
+        else:
+            max_period = cut.pop("max_period", None)
+            try:
+                ts = cycles.segment_cycles(rec, **cut)
+            except ValueError as err:
+                raise ValueError(f"{path}: {_one_line(err).split(': check')[0]}; change the cut "
+                                 f"rule ({_TUNE})") from None
+            trials = ts.trials
+            frame = ts.to_frame()
+            found = len(trials)
+            dur = (trials["end"] - trials["start"]).to_numpy(dtype=float)
+            keep = np.ones(found, dtype=bool)
+            dropped = []
+            if max_period is not None:
+                long_ = dur > float(max_period)
+                keep &= ~long_
+                if long_.any():
+                    dropped.append(f"{int(long_.sum())} too long (over --max-period "
+                                   f"{float(max_period):g} s)")
+            gaps = [w for w in caught if type(w.message).__name__ == "GapWarning"]
+            if gaps:
+                dropped.append(f"those spanning {len(gaps)} unfilled gap(s) longer than "
+                               "the gap filling (see the notes)")
+            kept_ids = trials.index[keep]
+            frame = frame[frame["trial"].isin(kept_ids)]
+            trials = trials.loc[kept_ids]
+            rule = ", ".join(f"{k} {v}" for k, v in cut.items()) or "the defaults"
+            lines.append(f"Trials: cycles cut at the {cut.get('cut', 'minima')} of the angle from "
+                         f"the {cut.get('reference', 'extreme')} orientation ({rule}): {found} "
+                         f"complete cycle(s) found, the incomplete ones at both ends left out"
+                         + (f"; dropped: {'; '.join(dropped)}" if dropped else "; none dropped")
+                         + f"; {len(trials)} kept.")
+            n_trials = len(trials)
+            kinds = "cycle(s)"
+    notes = notes + [_warning_note(w) for w in caught]
+    if n_trials < 2:
+        raise ValueError(f"{path}: {n_trials} {kinds} kept; the report needs at least two: "
+                         + (f"change the cut rule ({_TUNE})" if events is None
+                            else "give more rows in the events file"))
+    order = pd.Index(pd.unique(frame["trial"]))
+    number = order.get_indexer(frame["trial"]) + 1
+    if subject not in frame.columns:
+        frame[subject] = ((number + 1) // 2).astype(str)
+        lines.append(f"No {subject} is known: {subject} = a pair of consecutive trials (1 = "
+                     "trials 1-2, ...), the replicates of the within-subject figure.")
+    if task not in frame.columns:
+        frame[task] = child[0]
+        lines.append(f"No {task} is known: one {task}, {child[0]}.")
+    frame = frame.reset_index(drop=True)
+    frame.attrs = {"description": lines, "notes": notes}
+    source = (f"{path}: {', '.join(child)} in {', '.join(parent)}, one trial per "
+              f"{'event' if events is not None else 'cycle'} ({n_trials} "
+              f"{'trials' if events is not None else 'cycles'})")
     return frame, source
 
 
@@ -225,7 +453,7 @@ def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
                subject="subject", task="task", degrees=(2, 3, 4), n_points=50,
                cv=("subject",), source=None, progress=False, predicted_speed=None,
                speed_model="~ 1", mixed=True, models=None, units="rad", frame_note=None,
-               description=(), notes=()):
+               description=None, notes=()):
     """Run the paper's Table 1 analysis and collect everything the report shows.
 
     Parameters
@@ -277,8 +505,9 @@ def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
         reading.  Default: the arm frame for the embedded grasp study, none
         otherwise.
     description : sequence of str, optional
-        Sentences describing the data (the readers of :func:`read_c3d_cycles`
-        and :func:`read_sto_cycles` give them).
+        Sentences describing the data; default ``frame.attrs["description"]``
+        (which :func:`read_c3d_cycles` and :func:`read_sto_cycles` fill, with
+        ``frame.attrs["notes"]``, added to the notes).
     notes : sequence of str, optional
         Notes gathered before the analysis (e.g. while reading the file).
 
@@ -301,8 +530,6 @@ def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
     >>> rep = run_report()  # doctest: +SKIP
     >>> print(rep.render("text"))  # doctest: +SKIP
     """
-    import warnings
-
     if units not in UNITS:
         raise ValueError(f"units must be one of {', '.join(UNITS)}; got {units!r}")
     with warnings.catch_warnings(record=True) as caught:
@@ -310,7 +537,10 @@ def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
         rep = _run(frame, trials, trial, time, quat, subject, task, degrees, n_points, cv,
                    source, progress, predicted_speed, speed_model, mixed, models, notes)
     rep.units = units
-    rep.description = [str(x) for x in description]
+    attrs = getattr(frame, "attrs", None) or {}
+    rep.description = [str(x) for x in (description or attrs.get("description", ()))]
+    for n in attrs.get("notes", ()):
+        rep._add_note(n)
     if frame_note is not None:
         rep.frame_note = str(frame_note)
     for w in caught:
