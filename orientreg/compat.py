@@ -49,6 +49,8 @@ from statsmodels.tools.sm_exceptions import ValueWarning
 __all__ = [
     "MultivariateLS",
     "MultivariateTestResults",
+    "DisplayMultivariateTestResults",
+    "displayable_mv_test",
     "OLS",
     "ConvergenceWarning",
     "Summary",
@@ -62,6 +64,26 @@ __all__ = [
     "ROBUST_COV_TYPES",
     "robust_cov_vec",
 ]
+
+
+class DisplayMultivariateTestResults(MultivariateTestResults):
+    """statsmodels' MANOVA results, shown as HTML tables in a notebook.
+
+    statsmodels' class prints its ``summary()`` as text but has no
+    ``_repr_html_``, so a notebook shows a bare repr; this subclass shows
+    ``summary().as_html()`` (the same tables) and is otherwise identical.
+    """
+
+    def _repr_html_(self):
+        return self.summary().as_html()
+
+    def __repr__(self):
+        return self.summary().__str__()
+
+
+def displayable_mv_test(res):
+    """A statsmodels ``MultivariateTestResults`` as :class:`DisplayMultivariateTestResults`."""
+    return DisplayMultivariateTestResults(res.results, res.endog_names, res.exog_names)
 
 
 def fit_multivariate_ls(endog, exog):

@@ -561,8 +561,10 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
 
         Returns
         -------
-        statsmodels.multivariate.multivariate_ols.MultivariateTestResults
-            ``res.mv_test()["C(task)"]["stat"]`` is the table of statistics.
+        orientreg.compat.DisplayMultivariateTestResults
+            statsmodels' ``MultivariateTestResults``, shown as HTML tables in a
+            notebook; ``res.mv_test()["C(task)"]["stat"]`` is the table of
+            statistics.
 
         Warns
         -----
@@ -608,7 +610,7 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
                 )
         elif typ is not None:
             raise ValueError("give hypotheses or typ, not both")
-        return self._sm.mv_test(hypotheses)
+        return compat.displayable_mv_test(self._sm.mv_test(hypotheses))
 
     def wald_test_terms(self, skip_intercept_test=False, typ=None):
         """Joint Wald F test of each formula term over all control-point coordinates.

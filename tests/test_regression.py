@@ -176,6 +176,11 @@ def test_against_multivariate_ls_and_manova(data3, res3):
     with pytest.warns(MarginalityWarning):
         skipped = res3.mv_test(skip_intercept_test=True)
     assert "Intercept" not in skipped.results
+    # in a notebook: HTML tables (statsmodels' summary as HTML), not a bare repr
+    page = skipped._repr_html_()
+    assert page == skipped.summary().as_html() and page.count("<table") >= len(skipped.results)
+    wilks = f"{float(skipped['height']['stat']['Value'].iloc[0]):.4f}"  # Wilks' lambda
+    assert wilks in page and repr(skipped) == str(skipped)
 
 
 def test_array_form_matches_formula(data3, res3):
