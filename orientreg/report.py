@@ -372,6 +372,7 @@ def _recording_trials(rec, path, parent, child, what, rate, events, subject, tas
             n_trials = len(trials)
             kinds = "trials"
         else:
+            rule = ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in cut.items()) or "the defaults"
             max_period = cut.pop("max_period", None)
             try:
                 ts = cycles.segment_cycles(rec, **cut)
@@ -397,7 +398,6 @@ def _recording_trials(rec, path, parent, child, what, rate, events, subject, tas
             kept_ids = trials.index[keep]
             frame = frame[frame["trial"].isin(kept_ids)]
             trials = trials.loc[kept_ids]
-            rule = ", ".join(f"{k} {v}" for k, v in cut.items()) or "the defaults"
             lines.append(f"Trials: cycles cut at the {cut.get('cut', 'minima')} of the angle from "
                          f"the {cut.get('reference', 'extreme')} orientation ({rule}): {found} "
                          f"complete cycle(s) found, the incomplete ones at both ends left out"

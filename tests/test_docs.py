@@ -275,3 +275,13 @@ def test_bands_table_rows_are_whole(site):
         cells = [re.sub(r"<[^>]+>", "", c).strip()
                  for c in re.findall(r"<t[dh]\b.*?</t[dh]>", row, flags=re.S)]
         assert len(cells) == 4 and all(cells), cells
+
+
+@pytest.mark.skipif(
+    not _have("orientreg.trajectory", "orientreg.model", "orientreg.diagnostics", "ezc3d",
+              "matplotlib"),
+    reason="the report page needs the pipeline and the c3d extra",
+)
+def test_report_page_examples():
+    """docs/report.rst: a .sto with events and a C3D ROTATION recording, end to end."""
+    _run_doctests("report.rst")
