@@ -650,6 +650,8 @@ def _run(frame, trials, trial, time, quat, subject, task, degrees, n_points, cv,
         source=source or "user data", mixed=mixed_out, choice=choice, preferred=preferred,
         embedded=embedded,
     )
+    for n in (mixed_out or {}).get("notes", ()):
+        rep._add_note(f"mixed model {n}")
     if one_task:
         rep._add_note(f"one {task} only: the task model is not a candidate of the rule")
     for n in notes:
@@ -1081,7 +1083,6 @@ class Report:
         else:
             blocks.append(("p", "No person-level covariates (" + ", ".join(MIXED_COVARIATES)
                                 + ") in the trial table: no Wald tests."))
-        blocks.extend(("p", f"Note: {n}") for n in m["notes"])
         return blocks
 
     def _counts_line(self):
