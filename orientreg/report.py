@@ -276,8 +276,8 @@ def read_sto_cycles(path, parent, child, max_gap=5, events=None, subject="subjec
     >>> table = pd.concat([
     ...     pd.DataFrame({"time": t, "body": "pelvis_imu", "qx": 0.0, "qy": 0.0, "qz": 0.0, "qw": 1.0}),
     ...     pd.DataFrame(hip, columns=["qx", "qy", "qz", "qw"]).assign(time=t, body="femur_r_imu")])
-    >>> path = io.write_sto(table.sort_values("time", kind="stable"),
-    ...                     pathlib.Path(tempfile.mkdtemp()) / "hip.sto", rate=50)
+    >>> path = io.write_sto(pathlib.Path(tempfile.mkdtemp()) / "hip.sto",
+    ...                     table.sort_values("time", kind="stable"), rate=50)
     >>> frame, source = read_sto_cycles(path, "pelvis_imu", "femur_r_imu")
     >>> frame["trial"].nunique()
     5
@@ -373,7 +373,6 @@ def _recording_trials(rec, path, parent, child, what, rate, events, subject, tas
             kinds = "trials"
         else:
             rule = ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in cut.items()) or "the defaults"
-            max_period = cut.pop("max_period", None)
             try:
                 ts = cycles.segment_cycles(rec, **cut)
             except ValueError as err:
@@ -381,26 +380,19 @@ def _recording_trials(rec, path, parent, child, what, rate, events, subject, tas
                                  f"rule ({_TUNE})") from None
             trials = ts.trials
             frame = ts.to_frame()
-            found = len(trials)
-            dur = (trials["end"] - trials["start"]).to_numpy(dtype=float)
-            keep = np.ones(found, dtype=bool)
             dropped = []
-            if max_period is not None:
-                long_ = dur > float(max_period)
-                keep &= ~long_
-                if long_.any():
-                    dropped.append(f"{int(long_.sum())} too long (over --max-period "
-                                   f"{float(max_period):g} s)")
+            n_long = sum(int(str(w.message).split()[0]) for w in caught
+                         if "longer than max_period" in str(w.message))
+            if n_long:
+                dropped.append(f"{n_long} too long (over --max-period {cut['max_period']:g} s)")
             gaps = [w for w in caught if type(w.message).__name__ == "GapWarning"]
             if gaps:
                 dropped.append(f"those spanning {len(gaps)} unfilled gap(s) longer than "
                                "the gap filling (see the notes)")
-            kept_ids = trials.index[keep]
-            frame = frame[frame["trial"].isin(kept_ids)]
-            trials = trials.loc[kept_ids]
             lines.append(f"Trials: cycles cut at the {cut.get('cut', 'minima')} of the angle from "
-                         f"the {cut.get('reference', 'extreme')} orientation ({rule}): {found} "
-                         f"complete cycle(s) found, the incomplete ones at both ends left out"
+                         f"the {cut.get('reference', 'extreme')} orientation ({rule}): "
+                         f"{len(trials) + n_long} complete cycle(s) found (the incomplete movement at "
+                         "the ends left out)"
                          + (f"; dropped: {'; '.join(dropped)}" if dropped else "; none dropped")
                          + f"; {len(trials)} kept.")
             n_trials = len(trials)

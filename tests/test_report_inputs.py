@@ -5,6 +5,8 @@ quaternion ``.sto`` by :func:`orientreg.io.write_sto`, both holding one known pe
 joint motion (8 cycles of 1 s at 50 Hz, the child turned about the parent's z axis).
 """
 
+import re
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -21,7 +23,8 @@ def joint_motion(seed=0):
     rng = np.random.default_rng(seed)
     t = np.arange(0, N_CYCLES * PERIOD + 0.5, 1 / RATE)
     amp = 0.5 + 0.05 * rng.standard_normal(N_CYCLES + 1)[(t // PERIOD).astype(int)]
-    flex = amp * np.sin(2 * np.pi * t / PERIOD)
+    phase = t / PERIOD + 0.1 * np.sin(np.pi * t / 2)  # cycles of 0.86-1.19 s
+    flex = amp * np.sin(2 * np.pi * phase)
     wobble = 0.1 * np.sin(4 * np.pi * t / PERIOD + 0.3) * (1 + 0.05 * rng.standard_normal(len(t)))
     parent = Rotation.from_rotvec(np.c_[0.1 * np.sin(0.3 * t), 0.05 * np.cos(0.2 * t), 0.2 + 0 * t])
     return t, parent, parent * Rotation.from_rotvec(np.c_[wobble, 0 * t, flex])
@@ -52,7 +55,7 @@ def hip_sto(tmp_path):
     t, parent, child = joint_motion(seed=1)
     table = pd.concat([pd.DataFrame(r.as_quat(), columns=["qx", "qy", "qz", "qw"]).assign(time=t, body=b)
                        for b, r in (("pelvis_imu", parent), ("femur_r_imu", child))])
-    return io.write_sto(table.sort_values("time", kind="stable"), tmp_path / "hip.sto", rate=RATE)
+    return io.write_sto(tmp_path / "hip.sto", table.sort_values("time", kind="stable"), rate=RATE)
 
 
 def events_csv(tmp_path, rows, name="events.csv"):
@@ -73,12 +76,20 @@ def test_c3d_rotation_segments(capsys, knee_c3d):
     assert ("Relative orientation: the child r_shank (ROTATION segment) in the frame of the "
             "parent r_thigh (q_parent^-1 q_child), 50 Hz.") in out
     assert "7 complete cycle(s) found" in out and "none dropped; 7 kept" in out
+    # cycles longer than --max-period are dropped and counted
+    code, out, err = run(capsys, "--c3d", str(knee_c3d), "--parent", "r_thigh", "--child",
+                         "r_shank", "--max-period", "1.0", "--cv", "none")
+    assert code == 0, err
+    m = re.search(r"(\d+) complete cycle\(s\) found .*dropped: (\d+) too long \(over "
+                  r"--max-period 1 s\); (\d+) kept", out)
+    assert m and int(m[1]) == 7 and int(m[2]) + int(m[3]) == 7 and int(m[2]) > 0, out
+    assert "longer than max_period" in out  # the reader's warning, as a note
     assert "subject = a pair of consecutive trials" in out  # how trials were grouped
     assert "arm frame" not in out and "Preferred model: ~ 1 at d = 2" in out
     # cycles longer than --max-period are dropped, with the reason
     code, out, err = run(capsys, "--c3d", str(knee_c3d), "--parent", "r_thigh", "--child",
                          "r_shank", "--cut", "maxima", "--max-period", "0.5", "--cv", "none")
-    assert code == 2 and "0 cycle(s) kept" in err and "--prominence" in err
+    assert code == 2 and "no complete cycle found" in err and "--prominence" in err
     # an unknown segment: the valid ones are listed
     code, out, err = run(capsys, "--c3d", str(knee_c3d), "--parent", "r_thigh", "--child", "l_shank")
     assert code == 2 and "no body 'l_shank'" in err and "r_shank" in err
