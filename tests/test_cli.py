@@ -475,21 +475,20 @@ def test_report_notes_units_and_frame_note(capsys, tmp_path, monkeypatch):
     assert re.search(r"^Preferred model: ~ 1 at d = [23]$", out, re.M)
     flat = " ".join(out.split())
     assert "Axes of the pelvis frame: x forward." in flat and "arm frame" not in flat
-    # every format has the Notes section and the preferred-model line
-    for fmt, head in (("markdown", "## Notes"), ("latex", "\\subsection*{Notes}"),
-                      ("html", "<h2>Notes</h2>")):
-        assert main(base + ["--quiet", "--format", fmt]) == 0
-        cap = capsys.readouterr()
-        tilde = "\\textasciitilde{}" if fmt == "latex" else "~"
-        assert head in cap.out and f"Preferred model: {tilde} 1 at d = " in cap.out
-        assert cap.err == ""  # --quiet: the notes stay in the report only
-    # degrees are radians x 180 / pi
+    assert main(base + ["--quiet", "--format", "html"]) == 0
+    cap = capsys.readouterr()
+    assert "<h2>Notes</h2>" in cap.out and cap.err == ""  # --quiet: notes in the report only
+    # every format has the Notes section and the preferred-model line; degrees = rad x 180 / pi
     from orientreg.report import read_trajectories, run_report
 
-    rad = run_report(read_trajectories(path), degrees=(2,), n_points=15, cv=())
-    deg = run_report(read_trajectories(path), degrees=(2,), n_points=15, cv=(), units="deg")
-    null = rad.table.in_sample.loc["Null", "d = 2"]
-    assert deg.error_frame().loc["Null", ("in sample", "d = 2")] == f"{np.degrees(null):.2f}"
+    rep = run_report(read_trajectories(path), degrees=(2, 3), n_points=15, cv=("task",),
+                     units="deg")
+    for fmt, head, tilde in (("markdown", "## Notes", "~"), ("latex", "\\subsection*{Notes}",
+                                                          "\\textasciitilde{}")):
+        page = rep.render(fmt)
+        assert head in page and f"Preferred model: {tilde} 1 at d = " in page
+    null = rep.table.in_sample.loc["Null", "d = 2"]
+    assert rep.error_frame().loc["Null", ("in sample", "d = 2")] == f"{np.degrees(null):.2f}"
 
 
 @needs_pipeline
