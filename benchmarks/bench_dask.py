@@ -180,6 +180,8 @@ def main(argv=None):
             runs[mode] = r
             peaks = ", ".join(f"{x / 2**20:.0f}" for x in r["peak"])
             line = f"  {mode:12s} {r['wall']:8.2f} s   peak MB per process/worker: {peaks}"
+            if "client_peak" in r:
+                line += f" (client {r['client_peak'] / 2**20:.0f})"
             if "memory" in runs and mode != "memory":
                 ref = np.r_[np.ravel(runs["memory"]["table"]), np.ravel(runs["memory"]["cv_table"])]
                 got = np.r_[np.ravel(r["table"]), np.ravel(r["cv_table"])]

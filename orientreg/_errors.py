@@ -164,8 +164,11 @@ def zero_codes(n):
     return np.zeros(n, dtype=np.intp)
 
 
-def distances(Z, t, preds):
+def distances(Z, t, preds, start=0):
     """``dist(r_i, prediction_i)`` for every trial and prediction, shape (n,) each.
+
+    ``Z`` holds the trials ``start, start + 1, ...`` of the predictions (a
+    chunk of the set, in the streamed table).
 
     One pass over ``Z`` in blocks of trials, every prediction per block.  The
     block is laid out by coordinate and grid point, (3, n_points, trials),
@@ -186,7 +189,7 @@ def distances(Z, t, preds):
             acc = np.empty((m, b - a))
         Zb[...] = Z[a:b].transpose(2, 1, 0)
         for p, o in zip(preds, out):
-            p.block(a, b, bases, Zb, E)
+            p.block(start + a, start + b, bases, Zb, E)
             np.square(E, out=E)
             np.add(E[0], E[1], out=acc)
             acc += E[2]

@@ -739,6 +739,89 @@ def _paper_table(emp, avg, subject, task, degrees, models, cv, seed, alt=None):
                          alt, alt_rows)
 
 
+def _chunks(ts, chunk_size):
+    """The set in consecutive chunks of ``chunk_size`` trials: ``(a, b, subset)``.
+
+    The subsets are views of the set's arrays (no copy of the frames) with a
+    cache of their own, dropped with them.
+    """
+    off = ts.offsets
+    for a in range(0, len(ts), chunk_size):
+        b = min(a + chunk_size, len(ts))
+        o0, o1 = off[a], off[b]
+        yield a, b, type(ts)._from_parts(ts.quat[o0:o1], ts.time[o0:o1], off[a:b + 1] - o0,
+                                         ts.trials.iloc[a:b], names=ts._names, checked=True)
+
+
+def _streamed_table(ts, subject, task, degrees, n_points, cv, seed, chunk_size):
+    """Table 1 of a TrajectorySet by chunks of trials: no whole-set residual curves.
+
+    The plan of :func:`_paper_table` (:class:`orientreg._errors.Table1Plan`),
+    run in two passes over the frames, as the dask path runs it over
+    partitions.  The first computes each chunk's residuals at the empirical
+    speed, sums the speed profiles on the grid (the average speed) and the
+    curves and control points by the plan's groups, and keeps every trial's
+    fitted control points (``3 sum(d - 1)`` floats); the second computes the
+    residuals at both speeds again and measures every trial against every
+    prediction (one float per trial and cell).  Equal to the whole-set table
+    to rounding (sums added chunk by chunk).
+    """
+    n, m = len(ts), n_points
+    plan = Table1Plan(ts.trials, subject, task, degrees, m, cv, seed)
+    cells = Cells(list(TABLE1_ROWS), plan.cols)
+    P = {d: np.empty((n, d - 1, 3)) for d in plan.degrees}
+    sums = [None] * len(plan.requests)
+    prof = np.zeros(m)
+    t = None
+    for a, b, sub in _chunks(ts, chunk_size):  # first pass: sums and fits
+        (emp,) = sub._residual_sets(("empirical",), m, beta=False)
+        Z, t = emp.tangent, emp.t
+        prof += emp.alpha.sum(axis=0)
+        Pc = fit_degrees(Z, t, plan.degrees)
+        for d in plan.degrees:
+            P[d][a:b] = Pc[d]
+        data = {"Z": Z, "Y": np.concatenate([Pc[d].reshape(b - a, -1) for d in plan.degrees], axis=1)}
+        for r, (src, codes, k) in enumerate(plan.requests):
+            S = group_sum(codes[a:b], k, data[src])
+            sums[r] = S if sums[r] is None else sums[r] + S
+    avg = prof / n
+    plan.predict(cells, sums, lambda kind, values, index: Prediction(P[values]) if kind == "own"
+                 else Prediction(values, index, curves=kind == "curves"))
+    # replicate pairs (as within_distances): both members in one chunk, or kept aside
+    s, j = plan.subject_codes[0], plan.task_codes[0]
+    cell = s * (j.max() + 1) + j
+    order = np.argsort(cell, kind="stable")
+    cs = cell[order]
+    starts = np.flatnonzero(np.r_[True, cs[1:] != cs[:-1]])
+    pairs = starts[np.diff(np.r_[starts, len(cs)]) == 2]
+    first, second = order[pairs], order[pairs + 1]
+    chunk_of = lambda i: i // chunk_size  # noqa: E731
+    inside = chunk_of(first) == chunk_of(second)
+    aside = np.flatnonzero(~inside)
+    members = np.r_[first[aside], second[aside]]
+    kept = np.empty((len(members), m, 3))
+    D = [np.empty(n) for _ in cells.preds]
+    d_avg = np.empty(n)
+    d_within = np.empty(len(pairs))
+    for a, b, sub in _chunks(ts, chunk_size):  # second pass: every distance
+        sub._cache[("average", m)] = avg  # the whole set's average profile
+        emp, av = sub._residual_sets(("empirical", "average"), m, beta=False)
+        Z = emp.tangent
+        for dst, d in zip(D, distances(Z, t, cells.preds, start=a)):
+            dst[a:b] = d
+        d_avg[a:b] = distances(av.tangent, t, [origin(av.tangent)])[0]
+        here = np.flatnonzero(inside & (first >= a) & (first < b))
+        half = 0.5 * (Z[first[here] - a] - Z[second[here] - a])
+        d_within[here] = distances(half, t, [origin(half)])[0]
+        mine = (members >= a) & (members < b)
+        kept[mine] = Z[members[mine] - a]
+    half = 0.5 * (kept[:len(aside)] - kept[len(aside):])
+    d_within[aside] = distances(half, t, [origin(half)])[0]
+    plan.finish(cells, d_within, lambda: median(d_avg, "Slerp"))
+    cells.set_distances(D)
+    return ErrorTable(*cells.tables(), pd.Series(plan.counts), plan.desc, cells.notes)
+
+
 def _models_table(residuals, degrees, models, cv, seed):
     """The table of :func:`compare_models`: one row per model."""
     Z, t, trials = _residual_curves(residuals)
@@ -926,9 +1009,18 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
         Seed of the k-fold split.
     chunk_size : int, optional
         Trials per block when the residuals are computed from a TrajectorySet
-        (see :meth:`TrajectorySet.slerp_residuals`); the table's own passes
-        over the curves always run in blocks of 256 trials.  Memory beyond
-        the inputs and the per-trial results is proportional to the block.
+        (see :meth:`TrajectorySet.slerp_residuals`).  With a TrajectorySet and
+        neither ``models`` nor ``predicted_speed``, the table itself then runs
+        by chunks of ``chunk_size`` trials, in two passes over the frames (the
+        plan of the dask path): the residual curves are never held for the
+        whole set, so the memory beyond the set is the per-trial results
+        (about 25 floats per trial) and one chunk's arrays, for about 1.3
+        times the time of the default (the residuals are computed twice).
+        The figures equal the default's to rounding (1e-15 relative; the
+        group sums are added chunk by chunk).  Some 10 000-50 000 trials per
+        chunk keep the chunks' fixed costs small; the default (None) holds
+        the residual curves of the whole set at both speeds (about 2400
+        bytes per trial).
     predicted_speed : {None, "average", "model"}, optional
         Add end-to-end rows (needs a TrajectorySet): every model row's
         prediction (Null Average, Null, Subject and Task Predictor, ``models``)
@@ -982,6 +1074,15 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
     say("residual curves")
     if isinstance(ts, SlerpResiduals):
         emp, avg = ts, None
+    elif (hasattr(ts, "_residual_sets") and chunk_size is not None and not models
+          and predicted_speed is None
+          and all(g in ts.trials.columns for g in (subject, task, cv) if isinstance(g, str))):
+        # a TrajectorySet by chunks of trials: the residual curves are never held whole
+        chunk_size = integer(chunk_size, "chunk_size", 1, why=" (trials per chunk) or None")
+        say("table by chunks of trials" + ("" if cv is None else f", cross-validated ({cv!r})"))
+        out = _streamed_table(ts, subject, task, degrees, n_points, cv, seed, chunk_size)
+        say("done")
+        return out
     elif hasattr(ts, "_residual_sets"):  # a TrajectorySet: both speeds in one pass
         # the Beta columns (a fit per trial) only when a formula or a grouping names them
         beta_cols = ("beta_a", "beta_b")

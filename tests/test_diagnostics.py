@@ -757,6 +757,39 @@ def test_error_table_chunk_size_same_table():
     pd.testing.assert_frame_equal(tab.cv_frame, ref.cv_frame, atol=1e-14)
 
 
+@pytest.mark.parametrize("cv", [None, "subject", "task", 3])
+def test_streamed_table_equals_whole_set(cv):
+    # error_table(chunk_size=) runs the table by chunks of trials (two passes, no
+    # whole-set residual curves): the whole-set table to rounding, and to the bit
+    # with a single chunk.  The replicate pairs are scattered over the trial order,
+    # so that most pairs span two chunks.
+    from orientreg.trajectory import TrajectorySet
+
+    rng = np.random.default_rng(11)
+    n = 40
+    n_frames = rng.integers(8, 15, n)
+    q = np.concatenate([Rotation.from_rotvec(np.outer(np.linspace(0, 1, k), rng.normal(size=3))
+                                             + rng.normal(0, 0.05, (k, 3))).as_quat()
+                        for k in n_frames])
+    off = np.concatenate([[0], np.cumsum(n_frames)])
+    trials = pd.DataFrame({"subject": np.repeat([1, 2, 3, 4], 10),
+                           "task": rng.permutation(np.repeat(np.arange(20), 2)) % 5 + 0})
+    trials.loc[0, "task"] = 7  # a cell of one trial; some cells hold three or more
+    ts = TrajectorySet(q, np.concatenate([np.arange(k) for k in n_frames]) * 0.1, off,
+                       trials=trials)
+    ref = dg.error_table(ts, cv=cv)
+    assert ref.counts["replicate cells"] > 3
+    one = dg.error_table(ts, cv=cv, chunk_size=n)
+    pd.testing.assert_frame_equal(one.frame, ref.frame, check_exact=True)
+    pd.testing.assert_frame_equal(one.cv_frame, ref.cv_frame, check_exact=True)
+    for chunk in (1, 7, 16):
+        tab = dg.error_table(ts, cv=cv, chunk_size=chunk)
+        pd.testing.assert_frame_equal(tab.frame, ref.frame, rtol=1e-13, atol=0)
+        pd.testing.assert_frame_equal(tab.cv_frame, ref.cv_frame, rtol=1e-13, atol=0)
+        assert tab.notes == ref.notes
+        pd.testing.assert_series_equal(tab.counts, ref.counts)
+
+
 def test_error_table_fits_beta_only_for_formulas(monkeypatch):
     # the table reads only the grouping columns: the Beta fit behind
     # beta_a / beta_b runs only when a formula (or a grouping) names them
