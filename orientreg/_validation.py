@@ -94,3 +94,49 @@ def trial_table(trials, n, unit="trial", count="trials", name="trial", unique=Tr
         dup = trials.index[trials.index.duplicated()].unique()
         raise ValueError(f"trial ids must be unique; repeated: {first_ids(dup)} (the index of trials)")
     return trials
+
+
+def check_n_points(n_points):
+    """``n_points`` of a grid of curves: an integer, at least 3."""
+    return integer(n_points, "n_points", 3)
+
+
+def check_chunk_size(chunk_size):
+    """Trials per block of the residual passes: a positive integer, or None (all at once)."""
+    return None if chunk_size is None else integer(chunk_size, "chunk_size", 1,
+                                                   why=" (trials per block) or None")
+
+
+def check_level(level):
+    """A band's or interval's coverage level, in (0, 1)."""
+    level = float(level)
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"level must be in (0, 1); got {level!r}")
+    return level
+
+
+def choice(value, name, options):
+    """``value`` if it is one of ``options``, else a ValueError naming them.
+
+    As statsmodels' ``string_like(..., options=)``.
+
+    Examples
+    --------
+    >>> choice("pointwise", "kind", BAND_KINDS)
+    'pointwise'
+    >>> choice("both", "kind", BAND_KINDS)
+    Traceback (most recent call last):
+    ...
+    ValueError: kind must be 'pointwise' or 'simultaneous'; got 'both'
+    """
+    if value not in options:
+        if len(options) == 2:
+            allowed = f"{options[0]!r} or {options[1]!r}"
+        else:
+            allowed = f"one of {list(options)}"
+        raise ValueError(f"{name} must be {allowed}; got {value!r}")
+    return value
+
+
+#: The kinds of prediction band.
+BAND_KINDS = ("pointwise", "simultaneous")

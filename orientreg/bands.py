@@ -37,24 +37,9 @@ import numpy as np
 import pandas as pd
 
 from orientreg import quaternion as oq
+from orientreg._validation import BAND_KINDS, check_level, choice
 
 __all__ = ["PredictionBand", "band_from_draws", "draw_curves"]
-
-_KINDS = ("pointwise", "simultaneous")
-
-
-def _check_level(level):
-    level = float(level)
-    if not 0.0 < level < 1.0:
-        raise ValueError(f"level must be in (0, 1); got {level!r}")
-    return level
-
-
-def _check_kind(kind):
-    if kind not in _KINDS:
-        raise ValueError(f"kind must be 'pointwise' or 'simultaneous'; got {kind!r}")
-    return kind
-
 
 def draw_curves(mean, cov, basis, n_sims, seed=None, scale=None, within=None):
     """Simulated curves ``basis @ (P + e) + D``: Gaussian control points plus deviations.
@@ -189,8 +174,8 @@ def band_from_draws(mean, draws, t, level=0.95, kind="pointwise", cones=False, i
 
 def _bands(mean, draws, t, levels, kind, cones=False, index=None):
     """:func:`band_from_draws` at several levels from one pass over the draws."""
-    levels = [_check_level(x) for x in levels]
-    kind = _check_kind(kind)
+    levels = [check_level(x) for x in levels]
+    kind = choice(kind, "kind", BAND_KINDS)
     mean = np.asarray(mean, dtype=float)
     draws = np.asarray(draws, dtype=float)
     t = np.asarray(t, dtype=float)
@@ -268,7 +253,7 @@ class PredictionBand:
         self.lower = np.asarray(lower, dtype=float)
         self.upper = np.asarray(upper, dtype=float)
         self.level = float(level)
-        self.kind = _check_kind(kind)
+        self.kind = choice(kind, "kind", BAND_KINDS)
         self.cone = None if cone is None else np.asarray(cone, dtype=float)
         self.critical = None if critical is None else np.asarray(critical, dtype=float)
         self.n_sims = n_sims

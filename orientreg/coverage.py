@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from orientreg import compat
-from orientreg.bands import _check_kind, _check_level
+from orientreg._validation import BAND_KINDS, check_level, choice
 from orientreg.extrapolation import unchecked
 
 __all__ = ["CoverageResults", "prediction_coverage"]
@@ -195,8 +195,8 @@ def prediction_coverage(model_or_formula, data, cv="subject", level=(0.5, 0.9, 0
     >>> bool(cov.frame["whole curve"].iloc[0] < 0.9)  # person-level variation is missing
     True
     """
-    levels = [_check_level(x) for x in np.atleast_1d(level)]
-    kinds = [_check_kind(k) for k in ([kind] if isinstance(kind, str) else list(kind))]
+    levels = [check_level(x) for x in np.atleast_1d(level)]
+    kinds = [choice(k, "kind", BAND_KINDS) for k in ([kind] if isinstance(kind, str) else list(kind))]
     if isinstance(n_sims, bool) or not isinstance(n_sims, (int, np.integer)) or n_sims < 10:
         raise ValueError(f"n_sims must be an integer >= 10; got {n_sims!r}")
     fit, what = _fitter(model_or_formula, degree)

@@ -51,13 +51,12 @@ from orientreg import bezier
 from orientreg import _errors
 from orientreg import diagnostics as dg
 from orientreg._ragged import QUAT_COLUMNS
-from orientreg._validation import integer
+from orientreg._validation import check_n_points, integer
 from orientreg.formula import formula_columns, formula_design
 from orientreg.mixed import MixedBezierRegression, MixedBezierRegressionResults
 from orientreg.model import BezierRegression
 from orientreg.residuals import _grid_profiles
 from orientreg.results import BezierRegressionResults
-from orientreg.speed import _check_n_points
 from orientreg.trajectory import TrajectorySet, _align_trials
 
 __all__ = ["DaskTrajectorySet", "DaskBezierRegressionResults", "DaskMixedBezierRegressionResults",
@@ -560,7 +559,7 @@ class DaskTrajectorySet:
         """
         if speed not in ("empirical", "average", "beta"):
             raise ValueError(f"speed must be 'empirical', 'average' or 'beta'; got {speed!r}")
-        n_points = _check_n_points(n_points)
+        n_points = check_n_points(n_points)
         avg = self.average_profile(n_points) if speed == "average" else None
         cols = ["duration", "n_frames"] + [f"{c}{k}" for k in range(n_points) for c in "xyz"]
         meta = pd.DataFrame({c: pd.Series(dtype=float) for c in cols})
@@ -605,7 +604,7 @@ class DaskTrajectorySet:
                                  f"{list(self.trials.columns)}")
         T = self.trials
         n = len(T)
-        m = _check_n_points(n_points)
+        m = check_n_points(n_points)
         plan = _errors.Table1Plan(T, subject, task, degrees, m, cv, seed)
         degrees = plan.degrees
         (s, _), (j, j_levels) = plan.subject_codes, plan.task_codes
@@ -695,7 +694,7 @@ class DaskTrajectorySet:
     def _moment_design(self, formula, degree, basis, n_knots, n_points, env):
         """A :class:`~orientreg.BezierRegression` with the design and no responses
         (``endog``, ``control_points`` None; ``data`` the trial table and grid)."""
-        n_points = _check_n_points(n_points)
+        n_points = check_n_points(n_points)
         X = formula_design(formula, self.trials, "the trial table", env)
         return BezierRegression.from_design(_MomentData(self.trials, n_points), X, degree, basis,
                                             n_knots, formula)

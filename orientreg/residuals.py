@@ -23,9 +23,8 @@ import pandas as pd
 from orientreg import _quat
 from orientreg import quaternion as oq
 from orientreg._ragged import blocks, check_offsets
-from orientreg._validation import first_ids, integer, trial_table
+from orientreg._validation import check_n_points, first_ids, trial_table
 from orientreg.speed import (
-    _check_n_points,
     _grid_index,
     _interp_ragged,
     relative_time,
@@ -156,7 +155,7 @@ def resample(r, offsets, n_points=50):
     """
     r = _quat.as_quat(r, "r", ragged=True)
     off = check_offsets(offsets, r.shape[0])
-    n_points = _check_n_points(n_points)
+    n_points = check_n_points(n_points)
     g = _interp_ragged(r, off, n_points)
     return g / _rownorm(g)[..., None]
 
@@ -198,10 +197,6 @@ def tangent_map(r, pin_ends=True):
 #: vectorised code, with temporaries that stay in cache (a block's
 #: component arrays are 128 kB) and memory that does not grow with the set.
 BLOCK_FRAMES = 1 << 14
-
-
-def _check_chunk_size(chunk_size):
-    return None if chunk_size is None else integer(chunk_size, "chunk_size", 1, why=" (trials per block) or None")
 
 
 def _speed_profiles(q, off, chunk_size=None):
@@ -418,7 +413,7 @@ def residual_curves(quat, offsets, alpha=None, n_points=50):
     """
     q = _quat.as_quat(quat, "quat", ragged=True)
     off = check_offsets(offsets, q.shape[0], min_frames=2)
-    n_points = _check_n_points(n_points)
+    n_points = check_n_points(n_points)
     if alpha is None:
         alpha = _speed_profiles(q, off)
     else:

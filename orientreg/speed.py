@@ -19,7 +19,7 @@ from scipy import special, stats
 
 from orientreg import _quat
 from orientreg._ragged import check_offsets, offsets_from_counts, take
-from orientreg._validation import first_ids, integer
+from orientreg._validation import check_n_points, first_ids
 
 __all__ = [
     "BetaFitWarning",
@@ -203,10 +203,6 @@ def _interp_ragged(values, off, n_points):
     return lo + f * (hi - lo) if values.ndim == 1 else (1.0 - f) * lo + f * hi
 
 
-def _check_n_points(n_points):
-    return integer(n_points, "n_points", 3)
-
-
 def average_profile(alpha, offsets, n_points=50):
     """Mean speed profile over trials on the grid ``u_k = k / (n_points - 1)``.
 
@@ -230,7 +226,7 @@ def average_profile(alpha, offsets, n_points=50):
     """
     alpha = np.asarray(alpha, dtype=float)
     off = check_offsets(offsets, alpha.shape[0])
-    n_points = _check_n_points(n_points)
+    n_points = check_n_points(n_points)
     if off.size < 2:
         raise ValueError("average_profile needs at least one trial")
     return _interp_ragged(alpha, off, n_points).mean(axis=0)

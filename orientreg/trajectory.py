@@ -15,16 +15,14 @@ from orientreg import _quat
 from orientreg.frames import hand_in_arm, trim_reach
 from orientreg.residuals import (
     SlerpResiduals,
-    _check_chunk_size,
     _grid_profiles,
     _positions,
     _speed_profiles,
     _tangent_curves,
 )
 from orientreg._ragged import QUAT_COLUMNS, check_offsets, take
-from orientreg._validation import first_ids, trial_table
+from orientreg._validation import check_chunk_size, check_n_points, first_ids, trial_table
 from orientreg.speed import (
-    _check_n_points,
     fit_beta,
     relative_time,
 )
@@ -774,8 +772,8 @@ class TrajectorySet:
 
     def _residual_sets(self, speeds, n_points=50, chunk_size=None, beta=True):
         """:meth:`slerp_residuals` at each of ``speeds``, from one pass over the frames."""
-        n_points = _check_n_points(n_points)
-        chunk_size = _check_chunk_size(chunk_size)
+        n_points = check_n_points(n_points)
+        chunk_size = check_chunk_size(chunk_size)
         off = self.offsets
         # the average profile is the mean of the empirical ones on the grid:
         # an empirical speed, when asked for too, gives it
