@@ -9,6 +9,7 @@ Internal to orientreg; signatures may change.
 """
 
 import numpy as np
+import pandas as pd
 
 from orientreg._validation import first_ids
 
@@ -119,3 +120,62 @@ def layout(n_frames):
     i = np.arange(offsets[-1]) - offsets[row]
     t = i / (n_frames[row] - 1.0)
     return row, i, t, offsets
+
+
+def grid_index(off, n_points):
+    """Lower neighbouring frame and fraction of every grid point, both (n_trials, n_points).
+
+    Grid point ``k`` of a trial of ``N`` frames sits at frame position
+    ``k (N - 1) / (n_points - 1)``; integer arithmetic, so a grid point that
+    falls on a frame takes that frame exactly.
+    """
+    lengths = np.diff(off)
+    num = np.arange(n_points)[None, :] * (lengths[:, None] - 1)
+    j = np.minimum(num // (n_points - 1), lengths[:, None] - 2)
+    f = (num - j * (n_points - 1)) / (n_points - 1)
+    return off[:-1, None] + j, f
+
+
+def interp_ragged(values, off, n_points):
+    """Linear interpolation of ragged per-frame values onto the grid ``k/(n-1)``.
+
+    ``values`` has shape (n_frames, ...); the result (n_trials, n_points, ...).
+    A grid point that falls on a frame takes that frame's value exactly
+    (see :func:`grid_index`).
+    """
+    values = np.asarray(values, dtype=float)
+    gi, f = grid_index(off, n_points)
+    lo, hi = values[gi], values[gi + 1]
+    f = f.reshape(f.shape + (1,) * (values.ndim - 1))
+    return lo + f * (hi - lo) if values.ndim == 1 else (1.0 - f) * lo + f * hi
+
+
+def positions(index, key):
+    """Row positions selected by a boolean mask or trial ids over ``index``."""
+    if isinstance(key, pd.Series) and key.dtype == bool:
+        if not key.index.equals(index):
+            key = key.reindex(index)
+            if key.isna().any():
+                raise ValueError("boolean mask does not cover every trial id")
+        return np.flatnonzero(key.to_numpy(dtype=bool))
+    if isinstance(key, slice):
+        return np.arange(len(index))[key]
+    arr = np.asarray(key)
+    if arr.dtype == bool:
+        if arr.shape != (len(index),):
+            raise ValueError(
+                f"boolean mask must have one entry per trial ({len(index)}); got shape {arr.shape}"
+            )
+        return np.flatnonzero(arr)
+    ids = [key] if arr.ndim == 0 else list(key)
+    pos = index.get_indexer(ids)
+    if np.any(pos < 0):
+        missing = [i for i, p in zip(ids, pos) if p < 0]
+        raise ValueError(f"unknown trial ids: {first_ids(missing)}")
+    seen = np.zeros(len(index), dtype=np.intp)
+    np.add.at(seen, pos, 1)
+    if np.any(seen > 1):
+        rep = index[seen > 1].tolist()
+        raise ValueError(f"trial ids repeated in the selection: {first_ids(rep)} "
+                         "(trial ids must stay unique; relabel copies to resample)")
+    return pos

@@ -55,7 +55,7 @@ from orientreg._validation import check_n_points, integer
 from orientreg.formula import formula_columns, formula_design
 from orientreg.mixed import MixedBezierRegression, MixedBezierRegressionResults
 from orientreg.model import BezierRegression
-from orientreg.residuals import _grid_profiles
+from orientreg._pipeline import grid_profiles
 from orientreg.results import BezierRegressionResults
 from orientreg.trajectory import TrajectorySet, _align_trials
 
@@ -222,7 +222,7 @@ def _add(*parts):
 def _pass_sums(part, table, spec, n_points, degrees, requests):
     """Speed-profile sums and group sums of the curves ``Z`` and control points ``Y``."""
     ts = _part_set(part, table, spec)
-    on_grid = _grid_profiles(ts._cached_speed_profiles(), ts.offsets, n_points)
+    on_grid = grid_profiles(ts._cached_speed_profiles(), ts.offsets, n_points)
     Z, Y = _curves_and_points(ts, n_points, degrees)[:2]
     X = {"Z": Z, "Y": Y}
     return on_grid.sum(axis=0), [_sparse_sum(codes, X[name][rows] if rows is not None else X[name])
@@ -899,7 +899,7 @@ def _sum(*parts):
 
 def _profile_sum(part, table, spec, n_points):
     ts = _part_set(part, table, spec)
-    return _grid_profiles(ts._cached_speed_profiles(), ts.offsets, n_points).sum(axis=0)
+    return grid_profiles(ts._cached_speed_profiles(), ts.offsets, n_points).sum(axis=0)
 
 
 def _residual_frame(part, table, spec, n_points, speed, avg, cols):

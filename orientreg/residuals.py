@@ -22,14 +22,9 @@ import pandas as pd
 
 from orientreg import _quat
 from orientreg import quaternion as oq
-from orientreg._ragged import blocks, check_offsets
+from orientreg._pipeline import speed_profiles, tangent_curves
+from orientreg._ragged import check_offsets, interp_ragged, positions
 from orientreg._validation import check_n_points, first_ids, trial_table
-from orientreg.speed import (
-    _grid_index,
-    _interp_ragged,
-    relative_time,
-    speed_profile,
-)
 
 __all__ = [
     "SlerpResiduals",
@@ -156,7 +151,7 @@ def resample(r, offsets, n_points=50):
     r = _quat.as_quat(r, "r", ragged=True)
     off = check_offsets(offsets, r.shape[0])
     n_points = check_n_points(n_points)
-    g = _interp_ragged(r, off, n_points)
+    g = interp_ragged(r, off, n_points)
     return g / _rownorm(g)[..., None]
 
 
@@ -193,196 +188,11 @@ def tangent_map(r, pin_ends=True):
     return Z
 
 
-#: Trials are processed in blocks of about this many frames: the same
-#: vectorised code, with temporaries that stay in cache (a block's
-#: component arrays are 128 kB) and memory that does not grow with the set.
-BLOCK_FRAMES = 1 << 14
-
-
-def _speed_profiles(q, off, chunk_size=None):
-    """Empirical speed profiles of validated trials in any signs, block by block.
-
-    :func:`orientreg.speed.speed_profile` aligns the signs of each pair of
-    successive frames before measuring the step, which is what making the
-    trajectory continuous first (step 2) does for that pair: no continuous
-    copy of ``q`` is needed.
-    """
-    alpha = np.empty(q.shape[0])
-    for k0, k1 in blocks(off, BLOCK_FRAMES, chunk_size):  # blocks of thousands of trials
-        sl = slice(off[k0], off[k1])
-        alpha[sl] = speed_profile(q[sl], off[k0:k1 + 1] - off[k0])
-    return alpha
-
-
-def _grid_profiles(alpha, off, n_points, chunk_size=None):
-    """Per-frame values (speed profiles) resampled onto the grid, block by block.
-
-    :func:`orientreg.speed._interp_ragged` on one block of trials at a time,
-    into one ``(n_trials, n_points)`` result: the same numbers, with a
-    block's temporaries instead of whole-set ones (which, at 100k trials,
-    cost a first touch of fresh memory on every run).
-    """
-    out = np.empty((off.size - 1, n_points))
-    for k0, k1 in blocks(off, BLOCK_FRAMES, chunk_size):
-        sl = slice(off[k0], off[k1])
-        out[k0:k1] = _interp_ragged(alpha[sl], off[k0:k1 + 1] - off[k0], n_points)
-    return out
-
-
-def _tangent_block(q, o, alphas, n_points, outs):
-    """Steps 4-7 for one block of trials: ``q`` (F, 4) in any signs -> (B, n_points, 3).
-
-    One pass over the block's frames, component by component, for every
-    speed in ``alphas`` (per-frame speed profiles of the block) at once:
-    what does not depend on the speed (the components, the endpoints, the
-    grid positions) is computed once.  For each speed: slerp weights
-    ``sin((1 - alpha) phi) / sin(phi)`` and ``sin(alpha phi) / sin(phi)``
-    (``phi`` half the angle between the sign-aligned endpoints; equal
-    endpoints give ``S = q_0``), ``S = w1 q_0 + w2 q_{N-1}``, ``r = S^* q``;
-    at each grid point the two neighbouring frames of ``r`` are sign-aligned
-    (what making ``r`` continuous does for them), interpolated linearly and
-    mapped by the log map, which needs no renormalisation (it does not see
-    the norm) and no sign (it does not see that either).  The same values as
-    :func:`slerp_at_speed`, :func:`slerp_residual`, :func:`resample` and
-    :func:`tangent_map` in turn, to rounding.  Writes the curves of
-    ``alphas[k]`` into ``outs[k]`` (B, n_points, 3).
-    """
-    Q = np.ascontiguousarray(q.T)  # (4, F): contiguous components
-    lengths = np.diff(o)
-    q0 = Q[:, o[:-1]]
-    q1 = Q[:, o[1:] - 1]
-    q1 = q1 * np.where((q0 * q1).sum(axis=0) < 0, -1.0, 1.0)
-    phi = 2.0 * np.arctan2(np.sqrt(((q0 - q1) ** 2).sum(axis=0)),
-                           np.sqrt(((q0 + q1) ** 2).sum(axis=0)))
-    # sin(x phi) / sin(phi) keeps full precision down to tiny phi (below the
-    # floor it is the linear weight x); equal endpoints give the constant path
-    still = phi == 0
-    phi = np.maximum(phi, 1e-150)
-    inv = np.repeat(1.0 / np.sin(phi), lengths)
-    phi = np.repeat(phi, lengths)
-    still = np.repeat(still, lengths) if still.any() else None
-    q0 = [np.repeat(c, lengths) for c in q0]
-    q1 = [np.repeat(c, lengths) for c in q1]
-    lo, f = _grid_index(o, n_points)
-    grid = (lo, lo + 1, f, 1.0 - f, -f)  # shared by the speeds
-    for alpha, out in zip(alphas, outs):
-        w2 = alpha * phi
-        w1 = phi - w2
-        np.sin(w1, out=w1)
-        np.sin(w2, out=w2)
-        w1 *= inv
-        w2 *= inv
-        if still is not None:
-            w1[still] = 1.0
-            w2[still] = 0.0
-        S = [_fma(w1, a, w2, b) for a, b in zip(q0, q1)]
-        _log_on_grid(_conj_mul(S, Q, tmp=w1), grid, out)  # w1 is free: scratch
-
-
 # Arithmetic in place: numpy elides temporaries only for arrays of 256 kB and
 # more, and a block's component arrays are smaller (they stay in cache), so
 # the helpers below write into arrays they own.  They do the operations of
 # the plain expressions they stand for (``a * b + c * d``, ``t0 - t1 + t2``)
 # in the same order, so the results are the same to the bit.
-
-
-def _fma(a, b, c, d):
-    """``a * b + c * d``."""
-    out = a * b
-    out += c * d
-    return out
-
-
-def _chain(terms, tmp):
-    """``t0 +- t1 +- ...`` for ``terms`` = [(sign, x, y), ...] of products ``x * y``."""
-    (_, x, y), *rest = terms
-    out = x * y
-    for sign, x, y in rest:
-        np.multiply(x, y, out=tmp)
-        if sign > 0:
-            out += tmp
-        else:
-            out -= tmp
-    return out
-
-
-def _conj_mul(S, Q, tmp):
-    """``conj(S) * q`` by components (lists or arrays of x, y, z, w); ``tmp`` is scratch."""
-    sx, sy, sz, sw = S
-    qx, qy, qz, qw = Q
-    return (_chain([(1, sz, qy), (-1, sy, qz), (1, sw, qx), (-1, qw, sx)], tmp),  # x
-            _chain([(1, sx, qz), (-1, sz, qx), (1, sw, qy), (-1, qw, sy)], tmp),  # y
-            _chain([(1, sy, qx), (-1, sx, qy), (1, sw, qz), (-1, qw, sz)], tmp),  # z
-            _chain([(1, sw, qw), (1, sx, qx), (1, sy, qy), (1, sz, qz)], tmp))  # w
-
-
-def _log_on_grid(r, grid, out):
-    """Frames ``r`` (components) interpolated onto the grid and log-mapped into ``out``.
-
-    ``grid`` is ``(lo, hi, f, 1 - f, -f)``: the neighbouring frames of every
-    grid point and the fraction of the way from ``lo`` to ``hi``.
-
-    The two frames are sign-aligned first; the log map is that of
-    :func:`orientreg.quaternion.logmap` (``w >= 0`` representative), and the
-    first and last grid points are pinned to the origin.
-    """
-    lo, hi, f, f0, nf = grid
-    a = [c[lo] for c in r]
-    b = [c[hi] for c in r]
-    tmp = np.empty_like(f)
-    dot = _chain([(1, a[0], b[0]), (1, a[1], b[1]), (1, a[2], b[2]), (1, a[3], b[3])], tmp)
-    fs = np.where(dot < 0, nf, f)
-    gx, gy, gz, gw = (_fma(f0, x, fs, y) for x, y in zip(a, b))
-    s = _chain([(1, gx, gx), (1, gy, gy), (1, gz, gz)], tmp)
-    np.sqrt(s, out=s)
-    sg = np.where(gw < 0, -1.0, 1.0)
-    wa = gw * sg
-    with np.errstate(divide="ignore", invalid="ignore"):
-        factor = np.arctan2(s, wa)
-        factor /= s
-        factor *= 2.0
-    small = np.flatnonzero(s < 1e-6 * wa)  # near the identity (the pinned ends at least)
-    if small.size:
-        ws = wa.ravel()[small]
-        x2 = (s.ravel()[small] / ws) ** 2
-        factor.ravel()[small] = 2.0 / ws * (1.0 - x2 / 3.0)
-    factor *= sg
-    if not np.all(gw):  # w = 0 exactly (half turns): first non-zero of x, y, z positive
-        first = np.where(gx != 0, gx, np.where(gy != 0, gy, gz))
-        factor = np.where((gw == 0) & (first < 0), -factor, factor)
-    np.multiply(gx, factor, out=out[..., 0])
-    np.multiply(gy, factor, out=out[..., 1])
-    np.multiply(gz, factor, out=out[..., 2])
-    out[:, 0] = 0.0
-    out[:, -1] = 0.0
-
-
-def _tangent_curves(q, off, speeds, n_points, chunk_size=None):
-    """Steps 4-7 for validated trials in any signs, block by block, at several speeds.
-
-    ``speeds`` is a list of ``(alpha, profile)`` pairs, one of each None:
-    ``alpha`` (n_frames,) places the slerp frame by frame; ``profile``
-    (n_points,) is a speed profile on the grid (the average profile),
-    interpolated to each block's frames as the block is processed.  Every
-    speed is done in the same pass over the frames.  Returns the list of
-    curves (n_trials, n_points, 3), one per speed.
-    """
-    n_trials = off.size - 1
-    outs = [np.empty((n_trials, n_points, 3)) for _ in speeds]
-    grid = np.linspace(0.0, 1.0, n_points)
-    for k0, k1 in blocks(off, BLOCK_FRAMES, chunk_size):  # blocks of thousands of trials
-        sl = slice(off[k0], off[k1])
-        o = off[k0:k1 + 1] - off[k0]
-        t = None
-        alphas = []
-        for alpha, profile in speeds:
-            if alpha is None:
-                t = relative_time(o) if t is None else t
-                alphas.append(np.interp(t, grid, profile))
-            else:
-                alphas.append(alpha[sl])
-        _tangent_block(q[sl], o, alphas, n_points, [out[k0:k1] for out in outs])
-    return outs
 
 
 def residual_curves(quat, offsets, alpha=None, n_points=50):
@@ -415,12 +225,12 @@ def residual_curves(quat, offsets, alpha=None, n_points=50):
     off = check_offsets(offsets, q.shape[0], min_frames=2)
     n_points = check_n_points(n_points)
     if alpha is None:
-        alpha = _speed_profiles(q, off)
+        alpha = speed_profiles(q, off)
     else:
         alpha = np.asarray(alpha, dtype=float)
         if alpha.shape != (q.shape[0],):
             raise ValueError(f"alpha must have shape ({q.shape[0]},); got {alpha.shape}")
-    return _tangent_curves(q, off, [(alpha, None)], n_points)[0]
+    return tangent_curves(q, off, [(alpha, None)], n_points)[0]
 
 
 class SlerpResiduals:
@@ -499,7 +309,7 @@ class SlerpResiduals:
         return self.n_trials
 
     def _positions(self, key):
-        return _positions(self.trials.index, key)
+        return positions(self.trials.index, key)
 
     def select(self, key):
         """A subset of the trials, as a new :class:`SlerpResiduals`.
@@ -581,33 +391,3 @@ class SlerpResiduals:
             f"speed={self.speed!r}>"
         )
 
-
-def _positions(index, key):
-    """Row positions selected by a boolean mask or trial ids over ``index``."""
-    if isinstance(key, pd.Series) and key.dtype == bool:
-        if not key.index.equals(index):
-            key = key.reindex(index)
-            if key.isna().any():
-                raise ValueError("boolean mask does not cover every trial id")
-        return np.flatnonzero(key.to_numpy(dtype=bool))
-    if isinstance(key, slice):
-        return np.arange(len(index))[key]
-    arr = np.asarray(key)
-    if arr.dtype == bool:
-        if arr.shape != (len(index),):
-            raise ValueError(
-                f"boolean mask must have one entry per trial ({len(index)}); got shape {arr.shape}"
-            )
-        return np.flatnonzero(arr)
-    ids = [key] if arr.ndim == 0 else list(key)
-    pos = index.get_indexer(ids)
-    if np.any(pos < 0):
-        missing = [i for i, p in zip(ids, pos) if p < 0]
-        raise ValueError(f"unknown trial ids: {first_ids(missing)}")
-    seen = np.zeros(len(index), dtype=np.intp)
-    np.add.at(seen, pos, 1)
-    if np.any(seen > 1):
-        rep = index[seen > 1].tolist()
-        raise ValueError(f"trial ids repeated in the selection: {first_ids(rep)} "
-                         "(trial ids must stay unique; relabel copies to resample)")
-    return pos

@@ -18,7 +18,7 @@ import numpy as np
 from scipy import special, stats
 
 from orientreg import _quat
-from orientreg._ragged import check_offsets, offsets_from_counts, take
+from orientreg._ragged import check_offsets, interp_ragged, offsets_from_counts, take
 from orientreg._validation import check_n_points, first_ids
 
 __all__ = [
@@ -175,34 +175,6 @@ def speed_profile(quat, offsets, min_rotation=MIN_ROTATION):
     return alpha
 
 
-def _grid_index(off, n_points):
-    """Lower neighbouring frame and fraction of every grid point, both (n_trials, n_points).
-
-    Grid point ``k`` of a trial of ``N`` frames sits at frame position
-    ``k (N - 1) / (n_points - 1)``; integer arithmetic, so a grid point that
-    falls on a frame takes that frame exactly.
-    """
-    lengths = np.diff(off)
-    num = np.arange(n_points)[None, :] * (lengths[:, None] - 1)
-    j = np.minimum(num // (n_points - 1), lengths[:, None] - 2)
-    f = (num - j * (n_points - 1)) / (n_points - 1)
-    return off[:-1, None] + j, f
-
-
-def _interp_ragged(values, off, n_points):
-    """Linear interpolation of ragged per-frame values onto the grid ``k/(n-1)``.
-
-    ``values`` has shape (n_frames, ...); the result (n_trials, n_points, ...).
-    A grid point that falls on a frame takes that frame's value exactly
-    (see :func:`_grid_index`).
-    """
-    values = np.asarray(values, dtype=float)
-    gi, f = _grid_index(off, n_points)
-    lo, hi = values[gi], values[gi + 1]
-    f = f.reshape(f.shape + (1,) * (values.ndim - 1))
-    return lo + f * (hi - lo) if values.ndim == 1 else (1.0 - f) * lo + f * hi
-
-
 def average_profile(alpha, offsets, n_points=50):
     """Mean speed profile over trials on the grid ``u_k = k / (n_points - 1)``.
 
@@ -229,7 +201,7 @@ def average_profile(alpha, offsets, n_points=50):
     n_points = check_n_points(n_points)
     if off.size < 2:
         raise ValueError("average_profile needs at least one trial")
-    return _interp_ragged(alpha, off, n_points).mean(axis=0)
+    return interp_ragged(alpha, off, n_points).mean(axis=0)
 
 
 def _moments(alpha, rel, off):

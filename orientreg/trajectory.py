@@ -13,14 +13,9 @@ from scipy import special
 
 from orientreg import _quat
 from orientreg.frames import hand_in_arm, trim_reach
-from orientreg.residuals import (
-    SlerpResiduals,
-    _grid_profiles,
-    _positions,
-    _speed_profiles,
-    _tangent_curves,
-)
-from orientreg._ragged import QUAT_COLUMNS, check_offsets, take
+from orientreg._pipeline import grid_profiles, speed_profiles, tangent_curves
+from orientreg.residuals import SlerpResiduals
+from orientreg._ragged import QUAT_COLUMNS, check_offsets, positions, take
 from orientreg._validation import check_chunk_size, check_n_points, first_ids, trial_table
 from orientreg.speed import (
     fit_beta,
@@ -612,7 +607,7 @@ class TrajectorySet:
         >>> ts[[2, 0]].trials.index.tolist(), len(ts.select(ts.trials.index > 0))
         ([2, 0], 2)
         """
-        pos = _positions(self.trials.index, key)
+        pos = positions(self.trials.index, key)
         new_off, rows = take(self.offsets, pos)
         frame_data = (None if self.frame_data is None
                       else self.frame_data.iloc[rows].reset_index(drop=True))
@@ -628,11 +623,11 @@ class TrajectorySet:
 
         Sign continuity needs no copy of the quaternions: every later step
         aligns the signs of the frames it combines (see
-        :func:`orientreg.residuals._speed_profiles`).  The cached array
+        :func:`orientreg._pipeline.speed_profiles`).  The cached array
         itself: callers must not write to it.
         """
         if "alpha" not in self._cache:
-            self._cache["alpha"] = _speed_profiles(self.quat, self.offsets, chunk_size)
+            self._cache["alpha"] = speed_profiles(self.quat, self.offsets, chunk_size)
         return self._cache["alpha"]
 
     def speed_profiles(self):
@@ -688,7 +683,7 @@ class TrajectorySet:
         grid = np.linspace(0.0, 1.0, n_points)
         if isinstance(speed, str):
             if speed == "empirical":
-                on_grid = _grid_profiles(alpha, off, n_points, chunk_size)
+                on_grid = grid_profiles(alpha, off, n_points, chunk_size)
                 # the average profile, for speed="average" (the same numbers
                 # as average_profile computes)
                 self._cache.setdefault(("average", n_points), on_grid.mean(axis=0))
@@ -696,7 +691,7 @@ class TrajectorySet:
             if speed == "average":
                 avg = self._cache.get(("average", n_points))
                 if avg is None:  # average_profile, in blocks
-                    avg = _grid_profiles(alpha, off, n_points, chunk_size).mean(axis=0)
+                    avg = grid_profiles(alpha, off, n_points, chunk_size).mean(axis=0)
                 return None, "average", np.broadcast_to(avg, (len(self), n_points)).copy()
             if speed == "beta":
                 a, b = self._cached_beta_params()
@@ -714,7 +709,7 @@ class TrajectorySet:
                 f"got {type(speed).__name__}"
             )
         given = _given_alpha(speed, self.trials.index, self.n_frames)
-        return given, "given", _grid_profiles(given, off, n_points, chunk_size)
+        return given, "given", grid_profiles(given, off, n_points, chunk_size)
 
     def slerp_residuals(self, n_points=50, speed="empirical", chunk_size=None, beta=True):
         """Slerp-residual curves of every trial in the tangent space (pipeline steps 2-7).
@@ -783,7 +778,7 @@ class TrajectorySet:
         for k in order:
             specs[k] = self._slerp_speed_spec(speeds[k], n_points, chunk_size)
         jobs = [(alpha, grid[0] if alpha is None else None) for alpha, _, grid in specs]
-        curves = _tangent_curves(self.quat, off, jobs, n_points, chunk_size=chunk_size)
+        curves = tangent_curves(self.quat, off, jobs, n_points, chunk_size=chunk_size)
         trials = self.trials.copy()
         trials["duration"] = self.duration
         trials["n_frames"] = self.n_frames

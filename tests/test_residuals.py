@@ -6,7 +6,9 @@ import pytest
 from scipy.spatial.transform import Rotation, Slerp
 
 from orientreg import quaternion as oq
+from orientreg import _pipeline
 from orientreg import residuals as res
+from orientreg import speed
 
 
 def test_slerp_at_speed_matches_scipy():
@@ -124,20 +126,20 @@ def test_blocked_kernel_equals_step_functions(seed, lengths, n_points, chunk_siz
     rng = np.random.default_rng(seed)
     q = q * rng.choice([-1.0, 1.0], size=(len(q), 1))  # arbitrary signs
     q[off[0]:off[1]] = q[off[0]]  # a trial that does not rotate
-    alpha = res._speed_profiles(q, off, chunk_size)
-    np.testing.assert_allclose(alpha, res.speed_profile(oq.make_continuous(q, offsets=off), off),
+    alpha = _pipeline.speed_profiles(q, off, chunk_size)
+    np.testing.assert_allclose(alpha, speed.speed_profile(oq.make_continuous(q, offsets=off), off),
                                atol=1e-14)
     # a speed profile given on the grid, interpolated block by block
     prof = np.linspace(0.0, 1.0, n_points) ** 2
-    frames = np.interp(res.relative_time(off), np.linspace(0.0, 1.0, n_points), prof)
-    Z, Zp = res._tangent_curves(q, off, [(alpha, None), (None, prof)], n_points,
+    frames = np.interp(speed.relative_time(off), np.linspace(0.0, 1.0, n_points), prof)
+    Z, Zp = _pipeline.tangent_curves(q, off, [(alpha, None), (None, prof)], n_points,
                                 chunk_size=chunk_size)
     np.testing.assert_allclose(Z, _chained(q, off, alpha, n_points), atol=1e-13)
     np.testing.assert_array_equal(Z[0], 0.0)
     np.testing.assert_allclose(Zp, _chained(q, off, frames, n_points), atol=1e-13)
     # both speeds in one pass: the same numbers as one pass each
-    (Z1,) = res._tangent_curves(q, off, [(alpha, None)], n_points, chunk_size=chunk_size)
-    (Zp1,) = res._tangent_curves(q, off, [(None, prof)], n_points, chunk_size=chunk_size)
+    (Z1,) = _pipeline.tangent_curves(q, off, [(alpha, None)], n_points, chunk_size=chunk_size)
+    (Zp1,) = _pipeline.tangent_curves(q, off, [(None, prof)], n_points, chunk_size=chunk_size)
     np.testing.assert_array_equal(Z, Z1)
     np.testing.assert_array_equal(Zp, Zp1)
 
@@ -145,7 +147,7 @@ def test_blocked_kernel_equals_step_functions(seed, lengths, n_points, chunk_siz
 def test_blocked_kernel_half_turn_takes_canonical_sign():
     # the residual at the middle frame is a half turn, w = 0 exactly
     q = np.array([[0, 0, 0, 1.0], [0, -1.0, 0, 0], [0, 0, 0, 1.0]])
-    (Z,) = res._tangent_curves(q, np.array([0, 3]), [(np.array([0.0, 0.5, 1.0]), None)], 3)
+    (Z,) = _pipeline.tangent_curves(q, np.array([0, 3]), [(np.array([0.0, 0.5, 1.0]), None)], 3)
     np.testing.assert_array_equal(Z[0], oq.logmap(q))
     np.testing.assert_allclose(Z[0, 1], [0, np.pi, 0], atol=0)
 
