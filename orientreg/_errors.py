@@ -253,6 +253,28 @@ def cv_folds(n_trials, k, seed=0):
     return folds
 
 
+def cv_list(cv):
+    """The cross-validations a report asks for: a string or a list of them (or of ints).
+
+    A string of digits is a k-fold count, anything else a column to leave
+    out level by level; None or empty: in sample only.
+
+    Examples
+    --------
+    >>> cv_list(["subject", "5"])
+    ['subject', 5]
+    >>> cv_list("task"), cv_list(None)
+    (['task'], [])
+    """
+    if isinstance(cv, str):
+        cv = [cv]
+    out = []
+    for c in cv or ():
+        c = str(c)
+        out.append(int(c) if c.isdigit() else c)
+    return out
+
+
 class Folds:
     """Fold of each trial (codes 0..F-1), the fold names and a description."""
 

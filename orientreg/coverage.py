@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 
 from orientreg import compat
+from orientreg._display import SummaryDisplay
 from orientreg._validation import BAND_KINDS, check_level, choice
 from orientreg.extrapolation import unchecked
 
@@ -229,7 +230,7 @@ def prediction_coverage(model_or_formula, data, cv="subject", level=(0.5, 0.9, 0
     return CoverageResults(frame, by_fold, desc, what, n_trials=len(trials), n_sims=int(n_sims))
 
 
-class CoverageResults:
+class CoverageResults(SummaryDisplay):
     """Pointwise and whole-curve coverage of prediction bands for held-out trials.
 
     Attributes
@@ -274,12 +275,6 @@ class CoverageResults:
             "whole curve: fraction of held-out curves inside at every interior point.",
         ])
         return smry
-
-    def _repr_html_(self):
-        return self.summary().as_html()
-
-    def __str__(self):
-        return self.summary().as_text()
 
     def __repr__(self):
         return f"<CoverageResults: {len(self.frame)} bands, {self.cv}, {self.n_trials} trials>"

@@ -1171,12 +1171,10 @@ def report_tables(path, trial="trial", time="time", quat=QUAT_COLUMNS, subject="
     -------
     str
     """
-    from orientreg.report import _cv_arg
-
     with scheduler(scheduler_name):
         dts = read_parquet(path, trial=trial, time=time, quat=tuple(quat))
         tables = [dts.error_table(subject=subject, task=task, degrees=degrees, n_points=n_points)]
-        for c in _cv_arg(cv):
+        for c in _errors.cv_list(cv):
             tab = dts.error_table(subject=subject, task=task, degrees=degrees,
                                   n_points=n_points, cv=c)
             tables.append(tab)

@@ -33,6 +33,7 @@ from orientreg import _reml
 from orientreg import _synthesis as synth
 from orientreg import bands as _bands
 from orientreg import compat
+from orientreg._display import FrameDisplay, SummaryDisplay
 from orientreg._ragged import layout
 from orientreg._validation import first_ids, integer
 from orientreg.extrapolation import checked
@@ -492,7 +493,7 @@ def _example_data(seed=0):
 
 
 # ---------------------------------------------------------------------- results
-class MixedBezierRegressionResults(TrajectoryPrediction, ControlPointResults):
+class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPointResults):
     """Estimates, tests and predictions of a :class:`MixedBezierRegression`.
 
     Not built directly: :meth:`MixedBezierRegression.fit` returns it.
@@ -837,9 +838,6 @@ class MixedBezierRegressionResults(TrajectoryPrediction, ControlPointResults):
             notes.append("The fit did not converge.")
         smry.add_extra_txt(notes)
         return smry
-
-    def _repr_html_(self):
-        return self.summary().as_html()
 
     def __repr__(self):
         return f"<MixedBezierRegressionResults: {self.model!r}>"
@@ -1284,7 +1282,7 @@ class MixedBezierRegressionResults(TrajectoryPrediction, ControlPointResults):
                                       cones=cones, index=index)
 
 
-class WaldTestTerms:
+class WaldTestTerms(FrameDisplay):
     """Term-wise Wald tests of a mixed model (:meth:`MixedBezierRegressionResults.wald_test_terms`).
 
     Attributes
@@ -1296,14 +1294,6 @@ class WaldTestTerms:
 
     def __init__(self, table):
         self.table = table
-
-    def __str__(self):
-        return self.table.to_string()
-
-    __repr__ = __str__
-
-    def _repr_html_(self):
-        return self.table.to_html()
 
 
 class MixedSpec:

@@ -38,6 +38,8 @@ import time as _time
 import numpy as np
 import pandas as pd
 
+from orientreg._display import Display
+from orientreg._errors import cv_list
 from orientreg._ragged import QUAT_COLUMNS
 from orientreg._validation import first_ids
 from orientreg.compat import SimpleTable
@@ -210,16 +212,6 @@ def _progress(enabled):
     return say
 
 
-def _cv_arg(cv):
-    if isinstance(cv, str):
-        cv = [cv]
-    out = []
-    for c in cv or ():
-        c = str(c)
-        out.append(int(c) if c.isdigit() else c)
-    return out
-
-
 def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
                subject="subject", task="task", degrees=(2, 3, 4), n_points=50,
                cv=("subject",), source=None, progress=False, predicted_speed=None,
@@ -308,7 +300,7 @@ def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
     table = error_table(ts, subject=subject, task=task, degrees=degrees, n_points=n_points,
                         **speed_kw)
     cv_tables = {}
-    for c in _cv_arg(cv):
+    for c in cv_list(cv):
         say(f"error table ({_cv_label(c)})")
         cv_tables[c] = error_table(ts, subject=subject, task=task, degrees=degrees,
                                    n_points=n_points, cv=c, **speed_kw)
@@ -499,7 +491,7 @@ def _latex_escape(s):
     return "".join(rep.get(c, c) for c in str(s))
 
 
-class Report:
+class Report(Display):
     """Everything ``orientreg report`` prints, and the figures it can draw.
 
     Made by :func:`run_report`; attributes hold the computed objects, so a
@@ -744,10 +736,10 @@ class Report:
             blocks.extend(("figure", f if isinstance(f, tuple) else str(f)) for f in figures)
         return _RENDER[fmt](blocks)
 
-    def __str__(self):
+    def _text(self):
         return self.render("text")
 
-    def _repr_html_(self):
+    def _html(self):
         return self.render("html").split("<body>", 1)[-1].split("</body>", 1)[0]
 
     # -- figures ---------------------------------------------------------------
