@@ -52,10 +52,12 @@ from orientreg._sto import read_sto, write_sto  # OpenSim quaternion files
 from orientreg._c3d_rotations import rotation_frame, rotations_from_c3d  # C3D ROTATION group
 from orientreg._bodies import joint_orientation  # a joint from a table of bodies
 from orientreg._bvh import BVHJoint, Skeleton, read_bvh, write_bvh  # Biovision hierarchy
+from orientreg._trc import read_trc  # OpenSim marker files
 
 __all__ = ["GapWarning", "read_c3d", "marker_array", "find_gaps", "fill_gaps", "fill_marker_gaps",
            "read_sto", "write_sto", "rotation_frame", "joint_orientation",
-           "read_bvh", "write_bvh", "Skeleton", "BVHJoint"]
+           "read_bvh", "write_bvh", "Skeleton", "BVHJoint",
+           "read_trc"]
 
 _C3D_SIGNATURE = 0x50  # byte 2 of every C3D header (parameter-section key)
 
