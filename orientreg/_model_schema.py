@@ -16,6 +16,8 @@ import math
 
 import numpy as np
 
+from orientreg.timing import SPEED_SCALES
+
 MAX_DEGREE = 20
 MAX_FS = 1e6  # frames per second
 MAX_LEVELS = 100_000
@@ -276,7 +278,6 @@ def _profile(value, path, dims):
 
 
 def _speed_scales():
-    from orientreg.timing import SPEED_SCALES
 
     return set(SPEED_SCALES)
 

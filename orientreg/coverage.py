@@ -17,6 +17,10 @@ from orientreg import compat
 from orientreg._display import SummaryDisplay
 from orientreg._validation import BAND_KINDS, check_level, choice
 from orientreg.extrapolation import unchecked
+from orientreg.bands import _bands
+from orientreg.mixed import MixedBezierRegression, MixedBezierRegressionResults
+from orientreg.model import BezierRegression
+from orientreg.results import BezierRegressionResults
 
 __all__ = ["CoverageResults", "prediction_coverage"]
 
@@ -26,8 +30,6 @@ _CHUNK_VALUES = 4_000_000
 
 def _fitter(model_or_formula, degree):
     """A function ``train -> fitted results with prediction_band``, and its description."""
-    from orientreg.model import BezierRegression
-    from orientreg.results import BezierRegressionResults
 
     if isinstance(model_or_formula, str):
         formula = model_or_formula
@@ -43,7 +45,6 @@ def _fitter(model_or_formula, degree):
         return (lambda train: BezierRegression.from_formula(f, train, degree=d, basis=b,
                                                             n_knots=nk).fit(),
                 f"BezierRegression {f} (degree {d})")
-    from orientreg.mixed import MixedBezierRegression, MixedBezierRegressionResults
 
     if isinstance(model, MixedBezierRegressionResults):
         model = model.model
@@ -100,7 +101,6 @@ def _fold_bands(res, exog, levels, kinds, n_sims, seed, band_kwargs):
     and ``model.evaluate(predict(exog))``: one set of draws for every kind and
     level.  Otherwise one ``prediction_band`` call per kind and level (same seed).
     """
-    from orientreg.bands import _bands
 
     out = {}
     with unchecked():  # held-out rows: a measurement, not a prediction to warn about

@@ -82,6 +82,7 @@ from scipy import stats
 from orientreg import compat
 from orientreg._display import SummaryDisplay
 from orientreg.formula import check_design, formula_design, formula_variables
+from orientreg.plotting import _axes
 from orientreg.residuals import SlerpResiduals
 
 __all__ = [
@@ -540,8 +541,6 @@ class CurveTestResults(SummaryDisplay):
         -------
         matplotlib.figure.Figure
         """
-        from orientreg.plotting import _axes
-
         fig, axes = _axes(ax, 2 if effect else 1, figsize)
         _plot_statistic(axes[0], self.t, self.statistic[None], [self.term], self.critical,
                         [self.clusters], "Hotelling T$^2$" if self.q == 1 else "Wald statistic")
@@ -748,8 +747,6 @@ class PairwiseCurveTestResults(SummaryDisplay):
         -------
         matplotlib.figure.Figure
         """
-        from orientreg.plotting import _axes
-
         fig, (a1, a2) = _axes(ax, 2, figsize)
         labels = [f"{r.level_b} - {r.level_a}" for r in self.pairs.itertuples()]
         per_pair = [self.clusters[(self.clusters.level_a == r.level_a)
@@ -986,8 +983,6 @@ class ContrastCurve(SummaryDisplay):
         -------
         matplotlib.figure.Figure
         """
-        from orientreg.plotting import _axes
-
         fig, axes = _axes(ax, 3, figsize)
         for c, a in enumerate(axes):
             for j, name in enumerate(self.names):

@@ -37,6 +37,8 @@ from orientreg._validation import first_ids, integer
 from orientreg.bezier import curve_distance, fit_curves, fit_degrees
 from orientreg.formula import formula_design, uses_columns
 from orientreg.residuals import SlerpResiduals
+from orientreg.speed import relative_time
+from orientreg.timing import SpeedProfileModel
 
 __all__ = [
     "NotApplicableError",
@@ -655,9 +657,9 @@ def _predict_model_rows(cells, Z, trials, P, rows, folds):
 
 
 def _is_mixed(spec):
-    from orientreg.mixed import MixedSpec  # lazily: the mixed model imports the results
-
-    return isinstance(spec, MixedSpec)
+    """Whether a ``models`` entry is a model spec (:class:`orientreg.mixed.MixedSpec`) rather
+    than a formula: it has ``fit(data, degree)`` and ``predict_known(results, exog)``."""
+    return callable(getattr(spec, "fit", None)) and callable(getattr(spec, "predict_known", None))
 
 
 def _mixed_rows(cells, row, spec, degrees, folds):
@@ -901,9 +903,6 @@ def _predicted_speed_residuals(ts, emp, avg, predicted_speed, speed_model, cv, s
     Beta CDF at the median ``(a, b)`` of a :class:`~orientreg.timing.SpeedProfileModel`
     with formula ``speed_model`` (out of sample: fitted on the other folds).
     """
-    from orientreg.speed import relative_time
-    from orientreg.timing import SpeedProfileModel
-
     if predicted_speed not in ("average", "model"):
         raise ValueError(f"predicted_speed must be None, 'average' or 'model'; got {predicted_speed!r}")
     if isinstance(ts, SlerpResiduals) or not hasattr(ts, "offsets"):

@@ -40,6 +40,7 @@ from orientreg.extrapolation import checked
 from orientreg.formula import formula_design
 from orientreg._base import (ControlPointResults, DesignModel, TrajectoryPrediction, check_n_frames,
                              select_subset)
+from orientreg.curvetest import results_contrast_curve
 from orientreg.model import BezierRegression
 from orientreg.residuals import SlerpResiduals
 
@@ -1140,7 +1141,6 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
         >>> cc.effect.shape, bool(cc.excludes_zero.any())
         ((15, 1, 3), True)
         """
-        from orientreg.curvetest import results_contrast_curve
 
         return results_contrast_curve(self, contrast, level=level, t=t, band=band)
 

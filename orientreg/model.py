@@ -347,8 +347,6 @@ class BezierRegression(DesignModel):
 
     def _robust_options(self, cov_type, cov_kwds):
         """Validated ``(cov_type, groups, use_correction, df_correction)`` for :meth:`fit`."""
-        from orientreg import compat
-
         types_ = ("nonrobust",) + compat.ROBUST_COV_TYPES
         if cov_type not in types_:
             raise ValueError(f"cov_type must be one of {types_}; got {cov_type!r}")

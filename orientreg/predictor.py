@@ -39,8 +39,10 @@ from orientreg._version import __version__
 from orientreg.extrapolation import PredictionChecks, checked, training_summary
 from orientreg.formula import (as_rows, check_rows, design_for, design_matrix_from_spec, design_spec,
                                design_variables)
+from orientreg.joint import joint_person_covs, joint_residual_cov
 from orientreg.model import BezierRegression
 from orientreg.timing import SPEED_SCALES, DurationModel, SpeedProfileModel, _check_scale, _speed_from_linear
+from orientreg.within import WithinComponents, within_components
 
 __all__ = ["TrajectoryModel", "design_spec", "design_matrix_from_spec", "FORMAT", "FORMAT_VERSION"]
 
@@ -230,7 +232,6 @@ class TrajectoryModel(PredictionChecks):
         self._training = _training_of(shape, speed, duration)
         self._within = None
         if getattr(shape, "_within", None) is not None:
-            from orientreg.within import within_components
 
             self._within = within_components(shape._within, shape.model.data.t)
 
@@ -405,13 +406,11 @@ class TrajectoryModel(PredictionChecks):
         if groups is not None:
             if not joint:
                 raise ValueError("groups= fits the joint vector as a mixed model: it needs joint=True")
-            from orientreg.joint import joint_person_covs
 
             fit = joint_person_covs(shape_res, speed_res, dur_res, groups=groups)
             joint_cov = fit["cov_resid"].to_numpy()
             person_covs = {g: c.to_numpy() for g, c in fit["cov_re"].items()}
         elif joint:
-            from orientreg.joint import joint_residual_cov
 
             joint_cov = joint_residual_cov(shape_res, speed_res, dur_res)
         return cls(shape_res, speed_res, dur_res, fs=fs, joint_cov=joint_cov, person_covs=person_covs)
@@ -1164,7 +1163,6 @@ def _joint_to_dict(model, out):
 
 def _joint_from_dict(model, spec):
     """Read ``within``, ``joint_cov`` and ``person_covs`` of a version-2 file (a version-1 file has none)."""
-    from orientreg.within import WithinComponents
 
     model._joint = model._within = model._person = None
     wd = spec.get("within")

@@ -38,12 +38,17 @@ import time as _time
 import numpy as np
 import pandas as pd
 
+from orientreg import plotting
+from orientreg import quaternion as oq
 from orientreg._display import Display
 from orientreg._errors import cv_list
 from orientreg._ragged import QUAT_COLUMNS
 from orientreg._validation import first_ids
 from orientreg.compat import SimpleTable
+from orientreg.datasets import grasp
 from orientreg.diagnostics import error_table
+from orientreg.formula import quote_name
+from orientreg.mixed import MixedBezierRegression
 from orientreg.model import BezierRegression
 from orientreg.trajectory import TrajectorySet
 
@@ -268,7 +273,6 @@ def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
     """
     say = _progress(progress)
     if frame is None:
-        from orientreg.datasets import grasp
 
         say("loading the embedded synthetic grasp study")
         data = grasp.load()
@@ -339,7 +343,6 @@ def _formula_name(name):
     A bare ASCII identifier can only be looked up (data columns come first),
     so the report keeps the familiar ``C(subject)``; anything else is quoted.
     """
-    from orientreg.formula import quote_name
 
     if name.isascii() and name.isidentifier() and not keyword.iskeyword(name):
         return name
@@ -360,8 +363,6 @@ def _mixed_section(sr, subject, task):
     """
     import warnings
 
-    from orientreg.formula import quote_name
-    from orientreg.mixed import MixedBezierRegression
 
     trials = sr.trials
     one_task = trials[task].nunique() < 2
@@ -755,7 +756,6 @@ class Report(Display):
             points by block, and the preferred model's prediction for that
             task with its simulation bands (see :attr:`FIGURES`).
         """
-        from orientreg import plotting
 
         plt = plotting._pyplot()  # the ImportError naming the plot extra, before any work
         os.makedirs(outdir, exist_ok=True)
@@ -784,7 +784,6 @@ class Report(Display):
         import base64
         import io as _bytes
 
-        from orientreg import plotting
 
         plt = plotting._pyplot()
         out = []
@@ -819,7 +818,6 @@ class Report(Display):
 
     def figure_residuals_task(self):
         """Residual curves of every trial of the most-repeated task (the paper's Fig. 5)."""
-        from orientreg import plotting
 
         sel, task0 = self._task_mask()
         return plotting.plot_residuals(
@@ -832,7 +830,6 @@ class Report(Display):
         The subject with most trials; with a ``pod`` column, its most-visited
         pod, else all its trials.
         """
-        from orientreg import plotting
 
         trials = self.residuals.trials
         subj0 = trials[self.subject].value_counts(sort=True).index[0]
@@ -848,7 +845,6 @@ class Report(Display):
 
     def figure_speed_profiles(self, n=60):
         """Speed profiles of ``n`` trials spread over the data, with their Beta fits."""
-        from orientreg import plotting
 
         sr, trials = self.residuals, self.residuals.trials
         if sr.alpha is None:
@@ -864,7 +860,6 @@ class Report(Display):
 
     def figure_control_points(self, by=None):
         """Degree-2 control points by ``by`` (default ``block`` if present, else the task)."""
-        from orientreg import plotting
 
         trials = self.residuals.trials
         by = by or ("block" if "block" in trials.columns else self.task)
@@ -877,8 +872,6 @@ class Report(Display):
         trials; the bands come from ``n_sims`` simulations, and the task's
         observed trials are drawn for comparison.
         """
-        from orientreg import plotting
-        from orientreg import quaternion as oq
 
         sel, task0 = self._task_mask()
         ts = self.trajectories
