@@ -66,25 +66,38 @@ def test_a_joint_cut_into_trials(tmp_path):
         assert b.attrs["bodies"] == ["hip_flexion"]
 
 
-def test_opensim_reads_the_scalar_first(tmp_path):
-    osim = pytest.importorskip("opensim")
+_OPENSIM_READ = r"""
+import json, sys
+import opensim as osim
+ts = osim.TimeSeriesTableQuaternion(sys.argv[1])
+out = {"labels": list(ts.getColumnLabels()), "time": list(ts.getIndependentColumn()),
+       "wxyz": [], "matrix": []}
+for i in range(ts.getNumRows()):
+    row = ts.getRowAtIndex(i)
+    for c in range(ts.getNumColumns()):
+        q = row.getElt(0, c)
+        rot = osim.Rotation(q)  # kept alive: asMat33 is a view into it
+        mat = rot.asMat33()
+        out["wxyz"].append([q.get(k) for k in range(4)])
+        out["matrix"].append([[mat.get(r, k) for k in range(3)] for r in range(3)])
+print(json.dumps(out))
+"""
+
+
+def test_opensim_reads_the_scalar_first(tmp_path, opensim_run):
     table = _table(lengths=(6,), seed=3)
     path = io.write_sto(tmp_path / "imu.sto", table, imu_suffix=True)
-    ts = osim.TimeSeriesTableQuaternion(str(path))
-    labels = list(ts.getColumnLabels())
-    assert labels == ["pelvis_imu", "femur_r_imu", "tibia_r_imu"]
-    np.testing.assert_array_equal(list(ts.getIndependentColumn()), np.arange(6) / 100.0)
-    for i in range(ts.getNumRows()):
-        row = ts.getRowAtIndex(i)
-        for c, b in enumerate(("pelvis", "femur_r", "tibia_r")):
+    got = opensim_run(_OPENSIM_READ, path)
+    assert got["labels"] == ["pelvis_imu", "femur_r_imu", "tibia_r_imu"]
+    np.testing.assert_array_equal(got["time"], np.arange(6) / 100.0)
+    k = 0
+    for i in range(6):
+        for b in ("pelvis", "femur_r", "tibia_r"):
             want = table[table.body == b][Q].to_numpy()[i]  # x, y, z, w
-            qo = row.getElt(0, c)
-            wxyz = [qo.get(k) for k in range(4)]
-            np.testing.assert_allclose(wxyz, want[[3, 0, 1, 2]], rtol=0, atol=1e-15)
-            rot = osim.Rotation(qo)  # kept alive: asMat33 is a view into it
-            mat = rot.asMat33()
-            M = np.array([[mat.get(r, k) for k in range(3)] for r in range(3)])
-            np.testing.assert_allclose(M, Rotation.from_quat(want).as_matrix(), atol=1e-14)
+            np.testing.assert_allclose(got["wxyz"][k], want[[3, 0, 1, 2]], rtol=0, atol=1e-15)
+            np.testing.assert_allclose(got["matrix"][k], Rotation.from_quat(want).as_matrix(),
+                                       atol=1e-14)
+            k += 1
 
 
 @pytest.mark.parametrize("bad", ["\r", "\x0b", "\x0c", "\x1c", "\x85", "\u2028", "\u2029", "\n"])

@@ -46,43 +46,59 @@ def test_against_a_plain_parse(tmp_path):
         ("LASI", 1, 3), ("RKNE", 3, 3)]
 
 
-def test_against_opensim(tmp_path):
-    osim = pytest.importorskip("opensim")
+_OPENSIM_WRITE = r"""
+import json, sys
+import opensim as osim
+X = json.load(open(sys.argv[1]))
+table = osim.TimeSeriesTableVec3()
+labels = osim.StdVectorString()
+for m in ("RASI", "LASI", "RKNE"):
+    labels.append(m)
+table.setColumnLabels(labels)
+for i, frame in enumerate(X):
+    row = osim.RowVectorVec3(3)
+    for j, v in enumerate(frame):
+        row[j] = osim.Vec3(*map(float, v))
+    table.appendRow(i / 50.0, row)
+table.addTableMetaDataString("DataRate", "50")
+table.addTableMetaDataString("Units", "mm")
+osim.TRCFileAdapter.write(table, sys.argv[2])
+print(json.dumps("ok"))
+"""
+
+_OPENSIM_READ = r"""
+import json, sys
+import opensim as osim
+t = osim.TimeSeriesTableVec3(sys.argv[1])
+rows = []
+for i in range(t.getNumRows()):
+    row = t.getRowAtIndex(i)
+    rows.append([[row.getElt(0, j).get(k) for k in range(3)] for j in range(t.getNumColumns())])
+print(json.dumps(rows))
+"""
+
+
+def test_against_opensim(tmp_path, opensim_run):
+    import json
+
     rng = np.random.default_rng(0)
     X = rng.normal(size=(6, 3, 3)) * 100
     X[2, 1] = np.nan
-    table = osim.TimeSeriesTableVec3()
-    labels = osim.StdVectorString()
-    for m in ("RASI", "LASI", "RKNE"):
-        labels.append(m)
-    table.setColumnLabels(labels)
-    for i in range(6):
-        row = osim.RowVectorVec3(3)
-        for j in range(3):
-            row[j] = osim.Vec3(*map(float, X[i, j]))
-        table.appendRow(i / 50.0, row)
-    table.addTableMetaDataString("DataRate", "50")
-    table.addTableMetaDataString("Units", "mm")
+    (tmp_path / "x.json").write_text(json.dumps(X.tolist()))
     path = tmp_path / "opensim.trc"
-    osim.TRCFileAdapter.write(table, str(path))  # OpenSim writes the file
+    opensim_run(_OPENSIM_WRITE, tmp_path / "x.json", path)  # OpenSim writes the file
     mk = io.read_trc(path)
     np.testing.assert_allclose(mk[["x", "y", "z"]].to_numpy(), X.reshape(-1, 3), rtol=1e-14)
     np.testing.assert_allclose(mk["time"].unique(), np.arange(6) / 50.0, rtol=0, atol=1e-15)
     assert mk.attrs["rate"] == 50.0 and mk.attrs["units"] == "mm"
     # and OpenSim reads our test file as we do
-    ours = _write(tmp_path, HEAD + "\n".join(ROWS[:3]).replace("NaN", "") + "\n"
-                  ).read_text().replace("\t4\t3\tmm", "\t3\t3\tmm")
+    ours = (HEAD + "\n".join(ROWS[:3]).replace("NaN", "") + "\n").replace("\t4\t3\tmm",
+                                                                        "\t3\t3\tmm")
     p = _write(tmp_path, ours, "ours.trc")
-    theirs = osim.TimeSeriesTableVec3(str(p))
-    mk = io.read_trc(p)
-    for i in range(theirs.getNumRows()):
-        row = theirs.getRowAtIndex(i)
-        for j in range(3):
-            v = row.getElt(0, j)
-            got = mk[["x", "y", "z"]].to_numpy()[3 * i + j]
-            want = [v.get(k) for k in range(3)]
-            np.testing.assert_array_equal(np.isnan(got), np.isnan(want))
-            np.testing.assert_allclose(got[~np.isnan(got)], np.array(want)[~np.isnan(got)])
+    theirs = np.array(opensim_run(_OPENSIM_READ, p), dtype=float).reshape(-1, 3)
+    got = io.read_trc(p)[["x", "y", "z"]].to_numpy()
+    np.testing.assert_array_equal(np.isnan(got), np.isnan(theirs))
+    np.testing.assert_allclose(got[~np.isnan(got)], theirs[~np.isnan(got)], rtol=1e-15)
 
 
 @pytest.mark.parametrize("edit, match", [
