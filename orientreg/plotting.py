@@ -705,7 +705,8 @@ def animate(trajectories, path, fps=25.0, labels=None, axis_length=1.0, trace=Tr
         Frames per second of the animation (the trajectories' sampling rate
         plays them in real time).
     labels : list of str, optional
-        Legend entries per trajectory (default: none).
+        Legend entries per trajectory (default: none; an empty string: no
+        entry for that trajectory).
     axis_length : float, default 1.0
     trace : bool, default True
         Draw the path of the tip of the first trajectory's x axis so far.
@@ -781,7 +782,8 @@ def animate(trajectories, path, fps=25.0, labels=None, axis_length=1.0, trace=Tr
         for a in range(3):
             (ln,) = ax.plot([0, 0], [0, 0], [0, 0], color=colours[a], lw=3.0 if bold else 1.0,
                             alpha=1.0 if bold else 0.35,
-                            label=(labels[k] if labels is not None and a == 0 else None))
+                            label=(labels[k] if labels is not None and labels[k] and a == 0
+                                   else None))
             row.append(ln)
         lines.append(row)
     (tip,) = ax.plot([], [], [], color="0.3", lw=1.0) if trace else (None,)

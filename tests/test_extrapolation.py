@@ -310,3 +310,24 @@ def test_tampered_training_sections_refused_or_checked(tm, sr):
         frame = loaded.extrapolation(rows).to_frame()
         assert len(frame) == 3
     assert refused > 0.8 * min(300, len(cases))
+
+
+def test_predicted_and_simulated_trajectories_export_to_bvh_and_sto(tm, sr, tmp_path):
+    """A predicted trajectory (TrajectoryModel.predict's long table) written through
+    orr.io.write_bvh (minimal chain, one joint per trial) and write_sto reads back."""
+    from orientreg import quaternion as oq
+
+    frame = tm.predict(sr.trials.iloc[:2], START, END, n_frames=21)
+    cols = ["qx", "qy", "qz", "qw"]
+    bvh = orr.io.read_bvh(orr.io.write_bvh(tmp_path / "pred.bvh", frame, body="trial"))
+    sto = orr.io.read_sto(orr.io.write_sto(frame, tmp_path / "pred.sto"))
+    for trial, want in frame.groupby("trial"):
+        got = bvh[bvh["body"] == str(trial)]
+        assert len(got) == 21
+        assert oq.angle(got[cols].to_numpy(), want[cols].to_numpy()).max() < 1e-12
+        got = sto[sto["body"] == str(trial)]
+        assert oq.angle(got[cols].to_numpy(), want[cols].to_numpy()).max() < 1e-12
+    sims = tm.simulate(sr.trials.iloc[:1], START, END, n_sims=3, seed=0, n_frames=11)
+    sims["body"] = "sim" + sims["sim"].astype(str)
+    back = orr.io.read_bvh(orr.io.write_bvh(tmp_path / "sims.bvh", sims.drop(columns="trial")))
+    assert sorted(set(back["body"]) - {"root"}) == ["sim0", "sim1", "sim2"]
