@@ -44,6 +44,7 @@ import contextlib
 import contextvars
 import functools
 import inspect
+import re
 import warnings
 
 import numpy as np
@@ -486,7 +487,27 @@ def checked(method):
         return out
 
     wrapper.__signature__ = sig.replace(parameters=params)
+    wrapper.__doc__ = _document_keyword(method.__doc__)
     return wrapper
+
+
+_KEYWORD_DOC = """check_extrapolation : bool, default True
+    Warn (:class:`~orientreg.extrapolation.ExtrapolationWarning`) of rows beyond
+    the training data and (:class:`~orientreg.extrapolation.DistortionWarning`) of
+    predictions beyond the distortion radius; see :mod:`orientreg.extrapolation`."""
+
+
+def _document_keyword(doc):
+    """``doc`` with the ``check_extrapolation`` entry at the end of its Parameters section."""
+    if not doc:
+        return doc
+    match = re.search(r"\n([ \t]*)Returns\n[ \t]*-+\n", doc)
+    if match is None or "Parameters" not in doc[:match.start()]:
+        return doc
+    indent = match.group(1)
+    entry = "\n".join(indent + line for line in _KEYWORD_DOC.splitlines())
+    head = doc[:match.start()]
+    return head + ("" if head.endswith("\n") else "\n") + entry + "\n" + doc[match.start():]
 
 
 def _row_index(exog):

@@ -135,6 +135,8 @@ def test_silenced_by_keyword_and_by_the_warnings_filter(res, sr):
         warnings.simplefilter("ignore", ex.ExtrapolationWarning)
         res.predict(new)
     assert "check_extrapolation" in str(__import__("inspect").signature(res.predict))
+    for method in (res.predict, res.prediction_band, orr.TrajectoryModel.simulate):
+        assert method.__doc__.count("check_extrapolation : bool, default True") == 1
 
 
 def _one_warning(call):
