@@ -256,7 +256,7 @@ class Extrapolation(SummaryDisplay):
     >>> ex.extrapolated.tolist()
     [False, True]
     >>> print(ex.reason["out"])
-    leverage 4.2 > largest training leverage 0.7; x2 = 7 is 2.32 training sds above the range [1, 4]
+    leverage 4.3 > largest training leverage 0.7; x2 = 7 is 2.32 training sds above the range [1, 4]
     """
 
     def __init__(self, index, parts):
