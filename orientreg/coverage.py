@@ -14,7 +14,8 @@ import numpy as np
 import pandas as pd
 
 from orientreg import compat
-from orientreg.bands import _check_kind, _check_level
+from orientreg._display import SummaryDisplay
+from orientreg._validation import BAND_KINDS, check_level, choice
 from orientreg.extrapolation import unchecked
 
 __all__ = ["CoverageResults", "prediction_coverage"]
@@ -195,8 +196,8 @@ def prediction_coverage(model_or_formula, data, cv="subject", level=(0.5, 0.9, 0
     >>> bool(cov.frame["whole curve"].iloc[0] < 0.9)  # person-level variation is missing
     True
     """
-    levels = [_check_level(x) for x in np.atleast_1d(level)]
-    kinds = [_check_kind(k) for k in ([kind] if isinstance(kind, str) else list(kind))]
+    levels = [check_level(x) for x in np.atleast_1d(level)]
+    kinds = [choice(k, "kind", BAND_KINDS) for k in ([kind] if isinstance(kind, str) else list(kind))]
     if isinstance(n_sims, bool) or not isinstance(n_sims, (int, np.integer)) or n_sims < 10:
         raise ValueError(f"n_sims must be an integer >= 10; got {n_sims!r}")
     fit, what = _fitter(model_or_formula, degree)
@@ -229,7 +230,7 @@ def prediction_coverage(model_or_formula, data, cv="subject", level=(0.5, 0.9, 0
     return CoverageResults(frame, by_fold, desc, what, n_trials=len(trials), n_sims=int(n_sims))
 
 
-class CoverageResults:
+class CoverageResults(SummaryDisplay):
     """Pointwise and whole-curve coverage of prediction bands for held-out trials.
 
     Attributes
@@ -274,12 +275,6 @@ class CoverageResults:
             "whole curve: fraction of held-out curves inside at every interior point.",
         ])
         return smry
-
-    def _repr_html_(self):
-        return self.summary().as_html()
-
-    def __str__(self):
-        return self.summary().as_text()
 
     def __repr__(self):
         return f"<CoverageResults: {len(self.frame)} bands, {self.cv}, {self.n_trials} trials>"
