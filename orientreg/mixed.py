@@ -33,12 +33,14 @@ from orientreg import _reml
 from orientreg import _synthesis as synth
 from orientreg import bands as _bands
 from orientreg import compat
+from orientreg._display import FrameDisplay, SummaryDisplay
 from orientreg._ragged import layout
 from orientreg._validation import first_ids, integer
 from orientreg.extrapolation import checked
 from orientreg.formula import formula_design
 from orientreg._base import (ControlPointResults, DesignModel, TrajectoryPrediction, check_n_frames,
                              select_subset)
+from orientreg.curvetest import results_contrast_curve
 from orientreg.model import BezierRegression
 from orientreg.residuals import SlerpResiduals
 
@@ -492,7 +494,7 @@ def _example_data(seed=0):
 
 
 # ---------------------------------------------------------------------- results
-class MixedBezierRegressionResults(TrajectoryPrediction, ControlPointResults):
+class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPointResults):
     """Estimates, tests and predictions of a :class:`MixedBezierRegression`.
 
     Not built directly: :meth:`MixedBezierRegression.fit` returns it.
@@ -838,9 +840,6 @@ class MixedBezierRegressionResults(TrajectoryPrediction, ControlPointResults):
         smry.add_extra_txt(notes)
         return smry
 
-    def _repr_html_(self):
-        return self.summary().as_html()
-
     def __repr__(self):
         return f"<MixedBezierRegressionResults: {self.model!r}>"
 
@@ -1142,7 +1141,6 @@ class MixedBezierRegressionResults(TrajectoryPrediction, ControlPointResults):
         >>> cc.effect.shape, bool(cc.excludes_zero.any())
         ((15, 1, 3), True)
         """
-        from orientreg.curvetest import results_contrast_curve
 
         return results_contrast_curve(self, contrast, level=level, t=t, band=band)
 
@@ -1284,7 +1282,7 @@ class MixedBezierRegressionResults(TrajectoryPrediction, ControlPointResults):
                                       cones=cones, index=index)
 
 
-class WaldTestTerms:
+class WaldTestTerms(FrameDisplay):
     """Term-wise Wald tests of a mixed model (:meth:`MixedBezierRegressionResults.wald_test_terms`).
 
     Attributes
@@ -1296,14 +1294,6 @@ class WaldTestTerms:
 
     def __init__(self, table):
         self.table = table
-
-    def __str__(self):
-        return self.table.to_string()
-
-    __repr__ = __str__
-
-    def _repr_html_(self):
-        return self.table.to_html()
 
 
 class MixedSpec:

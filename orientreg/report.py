@@ -39,10 +39,18 @@ import warnings
 import numpy as np
 import pandas as pd
 
+from orientreg import cycles, plotting
+from orientreg import io as orio
+from orientreg import quaternion as oq
+from orientreg._display import Display
+from orientreg._errors import cv_list
 from orientreg._ragged import QUAT_COLUMNS
 from orientreg._validation import first_ids
 from orientreg.compat import SimpleTable
+from orientreg.datasets import grasp
 from orientreg.diagnostics import error_table
+from orientreg.formula import quote_name
+from orientreg.mixed import MixedBezierRegression
 from orientreg.model import BezierRegression
 from orientreg.trajectory import TrajectorySet
 
@@ -215,8 +223,6 @@ def read_c3d_cycles(path, parent, child, max_gap=5, events=None, subject="subjec
     >>> print(frame.attrs["description"][0])  # doctest: +ELLIPSIS
     Relative orientation: the child GloveR1, GloveR2, GloveR3 (marker cluster) in the frame of ...
     """
-    from orientreg import cycles, io
-
     _check_cut(cut)
     parent, child = _names(parent, "--parent"), _names(child, "--child")
     if len(parent) != len(child) or len(parent) not in (1, 3):
@@ -225,18 +231,18 @@ def read_c3d_cycles(path, parent, child, max_gap=5, events=None, subject="subjec
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         if len(parent) == 3:
-            markers = io.read_c3d(path, markers=parent + child)
+            markers = orio.read_c3d(path, markers=parent + child)
             rec = cycles.cluster_orientation(markers, parent, child, max_gap=max_gap)
             rate = markers.attrs.get("rate")
             what = "marker cluster"
         else:
             try:
-                _, rot = io.read_c3d(path, markers=[], rotations=True)
+                _, rot = orio.read_c3d(path, markers=[], rotations=True)
             except ValueError as err:
                 raise ValueError(f"{path}: {_one_line(err)} (one name each for --parent and "
                                  "--child reads the ROTATION group; three names each are "
                                  "markers)") from None
-            rec = _filled(io.joint_orientation(rot, parent[0], child[0]), max_gap)
+            rec = _filled(orio.joint_orientation(rot, parent[0], child[0]), max_gap)
             rate = rot.attrs.get("rate")
             what = "ROTATION segment"
     notes = [_warning_note(w) for w in caught]
@@ -284,16 +290,14 @@ def read_sto_cycles(path, parent, child, max_gap=5, events=None, subject="subjec
     >>> print(frame.attrs["description"][0])
     Relative orientation: the child femur_r_imu (body) in the frame of the parent pelvis_imu (q_parent^-1 q_child), 50 Hz.
     """
-    from orientreg import io
-
     _check_cut(cut)
     parent, child = _names(parent, "--parent"), _names(child, "--child")
     if len(parent) != 1 or len(child) != 1:
         raise ValueError("--sto needs one body name each for --parent and --child")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        table = io.read_sto(path)
-        rec = _filled(io.joint_orientation(table, parent[0], child[0]), max_gap)
+        table = orio.read_sto(path)
+        rec = _filled(orio.joint_orientation(table, parent[0], child[0]), max_gap)
     notes = [_warning_note(w) for w in caught]
     return _recording_trials(rec, path, parent, child, "body", table.attrs.get("rate"), events,
                              subject, task, cut, notes)
@@ -316,11 +320,9 @@ def _check_cut(cut):
 
 def _filled(rec, max_gap):
     """Short gaps of a joint's orientation filled by slerp (up to ``max_gap`` frames)."""
-    from orientreg import io
-
     q = rec[list(QUAT)].to_numpy(dtype=float)
     if np.isnan(q).any():
-        filled, _ = io.fill_gaps(q, max_gap=max_gap, method="slerp",
+        filled, _ = orio.fill_gaps(q, max_gap=max_gap, method="slerp",
                                  time=rec["time"].to_numpy(dtype=float))
         rec = rec.copy()
         rec[list(QUAT)] = filled
@@ -347,8 +349,6 @@ def _read_events(events, subject, task):
 
 def _recording_trials(rec, path, parent, child, what, rate, events, subject, task, cut, notes):
     """Trials of one joint's recording (cycles or events), described for the report."""
-    from orientreg import cycles
-
     joint = (f"Relative orientation: the child {', '.join(child)} ({what}) in the frame of the "
              f"parent {', '.join(parent)} (q_parent^-1 q_child)"
              + (f", {float(rate):g} Hz." if rate else ", rate not stated."))
@@ -429,16 +429,6 @@ def _progress(enabled):
                   flush=True)
 
     return say
-
-
-def _cv_arg(cv):
-    if isinstance(cv, str):
-        cv = [cv]
-    out = []
-    for c in cv or ():
-        c = str(c)
-        out.append(int(c) if c.isdigit() else c)
-    return out
 
 
 def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
@@ -563,7 +553,6 @@ def _run(frame, trials, trial, time, quat, subject, task, degrees, n_points, cv,
     say = _progress(progress)
     embedded = frame is None
     if embedded:
-        from orientreg.datasets import grasp
 
         say("loading the embedded synthetic grasp study")
         data = grasp.load()
@@ -597,7 +586,7 @@ def _run(frame, trials, trial, time, quat, subject, task, degrees, n_points, cv,
     table = error_table(ts, subject=subject, task=task, degrees=degrees, n_points=n_points,
                         models=models, **speed_kw)
     cv_tables = {}
-    for c in _cv_arg(cv):
+    for c in cv_list(cv):
         why = _cv_problem(ts.trials, c, subject, task)
         if why is not None:
             notes.append(f"{_cv_label(c)} cannot run: {why} (held-out units); the figures "
@@ -657,7 +646,6 @@ def _formula_name(name):
     A bare ASCII identifier can only be looked up (data columns come first),
     so the report keeps the familiar ``C(subject)``; anything else is quoted.
     """
-    from orientreg.formula import quote_name
 
     if name.isascii() and name.isidentifier() and not keyword.iskeyword(name):
         return name
@@ -676,11 +664,6 @@ def _mixed_section(sr, subject, task):
     Wald table, rows labelled by column name) and ``notes``; ``error`` if
     the model cannot be fitted to these data.
     """
-    import warnings
-
-    from orientreg.formula import quote_name
-    from orientreg.mixed import MixedBezierRegression
-
     trials = sr.trials
     one_task = trials[task].nunique() < 2
     fixed = "~ 1" if one_task else f"~ C({quote_name(task)})"
@@ -809,7 +792,7 @@ def _latex_escape(s):
     return "".join(rep.get(c, c) for c in str(s))
 
 
-class Report:
+class Report(Display):
     """Everything ``orientreg report`` prints, and the figures it can draw.
 
     Made by :func:`run_report`; attributes hold the computed objects, so a
@@ -1250,10 +1233,10 @@ class Report:
             blocks.extend(("figure", f if isinstance(f, tuple) else str(f)) for f in figures)
         return _RENDER[fmt](blocks)
 
-    def __str__(self):
+    def _text(self):
         return self.render("text")
 
-    def _repr_html_(self):
+    def _html(self):
         return self.render("html").split("<body>", 1)[-1].split("</body>", 1)[0]
 
     # -- figures ---------------------------------------------------------------
@@ -1269,7 +1252,6 @@ class Report:
             points by block, and the preferred model's prediction for that
             task with its simulation bands (see :attr:`FIGURES`).
         """
-        from orientreg import plotting
 
         plt = plotting._pyplot()  # the ImportError naming the plot extra, before any work
         os.makedirs(outdir, exist_ok=True)
@@ -1298,7 +1280,6 @@ class Report:
         import base64
         import io as _bytes
 
-        from orientreg import plotting
 
         plt = plotting._pyplot()
         out = []
@@ -1333,7 +1314,6 @@ class Report:
 
     def figure_residuals_task(self):
         """Residual curves of every trial of the most-repeated task (the paper's Fig. 5)."""
-        from orientreg import plotting
 
         sel, task0 = self._task_mask()
         return plotting.plot_residuals(
@@ -1346,7 +1326,6 @@ class Report:
         The subject with most trials; with a ``pod`` column, its most-visited
         pod, else all its trials.
         """
-        from orientreg import plotting
 
         trials = self.residuals.trials
         subj0 = trials[self.subject].value_counts(sort=True).index[0]
@@ -1362,7 +1341,6 @@ class Report:
 
     def figure_speed_profiles(self, n=60):
         """Speed profiles of ``n`` trials spread over the data, with their Beta fits."""
-        from orientreg import plotting
 
         sr, trials = self.residuals, self.residuals.trials
         if sr.alpha is None:
@@ -1378,7 +1356,6 @@ class Report:
 
     def figure_control_points(self, by=None):
         """Degree-2 control points by ``by`` (default ``block`` if present, else the task)."""
-        from orientreg import plotting
 
         trials = self.residuals.trials
         by = by or ("block" if "block" in trials.columns else self.task)
@@ -1391,8 +1368,6 @@ class Report:
         trials; the bands come from ``n_sims`` simulations, and the task's
         observed trials are drawn for comparison.
         """
-        from orientreg import plotting
-        from orientreg import quaternion as oq
 
         sel, task0 = self._task_mask()
         ts = self.trajectories

@@ -31,7 +31,7 @@ from orientreg._progress import progress as _progress
 from orientreg.curvetest import results_contrast_curve
 from orientreg.extrapolation import checked
 
-__all__ = ["BezierRegressionResults", "MarginalityWarning"]
+__all__ = ["BezierRegressionResults", "MarginalityWarning", "MVTestResults"]
 
 
 class MarginalityWarning(UserWarning):
@@ -83,6 +83,19 @@ def _marginality_problems(design_info, names):
         if bad:
             out[name] = bad
     return out
+
+class MVTestResults(SummaryDisplay, compat.MultivariateTestResults):
+    """The MANOVA tests of :meth:`BezierRegressionResults.mv_test`.
+
+    statsmodels' ``MultivariateTestResults`` (same attributes, ``res["C(task)"]["stat"]``,
+    ``summary()``, ``summary_frame``), shown by its summary: as text by ``print`` and
+    ``repr``, as HTML tables in a notebook (statsmodels' own class has no HTML form, so
+    a notebook showed a bare repr).
+    """
+
+    def __repr__(self):
+        return self._text()
+
 
 class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPointResults):
     """Estimates, tests, summaries and predictions of a :class:`BezierRegression`.
@@ -440,7 +453,7 @@ class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPoint
 
         Returns
         -------
-        orientreg.compat.DisplayMultivariateTestResults
+        MVTestResults
             statsmodels' ``MultivariateTestResults``, shown as HTML tables in a
             notebook; ``res.mv_test()["C(task)"]["stat"]`` is the table of
             statistics.
@@ -489,7 +502,8 @@ class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPoint
                 )
         elif typ is not None:
             raise ValueError("give hypotheses or typ, not both")
-        return compat.displayable_mv_test(self._sm.mv_test(hypotheses))
+        mv = self._sm.mv_test(hypotheses)
+        return MVTestResults(mv.results, mv.endog_names, mv.exog_names)
 
     def wald_test_terms(self, skip_intercept_test=False, typ=None):
         """Joint Wald F test of each formula term over all control-point coordinates.
