@@ -779,14 +779,9 @@ def _paper_table(emp, avg, subject, task, degrees, models, cv, seed, alt=None):
     plan.finish(cells, within_distances(Z, *[c for c, _ in (plan.subject_codes, plan.task_codes)]),
                 None if avg is None else (lambda: slerp_error(avg)))
     alt_rows = {row: ("group", spec) for row, spec in plan.group_rows.items()}
-    cells.n_params.update({row: len(levels) for row, (_, levels) in plan.group_rows.items()})
-    formulas = {"Null": "~ 1"}
-    formulas.update({r: f"~ C({k})" for r, k in (("Subject Predictor", subject),
-                                                  ("Task Predictor", task)) if isinstance(k, str)})
-    s, s_levels = plan.subject_codes
+    formulas, units = _plan_rule_inputs(plan, cells, subject, task)
     return _finish_table(cells, emp, Z, t, trials, P, models, plan.folds, plan.counts, plan.cols,
-                         alt, alt_rows, formulas=formulas,
-                         units=pd.Series(np.asarray(s_levels)[s], name=s_levels.name))
+                         alt, alt_rows, formulas=formulas, units=units)
 
 
 def _chunks(ts, chunk_size):
@@ -869,7 +864,31 @@ def _streamed_table(ts, subject, task, degrees, n_points, cv, seed, chunk_size):
     d_within[aside] = distances(half, t, [origin(half)])[0]
     plan.finish(cells, d_within, lambda: median(d_avg, "Slerp"))
     cells.set_distances(D)
-    return ErrorTable(*cells.tables(), pd.Series(plan.counts), plan.desc, cells.notes)
+    formulas, units = _plan_rule_inputs(plan, cells, subject, task)
+    return ErrorTable(*cells.tables(), pd.Series(plan.counts), plan.desc, cells.notes,
+                      **_rule_kwargs(cells, ts.trials, plan.folds, formulas, units))
+
+
+def _plan_rule_inputs(plan, cells, subject, task):
+    """What the selection rule needs of a Table 1 plan's rows: formulas and the subject units."""
+    cells.n_params.update({row: len(levels) for row, (_, levels) in plan.group_rows.items()})
+    formulas = {"Null": "~ 1"}
+    formulas.update({r: f"~ C({k})" for r, k in (("Subject Predictor", subject),
+                                                  ("Task Predictor", task)) if isinstance(k, str)})
+    s, s_levels = plan.subject_codes
+    return formulas, pd.Series(np.asarray(s_levels)[s], name=s_levels.name)
+
+
+def _rule_kwargs(cells, trials, folds, formulas, units):
+    """The ErrorTable arguments of the selection rule: per-trial errors, units, formulas."""
+    if folds is not None:
+        units = pd.Series(np.asarray(folds.names, dtype=object)[folds.codes], index=trials.index,
+                          name=folds.desc)
+    elif units is not None:
+        units = pd.Series(np.asarray(units), index=trials.index, name=getattr(units, "name", None))
+    dist, cv_dist = cells.distance_frames(trials.index)
+    return dict(distances=dist, cv_distances=cv_dist if folds is not None else None, units=units,
+                formulas=formulas, n_params=cells.n_params)
 
 
 def _models_table(residuals, degrees, models, cv, seed):
@@ -908,15 +927,8 @@ def _finish_table(cells, emp, Z, t, trials, P, models, folds, counts, cols, alt=
                                        folds, cols, cells.notes)
     formulas = dict(formulas or {})
     formulas.update({k: getattr(v, "formula", v) for k, v in models.items()})
-    if folds is not None:
-        units = pd.Series(np.asarray(folds.names, dtype=object)[folds.codes], index=trials.index,
-                          name=folds.desc)
-    elif units is not None:
-        units = pd.Series(np.asarray(units), index=trials.index, name=getattr(units, "name", None))
-    dist, cv_dist = cells.distance_frames(trials.index)
-    return ErrorTable(*tables, pd.Series(counts), desc, cells.notes, distances=dist,
-                      cv_distances=cv_dist if folds is not None else None, units=units,
-                      formulas=formulas, n_params=cells.n_params)
+    return ErrorTable(*tables, pd.Series(counts), desc, cells.notes,
+                      **_rule_kwargs(cells, trials, folds, formulas, units))
 
 
 def _predicted_speed_rows(tables, alt, Z, t, trials, P, rows, folds, cols, notes):
@@ -1337,9 +1349,10 @@ def preferred_model(table, rows=None, criterion=None, n_boot=1000, seed=0):
     >>> preferred_model(tab).line
     'Preferred model: ~ C(g) at d = 2'
     """
-    if not isinstance(table, ErrorTable) or table.distances is None:
+    if (not isinstance(table, ErrorTable) or table.distances is None
+            or table.distances.shape[1] == 0):
         raise ValueError("preferred_model needs an ErrorTable from error_table or compare_models "
-                         "(with its per-trial errors)")
+                         "in memory (with its per-trial errors; the dask path keeps none)")
     if criterion is None:
         criterion = "cv" if table.cv is not None else "in sample"
     if criterion not in ("cv", "in sample"):

@@ -990,3 +990,22 @@ def test_rule_in_sample_without_cv_and_bad_input():
         tab.preferred_model(rows=["Approximation"])
     with pytest.raises(ValueError, match="not cross-validated"):
         tab.preferred_model(criterion="cv")
+
+
+def test_rule_on_a_streamed_table_equals_the_whole_set_table():
+    from orientreg.datasets import grasp
+    from orientreg.trajectory import TrajectorySet
+
+    data = grasp.load()
+    trials = data.trials[data.trials["subject"].isin(["S01", "S02", "S03", "S04"])]
+    frame = data.trajectories[data.trajectories["trial"].isin(trials["trial"])]
+    ts = TrajectorySet.from_frame(frame, trials=trials)
+    rows = ["Null", "Task Predictor"]
+    whole = dg.error_table(ts, degrees=(2, 3), n_points=20, cv="subject")
+    streamed = dg.error_table(ts, degrees=(2, 3), n_points=20, cv="subject", chunk_size=50)
+    a, b = whole.preferred_model(rows=rows), streamed.preferred_model(rows=rows)
+    assert (a.formula, a.degree) == (b.formula, b.degree)
+    np.testing.assert_allclose(a.candidates[["error", "diff", "se"]].to_numpy(),
+                               b.candidates[["error", "diff", "se"]].to_numpy(), atol=1e-12)
+    with pytest.raises(ValueError, match="per-trial errors"):
+        dg.ErrorTable(whole.in_sample).preferred_model()
