@@ -242,7 +242,7 @@ def test_api_page_lists_every_public_function_and_class():
 
 #: Pages whose text shows a result, and the fewest figures the build draws on each.
 RESULT_PAGES = {"getting_started": 4, "mixed": 1, "bands": 1, "curvetest": 4, "reproduction": 5,
-                "large": 1}
+                "large": 1, "extrapolation": 2}
 
 
 def test_result_pages_have_figures_with_captions(site):

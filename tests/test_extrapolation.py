@@ -322,7 +322,7 @@ def test_predicted_and_simulated_trajectories_export_to_bvh_and_sto(tm, sr, tmp_
     frame = tm.predict(sr.trials.iloc[:2], START, END, n_frames=21)
     cols = ["qx", "qy", "qz", "qw"]
     bvh = orr.io.read_bvh(orr.io.write_bvh(tmp_path / "pred.bvh", frame, body="trial"))
-    sto = orr.io.read_sto(orr.io.write_sto(frame, tmp_path / "pred.sto"))
+    sto = orr.io.read_sto(orr.io.write_sto(tmp_path / "pred.sto", frame))
     for trial, want in frame.groupby("trial"):
         got = bvh[bvh["body"] == str(trial)]
         assert len(got) == 21
