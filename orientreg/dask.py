@@ -17,8 +17,8 @@ Cost model (``n`` trials, ``P`` partitions):
 
 * opening: one pass reading the trial column only (the ids of every
   partition, to check that no trial spans two partitions), and when one does,
-  one shuffle (``set_index`` on the trial column: a sort of all rows, every
-  frame moves once) and the pass again;
+  one hash shuffle on the trial column (every frame moves once) and the
+  pass again;
 * :meth:`DaskTrajectorySet.error_table`: two passes over the frames; the
   first moves the speed-profile sums (``n_points`` floats per partition) and
   the group sums of the curves and control points (per partition, one row of
@@ -112,9 +112,8 @@ def from_dask_dataframe(ddf, trial="trial", time="time", quat=QUAT_COLUMNS, tria
         already do (one file per recording, say, or a frame indexed by trial
         with known divisions) they are kept; this is checked by one pass
         that reads the trial column only.  Otherwise the frame is
-        repartitioned by ``ddf.set_index(trial)``: one shuffle, which moves
-        every row once (a sort by trial id over the cluster), then the check
-        again.
+        repartitioned by ``ddf.shuffle(on=trial)``: one hash shuffle, which
+        moves every row once, then the check again.
 
     Raises
     ------
@@ -167,16 +166,21 @@ def _part_set(part, table, spec):
 
 
 def _by_trial(ddf, trial):
-    """``ddf`` sorted by trial id across partitions: one shuffle (``set_index``).
+    """``ddf`` with every trial in one partition: one hash shuffle on the trial column.
 
-    The shuffle method follows the scheduler active when the set is opened:
-    dask's choice (peer to peer) under a distributed client, task-based
-    otherwise (the synchronous or local schedulers, even with a client open);
-    later computations on the set should use the same kind of scheduler.
+    ``shuffle(on=trial)`` sends each row to the partition of its trial id's
+    hash, whatever the input's layout (a trial cut across files, rows
+    alternating between files, a trial continued in a third file): unlike
+    ``set_index``, which on parquet input may keep the partitions as they
+    are when it believes them sorted.  The shuffle method follows the
+    scheduler active when the set is opened: dask's choice (peer to peer)
+    under a distributed client, task-based otherwise (the synchronous or
+    local schedulers, even with a client open); later computations on the
+    set should use the same kind of scheduler.
     """
     if trial == ddf.index.name:  # an index without known divisions
         ddf = ddf.reset_index()
-    return ddf.set_index(trial, drop=True, shuffle_method=_shuffle_method())
+    return ddf.shuffle(on=trial, npartitions=ddf.npartitions, shuffle_method=_shuffle_method())
 
 
 def _shuffle_method():
@@ -330,8 +334,8 @@ class DaskTrajectorySet:
             ddf = _by_trial(ddf, trial)
             self.repartitioned = True
             ids = self._scan(ddf, trials)
-            if ids is None:  # pragma: no cover - set_index keeps equal keys together
-                raise RuntimeError("set_index left a trial in two partitions")
+            if ids is None:  # pragma: no cover - a hash shuffle keeps equal keys together
+                raise RuntimeError("the shuffle by trial id left a trial in two partitions")
         self.frame = ddf
 
     def _scan(self, ddf, trials):
@@ -340,6 +344,16 @@ class DaskTrajectorySet:
         lift = (time, quat) if trials is None else None
         parts = dask.compute(*[dask.delayed(_scan)(p, trial, lift) for p in ddf.to_delayed()])
         all_ids = pd.Index(np.concatenate([np.asarray(p[0]) for p in parts]), name=trial)
+        if pd.api.types.infer_dtype(all_ids, skipna=False) in ("mixed", "mixed-integer"):
+            first = {}  # type name -> (partition, an id of that type)
+            for i, p in enumerate(parts):
+                for v in p[0]:
+                    first.setdefault(type(v).__name__, (i, v))
+            seen = ", ".join(f"{k} ({v!r} in partition {i})" for k, (i, v) in first.items())
+            raise ValueError(
+                f"column {trial!r} holds trial ids of several types across the files or "
+                f"partitions: {seen}; give every file one type (all text or all integers)"
+            )
         if not all_ids.is_unique:
             return None
         order = all_ids.sort_values()
@@ -406,7 +420,10 @@ class DaskTrajectorySet:
         Returns
         -------
         dask.dataframe.DataFrame
-            One row per trial (index = trial id), columns ``duration``,
+            One row per trial (index = trial id, sorted within each
+            partition; partitions in their order, so after the shuffle of
+            a set whose trials spanned partitions ``.compute().sort_index()``
+            gives the in-memory order), columns ``duration``,
             ``n_frames`` then the curve flattened by grid point and
             coordinate: ``x0, y0, z0, x1, ...``, so that
             ``out.iloc[:, 2:].to_numpy().reshape(-1, n_points, 3)`` is the

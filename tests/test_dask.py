@@ -195,6 +195,57 @@ def test_parquet_directory_lifts_the_trial_table(data, memory, tmp_path, synchro
     assert_tables_equal(dts.error_table(degrees=(2, 3)), orr.error_table(ts, degrees=(2, 3)))
 
 
+def _parquet_layout(frame, layout, where):
+    """Parquet files of ``frame`` (sorted by trial) with trials across files (issue 28)."""
+    n = len(frame)
+    third = frame["trial"].drop_duplicates().iloc[len(frame["trial"].unique()) // 2]
+    rows = frame.index[frame["trial"] == third]
+    if layout == "cut mid-trial":
+        cut = int(rows[len(rows) // 2])
+        files = [frame.iloc[:cut], frame.iloc[cut:]]
+    elif layout == "alternating rows":
+        files = [frame.iloc[0::2], frame.iloc[1::2]]
+    else:  # a trial begun in the first file, continued in the third
+        half = rows[len(rows) // 2:]
+        rest = frame.drop(index=half)
+        files = [rest.iloc[: len(rest) // 2], rest.iloc[len(rest) // 2:], frame.loc[half]]
+    assert sum(len(f) for f in files) == n
+    for i, f in enumerate(files):
+        f.to_parquet(where / f"part{i}.parquet", index=False)
+    return str(where)
+
+
+@pytest.mark.parametrize("layout", ["cut mid-trial", "alternating rows", "continued in a third"])
+def test_parquet_trials_across_files(layout, data, memory, tmp_path, synchronous):
+    """Issue 28: set_index left these partitions unshuffled; a hash shuffle groups them."""
+    frame, trials = data
+    frame = frame.sort_values(["trial", "time"]).reset_index(drop=True)
+    dts = odk.read_parquet(_parquet_layout(frame, layout, tmp_path), trials=trials)
+    assert dts.repartitioned and dts.trials.index.equals(memory["ts"].trials.index)
+    assert_fits_equal(dts.fit(FORMULA, degree=3), memory["fit"])
+
+
+def test_parquet_trial_across_files_on_a_cluster(client, data, memory, tmp_path):
+    frame, trials = data
+    frame = frame.sort_values(["trial", "time"]).reset_index(drop=True)
+    dts = odk.read_parquet(_parquet_layout(frame, "cut mid-trial", tmp_path), trials=trials)
+    assert dts.repartitioned
+    assert_tables_equal(dts.error_table(degrees=(2, 3)),
+                        orr.error_table(memory["ts"], degrees=(2, 3)))
+
+
+def test_trial_ids_of_two_types_across_files(data, tmp_path, synchronous):
+    frame, _ = data
+    ids = frame["trial"].unique()
+    a = frame[frame["trial"].isin(ids[:3])]
+    b = frame[frame["trial"].isin(ids[3:6])].astype({"trial": str})
+    a.to_parquet(tmp_path / "a.parquet", index=False)
+    b.to_parquet(tmp_path / "b.parquet", index=False)
+    with pytest.raises(ValueError, match=r"column 'trial' holds trial ids of several types "
+                                         r".*give every file one type"):
+        odk.read_parquet(str(tmp_path))
+
+
 def test_lazy_residuals_and_prediction(data, memory, synchronous):
     frame, trials = data
     dts = odk.from_dask_dataframe(dd.from_pandas(frame, npartitions=3, sort=False),
@@ -202,7 +253,7 @@ def test_lazy_residuals_and_prediction(data, memory, synchronous):
     for speed in ("empirical", "average"):
         lazy = dts.slerp_residuals(n_points=20, speed=speed)
         assert isinstance(lazy, dd.DataFrame)
-        got = lazy.compute()
+        got = lazy.compute().sort_index()  # partition order after a shuffle
         sr = memory["ts"].slerp_residuals(n_points=20, speed=speed)
         assert got.index.equals(sr.trials.index)
         np.testing.assert_allclose(got.iloc[:, 2:].to_numpy().reshape(-1, 20, 3), sr.tangent,
