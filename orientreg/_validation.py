@@ -1,14 +1,24 @@
 """Argument checks shared by every module (in the spirit of statsmodels'
-``tools/validation/validation.py``): integers and the short lists of ids that
-error messages name.
+``tools/validation/validation.py``): integers, probabilities, the work bound
+and the short lists of ids that error messages name.
 
 Internal to orientreg; signatures may change.
 """
+
+import numbers
 
 import numpy as np
 
 #: How many ids (trials, rows, frames) an error message lists at most.
 N_IDS = 10
+
+#: The work bound: the most numbers one array built for a call may hold
+#: (2**28 float64 values, 2 GiB).  Every count a user or a file sets --
+#: ``n_sims``, ``n_frames``, ``n_points``, ``n_perm``, the rows and columns of
+#: a ``.sto`` file -- is checked against it (:func:`work`) before anything is
+#: allocated, so a careless or hostile count is a ValueError, not a
+#: MemoryError after minutes.  Work that needs more goes in batches.
+MAX_VALUES = 2**28
 
 
 def integer(value, name, low, high=None, *, why=""):
@@ -36,6 +46,61 @@ def integer(value, name, low, high=None, *, why=""):
         bound = f">= {low}" if high is None else f">= {low} and <= {high}"
         raise ValueError(f"{name} must be an integer {bound}{why}; got {value!r}")
     return int(value)
+
+
+def work(counts, what, advice="ask for less, or work in batches"):
+    """The product of ``counts`` (the sizes of one array), or a ValueError past :data:`MAX_VALUES`.
+
+    Parameters
+    ----------
+    counts : sequence of int
+        The array's dimensions (integers already checked).
+    what : str
+        The array, for the message: ``"n_sims x rows x n_points x 3 band draws"``.
+    advice : str
+        What to do instead.
+
+    Examples
+    --------
+    >>> work([2000, 4, 50, 3], "n_sims x rows x n_points x 3 draws")
+    1200000
+    >>> work([10**9, 1, 50, 3], "n_sims x rows x n_points x 3 draws")
+    Traceback (most recent call last):
+    ...
+    ValueError: 1.5e+11 n_sims x rows x n_points x 3 draws (1.1e+03 GiB) exceed the work bound of 268435456 numbers (orientreg._validation.MAX_VALUES); ask for less, or work in batches
+    """
+    n = 1
+    for c in counts:
+        n *= int(c)  # Python integers: no overflow
+    if n > MAX_VALUES:
+        raise ValueError(
+            f"{n:.2g} {what} ({n * 8 / 2**30:.2g} GiB) exceed the work bound of {MAX_VALUES} "
+            f"numbers (orientreg._validation.MAX_VALUES); {advice}"
+        )
+    return n
+
+
+def probability(value, name, *, closed=False):
+    """``float(value)`` if it is a real number in ``(0, 1)`` (``[0, 1]`` if ``closed``).
+
+    Any real type is accepted (``np.float32(0.05)``, ``np.float64``, a
+    ``Fraction``); booleans, strings, NaN and arrays are refused.
+
+    Examples
+    --------
+    >>> probability(np.float32(0.05), "alpha")
+    0.05000000074505806
+    >>> probability(1, "level")
+    Traceback (most recent call last):
+    ...
+    ValueError: level must be a number in (0, 1); got 1
+    """
+    ok = isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+    v = float(value) if ok else np.nan
+    if not (0.0 <= v <= 1.0 if closed else 0.0 < v < 1.0):
+        interval = "[0, 1]" if closed else "(0, 1)"
+        raise ValueError(f"{name} must be a number in {interval}; got {value!r}")
+    return v
 
 
 def first_ids(values, n=N_IDS):

@@ -77,6 +77,11 @@ def _check_scale(scale):
 # Designs: a patsy right-hand side over the trial table, built and checked by
 # orientreg.formula (unknown columns, missing values, unseen levels -> ValueError).
 # --------------------------------------------------------------------------
+#: scipy's small-sample warning of kurtosistest, old and new wording (a regex
+#: matched at the start of the message, as ``warnings.filterwarnings`` does).
+_KURTOSIS_WARNING = r"`?kurtosistest`?( only valid for n>=20| p-value may be inaccurate)"
+
+
 class _Design:
     """A fitted patsy design: the formula, its variables and its design info.
 
@@ -693,12 +698,14 @@ class DurationResults(_TimingResults):
         >>> "log(duration)" in str(DurationModel.from_formula("~ 1", tr).fit().summary())
         True
         """
-        # R-squared of constant durations; scipy < 1.16 warns that the
-        # omnibus test's kurtosistest is "only valid for n >= 20" (and computes
-        # it anyway, as newer scipy does silently): the same figures, no warning.
+        # R-squared of constant durations; scipy < 1.16 warns for n < 20 that the
+        # omnibus test's kurtosistest is approximate (and computes it anyway, as
+        # newer scipy does silently): the same figures, no warning.  The text
+        # changed ("kurtosistest only valid for n>=20" up to scipy 1.12,
+        # "`kurtosistest` p-value may be inaccurate with fewer than 20
+        # observations..." from 1.13): the pattern matches both.
         with np.errstate(divide="ignore", invalid="ignore"), warnings.catch_warnings():
-            warnings.filterwarnings("ignore", message="kurtosistest only valid for n>=20",
-                                    category=UserWarning)
+            warnings.filterwarnings("ignore", message=_KURTOSIS_WARNING, category=UserWarning)
             smry = self._fit.summary(
                 title=f"Duration model (log seconds): {self.formula}", alpha=alpha
             )

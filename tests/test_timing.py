@@ -375,6 +375,25 @@ def test_constant_durations_fit_without_warnings():
     assert "log(duration)" in str(res.summary())
 
 
+@pytest.mark.parametrize("text", [
+    "kurtosistest only valid for n>=20 ... continuing anyway, n=8",  # scipy <= 1.12
+    "`kurtosistest` p-value may be inaccurate with fewer than 20 observations; only n=8 "
+    "observations were given.",  # scipy 1.13 - 1.15
+])
+def test_kurtosistest_filter_matches_every_scipy_wording(text):
+    """Issue 28: on scipy 1.15 the old pattern let the warning through summary()."""
+    import re
+    import warnings
+
+    from orientreg.timing import _KURTOSIS_WARNING
+
+    assert re.match(_KURTOSIS_WARNING, text)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        warnings.filterwarnings("ignore", message=_KURTOSIS_WARNING, category=UserWarning)
+        warnings.warn(text, UserWarning)  # ignored, not an error
+
+
 def test_constant_speed_shape_has_undefined_rsquared():
     # a = 2 for every trial: R-squared of log a is undefined (NaN, as for
     # constant durations), not -inf from rounding noise over a zero spread
