@@ -413,6 +413,28 @@ class CovParams:
         return cls(Ls[0], Ls[1] if len(Ls) == 2 else None, Le)
 
 
+def check_trial_level(S, st, endog_names, what):
+    """ValueError unless the trial-level covariance ``S`` is non-singular.
+
+    Singular relative to itself (smallest eigenvalue at most ``1e-10`` times
+    the largest) *and* absolutely: at most ``1e-14`` times the responses'
+    mean square (a residual standard deviation below 1e-7 of their size is
+    rounding, not variation: identical or constant curves).  Used on the
+    moment start and on the fitted residual covariance.
+    """
+    ref = float(np.sum(st.n_c @ (st.ybar ** 2)) + np.trace(st.Wyy)) / (st.N * st.p)
+    w = np.linalg.eigvalsh(S) if np.all(np.isfinite(S)) else np.array([np.nan])
+    if not w.min() > max(1e-10 * w.max(), 1e-14 * ref):  # NaN too
+        raise ValueError(
+            f"{what}: smallest eigenvalue {w.min():.3g} against the responses' mean square "
+            f"{ref:.3g}; the {st.p} response columns"
+            f"{'' if endog_names is None else ' ' + str(list(endog_names))} do not vary within cells "
+            "in some direction (identical or constant curves, exactly fitted curves, or more "
+            "control points than the curves' variation supports); use a lower degree or "
+            "fewer knots, or check the data"
+        )
+
+
 def ols_from_stats(st, X):
     """OLS coefficients and the covariance of their residuals (as ``np.cov``, plus
     ``1e-12 I``) from the sufficient statistics: within-cell residual moments
@@ -467,14 +489,9 @@ def moment_start(st, X, Y, n_terms, endog_names):
     else:
         Se = tot / 2
     Se = 0.5 * (Se + Se.T)
-    w = np.linalg.eigvalsh(Se)
-    if w.min() <= 1e-10 * max(w.max(), 1e-300):
-        raise ValueError(
-            "the residual (trial-level) covariance of the control points is singular: "
-            f"the {p} response columns {endog_names} are linearly dependent "
-            "within cells (exactly fitted curves, or more control points than the "
-            "curves' variation supports); use a lower degree or fewer knots"
-        )
+    # without within-cell df, Se is half the OLS residual covariance (less its 1e-12 I)
+    check_trial_level(Se if st.df_within > 0 else Se - 0.5e-12 * np.eye(p), st, endog_names,
+                      "the residual (trial-level) covariance of the control points is singular")
     # ANOVA-type moments of the OLS residuals: cell means about their
     # group's mean, group means about the grand mean
     floor = 1e-3 * np.trace(tot) / p
@@ -656,6 +673,9 @@ def fit(st, start, reml=True, maxiter=2000, em_iter=0, gtol=1e-6, tol_grad=1e-4,
         if crit <= tol_crit:
             break
     llf = -fval
+    Le = CovParams.from_theta(theta, p).factors[2]
+    check_trial_level(Le @ Le.T, st, None, "the fitted residual (trial-level) covariance is "
+                      "singular (on the boundary: no variation between trials of a cell)")
     converged = bool(np.isfinite(llf) and crit <= tol_crit)
     if not converged:
         warnings.warn(

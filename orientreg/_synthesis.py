@@ -26,7 +26,7 @@ import numpy as np
 from scipy import special
 
 from orientreg import quaternion as oq
-from orientreg._validation import first_ids
+from orientreg._validation import first_ids, work
 
 
 # --------------------------------------------------------------------------
@@ -61,6 +61,39 @@ def rng_from(seed, rng=None, where="simulate", stacklevel=3):
     return np.random.default_rng(seed)
 
 
+def cov_factor(cov, what="cov"):
+    """``L = V sqrt(w)`` with ``L L' = cov``, for one ``(k, k)`` or a stack ``(..., k, k)``.
+
+    The one check of a covariance before it is drawn from: finite, and
+    positive semidefinite up to rounding (smallest eigenvalue ``>= -1e-8``
+    times the largest magnitude); the rounding-level negative eigenvalues
+    are set to 0.  A covariance that is not one (a tampered file, a sum
+    with a wrong sign) is a ValueError, never drawn as zero.
+
+    Examples
+    --------
+    >>> cov_factor(np.diag([4.0, 0.0]))
+    array([[0., 2.],
+           [0., 0.]])
+    >>> cov_factor(-np.eye(2), "cov_resid")
+    Traceback (most recent call last):
+    ...
+    ValueError: cov_resid is not a covariance: its smallest eigenvalue is -1 (it must be positive semidefinite)
+    """
+    cov = np.asarray(cov, dtype=float)
+    if not np.all(np.isfinite(cov)):
+        raise ValueError(f"{what} is not a covariance: it holds NaN or infinite values")
+    w, V = np.linalg.eigh(cov)
+    scale = np.abs(w).max(axis=-1, initial=0.0)
+    low = w.min(axis=-1, initial=0.0)
+    bad = low < -1e-8 * np.maximum(scale, np.finfo(float).tiny)
+    if np.any(bad):
+        worst = float(np.min(np.where(bad, low, 0.0)))
+        raise ValueError(f"{what} is not a covariance: its smallest eigenvalue is {worst:.3g} "
+                         "(it must be positive semidefinite)")
+    return V * np.sqrt(np.clip(w, 0.0, None))[..., None, :]
+
+
 def mvn_draw(mean, cov, n_sims, rng, scale=None):
     """``mean`` (..., k) plus ``N(0, cov)`` noise: (n_sims, ..., k).
 
@@ -78,10 +111,11 @@ def mvn_draw(mean, cov, n_sims, rng, scale=None):
     mean = np.asarray(mean, dtype=float)
     cov = np.atleast_2d(np.asarray(cov, dtype=float))
     k = cov.shape[0]
+    work([n_sims, *mean.shape], "n_sims x rows x values of simulated draws",
+         "lower n_sims, or simulate in batches of rows")
     if k == 0:  # nothing to draw (degree 1: no control points)
         return np.broadcast_to(mean, (n_sims,) + mean.shape).copy()
-    w, V = np.linalg.eigh(cov)
-    L = V * np.sqrt(np.clip(w, 0.0, None))
+    L = cov_factor(cov)
     z = rng.standard_normal((n_sims,) + mean.shape[:-1] + (k,))
     noise = z @ L.T
     if scale is not None:

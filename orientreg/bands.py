@@ -36,18 +36,41 @@ maximum over time.
 import numpy as np
 import pandas as pd
 
+from orientreg import _synthesis as synth
 from orientreg import quaternion as oq
+from orientreg._validation import first_ids, integer, probability, work
 
 __all__ = ["PredictionBand", "band_from_draws", "draw_curves"]
 
 _KINDS = ("pointwise", "simultaneous")
 
+#: Largest absolute value (radians) a mean or simulated tangent curve may hold: residual
+#: curves are rotation vectors of norm <= pi; a larger one comes from a broken model.
+MAX_CURVE = 1e6
+
 
 def _check_level(level):
-    level = float(level)
-    if not 0.0 < level < 1.0:
-        raise ValueError(f"level must be in (0, 1); got {level!r}")
-    return level
+    return probability(level, "level")
+
+
+def _check_draws(mean, draws, levels):
+    """The one check of band input: enough draws for the levels, finite, bounded curves."""
+    n_sims = draws.shape[0]
+    need = max(int(np.ceil(1.0 / (1.0 - lv) - 1e-9)) for lv in levels)
+    if n_sims < need:
+        raise ValueError(
+            f"{n_sims} simulated curves cannot calibrate a level {max(levels):g} band: at "
+            f"least 1 / (1 - level) = {need} are needed (the default n_sims is 2000)"
+        )
+    for what, x in (("mean curves", mean), ("simulated curves", draws)):
+        ok = np.abs(x) <= MAX_CURVE  # False for NaN and inf
+        if not ok.all():
+            bad = np.flatnonzero(~ok.reshape(-1, *mean.shape[1:]).all(axis=(1, 2)))
+            raise ValueError(
+                f"the {what} are not finite and within {MAX_CURVE:g} rad (at curves "
+                f"{first_ids(bad)}): check the model's coefficients, covariances and "
+                "within-curve deviations"
+            )
 
 
 def _check_kind(kind):
@@ -102,6 +125,7 @@ def draw_curves(mean, cov, basis, n_sims, seed=None, scale=None, within=None):
     >>> round(float(Z[:, 0, 1, 0].std()), 2)        # 0.5 * sd 0.1
     0.05
     """
+    n_sims = integer(n_sims, "n_sims", 1)
     rng = np.random.default_rng(seed)
     mean = np.atleast_2d(np.asarray(mean, dtype=float))
     cov = np.atleast_2d(np.asarray(cov, dtype=float))
@@ -111,8 +135,9 @@ def draw_curves(mean, cov, basis, n_sims, seed=None, scale=None, within=None):
         raise ValueError(f"cov must have shape {(p, p)} or {(m, p, p)}; got {cov.shape}")
     if basis.ndim != 2 or 3 * basis.shape[1] != p:
         raise ValueError(f"basis must have shape (n_points, {p // 3}); got {basis.shape}")
-    w, V = np.linalg.eigh(cov)
-    L = V * np.sqrt(np.clip(w, 0.0, None))[..., None, :]
+    work([n_sims, m, max(basis.shape[0], p // 3), 3], "n_sims x rows x n_points x 3 simulated values",
+         "lower n_sims, or draw in batches of rows")
+    L = synth.cov_factor(cov)
     z = rng.standard_normal((n_sims, m, p))
     e = z @ L.T if cov.ndim == 2 else np.einsum("mab,smb->sma", L, z)
     if scale is not None:
@@ -190,6 +215,8 @@ def band_from_draws(mean, draws, t, level=0.95, kind="pointwise", cones=False, i
 def _bands(mean, draws, t, levels, kind, cones=False, index=None):
     """:func:`band_from_draws` at several levels from one pass over the draws."""
     levels = [_check_level(x) for x in levels]
+    if not levels:
+        raise ValueError("give at least one level")
     kind = _check_kind(kind)
     mean = np.asarray(mean, dtype=float)
     draws = np.asarray(draws, dtype=float)
@@ -199,6 +226,7 @@ def _bands(mean, draws, t, levels, kind, cones=False, index=None):
             f"mean must be (m, n_points, 3), draws (n_sims, m, n_points, 3) and t (n_points,); "
             f"got {mean.shape}, {draws.shape}, {t.shape}"
         )
+    _check_draws(mean, draws, levels)
     interior = (t > 0.0) & (t < 1.0)
     n_lev = len(levels)
     crit = [None] * n_lev

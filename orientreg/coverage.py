@@ -14,7 +14,9 @@ import numpy as np
 import pandas as pd
 
 from orientreg import compat
+from orientreg._validation import integer, work
 from orientreg.bands import _check_kind, _check_level
+from orientreg.residuals import SlerpResiduals
 
 __all__ = ["CoverageResults", "prediction_coverage"]
 
@@ -193,10 +195,17 @@ def prediction_coverage(model_or_formula, data, cv="subject", level=(0.5, 0.9, 0
     >>> bool(cov.frame["whole curve"].iloc[0] < 0.9)  # person-level variation is missing
     True
     """
-    levels = [_check_level(x) for x in np.atleast_1d(level)]
+    if not isinstance(data, SlerpResiduals):
+        raise ValueError("data must be a SlerpResiduals (TrajectorySet.slerp_residuals()); got "
+                         f"{type(data).__name__}")
+    levels = [_check_level(x) for x in np.atleast_1d(np.asarray(level, dtype=object))]
     kinds = [_check_kind(k) for k in ([kind] if isinstance(kind, str) else list(kind))]
-    if isinstance(n_sims, bool) or not isinstance(n_sims, (int, np.integer)) or n_sims < 10:
-        raise ValueError(f"n_sims must be an integer >= 10; got {n_sims!r}")
+    if not levels or not kinds:
+        raise ValueError(f"give at least one level and one kind; got level={level!r}, "
+                         f"kind={kind!r}")
+    n_sims = integer(n_sims, "n_sims", 10)
+    work([n_sims, data.tangent.shape[1], 3], "n_sims x n_points x 3 simulated values of a row",
+         "lower n_sims")
     fit, what = _fitter(model_or_formula, degree)
     codes, names, desc = _fold_codes(data.trials, cv)
     trials = data.trials

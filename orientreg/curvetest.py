@@ -81,6 +81,7 @@ from scipy import stats
 
 from orientreg import compat
 from orientreg._display import SummaryDisplay
+from orientreg._validation import first_ids, integer, probability, work
 from orientreg.formula import check_design, formula_design, formula_variables
 from orientreg.residuals import SlerpResiduals
 
@@ -148,6 +149,9 @@ class _Design:
         m = Y.shape[1]
         # points where all curves coincide (the pinned ends) carry no test
         active = np.ptp(Y, axis=0).max(axis=1) > 0
+        if not active.any():
+            raise ValueError("every curve is the same at every relative time (constant curves, "
+                             "e.g. all zero): there is no variation to test")
         self.t = np.asarray(data.t, dtype=float)
         self.active = active
         Ya = np.ascontiguousarray(Y[:, active]).reshape(n, -1)
@@ -226,15 +230,14 @@ class _Design:
 
 
 def _check_args(n_perm, alpha):
-    if not (isinstance(alpha, (int, float)) and 0 < alpha < 1):
-        raise ValueError(f"alpha must be in (0, 1); got {alpha!r}")
-    if not isinstance(n_perm, (int, np.integer)) or isinstance(n_perm, bool) or n_perm < 1:
-        raise ValueError(f"n_perm must be a positive integer; got {n_perm!r}")
+    alpha = probability(alpha, "alpha")
+    n_perm = integer(n_perm, "n_perm", 1)
     if n_perm < 1.0 / alpha:
         raise ValueError(
             f"n_perm={n_perm} < 1/alpha = {1 / alpha:g}: too few permutations to reach "
             f"p-values as small as alpha={alpha}"
         )
+    return n_perm, alpha
 
 
 # ------------------------------------------------------- batched statistics
@@ -629,8 +632,9 @@ def curve_test(data, formula, term, groups=None, n_perm=1000, seed=None, alpha=0
     >>> bool(res.pvalue < 0.05), res.statistic.shape
     (True, (11,))
     """
-    _check_args(n_perm, alpha)
+    n_perm, alpha = _check_args(n_perm, alpha)
     des = _Design(data, formula, term, groups)
+    work([n_perm, des.m], "n_perm x n_points permutation statistics", "lower n_perm")
     rng = _rng(seed)
     A, T, E = _observed(des)
     stat_a = _wald(A, E, des.df_resid)
@@ -807,10 +811,12 @@ def curve_posthoc(data, formula, term, groups=None, n_perm=1000, seed=None, alph
     >>> bool(ph.pairs.pvalue.iloc[0] > 0.05), bool(ph.pairs.pvalue.iloc[1] < 0.05)
     (True, True)
     """
-    _check_args(n_perm, alpha)
+    n_perm, alpha = _check_args(n_perm, alpha)
     des = _Design(data, formula, term, groups)
     labels, rows = _term_levels(des, data.trials)
     pairs = [(i, j) for i in range(len(labels)) for j in range(i + 1, len(labels))]
+    work([n_perm, len(pairs), des.m], "n_perm x pairs x n_points permutation statistics",
+         "lower n_perm")
     C = np.array([rows[j] - rows[i] for i, j in pairs])  # (r, q)
     rng = _rng(seed)
     A, T, E = _observed(des)
@@ -1126,10 +1132,15 @@ def contrast_curve(params, cov_params, basis, t, contrast, level=0.95, df_resid=
     L = np.atleast_2d(np.asarray(contrast, dtype=float))
     n_exog, k3 = params.shape
     k = k3 // 3
-    if not (0 < level < 1):
-        raise ValueError(f"level must be in (0, 1); got {level!r}")
-    if L.shape[1] != n_exog:
-        raise ValueError(f"contrast must have {n_exog} columns (one per design column); got {L.shape}")
+    level = probability(level, "level")
+    if L.ndim != 2 or L.shape[1] != n_exog or L.shape[0] == 0:
+        raise ValueError(f"contrast must have {n_exog} columns (one per design column) and at "
+                         f"least one row; got shape {L.shape}")
+    bad = np.flatnonzero(~np.isfinite(L).all(axis=1) | ~L.any(axis=1))
+    if bad.size:
+        raise ValueError(f"contrast rows {first_ids(bad)} are zero or hold NaN or infinite "
+                         "values: a contrast compares design columns with finite, not all "
+                         "zero, weights")
     if Bt.shape != (len(t), k):
         raise ValueError(f"basis must have shape ({len(t)}, {k}); got {Bt.shape}")
     if V.shape != (k3 * n_exog, k3 * n_exog):

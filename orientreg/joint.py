@@ -31,8 +31,23 @@ import numpy as np
 import pandas as pd
 
 from orientreg.mixed import MixedBezierRegression
+from orientreg.results import BezierRegressionResults
+from orientreg.timing import DurationResults, SpeedProfileResults
 
 __all__ = ["joint_residual_cov", "joint_person_covs"]
+
+
+def _check_models(shape, speed, duration):
+    """The one check of the three arguments: each a fitted results of its kind (the
+    argument order is shape, speed, duration; a swap is named, not an AttributeError)."""
+    for name, res, cls in (("shape", shape, BezierRegressionResults),
+                           ("speed", speed, SpeedProfileResults),
+                           ("duration", duration, DurationResults)):
+        if (res is not None or name == "shape") and not isinstance(res, cls):
+            raise ValueError(
+                f"{name} must be a fitted {cls.__name__} (the arguments are shape, speed, "
+                f"duration, in that order); got {type(res).__name__}"
+            )
 
 
 def _block(res, kind):
@@ -88,6 +103,7 @@ def joint_residual_cov(shape, speed=None, duration=None):
     >>> bool(np.allclose(cov.iloc[:3, :3], shape.cov_resid))
     True
     """
+    _check_models(shape, speed, duration)
     blocks = [_block(shape, "shape")]
     if speed is not None:
         blocks.append(_block(speed, "speed"))
@@ -191,6 +207,7 @@ def joint_person_covs(shape, speed=None, duration=None, groups=("subject",), rem
     >>> out["cov_re"]["subject"].shape
     (4, 4)
     """
+    _check_models(shape, speed, duration)
     Y, names = _stacked_response(shape, speed, duration)
     endog = pd.DataFrame(Y, index=shape.model.endog.index, columns=names)
     mod = MixedBezierRegression.from_response(shape.model, groups, endog, _joint_estimates)

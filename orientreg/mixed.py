@@ -34,7 +34,7 @@ from orientreg import _synthesis as synth
 from orientreg import bands as _bands
 from orientreg import compat
 from orientreg._ragged import layout
-from orientreg._validation import first_ids, integer
+from orientreg._validation import first_ids, integer, work
 from orientreg.formula import formula_design
 from orientreg.model import BezierRegression, _DesignModel, _subset
 from orientreg.residuals import SlerpResiduals
@@ -964,7 +964,7 @@ class MixedBezierRegressionResults(_CurveErrors):
         start = synth.unit_quaternions(start, m, "start")
         end = synth.unit_quaternions(end, m, "end")
         fn = self._speed(speed, None, exog, m)
-        n = _check_n_frames(n_frames)
+        n = _check_n_frames(n_frames, m)
         row, _, t, _ = layout(np.full(m, n))
         return self._compose(P, start, end, row, t, fn).reshape(m, n, 4)
 
@@ -1027,6 +1027,8 @@ class MixedBezierRegressionResults(_CurveErrors):
         kc = mod.n_control
         start = synth.unit_quaternions(start, m, "start")
         end = synth.unit_quaternions(end, m, "end")
+        n = _check_n_frames(n_frames, n_sims * m)
+        work([n_sims, m, p], "n_sims x rows x control-point values", "lower n_sims")
         mean = np.broadcast_to(X @ self.params.to_numpy(), (n_sims, m, p)).copy()
         if parameter_uncertainty:
             w, V = np.linalg.eigh(self._cov)
@@ -1063,7 +1065,6 @@ class MixedBezierRegressionResults(_CurveErrors):
         exog_row = np.tile(np.arange(m), n_sims)
         base = self._speed(speed, None, exog, m)
         fn = lambda row, t: base(exog_row[row], t)  # noqa: E731
-        n = _check_n_frames(n_frames)
         row, _, t, _ = layout(np.full(n_sims * m, n))
         dev = self._deviation(pick[row], t) if within else None
         q = self._compose(P, start[exog_row], end[exog_row], row, t, fn, dev)
@@ -1155,6 +1156,8 @@ class MixedBezierRegressionResults(_CurveErrors):
             raise ValueError(f"people must be 'new' or 'known'; got {people!r}")
         mod = self.model
         X, index = mod._design_for(exog)
+        if X.shape[0] == 0:
+            raise ValueError("exog has no rows: give one row of covariates per new trial")
         mean = X @ self.params.to_numpy()
         new_cell = None
         if people == "new":

@@ -34,7 +34,7 @@ from orientreg import quaternion as oq
 from orientreg import bands as _bands
 from orientreg._model_schema import check_model_document, parse_model_json
 from orientreg._ragged import layout
-from orientreg._validation import first_ids, integer
+from orientreg._validation import first_ids, integer, work
 from orientreg._version import __version__
 from orientreg.formula import as_rows, check_rows, design_matrix_from_spec, design_spec, design_variables
 from orientreg.model import BezierRegression
@@ -816,10 +816,11 @@ class TrajectoryModel:
         (1, 50, 3)
         """
         exog = as_rows(exog)
-        if isinstance(n_points, bool) or not isinstance(n_points, (int, np.integer)) or n_points < 3:
-            raise ValueError(f"n_points must be an integer >= 3; got {n_points!r}")
-        integer(n_sims, "n_sims", 1)
-        t = np.linspace(0.0, 1.0, int(n_points))
+        n_points = integer(n_points, "n_points", 3)
+        n_sims = integer(n_sims, "n_sims", 1)
+        work([n_sims, len(exog), n_points, 3], "n_sims x rows x n_points x 3 simulated values",
+             "lower n_sims or n_points, or ask for fewer rows at a time")
+        t = np.linspace(0.0, 1.0, n_points)
         basis = bezier.design_matrix(t, self.degree)
         P = self._shape.linear(exog)
         dev = self._within.on_grid(t) if (within and self._within is not None) else None

@@ -22,7 +22,7 @@ from scipy import linalg, special, stats
 from orientreg import _synthesis as synth
 from orientreg._display import SummaryDisplay
 from orientreg._ragged import QUAT_COLUMNS, layout
-from orientreg._validation import first_ids, integer
+from orientreg._validation import first_ids, integer, work
 from orientreg import bezier, compat
 from orientreg import bands as _bands
 from orientreg import quaternion as oq
@@ -93,8 +93,13 @@ def _median_max(dist):
     return float(np.median(dist)) if dist.size else float("nan")
 
 
-def _check_n_frames(n_frames):
-    return integer(n_frames, "n_frames", 2)
+def _check_n_frames(n_frames, n_trajectories=1):
+    """``n_frames`` (an integer >= 2), with ``n_trajectories`` of that many frames
+    within the work bound."""
+    n = integer(n_frames, "n_frames", 2)
+    work([n_trajectories, n, 4], "trajectories x n_frames x 4 quaternion values",
+         "lower n_sims or n_frames, or simulate in batches of rows")
+    return n
 
 
 def _is_profile(s):
@@ -957,7 +962,7 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
         end = synth.unit_quaternions(end, m, "end")
         fn = self._speed(speed, speed_model, exog, m)
         if duration_model is None:
-            n = _check_n_frames(n_frames)
+            n = _check_n_frames(n_frames, m)
             row, _, t, _ = layout(np.full(m, n))
             q = self._compose(P, start, end, row, t, fn)
             return q.reshape(m, n, 4)
@@ -1036,6 +1041,8 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
         k = self.model.n_control
         start = synth.unit_quaternions(start, m, "start")
         end = synth.unit_quaternions(end, m, "end")
+        if duration_model is None:
+            _check_n_frames(n_frames, n_sims * m)
 
         scale = None
         if parameter_uncertainty:
@@ -1063,7 +1070,7 @@ class BezierRegressionResults(SummaryDisplay, _CurveErrors):
             fn = lambda row, t: base(exog_row[row], t)  # noqa: E731
 
         if duration_model is None:
-            n = _check_n_frames(n_frames)
+            n = _check_n_frames(n_frames, R)
             n_rows = np.full(R, n)
         else:
             fs = float(fs)

@@ -1,0 +1,168 @@
+"""Careless and hostile input on the second surfaces (issue 28): the work bound and
+degenerate values, each refused with a one-line ValueError before numpy fails.
+
+Each test is a case that used to end in MemoryError, LinAlgError, a KeyError, an
+AttributeError, "zero-size array to reduction", or a silent NaN / zero-width band.
+"""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import orientreg as orr
+from orientreg import _synthesis as synth
+from orientreg import bands, curvetest
+from orientreg._validation import MAX_VALUES, probability, work
+from orientreg.joint import joint_residual_cov
+from orientreg.residuals import SlerpResiduals
+from orientreg.timing import DurationModel, SpeedProfileModel
+
+HUGE = 10**10
+
+
+@pytest.fixture(scope="module")
+def sr():
+    rng = np.random.default_rng(0)
+    t = np.linspace(0, 1, 11)
+    Z = rng.normal(size=(24, 11, 3)) * np.sin(np.pi * t)[None, :, None] * 0.1
+    trials = pd.DataFrame({"g": np.repeat(["a", "b"], 12),
+                           "subject": np.tile(["s1", "s2", "s3", "s4"], 6),
+                           "duration": rng.uniform(0.8, 1.2, 24),
+                           "beta_a": rng.uniform(1.8, 2.2, 24), "beta_b": 2.0})
+    return SlerpResiduals(Z, trials=trials)
+
+
+@pytest.fixture(scope="module")
+def fits(sr):
+    return {
+        "ols": orr.BezierRegression.from_formula("~ C(g)", sr, degree=3).fit(),
+        "mixed": orr.MixedBezierRegression.from_formula("~ 1", sr, groups=["subject"]).fit(),
+        "model": orr.TrajectoryModel.from_formulas(sr),
+    }
+
+
+def test_work_bound_counts_exactly():
+    assert work([2, 3], "x") == 6
+    assert work([MAX_VALUES], "x") == MAX_VALUES
+    with pytest.raises(ValueError, match="exceed the work bound of 268435456"):
+        work([MAX_VALUES + 1], "x")
+    with pytest.raises(ValueError, match=r"1e\+20 cells"):  # Python ints: no overflow
+        work([10**10, 10**10], "cells")
+
+
+NEW = pd.DataFrame({"g": ["a"]})
+Q0, Q1 = [0, 0, 0, 1.0], [0, 0, 0.6, 0.8]
+
+
+@pytest.mark.parametrize("call", [
+    lambda f: f["ols"].prediction_band(NEW, n_sims=HUGE),
+    lambda f: f["ols"].simulate_curves(NEW, n_sims=HUGE),
+    lambda f: f["ols"].simulate(NEW, Q0, Q1, n_sims=1, n_frames=HUGE),
+    lambda f: f["ols"].simulate(NEW, Q0, Q1, n_sims=HUGE),
+    lambda f: f["ols"].predict_trajectory(NEW, Q0, Q1, n_frames=HUGE),
+    lambda f: f["mixed"].simulate(NEW, Q0, Q1, n_sims=HUGE),
+    lambda f: f["mixed"].simulate(NEW, Q0, Q1, n_sims=1, n_frames=HUGE),
+    lambda f: f["mixed"].prediction_band(NEW, n_sims=HUGE),
+    lambda f: f["model"].prediction_band(pd.DataFrame(index=[0]), n_points=HUGE),
+    lambda f: f["model"].prediction_band(pd.DataFrame(index=[0]), n_sims=HUGE),
+    lambda f: f["model"].simulate_joint(pd.DataFrame(index=[0]), n_sims=HUGE),
+], ids=["ols band", "ols curves", "ols n_frames", "ols n_sims", "ols predict", "mixed n_sims",
+        "mixed n_frames", "mixed band", "model n_points", "model n_sims", "model joint"])
+def test_counts_past_the_work_bound_are_refused_before_allocating(call, fits):
+    with pytest.raises(ValueError, match="exceed the work bound"):
+        call(fits)
+
+
+def test_permutation_and_coverage_counts(sr):
+    with pytest.raises(ValueError, match="n_perm x n_points permutation statistics"):
+        curvetest.curve_test(sr, "~ C(g)", "C(g)", n_perm=HUGE)
+    with pytest.raises(ValueError, match="n_perm x pairs x n_points"):
+        curvetest.curve_posthoc(sr, "~ C(g)", "C(g)", n_perm=HUGE)
+    with pytest.raises(ValueError, match="exceed the work bound"):
+        orr.prediction_coverage("~ 1", sr, n_sims=HUGE)
+
+
+def test_probabilities_of_any_real_type(sr):
+    assert probability(np.float32(0.05), "alpha") == pytest.approx(0.05, rel=1e-7)
+    res = curvetest.curve_test(sr, "~ C(g)", "C(g)", n_perm=40, seed=0, alpha=np.float32(0.05))
+    assert res.alpha == pytest.approx(0.05, rel=1e-7)
+    for bad in (True, "0.05", np.nan, 0, 1.0, [0.05]):
+        with pytest.raises(ValueError, match=r"alpha must be a number in \(0, 1\)"):
+            probability(bad, "alpha")
+
+
+def test_constant_curves_in_curve_test(sr):
+    flat = SlerpResiduals(np.zeros_like(sr.tangent), trials=sr.trials)
+    with pytest.raises(ValueError, match="constant curves.*no variation to test"):
+        curvetest.curve_test(flat, "~ C(g)", "C(g)", n_perm=50)
+
+
+@pytest.mark.parametrize("contrast", [[[0, 0]], [[np.nan, 1]], [[1, np.inf]], np.zeros((0, 2))])
+def test_zero_or_nan_contrasts(contrast, fits):
+    with pytest.raises(ValueError, match="contrast"):
+        fits["ols"].contrast_curve(contrast)
+
+
+def test_bands_refuse_too_few_nan_and_non_psd_draws():
+    t = np.linspace(0, 1, 11)
+    mean = np.zeros((1, 11, 3))
+    rng = np.random.default_rng(0)
+    ok = rng.normal(size=(20, 1, 11, 3))
+    assert bands.band_from_draws(mean, ok, t, level=0.95).n_sims == 20  # 1 / (1 - 0.95)
+    with pytest.raises(ValueError, match="1 simulated curves cannot calibrate a level 0.95"):
+        bands.band_from_draws(mean, ok[:1], t, level=0.95)
+    nan = ok.copy()
+    nan[3, 0, 5, 1] = np.nan
+    with pytest.raises(ValueError, match=r"simulated curves are not finite .*\[3\]"):
+        bands.band_from_draws(mean, nan, t)
+    with pytest.raises(ValueError, match=r"mean curves are not finite"):
+        bands.band_from_draws(mean + 1e150, ok, t)
+    with pytest.raises(ValueError, match="give at least one level"):
+        bands._bands(mean, ok, t, [], "pointwise")
+    B = np.ones((11, 1))
+    with pytest.raises(ValueError, match="not a covariance: its smallest eigenvalue is -1"):
+        bands.draw_curves(np.zeros((1, 3)), -np.eye(3), B, 10, seed=0)
+    with pytest.raises(ValueError, match="not a covariance: it holds NaN"):
+        synth.mvn_draw(np.zeros(3), np.full((3, 3), np.nan), 2, rng)
+    # rounding-level negative eigenvalues are still a covariance
+    tiny = np.diag([1.0, 1.0, -1e-12])
+    assert np.isfinite(bands.draw_curves(np.zeros((1, 3)), tiny, B, 10, seed=0)).all()
+
+
+def test_prediction_coverage_arguments(sr):
+    with pytest.raises(ValueError, match="give at least one level"):
+        orr.prediction_coverage("~ 1", sr, level=[], n_sims=20)
+    with pytest.raises(ValueError, match="data must be a SlerpResiduals.*got DataFrame"):
+        orr.prediction_coverage("~ 1", sr.trials, n_sims=20)
+
+
+def test_mixed_band_for_no_rows(fits):
+    with pytest.raises(ValueError, match="exog has no rows"):
+        fits["mixed"].prediction_band(pd.DataFrame({"g": []}), n_sims=50)
+
+
+@pytest.mark.parametrize("case", ["identical curves", "all zero", "identical within people"])
+def test_zero_trial_level_variance_in_the_mixed_model(case, sr):
+    Z = sr.tangent
+    if case == "identical curves":
+        Z = np.repeat(Z[:1], len(Z), axis=0)
+    elif case == "all zero":
+        Z = np.zeros_like(Z)
+    else:  # each person's trials are one curve: the trial level has no variance
+        Z = Z[np.tile(np.arange(4), 6)]
+    mod = orr.MixedBezierRegression.from_formula("~ 1", SlerpResiduals(Z, trials=sr.trials),
+                                                 groups=["subject"])
+    with pytest.raises(ValueError, match=r"\(trial-level\) covariance .*singular.*against the "
+                                         r"responses' mean square"):
+        mod.fit()
+
+
+def test_joint_arguments_swapped(sr, fits):
+    speed = SpeedProfileModel.from_formula("~ 1", sr).fit()
+    duration = DurationModel.from_formula("~ 1", sr).fit()
+    with pytest.raises(ValueError, match="speed must be a fitted SpeedProfileResults.*got "
+                                         "DurationResults"):
+        joint_residual_cov(fits["ols"], duration, speed)
+    with pytest.raises(ValueError, match="shape must be a fitted BezierRegressionResults"):
+        joint_residual_cov(speed, fits["ols"])
+    assert joint_residual_cov(fits["ols"], speed, duration).shape == (9, 9)
