@@ -22,11 +22,25 @@ last (``qx, qy, qz, qw``) in orientreg.
 """
 
 import os
+import re
 
 import numpy as np
 import pandas as pd
 
 from orientreg._ragged import QUAT_COLUMNS
+from orientreg._validation import work
+
+#: A number as OpenSim prints one (C's ``%g``/``%f``, ``nan``, ``inf``): Python's
+#: ``float`` alone would also take ``1_0`` (as 10.0) or full-width digits.
+_NUMBER = re.compile(r"[+-]?(?:(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|nan|inf(?:inity)?)", re.I)
+
+
+def _number(text):
+    """``float(text)`` for a number written as OpenSim writes them, else ValueError."""
+    text = text.strip()
+    if not _NUMBER.fullmatch(text):
+        raise ValueError(text)
+    return float(text)
 
 __all__ = ["read_sto", "write_sto"]
 
@@ -61,8 +75,10 @@ def read_sto(path):
         Naming the line (1-based) and column: no ``endheader`` line, a
         ``DataType`` other than ``Quaternion``, a first column not called
         ``time``, a repeated column label, a row with the wrong number of
-        cells, a cell that is not four comma-separated numbers, or a time
-        that is not a number.
+        cells, a cell that is not four comma-separated numbers, a time
+        that is not a finite number, or a ``DataRate`` that is not a
+        positive, finite number.  Numbers are read as OpenSim writes them
+        (``1.5``, ``-2e-3``, ``nan``): ``1_0`` or ``0x10`` are not numbers.
 
     See Also
     --------
@@ -118,11 +134,13 @@ def read_sto(path):
     rate = None
     if "DataRate" in header:
         try:
-            rate = float(header["DataRate"])
+            rate = _number(header["DataRate"])
         except ValueError:
+            rate = None
+        if rate is None or not (np.isfinite(rate) and rate > 0):
             raise ValueError(
-                f"{path!r}: DataRate={header['DataRate']!r} is not a number"
-            ) from None
+                f"{path!r}: DataRate={header['DataRate']!r} is not a positive, finite rate in Hz"
+            )
     k = end + 1
     while k < len(lines) and not lines[k].strip():
         k += 1
@@ -143,27 +161,31 @@ def read_sto(path):
         seen.add(b)
     rows = [(j, lines[j]) for j in range(k + 1, len(lines)) if lines[j].strip()]
     n, m = len(rows), len(bodies)
+    for j, line in rows:  # every row's size before anything is allocated
+        if line.count("\t") != m:
+            raise ValueError(
+                f"{path!r} line {j + 1}: {line.count(chr(9)) + 1} tab-separated cells, expected "
+                f"{m + 1} (time and {m} bodies)"
+            )
+    work([n, m, 4], "frames x bodies x 4 quaternion values of the .sto file")
     time = np.empty(n)
     q = np.empty((n, m, 4))
     for r, (j, line) in enumerate(rows):
         cells = line.split("\t")
-        if len(cells) != m + 1:
-            raise ValueError(
-                f"{path!r} line {j + 1}: {len(cells)} tab-separated cells, expected "
-                f"{m + 1} (time and {m} bodies)"
-            )
         try:
-            time[r] = float(cells[0])
+            time[r] = _number(cells[0])
+            if not np.isfinite(time[r]):
+                raise ValueError
         except ValueError:
             raise ValueError(
-                f"{path!r} line {j + 1}, column 'time': {cells[0]!r} is not a number"
+                f"{path!r} line {j + 1}, column 'time': {cells[0]!r} is not a finite number"
             ) from None
         for c in range(m):
             parts = cells[c + 1].split(",")
             try:
                 if len(parts) != 4:
                     raise ValueError
-                q[r, c] = [float(x) for x in parts]
+                q[r, c] = [_number(x) for x in parts]
             except ValueError:
                 raise ValueError(
                     f"{path!r} line {j + 1}, column {bodies[c]!r}: {cells[c + 1]!r} is not "

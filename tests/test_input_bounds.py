@@ -166,3 +166,38 @@ def test_joint_arguments_swapped(sr, fits):
     with pytest.raises(ValueError, match="shape must be a fitted BezierRegressionResults"):
         joint_residual_cov(speed, fits["ols"])
     assert joint_residual_cov(fits["ols"], speed, duration).shape == (9, 9)
+
+
+# ------------------------------------------------------------------ .sto files
+@pytest.mark.parametrize("text, match", [
+    ("DataRate=nan\nendheader\ntime\ta\n0\t1,0,0,0\n", r"DataRate='nan' is not a positive"),
+    ("DataRate=-5\nendheader\ntime\ta\n0\t1,0,0,0\n", r"DataRate='-5' is not a positive"),
+    ("DataRate=0\nendheader\ntime\ta\n0\t1,0,0,0\n", r"DataRate='0' is not a positive"),
+    ("DataRate=1_00\nendheader\ntime\ta\n0\t1,0,0,0\n", r"DataRate='1_00'"),
+    ("endheader\ntime\ta\n1_0\t1,0,0,0\n", r"line 3, column 'time': '1_0'"),
+    ("endheader\ntime\ta\nnan\t1,0,0,0\n", r"line 3, column 'time': 'nan' is not a finite"),
+    ("endheader\ntime\ta\n0\t1_0,0,0,0\n", r"line 3, column 'a': '1_0,0,0,0'"),
+    ("endheader\ntime\ta\n0\t0x1,0,0,0\n", r"line 3, column 'a'"),
+])
+def test_sto_numbers_and_rates(text, match, tmp_path):
+    path = tmp_path / "bad.sto"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=match):
+        orr.io.read_sto(path)
+
+
+def test_sto_numbers_as_opensim_prints_them(tmp_path):
+    path = tmp_path / "ok.sto"
+    path.write_text("DataRate=1e2\nendheader\ntime\ta\n 0 \t1.,-0,.5e-1,+0\n0.01\t1,0,0,0\n")
+    f = orr.io.read_sto(path)
+    assert f.attrs["rate"] == 100.0
+    assert f[["qx", "qy", "qz", "qw"]].iloc[0].tolist() == [0.0, 0.05, 0.0, 1.0]
+
+
+def test_malformed_sto_sizes_are_checked_before_allocating(tmp_path):
+    # 100 000 labels and 100 000 one-cell rows: 0.9 MB asking for 298 GiB before issue 28
+    labels = "\t".join(f"b{i}" for i in range(100_000))
+    path = tmp_path / "huge.sto"
+    path.write_text("endheader\ntime\t" + labels + "\n" + "0\n" * 100_000)
+    with pytest.raises(ValueError, match="line 3: 1 tab-separated cells, expected 100001"):
+        orr.io.read_sto(path)
