@@ -13,6 +13,9 @@ Parameters: ``ROTATION:LABELS`` (segment names), ``USED`` (count),
 comes back from ezc3d as a matrix of NaN (a negative reliability in the file).
 """
 
+import numbers
+import os
+
 import numpy as np
 import pandas as pd
 
@@ -20,6 +23,10 @@ from orientreg import quaternion as oq
 from orientreg._gaps import find_gaps
 
 __all__ = ["rotation_frame", "ROTATION_TOLERANCE"]
+
+#: Bytes per rotation in the file's ROTATION block: 16 matrix entries and a
+#: reliability, 4-byte floats (C-Motion's ROTATION_DATA_TYPE, as ezc3d reads it).
+ROTATION_BYTES = 17 * 4
 
 #: Largest ``|R^T R - I|`` (element-wise) and ``|det R - 1|`` accepted as a rotation;
 #: single-precision files are orthonormal to about 1e-6.
@@ -103,10 +110,15 @@ def rotation_frame(rotations, labels, point_rate, ratio=1, segments=None, units=
     n_seg, n_frames = rot.shape[2], rot.shape[3]
     if len(labels) != n_seg:
         raise ValueError(f"ROTATION:LABELS has {len(labels)} labels for {n_seg} segments")
+    twice = sorted({s for s in labels if labels.count(s) > 1})
+    if twice:
+        raise ValueError(f"ROTATION:LABELS names the segment(s) {twice} more than once")
+    whole = (isinstance(ratio, numbers.Real) and not isinstance(ratio, (bool, np.bool_))
+             and np.isfinite(ratio) and float(ratio) == int(ratio))
+    if not whole or int(ratio) < 1:
+        raise ValueError(f"ROTATION:RATIO must be a positive integer; got {ratio!r}")
     ratio = int(ratio)
     point_rate = float(point_rate)
-    if ratio < 1:
-        raise ValueError(f"ROTATION:RATIO must be a positive integer; got {ratio}")
     if not (np.isfinite(point_rate) and point_rate > 0):
         raise ValueError(f"POINT:RATE must be a positive rate; got {point_rate}")
     if segments is None:
@@ -169,8 +181,10 @@ def rotations_from_c3d(c3d, path, segments=None):
     point = params["POINT"]
     labels = list(_param(group, "LABELS", []))
     point_rate = float(np.ravel(_param(point, "RATE", [np.nan]))[0])
-    ratio = int(np.ravel(_param(group, "RATIO", [1]))[0])
     stated = np.ravel(_param(group, "RATE", [np.nan]))
+    # RATIO as written (a float 2.7 is refused, not truncated to 2), else RATE / POINT:RATE
+    ratio = np.ravel(_param(group, "RATIO", [stated[0] / point_rate if stated.size else 1]))[0]
+    ratio = ratio.item() if hasattr(ratio, "item") else ratio
     units = _param(point, "UNITS", [""])
     units = str(units[0]).strip() if len(units) else ""
     used = int(np.ravel(_param(group, "USED", [len(labels)]))[0])
@@ -178,6 +192,18 @@ def rotations_from_c3d(c3d, path, segments=None):
     if rot.ndim == 4 and used != rot.shape[2]:
         raise ValueError(f"{path!r}: ROTATION:USED is {used} but the file holds "
                          f"{rot.shape[2]} segments")
+    # ezc3d reads a ROTATION block cut short without complaint (the last frames come
+    # back wrong): the block must fit in the file
+    block = int(np.ravel(_param(group, "DATA_START", [0]))[0])
+    n_rot = rot.shape[3] if rot.ndim == 4 else 0
+    need = (block - 1) * 512 + n_rot * used * ROTATION_BYTES
+    size = os.path.getsize(path)
+    if block < 2 or size < need:
+        raise ValueError(
+            f"{path!r} is truncated or corrupt: its ROTATION block (from 512-byte block "
+            f"{block}, {n_rot} frames x {used} segments x {ROTATION_BYTES} bytes) ends at "
+            f"byte {need}, but the file has {size} bytes"
+        )
     try:
         out = rotation_frame(rot, labels, point_rate, ratio=ratio, segments=segments,
                              units=units, rate=stated[0] if stated.size else None,

@@ -201,3 +201,35 @@ def test_malformed_sto_sizes_are_checked_before_allocating(tmp_path):
     path.write_text("endheader\ntime\t" + labels + "\n" + "0\n" * 100_000)
     with pytest.raises(ValueError, match="line 3: 1 tab-separated cells, expected 100001"):
         orr.io.read_sto(path)
+
+
+# ------------------------------------------------------------------ C3D ROTATION
+@pytest.fixture(scope="module")
+def theia(tmp_path_factory):
+    from test_c3d_rotations import as_ezc3d, poses, write
+
+    R, p = poses(20)
+    return write(tmp_path_factory.mktemp("c3d") / "theia.c3d", as_ezc3d(R, p))
+
+
+@pytest.mark.parametrize("cut", [9, 68, 257])
+def test_rotation_block_cut_short(cut, theia, tmp_path):
+    data = theia.read_bytes()
+    assert len(orr.io.read_c3d(theia, rotations=True)[1]) == 40  # the whole file reads
+    short = tmp_path / "short.c3d"
+    short.write_bytes(data[:-cut])
+    with pytest.raises(ValueError, match=rf"truncated or corrupt: its ROTATION block .* ends at "
+                                         rf"byte {len(data)}, but the file has {len(data) - cut}"):
+        orr.io.read_c3d(short, rotations=True)
+
+
+def test_rotation_ratio_and_labels():
+    from test_c3d_rotations import as_ezc3d, poses
+
+    rot = as_ezc3d(*poses(4))
+    for ratio in (2.7, 0, -1, True, "2"):
+        with pytest.raises(ValueError, match="ROTATION:RATIO must be a positive integer"):
+            orr.io.rotation_frame(rot, ["a", "b"], point_rate=50.0, ratio=ratio)
+    assert orr.io.rotation_frame(rot, ["a", "b"], 50.0, ratio=2.0).attrs["rate"] == 100.0
+    with pytest.raises(ValueError, match=r"ROTATION:LABELS names the segment\(s\) \['a'\] more "):
+        orr.io.rotation_frame(rot, ["a", "a"], point_rate=50.0)
