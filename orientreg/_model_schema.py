@@ -21,6 +21,12 @@ MAX_FS = 1e6  # frames per second
 MAX_LEVELS = 100_000
 MAX_COLUMNS = 10_000
 MAX_GRID = 1_000_000
+#: The within-curve section (orientreg.within): at most this many components (the
+#: format's limit: ``within_components(max_components=20)``) on at most this many
+#: grid points (the command line's bound on n_points), values within MAX_CURVE rad.
+MAX_WITHIN_COMPONENTS = 20
+MAX_WITHIN_POINTS = 10_000
+MAX_CURVE = 1e6
 
 
 def _fail(path, msg):
@@ -275,6 +281,41 @@ def _profile(value, path, dims):
                     f"{len(t)} and {len(alpha)}")
 
 
+def _within(value, path, dims):
+    """The within-curve deviations' principal components (:mod:`orientreg.within`).
+
+    A grid ``0 = t_0 < ... < t_{n-1} = 1`` of 3 to MAX_WITHIN_POINTS points,
+    at most MAX_WITHIN_COMPONENTS orthonormal components, a mean and score
+    variances within MAX_CURVE rad: a tampered section (a one-point or
+    repeated-end grid, values of 1e300, 100 000 components) is refused here,
+    not drawn as NaN quaternions or bands of 1e150 rad.
+    """
+    obj({"t": vector(None, 0.0, 1.0), "mean": anything, "components": anything,
+         "variances": vector(None, 0.0, MAX_CURVE ** 2), "explained": number(0.0, 1.0)},
+        optional=("explained",))(value, path, dims)
+    t = np.array(value["t"], dtype=float)
+    if not 3 <= t.size <= MAX_WITHIN_POINTS:
+        _fail(f"{path}.t", f"must have 3 to {MAX_WITHIN_POINTS} points; got {t.size}")
+    if t[0] != 0.0 or t[-1] != 1.0 or np.any(np.diff(t) <= 0):
+        _fail(f"{path}.t", "must increase strictly from 0 to 1 (the relative-time grid)")
+    n_comp = len(value["variances"])
+    if n_comp > MAX_WITHIN_COMPONENTS:
+        _fail(f"{path}.variances", f"must hold at most {MAX_WITHIN_COMPONENTS} components; "
+                                   f"got {n_comp}")
+    if not isinstance(value["components"], list) or len(value["components"]) != n_comp:
+        _fail(f"{path}.components", f"must be a list of {n_comp} components (one per "
+                                    f"variance); got {_kind(value['components'])}")
+    size = {"n": t.size}
+    mean = _numbers(value["mean"], f"{path}.mean", ("n", 3), size)
+    comps = _numbers(value["components"], f"{path}.components", (n_comp, "n", 3), size)
+    if np.abs(mean).max() > MAX_CURVE:
+        _fail(f"{path}.mean", f"must lie within {MAX_CURVE:g} rad")
+    flat = comps.reshape(n_comp, -1)
+    if n_comp and (np.abs(flat).max() > 1.0 + 1e-6  # entries of unit vectors; no overflow
+                   or np.abs(flat @ flat.T - np.eye(n_comp)).max() > 1e-6):
+        _fail(f"{path}.components", "must be orthonormal (principal components)")
+
+
 def _speed_scales():
     from orientreg.timing import SPEED_SCALES
 
@@ -322,12 +363,7 @@ MODEL_SPEC = obj(
             optional=("response", "cov_params"), dims_from=_fixed(1),
         )),
         # version 2 (only when the model has them)
-        "within": nullable(obj(
-            {"t": vector(None, 0.0, 1.0), "mean": lambda v, p, d: _numbers(v, p, ("n", 3), d),
-             "components": lambda v, p, d: _numbers(v, p, (None, "n", 3), d),
-             "variances": vector(None, 0.0), "explained": number(0.0, 1.0)},
-            optional=("explained",), dims_from=lambda v, p, d: {"n": len(v.get("t") or [])},
-        )),
+        "within": nullable(_within),
         "joint_cov": nullable(obj({"blocks": strings(), "cov": covariance("joint")},
                                   optional=("blocks",))),
         "person_covs": nullable(_person_covs),

@@ -436,11 +436,12 @@ class TrajectoryModel:
     def _check_finite(self, what, values):
         if values is None:
             return values
-        limit = self.max_control_point if what == "shape" else np.inf
+        bounded = what in ("shape", "within-curve deviation")
+        limit = self.max_control_point if bounded else np.inf
         ok = np.abs(values) <= limit  # False for NaN and inf
         bad = ~ok.reshape(len(values), -1).all(axis=1)
         if bad.any():
-            size = "finite" if what != "shape" else f"finite and within {limit:g} rad"
+            size = f"finite and within {limit:g} rad" if bounded else "finite"
             raise ValueError(
                 f"the {what} model's prediction is not {size} for trajectories at positions "
                 f"{first_ids(np.flatnonzero(bad))}: check its coefficients and the covariates"
@@ -654,7 +655,7 @@ class TrajectoryModel:
         n = self._frame_counts(log_d, n_frames, fs, n_sims * m)
         dev = None
         if within and self._within is not None:
-            dev = self._within.draw(n_sims * m, rng)
+            dev = self._check_finite("within-curve deviation", self._within.draw(n_sims * m, rng))
         start, end = np.tile(start, (n_sims, 1)), np.tile(end, (n_sims, 1))
         time, q, rows = self._compose(P, eta_s, n, start, end, fs, dev)
         out = _frame(np.tile(exog.index, n_sims)[rows], time, q)

@@ -233,3 +233,48 @@ def test_rotation_ratio_and_labels():
     assert orr.io.rotation_frame(rot, ["a", "b"], 50.0, ratio=2.0).attrs["rate"] == 100.0
     with pytest.raises(ValueError, match=r"ROTATION:LABELS names the segment\(s\) \['a'\] more "):
         orr.io.rotation_frame(rot, ["a", "a"], point_rate=50.0)
+
+
+# ------------------------------------------------------------------ model files
+def _tampered(doc, **within):
+    import copy
+
+    out = copy.deepcopy(doc)
+    out["within"].update(within)
+    return out
+
+
+def test_model_file_within_section(fits):
+    doc = fits["model"].to_dict()
+    w = doc["within"]
+    assert doc["format_version"] == 2 and len(w["t"]) == 11 and len(w["variances"]) >= 1
+    back = orr.TrajectoryModel.from_dict(doc)  # a saved file reads back
+    band = back.prediction_band(pd.DataFrame(index=[0]), n_sims=200, seed=0)
+    assert np.isfinite(band.upper).all()
+    n, k = len(w["t"]), len(w["variances"])
+    cases = [
+        (dict(t=[0.0], mean=[[0.0] * 3], components=[[[1.0, 0, 0]]] * k),
+         r"within.t must have 3 to 10000 points; got 1"),
+        (dict(t=w["t"][:-1] + [w["t"][-2]]), r"within.t must increase strictly from 0 to 1"),
+        (dict(t=[0.1] + w["t"][1:]), r"within.t must increase strictly from 0 to 1"),
+        (dict(mean=[[1e300] * 3] * n), r"within.mean must lie within 1e\+06 rad"),
+        (dict(variances=[1e300] * k), r"within.variances\[0\] must be from 0 to 1e\+12"),
+        (dict(components=[[[1e300] * 3] * n] * k), r"within.components must be orthonormal"),
+        (dict(variances=[1.0] * 21, components=[[[0.0] * 3] * n] * 21),
+         r"within.variances must hold at most 20 components; got 21"),
+        (dict(components=w["components"][:-1]), r"within.components must be a list of"),
+    ]
+    for change, match in cases:
+        with pytest.raises(ValueError, match=match):
+            orr.TrajectoryModel.from_dict(_tampered(doc, **change))
+
+
+def test_model_file_with_100000_components_is_refused_quickly(fits):
+    import time
+
+    doc = _tampered(fits["model"].to_dict(), variances=[0.0] * 100_000,
+                    components=[[[0.0] * 3] * 11] * 100_000)
+    t0 = time.process_time()
+    with pytest.raises(ValueError, match="at most 20 components; got 100000"):
+        orr.TrajectoryModel.from_dict(doc)
+    assert time.process_time() - t0 < 2.0  # the count, not the 3.3 million numbers
