@@ -10,9 +10,12 @@ one-line message on stderr and exit code 2.
 import argparse
 import os
 import sys
+import warnings
 
 from orientreg._ragged import QUAT_COLUMNS
 from orientreg._version import __version__
+from orientreg.formula import text_formula
+from orientreg.io import GapWarning
 
 EPILOG = """\
 examples:
@@ -116,8 +119,10 @@ def build_parser():
     ana.add_argument("--predicted-speed", choices=["average", "model"], default=None,
                      help="add end-to-end rows: each model prediction placed at a predicted "
                           "speed profile (the average one, or a speed model's), labelled")
-    ana.add_argument("--speed-model", default="~ 1", metavar="FORMULA",
-                     help="speed-model formula for --predicted-speed model (default: ~ 1)")
+    ana.add_argument("--speed-model", default=None, metavar="FORMULA",
+                     help="speed-model formula for --predicted-speed model (default: ~ 1); "
+                          "its terms may only be columns, C(column), Q(\"name\") and "
+                          "np.log, np.exp, np.sqrt, center or standardize of a column")
     out = rep.add_argument_group("output")
     out.add_argument("--format", choices=["text", "markdown", "latex", "html"], default="text",
                      help="output format (default: text)")
@@ -132,8 +137,41 @@ def build_parser():
 
 def _fail(message):
     text = " ".join(str(message).split())
+    notes = _notes(_WARNINGS[-1]) if _WARNINGS else []
+    if notes:
+        text += f" (after the warning{'s' if len(notes) > 1 else ''}: {'; '.join(notes)})"
     print(f"orientreg report: error: {text}", file=sys.stderr)
     return 2
+
+
+def _is_parquet(data):
+    return data is not None and (str(data).lower().endswith((".parquet", ".pq"))
+                                 or os.path.isdir(data))
+
+
+def _check_options(args):
+    """ValueError naming the first option that the others would make ignored.
+
+    The one check of option combinations: an option that would be silently
+    ignored with the others given is refused, in one line.
+    """
+    rules = [
+        (args.speed_model is not None and args.predicted_speed != "model",
+         "--speed-model is used with --predicted-speed model only"),
+        ((args.parent or args.child) and args.c3d is None,
+         "--parent and --child are used with --c3d only"),
+        (args.scheduler is not None and args.c3d is not None,
+         "--scheduler is for parquet --data; --c3d is read in memory"),
+        (args.predicted_speed is not None and args.c3d is None
+         and (args.scheduler is not None or _is_parquet(args.data)),
+         "--predicted-speed needs the in-memory path (CSV --data or --c3d); the parquet path "
+         "on dask reports the error table and MANOVA tests only"),
+    ]
+    for ignored, message in rules:
+        if ignored:
+            raise ValueError(message)
+    if args.speed_model is not None:
+        text_formula(args.speed_model, "--speed-model")
 
 
 def _report_dask(args, cv):
@@ -167,8 +205,11 @@ def _report(args):
     from orientreg import report
 
     cv = [c for c in args.cv if c.lower() != "none"]
-    if args.data is not None and (args.scheduler or str(args.data).lower().endswith(
-            (".parquet", ".pq")) or os.path.isdir(args.data)):  # large data: on dask
+    try:
+        _check_options(args)
+    except ValueError as err:
+        return _fail(err)
+    if args.data is not None and (args.scheduler or _is_parquet(args.data)):  # large data: on dask
         return _report_dask(args, cv)
     try:
         if args.figures == "" and args.format != "html":
@@ -188,7 +229,7 @@ def _report(args):
             frame, trial=args.trial, time=args.time, quat=args.quat, subject=args.subject,
             task=args.task, degrees=args.degrees, n_points=args.n_points, cv=cv,
             source=source, progress=not args.quiet,
-            predicted_speed=args.predicted_speed, speed_model=args.speed_model,
+            predicted_speed=args.predicted_speed, speed_model=args.speed_model or "~ 1",
         )
         paths = []
         if args.figures:
@@ -242,8 +283,38 @@ def main(argv=None):
         parser.print_help()
         return 0
     if args.command == "report":
-        return _report(args)
+        return _with_warnings(_report, args)
     return 2  # pragma: no cover - argparse rejects unknown commands
+
+
+def _with_warnings(command, args):
+    """Run ``command(args)`` with the package's warnings as one-line messages.
+
+    A warning (a GapWarning about a recording's gaps, say) is not printed raw
+    while the command runs: an error's line names the warnings met before it,
+    as the likely cause (gaps drop cycles, and too few cycles stop the
+    report); after a success each is one ``warning:`` line on stderr.
+    """
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", GapWarning)  # each gap, told once, in its line
+        _WARNINGS.append(caught)
+        try:
+            code = command(args)
+        finally:
+            _WARNINGS.pop()
+    for note in _notes(caught):
+        print(f"orientreg report: warning: {note}", file=sys.stderr)
+    return code
+
+
+_WARNINGS = []  # the warnings caught by the command running (a stack: main may nest)
+
+
+def _notes(caught):
+    """The distinct messages of ``caught`` (emptied), one line each."""
+    notes = list(dict.fromkeys(" ".join(str(w.message).split()) for w in caught))
+    del caught[:]
+    return notes
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -137,6 +137,90 @@ def _names(code):
     return names
 
 
+#: Transforms a formula given as text (the command line) may apply to a column.
+TEXT_TRANSFORMS = ("np.log", "np.exp", "np.sqrt", "center", "standardize")
+#: Codings ``C(column, coding)`` may name in such a formula.
+TEXT_CODINGS = ("Treatment", "Sum", "Helmert", "Poly", "Diff")
+
+
+def _dotted(node):
+    """``np.log`` for an ``Attribute(Name('np'), 'log')`` node, ``center`` for a Name."""
+    if isinstance(node, ast.Name):
+        return node.id
+    if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name):
+        return f"{node.value.id}.{node.attr}"
+    return None
+
+
+def _text_factor(node):
+    """Whether a factor code's tree is a column, ``C(column[, coding])``, ``Q("...")``
+    or a documented transform of a column -- nothing that runs other code."""
+    if isinstance(node, ast.Name) or _quoted(node) is not None:
+        return True
+    if not isinstance(node, ast.Call) or node.keywords and _dotted(node.func) != "C":
+        return False
+    name = _dotted(node.func)
+    if name in TEXT_TRANSFORMS:
+        return len(node.args) == 1 and not node.keywords and _text_column(node.args[0])
+    if name != "C" or not 1 <= len(node.args) <= 2 or not _text_column(node.args[0]):
+        return False
+    codings = list(node.args[1:]) + [k.value for k in node.keywords if k.arg == "contrast"]
+    if len(codings) != len(node.args[1:]) + len(node.keywords):
+        return False  # a keyword other than contrast=
+    for c in codings:
+        if _dotted(c) in TEXT_CODINGS:
+            continue
+        if not (isinstance(c, ast.Call) and _dotted(c.func) in TEXT_CODINGS
+                and all(isinstance(a, ast.Constant) for a in c.args)
+                and all(isinstance(k.value, ast.Constant) for k in c.keywords)):
+            return False
+    return True
+
+
+def _text_column(node):
+    return isinstance(node, ast.Name) or _quoted(node) is not None
+
+
+def text_formula(formula, what="formula"):
+    """``formula`` if, as text from an untrusted source, it only names columns; else ValueError.
+
+    patsy evaluates every factor of a formula as Python code (with the
+    builtins), so formula text from the command line or a web form could
+    run anything (``~ __import__('os').system(...)``).  This parses the
+    formula with patsy's parser, *without evaluating it*, and accepts a
+    factor only if it is a column name, ``Q("column name")``,
+    ``C(column)`` with an optional coding (``Treatment``, ``Sum``,
+    ``Helmert``, ``Poly``, ``Diff``, with constant arguments) or one of the
+    transforms ``np.log``, ``np.exp``, ``np.sqrt``, ``center`` and
+    ``standardize`` of a column.
+
+    Examples
+    --------
+    >>> text_formula("~ C(task, Treatment('a')) + np.log(age) + Q('body mass')")
+    "~ C(task, Treatment('a')) + np.log(age) + Q('body mass')"
+    >>> text_formula("~ __import__('os').system('true')", "--speed-model")
+    Traceback (most recent call last):
+    ...
+    ValueError: --speed-model: the term "__import__('os').system('true')" is not a column, C(column), Q("name") or a documented transform (np.log, np.exp, np.sqrt, center, standardize); formula text from the command line may only name columns
+    """
+    if not isinstance(formula, str):
+        raise ValueError(f"{what} must be a formula string; got {type(formula).__name__}")
+    try:
+        desc = patsy.ModelDesc.from_formula(formula)  # parses; evaluates nothing
+    except patsy.PatsyError as err:
+        raise ValueError(f"{what}: {formula!r} is not a formula ({' '.join(str(err).split())})") from None
+    for term in desc.lhs_termlist + desc.rhs_termlist:
+        for factor in term.factors:
+            code = factor.code
+            if not _text_factor(_parse(code)):
+                raise ValueError(
+                    f"{what}: the term {code!r} is not a column, C(column), Q(\"name\") or a "
+                    f"documented transform ({', '.join(TEXT_TRANSFORMS)}); formula text from the "
+                    "command line may only name columns"
+                )
+    return formula
+
+
 def formula_variables(codes, columns=None):
     """The data columns that patsy factor codes refer to.
 

@@ -278,3 +278,65 @@ def test_model_file_with_100000_components_is_refused_quickly(fits):
     with pytest.raises(ValueError, match="at most 20 components; got 100000"):
         orr.TrajectoryModel.from_dict(doc)
     assert time.process_time() - t0 < 2.0  # the count, not the 3.3 million numbers
+
+
+# ------------------------------------------------------------------ the command line
+@pytest.mark.parametrize("argv, match", [
+    (["--speed-model", "~ C(task)"], "--speed-model is used with --predicted-speed model only"),
+    (["--predicted-speed", "average", "--speed-model", "~ 1"], "--speed-model is used with"),
+    (["--parent", "a", "b", "c"], "--parent and --child are used with --c3d only"),
+    (["--child", "a", "b", "c"], "--parent and --child are used with --c3d only"),
+    (["--c3d", "x.c3d", "--parent", "a", "b", "c", "--child", "d", "e", "f", "--scheduler",
+      "synchronous"], "--scheduler is for parquet --data; --c3d is read in memory"),
+    (["--data", "trials.parquet", "--predicted-speed", "average"],
+     "--predicted-speed needs the in-memory path"),
+    (["--data", "x.csv", "--scheduler", "processes", "--predicted-speed", "model"],
+     "--predicted-speed needs the in-memory path"),
+])
+def test_cli_options_ignored_in_combination_are_refused(argv, match, capsys):
+    from orientreg.cli import main
+
+    assert main(["report", "--quiet", *argv]) == 2
+    err = capsys.readouterr().err
+    assert match in err and err.count("\n") == 1 and err.startswith("orientreg report: error:")
+
+
+def test_cli_formula_text_is_parsed_not_evaluated(tmp_path, capsys):
+    from orientreg.cli import main
+
+    flag = tmp_path / "ran"
+    code = f"~ __import__('pathlib').Path({str(flag)!r}).touch()"
+    assert main(["report", "--quiet", "--predicted-speed", "model", "--speed-model", code]) == 2
+    assert not flag.exists()
+    err = capsys.readouterr().err
+    assert "--speed-model: the term" in err and "may only name columns" in err
+    for bad in ("~ I(__import__('os'))", "~ np.log(x).__class__", "~ C(x, eval('1'))"):
+        with pytest.raises(ValueError, match="may only name columns"):
+            orr.formula.text_formula(bad)
+    for good in ("~ 1", "~ C(task, Treatment('b')) * center(agec)", "~ np.log(Q('body mass'))"):
+        assert orr.formula.text_formula(good) == good
+
+
+def test_cli_warnings_join_the_error_they_explain(capsys):
+    from orientreg import cli
+    from orientreg.io import GapWarning
+
+    def command(args):
+        import warnings
+
+        warnings.warn("unfilled gaps at frames 10-14", GapWarning)
+        return cli._fail("x.c3d: 1 complete cycle(s) found; the report needs several")
+
+    assert cli._with_warnings(command, None) == 2
+    err = capsys.readouterr().err
+    assert err == ("orientreg report: error: x.c3d: 1 complete cycle(s) found; the report needs "
+                   "several (after the warning: unfilled gaps at frames 10-14)\n")
+
+    def ok(args):
+        import warnings
+
+        warnings.warn("unfilled gaps at frames 3", GapWarning)
+        return 0
+
+    assert cli._with_warnings(ok, None) == 0
+    assert capsys.readouterr().err == "orientreg report: warning: unfilled gaps at frames 3\n"
