@@ -35,10 +35,12 @@ from orientreg import bands as _bands
 from orientreg import compat
 from orientreg._ragged import layout
 from orientreg._validation import first_ids, integer, work
+from orientreg.extrapolation import checked
 from orientreg.formula import formula_design
-from orientreg.model import BezierRegression, _DesignModel, _subset
+from orientreg._base import (ControlPointResults, DesignModel, TrajectoryPrediction, check_n_frames,
+                             select_subset)
+from orientreg.model import BezierRegression
 from orientreg.residuals import SlerpResiduals
-from orientreg.results import BezierRegressionResults, _CurveErrors, _check_n_frames
 
 __all__ = ["MixedBezierRegression", "MixedBezierRegressionResults", "MixedSpec"]
 
@@ -83,7 +85,7 @@ def _codes(trials, cols):
 
 
 # ---------------------------------------------------------------------- model
-class MixedBezierRegression(_DesignModel):
+class MixedBezierRegression(DesignModel):
     """Multivariate linear mixed model of Bezier control points (random person effects).
 
     Parameters
@@ -336,7 +338,7 @@ class MixedBezierRegression(_DesignModel):
         """
         if not isinstance(data, SlerpResiduals):
             raise ValueError(f"data must be a SlerpResiduals; got {type(data).__name__}")
-        data = _subset(data, subset)
+        data = select_subset(data, subset)
         X = formula_design(formula, data.trials, "data.trials", patsy.EvalEnvironment.capture(1))
         mod = cls(data, X, groups, degree=degree, basis=basis, n_knots=n_knots)
         mod.formula = formula
@@ -490,7 +492,7 @@ def _example_data(seed=0):
 
 
 # ---------------------------------------------------------------------- results
-class MixedBezierRegressionResults(_CurveErrors):
+class MixedBezierRegressionResults(TrajectoryPrediction, ControlPointResults):
     """Estimates, tests and predictions of a :class:`MixedBezierRegression`.
 
     Not built directly: :meth:`MixedBezierRegression.fit` returns it.
@@ -539,13 +541,6 @@ class MixedBezierRegressionResults(_CurveErrors):
     >>> int(res.wald_test_terms().table.loc["height", "df_constraint"])
     3
     """
-
-    # trajectory synthesis shared with the fixed-effects results
-    _speed = BezierRegressionResults._speed
-    _compose = BezierRegressionResults._compose
-    _deviation = BezierRegressionResults._deviation
-    _trajectory_set = staticmethod(BezierRegressionResults._trajectory_set)
-    _row_table = staticmethod(BezierRegressionResults._row_table)
 
     def __init__(self, model, extra, llf, reml, info):
         self._set_estimates(model, extra, llf, reml, info)
@@ -872,6 +867,7 @@ class MixedBezierRegressionResults(_CurveErrors):
             )
         return pos
 
+    @checked
     def predict(self, exog=None, kind="marginal"):
         """Predicted control points.
 
@@ -942,6 +938,7 @@ class MixedBezierRegressionResults(_CurveErrors):
         V4 = self._cov.reshape(p, k, p, k)
         return base[None] + np.einsum("mk,akbl,ml->mab", X, V4, X)
 
+    @checked
     def predict_trajectory(self, exog, start, end, n_frames=50, speed=None, kind="marginal"):
         """Predicted orientation trajectories between given endpoints.
 
@@ -964,10 +961,11 @@ class MixedBezierRegressionResults(_CurveErrors):
         start = synth.unit_quaternions(start, m, "start")
         end = synth.unit_quaternions(end, m, "end")
         fn = self._speed(speed, None, exog, m)
-        n = _check_n_frames(n_frames, m)
+        n = check_n_frames(n_frames, m)
         row, _, t, _ = layout(np.full(m, n))
         return self._compose(P, start, end, row, t, fn).reshape(m, n, 4)
 
+    @checked
     def simulate(self, exog, start, end, n_sims, seed=None, n_frames=50, speed=None,
                  new_people=True, within=True, parameter_uncertainty=False,
                  return_control_points=False):
@@ -1027,7 +1025,7 @@ class MixedBezierRegressionResults(_CurveErrors):
         kc = mod.n_control
         start = synth.unit_quaternions(start, m, "start")
         end = synth.unit_quaternions(end, m, "end")
-        n = _check_n_frames(n_frames, n_sims * m)
+        n = check_n_frames(n_frames, n_sims * m)
         work([n_sims, m, p], "n_sims x rows x control-point values", "lower n_sims")
         mean = np.broadcast_to(X @ self.params.to_numpy(), (n_sims, m, p)).copy()
         if parameter_uncertainty:
@@ -1171,6 +1169,7 @@ class MixedBezierRegressionResults(_CurveErrors):
             mean = mean + np.where(new_cell[:, None], 0.0, self._blup[1][np.maximum(pos, 0)])
         return X, index, mean, self.cov_resid.to_numpy(), new_cell
 
+    @checked
     def simulate_curves(self, exog, n_sims, seed=None, within=True, parameter_uncertainty=True,
                         people="new"):
         """Simulated slerp-residual curves of new trials on the training grid.
@@ -1233,6 +1232,7 @@ class MixedBezierRegressionResults(_CurveErrors):
         Z += np.einsum("nk,smkc->smnc", basis, e.reshape(n_sims, m, -1, 3))
         return Z
 
+    @checked
     def prediction_band(self, exog, level=0.95, kind="pointwise", n_sims=2000, seed=None,
                         people="new", within=True, parameter_uncertainty=True, cones=False):
         """Band for the slerp-residual curve of a new trial, pointwise or simultaneous.
