@@ -36,7 +36,7 @@ import patsy.builtins
 
 from orientreg._validation import first_ids
 
-__all__ = ["quote_name", "design_spec", "design_matrix_from_spec"]
+__all__ = ["quote_name", "text_formula", "design_spec", "design_matrix_from_spec"]
 
 #: Names a factor code may use that are not trial-table columns.
 KNOWN_NAMES = set(vars(builtins)) | set(vars(patsy.builtins)) | {"np", "numpy"}
