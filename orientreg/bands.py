@@ -38,19 +38,13 @@ import pandas as pd
 
 from orientreg import _synthesis as synth
 from orientreg import quaternion as oq
-from orientreg._validation import first_ids, integer, probability, work
+from orientreg._validation import BAND_KINDS, check_level, choice, first_ids, integer, work
 
 __all__ = ["PredictionBand", "band_from_draws", "draw_curves"]
-
-_KINDS = ("pointwise", "simultaneous")
 
 #: Largest absolute value (radians) a mean or simulated tangent curve may hold: residual
 #: curves are rotation vectors of norm <= pi; a larger one comes from a broken model.
 MAX_CURVE = 1e6
-
-
-def _check_level(level):
-    return probability(level, "level")
 
 
 def _check_draws(mean, draws, levels):
@@ -71,12 +65,6 @@ def _check_draws(mean, draws, levels):
                 f"{first_ids(bad)}): check the model's coefficients, covariances and "
                 "within-curve deviations"
             )
-
-
-def _check_kind(kind):
-    if kind not in _KINDS:
-        raise ValueError(f"kind must be 'pointwise' or 'simultaneous'; got {kind!r}")
-    return kind
 
 
 def draw_curves(mean, cov, basis, n_sims, seed=None, scale=None, within=None):
@@ -214,10 +202,10 @@ def band_from_draws(mean, draws, t, level=0.95, kind="pointwise", cones=False, i
 
 def _bands(mean, draws, t, levels, kind, cones=False, index=None):
     """:func:`band_from_draws` at several levels from one pass over the draws."""
-    levels = [_check_level(x) for x in levels]
+    levels = [check_level(x) for x in levels]
     if not levels:
         raise ValueError("give at least one level")
-    kind = _check_kind(kind)
+    kind = choice(kind, "kind", BAND_KINDS)
     mean = np.asarray(mean, dtype=float)
     draws = np.asarray(draws, dtype=float)
     t = np.asarray(t, dtype=float)
@@ -296,7 +284,7 @@ class PredictionBand:
         self.lower = np.asarray(lower, dtype=float)
         self.upper = np.asarray(upper, dtype=float)
         self.level = float(level)
-        self.kind = _check_kind(kind)
+        self.kind = choice(kind, "kind", BAND_KINDS)
         self.cone = None if cone is None else np.asarray(cone, dtype=float)
         self.critical = None if critical is None else np.asarray(critical, dtype=float)
         self.n_sims = n_sims

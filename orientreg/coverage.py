@@ -14,8 +14,8 @@ import numpy as np
 import pandas as pd
 
 from orientreg import compat
-from orientreg._validation import integer, work
-from orientreg.bands import _check_kind, _check_level
+from orientreg._display import SummaryDisplay
+from orientreg._validation import BAND_KINDS, check_level, choice, integer, work
 from orientreg.residuals import SlerpResiduals
 from orientreg.extrapolation import unchecked
 
@@ -200,8 +200,8 @@ def prediction_coverage(model_or_formula, data, cv="subject", level=(0.5, 0.9, 0
     if not isinstance(data, SlerpResiduals):
         raise ValueError("data must be a SlerpResiduals (TrajectorySet.slerp_residuals()); got "
                          f"{type(data).__name__}")
-    levels = [_check_level(x) for x in np.atleast_1d(np.asarray(level, dtype=object))]
-    kinds = [_check_kind(k) for k in ([kind] if isinstance(kind, str) else list(kind))]
+    levels = [check_level(x) for x in np.atleast_1d(np.asarray(level, dtype=object))]
+    kinds = [choice(k, "kind", BAND_KINDS) for k in ([kind] if isinstance(kind, str) else list(kind))]
     if not levels or not kinds:
         raise ValueError(f"give at least one level and one kind; got level={level!r}, "
                          f"kind={kind!r}")
@@ -238,7 +238,7 @@ def prediction_coverage(model_or_formula, data, cv="subject", level=(0.5, 0.9, 0
     return CoverageResults(frame, by_fold, desc, what, n_trials=len(trials), n_sims=int(n_sims))
 
 
-class CoverageResults:
+class CoverageResults(SummaryDisplay):
     """Pointwise and whole-curve coverage of prediction bands for held-out trials.
 
     Attributes
@@ -283,12 +283,6 @@ class CoverageResults:
             "whole curve: fraction of held-out curves inside at every interior point.",
         ])
         return smry
-
-    def _repr_html_(self):
-        return self.summary().as_html()
-
-    def __str__(self):
-        return self.summary().as_text()
 
     def __repr__(self):
         return f"<CoverageResults: {len(self.frame)} bands, {self.cv}, {self.n_trials} trials>"

@@ -51,13 +51,12 @@ from orientreg import bezier
 from orientreg import _errors
 from orientreg import diagnostics as dg
 from orientreg._ragged import QUAT_COLUMNS
-from orientreg._validation import integer
+from orientreg._validation import check_n_points, integer
 from orientreg.formula import formula_columns, formula_design
 from orientreg.mixed import MixedBezierRegression, MixedBezierRegressionResults
 from orientreg.model import BezierRegression
-from orientreg.residuals import _grid_profiles
+from orientreg._pipeline import grid_profiles
 from orientreg.results import BezierRegressionResults
-from orientreg.speed import _check_n_points
 from orientreg.trajectory import TrajectorySet, _align_trials
 
 __all__ = ["DaskTrajectorySet", "DaskBezierRegressionResults", "DaskMixedBezierRegressionResults",
@@ -227,7 +226,7 @@ def _add(*parts):
 def _pass_sums(part, table, spec, n_points, degrees, requests):
     """Speed-profile sums and group sums of the curves ``Z`` and control points ``Y``."""
     ts = _part_set(part, table, spec)
-    on_grid = _grid_profiles(ts._cached_speed_profiles(), ts.offsets, n_points)
+    on_grid = grid_profiles(ts._cached_speed_profiles(), ts.offsets, n_points)
     Z, Y = _curves_and_points(ts, n_points, degrees)[:2]
     X = {"Z": Z, "Y": Y}
     return on_grid.sum(axis=0), [_sparse_sum(codes, X[name][rows] if rows is not None else X[name])
@@ -577,7 +576,7 @@ class DaskTrajectorySet:
         """
         if speed not in ("empirical", "average", "beta"):
             raise ValueError(f"speed must be 'empirical', 'average' or 'beta'; got {speed!r}")
-        n_points = _check_n_points(n_points)
+        n_points = check_n_points(n_points)
         avg = self.average_profile(n_points) if speed == "average" else None
         cols = ["duration", "n_frames"] + [f"{c}{k}" for k in range(n_points) for c in "xyz"]
         meta = pd.DataFrame({c: pd.Series(dtype=float) for c in cols})
@@ -622,7 +621,7 @@ class DaskTrajectorySet:
                                  f"{list(self.trials.columns)}")
         T = self.trials
         n = len(T)
-        m = _check_n_points(n_points)
+        m = check_n_points(n_points)
         plan = _errors.Table1Plan(T, subject, task, degrees, m, cv, seed)
         degrees = plan.degrees
         (s, _), (j, j_levels) = plan.subject_codes, plan.task_codes
@@ -712,7 +711,7 @@ class DaskTrajectorySet:
     def _moment_design(self, formula, degree, basis, n_knots, n_points, env):
         """A :class:`~orientreg.BezierRegression` with the design and no responses
         (``endog``, ``control_points`` None; ``data`` the trial table and grid)."""
-        n_points = _check_n_points(n_points)
+        n_points = check_n_points(n_points)
         X = formula_design(formula, self.trials, "the trial table", env)
         return BezierRegression.from_design(_MomentData(self.trials, n_points), X, degree, basis,
                                             n_knots, formula)
@@ -917,7 +916,7 @@ def _sum(*parts):
 
 def _profile_sum(part, table, spec, n_points):
     ts = _part_set(part, table, spec)
-    return _grid_profiles(ts._cached_speed_profiles(), ts.offsets, n_points).sum(axis=0)
+    return grid_profiles(ts._cached_speed_profiles(), ts.offsets, n_points).sum(axis=0)
 
 
 def _residual_frame(part, table, spec, n_points, speed, avg, cols):
@@ -1189,12 +1188,10 @@ def report_tables(path, trial="trial", time="time", quat=QUAT_COLUMNS, subject="
     -------
     str
     """
-    from orientreg.report import _cv_arg
-
     with scheduler(scheduler_name):
         dts = read_parquet(path, trial=trial, time=time, quat=tuple(quat))
         tables = [dts.error_table(subject=subject, task=task, degrees=degrees, n_points=n_points)]
-        for c in _cv_arg(cv):
+        for c in _errors.cv_list(cv):
             tab = dts.error_table(subject=subject, task=task, degrees=degrees,
                                   n_points=n_points, cv=c)
             tables.append(tab)
