@@ -21,7 +21,7 @@ from scipy import special
 from orientreg import _synthesis as synth
 from orientreg import bezier
 from orientreg._ragged import QUAT_COLUMNS
-from orientreg._validation import first_ids, integer
+from orientreg._validation import first_ids, integer, work
 from orientreg.extrapolation import PredictionChecks
 from orientreg.formula import design_for
 from orientreg.residuals import SlerpResiduals
@@ -96,8 +96,13 @@ def median_max(dist):
     return float(np.median(dist)) if dist.size else float("nan")
 
 
-def check_n_frames(n_frames):
-    return integer(n_frames, "n_frames", 2)
+def check_n_frames(n_frames, n_trajectories=1):
+    """``n_frames`` (an integer >= 2), with ``n_trajectories`` of that many frames
+    within the work bound."""
+    n = integer(n_frames, "n_frames", 2)
+    work([n_trajectories, n, 4], "trajectories x n_frames x 4 quaternion values",
+         "lower n_sims or n_frames, or simulate in batches of rows")
+    return n
 
 
 def is_profile(s):

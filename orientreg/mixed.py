@@ -35,11 +35,12 @@ from orientreg import bands as _bands
 from orientreg import compat
 from orientreg._display import FrameDisplay, SummaryDisplay
 from orientreg._ragged import layout
-from orientreg._validation import first_ids, integer
+from orientreg._validation import first_ids, integer, work
 from orientreg.extrapolation import checked
 from orientreg.formula import formula_design
 from orientreg._base import (ControlPointResults, DesignModel, TrajectoryPrediction, check_n_frames,
                              select_subset)
+from orientreg.curvetest import results_contrast_curve
 from orientreg.model import BezierRegression
 from orientreg.residuals import SlerpResiduals
 
@@ -959,7 +960,7 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
         start = synth.unit_quaternions(start, m, "start")
         end = synth.unit_quaternions(end, m, "end")
         fn = self._speed(speed, None, exog, m)
-        n = check_n_frames(n_frames)
+        n = check_n_frames(n_frames, m)
         row, _, t, _ = layout(np.full(m, n))
         return self._compose(P, start, end, row, t, fn).reshape(m, n, 4)
 
@@ -1023,6 +1024,8 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
         kc = mod.n_control
         start = synth.unit_quaternions(start, m, "start")
         end = synth.unit_quaternions(end, m, "end")
+        n = check_n_frames(n_frames, n_sims * m)
+        work([n_sims, m, p], "n_sims x rows x control-point values", "lower n_sims")
         mean = np.broadcast_to(X @ self.params.to_numpy(), (n_sims, m, p)).copy()
         if parameter_uncertainty:
             w, V = np.linalg.eigh(self._cov)
@@ -1059,7 +1062,6 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
         exog_row = np.tile(np.arange(m), n_sims)
         base = self._speed(speed, None, exog, m)
         fn = lambda row, t: base(exog_row[row], t)  # noqa: E731
-        n = check_n_frames(n_frames)
         row, _, t, _ = layout(np.full(n_sims * m, n))
         dev = self._deviation(pick[row], t) if within else None
         q = self._compose(P, start[exog_row], end[exog_row], row, t, fn, dev)
@@ -1140,7 +1142,6 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
         >>> cc.effect.shape, bool(cc.excludes_zero.any())
         ((15, 1, 3), True)
         """
-        from orientreg.curvetest import results_contrast_curve
 
         return results_contrast_curve(self, contrast, level=level, t=t, band=band)
 
@@ -1151,6 +1152,8 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
             raise ValueError(f"people must be 'new' or 'known'; got {people!r}")
         mod = self.model
         X, index = mod._design_for(exog)
+        if X.shape[0] == 0:
+            raise ValueError("exog has no rows: give one row of covariates per new trial")
         mean = X @ self.params.to_numpy()
         new_cell = None
         if people == "new":
