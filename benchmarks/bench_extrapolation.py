@@ -13,7 +13,8 @@ body-size models answer:
     (``prediction_band``, Gaussian control points with coefficient
     uncertainty plus bootstrapped within-curve deviations, 2000 draws, one
     call per height with the same seed): its widest point's width and the
-    residual angle it reaches there, against
+    residual angle its curves reach there (``PredictionBand.reach``, the 95%
+    quantile of ``|Z(t)|``), against
     ``orientreg.extrapolation.distortion_radius()``.  The body-size model is
     also fitted as the mixed model (people and person x task levels), whose
     coefficient uncertainty counts people rather than trials.

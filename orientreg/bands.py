@@ -234,8 +234,10 @@ def _bands(mean, draws, t, levels, kind, cones=False, index=None):
         else:
             c, s = _simultaneous(ang, levels, interior)
             cone = [ci[:, None] * s for ci in c]
+    # the residual size |Z(t)| (rotation angle from the identity) a level share of curves stay within
+    reach = np.quantile(np.linalg.norm(draws, axis=-1), levels, axis=0)  # (n_lev, m, n)
     return [PredictionBand(t, mean, lowers[j], uppers[j], levels[j], kind, cone=cone[j],
-                           critical=crit[j], n_sims=draws.shape[0], index=index)
+                           critical=crit[j], n_sims=draws.shape[0], index=index, reach=reach[j])
             for j in range(n_lev)]
 
 
@@ -265,6 +267,12 @@ class PredictionBand:
         Simulated curves the band was calibrated on.
     index : pandas.Index
         Labels of the rows.
+    reach : ndarray, shape (m, n_points), or None
+        Bands from simulated curves: at each time, the ``level`` quantile over
+        the curves of their residual angle ``|Z(t)|`` (rotation from the
+        identity, radians): the residual size a ``level`` share of new
+        curves stays within (the size the tangent-space distortion check is
+        about).
 
     Examples
     --------
@@ -278,7 +286,7 @@ class PredictionBand:
     """
 
     def __init__(self, t, mean, lower, upper, level, kind, cone=None, critical=None, n_sims=None,
-                 index=None):
+                 index=None, reach=None):
         self.t = np.asarray(t, dtype=float)
         self.mean = np.asarray(mean, dtype=float)
         self.lower = np.asarray(lower, dtype=float)
@@ -289,6 +297,7 @@ class PredictionBand:
         self.critical = None if critical is None else np.asarray(critical, dtype=float)
         self.n_sims = n_sims
         self.index = pd.RangeIndex(self.mean.shape[0]) if index is None else pd.Index(index)
+        self.reach = None if reach is None else np.asarray(reach, dtype=float)
 
     def contains(self, curves, row=None, pointwise=False, atol=1e-12):
         """Whether curves lie inside the band.
@@ -359,10 +368,12 @@ class PredictionBand:
             Index the rows.  ``t``: the relative time where the band is widest
             (largest ``|upper - lower|``, the Euclidean norm over the three
             coordinates); ``width`` (radians): that norm; ``angle`` (radians):
-            the largest residual rotation angle inside the band there, the norm
-            of its farthest corner ``max(|lower_c|, |upper_c|)`` per
-            coordinate (the residual size the tangent-space distortion check,
-            :func:`orientreg.extrapolation.distortion_radius`, is about);
+            the residual rotation angle the band's new curves reach there,
+            :attr:`reach` at that time (bands from simulated curves), else
+            (a band built from limits alone) the norm of the band's farthest
+            corner ``max(|lower_c|, |upper_c|)`` per coordinate, an upper
+            bound; the size the tangent-space distortion check,
+            :func:`orientreg.extrapolation.distortion_radius`, is about;
             ``cone`` (radians) at that time when cones were computed.
 
         Examples
@@ -376,8 +387,12 @@ class PredictionBand:
         width = np.linalg.norm(self.upper - self.lower, axis=-1)  # (m, n)
         k = np.argmax(width, axis=1)
         rows = np.arange(len(k))
-        corner = np.maximum(np.abs(self.lower[rows, k]), np.abs(self.upper[rows, k]))
-        out = {"t": self.t[k], "width": width[rows, k], "angle": np.linalg.norm(corner, axis=-1)}
+        if self.reach is not None:
+            angle = self.reach[rows, k]
+        else:
+            corner = np.maximum(np.abs(self.lower[rows, k]), np.abs(self.upper[rows, k]))
+            angle = np.linalg.norm(corner, axis=-1)
+        out = {"t": self.t[k], "width": width[rows, k], "angle": angle}
         if self.cone is not None:
             out["cone"] = self.cone[rows, k]
         return pd.DataFrame(out, index=self.index)

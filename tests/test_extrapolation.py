@@ -261,16 +261,29 @@ def test_large_predicted_residuals_warn_of_distortion():
 
 
 def test_band_widest_point_against_a_loop(res, sr):
-    band = res.prediction_band(sr.trials.iloc[:3], n_sims=200, seed=1, cones=True)
+    from orientreg.bands import band_from_draws
+
+    rows = sr.trials.iloc[:3]
+    draws = res.simulate_curves(rows, 300, seed=1)
+    mean = res.model.evaluate(res.predict(rows))
+    band = band_from_draws(mean, draws, sr.t, level=0.9, cones=True)
     w = band.widest()
     for i in range(3):
         width = [np.linalg.norm(band.upper[i, k] - band.lower[i, k]) for k in range(len(band.t))]
         k = int(np.argmax(width))
-        far = [max(abs(band.lower[i, k, c]), abs(band.upper[i, k, c])) for c in range(3)]
+        sizes = sorted(np.linalg.norm(draws[s, i, k]) for s in range(300))
         assert w["t"].iloc[i] == band.t[k]
         assert w["width"].iloc[i] == pytest.approx(width[k], rel=1e-12)
-        assert w["angle"].iloc[i] == pytest.approx(np.sqrt(sum(f * f for f in far)), rel=1e-12)
+        assert w["angle"].iloc[i] == pytest.approx(np.quantile(sizes, 0.9), rel=1e-12)
         assert w["cone"].iloc[i] == band.cone[i, k]
+    # a band from limits alone: the farthest corner
+    from orientreg.bands import PredictionBand
+
+    hand = PredictionBand(band.t, band.mean, band.lower, band.upper, 0.9, "pointwise")
+    far = np.maximum(np.abs(band.lower), np.abs(band.upper))
+    k = hand.widest()["t"].map(lambda t: int(np.flatnonzero(band.t == t)[0])).to_numpy()
+    np.testing.assert_allclose(hand.widest()["angle"],
+                               np.linalg.norm(far[np.arange(3), k], axis=-1), rtol=1e-12)
 
 
 def _leaves(doc, path=()):
