@@ -190,7 +190,7 @@ def _format(values, precision):
 
 
 def _breaks_line(text):
-    """True when ``text`` holds a character that :meth:`str.splitlines` splits at
+    r"""True when ``text`` holds a character that :meth:`str.splitlines` splits at
     (``\n``, ``\r``, ``\x0b``, ``\x0c``, ``\x1c``-``\x1e``, ``\x85``, ``\u2028``,
     ``\u2029``): :func:`read_sto` could not read such a line back."""
     return len(("a" + text + "a").splitlines()) > 1
@@ -234,7 +234,7 @@ def _write_file(path, head, names, T, Q, precision):
 
 def write_sto(path, table, rate=None, body=None, time="time", quat=QUAT_COLUMNS, precision=None,
               header=None, *, trial=None, imu_suffix=False, label=None):
-    """Write orientations as OpenSim quaternion ``.sto`` files: one per trial.
+    r"""Write orientations as OpenSim quaternion ``.sto`` files: one per trial.
 
     Parameters
     ----------

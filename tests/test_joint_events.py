@@ -195,3 +195,27 @@ def test_cut_events_bad_input():
     # a gap outside every event is no problem
     frame, _ = cut_events(gappy, ev.iloc[[0]])
     assert len(frame) == 21
+
+
+def test_joint_orientation_from_the_readers_tables(tmp_path):
+    # a ROTATION group's table (column segment, untracked frames have no row) ...
+    _, rots = _bodies_table(n=8, names=("thigh", "shank"))
+    thigh, shank = Rotation.from_quat(rots["thigh"]), Rotation.from_quat(rots["shank"])
+    m = np.zeros((4, 4, 2, 8))
+    m[3, 3] = 1
+    m[:3, :3, 0] = thigh.as_matrix().transpose(1, 2, 0)
+    m[:3, :3, 1] = shank.as_matrix().transpose(1, 2, 0)
+    m[:, :, 1, 5] = np.nan
+    rot = orr.io.rotation_frame(m, ["thigh", "shank"], point_rate=100.0)
+    j = joint_orientation(rot, "thigh", "shank")
+    want = (thigh.inv() * shank).as_quat()
+    ok = np.arange(8) != 5
+    assert np.isnan(j[Q].to_numpy()[5]).all()
+    assert np.max(orr.quaternion.angle(j[Q].to_numpy()[ok], want[ok])) < 1e-12
+    # ... and read_sto's (column body), through a file
+    table = pd.DataFrame({"time": np.repeat(np.arange(8) / 100.0, 2),
+                          "body": ["thigh_imu", "shank_imu"] * 8})
+    table[Q] = np.stack([thigh.as_quat(), shank.as_quat()], axis=1).reshape(-1, 4)
+    sto = orr.io.read_sto(orr.io.write_sto(tmp_path / "legs.sto", table))
+    j2 = joint_orientation(sto, "thigh_imu", "shank_imu")
+    assert np.max(orr.quaternion.angle(j2[Q].to_numpy(), want)) < 1e-12
