@@ -777,7 +777,7 @@ class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPoint
         end = synth.unit_quaternions(end, m, "end")
         fn = self._speed(speed, speed_model, exog, m)
         if duration_model is None:
-            n = check_n_frames(n_frames)
+            n = check_n_frames(n_frames, m)
             row, _, t, _ = layout(np.full(m, n))
             q = self._compose(P, start, end, row, t, fn)
             return q.reshape(m, n, 4)
@@ -857,6 +857,8 @@ class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPoint
         k = self.model.n_control
         start = synth.unit_quaternions(start, m, "start")
         end = synth.unit_quaternions(end, m, "end")
+        if duration_model is None:
+            check_n_frames(n_frames, n_sims * m)
 
         scale = None
         if parameter_uncertainty:
@@ -884,7 +886,7 @@ class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPoint
             fn = lambda row, t: base(exog_row[row], t)  # noqa: E731
 
         if duration_model is None:
-            n = check_n_frames(n_frames)
+            n = check_n_frames(n_frames, R)
             n_rows = np.full(R, n)
         else:
             fs = float(fs)
