@@ -284,10 +284,10 @@ def test_model_file_with_100000_components_is_refused_quickly(fits):
 @pytest.mark.parametrize("argv, match", [
     (["--speed-model", "~ C(task)"], "--speed-model is used with --predicted-speed model only"),
     (["--predicted-speed", "average", "--speed-model", "~ 1"], "--speed-model is used with"),
-    (["--parent", "a", "b", "c"], "--parent and --child are used with --c3d only"),
-    (["--child", "a", "b", "c"], "--parent and --child are used with --c3d only"),
+    (["--parent", "a", "b", "c"], "--parent apply to a recording: give --c3d or --sto"),
+    (["--child", "a", "b", "c"], "--child apply to a recording: give --c3d or --sto"),
     (["--c3d", "x.c3d", "--parent", "a", "b", "c", "--child", "d", "e", "f", "--scheduler",
-      "synchronous"], "--scheduler is for parquet --data; --c3d is read in memory"),
+      "synchronous"], "--scheduler is for parquet --data; --c3d and --sto are read in memory"),
     (["--data", "trials.parquet", "--predicted-speed", "average"],
      "--predicted-speed needs the in-memory path"),
     (["--data", "x.csv", "--scheduler", "processes", "--predicted-speed", "model"],
