@@ -23,7 +23,7 @@ from orientreg import bezier
 from orientreg._ragged import QUAT_COLUMNS
 from orientreg._validation import first_ids, integer
 from orientreg.extrapolation import PredictionChecks
-from orientreg.formula import design_for
+from orientreg._design import design_for
 from orientreg.residuals import SlerpResiduals
 from orientreg.speed import BetaSpeedProfile
 from orientreg.trajectory import TrajectorySet

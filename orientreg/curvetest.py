@@ -81,7 +81,7 @@ from scipy import stats
 
 from orientreg import compat
 from orientreg._display import SummaryDisplay
-from orientreg.formula import check_design, formula_design, formula_variables
+from orientreg._design import check_design, formula_design, formula_variables
 from orientreg.plotting import _axes
 from orientreg.residuals import SlerpResiduals
 

@@ -52,7 +52,7 @@ from orientreg import _errors
 from orientreg import diagnostics as dg
 from orientreg._ragged import QUAT_COLUMNS
 from orientreg._validation import check_n_points, integer
-from orientreg.formula import formula_columns, formula_design
+from orientreg._design import formula_columns, formula_design
 from orientreg.mixed import MixedBezierRegression, MixedBezierRegressionResults
 from orientreg.model import BezierRegression
 from orientreg._pipeline import grid_profiles

@@ -35,7 +35,7 @@ from orientreg import quaternion as oq
 from orientreg._progress import progress as _progress
 from orientreg._validation import first_ids, integer
 from orientreg.bezier import curve_distance, fit_curves, fit_degrees
-from orientreg.formula import formula_design, uses_columns
+from orientreg._design import formula_design, uses_columns
 from orientreg.residuals import SlerpResiduals
 from orientreg.speed import relative_time
 from orientreg.timing import SpeedProfileModel

@@ -55,7 +55,7 @@ from orientreg import compat
 from orientreg.diagnostics import tangent_distortion
 from orientreg._display import SummaryDisplay
 from orientreg._validation import first_ids
-from orientreg.formula import as_rows, design_variables
+from orientreg._design import as_rows, design_variables
 
 __all__ = ["Extrapolation", "ExtrapolationWarning", "DistortionWarning", "DISTORTION_TOLERANCE",
            "distortion_radius", "training_summary", "unchecked"]

@@ -37,7 +37,7 @@ from orientreg._display import FrameDisplay, SummaryDisplay
 from orientreg._ragged import layout
 from orientreg._validation import first_ids, integer
 from orientreg.extrapolation import checked
-from orientreg.formula import formula_design
+from orientreg._design import formula_design
 from orientreg._base import (ControlPointResults, DesignModel, TrajectoryPrediction, check_n_frames,
                              select_subset)
 from orientreg.curvetest import results_contrast_curve

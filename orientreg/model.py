@@ -20,7 +20,7 @@ import patsy
 from orientreg import bezier, compat
 from orientreg._validation import first_ids, integer
 from orientreg._base import DesignModel, select_subset
-from orientreg.formula import exog_design, formula_design
+from orientreg._design import exog_design, formula_design
 from orientreg.residuals import SlerpResiduals
 from orientreg.results import BezierRegressionResults
 

@@ -37,7 +37,7 @@ from orientreg._ragged import layout
 from orientreg._validation import first_ids, integer
 from orientreg._version import __version__
 from orientreg.extrapolation import PredictionChecks, checked, training_summary
-from orientreg.formula import (as_rows, check_rows, design_for, design_matrix_from_spec, design_spec,
+from orientreg._design import (as_rows, check_rows, design_for, design_matrix_from_spec, design_spec,
                                design_variables)
 from orientreg.joint import joint_person_covs, joint_residual_cov
 from orientreg.model import BezierRegression

@@ -47,7 +47,7 @@ from orientreg._validation import first_ids
 from orientreg.compat import SimpleTable
 from orientreg.datasets import grasp
 from orientreg.diagnostics import error_table
-from orientreg.formula import quote_name
+from orientreg._design import quote_name
 from orientreg.mixed import MixedBezierRegression
 from orientreg.model import BezierRegression
 from orientreg.trajectory import TrajectorySet

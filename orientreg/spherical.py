@@ -49,7 +49,7 @@ from orientreg._base import ControlPointResults, DesignModel, select_subset
 from orientreg._display import SummaryDisplay
 from orientreg.bezier import BezierCurves, control_point_names
 from orientreg.extrapolation import checked
-from orientreg.formula import exog_design, formula_design
+from orientreg._design import exog_design, formula_design
 from orientreg.residuals import SlerpResiduals
 
 __all__ = ["tangent_basis", "SphericalBezierRegression", "SphericalBezierRegressionResults"]

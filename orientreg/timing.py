@@ -28,7 +28,7 @@ from orientreg import _synthesis as synth
 from orientreg._display import SummaryDisplay
 from orientreg._validation import first_ids, integer
 from orientreg.compat import OLS, fit_multivariate_ls
-from orientreg.formula import as_rows, check_design, check_finite, design_for, formula_design, formula_variables
+from orientreg._design import as_rows, check_design, check_finite, design_for, formula_design, formula_variables
 from orientreg.speed import BetaSpeedProfile
 
 __all__ = [
