@@ -164,8 +164,11 @@ def zero_codes(n):
     return np.zeros(n, dtype=np.intp)
 
 
-def distances(Z, t, preds):
+def distances(Z, t, preds, start=0):
     """``dist(r_i, prediction_i)`` for every trial and prediction, shape (n,) each.
+
+    ``Z`` holds the trials ``start, start + 1, ...`` of the predictions (a
+    chunk of the set, in the streamed table).
 
     One pass over ``Z`` in blocks of trials, every prediction per block.  The
     block is laid out by coordinate and grid point, (3, n_points, trials),
@@ -186,7 +189,7 @@ def distances(Z, t, preds):
             acc = np.empty((m, b - a))
         Zb[...] = Z[a:b].transpose(2, 1, 0)
         for p, o in zip(preds, out):
-            p.block(a, b, bases, Zb, E)
+            p.block(start + a, start + b, bases, Zb, E)
             np.square(E, out=E)
             np.add(E[0], E[1], out=acc)
             acc += E[2]
@@ -251,6 +254,28 @@ def cv_folds(n_trials, k, seed=0):
     folds = np.empty(n_trials, dtype=np.intp)
     folds[np.random.default_rng(seed).permutation(n_trials)] = np.arange(n_trials) % k
     return folds
+
+
+def cv_list(cv):
+    """The cross-validations a report asks for: a string or a list of them (or of ints).
+
+    A string of digits is a k-fold count, anything else a column to leave
+    out level by level; None or empty: in sample only.
+
+    Examples
+    --------
+    >>> cv_list(["subject", "5"])
+    ['subject', 5]
+    >>> cv_list("task"), cv_list(None)
+    (['task'], [])
+    """
+    if isinstance(cv, str):
+        cv = [cv]
+    out = []
+    for c in cv or ():
+        c = str(c)
+        out.append(int(c) if c.isdigit() else c)
+    return out
 
 
 class Folds:

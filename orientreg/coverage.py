@@ -14,8 +14,14 @@ import numpy as np
 import pandas as pd
 
 from orientreg import compat
-from orientreg.bands import _check_kind, _check_level
+from orientreg._display import SummaryDisplay
+from orientreg._validation import BAND_KINDS, check_level, choice, integer, work
+from orientreg.residuals import SlerpResiduals
 from orientreg.extrapolation import unchecked
+from orientreg.bands import _bands
+from orientreg.mixed import MixedBezierRegression, MixedBezierRegressionResults
+from orientreg.model import BezierRegression
+from orientreg.results import BezierRegressionResults
 
 __all__ = ["CoverageResults", "prediction_coverage"]
 
@@ -25,8 +31,6 @@ _CHUNK_VALUES = 4_000_000
 
 def _fitter(model_or_formula, degree):
     """A function ``train -> fitted results with prediction_band``, and its description."""
-    from orientreg.model import BezierRegression
-    from orientreg.results import BezierRegressionResults
 
     if isinstance(model_or_formula, str):
         formula = model_or_formula
@@ -42,7 +46,6 @@ def _fitter(model_or_formula, degree):
         return (lambda train: BezierRegression.from_formula(f, train, degree=d, basis=b,
                                                             n_knots=nk).fit(),
                 f"BezierRegression {f} (degree {d})")
-    from orientreg.mixed import MixedBezierRegression, MixedBezierRegressionResults
 
     if isinstance(model, MixedBezierRegressionResults):
         model = model.model
@@ -99,7 +102,6 @@ def _fold_bands(res, exog, levels, kinds, n_sims, seed, band_kwargs):
     and ``model.evaluate(predict(exog))``: one set of draws for every kind and
     level.  Otherwise one ``prediction_band`` call per kind and level (same seed).
     """
-    from orientreg.bands import _bands
 
     out = {}
     with unchecked():  # held-out rows: a measurement, not a prediction to warn about
@@ -195,10 +197,17 @@ def prediction_coverage(model_or_formula, data, cv="subject", level=(0.5, 0.9, 0
     >>> bool(cov.frame["whole curve"].iloc[0] < 0.9)  # person-level variation is missing
     True
     """
-    levels = [_check_level(x) for x in np.atleast_1d(level)]
-    kinds = [_check_kind(k) for k in ([kind] if isinstance(kind, str) else list(kind))]
-    if isinstance(n_sims, bool) or not isinstance(n_sims, (int, np.integer)) or n_sims < 10:
-        raise ValueError(f"n_sims must be an integer >= 10; got {n_sims!r}")
+    if not isinstance(data, SlerpResiduals):
+        raise ValueError("data must be a SlerpResiduals (TrajectorySet.slerp_residuals()); got "
+                         f"{type(data).__name__}")
+    levels = [check_level(x) for x in np.atleast_1d(np.asarray(level, dtype=object))]
+    kinds = [choice(k, "kind", BAND_KINDS) for k in ([kind] if isinstance(kind, str) else list(kind))]
+    if not levels or not kinds:
+        raise ValueError(f"give at least one level and one kind; got level={level!r}, "
+                         f"kind={kind!r}")
+    n_sims = integer(n_sims, "n_sims", 10)
+    work([n_sims, data.tangent.shape[1], 3], "n_sims x n_points x 3 simulated values of a row",
+         "lower n_sims")
     fit, what = _fitter(model_or_formula, degree)
     codes, names, desc = _fold_codes(data.trials, cv)
     trials = data.trials
@@ -229,7 +238,7 @@ def prediction_coverage(model_or_formula, data, cv="subject", level=(0.5, 0.9, 0
     return CoverageResults(frame, by_fold, desc, what, n_trials=len(trials), n_sims=int(n_sims))
 
 
-class CoverageResults:
+class CoverageResults(SummaryDisplay):
     """Pointwise and whole-curve coverage of prediction bands for held-out trials.
 
     Attributes
@@ -274,12 +283,6 @@ class CoverageResults:
             "whole curve: fraction of held-out curves inside at every interior point.",
         ])
         return smry
-
-    def _repr_html_(self):
-        return self.summary().as_html()
-
-    def __str__(self):
-        return self.summary().as_text()
 
     def __repr__(self):
         return f"<CoverageResults: {len(self.frame)} bands, {self.cv}, {self.n_trials} trials>"
