@@ -134,7 +134,7 @@ def child(mode, path, cv, malloc_trim):
         out["partitions"] = dts.frame.npartitions
         out["tasks"] = _per_task({k: v for k, v in durations.items()
                                   if k.lstrip("_").startswith(("scan", "pass", "add"))})
-    out["table"] = tab.frame.to_numpy().tolist()
+    out["table"] = tab.in_sample.to_numpy().tolist()
     out["cv_table"] = tab.cv_frame.to_numpy().tolist()
     print(json.dumps(out))
 
@@ -180,6 +180,8 @@ def main(argv=None):
             runs[mode] = r
             peaks = ", ".join(f"{x / 2**20:.0f}" for x in r["peak"])
             line = f"  {mode:12s} {r['wall']:8.2f} s   peak MB per process/worker: {peaks}"
+            if "client_peak" in r:
+                line += f" (client {r['client_peak'] / 2**20:.0f})"
             if "memory" in runs and mode != "memory":
                 ref = np.r_[np.ravel(runs["memory"]["table"]), np.ravel(runs["memory"]["cv_table"])]
                 got = np.r_[np.ravel(r["table"]), np.ravel(r["cv_table"])]

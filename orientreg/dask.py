@@ -18,8 +18,8 @@ Cost model (``n`` trials, ``P`` partitions):
 
 * opening: one pass reading the trial column only (the ids of every
   partition, to check that no trial spans two partitions), and when one does,
-  one shuffle (``set_index`` on the trial column: a sort of all rows, every
-  frame moves once) and the pass again;
+  one hash shuffle on the trial column (every frame moves once) and the
+  pass again;
 * :meth:`DaskTrajectorySet.error_table`: two passes over the frames; the
   first moves the speed-profile sums (``n_points`` floats per partition) and
   the group sums of the curves and control points (per partition, one row of
@@ -51,13 +51,12 @@ from orientreg import bezier
 from orientreg import _errors
 from orientreg import diagnostics as dg
 from orientreg._ragged import QUAT_COLUMNS
-from orientreg._validation import integer
-from orientreg.formula import formula_columns, formula_design
+from orientreg._validation import check_n_points, integer
+from orientreg._design import formula_columns, formula_design
 from orientreg.mixed import MixedBezierRegression, MixedBezierRegressionResults
 from orientreg.model import BezierRegression
-from orientreg.residuals import _grid_profiles
+from orientreg._pipeline import grid_profiles
 from orientreg.results import BezierRegressionResults
-from orientreg.speed import _check_n_points
 from orientreg.trajectory import TrajectorySet, _align_trials
 
 __all__ = ["DaskTrajectorySet", "DaskBezierRegressionResults", "DaskMixedBezierRegressionResults",
@@ -118,9 +117,8 @@ def from_dask_dataframe(ddf, trial="trial", time="time", quat=QUAT_COLUMNS, tria
         already do (one file per recording, say, or a frame indexed by trial
         with known divisions) they are kept; this is checked by one pass
         that reads the trial column only.  Otherwise the frame is
-        repartitioned by ``ddf.set_index(trial)``: one shuffle, which moves
-        every row once (a sort by trial id over the cluster), then the check
-        again.
+        repartitioned by ``ddf.shuffle(on=trial)``: one hash shuffle, which
+        moves every row once, then the check again.
 
     Raises
     ------
@@ -173,16 +171,21 @@ def _part_set(part, table, spec):
 
 
 def _by_trial(ddf, trial):
-    """``ddf`` sorted by trial id across partitions: one shuffle (``set_index``).
+    """``ddf`` with every trial in one partition: one hash shuffle on the trial column.
 
-    The shuffle method follows the scheduler active when the set is opened:
-    dask's choice (peer to peer) under a distributed client, task-based
-    otherwise (the synchronous or local schedulers, even with a client open);
-    later computations on the set should use the same kind of scheduler.
+    ``shuffle(on=trial)`` sends each row to the partition of its trial id's
+    hash, whatever the input's layout (a trial cut across files, rows
+    alternating between files, a trial continued in a third file): unlike
+    ``set_index``, which on parquet input may keep the partitions as they
+    are when it believes them sorted.  The shuffle method follows the
+    scheduler active when the set is opened: dask's choice (peer to peer)
+    under a distributed client, task-based otherwise (the synchronous or
+    local schedulers, even with a client open); later computations on the
+    set should use the same kind of scheduler.
     """
     if trial == ddf.index.name:  # an index without known divisions
         ddf = ddf.reset_index()
-    return ddf.set_index(trial, drop=True, shuffle_method=_shuffle_method())
+    return ddf.shuffle(on=trial, npartitions=ddf.npartitions, shuffle_method=_shuffle_method())
 
 
 def _shuffle_method():
@@ -223,7 +226,7 @@ def _add(*parts):
 def _pass_sums(part, table, spec, n_points, degrees, requests):
     """Speed-profile sums and group sums of the curves ``Z`` and control points ``Y``."""
     ts = _part_set(part, table, spec)
-    on_grid = _grid_profiles(ts._cached_speed_profiles(), ts.offsets, n_points)
+    on_grid = grid_profiles(ts._cached_speed_profiles(), ts.offsets, n_points)
     Z, Y = _curves_and_points(ts, n_points, degrees)[:2]
     X = {"Z": Z, "Y": Y}
     return on_grid.sum(axis=0), [_sparse_sum(codes, X[name][rows] if rows is not None else X[name])
@@ -474,8 +477,8 @@ class DaskTrajectorySet:
             ddf = _by_trial(ddf, trial)
             self.repartitioned = True
             ids = self._scan(ddf, trials)
-            if ids is None:  # pragma: no cover - set_index keeps equal keys together
-                raise RuntimeError("set_index left a trial in two partitions")
+            if ids is None:  # pragma: no cover - a hash shuffle keeps equal keys together
+                raise RuntimeError("the shuffle by trial id left a trial in two partitions")
         self.frame = ddf
 
     def _scan(self, ddf, trials):
@@ -484,6 +487,16 @@ class DaskTrajectorySet:
         lift = (time, quat) if trials is None else None
         parts = dask.compute(*[dask.delayed(_scan)(p, trial, lift) for p in ddf.to_delayed()])
         all_ids = pd.Index(np.concatenate([np.asarray(p[0]) for p in parts]), name=trial)
+        if pd.api.types.infer_dtype(all_ids, skipna=False) in ("mixed", "mixed-integer"):
+            first = {}  # type name -> (partition, an id of that type)
+            for i, p in enumerate(parts):
+                for v in p[0]:
+                    first.setdefault(type(v).__name__, (i, v))
+            seen = ", ".join(f"{k} ({v!r} in partition {i})" for k, (i, v) in first.items())
+            raise ValueError(
+                f"column {trial!r} holds trial ids of several types across the files or "
+                f"partitions: {seen}; give every file one type (all text or all integers)"
+            )
         if not all_ids.is_unique:
             return None
         order = all_ids.sort_values()
@@ -550,7 +563,10 @@ class DaskTrajectorySet:
         Returns
         -------
         dask.dataframe.DataFrame
-            One row per trial (index = trial id), columns ``duration``,
+            One row per trial (index = trial id, sorted within each
+            partition; partitions in their order, so after the shuffle of
+            a set whose trials spanned partitions ``.compute().sort_index()``
+            gives the in-memory order), columns ``duration``,
             ``n_frames`` then the curve flattened by grid point and
             coordinate: ``x0, y0, z0, x1, ...``, so that
             ``out.iloc[:, 2:].to_numpy().reshape(-1, n_points, 3)`` is the
@@ -560,7 +576,7 @@ class DaskTrajectorySet:
         """
         if speed not in ("empirical", "average", "beta"):
             raise ValueError(f"speed must be 'empirical', 'average' or 'beta'; got {speed!r}")
-        n_points = _check_n_points(n_points)
+        n_points = check_n_points(n_points)
         avg = self.average_profile(n_points) if speed == "average" else None
         cols = ["duration", "n_frames"] + [f"{c}{k}" for k in range(n_points) for c in "xyz"]
         meta = pd.DataFrame({c: pd.Series(dtype=float) for c in cols})
@@ -605,7 +621,7 @@ class DaskTrajectorySet:
                                  f"{list(self.trials.columns)}")
         T = self.trials
         n = len(T)
-        m = _check_n_points(n_points)
+        m = check_n_points(n_points)
         plan = _errors.Table1Plan(T, subject, task, degrees, m, cv, seed)
         degrees = plan.degrees
         (s, _), (j, j_levels) = plan.subject_codes, plan.task_codes
@@ -695,7 +711,7 @@ class DaskTrajectorySet:
     def _moment_design(self, formula, degree, basis, n_knots, n_points, env):
         """A :class:`~orientreg.BezierRegression` with the design and no responses
         (``endog``, ``control_points`` None; ``data`` the trial table and grid)."""
-        n_points = _check_n_points(n_points)
+        n_points = check_n_points(n_points)
         X = formula_design(formula, self.trials, "the trial table", env)
         return BezierRegression.from_design(_MomentData(self.trials, n_points), X, degree, basis,
                                             n_knots, formula)
@@ -900,7 +916,7 @@ def _sum(*parts):
 
 def _profile_sum(part, table, spec, n_points):
     ts = _part_set(part, table, spec)
-    return _grid_profiles(ts._cached_speed_profiles(), ts.offsets, n_points).sum(axis=0)
+    return grid_profiles(ts._cached_speed_profiles(), ts.offsets, n_points).sum(axis=0)
 
 
 def _residual_frame(part, table, spec, n_points, speed, avg, cols):
@@ -1172,12 +1188,10 @@ def report_tables(path, trial="trial", time="time", quat=QUAT_COLUMNS, subject="
     -------
     str
     """
-    from orientreg.report import _cv_arg
-
     with scheduler(scheduler_name):
         dts = read_parquet(path, trial=trial, time=time, quat=tuple(quat))
         tables = [dts.error_table(subject=subject, task=task, degrees=degrees, n_points=n_points)]
-        for c in _cv_arg(cv):
+        for c in _errors.cv_list(cv):
             tab = dts.error_table(subject=subject, task=task, degrees=degrees,
                                   n_points=n_points, cv=c)
             tables.append(tab)

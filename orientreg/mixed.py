@@ -33,12 +33,14 @@ from orientreg import _reml
 from orientreg import _synthesis as synth
 from orientreg import bands as _bands
 from orientreg import compat
+from orientreg._display import FrameDisplay, SummaryDisplay
 from orientreg._ragged import layout
-from orientreg._validation import first_ids, integer
+from orientreg._validation import first_ids, integer, work
 from orientreg.extrapolation import checked
-from orientreg.formula import formula_design
+from orientreg._design import formula_design
 from orientreg._base import (ControlPointResults, DesignModel, TrajectoryPrediction, check_n_frames,
                              select_subset)
+from orientreg.curvetest import results_contrast_curve
 from orientreg.model import BezierRegression
 from orientreg.residuals import SlerpResiduals
 from orientreg.results import MarginalityWarning, term_hypotheses
@@ -493,7 +495,7 @@ def _example_data(seed=0):
 
 
 # ---------------------------------------------------------------------- results
-class MixedBezierRegressionResults(TrajectoryPrediction, ControlPointResults):
+class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPointResults):
     """Estimates, tests and predictions of a :class:`MixedBezierRegression`.
 
     Not built directly: :meth:`MixedBezierRegression.fit` returns it.
@@ -947,9 +949,6 @@ class MixedBezierRegressionResults(TrajectoryPrediction, ControlPointResults):
         smry.add_extra_txt(notes)
         return smry
 
-    def _repr_html_(self):
-        return self.summary().as_html()
-
     def __repr__(self):
         return f"<MixedBezierRegressionResults: {self.model!r}>"
 
@@ -1070,7 +1069,7 @@ class MixedBezierRegressionResults(TrajectoryPrediction, ControlPointResults):
         start = synth.unit_quaternions(start, m, "start")
         end = synth.unit_quaternions(end, m, "end")
         fn = self._speed(speed, None, exog, m)
-        n = check_n_frames(n_frames)
+        n = check_n_frames(n_frames, m)
         row, _, t, _ = layout(np.full(m, n))
         return self._compose(P, start, end, row, t, fn).reshape(m, n, 4)
 
@@ -1134,6 +1133,8 @@ class MixedBezierRegressionResults(TrajectoryPrediction, ControlPointResults):
         kc = mod.n_control
         start = synth.unit_quaternions(start, m, "start")
         end = synth.unit_quaternions(end, m, "end")
+        n = check_n_frames(n_frames, n_sims * m)
+        work([n_sims, m, p], "n_sims x rows x control-point values", "lower n_sims")
         mean = np.broadcast_to(X @ self.params.to_numpy(), (n_sims, m, p)).copy()
         if parameter_uncertainty:
             w, V = np.linalg.eigh(self._cov)
@@ -1170,7 +1171,6 @@ class MixedBezierRegressionResults(TrajectoryPrediction, ControlPointResults):
         exog_row = np.tile(np.arange(m), n_sims)
         base = self._speed(speed, None, exog, m)
         fn = lambda row, t: base(exog_row[row], t)  # noqa: E731
-        n = check_n_frames(n_frames)
         row, _, t, _ = layout(np.full(n_sims * m, n))
         dev = self._deviation(pick[row], t) if within else None
         q = self._compose(P, start[exog_row], end[exog_row], row, t, fn, dev)
@@ -1251,7 +1251,6 @@ class MixedBezierRegressionResults(TrajectoryPrediction, ControlPointResults):
         >>> cc.effect.shape, bool(cc.excludes_zero.any())
         ((15, 1, 3), True)
         """
-        from orientreg.curvetest import results_contrast_curve
 
         return results_contrast_curve(self, contrast, level=level, t=t, band=band)
 
@@ -1264,6 +1263,8 @@ class MixedBezierRegressionResults(TrajectoryPrediction, ControlPointResults):
             raise ValueError(f"people must be 'new' or 'known'; got {people!r}")
         mod = self.model
         X, index = mod._design_for(exog)
+        if X.shape[0] == 0:
+            raise ValueError("exog has no rows: give one row of covariates per new trial")
         mean = X @ self.params.to_numpy()
         if people == "new":
             cov = sum(c.to_numpy() for c in self.cov_re.values()) + self.cov_resid.to_numpy()
@@ -1484,7 +1485,7 @@ def wald_f(W, r, p, nu):
     return float(F), float(d2), float(stats.f.sf(F, q, d2))
 
 
-class WaldTestTerms:
+class WaldTestTerms(FrameDisplay):
     """Term-wise Wald tests of a mixed model (:meth:`MixedBezierRegressionResults.wald_test_terms`).
 
     Attributes
@@ -1496,14 +1497,6 @@ class WaldTestTerms:
 
     def __init__(self, table):
         self.table = table
-
-    def __str__(self):
-        return self.table.to_string()
-
-    __repr__ = __str__
-
-    def _repr_html_(self):
-        return self.table.to_html()
 
 
 class MixedSpec:

@@ -34,13 +34,15 @@ from orientreg import quaternion as oq
 from orientreg import bands as _bands
 from orientreg._model_schema import check_model_document, parse_model_json
 from orientreg._ragged import layout
-from orientreg._validation import first_ids, integer
+from orientreg._validation import first_ids, integer, work
 from orientreg._version import __version__
 from orientreg.extrapolation import PredictionChecks, checked, training_summary
-from orientreg.formula import (as_rows, check_rows, design_for, design_matrix_from_spec, design_spec,
+from orientreg._design import (as_rows, check_rows, design_for, design_matrix_from_spec, design_spec,
                                design_variables)
+from orientreg.joint import joint_person_covs, joint_residual_cov
 from orientreg.model import BezierRegression
 from orientreg.timing import SPEED_SCALES, DurationModel, SpeedProfileModel, _check_scale, _speed_from_linear
+from orientreg.within import WithinComponents, within_components
 
 __all__ = ["TrajectoryModel", "design_spec", "design_matrix_from_spec", "FORMAT", "FORMAT_VERSION"]
 
@@ -230,7 +232,6 @@ class TrajectoryModel(PredictionChecks):
         self._training = _training_of(shape, speed, duration)
         self._within = None
         if getattr(shape, "_within", None) is not None:
-            from orientreg.within import within_components
 
             self._within = within_components(shape._within, shape.model.data.t)
 
@@ -405,13 +406,11 @@ class TrajectoryModel(PredictionChecks):
         if groups is not None:
             if not joint:
                 raise ValueError("groups= fits the joint vector as a mixed model: it needs joint=True")
-            from orientreg.joint import joint_person_covs
 
             fit = joint_person_covs(shape_res, speed_res, dur_res, groups=groups)
             joint_cov = fit["cov_resid"].to_numpy()
             person_covs = {g: c.to_numpy() for g, c in fit["cov_re"].items()}
         elif joint:
-            from orientreg.joint import joint_residual_cov
 
             joint_cov = joint_residual_cov(shape_res, speed_res, dur_res)
         return cls(shape_res, speed_res, dur_res, fs=fs, joint_cov=joint_cov, person_covs=person_covs)
@@ -439,11 +438,12 @@ class TrajectoryModel(PredictionChecks):
     def _check_finite(self, what, values):
         if values is None:
             return values
-        limit = self.max_control_point if what == "shape" else np.inf
+        bounded = what in ("shape", "within-curve deviation")
+        limit = self.max_control_point if bounded else np.inf
         ok = np.abs(values) <= limit  # False for NaN and inf
         bad = ~ok.reshape(len(values), -1).all(axis=1)
         if bad.any():
-            size = "finite" if what != "shape" else f"finite and within {limit:g} rad"
+            size = f"finite and within {limit:g} rad" if bounded else "finite"
             raise ValueError(
                 f"the {what} model's prediction is not {size} for trajectories at positions "
                 f"{first_ids(np.flatnonzero(bad))}: check its coefficients and the covariates"
@@ -659,7 +659,7 @@ class TrajectoryModel(PredictionChecks):
         n = self._frame_counts(log_d, n_frames, fs, n_sims * m)
         dev = None
         if within and self._within is not None:
-            dev = self._within.draw(n_sims * m, rng)
+            dev = self._check_finite("within-curve deviation", self._within.draw(n_sims * m, rng))
         start, end = np.tile(start, (n_sims, 1)), np.tile(end, (n_sims, 1))
         time, q, rows = self._compose(P, eta_s, n, start, end, fs, dev)
         out = _frame(np.tile(exog.index, n_sims)[rows], time, q)
@@ -823,10 +823,11 @@ class TrajectoryModel(PredictionChecks):
         (1, 50, 3)
         """
         exog = as_rows(exog)
-        if isinstance(n_points, bool) or not isinstance(n_points, (int, np.integer)) or n_points < 3:
-            raise ValueError(f"n_points must be an integer >= 3; got {n_points!r}")
-        integer(n_sims, "n_sims", 1)
-        t = np.linspace(0.0, 1.0, int(n_points))
+        n_points = integer(n_points, "n_points", 3)
+        n_sims = integer(n_sims, "n_sims", 1)
+        work([n_sims, len(exog), n_points, 3], "n_sims x rows x n_points x 3 simulated values",
+             "lower n_sims or n_points, or ask for fewer rows at a time")
+        t = np.linspace(0.0, 1.0, n_points)
         basis = bezier.design_matrix(t, self.degree)
         P = self._shape.linear(exog)
         dev = self._within.on_grid(t) if (within and self._within is not None) else None
@@ -1164,7 +1165,6 @@ def _joint_to_dict(model, out):
 
 def _joint_from_dict(model, spec):
     """Read ``within``, ``joint_cov`` and ``person_covs`` of a version-2 file (a version-1 file has none)."""
-    from orientreg.within import WithinComponents
 
     model._joint = model._within = model._person = None
     wd = spec.get("within")

@@ -31,7 +31,7 @@ from orientreg._progress import progress as _progress
 from orientreg.curvetest import results_contrast_curve
 from orientreg.extrapolation import checked
 
-__all__ = ["BezierRegressionResults", "MarginalityWarning"]
+__all__ = ["BezierRegressionResults", "MarginalityWarning", "MVTestResults"]
 
 
 class MarginalityWarning(UserWarning):
@@ -150,6 +150,19 @@ def term_hypotheses(design_info, exog_names, typ, metric, skip_intercept_test=Fa
             L = L1
         hyps.append([term.name(), L])
     return hyps
+
+
+class MVTestResults(SummaryDisplay, compat.MultivariateTestResults):
+    """The MANOVA tests of :meth:`BezierRegressionResults.mv_test`.
+
+    statsmodels' ``MultivariateTestResults`` (same attributes, ``res["C(task)"]["stat"]``,
+    ``summary()``, ``summary_frame``), shown by its summary: as text by ``print`` and
+    ``repr``, as HTML tables in a notebook (statsmodels' own class has no HTML form, so
+    a notebook showed a bare repr).
+    """
+
+    def __repr__(self):
+        return self._text()
 
 
 class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPointResults):
@@ -469,8 +482,10 @@ class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPoint
 
         Returns
         -------
-        statsmodels.multivariate.multivariate_ols.MultivariateTestResults
-            ``res.mv_test()["C(task)"]["stat"]`` is the table of statistics.
+        MVTestResults
+            statsmodels' ``MultivariateTestResults``, shown as HTML tables in a
+            notebook; ``res.mv_test()["C(task)"]["stat"]`` is the table of
+            statistics.
 
         Warns
         -----
@@ -516,7 +531,8 @@ class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPoint
                 )
         elif typ is not None:
             raise ValueError("give hypotheses or typ, not both")
-        return self._sm.mv_test(hypotheses)
+        mv = self._sm.mv_test(hypotheses)
+        return MVTestResults(mv.results, mv.endog_names, mv.exog_names)
 
     def wald_test_terms(self, skip_intercept_test=False, typ=None):
         """Joint Wald F test of each formula term over all control-point coordinates.
@@ -821,7 +837,7 @@ class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPoint
         end = synth.unit_quaternions(end, m, "end")
         fn = self._speed(speed, speed_model, exog, m)
         if duration_model is None:
-            n = check_n_frames(n_frames)
+            n = check_n_frames(n_frames, m)
             row, _, t, _ = layout(np.full(m, n))
             q = self._compose(P, start, end, row, t, fn)
             return q.reshape(m, n, 4)
@@ -901,6 +917,8 @@ class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPoint
         k = self.model.n_control
         start = synth.unit_quaternions(start, m, "start")
         end = synth.unit_quaternions(end, m, "end")
+        if duration_model is None:
+            check_n_frames(n_frames, n_sims * m)
 
         scale = None
         if parameter_uncertainty:
@@ -928,7 +946,7 @@ class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPoint
             fn = lambda row, t: base(exog_row[row], t)  # noqa: E731
 
         if duration_model is None:
-            n = check_n_frames(n_frames)
+            n = check_n_frames(n_frames, R)
             n_rows = np.full(R, n)
         else:
             fs = float(fs)

@@ -242,7 +242,7 @@ def test_api_page_lists_every_public_function_and_class():
 
 #: Pages whose text shows a result, and the fewest figures the build draws on each.
 RESULT_PAGES = {"getting_started": 4, "mixed": 1, "bands": 1, "curvetest": 4, "reproduction": 5,
-                "large": 1}
+                "large": 1, "extrapolation": 2}
 
 
 def test_result_pages_have_figures_with_captions(site):
@@ -276,3 +276,13 @@ def test_bands_table_rows_are_whole(site):
         cells = [re.sub(r"<[^>]+>", "", c).strip()
                  for c in re.findall(r"<t[dh]\b.*?</t[dh]>", row, flags=re.S)]
         assert len(cells) == 4 and all(cells), cells
+
+
+@pytest.mark.skipif(
+    not _have("orientreg.trajectory", "orientreg.model", "orientreg.diagnostics", "ezc3d",
+              "matplotlib"),
+    reason="the report page needs the pipeline and the c3d extra",
+)
+def test_report_page_examples():
+    """docs/report.rst: a .sto with events and a C3D ROTATION recording, end to end."""
+    _run_doctests("report.rst")
