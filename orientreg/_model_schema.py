@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from orientreg.timing import SPEED_SCALES
+from orientreg._synthesis import SPEED_SCALES
 
 MAX_DEGREE = 20
 MAX_FS = 1e6  # frames per second

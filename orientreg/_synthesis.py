@@ -245,3 +245,38 @@ def compose(start, end, alpha, basis, P, row, deviation=None):
     if deviation is not None:
         curve = curve + deviation
     return oq.qmul(oq.slerp(start[row], end[row], alpha), oq.expmap(curve))
+
+
+#: Modelling scales of the speed model: name -> names of the two responses.
+SPEED_SCALES = {
+    "log": ("log_a", "log_b"),
+    "mean_concentration": ("logit_mean", "log_concentration"),
+}
+
+# --------------------------------------------------------------------------
+# Scales: (a, b) <-> the linear-predictor scale.  One pair of functions, used by
+# the speed model's results (orientreg.timing) and by the predictor bundle (and described
+# in its JSON).
+# --------------------------------------------------------------------------
+def speed_to_linear(a, b, scale):
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    if scale == "log":
+        return np.stack([np.log(a), np.log(b)], axis=-1)
+    return np.stack([np.log(a) - np.log(b), np.log(a + b)], axis=-1)
+
+
+def speed_from_linear(eta, scale):
+    """``eta`` (..., 2) on the modelling scale -> ``(a, b)`` each (...)."""
+    eta = np.asarray(eta, dtype=float)
+    if scale == "log":
+        return np.exp(eta[..., 0]), np.exp(eta[..., 1])
+    mean = special.expit(eta[..., 0])
+    conc = np.exp(eta[..., 1])
+    return mean * conc, (1.0 - mean) * conc
+
+
+def check_speed_scale(scale):
+    if scale not in SPEED_SCALES:
+        raise ValueError(f"scale must be one of {sorted(SPEED_SCALES)}; got {scale!r}")
+    return scale

@@ -161,6 +161,31 @@ def trial_table(trials, n, unit="trial", count="trials", name="trial", unique=Tr
     return trials
 
 
+def align_trials(trials, ids, trial):
+    """The per-trial table keyed and ordered like ``ids`` (a pandas Index of trial ids)."""
+    import pandas as pd
+
+    if not isinstance(trials, pd.DataFrame):
+        raise ValueError("trials must be a pandas DataFrame keyed by trial id")
+    table = trials.set_index(trial) if trial in trials.columns else trials.copy()
+    table.index.name = trial
+    if not table.index.is_unique:
+        dup = table.index[table.index.duplicated()].unique()
+        raise ValueError(f"trials table repeats trial ids {first_ids(dup)}")
+    in_frame = table.index.isin(ids)
+    in_table = ids.isin(table.index)
+    if not in_table.all() or not in_frame.all():
+        parts = []
+        if not in_table.all():
+            parts.append(f"trials missing from the trials table: {first_ids(ids[~in_table])}")
+        if not in_frame.all():
+            parts.append(f"trials with no frames: {first_ids(table.index[~in_frame])}")
+        raise ValueError("; ".join(parts))
+    out = table if table.index.equals(ids) else table.loc[ids]  # table is our own copy
+    out.index = ids
+    return out
+
+
 def check_n_points(n_points):
     """``n_points`` of a grid of curves: an integer, at least 3."""
     return integer(n_points, "n_points", 3)

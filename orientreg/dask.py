@@ -51,13 +51,13 @@ from orientreg import bezier
 from orientreg import _errors
 from orientreg import diagnostics as dg
 from orientreg._ragged import QUAT_COLUMNS
-from orientreg._validation import check_n_points, integer
+from orientreg._validation import align_trials, check_n_points, integer
 from orientreg._design import formula_columns, formula_design
 from orientreg.mixed import MixedBezierRegression, MixedBezierRegressionResults
 from orientreg.model import BezierRegression
 from orientreg._pipeline import grid_profiles
 from orientreg.results import BezierRegressionResults
-from orientreg.trajectory import TrajectorySet, _align_trials
+from orientreg.trajectory import TrajectorySet
 
 __all__ = ["DaskTrajectorySet", "DaskBezierRegressionResults", "DaskMixedBezierRegressionResults",
            "read_parquet", "from_dask_dataframe", "scheduler", "report_tables"]
@@ -510,7 +510,7 @@ class DaskTrajectorySet:
             table = table.loc[order] if len(table) else table
             table.index.name = trial
         else:
-            table = _align_trials(trials, order, trial)
+            table = align_trials(trials, order, trial)
         self.trials = table
         self.n_trials = len(order)
         self._pos = [order.get_indexer(p[0]) for p in parts]  # positions of each partition

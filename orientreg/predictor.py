@@ -41,7 +41,8 @@ from orientreg._design import (as_rows, check_rows, design_for, design_matrix_fr
                                design_variables)
 from orientreg.joint import joint_person_covs, joint_residual_cov
 from orientreg.model import BezierRegression
-from orientreg.timing import SPEED_SCALES, DurationModel, SpeedProfileModel, _check_scale, _speed_from_linear
+from orientreg._synthesis import SPEED_SCALES, check_speed_scale, speed_from_linear
+from orientreg.timing import DurationModel, SpeedProfileModel
 from orientreg.within import WithinComponents, within_components
 
 __all__ = ["TrajectoryModel", "design_spec", "design_matrix_from_spec", "FORMAT", "FORMAT_VERSION"]
@@ -491,7 +492,7 @@ class TrajectoryModel(PredictionChecks):
     def _beta(self, eta_speed):
         """The Beta parameters (a, b) of the speed model, refused unless finite and positive."""
         with np.errstate(over="ignore", under="ignore"):
-            a, b = _speed_from_linear(eta_speed, self.speed_scale)
+            a, b = speed_from_linear(eta_speed, self.speed_scale)
         bad = ~((a > 0) & (b > 0) & np.isfinite(a) & np.isfinite(b))
         if bad.any():
             raise ValueError(
@@ -1079,7 +1080,7 @@ class TrajectoryModel(PredictionChecks):
             shape_linear=_Linear(sh["design"], sh["coefficients"], sh["cov_resid"]),
             speed_linear=None if sp is None else _Linear(sp["design"], sp["coefficients"],
                                                          sp["cov_resid"]),
-            speed_scale=None if sp is None else _check_scale(sp["scale"]),
+            speed_scale=None if sp is None else check_speed_scale(sp["scale"]),
             duration_linear=None if du is None else _Linear(du["design"], du["coefficients"],
                                                             [[du["sigma2"]]]),
             duration_factors=None if du is None else {

@@ -22,9 +22,10 @@ import warnings
 
 import numpy as np
 import pandas as pd
-from scipy import special, stats
+from scipy import stats
 
 from orientreg import _synthesis as synth
+from orientreg._synthesis import SPEED_SCALES, check_speed_scale, speed_from_linear, speed_to_linear
 from orientreg._display import SummaryDisplay
 from orientreg._validation import first_ids, integer
 from orientreg.compat import OLS, fit_multivariate_ls
@@ -38,40 +39,6 @@ __all__ = [
     "DurationResults",
     "SPEED_SCALES",
 ]
-
-#: Modelling scales of the speed model: name -> names of the two responses.
-SPEED_SCALES = {
-    "log": ("log_a", "log_b"),
-    "mean_concentration": ("logit_mean", "log_concentration"),
-}
-
-# --------------------------------------------------------------------------
-# Scales: (a, b) <-> the linear-predictor scale.  One pair of functions, used by
-# the results here and by the predictor bundle (and described in its JSON).
-# --------------------------------------------------------------------------
-def _speed_to_linear(a, b, scale):
-    a = np.asarray(a, dtype=float)
-    b = np.asarray(b, dtype=float)
-    if scale == "log":
-        return np.stack([np.log(a), np.log(b)], axis=-1)
-    return np.stack([np.log(a) - np.log(b), np.log(a + b)], axis=-1)
-
-
-def _speed_from_linear(eta, scale):
-    """``eta`` (..., 2) on the modelling scale -> ``(a, b)`` each (...)."""
-    eta = np.asarray(eta, dtype=float)
-    if scale == "log":
-        return np.exp(eta[..., 0]), np.exp(eta[..., 1])
-    mean = special.expit(eta[..., 0])
-    conc = np.exp(eta[..., 1])
-    return mean * conc, (1.0 - mean) * conc
-
-
-def _check_scale(scale):
-    if scale not in SPEED_SCALES:
-        raise ValueError(f"scale must be one of {sorted(SPEED_SCALES)}; got {scale!r}")
-    return scale
-
 
 # --------------------------------------------------------------------------
 # Designs: a patsy right-hand side over the trial table, built and checked by
@@ -274,11 +241,11 @@ class SpeedProfileModel(_TimingModel):
     """
 
     def __init__(self, trials, formula="~ 1", scale="log"):
-        self.scale = _check_scale(scale)
+        self.scale = check_speed_scale(scale)
         self._setup(trials, formula, ["beta_a", "beta_b"])
         self.endog_names = list(SPEED_SCALES[self.scale])
         self.endog = pd.DataFrame(
-            _speed_to_linear(self.trials["beta_a"], self.trials["beta_b"], self.scale),
+            speed_to_linear(self.trials["beta_a"], self.trials["beta_b"], self.scale),
             index=self.trials.index,
             columns=self.endog_names,
         )
@@ -486,7 +453,7 @@ class SpeedProfileResults(_TimingResults):
         eta = self._linear(exog)
         if which == "linear":
             return pd.DataFrame(eta, index=exog.index, columns=self.model.endog_names)
-        a, b = _speed_from_linear(eta, self.scale)
+        a, b = speed_from_linear(eta, self.scale)
         if which == "shape":
             return pd.DataFrame({"a": a, "b": b}, index=exog.index)
         if which == "profile":
@@ -524,7 +491,7 @@ class SpeedProfileResults(_TimingResults):
         [(5, 3), (5, 3)]
         """
         eta = self._simulate_linear(exog, n_sims, seed, parameter_uncertainty, rng, params_uncertainty)
-        return _speed_from_linear(eta, self.scale)
+        return speed_from_linear(eta, self.scale)
 
 
 # --------------------------------------------------------------------------

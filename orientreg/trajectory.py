@@ -16,7 +16,7 @@ from orientreg.frames import hand_in_arm, trim_reach
 from orientreg._pipeline import grid_profiles, speed_profiles, tangent_curves
 from orientreg.residuals import SlerpResiduals
 from orientreg._ragged import QUAT_COLUMNS, check_offsets, positions, take
-from orientreg._validation import check_chunk_size, check_n_points, first_ids, trial_table
+from orientreg._validation import align_trials, check_chunk_size, check_n_points, first_ids, trial_table
 from orientreg.speed import (
     fit_beta,
     relative_time,
@@ -302,7 +302,7 @@ class TrajectorySet:
             table = frame[lifted].iloc[starts].copy()
             table.index = ids
         else:
-            table = _align_trials(trials, ids, trial)
+            table = align_trials(trials, ids, trial)
             per_frame = [c for c in extra if c not in table.columns]
         frame_data = None
         if per_frame:
@@ -865,29 +865,6 @@ def _factorize_sorted(col):
             np.not_equal(values[1:], values[:-1], out=new[1:])
             return np.cumsum(new, dtype=np.intp) - 1, values[new]
     return pd.factorize(col, sort=True)
-
-
-def _align_trials(trials, ids, trial):
-    """The per-trial table keyed and ordered like ``ids``."""
-    if not isinstance(trials, pd.DataFrame):
-        raise ValueError("trials must be a pandas DataFrame keyed by trial id")
-    table = trials.set_index(trial) if trial in trials.columns else trials.copy()
-    table.index.name = trial
-    if not table.index.is_unique:
-        dup = table.index[table.index.duplicated()].unique()
-        raise ValueError(f"trials table repeats trial ids {first_ids(dup)}")
-    in_frame = table.index.isin(ids)
-    in_table = ids.isin(table.index)
-    if not in_table.all() or not in_frame.all():
-        parts = []
-        if not in_table.all():
-            parts.append(f"trials missing from the trials table: {first_ids(ids[~in_table])}")
-        if not in_frame.all():
-            parts.append(f"trials with no frames: {first_ids(table.index[~in_frame])}")
-        raise ValueError("; ".join(parts))
-    out = table if table.index.equals(ids) else table.loc[ids]  # table is our own copy
-    out.index = ids
-    return out
 
 
 def _given_alpha(speed, index, n_frames):
