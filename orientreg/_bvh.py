@@ -617,6 +617,8 @@ def write_bvh(path, table, skeleton=None, *, body=None, time="time", order="ZXY"
     """
     if not isinstance(table, pd.DataFrame):
         raise ValueError("table must be a pandas DataFrame: one row per frame and joint")
+    if len(table) == 0:
+        raise ValueError("the table has no rows: nothing to write")
     if body is None:
         body = next((c for c in ("body", "segment") if c in table.columns), None)
     elif body not in table.columns:

@@ -365,6 +365,8 @@ def write_sto(path, table, rate=None, body=None, time="time", quat=QUAT_COLUMNS,
         time, quat = time_name, qnames
     if not isinstance(table, pd.DataFrame):
         raise ValueError("table must be a pandas DataFrame (long layout) or a TrajectorySet")
+    if len(table) == 0:
+        raise ValueError("the table has no rows: nothing to write")
     quat = list(quat)
     if body is None:
         body = next((c for c in ("body", "segment") if c in table.columns), None)

@@ -257,4 +257,6 @@ def test_write_bvh_bad_input():
         write_bvh(_tmp("w.bvh"), f, order="ZZX")
     with pytest.raises(ValueError, match=r"no column \['qw'\]"):
         write_bvh(_tmp("w.bvh"), f.drop(columns="qw"))
+    with pytest.raises(ValueError, match="the table has no rows: nothing to write"):
+        write_bvh(_tmp("w.bvh"), f.iloc[:0])
     pd.testing.assert_frame_equal(f, before)

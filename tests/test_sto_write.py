@@ -149,3 +149,5 @@ def test_bad_input(tmp_path):
         io.write_sto(tmp_path / "x.sto", table, trial="t1", header={"note": " padded"})
     with pytest.raises(ValueError, match="'=' in the key"):
         io.write_sto(tmp_path / "x.sto", table, trial="t1", header={"a=b": "c"})
+    with pytest.raises(ValueError, match="the table has no rows: nothing to write"):
+        io.write_sto(tmp_path / "x.sto", table.iloc[:0])
