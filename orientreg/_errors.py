@@ -452,6 +452,10 @@ class Cells:
         self.frame = np.full((len(rows), len(cols)), np.nan)
         self.cv_frame = self.frame.copy()
         self.notes, self.keys, self.preds = [], [], []
+        # per-trial distances of the cells that are medians over curves:
+        # {("in" or "cv", row, col): (n,)}, what the selection rule resamples
+        self.distances = {}
+        self.n_params = {}  # regression parameters of each model row (per coordinate)
 
     def note(self, err):
         if str(err) not in self.notes:
@@ -485,11 +489,28 @@ class Cells:
         """The figures from the distances of every trial to each prediction, in order."""
         self.set_figures([median(d, row) if by is None else float(np.median(group_median(*by, d)))
                           for (_, row, _, by), d in zip(self.keys, dists)])
+        for (target, row, col, by), d in zip(self.keys, dists):
+            if by is None:  # a median over trials: kept for the selection rule
+                self.distances["in" if target is self.frame else "cv", row, col] = d
 
     def set_figures(self, figures):
         """The figure of every prediction, in order (medians taken elsewhere: the dask path)."""
         for (target, row, col, _), v in zip(self.keys, figures):
             self._set(target, row, col, v)
+
+    def distance_frames(self, index):
+        """The per-trial distances as two DataFrames (in sample, out of sample).
+
+        Columns ``(row, col)``; ``index`` labels the trials.
+        """
+        out = []
+        for which in ("in", "cv"):
+            keys = [k for k in self.distances if k[0] == which]
+            cols = pd.MultiIndex.from_tuples([k[1:] for k in keys], names=["row", "col"])
+            out.append(pd.DataFrame(np.column_stack([self.distances[k] for k in keys])
+                                    if keys else np.empty((len(index), 0)),
+                                    index=index, columns=cols))
+        return out
 
     def tables(self):
         """The in-sample and out-of-sample cells as DataFrames."""
