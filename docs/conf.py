@@ -83,6 +83,7 @@ logging.getLogger("sphinx.sphinx.directives.other").addFilter(_EmptyGlobFilter()
 autosummary_generate = ["api.rst"]  # the API reference (not the examples in other pages)
 autosummary_imported_members = False
 autodoc_default_options = {"member-order": "bysource"}
+toc_object_entries_show_parents = "hide"  # the page toc of a class: from_formula(), fit(), ...
 numpydoc_show_class_members = False
 numpydoc_class_members_toctree = False
 numpydoc_xref_param_type = False
