@@ -25,6 +25,9 @@ examples:
   orientreg report --format html --figures --out report.html   # one self-contained page
   orientreg report --c3d propulsion.c3d --parent ForearmR1 ForearmR2 ForearmR3 \
                    --child GloveR1 GloveR2 GloveR3              # cycles of a C3D recording
+  orientreg report --c3d gait.c3d --parent r_thigh --child r_shank   # ROTATION segments
+  orientreg report --sto imu_orientations.sto --parent pelvis_imu --child femur_r_imu \
+                   --events swings.csv                           # trials: start,end rows
 """
 
 
@@ -78,7 +81,9 @@ def build_parser():
         description=(
             "Run the paper's whole analysis: the Table 1 error table (in sample and "
             "cross-validated), MANOVA tests of the subject and task terms, and the "
-            "preferred model (the null model at d = 2, its control point read as a tilt). "
+            "preferred model, chosen from the data by a stated rule (the simplest of the "
+            "null and task models at each degree within one standard error of the lowest "
+            "cross-validated error), its control point read as a tilt. "
             "Without --data it uses the embedded synthetic grasp study."
         ),
     )
@@ -87,11 +92,40 @@ def build_parser():
                      help="trajectories in the long layout, one row per frame; trial-level "
                           "columns (subject, task, ...) constant within a trial")
     src.add_argument("--c3d", metavar="FILE.c3d",
-                     help="instead of --data: a periodic C3D recording, one trial per cycle of "
-                          "the orientation of the --child cluster in the --parent cluster "
-                          "(subject = pair of consecutive cycles); needs orientreg[c3d]")
-    src.add_argument("--parent", nargs=3, metavar="M", help="with --c3d: three parent-cluster markers")
-    src.add_argument("--child", nargs=3, metavar="M", help="with --c3d: three child-cluster markers")
+                     help="instead of --data: a C3D recording, one trial per cycle (or per "
+                          "--events row) of the orientation of the --child in the --parent: "
+                          "three markers each (rigid clusters) or one ROTATION segment each; "
+                          "needs orientreg[c3d]")
+    src.add_argument("--sto", metavar="FILE.sto",
+                     help="instead of --data: an OpenSim quaternion .sto file (OpenSense "
+                          "orientations), the --child body in the --parent body's frame, one "
+                          "trial per cycle (or per --events row)")
+    src.add_argument("--parent", nargs="+", metavar="NAME",
+                     help="with --c3d or --sto: the parent body (a .sto column, a ROTATION "
+                          "segment) or three parent-cluster markers")
+    src.add_argument("--child", nargs="+", metavar="NAME",
+                     help="with --c3d or --sto: the child body, segment or three markers")
+    cut = rep.add_argument_group(
+        "trials from a recording (--c3d, --sto)",
+        "Cycles are cut automatically at the extremes of the angle from a reference "
+        "orientation (orientreg.cycles.segment_cycles), or given by --events.")
+    cut.add_argument("--cut", choices=["minima", "maxima", "both"], default=None,
+                     help="cycle boundaries at the angle's minima (default), maxima, or both "
+                          "(half cycles)")
+    cut.add_argument("--prominence", type=float, metavar="RAD",
+                     help="minimum prominence of a cut, radians (default: half the angle's "
+                          "5-95%% range)")
+    cut.add_argument("--min-period", type=float, metavar="S",
+                     help="minimum cycle duration, seconds (default: none)")
+    cut.add_argument("--max-period", type=float, metavar="S",
+                     help="drop cycles longer than S seconds (default: none)")
+    cut.add_argument("--reference", choices=["extreme", "first"], default=None,
+                     help="reference orientation of the angle: the extreme one (default) or the "
+                          "first frame's")
+    cut.add_argument("--events", metavar="FILE.csv",
+                     help="explicit trials instead of cutting: one row per trial, columns "
+                          "start,end (seconds on the recording's clock) and optional "
+                          "trial-level columns (subject, task, ...)")
     src.add_argument("--scheduler", metavar="NAME",
                      help="for parquet --data (a .parquet file or a directory; needs "
                           "orientreg[dask]): synchronous, processes, or a scheduler address")
@@ -123,6 +157,8 @@ def build_parser():
                      help="speed-model formula for --predicted-speed model (default: ~ 1); "
                           "its terms may only be columns, C(column), Q(\"name\") and "
                           "np.log, np.exp, np.sqrt, center or standardize of a column")
+    ana.add_argument("--units", choices=["rad", "deg"], default="rad",
+                     help="units of the error figures: radians (default, as the paper) or degrees")
     out = rep.add_argument_group("output")
     out.add_argument("--format", choices=["text", "markdown", "latex", "html"], default="text",
                      help="output format (default: text)")
@@ -131,7 +167,13 @@ def build_parser():
                      help="also draw the figures: as PNG files in DIR; with --format html they "
                           "are also embedded in the page (base64 PNG), so that --format html "
                           "--figures without DIR writes one self-contained file")
-    out.add_argument("--quiet", action="store_true", help="no progress messages on stderr")
+    out.add_argument("--frame-note", metavar="TEXT",
+                     help="what the axes of the quaternions' frame are (e.g. \"pelvis frame: x "
+                          "forward, y up, z right\"), printed with the tilt reading; by default "
+                          "only the embedded grasp study names its (arm) frame")
+    out.add_argument("--quiet", action="store_true",
+                     help="no progress messages or notes on stderr (the notes stay in the "
+                          "report's Notes section)")
     return parser
 
 
@@ -158,18 +200,17 @@ def _check_options(args):
     rules = [
         (args.speed_model is not None and args.predicted_speed != "model",
          "--speed-model is used with --predicted-speed model only"),
-        ((args.parent or args.child) and args.c3d is None,
-         "--parent and --child are used with --c3d only"),
-        (args.scheduler is not None and args.c3d is not None,
-         "--scheduler is for parquet --data; --c3d is read in memory"),
-        (args.predicted_speed is not None and args.c3d is None
+        (args.scheduler is not None and (args.c3d or args.sto) is not None,
+         "--scheduler is for parquet --data; --c3d and --sto are read in memory"),
+        (args.predicted_speed is not None and (args.c3d or args.sto) is None
          and (args.scheduler is not None or _is_parquet(args.data)),
-         "--predicted-speed needs the in-memory path (CSV --data or --c3d); the parquet path "
-         "on dask reports the error table and MANOVA tests only"),
+         "--predicted-speed needs the in-memory path (CSV --data, --c3d or --sto); the parquet "
+         "path on dask reports the error table and MANOVA tests only"),
     ]
     for ignored, message in rules:
         if ignored:
             raise ValueError(message)
+    _check_inputs(args)  # the recording options (--c3d, --sto, --parent, cuts, --events)
     if args.speed_model is not None:
         text_formula(args.speed_model, "--speed-model")
 
@@ -201,6 +242,38 @@ def _report_dask(args, cv):
     return 0
 
 
+#: Files that --data cannot read, and the option that reads them.
+_OTHER_INPUTS = {".sto": "--sto FILE.sto --parent BODY --child BODY",
+                 ".c3d": "--c3d FILE.c3d --parent ... --child ..."}
+_CUT_FLAGS = ("cut", "prominence", "min_period", "max_period", "reference")
+
+
+def _check_inputs(args):
+    """The input options' combinations: one line naming the option to use."""
+    if args.data is not None:
+        ext = os.path.splitext(str(args.data))[1].lower()
+        if ext in _OTHER_INPUTS:
+            raise ValueError(f"--data reads a CSV file in the long layout; for {args.data} "
+                             f"use {_OTHER_INPUTS[ext]}")
+    recording = [o for o in ("c3d", "sto") if getattr(args, o) is not None]
+    if len(recording) > 1:
+        raise ValueError("give one recording: --c3d or --sto, not both")
+    if recording and args.data is not None:
+        raise ValueError(f"--{recording[0]} replaces --data: give one of them")
+    used = [o for o in ("parent", "child", "events") + _CUT_FLAGS if getattr(args, o) is not None]
+    if used and not recording:
+        raise ValueError(f"{', '.join('--' + o.replace('_', '-') for o in used)} "
+                         "apply to a recording: give --c3d or --sto")
+    if recording and not (args.parent and args.child):
+        what = ("one body name each (columns of the file)" if recording[0] == "sto" else
+                "three markers each, or one ROTATION segment each")
+        raise ValueError(f"--{recording[0]} needs --parent and --child ({what})")
+    for o in ("prominence", "min_period", "max_period"):
+        v = getattr(args, o)
+        if v is not None and not (v > 0 and v < float("inf")):
+            raise ValueError(f"--{o.replace('_', '-')} must be a positive number; got {v}")
+
+
 def _report(args):
     from orientreg import report
 
@@ -217,11 +290,11 @@ def _report(args):
                              "give a directory for the PNG files")
         frame = None
         source = args.data
-        if args.c3d is not None:
-            if args.data is not None or not (args.parent and args.child):
-                raise ValueError("--c3d needs --parent and --child (three markers each) "
-                                 "and replaces --data")
-            frame, source = report.read_c3d_cycles(args.c3d, args.parent, args.child)
+        if args.c3d is not None or args.sto is not None:
+            read = report.read_c3d_cycles if args.c3d is not None else report.read_sto_cycles
+            cut = {o: getattr(args, o) for o in _CUT_FLAGS if getattr(args, o) is not None}
+            frame, source = read(args.c3d or args.sto, args.parent, args.child,
+                                 events=args.events, subject=args.subject, task=args.task, **cut)
         elif args.data is not None:
             frame = report.read_trajectories(args.data, trial=args.trial, time=args.time,
                                              quat=args.quat, subject=args.subject, task=args.task)
@@ -230,6 +303,7 @@ def _report(args):
             task=args.task, degrees=args.degrees, n_points=args.n_points, cv=cv,
             source=source, progress=not args.quiet,
             predicted_speed=args.predicted_speed, speed_model=args.speed_model or "~ 1",
+            units=args.units, frame_note=args.frame_note,
         )
         paths = []
         if args.figures:
@@ -254,6 +328,9 @@ def _report(args):
             return _fail(f"cannot write {args.out}: {err.strerror or err}")
     else:
         sys.stdout.write(text)
+    if not args.quiet:
+        for note in rep.notes:
+            print(f"note: {note}", file=sys.stderr)
     if paths and not args.quiet:
         print(f"orientreg: wrote {len(paths)} figures to {args.figures}", file=sys.stderr)
     return 0
