@@ -16,7 +16,7 @@ with the trial table beside it.  Then, each in its own process:
   65536, which doubles the time of the passes).
 
 Printed: wall time (opening the set included), peak resident memory of the
-process (synchronous, memory) or of each worker (its ``ru_maxrss``), the time
+process (synchronous, memory) or of each worker (``VmHWM``), the time
 per partition of each pass (median over partitions, from dask's task stream
 or a local-scheduler callback), and the largest difference between the dask
 table and the in-memory one.  Run from the repository root::
@@ -60,6 +60,23 @@ def write_study(n, path, per_part, seed=0):
     return len(frame), len(cuts) - 1, int(frame.memory_usage(deep=True).sum())
 
 
+def _peak():
+    """Peak resident memory of this process since it started (``VmHWM``), in bytes.
+
+    ``ru_maxrss`` is kept across ``execve``: a child started by the parent,
+    which has just generated and written the study, would report the
+    parent's peak.
+    """
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+
+
 def _per_task(durations):
     """Median seconds per task, by the function's name."""
     out = {}
@@ -82,7 +99,7 @@ def child(mode, path, cv, malloc_trim):
         ts = orr.TrajectorySet.from_frame(frame, trials=trials)
         tab = orr.error_table(ts, cv=cv)
         out["wall"] = time.perf_counter() - t0
-        out["peak"] = [resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024]
+        out["peak"] = [_peak()]
     else:
         import dask
         from dask.callbacks import Callback
@@ -105,7 +122,7 @@ def child(mode, path, cv, malloc_trim):
                 dts = odk.read_parquet(frames, trials=trials)
                 tab = dts.error_table(cv=cv)
                 out["wall"] = time.perf_counter() - t0
-            out["peak"] = [resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024]
+            out["peak"] = [_peak()]
         else:
             import distributed
 
@@ -128,9 +145,8 @@ def child(mode, path, cv, malloc_trim):
                         if ss["action"] == "compute":
                             durations.setdefault(key_split(task["key"]), []).append(
                                 ss["stop"] - ss["start"])
-                out["peak"] = sorted(client.run(
-                    lambda: resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024).values())
-                out["client_peak"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+                out["peak"] = sorted(client.run(_peak).values())
+                out["client_peak"] = _peak()
         out["partitions"] = dts.frame.npartitions
         out["tasks"] = _per_task({k: v for k, v in durations.items()
                                   if k.lstrip("_").startswith(("scan", "pass", "add"))})
