@@ -135,6 +135,8 @@ def test_silenced_by_keyword_and_by_the_warnings_filter(res, sr):
         warnings.simplefilter("ignore", ex.ExtrapolationWarning)
         res.predict(new)
     assert "check_extrapolation" in str(__import__("inspect").signature(res.predict))
+    for method in (res.predict, res.prediction_band, orr.TrajectoryModel.simulate):
+        assert method.__doc__.count("check_extrapolation : bool, default True") == 1
 
 
 def _one_warning(call):
@@ -259,16 +261,29 @@ def test_large_predicted_residuals_warn_of_distortion():
 
 
 def test_band_widest_point_against_a_loop(res, sr):
-    band = res.prediction_band(sr.trials.iloc[:3], n_sims=200, seed=1, cones=True)
+    from orientreg.bands import band_from_draws
+
+    rows = sr.trials.iloc[:3]
+    draws = res.simulate_curves(rows, 300, seed=1)
+    mean = res.model.evaluate(res.predict(rows))
+    band = band_from_draws(mean, draws, sr.t, level=0.9, cones=True)
     w = band.widest()
     for i in range(3):
         width = [np.linalg.norm(band.upper[i, k] - band.lower[i, k]) for k in range(len(band.t))]
         k = int(np.argmax(width))
-        far = [max(abs(band.lower[i, k, c]), abs(band.upper[i, k, c])) for c in range(3)]
+        sizes = sorted(np.linalg.norm(draws[s, i, k]) for s in range(300))
         assert w["t"].iloc[i] == band.t[k]
         assert w["width"].iloc[i] == pytest.approx(width[k], rel=1e-12)
-        assert w["angle"].iloc[i] == pytest.approx(np.sqrt(sum(f * f for f in far)), rel=1e-12)
+        assert w["angle"].iloc[i] == pytest.approx(np.quantile(sizes, 0.9), rel=1e-12)
         assert w["cone"].iloc[i] == band.cone[i, k]
+    # a band from limits alone: the farthest corner
+    from orientreg.bands import PredictionBand
+
+    hand = PredictionBand(band.t, band.mean, band.lower, band.upper, 0.9, "pointwise")
+    far = np.maximum(np.abs(band.lower), np.abs(band.upper))
+    k = hand.widest()["t"].map(lambda t: int(np.flatnonzero(band.t == t)[0])).to_numpy()
+    np.testing.assert_allclose(hand.widest()["angle"],
+                               np.linalg.norm(far[np.arange(3), k], axis=-1), rtol=1e-12)
 
 
 def _leaves(doc, path=()):
@@ -310,3 +325,24 @@ def test_tampered_training_sections_refused_or_checked(tm, sr):
         frame = loaded.extrapolation(rows).to_frame()
         assert len(frame) == 3
     assert refused > 0.8 * min(300, len(cases))
+
+
+def test_predicted_and_simulated_trajectories_export_to_bvh_and_sto(tm, sr, tmp_path):
+    """A predicted trajectory (TrajectoryModel.predict's long table) written through
+    orr.io.write_bvh (minimal chain, one joint per trial) and write_sto reads back."""
+    from orientreg import quaternion as oq
+
+    frame = tm.predict(sr.trials.iloc[:2], START, END, n_frames=21)
+    cols = ["qx", "qy", "qz", "qw"]
+    bvh = orr.io.read_bvh(orr.io.write_bvh(tmp_path / "pred.bvh", frame, body="trial"))
+    sto = orr.io.read_sto(orr.io.write_sto(tmp_path / "pred.sto", frame))
+    for trial, want in frame.groupby("trial"):
+        got = bvh[bvh["body"] == str(trial)]
+        assert len(got) == 21
+        assert oq.angle(got[cols].to_numpy(), want[cols].to_numpy()).max() < 1e-12
+        got = sto[sto["body"] == str(trial)]
+        assert oq.angle(got[cols].to_numpy(), want[cols].to_numpy()).max() < 1e-12
+    sims = tm.simulate(sr.trials.iloc[:1], START, END, n_sims=3, seed=0, n_frames=11)
+    sims["body"] = "sim" + sims["sim"].astype(str)
+    back = orr.io.read_bvh(orr.io.write_bvh(tmp_path / "sims.bvh", sims.drop(columns="trial")))
+    assert sorted(set(back["body"]) - {"root"}) == ["sim0", "sim1", "sim2"]
