@@ -21,13 +21,16 @@ PERSON = "~ C(pod) + C(block) + C(subject)"
 def residuals():
     import orientreg as orr
 
+    d = orr.datasets.grasp.load()
+    ts = orr.TrajectorySet.from_frame(d.trajectories, trials=d.trials)
+    return ts.slerp_residuals(n_points=50)
+
+
+def _with_trial_ids(sr):
+    """The curves with a column naming each trial, to show the earlier one-trial-cells scheme."""
     import numpy as np
     from orientreg.residuals import SlerpResiduals
 
-    d = orr.datasets.grasp.load()
-    ts = orr.TrajectorySet.from_frame(d.trajectories, trials=d.trials)
-    sr = ts.slerp_residuals(n_points=50)
-    # a column naming each trial, to show the earlier one-trial-cells scheme
     return SlerpResiduals(sr.tangent, t=sr.t, trials=sr.trials.assign(trial_id=np.arange(sr.n_trials)),
                           copy=False)
 
@@ -46,8 +49,9 @@ def analyses():
         "height": (NUISANCE + " + height", "height", None),
         "height_subject": (NUISANCE + " + height", "height", "subject"),
     }
+    ids = _with_trial_ids(sr)
     for key, (f, term, g) in runs.items():
-        out[key] = orr.curve_test(sr, f, term, groups=g, n_perm=N_PERM, seed=SEED)
+        out[key] = orr.curve_test(ids, f, term, groups=g, n_perm=N_PERM, seed=SEED)
     out["posthoc"] = orr.curve_posthoc(sr, PERSON, "C(pod)", groups="subject",
                                        n_perm=N_PERM, seed=SEED)
     fit = orr.BezierRegression.from_formula(PERSON, sr, degree=4).fit()
