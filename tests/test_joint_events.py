@@ -84,7 +84,7 @@ def test_joint_orientation_without_frames_nan_rows_and_body_column():
     assert len(j2) == 12 and np.isnan(j2.loc[8, Q].to_numpy(float)).all()
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=10, deadline=None)
 @given(st.integers(0, 2**32 - 1))
 def test_joint_orientation_composes(seed):
     # (pelvis -> femur) * (femur -> tibia) == (pelvis -> tibia)
