@@ -312,7 +312,7 @@ def _within(value, path, dims):
     comps = _numbers(value["components"], f"{path}.components", (n_comp, "n", 3), size)
     if np.abs(mean).max() > MAX_CURVE:
         _fail(f"{path}.mean", f"must lie within {MAX_CURVE:g} rad")
-    flat = comps.reshape(n_comp, -1)
+    flat = comps.reshape(n_comp, 3 * t.size)  # -1 cannot be inferred with no component
     if n_comp and (np.abs(flat).max() > 1.0 + 1e-6  # entries of unit vectors; no overflow
                    or np.abs(flat @ flat.T - np.eye(n_comp)).max() > 1e-6):
         _fail(f"{path}.components", "must be orthonormal (principal components)")
