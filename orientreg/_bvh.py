@@ -86,11 +86,13 @@ class Skeleton:
     Skeleton(2 joints: hip, knee)
     >>> sk["knee"].parent, sk["knee"].offset
     ('hip', (0.0, -40.0, 0.0))
-    >>> sk.to_frame()
-          parent  offset_x  offset_y  offset_z                       channels
+    >>> sk.to_frame()[["offset_x", "offset_y", "offset_z", "channels"]]
+           offset_x  offset_y  offset_z                       channels
     joint
-    hip      NaN       0.0       0.0       0.0  Zrotation Xrotation Yrotation
-    knee     hip       0.0     -40.0       0.0  Zrotation Xrotation Yrotation
+    hip         0.0       0.0       0.0  Zrotation Xrotation Yrotation
+    knee        0.0     -40.0       0.0  Zrotation Xrotation Yrotation
+    >>> sk.to_frame()["parent"].isna().tolist()  # the root has none (None or NaN by pandas version)
+    [True, False]
     """
 
     __slots__ = ("joints", "_index")

@@ -111,7 +111,7 @@ def test_line_breaks_refused_in_labels_and_header(tmp_path, bad):
         io.write_sto(tmp_path / "x.sto", table, header={f"k{bad}ey": "v"})
 
 
-_TEXT = st.text(st.characters(codec="utf-8"), min_size=0, max_size=6)
+_TEXT = st.text(st.characters(blacklist_categories=("Cs",)), min_size=0, max_size=6)
 
 
 @settings(max_examples=30, deadline=None)
