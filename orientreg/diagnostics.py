@@ -1488,6 +1488,9 @@ def tangent_distortion(radius, return_config=False):
         res = optimize.minimize(
             lambda x, ri=ri: -float(_distortion(ri, x[0], x[1])),
             x0=[phi[a], s[b]], method="L-BFGS-B", bounds=[(0.0, np.pi), (0.0, 1.0)],
+            # to the last digits: scipy's default stopping rule (ftol 2.2e-9) ends
+            # the polish 3e-9 short of the maximum on scipy 1.12, at it on 1.15+
+            options={"ftol": 1e-15, "gtol": 1e-12},
         )
         if -res.fun >= grid[i, a, b]:
             best[i], arg[i] = -res.fun, res.x

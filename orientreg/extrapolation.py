@@ -89,7 +89,7 @@ DISTORTION_SHARE = 0.01
 
 #: ``distortion_radius(DISTORTION_TOLERANCE)`` as its root finding gives it (46.3
 #: degrees); ``tests/test_extrapolation.py`` recomputes it.
-_DEFAULT_RADIUS = 0.8073889066935317
+_DEFAULT_RADIUS = 0.8073889065539382
 
 
 @functools.lru_cache(maxsize=16)
