@@ -44,15 +44,15 @@ sys.path.insert(0, ROOT)
 sys.path.insert(0, HERE)
 
 
-def _vectorised(frame, trials, cv, chunk_size=None):
+def _vectorised(frame, trials, cv, chunk_size=None, copy=True, n_jobs=1):
     from orientreg.diagnostics import error_table
     from orientreg.trajectory import TrajectorySet
 
     o0, f0 = os.times(), resource.getrusage(resource.RUSAGE_SELF).ru_minflt
     c0, t0 = time.process_time(), time.perf_counter()
-    ts = TrajectorySet.from_frame(frame, trials=trials)
+    ts = TrajectorySet.from_frame(frame, trials=trials, copy=copy)
     t1 = time.perf_counter()
-    kw = {} if chunk_size is None else {"chunk_size": chunk_size}
+    kw = {} if chunk_size is None else {"chunk_size": chunk_size, "n_jobs": n_jobs}
     tab = error_table(ts, cv=cv, **kw)
     c2, t2 = time.process_time(), time.perf_counter()
     o2, f2 = os.times(), resource.getrusage(resource.RUSAGE_SELF).ru_minflt
@@ -61,20 +61,22 @@ def _vectorised(frame, trials, cv, chunk_size=None):
                  "faults": f2 - f0}
 
 
-def child(n, repeat, loop_max, cv, seed, chunk_size, import_late=False, loop_repeat=1):
+def child(n, repeat, loop_max, cv, seed, chunk_size, import_late=False, loop_repeat=1,
+          copy=True, n_jobs=1):
     if not import_late:  # as a user's script: import the package, then load the data
         import orientreg.diagnostics  # noqa: F401
         import orientreg.trajectory  # noqa: F401
     from study import loop_analysis, loop_residuals, loop_table, make_study
 
     frame, trials = make_study(n, seed=seed)
+    rss_study = _vmhwm()
     n_frames = len(frame)
     frame_bytes = int(frame.memory_usage(deep=True).sum())
     gc.collect()
     out = {"trials": n, "frames": n_frames, "frame_bytes": frame_bytes}
     runs = []
     for _ in range(repeat):
-        tab, sec = _vectorised(frame, trials, cv, chunk_size)
+        tab, sec = _vectorised(frame, trials, cv, chunk_size, copy, n_jobs)
         runs.append(sec)
         del tab
         gc.collect()
@@ -87,7 +89,7 @@ def child(n, repeat, loop_max, cv, seed, chunk_size, import_late=False, loop_rep
     out["vectorised_all"] = [r["total"] for r in runs]
     # peak memory of one more run, above the frame already in memory
     tracemalloc.start()
-    tab, _ = _vectorised(frame, trials, cv, chunk_size)
+    tab, _ = _vectorised(frame, trials, cv, chunk_size, copy, n_jobs)
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     out["traced_peak"] = int(peak)
@@ -134,7 +136,20 @@ def child(n, repeat, loop_max, cv, seed, chunk_size, import_late=False, loop_rep
         out["ratio"] = out["loop"]["total"] / best["total"]
         out["ratio_cpu"] = out["loop"]["cpu"] / best["cpu"]
     out["maxrss"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    out["rss_study"] = rss_study
     print(json.dumps(out))
+
+
+def _vmhwm():
+    """Peak resident memory of this process so far (``VmHWM``), bytes (0 if unknown)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return 0
 
 
 def _fmt_bytes(b):
@@ -152,8 +167,12 @@ def main(argv=None):
                         "0 skips the loop")
     p.add_argument("--cv", default="subject", help="error_table cv (default 'subject')")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--chunk-size", type=int, default=None,
-                   help="pass chunk_size= to error_table (trials per block)")
+    p.add_argument("--chunk-size", type=lambda v: v if v == "auto" else int(v), default=None,
+                   help="pass chunk_size= to error_table (trials per block, or 'auto')")
+    p.add_argument("--n-jobs", type=int, default=1,
+                   help="pass n_jobs= to error_table (threads over the chunks; with --chunk-size)")
+    p.add_argument("--no-copy", action="store_true",
+                   help="from_frame(copy=False): the set keeps views of the frame's columns")
     p.add_argument("--loop-repeat", type=int, default=None,
                    help="timed runs of the loop where it runs in full (best kept); "
                         "default 3 up to 2000 trials, else 1")
@@ -167,7 +186,8 @@ def main(argv=None):
     if a.child is not None:
         rep = a.repeat or (7 if a.child <= 2000 else 3 if a.child <= 200000 else 1)
         loop_rep = a.loop_repeat or (3 if a.child <= 2000 else 1)
-        child(a.child, rep, a.loop_max, cv, a.seed, a.chunk_size, a.import_late, loop_rep)
+        child(a.child, rep, a.loop_max, cv, a.seed, a.chunk_size, a.import_late, loop_rep,
+              not a.no_copy, a.n_jobs)
         return
     results = []
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}; "
@@ -178,9 +198,11 @@ def main(argv=None):
         if a.repeat:
             cmd += ["--repeat", str(a.repeat)]
         if a.chunk_size:
-            cmd += ["--chunk-size", str(a.chunk_size)]
+            cmd += ["--chunk-size", str(a.chunk_size), "--n-jobs", str(a.n_jobs)]
         if a.import_late:
             cmd += ["--import-late"]
+        if a.no_copy:
+            cmd += ["--no-copy"]
         if a.loop_repeat:
             cmd += ["--loop-repeat", str(a.loop_repeat)]
         res = subprocess.run(cmd, capture_output=True, text=True)
@@ -202,7 +224,8 @@ def main(argv=None):
             print(f"  ratio      {r['ratio']:8.1f} x  cpu {r['ratio_cpu']:7.1f} x")
         print(f"  peak       {_fmt_bytes(r['peak_with_frame'])} = frame + traced "
               f"{_fmt_bytes(r['traced_peak']).strip()} ({r['bytes_per_frame']:.0f} bytes/frame); "
-              f"process max RSS {_fmt_bytes(r['maxrss']).strip()}")
+              f"process max RSS {_fmt_bytes(r['maxrss']).strip()} (after making the study "
+              f"{_fmt_bytes(r['rss_study']).strip()})")
         if r.get("max_abs_diff") is not None:
             print(f"  loop vs orientreg table: max |difference| {r['max_abs_diff']:.2e}")
     if len(results) > 1:

@@ -72,8 +72,11 @@ def make_study(n_trials, seed=0, block=20000):
     n_frames = rng.integers(40, 61, n_trials)
     offsets = np.concatenate([[0], np.cumsum(n_frames)])
     n_total = int(offsets[-1])
-    quat = np.empty((n_total, 4))
-    clock = np.empty(n_total)
+    # the frame's float columns (time, qx, qy, qz, qw) filled in place: one
+    # float block, no copy when the frame is made (nor, with
+    # from_frame(copy=False), when the set is)
+    cols = np.empty((5, n_total))
+    clock, quat = cols[0], cols[1:].T
     for a in range(0, n_trials, block):  # blocks of trials, not trials
         b = min(a + block, n_trials)
         k = b - a
@@ -98,9 +101,8 @@ def make_study(n_trials, seed=0, block=20000):
         quat[lo:offsets[b]] = q
         clock[lo:offsets[b]] = i / FS
     ids = np.arange(n_trials)
-    frame = pd.DataFrame({"trial": np.repeat(ids, n_frames), "time": clock,
-                          "qx": quat[:, 0], "qy": quat[:, 1], "qz": quat[:, 2],
-                          "qw": quat[:, 3]})
+    frame = pd.DataFrame(cols.T, columns=["time", "qx", "qy", "qz", "qw"], copy=False)
+    frame.insert(0, "trial", np.repeat(ids, n_frames))
     trials = pd.DataFrame({
         "trial": ids,
         "subject": pd.Categorical([f"S{x:04d}" for x in range(n_subj)])[s],

@@ -20,6 +20,9 @@ Every measure is vectorised over trials: group means come from one
 one least-squares solve per degree.
 """
 
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 import pandas as pd
 from scipy import optimize
@@ -784,21 +787,67 @@ def _paper_table(emp, avg, subject, task, degrees, models, cv, seed, alt=None):
                          alt, alt_rows, formulas=formulas, units=units)
 
 
-def _chunks(ts, chunk_size):
-    """The set in consecutive chunks of ``chunk_size`` trials: ``(a, b, subset)``.
+#: Frames per chunk of ``error_table(ts, chunk_size="auto")``: about 5000
+#: trials of 50 frames, whose arrays (some 100 bytes per frame) take about
+#: 25 MB; the per-chunk costs are then under 2% of the time (figures in
+#: ``docs/benchmarks.rst``).
+AUTO_CHUNK_FRAMES = 1 << 18
 
-    The subsets are views of the set's arrays (no copy of the frames) with a
-    cache of their own, dropped with them.
-    """
+
+def _auto_chunk_size(ts):
+    """Trials per chunk for ``chunk_size="auto"``: about :data:`AUTO_CHUNK_FRAMES` frames."""
+    per_trial = max(1.0, ts.offsets[-1] / len(ts))
+    return max(1, int(AUTO_CHUNK_FRAMES // per_trial))
+
+
+def _subset(ts, a, b):
+    """Trials ``a:b`` of the set: views of its arrays (no copy of the frames) with a
+    cache of their own, dropped with them."""
     off = ts.offsets
-    for a in range(0, len(ts), chunk_size):
-        b = min(a + chunk_size, len(ts))
-        o0, o1 = off[a], off[b]
-        yield a, b, type(ts)._from_parts(ts.quat[o0:o1], ts.time[o0:o1], off[a:b + 1] - o0,
-                                         ts.trials.iloc[a:b], names=ts._names, checked=True)
+    o0, o1 = off[a], off[b]
+    return type(ts)._from_parts(ts.quat[o0:o1], ts.time[o0:o1], off[a:b + 1] - o0,
+                                ts.trials.iloc[a:b], names=ts._names, checked=True)
 
 
-def _streamed_table(ts, subject, task, degrees, n_points, cv, seed, chunk_size):
+def _in_order(fn, items, n_jobs):
+    """``fn(item)`` for every item, yielded in order.
+
+    With ``n_jobs > 1`` the calls run on that many threads (numpy releases
+    the GIL in its loops), at most ``n_jobs + 1`` results held at a time.
+    """
+    if n_jobs == 1:
+        for item in items:
+            yield fn(item)
+        return
+    with ThreadPoolExecutor(n_jobs) as pool:
+        pending = deque()
+        for item in items:
+            pending.append(pool.submit(fn, item))
+            if len(pending) > n_jobs:
+                yield pending.popleft().result()
+        while pending:
+            yield pending.popleft().result()
+
+
+def _local_sums(codes, X):
+    """Group sums of the rows of ``X`` over the groups present: ``(groups, sums)``.
+
+    The same sums as :func:`group_sum` over every group (the rows of a group
+    added in the same order), without a result row for each absent group:
+    a chunk of trials touches a few of the (task, held-out subject) cells.
+    """
+    u, inv = np.unique(codes, return_inverse=True)
+    return u, group_sum(inv.reshape(-1), len(u), X)
+
+
+def _by_chunk(idx, chunk_size, n_chunks):
+    """``idx`` split by the chunk of trials each falls in (``idx // chunk_size``)."""
+    order = np.argsort(idx // chunk_size, kind="stable")
+    cuts = np.searchsorted(idx[order] // chunk_size, np.arange(n_chunks + 1))
+    return [order[cuts[c]:cuts[c + 1]] for c in range(n_chunks)]
+
+
+def _streamed_table(ts, subject, task, degrees, n_points, cv, seed, chunk_size, n_jobs=1):
     """Table 1 of a TrajectorySet by chunks of trials: no whole-set residual curves.
 
     The plan of :func:`_paper_table` (:class:`orientreg._errors.Table1Plan`),
@@ -809,26 +858,34 @@ def _streamed_table(ts, subject, task, degrees, n_points, cv, seed, chunk_size):
     fitted control points (``3 sum(d - 1)`` floats); the second computes the
     residuals at both speeds again and measures every trial against every
     prediction (one float per trial and cell).  Equal to the whole-set table
-    to rounding (sums added chunk by chunk).
+    to rounding (sums added chunk by chunk, in chunk order whatever
+    ``n_jobs``: the same numbers to the bit on any number of threads).
     """
     n, m = len(ts), n_points
     plan = Table1Plan(ts.trials, subject, task, degrees, m, cv, seed)
     cells = Cells(list(TABLE1_ROWS), plan.cols)
+    t = np.linspace(0.0, 1.0, m)
+    ranges = [(a, min(a + chunk_size, n)) for a in range(0, n, chunk_size)]
+    shapes = {"Z": (m, 3), "Y": (sum(3 * (d - 1) for d in plan.degrees),)}
+
+    def first_pass(ab):  # one chunk's speed-profile sum, fits and group sums
+        a, b = ab
+        (emp,) = _subset(ts, a, b)._residual_sets(("empirical",), m, beta=False)
+        Pc = fit_degrees(emp.tangent, t, plan.degrees)
+        data = {"Z": emp.tangent,
+                "Y": np.concatenate([Pc[d].reshape(b - a, -1) for d in plan.degrees], axis=1)}
+        return (emp.alpha.sum(axis=0), Pc,
+                [_local_sums(codes[a:b], data[src]) for src, codes, _ in plan.requests])
+
     P = {d: np.empty((n, d - 1, 3)) for d in plan.degrees}
-    sums = [None] * len(plan.requests)
+    sums = [np.zeros((k,) + shapes[src]) for src, _, k in plan.requests]
     prof = np.zeros(m)
-    t = None
-    for a, b, sub in _chunks(ts, chunk_size):  # first pass: sums and fits
-        (emp,) = sub._residual_sets(("empirical",), m, beta=False)
-        Z, t = emp.tangent, emp.t
-        prof += emp.alpha.sum(axis=0)
-        Pc = fit_degrees(Z, t, plan.degrees)
+    for (a, b), (alpha_sum, Pc, local) in zip(ranges, _in_order(first_pass, ranges, n_jobs)):
+        prof += alpha_sum
         for d in plan.degrees:
             P[d][a:b] = Pc[d]
-        data = {"Z": Z, "Y": np.concatenate([Pc[d].reshape(b - a, -1) for d in plan.degrees], axis=1)}
-        for r, (src, codes, k) in enumerate(plan.requests):
-            S = group_sum(codes[a:b], k, data[src])
-            sums[r] = S if sums[r] is None else sums[r] + S
+        for acc, (u, S) in zip(sums, local):
+            acc[u] += S
     avg = prof / n
     plan.predict(cells, sums, lambda kind, values, index: Prediction(P[values]) if kind == "own"
                  else Prediction(values, index, curves=kind == "curves"))
@@ -840,26 +897,37 @@ def _streamed_table(ts, subject, task, degrees, n_points, cv, seed, chunk_size):
     starts = np.flatnonzero(np.r_[True, cs[1:] != cs[:-1]])
     pairs = starts[np.diff(np.r_[starts, len(cs)]) == 2]
     first, second = order[pairs], order[pairs + 1]
-    chunk_of = lambda i: i // chunk_size  # noqa: E731
-    inside = chunk_of(first) == chunk_of(second)
+    inside = first // chunk_size == second // chunk_size
     aside = np.flatnonzero(~inside)
     members = np.r_[first[aside], second[aside]]
+    here_by = _by_chunk(first[inside], chunk_size, len(ranges))
+    inside_pos = np.flatnonzero(inside)
+    mine_by = _by_chunk(members, chunk_size, len(ranges))
+
+    def second_pass(c):  # one chunk's distances to every prediction
+        a, b = ranges[c]
+        sub = _subset(ts, a, b)
+        sub._cache[("average", m)] = avg  # the whole set's average profile
+        emp, av = sub._residual_sets(("empirical", "average"), m, beta=False)
+        Z = emp.tangent
+        here = inside_pos[here_by[c]]
+        half = 0.5 * (Z[first[here] - a] - Z[second[here] - a])
+        mine = mine_by[c]
+        return (distances(Z, t, cells.preds, start=a),
+                distances(av.tangent, t, [origin(av.tangent)])[0],
+                here, distances(half, t, [origin(half)])[0], mine, Z[members[mine] - a])
+
     kept = np.empty((len(members), m, 3))
     D = [np.empty(n) for _ in cells.preds]
     d_avg = np.empty(n)
     d_within = np.empty(len(pairs))
-    for a, b, sub in _chunks(ts, chunk_size):  # second pass: every distance
-        sub._cache[("average", m)] = avg  # the whole set's average profile
-        emp, av = sub._residual_sets(("empirical", "average"), m, beta=False)
-        Z = emp.tangent
-        for dst, d in zip(D, distances(Z, t, cells.preds, start=a)):
+    for (a, b), (Dc, dav, here, dw, mine, Zm) in zip(
+            ranges, _in_order(second_pass, range(len(ranges)), n_jobs)):
+        for dst, d in zip(D, Dc):
             dst[a:b] = d
-        d_avg[a:b] = distances(av.tangent, t, [origin(av.tangent)])[0]
-        here = np.flatnonzero(inside & (first >= a) & (first < b))
-        half = 0.5 * (Z[first[here] - a] - Z[second[here] - a])
-        d_within[here] = distances(half, t, [origin(half)])[0]
-        mine = (members >= a) & (members < b)
-        kept[mine] = Z[members[mine] - a]
+        d_avg[a:b] = dav
+        d_within[here] = dw
+        kept[mine] = Zm
     half = 0.5 * (kept[:len(aside)] - kept[len(aside):])
     d_within[aside] = distances(half, t, [origin(half)])[0]
     plan.finish(cells, d_within, lambda: median(d_avg, "Slerp"))
@@ -1044,7 +1112,7 @@ def _predicted_speed_residuals(ts, emp, avg, predicted_speed, speed_model, cv, s
 
 def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=50,
                 models=None, cv=None, seed=0, chunk_size=None, predicted_speed=None,
-                speed_model="~ 1", progress=False):
+                speed_model="~ 1", progress=False, n_jobs=1):
     """The paper's Table 1 for a set of trajectories, optionally cross-validated.
 
     Parameters
@@ -1078,20 +1146,24 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
         array gives the fold of each trial.
     seed : int, default 0
         Seed of the k-fold split.
-    chunk_size : int, optional
+    chunk_size : int or "auto", optional
         Trials per block when the residuals are computed from a TrajectorySet
         (see :meth:`TrajectorySet.slerp_residuals`).  With a TrajectorySet and
         neither ``models`` nor ``predicted_speed``, the table itself then runs
         by chunks of ``chunk_size`` trials, in two passes over the frames (the
         plan of the dask path): the residual curves are never held for the
         whole set, so the memory beyond the set is the per-trial results
-        (about 25 floats per trial) and one chunk's arrays, for about 1.3
-        times the time of the default (the residuals are computed twice).
-        The figures equal the default's to rounding (1e-15 relative; the
-        group sums are added chunk by chunk).  Some 10 000-50 000 trials per
-        chunk keep the chunks' fixed costs small; the default (None) holds
-        the residual curves of the whole set at both speeds (about 2400
-        bytes per trial).
+        (about 45 floats per trial: fits and distances) and one chunk's
+        arrays (about 100 bytes per frame of the chunk).  The trade-off:
+        the empirical-speed residuals are computed twice (about 1.2 times
+        the arithmetic of the default), against holding the residual curves
+        of the whole set at both speeds (about 2400 bytes per trial, 48 per
+        frame, which at 100 000 trials also costs page faults of fresh
+        memory on every run).  ``"auto"`` takes chunks of about 2^18 frames
+        (some 5000 trials of 50 frames, 25 MB of arrays): smaller chunks
+        add per-chunk costs, larger ones only memory.  The figures equal the
+        default's to rounding (1e-15 relative; the group sums are added
+        chunk by chunk).  The default (None) holds the whole set's curves.
     predicted_speed : {None, "average", "model"}, optional
         Add end-to-end rows (needs a TrajectorySet): every model row's
         prediction (Null Average, Null, Subject and Task Predictor, ``models``)
@@ -1109,6 +1181,12 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
     progress : bool, default False
         Report each stage (residual curves, the table) with its elapsed time on
         stderr.
+    n_jobs : int, default 1
+        Threads computing the chunks of ``chunk_size`` (numpy releases the
+        GIL in its loops): on an idle machine 2 threads take about 0.6 times
+        the wall time of one.  The table is the same to the bit for any
+        ``n_jobs`` (the chunks' sums are added in chunk order); memory grows
+        by one chunk's arrays per thread.  Ignored without ``chunk_size``.
 
     Returns
     -------
@@ -1145,6 +1223,12 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
     """
     say = _progress(progress, "error_table")
     say("residual curves")
+    n_jobs = integer(n_jobs, "n_jobs", 1, why=" (threads)")
+    if isinstance(chunk_size, str):
+        if chunk_size != "auto":
+            raise ValueError(f"chunk_size must be a positive integer, 'auto' or None; "
+                             f"got {chunk_size!r}")
+        chunk_size = _auto_chunk_size(ts) if hasattr(ts, "offsets") else None
     if isinstance(ts, SlerpResiduals):
         emp, avg = ts, None
     elif (hasattr(ts, "_residual_sets") and chunk_size is not None and not models
@@ -1153,7 +1237,7 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
         # a TrajectorySet by chunks of trials: the residual curves are never held whole
         chunk_size = integer(chunk_size, "chunk_size", 1, why=" (trials per chunk) or None")
         say("table by chunks of trials" + ("" if cv is None else f", cross-validated ({cv!r})"))
-        out = _streamed_table(ts, subject, task, degrees, n_points, cv, seed, chunk_size)
+        out = _streamed_table(ts, subject, task, degrees, n_points, cv, seed, chunk_size, n_jobs)
         say("done")
         return out
     elif hasattr(ts, "_residual_sets"):  # a TrajectorySet: both speeds in one pass

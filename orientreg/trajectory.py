@@ -29,6 +29,11 @@ _HAND_MATRIX = tuple(f"hand_r{r}{c}" for r in (1, 2, 3) for c in (1, 2, 3))
 _SPEEDS = ("empirical", "average", "beta")
 
 
+#: Frames per block of the validation passes: the checks' temporaries stay
+#: small (a few MB) however many frames the set has.
+_CHECK_FRAMES = 1 << 18
+
+
 def _name_trials(ids, mask_over_trials, limit=10):
     bad = ids[np.flatnonzero(mask_over_trials)]
     names = ", ".join(repr(x) for x in bad[:limit].tolist())
@@ -69,9 +74,18 @@ def _check_time(time, off, ids, time_name="time"):
             f"column {time_name!r} has NaN or infinite values in trials "
             f"{_name_trials(ids, _per_trial_any(~np.isfinite(time), off))}"
         )
-    dt = np.diff(time)
-    dt[off[1:-1] - 1] = 1.0  # steps from one trial to the next do not count
-    if not (dt > 0).all():
+    # one block of frames at a time; steps from one trial to the next do not count
+    start = np.zeros(time.shape[0], dtype=bool)
+    start[off[:-1]] = True
+    n = time.shape[0]
+    ok = True
+    for a in range(0, n - 1, _CHECK_FRAMES):
+        b = min(a + _CHECK_FRAMES, n - 1)  # the steps time[i + 1] - time[i], a <= i < b
+        step = time[a + 1:b + 1] > time[a:b]
+        step |= start[a + 1:b + 1]
+        ok = ok and bool(step.all())
+    if not ok:
+        dt = np.diff(time)
         bad_dt = np.zeros(time.shape[0], dtype=bool)
         bad_dt[1:] = dt <= 0
         bad_dt[off[:-1]] = False
@@ -81,40 +95,52 @@ def _check_time(time, off, ids, time_name="time"):
         )
 
 
-def _validate(quat, time, off, ids, time_name="time", quat_names=QUAT_COLUMNS):
-    """Check ragged trajectories; return normalised quaternions (new array).
+def _validate(quat, time, off, ids, time_name="time", quat_names=QUAT_COLUMNS, copy=True):
+    """Check ragged trajectories; return the normalised quaternions.
 
-    Raises ValueError naming the trials and columns at fault.
+    A new C-ordered array, or with ``copy=False`` ``quat`` itself when every
+    quaternion is already unit to rounding (nothing to normalise).  The
+    checks run over blocks of frames, so their temporaries do not grow with
+    the set.  Raises ValueError naming the trials and columns at fault.
     """
     _check_lengths(off, ids)
     _check_time(time, off, ids, time_name)
-    out = np.array(quat, dtype=float, order="C")  # the stored copy, normalised below
-    n2 = np.einsum("ij,ij->i", out, out)  # NaN and infinity propagate into it
-    if not np.isfinite(n2).all():
-        bad_q = ~np.isfinite(quat)
-        if np.any(bad_q):
-            cols = [quat_names[j] for j in range(4) if bad_q[:, j].any()]
-            raise ValueError(
-                f"columns {cols} have NaN or infinite values in trials "
-                f"{_name_trials(ids, _per_trial_any(bad_q.any(axis=1), off))}"
-            )
-    if not n2.all():  # a zero squared norm: zero, or tiny components (rescaled below)
-        zero = np.zeros(len(out), dtype=bool)
-        cand = np.flatnonzero(n2 == 0)
-        zero[cand] = ~np.any(out[cand] != 0, axis=1)
-        if zero.any():
-            raise ValueError(
-                f"zero-norm quaternions ({', '.join(quat_names)} all 0) in trials "
-                f"{_name_trials(ids, _per_trial_any(zero, off))}"
-            )
-    # normalise; a quaternion already unit to rounding is kept bit for bit.
-    # Huge or tiny components (squared norm infinite or underflowing) are
-    # rescaled by their largest component first, never zeroed.
-    dev = np.sqrt(n2, out=n2)  # in place: no more frame-length temporaries
-    dev -= 1.0
-    np.abs(dev, out=dev)
-    rows = np.flatnonzero(dev > 8 * np.finfo(float).eps)
-    if rows.size:
+    fix = []  # rows whose norm is off by more than rounding
+    for a in range(0, quat.shape[0], _CHECK_FRAMES):
+        block = quat[a:a + _CHECK_FRAMES]
+        n2 = np.einsum("ij,ij->i", block, block)  # NaN and infinity propagate into it
+        if not np.isfinite(n2).all():
+            bad_q = ~np.isfinite(quat)
+            if np.any(bad_q):
+                cols = [quat_names[j] for j in range(4) if bad_q[:, j].any()]
+                raise ValueError(
+                    f"columns {cols} have NaN or infinite values in trials "
+                    f"{_name_trials(ids, _per_trial_any(bad_q.any(axis=1), off))}"
+                )
+        if not n2.all():  # a zero squared norm: zero, or tiny components (rescaled below)
+            cand = np.flatnonzero(n2 == 0) + a
+            zero = np.zeros(len(quat), dtype=bool)
+            zero[cand] = ~np.any(quat[cand] != 0, axis=1)
+            if zero.any():
+                raise ValueError(
+                    f"zero-norm quaternions ({', '.join(quat_names)} all 0) in trials "
+                    f"{_name_trials(ids, _per_trial_any(zero, off))}"
+                )
+        # a quaternion already unit to rounding is kept bit for bit
+        dev = np.sqrt(n2, out=n2)
+        dev -= 1.0
+        np.abs(dev, out=dev)
+        rows = np.flatnonzero(dev > 8 * np.finfo(float).eps)
+        if rows.size:
+            fix.append(rows + a)
+    if copy or fix:
+        out = np.array(quat, dtype=float, order="C")  # the stored copy, normalised below
+    else:
+        out = quat
+    if fix:
+        # huge or tiny components (squared norm infinite or underflowing) are
+        # rescaled by their largest component first, never zeroed
+        rows = np.concatenate(fix)
         out[rows] = _quat.unit(out[rows])
     return out
 
@@ -171,19 +197,20 @@ class TrajectorySet:
 
     @classmethod
     def _from_parts(cls, quat, time, offsets, trials=None, frame_data=None,
-                    names=("trial", "time", QUAT_COLUMNS), checked=False):
+                    names=("trial", "time", QUAT_COLUMNS), checked=False, copy=True):
         """A set from its parts: the one construction path besides ``__init__``.
 
         ``names`` (trial, time and quaternion column names) word the
         messages; ``checked=True`` takes parts that are already valid (taken
         from a valid set: the arrays are fresh copies) without validating or
-        copying them again.
+        copying them again; ``copy=False`` keeps ``quat`` and ``time`` themselves
+        when they need no change (see :meth:`from_frame`).
         """
         out = cls.__new__(cls)
-        out._build(quat, time, offsets, trials, frame_data, names, checked)
+        out._build(quat, time, offsets, trials, frame_data, names, checked, copy)
         return out
 
-    def _build(self, quat, time, offsets, trials, frame_data, names, checked=False):
+    def _build(self, quat, time, offsets, trials, frame_data, names, checked=False, copy=True):
         if checked:
             self.quat, self.time, self.offsets = _readonly(quat), _readonly(time), _readonly(offsets)
             self.trials, self.frame_data = trials, frame_data
@@ -203,8 +230,8 @@ class TrajectorySet:
         if frame_data is not None and len(frame_data) != quat.shape[0]:
             raise ValueError(f"frame_data has {len(frame_data)} rows for {quat.shape[0]} frames")
         ids = np.asarray(trials.index)
-        self.quat = _readonly(_validate(quat, time, off, ids, _names[1], _names[2]))
-        self.time = _readonly(time.copy())
+        self.quat = _readonly(_validate(quat, time, off, ids, _names[1], _names[2], copy))
+        self.time = _readonly(time.copy() if copy else time)
         self.offsets = _readonly(off.copy())
         self.trials = trials.copy()
         self.frame_data = None if frame_data is None else frame_data.reset_index(drop=True)
@@ -213,7 +240,8 @@ class TrajectorySet:
 
     # ------------------------------------------------------------------ io
     @classmethod
-    def from_frame(cls, frame, trial="trial", time="time", quat=QUAT_COLUMNS, trials=None):
+    def from_frame(cls, frame, trial="trial", time="time", quat=QUAT_COLUMNS, trials=None,
+                   copy=True):
         """Build a set from the tidy long layout: one row per frame.
 
         Parameters
@@ -235,6 +263,19 @@ class TrajectorySet:
             lifted into :attr:`trials`.  The remaining columns (with a
             ``trials`` table: every column of ``frame`` it does not hold) are
             kept per frame in :attr:`frame_data`.
+        copy : bool, default True
+            False shares memory with ``frame`` where it can: when the rows are
+            already sorted by trial and time, the time and quaternion columns
+            are float64 and every quaternion is unit to rounding, :attr:`quat`
+            and :attr:`time` are read-only views of the frame's columns
+            (pandas 3 gives a view of the four quaternion columns when they
+            sit side by side in one float block, as in a frame built from one
+            2-d array; older pandas copies them), so the set costs a few bytes
+            per frame instead of 40.
+            The frame must then not be changed in place while the set is in
+            use: the set would see the change and its cached results would
+            not.  Anything that needs a change (sorting, normalising,
+            converting) is still done on a copy.
 
         Returns
         -------
@@ -308,7 +349,7 @@ class TrajectorySet:
         if per_frame:
             frame_data = frame[per_frame] if order is None else frame[per_frame].iloc[order]
         return cls._from_parts(qvals, tvals, off, trials=table, frame_data=frame_data,
-                               names=(trial, time, quat))
+                               names=(trial, time, quat), copy=bool(copy))
 
     @classmethod
     def from_markers(cls, markers, trial="trial", time="time",

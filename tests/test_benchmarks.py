@@ -38,6 +38,11 @@ def test_loop_table_equals_error_table(study, cv):
     if cv is not None:
         np.testing.assert_allclose(tab.cv_frame.to_numpy(), cv_table.to_numpy(),
                                    rtol=0, atol=1e-12)
+    # the streamed table (chunks of trials on two threads, the set a view of the frame)
+    lean = error_table(TrajectorySet.from_frame(frame, trials=trials, copy=False), cv=cv,
+                       chunk_size=40, n_jobs=2)
+    np.testing.assert_allclose(lean.frame.to_numpy(), tab.frame.to_numpy(), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(lean.in_sample.to_numpy(), table.to_numpy(), rtol=0, atol=1e-12)
 
 
 def _run(*args):
@@ -68,6 +73,13 @@ def test_bench_parts_run():
 def test_bench_mixed_runs():
     out = _run(os.path.join(BENCH, "bench_mixed.py"), "--n", "2", "--skip-timings")
     assert "wald_test_terms" in out and "mv_test" in out
+
+
+def test_bench_mixed_scale_runs():
+    # the orientreg fit only (MixedLM runs the same child code path)
+    out = _run(os.path.join(BENCH, "bench_mixed_scale.py"), "--people", "30", "--tasks", "4",
+               "--mixedlm-people")
+    assert "orientreg" in out and "converged True" in out and "peak RSS" in out
 
 
 def test_bench_joint_people_runs():

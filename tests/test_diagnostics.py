@@ -793,6 +793,50 @@ def test_streamed_table_equals_whole_set(cv):
         pd.testing.assert_series_equal(tab.counts, ref.counts)
 
 
+def test_streamed_table_threads_and_auto_chunks():
+    # n_jobs threads over the chunks: the same table to the bit (the chunks' sums
+    # are added in chunk order); chunk_size="auto" is chunks of about 2^18 frames
+    # (one chunk here: the whole-set table to the bit); bad values name themselves
+    from orientreg.trajectory import TrajectorySet
+
+    rng = np.random.default_rng(3)
+    n = 60
+    n_frames = rng.integers(8, 15, n)
+    q = np.concatenate([Rotation.from_rotvec(np.outer(np.linspace(0, 1, k), rng.normal(size=3))
+                                             + rng.normal(0, 0.05, (k, 3))).as_quat()
+                        for k in n_frames])
+    trials = pd.DataFrame({"subject": np.repeat(np.arange(6), 10),
+                           "task": rng.permutation(np.repeat(np.arange(30), 2)) % 5})
+    ts = TrajectorySet(q, np.concatenate([np.arange(k) for k in n_frames]) * 0.1,
+                       np.concatenate([[0], np.cumsum(n_frames)]), trials=trials)
+    ref = dg.error_table(ts, cv="subject")
+    one = dg.error_table(ts, cv="subject", chunk_size=7)
+    for n_jobs in (2, 3):
+        tab = dg.error_table(ts, cv="subject", chunk_size=7, n_jobs=n_jobs)
+        pd.testing.assert_frame_equal(tab.frame, one.frame, check_exact=True)
+        for key, d in one.distances.items():
+            np.testing.assert_array_equal(tab.distances[key], d)
+    pd.testing.assert_frame_equal(one.frame, ref.frame, rtol=1e-13, atol=0)
+    auto = dg.error_table(ts, cv="subject", chunk_size="auto")
+    pd.testing.assert_frame_equal(auto.frame, ref.frame, check_exact=True)
+    assert dg._auto_chunk_size(ts) == (1 << 18) // (ts.offsets[-1] / n)
+    with pytest.raises(ValueError, match="chunk_size must be a positive integer, 'auto' or None"):
+        dg.error_table(ts, chunk_size="big")
+    with pytest.raises(ValueError, match="n_jobs must be an integer >= 1"):
+        dg.error_table(ts, chunk_size=7, n_jobs=0)
+
+
+def test_local_sums_equal_group_sums():
+    # the chunk's sums over the groups it touches: group_sum's rows, to the bit
+    rng = np.random.default_rng(0)
+    codes = rng.integers(0, 50, 300)[rng.permutation(300)] * 7
+    X = rng.normal(size=(300, 4, 3))
+    u, S = dg._local_sums(codes, X)
+    full = dg.group_sum(codes, 350, X)
+    np.testing.assert_array_equal(S, full[u])
+    assert not np.any(np.delete(full, u, axis=0))
+
+
 def test_error_table_fits_beta_only_for_formulas(monkeypatch):
     # the table reads only the grouping columns: the Beta fit behind
     # beta_a / beta_b runs only when a formula (or a grouping) names them

@@ -143,6 +143,43 @@ def test_to_frame_round_trip(ts):
     pd.testing.assert_frame_equal(ts2.frame_data, ts.frame_data)
 
 
+def test_from_frame_copy_false_shares_memory(frame):
+    # copy=False keeps views of the frame's columns when nothing needs changing
+    # (sorted rows, float64, unit quaternions), with the same pipeline results
+    # to the bit; otherwise (a quaternion to normalise, unsorted rows) the set
+    # copies as usual and the frame is left as it was
+    cols = np.empty((5, len(frame)))  # one float block: time, then the quaternion
+    cols[0] = frame["time"]
+    cols[1:] = oq.normalize(frame[QCOLS].to_numpy()).T
+    f = pd.DataFrame(cols.T, columns=["time"] + QCOLS, copy=False)
+    f.insert(0, "trial", frame["trial"].to_numpy())
+    for c in ("task", "height", "marker"):
+        f[c] = frame[c].to_numpy()
+    ref = TrajectorySet.from_frame(f)
+    ts = TrajectorySet.from_frame(f, copy=False)
+    qcol = f["qx"].to_numpy()
+    if np.shares_memory(f[QCOLS].to_numpy(), qcol):  # pandas gives a view (pandas >= 3)
+        assert np.shares_memory(ts.quat, qcol)
+    assert np.shares_memory(ts.time, f["time"].to_numpy())
+    assert not np.shares_memory(ref.quat, qcol) and not ts.quat.flags.writeable
+    np.testing.assert_array_equal(ts.quat, ref.quat)
+    np.testing.assert_array_equal(ts.speed_profiles(), ref.speed_profiles())
+    np.testing.assert_array_equal(ts.slerp_residuals().tangent, ref.slerp_residuals().tangent)
+    pd.testing.assert_frame_equal(ts.trials, ref.trials)
+    g = f.copy()
+    g.loc[3, "qw"] *= 2.0  # one quaternion off unit length
+    before = g.copy()
+    ts2 = TrajectorySet.from_frame(g, copy=False)
+    assert not np.shares_memory(ts2.quat, g["qx"].to_numpy())
+    np.testing.assert_array_equal(ts2.quat, TrajectorySet.from_frame(g).quat)
+    assert abs(np.linalg.norm(ts2.quat[3]) - 1.0) < 1e-15
+    pd.testing.assert_frame_equal(g, before)
+    shuffled = f.sample(frac=1.0, random_state=2)
+    ts3 = TrajectorySet.from_frame(shuffled, copy=False)
+    assert not np.shares_memory(ts3.quat, shuffled["qx"].to_numpy())
+    np.testing.assert_array_equal(ts3.quat, ref.quat)
+
+
 def test_inputs_not_modified(frame):
     copy = frame.copy()
     ts = TrajectorySet.from_frame(frame.sample(frac=1.0, random_state=1))
