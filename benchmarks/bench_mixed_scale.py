@@ -39,16 +39,9 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.environ.get("ORIENTREG_ROOT", os.path.dirname(HERE)))
 sys.path.insert(0, HERE)
 
+from bench_dask import _peak  # noqa: E402  (VmHWM, bytes)
+
 FORMULA = "~ C(task) + height"
-
-
-def _peak():
-    """Peak resident memory of this process (``VmHWM``), bytes."""
-    with open("/proc/self/status") as fh:
-        for line in fh:
-            if line.startswith("VmHWM:"):
-                return int(line.split()[1]) * 1024
-    return 0
 
 
 def _study(people, tasks, seed):

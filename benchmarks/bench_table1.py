@@ -66,10 +66,11 @@ def child(n, repeat, loop_max, cv, seed, chunk_size, import_late=False, loop_rep
     if not import_late:  # as a user's script: import the package, then load the data
         import orientreg.diagnostics  # noqa: F401
         import orientreg.trajectory  # noqa: F401
+    from bench_dask import _peak  # VmHWM
     from study import loop_analysis, loop_residuals, loop_table, make_study
 
     frame, trials = make_study(n, seed=seed)
-    rss_study = _vmhwm()
+    rss_study = _peak()
     n_frames = len(frame)
     frame_bytes = int(frame.memory_usage(deep=True).sum())
     gc.collect()
@@ -138,18 +139,6 @@ def child(n, repeat, loop_max, cv, seed, chunk_size, import_late=False, loop_rep
     out["maxrss"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     out["rss_study"] = rss_study
     print(json.dumps(out))
-
-
-def _vmhwm():
-    """Peak resident memory of this process so far (``VmHWM``), bytes (0 if unknown)."""
-    try:
-        with open("/proc/self/status") as fh:
-            for line in fh:
-                if line.startswith("VmHWM:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    return 0
 
 
 def _fmt_bytes(b):

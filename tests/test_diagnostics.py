@@ -760,26 +760,33 @@ def test_error_table_chunk_size_same_table():
     pd.testing.assert_frame_equal(tab.cv_frame, ref.cv_frame, atol=1e-14)
 
 
+def _scattered_set(n, n_subjects, seed, odd_cell=False):
+    """A set of ``n`` short trials, ``n_subjects`` subjects, 5 tasks, the replicate
+    pairs scattered over the trial order (``odd_cell``: trial 0 alone in a task)."""
+    from orientreg.trajectory import TrajectorySet
+
+    rng = np.random.default_rng(seed)
+    n_frames = rng.integers(8, 15, n)
+    q = np.concatenate([Rotation.from_rotvec(np.outer(np.linspace(0, 1, k), rng.normal(size=3))
+                                             + rng.normal(0, 0.05, (k, 3))).as_quat()
+                        for k in n_frames])
+    off = np.concatenate([[0], np.cumsum(n_frames)])
+    trials = pd.DataFrame({"subject": np.repeat(np.arange(1, n_subjects + 1), n // n_subjects),
+                           "task": rng.permutation(np.repeat(np.arange(n // 2), 2)) % 5 + 0})
+    if odd_cell:
+        trials.loc[0, "task"] = 7  # a cell of one trial; some cells hold three or more
+    return TrajectorySet(q, np.concatenate([np.arange(k) for k in n_frames]) * 0.1, off,
+                         trials=trials)
+
+
 @pytest.mark.parametrize("cv", [None, "subject", "task", 3])
 def test_streamed_table_equals_whole_set(cv):
     # error_table(chunk_size=) runs the table by chunks of trials (two passes, no
     # whole-set residual curves): the whole-set table to rounding, and to the bit
     # with a single chunk.  The replicate pairs are scattered over the trial order,
     # so that most pairs span two chunks.
-    from orientreg.trajectory import TrajectorySet
-
-    rng = np.random.default_rng(11)
     n = 40
-    n_frames = rng.integers(8, 15, n)
-    q = np.concatenate([Rotation.from_rotvec(np.outer(np.linspace(0, 1, k), rng.normal(size=3))
-                                             + rng.normal(0, 0.05, (k, 3))).as_quat()
-                        for k in n_frames])
-    off = np.concatenate([[0], np.cumsum(n_frames)])
-    trials = pd.DataFrame({"subject": np.repeat([1, 2, 3, 4], 10),
-                           "task": rng.permutation(np.repeat(np.arange(20), 2)) % 5 + 0})
-    trials.loc[0, "task"] = 7  # a cell of one trial; some cells hold three or more
-    ts = TrajectorySet(q, np.concatenate([np.arange(k) for k in n_frames]) * 0.1, off,
-                       trials=trials)
+    ts = _scattered_set(n, 4, seed=11, odd_cell=True)
     ref = dg.error_table(ts, cv=cv)
     assert ref.counts["replicate cells"] > 3
     one = dg.error_table(ts, cv=cv, chunk_size=n)
@@ -797,18 +804,8 @@ def test_streamed_table_threads_and_auto_chunks():
     # n_jobs threads over the chunks: the same table to the bit (the chunks' sums
     # are added in chunk order); chunk_size="auto" is chunks of about 2^18 frames
     # (one chunk here: the whole-set table to the bit); bad values name themselves
-    from orientreg.trajectory import TrajectorySet
-
-    rng = np.random.default_rng(3)
     n = 60
-    n_frames = rng.integers(8, 15, n)
-    q = np.concatenate([Rotation.from_rotvec(np.outer(np.linspace(0, 1, k), rng.normal(size=3))
-                                             + rng.normal(0, 0.05, (k, 3))).as_quat()
-                        for k in n_frames])
-    trials = pd.DataFrame({"subject": np.repeat(np.arange(6), 10),
-                           "task": rng.permutation(np.repeat(np.arange(30), 2)) % 5})
-    ts = TrajectorySet(q, np.concatenate([np.arange(k) for k in n_frames]) * 0.1,
-                       np.concatenate([[0], np.cumsum(n_frames)]), trials=trials)
+    ts = _scattered_set(n, 6, seed=3)
     ref = dg.error_table(ts, cv="subject")
     one = dg.error_table(ts, cv="subject", chunk_size=7)
     for n_jobs in (2, 3):
