@@ -51,6 +51,7 @@ from orientreg import bezier
 from orientreg import _errors
 from orientreg import diagnostics as dg
 from orientreg._ragged import QUAT_COLUMNS
+from orientreg._render import render_summaries
 from orientreg._validation import align_trials, check_n_points, integer
 from orientreg._design import formula_columns, formula_design
 from orientreg.mixed import MixedBezierRegression, MixedBezierRegressionResults
@@ -1198,10 +1199,4 @@ def report_tables(path, trial="trial", time="time", quat=QUAT_COLUMNS, subject="
     note = (f"orientreg report on {path} ({dts.n_trials} trials, {dts.frame.npartitions} "
             "partitions, dask): Table 1 only; the MANOVA, the preferred model and the "
             "figures need the in-memory path (a CSV --data).")
-    out = []
-    for tab in tables:
-        smry = tab.summary()
-        out.append(smry.as_latex() if fmt == "latex" else smry.as_html() if fmt == "html"
-                   else smry.as_text())
-    sep = "\n\n" if fmt != "html" else "\n<br>\n"
-    return note + sep + sep.join(out) + "\n"
+    return render_summaries(note, [tab.summary() for tab in tables], fmt)

@@ -27,11 +27,9 @@ paper's figures with :mod:`orientreg.plotting`.
 """
 
 import copy
-import html
 import io
 import keyword
 import os
-import re
 import sys
 import time as _time
 import warnings
@@ -45,8 +43,8 @@ from orientreg import quaternion as oq
 from orientreg._display import Display
 from orientreg._errors import cv_list
 from orientreg._ragged import QUAT_COLUMNS
+from orientreg._render import FORMATS, Table, format_or_blank, render
 from orientreg._validation import first_ids
-from orientreg.compat import SimpleTable
 from orientreg.datasets import grasp
 from orientreg.diagnostics import error_table
 from orientreg._design import quote_name
@@ -57,7 +55,6 @@ from orientreg.trajectory import TrajectorySet
 __all__ = ["Report", "run_report", "read_trajectories", "read_c3d_cycles", "read_sto_cycles",
            "tilt", "FORMATS"]
 
-FORMATS = ("text", "markdown", "latex", "html")
 QUAT = QUAT_COLUMNS  # the long table's quaternion columns
 ARM_AXES = (
     "arm frame: x along the forearm (elbow to wrist), z normal to the plane of "
@@ -744,54 +741,6 @@ def tilt(P1):
     return r / 2.0, (P1 / r if r > 0 else np.zeros(3))
 
 
-# ------------------------------------------------------------------------ rendering
-def _format_or_blank(x, spec="{:.3f}"):
-    return "" if x is None or not np.isfinite(x) else spec.format(x)
-
-
-class _Table:
-    """A captioned table of strings, rendered in each output format."""
-
-    def __init__(self, frame, title, stub_header=""):
-        self.frame = frame.astype(str)
-        self.title = title
-        self.stub_header = stub_header
-
-    def render(self, fmt):
-        rows = self.frame.to_numpy().tolist()
-        stubs = [str(i) for i in self.frame.index]
-        headers = [str(c) for c in self.frame.columns]
-        if fmt == "markdown":
-            esc = lambda s: s.replace("|", "\\|")  # noqa: E731
-            lines = [f"**{self.title}**", ""] if self.title else []
-            lines.append("| " + " | ".join([self.stub_header] + headers) + " |")
-            lines.append("|" + "---|" + "---:|" * len(headers))
-            lines.extend("| " + " | ".join(esc(x) for x in [s] + r) + " |"
-                         for s, r in zip(stubs, rows))
-            return "\n".join(lines)
-        if fmt == "html":
-            e = html.escape
-            tab = SimpleTable([[e(x) for x in r] for r in rows], headers=[e(h) for h in headers],
-                              stubs=[e(s) for s in stubs], title=e(self.title))
-            return tab.as_html()
-        tab = SimpleTable(rows, headers=headers, stubs=stubs, title=self.title,
-                          txt_fmt={"table_dec_above": "=", "table_dec_below": "-"})
-        if fmt == "latex":
-            body = "\n".join(line for line in tab.as_latex_tabular().splitlines()
-                              if not line.startswith("%\\caption"))
-            # LaTeX numbers its tables itself: drop a leading "Table 1: " from the caption
-            caption = re.sub(r"^Table \d+:\s*", "", self.title)
-            return ("\\begin{table}[htbp]\n\\caption{" + _latex_escape(caption) + "}\n"
-                    + body + "\n\\end{table}")
-        return tab.as_text()
-
-
-def _latex_escape(s):
-    rep = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#",
-           "_": r"\_", "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\^{}"}
-    return "".join(rep.get(c, c) for c in str(s))
-
-
 class Report(Display):
     """Everything ``orientreg report`` prints, and the figures it can draw.
 
@@ -894,7 +843,7 @@ class Report(Display):
             out of sample.
         """
         scale, spec = (1.0, "{:.3f}") if self.units == "rad" else (180.0 / np.pi, "{:.2f}")
-        fmt = lambda x: _format_or_blank(x * scale, spec)  # noqa: E731
+        fmt = lambda x: format_or_blank(x * scale, spec)  # noqa: E731
         frame = self.table.in_sample
         model_rows = self.table.model_rows
         parts = {"in sample": frame.map(fmt)}
@@ -922,11 +871,11 @@ class Report(Display):
         sub.columns = [c if g == "in sample" else f"{c} CV" for g, c in sub.columns]
         title = (f"Table 1: median of maximum prediction errors ({self._unit_word})"
                  + (f"; CV = {first[1]}" if len(first) > 1 else ""))
-        tables.append(_Table(sub, title, "Model"))
+        tables.append(Table(sub, title, "Model"))
         for g in groups[2:]:
             s = ef[g]
             s = s[(s != "").any(axis=1)]  # the model rows
-            tables.append(_Table(s, f"Table 1, out of sample: {g}", "Model"))
+            tables.append(Table(s, f"Table 1, out of sample: {g}", "Model"))
         return tables
 
     def _legends(self):
@@ -1007,7 +956,7 @@ class Report(Display):
                 "F Value": df["F Value"].map(lambda x: f"{float(x):.3f}"),
                 "Pr > F": df["Pr > F"].map(lambda x: f"{float(x):.4g}"),
             }, index=df.index)
-            out.append(_Table(f, f"MANOVA, term {term}", "Statistic"))
+            out.append(Table(f, f"MANOVA, term {term}", "Statistic"))
         return out
 
     def _mixed_blocks(self):
@@ -1031,7 +980,7 @@ class Report(Display):
         blocks.append(("p", f"MixedBezierRegression {m['formula']}, groups {', '.join(groups)}, "
                             "REML: standard deviation of each coordinate of the control point at "
                             "each level (share of its variance)."))
-        blocks.append(("table", _Table(frame, "Variance components: sd (share)", "Coordinate")))
+        blocks.append(("table", Table(frame, "Variance components: sd (share)", "Coordinate")))
         if m.get("boundary"):
             blocks.append(("p", "Singular covariance (on the boundary): "
                                 + ", ".join(m["boundary"]) + "."))
@@ -1039,17 +988,17 @@ class Report(Display):
             t = m["tests"]
             t = t.loc[[r for r in t.index if r != "Intercept"]]
             f = pd.DataFrame({
-                "F": t["statistic"].map(lambda x: _format_or_blank(float(x))),
+                "F": t["statistic"].map(lambda x: format_or_blank(float(x))),
                 "Num DF": t["df_constraint"].map(lambda x: f"{float(x):.0f}"),
                 "Den DF": t["df_denom"].map(lambda x: f"{float(x):g}"),
-                "Pr > F": t["pvalue"].map(lambda x: _format_or_blank(float(x), "{:.4g}")),
+                "Pr > F": t["pvalue"].map(lambda x: format_or_blank(float(x), "{:.4g}")),
                 "level": t["level"].astype(str),
             }, index=t.index)
             blocks.append(("p", f"Wald tests of {m['test_formula']} (same groups): each term "
                                 "adjusted for the others; F with containment degrees of freedom "
                                 "of the level the term varies at, so a person-level covariate has "
                                 "about n_subjects - k denominator df, not n_trials - k."))
-            blocks.append(("table", _Table(f, "Mixed-model Wald tests of terms", "Term")))
+            blocks.append(("table", Table(f, "Mixed-model Wald tests of terms", "Term")))
             if t["pvalue"].isna().any():
                 blocks.append(("p", "A blank p-value: too few units at the term's level for "
                                     "the F approximation (Den DF <= 0)."))
@@ -1128,7 +1077,7 @@ class Report(Display):
         return [("p", f"Per {self.task}: the task model's control point P1; at mid-time the "
                       "predicted trajectory is the slerp turned by expmap(P1/2), a tilt of "
                       "|P1|/2 about P1/|P1|."),
-                ("table", _Table(f, f"Tilt at mid-time by {self.task}", self.task))] + frame
+                ("table", Table(f, f"Tilt at mid-time by {self.task}", self.task))] + frame
 
     def _preferred_blocks(self):
         ch = self.choice
@@ -1231,7 +1180,7 @@ class Report(Display):
         if figures:
             blocks.append(("h2", "Figures"))
             blocks.extend(("figure", f if isinstance(f, tuple) else str(f)) for f in figures)
-        return _RENDER[fmt](blocks)
+        return render(blocks, fmt)
 
     def _text(self):
         return self.render("text")
@@ -1421,116 +1370,3 @@ def _mean_quat(q):
     q = np.where((q @ q[0])[:, None] < 0, -q, q)
     m = q.sum(axis=0)
     return m / np.linalg.norm(m)
-
-
-# -- format back ends ---------------------------------------------------------
-def _render_text(blocks):
-    out = []
-    for kind, x in blocks:
-        if kind == "h1":
-            out += [x, "=" * len(x), ""]
-        elif kind == "h2":
-            out += ["", x, "-" * len(x), ""]
-        elif kind == "p":
-            out += [_wrap(x), ""]
-        elif kind == "table":
-            out += [x.render("text"), ""]
-        elif kind == "summary":
-            out += [x.as_text(), ""]
-        elif kind == "figure":
-            out += [f"  {x}"]
-    return "\n".join(out).rstrip() + "\n"
-
-
-def _wrap(text, width=88):
-    import textwrap
-
-    return "\n".join(textwrap.wrap(text, width=width, break_on_hyphens=False))
-
-
-def _render_markdown(blocks):
-    out = []
-    for kind, x in blocks:
-        if kind == "h1":
-            out += [f"# {x}", ""]
-        elif kind == "h2":
-            out += [f"## {x}", ""]
-        elif kind == "p":
-            out += [x, ""]
-        elif kind == "table":
-            out += [x.render("markdown"), ""]
-        elif kind == "summary":
-            out += ["```text", x.as_text(), "```", ""]
-        elif kind == "figure":
-            out += [f"![{os.path.basename(x)}]({x})", ""]
-    return "\n".join(out).rstrip() + "\n"
-
-
-def _render_latex(blocks):
-    out = ["% orientreg report: paste into a LaTeX document.",
-           "% Tables use \\toprule/\\midrule/\\bottomrule: \\usepackage{booktabs};",
-           "% figures (with --figures) \\usepackage{graphicx}.", ""]
-    for kind, x in blocks:
-        if kind == "h1":
-            out += [f"\\section*{{{_latex_escape(x)}}}", ""]
-        elif kind == "h2":
-            out += [f"\\subsection*{{{_latex_escape(x)}}}", ""]
-        elif kind == "p":
-            out += [_latex_escape(x), ""]
-        elif kind == "table":
-            out += [x.render("latex"), ""]
-        elif kind == "summary":
-            # statsmodels leaves a formula's "~" raw: in LaTeX a non-breaking space;
-            # and it puts its tabulars one after another, which LaTeX sets side
-            # by side like words: a blank line stacks them as in the text form
-            # its notes (extra_txt) are prose: escaped like the report's own
-            bare = copy.copy(x)
-            bare.extra_txt = None
-            tex = bare.as_latex().replace("~", r"\textasciitilde{}")
-            if x.extra_txt:
-                tex += "\n\n" + _latex_escape(x.extra_txt).replace("\n", " \\newline\n ")
-            out += [tex.replace("\\end{tabular}\n\\begin{tabular}",
-                                "\\end{tabular}\n\n\\begin{tabular}"), ""]
-        elif kind == "figure":
-            out += ["\\begin{figure}[htbp]", "\\centering",
-                    f"\\includegraphics[width=\\linewidth]{{{x}}}",
-                    f"\\caption{{{_latex_escape(os.path.basename(x))}}}", "\\end{figure}", ""]
-    return "\n".join(out).rstrip() + "\n"
-
-
-def _render_html(blocks):
-    out = ["<!DOCTYPE html>", "<html>", "<head>", '<meta charset="utf-8">',
-           "<title>orientreg report</title>",
-           "<style>body{font-family:sans-serif;max-width:60em;margin:2em auto;}"
-           "table{border-collapse:collapse;margin:1em 0;}"
-           "td,th{padding:0.2em 0.6em;text-align:right;}"
-           "caption{font-weight:bold;text-align:left;}</style>",
-           "</head>", "<body>"]
-    for kind, x in blocks:
-        if kind == "h1":
-            out.append(f"<h1>{html.escape(x)}</h1>")
-        elif kind == "h2":
-            out.append(f"<h2>{html.escape(x)}</h2>")
-        elif kind == "p":
-            out.append(f"<p>{html.escape(x)}</p>")
-        elif kind == "table":
-            out.append(x.render("html"))
-        elif kind == "summary":
-            # statsmodels joins its notes with <br/>: written as escaped paragraphs instead
-            bare = copy.copy(x)
-            bare.extra_txt = None
-            out.append(bare.as_html())
-            out.extend(f"<p>{html.escape(line)}</p>"
-                       for line in (x.extra_txt or "").splitlines() if line.strip())
-        elif kind == "figure":
-            x, name = (x, os.path.basename(x)) if isinstance(x, str) else x  # (data URI, name)
-            src = html.escape(x, quote=True)
-            out.append(f'<figure><img src="{src}" alt="{html.escape(name)}" '
-                       f'style="max-width:100%"><figcaption>{html.escape(name)}</figcaption>'
-                       '</figure>')
-    out += ["</body>", "</html>"]
-    return "\n".join(out) + "\n"
-
-
-_RENDER = {"text": _render_text, "markdown": _render_markdown, "latex": _render_latex,
-           "html": _render_html}
