@@ -20,7 +20,7 @@ from orientreg import bands
 from orientreg.bands import PredictionBand
 from orientreg import coverage, joint, within
 from orientreg.coverage import CoverageResults, prediction_coverage
-from orientreg import curvetest
+from orientreg import contrast, curvetest
 from orientreg import mixed
 from orientreg.speed import BetaSpeedProfile
 from orientreg.residuals import SlerpResiduals
@@ -93,6 +93,7 @@ __all__ = [
     "cluster_orientation",
     "segment_cycles",
     "curvetest",
+    "contrast",
     "curve_test",
     "curve_posthoc",
     "CurveTestResults",

@@ -261,7 +261,15 @@ def _factor_codes(design_info):
     return [f.code for f in design_info.factor_infos if hasattr(f, "code")]
 
 
-def _term_codes(terms):
+def term_codes(terms):
+    """The patsy factor codes (``"C(task)"``, ``"height"``) of formula terms.
+
+    Examples
+    --------
+    >>> desc = patsy.ModelDesc.from_formula("~ C(task) + height:age")
+    >>> term_codes(desc.rhs_termlist)
+    ['C(task)', 'height', 'age']
+    """
     return [f.code for term in terms for f in term.factors if hasattr(f, "code")]
 
 
@@ -282,7 +290,7 @@ def formula_columns(formula, columns):
         desc = patsy.ModelDesc.from_formula(formula)
     except (patsy.PatsyError, TypeError, AttributeError) as err:
         raise ValueError(f"cannot parse formula {formula!r}: {err}") from None
-    used = set(formula_variables(_term_codes(desc.lhs_termlist + desc.rhs_termlist),
+    used = set(formula_variables(term_codes(desc.lhs_termlist + desc.rhs_termlist),
                                  map(str, columns)))
     return [c for c in columns if str(c) in used]
 
@@ -471,7 +479,7 @@ def formula_design(formula, trials, what="data.trials", eval_env=0):
             f"formula {formula!r} has a left-hand side; the response is always the "
             "control points, so give only the right-hand side, e.g. '~ C(task)'"
         )
-    _check_columns(trials, formula_variables(_term_codes(desc.rhs_termlist), trials.columns), what)
+    _check_columns(trials, formula_variables(term_codes(desc.rhs_termlist), trials.columns), what)
     if not isinstance(eval_env, patsy.EvalEnvironment):
         eval_env = patsy.EvalEnvironment.capture(int(eval_env) + 1)
     try:

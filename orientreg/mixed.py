@@ -40,7 +40,7 @@ from orientreg.extrapolation import checked
 from orientreg._design import formula_design
 from orientreg._base import (ControlPointResults, DesignModel, TrajectoryPrediction, check_n_frames,
                              select_subset)
-from orientreg.curvetest import results_contrast_curve
+from orientreg.contrast import results_contrast_curve
 from orientreg.model import BezierRegression
 from orientreg.residuals import SlerpResiduals
 from orientreg.results import MarginalityWarning, term_hypotheses
@@ -1180,7 +1180,7 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
         return out
 
     # ------------------------------------------------- contrast curves and prediction bands
-    # (issues 16 and 17: the mixed model's hooks into orientreg.curvetest and orientreg.bands)
+    # (issues 16 and 17: the mixed model's hooks into orientreg.contrast and orientreg.bands)
     contrast_variation = (
         "person-level: GLS fixed effects given the estimated person, cell and trial "
         "covariances (a new person's trials vary by all three); Hotelling references "
@@ -1214,7 +1214,7 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
 
         As :meth:`BezierRegressionResults.contrast_curve
         <orientreg.results.BezierRegressionResults.contrast_curve>`
-        (:func:`orientreg.curvetest.results_contrast_curve`), with the GLS
+        (:func:`orientreg.contrast.results_contrast_curve`), with the GLS
         covariance :meth:`cov_params` of the fixed effects.
 
         Parameters
@@ -1229,7 +1229,7 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
 
         Returns
         -------
-        orientreg.curvetest.ContrastCurve
+        orientreg.contrast.ContrastCurve
 
         Notes
         -----

@@ -28,7 +28,7 @@ from orientreg import bezier, compat
 from orientreg import bands as _bands
 from orientreg import quaternion as oq
 from orientreg._progress import progress as _progress
-from orientreg.curvetest import results_contrast_curve
+from orientreg.contrast import results_contrast_curve
 from orientreg.extrapolation import checked
 
 __all__ = ["BezierRegressionResults", "MarginalityWarning", "MVTestResults"]
@@ -366,15 +366,15 @@ class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPoint
         t : array_like, optional
             Times; default the training grid.
         band : {"max-t", "scheffe"}, default "max-t"
-            Simultaneous band (see :func:`orientreg.curvetest.contrast_curve`).
+            Simultaneous band (see :func:`orientreg.contrast.contrast_curve`).
 
         Returns
         -------
-        orientreg.curvetest.ContrastCurve
+        orientreg.contrast.ContrastCurve
 
         See Also
         --------
-        orientreg.curvetest.contrast_curve : the statistics and bands.
+        orientreg.contrast.contrast_curve : the statistics and bands.
 
         Examples
         --------

@@ -460,3 +460,11 @@ def test_split_plot_bad_groups():
     b = curve_test(sr, "~ C(f)", "C(f)", groups=["s", "s:task"], n_perm=50, seed=1)
     np.testing.assert_allclose(a.statistic, b.statistic, rtol=1e-10)
     assert a.df_resid == b.df_resid == 30
+
+
+def test_contrast_curves_keep_their_old_imports():
+    """The contrast half moved to orientreg.contrast; curvetest re-exports it."""
+    from orientreg import contrast
+
+    for name in ("contrast_curve", "results_contrast_curve", "ContrastCurve"):
+        assert getattr(curvetest, name) is getattr(contrast, name)

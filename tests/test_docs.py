@@ -36,7 +36,7 @@ DOCS_EXTRA = ("sphinx", "numpydoc", "matplotlib", "pydata_sphinx_theme", "myst_n
 FLAGS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
 API_MODULES = ("quaternion", "frames", "speed", "residuals", "trajectory", "bezier", "formula", "model",
                "results", "spherical", "diagnostics", "timing", "predictor", "io", "cycles",
-               "datasets.grasp", "plotting", "report", "cli", "curvetest", "dask", "extrapolation")
+               "datasets.grasp", "plotting", "report", "cli", "curvetest", "contrast", "dask", "extrapolation")
 
 
 def _have(*modules):
