@@ -7,6 +7,8 @@ their dask counterparts build on these, so that each rule is written once:
 
 - :class:`DesignModel`: designs for new trials built as the fitted one was,
   and the evaluation of control points in the model's basis;
+- :class:`PredictionChecks`: the extrapolation and distortion checks of the
+  prediction entry points (:mod:`orientreg.extrapolation` computes them);
 - :class:`ControlPointResults`: the base of the results that predict control
   points (the paper's curve-error figures, the training speed profile);
 - :class:`TrajectoryPrediction`: the mixin that turns predicted control
@@ -14,16 +16,19 @@ their dask counterparts build on these, so that each rule is written once:
   deviations, the generated trial table).
 """
 
+import warnings
+
 import numpy as np
 import pandas as pd
 from scipy import special
 
 from orientreg import _synthesis as synth
 from orientreg import bezier
-from orientreg._ragged import QUAT_COLUMNS
+from orientreg._ragged import QUAT_COLUMNS, curve_distance
 from orientreg._validation import first_ids, integer, work
-from orientreg.extrapolation import PredictionChecks
-from orientreg._design import design_for
+from orientreg.extrapolation import (DISTORTION_TOLERANCE, DistortionWarning, Extrapolation,
+                                     distortion_radius, training_summary)
+from orientreg._design import as_rows, design_for
 from orientreg.residuals import SlerpResiduals
 from orientreg.speed import BetaSpeedProfile
 from orientreg.trajectory import TrajectorySet
@@ -116,6 +121,128 @@ def beta_rows(profiles, m, what):
     return (np.array([p.a for p in profiles], dtype=float), np.array([p.b for p in profiles], dtype=float))
 
 
+#: Share of a row's simulated curves that may pass :func:`distortion_radius`
+#: before :class:`DistortionWarning` is emitted for simulations (a few tail draws
+#: passing says little about the model).
+DISTORTION_SHARE = 0.01
+
+
+def warn_distortion(angles, what, index, stacklevel=2, share=None):
+    """Emit :class:`DistortionWarning` for rows whose residual angles pass the radius.
+
+    ``angles`` (m,) are the rows' largest residual angles; with ``share``
+    (m,), the fraction of each row's simulated curves that pass, the rule is
+    ``share > DISTORTION_SHARE`` instead.
+    """
+    radius = distortion_radius()
+    angles = np.asarray(angles, dtype=float)
+    bad = angles > radius if share is None else np.asarray(share) > DISTORTION_SHARE
+    if not bad.any():
+        return
+    idx = np.flatnonzero(bad)
+    labels = first_ids(pd.Index(index)[idx])
+    if share is None:
+        detail = ", ".join(f"{lab!r} ({np.degrees(a):.0f} deg)" for lab, a in zip(labels, angles[idx]))
+    else:
+        detail = ", ".join(f"{lab!r} ({100 * s:.1f}%)" for lab, s in zip(labels, np.asarray(share)[idx]))
+    warnings.warn(
+        f"{what} of rows {detail} reach residual angles beyond "
+        f"{np.degrees(radius):.0f} deg, where the tangent-space approximation distorts "
+        f"by more than {np.degrees(DISTORTION_TOLERANCE):.0f} deg (the check of Faraway & "
+        "Choe 2009, section 5): the prediction is not credible there",
+        DistortionWarning, stacklevel=stacklevel + 1,
+    )
+
+
+def _row_index(exog):
+    if isinstance(exog, (pd.DataFrame, pd.Series, dict)):
+        return as_rows(exog).index
+    return pd.RangeIndex(np.atleast_2d(np.asarray(exog)).shape[0])
+
+
+class PredictionChecks:
+    """Mixin of the results that predict control points from a design.
+
+    Needs ``self.model`` with ``exog`` (the training design), ``exog_names``,
+    ``design_info``, ``_design_for(exog)`` and ``evaluate(P)``, and a
+    training table in ``model.data.trials`` (or ``model.curves.trials``).
+    """
+
+    def _training_summary(self):
+        cached = self.__dict__.get("_extrapolation_training")
+        if cached is None:
+            mod = self.model
+            data = getattr(mod, "data", None)
+            trials = getattr(data, "trials", None)
+            if trials is None:
+                trials = getattr(getattr(mod, "curves", None), "trials", None)
+            cached = training_summary(mod.exog.to_numpy(dtype=float), trials, mod.design_info,
+                                      mod.exog_names)
+            self.__dict__["_extrapolation_training"] = cached
+        return cached
+
+    def _extrapolation_parts(self, exog):
+        """``(index, parts)`` for :class:`Extrapolation`: one part, the model's design."""
+        X, index = self.model._design_for(exog)
+        if self.model.design_info is not None:
+            rows = as_rows(exog)
+        else:
+            rows = pd.DataFrame(X, columns=self.model.exog_names, index=index)
+        return index, [("shape", self._training_summary(), X, rows)]
+
+    def _predicted_curves(self, exog):
+        """The predicted (mean) residual curves (m, n_points, 3) of the rows."""
+        return self.model.evaluate(self.predict(exog))
+
+    def extrapolation(self, exog):
+        """How far new covariate rows lie from the training data.
+
+        Parameters
+        ----------
+        exog : pandas.DataFrame
+            New rows, as for ``predict``.
+
+        Returns
+        -------
+        orientreg.extrapolation.Extrapolation
+            Per row: the leverage ``x'(X'X)^{-1}x`` against the largest
+            training leverage, each numeric covariate's position against its
+            training range, whether its combination of factor levels was
+            observed; ``to_frame()``, ``summary()``.
+
+        Examples
+        --------
+        >>> res = _example_results()
+        >>> res.extrapolation(pd.DataFrame({"g": ["a", "b"]})).extrapolated.tolist()
+        [False, False]
+        """
+        parts = self._extrapolation_parts(exog)
+        if parts is None:
+            raise ValueError("this model carries no summary of its training data (a model file "
+                             "written before the extrapolation check): nothing to compare with")
+        return Extrapolation(*parts)
+
+    def _check_extrapolation(self, exog):
+        """Warn of rows beyond the data and of predicted curves beyond the distortion radius."""
+        parts = self._extrapolation_parts(exog)
+        if parts is not None:
+            Extrapolation(*parts).warn(stacklevel=3)
+        curves = self._predicted_curves(exog)
+        angles = np.linalg.norm(curves, axis=-1).max(axis=-1)
+        warn_distortion(angles, "the predicted residual curves", _row_index(exog), stacklevel=3)
+
+    def _check_output(self, name, exog, out, args, kwargs):
+        """Distortion of simulated curves (``simulate_curves``) and of bands (``prediction_band``)."""
+        if name == "simulate_curves":
+            ang = np.linalg.norm(out, axis=-1).max(axis=-1)  # (n_sims, m)
+            share = (ang > distortion_radius()).mean(axis=0)
+            warn_distortion(ang.max(axis=0), "the simulated residual curves", _row_index(exog),
+                            stacklevel=3, share=share)
+        elif name == "prediction_band":
+            warn_distortion(out.widest()["angle"].to_numpy(), "the prediction band's widest points",
+                            out.index, stacklevel=3)
+
+
 class ControlPointResults(PredictionChecks):
     """The base of the results that predict control points: the paper's curve-error figures.
 
@@ -126,7 +253,7 @@ class ControlPointResults(PredictionChecks):
     (SlerpResiduals or None), ``control_points`` and ``evaluate(P, t)``.
     The extrapolation and distortion checks of every prediction entry point
     (``extrapolation(exog)``) come from
-    :class:`orientreg.extrapolation.PredictionChecks`.
+    :class:`PredictionChecks`.
     """
 
     def _set_training_curves(self, model):
@@ -182,8 +309,8 @@ class ControlPointResults(PredictionChecks):
         if data is None:
             raise ValueError("the model was built from control points alone: no residual "
                              "curves to measure (pass data= to error())")
-        approx = bezier.curve_distance(data.tangent, mod.evaluate(mod.control_points))
-        model = bezier.curve_distance(data.tangent, mod.evaluate(self.fittedvalues))
+        approx = curve_distance(data.tangent, mod.evaluate(mod.control_points))
+        model = curve_distance(data.tangent, mod.evaluate(self.fittedvalues))
         return pd.DataFrame({"approximation": approx, "model": model}, index=data.trials.index)
 
     def error(self, data=None):
@@ -214,7 +341,7 @@ class ControlPointResults(PredictionChecks):
                 f"got {type(data).__name__}"
             )
         P = self.predict(data.trials, check_extrapolation=False)  # a measurement, not a prediction
-        return median_max(bezier.curve_distance(data.tangent, self.model.evaluate(P, data.t)))
+        return median_max(curve_distance(data.tangent, self.model.evaluate(P, data.t)))
 
 
 class TrajectoryPrediction:

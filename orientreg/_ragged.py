@@ -3,7 +3,9 @@
 Frames of all trials are concatenated, trial ``k`` in rows
 ``offsets[k]:offsets[k + 1]``; the long table has the columns ``trial``,
 ``time`` and the quaternion columns :data:`QUAT_COLUMNS`.  The offset helpers
-every module on ragged storage uses live here.
+every module on ragged storage uses live here, with what is done to curves
+once they are on the common grid: their interpolation onto it
+(:func:`interp_ragged`) and their distance (:func:`curve_distance`).
 
 Internal to orientreg; signatures may change.
 """
@@ -179,3 +181,41 @@ def positions(index, key):
         raise ValueError(f"trial ids repeated in the selection: {first_ids(rep)} "
                          "(trial ids must stay unique; relabel copies to resample)")
     return pos
+
+
+def curve_distance(a, b=None):
+    """Maximum over the grid of the distance between curves.
+
+    Parameters
+    ----------
+    a : array_like, shape (..., n_points, 3)
+        Curves in the tangent space.
+    b : array_like, shape (..., n_points, 3), optional
+        Curves to compare with, broadcast against ``a``; default the origin
+        (the slerp itself).
+
+    Returns
+    -------
+    ndarray, shape (...)
+        ``dist(a, b) = max_k |a_k - b_k|``, in radians of rotation.
+
+    Notes
+    -----
+    Faraway & Choe (2009, section 4) judge every model by the median over
+    curves of this distance; :mod:`orientreg.diagnostics` (which re-exports
+    it, as :mod:`orientreg.bezier` does) builds the paper's Table 1 from it.
+
+    Examples
+    --------
+    >>> a = np.zeros((5, 3)); a[2] = [0.3, 0.4, 0.0]
+    >>> float(curve_distance(a))
+    0.5
+    >>> curve_distance(np.stack([a, 2 * a]), a)
+    array([0. , 0.5])
+    """
+    a = np.asarray(a, dtype=float)
+    diff = a if b is None else a - np.asarray(b, dtype=float)
+    if diff.ndim < 2 or diff.shape[-1] != 3:
+        raise ValueError(f"curves must have shape (..., n_points, 3); got {diff.shape}")
+    out = np.sqrt(np.einsum("...kc,...kc->...k", diff, diff).max(axis=-1))
+    return out[()] if out.ndim == 0 else out

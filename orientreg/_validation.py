@@ -227,3 +227,39 @@ def choice(value, name, options):
 
 #: The kinds of prediction band.
 BAND_KINDS = ("pointwise", "simultaneous")
+
+
+#: Names accepted by ``basis=``.
+BASES = ("bezier", "bspline")
+
+#: Interior knots used by ``basis="bspline"`` when ``n_knots`` is not given.
+DEFAULT_N_KNOTS = 1
+
+
+def check_basis(basis, n_knots):
+    """Validate ``basis`` and ``n_knots``; return them (``n_knots`` 0 for Bezier).
+
+    The one check of :mod:`orientreg.bezier` and :mod:`orientreg.model`;
+    ``n_knots=None`` with ``basis="bspline"`` is :data:`DEFAULT_N_KNOTS`.
+
+    Examples
+    --------
+    >>> check_basis("bspline", None)
+    ('bspline', 1)
+    >>> check_basis("bezier", 2)
+    Traceback (most recent call last):
+    ...
+    ValueError: n_knots applies to basis='bspline' only; got n_knots=2 with basis='bezier'
+    """
+    if basis not in BASES:
+        raise ValueError(f"basis must be one of {BASES}; got {basis!r}")
+    if basis == "bezier":
+        if n_knots not in (None, 0):
+            raise ValueError(
+                f"n_knots applies to basis='bspline' only; got n_knots={n_knots!r} "
+                "with basis='bezier'"
+            )
+        return basis, 0
+    if n_knots is None:
+        return basis, DEFAULT_N_KNOTS
+    return basis, integer(n_knots, "n_knots", 0)

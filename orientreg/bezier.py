@@ -32,7 +32,8 @@ import pandas as pd
 from scipy.interpolate import BSpline
 from scipy.special import comb
 
-from orientreg._validation import first_ids, integer, trial_table
+from orientreg._ragged import curve_distance
+from orientreg._validation import BASES, DEFAULT_N_KNOTS, check_basis, first_ids, integer, trial_table
 
 __all__ = [
     "BASES",
@@ -47,34 +48,11 @@ __all__ = [
     "eval_bezier",
     "control_point_names",
     "BezierCurves",
-    # curve_distance is public as orientreg.diagnostics.curve_distance (docs/api.rst)
+    # curve_distance (from orientreg._ragged) is public as orientreg.diagnostics.curve_distance
 ]
-
-#: Names accepted by ``basis=``.
-BASES = ("bezier", "bspline")
-
-#: Interior knots used by ``basis="bspline"`` when ``n_knots`` is not given.
-DEFAULT_N_KNOTS = 1
-
 
 def _degree(d):
     return integer(d, "degree", 1)
-
-
-def _check_basis(basis, n_knots):
-    """Validate ``basis`` and ``n_knots``; return them (``n_knots`` 0 for Bezier)."""
-    if basis not in BASES:
-        raise ValueError(f"basis must be one of {BASES}; got {basis!r}")
-    if basis == "bezier":
-        if n_knots not in (None, 0):
-            raise ValueError(
-                f"n_knots applies to basis='bspline' only; got n_knots={n_knots!r} "
-                "with basis='bezier'"
-            )
-        return basis, 0
-    if n_knots is None:
-        return basis, DEFAULT_N_KNOTS
-    return basis, integer(n_knots, "n_knots", 0)
 
 
 def _as_t(t):
@@ -144,7 +122,7 @@ def knots(degree, n_knots=None):
     array([0. , 0. , 0. , 0.5, 1. , 1. , 1. ])
     """
     degree = _degree(degree)
-    _, n_knots = _check_basis("bspline", n_knots)
+    _, n_knots = check_basis("bspline", n_knots)
     inner = np.arange(1, n_knots + 1) / (n_knots + 1)
     return np.concatenate([np.zeros(degree + 1), inner, np.ones(degree + 1)])
 
@@ -171,7 +149,7 @@ def n_control_points(degree, basis="bezier", n_knots=None):
     (2, 4)
     """
     degree = _degree(degree)
-    basis, n_knots = _check_basis(basis, n_knots)
+    basis, n_knots = check_basis(basis, n_knots)
     return n_knots + degree - 1
 
 
@@ -210,7 +188,7 @@ def design_matrix(t, degree, basis="bezier", n_knots=None):
            [0. ]])
     """
     degree = _degree(degree)
-    basis, n_knots = _check_basis(basis, n_knots)
+    basis, n_knots = check_basis(basis, n_knots)
     t = _as_t(t)
     if basis == "bezier":
         return bernstein(t, degree)[:, 1:-1]
@@ -289,7 +267,7 @@ def fit_curves(Z, degree, t=None, basis="bezier", n_knots=None):
     True
     """
     degree = _degree(degree)
-    basis, n_knots = _check_basis(basis, n_knots)
+    basis, n_knots = check_basis(basis, n_knots)
     Z, t = _check_Z(Z, t)
     return _apply_fit(_fit_matrix(t, degree, basis, n_knots), Z)
 
@@ -513,44 +491,6 @@ def control_point_names(k, coords=("x", "y", "z")):
     return [f"P{m}_{c}" for m in range(1, k + 1) for c in coords]
 
 
-def curve_distance(a, b=None):
-    """Maximum over the grid of the distance between curves.
-
-    Parameters
-    ----------
-    a : array_like, shape (..., n_points, 3)
-        Curves in the tangent space.
-    b : array_like, shape (..., n_points, 3), optional
-        Curves to compare with, broadcast against ``a``; default the origin
-        (the slerp itself).
-
-    Returns
-    -------
-    ndarray, shape (...)
-        ``dist(a, b) = max_k |a_k - b_k|``, in radians of rotation.
-
-    Notes
-    -----
-    Faraway & Choe (2009, section 4) judge every model by the median over
-    curves of this distance; :mod:`orientreg.diagnostics` (which re-exports
-    it) builds the paper's Table 1 from it.
-
-    Examples
-    --------
-    >>> a = np.zeros((5, 3)); a[2] = [0.3, 0.4, 0.0]
-    >>> float(curve_distance(a))
-    0.5
-    >>> curve_distance(np.stack([a, 2 * a]), a)
-    array([0. , 0.5])
-    """
-    a = np.asarray(a, dtype=float)
-    diff = a if b is None else a - np.asarray(b, dtype=float)
-    if diff.ndim < 2 or diff.shape[-1] != 3:
-        raise ValueError(f"curves must have shape (..., n_points, 3); got {diff.shape}")
-    out = np.sqrt(np.einsum("...kc,...kc->...k", diff, diff).max(axis=-1))
-    return out[()] if out.ndim == 0 else out
-
-
 class BezierCurves:
     """Interior control points of curves fixed at the origin, one curve per trial.
 
@@ -615,7 +555,7 @@ class BezierCurves:
                 f"control points of curves at positions {first_ids(bad)} are not finite"
             )
         n, k, _ = P.shape
-        basis, n_knots_ = _check_basis(basis, n_knots)
+        basis, n_knots_ = check_basis(basis, n_knots)
         if basis == "bezier":
             degree = k + 1 if degree is None else _degree(degree)
             if degree != k + 1:

@@ -50,7 +50,7 @@ except ImportError as err:  # pragma: no cover - depends on the environment
 from orientreg import bezier
 from orientreg import _errors
 from orientreg import diagnostics as dg
-from orientreg._ragged import QUAT_COLUMNS
+from orientreg._ragged import QUAT_COLUMNS, curve_distance
 from orientreg._validation import align_trials, check_n_points, integer
 from orientreg._design import formula_columns, formula_design
 from orientreg.mixed import MixedBezierRegression, MixedBezierRegressionResults
@@ -978,8 +978,8 @@ def _pass_curve_errors(part, table, spec, n_points, degree, basis, n_knots, para
 
     P = bezier.fit_curves(Z, degree, t=t, basis=basis, n_knots=n_knots)
     fitted = (X @ params).reshape(len(X), -1, 3)
-    return np.column_stack([bezier.curve_distance(Z, ev(P)), bezier.curve_distance(Z, ev(fitted)),
-                            bezier.curve_distance(Z), bezier.curve_distance(Z, ev(mean))])
+    return np.column_stack([curve_distance(Z, ev(P)), curve_distance(Z, ev(fitted)),
+                            curve_distance(Z), curve_distance(Z, ev(mean))])
 
 
 class DaskBezierRegressionResults(BezierRegressionResults):

@@ -34,7 +34,8 @@ from orientreg._errors import (
 from orientreg import quaternion as oq
 from orientreg._progress import progress as _progress
 from orientreg._validation import first_ids, integer
-from orientreg.bezier import curve_distance, fit_curves, fit_degrees
+from orientreg._ragged import curve_distance
+from orientreg.bezier import fit_curves, fit_degrees
 from orientreg._design import formula_design, uses_columns
 from orientreg.residuals import SlerpResiduals
 from orientreg.speed import relative_time

@@ -40,11 +40,7 @@ What the check needs of the training data is a small plain dict
 loaded model warns as the in-memory one, with identical numbers.
 """
 
-import contextlib
-import contextvars
 import functools
-import inspect
-import re
 import warnings
 
 import numpy as np
@@ -53,9 +49,10 @@ from scipy import optimize
 
 from orientreg import compat
 from orientreg.diagnostics import tangent_distortion
+from orientreg._checking import unchecked
 from orientreg._display import SummaryDisplay
 from orientreg._validation import first_ids
-from orientreg._design import as_rows, design_variables
+from orientreg._design import design_variables
 
 __all__ = ["Extrapolation", "ExtrapolationWarning", "DistortionWarning", "DISTORTION_TOLERANCE",
            "distortion_radius", "training_summary", "unchecked"]
@@ -80,12 +77,6 @@ class DistortionWarning(UserWarning):
 #: :class:`DistortionWarning`: 1 degree, a small fraction of the paper's smallest
 #: error figure (within-subject, 0.125 rad = 7 degrees).
 DISTORTION_TOLERANCE = float(np.radians(1.0))
-
-#: Share of a row's simulated curves that may pass :func:`distortion_radius`
-#: before :class:`DistortionWarning` is emitted for simulations (a few tail draws
-#: passing says little about the model).
-DISTORTION_SHARE = 0.01
-
 
 #: ``distortion_radius(DISTORTION_TOLERANCE)`` as its root finding gives it (46.3
 #: degrees); ``tests/test_extrapolation.py`` recomputes it.
@@ -400,200 +391,3 @@ class Extrapolation(SummaryDisplay):
     def __repr__(self):
         return (f"<Extrapolation: {len(self.index)} rows, {int(self.extrapolated.sum())} beyond "
                 "the training data>")
-
-
-def warn_distortion(angles, what, index, stacklevel=2, share=None):
-    """Emit :class:`DistortionWarning` for rows whose residual angles pass the radius.
-
-    ``angles`` (m,) are the rows' largest residual angles; with ``share``
-    (m,), the fraction of each row's simulated curves that pass, the rule is
-    ``share > DISTORTION_SHARE`` instead.
-    """
-    radius = distortion_radius()
-    angles = np.asarray(angles, dtype=float)
-    bad = angles > radius if share is None else np.asarray(share) > DISTORTION_SHARE
-    if not bad.any():
-        return
-    idx = np.flatnonzero(bad)
-    labels = first_ids(pd.Index(index)[idx])
-    if share is None:
-        detail = ", ".join(f"{lab!r} ({np.degrees(a):.0f} deg)" for lab, a in zip(labels, angles[idx]))
-    else:
-        detail = ", ".join(f"{lab!r} ({100 * s:.1f}%)" for lab, s in zip(labels, np.asarray(share)[idx]))
-    warnings.warn(
-        f"{what} of rows {detail} reach residual angles beyond "
-        f"{np.degrees(radius):.0f} deg, where the tangent-space approximation distorts "
-        f"by more than {np.degrees(DISTORTION_TOLERANCE):.0f} deg (the check of Faraway & "
-        "Choe 2009, section 5): the prediction is not credible there",
-        DistortionWarning, stacklevel=stacklevel + 1,
-    )
-
-
-# --------------------------------------------------------------------------
-# The check of every prediction entry point
-# --------------------------------------------------------------------------
-_CHECKING = contextvars.ContextVar("orientreg_extrapolation_checking", default=False)
-
-
-@contextlib.contextmanager
-def unchecked():
-    """Context manager: prediction entry points inside do not check extrapolation.
-
-    For code that predicts held-out rows to *measure* a model (cross-validation,
-    coverage studies), where rows beyond the training folds are the point.
-
-    Examples
-    --------
-    >>> res = _example_results()
-    >>> with unchecked():
-    ...     res.predict(pd.DataFrame({"g": ["a"]})).shape
-    (1, 1, 3)
-    """
-    token = _CHECKING.set(True)
-    try:
-        yield
-    finally:
-        _CHECKING.reset(token)
-
-
-def checked(method):
-    """Decorate a prediction entry point ``method(self, exog, ...)``.
-
-    Adds the keyword ``check_extrapolation=True``: before the call,
-    ``self._check_extrapolation(exog)`` warns of rows beyond the data and of
-    predictions beyond the distortion radius.  Calls made inside the
-    entry point (``prediction_band`` calling ``predict``, a TrajectoryModel
-    calling its shape results) are not checked again.
-    """
-    sig = inspect.signature(method)
-    params = list(sig.parameters.values())
-    kw = inspect.Parameter("check_extrapolation", inspect.Parameter.KEYWORD_ONLY, default=True)
-    if params and params[-1].kind == inspect.Parameter.VAR_KEYWORD:
-        params.insert(len(params) - 1, kw)
-    else:
-        params.append(kw)
-
-    @functools.wraps(method)
-    def wrapper(self, *args, check_extrapolation=True, **kwargs):
-        if _CHECKING.get():
-            return method(self, *args, **kwargs)
-        exog = args[0] if args else kwargs.get("exog")
-        with unchecked():
-            if check_extrapolation and exog is not None:
-                self._check_extrapolation(exog)
-            out = method(self, *args, **kwargs)
-            if check_extrapolation and exog is not None:
-                self._check_output(method.__name__, exog, out, args, kwargs)
-        return out
-
-    wrapper.__signature__ = sig.replace(parameters=params)
-    wrapper.__doc__ = _document_keyword(method.__doc__)
-    return wrapper
-
-
-_KEYWORD_DOC = """check_extrapolation : bool, default True
-    Warn (:class:`~orientreg.extrapolation.ExtrapolationWarning`) of rows beyond
-    the training data and (:class:`~orientreg.extrapolation.DistortionWarning`) of
-    predictions beyond the distortion radius; see :mod:`orientreg.extrapolation`."""
-
-
-def _document_keyword(doc):
-    """``doc`` with the ``check_extrapolation`` entry at the end of its Parameters section."""
-    if not doc:
-        return doc
-    match = re.search(r"\n([ \t]*)Returns\n[ \t]*-+\n", doc)
-    if match is None or "Parameters" not in doc[:match.start()]:
-        return doc
-    indent = match.group(1)
-    entry = "\n".join(indent + line for line in _KEYWORD_DOC.splitlines())
-    head = doc[:match.start()]
-    return head + ("" if head.endswith("\n") else "\n") + entry + "\n" + doc[match.start():]
-
-
-def _row_index(exog):
-    if isinstance(exog, (pd.DataFrame, pd.Series, dict)):
-        return as_rows(exog).index
-    return pd.RangeIndex(np.atleast_2d(np.asarray(exog)).shape[0])
-
-
-class PredictionChecks:
-    """Mixin of the results that predict control points from a design.
-
-    Needs ``self.model`` with ``exog`` (the training design), ``exog_names``,
-    ``design_info``, ``_design_for(exog)`` and ``evaluate(P)``, and a
-    training table in ``model.data.trials`` (or ``model.curves.trials``).
-    """
-
-    def _training_summary(self):
-        cached = self.__dict__.get("_extrapolation_training")
-        if cached is None:
-            mod = self.model
-            data = getattr(mod, "data", None)
-            trials = getattr(data, "trials", None)
-            if trials is None:
-                trials = getattr(getattr(mod, "curves", None), "trials", None)
-            cached = training_summary(mod.exog.to_numpy(dtype=float), trials, mod.design_info,
-                                      mod.exog_names)
-            self.__dict__["_extrapolation_training"] = cached
-        return cached
-
-    def _extrapolation_parts(self, exog):
-        """``(index, parts)`` for :class:`Extrapolation`: one part, the model's design."""
-        X, index = self.model._design_for(exog)
-        if self.model.design_info is not None:
-            rows = as_rows(exog)
-        else:
-            rows = pd.DataFrame(X, columns=self.model.exog_names, index=index)
-        return index, [("shape", self._training_summary(), X, rows)]
-
-    def _predicted_curves(self, exog):
-        """The predicted (mean) residual curves (m, n_points, 3) of the rows."""
-        return self.model.evaluate(self.predict(exog))
-
-    def extrapolation(self, exog):
-        """How far new covariate rows lie from the training data.
-
-        Parameters
-        ----------
-        exog : pandas.DataFrame
-            New rows, as for ``predict``.
-
-        Returns
-        -------
-        orientreg.extrapolation.Extrapolation
-            Per row: the leverage ``x'(X'X)^{-1}x`` against the largest
-            training leverage, each numeric covariate's position against its
-            training range, whether its combination of factor levels was
-            observed; ``to_frame()``, ``summary()``.
-
-        Examples
-        --------
-        >>> res = _example_results()
-        >>> res.extrapolation(pd.DataFrame({"g": ["a", "b"]})).extrapolated.tolist()
-        [False, False]
-        """
-        parts = self._extrapolation_parts(exog)
-        if parts is None:
-            raise ValueError("this model carries no summary of its training data (a model file "
-                             "written before the extrapolation check): nothing to compare with")
-        return Extrapolation(*parts)
-
-    def _check_extrapolation(self, exog):
-        """Warn of rows beyond the data and of predicted curves beyond the distortion radius."""
-        parts = self._extrapolation_parts(exog)
-        if parts is not None:
-            Extrapolation(*parts).warn(stacklevel=3)
-        curves = self._predicted_curves(exog)
-        angles = np.linalg.norm(curves, axis=-1).max(axis=-1)
-        warn_distortion(angles, "the predicted residual curves", _row_index(exog), stacklevel=3)
-
-    def _check_output(self, name, exog, out, args, kwargs):
-        """Distortion of simulated curves (``simulate_curves``) and of bands (``prediction_band``)."""
-        if name == "simulate_curves":
-            ang = np.linalg.norm(out, axis=-1).max(axis=-1)  # (n_sims, m)
-            share = (ang > distortion_radius()).mean(axis=0)
-            warn_distortion(ang.max(axis=0), "the simulated residual curves", _row_index(exog),
-                            stacklevel=3, share=share)
-        elif name == "prediction_band":
-            warn_distortion(out.widest()["angle"].to_numpy(), "the prediction band's widest points",
-                            out.index, stacklevel=3)

@@ -36,7 +36,7 @@ from orientreg import compat
 from orientreg._display import FrameDisplay, SummaryDisplay
 from orientreg._ragged import layout
 from orientreg._validation import first_ids, integer, work
-from orientreg.extrapolation import checked
+from orientreg._checking import checked
 from orientreg._design import formula_design
 from orientreg._base import (ControlPointResults, DesignModel, TrajectoryPrediction, check_n_frames,
                              select_subset)

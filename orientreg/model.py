@@ -18,7 +18,7 @@ import pandas as pd
 import patsy
 
 from orientreg import bezier, compat
-from orientreg._validation import first_ids, integer
+from orientreg._validation import check_basis, first_ids, integer
 from orientreg._base import DesignModel, select_subset
 from orientreg._design import exog_design, formula_design
 from orientreg.residuals import SlerpResiduals
@@ -194,8 +194,7 @@ class BezierRegression(DesignModel):
         return self
 
     def _set_design(self, data, exog, degree, basis, n_knots):
-        if basis not in bezier.BASES:
-            raise ValueError(f"basis must be one of {bezier.BASES}; got {basis!r}")
+        basis, knots_in_use = check_basis(basis, n_knots)
         low = 2 if basis == "bezier" else 1
         integer(degree, "degree", low,
                 why=f" for basis={basis!r} (a Bezier curve of degree 1 has no control "
@@ -209,7 +208,7 @@ class BezierRegression(DesignModel):
         self.degree = int(degree)
         self.basis = basis
         # the knots in use (bezier.DEFAULT_N_KNOTS when not given), None for Bezier
-        self.n_knots = bezier._check_basis(basis, n_knots)[1] if basis == "bspline" else None
+        self.n_knots = knots_in_use if basis == "bspline" else None
         self.design_info = design_info
         self.formula = None
         self.n_control = k

@@ -36,7 +36,9 @@ from orientreg._model_schema import check_model_document, parse_model_json
 from orientreg._ragged import layout
 from orientreg._validation import first_ids, integer, work
 from orientreg._version import __version__
-from orientreg.extrapolation import PredictionChecks, checked, training_summary
+from orientreg._base import PredictionChecks
+from orientreg._checking import checked
+from orientreg.extrapolation import training_summary
 from orientreg._design import (as_rows, check_rows, design_for, design_matrix_from_spec, design_spec,
                                design_variables)
 from orientreg.joint import joint_person_covs, joint_residual_cov

@@ -22,14 +22,14 @@ from scipy import linalg, stats
 from orientreg import _synthesis as synth
 from orientreg._display import SummaryDisplay
 from orientreg._base import ControlPointResults, TrajectoryPrediction, check_n_frames, median_max
-from orientreg._ragged import layout
+from orientreg._ragged import curve_distance, layout
 from orientreg._validation import first_ids, integer
-from orientreg import bezier, compat
+from orientreg import compat
 from orientreg import bands as _bands
 from orientreg import quaternion as oq
 from orientreg._progress import progress as _progress
 from orientreg.curvetest import results_contrast_curve
-from orientreg.extrapolation import checked
+from orientreg._checking import checked
 
 __all__ = ["BezierRegressionResults", "MarginalityWarning", "MVTestResults"]
 
@@ -714,7 +714,7 @@ class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPoint
         Z = mod.data.tangent
         null = mod.evaluate(mod.control_points.mean(axis=0))
         return (median_max(err["approximation"].to_numpy()), median_max(err["model"].to_numpy()),
-                median_max(bezier.curve_distance(Z)), median_max(bezier.curve_distance(Z, null)))
+                median_max(curve_distance(Z)), median_max(curve_distance(Z, null)))
 
     def _cov_note(self):
         """What the standard errors cover, for the summary."""

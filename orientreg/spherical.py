@@ -48,7 +48,7 @@ from orientreg import compat
 from orientreg._base import ControlPointResults, DesignModel, select_subset
 from orientreg._display import SummaryDisplay
 from orientreg.bezier import BezierCurves, control_point_names
-from orientreg.extrapolation import checked
+from orientreg._checking import checked
 from orientreg._design import exog_design, formula_design
 from orientreg.residuals import SlerpResiduals
 
