@@ -40,7 +40,7 @@ from orientreg import _synthesis as synth
 from orientreg import quaternion as oq
 from orientreg._validation import BAND_KINDS, check_level, choice, first_ids, integer, work
 
-__all__ = ["PredictionBand", "band_from_draws", "draw_curves"]
+__all__ = ["PredictionBand", "band_from_draws", "bands_from_draws", "draw_curves"]
 
 #: Largest absolute value (radians) a mean or simulated tangent curve may hold: residual
 #: curves are rotation vectors of norm <= pi; a larger one comes from a broken model.
@@ -197,11 +197,33 @@ def band_from_draws(mean, draws, t, level=0.95, kind="pointwise", cones=False, i
     >>> round(float(inside.mean()), 2)
     0.95
     """
-    return _bands(mean, draws, t, [level], kind, cones, index)[0]
+    return bands_from_draws(mean, draws, t, [level], kind, cones, index)[0]
 
 
-def _bands(mean, draws, t, levels, kind, cones=False, index=None):
-    """:func:`band_from_draws` at several levels from one pass over the draws."""
+def bands_from_draws(mean, draws, t, levels, kind="pointwise", cones=False, index=None):
+    """:func:`band_from_draws` at several levels from one pass over the draws.
+
+    Parameters
+    ----------
+    mean, draws, t, kind, cones, index
+        As for :func:`band_from_draws`.
+    levels : sequence of float
+        The bands' levels (at least one).
+
+    Returns
+    -------
+    list of PredictionBand
+        One band per level, in the order of ``levels``.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> t = np.linspace(0, 1, 21)
+    >>> draws = np.sin(np.pi * t)[None, None, :, None] * rng.normal(0, 0.1, (4000, 1, 1, 3))
+    >>> b80, b95 = bands_from_draws(np.zeros((1, 21, 3)), draws, t, [0.8, 0.95])
+    >>> bool(np.all(b95.upper >= b80.upper))
+    True
+    """
     levels = [check_level(x) for x in levels]
     if not levels:
         raise ValueError("give at least one level")

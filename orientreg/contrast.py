@@ -31,7 +31,7 @@ from orientreg._design import formula_variables, term_codes
 from orientreg._display import SummaryDisplay
 from orientreg._gaps import runs
 from orientreg._validation import first_ids, probability
-from orientreg.plotting import _axes
+from orientreg.plotting import create_axes
 
 __all__ = ["contrast_curve", "results_contrast_curve", "ContrastCurve"]
 
@@ -149,7 +149,7 @@ class ContrastCurve(SummaryDisplay):
         -------
         matplotlib.figure.Figure
         """
-        fig, axes = _axes(ax, 3, figsize)
+        fig, axes = create_axes(ax, 3, figsize)
         for c, a in enumerate(axes):
             for j, name in enumerate(self.names):
                 col = f"C{j}"

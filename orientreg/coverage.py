@@ -18,7 +18,7 @@ from orientreg._display import SummaryDisplay
 from orientreg._validation import BAND_KINDS, check_level, choice, integer, work
 from orientreg.residuals import SlerpResiduals
 from orientreg.extrapolation import unchecked
-from orientreg.bands import _bands
+from orientreg.bands import bands_from_draws
 from orientreg.mixed import MixedBezierRegression, MixedBezierRegressionResults
 from orientreg.model import BezierRegression
 from orientreg.results import BezierRegressionResults
@@ -110,7 +110,7 @@ def _fold_bands(res, exog, levels, kinds, n_sims, seed, band_kwargs):
             mean = res.model.evaluate(res.predict(exog))
             t = res.model.data.t
             for kind in kinds:
-                for band in _bands(mean, draws, t, levels, kind):
+                for band in bands_from_draws(mean, draws, t, levels, kind):
                     out[(kind, band.level)] = (band.lower, band.upper)
             return out, t
         for kind in kinds:

@@ -104,7 +104,7 @@ from orientreg._gaps import runs
 from orientreg._validation import first_ids, integer, probability, work
 # the contrast curves were first here: old imports keep working
 from orientreg.contrast import ContrastCurve, contrast_curve, results_contrast_curve  # noqa: F401
-from orientreg.plotting import _axes
+from orientreg.plotting import create_axes
 from orientreg.residuals import SlerpResiduals
 
 __all__ = [
@@ -706,7 +706,7 @@ class CurveTestResults(SummaryDisplay):
         -------
         matplotlib.figure.Figure
         """
-        fig, axes = _axes(ax, 2 if effect else 1, figsize)
+        fig, axes = create_axes(ax, 2 if effect else 1, figsize)
         _plot_statistic(axes[0], self.t, self.statistic[None], [self.term], self.critical,
                         [self.clusters], "Hotelling T$^2$" if self.q == 1 else "Wald statistic")
         if not effect:
@@ -947,7 +947,7 @@ class PairwiseCurveTestResults(SummaryDisplay):
         -------
         matplotlib.figure.Figure
         """
-        fig, (a1, a2) = _axes(ax, 2, figsize)
+        fig, (a1, a2) = create_axes(ax, 2, figsize)
         labels = [f"{r.level_b} - {r.level_a}" for r in self.pairs.itertuples()]
         per_pair = [self.clusters[(self.clusters.level_a == r.level_a)
                                   & (self.clusters.level_b == r.level_b)]

@@ -21,6 +21,9 @@ The functions take plain arrays as well as the package's containers:
   curves to compare and the orientation cone;
 - :func:`animate`: one or several trajectories as rotating body frames, one
   animation frame per time step, written as GIF (Pillow) or MP4 (ffmpeg).
+- :func:`import_pyplot` and :func:`create_axes`: the one import of matplotlib
+  (an ImportError naming the extra) and the axes of a plot method's
+  ``ax=None`` argument, which the plot methods of other modules use too.
 
 Tangent coordinates are rotation vectors in radians (see
 :mod:`orientreg.quaternion`), so the axes of the three views read directly as
@@ -41,6 +44,8 @@ __all__ = [
     "plot_prediction",
     "plot_band",
     "animate",
+    "create_axes",
+    "import_pyplot",
 ]
 
 #: The three orthogonal views: (horizontal, vertical) coordinate and title.
@@ -48,8 +53,28 @@ VIEWS = ((0, 1, "view along z"), (0, 2, "view along y"), (1, 2, "view along x"))
 _AXIS = "xyz"
 
 
-def _pyplot():
-    """matplotlib.pyplot, or an ImportError that says how to install it."""
+def import_pyplot():
+    """matplotlib.pyplot, or an ImportError that says how to install it.
+
+    The one import of matplotlib in orientreg: the figures of every module
+    (the plot methods of :mod:`orientreg.curvetest`, :mod:`orientreg.contrast`
+    and the report's figures) start here.
+
+    Returns
+    -------
+    module
+        ``matplotlib.pyplot``.
+
+    Raises
+    ------
+    ImportError
+        If matplotlib is not installed, naming the ``plot`` extra.
+
+    Examples
+    --------
+    >>> import_pyplot().__name__  # needs matplotlib
+    'matplotlib.pyplot'
+    """
     try:
         import matplotlib.pyplot as plt
     except ImportError as err:
@@ -60,9 +85,40 @@ def _pyplot():
     return plt
 
 
-def _axes(ax, n, figsize):
-    """``n`` axes side by side: new ones on a new figure, or the caller's."""
-    plt = _pyplot()
+def create_axes(ax, n, figsize):
+    """``n`` axes side by side: new ones on a new figure, or the caller's.
+
+    As statsmodels' ``graphics.utils.create_mpl_ax``: the plot methods take
+    ``ax=None`` (a new figure) or the axes to draw on.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes, sequence of Axes, or None
+        The caller's ``n`` axes, or None for a new figure of ``n`` axes in a
+        row.
+    n : int
+        The number of axes wanted.
+    figsize : tuple of float
+        Size (inches) of a new figure.
+
+    Returns
+    -------
+    fig : matplotlib.figure.Figure
+    axes : list of matplotlib.axes.Axes
+
+    Raises
+    ------
+    ValueError
+        If ``ax`` does not hold ``n`` axes.
+
+    Examples
+    --------
+    >>> fig, axes = create_axes(None, 3, (9, 3))  # needs matplotlib
+    >>> len(axes), axes[0].figure is fig
+    (3, True)
+    >>> import_pyplot().close(fig)
+    """
+    plt = import_pyplot()
     if ax is None:
         fig = plt.figure(figsize=figsize, layout="constrained")
         return fig, list(np.atleast_1d(fig.subplots(1, n)))
@@ -107,7 +163,7 @@ def _labels(by, trials, n):
 
 
 def _palette(n):
-    plt = _pyplot()
+    plt = import_pyplot()
     cmap = plt.get_cmap("tab10" if n <= 10 else "tab20" if n <= 20 else "turbo")
     if n <= 20:
         return [cmap(i) for i in range(n)]
@@ -193,7 +249,7 @@ def plot_residuals(residuals, by=None, ax=None, color=None, alpha=0.7, linewidth
     """
     tangent, _, trials = _curves_to_plot(residuals)
     labels = _labels(by, trials, tangent.shape[0])
-    fig, axes = _axes(ax, 3, figsize)
+    fig, axes = create_axes(ax, 3, figsize)
     from matplotlib.collections import LineCollection
     from matplotlib.lines import Line2D
 
@@ -300,7 +356,7 @@ def plot_control_points(points, by=None, degree=2, ax=None, curves=True, alpha=0
     else:
         levels, codes = _levels(labels)
         pal = _palette(len(levels))
-    fig, axes = _axes(ax, 3, figsize)
+    fig, axes = create_axes(ax, 3, figsize)
     from matplotlib.lines import Line2D
 
     markers = "os^Dv"
@@ -420,7 +476,7 @@ def plot_speed_profiles(profiles, t=None, beta=None, ax=None, average=True, alph
     if t.shape != (m,):
         raise ValueError(f"t must have shape ({m},); got {t.shape}")
     ab = _beta_params(beta, trials, n)
-    fig, (a0, a1) = _axes(ax, 2, figsize)
+    fig, (a0, a1) = create_axes(ax, 2, figsize)
     from matplotlib.collections import LineCollection
     from matplotlib.lines import Line2D
 
@@ -568,7 +624,7 @@ def plot_prediction(mean, simulations=None, observed=None, levels=(0.5, 0.9), n_
     if any(not 0.0 < x < 1.0 for x in levels):
         raise ValueError(f"levels must lie strictly between 0 and 1; got {levels}")
     grid = np.linspace(0.0, 1.0, int(n_grid))
-    fig, axes = _axes(ax, 2, figsize)
+    fig, axes = create_axes(ax, 2, figsize)
     m_start, m_dev = _slerp_deviation(mean[0], grid)
     curves = {"sim": [_slerp_deviation(x, grid) for x in sims],
               "obs": [_slerp_deviation(x, grid) for x in obs]}
@@ -639,7 +695,7 @@ def plot_band(band, row=0, curves=None, ax=None, cone=None, color="C0", alpha=0.
     if with_cone and band.cone is None:
         raise ValueError("the band has no cones: compute it with cones=True")
     n_ax = 4 if with_cone else 3
-    fig, axes = _axes(ax, n_ax, figsize)
+    fig, axes = create_axes(ax, n_ax, figsize)
     t = band.t
     if curves is not None:
         curves = np.asarray(curves, dtype=float)
@@ -735,7 +791,7 @@ def animate(trajectories, path, fps=25.0, labels=None, axis_length=1.0, trace=Tr
     ...     gif.n_frames
     6
     """
-    plt = _pyplot()
+    plt = import_pyplot()
     from matplotlib import animation
 
     path = str(path)

@@ -1202,7 +1202,7 @@ class Report(Display):
             task with its simulation bands (see :attr:`FIGURES`).
         """
 
-        plt = plotting._pyplot()  # the ImportError naming the plot extra, before any work
+        plt = plotting.import_pyplot()  # the ImportError naming the plot extra, before any work
         os.makedirs(outdir, exist_ok=True)
         written = []
 
@@ -1230,7 +1230,7 @@ class Report(Display):
         import io as _bytes
 
 
-        plt = plotting._pyplot()
+        plt = plotting.import_pyplot()
         out = []
         for name, fig in self.figure_set():
             buf = _bytes.BytesIO()

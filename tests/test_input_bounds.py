@@ -118,7 +118,7 @@ def test_bands_refuse_too_few_nan_and_non_psd_draws():
     with pytest.raises(ValueError, match=r"mean curves are not finite"):
         bands.band_from_draws(mean + 1e150, ok, t)
     with pytest.raises(ValueError, match="give at least one level"):
-        bands._bands(mean, ok, t, [], "pointwise")
+        bands.bands_from_draws(mean, ok, t, [], "pointwise")
     B = np.ones((11, 1))
     with pytest.raises(ValueError, match="not a covariance: its smallest eigenvalue is -1"):
         bands.draw_curves(np.zeros((1, 3)), -np.eye(3), B, 10, seed=0)
