@@ -313,6 +313,17 @@ def parse_folds(trials, cv, seed=0, aliases=None, known=None):
     return Folds(codes, levels, desc)
 
 
+def not_applicable(what, folds, lost, n_groups, levels=None):
+    """The error of a group-mean row out of sample: levels ``lost`` (codes) have no
+    trial outside a held-out fold."""
+    names = "" if levels is None else " (" + ", ".join(
+        repr(str(levels[i])) for i in lost[:5]) + (", ..." if lost.size > 5 else "") + ")"
+    return NotApplicableError(
+        f"{what}: not applicable under {folds.desc}: {lost.size} of {n_groups} levels"
+        f"{names} have no trial outside the held-out fold to predict them from"
+    )
+
+
 class GroupMeans:
     """Group means of the rows of a matrix, in or out of sample, made from group sums.
 
@@ -342,13 +353,7 @@ class GroupMeans:
         n_c = np.bincount(cell_codes, minlength=len(cells))
         rest = n_g[g] - n_c[cell_codes]
         if np.any(rest == 0):
-            lost = np.unique(g[rest == 0])
-            names = "" if levels is None else " (" + ", ".join(
-                repr(str(levels[i])) for i in lost[:5]) + (", ..." if lost.size > 5 else "") + ")"
-            raise NotApplicableError(
-                f"{what}: not applicable under {folds.desc}: {lost.size} of {n_groups} levels"
-                f"{names} have no trial outside the held-out fold to predict them from"
-            )
+            raise not_applicable(what, folds, np.unique(g[rest == 0]), n_groups, levels)
         self._cell_g = np.asarray(cells) // F
         self.sums_needed = [(g, n_groups), (cell_codes, len(cells))]
         self.index, self._rest = cell_codes, n_g[self._cell_g] - n_c
@@ -518,6 +523,29 @@ class Cells:
                      for v in (self.frame, self.cv_frame))
 
 
+class TrialCodes:
+    """The groupings of a :class:`Table1Plan` from a trial table in memory.
+
+    ``subject``, ``task``: ``(codes, levels)``; ``folds``: :class:`Folds` or
+    None; ``zero``: the one-group codes; ``means``: :class:`GroupMeans`.
+    Another layout (the dask path's, whose codes stay on the workers) supplies
+    the same attributes, with ``means`` building its own group means.
+    """
+
+    means = GroupMeans
+
+    def __init__(self, trials, subject, task, cv, seed):
+        self.n = len(trials)
+        s, s_levels = level_codes(trials, subject, "subject")
+        j, j_levels = level_codes(trials, task, "task")
+        self.subject, self.task = (s, s_levels), (j, j_levels)
+        known = {k: v for k, v in ((subject, (s, s_levels)), (task, (j, j_levels)))
+                 if isinstance(k, str)}
+        self.folds = parse_folds(trials, cv, seed, {"subject": subject, "task": task}, known)
+        self.n_pair_cells = int(np.sum(np.bincount(s * len(j_levels) + j) == 2))
+        self.zero = zero_codes(self.n)
+
+
 class Table1Plan:
     """The computation of the paper's Table 1 rows, apart from the data.
 
@@ -550,6 +578,10 @@ class Table1Plan:
         Points of the residual curves.
     cv, seed
         As :func:`orientreg.diagnostics.error_table`.
+    layout : optional
+        Where the codes come from: :class:`TrialCodes` of ``trials``
+        (default), or an object with the same attributes (the dask path's:
+        ``trials``, ``subject``, ``task``, ``cv`` and ``seed`` are then unused).
 
     Attributes
     ----------
@@ -562,34 +594,32 @@ class Table1Plan:
         Predictor, Task Predictor).
     """
 
-    def __init__(self, trials, subject, task, degrees, n_points, cv, seed):
-        n = len(trials)
-        self.n, self.n_points = n, int(n_points)
+    def __init__(self, trials, subject, task, degrees, n_points, cv, seed, layout=None):
+        self.n_points = int(n_points)
         self.degrees = check_degrees(degrees)
         self.cols = ["Error"] + [dcol(d) for d in self.degrees]
-        s, s_levels = level_codes(trials, subject, "subject")
-        j, j_levels = level_codes(trials, task, "task")
-        self.subject_codes, self.task_codes = (s, s_levels), (j, j_levels)
-        known = {k: v for k, v in ((subject, (s, s_levels)), (task, (j, j_levels)))
-                 if isinstance(k, str)}
-        self.folds = parse_folds(trials, cv, seed, {"subject": subject, "task": task}, known)
+        if layout is None:
+            layout = TrialCodes(trials, subject, task, cv, seed)
+        n = self.n = layout.n
+        (s, s_levels), (j, j_levels) = layout.subject, layout.task
+        self.subject_codes, self.task_codes = layout.subject, layout.task
+        self.folds = layout.folds
         self.desc = None if self.folds is None else self.folds.desc
-        pair_cells = np.bincount(s * len(j_levels) + j) == 2
         self.counts = {"trials": n, "subjects": len(s_levels), "tasks": len(j_levels),
-                       "replicate cells": int(np.sum(pair_cells))}
+                       "replicate cells": layout.n_pair_cells}
         # codes with their levels: notes name the levels
-        self.group_rows = {"Null": (zero_codes(n), pd.Index([0], name="Null")),
+        self._zero, means = layout.zero, layout.means
+        self.group_rows = {"Null": (self._zero, pd.Index([0], name="Null")),
                            "Subject Predictor": (s, s_levels), "Task Predictor": (j, j_levels)}
         # (row, in or out of sample, source, GroupMeans); the rows that do not apply
         self._means, self._notes = [], []
-        self._means.append(("Between Subject", None, "Z", GroupMeans(j, len(j_levels), None, None)))
+        self._means.append(("Between Subject", None, "Z", means(j, len(j_levels), None, None)))
         for f in self._samples():
-            self._means.append(("Null Average", f, "Z",
-                                GroupMeans(zero_codes(n), 1, f, "Null Average")))
+            self._means.append(("Null Average", f, "Z", means(self._zero, 1, f, "Null Average")))
         for row, (g, levels) in self.group_rows.items():
             for f in self._samples():
                 try:
-                    self._means.append((row, f, "Y", GroupMeans(g, len(levels), f, row, levels)))
+                    self._means.append((row, f, "Y", means(g, len(levels), f, row, levels)))
                 except NotApplicableError as err:
                     self._notes.append(err)
         self.requests = [(src, codes, k) for _, _, src, means in self._means
@@ -613,7 +643,7 @@ class Table1Plan:
         cells.add_prediction(cells.frame, "Between Subject", "Error", make("curves", v, index),
                              by=(j, len(j_levels)))
         cells.add_prediction(cells.frame, "Slerp - Empirical", "Error",
-                             make("curves", np.zeros((1, self.n_points, 3)), zero_codes(self.n)))
+                             make("curves", np.zeros((1, self.n_points, 3)), self._zero))
         for d in self.degrees:
             cells.add_prediction(cells.frame, "Approximation", dcol(d), make("own", d, None))
         for f in self._samples():
@@ -624,9 +654,10 @@ class Table1Plan:
             if src != "Y":
                 continue
             v, index = by_row[row, f is None]
-            for d, block in zip(self.degrees, np.split(v, split, axis=1)):
-                cells.add_prediction(target(f), row, dcol(d),
-                                     make("points", block.reshape(len(block), d - 1, 3), index))
+            blocks = v.by_degree(self.degrees) if hasattr(v, "by_degree") else [
+                b.reshape(len(b), d - 1, 3) for d, b in zip(self.degrees, np.split(v, split, axis=1))]
+            for d, block in zip(self.degrees, blocks):
+                cells.add_prediction(target(f), row, dcol(d), make("points", block, index))
 
     def finish(self, cells, d_within, slerp_average):
         """Store the within-subject and average-speed figures, and note the rows not applicable.
