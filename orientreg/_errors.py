@@ -249,11 +249,16 @@ def cv_folds(n_trials, k, seed=0):
     >>> bool(np.all(f == cv_folds(10, 3, seed=1)))
     True
     """
-    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 2 <= k <= n_trials:
-        raise ValueError(f"k-fold cross-validation needs 2 <= k <= {n_trials} trials; got {k!r}")
+    check_folds(n_trials, k)
     folds = np.empty(n_trials, dtype=np.intp)
     folds[np.random.default_rng(seed).permutation(n_trials)] = np.arange(n_trials) % k
     return folds
+
+
+def check_folds(n_trials, k):
+    """``k`` of a k-fold split of ``n_trials`` trials: an integer, ``2 <= k <= n_trials``."""
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 2 <= k <= n_trials:
+        raise ValueError(f"k-fold cross-validation needs 2 <= k <= {n_trials} trials; got {k!r}")
 
 
 def cv_list(cv):

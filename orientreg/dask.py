@@ -14,26 +14,41 @@ are added in another order).
 Needs the optional extra ``pip install "orientreg[dask]"`` (dask[dataframe],
 distributed, pyarrow); ``import orientreg`` never imports dask.
 
-Cost model (``n`` trials, ``P`` partitions):
+Cost model (``n`` trials, ``P`` partitions; a model of the work, not a
+measurement: the measured figures are in ``docs/benchmarks.rst``):
 
-* opening: one pass reading the trial column only (the ids of every
-  partition, to check that no trial spans two partitions), and when one does,
-  one hash shuffle on the trial column (every frame moves once) and the
-  pass again;
-* :meth:`DaskTrajectorySet.error_table`: two passes over the frames; the
-  first moves the speed-profile sums (``n_points`` floats per partition) and
-  the group sums of the curves and control points (per partition, one row of
-  ``3 n_points`` or ``3 sum(d - 1)`` floats per group present), the second
+* opening: one pass over the frames (the trial ids and the columns constant
+  within each trial, the lifted trial table); both stay on the workers, one
+  persisted table per partition, and the client receives per partition its
+  count, smallest and largest id and column names.  Disjoint id ranges prove
+  the ids unique; otherwise one task compares them all on a worker, and
+  when a trial spans partitions one hash shuffle on the trial column (every
+  frame moves once) and the pass again.  :attr:`DaskTrajectorySet.trials`
+  is gathered to the client only when asked for (:meth:`~DaskTrajectorySet.fit`
+  and :meth:`~DaskTrajectorySet.fit_mixed` build their designs from it);
+* :meth:`DaskTrajectorySet.error_table`: no per-trial array on the client.
+  Two light passes over the trial tables make every trial's codes (subject,
+  task, fold) on the workers, and bring the levels, the counts by level and
+  the cells (subject x task, group x fold) that span partitions; then two
+  passes over the frames.  The first moves the speed-profile sums
+  (``n_points`` floats per partition) and the sums of the curves and
+  control points by level and by split cell (one row of ``3 n_points`` or
+  ``3 sum(d - 1)`` floats per level present in the partition); the second
   computes one distance per trial and cell (about 20), which stay in the
-  partitions (persisted); the medians then take three light passes over
-  them (count and range, one histogram of ``_MEDIAN_BINS`` bins per cell,
-  the values of the bins holding the median: about ``n / 4096`` per cell);
+  partitions (persisted: ``8 x 20`` bytes per trial on the workers); the
+  medians then take three light passes over them (count and range, one
+  histogram of ``_MEDIAN_BINS`` bins per cell, the values of the bins
+  holding the median: about ``n / 4096`` per cell).  The client holds
+  arrays by level (subjects, tasks, folds) and by split cell, and the task
+  graph (a few tasks per partition);
 * :meth:`DaskTrajectorySet.fit`: one pass; per partition ``X'Y`` and ``Y'Y``
   (``p x 3k`` and ``3k x 3k`` floats).  ``X'X`` is built on the client, from
-  the trial table, which is small and kept in memory.  The results are a
+  the trial table (gathered: one row per trial).  The results are a
   :class:`~orientreg.BezierRegressionResults` made from these moments; their
   ``summary()`` makes one more pass (four floats per trial, its curve errors).
 """
+
+import operator
 
 import numpy as np
 import pandas as pd
@@ -167,7 +182,7 @@ def _scan(part, trial, lift):
 def _part_set(part, table, spec):
     trial, time, quat = spec
     return TrajectorySet.from_frame(_as_long(part, trial), trial=trial, time=time, quat=quat,
-                                    trials=table)
+                                    trials=table.iloc[:, :0])
 
 
 def _by_trial(ddf, trial):
@@ -223,16 +238,6 @@ def _add(*parts):
     return tuple(out)
 
 
-def _pass_sums(part, table, spec, n_points, degrees, requests):
-    """Speed-profile sums and group sums of the curves ``Z`` and control points ``Y``."""
-    ts = _part_set(part, table, spec)
-    on_grid = grid_profiles(ts._cached_speed_profiles(), ts.offsets, n_points)
-    Z, Y = _curves_and_points(ts, n_points, degrees)[:2]
-    X = {"Z": Z, "Y": Y}
-    return on_grid.sum(axis=0), [_sparse_sum(codes, X[name][rows] if rows is not None else X[name])
-                                 for name, codes, rows in requests]
-
-
 def _curves_and_points(ts, n_points, degrees, avg=None):
     if avg is None:
         sets = ts._residual_sets(("empirical",), n_points, beta=False)
@@ -243,26 +248,6 @@ def _curves_and_points(ts, n_points, degrees, avg=None):
     P = bezier.fit_degrees(Z, t, degrees)
     Y = np.concatenate([P[d].reshape(len(Z), -1) for d in degrees], axis=1)
     return Z, Y, P, t, (sets[1].tangent if avg is not None else None)
-
-
-def _pass_distances(part, table, spec, n_points, degrees, avg, preds, within):
-    """Distances of every trial to each prediction, shape (n_trials, n_preds + 2)."""
-    ts = _part_set(part, table, spec)
-    Z, _, P, t, Zavg = _curves_and_points(ts, n_points, degrees, avg)
-    built = []
-    for kind, a, b in preds:
-        if kind == "own":
-            built.append(_errors.Prediction(P[a]))
-        else:
-            built.append(_errors.Prediction(a, b, curves=kind == "curves"))
-    out = np.column_stack(_errors.distances(Z, t, built) + _errors.distances(Zavg, t, [_errors.origin(Zavg)])
-                          + [np.full(len(Z), np.nan)])
-    rows, inv, total, spans = within  # replicate pairs: distance to the cell mean
-    if len(rows):
-        S = _errors.group_sum(inv, len(spans), Z[rows])
-        S[spans] = total  # a pair split across partitions: the sum of both members
-        out[rows, -1] = _errors.distances(Z[rows], t, [_errors.Prediction(0.5 * S, inv, curves=True)])[0]
-    return out
 
 
 def _pass_moments(part, table, spec, n_points, degree, basis, n_knots, X):
@@ -280,6 +265,401 @@ def _tree(parts, combine):
         parts = [dask.delayed(combine)(*parts[i:i + _SPLIT_EVERY])
                  for i in range(0, len(parts), _SPLIT_EVERY)]
     return parts[0]
+
+
+# --------------------------------------------------------------------------
+# opening: what the client learns of each partition
+
+
+def _scan_info(scan):
+    """What the client keeps of a partition's scan: count, smallest and largest
+    id, the lifted columns and one id of each type (never the ids)."""
+    ids, table = scan
+    cols = [] if table is None else list(table.columns)
+    if not len(ids):
+        return 0, None, None, cols, {}
+    if pd.api.types.infer_dtype(ids, skipna=False) in ("mixed", "mixed-integer"):
+        first = {}
+        for v in ids:
+            first.setdefault(type(v).__name__, v)
+    else:
+        v = ids[:1].tolist()[0]
+        first = {type(v).__name__: v}
+    return len(ids), ids[0], ids[-1], cols, first
+
+
+def _ids_unique(*scans):
+    return bool(pd.Index(np.concatenate([np.asarray(s[0]) for s in scans])).is_unique)
+
+
+def _scan_table(scan, common):
+    """A partition's trial table (index = its sorted ids, the columns common to all)."""
+    ids, table = scan
+    if table is None:
+        return pd.DataFrame(index=ids)
+    return table[common]
+
+
+def _index_of(table):
+    return table.index[:0]
+
+
+def _ranks(scan, *scans):
+    """Positions of a partition's trials in the sorted order of every trial id."""
+    ids = np.asarray(scan[0])
+    return sum(np.searchsorted(np.asarray(s[0]), ids) for s in scans)
+
+
+def _positions(n, start):
+    return start + np.arange(n, dtype=np.int64)
+
+
+# --------------------------------------------------------------------------
+# Table 1 on the workers: codes, cells, predictions
+
+
+_FOLDS = {}  # per worker process: the k-fold split of every trial (one per (n, k, seed))
+
+
+def _kfold(n, k, seed):
+    key = (n, k, seed)
+    if key not in _FOLDS:
+        _FOLDS.clear()
+        _FOLDS[key] = _errors.cv_folds(n, k, seed)
+    return _FOLDS[key]
+
+
+def _local_codes(table, keys):
+    """:func:`orientreg._errors.level_codes` of a partition's table for every ``(key, what)``."""
+    return [_errors.level_codes(table, key, what) for key, what in keys]
+
+
+def _local_levels(local):
+    return [levels for _, levels in local]
+
+
+def _global_codes(local, names, levels, kfold, pos):
+    """The partition's codes against the levels of the whole set, by name
+    (``zero`` and, for k-fold cross-validation, ``fold`` too)."""
+    codes = {}
+    for name, (c, lv), glob in zip(names, local, levels):
+        codes[name] = glob.get_indexer(lv)[c].astype(np.intp)
+    n = len(local[0][0])
+    codes["zero"] = np.zeros(n, dtype=np.intp)
+    if kfold is not None:
+        codes["fold"] = _kfold(*kfold)[pos]
+    return codes
+
+
+def _alias(codes, aliases):
+    for name, to in aliases.items():
+        codes[name] = codes[to]
+    return codes
+
+
+def _group_counts(codes, sizes):
+    return tuple(np.bincount(codes[name], minlength=k) for name, k in sizes)
+
+
+def _family_keys(codes, fam):
+    g, h, H = fam
+    return codes[g].astype(np.int64) * H + codes[h]
+
+
+def _fine_keys(codes, fams, part):
+    """Per family of cells, the keys present in the partition, their counts and its index."""
+    out = {}
+    for name, fam in fams.items():
+        u, c = np.unique(_family_keys(codes, fam), return_counts=True)
+        out[name] = (u, c.astype(np.int64), np.full(len(u), part, dtype=np.int64),
+                     np.ones(len(u), dtype=np.int64))
+    return out
+
+
+def _merge_keys(*parts):
+    """Cells of several partitions merged: counts summed, first partition, partitions."""
+    out = {}
+    for name in parts[0]:
+        u, c, first, n_parts = (np.concatenate(x) for x in zip(*[p[name] for p in parts]))
+        uu, inv = np.unique(u, return_inverse=True)
+        inv = inv.ravel()
+        cc = np.zeros(len(uu), dtype=np.int64)
+        np.add.at(cc, inv, c)
+        pp = np.zeros(len(uu), dtype=np.int64)
+        np.add.at(pp, inv, n_parts)
+        ff = np.full(len(uu), np.iinfo(np.int64).max)
+        np.minimum.at(ff, inv, first)
+        out[name] = (uu, cc, ff, pp)
+    return out
+
+
+def _fine_summary(root, fams, n_g):
+    """What the client needs of the cells: those spanning partitions (keys, counts,
+    first partition), the levels of each fold family with every trial in one fold
+    (``lost``), and the number of replicate pairs."""
+    out = {}
+    for name, (u, c, first, n_parts) in root.items():
+        split = n_parts > 1
+        entry = {"split": (u[split], c[split], first[split])}
+        g, _, H = fams[name]
+        if name == "W":
+            entry["pairs"] = int(np.sum(c == 2))
+        else:
+            gc = u // H
+            entry["lost"] = np.unique(gc[c == n_g[g][gc]])
+        out[name] = entry
+    return out
+
+
+def _request_rows(codes, how, split):
+    """Codes of a sum request on one partition: ``(codes, rows)`` (rows None: all)."""
+    kind, name = how
+    if kind == "code":
+        return codes[name], None
+    keys = _family_keys(codes, split[name][1])
+    rows = np.flatnonzero(np.isin(keys, split[name][0]))
+    return keys[rows], rows
+
+
+def _pass_sums(part, table, spec, n_points, degrees, codes, shared):
+    """Speed-profile sums and group sums of the curves ``Z`` and control points ``Y``."""
+    requests, split = shared
+    ts = _part_set(part, table, spec)
+    on_grid = grid_profiles(ts._cached_speed_profiles(), ts.offsets, n_points)
+    Z, Y = _curves_and_points(ts, n_points, degrees)[:2]
+    X = {"Z": Z, "Y": Y}
+    out = []
+    for src, how in requests:
+        c, rows = _request_rows(codes, how, split)
+        out.append(_sparse_sum(c, X[src] if rows is None else X[src][rows]))
+    return on_grid.sum(axis=0), out
+
+
+class _FineValues:
+    """The values of a group mean out of sample whose cells are (group, fold):
+    ``(S_g - S_gf) / (n_g - n_gf)``, resolved on each partition from its own
+    cells' sums (those spanning partitions come summed from the first pass)."""
+
+    def __init__(self, S_g, n_g, fam, split, cols=None, shape=None):
+        self.S_g, self.n_g, self.fam, self.split = S_g, n_g, fam, split
+        self.cols, self.shape = cols, shape
+
+    def by_degree(self, degrees):
+        out, a = [], 0
+        for d in degrees:
+            b = a + 3 * (d - 1)
+            keys, S, n = self.split
+            out.append(_FineValues(self.S_g[:, a:b], self.n_g, self.fam, (keys, S[:, a:b], n),
+                                   (a, b), (d - 1, 3)))
+            a = b
+        return out
+
+    def resolve(self, codes, Y):
+        """``(values, index)`` of the partition's trials."""
+        g, _, H = self.fam
+        keys = _family_keys(codes, self.fam)
+        u, inv = np.unique(keys, return_inverse=True)
+        inv = inv.ravel().astype(np.intp)
+        a, b = self.cols
+        S_c = _errors.group_sum(inv, len(u), Y[:, a:b])
+        n_c = np.bincount(inv, minlength=len(u))
+        skeys, sS, sn = self.split
+        at = np.searchsorted(skeys, u)
+        hit = (at < len(skeys)) & (skeys[np.minimum(at, len(skeys) - 1)] == u) if len(skeys) \
+            else np.zeros(len(u), dtype=bool)
+        S_c[hit] = sS[at[hit]]
+        n_c[hit] = sn[at[hit]]
+        gc = u // H
+        S = self.S_g[gc] - S_c
+        values = S / (self.n_g[gc] - n_c).reshape(-1, 1)
+        return values.reshape((len(u),) + self.shape), inv
+
+
+def _resolve(spec, codes, P, Y):
+    """A prediction of Table 1 on one partition's trials."""
+    kind, values, index = spec
+    if kind == "own":
+        return _errors.Prediction(P[values])
+    if isinstance(values, _FineValues):
+        v, inv = values.resolve(codes, Y)
+        return _errors.Prediction(v, inv)
+    u, inv = np.unique(codes[index if isinstance(index, str) else index[1]], return_inverse=True)
+    return _errors.Prediction(values[u], inv.ravel().astype(np.intp), curves=kind == "curves")
+
+
+def _pass_distances(part, table, spec, n_points, degrees, avg, codes, shared, part_index):
+    """Distances of every trial to each prediction, shape (n_trials, n_preds + 2), and
+    the series of the medians: ``(column, codes, offset)`` per series (``_series``)."""
+    preds, layout, (w_fam, w_keys, w_counts, w_first, w_sums) = shared
+    ts = _part_set(part, table, spec)
+    Z, Y, P, t, Zavg = _curves_and_points(ts, n_points, degrees, avg)
+    built = [_resolve(s, codes, P, Y) for s in preds]
+    out = np.column_stack(_errors.distances(Z, t, built) + _errors.distances(Zavg, t, [_errors.origin(Zavg)])
+                          + [np.full(len(Z), np.nan)])
+    # replicate pairs: cells (subject, task) of exactly two trials
+    keys = _family_keys(codes, w_fam)
+    u, first, inv, cnt = np.unique(keys, return_index=True, return_inverse=True,
+                                   return_counts=True)
+    inv = inv.ravel().astype(np.intp)
+    at = np.searchsorted(w_keys, u)
+    split = (at < len(w_keys)) & (w_keys[np.minimum(at, max(len(w_keys) - 1, 0))] == u) \
+        if len(w_keys) else np.zeros(len(u), dtype=bool)
+    total = cnt.copy()
+    total[split] = w_counts[at[split]]
+    pair = total == 2
+    chosen = np.zeros(len(u), dtype=bool)  # this partition measures the pair
+    chosen[pair & ~split] = True
+    chosen[pair & split] = w_first[at[pair & split]] == part_index
+    rows = first[chosen]
+    S = _errors.group_sum(inv, len(u), Z)[chosen]
+    S[split[chosen]] = w_sums[at[chosen & split]]
+    if len(rows):
+        out[rows, -1] = _errors.distances(Z[rows], t, [_errors.Prediction(
+            0.5 * S, np.arange(len(rows)), curves=True)])[0]
+    is_first = np.full(len(Z), -1, dtype=np.intp)
+    is_first[rows] = 0
+    series = dict(codes, is_first=is_first)
+    return out, [(c, series[name], o) for c, name, o in layout]
+
+
+class _PartLayout:
+    """The groupings of Table 1 with their codes on the workers (a
+    :class:`orientreg._errors.Table1Plan` layout).
+
+    Made by passes over the partitions' trial tables only (no frames): the
+    levels of subject, task and the folds (the union of each partition's
+    levels), the codes of every trial (persisted, one dict per partition),
+    the counts by level, and, for the cells (subject, task) and (group,
+    fold), those that span partitions; everything else about a cell is
+    computed where its trials are.  The client holds arrays by level and
+    by split cell, none by trial.
+    """
+
+    def __init__(self, dts, subject, task, cv, seed):
+        self.n = n = dts.n_trials
+        full = [i for i in range(len(dts._counts)) if dts._counts[i]]
+        cols = None
+        keys, names = [], []
+
+        def source(key, what):
+            nonlocal cols
+            if isinstance(key, str):
+                cols = dts._columns() if cols is None else cols
+                if key not in cols:
+                    raise ValueError(f"column {key!r} not in the trial table; columns are {cols}")
+                return [(key, what)] * len(full)
+            values = np.asarray(key)  # one label per trial, in the order of .trials
+            if values.shape != (n,):
+                raise ValueError(f"{what} labels must have shape ({n},); got {values.shape}")
+            return [(values[dts._pos[i]], what) for i in full]
+
+        keys.append(source(subject, "subject"))
+        names.append("subject")
+        keys.append(source(task, "task"))
+        names.append("task")
+        aliases, kfold, self.folds = {}, None, None
+        if cv is not None:
+            if isinstance(cv, (int, np.integer)) and not isinstance(cv, bool):
+                k = int(cv)
+                _errors.check_folds(n, k)
+                kfold = (n, k, seed)
+                names_f, desc = range(k), f"{k}-fold cross-validation (seed {seed})"
+            elif isinstance(cv, str):
+                col = {"subject": subject, "task": task}.get(cv, cv)
+                word = cv if cv in ("subject", "task") else col
+                desc = f"leave one {word} out"
+                if isinstance(col, str) and col in (subject, task):
+                    aliases["fold"] = "subject" if col == subject else "task"
+                else:
+                    keys.append(source(col, "cv"))
+                    names.append("fold")
+            else:
+                keys.append(source(cv, "cv fold"))
+                names.append("fold")
+                desc = "leave one fold out (given folds)"
+        local = dask.persist(*[dask.delayed(_local_codes)(dts._tables[i], [k[q] for k in keys])
+                               for q, i in enumerate(full)])
+        parts = dask.compute(*[dask.delayed(_local_levels)(x) for x in local])
+        levels = []
+        for q, name in enumerate(names):
+            lv = [p[q] for p in parts]
+            label = lv[0].name
+            levels.append(pd.Index(pd.factorize(np.concatenate([x.to_numpy() for x in lv]),
+                                                sort=True)[1], name=label))
+        self.subject, self.task = ("subject", levels[0]), ("task", levels[1])
+        if cv is not None:
+            if kfold is None:
+                fold_levels = levels[names.index("fold")] if "fold" in names else \
+                    levels[names.index(aliases["fold"])]
+                names_f = fold_levels
+            if len(names_f) < 2:
+                raise ValueError(f"cross-validation needs at least two folds; {desc} gives "
+                                 f"{len(names_f)}")
+            self.folds = _errors.Folds(None, names_f, desc)
+        pos = dts._positions_of(full) if kfold is not None else [None] * len(full)
+        codes = [dask.delayed(_alias)(dask.delayed(_global_codes)(x, names, levels, kfold, p),
+                                      aliases) for x, p in zip(local, pos)]
+        self.codes = list(dask.persist(*codes))
+        del local
+        S, J = len(levels[0]), len(levels[1])
+        sizes = [("zero", 1), ("subject", S), ("task", J)]
+        F = None if self.folds is None else len(self.folds.names)
+        if F is not None:
+            sizes.append(("fold", F))
+        counts = _tree([dask.delayed(_group_counts)(c, sizes) for c in self.codes], _sum).compute()
+        self.group_counts = {name: c for (name, _), c in zip(sizes, counts)}
+        # cells: replicate pairs (subject, task); (group, fold) out of sample
+        self.fams = {"W": ("subject", "task", J)}
+        if F is not None:
+            for g in ("subject", "task"):
+                self.fams[g] = (g, "fold", F)
+        root = _tree([dask.delayed(_fine_keys)(c, self.fams, q) for q, c in enumerate(self.codes)],
+                     _merge_keys)
+        self.cells = dask.delayed(_fine_summary)(root, self.fams, self.group_counts).compute()
+        self.n_pair_cells = self.cells["W"]["pairs"]
+        self.zero = "zero"
+        self.split = {name: (e["split"][0], self.fams[name]) for name, e in self.cells.items()}
+
+    def means(self, g, n_groups, folds, what, levels=None):
+        return _PartMeans(self, g, n_groups, folds, what, levels)
+
+
+class _PartMeans:
+    """:class:`orientreg._errors.GroupMeans` of the dask path: the same values
+    (in sample; out of sample, ``(S_g - S_gf) / (n_g - n_gf)``), from sums
+    by level (reduced to the client) and, for the cells (group, fold), sums
+    made where the cells' trials are (:class:`_FineValues`)."""
+
+    def __init__(self, layout, g, n_groups, folds, what, levels=None):
+        self.folds, self._g = folds, g
+        n_g = layout.group_counts[g]
+        self._fine = None
+        if folds is None:
+            self.sums_needed = [(("code", g), n_groups)]
+            self.index, self._rest = ("code", g), n_g
+            return
+        if g == "zero":  # the cells are the folds
+            n_f = layout.group_counts["fold"]
+            self.sums_needed = [(("code", "zero"), 1), (("code", "fold"), len(n_f))]
+            self._cell_g = np.zeros(len(n_f), dtype=np.intp)
+            self.index, self._rest = ("code", "fold"), n_g[self._cell_g] - n_f
+            return
+        cells = layout.cells[g]
+        if len(cells["lost"]):
+            raise _errors.not_applicable(what, folds, cells["lost"], n_groups, levels)
+        self.sums_needed = [(("code", g), n_groups), (("split", g), None)]
+        self.index = ("cell", g)
+        self._fine = (n_g, layout.fams[g], cells["split"])
+
+    def values(self, sums):
+        if self._fine is not None:
+            n_g, fam, (keys, counts, _) = self._fine
+            u, S = sums[1]
+            full = np.zeros((len(keys),) + S.shape[1:])
+            full[np.searchsorted(keys, u)] = S
+            return _FineValues(sums[0], n_g, fam, (keys, full, counts))
+        S = sums[0] if self.folds is None else sums[0][self._cell_g] - sums[1]
+        return S / self._rest.reshape((-1,) + (1,) * (S.ndim - 1))
 
 
 # --------------------------------------------------------------------------
@@ -472,49 +852,98 @@ class DaskTrajectorySet:
             raise ValueError(f"frame is missing columns {missing}")
         self._spec = (trial, time, quat)
         self.repartitioned = False
-        ids = self._scan(ddf, trials)
-        if ids is None:  # a trial spans partitions: one shuffle by trial id
+        if not self._scan(ddf, trials):  # a trial spans partitions: one shuffle by trial id
             ddf = _by_trial(ddf, trial)
             self.repartitioned = True
-            ids = self._scan(ddf, trials)
-            if ids is None:  # pragma: no cover - a hash shuffle keeps equal keys together
+            if not self._scan(ddf, trials):  # pragma: no cover - a hash shuffle keeps equal keys together
                 raise RuntimeError("the shuffle by trial id left a trial in two partitions")
         self.frame = ddf
 
     def _scan(self, ddf, trials):
-        """Check the partitions hold whole trials; build the trial table and positions."""
+        """Check that the partitions hold whole trials; keep each one's trial table.
+
+        Returns False when a trial id occurs in two partitions.  The trial
+        ids and the lifted trial tables stay where they were computed (one
+        persisted table per partition); the client receives per partition
+        its count, smallest and largest id, column names and one id of each
+        type.  Disjoint id ranges prove the ids unique; otherwise a task on
+        the workers compares them all (one bool comes back).
+        """
         trial, time, quat = self._spec
         lift = (time, quat) if trials is None else None
-        parts = dask.compute(*[dask.delayed(_scan)(p, trial, lift) for p in ddf.to_delayed()])
-        all_ids = pd.Index(np.concatenate([np.asarray(p[0]) for p in parts]), name=trial)
-        if pd.api.types.infer_dtype(all_ids, skipna=False) in ("mixed", "mixed-integer"):
-            first = {}  # type name -> (partition, an id of that type)
-            for i, p in enumerate(parts):
-                for v in p[0]:
-                    first.setdefault(type(v).__name__, (i, v))
+        scans = dask.persist(*[dask.delayed(_scan)(p, trial, lift) for p in ddf.to_delayed()])
+        info = dask.compute(*[dask.delayed(_scan_info)(s) for s in scans])
+        examples = []  # (type name, partition, id): one of each type per partition
+        for i, (_, _, _, _, first) in enumerate(info):
+            examples += [(k, i, v) for k, v in first.items()]
+        kinds = {k for k, _, _ in examples}
+        if len(kinds) > 1 and pd.api.types.infer_dtype(
+                [v for _, _, v in examples], skipna=False) in ("mixed", "mixed-integer"):
+            first = {}
+            for k, i, v in examples:
+                first.setdefault(k, (i, v))
             seen = ", ".join(f"{k} ({v!r} in partition {i})" for k, (i, v) in first.items())
             raise ValueError(
                 f"column {trial!r} holds trial ids of several types across the files or "
                 f"partitions: {seen}; give every file one type (all text or all integers)"
             )
-        if not all_ids.is_unique:
-            return None
-        order = all_ids.sort_values()
-        if not len(order):
+        counts = np.array([x[0] for x in info], dtype=np.int64)
+        if not counts.sum():
             raise ValueError("the frame holds no trials (every partition is empty)")
+        full = [i for i in range(len(info)) if counts[i]]
+        by_min = sorted(full, key=lambda i: info[i][1])
+        disjoint = all(info[a][2] < info[b][1] for a, b in zip(by_min[:-1], by_min[1:]))
+        if not disjoint and not dask.delayed(_ids_unique)(*[scans[i] for i in full]).compute():
+            return False
+        self._counts = counts
+        # the first position of every partition in the sorted order, when the
+        # ranges are disjoint (None: positions are ranks, computed on the workers)
+        self._starts = None
+        if disjoint:
+            self._starts = np.zeros(len(info), dtype=np.int64)
+            self._starts[by_min] = np.cumsum(counts[by_min]) - counts[by_min]
+        self._trials = None
         if trials is None:
-            tables = [p[1] for p in parts if p[1] is not None]
-            common = [c for c in tables[0].columns if all(c in t.columns for t in tables)] \
-                if tables else []
-            table = pd.concat([t[common] for t in tables]) if tables else pd.DataFrame(index=order)
-            table = table.loc[order] if len(table) else table
-            table.index.name = trial
-        else:
+            common = [c for c in info[full[0]][3] if all(c in info[i][3] for i in full)]
+            self._tables = list(dask.persist(*[dask.delayed(_scan_table)(s, common)
+                                               for s in scans]))
+        else:  # the user's table is in memory already: align it there
+            ids = [x[0] for x in dask.compute(*scans)]
+            order = pd.Index(np.concatenate([np.asarray(x) for x in ids]), name=trial).sort_values()
             table = align_trials(trials, order, trial)
-        self.trials = table
-        self.n_trials = len(order)
-        self._pos = [order.get_indexer(p[0]) for p in parts]  # positions of each partition
-        return order
+            self._trials = table
+            self._tables = [dask.delayed(table.loc[x], pure=True) for x in ids]
+        self._scans = scans
+        self.n_trials = int(counts.sum())
+        return True
+
+    @property
+    def trials(self):
+        """The trial table, gathered from the workers at the first use (one row per trial).
+
+        :meth:`error_table` does not need it on the client; :meth:`fit`,
+        :meth:`fit_mixed` and :meth:`slerp_residuals` do (their designs are
+        built in memory).
+        """
+        if self._trials is None:
+            table = pd.concat(dask.compute(*self._tables)).sort_index()
+            self._trials = table
+        return self._trials
+
+    @property
+    def _pos(self):
+        """Positions in :attr:`trials` of each partition's trials (per-trial arrays, on the client)."""
+        if getattr(self, "_pos_cache", None) is None:
+            order = self.trials.index
+            self._pos_cache = [order.get_indexer(t.index) for t in dask.compute(*self._tables)]
+        return self._pos_cache
+
+    def _columns(self):
+        """Column names of the trial table (from one partition's table)."""
+        if self._trials is not None:
+            return list(self._trials.columns)
+        i = int(np.flatnonzero(self._counts)[0])
+        return list(dask.delayed(lambda t: list(t.columns))(self._tables[i]).compute())
 
     def __len__(self):
         return self.n_trials
@@ -523,18 +952,24 @@ class DaskTrajectorySet:
         return (f"<DaskTrajectorySet: {self.n_trials} trials in "
                 f"{self.frame.npartitions} partitions>")
 
+    def _frames(self):
+        """``(partition, its trial table)`` of every non-empty partition (delayed)."""
+        return [(p, t) for p, t, n in zip(self.frame.to_delayed(), self._tables, self._counts) if n]
+
+    def _positions_of(self, full):
+        """Positions in the sorted order of the trials of partitions ``full`` (delayed, on the workers)."""
+        if self._starts is not None:
+            return [dask.delayed(_positions)(int(self._counts[i]), int(self._starts[i]))
+                    for i in full]
+        scans = [self._scans[i] for i in full]
+        return [dask.delayed(_ranks)(s, *scans) for s in scans]
+
     def _tasks(self, fn, *args, per_part=()):
         """One delayed ``fn(part, table_p, spec, *args, *per_part[i])`` per non-empty partition."""
-        out = []
-        for p, pos in zip(self.frame.to_delayed(), self._pos):
-            if len(pos) == 0:  # an empty partition
-                continue
-            extra = [x[len(out)] for x in per_part]
-            # the partition's trial ids only: the kernels use no covariates (their
-            # codes and designs come with ``per_part``), so none travel with the graph
-            table = pd.DataFrame(index=self.trials.index[pos])
-            out.append(dask.delayed(fn)(p, table, self._spec, *args, *extra))
-        return out
+        # the kernels use no covariates (their codes and designs come with
+        # ``per_part``); ``_part_set`` keeps the table's ids only
+        return [dask.delayed(fn)(p, table, self._spec, *args, *[x[i] for x in per_part])
+                for i, (p, table) in enumerate(self._frames())]
 
     # ------------------------------------------------------------------ residuals
     def average_profile(self, n_points=50):
@@ -581,7 +1016,7 @@ class DaskTrajectorySet:
         cols = ["duration", "n_frames"] + [f"{c}{k}" for k in range(n_points) for c in "xyz"]
         meta = pd.DataFrame({c: pd.Series(dtype=float) for c in cols})
         meta["n_frames"] = meta["n_frames"].astype(np.int64)
-        meta.index = pd.Index(self.trials.index[:0], name=self._spec[0])
+        meta.index = dask.delayed(_index_of)(self._frames()[0][1]).compute().rename(self._spec[0])
         parts = self._tasks(_residual_frame, n_points, speed, avg, cols)
         return dd.from_delayed(parts, meta=meta, verify_meta=False)
 
@@ -594,7 +1029,9 @@ class DaskTrajectorySet:
         ----------
         subject, task, degrees, n_points, cv, seed
             As in :func:`orientreg.error_table` (formula ``models`` are not
-            available here).
+            available here).  Labels given as arrays (one per trial, in the
+            order of :attr:`trials`) are sliced on the client; give column
+            names to keep every per-trial array on the workers.
 
         Returns
         -------
@@ -603,104 +1040,76 @@ class DaskTrajectorySet:
 
         Notes
         -----
-        Two passes over the frames.  The first sums, by partition and then
-        by a tree reduction, the speed profiles (the average speed) and the
-        curves and control points by the groups the table needs (task,
-        subject, (group, fold) cells out of sample, and the replicate cells
-        that span partitions); the second measures every trial against every
-        prediction and keeps the distances in the partitions, whose medians
-        are then selected exactly (``_exact_medians``: no per-trial
-        distance reaches the client).  What is summed, predicted and
-        measured is the in-memory table's plan (``orientreg._errors.Table1Plan``):
-        this path only supplies the sums and the distances.
+        No per-trial array reaches or leaves the client.  A pass over the
+        partitions' trial tables makes the codes of every trial on the
+        workers (persisted) and sends the client the levels, the counts by
+        level and the cells (subject x task, group x fold) that span
+        partitions (``_PartLayout``).  Then two passes over the frames.
+        The first sums, by partition and then by a tree reduction, the
+        speed profiles (the average speed), the curves and control points
+        by level (task, subject, fold) and by the cells that span
+        partitions; the second rebuilds every prediction on each partition
+        (the sums of the cells it holds whole are made there), measures
+        every trial against it and keeps the distances in the partitions,
+        whose medians are then selected exactly (``_exact_medians``).  What
+        is summed, predicted and measured is the in-memory table's plan
+        (``orientreg._errors.Table1Plan``): this path only supplies the
+        codes, the sums and the distances.
         """
-        fixed_cols = [c for c in (subject, task) if isinstance(c, str)]
-        for c in fixed_cols:
-            if c not in self.trials.columns:
-                raise ValueError(f"column {c!r} not in the trial table; columns are "
-                                 f"{list(self.trials.columns)}")
-        T = self.trials
-        n = len(T)
         m = check_n_points(n_points)
-        plan = _errors.Table1Plan(T, subject, task, degrees, m, cv, seed)
+        layout = _PartLayout(self, subject, task, cv, seed)
+        plan = _errors.Table1Plan(None, subject, task, degrees, m, cv, seed, layout=layout)
         degrees = plan.degrees
-        (s, _), (j, j_levels) = plan.subject_codes, plan.task_codes
+        split = layout.split
+        w_keys, w_counts, w_first = layout.cells["W"]["split"]
 
-        # replicate pairs: cells of exactly two trials; only those spanning
-        # two partitions need their sums moved
-        cell, _ = pd.factorize(s * (len(j_levels)) + j, sort=True)
-        n_cell = np.bincount(cell)
-        pair = n_cell[cell] == 2
-        part_of = np.empty(n, dtype=np.intp)
-        for i, pos in enumerate(self._pos):
-            part_of[pos] = i
-        first_part = np.full(len(n_cell), -1)
-        np.maximum.at(first_part, cell, part_of)
-        last_part = np.full(len(n_cell), n)
-        np.minimum.at(last_part, cell, part_of)
-        spans_cell = first_part != last_part
-
-        # first pass: the group sums the plan asks for, and the split pairs' sums
-        span_rows = pair & spans_cell[cell]
-        per_req = []
-        for pos in self._pos:
-            r = [(name, codes[pos], None) for name, codes, _ in plan.requests]
-            mask = span_rows[pos]
-            r.append(("Z", cell[pos][mask], np.flatnonzero(mask)))
-            per_req.append(r)
-        parts = self._tasks(_pass_sums, m, degrees, per_part=(
-            [r for r, pos in zip(per_req, self._pos) if len(pos)],))
+        # first pass: the sums by level the plan asks for, those of the cells
+        # spanning partitions, and the split replicate pairs' sums
+        requests = [(src, how) for src, how, _ in plan.requests] + [("Z", ("split", "W"))]
+        shared = dask.delayed((requests, split), pure=True)
+        parts = [dask.delayed(_pass_sums)(p, tab, self._spec, m, degrees, codes, shared)
+                 for (p, tab), codes in zip(self._frames(), layout.codes)]
         prof_sum, sums = _tree(parts, _add).compute()
-        avg = prof_sum / n
+        avg = prof_sum / layout.n
         dense = []
-        for (_, _, k), (u, S) in zip(plan.requests, sums[:-1]):
+        for (_, how, k), (u, S) in zip(plan.requests, sums[:-1]):
+            if how[0] == "split":
+                dense.append((u, S))
+                continue
             full = np.zeros((k,) + S.shape[1:])
             full[u] = S
             dense.append(full)
-        span_u, span_S = sums[-1]  # sorted cell codes of the split pairs, their sums
+        u, S = sums[-1]
+        w_sums = np.zeros((len(w_keys),) + S.shape[1:])
+        w_sums[np.searchsorted(w_keys, u)] = S
 
         # the cells, in the order of the in-memory table; each keeps the
-        # specification (kind, values, global index) of its prediction
+        # specification (kind, values, index) of its prediction
         cells = _errors.Cells(list(dg.TABLE1_ROWS), plan.cols)
         plan.predict(cells, dense, lambda kind, values, index: (kind, values, index))
 
-        # second pass: every distance of every trial
-        ship, within = [], []
-        for pos in self._pos:
-            if not len(pos):
-                continue
-            ship.append([_local(spec, pos) for spec in cells.preds])
-            rows_p = np.flatnonzero(pair[pos])
-            u, inv = np.unique(cell[pos][rows_p], return_inverse=True)
-            split_here = u[spans_cell[u]]
-            within.append((rows_p, inv.astype(np.intp),
-                           span_S[np.searchsorted(span_u, split_here)], spans_cell[u]))
-        # the distances stay in the partitions (persisted: the selection reads them
-        # three times); only the medians reach the client
-        parts = dask.persist(*self._tasks(_pass_distances, m, degrees, avg,
-                                          per_part=(ship, within)))
-        # within subject: the first trial (in id order) of every pair
-        order = np.argsort(cell, kind="stable")
-        cs = cell[order]
-        first = order[np.r_[True, cs[1:] != cs[:-1]]]
-        first = first[n_cell[cell[first]] == 2]
-        is_first = np.full(n, -1, dtype=np.intp)
-        is_first[first] = 0
-        # one series per cell (one per task for Between Subject), the average-speed
-        # slerp and the within-subject pairs
-        layout, offset = [], 0
+        # one series per cell (one per task for Between Subject), the
+        # average-speed slerp and the within-subject pairs
+        layout_s, offset = [], 0
         for c, (_, _, _, by) in enumerate(cells.keys):
-            codes, k = (None, 1) if by is None else by
-            layout.append((c, codes, offset, k))
+            name, k = ("zero", 1) if by is None else by
+            layout_s.append((c, name, offset, k))
             offset += k
         nc = len(cells.preds)
-        layout += [(nc, None, offset, 1), (nc + 1, is_first, offset + 1, 1)]
-        requests = [[(c, np.zeros(len(pos), dtype=np.intp) if codes is None else codes[pos], o)
-                     for c, codes, o, _ in layout] for pos in self._pos if len(pos)]
-        med, cnt = _exact_medians(list(parts), requests, offset + 2)
-        del parts
+        layout_s += [(nc, "zero", offset, 1), (nc + 1, "is_first", offset + 1, 1)]
+        shared = dask.delayed((cells.preds, [(c, name, o) for c, name, o, _ in layout_s],
+                               (layout.fams["W"], w_keys, w_counts, w_first, w_sums)), pure=True)
+        # second pass: every distance of every trial; they stay in the partitions
+        # (persisted: the selection reads them three times), only medians come back
+        out = dask.persist(*[dask.delayed(_pass_distances)(
+            p, tab, self._spec, m, degrees, avg, codes, shared, q)
+            for q, ((p, tab), codes) in enumerate(zip(self._frames(), layout.codes))])
+        blocks = [dask.delayed(operator.getitem)(x, 0) for x in out]
+        reqs = [dask.delayed(operator.getitem)(x, 1) for x in out]
+        med, cnt = _exact_medians(blocks, reqs, offset + 2)
+        del out, blocks, reqs
         figures = [float(med[o]) if by is None else float(np.median(med[o:o + k]))
-                   for (c, _, o, k), (_, _, _, by) in zip(layout, cells.keys)]
+                   for (c, _, o, k), (_, _, _, by) in zip(layout_s, cells.keys)]
         n_pairs = int(cnt[offset + 1])
         plan.finish(cells, np.full(min(n_pairs, 1), med[offset + 1]),
                     lambda: float(med[offset]))
@@ -929,15 +1338,6 @@ def _residual_frame(part, table, spec, n_points, speed, avg, cols):
     out.insert(0, "n_frames", sr.trials["n_frames"].to_numpy(dtype=np.int64))
     out.insert(0, "duration", sr.trials["duration"].to_numpy(dtype=float))
     return out
-
-
-def _local(spec, pos):
-    """A prediction restricted to one partition's trials: the values it uses only."""
-    kind, values, index = spec
-    if kind == "own":
-        return ("own", values, None)
-    u, inv = np.unique(index[pos], return_inverse=True)
-    return (kind, values[u], inv.astype(np.intp))
 
 
 _NOT_KEPT = ("{what} needs the per-trial control points or residual curves, which a fit "

@@ -446,3 +446,54 @@ def test_exact_medians_equal_numpy(bins, gather, synchronous, monkeypatch):
         want = [np.median(V[C == g, 0]) if (C == g).any() else np.nan for g in range(5)]
         np.testing.assert_array_equal(med, want + [np.median(V[:, 1])])
         np.testing.assert_array_equal(cnt, [np.sum(C == g) for g in range(5)] + [len(V)])
+
+
+def _split_layout(frame, trials, layout):
+    """Partitions cutting through subjects and (subject, task) cells; covariates in the frame."""
+    long = frame.merge(trials[["trial", "subject", "task"]], on="trial")
+    ids = np.sort(trials["trial"].to_numpy())
+    if layout == "interleaved":  # overlapping id ranges: every cell spans partitions
+        groups = [ids[i::3] for i in range(3)]
+    else:  # disjoint id ranges cut inside subjects, and an empty partition
+        groups = [ids[:41], ids[41:42], ids[:0], ids[42:97], ids[97:]]
+    pieces = [long[long["trial"].isin(g)] for g in groups]
+    return long, dd.from_delayed([dask.delayed(p) for p in pieces], meta=long.iloc[:0])
+
+
+@pytest.mark.parametrize("layout", ["interleaved", "blocks"])
+def test_table_keeps_every_per_trial_array_on_the_workers(layout, data, monkeypatch, synchronous):
+    """The trial table, positions, codes and distances never reach the client.
+
+    Opening with the covariates in the frame and running every kind of table
+    must not build the trial table or the positions on the client (both
+    properties fail here); the tables equal the in-memory ones, with
+    subjects, replicate pairs and (group, fold) cells split across partitions.
+    """
+    frame, trials = data
+    long, ddf = _split_layout(frame, trials, layout)
+    ts = orr.TrajectorySet.from_frame(long)
+
+    def fail(self):
+        raise AssertionError("a per-trial array was built on the client")
+
+    monkeypatch.setattr(odk.DaskTrajectorySet, "trials", property(fail))
+    monkeypatch.setattr(odk.DaskTrajectorySet, "_pos", property(fail))
+    dts = odk.from_dask_dataframe(ddf)
+    assert not dts.repartitioned and dts._trials is None
+    for cv in ("subject", "task", 4):  # each gives the in-sample table too
+        assert_tables_equal(dts.error_table(cv=cv, degrees=(2, 3)),
+                            orr.error_table(ts, cv=cv, degrees=(2, 3)))
+    assert dts._trials is None
+
+
+def test_table_labels_missing_on_a_worker(data, synchronous):
+    frame, trials = data
+    long, ddf = _split_layout(frame, trials.assign(subject=trials["subject"].where(
+        trials["trial"] != trials["trial"].max())), "blocks")
+    dts = odk.from_dask_dataframe(ddf)
+    with pytest.raises(ValueError, match=rf"subject is missing for trials \[{trials['trial'].max()}\]"):
+        dts.error_table()
+    with pytest.raises(ValueError, match="column 'person' not in the trial table"):
+        dts.error_table(subject="person")
+    with pytest.raises(ValueError, match="k-fold cross-validation needs 2 <= k"):
+        dts.error_table(task="subject", cv=10**6)
