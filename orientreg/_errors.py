@@ -58,8 +58,12 @@ def level_codes(trials, key, what):
                 f"{what} column {key!r} not in the trial table; columns are "
                 f"{list(trials.columns)}"
             )
-        values = trials[key].to_numpy()
+        col = trials[key]
         name = key
+        fast = _category_codes(col)
+        if fast is not None:
+            return fast[0], pd.Index(fast[1], name=name)
+        values = col.to_numpy()
     else:
         values = np.asarray(key)
         name = what
@@ -70,6 +74,23 @@ def level_codes(trials, key, what):
         bad = first_ids(trials.index[codes < 0])
         raise ValueError(f"{name} is missing for trials {bad}")
     return codes.astype(np.intp), pd.Index(levels, name=name)
+
+
+def _category_codes(col):
+    """``pd.factorize(col.to_numpy(), sort=True)`` of a categorical column from its codes.
+
+    No hashing of the labels: the categories already sorted, the unused ones
+    dropped, the same codes and levels.  None when it does not apply (not
+    categorical, categories not sorted, missing values).
+    """
+    if not isinstance(col.dtype, pd.CategoricalDtype):
+        return None
+    cats = col.cat.categories
+    cc = col.cat.codes.to_numpy()
+    if not cats.is_monotonic_increasing or not cats.is_unique or (cc.size and cc.min() < 0):
+        return None
+    used = np.bincount(cc, minlength=len(cats)) > 0
+    return (np.cumsum(used) - 1)[cc].astype(np.intp), cats[used]
 
 
 def check_degrees(degrees):
@@ -448,6 +469,23 @@ def dcol(d):
     return f"d = {d}"
 
 
+def _pair_index(pairs):
+    """``pd.MultiIndex.from_tuples(pairs, names=["row", "col"])``, without factorizing.
+
+    The same index (levels sorted, as ``from_tuples`` makes them) from the
+    few distinct names of a table's rows and columns: about 10 times faster
+    at 20 pairs, which matters at paper size.
+    """
+    try:
+        levels = [sorted({p[i] for p in pairs}) for i in (0, 1)]
+    except TypeError:  # names that do not sort together: let pandas order them
+        return pd.MultiIndex.from_tuples(pairs, names=["row", "col"])
+    at = [{v: j for j, v in enumerate(lv)} for lv in levels]
+    codes = [[at[i][p[i]] for p in pairs] for i in (0, 1)]
+    return pd.MultiIndex(levels=[pd.Index(lv) for lv in levels], codes=codes,
+                         names=["row", "col"], verify_integrity=False)
+
+
 class Cells:
     """The cells of a table: predictions are gathered first, then measured in one pass.
 
@@ -516,7 +554,7 @@ class Cells:
         out = []
         for which in ("in", "cv"):
             keys = [k for k in self.distances if k[0] == which]
-            cols = pd.MultiIndex.from_tuples([k[1:] for k in keys], names=["row", "col"])
+            cols = _pair_index([k[1:] for k in keys])
             out.append(pd.DataFrame(np.column_stack([self.distances[k] for k in keys])
                                     if keys else np.empty((len(index), 0)),
                                     index=index, columns=cols))

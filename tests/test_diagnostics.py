@@ -823,6 +823,37 @@ def test_streamed_table_threads_and_auto_chunks():
         dg.error_table(ts, chunk_size=7, n_jobs=0)
 
 
+@pytest.mark.parametrize("values", [
+    pd.Categorical(list("bacab"), categories=list("abcd")),  # an unused category
+    pd.Categorical([3, 1, 2, 3, 1]),
+    pd.Categorical(list("baab"), categories=list("ba")),  # categories not sorted
+    np.array(["s2", "s1", "s2"], dtype=object),
+])
+def test_level_codes_equal_factorize(values):
+    # the categorical shortcut gives pandas' sorted factorization exactly
+    from orientreg._errors import level_codes
+
+    trials = pd.DataFrame({"g": values})
+    codes, levels = level_codes(trials, "g", "group")
+    ref, uniques = pd.factorize(trials["g"].to_numpy(), sort=True)
+    np.testing.assert_array_equal(codes, ref)
+    assert codes.dtype == np.intp
+    pd.testing.assert_index_equal(levels, pd.Index(uniques, name="g"), exact=True)
+    with pytest.raises(ValueError, match=r"g is missing for trials \[1\]"):
+        level_codes(pd.DataFrame({"g": pd.Categorical(["a", None])}), "g", "group")
+
+
+def test_pair_index_equals_from_tuples():
+    from orientreg._errors import _pair_index
+
+    for pairs in ([("Null", "d = 2"), ("Between Subject", "Error"), ("Null", "d = 3")], [],
+                  [("a", 1), (2, "b")]):
+        got, ref = _pair_index(pairs), pd.MultiIndex.from_tuples(pairs, names=["row", "col"])
+        pd.testing.assert_index_equal(got, ref, exact=True)
+        for a, b in zip(got.levels, ref.levels):
+            pd.testing.assert_index_equal(a, b, exact=True)
+
+
 def test_local_sums_equal_group_sums():
     # the chunk's sums over the groups it touches: group_sum's rows, to the bit
     rng = np.random.default_rng(0)
