@@ -24,7 +24,7 @@ from scipy import special
 
 from orientreg import _synthesis as synth
 from orientreg import bezier
-from orientreg._ragged import QUAT_COLUMNS, curve_distance
+from orientreg._ragged import QUAT_COLUMNS, curve_distance, interp_curves
 from orientreg._validation import first_ids, integer, work
 from orientreg.extrapolation import (DISTORTION_TOLERANCE, DistortionWarning, Extrapolation,
                                      distortion_radius, training_summary)
@@ -417,7 +417,4 @@ class TrajectoryPrediction:
 
     def _deviation(self, j, t):
         """Within-curve deviations of training trials ``j`` (F,) at times ``t`` (F,)."""
-        grid = self.model.data.t
-        idx = np.clip(np.searchsorted(grid, t, side="right"), 1, len(grid) - 1)
-        w = np.clip((t - grid[idx - 1]) / (grid[idx] - grid[idx - 1]), 0.0, 1.0)[:, None]
-        return (1.0 - w) * self._within[j, idx - 1] + w * self._within[j, idx]
+        return interp_curves(self._within, self.model.data.t, t, rows=j)

@@ -16,7 +16,8 @@ import numpy as np
 import pandas as pd
 from scipy import sparse
 
-from orientreg._validation import first_ids, integer
+from orientreg._groups import level_codes
+from orientreg._validation import integer
 from orientreg.bezier import bernstein
 
 
@@ -44,32 +45,6 @@ class NotApplicableError(ValueError):
     ...     print(str(err)[:40])
     mean by group: not applicable under leav
     """
-
-
-def level_codes(trials, key, what):
-    """Integer codes ``0..G-1`` (sorted levels) and the levels for a grouping.
-
-    ``key`` names a column of ``trials`` or is an array with one label per trial.
-    """
-    n = len(trials)
-    if isinstance(key, str):
-        if key not in trials.columns:
-            raise ValueError(
-                f"{what} column {key!r} not in the trial table; columns are "
-                f"{list(trials.columns)}"
-            )
-        values = trials[key].to_numpy()
-        name = key
-    else:
-        values = np.asarray(key)
-        name = what
-        if values.shape != (n,):
-            raise ValueError(f"{what} labels must have shape ({n},); got {values.shape}")
-    codes, levels = pd.factorize(values, sort=True)
-    if np.any(codes < 0):
-        bad = first_ids(trials.index[codes < 0])
-        raise ValueError(f"{name} is missing for trials {bad}")
-    return codes.astype(np.intp), pd.Index(levels, name=name)
 
 
 def check_degrees(degrees):

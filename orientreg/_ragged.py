@@ -5,7 +5,8 @@ Frames of all trials are concatenated, trial ``k`` in rows
 ``time`` and the quaternion columns :data:`QUAT_COLUMNS`.  The offset helpers
 every module on ragged storage uses live here, with what is done to curves
 once they are on the common grid: their interpolation onto it
-(:func:`interp_ragged`) and their distance (:func:`curve_distance`).
+(:func:`interp_ragged`), from it (:func:`interp_curves`) and their distance
+(:func:`curve_distance`).
 
 Internal to orientreg; signatures may change.
 """
@@ -150,6 +151,35 @@ def interp_ragged(values, off, n_points):
     lo, hi = values[gi], values[gi + 1]
     f = f.reshape(f.shape + (1,) * (values.ndim - 1))
     return lo + f * (hi - lo) if values.ndim == 1 else (1.0 - f) * lo + f * hi
+
+
+def interp_curves(curves, grid, t, rows=None):
+    """Curves on ``grid`` linearly interpolated at times ``t``: the one grid interpolation.
+
+    ``curves`` (R, n_grid, ...) are sampled on the increasing ``grid``; times
+    outside it take the end values.  Without ``rows`` every curve is taken
+    at every time: (R, len(t), ...); with ``rows`` (F,), curve ``rows[f]`` at
+    ``t[f]`` (the frames of ragged trajectories): (F, ...).
+
+    Examples
+    --------
+    >>> c = np.array([[[0.0], [1.0], [4.0]]])          # one curve on the grid 0, 0.5, 1
+    >>> interp_curves(c, [0.0, 0.5, 1.0], [0.25, 0.75])[0, :, 0]
+    array([0.5, 2.5])
+    >>> interp_curves(c, [0.0, 0.5, 1.0], [1.0, 0.5], rows=[0, 0])[:, 0]
+    array([4., 1.])
+    """
+    grid = np.asarray(grid, dtype=float)
+    t = np.asarray(t, dtype=float)
+    curves = np.asarray(curves, dtype=float)
+    idx = np.clip(np.searchsorted(grid, t, side="right"), 1, len(grid) - 1)
+    w = np.clip((t - grid[idx - 1]) / (grid[idx] - grid[idx - 1]), 0.0, 1.0)
+    tail = (1,) * (curves.ndim - 2)
+    if rows is None:
+        w = w.reshape((1,) + w.shape + tail)
+        return (1.0 - w) * curves[:, idx - 1] + w * curves[:, idx]
+    w = w.reshape(w.shape + tail)
+    return (1.0 - w) * curves[rows, idx - 1] + w * curves[rows, idx]
 
 
 def positions(index, key):

@@ -10,6 +10,8 @@ because every step below is written once.
   Generator, as :func:`numpy.random.default_rng`), with the deprecated
   ``rng=`` keyword;
 * :func:`mvn_draw`: the one multivariate-normal draw;
+* :func:`person_draws`: the effects of new people (and cells), one rule for
+  the mixed results and the saved model;
 * :func:`frames_from_durations`: durations to frame counts (the ragged
   layout of predicted trials is :func:`orientreg._ragged.layout`);
 * :func:`unit_quaternions`: the start and end rows;
@@ -26,6 +28,7 @@ import numpy as np
 from scipy import special
 
 from orientreg import quaternion as oq
+from orientreg._groups import unit_codes
 from orientreg._validation import first_ids, work
 
 
@@ -100,24 +103,33 @@ def mvn_draw(mean, cov, n_sims, rng, scale=None):
     The noise is ``z @ L.T`` with ``z`` standard normal of shape
     ``(n_sims,) + mean.shape`` drawn in C order and ``L = V sqrt(w)`` the
     symmetric eigen factor of ``cov`` (valid for semi-definite ``cov`` too).
-    ``scale`` (shape ``mean.shape[:-1]``) multiplies the noise of each row.
+    ``cov`` is one (k, k) covariance, or one per row of a (m, k) ``mean``:
+    (m, k, k).  ``scale`` (shape ``mean.shape[:-1]``) multiplies the noise
+    of each row.  Every multivariate-normal draw of the package is this one.
 
     Examples
     --------
     >>> x = mvn_draw(np.zeros((2, 3)), np.eye(3), 4, np.random.default_rng(0))
     >>> x.shape
     (4, 2, 3)
+    >>> y = mvn_draw(np.zeros((2, 3)), np.stack([np.eye(3), 4 * np.eye(3)]), 4,
+    ...              np.random.default_rng(0))
+    >>> bool(np.allclose(y, x * [[1.0], [2.0]]))
+    True
     """
     mean = np.asarray(mean, dtype=float)
     cov = np.atleast_2d(np.asarray(cov, dtype=float))
-    k = cov.shape[0]
+    k = cov.shape[-1]
+    if cov.ndim == 3 and (mean.ndim != 2 or cov.shape[0] != mean.shape[0]):
+        raise ValueError(f"one covariance per row needs mean (m, k) and cov (m, k, k); got "
+                         f"{mean.shape} and {cov.shape}")
     work([n_sims, *mean.shape], "n_sims x rows x values of simulated draws",
          "lower n_sims, or simulate in batches of rows")
     if k == 0:  # nothing to draw (degree 1: no control points)
         return np.broadcast_to(mean, (n_sims,) + mean.shape).copy()
     L = cov_factor(cov)
     z = rng.standard_normal((n_sims,) + mean.shape[:-1] + (k,))
-    noise = z @ L.T
+    noise = z @ L.T if cov.ndim == 2 else np.einsum("mab,smb->sma", L, z)
     if scale is not None:
         noise = np.asarray(scale, dtype=float)[..., None] * noise
     return mean + noise
@@ -126,6 +138,34 @@ def mvn_draw(mean, cov, n_sims, rng, scale=None):
 # --------------------------------------------------------------------------
 # Frames
 # --------------------------------------------------------------------------
+def person_draws(exog, levels, n_sims, rng):
+    """New-person (and cell) effects of the rows of ``exog``: one (n_sims, m, k) array a level.
+
+    ``levels`` lists ``(columns, cov)`` per grouping level, the person first:
+    the level's columns (a nested level's include the person's) and the
+    (k, k) covariance of its effects.  Rows that share the values of a
+    level's columns (:func:`orientreg._groups.unit_codes`) are one new unit
+    and share one ``N(0, cov)`` draw; without those columns every row is its
+    own; a missing value is a ValueError.  The rule of both
+    ``MixedBezierRegressionResults.simulate`` and ``TrajectoryModel.simulate``.
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> ex = pd.DataFrame({"s": ["p", "q", "p"]})
+    >>> (u,) = person_draws(ex, [(["s"], np.eye(2))], 5, np.random.default_rng(0))
+    >>> u.shape, bool(np.array_equal(u[:, 0], u[:, 2])), bool(np.array_equal(u[:, 0], u[:, 1]))
+    ((5, 3, 2), True, False)
+    """
+    m = len(exog)
+    out = []
+    for columns, cov in levels:
+        unit = unit_codes(exog, columns)
+        n_u = int(unit.max()) + 1 if m else 0
+        out.append(mvn_draw(np.zeros((n_u, np.shape(cov)[-1])), cov, n_sims, rng)[:, unit])
+    return out
+
+
 def frames_from_durations(durations, fs, what, shape=None):
     """Frame counts ``round(duration * fs) + 1`` (at least 3), validated.
 

@@ -125,12 +125,7 @@ def draw_curves(mean, cov, basis, n_sims, seed=None, scale=None, within=None):
         raise ValueError(f"basis must have shape (n_points, {p // 3}); got {basis.shape}")
     work([n_sims, m, max(basis.shape[0], p // 3), 3], "n_sims x rows x n_points x 3 simulated values",
          "lower n_sims, or draw in batches of rows")
-    L = synth.cov_factor(cov)
-    z = rng.standard_normal((n_sims, m, p))
-    e = z @ L.T if cov.ndim == 2 else np.einsum("mab,smb->sma", L, z)
-    if scale is not None:
-        e *= np.asarray(scale, dtype=float)[None, :, None]
-    P = (mean + e).reshape(n_sims, m, p // 3, 3)
+    P = synth.mvn_draw(mean, cov, n_sims, rng, scale).reshape(n_sims, m, p // 3, 3)
     Z = np.einsum("nk,smkc->smnc", basis, P)
     if within is not None and hasattr(within, "draw"):
         Z += within.draw(n_sims * m, rng).reshape(n_sims, m, basis.shape[0], 3)

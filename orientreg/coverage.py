@@ -15,6 +15,7 @@ import pandas as pd
 
 from orientreg import compat
 from orientreg._display import SummaryDisplay
+from orientreg._groups import level_codes
 from orientreg._validation import BAND_KINDS, check_level, choice, integer, work
 from orientreg.residuals import SlerpResiduals
 from orientreg.extrapolation import unchecked
@@ -67,19 +68,8 @@ def _fitter(model_or_formula, degree):
 
 
 def _fold_codes(trials, cv):
-    if isinstance(cv, str):
-        if cv not in trials.columns:
-            raise ValueError(f"cv={cv!r}: no such column in data.trials")
-        labels = trials[cv]
-        desc = f"leave one {cv} out"
-    else:
-        labels = pd.Series(np.asarray(cv), index=trials.index)
-        if len(labels) != len(trials):
-            raise ValueError(f"cv labels must have one value per trial ({len(trials)}); got {len(labels)}")
-        desc = "leave one fold out (given folds)"
-    if labels.isna().any():
-        raise ValueError(f"cv: missing fold labels for trials {labels.index[labels.isna()][:5].tolist()}")
-    codes, names = pd.factorize(labels, sort=True)
+    codes, names = level_codes(trials, cv, "cv fold")
+    desc = f"leave one {cv} out" if isinstance(cv, str) else "leave one fold out (given folds)"
     if len(names) < 2:
         raise ValueError(f"cross-validation needs at least two folds; {desc} gives {len(names)}")
     return codes, list(names), desc

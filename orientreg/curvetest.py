@@ -101,6 +101,7 @@ from scipy import stats
 from orientreg import compat
 from orientreg._display import SummaryDisplay
 from orientreg._design import check_design, formula_design, formula_variables
+from orientreg._groups import grouping, row_codes
 from orientreg._validation import first_ids, integer, probability, work
 from orientreg.plotting import _axes
 from orientreg.residuals import SlerpResiduals
@@ -133,36 +134,16 @@ def _rng(seed):
 
 
 # ---------------------------------------------------------------- the design
-def _group_codes(trials, term):
-    """Integer codes (sorted levels) of a grouping term: a column or ``a:b``."""
-    if not isinstance(term, str) or not term.strip():
-        raise ValueError(
-            f"groups must name a column of data.trials (such as 'subject') or a nested list "
-            f"such as ['subject', 'subject:task']; got {term!r}"
-        )
-    cols = [c.strip() for c in term.split(":")]
-    missing = [c for c in cols if c not in trials.columns]
-    if missing or not all(cols):
-        raise ValueError(
-            f"groups must name a column of data.trials (such as 'subject') or an 'a:b' "
-            f"interaction of columns; {term!r} names {missing or cols} that data.trials lacks"
-        )
-    for c in cols:
-        if trials[c].isna().any():
-            raise ValueError(f"column {c!r} (groups) has missing values")
-    return _row_codes(trials[cols])
-
-
 def _row_codes(frame):
     """Integer codes of the distinct rows of a DataFrame (sorted), their number and labels."""
-    key = np.zeros(len(frame), dtype=np.int64)
-    for c in frame.columns:
-        codes, uniq = pd.factorize(frame[c], sort=True)
-        key = key * max(len(uniq), 1) + codes
-    _, first, codes = np.unique(key, return_index=True, return_inverse=True)
-    codes = np.asarray(codes, dtype=np.intp).ravel()
-    labels = frame.iloc[first].astype(str).agg(":".join, axis=1).to_numpy()
-    return codes, len(first), labels
+    codes, levels = row_codes(frame)
+    return codes, len(levels), _row_labels(frame, codes)
+
+
+def _row_labels(frame, codes):
+    """``"a:b"`` labels of the levels ``0..G-1`` of ``codes``, from their first rows."""
+    first = np.unique(codes, return_index=True)[1]
+    return frame.iloc[first].astype(str).agg(":".join, axis=1).to_numpy()
 
 
 def _cell_means(codes, n_cells, A):
@@ -297,26 +278,13 @@ class _Design:
         return codes, n, " x ".join([self.groups_list[0]] + (cols or [f"the rows of {self.term}"]))
 
     def _grouping(self, trials, groups):
-        glist = [groups] if isinstance(groups, str) else groups
-        if not isinstance(glist, (list, tuple)) or not 1 <= len(glist) <= 2:
-            raise ValueError(
-                f"groups must name a column of data.trials (such as 'subject') or a nested list "
-                f"of two grouping terms such as ['subject', 'subject:task']; got {groups!r}"
-            )
-        self.groups_list = [str(g) if isinstance(g, str) else g for g in glist]
-        codes, G, uniq = _group_codes(trials, glist[0])
+        grp = grouping(trials, groups)
+        glist = self.groups_list = grp.terms
+        codes, G = grp.codes[0], grp.n_groups[0]
+        uniq = _row_labels(trials[grp.columns[0]], codes)
         cell_codes = None
         if len(glist) == 2:
-            cell_codes, n_cells, _ = _group_codes(trials, glist[1])
-            top_of = np.full(n_cells, -1, dtype=np.intp)
-            top_of[cell_codes] = codes
-            if (top_of[cell_codes] != codes).any():
-                bad = trials.index[top_of[cell_codes] != codes]
-                raise ValueError(
-                    f"groups: {glist[1]!r} is not nested in {glist[0]!r}: its levels occur in "
-                    f"several levels of {glist[0]!r} (trials {first_ids(bad)}); write "
-                    f"'{glist[0]}:{glist[1]}' for the cells within each level"
-                )
+            cell_codes, n_cells = grp.codes[1], grp.n_groups[1]
         X1 = self.X1_trials
         lo = np.full((G, self.q), np.inf)
         hi = np.full((G, self.q), -np.inf)

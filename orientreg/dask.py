@@ -49,6 +49,7 @@ except ImportError as err:  # pragma: no cover - depends on the environment
 
 from orientreg import bezier
 from orientreg import _errors
+from orientreg import _synthesis as synth
 from orientreg import diagnostics as dg
 from orientreg._ragged import QUAT_COLUMNS, curve_distance
 from orientreg._render import render_summaries
@@ -903,10 +904,10 @@ def _predict_block(exog, formula, train, key, params):
     return (X @ params).reshape(len(X), -1, 3)
 
 
-def _draw_block(exog, formula, train, key, params, n_sims, ss, L):
+def _draw_block(exog, formula, train, key, params, n_sims, ss, cov):
     mean = _predict_block(exog, formula, train, key, params).reshape(len(exog), -1)
-    z = np.random.default_rng(ss).standard_normal((len(exog), n_sims, mean.shape[1]))
-    return (mean[:, None, :] + z @ L.T).reshape(len(exog), n_sims, -1, 3)
+    rows = np.repeat(mean[:, None, :], n_sims, axis=1)  # (m, n_sims, p): drawn row by row
+    return synth.mvn_draw(rows, cov, 1, np.random.default_rng(ss))[0].reshape(len(exog), n_sims, -1, 3)
 
 
 def _sum(*parts):
@@ -1076,11 +1077,10 @@ class DaskBezierRegressionResults(BezierRegressionResults):
             raise ValueError("seed must be an int or a SeedSequence here (one stream is spawned "
                              "per partition); got a Generator")
         root = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
-        w, V = np.linalg.eigh(self.cov_resid.to_numpy())
-        L = V * np.sqrt(np.clip(w, 0.0, None))
+        cov = self.cov_resid.to_numpy()
         n_parts = exog.npartitions if isinstance(exog, dd.DataFrame) else 1
         streams = root.spawn(n_parts)
-        return self._blocks(exog, _draw_block, lambda p, i: (n_sims, streams[i], L),
+        return self._blocks(exog, _draw_block, lambda p, i: (n_sims, streams[i], cov),
                             (n_sims, 3))
 
     def _blocks(self, exog, fn, extra, shape):

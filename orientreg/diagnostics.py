@@ -26,9 +26,10 @@ from scipy import optimize
 
 from orientreg import compat
 from orientreg._display import SummaryDisplay
+from orientreg._groups import level_codes
 from orientreg._errors import (
     Cells, check_degrees, column_space, cv_folds, dcol, distances, group_mean, group_sum,
-    group_mean_values, group_median, level_codes, median, NotApplicableError, ols_prediction,
+    group_mean_values, group_median, median, NotApplicableError, ols_prediction,
     origin, parse_folds, Prediction, Table1Plan, within_distances, within_error, zero_codes,
 )
 from orientreg import quaternion as oq

@@ -34,6 +34,7 @@ from orientreg import _synthesis as synth
 from orientreg import bands as _bands
 from orientreg import compat
 from orientreg._display import FrameDisplay, SummaryDisplay
+from orientreg._groups import grouping
 from orientreg._ragged import layout
 from orientreg._validation import first_ids, integer, work
 from orientreg._checking import checked
@@ -46,46 +47,6 @@ from orientreg.residuals import SlerpResiduals
 from orientreg.results import MarginalityWarning, term_hypotheses
 
 __all__ = ["MixedBezierRegression", "MixedBezierRegressionResults", "MixedSpec"]
-
-# ---------------------------------------------------------------------- helpers
-def _group_columns(term, trials):
-    cols = [c.strip() for c in str(term).split(":")]
-    if not all(cols):
-        raise ValueError(f"grouping term {term!r} is not a column name or an 'a:b' interaction")
-    missing = [c for c in cols if c not in trials.columns]
-    if missing:
-        raise ValueError(
-            f"grouping term {term!r} names column(s) {missing} that data.trials lacks; "
-            f"it has {list(trials.columns)}"
-        )
-    for c in cols:
-        isna = pd.isna(trials[c]).to_numpy()
-        if isna.any():
-            raise ValueError(
-                f"grouping column {c!r} has missing values in the rows of trials "
-                f"{first_ids(trials.index[isna])}; every trial needs its group"
-            )
-    return cols
-
-
-def _codes(trials, cols):
-    """Integer codes (sorted levels) and the level labels of a grouping term."""
-    parts = [pd.factorize(trials[c], sort=True) for c in cols]
-    if len(cols) == 1:
-        codes, labels = parts[0]
-        return np.asarray(codes, dtype=np.intp), pd.Index(labels, name=cols[0])
-    key = np.zeros(len(trials), dtype=np.int64)
-    for codes, labels in parts:
-        key = key * len(labels) + codes
-    uniq, codes = np.unique(key, return_inverse=True)
-    level_codes = []
-    for codes_j, labels in reversed(parts):
-        level_codes.append(uniq % len(labels))
-        uniq = uniq // len(labels)
-    level_codes.reverse()
-    labels = pd.MultiIndex(levels=[pd.Index(lab) for _, lab in parts], codes=level_codes, names=cols)
-    return np.asarray(codes, dtype=np.intp).ravel(), labels
-
 
 # ---------------------------------------------------------------------- model
 class MixedBezierRegression(DesignModel):
@@ -262,38 +223,15 @@ class MixedBezierRegression(DesignModel):
             setattr(self, name, getattr(fixed, name))
         self._fixed = fixed
         trials = fixed.data.trials
-        if isinstance(groups, str):
-            groups = [groups]
-        groups = [str(g) for g in groups]
-        if len(groups) == 0:
-            raise ValueError("groups must name at least one grouping term, e.g. ['subject']")
-        if len(groups) > 2:
-            raise NotImplementedError(
-                f"groups={groups}: at most two nested grouping terms are supported"
-            )
-        cols = [_group_columns(g, trials) for g in groups]
-        codes, levels = [], []
-        for g, c in zip(groups, cols):
-            cd, lv = _codes(trials, c)
+        grp = grouping(trials, groups)
+        groups, cols, codes, levels = grp.terms, grp.columns, grp.codes, grp.levels
+        for g, lv in zip(groups, levels):
             if len(lv) < 2:
                 raise ValueError(
                     f"grouping term {g!r} has one level only ({lv[0]!r}) in rows "
                     f"{first_ids(trials.index)}...; a random effect needs at least two levels"
                 )
-            codes.append(cd)
-            levels.append(lv)
         if len(groups) == 2:
-            top_of = np.full(len(levels[1]), -1, dtype=np.intp)
-            top_of[codes[1]] = codes[0]
-            bad = top_of[codes[1]] != codes[0]
-            if bad.any():
-                rows = first_ids(trials.index[bad])
-                raise ValueError(
-                    f"grouping term {groups[1]!r} is not nested in {groups[0]!r}: levels of "
-                    f"{groups[1]!r} occur in several levels of {groups[0]!r} (rows {rows}); "
-                    f"crossed terms are not supported; write '{groups[0]}:{groups[1]}' for "
-                    "the cells within each level"
-                )
             if len(levels[1]) == len(levels[0]):
                 raise ValueError(
                     f"every level of {groups[0]!r} holds a single level of {groups[1]!r}: "
@@ -953,6 +891,13 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
         return f"<MixedBezierRegressionResults: {self.model!r}>"
 
     # ------------------------------------------------------------------ prediction
+    def _person_levels(self):
+        """``(columns, cov)`` per grouping level for :func:`orientreg._synthesis.person_draws`:
+        a nested level's columns include the person's."""
+        first = list(self.model._group_cols[0])
+        return [(first + [c for c in cols if c not in first], cov.to_numpy())
+                for cols, cov in zip(self.model._group_cols, self.cov_re.values())]
+
     def _level_rows(self, exog, index, lev, new_ok=False):
         """Codes (m,) of exog's rows at grouping level ``lev``; -1 for new levels."""
         mod = self.model
@@ -1137,35 +1082,20 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
         work([n_sims, m, p], "n_sims x rows x control-point values", "lower n_sims")
         mean = np.broadcast_to(X @ self.params.to_numpy(), (n_sims, m, p)).copy()
         if parameter_uncertainty:
-            w, V = np.linalg.eigh(self._cov)
-            Lb = V * np.sqrt(np.clip(w, 0.0, None))
-            beta = (rng.standard_normal((n_sims, len(w))) @ Lb.T).reshape(n_sims, p, -1)
-            mean += np.einsum("mk,sak->sma", X, beta)
-        covs = list(self.cov_re.values())
-        has_cols = isinstance(exog, pd.DataFrame)
-        for lev in range(len(mod.groups)):
-            cols = list(mod._group_cols[0])
-            cols += [c for c in mod._group_cols[lev] if c not in cols]
-            if has_cols and all(c in exog.columns for c in cols):
-                unit = pd.MultiIndex.from_frame(exog[cols]).factorize()[0]
-            else:
-                unit = np.arange(m)
-            n_u = unit.max() + 1
-            w, V = np.linalg.eigh(covs[lev].to_numpy())
-            L = V * np.sqrt(np.clip(w, 0.0, None))
-            draw = rng.standard_normal((n_sims, n_u, p)) @ L.T
+            beta = synth.mvn_draw(np.zeros(self._cov.shape[0]), self._cov, n_sims, rng)
+            mean += np.einsum("mk,sak->sma", X, beta.reshape(n_sims, p, -1))
+        effects = synth.person_draws(exog, self._person_levels(), n_sims, rng)
+        for lev, draw in enumerate(effects):
             if new_people:
-                mean += draw[:, unit]
+                mean += draw
             else:
                 pos = self._level_rows(exog, index, lev, new_ok=lev > 0)
                 known = pos >= 0
                 eff = np.where(known[:, None], self._blup[lev][np.maximum(pos, 0)], 0.0)
                 if lev == 0 and not known.all():
                     raise ValueError("new_people=False needs people of the data")
-                mean += eff[None] + np.where(known[None, :, None], 0.0, draw[:, unit])
-        w, V = np.linalg.eigh(self.cov_resid.to_numpy())
-        L = V * np.sqrt(np.clip(w, 0.0, None))
-        draws = mean + rng.standard_normal((n_sims, m, p)) @ L.T
+                mean += eff[None] + np.where(known[None, :, None], 0.0, draw)
+        draws = mean + synth.mvn_draw(np.zeros((m, p)), self.cov_resid.to_numpy(), n_sims, rng)
         P = draws.reshape(n_sims * m, kc, 3)
         pick = rng.integers(self._within.shape[0], size=n_sims * m) if within else None
         exog_row = np.tile(np.arange(m), n_sims)
@@ -1386,10 +1316,8 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
             return Z
         e = np.zeros((n_sims, m, p))
         if parameter_uncertainty:
-            w, V = np.linalg.eigh(self._cov)
-            Lb = V * np.sqrt(np.clip(w, 0.0, None))
-            beta = (rng.standard_normal((n_sims, m, len(w))) @ Lb.T).reshape(n_sims, m, p, -1)
-            e += np.einsum("mk,smak->sma", X, beta)
+            beta = synth.mvn_draw(np.zeros((m, self._cov.shape[0])), self._cov, n_sims, rng)
+            e += np.einsum("mk,smak->sma", X, beta.reshape(n_sims, m, p, -1))
         Z += np.einsum("nk,smkc->smnc", basis, e.reshape(n_sims, m, -1, 3))
         return Z
 

@@ -33,11 +33,12 @@ from orientreg import bezier
 from orientreg import quaternion as oq
 from orientreg import bands as _bands
 from orientreg._model_schema import check_model_document, parse_model_json
-from orientreg._ragged import layout
+from orientreg._ragged import interp_curves, layout
 from orientreg._validation import first_ids, integer, work
 from orientreg._version import __version__
 from orientreg._base import PredictionChecks
 from orientreg._checking import checked
+from orientreg._groups import term_columns
 from orientreg.extrapolation import training_summary
 from orientreg._design import (as_rows, check_rows, design_for, design_matrix_from_spec, design_spec,
                                design_variables)
@@ -304,9 +305,10 @@ class TrajectoryModel(PredictionChecks):
         out, first = [], None
         for term, cov in covs.items():
             where = f"{path}.{term}"
-            cols = [c.strip() for c in str(term).split(":")] if isinstance(term, str) else []
-            if not cols or not all(cols):
-                raise ValueError(f"{where}: the grouping term must be a column name or 'a:b'")
+            try:
+                cols = term_columns(term)
+            except ValueError as err:
+                raise ValueError(f"{where}: {err}") from None
             if first is not None and not set(first) <= set(cols):
                 raise ValueError(f"{where}: the second grouping term must contain the first's "
                                  f"column(s) {first} (nested terms)")
@@ -519,10 +521,7 @@ class TrajectoryModel(PredictionChecks):
         basis = bezier.design_matrix(t, self.degree)
         deviation = None
         if dev is not None:
-            grid = self._within.t
-            idx = np.clip(np.searchsorted(grid, t, side="right"), 1, len(grid) - 1)
-            w = np.clip((t - grid[idx - 1]) / (grid[idx] - grid[idx - 1]), 0.0, 1.0)[:, None]
-            deviation = (1.0 - w) * dev[rows, idx - 1] + w * dev[rows, idx]
+            deviation = interp_curves(dev, self._within.t, t, rows=rows)
         q = synth.compose(start, end, synth.clip_alpha(fn, rows, t), basis,
                           P.reshape(len(P), -1, 3), rows, deviation)
         return i / fs, q, rows
@@ -706,25 +705,9 @@ class TrajectoryModel(PredictionChecks):
         (``new_people=True`` of :meth:`MixedBezierRegressionResults.simulate`); without
         those columns every row is its own person (and cell).
         """
-        m = len(exog)
         first = self._person[0][1]
-        total = 0.0
-        for _, cols, cov in self._person:
-            cols = list(first) + [c for c in cols if c not in first]
-            if all(c in exog.columns for c in cols):
-                missing = exog[cols].isna().any(axis=1).to_numpy()
-                if missing.any():
-                    raise ValueError(
-                        f"exog columns {cols} (a person level) have missing values in rows "
-                        f"{first_ids(exog.index[missing])}: give every row its person, or drop "
-                        "the columns (then every row is its own new person)"
-                    )
-                unit = pd.MultiIndex.from_frame(exog[cols]).factorize()[0]
-            else:
-                unit = np.arange(m)
-            n_u = int(unit.max()) + 1 if m else 0
-            total = total + synth.mvn_draw(np.zeros((n_u, cov.shape[0])), cov, n_sims, rng)[:, unit]
-        return total
+        levels = [(list(first) + [c for c in cols if c not in first], cov) for _, cols, cov in self._person]
+        return sum(synth.person_draws(exog, levels, n_sims, rng))
 
     @checked
     def simulate_joint(self, exog, n_sims=1, seed=None):

@@ -22,16 +22,9 @@ about 60 kB of JSON; the same at 1088 and at 100k trials).
 
 import numpy as np
 
+from orientreg._ragged import interp_curves
+
 __all__ = ["WithinComponents", "within_components", "interp_curves"]
-
-
-def interp_curves(curves, grid, t):
-    """Curves (R, n_grid, 3) on ``grid`` linearly interpolated at times ``t``: (R, len(t), 3)."""
-    grid = np.asarray(grid, dtype=float)
-    t = np.asarray(t, dtype=float)
-    idx = np.clip(np.searchsorted(grid, t, side="right"), 1, len(grid) - 1)
-    w = np.clip((t - grid[idx - 1]) / (grid[idx] - grid[idx - 1]), 0.0, 1.0)[None, :, None]
-    return (1.0 - w) * curves[:, idx - 1] + w * curves[:, idx]
 
 
 class WithinComponents:

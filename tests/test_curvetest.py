@@ -449,7 +449,7 @@ def test_split_plot_bad_groups():
         curve_test(sr, "~ C(f)", "C(f)", groups=["s", "task"], n_perm=50)
     with pytest.raises(ValueError, match="nested list of two grouping terms"):
         curve_test(sr, "~ C(f)", "C(f)", groups=["s", "s:task", "rep"], n_perm=50)
-    with pytest.raises(ValueError, match="names \\['nope'\\]"):
+    with pytest.raises(ValueError, match="names column\\(s\\) \\['nope'\\]"):
         curve_test(sr, "~ C(f)", "C(f)", groups=["s", "s:nope"], n_perm=50)
     # two people with two cells each: 4 permutations
     few = SlerpResiduals(sr.tangent[:16], trials=sr.trials.iloc[:16])

@@ -510,3 +510,14 @@ def test_wald_f_is_mckeon_as_statsmodels(n):
     # one row: Hotelling's T2, exact
     F1, d1, _ = wald_f(10.0, 1, 3, nu)
     assert (F1, d1) == (pytest.approx(10.0 * (nu - 2) / (3 * nu)), nu - 2)
+
+
+def test_simulate_refuses_a_missing_person_as_the_saved_model_does(balanced):
+    """One new-person rule (``_synthesis.person_draws``): a row with a missing person (or cell)
+    is a ValueError in ``simulate`` as in ``TrajectoryModel.simulate_joint``; it was a new
+    person of its own, shared by every such row."""
+    _, res, _ = balanced
+    start, end = [0, 0, 0, 1.0], [0, 0.6, 0, 0.8]
+    new = pd.DataFrame({"subject": ["a", None], "task": ["T0", "T1"], "height": [1.7, 1.8]})
+    with pytest.raises(ValueError, match=r"\['subject'\] \(a person level\) have missing values in rows \[1\]"):
+        res.simulate(new, start, end, n_sims=2, seed=0, n_frames=5)

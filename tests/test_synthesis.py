@@ -64,3 +64,79 @@ def test_seed_forms():
     assert a == np.random.default_rng(3).standard_normal()
     with pytest.warns(DeprecationWarning):
         assert synth.rng_from(None, 3).standard_normal() == a
+
+
+def test_mvn_draw_one_covariance_per_row_against_a_loop():
+    rng = np.random.default_rng(7)
+    A = rng.normal(size=(3, 4, 4))
+    cov = A @ np.swapaxes(A, 1, 2)
+    cov[2] = np.diag([1.0, 0.0, 2.0, 0.0])  # semi-definite rows too
+    mean = rng.normal(size=(3, 4))
+    got = synth.mvn_draw(mean, cov, 5, np.random.default_rng(3), scale=[1.0, 0.5, 2.0])
+    z = np.random.default_rng(3).standard_normal((5, 3, 4))
+    for i, s in enumerate([1.0, 0.5, 2.0]):
+        w, V = np.linalg.eigh(cov[i])
+        L = V @ np.diag(np.sqrt(np.clip(w, 0.0, None)))
+        np.testing.assert_allclose(got[:, i], mean[i] + s * (z[:, i] @ L.T), rtol=0, atol=1e-13)
+    with pytest.raises(ValueError, match=r"one covariance per row needs mean \(m, k\)"):
+        synth.mvn_draw(np.zeros((2, 4)), cov, 5, rng)
+
+
+def test_person_draws_share_one_draw_per_person_and_cell():
+    """The new-person rule of the mixed results and of the saved model: the draws of a
+    plain loop, one per person (cell), shared by its rows; rows without the columns are
+    people of their own; a missing person is an error, not a person."""
+    import pandas as pd
+
+    S1, S2 = np.array([[2.0, 0.3], [0.3, 1.0]]), np.array([[0.5, 0.0], [0.0, 0.2]])
+    ex = pd.DataFrame({"s": ["p", "p", "q", "p"], "t": ["a", "b", "a", "a"]})
+    u, v = synth.person_draws(ex, [(["s"], S1), (["s", "t"], S2)], 6, np.random.default_rng(9))
+    rng = np.random.default_rng(9)
+    want = []
+    for S, unit, n_u in ((S1, [0, 0, 1, 0], 2), (S2, [0, 1, 2, 0], 3)):
+        w, V = np.linalg.eigh(S)
+        want.append((rng.standard_normal((6, n_u, 2)) @ (V * np.sqrt(w)).T)[:, unit])
+    np.testing.assert_allclose(u, want[0], rtol=0, atol=1e-14)
+    np.testing.assert_allclose(v, want[1], rtol=0, atol=1e-14)
+    assert np.array_equal(v[:, 0], v[:, 3]) and not np.array_equal(v[:, 0], v[:, 1])
+    (alone,) = synth.person_draws(ex[["t"]], [(["s"], S1)], 6, np.random.default_rng(9))
+    assert len({tuple(alone[0, i]) for i in range(4)}) == 4
+    with pytest.raises(ValueError, match=r"exog columns \['s', 't'\] \(a person level\) have missing "
+                                         r"values in rows \[2\]"):
+        synth.person_draws(ex.assign(t=["a", "b", None, "a"]), [(["s"], S1), (["s", "t"], S2)], 2, rng)
+
+
+def test_person_draws_moments():
+    """Closed form: Var = S1 + S2 within a cell, S1 across a person's cells, 0 across people."""
+    import pandas as pd
+
+    S1, S2 = np.array([[2.0, 0.3], [0.3, 1.0]]), np.array([[0.5, 0.1], [0.1, 0.2]])
+    ex = pd.DataFrame({"s": ["p", "p", "q"], "t": ["a", "b", "a"]})
+    n = 40000
+    u, v = synth.person_draws(ex, [(["s"], S1), (["s", "t"], S2)], n, np.random.default_rng(1))
+    d = u + v
+    tot = S1 + S2
+    bound = 5 * np.sqrt(np.outer(np.diag(tot), np.diag(tot)) + tot ** 2) / np.sqrt(n)
+    cross = lambda a, b: d[:, a].T @ d[:, b] / n  # noqa: E731  (mean zero, known)
+    assert np.all(np.abs(cross(0, 0) - tot) < bound)
+    assert np.all(np.abs(cross(0, 1) - S1) < bound)
+    assert np.all(np.abs(cross(0, 2)) < bound)
+
+
+def test_interp_curves_against_np_interp():
+    """The one grid interpolation (within components, within-curve deviations of the
+    results and of the saved model) against numpy.interp, component by component."""
+    from orientreg._ragged import interp_curves
+
+    rng = np.random.default_rng(2)
+    grid = np.sort(np.concatenate([[0.0, 1.0], rng.uniform(size=6)]))
+    curves = rng.normal(size=(4, len(grid), 3))
+    t = np.concatenate([[0.0, 1.0], grid[3:5], rng.uniform(size=9)])
+    got = interp_curves(curves, grid, t)
+    rows = rng.integers(4, size=len(t))
+    one = interp_curves(curves, grid, t, rows=rows)
+    for r in range(4):
+        for c in range(3):
+            want = np.interp(t, grid, curves[r, :, c])
+            np.testing.assert_allclose(got[r, :, c], want, rtol=0, atol=1e-15)
+            np.testing.assert_allclose(one[rows == r, c], want[rows == r], rtol=0, atol=1e-15)
