@@ -16,7 +16,8 @@ import numpy as np
 import pandas as pd
 from scipy import sparse
 
-from orientreg._validation import first_ids, integer
+from orientreg._groups import level_codes
+from orientreg._validation import integer
 from orientreg.bezier import bernstein
 
 
@@ -44,53 +45,6 @@ class NotApplicableError(ValueError):
     ...     print(str(err)[:40])
     mean by group: not applicable under leav
     """
-
-
-def level_codes(trials, key, what):
-    """Integer codes ``0..G-1`` (sorted levels) and the levels for a grouping.
-
-    ``key`` names a column of ``trials`` or is an array with one label per trial.
-    """
-    n = len(trials)
-    if isinstance(key, str):
-        if key not in trials.columns:
-            raise ValueError(
-                f"{what} column {key!r} not in the trial table; columns are "
-                f"{list(trials.columns)}"
-            )
-        col = trials[key]
-        name = key
-        fast = _category_codes(col)
-        if fast is not None:
-            return fast[0], pd.Index(fast[1], name=name)
-        values = col.to_numpy()
-    else:
-        values = np.asarray(key)
-        name = what
-        if values.shape != (n,):
-            raise ValueError(f"{what} labels must have shape ({n},); got {values.shape}")
-    codes, levels = pd.factorize(values, sort=True)
-    if np.any(codes < 0):
-        bad = first_ids(trials.index[codes < 0])
-        raise ValueError(f"{name} is missing for trials {bad}")
-    return codes.astype(np.intp), pd.Index(levels, name=name)
-
-
-def _category_codes(col):
-    """``pd.factorize(col.to_numpy(), sort=True)`` of a categorical column from its codes.
-
-    No hashing of the labels: the categories already sorted, the unused ones
-    dropped, the same codes and levels.  None when it does not apply (not
-    categorical, categories not sorted, missing values).
-    """
-    if not isinstance(col.dtype, pd.CategoricalDtype):
-        return None
-    cats = col.cat.categories
-    cc = col.cat.codes.to_numpy()
-    if not cats.is_monotonic_increasing or not cats.is_unique or (cc.size and cc.min() < 0):
-        return None
-    used = np.bincount(cc, minlength=len(cats)) > 0
-    return (np.cumsum(used) - 1)[cc].astype(np.intp), cats[used]
 
 
 def check_degrees(degrees):

@@ -831,7 +831,7 @@ def test_streamed_table_threads_and_auto_chunks():
 ])
 def test_level_codes_equal_factorize(values):
     # the categorical shortcut gives pandas' sorted factorization exactly
-    from orientreg._errors import level_codes
+    from orientreg._groups import level_codes
 
     trials = pd.DataFrame({"g": values})
     codes, levels = level_codes(trials, "g", "group")
