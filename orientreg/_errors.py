@@ -511,7 +511,7 @@ class Cells:
             cols = _pair_index([k[1:] for k in keys])
             out.append(pd.DataFrame(np.column_stack([self.distances[k] for k in keys])
                                     if keys else np.empty((len(index), 0)),
-                                    index=index, columns=cols))
+                                    index=index, columns=cols, copy=False))  # a fresh array
         return out
 
     def tables(self):

@@ -317,7 +317,7 @@ class TrajectorySet:
                              f"{repeated} named more than once in {need}")
         if len(frame) == 0:
             raise ValueError("frame has no rows: no trials to read")
-        codes, uniques, order, off, tvals = _sort_long(frame, trial, time)
+        uniques, order, off, tvals = _sort_long(frame, trial, time)
         try:
             qvals = frame[list(quat)].to_numpy(dtype=float, na_value=np.nan)
         except (TypeError, ValueError) as err:
@@ -333,7 +333,7 @@ class TrajectorySet:
 
         if trials is None:
             lifted, per_frame = [], []
-            inner = np.ones(codes.shape[0], dtype=bool)
+            inner = np.ones(off[-1], dtype=bool)
             inner[off[:-1]] = False
             inner = inner[1:]
             for col in extra:  # loop over columns, vectorised over frames
@@ -429,7 +429,7 @@ class TrajectorySet:
         missing = [c for c in need if c not in markers.columns]
         if missing:
             raise ValueError(f"markers is missing columns {missing}")
-        codes, uniques, order, off, tvals = _sort_long(markers, trial, time)
+        uniques, order, off, tvals = _sort_long(markers, trial, time)
         ids = np.asarray(uniques)
 
         def values(cols):
@@ -836,14 +836,20 @@ class TrajectorySet:
 def _sort_long(frame, trial, time):
     """Sort a long frame by (trial, time); segment boundaries without groupby.
 
-    Returns the sorted trial codes, the sorted unique ids, the row order
-    (None when the frame is already sorted), the offsets and the sorted times.
+    Returns the sorted unique ids, the row order (None when the frame is
+    already sorted), the offsets and the sorted times.  A frame that is
+    already sorted is recognised by blocks of frames (:func:`_sorted_segments`):
+    no per-frame array but the times (400 MB of trial codes and as much of
+    their differences at 50 million frames).
     """
     tcol = frame[trial]
     if tcol.isna().any():
         raise ValueError(f"column {trial!r} has missing trial ids")
-    codes, uniques = _factorize_sorted(tcol)
     tvals = _seconds(frame[time], time)
+    fast = _sorted_segments(tcol.to_numpy(), tvals)
+    if fast is not None:
+        return fast[0], None, fast[1], tvals
+    codes, uniques = _factorize_sorted(tcol)
     dc = np.diff(codes)
     if np.all(dc >= 0) and np.all((dc > 0) | (np.diff(tvals) > 0)):
         order = None
@@ -856,7 +862,31 @@ def _sort_long(frame, trial, time):
         codes, tvals = codes[order], tvals[order]
     counts = np.bincount(codes, minlength=len(uniques))
     off = np.concatenate([[0], np.cumsum(counts)]).astype(np.intp)
-    return codes, uniques, order, off, tvals
+    return uniques, order, off, tvals
+
+
+def _sorted_segments(values, tvals):
+    """``(sorted unique ids, offsets)`` of numeric trial ids already sorted, times
+    strictly increasing within each trial; None otherwise (or for one frame).
+
+    By blocks of :data:`_CHECK_FRAMES` frames: the temporaries do not grow
+    with the frame.
+    """
+    n = values.size
+    if values.dtype.kind not in "iuf" or n < 2:
+        return None
+    starts = [np.zeros(1, dtype=np.intp)]
+    for a in range(0, n - 1, _CHECK_FRAMES):
+        b = min(a + _CHECK_FRAMES, n - 1)  # the steps from frame i to i + 1, a <= i < b
+        v0, v1 = values[a:b], values[a + 1:b + 1]
+        if not (v1 >= v0).all():
+            return None
+        new = v1 != v0
+        if not (new | (tvals[a + 1:b + 1] > tvals[a:b])).all():
+            return None
+        starts.append(np.flatnonzero(new) + (a + 1))
+    starts = np.concatenate(starts)
+    return values[starts], np.append(starts, n).astype(np.intp)
 
 
 def _seconds(values, name):

@@ -180,6 +180,30 @@ def test_from_frame_copy_false_shares_memory(frame):
     np.testing.assert_array_equal(ts3.quat, ref.quat)
 
 
+def test_checks_by_blocks_of_frames(frame, monkeypatch):
+    # the sortedness, time and norm checks run by blocks of frames: with tiny
+    # blocks (every trial spans several) the same set, and the same errors
+    import orientreg.trajectory as tr
+
+    ref = TrajectorySet.from_frame(frame)
+    monkeypatch.setattr(tr, "_CHECK_FRAMES", 7)
+    ts = TrajectorySet.from_frame(frame)
+    np.testing.assert_array_equal(ts.quat, ref.quat)
+    np.testing.assert_array_equal(ts.offsets, ref.offsets)
+    pd.testing.assert_frame_equal(ts.trials, ref.trials)
+    g = frame.copy()
+    g.loc[20, QCOLS] *= 3.0  # off unit length, in the third block
+    assert abs(np.linalg.norm(TrajectorySet.from_frame(g).quat[20]) - 1.0) < 1e-15
+    g = frame.copy()
+    g.loc[14, "time"] = g.loc[13, "time"]  # a repeated time across a block boundary
+    with pytest.raises(ValueError, match="not strictly increasing .* trials 100"):
+        TrajectorySet.from_frame(g)
+    g = frame.iloc[np.r_[30:60, 0:30, 60:len(frame)]]  # rows out of order: sorted first
+    ts = TrajectorySet.from_frame(g)
+    np.testing.assert_array_equal(ts.quat, ref.quat)
+    np.testing.assert_array_equal(ts.time, ref.time)
+
+
 def test_inputs_not_modified(frame):
     copy = frame.copy()
     ts = TrajectorySet.from_frame(frame.sample(frac=1.0, random_state=1))
