@@ -22,6 +22,8 @@ import sys
 
 import numpy as np
 
+from rst_table import list_table
+
 #: The paper's Table 1 (HuMoSim data: 1088 reaches, 20 subjects, 35 tasks).
 PAPER_TABLE1 = {
     "Within Subject": {"Error": 0.125},
@@ -69,18 +71,6 @@ def fig_prediction():
 
 
 # ----------------------------------------------------------------------- tables
-def _list_table(header, rows, widths=None):
-    """A reStructuredText list-table."""
-    out = [".. list-table::", "   :header-rows: 1"]
-    if widths:
-        out.append(f"   :widths: {' '.join(map(str, widths))}")
-    out.append("")
-    for row in [header] + rows:
-        out.append(f"   * - {row[0]}")
-        out.extend(f"     - {x}" for x in row[1:])
-    return "\n".join(out) + "\n"
-
-
 def _cell(x):
     return "" if x is None or not np.isfinite(x) else f"{x:.3f}"
 
@@ -100,7 +90,7 @@ def table1_rst(rep):
             else:
                 row.append("")
         rows.append(row)
-    return _list_table(["Model"] + list(COLUMNS), rows, widths=(24, 19, 19, 19, 19))
+    return list_table(["Model"] + list(COLUMNS), rows, widths=(24, 19, 19, 19, 19))
 
 
 def cv_rst(rep):
@@ -122,7 +112,7 @@ def cv_rst(rep):
                 cvs.append(_cell(w) if np.isfinite(w) else "n/a")
             label = name if col == "Error" else f"{name} ({col})"
             rows.append([label, _cell(v)] + cvs)
-    return _list_table(header, rows, widths=(34, 22, 22, 22))
+    return list_table(header, rows, widths=(34, 22, 22, 22))
 
 
 def counts_rst(rep):
@@ -136,7 +126,7 @@ def manova_rst(rep):
         rows = [[stat, f"{r['Value']:.4f}", f"{r['Num DF']:.0f}", f"{r['Den DF']:.1f}",
                  f"{r['F Value']:.2f}", f"{r['Pr > F']:.3g}"] for stat, r in df.iterrows()]
         out.append(f"**{term}**\n")
-        out.append(_list_table(["Statistic", "Value", "Num DF", "Den DF", "F", "Pr > F"], rows))
+        out.append(list_table(["Statistic", "Value", "Num DF", "Den DF", "F", "Pr > F"], rows))
     return "\n".join(out)
 
 
@@ -198,7 +188,7 @@ def speed_rst(rep):
         "built): median over trials of the maximum over the grid of "
         ":math:`|\\alpha_i(u_k) - \\text{profile}(u_k)|`, in sample.",
         "",
-        _list_table(["Profile given to every trial", "Median max error"], rows, widths=(70, 30)),
+        list_table(["Profile given to every trial", "Median max error"], rows, widths=(70, 30)),
         f"The intercept-only model's typical profile is Beta({typical.a:.2f}, "
         f"{typical.b:.2f}), peak speed {float(typical.density(inner).max()):.2f} times the "
         f"mean speed; the average profile peaks at {float(np.gradient(avg, u).max()):.2f}.",
@@ -223,7 +213,7 @@ def dataset_rst():
         rows = [[pod, block, thumbs, str(int(size[(pod, block)]))]
                 for (pod, block), thumbs in tab.items()]
         parts += ["", "The tasks performed (pod, block, thumb sides) and their trials:", "",
-                  _list_table(["Pod", "Block", "Thumb sides", "Trials"], rows)]
+                  list_table(["Pod", "Block", "Thumb sides", "Trials"], rows)]
     return "\n".join(parts) + "\n"
 
 

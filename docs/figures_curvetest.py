@@ -9,7 +9,7 @@ once per build (about 10 s; :func:`analyses` caches them).
 import functools
 import os
 
-from figures import _list_table
+from rst_table import list_table
 
 N_PERM = 1000
 SEED = 17
@@ -80,7 +80,7 @@ def tests_rst(a):
                              for c in r.clusters.itertuples()) or "none"
         rows.append([f"``{r.term}`` in ``{r.formula}``", perm, f"{r.critical:.1f}",
                      f"{r.statistic.max():.1f}", f"{r.pvalue:.3f}", clusters])
-    return _list_table(["Test", "Permuted", "Critical", "Max", "p (global)", "Clusters (cluster-mass p)"],
+    return list_table(["Test", "Permuted", "Critical", "Max", "p (global)", "Clusters (cluster-mass p)"],
                        rows, widths=(34, 16, 10, 8, 10, 22))
 
 
@@ -93,7 +93,7 @@ def posthoc_rst(a):
         sch = _runs_text(a[("cc", r.level_a, r.level_b, "scheffe")].intervals)
         mt = _runs_text(a[("cc", r.level_a, r.level_b, "max-t")].intervals)
         rows.append([f"{r.level_b} - {r.level_a}", f"{r.max:.1f}", f"{r.pvalue:.3f}", perm, sch, mt])
-    return _list_table(["Pair", "Max T2", "p (FWE)", "Permutation clusters",
+    return list_table(["Pair", "Max T2", "p (FWE)", "Permutation clusters",
                         "Scheffe band excludes 0", "max-t band excludes 0"],
                        rows, widths=(14, 10, 10, 22, 22, 22))
 

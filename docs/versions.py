@@ -9,6 +9,8 @@ cannot drift from what is declared and tested.
 import os
 import re
 
+from rst_table import list_table
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 #: What each extra is for (the install page's wording); every extra of
@@ -64,17 +66,6 @@ def _name(req):
     return re.split(r"[<>=!\[ ;]", req, maxsplit=1)[0].lower()
 
 
-def _list_table(header, rows, widths=None):
-    out = [".. list-table::", "   :header-rows: 1"]
-    if widths:
-        out.append(f"   :widths: {' '.join(map(str, widths))}")
-    out.append("")
-    for row in [header] + rows:
-        out.append(f"   * - {row[0]}")
-        out.extend(f"     - {x}" for x in row[1:])
-    return "\n".join(out) + "\n"
-
-
 def extras_rst(lists):
     extras = {k: v for k, v in lists.items() if k != "dependencies"}
     unknown = sorted(set(extras) - set(EXTRA_PURPOSE))
@@ -82,7 +73,7 @@ def extras_rst(lists):
         raise RuntimeError(f"docs/versions.py: say what the extras {unknown} of pyproject.toml are for")
     rows = [[f'``pip install "orientreg[{k}]"``', EXTRA_PURPOSE[k],
              ", ".join(f"``{r}``" for r in extras[k])] for k in EXTRA_PURPOSE if k in extras]
-    return _list_table(["Extra", "For", "Installs"], rows, widths=(25, 35, 40))
+    return list_table(["Extra", "For", "Installs"], rows, widths=(25, 35, 40))
 
 
 def versions_rst(lists, pins):
@@ -91,7 +82,7 @@ def versions_rst(lists, pins):
         name = _name(req)
         rows.append([f"``{name}``", f"``{req[len(name):].strip() or 'any'}``",
                      f"``{pins.get(name, 'not pinned')}``"])
-    return _list_table(["Dependency", "Declared", "Oldest configuration (pinned)"], rows,
+    return list_table(["Dependency", "Declared", "Oldest configuration (pinned)"], rows,
                        widths=(30, 35, 35))
 
 
