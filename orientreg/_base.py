@@ -23,7 +23,7 @@ import pandas as pd
 from scipy import special
 
 from orientreg import _synthesis as synth
-from orientreg import bezier
+from orientreg import bezier, compat
 from orientreg._ragged import QUAT_COLUMNS, curve_distance
 from orientreg._validation import first_ids, integer, work
 from orientreg.extrapolation import (DISTORTION_TOLERANCE, DistortionWarning, Extrapolation,
@@ -241,6 +241,64 @@ class PredictionChecks:
         elif name == "prediction_band":
             warn_distortion(out.widest()["angle"].to_numpy(), "the prediction band's widest points",
                             out.index, stacklevel=3)
+
+
+def summary_header(smry, results, method, left=(), right=(), title=None, date=False):
+    """The header of a control-point model's summary, the same for every model.
+
+    What the model is (``Dep. Variable:``, ``Formula:``, ``Model:``,
+    ``Method:``, ``Basis:``), then the model's own rows, laid out by
+    :func:`orientreg.compat.summary_header` (statsmodels' two columns).
+
+    Parameters
+    ----------
+    smry : statsmodels.iolib.summary.Summary
+    results : ControlPointResults
+        Fitted results; ``results.model`` has ``formula``, ``basis``,
+        ``degree``, ``n_knots`` and ``control_points``.
+    method : str
+        How the model was fitted (``"Least Squares"``, ``"REML"``, ...).
+    left, right : sequence of (str, str)
+        The model's own rows, after the common ones (left) and in the
+        right column.
+    title : str, optional
+        Default ``"<model class> Results"``.
+    date : bool, default False
+        Close the left column with the date and time.
+
+    Returns
+    -------
+    SimpleTable
+
+    Examples
+    --------
+    >>> smry = compat.Summary()
+    >>> tab = summary_header(smry, _example_results(), "Least Squares",
+    ...                      right=[("No. Observations:", "30")])
+    >>> print(tab)  # doctest: +NORMALIZE_WHITESPACE
+                                BezierRegression Results
+    ==============================================================================
+    Dep. Variable:           P1 (x, y, z)   No. Observations:                   30
+    Formula:                       ~ C(g)
+    Model:               BezierRegression
+    Method:                 Least Squares
+    Basis:               bezier, degree 2
+    ==============================================================================
+    """
+    mod = results.model
+    k = np.shape(mod.control_points)[1]
+    n_knots = getattr(mod, "n_knots", None)
+    rows = [
+        ("Dep. Variable:", f"P1..P{k} (x, y, z)" if k > 1 else "P1 (x, y, z)"),
+        ("Formula:", mod.formula if mod.formula is not None else "(design matrix)"),
+        ("Model:", type(mod).__name__),
+        ("Method:", method),
+        ("Basis:", f"{mod.basis}, degree {mod.degree}"
+                   + (f", knots {n_knots}" if mod.basis == "bspline" and n_knots is not None
+                      else "")),
+    ]
+    return compat.summary_header(smry, title or f"{type(mod).__name__} Results",
+                                 rows + list(left), right, date=date)
 
 
 class ControlPointResults(PredictionChecks):

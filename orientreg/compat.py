@@ -58,6 +58,7 @@ __all__ = [
     "multivariate_ls_from_moments",
     "term_hypotheses",
     "coefficient_table",
+    "summary_header",
     "WaldTestResults",
     "ValueWarning",
     "ROBUST_COV_TYPES",
@@ -181,6 +182,48 @@ def term_hypotheses(term_slices, k_exog):
     """
     eye = np.eye(k_exog)
     return [[str(name), eye[sl, :], None] for name, sl in term_slices.items()]
+
+
+def summary_header(smry, title, left, right=(), date=False):
+    """Append the header table of a summary: two columns of ``label: value``.
+
+    The one header of every orientreg summary (the regression, mixed and
+    spherical results, the curve tests, the contrast curves), laid out as
+    statsmodels' ``Summary.add_table_2cols`` (its ``summary_top``): the
+    shorter column is padded with blank rows.
+
+    Parameters
+    ----------
+    smry : statsmodels.iolib.summary.Summary
+        The summary the table is appended to.
+    title : str
+    left, right : sequence of (str, str)
+        The rows of each column, labels ending with ``":"``.
+    date : bool, default False
+        Close the left column with the ``Date:`` and ``Time:`` of now.
+
+    Returns
+    -------
+    SimpleTable
+        The table appended.
+
+    Examples
+    --------
+    >>> smry = Summary()
+    >>> tab = summary_header(smry, "A Results", [("Model:", "A"), ("Method:", "B")],
+    ...                      [("No. Observations:", "12")])
+    >>> print(tab)
+                                      A Results
+    ==============================================================================
+    Model:                              A   No. Observations:                   12
+    Method:                             B
+    ==============================================================================
+    """
+    gleft = [(k, [str(v)]) for k, v in left] + ([("Date:", None), ("Time:", None)] if date else [])
+    gright = [(k, [str(v)]) for k, v in right]
+    smry.add_table_2cols(None, gleft=gleft, gright=gright, yname="", xname=[],
+                         title=title)
+    return smry.tables[-1]
 
 
 def coefficient_table(params, bse, tvalues, pvalues, conf_int, xnames, ynames, alpha):

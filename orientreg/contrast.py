@@ -127,14 +127,15 @@ class ContrastCurve(SummaryDisplay):
         True
         """
         smry = compat.Summary()
-        info = [["Contrast", "; ".join(self.names)], ["Level", f"{self.level:g}"],
-                ["Pointwise reference", self.pointwise_reference],
-                ["Scheffe dimension", str(self.df_scheffe)],
-                ["Scheffe reference", self.simultaneous_reference],
-                ["Critical (squared)", f"{self.critical:.4g}"],
-                ["Max pointwise Wald", f"{self.statistic.max():.4g}"]]
-        smry.tables.append(compat.SimpleTable([[v] for _, v in info], stubs=[k for k, _ in info],
-                                              title=title or "Contrast curve from the control points"))
+        compat.summary_header(
+            smry, title or "Contrast curve from the control points",
+            # one column: the references are long
+            [("Contrast:", "; ".join(self.names)), ("Level:", f"{self.level:g}"),
+             ("Pointwise reference:", self.pointwise_reference),
+             ("Scheffe dimension:", self.df_scheffe),
+             ("Simultaneous reference:", self.simultaneous_reference),
+             ("Critical (squared):", f"{self.critical:.4g}"),
+             ("Max pointwise Wald:", f"{self.statistic.max():.4g}")])
         iv = self.intervals
         cells = [[f"{a:.3f}", f"{b:.3f}"] for a, b in iv[["start", "end"]].to_numpy()] or [["", ""]]
         smry.tables.append(compat.SimpleTable(cells, headers=["start", "end"],

@@ -663,21 +663,18 @@ class CurveTestResults(SummaryDisplay):
         True
         """
         smry = compat.Summary()
-        info = [
-            ["Formula", self.formula], ["Term", self.term],
-            ["Statistic", "Wald, df_resid * tr(H E^-1)" if self.q > 1 else "Hotelling T2"],
-            ["Trials", str(self.nobs)]]
+        left = [("Formula:", self.formula), ("Term:", self.term),
+                ("Method:", "permutation, max over time"),
+                ("Statistic:", "Wald, df_resid * tr(H E^-1)" if self.q > 1 else "Hotelling T2"),
+                ("Permuted:", _permuted_text(self))]
+        right = [("Trials:", self.nobs)]
         if self.level == "cell":
-            info.append(["Cells (units)", str(self.n_units)])
-        info += [["df_resid", str(self.df_resid)],
-            ["Permuted", _permuted_text(self)], ["Permutations", str(self.n_perm)],
-            ["alpha", f"{self.alpha:g}"], ["Critical value", f"{self.critical:.4g}"],
-            ["Max statistic", f"{self.statistic.max():.4g}"],
-            ["Global p-value", f"{self.pvalue:.4g}"],
-        ]
-        smry.tables.append(compat.SimpleTable(
-            [[v] for _, v in info], stubs=[k for k, _ in info],
-            title=title or "Time-resolved test on tangent curves"))
+            right.append(("Cells (units):", self.n_units))
+        right += [("df_resid:", self.df_resid), ("Permutations:", self.n_perm),
+                  ("alpha:", f"{self.alpha:g}"), ("Critical value:", f"{self.critical:.4g}"),
+                  ("Max statistic:", f"{self.statistic.max():.4g}"),
+                  ("Global p-value:", f"{self.pvalue:.4g}")]
+        compat.summary_header(smry, title or "Time-resolved test on tangent curves", left, right)
         cl = self.clusters
         cells = [[f"{r.start:.3f}", f"{r.end:.3f}", f"{r.mass:.4g}", f"{r.max:.4g}", f"{r.pvalue:.4g}"]
                  for r in cl.itertuples()] or [["", "", "", "", ""]]
@@ -920,19 +917,24 @@ class PairwiseCurveTestResults(SummaryDisplay):
         True
         """
         smry = compat.Summary()
+        compat.summary_header(
+            smry, title or f"Pairwise curve tests of {self.term}",
+            [("Formula:", self.formula), ("Term:", self.term),
+             ("Method:", "permutation, max over pairs and time"),
+             ("Permuted:", _permuted_text(self))],
+            [("Pairs:", len(self.pairs)), ("Permutations:", self.n_perm),
+             ("alpha:", f"{self.alpha:g}"), ("Critical value:", f"{self.critical:.4g}")])
         cells = [[str(r.level_a), str(r.level_b), f"{r.max:.4g}", f"{r.pvalue:.4g}", str(r.n_clusters)]
                  for r in self.pairs.itertuples()]
         smry.tables.append(compat.SimpleTable(
             cells, headers=["level a", "level b", "max T2", "p (FWE)", "clusters"],
-            title=title or f"Pairwise curve tests of {self.term}"))
+            title="Pairs"))
         cl = self.clusters
         cells = [[str(r.level_a), str(r.level_b), f"{r.start:.3f}", f"{r.end:.3f}", f"{r.pvalue:.4g}"]
                  for r in cl.itertuples()] or [["", "", "", "", ""]]
         smry.tables.append(compat.SimpleTable(
             cells, headers=["level a", "level b", "start", "end", "p (mass)"], title="Clusters"))
         smry.add_extra_txt([
-            f"Formula {self.formula}; {self.n_perm} permutations; critical value "
-            f"{self.critical:.4g} at alpha = {self.alpha:g}.",
             "Correction: the family-wise error over all pairs and all times is controlled by the "
             "permutation distribution of the maximum over pairs and time (single-step max-T, "
             "permutations under the null of no effect of the term).",

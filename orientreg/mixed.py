@@ -39,7 +39,7 @@ from orientreg._validation import first_ids, integer, work
 from orientreg._checking import checked
 from orientreg._design import formula_design
 from orientreg._base import (ControlPointResults, DesignModel, TrajectoryPrediction, check_n_frames,
-                             select_subset)
+                             select_subset, summary_header)
 from orientreg.contrast import results_contrast_curve
 from orientreg.model import BezierRegression
 from orientreg.residuals import SlerpResiduals
@@ -886,28 +886,13 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
         MixedBezierRegression Results...
         """
         mod = self.model
-        k = mod.n_control
         smry = compat.Summary()
-        dep = f"P1..P{k} (x, y, z)" if k > 1 else "P1 (x, y, z)"
-        gleft = [
-            ("Dep. Variable:", [dep]),
-            ("Formula:", [mod.formula if mod.formula is not None else "(design matrix)"]),
-            ("Model:", [type(mod).__name__]),
-            ("Method:", [self.method]),
-            ("Basis:", [f"{mod.basis}, degree {mod.degree}"]),
-            ("Converged:", ["yes" if self.converged else "NO"]),
-        ]
-        gright = [("No. Observations:", [str(self.nobs)])]
-        for g, n in zip(mod.groups, mod.n_groups):
-            gright.append((f"Levels {g}:"[:24], [str(n)]))
-        gright += [("Log-Likelihood:", [f"{self.llf:.2f}"]), ("AIC:", [f"{self.aic:.2f}"]),
-                   ("BIC:", [f"{self.bic:.2f}"])]
-        while len(gright) < len(gleft):
-            gright.append(("", [""]))
-        while len(gleft) < len(gright):
-            gleft.append(("", [""]))
-        smry.add_table_2cols(self, gleft=gleft, gright=gright, yname=dep, xname=mod.exog_names,
-                             title=title or f"{type(mod).__name__} Results")
+        right = [("No. Observations:", self.nobs)]
+        right += [(f"Levels {g}:"[:24], n) for g, n in zip(mod.groups, mod.n_groups)]
+        right += [("Log-Likelihood:", f"{self.llf:.2f}"), ("AIC:", f"{self.aic:.2f}"),
+                  ("BIC:", f"{self.bic:.2f}")]
+        summary_header(smry, self, self.method, [("Converged:", "yes" if self.converged else "NO")],
+                       right, title=title)
         sd = np.sqrt(self.variance_components["variance"])
         sh = self.variance_components["share"]
         data = [[f"{sd.iloc[i, j]:.4f} ({sh.iloc[i, j]:.0%})" for j in range(sd.shape[1])]

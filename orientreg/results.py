@@ -21,7 +21,8 @@ from scipy import linalg, stats
 
 from orientreg import _synthesis as synth
 from orientreg._display import SummaryDisplay
-from orientreg._base import ControlPointResults, TrajectoryPrediction, check_n_frames, median_max
+from orientreg._base import (ControlPointResults, TrajectoryPrediction, check_n_frames, median_max,
+                             summary_header)
 from orientreg._ragged import curve_distance, layout
 from orientreg._validation import first_ids, integer
 from orientreg import compat
@@ -652,42 +653,20 @@ class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPoint
         approx, this, slerp, null = self._curve_error_figures()
         k = mod.n_control
         smry = compat.Summary()
-        dep = f"P1..P{k} (x, y, z)" if k > 1 else "P1 (x, y, z)"
-        gleft = [
-            ("Dep. Variable:", [dep]),
-            ("Formula:", [mod.formula if mod.formula is not None else "(design matrix)"]),
-            ("Model:", [type(mod).__name__]),
-            ("Method:", ["Least Squares"]),
-            ("Basis:", [f"{mod.basis}, degree {mod.degree}" + (f", knots {mod.n_knots}" if mod.n_knots is not None else "")]),
-            ("Covariance Type:", [self.cov_type]),
-            ("Date:", None),
-            ("Time:", None),
-        ]
-        gright = [
-            ("No. Observations:", [str(self.nobs)]),
-            ("Df Residuals:", [str(self.df_resid)]),
-            ("Df Model:", [str(self.df_model)]),
-            ("Control points:", [str(k)]),
-            ("Speed:", [str(mod.data.speed)]),
-            ("Trial grid:", [f"{mod.data.n_points} points"]),
-        ]
-        smry.add_table_2cols(
-            self, gleft=gleft, gright=gright, yname=dep, xname=mod.exog_names,
-            title=title or f"{type(mod).__name__} Results",
-        )
+        summary_header(smry, self, "Least Squares", [("Covariance Type:", self.cov_type)], [
+            ("No. Observations:", self.nobs),
+            ("Df Residuals:", self.df_resid),
+            ("Df Model:", self.df_model),
+            ("Control points:", k),
+            ("Speed:", mod.data.speed),
+            ("Trial grid:", f"{mod.data.n_points} points"),
+        ], title=title, date=True)
         # the rows of the paper's Table 1 (orientreg.diagnostics.error_table)
-        fit_left = [
-            ("Approximation:", [f"{approx:.4f}"]),
-            ("This model:", [f"{this:.4f}"]),
-        ]
-        fit_right = [
-            (f"Slerp - {str(mod.data.speed).capitalize()}:", [f"{slerp:.4f}"]),
-            ("Null:", [f"{null:.4f}"]),
-        ]
-        smry.add_table_2cols(
-            self, gleft=fit_left, gright=fit_right, yname=dep, xname=mod.exog_names,
-            title="Curve error: median over trials of max over time (radians)",
-        )
+        compat.summary_header(
+            smry, "Curve error: median over trials of max over time (radians)",
+            [("Approximation:", f"{approx:.4f}"), ("This model:", f"{this:.4f}")],
+            [(f"Slerp - {str(mod.data.speed).capitalize()}:", f"{slerp:.4f}"),
+             ("Null:", f"{null:.4f}")])
         rsq = compat.SimpleTable(
             [[f"{v:.4f}".replace("-0.0000", "0.0000") for v in self.rsquared.to_numpy()]],  # no "-0"
             headers=list(mod.endog_names),

@@ -45,7 +45,7 @@ import pandas as pd
 import patsy
 
 from orientreg import compat
-from orientreg._base import ControlPointResults, DesignModel, select_subset
+from orientreg._base import ControlPointResults, DesignModel, select_subset, summary_header
 from orientreg._display import SummaryDisplay
 from orientreg.bezier import BezierCurves, control_point_names
 from orientreg._checking import checked
@@ -521,23 +521,17 @@ class SphericalBezierRegressionResults(SummaryDisplay, ControlPointResults):
         """
         m = self.model
         smry = compat.Summary()
-        basis = m.basis + (f" ({m.n_knots} interior knots)" if m.basis == "bspline" else "")
-        left = [("Model:", type(m).__name__),
-                ("Formula:", m.formula or "(design matrix)"),
-                ("Basis:", basis), ("Degree:", str(m.degree)),
-                ("Radius scale:", m.radius)]
-        right = [("No. Observations:", str(self.nobs)),
-                 ("Df Residuals:", str(self.df_resid)),
-                 ("Df Model:", str(self.df_model)),
-                 ("Control points:", str(len(m.mean_direction))),
-                 ("Direction model:", "tangent plane")]
+        left = [("Radius scale:", m.radius), ("Direction model:", "tangent plane")]
+        right = [("No. Observations:", self.nobs),
+                 ("Df Residuals:", self.df_resid),
+                 ("Df Model:", self.df_model),
+                 ("Control points:", len(m.mean_direction))]
         if m.data is not None:  # the paper's figures, median over trials of max over time
             err = self.curve_errors().median()
-            left.append(("Approximation:", f"{err['approximation']:.4f}"))
-            right.append(("This model:", f"{err['model']:.4f}"))
-        rows = [[a, b, c, d] for (a, b), (c, d) in zip(left, right)]
-        smry.tables.append(compat.SimpleTable(
-            rows, title=title or f"{type(m).__name__} Results"))
+            right += [("Approximation:", f"{err['approximation']:.4f}"),
+                      ("This model:", f"{err['model']:.4f}")]
+        summary_header(smry, self, "Least Squares", left, right,
+                       title=title)
         drow = [[f"P{j + 1}", *[f"{v:.4f}" for v in m.mean_direction[j]],
                  f"{self.concentration.iloc[j]:.3g}",
                  f"{np.median(self.resid_angle[:, j]):.4f}"]
