@@ -26,12 +26,16 @@ into ``_static/mathjax``; no page loads a script from the network
 
 import logging
 import os
+import shutil
 import sys
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 sys.path.insert(0, ROOT)  # the checkout's orientreg
 sys.path.insert(0, HERE)  # figures.py
+# autosummary writes one page per API entry into generated/ and never deletes one: the page of
+# a name that moved to another module would stay, in no toctree (a -W error); start afresh
+shutil.rmtree(os.path.join(HERE, "generated"), ignore_errors=True)
 # the notebook's kernel is another process: it imports the same orientreg
 os.environ["PYTHONPATH"] = os.pathsep.join(
     [ROOT] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])

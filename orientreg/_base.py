@@ -243,24 +243,61 @@ class PredictionChecks:
                             out.index, stacklevel=3)
 
 
+def header_rows(results, method, left=()):
+    """What a control-point model is, as the rows of its summary's header.
+
+    ``Dep. Variable:``, ``Formula:``, ``Model:``, ``Method:``, ``Basis:``,
+    then the rows ``left``: the left column of :func:`summary_header` and of
+    the MANOVA's header (:meth:`BezierRegressionResults.mv_test
+    <orientreg.results.BezierRegressionResults.mv_test>`).
+
+    Parameters
+    ----------
+    results : ControlPointResults
+        Fitted results; ``results.model`` has ``formula``, ``basis``,
+        ``degree``, ``n_knots`` and ``endog_names`` (three per control point).
+    method : str
+        How the model was fitted (``"Least Squares"``, ``"REML"``, ...).
+    left : sequence of (str, str)
+        The model's own rows.
+
+    Returns
+    -------
+    list of (str, str)
+
+    Examples
+    --------
+    >>> header_rows(_example_results(), "Least Squares")[:2]
+    [('Dep. Variable:', 'P1 (x, y, z)'), ('Formula:', '~ C(g)')]
+    """
+    mod = results.model
+    k = len(mod.endog_names) // 3
+    n_knots = getattr(mod, "n_knots", None)
+    return [
+        ("Dep. Variable:", f"P1..P{k} (x, y, z)" if k > 1 else "P1 (x, y, z)"),
+        ("Formula:", mod.formula if mod.formula is not None else "(design matrix)"),
+        ("Model:", type(mod).__name__),
+        ("Method:", method),
+        ("Basis:", f"{mod.basis}, degree {mod.degree}"
+                   + (f", knots {n_knots}" if mod.basis == "bspline" and n_knots is not None
+                      else "")),
+    ] + list(left)
+
+
 def summary_header(smry, results, method, left=(), right=(), title=None, date=False):
     """The header of a control-point model's summary, the same for every model.
 
-    What the model is (``Dep. Variable:``, ``Formula:``, ``Model:``,
-    ``Method:``, ``Basis:``), then the model's own rows, laid out by
-    :func:`orientreg.compat.summary_header` (statsmodels' two columns).
+    :func:`header_rows` (what the model is, then the model's own rows) and the
+    rows ``right``, laid out by :func:`orientreg.compat.summary_header`
+    (statsmodels' two columns).
 
     Parameters
     ----------
     smry : statsmodels.iolib.summary.Summary
-    results : ControlPointResults
-        Fitted results; ``results.model`` has ``formula``, ``basis``,
-        ``degree``, ``n_knots`` and ``control_points``.
-    method : str
-        How the model was fitted (``"Least Squares"``, ``"REML"``, ...).
-    left, right : sequence of (str, str)
-        The model's own rows, after the common ones (left) and in the
-        right column.
+    results, method, left
+        As for :func:`header_rows`.
+    right : sequence of (str, str)
+        The right column.
     title : str, optional
         Default ``"<model class> Results"``.
     date : bool, default False
@@ -275,7 +312,7 @@ def summary_header(smry, results, method, left=(), right=(), title=None, date=Fa
     >>> smry = compat.Summary()
     >>> tab = summary_header(smry, _example_results(), "Least Squares",
     ...                      right=[("No. Observations:", "30")])
-    >>> print(tab)  # doctest: +NORMALIZE_WHITESPACE
+    >>> print(tab)
                                 BezierRegression Results
     ==============================================================================
     Dep. Variable:           P1 (x, y, z)   No. Observations:                   30
@@ -285,20 +322,8 @@ def summary_header(smry, results, method, left=(), right=(), title=None, date=Fa
     Basis:               bezier, degree 2
     ==============================================================================
     """
-    mod = results.model
-    k = np.shape(mod.control_points)[1]
-    n_knots = getattr(mod, "n_knots", None)
-    rows = [
-        ("Dep. Variable:", f"P1..P{k} (x, y, z)" if k > 1 else "P1 (x, y, z)"),
-        ("Formula:", mod.formula if mod.formula is not None else "(design matrix)"),
-        ("Model:", type(mod).__name__),
-        ("Method:", method),
-        ("Basis:", f"{mod.basis}, degree {mod.degree}"
-                   + (f", knots {n_knots}" if mod.basis == "bspline" and n_knots is not None
-                      else "")),
-    ]
-    return compat.summary_header(smry, title or f"{type(mod).__name__} Results",
-                                 rows + list(left), right, date=date)
+    return compat.summary_header(smry, title or f"{type(results.model).__name__} Results",
+                                 header_rows(results, method, left), right, date=date)
 
 
 class ControlPointResults(PredictionChecks):

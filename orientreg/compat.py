@@ -32,6 +32,7 @@ sets the ``_fittedmod`` tuple ``(params, df_resid, inv_cov, sscpr)`` of a
 import numpy as np
 import pandas as pd
 from scipy import stats
+from statsmodels.iolib import summary2
 from statsmodels.iolib.summary import Summary, summary_params, table_extend
 from statsmodels.iolib.table import SimpleTable
 from statsmodels.tools.sm_exceptions import ConvergenceWarning
@@ -59,6 +60,7 @@ __all__ = [
     "term_hypotheses",
     "coefficient_table",
     "summary_header",
+    "summary2_header",
     "WaldTestResults",
     "ValueWarning",
     "ROBUST_COV_TYPES",
@@ -224,6 +226,52 @@ def summary_header(smry, title, left, right=(), date=False):
     smry.add_table_2cols(None, gleft=gleft, gright=gright, yname="", xname=[],
                          title=title)
     return smry.tables[-1]
+
+
+def summary2_header(base, title, left, right=()):
+    """A statsmodels ``summary2.Summary`` with a header first, in ``base``'s layout.
+
+    What :func:`summary_header` is for the summaries statsmodels builds with
+    ``summary2`` (``MultivariateTestResults.summary``, the MANOVA): the same
+    rows, ``left`` and ``right`` side by side, then ``base``'s tables.
+
+    Parameters
+    ----------
+    base : statsmodels.iolib.summary2.Summary
+    title : str
+    left, right : sequence of (str, str)
+
+    Returns
+    -------
+    statsmodels.iolib.summary2.Summary
+        A new summary; ``base`` is not changed.
+
+    Examples
+    --------
+    >>> base = summary2.Summary()
+    >>> base.add_dict({"a": "1"})
+    >>> s = summary2_header(base, "T", [("Model:", "M"), ("Method:", "K")], [("No.:", "3")])
+    >>> print(s.as_text())
+           T
+    ================
+    Model:  M No.: 3
+    Method: K
+    ----------------
+    a      1
+    ================
+    <BLANKLINE>
+    """
+    n = max(len(left), len(right))
+    pad = [("", "")]
+    rows = [[a, str(b), c, str(d)] for (a, b), (c, d) in
+            zip(list(left) + pad * (n - len(left)), list(right) + pad * (n - len(right)))]
+    out = summary2.Summary()
+    out.add_title(title)
+    out.add_array(np.array(rows, dtype=object), align="l")
+    out.tables += base.tables
+    out.settings += base.settings
+    out.extra_txt = list(base.extra_txt)
+    return out
 
 
 def coefficient_table(params, bse, tvalues, pvalues, conf_int, xnames, ynames, alpha):

@@ -21,8 +21,8 @@ from scipy import linalg, stats
 
 from orientreg import _synthesis as synth
 from orientreg._display import SummaryDisplay
-from orientreg._base import (ControlPointResults, TrajectoryPrediction, check_n_frames, median_max,
-                             summary_header)
+from orientreg._base import (ControlPointResults, TrajectoryPrediction, check_n_frames, header_rows,
+                             median_max, summary_header)
 from orientreg._ragged import curve_distance, layout
 from orientreg._validation import first_ids, integer
 from orientreg import compat
@@ -161,6 +161,28 @@ class MVTestResults(SummaryDisplay, compat.MultivariateTestResults):
     ``repr``, as HTML tables in a notebook (statsmodels' own class has no HTML form, so
     a notebook showed a bare repr).
     """
+
+    def __init__(self, results, endog_names, exog_names, header=None):
+        super().__init__(results, endog_names, exog_names)
+        self._header = header
+
+    def summary(self, show_contrast_L=False, show_transform_M=False, show_constant_C=False):
+        """statsmodels' summary of the tests, after the header of the fitted model.
+
+        Parameters are those of statsmodels' ``MultivariateTestResults.summary``.
+
+        Returns
+        -------
+        statsmodels.iolib.summary2.Summary
+
+        Examples
+        --------
+        >>> print(_example_results().mv_test().summary())  # doctest: +ELLIPSIS
+                     BezierRegression MANOVA...
+        Method:            MANOVA...
+        """
+        base = super().summary(show_contrast_L, show_transform_M, show_constant_C)
+        return base if self._header is None else compat.summary2_header(base, *self._header)
 
     def __repr__(self):
         return self._text()
@@ -522,6 +544,7 @@ class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPoint
                 f"MANOVA needs at least as many residual degrees of freedom as response "
                 f"columns ({p}); this fit has {self.df_resid}"
             )
+        given = hypotheses is not None
         if hypotheses is None:
             hypotheses = [[n, L, None] for n, L in self._term_hypotheses(typ, skip_intercept_test)]
             empty = [n for n, L, _ in hypotheses if np.asarray(L).shape[0] == 0]
@@ -533,7 +556,11 @@ class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPoint
         elif typ is not None:
             raise ValueError("give hypotheses or typ, not both")
         mv = self._sm.mv_test(hypotheses)
-        return MVTestResults(mv.results, mv.endog_names, mv.exog_names)
+        method = ("MANOVA (given hypotheses)" if given else
+                  {None: "MANOVA", 2: "MANOVA (Type II)", 3: "MANOVA (Type III)"}.get(typ, "MANOVA"))
+        header = (f"{type(mod).__name__} MANOVA", header_rows(self, method),
+                  [("No. Observations:", self.nobs), ("Df Residuals:", self.df_resid)])
+        return MVTestResults(mv.results, mv.endog_names, mv.exog_names, header=header)
 
     def wald_test_terms(self, skip_intercept_test=False, typ=None):
         """Joint Wald F test of each formula term over all control-point coordinates.
