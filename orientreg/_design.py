@@ -35,6 +35,7 @@ import pandas as pd
 import patsy
 import patsy.builtins
 
+from orientreg._groups import lacking, missing_rows
 from orientreg._validation import first_ids
 
 #: Names a factor code may use that are not trial-table columns.
@@ -359,20 +360,18 @@ def design_variables(design_info, columns=None):
 # --------------------------------------------------------------------------
 def _check_columns(frame, columns, what):
     """ValueError for missing columns or NaN in the columns a formula uses."""
-    missing = [c for c in columns if c not in frame.columns]
+    missing = lacking(frame, columns)
     if missing:
         raise ValueError(
             f"{what} lacks the column(s) {missing} used by the formula; "
             f"it has {list(frame.columns)}"
         )
-    for c in columns:
-        isna = pd.isna(frame[c]).to_numpy()
-        if isna.any():
-            ids = first_ids(frame.index[isna])
-            raise ValueError(
-                f"column {c!r} of {what} has missing values (rows {ids}); "
-                "drop those trials or fill the values first"
-            )
+    hole = missing_rows(frame, columns)
+    if hole is not None:
+        raise ValueError(
+            f"column {hole[0]!r} of {what} has missing values (rows {hole[1]}); "
+            "drop those trials or fill the values first"
+        )
 
 
 def _translate_patsy(err, formula, what):

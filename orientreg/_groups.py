@@ -25,8 +25,8 @@ import pandas as pd
 
 from orientreg._validation import first_ids
 
-__all__ = ["TooManyTerms", "terms", "term_columns", "row_codes", "grouping", "Grouping",
-           "level_codes", "unit_codes"]
+__all__ = ["TooManyTerms", "terms", "term_columns", "lacking", "missing_rows", "row_codes",
+           "grouping", "Grouping", "level_codes", "unit_codes"]
 
 #: The most nested grouping terms a ``groups=`` argument may give.
 MAX_TERMS = 2
@@ -85,21 +85,39 @@ def term_columns(term, trials=None):
         raise ValueError(f"grouping term {term!r} is not a column name or an 'a:b' interaction")
     if trials is None:
         return cols
-    missing = [c for c in cols if c not in trials.columns]
+    missing = lacking(trials, cols)
     if missing:
         raise ValueError(
             f"grouping term {term!r} names column(s) {missing} that data.trials lacks; groups must "
             f"name a column of data.trials or an 'a:b' interaction of columns; it has "
             f"{list(trials.columns)}"
         )
-    for c in cols:
-        isna = pd.isna(trials[c]).to_numpy()
-        if isna.any():
-            raise ValueError(
-                f"grouping column {c!r} has missing values in the rows of trials "
-                f"{first_ids(trials.index[isna])}; every trial needs its group"
-            )
+    hole = missing_rows(trials, cols)
+    if hole is not None:
+        raise ValueError(f"grouping column {hole[0]!r} has missing values in the rows of trials "
+                         f"{hole[1]}; every trial needs its group")
     return cols
+
+
+def lacking(frame, columns):
+    """The ``columns`` that ``frame`` lacks (the first check of every column argument)."""
+    return [c for c in columns if c not in frame.columns]
+
+
+def missing_rows(frame, columns):
+    """``(column, ids)``: the first of ``columns`` with missing values and the first ids of
+    their rows (:func:`orientreg._validation.first_ids`), or None when every value is there.
+
+    Examples
+    --------
+    >>> missing_rows(pd.DataFrame({"a": [1, 2], "b": [None, "x"]}, index=[7, 8]), ["a", "b"])
+    ('b', [7])
+    """
+    for c in columns:
+        isna = pd.isna(frame[c]).to_numpy()
+        if isna.any():
+            return c, first_ids(frame.index[isna])
+    return None
 
 
 def row_codes(frame):
