@@ -21,7 +21,11 @@ rows, so that every model fails the same way with the same messages:
   plain, JSON-ready recipe (the saved :class:`~orientreg.TrajectoryModel`);
   both check new rows with :func:`check_rows`;
 * :func:`quote_name`: a column name as patsy's ``Q("...")``, for formula
-  text built from user-supplied names.
+  text built from user-supplied names;
+* :func:`term_hypotheses`: the hypotheses ``L B = 0`` of the formula's terms
+  (Type II and III), with the :class:`MarginalityWarning` of conditional
+  tests (public as :class:`orientreg.results.MarginalityWarning`), for the
+  fixed-effects and the mixed results.
 
 Its plain names are its interface to the package's modules; their signatures
 may change.
@@ -29,11 +33,13 @@ may change.
 
 import ast
 import builtins
+import warnings
 
 import numpy as np
 import pandas as pd
 import patsy
 import patsy.builtins
+from scipy import linalg
 
 from orientreg._groups import lacking, missing_rows
 from orientreg._validation import first_ids
@@ -877,3 +883,125 @@ def design_matrix_from_spec(spec, exog):
             v = values[item["factor"]]
             X[:, j] *= v if "contrast" not in item else np.asarray(item["contrast"])[v]
     return X
+
+
+# --------------------------------------------------------------------------
+# The hypotheses of a formula's terms (Wald and MANOVA tests, fixed and mixed)
+# --------------------------------------------------------------------------
+class MarginalityWarning(UserWarning):
+    """A term is tested in a model that holds a higher-order term containing it,
+    coded so that the test is of a conditional effect (treatment contrasts):
+    use ``typ=2`` or sum-to-zero contrasts (``C(x, Sum)``) for ``typ=3``."""
+
+
+def contains(big, small):
+    """Whether the patsy term ``big`` contains ``small`` (its factors are a proper superset)."""
+    return set(small.factors) < set(big.factors)
+
+
+def zero_sum_factors(design_info):
+    """Categorical factors whose reduced-rank codings all have zero column sums."""
+    ok = {}
+    for codings in design_info.term_codings.values():
+        for sub in codings:
+            for factor, cm in sub.contrast_matrices.items():
+                m = np.asarray(cm.matrix, dtype=float)
+                if m.shape[1] < m.shape[0]:  # reduced rank: a contrast, not indicators
+                    ok[factor] = ok.get(factor, True) and bool(np.allclose(m.sum(axis=0), 0.0))
+    return ok
+
+
+def marginality_problems(design_info, names):
+    """For each term of ``names``: the containing terms that make its test conditional.
+
+    A main effect ``A`` in a model with ``A:B`` is the effect of ``A`` at
+    ``B``'s reference level when ``B`` has treatment contrasts; with
+    zero-sum contrasts (Sum, Helmert, Poly) it is averaged over ``B``'s
+    levels (a Type III test).  Numeric covariates in the containing term are
+    not checked (their main effect is at the value 0: centre them).
+    """
+    zero_sum = zero_sum_factors(design_info)
+    infos = design_info.factor_infos
+    terms = {t.name(): t for t in design_info.terms}
+    out = {}
+    for name in names:
+        term = terms.get(name)
+        if term is None or not term.factors:  # the intercept is no main effect
+            continue
+        bad = []
+        for other in design_info.terms:
+            if not contains(other, term):
+                continue
+            extra = set(other.factors) - set(term.factors)
+            if any(infos[f].type == "categorical" and not zero_sum.get(f, True) for f in extra):
+                bad.append(other.name())
+        if bad:
+            out[name] = bad
+    return out
+
+def term_hypotheses(design_info, exog_names, typ, metric, skip_intercept_test=False, warn=True,
+                    stacklevel=4):
+    """``[name, L]`` per formula term: the rows ``L`` (r, k) of the hypothesis ``L B = 0``.
+
+    Parameters
+    ----------
+    design_info : patsy.DesignInfo or None
+        None: one hypothesis per design column.
+    exog_names : list of str
+    typ : {None, 2, 3, "II", "III"}
+        None and 3: the term's own coefficients (Type III, with the
+        :class:`MarginalityWarning` when a term is contained in a
+        higher-order term coded with treatment contrasts).  2: Type II, the
+        term adjusted for every term that does not contain it (statsmodels'
+        ``anova_lm(typ=2)``), as the rows of the term and of its containing
+        terms orthogonal, in the metric ``metric`` (the coefficients'
+        covariance up to a factor: ``(X'X)^{-1}`` for OLS), to the latter;
+        no intercept test.
+    metric : ndarray (k, k)
+    skip_intercept_test, warn : bool
+    stacklevel : int
+        Of the warning (the user's call of the public test method).
+
+    Returns
+    -------
+    list of [str, ndarray]
+    """
+    if typ not in (None, 2, 3, "II", "III"):
+        raise ValueError(f"typ must be None, 2 or 3 (or 'II', 'III'); got {typ!r}")
+    typ = {"II": 2, "III": 3}.get(typ, typ)
+    k = len(exog_names)
+    eye = np.eye(k)
+    info = design_info
+    if info is None:  # no terms: one test per design column
+        hyps = [[name, eye[j:j + 1]] for j, name in enumerate(exog_names)]
+        return [h for h in hyps if not (skip_intercept_test and h[0] == "Intercept")]
+    slices = dict(info.term_name_slices)
+    if typ != 2:
+        if skip_intercept_test:
+            slices.pop("Intercept", None)
+        problems = marginality_problems(info, list(slices))
+        if problems and warn:
+            what = "; ".join(f"{t} (in {', '.join(c)})" for t, c in problems.items())
+            warnings.warn(
+                f"testing term(s) contained in higher-order terms coded with treatment "
+                f"contrasts: {what}. Each such test is of the effect at the reference "
+                "level of the other factors, not a main effect; use typ=2, or "
+                "sum-to-zero contrasts (C(x, Sum)) for typ=3",
+                MarginalityWarning, stacklevel=stacklevel,
+            )
+        return [[str(n), eye[sl, :]] for n, sl in slices.items()]
+    V = metric
+    terms = [t for t in info.terms if t.name() != "Intercept"]
+    hyps = []
+    for term in terms:
+        rows = list(range(k))[info.slice(term)]
+        cont = [j for other in info.terms if contains(other, term)
+                for j in range(k)[info.slice(other)]]
+        L1, L2 = eye[rows + cont], eye[cont]
+        if cont:
+            Q, _ = linalg.qr(L1 @ V @ L2.T)
+            L = Q[:, -len(rows):].T @ L1
+        else:
+            L = L1
+        hyps.append([term.name(), L])
+    return hyps

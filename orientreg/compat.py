@@ -62,6 +62,7 @@ __all__ = [
     "ValueWarning",
     "ROBUST_COV_TYPES",
     "robust_cov_vec",
+    "htz_test",
 ]
 
 

@@ -38,13 +38,12 @@ from orientreg._groups import grouping
 from orientreg._ragged import layout
 from orientreg._validation import first_ids, integer, work
 from orientreg._checking import checked
-from orientreg._design import formula_design
 from orientreg._base import (ControlPointResults, DesignModel, TrajectoryPrediction, check_n_frames,
                              select_subset)
 from orientreg.contrast import results_contrast_curve
 from orientreg.model import BezierRegression
 from orientreg.residuals import SlerpResiduals
-from orientreg.results import MarginalityWarning, term_hypotheses
+from orientreg._design import MarginalityWarning, formula_design, term_hypotheses
 
 __all__ = ["MixedBezierRegression", "MixedBezierRegressionResults", "MixedSpec"]
 

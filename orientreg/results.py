@@ -17,9 +17,10 @@ import warnings
 
 import numpy as np
 import pandas as pd
-from scipy import linalg, stats
+from scipy import stats
 
 from orientreg import _synthesis as synth
+from orientreg._design import MarginalityWarning, term_hypotheses
 from orientreg._display import SummaryDisplay
 from orientreg._base import ControlPointResults, TrajectoryPrediction, check_n_frames, median_max
 from orientreg._ragged import curve_distance, layout
@@ -32,124 +33,6 @@ from orientreg._checking import checked
 from orientreg.contrast import results_contrast_curve
 
 __all__ = ["BezierRegressionResults", "MarginalityWarning", "MVTestResults"]
-
-
-class MarginalityWarning(UserWarning):
-    """A term is tested in a model that holds a higher-order term containing it,
-    coded so that the test is of a conditional effect (treatment contrasts):
-    use ``typ=2`` or sum-to-zero contrasts (``C(x, Sum)``) for ``typ=3``."""
-
-
-def _contains(big, small):
-    return set(small.factors) < set(big.factors)
-
-
-def _zero_sum_factors(design_info):
-    """Categorical factors whose reduced-rank codings all have zero column sums."""
-    ok = {}
-    for codings in design_info.term_codings.values():
-        for sub in codings:
-            for factor, cm in sub.contrast_matrices.items():
-                m = np.asarray(cm.matrix, dtype=float)
-                if m.shape[1] < m.shape[0]:  # reduced rank: a contrast, not indicators
-                    ok[factor] = ok.get(factor, True) and bool(np.allclose(m.sum(axis=0), 0.0))
-    return ok
-
-
-def _marginality_problems(design_info, names):
-    """For each term of ``names``: the containing terms that make its test conditional.
-
-    A main effect ``A`` in a model with ``A:B`` is the effect of ``A`` at
-    ``B``'s reference level when ``B`` has treatment contrasts; with
-    zero-sum contrasts (Sum, Helmert, Poly) it is averaged over ``B``'s
-    levels (a Type III test).  Numeric covariates in the containing term are
-    not checked (their main effect is at the value 0: centre them).
-    """
-    zero_sum = _zero_sum_factors(design_info)
-    infos = design_info.factor_infos
-    terms = {t.name(): t for t in design_info.terms}
-    out = {}
-    for name in names:
-        term = terms.get(name)
-        if term is None or not term.factors:  # the intercept is no main effect
-            continue
-        bad = []
-        for other in design_info.terms:
-            if not _contains(other, term):
-                continue
-            extra = set(other.factors) - set(term.factors)
-            if any(infos[f].type == "categorical" and not zero_sum.get(f, True) for f in extra):
-                bad.append(other.name())
-        if bad:
-            out[name] = bad
-    return out
-
-def term_hypotheses(design_info, exog_names, typ, metric, skip_intercept_test=False, warn=True,
-                    stacklevel=4):
-    """``[name, L]`` per formula term: the rows ``L`` (r, k) of the hypothesis ``L B = 0``.
-
-    Parameters
-    ----------
-    design_info : patsy.DesignInfo or None
-        None: one hypothesis per design column.
-    exog_names : list of str
-    typ : {None, 2, 3, "II", "III"}
-        None and 3: the term's own coefficients (Type III, with the
-        :class:`MarginalityWarning` when a term is contained in a
-        higher-order term coded with treatment contrasts).  2: Type II, the
-        term adjusted for every term that does not contain it (statsmodels'
-        ``anova_lm(typ=2)``), as the rows of the term and of its containing
-        terms orthogonal, in the metric ``metric`` (the coefficients'
-        covariance up to a factor: ``(X'X)^{-1}`` for OLS), to the latter;
-        no intercept test.
-    metric : ndarray (k, k)
-    skip_intercept_test, warn : bool
-    stacklevel : int
-        Of the warning (the user's call of the public test method).
-
-    Returns
-    -------
-    list of [str, ndarray]
-    """
-    if typ not in (None, 2, 3, "II", "III"):
-        raise ValueError(f"typ must be None, 2 or 3 (or 'II', 'III'); got {typ!r}")
-    typ = {"II": 2, "III": 3}.get(typ, typ)
-    k = len(exog_names)
-    eye = np.eye(k)
-    info = design_info
-    if info is None:  # no terms: one test per design column
-        hyps = [[name, eye[j:j + 1]] for j, name in enumerate(exog_names)]
-        return [h for h in hyps if not (skip_intercept_test and h[0] == "Intercept")]
-    slices = dict(info.term_name_slices)
-    if typ != 2:
-        if skip_intercept_test:
-            slices.pop("Intercept", None)
-        problems = _marginality_problems(info, list(slices))
-        if problems and warn:
-            what = "; ".join(f"{t} (in {', '.join(c)})" for t, c in problems.items())
-            warnings.warn(
-                f"testing term(s) contained in higher-order terms coded with treatment "
-                f"contrasts: {what}. Each such test is of the effect at the reference "
-                "level of the other factors, not a main effect; use typ=2, or "
-                "sum-to-zero contrasts (C(x, Sum)) for typ=3",
-                MarginalityWarning, stacklevel=stacklevel,
-            )
-        return [[str(n), eye[sl, :]] for n, sl in slices.items()]
-    V = metric
-    terms = [t for t in info.terms if t.name() != "Intercept"]
-    hyps = []
-    for term in terms:
-        rows = list(range(k))[info.slice(term)]
-        cont = [j for other in info.terms if _contains(other, term)
-                for j in range(k)[info.slice(other)]]
-        L1, L2 = eye[rows + cont], eye[cont]
-        if cont:
-            Q, _ = linalg.qr(L1 @ V @ L2.T)
-            L = Q[:, -len(rows):].T @ L1
-        else:
-            L = L1
-        hyps.append([term.name(), L])
-    return hyps
 
 
 class MVTestResults(SummaryDisplay, compat.MultivariateTestResults):
