@@ -26,7 +26,7 @@ import pandas as pd
 from orientreg._validation import first_ids
 
 __all__ = ["TooManyTerms", "terms", "term_columns", "lacking", "missing_rows", "row_codes",
-           "grouping", "Grouping", "level_codes", "unit_codes"]
+           "grouping", "Grouping", "level_codes", "nested_columns", "unit_codes"]
 
 #: The most nested grouping terms a ``groups=`` argument may give.
 MAX_TERMS = 2
@@ -244,6 +244,18 @@ def level_codes(trials, key, what):
         bad = first_ids(trials.index[codes < 0])
         raise ValueError(f"{name} is missing for trials {bad}")
     return codes.astype(np.intp), pd.Index(levels, name=name)
+
+
+def nested_columns(columns):
+    """Each level's columns with the person's first: the columns that identify a unit of it.
+
+    Examples
+    --------
+    >>> nested_columns([["subject"], ["task"]]), nested_columns([["s"], ["s", "t"]])
+    ([['subject'], ['subject', 'task']], [['s'], ['s', 't']])
+    """
+    first = list(columns[0])
+    return [first + [c for c in cols if c not in first] for cols in columns]
 
 
 def unit_codes(exog, columns):

@@ -34,7 +34,7 @@ from orientreg import _synthesis as synth
 from orientreg import bands as _bands
 from orientreg import compat
 from orientreg._display import FrameDisplay, SummaryDisplay
-from orientreg._groups import grouping
+from orientreg._groups import grouping, nested_columns
 from orientreg._ragged import layout
 from orientreg._validation import first_ids, integer, work
 from orientreg._checking import checked
@@ -893,9 +893,8 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
     def _person_levels(self):
         """``(columns, cov)`` per grouping level for :func:`orientreg._synthesis.person_draws`:
         a nested level's columns include the person's."""
-        first = list(self.model._group_cols[0])
-        return [(first + [c for c in cols if c not in first], cov.to_numpy())
-                for cols, cov in zip(self.model._group_cols, self.cov_re.values())]
+        return [(cols, cov.to_numpy()) for cols, cov in
+                zip(nested_columns(self.model._group_cols), self.cov_re.values())]
 
     def _level_rows(self, exog, index, lev, new_ok=False):
         """Codes (m,) of exog's rows at grouping level ``lev``; -1 for new levels."""

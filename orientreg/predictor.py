@@ -38,7 +38,7 @@ from orientreg._validation import first_ids, integer, work
 from orientreg._version import __version__
 from orientreg._base import PredictionChecks
 from orientreg._checking import checked
-from orientreg._groups import term_columns
+from orientreg._groups import nested_columns, term_columns
 from orientreg.extrapolation import training_summary
 from orientreg._design import (as_rows, check_rows, design_for, design_matrix_from_spec, design_spec,
                                design_variables)
@@ -705,9 +705,8 @@ class TrajectoryModel(PredictionChecks):
         (``new_people=True`` of :meth:`MixedBezierRegressionResults.simulate`); without
         those columns every row is its own person (and cell).
         """
-        first = self._person[0][1]
-        levels = [(list(first) + [c for c in cols if c not in first], cov) for _, cols, cov in self._person]
-        return sum(synth.person_draws(exog, levels, n_sims, rng))
+        columns = nested_columns([cols for _, cols, _ in self._person])
+        return sum(synth.person_draws(exog, list(zip(columns, [c for _, _, c in self._person])), n_sims, rng))
 
     @checked
     def simulate_joint(self, exog, n_sims=1, seed=None):
