@@ -6,11 +6,14 @@ trial covariances as in ``bench_coverage.py --known-truth``): 20 people with
 trial or two replicates.  For each sparse person, new trials are drawn from
 the truth (the person's own realised effect ``u_i``): in the person's own cell
 (``v_ic`` realised too) and in a task the person never did (a new cell,
-``v`` drawn afresh).  Counted: the share of new curves inside the 95%
+``v`` drawn afresh); and trials of new people (``u`` and ``v`` afresh,
+``people="new"``).  Counted: the share of new curves inside the 95%
 simultaneous band of ``prediction_band(people="known")`` at every interior
-time and coordinate, against the earlier band that plugs in the BLUPs
-without their prediction error (trial covariance, plus the cell covariance
-for a new cell, plus ``x' Var(B) x``).  Target 93-97%.
+time and coordinate: the default band (multivariate t with moment-matched
+df for the covariances' estimation error), the same with the covariances
+plugged in (``cov_uncertainty=False``), and the earlier band that plugs in
+the BLUPs without their prediction error (trial covariance, plus the cell
+covariance for a new cell, plus ``x' Var(B) x``).  Target 93-97%.
 
 ``--tails 4``: person and cell effects t with 4 df (scaled to the same
 covariance).
@@ -37,7 +40,8 @@ SE = np.array([[1.0, 0.3, 0.0], [0.3, 1.0, 0.0], [0.0, 0.0, 0.5]]) * 1e-3
 MU = np.array([[0.2, 0.1, 0.0], [0.25, 0.05, 0.02], [0.15, 0.12, -0.02]])
 GRID = np.linspace(0.0, 1.0, 21)
 SHAPE = 2 * GRID * (1 - GRID)
-KINDS = ("1 trial, own cell", "1 trial, new cell", "2 trials, own cell", "2 trials, new cell")
+KINDS = ("1 trial, own cell", "1 trial, new cell", "2 trials, own cell", "2 trials, new cell",
+         "new person")
 
 
 def _effects(rng, S, n, tails):
@@ -83,7 +87,7 @@ def _old_band(res, exog, n_sims, rng):
 
 def run(n_sets, seed, n_reg=20, n_sparse=4, n_new=20, n_sims=2000, tails=None):
     rng = np.random.default_rng(seed)
-    hits = {k: np.zeros(2) for k in KINDS}
+    hits = {k: np.zeros(3) for k in KINDS}
     counts = dict.fromkeys(KINDS, 0)
     for _ in range(n_sets):
         sr, u, v, sp, reps = _study(rng, n_reg, n_sparse, tails)
@@ -98,24 +102,34 @@ def run(n_sets, seed, n_reg=20, n_sparse=4, n_new=20, n_sims=2000, tails=None):
                 P = MU[task] + u[i] + vv + rng.multivariate_normal(np.zeros(3), SE, n_new)
                 truth.append(SHAPE[None, :, None] * P[:, None, :])
         exog = pd.DataFrame(rows)
-        new = res.prediction_band(exog, kind="simultaneous", people="known", n_sims=n_sims,
-                                  seed=rng, within=False)
-        old = _old_band(res, exog, n_sims, rng)
+        bands_ = [res.prediction_band(exog, kind="simultaneous", people="known", n_sims=n_sims,
+                                      seed=rng, within=False, cov_uncertainty=c) for c in (True, False)]
+        bands_.append(_old_band(res, exog, n_sims, rng))
         for j, (kind, curves) in enumerate(zip(kinds, truth)):
             row = np.full(len(curves), j)
-            hits[kind] += [new.contains(curves, row=row).mean(), old.contains(curves, row=row).mean()]
+            hits[kind] += [b.contains(curves, row=row).mean() for b in bands_]
             counts[kind] += 1
+        # new people: u, v and e afresh, one band
+        t0 = pd.DataFrame({"task": ["T0"]})
+        P = (MU[0] + _effects(rng, SU, n_new, tails) + _effects(rng, SV, n_new, tails)
+             + rng.multivariate_normal(np.zeros(3), SE, n_new))
+        curves = SHAPE[None, :, None] * P[:, None, :]
+        got = [res.prediction_band(t0, kind="simultaneous", n_sims=n_sims, seed=rng, within=False,
+                                   cov_uncertainty=c).contains(curves).mean() for c in (True, False)]
+        hits["new person"] += got + [got[1]]
+        counts["new person"] += 1
     print(f"known-person bands: {n_sets} studies ({n_reg} people x 3 tasks x 2 replicates + "
           f"{n_sparse} sparse people), {n_new} new trials per sparse person and condition, "
           f"{'Gaussian' if tails is None else f't({tails})'} person and cell effects; whole-curve "
           f"coverage of the 95% simultaneous band (Monte-Carlo SE about "
-          f"{100 * np.sqrt(0.05 * 0.95 / (n_sets * n_sparse / 2)):.1f}% or less)")
+          f"{100 * np.sqrt(0.05 * 0.95 / (n_sets * n_sparse / 2)):.1f}% or less; new people "
+          f"{100 * np.sqrt(0.05 * 0.95 / n_sets):.1f}% or less); columns: default (t, df for the "
+          f"covariances' error) / covariances plugged in / BLUPs plugged in (earlier)")
     out = {}
     for kind in KINDS:
         c = hits[kind] / counts[kind]
         out[kind] = c
-        print(f"  {kind:20}: with Var(u + v | data) {100 * c[0]:5.1f}%   BLUPs plugged in "
-              f"{100 * c[1]:5.1f}%", flush=True)
+        print(f"  {kind:20}: {100 * c[0]:5.1f}%  {100 * c[1]:5.1f}%  {100 * c[2]:5.1f}%", flush=True)
     return out
 
 

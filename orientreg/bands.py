@@ -67,7 +67,7 @@ def _check_draws(mean, draws, levels):
             )
 
 
-def draw_curves(mean, cov, basis, n_sims, seed=None, scale=None, within=None):
+def draw_curves(mean, cov, basis, n_sims, seed=None, scale=None, within=None, df=None):
     """Simulated curves ``basis @ (P + e) + D``: Gaussian control points plus deviations.
 
     Parameters
@@ -91,6 +91,11 @@ def draw_curves(mean, cov, basis, n_sims, seed=None, scale=None, within=None):
         per simulated curve, independently of the control points; or an
         object with ``draw(n, rng) -> (n, n_points, 3)`` (e.g.
         :class:`orientreg.within.WithinComponents`, the saved model's form).
+    df : float or array_like, shape (m,), optional
+        Degrees of freedom per row of a multivariate t for the control points
+        (``numpy.inf``: Gaussian): each simulated row's Gaussian deviation is
+        divided by ``sqrt(chi2_df / df)``, one chi-square per simulated curve
+        (for a covariance estimated with about ``df`` degrees of freedom).
 
     Returns
     -------
@@ -102,7 +107,7 @@ def draw_curves(mean, cov, basis, n_sims, seed=None, scale=None, within=None):
     normals, then ``n_sims * m`` deviation indices; the normals are mapped
     through the symmetric eigen factor of ``cov`` (as
     ``BezierRegressionResults.simulate``, so a seed gives the same control
-    points there and here).
+    points there and here); with ``df``, ``(n_sims, m)`` chi-squares last.
 
     Examples
     --------
@@ -130,15 +135,22 @@ def draw_curves(mean, cov, basis, n_sims, seed=None, scale=None, within=None):
     e = z @ L.T if cov.ndim == 2 else np.einsum("mab,smb->sma", L, z)
     if scale is not None:
         e *= np.asarray(scale, dtype=float)[None, :, None]
-    P = (mean + e).reshape(n_sims, m, p // 3, 3)
-    Z = np.einsum("nk,smkc->smnc", basis, P)
+    W = 0.0
     if within is not None and hasattr(within, "draw"):
-        Z += within.draw(n_sims * m, rng).reshape(n_sims, m, basis.shape[0], 3)
+        W = within.draw(n_sims * m, rng).reshape(n_sims, m, basis.shape[0], 3)
     elif within is not None:
         within = np.asarray(within, dtype=float)
         pick = rng.integers(within.shape[0], size=n_sims * m).reshape(n_sims, m)
-        Z += within[pick]
-    return Z
+        W = within[pick]
+    if df is not None:
+        df = np.broadcast_to(np.asarray(df, dtype=float), (m,))
+        if np.any(np.isnan(df) | (df <= 0)):
+            raise ValueError(f"df must be positive (numpy.inf for Gaussian rows); got {df}")
+        t = np.isfinite(df)
+        chi2 = rng.chisquare(np.where(t, df, 1.0), size=(n_sims, m))
+        e *= np.where(t, np.sqrt(np.where(t, df, 1.0) / chi2), 1.0)[:, :, None]
+    P = (mean + e).reshape(n_sims, m, p // 3, 3)
+    return np.einsum("nk,smkc->smnc", basis, P) + W
 
 
 def _rotation_angle(Z, mean):

@@ -1258,7 +1258,11 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
         """Design, index, mean control points (m, p) and the covariance of a new
         trial about that mean, (p, p) for new people or (m, p, p) for known ones
         (the BLUPs' prediction error and, with ``parameter_uncertainty``, the
-        fixed effects' estimation error included: :meth:`known_person_cov`)."""
+        fixed effects' estimation error included: :meth:`_effects_pev`)."""
+        return self._band_rows(exog, people, parameter_uncertainty)[:4]
+
+    def _band_rows(self, exog, people, parameter_uncertainty=True):
+        """:meth:`_band_parts` and the rows of the person and cell levels (None for new people)."""
         if people not in ("new", "known"):
             raise ValueError(f"people must be 'new' or 'known'; got {people!r}")
         mod = self.model
@@ -1268,7 +1272,7 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
         mean = X @ self.params.to_numpy()
         if people == "new":
             cov = sum(c.to_numpy() for c in self.cov_re.values()) + self.cov_resid.to_numpy()
-            return X, index, mean, cov
+            return X, index, mean, cov, None, None
         top = self._level_rows(exog, index, 0)
         mean = mean + self._blup[0][top]
         cell = None
@@ -1276,9 +1280,115 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
             cell = self._level_rows(exog, index, 1, new_ok=True)
             mean = mean + np.where((cell < 0)[:, None], 0.0, self._blup[1][np.maximum(cell, 0)])
         cov = self.cov_resid.to_numpy()[None] + self._effects_pev(X, top, cell, parameter_uncertainty)
-        return X, index, mean, cov
+        return X, index, mean, cov, top, cell
 
-    def _effects_pev(self, X, top, cell, parameter_uncertainty):
+    def _effects_mean(self, top, cell, covs):
+        """BLUPs ``u_i + v_ic`` (m, p) of the rows under the covariances ``covs``, ``B`` held at its estimate.
+
+        ``u_i = P sum_c D_c^-1 r_c`` with ``r_c`` the cell's mean residual
+        ``ybar_c - xbar_c B`` and ``P``, ``D_c`` as :meth:`_effects_pev`; in a
+        cell of the data ``v = M_c (r_c - u_i)``; 0 in a new cell.
+        """
+        mod = self.model
+        st = mod._stats
+        p = mod.k_endog
+        Su, Sv, Se = covs
+        Sv = np.zeros((p, p)) if Sv is None else Sv
+        Dinv = np.linalg.inv(Sv[None] + Se[None] / st.n_c[:, None, None])
+        people, inv = np.unique(top, return_inverse=True)
+        sel = np.isin(st.top_of_cell, people)
+        where = np.searchsorted(people, st.top_of_cell[sel])
+        r = st.ybar - st.xbar @ self.params.to_numpy()  # (C, p)
+        A = np.zeros((len(people), p, p))
+        np.add.at(A, where, Dinv[sel])
+        s = np.zeros((len(people), p))
+        np.add.at(s, where, np.einsum("cab,cb->ca", Dinv[sel], r[sel]))
+        P = Su[None] @ np.linalg.inv(np.eye(p)[None] + A @ Su[None])
+        u = np.einsum("iab,ib->ia", P, s)[inv]
+        if cell is not None and (cell >= 0).any():
+            own = cell >= 0
+            M = Sv[None] @ Dinv[cell[own]]
+            u[own] += np.einsum("mab,mb->ma", M, r[cell[own]] - u[own])
+        return u
+
+    def _level_covs(self):
+        """``(Sigma_1, Sigma_2 or None, Sigma_e)`` as arrays."""
+        g = self.model.groups
+        Sv = self.cov_re[g[1]].to_numpy() if len(g) == 2 else None
+        return self.cov_re[g[0]].to_numpy(), Sv, self.cov_resid.to_numpy()
+
+    def _cov_uncertainty(self, X, top, cell, cov, parameter_uncertainty):
+        """The prediction covariances (m, p, p) allowing for the covariances' estimation error, and their df (m,).
+
+        ``cov = C(theta_hat)`` (trial covariance plus, for known people, the
+        effects' prediction error and the fixed effects' error as it enters
+        the prediction) is a function of the covariance elements ``theta``
+        (lower triangles of ``Sigma_1``, ``Sigma_2``, ``Sigma_e``), whose
+        estimation error is taken as ``N(0, I^-1)`` with ``I`` the expected
+        information (:func:`orientreg._reml.information`).
+
+        * Known people: the BLUPs ``u + v`` move with ``theta`` too; their
+          variance from that, ``g3 = J I^-1 J'`` (``J`` the derivative of the
+          BLUPs in ``theta``, ``B`` held at its estimate), is added twice,
+          ``C + 2 g3``: Kackar and Harville's (1984) term, doubled as in
+          Prasad and Rao (1990) for the downward bias of the plugged-in
+          ``C(theta_hat)`` (Kenward and Roger's ``2 Lambda`` for linear
+          covariance structures).  New people: the mean ``x B`` has no
+          such term.
+        * Degrees of freedom ``nu`` make a Wishart ``W_p(nu, C / nu)`` have
+          the mean square relative error ``E tr((dC C^-1)^2) = p (p + 1) /
+          nu`` that the delta method gives, ``sum_ab (I^-1)_ab tr(C^-1 C_a
+          C^-1 C_b)`` (``C_a`` the derivative in ``theta_a``): Satterthwaite's
+          (1946) df when ``p = 1``, invariant to linear maps of the
+          coordinates.
+
+        Derivatives are exact for new people (``C`` is the sum of the level
+        covariances) and central differences for known people (``Var(B)``
+        held fixed).  ``B``'s own dependence on ``theta`` is left out (a
+        higher-order term).
+        """
+        mod = self.model
+        p = mod.k_endog
+        m = len(cov)
+        covs = self._level_covs()
+        levels = [lev for lev, c in enumerate(covs) if c is not None]
+        i, j = _reml.tril_index(p)
+        q = len(i)
+        E = np.zeros((q, p, p))
+        E[np.arange(q), i, j] = 1.0
+        E[np.arange(q), j, i] = 1.0
+        try:
+            Finv = np.linalg.pinv(_reml.information(mod._stats, *covs), hermitian=True)
+        except np.linalg.LinAlgError:
+            return cov, np.full(m, np.inf)
+        n_theta = len(levels) * q
+        if top is None:
+            D = np.broadcast_to(np.concatenate([E] * len(levels)), (m, n_theta, p, p))
+        else:
+            d = np.sqrt(np.diag(covs[2]))
+            D = np.empty((m, n_theta, p, p))
+            J = np.empty((m, p, n_theta))
+            for n_lev, lev in enumerate(levels):
+                for a in range(q):
+                    h = 1e-5 * d[i[a]] * d[j[a]]
+                    plus, minus = list(covs), list(covs)
+                    plus[lev] = covs[lev] + h * E[a]
+                    minus[lev] = covs[lev] - h * E[a]
+                    D[:, n_lev * q + a] = (
+                        plus[2] - minus[2]
+                        + self._effects_pev(X, top, cell, parameter_uncertainty, plus)
+                        - self._effects_pev(X, top, cell, parameter_uncertainty, minus)) / (2 * h)
+                    J[:, :, n_lev * q + a] = (self._effects_mean(top, cell, plus)
+                                              - self._effects_mean(top, cell, minus)) / (2 * h)
+            g3 = J @ Finv[None] @ np.swapaxes(J, 1, 2)
+            cov = cov + (g3 + np.swapaxes(g3, 1, 2))  # 2 g3, symmetric
+        Q = np.linalg.solve(cov[:, None], D)  # C^-1 C_a
+        msre = np.einsum("ij,mij->m", Finv, np.einsum("miab,mjba->mij", Q, Q))
+        with np.errstate(divide="ignore"):
+            nu = np.where(msre > 0, p * (p + 1) / np.maximum(msre, 1e-300), np.inf)
+        return cov, nu
+
+    def _effects_pev(self, X, top, cell, parameter_uncertainty, covs=None):
         """Prediction error covariance (m, p, p) of ``x B_hat + u_hat + v_hat`` for ``x B + u + v``.
 
         Henderson's (1975) formula in the nested model, from the cell means:
@@ -1295,9 +1405,8 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
         mod = self.model
         st = mod._stats
         p, k = mod.k_endog, mod.k_exog
-        Su = self.cov_re[mod.groups[0]].to_numpy()
-        Se = self.cov_resid.to_numpy()
-        Sv = self.cov_re[mod.groups[1]].to_numpy() if len(mod.groups) == 2 else np.zeros((p, p))
+        Su, Sv, Se = self._level_covs() if covs is None else covs
+        Sv = np.zeros((p, p)) if Sv is None else Sv
         Dinv = np.linalg.inv(Sv[None] + Se[None] / st.n_c[:, None, None])  # (C, p, p)
         people, inv = np.unique(top, return_inverse=True)
         sel = np.isin(st.top_of_cell, people)
@@ -1330,7 +1439,7 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
 
     @checked
     def simulate_curves(self, exog, n_sims, seed=None, within=True, parameter_uncertainty=True,
-                        people="new"):
+                        people="new", cov_uncertainty=True):
         """Simulated slerp-residual curves of new trials on the training grid.
 
         Parameters
@@ -1354,6 +1463,14 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
             ``Var(u + v | data)`` (``Var(u | data) + Sigma_2`` in a new
             cell), and, with ``parameter_uncertainty``, the fixed effects'
             error as it enters the prediction (Henderson 1975).
+        cov_uncertainty : bool, default True
+            Allow for the estimation error of the covariances (see Notes):
+            the control points of a row are drawn from a multivariate t
+            (instead of a normal) with degrees of freedom that match the
+            sampling variance of the covariance above, which for known
+            people also gains the BLUPs' variation with the estimated
+            covariances.  False: the covariances plugged in, normal
+            control points.
 
         Returns
         -------
@@ -1362,9 +1479,19 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
         Notes
         -----
         Rows are drawn independently (each row's band is for one trial).
-        With ``people="known"`` the covariances are plugged in; the
-        whole-curve coverage of the 95% band for people seen in one or two
-        trials is 93.9-94.3% in their own cell and 92.4-92.7% in a new cell
+        With ``cov_uncertainty`` the estimation error of the covariance
+        elements ``theta`` is taken as ``N(0, I^-1)`` (``I`` the expected
+        information) and carried by the delta method.  For known people the
+        covariance gains ``2 J I^-1 J'`` (``J`` the derivative of the BLUPs
+        in ``theta``; Kackar and Harville 1984, doubled as in Prasad and Rao
+        1990 and Kenward and Roger 1997).  The degrees of freedom of a row's
+        covariance ``C`` (``p x p``) are moment-matched to a Wishart: ``nu =
+        p (p + 1) / sum_ab (I^-1)_ab tr(C^-1 C_a C^-1 C_b)`` (``C_a`` the
+        derivative in ``theta_a``), for which ``W_p(nu, C / nu)`` has the
+        delta method's mean square relative error; for ``p = 1`` this is
+        Satterthwaite's (1946) df, the t reference SAS ``PROC MIXED`` gives
+        predictions.  Few people or cells give few df and wider bands.  See
+        the docs' band page for the whole-curve coverage this gives
         (``benchmarks/bench_known_bands.py``).
 
         Examples
@@ -1377,12 +1504,18 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
         n_sims = integer(n_sims, "n_sims", 1)
         rng = np.random.default_rng(seed)
         mod = self.model
-        X, _, mean, cov = self._band_parts(exog, people, parameter_uncertainty)
+        X, _, mean, cov, top, cell = self._band_rows(exog, people, parameter_uncertainty)
         m, p = mean.shape
         basis = mod.basis_matrix(mod.data.t)
+        df = None
+        if cov_uncertainty:
+            if people == "new":  # one scale matrix: the fixed effects' error folded in
+                cov = self.prediction_cov(exog) if parameter_uncertainty else \
+                    np.broadcast_to(cov, (m, p, p))
+            cov, df = self._cov_uncertainty(X, top, cell, cov, parameter_uncertainty)
         Z = _bands.draw_curves(mean, cov, basis, n_sims, seed=rng,
-                               within=self._within if within else None)
-        if people == "known":  # cov holds the effects' and the fixed effects' errors
+                               within=self._within if within else None, df=df)
+        if people == "known" or cov_uncertainty:  # cov holds the fixed effects' errors
             return Z
         e = np.zeros((n_sims, m, p))
         if parameter_uncertainty:
@@ -1395,7 +1528,8 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
 
     @checked
     def prediction_band(self, exog, level=0.95, kind="pointwise", n_sims=2000, seed=None,
-                        people="new", within=True, parameter_uncertainty=True, cones=False):
+                        people="new", within=True, parameter_uncertainty=True, cones=False,
+                        cov_uncertainty=True):
         """Band for the slerp-residual curve of a new trial, pointwise or simultaneous.
 
         Parameters
@@ -1416,6 +1550,9 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
             As :meth:`simulate_curves`.
         cones : bool, default False
             Also the orientation cones.
+        cov_uncertainty : bool, default True
+            As :meth:`simulate_curves`: multivariate t control points whose
+            df allow for the estimation error of the covariances.
 
         Returns
         -------
@@ -1426,10 +1563,12 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
         Level of variation: ``people="new"`` covers the person, the
         person-by-cell and the trial levels (``Sigma_1 + Sigma_2 +
         Sigma_e``) and the fixed effects' estimation error ``x' Var(B) x``,
-        i.e. :meth:`prediction_cov`; the covariances themselves are plugged
-        in.  ``people="known"``: the trial level and the prediction error of
-        the person's (and cell's) effects given the data, about the BLUP
-        mean (see :meth:`simulate_curves`).
+        i.e. :meth:`prediction_cov`.  ``people="known"``: the trial level
+        and the prediction error of the person's (and cell's) effects given
+        the data, about the BLUP mean (see :meth:`simulate_curves`).  With
+        ``cov_uncertainty`` the estimation error of the covariances widens
+        both (a multivariate t with moment-matched df); without it the
+        covariances are plugged in.
 
         Examples
         --------
@@ -1441,7 +1580,8 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
         ((2, 15, 3), 'simultaneous')
         """
         draws = self.simulate_curves(exog, n_sims, seed=seed, within=within,
-                                     parameter_uncertainty=parameter_uncertainty, people=people)
+                                     parameter_uncertainty=parameter_uncertainty, people=people,
+                                     cov_uncertainty=cov_uncertainty)
         _, index, mean, _ = self._band_parts(exog, people, parameter_uncertainty)
         mod = self.model
         curves = mod.evaluate(mean.reshape(mean.shape[0], mod.n_control, 3))

@@ -112,6 +112,25 @@ def test_draw_curves_covariance_monte_carlo(fitted):
     assert np.all(np.abs(S - cov[:3, :3]) < 4 * sd)
 
 
+def test_draw_curves_multivariate_t_rows(fitted):
+    from scipy import stats
+
+    cov = fitted.cov_resid.to_numpy()
+    basis = np.zeros((3, 2))
+    basis[1] = [1.0, 0.0]
+    mean = np.zeros((2, 6))
+    Z = bands.draw_curves(mean, cov, basis, 20000, seed=3, df=[4.0, np.inf])
+    G = bands.draw_curves(mean, cov, basis, 20000, seed=3)
+    np.testing.assert_array_equal(Z[:, 1], G[:, 1])  # df inf: the same normals
+    # row 0: t with 4 df, scale sqrt(cov_00); a plain quadratic form is 3 F(3, 4)
+    x = Z[:, 0, 1, 0] / np.sqrt(cov[0, 0])
+    assert stats.kstest(x, stats.t(4).cdf).pvalue > 1e-3
+    q = np.einsum("sa,ab,sb->s", Z[:, 0, 1], np.linalg.inv(cov[:3, :3]), Z[:, 0, 1]) / 3
+    assert stats.kstest(q, stats.f(3, 4).cdf).pvalue > 1e-3
+    with pytest.raises(ValueError, match="df must be positive"):
+        bands.draw_curves(mean, cov, basis, 5, df=[0.0, 1.0])
+
+
 def test_simultaneous_band_whole_curve_coverage_on_the_models_own_truth(fitted):
     # 2000 new curves from the generating truth (800, 800, 400 per group); the band is
     # calibrated on n_sims = 4000 draws.  Monte Carlo sd of the coverage estimate

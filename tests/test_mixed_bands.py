@@ -16,7 +16,7 @@ def res():
 
 def test_new_person_draws_have_the_prediction_covariance(res):
     exog = pd.DataFrame({"task": ["T1"], "subject": ["nobody"]})
-    Z = res.simulate_curves(exog, 20000, seed=0, within=False)
+    Z = res.simulate_curves(exog, 20000, seed=0, within=False, cov_uncertainty=False)
     basis = res.model.basis_matrix(res.model.data.t)
     k = 5  # one interior grid point
     C = res.prediction_cov(exog)[0]  # (p, p): person + cell + trial + x'Var(B)x
@@ -100,3 +100,107 @@ def test_known_person_covariance_is_hendersons(groups):
         # without the fixed effects' error: Var(u + v | y) alone, smaller
         _, _, _, cov0 = res._band_parts(exog, "known", parameter_uncertainty=False)
         assert np.all(np.linalg.eigvalsh(cov[0] - cov0[0]) > -1e-12)
+
+
+def _dense_information(mod, covs):
+    """0.5 tr(V^-1 dV_a V^-1 dV_b) over the lower-triangle elements, from the dense N p x N p V."""
+    N, p = mod.nobs, mod.k_endog
+    Z = [(c[:, None] == np.arange(n)).astype(float) for c, n in zip(mod.group_codes, mod.n_groups)]
+    mats = [z @ z.T for z in Z] + [np.eye(N)]
+    V = sum(np.kron(M, S) for M, S in zip(mats, covs))
+    Vi = np.linalg.inv(V)
+    dV = []
+    for M in mats:
+        for a, b in zip(*np.tril_indices(p)):
+            E = np.zeros((p, p))
+            E[a, b] = E[b, a] = 1.0
+            dV.append(Vi @ np.kron(M, E))
+    return np.array([[0.5 * np.sum(A * B.T) for B in dV] for A in dV])
+
+
+def _dense_blup(res, person, cell, covs):
+    """u + v given the person's trials, C V^-1 (y - X B_hat), by dense matrices."""
+    mod = res.model
+    tr = mod.data.trials
+    Su, Sv, Se = covs
+    rows = np.flatnonzero((tr["subject"] == person).to_numpy())
+    cells = (tr["subject"] + ":" + tr["task"]).to_numpy()[rows]
+    n = len(rows)
+    V = np.kron(np.ones((n, n)), Su) + np.kron(cells[:, None] == cells[None, :], Sv) + np.kron(np.eye(n), Se)
+    C = np.kron(np.ones((1, n)), Su) + np.kron((cells == cell)[None, :].astype(float), Sv)
+    r = mod.endog.to_numpy()[rows] - mod.exog.to_numpy()[rows] @ res.params.to_numpy()
+    return C @ np.linalg.solve(V, r.ravel())
+
+
+def test_covariance_uncertainty_is_the_dense_delta_method():
+    """Known people: C + 2 J I^-1 J' and the Wishart-matched df, by dense matrices and a plain
+    loop of central differences; new people: exact derivatives (the sum of the covariances)."""
+    sr = _example_data()
+    keep = (sr.trials["subject"].isin(["S0", "S1", "S2"])
+            & ~((sr.trials["subject"] == "S0") & (sr.trials["task"] == "T2"))).to_numpy()
+    sr = orr.SlerpResiduals(sr.tangent[keep], t=sr.t, trials=sr.trials[keep].reset_index(drop=True))
+    res = MixedBezierRegression.from_formula("~ C(task)", sr, groups=["subject", "subject:task"]).fit()
+    mod, p = res.model, 3
+    covs = [res.cov_re["subject"].to_numpy(), res.cov_re["subject:task"].to_numpy(),
+            res.cov_resid.to_numpy()]
+    Finv = np.linalg.pinv(_dense_information(mod, covs), hermitian=True)
+    ii, jj = np.tril_indices(p)
+    d = np.sqrt(np.diag(covs[2]))
+
+    def wishart_df(C, D):
+        Ci = np.linalg.inv(C)
+        T = np.array([[np.trace(Ci @ Da @ Ci @ Db) for Db in D] for Da in D])
+        return p * (p + 1) / np.sum(Finv * T)
+
+    for task, cell in (("T1", "S0:T1"), ("T2", None)):  # own cell, new cell
+        exog = pd.DataFrame({"task": [task], "subject": ["S0"]})
+        X, _, _, cov, top, cell_rows = res._band_rows(exog, "known")
+        got_cov, got_nu = res._cov_uncertainty(X, top, cell_rows, cov, True)
+        D, J = [], []
+        for lev in range(3):
+            for a in range(len(ii)):
+                h = 1e-5 * d[ii[a]] * d[jj[a]]
+                E = np.zeros((p, p))
+                E[ii[a], jj[a]] = E[jj[a], ii[a]] = 1.0
+                plus, minus = list(covs), list(covs)
+                plus[lev] = covs[lev] + h * E
+                minus[lev] = covs[lev] - h * E
+                res_p, res_m = (_Covs(res, c) for c in (plus, minus))
+                D.append((plus[2] + _dense_pev(res_p, exog, "S0", cell)
+                          - minus[2] - _dense_pev(res_m, exog, "S0", cell)) / (2 * h))
+                J.append((_dense_blup(res, "S0", cell, plus) - _dense_blup(res, "S0", cell, minus)) / (2 * h))
+        J = np.array(J).T
+        want = cov[0] + 2 * J @ Finv @ J.T
+        np.testing.assert_allclose(got_cov[0], want, rtol=1e-7, atol=1e-7 * np.abs(want).max())
+        assert np.linalg.eigvalsh(got_cov[0] - cov[0]).min() > 0
+        np.testing.assert_allclose(got_nu[0], wishart_df(want, D), rtol=1e-6)
+    exog = pd.DataFrame({"task": ["T1"]})
+    X, _, _, _, top, cell_rows = res._band_rows(exog, "new")
+    C = res.prediction_cov(exog)
+    got_cov, got_nu = res._cov_uncertainty(X, top, cell_rows, C, True)
+    np.testing.assert_array_equal(got_cov, C)
+    E = []
+    for a in range(len(ii)):
+        Ea = np.zeros((p, p))
+        Ea[ii[a], jj[a]] = Ea[jj[a], ii[a]] = 1.0
+        E.append(Ea)
+    np.testing.assert_allclose(got_nu[0], wishart_df(C[0], E * 3), rtol=1e-10)
+
+
+class _Covs:
+    """A results stand-in with other covariances, for ``_dense_pev``."""
+
+    def __init__(self, res, covs):
+        self.model, self._cov = res.model, res._cov
+        self.cov_re = {"subject": pd.DataFrame(covs[0]), "subject:task": pd.DataFrame(covs[1])}
+        self.cov_resid = pd.DataFrame(covs[2])
+
+
+def test_covariance_uncertainty_widens_the_bands_and_can_be_left_out(res):
+    exog = pd.DataFrame({"task": ["T1", "T0"], "subject": ["S1", "S2"]})
+    kw = dict(kind="simultaneous", n_sims=4000, seed=2, within=False)
+    for people in ("new", "known"):
+        with_t = res.prediction_band(exog, people=people, **kw)
+        plug = res.prediction_band(exog, people=people, cov_uncertainty=False, **kw)
+        np.testing.assert_allclose(with_t.mean, plug.mean, rtol=1e-12, atol=1e-15)
+        assert np.all((with_t.upper - with_t.lower)[:, 1:-1] > (plug.upper - plug.lower)[:, 1:-1])

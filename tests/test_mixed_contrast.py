@@ -100,7 +100,7 @@ def test_pointwise_band_new_people_is_normal_quantile(fitted):
     res = fitted
     exog = pd.DataFrame({"task": ["T0", "T1"]})
     band = res.prediction_band(exog, level=0.95, kind="pointwise", n_sims=20000, seed=3,
-                               within=False)
+                               within=False, cov_uncertainty=False)
     sd = _curve_sd(res, res.prediction_cov(exog))
     mean = res.model.evaluate(res.predict(exog))
     z = stats.norm.ppf(0.975)
@@ -115,7 +115,7 @@ def test_pointwise_band_known_people(fitted):
     res = fitted
     exog = pd.DataFrame({"task": ["T0", "T1", "T0"], "subject": ["S3", "S3", "S5"]})
     band = res.prediction_band(exog, level=0.9, kind="pointwise", n_sims=20000, seed=4,
-                               within=False, people="known")
+                               within=False, people="known", cov_uncertainty=False)
     np.testing.assert_allclose(band.mean, res.model.evaluate(res.predict(exog, kind="conditional")),
                                rtol=1e-12, atol=1e-15)
     X, _ = res.model._design_for(exog)
@@ -135,7 +135,7 @@ def test_pointwise_band_known_people(fitted):
     keep = ~((sr.trials["subject"] == "S3") & (sr.trials["task"] == "T1")).to_numpy()
     res2 = MixedBezierRegression.from_formula("~ C(task)", sr.select(keep),
                                               groups=["subject", "subject:task"]).fit()
-    b2 = res2.prediction_band(new, level=0.9, n_sims=20000, seed=5, within=False, people="known")
+    b2 = res2.prediction_band(new, level=0.9, n_sims=20000, seed=5, within=False, people="known", cov_uncertainty=False)
     X, _ = res2.model._design_for(new)
     mean = X @ res2.params.to_numpy() + res2.random_effects["subject"].loc["S3"].to_numpy()
     np.testing.assert_allclose(b2.mean[0], res2.model.evaluate(mean.reshape(1, 1, 3))[0],
@@ -159,7 +159,7 @@ def test_simultaneous_band_whole_curve_coverage_new_people(fitted):
     res = fitted
     exog = pd.DataFrame({"task": ["T0"]})
     band = res.prediction_band(exog, level=0.95, kind="simultaneous", n_sims=4000, seed=6,
-                               within=False)
+                               within=False, cov_uncertainty=False)
     rng = np.random.default_rng(7)
     P = rng.multivariate_normal(res.predict(exog).reshape(3), res.prediction_cov(exog)[0], 2000)
     curves = res.model.evaluate(P.reshape(2000, 1, 3))
@@ -167,7 +167,7 @@ def test_simultaneous_band_whole_curve_coverage_new_people(fitted):
     # Monte Carlo sd about 0.006 (2000 curves, 4000 draws for the critical value)
     assert abs(cover - 0.95) <= 0.015
     pw = res.prediction_band(exog, level=0.95, kind="pointwise", n_sims=4000, seed=6,
-                             within=False)
+                             within=False, cov_uncertainty=False)
     assert pw.contains(curves).mean() < cover - 0.02
 
 
