@@ -50,7 +50,8 @@ except ImportError as err:  # pragma: no cover - depends on the environment
 from orientreg import bezier
 from orientreg import _errors
 from orientreg import diagnostics as dg
-from orientreg._ragged import QUAT_COLUMNS
+from orientreg._ragged import QUAT_COLUMNS, curve_distance
+from orientreg._render import render_summaries
 from orientreg._validation import align_trials, check_n_points, integer
 from orientreg._design import formula_columns, formula_design
 from orientreg.mixed import MixedBezierRegression, MixedBezierRegressionResults
@@ -978,8 +979,8 @@ def _pass_curve_errors(part, table, spec, n_points, degree, basis, n_knots, para
 
     P = bezier.fit_curves(Z, degree, t=t, basis=basis, n_knots=n_knots)
     fitted = (X @ params).reshape(len(X), -1, 3)
-    return np.column_stack([bezier.curve_distance(Z, ev(P)), bezier.curve_distance(Z, ev(fitted)),
-                            bezier.curve_distance(Z), bezier.curve_distance(Z, ev(mean))])
+    return np.column_stack([curve_distance(Z, ev(P)), curve_distance(Z, ev(fitted)),
+                            curve_distance(Z), curve_distance(Z, ev(mean))])
 
 
 class DaskBezierRegressionResults(BezierRegressionResults):
@@ -1198,10 +1199,4 @@ def report_tables(path, trial="trial", time="time", quat=QUAT_COLUMNS, subject="
     note = (f"orientreg report on {path} ({dts.n_trials} trials, {dts.frame.npartitions} "
             "partitions, dask): Table 1 only; the MANOVA, the preferred model and the "
             "figures need the in-memory path (a CSV --data).")
-    out = []
-    for tab in tables:
-        smry = tab.summary()
-        out.append(smry.as_latex() if fmt == "latex" else smry.as_html() if fmt == "html"
-                   else smry.as_text())
-    sep = "\n\n" if fmt != "html" else "\n<br>\n"
-    return note + sep + sep.join(out) + "\n"
+    return render_summaries(note, [tab.summary() for tab in tables], fmt)
