@@ -993,12 +993,20 @@ class Report(Display):
                 "Den DF": t["df_denom"].map(lambda x: f"{float(x):g}"),
                 "Pr > F": t["pvalue"].map(lambda x: format_or_blank(float(x), "{:.4g}")),
                 "level": t["level"].astype(str),
+                "method": (t["method"] if "method" in t else pd.Series("GLS", index=t.index)).astype(str),
             }, index=t.index)
             blocks.append(("p", f"Wald tests of {m['test_formula']} (same groups): each term "
                                 "adjusted for the others; F with containment degrees of freedom "
                                 "of the level the term varies at, so a person-level covariate has "
                                 "about n_subjects - k denominator df, not n_trials - k."))
             blocks.append(("table", Table(f, "Mixed-model Wald tests of terms", "Term")))
+            other = f.index[f["method"] != "GLS"].tolist()
+            if other:
+                blocks.append(("p", f"method: {', '.join(map(str, other))} tested by "
+                                    f"{f.loc[other[0], 'method']}, the Hotelling regression of "
+                                    f"the person means on the person-level columns: the "
+                                    f"{self.subject} covariance is on the boundary, and the GLS "
+                                    "test would inherit its truncation (conservative)."))
             if t["pvalue"].isna().any():
                 blocks.append(("p", "A blank p-value: too few units at the term's level for "
                                     "the F approximation (Den DF <= 0)."))

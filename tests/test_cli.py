@@ -335,6 +335,10 @@ def test_report_mixed_section_in_every_format(tmp_path):
         assert "variance decomposition" in out and "replicate (residual)" in out
         assert f"{sd[0, 0]:.3f}" in out and "Mixed-model Wald tests" in out
         assert "height" in out and "C(job (kind))" in out and 'Q("' not in out
+        # the test each term got (GLS, or the person means on the boundary)
+        assert "method" in out and tests.table.loc[quote_name("height"), "method"] in out
+        assert ("the Hotelling regression of the person means" in out) == \
+            (tests.table.loc[quote_name("height"), "method"] != "GLS")
     # a report without the covariates says so; mixed=False leaves the section out
     rep2 = run_report(_tiny_frame(seed=1), degrees=(2,), n_points=15, cv=(), mixed=False)
     assert rep2.mixed is None and "variance decomposition" not in rep2.render("text")
