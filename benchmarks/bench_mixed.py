@@ -47,8 +47,22 @@ def _cov(rng, sd, rho=0.4):
     return (C / np.outer(d, d)) * np.outer(sd, sd)
 
 
-def simulate_study(n_subj, n_task, n_rep, rng, covs, degree=2, single=0.0):
-    """SlerpResiduals whose least-squares control points follow the nested model."""
+def person_effects(rng, S, n, tails=None):
+    """``n`` person effects of covariance ``S``: Gaussian, or t with ``tails`` df scaled to ``S``."""
+    if tails is None:
+        return rng.multivariate_normal(np.zeros(S.shape[0]), S, n)
+    return (rng.standard_t(tails, (n, S.shape[0])) / np.sqrt(tails / (tails - 2))) @ np.linalg.cholesky(S).T
+
+
+def simulate_study(n_subj, n_task, n_rep, rng, covs, degree=2, single=0.0, tails=None, effect=0.0,
+                   return_control_points=False):
+    """SlerpResiduals whose least-squares control points follow the nested model.
+
+    ``single``: the share of cells that keep one replicate; ``tails``: t
+    person effects (:func:`person_effects`); ``effect``: a person-level
+    ``height`` effect (per unit of ``height - 1.7``, on every coordinate);
+    ``return_control_points``: also the simulated control points ``Y``.
+    """
     Su, Sv, Se = covs
     p = Su.shape[0]
     s, t, r = (a.ravel() for a in np.meshgrid(np.arange(n_subj), np.arange(n_task), np.arange(n_rep),
@@ -58,13 +72,16 @@ def simulate_study(n_subj, n_task, n_rep, rng, covs, degree=2, single=0.0):
         s, t, r = s[~drop], t[~drop], r[~drop]
     cell = s * n_task + t
     task_mean = rng.normal(0.0, 0.2, (n_task, p))
-    Y = (task_mean[t] + rng.multivariate_normal(np.zeros(p), Su, n_subj)[s]
+    Y = (task_mean[t] + person_effects(rng, Su, n_subj, tails)[s]
          + rng.multivariate_normal(np.zeros(p), Sv, n_subj * n_task)[cell]
          + rng.multivariate_normal(np.zeros(p), Se, len(s)))
+    height = rng.normal(1.7, 0.1, n_subj)
+    Y = Y + effect * (height[s] - 1.7)[:, None]
     Bm = bezier.design_matrix(GRID, degree)  # (n_points, d - 1)
     Z = np.einsum("fm,nmc->nfc", Bm, Y.reshape(len(s), degree - 1, 3))
-    trials = pd.DataFrame({"subject": s, "task": t, "height": rng.normal(1.7, 0.1, n_subj)[s]})
-    return orr.SlerpResiduals(Z, t=GRID, trials=trials)
+    trials = pd.DataFrame({"subject": s, "task": t, "height": height[s]})
+    sr = orr.SlerpResiduals(Z, t=GRID, trials=trials)
+    return (sr, Y) if return_control_points else sr
 
 
 def grasp_covs(rng, p=3):

@@ -40,33 +40,15 @@ import pandas as pd  # noqa: E402
 from scipy import stats  # noqa: E402
 
 import orientreg as orr  # noqa: E402
-from orientreg import bezier  # noqa: E402
 
-from bench_mixed import GRID, grasp_covs  # noqa: E402
+from bench_mixed import grasp_covs, simulate_study  # noqa: E402
 
 FORMULA = "~ C(task) + height"
 
 
-def study(rng, n_subj, covs, n_task=6, n_rep=2, single=0.0, tails=None, effect=0.0):
-    Su, Sv, Se = covs
-    p = Su.shape[0]
-    s, t, r = (a.ravel() for a in np.meshgrid(np.arange(n_subj), np.arange(n_task), np.arange(n_rep),
-                                              indexing="ij"))
-    if single:
-        drop = (rng.random(n_subj * n_task) < single)[s * n_task + t] & (r > 0)
-        s, t, r = s[~drop], t[~drop], r[~drop]
-    if tails is None:
-        u = rng.multivariate_normal(np.zeros(p), Su, n_subj)
-    else:
-        u = (rng.standard_t(tails, (n_subj, p)) / np.sqrt(tails / (tails - 2))) @ np.linalg.cholesky(Su).T
-    h = rng.normal(1.7, 0.1, n_subj)
-    task_mean = rng.normal(0.0, 0.2, (n_task, p))
-    Y = (task_mean[t] + u[s] + effect * (h[s] - 1.7)[:, None]
-         + rng.multivariate_normal(np.zeros(p), Sv, n_subj * n_task)[s * n_task + t]
-         + rng.multivariate_normal(np.zeros(p), Se, len(s)))
-    Z = bezier.design_matrix(GRID, 2)[None, :, 0, None] * Y[:, None, :]
-    trials = pd.DataFrame({"subject": s, "task": t, "height": h[s]})
-    return orr.SlerpResiduals(Z, t=GRID, trials=trials), Y
+def study(rng, n_subj, covs, n_task=6, n_rep=2, **kw):
+    """A study and its control points (:func:`bench_mixed.simulate_study`)."""
+    return simulate_study(n_subj, n_task, n_rep, rng, covs, return_control_points=True, **kw)
 
 
 def exact_pvalue(sr, Y):

@@ -34,3 +34,28 @@ def opensim_run():
         return json.loads(proc.stdout.strip().splitlines()[-1])
 
     return run
+
+
+@pytest.fixture
+def dense_information():
+    """The expected ML information of a mixed model's covariances, by dense matrices:
+    ``0.5 tr(V^-1 dV_a V^-1 dV_b)`` over the lower-triangle elements of each level's
+    covariance (``covs``: one per grouping term, then the residual), from the
+    ``N p x N p`` covariance of all trials (the oracle of ``orientreg._reml.information``)."""
+    import numpy as np
+
+    def information(mod, covs):
+        N, p = mod.nobs, mod.k_endog
+        Z = [(c[:, None] == np.arange(n)).astype(float) for c, n in zip(mod.group_codes, mod.n_groups)]
+        mats = [z @ z.T for z in Z] + [np.eye(N)]
+        V = sum(np.kron(M, S) for M, S in zip(mats, covs))
+        Vi = np.linalg.inv(V)
+        dV = []
+        for M in mats:
+            for a, b in zip(*np.tril_indices(p)):
+                E = np.zeros((p, p))
+                E[a, b] = E[b, a] = 1.0
+                dV.append(Vi @ np.kron(M, E))
+        return np.array([[0.5 * np.sum(A * B.T) for B in dV] for A in dV])
+
+    return information

@@ -384,7 +384,7 @@ def test_boundary_covariance_reported():
 
 
 @pytest.mark.parametrize("nested", [True, False])
-def test_information_equals_dense_trace_formula(nested):
+def test_information_equals_dense_trace_formula(nested, dense_information):
     """Expected ML information 0.5 tr(V^-1 dV_a V^-1 dV_b) against the dense N p x N p one."""
     from orientreg._reml import information as _information
 
@@ -392,23 +392,7 @@ def test_information_equals_dense_trace_formula(nested):
     groups = ["subject", "subject:task"] if nested else ["subject"]
     mod = MixedBezierRegression.from_formula(FORMULA, sr, groups=groups)
     F = _information(mod._stats, Su, Sv if nested else None, Se)
-    N = mod.nobs
-    Zu = (mod.group_codes[0][:, None] == np.arange(mod.n_groups[0])).astype(float)
-    mats = [Zu @ Zu.T]
-    V = np.kron(mats[0], Su) + np.kron(np.eye(N), Se)
-    if nested:
-        Zv = (mod.group_codes[1][:, None] == np.arange(mod.n_groups[1])).astype(float)
-        mats.append(Zv @ Zv.T)
-        V += np.kron(mats[1], Sv)
-    mats.append(np.eye(N))
-    Vi = np.linalg.inv(V)
-    dV = []
-    for Mz in mats:
-        for a, b in zip(*np.tril_indices(P)):
-            E = np.zeros((P, P))
-            E[a, b] = E[b, a] = 1.0
-            dV.append(Vi @ np.kron(Mz, E))
-    dense = np.array([[0.5 * np.sum(A * B.T) for B in dV] for A in dV])
+    dense = dense_information(mod, [Su, Sv, Se] if nested else [Su, Se])
     np.testing.assert_allclose(F, dense, rtol=1e-10, atol=1e-10 * np.abs(dense).max())
 
 

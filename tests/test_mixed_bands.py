@@ -102,22 +102,6 @@ def test_known_person_covariance_is_hendersons(groups):
         assert np.all(np.linalg.eigvalsh(cov[0] - cov0[0]) > -1e-12)
 
 
-def _dense_information(mod, covs):
-    """0.5 tr(V^-1 dV_a V^-1 dV_b) over the lower-triangle elements, from the dense N p x N p V."""
-    N, p = mod.nobs, mod.k_endog
-    Z = [(c[:, None] == np.arange(n)).astype(float) for c, n in zip(mod.group_codes, mod.n_groups)]
-    mats = [z @ z.T for z in Z] + [np.eye(N)]
-    V = sum(np.kron(M, S) for M, S in zip(mats, covs))
-    Vi = np.linalg.inv(V)
-    dV = []
-    for M in mats:
-        for a, b in zip(*np.tril_indices(p)):
-            E = np.zeros((p, p))
-            E[a, b] = E[b, a] = 1.0
-            dV.append(Vi @ np.kron(M, E))
-    return np.array([[0.5 * np.sum(A * B.T) for B in dV] for A in dV])
-
-
 def _dense_blup(res, person, cell, covs):
     """u + v given the person's trials, C V^-1 (y - X B_hat), by dense matrices."""
     mod = res.model
@@ -132,7 +116,7 @@ def _dense_blup(res, person, cell, covs):
     return C @ np.linalg.solve(V, r.ravel())
 
 
-def test_covariance_uncertainty_is_the_dense_delta_method():
+def test_covariance_uncertainty_is_the_dense_delta_method(dense_information):
     """Known people: C + 2 J I^-1 J' and the Wishart-matched df, by dense matrices and a plain
     loop of central differences; new people: exact derivatives (the sum of the covariances)."""
     sr = _example_data()
@@ -143,7 +127,7 @@ def test_covariance_uncertainty_is_the_dense_delta_method():
     mod, p = res.model, 3
     covs = [res.cov_re["subject"].to_numpy(), res.cov_re["subject:task"].to_numpy(),
             res.cov_resid.to_numpy()]
-    Finv = np.linalg.pinv(_dense_information(mod, covs), hermitian=True)
+    Finv = np.linalg.pinv(dense_information(mod, covs), hermitian=True)
     ii, jj = np.tril_indices(p)
     d = np.sqrt(np.diag(covs[2]))
 
