@@ -449,7 +449,7 @@ def test_split_plot_bad_groups():
         curve_test(sr, "~ C(f)", "C(f)", groups=["s", "task"], n_perm=50)
     with pytest.raises(ValueError, match="nested list of two grouping terms"):
         curve_test(sr, "~ C(f)", "C(f)", groups=["s", "s:task", "rep"], n_perm=50)
-    with pytest.raises(ValueError, match="names \\['nope'\\]"):
+    with pytest.raises(ValueError, match="names column\\(s\\) \\['nope'\\]"):
         curve_test(sr, "~ C(f)", "C(f)", groups=["s", "s:nope"], n_perm=50)
     # two people with two cells each: 4 permutations
     few = SlerpResiduals(sr.tangent[:16], trials=sr.trials.iloc[:16])
@@ -460,3 +460,11 @@ def test_split_plot_bad_groups():
     b = curve_test(sr, "~ C(f)", "C(f)", groups=["s", "s:task"], n_perm=50, seed=1)
     np.testing.assert_allclose(a.statistic, b.statistic, rtol=1e-10)
     assert a.df_resid == b.df_resid == 30
+
+
+def test_contrast_curves_keep_their_old_imports():
+    """The contrast half moved to orientreg.contrast; curvetest re-exports it."""
+    from orientreg import contrast
+
+    for name in ("contrast_curve", "results_contrast_curve", "ContrastCurve"):
+        assert getattr(curvetest, name) is getattr(contrast, name)
