@@ -6,12 +6,13 @@ curves on 11 points as ``bench_clustered.py``), a null factor ``g`` with
 studies in which it is rejected at 5%.
 
 (a) Independent trials (``--iid``): ``N`` trials, ``g`` balanced over them,
-    control points ``N(mu, Sigma_e)``.  Forms: the package's default
-    ``F = W / J`` on ``(J, N - k)`` (statsmodels' ``wald_test``); the same
-    ``W`` with the Hotelling / McKeon F (``orientreg.mixed.wald_f`` with
-    ``nu = N - k``: Hotelling's T2 for one column, exact here; McKeon's
-    approximation for several); and ``mv_test`` (Wilks, exact for one
-    column, Rao's F otherwise).
+    control points ``N(mu, Sigma_e)``.  Forms: ``F = W / J`` on
+    ``(J, N - k)`` (statsmodels' ``wald_test``, the package's form before
+    issue 24); the same ``W`` with the Hotelling / McKeon F
+    (``orientreg.results.wald_f`` with ``nu = N - k``: Hotelling's T2 for
+    one column, exact here; McKeon's approximation for several; the
+    package's ``wald_test_terms()`` since); and ``mv_test`` (Wilks, exact
+    for one column, Rao's F otherwise).
 (b) People (default): ``G`` people x 6 trials, person effects (covariance
     ``Sigma_1``) and trial noise (``Sigma_e``, equal sizes), ``g`` a
     person-level factor (people balanced over its levels).  Forms:
@@ -33,10 +34,11 @@ import warnings
 
 import numpy as np
 import pandas as pd
+from scipy import stats
 from statsmodels.multivariate.multivariate_ols import MultivariateLS
 
 import orientreg as orr
-from orientreg.mixed import wald_f
+from orientreg.results import wald_f
 
 GRID = np.linspace(0.0, 1.0, 11)
 B1 = 2.0 * GRID * (1.0 - GRID)
@@ -52,11 +54,19 @@ def iid_pvalues(rng, n, levels):
     g = np.arange(n) % levels
     P = np.array([0.05, 0.4, 0.1]) + rng.multivariate_normal(np.zeros(3), SE, n)
     res = orr.BezierRegression.from_formula("~ C(g)", _residuals(P, pd.DataFrame({"g": g})), degree=2).fit()
-    row = res.wald_test_terms().table.loc["C(g)"]
-    J, nu = int(row["df_constraint"]), res.df_resid
-    W = row["statistic"] * J
+    W, J = _wald(res, "C(g)")
+    nu = res.df_resid
     wilks = res.mv_test()["C(g)"]["stat"].loc["Wilks' lambda", "Pr > F"]
-    return [row["pvalue"], wald_f(W, J // 3, 3, nu)[2], wilks]
+    return [stats.f.sf(W / J, J, nu), wald_f(W, J // 3, 3, nu)[2], wilks]
+
+
+def _wald(res, prefix):
+    """Wald statistic ``W`` and ``J`` of the columns starting with ``prefix``, over all coordinates."""
+    names = res.model.exog_names
+    cols = [i for i, n in enumerate(names) if n.startswith(prefix)]
+    sel = [r * len(names) + i for r in range(3) for i in cols]
+    theta = res.params.to_numpy()[cols].T.ravel()
+    return float(theta @ np.linalg.solve(res.cov_params().to_numpy()[np.ix_(sel, sel)], theta)), len(sel)
 
 
 def people_pvalues(rng, n_people, levels, per_person=6):
@@ -71,7 +81,7 @@ def people_pvalues(rng, n_people, levels, per_person=6):
         row = fit(cov_type="cluster", cov_kwds={"groups": "subject"}).wald_test_terms().table.loc["C(g)"]
         htz = fit(cov_type="cluster-cr2", cov_kwds={"groups": "subject"}).wald_test_terms().table
     J = int(row["df_constraint"])
-    W = row["statistic"] * J
+    W = row["statistic"] * J  # robust covariance: the statistic is W / J
     means = pd.DataFrame(P).groupby(s).mean()
     X = pd.get_dummies(pd.Series(grp, name="g").astype(str), drop_first=True, dtype=float)
     X.insert(0, "Intercept", 1.0)

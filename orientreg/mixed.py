@@ -44,7 +44,7 @@ from orientreg._base import (ControlPointResults, DesignModel, TrajectoryPredict
 from orientreg.contrast import results_contrast_curve
 from orientreg.model import BezierRegression
 from orientreg.residuals import SlerpResiduals
-from orientreg.results import MarginalityWarning, term_hypotheses
+from orientreg.results import MarginalityWarning, term_hypotheses, wald_f
 
 __all__ = ["MixedBezierRegression", "MixedBezierRegressionResults", "MixedSpec"]
 
@@ -1517,42 +1517,6 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
         curves = mod.evaluate(mean.reshape(mean.shape[0], mod.n_control, 3))
         return _bands.band_from_draws(curves, draws, mod.data.t, level=level, kind=kind,
                                       cones=cones, index=index)
-
-
-def wald_f(W, r, p, nu):
-    """F approximation of a multivariate Wald statistic: ``(F, df_denom, pvalue)``.
-
-    ``W`` tests ``r`` rows of coefficients over ``p`` responses with a
-    covariance estimated on ``nu`` degrees of freedom, so that ``W / nu`` is a
-    Hotelling-Lawley trace.  One row (or one response): Hotelling's T2,
-    ``F = W (nu - p + 1) / (r p nu)`` on ``(r p, nu - p + 1)``, exact for a
-    balanced normal design.  Several rows: McKeon's (1974) approximation of the
-    Hotelling-Lawley trace (statsmodels' and SAS's), with ``m = (nu - p - 1) / 2``,
-    ``b = (p + 2m)(r + 2m) / (2 (2m + 1)(m - 1))``, ``c = (2 + (p r + 2) / (b - 1)) / (2m)``,
-    ``F = (W / nu) / c (4 + (p r + 2) / (b - 1)) / (p r)`` on
-    ``(p r, 4 + (p r + 2) / (b - 1))``; where ``m <= 1`` it is undefined and the
-    Hotelling form is used (conservative).  The p-value is NaN when
-    ``nu < p``.
-
-    Examples
-    --------
-    >>> F, d2, pv = wald_f(12.0, 1, 3, 20)
-    >>> round(F, 4), d2
-    (3.6, 18.0)
-    """
-    q = r * p
-    d2 = nu - p + 1
-    m = (nu - p - 1) / 2.0
-    if r > 1 and p > 1 and m > 1:
-        b = (p + 2 * m) * (r + 2 * m) / (2 * (2 * m + 1) * (m - 1))
-        c = (2 + (q + 2) / (b - 1)) / (2 * m)
-        d2 = 4 + (q + 2) / (b - 1)
-        F = (W / nu) / c * d2 / q
-        return float(F), float(d2), float(stats.f.sf(F, q, d2))
-    if d2 <= 0:
-        return float(W / q), float(d2), float("nan")
-    F = W * d2 / (q * nu)
-    return float(F), float(d2), float(stats.f.sf(F, q, d2))
 
 
 class WaldTestTerms(FrameDisplay):

@@ -84,6 +84,42 @@ def _marginality_problems(design_info, names):
             out[name] = bad
     return out
 
+def wald_f(W, r, p, nu):
+    """F approximation of a multivariate Wald statistic: ``(F, df_denom, pvalue)``.
+
+    ``W`` tests ``r`` rows of coefficients over ``p`` responses with a
+    covariance estimated on ``nu`` degrees of freedom, so that ``W / nu`` is a
+    Hotelling-Lawley trace.  One row (or one response): Hotelling's T2,
+    ``F = W (nu - p + 1) / (r p nu)`` on ``(r p, nu - p + 1)``, exact for a
+    balanced normal design.  Several rows: McKeon's (1974) approximation of the
+    Hotelling-Lawley trace (statsmodels' and SAS's), with ``m = (nu - p - 1) / 2``,
+    ``b = (p + 2m)(r + 2m) / (2 (2m + 1)(m - 1))``, ``c = (2 + (p r + 2) / (b - 1)) / (2m)``,
+    ``F = (W / nu) / c (4 + (p r + 2) / (b - 1)) / (p r)`` on
+    ``(p r, 4 + (p r + 2) / (b - 1))``; where ``m <= 1`` it is undefined and the
+    Hotelling form is used (conservative).  The p-value is NaN when
+    ``nu < p``.
+
+    Examples
+    --------
+    >>> F, d2, pv = wald_f(12.0, 1, 3, 20)
+    >>> round(F, 4), d2
+    (3.6, 18.0)
+    """
+    q = r * p
+    d2 = nu - p + 1
+    m = (nu - p - 1) / 2.0
+    if r > 1 and p > 1 and m > 1:
+        b = (p + 2 * m) * (r + 2 * m) / (2 * (2 * m + 1) * (m - 1))
+        c = (2 + (q + 2) / (b - 1)) / (2 * m)
+        d2 = 4 + (q + 2) / (b - 1)
+        F = (W / nu) / c * d2 / q
+        return float(F), float(d2), float(stats.f.sf(F, q, d2))
+    if d2 <= 0:
+        return float(W / q), float(d2), float("nan")
+    F = W * d2 / (q * nu)
+    return float(F), float(d2), float(stats.f.sf(F, q, d2))
+
+
 def term_hypotheses(design_info, exog_names, typ, metric, skip_intercept_test=False, warn=True,
                     stacklevel=4):
     """``[name, L]`` per formula term: the rows ``L`` (r, k) of the hypothesis ``L B = 0``.
@@ -540,11 +576,20 @@ class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPoint
         For a term with ``q`` design columns the hypothesis is ``L B = 0``
         for all ``p`` response columns at once (``q p`` constraints), tested
         with the covariance of ``fit(cov_type=...)``, cross-response blocks
-        included: ``F = W / J`` with ``W`` the Wald statistic and ``J`` the
-        rank of the constraints' covariance, on ``(J, df_resid_inference)``
-        degrees of freedom, as statsmodels' ``wald_test`` (for cluster
-        covariance ``df_denom = G - 1``, ``G`` the number of clusters, the
-        smaller for two-way).
+        included.  With the default nonrobust covariance ``W / df_resid``
+        (``W`` the Wald statistic) is the Hotelling-Lawley trace, referred to
+        Hotelling's T2 for one column (``F = W (nu - p + 1) / (p nu)`` on
+        ``(p, nu - p + 1)``, exact for normal trials) and to McKeon's F for
+        several (:func:`wald_f`; equal to statsmodels' MANOVA row).  With
+        a robust covariance: ``F = W / J``, ``J`` the rank of the
+        constraints' covariance, on ``(J, df_resid_inference)`` degrees of
+        freedom, as statsmodels' ``wald_test`` (for cluster covariance
+        ``df_denom = G - 1``, ``G`` the number of clusters, the smaller for
+        two-way).  ``F = W / J`` on ``(J, N - k)`` with the nonrobust
+        covariance (the form used before) rejected a null factor in 11.8-14.8%
+        of studies at 5% with 12 independent trials, 6.8-9.0% with 24;
+        Hotelling / McKeon 4.2-6.8% (``benchmarks/bench_fixed_wald.py
+        --iid``).
 
         Parameters
         ----------
@@ -617,6 +662,9 @@ class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPoint
                 rows.append([np.nan, np.nan, 0, df_denom])
             elif self.cov_type == "cluster-cr2" and J == R.shape[0]:
                 F, d2, pv, _ = compat.htz_test(mod.exog.to_numpy(), self._cluster_codes, R, theta, V)
+                rows.append([F, pv, J, d2])
+            elif self.cov_type == "nonrobust" and J == R.shape[0]:
+                F, d2, pv = wald_f(float(theta @ np.linalg.solve(C, theta)), L.shape[0], p, df_denom)
                 rows.append([F, pv, J, d2])
             else:
                 F = float(theta @ np.linalg.pinv(C) @ theta) / J

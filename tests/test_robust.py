@@ -221,18 +221,33 @@ def test_wald_test_terms_against_numpy(study):
     assert list(res.wald_test_terms(skip_intercept_test=True).table.index)[0] == "C(pod)"
 
 
-def test_wald_test_terms_nonrobust_uses_df_resid(study):
+def test_wald_test_terms_nonrobust_is_the_hotelling_lawley_f(study):
+    """Trials independent: W / df_resid is the Hotelling-Lawley trace, so the F is statsmodels'
+    MANOVA row (Hotelling's T2 for one column, McKeon's F for several)."""
+    from statsmodels.multivariate.multivariate_ols import MultivariateLS
+
     res = BezierRegression.from_formula("~ C(pod) + height", study, degree=2).fit()
     tab = res.wald_test_terms().table
-    assert (tab["df_denom"] == res.df_resid).all()
-    # single response column and one constraint: F = t^2 of statsmodels OLS... per coordinate
-    # the joint version over 3 coordinates equals the plain Wald with Sigma (x) (X'X)^-1
+    X = res.model.exog
+    ols = MultivariateLS(res.model.endog.to_numpy(), X.to_numpy()).fit()
+    names = list(X.columns)
+    for term, cols in (("height", ["height"]), ("C(pod)", ["C(pod)[T.p2]", "C(pod)[T.p3]"])):
+        L = np.zeros((len(cols), len(names)))
+        L[np.arange(len(cols)), [names.index(c) for c in cols]] = 1.0
+        hl = ols.mv_test([[term, L, None]])[term]["stat"].loc["Hotelling-Lawley trace"]
+        np.testing.assert_allclose(tab.loc[term, "statistic"], hl["F Value"], rtol=1e-10)
+        np.testing.assert_allclose(tab.loc[term, "df_denom"], hl["Den DF"], rtol=1e-12)
+        np.testing.assert_allclose(tab.loc[term, "pvalue"], hl["Pr > F"], rtol=1e-9)
+        assert tab.loc[term, "df_constraint"] == 3 * len(cols) == hl["Num DF"]
+    # one column: Hotelling's T2, F = W (nu - p + 1) / (p nu) on (p, nu - p + 1), W by hand
     V = res.cov_params().to_numpy()
     j = res.model.exog_names.index("height")
     sel = [r * len(res.model.exog_names) + j for r in range(3)]
     theta = res.params.loc["height"].to_numpy()
-    F = theta @ np.linalg.solve(V[np.ix_(sel, sel)], theta) / 3
-    np.testing.assert_allclose(tab.loc["height", "statistic"], F, rtol=1e-10)
+    W = theta @ np.linalg.solve(V[np.ix_(sel, sel)], theta)
+    nu = res.df_resid
+    np.testing.assert_allclose(tab.loc["height", "statistic"], W * (nu - 2) / (3 * nu), rtol=1e-10)
+    assert tab.loc["height", "df_denom"] == nu - 2
 
 
 def test_wald_rank_deficient_warns(study):
