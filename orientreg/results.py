@@ -50,6 +50,23 @@ def wald_f(W, r, p, nu):
     Hotelling form is used (conservative).  The p-value is NaN when
     ``nu < p``.
 
+    Parameters
+    ----------
+    W : float
+        The Wald statistic.
+    r : int
+        Rows of the hypothesis (design columns of the term).
+    p : int
+        Response coordinates.
+    nu : float
+        Degrees of freedom of the covariance estimate (``df_resid``, or the
+        containment df of a mixed model's level).
+
+    Returns
+    -------
+    F, df_denom, pvalue : float
+        On ``(r p, df_denom)`` degrees of freedom.
+
     Examples
     --------
     >>> F, d2, pv = wald_f(12.0, 1, 3, 20)
