@@ -22,7 +22,8 @@ from scipy import stats
 from orientreg import _synthesis as synth
 from orientreg._design import MarginalityWarning, term_hypotheses
 from orientreg._display import SummaryDisplay
-from orientreg._base import ControlPointResults, TrajectoryPrediction, check_n_frames, median_max
+from orientreg._base import (ControlPointResults, TrajectoryPrediction, check_n_frames, header_rows,
+                             median_max, summary_header)
 from orientreg._ragged import curve_distance, layout
 from orientreg._validation import first_ids, integer
 from orientreg import compat
@@ -96,6 +97,28 @@ class MVTestResults(SummaryDisplay, compat.MultivariateTestResults):
     ``repr``, as HTML tables in a notebook (statsmodels' own class has no HTML form, so
     a notebook showed a bare repr).
     """
+
+    def __init__(self, results, endog_names, exog_names, header=None):
+        super().__init__(results, endog_names, exog_names)
+        self._header = header
+
+    def summary(self, show_contrast_L=False, show_transform_M=False, show_constant_C=False):
+        """statsmodels' summary of the tests, after the header of the fitted model.
+
+        Parameters are those of statsmodels' ``MultivariateTestResults.summary``.
+
+        Returns
+        -------
+        statsmodels.iolib.summary2.Summary
+
+        Examples
+        --------
+        >>> print(_example_results().mv_test().summary())  # doctest: +ELLIPSIS
+                     BezierRegression MANOVA...
+        Method:            MANOVA...
+        """
+        base = super().summary(show_contrast_L, show_transform_M, show_constant_C)
+        return base if self._header is None else compat.summary2_header(base, *self._header)
 
     def __repr__(self):
         return self._text()
@@ -457,6 +480,7 @@ class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPoint
                 f"MANOVA needs at least as many residual degrees of freedom as response "
                 f"columns ({p}); this fit has {self.df_resid}"
             )
+        given = hypotheses is not None
         if hypotheses is None:
             hypotheses = [[n, L, None] for n, L in self._term_hypotheses(typ, skip_intercept_test)]
             empty = [n for n, L, _ in hypotheses if np.asarray(L).shape[0] == 0]
@@ -468,7 +492,11 @@ class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPoint
         elif typ is not None:
             raise ValueError("give hypotheses or typ, not both")
         mv = self._sm.mv_test(hypotheses)
-        return MVTestResults(mv.results, mv.endog_names, mv.exog_names)
+        method = ("MANOVA (given hypotheses)" if given else
+                  {None: "MANOVA", 2: "MANOVA (Type II)", 3: "MANOVA (Type III)"}.get(typ, "MANOVA"))
+        header = (f"{type(mod).__name__} MANOVA", header_rows(self, method),
+                  [("No. Observations:", self.nobs), ("Df Residuals:", self.df_resid)])
+        return MVTestResults(mv.results, mv.endog_names, mv.exog_names, header=header)
 
     def wald_test_terms(self, skip_intercept_test=False, typ=None):
         """Joint Wald F test of each formula term over all control-point coordinates.
@@ -600,42 +628,20 @@ class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPoint
         approx, this, slerp, null = self._curve_error_figures()
         k = mod.n_control
         smry = compat.Summary()
-        dep = f"P1..P{k} (x, y, z)" if k > 1 else "P1 (x, y, z)"
-        gleft = [
-            ("Dep. Variable:", [dep]),
-            ("Formula:", [mod.formula if mod.formula is not None else "(design matrix)"]),
-            ("Model:", [type(mod).__name__]),
-            ("Method:", ["Least Squares"]),
-            ("Basis:", [f"{mod.basis}, degree {mod.degree}" + (f", knots {mod.n_knots}" if mod.n_knots is not None else "")]),
-            ("Covariance Type:", [self.cov_type]),
-            ("Date:", None),
-            ("Time:", None),
-        ]
-        gright = [
-            ("No. Observations:", [str(self.nobs)]),
-            ("Df Residuals:", [str(self.df_resid)]),
-            ("Df Model:", [str(self.df_model)]),
-            ("Control points:", [str(k)]),
-            ("Speed:", [str(mod.data.speed)]),
-            ("Trial grid:", [f"{mod.data.n_points} points"]),
-        ]
-        smry.add_table_2cols(
-            self, gleft=gleft, gright=gright, yname=dep, xname=mod.exog_names,
-            title=title or f"{type(mod).__name__} Results",
-        )
+        summary_header(smry, self, "Least Squares", [("Covariance Type:", self.cov_type)], [
+            ("No. Observations:", self.nobs),
+            ("Df Residuals:", self.df_resid),
+            ("Df Model:", self.df_model),
+            ("Control points:", k),
+            ("Speed:", mod.data.speed),
+            ("Trial grid:", f"{mod.data.n_points} points"),
+        ], title=title, date=True)
         # the rows of the paper's Table 1 (orientreg.diagnostics.error_table)
-        fit_left = [
-            ("Approximation:", [f"{approx:.4f}"]),
-            ("This model:", [f"{this:.4f}"]),
-        ]
-        fit_right = [
-            (f"Slerp - {str(mod.data.speed).capitalize()}:", [f"{slerp:.4f}"]),
-            ("Null:", [f"{null:.4f}"]),
-        ]
-        smry.add_table_2cols(
-            self, gleft=fit_left, gright=fit_right, yname=dep, xname=mod.exog_names,
-            title="Curve error: median over trials of max over time (radians)",
-        )
+        compat.summary_header(
+            smry, "Curve error: median over trials of max over time (radians)",
+            [("Approximation:", f"{approx:.4f}"), ("This model:", f"{this:.4f}")],
+            [(f"Slerp - {str(mod.data.speed).capitalize()}:", f"{slerp:.4f}"),
+             ("Null:", f"{null:.4f}")])
         rsq = compat.SimpleTable(
             [[f"{v:.4f}".replace("-0.0000", "0.0000") for v in self.rsquared.to_numpy()]],  # no "-0"
             headers=list(mod.endog_names),
