@@ -22,7 +22,8 @@ from scipy import stats
 from orientreg import _synthesis as synth
 from orientreg._design import MarginalityWarning, term_hypotheses
 from orientreg._display import SummaryDisplay
-from orientreg._base import ControlPointResults, TrajectoryPrediction, check_n_frames, median_max
+from orientreg._base import (ControlPointResults, TrajectoryPrediction, check_n_frames, header_rows,
+                             median_max, summary_header)
 from orientreg._ragged import curve_distance, layout
 from orientreg._validation import first_ids, integer
 from orientreg import compat
@@ -32,7 +33,60 @@ from orientreg._progress import progress as _progress
 from orientreg._checking import checked
 from orientreg.contrast import results_contrast_curve
 
-__all__ = ["BezierRegressionResults", "MarginalityWarning", "MVTestResults"]
+__all__ = ["BezierRegressionResults", "MarginalityWarning", "MVTestResults", "wald_f"]
+
+
+def wald_f(W, r, p, nu):
+    """F approximation of a multivariate Wald statistic: ``(F, df_denom, pvalue)``.
+
+    ``W`` tests ``r`` rows of coefficients over ``p`` responses with a
+    covariance estimated on ``nu`` degrees of freedom, so that ``W / nu`` is a
+    Hotelling-Lawley trace.  One row (or one response): Hotelling's T2,
+    ``F = W (nu - p + 1) / (r p nu)`` on ``(r p, nu - p + 1)``, exact for a
+    balanced normal design.  Several rows: McKeon's (1974) approximation of the
+    Hotelling-Lawley trace (statsmodels' and SAS's), with ``m = (nu - p - 1) / 2``,
+    ``b = (p + 2m)(r + 2m) / (2 (2m + 1)(m - 1))``, ``c = (2 + (p r + 2) / (b - 1)) / (2m)``,
+    ``F = (W / nu) / c (4 + (p r + 2) / (b - 1)) / (p r)`` on
+    ``(p r, 4 + (p r + 2) / (b - 1))``; where ``m <= 1`` it is undefined and the
+    Hotelling form is used (conservative).  The p-value is NaN when
+    ``nu < p``.
+
+    Parameters
+    ----------
+    W : float
+        The Wald statistic.
+    r : int
+        Rows of the hypothesis (design columns of the term).
+    p : int
+        Response coordinates.
+    nu : float
+        Degrees of freedom of the covariance estimate (``df_resid``, or the
+        containment df of a mixed model's level).
+
+    Returns
+    -------
+    F, df_denom, pvalue : float
+        On ``(r p, df_denom)`` degrees of freedom.
+
+    Examples
+    --------
+    >>> F, d2, pv = wald_f(12.0, 1, 3, 20)
+    >>> round(F, 4), d2
+    (3.6, 18.0)
+    """
+    q = r * p
+    d2 = nu - p + 1
+    m = (nu - p - 1) / 2.0
+    if r > 1 and p > 1 and m > 1:
+        b = (p + 2 * m) * (r + 2 * m) / (2 * (2 * m + 1) * (m - 1))
+        c = (2 + (q + 2) / (b - 1)) / (2 * m)
+        d2 = 4 + (q + 2) / (b - 1)
+        F = (W / nu) / c * d2 / q
+        return float(F), float(d2), float(stats.f.sf(F, q, d2))
+    if d2 <= 0:
+        return float(W / q), float(d2), float("nan")
+    F = W * d2 / (q * nu)
+    return float(F), float(d2), float(stats.f.sf(F, q, d2))
 
 
 class MVTestResults(SummaryDisplay, compat.MultivariateTestResults):
@@ -43,6 +97,28 @@ class MVTestResults(SummaryDisplay, compat.MultivariateTestResults):
     ``repr``, as HTML tables in a notebook (statsmodels' own class has no HTML form, so
     a notebook showed a bare repr).
     """
+
+    def __init__(self, results, endog_names, exog_names, header=None):
+        super().__init__(results, endog_names, exog_names)
+        self._header = header
+
+    def summary(self, show_contrast_L=False, show_transform_M=False, show_constant_C=False):
+        """statsmodels' summary of the tests, after the header of the fitted model.
+
+        Parameters are those of statsmodels' ``MultivariateTestResults.summary``.
+
+        Returns
+        -------
+        statsmodels.iolib.summary2.Summary
+
+        Examples
+        --------
+        >>> print(_example_results().mv_test().summary())  # doctest: +ELLIPSIS
+                     BezierRegression MANOVA...
+        Method:            MANOVA...
+        """
+        base = super().summary(show_contrast_L, show_transform_M, show_constant_C)
+        return base if self._header is None else compat.summary2_header(base, *self._header)
 
     def __repr__(self):
         return self._text()
@@ -404,6 +480,7 @@ class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPoint
                 f"MANOVA needs at least as many residual degrees of freedom as response "
                 f"columns ({p}); this fit has {self.df_resid}"
             )
+        given = hypotheses is not None
         if hypotheses is None:
             hypotheses = [[n, L, None] for n, L in self._term_hypotheses(typ, skip_intercept_test)]
             empty = [n for n, L, _ in hypotheses if np.asarray(L).shape[0] == 0]
@@ -415,7 +492,11 @@ class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPoint
         elif typ is not None:
             raise ValueError("give hypotheses or typ, not both")
         mv = self._sm.mv_test(hypotheses)
-        return MVTestResults(mv.results, mv.endog_names, mv.exog_names)
+        method = ("MANOVA (given hypotheses)" if given else
+                  {None: "MANOVA", 2: "MANOVA (Type II)", 3: "MANOVA (Type III)"}.get(typ, "MANOVA"))
+        header = (f"{type(mod).__name__} MANOVA", header_rows(self, method),
+                  [("No. Observations:", self.nobs), ("Df Residuals:", self.df_resid)])
+        return MVTestResults(mv.results, mv.endog_names, mv.exog_names, header=header)
 
     def wald_test_terms(self, skip_intercept_test=False, typ=None):
         """Joint Wald F test of each formula term over all control-point coordinates.
@@ -423,11 +504,20 @@ class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPoint
         For a term with ``q`` design columns the hypothesis is ``L B = 0``
         for all ``p`` response columns at once (``q p`` constraints), tested
         with the covariance of ``fit(cov_type=...)``, cross-response blocks
-        included: ``F = W / J`` with ``W`` the Wald statistic and ``J`` the
-        rank of the constraints' covariance, on ``(J, df_resid_inference)``
-        degrees of freedom, as statsmodels' ``wald_test`` (for cluster
-        covariance ``df_denom = G - 1``, ``G`` the number of clusters, the
-        smaller for two-way).
+        included.  With the default nonrobust covariance ``W / df_resid``
+        (``W`` the Wald statistic) is the Hotelling-Lawley trace, referred to
+        Hotelling's T2 for one column (``F = W (nu - p + 1) / (p nu)`` on
+        ``(p, nu - p + 1)``, exact for normal trials) and to McKeon's F for
+        several (:func:`wald_f`; equal to statsmodels' MANOVA row).  With
+        a robust covariance: ``F = W / J``, ``J`` the rank of the
+        constraints' covariance, on ``(J, df_resid_inference)`` degrees of
+        freedom, as statsmodels' ``wald_test`` (for cluster covariance
+        ``df_denom = G - 1``, ``G`` the number of clusters, the smaller for
+        two-way).  ``F = W / J`` on ``(J, N - k)`` with the nonrobust
+        covariance (the form used before) rejected a null factor in 11.8-14.8%
+        of studies at 5% with 12 independent trials, 6.8-9.0% with 24;
+        Hotelling / McKeon 4.2-6.8% (``benchmarks/bench_fixed_wald.py
+        --iid``).
 
         Parameters
         ----------
@@ -501,6 +591,9 @@ class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPoint
             elif self.cov_type == "cluster-cr2" and J == R.shape[0]:
                 F, d2, pv, _ = compat.htz_test(mod.exog.to_numpy(), self._cluster_codes, R, theta, V)
                 rows.append([F, pv, J, d2])
+            elif self.cov_type == "nonrobust" and J == R.shape[0]:
+                F, d2, pv = wald_f(float(theta @ np.linalg.solve(C, theta)), L.shape[0], p, df_denom)
+                rows.append([F, pv, J, d2])
             else:
                 F = float(theta @ np.linalg.pinv(C) @ theta) / J
                 rows.append([F, float(stats.f.sf(F, J, df_denom)), J, df_denom])
@@ -535,42 +628,20 @@ class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPoint
         approx, this, slerp, null = self._curve_error_figures()
         k = mod.n_control
         smry = compat.Summary()
-        dep = f"P1..P{k} (x, y, z)" if k > 1 else "P1 (x, y, z)"
-        gleft = [
-            ("Dep. Variable:", [dep]),
-            ("Formula:", [mod.formula if mod.formula is not None else "(design matrix)"]),
-            ("Model:", [type(mod).__name__]),
-            ("Method:", ["Least Squares"]),
-            ("Basis:", [f"{mod.basis}, degree {mod.degree}" + (f", knots {mod.n_knots}" if mod.n_knots is not None else "")]),
-            ("Covariance Type:", [self.cov_type]),
-            ("Date:", None),
-            ("Time:", None),
-        ]
-        gright = [
-            ("No. Observations:", [str(self.nobs)]),
-            ("Df Residuals:", [str(self.df_resid)]),
-            ("Df Model:", [str(self.df_model)]),
-            ("Control points:", [str(k)]),
-            ("Speed:", [str(mod.data.speed)]),
-            ("Trial grid:", [f"{mod.data.n_points} points"]),
-        ]
-        smry.add_table_2cols(
-            self, gleft=gleft, gright=gright, yname=dep, xname=mod.exog_names,
-            title=title or f"{type(mod).__name__} Results",
-        )
+        summary_header(smry, self, "Least Squares", [("Covariance Type:", self.cov_type)], [
+            ("No. Observations:", self.nobs),
+            ("Df Residuals:", self.df_resid),
+            ("Df Model:", self.df_model),
+            ("Control points:", k),
+            ("Speed:", mod.data.speed),
+            ("Trial grid:", f"{mod.data.n_points} points"),
+        ], title=title, date=True)
         # the rows of the paper's Table 1 (orientreg.diagnostics.error_table)
-        fit_left = [
-            ("Approximation:", [f"{approx:.4f}"]),
-            ("This model:", [f"{this:.4f}"]),
-        ]
-        fit_right = [
-            (f"Slerp - {str(mod.data.speed).capitalize()}:", [f"{slerp:.4f}"]),
-            ("Null:", [f"{null:.4f}"]),
-        ]
-        smry.add_table_2cols(
-            self, gleft=fit_left, gright=fit_right, yname=dep, xname=mod.exog_names,
-            title="Curve error: median over trials of max over time (radians)",
-        )
+        compat.summary_header(
+            smry, "Curve error: median over trials of max over time (radians)",
+            [("Approximation:", f"{approx:.4f}"), ("This model:", f"{this:.4f}")],
+            [(f"Slerp - {str(mod.data.speed).capitalize()}:", f"{slerp:.4f}"),
+             ("Null:", f"{null:.4f}")])
         rsq = compat.SimpleTable(
             [[f"{v:.4f}".replace("-0.0000", "0.0000") for v in self.rsquared.to_numpy()]],  # no "-0"
             headers=list(mod.endog_names),
