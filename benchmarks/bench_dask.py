@@ -1,28 +1,42 @@
 """Benchmark: the Table 1 analysis on dask beside the in-memory path.
 
-A synthetic study (``study.make_study``: 40-60 frames per trial, replicate
-pairs) is written to a parquet directory, one file per ``--per-part`` trials
-(the partitions hold whole trials, as one file per recording session would),
-with the trial table beside it.  Then, each in its own process:
+A synthetic study (``study.iter_study``: 40-60 frames per trial by default,
+``--frames`` to change it, replicate pairs) is written to a parquet
+directory block by block, one file per ``--per-part`` trials (the partitions
+hold whole trials, as one file per recording session would; the study is
+never whole in memory), with the trial's subject, task and replicate as
+columns of the frames, and the trial table beside it.  Then, each in its own
+process:
 
-* ``memory``: ``pd.read_parquet`` of the directory, ``TrajectorySet.from_frame``,
-  ``orr.error_table(ts, cv="subject")``;
-* ``synchronous``: ``orientreg.dask.read_parquet`` then
+* ``memory``: ``pd.read_parquet`` of the directory (the frame columns),
+  ``TrajectorySet.from_frame`` with the trial table, ``orr.error_table(ts,
+  cv="subject")``; ``chunked``: the same with ``chunk_size=--chunk-size``
+  (the streamed table: less memory);
+* ``synchronous``: ``orientreg.dask.read_parquet`` of the directory with no
+  trial table (the covariates are lifted from the frames on the workers, so
+  that no per-trial array is on the client), then
   ``DaskTrajectorySet.error_table(cv="subject")`` on dask's synchronous
   scheduler (one thread, the least memory);
-* ``cluster-1``, ``cluster-2``: the same on ``distributed.LocalCluster`` with 1
-  and 2 worker processes of one thread each (``--malloc-trim``: the workers'
-  ``MALLOC_TRIM_THRESHOLD_``, 128 MiB by default instead of distributed's
-  65536, which doubles the time of the passes).
+* ``cluster-1``, ``cluster-2``, ``cluster-4``: the same on
+  ``distributed.LocalCluster`` with 1, 2 and 4 worker processes of one
+  thread each (``--malloc-trim``: the workers' ``MALLOC_TRIM_THRESHOLD_``,
+  128 MiB by default instead of distributed's 65536, which doubles the time
+  of the passes).
 
-Printed: wall time (opening the set included), peak resident memory of the
-process (synchronous, memory) or of each worker (``VmHWM``), the time
-per partition of each pass (median over partitions, from dask's task stream
-or a local-scheduler callback), and the largest difference between the dask
-table and the in-memory one.  Run from the repository root::
+``--files K`` runs on the first K files only (a subset of the trials);
+``--dir`` with ``--reuse`` keeps the files and reuses them.
+
+Printed: wall and CPU time (opening the set included; the CPU time of the
+process, and of every worker for a cluster), peak resident memory of the
+process or of the client and of each worker (``VmHWM``), the time per
+partition of each pass (median over partitions, from dask's task stream or
+a local-scheduler callback), and the largest difference between each table
+and the first mode's.  Run from the repository root::
 
     python benchmarks/bench_dask.py --trials 100000
     python benchmarks/bench_dask.py --trials 1000000 --modes synchronous cluster-2 memory
+    python benchmarks/bench_dask.py --trials 10000000 --frames 10 14 --dir /tmp/big --reuse \
+        --modes cluster-2
 """
 
 import argparse
@@ -42,22 +56,33 @@ ROOT = os.environ.get("ORIENTREG_ROOT", os.path.dirname(HERE))
 sys.path.insert(0, ROOT)
 sys.path.insert(0, HERE)
 
-MODES = ("memory", "synchronous", "cluster-1", "cluster-2")
+MODES = ("memory", "chunked", "synchronous", "cluster-1", "cluster-2", "cluster-4")
+FRAME_COLUMNS = ["trial", "time", "qx", "qy", "qz", "qw"]
 
 
-def write_study(n, path, per_part, seed=0):
-    from study import make_study
+def write_study(n, path, per_part, seed=0, frames=(40, 60)):
+    """Write the study file by file; returns (frames, files, bytes as pandas frames)."""
+    import pandas as pd
+    from study import iter_study
 
-    frame, trials = make_study(n, seed=seed)
     os.makedirs(os.path.join(path, "frames"), exist_ok=True)
-    ids = frame["trial"].to_numpy()
-    cuts = np.searchsorted(ids, np.arange(0, ids.max() + per_part, per_part))
-    cuts = np.unique(np.r_[cuts, len(ids)])
-    for i, (a, b) in enumerate(zip(cuts[:-1], cuts[1:])):
-        frame.iloc[a:b].to_parquet(os.path.join(path, "frames", f"part{i:05d}.parquet"),
-                                   index=False)
-    trials.to_parquet(os.path.join(path, "trials.parquet"), index=False)
-    return len(frame), len(cuts) - 1, int(frame.memory_usage(deep=True).sum())
+    n_frames = nbytes = 0
+    tables = []
+    for i, (frame, trials) in enumerate(iter_study(n, seed=seed, block=per_part, frames=frames)):
+        nbytes += int(frame.memory_usage(deep=True).sum())
+        n_frames += len(frame)
+        # covariates as integer codes (compact on the workers), constant within trials
+        trials = trials.assign(subject=trials["subject"].cat.codes.astype(np.int32),
+                               task=trials["task"].cat.codes.astype(np.int32),
+                               replicate=(trials["replicate"] == "pull").astype(np.int32))
+        rows = np.repeat(np.arange(len(trials)), np.bincount(frame["trial"] - trials["trial"].iloc[0]))
+        for c in ("subject", "task", "replicate"):
+            frame[c] = trials[c].to_numpy()[rows]
+        frame.to_parquet(os.path.join(path, "frames", f"part{i:05d}.parquet"), index=False)
+        tables.append(trials)
+    pd.concat(tables, ignore_index=True).to_parquet(os.path.join(path, "trials.parquet"),
+                                                    index=False)
+    return n_frames, i + 1, nbytes
 
 
 def _peak():
@@ -85,21 +110,31 @@ def _per_task(durations):
     return out
 
 
-def child(mode, path, cv, malloc_trim):
+def _cpu():
+    """CPU seconds (user and system) of this process so far."""
+    t = os.times()
+    return t.user + t.system
+
+
+def child(mode, path, cv, malloc_trim, n_files, chunk_size):
     import pandas as pd
 
-    trials = pd.read_parquet(os.path.join(path, "trials.parquet"))
-    frames = os.path.join(path, "frames")
-    out = {"mode": mode}
-    if mode == "memory":
+    files = sorted(os.listdir(os.path.join(path, "frames")))
+    files = [os.path.join(path, "frames", f) for f in files[:n_files or None]]
+    out = {"mode": mode, "load": os.getloadavg()[0]}
+    if mode in ("memory", "chunked"):
         import orientreg as orr
 
-        t0 = time.perf_counter()
-        frame = pd.read_parquet(frames)
+        t0, c0 = time.perf_counter(), _cpu()
+        frame = pd.read_parquet(files, columns=FRAME_COLUMNS)
+        trials = pd.read_parquet(os.path.join(path, "trials.parquet"))
+        trials = trials[trials["trial"].isin(frame["trial"].unique())]
         ts = orr.TrajectorySet.from_frame(frame, trials=trials)
-        tab = orr.error_table(ts, cv=cv)
-        out["wall"] = time.perf_counter() - t0
+        del frame
+        tab = orr.error_table(ts, cv=cv, chunk_size=chunk_size if mode == "chunked" else None)
+        out["wall"], out["cpu"] = time.perf_counter() - t0, _cpu() - c0
         out["peak"] = [_peak()]
+        out["trials"] = len(ts)
     else:
         import dask
         from dask.callbacks import Callback
@@ -118,10 +153,10 @@ def child(mode, path, cv, malloc_trim):
                         time.perf_counter() - self.t)
 
             with dask.config.set(scheduler="synchronous"), Timer():
-                t0 = time.perf_counter()
-                dts = odk.read_parquet(frames, trials=trials)
+                t0, c0 = time.perf_counter(), _cpu()
+                dts = odk.read_parquet(files)  # covariates lifted from the frames
                 tab = dts.error_table(cv=cv)
-                out["wall"] = time.perf_counter() - t0
+                out["wall"], out["cpu"] = time.perf_counter() - t0, _cpu() - c0
             out["peak"] = [_peak()]
         else:
             import distributed
@@ -135,11 +170,14 @@ def child(mode, path, cv, malloc_trim):
                                           processes=True, dashboard_address=None,
                                           memory_limit="3GB") as cluster, \
                     distributed.Client(cluster) as client:
+                w0 = client.run(_cpu)
                 with distributed.get_task_stream(client) as stream:
-                    t0 = time.perf_counter()
-                    dts = odk.read_parquet(frames, trials=trials)
+                    t0, c0 = time.perf_counter(), _cpu()
+                    dts = odk.read_parquet(files)  # covariates lifted from the frames
                     tab = dts.error_table(cv=cv)
-                    out["wall"] = time.perf_counter() - t0
+                    out["wall"], out["client_cpu"] = time.perf_counter() - t0, _cpu() - c0
+                w1 = client.run(_cpu)
+                out["cpu"] = out["client_cpu"] + sum(w1[k] - w0[k] for k in w1)
                 for task in stream.data:
                     for ss in task["startstops"]:
                         if ss["action"] == "compute":
@@ -147,9 +185,12 @@ def child(mode, path, cv, malloc_trim):
                                 ss["stop"] - ss["start"])
                 out["peak"] = sorted(client.run(_peak).values())
                 out["client_peak"] = _peak()
+                out["client_trials_gathered"] = dts._trials is not None
         out["partitions"] = dts.frame.npartitions
+        out["trials"] = dts.n_trials
         out["tasks"] = _per_task({k: v for k, v in durations.items()
-                                  if k.lstrip("_").startswith(("scan", "pass", "add"))})
+                                  if k.lstrip("_").startswith(("scan", "pass", "add", "select",
+                                                               "fine", "merge", "local"))})
     out["table"] = tab.in_sample.to_numpy().tolist()
     out["cv_table"] = tab.cv_frame.to_numpy().tolist()
     print(json.dumps(out))
@@ -159,34 +200,47 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--trials", type=int, nargs="+", default=[100000])
     p.add_argument("--per-part", type=int, default=20000, help="trials per parquet file")
-    p.add_argument("--modes", nargs="+", default=list(MODES), choices=MODES)
+    p.add_argument("--frames", type=int, nargs=2, default=(40, 60), metavar=("LO", "HI"),
+                   help="frames per trial, uniform between LO and HI (default 40 60)")
+    p.add_argument("--files", type=int, default=0,
+                   help="use the first FILES parquet files only (default: all)")
+    p.add_argument("--chunk-size", type=int, default=50000,
+                   help="trials per chunk of the 'chunked' in-memory mode")
+    p.add_argument("--modes", nargs="+", default=["memory", "synchronous", "cluster-1",
+                                                   "cluster-2"], choices=MODES)
     p.add_argument("--cv", default="subject")
     p.add_argument("--malloc-trim", type=int, default=2**27,
                    help="MALLOC_TRIM_THRESHOLD_ of the cluster's workers (default 128 MiB; "
                         "distributed's own default is 65536)")
     p.add_argument("--dir", help="where to write the parquet data (default: a temporary "
                                  "directory, removed afterwards)")
+    p.add_argument("--reuse", action="store_true",
+                   help="with --dir: reuse the files written there by an earlier run")
     p.add_argument("--json", help="write the results to this file")
     p.add_argument("--child", nargs=2, help=argparse.SUPPRESS)
     a = p.parse_args(argv)
     cv = None if a.cv == "none" else a.cv
     if a.child:
-        child(a.child[0], a.child[1], cv, a.malloc_trim)
+        child(a.child[0], a.child[1], cv, a.malloc_trim, a.files, a.chunk_size)
         return
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} "
           "(shared machine: figures are indicative)")
     results = []
     for n in a.trials:
         base = a.dir or tempfile.mkdtemp(prefix="orientreg-bench-dask-")
-        path = os.path.join(base, f"study{n}")
-        t0 = time.perf_counter()
-        n_frames, n_files, nbytes = write_study(n, path, a.per_part)
-        print(f"\n{n} trials, {n_frames} frames ({nbytes / 2**20:.0f} MB in memory), "
-              f"{n_files} parquet files; written in {time.perf_counter() - t0:.1f} s")
+        path = os.path.join(base, f"study{n}-{a.frames[0]}-{a.frames[1]}")
+        if a.reuse and os.path.exists(os.path.join(path, "trials.parquet")):
+            print(f"\n{n} trials: reusing {path}")
+        else:
+            t0 = time.perf_counter()
+            n_frames, n_files, nbytes = write_study(n, path, a.per_part, frames=a.frames)
+            print(f"\n{n} trials, {n_frames} frames ({nbytes / 2**20:.0f} MB in memory), "
+                  f"{n_files} parquet files; written in {time.perf_counter() - t0:.1f} s")
         runs = {}
         for mode in a.modes:
             res = subprocess.run([sys.executable, os.path.abspath(__file__), "--cv", a.cv,
-                                  "--malloc-trim", str(a.malloc_trim), "--child", mode, path],
+                                  "--malloc-trim", str(a.malloc_trim), "--files", str(a.files),
+                                  "--chunk-size", str(a.chunk_size), "--child", mode, path],
                                  capture_output=True, text=True)
             if res.returncode:
                 sys.stderr.write(res.stderr[-3000:])
@@ -195,19 +249,22 @@ def main(argv=None):
             r = json.loads(res.stdout.strip().splitlines()[-1])
             runs[mode] = r
             peaks = ", ".join(f"{x / 2**20:.0f}" for x in r["peak"])
-            line = f"  {mode:12s} {r['wall']:8.2f} s   peak MB per process/worker: {peaks}"
+            line = (f"  {mode:12s} {r['trials']} trials {r['wall']:8.2f} s wall, {r['cpu']:8.2f} s "
+                    f"CPU (load {r['load']:.1f})   peak MB per process/worker: {peaks}")
             if "client_peak" in r:
                 line += f" (client {r['client_peak'] / 2**20:.0f})"
-            if "memory" in runs and mode != "memory":
-                ref = np.r_[np.ravel(runs["memory"]["table"]), np.ravel(runs["memory"]["cv_table"])]
+            first = next(iter(runs))
+            if mode != first:
+                ref = np.r_[np.ravel(runs[first]["table"]), np.ravel(runs[first]["cv_table"])]
                 got = np.r_[np.ravel(r["table"]), np.ravel(r["cv_table"])]
-                line += (f"   x{r['wall'] / runs['memory']['wall']:.2f} of memory; "
-                         f"max |diff| {np.nanmax(np.abs(ref - got)):.1e}")
-            print(line)
+                rel = np.abs(ref - got) / np.maximum(np.abs(ref), 1e-300)
+                line += (f"   x{r['wall'] / runs[first]['wall']:.2f} of {first}; max |diff| "
+                         f"{np.nanmax(np.abs(ref - got)):.1e} (relative {np.nanmax(rel):.1e})")
+            print(line, flush=True)
             for name, t in r.get("tasks", {}).items():
                 print(f"      {name:28s} {t['n']:4d} tasks, median {t['median']:.3f} s, "
                       f"sum {t['sum']:.2f} s")
-        results.append({"trials": n, "frames": n_frames, "files": n_files, "runs": runs})
+        results.append({"trials": n, "frames": a.frames, "runs": runs})
         if not a.dir:
             shutil.rmtree(base, ignore_errors=True)
     if a.json:

@@ -43,7 +43,7 @@ def _bern4(t):
     return np.stack([comb(4, m) * t ** m * (1 - t) ** (4 - m) for m in (1, 2, 3)], axis=-1)
 
 
-def make_study(n_trials, seed=0, block=20000):
+def make_study(n_trials, seed=0, block=20000, frames=(40, 60)):
     """A synthetic study: long frame and trial table.
 
     Parameters
@@ -52,6 +52,8 @@ def make_study(n_trials, seed=0, block=20000):
     seed : int
     block : int
         Trials generated per block (bounds the generator's memory).
+    frames : (int, int)
+        Smallest and largest number of frames of a trial (uniform).
 
     Returns
     -------
@@ -61,6 +63,23 @@ def make_study(n_trials, seed=0, block=20000):
     trials : pandas.DataFrame
         One row per trial: ``trial, subject, task, replicate``.
     """
+    cols = ("trial", "time", "qx", "qy", "qz", "qw")
+    out, tables, at = None, [], 0
+    for f, t in iter_study(n_trials, seed, block, frames):
+        if out is None:  # the whole study's frame count, from the generator's first draws
+            out = {c: np.empty(f.attrs["n_total"], dtype=f[c].dtype) for c in cols}
+        for c in cols:  # filled block by block: no second copy of the frame
+            out[c][at:at + len(f)] = f[c].to_numpy()
+        at += len(f)
+        tables.append(t)
+    return pd.DataFrame(out), pd.concat(tables, ignore_index=True)
+
+
+def iter_study(n_trials, seed=0, block=20000, frames=(40, 60)):
+    """The study of :func:`make_study` block by block: ``(frame, trials)`` of
+    ``block`` consecutive trials at a time (the same numbers: one generator,
+    drawn in the same order), so that a study larger than memory can be
+    written file by file."""
     rng = np.random.default_rng(seed)
     s, j, rep, n_subj, n_task = _design(n_trials)
     # task effects: start/end rotation vectors, residual control points
@@ -69,11 +88,10 @@ def make_study(n_trials, seed=0, block=20000):
     task_P = rng.normal(0, 0.3, (n_task, 3, 3))
     subj_P = rng.normal(0, 0.12, (n_subj, 3, 3))
     subj_ab = rng.normal(0, 0.25, (n_subj, 2))
-    n_frames = rng.integers(40, 61, n_trials)
+    n_frames = rng.integers(frames[0], frames[1] + 1, n_trials)
     offsets = np.concatenate([[0], np.cumsum(n_frames)])
-    n_total = int(offsets[-1])
-    quat = np.empty((n_total, 4))
-    clock = np.empty(n_total)
+    subjects = pd.Categorical([f"S{x:04d}" for x in range(n_subj)])
+    tasks = pd.Categorical([f"T{x:02d}" for x in range(n_task)])
     for a in range(0, n_trials, block):  # blocks of trials, not trials
         b = min(a + block, n_trials)
         k = b - a
@@ -95,19 +113,17 @@ def make_study(n_trials, seed=0, block=20000):
              * Rotation.from_rotvec(resid))
         q = R.as_quat()
         q *= rng.choice([-1.0, 1.0], size=(len(q), 1), p=[0.2, 0.8])  # arbitrary signs
-        quat[lo:offsets[b]] = q
-        clock[lo:offsets[b]] = i / FS
-    ids = np.arange(n_trials)
-    frame = pd.DataFrame({"trial": np.repeat(ids, n_frames), "time": clock,
-                          "qx": quat[:, 0], "qy": quat[:, 1], "qz": quat[:, 2],
-                          "qw": quat[:, 3]})
-    trials = pd.DataFrame({
-        "trial": ids,
-        "subject": pd.Categorical([f"S{x:04d}" for x in range(n_subj)])[s],
-        "task": pd.Categorical([f"T{x:02d}" for x in range(n_task)])[j],
-        "replicate": np.where(rep == 0, "push", "pull"),
-    })
-    return frame, trials
+        ids = np.arange(a, b)
+        frame = pd.DataFrame({"trial": np.repeat(ids, n), "time": i / FS,
+                              "qx": q[:, 0], "qy": q[:, 1], "qz": q[:, 2], "qw": q[:, 3]})
+        frame.attrs["n_total"] = int(offsets[-1])
+        trials = pd.DataFrame({
+            "trial": ids,
+            "subject": subjects[ss],
+            "task": tasks[jj],
+            "replicate": np.where(rep[a:b] == 0, "push", "pull"),
+        })
+        yield frame, trials
 
 
 # --------------------------------------------------------------------------

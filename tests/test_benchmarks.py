@@ -54,6 +54,15 @@ def test_bench_table1_runs():
     assert diff < 1e-12
 
 
+def test_bench_dask_runs(tmp_path):
+    pytest.importorskip("dask")
+    pytest.importorskip("pyarrow")
+    # one mode (each runs in a process of its own); tests/test_dask.py checks the numbers
+    out = _run(os.path.join(BENCH, "bench_dask.py"), "--trials", "300", "--per-part", "100",
+               "--frames", "8", "12", "--modes", "synchronous", "--dir", str(tmp_path))
+    assert "300 trials" in out and "pass_distances" in out
+
+
 def test_bench_parts_run():
     out = _run(os.path.join(BENCH, "bench_parts.py"), "stages", "--trials", "120",
                "--repeat", "1")
