@@ -60,15 +60,20 @@ MODES = ("memory", "chunked", "synchronous", "cluster-1", "cluster-2", "cluster-
 FRAME_COLUMNS = ["trial", "time", "qx", "qy", "qz", "qw"]
 
 
-def write_study(n, path, per_part, seed=0, frames=(40, 60)):
-    """Write the study file by file; returns (frames, files, bytes as pandas frames)."""
+def write_study(n, path, per_part, seed=0, frames=(40, 60), start=0):
+    """Write the study file by file; returns (frames, files, bytes as pandas frames).
+
+    ``start`` (a multiple of ``per_part``): write the files of the trials from
+    there on only, and no trial table (another process writes the rest).
+    """
     import pandas as pd
     from study import iter_study
 
     os.makedirs(os.path.join(path, "frames"), exist_ok=True)
     n_frames = nbytes = 0
     tables = []
-    for i, (frame, trials) in enumerate(iter_study(n, seed=seed, block=per_part, frames=frames)):
+    blocks = iter_study(n, seed=seed, block=per_part, frames=frames, start=start)
+    for i, (frame, trials) in enumerate(blocks, start=start // per_part):
         nbytes += int(frame.memory_usage(deep=True).sum())
         n_frames += len(frame)
         # covariates as integer codes (compact on the workers), constant within trials
@@ -80,9 +85,10 @@ def write_study(n, path, per_part, seed=0, frames=(40, 60)):
             frame[c] = trials[c].to_numpy()[rows]
         frame.to_parquet(os.path.join(path, "frames", f"part{i:05d}.parquet"), index=False)
         tables.append(trials)
-    pd.concat(tables, ignore_index=True).to_parquet(os.path.join(path, "trials.parquet"),
-                                                    index=False)
-    return n_frames, i + 1, nbytes
+    if not start:
+        pd.concat(tables, ignore_index=True).to_parquet(os.path.join(path, "trials.parquet"),
+                                                        index=False)
+    return n_frames, len(tables), nbytes
 
 
 def _peak():

@@ -75,11 +75,13 @@ def make_study(n_trials, seed=0, block=20000, frames=(40, 60)):
     return pd.DataFrame(out), pd.concat(tables, ignore_index=True)
 
 
-def iter_study(n_trials, seed=0, block=20000, frames=(40, 60)):
+def iter_study(n_trials, seed=0, block=20000, frames=(40, 60), start=0):
     """The study of :func:`make_study` block by block: ``(frame, trials)`` of
     ``block`` consecutive trials at a time (the same numbers: one generator,
     drawn in the same order), so that a study larger than memory can be
-    written file by file."""
+    written file by file.  ``start``: the blocks of the trials before it are
+    skipped (their random numbers drawn, not used), so that several
+    processes can write one study."""
     rng = np.random.default_rng(seed)
     s, j, rep, n_subj, n_task = _design(n_trials)
     # task effects: start/end rotation vectors, residual control points
@@ -97,6 +99,12 @@ def iter_study(n_trials, seed=0, block=20000, frames=(40, 60)):
         k = b - a
         jj, ss = j[a:b], s[a:b]
         n = n_frames[a:b]
+        if b <= start:  # the same draws, in the same order, unused
+            m = int(n.sum())
+            for shape in ((k, 3), (k, 3), (k, 2), (k, 3, 3), (m, 3)):
+                rng.normal(0, 1, shape)
+            rng.choice([-1.0, 1.0], size=(m, 1), p=[0.2, 0.8])
+            continue
         rows = np.repeat(np.arange(k), n)
         lo = offsets[a]
         i = np.arange(offsets[b] - lo) - np.repeat(offsets[a:b] - lo, n)

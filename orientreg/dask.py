@@ -298,7 +298,7 @@ def _scan_table(scan, common):
     ids, table = scan
     if table is None:
         return pd.DataFrame(index=ids)
-    return table[common]
+    return table if list(table.columns) == common else table[common]  # no copy if it can
 
 
 def _index_of(table):
