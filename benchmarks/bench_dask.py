@@ -174,7 +174,7 @@ def child(mode, path, cv, malloc_trim, n_files, chunk_size):
             trim = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": malloc_trim}
             with dask.config.set(trim), distributed.LocalCluster(n_workers=workers, threads_per_worker=1,
                                           processes=True, dashboard_address=None,
-                                          memory_limit="3GB") as cluster, \
+                                          memory_limit="4GB") as cluster, \
                     distributed.Client(cluster) as client:
                 w0 = client.run(_cpu)
                 with distributed.get_task_stream(client) as stream:

@@ -305,10 +305,10 @@ def _index_of(table):
     return table.index[:0]
 
 
-def _ranks(scan, *scans):
+def _ranks(table, *tables):
     """Positions of a partition's trials in the sorted order of every trial id."""
-    ids = np.asarray(scan[0])
-    return sum(np.searchsorted(np.asarray(s[0]), ids) for s in scans)
+    ids = np.asarray(table.index)
+    return sum(np.searchsorted(np.asarray(t.index), ids) for t in tables)
 
 
 def _positions(n, start):
@@ -343,10 +343,10 @@ def _global_codes(local, names, levels, kfold, pos):
     """The partition's codes against the levels of the whole set, by name
     (``zero`` and, for k-fold cross-validation, ``fold`` too)."""
     codes = {}
-    for name, (c, lv), glob in zip(names, local, levels):
-        codes[name] = glob.get_indexer(lv)[c].astype(np.intp)
+    for name, (c, lv), glob in zip(names, local, levels):  # int32: 4 bytes per trial and code
+        codes[name] = glob.get_indexer(lv).astype(np.int32)[c]
     n = len(local[0][0])
-    codes["zero"] = np.zeros(n, dtype=np.intp)
+    codes["zero"] = np.zeros(n, dtype=np.int32)  # calloc'd: no memory until written
     if kfold is not None:
         codes["fold"] = _kfold(*kfold)[pos]
     return codes
@@ -517,7 +517,7 @@ def _pass_distances(part, table, spec, n_points, degrees, avg, codes, shared, pa
     if len(rows):
         out[rows, -1] = _errors.distances(Z[rows], t, [_errors.Prediction(
             0.5 * S, np.arange(len(rows)), curves=True)])[0]
-    is_first = np.full(len(Z), -1, dtype=np.intp)
+    is_first = np.full(len(Z), -1, dtype=np.int8)
     is_first[rows] = 0
     series = dict(codes, is_first=is_first)
     return out, [(c, series[name], o) for c, name, o in layout]
@@ -686,7 +686,7 @@ def _series(block, requests):
     for col, codes, offset in requests:
         keep = codes >= 0
         xs.append(block[keep, col])
-        ids.append(codes[keep] + offset)
+        ids.append(codes[keep].astype(np.intp) + offset)
     if not xs:
         return np.zeros(0), np.zeros(0, dtype=np.intp)
     return np.concatenate(xs), np.concatenate(ids).astype(np.intp)
@@ -914,7 +914,6 @@ class DaskTrajectorySet:
             table = align_trials(trials, order, trial)
             self._trials = table
             self._tables = [dask.delayed(table.loc[x], pure=True) for x in ids]
-        self._scans = scans
         self.n_trials = int(counts.sum())
         return True
 
@@ -962,8 +961,8 @@ class DaskTrajectorySet:
         if self._starts is not None:
             return [dask.delayed(_positions)(int(self._counts[i]), int(self._starts[i]))
                     for i in full]
-        scans = [self._scans[i] for i in full]
-        return [dask.delayed(_ranks)(s, *scans) for s in scans]
+        tables = [self._tables[i] for i in full]
+        return [dask.delayed(_ranks)(t, *tables) for t in tables]
 
     def _tasks(self, fn, *args, per_part=()):
         """One delayed ``fn(part, table_p, spec, *args, *per_part[i])`` per non-empty partition."""
