@@ -63,16 +63,21 @@ def make_study(n_trials, seed=0, block=20000, frames=(40, 60)):
     trials : pandas.DataFrame
         One row per trial: ``trial, subject, task, replicate``.
     """
-    cols = ("trial", "time", "qx", "qy", "qz", "qw")
-    out, tables, at = None, [], 0
+    cols, tables, at = None, [], 0
     for f, t in iter_study(n_trials, seed, block, frames):
-        if out is None:  # the whole study's frame count, from the generator's first draws
-            out = {c: np.empty(f.attrs["n_total"], dtype=f[c].dtype) for c in cols}
-        for c in cols:  # filled block by block: no second copy of the frame
-            out[c][at:at + len(f)] = f[c].to_numpy()
+        if cols is None:
+            # the frame's float columns (time, qx, qy, qz, qw) filled in place: one
+            # float block, no copy when the frame is made (nor, with
+            # from_frame(copy=False), when the set is)
+            cols = np.empty((5, f.attrs["n_total"]))
+            trial = np.empty(f.attrs["n_total"], dtype=np.int64)
+        cols[:, at:at + len(f)] = f[["time", "qx", "qy", "qz", "qw"]].to_numpy().T
+        trial[at:at + len(f)] = f["trial"].to_numpy()
         at += len(f)
         tables.append(t)
-    return pd.DataFrame(out), pd.concat(tables, ignore_index=True)
+    frame = pd.DataFrame(cols.T, columns=["time", "qx", "qy", "qz", "qw"], copy=False)
+    frame.insert(0, "trial", trial)
+    return frame, pd.concat(tables, ignore_index=True)
 
 
 def iter_study(n_trials, seed=0, block=20000, frames=(40, 60), start=0):

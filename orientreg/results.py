@@ -17,139 +17,23 @@ import warnings
 
 import numpy as np
 import pandas as pd
-from scipy import linalg, stats
+from scipy import stats
 
 from orientreg import _synthesis as synth
+from orientreg._design import MarginalityWarning, term_hypotheses
 from orientreg._display import SummaryDisplay
-from orientreg._base import ControlPointResults, TrajectoryPrediction, check_n_frames, median_max
+from orientreg._base import (ControlPointResults, TrajectoryPrediction, check_n_frames, header_rows,
+                             median_max, summary_header)
 from orientreg._ragged import curve_distance, layout
 from orientreg._validation import first_ids, integer
 from orientreg import compat
 from orientreg import bands as _bands
 from orientreg import quaternion as oq
 from orientreg._progress import progress as _progress
-from orientreg.curvetest import results_contrast_curve
 from orientreg._checking import checked
+from orientreg.contrast import results_contrast_curve
 
 __all__ = ["BezierRegressionResults", "MarginalityWarning", "MVTestResults"]
-
-
-class MarginalityWarning(UserWarning):
-    """A term is tested in a model that holds a higher-order term containing it,
-    coded so that the test is of a conditional effect (treatment contrasts):
-    use ``typ=2`` or sum-to-zero contrasts (``C(x, Sum)``) for ``typ=3``."""
-
-
-def _contains(big, small):
-    return set(small.factors) < set(big.factors)
-
-
-def _zero_sum_factors(design_info):
-    """Categorical factors whose reduced-rank codings all have zero column sums."""
-    ok = {}
-    for codings in design_info.term_codings.values():
-        for sub in codings:
-            for factor, cm in sub.contrast_matrices.items():
-                m = np.asarray(cm.matrix, dtype=float)
-                if m.shape[1] < m.shape[0]:  # reduced rank: a contrast, not indicators
-                    ok[factor] = ok.get(factor, True) and bool(np.allclose(m.sum(axis=0), 0.0))
-    return ok
-
-
-def _marginality_problems(design_info, names):
-    """For each term of ``names``: the containing terms that make its test conditional.
-
-    A main effect ``A`` in a model with ``A:B`` is the effect of ``A`` at
-    ``B``'s reference level when ``B`` has treatment contrasts; with
-    zero-sum contrasts (Sum, Helmert, Poly) it is averaged over ``B``'s
-    levels (a Type III test).  Numeric covariates in the containing term are
-    not checked (their main effect is at the value 0: centre them).
-    """
-    zero_sum = _zero_sum_factors(design_info)
-    infos = design_info.factor_infos
-    terms = {t.name(): t for t in design_info.terms}
-    out = {}
-    for name in names:
-        term = terms.get(name)
-        if term is None or not term.factors:  # the intercept is no main effect
-            continue
-        bad = []
-        for other in design_info.terms:
-            if not _contains(other, term):
-                continue
-            extra = set(other.factors) - set(term.factors)
-            if any(infos[f].type == "categorical" and not zero_sum.get(f, True) for f in extra):
-                bad.append(other.name())
-        if bad:
-            out[name] = bad
-    return out
-
-def term_hypotheses(design_info, exog_names, typ, metric, skip_intercept_test=False, warn=True,
-                    stacklevel=4):
-    """``[name, L]`` per formula term: the rows ``L`` (r, k) of the hypothesis ``L B = 0``.
-
-    Parameters
-    ----------
-    design_info : patsy.DesignInfo or None
-        None: one hypothesis per design column.
-    exog_names : list of str
-    typ : {None, 2, 3, "II", "III"}
-        None and 3: the term's own coefficients (Type III, with the
-        :class:`MarginalityWarning` when a term is contained in a
-        higher-order term coded with treatment contrasts).  2: Type II, the
-        term adjusted for every term that does not contain it (statsmodels'
-        ``anova_lm(typ=2)``), as the rows of the term and of its containing
-        terms orthogonal, in the metric ``metric`` (the coefficients'
-        covariance up to a factor: ``(X'X)^{-1}`` for OLS), to the latter;
-        no intercept test.
-    metric : ndarray (k, k)
-    skip_intercept_test, warn : bool
-    stacklevel : int
-        Of the warning (the user's call of the public test method).
-
-    Returns
-    -------
-    list of [str, ndarray]
-    """
-    if typ not in (None, 2, 3, "II", "III"):
-        raise ValueError(f"typ must be None, 2 or 3 (or 'II', 'III'); got {typ!r}")
-    typ = {"II": 2, "III": 3}.get(typ, typ)
-    k = len(exog_names)
-    eye = np.eye(k)
-    info = design_info
-    if info is None:  # no terms: one test per design column
-        hyps = [[name, eye[j:j + 1]] for j, name in enumerate(exog_names)]
-        return [h for h in hyps if not (skip_intercept_test and h[0] == "Intercept")]
-    slices = dict(info.term_name_slices)
-    if typ != 2:
-        if skip_intercept_test:
-            slices.pop("Intercept", None)
-        problems = _marginality_problems(info, list(slices))
-        if problems and warn:
-            what = "; ".join(f"{t} (in {', '.join(c)})" for t, c in problems.items())
-            warnings.warn(
-                f"testing term(s) contained in higher-order terms coded with treatment "
-                f"contrasts: {what}. Each such test is of the effect at the reference "
-                "level of the other factors, not a main effect; use typ=2, or "
-                "sum-to-zero contrasts (C(x, Sum)) for typ=3",
-                MarginalityWarning, stacklevel=stacklevel,
-            )
-        return [[str(n), eye[sl, :]] for n, sl in slices.items()]
-    V = metric
-    terms = [t for t in info.terms if t.name() != "Intercept"]
-    hyps = []
-    for term in terms:
-        rows = list(range(k))[info.slice(term)]
-        cont = [j for other in info.terms if _contains(other, term)
-                for j in range(k)[info.slice(other)]]
-        L1, L2 = eye[rows + cont], eye[cont]
-        if cont:
-            Q, _ = linalg.qr(L1 @ V @ L2.T)
-            L = Q[:, -len(rows):].T @ L1
-        else:
-            L = L1
-        hyps.append([term.name(), L])
-    return hyps
 
 
 class MVTestResults(SummaryDisplay, compat.MultivariateTestResults):
@@ -160,6 +44,28 @@ class MVTestResults(SummaryDisplay, compat.MultivariateTestResults):
     ``repr``, as HTML tables in a notebook (statsmodels' own class has no HTML form, so
     a notebook showed a bare repr).
     """
+
+    def __init__(self, results, endog_names, exog_names, header=None):
+        super().__init__(results, endog_names, exog_names)
+        self._header = header
+
+    def summary(self, show_contrast_L=False, show_transform_M=False, show_constant_C=False):
+        """statsmodels' summary of the tests, after the header of the fitted model.
+
+        Parameters are those of statsmodels' ``MultivariateTestResults.summary``.
+
+        Returns
+        -------
+        statsmodels.iolib.summary2.Summary
+
+        Examples
+        --------
+        >>> print(_example_results().mv_test().summary())  # doctest: +ELLIPSIS
+                     BezierRegression MANOVA...
+        Method:            MANOVA...
+        """
+        base = super().summary(show_contrast_L, show_transform_M, show_constant_C)
+        return base if self._header is None else compat.summary2_header(base, *self._header)
 
     def __repr__(self):
         return self._text()
@@ -366,15 +272,15 @@ class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPoint
         t : array_like, optional
             Times; default the training grid.
         band : {"max-t", "scheffe"}, default "max-t"
-            Simultaneous band (see :func:`orientreg.curvetest.contrast_curve`).
+            Simultaneous band (see :func:`orientreg.contrast.contrast_curve`).
 
         Returns
         -------
-        orientreg.curvetest.ContrastCurve
+        orientreg.contrast.ContrastCurve
 
         See Also
         --------
-        orientreg.curvetest.contrast_curve : the statistics and bands.
+        orientreg.contrast.contrast_curve : the statistics and bands.
 
         Examples
         --------
@@ -521,6 +427,7 @@ class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPoint
                 f"MANOVA needs at least as many residual degrees of freedom as response "
                 f"columns ({p}); this fit has {self.df_resid}"
             )
+        given = hypotheses is not None
         if hypotheses is None:
             hypotheses = [[n, L, None] for n, L in self._term_hypotheses(typ, skip_intercept_test)]
             empty = [n for n, L, _ in hypotheses if np.asarray(L).shape[0] == 0]
@@ -532,7 +439,11 @@ class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPoint
         elif typ is not None:
             raise ValueError("give hypotheses or typ, not both")
         mv = self._sm.mv_test(hypotheses)
-        return MVTestResults(mv.results, mv.endog_names, mv.exog_names)
+        method = ("MANOVA (given hypotheses)" if given else
+                  {None: "MANOVA", 2: "MANOVA (Type II)", 3: "MANOVA (Type III)"}.get(typ, "MANOVA"))
+        header = (f"{type(mod).__name__} MANOVA", header_rows(self, method),
+                  [("No. Observations:", self.nobs), ("Df Residuals:", self.df_resid)])
+        return MVTestResults(mv.results, mv.endog_names, mv.exog_names, header=header)
 
     def wald_test_terms(self, skip_intercept_test=False, typ=None):
         """Joint Wald F test of each formula term over all control-point coordinates.
@@ -652,42 +563,20 @@ class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPoint
         approx, this, slerp, null = self._curve_error_figures()
         k = mod.n_control
         smry = compat.Summary()
-        dep = f"P1..P{k} (x, y, z)" if k > 1 else "P1 (x, y, z)"
-        gleft = [
-            ("Dep. Variable:", [dep]),
-            ("Formula:", [mod.formula if mod.formula is not None else "(design matrix)"]),
-            ("Model:", [type(mod).__name__]),
-            ("Method:", ["Least Squares"]),
-            ("Basis:", [f"{mod.basis}, degree {mod.degree}" + (f", knots {mod.n_knots}" if mod.n_knots is not None else "")]),
-            ("Covariance Type:", [self.cov_type]),
-            ("Date:", None),
-            ("Time:", None),
-        ]
-        gright = [
-            ("No. Observations:", [str(self.nobs)]),
-            ("Df Residuals:", [str(self.df_resid)]),
-            ("Df Model:", [str(self.df_model)]),
-            ("Control points:", [str(k)]),
-            ("Speed:", [str(mod.data.speed)]),
-            ("Trial grid:", [f"{mod.data.n_points} points"]),
-        ]
-        smry.add_table_2cols(
-            self, gleft=gleft, gright=gright, yname=dep, xname=mod.exog_names,
-            title=title or f"{type(mod).__name__} Results",
-        )
+        summary_header(smry, self, "Least Squares", [("Covariance Type:", self.cov_type)], [
+            ("No. Observations:", self.nobs),
+            ("Df Residuals:", self.df_resid),
+            ("Df Model:", self.df_model),
+            ("Control points:", k),
+            ("Speed:", mod.data.speed),
+            ("Trial grid:", f"{mod.data.n_points} points"),
+        ], title=title, date=True)
         # the rows of the paper's Table 1 (orientreg.diagnostics.error_table)
-        fit_left = [
-            ("Approximation:", [f"{approx:.4f}"]),
-            ("This model:", [f"{this:.4f}"]),
-        ]
-        fit_right = [
-            (f"Slerp - {str(mod.data.speed).capitalize()}:", [f"{slerp:.4f}"]),
-            ("Null:", [f"{null:.4f}"]),
-        ]
-        smry.add_table_2cols(
-            self, gleft=fit_left, gright=fit_right, yname=dep, xname=mod.exog_names,
-            title="Curve error: median over trials of max over time (radians)",
-        )
+        compat.summary_header(
+            smry, "Curve error: median over trials of max over time (radians)",
+            [("Approximation:", f"{approx:.4f}"), ("This model:", f"{this:.4f}")],
+            [(f"Slerp - {str(mod.data.speed).capitalize()}:", f"{slerp:.4f}"),
+             ("Null:", f"{null:.4f}")])
         rsq = compat.SimpleTable(
             [[f"{v:.4f}".replace("-0.0000", "0.0000") for v in self.rsquared.to_numpy()]],  # no "-0"
             headers=list(mod.endog_names),
