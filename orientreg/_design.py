@@ -429,6 +429,22 @@ class _LabelNAAction(patsy.NAAction):
 _LABELS_ARE_LABELS = _LabelNAAction(on_NA="raise")
 
 
+def patsy_frame(frame):
+    """``frame`` with its pandas string columns as object columns, for patsy.
+
+    patsy 0.5.6 (the floor) cannot take pandas' ``string`` dtypes
+    (``TypeError: Cannot interpret 'string[pyarrow]' as a data type``), which
+    dask gives text columns by default; the caller's frame is not changed.
+
+    Examples
+    --------
+    >>> patsy_frame(pd.DataFrame({"g": pd.array(["a", "b"], dtype="string")})).dtypes.tolist()
+    [dtype('O')]
+    """
+    text = [c for c in frame.columns if isinstance(frame[c].dtype, pd.StringDtype)]
+    return frame.astype({c: object for c in text}) if text else frame
+
+
 def formula_design(formula, trials, what="data.trials", eval_env=0):
     """The design of a one-sided patsy formula over a trial table.
 
@@ -475,7 +491,8 @@ def formula_design(formula, trials, what="data.trials", eval_env=0):
     if not isinstance(eval_env, patsy.EvalEnvironment):
         eval_env = patsy.EvalEnvironment.capture(int(eval_env) + 1)
     try:
-        return patsy.dmatrix(desc, trials, eval_env=eval_env, NA_action=_LABELS_ARE_LABELS,
+        return patsy.dmatrix(desc, patsy_frame(trials), eval_env=eval_env,
+                             NA_action=_LABELS_ARE_LABELS,
                              return_type="dataframe")
     except patsy.PatsyError as err:
         raise _translate_patsy(err, formula, what) from None
@@ -693,7 +710,8 @@ def design_for(exog, design_info, exog_names, formula=None, columns=None):
         check_rows(exog, variables, levels, numeric, formula)
         try:
             (X,) = patsy.build_design_matrices(
-                [design_info], exog, NA_action=_LABELS_ARE_LABELS, return_type="dataframe"
+                [design_info], patsy_frame(exog), NA_action=_LABELS_ARE_LABELS,
+                return_type="dataframe"
             )
         except patsy.PatsyError as err:
             raise _translate_patsy(err, formula, "exog") from None

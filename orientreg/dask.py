@@ -52,7 +52,7 @@ from orientreg import _errors
 from orientreg import diagnostics as dg
 from orientreg._ragged import QUAT_COLUMNS
 from orientreg._validation import align_trials, check_n_points, integer
-from orientreg._design import formula_columns, formula_design
+from orientreg._design import formula_columns, formula_design, patsy_frame
 from orientreg.mixed import MixedBezierRegression, MixedBezierRegressionResults
 from orientreg.model import BezierRegression
 from orientreg._pipeline import grid_profiles
@@ -894,7 +894,7 @@ def _design_rows(exog, formula, train, key):
         if len(_DESIGNS) > 8:
             _DESIGNS.clear()
         _DESIGNS[key] = info
-    return patsy.build_design_matrices([info], exog, NA_action="raise")[0]
+    return patsy.build_design_matrices([info], patsy_frame(exog), NA_action="raise")[0]
 
 
 def _predict_block(exog, formula, train, key, params):

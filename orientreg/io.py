@@ -39,8 +39,10 @@ import json
 import os
 import pickle
 import signal
+import struct
 import subprocess
 import sys
+import tempfile
 import warnings
 
 import numpy as np
@@ -151,6 +153,99 @@ def _whole_frames(path, layout):
     return whole, rest
 
 
+def _frames_parameter(path):
+    """``(offset, kind, value)`` of the scalar ``POINT:FRAMES`` parameter of a
+    little-endian C3D file (byte offset, 2 for int16 or 4 for float32, the
+    count), or None where it is absent or not such a scalar; the walk through
+    the parameter section is bounded by the section."""
+    with open(path, "rb") as fh:
+        first = fh.read(1)
+        if not first or first[0] < 2:
+            return None
+        start = (first[0] - 1) * 512
+        fh.seek(start)
+        head = fh.read(4)
+        if len(head) < 4 or head[3] not in (84, 85):
+            return None
+        raw = head + fh.read(max(head[2], 1) * 512 - 4)
+    groups, pos = {}, 4
+    while pos + 4 <= len(raw):
+        size = raw[pos] if raw[pos] < 128 else 256 - raw[pos]  # negative: locked
+        gid = raw[pos + 1] - 256 if raw[pos + 1] >= 128 else raw[pos + 1]
+        at = pos + 2 + size
+        if size == 0 or at + 4 > len(raw):
+            return None
+        name = raw[pos + 2:at].upper()
+        step = int.from_bytes(raw[at:at + 2], "little", signed=True)
+        if gid < 0:
+            groups[-gid] = name
+        elif name == b"FRAMES" and groups.get(gid) == b"POINT":
+            kind, ndim = raw[at + 2], raw[at + 3]
+            off = at + 4 + ndim
+            if kind not in (2, 4) or ndim != 0 or off + kind > len(raw):
+                return None
+            value = struct.unpack("<H" if kind == 2 else "<f", raw[off:off + kind])[0]
+            return start + off, kind, value
+        if step <= 0:
+            return None
+        pos = at + step
+    return None
+
+
+def _check_short(path, stated, layout, short):
+    """None for a whole file; the number of whole frames to read from a short one.
+
+    Decided from the header, the ``POINT:FRAMES`` parameter and the file's
+    size, before ezc3d reads, so that every ezc3d release behaves the same:
+    all read as many frames as ``POINT:FRAMES`` states, and on a data block
+    holding fewer, 1.5.16 crashes where later releases read the whole frames
+    there.  A file whose ``POINT:FRAMES`` disagrees with its header is
+    refused, and so is a data block with fewer whole frames than the header
+    states (a frame cut in the middle always, whole frames unless
+    ``short="read"``; those are then read from a copy that states them).
+    """
+    if stated is None or not layout:
+        return None
+    frames = _frames_parameter(path)
+    if frames is not None and frames[2] != stated:
+        raise ValueError(f"{path!r} is corrupt: its header states {stated} frames but its "
+                         f"POINT:FRAMES parameter {frames[2]:g}")
+    whole, rest = _whole_frames(path, layout)
+    if whole >= stated:
+        return None
+    msg = (f"{path!r} is truncated or corrupt: its header states {stated} frames, "
+           f"but {whole} could be read")
+    if rest:
+        raise ValueError(f"{msg}, and frame {whole + 1} is cut after {rest} of its "
+                         f"{layout[1]} bytes (a truncated file)")
+    if short == "raise":
+        raise ValueError(f"{msg}: its data block holds {whole} whole frames and ends "
+                         "there; read them with short=\"read\"")
+    if whole == 0:
+        raise ValueError(f"{msg}: its data block holds no whole frame")
+    warnings.warn(f"{path!r}: its header states {stated} frames but its data block holds "
+                  f"{whole} whole frames; read those (attrs['declared_frames'] = {stated})",
+                  UserWarning, stacklevel=3)
+    return whole
+
+
+def _copy_stating_frames(path, copy, n_frames):
+    """Copy ``path`` to ``copy`` with the header's last frame (word 5) and the
+    ``POINT:FRAMES`` parameter set to state ``n_frames`` frames."""
+    frames = _frames_parameter(path)
+    with open(path, "rb") as src, open(copy, "wb") as dst:
+        head = bytearray(src.read(512))
+        first = int.from_bytes(head[6:8], "little")
+        head[8:10] = (first + n_frames - 1).to_bytes(2, "little")
+        dst.write(head)
+        while chunk := src.read(1 << 20):
+            dst.write(chunk)
+    if frames is not None:
+        with open(copy, "r+b") as dst:
+            dst.seek(frames[0])
+            dst.write(struct.pack("<H" if frames[1] == 2 else "<f", n_frames))
+
+
 def _c3d_path(path):
     """``path`` as a str: str, bytes (file-system encoding) or os.PathLike; else ValueError."""
     if isinstance(path, bool) or not isinstance(path, (str, bytes, os.PathLike)):
@@ -220,10 +315,10 @@ class _PlainUnpickler(pickle.Unpickler):
         return super().find_class(module, name)
 
 
-def _isolated_c3d(path, **kwargs):
+def _isolated_c3d(path, shown=None, **kwargs):
     """``ezc3d.c3d(path, **kwargs)`` as nested plain dicts, read in a child process.
 
-    Raises ValueError (naming ``path``) when the reader fails, crashes, runs
+    Raises ValueError (naming ``shown``, default ``path``) when the reader fails, crashes, runs
     out of its memory cap or its time.
     """
     size = os.path.getsize(path)
@@ -232,7 +327,7 @@ def _isolated_c3d(path, **kwargs):
                OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
     cmd = [sys.executable, "-c", _C3D_CHILD, path, json.dumps(kwargs),
            str(int(C3D_MEMORY + 16 * size))]
-    what = f"{path!r} could not be read as a C3D file"
+    what = f"{path if shown is None else shown!r} could not be read as a C3D file"
     try:
         proc = subprocess.run(cmd, capture_output=True, timeout=timeout, env=env,
                               stdin=subprocess.DEVNULL)
@@ -371,8 +466,15 @@ def read_c3d(path, markers=None, rotations=False, segments=None, short="raise"):
         raise ValueError(f'short must be "raise" or "read"; got {short!r}')
     path = _c3d_path(path)
     stated, layout = _check_c3d_header(path)
+    whole = _check_short(path, stated, layout, short)
     _import_ezc3d()
-    c3d = _isolated_c3d(path, extract_forceplat_data=False)
+    if whole is None:
+        c3d = _isolated_c3d(path, extract_forceplat_data=False)
+    else:  # a copy whose header and POINT:FRAMES state the frames to read
+        with tempfile.TemporaryDirectory(prefix="orientreg-c3d-") as tmp:
+            copy = os.path.join(tmp, "short.c3d")
+            _copy_stating_frames(path, copy, whole)
+            c3d = _isolated_c3d(copy, shown=path, extract_forceplat_data=False)
     point = c3d["parameters"]["POINT"]
     labels = [str(s).strip() for s in _param(point, "LABELS", [])]
     rate = float(np.ravel(_param(point, "RATE", [np.nan]))[0])
@@ -380,21 +482,10 @@ def read_c3d(path, markers=None, rotations=False, segments=None, short="raise"):
     units = str(units[0]).strip() if len(units) else ""
     points = np.asarray(c3d["data"]["points"], dtype=float)  # (4, n_markers, n_frames)
     n_frames = points.shape[2] if points.ndim == 3 else 0
-    if stated is not None and n_frames != stated:
-        msg = (f"{path!r} is truncated or corrupt: its header states {stated} frames, "
-               f"but {n_frames} could be read")
-        whole, rest = _whole_frames(path, layout) if layout else (None, None)
-        if whole is None or n_frames > stated or whole != n_frames:
-            raise ValueError(msg)
-        if rest:
-            raise ValueError(f"{msg}, and frame {n_frames + 1} is cut after {rest} of its "
-                             f"{layout[1]} bytes (a truncated file)")
-        if short == "raise":
-            raise ValueError(f"{msg}: its data block holds {whole} whole frames and ends "
-                             "there; read them with short=\"read\"")
-        warnings.warn(f"{path!r}: its header states {stated} frames but its data block holds "
-                      f"{whole} whole frames; read those (attrs['declared_frames'] = {stated})",
-                      UserWarning, stacklevel=2)
+    expect = stated if whole is None else whole
+    if expect is not None and n_frames != expect:
+        raise ValueError(f"{path!r} is truncated or corrupt: its header states {stated} "
+                         f"frames, but {n_frames} could be read")
     if not (np.isfinite(rate) and rate > 0):
         raise ValueError(f"{path!r}: the C3D POINT:RATE parameter is {rate}, not a positive rate")
     if markers is None:

@@ -5,6 +5,9 @@ trials in memory (themselves checked against statsmodels and plain loops in
 test_diagnostics.py and test_regression.py).
 """
 
+import contextlib
+import warnings
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -54,10 +57,18 @@ def shuffled(data):
 
 
 @pytest.fixture(scope="module")
-def client():
+def cluster():
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=":0") as cluster, \
-            distributed.Client(cluster) as c:
+                                  dashboard_address=":0") as cluster:
+        yield cluster
+
+
+@pytest.fixture
+def client(cluster):
+    """A client for one test only: while a client exists, dask 2024.12 warns on every
+    named scheduler (the synchronous tests after it would fail under filterwarnings;
+    2026.11 does not)."""
+    with distributed.Client(cluster) as c:
         yield c
 
 
@@ -297,15 +308,25 @@ def test_lazy_residuals_and_prediction(data, memory, synchronous):
             call()
 
 
+@contextlib.contextmanager
+def synchronous_beside(client):
+    """The synchronous scheduler while ``client`` is active: the point of the test
+    below, on which dask 2024.12 warns (2026.11 does not)."""
+    with dask.config.set(scheduler="synchronous"), warnings.catch_warnings():
+        warnings.filterwarnings("ignore", "Running on a single-machine scheduler when a "
+                                "distributed client is active", UserWarning)
+        yield
+
+
 def test_simulate_reproducible_across_schedulers(data, memory, client):
     frame, trials = data
-    with dask.config.set(scheduler="synchronous"):  # the shuffle is planned for this scheduler
+    with synchronous_beside(client):  # the shuffle is planned for this scheduler
         dts = odk.from_dask_dataframe(dd.from_pandas(frame, npartitions=3, sort=False),
                                       trials=trials)
         res = dts.fit(FORMULA, degree=2)
     new = dd.from_pandas(trials.iloc[:40], npartitions=4)
     on_cluster = res.simulate_control_points(new, n_sims=30, seed=5).compute()
-    with dask.config.set(scheduler="synchronous"):
+    with synchronous_beside(client):
         local = res.simulate_control_points(new, n_sims=30, seed=5).compute()
     np.testing.assert_array_equal(on_cluster, local)
     # partition i draws from the i-th spawned stream: a plain loop as the oracle

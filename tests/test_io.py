@@ -401,3 +401,30 @@ def test_short_file_read_with_short_read(tmp_path):
             io.read_c3d(cut, short=how)
     with pytest.raises(ValueError, match='short must be "raise" or "read"'):
         io.read_c3d(path, short="yes")
+
+
+def test_short_file_decided_before_ezc3d_reads(tmp_path):
+    """ezc3d reads as many frames as POINT:FRAMES states (1.5.16 crashes past the data):
+    the header, POINT:FRAMES and the file's size are compared before it reads."""
+    need_ezc3d()
+    xyz = np.random.default_rng(9).normal(size=(40, 2, 3))
+    path = write_c3d(tmp_path / "full.c3d", xyz, ["a", "b"], rate=50.0)
+    raw = bytearray(path.read_bytes())
+    at, kind, value = io._frames_parameter(path)
+    assert (kind, value) == (2, 40)  # as ezc3d wrote it
+    assert struct.unpack("<h", raw[at:at + 2])[0] == 40
+    raw[at:at + 2] = struct.pack("<h", 29)  # the parameter disagrees with the header
+    bad = tmp_path / "frames29.c3d"
+    bad.write_bytes(raw)
+    for how in ("raise", "read"):
+        with pytest.raises(ValueError, match=r"frames29.c3d' is corrupt: its header states 40 "
+                                             r"frames but its POINT:FRAMES parameter 29$"):
+            io.read_c3d(bad, short=how)
+    start = (struct.unpack("<h", raw[16:18])[0] - 1) * 512
+    empty = tmp_path / "empty.c3d"  # a header and parameters, no frame
+    empty.write_bytes(path.read_bytes()[:start])
+    with pytest.raises(ValueError, match=r"holds 0 whole frames and ends there"):
+        io.read_c3d(empty)
+    with pytest.raises(ValueError, match=r"but 0 could be read: its data block holds no whole "
+                                         r"frame$"):
+        io.read_c3d(empty, short="read")
