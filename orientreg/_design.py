@@ -441,7 +441,8 @@ def patsy_frame(frame):
     >>> patsy_frame(pd.DataFrame({"g": pd.array(["a", "b"], dtype="string")})).dtypes.tolist()
     [dtype('O')]
     """
-    text = [c for c in frame.columns if isinstance(frame[c].dtype, pd.StringDtype)]
+    text = [c for c in frame.columns if isinstance(frame[c].dtype, pd.StringDtype)
+            and frame[c].dtype.na_value is pd.NA]  # "string", not pandas 3's default "str"
     return frame.astype({c: object for c in text}) if text else frame
 
 
