@@ -30,8 +30,6 @@ import copy
 import io
 import keyword
 import os
-import sys
-import time as _time
 import warnings
 
 import numpy as np
@@ -42,6 +40,7 @@ from orientreg import io as orio
 from orientreg import quaternion as oq
 from orientreg._display import Display
 from orientreg._errors import cv_list
+from orientreg._progress import progress as _progress
 from orientreg._ragged import QUAT_COLUMNS
 from orientreg._render import FORMATS, Table, format_or_blank, render
 from orientreg._validation import first_ids
@@ -417,17 +416,6 @@ def _recording_trials(rec, path, parent, child, what, rate, events, subject, tas
 
 
 # ------------------------------------------------------------------------ analysis
-def _progress(enabled):
-    start = _time.perf_counter()
-
-    def say(msg):
-        if enabled:
-            print(f"orientreg: {msg} [{_time.perf_counter() - start:.1f} s]", file=sys.stderr,
-                  flush=True)
-
-    return say
-
-
 def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
                subject="subject", task="task", degrees=(2, 3, 4), n_points=50,
                cv=("subject",), source=None, progress=False, predicted_speed=None,
@@ -547,7 +535,7 @@ def _cv_problem(trials, c, subject, task):
 
 def _run(frame, trials, trial, time, quat, subject, task, degrees, n_points, cv, source,
          progress, predicted_speed, speed_model, mixed, models, notes):
-    say = _progress(progress)
+    say = _progress(progress, "report")
     embedded = frame is None
     if embedded:
 
