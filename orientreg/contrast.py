@@ -31,7 +31,7 @@ from orientreg._design import formula_variables, term_codes
 from orientreg._display import SummaryDisplay
 from orientreg._gaps import runs
 from orientreg._validation import first_ids, probability
-from orientreg.plotting import create_axes
+from orientreg.plotting import plot_contrast_curve
 
 __all__ = ["contrast_curve", "results_contrast_curve", "ContrastCurve"]
 
@@ -150,22 +150,7 @@ class ContrastCurve(SummaryDisplay):
         -------
         matplotlib.figure.Figure
         """
-        fig, axes = create_axes(ax, 3, figsize)
-        for c, a in enumerate(axes):
-            for j, name in enumerate(self.names):
-                col = f"C{j}"
-                a.fill_between(self.t, self.simultaneous_lower[:, j, c],
-                               self.simultaneous_upper[:, j, c], color=col, alpha=0.15)
-                a.fill_between(self.t, self.pointwise_lower[:, j, c],
-                               self.pointwise_upper[:, j, c], color=col, alpha=0.3)
-                a.plot(self.t, self.effect[:, j, c], color=col, label=name)
-            for s, e in self.intervals[["start", "end"]].to_numpy():
-                a.axvspan(s, e, color="0.9", zorder=0)
-            a.axhline(0, color="k", lw=0.5)
-            a.set_xlabel("relative time")
-            a.set_title(f"{'xyz'[c]} (rad)")
-        axes[0].legend(fontsize="small")
-        return fig
+        return plot_contrast_curve(self, ax=ax, figsize=figsize)
 
 
 def _term_contrast(model, spec):

@@ -105,7 +105,7 @@ from orientreg._groups import grouping, row_codes
 from orientreg._validation import first_ids, integer, probability, work
 # the contrast curves were first here: old imports keep working
 from orientreg.contrast import ContrastCurve, contrast_curve, results_contrast_curve  # noqa: F401
-from orientreg.plotting import create_axes
+from orientreg.plotting import plot_curve_posthoc, plot_curve_test
 from orientreg.residuals import SlerpResiduals
 
 __all__ = [
@@ -671,25 +671,7 @@ class CurveTestResults(SummaryDisplay):
         -------
         matplotlib.figure.Figure
         """
-        fig, axes = create_axes(ax, 2 if effect else 1, figsize)
-        _plot_statistic(axes[0], self.t, self.statistic[None], [self.term], self.critical,
-                        [self.clusters], "Hotelling T$^2$" if self.q == 1 else "Wald statistic")
-        if not effect:
-            return fig
-        a2 = axes[1]
-        for j, name in enumerate(self.effect_names):
-            for c, col in enumerate("xyz"):
-                a2.plot(self.t, self.effect[:, j, c], color=f"C{c}",
-                        ls=["-", "--", ":", "-."][j % 4],
-                        label=f"{col}" + (f" {name}" if self.q > 1 else ""))
-        for row in self.clusters.itertuples():
-            a2.axvspan(row.start, row.end, color="0.85", zorder=0)
-        a2.axhline(0, color="k", lw=0.5)
-        a2.set_xlabel("relative time")
-        a2.set_ylabel("effect (rad)")
-        a2.set_title(f"effect of {self.term}")
-        a2.legend(fontsize="small")
-        return fig
+        return plot_curve_test(self, ax=ax, figsize=figsize, effect=effect)
 
 
 _LEVEL_TEXT = {
@@ -723,21 +705,6 @@ def _cells_text(res):
     return [f"Cells: {res.cells}; {res.n_units} cells; the term is constant within each, so "
             "the test is on the cell means and permutations exchange whole cells within "
             f"{_group_text(res.groups).split(' / ')[0]} (split-plot)."]
-
-
-def _plot_statistic(ax, t, stats_, labels, crit, clusters, ylabel):
-    for i, (s, lab) in enumerate(zip(stats_, labels)):
-        ax.plot(t, s, color="k" if len(stats_) == 1 else f"C{i}", label=lab)
-        for row in clusters[i].itertuples():
-            sel = (t >= row.start) & (t <= row.end)
-            tt = np.r_[row.start, t[sel], row.end]
-            ss = np.r_[crit, s[sel], crit]
-            ax.fill_between(tt, crit, ss, color="0.6" if len(stats_) == 1 else f"C{i}", alpha=0.5)
-    ax.axhline(crit, color="r", ls="--", lw=1, label=f"critical {crit:.3g}")
-    ax.set_xlabel("relative time")
-    ax.set_ylabel(ylabel)
-    ax.set_xlim(t[0], t[-1])
-    ax.legend(fontsize="small")
 
 
 def _example_test():
@@ -917,19 +884,7 @@ class PairwiseCurveTestResults(SummaryDisplay):
         -------
         matplotlib.figure.Figure
         """
-        fig, (a1, a2) = create_axes(ax, 2, figsize)
-        labels = [f"{r.level_b} - {r.level_a}" for r in self.pairs.itertuples()]
-        per_pair = [self.clusters[(self.clusters.level_a == r.level_a)
-                                  & (self.clusters.level_b == r.level_b)]
-                    for r in self.pairs.itertuples()]
-        _plot_statistic(a1, self.t, self.statistic, labels, self.critical, per_pair, "Hotelling T$^2$")
-        for i, lab in enumerate(labels):
-            a2.plot(self.t, self.effect_size[i], color=f"C{i}", label=lab)
-        a2.set_xlabel("relative time")
-        a2.set_ylabel("Mahalanobis D")
-        a2.set_title("effect sizes")
-        a2.legend(fontsize="small")
-        return fig
+        return plot_curve_posthoc(self, ax=ax, figsize=figsize)
 
 
 def _term_levels(des, trials):

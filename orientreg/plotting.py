@@ -21,6 +21,9 @@ The functions take plain arrays as well as the package's containers:
   curves to compare and the orientation cone;
 - :func:`animate`: one or several trajectories as rotating body frames, one
   animation frame per time step, written as GIF (Pillow) or MP4 (ffmpeg).
+- :func:`plot_curve_test`, :func:`plot_curve_posthoc`, :func:`plot_contrast_curve`:
+  what the ``plot`` methods of :mod:`orientreg.curvetest` and
+  :mod:`orientreg.contrast` draw;
 - :func:`import_pyplot` and :func:`create_axes`: the one import of matplotlib
   (an ImportError naming the extra) and the axes of a plot method's
   ``ax=None`` argument, which the plot methods of other modules use too.
@@ -44,6 +47,9 @@ __all__ = [
     "plot_prediction",
     "plot_band",
     "animate",
+    "plot_curve_test",
+    "plot_curve_posthoc",
+    "plot_contrast_curve",
     "create_axes",
     "import_pyplot",
 ]
@@ -866,3 +872,159 @@ def animate(trajectories, path, fps=25.0, labels=None, axis_length=1.0, trace=Tr
     finally:
         plt.close(fig)
     return anim
+
+
+# ------------------------------------------------------------ tests on curves
+def _statistic_panel(ax, t, stats_, labels, crit, clusters, ylabel):
+    """One panel: each statistic over time, its clusters above ``crit`` shaded."""
+    for i, (s, lab) in enumerate(zip(stats_, labels)):
+        ax.plot(t, s, color="k" if len(stats_) == 1 else f"C{i}", label=lab)
+        for row in clusters[i].itertuples():
+            sel = (t >= row.start) & (t <= row.end)
+            tt = np.r_[row.start, t[sel], row.end]
+            ss = np.r_[crit, s[sel], crit]
+            ax.fill_between(tt, crit, ss, color="0.6" if len(stats_) == 1 else f"C{i}", alpha=0.5)
+    ax.axhline(crit, color="r", ls="--", lw=1, label=f"critical {crit:.3g}")
+    ax.set_xlabel("relative time")
+    ax.set_ylabel(ylabel)
+    ax.set_xlim(t[0], t[-1])
+    ax.legend(fontsize="small")
+
+
+def plot_curve_test(res, ax=None, figsize=(10, 3.6), effect=True):
+    """A curve test: the statistic with its threshold and clusters shaded, and the effects.
+
+    What :meth:`CurveTestResults.plot <orientreg.curvetest.CurveTestResults.plot>` draws.
+
+    Parameters
+    ----------
+    res : orientreg.curvetest.CurveTestResults
+    ax : matplotlib Axes or sequence of two, optional
+        One Axes when ``effect`` is False.
+    figsize : tuple, default (10, 3.6)
+    effect : bool, default True
+        Draw the effect curves beside the statistic.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Examples
+    --------
+    >>> import matplotlib
+    >>> matplotlib.use("Agg")
+    >>> from orientreg.curvetest import curve_test
+    >>> from orientreg.residuals import SlerpResiduals
+    >>> t = np.linspace(0, 1, 11)
+    >>> Z = np.random.default_rng(0).normal(size=(20, 11, 3)) * np.sin(np.pi * t)[None, :, None]
+    >>> Z[10:, :, 0] += 3 * np.sin(np.pi * t)
+    >>> sr = SlerpResiduals(Z, trials=pd.DataFrame({"g": np.repeat(["a", "b"], 10)}))
+    >>> fig = plot_curve_test(curve_test(sr, "~ C(g)", "C(g)", n_perm=99, seed=0))
+    >>> [a.get_title() for a in fig.axes]
+    ['', 'effect of C(g)']
+    """
+    fig, axes = create_axes(ax, 2 if effect else 1, figsize)
+    _statistic_panel(axes[0], res.t, res.statistic[None], [res.term], res.critical,
+                     [res.clusters], "Hotelling T$^2$" if res.q == 1 else "Wald statistic")
+    if not effect:
+        return fig
+    a2 = axes[1]
+    for j, name in enumerate(res.effect_names):
+        for c, col in enumerate("xyz"):
+            a2.plot(res.t, res.effect[:, j, c], color=f"C{c}",
+                    ls=["-", "--", ":", "-."][j % 4],
+                    label=f"{col}" + (f" {name}" if res.q > 1 else ""))
+    for row in res.clusters.itertuples():
+        a2.axvspan(row.start, row.end, color="0.85", zorder=0)
+    a2.axhline(0, color="k", lw=0.5)
+    a2.set_xlabel("relative time")
+    a2.set_ylabel("effect (rad)")
+    a2.set_title(f"effect of {res.term}")
+    a2.legend(fontsize="small")
+    return fig
+
+
+def plot_curve_posthoc(res, ax=None, figsize=(10, 3.6)):
+    """Pairwise curve tests: each pair's statistic, the shared threshold, the effect sizes.
+
+    What :meth:`PairwiseCurveTestResults.plot
+    <orientreg.curvetest.PairwiseCurveTestResults.plot>` draws.
+
+    Parameters
+    ----------
+    res : orientreg.curvetest.PairwiseCurveTestResults
+    ax : sequence of two matplotlib Axes, optional
+    figsize : tuple, default (10, 3.6)
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Examples
+    --------
+    >>> import matplotlib
+    >>> matplotlib.use("Agg")
+    >>> from orientreg.curvetest import curve_posthoc
+    >>> from orientreg.residuals import SlerpResiduals
+    >>> t = np.linspace(0, 1, 11)
+    >>> Z = np.random.default_rng(0).normal(size=(30, 11, 3)) * np.sin(np.pi * t)[None, :, None]
+    >>> Z[20:, :, 0] += 3 * np.sin(np.pi * t)
+    >>> sr = SlerpResiduals(Z, trials=pd.DataFrame({"g": np.repeat(["a", "b", "c"], 10)}))
+    >>> fig = plot_curve_posthoc(curve_posthoc(sr, "~ C(g)", "C(g)", n_perm=99, seed=0))
+    >>> [a.get_title() for a in fig.axes]
+    ['', 'effect sizes']
+    """
+    fig, (a1, a2) = create_axes(ax, 2, figsize)
+    labels = [f"{r.level_b} - {r.level_a}" for r in res.pairs.itertuples()]
+    per_pair = [res.clusters[(res.clusters.level_a == r.level_a)
+                              & (res.clusters.level_b == r.level_b)]
+                for r in res.pairs.itertuples()]
+    _statistic_panel(a1, res.t, res.statistic, labels, res.critical, per_pair, "Hotelling T$^2$")
+    for i, lab in enumerate(labels):
+        a2.plot(res.t, res.effect_size[i], color=f"C{i}", label=lab)
+    a2.set_xlabel("relative time")
+    a2.set_ylabel("Mahalanobis D")
+    a2.set_title("effect sizes")
+    a2.legend(fontsize="small")
+    return fig
+
+
+def plot_contrast_curve(cc, ax=None, figsize=(10, 3.2)):
+    """A contrast curve with pointwise and simultaneous bands, one panel per coordinate.
+
+    What :meth:`ContrastCurve.plot <orientreg.contrast.ContrastCurve.plot>` draws.
+
+    Parameters
+    ----------
+    cc : orientreg.contrast.ContrastCurve
+    ax : sequence of three matplotlib Axes, optional
+    figsize : tuple, default (10, 3.2)
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Examples
+    --------
+    >>> import matplotlib
+    >>> matplotlib.use("Agg")
+    >>> fig = plot_contrast_curve(_example_contrast())
+    >>> [a.get_title() for a in fig.axes]
+    ['x (rad)', 'y (rad)', 'z (rad)']
+    """
+    fig, axes = create_axes(ax, 3, figsize)
+    for c, a in enumerate(axes):
+        for j, name in enumerate(cc.names):
+            col = f"C{j}"
+            a.fill_between(cc.t, cc.simultaneous_lower[:, j, c],
+                           cc.simultaneous_upper[:, j, c], color=col, alpha=0.15)
+            a.fill_between(cc.t, cc.pointwise_lower[:, j, c],
+                           cc.pointwise_upper[:, j, c], color=col, alpha=0.3)
+            a.plot(cc.t, cc.effect[:, j, c], color=col, label=name)
+        for s, e in cc.intervals[["start", "end"]].to_numpy():
+            a.axvspan(s, e, color="0.9", zorder=0)
+        a.axhline(0, color="k", lw=0.5)
+        a.set_xlabel("relative time")
+        a.set_title(f"{'xyz'[c]} (rad)")
+    axes[0].legend(fontsize="small")
+    return fig
