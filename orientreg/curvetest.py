@@ -661,11 +661,8 @@ class CurveTestResults(SummaryDisplay):
 
         Parameters
         ----------
-        ax : matplotlib Axes or sequence of two, optional
-            One Axes when ``effect`` is False.
-        figsize : tuple, default (10, 3.6)
-        effect : bool, default True
-            Draw the effect curves beside the statistic.
+        ax, figsize, effect
+            As for :func:`orientreg.plotting.plot_curve_test`, which draws it.
 
         Returns
         -------
