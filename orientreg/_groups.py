@@ -12,6 +12,8 @@ is parsed here once:
 - a **label key** (``subject=``, ``task=`` and ``cv=`` of the error table and
   the coverage study): a column name or one label per trial
   (:func:`level_codes`);
+- a **cluster key** (``groups=`` of cluster-robust errors): one or two
+  columns or label arrays (:func:`cluster_codes`);
 - the **people of new rows** (``simulate`` of the mixed results and of a saved
   model): the rows' values of a level's columns, or every row its own new
   person when ``exog`` lacks them (:func:`unit_codes`).
@@ -26,7 +28,7 @@ import pandas as pd
 from orientreg._validation import first_ids
 
 __all__ = ["TooManyTerms", "terms", "term_columns", "lacking", "missing_rows", "row_codes",
-           "grouping", "Grouping", "level_codes", "nested_columns", "unit_codes"]
+           "grouping", "Grouping", "level_codes", "cluster_codes", "nested_columns", "unit_codes"]
 
 #: The most nested grouping terms a ``groups=`` argument may give.
 MAX_TERMS = 2
@@ -256,6 +258,68 @@ def nested_columns(columns):
     """
     first = list(columns[0])
     return [first + [c for c in cols if c not in first] for cols in columns]
+
+
+def cluster_codes(groups, trials):
+    """One or two ``(name, codes)`` groupings of the trials for cluster-robust errors.
+
+    The ``groups=`` of ``fit(cov_type="cluster")``: codes in order of
+    appearance (the covariance does not depend on their order).
+
+    ``groups`` is a trial-table column name, a list of one or two names or
+    arrays, one array of one label per trial, an ``(n_trials, 2)`` array or a
+    pandas Series/DataFrame (aligned by position).
+
+    Examples
+    --------
+    >>> t = pd.DataFrame({"s": ["a", "a", "b"], "k": [1, 2, 1]})
+    >>> [name for name, _ in cluster_codes(["s", "k"], t)]
+    ['s', 'k']
+    """
+    n = len(trials)
+    cols = set(map(str, trials.columns))
+    if isinstance(groups, str):
+        items = [groups]
+    elif isinstance(groups, pd.DataFrame):
+        items = [groups[c] for c in groups.columns]
+    elif isinstance(groups, (list, tuple)) and 1 <= len(groups) <= 2 and all(
+        isinstance(g, str) or np.ndim(g) == 1 for g in groups
+    ) and not (len(groups) == n and all(np.ndim(g) == 0 for g in groups)):
+        items = list(groups)
+    else:
+        arr = np.asarray(groups.to_numpy() if isinstance(groups, pd.Series) else groups, dtype=object)
+        if arr.ndim == 2 and arr.shape[0] == n and arr.shape[1] in (1, 2):
+            items = [arr[:, j] for j in range(arr.shape[1])]
+        else:
+            items = [arr]
+    if not 1 <= len(items) <= 2:
+        raise ValueError(f"groups must name one or two groupings; got {len(items)}")
+    out = []
+    for j, g in enumerate(items):
+        if isinstance(g, str):
+            if g not in cols:
+                raise ValueError(
+                    f"groups: {g!r} is not a column of the trial table; it has {list(trials.columns)}"
+                )
+            name, labels = g, trials[g].to_numpy()
+        else:
+            name = str(getattr(g, "name", None) or f"groups[{j}]")
+            labels = np.asarray(g.to_numpy() if isinstance(g, pd.Series) else g, dtype=object)
+            if labels.ndim != 1 or labels.shape[0] != n:
+                raise ValueError(
+                    f"groups: {name} must give one label per trial ({n},); got shape {labels.shape}"
+                )
+        isna = pd.isna(labels)
+        if isna.any():
+            raise ValueError(
+                f"groups: {name} has missing labels (trials {first_ids(trials.index[isna])}); "
+                "every trial needs a group"
+            )
+        codes = pd.factorize(pd.Series(labels, dtype=object))[0]
+        if codes.max() < 1:
+            raise ValueError(f"groups: {name} has a single group; clustering needs at least 2")
+        out.append((name, codes))
+    return out
 
 
 def unit_codes(exog, columns):

@@ -18,72 +18,14 @@ import pandas as pd
 import patsy
 
 from orientreg import bezier, compat
-from orientreg._validation import check_basis, first_ids, integer
+from orientreg._validation import check_basis, integer
 from orientreg._base import DesignModel, select_subset
 from orientreg._design import exog_design, formula_design
+from orientreg._groups import cluster_codes
 from orientreg.residuals import SlerpResiduals
 from orientreg.results import BezierRegressionResults
 
 __all__ = ["BezierRegression"]
-
-
-def _cluster_groups(groups, trials):
-    """One or two ``(name, labels)`` groupings of the trials for cluster-robust errors.
-
-    ``groups`` is a trial-table column name, a list of one or two names or
-    arrays, one array of one label per trial, an ``(n_trials, 2)`` array or a
-    pandas Series/DataFrame (aligned by position).
-
-    Examples
-    --------
-    >>> t = pd.DataFrame({"s": ["a", "a", "b"], "k": [1, 2, 1]})
-    >>> [name for name, _ in _cluster_groups(["s", "k"], t)]
-    ['s', 'k']
-    """
-    n = len(trials)
-    cols = set(map(str, trials.columns))
-    if isinstance(groups, str):
-        items = [groups]
-    elif isinstance(groups, pd.DataFrame):
-        items = [groups[c] for c in groups.columns]
-    elif isinstance(groups, (list, tuple)) and 1 <= len(groups) <= 2 and all(
-        isinstance(g, str) or np.ndim(g) == 1 for g in groups
-    ) and not (len(groups) == n and all(np.ndim(g) == 0 for g in groups)):
-        items = list(groups)
-    else:
-        arr = np.asarray(groups.to_numpy() if isinstance(groups, pd.Series) else groups, dtype=object)
-        if arr.ndim == 2 and arr.shape[0] == n and arr.shape[1] in (1, 2):
-            items = [arr[:, j] for j in range(arr.shape[1])]
-        else:
-            items = [arr]
-    if not 1 <= len(items) <= 2:
-        raise ValueError(f"groups must name one or two groupings; got {len(items)}")
-    out = []
-    for j, g in enumerate(items):
-        if isinstance(g, str):
-            if g not in cols:
-                raise ValueError(
-                    f"groups: {g!r} is not a column of the trial table; it has {list(trials.columns)}"
-                )
-            name, labels = g, trials[g].to_numpy()
-        else:
-            name = str(getattr(g, "name", None) or f"groups[{j}]")
-            labels = np.asarray(g.to_numpy() if isinstance(g, pd.Series) else g, dtype=object)
-            if labels.ndim != 1 or labels.shape[0] != n:
-                raise ValueError(
-                    f"groups: {name} must give one label per trial ({n},); got shape {labels.shape}"
-                )
-        isna = pd.isna(labels)
-        if isna.any():
-            raise ValueError(
-                f"groups: {name} has missing labels (trials {first_ids(trials.index[isna])}); "
-                "every trial needs a group"
-            )
-        codes = pd.factorize(pd.Series(labels, dtype=object))[0]
-        if codes.max() < 1:
-            raise ValueError(f"groups: {name} has a single group; clustering needs at least 2")
-        out.append((name, codes))
-    return out
 
 
 class BezierRegression(DesignModel):
@@ -373,7 +315,7 @@ class BezierRegression(DesignModel):
                     f"cov_type={cov_type!r} needs cov_kwds={{'groups': ...}}: one or two "
                     "trial-table columns (e.g. 'subject' or ['subject', 'task']) or arrays"
                 )
-            groups = _cluster_groups(kw["groups"], self.data.trials)
+            groups = cluster_codes(kw["groups"], self.data.trials)
             if cov_type in ("cluster-crv3", "cluster-cr2") and len(groups) != 1:
                 raise ValueError(f"cov_type={cov_type!r} is one-way: give one grouping")
         return (cov_type, groups, bool(kw.get("use_correction", True)),
