@@ -216,6 +216,24 @@ def grouping(trials, groups):
     return Grouping(glist, columns, codes, levels, top_of)
 
 
+def _category_codes(col):
+    """``pd.factorize(col.to_numpy(), sort=True)`` of a categorical column from its codes.
+
+    No hashing of the labels (a fifth of the table's set-up at paper size):
+    the categories already sorted, the unused ones dropped, the same codes
+    and levels.  None when it does not apply (not categorical, categories
+    not sorted, missing values).
+    """
+    if not isinstance(col.dtype, pd.CategoricalDtype):
+        return None
+    cats = col.cat.categories
+    cc = col.cat.codes.to_numpy()
+    if not cats.is_monotonic_increasing or not cats.is_unique or (cc.size and cc.min() < 0):
+        return None
+    used = np.bincount(cc, minlength=len(cats)) > 0
+    return (np.cumsum(used) - 1)[cc].astype(np.intp), cats[used]
+
+
 def level_codes(trials, key, what):
     """Integer codes ``0..G-1`` (sorted levels) and the levels for a grouping.
 
@@ -234,8 +252,12 @@ def level_codes(trials, key, what):
                 f"{what} column {key!r} not in the trial table: there is no such column among "
                 f"{list(trials.columns)}"
             )
-        values = trials[key].to_numpy()
+        col = trials[key]
         name = key
+        fast = _category_codes(col)
+        if fast is not None:
+            return fast[0], pd.Index(fast[1], name=name)
+        values = col.to_numpy()
     else:
         values = np.asarray(key)
         name = what
