@@ -40,7 +40,7 @@ from orientreg import _synthesis as synth
 from orientreg import quaternion as oq
 from orientreg._validation import BAND_KINDS, check_level, choice, first_ids, integer, work
 
-__all__ = ["PredictionBand", "band_from_draws", "draw_curves"]
+__all__ = ["PredictionBand", "band_from_draws", "bands_from_draws", "draw_curves"]
 
 #: Largest absolute value (radians) a mean or simulated tangent curve may hold: residual
 #: curves are rotation vectors of norm <= pi; a larger one comes from a broken model.
@@ -67,7 +67,7 @@ def _check_draws(mean, draws, levels):
             )
 
 
-def draw_curves(mean, cov, basis, n_sims, seed=None, scale=None, within=None):
+def draw_curves(mean, cov, basis, n_sims, seed=None, scale=None, within=None, df=None):
     """Simulated curves ``basis @ (P + e) + D``: Gaussian control points plus deviations.
 
     Parameters
@@ -91,6 +91,11 @@ def draw_curves(mean, cov, basis, n_sims, seed=None, scale=None, within=None):
         per simulated curve, independently of the control points; or an
         object with ``draw(n, rng) -> (n, n_points, 3)`` (e.g.
         :class:`orientreg.within.WithinComponents`, the saved model's form).
+    df : float or array_like, shape (m,), optional
+        Degrees of freedom per row of a multivariate t for the control points
+        (``numpy.inf``: Gaussian): each simulated row's Gaussian deviation is
+        divided by ``sqrt(chi2_df / df)``, one chi-square per simulated curve
+        (for a covariance estimated with about ``df`` degrees of freedom).
 
     Returns
     -------
@@ -102,7 +107,7 @@ def draw_curves(mean, cov, basis, n_sims, seed=None, scale=None, within=None):
     normals, then ``n_sims * m`` deviation indices; the normals are mapped
     through the symmetric eigen factor of ``cov`` (as
     ``BezierRegressionResults.simulate``, so a seed gives the same control
-    points there and here).
+    points there and here); with ``df``, ``(n_sims, m)`` chi-squares last.
 
     Examples
     --------
@@ -125,20 +130,23 @@ def draw_curves(mean, cov, basis, n_sims, seed=None, scale=None, within=None):
         raise ValueError(f"basis must have shape (n_points, {p // 3}); got {basis.shape}")
     work([n_sims, m, max(basis.shape[0], p // 3), 3], "n_sims x rows x n_points x 3 simulated values",
          "lower n_sims, or draw in batches of rows")
-    L = synth.cov_factor(cov)
-    z = rng.standard_normal((n_sims, m, p))
-    e = z @ L.T if cov.ndim == 2 else np.einsum("mab,smb->sma", L, z)
-    if scale is not None:
-        e *= np.asarray(scale, dtype=float)[None, :, None]
-    P = (mean + e).reshape(n_sims, m, p // 3, 3)
-    Z = np.einsum("nk,smkc->smnc", basis, P)
+    e = synth.mvn_draw(np.zeros_like(mean), cov, n_sims, rng, scale)  # (n_sims, m, p) noise
+    W = 0.0
     if within is not None and hasattr(within, "draw"):
-        Z += within.draw(n_sims * m, rng).reshape(n_sims, m, basis.shape[0], 3)
+        W = within.draw(n_sims * m, rng).reshape(n_sims, m, basis.shape[0], 3)
     elif within is not None:
         within = np.asarray(within, dtype=float)
         pick = rng.integers(within.shape[0], size=n_sims * m).reshape(n_sims, m)
-        Z += within[pick]
-    return Z
+        W = within[pick]
+    if df is not None:
+        df = np.broadcast_to(np.asarray(df, dtype=float), (m,))
+        if np.any(np.isnan(df) | (df <= 0)):
+            raise ValueError(f"df must be positive (numpy.inf for Gaussian rows); got {df}")
+        t = np.isfinite(df)
+        chi2 = rng.chisquare(np.where(t, df, 1.0), size=(n_sims, m))
+        e *= np.where(t, np.sqrt(np.where(t, df, 1.0) / chi2), 1.0)[:, :, None]
+    P = (mean + e).reshape(n_sims, m, p // 3, 3)
+    return np.einsum("nk,smkc->smnc", basis, P) + W
 
 
 def _rotation_angle(Z, mean):
@@ -197,11 +205,33 @@ def band_from_draws(mean, draws, t, level=0.95, kind="pointwise", cones=False, i
     >>> round(float(inside.mean()), 2)
     0.95
     """
-    return _bands(mean, draws, t, [level], kind, cones, index)[0]
+    return bands_from_draws(mean, draws, t, [level], kind, cones, index)[0]
 
 
-def _bands(mean, draws, t, levels, kind, cones=False, index=None):
-    """:func:`band_from_draws` at several levels from one pass over the draws."""
+def bands_from_draws(mean, draws, t, levels, kind="pointwise", cones=False, index=None):
+    """:func:`band_from_draws` at several levels from one pass over the draws.
+
+    Parameters
+    ----------
+    mean, draws, t, kind, cones, index
+        As for :func:`band_from_draws`.
+    levels : sequence of float
+        The bands' levels (at least one).
+
+    Returns
+    -------
+    list of PredictionBand
+        One band per level, in the order of ``levels``.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> t = np.linspace(0, 1, 21)
+    >>> draws = np.sin(np.pi * t)[None, None, :, None] * rng.normal(0, 0.1, (4000, 1, 1, 3))
+    >>> b80, b95 = bands_from_draws(np.zeros((1, 21, 3)), draws, t, [0.8, 0.95])
+    >>> bool(np.all(b95.upper >= b80.upper))
+    True
+    """
     levels = [check_level(x) for x in levels]
     if not levels:
         raise ValueError("give at least one level")

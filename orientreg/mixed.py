@@ -34,58 +34,19 @@ from orientreg import _synthesis as synth
 from orientreg import bands as _bands
 from orientreg import compat
 from orientreg._display import FrameDisplay, SummaryDisplay
+from orientreg._groups import grouping, nested_columns
 from orientreg._ragged import layout
 from orientreg._validation import first_ids, integer, work
 from orientreg._checking import checked
-from orientreg._design import formula_design
 from orientreg._base import (ControlPointResults, DesignModel, TrajectoryPrediction, check_n_frames,
-                             select_subset)
-from orientreg.curvetest import results_contrast_curve
+                             select_subset, summary_header)
+from orientreg.contrast import results_contrast_curve
 from orientreg.model import BezierRegression
 from orientreg.residuals import SlerpResiduals
-from orientreg.results import MarginalityWarning, term_hypotheses
+from orientreg._design import MarginalityWarning, formula_design, term_hypotheses
+from orientreg.results import wald_f
 
 __all__ = ["MixedBezierRegression", "MixedBezierRegressionResults", "MixedSpec"]
-
-# ---------------------------------------------------------------------- helpers
-def _group_columns(term, trials):
-    cols = [c.strip() for c in str(term).split(":")]
-    if not all(cols):
-        raise ValueError(f"grouping term {term!r} is not a column name or an 'a:b' interaction")
-    missing = [c for c in cols if c not in trials.columns]
-    if missing:
-        raise ValueError(
-            f"grouping term {term!r} names column(s) {missing} that data.trials lacks; "
-            f"it has {list(trials.columns)}"
-        )
-    for c in cols:
-        isna = pd.isna(trials[c]).to_numpy()
-        if isna.any():
-            raise ValueError(
-                f"grouping column {c!r} has missing values in the rows of trials "
-                f"{first_ids(trials.index[isna])}; every trial needs its group"
-            )
-    return cols
-
-
-def _codes(trials, cols):
-    """Integer codes (sorted levels) and the level labels of a grouping term."""
-    parts = [pd.factorize(trials[c], sort=True) for c in cols]
-    if len(cols) == 1:
-        codes, labels = parts[0]
-        return np.asarray(codes, dtype=np.intp), pd.Index(labels, name=cols[0])
-    key = np.zeros(len(trials), dtype=np.int64)
-    for codes, labels in parts:
-        key = key * len(labels) + codes
-    uniq, codes = np.unique(key, return_inverse=True)
-    level_codes = []
-    for codes_j, labels in reversed(parts):
-        level_codes.append(uniq % len(labels))
-        uniq = uniq // len(labels)
-    level_codes.reverse()
-    labels = pd.MultiIndex(levels=[pd.Index(lab) for _, lab in parts], codes=level_codes, names=cols)
-    return np.asarray(codes, dtype=np.intp).ravel(), labels
-
 
 # ---------------------------------------------------------------------- model
 class MixedBezierRegression(DesignModel):
@@ -262,38 +223,15 @@ class MixedBezierRegression(DesignModel):
             setattr(self, name, getattr(fixed, name))
         self._fixed = fixed
         trials = fixed.data.trials
-        if isinstance(groups, str):
-            groups = [groups]
-        groups = [str(g) for g in groups]
-        if len(groups) == 0:
-            raise ValueError("groups must name at least one grouping term, e.g. ['subject']")
-        if len(groups) > 2:
-            raise NotImplementedError(
-                f"groups={groups}: at most two nested grouping terms are supported"
-            )
-        cols = [_group_columns(g, trials) for g in groups]
-        codes, levels = [], []
-        for g, c in zip(groups, cols):
-            cd, lv = _codes(trials, c)
+        grp = grouping(trials, groups)
+        groups, cols, codes, levels = grp.terms, grp.columns, grp.codes, grp.levels
+        for g, lv in zip(groups, levels):
             if len(lv) < 2:
                 raise ValueError(
                     f"grouping term {g!r} has one level only ({lv[0]!r}) in rows "
                     f"{first_ids(trials.index)}...; a random effect needs at least two levels"
                 )
-            codes.append(cd)
-            levels.append(lv)
         if len(groups) == 2:
-            top_of = np.full(len(levels[1]), -1, dtype=np.intp)
-            top_of[codes[1]] = codes[0]
-            bad = top_of[codes[1]] != codes[0]
-            if bad.any():
-                rows = first_ids(trials.index[bad])
-                raise ValueError(
-                    f"grouping term {groups[1]!r} is not nested in {groups[0]!r}: levels of "
-                    f"{groups[1]!r} occur in several levels of {groups[0]!r} (rows {rows}); "
-                    f"crossed terms are not supported; write '{groups[0]}:{groups[1]}' for "
-                    "the cells within each level"
-                )
             if len(levels[1]) == len(levels[0]):
                 raise ValueError(
                     f"every level of {groups[0]!r} holds a single level of {groups[1]!r}: "
@@ -886,28 +824,13 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
         MixedBezierRegression Results...
         """
         mod = self.model
-        k = mod.n_control
         smry = compat.Summary()
-        dep = f"P1..P{k} (x, y, z)" if k > 1 else "P1 (x, y, z)"
-        gleft = [
-            ("Dep. Variable:", [dep]),
-            ("Formula:", [mod.formula if mod.formula is not None else "(design matrix)"]),
-            ("Model:", [type(mod).__name__]),
-            ("Method:", [self.method]),
-            ("Basis:", [f"{mod.basis}, degree {mod.degree}"]),
-            ("Converged:", ["yes" if self.converged else "NO"]),
-        ]
-        gright = [("No. Observations:", [str(self.nobs)])]
-        for g, n in zip(mod.groups, mod.n_groups):
-            gright.append((f"Levels {g}:"[:24], [str(n)]))
-        gright += [("Log-Likelihood:", [f"{self.llf:.2f}"]), ("AIC:", [f"{self.aic:.2f}"]),
-                   ("BIC:", [f"{self.bic:.2f}"])]
-        while len(gright) < len(gleft):
-            gright.append(("", [""]))
-        while len(gleft) < len(gright):
-            gleft.append(("", [""]))
-        smry.add_table_2cols(self, gleft=gleft, gright=gright, yname=dep, xname=mod.exog_names,
-                             title=title or f"{type(mod).__name__} Results")
+        right = [("No. Observations:", self.nobs)]
+        right += [(f"Levels {g}:"[:24], n) for g, n in zip(mod.groups, mod.n_groups)]
+        right += [("Log-Likelihood:", f"{self.llf:.2f}"), ("AIC:", f"{self.aic:.2f}"),
+                  ("BIC:", f"{self.bic:.2f}")]
+        summary_header(smry, self, self.method, [("Converged:", "yes" if self.converged else "NO")],
+                       right, title=title)
         sd = np.sqrt(self.variance_components["variance"])
         sh = self.variance_components["share"]
         data = [[f"{sd.iloc[i, j]:.4f} ({sh.iloc[i, j]:.0%})" for j in range(sd.shape[1])]
@@ -953,6 +876,12 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
         return f"<MixedBezierRegressionResults: {self.model!r}>"
 
     # ------------------------------------------------------------------ prediction
+    def _person_levels(self):
+        """``(columns, cov)`` per grouping level for :func:`orientreg._synthesis.person_draws`:
+        a nested level's columns include the person's."""
+        return [(cols, cov.to_numpy()) for cols, cov in
+                zip(nested_columns(self.model._group_cols), self.cov_re.values())]
+
     def _level_rows(self, exog, index, lev, new_ok=False):
         """Codes (m,) of exog's rows at grouping level ``lev``; -1 for new levels."""
         mod = self.model
@@ -1041,10 +970,13 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
         (1, 3, 3)
         """
         X, _ = self.model._design_for(exog)
-        p, k = self.model.k_endog, self.model.k_exog
         base = sum(c.to_numpy() for c in self.cov_re.values()) + self.cov_resid.to_numpy()
-        V4 = self._cov.reshape(p, k, p, k)
-        return base[None] + np.einsum("mk,akbl,ml->mab", X, V4, X)
+        return base[None] + self._fixed_error(X)
+
+    def _fixed_error(self, X):
+        """``x' Var(B) x`` per row of the design ``X``: (m, p, p)."""
+        p, k = self.model.k_endog, self.model.k_exog
+        return np.einsum("mk,akbl,ml->mab", X, self._cov.reshape(p, k, p, k), X)
 
     @checked
     def predict_trajectory(self, exog, start, end, n_frames=50, speed=None, kind="marginal"):
@@ -1137,35 +1069,20 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
         work([n_sims, m, p], "n_sims x rows x control-point values", "lower n_sims")
         mean = np.broadcast_to(X @ self.params.to_numpy(), (n_sims, m, p)).copy()
         if parameter_uncertainty:
-            w, V = np.linalg.eigh(self._cov)
-            Lb = V * np.sqrt(np.clip(w, 0.0, None))
-            beta = (rng.standard_normal((n_sims, len(w))) @ Lb.T).reshape(n_sims, p, -1)
-            mean += np.einsum("mk,sak->sma", X, beta)
-        covs = list(self.cov_re.values())
-        has_cols = isinstance(exog, pd.DataFrame)
-        for lev in range(len(mod.groups)):
-            cols = list(mod._group_cols[0])
-            cols += [c for c in mod._group_cols[lev] if c not in cols]
-            if has_cols and all(c in exog.columns for c in cols):
-                unit = pd.MultiIndex.from_frame(exog[cols]).factorize()[0]
-            else:
-                unit = np.arange(m)
-            n_u = unit.max() + 1
-            w, V = np.linalg.eigh(covs[lev].to_numpy())
-            L = V * np.sqrt(np.clip(w, 0.0, None))
-            draw = rng.standard_normal((n_sims, n_u, p)) @ L.T
+            beta = synth.mvn_draw(np.zeros(self._cov.shape[0]), self._cov, n_sims, rng)
+            mean += np.einsum("mk,sak->sma", X, beta.reshape(n_sims, p, -1))
+        effects = synth.person_draws(exog, self._person_levels(), n_sims, rng)
+        for lev, draw in enumerate(effects):
             if new_people:
-                mean += draw[:, unit]
+                mean += draw
             else:
                 pos = self._level_rows(exog, index, lev, new_ok=lev > 0)
                 known = pos >= 0
                 eff = np.where(known[:, None], self._blup[lev][np.maximum(pos, 0)], 0.0)
                 if lev == 0 and not known.all():
                     raise ValueError("new_people=False needs people of the data")
-                mean += eff[None] + np.where(known[None, :, None], 0.0, draw[:, unit])
-        w, V = np.linalg.eigh(self.cov_resid.to_numpy())
-        L = V * np.sqrt(np.clip(w, 0.0, None))
-        draws = mean + rng.standard_normal((n_sims, m, p)) @ L.T
+                mean += eff[None] + np.where(known[None, :, None], 0.0, draw)
+        draws = mean + synth.mvn_draw(np.zeros((m, p)), self.cov_resid.to_numpy(), n_sims, rng)
         P = draws.reshape(n_sims * m, kc, 3)
         pick = rng.integers(self._within.shape[0], size=n_sims * m) if within else None
         exog_row = np.tile(np.arange(m), n_sims)
@@ -1180,7 +1097,7 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
         return out
 
     # ------------------------------------------------- contrast curves and prediction bands
-    # (issues 16 and 17: the mixed model's hooks into orientreg.curvetest and orientreg.bands)
+    # (issues 16 and 17: the mixed model's hooks into orientreg.contrast and orientreg.bands)
     contrast_variation = (
         "person-level: GLS fixed effects given the estimated person, cell and trial "
         "covariances (a new person's trials vary by all three); Hotelling references "
@@ -1214,7 +1131,7 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
 
         As :meth:`BezierRegressionResults.contrast_curve
         <orientreg.results.BezierRegressionResults.contrast_curve>`
-        (:func:`orientreg.curvetest.results_contrast_curve`), with the GLS
+        (:func:`orientreg.contrast.results_contrast_curve`), with the GLS
         covariance :meth:`cov_params` of the fixed effects.
 
         Parameters
@@ -1229,7 +1146,7 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
 
         Returns
         -------
-        orientreg.curvetest.ContrastCurve
+        orientreg.contrast.ContrastCurve
 
         Notes
         -----
@@ -1258,7 +1175,11 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
         """Design, index, mean control points (m, p) and the covariance of a new
         trial about that mean, (p, p) for new people or (m, p, p) for known ones
         (the BLUPs' prediction error and, with ``parameter_uncertainty``, the
-        fixed effects' estimation error included: :meth:`known_person_cov`)."""
+        fixed effects' estimation error included: :meth:`_effects_pev`)."""
+        return self._band_rows(exog, people, parameter_uncertainty)[:4]
+
+    def _band_rows(self, exog, people, parameter_uncertainty=True):
+        """:meth:`_band_parts` and the rows of the person and cell levels (None for new people)."""
         if people not in ("new", "known"):
             raise ValueError(f"people must be 'new' or 'known'; got {people!r}")
         mod = self.model
@@ -1268,7 +1189,7 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
         mean = X @ self.params.to_numpy()
         if people == "new":
             cov = sum(c.to_numpy() for c in self.cov_re.values()) + self.cov_resid.to_numpy()
-            return X, index, mean, cov
+            return X, index, mean, cov, None, None
         top = self._level_rows(exog, index, 0)
         mean = mean + self._blup[0][top]
         cell = None
@@ -1276,9 +1197,115 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
             cell = self._level_rows(exog, index, 1, new_ok=True)
             mean = mean + np.where((cell < 0)[:, None], 0.0, self._blup[1][np.maximum(cell, 0)])
         cov = self.cov_resid.to_numpy()[None] + self._effects_pev(X, top, cell, parameter_uncertainty)
-        return X, index, mean, cov
+        return X, index, mean, cov, top, cell
 
-    def _effects_pev(self, X, top, cell, parameter_uncertainty):
+    def _effects_mean(self, top, cell, covs):
+        """BLUPs ``u_i + v_ic`` (m, p) of the rows under the covariances ``covs``, ``B`` held at its estimate.
+
+        ``u_i = P sum_c D_c^-1 r_c`` with ``r_c`` the cell's mean residual
+        ``ybar_c - xbar_c B`` and ``P``, ``D_c`` as :meth:`_effects_pev`; in a
+        cell of the data ``v = M_c (r_c - u_i)``; 0 in a new cell.
+        """
+        mod = self.model
+        st = mod._stats
+        p = mod.k_endog
+        Su, Sv, Se = covs
+        Sv = np.zeros((p, p)) if Sv is None else Sv
+        Dinv = np.linalg.inv(Sv[None] + Se[None] / st.n_c[:, None, None])
+        people, inv = np.unique(top, return_inverse=True)
+        sel = np.isin(st.top_of_cell, people)
+        where = np.searchsorted(people, st.top_of_cell[sel])
+        r = st.ybar - st.xbar @ self.params.to_numpy()  # (C, p)
+        A = np.zeros((len(people), p, p))
+        np.add.at(A, where, Dinv[sel])
+        s = np.zeros((len(people), p))
+        np.add.at(s, where, np.einsum("cab,cb->ca", Dinv[sel], r[sel]))
+        P = Su[None] @ np.linalg.inv(np.eye(p)[None] + A @ Su[None])
+        u = np.einsum("iab,ib->ia", P, s)[inv]
+        if cell is not None and (cell >= 0).any():
+            own = cell >= 0
+            M = Sv[None] @ Dinv[cell[own]]
+            u[own] += np.einsum("mab,mb->ma", M, r[cell[own]] - u[own])
+        return u
+
+    def _level_covs(self):
+        """``(Sigma_1, Sigma_2 or None, Sigma_e)`` as arrays."""
+        g = self.model.groups
+        Sv = self.cov_re[g[1]].to_numpy() if len(g) == 2 else None
+        return self.cov_re[g[0]].to_numpy(), Sv, self.cov_resid.to_numpy()
+
+    def _cov_uncertainty(self, X, top, cell, cov, parameter_uncertainty):
+        """The prediction covariances (m, p, p) allowing for the covariances' estimation error, and their df (m,).
+
+        ``cov = C(theta_hat)`` (trial covariance plus, for known people, the
+        effects' prediction error and the fixed effects' error as it enters
+        the prediction) is a function of the covariance elements ``theta``
+        (lower triangles of ``Sigma_1``, ``Sigma_2``, ``Sigma_e``), whose
+        estimation error is taken as ``N(0, I^-1)`` with ``I`` the expected
+        information (:func:`orientreg._reml.information`).
+
+        * Known people: the BLUPs ``u + v`` move with ``theta`` too; their
+          variance from that, ``g3 = J I^-1 J'`` (``J`` the derivative of the
+          BLUPs in ``theta``, ``B`` held at its estimate), is added twice,
+          ``C + 2 g3``: Kackar and Harville's (1984) term, doubled as in
+          Prasad and Rao (1990) for the downward bias of the plugged-in
+          ``C(theta_hat)`` (Kenward and Roger's ``2 Lambda`` for linear
+          covariance structures).  New people: the mean ``x B`` has no
+          such term.
+        * Degrees of freedom ``nu`` make a Wishart ``W_p(nu, C / nu)`` have
+          the mean square relative error ``E tr((dC C^-1)^2) = p (p + 1) /
+          nu`` that the delta method gives, ``sum_ab (I^-1)_ab tr(C^-1 C_a
+          C^-1 C_b)`` (``C_a`` the derivative in ``theta_a``): Satterthwaite's
+          (1946) df when ``p = 1``, invariant to linear maps of the
+          coordinates.
+
+        Derivatives are exact for new people (``C`` is the sum of the level
+        covariances) and central differences for known people (``Var(B)``
+        held fixed).  ``B``'s own dependence on ``theta`` is left out (a
+        higher-order term).
+        """
+        mod = self.model
+        p = mod.k_endog
+        m = len(cov)
+        covs = self._level_covs()
+        levels = [lev for lev, c in enumerate(covs) if c is not None]
+        i, j = _reml.tril_index(p)
+        q = len(i)
+        E = np.zeros((q, p, p))
+        E[np.arange(q), i, j] = 1.0
+        E[np.arange(q), j, i] = 1.0
+        try:
+            Finv = np.linalg.pinv(_reml.information(mod._stats, *covs), hermitian=True)
+        except np.linalg.LinAlgError:
+            return cov, np.full(m, np.inf)
+        n_theta = len(levels) * q
+        if top is None:
+            D = np.broadcast_to(np.concatenate([E] * len(levels)), (m, n_theta, p, p))
+        else:
+            d = np.sqrt(np.diag(covs[2]))
+            D = np.empty((m, n_theta, p, p))
+            J = np.empty((m, p, n_theta))
+            for n_lev, lev in enumerate(levels):
+                for a in range(q):
+                    h = 1e-5 * d[i[a]] * d[j[a]]
+                    plus, minus = list(covs), list(covs)
+                    plus[lev] = covs[lev] + h * E[a]
+                    minus[lev] = covs[lev] - h * E[a]
+                    D[:, n_lev * q + a] = (
+                        plus[2] - minus[2]
+                        + self._effects_pev(X, top, cell, parameter_uncertainty, plus)
+                        - self._effects_pev(X, top, cell, parameter_uncertainty, minus)) / (2 * h)
+                    J[:, :, n_lev * q + a] = (self._effects_mean(top, cell, plus)
+                                              - self._effects_mean(top, cell, minus)) / (2 * h)
+            g3 = J @ Finv[None] @ np.swapaxes(J, 1, 2)
+            cov = cov + (g3 + np.swapaxes(g3, 1, 2))  # 2 g3, symmetric
+        Q = np.linalg.solve(cov[:, None], D)  # C^-1 C_a
+        msre = np.einsum("ij,mij->m", Finv, np.einsum("miab,mjba->mij", Q, Q))
+        with np.errstate(divide="ignore"):
+            nu = np.where(msre > 0, p * (p + 1) / np.maximum(msre, 1e-300), np.inf)
+        return cov, nu
+
+    def _effects_pev(self, X, top, cell, parameter_uncertainty, covs=None):
         """Prediction error covariance (m, p, p) of ``x B_hat + u_hat + v_hat`` for ``x B + u + v``.
 
         Henderson's (1975) formula in the nested model, from the cell means:
@@ -1295,9 +1322,8 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
         mod = self.model
         st = mod._stats
         p, k = mod.k_endog, mod.k_exog
-        Su = self.cov_re[mod.groups[0]].to_numpy()
-        Se = self.cov_resid.to_numpy()
-        Sv = self.cov_re[mod.groups[1]].to_numpy() if len(mod.groups) == 2 else np.zeros((p, p))
+        Su, Sv, Se = self._level_covs() if covs is None else covs
+        Sv = np.zeros((p, p)) if Sv is None else Sv
         Dinv = np.linalg.inv(Sv[None] + Se[None] / st.n_c[:, None, None])  # (C, p, p)
         people, inv = np.unique(top, return_inverse=True)
         sel = np.isin(st.top_of_cell, people)
@@ -1330,7 +1356,7 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
 
     @checked
     def simulate_curves(self, exog, n_sims, seed=None, within=True, parameter_uncertainty=True,
-                        people="new"):
+                        people="new", cov_uncertainty=True):
         """Simulated slerp-residual curves of new trials on the training grid.
 
         Parameters
@@ -1354,6 +1380,14 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
             ``Var(u + v | data)`` (``Var(u | data) + Sigma_2`` in a new
             cell), and, with ``parameter_uncertainty``, the fixed effects'
             error as it enters the prediction (Henderson 1975).
+        cov_uncertainty : bool, default True
+            Allow for the estimation error of the covariances (see Notes):
+            the control points of a row are drawn from a multivariate t
+            (instead of a normal) with degrees of freedom that match the
+            sampling variance of the covariance above, which for known
+            people also gains the BLUPs' variation with the estimated
+            covariances.  False: the covariances plugged in, normal
+            control points.
 
         Returns
         -------
@@ -1362,9 +1396,19 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
         Notes
         -----
         Rows are drawn independently (each row's band is for one trial).
-        With ``people="known"`` the covariances are plugged in; the
-        whole-curve coverage of the 95% band for people seen in one or two
-        trials is 93.9-94.3% in their own cell and 92.4-92.7% in a new cell
+        With ``cov_uncertainty`` the estimation error of the covariance
+        elements ``theta`` is taken as ``N(0, I^-1)`` (``I`` the expected
+        information) and carried by the delta method.  For known people the
+        covariance gains ``2 J I^-1 J'`` (``J`` the derivative of the BLUPs
+        in ``theta``; Kackar and Harville 1984, doubled as in Prasad and Rao
+        1990 and Kenward and Roger 1997).  The degrees of freedom of a row's
+        covariance ``C`` (``p x p``) are moment-matched to a Wishart: ``nu =
+        p (p + 1) / sum_ab (I^-1)_ab tr(C^-1 C_a C^-1 C_b)`` (``C_a`` the
+        derivative in ``theta_a``), for which ``W_p(nu, C / nu)`` has the
+        delta method's mean square relative error; for ``p = 1`` this is
+        Satterthwaite's (1946) df, the t reference SAS ``PROC MIXED`` gives
+        predictions.  Few people or cells give few df and wider bands.  See
+        the docs' band page for the whole-curve coverage this gives
         (``benchmarks/bench_known_bands.py``).
 
         Examples
@@ -1377,25 +1421,29 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
         n_sims = integer(n_sims, "n_sims", 1)
         rng = np.random.default_rng(seed)
         mod = self.model
-        X, _, mean, cov = self._band_parts(exog, people, parameter_uncertainty)
+        X, _, mean, cov, top, cell = self._band_rows(exog, people, parameter_uncertainty)
         m, p = mean.shape
         basis = mod.basis_matrix(mod.data.t)
+        df = None
+        if cov_uncertainty:
+            if people == "new":  # one scale matrix: the fixed effects' error folded in
+                cov = cov[None] + (self._fixed_error(X) if parameter_uncertainty else 0.0)
+            cov, df = self._cov_uncertainty(X, top, cell, cov, parameter_uncertainty)
         Z = _bands.draw_curves(mean, cov, basis, n_sims, seed=rng,
-                               within=self._within if within else None)
-        if people == "known":  # cov holds the effects' and the fixed effects' errors
+                               within=self._within if within else None, df=df)
+        if people == "known" or cov_uncertainty:  # cov holds the fixed effects' errors
             return Z
         e = np.zeros((n_sims, m, p))
         if parameter_uncertainty:
-            w, V = np.linalg.eigh(self._cov)
-            Lb = V * np.sqrt(np.clip(w, 0.0, None))
-            beta = (rng.standard_normal((n_sims, m, len(w))) @ Lb.T).reshape(n_sims, m, p, -1)
-            e += np.einsum("mk,smak->sma", X, beta)
+            beta = synth.mvn_draw(np.zeros((m, self._cov.shape[0])), self._cov, n_sims, rng)
+            e += np.einsum("mk,smak->sma", X, beta.reshape(n_sims, m, p, -1))
         Z += np.einsum("nk,smkc->smnc", basis, e.reshape(n_sims, m, -1, 3))
         return Z
 
     @checked
     def prediction_band(self, exog, level=0.95, kind="pointwise", n_sims=2000, seed=None,
-                        people="new", within=True, parameter_uncertainty=True, cones=False):
+                        people="new", within=True, parameter_uncertainty=True, cones=False,
+                        cov_uncertainty=True):
         """Band for the slerp-residual curve of a new trial, pointwise or simultaneous.
 
         Parameters
@@ -1416,6 +1464,9 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
             As :meth:`simulate_curves`.
         cones : bool, default False
             Also the orientation cones.
+        cov_uncertainty : bool, default True
+            As :meth:`simulate_curves`: multivariate t control points whose
+            df allow for the estimation error of the covariances.
 
         Returns
         -------
@@ -1426,10 +1477,12 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
         Level of variation: ``people="new"`` covers the person, the
         person-by-cell and the trial levels (``Sigma_1 + Sigma_2 +
         Sigma_e``) and the fixed effects' estimation error ``x' Var(B) x``,
-        i.e. :meth:`prediction_cov`; the covariances themselves are plugged
-        in.  ``people="known"``: the trial level and the prediction error of
-        the person's (and cell's) effects given the data, about the BLUP
-        mean (see :meth:`simulate_curves`).
+        i.e. :meth:`prediction_cov`.  ``people="known"``: the trial level
+        and the prediction error of the person's (and cell's) effects given
+        the data, about the BLUP mean (see :meth:`simulate_curves`).  With
+        ``cov_uncertainty`` the estimation error of the covariances widens
+        both (a multivariate t with moment-matched df); without it the
+        covariances are plugged in.
 
         Examples
         --------
@@ -1441,48 +1494,13 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
         ((2, 15, 3), 'simultaneous')
         """
         draws = self.simulate_curves(exog, n_sims, seed=seed, within=within,
-                                     parameter_uncertainty=parameter_uncertainty, people=people)
+                                     parameter_uncertainty=parameter_uncertainty, people=people,
+                                     cov_uncertainty=cov_uncertainty)
         _, index, mean, _ = self._band_parts(exog, people, parameter_uncertainty)
         mod = self.model
         curves = mod.evaluate(mean.reshape(mean.shape[0], mod.n_control, 3))
         return _bands.band_from_draws(curves, draws, mod.data.t, level=level, kind=kind,
                                       cones=cones, index=index)
-
-
-def wald_f(W, r, p, nu):
-    """F approximation of a multivariate Wald statistic: ``(F, df_denom, pvalue)``.
-
-    ``W`` tests ``r`` rows of coefficients over ``p`` responses with a
-    covariance estimated on ``nu`` degrees of freedom, so that ``W / nu`` is a
-    Hotelling-Lawley trace.  One row (or one response): Hotelling's T2,
-    ``F = W (nu - p + 1) / (r p nu)`` on ``(r p, nu - p + 1)``, exact for a
-    balanced normal design.  Several rows: McKeon's (1974) approximation of the
-    Hotelling-Lawley trace (statsmodels' and SAS's), with ``m = (nu - p - 1) / 2``,
-    ``b = (p + 2m)(r + 2m) / (2 (2m + 1)(m - 1))``, ``c = (2 + (p r + 2) / (b - 1)) / (2m)``,
-    ``F = (W / nu) / c (4 + (p r + 2) / (b - 1)) / (p r)`` on
-    ``(p r, 4 + (p r + 2) / (b - 1))``; where ``m <= 1`` it is undefined and the
-    Hotelling form is used (conservative).  The p-value is NaN when
-    ``nu < p``.
-
-    Examples
-    --------
-    >>> F, d2, pv = wald_f(12.0, 1, 3, 20)
-    >>> round(F, 4), d2
-    (3.6, 18.0)
-    """
-    q = r * p
-    d2 = nu - p + 1
-    m = (nu - p - 1) / 2.0
-    if r > 1 and p > 1 and m > 1:
-        b = (p + 2 * m) * (r + 2 * m) / (2 * (2 * m + 1) * (m - 1))
-        c = (2 + (q + 2) / (b - 1)) / (2 * m)
-        d2 = 4 + (q + 2) / (b - 1)
-        F = (W / nu) / c * d2 / q
-        return float(F), float(d2), float(stats.f.sf(F, q, d2))
-    if d2 <= 0:
-        return float(W / q), float(d2), float("nan")
-    F = W * d2 / (q * nu)
-    return float(F), float(d2), float(stats.f.sf(F, q, d2))
 
 
 class WaldTestTerms(FrameDisplay):

@@ -21,6 +21,12 @@ The functions take plain arrays as well as the package's containers:
   curves to compare and the orientation cone;
 - :func:`animate`: one or several trajectories as rotating body frames, one
   animation frame per time step, written as GIF (Pillow) or MP4 (ffmpeg).
+- :func:`plot_curve_test`, :func:`plot_curve_posthoc`, :func:`plot_contrast_curve`:
+  what the ``plot`` methods of :mod:`orientreg.curvetest` and
+  :mod:`orientreg.contrast` draw;
+- :func:`import_pyplot` and :func:`create_axes`: the one import of matplotlib
+  (an ImportError naming the extra) and the axes of a plot method's
+  ``ax=None`` argument, which the plot methods of other modules use too.
 
 Tangent coordinates are rotation vectors in radians (see
 :mod:`orientreg.quaternion`), so the axes of the three views read directly as
@@ -41,6 +47,11 @@ __all__ = [
     "plot_prediction",
     "plot_band",
     "animate",
+    "plot_curve_test",
+    "plot_curve_posthoc",
+    "plot_contrast_curve",
+    "create_axes",
+    "import_pyplot",
 ]
 
 #: The three orthogonal views: (horizontal, vertical) coordinate and title.
@@ -48,8 +59,28 @@ VIEWS = ((0, 1, "view along z"), (0, 2, "view along y"), (1, 2, "view along x"))
 _AXIS = "xyz"
 
 
-def _pyplot():
-    """matplotlib.pyplot, or an ImportError that says how to install it."""
+def import_pyplot():
+    """matplotlib.pyplot, or an ImportError that says how to install it.
+
+    The one import of matplotlib in orientreg: the figures of every module
+    (the plot methods of :mod:`orientreg.curvetest`, :mod:`orientreg.contrast`
+    and the report's figures) start here.
+
+    Returns
+    -------
+    module
+        ``matplotlib.pyplot``.
+
+    Raises
+    ------
+    ImportError
+        If matplotlib is not installed, naming the ``plot`` extra.
+
+    Examples
+    --------
+    >>> import_pyplot().__name__  # needs matplotlib
+    'matplotlib.pyplot'
+    """
     try:
         import matplotlib.pyplot as plt
     except ImportError as err:
@@ -60,9 +91,40 @@ def _pyplot():
     return plt
 
 
-def _axes(ax, n, figsize):
-    """``n`` axes side by side: new ones on a new figure, or the caller's."""
-    plt = _pyplot()
+def create_axes(ax, n, figsize):
+    """``n`` axes side by side: new ones on a new figure, or the caller's.
+
+    As statsmodels' ``graphics.utils.create_mpl_ax``: the plot methods take
+    ``ax=None`` (a new figure) or the axes to draw on.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes, sequence of Axes, or None
+        The caller's ``n`` axes, or None for a new figure of ``n`` axes in a
+        row.
+    n : int
+        The number of axes wanted.
+    figsize : tuple of float
+        Size (inches) of a new figure.
+
+    Returns
+    -------
+    fig : matplotlib.figure.Figure
+    axes : list of matplotlib.axes.Axes
+
+    Raises
+    ------
+    ValueError
+        If ``ax`` does not hold ``n`` axes.
+
+    Examples
+    --------
+    >>> fig, axes = create_axes(None, 3, (9, 3))  # needs matplotlib
+    >>> len(axes), axes[0].figure is fig
+    (3, True)
+    >>> import_pyplot().close(fig)
+    """
+    plt = import_pyplot()
     if ax is None:
         fig = plt.figure(figsize=figsize, layout="constrained")
         return fig, list(np.atleast_1d(fig.subplots(1, n)))
@@ -107,7 +169,7 @@ def _labels(by, trials, n):
 
 
 def _palette(n):
-    plt = _pyplot()
+    plt = import_pyplot()
     cmap = plt.get_cmap("tab10" if n <= 10 else "tab20" if n <= 20 else "turbo")
     if n <= 20:
         return [cmap(i) for i in range(n)]
@@ -193,7 +255,7 @@ def plot_residuals(residuals, by=None, ax=None, color=None, alpha=0.7, linewidth
     """
     tangent, _, trials = _curves_to_plot(residuals)
     labels = _labels(by, trials, tangent.shape[0])
-    fig, axes = _axes(ax, 3, figsize)
+    fig, axes = create_axes(ax, 3, figsize)
     from matplotlib.collections import LineCollection
     from matplotlib.lines import Line2D
 
@@ -300,7 +362,7 @@ def plot_control_points(points, by=None, degree=2, ax=None, curves=True, alpha=0
     else:
         levels, codes = _levels(labels)
         pal = _palette(len(levels))
-    fig, axes = _axes(ax, 3, figsize)
+    fig, axes = create_axes(ax, 3, figsize)
     from matplotlib.lines import Line2D
 
     markers = "os^Dv"
@@ -420,7 +482,7 @@ def plot_speed_profiles(profiles, t=None, beta=None, ax=None, average=True, alph
     if t.shape != (m,):
         raise ValueError(f"t must have shape ({m},); got {t.shape}")
     ab = _beta_params(beta, trials, n)
-    fig, (a0, a1) = _axes(ax, 2, figsize)
+    fig, (a0, a1) = create_axes(ax, 2, figsize)
     from matplotlib.collections import LineCollection
     from matplotlib.lines import Line2D
 
@@ -568,7 +630,7 @@ def plot_prediction(mean, simulations=None, observed=None, levels=(0.5, 0.9), n_
     if any(not 0.0 < x < 1.0 for x in levels):
         raise ValueError(f"levels must lie strictly between 0 and 1; got {levels}")
     grid = np.linspace(0.0, 1.0, int(n_grid))
-    fig, axes = _axes(ax, 2, figsize)
+    fig, axes = create_axes(ax, 2, figsize)
     m_start, m_dev = _slerp_deviation(mean[0], grid)
     curves = {"sim": [_slerp_deviation(x, grid) for x in sims],
               "obs": [_slerp_deviation(x, grid) for x in obs]}
@@ -639,7 +701,7 @@ def plot_band(band, row=0, curves=None, ax=None, cone=None, color="C0", alpha=0.
     if with_cone and band.cone is None:
         raise ValueError("the band has no cones: compute it with cones=True")
     n_ax = 4 if with_cone else 3
-    fig, axes = _axes(ax, n_ax, figsize)
+    fig, axes = create_axes(ax, n_ax, figsize)
     t = band.t
     if curves is not None:
         curves = np.asarray(curves, dtype=float)
@@ -735,7 +797,7 @@ def animate(trajectories, path, fps=25.0, labels=None, axis_length=1.0, trace=Tr
     ...     gif.n_frames
     6
     """
-    plt = _pyplot()
+    plt = import_pyplot()
     from matplotlib import animation
 
     path = str(path)
@@ -810,3 +872,159 @@ def animate(trajectories, path, fps=25.0, labels=None, axis_length=1.0, trace=Tr
     finally:
         plt.close(fig)
     return anim
+
+
+# ------------------------------------------------------------ tests on curves
+def _statistic_panel(ax, t, stats_, labels, crit, clusters, ylabel):
+    """One panel: each statistic over time, its clusters above ``crit`` shaded."""
+    for i, (s, lab) in enumerate(zip(stats_, labels)):
+        ax.plot(t, s, color="k" if len(stats_) == 1 else f"C{i}", label=lab)
+        for row in clusters[i].itertuples():
+            sel = (t >= row.start) & (t <= row.end)
+            tt = np.r_[row.start, t[sel], row.end]
+            ss = np.r_[crit, s[sel], crit]
+            ax.fill_between(tt, crit, ss, color="0.6" if len(stats_) == 1 else f"C{i}", alpha=0.5)
+    ax.axhline(crit, color="r", ls="--", lw=1, label=f"critical {crit:.3g}")
+    ax.set_xlabel("relative time")
+    ax.set_ylabel(ylabel)
+    ax.set_xlim(t[0], t[-1])
+    ax.legend(fontsize="small")
+
+
+def plot_curve_test(res, ax=None, figsize=(10, 3.6), effect=True):
+    """A curve test: the statistic with its threshold and clusters shaded, and the effects.
+
+    What :meth:`CurveTestResults.plot <orientreg.curvetest.CurveTestResults.plot>` draws.
+
+    Parameters
+    ----------
+    res : orientreg.curvetest.CurveTestResults
+    ax : matplotlib Axes or sequence of two, optional
+        One Axes when ``effect`` is False.
+    figsize : tuple, default (10, 3.6)
+    effect : bool, default True
+        Draw the effect curves beside the statistic.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Examples
+    --------
+    >>> import matplotlib
+    >>> matplotlib.use("Agg")
+    >>> from orientreg.curvetest import curve_test
+    >>> from orientreg.residuals import SlerpResiduals
+    >>> t = np.linspace(0, 1, 11)
+    >>> Z = np.random.default_rng(0).normal(size=(20, 11, 3)) * np.sin(np.pi * t)[None, :, None]
+    >>> Z[10:, :, 0] += 3 * np.sin(np.pi * t)
+    >>> sr = SlerpResiduals(Z, trials=pd.DataFrame({"g": np.repeat(["a", "b"], 10)}))
+    >>> fig = plot_curve_test(curve_test(sr, "~ C(g)", "C(g)", n_perm=99, seed=0))
+    >>> [a.get_title() for a in fig.axes]
+    ['', 'effect of C(g)']
+    """
+    fig, axes = create_axes(ax, 2 if effect else 1, figsize)
+    _statistic_panel(axes[0], res.t, res.statistic[None], [res.term], res.critical,
+                     [res.clusters], "Hotelling T$^2$" if res.q == 1 else "Wald statistic")
+    if not effect:
+        return fig
+    a2 = axes[1]
+    for j, name in enumerate(res.effect_names):
+        for c, col in enumerate("xyz"):
+            a2.plot(res.t, res.effect[:, j, c], color=f"C{c}",
+                    ls=["-", "--", ":", "-."][j % 4],
+                    label=f"{col}" + (f" {name}" if res.q > 1 else ""))
+    for row in res.clusters.itertuples():
+        a2.axvspan(row.start, row.end, color="0.85", zorder=0)
+    a2.axhline(0, color="k", lw=0.5)
+    a2.set_xlabel("relative time")
+    a2.set_ylabel("effect (rad)")
+    a2.set_title(f"effect of {res.term}")
+    a2.legend(fontsize="small")
+    return fig
+
+
+def plot_curve_posthoc(res, ax=None, figsize=(10, 3.6)):
+    """Pairwise curve tests: each pair's statistic, the shared threshold, the effect sizes.
+
+    What :meth:`PairwiseCurveTestResults.plot
+    <orientreg.curvetest.PairwiseCurveTestResults.plot>` draws.
+
+    Parameters
+    ----------
+    res : orientreg.curvetest.PairwiseCurveTestResults
+    ax : sequence of two matplotlib Axes, optional
+    figsize : tuple, default (10, 3.6)
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Examples
+    --------
+    >>> import matplotlib
+    >>> matplotlib.use("Agg")
+    >>> from orientreg.curvetest import curve_posthoc
+    >>> from orientreg.residuals import SlerpResiduals
+    >>> t = np.linspace(0, 1, 11)
+    >>> Z = np.random.default_rng(0).normal(size=(30, 11, 3)) * np.sin(np.pi * t)[None, :, None]
+    >>> Z[20:, :, 0] += 3 * np.sin(np.pi * t)
+    >>> sr = SlerpResiduals(Z, trials=pd.DataFrame({"g": np.repeat(["a", "b", "c"], 10)}))
+    >>> fig = plot_curve_posthoc(curve_posthoc(sr, "~ C(g)", "C(g)", n_perm=99, seed=0))
+    >>> [a.get_title() for a in fig.axes]
+    ['', 'effect sizes']
+    """
+    fig, (a1, a2) = create_axes(ax, 2, figsize)
+    labels = [f"{r.level_b} - {r.level_a}" for r in res.pairs.itertuples()]
+    per_pair = [res.clusters[(res.clusters.level_a == r.level_a)
+                              & (res.clusters.level_b == r.level_b)]
+                for r in res.pairs.itertuples()]
+    _statistic_panel(a1, res.t, res.statistic, labels, res.critical, per_pair, "Hotelling T$^2$")
+    for i, lab in enumerate(labels):
+        a2.plot(res.t, res.effect_size[i], color=f"C{i}", label=lab)
+    a2.set_xlabel("relative time")
+    a2.set_ylabel("Mahalanobis D")
+    a2.set_title("effect sizes")
+    a2.legend(fontsize="small")
+    return fig
+
+
+def plot_contrast_curve(cc, ax=None, figsize=(10, 3.2)):
+    """A contrast curve with pointwise and simultaneous bands, one panel per coordinate.
+
+    What :meth:`ContrastCurve.plot <orientreg.contrast.ContrastCurve.plot>` draws.
+
+    Parameters
+    ----------
+    cc : orientreg.contrast.ContrastCurve
+    ax : sequence of three matplotlib Axes, optional
+    figsize : tuple, default (10, 3.2)
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Examples
+    --------
+    >>> import matplotlib
+    >>> matplotlib.use("Agg")
+    >>> fig = plot_contrast_curve(_example_contrast())
+    >>> [a.get_title() for a in fig.axes]
+    ['x (rad)', 'y (rad)', 'z (rad)']
+    """
+    fig, axes = create_axes(ax, 3, figsize)
+    for c, a in enumerate(axes):
+        for j, name in enumerate(cc.names):
+            col = f"C{j}"
+            a.fill_between(cc.t, cc.simultaneous_lower[:, j, c],
+                           cc.simultaneous_upper[:, j, c], color=col, alpha=0.15)
+            a.fill_between(cc.t, cc.pointwise_lower[:, j, c],
+                           cc.pointwise_upper[:, j, c], color=col, alpha=0.3)
+            a.plot(cc.t, cc.effect[:, j, c], color=col, label=name)
+        for s, e in cc.intervals[["start", "end"]].to_numpy():
+            a.axvspan(s, e, color="0.9", zorder=0)
+        a.axhline(0, color="k", lw=0.5)
+        a.set_xlabel("relative time")
+        a.set_title(f"{'xyz'[c]} (rad)")
+    axes[0].legend(fontsize="small")
+    return fig

@@ -30,8 +30,6 @@ import copy
 import io
 import keyword
 import os
-import sys
-import time as _time
 import warnings
 
 import numpy as np
@@ -42,6 +40,7 @@ from orientreg import io as orio
 from orientreg import quaternion as oq
 from orientreg._display import Display
 from orientreg._errors import cv_list
+from orientreg._progress import progress as _progress
 from orientreg._ragged import QUAT_COLUMNS
 from orientreg._render import FORMATS, Table, format_or_blank, render
 from orientreg._validation import first_ids
@@ -417,17 +416,6 @@ def _recording_trials(rec, path, parent, child, what, rate, events, subject, tas
 
 
 # ------------------------------------------------------------------------ analysis
-def _progress(enabled):
-    start = _time.perf_counter()
-
-    def say(msg):
-        if enabled:
-            print(f"orientreg: {msg} [{_time.perf_counter() - start:.1f} s]", file=sys.stderr,
-                  flush=True)
-
-    return say
-
-
 def run_report(frame=None, trials=None, trial="trial", time="time", quat=QUAT,
                subject="subject", task="task", degrees=(2, 3, 4), n_points=50,
                cv=("subject",), source=None, progress=False, predicted_speed=None,
@@ -547,7 +535,7 @@ def _cv_problem(trials, c, subject, task):
 
 def _run(frame, trials, trial, time, quat, subject, task, degrees, n_points, cv, source,
          progress, predicted_speed, speed_model, mixed, models, notes):
-    say = _progress(progress)
+    say = _progress(progress, "report")
     embedded = frame is None
     if embedded:
 
@@ -993,12 +981,20 @@ class Report(Display):
                 "Den DF": t["df_denom"].map(lambda x: f"{float(x):g}"),
                 "Pr > F": t["pvalue"].map(lambda x: format_or_blank(float(x), "{:.4g}")),
                 "level": t["level"].astype(str),
+                "method": (t["method"] if "method" in t else pd.Series("GLS", index=t.index)).astype(str),
             }, index=t.index)
             blocks.append(("p", f"Wald tests of {m['test_formula']} (same groups): each term "
                                 "adjusted for the others; F with containment degrees of freedom "
                                 "of the level the term varies at, so a person-level covariate has "
                                 "about n_subjects - k denominator df, not n_trials - k."))
             blocks.append(("table", Table(f, "Mixed-model Wald tests of terms", "Term")))
+            other = f.index[f["method"] != "GLS"].tolist()
+            if other:
+                blocks.append(("p", f"method: {', '.join(map(str, other))} tested by "
+                                    f"{f.loc[other[0], 'method']}, the Hotelling regression of "
+                                    f"the person means on the person-level columns: the "
+                                    f"{self.subject} covariance is on the boundary, and the GLS "
+                                    "test would inherit its truncation (conservative)."))
             if t["pvalue"].isna().any():
                 blocks.append(("p", "A blank p-value: too few units at the term's level for "
                                     "the F approximation (Den DF <= 0)."))
@@ -1202,7 +1198,7 @@ class Report(Display):
             task with its simulation bands (see :attr:`FIGURES`).
         """
 
-        plt = plotting._pyplot()  # the ImportError naming the plot extra, before any work
+        plt = plotting.import_pyplot()  # the ImportError naming the plot extra, before any work
         os.makedirs(outdir, exist_ok=True)
         written = []
 
@@ -1230,7 +1226,7 @@ class Report(Display):
         import io as _bytes
 
 
-        plt = plotting._pyplot()
+        plt = plotting.import_pyplot()
         out = []
         for name, fig in self.figure_set():
             buf = _bytes.BytesIO()

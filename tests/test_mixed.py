@@ -384,7 +384,7 @@ def test_boundary_covariance_reported():
 
 
 @pytest.mark.parametrize("nested", [True, False])
-def test_information_equals_dense_trace_formula(nested):
+def test_information_equals_dense_trace_formula(nested, dense_information):
     """Expected ML information 0.5 tr(V^-1 dV_a V^-1 dV_b) against the dense N p x N p one."""
     from orientreg._reml import information as _information
 
@@ -392,23 +392,7 @@ def test_information_equals_dense_trace_formula(nested):
     groups = ["subject", "subject:task"] if nested else ["subject"]
     mod = MixedBezierRegression.from_formula(FORMULA, sr, groups=groups)
     F = _information(mod._stats, Su, Sv if nested else None, Se)
-    N = mod.nobs
-    Zu = (mod.group_codes[0][:, None] == np.arange(mod.n_groups[0])).astype(float)
-    mats = [Zu @ Zu.T]
-    V = np.kron(mats[0], Su) + np.kron(np.eye(N), Se)
-    if nested:
-        Zv = (mod.group_codes[1][:, None] == np.arange(mod.n_groups[1])).astype(float)
-        mats.append(Zv @ Zv.T)
-        V += np.kron(mats[1], Sv)
-    mats.append(np.eye(N))
-    Vi = np.linalg.inv(V)
-    dV = []
-    for Mz in mats:
-        for a, b in zip(*np.tril_indices(P)):
-            E = np.zeros((P, P))
-            E[a, b] = E[b, a] = 1.0
-            dV.append(Vi @ np.kron(Mz, E))
-    dense = np.array([[0.5 * np.sum(A * B.T) for B in dV] for A in dV])
+    dense = dense_information(mod, [Su, Sv, Se] if nested else [Su, Se])
     np.testing.assert_allclose(F, dense, rtol=1e-10, atol=1e-10 * np.abs(dense).max())
 
 
@@ -510,3 +494,14 @@ def test_wald_f_is_mckeon_as_statsmodels(n):
     # one row: Hotelling's T2, exact
     F1, d1, _ = wald_f(10.0, 1, 3, nu)
     assert (F1, d1) == (pytest.approx(10.0 * (nu - 2) / (3 * nu)), nu - 2)
+
+
+def test_simulate_refuses_a_missing_person_as_the_saved_model_does(balanced):
+    """One new-person rule (``_synthesis.person_draws``): a row with a missing person (or cell)
+    is a ValueError in ``simulate`` as in ``TrajectoryModel.simulate_joint``; it was a new
+    person of its own, shared by every such row."""
+    _, res, _ = balanced
+    start, end = [0, 0, 0, 1.0], [0, 0.6, 0, 0.8]
+    new = pd.DataFrame({"subject": ["a", None], "task": ["T0", "T1"], "height": [1.7, 1.8]})
+    with pytest.raises(ValueError, match=r"\['subject'\] \(a person level\) have missing values in rows \[1\]"):
+        res.simulate(new, start, end, n_sims=2, seed=0, n_frames=5)
