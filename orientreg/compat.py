@@ -12,7 +12,8 @@ file.  Only public statsmodels 0.15 names are used today:
   of the spherical-coordinate model (:mod:`orientreg.spherical`).
 * :class:`statsmodels.iolib.summary.Summary`, ``summary_params`` and
   ``table_extend`` and :class:`statsmodels.iolib.table.SimpleTable` build the
-  summary tables.
+  summary tables (:class:`Summary`: statsmodels' class, its LaTeX set table by
+  table).
 * :func:`statsmodels.stats.sandwich_covariance.cov_cluster` (given the
   scores and the bread as a ``(jac, hessian_inv)`` tuple, which it accepts)
   and :func:`statsmodels.tools.grouputils.combine_indices` give the
@@ -33,7 +34,8 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 from statsmodels.iolib import summary2
-from statsmodels.iolib.summary import Summary, summary_params, table_extend
+from statsmodels.iolib.summary import Summary as _StatsmodelsSummary
+from statsmodels.iolib.summary import summary_params, table_extend
 from statsmodels.iolib.table import SimpleTable
 from statsmodels.tools.sm_exceptions import ConvergenceWarning
 from statsmodels.regression.linear_model import OLS
@@ -67,6 +69,38 @@ __all__ = [
     "robust_cov_vec",
     "htz_test",
 ]
+
+
+class Summary(_StatsmodelsSummary):
+    """statsmodels' :class:`~statsmodels.iolib.summary.Summary`, its LaTeX set table by table.
+
+    The summary every orientreg ``summary()`` returns.  Text and HTML are
+    statsmodels' own; :meth:`as_latex` writes each table by its own
+    ``SimpleTable.as_latex_tabular``, as statsmodels' ``Summary.as_latex``
+    recommends: statsmodels merges the tables into the first one, which
+    raises a ``ValueError`` when a later table has rows with fewer cells than
+    the first table's (the mixed model's variance components after the
+    four-cell header).
+
+    Examples
+    --------
+    >>> smry = Summary()
+    >>> smry.tables += [SimpleTable([["1", "2", "3"]]), SimpleTable([["4"]])]
+    >>> smry.as_latex().count("begin{tabular}")  # statsmodels: ValueError
+    2
+    """
+
+    def as_latex(self):
+        """The tables as LaTeX, one ``tabular`` each (booktabs), then the notes.
+
+        Returns
+        -------
+        str
+        """
+        latex = "\n\n".join(t.as_latex_tabular() for t in self.tables)
+        if self.extra_txt is not None:
+            latex = latex + "\n\n" + self.extra_txt.replace("\n", " \\newline\n ")
+        return latex
 
 
 def fit_multivariate_ls(endog, exog):

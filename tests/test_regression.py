@@ -17,6 +17,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation, Slerp
 from scipy.special import betainc
+from statsmodels.iolib.summary import Summary
 from statsmodels.multivariate.manova import MANOVA
 from statsmodels.multivariate.multivariate_ols import MultivariateLS, MultivariateTestResults
 
@@ -558,7 +559,7 @@ def test_summary_renders_in_three_formats(degree):
     data = make_data(degree=degree, seed=degree)
     res = BezierRegression.from_formula("~ C(pod) + height", data, degree=degree).fit()
     smry = res.summary()
-    assert type(smry).__module__ == "statsmodels.iolib.summary"
+    assert isinstance(smry, Summary)  # statsmodels' class (compat.Summary: its LaTeX table by table)
     text = smry.as_text()
     html = smry.as_html()
     latex = smry.as_latex()
