@@ -347,13 +347,29 @@ class ControlPointResults(PredictionChecks):
         within[:, 0] = 0.0
         within[:, -1] = 0.0
         self._within = within
-        prof, self._speed_bad = self._average_alpha(data)
-        self.speed_profile = pd.Series(prof, index=pd.Index(data.t, name="t"), name="alpha")
+        self._set_speed_profile(data.t, *self._average_alpha(data))
+
+    def _set_speed_profile(self, t, mean, bad=None):
+        """The training speed profile: ``speed_profile`` and ``_speed_bad``.
+
+        ``mean`` is the training trials' mean speed profile on the grid ``t``
+        (clipped to [0, 1], its ends pinned at 0 and 1), ``bad`` the ids of
+        the trials whose profile is not finite; ``bad=None`` is the path from
+        sufficient statistics (the ``_from_moments`` constructors), where a
+        non-finite mean says that some trials' profiles are NaN but not which.
+        """
+        mean = np.asarray(mean, dtype=float)
+        if bad is None:
+            bad = [] if np.isfinite(mean).all() else ["(ids not in the moments)"]
+        prof = np.clip(mean, 0.0, 1.0)
+        prof[0], prof[-1] = 0.0, 1.0
+        self._speed_bad = bad
+        self.speed_profile = pd.Series(prof, index=pd.Index(t, name="t"), name="alpha")
 
     @staticmethod
     def _average_alpha(data):
-        """The mean speed profile of the training trials, and the ids of trials
-        whose profile is not finite (they make the mean NaN)."""
+        """The mean speed profile of the training trials (not clipped), and the
+        ids of trials whose profile is not finite (they make the mean NaN)."""
         if data.alpha is not None:
             per_trial = data.alpha
         elif {"beta_a", "beta_b"} <= set(data.trials.columns):
@@ -365,9 +381,7 @@ class ControlPointResults(PredictionChecks):
             per_trial = data.t[None, :]
         finite = np.isfinite(per_trial).all(axis=1)
         bad = [] if finite.all() else data.trials.index[~finite].tolist()
-        prof = np.clip(per_trial.mean(axis=0), 0.0, 1.0)
-        prof[0], prof[-1] = 0.0, 1.0
-        return prof, bad
+        return per_trial.mean(axis=0), bad
 
     def curve_errors(self):
         """Per-trial maximum distances of the residual curves to the model's curves.

@@ -511,11 +511,7 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
         self._set_estimates(model, extra, llf, reml, info)
         X = model.exog.to_numpy()
         self.fittedvalues = (X @ extra["B"]).reshape(self.nobs, model.n_control, 3)
-        alpha_mean = np.asarray(alpha_mean, dtype=float)
-        self._speed_bad = [] if np.isfinite(alpha_mean).all() else ["(ids not in the moments)"]
-        prof = np.clip(alpha_mean, 0.0, 1.0)
-        prof[0], prof[-1] = 0.0, 1.0
-        self.speed_profile = pd.Series(prof, index=pd.Index(model.data.t, name="t"), name="alpha")
+        self._set_speed_profile(model.data.t, alpha_mean)
         return self
 
     def _set_estimates(self, model, extra, llf, reml, info):

@@ -229,12 +229,7 @@ class BezierRegressionResults(SummaryDisplay, TrajectoryPrediction, ControlPoint
         with np.errstate(divide="ignore", invalid="ignore"):
             self.rsquared = pd.Series(1.0 - ssr / tss, index=model.endog_names, name="rsquared")
         self._xtx_inv = np.linalg.inv(xtx)
-        alpha_mean = np.asarray(alpha_mean, dtype=float)
-        # a non-finite mean: some trials' profiles are NaN, their ids are not in the moments
-        self._speed_bad = [] if np.isfinite(alpha_mean).all() else ["(ids not in the moments)"]
-        prof = np.clip(alpha_mean, 0.0, 1.0)
-        prof[0], prof[-1] = 0.0, 1.0
-        self.speed_profile = pd.Series(prof, index=pd.Index(model.data.t, name="t"), name="alpha")
+        self._set_speed_profile(model.data.t, alpha_mean)
         return self
 
     def _set_estimates(self, model, sm_results):
