@@ -195,7 +195,7 @@ class TrajectoryModel(PredictionChecks):
     (26, 1.0)
     >>> frame.columns.tolist()
     ['trial', 'time', 'qx', 'qy', 'qz', 'qw']
-    >>> frame.iloc[-1, 2:].round(6).tolist()  # ends at the end orientation
+    >>> frame[["qx", "qy", "qz", "qw"]].iloc[-1].round(6).tolist()  # ends at the end orientation
     [0.0, 0.0, 0.479426, 0.877583]
     """
 
@@ -572,7 +572,7 @@ class TrajectoryModel(PredictionChecks):
         >>> frame = tm.predict(pd.DataFrame(index=["new"]), [0, 0, 0, 1], [0, 0, 0.6, 0.8])
         >>> len(frame), float(frame["time"].iloc[-1])  # median duration 1 s at 25 Hz
         (26, 1.0)
-        >>> frame.iloc[-1, 2:].round(6).tolist()  # ends at the end orientation
+        >>> frame[["qx", "qy", "qz", "qw"]].iloc[-1].round(6).tolist()  # ends at the end orientation
         [0.0, 0.0, 0.6, 0.8]
         """
         fs = self.fs if fs is None else self._fs(fs)
