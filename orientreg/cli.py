@@ -191,40 +191,11 @@ def _is_parquet(data):
                                  or os.path.isdir(data))
 
 
-def _check_options(args):
-    """ValueError naming the first option that the others would make ignored.
-
-    The one check of option combinations: an option that would be silently
-    ignored with the others given is refused, in one line.
-    """
-    rules = [
-        (args.speed_model is not None and args.predicted_speed != "model",
-         "--speed-model is used with --predicted-speed model only"),
-        (args.scheduler is not None and (args.c3d or args.sto) is not None,
-         "--scheduler is for parquet --data; --c3d and --sto are read in memory"),
-        (args.predicted_speed is not None and (args.c3d or args.sto) is None
-         and (args.scheduler is not None or _is_parquet(args.data)),
-         "--predicted-speed needs the in-memory path (CSV --data, --c3d or --sto); the parquet "
-         "path on dask reports the error table and MANOVA tests only"),
-    ]
-    for ignored, message in rules:
-        if ignored:
-            raise ValueError(message)
-    _check_inputs(args)  # the recording options (--c3d, --sto, --parent, cuts, --events)
-    if args.speed_model is not None:
-        text_formula(args.speed_model, "--speed-model")
-
-
 def _report_dask(args, cv):
     """``report --data`` on parquet: the Table 1 on dask (orientreg.dask.report_tables)."""
     try:
         from orientreg import dask as odk
 
-        if not (os.path.isdir(args.data) or args.data.lower().endswith((".parquet", ".pq"))):
-            raise ValueError(f"--scheduler needs parquet --data (a file or a directory); "
-                             f"got {args.data}")
-        if args.figures:
-            raise ValueError("--figures needs the in-memory path (a CSV --data)")
         text = odk.report_tables(args.data, args.trial, args.time, args.quat, args.subject,
                                  args.task, args.degrees, args.n_points, cv, args.format,
                                  args.scheduler)
@@ -248,30 +219,78 @@ _OTHER_INPUTS = {".sto": "--sto FILE.sto --parent BODY --child BODY",
 _CUT_FLAGS = ("cut", "prominence", "min_period", "max_period", "reference")
 
 
-def _check_inputs(args):
-    """The input options' combinations: one line naming the option to use."""
-    if args.data is not None:
-        ext = os.path.splitext(str(args.data))[1].lower()
-        if ext in _OTHER_INPUTS:
-            raise ValueError(f"--data reads a CSV file in the long layout; for {args.data} "
-                             f"use {_OTHER_INPUTS[ext]}")
-    recording = [o for o in ("c3d", "sto") if getattr(args, o) is not None]
-    if len(recording) > 1:
-        raise ValueError("give one recording: --c3d or --sto, not both")
-    if recording and args.data is not None:
-        raise ValueError(f"--{recording[0]} replaces --data: give one of them")
-    used = [o for o in ("parent", "child", "events") + _CUT_FLAGS if getattr(args, o) is not None]
-    if used and not recording:
-        raise ValueError(f"{', '.join('--' + o.replace('_', '-') for o in used)} "
-                         "apply to a recording: give --c3d or --sto")
-    if recording and not (args.parent and args.child):
-        what = ("one body name each (columns of the file)" if recording[0] == "sto" else
-                "three markers each, or one ROTATION segment each")
-        raise ValueError(f"--{recording[0]} needs --parent and --child ({what})")
-    for o in ("prominence", "min_period", "max_period"):
-        v = getattr(args, o)
-        if v is not None and not (v > 0 and v < float("inf")):
-            raise ValueError(f"--{o.replace('_', '-')} must be a positive number; got {v}")
+def _recording(args):
+    return [o for o in ("c3d", "sto") if getattr(args, o) is not None]
+
+
+def _on_dask(args):
+    """True where the report runs on dask (parquet --data, or --scheduler)."""
+    return args.data is not None and (args.scheduler is not None or _is_parquet(args.data))
+
+
+def _flags(names):
+    return ", ".join("--" + o.replace("_", "-") for o in names)
+
+
+def _recording_options(args):
+    return [o for o in ("parent", "child", "events") + _CUT_FLAGS if getattr(args, o) is not None]
+
+
+def _positive(value):
+    return value is None or (value > 0 and value < float("inf"))
+
+
+#: The one table of option rules: ``(broken, message)``, functions of the parsed
+#: arguments, checked in this order (a rule may assume the ones above it hold).
+#: The first broken rule is the error, in one line naming the option.
+_OPTION_RULES = [
+    (lambda a: a.data is not None and os.path.splitext(str(a.data))[1].lower() in _OTHER_INPUTS,
+     lambda a: f"--data reads a CSV file in the long layout; for {a.data} use "
+               f"{_OTHER_INPUTS[os.path.splitext(str(a.data))[1].lower()]}"),
+    (lambda a: a.speed_model is not None and a.predicted_speed != "model",
+     lambda a: "--speed-model is used with --predicted-speed model only"),
+    (lambda a: a.scheduler is not None and _recording(a),
+     lambda a: "--scheduler is for parquet --data; --c3d and --sto are read in memory"),
+    (lambda a: a.predicted_speed is not None and not _recording(a)
+     and (a.scheduler is not None or _is_parquet(a.data)),
+     lambda a: "--predicted-speed needs the in-memory path (CSV --data, --c3d or --sto); the "
+               "parquet path on dask reports the error table and MANOVA tests only"),
+    (lambda a: len(_recording(a)) > 1,
+     lambda a: "give one recording: --c3d or --sto, not both"),
+    (lambda a: _recording(a) and a.data is not None,
+     lambda a: f"--{_recording(a)[0]} replaces --data: give one of them"),
+    (lambda a: _recording_options(a) and not _recording(a),
+     lambda a: f"{_flags(_recording_options(a))} apply to a recording: give --c3d or --sto"),
+    (lambda a: _recording(a) and not (a.parent and a.child),
+     lambda a: f"--{_recording(a)[0]} needs --parent and --child "
+               + ("(one body name each (columns of the file))" if a.sto is not None else
+                  "(three markers each, or one ROTATION segment each)")),
+    *[(lambda a, o=o: not _positive(getattr(a, o)),
+       lambda a, o=o: f"{_flags([o])} must be a positive number; got {getattr(a, o)}")
+      for o in ("prominence", "min_period", "max_period")],
+    (lambda a: a.scheduler is not None and not _is_parquet(a.data),
+     lambda a: "--scheduler needs parquet --data (a file or a directory); got "
+               + ("no --data" if a.data is None else str(a.data))),
+    (lambda a: a.figures is not None and _on_dask(a),
+     lambda a: "--figures needs the in-memory path (a CSV --data, --c3d or --sto)"),
+    (lambda a: a.figures == "" and a.format != "html",
+     lambda a: "--figures without DIR embeds the figures in --format html only; give a "
+               "directory for the PNG files"),
+]
+
+
+def _check_options(args):
+    """ValueError naming the first option that breaks a rule of :data:`_OPTION_RULES`.
+
+    The one check of option combinations (an option that the others would make
+    ignored, or that needs another), then the --speed-model text, parsed
+    without being evaluated.
+    """
+    for broken, message in _OPTION_RULES:
+        if broken(args):
+            raise ValueError(message(args))
+    if args.speed_model is not None:
+        text_formula(args.speed_model, "--speed-model")
 
 
 def _report(args):
@@ -282,12 +301,9 @@ def _report(args):
         _check_options(args)
     except ValueError as err:
         return _fail(err)
-    if args.data is not None and (args.scheduler or _is_parquet(args.data)):  # large data: on dask
+    if _on_dask(args):  # large data: on dask
         return _report_dask(args, cv)
     try:
-        if args.figures == "" and args.format != "html":
-            raise ValueError("--figures without DIR embeds the figures in --format html only; "
-                             "give a directory for the PNG files")
         frame = None
         source = args.data
         if args.c3d is not None or args.sto is not None:

@@ -292,6 +292,12 @@ def test_model_file_with_100000_components_is_refused_quickly(fits):
      "--predicted-speed needs the in-memory path"),
     (["--data", "x.csv", "--scheduler", "processes", "--predicted-speed", "model"],
      "--predicted-speed needs the in-memory path"),
+    (["--scheduler", "synchronous"],
+     "--scheduler needs parquet --data (a file or a directory); got no --data"),
+    (["--data", "trials.parquet", "--figures", "figs"], "--figures needs the in-memory path"),
+    (["--data", "trials.parquet", "--figures"], "--figures needs the in-memory path"),
+    (["--figures"], "--figures without DIR embeds the figures in --format html only"),
+    (["--data", "x.sto"], "--data reads a CSV file in the long layout; for x.sto use --sto"),
 ])
 def test_cli_options_ignored_in_combination_are_refused(argv, match, capsys):
     from orientreg.cli import main
