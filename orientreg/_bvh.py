@@ -46,6 +46,7 @@ from scipy.spatial.transform import Rotation
 
 from orientreg import quaternion as oq
 from orientreg._ragged import QUAT_COLUMNS
+from orientreg._sto import format_numbers  # the .sto writer's number format
 
 __all__ = ["read_bvh", "write_bvh", "Skeleton", "BVHJoint"]
 
@@ -460,12 +461,6 @@ def read_bvh(path):
 
 
 # ---------------------------------------------------------------- writing
-def _fmt(values, precision):
-    if precision is None:
-        return [repr(float(v)) for v in values]
-    return [f"{float(v):.{precision}f}" for v in values]
-
-
 def _check_skeleton(skeleton):
     """The joints of a skeleton (Skeleton, or a sequence of joints) as dicts, checked."""
     if isinstance(skeleton, dict) and "joints" in skeleton:
@@ -755,24 +750,27 @@ def write_bvh(path, table, skeleton=None, *, body=None, time="time", order="ZXY"
     for j in joints:
         children.setdefault(j["parent"], []).append(j)
 
+    def fmt(values):
+        return format_numbers(values, precision, "f")  # digits after the point
+
     def emit(j, depth):
         pad = "  " * depth
         out.append(f"{pad}{'ROOT' if j['parent'] is None else 'JOINT'} {j['name']}")
         out.append(pad + "{")
-        out.append(f"{pad}  OFFSET {' '.join(_fmt(j['offset'], precision))}")
+        out.append(f"{pad}  OFFSET {' '.join(fmt(j['offset']))}")
         if j["channels"]:
             out.append(f"{pad}  CHANNELS {len(j['channels'])} {' '.join(j['channels'])}")
         for c in children.get(j["name"], []):
             emit(c, depth + 1)
         for s in j["end_sites"]:
             out.extend([f"{pad}  End Site", f"{pad}  {{",
-                        f"{pad}    OFFSET {' '.join(_fmt(s, precision))}", f"{pad}  }}"])
+                        f"{pad}    OFFSET {' '.join(fmt(s))}", f"{pad}  }}"])
         out.append(pad + "}")
 
     for j in children[None]:
         emit(j, 0)
-    out += ["MOTION", f"Frames: {n}", f"Frame Time: {_fmt([dt], precision)[0]}"]
-    flat = np.array(_fmt(values.ravel(), precision), dtype=object).reshape(values.shape)
+    out += ["MOTION", f"Frames: {n}", f"Frame Time: {fmt([dt])[0]}"]
+    flat = np.array(fmt(values.ravel()), dtype=object).reshape(values.shape)
     out += [" ".join(r) for r in flat]
     path = os.fspath(path)
     with open(path, "w", encoding="utf-8", newline="\n") as fh:

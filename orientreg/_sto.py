@@ -205,10 +205,19 @@ def read_sto(path):
     return out
 
 
-def _format(values, precision):
+def format_numbers(values, precision, kind="g"):
+    """Numbers as text for a written file: ``repr`` (round trip) when ``precision``
+    is None, else ``precision`` digits of the format ``kind`` ("g": significant,
+    "f": after the point).
+
+    Examples
+    --------
+    >>> format_numbers([0.1, 2.0], None), format_numbers([0.1, 2.0], 3, "f")
+    (['0.1', '2.0'], ['0.100', '2.000'])
+    """
     if precision is None:
         return [repr(float(v)) for v in values]
-    return [f"{float(v):.{precision}g}" for v in values]
+    return [f"{float(v):.{precision}{kind}}" for v in values]
 
 
 def _breaks_line(text):
@@ -242,9 +251,9 @@ def _check_header(head):
 def _write_file(path, head, names, T, Q, precision):
     """One .sto file: times T (n,), quaternions Q (n_bodies, n, 4) scalar last."""
     n = T.shape[0]
-    tt = _format(T, precision)
+    tt = format_numbers(T, precision)
     wxyz = Q[..., [3, 0, 1, 2]].reshape(-1)
-    cells = np.array(_format(wxyz, precision), dtype=object).reshape(len(names), n, 4)
+    cells = np.array(format_numbers(wxyz, precision), dtype=object).reshape(len(names), n, 4)
     out = [f"{k}={v}" for k, v in head.items()] + ["endheader", "\t".join(["time", *names])]
     joined = [[",".join(cells[b, i]) for i in range(n)] for b in range(len(names))]
     out += ["\t".join(row) for row in zip(tt, *joined)]

@@ -101,29 +101,33 @@ def test_against_opensim(tmp_path, opensim_run):
     np.testing.assert_allclose(got[~np.isnan(got)], theirs[~np.isnan(got)], rtol=1e-15)
 
 
+def _edited(part, old, new, count=-1):
+    """HEAD and ROWS as a file, with ``old`` replaced by ``new`` in ``part`` ("head" or "rows")."""
+    def edit(head, rows):
+        body = "\n".join(rows)
+        if part == "head":
+            head = head.replace(old, new, count)
+        else:
+            body = body.replace(old, new, count)
+        return head + body + "\n"
+    return edit
+
+
 @pytest.mark.parametrize("edit, match", [
     (lambda h, r: h + "\n".join(r[:3]) + "\n", "is truncated: NumFrames = 4, but 3 frame lines"),
     (lambda h, r: h + "\n".join(r + ["5\t0.04\t1\t2\t3"]) + "\n", "line 11: more frame lines"),
-    (lambda h, r: h + "\n".join(r).replace("2.5", "two") + "\n",
-     "line 8: marker 'RASI', Y: 'two' is not a number"),
-    (lambda h, r: h + "\n".join(r).replace("\t7.5\t", "\tx\t") + "\n",
-     "line 8: marker 'RKNE', X: 'x' is not a number"),
-    (lambda h, r: h.replace("\t4\t3\tmm", "\t4\t2\tmm") + "\n".join(r) + "\n",
-     "line 4: 3 marker names, but NumMarkers = 2"),
-    (lambda h, r: h.replace("DataRate\t", "Rate\t") + "\n".join(r) + "\n",
-     "line 2: no DataRate field"),
-    (lambda h, r: h + "\n".join(r).replace("0.02", "0.005") + "\n",
-     "line 9: time 0.005 does not increase"),
-    (lambda h, r: h + "\n".join(r).replace("7\t8\t9\n", "7\t8\t9\t10\n", 1) + "\n",
+    (_edited("rows", "2.5", "two"), "line 8: marker 'RASI', Y: 'two' is not a number"),
+    (_edited("rows", "\t7.5\t", "\tx\t"), "line 8: marker 'RKNE', X: 'x' is not a number"),
+    (_edited("head", "\t4\t3\tmm", "\t4\t2\tmm"), "line 4: 3 marker names, but NumMarkers = 2"),
+    (_edited("head", "DataRate\t", "Rate\t"), "line 2: no DataRate field"),
+    (_edited("rows", "0.02", "0.005"), "line 9: time 0.005 does not increase"),
+    (_edited("rows", "7\t8\t9\n", "7\t8\t9\t10\n", 1),
      "line 7: 12 cells, but Frame#, Time and 3 markers make 11"),
-    (lambda h, r: h.replace("PathFileType", "Path") + "\n".join(r) + "\n",
-     "line 1: a TRC file starts with 'PathFileType'"),
-    (lambda h, r: h.replace("LASI", "RASI") + "\n".join(r) + "\n",
-     "line 4: marker 'RASI' is named twice"),
-    (lambda h, r: h.replace("100.00\t100.00\t4", "fast\t100.00\t4") + "\n".join(r) + "\n",
+    (_edited("head", "PathFileType", "Path"), "line 1: a TRC file starts with 'PathFileType'"),
+    (_edited("head", "LASI", "RASI"), "line 4: marker 'RASI' is named twice"),
+    (_edited("head", "100.00\t100.00\t4", "fast\t100.00\t4"),
      "line 3: DataRate = 'fast' is not a number"),
-    (lambda h, r: h + "\n".join(r).replace("3\t0.02", "3\t") + "\n",
-     "line 9: column 'Time' is empty"),
+    (_edited("rows", "3\t0.02", "3\t"), "line 9: column 'Time' is empty"),
 ])
 def test_bad_files_name_the_line_and_marker(tmp_path, edit, match):
     with pytest.raises(ValueError, match=match):
