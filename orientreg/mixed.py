@@ -1408,9 +1408,11 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
         derivative in ``theta_a``), for which ``W_p(nu, C / nu)`` has the
         delta method's mean square relative error; for ``p = 1`` this is
         Satterthwaite's (1946) df, the t reference SAS ``PROC MIXED`` gives
-        predictions.  Few people or cells give few df and wider bands.  See
-        the docs' band page for the whole-curve coverage this gives
-        (``benchmarks/bench_known_bands.py``).
+        predictions.  Few people or cells give few df and wider bands.
+        Whole-curve coverage of the 95% simultaneous band from a known
+        model (``benchmarks/bench_known_bands.py --n 400``): 94.4-94.9% for
+        people seen in one or two trials (own and new cell) and for new
+        people; 92.9-93.7% with the covariances plugged in.
 
         Examples
         --------
