@@ -1,4 +1,4 @@
-"""Frozen outside oracles (``tests/results/``): R's nlme on the stacked mixed model.
+"""Frozen outside oracles (``tests/results/``): R's nlme on the stacked mixed model, spm1d.
 
 The values were produced by the scripts beside them (``make_mixed_data.py``
 writes the data, ``nlme_oracle.R`` the nlme fits); the suite does not need R.
@@ -136,3 +136,46 @@ def test_cr2_and_htz_equal_clubsandwich():
         assert tab.loc[term, "pvalue"] == pytest.approx(t["p"][i], rel=1e-8)
         assert tab.loc[term, "df_constraint"] == t["df_num"][i]
     assert "HTZ" in res.summary().as_text()
+
+
+# ------------------------------------------------------------------ spm1d
+def test_curve_test_equals_spm1d_hotellings2():
+    """spm1d 0.4.55's two-sample Hotelling T2 field (``results/spm1d_oracle.py``; spm1d is GPL
+    and needs numpy < 2: run in a throwaway environment), and the permutation law of
+    ``curve_test``: each permuted maximum is that of one of the 462 relabellings (enumerated
+    here by a plain loop), drawn uniformly."""
+    import itertools
+
+    from scipy import stats
+
+    from orientreg.curvetest import curve_test
+
+    o = json.loads((RESULTS / "spm1d_oracle.json").read_text())
+    d = pd.read_csv(RESULTS / "spm1d_data.csv")
+    n, m = d["trial"].nunique(), d["point"].nunique()
+    Z = d[["x", "y", "z"]].to_numpy().reshape(n, m, 3)
+    sr = SlerpResiduals(Z, t=np.array(o["t"]), trials=pd.DataFrame({"g": d.groupby("trial")["g"].first()}))
+    np.testing.assert_allclose(sr.to_spm1d(by="g", drop_ends=True)["a"], Z[:6, 1:-1])
+    res = curve_test(sr, "~ C(g)", "C(g)", n_perm=2000, seed=0)
+    z = np.array(o["z"])
+    np.testing.assert_allclose(res.statistic[1:-1], z, rtol=1e-10, atol=1e-10 * z.max())
+
+    def t2_max(in_a):
+        A, B = Z[in_a, 1:-1], Z[~in_a, 1:-1]
+        dm = A.mean(axis=0) - B.mean(axis=0)
+        S = sum(np.einsum("nka,nkb->kab", X - X.mean(axis=0), X - X.mean(axis=0)) for X in (A, B))
+        S = S / (n - 2)
+        na = in_a.sum()
+        return (na * (n - na) / n * np.einsum("ka,ka->k", dm, np.linalg.solve(S, dm[..., None])[..., 0])).max()
+
+    atoms = []
+    for idx in itertools.combinations(range(n), 6):
+        in_a = np.zeros(n, dtype=bool)
+        in_a[list(idx)] = True
+        atoms.append(t2_max(in_a))
+    atoms = np.sort(atoms)
+    assert len(atoms) == o["n_perm_unique"] == 462
+    near = atoms[np.abs(atoms[None] - res.null_max[:, None]).argmin(axis=1)]
+    np.testing.assert_allclose(res.null_max, near, rtol=1e-9)
+    cdf = lambda x: np.searchsorted(atoms, x * (1 + 1e-9), side="right") / len(atoms)  # noqa: E731
+    assert stats.kstest(res.null_max, cdf).pvalue > 1e-3
