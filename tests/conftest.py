@@ -4,6 +4,9 @@ from pathlib import Path
 
 import pytest
 
+# run in a throwaway numpy < 2 environment with spm1d (GPL), never by the suite
+collect_ignore = ["results/spm1d_oracle.py"]
+
 
 @pytest.fixture(scope="session")
 def wheelchair_c3d():
