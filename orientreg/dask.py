@@ -70,7 +70,7 @@ from orientreg._groups import level_codes
 from orientreg._ragged import QUAT_COLUMNS, curve_distance
 from orientreg._render import render_summaries
 from orientreg._validation import align_trials, check_n_points, integer
-from orientreg._design import formula_columns, formula_design
+from orientreg._design import formula_columns, formula_design, patsy_frame
 from orientreg.mixed import MixedBezierRegression, MixedBezierRegressionResults
 from orientreg.model import BezierRegression
 from orientreg._pipeline import grid_profiles
@@ -1305,7 +1305,7 @@ def _design_rows(exog, formula, train, key):
         if len(_DESIGNS) > 8:
             _DESIGNS.clear()
         _DESIGNS[key] = info
-    return patsy.build_design_matrices([info], exog, NA_action="raise")[0]
+    return patsy.build_design_matrices([info], patsy_frame(exog), NA_action="raise")[0]
 
 
 def _predict_block(exog, formula, train, key, params):
