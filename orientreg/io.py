@@ -182,7 +182,8 @@ def _frames_parameter(path):
         elif name == b"FRAMES" and groups.get(gid) == b"POINT":
             kind, ndim = raw[at + 2], raw[at + 3]
             off = at + 4 + ndim
-            if kind not in (2, 4) or ndim != 0 or off + kind > len(raw):
+            if (kind not in (2, 4) or ndim != 0 or off + kind > len(raw)
+                    or (kind == 4 and head[3] != 84)):  # DEC floats are not IEEE
                 return None
             value = struct.unpack("<H" if kind == 2 else "<f", raw[off:off + kind])[0]
             return start + off, kind, value
