@@ -511,11 +511,7 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
         self._set_estimates(model, extra, llf, reml, info)
         X = model.exog.to_numpy()
         self.fittedvalues = (X @ extra["B"]).reshape(self.nobs, model.n_control, 3)
-        alpha_mean = np.asarray(alpha_mean, dtype=float)
-        self._speed_bad = [] if np.isfinite(alpha_mean).all() else ["(ids not in the moments)"]
-        prof = np.clip(alpha_mean, 0.0, 1.0)
-        prof[0], prof[-1] = 0.0, 1.0
-        self.speed_profile = pd.Series(prof, index=pd.Index(model.data.t, name="t"), name="alpha")
+        self._set_speed_profile(model.data.t, alpha_mean)
         return self
 
     def _set_estimates(self, model, extra, llf, reml, info):
@@ -1407,9 +1403,11 @@ class MixedBezierRegressionResults(SummaryDisplay, TrajectoryPrediction, Control
         derivative in ``theta_a``), for which ``W_p(nu, C / nu)`` has the
         delta method's mean square relative error; for ``p = 1`` this is
         Satterthwaite's (1946) df, the t reference SAS ``PROC MIXED`` gives
-        predictions.  Few people or cells give few df and wider bands.  See
-        the docs' band page for the whole-curve coverage this gives
-        (``benchmarks/bench_known_bands.py``).
+        predictions.  Few people or cells give few df and wider bands.
+        Whole-curve coverage of the 95% simultaneous band from a known
+        model (``benchmarks/bench_known_bands.py --n 400``): 94.4-94.9% for
+        people seen in one or two trials (own and new cell) and for new
+        people; 92.9-93.7% with the covariances plugged in.
 
         Examples
         --------
