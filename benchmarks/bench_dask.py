@@ -19,9 +19,14 @@ process:
   scheduler (one thread, the least memory);
 * ``cluster-1``, ``cluster-2``, ``cluster-4``: the same on
   ``distributed.LocalCluster`` with 1, 2 and 4 worker processes of one
-  thread each (``--malloc-trim``: the workers' ``MALLOC_TRIM_THRESHOLD_``,
-  128 MiB by default instead of distributed's 65536, which doubles the time
-  of the passes).
+  thread each.  Their malloc settings: ``--malloc-trim``, the workers'
+  ``MALLOC_TRIM_THRESHOLD_`` (128 MiB by default instead of distributed's
+  65536), and ``--malloc-mmap``, their ``MALLOC_MMAP_THRESHOLD_`` (32 MiB
+  by default; 0: not set).  Setting the trim threshold at all, as
+  distributed does, turns off glibc's dynamic mmap threshold, so that every
+  numpy temporary over 128 KiB is mapped and unmapped and its pages
+  faulted in again on every partition: about twice the CPU time of the
+  passes of one process (measured: ``docs/benchmarks.rst``).
 
 ``--files K`` runs on the first K files only (a subset of the trials);
 ``--dir`` with ``--reuse`` keeps the files and reuses them.
@@ -29,9 +34,11 @@ process:
 Printed: wall and CPU time (opening the set included; the CPU time of the
 process, and of every worker for a cluster), peak resident memory of the
 process or of the client and of each worker (``VmHWM``), the time per
-partition of each pass (median over partitions, from dask's task stream or
-a local-scheduler callback), and the largest difference between each table
-and the first mode's.  Run from the repository root::
+partition of each pass (median wall over partitions, from dask's task
+stream or a local-scheduler callback) and the CPU time of all its tasks
+(the thread's CPU time: distributed's fine performance metrics, or
+``time.thread_time`` around each task), and the largest difference between
+each table and the first mode's.  Run from the repository root::
 
     python benchmarks/bench_dask.py --trials 100000
     python benchmarks/bench_dask.py --trials 1000000 --modes synchronous cluster-2 memory
@@ -122,7 +129,13 @@ def _cpu():
     return t.user + t.system
 
 
-def child(mode, path, cv, malloc_trim, n_files, chunk_size):
+def _worker_task_cpu(dask_worker):
+    """Thread CPU seconds of the tasks run by a worker so far, by task prefix."""
+    return {k[-3]: v for k, v in dask_worker.digests_total.items()
+            if isinstance(k, tuple) and k[0] == "execute" and k[-2:] == ("thread-cpu", "seconds")}
+
+
+def child(mode, path, cv, malloc_trim, malloc_mmap, n_files, chunk_size):
     import pandas as pd
 
     files = sorted(os.listdir(os.path.join(path, "frames")))
@@ -148,15 +161,16 @@ def child(mode, path, cv, malloc_trim, n_files, chunk_size):
 
         from orientreg import dask as odk
 
-        durations = {}
+        durations, task_cpu = {}, {}
         if mode == "synchronous":
             class Timer(Callback):
                 def _pretask(self, key, dsk, state):
-                    self.t = time.perf_counter()
+                    self.t = time.perf_counter(), time.thread_time()
 
                 def _posttask(self, key, result, dsk, state, worker_id):
-                    durations.setdefault(key_split(key), []).append(
-                        time.perf_counter() - self.t)
+                    name = key_split(key)
+                    durations.setdefault(name, []).append(time.perf_counter() - self.t[0])
+                    task_cpu[name] = task_cpu.get(name, 0.0) + time.thread_time() - self.t[1]
 
             with dask.config.set(scheduler="synchronous"), Timer():
                 t0, c0 = time.perf_counter(), _cpu()
@@ -172,6 +186,8 @@ def child(mode, path, cv, malloc_trim, n_files, chunk_size):
             # glibc hand every freed block back to the system: numpy's large temporaries
             # are then page-faulted in again on every block (twice the time of a pass)
             trim = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": malloc_trim}
+            if malloc_mmap:  # the trim threshold alone turns off the dynamic mmap threshold
+                trim["distributed.nanny.pre-spawn-environ.MALLOC_MMAP_THRESHOLD_"] = malloc_mmap
             with dask.config.set(trim), distributed.LocalCluster(n_workers=workers, threads_per_worker=1,
                                           processes=True, dashboard_address=None,
                                           memory_limit="4GB") as cluster, \
@@ -184,6 +200,10 @@ def child(mode, path, cv, malloc_trim, n_files, chunk_size):
                     out["wall"], out["client_cpu"] = time.perf_counter() - t0, _cpu() - c0
                 w1 = client.run(_cpu)
                 out["cpu"] = out["client_cpu"] + sum(w1[k] - w0[k] for k in w1)
+                out["worker_cpu"] = [w1[k] - w0[k] for k in sorted(w1)]
+                for per in client.run(_worker_task_cpu).values():
+                    for name, v in per.items():
+                        task_cpu[name] = task_cpu.get(name, 0.0) + v
                 for task in stream.data:
                     for ss in task["startstops"]:
                         if ss["action"] == "compute":
@@ -194,9 +214,11 @@ def child(mode, path, cv, malloc_trim, n_files, chunk_size):
                 out["client_trials_gathered"] = dts._trials is not None
         out["partitions"] = dts.frame.npartitions
         out["trials"] = dts.n_trials
+        keep = ("scan", "pass", "add", "select", "fine", "merge", "local", "read")
         out["tasks"] = _per_task({k: v for k, v in durations.items()
-                                  if k.lstrip("_").startswith(("scan", "pass", "add", "select",
-                                                               "fine", "merge", "local"))})
+                                  if k.lstrip("_").startswith(keep)})
+        for name, t in out["tasks"].items():
+            t["cpu"] = task_cpu.get(name, float("nan"))
     out["table"] = tab.in_sample.to_numpy().tolist()
     out["cv_table"] = tab.cv_frame.to_numpy().tolist()
     print(json.dumps(out))
@@ -218,6 +240,9 @@ def main(argv=None):
     p.add_argument("--malloc-trim", type=int, default=2**27,
                    help="MALLOC_TRIM_THRESHOLD_ of the cluster's workers (default 128 MiB; "
                         "distributed's own default is 65536)")
+    p.add_argument("--malloc-mmap", type=int, default=2**25,
+                   help="MALLOC_MMAP_THRESHOLD_ of the cluster's workers (default 32 MiB, "
+                        "glibc's largest dynamic value; 0: not set)")
     p.add_argument("--dir", help="where to write the parquet data (default: a temporary "
                                  "directory, removed afterwards)")
     p.add_argument("--reuse", action="store_true",
@@ -227,7 +252,7 @@ def main(argv=None):
     a = p.parse_args(argv)
     cv = None if a.cv == "none" else a.cv
     if a.child:
-        child(a.child[0], a.child[1], cv, a.malloc_trim, a.files, a.chunk_size)
+        child(a.child[0], a.child[1], cv, a.malloc_trim, a.malloc_mmap, a.files, a.chunk_size)
         return
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} "
           "(shared machine: figures are indicative)")
@@ -245,7 +270,8 @@ def main(argv=None):
         runs = {}
         for mode in a.modes:
             res = subprocess.run([sys.executable, os.path.abspath(__file__), "--cv", a.cv,
-                                  "--malloc-trim", str(a.malloc_trim), "--files", str(a.files),
+                                  "--malloc-trim", str(a.malloc_trim),
+                                  "--malloc-mmap", str(a.malloc_mmap), "--files", str(a.files),
                                   "--chunk-size", str(a.chunk_size), "--child", mode, path],
                                  capture_output=True, text=True)
             if res.returncode:
@@ -259,6 +285,9 @@ def main(argv=None):
                     f"CPU (load {r['load']:.1f})   peak MB per process/worker: {peaks}")
             if "client_peak" in r:
                 line += f" (client {r['client_peak'] / 2**20:.0f})"
+            if "worker_cpu" in r:
+                line += (f"; CPU client {r['client_cpu']:.2f} s, workers "
+                         + ", ".join(f"{x:.2f}" for x in r["worker_cpu"]) + " s")
             first = next(iter(runs))
             if mode != first:
                 ref = np.r_[np.ravel(runs[first]["table"]), np.ravel(runs[first]["cv_table"])]
@@ -269,7 +298,7 @@ def main(argv=None):
             print(line, flush=True)
             for name, t in r.get("tasks", {}).items():
                 print(f"      {name:28s} {t['n']:4d} tasks, median {t['median']:.3f} s, "
-                      f"sum {t['sum']:.2f} s")
+                      f"sum {t['sum']:.2f} s, CPU {t['cpu']:.2f} s")
         results.append({"trials": n, "frames": a.frames, "runs": runs})
         if not a.dir:
             shutil.rmtree(base, ignore_errors=True)
