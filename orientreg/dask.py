@@ -48,8 +48,6 @@ measurement: the measured figures are in ``docs/benchmarks.rst``):
   ``summary()`` makes one more pass (four floats per trial, its curve errors).
 """
 
-import operator
-
 import numpy as np
 import pandas as pd
 
@@ -709,9 +707,10 @@ def _bin(x, sid, lo, scale):
     return np.clip(np.nan_to_num(b), 0, _MEDIAN_BINS - 1).astype(np.intp)
 
 
-def _select_range(block, requests, n_series, levels):
-    """Count, minimum and maximum of the candidates of every series in one partition."""
-    x, sid = _series(block, requests)
+def _select_range(part, n_series, levels):
+    """Count, minimum and maximum of the candidates of every series in one partition
+    (``part``: its ``(block, requests)``)."""
+    x, sid = _series(*part)
     keep = _members(x, sid, levels)
     x, sid = x[keep], sid[keep]
     lo = np.full(n_series, np.inf)
@@ -721,18 +720,18 @@ def _select_range(block, requests, n_series, levels):
     return np.bincount(sid, minlength=n_series), lo, hi
 
 
-def _select_hist(block, requests, n_series, levels, lo, scale):
+def _select_hist(part, n_series, levels, lo, scale):
     """Histogram (n_series, bins) of the candidates of every series in one partition."""
-    x, sid = _series(block, requests)
+    x, sid = _series(*part)
     keep = _members(x, sid, levels)
     x, sid = x[keep], sid[keep]
     flat = sid * _MEDIAN_BINS + _bin(x, sid, lo, scale)
     return np.bincount(flat, minlength=n_series * _MEDIAN_BINS).reshape(n_series, _MEDIAN_BINS)
 
 
-def _select_values(block, requests, levels, want):
+def _select_values(part, levels, want):
     """The candidates of the series ``want`` (a mask) themselves, with their series ids."""
-    x, sid = _series(block, requests)
+    x, sid = _series(*part)
     keep = _members(x, sid, levels) & want[sid]
     return x[keep], sid[keep]
 
@@ -756,14 +755,19 @@ def _exact_medians(blocks, requests, n_series):
     bins to the client, where they are sorted and the middle ones picked.  A
     series whose middle bins hold more than ``_MEDIAN_GATHER`` values (heavy
     ties or a long tail) is narrowed by another histogram of those bins
-    first.  The result is :func:`numpy.median` of each series exactly: the
+    first, after a pass finding the remaining candidates' range (when every
+    series' middle bins are small enough that pass is skipped: three passes
+    in all).  The result is :func:`numpy.median` of each series exactly: the
     same two order statistics, averaged the same way.
 
     Parameters
     ----------
     blocks : list of dask.delayed
-        One (n_p, C) float array per partition (persisted: every pass reads them).
-    requests : list of list
+        One (n_p, C) float array per partition (persisted: every pass reads
+        them); with ``requests`` None, one delayed ``(block, requests)`` pair
+        per partition (each pass's task then reads the pair where it is, with
+        no task to take it apart).
+    requests : list of list or None
         Per block, the ``(column, codes, offset)`` of :func:`_series`.
     n_series : int
 
@@ -777,10 +781,10 @@ def _exact_medians(blocks, requests, n_series):
     if S == 0:
         return np.zeros(0), np.zeros(0, dtype=np.intp)
     levels = []
+    parts = blocks if requests is None else [(b, r) for b, r in zip(blocks, requests)]
 
     def run(fn, combine, *args):
-        tasks = [dask.delayed(fn)(b, r, *args) for b, r in zip(blocks, requests)]
-        return _tree(tasks, combine).compute()
+        return _tree([dask.delayed(fn)(p, *args) for p in parts], combine).compute()
 
     n, lo, hi = run(_select_range, _add_range, S, [])
     k = np.stack([(n - 1) // 2, n // 2], axis=1)  # the two middle ranks (0-based)
@@ -808,6 +812,8 @@ def _exact_medians(blocks, requests, n_series):
         below = below + np.where(live, cum[rows, b_lo] - h[rows, b_lo], 0)
         left = np.where(live, cum[rows, b_hi] - cum[rows, b_lo] + h[rows, b_lo], left)
         levels.append((base, scale, b_lo, b_hi))
+        if left[live].max() <= _MEDIAN_GATHER:  # the values pass follows
+            break
         # the candidates' range, for the next level (tighter than the bin edges)
         _, lo2, hi2 = run(_select_range, _add_range, S, levels)
         lo, hi = np.where(live, lo2, lo), np.where(live, hi2, hi)
@@ -1106,10 +1112,8 @@ class DaskTrajectorySet:
         out = dask.persist(*[dask.delayed(_pass_distances)(
             p, tab, self._spec, m, degrees, avg, codes, shared, q)
             for q, ((p, tab), codes) in enumerate(zip(self._frames(), layout.codes))])
-        blocks = [dask.delayed(operator.getitem)(x, 0) for x in out]
-        reqs = [dask.delayed(operator.getitem)(x, 1) for x in out]
-        med, cnt = _exact_medians(blocks, reqs, offset + 2)
-        del out, blocks, reqs
+        med, cnt = _exact_medians(list(out), None, offset + 2)
+        del out
         figures = [float(med[o]) if by is None else float(np.median(med[o:o + k]))
                    for (c, _, o, k), (_, _, _, by) in zip(layout_s, cells.keys)]
         n_pairs = int(cnt[offset + 1])
