@@ -79,25 +79,40 @@ def tangent_block(q, o, alphas, n_points, outs):
     # floor it is the linear weight x); equal endpoints give the constant path
     still = phi == 0
     phi = np.maximum(phi, 1e-150)
-    inv = np.repeat(1.0 / np.sin(phi), lengths)
-    phi = np.repeat(phi, lengths)
+    # sin x = 2 tan(x/2) / (1 + tan^2(x/2)): numpy's tan is vectorised and
+    # several times faster than its float64 sin (which calls libm per
+    # element); both weights keep their relative precision
+    two_inv = np.repeat(2.0 / np.sin(phi), lengths)
+    half = np.repeat(0.5 * phi, lengths)
     still = np.repeat(still, lengths) if still.any() else None
     q0 = [np.repeat(c, lengths) for c in q0]
     q1 = [np.repeat(c, lengths) for c in q1]
     lo, f = grid_index(o, n_points)
-    grid = (lo, lo + 1, f, 1.0 - f, -f)  # shared by the speeds
+    grid = (lo, lo + 1, f, 1.0 - f)  # shared by the speeds
+    tmp = np.empty_like(half)
     for alpha, out in zip(alphas, outs):
-        w2 = alpha * phi
-        w1 = phi - w2
-        np.sin(w1, out=w1)
-        np.sin(w2, out=w2)
-        w1 *= inv
-        w2 *= inv
+        w2 = alpha * half
+        w1 = half - w2
+        _sin_ratio(w1, two_inv, tmp)
+        _sin_ratio(w2, two_inv, tmp)
         if still is not None:
             w1[still] = 1.0
             w2[still] = 0.0
         S = [fma(w1, a, w2, b) for a, b in zip(q0, q1)]
         log_on_grid(conj_mul(S, Q, tmp=w1), grid, out)  # w1 is free: scratch
+
+
+def _sin_ratio(x, two_inv, tmp):
+    """``sin(2 x) / sin(phi)`` in place of ``x``, with ``two_inv`` = ``2 / sin(phi)``.
+
+    By the tangent half-angle formula ``sin(2x) = 2 tan(x) / (1 + tan(x)^2)``
+    (``0 <= x <= pi / 4`` here: 1 ulp from :func:`numpy.sin`, tested).
+    """
+    np.tan(x, out=x)
+    np.multiply(x, x, out=tmp)
+    tmp += 1.0
+    x *= two_inv
+    x /= tmp
 
 
 def fma(a, b, c, d):
@@ -133,37 +148,35 @@ def conj_mul(S, Q, tmp):
 def log_on_grid(r, grid, out):
     """Frames ``r`` (components) interpolated onto the grid and log-mapped into ``out``.
 
-    ``grid`` is ``(lo, hi, f, 1 - f, -f)``: the neighbouring frames of every
+    ``grid`` is ``(lo, hi, f, 1 - f)``: the neighbouring frames of every
     grid point and the fraction of the way from ``lo`` to ``hi``.
 
     The two frames are sign-aligned first; the log map is that of
     :func:`orientreg.quaternion.logmap` (``w >= 0`` representative), and the
     first and last grid points are pinned to the origin.
     """
-    lo, hi, f, f0, nf = grid
+    lo, hi, f, f0 = grid
     a = [c[lo] for c in r]
     b = [c[hi] for c in r]
     tmp = np.empty_like(f)
     dot = chain([(1, a[0], b[0]), (1, a[1], b[1]), (1, a[2], b[2]), (1, a[3], b[3])], tmp)
-    fs = np.where(dot < 0, nf, f)
+    fs = np.copysign(f, dot, out=dot)  # -f where the neighbours' signs differ
     gx, gy, gz, gw = (fma(f0, x, fs, y) for x, y in zip(a, b))
     s = chain([(1, gx, gx), (1, gy, gy), (1, gz, gz)], tmp)
     np.sqrt(s, out=s)
-    sg = np.where(gw < 0, -1.0, 1.0)
-    wa = gw * sg
-    with np.errstate(divide="ignore", invalid="ignore"):
-        factor = np.arctan2(s, wa)
-        factor /= s
-        factor *= 2.0
-    small = np.flatnonzero(s < 1e-6 * wa)  # near the identity (the pinned ends at least)
-    if small.size:
-        ws = wa.ravel()[small]
-        x2 = (s.ravel()[small] / ws) ** 2
-        factor.ravel()[small] = 2.0 / ws * (1.0 - x2 / 3.0)
-    factor *= sg
+    wa = np.abs(gw)
+    # 2 atan2(s, |w|) / s, the log map's factor (w >= 0 representative); at
+    # s = 0 (the pinned ends, trials that do not rotate) the vector part is
+    # zero, so any finite factor gives the zero vector: dividing by
+    # max(s, tiny) instead of s gives 0 there, without a branch or a warning
+    factor = np.arctan2(s, wa, out=wa)
+    np.maximum(s, 1e-300, out=s)
+    factor /= s
+    factor *= 2.0
     if not np.all(gw):  # w = 0 exactly (half turns): first non-zero of x, y, z positive
         first = np.where(gx != 0, gx, np.where(gy != 0, gy, gz))
-        factor = np.where((gw == 0) & (first < 0), -factor, factor)
+        gw = np.where(gw == 0, np.where(first < 0, -1.0, 1.0), gw)
+    np.copysign(factor, gw, out=factor)  # the sign that makes w >= 0
     np.multiply(gx, factor, out=out[..., 0])
     np.multiply(gy, factor, out=out[..., 1])
     np.multiply(gz, factor, out=out[..., 2])
