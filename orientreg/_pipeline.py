@@ -55,64 +55,62 @@ def tangent_block(q, o, alphas, n_points, outs):
 
     One pass over the block's frames, component by component, for every
     speed in ``alphas`` (per-frame speed profiles of the block) at once:
-    what does not depend on the speed (the components, the endpoints, the
-    grid positions) is computed once.  For each speed: slerp weights
-    ``sin((1 - alpha) phi) / sin(phi)`` and ``sin(alpha phi) / sin(phi)``
-    (``phi`` half the angle between the sign-aligned endpoints; equal
-    endpoints give ``S = q_0``), ``S = w1 q_0 + w2 q_{N-1}``, ``r = S^* q``;
-    at each grid point the two neighbouring frames of ``r`` are sign-aligned
-    (what making ``r`` continuous does for them), interpolated linearly and
-    mapped by the log map, which needs no renormalisation (it does not see
-    the norm) and no sign (it does not see that either).  The same values as
-    :func:`slerp_at_speed`, :func:`slerp_residual`, :func:`resample` and
-    :func:`tangent_map` in turn, to rounding.  Writes the curves of
-    ``alphas[k]`` into ``outs[k]`` (B, n_points, 3).
+    what does not depend on the speed is computed once.  The slerp from
+    ``q_0`` to the sign-aligned ``q_{N-1}`` (``phi`` the angle between them,
+    half the rotation) is ``S = cos(alpha phi) q_0 + sin(alpha phi) u``, with
+    ``u`` the unit quaternion orthogonal to ``q_0`` in their plane, so
+    ``r = S^* q = cos(alpha phi) A + sin(alpha phi) M`` with ``A = q_0^* q``
+    and ``M = u^* q`` made once for all speeds (equal endpoints: ``u = 0``,
+    ``r = A``).  At each grid point the two neighbouring frames of ``r`` are
+    sign-aligned (what making ``r`` continuous does for them), interpolated
+    linearly and mapped by the log map, which needs no renormalisation (it
+    does not see the norm) and no sign (it does not see that either).  The
+    same values as :func:`slerp_at_speed`, :func:`slerp_residual`,
+    :func:`resample` and :func:`tangent_map` in turn, to rounding.  Writes
+    the curves of ``alphas[k]`` into ``outs[k]`` (B, n_points, 3).
     """
     Q = np.ascontiguousarray(q.T)  # (4, F): contiguous components
     lengths = np.diff(o)
     q0 = Q[:, o[:-1]]
     q1 = Q[:, o[1:] - 1]
-    q1 = q1 * np.where((q0 * q1).sum(axis=0) < 0, -1.0, 1.0)
+    c = (q0 * q1).sum(axis=0)
+    q1 = q1 * np.where(c < 0, -1.0, 1.0)
     phi = 2.0 * np.arctan2(np.sqrt(((q0 - q1) ** 2).sum(axis=0)),
                            np.sqrt(((q0 + q1) ** 2).sum(axis=0)))
-    # sin(x phi) / sin(phi) keeps full precision down to tiny phi (below the
-    # floor it is the linear weight x); equal endpoints give the constant path
-    still = phi == 0
-    phi = np.maximum(phi, 1e-150)
-    # sin x = 2 tan(x/2) / (1 + tan^2(x/2)): numpy's tan is vectorised and
-    # several times faster than its float64 sin (which calls libm per
-    # element); both weights keep their relative precision
-    two_inv = np.repeat(2.0 / np.sin(phi), lengths)
+    u = q1 - np.abs(c) * q0  # Gram-Schmidt: |u| = sin(phi) to rounding
+    norm = np.sqrt((u * u).sum(axis=0))
+    u /= np.where(norm > 0, norm, 1.0)
+    tmp = np.empty(Q.shape[1])
+    A = conj_mul([np.repeat(x, lengths) for x in q0], Q, tmp)
+    M = conj_mul([np.repeat(x, lengths) for x in u], Q, tmp)
     half = np.repeat(0.5 * phi, lengths)
-    still = np.repeat(still, lengths) if still.any() else None
-    q0 = [np.repeat(c, lengths) for c in q0]
-    q1 = [np.repeat(c, lengths) for c in q1]
     lo, f = grid_index(o, n_points)
     grid = (lo, lo + 1, f, 1.0 - f)  # shared by the speeds
-    tmp = np.empty_like(half)
+    sn = np.empty_like(half)
+    cs = np.empty_like(half)
     for alpha, out in zip(alphas, outs):
-        w2 = alpha * half
-        w1 = half - w2
-        _sin_ratio(w1, two_inv, tmp)
-        _sin_ratio(w2, two_inv, tmp)
-        if still is not None:
-            w1[still] = 1.0
-            w2[still] = 0.0
-        S = [fma(w1, a, w2, b) for a, b in zip(q0, q1)]
-        log_on_grid(conj_mul(S, Q, tmp=w1), grid, out)  # w1 is free: scratch
+        _cos_sin(alpha, half, cs, sn)
+        log_on_grid([fma(cs, a, sn, m) for a, m in zip(A, M)], grid, out)
 
 
-def _sin_ratio(x, two_inv, tmp):
-    """``sin(2 x) / sin(phi)`` in place of ``x``, with ``two_inv`` = ``2 / sin(phi)``.
+def _cos_sin(alpha, half, cs, sn):
+    """``cos(alpha phi)`` into ``cs`` and ``sin(alpha phi)`` into ``sn``; ``half`` is ``phi / 2``.
 
-    By the tangent half-angle formula ``sin(2x) = 2 tan(x) / (1 + tan(x)^2)``
-    (``0 <= x <= pi / 4`` here: 1 ulp from :func:`numpy.sin`, tested).
+    By the tangent half-angle formulas, with ``t = tan(alpha phi / 2)``:
+    ``sin = 2 t / (1 + t^2)``, ``cos = (1 - t^2) / (1 + t^2)``.  numpy's
+    float64 ``tan`` is vectorised and several times faster than its ``sin``
+    and ``cos`` (which call libm element by element); here ``0 <= alpha phi
+    / 2 <= pi / 4``, where the two are within two ulps of ``sin`` and
+    ``cos`` (tested).
     """
-    np.tan(x, out=x)
-    np.multiply(x, x, out=tmp)
-    tmp += 1.0
-    x *= two_inv
-    x /= tmp
+    t = np.multiply(alpha, half, out=sn)
+    np.tan(t, out=t)
+    t2 = np.multiply(t, t, out=cs)
+    d = t2 + 1.0
+    np.subtract(1.0, t2, out=cs)
+    cs /= d
+    t += t
+    t /= d
 
 
 def fma(a, b, c, d):
@@ -161,7 +159,11 @@ def log_on_grid(r, grid, out):
     tmp = np.empty_like(f)
     dot = chain([(1, a[0], b[0]), (1, a[1], b[1]), (1, a[2], b[2]), (1, a[3], b[3])], tmp)
     fs = np.copysign(f, dot, out=dot)  # -f where the neighbours' signs differ
-    gx, gy, gz, gw = (fma(f0, x, fs, y) for x, y in zip(a, b))
+    for x, y in zip(a, b):  # in place: a and b are fresh gathers
+        x *= f0
+        y *= fs
+        x += y
+    gx, gy, gz, gw = a
     s = chain([(1, gx, gx), (1, gy, gy), (1, gz, gz)], tmp)
     np.sqrt(s, out=s)
     wa = np.abs(gw)
@@ -204,7 +206,10 @@ def tangent_curves(q, off, speeds, n_points, chunk_size=None):
         alphas = []
         for alpha, profile in speeds:
             if alpha is None:
-                t = relative_time(o) if t is None else t
+                if t is None:  # relative time of every frame (o is checked)
+                    lengths = np.diff(o)
+                    t = np.arange(o[-1], dtype=float) - np.repeat(o[:-1], lengths)
+                    t /= np.repeat(lengths - 1.0, lengths)
                 alphas.append(np.interp(t, grid, profile))
             else:
                 alphas.append(alpha[sl])

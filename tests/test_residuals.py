@@ -144,6 +144,19 @@ def test_blocked_kernel_equals_step_functions(seed, lengths, n_points, chunk_siz
     np.testing.assert_array_equal(Zp, Zp1)
 
 
+def test_kernel_cos_sin_by_half_angle_tangent_match_numpy():
+    # the kernel's slerp weights come from tan(alpha phi / 2); phi <= pi / 2
+    rng = np.random.default_rng(0)
+    phi = np.r_[rng.uniform(0, np.pi / 2, 20000), 0.0, 1e-300, 1e-8, np.pi / 2, np.pi / 2]
+    alpha = np.r_[rng.uniform(0, 1, 20000), 0.5, 1.0, 1.0, 1.0, 0.5]
+    cs, sn = np.empty_like(phi), np.empty_like(phi)
+    _pipeline._cos_sin(alpha, 0.5 * phi, cs, sn)
+    x = alpha * phi
+    np.testing.assert_allclose(sn, np.sin(x), rtol=4.5e-16, atol=0)  # two ulps
+    np.testing.assert_allclose(cs, np.cos(x), rtol=0, atol=2.3e-16)  # a weight of unit norm
+    assert sn[-5] == 0.0 and cs[-5] == 1.0  # equal endpoints: r = q_0^* q exactly
+
+
 def test_blocked_kernel_half_turn_takes_canonical_sign():
     # the residual at the middle frame is a half turn, w = 0 exactly
     q = np.array([[0, 0, 0, 1.0], [0, -1.0, 0, 0], [0, 0, 0, 1.0]])
