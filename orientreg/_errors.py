@@ -113,14 +113,19 @@ class Prediction:
         # values are not copied: a block is a transposed slice)
         self._by_coord = None if index is None else np.ascontiguousarray(
             values.transpose(2, 1, 0))
+        # the zero curve (the slerp itself): the difference is the curve
+        self._zero = curves and index is not None and not np.any(values)
 
     def block(self, a, b, bases, Zb, out):
-        """``Z - prediction`` for trials ``a:b`` by component, into ``out`` (3, n_points, b - a).
+        """``Z - prediction`` for trials ``a:b`` by component, (3, n_points, b - a).
 
-        ``Zb`` is the block of curves laid out the same way.  ``bases[k]`` is
-        the design (n_points, k): control points become curves by one matrix
+        ``Zb`` is the block of curves laid out the same way; the result is
+        ``out`` or, for the zero curve, ``Zb`` itself.  ``bases[k]`` is the
+        design (n_points, k): control points become curves by one matrix
         product per coordinate.
         """
+        if self._zero:
+            return Zb
         if self.index is None:
             V = self.values[a:b].transpose(2, 1, 0)
         else:
@@ -164,11 +169,10 @@ def distances(Z, t, preds, start=0):
             acc = np.empty((m, b - a))
         Zb[...] = Z[a:b].transpose(2, 1, 0)
         for p, o in zip(preds, out):
-            p.block(start + a, start + b, bases, Zb, E)
-            np.square(E, out=E)
+            np.square(p.block(start + a, start + b, bases, Zb, E), out=E)
             np.add(E[0], E[1], out=acc)
             acc += E[2]
-            np.max(acc, axis=0, out=o[a:b])
+            np.maximum.reduce(acc, axis=0, out=o[a:b])
     return [np.sqrt(o) for o in out]
 
 
