@@ -19,14 +19,17 @@ process:
   scheduler (one thread, the least memory);
 * ``cluster-1``, ``cluster-2``, ``cluster-4``: the same on
   ``distributed.LocalCluster`` with 1, 2 and 4 worker processes of one
-  thread each.  Their malloc settings: ``--malloc-trim``, the workers'
-  ``MALLOC_TRIM_THRESHOLD_`` (128 MiB by default instead of distributed's
-  65536), and ``--malloc-mmap``, their ``MALLOC_MMAP_THRESHOLD_`` (32 MiB
-  by default; 0: not set).  Setting the trim threshold at all, as
-  distributed does, turns off glibc's dynamic mmap threshold, so that every
-  numpy temporary over 128 KiB is mapped and unmapped and its pages
-  faulted in again on every partition: about twice the CPU time of the
-  passes of one process (measured: ``docs/benchmarks.rst``).
+  thread each.  distributed starts its workers with
+  ``MALLOC_TRIM_THRESHOLD_=65536``; setting that variable at all turns off
+  glibc's dynamic mmap threshold, so that every numpy temporary over 128 KiB
+  is mapped, page-faulted in and unmapped again on every partition: about
+  twice the CPU time of the same tasks in one process (measured:
+  ``docs/benchmarks.rst``).  By default the workers here run with glibc's
+  own thresholds (the variable removed from
+  ``distributed.nanny.pre-spawn-environ``); ``--malloc-trim`` and
+  ``--malloc-mmap`` set ``MALLOC_TRIM_THRESHOLD_`` and
+  ``MALLOC_MMAP_THRESHOLD_`` instead (``--malloc-trim 65536``:
+  distributed's default).
 
 ``--files K`` runs on the first K files only (a subset of the trials);
 ``--dir`` with ``--reuse`` keeps the files and reuses them.
@@ -185,9 +188,13 @@ def child(mode, path, cv, malloc_trim, malloc_mmap, n_files, chunk_size):
             # distributed starts workers with MALLOC_TRIM_THRESHOLD_=65536, which makes
             # glibc hand every freed block back to the system: numpy's large temporaries
             # are then page-faulted in again on every block (twice the time of a pass)
-            trim = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": malloc_trim}
+            environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ"))
+            environ.pop("MALLOC_TRIM_THRESHOLD_", None)  # 0: glibc's own (dynamic) thresholds
+            if malloc_trim:
+                environ["MALLOC_TRIM_THRESHOLD_"] = malloc_trim
             if malloc_mmap:  # the trim threshold alone turns off the dynamic mmap threshold
-                trim["distributed.nanny.pre-spawn-environ.MALLOC_MMAP_THRESHOLD_"] = malloc_mmap
+                environ["MALLOC_MMAP_THRESHOLD_"] = malloc_mmap
+            trim = {"distributed.nanny.pre-spawn-environ": environ}
             with dask.config.set(trim), distributed.LocalCluster(n_workers=workers, threads_per_worker=1,
                                           processes=True, dashboard_address=None,
                                           memory_limit="4GB") as cluster, \
@@ -237,12 +244,11 @@ def main(argv=None):
     p.add_argument("--modes", nargs="+", default=["memory", "synchronous", "cluster-1",
                                                    "cluster-2"], choices=MODES)
     p.add_argument("--cv", default="subject")
-    p.add_argument("--malloc-trim", type=int, default=2**27,
-                   help="MALLOC_TRIM_THRESHOLD_ of the cluster's workers (default 128 MiB; "
-                        "distributed's own default is 65536)")
-    p.add_argument("--malloc-mmap", type=int, default=2**25,
-                   help="MALLOC_MMAP_THRESHOLD_ of the cluster's workers (default 32 MiB, "
-                        "glibc's largest dynamic value; 0: not set)")
+    p.add_argument("--malloc-trim", type=int, default=0,
+                   help="MALLOC_TRIM_THRESHOLD_ of the cluster's workers (default 0: not set, "
+                        "glibc's dynamic thresholds; distributed's own default is 65536)")
+    p.add_argument("--malloc-mmap", type=int, default=0,
+                   help="MALLOC_MMAP_THRESHOLD_ of the cluster's workers (default 0: not set)")
     p.add_argument("--dir", help="where to write the parquet data (default: a temporary "
                                  "directory, removed afterwards)")
     p.add_argument("--reuse", action="store_true",

@@ -14,6 +14,11 @@ are added in another order).
 Needs the optional extra ``pip install "orientreg[dask]"`` (dask[dataframe],
 distributed, pyarrow); ``import orientreg`` never imports dask.
 
+Workers: distributed sets ``MALLOC_TRIM_THRESHOLD_`` in every worker, which
+turns off glibc's dynamic mmap threshold and about doubles the CPU time of
+the passes (numpy temporaries page-faulted in again block after block); the
+large-data guide's "Worker settings" says how to start workers without it.
+
 Cost model (``n`` trials, ``P`` partitions; a model of the work, not a
 measurement: the measured figures are in ``docs/benchmarks.rst``):
 
