@@ -175,14 +175,45 @@ def _scan(part, trial, lift):
     part = _as_long(part, trial)
     if part[trial].isna().any():
         raise ValueError(f"column {trial!r} has missing trial ids")
+    col = pd.Index(part[trial])
+    extra = [c for c in part.columns if c not in (trial, lift[0], *lift[1])] if lift else []
+    if col.is_monotonic_increasing:  # rows by trial (as written): no hash or sort
+        tr = col.to_numpy()
+        starts = np.flatnonzero(np.r_[True, tr[1:] != tr[:-1]]) if len(tr) else \
+            np.zeros(0, dtype=np.intp)
+        ids = col[starts].rename(trial)
+        if not lift or not len(part):
+            return ids, None
+        return ids, _lift_sorted(part, extra, starts, ids)
     ids = pd.Index(pd.unique(part[trial]), name=trial).sort_values()
     if not lift or not len(part):
         return ids, None
-    extra = [c for c in part.columns if c not in (trial, lift[0], *lift[1])]
+    return ids, _lift_grouped(part, trial, extra)
+
+
+def _lift_grouped(part, trial, extra):
+    """The columns of ``extra`` constant within every trial, one row per trial (sorted)."""
     groups = part.groupby(trial, sort=True)[extra]
     constant = (groups.nunique(dropna=False) <= 1).all(axis=0)
-    table = groups.first()[[c for c in extra if constant[c]]]
-    return ids, table
+    return groups.first()[[c for c in extra if constant[c]]]
+
+
+def _lift_sorted(part, extra, starts, ids):
+    """:func:`_lift_grouped` of a partition whose rows are sorted by trial: a column
+    is constant when each row equals the one before it within its trial (equal
+    factorized codes: missing values equal one another, as ``nunique(dropna=False)``
+    counts them); the first row of each trial gives the value."""
+    inner = np.ones(len(part), dtype=bool)
+    inner[starts] = False
+    inner = inner[1:]  # row i + 1 continues the trial of row i
+    keep = []
+    for c in extra:
+        codes = pd.factorize(part[c], use_na_sentinel=True)[0]
+        if np.array_equal(codes[1:][inner], codes[:-1][inner]):
+            keep.append(c)
+    table = part[keep].iloc[starts]
+    table.index = ids
+    return table
 
 
 def _part_set(part, table, spec):

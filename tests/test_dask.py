@@ -518,3 +518,30 @@ def test_table_labels_missing_on_a_worker(data, synchronous):
         dts.error_table(subject="person")
     with pytest.raises(ValueError, match="k-fold cross-validation needs 2 <= k"):
         dts.error_table(task="subject", cv=10**6)
+
+
+def test_scan_of_sorted_rows_lifts_as_groupby():
+    # the sorted-rows lift (no hash, no sort) against the groupby one it replaces:
+    # a column varying inside one trial only, missing values (equal to one
+    # another within a trial), strings with NA, a categorical, text trial ids
+    frame = pd.DataFrame({
+        "trial": ["a", "a", "a", "b", "b", "c", "d", "d"], "time": np.arange(8.0),
+        "qx": 0.0, "qy": 0.0, "qz": 0.0, "qw": 1.0,
+        "const": [1, 1, 1, 2, 2, 3, 4, 4],
+        "varies": [1.0, 1.0, 1.0, 2.0, 2.5, 3.0, 4.0, 4.0],
+        "nan": [np.nan, np.nan, np.nan, 1.0, 1.0, np.nan, 2.0, 2.0],
+        "half_nan": [np.nan, 1.0, 1.0, 1.0, 1.0, 1.0, 2.0, 2.0],
+        "text": pd.array(["x", "x", "x", pd.NA, pd.NA, "y", "z", "z"], dtype="string"),
+        "cat": pd.Categorical(["u", "u", "u", "v", "v", "u", "w", "w"]),
+    })
+    lift = ("time", ("qx", "qy", "qz", "qw"))
+    for part in (frame, frame.iloc[:0], frame.assign(trial=frame["trial"].map(ord))):
+        ids, table = odk._scan(part, "trial", lift)
+        shuffled = part.iloc[::-1]  # not sorted: the groupby path
+        want_ids, want = odk._scan(shuffled, "trial", lift)
+        pd.testing.assert_index_equal(ids, want_ids)
+        if not len(part):
+            assert table is None and want is None
+            continue
+        assert list(table.columns) == ["const", "nan", "text", "cat"]
+        pd.testing.assert_frame_equal(table, want)
