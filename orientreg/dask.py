@@ -430,10 +430,12 @@ def _merge_keys(*parts):
     return out
 
 
-def _fine_summary(root, fams, n_g):
+def _fine_summary(root, fams, counts, names):
     """What the client needs of the cells: those spanning partitions (keys, counts,
     first partition), the levels of each fold family with every trial in one fold
-    (``lost``), and the number of replicate pairs."""
+    (``lost``), and the number of replicate pairs (``counts``: the counts by level
+    of each grouping ``names``)."""
+    n_g = dict(zip(names, counts))
     out = {}
     for name, (u, c, first, n_parts) in root.items():
         split = n_parts > 1
@@ -643,8 +645,7 @@ class _PartLayout:
         F = None if self.folds is None else len(self.folds.names)
         if F is not None:
             sizes.append(("fold", F))
-        counts = _tree([dask.delayed(_group_counts)(c, sizes) for c in self.codes], _sum).compute()
-        self.group_counts = {name: c for (name, _), c in zip(sizes, counts)}
+        counts = _tree([dask.delayed(_group_counts)(c, sizes) for c in self.codes], _sum)
         # cells: replicate pairs (subject, task); (group, fold) out of sample
         self.fams = {"W": ("subject", "task", J)}
         if F is not None:
@@ -652,7 +653,10 @@ class _PartLayout:
                 self.fams[g] = (g, "fold", F)
         root = _tree([dask.delayed(_fine_keys)(c, self.fams, q) for q, c in enumerate(self.codes)],
                      _merge_keys)
-        self.cells = dask.delayed(_fine_summary)(root, self.fams, self.group_counts).compute()
+        names = [name for name, _ in sizes]
+        counts, self.cells = dask.compute(  # one round trip for both
+            counts, dask.delayed(_fine_summary)(root, self.fams, counts, names))
+        self.group_counts = dict(zip(names, counts))
         self.n_pair_cells = self.cells["W"]["pairs"]
         self.zero = "zero"
         self.split = {name: (e["split"][0], self.fams[name]) for name, e in self.cells.items()}
@@ -840,8 +844,9 @@ def _exact_medians(blocks, requests, n_series):
         h = run(_select_hist, _sum, S, levels, base, scale)
         cum = np.cumsum(h, axis=1)
         r = k - below[:, None]  # ranks among the candidates
-        b_lo = np.array([np.searchsorted(c, rr, side="right") for c, rr in zip(cum, r[:, 0])])
-        b_hi = np.array([np.searchsorted(c, rr, side="right") for c, rr in zip(cum, r[:, 1])])
+        # per series, searchsorted(cum, rank, side="right"): the bins of the two ranks
+        b_lo = (cum <= r[:, :1]).sum(axis=1)
+        b_hi = (cum <= r[:, 1:]).sum(axis=1)
         b_lo = np.where(live, np.minimum(b_lo, _MEDIAN_BINS - 1), 0)
         b_hi = np.where(live, np.minimum(b_hi, _MEDIAN_BINS - 1), _MEDIAN_BINS - 1)
         rows = np.arange(S)
