@@ -8,10 +8,12 @@ never whole in memory), with the trial's subject, task and replicate as
 columns of the frames, and the trial table beside it.  Then, each in its own
 process:
 
-* ``memory``: ``pd.read_parquet`` of the directory (the frame columns),
+* ``memory``: the frame columns of the files (``_read_frame``),
   ``TrajectorySet.from_frame`` with the trial table, ``orr.error_table(ts,
-  cv="subject")``; ``chunked``: the same with ``chunk_size=--chunk-size``
-  (the streamed table: less memory);
+  cv="subject")``; ``chunked``: the same with ``from_frame(copy=False)`` and
+  ``chunk_size=--chunk-size`` (``auto`` by default), ``n_jobs=--n-jobs`` (the
+  streamed table: less memory).  Both read the files one by one into one
+  block of memory (the frame once in memory);
 * ``synchronous``: ``orientreg.dask.read_parquet`` of the directory with no
   trial table (the covariates are lifted from the frames on the workers, so
   that no per-trial array is on the client), then
@@ -132,13 +134,35 @@ def _cpu():
     return t.user + t.system
 
 
+def _read_frame(files):
+    """The frames of ``files`` as one pandas frame, read file by file into one
+    float block (time, quaternions) and the trial column: the frame once in
+    memory (``pd.read_parquet`` of all the files holds pyarrow's copy and
+    pandas' at once), a view for ``from_frame(copy=False)``."""
+    import pandas as pd
+    import pyarrow.parquet as pq
+
+    sizes = [pq.ParquetFile(f).metadata.num_rows for f in files]
+    floats = np.empty((sum(sizes), 5))
+    trial = np.empty(sum(sizes), dtype=np.int64)
+    at = 0
+    for f, m in zip(files, sizes):
+        part = pd.read_parquet(f, columns=FRAME_COLUMNS)
+        trial[at:at + m] = part["trial"].to_numpy()
+        floats[at:at + m] = part[FRAME_COLUMNS[1:]].to_numpy()
+        at += m
+    frame = pd.DataFrame(floats, columns=FRAME_COLUMNS[1:], copy=False)
+    frame.insert(0, "trial", trial)
+    return frame
+
+
 def _worker_task_cpu(dask_worker):
     """Thread CPU seconds of the tasks run by a worker so far, by task prefix."""
     return {k[-3]: v for k, v in dask_worker.digests_total.items()
             if isinstance(k, tuple) and k[0] == "execute" and k[-2:] == ("thread-cpu", "seconds")}
 
 
-def child(mode, path, cv, malloc_trim, malloc_mmap, n_files, chunk_size):
+def child(mode, path, cv, malloc_trim, malloc_mmap, n_files, chunk_size, n_jobs=1):
     import pandas as pd
 
     files = sorted(os.listdir(os.path.join(path, "frames")))
@@ -148,12 +172,19 @@ def child(mode, path, cv, malloc_trim, malloc_mmap, n_files, chunk_size):
         import orientreg as orr
 
         t0, c0 = time.perf_counter(), _cpu()
-        frame = pd.read_parquet(files, columns=FRAME_COLUMNS)
+        frame = _read_frame(files)
         trials = pd.read_parquet(os.path.join(path, "trials.parquet"))
-        trials = trials[trials["trial"].isin(frame["trial"].unique())]
-        ts = orr.TrajectorySet.from_frame(frame, trials=trials)
-        del frame
-        tab = orr.error_table(ts, cv=cv, chunk_size=chunk_size if mode == "chunked" else None)
+        first, last = frame["trial"].iloc[0], frame["trial"].iloc[-1]  # files hold id ranges
+        trials = trials[(trials["trial"] >= first) & (trials["trial"] <= last)]
+        if mode == "chunked":  # the set a view of the frame (kept alive by the set)
+            ts = orr.TrajectorySet.from_frame(frame, trials=trials, copy=False)
+            out["after_set"] = _peak()
+            chunk = chunk_size if chunk_size == "auto" else int(chunk_size)
+            tab = orr.error_table(ts, cv=cv, chunk_size=chunk, n_jobs=n_jobs)
+        else:
+            ts = orr.TrajectorySet.from_frame(frame, trials=trials)
+            del frame
+            tab = orr.error_table(ts, cv=cv)
         out["wall"], out["cpu"] = time.perf_counter() - t0, _cpu() - c0
         out["peak"] = [_peak()]
         out["trials"] = len(ts)
@@ -239,8 +270,10 @@ def main(argv=None):
                    help="frames per trial, uniform between LO and HI (default 40 60)")
     p.add_argument("--files", type=int, default=0,
                    help="use the first FILES parquet files only (default: all)")
-    p.add_argument("--chunk-size", type=int, default=50000,
-                   help="trials per chunk of the 'chunked' in-memory mode")
+    p.add_argument("--chunk-size", default="auto",
+                   help="trials per chunk of the 'chunked' in-memory mode, or auto (default)")
+    p.add_argument("--n-jobs", type=int, default=1,
+                   help="threads of the 'chunked' in-memory mode (error_table's n_jobs)")
     p.add_argument("--modes", nargs="+", default=["memory", "synchronous", "cluster-1",
                                                    "cluster-2"], choices=MODES)
     p.add_argument("--cv", default="subject")
@@ -258,7 +291,8 @@ def main(argv=None):
     a = p.parse_args(argv)
     cv = None if a.cv == "none" else a.cv
     if a.child:
-        child(a.child[0], a.child[1], cv, a.malloc_trim, a.malloc_mmap, a.files, a.chunk_size)
+        child(a.child[0], a.child[1], cv, a.malloc_trim, a.malloc_mmap, a.files, a.chunk_size,
+              a.n_jobs)
         return
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} "
           "(shared machine: figures are indicative)")
@@ -278,7 +312,8 @@ def main(argv=None):
             res = subprocess.run([sys.executable, os.path.abspath(__file__), "--cv", a.cv,
                                   "--malloc-trim", str(a.malloc_trim),
                                   "--malloc-mmap", str(a.malloc_mmap), "--files", str(a.files),
-                                  "--chunk-size", str(a.chunk_size), "--child", mode, path],
+                                  "--chunk-size", str(a.chunk_size), "--n-jobs", str(a.n_jobs),
+                                  "--child", mode, path],
                                  capture_output=True, text=True)
             if res.returncode:
                 sys.stderr.write(res.stderr[-3000:])
@@ -291,6 +326,8 @@ def main(argv=None):
                     f"CPU (load {r['load']:.1f})   peak MB per process/worker: {peaks}")
             if "client_peak" in r:
                 line += f" (client {r['client_peak'] / 2**20:.0f})"
+            if "after_set" in r:
+                line += f" (after the frame and the set: {r['after_set'] / 2**20:.0f})"
             if "worker_cpu" in r:
                 line += (f"; CPU client {r['client_cpu']:.2f} s, workers "
                          + ", ".join(f"{x:.2f}" for x in r["worker_cpu"]) + " s")
