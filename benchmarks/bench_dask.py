@@ -156,6 +156,43 @@ def _read_frame(files):
     return frame
 
 
+def _worker_memory(dask_worker):
+    """Resident memory of a worker process now and the bytes of the data it holds."""
+    import psutil
+
+    return psutil.Process().memory_info().rss, dask_worker.state.nbytes
+
+
+class _Sampler:
+    """Samples every worker's resident and managed memory (bytes of the keys it
+    holds: persisted partitions, results waiting) every ``every`` seconds, in a
+    thread of the client; keeps, per worker, the sample of largest resident memory."""
+
+    def __init__(self, client, every=2.0):
+        import threading
+
+        self.client, self.every, self.top, self.error = client, every, {}, None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self):
+        while not self._stop.wait(self.every):
+            try:
+                now = self.client.run(_worker_memory)
+            except Exception as err:  # the cluster closing
+                self.error = repr(err)
+                return
+            for w, (rss, managed) in now.items():
+                if rss > self.top.get(w, (0, 0))[0]:
+                    self.top[w] = (rss, managed)
+
+    def stop(self):
+        self._stop.set()
+        self._thread.join()
+        return [self.top[w] for w in sorted(self.top)]
+
+
 def _worker_task_cpu(dask_worker):
     """Thread CPU seconds of the tasks run by a worker so far, by task prefix."""
     return {k[-3]: v for k, v in dask_worker.digests_total.items()
@@ -231,11 +268,13 @@ def child(mode, path, cv, malloc_trim, malloc_mmap, n_files, chunk_size, n_jobs=
                                           memory_limit="4GB") as cluster, \
                     distributed.Client(cluster) as client:
                 w0 = client.run(_cpu)
+                sampler = _Sampler(client)
                 with distributed.get_task_stream(client) as stream:
                     t0, c0 = time.perf_counter(), _cpu()
                     dts = odk.read_parquet(files)  # covariates lifted from the frames
                     tab = dts.error_table(cv=cv)
                     out["wall"], out["client_cpu"] = time.perf_counter() - t0, _cpu() - c0
+                out["sampled"] = sampler.stop()
                 w1 = client.run(_cpu)
                 out["cpu"] = out["client_cpu"] + sum(w1[k] - w0[k] for k in w1)
                 out["worker_cpu"] = [w1[k] - w0[k] for k in sorted(w1)]
@@ -328,6 +367,9 @@ def main(argv=None):
                 line += f" (client {r['client_peak'] / 2**20:.0f})"
             if "after_set" in r:
                 line += f" (after the frame and the set: {r['after_set'] / 2**20:.0f})"
+            if "sampled" in r:
+                line += ("; largest sampled RSS (managed) MB "
+                         + ", ".join(f"{a / 2**20:.0f} ({b / 2**20:.0f})" for a, b in r["sampled"]))
             if "worker_cpu" in r:
                 line += (f"; CPU client {r['client_cpu']:.2f} s, workers "
                          + ", ".join(f"{x:.2f}" for x in r["worker_cpu"]) + " s")

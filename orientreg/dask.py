@@ -53,6 +53,8 @@ measurement: the measured figures are in ``docs/benchmarks.rst``):
   ``summary()`` makes one more pass (four floats per trial, its curve errors).
 """
 
+import mmap
+
 import numpy as np
 import pandas as pd
 
@@ -558,7 +560,24 @@ def _pass_distances(part, table, spec, n_points, degrees, avg, codes, shared, pa
     is_first = np.full(len(Z), -1, dtype=np.int8)
     is_first[rows] = 0
     series = dict(codes, is_first=is_first)
-    return out, [(c, series[name], o) for c, name, o in layout]
+    return _own_map(out), [(c, series[name], o) for c, name, o in layout]
+
+
+def _own_map(a):
+    """``a`` copied into an anonymous memory map of its own (released when the array is).
+
+    The distances of each partition stay on its worker until the medians are
+    selected: allocated on the heap among the passes' freed temporaries, each
+    block would pin the memory around it, and the workers' resident memory
+    grew by about one partition's working set (2.22 GB instead of 1.9 GB per
+    worker at 10M trials on 2 workers); a map of its own is returned to the
+    system whole when the block is freed.
+    """
+    if a.nbytes < 1 << 20:
+        return a
+    out = np.frombuffer(mmap.mmap(-1, a.nbytes), dtype=a.dtype).reshape(a.shape)
+    out[...] = a
+    return out
 
 
 class _PartLayout:
