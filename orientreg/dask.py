@@ -53,7 +53,8 @@ measurement: the measured figures are in ``docs/benchmarks.rst``):
   ``summary()`` makes one more pass (four floats per trial, its curve errors).
 """
 
-import mmap
+import ctypes
+import ctypes.util
 
 import numpy as np
 import pandas as pd
@@ -462,7 +463,42 @@ def _request_rows(codes, how, split):
     return keys[rows], rows
 
 
-def _pass_sums(part, table, spec, n_points, degrees, codes, shared):
+def _trim_heap():
+    """Hand the heap's free memory back to the system (glibc's ``malloc_trim``; elsewhere nothing).
+
+    Called after each partition's pass on the workers: with glibc's dynamic
+    thresholds (see the module's notes on ``MALLOC_TRIM_THRESHOLD_``) the
+    passes' numpy temporaries come from the heap, whose freed memory would
+    otherwise stay resident between and around the persisted blocks.
+    """
+    global _MALLOC_TRIM
+    if _MALLOC_TRIM is None:
+        try:
+            _MALLOC_TRIM = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").malloc_trim
+        except (OSError, AttributeError):  # pragma: no cover - not glibc
+            _MALLOC_TRIM = False
+    if _MALLOC_TRIM:
+        _MALLOC_TRIM(0)
+
+
+_MALLOC_TRIM = None
+
+
+def _pass_sums(*args):
+    """:func:`_sums_of_part`, then the freed memory returned (:func:`_trim_heap`)."""
+    out = _sums_of_part(*args)
+    _trim_heap()
+    return out
+
+
+def _pass_distances(*args):
+    """:func:`_distances_of_part`, then the freed memory returned (:func:`_trim_heap`)."""
+    out = _distances_of_part(*args)
+    _trim_heap()
+    return out
+
+
+def _sums_of_part(part, table, spec, n_points, degrees, codes, shared):
     """Speed-profile sums and group sums of the curves ``Z`` and control points ``Y``."""
     requests, split = shared
     ts = _part_set(part, table, spec)
@@ -528,7 +564,7 @@ def _resolve(spec, codes, P, Y):
     return _errors.Prediction(values[u], inv.ravel().astype(np.intp), curves=kind == "curves")
 
 
-def _pass_distances(part, table, spec, n_points, degrees, avg, codes, shared, part_index):
+def _distances_of_part(part, table, spec, n_points, degrees, avg, codes, shared, part_index):
     """Distances of every trial to each prediction, shape (n_trials, n_preds + 2), and
     the series of the medians: ``(column, codes, offset)`` per series (``_series``)."""
     preds, layout, (w_fam, w_keys, w_counts, w_first, w_sums) = shared
@@ -560,24 +596,7 @@ def _pass_distances(part, table, spec, n_points, degrees, avg, codes, shared, pa
     is_first = np.full(len(Z), -1, dtype=np.int8)
     is_first[rows] = 0
     series = dict(codes, is_first=is_first)
-    return _own_map(out), [(c, series[name], o) for c, name, o in layout]
-
-
-def _own_map(a):
-    """``a`` copied into an anonymous memory map of its own (released when the array is).
-
-    The distances of each partition stay on its worker until the medians are
-    selected: allocated on the heap among the passes' freed temporaries, each
-    block would pin the memory around it, and the workers' resident memory
-    grew by about one partition's working set (2.22 GB instead of 1.9 GB per
-    worker at 10M trials on 2 workers); a map of its own is returned to the
-    system whole when the block is freed.
-    """
-    if a.nbytes < 1 << 20:
-        return a
-    out = np.frombuffer(mmap.mmap(-1, a.nbytes), dtype=a.dtype).reshape(a.shape)
-    out[...] = a
-    return out
+    return out, [(c, series[name], o) for c, name, o in layout]
 
 
 class _PartLayout:

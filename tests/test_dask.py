@@ -545,15 +545,3 @@ def test_scan_of_sorted_rows_lifts_as_groupby():
             continue
         assert list(table.columns) == ["const", "nan", "text", "cat"]
         pd.testing.assert_frame_equal(table, want)
-
-
-def test_own_map_copies_into_a_map_that_pickles():
-    import pickle
-
-    a = np.random.default_rng(0).standard_normal((40000, 27))
-    b = odk._own_map(a)
-    assert not b.flags.owndata and b.flags.writeable and b.base is not None
-    np.testing.assert_array_equal(b, a)
-    np.testing.assert_array_equal(pickle.loads(pickle.dumps(b, protocol=5)), a)
-    small = a[:10]
-    assert odk._own_map(small) is small
