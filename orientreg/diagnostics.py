@@ -37,8 +37,10 @@ from orientreg._errors import (
 )
 from orientreg import quaternion as oq
 from orientreg._progress import progress as _progress
-from orientreg._validation import first_ids, integer
-from orientreg._ragged import curve_distance
+from orientreg._validation import check_n_points, first_ids, integer
+from orientreg import _errors, _pipeline
+from orientreg._pipeline import grid_profiles, speed_profiles, tangent_curves
+from orientreg._ragged import blocks, curve_distance
 from orientreg.bezier import fit_curves, fit_degrees
 from orientreg._design import formula_design, uses_columns
 from orientreg.residuals import SlerpResiduals
@@ -795,6 +797,12 @@ def _paper_table(emp, avg, subject, task, degrees, models, cv, seed, alt=None):
 #: ``docs/benchmarks.rst``).
 AUTO_CHUNK_FRAMES = 1 << 18
 
+#: Largest size of the whole set's residual curves (both speeds,
+#: ``n_trials x n_points x 48`` bytes) for which ``error_table(ts)`` (the
+#: default ``chunk_size=None``) holds them; above it the table runs by chunks
+#: of ``chunk_size="auto"``, which gives the same figures to the bit.
+WHOLE_SET_BYTES = 1 << 28
+
 
 def _auto_chunk_size(ts):
     """Trials per chunk for ``chunk_size="auto"``: about :data:`AUTO_CHUNK_FRAMES` frames."""
@@ -802,13 +810,52 @@ def _auto_chunk_size(ts):
     return max(1, int(AUTO_CHUNK_FRAMES // per_trial))
 
 
-def _subset(ts, a, b):
-    """Trials ``a:b`` of the set: views of its arrays (no copy of the frames) with a
-    cache of their own, dropped with them."""
-    off = ts.offsets
-    o0, o1 = off[a], off[b]
-    return type(ts)._from_parts(ts.quat[o0:o1], ts.time[o0:o1], off[a:b + 1] - o0,
-                                ts.trials.iloc[a:b], names=ts._names, checked=True)
+def _whole_set_bytes(n_trials, n_points):
+    """Bytes of the whole set's residual curves at both speeds (the default path's main arrays)."""
+    return 2 * n_trials * int(n_points) * 3 * 8
+
+
+class _ChunkCurves:
+    """Residual curves of chunks of trials of a TrajectorySet: numpy arrays only.
+
+    Made once, before any thread starts, from the set's arrays (no pandas
+    object is touched afterwards, so the chunks may run on threads).  The
+    curves of trials ``a:b`` are those of the whole set to the bit: the speed
+    profiles (whose sums restart at each trial, with rounding that depends on
+    the block of trials computed together) are computed by the whole-set
+    path's blocks of frames (:data:`orientreg._pipeline.BLOCK_FRAMES`), the
+    first and last block of a chunk whole; the later steps are per trial.
+    A speed profile the set has already cached is used as it is.
+    """
+
+    def __init__(self, ts, n_points):
+        self.q, self.off, self.m = ts.quat, ts.offsets, int(n_points)
+        self.alpha = ts._cache.get("alpha")  # what the whole-set path would use
+        self.starts = np.array([k0 for k0, _ in blocks(self.off, _pipeline.BLOCK_FRAMES)]
+                               + [len(self.off) - 1])
+
+    def profiles(self, a, b):
+        """The empirical speed profiles of the frames of trials ``a:b``."""
+        off, s = self.off, self.starts
+        if self.alpha is not None:
+            return self.alpha[off[a]:off[b]]
+        i0, i1 = np.searchsorted(s, a, "right") - 1, np.searchsorted(s, b, "left")
+        base = off[s[i0]]
+        out = np.empty(off[s[i1]] - base)
+        for k0, k1 in zip(s[i0:i1].tolist(), s[i0 + 1:i1 + 1].tolist()):
+            o = off[k0:k1 + 1]  # one block of the whole set, as one block
+            out[o[0] - base:o[-1] - base] = speed_profiles(self.q[o[0]:o[-1]], o - o[0], k1 - k0)
+        return out[off[a] - base:off[b] - base]
+
+    def curves(self, a, b, average=None):
+        """``(alpha, offsets, curves)`` of trials ``a:b``: per-frame empirical profiles,
+        the chunk's offsets and the residual curves at the empirical speed (and at the
+        ``average`` profile on the grid when given)."""
+        off = self.off
+        alpha = self.profiles(a, b)
+        o = off[a:b + 1] - off[a]
+        jobs = [(alpha, None)] + ([] if average is None else [(None, average)])
+        return alpha, o, tangent_curves(self.q[off[a]:off[b]], o, jobs, self.m)
 
 
 def _in_order(fn, items, n_jobs):
@@ -831,15 +878,22 @@ def _in_order(fn, items, n_jobs):
             yield pending.popleft().result()
 
 
-def _local_sums(codes, X):
+def _local_sums(codes, X, acc=None):
     """Group sums of the rows of ``X`` over the groups present: ``(groups, sums)``.
 
     The same sums as :func:`group_sum` over every group (the rows of a group
     added in the same order), without a result row for each absent group:
     a chunk of trials touches a few of the (task, held-out subject) cells.
+    With ``acc`` (the sums of the earlier rows, every group) the sums go on
+    from them: each group's running sum continues with this chunk's rows, so
+    that chunk by chunk the sums are :func:`group_sum`'s over all the rows to
+    the bit (``acc[g]`` first, then the rows, added one by one in order).
     """
     u, inv = np.unique(codes, return_inverse=True)
-    return u, group_sum(inv.reshape(-1), len(u), X)
+    inv = inv.reshape(-1)
+    if acc is None:
+        return u, group_sum(inv, len(u), X)
+    return u, group_sum(np.r_[np.arange(len(u)), inv], len(u), np.concatenate([acc[u], X]))
 
 
 def _by_chunk(idx, chunk_size, n_chunks):
@@ -855,42 +909,58 @@ def _streamed_table(ts, subject, task, degrees, n_points, cv, seed, chunk_size, 
     The plan of :func:`_paper_table` (:class:`orientreg._errors.Table1Plan`),
     run in two passes over the frames, as the dask path runs it over
     partitions.  The first computes each chunk's residuals at the empirical
-    speed, sums the speed profiles on the grid (the average speed) and the
-    curves and control points by the plan's groups, and keeps every trial's
-    fitted control points (``3 sum(d - 1)`` floats); the second computes the
-    residuals at both speeds again and measures every trial against every
-    prediction (one float per trial and cell).  Equal to the whole-set table
-    to rounding (sums added chunk by chunk, in chunk order whatever
-    ``n_jobs``: the same numbers to the bit on any number of threads).
+    speed and their fits, and sums the speed profiles on the grid (the
+    average speed), the curves and the control points by the plan's groups;
+    the second computes the residuals at both speeds and the fits again and
+    measures every trial against every prediction (one float per trial and
+    cell: all that is kept for every trial).  The same table as
+    :func:`_paper_table` to the bit, for any chunk size and ``n_jobs``: the
+    curves and fits are the whole set's (:class:`_ChunkCurves`), and every
+    sum goes on chunk by chunk, in chunk order, from the earlier chunks' sums
+    (:func:`_local_sums`), the rows added in the whole-set order.  The
+    threads compute curves, fits and distances on numpy arrays only; the
+    sums are taken in this thread, in chunk order.
     """
     n, m = len(ts), n_points
+    # whole blocks of the distance pass (blocks of _errors.CHUNK trials from the
+    # first trial): its matrix products then see the whole-set path's blocks
+    chunk_size = -(-chunk_size // _errors.CHUNK) * _errors.CHUNK
     plan = Table1Plan(ts.trials, subject, task, degrees, m, cv, seed)
     cells = Cells(list(TABLE1_ROWS), plan.cols)
     t = np.linspace(0.0, 1.0, m)
     ranges = [(a, min(a + chunk_size, n)) for a in range(0, n, chunk_size)]
     shapes = {"Z": (m, 3), "Y": (sum(3 * (d - 1) for d in plan.degrees),)}
+    source = _ChunkCurves(ts, m)
 
-    def first_pass(ab):  # one chunk's speed-profile sum, fits and group sums
+    def fits(Z):  # every degree's control points, side by side (the plan's "Y")
+        P = fit_degrees(Z, t, plan.degrees)
+        return P, np.concatenate([P[d].reshape(len(Z), -1) for d in plan.degrees], axis=1)
+
+    def first_pass(ab):  # one chunk's profiles on the grid, curves and fits
         a, b = ab
-        (emp,) = _subset(ts, a, b)._residual_sets(("empirical",), m, beta=False)
-        Pc = fit_degrees(emp.tangent, t, plan.degrees)
-        data = {"Z": emp.tangent,
-                "Y": np.concatenate([Pc[d].reshape(b - a, -1) for d in plan.degrees], axis=1)}
-        return (emp.alpha.sum(axis=0), Pc,
-                [_local_sums(codes[a:b], data[src]) for src, codes, _ in plan.requests])
+        alpha, o, (Z,) = source.curves(a, b)
+        return grid_profiles(alpha, o, m), {"Z": Z, "Y": fits(Z)[1]}
 
-    P = {d: np.empty((n, d - 1, 3)) for d in plan.degrees}
     sums = [np.zeros((k,) + shapes[src]) for src, _, k in plan.requests]
-    prof = np.zeros(m)
-    for (a, b), (alpha_sum, Pc, local) in zip(ranges, _in_order(first_pass, ranges, n_jobs)):
-        prof += alpha_sum
-        for d in plan.degrees:
-            P[d][a:b] = Pc[d]
-        for acc, (u, S) in zip(sums, local):
-            acc[u] += S
-    avg = prof / n
-    plan.predict(cells, sums, lambda kind, values, index: Prediction(P[values]) if kind == "own"
-                 else Prediction(values, index, curves=kind == "curves"))
+    prof = np.zeros((1, m))
+    for (a, b), (grid, data) in zip(ranges, _in_order(first_pass, ranges, n_jobs)):
+        # running sums in trial order: the whole set's mean and group sums to the bit
+        prof = np.add.reduce(np.concatenate([prof, grid]), axis=0, keepdims=True)
+        for acc, (src, codes, _) in zip(sums, plan.requests):
+            u, S = _local_sums(codes[a:b], data[src], acc)
+            acc[u] = S
+    avg = prof[0] / n
+    own = {}  # positions in cells.preds of each trial's own fits: made per chunk
+
+    def make(kind, values, index):
+        if kind == "own":
+            own[len(cells.preds)] = values
+            return None
+        return Prediction(values, index, curves=kind == "curves")
+
+    plan.predict(cells, sums, make)
+    del sums
+    shared = [k for k in range(len(cells.preds)) if k not in own]
     # replicate pairs (as within_distances): both members in one chunk, or kept aside
     s, j = plan.subject_codes[0], plan.task_codes[0]
     cell = s * (j.max() + 1) + j
@@ -899,34 +969,37 @@ def _streamed_table(ts, subject, task, degrees, n_points, cv, seed, chunk_size, 
     starts = np.flatnonzero(np.r_[True, cs[1:] != cs[:-1]])
     pairs = starts[np.diff(np.r_[starts, len(cs)]) == 2]
     first, second = order[pairs], order[pairs + 1]
+    del cell, order, cs, starts
     inside = first // chunk_size == second // chunk_size
     aside = np.flatnonzero(~inside)
     members = np.r_[first[aside], second[aside]]
     here_by = _by_chunk(first[inside], chunk_size, len(ranges))
     inside_pos = np.flatnonzero(inside)
     mine_by = _by_chunk(members, chunk_size, len(ranges))
+    preds = [cells.preds[k] for k in shared]
 
     def second_pass(c):  # one chunk's distances to every prediction
         a, b = ranges[c]
-        sub = _subset(ts, a, b)
-        sub._cache[("average", m)] = avg  # the whole set's average profile
-        emp, av = sub._residual_sets(("empirical", "average"), m, beta=False)
-        Z = emp.tangent
+        _, _, (Z, Zav) = source.curves(a, b, avg)
+        P = fits(Z)[0]
         here = inside_pos[here_by[c]]
         half = 0.5 * (Z[first[here] - a] - Z[second[here] - a])
         mine = mine_by[c]
-        return (distances(Z, t, cells.preds, start=a),
-                distances(av.tangent, t, [origin(av.tangent)])[0],
+        return (distances(Z, t, preds, start=a),
+                distances(Z, t, [Prediction(P[d]) for d in own.values()]),
+                distances(Zav, t, [origin(Zav)])[0],
                 here, distances(half, t, [origin(half)])[0], mine, Z[members[mine] - a])
 
     kept = np.empty((len(members), m, 3))
     D = [np.empty(n) for _ in cells.preds]
     d_avg = np.empty(n)
     d_within = np.empty(len(pairs))
-    for (a, b), (Dc, dav, here, dw, mine, Zm) in zip(
+    for (a, b), (Dc, Do, dav, here, dw, mine, Zm) in zip(
             ranges, _in_order(second_pass, range(len(ranges)), n_jobs)):
-        for dst, d in zip(D, Dc):
-            dst[a:b] = d
+        for k, d in zip(shared, Dc):
+            D[k][a:b] = d
+        for k, d in zip(own, Do):
+            D[k][a:b] = d
         d_avg[a:b] = dav
         d_within[here] = dw
         kept[mine] = Zm
@@ -1152,20 +1225,26 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
         Trials per block when the residuals are computed from a TrajectorySet
         (see :meth:`TrajectorySet.slerp_residuals`).  With a TrajectorySet and
         neither ``models`` nor ``predicted_speed``, the table itself then runs
-        by chunks of ``chunk_size`` trials, in two passes over the frames (the
-        plan of the dask path): the residual curves are never held for the
-        whole set, so the memory beyond the set is the per-trial results
-        (about 45 floats per trial: fits and distances) and one chunk's
-        arrays (about 100 bytes per frame of the chunk).  The trade-off:
-        the empirical-speed residuals are computed twice (about 1.2 times
-        the arithmetic of the default), against holding the residual curves
-        of the whole set at both speeds (about 2400 bytes per trial, 48 per
-        frame, which at 100 000 trials also costs page faults of fresh
-        memory on every run).  ``"auto"`` takes chunks of about 2^18 frames
-        (some 5000 trials of 50 frames, 25 MB of arrays): smaller chunks
-        add per-chunk costs, larger ones only memory.  The figures equal the
-        default's to rounding (1e-15 relative; the group sums are added
-        chunk by chunk).  The default (None) holds the whole set's curves.
+        by chunks of ``chunk_size`` trials (rounded up to a multiple of 256,
+        the distance pass's block), in two passes over the frames (the plan
+        of the dask path): the residual curves are never held for the whole
+        set, so the memory beyond the set is one float per trial and cell of
+        the table (about 25 per trial: the per-trial distances that
+        :meth:`ErrorTable.preferred_model` resamples) and each chunk's arrays
+        (about 100 bytes per frame of the chunk).  The trade-off: the
+        empirical-speed residuals are computed twice (about 1.2 times the
+        arithmetic of the whole-set path), against holding the residual
+        curves of the whole set at both speeds (``48 n_points`` bytes per
+        trial, 2400 at 50 points, and several times that in the whole-set
+        path's other arrays).  ``"auto"`` takes chunks of about 2^18 frames
+        (some 5000 trials of 50 frames, 25 MB of arrays): smaller chunks add
+        per-chunk costs, larger ones only memory.  The figures and the
+        per-trial distances are the whole-set path's to the bit, for any
+        chunk size and ``n_jobs`` (the curves are computed by the same
+        blocks, and every sum goes on chunk by chunk in trial order).  The
+        default (None) holds the whole set's curves when they take at most
+        :data:`WHOLE_SET_BYTES` (256 MiB: about 110 000 trials at 50 points)
+        and runs by chunks of ``"auto"`` above it.
     predicted_speed : {None, "average", "model"}, optional
         Add end-to-end rows (needs a TrajectorySet): every model row's
         prediction (Null Average, Null, Subject and Task Predictor, ``models``)
@@ -1231,11 +1310,17 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
             raise ValueError(f"chunk_size must be a positive integer, 'auto' or None; "
                              f"got {chunk_size!r}")
         chunk_size = _auto_chunk_size(ts) if hasattr(ts, "offsets") else None
+    streamable = (hasattr(ts, "_residual_sets") and not models and predicted_speed is None
+                  and all(g in ts.trials.columns for g in (subject, task, cv)
+                          if isinstance(g, str)))
+    if streamable:
+        n_points = check_n_points(n_points)
+    if (streamable and chunk_size is None
+            and _whole_set_bytes(len(ts), n_points) > WHOLE_SET_BYTES):
+        chunk_size = _auto_chunk_size(ts)  # too large to hold whole: the same table by chunks
     if isinstance(ts, SlerpResiduals):
         emp, avg = ts, None
-    elif (hasattr(ts, "_residual_sets") and chunk_size is not None and not models
-          and predicted_speed is None
-          and all(g in ts.trials.columns for g in (subject, task, cv) if isinstance(g, str))):
+    elif streamable and chunk_size is not None:
         # a TrajectorySet by chunks of trials: the residual curves are never held whole
         chunk_size = integer(chunk_size, "chunk_size", 1, why=" (trials per chunk) or None")
         say("table by chunks of trials" + ("" if cv is None else f", cross-validated ({cv!r})"))

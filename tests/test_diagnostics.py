@@ -1081,3 +1081,60 @@ def test_rule_on_a_streamed_table_equals_the_whole_set_table():
                                b.candidates[["error", "diff", "se"]].to_numpy(), atol=1e-12)
     with pytest.raises(ValueError, match="per-trial errors"):
         dg.ErrorTable(whole.in_sample).preferred_model()
+
+
+@pytest.mark.parametrize("cv", [None, "subject", 3])
+def test_streamed_table_is_the_whole_set_table_to_the_bit(cv, monkeypatch):
+    # with blocks of 64 frames the set spans many of the residual pass's blocks,
+    # so that chunks start inside them (and chunks are rounded up to whole
+    # blocks of the distance pass: 4 trials here): the speed profiles (whose rounding
+    # depends on the block) are still the whole set's, and the sums go on chunk
+    # by chunk in trial order, so every figure and every distance is the
+    # whole-set path's to the bit, for any chunk size and number of threads
+    from orientreg import _errors, _pipeline
+
+    monkeypatch.setattr(_pipeline, "BLOCK_FRAMES", 64)
+    monkeypatch.setattr(_errors, "CHUNK", 4)  # chunks are whole blocks of the distance pass
+    ts = _scattered_set(40, 4, seed=11, odd_cell=True)
+    ref = dg.error_table(ts, cv=cv)
+    for chunk, n_jobs in ((1, 1), (7, 1), (16, 2), (40, 1), (9, 3), (5, 2)):
+        tab = dg.error_table(_scattered_set(40, 4, seed=11, odd_cell=True), cv=cv,
+                             chunk_size=chunk, n_jobs=n_jobs)  # a fresh set: nothing cached
+        pd.testing.assert_frame_equal(tab.frame, ref.frame, check_exact=True)
+        pd.testing.assert_frame_equal(tab.cv_frame, ref.cv_frame, check_exact=True)
+        pd.testing.assert_frame_equal(tab.distances, ref.distances, check_exact=True)
+        if cv is not None:
+            pd.testing.assert_frame_equal(tab.cv_distances, ref.cv_distances, check_exact=True)
+        assert tab.notes == ref.notes
+
+
+def test_default_table_switches_to_chunks_above_the_budget(monkeypatch):
+    # chunk_size=None holds the whole set's curves up to WHOLE_SET_BYTES (both
+    # speeds, n_trials x n_points x 48 bytes), and above it runs by chunks of
+    # chunk_size="auto": the same table to the bit
+    from orientreg import _errors, _pipeline
+
+    monkeypatch.setattr(_pipeline, "BLOCK_FRAMES", 64)
+    monkeypatch.setattr(_errors, "CHUNK", 4)
+    ts = _scattered_set(40, 4, seed=5)
+    assert dg._whole_set_bytes(40, 20) == 40 * 20 * 48
+    calls = []
+    streamed = dg._streamed_table
+
+    def spy(*args, **kwargs):
+        calls.append(args[7])  # the chunk size
+        return streamed(*args, **kwargs)
+
+    monkeypatch.setattr(dg, "_streamed_table", spy)
+    ref = dg.error_table(ts, n_points=20, cv="subject")
+    assert calls == []
+    monkeypatch.setattr(dg, "WHOLE_SET_BYTES", 40 * 20 * 48 - 1)
+    monkeypatch.setattr(dg, "AUTO_CHUNK_FRAMES", 100)  # several chunks
+    tab = dg.error_table(ts, n_points=20, cv="subject")
+    assert calls == [dg._auto_chunk_size(ts)] and calls[0] < 40
+    pd.testing.assert_frame_equal(tab.frame, ref.frame, check_exact=True)
+    pd.testing.assert_frame_equal(tab.cv_frame, ref.cv_frame, check_exact=True)
+    pd.testing.assert_frame_equal(tab.distances, ref.distances, check_exact=True)
+    pd.testing.assert_frame_equal(tab.cv_distances, ref.cv_distances, check_exact=True)
+    with pytest.raises(ValueError, match="n_points"):
+        dg.error_table(ts, n_points=2)
