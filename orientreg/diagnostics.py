@@ -800,8 +800,11 @@ AUTO_CHUNK_FRAMES = 1 << 18
 #: Largest size of the whole set's residual curves (both speeds,
 #: ``n_trials x n_points x 48`` bytes) for which ``error_table(ts)`` (the
 #: default ``chunk_size=None``) holds them; above it the table runs by chunks
-#: of ``chunk_size="auto"``, which gives the same figures to the bit.
-WHOLE_SET_BYTES = 1 << 28
+#: of ``chunk_size="auto"``, which gives the same figures to the bit.  1 GiB:
+#: about 450 000 trials at 50 points, where the whole-set path's peak is some
+#: 2 GB beyond the set (1.8 times the curves; the chunks need a fifth of it
+#: and about 1.3 times the CPU time; figures in ``docs/benchmarks.rst``).
+WHOLE_SET_BYTES = 1 << 30
 
 
 def _auto_chunk_size(ts):
@@ -991,7 +994,7 @@ def _streamed_table(ts, subject, task, degrees, n_points, cv, seed, chunk_size, 
                 here, distances(half, t, [origin(half)])[0], mine, Z[members[mine] - a])
 
     kept = np.empty((len(members), m, 3))
-    D = [np.empty(n) for _ in cells.preds]
+    D, frames = _distance_buffers(cells, n, ts.trials.index)
     d_avg = np.empty(n)
     d_within = np.empty(len(pairs))
     for (a, b), (Dc, Do, dav, here, dw, mine, Zm) in zip(
@@ -1003,13 +1006,40 @@ def _streamed_table(ts, subject, task, degrees, n_points, cv, seed, chunk_size, 
         d_avg[a:b] = dav
         d_within[here] = dw
         kept[mine] = Zm
+    preds = None  # the predictions are measured: their memory (per cell) goes
+    cells.preds.clear()
     half = 0.5 * (kept[:len(aside)] - kept[len(aside):])
     d_within[aside] = distances(half, t, [origin(half)])[0]
     plan.finish(cells, d_within, lambda: median(d_avg, "Slerp"))
     cells.set_distances(D)
     formulas, units = _plan_rule_inputs(plan, cells, subject, task)
     return ErrorTable(*cells.tables(), pd.Series(plan.counts), plan.desc, cells.notes,
-                      **_rule_kwargs(cells, ts.trials, plan.folds, formulas, units))
+                      **_rule_kwargs(cells, ts.trials, plan.folds, formulas, units, frames))
+
+
+def _distance_buffers(cells, n, index):
+    """Arrays for the per-trial distances to each of ``cells.preds``, and the frames
+    that hold them.
+
+    The distances that :meth:`Cells.distance_frames` would gather (the medians
+    over trials, in sample and out of sample) are the columns of two
+    column-major arrays, which become the two DataFrames without a copy (the
+    same frames as :meth:`Cells.distance_frames`'s): the streamed table writes
+    every chunk's distances into their final place, and the per-trial
+    results are held once, not twice.
+    """
+    cols, where = {"in": [], "cv": []}, []
+    for target, row, col, by in cells.keys:  # the order of Cells.set_distances
+        which = "in" if target is cells.frame else "cv"
+        where.append(None if by is not None else (which, len(cols[which])))
+        if by is None:
+            cols[which].append((row, col))
+    bufs = {w: np.empty((n, len(c)), order="F") for w, c in cols.items()}
+    D = [np.empty(n) if w is None else bufs[w[0]][:, w[1]] for w in where]
+    frames = [pd.DataFrame(bufs[w], index=index, copy=False,
+                           columns=pd.MultiIndex.from_tuples(cols[w], names=["row", "col"]))
+              if cols[w] else None for w in ("in", "cv")]  # none out of sample: no folds
+    return D, frames
 
 
 def _plan_rule_inputs(plan, cells, subject, task):
@@ -1022,14 +1052,19 @@ def _plan_rule_inputs(plan, cells, subject, task):
     return formulas, pd.Series(np.asarray(s_levels)[s], name=s_levels.name)
 
 
-def _rule_kwargs(cells, trials, folds, formulas, units):
-    """The ErrorTable arguments of the selection rule: per-trial errors, units, formulas."""
+def _rule_kwargs(cells, trials, folds, formulas, units, frames=None):
+    """The ErrorTable arguments of the selection rule: per-trial errors, units, formulas.
+
+    ``frames``: the distance frames (in and out of sample) if already made
+    (the streamed table writes the distances into them), else
+    :meth:`Cells.distance_frames`.
+    """
     if folds is not None:
         units = pd.Series(np.asarray(folds.names, dtype=object)[folds.codes], index=trials.index,
                           name=folds.desc)
     elif units is not None:
         units = pd.Series(np.asarray(units), index=trials.index, name=getattr(units, "name", None))
-    dist, cv_dist = cells.distance_frames(trials.index)
+    dist, cv_dist = cells.distance_frames(trials.index) if frames is None else frames
     return dict(distances=dist, cv_distances=cv_dist if folds is not None else None, units=units,
                 formulas=formulas, n_params=cells.n_params)
 
@@ -1243,7 +1278,7 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
         chunk size and ``n_jobs`` (the curves are computed by the same
         blocks, and every sum goes on chunk by chunk in trial order).  The
         default (None) holds the whole set's curves when they take at most
-        :data:`WHOLE_SET_BYTES` (256 MiB: about 110 000 trials at 50 points)
+        :data:`WHOLE_SET_BYTES` (1 GiB: about 450 000 trials at 50 points)
         and runs by chunks of ``"auto"`` above it.
     predicted_speed : {None, "average", "model"}, optional
         Add end-to-end rows (needs a TrajectorySet): every model row's
