@@ -55,49 +55,62 @@ def tangent_block(q, o, alphas, n_points, outs):
 
     One pass over the block's frames, component by component, for every
     speed in ``alphas`` (per-frame speed profiles of the block) at once:
-    what does not depend on the speed (the components, the endpoints, the
-    grid positions) is computed once.  For each speed: slerp weights
-    ``sin((1 - alpha) phi) / sin(phi)`` and ``sin(alpha phi) / sin(phi)``
-    (``phi`` half the angle between the sign-aligned endpoints; equal
-    endpoints give ``S = q_0``), ``S = w1 q_0 + w2 q_{N-1}``, ``r = S^* q``;
-    at each grid point the two neighbouring frames of ``r`` are sign-aligned
-    (what making ``r`` continuous does for them), interpolated linearly and
-    mapped by the log map, which needs no renormalisation (it does not see
-    the norm) and no sign (it does not see that either).  The same values as
-    :func:`slerp_at_speed`, :func:`slerp_residual`, :func:`resample` and
-    :func:`tangent_map` in turn, to rounding.  Writes the curves of
-    ``alphas[k]`` into ``outs[k]`` (B, n_points, 3).
+    what does not depend on the speed is computed once.  The slerp from
+    ``q_0`` to the sign-aligned ``q_{N-1}`` (``phi`` the angle between them,
+    half the rotation) is ``S = cos(alpha phi) q_0 + sin(alpha phi) u``, with
+    ``u`` the unit quaternion orthogonal to ``q_0`` in their plane, so
+    ``r = S^* q = cos(alpha phi) A + sin(alpha phi) M`` with ``A = q_0^* q``
+    and ``M = u^* q`` made once for all speeds (equal endpoints: ``u = 0``,
+    ``r = A``).  At each grid point the two neighbouring frames of ``r`` are
+    sign-aligned (what making ``r`` continuous does for them), interpolated
+    linearly and mapped by the log map, which needs no renormalisation (it
+    does not see the norm) and no sign (it does not see that either).  The
+    same values as :func:`slerp_at_speed`, :func:`slerp_residual`,
+    :func:`resample` and :func:`tangent_map` in turn, to rounding.  Writes
+    the curves of ``alphas[k]`` into ``outs[k]`` (B, n_points, 3).
     """
     Q = np.ascontiguousarray(q.T)  # (4, F): contiguous components
     lengths = np.diff(o)
     q0 = Q[:, o[:-1]]
     q1 = Q[:, o[1:] - 1]
-    q1 = q1 * np.where((q0 * q1).sum(axis=0) < 0, -1.0, 1.0)
+    c = (q0 * q1).sum(axis=0)
+    q1 = q1 * np.where(c < 0, -1.0, 1.0)
     phi = 2.0 * np.arctan2(np.sqrt(((q0 - q1) ** 2).sum(axis=0)),
                            np.sqrt(((q0 + q1) ** 2).sum(axis=0)))
-    # sin(x phi) / sin(phi) keeps full precision down to tiny phi (below the
-    # floor it is the linear weight x); equal endpoints give the constant path
-    still = phi == 0
-    phi = np.maximum(phi, 1e-150)
-    inv = np.repeat(1.0 / np.sin(phi), lengths)
-    phi = np.repeat(phi, lengths)
-    still = np.repeat(still, lengths) if still.any() else None
-    q0 = [np.repeat(c, lengths) for c in q0]
-    q1 = [np.repeat(c, lengths) for c in q1]
+    u = q1 - np.abs(c) * q0  # Gram-Schmidt: |u| = sin(phi) to rounding
+    norm = np.sqrt((u * u).sum(axis=0))
+    u /= np.where(norm > 0, norm, 1.0)
+    tmp = np.empty(Q.shape[1])
+    A = conj_mul([np.repeat(x, lengths) for x in q0], Q, tmp)
+    M = conj_mul([np.repeat(x, lengths) for x in u], Q, tmp)
+    half = np.repeat(0.5 * phi, lengths)
     lo, f = grid_index(o, n_points)
-    grid = (lo, lo + 1, f, 1.0 - f, -f)  # shared by the speeds
+    grid = (lo, lo + 1, f, 1.0 - f)  # shared by the speeds
+    sn = np.empty_like(half)
+    cs = np.empty_like(half)
     for alpha, out in zip(alphas, outs):
-        w2 = alpha * phi
-        w1 = phi - w2
-        np.sin(w1, out=w1)
-        np.sin(w2, out=w2)
-        w1 *= inv
-        w2 *= inv
-        if still is not None:
-            w1[still] = 1.0
-            w2[still] = 0.0
-        S = [fma(w1, a, w2, b) for a, b in zip(q0, q1)]
-        log_on_grid(conj_mul(S, Q, tmp=w1), grid, out)  # w1 is free: scratch
+        _cos_sin(alpha, half, cs, sn)
+        log_on_grid([fma(cs, a, sn, m) for a, m in zip(A, M)], grid, out)
+
+
+def _cos_sin(alpha, half, cs, sn):
+    """``cos(alpha phi)`` into ``cs`` and ``sin(alpha phi)`` into ``sn``; ``half`` is ``phi / 2``.
+
+    By the tangent half-angle formulas, with ``t = tan(alpha phi / 2)``:
+    ``sin = 2 t / (1 + t^2)``, ``cos = (1 - t^2) / (1 + t^2)``.  numpy's
+    float64 ``tan`` is vectorised and several times faster than its ``sin``
+    and ``cos`` (which call libm element by element); here ``0 <= alpha phi
+    / 2 <= pi / 4``, where the two are within two ulps of ``sin`` and
+    ``cos`` (tested).
+    """
+    t = np.multiply(alpha, half, out=sn)
+    np.tan(t, out=t)
+    t2 = np.multiply(t, t, out=cs)
+    d = t2 + 1.0
+    np.subtract(1.0, t2, out=cs)
+    cs /= d
+    t += t
+    t /= d
 
 
 def fma(a, b, c, d):
@@ -133,37 +146,39 @@ def conj_mul(S, Q, tmp):
 def log_on_grid(r, grid, out):
     """Frames ``r`` (components) interpolated onto the grid and log-mapped into ``out``.
 
-    ``grid`` is ``(lo, hi, f, 1 - f, -f)``: the neighbouring frames of every
+    ``grid`` is ``(lo, hi, f, 1 - f)``: the neighbouring frames of every
     grid point and the fraction of the way from ``lo`` to ``hi``.
 
     The two frames are sign-aligned first; the log map is that of
     :func:`orientreg.quaternion.logmap` (``w >= 0`` representative), and the
     first and last grid points are pinned to the origin.
     """
-    lo, hi, f, f0, nf = grid
+    lo, hi, f, f0 = grid
     a = [c[lo] for c in r]
     b = [c[hi] for c in r]
     tmp = np.empty_like(f)
     dot = chain([(1, a[0], b[0]), (1, a[1], b[1]), (1, a[2], b[2]), (1, a[3], b[3])], tmp)
-    fs = np.where(dot < 0, nf, f)
-    gx, gy, gz, gw = (fma(f0, x, fs, y) for x, y in zip(a, b))
+    fs = np.copysign(f, dot, out=dot)  # -f where the neighbours' signs differ
+    for x, y in zip(a, b):  # in place: a and b are fresh gathers
+        x *= f0
+        y *= fs
+        x += y
+    gx, gy, gz, gw = a
     s = chain([(1, gx, gx), (1, gy, gy), (1, gz, gz)], tmp)
     np.sqrt(s, out=s)
-    sg = np.where(gw < 0, -1.0, 1.0)
-    wa = gw * sg
-    with np.errstate(divide="ignore", invalid="ignore"):
-        factor = np.arctan2(s, wa)
-        factor /= s
-        factor *= 2.0
-    small = np.flatnonzero(s < 1e-6 * wa)  # near the identity (the pinned ends at least)
-    if small.size:
-        ws = wa.ravel()[small]
-        x2 = (s.ravel()[small] / ws) ** 2
-        factor.ravel()[small] = 2.0 / ws * (1.0 - x2 / 3.0)
-    factor *= sg
+    wa = np.abs(gw)
+    # 2 atan2(s, |w|) / s, the log map's factor (w >= 0 representative); at
+    # s = 0 (the pinned ends, trials that do not rotate) the vector part is
+    # zero, so any finite factor gives the zero vector: dividing by
+    # max(s, tiny) instead of s gives 0 there, without a branch or a warning
+    factor = np.arctan2(s, wa, out=wa)
+    np.maximum(s, 1e-300, out=s)
+    factor /= s
+    factor *= 2.0
     if not np.all(gw):  # w = 0 exactly (half turns): first non-zero of x, y, z positive
         first = np.where(gx != 0, gx, np.where(gy != 0, gy, gz))
-        factor = np.where((gw == 0) & (first < 0), -factor, factor)
+        gw = np.where(gw == 0, np.where(first < 0, -1.0, 1.0), gw)
+    np.copysign(factor, gw, out=factor)  # the sign that makes w >= 0
     np.multiply(gx, factor, out=out[..., 0])
     np.multiply(gy, factor, out=out[..., 1])
     np.multiply(gz, factor, out=out[..., 2])
@@ -191,7 +206,10 @@ def tangent_curves(q, off, speeds, n_points, chunk_size=None):
         alphas = []
         for alpha, profile in speeds:
             if alpha is None:
-                t = relative_time(o) if t is None else t
+                if t is None:  # relative time of every frame (o is checked)
+                    lengths = np.diff(o)
+                    t = np.arange(o[-1], dtype=float) - np.repeat(o[:-1], lengths)
+                    t /= np.repeat(lengths - 1.0, lengths)
                 alphas.append(np.interp(t, grid, profile))
             else:
                 alphas.append(alpha[sl])
