@@ -1298,11 +1298,14 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
         Report each stage (residual curves, the table) with its elapsed time on
         stderr.
     n_jobs : int, default 1
-        Threads computing the chunks of ``chunk_size`` (numpy releases the
-        GIL in its loops): on an idle machine 2 threads take about 0.6 times
-        the wall time of one.  The table is the same to the bit for any
-        ``n_jobs`` (the chunks' sums are added in chunk order); memory grows
-        by one chunk's arrays per thread.  Ignored without ``chunk_size``.
+        Threads computing the chunks of a chunked table (their residual
+        curves, fits and distances: numpy code only, on arrays made before
+        the threads start; the sums are taken in the calling thread, in chunk
+        order).  The table is the same to the bit for any ``n_jobs``; memory
+        grows by one chunk's arrays per thread.  On the 2-core machine of
+        ``docs/benchmarks.rst`` two threads gave no gain in wall time (the
+        figures are there): leave it at 1 unless a measurement on your
+        machine says otherwise.  Ignored when the table is not chunked.
 
     Returns
     -------
