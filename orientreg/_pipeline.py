@@ -29,9 +29,9 @@ def speed_profiles(q, off, chunk_size=None):
     alpha = np.empty(q.shape[0])
     for k0, k1 in blocks(off, BLOCK_FRAMES, chunk_size):  # blocks of thousands of trials
         sl = slice(off[k0], off[k1])
-        # C order whatever the set's layout (a view of a frame's columns,
-        # from_frame(copy=False)): the same sums in the same order, to the bit
-        alpha[sl] = speed_profile(np.ascontiguousarray(q[sl]), off[k0:k1 + 1] - off[k0])
+        # any layout (a view of a frame's columns, from_frame(copy=False)):
+        # the steps are elementwise sums by component, the same to the bit
+        alpha[sl] = speed_profile(q[sl], off[k0:k1 + 1] - off[k0])
     return alpha
 
 

@@ -108,12 +108,22 @@ def _step_angles(q, off):
     blocks; figures in ``docs/benchmarks.rst``).
     """
     # |c - p| and |c + p|: after aligning the sign of p with c (c . p >= 0),
-    # the first is the smaller one, so no aligned copy is needed
-    c, p = q[1:], q[:-1]
-    dm = c - p
-    dp = c + p
-    dm = np.einsum("ij,ij->i", dm, dm)
-    dp = np.einsum("ij,ij->i", dp, dp)
+    # the first is the smaller one, so no aligned copy is needed.  By
+    # components (4, F): elementwise operations on contiguous rows, several
+    # times faster than a reduction over rows of 4 (and the same numbers
+    # whatever the layout of ``q``)
+    Q = np.ascontiguousarray(q.T)
+    c, p = Q[:, 1:], Q[:, :-1]
+    d = c - p
+    np.square(d, out=d)
+    dm = d[0] + d[1]
+    dm += d[2]
+    dm += d[3]
+    np.add(c, p, out=d)
+    np.square(d, out=d)
+    dp = d[0] + d[1]
+    dp += d[2]
+    dp += d[3]
     steps = np.empty(q.shape[0])
     steps[0] = 0.0
     np.arctan2(np.sqrt(np.minimum(dm, dp)), np.sqrt(np.maximum(dm, dp)), out=steps[1:])
