@@ -12,6 +12,8 @@ elsewhere); :func:`ols_prediction` the held-out least-squares predictions of
 a formula row without refitting per fold.
 """
 
+import functools
+
 import numpy as np
 import pandas as pd
 from scipy import sparse
@@ -87,7 +89,22 @@ def group_median(codes, n_groups, x):
 def median(x, what):
     if x.size == 0:
         raise NotApplicableError(f"{what}: no curves to take the median over")
-    return float(np.median(x))
+    return median_of(x)
+
+
+def median_of(x):
+    """:func:`numpy.median` of a non-empty 1-d float array without NaN, the same number.
+
+    One :func:`numpy.partition` (the middle one or two values, whose mean
+    is taken as numpy takes it), without :func:`numpy.median`'s general
+    machinery: a third of its time on a table's thousand distances.
+    """
+    n = x.size
+    k = n // 2
+    if n % 2:
+        return float(np.partition(x, k)[k])
+    p = np.partition(x, (k - 1, k))
+    return float((p[k - 1] + p[k]) / 2)
 
 
 # Trials per block in the distance passes: a block of 256 curves of 50
@@ -200,7 +217,7 @@ def within_error(d):
         raise NotApplicableError(
             "Within Subject: no (subject, task) cell holds exactly two trials"
         )
-    return float(np.median(d))
+    return median_of(d)
 
 
 def cv_folds(n_trials, k, seed=0):
@@ -308,6 +325,20 @@ def not_applicable(what, folds, lost, n_groups, levels=None):
     )
 
 
+def sorted_codes(x, size):
+    """``pd.factorize(x, sort=True)`` of integers ``0 <= x < size``: codes and the values present.
+
+    By counting when ``size`` is not much larger than ``x`` (no hashing: the
+    (group, fold) cells of a table at paper size), else by
+    :func:`pandas.factorize`.
+    """
+    if size > 4 * x.size + 4096:
+        codes, values = pd.factorize(x, sort=True)
+        return codes.astype(np.intp, copy=False), np.asarray(values)
+    present = np.bincount(x, minlength=size) > 0
+    return (np.cumsum(present) - 1)[x], np.flatnonzero(present)
+
+
 class GroupMeans:
     """Group means of the rows of a matrix, in or out of sample, made from group sums.
 
@@ -333,7 +364,7 @@ class GroupMeans:
             return
         F = len(folds.names)
         cell = g * F + folds.codes
-        cell_codes, cells = pd.factorize(cell, sort=True)
+        cell_codes, cells = sorted_codes(cell, n_groups * F)
         n_c = np.bincount(cell_codes, minlength=len(cells))
         rest = n_g[g] - n_c[cell_codes]
         if np.any(rest == 0):
@@ -427,6 +458,26 @@ def dcol(d):
     return f"d = {d}"
 
 
+@functools.lru_cache(maxsize=256)
+def _cached_names(names, name):
+    return pd.Index(list(names), name=name)
+
+
+def names_index(names, name=None):
+    """``pd.Index(list(names), name=name)`` of a table's row or column names, made once.
+
+    pandas infers the dtype of a list of strings each time (a fifth of a
+    millisecond for a table's few rows, columns and pairs); the index of
+    the same names is kept and each caller gets a view of it (a new Index
+    object: renaming it does not change the kept one).  Names that cannot
+    be hashed are indexed directly.
+    """
+    try:
+        return _cached_names(tuple(names), name).view()
+    except TypeError:
+        return pd.Index(list(names), name=name)
+
+
 def _pair_index(pairs):
     """``pd.MultiIndex.from_tuples(pairs, names=["row", "col"])``, without factorizing.
 
@@ -440,7 +491,7 @@ def _pair_index(pairs):
         return pd.MultiIndex.from_tuples(pairs, names=["row", "col"])
     at = [{v: j for j, v in enumerate(lv)} for lv in levels]
     codes = [[at[i][p[i]] for p in pairs] for i in (0, 1)]
-    return pd.MultiIndex(levels=[pd.Index(lv) for lv in levels], codes=codes,
+    return pd.MultiIndex(levels=[names_index(lv) for lv in levels], codes=codes,
                          names=["row", "col"], verify_integrity=False)
 
 
@@ -452,7 +503,8 @@ class Cells:
     """
 
     def __init__(self, rows, cols):
-        self.rows, self.cols = pd.Index(rows, name="Model"), list(cols)
+        self.rows, self.cols = names_index(rows, "Model"), list(cols)
+        self._col_index = names_index(self.cols)
         self._at = ({r: i for i, r in enumerate(rows)}, {c: j for j, c in enumerate(cols)})
         # the in-sample and out-of-sample cells, made DataFrames by tables()
         self.frame = np.full((len(rows), len(cols)), np.nan)
@@ -493,7 +545,7 @@ class Cells:
 
     def set_distances(self, dists):
         """The figures from the distances of every trial to each prediction, in order."""
-        self.set_figures([median(d, row) if by is None else float(np.median(group_median(*by, d)))
+        self.set_figures([median(d, row) if by is None else median_of(group_median(*by, d))
                           for (_, row, _, by), d in zip(self.keys, dists)])
         for (target, row, col, by), d in zip(self.keys, dists):
             if by is None:  # a median over trials: kept for the selection rule
@@ -520,7 +572,7 @@ class Cells:
 
     def tables(self):
         """The in-sample and out-of-sample cells as DataFrames."""
-        return tuple(pd.DataFrame(v, index=self.rows, columns=self.cols)
+        return tuple(pd.DataFrame(v, index=self.rows, columns=self._col_index)
                      for v in (self.frame, self.cv_frame))
 
 

@@ -226,11 +226,13 @@ def _category_codes(col):
     """
     if not isinstance(col.dtype, pd.CategoricalDtype):
         return None
-    cats = col.cat.categories
-    cc = col.cat.codes.to_numpy()
+    cats = col.dtype.categories
+    cc = col.array.codes  # the Categorical's codes, without a Series around them
     if not cats.is_monotonic_increasing or not cats.is_unique or (cc.size and cc.min() < 0):
         return None
     used = np.bincount(cc, minlength=len(cats)) > 0
+    if used.all():  # every category used: the codes as they are
+        return cc.astype(np.intp), cats
     return (np.cumsum(used) - 1)[cc].astype(np.intp), cats[used]
 
 

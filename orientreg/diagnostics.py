@@ -778,7 +778,11 @@ def _paper_table(emp, avg, subject, task, degrees, models, cv, seed, alt=None):
     cells = Cells(row_names, plan.cols)
     P = fit_degrees(Z, t, plan.degrees)
     data = {"Z": Z, "Y": np.concatenate([P[d].reshape(n, -1) for d in plan.degrees], axis=1)}
-    plan.predict(cells, [group_sum(codes, k, data[src]) for src, codes, k in plan.requests],
+    sums = {}  # a sum asked for twice (in sample and out of sample) is made once
+    for src, codes, k in plan.requests:
+        if (src, id(codes), k) not in sums:
+            sums[src, id(codes), k] = group_sum(codes, k, data[src])
+    plan.predict(cells, [sums[src, id(codes), k] for src, codes, k in plan.requests],
                  lambda kind, values, index: Prediction(P[values]) if kind == "own"
                  else Prediction(values, index, curves=kind == "curves"))
     plan.finish(cells, within_distances(Z, *[c for c, _ in (plan.subject_codes, plan.task_codes)]),

@@ -1081,3 +1081,22 @@ def test_rule_on_a_streamed_table_equals_the_whole_set_table():
                                b.candidates[["error", "diff", "se"]].to_numpy(), atol=1e-12)
     with pytest.raises(ValueError, match="per-trial errors"):
         dg.ErrorTable(whole.in_sample).preferred_model()
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(0, 10, allow_nan=False), min_size=1, max_size=40))
+def test_median_of_equals_numpy_median(values):
+    # the table's medians (distances: finite), ties and repeated values included
+    x = np.asarray(values + values[: len(values) // 3])
+    assert _errors.median_of(x) == float(np.median(x))
+    assert _errors.median_of(x[:1]) == float(x[0])
+
+
+@pytest.mark.parametrize("size", [7, 50, 10**6])  # by counting, and by pd.factorize
+def test_sorted_codes_equals_factorize(size):
+    x = np.random.default_rng(size).integers(0, 7, 200) * (size // 7)
+    codes, values = _errors.sorted_codes(x, size)
+    c, v = pd.factorize(x, sort=True)
+    np.testing.assert_array_equal(codes, c)
+    np.testing.assert_array_equal(values, v)
+    assert codes.dtype == np.intp
