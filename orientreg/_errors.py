@@ -478,7 +478,36 @@ def names_index(names, name=None):
         return pd.Index(list(names), name=name)
 
 
+#: the dtype pandas gives a list of strings (``str`` in pandas 3, object before)
+_INFERRED_STR = pd.Index(["a"]).dtype
+
+
+def label_series(levels, codes, **kw):
+    """``pd.Series(np.asarray(levels)[codes], **kw)``: each trial's label, the same Series.
+
+    Labels of pandas' inferred string dtype are taken from the index itself:
+    building the Series from an object array makes pandas infer the dtype of
+    every label again (a fifth of a millisecond at a thousand trials).
+    """
+    if isinstance(levels.dtype, pd.StringDtype) and levels.dtype == _INFERRED_STR:
+        return pd.Series(levels.take(codes).array, **kw)
+    return pd.Series(np.asarray(levels)[codes], **kw)
+
+
+@functools.lru_cache(maxsize=64)
+def _cached_pairs(pairs):
+    return _make_pair_index(pairs)
+
+
 def _pair_index(pairs):
+    """:func:`_make_pair_index`, made once for the same pairs (a view each time)."""
+    try:
+        return _cached_pairs(tuple(pairs)).view()
+    except TypeError:
+        return _make_pair_index(pairs)
+
+
+def _make_pair_index(pairs):
     """``pd.MultiIndex.from_tuples(pairs, names=["row", "col"])``, without factorizing.
 
     The same index (levels sorted, as ``from_tuples`` makes them) from the

@@ -32,8 +32,9 @@ from orientreg._display import SummaryDisplay
 from orientreg._groups import level_codes
 from orientreg._errors import (
     Cells, check_degrees, column_space, cv_folds, dcol, distances, group_mean, group_sum,
-    group_mean_values, group_median, median, NotApplicableError, ols_prediction,
-    origin, parse_folds, Prediction, Table1Plan, within_distances, within_error, zero_codes,
+    group_mean_values, group_median, label_series, median, names_index, NotApplicableError,
+    ols_prediction, origin, parse_folds, Prediction, Table1Plan, within_distances, within_error,
+    zero_codes,
 )
 from orientreg import quaternion as oq
 from orientreg._progress import progress as _progress
@@ -950,14 +951,14 @@ def _plan_rule_inputs(plan, cells, subject, task):
     formulas.update({r: f"~ C({k})" for r, k in (("Subject Predictor", subject),
                                                   ("Task Predictor", task)) if isinstance(k, str)})
     s, s_levels = plan.subject_codes
-    return formulas, pd.Series(np.asarray(s_levels)[s], name=s_levels.name)
+    return formulas, label_series(s_levels, s, name=s_levels.name)
 
 
 def _rule_kwargs(cells, trials, folds, formulas, units):
     """The ErrorTable arguments of the selection rule: per-trial errors, units, formulas."""
     if folds is not None:
-        units = pd.Series(np.asarray(folds.names, dtype=object)[folds.codes], index=trials.index,
-                          name=folds.desc)
+        units = label_series(names_index(folds.names), folds.codes, index=trials.index,
+                             name=folds.desc)
     elif units is not None:
         units = pd.Series(np.asarray(units), index=trials.index, name=getattr(units, "name", None))
     dist, cv_dist = cells.distance_frames(trials.index)
@@ -1001,7 +1002,8 @@ def _finish_table(cells, emp, Z, t, trials, P, models, folds, counts, cols, alt=
                                        folds, cols, cells.notes)
     formulas = dict(formulas or {})
     formulas.update({k: getattr(v, "formula", v) for k, v in models.items()})
-    return ErrorTable(*tables, pd.Series(counts), desc, cells.notes,
+    counts = pd.Series(list(counts.values()), index=names_index(list(counts)))  # = pd.Series(counts)
+    return ErrorTable(*tables, counts, desc, cells.notes,
                       **_rule_kwargs(cells, trials, folds, formulas, units))
 
 

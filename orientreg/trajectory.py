@@ -319,11 +319,18 @@ class TrajectorySet:
             raise ValueError("frame has no rows: no trials to read")
         uniques, order, off, tvals = _sort_long(frame, trial, time)
         try:
-            qvals = frame[list(quat)].to_numpy(dtype=float, na_value=np.nan)
+            if copy:  # a fresh C-ordered array column by column (faster than the 4 at once)
+                qvals = np.empty((len(frame), 4))
+                for k, c in enumerate(quat):
+                    qvals[:, k] = frame[c].to_numpy(dtype=float, na_value=np.nan)
+            else:  # the frame's own columns where pandas gives a view of them
+                qvals = frame[list(quat)].to_numpy(dtype=float, na_value=np.nan)
         except (TypeError, ValueError) as err:
             raise ValueError(f"quaternion columns {list(quat)} must be numeric: {err}") from None
         if order is not None:
             qvals = qvals[order]
+        elif copy:
+            tvals = tvals.copy()  # possibly a view of the frame's column
         ids = pd.Index(uniques, name=trial)
         extra = [c for c in frame.columns if c not in need]
 
@@ -348,8 +355,9 @@ class TrajectorySet:
         frame_data = None
         if per_frame:
             frame_data = frame[per_frame] if order is None else frame[per_frame].iloc[order]
+        # with copy=True, qvals and tvals are fresh arrays already: not copied again
         return cls._from_parts(qvals, tvals, off, trials=table, frame_data=frame_data,
-                               names=(trial, time, quat), copy=bool(copy))
+                               names=(trial, time, quat), copy=False)
 
     @classmethod
     def from_markers(cls, markers, trial="trial", time="time",

@@ -1100,3 +1100,17 @@ def test_sorted_codes_equals_factorize(size):
     np.testing.assert_array_equal(codes, c)
     np.testing.assert_array_equal(values, v)
     assert codes.dtype == np.intp
+
+
+@pytest.mark.parametrize("levels", [pd.Index(["b", "a", "c"]), pd.Index([3, 1, 2]),
+                                    pd.Index(["x", 1, None], dtype=object),
+                                    pd.Index(pd.to_datetime(["2020", "2021", "2022"]))])
+def test_label_series_equals_object_array_series(levels):
+    codes = np.array([2, 0, 0, 1, 2])
+    got = _errors.label_series(levels, codes, name="subject", index=list("pqrst"))
+    want = pd.Series(np.asarray(levels)[codes], name="subject", index=list("pqrst"))
+    pd.testing.assert_series_equal(got, want)
+    # a name index made once: callers get their own Index object
+    a, b = _errors.names_index(["u", "v"], "Model"), _errors.names_index(["u", "v"], "Model")
+    a.name = "changed"
+    assert b.name == "Model" and _errors.names_index(("u", "v"), "Model").name == "Model"
