@@ -32,8 +32,9 @@ from orientreg._display import SummaryDisplay
 from orientreg._groups import level_codes
 from orientreg._errors import (
     Cells, check_degrees, column_space, cv_folds, dcol, distances, group_mean, group_sum,
-    group_mean_values, group_median, median, NotApplicableError, ols_prediction,
-    origin, parse_folds, Prediction, Table1Plan, within_distances, within_error, zero_codes,
+    group_mean_values, group_median, label_series, median, names_index, NotApplicableError,
+    ols_prediction, origin, parse_folds, Prediction, Table1Plan, within_distances, within_error,
+    zero_codes,
 )
 from orientreg import quaternion as oq
 from orientreg._progress import progress as _progress
@@ -780,7 +781,11 @@ def _paper_table(emp, avg, subject, task, degrees, models, cv, seed, alt=None):
     cells = Cells(row_names, plan.cols)
     P = fit_degrees(Z, t, plan.degrees)
     data = {"Z": Z, "Y": np.concatenate([P[d].reshape(n, -1) for d in plan.degrees], axis=1)}
-    plan.predict(cells, [group_sum(codes, k, data[src]) for src, codes, k in plan.requests],
+    sums = {}  # a sum asked for twice (in sample and out of sample) is made once
+    for src, codes, k in plan.requests:
+        if (src, id(codes), k) not in sums:
+            sums[src, id(codes), k] = group_sum(codes, k, data[src])
+    plan.predict(cells, [sums[src, id(codes), k] for src, codes, k in plan.requests],
                  lambda kind, values, index: Prediction(P[values]) if kind == "own"
                  else Prediction(values, index, curves=kind == "curves"))
     plan.finish(cells, within_distances(Z, *[c for c, _ in (plan.subject_codes, plan.task_codes)]),
@@ -944,12 +949,14 @@ def _streamed_table(ts, subject, task, degrees, n_points, cv, seed, chunk_size, 
         alpha, o, (Z,) = source.curves(a, b)
         return grid_profiles(alpha, o, m), {"Z": Z, "Y": fits(Z)[1]}
 
-    sums = [np.zeros((k,) + shapes[src]) for src, _, k in plan.requests]
+    sums = {}  # a sum asked for twice (in sample and out of sample) is made once
+    for src, codes, k in plan.requests:
+        sums.setdefault((src, id(codes), k), (src, codes, np.zeros((k,) + shapes[src])))
     prof = np.zeros((1, m))
     for (a, b), (grid, data) in zip(ranges, _in_order(first_pass, ranges, n_jobs)):
         # running sums in trial order: the whole set's mean and group sums to the bit
         prof = np.add.reduce(np.concatenate([prof, grid]), axis=0, keepdims=True)
-        for acc, (src, codes, _) in zip(sums, plan.requests):
+        for src, codes, acc in sums.values():
             u, S = _local_sums(codes[a:b], data[src], acc)
             acc[u] = S
     avg = prof[0] / n
@@ -961,7 +968,7 @@ def _streamed_table(ts, subject, task, degrees, n_points, cv, seed, chunk_size, 
             return None
         return Prediction(values, index, curves=kind == "curves")
 
-    plan.predict(cells, sums, make)
+    plan.predict(cells, [sums[src, id(codes), k][2] for src, codes, k in plan.requests], make)
     del sums
     shared = [k for k in range(len(cells.preds)) if k not in own]
     # replicate pairs (as within_distances): both members in one chunk, or kept aside
@@ -1049,7 +1056,7 @@ def _plan_rule_inputs(plan, cells, subject, task):
     formulas.update({r: f"~ C({k})" for r, k in (("Subject Predictor", subject),
                                                   ("Task Predictor", task)) if isinstance(k, str)})
     s, s_levels = plan.subject_codes
-    return formulas, pd.Series(np.asarray(s_levels)[s], name=s_levels.name)
+    return formulas, label_series(s_levels, s, name=s_levels.name)
 
 
 def _rule_kwargs(cells, trials, folds, formulas, units, frames=None):
@@ -1060,8 +1067,8 @@ def _rule_kwargs(cells, trials, folds, formulas, units, frames=None):
     :meth:`Cells.distance_frames`.
     """
     if folds is not None:
-        units = pd.Series(np.asarray(folds.names, dtype=object)[folds.codes], index=trials.index,
-                          name=folds.desc)
+        units = label_series(names_index(folds.names), folds.codes, index=trials.index,
+                             name=folds.desc)
     elif units is not None:
         units = pd.Series(np.asarray(units), index=trials.index, name=getattr(units, "name", None))
     dist, cv_dist = cells.distance_frames(trials.index) if frames is None else frames
@@ -1105,7 +1112,8 @@ def _finish_table(cells, emp, Z, t, trials, P, models, folds, counts, cols, alt=
                                        folds, cols, cells.notes)
     formulas = dict(formulas or {})
     formulas.update({k: getattr(v, "formula", v) for k, v in models.items()})
-    return ErrorTable(*tables, pd.Series(counts), desc, cells.notes,
+    counts = pd.Series(list(counts.values()), index=names_index(list(counts)))  # = pd.Series(counts)
+    return ErrorTable(*tables, counts, desc, cells.notes,
                       **_rule_kwargs(cells, trials, folds, formulas, units))
 
 

@@ -1138,3 +1138,36 @@ def test_default_table_switches_to_chunks_above_the_budget(monkeypatch):
     pd.testing.assert_frame_equal(tab.cv_distances, ref.cv_distances, check_exact=True)
     with pytest.raises(ValueError, match="n_points"):
         dg.error_table(ts, n_points=2)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(0, 10, allow_nan=False), min_size=1, max_size=40))
+def test_median_of_equals_numpy_median(values):
+    # the table's medians (distances: finite), ties and repeated values included
+    x = np.asarray(values + values[: len(values) // 3])
+    assert _errors.median_of(x) == float(np.median(x))
+    assert _errors.median_of(x[:1]) == float(x[0])
+
+
+@pytest.mark.parametrize("size", [7, 50, 10**6])  # by counting, and by pd.factorize
+def test_sorted_codes_equals_factorize(size):
+    x = np.random.default_rng(size).integers(0, 7, 200) * (size // 7)
+    codes, values = _errors.sorted_codes(x, size)
+    c, v = pd.factorize(x, sort=True)
+    np.testing.assert_array_equal(codes, c)
+    np.testing.assert_array_equal(values, v)
+    assert codes.dtype == np.intp
+
+
+@pytest.mark.parametrize("levels", [pd.Index(["b", "a", "c"]), pd.Index([3, 1, 2]),
+                                    pd.Index(["x", 1, None], dtype=object),
+                                    pd.Index(pd.to_datetime(["2020", "2021", "2022"]))])
+def test_label_series_equals_object_array_series(levels):
+    codes = np.array([2, 0, 0, 1, 2])
+    got = _errors.label_series(levels, codes, name="subject", index=list("pqrst"))
+    want = pd.Series(np.asarray(levels)[codes], name="subject", index=list("pqrst"))
+    pd.testing.assert_series_equal(got, want)
+    # a name index made once: callers get their own Index object
+    a, b = _errors.names_index(["u", "v"], "Model"), _errors.names_index(["u", "v"], "Model")
+    a.name = "changed"
+    assert b.name == "Model" and _errors.names_index(("u", "v"), "Model").name == "Model"
