@@ -52,7 +52,7 @@ def _vectorised(frame, trials, cv, chunk_size=None, copy=True, n_jobs=1):
     c0, t0 = time.process_time(), time.perf_counter()
     ts = TrajectorySet.from_frame(frame, trials=trials, copy=copy)
     t1 = time.perf_counter()
-    kw = {} if chunk_size is None else {"chunk_size": chunk_size, "n_jobs": n_jobs}
+    kw = {"n_jobs": n_jobs} if chunk_size is None else {"chunk_size": chunk_size, "n_jobs": n_jobs}
     tab = error_table(ts, cv=cv, **kw)
     c2, t2 = time.process_time(), time.perf_counter()
     o2, f2 = os.times(), resource.getrusage(resource.RUSAGE_SELF).ru_minflt
@@ -159,7 +159,8 @@ def main(argv=None):
     p.add_argument("--chunk-size", type=lambda v: v if v == "auto" else int(v), default=None,
                    help="pass chunk_size= to error_table (trials per block, or 'auto')")
     p.add_argument("--n-jobs", type=int, default=1,
-                   help="pass n_jobs= to error_table (threads over the chunks; with --chunk-size)")
+                   help="pass n_jobs= to error_table (threads over the chunks of a chunked "
+                        "table: --chunk-size, or the default above WHOLE_SET_BYTES)")
     p.add_argument("--no-copy", action="store_true",
                    help="from_frame(copy=False): the set keeps views of the frame's columns")
     p.add_argument("--loop-repeat", type=int, default=None,
@@ -187,7 +188,8 @@ def main(argv=None):
         if a.repeat:
             cmd += ["--repeat", str(a.repeat)]
         if a.chunk_size:
-            cmd += ["--chunk-size", str(a.chunk_size), "--n-jobs", str(a.n_jobs)]
+            cmd += ["--chunk-size", str(a.chunk_size)]
+        cmd += ["--n-jobs", str(a.n_jobs)]
         if a.import_late:
             cmd += ["--import-late"]
         if a.no_copy:
