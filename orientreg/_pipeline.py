@@ -90,7 +90,8 @@ def tangent_block(q, o, alphas, n_points, outs):
     cs = np.empty_like(half)
     for alpha, out in zip(alphas, outs):
         _cos_sin(alpha, half, cs, sn)
-        log_on_grid([fma(cs, a, sn, m) for a, m in zip(A, M)], grid, out)
+        r = [fma(cs, a, sn, m) for a, m in zip(A, M)]
+        (log_on_grid if out.ndim == 3 else max_angle_on_grid)(r, grid, out)
 
 
 def _cos_sin(alpha, half, cs, sn):
@@ -143,15 +144,13 @@ def conj_mul(S, Q, tmp):
             chain([(1, sw, qw), (1, sx, qx), (1, sy, qy), (1, sz, qz)], tmp))  # w
 
 
-def log_on_grid(r, grid, out):
-    """Frames ``r`` (components) interpolated onto the grid and log-mapped into ``out``.
+def on_grid(r, grid):
+    """Frames ``r`` (components) interpolated onto the grid: ``(x, y, z, w)`` and ``|(x, y, z)|``.
 
     ``grid`` is ``(lo, hi, f, 1 - f)``: the neighbouring frames of every
-    grid point and the fraction of the way from ``lo`` to ``hi``.
-
-    The two frames are sign-aligned first; the log map is that of
-    :func:`orientreg.quaternion.logmap` (``w >= 0`` representative), and the
-    first and last grid points are pinned to the origin.
+    grid point and the fraction of the way from ``lo`` to ``hi``.  The two
+    frames are sign-aligned first (what making ``r`` continuous does for
+    them); the result is not renormalised (the log map does not see the norm).
     """
     lo, hi, f, f0 = grid
     a = [c[lo] for c in r]
@@ -163,9 +162,19 @@ def log_on_grid(r, grid, out):
         x *= f0
         y *= fs
         x += y
-    gx, gy, gz, gw = a
+    gx, gy, gz, _ = a
     s = chain([(1, gx, gx), (1, gy, gy), (1, gz, gz)], tmp)
-    np.sqrt(s, out=s)
+    return a, np.sqrt(s, out=s)
+
+
+def log_on_grid(r, grid, out):
+    """Frames ``r`` (components) interpolated onto the grid (:func:`on_grid`), log-mapped into ``out``.
+
+    The log map is that of :func:`orientreg.quaternion.logmap` (``w >= 0``
+    representative), and the first and last grid points are pinned to the
+    origin.
+    """
+    (gx, gy, gz, gw), s = on_grid(r, grid)
     wa = np.abs(gw)
     # 2 atan2(s, |w|) / s, the log map's factor (w >= 0 representative); at
     # s = 0 (the pinned ends, trials that do not rotate) the vector part is
@@ -186,7 +195,20 @@ def log_on_grid(r, grid, out):
     out[:, -1] = 0.0
 
 
-def tangent_curves(q, off, speeds, n_points, chunk_size=None):
+def max_angle_on_grid(r, grid, out):
+    """``max_k |log(r(u_k))|`` of every trial into ``out`` (B,): the distance of its curve to 0.
+
+    The norm of :func:`log_on_grid`'s curve without the curve: the rotation
+    angle ``2 atan2(|(x, y, z)|, |w|)`` at every interior grid point (the
+    ends are pinned to the origin), largest per trial.
+    """
+    (_, _, _, gw), s = on_grid(r, grid)
+    angle = np.arctan2(s, np.abs(gw), out=s).reshape(out.shape[0], -1)
+    np.maximum.reduce(angle[:, 1:-1], axis=1, out=out)
+    out *= 2.0
+
+
+def tangent_curves(q, off, speeds, n_points, chunk_size=None, max_norm=()):
     """Steps 4-7 for validated trials in any signs, block by block, at several speeds.
 
     ``speeds`` is a list of ``(alpha, profile)`` pairs, one of each None:
@@ -194,10 +216,14 @@ def tangent_curves(q, off, speeds, n_points, chunk_size=None):
     (n_points,) is a speed profile on the grid (the average profile),
     interpolated to each block's frames as the block is processed.  Every
     speed is done in the same pass over the frames.  Returns the list of
-    curves (n_trials, n_points, 3), one per speed.
+    curves (n_trials, n_points, 3), one per speed; for the speeds whose
+    positions are in ``max_norm``, each curve's largest norm instead
+    (n_trials,): its distance to the zero curve (the slerp's error), without
+    the curves.
     """
     n_trials = off.size - 1
-    outs = [np.empty((n_trials, n_points, 3)) for _ in speeds]
+    outs = [np.empty(n_trials) if k in max_norm else np.empty((n_trials, n_points, 3))
+            for k in range(len(speeds))]
     grid = np.linspace(0.0, 1.0, n_points)
     for k0, k1 in blocks(off, BLOCK_FRAMES, chunk_size):  # blocks of thousands of trials
         sl = slice(off[k0], off[k1])

@@ -771,6 +771,8 @@ def _paper_table(emp, avg, subject, task, degrees, models, cv, seed, alt=None):
     Table 1's rows are those of :class:`orientreg._errors.Table1Plan` (the
     plan that the dask path runs too), on the curves in memory.
     ``alt``: optional predicted-speed residuals (see :func:`_predicted_speed_rows`).
+    ``avg``: the residuals at the average speed, or only their curves'
+    distances to 0 (n,), or None.
     """
     Z, t, trials = _residual_curves(emp)
     n = len(Z)
@@ -787,7 +789,8 @@ def _paper_table(emp, avg, subject, task, degrees, models, cv, seed, alt=None):
                  lambda kind, values, index: Prediction(P[values]) if kind == "own"
                  else Prediction(values, index, curves=kind == "curves"))
     plan.finish(cells, within_distances(Z, *[c for c, _ in (plan.subject_codes, plan.task_codes)]),
-                None if avg is None else (lambda: slerp_error(avg)))
+                None if avg is None else (lambda: median(avg, "Slerp")) if isinstance(
+                    avg, np.ndarray) else (lambda: slerp_error(avg)))
     alt_rows = {row: ("group", spec) for row, spec in plan.group_rows.items()}
     formulas, units = _plan_rule_inputs(plan, cells, subject, task)
     return _finish_table(cells, emp, Z, t, trials, P, models, plan.folds, plan.counts, plan.cols,
@@ -915,13 +918,13 @@ def _streamed_table(ts, subject, task, degrees, n_points, cv, seed, chunk_size, 
         a, b = ranges[c]
         sub = _subset(ts, a, b)
         sub._cache[("average", m)] = avg  # the whole set's average profile
-        emp, av = sub._residual_sets(("empirical", "average"), m, beta=False)
+        emp, d_av = sub._residual_sets(("empirical", "average"), m, beta=False, max_norm=(1,))
         Z = emp.tangent
         here = inside_pos[here_by[c]]
         half = 0.5 * (Z[first[here] - a] - Z[second[here] - a])
         mine = mine_by[c]
         return (distances(Z, t, cells.preds, start=a),
-                distances(av.tangent, t, [origin(av.tangent)])[0],
+                d_av,
                 here, distances(half, t, [origin(half)])[0], mine, Z[members[mine] - a])
 
     kept = np.empty((len(members), m, 3))
@@ -1254,7 +1257,10 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
         beta = (any(uses_columns(getattr(f, "formula", f), beta_cols)
                     for f in (models or {}).values())
                 or any(isinstance(g, str) and g in beta_cols for g in (subject, task, cv)))
-        emp, avg = ts._residual_sets(("empirical", "average"), n_points, chunk_size, beta)
+        # the average speed's curves serve only the Slerp - Average row (its
+        # distances to 0), unless the predicted-speed rows need them
+        emp, avg = ts._residual_sets(("empirical", "average"), n_points, chunk_size, beta,
+                                     max_norm=(1,) if predicted_speed is None else ())
     elif hasattr(ts, "slerp_residuals"):  # anything else that gives residuals
         kw = {} if chunk_size is None else {"chunk_size": chunk_size}
         emp = ts.slerp_residuals(n_points=n_points, speed="empirical", **kw)

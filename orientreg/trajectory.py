@@ -814,8 +814,13 @@ class TrajectorySet:
         """
         return self._residual_sets((speed,), n_points, chunk_size, beta)[0]
 
-    def _residual_sets(self, speeds, n_points=50, chunk_size=None, beta=True):
-        """:meth:`slerp_residuals` at each of ``speeds``, from one pass over the frames."""
+    def _residual_sets(self, speeds, n_points=50, chunk_size=None, beta=True, max_norm=()):
+        """:meth:`slerp_residuals` at each of ``speeds``, from one pass over the frames.
+
+        For the speeds whose positions are in ``max_norm``: only each curve's
+        largest norm (n_trials,), the slerp's error at that speed
+        (:func:`orientreg._pipeline.tangent_curves`), not a SlerpResiduals.
+        """
         n_points = check_n_points(n_points)
         chunk_size = check_chunk_size(chunk_size)
         off = self.offsets
@@ -827,7 +832,8 @@ class TrajectorySet:
         for k in order:
             specs[k] = self._slerp_speed_spec(speeds[k], n_points, chunk_size)
         jobs = [(alpha, grid[0] if alpha is None else None) for alpha, _, grid in specs]
-        curves = tangent_curves(self.quat, off, jobs, n_points, chunk_size=chunk_size)
+        curves = tangent_curves(self.quat, off, jobs, n_points, chunk_size=chunk_size,
+                                max_norm=max_norm)
         trials = self.trials.copy()
         trials["duration"] = self.duration
         trials["n_frames"] = self.n_frames
@@ -836,9 +842,10 @@ class TrajectorySet:
             trials = trials.drop(columns=["beta_a", "beta_b"], errors="ignore")
             trials["beta_a"] = a
             trials["beta_b"] = b
-        return [SlerpResiduals(tangent, t=np.linspace(0.0, 1.0, n_points), trials=trials,
+        return [tangent if k in max_norm else
+                SlerpResiduals(tangent, t=np.linspace(0.0, 1.0, n_points), trials=trials,
                                speed=label, alpha=alpha_grid, copy=False)
-                for tangent, (_, label, alpha_grid) in zip(curves, specs)]
+                for k, (tangent, (_, label, alpha_grid)) in enumerate(zip(curves, specs))]
 
 
 def _sort_long(frame, trial, time):

@@ -144,6 +144,27 @@ def test_blocked_kernel_equals_step_functions(seed, lengths, n_points, chunk_siz
     np.testing.assert_array_equal(Zp, Zp1)
 
 
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**30), st.lists(st.integers(3, 40), min_size=1, max_size=6),
+       st.integers(3, 60), st.sampled_from([None, 1, 3]))
+def test_kernel_max_norm_equals_norm_of_curves(seed, lengths, n_points, chunk_size):
+    q, off = _trials(seed, lengths)
+    q = q * np.random.default_rng(seed).choice([-1.0, 1.0], size=(len(q), 1))
+    q[off[0]:off[1]] = q[off[0]]  # a trial that does not rotate
+    alpha = _pipeline.speed_profiles(q, off)
+    prof = np.linspace(0.0, 1.0, n_points) ** 2
+    frames = np.interp(speed.relative_time(off), np.linspace(0.0, 1.0, n_points), prof)
+    Z, dp = _pipeline.tangent_curves(q, off, [(alpha, None), (None, prof)], n_points,
+                                     chunk_size=chunk_size, max_norm=(1,))
+    assert dp.shape == (len(lengths),) and dp[0] == 0.0
+    # the distance of the curve at the given speed to 0, from the step functions
+    want = np.linalg.norm(_chained(q, off, frames, n_points), axis=2).max(axis=1)
+    np.testing.assert_allclose(dp, want, atol=1e-13, rtol=0)
+    # the curves at the other speed are those of a pass without it
+    (Z1,) = _pipeline.tangent_curves(q, off, [(alpha, None)], n_points, chunk_size=chunk_size)
+    np.testing.assert_array_equal(Z, Z1)
+
+
 def test_kernel_cos_sin_by_half_angle_tangent_match_numpy():
     # the kernel's slerp weights come from tan(alpha phi / 2); phi <= pi / 2
     rng = np.random.default_rng(0)
@@ -163,6 +184,9 @@ def test_blocked_kernel_half_turn_takes_canonical_sign():
     (Z,) = _pipeline.tangent_curves(q, np.array([0, 3]), [(np.array([0.0, 0.5, 1.0]), None)], 3)
     np.testing.assert_array_equal(Z[0], oq.logmap(q))
     np.testing.assert_allclose(Z[0, 1], [0, np.pi, 0], atol=0)
+    (d,) = _pipeline.tangent_curves(q, np.array([0, 3]), [(np.array([0.0, 0.5, 1.0]), None)], 3,
+                                    max_norm=(0,))
+    np.testing.assert_allclose(d, [np.pi], rtol=1e-15)
 
 
 def test_slerp_residuals_copy_flag():
