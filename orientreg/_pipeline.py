@@ -101,8 +101,8 @@ def _cos_sin(alpha, half, cs, sn):
     ``sin = 2 t / (1 + t^2)``, ``cos = (1 - t^2) / (1 + t^2)``.  numpy's
     float64 ``tan`` is vectorised and several times faster than its ``sin``
     and ``cos`` (which call libm element by element); here ``0 <= alpha phi
-    / 2 <= pi / 4``, where the two are within two ulps of ``sin`` and
-    ``cos`` (tested).
+    / 2 <= pi / 4``, where the two are within a few ulps of ``sin`` and
+    ``cos`` (two seen; tested at four).
     """
     t = np.multiply(alpha, half, out=sn)
     np.tan(t, out=t)

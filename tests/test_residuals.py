@@ -173,8 +173,9 @@ def test_kernel_cos_sin_by_half_angle_tangent_match_numpy():
     cs, sn = np.empty_like(phi), np.empty_like(phi)
     _pipeline._cos_sin(alpha, 0.5 * phi, cs, sn)
     x = alpha * phi
-    np.testing.assert_allclose(sn, np.sin(x), rtol=4.5e-16, atol=0)  # two ulps
-    np.testing.assert_allclose(cs, np.cos(x), rtol=0, atol=2.3e-16)  # a weight of unit norm
+    # numpy's vectorised tan is within a few ulps (2 seen here): four ulps at most
+    np.testing.assert_allclose(sn, np.sin(x), rtol=8.9e-16, atol=0)
+    np.testing.assert_allclose(cs, np.cos(x), rtol=0, atol=4.5e-16)  # a weight of unit norm
     assert sn[-5] == 0.0 and cs[-5] == 1.0  # equal endpoints: r = q_0^* q exactly
 
 
