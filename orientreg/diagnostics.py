@@ -805,14 +805,14 @@ def _paper_table(emp, avg, subject, task, degrees, models, cv, seed, alt=None):
 #: ``docs/benchmarks.rst``).
 AUTO_CHUNK_FRAMES = 1 << 18
 
-#: Largest size of the whole set's residual curves (both speeds,
-#: ``n_trials x n_points x 48`` bytes) for which ``error_table(ts)`` (the
+#: Largest size of the whole set's residual curves (at the empirical speed,
+#: ``n_trials x n_points x 24`` bytes) for which ``error_table(ts)`` (the
 #: default ``chunk_size=None``) holds them; above it the table runs by chunks
-#: of ``chunk_size="auto"``, which gives the same figures to the bit.  1 GiB:
-#: about 450 000 trials at 50 points, where the whole-set path's peak is some
-#: 2 GB beyond the set (1.8 times the curves; the chunks need a fifth of it
-#: and about 1.3 times the CPU time; figures in ``docs/benchmarks.rst``).
-WHOLE_SET_BYTES = 1 << 30
+#: of ``chunk_size="auto"``, which gives the same figures to the bit.  256 MiB:
+#: about 220 000 trials at 50 points, where the whole-set path's peak is some
+#: 650 MB beyond the set (2.4 times the curves); the chunks need a quarter of
+#: it and about 1.1 times the CPU time (figures in ``docs/benchmarks.rst``).
+WHOLE_SET_BYTES = 1 << 28
 
 
 def _auto_chunk_size(ts):
@@ -822,8 +822,8 @@ def _auto_chunk_size(ts):
 
 
 def _whole_set_bytes(n_trials, n_points):
-    """Bytes of the whole set's residual curves at both speeds (the default path's main arrays)."""
-    return 2 * n_trials * int(n_points) * 3 * 8
+    """Bytes of the whole set's residual curves (the whole-set path's largest array)."""
+    return n_trials * int(n_points) * 3 * 8
 
 
 class _ChunkCurves:
@@ -1279,18 +1279,18 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
         the table (about 25 per trial: the per-trial distances that
         :meth:`ErrorTable.preferred_model` resamples) and each chunk's arrays
         (about 100 bytes per frame of the chunk).  The trade-off: the
-        empirical-speed residuals are computed twice (about 1.2 times the
-        arithmetic of the whole-set path), against holding the residual
-        curves of the whole set at both speeds (``48 n_points`` bytes per
-        trial, 2400 at 50 points, and several times that in the whole-set
-        path's other arrays).  ``"auto"`` takes chunks of about 2^18 frames
+        empirical-speed residuals are computed twice (about 1.1 times the
+        CPU time of the whole-set path), against holding the residual curves
+        of the whole set (``24 n_points`` bytes per trial, 1200 at 50 points,
+        and about 1.4 times that again in the whole-set path's other
+        arrays).  ``"auto"`` takes chunks of about 2^18 frames
         (some 5000 trials of 50 frames, 25 MB of arrays): smaller chunks add
         per-chunk costs, larger ones only memory.  The figures and the
         per-trial distances are the whole-set path's to the bit, for any
         chunk size and ``n_jobs`` (the curves are computed by the same
         blocks, and every sum goes on chunk by chunk in trial order).  The
         default (None) holds the whole set's curves when they take at most
-        :data:`WHOLE_SET_BYTES` (1 GiB: about 450 000 trials at 50 points)
+        :data:`WHOLE_SET_BYTES` (256 MiB: about 220 000 trials at 50 points)
         and runs by chunks of ``"auto"`` above it.
     predicted_speed : {None, "average", "model"}, optional
         Add end-to-end rows (needs a TrajectorySet): every model row's

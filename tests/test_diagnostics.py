@@ -1109,15 +1109,15 @@ def test_streamed_table_is_the_whole_set_table_to_the_bit(cv, monkeypatch):
 
 
 def test_default_table_switches_to_chunks_above_the_budget(monkeypatch):
-    # chunk_size=None holds the whole set's curves up to WHOLE_SET_BYTES (both
-    # speeds, n_trials x n_points x 48 bytes), and above it runs by chunks of
+    # chunk_size=None holds the whole set's curves up to WHOLE_SET_BYTES
+    # (n_trials x n_points x 24 bytes), and above it runs by chunks of
     # chunk_size="auto": the same table to the bit
     from orientreg import _errors, _pipeline
 
     monkeypatch.setattr(_pipeline, "BLOCK_FRAMES", 64)
     monkeypatch.setattr(_errors, "CHUNK", 4)
     ts = _scattered_set(40, 4, seed=5)
-    assert dg._whole_set_bytes(40, 20) == 40 * 20 * 48
+    assert dg._whole_set_bytes(40, 20) == 40 * 20 * 24
     calls = []
     streamed = dg._streamed_table
 
@@ -1128,7 +1128,7 @@ def test_default_table_switches_to_chunks_above_the_budget(monkeypatch):
     monkeypatch.setattr(dg, "_streamed_table", spy)
     ref = dg.error_table(ts, n_points=20, cv="subject")
     assert calls == []
-    monkeypatch.setattr(dg, "WHOLE_SET_BYTES", 40 * 20 * 48 - 1)
+    monkeypatch.setattr(dg, "WHOLE_SET_BYTES", 40 * 20 * 24 - 1)
     monkeypatch.setattr(dg, "AUTO_CHUNK_FRAMES", 100)  # several chunks
     tab = dg.error_table(ts, n_points=20, cv="subject")
     assert calls == [dg._auto_chunk_size(ts)] and calls[0] < 40
