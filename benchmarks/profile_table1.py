@@ -9,12 +9,15 @@ own time and by cumulative time.  From the repository root::
     python benchmarks/profile_table1.py --trials 1088 --repeat 20 --pyinstrument
     python benchmarks/profile_table1.py --trials 1088 --repeat 50 --stages
     python benchmarks/profile_table1.py --trials 1088 --repeat 200 --no-profile
+    python benchmarks/profile_table1.py --trials 1088 --repeat 200 --timers
 
 ``--stages`` prints the time per run of each stage of the pipeline instead
 (:data:`STAGES`: the cumulative cProfile time of the functions that make it,
 less the stages nested in it), with its share of the whole.  cProfile's own
 overhead inflates the figures (about a third at 1088 trials); the shares are
-what to read.
+what to read.  ``--timers`` gives the same stages' CPU times from timers
+around the stages' functions only (a few calls per run: no profiler
+overhead).
 
 ``ORIENTREG_ROOT=/path/to/checkout`` profiles another checkout (to compare
 branches).
@@ -92,6 +95,57 @@ def _stage_table(stats, n_runs, total):
     return "\n".join(lines)
 
 
+def _wrap_stages(acc):
+    """Time every stage of :data:`STAGES` with CPU-time wrappers, without a profiler.
+
+    Each function of a stage is replaced (in its module or class, and in
+    every orientreg module that imported it) by a wrapper adding its CPU
+    time, less that of the wrapped calls inside it, to ``acc[stage]``: the
+    stages' own times, as ``--stages`` reads them from cProfile, but with
+    the overhead of a few calls per run instead of one per function call.
+    """
+    import functools
+    import importlib
+    import inspect
+
+    stack = []
+
+    def timed(f, name):
+        @functools.wraps(f)
+        def w(*args, **kw):
+            c0 = time.process_time()
+            stack.append(0.0)
+            try:
+                return f(*args, **kw)
+            finally:
+                dt = time.process_time() - c0
+                acc[name] = acc.get(name, 0.0) + dt - stack.pop()
+                if stack:
+                    stack[-1] += dt
+        return w
+
+    mods = {m: importlib.import_module(f"orientreg.{m}") for m in
+            ("trajectory", "_pipeline", "_errors", "bezier", "diagnostics", "residuals")}
+    for name, funcs, _ in STAGES:
+        for file, func in funcs:
+            mod = mods[file[:-3]]
+            func, _, cls = func.partition("@")
+            owners = [getattr(mod, cls)] if cls else (
+                [mod] if func in vars(mod) else
+                [c for _, c in inspect.getmembers(mod, inspect.isclass)
+                 if c.__module__ == mod.__name__ and func in vars(c)])
+            for owner in owners:
+                raw = vars(owner)[func]
+                if isinstance(raw, classmethod):
+                    setattr(owner, func, classmethod(timed(raw.__func__, name)))
+                    continue
+                w = timed(raw, name)
+                setattr(owner, func, w)
+                for m in mods.values():  # the modules that imported it by name
+                    if m is not owner and getattr(m, func, None) is raw:
+                        setattr(m, func, w)
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--trials", type=int, default=100000)
@@ -100,25 +154,47 @@ def main(argv=None):
     p.add_argument("--top", type=int, default=25)
     p.add_argument("--pyinstrument", action="store_true", help="call tree with pyinstrument")
     p.add_argument("--stages", action="store_true", help="time per stage (see STAGES)")
+    p.add_argument("--timers", action="store_true",
+                   help="CPU time per stage (as --stages) from timers around the stages' "
+                        "functions instead of cProfile: no profiler overhead")
     p.add_argument("--no-profile", action="store_true",
                    help="only run --repeat times (for a whole-process timer) and print the "
                         "median CPU time of a run")
     a = p.parse_args(argv)
-    from orientreg.diagnostics import error_table
-    from orientreg.trajectory import TrajectorySet
+    acc = {}
+    if a.timers:  # before the names are imported below
+        _wrap_stages(acc)
+    import orientreg.diagnostics as diagnostics
+    import orientreg.trajectory as trajectory
     from study import make_study
 
     frame, trials = make_study(a.trials)
 
     def run():
-        ts = TrajectorySet.from_frame(frame, trials=trials)
-        return error_table(ts, cv=a.cv)
+        ts = trajectory.TrajectorySet.from_frame(frame, trials=trials)
+        return diagnostics.error_table(ts, cv=a.cv)
 
     run()
     c0, t0 = time.process_time(), time.perf_counter()
     run()
     print(f"{a.trials} trials, {len(frame)} frames: one run {time.perf_counter() - t0:.3f} s "
           f"(cpu {time.process_time() - c0:.3f} s), load average {os.getloadavg()[0]:.2f}")
+    if a.timers:
+        acc.clear()
+        c0 = time.process_time()
+        for _ in range(a.repeat):
+            run()
+        total = time.process_time() - c0
+        lines = [f"{'stage':45s} {'ms/run':>8s} {'share':>6s}"]
+        for name, _, _ in STAGES:
+            v = acc.get(name, 0.0)
+            lines.append(f"{name:45s} {1e3 * v / a.repeat:8.2f} {v / total:6.1%}")
+        rest = total - sum(acc.values())
+        lines.append(f"{'other (Python, pandas glue)':45s} {1e3 * rest / a.repeat:8.2f} "
+                     f"{rest / total:6.1%}")
+        lines.append(f"{'whole run (CPU, timers only)':45s} {1e3 * total / a.repeat:8.2f}")
+        print("\n".join(lines))
+        return
     if a.no_profile:
         cpu = []
         for _ in range(a.repeat):
