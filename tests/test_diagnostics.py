@@ -1081,3 +1081,93 @@ def test_rule_on_a_streamed_table_equals_the_whole_set_table():
                                b.candidates[["error", "diff", "se"]].to_numpy(), atol=1e-12)
     with pytest.raises(ValueError, match="per-trial errors"):
         dg.ErrorTable(whole.in_sample).preferred_model()
+
+
+@pytest.mark.parametrize("cv", [None, "subject", 3])
+def test_streamed_table_is_the_whole_set_table_to_the_bit(cv, monkeypatch):
+    # with blocks of 64 frames the set spans many of the residual pass's blocks,
+    # so that chunks start inside them (and chunks are rounded up to whole
+    # blocks of the distance pass: 4 trials here): the speed profiles (whose rounding
+    # depends on the block) are still the whole set's, and the sums go on chunk
+    # by chunk in trial order, so every figure and every distance is the
+    # whole-set path's to the bit, for any chunk size and number of threads
+    from orientreg import _errors, _pipeline
+
+    monkeypatch.setattr(_pipeline, "BLOCK_FRAMES", 64)
+    monkeypatch.setattr(_errors, "CHUNK", 4)  # chunks are whole blocks of the distance pass
+    ts = _scattered_set(40, 4, seed=11, odd_cell=True)
+    ref = dg.error_table(ts, cv=cv)
+    for chunk, n_jobs in ((1, 1), (7, 1), (16, 2), (40, 1), (9, 3), (5, 2)):
+        tab = dg.error_table(_scattered_set(40, 4, seed=11, odd_cell=True), cv=cv,
+                             chunk_size=chunk, n_jobs=n_jobs)  # a fresh set: nothing cached
+        pd.testing.assert_frame_equal(tab.frame, ref.frame, check_exact=True)
+        pd.testing.assert_frame_equal(tab.cv_frame, ref.cv_frame, check_exact=True)
+        pd.testing.assert_frame_equal(tab.distances, ref.distances, check_exact=True)
+        if cv is not None:
+            pd.testing.assert_frame_equal(tab.cv_distances, ref.cv_distances, check_exact=True)
+        assert tab.notes == ref.notes
+
+
+def test_default_table_switches_to_chunks_above_the_budget(monkeypatch):
+    # chunk_size=None holds the whole set's curves up to WHOLE_SET_BYTES
+    # (n_trials x n_points x 24 bytes), and above it runs by chunks of
+    # chunk_size="auto": the same table to the bit
+    from orientreg import _errors, _pipeline
+
+    monkeypatch.setattr(_pipeline, "BLOCK_FRAMES", 64)
+    monkeypatch.setattr(_errors, "CHUNK", 4)
+    ts = _scattered_set(40, 4, seed=5)
+    assert dg._whole_set_bytes(40, 20) == 40 * 20 * 24
+    calls = []
+    streamed = dg._streamed_table
+
+    def spy(*args, **kwargs):
+        calls.append(args[7])  # the chunk size
+        return streamed(*args, **kwargs)
+
+    monkeypatch.setattr(dg, "_streamed_table", spy)
+    ref = dg.error_table(ts, n_points=20, cv="subject")
+    assert calls == []
+    monkeypatch.setattr(dg, "WHOLE_SET_BYTES", 40 * 20 * 24 - 1)
+    monkeypatch.setattr(dg, "AUTO_CHUNK_FRAMES", 100)  # several chunks
+    tab = dg.error_table(ts, n_points=20, cv="subject")
+    assert calls == [dg._auto_chunk_size(ts)] and calls[0] < 40
+    pd.testing.assert_frame_equal(tab.frame, ref.frame, check_exact=True)
+    pd.testing.assert_frame_equal(tab.cv_frame, ref.cv_frame, check_exact=True)
+    pd.testing.assert_frame_equal(tab.distances, ref.distances, check_exact=True)
+    pd.testing.assert_frame_equal(tab.cv_distances, ref.cv_distances, check_exact=True)
+    with pytest.raises(ValueError, match="n_points"):
+        dg.error_table(ts, n_points=2)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(0, 10, allow_nan=False), min_size=1, max_size=40))
+def test_median_of_equals_numpy_median(values):
+    # the table's medians (distances: finite), ties and repeated values included
+    x = np.asarray(values + values[: len(values) // 3])
+    assert _errors.median_of(x) == float(np.median(x))
+    assert _errors.median_of(x[:1]) == float(x[0])
+
+
+@pytest.mark.parametrize("size", [7, 50, 10**6])  # by counting, and by pd.factorize
+def test_sorted_codes_equals_factorize(size):
+    x = np.random.default_rng(size).integers(0, 7, 200) * (size // 7)
+    codes, values = _errors.sorted_codes(x, size)
+    c, v = pd.factorize(x, sort=True)
+    np.testing.assert_array_equal(codes, c)
+    np.testing.assert_array_equal(values, v)
+    assert codes.dtype == np.intp
+
+
+@pytest.mark.parametrize("levels", [pd.Index(["b", "a", "c"]), pd.Index([3, 1, 2]),
+                                    pd.Index(["x", 1, None], dtype=object),
+                                    pd.Index(pd.to_datetime(["2020", "2021", "2022"]))])
+def test_label_series_equals_object_array_series(levels):
+    codes = np.array([2, 0, 0, 1, 2])
+    got = _errors.label_series(levels, codes, name="subject", index=list("pqrst"))
+    want = pd.Series(np.asarray(levels)[codes], name="subject", index=list("pqrst"))
+    pd.testing.assert_series_equal(got, want)
+    # a name index made once: callers get their own Index object
+    a, b = _errors.names_index(["u", "v"], "Model"), _errors.names_index(["u", "v"], "Model")
+    a.name = "changed"
+    assert b.name == "Model" and _errors.names_index(("u", "v"), "Model").name == "Model"
