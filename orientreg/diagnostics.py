@@ -1275,10 +1275,12 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
         by chunks of ``chunk_size`` trials (rounded up to a multiple of 256,
         the distance pass's block), in two passes over the frames (the plan
         of the dask path): the residual curves are never held for the whole
-        set, so the memory beyond the set is one float per trial and cell of
-        the table (about 25 per trial: the per-trial distances that
-        :meth:`ErrorTable.preferred_model` resamples) and each chunk's arrays
-        (about 100 bytes per frame of the chunk).  The trade-off: the
+        set, so the memory beyond the set is about 660 bytes per trial at the
+        peak (the grouping codes, the predictions of every group and fold,
+        and one float per trial and cell of the table: the per-trial
+        distances that :meth:`ErrorTable.preferred_model` resamples, 22 with
+        ``cv="subject"``) and each chunk's arrays (about 100 bytes per frame
+        of the chunk).  The trade-off: the
         empirical-speed residuals are computed twice (about 1.1 times the
         CPU time of the whole-set path), against holding the residual curves
         of the whole set (``24 n_points`` bytes per trial, 1200 at 50 points,
