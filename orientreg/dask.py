@@ -53,6 +53,9 @@ measurement: the measured figures are in ``docs/benchmarks.rst``):
   ``summary()`` makes one more pass (four floats per trial, its curve errors).
 """
 
+import ctypes
+import ctypes.util
+
 import numpy as np
 import pandas as pd
 
@@ -175,14 +178,45 @@ def _scan(part, trial, lift):
     part = _as_long(part, trial)
     if part[trial].isna().any():
         raise ValueError(f"column {trial!r} has missing trial ids")
+    col = pd.Index(part[trial])
+    extra = [c for c in part.columns if c not in (trial, lift[0], *lift[1])] if lift else []
+    if col.is_monotonic_increasing:  # rows by trial (as written): no hash or sort
+        tr = col.to_numpy()
+        starts = np.flatnonzero(np.r_[True, tr[1:] != tr[:-1]]) if len(tr) else \
+            np.zeros(0, dtype=np.intp)
+        ids = col[starts].rename(trial)
+        if not lift or not len(part):
+            return ids, None
+        return ids, _lift_sorted(part, extra, starts, ids)
     ids = pd.Index(pd.unique(part[trial]), name=trial).sort_values()
     if not lift or not len(part):
         return ids, None
-    extra = [c for c in part.columns if c not in (trial, lift[0], *lift[1])]
+    return ids, _lift_grouped(part, trial, extra)
+
+
+def _lift_grouped(part, trial, extra):
+    """The columns of ``extra`` constant within every trial, one row per trial (sorted)."""
     groups = part.groupby(trial, sort=True)[extra]
     constant = (groups.nunique(dropna=False) <= 1).all(axis=0)
-    table = groups.first()[[c for c in extra if constant[c]]]
-    return ids, table
+    return groups.first()[[c for c in extra if constant[c]]]
+
+
+def _lift_sorted(part, extra, starts, ids):
+    """:func:`_lift_grouped` of a partition whose rows are sorted by trial: a column
+    is constant when each row equals the one before it within its trial (equal
+    factorized codes: missing values equal one another, as ``nunique(dropna=False)``
+    counts them); the first row of each trial gives the value."""
+    inner = np.ones(len(part), dtype=bool)
+    inner[starts] = False
+    inner = inner[1:]  # row i + 1 continues the trial of row i
+    keep = []
+    for c in extra:
+        codes = pd.factorize(part[c], use_na_sentinel=True)[0]
+        if np.array_equal(codes[1:][inner], codes[:-1][inner]):
+            keep.append(c)
+    table = part[keep].iloc[starts]
+    table.index = ids
+    return table
 
 
 def _part_set(part, table, spec):
@@ -399,10 +433,12 @@ def _merge_keys(*parts):
     return out
 
 
-def _fine_summary(root, fams, n_g):
+def _fine_summary(root, fams, counts, names):
     """What the client needs of the cells: those spanning partitions (keys, counts,
     first partition), the levels of each fold family with every trial in one fold
-    (``lost``), and the number of replicate pairs."""
+    (``lost``), and the number of replicate pairs (``counts``: the counts by level
+    of each grouping ``names``)."""
+    n_g = dict(zip(names, counts))
     out = {}
     for name, (u, c, first, n_parts) in root.items():
         split = n_parts > 1
@@ -427,7 +463,42 @@ def _request_rows(codes, how, split):
     return keys[rows], rows
 
 
-def _pass_sums(part, table, spec, n_points, degrees, codes, shared):
+def _trim_heap():
+    """Hand the heap's free memory back to the system (glibc's ``malloc_trim``; elsewhere nothing).
+
+    Called after each partition's pass on the workers: with glibc's dynamic
+    thresholds (see the module's notes on ``MALLOC_TRIM_THRESHOLD_``) the
+    passes' numpy temporaries come from the heap, whose freed memory would
+    otherwise stay resident between and around the persisted blocks.
+    """
+    global _MALLOC_TRIM
+    if _MALLOC_TRIM is None:
+        try:
+            _MALLOC_TRIM = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").malloc_trim
+        except (OSError, AttributeError):  # pragma: no cover - not glibc
+            _MALLOC_TRIM = False
+    if _MALLOC_TRIM:
+        _MALLOC_TRIM(0)
+
+
+_MALLOC_TRIM = None
+
+
+def _pass_sums(*args):
+    """:func:`_sums_of_part`, then the freed memory returned (:func:`_trim_heap`)."""
+    out = _sums_of_part(*args)
+    _trim_heap()
+    return out
+
+
+def _pass_distances(*args):
+    """:func:`_distances_of_part`, then the freed memory returned (:func:`_trim_heap`)."""
+    out = _distances_of_part(*args)
+    _trim_heap()
+    return out
+
+
+def _sums_of_part(part, table, spec, n_points, degrees, codes, shared):
     """Speed-profile sums and group sums of the curves ``Z`` and control points ``Y``."""
     requests, split = shared
     ts = _part_set(part, table, spec)
@@ -493,7 +564,7 @@ def _resolve(spec, codes, P, Y):
     return _errors.Prediction(values[u], inv.ravel().astype(np.intp), curves=kind == "curves")
 
 
-def _pass_distances(part, table, spec, n_points, degrees, avg, codes, shared, part_index):
+def _distances_of_part(part, table, spec, n_points, degrees, avg, codes, shared, part_index):
     """Distances of every trial to each prediction, shape (n_trials, n_preds + 2), and
     the series of the medians: ``(column, codes, offset)`` per series (``_series``)."""
     preds, layout, (w_fam, w_keys, w_counts, w_first, w_sums) = shared
@@ -612,8 +683,7 @@ class _PartLayout:
         F = None if self.folds is None else len(self.folds.names)
         if F is not None:
             sizes.append(("fold", F))
-        counts = _tree([dask.delayed(_group_counts)(c, sizes) for c in self.codes], _sum).compute()
-        self.group_counts = {name: c for (name, _), c in zip(sizes, counts)}
+        counts = _tree([dask.delayed(_group_counts)(c, sizes) for c in self.codes], _sum)
         # cells: replicate pairs (subject, task); (group, fold) out of sample
         self.fams = {"W": ("subject", "task", J)}
         if F is not None:
@@ -621,7 +691,10 @@ class _PartLayout:
                 self.fams[g] = (g, "fold", F)
         root = _tree([dask.delayed(_fine_keys)(c, self.fams, q) for q, c in enumerate(self.codes)],
                      _merge_keys)
-        self.cells = dask.delayed(_fine_summary)(root, self.fams, self.group_counts).compute()
+        names = [name for name, _ in sizes]
+        counts, self.cells = dask.compute(  # one round trip for both
+            counts, dask.delayed(_fine_summary)(root, self.fams, counts, names))
+        self.group_counts = dict(zip(names, counts))
         self.n_pair_cells = self.cells["W"]["pairs"]
         self.zero = "zero"
         self.split = {name: (e["split"][0], self.fams[name]) for name, e in self.cells.items()}
@@ -809,8 +882,9 @@ def _exact_medians(blocks, requests, n_series):
         h = run(_select_hist, _sum, S, levels, base, scale)
         cum = np.cumsum(h, axis=1)
         r = k - below[:, None]  # ranks among the candidates
-        b_lo = np.array([np.searchsorted(c, rr, side="right") for c, rr in zip(cum, r[:, 0])])
-        b_hi = np.array([np.searchsorted(c, rr, side="right") for c, rr in zip(cum, r[:, 1])])
+        # per series, searchsorted(cum, rank, side="right"): the bins of the two ranks
+        b_lo = (cum <= r[:, :1]).sum(axis=1)
+        b_hi = (cum <= r[:, 1:]).sum(axis=1)
         b_lo = np.where(live, np.minimum(b_lo, _MEDIAN_BINS - 1), 0)
         b_hi = np.where(live, np.minimum(b_hi, _MEDIAN_BINS - 1), _MEDIAN_BINS - 1)
         rows = np.arange(S)
