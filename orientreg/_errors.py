@@ -132,6 +132,9 @@ class Prediction:
             values.transpose(2, 1, 0))
         # the zero curve (the slerp itself): the difference is the curve
         self._zero = curves and index is not None and not np.any(values)
+        # one value for every trial (the in-sample Null rows): no take, and a
+        # block's difference is a broadcast subtraction of one curve
+        self._single = index is not None and len(values) == 1
 
     def block(self, a, b, bases, Zb, out):
         """``Z - prediction`` for trials ``a:b`` by component, (3, n_points, b - a).
@@ -143,6 +146,11 @@ class Prediction:
         """
         if self._zero:
             return Zb
+        if self._single:
+            V = self._by_coord  # (3, k or n_points, 1)
+            if not self.curves:
+                V = np.matmul(bases[V.shape[1]], V)
+            return np.subtract(Zb, V, out=out)
         if self.index is None:
             V = self.values[a:b].transpose(2, 1, 0)
         else:

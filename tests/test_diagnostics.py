@@ -1171,3 +1171,30 @@ def test_label_series_equals_object_array_series(levels):
     a, b = _errors.names_index(["u", "v"], "Model"), _errors.names_index(["u", "v"], "Model")
     a.name = "changed"
     assert b.name == "Model" and _errors.names_index(("u", "v"), "Model").name == "Model"
+
+
+@pytest.mark.parametrize("start", [0, 37])
+def test_distances_equal_plain_loop(start):
+    # every kind of prediction the table measures: per-trial control points,
+    # group control points and curves (many groups, one group), the zero curve;
+    # 300 trials: two blocks of _errors.CHUNK, the second shorter
+    rng = np.random.default_rng(start)
+    n, m, G = 300, 11, 7
+    t = np.linspace(0.0, 1.0, m)
+    Z = rng.normal(size=(n, m, 3))
+    idx = rng.integers(0, G, start + n)
+    preds = [_errors.Prediction(rng.normal(size=(start + n, 2, 3))),
+             _errors.Prediction(rng.normal(size=(G, 3, 3)), idx),
+             _errors.Prediction(rng.normal(size=(1, 1, 3)), np.zeros(start + n, np.intp)),
+             _errors.Prediction(rng.normal(size=(1, 3, 3)), np.zeros(start + n, np.intp)),
+             _errors.Prediction(rng.normal(size=(G, m, 3)), idx, curves=True),
+             _errors.Prediction(rng.normal(size=(1, m, 3)), np.zeros(start + n, np.intp),
+                                curves=True),
+             _errors.origin(np.empty((start + n, m, 3)))]
+    got = _errors.distances(Z, t, preds, start)
+    for p, d in zip(preds, got):
+        for i in range(n):
+            v = p.values[i + start if p.index is None else p.index[i + start]]
+            curve = v if p.curves else bernstein(t, len(v) + 1)[:, 1:-1] @ v
+            want = np.linalg.norm(Z[i] - curve, axis=1).max()
+            assert abs(d[i] - want) <= 1e-14 * want
