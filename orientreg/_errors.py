@@ -126,7 +126,7 @@ class Prediction:
     def __init__(self, values, index=None, curves=False):
         self.values, self.index, self.curves = values, index, curves
         # group values by coordinate, point and group, (3, k or n_points, G):
-        # a block's values are then a take along the last axis (per-trial
+        # a block's values are then a gather along the last axis (per-trial
         # values are not copied: a block is a transposed slice)
         self._by_coord = None if index is None else np.ascontiguousarray(
             values.transpose(2, 1, 0))
@@ -154,7 +154,11 @@ class Prediction:
         if self.index is None:
             V = self.values[a:b].transpose(2, 1, 0)
         else:
-            V = np.take(self._by_coord, self.index[a:b], axis=2)
+            V = self._by_coord
+            if self.curves:  # indexing (3 n_points, G) rows: faster than np.take then
+                V = V.reshape(-1, V.shape[2])[:, self.index[a:b]].reshape(3, V.shape[1], b - a)
+            else:
+                V = np.take(V, self.index[a:b], axis=2)
         if not self.curves:
             V = np.matmul(bases[V.shape[1]], V, out=out)
         return np.subtract(Zb, V, out=out)
