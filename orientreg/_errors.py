@@ -126,12 +126,15 @@ class Prediction:
     def __init__(self, values, index=None, curves=False):
         self.values, self.index, self.curves = values, index, curves
         # group values by coordinate, point and group, (3, k or n_points, G):
-        # a block's values are then a take along the last axis (per-trial
+        # a block's values are then a gather along the last axis (per-trial
         # values are not copied: a block is a transposed slice)
         self._by_coord = None if index is None else np.ascontiguousarray(
             values.transpose(2, 1, 0))
         # the zero curve (the slerp itself): the difference is the curve
         self._zero = curves and index is not None and not np.any(values)
+        # one value for every trial (the in-sample Null rows): no take, and a
+        # block's difference is a broadcast subtraction of one curve
+        self._single = index is not None and len(values) == 1
 
     def block(self, a, b, bases, Zb, out):
         """``Z - prediction`` for trials ``a:b`` by component, (3, n_points, b - a).
@@ -143,10 +146,19 @@ class Prediction:
         """
         if self._zero:
             return Zb
+        if self._single:
+            V = self._by_coord  # (3, k or n_points, 1)
+            if not self.curves:
+                V = np.matmul(bases[V.shape[1]], V)
+            return np.subtract(Zb, V, out=out)
         if self.index is None:
             V = self.values[a:b].transpose(2, 1, 0)
         else:
-            V = np.take(self._by_coord, self.index[a:b], axis=2)
+            V = self._by_coord
+            if self.curves:  # indexing (3 n_points, G) rows: faster than np.take then
+                V = V.reshape(-1, V.shape[2])[:, self.index[a:b]].reshape(3, V.shape[1], b - a)
+            else:
+                V = np.take(V, self.index[a:b], axis=2)
         if not self.curves:
             V = np.matmul(bases[V.shape[1]], V, out=out)
         return np.subtract(Zb, V, out=out)
