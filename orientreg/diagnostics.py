@@ -841,7 +841,7 @@ class _ChunkCurves:
 
     def __init__(self, ts, n_points):
         self.q, self.off, self.m = ts.quat, ts.offsets, int(n_points)
-        self.alpha = ts._cache.get("alpha")  # what the whole-set path would use
+        self.alpha = ts._known_speed_profiles()  # what the whole-set path would use
         self.starts = np.array([k0 for k0, _ in blocks(self.off, _pipeline.BLOCK_FRAMES)]
                                + [len(self.off) - 1])
 

@@ -679,6 +679,10 @@ class TrajectorySet:
             self._cache["alpha"] = speed_profiles(self.quat, self.offsets, chunk_size)
         return self._cache["alpha"]
 
+    def _known_speed_profiles(self):
+        """The cached empirical speed profiles, or None when not computed yet (no work done)."""
+        return self._cache.get("alpha")
+
     def speed_profiles(self):
         """Empirical speed profile of every trial (ragged, shape (n_frames,)).
 
