@@ -18,6 +18,7 @@ import numpy as np
 import pandas as pd
 from scipy import sparse
 
+from orientreg import _numba
 from orientreg._groups import level_codes
 from orientreg._validation import integer
 from orientreg.bezier import bernstein
@@ -163,6 +164,17 @@ class Prediction:
             V = np.matmul(bases[V.shape[1]], V, out=out)
         return np.subtract(Zb, V, out=out)
 
+    def distance(self, Z, start, bases):
+        """The distances of trials ``start, start + 1, ...`` (curves ``Z``) by the compiled
+        engine (:func:`orientreg._numba.distance`); ``bases`` as in :meth:`block`."""
+        n = len(Z)
+        rows = np.arange(start, start + n) if self.index is None else self.index[start:start + n]
+        if self._single and not self.curves:  # one curve for every trial: made once
+            V = np.matmul(bases[self.values.shape[1]], self.values[0])[None]
+            return _numba.distance(Z, rows, V)
+        return _numba.distance(Z, rows, self.values,
+                               None if self.curves else bases[self.values.shape[1]])
+
 
 def origin(Z):
     """The slerp itself: the zero curve for every trial."""
@@ -173,7 +185,7 @@ def zero_codes(n):
     return np.zeros(n, dtype=np.intp)
 
 
-def distances(Z, t, preds, start=0):
+def distances(Z, t, preds, start=0, engine="numpy"):
     """``dist(r_i, prediction_i)`` for every trial and prediction, shape (n,) each.
 
     ``Z`` holds the trials ``start, start + 1, ...`` of the predictions (a
@@ -186,10 +198,14 @@ def distances(Z, t, preds, start=0):
     over the grid is then an elementwise maximum of rows (faster than
     reducing each trial's row of 50 points; figures in ``docs/benchmarks.rst``).  Every operation writes
     into one of three buffers of the block's size, which stay in cache.
+    ``engine="numba"``: one compiled loop over the trials per prediction
+    (:func:`orientreg._numba.distance`), the same distances to rounding.
     """
     n, m = Z.shape[:2]
     bases = {k: np.ascontiguousarray(bernstein(t, k + 1)[:, 1:-1])
              for k in {p.values.shape[1] for p in preds if not p.curves}}
+    if engine == "numba":
+        return [p.distance(Z, start, bases) for p in preds]
     out = [np.empty(n) for _ in preds]
     for a in range(0, n, CHUNK):  # blocks of trials, not trials
         b = min(a + CHUNK, n)
@@ -205,7 +221,7 @@ def distances(Z, t, preds, start=0):
     return [np.sqrt(o) for o in out]
 
 
-def within_distances(Z, s, j):
+def within_distances(Z, s, j, engine="numpy"):
     """Distances of the replicate pairs to their mean; ``s``, ``j`` subject and task codes."""
     cell = s * (j.max() + 1) + j
     order = np.argsort(cell, kind="stable")
@@ -220,7 +236,7 @@ def within_distances(Z, s, j):
     for a in range(0, len(pairs), step):
         # r_1 - (r_1 + r_2)/2 = (r_1 - r_2)/2: the same for both members
         half = 0.5 * (Z[first[a:a + step]] - Z[second[a:a + step]])
-        out[a:a + step] = distances(half, t, [origin(half)])[0]
+        out[a:a + step] = distances(half, t, [origin(half)], engine=engine)[0]
     return out
 
 
@@ -540,10 +556,11 @@ class Cells:
     """The cells of a table: predictions are gathered first, then measured in one pass.
 
     A :class:`NotApplicableError` met while predicting leaves the cell NaN and
-    keeps its message as a note.
+    keeps its message as a note.  ``engine``: that of :func:`distances`.
     """
 
-    def __init__(self, rows, cols):
+    def __init__(self, rows, cols, engine="numpy"):
+        self.engine = engine
         self.rows, self.cols = names_index(rows, "Model"), list(cols)
         self._col_index = names_index(self.cols)
         self._at = ({r: i for i, r in enumerate(rows)}, {c: j for j, c in enumerate(cols)})
@@ -582,7 +599,7 @@ class Cells:
 
     def measure(self, Z, t):
         """Measure every prediction against the curves ``Z`` (n, n_points, 3) on grid ``t``."""
-        self.set_distances(distances(Z, t, self.preds))
+        self.set_distances(distances(Z, t, self.preds, engine=self.engine))
 
     def set_distances(self, dists):
         """The figures from the distances of every trial to each prediction, in order."""

@@ -8,6 +8,7 @@ and ``offsets``), block by block of trials (:data:`BLOCK_FRAMES`).
 
 import numpy as np
 
+from orientreg import _numba
 from orientreg._ragged import blocks, grid_index, interp_ragged
 from orientreg.speed import relative_time, speed_profile
 
@@ -50,7 +51,7 @@ def grid_profiles(alpha, off, n_points, chunk_size=None):
     return out
 
 
-def tangent_block(q, o, alphas, n_points, outs):
+def tangent_block(q, o, alphas, n_points, outs, engine="numpy"):
     """Steps 4-7 for one block of trials: ``q`` (F, 4) in any signs -> (B, n_points, 3).
 
     One pass over the block's frames, component by component, for every
@@ -68,18 +69,14 @@ def tangent_block(q, o, alphas, n_points, outs):
     same values as :func:`slerp_at_speed`, :func:`slerp_residual`,
     :func:`resample` and :func:`tangent_map` in turn, to rounding.  Writes
     the curves of ``alphas[k]`` into ``outs[k]`` (B, n_points, 3).
+    ``engine="numba"``: the same operations compiled, frame by frame
+    (:func:`orientreg._numba.tangent_block`), the same curves to the bit.
     """
-    Q = np.ascontiguousarray(q.T)  # (4, F): contiguous components
+    Q, q0, u, phi = endpoints(q, o)
+    if engine == "numba":
+        _numba.tangent_block(Q, o, q0, u, 0.5 * phi, alphas, n_points, outs)
+        return
     lengths = np.diff(o)
-    q0 = Q[:, o[:-1]]
-    q1 = Q[:, o[1:] - 1]
-    c = (q0 * q1).sum(axis=0)
-    q1 = q1 * np.where(c < 0, -1.0, 1.0)
-    phi = 2.0 * np.arctan2(np.sqrt(((q0 - q1) ** 2).sum(axis=0)),
-                           np.sqrt(((q0 + q1) ** 2).sum(axis=0)))
-    u = q1 - np.abs(c) * q0  # Gram-Schmidt: |u| = sin(phi) to rounding
-    norm = np.sqrt((u * u).sum(axis=0))
-    u /= np.where(norm > 0, norm, 1.0)
     tmp = np.empty(Q.shape[1])
     A = conj_mul([np.repeat(x, lengths) for x in q0], Q, tmp)
     M = conj_mul([np.repeat(x, lengths) for x in u], Q, tmp)
@@ -92,6 +89,27 @@ def tangent_block(q, o, alphas, n_points, outs):
         _cos_sin(alpha, half, cs, sn)
         r = [fma(cs, a, sn, m) for a, m in zip(A, M)]
         (log_on_grid if out.ndim == 3 else max_angle_on_grid)(r, grid, out)
+
+
+def endpoints(q, o):
+    """The slerp of every trial of a block: ``Q`` (4, F), ``q_0``, ``u`` (4, B), ``phi`` (B,).
+
+    ``Q`` the frames by component (contiguous), ``q_0`` each trial's first
+    frame, ``u`` the unit quaternion orthogonal to ``q_0`` in the plane of
+    the sign-aligned last frame (0 when the two are equal), ``phi`` the
+    angle between them (half the rotation).
+    """
+    Q = np.ascontiguousarray(q.T)  # (4, F): contiguous components
+    q0 = Q[:, o[:-1]]
+    q1 = Q[:, o[1:] - 1]
+    c = (q0 * q1).sum(axis=0)
+    q1 = q1 * np.where(c < 0, -1.0, 1.0)
+    phi = 2.0 * np.arctan2(np.sqrt(((q0 - q1) ** 2).sum(axis=0)),
+                           np.sqrt(((q0 + q1) ** 2).sum(axis=0)))
+    u = q1 - np.abs(c) * q0  # Gram-Schmidt: |u| = sin(phi) to rounding
+    norm = np.sqrt((u * u).sum(axis=0))
+    u /= np.where(norm > 0, norm, 1.0)
+    return Q, q0, u, phi
 
 
 def _cos_sin(alpha, half, cs, sn):
@@ -208,7 +226,7 @@ def max_angle_on_grid(r, grid, out):
     out *= 2.0
 
 
-def tangent_curves(q, off, speeds, n_points, chunk_size=None, max_norm=()):
+def tangent_curves(q, off, speeds, n_points, chunk_size=None, max_norm=(), engine="numpy"):
     """Steps 4-7 for validated trials in any signs, block by block, at several speeds.
 
     ``speeds`` is a list of ``(alpha, profile)`` pairs, one of each None:
@@ -219,7 +237,7 @@ def tangent_curves(q, off, speeds, n_points, chunk_size=None, max_norm=()):
     curves (n_trials, n_points, 3), one per speed; for the speeds whose
     positions are in ``max_norm``, each curve's largest norm instead
     (n_trials,): its distance to the zero curve (the slerp's error), without
-    the curves.
+    the curves.  ``engine``: that of :func:`tangent_block` (checked by the caller).
     """
     n_trials = off.size - 1
     outs = [np.empty(n_trials) if k in max_norm else np.empty((n_trials, n_points, 3))
@@ -239,5 +257,5 @@ def tangent_curves(q, off, speeds, n_points, chunk_size=None, max_norm=()):
                 alphas.append(np.interp(t, grid, profile))
             else:
                 alphas.append(alpha[sl])
-        tangent_block(q[sl], o, alphas, n_points, [out[k0:k1] for out in outs])
+        tangent_block(q[sl], o, alphas, n_points, [out[k0:k1] for out in outs], engine)
     return outs

@@ -30,6 +30,7 @@ from scipy import optimize
 from orientreg import compat
 from orientreg._display import SummaryDisplay
 from orientreg._groups import level_codes
+from orientreg._numba import check_engine
 from orientreg._errors import (
     Cells, check_degrees, column_space, cv_folds, dcol, distances, group_mean, group_sum,
     group_mean_values, group_median, label_series, median, names_index, NotApplicableError,
@@ -767,20 +768,20 @@ def _check_models(models, fixed_rows=()):
     return models, row_names
 
 
-def _paper_table(emp, avg, subject, task, degrees, models, cv, seed, alt=None):
+def _paper_table(emp, avg, subject, task, degrees, models, cv, seed, alt=None, engine="numpy"):
     """The table of :func:`error_table`: Table 1's rows, then the ``models`` rows.
 
     Table 1's rows are those of :class:`orientreg._errors.Table1Plan` (the
     plan that the dask path runs too), on the curves in memory.
     ``alt``: optional predicted-speed residuals (see :func:`_predicted_speed_rows`).
     ``avg``: the residuals at the average speed, or only their curves'
-    distances to 0 (n,), or None.
+    distances to 0 (n,), or None.  ``engine``: that of the distance pass.
     """
     Z, t, trials = _residual_curves(emp)
     n = len(Z)
     plan = Table1Plan(trials, subject, task, degrees, Z.shape[1], cv, seed)
     models, row_names = _check_models(models, TABLE1_ROWS)
-    cells = Cells(row_names, plan.cols)
+    cells = Cells(row_names, plan.cols, engine)
     P = fit_degrees(Z, t, plan.degrees)
     data = {"Z": Z, "Y": np.concatenate([P[d].reshape(n, -1) for d in plan.degrees], axis=1)}
     sums = {}  # a sum asked for twice (in sample and out of sample) is made once
@@ -790,7 +791,8 @@ def _paper_table(emp, avg, subject, task, degrees, models, cv, seed, alt=None):
     plan.predict(cells, [sums[src, id(codes), k] for src, codes, k in plan.requests],
                  lambda kind, values, index: Prediction(P[values]) if kind == "own"
                  else Prediction(values, index, curves=kind == "curves"))
-    plan.finish(cells, within_distances(Z, *[c for c, _ in (plan.subject_codes, plan.task_codes)]),
+    plan.finish(cells, within_distances(Z, *[c for c, _ in (plan.subject_codes, plan.task_codes)],
+                                        engine=engine),
                 None if avg is None else (lambda: median(avg, "Slerp")) if isinstance(
                     avg, np.ndarray) else (lambda: slerp_error(avg)))
     alt_rows = {row: ("group", spec) for row, spec in plan.group_rows.items()}
@@ -839,8 +841,8 @@ class _ChunkCurves:
     A speed profile the set has already cached is used as it is.
     """
 
-    def __init__(self, ts, n_points):
-        self.q, self.off, self.m = ts.quat, ts.offsets, int(n_points)
+    def __init__(self, ts, n_points, engine="numpy"):
+        self.q, self.off, self.m, self.engine = ts.quat, ts.offsets, int(n_points), engine
         self.alpha = ts._known_speed_profiles()  # what the whole-set path would use
         self.starts = np.array([k0 for k0, _ in blocks(self.off, _pipeline.BLOCK_FRAMES)]
                                + [len(self.off) - 1])
@@ -867,7 +869,8 @@ class _ChunkCurves:
         alpha = self.profiles(a, b)
         o = off[a:b + 1] - off[a]
         jobs = [(alpha, None)] + ([] if average is None else [(None, average)])
-        return alpha, o, tangent_curves(self.q[off[a]:off[b]], o, jobs, self.m, max_norm=(1,))
+        return alpha, o, tangent_curves(self.q[off[a]:off[b]], o, jobs, self.m, max_norm=(1,),
+                                        engine=self.engine)
 
 
 def _in_order(fn, items, n_jobs):
@@ -915,7 +918,8 @@ def _by_chunk(idx, chunk_size, n_chunks):
     return [order[cuts[c]:cuts[c + 1]] for c in range(n_chunks)]
 
 
-def _streamed_table(ts, subject, task, degrees, n_points, cv, seed, chunk_size, n_jobs=1):
+def _streamed_table(ts, subject, task, degrees, n_points, cv, seed, chunk_size, n_jobs=1,
+                    engine="numpy"):
     """Table 1 of a TrajectorySet by chunks of trials: no whole-set residual curves.
 
     The plan of :func:`_paper_table` (:class:`orientreg._errors.Table1Plan`),
@@ -931,7 +935,8 @@ def _streamed_table(ts, subject, task, degrees, n_points, cv, seed, chunk_size, 
     sum goes on chunk by chunk, in chunk order, from the earlier chunks' sums
     (:func:`_local_sums`), the rows added in the whole-set order.  The
     threads compute curves, fits and distances on numpy arrays only; the
-    sums are taken in this thread, in chunk order.
+    sums are taken in this thread, in chunk order.  ``engine``: that of the
+    residual kernel and the distance pass.
     """
     n, m = len(ts), n_points
     # whole blocks of the distance pass (blocks of _errors.CHUNK trials from the
@@ -942,7 +947,7 @@ def _streamed_table(ts, subject, task, degrees, n_points, cv, seed, chunk_size, 
     t = np.linspace(0.0, 1.0, m)
     ranges = [(a, min(a + chunk_size, n)) for a in range(0, n, chunk_size)]
     shapes = {"Z": (m, 3), "Y": (sum(3 * (d - 1) for d in plan.degrees),)}
-    source = _ChunkCurves(ts, m)
+    source = _ChunkCurves(ts, m, engine)
 
     def fits(Z):  # every degree's control points, side by side (the plan's "Y")
         P = fit_degrees(Z, t, plan.degrees)
@@ -999,10 +1004,11 @@ def _streamed_table(ts, subject, task, degrees, n_points, cv, seed, chunk_size, 
         here = inside_pos[here_by[c]]
         half = 0.5 * (Z[first[here] - a] - Z[second[here] - a])
         mine = mine_by[c]
-        return (distances(Z, t, preds, start=a),
-                distances(Z, t, [Prediction(P[d]) for d in own.values()]),
+        return (distances(Z, t, preds, start=a, engine=engine),
+                distances(Z, t, [Prediction(P[d]) for d in own.values()], engine=engine),
                 d_av,
-                here, distances(half, t, [origin(half)])[0], mine, Z[members[mine] - a])
+                here, distances(half, t, [origin(half)], engine=engine)[0], mine,
+                Z[members[mine] - a])
 
     kept = np.empty((len(members), m, 3))
     D, frames = _distance_buffers(cells, n, ts.trials.index)
@@ -1020,7 +1026,7 @@ def _streamed_table(ts, subject, task, degrees, n_points, cv, seed, chunk_size, 
     preds = None  # the predictions are measured: their memory (per cell) goes
     cells.preds.clear()
     half = 0.5 * (kept[:len(aside)] - kept[len(aside):])
-    d_within[aside] = distances(half, t, [origin(half)])[0]
+    d_within[aside] = distances(half, t, [origin(half)], engine=engine)[0]
     plan.finish(cells, d_within, lambda: median(d_avg, "Slerp"))
     cells.set_distances(D)
     formulas, units = _plan_rule_inputs(plan, cells, subject, task)
@@ -1113,7 +1119,7 @@ def _finish_table(cells, emp, Z, t, trials, P, models, folds, counts, cols, alt=
     tables = cells.tables()
     if alt is not None:
         tables = _predicted_speed_rows(tables, alt, Z, t, trials, P, {**(alt_rows or {}), **rows},
-                                       folds, cols, cells.notes)
+                                       folds, cols, cells.notes, cells.engine)
     formulas = dict(formulas or {})
     formulas.update({k: getattr(v, "formula", v) for k, v in models.items()})
     counts = pd.Series(list(counts.values()), index=names_index(list(counts)))  # = pd.Series(counts)
@@ -1121,7 +1127,8 @@ def _finish_table(cells, emp, Z, t, trials, P, models, folds, counts, cols, alt=
                       **_rule_kwargs(cells, trials, folds, formulas, units))
 
 
-def _predicted_speed_rows(tables, alt, Z, t, trials, P, rows, folds, cols, notes):
+def _predicted_speed_rows(tables, alt, Z, t, trials, P, rows, folds, cols, notes,
+                          engine="numpy"):
     """Append the model rows measured against residuals at a *predicted* speed.
 
     The predictions are those of the paper's rows (control points fitted to
@@ -1138,7 +1145,7 @@ def _predicted_speed_rows(tables, alt, Z, t, trials, P, rows, folds, cols, notes
     for f, Z_alt, which in ((None, alt["in"], 0), (folds, alt.get("cv"), 1)):
         if which == 1 and folds is None:
             continue
-        c = Cells(list(names.values()), cols)
+        c = Cells(list(names.values()), cols, engine)
         target = c.frame if f is None else c.cv_frame
         values, index = group_mean_values(zero_codes(n), 1, Z, f, names["Null Average"])
         c.add_prediction(target, names["Null Average"], "Error",
@@ -1234,7 +1241,7 @@ def _predicted_speed_residuals(ts, emp, avg, predicted_speed, speed_model, cv, s
 
 def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=50,
                 models=None, cv=None, seed=0, chunk_size=None, predicted_speed=None,
-                speed_model="~ 1", progress=False, n_jobs=1):
+                speed_model="~ 1", progress=False, n_jobs=1, engine="numpy"):
     """The paper's Table 1 for a set of trajectories, optionally cross-validated.
 
     Parameters
@@ -1357,6 +1364,7 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
     say = _progress(progress, "error_table")
     say("residual curves")
     n_jobs = integer(n_jobs, "n_jobs", 1, why=" (threads)")
+    engine = check_engine(engine)
     if isinstance(chunk_size, str):
         if chunk_size != "auto":
             raise ValueError(f"chunk_size must be a positive integer, 'auto' or None; "
@@ -1376,7 +1384,8 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
         # a TrajectorySet by chunks of trials: the residual curves are never held whole
         chunk_size = integer(chunk_size, "chunk_size", 1, why=" (trials per chunk) or None")
         say("table by chunks of trials" + ("" if cv is None else f", cross-validated ({cv!r})"))
-        out = _streamed_table(ts, subject, task, degrees, n_points, cv, seed, chunk_size, n_jobs)
+        out = _streamed_table(ts, subject, task, degrees, n_points, cv, seed, chunk_size, n_jobs,
+                              engine)
         say("done")
         return out
     elif hasattr(ts, "_residual_sets"):  # a TrajectorySet: both speeds in one pass
@@ -1388,7 +1397,8 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
         # the average speed's curves serve only the Slerp - Average row (its
         # distances to 0), unless the predicted-speed rows need them
         emp, avg = ts._residual_sets(("empirical", "average"), n_points, chunk_size, beta,
-                                     max_norm=(1,) if predicted_speed is None else ())
+                                     max_norm=(1,) if predicted_speed is None else (),
+                                     engine=engine)
     elif hasattr(ts, "slerp_residuals"):  # anything else that gives residuals
         kw = {} if chunk_size is None else {"chunk_size": chunk_size}
         emp = ts.slerp_residuals(n_points=n_points, speed="empirical", **kw)
@@ -1403,7 +1413,7 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
         alt = _predicted_speed_residuals(ts, emp, avg, predicted_speed, speed_model, cv, seed,
                                          subject, task, n_points, chunk_size)
     say("table" + ("" if cv is None else f", cross-validated ({cv!r})"))
-    out = _paper_table(emp, avg, subject, task, degrees, models, cv, seed, alt=alt)
+    out = _paper_table(emp, avg, subject, task, degrees, models, cv, seed, alt=alt, engine=engine)
     say("done")
     return out
 

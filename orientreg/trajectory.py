@@ -13,6 +13,7 @@ from scipy import special
 
 from orientreg import _quat
 from orientreg.frames import hand_in_arm, trim_reach
+from orientreg._numba import check_engine
 from orientreg._pipeline import grid_profiles, speed_profiles, tangent_curves
 from orientreg.residuals import SlerpResiduals
 from orientreg._ragged import QUAT_COLUMNS, check_offsets, positions, take
@@ -764,7 +765,8 @@ class TrajectorySet:
         given = _given_alpha(speed, self.trials.index, self.n_frames)
         return given, "given", grid_profiles(given, off, n_points, chunk_size)
 
-    def slerp_residuals(self, n_points=50, speed="empirical", chunk_size=None, beta=True):
+    def slerp_residuals(self, n_points=50, speed="empirical", chunk_size=None, beta=True,
+                        engine="numpy"):
         """Slerp-residual curves of every trial in the tangent space (pipeline steps 2-7).
 
         Parameters
@@ -790,6 +792,14 @@ class TrajectorySet:
             it).  False skips the fit (its cost is on the benchmarks page), as
             :func:`~orientreg.error_table` does unless a formula names a
             Beta column.
+        engine : {"numpy", "numba"}, default "numpy"
+            Who computes steps 4-7 (slerp, residual, resampling, log map):
+            numpy, or a compiled loop over each trial's frames (the optional
+            dependency numba: ``pip install "orientreg[numba]"``; an
+            ImportError naming that command when it is missing).  The same
+            curves to the bit, in about half the time of that step; the
+            first call after an install compiles the kernels (a few seconds,
+            then cached on disk).  The speed profiles stay numpy's.
 
         Returns
         -------
@@ -816,9 +826,10 @@ class TrajectorySet:
         >>> sr.tangent.shape, sr.trials.columns.tolist()
         ((1, 3, 3), ['duration', 'n_frames', 'beta_a', 'beta_b'])
         """
-        return self._residual_sets((speed,), n_points, chunk_size, beta)[0]
+        return self._residual_sets((speed,), n_points, chunk_size, beta, engine=engine)[0]
 
-    def _residual_sets(self, speeds, n_points=50, chunk_size=None, beta=True, max_norm=()):
+    def _residual_sets(self, speeds, n_points=50, chunk_size=None, beta=True, max_norm=(),
+                       engine="numpy"):
         """:meth:`slerp_residuals` at each of ``speeds``, from one pass over the frames.
 
         For the speeds whose positions are in ``max_norm``: only each curve's
@@ -827,6 +838,7 @@ class TrajectorySet:
         """
         n_points = check_n_points(n_points)
         chunk_size = check_chunk_size(chunk_size)
+        engine = check_engine(engine)
         off = self.offsets
         # the average profile is the mean of the empirical ones on the grid:
         # an empirical speed, when asked for too, gives it
@@ -837,7 +849,7 @@ class TrajectorySet:
             specs[k] = self._slerp_speed_spec(speeds[k], n_points, chunk_size)
         jobs = [(alpha, grid[0] if alpha is None else None) for alpha, _, grid in specs]
         curves = tangent_curves(self.quat, off, jobs, n_points, chunk_size=chunk_size,
-                                max_norm=max_norm)
+                                max_norm=max_norm, engine=engine)
         trials = self.trials.copy()
         trials["duration"] = self.duration
         trials["n_frames"] = self.n_frames
