@@ -44,7 +44,7 @@ sys.path.insert(0, ROOT)
 sys.path.insert(0, HERE)
 
 
-def _vectorised(frame, trials, cv, chunk_size=None, copy=True, n_jobs=1):
+def _vectorised(frame, trials, cv, chunk_size=None, copy=True, n_jobs=1, engine="numpy"):
     from orientreg.diagnostics import error_table
     from orientreg.trajectory import TrajectorySet
 
@@ -52,7 +52,9 @@ def _vectorised(frame, trials, cv, chunk_size=None, copy=True, n_jobs=1):
     c0, t0 = time.process_time(), time.perf_counter()
     ts = TrajectorySet.from_frame(frame, trials=trials, copy=copy)
     t1 = time.perf_counter()
-    kw = {"n_jobs": n_jobs} if chunk_size is None else {"chunk_size": chunk_size, "n_jobs": n_jobs}
+    kw = {"n_jobs": n_jobs, "engine": engine}
+    if chunk_size is not None:
+        kw["chunk_size"] = chunk_size
     tab = error_table(ts, cv=cv, **kw)
     c2, t2 = time.process_time(), time.perf_counter()
     o2, f2 = os.times(), resource.getrusage(resource.RUSAGE_SELF).ru_minflt
@@ -62,7 +64,7 @@ def _vectorised(frame, trials, cv, chunk_size=None, copy=True, n_jobs=1):
 
 
 def child(n, repeat, loop_max, cv, seed, chunk_size, import_late=False, loop_repeat=1,
-          copy=True, n_jobs=1):
+          copy=True, n_jobs=1, engine="numpy"):
     if not import_late:  # as a user's script: import the package, then load the data
         import orientreg.diagnostics  # noqa: F401
         import orientreg.trajectory  # noqa: F401
@@ -74,10 +76,13 @@ def child(n, repeat, loop_max, cv, seed, chunk_size, import_late=False, loop_rep
     n_frames = len(frame)
     frame_bytes = int(frame.memory_usage(deep=True).sum())
     gc.collect()
-    out = {"trials": n, "frames": n_frames, "frame_bytes": frame_bytes}
+    out = {"trials": n, "frames": n_frames, "frame_bytes": frame_bytes, "engine": engine}
+    if engine != "numpy":  # the compiled kernels loaded (from numba's cache) before timing
+        from orientreg._numba import check_engine
+        check_engine(engine)
     runs = []
     for _ in range(repeat):
-        tab, sec = _vectorised(frame, trials, cv, chunk_size, copy, n_jobs)
+        tab, sec = _vectorised(frame, trials, cv, chunk_size, copy, n_jobs, engine)
         runs.append(sec)
         del tab
         gc.collect()
@@ -90,7 +95,7 @@ def child(n, repeat, loop_max, cv, seed, chunk_size, import_late=False, loop_rep
     out["vectorised_all"] = [r["total"] for r in runs]
     # peak memory of one more run, above the frame already in memory
     tracemalloc.start()
-    tab, _ = _vectorised(frame, trials, cv, chunk_size, copy, n_jobs)
+    tab, _ = _vectorised(frame, trials, cv, chunk_size, copy, n_jobs, engine)
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     out["traced_peak"] = int(peak)
@@ -161,6 +166,9 @@ def main(argv=None):
     p.add_argument("--n-jobs", type=int, default=1,
                    help="pass n_jobs= to error_table (threads over the chunks of a chunked "
                         "table: --chunk-size, or the default above WHOLE_SET_BYTES)")
+    p.add_argument("--engine", default="numpy", choices=["numpy", "numba"],
+                   help="pass engine= to error_table: the numpy code (default) or the "
+                        "optional compiled engine (numba)")
     p.add_argument("--no-copy", action="store_true",
                    help="from_frame(copy=False): the set keeps views of the frame's columns")
     p.add_argument("--loop-repeat", type=int, default=None,
@@ -177,7 +185,7 @@ def main(argv=None):
         rep = a.repeat or (7 if a.child <= 2000 else 3 if a.child <= 200000 else 1)
         loop_rep = a.loop_repeat or (3 if a.child <= 2000 else 1)
         child(a.child, rep, a.loop_max, cv, a.seed, a.chunk_size, a.import_late, loop_rep,
-              not a.no_copy, a.n_jobs)
+              not a.no_copy, a.n_jobs, a.engine)
         return
     results = []
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}; "
@@ -189,7 +197,7 @@ def main(argv=None):
             cmd += ["--repeat", str(a.repeat)]
         if a.chunk_size:
             cmd += ["--chunk-size", str(a.chunk_size)]
-        cmd += ["--n-jobs", str(a.n_jobs)]
+        cmd += ["--n-jobs", str(a.n_jobs), "--engine", a.engine]
         if a.import_late:
             cmd += ["--import-late"]
         if a.no_copy:
@@ -203,7 +211,7 @@ def main(argv=None):
         r = json.loads(res.stdout.strip().splitlines()[-1])
         results.append(r)
         v, lp = r["vectorised"], r["loop"]
-        print(f"\n{r['trials']} trials, {r['frames']} frames (long frame {_fmt_bytes(r['frame_bytes'])})")
+        print(f"\n{r['trials']} trials, {r['frames']} frames, engine {r['engine']} (long frame {_fmt_bytes(r['frame_bytes'])})")
         print(f"  orientreg  {v['total']:8.3f} s  cpu {v['cpu']:7.3f} s  (from_frame {v['from_frame']:.3f} s, "
               f"error_table {v['error_table']:.3f} s; runs {', '.join(f'{x:.3f}' for x in r['vectorised_all'])}; "
               f"cpu user {v['user']:.2f} s, system {v['system']:.2f} s; page faults {v['faults']})")

@@ -10,6 +10,7 @@ own time and by cumulative time.  From the repository root::
     python benchmarks/profile_table1.py --trials 1088 --repeat 50 --stages
     python benchmarks/profile_table1.py --trials 1088 --repeat 200 --no-profile
     python benchmarks/profile_table1.py --trials 1088 --repeat 200 --timers
+    python benchmarks/profile_table1.py --trials 1088 --repeat 200 --timers --engine numba
 
 ``--stages`` prints the time per run of each stage of the pipeline instead
 (:data:`STAGES`: the cumulative cProfile time of the functions that make it,
@@ -157,6 +158,8 @@ def main(argv=None):
     p.add_argument("--timers", action="store_true",
                    help="CPU time per stage (as --stages) from timers around the stages' "
                         "functions instead of cProfile: no profiler overhead")
+    p.add_argument("--engine", default="numpy", choices=["numpy", "numba"],
+                   help="error_table(engine=): the numpy code or the compiled engine")
     p.add_argument("--no-profile", action="store_true",
                    help="only run --repeat times (for a whole-process timer) and print the "
                         "median CPU time of a run")
@@ -172,12 +175,12 @@ def main(argv=None):
 
     def run():
         ts = trajectory.TrajectorySet.from_frame(frame, trials=trials)
-        return diagnostics.error_table(ts, cv=a.cv)
+        return diagnostics.error_table(ts, cv=a.cv, engine=a.engine)
 
     run()
     c0, t0 = time.process_time(), time.perf_counter()
     run()
-    print(f"{a.trials} trials, {len(frame)} frames: one run {time.perf_counter() - t0:.3f} s "
+    print(f"engine {a.engine}; {a.trials} trials, {len(frame)} frames: one run {time.perf_counter() - t0:.3f} s "
           f"(cpu {time.process_time() - c0:.3f} s), load average {os.getloadavg()[0]:.2f}")
     if a.timers:
         acc.clear()

@@ -169,9 +169,6 @@ class Prediction:
         engine (:func:`orientreg._numba.distance`); ``bases`` as in :meth:`block`."""
         n = len(Z)
         rows = np.arange(start, start + n) if self.index is None else self.index[start:start + n]
-        if self._single and not self.curves:  # one curve for every trial: made once
-            V = np.matmul(bases[self.values.shape[1]], self.values[0])[None]
-            return _numba.distance(Z, rows, V)
         return _numba.distance(Z, rows, self.values,
                                None if self.curves else bases[self.values.shape[1]])
 

@@ -69,136 +69,180 @@ def _kernels():
                           f"install it with: {INSTALL}  (or use engine='numpy')") from None
     jit = numba.njit(nogil=True, cache=True)
     return {"residual_grid": jit(_residual_grid), "log_scale": jit(_log_scale),
-            "max_sq_dist": jit(_max_sq_dist)}
+            "profile_arguments": jit(_profile_arguments),
+            "curves_sq_dist": jit(_curves_sq_dist), "points_curves": jit(_points_curves)}
 
 
 # --------------------------------------------------------------------------
 # the residual kernel (steps 4-7): see orientreg._pipeline.tangent_block
 
 
-def tangent_block(Q, o, q0, u, half, alphas, n_points, outs):
+#: Trials per pass of the compiled loops within a block: their temporaries
+#: (about 4 kB a trial and speed) stay in the second-level cache between the
+#: compiled loops and numpy's ``arctan2``.
+TRIALS = 128
+
+
+def tangent_block(q, q0, u, phi, o, speeds, grid, n_points, outs):
     """:func:`orientreg._pipeline.tangent_block` compiled: the same curves to the bit.
 
-    ``Q`` (4, F) the block's frames by component (contiguous), ``o`` its
-    offsets, ``q0``, ``u`` (4, B) each trial's first frame and the unit
-    quaternion orthogonal to it in the plane of its end, ``half`` (B,) half
-    the slerp's angle (all from :func:`orientreg._pipeline.endpoints`).
+    ``q`` (F, 4) the block's frames (any layout), ``q0``, ``u``
+    (4, B) each trial's first frame and the unit quaternion orthogonal to it
+    in the plane of its end, ``phi`` (B,) the angle between the ends (half
+    the rotation), all from :func:`orientreg._pipeline.endpoints`; ``o`` the
+    block's offsets; ``speeds`` the ``(alpha, profile)`` pairs of
+    :func:`orientreg._pipeline.tangent_curves` (a profile on ``grid`` is
+    interpolated to the frames as :func:`numpy.interp` does, in the loop).
+    Writes the curves (or, for an ``outs[k]`` of one dimension, the largest
+    norms) into ``outs``.
     """
     k = _kernels()
-    lengths = np.diff(o)
-    ends = np.ascontiguousarray(np.concatenate([q0, u]).T)  # (B, 8)
-    halves = np.repeat(half, lengths)
-    B = len(lengths)
-    g = np.empty((B, n_points, 3))
-    s = np.empty((B, n_points))
-    w = np.empty((B, n_points))
-    for alpha, out in zip(alphas, outs):
-        t = np.multiply(alpha, halves)
-        np.tan(t, out=t)  # numpy's vectorised tan: the argument of the half-angle formulas
-        k["residual_grid"](Q, o, ends, t, n_points, g, s, w)
-        angle = np.arctan2(s, w, out=w)  # numpy's vectorised arctan2, as the numpy engine
-        if out.ndim == 3:
-            k["log_scale"](g, s, angle, out)
-        else:  # the largest rotation angle at the interior grid points
-            np.maximum.reduce(angle[:, 1:-1], axis=1, out=out)
-            out *= 2.0
+    half = 0.5 * phi
+    ends = np.ascontiguousarray(np.concatenate([q0, u]))  # (8, B)
+    T = np.empty((len(speeds), q.shape[0]))  # the argument of the half-angle formulas
+    for j, (alpha, profile) in enumerate(speeds):
+        if alpha is None:
+            slopes = (profile[1:] - profile[:-1]) / (grid[1:] - grid[:-1])  # as numpy.interp's
+            k["profile_arguments"](o, half, grid, profile, slopes, T[j])
+        else:
+            np.multiply(alpha, np.repeat(half, np.diff(o)), out=T[j])
+    np.tan(T, out=T)  # numpy's vectorised tan: tan(alpha phi / 2), as the numpy engine
+    S, B = len(speeds), len(o) - 1
+    nb = min(B, TRIALS)
+    g = np.empty((S, nb, n_points, 3))
+    s = np.empty((S, nb, n_points))
+    w = np.empty((S, nb, n_points))
+    for b0 in range(0, B, TRIALS):
+        b1 = min(b0 + TRIALS, B)
+        m = b1 - b0
+        k["residual_grid"](q, o[b0:b1 + 1], ends[:, b0:b1], T, n_points, g, s, w)
+        angle = np.arctan2(s[:, :m], w[:, :m], out=w[:, :m])  # numpy's, as the numpy engine
+        for j, out in enumerate(outs):
+            if out.ndim == 3:
+                k["log_scale"](g[j, :m], s[j, :m], angle[j], out[b0:b1])
+            else:  # the largest rotation angle at the interior grid points
+                np.maximum.reduce(angle[j, :, 1:-1], axis=1, out=out[b0:b1])
+                out[b0:b1] *= 2.0
 
 
-def _residual_grid(Q, o, ends, t, n_points, g, s, w):
-    """Residuals of every frame, interpolated onto the grid: ``g`` (B, n, 3), ``s``, ``w`` (B, n).
+def _profile_arguments(o, half, grid, profile, slopes, out):
+    """``out[f] = alpha(t_f) half_i``: the profile on ``grid`` at every frame's relative time.
 
-    Per trial: ``r = cos(a phi) A + sin(a phi) M`` at every frame (``A = q_0^*
-    q``, ``M = u^* q``, the cosine and sine by the half-angle formulas from
-    ``t = tan(a phi / 2)``), then at every grid point the two neighbouring
-    frames sign-aligned and interpolated.  ``g`` gets the vector part times
-    the sign that makes ``w >= 0`` (the first non-zero of x, y, z positive
-    when ``w = 0``), ``s`` its norm, ``w`` the absolute scalar part: the log
-    map is then ``2 arctan2(s, w) / s`` times ``g`` (:func:`_log_scale`).
-    Every operation is the numpy engine's, in its order.
+    ``alpha(t)`` is :func:`numpy.interp`'s (the same operations: the slope
+    of the grid interval holding ``t``, a grid point's own value, the last
+    value at ``t = 1``); ``t_f = f / (N - 1)`` for frame ``f`` of a trial of
+    ``N`` frames, as :func:`orientreg._pipeline.tangent_curves` makes it.
+    """
+    n = grid.shape[0]
+    for i in range(o.shape[0] - 1):
+        N = o[i + 1] - o[i]
+        j = 0
+        for f in range(N):
+            t = f / (N - 1.0)
+            while j < n - 1 and grid[j + 1] <= t:
+                j += 1
+            if j == n - 1 or grid[j] == t:
+                a = profile[j]
+            else:
+                a = slopes[j] * (t - grid[j]) + profile[j]
+            out[o[i] + f] = a * half[i]
+
+
+def _residual_grid(q, o, ends, T, n_points, g, s, w):
+    """Residuals of every frame at every speed, on the grid: ``g`` (S, B, n, 3), ``s``, ``w`` (S, B, n).
+
+    Per trial: ``A = q_0^* q`` and ``M = u^* q`` at every frame, then for
+    each speed (row of ``T``: ``tan(a phi / 2)`` of every frame) ``r = cos(a
+    phi) A + sin(a phi) M`` (the cosine and sine by the half-angle formulas),
+    and at every grid point the two neighbouring frames of ``r``
+    sign-aligned and interpolated.  ``g`` gets the vector part times the
+    sign that makes ``w >= 0`` (the first non-zero of x, y, z positive when
+    ``w = 0``), ``s`` its norm, ``w`` the absolute scalar part: the log map
+    is then ``2 arctan2(s, w) / s`` times ``g`` (:func:`_log_scale`).  Every
+    operation is the numpy engine's, in its order.
     """
     n_trials = o.shape[0] - 1
     n1 = n_points - 1
     longest = 0
     for i in range(n_trials):
         longest = max(longest, o[i + 1] - o[i])
-    r = np.empty((longest, 4))
+    A = np.empty((8, longest))  # A then M, by component
+    frac = np.empty(n1)  # the fractions rem / n1 of grid_index, made once
+    for rem in range(n1):
+        frac[rem] = rem / n1
+    r = np.empty((4, longest))
     for i in range(n_trials):
         a0 = o[i]
         N = o[i + 1] - a0
-        sx, sy, sz, sw = ends[i, 0], ends[i, 1], ends[i, 2], ends[i, 3]
-        ux, uy, uz, uw = ends[i, 4], ends[i, 5], ends[i, 6], ends[i, 7]
+        sx, sy, sz, sw = ends[0, i], ends[1, i], ends[2, i], ends[3, i]
+        ux, uy, uz, uw = ends[4, i], ends[5, i], ends[6, i], ends[7, i]
         for f in range(N):
-            fr = a0 + f
-            qx, qy, qz, qw = Q[0, fr], Q[1, fr], Q[2, fr], Q[3, fr]
+            qx, qy, qz, qw = q[a0 + f, 0], q[a0 + f, 1], q[a0 + f, 2], q[a0 + f, 3]
             # conj(S) * q for S = q_0 and S = u, as _pipeline.conj_mul's chains
-            Ax = sz * qy
-            Ax -= sy * qz
-            Ax += sw * qx
-            Ax -= qw * sx
-            Ay = sx * qz
-            Ay -= sz * qx
-            Ay += sw * qy
-            Ay -= qw * sy
-            Az = sy * qx
-            Az -= sx * qy
-            Az += sw * qz
-            Az -= qw * sz
-            Aw = sw * qw
-            Aw += sx * qx
-            Aw += sy * qy
-            Aw += sz * qz
-            Mx = uz * qy
-            Mx -= uy * qz
-            Mx += uw * qx
-            Mx -= qw * ux
-            My = ux * qz
-            My -= uz * qx
-            My += uw * qy
-            My -= qw * uy
-            Mz = uy * qx
-            Mz -= ux * qy
-            Mz += uw * qz
-            Mz -= qw * uz
-            Mw = uw * qw
-            Mw += ux * qx
-            Mw += uy * qy
-            Mw += uz * qz
-            tt = t[fr]  # _pipeline._cos_sin
-            t2 = tt * tt
-            d = t2 + 1.0
-            cs = (1.0 - t2) / d
-            sn = (tt + tt) / d
-            r[f, 0] = cs * Ax + sn * Mx
-            r[f, 1] = cs * Ay + sn * My
-            r[f, 2] = cs * Az + sn * Mz
-            r[f, 3] = cs * Aw + sn * Mw
-        for k in range(n_points):  # _ragged.grid_index, then _pipeline.on_grid
-            num = k * (N - 1)
-            j = min(num // n1, N - 2)
-            fk = (num - j * n1) / n1
-            f0 = 1.0 - fk
-            dot = r[j, 0] * r[j + 1, 0]
-            dot += r[j, 1] * r[j + 1, 1]
-            dot += r[j, 2] * r[j + 1, 2]
-            dot += r[j, 3] * r[j + 1, 3]
-            fs = math.copysign(fk, dot)
-            gx = r[j, 0] * f0 + r[j + 1, 0] * fs
-            gy = r[j, 1] * f0 + r[j + 1, 1] * fs
-            gz = r[j, 2] * f0 + r[j + 1, 2] * fs
-            gw = r[j, 3] * f0 + r[j + 1, 3] * fs
-            ss = gx * gx
-            ss += gy * gy
-            ss += gz * gz
-            if gw != 0.0:
-                sign = math.copysign(1.0, gw)
-            else:  # half turns: the first non-zero of x, y, z positive
-                first = gx if gx != 0.0 else (gy if gy != 0.0 else gz)
-                sign = -1.0 if first < 0.0 else 1.0
-            g[i, k, 0] = gx * sign
-            g[i, k, 1] = gy * sign
-            g[i, k, 2] = gz * sign
-            s[i, k] = math.sqrt(ss)
-            w[i, k] = abs(gw)
+            for h in range(2):
+                px, py, pz, pw = (sx, sy, sz, sw) if h == 0 else (ux, uy, uz, uw)
+                x = pz * qy
+                x -= py * qz
+                x += pw * qx
+                x -= qw * px
+                y = px * qz
+                y -= pz * qx
+                y += pw * qy
+                y -= qw * py
+                z = py * qx
+                z -= px * qy
+                z += pw * qz
+                z -= qw * pz
+                v = pw * qw
+                v += px * qx
+                v += py * qy
+                v += pz * qz
+                A[4 * h, f] = x
+                A[4 * h + 1, f] = y
+                A[4 * h + 2, f] = z
+                A[4 * h + 3, f] = v
+        for j in range(T.shape[0]):
+            for f in range(N):
+                tt = T[j, a0 + f]  # _pipeline._cos_sin
+                t2 = tt * tt
+                d = t2 + 1.0
+                cs = (1.0 - t2) / d
+                sn = (tt + tt) / d
+                for c in range(4):
+                    r[c, f] = cs * A[c, f] + sn * A[4 + c, f]
+            lo, rem = 0, 0  # grid point k: frame position k (N - 1) / n1 = lo + rem / n1
+            for k in range(n_points):  # _ragged.grid_index, then _pipeline.on_grid
+                if lo > N - 2:  # the last grid point: the last frame, from the one before
+                    lo, fk = N - 2, 1.0
+                else:
+                    fk = frac[rem]
+                f0 = 1.0 - fk
+                dot = r[0, lo] * r[0, lo + 1]
+                dot += r[1, lo] * r[1, lo + 1]
+                dot += r[2, lo] * r[2, lo + 1]
+                dot += r[3, lo] * r[3, lo + 1]
+                fs = math.copysign(fk, dot)
+                gx = r[0, lo] * f0 + r[0, lo + 1] * fs
+                gy = r[1, lo] * f0 + r[1, lo + 1] * fs
+                gz = r[2, lo] * f0 + r[2, lo + 1] * fs
+                gw = r[3, lo] * f0 + r[3, lo + 1] * fs
+                ss = gx * gx
+                ss += gy * gy
+                ss += gz * gz
+                if gw != 0.0:
+                    sign = math.copysign(1.0, gw)
+                else:  # half turns: the first non-zero of x, y, z positive
+                    first = gx if gx != 0.0 else (gy if gy != 0.0 else gz)
+                    sign = -1.0 if first < 0.0 else 1.0
+                g[j, i, k, 0] = gx * sign
+                g[j, i, k, 1] = gy * sign
+                g[j, i, k, 2] = gz * sign
+                s[j, i, k] = math.sqrt(ss)
+                w[j, i, k] = abs(gw)
+                rem += N - 1
+                while rem >= n1:
+                    rem -= n1
+                    lo += 1
 
 
 def _log_scale(g, s, angle, out):
@@ -225,45 +269,68 @@ def distance(Z, rows, values, basis=None):
 
     Trial ``i`` is predicted by ``values[rows[i]]``: curves (G, n_points, 3)
     when ``basis`` is None, else interior control points (G, k, 3) whose
-    curve is ``basis @ values[rows[i]]`` (``basis`` (n_points, k)).
+    curve is ``basis @ values[rows[i]]`` (``basis`` (n_points, k)), made
+    first (:func:`_points_curves`: every group's curve, or with more groups
+    than trials, every trial's; the same numbers either way, so the distances
+    do not depend on how the trials are split).
     """
     k = _kernels()
     Z = np.ascontiguousarray(Z, dtype=float)
-    values = np.ascontiguousarray(values, dtype=float)
-    rows = np.ascontiguousarray(rows, dtype=np.intp)
-    if basis is None:
-        basis, kk = np.zeros((Z.shape[1], 1)), 0
-    else:
-        basis, kk = np.ascontiguousarray(basis, dtype=float), basis.shape[1]
+    rows = np.asarray(rows, dtype=np.intp)
+    if basis is not None:
+        if len(values) > len(Z):  # more groups than trials: the trials' own curves
+            values, rows = values[rows], np.arange(len(Z))
+        values = np.ascontiguousarray(values, dtype=float)
+        basis_t = np.ascontiguousarray(np.asarray(basis, dtype=float).T)  # (k, n_points)
+        curves = np.empty((len(values), basis_t.shape[1], 3))
+        k["points_curves"](values, basis_t, curves)
+        values = curves
     out = np.empty(len(Z))
-    k["max_sq_dist"](Z, rows, values, basis, kk, out)
+    k["curves_sq_dist"](Z, np.ascontiguousarray(rows), np.ascontiguousarray(values, dtype=float),
+                        out)
     return np.sqrt(out, out=out)
 
 
-def _max_sq_dist(Z, rows, values, basis, kk, out):
-    """``out[i] = max_k |Z_ik - V_ik|^2`` (see :func:`distance`; ``kk = 0``: curves)."""
+def _curves_sq_dist(Z, rows, values, out):
+    """``out[i] = max_k |Z_ik - values[rows[i], k]|^2`` (curves (G, n_points, 3))."""
     n, m = Z.shape[0], Z.shape[1]
-    cur = np.empty((m, 3))
     for i in range(n):
         r = rows[i]
-        if kk == 0:
-            for k in range(m):
-                cur[k, 0] = values[r, k, 0]
-                cur[k, 1] = values[r, k, 1]
-                cur[k, 2] = values[r, k, 2]
-        else:
-            for k in range(m):
-                for c in range(3):
-                    v = basis[k, 0] * values[r, 0, c]
-                    for j in range(1, kk):
-                        v += basis[k, j] * values[r, j, c]
-                    cur[k, c] = v
         best = 0.0
         for k in range(m):
-            ex = Z[i, k, 0] - cur[k, 0]
-            ey = Z[i, k, 1] - cur[k, 1]
-            ez = Z[i, k, 2] - cur[k, 2]
+            ex = Z[i, k, 0] - values[r, k, 0]
+            ey = Z[i, k, 1] - values[r, k, 1]
+            ez = Z[i, k, 2] - values[r, k, 2]
             d = ex * ex + ey * ey
             d += ez * ez
             best = max(best, d)
         out[i] = best
+
+
+def _points_curves(values, basis_t, curves):
+    """The curves ``basis_t.T @ values[g]`` of control points (G, k, 3) into (G, n_points, 3).
+
+    By coordinate, one control point at a time (vector operations over the
+    grid), the terms added in the order of the control points.
+    """
+    kk, m = basis_t.shape
+    c = np.empty((3, m))
+    for g in range(values.shape[0]):
+        for j in range(kk):
+            p0, p1, p2 = values[g, j, 0], values[g, j, 1], values[g, j, 2]
+            if j == 0:
+                for k in range(m):
+                    b = basis_t[0, k]
+                    c[0, k] = b * p0
+                    c[1, k] = b * p1
+                    c[2, k] = b * p2
+            else:
+                for k in range(m):
+                    b = basis_t[j, k]
+                    c[0, k] += b * p0
+                    c[1, k] += b * p1
+                    c[2, k] += b * p2
+        for k in range(m):
+            curves[g, k, 0] = c[0, k]
+            curves[g, k, 1] = c[1, k]
+            curves[g, k, 2] = c[2, k]

@@ -18,6 +18,11 @@ from orientreg.speed import relative_time, speed_profile
 #: component arrays are 128 kB) and memory that does not grow with the set.
 BLOCK_FRAMES = 1 << 14
 
+#: Blocks of :func:`tangent_curves` with ``engine="numba"``: the compiled loops
+#: keep one trial's frames in cache whatever the block, so larger blocks only
+#: save the per-block numpy calls (the curves do not depend on the blocks).
+NUMBA_BLOCK_FRAMES = 1 << 17
+
 
 def speed_profiles(q, off, chunk_size=None):
     """Empirical speed profiles of validated trials in any signs, block by block.
@@ -51,7 +56,7 @@ def grid_profiles(alpha, off, n_points, chunk_size=None):
     return out
 
 
-def tangent_block(q, o, alphas, n_points, outs, engine="numpy"):
+def tangent_block(q, o, alphas, n_points, outs):
     """Steps 4-7 for one block of trials: ``q`` (F, 4) in any signs -> (B, n_points, 3).
 
     One pass over the block's frames, component by component, for every
@@ -69,13 +74,9 @@ def tangent_block(q, o, alphas, n_points, outs, engine="numpy"):
     same values as :func:`slerp_at_speed`, :func:`slerp_residual`,
     :func:`resample` and :func:`tangent_map` in turn, to rounding.  Writes
     the curves of ``alphas[k]`` into ``outs[k]`` (B, n_points, 3).
-    ``engine="numba"``: the same operations compiled, frame by frame
-    (:func:`orientreg._numba.tangent_block`), the same curves to the bit.
     """
-    Q, q0, u, phi = endpoints(q, o)
-    if engine == "numba":
-        _numba.tangent_block(Q, o, q0, u, 0.5 * phi, alphas, n_points, outs)
-        return
+    Q = np.ascontiguousarray(q.T)  # (4, F): contiguous components
+    q0, u, phi = endpoints(q, o)
     lengths = np.diff(o)
     tmp = np.empty(Q.shape[1])
     A = conj_mul([np.repeat(x, lengths) for x in q0], Q, tmp)
@@ -92,16 +93,15 @@ def tangent_block(q, o, alphas, n_points, outs, engine="numpy"):
 
 
 def endpoints(q, o):
-    """The slerp of every trial of a block: ``Q`` (4, F), ``q_0``, ``u`` (4, B), ``phi`` (B,).
+    """The slerp of every trial of a block: ``q_0``, ``u`` (4, B) and ``phi`` (B,).
 
-    ``Q`` the frames by component (contiguous), ``q_0`` each trial's first
-    frame, ``u`` the unit quaternion orthogonal to ``q_0`` in the plane of
-    the sign-aligned last frame (0 when the two are equal), ``phi`` the
-    angle between them (half the rotation).
+    ``q_0`` each trial's first frame, ``u`` the unit quaternion orthogonal
+    to ``q_0`` in the plane of the sign-aligned last frame (0 when the two
+    are equal), ``phi`` the angle between them (half the rotation).
     """
-    Q = np.ascontiguousarray(q.T)  # (4, F): contiguous components
-    q0 = Q[:, o[:-1]]
-    q1 = Q[:, o[1:] - 1]
+    # (4, B) C arrays: the sums over the components below add them in order
+    q0 = np.ascontiguousarray(q[o[:-1]].T)
+    q1 = np.ascontiguousarray(q[o[1:] - 1].T)
     c = (q0 * q1).sum(axis=0)
     q1 = q1 * np.where(c < 0, -1.0, 1.0)
     phi = 2.0 * np.arctan2(np.sqrt(((q0 - q1) ** 2).sum(axis=0)),
@@ -109,7 +109,7 @@ def endpoints(q, o):
     u = q1 - np.abs(c) * q0  # Gram-Schmidt: |u| = sin(phi) to rounding
     norm = np.sqrt((u * u).sum(axis=0))
     u /= np.where(norm > 0, norm, 1.0)
-    return Q, q0, u, phi
+    return q0, u, phi
 
 
 def _cos_sin(alpha, half, cs, sn):
@@ -237,15 +237,24 @@ def tangent_curves(q, off, speeds, n_points, chunk_size=None, max_norm=(), engin
     curves (n_trials, n_points, 3), one per speed; for the speeds whose
     positions are in ``max_norm``, each curve's largest norm instead
     (n_trials,): its distance to the zero curve (the slerp's error), without
-    the curves.  ``engine``: that of :func:`tangent_block` (checked by the caller).
+    the curves.  ``engine="numba"`` (checked by the caller): each block by
+    :func:`orientreg._numba.tangent_block`, the same operations compiled
+    (frame by frame, the average profile interpolated in the loop), the same
+    curves to the bit.
     """
     n_trials = off.size - 1
     outs = [np.empty(n_trials) if k in max_norm else np.empty((n_trials, n_points, 3))
             for k in range(len(speeds))]
     grid = np.linspace(0.0, 1.0, n_points)
-    for k0, k1 in blocks(off, BLOCK_FRAMES, chunk_size):  # blocks of thousands of trials
+    size = NUMBA_BLOCK_FRAMES if engine == "numba" else BLOCK_FRAMES
+    for k0, k1 in blocks(off, size, chunk_size):  # blocks of thousands of trials
         sl = slice(off[k0], off[k1])
         o = off[k0:k1 + 1] - off[k0]
+        if engine == "numba":
+            _numba.tangent_block(q[sl], *endpoints(q[sl], o), o,
+                                 [(a if a is None else a[sl], p) for a, p in speeds],
+                                 grid, n_points, [out[k0:k1] for out in outs])
+            continue
         t = None
         alphas = []
         for alpha, profile in speeds:
@@ -257,5 +266,5 @@ def tangent_curves(q, off, speeds, n_points, chunk_size=None, max_norm=(), engin
                 alphas.append(np.interp(t, grid, profile))
             else:
                 alphas.append(alpha[sl])
-        tangent_block(q[sl], o, alphas, n_points, [out[k0:k1] for out in outs], engine)
+        tangent_block(q[sl], o, alphas, n_points, [out[k0:k1] for out in outs])
     return outs

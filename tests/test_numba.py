@@ -155,18 +155,23 @@ def _scattered_set(n, n_subjects, seed):
 
 
 @pytest.mark.parametrize("cv", [None, "subject"])
-def test_table1_with_both_engines(cv):
-    # the whole Table 1 (both speeds, every row, the per-trial distances), held
-    # whole and by chunks on two threads: the numpy engine's to rounding
+def test_table1_with_both_engines(cv, monkeypatch):
+    # the whole Table 1 (both speeds, every row, the per-trial distances): the
+    # numpy engine's to rounding; by chunks on two threads (chunks start inside
+    # the residual pass's blocks), the compiled engine's whole-set table to the bit
     pytest.importorskip("numba")
-    ts = _scattered_set(48, 4, seed=2)
-    ref = orr.error_table(ts, cv=cv)
-    for kw in ({}, {"chunk_size": 20, "n_jobs": 2}):
-        tab = orr.error_table(_scattered_set(48, 4, seed=2), cv=cv, engine="numba", **kw)
-        pd.testing.assert_frame_equal(tab.frame, ref.frame, check_exact=False, rtol=0, atol=1e-14)
-        pd.testing.assert_frame_equal(tab.distances, ref.distances, check_exact=False, rtol=0,
-                                      atol=1e-14)
-        if cv is not None:
-            pd.testing.assert_frame_equal(tab.cv_distances, ref.cv_distances, check_exact=False,
-                                          rtol=0, atol=1e-14)
-        assert tab.notes == ref.notes
+    monkeypatch.setattr(_pipeline, "BLOCK_FRAMES", 64)
+    monkeypatch.setattr(_errors, "CHUNK", 4)
+    ref = orr.error_table(_scattered_set(48, 4, seed=2), cv=cv)
+    tab = orr.error_table(_scattered_set(48, 4, seed=2), cv=cv, engine="numba")
+    frames = ["frame", "distances"] + (["cv_distances"] if cv is not None else [])
+    for name in frames:
+        pd.testing.assert_frame_equal(getattr(tab, name), getattr(ref, name), check_exact=False,
+                                      rtol=0, atol=1e-14)
+    assert tab.notes == ref.notes
+    for chunk, n_jobs in ((20, 2), (7, 1)):
+        streamed = orr.error_table(_scattered_set(48, 4, seed=2), cv=cv, engine="numba",
+                                   chunk_size=chunk, n_jobs=n_jobs)
+        for name in frames:
+            pd.testing.assert_frame_equal(getattr(streamed, name), getattr(tab, name),
+                                          check_exact=True)
