@@ -567,6 +567,64 @@ class ErrorTable(SummaryDisplay):
         self.formulas = dict(formulas or {})
         self.n_params = dict(n_params or {})
 
+    @classmethod
+    def _of_parts(cls, frame, cv_frame, counts, cv, notes, rule, formulas, n_params):
+        """A table from parts just made for it (not copied), its rule frames made on demand.
+
+        ``rule`` is ``(cells, index, folds, units)`` of :func:`_rule_kwargs`:
+        :attr:`distances`, :attr:`cv_distances` and :attr:`units` (pandas
+        objects the table itself does not need: only
+        :meth:`preferred_model` reads them) are built from it at the first
+        access, the same objects the constructor would hold.
+        """
+        out = cls.__new__(cls)
+        out.in_sample, out.cv_frame, out.counts = frame, cv_frame, counts
+        out.cv, out.notes = cv, list(notes)
+        out._rule = rule
+        out.formulas, out.n_params = dict(formulas), dict(n_params)
+        return out
+
+    def _rule_frames(self):
+        """``(distances, cv_distances, units)``, built from the parts at the first call."""
+        rule = self.__dict__.pop("_rule", None)
+        if rule is not None:
+            cells, index, folds, units = rule
+            kw = _rule_kwargs(cells, index, folds, None, units)
+            self._distances, self._cv_distances, self._units = (
+                kw["distances"], kw["cv_distances"], kw["units"])
+        d = self.__dict__
+        return d.get("_distances"), d.get("_cv_distances"), d.get("_units")
+
+    @property
+    def distances(self):
+        """pandas.DataFrame or None: per-trial maximum errors of the in-sample cells."""
+        return self._rule_frames()[0]
+
+    @distances.setter
+    def distances(self, value):
+        self._rule_frames()
+        self._distances = value
+
+    @property
+    def cv_distances(self):
+        """pandas.DataFrame or None: per-trial maximum errors of the out-of-sample cells."""
+        return self._rule_frames()[1]
+
+    @cv_distances.setter
+    def cv_distances(self, value):
+        self._rule_frames()
+        self._cv_distances = value
+
+    @property
+    def units(self):
+        """pandas.Series or None: each trial's held-out unit (or subject)."""
+        return self._rule_frames()[2]
+
+    @units.setter
+    def units(self, value):
+        self._rule_frames()
+        self._units = value
+
     @property
     def frame(self):
         """pandas.DataFrame: in-sample columns, then the ``"<col> CV"`` columns when CV ran."""
@@ -1025,7 +1083,7 @@ def _streamed_table(ts, subject, task, degrees, n_points, cv, seed, chunk_size, 
     cells.set_distances(D)
     formulas, units = _plan_rule_inputs(plan, cells, subject, task)
     return ErrorTable(*cells.tables(), pd.Series(plan.counts), plan.desc, cells.notes,
-                      **_rule_kwargs(cells, ts.trials, plan.folds, formulas, units, frames))
+                      **_rule_kwargs(cells, ts.trials.index, plan.folds, formulas, units, frames))
 
 
 def _distance_buffers(cells, n, index):
@@ -1054,28 +1112,34 @@ def _distance_buffers(cells, n, index):
 
 
 def _plan_rule_inputs(plan, cells, subject, task):
-    """What the selection rule needs of a Table 1 plan's rows: formulas and the subject units."""
+    """What the selection rule needs of a Table 1 plan's rows: formulas and the subject units
+    (as ``(levels, codes)``: the Series is made by :func:`_rule_kwargs`, when needed)."""
     cells.n_params.update({row: len(levels) for row, (_, levels) in plan.group_rows.items()})
     formulas = {"Null": "~ 1"}
     formulas.update({r: f"~ C({k})" for r, k in (("Subject Predictor", subject),
                                                   ("Task Predictor", task)) if isinstance(k, str)})
     s, s_levels = plan.subject_codes
-    return formulas, label_series(s_levels, s, name=s_levels.name)
+    return formulas, (s_levels, s)
 
 
-def _rule_kwargs(cells, trials, folds, formulas, units, frames=None):
+def _rule_kwargs(cells, index, folds, formulas, units, frames=None):
     """The ErrorTable arguments of the selection rule: per-trial errors, units, formulas.
 
-    ``frames``: the distance frames (in and out of sample) if already made
-    (the streamed table writes the distances into them), else
+    ``index`` labels the trials.  ``units``: labels of each trial, or
+    ``(levels, codes)`` (ignored when there are folds: the units are then
+    the folds).  ``frames``: the distance frames (in and out of sample) if
+    already made (the streamed table writes the distances into them), else
     :meth:`Cells.distance_frames`.
     """
     if folds is not None:
-        units = label_series(names_index(folds.names), folds.codes, index=trials.index,
+        units = label_series(names_index(folds.names), folds.codes, index=index,
                              name=folds.desc)
+    elif isinstance(units, tuple):
+        levels, codes = units
+        units = label_series(levels, codes, index=index, name=levels.name)
     elif units is not None:
-        units = pd.Series(np.asarray(units), index=trials.index, name=getattr(units, "name", None))
-    dist, cv_dist = cells.distance_frames(trials.index) if frames is None else frames
+        units = pd.Series(np.asarray(units), index=index, name=getattr(units, "name", None))
+    dist, cv_dist = cells.distance_frames(index) if frames is None else frames
     return dict(distances=dist, cv_distances=cv_dist if folds is not None else None, units=units,
                 formulas=formulas, n_params=cells.n_params)
 
@@ -1109,6 +1173,7 @@ def _finish_table(cells, emp, Z, t, trials, P, models, folds, counts, cols, alt=
             for k, v in models.items()}
     _predict_model_rows(cells, Z, trials, P, rows, folds)
     cells.measure(Z, t)
+    cells.preds.clear()  # measured: the table keeps the cells (see ErrorTable._of_parts), not them
     desc = None if folds is None else folds.desc
     tables = cells.tables()
     if alt is not None:
@@ -1117,8 +1182,9 @@ def _finish_table(cells, emp, Z, t, trials, P, models, folds, counts, cols, alt=
     formulas = dict(formulas or {})
     formulas.update({k: getattr(v, "formula", v) for k, v in models.items()})
     counts = pd.Series(list(counts.values()), index=names_index(list(counts)))  # = pd.Series(counts)
-    return ErrorTable(*tables, counts, desc, cells.notes,
-                      **_rule_kwargs(cells, trials, folds, formulas, units))
+    # the per-trial distances and units as pandas objects only if asked for
+    return ErrorTable._of_parts(*tables, counts, desc, cells.notes,
+                                (cells, trials.index, folds, units), formulas, cells.n_params)
 
 
 def _predicted_speed_rows(tables, alt, Z, t, trials, P, rows, folds, cols, notes):
@@ -1387,8 +1453,11 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
                 or any(isinstance(g, str) and g in beta_cols for g in (subject, task, cv)))
         # the average speed's curves serve only the Slerp - Average row (its
         # distances to 0), unless the predicted-speed rows need them
+        # without formulas the table reads only the set's own columns: its trial
+        # table as it is (no copy with the added columns)
         emp, avg = ts._residual_sets(("empirical", "average"), n_points, chunk_size, beta,
-                                     max_norm=(1,) if predicted_speed is None else ())
+                                     max_norm=(1,) if predicted_speed is None else (),
+                                     table=not (streamable and not beta))
     elif hasattr(ts, "slerp_residuals"):  # anything else that gives residuals
         kw = {} if chunk_size is None else {"chunk_size": chunk_size}
         emp = ts.slerp_residuals(n_points=n_points, speed="empirical", **kw)

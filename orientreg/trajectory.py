@@ -745,7 +745,8 @@ class TrajectorySet:
                 avg = self._cache.get(("average", n_points))
                 if avg is None:  # average_profile, in blocks
                     avg = grid_profiles(alpha, off, n_points, chunk_size).mean(axis=0)
-                return None, "average", np.broadcast_to(avg, (len(self), n_points)).copy()
+                # a read-only view: copied by _residual_sets when a set is made from it
+                return None, "average", np.broadcast_to(avg, (len(self), n_points))
             if speed == "beta":
                 a, b = self._cached_beta_params()
                 n = self.n_frames
@@ -818,12 +819,17 @@ class TrajectorySet:
         """
         return self._residual_sets((speed,), n_points, chunk_size, beta)[0]
 
-    def _residual_sets(self, speeds, n_points=50, chunk_size=None, beta=True, max_norm=()):
+    def _residual_sets(self, speeds, n_points=50, chunk_size=None, beta=True, max_norm=(),
+                       table=True):
         """:meth:`slerp_residuals` at each of ``speeds``, from one pass over the frames.
 
         For the speeds whose positions are in ``max_norm``: only each curve's
         largest norm (n_trials,), the slerp's error at that speed
         (:func:`orientreg._pipeline.tangent_curves`), not a SlerpResiduals.
+        ``table=False`` (for a caller that keeps the sets to itself and needs
+        only the set's own columns: :func:`~orientreg.error_table` without
+        formulas): the sets share the set's trial table itself, without the
+        added columns, and are not checked again (``beta`` is then ignored).
         """
         n_points = check_n_points(n_points)
         chunk_size = check_chunk_size(chunk_size)
@@ -838,6 +844,11 @@ class TrajectorySet:
         jobs = [(alpha, grid[0] if alpha is None else None) for alpha, _, grid in specs]
         curves = tangent_curves(self.quat, off, jobs, n_points, chunk_size=chunk_size,
                                 max_norm=max_norm)
+        grid = np.linspace(0.0, 1.0, n_points)
+        if not table:  # the kernels' own curves on checked data: nothing to check or copy
+            return [tangent if k in max_norm else
+                    SlerpResiduals._of_parts(tangent, grid, self.trials, label, alpha_grid)
+                    for k, (tangent, (_, label, alpha_grid)) in enumerate(zip(curves, specs))]
         trials = self.trials.copy()
         trials["duration"] = self.duration
         trials["n_frames"] = self.n_frames
@@ -847,8 +858,9 @@ class TrajectorySet:
             trials["beta_a"] = a
             trials["beta_b"] = b
         return [tangent if k in max_norm else
-                SlerpResiduals(tangent, t=np.linspace(0.0, 1.0, n_points), trials=trials,
-                               speed=label, alpha=alpha_grid, copy=False)
+                SlerpResiduals(tangent, t=grid, trials=trials, speed=label,
+                               alpha=alpha_grid if alpha_grid.flags.writeable else alpha_grid.copy(),
+                               copy=False)
                 for k, (tangent, (_, label, alpha_grid)) in enumerate(zip(curves, specs))]
 
 
