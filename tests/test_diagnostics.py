@@ -1198,3 +1198,33 @@ def test_distances_equal_plain_loop(start):
             curve = v if p.curves else bernstein(t, len(v) + 1)[:, 1:-1] @ v
             want = np.linalg.norm(Z[i] - curve, axis=1).max()
             assert abs(d[i] - want) <= 1e-14 * want
+
+
+@pytest.mark.parametrize("cv", [None, "subject"])
+def test_table_without_formulas_keeps_its_rule_frames_for_later(cv):
+    # error_table without formulas reads the set's own trial table (no copy with
+    # the added columns) and builds the per-trial distance frames and units only
+    # when they are read: the same table, distances and units as a table that
+    # builds them at once (the streamed one) and as a formula table (which reads
+    # the residual sets' full trial table); the units are pandas' own Series of
+    # the held-out subject (or the subject) of each trial; a pickled table too
+    import pickle
+
+    ts = _scattered_set(40, 4, seed=3)
+    tab = dg.error_table(ts, cv=cv)
+    eager = dg.error_table(ts, cv=cv, chunk_size=40)
+    wide = dg.error_table(ts, cv=cv, models={"one": "~ 1"})
+    again = pickle.loads(pickle.dumps(tab))
+    for other in (eager, again):
+        pd.testing.assert_frame_equal(tab.frame, other.frame, check_exact=True)
+        pd.testing.assert_frame_equal(tab.distances, other.distances, check_exact=True)
+        if cv is not None:
+            pd.testing.assert_frame_equal(tab.cv_distances, other.cv_distances, check_exact=True)
+        pd.testing.assert_series_equal(tab.units, other.units)
+    pd.testing.assert_frame_equal(tab.frame, wide.frame.drop(index="one"), check_exact=True)
+    labels = ts.trials["subject"]
+    want = (labels.astype(str).rename("leave one subject out") if cv else labels)
+    pd.testing.assert_series_equal(tab.units, want, check_index_type=False)
+    assert "duration" not in ts.trials.columns  # the set's table is not changed
+    tab.units = None  # the attributes stay assignable
+    assert tab.units is None and tab.distances is not None
