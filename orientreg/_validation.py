@@ -172,6 +172,9 @@ def align_trials(trials, ids, trial):
     if not table.index.is_unique:
         dup = table.index[table.index.duplicated()].unique()
         raise ValueError(f"trials table repeats trial ids {first_ids(dup)}")
+    if table.index.equals(ids):  # the same ids in the same order: nothing to look up
+        table.index = ids
+        return table
     in_frame = table.index.isin(ids)
     in_table = ids.isin(table.index)
     if not in_table.all() or not in_frame.all():

@@ -198,20 +198,24 @@ class TrajectorySet:
 
     @classmethod
     def _from_parts(cls, quat, time, offsets, trials=None, frame_data=None,
-                    names=("trial", "time", QUAT_COLUMNS), checked=False, copy=True):
+                    names=("trial", "time", QUAT_COLUMNS), checked=False, copy=True,
+                    own_trials=False):
         """A set from its parts: the one construction path besides ``__init__``.
 
         ``names`` (trial, time and quaternion column names) word the
         messages; ``checked=True`` takes parts that are already valid (taken
         from a valid set: the arrays are fresh copies) without validating or
         copying them again; ``copy=False`` keeps ``quat`` and ``time`` themselves
-        when they need no change (see :meth:`from_frame`).
+        when they need no change (see :meth:`from_frame`); ``own_trials=True``
+        keeps ``trials`` itself (checked, not copied): a table just made for
+        the set, shared with no one.
         """
         out = cls.__new__(cls)
-        out._build(quat, time, offsets, trials, frame_data, names, checked, copy)
+        out._build(quat, time, offsets, trials, frame_data, names, checked, copy, own_trials)
         return out
 
-    def _build(self, quat, time, offsets, trials, frame_data, names, checked=False, copy=True):
+    def _build(self, quat, time, offsets, trials, frame_data, names, checked=False, copy=True,
+               own_trials=False):
         if checked:
             self.quat, self.time, self.offsets = _readonly(quat), _readonly(time), _readonly(offsets)
             self.trials, self.frame_data = trials, frame_data
@@ -234,7 +238,7 @@ class TrajectorySet:
         self.quat = _readonly(_validate(quat, time, off, ids, _names[1], _names[2], copy))
         self.time = _readonly(time.copy() if copy else time)
         self.offsets = _readonly(off.copy())
-        self.trials = trials.copy()
+        self.trials = trials if own_trials else trials.copy()
         self.frame_data = None if frame_data is None else frame_data.reset_index(drop=True)
         self._names = (_names[0], _names[1], tuple(_names[2]))
         self._cache = {}
@@ -323,7 +327,7 @@ class TrajectorySet:
             if copy:  # a fresh C-ordered array column by column (faster than the 4 at once)
                 qvals = np.empty((len(frame), 4))
                 for k, c in enumerate(quat):
-                    qvals[:, k] = frame[c].to_numpy(dtype=float, na_value=np.nan)
+                    qvals[:, k] = _float_values(frame[c])
             else:  # the frame's own columns where pandas gives a view of them
                 qvals = frame[list(quat)].to_numpy(dtype=float, na_value=np.nan)
         except (TypeError, ValueError) as err:
@@ -356,9 +360,10 @@ class TrajectorySet:
         frame_data = None
         if per_frame:
             frame_data = frame[per_frame] if order is None else frame[per_frame].iloc[order]
-        # with copy=True, qvals and tvals are fresh arrays already: not copied again
+        # with copy=True, qvals and tvals are fresh arrays already: not copied
+        # again; the table is a new frame (set_index, copy, loc or iloc of the caller's)
         return cls._from_parts(qvals, tvals, off, trials=table, frame_data=frame_data,
-                               names=(trial, time, quat), copy=False)
+                               names=(trial, time, quat), copy=False, own_trials=True)
 
     @classmethod
     def from_markers(cls, markers, trial="trial", time="time",
@@ -885,7 +890,8 @@ def _sort_long(frame, trial, time):
     their differences at 50 million frames).
     """
     tcol = frame[trial]
-    if tcol.isna().any():
+    numpy_int = isinstance(tcol.dtype, np.dtype) and tcol.dtype.kind in "iub"
+    if not numpy_int and tcol.isna().any():  # numpy integers are never missing
         raise ValueError(f"column {trial!r} has missing trial ids")
     tvals = _seconds(frame[time], time)
     fast = _sorted_segments(tcol.to_numpy(), tvals)
@@ -954,13 +960,22 @@ def _seconds(values, name):
         return out
     try:
         if isinstance(values, (pd.Series, pd.Index)):
-            return values.to_numpy(dtype=float, na_value=np.nan)
+            return _float_values(values)
         return np.asarray(values, dtype=float)
     except (TypeError, ValueError) as err:
         raise ValueError(
             f"column {name!r} must be numeric seconds, datetimes or timedeltas; "
             f"got {arr.dtype} ({err})"
         ) from None
+
+
+def _float_values(col):
+    """``col.to_numpy(dtype=float, na_value=np.nan)``: the same values, without a copy of a
+    float64 column (whose missing values are NaN already; possibly a read-only view)."""
+    values = col.to_numpy()
+    if values.dtype == np.float64:
+        return values
+    return col.to_numpy(dtype=float, na_value=np.nan)
 
 
 def _factorize_sorted(col):
