@@ -596,3 +596,38 @@ def test_empty_frame_and_repeated_columns_refused():
         TrajectorySet.from_frame(f, quat=("qx", "qx", "qz", "qw"))
     with pytest.raises(ValueError, match=r"distinct; \['time'\]"):
         TrajectorySet.from_frame(f, trial="time")
+
+
+def test_float_values_is_pandas_to_numpy():
+    # from_frame reads a float64 column without copying it: the same values as
+    # pandas' to_numpy(dtype=float, na_value=nan) for every kind of column
+    from orientreg.trajectory import _float_values
+
+    cols = [pd.Series([0.5, np.nan, 2.0]), pd.Series([1, 2, 3]),
+            pd.Series([0.5, None, 2.0], dtype="Float64"), pd.Series([1, None, 3], dtype="Int64"),
+            pd.Series([0.5, None, 2.0], dtype=object), pd.Series([True, False, True]),
+            pd.Series(np.array([1.0, 2.0, 3.0], dtype=np.float32))]
+    for col in cols:
+        got, want = _float_values(col), col.to_numpy(dtype=float, na_value=np.nan)
+        assert got.dtype == np.float64
+        np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize("keyed", ["column", "index", "shuffled"])
+def test_from_frame_trial_table_is_its_own(keyed):
+    # the set's trial table shares nothing the caller can change: changing the
+    # caller's table afterwards (or the set's) leaves the other as it was
+    frame = pd.DataFrame({"trial": np.repeat([1, 2, 3], 3), "time": np.tile([0.0, 0.1, 0.2], 3),
+                          "qx": 0.0, "qy": 0.0, "qz": np.tile([0.0, 0.1, 0.2], 3), "qw": 1.0})
+    trials = pd.DataFrame({"trial": [1, 2, 3], "g": ["a", "b", "c"], "x": [1.0, 2.0, 3.0]})
+    if keyed == "index":
+        trials = trials.set_index("trial")
+    elif keyed == "shuffled":
+        trials = trials.iloc[[2, 0, 1]]
+    before = trials.copy()
+    ts = TrajectorySet.from_frame(frame, trials=trials)
+    assert ts.trials["g"].tolist() == ["a", "b", "c"]
+    ts.trials.loc[1, "x"] = -1.0
+    pd.testing.assert_frame_equal(trials, before)
+    trials.iloc[0, trials.columns.get_loc("g")] = "z"
+    assert ts.trials["g"].tolist() == ["a", "b", "c"] and ts.trials["x"].tolist() == [-1.0, 2, 3]
