@@ -295,13 +295,6 @@ class SlerpResiduals:
         self.speed = speed
         self.alpha = alpha
 
-    @classmethod
-    def _of_parts(cls, tangent, t, trials, speed, alpha):
-        """A set from valid parts (the pipeline's own curves), kept as they are: no checks, no copies."""
-        out = cls.__new__(cls)
-        out.tangent, out.t, out.trials, out.speed, out.alpha = tangent, t, trials, speed, alpha
-        return out
-
     @property
     def n_trials(self):
         """Number of trials (curves)."""

@@ -841,10 +841,10 @@ class TrajectorySet:
         For the speeds whose positions are in ``max_norm``: only each curve's
         largest norm (n_trials,), the slerp's error at that speed
         (:func:`orientreg._pipeline.tangent_curves`), not a SlerpResiduals.
-        ``table=False`` (for a caller that keeps the sets to itself and needs
-        only the set's own columns: :func:`~orientreg.error_table` without
-        formulas): the sets share the set's trial table itself, without the
-        added columns, and are not checked again (``beta`` is then ignored).
+        ``table=False`` (for a caller that needs only the set's own columns:
+        :func:`~orientreg.error_table` without formulas): the sets' trial
+        tables are the set's, without the added columns (``beta`` is then
+        ignored).
         """
         n_points = check_n_points(n_points)
         chunk_size = check_chunk_size(chunk_size)
@@ -861,9 +861,10 @@ class TrajectorySet:
         curves = tangent_curves(self.quat, off, jobs, n_points, chunk_size=chunk_size,
                                 max_norm=max_norm, engine=engine)
         grid = np.linspace(0.0, 1.0, n_points)
-        if not table:  # the kernels' own curves on checked data: nothing to check or copy
+        if not table:  # the set's own columns only: no added columns to copy in
             return [tangent if k in max_norm else
-                    SlerpResiduals._of_parts(tangent, grid, self.trials, label, alpha_grid)
+                    SlerpResiduals(tangent, t=grid, trials=self.trials, speed=label,
+                                   alpha=alpha_grid, copy=False)
                     for k, (tangent, (_, label, alpha_grid)) in enumerate(zip(curves, specs))]
         trials = self.trials.copy()
         trials["duration"] = self.duration
