@@ -98,6 +98,14 @@ def child(n, repeat, loop_max, cv, seed, chunk_size, import_late=False, loop_rep
     tab, _ = _vectorised(frame, trials, cv, chunk_size, copy, n_jobs, engine)
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
+    if engine != "numpy":  # the same table by the numpy engine: the largest difference
+        ref, _ = _vectorised(frame, trials, cv, chunk_size, copy, n_jobs)
+        pairs = [(getattr(tab, k), getattr(ref, k)) for k in
+                 ("in_sample", "cv_frame", "distances", "cv_distances")
+                 if getattr(ref, k) is not None]
+        out["max_abs_diff_numpy"] = max(float(np.nanmax(np.abs(a.to_numpy() - b.to_numpy())))
+                                        for a, b in pairs)
+        del ref
     out["traced_peak"] = int(peak)
     out["peak_with_frame"] = int(peak) + frame_bytes
     out["bytes_per_frame"] = (int(peak) + frame_bytes) / n_frames
@@ -225,6 +233,9 @@ def main(argv=None):
               f"{_fmt_bytes(r['traced_peak']).strip()} ({r['bytes_per_frame']:.0f} bytes/frame); "
               f"process max RSS {_fmt_bytes(r['maxrss']).strip()} (after making the study "
               f"{_fmt_bytes(r['rss_study']).strip()})")
+        if r.get("max_abs_diff_numpy") is not None:
+            print(f"  engine {r['engine']} vs numpy (tables and per-trial distances): "
+                  f"max |difference| {r['max_abs_diff_numpy']:.2e}")
         if r.get("max_abs_diff") is not None:
             print(f"  loop vs orientreg table: max |difference| {r['max_abs_diff']:.2e}")
     if len(results) > 1:

@@ -164,13 +164,11 @@ class Prediction:
             V = np.matmul(bases[V.shape[1]], V, out=out)
         return np.subtract(Zb, V, out=out)
 
-    def distance(self, Z, start, bases):
-        """The distances of trials ``start, start + 1, ...`` (curves ``Z``) by the compiled
-        engine (:func:`orientreg._numba.distance`); ``bases`` as in :meth:`block`."""
-        n = len(Z)
+    def compiled(self, start, n, bases):
+        """``(values, rows, basis)`` of trials ``start:start + n`` for the compiled engine
+        (:func:`orientreg._numba.distances`); ``bases`` as in :meth:`block`."""
         rows = np.arange(start, start + n) if self.index is None else self.index[start:start + n]
-        return _numba.distance(Z, rows, self.values,
-                               None if self.curves else bases[self.values.shape[1]])
+        return self.values, rows, None if self.curves else bases[self.values.shape[1]]
 
 
 def origin(Z):
@@ -195,14 +193,15 @@ def distances(Z, t, preds, start=0, engine="numpy"):
     over the grid is then an elementwise maximum of rows (faster than
     reducing each trial's row of 50 points; figures in ``docs/benchmarks.rst``).  Every operation writes
     into one of three buffers of the block's size, which stay in cache.
-    ``engine="numba"``: one compiled loop over the trials per prediction
-    (:func:`orientreg._numba.distance`), the same distances to rounding.
+    ``engine="numba"``: one compiled loop over the trials, every prediction
+    per trial (:func:`orientreg._numba.distances`), the same distances to
+    rounding.
     """
     n, m = Z.shape[:2]
     bases = {k: np.ascontiguousarray(bernstein(t, k + 1)[:, 1:-1])
              for k in {p.values.shape[1] for p in preds if not p.curves}}
     if engine == "numba":
-        return [p.distance(Z, start, bases) for p in preds]
+        return _numba.distances(Z, [p.compiled(start, n, bases) for p in preds])
     out = [np.empty(n) for _ in preds]
     for a in range(0, n, CHUNK):  # blocks of trials, not trials
         b = min(a + CHUNK, n)

@@ -68,9 +68,14 @@ def _kernels():
         raise ImportError(f"engine='numba' needs the optional dependency numba ({err}); "
                           f"install it with: {INSTALL}  (or use engine='numpy')") from None
     jit = numba.njit(nogil=True, cache=True)
+    # the kernels call _points_curve compiled: numba reads a module global when it
+    # compiles the function that names it, so the compiled helper is bound first
+    global _points_curve
+    _points_curve = jit(_points_curve)
     return {"residual_grid": jit(_residual_grid), "log_scale": jit(_log_scale),
             "profile_arguments": jit(_profile_arguments),
-            "curves_sq_dist": jit(_curves_sq_dist), "points_curves": jit(_points_curves)}
+            "curves_sq_dist": jit(_curves_sq_dist), "points_curves": jit(_points_curves),
+            "points_sq_dist": jit(_points_sq_dist)}
 
 
 # --------------------------------------------------------------------------
@@ -98,7 +103,8 @@ def tangent_block(q, q0, u, phi, o, speeds, grid, n_points, outs):
     """
     k = _kernels()
     half = 0.5 * phi
-    ends = np.ascontiguousarray(np.concatenate([q0, u]))  # (8, B)
+    q = np.ascontiguousarray(q)  # one compiled version (a view of a frame's columns: copied)
+    ends = np.ascontiguousarray(np.concatenate([q0, u]).T)  # (B, 8): q_0 and u of each trial
     T = np.empty((len(speeds), q.shape[0]))  # the argument of the half-angle formulas
     for j, (alpha, profile) in enumerate(speeds):
         if alpha is None:
@@ -115,7 +121,7 @@ def tangent_block(q, q0, u, phi, o, speeds, grid, n_points, outs):
     for b0 in range(0, B, TRIALS):
         b1 = min(b0 + TRIALS, B)
         m = b1 - b0
-        k["residual_grid"](q, o[b0:b1 + 1], ends[:, b0:b1], T, n_points, g, s, w)
+        k["residual_grid"](q, o[b0:b1 + 1], ends[b0:b1], T, n_points, g, s, w)
         angle = np.arctan2(s[:, :m], w[:, :m], out=w[:, :m])  # numpy's, as the numpy engine
         for j, out in enumerate(outs):
             if out.ndim == 3:
@@ -174,8 +180,8 @@ def _residual_grid(q, o, ends, T, n_points, g, s, w):
     for i in range(n_trials):
         a0 = o[i]
         N = o[i + 1] - a0
-        sx, sy, sz, sw = ends[0, i], ends[1, i], ends[2, i], ends[3, i]
-        ux, uy, uz, uw = ends[4, i], ends[5, i], ends[6, i], ends[7, i]
+        sx, sy, sz, sw = ends[i, 0], ends[i, 1], ends[i, 2], ends[i, 3]
+        ux, uy, uz, uw = ends[i, 4], ends[i, 5], ends[i, 6], ends[i, 7]
         for f in range(N):
             qx, qy, qz, qw = q[a0 + f, 0], q[a0 + f, 1], q[a0 + f, 2], q[a0 + f, 3]
             # conj(S) * q for S = q_0 and S = u, as _pipeline.conj_mul's chains
@@ -264,43 +270,83 @@ def _log_scale(g, s, angle, out):
 # the distance pass: see orientreg._errors.distances
 
 
-def distance(Z, rows, values, basis=None):
-    """``max_k |Z_ik - V_ik|`` for every trial ``i`` of ``Z`` (n, n_points, 3), shape (n,).
+def distances(Z, specs):
+    """``max_k |Z_ik - V_ik|`` for every trial ``i`` of ``Z`` (n, n_points, 3) and every
+    prediction of ``specs``: a list of (n,) arrays.
 
-    Trial ``i`` is predicted by ``values[rows[i]]``: curves (G, n_points, 3)
-    when ``basis`` is None, else interior control points (G, k, 3) whose
-    curve is ``basis @ values[rows[i]]`` (``basis`` (n_points, k)), made
-    first (:func:`_points_curves`: every group's curve, or with more groups
-    than trials, every trial's; the same numbers either way, so the distances
-    do not depend on how the trials are split).
+    ``specs`` holds ``(values, rows, basis)`` per prediction: trial ``i`` is
+    predicted by ``values[rows[i]]``, curves (G, n_points, 3) when ``basis``
+    is None, else interior control points (G, k, 3) whose curve is ``basis
+    @ values[rows[i]]`` (``basis`` (n_points, k)).  With fewer groups than
+    trials, every group's curve is made once (:func:`_points_curves`) and
+    the predictions' curves are put side by side, for one compiled loop
+    over them (:func:`_curves_sq_dist`); else (one value per trial),
+    each trial's curve is made in the loop that measures it
+    (:func:`_points_sq_dist`).  A curve is the same number either way, so
+    the distances do not depend on how the trials are split.
     """
     k = _kernels()
     Z = np.ascontiguousarray(Z, dtype=float)
-    rows = np.asarray(rows, dtype=np.intp)
-    if basis is not None:
-        if len(values) > len(Z):  # more groups than trials: the trials' own curves
-            values, rows = values[rows], np.arange(len(Z))
-        values = np.ascontiguousarray(values, dtype=float)
-        basis_t = np.ascontiguousarray(np.asarray(basis, dtype=float).T)  # (k, n_points)
-        curves = np.empty((len(values), basis_t.shape[1], 3))
-        k["points_curves"](values, basis_t, curves)
-        values = curves
-    out = np.empty(len(Z))
-    k["curves_sq_dist"](Z, np.ascontiguousarray(rows), np.ascontiguousarray(values, dtype=float),
-                        out)
-    return np.sqrt(out, out=out)
+    n, m = Z.shape[:2]
+    D = np.empty((len(specs), n))
+    shared, own = [], []
+    for j, (values, rows, basis) in enumerate(specs):
+        rows = np.asarray(rows, dtype=np.intp)
+        values = np.asarray(values, dtype=float)
+        if basis is not None:
+            basis = np.ascontiguousarray(np.asarray(basis, dtype=float).T)  # (k, n_points)
+        if len(values) >= n:  # as many values as trials (or more): the trials' own
+            values, rows = values[rows], np.arange(n)
+            if basis is not None:
+                own.append((j, np.ascontiguousarray(values), basis))
+                continue
+        shared.append((j, values, rows, basis))
+    if shared:
+        sizes = np.cumsum([0] + [len(v) for _, v, _, _ in shared])
+        V = np.empty((sizes[-1], m, 3))  # the shared predictions' curves, side by side
+        R = np.empty((len(shared), n), dtype=np.intp)
+        for p, (_, values, rows, basis) in enumerate(shared):
+            if basis is None:
+                V[sizes[p]:sizes[p + 1]] = values
+            else:
+                k["points_curves"](np.ascontiguousarray(values), basis, V[sizes[p]:sizes[p + 1]])
+            np.add(rows, sizes[p], out=R[p])
+        out = np.empty((len(shared), n))
+        k["curves_sq_dist"](Z, R, V, out)
+        D[[j for j, _, _, _ in shared]] = out
+    for j, values, basis in own:
+        k["points_sq_dist"](Z, values, basis, D[j])
+    return list(np.sqrt(D, out=D))
 
 
-def _curves_sq_dist(Z, rows, values, out):
-    """``out[i] = max_k |Z_ik - values[rows[i], k]|^2`` (curves (G, n_points, 3))."""
+def _curves_sq_dist(Z, R, V, D):
+    """``D[p, i] = max_k |Z_ik - V[R[p, i], k]|^2`` for every trial ``i`` and prediction ``p``."""
     n, m = Z.shape[0], Z.shape[1]
+    for p in range(R.shape[0]):  # a prediction's curves stay in cache
+        for i in range(n):
+            r = R[p, i]
+            best = 0.0
+            for k in range(m):
+                ex = Z[i, k, 0] - V[r, k, 0]
+                ey = Z[i, k, 1] - V[r, k, 1]
+                ez = Z[i, k, 2] - V[r, k, 2]
+                d = ex * ex + ey * ey
+                d += ez * ez
+                best = max(best, d)
+            D[p, i] = best
+
+
+def _points_sq_dist(Z, P, basis_t, out):
+    """``out[i] = max_k |Z_ik - C_ik|^2``, ``C_i`` the curve of trial ``i``'s control points ``P[i]``."""
+    n, m = Z.shape[0], Z.shape[1]
+    c = np.empty((3, m))
     for i in range(n):
-        r = rows[i]
+        _points_curve(P[i], basis_t, c)
         best = 0.0
         for k in range(m):
-            ex = Z[i, k, 0] - values[r, k, 0]
-            ey = Z[i, k, 1] - values[r, k, 1]
-            ez = Z[i, k, 2] - values[r, k, 2]
+            ex = Z[i, k, 0] - c[0, k]
+            ey = Z[i, k, 1] - c[1, k]
+            ez = Z[i, k, 2] - c[2, k]
             d = ex * ex + ey * ey
             d += ez * ez
             best = max(best, d)
@@ -308,29 +354,37 @@ def _curves_sq_dist(Z, rows, values, out):
 
 
 def _points_curves(values, basis_t, curves):
-    """The curves ``basis_t.T @ values[g]`` of control points (G, k, 3) into (G, n_points, 3).
-
-    By coordinate, one control point at a time (vector operations over the
-    grid), the terms added in the order of the control points.
-    """
-    kk, m = basis_t.shape
+    """The curves of control points (G, k, 3) into ``curves`` (G, n_points, 3)."""
+    m = basis_t.shape[1]
     c = np.empty((3, m))
     for g in range(values.shape[0]):
-        for j in range(kk):
-            p0, p1, p2 = values[g, j, 0], values[g, j, 1], values[g, j, 2]
-            if j == 0:
-                for k in range(m):
-                    b = basis_t[0, k]
-                    c[0, k] = b * p0
-                    c[1, k] = b * p1
-                    c[2, k] = b * p2
-            else:
-                for k in range(m):
-                    b = basis_t[j, k]
-                    c[0, k] += b * p0
-                    c[1, k] += b * p1
-                    c[2, k] += b * p2
+        _points_curve(values[g], basis_t, c)
         for k in range(m):
             curves[g, k, 0] = c[0, k]
             curves[g, k, 1] = c[1, k]
             curves[g, k, 2] = c[2, k]
+
+
+def _points_curve(P, basis_t, c):
+    """The curve ``basis_t.T @ P`` of control points ``P`` (k, 3) into ``c`` (3, n_points).
+
+    By coordinate, one control point at a time (vector operations over the
+    grid), the terms added in the order of the control points.  Called by
+    :func:`_points_curves` and :func:`_points_sq_dist`, compiled (see
+    :func:`_kernels`).
+    """
+    kk, m = basis_t.shape
+    for j in range(kk):
+        p0, p1, p2 = P[j, 0], P[j, 1], P[j, 2]
+        if j == 0:
+            for k in range(m):
+                b = basis_t[0, k]
+                c[0, k] = b * p0
+                c[1, k] = b * p1
+                c[2, k] = b * p2
+        else:
+            for k in range(m):
+                b = basis_t[j, k]
+                c[0, k] += b * p0
+                c[1, k] += b * p1
+                c[2, k] += b * p2
