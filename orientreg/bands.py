@@ -16,6 +16,21 @@ A *prediction band* says where a new trial's slerp-residual curve ``Z(t)``
     probability ``level``.  The endpoints, where every curve is 0, are
     excluded from the maximum (their band has width 0).
 
+Limits are order statistics chosen for a *new* draw (the rule of
+prediction intervals from a sample, as in split conformal prediction), not
+interpolated sample quantiles: with ``n`` draws, a pointwise band runs from
+the draws' value of rank ``floor((n + 1)(1 - level) / 2)`` to that of rank
+``n + 1`` minus it, so that a new curve from the draws' law is inside with
+probability at least ``level`` for any ``n`` (:func:`fewest_draws`: 39 draws
+at 95%); a simultaneous band's ``c`` is the rank ``ceil((n + 1) level)``
+value of the draws' maxima, each draw studentised by the root mean square
+of the *other* draws as a new curve is by all of them.  Interpolated
+quantiles with in-sample studentisation made a 95% simultaneous band from 20
+draws hold 0.60 of new curves (0.80 from 40, 0.90 from 100); this rule
+holds 0.95 from 19 draws on (``benchmarks/bench_band_draws.py``,
+docs/input_handling.rst).  Cones and ``reach`` (one-sided) use rank
+``ceil((n + 1) level)``.
+
 The machinery here is array-in, array-out and knows no model: a model gives
 its mean curves and a sample of simulated curves (:func:`draw_curves` draws
 them from control-point means, a covariance and a basis, plus bootstrapped
@@ -40,21 +55,56 @@ from orientreg import _synthesis as synth
 from orientreg import quaternion as oq
 from orientreg._validation import BAND_KINDS, check_level, choice, first_ids, integer, work
 
-__all__ = ["PredictionBand", "band_from_draws", "bands_from_draws", "draw_curves"]
+__all__ = ["PredictionBand", "band_from_draws", "bands_from_draws", "draw_curves", "fewest_draws"]
 
 #: Largest absolute value (radians) a mean or simulated tangent curve may hold: residual
 #: curves are rotation vectors of norm <= pi; a larger one comes from a broken model.
 MAX_CURVE = 1e6
 
 
-def _check_draws(mean, draws, levels):
+def _upper_rank(n, level):
+    """1-based rank of the order statistic of ``n`` draws that a new draw stays at or
+    below with probability at least ``level``: ``ceil((n + 1) level)`` (may exceed ``n``)."""
+    return int(np.ceil((n + 1) * level - 1e-9))
+
+
+def _lower_rank(n, level):
+    """1-based rank of a two-sided interval's lower limit: ``floor((n + 1)(1 - level) / 2)``;
+    the upper limit is rank ``n + 1 -`` it, and a new draw falls between the two with
+    probability ``1 - 2 rank / (n + 1) >= level`` (0 means no such interval)."""
+    return int(np.floor((n + 1) * (1.0 - level) / 2 + 1e-9))
+
+
+def fewest_draws(level, kind="pointwise"):
+    """The fewest simulated curves from which a ``kind`` band at ``level`` exists.
+
+    Bands are order statistics of the draws (see the module's notes):
+    a pointwise band needs a draw below and above it at every point,
+    ``2 / (1 - level) - 1`` draws (39 for a 95% band); a simultaneous band
+    needs ``level / (1 - level)`` (19), and at least 2 (its studentisation
+    leaves each draw out).
+
+    Examples
+    --------
+    >>> fewest_draws(0.95), fewest_draws(0.95, "simultaneous"), fewest_draws(0.9)
+    (39, 19, 19)
+    """
+    level = check_level(level)
+    kind = choice(kind, "kind", BAND_KINDS)
+    if kind == "pointwise":
+        return max(int(np.ceil(2.0 / (1.0 - level) - 1e-9)) - 1, 1)
+    return max(int(np.ceil(level / (1.0 - level) - 1e-9)), 2)
+
+
+def _check_draws(mean, draws, levels, kind):
     """The one check of band input: enough draws for the levels, finite, bounded curves."""
     n_sims = draws.shape[0]
-    need = max(int(np.ceil(1.0 / (1.0 - lv) - 1e-9)) for lv in levels)
+    need, lv = max((fewest_draws(lv, kind), lv) for lv in levels)
     if n_sims < need:
         raise ValueError(
-            f"{n_sims} simulated curves cannot calibrate a level {max(levels):g} band: at "
-            f"least 1 / (1 - level) = {need} are needed (the default n_sims is 2000)"
+            f"{n_sims} simulated curves cannot calibrate a level {lv:g} band: a {kind} "
+            f"band needs at least {need} (its limits are order statistics of the draws; "
+            "the default n_sims is 2000)"
         )
     for what, x in (("mean curves", mean), ("simulated curves", draws)):
         ok = np.abs(x) <= MAX_CURVE  # False for NaN and inf
@@ -154,19 +204,35 @@ def _rotation_angle(Z, mean):
     return oq.angle(oq.expmap(Z), oq.expmap(np.broadcast_to(mean, Z.shape)))
 
 
+def _order_stats(x, ranks):
+    """The order statistics of ``x`` along axis 0 at the 1-based ``ranks`` (one array each)."""
+    idx = sorted({r - 1 for r in ranks})
+    part = np.partition(x, idx, axis=0)
+    return [part[r - 1] for r in ranks]
+
+
 def _simultaneous(dev, levels, interior):
     """Critical values per level and row of the studentised max of ``dev`` (n_sims, m, n, ...).
 
-    Returns a list (one array (m,) per level) and the root mean square ``sd``
+    Each draw is studentised by the root mean square of the *other* draws
+    (leave-one-out), as a new curve is by all of them, so that the draws'
+    maxima and a new curve's are alike; the critical value is their order
+    statistic of rank ``ceil((n_sims + 1) level)``.  Returns a list (one
+    array (m,) per level) and the root mean square ``sd`` of all draws
     (m, n, ...).
     """
-    sd = np.sqrt(np.mean(dev * dev, axis=0))  # (m, n, ...)
-    ok = sd > 1e-12 * max(float(sd.max(initial=0.0)), 1e-300)
+    n = dev.shape[0]
+    sq = dev * dev
+    ms = np.mean(sq, axis=0)
+    sd = np.sqrt(ms)
+    floor = 1e-12 * max(float(sd.max(initial=0.0)), 1e-300)
+    ok = sd > floor
     ok[:, ~interior] = False
-    with np.errstate(divide="ignore", invalid="ignore"):
-        stat = np.where(ok, np.abs(dev) / np.where(ok, sd, 1.0), 0.0)
-    mx = stat.reshape(stat.shape[0], stat.shape[1], -1).max(axis=2)  # (n_sims, m)
-    return list(np.quantile(mx, levels, axis=0)), sd
+    # leave-one-out: (n ms - dev^2) / (n - 1), floored where one draw holds all the variation
+    loo = np.sqrt(np.maximum((n * ms[None] - sq) / (n - 1), 0.0))
+    stat = np.where(ok, np.abs(dev) / np.where(ok, np.maximum(loo, floor), 1.0), 0.0)
+    mx = stat.reshape(n, stat.shape[1], -1).max(axis=2)  # (n_sims, m)
+    return _order_stats(mx, [_upper_rank(n, lv) for lv in levels]), sd
 
 
 def band_from_draws(mean, draws, t, level=0.95, kind="pointwise", cones=False, index=None):
@@ -244,14 +310,15 @@ def bands_from_draws(mean, draws, t, levels, kind="pointwise", cones=False, inde
             f"mean must be (m, n_points, 3), draws (n_sims, m, n_points, 3) and t (n_points,); "
             f"got {mean.shape}, {draws.shape}, {t.shape}"
         )
-    _check_draws(mean, draws, levels)
+    _check_draws(mean, draws, levels, kind)
+    n = draws.shape[0]
     interior = (t > 0.0) & (t < 1.0)
     n_lev = len(levels)
     crit = [None] * n_lev
     if kind == "pointwise":
-        qs = [(1 - lv) / 2 for lv in levels] + [(1 + lv) / 2 for lv in levels]
-        lims = np.quantile(draws, qs, axis=0)
-        lowers, uppers = list(lims[:n_lev]), list(lims[n_lev:])
+        low = [_lower_rank(n, lv) for lv in levels]
+        lims = _order_stats(draws, low + [n + 1 - r for r in low])
+        lowers, uppers = lims[:n_lev], lims[n_lev:]
     else:
         crit, sd = _simultaneous(draws - mean[None], levels, interior)
         lowers = [mean - c[:, None, None] * sd for c in crit]
@@ -260,12 +327,12 @@ def bands_from_draws(mean, draws, t, levels, kind="pointwise", cones=False, inde
     if cones:
         ang = _rotation_angle(draws, mean[None])  # (n_sims, m, n)
         if kind == "pointwise":
-            cone = list(np.quantile(ang, levels, axis=0))
+            cone = _order_stats(ang, [_upper_rank(n, lv) for lv in levels])
         else:
             c, s = _simultaneous(ang, levels, interior)
             cone = [ci[:, None] * s for ci in c]
     # the residual size |Z(t)| (rotation angle from the identity) a level share of curves stay within
-    reach = np.quantile(np.linalg.norm(draws, axis=-1), levels, axis=0)  # (n_lev, m, n)
+    reach = _order_stats(np.linalg.norm(draws, axis=-1), [_upper_rank(n, lv) for lv in levels])
     return [PredictionBand(t, mean, lowers[j], uppers[j], levels[j], kind, cone=cone[j],
                            critical=crit[j], n_sims=draws.shape[0], index=index, reach=reach[j])
             for j in range(n_lev)]
@@ -290,7 +357,8 @@ class PredictionBand:
         Orientation cones: the largest angle (radians) from the mean
         orientation at each time, at the band's level and kind.
     critical : ndarray, shape (m,), or None
-        Simultaneous bands: the ``level`` quantile of the studentised
+        Simultaneous bands: the order statistic of rank ``ceil((n_sims + 1)
+        level)`` of the draws' (leave-one-out) studentised
         max-over-time-and-coordinates statistic (the band is ``mean +-
         critical * sd``).
     n_sims : int
@@ -298,8 +366,8 @@ class PredictionBand:
     index : pandas.Index
         Labels of the rows.
     reach : ndarray, shape (m, n_points), or None
-        Bands from simulated curves: at each time, the ``level`` quantile over
-        the curves of their residual angle ``|Z(t)|`` (rotation from the
+        Bands from simulated curves: at each time, the rank ``ceil((n_sims + 1)
+        level)`` value over the curves of their residual angle ``|Z(t)|`` (rotation from the
         identity, radians): the residual size a ``level`` share of new
         curves stays within (the size the tangent-space distortion check is
         about).

@@ -1,5 +1,8 @@
 """Tests for orientreg.bands and the prediction_band methods (pointwise and simultaneous)."""
 
+import math
+from fractions import Fraction
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -41,39 +44,54 @@ def fitted():
     return BezierRegression.from_formula("~ C(g)", sr, degree=3).fit()
 
 
-def test_pointwise_band_is_the_quantile_of_the_draws_loop():
+def rank_up(n, level):
+    """ceil((n + 1) level) in exact rationals of the nominal level (the oracle of the rank rule)."""
+    return math.ceil((n + 1) * Fraction(level))
+
+
+def rank_low(n, level):
+    return math.floor((n + 1) * (1 - Fraction(level)) / 2)
+
+
+def test_pointwise_band_is_the_order_statistics_loop():
     rng = np.random.default_rng(0)
     draws = rng.normal(size=(400, 2, 7, 3)) * np.linspace(0, 1, 7)[None, None, :, None]
     mean = np.zeros((2, 7, 3))
     t = np.linspace(0, 1, 7)
     band = bands.band_from_draws(mean, draws, t, level=0.9, kind="pointwise")
+    lo_rank = rank_low(400, "0.9")  # 20: a new draw is inside with probability 381/401
     for i in range(2):
         for k in range(7):
             for c in range(3):
-                lo, hi = np.quantile(draws[:, i, k, c], [0.05, 0.95])
-                assert band.lower[i, k, c] == pytest.approx(lo, abs=1e-15)
-                assert band.upper[i, k, c] == pytest.approx(hi, abs=1e-15)
+                x = sorted(draws[:, i, k, c])
+                assert band.lower[i, k, c] == x[lo_rank - 1]
+                assert band.upper[i, k, c] == x[400 - lo_rank]
 
 
-def test_simultaneous_band_is_the_studentised_max_loop():
+def test_simultaneous_band_is_the_leave_one_out_studentised_max_loop():
     rng = np.random.default_rng(1)
     t = np.linspace(0, 1, 6)
     scale = np.sin(np.pi * t)  # zero at both ends
     draws = rng.normal(size=(500, 2, 6, 3)) * scale[None, None, :, None] + 0.01
     mean = np.full((2, 6, 3), 0.01)
     band = bands.band_from_draws(mean, draws, t, level=0.8, kind="simultaneous")
+    k80 = rank_up(500, "0.8")
     for i in range(2):
         d = draws[:, i] - mean[i]
         sd = np.sqrt((d ** 2).mean(axis=0))
-        stats = [max(abs(d[s, k, c]) / sd[k, c] for k in range(1, 5) for c in range(3))
-                 for s in range(500)]
-        crit = np.quantile(stats, 0.8)
+        stats = []
+        for s in range(500):  # each draw against the root mean square of the others
+            others = np.delete(d, s, axis=0)
+            sd_o = np.sqrt((others ** 2).mean(axis=0))
+            stats.append(max(abs(d[s, k, c]) / sd_o[k, c] for k in range(1, 5) for c in range(3)))
+        crit = sorted(stats)[k80 - 1]
         assert band.critical[i] == pytest.approx(crit, rel=1e-12)
         np.testing.assert_allclose(band.upper[i], mean[i] + crit * sd, rtol=1e-12, atol=1e-15)
         np.testing.assert_allclose(band.lower[i], mean[i] - crit * sd, rtol=1e-12, atol=1e-15)
-    # the whole-curve fraction of the calibration draws inside is the level (up to ties)
+    # a draw's in-sample statistic is at most its leave-one-out one: at least the rank's
+    # share of the calibration draws is inside, and not much more
     inside = np.mean([band.contains(draws[:, i], row=np.full(500, i)).mean() for i in range(2)])
-    assert inside == pytest.approx(0.8, abs=2 / 500)
+    assert k80 / 500 <= inside <= k80 / 500 + 0.01
 
 
 def test_cones_match_rotation_angle_loop():
@@ -85,9 +103,48 @@ def test_cones_match_rotation_angle_loop():
     for k in range(5):
         ang = [(Rotation.from_rotvec(mean[0, k]).inv() * Rotation.from_rotvec(draws[s, 0, k])).magnitude()
                for s in range(300)]
-        assert band.cone[0, k] == pytest.approx(np.quantile(ang, 0.9), rel=1e-9)
+        assert band.cone[0, k] == pytest.approx(sorted(ang)[rank_up(300, "0.9") - 1], rel=1e-9)
+        size = sorted(np.linalg.norm(draws[:, 0, k], axis=-1))
+        assert band.reach[0, k] == size[rank_up(300, "0.9") - 1]
     sim = bands.band_from_draws(mean, draws, t, level=0.9, kind="simultaneous", cones=True)
     assert np.all(sim.cone[0, 1:-1] >= band.cone[0, 1:-1] * 0.999)
+
+
+@pytest.mark.parametrize("level", ["0.5", "0.8", "0.9", "0.95", "0.975", "0.99", "0.999"])
+def test_fewest_draws_is_the_first_n_with_the_ranks_inside(level):
+    pw = next(n for n in range(1, 5000) if rank_low(n, level) >= 1)
+    sim = next(n for n in range(2, 5000) if rank_up(n, level) <= n)
+    assert bands.fewest_draws(float(level)) == pw
+    assert bands.fewest_draws(float(level), "simultaneous") == sim
+    t = np.linspace(0, 1, 4)
+    for kind, need in (("pointwise", pw), ("simultaneous", sim)):
+        draws = np.random.default_rng(0).normal(size=(need, 1, 4, 3))
+        bands.band_from_draws(np.zeros((1, 4, 3)), draws, t, level=float(level), kind=kind)
+        with pytest.raises(ValueError, match=f"{need - 1} simulated curves cannot calibrate a level "
+                                             f"{float(level):g} band: a {kind} band needs at least {need}"):
+            bands.band_from_draws(np.zeros((1, 4, 3)), draws[1:], t, level=float(level), kind=kind)
+
+
+@pytest.mark.parametrize("kind", ["pointwise", "simultaneous"])
+def test_band_from_the_fewest_draws_holds_its_level(kind):
+    # Known truth: Gaussian curves (21 points x 3 coordinates).  Over 300 calibrations
+    # from the fewest draws (39 / 19), the share of 40 new curves inside is the level:
+    # Monte Carlo sd about 0.004; interpolated quantiles with in-sample sds gave
+    # 0.90 pointwise from 39 draws and 0.56 simultaneous from 19.
+    rng = np.random.default_rng(7)
+    t = np.linspace(0, 1, 21)
+    shape = (np.sin(np.pi * t) + 0.2)[None, None, :, None]
+    n = bands.fewest_draws(0.95, kind)
+    hit = []
+    for _ in range(300):
+        band = bands.band_from_draws(np.zeros((1, 21, 3)), shape * rng.normal(size=(n, 1, 21, 3)),
+                                     t, level=0.95, kind=kind)
+        fresh = shape[0] * rng.normal(size=(40, 21, 3))
+        if kind == "pointwise":
+            hit.append(((fresh >= band.lower[0]) & (fresh <= band.upper[0])).mean())
+        else:
+            hit.append(band.contains(fresh).mean())
+    assert np.mean(hit) == pytest.approx(0.95, abs=0.015)
 
 
 def test_draw_curves_same_control_points_as_simulate(fitted):

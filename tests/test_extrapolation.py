@@ -3,7 +3,9 @@ the warnings of every prediction entry point, the saved model's training section
 and the tangent-space distortion check of predictions."""
 
 import json
+import math
 import warnings
+from fractions import Fraction
 
 import numpy as np
 import pandas as pd
@@ -155,7 +157,7 @@ def _one_warning(call):
     lambda r, x: r.simulate(x, START, END, n_sims=2, seed=0, n_frames=5),
     lambda r, x: r.prediction_bands(x, START, END, n_sims=20, seed=0, n_frames=5),
     lambda r, x: r.simulate_curves(x, 3, seed=0),
-    lambda r, x: r.prediction_band(x, n_sims=30, seed=0),
+    lambda r, x: r.prediction_band(x, n_sims=40, seed=0),
 ])
 def test_every_fixed_effects_entry_point_warns_once(res, sr, call):
     msg = _one_warning(lambda: call(res, _rows(sr, g="b", k="v")))
@@ -168,7 +170,7 @@ def test_mixed_and_spherical_results_warn(sr):
     for call in (lambda: mixed.predict(new), lambda: mixed.predict_trajectory(new, START, END),
                  lambda: mixed.simulate(new, START, END, n_sims=2, seed=0, n_frames=5),
                  lambda: mixed.simulate_curves(new, 3, seed=0),
-                 lambda: mixed.prediction_band(new, n_sims=30, seed=0)):
+                 lambda: mixed.prediction_band(new, n_sims=40, seed=0)):
         assert "height = 2.3" in _one_warning(call)
     # the mixed results' leverage is the fixed design's (OLS hat matrix)
     X = mixed.model.exog.to_numpy()
@@ -193,7 +195,7 @@ def test_trajectory_model_entry_points_and_saved_model(tm, sr, tmp_path):
     calls = [lambda m: m.predict(new, START, END),
              lambda m: m.simulate(new, START, END, n_sims=2, seed=0),
              lambda m: m.simulate_joint(new, n_sims=2, seed=0),
-             lambda m: m.prediction_band(new, n_sims=30, seed=0)]
+             lambda m: m.prediction_band(new, n_sims=40, seed=0)]
     path = tmp_path / "model.json"
     tm.save(path)
     loaded = orr.TrajectoryModel.load(path)
@@ -274,7 +276,7 @@ def test_band_widest_point_against_a_loop(res, sr):
         sizes = sorted(np.linalg.norm(draws[s, i, k]) for s in range(300))
         assert w["t"].iloc[i] == band.t[k]
         assert w["width"].iloc[i] == pytest.approx(width[k], rel=1e-12)
-        assert w["angle"].iloc[i] == pytest.approx(np.quantile(sizes, 0.9), rel=1e-12)
+        assert w["angle"].iloc[i] == pytest.approx(sizes[math.ceil(301 * Fraction("0.9")) - 1], rel=1e-12)
         assert w["cone"].iloc[i] == band.cone[i, k]
     # a band from limits alone: the farthest corner
     from orientreg.bands import PredictionBand

@@ -107,8 +107,8 @@ def test_bands_refuse_too_few_nan_and_non_psd_draws():
     t = np.linspace(0, 1, 11)
     mean = np.zeros((1, 11, 3))
     rng = np.random.default_rng(0)
-    ok = rng.normal(size=(20, 1, 11, 3))
-    assert bands.band_from_draws(mean, ok, t, level=0.95).n_sims == 20  # 1 / (1 - 0.95)
+    ok = rng.normal(size=(39, 1, 11, 3))
+    assert bands.band_from_draws(mean, ok, t, level=0.95).n_sims == 39  # 2 / (1 - 0.95) - 1
     with pytest.raises(ValueError, match="1 simulated curves cannot calibrate a level 0.95"):
         bands.band_from_draws(mean, ok[:1], t, level=0.95)
     nan = ok.copy()
