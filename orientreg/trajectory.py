@@ -13,6 +13,7 @@ from scipy import special
 
 from orientreg import _quat
 from orientreg.frames import hand_in_arm, trim_reach
+from orientreg._numba import check_engine
 from orientreg._pipeline import grid_profiles, speed_profiles, tangent_curves
 from orientreg.residuals import SlerpResiduals
 from orientreg._ragged import QUAT_COLUMNS, check_offsets, positions, take
@@ -745,7 +746,8 @@ class TrajectorySet:
                 avg = self._cache.get(("average", n_points))
                 if avg is None:  # average_profile, in blocks
                     avg = grid_profiles(alpha, off, n_points, chunk_size).mean(axis=0)
-                return None, "average", np.broadcast_to(avg, (len(self), n_points)).copy()
+                # a read-only view: copied by _residual_sets when a set is made from it
+                return None, "average", np.broadcast_to(avg, (len(self), n_points))
             if speed == "beta":
                 a, b = self._cached_beta_params()
                 n = self.n_frames
@@ -764,7 +766,8 @@ class TrajectorySet:
         given = _given_alpha(speed, self.trials.index, self.n_frames)
         return given, "given", grid_profiles(given, off, n_points, chunk_size)
 
-    def slerp_residuals(self, n_points=50, speed="empirical", chunk_size=None, beta=True):
+    def slerp_residuals(self, n_points=50, speed="empirical", chunk_size=None, beta=True,
+                        engine="numpy"):
         """Slerp-residual curves of every trial in the tangent space (pipeline steps 2-7).
 
         Parameters
@@ -790,6 +793,14 @@ class TrajectorySet:
             it).  False skips the fit (its cost is on the benchmarks page), as
             :func:`~orientreg.error_table` does unless a formula names a
             Beta column.
+        engine : {"numpy", "numba"}, default "numpy"
+            Who computes steps 4-7 (slerp, residual, resampling, log map):
+            numpy, or a compiled loop over each trial's frames (the optional
+            dependency numba: ``pip install "orientreg[numba]"``; an
+            ImportError naming that command when it is missing).  The same
+            curves to the bit, in about half the time of that step; the
+            first call after an install compiles the kernels (a few seconds,
+            then cached on disk).  The speed profiles stay numpy's.
 
         Returns
         -------
@@ -816,17 +827,23 @@ class TrajectorySet:
         >>> sr.tangent.shape, sr.trials.columns.tolist()
         ((1, 3, 3), ['duration', 'n_frames', 'beta_a', 'beta_b'])
         """
-        return self._residual_sets((speed,), n_points, chunk_size, beta)[0]
+        return self._residual_sets((speed,), n_points, chunk_size, beta, engine=engine)[0]
 
-    def _residual_sets(self, speeds, n_points=50, chunk_size=None, beta=True, max_norm=()):
+    def _residual_sets(self, speeds, n_points=50, chunk_size=None, beta=True, max_norm=(),
+                       table=True, engine="numpy"):
         """:meth:`slerp_residuals` at each of ``speeds``, from one pass over the frames.
 
         For the speeds whose positions are in ``max_norm``: only each curve's
         largest norm (n_trials,), the slerp's error at that speed
         (:func:`orientreg._pipeline.tangent_curves`), not a SlerpResiduals.
+        ``table=False`` (for a caller that keeps the sets to itself and needs
+        only the set's own columns: :func:`~orientreg.error_table` without
+        formulas): the sets share the set's trial table itself, without the
+        added columns, and are not checked again (``beta`` is then ignored).
         """
         n_points = check_n_points(n_points)
         chunk_size = check_chunk_size(chunk_size)
+        engine = check_engine(engine)
         off = self.offsets
         # the average profile is the mean of the empirical ones on the grid:
         # an empirical speed, when asked for too, gives it
@@ -837,7 +854,12 @@ class TrajectorySet:
             specs[k] = self._slerp_speed_spec(speeds[k], n_points, chunk_size)
         jobs = [(alpha, grid[0] if alpha is None else None) for alpha, _, grid in specs]
         curves = tangent_curves(self.quat, off, jobs, n_points, chunk_size=chunk_size,
-                                max_norm=max_norm)
+                                max_norm=max_norm, engine=engine)
+        grid = np.linspace(0.0, 1.0, n_points)
+        if not table:  # the kernels' own curves on checked data: nothing to check or copy
+            return [tangent if k in max_norm else
+                    SlerpResiduals._of_parts(tangent, grid, self.trials, label, alpha_grid)
+                    for k, (tangent, (_, label, alpha_grid)) in enumerate(zip(curves, specs))]
         trials = self.trials.copy()
         trials["duration"] = self.duration
         trials["n_frames"] = self.n_frames
@@ -847,8 +869,9 @@ class TrajectorySet:
             trials["beta_a"] = a
             trials["beta_b"] = b
         return [tangent if k in max_norm else
-                SlerpResiduals(tangent, t=np.linspace(0.0, 1.0, n_points), trials=trials,
-                               speed=label, alpha=alpha_grid, copy=False)
+                SlerpResiduals(tangent, t=grid, trials=trials, speed=label,
+                               alpha=alpha_grid if alpha_grid.flags.writeable else alpha_grid.copy(),
+                               copy=False)
                 for k, (tangent, (_, label, alpha_grid)) in enumerate(zip(curves, specs))]
 
 
