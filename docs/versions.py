@@ -19,6 +19,8 @@ EXTRA_PURPOSE = {
     "plot": "the figures (:mod:`orientreg.plotting`, ``orientreg report --figures``)",
     "c3d": "reading C3D motion-capture files (:func:`orientreg.io.read_c3d`)",
     "dask": "the analysis on data larger than memory (:mod:`orientreg.dask`, :doc:`large`)",
+    "numba": "the compiled engine, ``engine=\"numba\"`` of :func:`orientreg.error_table` and "
+             ":meth:`orientreg.TrajectorySet.slerp_residuals`",
     "notebook": "running ``docs/examples/getting_started.ipynb``",
     "test": "the test suite (``pytest``)",
     "docs": "building this documentation",
