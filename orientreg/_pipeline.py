@@ -10,7 +10,6 @@ import numpy as np
 
 from orientreg import _numba
 from orientreg._ragged import blocks, grid_index, interp_ragged
-from orientreg.speed import relative_time, speed_profile
 
 
 #: Trials are processed in blocks of about this many frames: the same
@@ -19,21 +18,103 @@ from orientreg.speed import relative_time, speed_profile
 BLOCK_FRAMES = 1 << 14
 
 
+#: A trial whose total rotation (radians) is at most this is treated as not
+#: rotating: its speed profile is its relative time (the default of
+#: :func:`orientreg.speed.speed_profile`).
+MIN_ROTATION = 1e-12
+
+
 def speed_profiles(q, off, chunk_size=None):
     """Empirical speed profiles of validated trials in any signs, block by block.
 
-    :func:`orientreg.speed.speed_profile` aligns the signs of each pair of
-    successive frames before measuring the step, which is what making the
-    trajectory continuous first (step 2) does for that pair: no continuous
-    copy of ``q`` is needed.
+    :func:`profile_block` (:func:`orientreg.speed.speed_profile` without
+    its checks: the set's arrays are checked once) aligns the signs of each
+    pair of successive frames before measuring the step, which is what
+    making the trajectory continuous first (step 2) does for that pair: no
+    continuous copy of ``q`` is needed.
     """
     alpha = np.empty(q.shape[0])
     for k0, k1 in blocks(off, BLOCK_FRAMES, chunk_size):  # blocks of thousands of trials
         sl = slice(off[k0], off[k1])
         # any layout (a view of a frame's columns, from_frame(copy=False)):
         # the steps are elementwise sums by component, the same to the bit
-        alpha[sl] = speed_profile(q[sl], off[k0:k1 + 1] - off[k0])
+        alpha[sl] = profile_block(q[sl], off[k0:k1 + 1] - off[k0], MIN_ROTATION)
     return alpha
+
+
+def profile_block(q, off, min_rotation):
+    """:func:`orientreg.speed.speed_profile` of checked quaternions ``q`` and offsets ``off``.
+
+    Steps (:func:`step_angles`), their cumulative sums restarting at each
+    trial (:func:`segment_cumsum`), divided by each trial's total; a trial
+    whose total is at most ``min_rotation`` gets its relative time.
+    """
+    lengths = np.diff(off)
+    local = segment_cumsum(step_angles(q, off), off)
+    total = local[off[1:] - 1]
+    still = total <= min_rotation
+    if np.any(still):
+        with np.errstate(invalid="ignore", divide="ignore"):
+            alpha = local / np.repeat(np.where(still, 1.0, total), lengths)
+        rel = (np.arange(off[-1]) - np.repeat(off[:-1], lengths)) / np.repeat(lengths - 1, lengths)
+        alpha = np.where(np.repeat(still, lengths), rel, alpha)
+    else:
+        alpha = local / np.repeat(total, lengths)
+    alpha[off[1:] - 1] = 1.0
+    return alpha
+
+
+def segment_cumsum(x, off):
+    """Cumulative sum of ``x`` restarting at every trial, without cross-trial rounding.
+
+    The running sum is reset at each trial start by subtracting the previous
+    trial's total, so rounding error scales with the trial's own sum, not with
+    the sum over all earlier trials.
+    """
+    starts = off[:-1]
+    lengths = np.diff(off)
+    totals = np.add.reduceat(x, starts) if x.size else np.zeros(0)
+    y = x.copy()
+    y[starts[1:]] -= totals[:-1]
+    c = np.cumsum(y)
+    return c - np.repeat(c[starts], lengths)
+
+
+def step_angles(q, off):
+    """Rotation angle between successive frames (0 at trial starts).
+
+    :func:`orientreg.quaternion.angle`, ``4 atan2(|q_i - q_{i-1}|,
+    |q_i + q_{i-1}|)`` after aligning signs: exact to rounding for small steps.
+    Aligning the signs makes ``|q_i - q_{i-1}|`` the smaller of the two norms,
+    so the step is computed from the smaller and the larger without forming
+    an aligned copy (faster than :func:`~orientreg.quaternion.angle` on whole
+    blocks; figures in ``docs/benchmarks.rst``).
+    """
+    # |c - p| and |c + p|: after aligning the sign of p with c (c . p >= 0),
+    # the first is the smaller one, so no aligned copy is needed.  By
+    # components (4, F): elementwise operations on contiguous rows, several
+    # times faster than a reduction over rows of 4 (and the same numbers
+    # whatever the layout of ``q``)
+    Q = np.ascontiguousarray(q.T)
+    c, p = Q[:, 1:], Q[:, :-1]
+    d = c - p
+    np.square(d, out=d)
+    dm = d[0] + d[1]
+    dm += d[2]
+    dm += d[3]
+    np.add(c, p, out=d)
+    np.square(d, out=d)
+    dp = d[0] + d[1]
+    dp += d[2]
+    dp += d[3]
+    steps = np.empty(q.shape[0])
+    steps[0] = 0.0
+    np.arctan2(np.sqrt(np.minimum(dm, dp)), np.sqrt(np.maximum(dm, dp)), out=steps[1:])
+    steps *= 4.0
+    steps[off[:-1]] = 0.0
+    return steps
+
+
 
 
 def grid_profiles(alpha, off, n_points, chunk_size=None):

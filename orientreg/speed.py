@@ -18,6 +18,7 @@ import numpy as np
 from scipy import special, stats
 
 from orientreg import _quat
+from orientreg._pipeline import MIN_ROTATION, profile_block  # noqa: F401 (MIN_ROTATION: re-exported)
 from orientreg._ragged import check_offsets, interp_ragged, offsets_from_counts, take
 from orientreg._validation import check_n_points, first_ids
 
@@ -30,9 +31,6 @@ __all__ = [
     "average_profile",
 ]
 
-#: A trial whose total rotation (radians) is at most this is treated as not
-#: rotating: its speed profile is its relative time.
-MIN_ROTATION = 1e-12
 
 #: Largest difference, at any frame, between a trial's speed profile and the
 #: Beta CDF fitted by moment matching, above which :func:`fit_beta` refits that
@@ -81,57 +79,6 @@ def relative_time(offsets):
     return idx / np.repeat(lengths - 1, lengths)
 
 
-def _segment_cumsum(x, off):
-    """Cumulative sum of ``x`` restarting at every trial, without cross-trial rounding.
-
-    The running sum is reset at each trial start by subtracting the previous
-    trial's total, so rounding error scales with the trial's own sum, not with
-    the sum over all earlier trials.
-    """
-    starts = off[:-1]
-    lengths = np.diff(off)
-    totals = np.add.reduceat(x, starts) if x.size else np.zeros(0)
-    y = x.copy()
-    y[starts[1:]] -= totals[:-1]
-    c = np.cumsum(y)
-    return c - np.repeat(c[starts], lengths)
-
-
-def _step_angles(q, off):
-    """Rotation angle between successive frames (0 at trial starts).
-
-    :func:`orientreg.quaternion.angle`, ``4 atan2(|q_i - q_{i-1}|,
-    |q_i + q_{i-1}|)`` after aligning signs: exact to rounding for small steps.
-    Aligning the signs makes ``|q_i - q_{i-1}|`` the smaller of the two norms,
-    so the step is computed from the smaller and the larger without forming
-    an aligned copy (faster than :func:`~orientreg.quaternion.angle` on whole
-    blocks; figures in ``docs/benchmarks.rst``).
-    """
-    # |c - p| and |c + p|: after aligning the sign of p with c (c . p >= 0),
-    # the first is the smaller one, so no aligned copy is needed.  By
-    # components (4, F): elementwise operations on contiguous rows, several
-    # times faster than a reduction over rows of 4 (and the same numbers
-    # whatever the layout of ``q``)
-    Q = np.ascontiguousarray(q.T)
-    c, p = Q[:, 1:], Q[:, :-1]
-    d = c - p
-    np.square(d, out=d)
-    dm = d[0] + d[1]
-    dm += d[2]
-    dm += d[3]
-    np.add(c, p, out=d)
-    np.square(d, out=d)
-    dp = d[0] + d[1]
-    dp += d[2]
-    dp += d[3]
-    steps = np.empty(q.shape[0])
-    steps[0] = 0.0
-    np.arctan2(np.sqrt(np.minimum(dm, dp)), np.sqrt(np.maximum(dm, dp)), out=steps[1:])
-    steps *= 4.0
-    steps[off[:-1]] = 0.0
-    return steps
-
-
 def speed_profile(quat, offsets, min_rotation=MIN_ROTATION):
     """Speed profile ``alpha`` of every trial: the fraction of its rotation done so far.
 
@@ -171,18 +118,7 @@ def speed_profile(quat, offsets, min_rotation=MIN_ROTATION):
     """
     q = _quat.as_quat(quat, "quat", ragged=True)
     off = check_offsets(offsets, q.shape[0])
-    lengths = np.diff(off)
-    steps = _step_angles(q, off)
-    local = _segment_cumsum(steps, off)
-    total = local[off[1:] - 1]
-    still = total <= min_rotation
-    with np.errstate(invalid="ignore", divide="ignore"):
-        alpha = local / np.repeat(np.where(still, 1.0, total), lengths)
-    if np.any(still):
-        rel = relative_time(off)
-        alpha = np.where(np.repeat(still, lengths), rel, alpha)
-    alpha[off[1:] - 1] = 1.0
-    return alpha
+    return profile_block(q, off, min_rotation)
 
 
 def average_profile(alpha, offsets, n_points=50):
