@@ -95,7 +95,7 @@ def step_angles(q, off):
     # components (4, F): elementwise operations on contiguous rows, several
     # times faster than a reduction over rows of 4 (and the same numbers
     # whatever the layout of ``q``)
-    Q = np.ascontiguousarray(q.T)
+    Q = q.T if q.strides[0] == q.itemsize else np.ascontiguousarray(q.T)  # contiguous rows
     c, p = Q[:, 1:], Q[:, :-1]
     d = c - p
     np.square(d, out=d)

@@ -285,7 +285,10 @@ class TrajectorySet:
         Returns
         -------
         TrajectorySet
-            Trials in sorted id order; quaternions normalised.
+            Trials in sorted id order; quaternions normalised.  With
+            ``copy=True`` :attr:`quat` is stored component by component (a
+            Fortran-ordered ``(n_frames, 4)`` array): the layout the pipeline's
+            kernels read.
 
         Raises
         ------
@@ -324,10 +327,11 @@ class TrajectorySet:
             raise ValueError("frame has no rows: no trials to read")
         uniques, order, off, tvals = _sort_long(frame, trial, time)
         try:
-            if copy:  # a fresh C-ordered array column by column (faster than the 4 at once)
-                qvals = np.empty((len(frame), 4))
+            if copy:  # a fresh array by component, (4, n_frames) filled row by row
+                by_component = np.empty((4, len(frame)))
                 for k, c in enumerate(quat):
-                    qvals[:, k] = _float_values(frame[c])
+                    by_component[k] = _float_values(frame[c])
+                qvals = by_component.T  # (n_frames, 4), Fortran order: the kernels' layout
             else:  # the frame's own columns where pandas gives a view of them
                 qvals = frame[list(quat)].to_numpy(dtype=float, na_value=np.nan)
         except (TypeError, ValueError) as err:
