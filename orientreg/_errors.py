@@ -57,18 +57,26 @@ def check_degrees(degrees):
     return degrees
 
 
-def group_sum(codes, n_groups, X):
+def group_indicator(codes, n_groups):
+    """The indicator matrix of :func:`group_sum`, (n_groups, n) in CSC form."""
+    n = len(codes)
+    return sparse.csc_array((np.ones(n), codes, np.arange(n + 1)), shape=(n_groups, n))
+
+
+def group_sum(codes, n_groups, X, indicator=None):
     """Sums of the rows of ``X`` (n, ...) within groups, shape (n_groups, ...).
 
     One sparse indicator-matrix product: a single pass over ``X`` however
     wide its rows (curves have ``3 n_points`` numbers), no copy of ``X``.
     The indicator is built directly in CSC form (column ``i`` holds one 1 in
     row ``codes[i]``): no COO-to-CSR sort, and the rows are summed in the
-    same order, so the sums are the same to the bit.
+    same order, so the sums are the same to the bit.  ``indicator``: that
+    of :func:`group_indicator` for these codes, when already made (sums of
+    several matrices by the same groups).
     """
     X = np.asarray(X, dtype=float)
     n = len(codes)
-    ind = sparse.csc_array((np.ones(n), codes, np.arange(n + 1)), shape=(n_groups, n))
+    ind = group_indicator(codes, n_groups) if indicator is None else indicator
     return np.asarray(ind @ X.reshape(n, -1)).reshape((n_groups,) + X.shape[1:])
 
 
@@ -106,6 +114,17 @@ def median_of(x):
         return float(np.partition(x, k)[k])
     p = np.partition(x, (k - 1, k))
     return float((p[k - 1] + p[k]) / 2)
+
+
+def medians_of(X):
+    """:func:`median_of` of every row of ``X`` (m, n), ``n >= 1``: the same numbers, in one
+    :func:`numpy.partition` along the rows (a table's figures from its distances)."""
+    n = X.shape[1]
+    k = n // 2
+    if n % 2:
+        return np.partition(X, k, axis=1)[:, k]
+    p = np.partition(X, (k - 1, k), axis=1)
+    return (p[:, k - 1] + p[:, k]) / 2
 
 
 # Trials per block in the distance passes: a block of 256 curves of 50
@@ -311,6 +330,9 @@ class Folds:
     """Fold of each trial (codes 0..F-1), the fold names and a description."""
 
     def __init__(self, codes, names, desc):
+        # (an Index's labels as Python objects at once: iterating a string
+        # Index boxes label by label)
+        names = names.tolist() if hasattr(names, "tolist") else names
         self.codes, self.names, self.desc = codes, [str(x) for x in names], desc
 
 
@@ -603,8 +625,17 @@ class Cells:
 
     def set_distances(self, dists):
         """The figures from the distances of every trial to each prediction, in order."""
-        self.set_figures([median(d, row) if by is None else median_of(group_median(*by, d))
-                          for (_, row, _, by), d in zip(self.keys, dists)])
+        figures = [None if by is None and d.size else median(d, row) if by is None
+                   else median_of(group_median(*by, d))
+                   for (_, row, _, by), d in zip(self.keys, dists)]
+        sizes = {}  # the medians over trials, by number of trials: one partition each
+        for i, f in enumerate(figures):
+            if f is None:
+                sizes.setdefault(dists[i].size, []).append(i)
+        for at in sizes.values():
+            for i, v in zip(at, medians_of(np.stack([dists[i] for i in at])).tolist()):
+                figures[i] = v
+        self.set_figures(figures)
         for (target, row, col, by), d in zip(self.keys, dists):
             if by is None:  # a median over trials: kept for the selection rule
                 self.distances["in" if target is self.frame else "cv", row, col] = d
@@ -720,7 +751,7 @@ class Table1Plan:
                        "replicate cells": layout.n_pair_cells}
         # codes with their levels: notes name the levels
         self._zero, means = layout.zero, layout.means
-        self.group_rows = {"Null": (self._zero, pd.Index([0], name="Null")),
+        self.group_rows = {"Null": (self._zero, names_index([0], "Null")),
                            "Subject Predictor": (s, s_levels), "Task Predictor": (j, j_levels)}
         # (row, in or out of sample, source, GroupMeans); the rows that do not apply
         self._means, self._notes = [], []

@@ -257,8 +257,8 @@ def level_codes(trials, key, what):
         col = trials[key]
         name = key
         fast = _category_codes(col)
-        if fast is not None:
-            return fast[0], pd.Index(fast[1], name=name)
+        if fast is not None:  # (rename: the same Index, without building it again)
+            return fast[0], fast[1].rename(name)
         values = col.to_numpy()
     else:
         values = np.asarray(key)

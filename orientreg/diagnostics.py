@@ -32,8 +32,9 @@ from orientreg._display import SummaryDisplay
 from orientreg._groups import level_codes
 from orientreg._numba import check_engine
 from orientreg._errors import (
-    Cells, check_degrees, column_space, cv_folds, dcol, distances, group_mean, group_sum,
-    group_mean_values, group_median, label_series, median, names_index, NotApplicableError,
+    Cells, check_degrees, column_space, cv_folds, dcol, distances, group_indicator, group_mean,
+    group_sum, group_mean_values, group_median, label_series, median, names_index,
+    NotApplicableError,
     ols_prediction, origin, parse_folds, Prediction, Table1Plan, within_distances, within_error,
     zero_codes,
 )
@@ -843,9 +844,13 @@ def _paper_table(emp, avg, subject, task, degrees, models, cv, seed, alt=None, e
     P = fit_degrees(Z, t, plan.degrees)
     data = {"Z": Z, "Y": np.concatenate([P[d].reshape(n, -1) for d in plan.degrees], axis=1)}
     sums = {}  # a sum asked for twice (in sample and out of sample) is made once
+    indicators = {}  # and the indicator of the same groups once (the curves' and the points')
     for src, codes, k in plan.requests:
         if (src, id(codes), k) not in sums:
-            sums[src, id(codes), k] = group_sum(codes, k, data[src])
+            key = (k, codes.tobytes())
+            if key not in indicators:
+                indicators[key] = group_indicator(codes, k)
+            sums[src, id(codes), k] = group_sum(codes, k, data[src], indicators[key])
     plan.predict(cells, [sums[src, id(codes), k] for src, codes, k in plan.requests],
                  lambda kind, values, index: Prediction(P[values]) if kind == "own"
                  else Prediction(values, index, curves=kind == "curves"))

@@ -1149,6 +1149,29 @@ def test_median_of_equals_numpy_median(values):
     assert _errors.median_of(x[:1]) == float(x[0])
 
 
+@settings(max_examples=40, deadline=None)
+@given(st.integers(1, 5), st.lists(st.floats(0, 10, allow_nan=False), min_size=1, max_size=40))
+def test_medians_of_equals_numpy_median_per_row(m, values):
+    # the table's figures in one partition: numpy's median of every row, ties included
+    x = np.asarray(values + values[: len(values) // 3])
+    X = np.stack([np.roll(x, k) * (k + 1) for k in range(m)])
+    assert _errors.medians_of(X).tolist() == [float(np.median(r)) for r in X]
+
+
+def test_group_sum_with_its_indicator_is_a_plain_loop():
+    # a sum by the indicator made once (for the curves and the points of a table)
+    # is the sum of the rows of each group in trial order, as a plain loop adds them
+    rng = np.random.default_rng(4)
+    codes = rng.integers(0, 5, 60)
+    ind = _errors.group_indicator(codes, 6)  # group 5 is empty
+    for X in (rng.normal(size=(60, 7, 3)), rng.normal(size=(60, 4))):
+        want = np.zeros((6,) + X.shape[1:])
+        for i, g in enumerate(codes):
+            want[g] = want[g] + X[i]
+        np.testing.assert_array_equal(_errors.group_sum(codes, 6, X, ind), want)
+        np.testing.assert_array_equal(_errors.group_sum(codes, 6, X), want)
+
+
 @pytest.mark.parametrize("size", [7, 50, 10**6])  # by counting, and by pd.factorize
 def test_sorted_codes_equals_factorize(size):
     x = np.random.default_rng(size).integers(0, 7, 200) * (size // 7)
