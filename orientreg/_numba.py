@@ -67,15 +67,30 @@ def _kernels():
     except ImportError as err:
         raise ImportError(f"engine='numba' needs the optional dependency numba ({err}); "
                           f"install it with: {INSTALL}  (or use engine='numpy')") from None
-    jit = numba.njit(nogil=True, cache=True)
+    nt = numba.types
+
+    def arr(ndim, layout="C", dtype=nt.float64, out=False):  # inputs are read-only types:
+        return nt.Array(dtype, ndim, layout, readonly=not out)  # writable arrays pass too
+
+    def jit(fn, *args):  # one compiled version per kernel, made (or loaded) now
+        return numba.njit(nt.void(*args), nogil=True, cache=True)(fn)
+
+    index = arr(1, dtype=nt.intp)
     # the kernels call _points_curve compiled: numba reads a module global when it
     # compiles the function that names it, so the compiled helper is bound first
     global _points_curve
-    _points_curve = jit(_points_curve)
-    return {"residual_grid": jit(_residual_grid), "log_scale": jit(_log_scale),
-            "profile_arguments": jit(_profile_arguments),
-            "curves_sq_dist": jit(_curves_sq_dist), "points_curves": jit(_points_curves),
-            "points_sq_dist": jit(_points_sq_dist)}
+    _points_curve = jit(_points_curve, arr(2), arr(2), arr(2, out=True))
+    return {
+        "residual_grid": jit(_residual_grid, arr(2, "A"), index, arr(2), arr(2), nt.intp,
+                             arr(4, out=True), arr(3, out=True), arr(3, out=True)),
+        "log_scale": jit(_log_scale, arr(3), arr(2), arr(2), arr(3, out=True)),
+        "profile_arguments": jit(_profile_arguments, index, arr(1), arr(1), arr(1), arr(1),
+                                 arr(1, out=True)),
+        "curves_sq_dist": jit(_curves_sq_dist, arr(3), arr(2, dtype=nt.intp), arr(3),
+                              arr(2, out=True)),
+        "points_curves": jit(_points_curves, arr(3), arr(2), arr(3, out=True)),
+        "points_sq_dist": jit(_points_sq_dist, arr(3), arr(3), arr(2), arr(1, out=True)),
+    }
 
 
 # --------------------------------------------------------------------------
@@ -103,13 +118,14 @@ def tangent_block(q, q0, u, phi, o, speeds, grid, n_points, outs):
     """
     k = _kernels()
     half = 0.5 * phi
-    q = np.ascontiguousarray(q)  # one compiled version (a view of a frame's columns: copied)
+    Q = q.T  # (4, F), any layout: a view (the set's components are contiguous)
     ends = np.ascontiguousarray(np.concatenate([q0, u]).T)  # (B, 8): q_0 and u of each trial
     T = np.empty((len(speeds), q.shape[0]))  # the argument of the half-angle formulas
     for j, (alpha, profile) in enumerate(speeds):
         if alpha is None:
             slopes = (profile[1:] - profile[:-1]) / (grid[1:] - grid[:-1])  # as numpy.interp's
-            k["profile_arguments"](o, half, grid, profile, slopes, T[j])
+            k["profile_arguments"](o, half, grid, np.ascontiguousarray(profile, dtype=float),
+                                   slopes, T[j])
         else:
             np.multiply(alpha, np.repeat(half, np.diff(o)), out=T[j])
     np.tan(T, out=T)  # numpy's vectorised tan: tan(alpha phi / 2), as the numpy engine
@@ -121,7 +137,7 @@ def tangent_block(q, q0, u, phi, o, speeds, grid, n_points, outs):
     for b0 in range(0, B, TRIALS):
         b1 = min(b0 + TRIALS, B)
         m = b1 - b0
-        k["residual_grid"](q, o[b0:b1 + 1], ends[b0:b1], T, n_points, g, s, w)
+        k["residual_grid"](Q, o[b0:b1 + 1], ends[b0:b1], T, n_points, g, s, w)
         angle = np.arctan2(s[:, :m], w[:, :m], out=w[:, :m])  # numpy's, as the numpy engine
         for j, out in enumerate(outs):
             if out.ndim == 3:
@@ -154,7 +170,7 @@ def _profile_arguments(o, half, grid, profile, slopes, out):
             out[o[i] + f] = a * half[i]
 
 
-def _residual_grid(q, o, ends, T, n_points, g, s, w):
+def _residual_grid(Q, o, ends, T, n_points, g, s, w):
     """Residuals of every frame at every speed, on the grid: ``g`` (S, B, n, 3), ``s``, ``w`` (S, B, n).
 
     Per trial: ``A = q_0^* q`` and ``M = u^* q`` at every frame, then for
@@ -183,7 +199,7 @@ def _residual_grid(q, o, ends, T, n_points, g, s, w):
         sx, sy, sz, sw = ends[i, 0], ends[i, 1], ends[i, 2], ends[i, 3]
         ux, uy, uz, uw = ends[i, 4], ends[i, 5], ends[i, 6], ends[i, 7]
         for f in range(N):
-            qx, qy, qz, qw = q[a0 + f, 0], q[a0 + f, 1], q[a0 + f, 2], q[a0 + f, 3]
+            qx, qy, qz, qw = Q[0, a0 + f], Q[1, a0 + f], Q[2, a0 + f], Q[3, a0 + f]
             # conj(S) * q for S = q_0 and S = u, as _pipeline.conj_mul's chains
             for h in range(2):
                 px, py, pz, pw = (sx, sy, sz, sw) if h == 0 else (ux, uy, uz, uw)
