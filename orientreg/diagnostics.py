@@ -830,13 +830,16 @@ def _check_models(models, fixed_rows=()):
 def _paper_table(emp, avg, subject, task, degrees, models, cv, seed, alt=None, engine="numpy"):
     """The table of :func:`error_table`: Table 1's rows, then the ``models`` rows.
 
+    ``emp``: the residuals at the empirical speed, a SlerpResiduals or
+    ``(curves, grid, trials)``.
+
     Table 1's rows are those of :class:`orientreg._errors.Table1Plan` (the
     plan that the dask path runs too), on the curves in memory.
     ``alt``: optional predicted-speed residuals (see :func:`_predicted_speed_rows`).
     ``avg``: the residuals at the average speed, or only their curves'
     distances to 0 (n,), or None.  ``engine``: that of the distance pass.
     """
-    Z, t, trials = _residual_curves(emp)
+    Z, t, trials = emp if isinstance(emp, tuple) else _residual_curves(emp)
     n = len(Z)
     plan = Table1Plan(trials, subject, task, degrees, Z.shape[1], cv, seed)
     models, row_names = _check_models(models, TABLE1_ROWS)
@@ -1468,10 +1471,14 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
         # the average speed's curves serve only the Slerp - Average row (its
         # distances to 0), unless the predicted-speed rows need them
         # without formulas the table reads only the set's own columns: its trial
-        # table as it is (no copy with the added columns)
+        # table as it is, beside the curves (no residual sets, no table with the
+        # added columns)
+        table = not (streamable and not beta)
         emp, avg = ts._residual_sets(("empirical", "average"), n_points, chunk_size, beta,
                                      max_norm=(1,) if predicted_speed is None else (),
-                                     table=not (streamable and not beta), engine=engine)
+                                     table=table, engine=engine)
+        if not table:
+            emp = (emp, np.linspace(0.0, 1.0, n_points), ts.trials)
     elif hasattr(ts, "slerp_residuals"):  # anything else that gives residuals
         kw = {} if chunk_size is None else {"chunk_size": chunk_size}
         emp = ts.slerp_residuals(n_points=n_points, speed="empirical", **kw)

@@ -846,9 +846,9 @@ class TrajectorySet:
         largest norm (n_trials,), the slerp's error at that speed
         (:func:`orientreg._pipeline.tangent_curves`), not a SlerpResiduals.
         ``table=False`` (for a caller that needs only the set's own columns:
-        :func:`~orientreg.error_table` without formulas): the sets' trial
-        tables are the set's, without the added columns (``beta`` is then
-        ignored).
+        :func:`~orientreg.error_table` without formulas): the curves
+        (n_trials, n_points, 3) themselves, no SlerpResiduals and no trial
+        table (``beta`` is then ignored).
         """
         n_points = check_n_points(n_points)
         chunk_size = check_chunk_size(chunk_size)
@@ -864,12 +864,9 @@ class TrajectorySet:
         jobs = [(alpha, grid[0] if alpha is None else None) for alpha, _, grid in specs]
         curves = tangent_curves(self.quat, off, jobs, n_points, chunk_size=chunk_size,
                                 max_norm=max_norm, engine=engine)
+        if not table:  # the curves (or largest norms) only, no residual sets
+            return curves
         grid = np.linspace(0.0, 1.0, n_points)
-        if not table:  # the set's own columns only: no added columns to copy in
-            return [tangent if k in max_norm else
-                    SlerpResiduals(tangent, t=grid, trials=self.trials, speed=label,
-                                   alpha=alpha_grid, copy=False)
-                    for k, (tangent, (_, label, alpha_grid)) in enumerate(zip(curves, specs))]
         trials = self.trials.copy()
         trials["duration"] = self.duration
         trials["n_frames"] = self.n_frames
