@@ -577,10 +577,11 @@ class ErrorTable(SummaryDisplay):
         :attr:`distances`, :attr:`cv_distances` and :attr:`units` (pandas
         objects the table itself does not need: only
         :meth:`preferred_model` reads them) are built from it at the first
-        access, the same objects the constructor would hold.
+        access, the same objects the constructor would hold; ``counts`` is
+        a dict, made the Series :attr:`counts` when first read.
         """
         out = cls.__new__(cls)
-        out.in_sample, out.cv_frame, out.counts = frame, cv_frame, counts
+        out.in_sample, out.cv_frame, out._count_parts = frame, cv_frame, counts
         out.cv, out.notes = cv, list(notes)
         out._rule = rule
         out.formulas, out.n_params = dict(formulas), dict(n_params)
@@ -596,6 +597,19 @@ class ErrorTable(SummaryDisplay):
                 kw["distances"], kw["cv_distances"], kw["units"])
         d = self.__dict__
         return d.get("_distances"), d.get("_cv_distances"), d.get("_units")
+
+    @property
+    def counts(self):
+        """pandas.Series: sizes of the data (trials, subjects, tasks, replicate cells)."""
+        parts = self.__dict__.pop("_count_parts", None)
+        if parts is not None:  # = pd.Series(parts), with the index of the names made once
+            self._counts = pd.Series(list(parts.values()), index=names_index(list(parts)))
+        return self._counts
+
+    @counts.setter
+    def counts(self, value):
+        self.__dict__.pop("_count_parts", None)
+        self._counts = value
 
     @property
     def distances(self):
@@ -1195,9 +1209,8 @@ def _finish_table(cells, emp, Z, t, trials, P, models, folds, counts, cols, alt=
                                        folds, cols, cells.notes, cells.engine)
     formulas = dict(formulas or {})
     formulas.update({k: getattr(v, "formula", v) for k, v in models.items()})
-    counts = pd.Series(list(counts.values()), index=names_index(list(counts)))  # = pd.Series(counts)
-    # the per-trial distances and units as pandas objects only if asked for
-    return ErrorTable._of_parts(*tables, counts, desc, cells.notes,
+    # the counts, per-trial distances and units as pandas objects only if asked for
+    return ErrorTable._of_parts(*tables, dict(counts), desc, cells.notes,
                                 (cells, trials.index, folds, units), formulas, cells.n_params)
 
 

@@ -950,6 +950,8 @@ def _seconds(values, name):
     if isinstance(values, pd.Series) and isinstance(values.dtype, pd.DatetimeTZDtype):
         values = values.dt.tz_convert("UTC").dt.tz_localize(None)
     arr = values.to_numpy() if isinstance(values, (pd.Series, pd.Index)) else np.asarray(values)
+    if arr.dtype == np.float64:  # seconds already (NaN for missing values)
+        return arr
     if arr.dtype.kind == "M":
         arr = arr.astype("datetime64[ns]")
         ok = ~np.isnat(arr)
