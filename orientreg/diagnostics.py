@@ -577,10 +577,11 @@ class ErrorTable(SummaryDisplay):
         :attr:`distances`, :attr:`cv_distances` and :attr:`units` (pandas
         objects the table itself does not need: only
         :meth:`preferred_model` reads them) are built from it at the first
-        access, the same objects the constructor would hold.
+        access, the same objects the constructor would hold; ``counts`` is
+        a dict, made the Series :attr:`counts` when first read.
         """
         out = cls.__new__(cls)
-        out.in_sample, out.cv_frame, out.counts = frame, cv_frame, counts
+        out.in_sample, out.cv_frame, out._count_parts = frame, cv_frame, counts
         out.cv, out.notes = cv, list(notes)
         out._rule = rule
         out.formulas, out.n_params = dict(formulas), dict(n_params)
@@ -596,6 +597,19 @@ class ErrorTable(SummaryDisplay):
                 kw["distances"], kw["cv_distances"], kw["units"])
         d = self.__dict__
         return d.get("_distances"), d.get("_cv_distances"), d.get("_units")
+
+    @property
+    def counts(self):
+        """pandas.Series: sizes of the data (trials, subjects, tasks, replicate cells)."""
+        parts = self.__dict__.pop("_count_parts", None)
+        if parts is not None:  # = pd.Series(parts), with the index of the names made once
+            self._counts = pd.Series(list(parts.values()), index=names_index(list(parts)))
+        return self._counts
+
+    @counts.setter
+    def counts(self, value):
+        self.__dict__.pop("_count_parts", None)
+        self._counts = value
 
     @property
     def distances(self):
@@ -830,13 +844,16 @@ def _check_models(models, fixed_rows=()):
 def _paper_table(emp, avg, subject, task, degrees, models, cv, seed, alt=None, engine="numpy"):
     """The table of :func:`error_table`: Table 1's rows, then the ``models`` rows.
 
+    ``emp``: the residuals at the empirical speed, a SlerpResiduals or
+    ``(curves, grid, trials)``.
+
     Table 1's rows are those of :class:`orientreg._errors.Table1Plan` (the
     plan that the dask path runs too), on the curves in memory.
     ``alt``: optional predicted-speed residuals (see :func:`_predicted_speed_rows`).
     ``avg``: the residuals at the average speed, or only their curves'
     distances to 0 (n,), or None.  ``engine``: that of the distance pass.
     """
-    Z, t, trials = _residual_curves(emp)
+    Z, t, trials = emp if isinstance(emp, tuple) else _residual_curves(emp)
     n = len(Z)
     plan = Table1Plan(trials, subject, task, degrees, Z.shape[1], cv, seed)
     models, row_names = _check_models(models, TABLE1_ROWS)
@@ -1192,9 +1209,8 @@ def _finish_table(cells, emp, Z, t, trials, P, models, folds, counts, cols, alt=
                                        folds, cols, cells.notes, cells.engine)
     formulas = dict(formulas or {})
     formulas.update({k: getattr(v, "formula", v) for k, v in models.items()})
-    counts = pd.Series(list(counts.values()), index=names_index(list(counts)))  # = pd.Series(counts)
-    # the per-trial distances and units as pandas objects only if asked for
-    return ErrorTable._of_parts(*tables, counts, desc, cells.notes,
+    # the counts, per-trial distances and units as pandas objects only if asked for
+    return ErrorTable._of_parts(*tables, dict(counts), desc, cells.notes,
                                 (cells, trials.index, folds, units), formulas, cells.n_params)
 
 
@@ -1468,10 +1484,14 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
         # the average speed's curves serve only the Slerp - Average row (its
         # distances to 0), unless the predicted-speed rows need them
         # without formulas the table reads only the set's own columns: its trial
-        # table as it is (no copy with the added columns)
+        # table as it is, beside the curves (no residual sets, no table with the
+        # added columns)
+        table = not (streamable and not beta)
         emp, avg = ts._residual_sets(("empirical", "average"), n_points, chunk_size, beta,
                                      max_norm=(1,) if predicted_speed is None else (),
-                                     table=not (streamable and not beta), engine=engine)
+                                     table=table, engine=engine)
+        if not table:
+            emp = (emp, np.linspace(0.0, 1.0, n_points), ts.trials)
     elif hasattr(ts, "slerp_residuals"):  # anything else that gives residuals
         kw = {} if chunk_size is None else {"chunk_size": chunk_size}
         emp = ts.slerp_residuals(n_points=n_points, speed="empirical", **kw)
