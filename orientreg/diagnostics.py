@@ -1414,6 +1414,23 @@ def error_table(ts, subject="subject", task="task", degrees=(2, 3, 4), n_points=
         ``docs/benchmarks.rst`` two threads gave no gain in wall time (the
         figures are there): leave it at 1 unless a measurement on your
         machine says otherwise.  Ignored when the table is not chunked.
+    engine : {"numpy", "numba"}, default "numpy"
+        Who runs the two passes that take most of the time: the residual
+        kernel (slerp, residual, resampling and log map of every frame, at
+        both speeds) and the distance pass (every trial against every
+        prediction of the table).  ``"numba"`` runs them as compiled loops
+        over each trial's frames and grid points (the optional dependency
+        numba: ``pip install "orientreg[numba]"``; without it an
+        ImportError names that command): the residual curves are the numpy
+        engine's to the bit, the distances and figures the same to rounding
+        (1e-16 seen), the chunked table the whole-set one to the bit, and
+        the compiled loops release the GIL, so ``n_jobs`` threads run them
+        side by side.  The trade-off: an optional dependency, and the first
+        call after installing or upgrading orientreg compiles the kernels
+        (a few seconds; numba caches them on disk, later processes load
+        them in a fraction of a second).  The speed profiles, the fits and
+        the pandas work stay numpy's; the figures are on
+        ``docs/benchmarks.rst``.
 
     Returns
     -------
