@@ -364,8 +364,11 @@ def parse_folds(trials, cv, seed=0, aliases=None, known=None):
 def not_applicable(what, folds, lost, n_groups, levels=None):
     """The error of a group-mean row out of sample: levels ``lost`` (codes) have no
     trial outside a held-out fold."""
+    if levels is not None:  # (an Index's labels at once: a string Index boxes label by label)
+        picked = (levels.take(lost[:5]).tolist() if hasattr(levels, "take")
+                  else [levels[i] for i in lost[:5]])
     names = "" if levels is None else " (" + ", ".join(
-        repr(str(levels[i])) for i in lost[:5]) + (", ..." if lost.size > 5 else "") + ")"
+        repr(str(x)) for x in picked) + (", ..." if lost.size > 5 else "") + ")"
     return NotApplicableError(
         f"{what}: not applicable under {folds.desc}: {lost.size} of {n_groups} levels"
         f"{names} have no trial outside the held-out fold to predict them from"
