@@ -1249,5 +1249,7 @@ def test_table_without_formulas_keeps_its_rule_frames_for_later(cv):
     want = (labels.astype(str).rename("leave one subject out") if cv else labels)
     pd.testing.assert_series_equal(tab.units, want, check_index_type=False)
     assert "duration" not in ts.trials.columns  # the set's table is not changed
+    if cv:  # the note names the subjects that cannot be predicted, as labels
+        assert "4 of 4 levels ('1', '2', '3', '4') have no trial" in " ".join(tab.notes)
     tab.units = None  # the attributes stay assignable
     assert tab.units is None and tab.distances is not None
