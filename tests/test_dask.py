@@ -56,10 +56,17 @@ def shuffled(data):
     return dd.from_pandas(rows, npartitions=5, sort=False), trials
 
 
+#: distributed's monitoring, slowed: an idle two-worker cluster with the defaults (20 ms
+#: ticks, the statistical profiler on) burns ~5% of a core per worker and ~8% in the client;
+#: with these ~1% and ~3% (measured).  Nothing the tests compute depends on them.
+QUIET = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "1s",
+         "distributed.admin.system-monitor.interval": "1s"}
+
+
 @pytest.fixture(scope="module")
 def cluster():
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=":0") as cluster:
+    with dask.config.set(QUIET), distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster:
         yield cluster
 
 
@@ -129,20 +136,6 @@ def assert_fits_equal(r, m):
     assert sr.extra_txt == sm.extra_txt
     np.testing.assert_allclose(r._curve_error_figures(), m._curve_error_figures(),
                                rtol=0, atol=TOL)
-
-
-def test_cluster_table_and_fit(client, shuffled, memory):
-    """Processes, trials spanning partitions, rows shuffled: every cell and estimate."""
-    ddf, trials = shuffled
-    dts = odk.from_dask_dataframe(ddf, trials=trials)
-    assert dts.repartitioned
-    assert dts.trials.index.equals(memory["ts"].trials.index)
-    # cv="subject" gives the in-sample table too (.frame); cv=None runs in the tests below
-    assert_tables_equal(dts.error_table(cv="subject"), memory["cv"])
-    assert_fits_equal(dts.fit(FORMULA, degree=3), memory["fit"])
-    want = orr.MixedBezierRegression.from_formula(MIXED, memory["ts"].slerp_residuals(),
-                                                  groups=["subject", "subject:task"]).fit(reml=False)
-    assert_mixed_equal(dts.fit_mixed(MIXED, reml=False), want, 1e-8)
 
 
 def test_aligned_partitions_are_kept(data, memory, synchronous):
@@ -236,15 +229,6 @@ def test_parquet_trials_across_files(layout, data, memory, tmp_path, synchronous
     assert_fits_equal(dts.fit(FORMULA, degree=3), memory["fit"])
 
 
-def test_parquet_trial_across_files_on_a_cluster(client, data, memory, tmp_path):
-    frame, trials = data
-    frame = frame.sort_values(["trial", "time"]).reset_index(drop=True)
-    dts = odk.read_parquet(_parquet_layout(frame, "cut mid-trial", tmp_path), trials=trials)
-    assert dts.repartitioned
-    assert_tables_equal(dts.error_table(degrees=(2, 3)),
-                        orr.error_table(memory["ts"], degrees=(2, 3)))
-
-
 def test_trial_ids_of_two_types_across_files(data, tmp_path, synchronous):
     frame, _ = data
     ids = frame["trial"].unique()
@@ -306,45 +290,6 @@ def test_lazy_residuals_and_prediction(data, memory, synchronous):
                        ("within-curve bootstrap", lambda: res.simulate(new, start, end, 2))):
         with pytest.raises(ValueError, match=f"{what}.*does not keep"):
             call()
-
-
-@contextlib.contextmanager
-def synchronous_beside(client):
-    """The synchronous scheduler while ``client`` is active: the point of the test
-    below, on which dask 2024.12 warns (2026.11 does not)."""
-    with dask.config.set(scheduler="synchronous"), warnings.catch_warnings():
-        warnings.filterwarnings("ignore", "Running on a single-machine scheduler when a "
-                                "distributed client is active", UserWarning)
-        yield
-
-
-def test_simulate_reproducible_across_schedulers(data, memory, client):
-    frame, trials = data
-    with synchronous_beside(client):  # the shuffle is planned for this scheduler
-        dts = odk.from_dask_dataframe(dd.from_pandas(frame, npartitions=3, sort=False),
-                                      trials=trials)
-        res = dts.fit(FORMULA, degree=2)
-    new = dd.from_pandas(trials.iloc[:40], npartitions=4)
-    on_cluster = res.simulate_control_points(new, n_sims=30, seed=5).compute()
-    with synchronous_beside(client):
-        local = res.simulate_control_points(new, n_sims=30, seed=5).compute()
-    np.testing.assert_array_equal(on_cluster, local)
-    # partition i draws from the i-th spawned stream: a plain loop as the oracle
-    mean = res.predict(trials.iloc[:40]).reshape(40, -1)
-    w, V = np.linalg.eigh(res.cov_resid.to_numpy())
-    L = V * np.sqrt(np.clip(w, 0.0, None))
-    ss = np.random.SeedSequence(5).spawn(4)
-    start = 0
-    for i, part in enumerate(new.to_delayed()):
-        m = len(part.compute())
-        z = np.random.default_rng(ss[i]).standard_normal((m, 30, 3))
-        want = mean[start:start + m, None, :] + z @ L.T
-        np.testing.assert_allclose(on_cluster[start:start + m].reshape(m, 30, 3), want,
-                                   rtol=0, atol=1e-14)
-        start += m
-    draws = res.simulate_control_points(trials.iloc[:1], n_sims=4000, seed=0).reshape(4000, 3)
-    scale = np.abs(res.cov_resid.to_numpy()).max()
-    np.testing.assert_allclose(np.cov(draws.T), res.cov_resid, atol=0.1 * scale)
 
 
 def test_cli_report_on_parquet(data, memory, tmp_path, capsys):
@@ -545,3 +490,69 @@ def test_scan_of_sorted_rows_lifts_as_groupby():
             continue
         assert list(table.columns) == ["const", "nan", "text", "cat"]
         pd.testing.assert_frame_equal(table, want)
+
+
+# ------------------------------------------------ on the LocalCluster (last, together)
+# The module-scoped cluster starts at the first of these and stops at the end of the
+# module: here, its two worker processes (and their idle ticks) live only while these run.
+
+def test_cluster_table_and_fit(client, shuffled, memory):
+    """Processes, trials spanning partitions, rows shuffled: every cell and estimate."""
+    ddf, trials = shuffled
+    dts = odk.from_dask_dataframe(ddf, trials=trials)
+    assert dts.repartitioned
+    assert dts.trials.index.equals(memory["ts"].trials.index)
+    # cv="subject" gives the in-sample table too (.frame); cv=None runs in the tests above
+    assert_tables_equal(dts.error_table(cv="subject"), memory["cv"])
+    assert_fits_equal(dts.fit(FORMULA, degree=3), memory["fit"])
+    want = orr.MixedBezierRegression.from_formula(MIXED, memory["ts"].slerp_residuals(),
+                                                  groups=["subject", "subject:task"]).fit(reml=False)
+    assert_mixed_equal(dts.fit_mixed(MIXED, reml=False), want, 1e-8)
+
+
+def test_parquet_trial_across_files_on_a_cluster(client, data, memory, tmp_path):
+    frame, trials = data
+    frame = frame.sort_values(["trial", "time"]).reset_index(drop=True)
+    dts = odk.read_parquet(_parquet_layout(frame, "cut mid-trial", tmp_path), trials=trials)
+    assert dts.repartitioned
+    assert_tables_equal(dts.error_table(degrees=(2, 3)),
+                        orr.error_table(memory["ts"], degrees=(2, 3)))
+
+
+@contextlib.contextmanager
+def synchronous_beside(client):
+    """The synchronous scheduler while ``client`` is active: the point of the test
+    below, on which dask 2024.12 warns (2026.11 does not)."""
+    with dask.config.set(scheduler="synchronous"), warnings.catch_warnings():
+        warnings.filterwarnings("ignore", "Running on a single-machine scheduler when a "
+                                "distributed client is active", UserWarning)
+        yield
+
+
+def test_simulate_reproducible_across_schedulers(data, memory, client):
+    frame, trials = data
+    with synchronous_beside(client):  # the shuffle is planned for this scheduler
+        dts = odk.from_dask_dataframe(dd.from_pandas(frame, npartitions=3, sort=False),
+                                      trials=trials)
+        res = dts.fit(FORMULA, degree=2)
+    new = dd.from_pandas(trials.iloc[:40], npartitions=4)
+    on_cluster = res.simulate_control_points(new, n_sims=30, seed=5).compute()
+    with synchronous_beside(client):
+        local = res.simulate_control_points(new, n_sims=30, seed=5).compute()
+    np.testing.assert_array_equal(on_cluster, local)
+    # partition i draws from the i-th spawned stream: a plain loop as the oracle
+    mean = res.predict(trials.iloc[:40]).reshape(40, -1)
+    w, V = np.linalg.eigh(res.cov_resid.to_numpy())
+    L = V * np.sqrt(np.clip(w, 0.0, None))
+    ss = np.random.SeedSequence(5).spawn(4)
+    start = 0
+    for i, part in enumerate(new.to_delayed()):
+        m = len(part.compute())
+        z = np.random.default_rng(ss[i]).standard_normal((m, 30, 3))
+        want = mean[start:start + m, None, :] + z @ L.T
+        np.testing.assert_allclose(on_cluster[start:start + m].reshape(m, 30, 3), want,
+                                   rtol=0, atol=1e-14)
+        start += m
+    draws = res.simulate_control_points(trials.iloc[:1], n_sims=4000, seed=0).reshape(4000, 3)
+    scale = np.abs(res.cov_resid.to_numpy()).max()
+    np.testing.assert_allclose(np.cov(draws.T), res.cov_resid, atol=0.1 * scale)

@@ -98,8 +98,9 @@ def test_report_and_cli_print_the_labelled_rows(ts):
     from orientreg.cli import build_parser
 
     frame = ts.to_frame() if hasattr(ts, "to_frame") else None
+    # mixed=False: the report's mixed-model section is tested in test_cli.py, not here
     rep = report.run_report(frame, ts.trials, degrees=(2,), n_points=20, cv=("subject",),
-                            predicted_speed="average")
+                            predicted_speed="average", mixed=False)
     text = rep.render("text")
     assert "Null [average speed]" in text and "Task Predictor [average speed]" in text
     args = build_parser().parse_args(["report", "--predicted-speed", "model", "--speed-model", "~ C(task)"])
