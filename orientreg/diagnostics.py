@@ -611,35 +611,21 @@ class ErrorTable(SummaryDisplay):
         self.__dict__.pop("_count_parts", None)
         self._counts = value
 
-    @property
-    def distances(self):
-        """pandas.DataFrame or None: per-trial maximum errors of the in-sample cells."""
-        return self._rule_frames()[0]
+    distances = property(lambda self: self._rule_frames()[0],
+                         lambda self, v: self._set_rule_frame("_distances", v),
+                         doc="pandas.DataFrame or None: per-trial maximum errors of the "
+                             "in-sample cells.")
+    cv_distances = property(lambda self: self._rule_frames()[1],
+                            lambda self, v: self._set_rule_frame("_cv_distances", v),
+                            doc="pandas.DataFrame or None: per-trial maximum errors of the "
+                                "out-of-sample cells.")
+    units = property(lambda self: self._rule_frames()[2],
+                     lambda self, v: self._set_rule_frame("_units", v),
+                     doc="pandas.Series or None: each trial's held-out unit (or subject).")
 
-    @distances.setter
-    def distances(self, value):
-        self._rule_frames()
-        self._distances = value
-
-    @property
-    def cv_distances(self):
-        """pandas.DataFrame or None: per-trial maximum errors of the out-of-sample cells."""
-        return self._rule_frames()[1]
-
-    @cv_distances.setter
-    def cv_distances(self, value):
-        self._rule_frames()
-        self._cv_distances = value
-
-    @property
-    def units(self):
-        """pandas.Series or None: each trial's held-out unit (or subject)."""
-        return self._rule_frames()[2]
-
-    @units.setter
-    def units(self, value):
-        self._rule_frames()
-        self._units = value
+    def _set_rule_frame(self, name, value):
+        self._rule_frames()  # the others made from the parts first
+        setattr(self, name, value)
 
     @property
     def frame(self):
