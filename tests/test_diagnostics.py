@@ -938,6 +938,7 @@ def _mixed_loop(sr, formula, groups, d, cv):
     return float(np.median(errs))
 
 
+@pytest.mark.slow  # deselected in .ci/run's extra configurations (pyproject)
 def test_mixed_rows_match_refit_loop():
     from orientreg.mixed import MixedSpec
 

@@ -298,6 +298,7 @@ def _leaves(doc, path=()):
             yield from _leaves(v, path + (i,))
 
 
+@pytest.mark.slow  # deselected in .ci/run's extra configurations (pyproject)
 def test_tampered_training_sections_refused_or_checked(tm, sr):
     """Every entry of the training section replaced by bad values (or deleted): the
     document is refused naming the key path, or loads and its check runs."""

@@ -231,21 +231,22 @@ def test_animate_gif_has_one_frame_per_time_step(tmp_path):
     from orientreg import quaternion as oq
 
     rng = np.random.default_rng(0)
-    v = np.linspace(0, 1, 17)[:, None] * np.array([0.4, -0.2, 1.2])
+    # 7 steps, and 5 and 3 below: distinct counts, each frame drawn in 3-D (the cost)
+    v = np.linspace(0, 1, 7)[:, None] * np.array([0.4, -0.2, 1.2])
     mean = oq.expmap(v)
     draws = oq.expmap(v[None] + rng.normal(0, 0.05, (3, 1, 3)) * np.sin(np.pi * v[:, :1] / 1.2))
     path = tmp_path / "band.gif"
     plotting.animate([mean] + list(draws), path, fps=20, labels=["mean", "a", "b", "c"])
     with Image.open(path) as gif:
-        assert gif.n_frames == 17
-        gif.seek(16)
+        assert gif.n_frames == 7
+        gif.seek(6)
         assert gif.size[0] > 100
     # a long table (TrajectoryModel.predict) and ragged lengths: the longest sets the count
-    frame = pd.DataFrame({"trial": np.repeat(["a", "b"], [9, 5]), "time": np.r_[np.arange(9), np.arange(5)] / 8})
-    q = np.concatenate([mean[:9], mean[:5]])
+    frame = pd.DataFrame({"trial": np.repeat(["a", "b"], [5, 3]), "time": np.r_[np.arange(5), np.arange(3)] / 4})
+    q = np.concatenate([mean[:5], mean[:3]])
     frame[["qx", "qy", "qz", "qw"]] = q
     plotting.animate(frame, tmp_path / "long.gif")
     with Image.open(tmp_path / "long.gif") as gif:
-        assert gif.n_frames == 9
+        assert gif.n_frames == 5
     with pytest.raises(ValueError, match=r"\.gif or \.mp4"):
         plotting.animate(mean, tmp_path / "x.avi")

@@ -399,7 +399,8 @@ def _leaves(doc, path=()):
 
 
 def _set(doc, path, value, delete=False):
-    doc = json.loads(json.dumps(doc))
+    """A fresh copy of ``doc`` (a document, or its JSON text) with ``path`` set or deleted."""
+    doc = json.loads(doc if isinstance(doc, str) else json.dumps(doc))
     node = doc
     for k in path[:-1]:
         node = node[k]
@@ -413,6 +414,7 @@ def _set(doc, path, value, delete=False):
 _BAD_VALUES = [float("nan"), float("inf"), None, "1", [], {}, True, 1e300, -1.0]
 
 
+@pytest.mark.slow  # deselected in .ci/run's extra configurations (pyproject)
 def test_tampered_documents_refused_or_predict_finitely(bundle, new_rows, ends):
     """Every key of a saved model, replaced by every kind of bad value or deleted.
 
@@ -434,8 +436,9 @@ def test_tampered_documents_refused_or_predict_finitely(bundle, new_rows, ends):
                 cases.append((path, bad, False))
     picked = [cases[i] for i in rng.choice(len(cases), size=min(600, len(cases)), replace=False)]
     refused = 0
+    text = json.dumps(good)  # each case a fresh copy, parsed from the one text
     for path, bad, delete in picked:
-        doc = _set(good, path, bad, delete)
+        doc = _set(text, path, bad, delete)
         try:
             tm = TrajectoryModel.from_dict(doc)
         except ValueError as err:

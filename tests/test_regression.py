@@ -383,6 +383,7 @@ def test_predict_trajectory_recovers_control_points(data3, res3):
     np.testing.assert_allclose(res3.predict_trajectory(exog, start, end, 30, speed=[prof, prof]), q, atol=1e-15)
 
 
+@pytest.mark.slow  # deselected in .ci/run's extra configurations (pyproject)
 @settings(max_examples=50, deadline=None)
 @given(
     st.integers(0, 10**6),
